@@ -1,0 +1,1 @@
+"""ident layer (see DESIGN.md)."""
