@@ -1,0 +1,117 @@
+"""Units at the edges: quantities written in TOML files as ``{ value = ..., unit = "..." }``.
+
+Everything inside the library is SI.  Files written by people use the units of the paper or of a
+data sheet (mm, g, kg·mm², mV/µm, r/min, ...); :func:`to_si` converts such a quantity to SI and refuses
+a unit of the wrong dimension, naming the key so that the user finds the line.
+"""
+
+from __future__ import annotations
+
+import math
+
+from amb_validate.errors import ParameterError
+
+# unit string -> (factor to SI, dimension name).  Spellings people actually type are accepted:
+# "um" and "µm", "kg*mm^2" and "kg·mm²".
+_UNITS: dict[str, tuple[float, str]] = {
+    "1": (1.0, "dimensionless"),
+    "": (1.0, "dimensionless"),
+    "m": (1.0, "length"),
+    "mm": (1e-3, "length"),
+    "um": (1e-6, "length"),
+    "m^2": (1.0, "area"),
+    "mm^2": (1e-6, "area"),
+    "kg": (1.0, "mass"),
+    "g": (1e-3, "mass"),
+    "kg*m^2": (1.0, "moment_of_inertia"),
+    "kg*mm^2": (1e-6, "moment_of_inertia"),
+    "s": (1.0, "time"),
+    "ms": (1e-3, "time"),
+    "us": (1e-6, "time"),
+    "Hz": (1.0, "frequency"),
+    "kHz": (1e3, "frequency"),
+    "rad/s": (1.0, "angular_velocity"),
+    "r/min": (2.0 * math.pi / 60.0, "angular_velocity"),
+    "rpm": (2.0 * math.pi / 60.0, "angular_velocity"),
+    "rad": (1.0, "angle"),
+    "deg": (math.pi / 180.0, "angle"),
+    "A": (1.0, "current"),
+    "V": (1.0, "voltage"),
+    "mV": (1e-3, "voltage"),
+    "V/m": (1.0, "sensitivity"),
+    "mV/um": (1e3, "sensitivity"),
+    "V/mm": (1e3, "sensitivity"),
+    "A/V": (1.0, "transconductance"),
+    "N": (1.0, "force"),
+    "N/m": (1.0, "stiffness"),
+    "N*s/m": (1.0, "damping"),
+    "s/m": (1.0, "inverse_velocity"),
+    "m/s^2": (1.0, "acceleration"),
+    "V*s/(A*m)": (1.0, "permeability"),
+    "H/m": (1.0, "permeability"),
+    # PID gains of eq. 4 act on volts: kp [V/V], ki [V/(V*s)] = [1/s], kd [V*s/V] = [s]
+    "1/s": (1.0, "inverse_time"),
+    # Hertz contact constant of eq. 21: F = Ks * delta**(10/9)
+    "N/m^(10/9)": (1.0, "hertz_stiffness"),
+}
+
+_SPELLINGS = {"µ": "u", "μ": "u", "·": "*", "²": "^2", " ": "", "rev/min": "r/min"}
+
+
+def normalise_unit(unit: str) -> str:
+    """Return the canonical spelling of ``unit`` (``"kg·mm²"`` -> ``"kg*mm^2"``)."""
+    text = str(unit)
+    for old, new in _SPELLINGS.items():
+        text = text.replace(old, new)
+    return text
+
+
+def dimension_of(unit: str) -> str:
+    """Dimension name of a unit string; raises ParameterError for an unknown unit."""
+    canonical = normalise_unit(unit)
+    if canonical not in _UNITS:
+        raise ParameterError(f"unknown unit {unit!r}; known units: {', '.join(sorted(k for k in _UNITS if k))}")
+    return _UNITS[canonical][1]
+
+
+def to_si(value: float, unit: str, dimension: str, *, key: str = "value", source: str = "") -> float:
+    """Convert ``value`` given in ``unit`` to SI, checking that the unit measures ``dimension``.
+
+    Parameters
+    ----------
+    value : float
+        The number as written.
+    unit : str
+        Its unit, e.g. ``"mm"``, ``"mV/um"``, ``"kg*mm^2"``.
+    dimension : str
+        What the quantity must measure (``"length"``, ``"mass"``, ...).
+    key, source : str
+        The key and file the value came from, for the error message.
+
+    Returns
+    -------
+    float
+        The value in SI units.
+    """
+    where = f"{source}: " if source else ""
+    canonical = normalise_unit(unit)
+    if canonical not in _UNITS:
+        raise ParameterError(f"{where}{key}: unknown unit {unit!r}")
+    factor, dim = _UNITS[canonical]
+    if dim != dimension:
+        raise ParameterError(f"{where}{key}: unit {unit!r} measures {dim}, expected {dimension}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{where}{key}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise ParameterError(f"{where}{key}: {value!r} is not finite")
+    return number * factor
+
+
+def quantity_to_si(entry, dimension: str, *, key: str, source: str = "") -> float:
+    """Convert a TOML quantity table ``{ value = ..., unit = "..." }`` to SI (see :func:`to_si`)."""
+    where = f"{source}: " if source else ""
+    if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
+        raise ParameterError(f"{where}{key}: expected a table {{ value = ..., unit = \"...\" }}, got {entry!r}")
+    return to_si(entry["value"], entry["unit"], dimension, key=key, source=source)
