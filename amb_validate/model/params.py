@@ -1,0 +1,418 @@
+"""Model parameters: the paper's Table 1 and Table 2, the values in its text, and every assumption.
+
+Parameters are read from a TOML file (default: ``data/params/paper.toml``) into frozen dataclasses in
+SI units.  Loading checks each key's unit against what it must measure, checks the assumptions against
+their stated plausible range, and names the offending key and file on error.
+
+The readings of the paper's ambiguous equations are :class:`ModelOptions`; see that class for what
+every option means.  ``Params.replace(...)`` and ``ModelOptions.replace(...)`` give modified copies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from amb_validate.errors import ParameterError
+from amb_validate.units import quantity_to_si
+
+#: the parameter file that ships with the project
+DEFAULT_PARAMS_FILE = Path(__file__).resolve().parents[2] / "data" / "params" / "paper.toml"
+
+AMB_FORCE_LAWS = ("stiffness_damping", "dynamic_stiffness", "pid", "pid_nonlinear")
+AIR_GAP_READINGS = ("table1", "text")
+REACTION_SIGNS = ("physical", "as_printed")
+AMB_SENSING = ("sensor", "bearing")
+INITIAL_BLOCKS = ("pinned", "centred")
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """How the ambiguous parts of the paper are read.  Defaults are the physically consistent readings.
+
+    Attributes
+    ----------
+    amb_force_law : str
+        ``"stiffness_damping"`` — eq. 5, F = K(ω)·x + C(ω)·ẋ with K, C < 0 (restoring and damping);
+        ``"dynamic_stiffness"`` — eq. 6 as the paper says, F = −K_d(ω)·x (no damping);
+        ``"pid"`` — time-domain PID (eq. 4) with integral and filtered-derivative states and the
+        linearised force of eq. 2; ``"pid_nonlinear"`` — the same controller with the differential
+        magnet force μ0AN²/4·[(I0+i)²/(x0−x)² − (I0−i)²/(x0+x)²] and |i| ≤ current limit.
+    air_gap : str
+        ``"table1"`` (x0 = 0.25 mm, consistent with eq. 1) or ``"text"`` (x0 = 1.25e-4 m).
+    holes_rotate : bool
+        Hole centres rotate with the shaft (physical) or stay at their t = 0 angles.
+    block_gravity : bool
+        Gravity acts on the blocks (physical; eq. 23 omits it).
+    reaction_sign : str
+        ``"physical"`` — the rotor feels minus the eq. 22 force (Newton's third law);
+        ``"as_printed"`` — eq. 24 with eq. 7 (+S·F_s) applies eq. 22's block force to the rotor too.
+    amb_sensing : str
+        Bearing force from the displacement at the ``"sensor"`` planes (the paper) or ``"bearing"`` planes.
+    initial_blocks : str
+        ``"pinned"``: blocks start co-moving with their hole, on its outer wall, at the static penetration
+        of the centrifugal load; ``"centred"``: at rest in the inertial frame at the hole centre.
+    """
+
+    amb_force_law: str = "stiffness_damping"
+    air_gap: str = "table1"
+    holes_rotate: bool = True
+    block_gravity: bool = True
+    reaction_sign: str = "physical"
+    amb_sensing: str = "sensor"
+    initial_blocks: str = "pinned"
+
+    def __post_init__(self):
+        _check_choice("amb_force_law", self.amb_force_law, AMB_FORCE_LAWS)
+        _check_choice("air_gap", self.air_gap, AIR_GAP_READINGS)
+        _check_choice("reaction_sign", self.reaction_sign, REACTION_SIGNS)
+        _check_choice("amb_sensing", self.amb_sensing, AMB_SENSING)
+        _check_choice("initial_blocks", self.initial_blocks, INITIAL_BLOCKS)
+        for name in ("holes_rotate", "block_gravity"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"option {name} must be true or false, got {getattr(self, name)!r}")
+
+    def replace(self, **changes) -> "ModelOptions":
+        """A copy with some options changed (unknown names are an error)."""
+        _check_fields(self, changes)
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class AMBParams:
+    """Magnetic bearing and its control loop (Table 1 and Section 2), SI units.
+
+    Attributes
+    ----------
+    pole_area : float  A [m²]
+    bias_current : float  I0 [A]
+    coil_turns : float  N [-]
+    kp : float  proportional gain [-]
+    ki : float  integral gain [1/s]
+    kd : float  derivative gain [s]
+    tau_d : float  derivative filter time constant [s]
+    mu0 : float  permeability of air [V·s/(A·m)]
+    air_gap : float  x0 at the balanced position, as chosen by ``ModelOptions.air_gap`` [m]
+    amplifier_gain : float  G_A [A/V]
+    sensor_gain : float  G_S [V/m]
+    sensor_centre_voltage : float  sensor output at the centred rotor [V]
+    current_limit : float  max |control current| for ``pid_nonlinear`` [A]
+    """
+
+    pole_area: float
+    bias_current: float
+    coil_turns: float
+    kp: float
+    ki: float
+    kd: float
+    tau_d: float
+    mu0: float
+    air_gap: float
+    amplifier_gain: float
+    sensor_gain: float
+    sensor_centre_voltage: float
+    current_limit: float
+
+
+@dataclass(frozen=True)
+class RotorParams:
+    """Rigid rotor (Table 2 and assumed geometry), SI units.
+
+    Attributes
+    ----------
+    mass : float  m_r [kg]
+    transverse_moment : float  J [kg·m²]
+    polar_moment : float  J_z [kg·m²]
+    unbalance_eccentricity : float  e_r [m]
+    gravity : tuple[float, float]  gravitational acceleration vector in the rotor x/y frame [m/s²];
+        the paper's g_x = g_y = 6.93 m/s² pull towards −x and −y (down-and-left at 45°)
+    journal_radius : float  R_r [m]
+    bearing_half_span : float  L_a, bearing planes at z = ∓L_a (left, right) [m]
+    sensor_half_span : float  L_c, sensor planes at z = ∓L_c [m]
+    block_half_span : float  L_s, block planes at z = ∓L_s [m]
+    initial_displacement : tuple  x_c1, y_c1, x_c2, y_c2 at t = 0 at the sensor planes [m]
+    """
+
+    mass: float
+    transverse_moment: float
+    polar_moment: float
+    unbalance_eccentricity: float
+    gravity: tuple[float, float]
+    journal_radius: float
+    bearing_half_span: float
+    sensor_half_span: float
+    block_half_span: float
+    initial_displacement: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class BlockParams:
+    """Assault blocks and their holes (Table 2, eq. 21, assumed layout), SI units.
+
+    Attributes
+    ----------
+    blocks_per_end : int  number of blocks in each block plane [-]
+    mass : float  m_s [kg]
+    radius : float  R_s [m]
+    hole_radius : float  R_h [m]
+    contact_stiffness : float  K_s of eq. 21 [N/m^(10/9)]
+    contact_damping : float  the 0.12 of eq. 21 [s/m]
+    pitch_radius : float  distance of the hole centres from the rotor axis [m]
+    hole_angles_left, hole_angles_right : tuple[float, ...]  hole angles at t = 0 from +x [rad]
+    """
+
+    blocks_per_end: int
+    mass: float
+    radius: float
+    hole_radius: float
+    contact_stiffness: float
+    contact_damping: float
+    pitch_radius: float
+    hole_angles_left: tuple[float, ...]
+    hole_angles_right: tuple[float, ...]
+
+    @property
+    def clearance(self) -> float:
+        """Radial clearance R_h − R_s [m]."""
+        return self.hole_radius - self.radius
+
+    @property
+    def n_blocks(self) -> int:
+        """Total number of blocks (both ends) [-]."""
+        return 2 * self.blocks_per_end
+
+
+@dataclass(frozen=True)
+class Params:
+    """Everything the reference model needs, in SI units, plus where it came from."""
+
+    amb: AMBParams
+    rotor: RotorParams
+    blocks: BlockParams
+    options: ModelOptions = field(default_factory=ModelOptions)
+    speed: float = 12000.0 * 2.0 * math.pi / 60.0  # paper scenario [rad/s]
+    duration: float = 0.1  # paper scenario [s]
+    source_file: str = ""
+    source_sha256: str = ""
+
+    def replace(self, **changes) -> "Params":
+        """A copy with top-level fields changed, e.g. ``p.replace(options=p.options.replace(...))``.
+
+        Nested shortcuts are accepted too: ``p.replace(rotor__mass=2.0, options__holes_rotate=False)``.
+        """
+        nested: dict[str, dict] = {}
+        flat = {}
+        for key, value in changes.items():
+            if "__" in key:
+                head, tail = key.split("__", 1)
+                nested.setdefault(head, {})[tail] = value
+            else:
+                flat[key] = value
+        _check_fields(self, {**flat, **{k: None for k in nested}})
+        for head, sub in nested.items():
+            part = flat.get(head, getattr(self, head))
+            _check_fields(part, sub)
+            flat[head] = dataclasses.replace(part, **sub)
+        return dataclasses.replace(self, **flat)
+
+
+def _check_choice(name, value, choices):
+    if value not in choices:
+        raise ParameterError(f"option {name} = {value!r} is not one of {', '.join(map(repr, choices))}")
+
+
+def _check_fields(obj, changes):
+    names = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted(set(changes) - names)
+    if unknown:
+        raise ParameterError(f"{type(obj).__name__} has no field(s) {', '.join(unknown)}; fields: {', '.join(sorted(names))}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------------------------
+
+# key in the TOML section -> dimension it must measure
+_TABLE1 = {
+    "pole_area": "area",
+    "bias_current": "current",
+    "coil_turns": "dimensionless",
+    "kd": "time",
+    "ki": "inverse_time",
+    "kp": "dimensionless",
+    "air_gap": "length",
+    "tau_d": "time",
+    "mu0": "permeability",
+}
+_TABLE2 = {
+    "unbalance_eccentricity": "length",
+    "gravity_x": "acceleration",
+    "gravity_y": "acceleration",
+    "polar_moment": "moment_of_inertia",
+    "transverse_moment": "moment_of_inertia",
+    "rotor_mass": "mass",
+    "journal_radius": "length",
+    "block_mass": "mass",
+    "block_radius": "length",
+    "hole_radius": "length",
+}
+_TEXT = {
+    "air_gap": "length",
+    "amplifier_gain": "transconductance",
+    "sensor_gain": "sensitivity",
+    "sensor_centre_voltage": "voltage",
+    "contact_stiffness": "hertz_stiffness",
+    "contact_damping": "inverse_velocity",
+    "blocks_per_end": "dimensionless",
+    "speed": "angular_velocity",
+    "duration": "time",
+}
+_ASSUMED = {
+    "bearing_half_span": "length",
+    "sensor_half_span": "length",
+    "block_half_span": "length",
+    "hole_pitch_radius": "length",
+    "hole_angles_left": "angle",
+    "hole_angles_right": "angle",
+    "current_limit": "current",
+    "initial_rotor_displacement": "length",
+}
+_POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
+             "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
+             "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration"}
+
+
+def load_params(path: str | Path | None = None, *, options: dict | ModelOptions | None = None) -> Params:
+    """Load model parameters from a TOML file.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        Parameter file; default ``data/params/paper.toml`` of the project.
+    options : dict or ModelOptions, optional
+        Overrides of the file's ``[options]`` (e.g. ``{"amb_force_law": "pid"}``).
+
+    Returns
+    -------
+    Params
+        Frozen parameters in SI units.
+
+    Raises
+    ------
+    ParameterError
+        Missing file or key, wrong unit, a value out of its stated range (names file and key).
+    """
+    file = Path(path) if path is not None else DEFAULT_PARAMS_FILE
+    if file.is_dir():
+        raise ParameterError(f"{file}: is a directory, expected a parameter TOML file")
+    if not file.exists():
+        raise ParameterError(f"{file}: parameter file not found")
+    raw_bytes = file.read_bytes()
+    try:
+        doc = tomllib.loads(raw_bytes.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"{file}: not a valid TOML file ({exc})") from None
+    src = str(file)
+
+    t1 = _section_quantities(doc, "table1", _TABLE1, src)
+    t2 = _section_quantities(doc, "table2", _TABLE2, src)
+    tx = _section_quantities(doc, "text", _TEXT, src)
+    assumed = _assumed_quantities(doc, src)
+
+    file_options = doc.get("options", {})
+    if not isinstance(file_options, dict):
+        raise ParameterError(f"{src}: [options] must be a table")
+    _check_fields(ModelOptions(), file_options)
+    opts = ModelOptions(**file_options)
+    if isinstance(options, ModelOptions):
+        opts = options
+    elif options:
+        opts = opts.replace(**options)
+
+    air_gap = t1["air_gap"] if opts.air_gap == "table1" else tx["air_gap"]
+    amb = AMBParams(
+        pole_area=t1["pole_area"], bias_current=t1["bias_current"], coil_turns=t1["coil_turns"],
+        kp=t1["kp"], ki=t1["ki"], kd=t1["kd"], tau_d=t1["tau_d"], mu0=t1["mu0"], air_gap=air_gap,
+        amplifier_gain=tx["amplifier_gain"], sensor_gain=tx["sensor_gain"],
+        sensor_centre_voltage=tx["sensor_centre_voltage"], current_limit=assumed["current_limit"],
+    )
+    init = tuple(assumed["initial_rotor_displacement"])
+    if len(init) != 4:
+        raise ParameterError(f"{src}: assumed.initial_rotor_displacement must have 4 values (x_c1, y_c1, x_c2, y_c2)")
+    rotor = RotorParams(
+        mass=t2["rotor_mass"], transverse_moment=t2["transverse_moment"], polar_moment=t2["polar_moment"],
+        unbalance_eccentricity=t2["unbalance_eccentricity"],
+        # the paper prints magnitudes; gravity pulls down-and-left at 45 deg, i.e. towards -x and -y
+        gravity=(-t2["gravity_x"], -t2["gravity_y"]),
+        journal_radius=t2["journal_radius"], bearing_half_span=assumed["bearing_half_span"],
+        sensor_half_span=assumed["sensor_half_span"], block_half_span=assumed["block_half_span"],
+        initial_displacement=init,
+    )
+    n_per_end = int(round(tx["blocks_per_end"]))
+    if n_per_end != tx["blocks_per_end"]:
+        raise ParameterError(f"{src}: text.blocks_per_end must be a whole number")
+    left, right = tuple(assumed["hole_angles_left"]), tuple(assumed["hole_angles_right"])
+    for name, angles in (("hole_angles_left", left), ("hole_angles_right", right)):
+        if len(angles) != n_per_end:
+            raise ParameterError(f"{src}: assumed.{name} has {len(angles)} angles, blocks_per_end is {n_per_end}")
+    blocks = BlockParams(
+        blocks_per_end=n_per_end, mass=t2["block_mass"], radius=t2["block_radius"],
+        hole_radius=t2["hole_radius"], contact_stiffness=tx["contact_stiffness"],
+        contact_damping=tx["contact_damping"], pitch_radius=assumed["hole_pitch_radius"],
+        hole_angles_left=left, hole_angles_right=right,
+    )
+    if blocks.hole_radius <= blocks.radius:
+        raise ParameterError(f"{src}: table2.hole_radius must exceed table2.block_radius (no clearance)")
+    _check_geometry(rotor, src)
+    return Params(
+        amb=amb, rotor=rotor, blocks=blocks, options=opts, speed=tx["speed"], duration=tx["duration"],
+        source_file=src, source_sha256=hashlib.sha256(raw_bytes).hexdigest(),
+    )
+
+
+def _section_quantities(doc, section, spec, src):
+    table = doc.get(section)
+    if not isinstance(table, dict):
+        raise ParameterError(f"{src}: missing section [{section}]")
+    values = {}
+    for key, dimension in spec.items():
+        if key not in table:
+            raise ParameterError(f"{src}: missing key {section}.{key}")
+        value = quantity_to_si(table[key], dimension, key=f"{section}.{key}", source=src)
+        if key in _POSITIVE and not value > 0:
+            raise ParameterError(f"{src}: {section}.{key} must be positive, got {table[key]['value']!r}")
+        values[key] = value
+    return values
+
+
+def _assumed_quantities(doc, src):
+    table = doc.get("assumed")
+    if not isinstance(table, dict):
+        raise ParameterError(f"{src}: missing section [assumed]")
+    values = {}
+    for key, dimension in _ASSUMED.items():
+        entry = table.get(key)
+        where = f"assumed.{key}"
+        if not isinstance(entry, dict):
+            raise ParameterError(f"{src}: missing table [{where}]")
+        for required in ("value", "unit", "range", "reason"):
+            if required not in entry:
+                raise ParameterError(f"{src}: [{where}] needs a '{required}' (every assumption states its reason and range)")
+        lo, hi = entry["range"]
+        raw = entry["value"]
+        items = raw if isinstance(raw, list) else [raw]
+        for item in items:
+            if not (isinstance(item, (int, float)) and lo <= item <= hi):
+                raise ParameterError(f"{src}: {where} = {item!r} is outside its plausible range [{lo}, {hi}] {entry['unit']}")
+        converted = [quantity_to_si({"value": v, "unit": entry["unit"]}, dimension, key=where, source=src) for v in items]
+        values[key] = converted if isinstance(raw, list) else converted[0]
+    return values
+
+
+def _check_geometry(rotor: RotorParams, src: str) -> None:
+    if not rotor.polar_moment < 2 * rotor.transverse_moment:
+        raise ParameterError(f"{src}: polar moment must be below twice the transverse moment for a rigid body")
