@@ -1,0 +1,877 @@
+"""Volts to shaft displacement: rig description files, probe rotation and channel quality flags.
+
+Rig file
+--------
+A TOML file (see ``data/rigs/example_rig.toml``, fully commented) maps the recording's channels to
+displacement probes and names the keyphasor channel and the DAQ's input range.  :func:`load_rig` reads it
+into a frozen :class:`Rig` (SI units inside) and refuses anything ambiguous with a one-line
+:class:`~amb_validate.errors.RigError` naming the file and the key.
+
+Sign convention
+---------------
+Every probe has a direction ``u = (cos θ, sin θ)`` in the rotor frame, ``θ`` measured from the rotor
++x axis towards +y.  Its reading is the projection of the shaft displacement ``r = (x, y)`` on ``u``::
+
+    d = sign * (V - V_zero_gap) / sensitivity = u · r          [m]
+
+``sign = +1`` means the probe voltage *rises* when the shaft moves along ``+u``.  An eddy-current probe's
+output rises with the gap, so a probe mounted on the +x side of the shaft (the gap closes as the shaft
+moves to +x) is either ``θ = 0°, sign = -1`` or, equivalently, ``θ = 180°, sign = +1``.
+
+Rotation into the rotor frame
+-----------------------------
+Each plane carries two probes (slots ``x`` and ``y``) at angles ``θ1``, ``θ2``.  Stacking the two
+projections gives ``U r = d`` with ``U = [[cos θ1, sin θ1], [cos θ2, sin θ2]]``; the shaft position is
+``r = U⁻¹ d``, exact for any non-parallel pair (``det U = sin(θ2 - θ1)``), orthogonal or not.  Probes at
+±45° (the paper's sensors sit at 45° to gravity) or at 45°/135° are both handled.  Because a pair that is
+far from orthogonal amplifies noise (by ``1/|sin(θ2-θ1)|``) and is more often a typo than a design, the rig
+file must opt in to it with ``max_non_orthogonality``.
+
+Quality flags
+-------------
+Per channel (see :func:`channel_flags`): ``nan``; ``clipped`` (at/beyond the DAQ input range, or at the
+extreme int16 codes when the channel's NI linear scaling is known or raw codes are given); ``saturated``
+(flat runs at the channel's own extremes, e.g. a probe driver hitting its rail); ``outside_linear_range``
+(probe output outside the probe's linear range).  They are stored as JSON in
+``Dataset.attrs["quality_flags"]`` and each non-zero flag is warned with a one-line
+:class:`~amb_validate.errors.DataQualityWarning`.  NaNs stay NaN in the output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from amb_validate import speed as _speed
+from amb_validate.errors import ChannelError, DataQualityWarning, InputError, ParameterError, RigError
+from amb_validate.units import quantity_to_si, to_si
+
+__all__ = [
+    "Probe",
+    "Keyphasor",
+    "Daq",
+    "Rig",
+    "load_rig",
+    "to_displacement",
+    "quality_flags",
+    "channel_flags",
+    "speed_from_metadata",
+    "PLANES",
+    "AXES",
+]
+
+PLANES = ("left", "right")
+AXES = ("x", "y")
+
+#: NI-9215: ±10.4 V input range, 16-bit converter
+DEFAULT_INPUT_RANGE = 10.4
+DEFAULT_ADC_BITS = 16
+#: a run of at least this many identical samples at a channel's own max or min counts as saturation.
+#: A clean quantised sine sits in its top code for about N_rev/π·sqrt(2/A) samples (N_rev samples per
+#: revolution, A amplitude in codes): ~4 samples at 500 samples/rev and 1 V on the NI-9215, so 20 leaves
+#: a wide margin for real signals while a railed driver stays flat for thousands of samples.
+DEFAULT_FLAT_RUN_SAMPLES = 20
+#: default bound on |90° - angle between the two probes of a plane|
+DEFAULT_MAX_NON_ORTHOGONALITY_DEG = 1.0
+#: below this |sin(θ2 - θ1)| the pair is parallel and the plane cannot be resolved
+_PARALLEL_SIN = 1e-6
+
+
+# --- rig description -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One displacement probe (SI units).
+
+    Attributes
+    ----------
+    channel : str
+        Raw channel name, e.g. ``"Displacement/left_x"``.
+    plane, axis : str
+        Slot: plane ``"left"|"right"``, axis ``"x"|"y"`` (which probe of the pair).
+    angle : float
+        Direction θ of the probe from the rotor +x axis towards +y [rad].
+    sensitivity : float
+        [V/m] (20 mV/µm = 2e4 V/m).
+    zero_gap_voltage : float
+        Probe output with the shaft centred [V].
+    sign : int
+        +1 if the voltage rises as the shaft moves along the probe direction, -1 otherwise.
+    linear_range : tuple of float or None
+        Probe output window [V] ``(low, high)`` inside which the probe is linear.
+    """
+
+    channel: str
+    plane: str
+    axis: str
+    angle: float
+    sensitivity: float
+    zero_gap_voltage: float
+    sign: int
+    linear_range: tuple[float, float] | None = None
+
+    @property
+    def direction(self) -> tuple[float, float]:
+        """Unit vector u = (cos θ, sin θ) of the probe in the rotor frame."""
+        return (math.cos(self.angle), math.sin(self.angle))
+
+    def to_metres(self, volts: np.ndarray) -> np.ndarray:
+        """Displacement along the probe direction [m] from probe output ``volts`` [V]."""
+        return (self.sign / self.sensitivity) * (np.asarray(volts, dtype=float) - self.zero_gap_voltage)
+
+
+@dataclass(frozen=True)
+class Keyphasor:
+    """Once-per-revolution channel and its trigger settings (``None`` = automatic)."""
+
+    channel: str
+    threshold: float | None = None  # [V]
+    hysteresis: float | None = None  # [V]
+    edge: str = "rising"
+    min_interval: float | None = None  # [s]
+
+
+@dataclass(frozen=True)
+class Daq:
+    """Acquisition board: symmetric input range ±``input_range`` [V], converter resolution."""
+
+    model: str = "NI-9215"
+    input_range: float = DEFAULT_INPUT_RANGE
+    adc_bits: int = DEFAULT_ADC_BITS
+    flat_run_samples: int = DEFAULT_FLAT_RUN_SAMPLES
+
+    @property
+    def lsb(self) -> float:
+        """One converter step [V]."""
+        return 2.0 * self.input_range / 2.0**self.adc_bits
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A rig description: probes, keyphasor, DAQ (SI units); see :func:`load_rig`."""
+
+    probes: tuple[Probe, ...]
+    daq: Daq = Daq()
+    keyphasor: Keyphasor | None = None
+    name: str = ""
+    path: str = ""
+    sha256: str = ""
+    max_non_orthogonality: float = math.radians(DEFAULT_MAX_NON_ORTHOGONALITY_DEG)  # [rad]
+
+    @property
+    def planes(self) -> tuple[str, ...]:
+        """Planes carrying probes, in the order of :data:`PLANES`."""
+        present = {p.plane for p in self.probes}
+        return tuple(p for p in PLANES if p in present)
+
+    def probe(self, plane: str, axis: str) -> Probe:
+        """The probe in slot (plane, axis)."""
+        for p in self.probes:
+            if p.plane == plane and p.axis == axis:
+                return p
+        raise KeyError((plane, axis))
+
+    def inverse_projection(self, plane: str) -> np.ndarray:
+        """2×2 matrix M with (x, y) = M @ (d_x_probe, d_y_probe) for ``plane`` (see module docstring)."""
+        return _inverse_projection(self.probe(plane, "x").angle, self.probe(plane, "y").angle)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Every channel the rig names (probes, then keyphasor)."""
+        names = tuple(p.channel for p in self.probes)
+        return names + ((self.keyphasor.channel,) if self.keyphasor else ())
+
+    def to_json(self) -> str:
+        """Calibration provenance as a JSON string (rig file path, sha256, per-probe constants in SI)."""
+        probes = [
+            {
+                "channel": p.channel,
+                "plane": p.plane,
+                "axis": p.axis,
+                "angle_rad": p.angle,
+                "angle_deg": math.degrees(p.angle),
+                "sensitivity_V_per_m": p.sensitivity,
+                "zero_gap_voltage_V": p.zero_gap_voltage,
+                "sign": p.sign,
+                "linear_range_V": list(p.linear_range) if p.linear_range else None,
+            }
+            for p in self.probes
+        ]
+        doc = {
+            "rig_file": self.path,
+            "rig_sha256": self.sha256,
+            "rig_name": self.name,
+            "daq": dataclasses.asdict(self.daq),
+            "probes": probes,
+            "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
+            "convention": "d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y)",
+        }
+        return json.dumps(doc, sort_keys=True)
+
+
+def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
+    """Inverse of U = [[cos θx, sin θx], [cos θy, sin θy]]; entries at round-off level set to exactly 0.
+
+    The snapping keeps a NaN in one probe from leaking into the other axis when the probes lie on the
+    rotor axes (cos 90° is 6e-17, not 0, in floating point).
+    """
+    det = math.sin(theta_y - theta_x)
+    inv = np.array(
+        [[math.sin(theta_y), -math.sin(theta_x)], [-math.cos(theta_y), math.cos(theta_x)]]
+    ) / det
+    inv[np.abs(inv) < 1e-14 * np.abs(inv).max()] = 0.0
+    return inv
+
+
+_TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality"}
+_PROBE_KEYS = {"channel", "plane", "axis", "angle", "sensitivity", "zero_gap_voltage", "sign", "linear_range", "note"}
+_DAQ_KEYS = {"model", "input_range", "adc_bits", "flat_run_samples", "note"}
+_KEYPHASOR_KEYS = {"channel", "threshold", "hysteresis", "edge", "min_interval", "note"}
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+class _RigReader:
+    """Reads one rig file; every error names the file and the key (e.g. ``probe[2].sensitivity``)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.where = str(path)
+
+    def fail(self, key: str, problem: str):
+        raise RigError(f"{self.where}: {key}: {problem}")
+
+    def check_keys(self, table, allowed: set[str], key: str):
+        if not isinstance(table, dict):
+            self.fail(key, f"expected a table, got {table!r}")
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            self.fail(key, f"unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+
+    def quantity(self, table, name: str, dimension: str, key: str, *, required: bool, default=None):
+        if name not in table:
+            if required:
+                self.fail(f"{key}.{name}" if key else name, "missing (required)")
+            return default
+        try:
+            return quantity_to_si(table[name], dimension, key=f"{key}.{name}" if key else name, source=self.where)
+        except ParameterError as exc:  # units.py speaks of parameters; here it is the rig file
+            raise RigError(str(exc)) from None
+
+    def string(self, table, name: str, key: str, *, required: bool, default=None):
+        if name not in table:
+            if required:
+                self.fail(f"{key}.{name}", "missing (required)")
+            return default
+        value = table[name]
+        if not isinstance(value, str) or not value:
+            self.fail(f"{key}.{name}", f"expected a non-empty string, got {value!r}")
+        return value
+
+    def integer(self, table, name: str, key: str, *, default: int, minimum: int):
+        value = table.get(name, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            self.fail(f"{key}.{name}" if key else name, f"expected an integer >= {minimum}, got {value!r}")
+        return value
+
+    # --- sections ---
+
+    def daq(self, table) -> Daq:
+        self.check_keys(table, _DAQ_KEYS, "daq")
+        input_range = self.quantity(table, "input_range", "voltage", "daq", required=False, default=DEFAULT_INPUT_RANGE)
+        if input_range <= 0:
+            self.fail("daq.input_range", f"must be > 0 (the symmetric range ±value), got {input_range!r} V")
+        return Daq(
+            model=self.string(table, "model", "daq", required=False, default="NI-9215"),
+            input_range=input_range,
+            adc_bits=self.integer(table, "adc_bits", "daq", default=DEFAULT_ADC_BITS, minimum=2),
+            flat_run_samples=self.integer(table, "flat_run_samples", "daq", default=DEFAULT_FLAT_RUN_SAMPLES, minimum=2),
+        )
+
+    def keyphasor(self, table) -> Keyphasor:
+        self.check_keys(table, _KEYPHASOR_KEYS, "keyphasor")
+        edge = self.string(table, "edge", "keyphasor", required=False, default="rising")
+        if edge not in ("rising", "falling"):
+            self.fail("keyphasor.edge", f"must be 'rising' or 'falling', got {edge!r}")
+        hysteresis = self.quantity(table, "hysteresis", "voltage", "keyphasor", required=False)
+        if hysteresis is not None and hysteresis < 0:
+            self.fail("keyphasor.hysteresis", f"must be >= 0, got {hysteresis!r} V")
+        min_interval = self.quantity(table, "min_interval", "time", "keyphasor", required=False)
+        if min_interval is not None and min_interval < 0:
+            self.fail("keyphasor.min_interval", f"must be >= 0, got {min_interval!r} s")
+        return Keyphasor(
+            channel=self.string(table, "channel", "keyphasor", required=True),
+            threshold=self.quantity(table, "threshold", "voltage", "keyphasor", required=False),
+            hysteresis=hysteresis,
+            edge=edge,
+            min_interval=min_interval,
+        )
+
+    def probe(self, table, index: int) -> Probe:
+        key = f"probe[{index}]"
+        self.check_keys(table, _PROBE_KEYS, key)
+        channel = self.string(table, "channel", key, required=True)
+        plane = self.string(table, "plane", key, required=True)
+        if plane not in PLANES:
+            self.fail(f"{key}.plane", f"unknown plane {plane!r}; expected one of {', '.join(PLANES)}")
+        axis = self.string(table, "axis", key, required=True)
+        if axis not in AXES:
+            self.fail(f"{key}.axis", f"unknown axis {axis!r}; expected one of {', '.join(AXES)}")
+        default_angle = 0.0 if axis == "x" else math.pi / 2
+        angle = self.quantity(table, "angle", "angle", key, required=False, default=default_angle)
+        sensitivity = self.quantity(table, "sensitivity", "sensitivity", key, required=True)
+        if sensitivity <= 0:
+            self.fail(f"{key}.sensitivity", f"must be > 0 (use sign for the direction), got {sensitivity!r} V/m")
+        zero_gap = self.quantity(table, "zero_gap_voltage", "voltage", key, required=True)
+        if "sign" not in table:
+            self.fail(f"{key}.sign", "missing (required): +1 if the voltage rises as the shaft moves along the probe direction, else -1")
+        sign = table["sign"]
+        if isinstance(sign, bool) or sign not in (1, -1):
+            self.fail(f"{key}.sign", f"must be +1 or -1, got {sign!r}")
+        probe = Probe(channel, plane, axis, angle, sensitivity, zero_gap, int(sign))
+        if "linear_range" in table:
+            probe = dataclasses.replace(probe, linear_range=self.linear_range(table["linear_range"], probe, key))
+        return probe
+
+    def linear_range(self, table, probe: Probe, key: str) -> tuple[float, float]:
+        """``{ min = ..., max = ..., unit = "V" }`` (probe output) or a length unit (displacement along u)."""
+        key = f"{key}.linear_range"
+        if not isinstance(table, dict) or set(table) != {"min", "max", "unit"}:
+            self.fail(key, f'expected {{ min = ..., max = ..., unit = "um" or "V" }}, got {table!r}')
+        unit = table["unit"]
+        try:
+            dimension = "voltage" if _is_voltage(unit) else "length"
+            lo = to_si(table["min"], unit, dimension, key=f"{key}.min", source=self.where)
+            hi = to_si(table["max"], unit, dimension, key=f"{key}.max", source=self.where)
+        except ParameterError as exc:
+            raise RigError(str(exc)) from None
+        if not lo < hi:
+            self.fail(key, f"min must be < max, got min={table['min']!r}, max={table['max']!r}")
+        if dimension == "length":  # displacement window -> probe output window
+            v = sorted((probe.zero_gap_voltage + probe.sign * probe.sensitivity * d) for d in (lo, hi))
+            lo, hi = v
+        return (float(lo), float(hi))
+
+    def planes(self, probes: list[Probe], max_non_orth: float) -> None:
+        seen: dict[tuple[str, str], int] = {}
+        channels: dict[str, int] = {}
+        for i, p in enumerate(probes):
+            if (p.plane, p.axis) in seen:
+                self.fail(f"probe[{i}]", f"plane {p.plane!r} axis {p.axis!r} is already taken by probe[{seen[p.plane, p.axis]}]")
+            if p.channel in channels:
+                self.fail(f"probe[{i}].channel", f"channel {p.channel!r} is already used by probe[{channels[p.channel]}]")
+            seen[p.plane, p.axis] = i
+            channels[p.channel] = i
+        for plane in PLANES:
+            slots = [a for a in AXES if (plane, a) in seen]
+            if not slots:
+                continue
+            if len(slots) == 1:
+                self.fail(f"probe[{seen[plane, slots[0]]}]", f"plane {plane!r} has only a {slots[0]!r} probe; a plane needs two probes (x and y)")
+            ix, iy = seen[plane, "x"], seen[plane, "y"]
+            delta = probes[iy].angle - probes[ix].angle
+            if abs(math.sin(delta)) < _PARALLEL_SIN:
+                self.fail(f"probe[{iy}].angle", f"plane {plane!r}: probes {probes[ix].channel!r} and {probes[iy].channel!r} are parallel ({math.degrees(probes[ix].angle):g}° and {math.degrees(probes[iy].angle):g}°)")
+            off = math.asin(min(1.0, abs(math.cos(delta))))
+            if off > max_non_orth:
+                self.fail(
+                    f"probe[{iy}].angle",
+                    f"plane {plane!r}: probes at {math.degrees(probes[ix].angle):g}° and {math.degrees(probes[iy].angle):g}° "
+                    f"are {math.degrees(off):.3g}° from orthogonal (allowed {math.degrees(max_non_orth):.3g}°; "
+                    "set max_non_orthogonality if the rig is built that way)",
+                )
+
+    def read(self) -> Rig:
+        try:
+            raw_bytes = self.path.read_bytes()
+        except FileNotFoundError:
+            raise RigError(f"{self.where}: rig file not found") from None
+        except OSError as exc:
+            raise RigError(f"{self.where}: cannot read rig file: {exc.strerror}") from None
+        try:
+            doc = tomllib.loads(raw_bytes.decode("utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise RigError(f"{self.where}: not a valid TOML file: {exc}") from None
+        self.check_keys(doc, _TOP_KEYS, "(top level)")
+        max_non_orth = self.quantity(doc, "max_non_orthogonality", "angle", "", required=False,
+                                     default=math.radians(DEFAULT_MAX_NON_ORTHOGONALITY_DEG))
+        if not 0 <= max_non_orth < math.pi / 2:
+            self.fail("max_non_orthogonality", "must be in [0°, 90°)")
+        probe_tables = doc.get("probe")
+        if not probe_tables:
+            self.fail("probe", "missing (required): at least one [[probe]] pair")
+        if not isinstance(probe_tables, list):
+            self.fail("probe", "write the probes as an array of tables: [[probe]]")
+        probes = [self.probe(t, i) for i, t in enumerate(probe_tables)]
+        self.planes(probes, max_non_orth)
+        keyphasor = self.keyphasor(doc["keyphasor"]) if "keyphasor" in doc else None
+        if keyphasor and keyphasor.channel in {p.channel for p in probes}:
+            self.fail("keyphasor.channel", f"channel {keyphasor.channel!r} is also a probe channel")
+        name = doc.get("name", "")
+        if not isinstance(name, str):
+            self.fail("name", f"expected a string, got {name!r}")
+        return Rig(
+            probes=tuple(probes),
+            daq=self.daq(doc.get("daq", {})),
+            keyphasor=keyphasor,
+            name=name,
+            path=str(self.path),
+            sha256=hashlib.sha256(raw_bytes).hexdigest(),
+            max_non_orthogonality=max_non_orth,
+        )
+
+
+def _is_voltage(unit) -> bool:
+    try:
+        from amb_validate.units import dimension_of
+
+        return dimension_of(unit) == "voltage"
+    except ParameterError:
+        return False
+
+
+def load_rig(path) -> Rig:
+    """Read a rig description file (TOML).
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig file (see ``data/rigs/example_rig.toml`` for every key).
+
+    Returns
+    -------
+    Rig
+        Frozen, SI units inside; ``Rig.path`` is the absolute path and ``Rig.sha256`` the file's hash.
+
+    Raises
+    ------
+    RigError
+        One line naming the file and the key: missing keys, wrong units, unknown plane/axis, two probes
+        in one slot, a plane with one probe, a parallel or (beyond ``max_non_orthogonality``)
+        non-orthogonal pair, bad sign, bad linear range, unknown keys.
+    """
+    return _RigReader(Path(path).expanduser().resolve()).read()
+
+
+# --- quality flags ---------------------------------------------------------------------------------
+
+
+def _flag_entry(mask: np.ndarray | None, n: int, count: int | None = None) -> dict:
+    """Count, fraction and first/last index of the True samples of ``mask`` (vectorised)."""
+    if mask is None:
+        return {"count": 0, "fraction": 0.0, "first": None, "last": None}
+    count = int(np.count_nonzero(mask)) if count is None else count
+    if count == 0:
+        return {"count": 0, "fraction": 0.0, "first": None, "last": None}
+    first = int(np.argmax(mask))
+    last = int(n - 1 - np.argmax(mask[::-1]))
+    return {"count": count, "fraction": count / n, "first": first, "last": last}
+
+
+def _flat_runs_at(values: np.ndarray, level: float, min_run: int) -> np.ndarray | None:
+    """Mask of samples in runs of >= ``min_run`` consecutive samples equal to ``level`` (None if none)."""
+    at = values == level
+    if np.count_nonzero(at) < min_run:  # the usual case: cheap exit
+        return None
+    edges = np.diff(np.concatenate(([0], at.view(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1)
+    long = (stops - starts) >= min_run
+    if not long.any():
+        return None
+    marks = np.zeros(values.size + 1, dtype=np.int32)
+    np.add.at(marks, starts[long], 1)
+    np.add.at(marks, stops[long], -1)
+    return np.cumsum(marks[:-1]) > 0
+
+
+def _ni_linear_scale(attrs) -> tuple[float, float] | None:
+    """(slope, intercept) of the channel's NI linear scale raw-code -> V, if the file says so."""
+    n_scales = attrs.get("NI_Number_Of_Scales")
+    candidates = [int(n_scales) - 1] if isinstance(n_scales, (int, np.integer)) and n_scales >= 1 else []
+    candidates += [i for i in (1, 0) if i not in candidates]
+    for i in candidates:
+        kind = attrs.get(f"NI_Scale[{i}]_Scale_Type")
+        if kind == "Linear":
+            slope = attrs.get(f"NI_Scale[{i}]_Linear_Slope")
+            intercept = attrs.get(f"NI_Scale[{i}]_Linear_Y_Intercept", 0.0)
+        elif kind == "Polynomial" and int(attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients_Size", 0)) == 2:
+            intercept = attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients[0]")
+            slope = attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients[1]")
+        else:
+            continue
+        try:
+            slope, intercept = float(slope), float(intercept)
+        except (TypeError, ValueError):
+            return None
+        if slope != 0 and math.isfinite(slope) and math.isfinite(intercept):
+            return slope, intercept
+    return None
+
+
+def _code_limits(bits: int) -> tuple[int, int]:
+    return -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
+
+
+def channel_flags(
+    values: np.ndarray,
+    *,
+    input_range: float | None = DEFAULT_INPUT_RANGE,
+    adc_bits: int = DEFAULT_ADC_BITS,
+    linear_range: tuple[float, float] | None = None,
+    flat_run_samples: int | None = DEFAULT_FLAT_RUN_SAMPLES,
+    scale: tuple[float, float] | None = None,
+    raw_codes: np.ndarray | None = None,
+) -> dict:
+    """Quality flags of one channel.
+
+    Parameters
+    ----------
+    values : ndarray
+        Channel samples [V].
+    input_range : float or None
+        DAQ input range ±value [V]; samples within one converter step of it (or beyond) are ``clipped``.
+    adc_bits : int
+        Converter resolution (NI-9215: 16), for the step size and the extreme codes.
+    linear_range : (float, float) or None
+        Probe output window [V]; samples outside are ``outside_linear_range``.
+    flat_run_samples : int or None
+        Minimum length of a flat run at the channel's own max/min counted as ``saturated``; None: skip
+        (pulse trains such as the keyphasor are flat by nature).
+    scale : (slope, intercept) or None
+        NI linear scaling code -> V: samples that correspond to the extreme codes are ``clipped``.
+    raw_codes : ndarray or None
+        Raw integer codes, if the reader returned them: extreme codes are ``clipped``.
+
+    Returns
+    -------
+    dict
+        ``{"samples": n, "<flag>": {"count", "fraction", "first", "last"}, ...}`` for the flags
+        ``nan``, ``clipped``, ``saturated``, ``outside_linear_range`` (first/last are sample indices or
+        None).
+    """
+    v = np.asarray(values, dtype=float)
+    n = int(v.size)
+    out: dict = {"samples": n}
+    nan = np.isnan(v)
+    out["nan"] = _flag_entry(nan, n)
+    finite_count = n - out["nan"]["count"]
+
+    clipped = None
+    if input_range is not None:
+        edge = input_range - 2.0 * input_range / 2.0**adc_bits
+        clipped = np.abs(v) >= edge  # NaN compares False
+    lo_code, hi_code = _code_limits(adc_bits)
+    if raw_codes is not None:
+        at_code = (raw_codes <= lo_code) | (raw_codes >= hi_code)
+        clipped = at_code if clipped is None else clipped | at_code
+    elif scale is not None:
+        slope, intercept = scale
+        v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
+        v_lo, v_hi = min(v_a, v_b), max(v_a, v_b)
+        at_code = (v <= v_lo) | (v >= v_hi)
+        clipped = at_code if clipped is None else clipped | at_code
+    out["clipped"] = _flag_entry(clipped, n)
+
+    saturated = None
+    if flat_run_samples is not None and finite_count >= flat_run_samples:
+        vmin, vmax = float(np.nanmin(v)), float(np.nanmax(v))
+        for level in {vmin, vmax}:
+            runs = _flat_runs_at(v, level, flat_run_samples)
+            if runs is not None:
+                saturated = runs if saturated is None else saturated | runs
+    out["saturated"] = _flag_entry(saturated, n)
+
+    outside = None
+    if linear_range is not None:
+        outside = (v < linear_range[0]) | (v > linear_range[1])
+    out["outside_linear_range"] = _flag_entry(outside, n)
+    return out
+
+
+_FLAG_TEXT = {
+    "nan": "NaN samples (kept as NaN)",
+    "clipped": "samples at/beyond the DAQ input range or at the extreme converter codes",
+    "saturated": "samples in flat runs at the channel's extremes (saturation)",
+    "outside_linear_range": "samples outside the probe's linear range",
+}
+
+
+def _warn_flags(source: str, flags: dict) -> None:
+    for channel, entry in flags.items():
+        for flag, text in _FLAG_TEXT.items():
+            item = entry.get(flag)
+            if item and item["count"]:
+                warnings.warn(
+                    f"{source}: channel {channel!r}: {flag}: {item['count']} of {entry['samples']} {text} "
+                    f"({100 * item['fraction']:.3g} %, first at sample {item['first']})",
+                    DataQualityWarning,
+                    stacklevel=3,
+                )
+
+
+def _channel_volts(raw: xr.Dataset, name: str, source: str) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
+    """(volts, raw integer codes or None, NI scale or None) of a raw channel."""
+    var = raw[name]
+    data = var.values
+    attrs = var.attrs
+    scale = _ni_linear_scale(attrs)
+    if np.issubdtype(data.dtype, np.integer):
+        if scale is None:
+            raise ChannelError(f"{source}: channel {name!r} holds raw converter codes without a linear NI scaling; read it scaled")
+        slope, intercept = scale
+        return slope * data.astype(float) + intercept, data, scale
+    if not np.issubdtype(data.dtype, np.floating):
+        raise ChannelError(f"{source}: channel {name!r} is not numeric (dtype {data.dtype})")
+    return data.astype(float, copy=False), None, scale
+
+
+def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, warn: bool = False) -> dict:
+    """Quality flags of raw channels (see :func:`channel_flags`).
+
+    Parameters
+    ----------
+    raw : xarray.Dataset
+        A raw Dataset as returned by :func:`amb_validate.io.read`.
+    rig : Rig, optional
+        Gives the DAQ range, converter resolution, the probes' linear ranges and which channel is the
+        keyphasor (no saturation check on a pulse train). Without it: NI-9215 defaults, no linear range.
+    channels : iterable of str, optional
+        Channels to check (default: the rig's channels if a rig is given, else every numeric channel).
+    warn : bool
+        Emit one :class:`DataQualityWarning` per channel and non-zero flag.
+
+    Returns
+    -------
+    dict
+        ``{channel: channel_flags(...)}``.
+    """
+    source = str(raw.attrs.get("source_file", "<dataset>"))
+    daq = rig.daq if rig else Daq()
+    linear = {p.channel: p.linear_range for p in rig.probes} if rig else {}
+    pulse = {rig.keyphasor.channel} if rig and rig.keyphasor else set()
+    if channels is None:
+        channels = rig.channels if rig else [
+            n for n in raw.data_vars if np.issubdtype(raw[n].dtype, np.number) and raw[n].ndim == 1
+        ]
+    flags = {}
+    for name in channels:
+        volts, codes, scale = _channel_volts(raw, name, source)
+        flags[name] = channel_flags(
+            volts,
+            input_range=daq.input_range,
+            adc_bits=daq.adc_bits,
+            linear_range=linear.get(name),
+            flat_run_samples=None if name in pulse else daq.flat_run_samples,
+            scale=scale,
+            raw_codes=codes,
+        )
+    if warn:
+        _warn_flags(source, flags)
+    return flags
+
+
+# --- speed from metadata ---------------------------------------------------------------------------
+
+_SPEED_KEYS = ("speed_rpm", "rpm")
+
+
+def speed_from_metadata(raw: xr.Dataset) -> float | None:
+    """Shaft speed [r/min] from a ``speed_rpm`` or ``rpm`` property of the file (file or group level).
+
+    Returns None if there is none; warns (DataQualityWarning) and returns None if it is not a positive
+    number.
+    """
+    source = str(raw.attrs.get("source_file", "<dataset>"))
+    for key in sorted(raw.attrs, key=lambda k: (k.count("."), k)):
+        last = key.rsplit(".", 1)[-1].strip().lower()
+        if last in _SPEED_KEYS:
+            value = raw.attrs[key]
+            try:
+                rpm = float(value)
+            except (TypeError, ValueError):
+                rpm = math.nan
+            if math.isfinite(rpm) and rpm > 0:
+                return rpm
+            warnings.warn(f"{source}: property {key!r} = {value!r} is not a positive speed [r/min]; ignored",
+                          DataQualityWarning, stacklevel=2)
+    return None
+
+
+# --- to_displacement -------------------------------------------------------------------------------
+
+
+def _check_channels(raw: xr.Dataset, rig: Rig, source: str) -> None:
+    missing = [c for c in rig.channels if c not in raw.data_vars]
+    if missing:
+        present = ", ".join(repr(n) for n in raw.data_vars) or "none"
+        raise ChannelError(
+            f"{source}: rig {rig.path or '<rig>'} names channel(s) absent from the file: "
+            f"{', '.join(repr(m) for m in missing)}; the file has: {present}"
+        )
+
+
+def _common_time(raw: xr.Dataset, names, rig: Rig, source: str) -> tuple[str, np.ndarray]:
+    """The shared time dimension of ``names``; RigError if they sit on different time bases."""
+    dims = {}
+    for n in names:
+        var = raw[n]
+        if var.ndim != 1:
+            raise ChannelError(f"{source}: channel {n!r} has dims {var.dims}, expected one time dimension")
+        dims[n] = (var.dims[0], var.size)
+    if len(set(dims.values())) > 1:
+        listing = "; ".join(f"{n!r}: {d} ({size} samples)" for n, (d, size) in dims.items())
+        raise RigError(f"{source}: rig {rig.path or '<rig>'}: channels are on different time bases: {listing}")
+    dim = next(iter(dims.values()))[0]
+    if dim in raw.coords:
+        time = np.asarray(raw[dim].values, dtype=float)
+    else:  # no coordinate: fall back to sample_rate
+        rate = raw[names[0]].attrs.get("sample_rate")
+        if not rate:
+            raise ChannelError(f"{source}: channel {names[0]!r} has neither a time coordinate nor a sample_rate")
+        time = np.arange(raw[names[0]].size) / float(rate)
+    return dim, time
+
+
+def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
+    rate = raw[name].attrs.get("sample_rate")
+    try:
+        rate = float(rate)
+    except (TypeError, ValueError):
+        rate = math.nan
+    if math.isfinite(rate) and rate > 0:
+        return rate
+    if time.size >= 2 and time[-1] > time[0]:
+        return (time.size - 1) / (time[-1] - time[0])
+    return math.nan
+
+
+def _rotate(rig: Rig, volts: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """displacement[time, plane, axis] [m] from the probe voltages (vectorised, NaN stays NaN)."""
+    planes = rig.planes
+    out = np.empty((n, len(planes), 2), dtype=float)
+    for ip, plane in enumerate(planes):
+        px, py = rig.probe(plane, "x"), rig.probe(plane, "y")
+        dx, dy = px.to_metres(volts[px.channel]), py.to_metres(volts[py.channel])
+        m = rig.inverse_projection(plane)
+        for ia in range(2):
+            a, b = m[ia]
+            # a zero coefficient drops the term, so a NaN in the other probe does not leak across
+            if b == 0.0:
+                np.multiply(dx, a, out=out[:, ip, ia])
+            elif a == 0.0:
+                np.multiply(dy, b, out=out[:, ip, ia])
+            else:
+                out[:, ip, ia] = a * dx + b * dy
+    return out
+
+
+def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None, warn: bool = True) -> xr.Dataset:
+    """Convert a raw recording to the common data model (DESIGN.md).
+
+    Parameters
+    ----------
+    raw : xarray.Dataset
+        Raw channels [V] from :func:`amb_validate.io.read`.
+    rig : Rig
+        From :func:`load_rig`.
+    speed_rpm : float, optional
+        Shaft speed [r/min] given by the user; overrides the keyphasor and the file's metadata for the
+        ``speed_rpm`` attr (the keyphasor still gives ``rotor_angle``).
+    warn : bool
+        Emit :class:`DataQualityWarning` for non-zero quality flags.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``displacement(time, plane, axis)`` [m] in the rotor frame; ``keyphasor(time)`` [V],
+        ``rotor_angle(time)`` [rad] and ``speed_per_revolution`` [r/min] when the rig names a keyphasor;
+        attrs ``kind="measured"``, ``sample_rate`` [Hz], ``speed_rpm`` (if known), ``speed_source``,
+        ``source_file``, ``file_status``, ``channels`` (JSON), ``calibration`` (JSON, :meth:`Rig.to_json`),
+        ``quality_flags`` (JSON, :func:`quality_flags`).
+
+    Raises
+    ------
+    ChannelError
+        The rig names channels absent from the file (lists the missing and the present ones).
+    RigError
+        The rig's channels are on different time bases / have different lengths.
+    """
+    source = str(raw.attrs.get("source_file", "<dataset>"))
+    _check_channels(raw, rig, source)
+    probe_names = [p.channel for p in rig.probes]
+    dim, time = _common_time(raw, list(rig.channels), rig, source)
+    n = time.size
+
+    volts = {}
+    for name in rig.channels:
+        volts[name] = _channel_volts(raw, name, source)[0]
+    flags = quality_flags(raw, rig, warn=warn)
+
+    displacement = _rotate(rig, volts, n)
+    data_vars = {
+        "displacement": (("time", "plane", "axis"), displacement, {"units": "m", "long_name": "shaft displacement, rotor frame"}),
+    }
+    attrs = {
+        "kind": "measured",
+        "source_file": source,
+        "format": str(raw.attrs.get("format", "")),
+        "file_status": str(raw.attrs.get("file_status", "")),
+        "sample_rate": _sample_rate(raw, probe_names[0], time),
+        "channels": json.dumps({f"{p.plane}/{p.axis}": p.channel for p in rig.probes}
+                               | ({"keyphasor": rig.keyphasor.channel} if rig.keyphasor else {})),
+        "calibration": rig.to_json(),
+        "quality_flags": json.dumps(flags),
+    }
+    if "start_time" in raw.attrs:
+        attrs["start_time"] = str(raw.attrs["start_time"])
+    if "synthetic" in raw.attrs:
+        attrs["synthetic"] = raw.attrs["synthetic"]
+
+    speed_source, rpm = None, None
+    if rig.keyphasor:
+        kp = rig.keyphasor
+        signal = volts[kp.channel]
+        events = _speed.keyphasor_events(signal, time, kp.threshold, kp.edge,
+                                         hysteresis=kp.hysteresis, min_interval=kp.min_interval)
+        if events.size < 2:
+            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, at least 2 are needed (check threshold/edge)")
+        data_vars["keyphasor"] = ("time", signal, {"units": "V", "channel": kp.channel})
+        data_vars["rotor_angle"] = ("time", _speed.rotor_angle_from_events(events, time),
+                                    {"units": "rad", "long_name": "unwrapped shaft angle, 0 mod 2π at the keyphasor event"})
+        data_vars["keyphasor_event_time"] = ("revolution_event", events, {"units": "s"})
+        data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
+        rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
+    if speed_rpm is not None:
+        given = float(speed_rpm)
+        if not (math.isfinite(given) and given > 0):
+            raise InputError(f"{source}: speed_rpm must be a positive number of r/min, got {speed_rpm!r}")
+        if rpm is not None and abs(given - rpm) > 0.01 * rpm:
+            warnings.warn(f"{source}: the given speed {given:g} r/min differs from the keyphasor's {rpm:.6g} r/min by more than 1 %",
+                          DataQualityWarning, stacklevel=2)
+        rpm, speed_source = given, "argument"
+    if rpm is None:
+        rpm = speed_from_metadata(raw)
+        speed_source = "metadata" if rpm is not None else None
+    if rpm is not None:
+        attrs["speed_rpm"] = float(rpm)
+        attrs["speed_source"] = speed_source
+
+    coords = {"time": ("time", time, {"units": "s"}), "plane": list(rig.planes), "axis": list(AXES)}
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)

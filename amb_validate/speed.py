@@ -1,0 +1,210 @@
+"""Shaft speed and phase reference from a once-per-revolution keyphasor signal.
+
+A keyphasor (once-per-revolution probe looking at a notch or a reflective mark) gives one pulse per
+revolution.  The *event* of a revolution is the instant the pulse edge crosses a threshold; it is found
+with sub-sample accuracy by linear interpolation between the two samples that straddle the threshold.
+
+Noise on a slow edge would cross the threshold several times; a Schmitt trigger (hysteresis) suppresses
+that: an edge counts only when the signal goes from below ``threshold - hysteresis/2`` to above
+``threshold + hysteresis/2``, and the event time is the *last* crossing of ``threshold`` itself before the
+upper level is reached.  An optional dead time (``min_interval``) drops events closer together than a
+physically possible revolution (debounce of glitches).
+
+Everything is vectorised over samples (the only Python loop runs over the events, one per revolution,
+and only when a dead time is asked for).
+
+Conventions (DESIGN.md): ``rotor_angle`` is the unwrapped shaft angle [rad], exactly ``2πk`` at the k-th
+keyphasor event, linear in time between events, and extrapolated before the first and after the last event
+with the speed of the neighbouring revolution.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amb_validate.errors import ChannelError
+
+__all__ = [
+    "keyphasor_events",
+    "speed_from_events",
+    "rotor_angle_from_events",
+    "mean_speed_rpm",
+    "default_threshold",
+]
+
+#: default hysteresis as a fraction of the signal's span (max - min)
+DEFAULT_HYSTERESIS_FRACTION = 0.1
+
+
+def default_threshold(signal: np.ndarray) -> tuple[float, float]:
+    """Threshold and span of a pulse train: the midpoint of its finite min and max.
+
+    Parameters
+    ----------
+    signal : ndarray
+        Keyphasor samples [V].
+
+    Returns
+    -------
+    (threshold, span) : tuple of float
+        ``(min + max) / 2`` and ``max - min`` [V].
+    """
+    finite = np.asarray(signal, dtype=float)
+    lo = float(np.nanmin(finite)) if finite.size else math.nan
+    hi = float(np.nanmax(finite)) if finite.size else math.nan
+    return 0.5 * (lo + hi), hi - lo
+
+
+def _last_index_where(mask: np.ndarray) -> np.ndarray:
+    """For every sample i, the largest j <= i with mask[j] True (-1 if none), vectorised."""
+    idx = np.where(mask, np.arange(mask.size), -1)
+    return np.maximum.accumulate(idx)
+
+
+def keyphasor_events(
+    signal,
+    time,
+    threshold: float | None = None,
+    edge: str = "rising",
+    *,
+    hysteresis: float | None = None,
+    min_interval: float | None = None,
+) -> np.ndarray:
+    """Times of the keyphasor events (threshold crossings of the chosen edge).
+
+    Parameters
+    ----------
+    signal : array_like
+        Keyphasor samples [V]. NaN samples neither arm nor fire the trigger.
+    time : array_like
+        Sample times [s], same length, increasing.
+    threshold : float, optional
+        Trigger level [V]. Default: midpoint of the signal's finite min and max.
+    edge : {"rising", "falling"}
+        Which edge of the pulse marks the revolution.
+    hysteresis : float, optional
+        Width of the Schmitt-trigger band [V] centred on ``threshold``. Default: 10 % of the signal's
+        span. ``0`` gives a plain threshold detector (noise on slow edges then double-triggers).
+    min_interval : float, optional
+        Dead time [s]: an event closer than this to the previous accepted event is dropped.
+
+    Returns
+    -------
+    ndarray
+        Event times [s], increasing, linearly interpolated between the samples that straddle
+        ``threshold``.
+    """
+    s = np.asarray(signal, dtype=float)
+    t = np.asarray(time, dtype=float)
+    if s.ndim != 1 or s.shape != t.shape:
+        raise ChannelError(f"keyphasor: signal and time must be 1-D of equal length, got {s.shape} and {t.shape}")
+    if edge not in ("rising", "falling"):
+        raise ChannelError(f"keyphasor: edge must be 'rising' or 'falling', got {edge!r}")
+    if s.size < 2 or not np.isfinite(s).any():
+        return np.empty(0)
+    mid, span = default_threshold(s)
+    thr = mid if threshold is None else float(threshold)
+    hys = DEFAULT_HYSTERESIS_FRACTION * span if hysteresis is None else float(hysteresis)
+    if not (math.isfinite(thr) and math.isfinite(hys)) or hys < 0:
+        raise ChannelError(f"keyphasor: threshold {thr!r} and hysteresis {hys!r} must be finite, hysteresis >= 0")
+    if edge == "falling":  # a falling edge of s is a rising edge of -s
+        s, thr = -s, -thr
+
+    upper = s > thr + 0.5 * hys if hys > 0 else s > thr
+    lower = s < thr - 0.5 * hys if hys > 0 else s <= thr
+    decided = _last_index_where(upper | lower)  # the last sample that set the trigger state
+    state_high = np.zeros(s.size, dtype=bool)
+    has_state = decided >= 0
+    state_high[has_state] = upper[decided[has_state]]
+    # an edge fires at k when the state goes low -> high; the state must have been low before (armed)
+    armed = np.zeros(s.size, dtype=bool)
+    armed[1:] = has_state[:-1] & ~state_high[:-1]
+    fire = np.flatnonzero(state_high & armed)
+    if fire.size == 0:
+        return np.empty(0)
+
+    # the crossing of thr itself: last sample j < k with s[j] <= thr, then interpolate j -> j+1
+    below = _last_index_where(s <= thr)
+    j = below[fire - 1]
+    j = j[j >= 0]
+    s0, s1 = s[j], s[j + 1]
+    t0, t1 = t[j], t[j + 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = (thr - s0) / (s1 - s0)
+    events = t0 + frac * (t1 - t0)
+    events = events[np.isfinite(events)]
+    if min_interval is not None and events.size > 1:
+        events = _debounce(events, float(min_interval))
+    return events
+
+
+def _debounce(events: np.ndarray, min_interval: float) -> np.ndarray:
+    """Drop events closer than ``min_interval`` [s] to the previously *accepted* one (loop over events)."""
+    keep = [events[0]]
+    for ev in events[1:]:
+        if ev - keep[-1] >= min_interval:
+            keep.append(ev)
+    return np.asarray(keep)
+
+
+def speed_from_events(times) -> np.ndarray:
+    """Per-revolution speed from consecutive keyphasor events.
+
+    Parameters
+    ----------
+    times : array_like
+        Event times [s], increasing.
+
+    Returns
+    -------
+    ndarray
+        Speed of each revolution between events k and k+1 [r/min] (length ``len(times) - 1``).
+    """
+    ev = np.asarray(times, dtype=float)
+    if ev.size < 2:
+        return np.empty(0)
+    periods = np.diff(ev)
+    if np.any(periods <= 0):
+        raise ChannelError("keyphasor: event times are not strictly increasing")
+    return 60.0 / periods
+
+
+def mean_speed_rpm(times) -> float:
+    """Mean speed over all complete revolutions [r/min]: revolutions / elapsed time (NaN if < 2 events)."""
+    ev = np.asarray(times, dtype=float)
+    if ev.size < 2:
+        return math.nan
+    return 60.0 * (ev.size - 1) / (ev[-1] - ev[0])
+
+
+def rotor_angle_from_events(times, time) -> np.ndarray:
+    """Unwrapped shaft angle at the sample times, 0 (mod 2π) at every keyphasor event.
+
+    Parameters
+    ----------
+    times : array_like
+        Keyphasor event times [s], increasing, at least two.
+    time : array_like
+        Sample times [s].
+
+    Returns
+    -------
+    ndarray
+        Angle [rad]: ``2πk`` at event k, linear in between, extrapolated before the first (after the
+        last) event with the speed of the first (last) revolution.
+    """
+    ev = np.asarray(times, dtype=float)
+    t = np.asarray(time, dtype=float)
+    if ev.size < 2:
+        raise ChannelError(f"keyphasor: {ev.size} event(s) found, at least 2 are needed for a shaft angle")
+    if np.any(np.diff(ev) <= 0):
+        raise ChannelError("keyphasor: event times are not strictly increasing")
+    turns = np.arange(ev.size, dtype=float)
+    angle = np.interp(t, ev, turns)
+    before = t < ev[0]
+    after = t > ev[-1]
+    angle[before] = (t[before] - ev[0]) / (ev[1] - ev[0])
+    angle[after] = turns[-1] + (t[after] - ev[-1]) / (ev[-1] - ev[-2])
+    return 2.0 * math.pi * angle
