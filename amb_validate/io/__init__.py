@@ -1,1 +1,110 @@
-"""io layer (see DESIGN.md)."""
+"""Readers for rig recordings: TDMS, LabVIEW LVM and header-less CSV (layout: DESIGN.md, "Raw data").
+
+:func:`read` picks the reader by the file's content (``TDSm`` magic → TDMS, ``LabVIEW Measurement``
+header → LVM), falling back on the suffix only for CSV/text exports, which carry no signature.
+"""
+
+from __future__ import annotations
+
+from amb_validate.errors import FormatError, InputError
+from amb_validate.io._files import checked_file, head, reject_non_recordings, sniff_format
+from amb_validate.io.errors import (
+    EmptyFileError,
+    LfsPointerError,
+    MissingFileError,
+    NotAFileError,
+    TdmsIndexFileError,
+    UnknownFormatError,
+)
+
+_CSV_SUFFIXES = {".csv", ".txt", ".tsv", ".dat"}
+
+
+def detect_format(path) -> str:
+    """``"tdms"``, ``"lvm"`` or ``"csv"`` for a recording; an InputError subclass for anything else."""
+    path = checked_file(path)
+    start = head(path)
+    reject_non_recordings(path, start)
+    found = sniff_format(start)
+    if found is not None:
+        return found
+    suffix = path.suffix.lower()
+    if suffix in (".tdms", ".lvm"):
+        expected = "b'TDSm'" if suffix == ".tdms" else "'LabVIEW Measurement'"
+        raise FormatError(
+            f"{path}: corrupt {suffix[1:].upper()} file: starts with {start[:20]!r} instead of {expected}"
+        )
+    if suffix in _CSV_SUFFIXES:
+        return "csv"
+    raise UnknownFormatError(
+        f"{path}: unknown file format (not TDMS, LVM or CSV; starts with {start[:20]!r})"
+    )
+
+
+def read(path, **kwargs):
+    """Read a recording into an :class:`xarray.Dataset`, choosing the reader by content.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.tdms``, ``.lvm`` or CSV/text file.
+    **kwargs
+        Passed to :func:`read_tdms`, :func:`read_lvm` or :func:`read_csv`. CSV needs
+        ``sample_rate`` [Hz] and ``channels``.
+
+    Raises
+    ------
+    InputError
+        (subclasses) missing file, directory, empty file, Git-LFS pointer, ``.tdms_index`` file,
+        unknown or corrupt format, and whatever the chosen reader raises.
+    """
+    kind = detect_format(path)
+    if kind == "tdms":
+        from amb_validate.io.tdms import read_tdms
+
+        return read_tdms(path, **kwargs)
+    if kind == "lvm":
+        from amb_validate.io.lvm import read_lvm
+
+        return read_lvm(path, **kwargs)
+    from amb_validate.io.csv import read_csv
+
+    missing = [k for k in ("sample_rate", "channels") if k not in kwargs]
+    if missing:
+        raise InputError(
+            f"{checked_file(path)}: CSV files have no header; give {' and '.join(missing)} "
+            "(sample rate [Hz] and channel names)"
+        )
+    return read_csv(path, **kwargs)
+
+
+def __getattr__(name):
+    # Readers load lazily so `import amb_validate.io` stays cheap (npTDMS/xarray import on first use).
+    if name == "read_tdms":
+        from amb_validate.io.tdms import read_tdms
+
+        return read_tdms
+    if name == "read_lvm":
+        from amb_validate.io.lvm import read_lvm
+
+        return read_lvm
+    if name == "read_csv":
+        from amb_validate.io.csv import read_csv
+
+        return read_csv
+    raise AttributeError(f"module 'amb_validate.io' has no attribute {name!r}")
+
+
+__all__ = [
+    "read",
+    "read_tdms",
+    "read_lvm",
+    "read_csv",
+    "detect_format",
+    "MissingFileError",
+    "NotAFileError",
+    "EmptyFileError",
+    "LfsPointerError",
+    "TdmsIndexFileError",
+    "UnknownFormatError",
+]

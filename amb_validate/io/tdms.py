@@ -1,0 +1,644 @@
+"""TDMS reader (NI LabVIEW / DAQmx / cRIO) on top of npTDMS.
+
+npTDMS parses the file and scales the values; this module adds what npTDMS leaves to its log:
+
+* an unsupported scaling (npTDMS logs ``Unsupported scale type`` and hands back raw codes) becomes a
+  :class:`~amb_validate.errors.ScalingError`, unless ``raw=True`` is asked for;
+* a truncated file (npTDMS logs about an incomplete last segment, or says nothing at all when the
+  file ends inside a segment lead-in) becomes a :class:`~amb_validate.errors.TruncatedFileWarning`
+  that says how many samples were recovered, and ``Dataset.attrs["file_status"]``.
+
+Both are found by capturing the ``nptdms`` loggers during the read and by walking the 28-byte segment
+lead-ins ourselves (:func:`scan_segments`).
+
+Memory: files whose output would exceed ``memory_budget`` bytes are not loaded. Their variables are
+xarray lazily-indexed backend arrays over npTDMS streaming reads (``TdmsFile.open`` +
+``channel.read_data(offset, length)``): indexing a slice reads only that slice from disk, nothing is
+written anywhere (no memmap files). Close such a Dataset (``ds.close()`` or ``with read(...) as ds``)
+to release the file handle.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import struct
+import threading
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from amb_validate.errors import (
+    ChannelError,
+    DataQualityWarning,
+    FormatError,
+    ScalingError,
+    TruncatedFileWarning,
+)
+from amb_validate.io import _common
+from amb_validate.io._files import TDMS_MAGIC, checked_file, head, reject_non_recordings
+
+#: Default limit [bytes] on the in-memory size of the returned data; larger files are read lazily.
+DEFAULT_MEMORY_BUDGET = 1 << 30
+
+_LEAD_IN_SIZE = 28
+_TOC_META_DATA = 1 << 1
+_TOC_BIG_ENDIAN = 1 << 6
+_SIZE_NOT_WRITTEN = 0xFFFFFFFFFFFFFFFF
+_LABVIEW_EPOCH = np.datetime64("1904-01-01T00:00:00", "us")
+
+# npTDMS log messages (nptdms/reader.py, base_segment.py, tdms_segment.py, scaling.py) that we act on.
+_LOG_UNSUPPORTED_SCALE = "Unsupported scale type"
+_LOG_TRUNCATION = (
+    "Last segment metadata is incomplete",
+    "Last segment of file has less data than expected",
+    "is not a multiple of the chunk size",
+    "Cropping data from",
+)
+
+
+# --- segment lead-ins -------------------------------------------------------------------------
+
+
+@dataclass
+class SegmentScan:
+    """What the chain of segment lead-ins says about a file's completeness."""
+
+    n_segments: int  #: segments whose lead-in is complete
+    problem: str | None  #: why the file is incomplete, ``None`` when every segment is whole
+    fatal: bool  #: nothing can be recovered (the first segment is unusable)
+
+
+def scan_segments(path: Path) -> SegmentScan:
+    """Walk the segment lead-ins of a TDMS file (cheap: 28 bytes read per segment).
+
+    Finds truncation that npTDMS does not report (a file cut inside a lead-in) and says where the file
+    ends (inside the metadata or the raw data of the last segment).
+    """
+    size = path.stat().st_size
+    position, index = 0, 0
+    with open(path, "rb") as f:
+        while position < size:
+            f.seek(position)
+            lead_in = f.read(_LEAD_IN_SIZE)
+            where = "first segment" if index == 0 else f"segment {index + 1}"
+            if len(lead_in) < _LEAD_IN_SIZE:
+                return SegmentScan(
+                    index,
+                    f"file ends inside the lead-in of the {where} "
+                    f"({len(lead_in)} of {_LEAD_IN_SIZE} bytes at byte {position})",
+                    fatal=index == 0,
+                )
+            if lead_in[:4] != TDMS_MAGIC:
+                # Left to npTDMS, which refuses such files; we only describe the position.
+                return SegmentScan(index, f"no segment start (TDSm) at byte {position}", fatal=index == 0)
+            (toc_mask,) = struct.unpack("<i", lead_in[4:8])
+            endian = ">" if toc_mask & _TOC_BIG_ENDIAN else "<"
+            _version, next_offset, raw_offset = struct.unpack(endian + "iQQ", lead_in[8:28])
+            data_start = position + _LEAD_IN_SIZE + raw_offset
+            if next_offset == _SIZE_NOT_WRITTEN:
+                problem = f"the length of the {where} was never written (the writer stopped)"
+                if data_start > size:
+                    return SegmentScan(index, problem + ", its metadata is incomplete", fatal=index == 0)
+                return SegmentScan(index + 1, problem, fatal=False)
+            end = position + _LEAD_IN_SIZE + next_offset
+            if end > size:
+                if data_start > size:
+                    return SegmentScan(
+                        index,
+                        f"file ends inside the metadata of the {where} (byte {size}, metadata to {data_start})",
+                        fatal=index == 0,
+                    )
+                present, expected = size - data_start, end - data_start
+                return SegmentScan(
+                    index + 1,
+                    f"file ends inside the raw data of the {where} ({present} of {expected} data bytes present)",
+                    fatal=False,
+                )
+            position, index = end, index + 1
+    return SegmentScan(index, None, fatal=False)
+
+
+# --- npTDMS log capture -----------------------------------------------------------------------
+
+
+class _ListHandler(logging.Handler):
+    def __init__(self):
+        super().__init__(level=logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
+class _DropAll(logging.Filter):
+    def filter(self, record):
+        return False
+
+
+_capture_lock = threading.RLock()
+
+
+@contextlib.contextmanager
+def capture_nptdms_log():
+    """Collect the warnings npTDMS logs (loggers ``nptdms.*``) and keep them off the console.
+
+    Yields the list of messages. npTDMS's own console handler is muted meanwhile, because we turn
+    each message into an exception or a warning of our own.
+    """
+    handler = _ListHandler()
+    parent = logging.getLogger("nptdms")
+    try:
+        from nptdms.log import log_manager
+
+        console = log_manager.console_handler
+    except (ImportError, AttributeError):  # a future npTDMS without LogManager: nothing to mute
+        console = None
+    mute = _DropAll()
+    with _capture_lock:
+        parent.addHandler(handler)
+        if console is not None:
+            console.addFilter(mute)
+        try:
+            yield handler.messages
+        finally:
+            parent.removeHandler(handler)
+            if console is not None:
+                console.removeFilter(mute)
+
+
+# --- channel description ----------------------------------------------------------------------
+
+
+@dataclass
+class _Channel:
+    """One channel to read, with its time base and how its values come out."""
+
+    name: str  #: variable name ``"<group>/<channel>"``
+    group: object  #: npTDMS group
+    channel: object  #: npTDMS channel
+    length: int
+    dtype: np.dtype  #: dtype of the returned values
+    raw: bool  #: values are raw codes (scaling not applied)
+    increment: float | None  #: wf_increment [s]
+    start: np.datetime64 | None  #: wf_start_time, None when unset (LabVIEW epoch)
+    start_offset: float  #: wf_start_offset [s]
+    attrs: dict
+
+
+def _start_time(properties) -> np.datetime64 | None:
+    """wf_start_time as datetime64[us], or None when absent or at the LabVIEW epoch (= not set)."""
+    value = properties.get("wf_start_time")
+    if value is None:
+        return None
+    try:
+        stamp = np.datetime64(value, "us")
+    except (TypeError, ValueError):
+        return None
+    if np.isnat(stamp) or stamp == _LABVIEW_EPOCH:
+        return None
+    return stamp
+
+
+def _finite_float(value, default=None):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return default
+    return number if math.isfinite(number) else default
+
+
+def _scale_types(properties) -> list[str]:
+    return [str(v) for k, v in properties.items() if str(k).startswith("NI_Scale[") and str(k).endswith("_Scale_Type")]
+
+
+def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
+    """Read one value to learn the output dtype and whether npTDMS can apply the scaling.
+
+    ``log`` is the list of npTDMS messages captured since the channel was first touched (npTDMS
+    caches a channel's scaling, so it logs an unsupported one only on first access). Returns
+    ``(dtype, is_raw)``. Raises ScalingError when the scaling is unsupported and raw codes were not
+    asked for.
+    """
+    try:
+        channel.read_data(0, 1, scaled=True)
+        unsupported = any(_LOG_UNSUPPORTED_SCALE in m for m in log)
+        reason = None
+    except Exception as exc:  # npTDMS raises ValueError/KeyError/... for scalings it cannot apply
+        unsupported = True
+        reason = f"{type(exc).__name__}: {exc}"
+    if unsupported and not raw:
+        types = sorted(
+            set(_scale_types(channel.properties) + _scale_types(group.properties) + _scale_types(tdms.properties))
+        )
+        described = ", ".join(repr(t) for t in types) or "unknown"
+        why = reason or "npTDMS does not implement it and would return raw codes"
+        raise ScalingError(
+            f"{path}: channel {name!r} has a scaling (type {described}) that cannot be applied ({why}); "
+            "pass raw=True to read the raw codes"
+        )
+    if raw:
+        codes = channel.read_data(0, 1, scaled=False)
+        if isinstance(codes, dict):  # DAQmx: one array per raw scaler
+            if len(codes) != 1:
+                raise ScalingError(
+                    f"{path}: channel {name!r} has {len(codes)} DAQmx raw scalers; raw=True supports one"
+                )
+            codes = next(iter(codes.values()))
+        return np.asarray(codes).dtype, True
+    return np.dtype(np.float64), False
+
+
+def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str]]:
+    """All numeric channels with data, in file order; plus notes about skipped channels."""
+    described, skipped = [], []
+    for group in tdms.groups():
+        for channel in group.channels():
+            name = f"{group.name}/{channel.name}"
+            with capture_nptdms_log() as log:
+                length = len(channel)
+                if length == 0:
+                    continue
+                dtype = None if channel.dtype is None else np.dtype(channel.dtype)
+                if dtype is None or dtype.kind not in "iuf":
+                    skipped.append(f"{name!r} ({dtype if dtype is not None else 'unknown type'})")
+                    continue
+                dtype, is_raw = _probe_scaling(path, name, channel, group, tdms, raw, log)
+            props = channel.properties
+            attrs = _common.safe_attrs(props)
+            described.append(
+                _Channel(
+                    name=name,
+                    group=group,
+                    channel=channel,
+                    length=length,
+                    dtype=dtype,
+                    raw=is_raw,
+                    increment=_finite_float(props.get("wf_increment")),
+                    start=_start_time(props),
+                    start_offset=_finite_float(props.get("wf_start_offset"), 0.0),
+                    attrs=attrs,
+                )
+            )
+    return described, skipped
+
+
+def _select(path, described: list[_Channel], wanted) -> list[_Channel]:
+    """Keep the channels the user named (``"group/channel"``, or a channel name unique in the file)."""
+    if wanted is None:
+        return described
+    if isinstance(wanted, str):
+        wanted = [wanted]
+    by_name = {c.name: c for c in described}
+    by_short: dict[str, list[_Channel]] = {}
+    for c in described:
+        by_short.setdefault(c.channel.name, []).append(c)
+    chosen = []
+    for item in wanted:
+        if item in by_name:
+            chosen.append(by_name[item])
+        elif len(by_short.get(item, [])) == 1:
+            chosen.append(by_short[item][0])
+        else:
+            available = ", ".join(repr(n) for n in by_name) or "none"
+            problem = "is ambiguous" if item in by_short else "is not in the file"
+            raise ChannelError(f"{path}: channel {item!r} {problem}; channels: {available}")
+    return chosen
+
+
+# --- reading values ---------------------------------------------------------------------------
+
+
+def _read_eager(path, tdms, chosen: list[_Channel]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Read every chosen channel into memory in one pass over the file's data chunks."""
+    out = {c.name: np.empty(c.length, dtype=c.dtype) for c in chosen}
+    filled = {c.name: 0 for c in chosen}
+    scaled_keys = {(c.group.name, c.channel.name): c.name for c in chosen if not c.raw}
+    with capture_nptdms_log() as log:
+        try:
+            if scaled_keys:
+                for chunk in tdms.data_chunks():
+                    for group_chunk in chunk.groups():
+                        for channel_chunk in group_chunk.channels():
+                            name = scaled_keys.get((group_chunk.name, channel_chunk.name))
+                            if name is None or len(channel_chunk) == 0:
+                                continue
+                            _store(path, out[name], channel_chunk.offset, channel_chunk[:], name)
+                            filled[name] = max(filled[name], channel_chunk.offset + len(channel_chunk))
+            for c in chosen:
+                if c.raw:
+                    codes = c.channel.read_data(scaled=False)
+                    if isinstance(codes, dict):
+                        codes = next(iter(codes.values()))
+                    _store(path, out[c.name], 0, codes, c.name)
+                    filled[c.name] = len(codes)
+        except (FormatError, ScalingError):
+            raise
+        except Exception as exc:
+            raise FormatError(f"{path}: cannot read the channel data ({type(exc).__name__}: {exc})") from exc
+    for name, n in filled.items():
+        if n < len(out[name]):
+            out[name] = out[name][:n]
+    return out, list(log)
+
+
+def _store(path, target: np.ndarray, offset: int, values, name: str) -> None:
+    end = offset + len(values)
+    if end > len(target):
+        raise FormatError(f"{path}: channel {name!r} holds more values than its metadata announces")
+    target[offset:end] = values
+
+
+class _LazyChannel:
+    """xarray backend array reading a channel slice by slice from an open TDMS file."""
+
+    def __init__(self, path, channel: _Channel, lock):
+        self.shape = (channel.length,)
+        self.dtype = channel.dtype
+        self._path = path
+        self._channel = channel
+        self._lock = lock
+
+    def __getitem__(self, key):
+        from xarray.core import indexing
+
+        return indexing.explicit_indexing_adapter(
+            key, self.shape, indexing.IndexingSupport.BASIC, self._read_basic
+        )
+
+    def _read_basic(self, key):
+        (index,) = key
+        n = self.shape[0]
+        if isinstance(index, slice):
+            start, stop, step = index.indices(n)
+            if step < 0:
+                return self._read_basic((slice(stop + 1, start + 1),))[::step]  # pragma: no cover
+            values = self._read(start, max(stop - start, 0))
+            return values[::step] if step != 1 else values
+        position = int(index) + n if int(index) < 0 else int(index)
+        return self._read(position, 1)[0]
+
+    def _read(self, offset, length):
+        if length == 0:
+            return np.empty(0, dtype=self.dtype)
+        with self._lock, capture_nptdms_log():
+            try:
+                values = self._channel.channel.read_data(offset, length, scaled=not self._channel.raw)
+            except Exception as exc:
+                raise FormatError(
+                    f"{self._path}: cannot read channel {self._channel.name!r} ({type(exc).__name__}: {exc})"
+                ) from exc
+        if isinstance(values, dict):
+            values = next(iter(values.values()))
+        return np.asarray(values, dtype=self.dtype)
+
+
+def _lazy_variables(path, chosen: list[_Channel]):
+    from xarray.backends import BackendArray
+    from xarray.core import indexing
+
+    class LazyChannelArray(_LazyChannel, BackendArray):
+        pass
+
+    lock = threading.Lock()
+    return {c.name: indexing.LazilyIndexedArray(LazyChannelArray(path, c, lock)) for c in chosen}
+
+
+# --- file status ------------------------------------------------------------------------------
+
+
+def _truncation_messages(messages: list[str]) -> list[str]:
+    return [m for m in messages if any(t in m for t in _LOG_TRUNCATION)]
+
+
+def _other_warnings(messages: list[str]) -> list[str]:
+    return [m for m in messages if not any(t in m for t in _LOG_TRUNCATION) and _LOG_UNSUPPORTED_SCALE not in m]
+
+
+def _crop_truncated(chosen: list[_Channel], lengths: dict[str, int]) -> dict[str, int]:
+    """Crop channels that share a time base to their common length (a cut file ends them unevenly)."""
+    shortest: dict = {}
+    for c in chosen:
+        key = (c.increment, c.start, c.start_offset)
+        shortest[key] = min(shortest.get(key, lengths[c.name]), lengths[c.name])
+    return {c.name: shortest[(c.increment, c.start, c.start_offset)] for c in chosen}
+
+
+def _status_text(scan: SegmentScan, log_notes: list[str], lengths: dict[str, int], tdms) -> str:
+    """``"complete"`` or ``"truncated: <where>; recovered <n> samples per channel ..."``."""
+    if scan.problem is None and not log_notes:
+        return "complete"
+    where = scan.problem or "npTDMS: " + "; ".join(dict.fromkeys(log_notes))
+    counts = sorted(set(lengths.values()))
+    recovered = (
+        f"recovered {counts[0]} samples per channel"
+        if len(counts) == 1
+        else f"recovered {counts[0]}..{counts[-1]} samples per channel"
+    )
+    try:
+        statuses = tdms.file_status.channel_statuses or {}
+    except Exception:  # file_status is a convenience; never fail a read on it
+        statuses = {}
+    short = [s for s in statuses.values() if s.read_length < s.expected_length]
+    if short:
+        recovered += (
+            f" (last segment: {min(s.read_length for s in short)} of "
+            f"{max(s.expected_length for s in short)} values present)"
+        )
+    return f"truncated: {where}; {recovered}"
+
+
+# --- the reader -------------------------------------------------------------------------------
+
+
+def read_tdms(path, *, raw: bool = False, channels=None, memory_budget: int | None = DEFAULT_MEMORY_BUDGET):
+    """Read a TDMS file into an :class:`xarray.Dataset` (layout: DESIGN.md, "Raw data").
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.tdms`` file (a ``.tdms_index`` beside it is used by npTDMS if present).
+    raw : bool
+        Return the raw integer codes instead of scaled values (scalings are not applied; every
+        variable then has ``attrs["scaling"] == "not applied (raw codes)"``).
+    channels : sequence of str, optional
+        Channels to read, as ``"group/channel"`` (or a channel name that is unique in the file).
+        Default: every numeric channel with data.
+    memory_budget : int or None
+        Largest in-memory size [bytes] of the returned values; bigger files are read lazily (see the
+        module docstring). ``None`` always loads, ``0`` always reads lazily.
+
+    Returns
+    -------
+    xarray.Dataset
+        One variable per channel (float64, or raw codes), named ``"<group>/<channel>"``, on ``time``
+        [s] or ``time_<k>`` for other time bases.
+
+    Raises
+    ------
+    FormatError
+        Not a TDMS file, corrupt lead-in or metadata, nothing recoverable.
+    ScalingError
+        A channel's scaling cannot be applied and ``raw`` is False.
+    ChannelError
+        A channel named in ``channels`` is not in the file.
+
+    Warns
+    -----
+    TruncatedFileWarning
+        The file ends early; the recovered samples are returned (``attrs["file_status"]`` says how many).
+    DataQualityWarning
+        npTDMS reported something odd (e.g. an unknown version number), or non-numeric channels were skipped.
+    """
+    path = checked_file(path)
+    start = head(path)
+    reject_non_recordings(path, start)
+    if not start.startswith(TDMS_MAGIC):
+        raise FormatError(f"{path}: not a TDMS file (starts with {start[:8]!r} instead of b'TDSm')")
+    scan = scan_segments(path)
+    if scan.fatal:
+        raise FormatError(f"{path}: corrupt or truncated TDMS file, no data recoverable ({scan.problem})")
+    tdms, open_log = _open(path)
+    try:
+        dataset = _build(path, tdms, scan, open_log, raw, channels, memory_budget)
+    except BaseException:
+        tdms.close()
+        raise
+    return dataset
+
+
+def _open(path):
+    import nptdms
+
+    with capture_nptdms_log() as log:
+        try:
+            tdms = nptdms.TdmsFile.open(str(path))
+        except Exception as exc:  # npTDMS raises ValueError, struct.error, UnicodeDecodeError, ... on corrupt files
+            raise FormatError(f"{path}: corrupt TDMS file ({type(exc).__name__}: {exc})") from exc
+    return tdms, list(log)
+
+
+def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
+    import xarray as xr
+
+    try:
+        described, skipped = _describe_channels(path, tdms, raw)
+    except (ScalingError, ChannelError, FormatError):
+        raise
+    except Exception as exc:
+        raise FormatError(f"{path}: corrupt TDMS metadata ({type(exc).__name__}: {exc})") from exc
+    if not described:
+        status = f" ({scan.problem})" if scan.problem else ""
+        raise FormatError(f"{path}: TDMS file holds no numeric channel data{status}")
+    chosen = _select(path, described, channels)
+    _check_sizes_plausible(path, chosen)
+
+    needed = sum(c.length * c.dtype.itemsize for c in chosen)
+    lazy = memory_budget is not None and needed > memory_budget
+    if lazy:
+        values = _lazy_variables(path, chosen)
+        lengths = {c.name: c.length for c in chosen}
+        read_log: list[str] = []
+    else:
+        values, read_log = _read_eager(path, tdms, chosen)
+        lengths = {name: len(v) for name, v in values.items()}
+    log = open_log + read_log
+    truncation_notes = _truncation_messages(log)
+    truncated = scan.problem is not None or bool(truncation_notes)
+    if truncated:
+        cropped = _crop_truncated(chosen, lengths)
+        if cropped != lengths:
+            values = {name: v[: cropped[name]] for name, v in values.items()}
+            lengths = cropped
+    status = _status_text(scan, truncation_notes, lengths, tdms)
+
+    record_start = min((c.start for c in chosen if c.start is not None), default=None)
+    bases = _common.TimeBases()
+    data_vars = {}
+    for c in chosen:
+        n = lengths[c.name]
+        offset = c.start_offset
+        if c.start is not None and record_start is not None:
+            offset += (c.start - record_start) / np.timedelta64(1, "s")
+        attrs = dict(c.attrs)
+        unit = _common.normalise_unit(c.channel.properties.get("unit_string"))
+        if c.raw:  # the file's unit describes the scaled values, not the codes
+            attrs["units"], attrs["scaled_units"] = "counts", unit
+        else:
+            attrs["units"] = unit
+        attrs["start_time"] = _common.iso_utc(c.start) if c.start is not None else ""
+        attrs["tdms_group"] = str(c.group.name)
+        attrs["tdms_channel"] = str(c.channel.name)
+        attrs["scaling"] = "not applied (raw codes)" if c.raw else "applied by npTDMS"
+        if c.increment is None or c.increment <= 0:
+            dim = f"index_{len(data_vars)}"
+            attrs["sample_rate"] = float("nan")
+            warnings.warn(
+                f"{path}: channel {c.name!r} has no wf_increment, so no time base; "
+                f"it is indexed by sample number (dimension {dim!r})",
+                DataQualityWarning,
+                stacklevel=3,
+            )
+        else:
+            key = (c.increment, offset, n)
+            dim = bases.dim_for(key, lambda: _common.time_axis(n, c.increment, offset))
+            attrs["sample_rate"] = _common.sample_rate_of(c.increment)
+        data_vars[c.name] = xr.Variable((dim,), values[c.name], attrs=attrs)
+
+    coords = {
+        name: xr.Variable((name,), t, attrs={"units": "s", "long_name": "time from the start of the record"})
+        for name, t in bases.coords.items()
+    }
+    ds = xr.Dataset(data_vars, coords=coords, attrs=_dataset_attrs(path, tdms, record_start, status, raw))
+    rates = {v.attrs["sample_rate"] for v in data_vars.values() if math.isfinite(v.attrs["sample_rate"])}
+    if len(rates) == 1:
+        ds.attrs["sample_rate"] = rates.pop()
+
+    if truncated:
+        warnings.warn(f"{path}: {status}", TruncatedFileWarning, stacklevel=3)
+    for message in dict.fromkeys(_other_warnings(log)):
+        warnings.warn(f"{path}: npTDMS reports: {message}", DataQualityWarning, stacklevel=3)
+    if skipped:
+        warnings.warn(
+            f"{path}: skipped non-numeric channels: {', '.join(skipped)}", DataQualityWarning, stacklevel=3
+        )
+    if lazy:
+        ds.set_close(tdms.close)
+        ds.attrs["loading"] = "lazy (streamed from the file on access)"
+    else:
+        tdms.close()
+    return ds
+
+
+def _check_sizes_plausible(path, chosen: list[_Channel]) -> None:
+    """Reject metadata that announces more raw data than the file can hold (corrupt counts)."""
+    size = path.stat().st_size
+    for c in chosen:
+        data_type = getattr(c.channel, "data_type", None)
+        item = getattr(data_type, "size", None) or 1
+        if c.length * item > size:
+            raise FormatError(
+                f"{path}: corrupt TDMS metadata: channel {c.name!r} announces {c.length} values, "
+                f"more than the file's {size} bytes can hold"
+            )
+
+
+def _dataset_attrs(path, tdms, record_start, status, raw) -> dict:
+    attrs = _common.safe_attrs(tdms.properties)
+    for group in tdms.groups():
+        attrs.update(_common.safe_attrs(group.properties, prefix=f"group.{group.name}."))
+    # our own keys win over same-named file properties
+    attrs.update(
+        source_file=str(path),
+        format="tdms",
+        start_time=_common.iso_utc(record_start) if record_start is not None else "",
+        file_status=status,
+        scaling="not applied (raw codes)" if raw else "applied",
+    )
+    return attrs
+
+
+__all__ = ["read_tdms", "scan_segments", "capture_nptdms_log", "DEFAULT_MEMORY_BUDGET", "SegmentScan"]
