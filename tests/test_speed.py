@@ -1,0 +1,190 @@
+"""Keyphasor events, per-revolution speed and shaft angle against closed-form pulse trains.
+
+The synthetic keyphasor is a trapezoid in *shaft angle*: the rising edge is a linear ramp of width
+``w`` centred on φ = 2πk, so with the threshold at half height the exact event times are the solutions of
+φ(t_k) = 2πk:
+- constant speed f [rev/s]: t_k = (k - φ0/2π) / f
+- linear ramp φ(t) = 2π (f0 t + a t²/2): t_k = (-f0 + sqrt(f0² + 2 a k)) / a.
+
+Error budget of an interpolated crossing with Gaussian noise σ on a ramp of slope s [V/sample]: the two
+straddling samples each carry σ, so the crossing time errs by about σ/s samples (rms) — 0.04 sample for
+σ = 1 % of the 5 V pulse and a 4-sample edge (s = 1.25 V/sample).  Over ~100 events the maximum is below
+~4 rms = 0.16 sample; the tests allow 0.25 sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from amb_validate.errors import ChannelError
+from amb_validate.speed import (
+    keyphasor_events,
+    mean_speed_rpm,
+    rotor_angle_from_events,
+    speed_from_events,
+)
+
+FS = 50_000.0  # [Hz], NI-9215 rate used in the real files
+HIGH = 5.0  # [V] pulse height
+
+
+def trapezoid_pulse(phi, edge_samples_rad, duty=0.3):
+    """Keyphasor voltage as a function of shaft angle: rising ramp centred on φ ≡ 0, falling at duty·2π."""
+    psi = np.mod(phi + math.pi, 2 * math.pi) - math.pi  # in [-π, π)
+    w = edge_samples_rad
+    rise = np.clip(0.5 + psi / w, 0.0, 1.0)
+    fall = np.clip(0.5 + (duty * 2 * math.pi - psi) / w, 0.0, 1.0)
+    return HIGH * np.minimum(rise, fall)
+
+
+def constant_speed_case(rpm=12_000.0, duration=0.5, phi0=-1.0, noise=0.01, seed=1):
+    f = rpm / 60.0
+    t = np.arange(int(duration * FS)) / FS
+    phi = 2 * math.pi * f * t + phi0
+    w = 4 * (2 * math.pi * f / FS)  # edge spans 4 samples
+    rng = np.random.default_rng(seed)
+    v = trapezoid_pulse(phi, w) + noise * HIGH * rng.standard_normal(t.size)
+    k = np.arange(0, int(f * duration) + 2)
+    exact = (k - phi0 / (2 * math.pi)) / f  # φ(t_k) = 2πk; the signal starts low (φ0 = -1 rad)
+    return t, v, exact[(exact > 4 / FS) & (exact < t[-1] - 4 / FS)]
+
+
+def test_constant_speed_event_times_within_a_quarter_sample():
+    t, v, exact = constant_speed_case()
+    events = keyphasor_events(v, t)
+    assert events.size == exact.size
+    assert np.max(np.abs(events - exact)) * FS < 0.25
+
+
+def test_constant_speed_rpm():
+    t, v, exact = constant_speed_case()
+    events = keyphasor_events(v, t)
+    rpm = speed_from_events(events)
+    # per revolution: period 250 samples, each end errs < 0.25 sample -> relative error < 0.5/250
+    assert np.max(np.abs(rpm / 12_000.0 - 1.0)) < 0.5 / 250
+    # mean over ~100 revolutions: end errors over the whole span
+    assert mean_speed_rpm(events) == pytest.approx(12_000.0, rel=0.5 / (FS * (events[-1] - events[0])))
+
+
+def test_ramping_speed_closed_form():
+    f0, a, duration = 50.0, 200.0, 0.5  # 3000 r/min ramping at 200 rev/s² to 9000 r/min
+    t = np.arange(int(duration * FS)) / FS
+    phi = 2 * math.pi * (f0 * t + 0.5 * a * t**2)
+    # edge width: 4 samples at the final (fastest) speed, so the edge never spans < 4 samples
+    w = 4 * (2 * math.pi * (f0 + a * duration) / FS)
+    rng = np.random.default_rng(7)
+    v = trapezoid_pulse(phi, w) + 0.01 * HIGH * rng.standard_normal(t.size)
+    n_rev = int(f0 * duration + 0.5 * a * duration**2)
+    k = np.arange(1, n_rev + 1)
+    exact = (-f0 + np.sqrt(f0**2 + 2 * a * k)) / a
+    exact = exact[exact < t[-1] - 4 / FS]
+    events = keyphasor_events(v, t)
+    assert events.size == exact.size
+    # the edge is 4..12 samples wide (slower at the start), so the slope is at most 4x smaller there
+    assert np.max(np.abs(events - exact)) * FS < 0.25
+    # per-revolution speed = 1/period; the exact mean speed over [t_k, t_k+1] is 1/(t_k+1 - t_k) too
+    rpm = speed_from_events(events)
+    rpm_exact = 60.0 / np.diff(exact)
+    period_samples = np.diff(exact) * FS
+    assert np.all(np.abs(rpm / rpm_exact - 1) < 0.5 / period_samples)
+
+
+def test_falling_edge_with_inverted_pulse():
+    t, v, exact = constant_speed_case(noise=0.0)
+    events = keyphasor_events(HIGH - v, t, edge="falling")
+    assert events.size == exact.size
+    assert np.max(np.abs(events - exact)) * FS < 1e-6  # noise-free linear edge: interpolation is exact
+
+
+def test_noise_free_linear_edge_exact():
+    t, v, exact = constant_speed_case(noise=0.0)
+    events = keyphasor_events(v, t, threshold=HIGH / 2)
+    np.testing.assert_allclose(events, exact, rtol=0, atol=1e-9 / FS)
+
+
+def test_hysteresis_prevents_double_triggers_on_slow_noisy_edges():
+    # a slow edge (40 samples) with noise σ = 5 % of the pulse crosses the threshold several times per edge
+    f, phi0 = 100.0, -1.0
+    t = np.arange(25_000) / FS
+    phi = 2 * math.pi * f * t + phi0
+    sigma = 0.05 * HIGH
+    v = trapezoid_pulse(phi, 40 * 2 * math.pi * f / FS) + sigma * np.random.default_rng(3).standard_normal(t.size)
+    n_rev = int(f * t[-1] + phi0 / (2 * math.pi)) + 1  # events k = 0 .. at φ = 2πk inside the record
+    plain = keyphasor_events(v, t, threshold=HIGH / 2, hysteresis=0.0)
+    assert plain.size > n_rev + 10  # the failure the hysteresis exists for really happens here
+    # a band of 8σ (wider than the noise's peak-to-peak over a 40-sample edge) fires once per edge
+    schmitt = keyphasor_events(v, t, threshold=HIGH / 2, hysteresis=8 * sigma)
+    assert schmitt.size == n_rev
+    assert np.all(np.abs(np.diff(schmitt) * f - 1.0) < 0.1)
+
+
+def test_dead_time_drops_glitches():
+    t, v, exact = constant_speed_case(noise=0.0)  # 200 rev/s: 250 samples per revolution
+    v = v.copy()
+    # one-sample glitches to full height 0.8 rev after each of the first five events, where the pulse
+    # (duty 0.3) is low: each fires an extra event unless the dead time drops it
+    v[np.round(exact[:5] * FS).astype(int) + 200] = HIGH
+    assert keyphasor_events(v, t).size == exact.size + 5
+    debounced = keyphasor_events(v, t, min_interval=0.9 / 200.0)
+    np.testing.assert_allclose(debounced, exact, rtol=0, atol=1e-9)
+
+
+def test_no_pulses_gives_no_events():
+    t = np.arange(1000) / FS
+    assert keyphasor_events(np.zeros(1000), t).size == 0
+    assert keyphasor_events(np.full(1000, np.nan), t).size == 0
+
+
+def test_nan_samples_do_not_fire():
+    t, v, exact = constant_speed_case(noise=0.0)
+    v = v.copy()
+    v[(exact[3] * FS).astype(int) + 50] = np.nan  # in the high part of a pulse
+    events = keyphasor_events(v, t)
+    np.testing.assert_allclose(events, exact, atol=1e-9)
+
+
+def test_rotor_angle_zero_mod_2pi_at_events_and_linear_between():
+    events = np.array([0.01, 0.02, 0.035, 0.045])
+    t = np.linspace(0.0, 0.06, 601)
+    angle = rotor_angle_from_events(events, t)
+    at_events = rotor_angle_from_events(events, events)
+    np.testing.assert_allclose(at_events, 2 * math.pi * np.arange(4), rtol=0, atol=1e-12)
+    # between events 1 and 2 (0.02 .. 0.035 s): linear, half a turn at the midpoint
+    assert rotor_angle_from_events(events, [0.0275])[0] == pytest.approx(2 * math.pi * 1.5)
+    # extrapolation: before the first event with the first revolution's rate (1 turn per 0.01 s)
+    assert angle[0] == pytest.approx(-2 * math.pi * 1.0)
+    # after the last with the last revolution's rate (1 turn per 0.01 s): 0.06 is 1.5 turns past 0.045
+    assert angle[-1] == pytest.approx(2 * math.pi * (3 + 1.5))
+    assert np.all(np.diff(angle) > 0)
+
+
+def test_rotor_angle_recovers_constant_speed_phase():
+    t, v, exact = constant_speed_case()
+    events = keyphasor_events(v, t)
+    angle = rotor_angle_from_events(events, t)
+    phi_true = 2 * math.pi * 200.0 * t - 1.0
+    # the angle is counted from the first event: φ_true - angle is constant = 2π·(turn of first event)
+    offset = phi_true - angle
+    offset -= 2 * math.pi * np.round(offset[0] / (2 * math.pi))
+    # event errors < 0.25 sample of a 250-sample revolution -> < 2π·0.25/250 rad (doubled for the ends)
+    assert np.max(np.abs(offset)) < 2 * 2 * math.pi * 0.25 / 250
+
+
+def test_rotor_angle_needs_two_events():
+    with pytest.raises(ChannelError, match="at least 2"):
+        rotor_angle_from_events([0.1], np.arange(10.0))
+
+
+def test_speed_from_events_short_and_bad():
+    assert speed_from_events([1.0]).size == 0
+    assert speed_from_events([0.0, 0.005, 0.010]) == pytest.approx([12_000.0, 12_000.0])
+    with pytest.raises(ChannelError):
+        speed_from_events([0.0, 0.0])
+
+
+def test_bad_edge_name():
+    with pytest.raises(ChannelError, match="edge"):
+        keyphasor_events(np.zeros(3), np.arange(3.0), edge="up")
