@@ -31,7 +31,8 @@ Quality flags
 -------------
 Per channel (see :func:`channel_flags`): ``nan``; ``clipped`` (at/beyond the DAQ input range, or at the
 extreme int16 codes when the channel's NI linear scaling is known or raw codes are given); ``saturated``
-(flat runs at the channel's own extremes, e.g. a probe driver hitting its rail); ``outside_linear_range``
+(flat runs at the channel's own extremes, e.g. a probe driver hitting its rail); ``constant`` (a dead
+channel); ``outside_linear_range``
 (probe output outside the probe's linear range).  They are stored as JSON in
 ``Dataset.attrs["quality_flags"]`` and each non-zero flag is warned with a one-line
 :class:`~amb_validate.errors.DataQualityWarning`.  NaNs stay NaN in the output.
@@ -563,8 +564,9 @@ def channel_flags(
     -------
     dict
         ``{"samples": n, "<flag>": {"count", "fraction", "first", "last"}, ...}`` for the flags
-        ``nan``, ``clipped``, ``saturated``, ``outside_linear_range`` (first/last are sample indices or
-        None).
+        ``nan``, ``clipped``, ``saturated``, ``constant`` (every finite sample has the same value: a dead
+        or railed channel; only checked where ``saturated`` is), ``outside_linear_range`` (first/last are
+        sample indices or None).
     """
     v = np.asarray(values, dtype=float)
     n = int(v.size)
@@ -590,13 +592,16 @@ def channel_flags(
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
+    constant = False
     if flat_run_samples is not None and finite_count >= flat_run_samples:
         vmin, vmax = float(np.nanmin(v)), float(np.nanmax(v))
-        for level in {vmin, vmax}:
+        constant = vmin == vmax  # a dead or railed channel: reported as such, not as flat runs
+        for level in () if constant else {vmin, vmax}:
             runs = _flat_runs_at(v, level, flat_run_samples)
             if runs is not None:
                 saturated = runs if saturated is None else saturated | runs
     out["saturated"] = _flag_entry(saturated, n)
+    out["constant"] = _flag_entry(~nan if constant else None, n, finite_count if constant else None)
 
     outside = None
     if linear_range is not None:
@@ -609,11 +614,12 @@ _FLAG_TEXT = {
     "nan": "NaN samples (kept as NaN)",
     "clipped": "samples at/beyond the DAQ input range or at the extreme converter codes",
     "saturated": "samples in flat runs at the channel's extremes (saturation)",
+    "constant": "samples, all of the same value (dead or railed channel?)",
     "outside_linear_range": "samples outside the probe's linear range",
 }
 
 
-def _warn_flags(source: str, flags: dict) -> None:
+def _warn_flags(source: str, flags: dict, stacklevel: int) -> None:
     for channel, entry in flags.items():
         for flag, text in _FLAG_TEXT.items():
             item = entry.get(flag)
@@ -622,7 +628,7 @@ def _warn_flags(source: str, flags: dict) -> None:
                     f"{source}: channel {channel!r}: {flag}: {item['count']} of {entry['samples']} {text} "
                     f"({100 * item['fraction']:.3g} %, first at sample {item['first']})",
                     DataQualityWarning,
-                    stacklevel=3,
+                    stacklevel=stacklevel,
                 )
 
 
@@ -642,7 +648,8 @@ def _channel_volts(raw: xr.Dataset, name: str, source: str) -> tuple[np.ndarray,
     return data.astype(float, copy=False), None, scale
 
 
-def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, warn: bool = False) -> dict:
+def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, warn: bool = False,
+                  _stacklevel: int = 3) -> dict:
     """Quality flags of raw channels (see :func:`channel_flags`).
 
     Parameters
@@ -683,7 +690,7 @@ def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, war
             raw_codes=codes,
         )
     if warn:
-        _warn_flags(source, flags)
+        _warn_flags(source, flags, _stacklevel)
     return flags
 
 
@@ -822,7 +829,7 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     volts = {}
     for name in rig.channels:
         volts[name] = _channel_volts(raw, name, source)[0]
-    flags = quality_flags(raw, rig, warn=warn)
+    flags = quality_flags(raw, rig, warn=warn, _stacklevel=4)
 
     displacement = _rotate(rig, volts, n)
     data_vars = {

@@ -1,0 +1,323 @@
+"""to_displacement: rotation into the rotor frame against closed form, sign convention, quality flags,
+channel/time-base errors, keyphasor and speed, provenance.  Raw Datasets are built in memory here
+(the layout of DESIGN.md "Raw data"); end-to-end tests through the TDMS reader are in
+test_calibration_tdms.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, quality_flags, to_displacement
+from amb_validate.errors import ChannelError, DataQualityWarning, RigError
+
+FS = 10_000.0
+SOURCE = "/data/run_001.tdms"
+
+
+def raw_dataset(channels: dict, fs=FS, attrs=None, channel_attrs=None):
+    n = len(next(iter(channels.values())))
+    time = np.arange(n) / fs
+    data_vars = {
+        name: ("time", np.asarray(v), {"units": "V", "sample_rate": fs, **(channel_attrs or {}).get(name, {})})
+        for name, v in channels.items()
+    }
+    return xr.Dataset(
+        data_vars,
+        coords={"time": ("time", time, {"units": "s"})},
+        attrs={"source_file": SOURCE, "format": "tdms", "file_status": "complete", **(attrs or {})},
+    )
+
+
+def probe(channel, plane, axis, angle_deg, *, sens=2e4, v0=2.5, sign=1, linear=None):
+    return Probe(channel, plane, axis, math.radians(angle_deg), sens, v0, sign, linear)
+
+
+def probe_volts(p: Probe, x, y):
+    """Closed-form probe output for a shaft at (x, y): V = V0 + sign*S*(u . r)."""
+    ux, uy = p.direction
+    return p.zero_gap_voltage + p.sign * p.sensitivity * (ux * x + uy * y)
+
+
+def orbit(n=2000, radius=40e-6, f=200.0, centre=(-5e-6, 3e-6)):
+    t = np.arange(n) / FS
+    return centre[0] + radius * np.cos(2 * np.pi * f * t), centre[1] + radius * np.sin(2 * np.pi * f * t)
+
+
+PAIRS = {
+    "plus_minus_45": (45.0, -45.0),
+    "45_135": (45.0, 135.0),
+    "axes": (0.0, 90.0),
+    "swapped_y_then_x": (90.0, 0.0),
+    "non_orthogonal_0_60": (0.0, 60.0),
+}
+
+
+@pytest.mark.parametrize("angles", PAIRS.values(), ids=PAIRS.keys())
+def test_circular_orbit_recovered_exactly(angles):
+    """Two planes with different orbits, probes with different signs/sensitivities/zero-gap voltages."""
+    ax, ay = angles
+    probes = (
+        probe("L/x", "left", "x", ax, sens=2e4, v0=2.5, sign=1),
+        probe("L/y", "left", "y", ay, sens=1.9e4, v0=2.4, sign=-1),
+        probe("R/x", "right", "x", ax + 180.0, sens=2.1e4, v0=2.6, sign=-1),
+        probe("R/y", "right", "y", ay, sens=2e4, v0=2.5, sign=1),
+    )
+    rig = Rig(probes=probes, max_non_orthogonality=math.radians(45))
+    xl, yl = orbit()
+    xr_, yr_ = orbit(radius=25e-6, f=-200.0, centre=(1e-6, -2e-6))
+    volts = {
+        "L/x": probe_volts(probes[0], xl, yl), "L/y": probe_volts(probes[1], xl, yl),
+        "R/x": probe_volts(probes[2], xr_, yr_), "R/y": probe_volts(probes[3], xr_, yr_),
+    }
+    ds = to_displacement(raw_dataset(volts), rig)
+    d = ds["displacement"]
+    assert d.dims == ("time", "plane", "axis") and d.dtype == np.float64 and d.attrs["units"] == "m"
+    assert list(ds.plane.values) == ["left", "right"] and list(ds.axis.values) == ["x", "y"]
+    for plane, (x, y), radius in (("left", (xl, yl), 40e-6), ("right", (xr_, yr_), 25e-6)):
+        np.testing.assert_allclose(d.sel(plane=plane, axis="x"), x, rtol=0, atol=1e-12 * radius)
+        np.testing.assert_allclose(d.sel(plane=plane, axis="y"), y, rtol=0, atol=1e-12 * radius)
+
+
+def test_sign_convention_probe_on_plus_x_side():
+    """An eddy-current probe on the +x side: the gap closes and V falls as the shaft moves to +x.
+    θ = 0°, sign = -1 and θ = 180°, sign = +1 describe it equally."""
+    x = np.full(10, 10e-6)
+    y = np.zeros(10)
+    v_x = 2.5 - 2e4 * x  # 0.2 V below the zero-gap voltage
+    v_y = 2.5 + 2e4 * y
+    raw = raw_dataset({"a": v_x, "b": v_y})
+    for angle, sign in ((0.0, -1), (180.0, 1)):
+        rig = Rig(probes=(probe("a", "left", "x", angle, sign=sign), probe("b", "left", "y", 90.0)))
+        d = to_displacement(raw, rig)["displacement"].sel(plane="left")
+        np.testing.assert_allclose(d.sel(axis="x"), 10e-6, rtol=1e-12)
+        np.testing.assert_allclose(d.sel(axis="y"), 0.0, atol=1e-18)
+
+
+def test_nan_stays_nan_and_does_not_leak_across_axis_aligned_probes():
+    xl, yl = orbit(n=100)
+    rig_axes = Rig(probes=(probe("a", "left", "x", 0.0), probe("b", "left", "y", 90.0)))
+    va, vb = probe_volts(rig_axes.probes[0], xl, yl), probe_volts(rig_axes.probes[1], xl, yl)
+    vb[10:13] = np.nan
+    raw = raw_dataset({"a": va, "b": vb})
+    with pytest.warns(DataQualityWarning, match=r"'b': nan: 3 of 100"):
+        d = to_displacement(raw, rig_axes)["displacement"].sel(plane="left")
+    assert np.isnan(d.sel(axis="y")[10:13]).all() and np.isfinite(d.sel(axis="y")[13:]).all()
+    assert np.isfinite(d.sel(axis="x")).all()  # x probe is independent of the y probe here
+    # at ±45° both axes depend on both probes: NaN in one gives NaN in both, never a filled value
+    rig45 = Rig(probes=(probe("a", "left", "x", 45.0), probe("b", "left", "y", -45.0)))
+    va, vb = probe_volts(rig45.probes[0], xl, yl), probe_volts(rig45.probes[1], xl, yl)
+    vb[10:13] = np.nan
+    with pytest.warns(DataQualityWarning):
+        ds = to_displacement(raw_dataset({"a": va, "b": vb}), rig45)
+    d = ds["displacement"].sel(plane="left")
+    assert np.isnan(d[10:13]).all() and np.count_nonzero(np.isnan(d)) == 6
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert flags["b"]["nan"] == {"count": 3, "fraction": 0.03, "first": 10, "last": 12}
+    assert flags["a"]["nan"]["count"] == 0
+
+
+def rest(n, seed=0):
+    """A probe at rest: 2.5 V with 1 mV of noise (a constant channel would be flagged "constant")."""
+    return 2.5 + 1e-3 * np.random.default_rng(seed).standard_normal(n)
+
+
+def rig_ab(**kw):
+    return Rig(probes=(probe("a", "left", "x", 0.0, **kw), probe("b", "left", "y", 90.0, **kw)))
+
+
+def test_clipping_at_daq_range_flagged_and_warned():
+    n = 1000
+    va = 2.5 + np.sin(np.arange(n) / 10.0)
+    va[100:105] = 10.4  # the NI-9215 clips at ±10.4 V
+    va[700] = -10.4
+    vb = np.full(n, 2.5) + 0.01 * np.random.default_rng(0).standard_normal(n)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ds = to_displacement(raw_dataset({"a": va, "b": vb}), rig_ab())
+    messages = [str(w.message) for w in caught if issubclass(w.category, DataQualityWarning)]
+    clip_msgs = [m for m in messages if "clipped" in m]
+    assert len(clip_msgs) == 1 and SOURCE in clip_msgs[0] and "'a'" in clip_msgs[0] and ": 6 of 1000" in clip_msgs[0]
+    assert all("\n" not in m for m in messages)
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert flags["a"]["clipped"] == {"count": 6, "fraction": 0.006, "first": 100, "last": 700}
+    assert flags["b"]["clipped"]["count"] == 0
+    # the clipped samples are converted as they are (flagged, not altered)
+    assert ds["displacement"].sel(plane="left", axis="x")[100].item() == pytest.approx((10.4 - 2.5) / 2e4)
+
+
+def test_clipping_one_step_below_range_counts_beyond_range_too():
+    daq = Daq(input_range=10.4, adc_bits=16)
+    v = np.array([0.0, 10.4 - 0.5 * daq.lsb, 10.4 - 3 * daq.lsb, 11.0, -10.4, -10.39])
+    flags = channel_flags(v, input_range=10.4, adc_bits=16)
+    assert flags["clipped"]["count"] == 3  # within one 2·10.4/65536 V step of the range, or beyond it
+
+
+def test_extreme_codes_flagged_from_ni_scaling():
+    """slope 10/32767 (the real DAQmx files): code +32767 is 10.0 V, inside ±10.4 V, still clipped."""
+    slope = 10.0 / 32767
+    scale = {"NI_Number_Of_Scales": 2, "NI_Scale[1]_Scale_Type": "Linear",
+             "NI_Scale[1]_Linear_Slope": slope, "NI_Scale[1]_Linear_Y_Intercept": 0.0}
+    codes = np.array([0, 1000, 32767, 32767, -32768, 32766], dtype=np.int16)
+    volts = codes * slope
+    raw = raw_dataset({"a": volts, "b": np.full(codes.size, 2.5)}, channel_attrs={"a": scale})
+    flags = quality_flags(raw, rig_ab())
+    assert flags["a"]["clipped"] == {"count": 3, "fraction": 0.5, "first": 2, "last": 4}
+    # the same from a raw-code Dataset (reader called with raw=True): volts are computed from the scaling
+    raw_codes = raw_dataset({"a": codes, "b": np.full(codes.size, 2.5)}, channel_attrs={"a": scale})
+    with pytest.warns(DataQualityWarning, match="clipped: 3 of 6"):
+        ds = to_displacement(raw_codes, rig_ab())
+    np.testing.assert_allclose(ds["displacement"].sel(plane="left", axis="x"), (volts - 2.5) / 2e4, rtol=1e-15)
+
+
+def test_raw_codes_without_scaling_refused():
+    raw = raw_dataset({"a": np.zeros(4, dtype=np.int16), "b": np.full(4, 2.5)})
+    with pytest.raises(ChannelError, match="raw converter codes"):
+        to_displacement(raw, rig_ab())
+
+
+def test_flat_run_at_extreme_is_saturation():
+    n = 2000
+    v = 2.5 + 1.5 * np.sin(2 * np.pi * np.arange(n) / 400)
+    v = np.minimum(v, 3.6)  # a driver rail at 3.6 V: flat tops of many samples, inside the DAQ range
+    flags = channel_flags(v)
+    expected = int(np.count_nonzero(v == 3.6))
+    assert expected > 5 * 20
+    assert flags["saturated"]["count"] == expected
+    assert flags["clipped"]["count"] == 0
+
+
+def test_quantised_clean_sine_is_not_saturated():
+    """A clean 1 V sine on the 16-bit NI-9215 at 500 samples/rev sits ~4 samples in its top code."""
+    lsb = 2 * 10.4 / 65536
+    n = 20_000
+    v = np.round((2.5 + 1.0 * np.sin(2 * np.pi * np.arange(n) / 500 + 0.3)) / lsb) * lsb
+    assert channel_flags(v)["saturated"]["count"] == 0
+
+
+def test_outside_linear_range():
+    n = 500
+    va = np.full(n, 2.5)
+    va[50:60] = 4.6  # beyond the 0.5..4.5 V window (= ±100 µm at 20 mV/µm)
+    va[400] = 0.4
+    raw = raw_dataset({"a": va, "b": rest(n)})
+    with pytest.warns(DataQualityWarning, match=r"'a': outside_linear_range: 11 of 500"):
+        ds = to_displacement(raw, rig_ab(linear=(0.5, 4.5)))
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert flags["a"]["outside_linear_range"] == {"count": 11, "fraction": 11 / 500, "first": 50, "last": 400}
+    assert flags["b"]["outside_linear_range"]["count"] == 0
+
+
+def test_clean_data_gives_no_warning():
+    xl, yl = orbit()
+    rig = rig_ab(linear=(0.5, 4.5))
+    raw = raw_dataset({"a": probe_volts(rig.probes[0], xl, yl), "b": probe_volts(rig.probes[1], xl, yl)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = to_displacement(raw, rig)
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert all(flags[c][f]["count"] == 0 for c in flags for f in ("nan", "clipped", "saturated", "constant", "outside_linear_range"))
+
+
+def test_constant_channel_flagged_as_constant_not_saturated():
+    flags = channel_flags(np.array([2.5] * 30 + [np.nan]))
+    assert flags["constant"] == {"count": 30, "fraction": 30 / 31, "first": 0, "last": 29}
+    assert flags["saturated"]["count"] == 0
+    assert channel_flags(np.full(30, 2.5), flat_run_samples=None)["constant"]["count"] == 0  # keyphasor: unchecked
+
+
+def test_absent_channels_named_with_the_present_ones():
+    raw = raw_dataset({"Displacement/left_x": np.zeros(4), "Displacement/other": np.zeros(4)})
+    rig = Rig(probes=(probe("Displacement/left_x", "left", "x", 0), probe("Displacement/left_y", "left", "y", 90)),
+              keyphasor=Keyphasor("Keyphasor/kp"), path="/rigs/r.toml")
+    with pytest.raises(ChannelError) as info:
+        to_displacement(raw, rig)
+    msg = str(info.value)
+    assert "\n" not in msg and SOURCE in msg and "/rigs/r.toml" in msg
+    assert "'Displacement/left_y', 'Keyphasor/kp'" in msg
+    assert "the file has: 'Displacement/left_x', 'Displacement/other'" in msg
+
+
+def test_probe_channels_on_different_time_bases():
+    raw = raw_dataset({"a": np.zeros(10)})
+    raw["b"] = xr.DataArray(np.zeros(8), dims="time_1", coords={"time_1": np.arange(8) / 500.0})
+    with pytest.raises(RigError, match=r"different time bases.*'a': time \(10 samples\).*'b': time_1 \(8 samples\)"):
+        to_displacement(raw, rig_ab())
+
+
+def keyphasor_raw(rpm=6000.0, n=5000, phase_samples=17):
+    """Probes at rest plus a 5 V, 20-sample keyphasor pulse whose rising edge crosses 2.5 V at known times."""
+    per_rev = FS * 60.0 / rpm
+    i = np.arange(n)
+    pos = np.mod(i - phase_samples, per_rev)
+    kp = np.where(pos < 20, 5.0, 0.0)
+    kp[np.isclose(pos, 0.0)] = 2.5  # edge exactly at the threshold: the event is this sample
+    return raw_dataset({"a": rest(n, 1), "b": rest(n, 2), "kp": kp}), per_rev, phase_samples
+
+
+def test_keyphasor_gives_rotor_angle_and_speed():
+    raw, per_rev, phase = keyphasor_raw()
+    rig = Rig(probes=rig_ab().probes, keyphasor=Keyphasor("kp", threshold=2.5))
+    ds = to_displacement(raw, rig)
+    assert ds.attrs["speed_rpm"] == pytest.approx(6000.0, rel=1e-12)
+    assert ds.attrs["speed_source"] == "keyphasor"
+    np.testing.assert_allclose(ds["speed_per_revolution"], 6000.0, rtol=1e-12)
+    angle = ds["rotor_angle"].values
+    assert ds["rotor_angle"].attrs["units"] == "rad" and ds["keyphasor"].attrs["units"] == "V"
+    # events at samples phase + k*per_rev: the angle is 2πk there and linear (2π/per_rev per sample)
+    events = (phase + per_rev * np.arange(int((raw.time.size - phase) / per_rev) + 1)).astype(int)
+    np.testing.assert_allclose(angle[events], 2 * np.pi * np.arange(events.size), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.diff(angle), 2 * np.pi / per_rev, rtol=1e-9)
+    np.testing.assert_array_equal(ds["keyphasor"].values, raw["kp"].values)
+    assert "keyphasor" in json.loads(ds.attrs["channels"])
+
+
+def test_speed_argument_overrides_and_warns_on_disagreement():
+    raw, _, _ = keyphasor_raw()
+    rig = Rig(probes=rig_ab().probes, keyphasor=Keyphasor("kp"))
+    with pytest.warns(DataQualityWarning, match="differs from the keyphasor"):
+        ds = to_displacement(raw, rig, speed_rpm=12_000)
+    assert ds.attrs["speed_rpm"] == 12_000.0 and ds.attrs["speed_source"] == "argument"
+    assert "rotor_angle" in ds  # the phase reference still comes from the keyphasor
+
+
+def test_keyphasor_without_pulses_is_an_error():
+    raw = raw_dataset({"a": rest(100, 1), "b": rest(100, 2), "kp": np.zeros(100)})
+    with pytest.raises(ChannelError, match="'kp': 0 event"):
+        to_displacement(raw, Rig(probes=rig_ab().probes, keyphasor=Keyphasor("kp")))
+
+
+def test_speed_from_file_metadata():
+    raw = raw_dataset({"a": np.full(10, 2.5), "b": np.full(10, 2.5)}, attrs={"group.Displacement.rpm": "12000"})
+    ds = to_displacement(raw, rig_ab())
+    assert ds.attrs["speed_rpm"] == 12_000.0 and ds.attrs["speed_source"] == "metadata"
+    assert "rotor_angle" not in ds  # no keyphasor: no phase reference
+
+
+def test_no_speed_known():
+    ds = to_displacement(raw_dataset({"a": np.full(10, 2.5), "b": np.full(10, 2.5)}), rig_ab())
+    assert "speed_rpm" not in ds.attrs
+
+
+def test_provenance_and_netcdf_safe_attrs(tmp_path):
+    xl, yl = orbit()
+    rig = Rig(probes=rig_ab().probes, path="/rigs/r.toml", sha256="ab" * 32)
+    raw = raw_dataset({"a": probe_volts(rig.probes[0], xl, yl), "b": probe_volts(rig.probes[1], xl, yl)})
+    ds = to_displacement(raw, rig)
+    assert ds.attrs["kind"] == "measured" and ds.attrs["source_file"] == SOURCE
+    assert ds.attrs["sample_rate"] == FS and ds.attrs["file_status"] == "complete"
+    cal = json.loads(ds.attrs["calibration"])
+    assert cal["rig_file"] == "/rigs/r.toml" and cal["rig_sha256"] == "ab" * 32
+    assert cal["probes"][0]["sensitivity_V_per_m"] == 2e4 and cal["probes"][0]["zero_gap_voltage_V"] == 2.5
+    assert json.loads(ds.attrs["channels"]) == {"left/x": "a", "left/y": "b"}
+    out = tmp_path / "d.nc"
+    ds.to_netcdf(out)  # every attr is netCDF-safe
+    back = xr.load_dataset(out)
+    assert back.attrs["calibration"] == ds.attrs["calibration"]
+    np.testing.assert_array_equal(back["displacement"].values, ds["displacement"].values)
