@@ -1,0 +1,159 @@
+"""Least-squares fit of shaft-order harmonics, whole record and per revolution, and the 1X ellipse.
+
+Phase convention (used by every order metric of the package)::
+
+    x(t) = mean + sum_k A_k cos(k phi(t) - theta_k)
+
+with ``phi`` the shaft angle (0 mod 2 pi at the keyphasor mark), ``A_k >= 0`` the zero-to-peak
+amplitude [m] and ``theta_k`` the phase lag [rad]: the k-th order component peaks ``theta_k / k`` of a
+radian *after* the keyphasor mark.  The complex phasor is ``X_k = A_k exp(-j theta_k)``, so
+``x = mean + Re(sum_k X_k exp(j k phi))``.
+
+The fit is ordinary least squares on the basis ``[1, cos k phi, sin k phi]`` over whole revolutions
+(which makes the basis nearly orthogonal, so the fit equals synchronous demodulation when the sampling
+is uniform in angle, and stays exact for a pure harmonic signal when it is not).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amb_validate.errors import InputError
+from amb_validate.metrics._common import Record, per_revolution_sums, revolution_bounds, sample_chunks
+
+
+def check_orders(orders, source: str) -> np.ndarray:
+    k = np.atleast_1d(np.asarray(orders, dtype=float))
+    if k.ndim != 1 or k.size == 0 or not np.all(k > 0) or len(set(k.tolist())) != k.size:
+        raise InputError(f"{source}: orders must be distinct positive numbers, got {orders!r}")
+    return k
+
+
+def fit_orders(rec: Record, orders) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit mean and order phasors over the whole revolutions of the window.
+
+    Returns
+    -------
+    mean : ndarray (n_channel,)
+        [m].
+    phasors : complex ndarray (n_order, n_channel)
+        ``X_k = A_k exp(-j theta_k)`` [m].
+    bounds : ndarray
+        Revolution bounds used (see :func:`revolution_bounds`).
+    """
+    k = check_orders(orders, rec.source)
+    phi = rec.shaft_angle()
+    b = revolution_bounds(rec)
+    ch = rec.channels
+    n_col = 1 + 2 * k.size
+    gram = np.zeros((n_col, n_col))
+    rhs = np.zeros((n_col, ch.shape[1]))
+    for sl in sample_chunks(int(b[0]), int(b[-1])):
+        basis = _basis(phi[sl], k)
+        gram += basis.T @ basis
+        rhs += basis.T @ ch[sl]
+    coef = _solve(gram, rhs, rec.source)
+    phasors = coef[1::2] - 1j * coef[2::2]
+    return coef[0], phasors, b
+
+
+def _basis(phi: np.ndarray, k: np.ndarray) -> np.ndarray:
+    basis = np.empty((phi.shape[0], 1 + 2 * k.size))
+    basis[:, 0] = 1.0
+    for i, order in enumerate(k):
+        arg = order * phi
+        basis[:, 1 + 2 * i] = np.cos(arg)
+        basis[:, 2 + 2 * i] = np.sin(arg)
+    return basis
+
+
+def _solve(gram, rhs, source):
+    try:
+        return np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        raise InputError(f"{source}: order fit is singular (too few samples per revolution?)") from None
+
+
+def fit_1x_per_revolution(rec: Record) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and 1X phasor of every whole revolution, by a 3-parameter least-squares fit each.
+
+    Returns ``mean (n_rev, n_channel)`` [m], ``phasor (n_rev, n_channel)`` complex [m], ``bounds``.
+    """
+    phi = rec.shaft_angle()
+    b = revolution_bounds(rec)
+    ch = rec.channels
+
+    def terms(sl):
+        c, s, x = np.cos(phi[sl]), np.sin(phi[sl]), ch[sl]
+        return [np.ones_like(c), c, s, c * c, c * s, s * s, x, x * c[:, None], x * s[:, None]]
+
+    n1, sc, ss, scc, scs, sss, sx, sxc, sxs = per_revolution_sums(b, terms)
+    gram = np.stack(
+        [np.stack([n1, sc, ss], -1), np.stack([sc, scc, scs], -1), np.stack([ss, scs, sss], -1)], -2
+    )  # (n_rev, 3, 3)
+    rhs = np.stack([sx, sxc, sxs], 1)  # (n_rev, 3, n_channel)
+    try:
+        coef = np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        raise InputError(f"{rec.source}: per-revolution 1X fit is singular (too few samples per revolution)") from None
+    return coef[:, 0], coef[:, 1] - 1j * coef[:, 2], b
+
+
+def amplitude_phase(phasor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A = |X|`` [m] and phase lag ``theta = -arg X`` in (-pi, pi] [rad]."""
+    theta = -np.angle(phasor)
+    theta = np.where(theta <= -np.pi, theta + 2 * np.pi, theta)
+    return np.abs(phasor), theta
+
+
+def ellipse(px: np.ndarray, py: np.ndarray) -> dict:
+    """Ellipse traced by ``x = Re(px e^{j phi})``, ``y = Re(py e^{j phi})`` as phi increases.
+
+    Writing ``z = x + j y = F e^{j phi} + B e^{-j phi}`` with the forward and backward circular
+    components ``F = (px + j py) / 2`` and ``B = (conj(px) + j conj(py)) / 2``:
+
+    * semi-major axis ``a = |F| + |B|``, semi-minor axis ``b = ||F| - |B||`` [m];
+    * tilt of the major axis from +x towards +y, ``(arg F + arg B) / 2`` folded into (-pi/2, pi/2]
+      [rad] (undefined for a circle, where it is returned but meaningless);
+    * whirl: "forward" when ``|F| > |B|`` (the orbit turns +x -> +y, like the shaft, whose angle
+      increases in that sense), "backward" when ``|F| < |B|``, "line" when they are equal to within
+      1e-9 relative (a straight-line orbit);
+    * the keyphasor mark on the orbit (phi = 0): ``(Re px, Re py)`` [m].
+    """
+    f = 0.5 * (px + 1j * py)
+    bk = 0.5 * (np.conj(px) + 1j * np.conj(py))
+    rf, rb = np.abs(f), np.abs(bk)
+    tilt = 0.5 * (np.angle(f) + np.angle(bk))
+    tilt = (tilt + 0.5 * np.pi) % np.pi - 0.5 * np.pi  # (-pi/2, pi/2]
+    tilt = np.where(tilt <= -0.5 * np.pi, tilt + np.pi, tilt)
+    tol = 1e-9 * np.maximum(rf + rb, np.finfo(float).tiny)
+    whirl = np.where(rf - rb > tol, "forward", np.where(rb - rf > tol, "backward", "line"))
+    return {
+        "semi_major": rf + rb,
+        "semi_minor": np.abs(rf - rb),
+        "tilt": tilt,
+        "whirl": whirl,
+        "forward_radius": rf,
+        "backward_radius": rb,
+        "mark_x": np.real(px),
+        "mark_y": np.real(py),
+    }
+
+
+ELLIPSE_ATTRS = {
+    "semi_major": {"units": "m", "long_name": "1X orbit semi-major axis"},
+    "semi_minor": {"units": "m", "long_name": "1X orbit semi-minor axis"},
+    "tilt": {"units": "rad", "long_name": "major-axis angle from +x towards +y, in (-pi/2, pi/2]"},
+    "whirl": {"long_name": "forward (with rotation, +x -> +y) / backward / line"},
+    "forward_radius": {"units": "m", "long_name": "forward circular component |F| (full-spectrum +1X line)"},
+    "backward_radius": {"units": "m", "long_name": "backward circular component |B| (full-spectrum -1X line)"},
+    "mark_x": {"units": "m", "long_name": "x of the 1X orbit at the keyphasor mark, about the mean"},
+    "mark_y": {"units": "m", "long_name": "y of the 1X orbit at the keyphasor mark, about the mean"},
+}
+
+
+def xy_index(rec: Record, what: str) -> tuple[int, int]:
+    try:
+        return rec.axes.index("x"), rec.axes.index("y")
+    except ValueError:
+        raise InputError(f"{rec.source}: {what} needs axis labels 'x' and 'y', got {rec.axes}") from None
