@@ -1,0 +1,516 @@
+"""LabVIEW Measurement (``.lvm``) reader: our own strict parser.
+
+Format (NI "LabVIEW Measurement File Format"): a file header (``LabVIEW Measurement`` … key/value
+lines … ``***End_of_Header***``), then one or more segments, each a channel header (``Channels``,
+``Samples``, ``Y_Unit_Label``, ``X0``, ``Delta_X`` … ``***End_of_Header***``), an optional row of
+column names (``X_Value`` …) and the data rows. Handled: Tab or Comma separators, ``.`` or ``,``
+decimal separator (guessed from the data when the header has no ``Decimal_Separator`` line, as in
+Writer_Version 0.92 files), ``X_Columns`` No/One/Multi, ``Multi_Headings`` Yes/No, empty cells,
+``NaN``/``Inf`` text, UTF-8 or cp1252 text (µ), several segments (concatenated in time when they hold
+the same channels).
+
+Empty cells at the end of a column are padding (LabVIEW pads shorter channels) and shorten that
+channel; empty cells inside a column are read as NaN with a DataQualityWarning. A ``Samples`` value
+that disagrees with the rows warns (DataQualityWarning) and the rows are kept.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from amb_validate.errors import ChannelError, DataQualityWarning, FormatError
+from amb_validate.io import _common
+from amb_validate.io._files import checked_file, reject_non_recordings, sniff_format
+
+END_OF_HEADER = "***End_of_Header***"
+_SEPARATORS = {"tab": "\t", "comma": ","}
+_X_COLUMNS = ("No", "One", "Multi")
+#: Segment-header entries with one value for the whole segment (kept as Dataset attrs, not per channel).
+_SEGMENT_KEYS = ("Channels", "Notes", "Test_Name", "Test_Numbers", "Test_Series", "UUT_Name", "UUT_M/N", "UUT_S/N")
+_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$|^[+-]?(nan|inf|infinity)$", re.IGNORECASE)
+
+
+@dataclass
+class _Segment:
+    """One LVM segment: its channel header and the data rows as cells."""
+
+    first_line: int  #: 1-based line number of the segment header
+    header: dict[str, list[str]] = field(default_factory=dict)
+    names: list[str] | None = None
+    rows: list[tuple[int, list[str]]] = field(default_factory=list)  #: (line number, cells)
+
+
+@dataclass
+class _ChannelData:
+    name: str
+    values: np.ndarray
+    x0: float
+    dx: float | None
+    x_values: np.ndarray | None
+    attrs: dict
+
+
+def _decode(data: bytes) -> str:
+    """Text of the file: UTF-8 if valid, else cp1252 (what LabVIEW on Windows writes), else Latin-1."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    for encoding in ("utf-8", "cp1252"):
+        try:
+            return data.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+    return data.decode("latin-1")
+
+
+def _split(line: str, sep: str) -> list[str]:
+    return [cell.strip() for cell in line.rstrip("\r\n").split(sep)]
+
+
+def _is_blank(cells: list[str]) -> bool:
+    return all(c == "" for c in cells)
+
+
+def _separator(path, lines: list[str]) -> str:
+    """The column separator, from the ``Separator`` line of the file header (Tab when absent)."""
+    for line in lines[:60]:
+        match = re.match(r"^Separator[\t,]\s*(\w+)", line)
+        if match:
+            value = match.group(1).lower()
+            if value not in _SEPARATORS:
+                raise FormatError(f"{path}: broken LVM header: Separator {match.group(1)!r} is not Tab or Comma")
+            return _SEPARATORS[value]
+        if line.strip(" \t,").startswith(END_OF_HEADER):
+            break
+    return "\t"
+
+
+def _read_file_header(path, lines: list[str], sep: str) -> tuple[dict[str, str], int]:
+    """Key/value pairs of the file header and the index of the line after its End_of_Header."""
+    header: dict[str, str] = {}
+    for index in range(1, len(lines)):
+        cells = _split(lines[index], sep)
+        if cells[0] == END_OF_HEADER:
+            return header, index + 1
+        if _is_blank(cells):
+            continue
+        key, values = cells[0], [c for c in cells[1:]]
+        header[key] = sep.join(values).strip(sep + " ") if len(values) > 1 else (values[0] if values else "")
+    raise FormatError(f"{path}: broken LVM header: the file header has no {END_OF_HEADER} line")
+
+
+def _read_segments(path, lines: list[str], start: int, sep: str) -> list[_Segment]:
+    segments: list[_Segment] = []
+    index = start
+    n = len(lines)
+    while index < n:
+        cells = _split(lines[index], sep)
+        if _is_blank(cells):
+            index += 1
+            continue
+        if _looks_like_data(cells):
+            raise FormatError(f"{path}: broken LVM header: line {index + 1}: data row without a segment header")
+        segment = _Segment(first_line=index + 1)
+        # channel header
+        while True:
+            if index >= n:
+                raise FormatError(
+                    f"{path}: broken LVM header: segment starting at line {segment.first_line} has no {END_OF_HEADER}"
+                )
+            cells = _split(lines[index], sep)
+            index += 1
+            if cells[0] == END_OF_HEADER:
+                break
+            if _is_blank(cells):
+                continue
+            if _looks_numeric_row(cells):
+                raise FormatError(
+                    f"{path}: broken LVM header: line {index}: data before the {END_OF_HEADER} of the "
+                    f"segment header starting at line {segment.first_line}"
+                )
+            segment.header[cells[0]] = cells[1:]
+        # optional column names, then data rows until the next segment header
+        while index < n:
+            cells = _split(lines[index], sep)
+            if _is_blank(cells):
+                index += 1
+                continue
+            if cells[0] == "X_Value" and segment.names is None and not segment.rows:
+                segment.names = cells
+                index += 1
+                continue
+            if not _looks_like_data(cells):
+                break  # next segment's header
+            segment.rows.append((index + 1, cells))
+            index += 1
+        segments.append(segment)
+    if not segments:
+        raise FormatError(f"{path}: LVM file has a header but no segment")
+    return segments
+
+
+def _looks_numeric_row(cells: list[str]) -> bool:
+    return bool(cells) and _NUMBER.match(cells[0]) is not None
+
+
+def _looks_like_data(cells: list[str]) -> bool:
+    """A data row: its first cell is a number or empty (X_Columns No leaves the X cell empty)."""
+    return cells[0] == "" or _NUMBER.match(cells[0]) is not None
+
+
+def _guess_decimal(segments: list[_Segment], sep: str) -> str:
+    """Decimal separator for files without a Decimal_Separator line: ``,`` only if the data use it."""
+    if sep == ",":
+        return "."
+    comma = dot = 0
+    for segment in segments:
+        for _line, cells in segment.rows[:50]:
+            for cell in cells:
+                comma += "," in cell
+                dot += "." in cell
+    return "," if comma and not dot else "."
+
+
+def _number(path, text: str, decimal: str, line: int, what: str) -> float:
+    """A float from a cell, with a one-line error naming the line when it is not a number."""
+    if decimal == ",":
+        text = text.replace(",", ".")
+    try:
+        return float(text)
+    except ValueError:
+        raise FormatError(f"{path}: line {line}: {what} {text!r} is not a number") from None
+
+
+class _Layout:
+    """Where channel k's header values and data column are, for the file's X_Columns / Multi_Headings."""
+
+    def __init__(self, x_columns: str, multi_headings: bool, n_channels: int, x_offset: int):
+        self.x_columns = x_columns
+        self.n = n_channels
+        self.header_stride = 2 if (x_columns == "Multi" and multi_headings) else 1
+        self.x_offset = x_offset
+
+    def header_cell(self, k: int) -> int:
+        """Index into the header row's value cells (after the key)."""
+        return k * self.header_stride
+
+    def data_column(self, k: int) -> int:
+        return 2 * k + 1 if self.x_columns == "Multi" else self.x_offset + k
+
+    def x_column(self, k: int) -> int | None:
+        if self.x_columns == "Multi":
+            return 2 * k
+        if self.x_columns == "One":
+            return 0
+        return None
+
+
+def _header_value(segment: _Segment, key: str, layout: _Layout, k: int) -> str:
+    values = segment.header.get(key)
+    if not values:
+        return ""
+    index = layout.header_cell(k)
+    if index < len(values) and values[index] != "":
+        return values[index]
+    # Some writers pack the values (stride 1) even with Multi_Headings; accept that too.
+    return values[k] if layout.header_stride == 2 and k < len(values) else ""
+
+
+def _channel_count(path, segment: _Segment, decimal: str) -> int:
+    values = segment.header.get("Channels")
+    if not values or values[0] == "":
+        raise FormatError(
+            f"{path}: broken LVM header: segment at line {segment.first_line} has no Channels entry"
+        )
+    count = _number(path, values[0], decimal, segment.first_line, "Channels")
+    if count != int(count) or count < 1:
+        raise FormatError(f"{path}: broken LVM header: Channels {values[0]!r} is not a positive integer")
+    return int(count)
+
+
+def _x_offset_for_no_x_column(segment: _Segment, n_channels: int) -> int:
+    """With X_Columns No, LabVIEW still writes an (empty) X cell first; detect it."""
+    if segment.names is not None:
+        return 1 if segment.names[0] == "X_Value" else 0
+    for _line, cells in segment.rows[:5]:
+        if cells and cells[0] == "" and len(cells) > n_channels:
+            return 1
+    return 0
+
+
+def _column(path, segment: _Segment, col: int, decimal: str, what: str) -> tuple[np.ndarray, int]:
+    """Values of one data column, trailing empty cells dropped; returns (values, interior empties)."""
+    cells = [(line, row[col] if col < len(row) else "") for line, row in segment.rows]
+    while cells and cells[-1][1] == "":
+        cells.pop()
+    values = np.empty(len(cells), dtype=np.float64)
+    empties = 0
+    for i, (line, text) in enumerate(cells):
+        if text == "":
+            values[i] = math.nan
+            empties += 1
+        else:
+            values[i] = _number(path, text, decimal, line, what)
+    return values, empties
+
+
+def _segment_channels(path, segment: _Segment, x_columns: str, multi_headings: bool, decimal: str, notes: dict):
+    n = _channel_count(path, segment, decimal)
+    x_offset = _x_offset_for_no_x_column(segment, n) if x_columns == "No" else 1
+    layout = _Layout(x_columns, multi_headings, n, x_offset)
+    names = []
+    for k in range(n):
+        col = layout.data_column(k)
+        name = segment.names[col] if segment.names is not None and col < len(segment.names) else ""
+        names.append(name or f"channel_{k}")
+    names = _common.make_unique(names)
+    out = []
+    for k, name in enumerate(names):
+        values, empties = _column(path, segment, layout.data_column(k), decimal, f"value of channel {name!r}")
+        if empties:
+            notes.setdefault("empty", []).append(f"{name!r}: {empties}")
+        n_nan = int(np.isnan(values).sum()) - empties
+        if n_nan:
+            notes.setdefault("nan", []).append(f"{name!r}: {n_nan}")
+        x0_text = _header_value(segment, "X0", layout, k)
+        dx_text = _header_value(segment, "Delta_X", layout, k)
+        x0 = _number(path, x0_text, decimal, segment.first_line, "X0") if x0_text else 0.0
+        dx = _number(path, dx_text, decimal, segment.first_line, "Delta_X") if dx_text else None
+        if dx is not None and not (math.isfinite(dx) and dx > 0):
+            dx = None
+        x_col = layout.x_column(k)
+        x_values = None
+        if x_col is not None:
+            x_values, _ = _column(path, segment, x_col, decimal, "X value")
+            x_values = x_values[: len(values)]
+        samples_text = _header_value(segment, "Samples", layout, k)
+        if samples_text:
+            samples = _number(path, samples_text, decimal, segment.first_line, "Samples")
+            if samples != len(values):
+                notes.setdefault("samples", []).append(f"{name!r}: header {int(samples)}, rows {len(values)}")
+        attrs = {}
+        for key in segment.header:
+            if key in _SEGMENT_KEYS:
+                continue
+            value = _header_value(segment, key, layout, k)
+            if value != "":
+                attrs[_common.safe_attr_name(key)] = value
+        unit_label = _header_value(segment, "Y_Unit_Label", layout, k)
+        attrs["units"] = _common.normalise_unit(unit_label)
+        attrs["unit_label"] = unit_label
+        out.append(_ChannelData(name, values, x0, dx, x_values, attrs))
+    return out
+
+
+def _check_x_column(path, ch: _ChannelData, notes: dict) -> None:
+    """The X column, where present, must agree with X0 + i*Delta_X to within half a sample."""
+    if ch.x_values is None or ch.dx is None or len(ch.x_values) == 0:
+        return
+    expected = ch.x0 + np.arange(len(ch.x_values)) * ch.dx
+    finite = np.isfinite(ch.x_values)
+    if finite.any() and np.max(np.abs(ch.x_values[finite] - expected[finite])) > 0.5 * ch.dx:
+        notes.setdefault("x", []).append(repr(ch.name))
+
+
+def _dx_from_x_column(path, ch: _ChannelData) -> float:
+    """Sample interval [s] from the X column when the header gives no Delta_X."""
+    x = ch.x_values
+    if x is None or len(x) < 2 or not np.all(np.isfinite(x)):
+        raise FormatError(f"{path}: channel {ch.name!r} has neither Delta_X nor a usable X column: no time base")
+    steps = np.diff(x)
+    if np.any(steps <= 0):
+        raise FormatError(f"{path}: channel {ch.name!r}: X column is not increasing")
+    return float(np.median(steps))
+
+
+def _start_time(segment_header: dict, file_header: dict) -> str:
+    """ISO-8601 local start time (no zone: LVM files do not state one) from Date/Time entries."""
+    date = (segment_header.get("Date") or [""])[0] or file_header.get("Date", "")
+    time = (segment_header.get("Time") or [""])[0] or file_header.get("Time", "")
+    match_d = re.match(r"^(\d{4})/(\d{1,2})/(\d{1,2})$", date.strip())
+    match_t = re.match(r"^(\d{1,2}):(\d{2}):(\d{2})(?:[.,](\d+))?$", time.strip())
+    if not match_d or not match_t:
+        return ""
+    y, mo, d = (int(v) for v in match_d.groups())
+    h, mi, s = (int(v) for v in match_t.groups()[:3])
+    frac = (match_t.group(4) or "")[:6].ljust(6, "0")
+    return f"{y:04d}-{mo:02d}-{d:02d}T{h:02d}:{mi:02d}:{s:02d}.{frac}"
+
+
+def read_lvm(path, *, channels=None):
+    """Read a LabVIEW Measurement file into an :class:`xarray.Dataset` (layout: DESIGN.md, "Raw data").
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.lvm`` file.
+    channels : sequence of str, optional
+        Channel names to keep (the header's names, made unique). Default: all.
+
+    Returns
+    -------
+    xarray.Dataset
+        One float64 variable per channel with ``units`` (from ``Y_Unit_Label``), ``X0`` [s],
+        ``Delta_X`` [s] and ``sample_rate`` [Hz]; time coordinate ``time`` [s] from the start of the
+        record (``X0 + i * Delta_X`` relative to the earliest X0), ``time_<k>`` for other time bases.
+
+    Raises
+    ------
+    FormatError
+        Not an LVM file, a broken header (missing End_of_Header, Channels, unknown Separator or
+        X_Columns), a non-numeric data cell (the message names the line).
+
+    Warns
+    -----
+    DataQualityWarning
+        ``Samples`` disagrees with the rows, empty cells inside a column (read as NaN), NaN values,
+        an X column that disagrees with X0/Delta_X, segments whose X0 do not follow each other.
+    """
+    path = checked_file(path)
+    data = path.read_bytes()
+    reject_non_recordings(path, data[:64])
+    if sniff_format(data[:64]) != "lvm":
+        raise FormatError(f"{path}: not an LVM file (does not start with 'LabVIEW Measurement')")
+    lines = _decode(data).splitlines()
+    sep = _separator(path, lines)
+    file_header, body_start = _read_file_header(path, lines, sep)
+    x_columns = file_header.get("X_Columns", "One")
+    if x_columns not in _X_COLUMNS:
+        raise FormatError(f"{path}: broken LVM header: X_Columns {x_columns!r} is not No, One or Multi")
+    multi_headings = file_header.get("Multi_Headings", "No").lower() == "yes"
+    segments = _read_segments(path, lines, body_start, sep)
+    decimal = file_header.get("Decimal_Separator") or _guess_decimal(segments, sep)
+    if decimal not in (".", ","):
+        raise FormatError(f"{path}: broken LVM header: Decimal_Separator {decimal!r} is not '.' or ','")
+    if decimal == sep:
+        raise FormatError(f"{path}: broken LVM header: decimal separator and column separator are both {sep!r}")
+
+    notes: dict[str, list[str]] = {}
+    per_segment = [_segment_channels(path, s, x_columns, multi_headings, decimal, notes) for s in segments]
+    for chans in per_segment:
+        for ch in chans:
+            if ch.dx is None:
+                ch.dx = _dx_from_x_column(path, ch) if len(ch.values) > 1 else 1.0
+            else:
+                _check_x_column(path, ch, notes)
+    merged = _merge_segments(path, per_segment, notes)
+    if channels is not None:
+        merged = _select(path, merged, [channels] if isinstance(channels, str) else list(channels))
+    _warn_notes(path, notes)
+    return _to_dataset(path, merged, file_header, segments, decimal)
+
+
+def _merge_segments(path, per_segment: list[list[_ChannelData]], notes: dict):
+    """One entry per channel: segments with the same channels are concatenated in time."""
+    first = per_segment[0]
+    same = all(
+        [c.name for c in chans] == [c.name for c in first]
+        and all(math.isclose(a.dx, b.dx, rel_tol=1e-9) for a, b in zip(chans, first))
+        for chans in per_segment[1:]
+    )
+    merged = []
+    if len(per_segment) == 1 or not same:
+        for index, chans in enumerate(per_segment):
+            for ch in chans:
+                if index:
+                    ch.name = f"{ch.name} [segment {index + 1}]"
+                merged.append((ch, None))
+        return merged
+    for k, head in enumerate(first):
+        parts = [chans[k] for chans in per_segment]
+        values = np.concatenate([p.values for p in parts])
+        offsets = [parts[0].x0]
+        for prev, part in zip(parts, parts[1:]):
+            expected = offsets[-1] + len(prev.values) * head.dx
+            offsets.append(part.x0 if part.x0 > offsets[-1] + (len(prev.values) - 0.5) * head.dx else expected)
+            if abs(part.x0 - expected) > 0.5 * head.dx:
+                if part.x0 > expected:
+                    notes.setdefault("gap", []).append(repr(head.name))
+                else:
+                    notes.setdefault("restart", []).append(repr(head.name))
+        times = np.concatenate([o + np.arange(len(p.values)) * head.dx for o, p in zip(offsets, parts)])
+        head.values = values
+        head.attrs["segment_X0"] = [float(p.x0) for p in parts]
+        merged.append((head, times))
+    return merged
+
+
+def _select(path, merged, wanted):
+    by_name = {ch.name: (ch, t) for ch, t in merged}
+    missing = [w for w in wanted if w not in by_name]
+    if missing:
+        raise ChannelError(
+            f"{path}: channel {missing[0]!r} is not in the file; channels: {', '.join(repr(n) for n in by_name)}"
+        )
+    return [by_name[w] for w in wanted]
+
+
+_NOTE_TEXT = {
+    "samples": "header Samples disagrees with the rows (rows kept)",
+    "empty": "empty cells inside a column read as NaN",
+    "nan": "NaN values",
+    "x": "X column disagrees with X0 + i*Delta_X (X0/Delta_X used)",
+    "gap": "a segment starts later than the previous one ends (gap kept in the time axis)",
+    "restart": "a segment's X0 does not continue the previous segment (concatenated without a gap)",
+}
+
+
+def _warn_notes(path, notes: dict) -> None:
+    for key, text in _NOTE_TEXT.items():
+        if key in notes:
+            warnings.warn(f"{path}: {text}: {'; '.join(notes[key])}", DataQualityWarning, stacklevel=3)
+
+
+def _to_dataset(path, merged, file_header, segments, decimal):
+    import xarray as xr
+
+    record_x0 = min((ch.x0 for ch, _t in merged), default=0.0)
+    bases = _common.TimeBases()
+    data_vars = {}
+    for ch, times in merged:
+        n = len(ch.values)
+        if times is None:
+            times = (ch.x0 - record_x0) + np.arange(n) * ch.dx
+        else:
+            times = times - record_x0
+        uniform_key = (ch.dx, float(times[0]) if n else 0.0, n, times.tobytes() if n < 2 else _digest(times))
+        dim = bases.dim_for(uniform_key, lambda t=times: t)
+        attrs = dict(ch.attrs)
+        attrs["X0"] = float(ch.x0)
+        attrs["Delta_X"] = float(ch.dx)
+        attrs["sample_rate"] = _common.sample_rate_of(ch.dx)
+        data_vars[ch.name] = xr.Variable((dim,), ch.values, attrs=attrs)
+    coords = {
+        name: xr.Variable((name,), t, attrs={"units": "s", "long_name": "time from the start of the record"})
+        for name, t in bases.coords.items()
+    }
+    attrs = {_common.safe_attr_name(k): v for k, v in file_header.items()}
+    attrs.update(
+        source_file=str(path),
+        format="lvm",
+        start_time=_start_time(segments[0].header, file_header),
+        start_time_zone="local time of the recording computer (the file does not state the zone)",
+        file_status="complete",
+        n_segments=len(segments),
+        decimal_separator=decimal,
+    )
+    for key in _SEGMENT_KEYS[1:]:
+        values = segments[0].header.get(key)
+        if values and values[0]:
+            attrs[_common.safe_attr_name(key)] = values[0]
+    rates = {v.attrs["sample_rate"] for v in data_vars.values() if v.size}
+    if len(rates) == 1:
+        attrs["sample_rate"] = rates.pop()
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def _digest(times: np.ndarray) -> tuple:
+    """A cheap identity for a time axis (length, ends, sum) so equal axes share a dimension."""
+    return (len(times), float(times[0]), float(times[-1]), float(times.sum()))
+
+
+__all__ = ["read_lvm"]
