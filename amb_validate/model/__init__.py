@@ -1,1 +1,15 @@
-"""model layer (see DESIGN.md)."""
+"""model layer (see DESIGN.md): the paper's equations in plain numpy, and closed-form references.
+
+- ``params``: parameters (TOML under ``data/params/``) and the named readings of the paper (``ModelOptions``)
+- ``amb``: eqs. 1–6 (magnet stiffnesses, PID transfer, K(ω), C(ω), K_d(ω), forces)
+- ``rotor``: eqs. 7–20 (M, G, A/S, D and T = D⁻¹, external force)
+- ``contact``: eqs. 21–24 (holes, penetration, Hertz force, F_s), the state layout and initial state,
+  a one-DOF impact reference
+- ``frequency_response``: closed-form linear solutions without blocks (unbalance response, sag, eigenvalues)
+- ``reference``: the whole model as one numpy right-hand side, and a DOP853 solve — the simulator's referee
+"""
+
+from amb_validate.model.contact import initial_state, state_layout
+from amb_validate.model.params import ModelOptions, Params, load_params
+
+__all__ = ["load_params", "Params", "ModelOptions", "initial_state", "state_layout"]

@@ -1,0 +1,164 @@
+"""Closed-form linear solutions of the model without blocks: unbalance response, gravity sag, eigenvalues.
+
+With the blocks off every AMB law except ``pid_nonlinear`` is linear, so the steady state is the sum of
+the synchronous unbalance response x(t) = Re(X̂ e^{jωt}) and the static gravity sag.
+
+- ``stiffness_damping``: (−ω²M + jω(G − A C T_s) − A K T_s) q̂ = F̂
+- ``dynamic_stiffness``: (−ω²M + jωG + A K_d T_s) q̂ = F̂
+- ``pid`` (and ``pid_nonlinear`` linearised at the centre, unclipped):
+  (−ω²M + jωG − A (K_xx T_a − G_A G_S K_ix G_PID(jω) T_s)) q̂ = F̂, the controller states eliminated.
+
+F̂ = m_r e_r ω² [1, −j, 0, 0], T_s = T(sensing plane), T_a = T(L_a); sensor output X̂_c = T(L_c) q̂.
+K(ω), C(ω), K_d(ω) are evaluated at the shaft speed ω (the paper's reading of eq. 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amb_validate.model import amb as amb_eq
+from amb_validate.model.params import Params
+from amb_validate.model.rotor import (
+    force_matrix,
+    gravity_force,
+    gyroscopic_matrix,
+    mass_matrix,
+    planes_from_centre,
+    sensing_half_span,
+)
+
+PID_LAWS = ("pid", "pid_nonlinear")
+
+
+def _speed(params: Params, omega):
+    return params.speed if omega is None else float(omega)
+
+
+def _bearing_matrices(params: Params, omega: float):
+    """(A, T_s, T_a): bearing force matrix, sensing-plane and bearing-plane kinematics."""
+    rotor = params.rotor
+    return (force_matrix(rotor.bearing_half_span), planes_from_centre(sensing_half_span(params)),
+            planes_from_centre(rotor.bearing_half_span))
+
+
+def bearing_transfer(params: Params, omega: float, s) -> np.ndarray:
+    """H(s) with A·F̂_a = H(s)·q̂ for the linear laws (4×4, complex) [N/m, N].
+
+    For ``stiffness_damping`` and ``dynamic_stiffness`` K, C, K_d are the constants at the shaft speed
+    ``omega``; for the PID laws H(s) = A (K_xx T_a − G_A G_S K_ix G_PID(s) T_s).
+    """
+    amb = params.amb
+    a, t_s, t_a = _bearing_matrices(params, omega)
+    law = params.options.amb_force_law
+    if law == "stiffness_damping":
+        return a @ ((amb_eq.stiffness(amb, omega) + s * amb_eq.damping(amb, omega)) * t_s)
+    if law == "dynamic_stiffness":
+        return a @ (-amb_eq.dynamic_stiffness(amb, omega) * t_s) + 0j
+    g_pid = amb_eq.pid_transfer(amb, s)
+    gain = amb_eq.control_gain(amb) * amb_eq.current_stiffness(amb)
+    return a @ (amb_eq.displacement_stiffness(amb) * t_a - gain * g_pid * t_s)
+
+
+def unbalance_response(params: Params, omega: float | None = None) -> np.ndarray:
+    """Complex synchronous amplitudes X̂_c at the sensors [left x, left y, right x, right y] [m].
+
+    x(t) = Re(X̂ e^{jωt}); the unbalance force is m_r e_r ω² (cos ωt, sin ωt).  Gyroscopics included.
+
+    Parameters
+    ----------
+    omega : float, optional  shaft speed [rad/s]; default ``params.speed``
+    """
+    omega = _speed(params, omega)
+    rotor = params.rotor
+    force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.array([1.0, -1j, 0.0, 0.0])
+    s = 1j * omega
+    impedance = s**2 * mass_matrix(rotor) + s * gyroscopic_matrix(rotor, omega) - bearing_transfer(params, omega, s)
+    q_hat = np.linalg.solve(impedance, force)
+    return planes_from_centre(rotor.sensor_half_span) @ q_hat
+
+
+def static_sag(params: Params, omega: float | None = None) -> np.ndarray:
+    """Static gravity displacement at the sensors [left x, left y, right x, right y] [m].
+
+    Solves −A K T_s q = m g (``dynamic_stiffness``: A K_d T_s q = m g).  With the PID laws the integral
+    action drives the sensed displacement to zero in the steady state, so the sag at the sensors is
+    zero (exactly, with sensing at the sensors; with ``amb_sensing = "bearing"`` the sensed bearing planes
+    are at zero and, the rotor being rigid, so are the sensors).
+    """
+    omega = _speed(params, omega)
+    if params.options.amb_force_law in PID_LAWS:
+        return np.zeros(4)
+    h0 = bearing_transfer(params, omega, 0.0).real  # stiffness part only: A K T_s (or −A K_d T_s)
+    q = np.linalg.solve(-h0, gravity_force(params.rotor))
+    return planes_from_centre(params.rotor.sensor_half_span) @ q
+
+
+def state_matrix(params: Params, omega: float | None = None) -> np.ndarray:
+    """First-order matrix A_ss of the linear closed loop without blocks, state [q, q̇] (8) or, for the
+    PID laws, [q, q̇, I, w] (16, the layout of the simulator without blocks) [SI]."""
+    omega = _speed(params, omega)
+    amb = params.amb
+    rotor = params.rotor
+    m_inv = np.linalg.inv(mass_matrix(rotor))
+    gyro = gyroscopic_matrix(rotor, omega)
+    a, t_s, t_a = _bearing_matrices(params, omega)
+    law = params.options.amb_force_law
+    eye, zero = np.eye(4), np.zeros((4, 4))
+    if law == "stiffness_damping":
+        k_q = a @ (amb_eq.stiffness(amb, omega) * t_s)
+        c_q = a @ (amb_eq.damping(amb, omega) * t_s)
+        return np.block([[zero, eye], [m_inv @ k_q, m_inv @ (c_q - gyro)]])
+    if law == "dynamic_stiffness":
+        k_q = a @ (-amb_eq.dynamic_stiffness(amb, omega) * t_s)
+        return np.block([[zero, eye], [m_inv @ k_q, -m_inv @ gyro]])
+    # PID: i = −g (kp s + ki I + kd (s − w)/τd), s = T_s q;  F = K_xx T_a q + K_ix i
+    g = amb_eq.control_gain(amb)
+    kxx, kix = amb_eq.displacement_stiffness(amb), amb_eq.current_stiffness(amb)
+    di_dq = -g * (amb.kp + amb.kd / amb.tau_d) * t_s
+    di_dint = -g * amb.ki * eye
+    di_dw = g * amb.kd / amb.tau_d * eye
+    acc_q = m_inv @ a @ (kxx * t_a + kix * di_dq)
+    acc_int = m_inv @ a @ (kix * di_dint)
+    acc_w = m_inv @ a @ (kix * di_dw)
+    return np.block([
+        [zero, eye, zero, zero],
+        [acc_q, -m_inv @ gyro, acc_int, acc_w],
+        [t_s, zero, zero, zero],
+        [t_s / amb.tau_d, zero, zero, -eye / amb.tau_d],
+    ])
+
+
+def eigenvalues(params: Params, omega: float | None = None) -> np.ndarray:
+    """Eigenvalues of the linear closed loop (blocks off), sorted by real part, largest first [1/s]."""
+    lam = np.linalg.eigvals(state_matrix(params, omega))
+    return lam[np.argsort(-lam.real, kind="stable")]
+
+
+def is_stable(params: Params, omega: float | None = None, *, margin: float = 0.0) -> bool:
+    """Asymptotic stability of the linear closed loop: every eigenvalue has real part < −margin [1/s].
+
+    ``dynamic_stiffness`` (a spring without damping) is only marginally stable: real parts 0 → False.
+    """
+    lam = eigenvalues(params, omega)
+    scale = np.max(np.abs(lam))
+    return bool(np.all(lam.real < -margin - 1e-9 * scale))
+
+
+def steady_state_amplitude_phase(params: Params, omega: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Synchronous amplitude [m] and phase [rad] per sensor coordinate, x = amp·cos(φ − phase), φ = ωt.
+
+    phase ∈ (−π, π] is the lag of each coordinate behind the unbalance direction.
+    """
+    x_hat = unbalance_response(params, omega)
+    return np.abs(x_hat), np.angle(np.conj(x_hat))
+
+
+__all__ = [
+    "bearing_transfer",
+    "unbalance_response",
+    "static_sag",
+    "state_matrix",
+    "eigenvalues",
+    "is_stable",
+    "steady_state_amplitude_phase",
+]
