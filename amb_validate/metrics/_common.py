@@ -248,7 +248,9 @@ def revolution_bounds(rec: Record) -> np.ndarray:
       since there is no keyphasor to align with.
     """
     if rec.angle is not None:
-        turn = np.floor(rec.angle / TWO_PI)
+        # 1e-9 turn of slack: a sample meant to sit exactly on the mark (2 pi m, up to rounding) opens
+        # revolution m rather than closing m - 1.
+        turn = np.floor(rec.angle / TWO_PI + 1e-9)
         b = np.flatnonzero(np.diff(turn)) + 1
     else:
         f = rec.require_speed("per-revolution metrics")
