@@ -571,42 +571,58 @@ def channel_flags(
     v = np.asarray(values, dtype=float)
     n = int(v.size)
     out: dict = {"samples": n}
-    nan = np.isnan(v)
+    # the extremes decide most flags without a per-sample mask (large files: one pass for min and max)
+    vmin, vmax = (float(v.min()), float(v.max())) if n else (math.nan, math.nan)
+    nan = None
+    if math.isnan(vmin) or math.isnan(vmax):  # min/max propagate NaN
+        nan = np.isnan(v)
+        finite = ~nan
+        vmin, vmax = (float(v[finite].min()), float(v[finite].max())) if finite.any() else (math.nan, math.nan)
     out["nan"] = _flag_entry(nan, n)
     finite_count = n - out["nan"]["count"]
 
+    def outside(lo: float, hi: float, inclusive: bool) -> np.ndarray | None:
+        """Mask of samples <= lo or >= hi (inclusive) / < lo or > hi; None when the extremes rule it out."""
+        if inclusive:
+            if not (vmin <= lo or vmax >= hi):
+                return None
+            return (v <= lo) | (v >= hi)
+        if not (vmin < lo or vmax > hi):
+            return None
+        return (v < lo) | (v > hi)
+
+    def union(a, b):
+        return b if a is None else a if b is None else a | b
+
     clipped = None
-    if input_range is not None:
+    if input_range is not None:  # within one converter step of the range, or beyond it
         edge = input_range - 2.0 * input_range / 2.0**adc_bits
-        clipped = np.abs(v) >= edge  # NaN compares False
+        clipped = outside(-edge, edge, inclusive=True)  # NaN compares False
     lo_code, hi_code = _code_limits(adc_bits)
     if raw_codes is not None:
-        at_code = (raw_codes <= lo_code) | (raw_codes >= hi_code)
-        clipped = at_code if clipped is None else clipped | at_code
-    elif scale is not None:
+        codes = np.asarray(raw_codes)
+        if codes.min() <= lo_code or codes.max() >= hi_code:
+            clipped = union(clipped, (codes <= lo_code) | (codes >= hi_code))
+    elif scale is not None:  # the volts of the extreme codes, half a step inwards
         slope, intercept = scale
         v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
-        v_lo, v_hi = min(v_a, v_b), max(v_a, v_b)
-        at_code = (v <= v_lo) | (v >= v_hi)
-        clipped = at_code if clipped is None else clipped | at_code
+        clipped = union(clipped, outside(min(v_a, v_b), max(v_a, v_b), inclusive=True))
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
     constant = False
     if flat_run_samples is not None and finite_count >= flat_run_samples:
-        vmin, vmax = float(np.nanmin(v)), float(np.nanmax(v))
         constant = vmin == vmax  # a dead or railed channel: reported as such, not as flat runs
-        for level in () if constant else {vmin, vmax}:
-            runs = _flat_runs_at(v, level, flat_run_samples)
-            if runs is not None:
-                saturated = runs if saturated is None else saturated | runs
+        for level in () if constant else (vmin, vmax):
+            saturated = union(saturated, _flat_runs_at(v, level, flat_run_samples))
     out["saturated"] = _flag_entry(saturated, n)
-    out["constant"] = _flag_entry(~nan if constant else None, n, finite_count if constant else None)
+    finite_mask = (~nan if nan is not None else np.ones(n, bool)) if constant else None
+    out["constant"] = _flag_entry(finite_mask, n, finite_count if constant else None)
 
-    outside = None
+    out_of_range = None
     if linear_range is not None:
-        outside = (v < linear_range[0]) | (v > linear_range[1])
-    out["outside_linear_range"] = _flag_entry(outside, n)
+        out_of_range = outside(linear_range[0], linear_range[1], inclusive=False)
+    out["outside_linear_range"] = _flag_entry(out_of_range, n)
     return out
 
 
@@ -770,23 +786,30 @@ def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
 
 
 def _rotate(rig: Rig, volts: dict[str, np.ndarray], n: int) -> np.ndarray:
-    """displacement[time, plane, axis] [m] from the probe voltages (vectorised, NaN stays NaN)."""
+    """displacement[time, plane, axis] [m] from the probe voltages (vectorised, NaN stays NaN).
+
+    Computed plane-major (each (plane, axis) series contiguous, in place, one scratch buffer) and
+    returned as a (time, plane, axis) view: strided writes into a time-major array cost twice as much.
+    """
     planes = rig.planes
-    out = np.empty((n, len(planes), 2), dtype=float)
+    out = np.empty((len(planes), 2, n), dtype=float)
+    scratch = np.empty(n, dtype=float)
     for ip, plane in enumerate(planes):
         px, py = rig.probe(plane, "x"), rig.probe(plane, "y")
-        dx, dy = px.to_metres(volts[px.channel]), py.to_metres(volts[py.channel])
         m = rig.inverse_projection(plane)
         for ia in range(2):
-            a, b = m[ia]
-            # a zero coefficient drops the term, so a NaN in the other probe does not leak across
-            if b == 0.0:
-                np.multiply(dx, a, out=out[:, ip, ia])
-            elif a == 0.0:
-                np.multiply(dy, b, out=out[:, ip, ia])
-            else:
-                out[:, ip, ia] = a * dx + b * dy
-    return out
+            # (x or y) = a*dx + b*dy with d = (sign/S)(V - V0); a zero coefficient drops its term, so a
+            # NaN in the other probe does not leak across
+            row = out[ip, ia]
+            terms = [(c * p.sign / p.sensitivity, p) for c, p in zip(m[ia], (px, py)) if c != 0.0]
+            (k0, p0), rest = terms[0], terms[1:]
+            np.subtract(volts[p0.channel], p0.zero_gap_voltage, out=row)
+            row *= k0
+            for k1, p1 in rest:
+                np.subtract(volts[p1.channel], p1.zero_gap_voltage, out=scratch)
+                scratch *= k1
+                row += scratch
+    return out.transpose(2, 0, 1)
 
 
 def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None, warn: bool = True) -> xr.Dataset:

@@ -57,10 +57,10 @@ def default_threshold(signal: np.ndarray) -> tuple[float, float]:
     return 0.5 * (lo + hi), hi - lo
 
 
-def _last_index_where(mask: np.ndarray) -> np.ndarray:
-    """For every sample i, the largest j <= i with mask[j] True (-1 if none), vectorised."""
-    idx = np.where(mask, np.arange(mask.size), -1)
-    return np.maximum.accumulate(idx)
+def _run_starts(mask: np.ndarray) -> np.ndarray:
+    """Indices where a run of True samples begins (vectorised)."""
+    starts = np.flatnonzero(mask[1:] & ~mask[:-1]) + 1
+    return np.concatenate(([0], starts)) if mask[0] else starts
 
 
 def keyphasor_events(
@@ -114,21 +114,24 @@ def keyphasor_events(
 
     upper = s > thr + 0.5 * hys if hys > 0 else s > thr
     lower = s < thr - 0.5 * hys if hys > 0 else s <= thr
-    decided = _last_index_where(upper | lower)  # the last sample that set the trigger state
-    state_high = np.zeros(s.size, dtype=bool)
-    has_state = decided >= 0
-    state_high[has_state] = upper[decided[has_state]]
-    # an edge fires at k when the state goes low -> high; the state must have been low before (armed)
-    armed = np.zeros(s.size, dtype=bool)
-    armed[1:] = has_state[:-1] & ~state_high[:-1]
-    fire = np.flatnonzero(state_high & armed)
+    # Schmitt trigger on the (sparse) band entries: an entry into the upper band fires when the entry
+    # before it was into the lower band (the trigger was armed).  NaN samples are in neither band.
+    up_entries = _run_starts(upper)
+    low_entries = _run_starts(lower)
+    index = np.concatenate((up_entries, low_entries))
+    is_up = np.concatenate((np.ones(up_entries.size, bool), np.zeros(low_entries.size, bool)))
+    order = np.argsort(index, kind="stable")
+    index, is_up = index[order], is_up[order]
+    fires = is_up[1:] & ~is_up[:-1]
+    fire = index[1:][fires]
     if fire.size == 0:
         return np.empty(0)
 
-    # the crossing of thr itself: last sample j < k with s[j] <= thr, then interpolate j -> j+1
-    below = _last_index_where(s <= thr)
-    j = below[fire - 1]
-    j = j[j >= 0]
+    # the crossing of thr itself: the last sample j < k with s[j] <= thr (it exists: the arming sample
+    # is below thr), then interpolate j -> j+1.  j + 1 may be NaN: that event is dropped below.
+    at_or_below = s <= thr
+    run_ends = np.flatnonzero(at_or_below[:-1] & ~at_or_below[1:])
+    j = run_ends[np.searchsorted(run_ends, fire - 1, side="right") - 1]
     s0, s1 = s[j], s[j + 1]
     t0, t1 = t[j], t[j + 1]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -142,6 +145,8 @@ def keyphasor_events(
 
 def _debounce(events: np.ndarray, min_interval: float) -> np.ndarray:
     """Drop events closer than ``min_interval`` [s] to the previously *accepted* one (loop over events)."""
+    if np.all(np.diff(events) >= min_interval):  # the usual case: nothing to drop
+        return events
     keep = [events[0]]
     for ev in events[1:]:
         if ev - keep[-1] >= min_interval:
@@ -187,7 +192,7 @@ def rotor_angle_from_events(times, time) -> np.ndarray:
     times : array_like
         Keyphasor event times [s], increasing, at least two.
     time : array_like
-        Sample times [s].
+        Sample times [s], increasing.
 
     Returns
     -------
@@ -203,8 +208,11 @@ def rotor_angle_from_events(times, time) -> np.ndarray:
         raise ChannelError("keyphasor: event times are not strictly increasing")
     turns = np.arange(ev.size, dtype=float)
     angle = np.interp(t, ev, turns)
-    before = t < ev[0]
-    after = t > ev[-1]
-    angle[before] = (t[before] - ev[0]) / (ev[1] - ev[0])
-    angle[after] = turns[-1] + (t[after] - ev[-1]) / (ev[-1] - ev[-2])
-    return 2.0 * math.pi * angle
+    # outside the events: linear with the neighbouring revolution's speed (t is increasing, so the
+    # extrapolated parts are slices at the ends)
+    first = int(np.searchsorted(t, ev[0], side="left"))
+    last = int(np.searchsorted(t, ev[-1], side="right"))
+    angle[:first] = (t[:first] - ev[0]) / (ev[1] - ev[0])
+    angle[last:] = turns[-1] + (t[last:] - ev[-1]) / (ev[-1] - ev[-2])
+    angle *= 2.0 * math.pi
+    return angle
