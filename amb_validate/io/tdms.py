@@ -558,6 +558,8 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     record_start = min((c.start for c in chosen if c.start is not None), default=None)
     bases = _common.TimeBases()
     data_vars = {}
+    index_dims: dict[int, str] = {}
+    untimed: list[str] = []
     for c in chosen:
         n = lengths[c.name]
         offset = c.start_offset
@@ -574,14 +576,10 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
         attrs["tdms_channel"] = str(c.channel.name)
         attrs["scaling"] = "not applied (raw codes)" if c.raw else "applied by npTDMS"
         if c.increment is None or c.increment <= 0:
-            dim = f"index_{len(data_vars)}"
+            # no time base: a sample-number dimension without coordinate (never a made-up time)
+            dim = index_dims.setdefault(n, "index" if not index_dims else f"index_{len(index_dims)}")
             attrs["sample_rate"] = float("nan")
-            warnings.warn(
-                f"{path}: channel {c.name!r} has no wf_increment, so no time base; "
-                f"it is indexed by sample number (dimension {dim!r})",
-                DataQualityWarning,
-                stacklevel=3,
-            )
+            untimed.append(c.name)
         else:
             key = (c.increment, offset, n)
             dim = bases.dim_for(key, lambda: _common.time_axis(n, c.increment, offset))
@@ -601,6 +599,13 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
         warnings.warn(f"{path}: {status}", TruncatedFileWarning, stacklevel=3)
     for message in dict.fromkeys(_other_warnings(log)):
         warnings.warn(f"{path}: npTDMS reports: {message}", DataQualityWarning, stacklevel=3)
+    if untimed:
+        warnings.warn(
+            f"{path}: no wf_increment (no time base) for {', '.join(repr(n) for n in untimed)}; "
+            "indexed by sample number (dimension 'index')",
+            DataQualityWarning,
+            stacklevel=3,
+        )
     if skipped:
         warnings.warn(
             f"{path}: skipped non-numeric channels: {', '.join(skipped)}", DataQualityWarning, stacklevel=3
