@@ -243,7 +243,8 @@ def revolution_bounds(rec: Record) -> np.ndarray:
     Returns ``b`` with ``len(b) = n_rev + 1``: revolution ``i`` is ``samples b[i] : b[i+1]``.
 
     * With ``rotor_angle``: a revolution starts at the first sample on or after each crossing of
-      0 (mod 2 pi), i.e. at the keyphasor mark; partial revolutions at both ends are dropped.
+      0 (mod 2 pi), i.e. at the keyphasor mark; partial revolutions at both ends are dropped (a window
+      starting on the mark, or ending on the last sample before one, keeps its end revolution).
     * Without: revolutions of ``fs / f`` samples from the window start (``b[k] = round(k fs / f)``),
       since there is no keyphasor to align with.
     """
@@ -252,6 +253,14 @@ def revolution_bounds(rec: Record) -> np.ndarray:
         # revolution m rather than closing m - 1.
         turn = np.floor(rec.angle / TWO_PI + 1e-9)
         b = np.flatnonzero(np.diff(turn)) + 1
+        # A window that starts on the mark starts a whole revolution; one whose next sample would
+        # cross the mark ends one.
+        if abs(rec.angle[0] / TWO_PI - np.rint(rec.angle[0] / TWO_PI)) < 1e-9:
+            b = np.r_[0, b]
+        if rec.n >= 2:
+            next_angle = 2.0 * rec.angle[-1] - rec.angle[-2]
+            if np.floor(next_angle / TWO_PI + 1e-9) > turn[-1]:
+                b = np.r_[b, rec.n]
     else:
         f = rec.require_speed("per-revolution metrics")
         per_rev = rec.sample_rate / f
