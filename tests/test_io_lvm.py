@@ -1,0 +1,194 @@
+"""LVM reader: the real files against their own header and rows (parsed here independently, by regex,
+and values read off the files with ``cat``), and small files written here for each feature/failure."""
+
+from __future__ import annotations
+
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+import amb_validate
+from amb_validate.errors import DataQualityWarning, FormatError
+from amb_validate.io.lvm import read_lvm
+
+
+def data_rows(path):
+    """Lines after the last ***End_of_Header*** and the X_Value names row (independent of the reader)."""
+    text = path.read_text(encoding="latin-1")
+    body = text.rsplit("***End_of_Header***", 1)[1].split("\n", 1)[1]
+    return [line for line in body.splitlines() if line.strip() and not line.startswith("X_Value")]
+
+
+def header_values(path, key):
+    match = re.search(rf"^{key}\t(.*)$", path.read_text(encoding="latin-1").rsplit("***End_of_Header***", 2)[1], re.M)
+    return match.group(1).split("\t")
+
+
+def read_quiet(path, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataQualityWarning)
+        return amb_validate.read(path, **kw)
+
+
+# --- real files -------------------------------------------------------------------------------
+
+
+def test_short_lvm_decimal_comma_x_columns_no(realdata):
+    path = realdata / "short.lvm"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # header says 10 samples, file has 10 rows: no warning
+        ds = amb_validate.read(path)
+    assert len(data_rows(path)) == 10 == ds.sizes["time"]
+    assert list(ds.data_vars) == ["Excitation (Trigger)", "Response (Trigger)"]
+    # first and last rows, read off the file: "\t0,914018\t1,204792" ... "\t0,680572\t1,212775"
+    np.testing.assert_array_equal(ds["Excitation (Trigger)"].values[[0, -1]], [0.914018, 0.680572])
+    np.testing.assert_array_equal(ds["Response (Trigger)"].values[[0, -1]], [1.204792, 1.212775])
+    assert ds["Excitation (Trigger)"].attrs["units"] == "N"  # Y_Unit_Label "Newtons"
+    assert ds["Response (Trigger)"].attrs["units"] == "m/s^2"
+    assert ds["Excitation (Trigger)"].attrs["Delta_X"] == 3.90625e-5  # "3,906250E-5"
+    np.testing.assert_allclose(ds["time"].values, np.arange(10) * 3.90625e-5)
+    assert ds.attrs["sample_rate"] == pytest.approx(25600.0)
+    assert ds.attrs["format"] == "lvm" and ds.attrs["start_time"] == "2013-02-19T09:51:40.727189"
+
+
+def test_multi_time_column_keeps_rows_and_warns_about_samples(realdata):
+    path = realdata / "multi_time_column.lvm"
+    assert header_values(path, "Samples")[0] == "51200"
+    with pytest.warns(DataQualityWarning, match=r"multi_time_column\.lvm: header Samples .*51200, rows 3"):
+        ds = amb_validate.read(path)
+    assert ds.sizes["time"] == len(data_rows(path)) == 3
+    np.testing.assert_array_equal(ds["Voltage"].values, [-0.035229, -0.034882, -0.034191])
+    np.testing.assert_array_equal(ds["Acceleration"].values, [0.532608, 0.502991, 0.467541])
+    np.testing.assert_allclose(ds["time"].values, [0.0, 1.953125e-5, 3.90625e-5])  # also the X columns
+    assert ds["Voltage"].attrs["units"] == "V" and ds["Acceleration"].attrs["units"] == "g"
+
+
+def test_with_empty_fields_samples_zero_channels_are_empty(realdata):
+    path = realdata / "with_empty_fields.lvm"
+    samples = header_values(path, "Samples")
+    assert samples == ["100", "100", "0", "0", "0", "0", "100"]
+    with pytest.warns(DataQualityWarning, match="header Samples disagrees"):
+        ds = amb_validate.read(path)
+    names = ["Dev0/Ai0", "Dev0/Ai2", "Untitled", "Untitled 1", "Untitled 2", "Untitled 3", "Dev0/Ai0 1"]
+    assert list(ds.data_vars) == names
+    rows = data_rows(path)
+    assert ds.sizes["time"] == len(rows) == 7
+    for name in ("Untitled", "Untitled 1", "Untitled 2", "Untitled 3"):
+        assert ds[name].size == 0 and ds[name].dims != ("time",)  # Delta_X 1.0, no samples: own time base
+    np.testing.assert_array_equal(ds["Dev0/Ai2"].values[:3], [7.254639, 7.254639, 7.250977])
+    np.testing.assert_array_equal(ds["Dev0/Ai0 1"].values, ds["Dev0/Ai0"].values)
+    assert ds.attrs["Notes"] == "X values guaranteed valid only for Dev0/Ai0"
+
+
+def test_no_decimal_separator_line_uses_dot_data(realdata):
+    path = realdata / "no_decimal_separator.lvm"
+    ds = read_quiet(path)
+    assert ds.attrs["decimal_separator"] == "."
+    assert list(ds.data_vars) == ["ax", "ay", "az"]
+    np.testing.assert_array_equal(ds["az"].values, [0.021503, -0.005606, 0.007789, -0.009433])
+    np.testing.assert_allclose(ds["time"].values, np.arange(4) * 0.00025)
+    assert ds.attrs["start_time"] == "2016-12-12T09:54:07.483999"  # "09:54:07,483999"
+
+
+# --- files written here -----------------------------------------------------------------------
+
+FILE_HEADER = (
+    "LabVIEW Measurement{s}\nWriter_Version{s}2\nReader_Version{s}2\nSeparator{s}{sep}\n"
+    "Decimal_Separator{s}{dec}\nMulti_Headings{s}No\nX_Columns{s}{xcol}\nTime_Pref{s}Relative\n"
+    "Date{s}2024/03/01\nTime{s}12:00:00.5\n***End_of_Header***{s}\n\n"
+)
+
+
+def segment(s, names, units, x0, dx, samples, rows, xcol="One"):
+    n = len(names)
+    lines = [
+        f"Channels{s}{n}",
+        "Samples" + "".join(f"{s}{v}" for v in samples),
+        "Y_Unit_Label" + "".join(f"{s}{u}" for u in units),
+        "X0" + "".join(f"{s}{x0}" for _ in names),
+        "Delta_X" + "".join(f"{s}{dx}" for _ in names),
+        "***End_of_Header***",
+        "X_Value" + "".join(f"{s}{name}" for name in names) + f"{s}Comment",
+    ]
+    for row in rows:
+        lines.append(s.join(row))
+    return "\n".join(lines) + "\n"
+
+
+def write_lvm(path, body, sep="Tab", dec=".", xcol="One", encoding="utf-8"):
+    s = "\t" if sep == "Tab" else ","
+    path.write_bytes((FILE_HEADER.format(s=s, sep=sep, dec=dec, xcol=xcol) + body).encode(encoding))
+    return path
+
+
+def test_comma_separated_cp1252_units_nan_and_empty_cells(tmp_path):
+    rows = [["0", "1.5", "NaN"], ["0.01", "", "2"], ["0.02", "3", "4"]]
+    body = segment(",", ["a", "b"], ["µm", "Volts"], "0", "0.01", [3, 3], rows)
+    path = write_lvm(tmp_path / "c.lvm", body, sep="Comma", encoding="cp1252")
+    with pytest.warns(DataQualityWarning) as record:
+        ds = amb_validate.read(path)
+    messages = " ".join(str(w.message) for w in record)
+    assert "empty cells inside a column read as NaN: 'a': 1" in messages
+    assert "NaN values: 'b': 1" in messages
+    np.testing.assert_array_equal(ds["a"].values, [1.5, np.nan, 3.0])
+    np.testing.assert_array_equal(ds["b"].values, [np.nan, 2.0, 4.0])
+    assert ds["a"].attrs["units"] == "um" and ds["a"].attrs["unit_label"] == "µm"  # cp1252 byte 0xB5
+    assert ds["b"].attrs["units"] == "V"
+
+
+def test_decimal_comma_with_tabs(tmp_path):
+    rows = [["0", "1,25", "-2,5E-3"], ["0,5", "3,0", "4"]]
+    path = write_lvm(tmp_path / "d.lvm", segment("\t", ["a", "b"], ["V", "V"], "0", "0,5", [2, 2], rows), dec=",")
+    ds = amb_validate.read(path)
+    np.testing.assert_array_equal(ds["b"].values, [-2.5e-3, 4.0])
+    assert ds.attrs["sample_rate"] == 2.0
+
+
+def test_segments_with_the_same_channels_are_concatenated_in_time(tmp_path):
+    first = segment("\t", ["a"], ["V"], "0", "0.1", [2], [["0", "1"], ["0.1", "2"]])
+    second = segment("\t", ["a"], ["V"], "0.2", "0.1", [2], [["0.2", "3"], ["0.3", "4"]])
+    path = write_lvm(tmp_path / "m.lvm", first + "\n" + second)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = amb_validate.read(path)
+    np.testing.assert_array_equal(ds["a"].values, [1, 2, 3, 4])
+    np.testing.assert_allclose(ds["time"].values, [0, 0.1, 0.2, 0.3])
+    assert ds.attrs["n_segments"] == 2 and ds["a"].attrs["segment_X0"] == [0.0, 0.2]
+
+
+def test_segment_gap_is_kept_and_warned(tmp_path):
+    first = segment("\t", ["a"], ["V"], "0", "0.1", [2], [["0", "1"], ["0.1", "2"]])
+    second = segment("\t", ["a"], ["V"], "5", "0.1", [1], [["5", "3"]])
+    with pytest.warns(DataQualityWarning, match="starts later"):
+        ds = amb_validate.read(write_lvm(tmp_path / "g.lvm", first + second))
+    np.testing.assert_allclose(ds["time"].values, [0, 0.1, 5.0])
+
+
+def test_x_columns_no_uses_x0_and_delta_x(tmp_path):
+    rows = [["", "1", "2"], ["", "3", "4"], ["", "5", ""]]
+    path = write_lvm(tmp_path / "n.lvm", segment("\t", ["a", "b"], ["V", "V"], "0.5", "0.25", [3, 2], rows), xcol="No")
+    ds = amb_validate.read(path)
+    np.testing.assert_allclose(ds["time"].values, [0, 0.25, 0.5])  # relative to X0 = 0.5 s
+    assert ds["a"].attrs["X0"] == 0.5
+    assert ds["b"].size == 2 and ds["b"].dims == ("time_1",)  # shorter channel: trailing empty cell is padding
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("LabVIEW Measurement\t\nWriter_Version\t2\nSeparator\tTab\n", "no \\*\\*\\*End_of_Header\\*\\*\\* line"),
+        ("LabVIEW Measurement\t\nSeparator\tSemicolon\n***End_of_Header***\n", "Separator 'Semicolon'"),
+        ("LabVIEW Measurement\t\nX_Columns\tSome\n***End_of_Header***\n", "X_Columns 'Some'"),
+        ("LabVIEW Measurement\t\n***End_of_Header***\n\nSamples\t2\n***End_of_Header***\n1\t2\n", "no Channels"),
+        ("LabVIEW Measurement\t\n***End_of_Header***\n\nChannels\t1\n1\t2\n", "data before"),
+        ("LabVIEW Measurement\t\n***End_of_Header***\n\nChannels\t1\nDelta_X\t1\n***End_of_Header***\n0\tabc\n", "line 7: .*'abc' is not a number"),
+        ("LabVIEW Measurement\t\n***End_of_Header***\n", "no segment"),
+    ],
+)
+def test_broken_lvm_is_a_format_error_naming_the_file(tmp_path, text, message):
+    path = tmp_path / "broken.lvm"
+    path.write_text(text)
+    with pytest.raises(FormatError, match=rf"broken\.lvm: .*{message}"):
+        read_lvm(path)
