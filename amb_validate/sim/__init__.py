@@ -1,1 +1,16 @@
-"""sim layer (see DESIGN.md)."""
+"""sim layer (see DESIGN.md): numba kernels (``kernels``) and the simulation API (``simulate``)."""
+
+from amb_validate.sim.simulate import (
+    BatchResult,
+    SimulationResult,
+    advance_states,
+    option_codes,
+    pack_params,
+    simulate,
+    simulate_batch,
+    simulate_matched,
+    tolerance_vectors,
+)
+
+__all__ = ["simulate", "simulate_matched", "simulate_batch", "advance_states", "SimulationResult", "BatchResult",
+           "pack_params", "option_codes", "tolerance_vectors"]

@@ -1,0 +1,765 @@
+"""Numba kernels of the simulator: right-hand side, DOPRI5 stepper with contact events, batch drivers.
+
+Everything here works on SI floats and float/int arrays only (no model objects): the Python wrapper
+(:mod:`amb_validate.sim.simulate`) packs parameters with :func:`amb_validate.sim.simulate.pack_params`
+and turns status codes into :class:`amb_validate.errors.SolverError`.  With ``NUMBA_DISABLE_JIT=1``
+the same code runs as plain Python (slow, for tests).
+
+The equations are those of ``docs/model_equations.md``; the state layout is the one documented there::
+
+    y = [x_o, y_o, θx, θy,  ẋ_o, ẏ_o, θ̇x, θ̇y,
+         block positions x_0, y_0, x_1, y_1, …  (2·n_blocks)
+         block velocities                        (2·n_blocks)
+         PID integrals I (4), PID filter states w (4)       — pid laws only]
+
+Why Dormand–Prince 5(4)
+-----------------------
+The paper used a variable-step 4th-order Runge–Kutta method.  DOPRI5 is the standard embedded pair of
+that family: 5th-order solution with local extrapolation, a 4th-order error estimate for step control,
+FSAL (6 right-hand sides per step) and a free 4th-order continuous extension (Hairer's dense output),
+which lets us sample exactly at the requested times and locate contact onsets on the interpolant.
+With the blocks pinned by the centrifugal load the contact is a ~70 kHz oscillator, so the step size
+is bounded by explicit stability (a few µs) more than by accuracy; a higher-order pair (DOP853) would
+spend 12 evaluations per step for a step barely longer, so DOPRI5 is the cheaper choice here.  The
+right-hand side is a scalar loop without allocation (work arrays are allocated once per trajectory).
+
+Contact events
+--------------
+After each step that passes the error test, every block that was out of contact at the step start is
+checked for an onset (δ crossing 0 upwards) at the step end and at dense sub-points θ = 1/4, 1/2, 3/4.
+The earliest onset is located on the dense interpolant (Illinois regula falsi) and the step is redone
+ending just past it, so the kink of the contact law sits at a step boundary and an impact lasting a few
+µs is resolved by the error control without a globally tiny step.  If an RK stage state of a free block
+penetrates (δ > the event tolerance) while the step ends and sub-points do not, an impact may have been
+stepped over entirely: the step is rejected and halved.  Each onset opens an impact record (time,
+block, peak normal force until separation; the peak is taken over step ends and the dense sub-points).
+
+Packed parameter vector (``p``, float64) — the one place the layout is defined
+-----------------------------------------------------------------------------
+=====  ===========  =====================================================================
+index  name         meaning [unit]
+=====  ===========  =====================================================================
+0      P_OMEGA      shaft speed ω [rad/s] (unbalance, gyroscopics, hole rotation)
+1      P_MR         rotor mass m_r [kg]
+2      P_J          transverse moment J [kg m²]
+3      P_JZ         polar moment J_z [kg m²]
+4      P_ER         unbalance eccentricity e_r [m]
+5, 6   P_GX, P_GY   gravity vector (signed) [m/s²]
+7      P_LA         bearing half span L_a [m]
+8      P_LC         sensor half span L_c [m]
+9      P_LS         block-plane half span L_s [m]
+10     P_K          AMB stiffness K(ω) of eq. 5 (< 0) [N/m]
+11     P_C          AMB damping C(ω) of eq. 5 (< 0) [N s/m]
+12     P_KDYN       dynamic stiffness K_d(ω) of eq. 6 [N/m]
+13     P_KXX        displacement stiffness K_xx [N/m]
+14     P_KIX        current stiffness K_ix [N/A]
+15     P_GAGS       G_A·G_S [A/m]
+16-18  P_KP..P_KDG  PID gains kp [-], ki [1/s], kd [s]
+19     P_TAUD       derivative filter τd [s]
+20     P_X0         air gap x0 [m]
+21     P_ILIM       current limit [A]
+22     P_MAG        μ0 A N² / 4 (magnet force constant) [N m²/A²]
+23     P_I0         bias current I0 [A]
+24     P_MS         block mass m_s [kg]
+25     P_KS         contact stiffness K_s [N/m^(10/9)]
+26     P_CS         contact damping c_s [s/m]
+27     P_CL         radial clearance R_h − R_s [m]
+28     P_RP         hole pitch radius r_p [m]
+29...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+=====  ===========  =====================================================================
+
+Option codes (``opts``, int64): see the ``O_*`` indices below; ``O_ROTOR_FIXED = 1`` holds the rotor
+at its initial state (its derivatives are zero): a fixed wall for the blocks, a verification
+configuration only (one block dropped on a fixed wall), not a model option.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# ---- packed parameters ----------------------------------------------------------------------------
+P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
+P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
+P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_ALPHA = range(20, 30)
+
+
+def n_params(n_blocks: int) -> int:
+    """Length of the packed parameter vector for ``n_blocks`` blocks."""
+    return P_ALPHA + n_blocks
+
+
+# ---- option codes ---------------------------------------------------------------------------------
+O_LAW, O_SENSING, O_HOLES_ROTATE, O_BLOCK_GRAVITY, O_REACTION, O_NBLOCKS, O_ROTOR_FIXED = range(7)
+N_OPTS = 7
+LAW_STIFFNESS_DAMPING, LAW_DYNAMIC_STIFFNESS, LAW_PID, LAW_PID_NONLINEAR = 0, 1, 2, 3
+LAW_CODES = {"stiffness_damping": 0, "dynamic_stiffness": 1, "pid": 2, "pid_nonlinear": 3}
+SENSING_CODES = {"sensor": 0, "bearing": 1}
+REACTION_CODES = {"physical": 0, "as_printed": 1}
+
+# ---- status codes and statistics ------------------------------------------------------------------
+OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT = 0, 1, 2, 3, 4
+S_H, S_STEPS, S_REJECTED, S_NFEV, S_NIMPACTS, S_TFAIL, S_WHERE, S_DROPPED, S_EVENT_CUTS, S_GUARD = range(10)
+N_STATS = 10
+
+HERTZ_EXPONENT = 10.0 / 9.0
+
+
+def n_state(n_blocks: int, law: int) -> int:
+    """Length of the state vector."""
+    return 8 + 4 * n_blocks + (8 if law >= LAW_PID else 0)
+
+
+# ---- work array (per trajectory): [δ (nb), F_n (nb), F_a (4), magnet flag, cos α (nb), sin α (nb)]
+@njit(cache=True, error_model="numpy")
+def work_size(nb):
+    return 4 * nb + 5
+
+
+@njit(cache=True, error_model="numpy")
+def prepare_work(p, opts):
+    """Allocate a trajectory's work array and store cos α_k, sin α_k."""
+    nb = opts[O_NBLOCKS]
+    work = np.zeros(work_size(nb))
+    for k in range(nb):
+        work[2 * nb + 5 + k] = math.cos(p[P_ALPHA + k])
+        work[3 * nb + 5 + k] = math.sin(p[P_ALPHA + k])
+    return work
+
+
+# ---------------------------------------------------------------------------------------------------
+# Right-hand side
+# ---------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def _amb_forces(t, y, p, opts, dydt, work):
+    """Bearing forces F_a (left x, left y, right x, right y) into work; PID state derivatives into dydt."""
+    nb = opts[O_NBLOCKS]
+    law = opts[O_LAW]
+    lsen = p[P_LC] if opts[O_SENSING] == 0 else p[P_LA]
+    xo, yo, tx, ty = y[0], y[1], y[2], y[3]
+    vx, vy, vtx, vty = y[4], y[5], y[6], y[7]
+    ia = 2 * nb  # F_a offset in work
+    for j in range(4):
+        # axis j: 0 left x, 1 left y, 2 right x, 3 right y;  x(z) = x_o + z θy, y(z) = y_o − z θx
+        sgn = -1.0 if j < 2 else 1.0
+        if j % 2 == 0:
+            s = xo + sgn * lsen * ty
+            sd = vx + sgn * lsen * vty
+            b = xo + sgn * p[P_LA] * ty
+        else:
+            s = yo - sgn * lsen * tx
+            sd = vy - sgn * lsen * vtx
+            b = yo - sgn * p[P_LA] * tx
+        if law == LAW_STIFFNESS_DAMPING:
+            f = p[P_K] * s + p[P_C] * sd
+        elif law == LAW_DYNAMIC_STIFFNESS:
+            f = -p[P_KDYN] * s
+        else:
+            ip = 8 + 4 * nb
+            integ = y[ip + j]
+            filt = y[ip + 4 + j]
+            dydt[ip + j] = s
+            dydt[ip + 4 + j] = (s - filt) / p[P_TAUD]
+            cur = -p[P_GAGS] * (p[P_KP] * s + p[P_KI] * integ + p[P_KDG] * (s - filt) / p[P_TAUD])
+            if law == LAW_PID:
+                f = p[P_KXX] * b + p[P_KIX] * cur
+            else:
+                lim = p[P_ILIM]
+                if cur > lim:
+                    cur = lim
+                elif cur < -lim:
+                    cur = -lim
+                x0 = p[P_X0]
+                if not abs(b) < x0:
+                    work[2 * nb + 4] = j + 1.0  # magnet contact flag (axis + 1)
+                    f = 0.0
+                else:
+                    i0 = p[P_I0]
+                    f = p[P_MAG] * ((i0 + cur) ** 2 / (x0 - b) ** 2 - (i0 - cur) ** 2 / (x0 + b) ** 2)
+        work[ia + j] = f
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(t, y, p, opts, dydt, work):
+    """dy/dt of the full model into ``dydt``; δ_k, F_n,k, F_a and the magnet flag into ``work``."""
+    nb = opts[O_NBLOCKS]
+    om = p[P_OMEGA]
+    mr = p[P_MR]
+    work[2 * nb + 4] = 0.0
+    _amb_forces(t, y, p, opts, dydt, work)
+    fa0, fa1, fa2, fa3 = work[2 * nb], work[2 * nb + 1], work[2 * nb + 2], work[2 * nb + 3]
+    la = p[P_LA]
+    q0 = fa0 + fa2
+    q1 = fa1 + fa3
+    q2 = la * (fa1 - fa3)
+    q3 = la * (fa2 - fa0)
+    phi = om * t
+    cphi = math.cos(phi)
+    sphi = math.sin(phi)
+    ue = mr * p[P_ER] * om * om
+    q0 += ue * cphi + mr * p[P_GX]
+    q1 += ue * sphi + mr * p[P_GY]
+
+    if nb > 0:
+        if opts[O_HOLES_ROTATE] != 0:
+            rate, ch, sh = om, cphi, sphi
+        else:
+            rate, ch, sh = 0.0, 1.0, 0.0
+        react = 1.0 if opts[O_REACTION] == 0 else -1.0
+        gravity = opts[O_BLOCK_GRAVITY] != 0
+        ms = p[P_MS]
+        ks = p[P_KS]
+        cs = p[P_CS]
+        cl = p[P_CL]
+        rp = p[P_RP]
+        ls = p[P_LS]
+        half = nb // 2
+        fs0 = 0.0
+        fs1 = 0.0
+        fs2 = 0.0
+        fs3 = 0.0
+        ib = 8
+        iv = 8 + 2 * nb
+        for k in range(nb):
+            z = -ls if k < half else ls
+            xr = y[0] + z * y[3]
+            yr = y[1] - z * y[2]
+            vxr = y[4] + z * y[7]
+            vyr = y[5] - z * y[6]
+            ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+            sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+            px = y[ib + 2 * k]
+            py = y[ib + 2 * k + 1]
+            bvx = y[iv + 2 * k]
+            bvy = y[iv + 2 * k + 1]
+            dx = px - (xr + rp * ca)
+            dy = py - (yr + rp * sa)
+            r = math.sqrt(dx * dx + dy * dy)
+            delta = r - cl
+            fn = 0.0
+            nx = 0.0
+            ny = 0.0
+            if delta > 0.0:
+                nx = dx / r
+                ny = dy / r
+                ddot = nx * (bvx - (vxr - rp * rate * sa)) + ny * (bvy - (vyr + rp * rate * ca))
+                fn = ks * math.exp(HERTZ_EXPONENT * math.log(delta)) * (1.0 + cs * ddot)
+                if fn < 0.0:
+                    fn = 0.0
+            work[k] = delta
+            work[nb + k] = fn
+            ax = -fn * nx / ms
+            ay = -fn * ny / ms
+            if gravity:
+                ax += p[P_GX]
+                ay += p[P_GY]
+            dydt[ib + 2 * k] = bvx
+            dydt[ib + 2 * k + 1] = bvy
+            dydt[iv + 2 * k] = ax
+            dydt[iv + 2 * k + 1] = ay
+            if k < half:
+                fs0 += react * fn * nx
+                fs1 += react * fn * ny
+            else:
+                fs2 += react * fn * nx
+                fs3 += react * fn * ny
+        q0 += fs0 + fs2
+        q1 += fs1 + fs3
+        q2 += ls * (fs1 - fs3)
+        q3 += ls * (fs2 - fs0)
+
+    for i in range(4):
+        dydt[i] = y[4 + i]
+    gyro = om * p[P_JZ]
+    dydt[4] = q0 / mr
+    dydt[5] = q1 / mr
+    dydt[6] = (q2 - gyro * y[7]) / p[P_J]
+    dydt[7] = (q3 + gyro * y[6]) / p[P_J]
+    if opts[O_ROTOR_FIXED] != 0:
+        for i in range(8):
+            dydt[i] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def block_penetration(t, y, p, opts, work, k):
+    """(δ_k, F_n,k) of block k for state y at time t (used on dense-output points)."""
+    nb = opts[O_NBLOCKS]
+    if opts[O_HOLES_ROTATE] != 0:
+        rate = p[P_OMEGA]
+        ch = math.cos(rate * t)
+        sh = math.sin(rate * t)
+    else:
+        rate, ch, sh = 0.0, 1.0, 0.0
+    z = -p[P_LS] if k < nb // 2 else p[P_LS]
+    rp = p[P_RP]
+    ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+    sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+    dx = y[8 + 2 * k] - (y[0] + z * y[3] + rp * ca)
+    dy = y[8 + 2 * k + 1] - (y[1] - z * y[2] + rp * sa)
+    r = math.sqrt(dx * dx + dy * dy)
+    delta = r - p[P_CL]
+    if delta <= 0.0:
+        return delta, 0.0
+    iv = 8 + 2 * nb + 2 * k
+    ddot = (dx * (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) + dy * (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca))) / r
+    fn = p[P_KS] * math.exp(HERTZ_EXPONENT * math.log(delta)) * (1.0 + p[P_CS] * ddot)
+    return delta, max(fn, 0.0)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Dormand–Prince 5(4) coefficients and dense output (Hairer, Nørsett & Wanner, DOPRI5)
+# ---------------------------------------------------------------------------------------------------
+C2, C3, C4, C5 = 0.2, 0.3, 0.8, 8.0 / 9.0
+A21 = 0.2
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63, A64, A65 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0
+A71, A73, A74, A75, A76 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+E1, E3, E4, E5, E6, E7 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+D1, D3, D4 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0, -10690763975.0 / 1880347072.0
+D5, D6, D7 = 701980252875.0 / 199316789632.0, -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
+
+SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
+EVENT_EDGE = 1e-3  # onsets closer than this fraction of the step to its ends are not cut out
+MAX_EVENT_CUTS = 4  # cuts of one step before it is accepted as it is
+SUB_POINTS = (0.25, 0.5, 0.75)
+
+
+@njit(cache=True, error_model="numpy")
+def _dense(rc, n, theta, out):
+    """Dense output at θ ∈ [0, 1] of the last step: rc[0..4] are Hairer's coefficients."""
+    t1 = 1.0 - theta
+    for i in range(n):
+        out[i] = rc[0, i] + theta * (rc[1, i] + t1 * (rc[2, i] + theta * (rc[3, i] + t1 * rc[4, i])))
+
+
+@njit(cache=True, error_model="numpy")
+def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp):
+    """Root of δ_k on the dense interpolant in [ta, tb] (θ units), fa ≤ 0 < fb; Illinois regula falsi.
+
+    Returns (θ_root, θ_right) with δ_k(θ_right) > 0 and θ_right − θ_root ≤ 1e-12 (or 60 iterations).
+    """
+    side = 0
+    for _ in range(60):
+        if tb - ta <= 1e-12:
+            break
+        tm = (ta * fb - tb * fa) / (fb - fa)
+        if not (ta < tm < tb):
+            tm = 0.5 * (ta + tb)
+        _dense(rc, n, tm, ytmp)
+        fm, _f = block_penetration(t + tm * h, ytmp, p, opts, work, k)
+        if fm > 0.0:
+            tb, fb = tm, fm
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            ta, fa = tm, fm
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    return ta + (tb - ta) * 0.5, tb
+
+
+@njit(cache=True, error_model="numpy")
+def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
+                   y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
+    """Integrate one trajectory from t0 to t_out[-1], storing y[store_idx] at every t_out.
+
+    Parameters
+    ----------
+    y0 : (n,) initial state at t0;  p : packed parameters;  opts : option codes
+    t_out : (m,) increasing sample times ≥ t0 [s] (samples equal to t0 get the initial state)
+    rtol_vec, atol_vec : (n,) per-component tolerances: scale_i = atol_i + rtol_i·max(|y_i|, |y_new,i|)
+    h0 : initial step (≤ 0: automatic) [s];  h_max : largest step [s];  max_steps : step budget
+    store_idx : (r,) int indices of the stored components;  y_store : (m, r) output
+    imp_time, imp_block, imp_peak : impact log buffers (capacity = their length)
+    open_imp : (n_blocks,) int, index of the open impact record per block or −1 (carried across calls)
+    stats : (N_STATS,) accumulated statistics; stats[S_H] carries the step size across calls
+    y_end : (n,) the state at t_out[-1] on return
+
+    Returns
+    -------
+    int  status code (OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT);
+         on failure stats[S_TFAIL] holds the time and stats[S_WHERE] the state index / axis.
+    """
+    n = y0.shape[0]
+    nb = opts[O_NBLOCKS]
+    m_out = t_out.shape[0]
+    cap = imp_time.shape[0]
+    work = prepare_work(p, opts)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    k7 = np.empty(n)
+    y = y0.copy()
+    yt = np.empty(n)
+    ynew = np.empty(n)
+    ytmp = np.empty(n)
+    rc = np.empty((5, n))
+    d_old = np.empty(nb)
+    d_new = np.empty(nb)
+    stage_max = np.empty(nb)
+    free = np.empty(nb, np.bool_)
+    t = t0
+    t_end = t_out[m_out - 1]
+
+    for i in range(n):
+        if not math.isfinite(y[i]):
+            stats[S_TFAIL] = t
+            stats[S_WHERE] = i
+            return NONFINITE
+    rhs(t, y, p, opts, k1, work)
+    stats[S_NFEV] += 1
+    for kb in range(nb):
+        d_old[kb] = work[kb]
+    iout = 0
+    while iout < m_out and t_out[iout] <= t0:
+        for j in range(store_idx.shape[0]):
+            y_store[iout, j] = y[store_idx[j]]
+        iout += 1
+    ev_tol = 0.0
+    for kb in range(nb):
+        ev_tol = max(ev_tol, atol_vec[8 + 2 * kb])
+
+    h = stats[S_H] if h0 <= 0.0 else h0
+    if h <= 0.0:
+        # initial guess from the scaled sizes of y and f (Hairer's first estimate)
+        dn0 = 0.0
+        dn1 = 0.0
+        for i in range(n):
+            sc = atol_vec[i] + rtol_vec[i] * abs(y[i])
+            dn0 += (y[i] / sc) ** 2
+            dn1 += (k1[i] / sc) ** 2
+        dn0 = math.sqrt(dn0 / n)
+        dn1 = math.sqrt(dn1 / n)
+        h = 1e-6 if (dn0 < 1e-5 or dn1 < 1e-5) else 0.01 * dn0 / dn1
+    h = min(h, h_max)
+    last_rejected = False
+    cuts = 0
+    h_keep = 0.0
+
+    while t < t_end:
+        if stats[S_STEPS] >= max_steps:
+            stats[S_TFAIL] = t
+            stats[S_WHERE] = -1
+            return TOO_MANY_STEPS
+        if t + h >= t_end or t_end - (t + h) < 1e-9 * h:
+            h = t_end - t
+        h_min = 4.0 * 2.22e-16 * max(abs(t), abs(t_end)) + 1e-300
+        if h < h_min:
+            stats[S_TFAIL] = t
+            stats[S_WHERE] = -1
+            return STEP_UNDERFLOW
+
+        # ---- the Runge–Kutta stages (δ of every stage state is watched for skipped impacts)
+        for kb in range(nb):
+            stage_max[kb] = -1.0
+        magnet = 0.0
+        for i in range(n):
+            yt[i] = y[i] + h * A21 * k1[i]
+        rhs(t + C2 * h, yt, p, opts, k2, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for kb in range(nb):
+            stage_max[kb] = max(stage_max[kb], work[kb])
+        for i in range(n):
+            yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+        rhs(t + C3 * h, yt, p, opts, k3, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for kb in range(nb):
+            stage_max[kb] = max(stage_max[kb], work[kb])
+        for i in range(n):
+            yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+        rhs(t + C4 * h, yt, p, opts, k4, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for kb in range(nb):
+            stage_max[kb] = max(stage_max[kb], work[kb])
+        for i in range(n):
+            yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+        rhs(t + C5 * h, yt, p, opts, k5, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for kb in range(nb):
+            stage_max[kb] = max(stage_max[kb], work[kb])
+        for i in range(n):
+            yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
+        rhs(t + h, yt, p, opts, k6, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for kb in range(nb):
+            stage_max[kb] = max(stage_max[kb], work[kb])
+        for i in range(n):
+            ynew[i] = y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i])
+        rhs(t + h, ynew, p, opts, k7, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        stats[S_NFEV] += 6
+
+        # ---- error estimate
+        err = 0.0
+        bad = -1
+        for i in range(n):
+            if not math.isfinite(ynew[i]) or not math.isfinite(k7[i]):
+                bad = i
+                break
+            sc = atol_vec[i] + rtol_vec[i] * max(abs(y[i]), abs(ynew[i]))
+            e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
+            err += e * e
+        if bad >= 0 or magnet > 0.0:
+            # a trial state left the model's domain: shrink; fail only when the step underflows
+            stats[S_REJECTED] += 1
+            h *= 0.25
+            if h < h_min * 4.0:
+                stats[S_TFAIL] = t
+                if magnet > 0.0:
+                    stats[S_WHERE] = magnet - 1.0
+                    return MAGNET_CONTACT
+                stats[S_WHERE] = bad
+                return NONFINITE
+            last_rejected = True
+            continue
+        err = math.sqrt(err / n)
+        if err > 1.0:
+            stats[S_REJECTED] += 1
+            h *= max(FAC_MIN, SAFETY * err ** -0.2)
+            last_rejected = True
+            continue
+        fac = min(FAC_MAX, max(FAC_MIN, SAFETY * err ** -0.2)) if err > 0.0 else FAC_MAX
+        if last_rejected:
+            fac = min(fac, 1.0)
+        h_next = h * fac
+
+        # ---- dense output coefficients
+        for i in range(n):
+            dif = ynew[i] - y[i]
+            bsp = h * k1[i] - dif
+            rc[0, i] = y[i]
+            rc[1, i] = dif
+            rc[2, i] = bsp
+            rc[3, i] = dif - h * k7[i] - bsp
+            rc[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
+        for kb in range(nb):
+            d_new[kb] = work[kb]
+
+        # ---- contact onsets: at the step end or at a dense sub-point, for blocks free at the start
+        theta_first = 2.0
+        theta_cut = 2.0
+        block_first = -1
+        guard = False
+        any_free = False
+        for kb in range(nb):
+            free[kb] = d_old[kb] <= 0.0
+            if free[kb]:
+                any_free = True
+        if any_free:
+            for kb in range(nb):
+                if not free[kb]:
+                    continue
+                ta, fa = 0.0, d_old[kb]
+                found = False
+                for sp in SUB_POINTS:
+                    _dense(rc, n, sp, ytmp)
+                    fs, _f = block_penetration(t + sp * h, ytmp, p, opts, work, kb)
+                    if fs > 0.0:
+                        tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, sp, fs, ytmp)
+                        found = True
+                        break
+                    ta, fa = sp, fs
+                if not found and d_new[kb] > 0.0:
+                    tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, 1.0, d_new[kb], ytmp)
+                    found = True
+                if found:
+                    if tr < theta_first:
+                        theta_first = tr
+                        theta_cut = tcut
+                        block_first = kb
+                elif stage_max[kb] > ev_tol:
+                    guard = True
+        if block_first < 0 and guard and h > 64.0 * h_min:
+            # a stage state penetrated but neither the end nor the sub-points: an impact may hide inside
+            stats[S_REJECTED] += 1
+            stats[S_GUARD] += 1
+            h *= 0.5
+            last_rejected = True
+            continue
+        if (block_first >= 0 and EVENT_EDGE < theta_first < 1.0 - EVENT_EDGE and cuts < MAX_EVENT_CUTS
+                and theta_cut * h > 16.0 * h_min):
+            # redo the step so that it ends just past the onset
+            if cuts == 0:
+                h_keep = h_next
+            cuts += 1
+            stats[S_EVENT_CUTS] += 1
+            h = theta_cut * h
+            continue
+
+        # ---- accept the step
+        t_new = t + h
+        while iout < m_out and t_out[iout] <= t_new:
+            if t_out[iout] >= t_new:
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ynew[store_idx[j]]
+            else:
+                _dense(rc, n, (t_out[iout] - t) / h, ytmp)
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ytmp[store_idx[j]]
+            iout += 1
+        for kb in range(nb):
+            # close or update open impact records (peak over the step end and the sub-points)
+            if open_imp[kb] >= 0:
+                rec = open_imp[kb]
+                pk = imp_peak[rec]
+                for sp in SUB_POINTS:
+                    _dense(rc, n, sp, ytmp)
+                    _d, fs = block_penetration(t + sp * h, ytmp, p, opts, work, kb)
+                    pk = max(pk, fs)
+                pk = max(pk, work[nb + kb])
+                imp_peak[rec] = pk
+                if d_new[kb] <= 0.0:
+                    open_imp[kb] = -1
+        if block_first >= 0:
+            # open records for every block entering contact in this step (roots on the interpolant)
+            for kb in range(nb):
+                if not free[kb]:
+                    continue
+                if kb == block_first:
+                    tr = theta_first
+                else:
+                    if d_new[kb] <= 0.0:
+                        continue
+                    tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp)
+                nimp = int(stats[S_NIMPACTS])
+                if nimp < cap:
+                    imp_time[nimp] = t + tr * h
+                    imp_block[nimp] = kb
+                    imp_peak[nimp] = work[nb + kb]
+                    stats[S_NIMPACTS] += 1
+                    open_imp[kb] = nimp if d_new[kb] > 0.0 else -1
+                else:
+                    stats[S_DROPPED] += 1
+        for i in range(n):
+            y[i] = ynew[i]
+            k1[i] = k7[i]
+        for kb in range(nb):
+            d_old[kb] = d_new[kb]
+        t = t_new
+        stats[S_STEPS] += 1
+        last_rejected = False
+        if cuts > 0:
+            h_next = max(h_next, h_keep)
+        cuts = 0
+        h = min(h_next, h_max)
+        stats[S_H] = h
+
+    for i in range(n):
+        y_end[i] = y[i]
+    return OK
+
+
+# ---------------------------------------------------------------------------------------------------
+# Drivers
+# ---------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def integrate_one(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx, max_impacts):
+    """One trajectory with fresh buffers; returns (status, y_store, stats, imp_time, imp_block, imp_peak, y_end)."""
+    n = y0.shape[0]
+    nb = opts[O_NBLOCKS]
+    y_store = np.zeros((t_out.shape[0], store_idx.shape[0]))
+    imp_time = np.zeros(max_impacts)
+    imp_block = np.zeros(max_impacts, np.int64)
+    imp_peak = np.zeros(max_impacts)
+    open_imp = -np.ones(nb, np.int64)
+    stats = np.zeros(N_STATS)
+    y_end = np.zeros(n)
+    status = integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
+                            y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end)
+    return status, y_store, stats, imp_time, imp_block, imp_peak, y_end
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def integrate_batch(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx, max_impacts):
+    """Many trajectories in parallel (``prange``): y0[n_batch, n_state], p[n_batch, n_par].
+
+    Returns (status[n_batch], y_store[n_batch, n_t, n_store], stats[n_batch, N_STATS],
+    imp_time[n_batch, max_impacts], imp_block, imp_peak, n_impacts is stats[:, S_NIMPACTS]).
+    """
+    nbatch = y0.shape[0]
+    n = y0.shape[1]
+    nb = opts[O_NBLOCKS]
+    m = t_out.shape[0]
+    y_store = np.zeros((nbatch, m, store_idx.shape[0]))
+    stats = np.zeros((nbatch, N_STATS))
+    status = np.zeros(nbatch, np.int64)
+    imp_time = np.zeros((nbatch, max_impacts))
+    imp_block = np.zeros((nbatch, max_impacts), np.int64)
+    imp_peak = np.zeros((nbatch, max_impacts))
+    for b in prange(nbatch):
+        open_imp = -np.ones(nb, np.int64)
+        y_end = np.zeros(n)
+        status[b] = integrate_core(y0[b], p[b], opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps,
+                                   store_idx, y_store[b], imp_time[b], imp_block[b], imp_peak[b], open_imp,
+                                   stats[b], y_end)
+    return status, y_store, stats, imp_time, imp_block, imp_peak
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def advance_batch(y, p, opts, t0, t1, rtol_vec, atol_vec, h0, h_max, max_steps):
+    """Advance a batch of states y[n_batch, n_state] from t0 to t1 in place (Kalman predict step).
+
+    No dense output is stored.  Returns (status[n_batch], stats[n_batch, N_STATS]).
+    """
+    nbatch = y.shape[0]
+    n = y.shape[1]
+    nb = opts[O_NBLOCKS]
+    stats = np.zeros((nbatch, N_STATS))
+    status = np.zeros(nbatch, np.int64)
+    t_out = np.array([t1])
+    store_idx = np.zeros(0, np.int64)
+    for b in prange(nbatch):
+        y_store = np.zeros((1, 0))
+        imp_time = np.zeros(0)
+        imp_block = np.zeros(0, np.int64)
+        imp_peak = np.zeros(0)
+        open_imp = -np.ones(nb, np.int64)
+        y_end = np.zeros(n)
+        status[b] = integrate_core(y[b].copy(), p[b], opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps,
+                                   store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats[b], y_end)
+        for i in range(n):
+            y[b, i] = y_end[i]
+    return status, stats
+
+
+@njit(cache=True, error_model="numpy")
+def outputs_from_states(t, y_full, p, opts):
+    """Penetrations δ (m, nb), normal forces F_n (m, nb) and bearing forces F_a (m, 4) at stored states."""
+    m = t.shape[0]
+    n = y_full.shape[1]
+    nb = opts[O_NBLOCKS]
+    work = prepare_work(p, opts)
+    dydt = np.empty(n)
+    delta = np.zeros((m, nb))
+    fn = np.zeros((m, nb))
+    fa = np.zeros((m, 4))
+    for i in range(m):
+        rhs(t[i], y_full[i], p, opts, dydt, work)
+        for k in range(nb):
+            delta[i, k] = work[k]
+            fn[i, k] = work[nb + k]
+        for j in range(4):
+            fa[i, j] = work[2 * nb + j]
+    return delta, fn, fa
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_once(t, y, p, opts):
+    """dy/dt at one state (allocating; for tests and the Python reference comparison)."""
+    dydt = np.zeros(y.shape[0])
+    work = prepare_work(p, opts)
+    rhs(t, y, p, opts, dydt, work)
+    return dydt
