@@ -6,7 +6,8 @@ Scaling conventions
 * :func:`amplitude_spectrum` -- one-sided, **peak** (zero-to-peak) amplitude [m]: a sinusoid of
   amplitude ``A`` at a bin centre reads ``A``.  The taper's coherent gain ``sum(w) / N`` is divided
   out; the DC bin is not doubled.  Between bins a Hann taper reads low by up to 15.1 % (scalloping,
-  -1.42 dB), a flat-top taper by < 0.1 %: use ``taper="flattop"`` for amplitudes off the bin grid.
+  -1.42 dB), scipy's flat-top taper by < 0.12 % (-0.01 dB): use ``taper="flattop"`` for
+  amplitudes off the bin grid.
 * :func:`psd` -- one-sided power spectral density [m^2/Hz] (``scipy.signal.welch``, density scaling:
   the taper's noise-equivalent bandwidth ``ENBW = fs sum(w^2) / sum(w)^2`` is divided out, so white
   noise of variance ``s^2`` reads ``2 s^2 / fs``, and the PSD integrates to the signal's variance).
@@ -321,8 +322,11 @@ def _without_orders(rec, n_orders: int):
     Removing the lines in the time domain keeps their taper side lobes (Hann: -31 dB, falling
     18 dB/octave) out of neighbouring bands, where with a 50 um 1X they would read ~0.5 um RMS.
     """
+    if n_orders <= 0:
+        return rec
     # Orders at or above Nyquist cannot be fitted (their sine column vanishes or aliases).
-    n_orders = min(n_orders, int(math.floor(0.5 * rec.sample_rate / rec.speed_hz - 1e-9)))
+    f1 = rec.require_speed("subtracting order components")
+    n_orders = min(n_orders, int(math.floor(0.5 * rec.sample_rate / f1 - 1e-9)))
     if n_orders <= 0:
         return rec
     k = np.arange(1, n_orders + 1, dtype=float)
@@ -337,8 +341,6 @@ def _without_orders(rec, n_orders: int):
 def _band_energy(rec, bands, exclude_orders, line_halfwidth, psd_kw, subtract_orders=None) -> xr.DataArray:
     if subtract_orders is None:
         subtract_orders = _SUBTRACT_ORDERS if exclude_orders else 0
-    if subtract_orders:
-        rec.require_speed("subtracting order components")
     p = _welch(_without_orders(rec, int(subtract_orders)), **psd_kw)
     df = p.attrs["resolution_hz"]
     half = _LINE_HALFWIDTH_BINS * df if line_halfwidth is None else float(line_halfwidth)
