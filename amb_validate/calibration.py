@@ -66,6 +66,7 @@ __all__ = [
     "quality_flags",
     "channel_flags",
     "speed_from_metadata",
+    "file_info",
     "PLANES",
     "AXES",
 ]
@@ -686,28 +687,42 @@ def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, war
         ``{channel: channel_flags(...)}``.
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
-    daq = rig.daq if rig else Daq()
-    linear = {p.channel: p.linear_range for p in rig.probes} if rig else {}
-    pulse = {rig.keyphasor.channel} if rig and rig.keyphasor else set()
     if channels is None:
-        channels = rig.channels if rig else [
-            n for n in raw.data_vars if np.issubdtype(raw[n].dtype, np.number) and raw[n].ndim == 1
-        ]
+        channels = rig.channels if rig else _numeric_channels(raw)
     flags = {}
     for name in channels:
-        volts, codes, scale = _channel_volts(raw, name, source)
-        flags[name] = channel_flags(
-            volts,
-            input_range=daq.input_range,
-            adc_bits=daq.adc_bits,
-            linear_range=linear.get(name),
-            flat_run_samples=None if name in pulse else daq.flat_run_samples,
-            scale=scale,
-            raw_codes=codes,
-        )
+        flags[name] = _flags_of(raw, name, _channel_volts(raw, name, source), rig)
     if warn:
         _warn_flags(source, flags, _stacklevel)
     return flags
+
+
+def _numeric_channels(raw: xr.Dataset) -> list[str]:
+    return [n for n in raw.data_vars if np.issubdtype(raw[n].dtype, np.number) and raw[n].ndim == 1]
+
+
+def _flags_of(raw: xr.Dataset, name: str, loaded: tuple, rig: Rig | None) -> dict:
+    """channel_flags of one loaded channel ``(volts, codes, scale)`` with the rig's (or default) settings.
+
+    Without a rig the DAQ range is checked only on channels in volts (or without units): a channel in
+    other units (current, a time column, ...) is not a ±10.4 V input.
+    """
+    volts, codes, scale = loaded
+    daq = rig.daq if rig else Daq()
+    input_range = daq.input_range
+    if rig is None and str(raw[name].attrs.get("units", "")) not in ("V", ""):
+        input_range = None
+    probe = next((p for p in rig.probes if p.channel == name), None) if rig else None
+    is_pulse = bool(rig and rig.keyphasor and rig.keyphasor.channel == name)
+    return channel_flags(
+        volts,
+        input_range=input_range,
+        adc_bits=daq.adc_bits,
+        linear_range=probe.linear_range if probe else None,
+        flat_run_samples=None if is_pulse else daq.flat_run_samples,
+        scale=scale,
+        raw_codes=codes,
+    )
 
 
 # --- speed from metadata ---------------------------------------------------------------------------
@@ -849,10 +864,11 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     dim, time = _common_time(raw, list(rig.channels), rig, source)
     n = time.size
 
-    volts = {}
-    for name in rig.channels:
-        volts[name] = _channel_volts(raw, name, source)[0]
-    flags = quality_flags(raw, rig, warn=warn, _stacklevel=4)
+    loaded = {name: _channel_volts(raw, name, source) for name in rig.channels}  # each read once (lazy files)
+    volts = {name: item[0] for name, item in loaded.items()}
+    flags = {name: _flags_of(raw, name, item, rig) for name, item in loaded.items()}
+    if warn:
+        _warn_flags(source, flags, stacklevel=3)
 
     displacement = _rotate(rig, volts, n)
     data_vars = {
@@ -905,3 +921,128 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
 
     coords = {"time": ("time", time, {"units": "s"}), "plane": list(rig.planes), "axis": list(AXES)}
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+# --- file summary (amb-validate info) --------------------------------------------------------------
+
+INFO_SCHEMA = "amb-validate-info/1"
+
+
+def _finite_or_none(value) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _attr_rate(var) -> float | None:
+    """The variable's ``sample_rate`` attr [Hz] if it is a positive finite number."""
+    try:
+        rate = float(var.attrs.get("sample_rate"))
+    except (TypeError, ValueError):
+        return None
+    return rate if math.isfinite(rate) and rate > 0 else None
+
+
+def _time_base(raw: xr.Dataset, dim: str, first_channel: str) -> dict:
+    n = int(raw.sizes[dim])
+    rate = None
+    if dim in raw.coords:
+        rate = _finite_or_none(_sample_rate(raw, first_channel, np.asarray(raw[dim].values, dtype=float)))
+    else:
+        rate = _attr_rate(raw[first_channel])
+    return {"dim": dim, "samples": n, "sample_rate": rate, "duration": n / rate if rate else None}
+
+
+def _roles(rig: Rig | None) -> dict[str, str]:
+    if rig is None:
+        return {}
+    roles = {p.channel: f"{p.plane}/{p.axis}" for p in rig.probes}
+    if rig.keyphasor:
+        roles[rig.keyphasor.channel] = "keyphasor"
+    return roles
+
+
+def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
+    """Summary of a raw recording (what ``amb-validate info`` prints); JSON-ready (no NaN, only
+    str/int/float/bool/None/lists/dicts).  Keys are documented in ``docs/info_json.md``.
+
+    Parameters
+    ----------
+    raw : xarray.Dataset
+        From :func:`amb_validate.io.read`.
+    rig : Rig, optional
+        Channels must exist (ChannelError otherwise); gives channel roles, the DAQ range, the probes'
+        linear ranges for the flags, and the speed from the keyphasor.
+
+    Returns
+    -------
+    dict
+        See ``docs/info_json.md``.
+    """
+    source = str(raw.attrs.get("source_file", "<dataset>"))
+    if rig is not None:
+        _check_channels(raw, rig, source)
+    names = _numeric_channels(raw)
+    roles = _roles(rig)
+    channels, flags, bases = [], {}, {}
+    keyphasor_volts = None
+    for name in names:
+        var = raw[name]
+        loaded = _channel_volts(raw, name, source)  # loads a lazy channel once for min/max and flags
+        volts = loaded[0]
+        finite = volts[np.isfinite(volts)] if not np.isfinite(volts).all() else volts
+        dim = var.dims[0]
+        if dim not in bases:
+            bases[dim] = _time_base(raw, dim, name)
+        rate = _attr_rate(var) or bases[dim]["sample_rate"]
+        channels.append({
+            "name": name,
+            "units": str(var.attrs.get("units", "")),
+            "role": roles.get(name),
+            "time_dim": dim,
+            "samples": int(var.size),
+            "sample_rate": rate,
+            "min": float(finite.min()) if finite.size else None,
+            "max": float(finite.max()) if finite.size else None,
+        })
+        flags[name] = _flags_of(raw, name, loaded, rig)
+        if rig is not None and rig.keyphasor and name == rig.keyphasor.channel:
+            keyphasor_volts = (volts, dim)
+
+    main = bases.get("time") or (max(bases.values(), key=lambda b: b["samples"]) if bases else
+                                 {"samples": 0, "sample_rate": None, "duration": None})
+    speed_rpm, speed_source, revolutions = None, None, None
+    if keyphasor_volts is not None:
+        kp = rig.keyphasor
+        volts, dim = keyphasor_volts
+        time = np.asarray(raw[dim].values, dtype=float) if dim in raw.coords else np.arange(volts.size) / main["sample_rate"]
+        events = _speed.keyphasor_events(volts, time, kp.threshold, kp.edge,
+                                         hysteresis=kp.hysteresis, min_interval=kp.min_interval)
+        if events.size >= 2:
+            speed_rpm, speed_source, revolutions = _speed.mean_speed_rpm(events), "keyphasor", int(events.size - 1)
+        else:
+            warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, no speed "
+                          "(check threshold/edge in the rig file)", DataQualityWarning, stacklevel=2)
+    if speed_rpm is None:
+        speed_rpm = speed_from_metadata(raw)
+        speed_source = "metadata" if speed_rpm is not None else None
+
+    synthetic = raw.attrs.get("synthetic")
+    return {
+        "schema": INFO_SCHEMA,
+        "file": source,
+        "format": str(raw.attrs.get("format", "")) or None,
+        "file_status": str(raw.attrs.get("file_status", "")) or None,
+        "start_time": str(raw.attrs["start_time"]) if raw.attrs.get("start_time") else None,
+        "synthetic": None if synthetic is None else str(synthetic),
+        "samples": main["samples"],
+        "sample_rate": main["sample_rate"],
+        "duration": main["duration"],
+        "units": sorted({c["units"] for c in channels}),
+        "time_bases": list(bases.values()),
+        "channels": channels,
+        "quality_flags": flags,
+        "speed_rpm": speed_rpm,
+        "speed_source": speed_source,
+        "revolutions": revolutions,
+        "rig": None if rig is None else {"file": rig.path, "sha256": rig.sha256, "name": rig.name},
+    }

@@ -59,4 +59,282 @@ def main(argv=None):
 # Each command: @cli.command(...) + @_clean_errors, options parsed here, work done by the library.
 # (Edit only your own command's block; add new ones above the END marker with str_replace.)
 
+# --- info (owner: calibration) ---
+
+
+def _fmt_number(value, spec: str = ".6g") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _fmt_flags(entry: dict) -> str:
+    """Non-zero flags of one channel, e.g. ``nan 3, clipped 12``; ``-`` if none."""
+    parts = [f"{flag} {item['count']}" for flag, item in entry.items()
+             if isinstance(item, dict) and item.get("count")]
+    return ", ".join(parts) or "-"
+
+
+def _info_table(info: dict) -> str:
+    """Human-readable form of :func:`amb_validate.calibration.file_info` (µm and r/min only here)."""
+    status = info["file_status"] or "unknown"
+    lines = [
+        f"file         {info['file']}",
+        f"format       {info['format'] or '?'} ({status})",
+        f"start time   {info['start_time'] or 'unknown'}",
+        f"samples      {info['samples']} at {_fmt_number(info['sample_rate'])} Hz, "
+        f"duration {_fmt_number(info['duration'])} s",
+        f"units        {', '.join(u or '(none)' for u in info['units']) or '-'}",
+    ]
+    if info["speed_rpm"] is not None:
+        revs = f", {info['revolutions']} revolutions" if info["revolutions"] else ""
+        lines.append(f"speed        {info['speed_rpm']:.6g} r/min ({info['speed_source']}{revs})")
+    else:
+        lines.append("speed        unknown (no keyphasor via --rig, no speed_rpm/rpm property in the file)")
+    if info["rig"]:
+        lines.append(f"rig          {info['rig']['file']}")
+    if info["synthetic"] is not None:
+        lines.append(f"synthetic    {info['synthetic']}")
+    if len(info["time_bases"]) > 1:
+        bases = "; ".join(f"{b['dim']}: {b['samples']} at {_fmt_number(b['sample_rate'])} Hz" for b in info["time_bases"])
+        lines.append(f"time bases   {bases}")
+    header = ("channel", "role", "units", "samples", "rate [Hz]", "min", "max", "flags")
+    rows = [
+        (c["name"], c["role"] or "-", c["units"] or "-", str(c["samples"]), _fmt_number(c["sample_rate"]),
+         _fmt_number(c["min"]), _fmt_number(c["max"]), _fmt_flags(info["quality_flags"].get(c["name"], {})))
+        for c in info["channels"]
+    ]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    lines.append("")
+    for row in [header, *rows]:
+        lines.append("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+    return "\n".join(lines)
+
+
+@cli.command("info")
+@click.argument("file", type=click.Path(dir_okay=True, path_type=str))
+@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
+              help="Rig description (TOML): channel roles, DAQ range, linear ranges, speed from the keyphasor.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output (keys: docs/info_json.md).")
+@_clean_errors
+def info_command(file, rig_path, as_json):
+    """Channels, sample rate, duration, file status, quality flags and speed of a recording FILE."""
+    import json
+
+    from amb_validate.calibration import file_info, load_rig
+    from amb_validate.io import read
+
+    rig = load_rig(rig_path) if rig_path else None
+    raw = read(file)
+    try:
+        info = file_info(raw, rig)
+    finally:
+        raw.close()
+    click.echo(json.dumps(info, indent=2) if as_json else _info_table(info))
+
+
+# --- compare (owner: compare/report) ---
+
+_NETCDF_SUFFIXES = (".nc", ".nc4", ".netcdf", ".cdf")
+
+
+def _parse_window(text):
+    """``T0:T1`` [s] -> (t0, t1); one clear error otherwise."""
+    from amb_validate.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        t0, t1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--window {text!r}: expected T0:T1 in seconds, e.g. 0.02:0.1") from None
+    return t0, t1
+
+
+def _parse_tolerances(items) -> dict:
+    from amb_validate.errors import InputError
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--tolerance {item!r}: expected KEY=VALUE, e.g. ptp_rel=0.1")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--tolerance {item!r}: {value!r} is not a number") from None
+    return out
+
+
+def _read_record(path, rig, rpm):
+    """A file as a common-data-model Dataset: netCDF files holding ``displacement`` as they are, raw
+    recordings (TDMS/LVM/CSV, volts) through the rig file."""
+    from pathlib import Path
+
+    import xarray as xr
+
+    from amb_validate.calibration import to_displacement
+    from amb_validate.errors import FormatError, InputError
+    from amb_validate.io import read
+    from amb_validate.io._files import checked_file
+
+    p = checked_file(path)
+    if p.suffix.lower() in _NETCDF_SUFFIXES:
+        try:
+            ds = xr.load_dataset(p)
+        except (OSError, ValueError) as exc:
+            raise FormatError(f"{p}: cannot be read as netCDF ({exc})") from None
+        if "displacement" not in ds.variables:
+            raise InputError(f"{p}: netCDF file has no 'displacement' variable (not a record in the common data model)")
+        if ds.attrs.get("source_file") and ds.attrs["source_file"] != str(p):
+            ds.attrs["origin_source_file"] = ds.attrs["source_file"]
+        ds.attrs["source_file"] = str(p)
+        if rpm is not None:
+            ds.attrs["speed_rpm"] = float(rpm)
+        return ds
+    raw = read(p)
+    if "displacement" in raw.variables:
+        return raw
+    if rig is None:
+        raise InputError(f"{p}: is a raw recording in volts; give the rig file with --rig FILE (probe channels "
+                         "and sensitivities; recordings made by `amb-validate synth` use data/rigs/emulator_rig.toml)")
+    return to_displacement(raw, rig, speed_rpm=rpm)
+
+
+def _matched_simulation(record, params, *, blocks, window, rpm):
+    """``simulate_matched`` over the record's samples, only up to the end of the comparison window."""
+    import numpy as np
+
+    from amb_validate.sim.simulate import simulate_matched
+
+    if window is not None:
+        t = record["time"].values
+        speed = rpm or record.attrs.get("speed_rpm") or 600.0
+        t_stop = window[1] + 2 * 60.0 / float(speed)  # a little margin past the window end
+        if t_stop < t[-1]:
+            record = record.isel(time=slice(0, int(np.searchsorted(t, t_stop)) + 1))
+    kw = {"blocks": blocks}
+    if rpm is not None:
+        kw["rpm"] = rpm
+    return simulate_matched(record, params, **kw).to_dataset()
+
+
+@cli.command("compare")
+@click.argument("measured", type=click.Path(dir_okay=True, path_type=str))
+@click.option("--sim", "run_sim", is_flag=True,
+              help="Run the reference model at MEASURED's speed and sample times (with blocks) and compare; "
+                   "with --baseline also without blocks at the baseline's speed and sample times.")
+@click.option("--simulated", "simulated_path", type=click.Path(path_type=str), default=None,
+              help="Compare with this record instead of running the model (a saved simulation .nc, or a "
+                   "second recording).")
+@click.option("--baseline", "baseline_path", type=click.Path(path_type=str), default=None,
+              help="Recording of the same rig WITHOUT assault blocks: reductions 1 - with/without.")
+@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
+              help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
+@click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
+              help="Model parameter file (TOML); default data/params/paper.toml.")
+@click.option("--rpm", type=float, default=None,
+              help="Shaft speed [r/min], overriding the keyphasor / file metadata.")
+@click.option("--window", "window_text", default=None, metavar="T0:T1",
+              help="Time window [s] compared in every record (default: from --settle to the end).")
+@click.option("--settle", type=float, default=0.02, show_default=True,
+              help="Start of the default window [s] (skips the simulation's start-up).")
+@click.option("--tolerance", "tolerance_items", multiple=True, metavar="KEY=VALUE",
+              help="Pass/fail limit, repeatable: ptp_rel, ptp_rev_rel, smax_rel, amp_1x_rel, phase_deg, "
+                   "semi_axes_rel, tilt_deg, mean_offset_m, lsd_db, reduction_abs.")
+@click.option("--channel", "channels", multiple=True, metavar="PLANE.AXIS",
+              help="Channels the tolerances check and the table shows, repeatable (default all), e.g. left.x.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="Write comparison.json, comparison.nc, PNG figures and report.html here (created if missing).")
+@click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
+@_clean_errors
+def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, rpm, window_text,
+                    settle, tolerance_items, channels, out_dir, as_json):
+    """Compare recording MEASURED with the reference model (or another record).
+
+    \b
+    What is compared:
+      --sim                  MEASURED vs the matched simulation (with blocks)
+      --sim --baseline B     also B vs the matched simulation without blocks,
+                             and the reductions 1 - with/without, measured next
+                             to simulated and the paper's 30 % / 35 % (left x p-p)
+      --simulated FILE       MEASURED vs FILE (no model run)
+      --baseline B only      the measured reductions (B = without blocks)
+      nothing                a summary of MEASURED alone
+    Records are aligned on a common steady-state window of whole keyphasor
+    revolutions at a common sample rate; differences are simulated relative to
+    measured.  Raw recordings (TDMS/LVM/CSV) need --rig; netCDF records in the
+    common data model (e.g. a saved simulation) do not.
+
+    \b
+    Exit status: 0 done (tolerances met or none given), 1 a tolerance is
+    exceeded, 2 bad input.
+    """
+    import json as _json
+
+    from tqdm import tqdm
+
+    from amb_validate.calibration import load_rig
+    from amb_validate.compare import compare
+    from amb_validate.errors import InputError
+    from amb_validate.report.provenance import collect
+
+    if run_sim and simulated_path:
+        raise InputError("--sim and --simulated exclude each other (run the model, or compare with a file)")
+    window = _parse_window(window_text)
+    tolerances = _parse_tolerances(tolerance_items)
+    if tolerances and not (run_sim or simulated_path):
+        raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
+    steps = 2 + bool(baseline_path) + bool(run_sim) * (1 + bool(baseline_path)) + bool(out_dir)
+    with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, disable=None, leave=False) as bar:
+        def step(what):
+            bar.set_postfix_str(what)
+            bar.update(0)
+
+        step("reading")
+        rig = load_rig(rig_path) if rig_path else None
+        meas = _read_record(measured, rig, rpm)
+        bar.update(1)
+        base = sim = base_sim = None
+        params = None
+        if baseline_path:
+            step("reading baseline")
+            base = _read_record(baseline_path, rig, rpm)
+            bar.update(1)
+        if simulated_path:
+            sim = _read_record(simulated_path, rig, rpm)
+        if run_sim:
+            from amb_validate.model.params import load_params
+
+            params = load_params(params_path)
+            step("simulating with blocks")
+            sim = _matched_simulation(meas, params, blocks=True, window=window, rpm=rpm)
+            bar.update(1)
+            if base is not None:
+                step("simulating without blocks")
+                base_sim = _matched_simulation(base, params, blocks=False, window=window, rpm=rpm)
+                bar.update(1)
+        step("comparing")
+        cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
+                      settle=settle, tolerances=tolerances or None, channels=list(channels) or None)
+        bar.update(1)
+        options = {"sim": run_sim, "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
+                   "channels": list(channels), "alignment": cmp.options}
+        cmp.provenance = collect({"measured": measured, "baseline_measured": baseline_path,
+                                  "simulated": simulated_path},
+                                 params=(params.source_file or params_path) if params is not None else None,
+                                 rig=rig_path, options=options, argv=sys.argv)
+        written = None
+        if out_dir:
+            step("writing report")
+            written = cmp.save(out_dir, provenance=cmp.provenance)
+            bar.update(1)
+    if as_json:
+        click.echo(cmp.to_json())
+    else:
+        click.echo(cmp.table(list(channels) or None))
+        if written:
+            click.echo(f"\nreport: {written['html']}")
+    if cmp.passed is False:
+        sys.exit(EXIT_TOLERANCE_EXCEEDED)
+
+
 # --- END of commands ---

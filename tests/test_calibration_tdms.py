@@ -3,7 +3,7 @@
 1. A synthetic TDMS file written with nptdms.TdmsWriter, calibrated with the shipped example rig
    (``data/rigs/example_rig.toml``: ±45° probes, 20 mV/µm, 2.5 V zero gap, keyphasor): the recovered
    orbit, speed and shaft angle are compared with the closed form the file was written from.
-2. The real DAQmx file ``daqmx_interleaved_int16.tdms`` (``/work/shared/realdata``, skipped if absent)
+2. The real DAQmx file ``daqmx_interleaved_int16.tdms`` (``realdata`` fixture, skipped if absent)
    with a rig mapping four of its seven channels: the displacement equals (V - V0)/S computed from the
    values npTDMS itself reads (npTDMS is the referee for what a TDMS file holds).
 """
@@ -23,7 +23,6 @@ from amb_validate.calibration import load_rig, to_displacement  # noqa: E402
 from amb_validate.io import read  # noqa: E402
 
 EXAMPLE_RIG = Path(__file__).resolve().parents[1] / "data" / "rigs" / "example_rig.toml"
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 FS = 50_000.0
 RPM = 12_000.0
 
@@ -88,11 +87,8 @@ def test_example_rig_end_to_end(tmp_path):
                           "Displacement/right_y", "Keyphasor/kp"}
 
 
-REAL_FILE = REALDATA / "daqmx_interleaved_int16.tdms"
-
-
-@pytest.mark.skipif(not REAL_FILE.exists(), reason="shared/realdata not available")
-def test_real_daqmx_file_four_channels(tmp_path):
+def test_real_daqmx_file_four_channels(tmp_path, realdata):
+    real_file = realdata / "daqmx_interleaved_int16.tdms"
     names = ["First  Channel", "Second Chan", "Third Chan", "Fourth Chan"]
     slots = [("left", "x"), ("left", "y"), ("right", "x"), ("right", "y")]
     blocks = []
@@ -106,9 +102,9 @@ def test_real_daqmx_file_four_channels(tmp_path):
     rig_path.write_text("\n".join(blocks), encoding="utf-8")
     rig = load_rig(rig_path)
 
-    ds = to_displacement(read(REAL_FILE), rig)
+    ds = to_displacement(read(real_file), rig)
 
-    referee = nptdms.TdmsFile.read(str(REAL_FILE))["Layer Data"]
+    referee = nptdms.TdmsFile.read(str(real_file))["Layer Data"]
     for name, (plane, axis) in zip(names, slots):
         volts = referee[name][:]
         expected = -(volts - 2.5) / 2e4  # axis-aligned probes, sign -1: d = -(V - V0)/S
