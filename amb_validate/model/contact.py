@@ -7,6 +7,7 @@ docs/model_equations.md for the equations and options this module implements.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -326,7 +327,10 @@ def hertz_contact_time_quadrature(mass: float, contact_stiffness: float, v_in: f
     p = exponent + 1.0
     d_max = (p * mass * v_in**2 / (2.0 * contact_stiffness)) ** (1.0 / p)
     # u = δ/δ_max; the integrand 1/sqrt(1 − u^p) has an integrable end singularity: quad's 'alg' weight
-    value, _ = quad(lambda u: np.sqrt((1.0 - u) / (1.0 - u**p)), 0.0, 1.0, weight="alg", wvar=(0.0, -0.5))
+    def smooth_part(u):  # sqrt((1 − u)/(1 − u^p)) → sqrt(1/p) as u → 1
+        return math.sqrt((1.0 - u) / (1.0 - u**p)) if u < 1.0 else math.sqrt(1.0 / p)
+
+    value, _ = quad(smooth_part, 0.0, 1.0, weight="alg", wvar=(0.0, -0.5), epsabs=0.0, epsrel=1e-12)
     return 2.0 * d_max / v_in * value
 
 
