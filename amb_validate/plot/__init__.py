@@ -1,1 +1,26 @@
-"""plot layer (see DESIGN.md)."""
+"""plot layer (see DESIGN.md): matplotlib figures, matplotlib imported inside functions only.
+
+Figures are built on :class:`matplotlib.figure.Figure` directly, not through ``pyplot``: they need no
+GUI backend (saving uses Agg, so headless machines and CI work) and are not kept alive by pyplot's
+figure manager.  Jupyter still shows them (``display(fig)``).
+"""
+
+from __future__ import annotations
+
+
+def new_figure(nrows=1, ncols=1, *, figsize=(9.0, 6.0), **subplot_kw):
+    """A pyplot-free Figure with a grid of axes: returns ``(fig, axes)``, ``axes`` a 2-D array."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, **subplot_kw)
+    return fig, axes
+
+
+def figure_png(fig, dpi=110) -> bytes:
+    """The figure as PNG bytes (Agg)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()

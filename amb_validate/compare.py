@@ -1,0 +1,832 @@
+"""Measured versus simulated: align two records, compute every metric on both, their differences, the
+reduction with assault blocks, and a verdict against user tolerances.
+
+Alignment (what :func:`compare` does before any metric)
+------------------------------------------------------
+1. **Common sample rate.**  When the records' sample rates differ (by more than 1e-9 relative), the
+   faster one is resampled to the slower rate: ``scipy.signal.resample_poly`` (anti-aliased polyphase
+   filter, ``padtype="line"``) when the ratio is a fraction with a denominator <= 1000, else an
+   8th-order Butterworth low-pass at 0.4 x the new rate (zero phase, ``sosfiltfilt``) followed by
+   linear interpolation.  ``rotor_angle`` is interpolated linearly (it is smooth).  Comparing a 1 MHz
+   simulation with a 25 kHz measurement on the simulation's own grid would credit the simulation
+   with peaks the DAQ cannot see.
+2. **Steady-state window.**  The same time window ``(t0, t1)`` [s] is applied to every record's own
+   time coordinate; by default ``t0 = settle`` (0.02 s: the simulator starts from rest and its AMB
+   loop needs a few milliseconds to settle) and ``t1`` = the end of the record.
+3. **Whole revolutions, 1X phase reference.**  Each record is cut to whole revolutions, from one
+   keyphasor mark (``rotor_angle`` = 0 mod 2 pi, the shaft angle for a simulation) to a later one, and
+   all records keep the same number of revolutions (the smallest available), so that window
+   peak-to-peak values (which grow with the number of revolutions when amplitudes vary from cycle to
+   cycle) are compared like for like and the traces overlay in phase when plotted from the window
+   start.  Without ``rotor_angle`` revolutions are blocks of ``fs / f`` samples from the first sample
+   in the window (``f`` from ``speed_rpm``), and 1X phases are not comparable (reported as NaN).
+
+Differences (always *simulated relative to measured*)
+-----------------------------------------------------
+``ptp_rel``            S(p-p) over the window: ``sim / meas - 1`` per probe [-]
+``ptp_rev_mean_rel``   mean of the per-revolution p-p: ``sim / meas - 1`` [-]
+``smax_rel``           ISO 7919-1 S_max per plane: ``sim / meas - 1`` [-]
+``amplitude_1x_rel``   1X amplitude (zero-to-peak): ``sim / meas - 1`` [-]
+``phase_1x_error``     1X phase lag ``sim - meas`` wrapped to (-pi, pi] [rad]
+``semi_major_rel``     1X ellipse semi-major axis per plane ``sim / meas - 1`` [-]
+``semi_minor_rel``     1X ellipse semi-minor axis per plane ``sim / meas - 1`` [-]
+``tilt_error``         ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad]
+``mean_position_difference``  mean (static) position ``sim - meas`` [m]
+``lsd_db``             log-spectral distance [dB] between the Welch PSDs (both with the measured
+                       record's default segment length, Hann, 50 % overlap):
+                       ``sqrt(mean_f (10 log10(P_sim(f) / P_meas(f)))^2)`` over the band
+                       ``[0.25 X, min(10 X, fs/2)]``, each PSD floored at ``-80 dB`` below the
+                       larger of the two PSD maxima in the band (so bins where both spectra are at the
+                       noise floor of a double-precision simulation do not dominate).  0 dB for identical
+                       spectra; a uniform amplitude ratio ``a`` over bins above the floor gives
+                       ``|20 log10 a|``.
+
+Reductions (with two records per side)
+--------------------------------------
+With ``baseline_measured`` (and/or ``baseline_simulated``) = the record *without* assault blocks, the
+reduction of a metric is ``1 - with / without`` per side, as in the paper, whose values for the
+left-journal x-direction peak-to-peak are shown alongside (:data:`PAPER_PTP_REDUCTION`, quoted, never
+adjusted).
+
+Tolerances and verdict
+----------------------
+``tolerances`` maps keys of :data:`TOLERANCE_KEYS` to limits, e.g. ``{"ptp_rel": 0.1,
+"phase_deg": 10}``.  Each check takes the largest absolute value over the selected channels and
+passes when it is <= the limit.  No tolerances: no verdict (``Comparison.verdict is None``).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+import xarray as xr
+
+from amb_validate.errors import DataQualityWarning, InputError
+from amb_validate.metrics._common import nested_dict
+from amb_validate.metrics.orbit import ellipse_1x, mean_position
+from amb_validate.metrics.ptp import peak_to_peak, peak_to_peak_per_revolution, smax
+from amb_validate.metrics.spectra import amplitude_spectrum, psd
+
+__all__ = [
+    "compare",
+    "Comparison",
+    "reduction",
+    "TOLERANCE_KEYS",
+    "PAPER_PTP_REDUCTION",
+    "DEFAULT_SETTLE",
+    "SCHEMA",
+]
+
+SCHEMA = "amb_validate.compare/1"
+
+#: Default start of the steady-state window [s] (see the module docstring).
+DEFAULT_SETTLE = 0.02
+#: Log-spectral-distance band in shaft orders, and the PSD floor relative to the larger maximum [dB].
+LSD_BAND_ORDERS = (0.25, 10.0)
+LSD_FLOOR_DB = -80.0
+#: Relative speed difference above which compare() warns that the records are not at the same speed.
+SPEED_MISMATCH = 0.01
+
+ROLES = ("measured", "simulated", "baseline_measured", "baseline_simulated")
+
+#: The paper's peak-to-peak reductions (left journal, x direction, 12 000 r/min), quoted from the text.
+PAPER_PTP_REDUCTION = {
+    "reference": (
+        "Zhu Yili, Zhang Yongchun, 'Influences of Assault Blocks on Rotor Vibrations in AMB System', "
+        "Changzhou Institute of Technology"
+    ),
+    "channel": "left.x",
+    "speed_rpm": 12000.0,
+    "simulated": 0.35,
+    "measured": 0.30,
+    "quote_simulated": (
+        "Sec. 4 (Fig. 5, left journal, X direction, 0-0.1 s, 12 000 r/min): "
+        "'the vibration amplitude has been reduced by about 35%'"
+    ),
+    "quote_measured": (
+        "Sec. 5 (Fig. 7, left radial sensor, X direction, 12 000 r/min): "
+        "'the peak to peak amplitude has been reduced about 30%'"
+    ),
+}
+
+# metric name -> how its tolerance is checked: (difference variable, scale to the tolerance's unit,
+# description).  A list of variables means the check takes the worst of them.
+TOLERANCE_KEYS = {
+    "ptp_rel": (["ptp_rel"], 1.0, "relative S(p-p) error over the window, |sim/meas - 1| [-]"),
+    "ptp_rev_rel": (["ptp_rev_mean_rel"], 1.0, "relative error of the mean per-revolution p-p [-]"),
+    "smax_rel": (["smax_rel"], 1.0, "relative ISO S_max error per plane [-]"),
+    "amp_1x_rel": (["amplitude_1x_rel"], 1.0, "relative 1X amplitude error [-]"),
+    "phase_deg": (["phase_1x_error"], 180.0 / math.pi, "1X phase error, wrapped to +-180 [deg]"),
+    "semi_axes_rel": (["semi_major_rel", "semi_minor_rel"], 1.0, "relative error of the 1X ellipse semi-axes [-]"),
+    "tilt_deg": (["tilt_error"], 180.0 / math.pi, "1X ellipse tilt error, wrapped to +-90 [deg]"),
+    "mean_offset_m": (["mean_position_difference"], 1.0, "difference of the mean (static) positions [m]"),
+    "lsd_db": (["lsd_db"], 1.0, "log-spectral distance of the PSDs over the band [dB]"),
+    "reduction_abs": (["reduction_ptp_difference"], 1.0,
+                      "difference of the p-p reductions, |r_sim - r_meas| (needs both baselines) [-]"),
+}
+
+# Metrics whose reduction (1 - with / without) is reported.
+_REDUCED = ("ptp", "ptp_rev_mean", "smax", "amplitude_1x")
+
+
+# ------------------------------------------------------------------------------------------------
+# Public API
+# ------------------------------------------------------------------------------------------------
+
+
+def compare(
+    measured,
+    simulated=None,
+    *,
+    baseline_measured=None,
+    baseline_simulated=None,
+    window=None,
+    settle=DEFAULT_SETTLE,
+    tolerances=None,
+    channels=None,
+) -> "Comparison":
+    """Compare a measured record with a simulated one (see the module docstring for every definition).
+
+    Parameters
+    ----------
+    measured : xarray.Dataset
+        Common data model (``displacement(time, plane, axis)`` [m], optional ``rotor_angle`` [rad]);
+        the reference side.  With assault blocks when baselines are given.
+    simulated : xarray.Dataset, optional
+        Same layout (e.g. ``simulate_matched(...).to_dataset()``).  None: only the measured side (and
+        its reduction against ``baseline_measured``) is summarised.
+    baseline_measured, baseline_simulated : xarray.Dataset, optional
+        The records without assault blocks, for the reductions ``1 - with / without``.
+    window : (float, float), optional
+        Time window ``(t0, t1)`` [s] applied to every record's own time; default ``(settle, end)``.
+    settle : float
+        Start of the default window [s].
+    tolerances : dict, optional
+        ``{key: limit}`` with keys from :data:`TOLERANCE_KEYS`; gives a verdict.
+    channels : sequence of str, optional
+        Channels the verdict checks, as ``"plane.axis"`` (e.g. ``["left.x"]``); default all.
+
+    Returns
+    -------
+    Comparison
+    """
+    records = {"measured": measured, "simulated": simulated,
+               "baseline_measured": baseline_measured, "baseline_simulated": baseline_simulated}
+    records = {role: ds for role, ds in records.items() if ds is not None}
+    if simulated is None and tolerances:
+        raise InputError("tolerances need a simulated record to compare with (none was given)")
+    tol = _check_tolerances(tolerances, records)
+    for role, ds in records.items():
+        _check_layout(ds, role)
+    _check_same_channels(records)
+    chans = _check_channels(channels, records["measured"])
+
+    fs = min(_sample_rate(ds) for ds in records.values())
+    aligned, options = _align(records, fs, window, settle)
+    _warn_speed_mismatch(aligned)
+
+    metrics = {role: _side_metrics(ex, pad) for role, (ex, pad) in aligned.items()}
+    per_rev = {role: m.pop("_per_revolution") for role, m in metrics.items()}
+    differences = None
+    spectra = {role: m.pop("_spectrum") for role, m in metrics.items()}
+    records_for_psd = {role: m.pop("_record") for role, m in metrics.items()}
+    if simulated is not None:
+        differences = _differences(metrics["measured"], metrics["simulated"])
+        differences["lsd_db"] = _lsd(records_for_psd["measured"], records_for_psd["simulated"], options)
+    reductions = _reductions(metrics)
+    if differences is not None and reductions is not None and "reduction_ptp_difference" in reductions:
+        differences["reduction_ptp_difference"] = reductions.pop("reduction_ptp_difference")
+
+    cmp = Comparison(
+        metrics={role: _to_nested(m) for role, m in metrics.items()},
+        differences=None if differences is None else _to_nested(differences),
+        reductions=None if reductions is None else {side: _to_nested(r) for side, r in reductions.items()},
+        per_revolution={role: _nest(d) for role, d in per_rev.items()},
+        tolerances=tol,
+        options=options | {"channels_checked": chans},
+        sources={role: str(ds.attrs.get("source_file", "")) for role, ds in records.items()},
+        paper=dict(PAPER_PTP_REDUCTION),
+        aligned={role: ex for role, (ex, _) in aligned.items()},
+        padded={role: pad for role, (_, pad) in aligned.items()},
+        spectra=spectra,
+    )
+    cmp.verdict = _verdict(cmp, tol, chans) if tol else None
+    return cmp
+
+
+def reduction(without, with_blocks, **kw) -> dict:
+    """Reduction ``1 - with / without`` of the headline metrics between two records of one kind.
+
+    A convenience around :func:`compare` (``with_blocks`` as the main record, ``without`` as its
+    baseline); same keywords.  Returns ``{metric: {plane: {axis: r}}}`` (per-plane metrics
+    ``{plane: r}``), ``r`` a fraction [-] (0.3 = 30 % smaller with blocks).
+    """
+    cmp = compare(with_blocks, baseline_measured=without, **kw)
+    return cmp.reductions["measured"]
+
+
+@dataclass
+class Comparison:
+    """Result of :func:`compare`.  Numbers are SI (m, rad) or dimensionless fractions; nested plain
+    dicts ``{plane: {axis: value}}`` (per-plane metrics ``{plane: value}``), NaN stored as None.
+
+    Attributes
+    ----------
+    metrics : dict
+        ``{role: {name: nested}}``, role in ``measured, simulated, baseline_measured,
+        baseline_simulated``; names ``ptp_m``, ``ptp_rev_mean_m``, ``ptp_rev_std_m``, ``ptp_rev_max_m``,
+        ``ptp_rev_min_m``, ``smax_m``, ``mean_position_m``, ``amplitude_1x_m``, ``phase_1x_rad``,
+        ``semi_major_m``, ``semi_minor_m``, ``tilt_rad``, ``whirl``.
+    differences : dict or None
+        Simulated relative to measured (names in the module docstring); None without a simulation.
+    reductions : dict or None
+        ``{"measured"|"simulated": {metric: nested}}`` fractions ``1 - with / without``.
+    per_revolution : dict
+        ``{role: {plane: {axis: [p-p of each revolution]}}}`` [m].
+    tolerances, verdict : dict or None
+        The limits asked for and ``{"passed": bool, "checks": [...]}``.
+    options : dict
+        How the records were aligned (window per role, revolutions, sample rate, resampling, band).
+    sources : dict
+        ``{role: source file}``.
+    paper : dict
+        :data:`PAPER_PTP_REDUCTION`.
+    provenance : dict
+        Filled by :meth:`save` / the CLI (package versions, files and their sha256, command line).
+    aligned, padded, spectra : dict
+        The aligned records (whole revolutions, common rate; ``padded`` with one more sample at each
+        end, as the per-revolution metrics need) and their amplitude spectra, for the plots; not part
+        of the JSON (empty after :meth:`from_json`).
+    """
+
+    metrics: dict
+    differences: dict | None
+    reductions: dict | None
+    per_revolution: dict
+    tolerances: dict | None
+    options: dict
+    sources: dict
+    paper: dict
+    verdict: dict | None = None
+    provenance: dict = field(default_factory=dict)
+    aligned: dict = field(default_factory=dict, repr=False)
+    padded: dict = field(default_factory=dict, repr=False)
+    spectra: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def passed(self) -> bool | None:
+        """True / False when tolerances were given, None otherwise."""
+        return None if self.verdict is None else bool(self.verdict["passed"])
+
+    @property
+    def roles(self) -> list:
+        return [r for r in ROLES if r in self.metrics]
+
+    # -- serialisation --------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """Everything but the traces, as plain JSON-ready Python objects."""
+        return copy.deepcopy({
+            "schema": SCHEMA,
+            "sources": self.sources,
+            "options": self.options,
+            "metrics": self.metrics,
+            "differences": self.differences,
+            "reductions": self.reductions,
+            "per_revolution": self.per_revolution,
+            "paper": self.paper,
+            "tolerances": self.tolerances,
+            "verdict": self.verdict,
+            "provenance": self.provenance,
+        })
+
+    def to_json(self, indent=1) -> str:
+        """JSON text of :meth:`to_dict` (NaN as null, strict JSON)."""
+        return json.dumps(_json_safe(self.to_dict()), indent=indent, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Comparison":
+        if d.get("schema") != SCHEMA:
+            raise InputError(f"not a comparison of schema {SCHEMA!r} (schema = {d.get('schema')!r})")
+        return cls(
+            metrics=d["metrics"], differences=d["differences"], reductions=d["reductions"],
+            per_revolution=d["per_revolution"], tolerances=d["tolerances"], options=d["options"],
+            sources=d["sources"], paper=d["paper"], verdict=d["verdict"], provenance=d.get("provenance") or {},
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> "Comparison":
+        """Inverse of :meth:`to_json` (the traces and spectra are not stored, so trace, orbit and
+        spectrum plots are unavailable on the result)."""
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"comparison JSON is malformed: {exc}") from None
+        return cls.from_dict(d)
+
+    def to_dataset(self) -> xr.Dataset:
+        """The numbers as one netCDF-safe Dataset.
+
+        Variables ``<metric>(role, plane[, axis])``, ``diff_<name>(plane[, axis])``,
+        ``reduction_<metric>(side, plane[, axis])``, ``ptp_per_revolution(role, plane, axis,
+        revolution)``, ``spectrum_<role>(frequency_<role>, plane, axis)``; attrs ``verdict``,
+        ``tolerances``, ``options``, ``sources``, ``paper``, ``provenance`` (JSON strings).
+        """
+        out = xr.Dataset()
+        roles = self.roles
+        for name in self.metrics[roles[0]]:
+            if name == "whirl":
+                continue
+            arrays = [_from_nested(self.metrics[r][name]) for r in roles]
+            out[name] = xr.concat(arrays, dim="role").assign_coords(role=roles)
+        out["whirl"] = xr.concat([_from_nested(self.metrics[r]["whirl"]).astype(str) for r in roles],
+                                 dim="role").assign_coords(role=roles)
+        for name, nested in (self.differences or {}).items():
+            out[f"diff_{name}"] = _from_nested(nested)
+        if self.reductions:
+            sides = list(self.reductions)
+            for name in self.reductions[sides[0]]:
+                arrays = [_from_nested(self.reductions[s][name]) for s in sides]
+                out[f"reduction_{name}"] = xr.concat(arrays, dim="side").assign_coords(side=sides)
+        out["ptp_per_revolution"] = xr.concat(
+            [_from_nested(self.per_revolution[r]) for r in roles], dim="role").assign_coords(role=roles)
+        out["ptp_per_revolution"].attrs["units"] = "m"
+        for role, spec in self.spectra.items():
+            out[f"spectrum_{role}"] = spec.rename(frequency=f"frequency_{role}")
+        for key in ("verdict", "tolerances", "options", "sources", "paper", "provenance"):
+            out.attrs[key] = json.dumps(_json_safe(getattr(self, key)))
+        out.attrs["schema"] = SCHEMA
+        return out
+
+    # -- display and output ---------------------------------------------------------------------
+
+    def table(self, channels=None) -> str:
+        """The at-a-glance text table (µm, degrees, %) the CLI prints; ``channels`` (``"plane.axis"``)
+        restricts its rows."""
+        from amb_validate.report.text import format_table
+
+        return format_table(self, channels)
+
+    def plot(self) -> dict:
+        """Figures ``{name: matplotlib Figure}``: ``traces``, ``orbits``, ``spectra`` (need the aligned
+        records, i.e. not after :meth:`from_json`) and ``ptp_per_revolution``."""
+        from amb_validate.plot.compare import comparison_figures
+
+        return comparison_figures(self)
+
+    def save(self, directory, *, provenance=None) -> dict:
+        """Write ``comparison.json``, ``comparison.nc``, the PNG figures and a self-contained
+        ``report.html`` into ``directory`` (created if missing), each atomically; never overwrites
+        an input file.  Returns ``{name: path}``."""
+        from amb_validate.report.html import save_report
+
+        return save_report(self, directory, provenance=provenance)
+
+
+# ------------------------------------------------------------------------------------------------
+# Input checks
+# ------------------------------------------------------------------------------------------------
+
+
+def _name(ds, role) -> str:
+    return str((getattr(ds, "attrs", {}) or {}).get("source_file") or f"<{role} dataset>")
+
+
+def _check_layout(ds, role) -> None:
+    if not isinstance(ds, xr.Dataset):
+        raise InputError(f"<{role}>: expected an xarray Dataset in the common data model, got {type(ds).__name__}")
+    if "displacement" not in ds.variables:
+        raise InputError(f"{_name(ds, role)}: the {role} record has no 'displacement' variable "
+                         "(convert raw volts with calibration.to_displacement first)")
+    if set(ds["displacement"].dims) != {"time", "plane", "axis"}:
+        raise InputError(f"{_name(ds, role)}: displacement must have dims (time, plane, axis), "
+                         f"has {ds['displacement'].dims}")
+    axes = [str(a) for a in ds["axis"].values]
+    if "x" not in axes or "y" not in axes:
+        raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")
+    if "rotor_angle" not in ds.variables and ds.attrs.get("speed_rpm") is None:
+        raise InputError(f"{_name(ds, role)}: the {role} record has neither 'rotor_angle' nor a "
+                         "'speed_rpm' attribute; revolutions cannot be found (give the speed)")
+
+
+def _labels(ds):
+    return [str(p) for p in ds["plane"].values], [str(a) for a in ds["axis"].values]
+
+
+def _check_same_channels(records) -> None:
+    ref = _labels(records["measured"])
+    for role, ds in records.items():
+        if _labels(ds) != ref:
+            raise InputError(f"{_name(ds, role)}: planes/axes {_labels(ds)} differ from the measured "
+                             f"record's {ref}")
+
+
+def _check_channels(channels, ds) -> list:
+    planes, axes = _labels(ds)
+    every = [f"{p}.{a}" for p in planes for a in axes]
+    if channels is None:
+        return every
+    chans = [str(c) for c in ([channels] if isinstance(channels, str) else channels)]
+    bad = [c for c in chans if c not in every]
+    if bad or not chans:
+        raise InputError(f"unknown channel(s) {bad or chans}; use plane.axis among {', '.join(every)}")
+    return chans
+
+
+def _check_tolerances(tolerances, records) -> dict | None:
+    if not tolerances:
+        return None
+    out = {}
+    for key, value in dict(tolerances).items():
+        if key not in TOLERANCE_KEYS:
+            raise InputError(f"unknown tolerance {key!r}; known: {', '.join(TOLERANCE_KEYS)}")
+        try:
+            limit = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"tolerance {key} = {value!r} is not a number") from None
+        if not (math.isfinite(limit) and limit >= 0):
+            raise InputError(f"tolerance {key} = {value!r} must be a finite number >= 0")
+        out[key] = limit
+    if "reduction_abs" in out and not {"baseline_measured", "baseline_simulated"} <= set(records):
+        raise InputError("tolerance reduction_abs needs both baselines (a measured and a simulated "
+                         "record without blocks)")
+    if "phase_deg" in out:
+        for role in ("measured", "simulated"):
+            if role in records and "rotor_angle" not in records[role].variables:
+                raise InputError(f"{_name(records[role], role)}: tolerance phase_deg needs a 1X phase "
+                                 f"reference, but the {role} record has no rotor_angle (keyphasor)")
+    return out
+
+
+def _sample_rate(ds) -> float:
+    fs = ds.attrs.get("sample_rate")
+    if fs is not None:
+        return float(fs)
+    t = np.asarray(ds["time"].values, dtype=float)
+    if t.size < 2:
+        raise InputError(f"{_name(ds, 'input')}: fewer than 2 samples")
+    return float((t.size - 1) / (t[-1] - t[0]))
+
+
+# ------------------------------------------------------------------------------------------------
+# Alignment
+# ------------------------------------------------------------------------------------------------
+
+
+def _core(ds) -> xr.Dataset:
+    """Only what the comparison uses: displacement, rotor_angle and the scalar attrs."""
+    keep = ["displacement"] + (["rotor_angle"] if "rotor_angle" in ds.variables else [])
+    out = ds[keep].transpose("time", "plane", "axis")
+    attrs = {k: v for k, v in ds.attrs.items() if isinstance(v, (str, int, float))}
+    out.attrs = attrs
+    return out
+
+
+def resample(ds: xr.Dataset, sample_rate: float) -> xr.Dataset:
+    """``displacement`` (and ``rotor_angle``) at ``sample_rate`` [Hz], anti-aliased (module docstring).
+
+    The new time base starts at the record's first sample and never runs past its last.
+    """
+    fs = _sample_rate(ds)
+    t = np.asarray(ds["time"].values, dtype=float)
+    x = np.asarray(ds["displacement"].transpose("time", "plane", "axis").values, dtype=float)
+    ratio = sample_rate / fs
+    frac = Fraction(ratio).limit_denominator(1000)
+    if abs(float(frac) - ratio) <= 1e-9 * ratio:
+        import scipy.signal
+
+        y = scipy.signal.resample_poly(x, frac.numerator, frac.denominator, axis=0, padtype="line")
+        t_new = t[0] + np.arange(y.shape[0]) / sample_rate
+        method = f"resample_poly up={frac.numerator} down={frac.denominator}"
+    else:
+        import scipy.signal
+
+        sos = scipy.signal.butter(8, 0.4 * sample_rate, fs=fs, output="sos")
+        xf = scipy.signal.sosfiltfilt(sos, x, axis=0)
+        n_new = int(math.floor((t[-1] - t[0]) * sample_rate + 1e-9)) + 1
+        t_new = t[0] + np.arange(n_new) / sample_rate
+        flat = xf.reshape(x.shape[0], -1)
+        y = np.stack([np.interp(t_new, t, flat[:, c]) for c in range(flat.shape[1])], axis=1).reshape(
+            (n_new,) + x.shape[1:])
+        method = "butterworth-8 low-pass at 0.4 fs_new + linear interpolation"
+    keep = t_new <= t[-1] + 1e-12 * max(1.0, abs(t[-1]))
+    t_new, y = t_new[keep], y[keep]
+    out = xr.Dataset(
+        {"displacement": (("time", "plane", "axis"), y, dict(ds["displacement"].attrs))},
+        coords={"time": t_new, "plane": ds["plane"].values, "axis": ds["axis"].values},
+        attrs=dict(ds.attrs) | {"sample_rate": float(sample_rate), "resampled_from_hz": fs,
+                                "resampling": method},
+    )
+    if "rotor_angle" in ds.variables:
+        out["rotor_angle"] = ("time", np.interp(t_new, t, np.asarray(ds["rotor_angle"].values, float)),
+                              dict(ds["rotor_angle"].attrs))
+    return out
+
+
+def _revolution_starts(ds, t0, t1, role) -> np.ndarray:
+    """Global sample indices of the starts of revolutions inside [t0, t1] (each boundary followed by
+    at least one more), i.e. ``n + 1`` boundaries for ``n`` whole revolutions."""
+    t = np.asarray(ds["time"].values, dtype=float)
+    inside = np.flatnonzero((t >= t0) & (t <= t1))
+    if inside.size < 2:
+        raise InputError(f"{_name(ds, role)}: window ({t0:g}, {t1:g}) s holds fewer than 2 samples "
+                         f"(record spans {t[0]:g} to {t[-1]:g} s)")
+    i_lo, i_hi = int(inside[0]), int(inside[-1])
+    if "rotor_angle" in ds.variables:
+        # a boundary is a change of turn between two samples, as in metrics.revolution_bounds, so it
+        # is never the record's first sample and padding one sample before it is always possible; the
+        # sample before the window is included so that a mark exactly at t0 is found
+        j = max(i_lo - 1, 0)
+        turn = np.floor(np.asarray(ds["rotor_angle"].values[j:i_hi + 1], float) / (2 * math.pi))
+        starts = np.flatnonzero(np.diff(turn)) + 1 + j
+    else:
+        per_rev = _sample_rate(ds) * 60.0 / float(ds.attrs["speed_rpm"])
+        n_rev = int(math.floor((i_hi + 1 - i_lo) / per_rev + 1e-9))
+        starts = i_lo + np.rint(np.arange(n_rev + 1) * per_rev).astype(np.int64)
+    return starts
+
+
+def _align(records, fs, window, settle):
+    """Resample to ``fs``, cut the window and the same number of whole revolutions from each record.
+
+    Returns ``{role: (exact, padded)}`` and the options dict; ``exact`` holds the whole revolutions
+    only, ``padded`` one more sample at each end (for the per-revolution metrics, which detect a
+    revolution boundary as a change of turn between two samples).
+    """
+    resampled = {}
+    for role, ds in records.items():
+        core = _core(ds)
+        if abs(_sample_rate(core) / fs - 1.0) > 1e-9:
+            core = resample(core, fs)
+        resampled[role] = core
+    if window is None:
+        if not (math.isfinite(float(settle)) and settle >= 0):
+            raise InputError(f"settle must be a time >= 0 [s], got {settle!r}")
+        t0, t1 = float(settle), math.inf
+    else:
+        try:
+            t0, t1 = (float(v) for v in window)
+        except (TypeError, ValueError):
+            raise InputError(f"window must be a pair (t0, t1) [s], got {window!r}") from None
+        if not t1 > t0:
+            raise InputError(f"window ({t0:g}, {t1:g}) s is empty (t1 must exceed t0)")
+    starts = {role: _revolution_starts(ds, t0, t1, role) for role, ds in resampled.items()}
+    n_rev = min(s.size - 1 for s in starts.values())
+    if n_rev < 1:
+        short = min(starts, key=lambda r: starts[r].size)
+        raise InputError(f"{_name(records[short], short)}: the window ({t0:g}, {t1:g}) s holds no whole "
+                         "revolution; use a longer record or window")
+    aligned, windows = {}, {}
+    for role, ds in resampled.items():
+        i0, i1 = int(starts[role][0]), int(starts[role][n_rev])
+        exact = ds.isel(time=slice(i0, i1))
+        pad_lo = 1 if ("rotor_angle" in ds.variables and i0 > 0) else 0
+        pad_hi = 1 if ("rotor_angle" in ds.variables and i1 < ds.sizes["time"]) else 0
+        padded = ds.isel(time=slice(i0 - pad_lo, i1 + pad_hi))
+        aligned[role] = (exact, padded)
+        t = exact["time"].values
+        windows[role] = [float(t[0]), float(t[-1])]
+    options = {
+        "window_requested_s": None if window is None else [t0, t1],
+        "settle_s": float(settle) if window is None else None,
+        "window_s": windows,
+        "n_revolutions": int(n_rev),
+        "sample_rate_hz": float(fs),
+        "resampled": {role: ds.attrs.get("resampling") for role, ds in resampled.items()
+                      if "resampling" in ds.attrs},
+        "kind": {role: str(records[role].attrs.get("kind", "")) for role in resampled},
+        "phase_reference": {role: ("rotor_angle" if "rotor_angle" in ds.variables else "window start")
+                            for role, ds in resampled.items()},
+        "speed_rpm": {role: _speed_rpm(ex) for role, (ex, _) in aligned.items()},
+    }
+    return aligned, options
+
+
+def _speed_rpm(ds) -> float:
+    if "rotor_angle" in ds.variables:
+        a = np.asarray(ds["rotor_angle"].values, float)
+        t = np.asarray(ds["time"].values, float)
+        # whole revolutions: angle(t_last + dt) - angle(t0) = 2 pi n; use the slope over the samples
+        return float(np.polyfit(t - t[0], a, 1)[0] * 60.0 / (2 * math.pi))
+    return float(ds.attrs["speed_rpm"])
+
+
+def _warn_speed_mismatch(aligned) -> None:
+    speeds = {role: _speed_rpm(ex) for role, (ex, _) in aligned.items()}
+    ref = speeds["measured"]
+    for role, s in speeds.items():
+        if abs(s / ref - 1.0) > SPEED_MISMATCH:
+            warnings.warn(f"{_name(aligned[role][0], role)}: {role} speed {s:.6g} r/min differs from the "
+                          f"measured {ref:.6g} r/min by more than {SPEED_MISMATCH:.0%}",
+                          DataQualityWarning, stacklevel=3)
+
+
+# ------------------------------------------------------------------------------------------------
+# Metrics, differences, reductions
+# ------------------------------------------------------------------------------------------------
+
+
+def _side_metrics(exact, padded) -> dict:
+    """Every metric of one aligned record (xarray objects; the ``_`` keys are for plots / LSD)."""
+    ptp = peak_to_peak(exact)
+    per_rev = peak_to_peak_per_revolution(padded)
+    s = smax(exact, diameter=False)
+    e = ellipse_1x(padded)
+    spec = amplitude_spectrum(exact)
+    has_angle = "rotor_angle" in exact.variables
+    return {
+        "ptp": ptp,
+        "ptp_rev_mean": per_rev["mean"],
+        "ptp_rev_std": per_rev["std"],
+        "ptp_rev_max": per_rev["max"],
+        "ptp_rev_min": per_rev["min"],
+        "smax": s["smax"],
+        "mean_position": mean_position(exact),
+        "amplitude_1x": e["amplitude_1x"],
+        "phase_1x": e["phase_1x"] if has_angle else xr.full_like(e["phase_1x"], np.nan),
+        "semi_major": e["semi_major"],
+        "semi_minor": e["semi_minor"],
+        "tilt": e["tilt"],
+        "whirl": e["whirl"],
+        "_per_revolution": per_rev["ptp"].transpose("plane", "axis", "revolution"),
+        "_spectrum": spec,
+        "_record": exact,  # the PSDs need a segment length common to both sides: see _lsd
+    }
+
+
+_UNIT_SUFFIX = {
+    "ptp": "_m", "ptp_rev_mean": "_m", "ptp_rev_std": "_m", "ptp_rev_max": "_m", "ptp_rev_min": "_m",
+    "smax": "_m", "mean_position": "_m", "amplitude_1x": "_m", "phase_1x": "_rad", "semi_major": "_m",
+    "semi_minor": "_m", "tilt": "_rad", "whirl": "",
+}
+
+
+def _wrap(angle, period):
+    """Wrap to (-period/2, period/2]."""
+    w = np.mod(np.asarray(angle, float) + period / 2, period) - period / 2
+    return np.where(w <= -period / 2, w + period, w)
+
+
+def _rel(sim, meas):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return sim / meas - 1.0
+
+
+def _differences(m, s) -> dict:
+    out = {
+        "ptp_rel": _rel(s["ptp"], m["ptp"]),
+        "ptp_rev_mean_rel": _rel(s["ptp_rev_mean"], m["ptp_rev_mean"]),
+        "smax_rel": _rel(s["smax"], m["smax"]),
+        "amplitude_1x_rel": _rel(s["amplitude_1x"], m["amplitude_1x"]),
+        "phase_1x_error": xr.apply_ufunc(_wrap, s["phase_1x"] - m["phase_1x"], kwargs={"period": 2 * math.pi}),
+        "semi_major_rel": _rel(s["semi_major"], m["semi_major"]),
+        "semi_minor_rel": _rel(s["semi_minor"], m["semi_minor"]),
+        "tilt_error": xr.apply_ufunc(_wrap, s["tilt"] - m["tilt"], kwargs={"period": math.pi}),
+        "mean_position_difference": s["mean_position"] - m["mean_position"],
+    }
+    for name, da in out.items():
+        da.attrs = {"units": "rad" if name.endswith("error") else ("m" if name.endswith("difference") else "1")}
+    return out
+
+
+def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict) -> xr.DataArray:
+    """Log-spectral distance [dB] per probe (definition in the module docstring)."""
+    p_m = psd(meas)
+    nperseg = min(int(p_m.attrs["nperseg"]), sim.sizes["time"])
+    if nperseg != p_m.attrs["nperseg"]:
+        p_m = psd(meas, nperseg=nperseg)
+    p_s = psd(sim, nperseg=nperseg)
+    f1 = options["speed_rpm"]["measured"] / 60.0
+    lo = LSD_BAND_ORDERS[0] * f1
+    hi = min(LSD_BAND_ORDERS[1] * f1, 0.5 * options["sample_rate_hz"])
+    freq = p_m["frequency"].values
+    sel = (freq >= lo) & (freq <= hi)
+    if np.count_nonzero(sel) < 2:
+        raise InputError(f"log-spectral distance: the band {lo:g}-{hi:g} Hz holds fewer than 2 PSD bins")
+    a = p_m.values[sel]
+    b = p_s.values[sel]
+    floor = np.maximum(a.max(axis=0), b.max(axis=0)) * 10.0 ** (LSD_FLOOR_DB / 10.0)
+    d = 10.0 * np.log10(np.maximum(b, floor) / np.maximum(a, floor))
+    lsd = np.sqrt(np.mean(d * d, axis=0))
+    options["lsd"] = {"band_hz": [float(lo), float(hi)], "nperseg": int(nperseg),
+                      "resolution_hz": float(p_m.attrs["resolution_hz"]), "floor_db": LSD_FLOOR_DB,
+                      "taper": "hann", "overlap": 0.5}
+    out = xr.DataArray(lsd, dims=("plane", "axis"), coords={"plane": p_m["plane"].values,
+                                                            "axis": p_m["axis"].values})
+    out.attrs["units"] = "dB"
+    return out
+
+
+def _reductions(metrics) -> dict | None:
+    out = {}
+    for side, base in (("measured", "baseline_measured"), ("simulated", "baseline_simulated")):
+        if side in metrics and base in metrics:
+            out[side] = {name: 1.0 - metrics[side][name] / metrics[base][name] for name in _REDUCED}
+    if not out:
+        return None
+    if len(out) == 2:
+        out["reduction_ptp_difference"] = out["simulated"]["ptp"] - out["measured"]["ptp"]
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Verdict
+# ------------------------------------------------------------------------------------------------
+
+
+def _values_at(nested, chans):
+    """(channel, value) for the selected ``plane.axis`` channels of a nested per-probe dict; a per-plane
+    dict gives (plane, value) once per plane."""
+    seen = set()
+    for c in chans:
+        plane, axis = c.split(".", 1)
+        v = nested.get(plane)
+        if isinstance(v, dict):
+            yield c, v.get(axis)
+        elif plane not in seen:
+            seen.add(plane)
+            yield plane, v
+
+
+def _verdict(cmp: Comparison, tol: dict, chans: list) -> dict:
+    checks = []
+    for key, limit in tol.items():
+        names, scale, description = TOLERANCE_KEYS[key]
+        worst_value, worst_channel, missing = -1.0, None, []
+        for name in names:
+            for chan, v in _values_at(cmp.differences[name], chans):
+                if v is None or not math.isfinite(v):
+                    missing.append(chan)
+                    continue
+                if abs(v) * scale > worst_value:
+                    worst_value, worst_channel = abs(v) * scale, chan
+        ok = not missing and worst_value <= limit
+        checks.append({
+            "key": key, "limit": limit, "value": None if worst_channel is None else worst_value,
+            "channel": worst_channel, "passed": bool(ok), "description": description,
+            "not_available": sorted(set(missing)),
+        })
+    return {"passed": all(c["passed"] for c in checks), "checks": checks}
+
+
+# ------------------------------------------------------------------------------------------------
+# Plain nested dicts <-> xarray
+# ------------------------------------------------------------------------------------------------
+
+
+def _to_nested(d: dict) -> dict:
+    out = {}
+    for name, da in d.items():
+        key = name + _UNIT_SUFFIX.get(name, "")
+        if "revolution" in da.dims:
+            out[key] = {str(p): {str(a): [_plain(v) for v in da.sel(plane=p, axis=a).values]
+                                 for a in da["axis"].values} for p in da["plane"].values}
+        else:
+            out[key] = nested_dict(da)
+    return out
+
+
+def _nest(da: xr.DataArray):
+    return _to_nested({"value": da})["value"]
+
+
+def _plain(v):
+    v = v.item() if isinstance(v, np.generic) else v
+    return None if isinstance(v, float) and math.isnan(v) else v
+
+
+def _from_nested(obj) -> xr.DataArray:
+    """Inverse of the nesting: {plane: {axis: v | [v...]}} or {plane: v} -> DataArray."""
+    planes = list(obj)
+    first = obj[planes[0]]
+    if isinstance(first, dict):
+        axes = list(first)
+        if isinstance(first[axes[0]], list):
+            data = [[[np.nan if v is None else v for v in obj[p][a]] for a in axes] for p in planes]
+            return xr.DataArray(np.asarray(data, float), dims=("plane", "axis", "revolution"),
+                                coords={"plane": planes, "axis": axes})
+        data = [[_nan(obj[p][a]) for a in axes] for p in planes]
+        return xr.DataArray(np.asarray(data), dims=("plane", "axis"), coords={"plane": planes, "axis": axes})
+    return xr.DataArray(np.asarray([_nan(obj[p]) for p in planes]), dims=("plane",), coords={"plane": planes})
+
+
+def _nan(v):
+    return np.nan if v is None else v
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

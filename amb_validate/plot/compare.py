@@ -1,0 +1,162 @@
+"""Figures of a :class:`amb_validate.compare.Comparison`: trace, orbit and spectrum overlays and the
+peak-to-peak of every revolution.  Displacements in µm, times in ms (display units only).
+
+Every record is plotted from the start of its aligned window, which is a keyphasor mark (shaft angle
+0 mod 2 pi) when the record has ``rotor_angle``: at equal speeds the traces therefore overlay in 1X
+phase without any further shift.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amb_validate.plot import new_figure
+
+UM = 1e6
+MS = 1e3
+
+STYLE = {
+    "measured": {"color": "#1f3b73", "linestyle": "-", "label": "measured"},
+    "simulated": {"color": "#d1495b", "linestyle": "--", "label": "simulated"},
+    "baseline_measured": {"color": "#7f8fa6", "linestyle": "-", "label": "measured, no blocks"},
+    "baseline_simulated": {"color": "#edae9a", "linestyle": "--", "label": "simulated, no blocks"},
+}
+ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # main records on top
+
+
+def _roles(cmp, source) -> list:
+    return [r for r in ORDER if r in source]
+
+
+def _grid(cmp, **kw):
+    ref = next(iter(cmp.aligned.values())) if cmp.aligned else None
+    planes = [str(p) for p in ref["plane"].values] if ref is not None else list(cmp.per_revolution["measured"])
+    axes = [str(a) for a in ref["axis"].values] if ref is not None else list(
+        cmp.per_revolution["measured"][planes[0]])
+    fig, ax = new_figure(len(planes), len(axes), **kw)
+    return fig, ax, planes, axes
+
+
+def trace_overlay(cmp, revolutions=5):
+    """Displacement [µm] against time from the window start [ms], per probe, first ``revolutions``."""
+    fig, ax, planes, axes = _grid(cmp, figsize=(10.0, 6.5), sharex=True)
+    n_rev = min(int(revolutions), cmp.options["n_revolutions"])
+    for role in _roles(cmp, cmp.aligned):
+        ds = cmp.aligned[role]
+        t = ds["time"].values - ds["time"].values[0]
+        t_end = n_rev * 60.0 / cmp.options["speed_rpm"][role]
+        keep = t < t_end
+        for i, p in enumerate(planes):
+            for j, a in enumerate(axes):
+                y = ds["displacement"].sel(plane=p, axis=a).values[keep] * UM
+                ax[i, j].plot(t[keep] * MS, y, lw=1.2, **STYLE[role])
+    for i, p in enumerate(planes):
+        for j, a in enumerate(axes):
+            ax[i, j].set_title(f"{p} {a}", fontsize=10)
+            ax[i, j].set_ylabel("displacement [µm]")
+            ax[i, j].grid(alpha=0.3)
+    for j in range(len(axes)):
+        ax[-1, j].set_xlabel("time from a keyphasor mark [ms]")
+    ax[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"Displacement, first {n_rev} revolutions of the aligned window")
+    return fig
+
+
+def orbit_overlay(cmp):
+    """Shaft-centre orbit per plane [µm]: raw samples (thin) and the 1X ellipse (thick, dot at the
+    keyphasor mark)."""
+    from amb_validate.metrics.orbit import orbit_1x
+
+    planes = [str(p) for p in next(iter(cmp.aligned.values()))["plane"].values]
+    fig, ax = new_figure(1, len(planes), figsize=(5.0 * len(planes), 5.2))
+    for role in _roles(cmp, cmp.aligned):
+        ds = cmp.padded.get(role, cmp.aligned[role])
+        raw = cmp.aligned[role]["displacement"]
+        filt = orbit_1x(ds)
+        n_per_rev = int(round(cmp.options["sample_rate_hz"] * 60.0 / cmp.options["speed_rpm"][role]))
+        for i, p in enumerate(planes):
+            st = dict(STYLE[role])
+            label = st.pop("label")
+            ax[0, i].plot(raw.sel(plane=p, axis="x") * UM, raw.sel(plane=p, axis="y") * UM,
+                          lw=0.5, alpha=0.45, color=st["color"], linestyle="-")
+            fx = filt.sel(plane=p, axis="x").values[: n_per_rev + 1] * UM
+            fy = filt.sel(plane=p, axis="y").values[: n_per_rev + 1] * UM
+            ax[0, i].plot(fx, fy, lw=2.0, label=f"{label} (1X)", **st)
+            if "rotor_angle" in ds.variables:
+                mark = np.argmin(np.mod(ds["rotor_angle"].values, 2 * np.pi))
+                ax[0, i].plot(filt.sel(plane=p, axis="x").values[mark] * UM,
+                              filt.sel(plane=p, axis="y").values[mark] * UM, "o", color=st["color"], ms=5)
+    for i, p in enumerate(planes):
+        ax[0, i].set_title(f"{p} plane", fontsize=10)
+        ax[0, i].set_xlabel("x [µm]")
+        ax[0, i].set_ylabel("y [µm]")
+        ax[0, i].set_aspect("equal", adjustable="datalim")
+        ax[0, i].grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=8, loc="best")
+    fig.suptitle("Orbits: samples (thin) and 1X ellipse (thick; dot = keyphasor mark)")
+    return fig
+
+
+def spectrum_overlay(cmp, max_order=10.0):
+    """Peak amplitude spectrum [µm] (Hann) per probe, up to ``max_order`` x the shaft speed."""
+    fig, ax, planes, axes = _grid(cmp, figsize=(10.0, 6.5), sharex=True)
+    f1 = cmp.options["speed_rpm"]["measured"] / 60.0
+    f_max = min(max_order * f1, 0.5 * cmp.options["sample_rate_hz"])
+    floor = np.inf
+    for role in _roles(cmp, cmp.spectra):
+        spec = cmp.spectra[role]
+        f = spec["frequency"].values
+        keep = (f > 0) & (f <= f_max)
+        for i, p in enumerate(planes):
+            for j, a in enumerate(axes):
+                y = spec.sel(plane=p, axis=a).values[keep] * UM
+                ax[i, j].semilogy(f[keep], y, lw=1.0, **STYLE[role])
+                floor = min(floor, np.nanmax(y) * 1e-5)
+    for i, p in enumerate(planes):
+        for j, a in enumerate(axes):
+            for k in range(1, int(f_max / f1) + 1):
+                ax[i, j].axvline(k * f1, color="0.6", lw=0.6, ls=":")
+            ax[i, j].set_title(f"{p} {a}", fontsize=10)
+            ax[i, j].set_ylabel("amplitude 0-pk [µm]")
+            if np.isfinite(floor) and floor > 0:
+                ax[i, j].set_ylim(bottom=floor)
+            ax[i, j].grid(alpha=0.3)
+    for j in range(len(axes)):
+        ax[-1, j].set_xlabel("frequency [Hz] (dotted: shaft orders)")
+    ax[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle("Amplitude spectrum of the aligned window")
+    return fig
+
+
+def ptp_per_revolution(cmp):
+    """Peak-to-peak displacement of every revolution [µm], per probe (needs no traces)."""
+    fig, ax, planes, axes = _grid(cmp, figsize=(10.0, 6.0), sharex=True)
+    for role in _roles(cmp, cmp.per_revolution):
+        st = dict(STYLE[role])
+        for i, p in enumerate(planes):
+            for j, a in enumerate(axes):
+                v = np.asarray([np.nan if x is None else x for x in cmp.per_revolution[role][p][a]]) * UM
+                ax[i, j].plot(np.arange(1, v.size + 1), v, marker="o", ms=3, lw=1.0, **st)
+    for i, p in enumerate(planes):
+        for j, a in enumerate(axes):
+            ax[i, j].set_title(f"{p} {a}", fontsize=10)
+            ax[i, j].set_ylabel("p-p per revolution [µm]")
+            ax[i, j].set_ylim(bottom=0)
+            ax[i, j].grid(alpha=0.3)
+    for j in range(len(axes)):
+        ax[-1, j].set_xlabel("revolution in the aligned window")
+    ax[0, 0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Peak-to-peak displacement of every revolution")
+    return fig
+
+
+def comparison_figures(cmp) -> dict:
+    """``{name: Figure}``; the trace-based figures only when the comparison holds the traces."""
+    figs = {}
+    if cmp.aligned:
+        figs["traces"] = trace_overlay(cmp)
+        figs["orbits"] = orbit_overlay(cmp)
+    if cmp.spectra:
+        figs["spectra"] = spectrum_overlay(cmp)
+    figs["ptp_per_revolution"] = ptp_per_revolution(cmp)
+    return figs

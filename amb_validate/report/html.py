@@ -1,0 +1,125 @@
+"""Self-contained HTML summary of a comparison (figures embedded as base64 PNG data URIs, inline CSS,
+no external references) and :func:`save_report`, which writes it with the JSON, netCDF and PNG files."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+
+from amb_validate.report import provenance as _prov
+from amb_validate.report.files import output_dir, write_atomic, write_netcdf_atomic
+from amb_validate.report.text import header_lines, metric_rows, reduction_rows
+
+FILES = {"json": "comparison.json", "netcdf": "comparison.nc", "html": "report.html"}
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 72em;
+       color: #1b1b1b; line-height: 1.4; }
+h1 { font-size: 1.5em; } h2 { font-size: 1.15em; margin-top: 1.8em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; font-size: 0.9em; margin: 0.5em 0; }
+th, td { padding: 0.2em 0.7em; border-bottom: 1px solid #e4e4e4; text-align: right; }
+th { background: #f2f2f2; } td.l, th.l { text-align: left; }
+.verdict { display: inline-block; padding: 0.3em 0.9em; border-radius: 4px; font-weight: bold; }
+.pass { background: #d9f2d9; color: #14521a; } .fail { background: #f8d7da; color: #7a1620; }
+.none { background: #eee; color: #444; }
+img { max-width: 100%; border: 1px solid #ddd; margin: 0.4em 0; }
+pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+.note { color: #555; font-size: 0.9em; }
+"""
+
+
+def _e(x) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _table(header, rows, left=2) -> str:
+    def cells(row, tag):
+        return "".join(f'<{tag} class="l">{_e(c)}</{tag}>' if i < left else f"<{tag}>{_e(c)}</{tag}>"
+                       for i, c in enumerate(row))
+    body = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in rows)
+    return f"<table><thead><tr>{cells(header, 'th')}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _verdict_html(cmp) -> str:
+    if cmp.verdict is None:
+        return '<p><span class="verdict none">no verdict: no tolerances given</span></p>'
+    ok = cmp.verdict["passed"]
+    banner = f'<p><span class="verdict {"pass" if ok else "fail"}">{"PASS" if ok else "FAIL"}</span></p>'
+    rows = [[c["key"], c["description"], "n/a" if c["value"] is None else f"{c['value']:.4g}",
+             f"{c['limit']:g}", c["channel"] or "", "ok" if c["passed"] else "EXCEEDED"]
+            for c in cmp.verdict["checks"]]
+    return banner + _table(["tolerance", "meaning", "worst value", "limit", "at", "result"], rows, left=2)
+
+
+def _provenance_html(prov: dict) -> str:
+    rows = [["created (UTC)", prov.get("created_utc", "")]]
+    git = prov.get("git")
+    rows.append(["git commit", "unknown" if not git else git["commit"] + (" (modified tree)" if git["dirty"] else "")])
+    rows += [[name, v or "not installed"] for name, v in (prov.get("versions") or {}).items()]
+    rows.append(["platform", prov.get("platform", "")])
+    files = [[role, e["path"], e["sha256"] or "unreadable"] for role, e in (prov.get("inputs") or {}).items() if e]
+    for label in ("params_file", "rig_file"):
+        e = prov.get(label)
+        if e:
+            files.append([label.replace("_", " "), e["path"], e["sha256"] or "unreadable"])
+    out = _table(["item", "value"], rows, left=1)
+    if files:
+        out += "<h3>Input files</h3>" + _table(["role", "path", "sha256"], files, left=3)
+    out += "<h3>Command line</h3><pre>" + _e(" ".join(prov.get("command_line") or [])) + "</pre>"
+    out += "<h3>Options</h3><pre>" + _e(json.dumps(prov.get("options") or {}, indent=1)) + "</pre>"
+    return out
+
+
+def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
+    """The HTML text.  ``images`` = ``{name: png bytes}`` (embedded as data URIs)."""
+    prov = provenance if provenance is not None else cmp.provenance
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<title>amb_validate comparison</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>amb_validate: measured vs simulated</h1>",
+        _verdict_html(cmp),
+        "<h2>Records and alignment</h2><pre>" + _e("\n".join(header_lines(cmp))) + "</pre>",
+        "<h2>Metrics</h2>",
+        "<p class='note'>Differences are simulated relative to measured: relative errors sim/meas - 1, "
+        "phase and tilt errors sim - meas (wrapped), positions sim - meas.</p>",
+        _table(*metric_rows(cmp)),
+    ]
+    if cmp.reductions:
+        parts += ["<h2>Reduction with assault blocks (1 - with / without)</h2>", _table(*reduction_rows(cmp)),
+                  f"<p class='note'>Paper values quoted from {_e(cmp.paper['reference'])}: "
+                  f"{_e(cmp.paper['quote_measured'])}; {_e(cmp.paper['quote_simulated'])}.</p>"]
+    parts.append("<h2>Figures</h2>")
+    for name, png in images.items():
+        data = base64.b64encode(png).decode("ascii")
+        parts.append(f"<figure><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
+                     f"<figcaption class='note'>{_e(name)}</figcaption></figure>")
+    parts += ["<h2>Provenance</h2>", _provenance_html(prov or {}), "</body></html>"]
+    return "\n".join(parts)
+
+
+def save_report(cmp, directory, *, provenance=None) -> dict:
+    """Write ``comparison.json``, ``comparison.nc``, ``<figure>.png`` and ``report.html`` atomically.
+
+    ``provenance`` (from :func:`amb_validate.report.provenance.collect`) defaults to the comparison's
+    own, or one collected from its source files.  No file named in it (nor a source file) is ever
+    overwritten.  Returns ``{name: Path}``.
+    """
+    from amb_validate.plot import figure_png
+
+    d = output_dir(directory)
+    if provenance is not None:
+        cmp.provenance = provenance
+    elif not cmp.provenance:
+        cmp.provenance = _prov.collect(cmp.sources, options=cmp.options)
+    protected = _prov.input_paths(cmp.provenance, cmp.sources)
+    written = {}
+    images = {}
+    for name, fig in cmp.plot().items():
+        images[name] = figure_png(fig)
+        written[name] = write_atomic(d / f"{name}.png", images[name], protected=protected)
+    written["json"] = write_atomic(d / FILES["json"], cmp.to_json(), protected=protected)
+    written["netcdf"] = write_netcdf_atomic(cmp.to_dataset(), d / FILES["netcdf"], protected=protected)
+    written["html"] = write_atomic(d / FILES["html"], render_html(cmp, images), protected=protected)
+    return written

@@ -1,0 +1,174 @@
+"""The comparison as a text table a person reads at a glance: µm, degrees and percent (display only)."""
+
+from __future__ import annotations
+
+import math
+
+from amb_validate.compare import ROLES, TOLERANCE_KEYS
+
+UM = 1e6
+DEG = 180.0 / math.pi
+
+_ROLE_TITLES = {
+    "measured": "measured",
+    "simulated": "simulated",
+    "baseline_measured": "meas. w/o",
+    "baseline_simulated": "sim. w/o",
+}
+
+# (label, metric key, scale, decimals, difference key, difference style)
+# style: "pct" = fraction shown in %, "deg" = radians shown in degrees, "um" = metres shown in µm,
+# "db" = dB as is.
+ROWS = [
+    ("p-p [µm]", "ptp_m", UM, 2, "ptp_rel", "pct"),
+    ("p-p per rev, mean [µm]", "ptp_rev_mean_m", UM, 2, "ptp_rev_mean_rel", "pct"),
+    ("p-p per rev, std [µm]", "ptp_rev_std_m", UM, 2, None, None),
+    ("S_max [µm]", "smax_m", UM, 2, "smax_rel", "pct"),
+    ("1X amplitude 0-pk [µm]", "amplitude_1x_m", UM, 2, "amplitude_1x_rel", "pct"),
+    ("1X phase lag [deg]", "phase_1x_rad", DEG, 1, "phase_1x_error", "deg"),
+    ("1X ellipse semi-major [µm]", "semi_major_m", UM, 2, "semi_major_rel", "pct"),
+    ("1X ellipse semi-minor [µm]", "semi_minor_m", UM, 2, "semi_minor_rel", "pct"),
+    ("1X ellipse tilt [deg]", "tilt_rad", DEG, 1, "tilt_error", "deg"),
+    ("whirl", "whirl", None, None, None, None),
+    ("mean position [µm]", "mean_position_m", UM, 2, "mean_position_difference", "um"),
+    ("log-spectral distance [dB]", None, None, None, "lsd_db", "db"),
+]
+
+REDUCTION_ROWS = [
+    ("p-p", "ptp_m"),
+    ("p-p per rev, mean", "ptp_rev_mean_m"),
+    ("S_max", "smax_m"),
+    ("1X amplitude", "amplitude_1x_m"),
+]
+
+
+def _channels(nested, only=None) -> list:
+    """[(label, value)] of a nested per-probe {plane: {axis: v}} or per-plane {plane: v} dict,
+    restricted to the ``plane.axis`` channels in ``only`` (and their planes) when given."""
+    out = []
+    for plane, v in nested.items():
+        if isinstance(v, dict):
+            out.extend((f"{plane} {axis}", w) for axis, w in v.items()
+                       if only is None or f"{plane}.{axis}" in only)
+        elif only is None or any(c.split(".")[0] == plane for c in only):
+            out.append((plane, v))
+    return out
+
+
+def _num(v, scale, decimals) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, str):
+        return v
+    if not math.isfinite(v):
+        return "n/a"
+    return f"{v * scale:.{decimals}f}"
+
+
+def _diff(v, style) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    if style == "pct":
+        return f"{v * 100:+.1f} %"
+    if style == "deg":
+        return f"{v * DEG:+.1f} deg"
+    if style == "um":
+        return f"{v * UM:+.2f} µm"
+    return f"{v:.2f} dB"
+
+
+def _grid(header, rows) -> list:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    fmt = lambda r: "  ".join(str(c).ljust(w) if i < 2 else str(c).rjust(w)  # noqa: E731
+                              for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+    return [fmt(header), fmt(["-" * w for w in widths]), *(fmt(r) for r in rows)]
+
+
+def metric_rows(cmp, channels=None) -> tuple[list, list]:
+    """Header and rows (lists of str) of the metrics table."""
+    roles = [r for r in ROLES if r in cmp.metrics]
+    header = ["metric", "channel", *(_ROLE_TITLES[r] for r in roles)]
+    has_diff = cmp.differences is not None
+    if has_diff:
+        header.append("sim vs meas")
+    rows = []
+    for label, key, scale, dec, dkey, style in ROWS:
+        if key is None and not has_diff:
+            continue
+        source = cmp.metrics[roles[0]][key] if key else cmp.differences[dkey]
+        for i, (chan, _) in enumerate(_channels(source, channels)):
+            cells = [label if i == 0 else "", chan]
+            for r in roles:
+                cells.append(_num(dict(_channels(cmp.metrics[r][key]))[chan], scale, dec) if key else "")
+            if has_diff:
+                cells.append(_diff(dict(_channels(cmp.differences[dkey]))[chan], style) if dkey else "")
+            rows.append(cells)
+    return header, rows
+
+
+def reduction_rows(cmp, channels=None) -> tuple[list, list]:
+    """Header and rows of the reduction table (1 - with / without), the paper's values beside ours."""
+    sides = list(cmp.reductions)
+    header = ["reduction with blocks", "channel", *sides, "paper meas.", "paper sim."]
+    rows = []
+    paper_chan = cmp.paper["channel"].replace(".", " ")
+    for label, key in REDUCTION_ROWS:
+        for i, (chan, _) in enumerate(_channels(cmp.reductions[sides[0]][key], channels)):
+            cells = [label if i == 0 else "", chan]
+            cells += [_diff(dict(_channels(cmp.reductions[s][key]))[chan], "pct").lstrip("+") for s in sides]
+            is_paper = key == "ptp_m" and chan == paper_chan
+            cells += [f"~{cmp.paper['measured'] * 100:.0f} %" if is_paper else "",
+                      f"~{cmp.paper['simulated'] * 100:.0f} %" if is_paper else ""]
+            rows.append(cells)
+    return header, rows
+
+
+def verdict_lines(cmp) -> list:
+    if cmp.verdict is None:
+        return ["verdict: none (no tolerances given)"]
+    checks = cmp.verdict["checks"]
+    n_ok = sum(c["passed"] for c in checks)
+    lines = [f"verdict: {'PASS' if cmp.verdict['passed'] else 'FAIL'} ({n_ok} of {len(checks)} checks passed)"]
+    for c in checks:
+        value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
+        rel = "<=" if c["passed"] else ">"
+        where = f" at {c['channel']}" if c["channel"] else ""
+        extra = f" (not available: {', '.join(c['not_available'])})" if c["not_available"] else ""
+        lines.append(f"  {c['key']:<14} {value} {rel} {c['limit']:g}{where}  "
+                     f"{'ok' if c['passed'] else 'EXCEEDED'}{extra}")
+    return lines
+
+
+def header_lines(cmp) -> list:
+    o = cmp.options
+    lines = []
+    for role in (r for r in ROLES if r in cmp.metrics):
+        w = o["window_s"][role]
+        speed = o["speed_rpm"][role]
+        source = cmp.sources.get(role) or "<dataset>"
+        if (o.get("kind") or {}).get(role) == "simulated" and source.endswith(".toml"):
+            source = f"simulation, parameters {source}"
+        lines.append(f"{role:<19} {source}")
+        lines.append(f"{'':<19} window {w[0]:.4f}-{w[1]:.4f} s, {speed:.0f} r/min, "
+                     f"1X phase from {o['phase_reference'][role]}"
+                     + (f", resampled ({o['resampled'][role]})" if role in o["resampled"] else ""))
+    lines.append(f"{o['n_revolutions']} whole revolutions per record at {o['sample_rate_hz']:g} Hz; "
+                 "differences are simulated relative to measured")
+    return lines
+
+
+def format_table(cmp, channels=None) -> str:
+    """The whole text report: sources and windows, metrics table, reductions, verdict.
+
+    ``channels`` (``"plane.axis"`` strings) restricts the table rows; default all channels.
+    """
+    lines = header_lines(cmp) + [""]
+    lines += _grid(*metric_rows(cmp, channels))
+    if cmp.reductions:
+        lines += [""] + _grid(*reduction_rows(cmp, channels))
+        lines.append(f"paper: {cmp.paper['quote_measured']}; {cmp.paper['quote_simulated']}")
+    lines += [""] + verdict_lines(cmp)
+    return "\n".join(lines)
+
+
+__all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines", "TOLERANCE_KEYS"]
