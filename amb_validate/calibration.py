@@ -765,6 +765,16 @@ def _check_channels(raw: xr.Dataset, rig: Rig, source: str) -> None:
         )
 
 
+def _check_volts(raw: xr.Dataset, rig: Rig, source: str) -> None:
+    """The rig converts volts: a channel the file declares in other units (e.g. already scaled to mm by
+    a LabVIEW custom scale) would give a silently wrong displacement."""
+    for name in rig.channels:
+        units = str(raw[name].attrs.get("units", ""))
+        if units not in ("V", ""):
+            raise ChannelError(f"{source}: channel {name!r} is in {units!r}, but the rig {rig.path or '<rig>'} "
+                               "converts probe volts; record it in V (or remove its custom scaling)")
+
+
 def _common_time(raw: xr.Dataset, names, rig: Rig, source: str) -> tuple[str, np.ndarray]:
     """The shared time dimension of ``names``; RigError if they sit on different time bases."""
     dims = {}
@@ -854,7 +864,8 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     Raises
     ------
     ChannelError
-        The rig names channels absent from the file (lists the missing and the present ones).
+        The rig names channels absent from the file (lists the missing and the present ones), a rig
+        channel is declared in units other than V, or the keyphasor gives fewer than 2 events.
     RigError
         The rig's channels are on different time bases / have different lengths.
     """
@@ -864,6 +875,7 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     dim, time = _common_time(raw, list(rig.channels), rig, source)
     n = time.size
 
+    _check_volts(raw, rig, source)
     loaded = {name: _channel_volts(raw, name, source) for name in rig.channels}  # each read once (lazy files)
     volts = {name: item[0] for name, item in loaded.items()}
     flags = {name: _flags_of(raw, name, item, rig) for name, item in loaded.items()}
@@ -901,7 +913,7 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
         data_vars["keyphasor"] = ("time", signal, {"units": "V", "channel": kp.channel})
         data_vars["rotor_angle"] = ("time", _speed.rotor_angle_from_events(events, time),
                                     {"units": "rad", "long_name": "unwrapped shaft angle, 0 mod 2π at the keyphasor event"})
-        data_vars["keyphasor_event_time"] = ("revolution_event", events, {"units": "s"})
+        data_vars["keyphasor_event_time"] = ("keyphasor_event", events, {"units": "s"})
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
         rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
     if speed_rpm is not None:

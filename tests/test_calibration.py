@@ -13,6 +13,8 @@ import warnings
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, quality_flags, to_displacement
 from amb_validate.errors import ChannelError, DataQualityWarning, RigError
@@ -83,6 +85,37 @@ def test_circular_orbit_recovered_exactly(angles):
     for plane, (x, y), radius in (("left", (xl, yl), 40e-6), ("right", (xr_, yr_), 25e-6)):
         np.testing.assert_allclose(d.sel(plane=plane, axis="x"), x, rtol=0, atol=1e-12 * radius)
         np.testing.assert_allclose(d.sel(plane=plane, axis="y"), y, rtol=0, atol=1e-12 * radius)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    theta_x=st.floats(-360.0, 360.0),
+    gap=st.floats(10.0, 170.0),  # angle between the probes, kept away from parallel
+    sign_x=st.sampled_from([1, -1]),
+    sign_y=st.sampled_from([1, -1]),
+    x0=st.floats(-100e-6, 100e-6),
+    y0=st.floats(-100e-6, 100e-6),
+)
+def test_any_non_parallel_pair_is_inverted_exactly(theta_x, gap, sign_x, sign_y, x0, y0):
+    """Property: for any pair of probe directions and signs, the 2x2 solve returns the shaft position
+    the probe voltages were computed from (error bounded by round-off amplified by 1/sin(gap))."""
+    px = probe("a", "left", "x", theta_x, sign=sign_x)
+    py = probe("b", "left", "y", theta_x + gap, sign=sign_y, sens=1.7e4, v0=2.2)
+    x, y = np.array([x0, -y0, 0.0]), np.array([y0, x0, 0.0])
+    rig = Rig(probes=(px, py), max_non_orthogonality=math.radians(89.9))
+    raw = raw_dataset({"a": probe_volts(px, x, y), "b": probe_volts(py, x, y)})
+    d = to_displacement(raw, rig)["displacement"].sel(plane="left")
+    # round-off of the voltages (|V| < 5 V) is eps·5 V, i.e. eps·5 V / S in metres per probe; the solve
+    # amplifies it by up to 1/sin(gap); 10x margin for the few operations involved
+    tol = 10 * np.finfo(float).eps * 5.0 / 1.7e4 / math.sin(math.radians(gap))
+    np.testing.assert_allclose(d.sel(axis="x"), x, rtol=0, atol=tol)
+    np.testing.assert_allclose(d.sel(axis="y"), y, rtol=0, atol=tol)
+
+
+def test_channel_in_other_units_is_refused():
+    raw = raw_dataset({"a": rest(30), "b": rest(30, 1)}, channel_attrs={"b": {"units": "mm"}})
+    with pytest.raises(ChannelError, match=r"'b' is in 'mm'.*converts probe volts"):
+        to_displacement(raw, rig_ab())
 
 
 def test_sign_convention_probe_on_plus_x_side():

@@ -114,3 +114,19 @@ def test_real_daqmx_file_four_channels(tmp_path, realdata):
     flags = json.loads(ds.attrs["quality_flags"])
     assert all(flags[f"Layer Data/{n}"]["clipped"]["count"] == 0 for n in names)  # all well inside ±10 V
     assert all(flags[f"Layer Data/{n}"]["nan"]["count"] == 0 for n in names)
+
+
+def test_lazy_read_gives_the_same_displacement(tmp_path):
+    """Large files are read lazily by the TDMS reader; the calibration must not depend on that."""
+    rig = load_rig(EXAMPLE_RIG)
+    t, phi, orbits, kp = synthetic_run(n=3000)
+    rng = np.random.default_rng(5)
+    channels = {f"{plane}_{axis}": 2.5 + 0.3 * rng.standard_normal(t.size) for plane in ("left", "right") for axis in "xy"}
+    path = tmp_path / "run.tdms"
+    write_tdms(path, {"Displacement": channels, "Keyphasor": {"kp": kp}})
+    eager = to_displacement(read(path), rig)
+    with read(path, memory_budget=0) as lazy_raw:
+        lazy = to_displacement(lazy_raw, rig)
+    np.testing.assert_array_equal(lazy["displacement"].values, eager["displacement"].values)
+    np.testing.assert_array_equal(lazy["rotor_angle"].values, eager["rotor_angle"].values)
+    assert lazy.attrs["quality_flags"] == eager.attrs["quality_flags"]
