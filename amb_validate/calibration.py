@@ -504,26 +504,41 @@ def _flat_runs_at(values: np.ndarray, level: float, min_run: int) -> np.ndarray 
 
 
 def _ni_linear_scale(attrs) -> tuple[float, float] | None:
-    """(slope, intercept) of the channel's NI linear scale raw-code -> V, if the file says so."""
+    """(slope, intercept) of the channel's NI scaling raw code -> V, if it is one linear step.
+
+    DAQmx files describe a chain of scales ``NI_Scale[i]``; the last one (index
+    ``NI_Number_Of_Scales - 1``) gives the stored values.  Only a last scale that is linear (or a
+    first-order polynomial) and reads the raw codes directly is used; any other chain gives None, so
+    that no code limit is guessed for, e.g., a thermocouple scale.
+    """
     n_scales = attrs.get("NI_Number_Of_Scales")
-    candidates = [int(n_scales) - 1] if isinstance(n_scales, (int, np.integer)) and n_scales >= 1 else []
-    candidates += [i for i in (1, 0) if i not in candidates]
-    for i in candidates:
-        kind = attrs.get(f"NI_Scale[{i}]_Scale_Type")
-        if kind == "Linear":
-            slope = attrs.get(f"NI_Scale[{i}]_Linear_Slope")
-            intercept = attrs.get(f"NI_Scale[{i}]_Linear_Y_Intercept", 0.0)
-        elif kind == "Polynomial" and int(attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients_Size", 0)) == 2:
-            intercept = attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients[0]")
-            slope = attrs.get(f"NI_Scale[{i}]_Polynomial_Coefficients[1]")
-        else:
-            continue
-        try:
-            slope, intercept = float(slope), float(intercept)
-        except (TypeError, ValueError):
+    if isinstance(n_scales, (int, np.integer)) and n_scales >= 1:
+        last = int(n_scales) - 1
+    else:
+        present = [i for i in range(8) if f"NI_Scale[{i}]_Scale_Type" in attrs]
+        if not present:
             return None
-        if slope != 0 and math.isfinite(slope) and math.isfinite(intercept):
-            return slope, intercept
+        last = present[-1]
+    kind = attrs.get(f"NI_Scale[{last}]_Scale_Type")
+    if kind == "Linear":
+        slope = attrs.get(f"NI_Scale[{last}]_Linear_Slope")
+        intercept = attrs.get(f"NI_Scale[{last}]_Linear_Y_Intercept", 0.0)
+        source = attrs.get(f"NI_Scale[{last}]_Linear_Input_Source", 0)
+    elif kind == "Polynomial" and attrs.get(f"NI_Scale[{last}]_Polynomial_Coefficients_Size") == 2:
+        intercept = attrs.get(f"NI_Scale[{last}]_Polynomial_Coefficients[0]")
+        slope = attrs.get(f"NI_Scale[{last}]_Polynomial_Coefficients[1]")
+        source = attrs.get(f"NI_Scale[{last}]_Polynomial_Input_Source", 0)
+    else:
+        return None
+    # the input must be the raw codes: source 0 with no scale of its own defined at index 0
+    if source != 0 or (last != 0 and "NI_Scale[0]_Scale_Type" in attrs):
+        return None
+    try:
+        slope, intercept = float(slope), float(intercept)
+    except (TypeError, ValueError):
+        return None
+    if slope != 0 and math.isfinite(slope) and math.isfinite(intercept):
+        return slope, intercept
     return None
 
 

@@ -209,6 +209,18 @@ def test_extreme_codes_flagged_from_ni_scaling():
     np.testing.assert_allclose(ds["displacement"].sel(plane="left", axis="x"), (volts - 2.5) / 2e4, rtol=1e-15)
 
 
+def test_no_code_limit_guessed_for_other_scale_chains():
+    """A non-linear last scale (thermocouple over a linear first step): the code -> V map is unknown,
+    so the values are not compared with extreme codes (10.0 here is well inside ±10.4 V)."""
+    chain = {"NI_Number_Of_Scales": 2, "NI_Scale[0]_Scale_Type": "Linear", "NI_Scale[0]_Linear_Slope": 10.0 / 32767,
+             "NI_Scale[0]_Linear_Y_Intercept": 0.0, "NI_Scale[1]_Scale_Type": "Thermocouple"}
+    raw = raw_dataset({"a": np.array([0.0, 10.0, 10.0]), "b": np.full(3, 2.5)}, channel_attrs={"a": chain})
+    assert quality_flags(raw, rig_ab())["a"]["clipped"]["count"] == 0
+    linear = {"NI_Number_Of_Scales": 2, "NI_Scale[1]_Scale_Type": "Linear", "NI_Scale[1]_Linear_Slope": 10.0 / 32767}
+    raw = raw_dataset({"a": np.array([0.0, 10.0, 10.0]), "b": np.full(3, 2.5)}, channel_attrs={"a": linear})
+    assert quality_flags(raw, rig_ab())["a"]["clipped"]["count"] == 2  # the same values, scaling known
+
+
 def test_raw_codes_without_scaling_refused():
     raw = raw_dataset({"a": np.zeros(4, dtype=np.int16), "b": np.full(4, 2.5)})
     with pytest.raises(ChannelError, match="raw converter codes"):
