@@ -49,7 +49,7 @@ import xarray as xr
 
 from amb_validate.errors import InputError
 
-__all__ = ["write_recording", "write_tdms", "write_lvm", "atomic_output", "FORMATS", "LVM_DIGITS"]
+__all__ = ["write_recording", "write_tdms", "write_lvm", "atomic_output", "output_format", "FORMATS", "LVM_DIGITS"]
 
 FORMATS = ("tdms", "lvm")
 #: decimals of the values in LVM files (LabVIEW's default)
@@ -96,7 +96,7 @@ def write_recording(ds: xr.Dataset, path, format: str | None = None, *, overwrit
         one uniform time base, scaled values off their code grid.
     """
     target = Path(os.fspath(path)).expanduser().absolute()
-    fmt = _format_of(target, format)
+    fmt = output_format(target, format)
     _check_target(ds, target, overwrite)
     if fmt == "tdms":
         return write_tdms(ds, target, overwrite=overwrite)
@@ -175,7 +175,8 @@ def atomic_output(target: Path):
 # --- checks ----------------------------------------------------------------------------------------
 
 
-def _format_of(target: Path, format: str | None) -> str:
+def output_format(target: Path, format: str | None) -> str:
+    """``"tdms"`` or ``"lvm"``: ``format`` if given, else from the suffix of ``target`` (InputError otherwise)."""
     if format is None:
         suffix = target.suffix.lower().lstrip(".")
         if suffix not in FORMATS:

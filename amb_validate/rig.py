@@ -463,7 +463,8 @@ def emulate(
     k0 = int(round(settle * sim_rate))
     settle_used = k0 / sim_rate
     sim_end = settle_used + (n - 1) / sample_rate
-    result = simulate(p, rpm=rpm, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks)
+    result = simulate(p, rpm=rpm, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks,
+                      outputs=("rotor_angle", "impacts"))
     sim = result.to_dataset()
     window = sim.isel(time=slice(k0, k0 + (n - 1) * factor + 1))
     if window.sizes["time"] < (n - 1) * factor + 1:
@@ -658,6 +659,9 @@ def _simulation_provenance(p, sim: xr.Dataset, rpm, blocks, settle, sim_rate, mo
         "settle_note": (f"the first {settle:g} s of the simulation (run-in from the initial state) were discarded; "
                         "record time 0 is simulated time settle_s; rotor_angle continues from the simulation"),
         "simulation_sample_rate_Hz": float(sim_rate),
+        "simulation_impacts_total": int(sim.sizes.get("impact", 0)),
+        "simulation_impacts_in_record": int(np.count_nonzero(
+            (sim["impact_time"].values >= settle)) if "impact_time" in sim else 0),
         "simulation_attrs": json.dumps(sim_attrs, sort_keys=True),
     }
 

@@ -1,0 +1,64 @@
+"""The emulator on the simulator (short runs): what the file holds, after reading and calibration, is the
+simulated displacement within the chain's quantisation bound; the CLI writes what the library makes."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from amb_validate import calibration, export, io, rig
+from amb_validate.cli import cli
+from amb_validate.model.params import load_params
+from amb_validate.sim.simulate import simulate
+
+FS = 20_000.0
+T_END = 0.02
+QUIET = rig.SensorChain(probe_noise=0.0, keyphasor_noise=0.0)
+
+
+def test_emulated_recording_recovers_the_simulation(tmp_path):
+    params = load_params()
+    raw = rig.emulate(params, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=0.0061)
+    path = export.write_recording(raw, tmp_path / "sim.tdms")
+    rig_path = rig.write_rig_file(tmp_path / "rig.toml", QUIET)
+    got = calibration.to_displacement(io.read(path), calibration.load_rig(rig_path))
+    # the reference: the same simulation run directly, sampled at the same instants
+    ref = simulate(params, rpm=12000, t_end=0.0061 + T_END, sample_rate=FS, blocks=False,
+                   options={"amb_force_law": "pid_nonlinear"})
+    k0 = int(round(0.0061 * FS))
+    expected = ref.displacement[k0:k0 + got.sizes["time"]]
+    per_axis = math.sqrt(2) * 0.5 * QUIET.code_slope / QUIET.sensitivity  # ±45° pair: Σ|M_ij| = √2
+    assert np.max(np.abs(got["displacement"].values - expected)) <= per_axis * (1 + 1e-9)
+    # keyphasor events where the simulated shaft angle is 0 mod 2π (phi = ω t_sim, t_sim = t + settle)
+    omega = 12000 * 2 * math.pi / 60
+    events = got["keyphasor_event_time"].values
+    k = np.ceil(omega * 0.0061 / (2 * math.pi)) + np.arange(events.size)
+    np.testing.assert_allclose(events, 2 * math.pi * k / omega - 0.0061, rtol=0, atol=0.01 / FS)
+    # provenance
+    assert raw.attrs["params_sha256"] == params.source_sha256
+    assert json.loads(raw.attrs["model_options"])["amb_force_law"] == "pid_nonlinear"
+    assert raw.attrs["blocks"] == "no" and raw.attrs["settle_s"] == 0.0061
+
+
+def test_cli_synth_writes_recording_and_rig(tmp_path):
+    out, rig_out = tmp_path / "r.lvm", tmp_path / "r.toml"
+    args = ["synth", "--out", str(out), "--t-end", "0.02", "--no-blocks", "--seed", "4", "--rig-out", str(rig_out)]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    assert "LSB 317.4 uV = 15.9 nm" in result.output
+    raw = io.read(out)
+    assert raw.attrs["synthetic"].startswith("yes: made by amb_validate rig emulator")
+    assert raw.attrs["emulator_seed"] == "4" and raw.attrs["blocks"] == "no"
+    ds = calibration.to_displacement(raw, calibration.load_rig(rig_out))
+    assert ds.attrs["speed_rpm"] == pytest.approx(12000, rel=1e-4)
+    # an existing output is refused (exit 2, one line), as is an unknown suffix
+    again = CliRunner().invoke(cli, args)
+    assert again.exit_code == 2 and "file exists" in again.output
+    bad = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "r.csv"), "--t-end", "0.01"])
+    assert bad.exit_code == 2 and "suffix" in bad.output
+    opt = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "o.tdms"), "--option", "nonsense"])
+    assert opt.exit_code == 2 and "NAME=VALUE" in opt.output
