@@ -1,0 +1,251 @@
+"""compare(): alignment, differences, reductions, verdict, serialisation, on constructed records whose
+differences are known in closed form (ellipse orbits, a scale factor, a phase shift, white noise)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from amb_validate.compare import PAPER_PTP_REDUCTION, TOLERANCE_KEYS, Comparison, compare, reduction, resample
+from amb_validate.errors import DataQualityWarning, InputError
+
+RPM = 12000.0
+F1 = RPM / 60.0
+# per plane: semi-axes along x and y [m], phase lag [rad], sag [m]
+ORBITS = [(20e-6, 12e-6, 0.4, -15e-6), (10e-6, 8e-6, -0.8, -12e-6)]
+
+
+def make_record(scale=1.0, dphase=0.0, *, fs=20000.0, t_end=0.1, angle0=0.3, tilt=0.0, noise=0.0,
+                seed=0, kind="measured", rotor_angle=True, rpm=RPM):
+    """Ellipse orbits ``x = A cos(phi - th)``, ``y = B sin(phi - th)`` (forward whirl) about a sag,
+    rotated by ``tilt``, 1X amplitudes times ``scale``, phases lagging ``dphase`` more."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(t_end * fs))) / fs
+    phi = 2 * np.pi * rpm / 60.0 * t + angle0
+    x = np.empty((t.size, 2, 2))
+    c, s = math.cos(tilt), math.sin(tilt)
+    for p, (a, b, th, sag) in enumerate(ORBITS):
+        u = scale * a * np.cos(phi - th - dphase)
+        v = scale * b * np.sin(phi - th - dphase)
+        x[:, p, 0] = sag + c * u - s * v
+        x[:, p, 1] = sag + s * u + c * v
+    x += noise * rng.standard_normal(x.shape)
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": "m"})},
+                    coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                    attrs={"sample_rate": fs, "speed_rpm": rpm, "kind": kind, "source_file": f"<{kind}>"})
+    if rotor_angle:
+        ds["rotor_angle"] = ("time", phi, {"units": "rad"})
+    return ds
+
+
+def _all(nested):
+    """Every number of a nested {plane: {axis: v}} / {plane: v} dict."""
+    out = []
+    for v in nested.values():
+        out.extend(v.values() if isinstance(v, dict) else [v])
+    return np.asarray(out, dtype=float)
+
+
+def test_identical_records_give_zero_differences_and_pass():
+    m = make_record(noise=0.2e-6)
+    cmp = compare(m, m.copy(), tolerances={k: 0.0 for k in TOLERANCE_KEYS if k != "reduction_abs"})
+    for name, nested in cmp.differences.items():
+        assert np.all(_all(nested) == 0.0), name
+    assert cmp.passed is True
+
+
+def test_scaled_ellipse_gives_ten_percent_errors():
+    """Simulated = measured 1X motion scaled by 1.1 on the same samples: every size error is +10 %
+    exactly (p-p of sampled sinusoids scales too), phases and tilt agree."""
+    cmp = compare(make_record(), make_record(1.1, kind="simulated"))
+    d = cmp.differences
+    for name in ("ptp_rel", "ptp_rev_mean_rel", "smax_rel", "amplitude_1x_rel", "semi_major_rel", "semi_minor_rel"):
+        np.testing.assert_allclose(_all(d[name]), 0.1, rtol=1e-9, err_msg=name)
+    np.testing.assert_allclose(_all(d["phase_1x_error"]), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_all(d["tilt_error"]), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_all(d["mean_position_difference"]), 0.0, atol=1e-15)
+
+
+def test_phase_shift_of_20_degrees():
+    cmp = compare(make_record(), make_record(dphase=math.radians(20), kind="simulated"))
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), 20.0, atol=1e-6)
+    np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.0, atol=1e-9)
+    # the orbit shape does not depend on the phase
+    np.testing.assert_allclose(_all(cmp.differences["semi_major_rel"]), 0.0, atol=1e-9)
+
+
+def test_phase_error_is_wrapped_to_plus_minus_180():
+    cmp = compare(make_record(), make_record(dphase=math.radians(350), kind="simulated"))
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), -10.0, atol=1e-6)
+
+
+def test_tilt_error_is_wrapped_to_plus_minus_90():
+    """Major axes at +85 and -85 degrees are 10 degrees apart (an axis has no direction)."""
+    cmp = compare(make_record(tilt=math.radians(85)), make_record(tilt=math.radians(-85), kind="simulated"))
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["tilt_error"])), 10.0, atol=1e-6)
+
+
+def test_log_spectral_distance_of_scaled_white_noise():
+    """PSD of 1.1 x noise is 1.21 x the PSD in every bin: LSD = 20 log10(1.1) dB (closed form)."""
+    m = make_record(scale=0.0, noise=1e-6, seed=3)
+    s = m.copy(deep=True)
+    s["displacement"] = m["displacement"] * 1.1
+    cmp = compare(m, s)
+    np.testing.assert_allclose(_all(cmp.differences["lsd_db"]), 20 * math.log10(1.1), rtol=1e-9)
+    band = cmp.options["lsd"]["band_hz"]
+    assert band[0] == pytest.approx(0.25 * F1) and band[1] == pytest.approx(10 * F1)
+
+
+def test_windows_are_whole_revolutions_starting_at_a_mark():
+    m, s = make_record(angle0=0.3), make_record(angle0=2.0, kind="simulated", t_end=0.12)
+    cmp = compare(m, s)
+    n = cmp.options["n_revolutions"]
+    for role, ds in cmp.aligned.items():
+        phi = ds["rotor_angle"].values
+        dphi = 2 * np.pi * F1 / ds.attrs["sample_rate"]
+        assert np.mod(phi[0], 2 * np.pi) < dphi  # first sample at (just after) a keyphasor mark
+        assert (phi[-1] + dphi - phi[0]) / (2 * np.pi) == pytest.approx(n, abs=1.01 * dphi / (2 * np.pi))
+        assert ds["time"].values[0] >= 0.02  # default settle
+    # 0.02 .. 0.1 s at 200 Hz holds 16 marks -> 15 whole revolutions in the shorter (measured) record
+    assert n == 15
+    assert len(cmp.per_revolution["measured"]["left"]["x"]) == n
+
+
+def test_resampling_to_the_slower_rate():
+    """Simulated at 2.5x the rate (polyphase path) and at an irrational ratio (filter + interpolation)."""
+    m = make_record()
+    for fs in (50000.0, 20000.0 * math.sqrt(3)):
+        cmp = compare(m, make_record(1.1, fs=fs, kind="simulated"))
+        assert cmp.options["sample_rate_hz"] == 20000.0
+        assert "simulated" in cmp.options["resampled"]
+        np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.1, atol=2e-3)
+        np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), 0.0, atol=0.1)
+
+
+def test_resample_keeps_a_sinusoid():
+    ds = make_record(fs=50000.0)
+    out = resample(ds, 20000.0)
+    assert out.attrs["sample_rate"] == 20000.0
+    t = out["time"].values
+    assert t[-1] <= ds["time"].values[-1]
+    np.testing.assert_allclose(np.diff(t), 1 / 20000.0, rtol=1e-9)
+    ref = make_record(fs=20000.0).interp(time=t)
+    core = slice(100, -100)  # filter edge effects at both ends
+    err = np.abs(out["displacement"].values[core] - ref["displacement"].values[core]).max()
+    assert err < 1e-3 * 20e-6
+
+
+def test_reductions_and_the_paper_values():
+    """Baselines with 1X amplitudes 1/(1 - r): the reduction 1 - with/without is r exactly."""
+    m, s = make_record(), make_record(kind="simulated")
+    bm = make_record(1 / (1 - 0.30))
+    bs = make_record(1 / (1 - 0.35), kind="simulated")
+    cmp = compare(m, s, baseline_measured=bm, baseline_simulated=bs, tolerances={"reduction_abs": 0.06})
+    np.testing.assert_allclose(_all(cmp.reductions["measured"]["ptp_m"]), 0.30, rtol=1e-9)
+    np.testing.assert_allclose(_all(cmp.reductions["simulated"]["amplitude_1x_m"]), 0.35, rtol=1e-9)
+    np.testing.assert_allclose(_all(cmp.differences["reduction_ptp_difference"]), 0.05, rtol=1e-9)
+    assert cmp.passed is True
+    assert cmp.paper["measured"] == 0.30 and cmp.paper["simulated"] == 0.35
+    r = reduction(bm, m)
+    np.testing.assert_allclose(_all(r["ptp_m"]), 0.30, rtol=1e-9)
+
+
+def test_paper_quotes_are_verbatim():
+    """The quoted sentences are in the seed paper's text (skipped when the paper is not beside the repo)."""
+    paper = Path(__file__).resolve().parents[2] / "shared" / "seeds" / "000_02db62cf8100eb73.txt"
+    if not paper.is_file():
+        pytest.skip("seed paper not found")
+    text = " ".join(paper.read_text(encoding="utf-8").split())
+    for key in ("quote_measured", "quote_simulated"):
+        quote = PAPER_PTP_REDUCTION[key].split("'")[1]
+        assert quote in text
+
+
+def test_verdict_names_the_worst_channel_and_respects_channel_selection():
+    m = make_record()
+    s = m.copy(deep=True)
+    s["displacement"].loc[dict(plane="right", axis="y")] *= 1.2
+    cmp = compare(m, s, tolerances={"ptp_rel": 0.1})
+    (check,) = cmp.verdict["checks"]
+    assert not check["passed"] and check["channel"] == "right.y"
+    assert check["value"] == pytest.approx(0.2, rel=1e-9)
+    assert compare(m, s, tolerances={"ptp_rel": 0.1}, channels=["left.x", "left.y"]).passed is True
+
+
+def test_bad_tolerances_and_channels():
+    m = make_record()
+    with pytest.raises(InputError, match="unknown tolerance"):
+        compare(m, m, tolerances={"ptp": 0.1})
+    with pytest.raises(InputError, match=">= 0"):
+        compare(m, m, tolerances={"ptp_rel": -1})
+    with pytest.raises(InputError, match="both baselines"):
+        compare(m, m, tolerances={"reduction_abs": 0.1})
+    with pytest.raises(InputError, match="rotor_angle"):
+        compare(m, make_record(rotor_angle=False), tolerances={"phase_deg": 10})
+    with pytest.raises(InputError, match="unknown channel"):
+        compare(m, m, channels=["middle.z"])
+    with pytest.raises(InputError, match="need a simulated record"):
+        compare(m, tolerances={"ptp_rel": 0.1})
+
+
+def test_bad_records():
+    m = make_record()
+    with pytest.raises(InputError, match="no 'displacement'"):
+        compare(m, m.drop_vars("displacement"))
+    with pytest.raises(InputError, match="differ"):
+        compare(m, m.assign_coords(plane=["a", "b"]))
+    with pytest.raises(InputError, match="no whole revolution"):
+        compare(m, m, window=(0.05, 0.052))
+    with pytest.raises(InputError, match="neither 'rotor_angle' nor"):
+        ds = make_record(rotor_angle=False)
+        del ds.attrs["speed_rpm"]
+        compare(m, ds)
+
+
+def test_without_rotor_angle_phases_are_not_compared():
+    cmp = compare(make_record(rotor_angle=False), make_record(1.1, rotor_angle=False, kind="simulated"))
+    assert all(v is None for v in _all_objects(cmp.differences["phase_1x_error"]))
+    np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.1, rtol=1e-9)
+    json.loads(cmp.to_json())  # strict JSON: NaN became null
+
+
+def _all_objects(nested):
+    out = []
+    for v in nested.values():
+        out.extend(v.values() if isinstance(v, dict) else [v])
+    return out
+
+
+def test_speed_mismatch_warns():
+    with pytest.warns(DataQualityWarning, match="speed"):
+        compare(make_record(), make_record(rpm=RPM * 1.05, kind="simulated"))
+
+
+def test_json_round_trip():
+    cmp = compare(make_record(noise=1e-7), make_record(1.1, kind="simulated"),
+                  baseline_measured=make_record(1.4), tolerances={"ptp_rel": 0.2})
+    text = cmp.to_json()
+    back = Comparison.from_json(text)
+    assert back.to_json() == text
+    assert back.passed is True and back.verdict == json.loads(text)["verdict"]
+    with pytest.raises(InputError, match="schema"):
+        Comparison.from_json('{"schema": "something else"}')
+
+
+def test_to_dataset_is_netcdf_safe(tmp_path):
+    cmp = compare(make_record(), make_record(1.1, kind="simulated"), baseline_measured=make_record(1.4),
+                  tolerances={"ptp_rel": 0.05})
+    ds = cmp.to_dataset()
+    np.testing.assert_allclose(ds["diff_ptp_rel"].values, 0.1, rtol=1e-9)
+    assert list(ds["ptp_m"]["role"].values) == ["measured", "simulated", "baseline_measured"]
+    assert ds["ptp_per_revolution"].sizes["revolution"] == cmp.options["n_revolutions"]
+    path = tmp_path / "c.nc"
+    ds.to_netcdf(path)
+    back = xr.load_dataset(path)
+    assert json.loads(back.attrs["verdict"])["passed"] is False
+    np.testing.assert_allclose(back["reduction_ptp_m"].sel(side="measured").values, 1 - 1 / 1.4, rtol=1e-9)
