@@ -141,3 +141,21 @@ def test_tilt_modes_closed_form_and_gyroscopic_splitting():
     tilt = [z for z in spinning if not np.any(np.isclose(z, np.roots([p.rotor.mass, -2 * c, -2 * k]), rtol=1e-9))]
     assert len(tilt) == 4
     assert len({round(abs(z.imag), 3) for z in tilt}) == 2
+
+
+def test_linear_steady_state_agrees_with_the_closed_forms():
+    for law in LINEAR_LAWS:
+        p = _params(law, rotor__bearing_half_span=0.09)
+        y_static, y_hat = fr.linear_steady_state(p)
+        t_c = planes_from_centre(p.rotor.sensor_half_span)
+        np.testing.assert_allclose(t_c @ y_hat[:4], fr.unbalance_response(p), rtol=1e-9)
+        np.testing.assert_allclose(t_c @ y_static[:4], fr.static_sag(p), rtol=1e-9, atol=1e-18)
+        np.testing.assert_allclose(y_hat[4:8], 1j * p.speed * y_hat[:4], rtol=1e-9, atol=1e-12)  # q̇ = jω q
+
+
+def test_unbalance_response_over_a_speed_range():
+    p = _params()
+    speeds = np.array([[400.0, 800.0], [1256.6, 2000.0]])
+    run_up = fr.unbalance_response(p, speeds)
+    assert run_up.shape == (2, 2, 4)
+    np.testing.assert_allclose(run_up[1, 0], fr.unbalance_response(p, 1256.6), rtol=1e-14)

@@ -52,14 +52,7 @@ def test_pid_periodic_solution_from_its_own_initial_state():
     # start the time-domain PID on the closed-form steady state (equilibrium under gravity + synchronous
     # response, controller states included) and check it stays there: integration vs closed form
     p = _params("pid", rotor__bearing_half_span=0.09)
-    a_ss = fr.state_matrix(p, OMEGA)
-    m_inv = np.linalg.inv(mass_matrix(p.rotor))
-    b_g = np.zeros(16)
-    b_g[4:8] = m_inv @ (p.rotor.mass * np.array([*p.rotor.gravity, 0.0, 0.0]))
-    b_u = np.zeros(16, dtype=complex)
-    b_u[4:8] = m_inv @ (p.rotor.mass * p.rotor.unbalance_eccentricity * OMEGA**2 * np.array([1, -1j, 0, 0]))
-    y_static = np.linalg.solve(a_ss, -b_g)
-    y_hat = np.linalg.solve(1j * OMEGA * np.eye(16) - a_ss, b_u)
+    y_static, y_hat = fr.linear_steady_state(p, OMEGA)
     t_eval = np.linspace(0, 4 * REVOLUTION, 97)
     sol = reference_solve(p, omega=OMEGA, t_end=t_eval[-1], t_eval=t_eval, blocks=False, y0=y_static + y_hat.real)
     predicted = (fr.unbalance_response(p, OMEGA)[:, None] * np.exp(1j * OMEGA * t_eval)).real
@@ -165,3 +158,30 @@ def test_outputs_with_blocks():
     assert out["block_position"].shape == (8, 2)
     np.testing.assert_allclose(out["penetration"], pinned_offset(p.blocks, OMEGA), rtol=1e-6)
     np.testing.assert_allclose(out["contact_force"], p.blocks.mass * OMEGA**2 * 0.021, rtol=1e-6)
+
+
+def test_head_on_impact_on_a_held_rotor_matches_the_one_dof_reference():
+    # one block thrown at its hole wall (holes not turning, rotor held, no gravity on the blocks) is the
+    # one-DOF Hertz impact: onset time, duration, peak force and rebound must agree with single_impact
+    from amb_validate.model.contact import hole_centres, single_impact
+
+    p = _params(options__holes_rotate=False, options__block_gravity=False, options__initial_blocks="centred")
+    layout = state_layout(p)
+    y0 = initial_state(p, omega=OMEGA)
+    centres, _ = hole_centres(p, np.zeros(4), np.zeros(4), 0.0, OMEGA)
+    u = np.array([-1.0, -1.0]) / math.sqrt(2)
+    v, gap = 0.14, 1e-7
+    pos, vel = y0[layout.block_pos].reshape(8, 2), y0[layout.block_vel].reshape(8, 2)
+    pos[0] = centres[0] + (p.blocks.clearance - gap) * u
+    vel[0] = v * u
+    y0[layout.block_pos], y0[layout.block_vel] = pos.ravel(), vel.ravel()
+    one_dof = single_impact(p.blocks.mass, p.blocks.contact_stiffness, p.blocks.contact_damping, v)
+    sol = reference_solve(p, omega=OMEGA, t_end=2 * gap / v + 1.2 * one_dof.duration, y0=y0, impacts=True,
+                          _hold_rotor=True)
+    imp = sol.impacts
+    assert imp.block.tolist() == [0]
+    assert imp.time[0] == pytest.approx(gap / v, rel=1e-8)
+    assert imp.end_time[0] - imp.time[0] == pytest.approx(one_dof.duration, rel=1e-6)
+    assert imp.peak_force[0] == pytest.approx(one_dof.peak_force, rel=1e-6)
+    rebound = -(sol.y[layout.block_vel, -1].reshape(8, 2)[0] @ u) / v
+    assert rebound == pytest.approx(one_dof.restitution, rel=1e-7)

@@ -59,15 +59,20 @@ def bearing_transfer(params: Params, omega: float, s) -> np.ndarray:
     return a @ (amb_eq.displacement_stiffness(amb) * t_a - gain * g_pid * t_s)
 
 
-def unbalance_response(params: Params, omega: float | None = None) -> np.ndarray:
+def unbalance_response(params: Params, omega=None) -> np.ndarray:
     """Complex synchronous amplitudes X̂_c at the sensors [left x, left y, right x, right y] [m].
 
     x(t) = Re(X̂ e^{jωt}); the unbalance force is m_r e_r ω² (cos ωt, sin ωt).  Gyroscopics included.
 
     Parameters
     ----------
-    omega : float, optional  shaft speed [rad/s]; default ``params.speed``
+    omega : float or array, optional  shaft speed(s) [rad/s]; default ``params.speed``.  For an array the
+        result has shape omega.shape + (4,) (a run-up curve: the law's K(ω), C(ω) follow the speed).
     """
+    if omega is not None and np.ndim(omega) > 0:
+        speeds = np.asarray(omega, dtype=float)
+        flat = [unbalance_response(params, float(w)) for w in speeds.ravel()]
+        return np.array(flat).reshape(speeds.shape + (4,))
     omega = _speed(params, omega)
     rotor = params.rotor
     force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.array([1.0, -1j, 0.0, 0.0])
@@ -128,6 +133,31 @@ def state_matrix(params: Params, omega: float | None = None) -> np.ndarray:
     ])
 
 
+def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The periodic steady state of the linear closed loop without blocks, in the documented state layout.
+
+    y(t) = y_static + Re(ŷ e^{jωt}): the gravity equilibrium (for the PID laws the integral states hold
+    the weight and q = 0) plus the synchronous unbalance response, controller states included.  Starting
+    a simulation at y_static + Re(ŷ) skips the transients.  (``pid_nonlinear``: the linearisation.)
+
+    Returns
+    -------
+    y_static : (n,) float,  y_hat : (n,) complex   with n = 8, or 16 for the PID laws
+    """
+    omega = _speed(params, omega)
+    rotor = params.rotor
+    a_ss = state_matrix(params, omega)
+    n = a_ss.shape[0]
+    m_inv = np.linalg.inv(mass_matrix(rotor))
+    b_gravity = np.zeros(n)
+    b_gravity[4:8] = m_inv @ gravity_force(rotor)
+    b_unbalance = np.zeros(n, dtype=complex)
+    b_unbalance[4:8] = m_inv @ (rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.array([1.0, -1j, 0.0, 0.0]))
+    y_static = np.linalg.solve(a_ss, -b_gravity)
+    y_hat = np.linalg.solve(1j * omega * np.eye(n) - a_ss, b_unbalance)
+    return y_static, y_hat
+
+
 def eigenvalues(params: Params, omega: float | None = None) -> np.ndarray:
     """Eigenvalues of the linear closed loop (blocks off), sorted by real part, largest first [1/s]."""
     lam = np.linalg.eigvals(state_matrix(params, omega))
@@ -158,6 +188,7 @@ __all__ = [
     "unbalance_response",
     "static_sag",
     "state_matrix",
+    "linear_steady_state",
     "eigenvalues",
     "is_stable",
     "steady_state_amplitude_phase",

@@ -15,10 +15,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
 
 from amb_validate.errors import SolverError
 from amb_validate.model import amb as amb_eq
-from amb_validate.model.contact import StateLayout, block_forces, block_gravity_force, initial_state, state_layout
+from amb_validate.model.contact import (
+    Penetration,
+    StateLayout,
+    block_forces,
+    block_gravity_force,
+    hertz_force,
+    initial_state,
+    penetration,
+    state_layout,
+)
 from amb_validate.model.params import Params
 from amb_validate.model.rotor import (
     external_force,
@@ -149,13 +159,34 @@ def default_atol(params: Params, *, blocks: bool = True) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Impacts:
+    """Contact onsets found by :func:`reference_solve` (``impacts=True``), in time order.
+
+    Attributes
+    ----------
+    time : (n,)  onset time, δ crossing 0 upwards [s]
+    block : (n,)  block index (0..3 left plane, 4..7 right plane)
+    peak_force : (n,)  largest F_n between onset and separation [N]
+    end_time : (n,)  separation time (δ back through 0), ``t_end`` if still in contact [s]
+    """
+
+    time: np.ndarray
+    block: np.ndarray
+    peak_force: np.ndarray
+    end_time: np.ndarray
+
+
+@dataclass(frozen=True)
 class ReferenceSolution:
-    """State history of :func:`reference_solve`: ``t`` (n_t,) [s], ``y`` (n_state, n_t), its layout."""
+    """State history of :func:`reference_solve`: ``t`` (n_t,) [s], ``y`` (n_state, n_t), its layout,
+    the number of RHS evaluations, the impacts (if asked for) and the dense interpolant ``sol(t)``."""
 
     t: np.ndarray
     y: np.ndarray
     layout: StateLayout
     n_rhs: int
+    impacts: Impacts | None = None
+    sol: object = None
 
     def sensor_displacement(self, params: Params) -> np.ndarray:
         """X_c(t) = T(L_c)·q(t), shape (4, n_t) [m]."""
@@ -163,7 +194,7 @@ class ReferenceSolution:
 
 
 def reference_solve(params: Params, *, omega: float | None = None, t_end: float, t_eval=None, blocks: bool = True,
-                    rtol: float = 1e-10, atol=None, y0=None, max_step: float = np.inf,
+                    rtol: float = 1e-10, atol=None, y0=None, max_step: float | None = None, impacts: bool = False,
                     **rhs_options) -> ReferenceSolution:
     """Integrate :func:`reference_rhs` with scipy's DOP853 from t = 0 to ``t_end``.
 
@@ -174,6 +205,11 @@ def reference_solve(params: Params, *, omega: float | None = None, t_end: float,
     t_eval : array, optional  output times [s]
     y0 : array, optional  initial state; default :func:`initial_state`
     atol : float or array, optional  default :func:`default_atol`
+    max_step : float, optional  largest step [s]; default unlimited, or 1 µs with ``impacts=True`` (scipy
+        looks for sign changes of δ only between steps: an impact shorter than a step would be missed;
+        the Hertz contacts here last 5–10 µs)
+    impacts : bool  locate contact onsets (δ_k crossing 0 upwards) and separations with solve_ivp events;
+        the peak force of each is maximised on the dense interpolant
     rhs_options : the test aids of :func:`reference_rhs`
 
     Raises
@@ -183,14 +219,83 @@ def reference_solve(params: Params, *, omega: float | None = None, t_end: float,
     omega = params.speed if omega is None else float(omega)
     y0 = initial_state(params, omega=omega, blocks=blocks) if y0 is None else np.asarray(y0, dtype=float)
     atol = default_atol(params, blocks=blocks) if atol is None else atol
+    if max_step is None:
+        max_step = 1e-6 if impacts else np.inf
+    layout = state_layout(params, blocks=blocks)
+    find_impacts = impacts and layout.has_blocks
 
     def rhs(t, y):
         return reference_rhs(t, y, params, omega=omega, blocks=blocks, **rhs_options)
 
-    sol = solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step)
+    events = _contact_events(params, layout, omega) if find_impacts else None
+    sol = solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step,
+                    events=events, dense_output=find_impacts)
     if not sol.success:
         raise SolverError(f"reference_solve: DOP853 failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-    return ReferenceSolution(t=sol.t, y=sol.y, layout=state_layout(params, blocks=blocks), n_rhs=int(sol.nfev))
+    found = _collect_impacts(params, layout, omega, sol, t_end) if find_impacts else None
+    return ReferenceSolution(t=sol.t, y=sol.y, layout=layout, n_rhs=int(sol.nfev), impacts=found, sol=sol.sol)
 
 
-__all__ = ["amb_forces", "reference_rhs", "reference_outputs", "default_atol", "ReferenceSolution", "reference_solve"]
+def _penetrations_at(params: Params, layout: StateLayout, omega: float, t: float, y) -> Penetration:
+    n = layout.n_blocks
+    return penetration(params, y[layout.q], y[layout.qdot], y[layout.block_pos].reshape(n, 2),
+                       y[layout.block_vel].reshape(n, 2), t, omega)
+
+
+def _contact_events(params: Params, layout: StateLayout, omega: float) -> list:
+    """Event functions δ_k(t, y): onsets (direction +1) for every block, then separations (direction −1)."""
+    events = []
+    for direction in (1.0, -1.0):
+        for k in range(layout.n_blocks):
+            def delta_k(t, y, k=k):
+                return _penetrations_at(params, layout, omega, t, y).delta[k]
+
+            delta_k.direction = direction
+            events.append(delta_k)
+    return events
+
+
+def _collect_impacts(params: Params, layout: StateLayout, omega: float, sol, t_end: float) -> Impacts:
+    n = layout.n_blocks
+    records = []
+    for k in range(n):
+        ends = np.asarray(sol.t_events[n + k])
+        for onset in np.asarray(sol.t_events[k]):
+            later = ends[ends > onset]
+            end = float(later[0]) if later.size else float(t_end)
+            records.append((float(onset), k, _peak_force(params, layout, omega, sol.sol, k, onset, end), end))
+    records.sort()
+    if not records:
+        empty = np.zeros(0)
+        return Impacts(time=empty, block=np.zeros(0, dtype=int), peak_force=empty, end_time=empty)
+    time, block, peak, end = (np.array(col) for col in zip(*records))
+    return Impacts(time=time, block=block.astype(int), peak_force=peak, end_time=end)
+
+
+def _peak_force(params: Params, layout: StateLayout, omega: float, dense, k: int, t0: float, t1: float) -> float:
+    """max F_n,k on [t0, t1]: a fine grid on the dense interpolant, then a bounded Brent refinement."""
+
+    def force(t):
+        pen = _penetrations_at(params, layout, omega, t, dense(t))
+        return float(hertz_force(params.blocks, pen.delta[k], pen.delta_dot[k]))
+
+    grid = np.linspace(t0, t1, 201)
+    values = np.array([force(t) for t in grid])
+    best = int(np.argmax(values))
+    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
+    if hi > lo:
+        refined = minimize_scalar(lambda t: -force(t), bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 1e-6 * (hi - lo)})
+        return max(values[best], -float(refined.fun))
+    return float(values[best])
+
+
+__all__ = [
+    "amb_forces",
+    "reference_rhs",
+    "reference_outputs",
+    "default_atol",
+    "Impacts",
+    "ReferenceSolution",
+    "reference_solve",
+]
