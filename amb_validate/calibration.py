@@ -488,8 +488,12 @@ def _flag_entry(mask: np.ndarray | None, n: int, count: int | None = None) -> di
 
 def _flat_runs_at(values: np.ndarray, level: float, min_run: int) -> np.ndarray | None:
     """Mask of samples in runs of >= ``min_run`` consecutive samples equal to ``level`` (None if none)."""
+    # any run of min_run consecutive samples contains exactly one index that is a multiple of min_run,
+    # so a strided look (1/min_run of the work) rules out runs in the usual case
+    if not np.any(values[::min_run] == level):
+        return None
     at = values == level
-    if np.count_nonzero(at) < min_run:  # the usual case: cheap exit
+    if np.count_nonzero(at) < min_run:
         return None
     edges = np.diff(np.concatenate(([0], at.view(np.int8), [0])))
     starts = np.flatnonzero(edges == 1)
@@ -946,8 +950,12 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
         attrs["speed_rpm"] = float(rpm)
         attrs["speed_source"] = speed_source
 
-    coords = {"time": ("time", time, {"units": "s"}), "plane": list(rig.planes), "axis": list(AXES)}
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    # reuse the raw file's time index when there is one: building a new pandas index copies 6e6 floats
+    time_coord = raw.indexes[dim].rename("time") if dim in raw.indexes else ("time", time)
+    coords = {"time": time_coord, "plane": list(rig.planes), "axis": list(AXES)}
+    ds = xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    ds["time"].attrs["units"] = "s"
+    return ds
 
 
 # --- file summary (amb-validate info) --------------------------------------------------------------

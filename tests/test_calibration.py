@@ -238,6 +238,17 @@ def test_flat_run_at_extreme_is_saturation():
     assert flags["clipped"]["count"] == 0
 
 
+@pytest.mark.parametrize("length", [19, 20, 21, 57])
+def test_flat_run_threshold_at_every_offset(length):
+    """A run of exactly flat_run_samples (20) identical extreme samples is saturation, 19 is not, at
+    every start offset (the detector looks at a strided subsample first)."""
+    for start in range(0, 45):
+        v = np.linspace(0.0, 1.0, 300)  # strictly increasing: no accidental runs
+        v[start:start + length] = 2.0  # the channel's maximum
+        count = channel_flags(v, flat_run_samples=20)["saturated"]["count"]
+        assert count == (length if length >= 20 else 0), (start, length)
+
+
 def test_quantised_clean_sine_is_not_saturated():
     """A clean 1 V sine on the 16-bit NI-9215 at 500 samples/rev sits ~4 samples in its top code."""
     lsb = 2 * 10.4 / 65536
