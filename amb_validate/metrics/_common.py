@@ -8,6 +8,7 @@ numpy arrays only and wrap their results back into xarray objects with the ``pla
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -35,8 +36,10 @@ class Record:
     ----------
     time : ndarray (n,)
         Time stamps [s].
-    x : ndarray (n, n_plane, n_axis)
-        Displacement [m] (a view when possible).
+    cols : ndarray (n_channel, n)
+        Displacement [m], one C-contiguous row per probe, probes in (plane, axis) order: row
+        ``p * n_axis + a`` is plane ``p``, axis ``a``.  Channel-major rows make every reduction over
+        time a contiguous (SIMD) pass -- 10-50 x faster than reducing axis 0 of (time, plane, axis).
     sample_rate : float
         [Hz].
     speed_hz : float or None
@@ -52,7 +55,7 @@ class Record:
     """
 
     time: np.ndarray
-    x: np.ndarray
+    cols: np.ndarray
     sample_rate: float
     speed_hz: float | None
     angle: np.ndarray | None
@@ -65,9 +68,17 @@ class Record:
         return self.time.shape[0]
 
     @property
-    def channels(self) -> np.ndarray:
-        """Displacement as (n, n_plane * n_axis), a view of :attr:`x`."""
-        return self.x.reshape(self.n, -1)
+    def probe_shape(self) -> tuple[int, int]:
+        return (len(self.planes), len(self.axes))
+
+    def row(self, plane: int, axis: int) -> np.ndarray:
+        """Samples of one probe (plane index, axis index)."""
+        return self.cols[plane * len(self.axes) + axis]
+
+    def as_probes(self, values: np.ndarray) -> np.ndarray:
+        """(..., n_channel) -> (..., n_plane, n_axis)."""
+        values = np.asarray(values)
+        return values.reshape(values.shape[:-1] + self.probe_shape)
 
     @property
     def phase_reference(self) -> str:
@@ -80,6 +91,12 @@ class Record:
                 "'rotor_angle' variable nor a 'speed_rpm' attribute"
             )
         return self.speed_hz
+
+    @functools.cached_property
+    def unit_phasor(self) -> np.ndarray:
+        """``exp(j phi)`` on every sample (n,), computed once per Record: trigonometric functions are
+        the dominant cost of the order fits on long records."""
+        return np.exp(1j * self.shaft_angle())
 
     def shaft_angle(self) -> np.ndarray:
         """Shaft angle [rad]: ``rotor_angle`` if present, else 2 pi f (t - t_start) (window start = 0)."""
@@ -94,6 +111,10 @@ class Record:
         coords = {d: c for d, c in leading if c is not None}
         coords.update(plane=list(self.planes), axis=list(self.axes))
         return xr.DataArray(data, dims=dims, coords=coords)
+
+    def probes_like(self, values: np.ndarray, leading: tuple = ()) -> xr.DataArray:
+        """:meth:`dims_like` of per-channel ``values`` (..., n_channel)."""
+        return self.dims_like(self.as_probes(values), leading)
 
 
 def source_name(data) -> str:
@@ -182,9 +203,10 @@ def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
     time = np.asarray(da["time"].values, dtype=float)
     fs = _sample_rate(data if isinstance(data, xr.Dataset) else da, time, source)
     sl = _window_slice(time, window, source)
-    x = np.asarray(da.values, dtype=float)[sl]
-    if not np.isfinite(x).all():
-        bad = int(np.count_nonzero(~np.isfinite(x)))
+    values = np.asarray(da.values, dtype=float)[sl]
+    cols = np.ascontiguousarray(values.reshape(values.shape[0], -1).T)
+    if not np.isfinite(cols).all():
+        bad = int(np.count_nonzero(~np.isfinite(cols)))
         raise InputError(
             f"{source}: displacement has {bad} non-finite samples in the window; "
             "drop or interpolate them before computing metrics"
@@ -195,7 +217,7 @@ def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
     speed_hz = _speed_hz(data, angle, time[sl], speed_rpm, source)
     return Record(
         time=time[sl],
-        x=x,
+        cols=cols,
         sample_rate=fs,
         speed_hz=speed_hz,
         angle=angle,
@@ -278,17 +300,17 @@ def uniform_length(b: np.ndarray) -> int | None:
     return int(lengths[0]) if np.all(lengths == lengths[0]) else None
 
 
-def revolution_reduce(ufunc: np.ufunc, values: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``ufunc`` reduced over each revolution ``b[i]:b[i+1]`` along axis 0 -> (n_rev, ...).
+def revolution_reduce(ufunc: np.ufunc, cols: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``ufunc`` reduced over each revolution ``b[i]:b[i+1]`` of every row -> (n_rev, n_row).
 
-    Reshapes into (n_rev, samples_per_rev, ...) when the revolutions are equally long (fastest),
+    Reshapes into (n_row, n_rev, samples_per_rev) when the revolutions are equally long (fastest),
     else uses ``ufunc.reduceat`` on the revolution starts.
     """
-    seg = values[b[0] : b[-1]]
+    seg = cols[:, b[0] : b[-1]]
     m = uniform_length(b)
     if m is not None:
-        return ufunc.reduce(seg.reshape((b.shape[0] - 1, m) + seg.shape[1:]), axis=1)
-    return ufunc.reduceat(seg, b[:-1] - b[0], axis=0)
+        return ufunc.reduce(seg.reshape(seg.shape[0], b.shape[0] - 1, m), axis=2).T
+    return ufunc.reduceat(seg, b[:-1] - b[0], axis=1).T
 
 
 def sample_chunks(start: int, stop: int, size: int = CHUNK_SAMPLES):
@@ -311,15 +333,15 @@ def revolution_chunks(b: np.ndarray, size: int = CHUNK_SAMPLES):
 def per_revolution_sums(b: np.ndarray, terms) -> list:
     """Sums over each revolution of arrays computed chunk by chunk.
 
-    ``terms(sl)`` returns a list of arrays (leading axis = samples of ``sl``); the result is the list of
-    their per-revolution sums, each (n_rev, ...).  Chunks are aligned on revolution boundaries so that
-    the temporaries stay small for long records.
+    ``terms(sl)`` returns a list of arrays whose *last* axis runs over the samples of ``sl``; the
+    result is the list of their per-revolution sums with the revolution axis first, (n_rev, ...).
+    Chunks are aligned on revolution boundaries so that the temporaries stay small for long records.
     """
     out = None
     for r0, r1 in revolution_chunks(b):
         sl = slice(int(b[r0]), int(b[r1]))
         starts = b[r0:r1] - b[r0]
-        sums = [np.add.reduceat(t, starts, axis=0) for t in terms(sl)]
+        sums = [np.moveaxis(np.add.reduceat(t, starts, axis=-1), -1, 0) for t in terms(sl)]
         out = [[s] for s in sums] if out is None else [o + [s] for o, s in zip(out, sums)]
     return [np.concatenate(o, axis=0) for o in out]
 

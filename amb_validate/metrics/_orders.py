@@ -42,29 +42,54 @@ def fit_orders(rec: Record, orders) -> tuple[np.ndarray, np.ndarray, np.ndarray]
         Revolution bounds used (see :func:`revolution_bounds`).
     """
     k = check_orders(orders, rec.source)
-    phi = rec.shaft_angle()
+    phi, e1 = rec.shaft_angle(), rec.unit_phasor
     b = revolution_bounds(rec)
-    ch = rec.channels
     n_col = 1 + 2 * k.size
     gram = np.zeros((n_col, n_col))
-    rhs = np.zeros((n_col, ch.shape[1]))
+    rhs = np.zeros((rec.cols.shape[0], n_col))
     for sl in sample_chunks(int(b[0]), int(b[-1])):
-        basis = _basis(phi[sl], k)
-        gram += basis.T @ basis
-        rhs += basis.T @ ch[sl]
-    coef = _solve(gram, rhs, rec.source)
+        basis = _basis(phi[sl], e1[sl], k)  # (n_col, m)
+        gram += basis @ basis.T
+        rhs += rec.cols[:, sl] @ basis.T
+    coef = _solve(gram, rhs.T, rec.source)  # (n_col, n_channel)
     phasors = coef[1::2] - 1j * coef[2::2]
     return coef[0], phasors, b
 
 
-def _basis(phi: np.ndarray, k: np.ndarray) -> np.ndarray:
-    basis = np.empty((phi.shape[0], 1 + 2 * k.size))
-    basis[:, 0] = 1.0
+def _basis(phi: np.ndarray, e1: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Rows [1, cos k1 phi, sin k1 phi, cos k2 phi, ...] -> (1 + 2 n_order, m).
+
+    Integer orders come from powers of exp(j phi) (one complex exponential for all of them; the
+    rounding grows like k * 1e-16, harmless for the orders of interest); others get their own.
+    """
+    basis = np.empty((1 + 2 * k.size, phi.shape[0]))
+    basis[0] = 1.0
+    power, power_k = e1.copy(), 1
     for i, order in enumerate(k):
-        arg = order * phi
-        basis[:, 1 + 2 * i] = np.cos(arg)
-        basis[:, 2 + 2 * i] = np.sin(arg)
+        if float(order).is_integer() and order >= power_k:
+            while power_k < order:
+                power *= e1
+                power_k += 1
+            e = power
+        else:
+            e = np.exp(1j * order * phi)
+        basis[1 + 2 * i] = e.real
+        basis[2 + 2 * i] = e.imag
     return basis
+
+
+def synthesize(rec: Record, orders, mean, phasors) -> np.ndarray:
+    """``mean + Re(sum_k X_k e^{j k phi})`` on every sample of the window -> (n_channel, n)."""
+    k = check_orders(orders, rec.source)
+    phi, e1 = rec.shaft_angle(), rec.unit_phasor
+    coef = np.empty((1 + 2 * k.size, rec.cols.shape[0]))
+    coef[0] = mean
+    coef[1::2] = phasors.real
+    coef[2::2] = -phasors.imag
+    out = np.empty_like(rec.cols)
+    for sl in sample_chunks(0, rec.n):
+        out[:, sl] = coef.T @ _basis(phi[sl], e1[sl], k)
+    return out
 
 
 def _solve(gram, rhs, source):
@@ -79,13 +104,12 @@ def fit_1x_per_revolution(rec: Record) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
     Returns ``mean (n_rev, n_channel)`` [m], ``phasor (n_rev, n_channel)`` complex [m], ``bounds``.
     """
-    phi = rec.shaft_angle()
+    e1 = rec.unit_phasor
     b = revolution_bounds(rec)
-    ch = rec.channels
 
     def terms(sl):
-        c, s, x = np.cos(phi[sl]), np.sin(phi[sl]), ch[sl]
-        return [np.ones_like(c), c, s, c * c, c * s, s * s, x, x * c[:, None], x * s[:, None]]
+        c, s, x = e1[sl].real, e1[sl].imag, rec.cols[:, sl]
+        return [np.ones_like(c), c, s, c * c, c * s, s * s, x, x * c, x * s]
 
     n1, sc, ss, scc, scs, sss, sx, sxc, sxs = per_revolution_sums(b, terms)
     gram = np.stack(

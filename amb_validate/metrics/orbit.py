@@ -23,6 +23,7 @@ from amb_validate.metrics._orders import (
     ellipse,
     fit_1x_per_revolution,
     fit_orders,
+    synthesize,
     xy_index,
 )
 
@@ -47,7 +48,7 @@ def mean_position(ds, window=None, **kw) -> xr.DataArray:
         mean is off by up to ``A / (pi * n_rev)`` for a 1X amplitude ``A``.
     """
     rec = prepare(ds, window, **kw)
-    out = rec.dims_like(rec.x.mean(axis=0))
+    out = rec.probes_like(rec.cols.mean(axis=1))
     out.attrs.update(units="m", long_name="mean shaft position")
     return out
 
@@ -57,9 +58,9 @@ def orbit_bounds(ds, window=None, **kw) -> xr.Dataset:
     rec = prepare(ds, window, **kw)
     out = xr.Dataset(
         {
-            "min": rec.dims_like(rec.x.min(axis=0)),
-            "max": rec.dims_like(rec.x.max(axis=0)),
-            "mean": rec.dims_like(rec.x.mean(axis=0)),
+            "min": rec.probes_like(rec.cols.min(axis=1)),
+            "max": rec.probes_like(rec.cols.max(axis=1)),
+            "mean": rec.probes_like(rec.cols.mean(axis=1)),
         }
     )
     for v in out.data_vars:
@@ -69,9 +70,8 @@ def orbit_bounds(ds, window=None, **kw) -> xr.Dataset:
 
 def _ellipse_dataset(rec, mean, phasor, leading=()) -> xr.Dataset:
     """Per-channel mean / phasor arrays (..., n_channel) -> Dataset with amplitude, phase and ellipse."""
-    shape = mean.shape[:-1] + rec.x.shape[1:]
-    mean = mean.reshape(shape)
-    phasor = phasor.reshape(shape)
+    mean = rec.as_probes(mean)
+    phasor = rec.as_probes(phasor)
     ix, iy = xy_index(rec, "the 1X orbit")
     amp, theta = amplitude_phase(phasor)
     dims = tuple(d for d, _ in leading) + ("plane",)
@@ -120,9 +120,8 @@ def orbit_1x(ds, window=None, **kw) -> xr.DataArray:
     (time, plane, axis) [m], e.g. to plot the filtered orbit over the raw one."""
     rec = prepare(ds, window, **kw)
     mean, phasors, _ = fit_orders(rec, [1.0])
-    e = np.exp(1j * rec.shaft_angle())
-    filt = mean[None, :] + np.real(e[:, None] * phasors[0][None, :])
-    out = rec.dims_like(filt.reshape(rec.x.shape), leading=(("time", rec.time),))
+    filt = synthesize(rec, [1.0], mean, phasors)  # (n_channel, n)
+    out = rec.probes_like(filt.T, leading=(("time", rec.time),))
     out.attrs.update(units="m", long_name="1X-filtered displacement", phase_reference=rec.phase_reference)
     return out
 
@@ -130,15 +129,16 @@ def orbit_1x(ds, window=None, **kw) -> xr.DataArray:
 def _smax_per_revolution(rec, b, mean_rev) -> np.ndarray:
     """Max distance from the revolution's own mean position, per revolution and plane (n_rev, n_plane)."""
     ix, iy = xy_index(rec, "S_max")
-    mean_rev = mean_rev.reshape((-1,) + rec.x.shape[1:])
-    out = []
+    mean_rev = rec.as_probes(mean_rev)  # (n_rev, n_plane, n_axis)
+    out = np.empty((b.shape[0] - 1, len(rec.planes)))
     for r0, r1 in revolution_chunks(b):
         lengths = np.diff(b[r0 : r1 + 1])
-        seg = rec.x[b[r0] : b[r1]]
-        m = np.repeat(mean_rev[r0:r1], lengths, axis=0)
-        radius = np.hypot(seg[:, :, ix] - m[:, :, ix], seg[:, :, iy] - m[:, :, iy])
-        out.append(np.maximum.reduceat(radius, b[r0:r1] - b[r0], axis=0))
-    return np.concatenate(out, axis=0)
+        sl = slice(int(b[r0]), int(b[r1]))
+        for p in range(len(rec.planes)):
+            dx = rec.row(p, ix)[sl] - np.repeat(mean_rev[r0:r1, p, ix], lengths)
+            dy = rec.row(p, iy)[sl] - np.repeat(mean_rev[r0:r1, p, iy], lengths)
+            out[r0:r1, p] = np.maximum.reduceat(np.hypot(dx, dy), b[r0:r1] - b[r0])
+    return out
 
 
 def orbit_per_revolution(ds, window=None, **kw) -> xr.Dataset:
@@ -160,10 +160,8 @@ def orbit_per_revolution(ds, window=None, **kw) -> xr.Dataset:
     n_rev = b.shape[0] - 1
     lead = (("revolution", np.arange(n_rev)),)
     out = _ellipse_dataset(rec, mean, phasor, lead)
-    ch = rec.channels
-    shape = (n_rev,) + rec.x.shape[1:]
-    lo = revolution_reduce(np.minimum, ch, b).reshape(shape)
-    hi = revolution_reduce(np.maximum, ch, b).reshape(shape)
+    lo = rec.as_probes(revolution_reduce(np.minimum, rec.cols, b))
+    hi = rec.as_probes(revolution_reduce(np.maximum, rec.cols, b))
     out["min"] = rec.dims_like(lo, lead)
     out["max"] = rec.dims_like(hi, lead)
     out["ptp"] = rec.dims_like(hi - lo, lead)

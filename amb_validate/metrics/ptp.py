@@ -28,6 +28,7 @@ import xarray as xr
 
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import prepare, revolution_bounds, revolution_reduce
+from amb_validate.metrics._orders import xy_index
 
 __all__ = [
     "peak_to_peak",
@@ -63,7 +64,7 @@ def peak_to_peak(ds, window=None, **kw) -> xr.DataArray:
         ``max(x) - min(x)`` [m].
     """
     rec = prepare(ds, window, **kw)
-    out = rec.dims_like(np.ptp(rec.x, axis=0))
+    out = rec.probes_like(np.ptp(rec.cols, axis=1))
     out.attrs.update(units="m", long_name="peak-to-peak displacement S(p-p)")
     return out
 
@@ -86,8 +87,8 @@ def peak_to_peak_robust(ds, window=None, outlier_fraction=0.001, **kw) -> xr.Dat
     """
     rec = prepare(ds, window, **kw)
     q = _check_fraction(outlier_fraction, rec.source)
-    lo, hi = np.quantile(rec.channels, [q / 2.0, 1.0 - q / 2.0], axis=0)
-    out = rec.dims_like((hi - lo).reshape(rec.x.shape[1:]))
+    lo, hi = np.quantile(rec.cols, [q / 2.0, 1.0 - q / 2.0], axis=1)
+    out = rec.probes_like(hi - lo)
     out.attrs.update(units="m", long_name="robust peak-to-peak displacement", outlier_fraction=q)
     return out
 
@@ -108,9 +109,7 @@ def peak_to_peak_per_revolution(ds, window=None, **kw) -> xr.Dataset:
     """
     rec = prepare(ds, window, **kw)
     b = revolution_bounds(rec)
-    ch = rec.channels
-    per_rev = revolution_reduce(np.maximum, ch, b) - revolution_reduce(np.minimum, ch, b)
-    per_rev = per_rev.reshape((-1,) + rec.x.shape[1:])
+    per_rev = rec.as_probes(revolution_reduce(np.maximum, rec.cols, b) - revolution_reduce(np.minimum, rec.cols, b))
     n_rev = per_rev.shape[0]
     rev = ("revolution", np.arange(n_rev))
     da = rec.dims_like(per_rev, leading=(rev,))
@@ -132,34 +131,59 @@ def peak_to_peak_per_revolution(ds, window=None, **kw) -> xr.Dataset:
     return out
 
 
-def _orbit_radius(rec, axes_xy=("x", "y")) -> tuple[np.ndarray, np.ndarray]:
-    """Distance of every sample from the mean position, per plane -> (n, n_plane), and the mean (n_plane, 2)."""
-    try:
-        ix, iy = (rec.axes.index(a) for a in axes_xy)
-    except ValueError:
-        raise InputError(f"{rec.source}: S_max needs axis labels 'x' and 'y', got {rec.axes}") from None
-    mean = rec.x.mean(axis=0)
-    dx = rec.x[:, :, ix] - mean[:, ix]
-    dy = rec.x[:, :, iy] - mean[:, iy]
-    return np.hypot(dx, dy), mean[:, [ix, iy]]
+def _orbit_radius(rec) -> np.ndarray:
+    """Distance of every sample from the window's mean position, per plane -> (n_plane, n)."""
+    ix, iy = xy_index(rec, "S_max")
+    out = np.empty((len(rec.planes), rec.n))
+    for p in range(len(rec.planes)):
+        x, y = rec.row(p, ix), rec.row(p, iy)
+        out[p] = np.hypot(x - x.mean(), y - y.mean())
+    return out
 
 
-def _diameter(points: np.ndarray) -> float:
-    """Largest distance between two points of a 2-D set = largest peak-to-peak over all directions.
+def _diameter(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
+    """Largest distance between two orbit points = largest peak-to-peak over all directions.
 
-    max over directions u of (max p.u - min p.u) = max_ij |p_i - p_j|, attained on the convex hull,
-    which for an orbit has few vertices, so the pairwise search is cheap.
+    max over directions u of (max p.u - min p.u) = max_ij |p_i - p_j|, attained between convex-hull
+    vertices.  Only points far enough from the mean position c can be an end of that pair: if
+    ``|p - q| = D`` then ``|p - c| >= D - R`` with ``R = max |q - c|``; a lower bound of ``D`` (the
+    peak-to-peak along x, y and the direction of the farthest point) therefore discards almost every
+    sample before the hull is built.
     """
     from scipy.spatial import ConvexHull, QhullError
 
+    r_max = float(radius.max())
+    i_far = int(radius.argmax())
+    ux, uy = x[i_far] - x.mean(), y[i_far] - y.mean()
+    norm = float(np.hypot(ux, uy)) or 1.0
+    d_low = max(float(np.ptp(x)), float(np.ptp(y)), float(np.ptp((x * ux + y * uy) / norm)))
+    keep = radius >= (d_low - r_max) * (1.0 - 1e-12)
+    pts = np.column_stack([x[keep], y[keep]])
     try:
-        hull = points[ConvexHull(points).vertices]
-    except (QhullError, ValueError):  # degenerate (collinear / constant) orbit: brute force on extremes
-        hull = points[np.unique(np.r_[np.argmin(points, 0), np.argmax(points, 0)])]
-        d = hull[:, None, :] - hull[None, :, :]
+        hull = pts[ConvexHull(pts).vertices]  # counter-clockwise in 2-D
+    except (QhullError, ValueError):  # fewer than 3 or collinear points: the extremes span it
+        ends = pts[np.unique(np.r_[np.argmin(pts, 0), np.argmax(pts, 0)])]
+        d = ends[:, None, :] - ends[None, :, :]
         return float(np.sqrt((d**2).sum(-1)).max())
-    d = hull[:, None, :] - hull[None, :, :]
-    return float(np.sqrt((d**2).sum(-1)).max())
+    return _calipers_diameter(hull)
+
+
+def _calipers_diameter(hull: np.ndarray) -> float:
+    """Diameter of a convex polygon (vertices counter-clockwise) by rotating calipers, O(n)."""
+    n = hull.shape[0]
+    px, py = hull[:, 0].tolist(), hull[:, 1].tolist()
+
+    def area2(i, j, k):  # twice the signed area of triangle (i, j, k)
+        return (px[j] - px[i]) * (py[k] - py[i]) - (py[j] - py[i]) * (px[k] - px[i])
+
+    best, j = 0.0, 1
+    for i in range(n):
+        i1 = (i + 1) % n
+        while area2(i, i1, (j + 1) % n) > area2(i, i1, j):
+            j = (j + 1) % n
+        for a in (i, i1):
+            best = max(best, (px[a] - px[j]) ** 2 + (py[a] - py[j]) ** 2)
+    return float(np.sqrt(best))
 
 
 def smax(ds, window=None, *, diameter=True, **kw) -> xr.Dataset:
@@ -182,14 +206,14 @@ def smax(ds, window=None, *, diameter=True, **kw) -> xr.Dataset:
         ``diameter``.
     """
     rec = prepare(ds, window, **kw)
-    radius, _ = _orbit_radius(rec)
-    s = radius.max(axis=0)
+    radius = _orbit_radius(rec)
+    s = radius.max(axis=1)
     out = xr.Dataset(
         {"smax": ("plane", s), "s_pp_max": ("plane", 2.0 * s)}, coords={"plane": list(rec.planes)}
     )
     if diameter:
-        ix, iy = rec.axes.index("x"), rec.axes.index("y")
-        d = [_diameter(rec.x[:, p][:, [ix, iy]]) for p in range(rec.x.shape[1])]
+        ix, iy = xy_index(rec, "S_max")
+        d = [_diameter(rec.row(p, ix), rec.row(p, iy), radius[p]) for p in range(len(rec.planes))]
         out["s_pp_max_diameter"] = ("plane", np.asarray(d))
     for v in out.data_vars:
         out[v].attrs["units"] = "m"
@@ -202,8 +226,7 @@ def smax_robust(ds, window=None, outlier_fraction=0.001, **kw) -> xr.DataArray:
     the mean position (``q = outlier_fraction``) [m], per plane."""
     rec = prepare(ds, window, **kw)
     q = _check_fraction(outlier_fraction, rec.source)
-    radius, _ = _orbit_radius(rec)
-    s = np.quantile(radius, 1.0 - q, axis=0)
+    s = np.quantile(_orbit_radius(rec), 1.0 - q, axis=1)
     out = xr.DataArray(s, dims=("plane",), coords={"plane": list(rec.planes)})
     out.attrs.update(units="m", long_name="robust S_max", outlier_fraction=q)
     return out

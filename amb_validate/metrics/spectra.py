@@ -38,7 +38,7 @@ import xarray as xr
 
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import prepare
-from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders, xy_index
+from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders, synthesize, xy_index
 
 __all__ = [
     "amplitude_spectrum",
@@ -71,23 +71,23 @@ def _taper(taper, n: int, source: str) -> np.ndarray:
 def taper_properties(taper, n: int, sample_rate: float) -> dict:
     """Coherent gain ``sum(w)/N`` [-], ENBW in bins ``N sum(w^2)/sum(w)^2`` [-] and in hertz [Hz] of
     the periodic (DFT-even) taper of ``n`` samples."""
-    w = _taper(taper, n, "<taper>")
-    s1, s2 = float(w.sum()), float((w * w).sum())
+    return _window_constants(_taper(taper, n, "<taper>"), sample_rate)
+
+
+def _window_constants(w: np.ndarray, sample_rate: float) -> dict:
+    n = w.shape[0]
+    s1, s2 = float(w.sum()), float(np.dot(w, w))
     enbw_bins = n * s2 / s1**2
-    return {
-        "coherent_gain": s1 / n,
-        "enbw_bins": enbw_bins,
-        "enbw_hz": enbw_bins * sample_rate / n,
-    }
+    return {"coherent_gain": s1 / n, "enbw_bins": enbw_bins, "enbw_hz": enbw_bins * sample_rate / n}
 
 
-def _taper_attrs(taper, n, fs) -> dict:
-    props = taper_properties(taper, n, fs)
+def _taper_attrs(taper, w, fs) -> dict:
+    props = _window_constants(w, fs)
     return {
         "taper": str(taper),
         "coherent_gain": props["coherent_gain"],
         "enbw_hz": props["enbw_hz"],
-        "resolution_hz": fs / n,
+        "resolution_hz": fs / w.shape[0],
     }
 
 
@@ -114,20 +114,19 @@ def amplitude_spectrum(ds, window=None, *, taper="hann", detrend=True, **kw) -> 
     rec = prepare(ds, window, **kw)
     n, fs = rec.n, rec.sample_rate
     w = _taper(taper, n, rec.source)
-    amp = np.empty((n // 2 + 1, rec.channels.shape[1]))
+    amp = np.empty((rec.cols.shape[0], n // 2 + 1))
     # One channel at a time keeps the complex temporaries at n/2 values.
-    for c in range(rec.channels.shape[1]):
-        col = rec.channels[:, c]
+    for c, col in enumerate(rec.cols):
         if detrend:
             col = col - col.mean()
-        amp[:, c] = np.abs(scipy.fft.rfft(col * w))
+        amp[c] = np.abs(scipy.fft.rfft(col * w))
     amp *= 2.0 / w.sum()
-    amp[0] *= 0.5
+    amp[:, 0] *= 0.5
     if n % 2 == 0:
-        amp[-1] *= 0.5  # the Nyquist bin has no negative-frequency twin either
-    freq = np.arange(amp.shape[0]) * (fs / n)
-    out = rec.dims_like(amp.reshape((-1,) + rec.x.shape[1:]), leading=(("frequency", freq),))
-    out.attrs.update(units="m", long_name="peak amplitude spectrum", **_taper_attrs(taper, n, fs))
+        amp[:, -1] *= 0.5  # the Nyquist bin has no negative-frequency twin either
+    freq = np.arange(amp.shape[1]) * (fs / n)
+    out = rec.probes_like(amp.T, leading=(("frequency", freq),))
+    out.attrs.update(units="m", long_name="peak amplitude spectrum", **_taper_attrs(taper, w, fs))
     out["frequency"].attrs["units"] = "Hz"
     return out
 
@@ -170,16 +169,16 @@ def _welch(rec, *, taper="hann", nperseg=None, overlap=0.5) -> xr.DataArray:
     if not 0.0 <= overlap < 1.0:
         raise InputError(f"{rec.source}: overlap must be in [0, 1), got {overlap!r}")
     noverlap = int(round(overlap * nps))
-    _taper(taper, nps, rec.source)  # clean error for a bad taper name
+    w = _taper(taper, nps, rec.source)  # also a clean error for a bad taper name
     freq, p = scipy.signal.welch(
-        rec.channels, fs=fs, window=taper, nperseg=nps, noverlap=noverlap, detrend="constant",
-        return_onesided=True, scaling="density", axis=0,
+        rec.cols, fs=fs, window=taper, nperseg=nps, noverlap=noverlap, detrend="constant",
+        return_onesided=True, scaling="density", axis=-1,
     )
-    out = rec.dims_like(p.reshape((-1,) + rec.x.shape[1:]), leading=(("frequency", freq),))
+    out = rec.probes_like(p.T, leading=(("frequency", freq),))
     n_seg = 1 + (rec.n - nps) // (nps - noverlap)
     out.attrs.update(
         units="m^2/Hz", long_name="power spectral density (Welch)", nperseg=nps, n_segments=int(n_seg),
-        **_taper_attrs(taper, nps, fs),
+        **_taper_attrs(taper, w, fs),
     )
     out["frequency"].attrs["units"] = "Hz"
     return out
@@ -208,13 +207,12 @@ def order_amplitudes(ds, orders=(1, 2, 3), window=None, **kw) -> xr.Dataset:
     k = check_orders(orders, rec.source)
     mean, phasors, b = fit_orders(rec, k)
     amp, theta = amplitude_phase(phasors)
-    shape = (k.size,) + rec.x.shape[1:]
     lead = (("order", k),)
     out = xr.Dataset(
         {
-            "amplitude": rec.dims_like(amp.reshape(shape), lead),
-            "phase": rec.dims_like(theta.reshape(shape), lead),
-            "mean": rec.dims_like(mean.reshape(rec.x.shape[1:])),
+            "amplitude": rec.probes_like(amp, lead),
+            "phase": rec.probes_like(theta, lead),
+            "mean": rec.probes_like(mean),
             "frequency": ("order", k * rec.speed_hz),
         },
         attrs={
@@ -245,16 +243,16 @@ def full_spectrum(ds, window=None, *, taper="hann", detrend=True, **kw) -> xr.Da
     ix, iy = xy_index(rec, "the full spectrum")
     n, fs = rec.n, rec.sample_rate
     w = _taper(taper, n, rec.source)
-    amp = np.empty((n, rec.x.shape[1]))
-    for p in range(rec.x.shape[1]):
-        z = rec.x[:, p, ix] + 1j * rec.x[:, p, iy]
+    amp = np.empty((n, len(rec.planes)))
+    for p in range(len(rec.planes)):
+        z = rec.row(p, ix) + 1j * rec.row(p, iy)
         if detrend:
             z = z - z.mean()
         amp[:, p] = np.abs(scipy.fft.fftshift(scipy.fft.fft(z * w)))
     amp /= w.sum()
     freq = scipy.fft.fftshift(scipy.fft.fftfreq(n, d=1.0 / fs))
     out = xr.DataArray(amp, dims=("frequency", "plane"), coords={"frequency": freq, "plane": list(rec.planes)})
-    out.attrs.update(units="m", long_name="full spectrum of x + jy (positive = forward)", **_taper_attrs(taper, n, fs))
+    out.attrs.update(units="m", long_name="full spectrum of x + jy (positive = forward)", **_taper_attrs(taper, w, fs))
     out["frequency"].attrs["units"] = "Hz"
     return out
 
@@ -265,7 +263,7 @@ def _band_rms(p: xr.DataArray, bands, exclude_freqs, halfwidth) -> np.ndarray:
     keep = np.ones(freq.shape, bool)
     for f0 in exclude_freqs:
         keep &= np.abs(freq - f0) > halfwidth
-    vals = p.values.reshape(freq.shape[0], -1)
+    vals = p.values.reshape(freq.shape[0], -1)  # (frequency, n_channel)
     out = []
     for lo, hi in bands:
         sel = keep & (freq >= lo) & (freq < hi)
@@ -331,11 +329,12 @@ def _without_orders(rec, n_orders: int):
         return rec
     k = np.arange(1, n_orders + 1, dtype=float)
     _, phasors, _ = fit_orders(rec, k)
-    phi = rec.shaft_angle()
-    residual = rec.channels.copy()
-    for order, ph in zip(k, phasors):
-        residual -= np.real(np.exp(1j * order * phi)[:, None] * ph[None, :])
-    return dataclasses.replace(rec, x=residual.reshape(rec.x.shape))
+    lines = synthesize(rec, k, np.zeros(rec.cols.shape[0]), phasors)
+    lines -= rec.cols
+    np.negative(lines, out=lines)  # residual = cols - lines, in place
+    out = dataclasses.replace(rec, cols=lines)
+    out.__dict__["unit_phasor"] = rec.unit_phasor  # same angle: keep the cached exp(j phi)
+    return out
 
 
 def _band_energy(rec, bands, exclude_orders, line_halfwidth, psd_kw, subtract_orders=None) -> xr.DataArray:
