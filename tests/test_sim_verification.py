@@ -1,0 +1,239 @@
+"""Verification of the simulator against independent solutions.
+
+Each test names its reference: closed forms (frequency response, static sag, free flight), an
+independent integration (the model engineer's one-DOF impact and scipy's DOP853 on the numpy
+right-hand side), a conservation law (linear momentum), and the convergence order of the method.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from amb_validate.model import frequency_response as fr
+from amb_validate.model.contact import hertz_undamped_impact, initial_state, single_impact, state_layout
+from amb_validate.model.params import load_params
+from amb_validate.model.reference import reference_solve
+from amb_validate.sim import kernels as K
+from amb_validate.sim import option_codes, pack_params, simulate, tolerance_vectors
+
+PARAMS = load_params()
+OMEGA = PARAMS.speed
+
+
+def _synchronous_fit(t, x, omega):
+    """Least-squares x ≈ a0 + Re(X̂ e^{jωt}); returns (a0, X̂) per column."""
+    basis = np.column_stack([np.ones_like(t), np.cos(omega * t), -np.sin(omega * t)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return coef[0], coef[1] + 1j * coef[2]
+
+
+def test_unbalance_response_and_sag_match_closed_form():
+    """Blocks off, stiffness_damping: steady 1X response (amplitude and phase, gyroscopics included) and
+    the gravity sag at the sensors equal the 4-DOF frequency-response solution within 0.5 %."""
+    r = simulate(PARAMS, t_end=0.03, blocks=False, rtol=1e-9, atol=1e-13, sample_rate=20000.0)
+    steady = r.time >= 0.02  # slowest closed-loop mode decays at 689 1/s: e^-14 after 20 ms
+    x = r.displacement[steady].reshape(-1, 4)
+    a0, x_hat = _synchronous_fit(r.time[steady], x, OMEGA)
+    ref = fr.unbalance_response(PARAMS)
+    assert np.all(np.abs(x_hat - ref) <= 5e-3 * np.abs(ref))
+    sag = fr.static_sag(PARAMS)
+    assert np.all(np.abs(a0 - sag) <= 5e-3 * np.abs(sag))
+    # the sag in closed form: symmetric rotor, pure translation, two bearings of stiffness K (< 0)
+    k = pack_params(PARAMS, omega=OMEGA)[K.P_K]
+    np.testing.assert_allclose(a0, PARAMS.rotor.mass * np.array(PARAMS.rotor.gravity * 2) / (-2 * k), rtol=5e-3)
+
+
+def test_gravity_sag_is_static_without_unbalance():
+    """No unbalance: the rotor settles at m·g / (2|K|) and stays there (no 1X content)."""
+    p = PARAMS.replace(rotor__unbalance_eccentricity=0.0)
+    r = simulate(p, t_end=0.03, blocks=False, rtol=1e-9, atol=1e-13, sample_rate=5000.0)
+    k = pack_params(p, omega=OMEGA)[K.P_K]
+    expected = p.rotor.mass * p.rotor.gravity[0] / (-2 * k)
+    tail = r.displacement[r.time >= 0.025].reshape(-1, 4)
+    np.testing.assert_allclose(tail, expected, rtol=5e-3)
+
+
+@pytest.mark.parametrize("blocks", [False, True])
+def test_convergence_order(blocks):
+    """Error against a very tight run vs the mean step: slope ≈ 5 (DOPRI5 with local extrapolation; the
+    4th-order dense output has local error O(h⁵), so sampled values converge at order 5 too).
+    With blocks the holes rotate and the blocks stay pressed: the contact is smooth over the window."""
+    t_end = 0.004 if blocks else 0.01
+    ref = simulate(PARAMS, t_end=t_end, blocks=blocks, rtol=1e-13, atol=1e-17, sample_rate=10000.0)
+    steps, errors = [], []
+    for tol in (1e-6, 1e-7, 1e-8, 1e-9):
+        r = simulate(PARAMS, t_end=t_end, blocks=blocks, rtol=tol, atol=tol * 1e-4, sample_rate=10000.0)
+        steps.append(t_end / r.stats["steps"])
+        errors.append(np.max(np.abs(r.displacement - ref.displacement)))
+    slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert 4.0 < slope < 6.5, (slope, steps, errors)
+    assert errors[-1] < errors[0] / 20
+
+
+def _drop_setup(v_in, *, damping=None, block=1):
+    """One block moving radially outwards from its hole centre at v_in; rotor held fixed (rotor_fixed),
+    holes not rotating, no gravity: a block thrown at a fixed wall.  Other blocks rest at their centres."""
+    p = PARAMS.replace(options=PARAMS.options.replace(holes_rotate=False, block_gravity=False,
+                                                      initial_blocks="centred"))
+    if damping is not None:
+        p = p.replace(blocks__contact_damping=damping)
+    y0 = initial_state(p, omega=OMEGA)
+    lay = state_layout(p)
+    alpha = np.array(p.blocks.hole_angles_left + p.blocks.hole_angles_right)[block]
+    vel = y0[lay.block_vel].reshape(-1, 2)
+    vel[block] = v_in * np.array([math.cos(alpha), math.sin(alpha)])
+    y0[lay.block_vel] = vel.ravel()
+    return p, y0, lay, alpha
+
+
+def _run_fixed_rotor(p, y0, t_out, rtol=1e-10, atol=1e-14):
+    packed = pack_params(p, omega=OMEGA)
+    opts = option_codes(p.options, n_blocks=p.blocks.n_blocks, rotor_fixed=True)
+    rv, av = tolerance_vectors(p, omega=OMEGA, blocks=True, rtol=rtol, atol=atol)
+    idx = np.arange(len(y0), dtype=np.int64)
+    status, ys, stats, it, ib, ip, yend = K.integrate_one(y0, packed, opts, 0.0, t_out, rv, av, 0.0,
+                                                         float(t_out[-1]), 100000, idx, 16)
+    assert status == K.OK
+    n = int(stats[K.S_NIMPACTS])
+    return ys, stats, it[:n], ib[:n], ip[:n]
+
+
+@pytest.mark.parametrize("v_in", [0.05, 0.5])
+def test_block_on_fixed_wall_matches_one_dof_impact(v_in):
+    """Restitution, contact duration and peak force of one impact equal the independent one-DOF
+    Hertz–damping integration (model.contact.single_impact); onset time equals free flight cl/v_in.
+    Free flight is exact for RK steps, so steps grow to ms: the event logic must still find the µs impact."""
+    p, y0, lay, alpha = _drop_setup(v_in)
+    cl = p.blocks.clearance
+    t_hit = cl / v_in
+    ref = single_impact(p.blocks.mass, p.blocks.contact_stiffness, p.blocks.contact_damping, v_in)
+    t_end = t_hit + ref.duration + 0.4 * cl / v_in  # back inside the hole, before the opposite wall
+    ys, stats, it, ib, ip = _run_fixed_rotor(p, y0, np.array([0.0, t_end]))
+    assert len(it) == 1 and ib[0] == 1
+    assert abs(it[0] - t_hit) < 1e-9 * t_hit
+    u = np.array([math.cos(alpha), math.sin(alpha)])
+    pos = ys[-1, lay.block_pos].reshape(-1, 2)[1]
+    vel = ys[-1, lay.block_vel].reshape(-1, 2)[1]
+    centre = p.blocks.pitch_radius * u
+    v_out = -vel @ u
+    restitution = v_out / v_in
+    # free flight back from the wall: |p − c| = cl − v_out (t_end − t_sep)
+    t_sep = t_end - (cl - np.hypot(*(pos - centre))) / v_out
+    assert restitution == pytest.approx(ref.restitution, rel=1e-6)
+    assert t_sep - it[0] == pytest.approx(ref.duration, rel=1e-5)
+    assert ip[0] == pytest.approx(ref.peak_force, rel=2e-3)  # peak over step ends and 3 sub-points per step
+    assert stats[K.S_STEPS] < 400  # not a globally tiny step: the impact lasts ~1e-6 of the window
+
+
+def test_undamped_impact_duration_closed_form():
+    """c_s = 0: contact time equals the closed-form Hertz duration 2δmax/(v p)·B(1/p, 1/2); e = 1."""
+    v_in = 0.2
+    p, y0, lay, alpha = _drop_setup(v_in, damping=0.0)
+    d_max, t_c = hertz_undamped_impact(p.blocks.mass, p.blocks.contact_stiffness, v_in)
+    cl = p.blocks.clearance
+    t_end = cl / v_in + t_c + 0.3 * cl / v_in
+    ys, stats, it, ib, ip = _run_fixed_rotor(p, y0, np.array([0.0, t_end]))
+    u = np.array([math.cos(alpha), math.sin(alpha)])
+    pos = ys[-1, lay.block_pos].reshape(-1, 2)[1] - p.blocks.pitch_radius * u
+    v_out = -ys[-1, lay.block_vel].reshape(-1, 2)[1] @ u
+    t_sep = t_end - (cl - np.hypot(*pos)) / v_out
+    assert v_out / v_in == pytest.approx(1.0, abs=1e-7)
+    assert t_sep - it[0] == pytest.approx(t_c, rel=1e-5)
+    assert ip[0] == pytest.approx(p.blocks.contact_stiffness * d_max ** (10 / 9), rel=2e-3)
+
+
+def _momentum(p, r):
+    lay = state_layout(p)
+    vel = r.states[:, lay.block_vel].reshape(len(r.time), -1, 2)
+    return p.rotor.mass * r.states[:, 4:6] + p.blocks.mass * vel.sum(axis=1)
+
+
+@pytest.mark.parametrize("holes_rotate", [True, False])
+def test_linear_momentum_changes_only_by_external_force(holes_rotate):
+    """AMB and gravity off: d/dt(m_r v_o + Σ m_s v_k) = unbalance force, whose integral is
+    m_r e_r ω (sin ωt, 1 − cos ωt).  Contacts are internal forces (Newton's third law)."""
+    p = PARAMS.replace(rotor__gravity=(0.0, 0.0),
+                       options=PARAMS.options.replace(holes_rotate=holes_rotate))
+    packed = pack_params(p, omega=OMEGA)
+    packed[[K.P_K, K.P_C]] = 0.0  # bearings off
+    y0 = initial_state(p, omega=OMEGA)
+    t_out = np.linspace(0.0, 0.01, 201)
+    rv, av = tolerance_vectors(p, omega=OMEGA, blocks=True, rtol=1e-10, atol=1e-14)
+    opts = option_codes(p.options, n_blocks=8)
+    status, ys, stats, it, ib, ip, _ = K.integrate_one(y0, packed, opts, 0.0, t_out, rv, av, 0.0, 0.01, 10**7,
+                                                       np.arange(len(y0), dtype=np.int64), 1000)
+    assert status == K.OK
+    lay = state_layout(p)
+    momentum = p.rotor.mass * ys[:, 4:6] + p.blocks.mass * ys[:, lay.block_vel].reshape(len(t_out), -1, 2).sum(axis=1)
+    m_e_w = p.rotor.mass * p.rotor.unbalance_eccentricity * OMEGA
+    expected = momentum[0] + m_e_w * np.column_stack([np.sin(OMEGA * t_out), 1.0 - np.cos(OMEGA * t_out)])
+    assert np.max(np.abs(momentum - expected)) < 1e-7 * m_e_w
+    if not holes_rotate:
+        assert stats[K.S_NIMPACTS] > 0  # the free rotor whirls ±e_r: its walls hit the blocks
+        # the as-printed reaction sign breaks Newton's third law: the same check fails clearly
+        opts_bad = opts.copy()
+        opts_bad[K.O_REACTION] = 1
+        status, ys2, *_ = K.integrate_one(y0, packed, opts_bad, 0.0, t_out, rv, av, 0.0, 0.01, 10**7,
+                                          np.arange(len(y0), dtype=np.int64), 1000)
+        bad = p.rotor.mass * ys2[:, 4:6] + p.blocks.mass * ys2[:, lay.block_vel].reshape(len(t_out), -1, 2).sum(axis=1)
+        assert np.max(np.abs(bad - expected)) > 1e-3 * m_e_w
+
+
+@pytest.mark.parametrize("holes_rotate", [True, False])
+def test_agrees_with_scipy_dop853_on_numpy_reference(holes_rotate):
+    """Full model (8 blocks): the numba DOPRI5 run equals scipy solve_ivp(DOP853, rtol=1e-10) on the
+    model engineer's reference_rhs over a short window (sensor displacement and block positions).
+    Holes rotating: the blocks stay pressed on the walls.  Holes fixed: the blocks start at their hole
+    centres flying at 1 m/s in random directions and all hit their walls near t = 1 ms."""
+    if holes_rotate:
+        p = PARAMS
+        y0 = initial_state(p, omega=OMEGA)
+        t_end = 4e-4
+    else:
+        p = PARAMS.replace(options=PARAMS.options.replace(holes_rotate=False, initial_blocks="centred"))
+        y0 = initial_state(p, omega=OMEGA)
+        angles = np.random.default_rng(7).uniform(0.0, 2 * np.pi, p.blocks.n_blocks)
+        y0[state_layout(p).block_vel] = np.column_stack([np.cos(angles), np.sin(angles)]).ravel()
+        t_end = 1.05e-3
+    t_eval = np.linspace(0.0, t_end, 22)
+    ref = reference_solve(p, t_end=t_end, t_eval=t_eval, rtol=1e-10, y0=y0)
+    r = simulate(p, t_out=t_eval, rtol=1e-10, atol=1e-15, y0=y0)
+    if not holes_rotate:
+        assert r.stats["impacts"] == p.blocks.n_blocks
+    lay = state_layout(p)
+    x_ref = ref.sensor_displacement(p).T
+    assert np.max(np.abs(r.displacement.reshape(-1, 4) - x_ref)) < 1e-6 * np.max(np.abs(x_ref))
+    # block positions to 1e-10 m: the penetrations are ~2e-7 m (pressed) and ~1e-6 m (1 m/s impacts)
+    assert np.max(np.abs(r.states[:, lay.block_pos] - ref.y[lay.block_pos].T)) < 1e-10
+
+
+@pytest.mark.parametrize("option,value", [("holes_rotate", False), ("block_gravity", False),
+                                          ("reaction_sign", "as_printed"), ("initial_blocks", "centred")])
+def test_block_options_do_nothing_without_blocks_and_something_with(option, value):
+    """Block options: bit-identical rotor response with blocks off; different block trajectories with blocks."""
+    changed = {option: value}
+    a = simulate(PARAMS, t_end=0.004, blocks=False)
+    b = simulate(PARAMS, t_end=0.004, blocks=False, options=changed)
+    np.testing.assert_array_equal(a.states, b.states)
+    lay = state_layout(PARAMS)
+    base = {"holes_rotate": False} if option != "holes_rotate" else {}
+    c = simulate(PARAMS, t_end=0.004, options=base)
+    d = simulate(PARAMS, t_end=0.004, options={**base, **changed})
+    # both the blocks and (through the contact forces) the rotor move differently; atol is 1e-10 m
+    assert np.max(np.abs(c.states[:, lay.block_pos] - d.states[:, lay.block_pos])) > 1e-8  # [m]
+    assert np.max(np.abs(c.displacement - d.displacement)) > 1e-9  # [m]
+
+
+@pytest.mark.parametrize("option,value", [("air_gap", "text"), ("amb_sensing", "bearing"),
+                                          ("amb_force_law", "pid"), ("amb_force_law", "dynamic_stiffness")])
+def test_bearing_options_change_the_rotor_response(option, value):
+    """Bearing options change the rotor response (blocks off) by more than the tolerance.  The rotor
+    starts tilted (x_c1 = −x_c2) so that the sensing plane matters."""
+    tilted = (2e-5, 0.0, -2e-5, 0.0)
+    a = simulate(PARAMS.replace(rotor__initial_displacement=tilted), t_end=0.01, blocks=False)
+    other = load_params(options={option: value}).replace(rotor__initial_displacement=tilted)
+    b = simulate(other, t_end=0.01, blocks=False)
+    assert np.max(np.abs(a.displacement - b.displacement)) > 1e-7
