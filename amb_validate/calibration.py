@@ -170,6 +170,18 @@ class Rig:
     sha256: str = ""
     max_non_orthogonality: float = math.radians(DEFAULT_MAX_NON_ORTHOGONALITY_DEG)  # [rad]
 
+    def __post_init__(self):
+        # load_rig checks all of this with file/key names; a Rig built in code gets the essentials
+        where = self.path or "<rig>"
+        slots = [(p.plane, p.axis) for p in self.probes]
+        if not self.probes or len(set(slots)) != len(slots):
+            raise RigError(f"{where}: a rig needs probes in distinct (plane, axis) slots, got {slots}")
+        for plane in {p.plane for p in self.probes}:
+            if plane not in PLANES or {(plane, "x"), (plane, "y")} - set(slots):
+                raise RigError(f"{where}: plane {plane!r} needs one 'x' and one 'y' probe (planes: {', '.join(PLANES)})")
+            if abs(math.sin(self.probe(plane, "y").angle - self.probe(plane, "x").angle)) < _PARALLEL_SIN:
+                raise RigError(f"{where}: plane {plane!r}: the two probes are parallel")
+
     @property
     def planes(self) -> tuple[str, ...]:
         """Planes carrying probes, in the order of :data:`PLANES`."""

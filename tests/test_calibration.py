@@ -112,6 +112,15 @@ def test_any_non_parallel_pair_is_inverted_exactly(theta_x, gap, sign_x, sign_y,
     np.testing.assert_allclose(d.sel(axis="y"), y, rtol=0, atol=tol)
 
 
+def test_rig_built_in_code_is_checked():
+    with pytest.raises(RigError, match="needs one 'x' and one 'y'"):
+        Rig(probes=(probe("a", "left", "x", 0.0),))
+    with pytest.raises(RigError, match="parallel"):
+        Rig(probes=(probe("a", "left", "x", 0.0), probe("b", "left", "y", 180.0)))
+    with pytest.raises(RigError, match="distinct"):
+        Rig(probes=(probe("a", "left", "x", 0.0), probe("b", "left", "x", 90.0)))
+
+
 def test_channel_in_other_units_is_refused():
     raw = raw_dataset({"a": rest(30), "b": rest(30, 1)}, channel_attrs={"b": {"units": "mm"}})
     with pytest.raises(ChannelError, match=r"'b' is in 'mm'.*converts probe volts"):
