@@ -48,14 +48,17 @@ def test_blocks_off_steady_state_matches_unbalance_response_plus_sag():
     assert np.abs(x - predicted).max() < 1e-6 * np.abs(predicted).max()  # far inside the 0.1 % asked for
 
 
-def test_pid_periodic_solution_from_its_own_initial_state():
-    # start the time-domain PID on the closed-form steady state (equilibrium under gravity + synchronous
-    # response, controller states included) and check it stays there: integration vs closed form
-    p = _params("pid", rotor__bearing_half_span=0.09)
+@pytest.mark.parametrize("law", ["pid", "dynamic_stiffness"])
+def test_periodic_solution_from_its_own_initial_state(law):
+    # the laws whose transients do not die out within a short run (PID: integral mode at −7 1/s; dynamic
+    # stiffness: no damping at all) are started on the closed-form steady state (gravity equilibrium +
+    # synchronous response, controller states included) and must stay on it: integration vs closed form
+    p = _params(law, rotor__bearing_half_span=0.09)
     y_static, y_hat = fr.linear_steady_state(p, OMEGA)
     t_eval = np.linspace(0, 4 * REVOLUTION, 97)
     sol = reference_solve(p, omega=OMEGA, t_end=t_eval[-1], t_eval=t_eval, blocks=False, y0=y_static + y_hat.real)
-    predicted = (fr.unbalance_response(p, OMEGA)[:, None] * np.exp(1j * OMEGA * t_eval)).real
+    predicted = (fr.unbalance_response(p, OMEGA)[:, None] * np.exp(1j * OMEGA * t_eval)).real \
+        + fr.static_sag(p, OMEGA)[:, None]
     assert np.abs(sol.sensor_displacement(p) - predicted).max() < 1e-7 * np.abs(predicted).max()
 
 
@@ -103,7 +106,7 @@ def _total_momentum(p, sol):
 
 
 def test_momentum_is_conserved_only_with_the_physical_reaction():
-    t_eval = np.linspace(0, 3e-4, 31)
+    t_eval = np.linspace(0, 1.5e-4, 16)  # about ten contact periods of the pinned blocks
     drift = {}
     for sign in ("physical", "as_printed"):
         p = _free_params(sign)

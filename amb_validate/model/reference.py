@@ -96,7 +96,8 @@ def reference_rhs(t: float, y, params: Params, *, omega: float, blocks: bool = T
     omega : float  shaft speed [rad/s]
     blocks : bool  include the assault blocks
     _amb_off, _hold_rotor : bool
-        Test aids only: no bearing force / the rotor is held fixed (q̈ = 0, q̇ stays as it is).
+        Test aids only: no bearing force / the rotor is held at its state (dq/dt = dq̇/dt = 0: a fixed
+        wall for the blocks, meant for q̇ = 0).
     """
     y = np.asarray(y, dtype=float)
     layout = state_layout(params, blocks=blocks)
