@@ -821,10 +821,10 @@ def _common_time(raw: xr.Dataset, names, rig: Rig, source: str) -> tuple[str, np
     if dim in raw.coords:
         time = np.asarray(raw[dim].values, dtype=float)
     else:  # no coordinate: fall back to sample_rate
-        rate = raw[names[0]].attrs.get("sample_rate")
-        if not rate:
+        rate = _attr_rate(raw[names[0]])
+        if rate is None:
             raise ChannelError(f"{source}: channel {names[0]!r} has neither a time coordinate nor a sample_rate")
-        time = np.arange(raw[names[0]].size) / float(rate)
+        time = np.arange(raw[names[0]].size) / rate
     return dim, time
 
 

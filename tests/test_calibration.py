@@ -386,3 +386,10 @@ def test_provenance_and_netcdf_safe_attrs(tmp_path):
     back = xr.load_dataset(out)
     assert back.attrs["calibration"] == ds.attrs["calibration"]
     np.testing.assert_array_equal(back["displacement"].values, ds["displacement"].values)
+
+
+def test_unusable_speed_property_warns_and_is_ignored():
+    raw = raw_dataset({"a": rest(10), "b": rest(10, 1)}, attrs={"speed_rpm": "fast"})
+    with pytest.warns(DataQualityWarning, match=r"property 'speed_rpm' = 'fast' is not a positive speed"):
+        ds = to_displacement(raw, rig_ab())
+    assert "speed_rpm" not in ds.attrs
