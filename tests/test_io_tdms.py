@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from nptdms import ChannelObject, TdmsWriter
 
 import amb_validate
-from amb_validate.errors import ChannelError, FormatError, ScalingError, TruncatedFileWarning
+from amb_validate.errors import ChannelError, DataQualityWarning, FormatError, ScalingError, TruncatedFileWarning
 from amb_validate.io.tdms import read_tdms
 
 REAL_TDMS = ["big_endian.tdms", "crio_basic_float64.tdms", "daqmx_interleaved_int16.tdms"]
@@ -261,6 +261,8 @@ def test_truncated_file_warns_and_returns_the_recovered_samples(realdata, tmp_pa
     with pytest.warns(TruncatedFileWarning, match=rf"{name}: truncated: .*recovered \d+ samples") as record:
         ds = amb_validate.read(path)
     assert ds.attrs["file_status"].startswith("truncated: ")
+    if name.startswith("daqmx"):  # its wf_* properties are in the (lost) last segment
+        assert any("no wf_increment" in str(w.message) for w in record if issubclass(w.category, DataQualityWarning))
     full = nptdms.TdmsFile.read(str(realdata / name))
     n = ds.sizes[next(iter(ds.dims))]
     truncation = [w for w in record if issubclass(w.category, TruncatedFileWarning)]
@@ -279,8 +281,11 @@ def test_cut_in_trailing_metadata_segment_keeps_all_samples(realdata, tmp_path):
     assert data_start == end  # no raw data in it
     path = tmp_path / "meta_cut.tdms"
     path.write_bytes(data[: start + 100])
-    with pytest.warns(TruncatedFileWarning, match="recovered 2000 samples"):
+    with pytest.warns(TruncatedFileWarning, match="recovered 2000 samples"), pytest.warns(
+        DataQualityWarning, match="no wf_increment"
+    ):
         ds = amb_validate.read(path)
+    assert ds["Layer Data/First  Channel"].dims == ("index",)  # no time base: sample numbers, no made-up time
     np.testing.assert_array_equal(
         ds["Layer Data/First  Channel"].values,
         nptdms.TdmsFile.read(str(realdata / "daqmx_interleaved_int16.tdms"))["Layer Data"]["First  Channel"][:],

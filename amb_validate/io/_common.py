@@ -155,3 +155,18 @@ class TimeBases:
             self._dims[key] = name
             self.coords[name] = make_coordinate()
         return self._dims[key]
+
+
+def describe_exception(exc: BaseException, limit: int = 160) -> str:
+    """``"ValueError: message"`` on one printable line, cut to ``limit`` characters.
+
+    Library messages from a corrupt file can quote raw bytes (newlines, control characters); the
+    project's errors are one readable line.
+    """
+    return one_line(f"{type(exc).__name__}: {exc}", limit)
+
+
+def one_line(text: str, limit: int = 160) -> str:
+    """``text`` with non-printable characters replaced by ``?``, cut to ``limit`` characters."""
+    text = "".join(ch if ch.isprintable() else "?" for ch in str(text))
+    return text if len(text) <= limit else text[: limit - 3] + "..."

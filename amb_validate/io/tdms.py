@@ -229,7 +229,7 @@ def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
         reason = None
     except Exception as exc:  # npTDMS raises ValueError/KeyError/... for scalings it cannot apply
         unsupported = True
-        reason = f"{type(exc).__name__}: {exc}"
+        reason = _common.describe_exception(exc)
     if unsupported and not raw:
         types = sorted(
             set(_scale_types(channel.properties) + _scale_types(group.properties) + _scale_types(tdms.properties))
@@ -338,7 +338,7 @@ def _read_eager(path, tdms, chosen: list[_Channel]) -> tuple[dict[str, np.ndarra
         except (FormatError, ScalingError):
             raise
         except Exception as exc:
-            raise FormatError(f"{path}: cannot read the channel data ({type(exc).__name__}: {exc})") from exc
+            raise FormatError(f"{path}: cannot read the channel data ({_common.describe_exception(exc)})") from exc
     for name, n in filled.items():
         if n < len(out[name]):
             out[name] = out[name][:n]
@@ -389,7 +389,7 @@ class _LazyChannel:
                 values = self._channel.channel.read_data(offset, length, scaled=not self._channel.raw)
             except Exception as exc:
                 raise FormatError(
-                    f"{self._path}: cannot read channel {self._channel.name!r} ({type(exc).__name__}: {exc})"
+                    f"{self._path}: cannot read channel {self._channel.name!r} ({_common.describe_exception(exc)})"
                 ) from exc
         if isinstance(values, dict):
             values = next(iter(values.values()))
@@ -431,7 +431,7 @@ def _status_text(scan: SegmentScan, log_notes: list[str], lengths: dict[str, int
     """``"complete"`` or ``"truncated: <where>; recovered <n> samples per channel ..."``."""
     if scan.problem is None and not log_notes:
         return "complete"
-    where = scan.problem or "npTDMS: " + "; ".join(dict.fromkeys(log_notes))
+    where = scan.problem or "npTDMS: " + _common.one_line("; ".join(dict.fromkeys(log_notes)), 300)
     counts = sorted(set(lengths.values()))
     recovered = (
         f"recovered {counts[0]} samples per channel"
@@ -517,7 +517,7 @@ def _open(path):
         try:
             tdms = nptdms.TdmsFile.open(str(path))
         except Exception as exc:  # npTDMS raises ValueError, struct.error, UnicodeDecodeError, ... on corrupt files
-            raise FormatError(f"{path}: corrupt TDMS file ({type(exc).__name__}: {exc})") from exc
+            raise FormatError(f"{path}: corrupt TDMS file ({_common.describe_exception(exc)})") from exc
     return tdms, list(log)
 
 
@@ -529,7 +529,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     except (ScalingError, ChannelError, FormatError):
         raise
     except Exception as exc:
-        raise FormatError(f"{path}: corrupt TDMS metadata ({type(exc).__name__}: {exc})") from exc
+        raise FormatError(f"{path}: corrupt TDMS metadata ({_common.describe_exception(exc)})") from exc
     if not described:
         status = f" ({scan.problem})" if scan.problem else ""
         raise FormatError(f"{path}: TDMS file holds no numeric channel data{status}")
@@ -598,7 +598,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     if truncated:
         warnings.warn(f"{path}: {status}", TruncatedFileWarning, stacklevel=3)
     for message in dict.fromkeys(_other_warnings(log)):
-        warnings.warn(f"{path}: npTDMS reports: {message}", DataQualityWarning, stacklevel=3)
+        warnings.warn(f"{path}: npTDMS reports: {_common.one_line(message)}", DataQualityWarning, stacklevel=3)
     if untimed:
         warnings.warn(
             f"{path}: no wf_increment (no time base) for {', '.join(repr(n) for n in untimed)}; "
