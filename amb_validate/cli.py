@@ -394,9 +394,16 @@ def synth(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per
     if out_path.exists() and not overwrite:
         raise InputError(f"{out_path.absolute()}: file exists; choose another name or pass --overwrite")
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
+    # the command in canonical form (output by file name only), recorded in the file
+    command = (f"amb-validate synth --out {out_path.name}"
+               + (f" --params {params_file}" if params_file else "")
+               + f" --rpm {rpm:g} --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
+               + f" --noise-um {noise_um:g} --seed {seed} --drift-rpm-per-s {drift_rpm_per_s:g}"
+               + f" --sample-rate {sample_rate:g} --settle {settle:g}"
+               + "".join(f" --option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
     raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
-                      options=_parse_model_options(model_options))
+                      options=_parse_model_options(model_options), properties={"command": command})
     written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
     figures = rig.noise_figures(chain)
     click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "

@@ -410,6 +410,7 @@ def emulate(
     options: dict | None = None,
     oversample: int = 4,
     start_time: str = DEFAULT_START_TIME,
+    properties: dict | None = None,
 ) -> xr.Dataset:
     """Simulate the rotor and emulate the rig's measurement chain: a synthetic raw recording.
 
@@ -441,6 +442,8 @@ def emulate(
         interpolated (cubic spline) at the warped times.
     start_time : str
         Nominal acquisition start (ISO-8601 UTC) for ``wf_start_time``.
+    properties : dict, optional
+        Extra file properties (str/int/float), e.g. the command that made the file.
 
     Returns
     -------
@@ -470,7 +473,13 @@ def emulate(
     if window.sizes["time"] < (n - 1) * factor + 1:
         raise InputError(f"emulate: the simulation returned {sim.sizes['time']} samples, fewer than the "
                          f"{k0 + (n - 1) * factor + 1} the record needs")
+    window = window.assign_attrs(source_file=f"<simulation of {_display_path(str(p.source_file))}>")
     provenance = _simulation_provenance(p, sim, rpm, blocks, settle_used, sim_rate, model_options)
+    provenance["synthetic"] = (
+        f"yes: made by amb_validate rig emulator {_version()} from a simulation of the reference model "
+        f"({provenance['params_file']}, amb_force_law={p.options.amb_force_law}, blocks {provenance['blocks']}) "
+        "+ emulated probes, keyphasor and NI-9215 board; not a measurement")
+    provenance.update(properties or {})
     return emulate_from_displacement(
         window, chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, sample_rate=sample_rate,
         n_samples=n, speed_rpm=rpm, start_time=start_time, provenance=provenance,
@@ -636,6 +645,12 @@ def _file_properties(chain, seed, drift_rpm_per_s, rpm, duration, fs, start_time
     }
 
 
+def _version() -> str:
+    from amb_validate import __version__
+
+    return __version__
+
+
 def _load_params(params, model_options: dict):
     from amb_validate.model.params import Params, load_params
 
@@ -646,10 +661,25 @@ def _load_params(params, model_options: dict):
     raise InputError(f"emulate: params must be a Params, a parameter file path or None, got {type(params).__name__}")
 
 
+#: simulator attrs that change from run to run (wall-clock time) or name this machine's paths: left out so
+#: that the same command writes the same bytes
+_VOLATILE_SIM_ATTRS = {"solver_wall_time", "solver_stats", "source_file", "params_file"}
+
+
+def _display_path(path: str) -> str:
+    """A parameter file inside this project as a project-relative path (machine-independent), else as given."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return Path(path).resolve().relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _simulation_provenance(p, sim: xr.Dataset, rpm, blocks, settle, sim_rate, model_options) -> dict:
-    sim_attrs = {k: (v if isinstance(v, (str, int, float)) else str(v)) for k, v in sim.attrs.items()}
+    sim_attrs = {k: (v if isinstance(v, (str, int, float)) else str(v)) for k, v in sim.attrs.items()
+                 if k not in _VOLATILE_SIM_ATTRS}
     return {
-        "params_file": str(p.source_file),
+        "params_file": _display_path(str(p.source_file)),
         "params_sha256": str(p.source_sha256),
         "model_options": json.dumps(dataclasses.asdict(p.options), sort_keys=True),
         "model_options_requested": json.dumps(model_options, sort_keys=True),
