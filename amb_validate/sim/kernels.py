@@ -175,7 +175,8 @@ def _amb_forces(t, y, p, opts, dydt, work):
                     cur = -lim
                 x0 = p[P_X0]
                 if not abs(b) < x0:
-                    work[2 * nb + 4] = j + 1.0  # magnet contact flag (axis + 1)
+                    if work[2 * nb + 4] == 0.0:
+                        work[2 * nb + 4] = j + 1.0  # magnet contact flag: first touching axis + 1
                     f = 0.0
                 else:
                     i0 = p[P_I0]
@@ -367,14 +368,17 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp):
 
 
 @njit(cache=True, error_model="numpy")
-def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
+def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
                    y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
-    """Integrate one trajectory from t0 to t_out[-1], storing y[store_idx] at every t_out.
+    """Integrate one trajectory from t0 to t1, storing y[store_idx] at every t_out.
 
     Parameters
     ----------
     y0 : (n,) initial state at t0;  p : packed parameters;  opts : option codes
-    t_out : (m,) increasing sample times ≥ t0 [s] (samples equal to t0 get the initial state)
+    t1 : end time [s];  chunk : if > 0, steps also end exactly at t0 + k·chunk [s] — so one call over
+        [t0, t1] takes the same steps as successive calls over [t0 + k·chunk, t0 + (k+1)·chunk]
+        (used for progress reporting between calls; results do not depend on it)
+    t_out : (m,) increasing sample times in [t0, t1] [s] (samples equal to t0 get the initial state)
     rtol_vec, atol_vec : (n,) per-component tolerances: scale_i = atol_i + rtol_i·max(|y_i|, |y_new,i|)
     h0 : initial step (≤ 0: automatic) [s];  h_max : largest step [s];  max_steps : step budget
     store_idx : (r,) int indices of the stored components;  y_store : (m, r) output
@@ -410,7 +414,8 @@ def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_st
     stage_max = np.empty(nb)
     free = np.empty(nb, np.bool_)
     t = t0
-    t_end = t_out[m_out - 1]
+    t_end = t1
+    kstop = 1
 
     for i in range(n):
         if not math.isfinite(y[i]):
@@ -452,8 +457,16 @@ def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_st
             stats[S_TFAIL] = t
             stats[S_WHERE] = -1
             return TOO_MANY_STEPS
-        if t + h >= t_end or t_end - (t + h) < 1e-9 * h:
-            h = t_end - t
+        stop = t_end
+        if chunk > 0.0:
+            while t0 + kstop * chunk <= t:
+                kstop += 1
+            stop = min(t_end, t0 + kstop * chunk)
+        clipped = False
+        if t + h >= stop or stop - (t + h) < 1e-9 * h:
+            h = stop - t
+            clipped = True
+        t_new = stop if clipped else t + h
         h_min = 4.0 * 2.22e-16 * max(abs(t), abs(t_end)) + 1e-300
         if h < h_min:
             stats[S_TFAIL] = t
@@ -490,13 +503,13 @@ def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_st
             stage_max[kb] = max(stage_max[kb], work[kb])
         for i in range(n):
             yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
-        rhs(t + h, yt, p, opts, k6, work)
+        rhs(t_new, yt, p, opts, k6, work)
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
         for i in range(n):
             ynew[i] = y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i])
-        rhs(t + h, ynew, p, opts, k7, work)
+        rhs(t_new, ynew, p, opts, k7, work)
         magnet = max(magnet, work[2 * nb + 4])
         stats[S_NFEV] += 6
 
@@ -598,7 +611,6 @@ def integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_st
             continue
 
         # ---- accept the step
-        t_new = t + h
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):
@@ -677,14 +689,16 @@ def integrate_one(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_ste
     open_imp = -np.ones(nb, np.int64)
     stats = np.zeros(N_STATS)
     y_end = np.zeros(n)
-    status = integrate_core(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
-                            y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end)
+    status = integrate_core(y0, p, opts, t0, t_out[t_out.shape[0] - 1], 0.0, t_out, rtol_vec, atol_vec, h0, h_max,
+                            max_steps, store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end)
     return status, y_store, stats, imp_time, imp_block, imp_peak, y_end
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def integrate_batch(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx, max_impacts):
-    """Many trajectories in parallel (``prange``): y0[n_batch, n_state], p[n_batch, n_par].
+def integrate_batch(y0, p, opts, t0, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx, max_impacts):
+    """Many trajectories in parallel (``prange``): y0[n_batch, n_state], p[n_batch, n_par], from t0 to t_out[-1].
+
+    ``chunk`` as in :func:`integrate_core` (pass the wrapper's chunk length to reproduce ``simulate``).
 
     Returns (status[n_batch], y_store[n_batch, n_t, n_store], stats[n_batch, N_STATS],
     imp_time[n_batch, max_impacts], imp_block, imp_peak, n_impacts is stats[:, S_NIMPACTS]).
@@ -702,9 +716,9 @@ def integrate_batch(y0, p, opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_s
     for b in prange(nbatch):
         open_imp = -np.ones(nb, np.int64)
         y_end = np.zeros(n)
-        status[b] = integrate_core(y0[b], p[b], opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps,
-                                   store_idx, y_store[b], imp_time[b], imp_block[b], imp_peak[b], open_imp,
-                                   stats[b], y_end)
+        status[b] = integrate_core(y0[b], p[b], opts, t0, t_out[m - 1], chunk, t_out, rtol_vec, atol_vec, h0,
+                                   h_max, max_steps, store_idx, y_store[b], imp_time[b], imp_block[b],
+                                   imp_peak[b], open_imp, stats[b], y_end)
     return status, y_store, stats, imp_time, imp_block, imp_peak
 
 
@@ -728,8 +742,9 @@ def advance_batch(y, p, opts, t0, t1, rtol_vec, atol_vec, h0, h_max, max_steps):
         imp_peak = np.zeros(0)
         open_imp = -np.ones(nb, np.int64)
         y_end = np.zeros(n)
-        status[b] = integrate_core(y[b].copy(), p[b], opts, t0, t_out, rtol_vec, atol_vec, h0, h_max, max_steps,
-                                   store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats[b], y_end)
+        status[b] = integrate_core(y[b].copy(), p[b], opts, t0, t1, 0.0, t_out, rtol_vec, atol_vec, h0, h_max,
+                                   max_steps, store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats[b],
+                                   y_end)
         for i in range(n):
             y[b, i] = y_end[i]
     return status, stats

@@ -351,32 +351,32 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
     y = np.array(y0, dtype=float)
     y_end = np.zeros(n)
     t0 = float(t_out[0])
-    h_max = float(t_out[-1] - t0) if len(t_out) > 1 else 1.0
-    # chunk boundaries at sample indices (each chunk ends exactly at a sample time)
-    if progress:
-        n_chunks = max(1, int(math.ceil((t_out[-1] - t0) / chunk_seconds)))
-        bounds = np.unique(np.linspace(0, len(t_out) - 1, n_chunks + 1).round().astype(int))
-    else:
-        bounds = np.array([0, len(t_out) - 1])
+    t1 = float(t_out[-1])
+    h_max = t1 - t0
+    # chunks of simulated time [t0 + k·c, t0 + (k+1)·c]: the kernel ends steps there (so a single
+    # batch call with the same chunk length takes exactly the same steps); the bar updates in between
+    n_chunks = max(1, int(math.ceil((t1 - t0) / chunk_seconds - 1e-9)))
+    bounds = t0 + np.arange(n_chunks + 1) * chunk_seconds
+    bounds[-1] = t1
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=float(t_out[-1] - t0), unit="s(sim)", desc="simulate", leave=False,
-                   bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s [{elapsed}<{remaining}]")
+        bar = tqdm(total=round(t1 - t0, 9), unit="s", desc="simulate", leave=False, delay=2.0,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}]")
     start = _time.perf_counter()
-    t_start = t0
     states[0] = y
     try:
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            seg = np.ascontiguousarray(t_out[a + 1:b + 1])
-            status = K.integrate_core(y, p, opts, t_start, seg, rv, av, 0.0, h_max, max_steps, store_idx,
-                                      states[a + 1:b + 1], imp_time, imp_block, imp_peak, open_imp, stats, y_end)
+        for ta, tb in zip(bounds[:-1], bounds[1:]):
+            a = int(np.searchsorted(t_out, ta, side="right"))
+            b = int(np.searchsorted(t_out, tb, side="right"))
+            seg = np.ascontiguousarray(t_out[a:b])
+            status = K.integrate_core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max, max_steps,
+                                      store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats, y_end)
             raise_for_status(status, stats, params, blocks)
             y = y_end.copy()
-            t_start = float(t_out[b])
             if bar is not None:
-                bar.update(float(t_out[b] - t_out[a]))
+                bar.update(float(tb - ta))
     finally:
         if bar is not None:
             bar.close()
@@ -418,8 +418,8 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     t_out : array, optional  explicit sample times [s] (increasing; the run starts at t_out[0])
     y0 : array, optional  initial state at t_out[0] (default: ``model.contact.initial_state``)
     max_steps, max_impacts : step budget and impact-log capacity
-    progress : bool, optional  tqdm bar between chunks of simulated time; default: on for runs > 0.02 s
-        of simulated time when stderr is a terminal
+    progress : bool, optional  tqdm bar between chunks of simulated time (shown once a run has taken 2 s);
+        default: when stderr is a terminal.  Results do not depend on it.
 
     Raises
     ------
@@ -447,7 +447,7 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     if progress is None:
         import sys
 
-        progress = (t_out[-1] - t_out[0]) > 0.02 and sys.stderr.isatty()
+        progress = sys.stderr.isatty()
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
                                                   max_steps=max_steps, max_impacts=max_impacts, progress=progress)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
@@ -558,8 +558,9 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
     rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
     start = _time.perf_counter()
-    status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, float(t_out[0]), t_out, rv, av, 0.0,
-                                                       float(t_out[-1] - t_out[0]), max_steps, store_idx, max_impacts)
+    status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, float(t_out[0]), CHUNK_SECONDS, t_out, rv, av,
+                                                       0.0, float(t_out[-1] - t_out[0]), max_steps, store_idx,
+                                                       max_impacts)
     wall = _time.perf_counter() - start
     for i, st in enumerate(status):
         raise_for_status(int(st), stats[i], base, blocks, prefix=f"batch run {i}: ")
