@@ -62,3 +62,22 @@ def test_cli_synth_writes_recording_and_rig(tmp_path):
     assert bad.exit_code == 2 and "suffix" in bad.output
     opt = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "o.tdms"), "--option", "nonsense"])
     assert opt.exit_code == 2 and "NAME=VALUE" in opt.output
+
+
+def test_drift_on_the_simulator_puts_the_keyphasor_where_the_warped_angle_is_zero(tmp_path):
+    """Closed form of the time warp: φ(t) = ω0 (t + settle) + α (t² − T t)/2; events where φ ≡ 0 (mod 2π)."""
+    beta, settle = 3000.0, 0.0031  # r/min per s: ±30 r/min over the 0.02 s record
+    raw = rig.emulate(None, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=settle,
+                      drift_rpm_per_s=beta)
+    path = export.write_recording(raw, tmp_path / "drift.tdms")
+    got = calibration.to_displacement(io.read(path), calibration.load_rig(rig.write_rig_file(tmp_path / "r.toml", QUIET)))
+    omega0, alpha, duration = 12000 * 2 * math.pi / 60, beta * 2 * math.pi / 60, T_END
+    events = got["keyphasor_event_time"].values
+    t_fine = np.linspace(0, duration, 200_001)
+    phi = omega0 * (t_fine + settle) + 0.5 * alpha * (t_fine ** 2 - duration * t_fine)
+    k = np.arange(np.ceil(phi[0] / (2 * math.pi)), np.floor(phi[-1] / (2 * math.pi)) + 1)
+    expected = np.interp(2 * math.pi * k, phi, t_fine)
+    assert events.size == expected.size
+    np.testing.assert_allclose(events, expected, rtol=0, atol=0.01 / FS)
+    assert raw.attrs["speed_start_rpm"] == pytest.approx(12000 - 30) and raw.attrs["speed_end_rpm"] == pytest.approx(12000 + 30)
+    assert raw.attrs["simulation_sample_rate_Hz"] == 4 * FS  # oversampled, then interpolated at τ(t)

@@ -1,0 +1,63 @@
+"""The bundled synthetic recordings (data/recordings/, made by ``amb-validate synth``; see its README):
+they say they are synthetic, read with data/rigs/emulator_rig.toml, the LVM copy holds the TDMS samples,
+and the command stored in a file regenerates it."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from amb_validate import calibration, io, rig
+from amb_validate.cli import cli
+
+REPO = Path(__file__).resolve().parents[1]
+RECORDINGS = REPO / "data" / "recordings"
+RIG = REPO / "data" / "rigs" / "emulator_rig.toml"
+FILES = ["rig12k_blocks.tdms", "rig12k_noblocks.tdms", "rig12k_blocks.lvm"]
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_bundled_recording_is_labelled_and_calibrates(name):
+    raw = io.read(RECORDINGS / name)
+    assert raw.attrs["synthetic"].startswith("yes: made by amb_validate rig emulator")
+    assert raw.attrs["command"].startswith(f"amb-validate synth --out {name}")
+    assert (RECORDINGS / name).stat().st_size < 1_000_000
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no quality flag may fire on these files
+        ds = calibration.to_displacement(raw, calibration.load_rig(RIG))
+    assert ds.attrs["speed_rpm"] == pytest.approx(12000, abs=0.05)
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert all(entry["clipped"]["count"] == 0 for entry in flags.values())
+    assert ds.sizes["time"] == 8001 and ds.attrs["sample_rate"] == 20000.0
+
+
+def test_bundled_lvm_holds_the_tdms_samples():
+    tdms = io.read(RECORDINGS / "rig12k_blocks.tdms")
+    lvm = io.read(RECORDINGS / "rig12k_blocks.lvm")
+    for name in tdms.data_vars:
+        np.testing.assert_allclose(lvm[name].values, tdms[name].values, rtol=0, atol=0.5e-6 + 1e-12)
+
+
+def test_bundled_rig_file_is_the_emulator_default():
+    assert RIG.read_text() == rig.rig_file_text(rig.SensorChain())
+
+
+def test_stored_command_regenerates_the_recording(tmp_path):
+    """Golden file check (the bundled no-blocks file, labelled as such): its own command, re-run, gives the
+    same converter codes (±1 code allowed for last-bit differences of another platform's simulation)."""
+    bundled = io.read(RECORDINGS / "rig12k_noblocks.tdms")
+    args = shlex.split(bundled.attrs["command"])[1:]  # drop the program name
+    args[args.index("--out") + 1] = str(tmp_path / "rig12k_noblocks.tdms")
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    again = io.read(tmp_path / "rig12k_noblocks.tdms")
+    slope = rig.SensorChain().code_slope
+    for name in bundled.data_vars:
+        codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
+        assert np.max(np.abs(codes)) <= 1, name
