@@ -3,8 +3,7 @@
     python benchmarks/bench_metrics.py [--samples 10000000] [--repeat 3]
 
 The record is rig-like: 51.2 kHz sampling, 3000 r/min with a slow +-1 % speed wobble (so revolutions
-are unequal in length and the general ``reduceat`` path is timed; ``uniform revolutions`` times the
-reshape path on a copy with exactly 1024 samples per revolution), a 1X ellipse, 2X, a sub-synchronous
+are unequal in length and the general ``reduceat`` path is timed), a 1X ellipse, 2X, a sub-synchronous
 line and white noise.  Prints one table row per metric: median / min / max wall time [s] and the
 median cost per sample and channel [ns].
 """
@@ -39,12 +38,11 @@ def rig_like_dataset(n: int, uniform: bool = False, seed: int = 1) -> xr.Dataset
     )
 
 
-def cases(m, ds, ds_uniform):
+def cases(m, ds):
     return [
         ("ptp", "peak_to_peak", lambda: m.peak_to_peak(ds)),
         ("ptp", "peak_to_peak_robust (q=1e-3)", lambda: m.peak_to_peak_robust(ds)),
         ("ptp", "peak_to_peak_per_revolution", lambda: m.peak_to_peak_per_revolution(ds)),
-        ("ptp", "  ... uniform revolutions", lambda: m.peak_to_peak_per_revolution(ds_uniform)),
         ("ptp", "smax (no diameter)", lambda: m.smax(ds, diameter=False)),
         ("ptp", "smax (with hull diameter)", lambda: m.smax(ds)),
         ("ptp", "smax_robust", lambda: m.smax_robust(ds)),
@@ -63,6 +61,25 @@ def cases(m, ds, ds_uniform):
     ]
 
 
+def uniform_cases(m, ds):
+    return [
+        ("ptp", "peak_to_peak_per_revolution [uniform]", lambda: m.peak_to_peak_per_revolution(ds)),
+        ("orbit", "orbit_per_revolution [uniform]", lambda: m.orbit_per_revolution(ds)),
+    ]
+
+
+def time_cases(case_list, repeat):
+    rows = []
+    for family, name, func in case_list:
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            func()
+            times.append(time.perf_counter() - start)
+        rows.append((family, name, statistics.median(times), min(times), max(times)))
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=10_000_000, help="samples per channel")
@@ -73,24 +90,17 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     ds = rig_like_dataset(args.samples)
-    ds_uniform = rig_like_dataset(args.samples, uniform=True)
-    print(f"built 2 x 4-channel datasets of {args.samples:,} samples in {time.perf_counter() - t0:.1f} s")
+    print(f"built a 4-channel dataset of {args.samples:,} samples in {time.perf_counter() - t0:.1f} s")
     m.peak_to_peak(ds.isel(time=slice(0, 5000)))  # imports and first-call costs out of the timings
-
-    rows = []
-    for family, name, func in cases(m, ds, ds_uniform):
-        times = []
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            func()
-            times.append(time.perf_counter() - start)
-        rows.append((family, name, statistics.median(times), min(times), max(times)))
+    rows = time_cases(cases(m, ds), args.repeat)
+    del ds  # one record in memory at a time (1e7 x 4 float64 = 320 MB, plus temporaries)
+    rows += time_cases(uniform_cases(m, rig_like_dataset(args.samples, uniform=True)), args.repeat)
 
     per = 4 * args.samples
-    print(f"\n{'family':8s} {'metric':32s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'ns/sample':>10s}")
-    print("-" * 78)
+    print(f"\n{'family':8s} {'metric':38s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'ns/sample':>10s}")
+    print("-" * 84)
     for family, name, med, lo, hi in rows:
-        print(f"{family:8s} {name:32s} {med:9.3f} {lo:7.3f} {hi:7.3f} {1e9 * med / per:10.1f}")
+        print(f"{family:8s} {name:38s} {med:9.3f} {lo:7.3f} {hi:7.3f} {1e9 * med / per:10.1f}")
     return 0
 
 

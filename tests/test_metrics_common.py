@@ -135,3 +135,17 @@ def test_nested_dict_is_plain_json():
     d = m.nested_dict(m.peak_to_peak(sine_dataset()))
     assert set(d) == {"left", "right"} and set(d["left"]) == {"x", "y"}
     assert json.loads(json.dumps(d, allow_nan=False)) == d
+
+
+def test_revolutions_are_keyphasor_to_keyphasor_with_record_indices():
+    """rotor_angle = 2 pi (k - 50) / 200 (mark at samples 50, 250, ...): in the window starting at
+    sample 120 the whole revolutions are [250, 450), [450, 650), ...; indices refer to the record."""
+    n, per_rev = 2000, 200
+    k = np.arange(n)
+    phi = 2 * np.pi * (k - 50) / per_rev
+    ds = make_dataset(np.zeros((n, 2, 2)), 10_000.0, rotor_angle=phi)
+    rev = m.revolutions(ds, window=(120 / 10_000.0, 1.0))
+    np.testing.assert_array_equal(rev["start_index"].values, np.arange(250, 1851, 200)[:-1])
+    np.testing.assert_array_equal(rev["stop_index"].values - rev["start_index"].values, 200)
+    np.testing.assert_allclose(rev["duration"].values, 0.02)
+    assert rev["stop_index"].values[-1] == 1850  # the next mark (2050) is beyond the record

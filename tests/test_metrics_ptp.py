@@ -191,3 +191,19 @@ def test_smax_robust_on_circle_with_spikes():
     assert float(m.smax(ds, diameter=False)["smax"].sel(plane="right")) > 4 * r
     robust = float(m.smax_robust(ds, outlier_fraction=1e-3).sel(plane="right"))
     assert robust == pytest.approx(r, rel=1.5e-3)
+
+
+def test_orbit_diameter_with_many_hull_vertices():
+    """Two implementations agreeing on a hull of ~1000 vertices (rotating calipers vs brute force):
+    points on a tilted ellipse with tiny radial noise, plus the pre-filter of far points.  Both are
+    exact, so rtol 1e-12."""
+    rng = np.random.default_rng(17)
+    n = 3000
+    psi = rng.uniform(0, 2 * np.pi, n)
+    rad = 1 + 1e-4 * rng.standard_normal(n)
+    z = np.exp(0.7j) * rad * (3e-5 * np.cos(psi) + 1j * 2.5e-5 * np.sin(psi))
+    disp = channels(n, right_x=z.real, right_y=z.imag)
+    got = float(m.smax(make_dataset(disp, FS))["s_pp_max_diameter"].sel(plane="right"))
+    pts = np.column_stack([z.real, z.imag])
+    d = pts[:, None, :] - pts[None, :, :]
+    assert got == pytest.approx(np.sqrt((d**2).sum(-1)).max(), rel=1e-12)

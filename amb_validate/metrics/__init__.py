@@ -18,6 +18,8 @@ Conventions (details in each module's docstring):
 Public API
 ----------
 Peak-to-peak (:mod:`.ptp`)
+    ``revolutions(ds, window=None) -> Dataset(start_index, stop_index, start_time, duration)(revolution)``
+    (the whole revolutions all per-revolution metrics use; indices into the whole record)
     ``peak_to_peak(ds, window=None) -> DataArray(plane, axis)``
     ``peak_to_peak_robust(ds, window=None, outlier_fraction=0.001) -> DataArray(plane, axis)``
     ``peak_to_peak_per_revolution(ds, window=None) -> Dataset(ptp(revolution, plane, axis), mean, max, min, std, spread)``
@@ -51,6 +53,7 @@ from amb_validate.metrics.ptp import (
     peak_to_peak,
     peak_to_peak_per_revolution,
     peak_to_peak_robust,
+    revolutions,
     smax,
     smax_robust,
 )
@@ -67,6 +70,7 @@ from amb_validate.metrics.spectra import (
 from amb_validate.metrics.summary import SUMMARY_SCHEMA, summary
 
 __all__ = [
+    "revolutions",
     "peak_to_peak",
     "peak_to_peak_robust",
     "peak_to_peak_per_revolution",

@@ -62,6 +62,7 @@ class Record:
     planes: tuple
     axes: tuple
     source: str
+    start_index: int = 0  # index of the window's first sample in the whole record
 
     @property
     def n(self) -> int:
@@ -224,6 +225,7 @@ def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
         planes=tuple(str(p) for p in da["plane"].values) if "plane" in da.coords else tuple(range(da.shape[1])),
         axes=tuple(str(a) for a in da["axis"].values) if "axis" in da.coords else tuple(range(da.shape[2])),
         source=source,
+        start_index=int(sl.start),
     )
 
 

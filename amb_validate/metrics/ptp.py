@@ -1,20 +1,22 @@
 """Peak-to-peak shaft displacement: over a window, per revolution, and the ISO 7919 / ISO 20816 measures.
 
-Definitions followed (ISO 7919-1:1996 clause 3 / Annex A, carried over unchanged into ISO 20816-1:2016
-Annex A, "relative shaft vibration measured with non-contacting transducers"):
+Definitions followed (ISO 7919-1:1996, shaft vibration of non-reciprocating machines measured with
+non-contacting transducers; ISO 20816-1:2016, which superseded it, keeps these quantities):
 
 * ``S_(p-p)`` -- peak-to-peak displacement measured in the direction of one transducer over the
   observation window: ``max(x) - min(x)``.  :func:`peak_to_peak` gives it per probe.
-* ``S_max`` -- the maximum displacement of the shaft centre from its time-averaged mean position over
-  the window, in the plane of two orthogonal transducers:
-  ``S_max = max_t sqrt((x(t) - <x>)^2 + (y(t) - <y>)^2)``.  We evaluate it on the samples (the
-  standard's own approximation of the continuous orbit by the measured one: with ``N`` samples per
-  revolution a pure 1X orbit is underestimated by at most ``1 - cos(pi / N)``, i.e. 5e-6 relative at
-  1000 samples per revolution).  :func:`smax` gives it per plane.
-* ``S_(p-p)max`` -- ISO defines it as the largest peak-to-peak displacement in any direction.  We
-  report it in the convention ``S_(p-p)max = 2 * S_max`` (exact for an elliptical orbit centred on the
-  mean position, an upper bound otherwise) as ``s_pp_max``; the exact direction-maximised value (the
-  diameter of the orbit point set) is returned alongside as ``s_pp_max_diameter``.
+* ``S_max`` -- the maximum displacement of the shaft centre from its time-averaged mean position in the
+  plane of two orthogonal transducers, computed directly from the orbit (ISO 7919-1 Annex B,
+  "method C"): ``S_max = max_t sqrt((x(t) - <x>)^2 + (y(t) - <y>)^2)``.  The approximation we make is
+  that the sampled orbit stands for the continuous one: with ``N`` samples per revolution a pure 1X
+  orbit is underestimated by at most ``1 - cos(pi / N)`` (5e-6 relative at 1000 samples per
+  revolution).  The probes are taken as orthogonal and co-located (the rig's x/y pair per plane).
+  :func:`smax` gives it per plane.  (Methods A and B of that annex estimate ``S_max`` from the two
+  probes' ``S_(p-p)`` values without the orbit; we do not use them.)
+* ``S_(p-p)max`` -- reported in the convention ``S_(p-p)max = 2 * S_max`` that goes with method C, as
+  ``s_pp_max``.  It is exact for an elliptical orbit centred on its mean position and an upper bound of
+  the largest peak-to-peak in any direction otherwise; that direction-maximised value (the diameter of
+  the orbit point set) is returned alongside as ``s_pp_max_diameter``.
 
 The robust variants (``*_robust``) replace max / min by the ``1 - q/2`` and ``q/2`` quantiles
 (``q = outlier_fraction``), so a fraction ``q`` of isolated spikes (electrical glitches, probe-track
@@ -31,6 +33,7 @@ from amb_validate.metrics._common import prepare, revolution_bounds, revolution_
 from amb_validate.metrics._orders import xy_index
 
 __all__ = [
+    "revolutions",
     "peak_to_peak",
     "peak_to_peak_robust",
     "peak_to_peak_per_revolution",
@@ -90,6 +93,36 @@ def peak_to_peak_robust(ds, window=None, outlier_fraction=0.001, **kw) -> xr.Dat
     lo, hi = np.quantile(rec.cols, [q / 2.0, 1.0 - q / 2.0], axis=1)
     out = rec.probes_like(hi - lo)
     out.attrs.update(units="m", long_name="robust peak-to-peak displacement", outlier_fraction=q)
+    return out
+
+
+def revolutions(ds, window=None, **kw) -> xr.Dataset:
+    """The whole revolutions every per-revolution metric uses (one place that defines them).
+
+    Revolutions run from one keyphasor mark (``rotor_angle`` = 0 mod 2 pi, with 1e-9 turn of slack
+    so a sample meant to sit on the mark opens its revolution) to the next; a window starting on a
+    mark, or ending on the last sample before one, keeps that end revolution.  Without
+    ``rotor_angle``: blocks of ``round(k fs / f)`` samples from the window start.
+
+    Returns
+    -------
+    xarray.Dataset (revolution)
+        ``start_index``, ``stop_index`` (exclusive) -- sample indices into the whole record (not the
+        window); ``start_time`` [s], ``duration`` [s].  Attr ``revolution_reference``.
+    """
+    rec = prepare(ds, window, **kw)
+    b = revolution_bounds(rec)
+    dt = 1.0 / rec.sample_rate
+    out = xr.Dataset(
+        {
+            "start_index": ("revolution", b[:-1] + rec.start_index),
+            "stop_index": ("revolution", b[1:] + rec.start_index),
+            "start_time": ("revolution", rec.time[b[:-1]], {"units": "s"}),
+            "duration": ("revolution", np.diff(b) * dt, {"units": "s"}),
+        },
+        coords={"revolution": np.arange(b.shape[0] - 1)},
+        attrs={"revolution_reference": rec.phase_reference},
+    )
     return out
 
 

@@ -170,11 +170,17 @@ def _welch(rec, *, taper="hann", nperseg=None, overlap=0.5) -> xr.DataArray:
         raise InputError(f"{rec.source}: overlap must be in [0, 1), got {overlap!r}")
     noverlap = int(round(overlap * nps))
     w = _taper(taper, nps, rec.source)  # also a clean error for a bad taper name
-    freq, p = scipy.signal.welch(
-        rec.cols, fs=fs, window=taper, nperseg=nps, noverlap=noverlap, detrend="constant",
-        return_onesided=True, scaling="density", axis=-1,
-    )
-    out = rec.probes_like(p.T, leading=(("frequency", freq),))
+    # One channel at a time: scipy holds every segment's spectrum at once (~ 2 n complex values).
+    p = None
+    for c, col in enumerate(rec.cols):
+        freq, pc = scipy.signal.welch(
+            col, fs=fs, window=w, nperseg=nps, noverlap=noverlap, detrend="constant",
+            return_onesided=True, scaling="density",
+        )
+        if p is None:
+            p = np.empty((freq.shape[0], rec.cols.shape[0]))
+        p[:, c] = pc
+    out = rec.probes_like(p, leading=(("frequency", freq),))
     n_seg = 1 + (rec.n - nps) // (nps - noverlap)
     out.attrs.update(
         units="m^2/Hz", long_name="power spectral density (Welch)", nperseg=nps, n_segments=int(n_seg),
