@@ -69,6 +69,7 @@ def orbit_overlay(cmp):
 
     planes = [str(p) for p in next(iter(cmp.aligned.values()))["plane"].values]
     fig, ax = new_figure(1, len(planes), figsize=(5.0 * len(planes), 5.2))
+    fig.subplots_adjust(top=0.87, wspace=0.3)
     for role in _roles(cmp, cmp.aligned):
         ds = cmp.padded.get(role, cmp.aligned[role])
         raw = cmp.aligned[role]["displacement"]
@@ -99,6 +100,8 @@ def orbit_overlay(cmp):
 
 def spectrum_overlay(cmp, max_order=10.0):
     """Peak amplitude spectrum [µm] (Hann) per probe, up to ``max_order`` x the shaft speed."""
+    from matplotlib.ticker import NullLocator
+
     fig, ax, planes, axes = _grid(cmp, figsize=(10.0, 6.5), sharex=True)
     f1 = cmp.options["speed_rpm"]["measured"] / 60.0
     f_max = min(max_order * f1, 0.5 * cmp.options["sample_rate_hz"])
@@ -118,6 +121,7 @@ def spectrum_overlay(cmp, max_order=10.0):
                 ax[i, j].axvline(k * f1, color="0.6", lw=0.6, ls=":")
             ax[i, j].set_title(f"{p} {a}", fontsize=10)
             ax[i, j].set_ylabel("amplitude 0-pk [µm]")
+            ax[i, j].yaxis.set_minor_locator(NullLocator())  # decades suffice; minor log ticks are slow
             if np.isfinite(floor) and floor > 0:
                 ax[i, j].set_ylim(bottom=floor)
             ax[i, j].grid(alpha=0.3)
@@ -150,13 +154,19 @@ def ptp_per_revolution(cmp):
     return fig
 
 
-def comparison_figures(cmp) -> dict:
-    """``{name: Figure}``; the trace-based figures only when the comparison holds the traces."""
-    figs = {}
-    if cmp.aligned:
-        figs["traces"] = trace_overlay(cmp)
-        figs["orbits"] = orbit_overlay(cmp)
+def figure_names(cmp) -> list:
+    """Names of the figures :func:`comparison_figures` makes for this comparison (the trace-based ones
+    only when it holds the traces)."""
+    names = ["traces", "orbits"] if cmp.aligned else []
     if cmp.spectra:
-        figs["spectra"] = spectrum_overlay(cmp)
-    figs["ptp_per_revolution"] = ptp_per_revolution(cmp)
-    return figs
+        names.append("spectra")
+    return names + ["ptp_per_revolution"]
+
+
+_MAKERS = {"traces": trace_overlay, "orbits": orbit_overlay, "spectra": spectrum_overlay,
+           "ptp_per_revolution": ptp_per_revolution}
+
+
+def comparison_figures(cmp) -> dict:
+    """``{name: Figure}`` for every name of :func:`figure_names`."""
+    return {name: _MAKERS[name](cmp) for name in figure_names(cmp)}

@@ -7,6 +7,7 @@ import base64
 import html
 import json
 
+from amb_validate.errors import InputError
 from amb_validate.report import provenance as _prov
 from amb_validate.report.files import output_dir, write_atomic, write_netcdf_atomic
 from amb_validate.report.text import header_lines, metric_rows, reduction_rows
@@ -107,6 +108,7 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     overwritten.  Returns ``{name: Path}``.
     """
     from amb_validate.plot import figure_png
+    from amb_validate.plot.compare import comparison_figures, figure_names
 
     d = output_dir(directory)
     if provenance is not None:
@@ -114,9 +116,14 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     elif not cmp.provenance:
         cmp.provenance = _prov.collect(cmp.sources, options=cmp.options)
     protected = _prov.input_paths(cmp.provenance, cmp.sources)
+    # refuse before writing anything, so a clash leaves no partial report behind
+    targets = [d / f"{n}.png" for n in figure_names(cmp)] + [d / f for f in FILES.values()]
+    for target in targets:
+        if target.resolve() in protected:
+            raise InputError(f"{target}: refusing to overwrite an input file; choose another output directory")
     written = {}
     images = {}
-    for name, fig in cmp.plot().items():
+    for name, fig in comparison_figures(cmp).items():
         images[name] = figure_png(fig)
         written[name] = write_atomic(d / f"{name}.png", images[name], protected=protected)
     written["json"] = write_atomic(d / FILES["json"], cmp.to_json(), protected=protected)

@@ -1,0 +1,160 @@
+"""`amb-validate compare`: exit codes (0 done, 1 tolerance exceeded, 2 bad input in one line), the
+table, --json, --out, the matched-simulation wiring, and a raw recording through a rig file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from amb_validate.cli import cli
+
+
+def make_record(scale=1.0, dphase=0.0, *, fs=10000.0, t_end=0.08, kind="measured", angle0=0.3):
+    t = np.arange(int(round(t_end * fs))) / fs
+    phi = 2 * np.pi * 200.0 * t + angle0
+    x = np.empty((t.size, 2, 2))
+    for p, (a, b, sag) in enumerate([(20e-6, 12e-6, -15e-6), (10e-6, 8e-6, -12e-6)]):
+        x[:, p, 0] = sag + scale * a * np.cos(phi - 0.4 - dphase)
+        x[:, p, 1] = sag + scale * b * np.sin(phi - 0.4 - dphase)
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": "m"}),
+                       "rotor_angle": ("time", phi, {"units": "rad"})},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": fs, "speed_rpm": 12000.0, "kind": kind})
+
+
+@pytest.fixture()
+def files(tmp_path):
+    paths = {}
+    for name, ds in {"meas": make_record(), "sim": make_record(1.1, kind="simulated"),
+                     "base": make_record(1.4)}.items():
+        paths[name] = tmp_path / f"{name}.nc"
+        ds.to_netcdf(paths[name])
+    return paths
+
+
+def run(*args):
+    result = CliRunner().invoke(cli, ["compare", *map(str, args)])
+    if result.exception and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result
+
+
+def test_tolerance_exceeded_exits_1(files):
+    r = run(files["meas"], "--simulated", files["sim"], "--tolerance", "ptp_rel=0.05")
+    assert r.exit_code == 1
+    assert "verdict: FAIL" in r.stdout and "EXCEEDED" in r.stdout
+
+
+def test_tolerance_met_exits_0_and_prints_the_table(files):
+    r = run(files["meas"], "--simulated", files["sim"], "--tolerance", "ptp_rel=0.15", "--tolerance", "phase_deg=1")
+    assert r.exit_code == 0, r.stdout + r.stderr
+    assert "p-p [µm]" in r.stdout and "+10.0 %" in r.stdout and "verdict: PASS" in r.stdout
+
+
+def test_no_tolerances_no_verdict_exit_0(files):
+    r = run(files["meas"], "--simulated", files["sim"])
+    assert r.exit_code == 0 and "verdict: none" in r.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["missing.nc"], "no such file"),
+    (["{meas}", "--simulated", "{sim}", "--tolerance", "nonsense=1"], "unknown tolerance"),
+    (["{meas}", "--simulated", "{sim}", "--tolerance", "ptp_rel"], "KEY=VALUE"),
+    (["{meas}", "--window", "0.1"], "T0:T1"),
+    (["{meas}", "--window", "0.05:0.051"], "no whole revolution"),
+    (["{meas}", "--tolerance", "ptp_rel=0.1"], "needs something to compare with"),
+    (["{meas}", "--sim", "--simulated", "{sim}"], "exclude each other"),
+    (["{meas}", "--simulated", "{sim}", "--channel", "middle.z"], "unknown channel"),
+])
+def test_bad_input_exits_2_with_one_line(files, tmp_path, args, message):
+    args = [a.format(**files) if "{" in a else (tmp_path / a if a.endswith(".nc") else a) for a in args]
+    r = run(*args)
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("amb-validate: error:") and message in lines[0]
+
+
+def test_raw_recording_without_rig_is_a_clean_error(tmp_path):
+    from nptdms import ChannelObject, TdmsWriter
+
+    path = tmp_path / "raw.tdms"
+    with TdmsWriter(str(path)) as w:
+        w.write_segment([ChannelObject("Probes", "left_x", np.full(100, 2.5),
+                                       properties={"wf_increment": 1e-4, "unit_string": "V"})])
+    r = run(path)
+    assert r.exit_code == 2
+    assert "--rig" in r.stderr and str(path) in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_json_output_parses(files):
+    r = run(files["meas"], "--simulated", files["sim"], "--baseline", files["base"], "--json")
+    assert r.exit_code == 0
+    d = json.loads(r.stdout)
+    assert d["schema"] == "amb_validate.compare/1"
+    assert d["reductions"]["measured"]["ptp_m"]["left"]["x"] == pytest.approx(1 - 1 / 1.4, rel=1e-9)
+    assert d["provenance"]["inputs"]["measured"]["path"] == str(files["meas"])
+
+
+def test_out_writes_the_report(files, tmp_path):
+    out = tmp_path / "out" / "deeper"
+    r = run(files["meas"], "--simulated", files["sim"], "--out", out, "--channel", "left.x")
+    assert r.exit_code == 0, r.stderr
+    assert (out / "report.html").is_file() and (out / "comparison.json").is_file()
+    assert "right x" not in r.stdout  # --channel restricts the table
+    assert f"report: {out / 'report.html'}" in r.stdout
+
+
+def test_sim_runs_the_matched_simulation_with_and_without_blocks(files, monkeypatch):
+    """The wiring of --sim/--baseline, with the simulator replaced by a stub that records its calls."""
+    import importlib
+
+    simulate_module = importlib.import_module("amb_validate.sim.simulate")  # the package re-exports a function of that name
+
+    calls = []
+
+    class Stub:
+        def __init__(self, ds):
+            self.ds = ds
+
+        def to_dataset(self):
+            return self.ds
+
+    def fake_simulate_matched(record, params, **kw):
+        calls.append({"n": record.sizes["time"], "blocks": kw["blocks"], "params": params.source_file})
+        scale = 1.1 if kw["blocks"] else 1.4 * 1.2
+        return Stub(make_record(scale, kind="simulated"))
+
+    monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
+    r = run(files["meas"], "--sim", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2")
+    assert r.exit_code == 0, r.stdout + r.stderr
+    assert [c["blocks"] for c in calls] == [True, False]
+    assert all(c["params"].endswith("paper.toml") for c in calls)
+    assert "~30 %" in r.stdout and "~35 %" in r.stdout
+    # the window's end bounds the simulated time (plus a two-revolution margin)
+    calls.clear()
+    run(files["meas"], "--sim", "--window", "0.02:0.05")
+    assert abs(calls[0]["n"] - (round((0.05 + 2 / 200.0) * 10000.0) + 1)) <= 1  # of the 800 samples
+
+
+def test_raw_recording_through_the_rig_emulator_agrees_with_its_truth(tmp_path):
+    """Emulated probes + NI-9215 + keyphasor, read back through the rig file: 1X amplitude and
+    phase agree with the constructed motion (the keyphasor marks phi = 0, DESIGN.md)."""
+    rig = pytest.importorskip("amb_validate.rig")
+    export = pytest.importorskip("amb_validate.export")
+    truth = make_record(fs=20000.0, t_end=0.1, angle0=0.0)
+    raw = rig.emulate_from_displacement(truth, seed=1)
+    rec = export.write_recording(raw, tmp_path / "rec.tdms")
+    rig_file = rig.write_rig_file(tmp_path / "rig.toml")
+    truth.to_netcdf(tmp_path / "truth.nc")
+    r = run(rec, "--rig", rig_file, "--simulated", tmp_path / "truth.nc", "--json")
+    assert r.exit_code == 0, r.stderr
+    d = json.loads(r.stdout)["differences"]
+    for p in ("left", "right"):
+        for a in ("x", "y"):
+            assert abs(d["amplitude_1x_rel"][p][a]) < 0.01
+            assert abs(math.degrees(d["phase_1x_error"][p][a])) < 1.0
