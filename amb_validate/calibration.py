@@ -841,30 +841,43 @@ def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
     return math.nan
 
 
+#: samples per block in _rotate: a block's temporaries (2 x 256 KiB) stay in the CPU cache
+_ROTATE_BLOCK = 1 << 15
+
+
 def _rotate(rig: Rig, volts: dict[str, np.ndarray], n: int) -> np.ndarray:
     """displacement[time, plane, axis] [m] from the probe voltages (vectorised, NaN stays NaN).
 
-    Computed plane-major (each (plane, axis) series contiguous, in place, one scratch buffer) and
-    returned as a (time, plane, axis) view: strided writes into a time-major array cost twice as much.
+    Each output series is ``sum_j c_j * (V_j - V0_j)`` with ``c_j = M[axis, j] * sign_j / S_j`` (M from
+    :meth:`Rig.inverse_projection`); a zero coefficient drops its term, so a NaN in the other probe does
+    not leak across.  Work goes block by block over time (a Python loop over ~n/32768 blocks, numpy
+    inside) so that the temporaries stay in cache: memory traffic is one read of every channel and one
+    write of the output.  The array is filled plane-major (each series contiguous) and returned as a
+    (time, plane, axis) view.
     """
     planes = rig.planes
     out = np.empty((len(planes), 2, n), dtype=float)
-    scratch = np.empty(n, dtype=float)
+    series = []  # (row, [(coefficient, volts, zero-gap voltage), ...])
     for ip, plane in enumerate(planes):
-        px, py = rig.probe(plane, "x"), rig.probe(plane, "y")
+        pair = (rig.probe(plane, "x"), rig.probe(plane, "y"))
         m = rig.inverse_projection(plane)
         for ia in range(2):
-            # (x or y) = a*dx + b*dy with d = (sign/S)(V - V0); a zero coefficient drops its term, so a
-            # NaN in the other probe does not leak across
-            row = out[ip, ia]
-            terms = [(c * p.sign / p.sensitivity, p) for c, p in zip(m[ia], (px, py)) if c != 0.0]
-            (k0, p0), rest = terms[0], terms[1:]
-            np.subtract(volts[p0.channel], p0.zero_gap_voltage, out=row)
-            row *= k0
-            for k1, p1 in rest:
-                np.subtract(volts[p1.channel], p1.zero_gap_voltage, out=scratch)
-                scratch *= k1
-                row += scratch
+            terms = [(c * p.sign / p.sensitivity, volts[p.channel], p.zero_gap_voltage)
+                     for c, p in zip(m[ia], pair) if c != 0.0]
+            series.append((out[ip, ia], terms))
+    scratch = np.empty(min(n, _ROTATE_BLOCK), dtype=float)
+    for start in range(0, n, _ROTATE_BLOCK):
+        stop = min(n, start + _ROTATE_BLOCK)
+        tmp = scratch[: stop - start]
+        for row, terms in series:
+            part = row[start:stop]
+            (k0, v0, z0), rest = terms[0], terms[1:]
+            np.subtract(v0[start:stop], z0, out=part)
+            part *= k0
+            for k1, v1, z1 in rest:
+                np.subtract(v1[start:stop], z1, out=tmp)
+                tmp *= k1
+                part += tmp
     return out.transpose(2, 0, 1)
 
 
