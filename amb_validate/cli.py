@@ -391,8 +391,11 @@ def synth(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
-    if out_path.exists() and not overwrite:
-        raise InputError(f"{out_path.absolute()}: file exists; choose another name or pass --overwrite")
+    for target in [out_path] + ([_Path(rig_out)] if rig_out else []):  # before the simulation, not after
+        if not target.absolute().parent.is_dir():
+            raise InputError(f"{target.absolute()}: output folder {target.absolute().parent} does not exist")
+        if target.exists() and not overwrite:
+            raise InputError(f"{target.absolute()}: file exists; choose another name or pass --overwrite")
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
