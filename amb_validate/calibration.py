@@ -943,8 +943,9 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     }
     if "start_time" in raw.attrs:
         attrs["start_time"] = str(raw.attrs["start_time"])
-    if "synthetic" in raw.attrs:
-        attrs["synthetic"] = raw.attrs["synthetic"]
+    if "synthetic" in raw.attrs:  # netCDF has no booleans: keep the truth value as 0/1
+        synthetic = raw.attrs["synthetic"]
+        attrs["synthetic"] = int(synthetic) if isinstance(synthetic, (bool, np.bool_)) else synthetic
 
     speed_source, rpm = None, None
     if rig.keyphasor:
@@ -961,7 +962,10 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
         rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
     if speed_rpm is not None:
-        given = float(speed_rpm)
+        try:
+            given = float(speed_rpm)
+        except (TypeError, ValueError):
+            given = math.nan
         if not (math.isfinite(given) and given > 0):
             raise InputError(f"{source}: speed_rpm must be a positive number of r/min, got {speed_rpm!r}")
         if rpm is not None and abs(given - rpm) > 0.01 * rpm:

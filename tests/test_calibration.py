@@ -393,3 +393,17 @@ def test_unusable_speed_property_warns_and_is_ignored():
     with pytest.warns(DataQualityWarning, match=r"property 'speed_rpm' = 'fast' is not a positive speed"):
         ds = to_displacement(raw, rig_ab())
     assert "speed_rpm" not in ds.attrs
+
+
+@pytest.mark.parametrize("bad", [0, -100.0, float("nan"), "fast"])
+def test_bad_speed_argument(bad):
+    from amb_validate.errors import InputError
+
+    with pytest.raises(InputError, match="speed_rpm must be a positive number"):
+        to_displacement(raw_dataset({"a": rest(10), "b": rest(10, 1)}), rig_ab(), speed_rpm=bad)
+
+
+def test_boolean_synthetic_property_stays_netcdf_safe(tmp_path):
+    ds = to_displacement(raw_dataset({"a": rest(10), "b": rest(10, 1)}, attrs={"synthetic": True}), rig_ab())
+    assert ds.attrs["synthetic"] == 1
+    ds.to_netcdf(tmp_path / "s.nc")
