@@ -207,3 +207,36 @@ def test_orbit_diameter_with_many_hull_vertices():
     pts = np.column_stack([z.real, z.imag])
     d = pts[:, None, :] - pts[None, :, :]
     assert got == pytest.approx(np.sqrt((d**2).sum(-1)).max(), rel=1e-12)
+
+
+@pytest.mark.parametrize("per_rev", [200.0, 173.3])
+def test_per_revolution_robust_ptp_with_spikes(per_rev):
+    """Stepped amplitude a_r per revolution plus one spike of 20 a_r in every third revolution.
+
+    Two implementations agreeing: each revolution's value equals numpy.quantile over that revolution's
+    samples (located independently from rotor_angle), both for equal revolutions (reshape path, 200
+    samples) and unequal ones (lexsort path, 173.3), to rtol 1e-12.  Closed form: with q = 0.02 the
+    spike is dropped, so the value lies within [2 a_r cos(pi q) - 2 a_r (1 - cos(pi / N)), 2 a_r]: the
+    arcsine-law quantile range of the cosine (cos(pi q) rather than cos(pi q / 2): the spike shifts
+    the upper quantile by one sample, < q / 2 in probability), less its sampling error."""
+    n = int(31 * per_rev)
+    phi = 2 * np.pi * np.arange(n) / per_rev + 0.3
+    turn = np.floor(phi / (2 * np.pi) + 1e-9).astype(int)
+    a = _stepped_amplitude(turn)
+    x = a * np.cos(phi)
+    first = np.searchsorted(turn, np.arange(turn.max() + 1))
+    spikes = first[::3] + 5
+    x[spikes] += 20 * a[spikes]
+    ds = make_dataset(channels(n, left_x=x), FS, rotor_angle=phi)
+    q = 0.02
+    out = m.peak_to_peak_per_revolution_robust(ds, outlier_fraction=q)
+    got = out["ptp"].sel(plane="left", axis="x").values
+    rev = m.revolutions(ds)
+    ref = [np.quantile(x[i0:i1], 1 - q / 2) - np.quantile(x[i0:i1], q / 2)
+           for i0, i1 in zip(rev["start_index"].values, rev["stop_index"].values)]
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    amp = 2 * _stepped_amplitude(np.arange(1, got.size + 1))
+    assert np.all(got <= amp * (1 + 1e-12))
+    assert np.all(got >= amp * (np.cos(np.pi * q) - (1 - np.cos(np.pi / per_rev))))
+    plain = m.peak_to_peak_per_revolution(ds)["ptp"].sel(plane="left", axis="x").values
+    assert plain.max() > 5 * amp.max()  # the spikes do dominate the plain per-revolution p-p

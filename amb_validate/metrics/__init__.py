@@ -23,6 +23,7 @@ Peak-to-peak (:mod:`.ptp`)
     ``peak_to_peak(ds, window=None) -> DataArray(plane, axis)``
     ``peak_to_peak_robust(ds, window=None, outlier_fraction=0.001) -> DataArray(plane, axis)``
     ``peak_to_peak_per_revolution(ds, window=None) -> Dataset(ptp(revolution, plane, axis), mean, max, min, std, spread)``
+    ``peak_to_peak_per_revolution_robust(ds, window=None, outlier_fraction=0.01) -> Dataset`` (same)
     ``smax(ds, window=None, diameter=True) -> Dataset(smax, s_pp_max, s_pp_max_diameter)(plane)``
     ``smax_robust(ds, window=None, outlier_fraction=0.001) -> DataArray(plane)``
 Orbit (:mod:`.orbit`)
@@ -52,6 +53,7 @@ from amb_validate.metrics.orbit import ellipse_1x, mean_position, orbit_1x, orbi
 from amb_validate.metrics.ptp import (
     peak_to_peak,
     peak_to_peak_per_revolution,
+    peak_to_peak_per_revolution_robust,
     peak_to_peak_robust,
     revolutions,
     smax,
@@ -74,6 +76,7 @@ __all__ = [
     "peak_to_peak",
     "peak_to_peak_robust",
     "peak_to_peak_per_revolution",
+    "peak_to_peak_per_revolution_robust",
     "smax",
     "smax_robust",
     "mean_position",

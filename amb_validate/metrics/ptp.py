@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.errors import InputError
-from amb_validate.metrics._common import prepare, revolution_bounds, revolution_reduce
+from amb_validate.metrics._common import prepare, revolution_bounds, revolution_reduce, uniform_length
 from amb_validate.metrics._orders import xy_index
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "peak_to_peak",
     "peak_to_peak_robust",
     "peak_to_peak_per_revolution",
+    "peak_to_peak_per_revolution_robust",
     "smax",
     "smax_robust",
 ]
@@ -143,12 +144,15 @@ def peak_to_peak_per_revolution(ds, window=None, **kw) -> xr.Dataset:
     rec = prepare(ds, window, **kw)
     b = revolution_bounds(rec)
     per_rev = rec.as_probes(revolution_reduce(np.maximum, rec.cols, b) - revolution_reduce(np.minimum, rec.cols, b))
+    return _per_revolution_dataset(rec, b, per_rev)
+
+
+def _per_revolution_dataset(rec, b, per_rev, extra_attrs=None) -> xr.Dataset:
     n_rev = per_rev.shape[0]
     rev = ("revolution", np.arange(n_rev))
-    da = rec.dims_like(per_rev, leading=(rev,))
     out = xr.Dataset(
         {
-            "ptp": da,
+            "ptp": rec.dims_like(per_rev, leading=(rev,)),
             "revolution_start": ("revolution", rec.time[b[:-1]]),
             "mean": rec.dims_like(per_rev.mean(axis=0)),
             "max": rec.dims_like(per_rev.max(axis=0)),
@@ -156,11 +160,48 @@ def peak_to_peak_per_revolution(ds, window=None, **kw) -> xr.Dataset:
             "std": rec.dims_like(per_rev.std(axis=0)),
             "spread": rec.dims_like(np.ptp(per_rev, axis=0)),
         },
-        attrs={"n_revolutions": int(n_rev), "revolution_reference": rec.phase_reference},
+        attrs={"n_revolutions": int(n_rev), "revolution_reference": rec.phase_reference, **(extra_attrs or {})},
     )
     for name in ("ptp", "mean", "max", "min", "std", "spread"):
         out[name].attrs["units"] = "m"
     out["revolution_start"].attrs["units"] = "s"
+    return out
+
+
+def peak_to_peak_per_revolution_robust(ds, window=None, outlier_fraction=0.01, **kw) -> xr.Dataset:
+    """:func:`peak_to_peak_per_revolution` with each revolution's p-p taken between its ``q/2`` and
+    ``1 - q/2`` quantiles (``q = outlier_fraction``, linear interpolation between order statistics as
+    ``numpy.quantile``), so a spike in a revolution does not make that revolution's value.
+
+    With ~1000 samples per revolution, q = 0.01 drops 5 samples at each end of every revolution.
+    Costs a sort per revolution (seconds for 1e7 samples x 4 channels).
+    """
+    rec = prepare(ds, window, **kw)
+    q = _check_fraction(outlier_fraction, rec.source)
+    b = revolution_bounds(rec)
+    lo = _per_revolution_quantile(rec.cols, b, q / 2.0)
+    hi = _per_revolution_quantile(rec.cols, b, 1.0 - q / 2.0)
+    return _per_revolution_dataset(rec, b, rec.as_probes(hi - lo), {"outlier_fraction": q})
+
+
+def _per_revolution_quantile(cols: np.ndarray, b: np.ndarray, p: float) -> np.ndarray:
+    """Quantile ``p`` of every revolution of every row -> (n_rev, n_row) (numpy's "linear" rule)."""
+    seg = cols[:, b[0] : b[-1]]
+    m = uniform_length(b)
+    if m is not None:
+        return np.quantile(seg.reshape(seg.shape[0], b.shape[0] - 1, m), p, axis=2).T
+    lengths = np.diff(b)
+    starts = b[:-1] - b[0]
+    h = (lengths - 1) * p
+    below = np.floor(h).astype(np.int64)
+    frac = h - below
+    above = np.minimum(below + 1, lengths - 1)
+    rev_id = np.repeat(np.arange(lengths.shape[0]), lengths)
+    out = np.empty((lengths.shape[0], seg.shape[0]))
+    for c, row in enumerate(seg):
+        srt = row[np.lexsort((row, rev_id))]  # sorted within each revolution, revolutions in order
+        v0, v1 = srt[starts + below], srt[starts + above]
+        out[:, c] = v0 + frac * (v1 - v0)
     return out
 
 

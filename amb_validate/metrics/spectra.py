@@ -324,7 +324,9 @@ def _without_orders(rec, n_orders: int):
     """The record with its least-squares 1X..nX components subtracted (keyphasor-referenced fit).
 
     Removing the lines in the time domain keeps their taper side lobes (Hann: -31 dB, falling
-    18 dB/octave) out of neighbouring bands, where with a 50 um 1X they would read ~0.5 um RMS.
+    18 dB/octave) out of neighbouring bands, where a 50 um 1X between PSD bins would put a few tenths
+    of a micrometre RMS.  Without ``rotor_angle`` the fit assumes the ``speed_rpm`` speed is exact and
+    constant; whatever it misses stays within the +- ``line_halfwidth`` exclusion of the band sums.
     """
     if n_orders <= 0:
         return rec
