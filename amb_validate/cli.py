@@ -199,22 +199,36 @@ def _read_record(path, rig, rpm):
     return to_displacement(raw, rig, speed_rpm=rpm)
 
 
-def _matched_simulation(record, params, *, blocks, window, rpm):
-    """``simulate_matched`` over the record's samples, only up to the end of the comparison window."""
+def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
+    """The reference model at ``record``'s speed and sample times (only up to the end of the comparison
+    window, plus two revolutions), after ``run_in`` [s] of simulated time that is discarded.
+
+    A recording is in steady state, a simulation starts from the model's initial state (rotor centred,
+    bearings just switched on; the PID integral then settles with a time constant of about 0.13 s), so
+    the run-in plays the part of the time the rig ran before the recording started.  ``run_in = 0``
+    is :func:`simulate_matched` as is (the paper's "0 to 0.1 s after AMB works").
+    """
+    import importlib
+
     import numpy as np
 
-    from amb_validate.sim.simulate import simulate_matched
-
+    sim = importlib.import_module("amb_validate.sim.simulate")
+    t = np.asarray(record["time"].values, dtype=float)
+    speed = rpm if rpm is not None else sim.measured_speed_rpm(record)
     if window is not None:
-        t = record["time"].values
-        speed = rpm or record.attrs.get("speed_rpm") or 600.0
         t_stop = window[1] + 2 * 60.0 / float(speed)  # a little margin past the window end
         if t_stop < t[-1]:
             record = record.isel(time=slice(0, int(np.searchsorted(t, t_stop)) + 1))
-    kw = {"blocks": blocks}
-    if rpm is not None:
-        kw["rpm"] = rpm
-    return simulate_matched(record, params, **kw).to_dataset()
+            t = t[: record.sizes["time"]]
+    if run_in <= 0:
+        return sim.simulate_matched(record, params, blocks=blocks, rpm=speed).to_dataset()
+    fs = (t.size - 1) / (t[-1] - t[0])
+    n_run = int(round(run_in * fs))
+    t_out = np.concatenate([np.arange(n_run) / fs, n_run / fs + (t - t[0])])
+    ds = sim.simulate(params, rpm=speed, t_out=t_out, blocks=blocks).to_dataset()
+    ds = ds.isel(time=slice(n_run, None)).assign_coords(time=("time", t, {"units": "s"}))
+    ds.attrs["run_in_s"] = n_run / fs
+    return ds
 
 
 @cli.command("compare")
@@ -231,6 +245,9 @@ def _matched_simulation(record, params, *, blocks, window, rpm):
               help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
 @click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
               help="Model parameter file (TOML); default data/params/paper.toml.")
+@click.option("--run-in", "run_in", type=float, default=1.0, show_default=True,
+              help="Simulated time [s] before the record starts, discarded (the rig ran before it was "
+                   "recorded); 0 = start at the record's first sample from the model's initial state.")
 @click.option("--rpm", type=float, default=None,
               help="Shaft speed [r/min], overriding the keyphasor / file metadata.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
@@ -246,8 +263,8 @@ def _matched_simulation(record, params, *, blocks, window, rpm):
               help="Write comparison.json, comparison.nc, PNG figures and report.html here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_clean_errors
-def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, rpm, window_text,
-                    settle, tolerance_items, channels, out_dir, as_json):
+def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, run_in, rpm,
+                    window_text, settle, tolerance_items, channels, out_dir, as_json):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -283,6 +300,8 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
     tolerances = _parse_tolerances(tolerance_items)
     if tolerances and not (run_sim or simulated_path):
         raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
+    if not run_in >= 0:
+        raise InputError(f"--run-in {run_in:g}: must be a time >= 0 [s]")
     steps = 2 + bool(baseline_path) + bool(run_sim) * (1 + bool(baseline_path)) + bool(out_dir)
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, disable=None, leave=False) as bar:
         def step(what):
@@ -306,17 +325,17 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
 
             params = load_params(params_path)
             step("simulating with blocks")
-            sim = _matched_simulation(meas, params, blocks=True, window=window, rpm=rpm)
+            sim = _matched_simulation(meas, params, blocks=True, window=window, rpm=rpm, run_in=run_in)
             bar.update(1)
             if base is not None:
                 step("simulating without blocks")
-                base_sim = _matched_simulation(base, params, blocks=False, window=window, rpm=rpm)
+                base_sim = _matched_simulation(base, params, blocks=False, window=window, rpm=rpm, run_in=run_in)
                 bar.update(1)
         step("comparing")
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
                       settle=settle, tolerances=tolerances or None, channels=list(channels) or None)
         bar.update(1)
-        options = {"sim": run_sim, "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
+        options = {"sim": run_sim, "run_in_s": run_in if run_sim else None, "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
                    "channels": list(channels), "alignment": cmp.options}
         cmp.provenance = collect({"measured": measured, "baseline_measured": baseline_path,
                                   "simulated": simulated_path},

@@ -30,7 +30,8 @@ Differences (always *simulated relative to measured*)
 ``phase_1x_error``     1X phase lag ``sim - meas`` wrapped to (-pi, pi] [rad]
 ``semi_major_rel``     1X ellipse semi-major axis per plane ``sim / meas - 1`` [-]
 ``semi_minor_rel``     1X ellipse semi-minor axis per plane ``sim / meas - 1`` [-]
-``tilt_error``         ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad]
+``tilt_error``         ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad];
+                       NaN (not compared) when either orbit has ``1 - b/a < 0.05`` (nearly round)
 ``mean_position_difference``  mean (static) position ``sim - meas`` [m]
 ``lsd_db``             log-spectral distance [dB] between the Welch PSDs (both with the measured
                        record's default segment length, Hann, 50 % overlap):
@@ -52,7 +53,9 @@ Tolerances and verdict
 ----------------------
 ``tolerances`` maps keys of :data:`TOLERANCE_KEYS` to limits, e.g. ``{"ptp_rel": 0.1,
 "phase_deg": 10}``.  Each check takes the largest absolute value over the selected channels and
-passes when it is <= the limit.  No tolerances: no verdict (``Comparison.verdict is None``).
+passes when it is <= the limit; undefined values (the tilt of a round orbit) are listed as
+``not_available`` and not counted, and a check with no defined value fails.  No tolerances: no
+verdict (``Comparison.verdict is None``).
 """
 
 from __future__ import annotations
@@ -90,6 +93,9 @@ DEFAULT_SETTLE = 0.02
 #: Log-spectral-distance band in shaft orders, and the PSD floor relative to the larger maximum [dB].
 LSD_BAND_ORDERS = (0.25, 10.0)
 LSD_FLOOR_DB = -80.0
+#: Smallest ellipticity 1 - b/a of both 1X orbits for which their tilt error is reported (a round
+#: orbit has no major axis: its tilt is noise).
+TILT_MIN_ELLIPTICITY = 0.05
 #: Relative speed difference above which compare() warns that the records are not at the same speed.
 SPEED_MISMATCH = 0.01
 
@@ -678,6 +684,20 @@ def _rel(sim, meas):
         return sim / meas - 1.0
 
 
+def _ellipticity(side):
+    """``1 - b / a`` of the 1X ellipse (0 for a circle, 1 for a line)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 1.0 - side["semi_minor"] / side["semi_major"]
+
+
+def _tilt_error(m, s):
+    """Tilt ``sim - meas`` wrapped to (-pi/2, pi/2]; NaN where either orbit is too round for its
+    tilt to mean anything (ellipticity below :data:`TILT_MIN_ELLIPTICITY`)."""
+    err = xr.apply_ufunc(_wrap, s["tilt"] - m["tilt"], kwargs={"period": math.pi})
+    defined = (_ellipticity(m) >= TILT_MIN_ELLIPTICITY) & (_ellipticity(s) >= TILT_MIN_ELLIPTICITY)
+    return err.where(defined)
+
+
 def _differences(m, s) -> dict:
     out = {
         "ptp_rel": _rel(s["ptp"], m["ptp"]),
@@ -687,7 +707,7 @@ def _differences(m, s) -> dict:
         "phase_1x_error": xr.apply_ufunc(_wrap, s["phase_1x"] - m["phase_1x"], kwargs={"period": 2 * math.pi}),
         "semi_major_rel": _rel(s["semi_major"], m["semi_major"]),
         "semi_minor_rel": _rel(s["semi_minor"], m["semi_minor"]),
-        "tilt_error": xr.apply_ufunc(_wrap, s["tilt"] - m["tilt"], kwargs={"period": math.pi}),
+        "tilt_error": _tilt_error(m, s),
         "mean_position_difference": s["mean_position"] - m["mean_position"],
     }
     for name, da in out.items():
@@ -766,7 +786,9 @@ def _verdict(cmp: Comparison, tol: dict, chans: list) -> dict:
                     continue
                 if abs(v) * scale > worst_value:
                     worst_value, worst_channel = abs(v) * scale, chan
-        ok = not missing and worst_value <= limit
+        # undefined values (e.g. the tilt of a round orbit) are listed, not counted; a check with no
+        # defined value at all cannot pass
+        ok = worst_channel is not None and worst_value <= limit
         checks.append({
             "key": key, "limit": limit, "value": None if worst_channel is None else worst_value,
             "channel": worst_channel, "passed": bool(ok), "description": description,

@@ -69,6 +69,7 @@ def test_no_tolerances_no_verdict_exit_0(files):
     (["{meas}", "--window", "0.05:0.051"], "no whole revolution"),
     (["{meas}", "--tolerance", "ptp_rel=0.1"], "needs something to compare with"),
     (["{meas}", "--sim", "--simulated", "{sim}"], "exclude each other"),
+    (["{meas}", "--sim", "--run-in", "-1"], "--run-in"),
     (["{meas}", "--simulated", "{sim}", "--channel", "middle.z"], "unknown channel"),
 ])
 def test_bad_input_exits_2_with_one_line(files, tmp_path, args, message):
@@ -130,15 +131,49 @@ def test_sim_runs_the_matched_simulation_with_and_without_blocks(files, monkeypa
         return Stub(make_record(scale, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
-    r = run(files["meas"], "--sim", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2")
+    r = run(files["meas"], "--sim", "--run-in", "0", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2")
     assert r.exit_code == 0, r.stdout + r.stderr
     assert [c["blocks"] for c in calls] == [True, False]
     assert all(c["params"].endswith("paper.toml") for c in calls)
     assert "~30 %" in r.stdout and "~35 %" in r.stdout
     # the window's end bounds the simulated time (plus a two-revolution margin)
     calls.clear()
-    run(files["meas"], "--sim", "--window", "0.02:0.05")
+    run(files["meas"], "--sim", "--run-in", "0", "--window", "0.02:0.05")
     assert abs(calls[0]["n"] - (round((0.05 + 2 / 200.0) * 10000.0) + 1)) <= 1  # of the 800 samples
+
+
+def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
+    """--run-in T: the model runs from t = 0 over T + the record, and the record keeps the last part
+    on its own time base, with the shaft angle continuing (phase reference = the simulated unbalance)."""
+    import importlib
+
+    simulate_module = importlib.import_module("amb_validate.sim.simulate")
+    seen = {}
+
+    class Stub:
+        def __init__(self, t_out):
+            self.t_out = t_out
+
+        def to_dataset(self):
+            phi = 2 * np.pi * 200.0 * self.t_out
+            ds = make_record(1.1, kind="simulated", t_end=self.t_out.size / 10000.0, angle0=0.0)
+            return ds.assign(rotor_angle=("time", phi))
+
+    def fake_simulate(params, *, rpm, t_out, blocks):
+        seen.update(rpm=rpm, t_out=t_out, blocks=blocks)
+        return Stub(t_out)
+
+    monkeypatch.setattr(simulate_module, "simulate", fake_simulate)
+    r = run(files["meas"], "--sim", "--run-in", "0.5", "--json")
+    assert r.exit_code == 0, r.stderr
+    t_out = seen["t_out"]
+    assert t_out[0] == 0.0 and t_out.size == 5000 + 800
+    np.testing.assert_allclose(np.diff(t_out), 1e-4, rtol=1e-9)
+    assert seen["rpm"] == pytest.approx(12000.0) and seen["blocks"] is True
+    d = json.loads(r.stdout)
+    assert d["options"]["window_s"]["simulated"][0] >= 0.02  # the record's own time base
+    assert d["provenance"]["options"]["run_in_s"] == 0.5
+    np.testing.assert_allclose(d["differences"]["amplitude_1x_rel"]["left"]["x"], 0.1, rtol=1e-6)
 
 
 def test_raw_recording_through_the_rig_emulator_agrees_with_its_truth(tmp_path):

@@ -249,3 +249,18 @@ def test_to_dataset_is_netcdf_safe(tmp_path):
     back = xr.load_dataset(path)
     assert json.loads(back.attrs["verdict"])["passed"] is False
     np.testing.assert_allclose(back["reduction_ptp_m"].sel(side="measured").values, 1 - 1 / 1.4, rtol=1e-9)
+
+
+def test_tilt_of_round_orbits_is_not_compared():
+    """A circle has no major axis: its tilt error is undefined (None), listed as not available, and a
+    tilt check with no defined value fails rather than passing vacuously."""
+    m = make_record()
+    circ = m.copy(deep=True)
+    phi = circ["rotor_angle"].values
+    for p, r in (("left", 10e-6), ("right", 5e-6)):
+        circ["displacement"].loc[dict(plane=p, axis="x")] = r * np.cos(phi)
+        circ["displacement"].loc[dict(plane=p, axis="y")] = r * np.sin(phi)
+    cmp = compare(circ, circ.copy(deep=True), tolerances={"tilt_deg": 5.0})
+    assert cmp.differences["tilt_error"] == {"left": None, "right": None}
+    (check,) = cmp.verdict["checks"]
+    assert check["passed"] is False and check["not_available"] == ["left", "right"]
