@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from amb_validate.errors import SolverError
+from amb_validate.model import amb as amb_eq
 from amb_validate.model import frequency_response as fr
-from amb_validate.model.contact import initial_state, penetration, pinned_offset, state_layout
+from amb_validate.model.contact import hole_centres, initial_state, penetration, pinned_offset, single_impact, state_layout
 from amb_validate.model.params import load_params
 from amb_validate.model.reference import reference_outputs, reference_rhs, reference_solve
 from amb_validate.model.rotor import external_force, mass_matrix, planes_from_centre
@@ -85,7 +86,6 @@ def test_pid_nonlinear_clips_the_current_and_refuses_touching():
     y[layout.pid_int] = 5e-3  # a large integral drives the current into its limit
     d = reference_rhs(0.0, y, p, omega=OMEGA, blocks=False)
     out = reference_outputs(0.0, y, p, omega=OMEGA, blocks=False)
-    from amb_validate.model import amb as amb_eq
     b = planes_from_centre(p.rotor.bearing_half_span) @ y[layout.q]
     np.testing.assert_allclose(out["amb_force"], amb_eq.magnet_force(p.amb, b, -p.amb.current_limit), rtol=1e-12)
     assert np.all(np.isfinite(d))
@@ -166,8 +166,6 @@ def test_outputs_with_blocks():
 def test_head_on_impact_on_a_held_rotor_matches_the_one_dof_reference():
     # one block thrown at its hole wall (holes not turning, rotor held, no gravity on the blocks) is the
     # one-DOF Hertz impact: onset time, duration, peak force and rebound must agree with single_impact
-    from amb_validate.model.contact import hole_centres, single_impact
-
     p = _params(options__holes_rotate=False, options__block_gravity=False, options__initial_blocks="centred")
     layout = state_layout(p)
     y0 = initial_state(p, omega=OMEGA)
