@@ -623,7 +623,8 @@ def _file_properties(chain, seed, drift_rpm_per_s, rpm, duration, fs, start_time
         "amb_validate_version": __version__,
         "emulator_chain": chain.to_json(),
         "emulator_seed": int(seed),
-        "emulator_rng": "numpy.random.default_rng(seed); draws in channel order, probe noise then keyphasor",
+        "emulator_rng": ("numpy.random.default_rng(seed); draws: probe noise per probe channel (channel order), keyphasor "
+                         "noise, then board (electrical) noise per channel; a zero level draws nothing"),
         "emulator_planes": json.dumps(list(planes)),
         "sign_convention": ("probe output V = zero_gap_voltage + sign*sensitivity*(u . r), u = (cos angle, sin angle) "
                             "in the rotor frame, r = (x, y) shaft displacement; sign = +1: V rises as the shaft "

@@ -52,6 +52,10 @@ def test_stored_command_regenerates_the_recording(tmp_path):
     """Golden file check (the bundled no-blocks file, labelled as such): its own command, re-run, gives the
     same converter codes (±1 code allowed for last-bit differences of another platform's simulation)."""
     bundled = io.read(RECORDINGS / "rig12k_noblocks.tdms")
+    stale = "bundled recording out of date: regenerate with the commands in data/recordings/README.md"
+    from amb_validate.model.params import load_params
+
+    assert bundled.attrs["params_sha256"] == load_params().source_sha256, stale
     args = shlex.split(bundled.attrs["command"])[1:]  # drop the program name
     args[args.index("--out") + 1] = str(tmp_path / "rig12k_noblocks.tdms")
     result = CliRunner().invoke(cli, args)
@@ -60,4 +64,4 @@ def test_stored_command_regenerates_the_recording(tmp_path):
     slope = rig.SensorChain().code_slope
     for name in bundled.data_vars:
         codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
-        assert np.max(np.abs(codes)) <= 1, name
+        assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"
