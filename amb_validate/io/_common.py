@@ -127,7 +127,11 @@ def make_unique(names: Sequence[str]) -> list[str]:
 
 def time_axis(n: int, increment: float, offset: float = 0.0) -> np.ndarray:
     """Sample times ``offset + i * increment`` [s] for ``i = 0 .. n-1`` (float64)."""
-    return offset + np.arange(n, dtype=np.float64) * increment
+    t = np.arange(n, dtype=np.float64)
+    t *= increment  # in place: no second n-sized temporary for long records
+    if offset:
+        t += offset
+    return t
 
 
 def sample_rate_of(increment: float) -> float:
@@ -170,3 +174,23 @@ def one_line(text: str, limit: int = 160) -> str:
     """``text`` with non-printable characters replaced by ``?``, cut to ``limit`` characters."""
     text = "".join(ch if ch.isprintable() else "?" for ch in str(text))
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def time_coordinates(axes: Mapping[str, np.ndarray]):
+    """xarray coordinates (with their pandas indexes) for time axes [s], without copying them.
+
+    xarray's default index creation copies every dimension coordinate (pandas copy-on-write);
+    for a 6e6-sample record that is 48 MB and a tenth of a second, so the index is built here
+    on the array itself.
+    """
+    import pandas as pd
+    import xarray as xr
+    from xarray.indexes import PandasIndex
+
+    variables, indexes = {}, {}
+    for name, values in axes.items():
+        index = PandasIndex(pd.Index(values, copy=False), name)
+        variable = xr.Variable((name,), values, attrs={"units": "s", "long_name": "time from the start of the record"})
+        variables.update(index.create_variables({name: variable}))
+        indexes[name] = index
+    return xr.Coordinates(variables, indexes=indexes)

@@ -158,7 +158,7 @@ def _to_dataset(path, values, channels, units, rate, sep, decimal):
         "delimiter": sep,
         "decimal_separator": decimal,
     }
-    coords = {"time": xr.Variable(("time",), time, attrs={"units": "s", "long_name": "time from the start of the record"})}
+    coords = _common.time_coordinates({"time": time})
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 

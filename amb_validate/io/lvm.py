@@ -484,10 +484,7 @@ def _to_dataset(path, merged, file_header, segments, decimal):
         attrs["Delta_X"] = float(ch.dx)
         attrs["sample_rate"] = _common.sample_rate_of(ch.dx)
         data_vars[ch.name] = xr.Variable((dim,), ch.values, attrs=attrs)
-    coords = {
-        name: xr.Variable((name,), t, attrs={"units": "s", "long_name": "time from the start of the record"})
-        for name, t in bases.coords.items()
-    }
+    coords = _common.time_coordinates(bases.coords)
     attrs = {_common.safe_attr_name(k): v for k, v in file_header.items()}
     attrs.update(
         source_file=str(path),

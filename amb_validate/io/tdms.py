@@ -586,10 +586,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
             attrs["sample_rate"] = _common.sample_rate_of(c.increment)
         data_vars[c.name] = xr.Variable((dim,), values[c.name], attrs=attrs)
 
-    coords = {
-        name: xr.Variable((name,), t, attrs={"units": "s", "long_name": "time from the start of the record"})
-        for name, t in bases.coords.items()
-    }
+    coords = _common.time_coordinates(bases.coords)
     ds = xr.Dataset(data_vars, coords=coords, attrs=_dataset_attrs(path, tdms, record_start, status, raw))
     rates = {v.attrs["sample_rate"] for v in data_vars.values() if math.isfinite(v.attrs["sample_rate"])}
     if len(rates) == 1:
