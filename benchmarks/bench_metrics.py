@@ -43,6 +43,7 @@ def cases(m, ds):
         ("ptp", "peak_to_peak", lambda: m.peak_to_peak(ds)),
         ("ptp", "peak_to_peak_robust (q=1e-3)", lambda: m.peak_to_peak_robust(ds)),
         ("ptp", "peak_to_peak_per_revolution", lambda: m.peak_to_peak_per_revolution(ds)),
+        ("ptp", "peak_to_peak_per_revolution_robust", lambda: m.peak_to_peak_per_revolution_robust(ds)),
         ("ptp", "smax (no diameter)", lambda: m.smax(ds, diameter=False)),
         ("ptp", "smax (with hull diameter)", lambda: m.smax(ds)),
         ("ptp", "smax_robust", lambda: m.smax_robust(ds)),
@@ -64,6 +65,7 @@ def cases(m, ds):
 def uniform_cases(m, ds):
     return [
         ("ptp", "peak_to_peak_per_revolution [uniform]", lambda: m.peak_to_peak_per_revolution(ds)),
+        ("ptp", "peak_to_peak_per_revolution_robust [uniform]", lambda: m.peak_to_peak_per_revolution_robust(ds)),
         ("orbit", "orbit_per_revolution [uniform]", lambda: m.orbit_per_revolution(ds)),
     ]
 
@@ -97,10 +99,10 @@ def main(argv=None) -> int:
     rows += time_cases(uniform_cases(m, rig_like_dataset(args.samples, uniform=True)), args.repeat)
 
     per = 4 * args.samples
-    print(f"\n{'family':8s} {'metric':38s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'ns/sample':>10s}")
-    print("-" * 84)
+    print(f"\n{'family':8s} {'metric':44s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'ns/sample':>10s}")
+    print("-" * 90)
     for family, name, med, lo, hi in rows:
-        print(f"{family:8s} {name:38s} {med:9.3f} {lo:7.3f} {hi:7.3f} {1e9 * med / per:10.1f}")
+        print(f"{family:8s} {name:44s} {med:9.3f} {lo:7.3f} {hi:7.3f} {1e9 * med / per:10.1f}")
     return 0
 
 

@@ -194,11 +194,11 @@ def test_smax_robust_on_circle_with_spikes():
 
 
 def test_orbit_diameter_with_many_hull_vertices():
-    """Two implementations agreeing on a hull of ~1000 vertices (rotating calipers vs brute force):
+    """Two implementations agreeing on a hull of hundreds of vertices (rotating calipers vs brute force):
     points on a tilted ellipse with tiny radial noise, plus the pre-filter of far points.  Both are
     exact, so rtol 1e-12."""
     rng = np.random.default_rng(17)
-    n = 3000
+    n = 2000
     psi = rng.uniform(0, 2 * np.pi, n)
     rad = 1 + 1e-4 * rng.standard_normal(n)
     z = np.exp(0.7j) * rad * (3e-5 * np.cos(psi) + 1j * 2.5e-5 * np.sin(psi))

@@ -37,7 +37,7 @@ Orbit (:mod:`.orbit`)
 Spectra (:mod:`.spectra`)
     ``amplitude_spectrum(ds, window=None, taper="hann") -> DataArray(frequency, plane, axis)`` [m peak]
     ``psd(ds, window=None, taper="hann", nperseg=None) -> DataArray(frequency, plane, axis)`` [m^2/Hz]
-    ``order_amplitudes(ds, orders=(1, 2, 3), window=None) -> Dataset(amplitude, phase)(order, plane, axis)``
+    ``order_amplitudes(ds, window=None, orders=(1, 2, 3)) -> Dataset(amplitude, phase)(order, plane, axis)``
     ``full_spectrum(ds, window=None, taper="hann") -> DataArray(frequency, plane)`` [m]
     ``band_energy(ds, bands, window=None, exclude_orders=True) -> DataArray(band, plane, axis)`` [m RMS]
     ``subsynchronous_rms(ds, window=None, margin=None) -> DataArray(plane, axis)`` [m RMS]

@@ -132,7 +132,8 @@ def peak_to_peak_per_revolution(ds, window=None, **kw) -> xr.Dataset:
 
     Revolutions run from one keyphasor mark (``rotor_angle`` = 0 mod 2 pi) to the next when the Dataset
     has ``rotor_angle``; otherwise they are consecutive blocks of ``sample_rate / f`` samples from the
-    window start (``f`` from ``speed_rpm``).  Partial revolutions at the window ends are dropped.
+    window start (``f`` from ``speed_rpm``).  Partial revolutions at the window ends are dropped;
+    :func:`revolutions` lists the revolutions used.
 
     Returns
     -------

@@ -190,7 +190,7 @@ def _welch(rec, *, taper="hann", nperseg=None, overlap=0.5) -> xr.DataArray:
     return out
 
 
-def order_amplitudes(ds, orders=(1, 2, 3), window=None, **kw) -> xr.Dataset:
+def order_amplitudes(ds, window=None, *, orders=(1, 2, 3), **kw) -> xr.Dataset:
     """Amplitude and phase of shaft orders (1X, 2X, ...) per probe.
 
     Least-squares fit of ``x(t) = mean + sum_k A_k cos(k phi(t) - theta_k)`` over the whole
