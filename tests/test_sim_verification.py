@@ -140,7 +140,7 @@ def test_undamped_impact_duration_closed_form():
     pos = ys[-1, lay.block_pos].reshape(-1, 2)[1] - p.blocks.pitch_radius * u
     v_out = -ys[-1, lay.block_vel].reshape(-1, 2)[1] @ u
     t_sep = t_end - (cl - np.hypot(*pos)) / v_out
-    assert v_out / v_in == pytest.approx(1.0, abs=1e-7)
+    assert v_out / v_in == pytest.approx(1.0, abs=1e-6)
     assert t_sep - it[0] == pytest.approx(t_c, rel=1e-5)
     assert ip[0] == pytest.approx(p.blocks.contact_stiffness * d_max ** (10 / 9), rel=2e-3)
 

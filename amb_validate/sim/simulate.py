@@ -23,7 +23,7 @@ import numpy as np
 
 from amb_validate.errors import AmbValidateWarning, InputError, ParameterError, SolverError
 from amb_validate.model import amb as amb_eq
-from amb_validate.model.contact import initial_state, state_layout
+from amb_validate.model.contact import initial_state, pinned_offset, state_layout
 from amb_validate.model.params import ModelOptions, Params, load_params
 from amb_validate.model.rotor import planes_from_centre
 from amb_validate.sim import kernels as K
@@ -111,9 +111,13 @@ def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = Fa
 def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float, atol: float):
     """Per-component (rtol, atol) vectors of the step-size control.
 
-    ``atol`` is a length [m].  Angles get atol/L_c [rad], velocities atol·ω_ref [m/s] (ω_ref = max(ω,
-    2π·10 Hz)), PID integrals atol/ω_ref [m s].  Block positions are inertial (≈ the pitch radius), but
-    what matters is the penetration (≈ 0.2 µm): they get no relative part and atol + rtol·clearance.
+    ``atol`` is a length [m].  Rotor: angles get atol/L_c [rad], velocities atol·ω_ref [m/s] (ω_ref =
+    max(ω, 2π·10 Hz)), PID integrals atol/ω_ref [m s]; all with the relative part rtol.  Blocks: their
+    positions and velocities are inertial (≈ pitch radius, ≈ ω·r_p when the holes turn) but what matters
+    is the contact, a penetration of ~0.2 µm: no relative part; positions get atol_b = atol + rtol·clearance
+    [m] and velocities atol_b·ω_b [m/s], with ω_b the faster of ω_ref and the linearised contact frequency
+    sqrt((10/9) K_s δ₀^(1/9) / m_s) under the centrifugal preload δ₀ (≈ 70 kHz at 12 000 r/min) —
+    weighing velocity errors like position errors of the fastest block motion.
     """
     layout = state_layout(params, blocks=blocks)
     w_ref = max(omega, 2 * math.pi * 10.0)
@@ -124,9 +128,14 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
     a[2:4] = atol / lc
     a[4:6] = atol * w_ref
     a[6:8] = atol * w_ref / lc
-    a[layout.block_pos] = atol + rtol * params.blocks.clearance
+    bl = params.blocks
+    atol_b = atol + rtol * bl.clearance
+    delta0 = pinned_offset(bl, omega) if params.options.holes_rotate else 0.0
+    w_contact = math.sqrt(K.HERTZ_EXPONENT * bl.contact_stiffness * delta0 ** (1.0 / 9.0) / bl.mass)
+    a[layout.block_pos] = atol_b
     r[layout.block_pos] = 0.0
-    a[layout.block_vel] = atol * w_ref
+    a[layout.block_vel] = atol_b * max(w_ref, w_contact)
+    r[layout.block_vel] = 0.0
     a[layout.pid_int] = atol / w_ref
     a[layout.pid_filt] = atol
     return r, a

@@ -1,0 +1,180 @@
+"""The simulation API: Dataset contract (DESIGN.md), atomic save, matched runs, batch and advance drivers
+agreeing with single runs, solver failures as SolverError naming time and place, the CLI command."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from amb_validate.cli import cli
+from amb_validate.errors import InputError, ParameterError, SolverError
+from amb_validate.model.contact import initial_state, state_layout
+from amb_validate.model.params import load_params
+from amb_validate.sim import advance_states, pack_params, simulate, simulate_batch, simulate_matched
+from amb_validate.sim.simulate import CHUNK_SECONDS, OUTPUTS
+
+PARAMS = load_params()
+ROTATING_OFF = {"holes_rotate": False}
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return simulate(PARAMS, t_end=0.004, options=ROTATING_OFF, outputs=OUTPUTS, sample_rate=20000.0)
+
+
+def test_dataset_follows_the_common_data_model(short_run):
+    """displacement(time, plane, axis) [m], rotor_angle, attrs (kind, speed, provenance, solver stats)."""
+    ds = short_run.to_dataset()
+    assert ds["displacement"].dims == ("time", "plane", "axis")
+    assert list(ds["plane"].values) == ["left", "right"] and list(ds["axis"].values) == ["x", "y"]
+    assert ds["displacement"].attrs["units"] == "m"
+    t = ds["time"].values
+    np.testing.assert_allclose(np.diff(t), 1 / 20000.0, rtol=1e-9)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.004)
+    np.testing.assert_allclose(ds["rotor_angle"].values, PARAMS.speed * t)
+    assert ds.attrs["kind"] == "simulated" and ds.attrs["speed_rpm"] == pytest.approx(12000.0)
+    assert ds.attrs["params_sha256"] == PARAMS.source_sha256 and ds.attrs["params_file"] == PARAMS.source_file
+    assert json.loads(ds.attrs["options"])["holes_rotate"] is False
+    for key in ("solver_steps", "solver_rejected_steps", "solver_rhs_evaluations", "solver_wall_time"):
+        assert ds.attrs[key] >= 0
+    assert ds["block_position"].dims == ("time", "block", "axis") and ds.sizes["block"] == 8
+    assert ds["contact_force"].dims == ("time", "block") and np.all(ds["contact_force"].values >= 0)
+    assert ds["amb_force"].dims == ("time", "plane", "axis")
+    assert ds.sizes["impact"] == short_run.stats["impacts"] > 0
+    assert set(np.unique(ds["impact_block"].values)) <= set(range(8))
+    assert np.all(np.diff(ds["impact_time"].values[ds["impact_block"].values == ds["impact_block"].values[0]]) > 0)
+
+
+def test_displacement_is_the_sensor_plane_projection(short_run):
+    """displacement = T(L_c)·q: left x = x_o − L_c θy, left y = y_o + L_c θx (docs/model_equations.md)."""
+    q = short_run.states[:, :4]
+    lc = PARAMS.rotor.sensor_half_span
+    np.testing.assert_allclose(short_run.displacement[:, 0, 0], q[:, 0] - lc * q[:, 3], rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(short_run.displacement[:, 1, 1], q[:, 1] - lc * q[:, 2], rtol=1e-12, atol=1e-20)
+
+
+def test_amb_force_output_is_k_x_plus_c_v(short_run):
+    """amb_force (stiffness_damping) = K·s + C·ṡ at the sensors, from the stored states."""
+    ds = short_run.to_dataset()
+    p = pack_params(PARAMS, omega=PARAMS.speed)
+    q, qd = short_run.states[:, :4], short_run.states[:, 4:8]
+    lc = PARAMS.rotor.sensor_half_span
+    s = q[:, 0] - lc * q[:, 3]
+    sd = qd[:, 0] - lc * qd[:, 3]
+    np.testing.assert_allclose(ds["amb_force"].values[:, 0, 0], p[10] * s + p[11] * sd, rtol=1e-10, atol=1e-12)
+
+
+def test_save_is_atomic_and_round_trips(tmp_path, short_run):
+    """save() writes netCDF through a temporary file in the target folder, then renames; nothing is left."""
+    target = tmp_path / "run.nc"
+    short_run.save(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]
+    back = xr.load_dataset(target)
+    np.testing.assert_array_equal(back["displacement"].values, short_run.displacement)
+    assert back.attrs["kind"] == "simulated"
+    with pytest.raises(InputError, match="does not exist"):
+        short_run.save(tmp_path / "missing" / "run.nc")
+
+
+def test_plot_returns_a_figure(short_run):
+    fig = short_run.plot()
+    assert len(fig.axes) == 2 and "µm" in fig.axes[0].get_ylabel()
+
+
+def test_simulate_matched_uses_the_measured_time_vector_and_speed():
+    """Exact sample times (also not starting at 0), speed from attrs or from the rotor_angle slope."""
+    t = 0.0013 + np.arange(61) / 10000.0
+    meas = xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((61, 2, 2)))}, coords={"time": t},
+                      attrs={"speed_rpm": 9000.0})
+    r = simulate_matched(meas, PARAMS, blocks=False)
+    np.testing.assert_array_equal(r.time, t)
+    assert r.to_dataset().attrs["speed_rpm"] == pytest.approx(9000.0)
+    meas2 = meas.drop_attrs() if hasattr(meas, "drop_attrs") else meas.copy()
+    meas2.attrs = {}
+    meas2["rotor_angle"] = ("time", 2 * math.pi * 100.0 * t + 0.3)
+    r2 = simulate_matched(meas2, PARAMS, blocks=False)
+    assert r2.omega == pytest.approx(2 * math.pi * 100.0)
+    meas2 = meas2.drop_vars("rotor_angle")
+    with pytest.raises(InputError, match="no speed"):
+        simulate_matched(meas2, PARAMS)
+
+
+def test_batch_equals_single_runs():
+    """simulate_batch (prange over runs, one kernel call) reproduces simulate exactly (same steps)."""
+    sets = [PARAMS, PARAMS.replace(rotor__unbalance_eccentricity=4e-6), PARAMS.replace(blocks__mass=3e-3)]
+    t_end = 2.5 * CHUNK_SECONDS  # crosses chunk boundaries
+    batch = simulate_batch(sets, t_end=t_end, sample_rate=10000.0, options=ROTATING_OFF, keep_states=True)
+    for i, p in enumerate(sets):
+        single = simulate(p, t_end=t_end, sample_rate=10000.0, options=ROTATING_OFF)
+        np.testing.assert_array_equal(batch.states[i], single.states)
+        np.testing.assert_array_equal(batch.displacement[i], single.displacement)
+        np.testing.assert_array_equal(batch.impacts[i]["time"], single.impact_time)
+    packed = np.stack([pack_params(p, omega=PARAMS.speed) for p in sets])
+    again = simulate_batch(packed, base=PARAMS, t_end=t_end, sample_rate=10000.0, options=ROTATING_OFF)
+    np.testing.assert_array_equal(again.displacement, batch.displacement)
+    assert again.to_dataset()["displacement"].dims == ("run", "time", "plane", "axis")
+
+
+def test_advance_equals_simulation_end_state():
+    """advance_states (Kalman predict) ends where a simulation with dense output ends (same steps)."""
+    p = PARAMS
+    y0 = initial_state(p, omega=p.speed)
+    rng = np.random.default_rng(11)
+    ys = np.stack([y0, y0 + np.r_[rng.normal(0, 1e-6, 2), np.zeros(len(y0) - 2)]])
+    t1 = 0.8 * CHUNK_SECONDS
+    out = advance_states(ys, pack_params(p, omega=p.speed), p, 0.0, t1)
+    for i in range(2):
+        r = simulate(p, t_out=np.array([0.0, t1]), y0=ys[i])
+        np.testing.assert_array_equal(out[i], r.states[-1])
+
+
+def test_rotor_touching_the_magnet_raises_with_time_and_axis():
+    """pid_nonlinear: |b_a| ≥ x0 is a SolverError naming the time and the axis (here right x)."""
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    y0 = initial_state(p, omega=p.speed, blocks=False)
+    x0, la = p.amb.air_gap, p.rotor.bearing_half_span
+    y0[0] = 0.6 * x0
+    y0[3] = 0.6 * x0 / la  # right bearing x = 1.2 x0, left bearing x = 0
+    with pytest.raises(SolverError, match=r"touches the magnet at t = 0 s on axis right x"):
+        simulate(p, t_end=0.001, blocks=False, y0=y0)
+
+
+def test_nonfinite_state_and_step_budget_raise():
+    y0 = initial_state(PARAMS, omega=PARAMS.speed)
+    y0[state_layout(PARAMS).block_pos.start] = np.nan
+    with pytest.raises(SolverError, match=r"non-finite state at t = 0 s in block 0 x"):
+        simulate(PARAMS, t_end=0.001, y0=y0)
+    with pytest.raises(SolverError, match="too many steps"):
+        simulate(PARAMS, t_end=0.001, max_steps=20)
+
+
+def test_bad_arguments_are_parameter_errors():
+    with pytest.raises(ParameterError):
+        simulate(PARAMS, rpm=-5.0, t_end=0.001)
+    with pytest.raises(ParameterError):
+        simulate(PARAMS, t_end=0.001, outputs=("nonsense",))
+    with pytest.raises(ParameterError):
+        simulate(PARAMS, t_end=0.001, options={"no_such_option": 1})
+    with pytest.raises(ParameterError, match="air_gap"):
+        simulate(PARAMS.replace(rotor__mass=2.0), t_end=0.001, options={"air_gap": "text"})
+
+
+def test_cli_simulate_writes_netcdf(tmp_path):
+    out = tmp_path / "run.nc"
+    runner = CliRunner()
+    res = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--rpm", "9000", "--no-blocks", "--option",
+                              "amb_force_law=pid", "--sample-rate", "10000", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    ds = xr.load_dataset(out)
+    assert ds.sizes["time"] == 21 and ds.attrs["speed_rpm"] == pytest.approx(9000.0) and ds.attrs["blocks"] == 0
+    assert json.loads(ds.attrs["options"])["amb_force_law"] == "pid"
+    again = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--out", str(out)])
+    assert again.exit_code == 2 and "exists" in again.output
+    bad = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--option", "holes_rotate", "--out",
+                              str(tmp_path / "b.nc")])
+    assert bad.exit_code == 2 and "NAME=VALUE" in bad.output
