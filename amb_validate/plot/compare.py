@@ -24,6 +24,13 @@ STYLE = {
 ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # main records on top
 
 
+def _legend(fig, ax, bottom=0.15) -> None:
+    """One legend for the figure, below the axes, so that it never hides data."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=bottom)
+
+
 def _roles(cmp, source) -> list:
     return [r for r in ORDER if r in source]
 
@@ -57,7 +64,7 @@ def trace_overlay(cmp, revolutions=5):
             ax[i, j].grid(alpha=0.3)
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("time from a keyphasor mark [ms]")
-    ax[0, 0].legend(fontsize=8, loc="upper right")
+    _legend(fig, ax[0, 0])
     fig.suptitle(f"Displacement, first {n_rev} revolutions of the aligned window")
     return fig
 
@@ -93,7 +100,7 @@ def orbit_overlay(cmp):
         ax[0, i].set_ylabel("y [µm]")
         ax[0, i].set_aspect("equal", adjustable="datalim")
         ax[0, i].grid(alpha=0.3)
-    ax[0, 0].legend(fontsize=8, loc="best")
+    _legend(fig, ax[0, 0], bottom=0.17)
     fig.suptitle("Orbits: samples (thin) and 1X ellipse (thick; dot = keyphasor mark)")
     return fig
 
@@ -127,7 +134,7 @@ def spectrum_overlay(cmp, max_order=10.0):
             ax[i, j].grid(alpha=0.3)
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("frequency [Hz] (dotted: shaft orders)")
-    ax[0, 0].legend(fontsize=8, loc="upper right")
+    _legend(fig, ax[0, 0])
     fig.suptitle("Amplitude spectrum of the aligned window")
     return fig
 
@@ -149,7 +156,7 @@ def ptp_per_revolution(cmp):
             ax[i, j].grid(alpha=0.3)
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("revolution in the aligned window")
-    ax[0, 0].legend(fontsize=8, loc="lower right")
+    _legend(fig, ax[0, 0])
     fig.suptitle("Peak-to-peak displacement of every revolution")
     return fig
 
