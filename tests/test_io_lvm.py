@@ -192,3 +192,8 @@ def test_broken_lvm_is_a_format_error_naming_the_file(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(FormatError, match=rf"broken\.lvm: .*{message}"):
         read_lvm(path)
+
+
+def test_lvm_dataset_is_netcdf_safe(realdata, tmp_path):
+    ds = read_quiet(realdata / "with_empty_fields.lvm")
+    ds.rename({v: v.replace("/", "_") for v in ds.data_vars}).to_netcdf(tmp_path / "out.nc")

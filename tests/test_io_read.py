@@ -179,3 +179,8 @@ def test_fuzzed_files_give_dataset_or_own_errors(realdata, tmp_path):
         assert not foreign, [str(w.message) for w in foreign]
 
     check()
+
+
+def test_options_of_another_format_are_an_input_error(realdata):
+    with pytest.raises(InputError, match=r"short\.lvm: option\(s\) raw do not apply to LVM files"):
+        amb_validate.read(realdata / "short.lvm", raw=True)

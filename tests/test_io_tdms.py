@@ -309,3 +309,43 @@ def test_corrupt_lead_in_is_a_format_error_naming_the_file(realdata, tmp_path):
     path.write_bytes(b"\x00\x17garbage" * 50)
     with pytest.raises(FormatError, match=r"corrupt\.tdms"):
         read_tdms(path)
+
+
+def test_over_budget_reads_lazily_and_still_reports_truncation(realdata, tmp_path):
+    data = (realdata / "big_endian.tdms").read_bytes()
+    path = tmp_path / "cut.tdms"
+    path.write_bytes(data[: cut_points(data)["raw data (early)"]])
+    with pytest.warns(TruncatedFileWarning):
+        eager = amb_validate.read(path)
+    with pytest.warns(TruncatedFileWarning):
+        lazy = amb_validate.read(path, memory_budget=1000)  # 1000 bytes: far below the data size
+    with lazy:
+        assert lazy.attrs["loading"].startswith("lazy")
+        assert lazy.attrs["file_status"] == eager.attrs["file_status"]
+        for name in eager.data_vars:
+            np.testing.assert_array_equal(lazy[name].values, eager[name].values)
+
+
+def test_lazy_raw_codes(realdata):
+    path = realdata / "daqmx_interleaved_int16.tdms"
+    with amb_validate.read(path, raw=True, memory_budget=0) as lazy:
+        eager = amb_validate.read(path, raw=True)
+        var = lazy["Layer Data/Fifth Chan"]
+        assert var.dtype == np.int16
+        np.testing.assert_array_equal(var[100:900].values, eager["Layer Data/Fifth Chan"][100:900].values)
+
+
+def test_file_and_group_properties_become_dataset_attrs(tmp_path):
+    from nptdms import GroupObject, RootObject
+
+    with TdmsWriter(str(tmp_path / "p.tdms")) as writer:
+        writer.write_segment(
+            [
+                RootObject(properties={"synthetic": True, "operator": "rig emulator"}),
+                GroupObject("probes", properties={"rpm": 3000.0}),
+                ChannelObject("probes", "x", np.zeros(3), properties={"wf_increment": 0.5}),
+            ]
+        )
+    ds = amb_validate.read(tmp_path / "p.tdms")
+    assert ds.attrs["synthetic"] == 1 and ds.attrs["operator"] == "rig emulator"  # bool -> int (netCDF)
+    assert ds.attrs["group.probes.rpm"] == 3000.0

@@ -6,6 +6,8 @@ header → LVM), falling back on the suffix only for CSV/text exports, which car
 
 from __future__ import annotations
 
+import inspect
+
 from amb_validate.errors import FormatError, InputError
 from amb_validate.io._files import checked_file, head, reject_non_recordings, sniff_format
 from amb_validate.io.errors import (
@@ -60,22 +62,31 @@ def read(path, **kwargs):
     """
     kind = detect_format(path)
     if kind == "tdms":
-        from amb_validate.io.tdms import read_tdms
+        from amb_validate.io.tdms import read_tdms as reader
+    elif kind == "lvm":
+        from amb_validate.io.lvm import read_lvm as reader
+    else:
+        from amb_validate.io.csv import read_csv as reader
 
-        return read_tdms(path, **kwargs)
-    if kind == "lvm":
-        from amb_validate.io.lvm import read_lvm
+        missing = [k for k in ("sample_rate", "channels") if k not in kwargs]
+        if missing:
+            raise InputError(
+                f"{checked_file(path)}: CSV files have no header; give {' and '.join(missing)} "
+                "(sample rate [Hz] and channel names)"
+            )
+    _check_options(path, kind, reader, kwargs)
+    return reader(path, **kwargs)
 
-        return read_lvm(path, **kwargs)
-    from amb_validate.io.csv import read_csv
 
-    missing = [k for k in ("sample_rate", "channels") if k not in kwargs]
-    if missing:
+def _check_options(path, kind: str, reader, kwargs) -> None:
+    """Options the chosen reader does not take are a clear InputError, not a TypeError."""
+    accepted = set(inspect.signature(reader).parameters) - {"path"}
+    unknown = sorted(set(kwargs) - accepted)
+    if unknown:
         raise InputError(
-            f"{checked_file(path)}: CSV files have no header; give {' and '.join(missing)} "
-            "(sample rate [Hz] and channel names)"
+            f"{checked_file(path)}: option(s) {', '.join(unknown)} do not apply to {kind.upper()} files "
+            f"(accepted: {', '.join(sorted(accepted))})"
         )
-    return read_csv(path, **kwargs)
 
 
 def __getattr__(name):

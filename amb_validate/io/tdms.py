@@ -539,7 +539,6 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     needed = sum(c.length * c.dtype.itemsize for c in chosen)
     lazy = memory_budget is not None and needed > memory_budget
     if lazy:
-        values = _lazy_variables(path, chosen)
         lengths = {c.name: c.length for c in chosen}
         read_log: list[str] = []
     else:
@@ -550,9 +549,13 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     truncated = scan.problem is not None or bool(truncation_notes)
     if truncated:
         cropped = _crop_truncated(chosen, lengths)
-        if cropped != lengths:
+        if cropped != lengths and not lazy:
             values = {name: v[: cropped[name]] for name, v in values.items()}
-            lengths = cropped
+        lengths = cropped
+    if lazy:
+        for c in chosen:
+            c.length = lengths[c.name]
+        values = _lazy_variables(path, chosen)
     status = _status_text(scan, truncation_notes, lengths, tdms)
 
     record_start = min((c.start for c in chosen if c.start is not None), default=None)
