@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import amb_validate.metrics as m
 
@@ -165,3 +167,29 @@ def test_orbit_per_revolution_matches_whole_record_fit_for_steady_orbit():
     assert abs(float(whole) - 3e-5) < tol
     bias = sigma**2 / per_rev / (2 * 1e-5)  # smallest circular component |B| = (a - b) / 2 = 1e-5
     assert abs(float(per) - float(whole)) < 2 * tol + bias
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    a=st.floats(1e-6, 1e-4),
+    ratio=st.floats(0.0, 0.95),
+    tilt=st.floats(-np.pi / 2 + 1e-3, np.pi / 2),
+    forward=st.booleans(),
+    per_rev=st.floats(16.0, 300.0),
+    psi0=st.floats(-np.pi, np.pi),
+)
+def test_ellipse_recovered_for_any_shape_property(a, ratio, tilt, forward, per_rev, psi0):
+    """Property: any pure-1X ellipse (any axes ratio < 0.95, tilt, sense, start phase, 16-300 samples
+    per revolution, 8 revolutions) is recovered exactly by the least-squares fit (rtol 1e-7 on the axes;
+    tilt to 1e-6 rad, or modulo pi where it is near +-pi/2), and the forward/backward radii rebuild it."""
+    b = ratio * a
+    phi = 2 * np.pi * np.arange(int(8 * per_rev) + 1) / per_rev
+    z = ellipse_orbit(phi, a, b, tilt, forward=forward, psi0=psi0)
+    out = m.ellipse_1x(_orbit_dataset(z, z, phi)).sel(plane="left")
+    assert float(out["semi_major"]) == pytest.approx(a, rel=1e-7)
+    assert float(out["semi_minor"]) == pytest.approx(b, rel=1e-7, abs=1e-7 * a)
+    assert abs(np.sin(float(out["tilt"]) - tilt)) < 1e-6 / max(1.0 - ratio, 1e-3)
+    if b > 1e-6 * a:
+        assert str(out["whirl"].values) == ("forward" if forward else "backward")
+    rf, rb = float(out["forward_radius"]), float(out["backward_radius"])
+    assert rf + rb == pytest.approx(a, rel=1e-7)
