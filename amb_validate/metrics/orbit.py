@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from amb_validate.metrics._common import prepare, revolution_bounds, revolution_chunks, revolution_reduce
+from amb_validate.metrics._common import prepare, revolution_chunks, revolution_reduce
 from amb_validate.metrics._orders import (
     ELLIPSE_ATTRS,
     amplitude_phase,
