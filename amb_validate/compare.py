@@ -33,6 +33,11 @@ Differences (always *simulated relative to measured*)
 ``tilt_error``         ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad];
                        NaN (not compared) when either orbit has ``1 - b/a < 0.05`` (nearly round)
 ``mean_position_difference``  mean (static) position ``sim - meas`` [m]
+``amplitude_2x_rel``   2X amplitude ``sim / meas - 1`` [-]
+``broadband_rms_rel``  non-synchronous RMS (Welch PSD with every order line removed,
+                       :func:`amb_validate.metrics.spectra.broadband_rms`) ``sim / meas - 1`` [-]: the
+                       content impacts add between the orders (a noise-free simulation without impacts
+                       reads about -100 %)
 ``lsd_db``             log-spectral distance [dB] between the Welch PSDs (both with the measured
                        record's default segment length, Hann, 50 % overlap):
                        ``sqrt(mean_f (10 log10(P_sim(f) / P_meas(f)))^2)`` over the band
@@ -74,7 +79,7 @@ from amb_validate.errors import DataQualityWarning, InputError
 from amb_validate.metrics._common import nested_dict
 from amb_validate.metrics.orbit import ellipse_1x, mean_position
 from amb_validate.metrics.ptp import peak_to_peak, peak_to_peak_per_revolution, smax
-from amb_validate.metrics.spectra import amplitude_spectrum, psd
+from amb_validate.metrics.spectra import amplitude_spectrum, broadband_rms, order_amplitudes, psd
 
 __all__ = [
     "compare",
@@ -93,6 +98,8 @@ DEFAULT_SETTLE = 0.02
 #: Log-spectral-distance band in shaft orders, and the PSD floor relative to the larger maximum [dB].
 LSD_BAND_ORDERS = (0.25, 10.0)
 LSD_FLOOR_DB = -80.0
+#: Highest shaft order kept of the amplitude spectra (plots, netCDF file).
+SPECTRUM_MAX_ORDER = 20.0
 #: Smallest ellipticity 1 - b/a of both 1X orbits for which their tilt error is reported (a round
 #: orbit has no major axis: its tilt is noise).
 TILT_MIN_ELLIPTICITY = 0.05
@@ -248,7 +255,8 @@ class Comparison:
         ``{role: {name: nested}}``, role in ``measured, simulated, baseline_measured,
         baseline_simulated``; names ``ptp_m``, ``ptp_rev_mean_m``, ``ptp_rev_std_m``, ``ptp_rev_max_m``,
         ``ptp_rev_min_m``, ``smax_m``, ``mean_position_m``, ``amplitude_1x_m``, ``phase_1x_rad``,
-        ``semi_major_m``, ``semi_minor_m``, ``tilt_rad``, ``whirl``.
+        ``semi_major_m``, ``semi_minor_m``, ``tilt_rad``, ``whirl``, ``amplitude_2x_m``,
+        ``amplitude_3x_m``, ``broadband_rms_m``.
     differences : dict or None
         Simulated relative to measured (names in the module docstring); None without a simulation.
     reductions : dict or None
@@ -644,7 +652,10 @@ def _side_metrics(exact, padded) -> dict:
     per_rev = peak_to_peak_per_revolution(padded)
     s = smax(exact, diameter=False)
     e = ellipse_1x(padded)
+    orders = order_amplitudes(padded, orders=(2, 3))["amplitude"]
     spec = amplitude_spectrum(exact)
+    f1 = float(e.attrs["speed_hz"])
+    spec = spec.sel(frequency=slice(0.0, SPECTRUM_MAX_ORDER * f1))  # what the plots and files need
     has_angle = "rotor_angle" in exact.variables
     return {
         "ptp": ptp,
@@ -660,6 +671,9 @@ def _side_metrics(exact, padded) -> dict:
         "semi_minor": e["semi_minor"],
         "tilt": e["tilt"],
         "whirl": e["whirl"],
+        "amplitude_2x": orders.sel(order=2.0, drop=True),
+        "amplitude_3x": orders.sel(order=3.0, drop=True),
+        "broadband_rms": broadband_rms(exact),
         "_per_revolution": per_rev["ptp"].transpose("plane", "axis", "revolution"),
         "_spectrum": spec,
         "_record": exact,  # the PSDs need a segment length common to both sides: see _lsd
@@ -669,7 +683,8 @@ def _side_metrics(exact, padded) -> dict:
 _UNIT_SUFFIX = {
     "ptp": "_m", "ptp_rev_mean": "_m", "ptp_rev_std": "_m", "ptp_rev_max": "_m", "ptp_rev_min": "_m",
     "smax": "_m", "mean_position": "_m", "amplitude_1x": "_m", "phase_1x": "_rad", "semi_major": "_m",
-    "semi_minor": "_m", "tilt": "_rad", "whirl": "",
+    "semi_minor": "_m", "tilt": "_rad", "whirl": "", "amplitude_2x": "_m", "amplitude_3x": "_m",
+    "broadband_rms": "_m",
 }
 
 
@@ -709,6 +724,8 @@ def _differences(m, s) -> dict:
         "semi_minor_rel": _rel(s["semi_minor"], m["semi_minor"]),
         "tilt_error": _tilt_error(m, s),
         "mean_position_difference": s["mean_position"] - m["mean_position"],
+        "amplitude_2x_rel": _rel(s["amplitude_2x"], m["amplitude_2x"]),
+        "broadband_rms_rel": _rel(s["broadband_rms"], m["broadband_rms"]),
     }
     for name, da in out.items():
         da.attrs = {"units": "rad" if name.endswith("error") else ("m" if name.endswith("difference") else "1")}

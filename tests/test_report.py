@@ -166,3 +166,14 @@ def test_table_shows_micrometres_degrees_and_percent(comparison):
     only = comparison.table(["left.x"])
     assert "right x" not in only and "left x" in only
     assert not any(math.isnan(float(v)) for v in re.findall(r"[-+]?\d+\.\d+", text))
+
+
+def test_peak_decimation_keeps_the_lines():
+    from amb_validate.plot.compare import _peak_decimate
+
+    f = np.arange(100_000.0)
+    y = np.full(f.size, 1e-3)
+    y[[12_345, 67_890]] = [5.0, 2.0]
+    fd, yd = _peak_decimate(f, y, n_max=1000)
+    assert fd.size <= 1000
+    assert 12_345.0 in fd and 67_890.0 in fd and yd.max() == 5.0

@@ -21,6 +21,22 @@ STYLE = {
     "baseline_measured": {"color": "#7f8fa6", "linestyle": "-", "label": "measured, no blocks"},
     "baseline_simulated": {"color": "#edae9a", "linestyle": "--", "label": "simulated, no blocks"},
 }
+RAW_ORBIT_REVOLUTIONS = 20
+MAX_SPECTRUM_POINTS = 4000
+
+
+def _peak_decimate(f, y, n_max=MAX_SPECTRUM_POINTS):
+    """At most ``n_max`` points of a spectrum, keeping the largest value of each block of bins (so
+    lines keep their height on a log plot)."""
+    if f.size <= n_max:
+        return f, y
+    k = int(np.ceil(f.size / n_max))
+    n = (f.size // k) * k
+    blocks = y[:n].reshape(-1, k)
+    idx = np.arange(0, n, k) + np.argmax(blocks, axis=1)
+    return f[idx], y[idx]
+
+
 ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # main records on top
 
 
@@ -79,9 +95,11 @@ def orbit_overlay(cmp):
     fig.subplots_adjust(top=0.87, wspace=0.3)
     for role in _roles(cmp, cmp.aligned):
         ds = cmp.padded.get(role, cmp.aligned[role])
-        raw = cmp.aligned[role]["displacement"]
-        filt = orbit_1x(ds)
         n_per_rev = int(round(cmp.options["sample_rate_hz"] * 60.0 / cmp.options["speed_rpm"][role]))
+        # the raw orbit of at most RAW_ORBIT_REVOLUTIONS revolutions: enough to show the scatter,
+        # and a long record does not turn into millions of line segments
+        raw = cmp.aligned[role]["displacement"].isel(time=slice(0, RAW_ORBIT_REVOLUTIONS * n_per_rev))
+        filt = orbit_1x(ds)
         for i, p in enumerate(planes):
             st = dict(STYLE[role])
             label = st.pop("label")
@@ -119,8 +137,8 @@ def spectrum_overlay(cmp, max_order=10.0):
         keep = (f > 0) & (f <= f_max)
         for i, p in enumerate(planes):
             for j, a in enumerate(axes):
-                y = spec.sel(plane=p, axis=a).values[keep] * UM
-                ax[i, j].semilogy(f[keep], y, lw=1.0, **STYLE[role])
+                fk, y = _peak_decimate(f[keep], spec.sel(plane=p, axis=a).values[keep] * UM)
+                ax[i, j].semilogy(fk, y, lw=1.0, **STYLE[role])
                 floor = min(floor, np.nanmax(y) * 1e-5)
     for i, p in enumerate(planes):
         for j, a in enumerate(axes):

@@ -31,6 +31,9 @@ ROWS = [
     ("1X ellipse tilt [deg]", "tilt_rad", DEG, 1, "tilt_error", "deg"),
     ("whirl", "whirl", None, None, None, None),
     ("mean position [µm]", "mean_position_m", UM, 2, "mean_position_difference", "um"),
+    ("2X amplitude 0-pk [µm]", "amplitude_2x_m", UM, 3, "amplitude_2x_rel", "pct"),
+    ("3X amplitude 0-pk [µm]", "amplitude_3x_m", UM, 3, None, None),
+    ("non-synchronous RMS [µm]", "broadband_rms_m", UM, 3, "broadband_rms_rel", "pct"),
     ("log-spectral distance [dB]", None, None, None, "lsd_db", "db"),
 ]
 
