@@ -237,3 +237,18 @@ def test_bearing_options_change_the_rotor_response(option, value):
     other = load_params(options={option: value}).replace(rotor__initial_displacement=tilted)
     b = simulate(other, t_end=0.01, blocks=False)
     assert np.max(np.abs(a.displacement - b.displacement)) > 1e-7
+
+
+@pytest.mark.parametrize("rtol", [1e-3, 1e-8])
+def test_onset_time_with_rotating_holes_closed_form(rtol):
+    """Rotor held fixed, holes turning at ω, blocks at rest at their hole centres (no gravity): the
+    wall reaches each block when |c(t) − c(0)| = 2 r_p sin(ωt/2) = R_h − R_s, i.e. at
+    t* = 2 asin(cl / 2r_p) / ω, the same for all 8 blocks.  Located on the dense interpolant to ~1e-12 s,
+    even with the loose tolerance (large free-flight steps)."""
+    p = PARAMS.replace(options=PARAMS.options.replace(initial_blocks="centred", block_gravity=False))
+    y0 = initial_state(p, omega=OMEGA)
+    t_star = 2.0 * math.asin(p.blocks.clearance / (2 * p.blocks.pitch_radius)) / OMEGA
+    ys, stats, it, ib, ip = _run_fixed_rotor(p, y0, np.array([0.0, 1.2 * t_star]), rtol=rtol, atol=rtol * 1e-4)
+    first = {int(b): t for t, b in reversed(list(zip(it, ib)))}
+    assert sorted(first) == list(range(8))
+    np.testing.assert_allclose(list(first.values()), t_star, rtol=0, atol=1e-12)

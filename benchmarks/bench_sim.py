@@ -1,0 +1,190 @@
+"""Benchmark of the simulator on the paper scenario (12 000 r/min, 0.1 s, 8 blocks).
+
+Run:  /work/venv/bin/python benchmarks/bench_sim.py            (prints markdown tables)
+
+What it measures, in one run, side by side:
+1. ``simulate`` after warm-up (median of 3) with and without blocks, for both hole readings
+   (holes rotating: blocks pressed at ~3000 g; not rotating: blocks rattling under gravity): wall time,
+   steps, rejected steps, RHS evaluations, impacts, and the error of left x against a tight run
+   (rtol 1e-10, atol 1e-14).  Also the left-x peak-to-peak (second half of the run) with/without blocks,
+   for information only (the paper's 30–35 % reduction is NOT checked here).
+2. The same model through ``scipy.integrate.solve_ivp(DOP853)`` with the pure-Python right-hand side
+   ``amb_validate.model.reference.reference_rhs``, at the same or better accuracy (tolerances tightened
+   ×10 from ours until its left-x error against the tight run is no larger than ours), on a short window
+   (solve_ivp on 0.1 s would take minutes): measured side by side on that window, and scaled linearly to
+   0.1 s (stated as scaled).
+3. Start-up: a fresh process running a short simulation with an empty NUMBA_CACHE_DIR (compiles) and a
+   second one with that cache (loads the compiled kernels).
+4. ``simulate_batch`` of 8 parameter sets (prange over 2 cores) against 8 sequential ``simulate`` calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from amb_validate.model.contact import initial_state
+from amb_validate.model.params import load_params
+from amb_validate.model.reference import reference_rhs
+from amb_validate.sim import simulate, simulate_batch, tolerance_vectors
+
+TIGHT = {"rtol": 1e-10, "atol": 1e-14}
+
+
+def median_time(fn, repeat=3):
+    times, result = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), result
+
+
+def left_x(result):
+    return result.displacement[:, 0, 0]
+
+
+def scenario_rows(t_end):
+    rows, ptp = [], {}
+    for rotate in (True, False):
+        params = load_params(options={"holes_rotate": rotate})
+        for blocks in (True, False):
+            simulate(params, t_end=0.002, blocks=blocks)  # warm-up (loads the cached kernels)
+            wall, r = median_time(lambda: simulate(params, t_end=t_end, blocks=blocks))
+            tight = simulate(params, t_end=t_end, blocks=blocks, **TIGHT)
+            err = np.max(np.abs(left_x(r) - left_x(tight)))
+            early = r.time <= 0.01
+            err_early = np.max(np.abs(left_x(r)[early] - left_x(tight)[early]))
+            steady = r.time >= 0.5 * t_end
+            p2p = float(np.ptp(left_x(r)[steady]))
+            ptp[(rotate, blocks)] = p2p
+            rows.append({"rotate": rotate, "blocks": blocks, "wall": wall, "steps": r.stats["steps"],
+                         "rejected": r.stats["rejected_steps"], "nfev": r.stats["rhs_evaluations"],
+                         "impacts": r.stats["impacts"], "err": err, "err_early": err_early, "ptp": p2p})
+    return rows, ptp
+
+
+def scipy_comparison(window):
+    rows = []
+    for rotate in (True, False):
+        params = load_params(options={"holes_rotate": rotate})
+        omega = params.speed
+        t_eval = np.arange(int(round(window * 50000)) + 1) / 50000.0
+        ours_wall, ours = median_time(lambda: simulate(params, t_out=t_eval))
+        tight = simulate(params, t_out=t_eval, **TIGHT)
+        err_ours = np.max(np.abs(left_x(ours) - left_x(tight)))
+        y0 = initial_state(params, omega=omega)
+        chosen = None
+        rtol, atol = 1e-6, 1e-10
+        for _ in range(4):
+            rv, av = tolerance_vectors(params, omega=omega, blocks=True, rtol=rtol, atol=atol)
+            # solve_ivp takes one rtol: ours is rtol with a zero relative part for the blocks; giving
+            # DOP853 rtol everywhere is at least as strict, so its accuracy is not handicapped
+            t0 = time.perf_counter()
+            sol = solve_ivp(lambda t, y: reference_rhs(t, y, params, omega=omega), (0.0, t_eval[-1]), y0,
+                            method="DOP853", t_eval=t_eval, rtol=rtol, atol=av)
+            wall = time.perf_counter() - t0
+            xc = sol.y[0] - params.rotor.sensor_half_span * sol.y[3]
+            err = np.max(np.abs(xc - left_x(tight)))
+            chosen = {"rtol": rtol, "wall": wall, "nfev": sol.nfev, "err": err}
+            if err <= err_ours:
+                break
+            rtol, atol = rtol / 10, atol / 10
+        full = simulate(params)  # 0.1 s
+        full_wall, _ = median_time(lambda: simulate(params))
+        rows.append({"rotate": rotate, "window": window, "ours_wall": ours_wall, "ours_nfev": ours.stats["rhs_evaluations"],
+                     "ours_err": err_ours, "ours_full": full_wall, "full_nfev": full.stats["rhs_evaluations"],
+                     **{"scipy_" + k: v for k, v in chosen.items()}})
+    return rows
+
+
+def startup_times():
+    code = ("import time; t0 = time.perf_counter(); from amb_validate.model.params import load_params; "
+            "from amb_validate.sim import simulate; simulate(load_params(), t_end=0.002); "
+            "print(time.perf_counter() - t0)")
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for _ in range(2):
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            out.append((time.perf_counter() - t0, float(proc.stdout.strip().splitlines()[-1])))
+    return out
+
+
+def batch_speedup(t_end):
+    base = load_params(options={"holes_rotate": False})
+    sets = [base.replace(rotor__unbalance_eccentricity=e) for e in np.linspace(4e-6, 12e-6, 8)]
+    simulate_batch(sets[:2], t_end=0.002)  # warm-up
+    t0 = time.perf_counter()
+    simulate_batch(sets, t_end=t_end)
+    batch = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for p in sets:
+        simulate(p, t_end=t_end)
+    serial = time.perf_counter() - t0
+    return batch, serial
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--t-end", type=float, default=0.1, help="scenario length [s]")
+    ap.add_argument("--scipy-window", type=float, default=0.002, help="window of the solve_ivp comparison [s]")
+    args = ap.parse_args(argv)
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n")
+
+    rows, ptp = scenario_rows(args.t_end)
+    print(f"## simulate, paper scenario (12 000 r/min, {args.t_end:g} s, 50 kHz output, rtol 1e-6, atol 1e-10 m)\n")
+    print("| holes | blocks | wall [s] (median of 3) | steps | rejected | RHS evals | impacts | "
+          "left-x error vs tight [m] (0–10 ms) | left x p-p [µm] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {'rotating' if r['rotate'] else 'fixed'} | {'yes' if r['blocks'] else 'no'} | {r['wall']:.3f} | "
+              f"{r['steps']} | {r['rejected']} | {r['nfev']} | {r['impacts']} | {r['err']:.2e} ({r['err_early']:.1e}) | "
+              f"{r['ptp'] * 1e6:.3f} |")
+    print()
+    for rotate in (True, False):
+        pair = sum(r["wall"] for r in rows if r["rotate"] == rotate)
+        red = 1 - ptp[(rotate, True)] / ptp[(rotate, False)]
+        print(f"- holes {'rotating' if rotate else 'fixed'}: with+without blocks pair {pair:.3f} s; "
+              f"left-x p-p reduction by the blocks {100 * red:+.1f} % (information only)")
+    print()
+
+    comp = scipy_comparison(args.scipy_window)
+    print(f"## against solve_ivp(DOP853) + pure-Python reference_rhs (window {args.scipy_window * 1e3:g} ms, 8 blocks)\n")
+    print("| holes | ours wall [s] | ours RHS evals | ours left-x error [m] | DOP853 rtol | DOP853 wall [s] | "
+          "DOP853 RHS evals | DOP853 error [m] | speed-up (window, measured) | DOP853 0.1 s (scaled) [s] | "
+          "ours 0.1 s [s] | speed-up 0.1 s (scaled) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for c in comp:
+        scaled = c["scipy_wall"] * 0.1 / c["window"]
+        print(f"| {'rotating' if c['rotate'] else 'fixed'} | {c['ours_wall']:.4f} | {c['ours_nfev']} | {c['ours_err']:.1e} | "
+              f"{c['scipy_rtol']:.0e} | {c['scipy_wall']:.2f} | {c['scipy_nfev']} | {c['scipy_err']:.1e} | "
+              f"{c['scipy_wall'] / c['ours_wall']:.0f}× | {scaled:.0f} | {c['ours_full']:.3f} | {scaled / c['ours_full']:.0f}× |")
+    print("\n(the 0.1 s DOP853 figure is its window time × 0.1 s / window: scaled, not measured)\n")
+
+    start = startup_times()
+    print("## start-up of a fresh process (import + 2 ms simulation)\n")
+    print("| NUMBA_CACHE_DIR | process wall [s] | inside Python [s] |")
+    print("|---|---|---|")
+    print(f"| empty (compiles) | {start[0][0]:.1f} | {start[0][1]:.1f} |")
+    print(f"| filled by the first process | {start[1][0]:.1f} | {start[1][1]:.1f} |")
+    print()
+
+    batch, serial = batch_speedup(args.t_end)
+    print("## batch (holes fixed, 8 unbalance values, 0.1 s each)\n")
+    print(f"simulate_batch {batch:.3f} s vs 8 × simulate {serial:.3f} s: {serial / batch:.2f}× "
+          f"on {os.cpu_count()} CPUs")
+    print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
