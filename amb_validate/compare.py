@@ -615,11 +615,28 @@ def _align(records, fs, window, settle):
         "resampled": {role: ds.attrs.get("resampling") for role, ds in resampled.items()
                       if "resampling" in ds.attrs},
         "kind": {role: str(records[role].attrs.get("kind", "")) for role in resampled},
+        "quality_flags": {role: _flag_counts(records[role]) for role in resampled},
         "phase_reference": {role: ("rotor_angle" if "rotor_angle" in ds.variables else "window start")
                             for role, ds in resampled.items()},
         "speed_rpm": {role: _speed_rpm(ex) for role, (ex, _) in aligned.items()},
     }
     return aligned, options
+
+
+def _flag_counts(ds) -> dict:
+    """Non-zero quality-flag counts of a measured record, ``{channel: {flag: count}}`` (from the
+    ``quality_flags`` JSON attr that calibration.to_displacement writes; {} when absent)."""
+    try:
+        flags = json.loads(ds.attrs.get("quality_flags") or "{}")
+    except (TypeError, ValueError):
+        return {}
+    out = {}
+    for channel, entry in flags.items() if isinstance(flags, dict) else ():
+        counts = {flag: item["count"] for flag, item in (entry.items() if isinstance(entry, dict) else ())
+                  if isinstance(item, dict) and item.get("count")}
+        if counts:
+            out[channel] = counts
+    return out
 
 
 def _speed_rpm(ds) -> float:

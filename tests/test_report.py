@@ -177,3 +177,12 @@ def test_peak_decimation_keeps_the_lines():
     fd, yd = _peak_decimate(f, y, n_max=1000)
     assert fd.size <= 1000
     assert 12_345.0 in fd and 67_890.0 in fd and yd.max() == 5.0
+
+
+def test_quality_flags_of_the_inputs_are_shown():
+    m = make_record()
+    m.attrs["quality_flags"] = json.dumps({"Displacement/left_x": {"samples": 600, "clipped": {"count": 3},
+                                                                   "nan": {"count": 0}}})
+    cmp = compare(m, make_record(1.1, kind="simulated"))
+    assert cmp.options["quality_flags"]["measured"] == {"Displacement/left_x": {"clipped": 3}}
+    assert "quality flags: Displacement/left_x: clipped 3" in cmp.table()

@@ -155,8 +155,12 @@ def header_lines(cmp) -> list:
         lines.append(f"{'':<19} window {w[0]:.4f}-{w[1]:.4f} s, {speed:.0f} r/min, "
                      f"1X phase from {o['phase_reference'][role]}"
                      + (f", resampled ({o['resampled'][role]})" if role in o["resampled"] else ""))
-    lines.append(f"{o['n_revolutions']} whole revolutions per record at {o['sample_rate_hz']:g} Hz; "
-                 "differences are simulated relative to measured")
+        flags = (o.get("quality_flags") or {}).get(role)
+        if flags:
+            listing = "; ".join(f"{ch}: " + ", ".join(f"{k} {v}" for k, v in c.items()) for ch, c in flags.items())
+            lines.append(f"{'':<19} quality flags: {listing}")
+    lines.append(f"{o['n_revolutions']} whole revolutions per record at {o['sample_rate_hz']:g} Hz"
+                 + ("; differences are simulated relative to measured" if cmp.differences is not None else ""))
     return lines
 
 
