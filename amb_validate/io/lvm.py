@@ -16,6 +16,7 @@ that disagrees with the rows warns (DataQualityWarning) and the rows are kept.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import warnings
@@ -43,6 +44,8 @@ class _Segment:
     header: dict[str, list[str]] = field(default_factory=dict)
     names: list[str] | None = None
     rows: list[tuple[int, list[str]]] = field(default_factory=list)  #: (line number, cells)
+    columns: list[tuple[str, ...]] | None = None  #: rows transposed, built on first use
+    parsed: dict = field(default_factory=dict)  #: column index -> (values, interior empties)
 
 
 @dataclass
@@ -134,16 +137,19 @@ def _read_segments(path, lines: list[str], start: int, sep: str) -> list[_Segmen
                 )
             segment.header[cells[0]] = cells[1:]
         # optional column names, then data rows until the next segment header
+        blank = sep + " \r\n"
         while index < n:
-            cells = _split(lines[index], sep)
-            if _is_blank(cells):
+            line = lines[index]
+            if not line.strip(blank):
                 index += 1
                 continue
-            if cells[0] == "X_Value" and segment.names is None and not segment.rows:
-                segment.names = cells
+            cells = line.split(sep)  # unstripped: done per column, in bulk
+            first = cells[0].strip()
+            if first == "X_Value" and segment.names is None and not segment.rows:
+                segment.names = [c.strip() for c in cells]
                 index += 1
                 continue
-            if not _looks_like_data(cells):
+            if not (first == "" or _NUMBER.match(first)):
                 break  # next segment's header
             segment.rows.append((index + 1, cells))
             index += 1
@@ -237,25 +243,52 @@ def _x_offset_for_no_x_column(segment: _Segment, n_channels: int) -> int:
     if segment.names is not None:
         return 1 if segment.names[0] == "X_Value" else 0
     for _line, cells in segment.rows[:5]:
-        if cells and cells[0] == "" and len(cells) > n_channels:
+        if cells and cells[0].strip() == "" and len(cells) > n_channels:
             return 1
     return 0
 
 
 def _column(path, segment: _Segment, col: int, decimal: str, what: str) -> tuple[np.ndarray, int]:
-    """Values of one data column, trailing empty cells dropped; returns (values, interior empties)."""
-    cells = [(line, row[col] if col < len(row) else "") for line, row in segment.rows]
-    while cells and cells[-1][1] == "":
-        cells.pop()
-    values = np.empty(len(cells), dtype=np.float64)
-    empties = 0
-    for i, (line, text) in enumerate(cells):
-        if text == "":
-            values[i] = math.nan
-            empties += 1
-        else:
-            values[i] = _number(path, text, decimal, line, what)
+    """Values of one data column, trailing empty cells dropped; returns (values, interior empties).
+
+    Parsed in bulk (``map(float, ...)``); only when that fails is the column walked cell by cell
+    to name the offending line.
+    """
+    if col in segment.parsed:  # the shared X column of X_Columns One is asked for by every channel
+        return segment.parsed[col]
+    if segment.columns is None:
+        segment.columns = list(itertools.zip_longest(*(row for _line, row in segment.rows), fillvalue=""))
+    cells = list(map(str.strip, segment.columns[col])) if col < len(segment.columns) else [""] * len(segment.rows)
+    n = len(cells)
+    while n and cells[n - 1] == "":
+        n -= 1
+    del cells[n:]
+    empties = cells.count("")
+    if decimal == ",":
+        cells = [c.replace(",", ".") for c in cells]
+    if empties:
+        cells = [c or "nan" for c in cells]
+    try:
+        values = np.fromiter(map(float, cells), dtype=np.float64, count=n)
+        strict = "_" not in "".join(cells)  # float() also takes '1_000', which no LabVIEW writes
+    except ValueError:
+        strict = False
+    if not strict:
+        for (line, _row), text in zip(segment.rows, cells):
+            if not _is_number(text):
+                raise FormatError(f"{path}: line {line}: {what} {text!r} is not a number")
+    segment.parsed[col] = (values, empties)
     return values, empties
+
+
+def _is_number(text: str) -> bool:
+    if "_" in text or "," in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _segment_channels(path, segment: _Segment, x_columns: str, multi_headings: bool, decimal: str, notes: dict):
