@@ -192,11 +192,13 @@ def compare(
     records = {"measured": measured, "simulated": simulated,
                "baseline_measured": baseline_measured, "baseline_simulated": baseline_simulated}
     records = {role: ds for role, ds in records.items() if ds is not None}
+    if measured is None:
+        raise InputError("compare() needs a measured record (the reference side)")
     if simulated is None and tolerances:
         raise InputError("tolerances need a simulated record to compare with (none was given)")
-    tol = _check_tolerances(tolerances, records)
     for role, ds in records.items():
         _check_layout(ds, role)
+    tol = _check_tolerances(tolerances, records)
     _check_same_channels(records)
     chans = _check_channels(channels, records["measured"])
 
