@@ -349,3 +349,16 @@ def test_file_and_group_properties_become_dataset_attrs(tmp_path):
     ds = amb_validate.read(tmp_path / "p.tdms")
     assert ds.attrs["synthetic"] == 1 and ds.attrs["operator"] == "rig emulator"  # bool -> int (netCDF)
     assert ds.attrs["group.probes.rpm"] == 3000.0
+
+
+def test_segment_length_never_written_reads_to_the_end_and_warns(realdata, tmp_path):
+    # LabVIEW leaves next_segment_offset = 0xFFFFFFFFFFFFFFFF when it stops before closing the file
+    data = bytearray((realdata / "big_endian.tdms").read_bytes())
+    start, _data_start, _end = segment_layout(bytes(data))[-1]
+    data[start + 12 : start + 20] = b"\xff" * 8
+    path = tmp_path / "crash.tdms"
+    path.write_bytes(bytes(data))
+    with pytest.warns(TruncatedFileWarning, match=r"crash\.tdms: truncated: the length of segment 2 was never written"):
+        ds = amb_validate.read(path)
+    assert_matches_nptdms(ds, path)
+    assert ds.sizes["time"] == 3500  # every sample is still there

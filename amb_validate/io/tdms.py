@@ -84,11 +84,11 @@ def scan_segments(path: Path) -> SegmentScan:
         while position < size:
             f.seek(position)
             lead_in = f.read(_LEAD_IN_SIZE)
-            where = "first segment" if index == 0 else f"segment {index + 1}"
+            where = "the first segment" if index == 0 else f"segment {index + 1}"
             if len(lead_in) < _LEAD_IN_SIZE:
                 return SegmentScan(
                     index,
-                    f"file ends inside the lead-in of the {where} "
+                    f"file ends inside the lead-in of {where} "
                     f"({len(lead_in)} of {_LEAD_IN_SIZE} bytes at byte {position})",
                     fatal=index == 0,
                 )
@@ -100,7 +100,7 @@ def scan_segments(path: Path) -> SegmentScan:
             _version, next_offset, raw_offset = struct.unpack(endian + "iQQ", lead_in[8:28])
             data_start = position + _LEAD_IN_SIZE + raw_offset
             if next_offset == _SIZE_NOT_WRITTEN:
-                problem = f"the length of the {where} was never written (the writer stopped)"
+                problem = f"the length of {where} was never written (the writer stopped)"
                 if data_start > size:
                     return SegmentScan(index, problem + ", its metadata is incomplete", fatal=index == 0)
                 return SegmentScan(index + 1, problem, fatal=False)
@@ -109,13 +109,13 @@ def scan_segments(path: Path) -> SegmentScan:
                 if data_start > size:
                     return SegmentScan(
                         index,
-                        f"file ends inside the metadata of the {where} (byte {size}, metadata to {data_start})",
+                        f"file ends inside the metadata of {where} (byte {size}, metadata to {data_start})",
                         fatal=index == 0,
                     )
                 present, expected = size - data_start, end - data_start
                 return SegmentScan(
                     index + 1,
-                    f"file ends inside the raw data of the {where} ({present} of {expected} data bytes present)",
+                    f"file ends inside the raw data of {where} ({present} of {expected} data bytes present)",
                     fatal=False,
                 )
             position, index = end, index + 1
