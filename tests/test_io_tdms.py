@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 import warnings
 
@@ -258,14 +259,17 @@ def test_truncated_file_warns_and_returns_the_recovered_samples(realdata, tmp_pa
     data = (realdata / name).read_bytes()
     path = tmp_path / name
     path.write_bytes(data[: cut_points(data)[where]])
-    with pytest.warns(TruncatedFileWarning, match=rf"{name}: truncated: .*recovered \d+ samples") as record:
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
         ds = amb_validate.read(path)
+    truncation = [w for w in record if issubclass(w.category, TruncatedFileWarning)]
+    assert len(truncation) == 1
+    assert re.search(rf"{name}: truncated: .*recovered \d+ samples", str(truncation[0].message))
     assert ds.attrs["file_status"].startswith("truncated: ")
     if name.startswith("daqmx"):  # its wf_* properties are in the (lost) last segment
         assert any("no wf_increment" in str(w.message) for w in record if issubclass(w.category, DataQualityWarning))
     full = nptdms.TdmsFile.read(str(realdata / name))
     n = ds.sizes[next(iter(ds.dims))]
-    truncation = [w for w in record if issubclass(w.category, TruncatedFileWarning)]
     assert f"recovered {n} samples" in str(truncation[0].message)
     assert 0 < n < len(full.groups()[0].channels()[0])
     assert len(ds.data_vars) == sum(len(g.channels()) for g in full.groups())
