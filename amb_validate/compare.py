@@ -27,12 +27,13 @@ Differences (always *simulated relative to measured*)
 ``ptp_rev_mean_rel``   mean of the per-revolution p-p: ``sim / meas - 1`` [-]
 ``smax_rel``           ISO 7919-1 S_max per plane: ``sim / meas - 1`` [-]
 ``amplitude_1x_rel``   1X amplitude (zero-to-peak): ``sim / meas - 1`` [-]
-``phase_1x_error``     1X phase lag ``sim - meas`` wrapped to (-pi, pi] [rad]
+``phase_1x_error_rad`` 1X phase lag ``sim - meas`` wrapped to (-pi, pi] [rad]
 ``semi_major_rel``     1X ellipse semi-major axis per plane ``sim / meas - 1`` [-]
 ``semi_minor_rel``     1X ellipse semi-minor axis per plane ``sim / meas - 1`` [-]
-``tilt_error``         ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad];
+``tilt_error_rad``     ellipse tilt ``sim - meas`` wrapped to (-pi/2, pi/2] (a tilt is an axis) [rad];
                        NaN (not compared) when either orbit has ``1 - b/a < 0.05`` (nearly round)
-``mean_position_difference``  mean (static) position ``sim - meas`` [m]
+``mean_position_difference_m``
+                       mean (static) position ``sim - meas`` [m]
 ``amplitude_2x_rel``   2X amplitude ``sim / meas - 1`` [-]
 ``broadband_rms_rel``  non-synchronous RMS (Welch PSD with every order line removed,
                        :func:`amb_validate.metrics.spectra.broadband_rms`) ``sim / meas - 1`` [-]: the
@@ -135,10 +136,10 @@ TOLERANCE_KEYS = {
     "ptp_rev_rel": (["ptp_rev_mean_rel"], 1.0, "relative error of the mean per-revolution p-p [-]"),
     "smax_rel": (["smax_rel"], 1.0, "relative ISO S_max error per plane [-]"),
     "amp_1x_rel": (["amplitude_1x_rel"], 1.0, "relative 1X amplitude error [-]"),
-    "phase_deg": (["phase_1x_error"], 180.0 / math.pi, "1X phase error, wrapped to +-180 [deg]"),
+    "phase_deg": (["phase_1x_error_rad"], 180.0 / math.pi, "1X phase error, wrapped to +-180 [deg]"),
     "semi_axes_rel": (["semi_major_rel", "semi_minor_rel"], 1.0, "relative error of the 1X ellipse semi-axes [-]"),
-    "tilt_deg": (["tilt_error"], 180.0 / math.pi, "1X ellipse tilt error, wrapped to +-90 [deg]"),
-    "mean_offset_m": (["mean_position_difference"], 1.0, "difference of the mean (static) positions [m]"),
+    "tilt_deg": (["tilt_error_rad"], 180.0 / math.pi, "1X ellipse tilt error, wrapped to +-90 [deg]"),
+    "mean_offset_m": (["mean_position_difference_m"], 1.0, "difference of the mean (static) positions [m]"),
     "lsd_db": (["lsd_db"], 1.0, "log-spectral distance of the PSDs over the band [dB]"),
     "reduction_abs": (["reduction_ptp_difference"], 1.0,
                       "difference of the p-p reductions, |r_sim - r_meas| (needs both baselines) [-]"),
@@ -738,16 +739,16 @@ def _differences(m, s) -> dict:
         "ptp_rev_mean_rel": _rel(s["ptp_rev_mean"], m["ptp_rev_mean"]),
         "smax_rel": _rel(s["smax"], m["smax"]),
         "amplitude_1x_rel": _rel(s["amplitude_1x"], m["amplitude_1x"]),
-        "phase_1x_error": xr.apply_ufunc(_wrap, s["phase_1x"] - m["phase_1x"], kwargs={"period": 2 * math.pi}),
+        "phase_1x_error_rad": xr.apply_ufunc(_wrap, s["phase_1x"] - m["phase_1x"], kwargs={"period": 2 * math.pi}),
         "semi_major_rel": _rel(s["semi_major"], m["semi_major"]),
         "semi_minor_rel": _rel(s["semi_minor"], m["semi_minor"]),
-        "tilt_error": _tilt_error(m, s),
-        "mean_position_difference": s["mean_position"] - m["mean_position"],
+        "tilt_error_rad": _tilt_error(m, s),
+        "mean_position_difference_m": s["mean_position"] - m["mean_position"],
         "amplitude_2x_rel": _rel(s["amplitude_2x"], m["amplitude_2x"]),
         "broadband_rms_rel": _rel(s["broadband_rms"], m["broadband_rms"]),
     }
     for name, da in out.items():
-        da.attrs = {"units": "rad" if name.endswith("error") else ("m" if name.endswith("difference") else "1")}
+        da.attrs = {"units": "rad" if name.endswith("_rad") else ("m" if name.endswith("_m") else "1")}
     return out
 
 

@@ -192,4 +192,4 @@ def test_raw_recording_through_the_rig_emulator_agrees_with_its_truth(tmp_path):
     for p in ("left", "right"):
         for a in ("x", "y"):
             assert abs(d["amplitude_1x_rel"][p][a]) < 0.01
-            assert abs(math.degrees(d["phase_1x_error"][p][a])) < 1.0
+            assert abs(math.degrees(d["phase_1x_error_rad"][p][a])) < 1.0

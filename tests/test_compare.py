@@ -66,14 +66,14 @@ def test_scaled_ellipse_gives_ten_percent_errors():
     d = cmp.differences
     for name in ("ptp_rel", "ptp_rev_mean_rel", "smax_rel", "amplitude_1x_rel", "semi_major_rel", "semi_minor_rel"):
         np.testing.assert_allclose(_all(d[name]), 0.1, rtol=1e-9, err_msg=name)
-    np.testing.assert_allclose(_all(d["phase_1x_error"]), 0.0, atol=1e-9)
-    np.testing.assert_allclose(_all(d["tilt_error"]), 0.0, atol=1e-9)
-    np.testing.assert_allclose(_all(d["mean_position_difference"]), 0.0, atol=1e-15)
+    np.testing.assert_allclose(_all(d["phase_1x_error_rad"]), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_all(d["tilt_error_rad"]), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_all(d["mean_position_difference_m"]), 0.0, atol=1e-15)
 
 
 def test_phase_shift_of_20_degrees():
     cmp = compare(make_record(), make_record(dphase=math.radians(20), kind="simulated"))
-    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), 20.0, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error_rad"])), 20.0, atol=1e-6)
     np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.0, atol=1e-9)
     # the orbit shape does not depend on the phase
     np.testing.assert_allclose(_all(cmp.differences["semi_major_rel"]), 0.0, atol=1e-9)
@@ -81,13 +81,13 @@ def test_phase_shift_of_20_degrees():
 
 def test_phase_error_is_wrapped_to_plus_minus_180():
     cmp = compare(make_record(), make_record(dphase=math.radians(350), kind="simulated"))
-    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), -10.0, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error_rad"])), -10.0, atol=1e-6)
 
 
 def test_tilt_error_is_wrapped_to_plus_minus_90():
     """Major axes at +85 and -85 degrees are 10 degrees apart (an axis has no direction)."""
     cmp = compare(make_record(tilt=math.radians(85)), make_record(tilt=math.radians(-85), kind="simulated"))
-    np.testing.assert_allclose(np.degrees(_all(cmp.differences["tilt_error"])), 10.0, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(_all(cmp.differences["tilt_error_rad"])), 10.0, atol=1e-6)
 
 
 def test_log_spectral_distance_of_scaled_white_noise():
@@ -124,7 +124,7 @@ def test_resampling_to_the_slower_rate():
         assert cmp.options["sample_rate_hz"] == 20000.0
         assert "simulated" in cmp.options["resampled"]
         np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.1, atol=2e-3)
-        np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error"])), 0.0, atol=0.1)
+        np.testing.assert_allclose(np.degrees(_all(cmp.differences["phase_1x_error_rad"])), 0.0, atol=0.1)
 
 
 def test_resample_keeps_a_sinusoid():
@@ -209,7 +209,7 @@ def test_bad_records():
 
 def test_without_rotor_angle_phases_are_not_compared():
     cmp = compare(make_record(rotor_angle=False), make_record(1.1, rotor_angle=False, kind="simulated"))
-    assert all(v is None for v in _all_objects(cmp.differences["phase_1x_error"]))
+    assert all(v is None for v in _all_objects(cmp.differences["phase_1x_error_rad"]))
     np.testing.assert_allclose(_all(cmp.differences["amplitude_1x_rel"]), 0.1, rtol=1e-9)
     json.loads(cmp.to_json())  # strict JSON: NaN became null
 
@@ -261,6 +261,6 @@ def test_tilt_of_round_orbits_is_not_compared():
         circ["displacement"].loc[dict(plane=p, axis="x")] = r * np.cos(phi)
         circ["displacement"].loc[dict(plane=p, axis="y")] = r * np.sin(phi)
     cmp = compare(circ, circ.copy(deep=True), tolerances={"tilt_deg": 5.0})
-    assert cmp.differences["tilt_error"] == {"left": None, "right": None}
+    assert cmp.differences["tilt_error_rad"] == {"left": None, "right": None}
     (check,) = cmp.verdict["checks"]
     assert check["passed"] is False and check["not_available"] == ["left", "right"]
