@@ -311,6 +311,36 @@ def block_penetration(t, y, p, opts, work, k):
     return delta, max(fn, 0.0)
 
 
+@njit(cache=True, error_model="numpy")
+def contact_time_estimate(t, y, p, opts, work, k):
+    """Hertz contact duration 3.17·δ_max/v of block k for its current normal approach speed v [s].
+
+    δ_max = (p m_s v² / 2K_s)^(1/p), p = 19/9 (undamped closed form); ∞ when the block is not approaching.
+    Used to pick the first step inside a new contact, so that it is not tried with the free-flight step.
+    """
+    nb = opts[O_NBLOCKS]
+    if opts[O_HOLES_ROTATE] != 0:
+        rate = p[P_OMEGA]
+        ch = math.cos(rate * t)
+        sh = math.sin(rate * t)
+    else:
+        rate, ch, sh = 0.0, 1.0, 0.0
+    z = -p[P_LS] if k < nb // 2 else p[P_LS]
+    rp = p[P_RP]
+    ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+    sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+    dx = y[8 + 2 * k] - (y[0] + z * y[3] + rp * ca)
+    dy = y[8 + 2 * k + 1] - (y[1] - z * y[2] + rp * sa)
+    r = math.sqrt(dx * dx + dy * dy)
+    iv = 8 + 2 * nb + 2 * k
+    v = (dx * (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) + dy * (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca))) / r
+    if not v > 0.0:
+        return np.inf
+    pe = HERTZ_EXPONENT + 1.0
+    dmax = math.exp(math.log(pe * p[P_MS] * v * v / (2.0 * p[P_KS])) / pe)
+    return 3.17 * dmax / v
+
+
 # ---------------------------------------------------------------------------------------------------
 # Dormand–Prince 5(4) coefficients and dense output (Hairer, Nørsett & Wanner, DOPRI5)
 # ---------------------------------------------------------------------------------------------------
@@ -340,10 +370,24 @@ def _dense(rc, n, theta, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp):
-    """Root of δ_k on the dense interpolant in [ta, tb] (θ units), fa ≤ 0 < fb; Illinois regula falsi.
+def _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7):
+    """Hairer's dense-output coefficients of the step y → ynew of size h."""
+    for i in range(n):
+        dif = ynew[i] - y[i]
+        bsp = h * k1[i] - dif
+        rc[0, i] = y[i]
+        rc[1, i] = dif
+        rc[2, i] = bsp
+        rc[3, i] = dif - h * k7[i] - bsp
+        rc[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
-    Returns (θ_root, θ_right) with δ_k(θ_right) > 0 and θ_right − θ_root ≤ 1e-12 (or 60 iterations).
+
+@njit(cache=True, error_model="numpy")
+def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0):
+    """Root of f = sgn·δ_k on the dense interpolant in [ta, tb] (θ units), fa ≤ 0 < fb; Illinois regula falsi.
+
+    sgn = 1 finds an onset (δ rising through 0), sgn = −1 a separation.
+    Returns (θ_root, θ_right) with f(θ_right) > 0 and θ_right − θ_root ≤ 1e-12 (or 60 iterations).
     """
     side = 0
     for _ in range(60):
@@ -354,6 +398,7 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp):
             tm = 0.5 * (ta + tb)
         _dense(rc, n, tm, ytmp)
         fm, _f = block_penetration(t + tm * h, ytmp, p, opts, work, k)
+        fm *= sgn
         if fm > 0.0:
             tb, fb = tm, fm
             if side == 1:
@@ -539,8 +584,24 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         err = math.sqrt(err / n)
         if err > 1.0:
             stats[S_REJECTED] += 1
-            h *= max(FAC_MIN, SAFETY * err ** -0.2)
             last_rejected = True
+            fac = max(FAC_MIN, SAFETY * err ** -0.2)
+            # if a free block ends the trial step in contact, the error is the contact's: retry up to the
+            # onset estimated on this step's interpolant instead of shrinking blindly
+            theta_on = 2.0
+            t_contact = np.inf
+            for kb in range(nb):
+                if d_old[kb] <= 0.0 and work[kb] > 0.0:
+                    if theta_on > 1.0:
+                        _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7)
+                    _tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, work[kb], ytmp)
+                    theta_on = min(theta_on, tcut)
+                    if tcut <= EVENT_EDGE:  # the contact begins right at the step start
+                        t_contact = min(t_contact, contact_time_estimate(t, y, p, opts, work, kb))
+            if EVENT_EDGE < theta_on < 1.0:
+                fac = theta_on
+            h *= fac
+            h = min(h, 0.1 * t_contact)
             continue
         fac = min(FAC_MAX, max(FAC_MIN, SAFETY * err ** -0.2)) if err > 0.0 else FAC_MAX
         if last_rejected:
@@ -548,21 +609,18 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         h_next = h * fac
 
         # ---- dense output coefficients
-        for i in range(n):
-            dif = ynew[i] - y[i]
-            bsp = h * k1[i] - dif
-            rc[0, i] = y[i]
-            rc[1, i] = dif
-            rc[2, i] = bsp
-            rc[3, i] = dif - h * k7[i] - bsp
-            rc[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
+        _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7)
         for kb in range(nb):
             d_new[kb] = work[kb]
 
-        # ---- contact onsets: at the step end or at a dense sub-point, for blocks free at the start
+        # ---- contact onsets: at the step end or at a dense sub-point, for blocks free at the start;
+        #      separations (step end only) of blocks in contact at the start
         theta_first = 2.0
+        theta_ev = 2.0
         theta_cut = 2.0
         block_first = -1
+        tr = 0.0
+        tcut = 0.0
         guard = False
         any_free = False
         for kb in range(nb):
@@ -589,10 +647,18 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 if found:
                     if tr < theta_first:
                         theta_first = tr
-                        theta_cut = tcut
                         block_first = kb
+                    if tr < theta_ev:
+                        theta_ev = tr
+                        theta_cut = tcut
                 elif stage_max[kb] > ev_tol:
                     guard = True
+        for kb in range(nb):
+            if not free[kb] and d_new[kb] <= 0.0:
+                tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, -d_old[kb], 1.0, -d_new[kb], ytmp, -1.0)
+                if tr < theta_ev:
+                    theta_ev = tr
+                    theta_cut = tcut
         if block_first < 0 and guard and h > 64.0 * h_min:
             # a stage state penetrated but neither the end nor the sub-points: an impact may hide inside
             stats[S_REJECTED] += 1
@@ -600,9 +666,9 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             h *= 0.5
             last_rejected = True
             continue
-        if (block_first >= 0 and EVENT_EDGE < theta_first < 1.0 - EVENT_EDGE and cuts < MAX_EVENT_CUTS
+        if (EVENT_EDGE < theta_ev < 1.0 - EVENT_EDGE and cuts < MAX_EVENT_CUTS
                 and theta_cut * h > 16.0 * h_min):
-            # redo the step so that it ends just past the onset
+            # redo the step so that it ends just past the onset or separation
             if cuts == 0:
                 h_keep = h_next
             cuts += 1
@@ -633,6 +699,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 imp_peak[rec] = pk
                 if d_new[kb] <= 0.0:
                     open_imp[kb] = -1
+        t_contact = np.inf
         if block_first >= 0:
             # open records for every block entering contact in this step (roots on the interpolant)
             for kb in range(nb):
@@ -644,6 +711,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                     if d_new[kb] <= 0.0:
                         continue
                     tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp)
+                if d_new[kb] > 0.0:
+                    t_contact = min(t_contact, contact_time_estimate(t_new, ynew, p, opts, work, kb))
                 nimp = int(stats[S_NIMPACTS])
                 if nimp < cap:
                     imp_time[nimp] = t + tr * h
@@ -663,6 +732,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         last_rejected = False
         if cuts > 0:
             h_next = max(h_next, h_keep)
+        # a contact just began: its first step a fraction of the expected contact duration
+        h_next = min(h_next, 0.1 * t_contact)
         cuts = 0
         h = min(h_next, h_max)
         stats[S_H] = h
