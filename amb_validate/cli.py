@@ -164,6 +164,20 @@ def _parse_tolerances(items) -> dict:
     return out
 
 
+def _parse_model_options(items) -> dict:
+    """``KEY=VALUE`` model options (``amb_validate.model.params.ModelOptions``); true/false are booleans."""
+    from amb_validate.errors import InputError
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise InputError(f"--model-option {item!r}: expected KEY=VALUE, e.g. amb_force_law=pid_nonlinear")
+        value = value.strip()
+        out[key.strip()] = {"true": True, "false": False}.get(value.lower(), value)
+    return out
+
+
 def _read_record(path, rig, rpm):
     """A file as a common-data-model Dataset: netCDF files holding ``displacement`` as they are, raw
     recordings (TDMS/LVM/CSV, volts) through the rig file."""
@@ -245,6 +259,9 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
               help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
 @click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
               help="Model parameter file (TOML); default data/params/paper.toml.")
+@click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
+              help="Override a model option of the parameter file, repeatable, e.g. "
+                   "amb_force_law=pid_nonlinear (the options: docs/model_equations.md).")
 @click.option("--run-in", "run_in", type=float, default=1.0, show_default=True,
               help="Simulated time [s] before the record starts, discarded (the rig ran before it was "
                    "recorded); 0 = start at the record's first sample from the model's initial state.")
@@ -263,8 +280,8 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
               help="Write comparison.json, comparison.nc, PNG figures and report.html here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_clean_errors
-def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, run_in, rpm,
-                    window_text, settle, tolerance_items, channels, out_dir, as_json):
+def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, model_option_items,
+                    run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -302,6 +319,9 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
         raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
     if not run_in >= 0:
         raise InputError(f"--run-in {run_in:g}: must be a time >= 0 [s]")
+    model_options = _parse_model_options(model_option_items)
+    if model_options and not run_sim:
+        raise InputError("--model-option needs --sim (it changes the model that is run)")
     steps = 2 + bool(baseline_path) + bool(run_sim) * (1 + bool(baseline_path)) + bool(out_dir)
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, disable=None, leave=False) as bar:
         def step(what):
@@ -323,7 +343,7 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
         if run_sim:
             from amb_validate.model.params import load_params
 
-            params = load_params(params_path)
+            params = load_params(params_path, options=model_options or None)
             step("simulating with blocks")
             sim = _matched_simulation(meas, params, blocks=True, window=window, rpm=rpm, run_in=run_in)
             bar.update(1)
@@ -335,7 +355,8 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
                       settle=settle, tolerances=tolerances or None, channels=list(channels) or None)
         bar.update(1)
-        options = {"sim": run_sim, "run_in_s": run_in if run_sim else None, "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
+        options = {"sim": run_sim, "run_in_s": run_in if run_sim else None, "model_options": model_options,
+                   "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
                    "channels": list(channels), "alignment": cmp.options}
         cmp.provenance = collect({"measured": measured, "baseline_measured": baseline_path,
                                   "simulated": simulated_path},

@@ -193,3 +193,28 @@ def test_raw_recording_through_the_rig_emulator_agrees_with_its_truth(tmp_path):
         for a in ("x", "y"):
             assert abs(d["amplitude_1x_rel"][p][a]) < 0.01
             assert abs(math.degrees(d["phase_1x_error_rad"][p][a])) < 1.0
+
+
+def test_model_options_reach_the_simulation(files, monkeypatch):
+    import importlib
+
+    simulate_module = importlib.import_module("amb_validate.sim.simulate")
+    seen = []
+
+    class Stub:
+        def to_dataset(self):
+            return make_record(1.1, kind="simulated")
+
+    def fake_simulate_matched(record, params, **kw):
+        seen.append((params.options.amb_force_law, params.options.holes_rotate))
+        return Stub()
+
+    monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
+    r = run(files["meas"], "--sim", "--run-in", "0", "--model-option", "amb_force_law=pid",
+            "--model-option", "holes_rotate=false", "--json")
+    assert r.exit_code == 0, r.stderr
+    assert seen == [("pid", False)]
+    assert json.loads(r.stdout)["provenance"]["options"]["model_options"] == {"amb_force_law": "pid",
+                                                                            "holes_rotate": False}
+    r = run(files["meas"], "--model-option", "amb_force_law=pid")
+    assert r.exit_code == 2 and "needs --sim" in r.stderr
