@@ -93,6 +93,9 @@ def test_simulate_matched_uses_the_measured_time_vector_and_speed():
                       attrs={"speed_rpm": 9000.0})
     r = simulate_matched(meas, PARAMS, blocks=False)
     np.testing.assert_array_equal(r.time, t)
+    # the run starts at t = 0 (φ = ωt, hole angles α_k at t = 0): the same as a run sampled from 0
+    from_zero = simulate(PARAMS, rpm=9000.0, blocks=False, t_out=np.r_[0.0, t])
+    np.testing.assert_array_equal(r.states, from_zero.states[1:])
     assert r.to_dataset().attrs["speed_rpm"] == pytest.approx(9000.0)
     meas2 = meas.drop_attrs() if hasattr(meas, "drop_attrs") else meas.copy()
     meas2.attrs = {}

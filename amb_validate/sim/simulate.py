@@ -344,7 +344,7 @@ def _stats_dict(stats, wall) -> dict:
 
 
 def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_impacts, progress,
-                rotor_fixed=False, chunk_seconds=CHUNK_SECONDS):
+                t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS):
     layout = state_layout(params, blocks=blocks)
     p = pack_params(params, omega=omega, blocks=blocks)
     opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed)
@@ -359,7 +359,7 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
     stats = np.zeros(K.N_STATS)
     y = np.array(y0, dtype=float)
     y_end = np.zeros(n)
-    t0 = float(t_out[0])
+    t0 = float(t_out[0]) if t_start is None else float(t_start)
     t1 = float(t_out[-1])
     h_max = t1 - t0
     # chunks of simulated time [t0 + k·c, t0 + (k+1)·c]: the kernel ends steps there (so a single
@@ -374,7 +374,8 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
         bar = tqdm(total=round(t1 - t0, 9), unit="s", desc="simulate", leave=False, delay=2.0,
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}]")
     start = _time.perf_counter()
-    states[0] = y
+    if t_out[0] == t0:
+        states[0] = y
     try:
         for ta, tb in zip(bounds[:-1], bounds[1:]):
             a = int(np.searchsorted(t_out, ta, side="right"))
@@ -424,8 +425,9 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     options : dict or ModelOptions, optional  overrides of ``params.options``
     rtol : float  relative tolerance [-];  atol : float  absolute tolerance [m] (see :func:`tolerance_vectors`)
     outputs : names from ``OUTPUTS`` to put into the Dataset (displacement is always there)
-    t_out : array, optional  explicit sample times [s] (increasing; the run starts at t_out[0])
-    y0 : array, optional  initial state at t_out[0] (default: ``model.contact.initial_state``)
+    t_out : array, optional  explicit sample times ≥ 0 [s] (increasing)
+    y0 : array, optional  initial state at t_out[0]; default ``model.contact.initial_state``, the state at
+        t = 0 (the run then starts at 0 even if t_out[0] > 0)
     max_steps, max_impacts : step budget and impact-log capacity
     progress : bool, optional  tqdm bar between chunks of simulated time (shown once a run has taken 2 s);
         default: when stderr is a terminal.  Results do not depend on it.
@@ -447,6 +449,11 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
         if t_out.ndim != 1 or len(t_out) < 2 or not np.all(np.diff(t_out) > 0):
             raise ParameterError("t_out must be a strictly increasing 1-D array of at least 2 times")
         sample_rate = float((len(t_out) - 1) / (t_out[-1] - t_out[0]))
+    if t_out[0] < 0:
+        raise ParameterError(f"sample times must not be negative, the first is {t_out[0]!r} s")
+    # the default initial state is the state at t = 0 (hole angles α_k): start there, so samples after a
+    # later first time follow a run-in; a given y0 is the state at t_out[0]
+    t_start = 0.0 if y0 is None else float(t_out[0])
     if y0 is None:
         y0 = initial_state(params, omega=omega, blocks=blocks)
     y0 = np.asarray(y0, dtype=float)
@@ -458,7 +465,8 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
 
         progress = sys.stderr.isatty()
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
-                                                  max_steps=max_steps, max_impacts=max_impacts, progress=progress)
+                                                  max_steps=max_steps, max_impacts=max_impacts, progress=progress,
+                                                  t_start=t_start)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
                             stats=_stats_dict(stats, wall), impact_time=it, impact_block=ib, impact_peak_force=ip,
                             outputs=tuple(dict.fromkeys(("displacement",) + tuple(outputs))),
@@ -486,7 +494,7 @@ def simulate_matched(measured_ds, params: Params, **kwargs) -> SimulationResult:
     """Simulate at a measurement's speed, over its duration, at exactly its sample times.
 
     The speed is ``measured_ds.attrs["speed_rpm"]`` or the mean slope of ``rotor_angle``; the run starts at
-    the first measured time.  Other keyword arguments go to :func:`simulate` (``rpm`` overrides the speed).
+    t = 0 (the shaft angle is φ = ωt), so a record whose time starts later is preceded by a run-in.  Other keyword arguments go to :func:`simulate` (``rpm`` overrides the speed).
     """
     if "time" not in measured_ds.coords and "time" not in measured_ds:
         src = measured_ds.attrs.get("source_file", "measurement")
@@ -560,6 +568,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
     if t_out is None:
         t_out = sample_times(base.duration if t_end is None else float(t_end), sample_rate)
     t_out = np.ascontiguousarray(t_out, dtype=float)
+    t_start = 0.0 if y0 is None else float(t_out[0])  # as in simulate: the default y0 is the state at t = 0
     if y0 is None:
         y0 = np.stack([initial_state(r, omega=float(pk[K.P_OMEGA]), blocks=blocks) for r, pk in zip(runs, packed)])
     y0 = np.ascontiguousarray(y0, dtype=float)
@@ -567,8 +576,8 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
     rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
     start = _time.perf_counter()
-    status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, float(t_out[0]), CHUNK_SECONDS, t_out, rv, av,
-                                                       0.0, float(t_out[-1] - t_out[0]), max_steps, store_idx,
+    status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av,
+                                                       0.0, float(t_out[-1] - t_start), max_steps, store_idx,
                                                        max_impacts)
     wall = _time.perf_counter() - start
     for i, st in enumerate(status):
