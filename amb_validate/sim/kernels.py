@@ -26,13 +26,21 @@ right-hand side is a scalar loop without allocation (work arrays are allocated o
 Contact events
 --------------
 After each step that passes the error test, every block that was out of contact at the step start is
-checked for an onset (δ crossing 0 upwards) at the step end and at dense sub-points θ = 1/4, 1/2, 3/4.
-The earliest onset is located on the dense interpolant (Illinois regula falsi) and the step is redone
-ending just past it, so the kink of the contact law sits at a step boundary and an impact lasting a few
-µs is resolved by the error control without a globally tiny step.  If an RK stage state of a free block
-penetrates (δ > the event tolerance) while the step ends and sub-points do not, an impact may have been
-stepped over entirely: the step is rejected and halved.  Each onset opens an impact record (time,
-block, peak normal force until separation; the peak is taken over step ends and the dense sub-points).
+checked for an onset (δ crossing 0 upwards) at the step end and at dense sub-points θ = 1/4, 1/2, 3/4;
+blocks in contact at the start are checked for a separation at the step end.  The earliest crossing is
+located on the dense interpolant (Illinois regula falsi) and the step is redone ending just past it
+(unless it lies within 1e-3 of the step's ends), so the kinks of the contact law sit at step
+boundaries and an impact lasting a few µs is resolved by the error control without a globally tiny
+step.  The first step inside a new contact is limited to a tenth of the Hertz contact time for the
+approach speed, and a step rejected by the error test whose end lies in contact is retried up to the
+onset estimated on its interpolant, instead of shrinking blindly from a long free-flight step.
+
+Stepping over a whole impact: a block that moves straight (free flight) relative to a hole that does
+not turn cannot leave and re-enter the disc of allowed positions within a step (the disc is convex),
+so the end check suffices; with turning holes the relative path is curved, hence the sub-points, and
+if an RK stage state of a free block penetrates (δ > the event tolerance) while the step end and the
+sub-points do not, the step is rejected and halved.  Each onset opens an impact record (time, block,
+peak normal force until separation; the peak is taken over step ends and the dense sub-points).
 
 Packed parameter vector (``p``, float64) — the one place the layout is defined
 -----------------------------------------------------------------------------
