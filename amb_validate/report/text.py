@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from amb_validate.compare import ROLES, TOLERANCE_KEYS
+from amb_validate.compare import ROLES
 
 UM = 1e6
 DEG = 180.0 / math.pi
@@ -178,4 +178,4 @@ def format_table(cmp, channels=None) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines", "TOLERANCE_KEYS"]
+__all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines"]
