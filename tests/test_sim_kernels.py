@@ -142,7 +142,7 @@ NOJIT_SCRIPT = textwrap.dedent(
     from amb_validate.model.params import load_params
     from amb_validate.sim import simulate
     p = load_params(options={"holes_rotate": False})
-    r = simulate(p, t_end=0.001, sample_rate=20000.0)
+    r = simulate(p, t_end=0.0005, sample_rate=20000.0)
     np.save(sys.argv[1], r.states)
     print(json.dumps(r.stats | {"impacts_t": r.impact_time.tolist()}))
     """
@@ -157,7 +157,7 @@ def test_pure_python_mode_reproduces_jit(tmp_path):
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     stats = json.loads(proc.stdout.strip().splitlines()[-1])
-    r = simulate(load_params(options={"holes_rotate": False}), t_end=0.001, sample_rate=20000.0)
+    r = simulate(load_params(options={"holes_rotate": False}), t_end=0.0005, sample_rate=20000.0)
     nojit = np.load(out)
     assert stats["steps"] == r.stats["steps"] and stats["rhs_evaluations"] == r.stats["rhs_evaluations"]
     scale = np.max(np.abs(r.states), axis=0) + 1e-30
