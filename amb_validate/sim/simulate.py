@@ -213,7 +213,8 @@ class SimulationResult:
     ----------
     time : (n,) sample times [s];  states : (n, n_state) full state at the samples (documented layout)
     params : Params (options included);  omega : shaft speed [rad/s];  blocks : blocks simulated
-    stats : solver statistics (steps, rejected_steps, rhs_evaluations, event_cuts, wall_time [s], ...)
+    stats : solver statistics (steps, rejected_steps, rhs_evaluations, event_cuts, impacts, wall_time [s]);
+        the first run in a process also pays for loading (or, with an empty cache, compiling) the kernels
     impact_time [s], impact_block, impact_peak_force [N] : the impact log
     outputs : names of the outputs put into :meth:`to_dataset`
     """
