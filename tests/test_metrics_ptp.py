@@ -215,7 +215,7 @@ def test_per_revolution_robust_ptp_with_spikes(per_rev):
 
     Two implementations agreeing: each revolution's value equals numpy.quantile over that revolution's
     samples (located independently from rotor_angle), both for equal revolutions (reshape path, 200
-    samples) and unequal ones (lexsort path, 173.3), to rtol 1e-12.  Closed form: with q = 0.02 the
+    samples) and unequal ones (padded-sort path, 173.3), to rtol 1e-12.  Closed form: with q = 0.02 the
     spike is dropped, so the value lies within [2 a_r cos(pi q) - 2 a_r (1 - cos(pi / N)), 2 a_r]: the
     arcsine-law quantile range of the cosine (cos(pi q) rather than cos(pi q / 2): the spike shifts
     the upper quantile by one sample, < q / 2 in probability), less its sampling error."""

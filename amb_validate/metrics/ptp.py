@@ -175,7 +175,7 @@ def peak_to_peak_per_revolution_robust(ds, window=None, outlier_fraction=0.01, *
     ``numpy.quantile``), so a spike in a revolution does not make that revolution's value.
 
     With ~1000 samples per revolution, q = 0.01 drops 5 samples at each end of every revolution.
-    Costs a sort per revolution (seconds for 1e7 samples x 4 channels).
+    Costs a sort per revolution (a few seconds for 1e7 samples x 4 channels).
     """
     rec = prepare(ds, window, **kw)
     q = _check_fraction(outlier_fraction, rec.source)
@@ -186,22 +186,31 @@ def peak_to_peak_per_revolution_robust(ds, window=None, outlier_fraction=0.01, *
 
 
 def _per_revolution_quantile(cols: np.ndarray, b: np.ndarray, p: float) -> np.ndarray:
-    """Quantile ``p`` of every revolution of every row -> (n_rev, n_row) (numpy's "linear" rule)."""
+    """Quantile ``p`` of every revolution of every row -> (n_rev, n_row) (numpy's "linear" rule).
+
+    Unequal revolutions are padded with +inf to the longest one, sorted row-wise, and each one's
+    order statistics are read below its own length (the padding sorts last, so it is never read).
+    """
     seg = cols[:, b[0] : b[-1]]
     m = uniform_length(b)
     if m is not None:
         return np.quantile(seg.reshape(seg.shape[0], b.shape[0] - 1, m), p, axis=2).T
     lengths = np.diff(b)
-    starts = b[:-1] - b[0]
+    n_rev = lengths.shape[0]
     h = (lengths - 1) * p
     below = np.floor(h).astype(np.int64)
     frac = h - below
     above = np.minimum(below + 1, lengths - 1)
-    rev_id = np.repeat(np.arange(lengths.shape[0]), lengths)
-    out = np.empty((lengths.shape[0], seg.shape[0]))
+    rev_id = np.repeat(np.arange(n_rev), lengths)
+    pos = np.arange(seg.shape[1]) - np.repeat(b[:-1] - b[0], lengths)
+    rows = np.arange(n_rev)
+    out = np.empty((n_rev, seg.shape[0]))
+    padded = np.empty((n_rev, int(lengths.max())))
     for c, row in enumerate(seg):
-        srt = row[np.lexsort((row, rev_id))]  # sorted within each revolution, revolutions in order
-        v0, v1 = srt[starts + below], srt[starts + above]
+        padded.fill(np.inf)
+        padded[rev_id, pos] = row
+        padded.sort(axis=1)
+        v0, v1 = padded[rows, below], padded[rows, above]
         out[:, c] = v0 + frac * (v1 - v0)
     return out
 
