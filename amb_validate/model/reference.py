@@ -245,11 +245,18 @@ def _penetrations_at(params: Params, layout: StateLayout, omega: float, t: float
 
 def _contact_events(params: Params, layout: StateLayout, omega: float) -> list:
     """Event functions δ_k(t, y): onsets (direction +1) for every block, then separations (direction −1)."""
+    last = {"t": None, "y": None, "delta": None}
+
+    def deltas(t, y):  # solve_ivp calls all event functions at the same (t, y): compute δ once
+        if last["t"] != t or not np.array_equal(last["y"], y):
+            last.update(t=t, y=np.array(y), delta=_penetrations_at(params, layout, omega, t, y).delta)
+        return last["delta"]
+
     events = []
     for direction in (1.0, -1.0):
         for k in range(layout.n_blocks):
             def delta_k(t, y, k=k):
-                return _penetrations_at(params, layout, omega, t, y).delta[k]
+                return deltas(t, y)[k]
 
             delta_k.direction = direction
             events.append(delta_k)
