@@ -795,9 +795,12 @@ def integrate_batch(y0, p, opts, t0, chunk, t_out, rtol_vec, atol_vec, h0, h_max
     for b in prange(nbatch):
         open_imp = -np.ones(nb, np.int64)
         y_end = np.zeros(n)
+        st = np.zeros(N_STATS)  # private: the rows of ``stats`` share cache lines between threads
         status[b] = integrate_core(y0[b], p[b], opts, t0, t_out[m - 1], chunk, t_out, rtol_vec, atol_vec, h0,
                                    h_max, max_steps, store_idx, y_store[b], imp_time[b], imp_block[b],
-                                   imp_peak[b], open_imp, stats[b], y_end)
+                                   imp_peak[b], open_imp, st, y_end)
+        for i in range(N_STATS):
+            stats[b, i] = st[i]
     return status, y_store, stats, imp_time, imp_block, imp_peak
 
 
@@ -821,9 +824,12 @@ def advance_batch(y, p, opts, t0, t1, rtol_vec, atol_vec, h0, h_max, max_steps):
         imp_peak = np.zeros(0)
         open_imp = -np.ones(nb, np.int64)
         y_end = np.zeros(n)
+        st = np.zeros(N_STATS)
         status[b] = integrate_core(y[b].copy(), p[b], opts, t0, t1, 0.0, t_out, rtol_vec, atol_vec, h0, h_max,
-                                   max_steps, store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats[b],
+                                   max_steps, store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, st,
                                    y_end)
+        for i in range(N_STATS):
+            stats[b, i] = st[i]
         for i in range(n):
             y[b, i] = y_end[i]
     return status, stats
