@@ -30,20 +30,30 @@ def _synchronous_fit(t, x, omega):
     return coef[0], coef[1] + 1j * coef[2]
 
 
-def test_unbalance_response_and_sag_match_closed_form():
-    """Blocks off, stiffness_damping: steady 1X response (amplitude and phase, gyroscopics included) and
-    the gravity sag at the sensors equal the 4-DOF frequency-response solution within 0.5 %."""
-    r = simulate(PARAMS, t_end=0.03, blocks=False, rtol=1e-9, atol=1e-13, sample_rate=20000.0)
-    steady = r.time >= 0.02  # slowest closed-loop mode decays at 689 1/s: e^-14 after 20 ms
+@pytest.mark.parametrize("rpm", [7000.0, 12000.0, 18000.0])
+def test_unbalance_response_and_sag_match_closed_form(rpm):
+    """Blocks off, stiffness_damping: steady 1X response (amplitude and phase) and the gravity sag at the
+    sensors equal the 4-DOF frequency-response solution (gyroscopic matrix included) within 0.5 %.
+    The rotor starts tilted so that the conical modes are excited too; with the unbalance at the centre
+    of mass of this symmetric rotor the steady response itself is a pure translation, so gyroscopics
+    are checked by test_linear_transient_equals_matrix_exponential."""
+    omega = rpm * 2 * math.pi / 60
+    p = PARAMS.replace(rotor__initial_displacement=(1e-5, -5e-6, -1e-5, 5e-6))
+    decay = -np.max(fr.eigenvalues(p, omega).real)
+    assert decay > 0  # the closed loop is stable at this speed
+    t_settle = 16.0 / decay
+    t_end = t_settle + 4 * 2 * math.pi / omega  # fit over 4 revolutions after the transient
+    r = simulate(p, rpm=rpm, t_end=t_end, blocks=False, rtol=1e-9, atol=1e-13, sample_rate=20000.0)
+    steady = r.time >= t_settle
     x = r.displacement[steady].reshape(-1, 4)
-    a0, x_hat = _synchronous_fit(r.time[steady], x, OMEGA)
-    ref = fr.unbalance_response(PARAMS)
+    a0, x_hat = _synchronous_fit(r.time[steady], x, omega)
+    ref = fr.unbalance_response(p, omega)
     assert np.all(np.abs(x_hat - ref) <= 5e-3 * np.abs(ref))
-    sag = fr.static_sag(PARAMS)
+    sag = fr.static_sag(p, omega)
     assert np.all(np.abs(a0 - sag) <= 5e-3 * np.abs(sag))
-    # the sag in closed form: symmetric rotor, pure translation, two bearings of stiffness K (< 0)
-    k = pack_params(PARAMS, omega=OMEGA)[K.P_K]
-    np.testing.assert_allclose(a0, PARAMS.rotor.mass * np.array(PARAMS.rotor.gravity * 2) / (-2 * k), rtol=5e-3)
+    # the sag in closed form: symmetric rotor, pure translation, two bearings of stiffness K(ω) (< 0)
+    k = pack_params(p, omega=omega)[K.P_K]
+    np.testing.assert_allclose(a0, p.rotor.mass * np.array(p.rotor.gravity * 2) / (-2 * k), rtol=5e-3)
 
 
 def test_gravity_sag_is_static_without_unbalance():
@@ -252,3 +262,41 @@ def test_onset_time_with_rotating_holes_closed_form(rtol):
     first = {int(b): t for t, b in reversed(list(zip(it, ib)))}
     assert sorted(first) == list(range(8))
     np.testing.assert_allclose(list(first.values()), t_star, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("law", ["stiffness_damping", "pid"])
+def test_linear_transient_equals_matrix_exponential(law):
+    """Blocks, unbalance and gravity off: y(t) = expm(A t)·y0 with the model's closed-loop state matrix
+    (frequency_response.state_matrix; PID states included).  The rotor starts displaced and tilted, so
+    the conical modes and their gyroscopic coupling take part: with J_z = 0 the closed form differs by
+    far more than the tolerance, so a missing or mis-signed gyroscopic term would fail this test."""
+    from scipy.linalg import expm
+
+    p = load_params(options={"amb_force_law": law}).replace(
+        rotor__unbalance_eccentricity=0.0, rotor__gravity=(0.0, 0.0),
+        rotor__initial_displacement=(2e-5, -1e-5, -1.5e-5, 5e-6))
+    y0 = initial_state(p, omega=OMEGA, blocks=False)
+    y0[4:8] = [1e-3, -2e-3, 0.05, -0.03]  # and moving
+    t = np.linspace(0.0, 0.004, 41)
+    r = simulate(p, t_out=t, blocks=False, y0=y0, rtol=1e-10, atol=1e-15)
+    a_ss = fr.state_matrix(p, OMEGA)
+    exact = np.array([expm(a_ss * ti) @ y0 for ti in t])
+    scale = np.max(np.abs(exact[:, :4]), axis=0)
+    err = np.max(np.abs(r.states[:, :4] - exact[:, :4]) / scale)
+    assert err < 1e-7
+    no_gyro = np.array([expm(fr.state_matrix(p.replace(rotor__polar_moment=0.0), OMEGA) * ti) @ y0 for ti in t])
+    assert np.max(np.abs(no_gyro[:, :4] - exact[:, :4]) / scale) > 1e3 * err
+
+
+def test_pid_periodic_steady_state():
+    """Time-domain PID, blocks off: started on the closed-form periodic steady state
+    y_static + Re(ŷ) (frequency_response.linear_steady_state), the run stays on y_static + Re(ŷ e^{jωt})
+    — controller states (integral holding the weight, filter) included."""
+    p = load_params(options={"amb_force_law": "pid"})
+    y_static, y_hat = fr.linear_steady_state(p, OMEGA)
+    t = np.linspace(0.0, 0.005, 51)
+    r = simulate(p, t_out=t, blocks=False, y0=y_static + y_hat.real, rtol=1e-10, atol=1e-15)
+    exact = y_static + (y_hat[None, :] * np.exp(1j * OMEGA * t)[:, None]).real
+    # per group of 4 (q, q̇, I, w): the tilts are zero in the symmetric steady state
+    scale = np.repeat(np.abs(exact).reshape(len(t), 4, 4).max(axis=(0, 2)), 4)
+    assert np.max(np.abs(r.states - exact) / scale) < 1e-6
