@@ -154,6 +154,9 @@ def test_nonfinite_state_and_step_budget_raise():
         simulate(PARAMS, t_end=0.001, y0=y0)
     with pytest.raises(SolverError, match="too many steps"):
         simulate(PARAMS, t_end=0.001, max_steps=20)
+    # an accuracy below round-off cannot be met: the step shrinks until it underflows
+    with pytest.raises(SolverError, match=r"step size underflow at t = 0 s"):
+        simulate(PARAMS, t_end=0.001, blocks=False, rtol=0.0, atol=1e-300)
 
 
 def test_bad_arguments_are_parameter_errors():
