@@ -92,3 +92,14 @@ def test_directory_and_missing(tmp_path):
         load_params(tmp_path)
     with pytest.raises(ParameterError, match="not found"):
         load_params(tmp_path / "nope.toml")
+
+
+def test_air_gap_option_via_replace_switches_x0():
+    # Params.replace(options=...) must keep amb.air_gap consistent with the air_gap reading
+    p = load_params()
+    q = p.replace(options=p.options.replace(air_gap="text"))
+    assert q.amb.air_gap == pytest.approx(1.25e-4)
+    assert q.replace(options=q.options.replace(air_gap="table1")).amb.air_gap == pytest.approx(2.5e-4)
+    # an explicit x0 given together with the option wins
+    r = p.replace(options__air_gap="text", amb__air_gap=2e-4)
+    assert r.amb.air_gap == pytest.approx(2e-4)

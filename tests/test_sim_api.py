@@ -166,8 +166,16 @@ def test_bad_arguments_are_parameter_errors():
         simulate(PARAMS, t_end=0.001, outputs=("nonsense",))
     with pytest.raises(ParameterError):
         simulate(PARAMS, t_end=0.001, options={"no_such_option": 1})
-    with pytest.raises(ParameterError, match="air_gap"):
-        simulate(PARAMS.replace(rotor__mass=2.0), t_end=0.001, options={"air_gap": "text"})
+
+
+
+def test_air_gap_option_on_modified_params_switches_x0():
+    """The air_gap reading works on modified parameters too: x0 (hence K(ω)) changes, the run differs."""
+    modified = PARAMS.replace(rotor__mass=2.0)
+    text = simulate(modified, t_end=0.002, blocks=False, options={"air_gap": "text"}).to_dataset()
+    table1 = simulate(modified, t_end=0.002, blocks=False).to_dataset()
+    assert text.attrs["options"] != table1.attrs["options"]
+    assert not np.allclose(text["displacement"].values, table1["displacement"].values, rtol=1e-3, atol=0)
 
 
 def test_cli_simulate_writes_netcdf(tmp_path):

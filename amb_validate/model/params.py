@@ -198,6 +198,8 @@ class Params:
     duration: float = 0.1  # paper scenario [s]
     source_file: str = ""
     source_sha256: str = ""
+    #: x0 under each ``ModelOptions.air_gap`` reading [m], so that changing the option changes x0
+    air_gap_readings: tuple[tuple[str, float], ...] = ()
 
     def replace(self, **changes) -> "Params":
         """A copy with top-level fields changed, e.g. ``p.replace(options=p.options.replace(...))``.
@@ -217,7 +219,13 @@ class Params:
             part = flat.get(head, getattr(self, head))
             _check_fields(part, sub)
             flat[head] = dataclasses.replace(part, **sub)
-        return dataclasses.replace(self, **flat)
+        new = dataclasses.replace(self, **flat)
+        readings = dict(new.air_gap_readings)
+        explicit_gap = "amb" in changes or "air_gap" in nested.get("amb", {})
+        if new.options.air_gap != self.options.air_gap and readings and not explicit_gap:
+            # the option selects which printed x0 is used: keep amb.air_gap consistent with it
+            new = dataclasses.replace(new, amb=dataclasses.replace(new.amb, air_gap=readings[new.options.air_gap]))
+        return new
 
 
 def _check_choice(name, value, choices):
@@ -371,6 +379,7 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     return Params(
         amb=amb, rotor=rotor, blocks=blocks, options=opts, speed=tx["speed"], duration=tx["duration"],
         source_file=src, source_sha256=hashlib.sha256(raw_bytes).hexdigest(),
+        air_gap_readings=(("table1", t1["air_gap"]), ("text", tx["air_gap"])),
     )
 
 

@@ -144,26 +144,11 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
 def _resolve(params: Params, options, rpm):
     if options is not None:
         new = options if isinstance(options, ModelOptions) else params.options.replace(**dict(options))
-        if new.air_gap != params.options.air_gap:
-            params = _reload_with_air_gap(params, new)
-        params = params.replace(options=new)
+        params = params.replace(options=new)  # also switches amb.air_gap with the air_gap reading
     omega = params.speed if rpm is None else float(rpm) * 2.0 * math.pi / 60.0
     if not (math.isfinite(omega) and omega > 0):
         raise ParameterError(f"speed must be positive, got {rpm!r} r/min")
     return params, omega
-
-
-def _reload_with_air_gap(params: Params, new: ModelOptions) -> Params:
-    """The air-gap reading is resolved when the file is loaded (AMBParams.air_gap): reload the file.
-
-    Only possible for parameters exactly as loaded from their file; otherwise the caller must load
-    them with ``load_params(path, options={"air_gap": ...})``.
-    """
-    src = params.source_file
-    if not src or not Path(src).is_file() or load_params(src, options=params.options) != params:
-        raise ParameterError("option air_gap cannot be changed on modified parameters; load them with "
-                             "load_params(path, options={'air_gap': ...}) instead")
-    return load_params(src, options=new)
 
 
 def _state_names(params: Params, blocks: bool) -> list[str]:
