@@ -77,9 +77,9 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.errors import DataQualityWarning, InputError
-from amb_validate.metrics._common import nested_dict
+from amb_validate.metrics import nested_dict
 from amb_validate.metrics.orbit import ellipse_1x, mean_position
-from amb_validate.metrics.ptp import peak_to_peak, peak_to_peak_per_revolution, smax
+from amb_validate.metrics.ptp import peak_to_peak, peak_to_peak_per_revolution, revolutions, smax
 from amb_validate.metrics.spectra import amplitude_spectrum, broadband_rms, order_amplitudes, psd
 
 __all__ = [
@@ -547,26 +547,18 @@ def resample(ds: xr.Dataset, sample_rate: float) -> xr.Dataset:
 
 
 def _revolution_starts(ds, t0, t1, role) -> np.ndarray:
-    """Global sample indices of the starts of revolutions inside [t0, t1] (each boundary followed by
-    at least one more), i.e. ``n + 1`` boundaries for ``n`` whole revolutions."""
+    """Global sample indices of the boundaries of the whole revolutions inside [t0, t1], i.e.
+    ``n + 1`` boundaries for ``n`` revolutions -- the revolutions the metrics themselves use
+    (:func:`amb_validate.metrics.revolutions`: keyphasor to keyphasor, or blocks of fs/f samples)."""
     t = np.asarray(ds["time"].values, dtype=float)
     inside = np.flatnonzero((t >= t0) & (t <= t1))
     if inside.size < 2:
         raise InputError(f"{_name(ds, role)}: window ({t0:g}, {t1:g}) s holds fewer than 2 samples "
                          f"(record spans {t[0]:g} to {t[-1]:g} s)")
-    i_lo, i_hi = int(inside[0]), int(inside[-1])
-    if "rotor_angle" in ds.variables:
-        # a boundary is a change of turn between two samples, as in metrics.revolution_bounds, so it
-        # is never the record's first sample and padding one sample before it is always possible; the
-        # sample before the window is included so that a mark exactly at t0 is found
-        j = max(i_lo - 1, 0)
-        turn = np.floor(np.asarray(ds["rotor_angle"].values[j:i_hi + 1], float) / (2 * math.pi))
-        starts = np.flatnonzero(np.diff(turn)) + 1 + j
-    else:
-        per_rev = _sample_rate(ds) * 60.0 / float(ds.attrs["speed_rpm"])
-        n_rev = int(math.floor((i_hi + 1 - i_lo) / per_rev + 1e-9))
-        starts = i_lo + np.rint(np.arange(n_rev + 1) * per_rev).astype(np.int64)
-    return starts
+    revs = revolutions(ds, window=(t0, t1))
+    if revs.sizes["revolution"] == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.append(revs["start_index"].values, revs["stop_index"].values[-1]).astype(np.int64)
 
 
 def _align(records, fs, window, settle):
