@@ -115,10 +115,12 @@ def reference_rhs(t: float, y, params: Params, *, omega: float, blocks: bool = T
         dy[layout.block_pos] = vel.ravel()
         dy[layout.block_vel] = block_acc.ravel()
 
-    dy[layout.q] = qdot
-    dy[layout.qdot] = 0.0 if _hold_rotor else np.linalg.solve(mass_matrix(rotor), generalised)
     if _hold_rotor:
         dy[layout.q] = 0.0
+        dy[layout.qdot] = 0.0
+    else:
+        dy[layout.q] = qdot
+        dy[layout.qdot] = np.linalg.solve(mass_matrix(rotor), generalised)
     if layout.has_pid:
         s = planes_from_centre(sensing_half_span(params)) @ q
         d_int, d_filt = amb_eq.pid_state_derivatives(params.amb, s, pid_filt)
