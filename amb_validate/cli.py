@@ -255,6 +255,9 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
                    "second recording).")
 @click.option("--baseline", "baseline_path", type=click.Path(path_type=str), default=None,
               help="Recording of the same rig WITHOUT assault blocks: reductions 1 - with/without.")
+@click.option("--no-blocks", "measured_without_blocks", is_flag=True,
+              help="MEASURED itself was recorded without assault blocks: --sim simulates without them "
+                   "(not with --baseline).")
 @click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
               help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
 @click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
@@ -280,8 +283,8 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
               help="Write comparison.json, comparison.nc, PNG figures and report.html here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_clean_errors
-def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, params_path, model_option_items,
-                    run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json):
+def compare_command(measured, run_sim, simulated_path, baseline_path, measured_without_blocks, rig_path,
+                    params_path, model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -322,6 +325,9 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
     model_options = _parse_model_options(model_option_items)
     if model_options and not run_sim:
         raise InputError("--model-option needs --sim (it changes the model that is run)")
+    if measured_without_blocks and (baseline_path or not run_sim):
+        raise InputError("--no-blocks needs --sim and no --baseline (with --baseline, MEASURED is the run "
+                         "with blocks)")
     steps = 2 + bool(baseline_path) + bool(run_sim) * (1 + bool(baseline_path)) + bool(out_dir)
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, disable=None, leave=False) as bar:
         def step(what):
@@ -344,8 +350,9 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, rig_path, 
             from amb_validate.model.params import load_params
 
             params = load_params(params_path, options=model_options or None)
-            step("simulating with blocks")
-            sim = _matched_simulation(meas, params, blocks=True, window=window, rpm=rpm, run_in=run_in)
+            with_blocks = not measured_without_blocks
+            step("simulating with blocks" if with_blocks else "simulating without blocks")
+            sim = _matched_simulation(meas, params, blocks=with_blocks, window=window, rpm=rpm, run_in=run_in)
             bar.update(1)
             if base is not None:
                 step("simulating without blocks")

@@ -218,3 +218,26 @@ def test_model_options_reach_the_simulation(files, monkeypatch):
                                                                             "holes_rotate": False}
     r = run(files["meas"], "--model-option", "amb_force_law=pid")
     assert r.exit_code == 2 and "needs --sim" in r.stderr
+
+
+def test_no_blocks_simulates_without_blocks_and_needs_sim(files, monkeypatch):
+    import importlib
+
+    simulate_module = importlib.import_module("amb_validate.sim.simulate")
+    seen = []
+
+    class Stub:
+        def to_dataset(self):
+            return make_record(1.1, kind="simulated")
+
+    def fake_simulate_matched(record, params, **kw):
+        seen.append(kw.get("blocks"))
+        return Stub()
+
+    monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
+    r = run(files["meas"], "--sim", "--no-blocks", "--run-in", "0", "--json")
+    assert r.exit_code == 0, r.stderr
+    assert seen == [False]
+    for args in (["--no-blocks"], ["--sim", "--no-blocks", "--baseline", files["base"]]):
+        r = run(files["meas"], *args)
+        assert r.exit_code == 2 and "--no-blocks needs --sim" in r.stderr
