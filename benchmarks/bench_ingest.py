@@ -14,7 +14,7 @@ fresh subprocess so time and memory are isolated:
 * ``amb_lazy_1s``   ``read(path, memory_budget=0)`` (streaming mode) and one 1-s window of all channels.
 
 Each is repeated ``--repeats`` times; the table gives the median wall time, the ratio to ``nptdms``
-and the median peak memory increase (``ru_maxrss`` after minus before the measured call, in the
+(also the best run, less sensitive to other load on the machine) and the median peak memory increase (``ru_maxrss`` after minus before the measured call, in the
 subprocess).
 """
 
@@ -106,6 +106,7 @@ def worker(mode: str, tdms_path: str, rig_path: str) -> dict:
     import xarray  # noqa: F401  (imported before the baseline so import cost is not counted)
 
     import amb_validate
+    import amb_validate.io.tdms  # noqa: F401  (import cost excluded, as npTDMS's is)
 
     calibration = None
     if mode == "amb_read_cal":
@@ -195,13 +196,15 @@ def main(argv=None) -> None:
             for mode in modes:  # interleaved so that machine load affects every mode alike
                 results[mode].append(_run(mode, tdms_path, rig_path))
         reference = statistics.median(r["seconds"] for r in results["nptdms"])
-        print(f"{'measurement':<14} {'time [s]':>9} {'ratio':>7} {'peak mem [MiB]':>15}")
+        best_reference = min(r["seconds"] for r in results["nptdms"])
+        print(f"{'measurement':<14} {'median [s]':>10} {'ratio':>6} {'min [s]':>8} {'ratio':>6} {'peak mem [MiB]':>15}")
         for mode in modes:
             t = statistics.median(r["seconds"] for r in results[mode])
+            best = min(r["seconds"] for r in results[mode])
             mem = statistics.median(r["peak_mib"] for r in results[mode])
-            print(f"{mode:<14} {t:9.3f} {t / reference:7.2f} {mem:15.0f}")
+            print(f"{mode:<14} {t:10.3f} {t / reference:6.2f} {best:8.3f} {best / best_reference:6.2f} {mem:15.0f}")
         ratio = statistics.median(r["seconds"] for r in results["amb_read"]) / reference
-        print(f"amb_read / nptdms = {ratio:.2f} (goal <= 1.5)")
+        print(f"amb_read / nptdms = {ratio:.2f} by medians (goal <= 1.5); load average {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

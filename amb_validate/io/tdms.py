@@ -313,43 +313,29 @@ def _select(path, described: list[_Channel], wanted) -> list[_Channel]:
 
 
 def _read_eager(path, tdms, chosen: list[_Channel]) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Read every chosen channel into memory in one pass over the file's data chunks."""
-    out = {c.name: np.empty(c.length, dtype=c.dtype) for c in chosen}
-    filled = {c.name: 0 for c in chosen}
-    scaled_keys = {(c.group.name, c.channel.name): c.name for c in chosen if not c.raw}
+    """Read every chosen channel into memory, channel by channel, from the open file.
+
+    npTDMS reads a channel's raw data from all segments into one array and scales it in one go,
+    so the scaled float64 array is the only full-size allocation per channel (no extra copy); the
+    raw codes of one channel are the only temporary. (Measured faster than ``TdmsFile.read`` +
+    ``channel[:]`` and than gathering ``data_chunks()``: benchmarks/bench_ingest.py.)
+    """
+    out: dict[str, np.ndarray] = {}
     with capture_nptdms_log() as log:
-        try:
-            if scaled_keys:
-                for chunk in tdms.data_chunks():
-                    for group_chunk in chunk.groups():
-                        for channel_chunk in group_chunk.channels():
-                            name = scaled_keys.get((group_chunk.name, channel_chunk.name))
-                            if name is None or len(channel_chunk) == 0:
-                                continue
-                            _store(path, out[name], channel_chunk.offset, channel_chunk[:], name)
-                            filled[name] = max(filled[name], channel_chunk.offset + len(channel_chunk))
-            for c in chosen:
-                if c.raw:
-                    codes = c.channel.read_data(scaled=False)
-                    if isinstance(codes, dict):
-                        codes = next(iter(codes.values()))
-                    _store(path, out[c.name], 0, codes, c.name)
-                    filled[c.name] = len(codes)
-        except (FormatError, ScalingError):
-            raise
-        except Exception as exc:
-            raise FormatError(f"{path}: cannot read the channel data ({_common.describe_exception(exc)})") from exc
-    for name, n in filled.items():
-        if n < len(out[name]):
-            out[name] = out[name][:n]
+        for c in chosen:
+            try:
+                values = c.channel.read_data(scaled=not c.raw)
+            except Exception as exc:
+                raise FormatError(
+                    f"{path}: cannot read channel {c.name!r} ({_common.describe_exception(exc)})"
+                ) from exc
+            if isinstance(values, dict):  # raw DAQmx data: one array per raw scaler (one, checked)
+                values = next(iter(values.values()))
+            values = np.asarray(values, dtype=c.dtype)  # no copy when npTDMS already gave float64
+            if len(values) > c.length:
+                raise FormatError(f"{path}: channel {c.name!r} holds more values than its metadata announces")
+            out[c.name] = values
     return out, list(log)
-
-
-def _store(path, target: np.ndarray, offset: int, values, name: str) -> None:
-    end = offset + len(values)
-    if end > len(target):
-        raise FormatError(f"{path}: channel {name!r} holds more values than its metadata announces")
-    target[offset:end] = values
 
 
 class _LazyChannel:
