@@ -515,6 +515,11 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             while t0 + kstop * chunk <= t:
                 kstop += 1
             stop = min(t_end, t0 + kstop * chunk)
+            # a chunk boundary a rounding error short of t_end (k·chunk in floats vs t_end = n·dt) would
+            # leave a last step below h_min (a spurious underflow): end the chunk at t_end, as the
+            # wrapper's chunking does (it drops a last chunk shorter than 1e-9 chunk)
+            if t_end - stop < 1e-9 * chunk:
+                stop = t_end
         clipped = False
         if t + h >= stop or stop - (t + h) < 1e-9 * h:
             h = stop - t
