@@ -197,3 +197,10 @@ def test_broken_lvm_is_a_format_error_naming_the_file(tmp_path, text, message):
 def test_lvm_dataset_is_netcdf_safe(realdata, tmp_path):
     ds = read_quiet(realdata / "with_empty_fields.lvm")
     ds.rename({v: v.replace("/", "_") for v in ds.data_vars}).to_netcdf(tmp_path / "out.nc")
+
+
+def test_channel_count_wider_than_every_row_is_a_format_error(tmp_path):
+    # a corrupt count must not make the reader build millions of empty channels
+    body = segment("\t", ["a"], ["V"], "0", "0.1", [2], [["0", "1"], ["0.1", "2"]]).replace("Channels\t1", "Channels\t5120000")
+    with pytest.raises(FormatError, match=r"wide\.lvm: broken LVM header: Channels 5120000"):
+        read_lvm(write_lvm(tmp_path / "wide.lvm", body))

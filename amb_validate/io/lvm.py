@@ -233,8 +233,20 @@ def _channel_count(path, segment: _Segment, decimal: str) -> int:
             f"{path}: broken LVM header: segment at line {segment.first_line} has no Channels entry"
         )
     count = _number(path, values[0], decimal, segment.first_line, "Channels")
-    if count != int(count) or count < 1:
+    if not math.isfinite(count) or count != int(count) or count < 1:
         raise FormatError(f"{path}: broken LVM header: Channels {values[0]!r} is not a positive integer")
+    # Every channel has a cell in the per-channel header rows, the names row and the data rows; a
+    # count wider than all of them is a corrupt header (and must not make us build that many channels).
+    widest = max(
+        [len(v) for v in segment.header.values()]
+        + [len(segment.names or ())]
+        + [len(row) for _line, row in segment.rows[:100]]
+    )
+    if count > widest:
+        raise FormatError(
+            f"{path}: broken LVM header: Channels {int(count)} at line {segment.first_line}, "
+            f"but no row of the segment has more than {widest} cells"
+        )
     return int(count)
 
 
