@@ -194,3 +194,16 @@ def time_coordinates(axes: Mapping[str, np.ndarray]):
         variables.update(index.create_variables({name: variable}))
         indexes[name] = index
     return xr.Coordinates(variables, indexes=indexes)
+
+
+def warn(message: str, category) -> None:
+    """Issue a warning attributed to the caller's code (the first frame outside ``amb_validate.io``)."""
+    import os
+    import sys
+    import warnings
+
+    package = os.path.dirname(os.path.abspath(__file__))
+    level, frame = 1, sys._getframe(1)
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == package:
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level + 1)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
@@ -85,7 +84,7 @@ def read_csv(path, *, sample_rate, channels, delimiter=None, decimal=".", skip_r
     values = _parse(path, rows, sep, decimal, len(channels))
     n_nan = int(np.isnan(values).sum())
     if n_nan:
-        warnings.warn(f"{path}: {n_nan} empty or NaN cells read as NaN", DataQualityWarning, stacklevel=2)
+        _common.warn(f"{path}: {n_nan} empty or NaN cells read as NaN", DataQualityWarning)
     return _to_dataset(path, values, channels, unit_list, rate, sep, decimal)
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import itertools
 import math
 import re
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -507,7 +506,7 @@ _NOTE_TEXT = {
 def _warn_notes(path, notes: dict) -> None:
     for key, text in _NOTE_TEXT.items():
         if key in notes:
-            warnings.warn(f"{path}: {text}: {'; '.join(notes[key])}", DataQualityWarning, stacklevel=3)
+            _common.warn(f"{path}: {text}: {'; '.join(notes[key])}", DataQualityWarning)
 
 
 def _to_dataset(path, merged, file_header, segments, decimal):

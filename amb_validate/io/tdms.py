@@ -25,7 +25,6 @@ import logging
 import math
 import struct
 import threading
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -582,20 +581,17 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
         ds.attrs["sample_rate"] = rates.pop()
 
     if truncated:
-        warnings.warn(f"{path}: {status}", TruncatedFileWarning, stacklevel=3)
+        _common.warn(f"{path}: {status}", TruncatedFileWarning)
     for message in dict.fromkeys(_other_warnings(log)):
-        warnings.warn(f"{path}: npTDMS reports: {_common.one_line(message)}", DataQualityWarning, stacklevel=3)
+        _common.warn(f"{path}: npTDMS reports: {_common.one_line(message)}", DataQualityWarning)
     if untimed:
-        warnings.warn(
+        _common.warn(
             f"{path}: no wf_increment (no time base) for {', '.join(repr(n) for n in untimed)}; "
             "indexed by sample number (dimension 'index')",
             DataQualityWarning,
-            stacklevel=3,
         )
     if skipped:
-        warnings.warn(
-            f"{path}: skipped non-numeric channels: {', '.join(skipped)}", DataQualityWarning, stacklevel=3
-        )
+        _common.warn(f"{path}: skipped non-numeric channels: {', '.join(skipped)}", DataQualityWarning)
     if lazy:
         ds.set_close(tdms.close)
         ds.attrs["loading"] = "lazy (streamed from the file on access)"
