@@ -137,6 +137,7 @@ def test_float64_round_trip(tmp_path):
     data = rng.standard_normal(1000)
     path = write(tmp_path / "f.tdms", [("g", "c", data, {"wf_increment": 1e-4, "unit_string": "V"})], segments=3)
     ds = amb_validate.read(path)
+    assert ds["g/c"].attrs["scaling"] == "none in file (values as stored)"
     np.testing.assert_array_equal(ds["g/c"].values, data)
     assert_matches_nptdms(ds, path)
 
@@ -146,6 +147,7 @@ def test_int16_linear_scaling_applied_like_nptdms(tmp_path):
     props = linear_scaling(0.5, 1.0, wf_increment=1e-3)
     path = write(tmp_path / "s.tdms", [("g", "c", codes, props)])
     ds = amb_validate.read(path)
+    assert ds["g/c"].attrs["scaling"] == "applied by npTDMS"
     np.testing.assert_array_equal(ds["g/c"].values, codes * 0.5 + 1.0)  # closed form y = slope*x + b
     assert_matches_nptdms(ds, path)
 

@@ -562,7 +562,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
         attrs["start_time"] = _common.iso_utc(c.start) if c.start is not None else ""
         attrs["tdms_group"] = str(c.group.name)
         attrs["tdms_channel"] = str(c.channel.name)
-        attrs["scaling"] = "not applied (raw codes)" if c.raw else "applied by npTDMS"
+        attrs["scaling"] = _scaling_note(c, tdms)
         if c.increment is None or c.increment <= 0:
             # no time base: a sample-number dimension without coordinate (never a made-up time)
             dim = index_dims.setdefault(n, "index" if not index_dims else f"index_{len(index_dims)}")
@@ -598,6 +598,17 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     else:
         tdms.close()
     return ds
+
+
+def _scaling_note(c: _Channel, tdms) -> str:
+    """What the values are: raw codes, scaled by npTDMS, or as stored (the file has no scaling)."""
+    if c.raw:
+        return "not applied (raw codes)"
+    has_scaling = any(
+        _scale_types(props) or "NI_Number_Of_Scales" in props
+        for props in (c.channel.properties, c.group.properties, tdms.properties)
+    )
+    return "applied by npTDMS" if has_scaling else "none in file (values as stored)"
 
 
 def _check_sizes_plausible(path, chosen: list[_Channel]) -> None:
