@@ -116,6 +116,8 @@ def test_lazy_mode_reads_the_same_values_slice_by_slice(realdata):
         name = "Measured Data/Phase sweep"
         np.testing.assert_array_equal(lazy[name][600:1700].values, eager[name][600:1700].values)  # spans segments
         np.testing.assert_array_equal(lazy[name][::13].values, eager[name][::13].values)
+        np.testing.assert_array_equal(lazy[name][3000:10:-7].values, eager[name][3000:10:-7].values)
+        np.testing.assert_array_equal(lazy[name][[5, 1, 3400]].values, eager[name][[5, 1, 3400]].values)
         assert float(lazy[name][-1]) == float(eager[name][-1])
         np.testing.assert_array_equal(lazy[name].values, eager[name].values)
 

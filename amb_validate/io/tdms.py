@@ -360,7 +360,7 @@ class _LazyChannel:
         if isinstance(index, slice):
             start, stop, step = index.indices(n)
             if step < 0:
-                return self._read_basic((slice(stop + 1, start + 1),))[::step]  # pragma: no cover
+                return self._read_basic((slice(stop + 1, start + 1),))[::step]
             values = self._read(start, max(stop - start, 0))
             return values[::step] if step != 1 else values
         position = int(index) + n if int(index) < 0 else int(index)
