@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import amb_validate
 from amb_validate.errors import DataQualityWarning, FormatError
@@ -204,3 +206,58 @@ def test_channel_count_wider_than_every_row_is_a_format_error(tmp_path):
     body = segment("\t", ["a"], ["V"], "0", "0.1", [2], [["0", "1"], ["0.1", "2"]]).replace("Channels\t1", "Channels\t5120000")
     with pytest.raises(FormatError, match=r"wide\.lvm: broken LVM header: Channels 5120000"):
         read_lvm(write_lvm(tmp_path / "wide.lvm", body))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n_channels=st.integers(1, 4),
+    n_rows=st.integers(1, 30),
+    dx=st.floats(1e-6, 10.0),
+    x_columns=st.sampled_from(["No", "One", "Multi"]),
+    sep=st.sampled_from(["Tab", "Comma"]),
+    decimal_comma=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_hypothesis_written_lvm_reads_back(tmp_path_factory, n_channels, n_rows, dx, x_columns, sep, decimal_comma, seed):
+    """A file written here by the format description (values printed with repr) reads back exactly."""
+    rng = np.random.default_rng(seed)
+    values = rng.standard_normal((n_rows, n_channels)) * 10.0 ** rng.integers(-6, 6)
+    s = "\t" if sep == "Tab" else ","
+    dec = "," if decimal_comma and sep == "Tab" else "."
+    fmt = (lambda v: repr(float(v)).replace(".", ",")) if dec == "," else (lambda v: repr(float(v)))
+    names = [f"ch {k}" for k in range(n_channels)]
+    stride = 2 if x_columns == "Multi" else 1
+
+    def header_row(key, cells):
+        spaced = [c for cell in cells for c in ([cell, ""] if stride == 2 else [cell])]
+        return key + s + s.join(spaced)
+
+    lines = [
+        f"LabVIEW Measurement{s}", f"Writer_Version{s}2", f"Separator{s}{sep}", f"Decimal_Separator{s}{dec}",
+        f"Multi_Headings{s}Yes", f"X_Columns{s}{x_columns}", f"***End_of_Header***{s}", "",
+        f"Channels{s}{n_channels}",
+        header_row("Samples", [str(n_rows)] * n_channels),
+        header_row("Y_Unit_Label", ["Volts"] * n_channels),
+        header_row("X0", [fmt(0.0)] * n_channels),
+        header_row("Delta_X", [fmt(dx)] * n_channels),
+        "***End_of_Header***",
+    ]
+    if x_columns == "Multi":
+        lines.append(s.join(c for name in names for c in ("X_Value", name)) + s + "Comment")
+    else:
+        lines.append(s.join(["X_Value", *names, "Comment"]))
+    for i, row in enumerate(values):
+        x = fmt(i * dx)
+        if x_columns == "Multi":
+            cells = [c for v in row for c in (x, fmt(v))]
+        else:
+            cells = [x if x_columns == "One" else "", *(fmt(v) for v in row)]
+        lines.append(s.join(cells))
+    path = tmp_path_factory.mktemp("lvm") / "h.lvm"
+    path.write_text("\n".join(lines) + "\n")
+    ds = read_lvm(path)
+    assert list(ds.data_vars) == names
+    for k, name in enumerate(names):
+        np.testing.assert_array_equal(ds[name].values, values[:, k])
+        assert ds[name].attrs["units"] == "V" and ds[name].attrs["Delta_X"] == dx
+    np.testing.assert_allclose(ds["time"].values, np.arange(n_rows) * dx, rtol=1e-12)
