@@ -417,8 +417,10 @@ def _parse_model_options(pairs) -> dict:
 @click.option("--format", "fmt", type=click.Choice(["tdms", "lvm"]), default=None,
               help="Output format (default: from the suffix of --out).")
 @click.option("--sample-rate", type=float, default=20000.0, show_default=True, help="Board sample rate [Hz].")
-@click.option("--settle", type=float, default=0.0, show_default=True,
-              help="Run-in simulated and discarded before the record [s] (steady state).")
+@click.option("--settle", type=float, default=1.0, show_default=True,
+              help="Run-in simulated and discarded before the record [s], so that the record is in "
+                   "steady state as a rig's would be (the PID integral settles with ~0.14 s); 0 records "
+                   "from the moment the bearings switch on.")
 @click.option("--option", "model_options", multiple=True, metavar="NAME=VALUE",
               help="Model option on top of amb_force_law=pid_nonlinear (repeatable).")
 @click.option("--rig-out", type=click.Path(dir_okay=False), default=None,

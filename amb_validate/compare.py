@@ -11,8 +11,11 @@ Alignment (what :func:`compare` does before any metric)
    simulation with a 25 kHz measurement on the simulation's own grid would credit the simulation
    with peaks the DAQ cannot see.
 2. **Steady-state window.**  The same time window ``(t0, t1)`` [s] is applied to every record's own
-   time coordinate; by default ``t0 = settle`` (0.02 s: the simulator starts from rest and its AMB
-   loop needs a few milliseconds to settle) and ``t1`` = the end of the record.
+   time coordinate; by default ``t0 = settle`` (0.02 s) and ``t1`` = the end of the record.  0.02 s
+   is enough only for the frequency-domain force laws (slowest closed-loop time constant 1.5 ms with
+   ``stiffness_damping``); the PID laws' integral mode decays with ~0.14 s, so a simulation with
+   ``pid``/``pid_nonlinear`` started from rest needs a run-in (the CLI simulates 1 s first,
+   ``--run-in``) or a later window.
 3. **Whole revolutions, 1X phase reference.**  Each record is cut to whole revolutions, from one
    keyphasor mark (``rotor_angle`` = 0 mod 2 pi, the shaft angle for a simulation) to a later one, and
    all records keep the same number of revolutions (the smallest available), so that window
