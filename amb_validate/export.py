@@ -40,13 +40,12 @@ import datetime as _dt
 import json
 import math
 import os
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from amb_validate._atomic import atomic_output
 from amb_validate.errors import InputError
 
 __all__ = ["write_recording", "write_tdms", "write_lvm", "atomic_output", "output_format", "FORMATS", "LVM_DIGITS"]
@@ -144,32 +143,6 @@ def write_lvm(ds: xr.Dataset, path, *, overwrite: bool = False, operator: str = 
             fh.write(header)
             _write_lvm_rows(fh, time, values)
     return target
-
-
-@contextmanager
-def atomic_output(target: Path):
-    """Yield a temporary path in ``target``'s folder; on success it replaces ``target`` (os.replace).
-
-    On any error the temporary file is removed and ``target`` is left untouched.
-    """
-    target = Path(target)
-    if not target.parent.is_dir():
-        raise InputError(f"{target}: output folder {target.parent} does not exist")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the permissions open() would
-    try:
-        yield tmp
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-        index = tmp.with_name(tmp.name + "_index")  # npTDMS never writes one, but be tidy
-        if index.exists():
-            index.unlink()
 
 
 # --- checks ----------------------------------------------------------------------------------------

@@ -4,9 +4,9 @@ reader never sees half a file and an interrupted run leaves no partial output (n
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
+from amb_validate._atomic import write_atomic, write_netcdf_atomic  # noqa: F401  (the one implementation)
 from amb_validate.errors import InputError
 
 
@@ -24,59 +24,4 @@ def output_dir(directory) -> Path:
     return d
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _publish(tmp: str, path: Path) -> None:
-    """Give the temp file the permissions a plain ``open(path, "w")`` would (mkstemp makes it 0600),
-    then move it into place."""
-    os.chmod(tmp, 0o666 & ~_umask())
-    os.replace(tmp, path)
-
-
-def write_atomic(path, data, *, protected=()) -> Path:
-    """Write ``data`` (bytes or str, UTF-8) to ``path`` atomically.
-
-    ``protected`` is a collection of resolved paths (the inputs) that must never be overwritten.
-    """
-    path = Path(path)
-    if path.resolve() in set(protected):
-        raise InputError(f"{path}: refusing to overwrite an input file; choose another output directory")
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        _publish(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def write_netcdf_atomic(ds, path, *, protected=()) -> Path:
-    """``ds.to_netcdf`` to a temporary file in the target folder, then ``os.replace``."""
-    path = Path(path)
-    if path.resolve() in set(protected):
-        raise InputError(f"{path}: refusing to overwrite an input file; choose another output directory")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp)
-        _publish(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+__all__ = ["output_dir", "write_atomic", "write_netcdf_atomic"]

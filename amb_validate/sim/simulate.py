@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time as _time
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -21,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_validate._atomic import write_netcdf_atomic
 from amb_validate.errors import AmbValidateWarning, InputError, ParameterError, SolverError
 from amb_validate.model import amb as amb_eq
 from amb_validate.model.contact import initial_state, pinned_offset, state_layout
-from amb_validate.model.params import ModelOptions, Params, load_params
+from amb_validate.model.params import ModelOptions, Params
 from amb_validate.model.rotor import planes_from_centre
 from amb_validate.sim import kernels as K
 
@@ -288,21 +287,7 @@ class SimulationResult:
 
     def save(self, path) -> Path:
         """Write :meth:`to_dataset` as netCDF atomically (temporary file in the target folder, then rename)."""
-        path = Path(path)
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise InputError(f"{path}: output folder {folder} does not exist")
-        ds = self.to_dataset()
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        try:
-            ds.to_netcdf(tmp)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return write_netcdf_atomic(self.to_dataset(), path)
 
     def plot(self, **kwargs):
         """Trace of left x [µm] and the left orbit; see :func:`amb_validate.plot.simulation.plot_simulation`."""
