@@ -55,6 +55,20 @@ def main(argv=None):
     cli.main(args=argv, prog_name="amb-validate")
 
 
+def _parse_model_options(items, flag: str = "--option") -> dict:
+    """``NAME=VALUE`` strings -> dict of model options (``ModelOptions``); true/false become booleans."""
+    from amb_validate.errors import ParameterError
+
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ParameterError(f"{flag} {item!r}: expected NAME=VALUE, e.g. amb_force_law=pid_nonlinear")
+        text = value.strip()
+        out[name.strip()] = {"true": True, "false": False}.get(text.lower(), text)
+    return out
+
+
 # --- commands -------------------------------------------------------------------------------
 # Each command: @cli.command(...) + @_clean_errors, options parsed here, work done by the library.
 # (Edit only your own command's block; add new ones above the END marker with str_replace.)
@@ -164,24 +178,9 @@ def _parse_tolerances(items) -> dict:
     return out
 
 
-def _parse_model_options(items) -> dict:
-    """``KEY=VALUE`` model options (``amb_validate.model.params.ModelOptions``); true/false are booleans."""
-    from amb_validate.errors import InputError
-
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip() or not value.strip():
-            raise InputError(f"--model-option {item!r}: expected KEY=VALUE, e.g. amb_force_law=pid_nonlinear")
-        value = value.strip()
-        out[key.strip()] = {"true": True, "false": False}.get(value.lower(), value)
-    return out
-
-
 def _read_record(path, rig, rpm):
     """A file as a common-data-model Dataset: netCDF files holding ``displacement`` as they are, raw
     recordings (TDMS/LVM/CSV, volts) through the rig file."""
-    from pathlib import Path
 
     import xarray as xr
 
@@ -305,7 +304,6 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
     Exit status: 0 done (tolerances met or none given), 1 a tolerance is
     exceeded, 2 bad input.
     """
-    import json as _json
 
     from tqdm import tqdm
 
@@ -322,7 +320,7 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
         raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
     if not run_in >= 0:
         raise InputError(f"--run-in {run_in:g}: must be a time >= 0 [s]")
-    model_options = _parse_model_options(model_option_items)
+    model_options = _parse_model_options(model_option_items, "--model-option")
     if model_options and not run_sim:
         raise InputError("--model-option needs --sim (it changes the model that is run)")
     if measured_without_blocks and (baseline_path or not run_sim):
@@ -385,20 +383,6 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
 
 
 # --- synth (owner: rig emulator) ---
-
-
-def _parse_model_options(pairs) -> dict:
-    """``NAME=VALUE`` strings → dict; ``true``/``false`` become booleans."""
-    from amb_validate.errors import ParameterError
-
-    out = {}
-    for pair in pairs:
-        name, sep, value = pair.partition("=")
-        if not sep or not name.strip():
-            raise ParameterError(f"--option {pair!r}: expected NAME=VALUE, e.g. amb_force_law=pid")
-        text = value.strip()
-        out[name.strip()] = {"true": True, "false": False}.get(text.lower(), text)
-    return out
 
 
 @cli.command("synth")
@@ -474,20 +458,6 @@ def synth(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per
 # --- simulate (owner: simulator) ---
 
 
-def _simulate_option_pairs(items) -> dict:
-    """``--option NAME=VALUE`` strings -> dict for ``load_params(options=...)``; true/false -> bool."""
-    from amb_validate.errors import ParameterError
-
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise ParameterError(f"--option {item!r}: expected NAME=VALUE, e.g. holes_rotate=false")
-        text = value.strip()
-        out[name.strip()] = {"true": True, "false": False}.get(text.lower(), text)
-    return out
-
-
 @cli.command("simulate")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Model parameter file (TOML); default data/params/paper.toml.")
@@ -521,7 +491,7 @@ def simulate_command(params_path, rpm, t_end, no_blocks, option_items, sample_ra
         raise InputError(f"{out.absolute()}: file exists; choose another name or pass --overwrite")
     if params_path is not None and out.absolute() == Path(params_path).absolute():
         raise InputError(f"{out.absolute()}: --out would overwrite the parameter file")
-    params = load_params(params_path, options=_simulate_option_pairs(option_items) or None)
+    params = load_params(params_path, options=_parse_model_options(option_items) or None)
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
                       atol=atol, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
     result.save(out)
