@@ -194,7 +194,8 @@ def _read_record(path, rig, rpm):
         try:
             ds = xr.load_dataset(p)
         except (OSError, ValueError) as exc:
-            raise FormatError(f"{p}: cannot be read as netCDF ({exc})") from None
+            reason = " ".join(str(exc).split())  # xarray's messages span lines: keep the error one line
+            raise FormatError(f"{p}: cannot be read as netCDF ({reason[:200]})") from None
         if "displacement" not in ds.variables:
             raise InputError(f"{p}: netCDF file has no 'displacement' variable (not a record in the common data model)")
         if ds.attrs.get("source_file") and ds.attrs["source_file"] != str(p):
@@ -236,6 +237,7 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
     if run_in <= 0:
         return sim.simulate_matched(record, params, blocks=blocks, rpm=speed).to_dataset()
     fs = (t.size - 1) / (t[-1] - t[0])
+    sim.check_sample_count(int(round(run_in * fs)) + t.size, f"--run-in {run_in:g} s + the record at {fs:g} Hz")
     n_run = int(round(run_in * fs))
     t_out = np.concatenate([np.arange(n_run) / fs, n_run / fs + (t - t[0])])
     ds = sim.simulate(params, rpm=speed, t_out=t_out, blocks=blocks).to_dataset()
@@ -318,8 +320,8 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
     tolerances = _parse_tolerances(tolerance_items)
     if tolerances and not (run_sim or simulated_path):
         raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
-    if not run_in >= 0:
-        raise InputError(f"--run-in {run_in:g}: must be a time >= 0 [s]")
+    if not (run_in >= 0 and run_in < float("inf")):
+        raise InputError(f"--run-in {run_in:g}: must be a finite time >= 0 [s]")
     model_options = _parse_model_options(model_option_items, "--model-option")
     if model_options and not run_sim:
         raise InputError("--model-option needs --sim (it changes the model that is run)")
@@ -424,6 +426,10 @@ def synth(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
+    if rig_out and _Path(rig_out).absolute() == out_path.absolute():
+        raise InputError(f"{out_path.absolute()}: --out and --rig-out name the same file")
+    if params_file and any(_Path(t).absolute() == _Path(params_file).absolute() for t in [out, rig_out] if t):
+        raise InputError(f"{_Path(params_file).absolute()}: an output would overwrite the parameter file --params")
     for target in [out_path] + ([_Path(rig_out)] if rig_out else []):  # before the simulation, not after
         if not target.absolute().parent.is_dir():
             raise InputError(f"{target.absolute()}: output folder {target.absolute().parent} does not exist")

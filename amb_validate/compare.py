@@ -427,6 +427,14 @@ def _check_layout(ds, role) -> None:
     if set(ds["displacement"].dims) != {"time", "plane", "axis"}:
         raise InputError(f"{_name(ds, role)}: displacement must have dims (time, plane, axis), "
                          f"has {ds['displacement'].dims}")
+    units = ds["displacement"].attrs.get("units")
+    if units is not None and str(units) != "m":  # the common data model is in metres (DESIGN.md)
+        raise InputError(f"{_name(ds, role)}: displacement is in {units!r}; the common data model is in "
+                         "metres (units = 'm')")
+    t = np.asarray(ds["time"].values, dtype=float) if "time" in ds.coords else None
+    if t is not None and not (t.size >= 2 and np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+        raise InputError(f"{_name(ds, role)}: time must be finite and strictly increasing with at least 2 "
+                         "samples")
     axes = [str(a) for a in ds["axis"].values]
     if "x" not in axes or "y" not in axes:
         raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")

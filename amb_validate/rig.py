@@ -328,6 +328,7 @@ def emulate_from_displacement(
         Samples clipped at the board's input range; a large relative drift.
     """
     source = str(ds.attrs.get("source_file", "<displacement dataset>"))
+    _check_seed_and_drift(seed, drift_rpm_per_s, source)
     time_in, disp, phi_in, planes = _check_motion(ds, source)
     rate_in = (time_in.size - 1) / (time_in[-1] - time_in[0])
     fs = float(sample_rate) if sample_rate is not None else rate_in
@@ -458,6 +459,7 @@ def emulate(
             raise InputError(f"emulate: {name} must be a positive number, got {value!r}")
     if not (math.isfinite(settle) and settle >= 0):
         raise InputError(f"emulate: settle must be >= 0 s, got {settle!r}")
+    _check_seed_and_drift(seed, drift_rpm_per_s, "emulate")  # before the simulation, not after it
     model_options = {**DEFAULT_OPTIONS, **(options or {})}
     p = _load_params(params, model_options)
     n = int(round(t_end * sample_rate)) + 1
@@ -522,6 +524,19 @@ def _mean_speed(ds, time, phi, speed_rpm, source) -> float:
     if not (math.isfinite(omega) and omega > 0):
         raise InputError(f"{source}: the shaft speed must be positive, got {omega!r} rad/s")
     return omega
+
+
+def _check_seed_and_drift(seed, drift_rpm_per_s, source) -> None:
+    """InputError for a seed numpy's default_rng refuses (negative, not an integer) or a non-finite
+    drift (NaN would pass the drift checks and give an all-zero recording)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"{source}: seed must be an integer >= 0, got {seed!r}")
+    try:
+        drift = float(drift_rpm_per_s)
+    except (TypeError, ValueError):
+        drift = math.nan
+    if not math.isfinite(drift):
+        raise InputError(f"{source}: drift_rpm_per_s must be a finite number of r/min per s, got {drift_rpm_per_s!r}")
 
 
 def _check_drift(alpha, omega0, duration, source) -> None:

@@ -237,6 +237,8 @@ def _check_fields(obj, changes):
     names = {f.name for f in dataclasses.fields(obj)}
     unknown = sorted(set(changes) - names)
     if unknown:
+        if isinstance(obj, ModelOptions):  # what users type (--option, [options]): no class names
+            raise ParameterError(f"unknown model option(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
         raise ParameterError(f"{type(obj).__name__} has no field(s) {', '.join(unknown)}; fields: {', '.join(sorted(names))}")
 
 
@@ -289,6 +291,8 @@ _ASSUMED = {
     "current_limit": "current",
     "initial_rotor_displacement": "length",
 }
+#: the top-level tables a parameter file may have
+_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
              "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
              "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration"}
@@ -325,6 +329,10 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParameterError(f"{file}: not a valid TOML file ({exc})") from None
     src = str(file)
+    unknown = sorted(set(doc) - _SECTIONS)
+    if unknown:  # a misspelt [options] would otherwise silently run the default model
+        raise ParameterError(f"{src}: unknown section(s) {', '.join(f'[{u}]' for u in unknown)}; "
+                             f"allowed: {', '.join(f'[{k}]' for k in sorted(_SECTIONS))}")
 
     t1 = _section_quantities(doc, "table1", _TABLE1, src)
     t2 = _section_quantities(doc, "table2", _TABLE2, src)
@@ -334,8 +342,11 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     file_options = doc.get("options", {})
     if not isinstance(file_options, dict):
         raise ParameterError(f"{src}: [options] must be a table")
-    _check_fields(ModelOptions(), file_options)
-    opts = ModelOptions(**file_options)
+    try:
+        _check_fields(ModelOptions(), file_options)
+        opts = ModelOptions(**file_options)
+    except ParameterError as exc:
+        raise ParameterError(f"{src}: [options]: {exc}") from None
     if isinstance(options, ModelOptions):
         opts = options
     elif options:
@@ -411,15 +422,25 @@ def _assumed_quantities(doc, src):
         for required in ("value", "unit", "range", "reason"):
             if required not in entry:
                 raise ParameterError(f"{src}: [{where}] needs a '{required}' (every assumption states its reason and range)")
-        lo, hi = entry["range"]
+        rng = entry["range"]
+        if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng) and rng[0] <= rng[1]):
+            raise ParameterError(f"{src}: {where}.range must be [low, high] (two numbers, low <= high), got {rng!r}")
+        lo, hi = rng
         raw = entry["value"]
         items = raw if isinstance(raw, list) else [raw]
         for item in items:
-            if not (isinstance(item, (int, float)) and lo <= item <= hi):
+            if not _is_number(item):
+                raise ParameterError(f"{src}: {where} = {item!r} is not a number")
+            if not lo <= item <= hi:
                 raise ParameterError(f"{src}: {where} = {item!r} is outside its plausible range [{lo}, {hi}] {entry['unit']}")
         converted = [quantity_to_si({"value": v, "unit": entry["unit"]}, dimension, key=where, source=src) for v in items]
         values[key] = converted if isinstance(raw, list) else converted[0]
     return values
+
+
+def _is_number(value) -> bool:
+    """A finite int or float from TOML (booleans are not numbers here)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _check_geometry(rotor: RotorParams, src: str) -> None:

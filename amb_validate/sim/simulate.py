@@ -37,6 +37,9 @@ PLANES = ["left", "right"]
 AXES = ["x", "y"]
 #: simulated seconds per kernel call when a progress bar is shown
 CHUNK_SECONDS = 0.005
+#: most output samples one run may ask for (t_end x sample_rate): beyond it the output arrays alone
+#: would take gigabytes (and the run hours), so a typo in --t-end or --sample-rate is refused up front
+MAX_OUTPUT_SAMPLES = 20_000_000
 
 
 class ImpactLogWarning(AmbValidateWarning):
@@ -118,6 +121,7 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
     sqrt((10/9) K_s δ₀^(1/9) / m_s) under the centrifugal preload δ₀ (≈ 70 kHz at 12 000 r/min) —
     weighing velocity errors like position errors of the fastest block motion.
     """
+    check_tolerances(rtol, atol)
     layout = state_layout(params, blocks=blocks)
     w_ref = max(omega, 2 * math.pi * 10.0)
     lc = params.rotor.sensor_half_span
@@ -376,7 +380,30 @@ def sample_times(t_end: float, sample_rate: float) -> np.ndarray:
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ParameterError(f"t_end must be positive, got {t_end!r} s")
     n = int(round(t_end * sample_rate))
+    check_sample_count(n + 1, f"t_end {t_end:g} s at {sample_rate:g} Hz")
     return np.arange(n + 1) / float(sample_rate)
+
+
+def check_sample_count(n: int, what: str) -> None:
+    """ParameterError unless ``2 <= n <= MAX_OUTPUT_SAMPLES`` output samples (``what`` says where they come from)."""
+    if n < 2:
+        raise ParameterError(f"{what} gives {n} output sample(s); at least 2 are needed (longer t_end or higher rate)")
+    if n > MAX_OUTPUT_SAMPLES:
+        raise ParameterError(f"{what} gives {n:.3g} output samples, more than the limit {MAX_OUTPUT_SAMPLES:.3g} "
+                             f"(~{n * 8 * 6 / 1e9:.3g} GB of output); shorten t_end or lower the sample rate")
+
+
+def check_tolerances(rtol: float, atol: float) -> None:
+    """ParameterError unless 0 <= rtol < 1 and atol > 0 [m], both finite (NaN or atol <= 0 would never
+    accept a step and hang, rtol < 0 or >= 1 would accept any step and give wrong numbers)."""
+    try:
+        r, a = float(rtol), float(atol)
+    except (TypeError, ValueError):
+        raise ParameterError(f"tolerances must be numbers, got rtol={rtol!r}, atol={atol!r}") from None
+    if not (math.isfinite(r) and 0.0 <= r < 1.0):
+        raise ParameterError(f"rtol must be a relative tolerance 0 <= rtol < 1, got {rtol!r}")
+    if not (math.isfinite(a) and a > 0.0):
+        raise ParameterError(f"atol must be a positive length [m], got {atol!r}")
 
 
 def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = None,
@@ -419,6 +446,7 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
         t_out = np.asarray(t_out, dtype=float)
         if t_out.ndim != 1 or len(t_out) < 2 or not np.all(np.diff(t_out) > 0):
             raise ParameterError("t_out must be a strictly increasing 1-D array of at least 2 times")
+        check_sample_count(len(t_out), "t_out")
         sample_rate = float((len(t_out) - 1) / (t_out[-1] - t_out[0]))
     if t_out[0] < 0:
         raise ParameterError(f"sample times must not be negative, the first is {t_out[0]!r} s")

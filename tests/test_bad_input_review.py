@@ -1,0 +1,202 @@
+"""Bad input found by a new-user review: every case must end in one ``amb-validate: error:`` line and
+exit code 2 (or an InputError subclass from the API) -- no traceback, no hang, no silently wrong
+number, nothing written.  Each test names the input that used to hang, crash or mislead."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from amb_validate.cli import cli
+from amb_validate.compare import compare
+from amb_validate.errors import InputError, ParameterError
+from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
+from amb_validate.sim.simulate import MAX_OUTPUT_SAMPLES, check_sample_count, check_tolerances, sample_times
+
+
+def run(*args):
+    result = CliRunner().invoke(cli, list(map(str, args)))
+    return result.exit_code, result.output, result.exception
+
+
+def assert_one_error_line(code, output, exception, *fragments):
+    assert code == 2, output
+    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
+    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
+    assert len(errors) == 1, output
+    assert "Traceback" not in output
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def record(t, *, units="m"):
+    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
+    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
+                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
+
+
+# --- simulate: tolerances and output size ---------------------------------------------------------
+
+@pytest.mark.parametrize("rtol, atol", [(-1.0, 1e-10), (2.0, 1e-10), (float("nan"), 1e-10),
+                                        (1e-6, 0.0), (1e-6, -1.0), (1e-6, float("nan"))])
+def test_bad_solver_tolerances_are_refused(rtol, atol):
+    # atol <= 0 or NaN never accepted a step (the run hung); rtol < 0 or >= 1 accepted any step
+    # (a different impact count and p-p, silently)
+    with pytest.raises(ParameterError, match="rtol|atol"):
+        check_tolerances(rtol, atol)
+
+
+def test_good_solver_tolerances_pass():
+    check_tolerances(0.0, 1e-10)  # pure absolute control is legitimate
+    check_tolerances(1e-6, 1e-10)
+
+
+@pytest.mark.parametrize("t_end, rate", [(1e6, 50000.0), (0.002, 1e12)])
+def test_huge_output_is_refused_before_allocating(t_end, rate):
+    # used to be numpy's _ArrayMemoryError traceback (or the OOM killer) from np.arange
+    with pytest.raises(ParameterError, match="more than the limit"):
+        sample_times(t_end, rate)
+
+
+def test_fewer_than_two_output_samples_is_refused():
+    with pytest.raises(ParameterError, match="at least 2"):
+        sample_times(0.002, 1.0)
+
+
+def test_sample_count_limit_is_inclusive():
+    check_sample_count(MAX_OUTPUT_SAMPLES, "exactly the limit")
+    with pytest.raises(ParameterError):
+        check_sample_count(MAX_OUTPUT_SAMPLES + 1, "one more")
+
+
+def test_cli_simulate_bad_atol_is_one_line(tmp_path):
+    out = tmp_path / "run.nc"
+    assert_one_error_line(*run("simulate", "--t-end", "0.002", "--atol", "0", "--out", out), "atol")
+    assert not out.exists()
+
+
+def test_cli_simulate_huge_t_end_is_one_line(tmp_path):
+    out = tmp_path / "run.nc"
+    assert_one_error_line(*run("simulate", "--t-end", "1e6", "--out", out), "limit")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("run_in, fragment", [("inf", "--run-in"), ("1e6", "--run-in")])
+def test_cli_compare_unbounded_run_in_is_one_line(tmp_path, run_in, fragment):
+    # inf was an OverflowError, 1e6 a MemoryError, both from the t_out built in the CLI
+    path = tmp_path / "meas.nc"
+    record(np.arange(800) / 10000.0).to_netcdf(path)
+    assert_one_error_line(*run("compare", path, "--sim", "--run-in", run_in), fragment)
+
+
+# --- compare: records that break the common data model ---------------------------------------------
+
+def test_compare_refuses_displacement_not_in_metres():
+    # a record in micrometres used to give "+92 075 438 %" differences
+    t = np.arange(800) / 10000.0
+    with pytest.raises(InputError, match="metres"):
+        compare(record(t), record(t, units="um"))
+
+
+def test_compare_refuses_time_running_backwards():
+    # used to be an IndexError traceback inside the alignment
+    t = np.arange(800) / 10000.0
+    backwards = record(t).isel(time=slice(None, None, -1))
+    with pytest.raises(InputError, match="strictly increasing"):
+        compare(record(t), backwards)
+
+
+def test_cli_unreadable_netcdf_is_one_line(tmp_path):
+    # xarray's "no backend" message spans three lines
+    junk = tmp_path / "junk.nc"
+    junk.write_bytes(np.random.default_rng(0).bytes(3000))
+    meas = tmp_path / "meas.nc"
+    record(np.arange(800) / 10000.0).to_netcdf(meas)
+    code, output, exc = run("compare", meas, "--simulated", junk)
+    assert_one_error_line(code, output, exc, str(junk), "netCDF")
+    assert len(output.strip().splitlines()) == 1
+
+
+# --- parameter files ------------------------------------------------------------------------------
+
+def edited_params(tmp_path, old, new):
+    text = DEFAULT_PARAMS_FILE.read_text()
+    assert text.count(old) >= 1, old
+    path = tmp_path / "params.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_misspelt_options_section_is_refused(tmp_path):
+    # "[option]" used to be ignored: the model silently ran with the default amb_force_law
+    path = edited_params(tmp_path, "[options]\n", "[option]\n")
+    with pytest.raises(ParameterError, match=r"unknown section\(s\) \[option\]"):
+        load_params(path)
+
+
+def test_option_errors_in_the_file_name_the_file(tmp_path):
+    path = edited_params(tmp_path, 'holes_rotate = true', 'holes_rotat = true')
+    with pytest.raises(ParameterError, match=r"params\.toml: \[options\]: unknown model option\(s\) holes_rotat"):
+        load_params(path)
+
+
+def test_unknown_cli_option_says_model_option():
+    with pytest.raises(ParameterError, match=r"unknown model option\(s\) nonsense"):
+        load_params(options={"nonsense": 1})
+
+
+def test_non_numeric_assumption_is_not_called_out_of_range(tmp_path):
+    path = edited_params(tmp_path, "value = 100.0\n", 'value = "abc"\n')
+    with pytest.raises(ParameterError, match="'abc' is not a number"):
+        load_params(path)
+
+
+@pytest.mark.parametrize("bad_range", ["5", "[1.0, 2.0, 3.0]", '["a", "b"]', "[150.0, 60.0]"])
+def test_malformed_assumption_range_is_one_clear_error(tmp_path, bad_range):
+    # "range = 5" used to be a TypeError traceback (cannot unpack)
+    path = edited_params(tmp_path, "range = [60.0, 150.0]", f"range = {bad_range}")
+    with pytest.raises(ParameterError, match=r"range must be \[low, high\]"):
+        load_params(path)
+
+
+# --- synth ----------------------------------------------------------------------------------------
+
+def test_synth_negative_seed_is_one_line(tmp_path):
+    # numpy's "expected non-negative integer" traceback
+    out = tmp_path / "rec.tdms"
+    assert_one_error_line(*run("synth", "--t-end", "0.01", "--settle", "0", "--seed", "-1", "--out", out), "seed")
+    assert not out.exists()
+
+
+def test_synth_nan_drift_is_refused(tmp_path):
+    # NaN drift passed the drift checks and wrote a recording of zeros
+    out = tmp_path / "rec.tdms"
+    assert_one_error_line(*run("synth", "--t-end", "0.01", "--settle", "0", "--drift-rpm-per-s", "nan",
+                               "--out", out), "drift")
+    assert not out.exists()
+
+
+def test_synth_rig_out_equal_to_out_is_refused_before_writing(tmp_path):
+    # used to write the recording, then fail on the rig file with exit 2 (a half-done run)
+    out = tmp_path / "rec.tdms"
+    assert_one_error_line(*run("synth", "--t-end", "0.01", "--settle", "0", "--out", out, "--rig-out", out),
+                          "--rig-out")
+    assert not out.exists()
+
+
+def test_synth_never_overwrites_its_parameter_file(tmp_path):
+    params = tmp_path / "paper.toml"
+    shutil.copy(DEFAULT_PARAMS_FILE, params)
+    before = params.read_bytes()
+    assert_one_error_line(*run("synth", "--t-end", "0.01", "--settle", "0", "--params", params,
+                               "--out", tmp_path / "rec.tdms", "--rig-out", params, "--overwrite"),
+                          "parameter file")
+    assert params.read_bytes() == before
+    assert not (tmp_path / "rec.tdms").exists()
