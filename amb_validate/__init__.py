@@ -17,6 +17,7 @@ _LAZY = {
     "read_csv": "amb_validate.io.csv",
     "load_rig": "amb_validate.calibration",
     "to_displacement": "amb_validate.calibration",
+    "read_displacement": "amb_validate.calibration",
     "load_params": "amb_validate.model.params",
     "simulate": "amb_validate.sim.simulate",
     "simulate_matched": "amb_validate.sim.simulate",

@@ -63,6 +63,7 @@ __all__ = [
     "Rig",
     "load_rig",
     "to_displacement",
+    "read_displacement",
     "quality_flags",
     "channel_flags",
     "speed_from_metadata",
@@ -845,8 +846,23 @@ def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
 _ROTATE_BLOCK = 1 << 15
 
 
-def _rotate(rig: Rig, volts: dict[str, np.ndarray], n: int) -> np.ndarray:
+def _rotate_term(k: float, channel, zero_gap: float) -> tuple:
+    """``(coefficient, samples, offset)`` with ``k * (V - zero_gap) = coefficient * (samples - offset)``.
+
+    ``channel`` is the probe's volts, or ``(codes, (slope, intercept))`` for raw converter codes with
+    ``V = slope * code + intercept``: then ``k * (V - V0) = k * slope * (code - (V0 - intercept) / slope)``,
+    so each block converts its int codes to float in cache and no volts array is ever made.
+    """
+    if isinstance(channel, tuple):
+        codes, (slope, intercept) = channel
+        return k * slope, codes, (zero_gap - intercept) / slope
+    return k, channel, zero_gap
+
+
+def _rotate(rig: Rig, volts: dict, n: int) -> np.ndarray:
     """displacement[time, plane, axis] [m] from the probe voltages (vectorised, NaN stays NaN).
+
+    ``volts[channel]`` is an array [V] or ``(int codes, (slope, intercept))`` (see :func:`_rotate_term`).
 
     Each output series is ``sum_j c_j * (V_j - V0_j)`` with ``c_j = M[axis, j] * sign_j / S_j`` (M from
     :meth:`Rig.inverse_projection`); a zero coefficient drops its term, so a NaN in the other probe does
@@ -862,7 +878,7 @@ def _rotate(rig: Rig, volts: dict[str, np.ndarray], n: int) -> np.ndarray:
         pair = (rig.probe(plane, "x"), rig.probe(plane, "y"))
         m = rig.inverse_projection(plane)
         for ia in range(2):
-            terms = [(c * p.sign / p.sensitivity, volts[p.channel], p.zero_gap_voltage)
+            terms = [_rotate_term(c * p.sign / p.sensitivity, volts[p.channel], p.zero_gap_voltage)
                      for c, p in zip(m[ia], pair) if c != 0.0]
             series.append((out[ip, ia], terms))
     scratch = np.empty(min(n, _ROTATE_BLOCK), dtype=float)
@@ -913,18 +929,29 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     RigError
         The rig's channels are on different time bases / have different lengths.
     """
+    return _to_displacement(raw, rig, speed_rpm, warn, from_codes=False, stacklevel=3)
+
+
+def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_codes: bool,
+                     stacklevel: int) -> xr.Dataset:
+    """:func:`to_displacement`; ``from_codes``: every rig channel holds raw codes with a linear NI scale
+    chain (:func:`_plain_code_scale`) and the probes are calibrated from the codes.  ``stacklevel`` of
+    the warnings is that of the public caller (which calls this directly)."""
     source = str(raw.attrs.get("source_file", "<dataset>"))
     _check_channels(raw, rig, source)
     probe_names = [p.channel for p in rig.probes]
     dim, time = _common_time(raw, list(rig.channels), rig, source)
     n = time.size
 
-    _check_volts(raw, rig, source)
-    loaded = {name: _channel_volts(raw, name, source) for name in rig.channels}  # each read once (lazy files)
-    volts = {name: item[0] for name, item in loaded.items()}
-    flags = {name: _flags_of(raw, name, item, rig) for name, item in loaded.items()}
+    if from_codes:
+        volts, flags = _load_codes(raw, rig)
+    else:
+        _check_volts(raw, rig, source)
+        loaded = {name: _channel_volts(raw, name, source) for name in rig.channels}  # each read once (lazy files)
+        volts = {name: item[0] for name, item in loaded.items()}
+        flags = {name: _flags_of(raw, name, item, rig) for name, item in loaded.items()}
     if warn:
-        _warn_flags(source, flags, stacklevel=3)
+        _warn_flags(source, flags, stacklevel=stacklevel + 1)
 
     displacement = _rotate(rig, volts, n)
     data_vars = {
@@ -970,7 +997,7 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
             raise InputError(f"{source}: speed_rpm must be a positive number of r/min, got {speed_rpm!r}")
         if rpm is not None and abs(given - rpm) > 0.01 * rpm:
             warnings.warn(f"{source}: the given speed {given:g} r/min differs from the keyphasor's {rpm:.6g} r/min by more than 1 %",
-                          DataQualityWarning, stacklevel=2)
+                          DataQualityWarning, stacklevel=stacklevel)
         rpm, speed_source = given, "argument"
     if rpm is None:
         rpm = speed_from_metadata(raw)
@@ -985,6 +1012,244 @@ def to_displacement(raw: xr.Dataset, rig: Rig, *, speed_rpm: float | None = None
     ds = xr.Dataset(data_vars, coords=coords, attrs=attrs)
     ds["time"].attrs["units"] = "s"
     return ds
+
+
+# --- calibration straight from raw converter codes -------------------------------------------------
+
+#: widest code span [min, max] whose volts are tabulated for the flags (int16: at most 65536, 0.5 MiB)
+_CODE_TABLE_MAX = 1 << 17
+
+
+#: npTDMS's input source number for "the raw data" (nptdms.scaling.RAW_DATA_INPUT_SOURCE)
+_NI_RAW_INPUT = 0xFFFFFFFF
+
+
+def _linear_chain(attrs) -> tuple[tuple[float, float], ...] | None:
+    """The linear steps ``(slope, intercept)``, first applied first, by which npTDMS turns the channel's
+    raw codes into its scaled values; None unless the chain is made of linear steps only.
+
+    As npTDMS does: the channel's own ``NI_Scale[i]`` chain (npTDMS takes it before the group's or
+    file's) unless ``NI_Scaling_Status`` is ``"scaled"``; the last scale is the output; a step's input is
+    the raw data (no ``Input_Source`` key, or 0xFFFFFFFF) or an earlier scale's output; an input scale
+    without a type is a DAQmx raw scaler, taken as the raw codes when it is scaler 0 (``raw=True``
+    reads accept one scaler only).
+    """
+    n_scales = attrs.get("NI_Number_Of_Scales")
+    if isinstance(n_scales, bool) or not isinstance(n_scales, (int, np.integer)) or n_scales < 1:
+        return None
+    if attrs.get("NI_Scaling_Status", "unscaled") == "scaled":
+        return None
+    steps, index = [], int(n_scales) - 1
+    while True:
+        kind = attrs.get(f"NI_Scale[{index}]_Scale_Type")
+        if kind is None and index == 0 and steps:  # DAQmx scaler 0: the raw codes
+            break
+        if kind != "Linear":
+            return None
+        try:
+            slope = float(attrs[f"NI_Scale[{index}]_Linear_Slope"])
+            intercept = float(attrs[f"NI_Scale[{index}]_Linear_Y_Intercept"])
+            source = int(attrs.get(f"NI_Scale[{index}]_Linear_Input_Source", _NI_RAW_INPUT))
+        except (KeyError, TypeError, ValueError):
+            return None
+        if not (math.isfinite(slope) and math.isfinite(intercept) and slope != 0):
+            return None
+        steps.append((slope, intercept))
+        if source == _NI_RAW_INPUT:
+            break
+        if not 0 <= source < index:  # no loops
+            return None
+        index = source
+    return tuple(reversed(steps))
+
+
+def _plain_code_scale(var) -> tuple[tuple[float, float], ...] | None:
+    """The linear chain (:func:`_linear_chain`) of ``var`` when it holds raw integer codes (a
+    ``raw=True`` read) and the scaled values are in V; else None."""
+    attrs = var.attrs
+    if not np.issubdtype(var.dtype, np.integer) or attrs.get("units") != "counts":
+        return None
+    if str(attrs.get("scaled_units", "")) not in ("V", ""):
+        return None
+    return _linear_chain(attrs)
+
+
+def _codes_to_volts(codes: np.ndarray, chain) -> np.ndarray:
+    """Volts [V] of raw codes with npTDMS's own arithmetic (``data * slope + intercept`` per step), so
+    that the values are bit for bit those of a scaled read."""
+    values = codes
+    for slope, intercept in chain:
+        values = values * slope + intercept
+    return np.asarray(values, dtype=float)
+
+
+def _folded(chain) -> tuple[float, float]:
+    """(slope, intercept) of the chain as one linear map (rounding aside)."""
+    slope, intercept = 1.0, 0.0
+    for s, b in chain:
+        slope, intercept = slope * s, intercept * s + b
+    return slope, intercept
+
+
+def _code_flags(codes: np.ndarray, chain, scale: tuple[float, float] | None, *, input_range, adc_bits: int,
+                linear_range, flat_run_samples) -> dict | None:
+    """:func:`channel_flags` of the volts of ``codes`` (``chain``: :func:`_linear_chain`) as a scaled
+    read gives them (with ``scale`` = :func:`_ni_linear_scale` of the channel and without
+    ``raw_codes``), computed on the codes without making the volts array.
+
+    ``code -> V`` is monotonic in floating point too (rounding is), so the volts extremes are those of
+    the code extremes (min/max of int16 codes: a quarter of the memory traffic).  A threshold test on the
+    volts is translated exactly into a code range through a table of the volts of every code between the
+    extremes.  Returns None (the caller then uses the volts) when that table would be large or two codes
+    share one volts value (then a volts level is not one code).
+    """
+    n = int(codes.size)
+    if n == 0:
+        return None
+    cmin, cmax = int(codes.min()), int(codes.max())
+    if cmax - cmin + 1 > _CODE_TABLE_MAX:
+        return None
+    table = _codes_to_volts(np.arange(cmin, cmax + 1), chain)  # volts of code cmin + i
+    if not np.isfinite(table).all() or np.any(table[1:] == table[:-1]):
+        return None
+    vmin, vmax = float(min(table[0], table[-1])), float(max(table[0], table[-1]))
+    code_of = {float(table[0]): cmin, float(table[-1]): cmax}  # the code of each volts extreme
+
+    def codes_in(selected: np.ndarray) -> np.ndarray | None:
+        """Mask of the samples whose code is selected in the table (a code interval: monotonic)."""
+        idx = np.flatnonzero(selected)
+        if idx.size == 0:
+            return None
+        lo, hi = cmin + int(idx[0]), cmin + int(idx[-1])
+        if lo == cmin:
+            return codes <= hi
+        if hi == cmax:
+            return codes >= lo
+        return (codes >= lo) & (codes <= hi)
+
+    def outside(lo: float, hi: float, inclusive: bool) -> np.ndarray | None:
+        """As in channel_flags: samples <= lo or >= hi (inclusive) / < lo or > hi; None if ruled out."""
+        if inclusive:
+            if not (vmin <= lo or vmax >= hi):
+                return None
+            parts = (codes_in(table <= lo), codes_in(table >= hi))
+        else:
+            if not (vmin < lo or vmax > hi):
+                return None
+            parts = (codes_in(table < lo), codes_in(table > hi))
+        return union(*parts)
+
+    def union(a, b):
+        return b if a is None else a if b is None else a | b
+
+    out: dict = {"samples": n, "nan": _flag_entry(None, n)}  # finite scale: no NaN
+    clipped = None
+    if input_range is not None:
+        edge = input_range - 2.0 * input_range / 2.0**adc_bits
+        clipped = outside(-edge, edge, inclusive=True)
+    if scale is not None:  # as channel_flags: the volts of the extreme codes, half a step inwards
+        lo_code, hi_code = _code_limits(adc_bits)
+        slope, intercept = scale
+        v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
+        clipped = union(clipped, outside(min(v_a, v_b), max(v_a, v_b), inclusive=True))
+    out["clipped"] = _flag_entry(clipped, n)
+
+    saturated = None
+    constant = False
+    if flat_run_samples is not None and n >= flat_run_samples:
+        constant = vmin == vmax
+        for level in () if constant else (vmin, vmax):
+            saturated = union(saturated, _flat_runs_at(codes, code_of[level], flat_run_samples))
+    out["saturated"] = _flag_entry(saturated, n)
+    out["constant"] = _flag_entry(np.ones(n, bool) if constant else None, n, n if constant else None)
+
+    out_of_range = None
+    if linear_range is not None:
+        out_of_range = outside(linear_range[0], linear_range[1], inclusive=False)
+    out["outside_linear_range"] = _flag_entry(out_of_range, n)
+    return out
+
+
+def _load_codes(raw: xr.Dataset, rig: Rig) -> tuple[dict, dict]:
+    """(channels for :func:`_rotate`, flags) of a ``raw=True`` Dataset whose rig channels all have a
+    linear code chain (:func:`_plain_code_scale`): probes stay codes; the keyphasor (one channel) is
+    made volts.  The flags are those a scaled read gives (same ``scale`` for the code limits)."""
+    volts, flags = {}, {}
+    daq = rig.daq
+    for name in rig.channels:
+        codes = raw[name].values
+        chain = _plain_code_scale(raw[name])
+        scale = _ni_linear_scale(raw[name].attrs)  # what _channel_volts gives the flags of a scaled read
+        probe = next((p for p in rig.probes if p.channel == name), None)
+        entry = None
+        if probe is not None:
+            volts[name] = (codes, _folded(chain))
+            entry = _code_flags(codes, chain, scale, input_range=daq.input_range, adc_bits=daq.adc_bits,
+                                linear_range=probe.linear_range, flat_run_samples=daq.flat_run_samples)
+        if entry is None:  # the keyphasor, or codes too wide/degenerate for the code table
+            channel_volts = _codes_to_volts(codes, chain)
+            if probe is None:
+                volts[name] = channel_volts
+            entry = _flags_of(raw, name, (channel_volts, None, scale), rig)
+        flags[name] = entry
+    return volts, flags
+
+
+def _codes_usable(raw: xr.Dataset, rig: Rig) -> bool:
+    return all(name in raw.data_vars and _plain_code_scale(raw[name]) is not None for name in rig.channels)
+
+
+def read_displacement(path, rig, *, speed_rpm: float | None = None, warn: bool = True, **read_kwargs) -> xr.Dataset:
+    """Read a recording and convert it to the common data model: :func:`amb_validate.io.read` +
+    :func:`to_displacement`, with the same result, faster for int16 TDMS files.
+
+    A TDMS file is read as raw codes (``raw=True``); when every rig channel holds integer codes with an
+    NI scaling to V made of linear steps only, the probes are calibrated straight from the codes (no float volts
+    array: less memory and about half the time); otherwise the file is read again, scaled, and goes
+    the usual way.  Other formats are read scaled.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    rig : Rig or str or os.PathLike
+        A :class:`Rig`, or a rig file for :func:`load_rig`.
+    speed_rpm : float, optional
+        As in :func:`to_displacement` [r/min].
+    warn : bool
+        As in :func:`to_displacement`.
+    **read_kwargs
+        Passed to :func:`amb_validate.io.read` (not ``raw``: chosen here).
+
+    Returns
+    -------
+    xarray.Dataset
+        As :func:`to_displacement`.
+
+    Raises
+    ------
+    InputError
+        What :func:`amb_validate.io.read`, :func:`load_rig` and :func:`to_displacement` raise, and
+        ``raw`` given in ``read_kwargs``.
+    """
+    from amb_validate.io import detect_format, read
+
+    if "raw" in read_kwargs:
+        raise InputError(f"{path}: read_displacement chooses raw itself; read the file with "
+                         "amb_validate.io.read(path, raw=...) and call to_displacement instead")
+    if not isinstance(rig, Rig):
+        rig = load_rig(rig)
+    if detect_format(path) == "tdms":
+        with warnings.catch_warnings(record=True) as caught:  # re-emitted below only if this read is kept
+            warnings.simplefilter("always")
+            raw = read(path, raw=True, **read_kwargs)
+        if _codes_usable(raw, rig):
+            for w in caught:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+            return _to_displacement(raw, rig, speed_rpm, warn, from_codes=True, stacklevel=3)
+        raw.close()
+    raw = read(path, **read_kwargs)
+    return _to_displacement(raw, rig, speed_rpm, warn, from_codes=False, stacklevel=3)
 
 
 # --- file summary (amb-validate info) --------------------------------------------------------------

@@ -11,6 +11,8 @@ fresh subprocess so time and memory are isolated:
 * ``nptdms_raw``    ``TdmsFile.read(path)`` only (raw int16 codes, no scaling; for orientation);
 * ``amb_read``      ``amb_validate.read(path)`` (values in memory);
 * ``amb_read_cal``  ``amb_validate.read`` + ``load_rig`` + ``to_displacement`` (4-probe rig);
+* ``amb_read_displacement``  ``load_rig`` + ``read_displacement`` (the same result, calibrated straight
+  from the raw int16 codes: no float volts array);
 * ``amb_lazy_1s``   ``read(path, memory_budget=0)`` (streaming mode) and one 1-s window of all channels.
 
 Each is repeated ``--repeats`` times; the table gives the median wall time, the ratio to ``nptdms``
@@ -109,7 +111,7 @@ def worker(mode: str, tdms_path: str, rig_path: str) -> dict:
     import amb_validate.io.tdms  # noqa: F401  (import cost excluded, as npTDMS's is)
 
     calibration = None
-    if mode == "amb_read_cal":
+    if mode in ("amb_read_cal", "amb_read_displacement"):
         import amb_validate.calibration as calibration
     before = _maxrss_mib()
     start = time.perf_counter()
@@ -127,6 +129,10 @@ def worker(mode: str, tdms_path: str, rig_path: str) -> dict:
         ds = amb_validate.read(tdms_path)
         rig = calibration.load_rig(rig_path)
         out = calibration.to_displacement(ds, rig, warn=False)
+        checksum = float(np.asarray(out["displacement"].values)[-1].sum())
+    elif mode == "amb_read_displacement":
+        rig = calibration.load_rig(rig_path)
+        out = calibration.read_displacement(tdms_path, rig, warn=False)
         checksum = float(np.asarray(out["displacement"].values)[-1].sum())
     elif mode == "amb_lazy_1s":
         with amb_validate.read(tdms_path, memory_budget=0) as ds:
@@ -162,6 +168,14 @@ def _have_calibration() -> bool:
     return hasattr(calibration, "load_rig") and hasattr(calibration, "to_displacement")
 
 
+def _have_read_displacement() -> bool:
+    try:
+        import amb_validate.calibration as calibration
+    except ImportError:
+        return False
+    return hasattr(calibration, "read_displacement")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="record length [s]")
@@ -176,6 +190,8 @@ def main(argv=None) -> None:
     modes = ["nptdms", "nptdms_raw", "amb_read"]
     if _have_calibration():
         modes.append("amb_read_cal")
+        if _have_read_displacement():
+            modes.append("amb_read_displacement")
     else:  # HOOK: calibration not available yet; add "amb_read_cal" once amb_validate.calibration exists
         print("note: amb_validate.calibration.to_displacement not found; timing read only")
     modes.append("amb_lazy_1s")
@@ -197,14 +213,22 @@ def main(argv=None) -> None:
                 results[mode].append(_run(mode, tdms_path, rig_path))
         reference = statistics.median(r["seconds"] for r in results["nptdms"])
         best_reference = min(r["seconds"] for r in results["nptdms"])
-        print(f"{'measurement':<14} {'median [s]':>10} {'ratio':>6} {'min [s]':>8} {'ratio':>6} {'peak mem [MiB]':>15}")
+        print(f"{'measurement':<22} {'median [s]':>10} {'ratio':>6} {'min [s]':>8} {'ratio':>6} {'peak mem [MiB]':>15}")
         for mode in modes:
             t = statistics.median(r["seconds"] for r in results[mode])
             best = min(r["seconds"] for r in results[mode])
             mem = statistics.median(r["peak_mib"] for r in results[mode])
-            print(f"{mode:<14} {t:10.3f} {t / reference:6.2f} {best:8.3f} {best / best_reference:6.2f} {mem:15.0f}")
+            print(f"{mode:<22} {t:10.3f} {t / reference:6.2f} {best:8.3f} {best / best_reference:6.2f} {mem:15.0f}")
         ratio = statistics.median(r["seconds"] for r in results["amb_read"]) / reference
         print(f"amb_read / nptdms = {ratio:.2f} by medians (goal <= 1.5); load average {os.getloadavg()[0]:.1f}")
+        if "amb_read_displacement" in results:  # the two calibrations must give the same last sample
+            a, b = (results[m][0]["checksum"] for m in ("amb_read_cal", "amb_read_displacement"))
+            if abs(a - b) > 1e-12 * max(abs(a), abs(b)):
+                print(f"WARNING: amb_read_cal and amb_read_displacement disagree: {a!r} vs {b!r}")
+        for mode in ("amb_read_cal", "amb_read_displacement"):
+            if mode in results:
+                ratio = statistics.median(r["seconds"] for r in results[mode]) / reference
+                print(f"{mode} / nptdms = {ratio:.2f} by medians (goal for read + calibration <= 1.5)")
 
 
 if __name__ == "__main__":
