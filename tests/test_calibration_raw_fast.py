@@ -249,3 +249,21 @@ def test_lazy_export():
     import amb_validate
 
     assert amb_validate.read_displacement is read_displacement
+
+
+def test_real_daqmx_file_fast_path_equals_volts_path(tmp_path, realdata):
+    """LabVIEW/DAQmx file (``realdata`` fixture, skipped if absent): scale on DAQmx raw scaler 0."""
+    names = ["First  Channel", "Second Chan", "Third Chan", "Fourth Chan"]
+    slots = [("left", "x"), ("left", "y"), ("right", "x"), ("right", "y")]
+    blocks = [
+        f'[[probe]]\nchannel = "Layer Data/{name}"\nplane = "{plane}"\naxis = "{axis}"\n'
+        'sensitivity = { value = 20, unit = "mV/um" }\nzero_gap_voltage = { value = 2.5, unit = "V" }\nsign = -1\n'
+        for name, (plane, axis) in zip(names, slots)
+    ]
+    rig_path = tmp_path / "real_rig.toml"
+    rig_path.write_text("\n".join(blocks), encoding="utf-8")
+    rig = load_rig(rig_path)
+    fast, slow, fast_warnings, slow_warnings, used = calibrate_both(realdata / "daqmx_interleaved_int16.tdms", rig)
+    assert used == [True]
+    assert_same(fast, slow, rounding_bound(rig, 0.0))
+    assert fast_warnings == slow_warnings
