@@ -36,6 +36,10 @@ __all__ = [
 
 #: default hysteresis as a fraction of the signal's span (max - min)
 DEFAULT_HYSTERESIS_FRACTION = 0.1
+#: largest accepted ratio of two consecutive revolution periods.  One missed keyphasor event doubles a
+#: period (ratio 2), an extra one (noise on an edge) splits it (ratio <= 1/2); a shaft's own speed changes
+#: by a few per cent per revolution at most, so 1.8 lies well between the two
+MAX_PERIOD_RATIO = 1.8
 
 
 def default_threshold(signal: np.ndarray) -> tuple[float, float]:
@@ -184,6 +188,27 @@ def mean_speed_rpm(times) -> float:
     return 60.0 * (ev.size - 1) / (ev[-1] - ev[0])
 
 
+def check_revolution_periods(times) -> None:
+    """ChannelError when two consecutive revolution periods differ by more than ``MAX_PERIOD_RATIO``.
+
+    Counting events as revolutions is only right when every revolution fired exactly once; a NaN gap
+    or a dropout on the keyphasor loses events (the angle would then gain 2π over several turns and the
+    speed come out too low), noise on an edge adds some.
+    """
+    periods = np.diff(np.asarray(times, dtype=float))
+    if periods.size < 2:
+        return
+    ratio = periods[1:] / periods[:-1]
+    bad = np.flatnonzero((ratio > MAX_PERIOD_RATIO) | (ratio < 1.0 / MAX_PERIOD_RATIO))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ChannelError(
+            f"keyphasor: irregular revolutions: revolution {k} (from t = {times[k]:.6g} s) lasts "
+            f"{ratio[k - 1]:.3g} x the one before ({bad.size} such jump(s)): missed or extra keyphasor events "
+            "(NaN gaps, dropouts, or threshold/hysteresis/min_interval in the rig file); the shaft angle "
+            "would be wrong")
+
+
 def rotor_angle_from_events(times, time) -> np.ndarray:
     """Unwrapped shaft angle at the sample times, 0 (mod 2π) at every keyphasor event.
 
@@ -206,6 +231,7 @@ def rotor_angle_from_events(times, time) -> np.ndarray:
         raise ChannelError(f"keyphasor: {ev.size} event(s) found, at least 2 are needed for a shaft angle")
     if np.any(np.diff(ev) <= 0):
         raise ChannelError("keyphasor: event times are not strictly increasing")
+    check_revolution_periods(ev)
     turns = np.arange(ev.size, dtype=float)
     angle = np.interp(t, ev, turns)
     # outside the events: linear with the neighbouring revolution's speed (t is increasing, so the
