@@ -234,3 +234,23 @@ def test_clean_keyphasor_and_a_steady_speed_ramp_pass():
     # a run-up from 6000 to 12000 r/min over 20 revolutions: consecutive periods differ by < 4 %
     periods = 60.0 / np.linspace(6000.0, 12000.0, 20)
     check_revolution_periods(np.concatenate(([0.0], np.cumsum(periods))))
+
+
+# --- click's own usage errors ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args, fragment", [
+    (["simulate", "--rpm", "abc", "--out", "x.nc"], "'--rpm'"),
+    (["info", "--bogus", "x.tdms"], "--bogus"),
+    (["info"], "Missing argument 'FILE'"),
+    (["frobnicate"], "frobnicate"),
+])
+def test_click_usage_errors_are_one_line(args, fragment):
+    # click printed three lines (Usage:, Try ..., Error: ...)
+    code, output, exc = run(*args)
+    assert_one_error_line(code, output, exc, fragment)
+    assert len(output.strip().splitlines()) == 1, output
+
+
+def test_synth_out_being_a_directory_is_one_line(tmp_path):
+    code, output, exc = run("synth", "--out", tmp_path)
+    assert_one_error_line(code, output, exc, "'--out'", "is a directory")
