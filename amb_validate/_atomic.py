@@ -40,6 +40,8 @@ def atomic_output(target, *, protected=()):
         raise InputError(f"{target}: refusing to overwrite an input file; choose another output")
     if not folder.is_dir():
         raise InputError(f"{target}: output folder {folder} does not exist")
+    if target.is_dir():  # os.replace would fail at the end, naming the temporary file
+        raise InputError(f"{target}: is a directory; cannot write the output file there")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:

@@ -254,3 +254,16 @@ def test_click_usage_errors_are_one_line(args, fragment):
 def test_synth_out_being_a_directory_is_one_line(tmp_path):
     code, output, exc = run("synth", "--out", tmp_path)
     assert_one_error_line(code, output, exc, "'--out'", "is a directory")
+
+
+# --- outputs --------------------------------------------------------------------------------------
+
+def test_output_file_name_taken_by_a_directory_names_the_target(tmp_path):
+    # the error used to name the temporary file (".report.html.0oecpzvs.tmp: Is a directory")
+    from amb_validate._atomic import write_atomic
+
+    target = tmp_path / "report.html"
+    target.mkdir()
+    with pytest.raises(InputError, match=r"report\.html: is a directory"):
+        write_atomic(target, "x")
+    assert [p.name for p in tmp_path.iterdir()] == ["report.html"]  # no temporary file left behind
