@@ -96,7 +96,7 @@ def to_si(value: float, unit: str, dimension: str, *, key: str = "value", source
     where = f"{source}: " if source else ""
     canonical = normalise_unit(unit)
     if canonical not in _UNITS:
-        raise ParameterError(f"{where}{key}: unknown unit {unit!r}")
+        raise ParameterError(f"{where}{key}: unknown unit {unit!r}; a {dimension} takes {_units_of(dimension)}")
     factor, dim = _UNITS[canonical]
     if dim != dimension:
         raise ParameterError(f"{where}{key}: unit {unit!r} measures {dim}, expected {dimension}")
@@ -107,6 +107,11 @@ def to_si(value: float, unit: str, dimension: str, *, key: str = "value", source
     if not math.isfinite(number):
         raise ParameterError(f"{where}{key}: {value!r} is not finite")
     return number * factor
+
+
+def _units_of(dimension: str) -> str:
+    """The accepted spellings of one dimension, for error messages (e.g. ``V/m, V/mm, mV/um``)."""
+    return ", ".join(k for k, (_, dim) in _UNITS.items() if dim == dimension and k) or "no unit"
 
 
 def quantity_to_si(entry, dimension: str, *, key: str, source: str = "") -> float:

@@ -267,3 +267,11 @@ def test_output_file_name_taken_by_a_directory_names_the_target(tmp_path):
     with pytest.raises(InputError, match=r"report\.html: is a directory"):
         write_atomic(target, "x")
     assert [p.name for p in tmp_path.iterdir()] == ["report.html"]  # no temporary file left behind
+
+
+def test_unknown_unit_lists_the_accepted_ones():
+    # "mm/V" (an inverse sensitivity) used to get only "unknown unit 'mm/V'"
+    from amb_validate.units import to_si
+
+    with pytest.raises(ParameterError, match=r"unknown unit 'mm/V'; a sensitivity takes V/m, mV/um, V/mm"):
+        to_si(50.0, "mm/V", "sensitivity", key="probe[0].sensitivity")
