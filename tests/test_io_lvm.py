@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import amb_validate
-from amb_validate.errors import DataQualityWarning, FormatError
+from amb_validate.errors import DataQualityWarning, FormatError, TruncatedFileWarning
 from amb_validate.io.lvm import read_lvm
 
 
@@ -261,3 +261,30 @@ def test_hypothesis_written_lvm_reads_back(tmp_path_factory, n_channels, n_rows,
         np.testing.assert_array_equal(ds[name].values, values[:, k])
         assert ds[name].attrs["units"] == "V" and ds[name].attrs["Delta_X"] == dx
     np.testing.assert_allclose(ds["time"].values, np.arange(n_rows) * dx, rtol=1e-12)
+
+
+# --- bad-input review: truncated files and header contradictions --------------------------------
+
+
+def test_file_cut_inside_the_last_row_drops_it_and_says_truncated(tmp_path):
+    # regression: a copy cut mid-row kept the cut row ("0." of "0.000635") and gave channels of
+    # different lengths while file_status said "complete"
+    rows = [["0", "1.5", "2.5"], ["0.1", "3.5", "4.5"], ["0.2", "0.000635", "6.5"]]
+    whole = segment("\t", ["a", "b"], ["V", "V"], "0", "0.1", [3, 3], rows)
+    cut = whole[: whole.index("0.000635") + 2]  # ends "...\t0." with no line end
+    path = write_lvm(tmp_path / "cut.lvm", cut)
+    last_line = path.read_text().count("\n") + 1
+    with pytest.warns(TruncatedFileWarning, match=rf"cut\.lvm: truncated: .*line {last_line} .*2 data rows kept"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataQualityWarning)  # Samples 3 vs 2 rows
+            ds = read_lvm(path)
+    np.testing.assert_array_equal(ds["a"].values, [1.5, 3.5])
+    np.testing.assert_array_equal(ds["b"].values, [2.5, 4.5])
+    assert ds.attrs["file_status"].startswith("truncated:")
+    # cut exactly at a line end: nothing is missing from the rows that are there
+    path = write_lvm(tmp_path / "at_line_end.lvm", whole[: whole.index("0.2\t")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TruncatedFileWarning)
+        warnings.simplefilter("ignore", DataQualityWarning)
+        ds = read_lvm(path)
+    assert ds.attrs["file_status"] == "complete" and ds["b"].size == 2

@@ -11,7 +11,9 @@ the same channels).
 
 Empty cells at the end of a column are padding (LabVIEW pads shorter channels) and shorten that
 channel; empty cells inside a column are read as NaN with a DataQualityWarning. A ``Samples`` value
-that disagrees with the rows warns (DataQualityWarning) and the rows are kept.
+that disagrees with the rows warns (DataQualityWarning) and the rows are kept. A last data line
+without a line end is a row cut off by truncation: it is dropped, with a TruncatedFileWarning and
+``file_status = "truncated: ..."`` (every real LVM file we have ends with a line end).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_validate.errors import ChannelError, DataQualityWarning, FormatError
+from amb_validate.errors import ChannelError, DataQualityWarning, FormatError, TruncatedFileWarning
 from amb_validate.io import _common
 from amb_validate.io._files import checked_file, reject_non_recordings, sniff_format
 
@@ -419,7 +421,8 @@ def read_lvm(path, *, channels=None):
     reject_non_recordings(path, data[:64])
     if sniff_format(data[:64]) != "lvm":
         raise FormatError(f"{path}: not an LVM file (does not start with 'LabVIEW Measurement')")
-    lines = _decode(data).splitlines()
+    text = _decode(data)
+    lines = text.splitlines()
     sep = _separator(path, lines)
     file_header, body_start = _read_file_header(path, lines, sep)
     x_columns = file_header.get("X_Columns", "One")
@@ -427,6 +430,7 @@ def read_lvm(path, *, channels=None):
         raise FormatError(f"{path}: broken LVM header: X_Columns {x_columns!r} is not No, One or Multi")
     multi_headings = file_header.get("Multi_Headings", "No").lower() == "yes"
     segments = _read_segments(path, lines, body_start, sep)
+    file_status = _drop_cut_last_row(path, segments, text, len(lines))
     decimal = file_header.get("Decimal_Separator") or _guess_decimal(segments, sep)
     if decimal not in (".", ","):
         raise FormatError(f"{path}: broken LVM header: Decimal_Separator {decimal!r} is not '.' or ','")
@@ -445,7 +449,25 @@ def read_lvm(path, *, channels=None):
     if channels is not None:
         merged = _select(path, merged, [channels] if isinstance(channels, str) else list(channels))
     _warn_notes(path, notes)
-    return _to_dataset(path, merged, file_header, segments, decimal)
+    return _to_dataset(path, merged, file_header, segments, decimal, file_status)
+
+
+def _drop_cut_last_row(path, segments: list[_Segment], text: str, n_lines: int) -> str:
+    """Drop the last data row when the file ends inside it; return the ``file_status`` attribute.
+
+    LabVIEW ends every row with a line end (all real files we have do), so a last data line without
+    one is a row cut off by a truncated copy or an interrupted recording: its last cell may be a cut
+    number ("0." of "0.000635") and later cells are missing, so keeping it would give a wrong value
+    and channels of different lengths.
+    """
+    last = segments[-1]
+    if text.endswith(("\n", "\r")) or not last.rows or last.rows[-1][0] != n_lines:
+        return "complete"
+    line, _cells = last.rows.pop()
+    kept = sum(len(s.rows) for s in segments)
+    status = f"truncated: the file ends inside the data row at line {line} (no line end); row dropped, {kept} data rows kept"
+    _common.warn(f"{path}: {status}", TruncatedFileWarning)
+    return status
 
 
 def _merge_segments(path, per_segment: list[list[_ChannelData]], notes: dict):
@@ -509,7 +531,7 @@ def _warn_notes(path, notes: dict) -> None:
             _common.warn(f"{path}: {text}: {'; '.join(notes[key])}", DataQualityWarning)
 
 
-def _to_dataset(path, merged, file_header, segments, decimal):
+def _to_dataset(path, merged, file_header, segments, decimal, file_status="complete"):
     import xarray as xr
 
     record_x0 = min((ch.x0 for ch, _t in merged), default=0.0)
@@ -535,7 +557,7 @@ def _to_dataset(path, merged, file_header, segments, decimal):
         format="lvm",
         start_time=_start_time(segments[0].header, file_header),
         start_time_zone="local time of the recording computer (the file does not state the zone)",
-        file_status="complete",
+        file_status=file_status,
         n_segments=len(segments),
         decimal_separator=decimal,
     )
