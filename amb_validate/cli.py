@@ -96,6 +96,32 @@ def _parse_model_options(items, flag: str = "--option") -> dict:
     return out
 
 
+def _csv_options(command):
+    """--csv-rate / --csv-channels: what a header-less CSV export does not say about itself."""
+    command = click.option("--csv-channels", "csv_channels", default=None, metavar="NAME,NAME,...",
+                           help="Header-less CSV only: the channel names of the columns, comma-separated.")(command)
+    return click.option("--csv-rate", "csv_rate", type=float, default=None, metavar="HZ",
+                        help="Header-less CSV only: the sample rate [Hz].")(command)
+
+
+def _read_kwargs(path, csv_rate, csv_channels) -> dict:
+    """Keyword arguments of ``amb_validate.io.read`` for ``path``: the CSV options for CSV files only."""
+    from amb_validate.errors import InputError
+    from amb_validate.io import detect_format
+
+    given = csv_rate is not None or csv_channels is not None
+    try:
+        is_csv = detect_format(path) == "csv"
+    except InputError:
+        is_csv = False  # read() reports the file's problem itself
+    if not is_csv:
+        return {}
+    if not given:
+        raise InputError(f"{path}: CSV exports have no header; give --csv-rate HZ and --csv-channels NAME,NAME,...")
+    channels = [c.strip() for c in (csv_channels or "").split(",") if c.strip()]
+    return {"sample_rate": csv_rate, "channels": channels or None}
+
+
 # --- commands -------------------------------------------------------------------------------
 # Each command: @cli.command(...) + @_clean_errors, options parsed here, work done by the library.
 # (Edit only your own command's block; add new ones above the END marker with str_replace.)
@@ -155,8 +181,9 @@ def _info_table(info: dict) -> str:
 @click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
               help="Rig description (TOML): channel roles, DAQ range, linear ranges, speed from the keyphasor.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output (keys: docs/info_json.md).")
+@_csv_options
 @_clean_errors
-def info_command(file, rig_path, as_json):
+def info_command(file, rig_path, as_json, csv_rate, csv_channels):
     """Channels, sample rate, duration, file status, quality flags and speed of a recording FILE."""
     import json
 
@@ -164,7 +191,7 @@ def info_command(file, rig_path, as_json):
     from amb_validate.io import read
 
     rig = load_rig(rig_path) if rig_path else None
-    raw = read(file)
+    raw = read(file, **_read_kwargs(file, csv_rate, csv_channels))
     try:
         info = file_info(raw, rig)
     finally:
@@ -205,7 +232,7 @@ def _parse_tolerances(items) -> dict:
     return out
 
 
-def _read_record(path, rig, rpm):
+def _read_record(path, rig, rpm, read_kwargs=None):
     """A file as a common-data-model Dataset: netCDF files holding ``displacement`` as they are, raw
     recordings (TDMS/LVM/CSV, volts) through the rig file."""
 
@@ -231,13 +258,28 @@ def _read_record(path, rig, rpm):
         if rpm is not None:
             ds.attrs["speed_rpm"] = float(rpm)
         return ds
-    raw = read(p)
+    raw = read(p, **(read_kwargs or {}))
     if "displacement" in raw.variables:
         return raw
     if rig is None:
         raise InputError(f"{p}: is a raw recording in volts; give the rig file with --rig FILE (probe channels "
                          "and sensitivities; recordings made by `amb-validate synth` use data/rigs/emulator_rig.toml)")
-    return to_displacement(raw, rig, speed_rpm=rpm)
+    ds = to_displacement(raw, rig, speed_rpm=rpm)
+    _check_rpm_against_keyphasor(ds, rpm, p)
+    return ds
+
+
+def _check_rpm_against_keyphasor(ds, rpm, path):
+    """--rpm on a recording with a keyphasor: the shaft angle comes from the keyphasor, so a speed that
+    contradicts it would compare the measurement with a simulation at another speed (refused)."""
+    from amb_validate.errors import InputError
+
+    if rpm is None or "speed_per_revolution" not in ds.variables:
+        return
+    measured = float(ds["speed_per_revolution"].mean())
+    if abs(float(rpm) - measured) > 0.01 * measured:
+        raise InputError(f"{path}: --rpm {float(rpm):g} contradicts the keyphasor's {measured:.6g} r/min by more "
+                         "than 1 %; --rpm is for recordings without a keyphasor")
 
 
 def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
@@ -297,7 +339,7 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
               help="Simulated time [s] before the record starts, discarded (the rig ran before it was "
                    "recorded); 0 = start at the record's first sample from the model's initial state.")
 @click.option("--rpm", type=float, default=None,
-              help="Shaft speed [r/min], overriding the keyphasor / file metadata.")
+              help="Shaft speed [r/min] of recordings without a keyphasor (overrides file metadata; must agree with a keyphasor within 1 %).")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] compared in every record (default: from --settle to the end).")
 @click.option("--settle", type=float, default=0.02, show_default=True,
@@ -310,9 +352,11 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Write comparison.json, comparison.nc, PNG figures and report.html here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
+@_csv_options
 @_clean_errors
 def compare_command(measured, run_sim, simulated_path, baseline_path, measured_without_blocks, rig_path,
-                    params_path, model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json):
+                    params_path, model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json,
+                    csv_rate, csv_channels):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -326,7 +370,7 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
       nothing                a summary of MEASURED alone
     Records are aligned on a common steady-state window of whole keyphasor
     revolutions at a common sample rate; differences are simulated relative to
-    measured.  Raw recordings (TDMS/LVM/CSV) need --rig; netCDF records in the
+    measured.  Raw recordings (TDMS/LVM, and CSV with --csv-rate/--csv-channels) need --rig; netCDF records in the
     common data model (e.g. a saved simulation) do not.
 
     \b
@@ -363,16 +407,16 @@ def compare_command(measured, run_sim, simulated_path, baseline_path, measured_w
 
         step("reading")
         rig = load_rig(rig_path) if rig_path else None
-        meas = _read_record(measured, rig, rpm)
+        meas = _read_record(measured, rig, rpm, _read_kwargs(measured, csv_rate, csv_channels))
         bar.update(1)
         base = sim = base_sim = None
         params = None
         if baseline_path:
             step("reading baseline")
-            base = _read_record(baseline_path, rig, rpm)
+            base = _read_record(baseline_path, rig, rpm, _read_kwargs(baseline_path, csv_rate, csv_channels))
             bar.update(1)
         if simulated_path:
-            sim = _read_record(simulated_path, rig, rpm)
+            sim = _read_record(simulated_path, rig, rpm, _read_kwargs(simulated_path, csv_rate, csv_channels))
         if run_sim:
             from amb_validate.model.params import load_params
 

@@ -440,7 +440,7 @@ def _check_layout(ds, role) -> None:
         raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")
     if "rotor_angle" not in ds.variables and ds.attrs.get("speed_rpm") is None:
         raise InputError(f"{_name(ds, role)}: the {role} record has neither 'rotor_angle' nor a "
-                         "'speed_rpm' attribute; revolutions cannot be found (give the speed)")
+                         "'speed_rpm' attribute; revolutions cannot be found (give the speed: --rpm on the command line)")
 
 
 def _labels(ds):
