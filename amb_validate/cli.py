@@ -266,7 +266,22 @@ def _read_record(path, rig, rpm, read_kwargs=None):
                          "and sensitivities; recordings made by `amb-validate synth` use data/rigs/emulator_rig.toml)")
     ds = to_displacement(raw, rig, speed_rpm=rpm)
     _check_rpm_against_keyphasor(ds, rpm, p)
+    _refuse_dead_probes(ds, rig, p)
     return ds
+
+
+def _refuse_dead_probes(ds, rig, path):
+    """A probe channel holding one value throughout (dead, unplugged or railed) gives no displacement:
+    its plane's metrics would be numbers about nothing, so the comparison stops here."""
+    import json
+
+    from amb_validate.errors import ChannelError
+
+    flags = json.loads(ds.attrs.get("quality_flags") or "{}")
+    dead = [p.channel for p in rig.probes if (flags.get(p.channel, {}).get("constant") or {}).get("count")]
+    if dead:
+        raise ChannelError(f"{path}: probe channel(s) {', '.join(map(repr, dead))} hold one constant value "
+                           "(dead, unplugged or railed probe): nothing to compare")
 
 
 def _check_rpm_against_keyphasor(ds, rpm, path):

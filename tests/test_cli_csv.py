@@ -71,3 +71,14 @@ def test_rpm_contradicting_the_keyphasor_is_refused(tmp_path):
     r = run("compare", rec, "--rig", rig, "--rpm", 6000, "--sim")
     assert r.exit_code == 2
     assert "contradicts the keyphasor" in r.stderr
+
+
+def test_a_dead_probe_stops_the_comparison(tmp_path):
+    raw, rig = _emulated(tmp_path)
+    name = "Displacement/left_x"
+    assert name in raw.data_vars
+    raw[name] = raw[name] * 0 + 10.4  # railed at the top of the NI-9215 range for the whole record
+    rec = write_recording(raw, tmp_path / "dead.tdms")
+    r = run("compare", rec, "--rig", rig)
+    assert r.exit_code == 2
+    assert "left_x" in r.stderr and "constant" in r.stderr
