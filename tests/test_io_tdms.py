@@ -370,3 +370,29 @@ def test_segment_length_never_written_reads_to_the_end_and_warns(realdata, tmp_p
         ds = amb_validate.read(path)
     assert_matches_nptdms(ds, path)
     assert ds.sizes["time"] == 3500  # every sample is still there
+
+
+# --- bad-input review ---------------------------------------------------------------------------
+
+
+def test_cut_in_first_of_consecutive_channels_names_the_lost_ones(tmp_path):
+    # regression: channels stored one after another (not interleaved) after the cut got no values and
+    # were dropped silently while the warning said "recovered N samples per channel"
+    n = 100
+    chans = [("g", name, np.arange(n, dtype=np.float64) + k, {"wf_increment": 1e-3}) for k, name in enumerate("abc")]
+    whole = write(tmp_path / "whole.tdms", chans).read_bytes()
+    (start, data_start, end), = segment_layout(whole)
+    assert end - data_start == 3 * n * 8  # a, b, c one after another
+    path = tmp_path / "cut.tdms"
+    path.write_bytes(whole[: data_start + (n // 2) * 8 + 3])  # inside channel a: 50 whole values
+    with pytest.warns(TruncatedFileWarning) as record:
+        ds = amb_validate.read(path)
+    message = " ".join(str(w.message) for w in record if issubclass(w.category, TruncatedFileWarning))
+    assert re.search(r"cut\.tdms: truncated: .*no samples recovered for 2 channel\(s\), left out: 'g/b', 'g/c'", message)
+    assert "'g/b', 'g/c'" in ds.attrs["file_status"]
+    assert list(ds.data_vars) == ["g/a"]
+    np.testing.assert_array_equal(ds["g/a"].values, np.arange(n // 2))
+    with pytest.raises(ChannelError, match=r"cut\.tdms: channel 'g/b' has no samples in the file \(lost by truncation\)"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TruncatedFileWarning)
+            amb_validate.read(path, channels=["g/b"])

@@ -6,7 +6,8 @@ npTDMS parses the file and scales the values; this module adds what npTDMS leave
   :class:`~amb_validate.errors.ScalingError`, unless ``raw=True`` is asked for;
 * a truncated file (npTDMS logs about an incomplete last segment, or says nothing at all when the
   file ends inside a segment lead-in) becomes a :class:`~amb_validate.errors.TruncatedFileWarning`
-  that says how many samples were recovered, and ``Dataset.attrs["file_status"]``.
+  that says how many samples were recovered and which channels got none (those are left out), and
+  ``Dataset.attrs["file_status"]``;
 
 Both are found by capturing the ``nptdms`` loggers during the read and by walking the 28-byte segment
 lead-ins ourselves (:func:`scan_segments`).
@@ -251,15 +252,20 @@ def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
     return np.dtype(np.float64), False
 
 
-def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str]]:
-    """All numeric channels with data, in file order; plus notes about skipped channels."""
-    described, skipped = [], []
+def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str], list[str]]:
+    """All numeric channels with data, in file order; notes about skipped channels; names of empty ones.
+
+    Channels without a single value are left out (a Dataset variable of length 0 helps nobody); their
+    names are returned so a truncated file can say which channels it lost.
+    """
+    described, skipped, empty = [], [], []
     for group in tdms.groups():
         for channel in group.channels():
             name = f"{group.name}/{channel.name}"
             with capture_nptdms_log() as log:
                 length = len(channel)
                 if length == 0:
+                    empty.append(name)
                     continue
                 dtype = None if channel.dtype is None else np.dtype(channel.dtype)
                 if dtype is None or dtype.kind not in "iuf":
@@ -282,10 +288,10 @@ def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str]
                     attrs=attrs,
                 )
             )
-    return described, skipped
+    return described, skipped, empty
 
 
-def _select(path, described: list[_Channel], wanted) -> list[_Channel]:
+def _select(path, described: list[_Channel], wanted, lost=()) -> list[_Channel]:
     """Keep the channels the user named (``"group/channel"``, or a channel name unique in the file)."""
     if wanted is None:
         return described
@@ -304,6 +310,8 @@ def _select(path, described: list[_Channel], wanted) -> list[_Channel]:
         else:
             available = ", ".join(repr(n) for n in by_name) or "none"
             problem = "is ambiguous" if item in by_short else "is not in the file"
+            if item in lost or any(n.rsplit("/", 1)[-1] == item for n in lost):
+                problem = "has no samples in the file (lost by truncation)"
             raise ChannelError(f"{path}: channel {item!r} {problem}; channels: {available}")
     return chosen
 
@@ -510,7 +518,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     import xarray as xr
 
     try:
-        described, skipped = _describe_channels(path, tdms, raw)
+        described, skipped, empty = _describe_channels(path, tdms, raw)
     except (ScalingError, ChannelError, FormatError):
         raise
     except Exception as exc:
@@ -518,7 +526,9 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     if not described:
         status = f" ({scan.problem})" if scan.problem else ""
         raise FormatError(f"{path}: TDMS file holds no numeric channel data{status}")
-    chosen = _select(path, described, channels)
+    # In a cut file, channels stored after the cut have no values at all: name them, never drop silently.
+    lost = empty if (scan.problem is not None or _truncation_messages(open_log)) else []
+    chosen = _select(path, described, channels, lost)
     _check_sizes_plausible(path, chosen)
 
     needed = sum(c.length * c.dtype.itemsize for c in chosen)
@@ -542,6 +552,9 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
             c.length = lengths[c.name]
         values = _lazy_variables(path, chosen)
     status = _status_text(scan, truncation_notes, lengths, tdms)
+    lost = empty if truncated else []
+    if lost:
+        status += f"; no samples recovered for {len(lost)} channel(s), left out: {', '.join(repr(n) for n in lost)}"
 
     record_start = min((c.start for c in chosen if c.start is not None), default=None)
     bases = _common.TimeBases()
