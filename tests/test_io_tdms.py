@@ -396,3 +396,17 @@ def test_cut_in_first_of_consecutive_channels_names_the_lost_ones(tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedFileWarning)
             amb_validate.read(path, channels=["g/b"])
+
+
+def test_number_of_scales_without_scale_properties_is_a_scaling_error(tmp_path):
+    # regression: gave "corrupt TDMS metadata (TypeError: 'NoneType' object is not subscriptable)"
+    codes = np.arange(10, dtype=np.int16)
+    path = write(tmp_path / "noscale.tdms", [("g", "c", codes, {"NI_Number_Of_Scales": 2, "wf_increment": 1e-3})])
+    with pytest.raises(
+        ScalingError,
+        match=r"noscale\.tdms: channel 'g/c' has NI_Number_Of_Scales = 2 but no NI_Scale\[0\]_Scale_Type, "
+        r"NI_Scale\[1\]_Scale_Type properties .*raw=True",
+    ):
+        amb_validate.read(path)
+    ds = amb_validate.read(path, raw=True)  # the codes themselves are intact
+    np.testing.assert_array_equal(ds["g/c"].values, codes)

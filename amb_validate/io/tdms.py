@@ -252,6 +252,45 @@ def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
     return np.dtype(np.float64), False
 
 
+def _missing_scale_properties(channel, group, tdms) -> tuple[int, list[str]]:
+    """``(NI_Number_Of_Scales, missing NI_Scale[i]_Scale_Type names)`` of the scaling that applies.
+
+    Like npTDMS: the channel's scaling, else the group's, else the file's; a scaling whose status is
+    "scaled" is not applied. npTDMS takes a scale without a type as a DAQmx raw scaler, so a plain
+    channel with such a gap fails deep inside npTDMS (TypeError/KeyError) instead of naming it.
+    """
+    for properties in (channel.properties, group.properties, tdms.properties):
+        try:
+            count = int(properties.get("NI_Number_Of_Scales", 0))
+        except (TypeError, ValueError):
+            continue
+        if count <= 0:
+            continue
+        if properties.get("NI_Scaling_Status", "unscaled") == "scaled":
+            return count, []
+        keys = [f"NI_Scale[{i}]_Scale_Type" for i in range(count)]
+        return count, [k for k in keys if k not in properties]
+    return 0, []
+
+
+def _declared_dtype(path, name, channel, group, tdms, raw: bool):
+    """npTDMS's dtype of the channel's values; a ScalingError naming missing scale properties."""
+    try:
+        return None if channel.dtype is None else np.dtype(channel.dtype)
+    except (TypeError, KeyError, IndexError):
+        count, missing = _missing_scale_properties(channel, group, tdms)
+        if not missing:
+            raise
+        if raw:  # the scaling is not applied: the raw codes' type is all we need
+            return np.dtype(channel.data_type.nptype)
+        raise ScalingError(
+            f"{path}: channel {name!r} has NI_Number_Of_Scales = {count} but no {', '.join(missing)} "
+            f"propert{'y' if len(missing) == 1 else 'ies'} (and no DAQmx raw scaler to take their place): "
+            "the scaling is incomplete; "
+            "pass raw=True to read the raw codes"
+        ) from None
+
+
 def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str], list[str]]:
     """All numeric channels with data, in file order; notes about skipped channels; names of empty ones.
 
@@ -267,7 +306,7 @@ def _describe_channels(path, tdms, raw: bool) -> tuple[list[_Channel], list[str]
                 if length == 0:
                     empty.append(name)
                     continue
-                dtype = None if channel.dtype is None else np.dtype(channel.dtype)
+                dtype = _declared_dtype(path, name, channel, group, tdms, raw)
                 if dtype is None or dtype.kind not in "iuf":
                     skipped.append(f"{name!r} ({dtype if dtype is not None else 'unknown type'})")
                     continue
