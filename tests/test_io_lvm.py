@@ -288,3 +288,55 @@ def test_file_cut_inside_the_last_row_drops_it_and_says_truncated(tmp_path):
         warnings.simplefilter("ignore", DataQualityWarning)
         ds = read_lvm(path)
     assert ds.attrs["file_status"] == "complete" and ds["b"].size == 2
+
+
+def _two_channel_body(old="", new=""):
+    """Channels a, b: 3 rows, X column 0, 0.1, 0.2; with ``old`` replaced by ``new`` (must occur)."""
+    rows = [["0", "1", "2"], ["0.1", "3", "4"], ["0.2", "5", "6"]]
+    body = segment("\t", ["a", "b"], ["V", "V"], "0", "0.1", [3, 3], rows)
+    assert old in body
+    return body.replace(old, new)
+
+
+def test_channels_count_smaller_than_the_data_columns_warns(tmp_path):
+    path = write_lvm(tmp_path / "fewer.lvm", _two_channel_body("Channels\t2", "Channels\t1"))
+    with pytest.warns(DataQualityWarning, match=r"fewer\.lvm: header Channels disagrees .*Channels 1, but the rows hold 2 channel columns"):
+        ds = read_lvm(path)
+    assert list(ds.data_vars) == ["a"]
+
+
+def test_channels_count_larger_than_the_data_columns_warns(tmp_path):
+    path = write_lvm(tmp_path / "more.lvm", _two_channel_body("Channels\t2", "Channels\t3"))
+    with pytest.warns(DataQualityWarning, match=r"more\.lvm: header Channels disagrees .*Channels 3, but the rows hold only 2 channel columns \(empty channel"):
+        ds = read_lvm(path)
+    assert len(ds.data_vars) == 3 and ds[list(ds.data_vars)[2]].size == 0
+
+
+def test_channels_with_samples_0_are_not_a_count_mismatch(realdata):
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        read_lvm(realdata / "with_empty_fields.lvm")  # 4 channels written empty on purpose (Samples 0)
+    assert not [w for w in record if "Channels disagrees" in str(w.message)]
+
+
+@pytest.mark.parametrize("bad", ["0", "-0.1", "NaN"])
+def test_unusable_delta_x_warns_and_uses_the_x_column(tmp_path, bad):
+    path = write_lvm(tmp_path / "dx.lvm", _two_channel_body("Delta_X\t0.1\t0.1", f"Delta_X\t{bad}\t{bad}"))
+    with pytest.warns(DataQualityWarning, match=rf"dx\.lvm: header Delta_X unusable .*'a': Delta_X '{bad}', X column step 0.1 s used"):
+        ds = read_lvm(path)
+    np.testing.assert_allclose(ds["time"].values, [0, 0.1, 0.2])  # the X column written above
+    assert ds["a"].attrs["Delta_X"] == pytest.approx(0.1)
+
+
+def test_unusable_delta_x_without_x_column_is_a_format_error(tmp_path):
+    rows = [["", "1"], ["", "3"]]
+    body = segment("\t", ["a"], ["V"], "0", "0", [2], rows)
+    with pytest.raises(FormatError, match=r"nox\.lvm: channel 'a': header Delta_X '0' is not a positive number and the file has no X column"):
+        read_lvm(write_lvm(tmp_path / "nox.lvm", body, xcol="No"))
+
+
+def test_inf_cell_warns_like_nan(tmp_path):
+    path = write_lvm(tmp_path / "inf.lvm", _two_channel_body("0.1\t3", "0.1\tInf"))
+    with pytest.warns(DataQualityWarning, match=r"inf\.lvm: infinite values: 'a': 1"):
+        ds = read_lvm(path)
+    np.testing.assert_array_equal(ds["a"].values, [1, np.inf, 5])

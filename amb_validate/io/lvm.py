@@ -57,6 +57,7 @@ class _ChannelData:
     dx: float | None
     x_values: np.ndarray | None
     attrs: dict
+    unusable_dx: str | None = None  #: the header's Delta_X text when it is 0, negative or NaN
 
 
 def _decode(data: bytes) -> str:
@@ -322,12 +323,16 @@ def _segment_channels(path, segment: _Segment, x_columns: str, multi_headings: b
         n_nan = int(np.isnan(values).sum()) - empties
         if n_nan:
             notes.setdefault("nan", []).append(f"{name!r}: {n_nan}")
+        n_inf = int(np.isinf(values).sum())
+        if n_inf:
+            notes.setdefault("inf", []).append(f"{name!r}: {n_inf}")
         x0_text = _header_value(segment, "X0", layout, k)
         dx_text = _header_value(segment, "Delta_X", layout, k)
         x0 = _number(path, x0_text, decimal, segment.first_line, "X0") if x0_text else 0.0
         dx = _number(path, dx_text, decimal, segment.first_line, "Delta_X") if dx_text else None
+        unusable_dx = None
         if dx is not None and not (math.isfinite(dx) and dx > 0):
-            dx = None
+            dx, unusable_dx = None, dx_text
         x_col = layout.x_column(k)
         x_values = None
         if x_col is not None:
@@ -348,8 +353,50 @@ def _segment_channels(path, segment: _Segment, x_columns: str, multi_headings: b
         unit_label = _header_value(segment, "Y_Unit_Label", layout, k)
         attrs["units"] = _common.normalise_unit(unit_label)
         attrs["unit_label"] = unit_label
-        out.append(_ChannelData(name, values, x0, dx, x_values, attrs))
+        out.append(_ChannelData(name, values, x0, dx, x_values, attrs, unusable_dx))
+    _check_channel_count(segment, layout, out, notes)
     return out
+
+
+def _last_filled_column(segment: _Segment) -> int:
+    """Index of the last column with a number in any data row (-1 for none); needs ``segment.columns``."""
+    for col in range(len(segment.columns or ()) - 1, -1, -1):
+        if any(_NUMBER.match(cell.strip()) for cell in segment.columns[col] if cell.strip()):
+            return col
+    return -1
+
+
+def _check_channel_count(segment: _Segment, layout: _Layout, chans: list[_ChannelData], notes: dict) -> None:
+    """Note a ``Channels`` count that disagrees with the data columns (both ways), for a warning.
+
+    Fewer channels than numeric columns: the extra columns are not read. More: the channels past the
+    last filled column come out empty — unless their header says ``Samples 0`` (LabVIEW writes
+    such empty channels on purpose).
+    """
+    if not segment.rows or segment.columns is None:
+        return
+    last = _last_filled_column(segment)
+    in_data = sum(1 for k in range(layout.n) if layout.data_column(k) <= last)
+    where = f"segment at line {segment.first_line}"
+    if last > layout.data_column(layout.n - 1):
+        extra = (last - layout.data_column(layout.n - 1) + (1 if layout.x_columns == "Multi" else 0)) // (
+            2 if layout.x_columns == "Multi" else 1
+        )
+        notes.setdefault("channels", []).append(
+            f"{where}: header Channels {layout.n}, but the rows hold {layout.n + extra} channel columns "
+            f"({extra} extra column(s) not read)"
+        )
+        return
+    missing = [
+        ch.name
+        for k, ch in enumerate(chans)
+        if layout.data_column(k) > last and _header_value(segment, "Samples", layout, k) not in ("0", "0.0")
+    ]
+    if missing:
+        notes.setdefault("channels", []).append(
+            f"{where}: header Channels {layout.n}, but the rows hold only {in_data} channel columns "
+            f"(empty channel(s) added: {', '.join(repr(n) for n in missing)})"
+        )
 
 
 def _check_x_column(path, ch: _ChannelData, notes: dict) -> None:
@@ -371,6 +418,18 @@ def _dx_from_x_column(path, ch: _ChannelData) -> float:
     if np.any(steps <= 0):
         raise FormatError(f"{path}: channel {ch.name!r}: X column is not increasing")
     return float(np.median(steps))
+
+
+def _dx_instead_of_unusable(path, ch: _ChannelData, notes: dict) -> float:
+    """Sample interval [s] from the X column when the header's Delta_X is 0, negative or NaN."""
+    if ch.x_values is None:
+        raise FormatError(
+            f"{path}: channel {ch.name!r}: header Delta_X {ch.unusable_dx!r} is not a positive number "
+            "and the file has no X column: no time base"
+        )
+    dx = _dx_from_x_column(path, ch)
+    notes.setdefault("delta_x", []).append(f"{ch.name!r}: Delta_X {ch.unusable_dx!r}, X column step {dx:g} s used")
+    return dx
 
 
 def _start_time(segment_header: dict, file_header: dict) -> str:
@@ -413,8 +472,12 @@ def read_lvm(path, *, channels=None):
     Warns
     -----
     DataQualityWarning
-        ``Samples`` disagrees with the rows, empty cells inside a column (read as NaN), NaN values,
-        an X column that disagrees with X0/Delta_X, segments whose X0 do not follow each other.
+        ``Samples`` disagrees with the rows, empty cells inside a column (read as NaN), NaN or Inf
+        values, an X column that disagrees with X0/Delta_X, segments whose X0 do not follow each
+        other, ``Channels`` fewer or more than the data columns, a ``Delta_X`` of 0, negative or NaN
+        (the X column's step is used; without an X column that is a FormatError).
+    TruncatedFileWarning
+        The file ends inside a data row (no line end): that row is dropped.
     """
     path = checked_file(path)
     data = path.read_bytes()
@@ -441,7 +504,9 @@ def read_lvm(path, *, channels=None):
     per_segment = [_segment_channels(path, s, x_columns, multi_headings, decimal, notes) for s in segments]
     for chans in per_segment:
         for ch in chans:
-            if ch.dx is None:
+            if ch.unusable_dx is not None:
+                ch.dx = _dx_instead_of_unusable(path, ch, notes)
+            elif ch.dx is None:
                 ch.dx = _dx_from_x_column(path, ch) if len(ch.values) > 1 else 1.0
             else:
                 _check_x_column(path, ch, notes)
@@ -519,6 +584,9 @@ _NOTE_TEXT = {
     "samples": "header Samples disagrees with the rows (rows kept)",
     "empty": "empty cells inside a column read as NaN",
     "nan": "NaN values",
+    "inf": "infinite values",
+    "channels": "header Channels disagrees with the data columns",
+    "delta_x": "header Delta_X unusable (not a positive number), time base from the X column",
     "x": "X column disagrees with X0 + i*Delta_X (X0/Delta_X used)",
     "gap": "a segment starts later than the previous one ends (gap kept in the time axis)",
     "restart": "a segment's X0 does not continue the previous segment (concatenated without a gap)",
