@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from amb_validate.model.params import load_params
 from amb_validate.sim import simulate, simulate_batch
@@ -62,3 +63,14 @@ def test_phase_and_sign_conventions_end_to_end_against_the_closed_form(tmp_path)
     np.testing.assert_allclose(e["mean_position"].values.reshape(4), fr.static_sag(p), rtol=0,
                                atol=5 * sigma / np.sqrt(n))
     assert list(e["whirl"].values) == ["forward", "forward"]
+
+
+def test_kernel_contact_time_factor_is_the_hertz_closed_form():
+    """The kernel's first-step estimate uses t_c = F·δ_max/v; F must be the undamped Hertz closed form
+    (2/p)·B(1/p, 1/2), p = 19/9, checked against the energy-integral quadrature of model.contact."""
+    from amb_validate.model.contact import hertz_contact_time_quadrature, hertz_undamped_impact
+    from amb_validate.sim.kernels import HERTZ_DURATION_FACTOR
+
+    d_max, _ = hertz_undamped_impact(2.5e-3, 2.4e9, 0.1)
+    t_quad = hertz_contact_time_quadrature(2.5e-3, 2.4e9, 0.1)
+    assert HERTZ_DURATION_FACTOR * d_max / 0.1 == pytest.approx(t_quad, rel=1e-9)

@@ -294,8 +294,8 @@ def rhs(t, y, p, opts, dydt, work):
 
 
 @njit(cache=True, error_model="numpy")
-def block_penetration(t, y, p, opts, work, k):
-    """(δ_k, F_n,k) of block k for state y at time t (used on dense-output points)."""
+def _block_gap(t, y, p, opts, work, k):
+    """Offset (dx, dy) of block k from its hole centre [m], its length r [m] and dr/dt [m/s]."""
     nb = opts[O_NBLOCKS]
     if opts[O_HOLES_ROTATE] != 0:
         rate = p[P_OMEGA]
@@ -310,43 +310,41 @@ def block_penetration(t, y, p, opts, work, k):
     dx = y[8 + 2 * k] - (y[0] + z * y[3] + rp * ca)
     dy = y[8 + 2 * k + 1] - (y[1] - z * y[2] + rp * sa)
     r = math.sqrt(dx * dx + dy * dy)
+    iv = 8 + 2 * nb + 2 * k
+    rdot = (dx * (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) + dy * (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca))) / r
+    return dx, dy, r, rdot
+
+
+@njit(cache=True, error_model="numpy")
+def block_penetration(t, y, p, opts, work, k):
+    """(δ_k, F_n,k) of block k for state y at time t (used on dense-output points)."""
+    _dx, _dy, r, ddot = _block_gap(t, y, p, opts, work, k)
     delta = r - p[P_CL]
     if delta <= 0.0:
         return delta, 0.0
-    iv = 8 + 2 * nb + 2 * k
-    ddot = (dx * (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) + dy * (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca))) / r
     fn = p[P_KS] * math.exp(HERTZ_EXPONENT * math.log(delta)) * (1.0 + p[P_CS] * ddot)
     return delta, max(fn, 0.0)
 
 
+# Undamped Hertz impact, F = K δ^n: t_c = (2/p)·B(1/p, 1/2)·δ_max/v with p = n + 1 (energy integral)
+_HERTZ_P = HERTZ_EXPONENT + 1.0
+HERTZ_DURATION_FACTOR = (2.0 / _HERTZ_P) * math.gamma(1.0 / _HERTZ_P) * math.gamma(0.5) / math.gamma(1.0 / _HERTZ_P + 0.5)
+
+
 @njit(cache=True, error_model="numpy")
 def contact_time_estimate(t, y, p, opts, work, k):
-    """Hertz contact duration 3.17·δ_max/v of block k for its current normal approach speed v [s].
+    """Hertz contact duration HERTZ_DURATION_FACTOR·δ_max/v (≈ 3.09) of block k for its current normal
+    approach speed v [s].
 
     δ_max = (p m_s v² / 2K_s)^(1/p), p = 19/9 (undamped closed form); ∞ when the block is not approaching.
     Used to pick the first step inside a new contact, so that it is not tried with the free-flight step.
     """
-    nb = opts[O_NBLOCKS]
-    if opts[O_HOLES_ROTATE] != 0:
-        rate = p[P_OMEGA]
-        ch = math.cos(rate * t)
-        sh = math.sin(rate * t)
-    else:
-        rate, ch, sh = 0.0, 1.0, 0.0
-    z = -p[P_LS] if k < nb // 2 else p[P_LS]
-    rp = p[P_RP]
-    ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
-    sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
-    dx = y[8 + 2 * k] - (y[0] + z * y[3] + rp * ca)
-    dy = y[8 + 2 * k + 1] - (y[1] - z * y[2] + rp * sa)
-    r = math.sqrt(dx * dx + dy * dy)
-    iv = 8 + 2 * nb + 2 * k
-    v = (dx * (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) + dy * (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca))) / r
+    _dx, _dy, _r, v = _block_gap(t, y, p, opts, work, k)
     if not v > 0.0:
         return np.inf
     pe = HERTZ_EXPONENT + 1.0
     dmax = math.exp(math.log(pe * p[P_MS] * v * v / (2.0 * p[P_KS])) / pe)
-    return 3.17 * dmax / v
+    return HERTZ_DURATION_FACTOR * dmax / v
 
 
 # ---------------------------------------------------------------------------------------------------
