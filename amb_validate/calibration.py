@@ -789,6 +789,13 @@ def speed_from_metadata(raw: xr.Dataset) -> float | None:
 
 def _check_channels(raw: xr.Dataset, rig: Rig, source: str) -> None:
     missing = [c for c in rig.channels if c not in raw.data_vars]
+    status = str(raw.attrs.get("file_status", ""))
+    if missing and status.startswith("truncated"):
+        # the reader names the channels a truncated file lost: say so instead of "absent"
+        lost = [m for m in missing if repr(m) in status]
+        if lost:
+            raise ChannelError(f"{source}: the file is truncated and channel(s) {', '.join(map(repr, lost))} "
+                               f"of rig {rig.path or '<rig>'} lost all their samples; nothing to calibrate")
     if missing:
         present = ", ".join(repr(n) for n in raw.data_vars) or "none"
         raise ChannelError(
