@@ -11,6 +11,7 @@ from amb_validate.io.errors import (
     MissingFileError,
     NotAFileError,
     TdmsIndexFileError,
+    UnknownFormatError,
 )
 
 TDMS_MAGIC = b"TDSm"
@@ -43,6 +44,10 @@ def head(path: Path, n: int = 64) -> bytes:
         return f.read(n)
 
 
+#: netCDF-4 (HDF5) and netCDF-3 classic / 64-bit offset signatures
+_NETCDF_MAGICS = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02")
+
+
 def reject_non_recordings(path: Path, start: bytes) -> None:
     """Raise the specific error for files that are clearly not a recording (LFS pointer, TDMS index)."""
     if start.startswith(LFS_POINTER_START):
@@ -52,6 +57,11 @@ def reject_non_recordings(path: Path, start: bytes) -> None:
     if start.startswith(TDMS_INDEX_MAGIC):
         raise TdmsIndexFileError(
             f"{path}: is a TDMS index file (starts with TDSh); read the .tdms data file instead"
+        )
+    if start.startswith(_NETCDF_MAGICS):
+        raise UnknownFormatError(
+            f"{path}: is a netCDF file (a saved simulation or comparison?), not a raw recording; open it with "
+            "xarray.open_dataset, or compare it with `amb-validate compare MEASURED --simulated FILE`"
         )
 
 
