@@ -254,14 +254,6 @@ _DAQ_KEYS = {"model", "input_range", "adc_bits", "flat_run_samples", "note"}
 _KEYPHASOR_KEYS = {"channel", "threshold", "hysteresis", "edge", "min_interval", "note"}
 
 
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 class _RigReader:
     """Reads one rig file; every error names the file and the key (e.g. ``probe[2].sensitivity``)."""
 
@@ -1253,10 +1245,16 @@ def read_displacement(path, rig, *, speed_rpm: float | None = None, warn: bool =
         if _codes_usable(raw, rig):
             for w in caught:
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
-            return _to_displacement(raw, rig, speed_rpm, warn, from_codes=True, stacklevel=3)
+            try:
+                return _to_displacement(raw, rig, speed_rpm, warn, from_codes=True, stacklevel=3)
+            finally:
+                raw.close()
         raw.close()
     raw = read(path, **read_kwargs)
-    return _to_displacement(raw, rig, speed_rpm, warn, from_codes=False, stacklevel=3)
+    try:
+        return _to_displacement(raw, rig, speed_rpm, warn, from_codes=False, stacklevel=3)
+    finally:
+        raw.close()
 
 
 # --- file summary (amb-validate info) --------------------------------------------------------------
@@ -1350,10 +1348,27 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
     if keyphasor_volts is not None:
         kp = rig.keyphasor
         volts, dim = keyphasor_volts
-        time = np.asarray(raw[dim].values, dtype=float) if dim in raw.coords else np.arange(volts.size) / main["sample_rate"]
-        events = _speed.keyphasor_events(volts, time, kp.threshold, kp.edge,
-                                         hysteresis=kp.hysteresis, min_interval=kp.min_interval)
+        if dim in raw.coords:
+            time = np.asarray(raw[dim].values, dtype=float)
+        elif main["sample_rate"]:
+            time = np.arange(volts.size) / main["sample_rate"]
+        else:
+            time = None
+        events = (np.zeros(0) if time is None else
+                  _speed.keyphasor_events(volts, time, kp.threshold, kp.edge,
+                                          hysteresis=kp.hysteresis, min_interval=kp.min_interval))
+        irregular = None
         if events.size >= 2:
+            try:
+                _speed.check_revolution_periods(events)
+            except ChannelError as exc:
+                irregular = str(exc)
+        if time is None:
+            warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: the file gives no time base "
+                          "(no wf_increment), so no speed", DataQualityWarning, stacklevel=2)
+        elif irregular:
+            warnings.warn(f"{source}: {irregular}; no speed from the keyphasor", DataQualityWarning, stacklevel=2)
+        elif events.size >= 2:
             speed_rpm, speed_source, revolutions = _speed.mean_speed_rpm(events), "keyphasor", int(events.size - 1)
         else:
             warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, no speed "

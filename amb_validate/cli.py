@@ -115,11 +115,13 @@ def _read_kwargs(path, csv_rate, csv_channels) -> dict:
     except InputError:
         is_csv = False  # read() reports the file's problem itself
     if not is_csv:
+        if given:
+            click.echo(f"amb-validate: warning: {path}: --csv-rate/--csv-channels ignored (not a CSV file)", err=True)
         return {}
-    if not given:
-        raise InputError(f"{path}: CSV exports have no header; give --csv-rate HZ and --csv-channels NAME,NAME,...")
     channels = [c.strip() for c in (csv_channels or "").split(",") if c.strip()]
-    return {"sample_rate": csv_rate, "channels": channels or None}
+    if csv_rate is None or not channels:
+        raise InputError(f"{path}: CSV exports have no header; give both --csv-rate HZ and --csv-channels NAME,NAME,...")
+    return {"sample_rate": csv_rate, "channels": channels}
 
 
 # --- commands -------------------------------------------------------------------------------
@@ -302,7 +304,7 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
     window, plus two revolutions), after ``run_in`` [s] of simulated time that is discarded.
 
     A recording is in steady state, a simulation starts from the model's initial state (rotor centred,
-    bearings just switched on; the PID integral then settles with a time constant of about 0.13 s), so
+    bearings just switched on; the PID integral then settles with a time constant of about 0.14 s), so
     the run-in plays the part of the time the rig ran before the recording started.  ``run_in = 0``
     is :func:`simulate_matched` as is (the paper's "0 to 0.1 s after AMB works").
     """

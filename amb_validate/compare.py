@@ -675,7 +675,7 @@ def _side_metrics(exact, padded) -> dict:
     per_rev = peak_to_peak_per_revolution(padded)
     s = smax(exact, diameter=False)
     e = ellipse_1x(padded)
-    orders = order_amplitudes(padded, orders=(2, 3))["amplitude"]
+    orders = order_amplitudes(padded, orders=(1, 2, 3))["amplitude"]  # 1X in the basis: no leak into 2X
     spec = amplitude_spectrum(exact)
     f1 = float(e.attrs["speed_hz"])
     spec = spec.sel(frequency=slice(0.0, SPECTRUM_MAX_ORDER * f1))  # what the plots and files need

@@ -207,10 +207,12 @@ def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
     values = np.asarray(da.values, dtype=float)[sl]
     cols = np.ascontiguousarray(values.reshape(values.shape[0], -1).T)
     if not np.isfinite(cols).all():
+        bad_rows = np.flatnonzero(~np.isfinite(cols).all(axis=0))
         bad = int(np.count_nonzero(~np.isfinite(cols)))
+        t_bad = time[sl][bad_rows]
         raise InputError(
-            f"{source}: displacement has {bad} non-finite samples in the window; "
-            "drop or interpolate them before computing metrics"
+            f"{source}: displacement has {bad} non-finite samples in the window, between t = {t_bad[0]:.6g} s "
+            f"and {t_bad[-1]:.6g} s; choose a window without them (--window T0:T1) or drop/interpolate them"
         )
     angle = _angle(data, rotor_angle, time.shape[0], source)
     if angle is not None:
