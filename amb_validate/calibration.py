@@ -555,6 +555,24 @@ def _code_limits(bits: int) -> tuple[int, int]:
     return -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
 
 
+def _union(a, b):
+    """Union of two optional boolean masks (None: no sample flagged)."""
+    return b if a is None else a if b is None else a | b
+
+
+def _clip_edge(input_range: float, adc_bits: int) -> float:
+    """Volts beyond which a sample counts as clipped: within one converter step of the input range."""
+    return input_range - 2.0 * input_range / 2.0**adc_bits
+
+
+def _extreme_code_window(scale, adc_bits: int) -> tuple[float, float]:
+    """(low, high) volts of the extreme converter codes, half a step inwards, under an NI linear scale."""
+    lo_code, hi_code = _code_limits(adc_bits)
+    slope, intercept = scale
+    v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
+    return min(v_a, v_b), max(v_a, v_b)
+
+
 def channel_flags(
     values: np.ndarray,
     *,
@@ -616,12 +634,10 @@ def channel_flags(
             return None
         return (v < lo) | (v > hi)
 
-    def union(a, b):
-        return b if a is None else a if b is None else a | b
-
+    union = _union
     clipped = None
     if input_range is not None:  # within one converter step of the range, or beyond it
-        edge = input_range - 2.0 * input_range / 2.0**adc_bits
+        edge = _clip_edge(input_range, adc_bits)
         clipped = outside(-edge, edge, inclusive=True)  # NaN compares False
     lo_code, hi_code = _code_limits(adc_bits)
     if raw_codes is not None:
@@ -629,9 +645,7 @@ def channel_flags(
         if codes.min() <= lo_code or codes.max() >= hi_code:
             clipped = union(clipped, (codes <= lo_code) | (codes >= hi_code))
     elif scale is not None:  # the volts of the extreme codes, half a step inwards
-        slope, intercept = scale
-        v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
-        clipped = union(clipped, outside(min(v_a, v_b), max(v_a, v_b), inclusive=True))
+        clipped = union(clipped, outside(*_extreme_code_window(scale, adc_bits), inclusive=True))
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
@@ -1138,19 +1152,14 @@ def _code_flags(codes: np.ndarray, chain, scale: tuple[float, float] | None, *, 
             parts = (codes_in(table < lo), codes_in(table > hi))
         return union(*parts)
 
-    def union(a, b):
-        return b if a is None else a if b is None else a | b
-
+    union = _union
     out: dict = {"samples": n, "nan": _flag_entry(None, n)}  # finite scale: no NaN
     clipped = None
     if input_range is not None:
-        edge = input_range - 2.0 * input_range / 2.0**adc_bits
+        edge = _clip_edge(input_range, adc_bits)
         clipped = outside(-edge, edge, inclusive=True)
     if scale is not None:  # as channel_flags: the volts of the extreme codes, half a step inwards
-        lo_code, hi_code = _code_limits(adc_bits)
-        slope, intercept = scale
-        v_a, v_b = slope * (lo_code + 0.5) + intercept, slope * (hi_code - 0.5) + intercept
-        clipped = union(clipped, outside(min(v_a, v_b), max(v_a, v_b), inclusive=True))
+        clipped = union(clipped, outside(*_extreme_code_window(scale, adc_bits), inclusive=True))
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
