@@ -48,51 +48,14 @@ Summary (:mod:`.summary`)
     ``nested_dict(da) -> dict`` (any plane/axis DataArray as plain nested dicts)
 """
 
+from amb_validate.metrics import orbit as _orbit
+from amb_validate.metrics import ptp as _ptp
+from amb_validate.metrics import spectra as _spectra
+from amb_validate.metrics import summary as _summary
 from amb_validate.metrics._common import nested_dict
-from amb_validate.metrics.orbit import ellipse_1x, mean_position, orbit_1x, orbit_bounds, orbit_per_revolution
-from amb_validate.metrics.ptp import (
-    peak_to_peak,
-    peak_to_peak_per_revolution,
-    peak_to_peak_per_revolution_robust,
-    peak_to_peak_robust,
-    revolutions,
-    smax,
-    smax_robust,
-)
-from amb_validate.metrics.spectra import (
-    amplitude_spectrum,
-    band_energy,
-    broadband_rms,
-    full_spectrum,
-    order_amplitudes,
-    psd,
-    subsynchronous_rms,
-    taper_properties,
-)
-from amb_validate.metrics.summary import SUMMARY_SCHEMA, summary
+from amb_validate.metrics.orbit import *  # noqa: F401,F403  (each module's __all__ is the public list)
+from amb_validate.metrics.ptp import *  # noqa: F401,F403
+from amb_validate.metrics.spectra import *  # noqa: F401,F403
+from amb_validate.metrics.summary import SUMMARY_SCHEMA, summary  # noqa: F401
 
-__all__ = [
-    "revolutions",
-    "peak_to_peak",
-    "peak_to_peak_robust",
-    "peak_to_peak_per_revolution",
-    "peak_to_peak_per_revolution_robust",
-    "smax",
-    "smax_robust",
-    "mean_position",
-    "orbit_bounds",
-    "ellipse_1x",
-    "orbit_1x",
-    "orbit_per_revolution",
-    "amplitude_spectrum",
-    "psd",
-    "order_amplitudes",
-    "full_spectrum",
-    "band_energy",
-    "subsynchronous_rms",
-    "broadband_rms",
-    "taper_properties",
-    "summary",
-    "SUMMARY_SCHEMA",
-    "nested_dict",
-]
+__all__ = [*_ptp.__all__, *_orbit.__all__, *_spectra.__all__, *_summary.__all__, "nested_dict"]
