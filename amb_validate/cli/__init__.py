@@ -1,0 +1,39 @@
+"""Command-line interface: ``amb-validate`` (also ``python -m amb_validate``).
+
+Thin by design: each command parses its options, calls the public API and turns the library's own
+errors (:class:`amb_validate.errors.AmbValidateError`) into one clean line on stderr and exit code 2.
+Anything else escaping is a bug and keeps its traceback.
+
+One module per command (``info.py``, ``compare.py``, ...); each defines a click command and is
+registered below with ``cli.add_command``.  Shared option parsers and the error handling live in
+``_common.py``.
+"""
+
+from __future__ import annotations
+
+import click
+
+from amb_validate.cli._common import EXIT_BAD_INPUT, EXIT_OK, EXIT_TOLERANCE_EXCEEDED, _OneLineUsageErrors
+
+__all__ = ["cli", "main", "EXIT_OK", "EXIT_TOLERANCE_EXCEEDED", "EXIT_BAD_INPUT"]
+
+
+@click.group(cls=_OneLineUsageErrors, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="amb_validate")
+def cli():
+    """Read AMB rig recordings, simulate the reference model and compare the two."""
+
+
+def main(argv=None):
+    """Entry point of the console script."""
+    cli.main(args=argv, prog_name="amb-validate")
+
+
+def _register():
+    from amb_validate.cli import compare, info, simulate, synth
+
+    for module in (info, compare, synth, simulate):
+        cli.add_command(module.command)
+
+
+_register()

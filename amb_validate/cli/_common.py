@@ -1,0 +1,141 @@
+"""Shared pieces of the command-line interface: error handling, exit codes, option parsers.
+
+Every command module imports from here; nothing here computes a result (that is the library's job).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import warnings
+
+import click
+
+from amb_validate.errors import AmbValidateError, AmbValidateWarning
+
+EXIT_OK = 0
+EXIT_TOLERANCE_EXCEEDED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _clean_errors(func):
+    """Run a command body; library errors become ``amb-validate: error: ...`` and exit 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", AmbValidateWarning)
+            warnings.showwarning = _show_warning
+            try:
+                return func(*args, **kwargs)
+            except AmbValidateError as exc:
+                click.echo(f"amb-validate: error: {exc}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+                click.echo(f"amb-validate: error: {exc.filename or ''}: {exc.strerror}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+
+    return wrapper
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    click.echo(f"amb-validate: warning: {message}", err=True)
+
+
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())  # click >= 8.2
+
+
+class _OneLineUsageErrors(click.Group):
+    """Click's own usage errors (a non-number for a float option, a directory where a file is wanted, a
+    missing argument) in the project's form: one ``amb-validate: error:`` line and exit code 2, like
+    the library's errors, instead of click's three lines of usage."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except _NO_ARGS_IS_HELP as exc:  # bare `amb-validate`: the help text, as click shows it
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.ClickException as exc:
+            where = f"{exc.ctx.command_path}: " if getattr(exc, "ctx", None) is not None else ""
+            hint = f" (see {exc.ctx.command_path} --help)" if isinstance(exc, click.UsageError) and exc.ctx else ""
+            click.echo(f"amb-validate: error: {where}{' '.join(exc.format_message().split())}{hint}", err=True)
+            sys.exit(EXIT_BAD_INPUT if isinstance(exc, click.UsageError) else exc.exit_code)
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+
+def _parse_model_options(items, flag: str = "--option") -> dict:
+    """``NAME=VALUE`` strings -> dict of model options (``ModelOptions``); true/false become booleans."""
+    from amb_validate.errors import ParameterError
+
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ParameterError(f"{flag} {item!r}: expected NAME=VALUE, e.g. amb_force_law=pid_nonlinear")
+        text = value.strip()
+        out[name.strip()] = {"true": True, "false": False}.get(text.lower(), text)
+    return out
+
+
+def _csv_options(command):
+    """--csv-rate / --csv-channels: what a header-less CSV export does not say about itself."""
+    command = click.option("--csv-channels", "csv_channels", default=None, metavar="NAME,NAME,...",
+                           help="Header-less CSV only: the channel names of the columns, comma-separated.")(command)
+    return click.option("--csv-rate", "csv_rate", type=float, default=None, metavar="HZ",
+                        help="Header-less CSV only: the sample rate [Hz].")(command)
+
+
+def _read_kwargs(path, csv_rate, csv_channels) -> dict:
+    """Keyword arguments of ``amb_validate.io.read`` for ``path``: the CSV options for CSV files only."""
+    from amb_validate.errors import InputError
+    from amb_validate.io import detect_format
+
+    given = csv_rate is not None or csv_channels is not None
+    try:
+        is_csv = detect_format(path) == "csv"
+    except InputError:
+        is_csv = False  # read() reports the file's problem itself
+    if not is_csv:
+        if given:
+            click.echo(f"amb-validate: warning: {path}: --csv-rate/--csv-channels ignored (not a CSV file)", err=True)
+        return {}
+    channels = [c.strip() for c in (csv_channels or "").split(",") if c.strip()]
+    if csv_rate is None or not channels:
+        raise InputError(f"{path}: CSV exports have no header; give both --csv-rate HZ and --csv-channels NAME,NAME,...")
+    return {"sample_rate": csv_rate, "channels": channels}
+
+
+
+def _parse_window(text):
+    """``T0:T1`` [s] -> (t0, t1); one clear error otherwise."""
+    from amb_validate.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        t0, t1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--window {text!r}: expected T0:T1 in seconds, e.g. 0.02:0.1") from None
+    return t0, t1
+
+
+def _parse_tolerances(items) -> dict:
+    from amb_validate.errors import InputError
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--tolerance {item!r}: expected KEY=VALUE, e.g. ptp_rel=0.1")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--tolerance {item!r}: {value!r} is not a number") from None
+    return out

@@ -1,0 +1,81 @@
+"""``amb-validate synth``: a synthetic rig recording from the rig emulator."""
+
+from __future__ import annotations
+
+import click
+
+from amb_validate.cli._common import _clean_errors, _parse_model_options
+
+@click.command("synth")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
+              help="Output recording (.tdms or .lvm).")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="Model parameter TOML (default: data/params/paper.toml).")
+@click.option("--rpm", type=float, default=12000.0, show_default=True, help="Shaft speed [r/min].")
+@click.option("--t-end", type=float, default=0.2, show_default=True, help="Record length [s].")
+@click.option("--no-blocks", is_flag=True, help="Simulate without the assault blocks.")
+@click.option("--noise-um", type=float, default=0.2, show_default=True,
+              help="White probe noise [µm RMS] per probe.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
+@click.option("--drift-rpm-per-s", type=float, default=0.0, show_default=True,
+              help="Speed drift [r/min per s], emulated by a time warp (an approximation).")
+@click.option("--format", "fmt", type=click.Choice(["tdms", "lvm"]), default=None,
+              help="Output format (default: from the suffix of --out).")
+@click.option("--sample-rate", type=float, default=20000.0, show_default=True, help="Board sample rate [Hz].")
+@click.option("--settle", type=float, default=1.0, show_default=True,
+              help="Run-in simulated and discarded before the record [s], so that the record is in "
+                   "steady state as a rig's would be (the PID integral settles with ~0.14 s); 0 records "
+                   "from the moment the bearings switch on.")
+@click.option("--option", "model_options", multiple=True, metavar="NAME=VALUE",
+              help="Model option on top of amb_force_law=pid_nonlinear (repeatable).")
+@click.option("--rig-out", type=click.Path(dir_okay=False), default=None,
+              help="Also write the matching rig description file (TOML).")
+@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@_clean_errors
+def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, fmt, sample_rate,
+          settle, model_options, rig_out, overwrite):
+    """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
+    import math as _math
+    from pathlib import Path as _Path
+
+    from amb_validate import export, rig
+    from amb_validate.errors import InputError
+
+    if not (_math.isfinite(noise_um) and noise_um >= 0):
+        raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
+    out_path = _Path(out)
+    export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
+    if rig_out and _Path(rig_out).absolute() == out_path.absolute():
+        raise InputError(f"{out_path.absolute()}: --out and --rig-out name the same file")
+    if params_file and any(_Path(t).absolute() == _Path(params_file).absolute() for t in [out, rig_out] if t):
+        raise InputError(f"{_Path(params_file).absolute()}: an output would overwrite the parameter file --params")
+    for target in [out_path] + ([_Path(rig_out)] if rig_out else []):  # before the simulation, not after
+        if not target.absolute().parent.is_dir():
+            raise InputError(f"{target.absolute()}: output folder {target.absolute().parent} does not exist")
+        if target.exists() and not overwrite:
+            raise InputError(f"{target.absolute()}: file exists; choose another name or pass --overwrite")
+    chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
+    # the command in canonical form (output by file name only), recorded in the file
+    command = (f"amb-validate synth --out {out_path.name}"
+               + (f" --params {params_file}" if params_file else "")
+               + f" --rpm {rpm:g} --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
+               + f" --noise-um {noise_um:g} --seed {seed} --drift-rpm-per-s {drift_rpm_per_s:g}"
+               + f" --sample-rate {sample_rate:g} --settle {settle:g}"
+               + "".join(f" --option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
+    raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
+                      chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
+                      options=_parse_model_options(model_options), properties={"command": command})
+    written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
+    figures = rig.noise_figures(chain)
+    click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "
+               f"{sample_rate:g} Hz x {len(raw.data_vars)} channels ({', '.join(raw.data_vars)})")
+    click.echo(f"synthetic: {raw.attrs['synthetic']}")
+    click.echo(f"chain: {chain.sensitivity * 1e-3:g} mV/um, zero gap {chain.zero_gap_voltage:g} V, probes at "
+               f"{', '.join(f'{_math.degrees(a):g}' for a in chain.probe_angles)} deg, noise "
+               f"{noise_um:g} um RMS; board LSB {figures['lsb_V'] * 1e6:.1f} uV = "
+               f"{figures['lsb_m'] * 1e9:.1f} nm, quantisation {figures['quantisation_rms_m'] * 1e9:.1f} nm RMS; "
+               f"expected total {figures['total_rms_per_probe_m'] * 1e6:.3f} um RMS per probe")
+    if rig_out:
+        rig_path = rig.write_rig_file(rig_out, chain, overwrite=overwrite)
+        click.echo(f"wrote rig file {rig_path}")
+
