@@ -56,6 +56,24 @@ def test_unbalance_response_and_sag_match_closed_form(rpm):
     np.testing.assert_allclose(a0, p.rotor.mass * np.array(p.rotor.gravity * 2) / (-2 * k), rtol=5e-3)
 
 
+@pytest.mark.parametrize("beta_deg", [40.0, -120.0])
+def test_unbalance_phase_rotates_the_response_closed_form(beta_deg):
+    """An unbalance at angle β from the keyphasor mark: the steady 1X response is the β = 0 closed form
+    turned by e^{jβ} (linear model), and the kernel gives the same within 0.5 %."""
+    beta = math.radians(beta_deg)
+    p = PARAMS.replace(rotor__unbalance_phase=beta)
+    ref0 = fr.unbalance_response(PARAMS, OMEGA)
+    ref = fr.unbalance_response(p, OMEGA)
+    np.testing.assert_allclose(ref, ref0 * np.exp(1j * beta), rtol=1e-12)
+    decay = -np.max(fr.eigenvalues(p, OMEGA).real)
+    t_settle = 16.0 / decay
+    r = simulate(p, t_end=t_settle + 4 * 2 * math.pi / OMEGA, blocks=False, rtol=1e-9, atol=1e-13,
+                 sample_rate=20000.0)
+    steady = r.time >= t_settle
+    _a0, x_hat = _synchronous_fit(r.time[steady], r.displacement[steady].reshape(-1, 4), OMEGA)
+    assert np.all(np.abs(x_hat - ref) <= 5e-3 * np.abs(ref))
+
+
 def test_gravity_sag_is_static_without_unbalance():
     """No unbalance: the rotor settles at m·g / (2|K|) and stays there (no 1X content)."""
     p = PARAMS.replace(rotor__unbalance_eccentricity=0.0)

@@ -75,7 +75,7 @@ def unbalance_response(params: Params, omega=None) -> np.ndarray:
         return np.array(flat).reshape(speeds.shape + (4,))
     omega = _speed(params, omega)
     rotor = params.rotor
-    force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.array([1.0, -1j, 0.0, 0.0])
+    force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.exp(1j * rotor.unbalance_phase) * np.array([1.0, -1j, 0.0, 0.0])
     s = 1j * omega
     impedance = s**2 * mass_matrix(rotor) + s * gyroscopic_matrix(rotor, omega) - bearing_transfer(params, omega, s)
     q_hat = np.linalg.solve(impedance, force)
@@ -152,7 +152,7 @@ def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.
     b_gravity = np.zeros(n)
     b_gravity[4:8] = m_inv @ gravity_force(rotor)
     b_unbalance = np.zeros(n, dtype=complex)
-    b_unbalance[4:8] = m_inv @ (rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.array([1.0, -1j, 0.0, 0.0]))
+    b_unbalance[4:8] = m_inv @ (rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.exp(1j * rotor.unbalance_phase) * np.array([1.0, -1j, 0.0, 0.0]))
     y_static = np.linalg.solve(a_ss, -b_gravity)
     y_hat = np.linalg.solve(1j * omega * np.eye(n) - a_ss, b_unbalance)
     return y_static, y_hat

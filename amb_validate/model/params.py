@@ -135,6 +135,10 @@ class RotorParams:
     sensor_half_span : float  L_c, sensor planes at z = ∓L_c [m]
     block_half_span : float  L_s, block planes at z = ∓L_s [m]
     initial_displacement : tuple  x_c1, y_c1, x_c2, y_c2 at t = 0 at the sensor planes [m]
+    unbalance_phase : float  angle β of the unbalance from the keyphasor mark (φ = 0), in the direction
+        of rotation [rad]; eq. 15 has β = 0.  The unbalance force is m_r e_r ω² (cos(φ+β), sin(φ+β)).
+    backup_clearance : float  radial clearance of the touchdown (backup) bearings at the bearing planes [m]:
+        the rotor rests there before the AMBs lift it, and cannot move further out
     """
 
     mass: float
@@ -147,6 +151,14 @@ class RotorParams:
     sensor_half_span: float
     block_half_span: float
     initial_displacement: tuple[float, float, float, float]
+    unbalance_phase: float = 0.0
+    backup_clearance: float = 1.25e-4
+
+    @property
+    def unbalance_vector(self) -> tuple[float, float]:
+        """(e_r cos β, e_r sin β): the unbalance eccentricity as a vector in the shaft frame [m]."""
+        return (self.unbalance_eccentricity * math.cos(self.unbalance_phase),
+                self.unbalance_eccentricity * math.sin(self.unbalance_phase))
 
 
 @dataclass(frozen=True)
@@ -291,6 +303,12 @@ _ASSUMED = {
     "current_limit": "current",
     "initial_rotor_displacement": "length",
 }
+#: assumptions a parameter file may leave out, with the value used then (SI): older files and
+#: user files written before the key existed keep working
+_ASSUMED_OPTIONAL = {
+    "unbalance_phase": ("angle", 0.0),
+    "backup_clearance": ("length", 1.25e-4),
+}
 #: the top-level tables a parameter file may have
 _SECTIONS = {"source", "table1", "table2", "text", "assumed", "options"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
@@ -369,7 +387,8 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         gravity=(-t2["gravity_x"], -t2["gravity_y"]),
         journal_radius=t2["journal_radius"], bearing_half_span=assumed["bearing_half_span"],
         sensor_half_span=assumed["sensor_half_span"], block_half_span=assumed["block_half_span"],
-        initial_displacement=init,
+        initial_displacement=init, unbalance_phase=assumed["unbalance_phase"],
+        backup_clearance=assumed["backup_clearance"],
     )
     n_per_end = int(round(tx["blocks_per_end"]))
     if n_per_end != tx["blocks_per_end"]:
@@ -414,7 +433,13 @@ def _assumed_quantities(doc, src):
     if not isinstance(table, dict):
         raise ParameterError(f"{src}: missing section [assumed]")
     values = {}
-    for key, dimension in _ASSUMED.items():
+    spec = dict(_ASSUMED)
+    for key, (dimension, default) in _ASSUMED_OPTIONAL.items():
+        if key in table:
+            spec[key] = dimension
+        else:
+            values[key] = default
+    for key, dimension in spec.items():
         entry = table.get(key)
         where = f"assumed.{key}"
         if not isinstance(entry, dict):

@@ -97,13 +97,15 @@ def sensing_half_span(params: Params) -> float:
 
 
 def unbalance_force(rotor: RotorParams, omega: float, t):
-    """Generalised unbalance force m_r·e_r·ω²·[cos ωt, sin ωt, 0, 0] (eq. 15; it points along φ = ωt) [N].
+    """Generalised unbalance force m_r·e_r·ω²·[cos(ωt+β), sin(ωt+β), 0, 0] [N].
+
+    Eq. 15 with the unbalance at angle β = ``rotor.unbalance_phase`` from the keyphasor mark (eq. 15: β = 0).
 
     ``t`` may be an array; the result then has shape (4,) + t.shape.
     """
     t = np.asarray(t, dtype=float)
     amplitude = rotor.mass * rotor.unbalance_eccentricity * omega**2
-    phi = omega * t
+    phi = omega * t + rotor.unbalance_phase
     zero = np.zeros_like(phi)
     return np.array([amplitude * np.cos(phi), amplitude * np.sin(phi), zero, zero])
 

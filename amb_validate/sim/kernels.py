@@ -73,7 +73,8 @@ index  name         meaning [unit]
 26     P_CS         contact damping c_s [s/m]
 27     P_CL         radial clearance R_h − R_s [m]
 28     P_RP         hole pitch radius r_p [m]
-29...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+29     P_UPHASE     unbalance angle β from the keyphasor mark [rad]: force along φ + β
+30...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
 =====  ===========  =====================================================================
 
 Option codes (``opts``, int64): see the ``O_*`` indices below; ``O_ROTOR_FIXED = 1`` holds the rotor
@@ -91,7 +92,8 @@ from numba import njit, prange
 # ---- packed parameters ----------------------------------------------------------------------------
 P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
 P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
-P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_ALPHA = range(20, 30)
+P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
+P_ALPHA = 30
 
 
 def n_params(n_blocks: int) -> int:
@@ -210,8 +212,10 @@ def rhs(t, y, p, opts, dydt, work):
     cphi = math.cos(phi)
     sphi = math.sin(phi)
     ue = mr * p[P_ER] * om * om
-    q0 += ue * cphi + mr * p[P_GX]
-    q1 += ue * sphi + mr * p[P_GY]
+    cb = math.cos(p[P_UPHASE])
+    sb = math.sin(p[P_UPHASE])
+    q0 += ue * (cphi * cb - sphi * sb) + mr * p[P_GX]
+    q1 += ue * (sphi * cb + cphi * sb) + mr * p[P_GY]
 
     if nb > 0:
         if opts[O_HOLES_ROTATE] != 0:

@@ -89,6 +89,7 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True) -> np.ndar
     p[K.P_CS] = bl.contact_damping
     p[K.P_CL] = bl.clearance
     p[K.P_RP] = bl.pitch_radius
+    p[K.P_UPHASE] = rotor.unbalance_phase
     if nb:
         p[K.P_ALPHA:] = np.array(bl.hole_angles_left + bl.hole_angles_right, dtype=float)
     return p
