@@ -1,0 +1,6 @@
+"""The reproduction study of the paper's 30–35 % claim (issue 7): readings, start states, ensembles.
+
+``readings`` names every reading of the paper the study runs (the physically consistent defaults, the
+paper read literally, and the combinations between them), the start states ("after AMB works": rotor
+centred, or lifted off the touchdown bearing) and the initial block placements of an ensemble.
+"""
