@@ -35,6 +35,8 @@ from amb_validate.model.params import Params
 from amb_validate.model.rotor import initial_coordinates
 
 LAWS = {"eq5": "stiffness_damping", "eq6": "dynamic_stiffness"}
+#: time-domain readings of eq. 4 (not among the 16 combinations: the paper says the force follows eq. 6)
+EXTRA_LAWS = {"pid": "pid", "pidnl": "pid_nonlinear"}
 HOLES = {"rot": True, "fix": False}
 GRAVITY = {"g": True, "nog": False}
 REACTIONS = {"phys": "physical", "print": "as_printed"}
@@ -55,10 +57,15 @@ class Reading:
         law, holes, gravity, reaction = self.name.split("-")
         return (law == "eq6") + (holes == "fix") + (gravity == "nog") + (reaction == "print")
 
+    @property
+    def law(self) -> str:
+        return self.name.split("-")[0]
+
     def describe(self) -> str:
         law, holes, gravity, reaction = self.name.split("-")
         return ", ".join([
-            "eq. 6 spring K_d" if law == "eq6" else "eq. 5 K, C",
+            {"eq5": "eq. 5 K, C", "eq6": "eq. 6 spring K_d", "pid": "time-domain PID (eq. 4)",
+             "pidnl": "PID with the nonlinear magnet force"}[law],
             "holes fixed" if holes == "fix" else "holes rotate",
             "no block gravity" if gravity == "nog" else "block gravity",
             "reaction as printed" if reaction == "print" else "Newton's third law",
@@ -75,7 +82,7 @@ def reading(name: str) -> Reading:
                              f"or {', '.join(ALIASES)}")
     law, holes, gravity, reaction = parts
     try:
-        options = {"amb_force_law": LAWS[law], "holes_rotate": HOLES[holes], "block_gravity": GRAVITY[gravity],
+        options = {"amb_force_law": {**LAWS, **EXTRA_LAWS}[law], "holes_rotate": HOLES[holes], "block_gravity": GRAVITY[gravity],
                    "reaction_sign": REACTIONS[reaction]}
     except KeyError:
         raise ParameterError(f"unknown reading {name!r}: {law!r}, {holes!r}, {gravity!r} or {reaction!r} "
@@ -86,6 +93,11 @@ def reading(name: str) -> Reading:
 def all_readings() -> list[Reading]:
     """The 16 combinations, physical first, paper-literal last."""
     return [reading("-".join(c)) for c in itertools.product(LAWS, HOLES, GRAVITY, REACTIONS)]
+
+
+def extra_readings() -> list[Reading]:
+    """The physical switches with the time-domain PID laws (the rig emulator's reading is ``pidnl``)."""
+    return [reading(f"{law}-rot-g-phys") for law in EXTRA_LAWS]
 
 
 def apply_reading(params: Params, which: Reading | str) -> Params:
@@ -138,4 +150,4 @@ def random_block_placement(params: Params, omega: float, seed: int) -> np.ndarra
 
 
 __all__ = ["Reading", "reading", "all_readings", "apply_reading", "start_displacement", "apply_start",
-           "random_block_placement", "START_STATES", "ALIASES"]
+           "random_block_placement", "extra_readings", "START_STATES", "ALIASES"]

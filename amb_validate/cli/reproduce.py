@@ -1,0 +1,46 @@
+"""``amb-validate reproduce``: does the reference model reproduce the paper's 30–35 % reduction?"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from amb_validate.cli._common import EXIT_TOLERANCE_EXCEEDED, _clean_errors
+
+
+@click.command("reproduce")
+@click.argument("scenarios", nargs=-1, metavar="[SCENARIO ...]")
+@click.option("--members", type=int, default=None,
+              help="Ensemble members per scenario (default: the file's check_members; a prefix of the study's).")
+@click.option("--full", is_flag=True, help="Run every member of each scenario's design (the study's ensemble).")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Model parameter file (TOML); default: the paper's.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="Write reproduction.json, reproduction.nc, reduction.png and report.html here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of text.")
+@_clean_errors
+def command(scenarios, members, full, params_path, out_dir, as_json):
+    """Run the reproduction check on SCENARIO files (bundled names or paths; default: all bundled).
+
+    \b
+    For each scenario: p-p of the left sensor's x with and without blocks
+    (ensemble median and range), the reduction, the paper's 35 % (simulated)
+    and 30 % (measured) beside it, and the verdict: reproduced or not, and why.
+    Exit status: 0 every scenario inside the band its file declares (the
+    study's finding), 1 a scenario left its band, 2 bad input.
+    """
+    from amb_validate.errors import InputError
+    from amb_validate.model.params import load_params
+    from amb_validate.study.reproduce import reproduce
+
+    if members is not None and full:
+        raise InputError("--members and --full exclude each other")
+    params = load_params(params_path)
+    result = reproduce(list(scenarios), params=params, members=members, full=full, progress=True)
+    written = result.save(out_dir) if out_dir else None
+    click.echo(result.to_json() if as_json else result.text())
+    if written and not as_json:
+        click.echo(f"\nreport: {written['html']}")
+    if not result.passed:
+        sys.exit(EXIT_TOLERANCE_EXCEEDED)

@@ -1,0 +1,295 @@
+"""Ensembles of with/without-blocks pairs: Latin-hypercube draws of the unprinted assumptions and
+random initial block placements, run with ``simulate_batch`` (both cores) and reduced to p-p figures.
+
+A *member* of an ensemble is one with/without pair: the run without blocks uses the member's
+assumptions, the run with blocks the same assumptions and the member's block placement.  Members are
+numbered; member ``i`` of an ensemble of ``n`` is the same pair whatever ``n`` is, so a small ensemble
+(the CI check) is a prefix of the study's.
+
+The p-p figure is the paper's: peak-to-peak of the left sensor's x over a window, 0–0.1 s "after AMB
+works" (Section 4) or a later window (steady state where one exists).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from amb_validate.errors import ParameterError, SolverError
+from amb_validate.model.contact import initial_state
+from amb_validate.model.params import Params
+from amb_validate.sim.simulate import DEFAULT_ATOL, DEFAULT_RTOL, sample_times, simulate_batch
+from amb_validate.study.readings import apply_reading, apply_start, random_block_placement, reading
+
+#: the windows the study reports [s]: the paper's, and the second half of it
+WINDOWS = {"paper": (0.0, 0.1), "steady": (0.05, 0.1)}
+
+#: the unprinted assumptions the Latin hypercube varies: name in [assumed] -> how it enters Params.
+#: Hole angles vary as a pattern (each end's four holes keep their 90° spacing: they must not
+#: overlap) turned by an offset drawn from the documented range.
+LHS_ASSUMPTIONS = ("bearing_half_span", "sensor_half_span", "block_half_span", "hole_pitch_radius",
+                   "hole_angles_left", "hole_angles_right", "unbalance_phase")
+#: only drawn for the lifted start state (the clearance is where the rotor starts)
+LIFTED_ASSUMPTIONS = ("backup_clearance",)
+
+_SI = {"mm": 1e-3, "m": 1.0, "deg": math.pi / 180.0}
+
+
+@dataclass(frozen=True)
+class AssumptionRange:
+    """An unprinted assumption's documented plausible range, in SI units [m or rad]."""
+
+    name: str
+    low: float
+    high: float
+    nominal: float | tuple
+
+
+def assumption_ranges(params: Params) -> dict[str, AssumptionRange]:
+    """The [assumed] ranges of the parameter file ``params`` was loaded from (SI)."""
+    path = Path(params.source_file)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"{path}: cannot read the assumption ranges ({exc})") from None
+    out = {}
+    for name, entry in doc.get("assumed", {}).items():
+        unit = entry.get("unit")
+        if unit not in _SI:
+            continue
+        scale = _SI[unit]
+        value = entry["value"]
+        nominal = tuple(v * scale for v in value) if isinstance(value, list) else value * scale
+        out[name] = AssumptionRange(name, entry["range"][0] * scale, entry["range"][1] * scale, nominal)
+    return out
+
+
+def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
+    """(n, d) points in [0, 1)^d, one in each of n strata per dimension (seeded)."""
+    rng = np.random.default_rng(seed)
+    u = (rng.permuted(np.tile(np.arange(n), (d, 1)), axis=1).T + rng.uniform(size=(n, d))) / n
+    return u
+
+
+def apply_assumptions(params: Params, values: dict) -> Params:
+    """``params`` with assumption values (SI) set; hole-angle entries are pattern offsets [rad]."""
+    changes = {}
+    for name, v in values.items():
+        if name == "bearing_half_span":
+            changes["rotor__bearing_half_span"] = v
+        elif name == "sensor_half_span":
+            changes["rotor__sensor_half_span"] = v
+        elif name == "block_half_span":
+            changes["rotor__block_half_span"] = v
+        elif name == "hole_pitch_radius":
+            changes["blocks__pitch_radius"] = v
+        elif name == "hole_angles_left":
+            changes["blocks__hole_angles_left"] = tuple(a + v for a in params.blocks.hole_angles_left)
+        elif name == "hole_angles_right":
+            changes["blocks__hole_angles_right"] = tuple(a + v for a in params.blocks.hole_angles_right)
+        elif name == "unbalance_phase":
+            changes["rotor__unbalance_phase"] = v
+        elif name == "backup_clearance":
+            changes["rotor__backup_clearance"] = v
+        else:
+            raise ParameterError(f"assumption {name!r} is not varied by the study")
+    return params.replace(**changes)
+
+
+@dataclass(frozen=True)
+class EnsembleDesign:
+    """Which pairs an ensemble runs.
+
+    Attributes
+    ----------
+    reading : str  a reading name (``study.readings``)
+    start : str  ``centred`` or ``lifted``
+    geometry : str  ``nominal`` (the parameter file's assumptions) or ``lhs`` (a Latin-hypercube draw of
+        the unprinted assumptions per member, within their documented ranges)
+    placement : str  ``option`` (the initial blocks of the parameter file's ``initial_blocks`` option:
+        pinned to the outer wall, co-rotating) or ``random`` (each block at a seeded random point of its
+        allowed disc, moving with its hole)
+    size : int  number of members of the full design (the LHS strata); a run may take a prefix
+    seed : int  seed of the design (placement seeds are ``seed * 100_003 + member``)
+    """
+
+    reading: str
+    start: str
+    geometry: str = "nominal"
+    placement: str = "random"
+    size: int = 16
+    seed: int = 1
+
+    def __post_init__(self):
+        if self.geometry not in ("nominal", "lhs"):
+            raise ParameterError(f"ensemble geometry {self.geometry!r}: choose 'nominal' or 'lhs'")
+        if self.placement not in ("option", "random"):
+            raise ParameterError(f"ensemble placement {self.placement!r}: choose 'option' or 'random'")
+        if self.size < 1:
+            raise ParameterError(f"ensemble size must be at least 1, got {self.size}")
+
+    @property
+    def label(self) -> str:
+        return f"{self.reading}/{self.start}/{self.geometry}-geometry/{self.placement}-placement"
+
+    def varied(self) -> tuple[str, ...]:
+        if self.geometry != "lhs":
+            return ()
+        return LHS_ASSUMPTIONS + (LIFTED_ASSUMPTIONS if self.start == "lifted" else ())
+
+    def member_assumptions(self, params: Params) -> list[dict]:
+        """Assumption values (SI) of every member of the full design (empty dicts for nominal geometry)."""
+        names = self.varied()
+        if not names:
+            return [{} for _ in range(self.size)]
+        ranges = assumption_ranges(params)
+        u = latin_hypercube(self.size, len(names), self.seed)
+        out = []
+        for row in u:
+            member = {}
+            for name, x in zip(names, row):
+                r = ranges[name]
+                if name.startswith("hole_angles"):
+                    member[name] = x * (math.pi / 2.0)  # a pattern of 4 at 90°: offsets beyond 90° repeat it
+                else:
+                    member[name] = r.low + x * (r.high - r.low)
+            out.append(member)
+        return out
+
+    def placement_seed(self, member: int) -> int:
+        return self.seed * 100_003 + member
+
+
+@dataclass
+class EnsembleResult:
+    """p-p per member, with and without blocks, per window; the reduction 1 − with/without."""
+
+    design: EnsembleDesign
+    members: np.ndarray
+    assumptions: list
+    ptp_with: dict = field(default_factory=dict)
+    ptp_without: dict = field(default_factory=dict)
+    impacts: np.ndarray | None = None
+    steps_with: np.ndarray | None = None
+    #: largest radial displacement of the rotor at the bearing planes over the run [m]
+    max_radius_with: np.ndarray | None = None
+    max_radius_without: np.ndarray | None = None
+    #: the touchdown-bearing clearance of each member [m]
+    backup_clearance: np.ndarray | None = None
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+    wall_time: float = 0.0
+
+    @property
+    def touchdown(self) -> np.ndarray:
+        """Members whose rotor went beyond the touchdown-bearing clearance, with or without blocks: the
+        model (which has no touchdown bearing) then describes a motion the rig cannot make."""
+        limit = self.backup_clearance * (1.0 + 1e-6)  # the lifted start lies ON the clearance circle
+        return (self.max_radius_with > limit) | (self.max_radius_without > limit)
+
+    def reduction(self, window: str = "paper") -> np.ndarray:
+        """1 − p-p(with)/p-p(without) per member [-]."""
+        return 1.0 - self.ptp_with[window] / self.ptp_without[window]
+
+    def to_dataset(self):
+        import json
+
+        import xarray as xr
+
+        data = {}
+        for w in self.ptp_with:
+            data[f"ptp_with_{w}"] = ("member", self.ptp_with[w], {"units": "m", "window_s": list(WINDOWS[w])})
+            data[f"ptp_without_{w}"] = ("member", self.ptp_without[w], {"units": "m", "window_s": list(WINDOWS[w])})
+            data[f"reduction_{w}"] = ("member", self.reduction(w), {"units": "1"})
+        data["impacts"] = ("member", self.impacts)
+        data["steps_with"] = ("member", self.steps_with)
+        data["max_radius_with"] = ("member", self.max_radius_with, {"units": "m", "where": "bearing planes"})
+        data["max_radius_without"] = ("member", self.max_radius_without, {"units": "m", "where": "bearing planes"})
+        data["backup_clearance"] = ("member", self.backup_clearance, {"units": "m"})
+        data["touchdown"] = ("member", self.touchdown.astype(np.int8))
+        for name in self.design.varied():
+            data[f"assumed_{name}"] = ("member", np.array([a[name] for a in self.assumptions]),
+                                       {"units": "rad" if "angle" in name or "phase" in name else "m"})
+        ds = xr.Dataset(data, coords={"member": self.members})
+        ds.attrs.update({"reading": self.design.reading, "start": self.design.start,
+                         "geometry": self.design.geometry, "placement": self.design.placement,
+                         "design_size": self.design.size, "seed": self.design.seed, "rtol": self.rtol,
+                         "atol": self.atol, "wall_time": self.wall_time,
+                         "design": json.dumps(self.design.__dict__)})
+        return ds
+
+
+def _max_bearing_radius(disp: np.ndarray, runs) -> np.ndarray:
+    """Largest radius sqrt(x² + y²) at either bearing plane over time, per run [m] (from the sensor-plane
+    displacements: q = D(L_c) X_c, X_b = T(L_a) q)."""
+    from amb_validate.model.rotor import centre_from_planes, planes_from_centre
+
+    out = np.empty(disp.shape[0])
+    for i, r in enumerate(runs):
+        m = planes_from_centre(r.rotor.bearing_half_span) @ centre_from_planes(r.rotor.sensor_half_span)
+        xb = disp[i].reshape(disp.shape[1], 4) @ m.T
+        out[i] = np.sqrt(np.maximum(xb[:, 0] ** 2 + xb[:, 1] ** 2, xb[:, 2] ** 2 + xb[:, 3] ** 2)).max()
+    return out
+
+
+def _ptp(disp: np.ndarray, t: np.ndarray, window) -> np.ndarray:
+    """p-p of left x (disp[..., time, plane 0, axis 0]) over t0 <= t <= t1 [m]."""
+    sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+    x = disp[:, sel, 0, 0]
+    return x.max(axis=1) - x.min(axis=1)
+
+
+def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: float | None = None,
+                 rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, sample_rate: float = 50_000.0,
+                 t_end: float | None = None, windows=WINDOWS) -> EnsembleResult:
+    """Run the with/without pairs of ``design`` (or the members listed in ``members``).
+
+    Parameters
+    ----------
+    params : Params  the parameter file (its options are overridden by the design's reading)
+    members : sequence of int, optional  which members of the full design to run (default all)
+    rpm : float, optional  speed [r/min] (default the paper's 12 000)
+    rtol, atol : solver tolerances (see ``sim.simulate.tolerance_vectors``) [-, m]
+    sample_rate : output rate [Hz] the p-p is taken on
+    t_end : float, optional  simulated time [s]; default the end of the latest window
+    """
+    import time
+
+    members = np.arange(design.size) if members is None else np.asarray(members, dtype=int)
+    if members.size == 0 or members.min() < 0 or members.max() >= design.size:
+        raise ParameterError(f"members must lie in 0..{design.size - 1}")
+    base = apply_start(apply_reading(params, reading(design.reading)), design.start)
+    all_assumed = design.member_assumptions(base)
+    assumed = [all_assumed[m] for m in members]
+    runs = [apply_assumptions(base, a) for a in assumed]
+    omega = (base.speed if rpm is None else rpm * 2.0 * math.pi / 60.0)
+    t_end = max(w[1] for w in windows.values()) if t_end is None else t_end
+    t_out = sample_times(t_end, sample_rate)
+    if design.placement == "random":
+        y0_with = np.stack([random_block_placement(r, omega, design.placement_seed(int(m)))
+                            for r, m in zip(runs, members)])
+    else:
+        y0_with = np.stack([initial_state(r, omega=omega, blocks=True) for r in runs])
+    start = time.perf_counter()
+    try:
+        with_blocks = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=True,
+                                     rtol=rtol, atol=atol, y0=y0_with)
+        without = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=False,
+                                 rtol=rtol, atol=atol)
+    except SolverError as exc:
+        raise SolverError(f"ensemble {design.label}: {exc}") from None
+    wall = time.perf_counter() - start
+    res = EnsembleResult(design=design, members=members, assumptions=assumed, rtol=rtol, atol=atol, wall_time=wall)
+    for name, w in windows.items():
+        res.ptp_with[name] = _ptp(with_blocks.displacement, t_out, w)
+        res.ptp_without[name] = _ptp(without.displacement, t_out, w)
+    res.impacts = np.array([s["impacts"] for s in with_blocks.stats])
+    res.steps_with = np.array([s["steps"] for s in with_blocks.stats])
+    res.max_radius_with = _max_bearing_radius(with_blocks.displacement, runs)
+    res.max_radius_without = _max_bearing_radius(without.displacement, runs)
+    res.backup_clearance = np.array([r.rotor.backup_clearance for r in runs])
+    return res

@@ -1,0 +1,78 @@
+"""study.ensemble: Latin hypercube, member prefixes, assumptions within their ranges, touchdown flags."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from amb_validate.errors import ParameterError
+from amb_validate.model.params import load_params
+from amb_validate.study.ensemble import (
+    EnsembleDesign,
+    apply_assumptions,
+    assumption_ranges,
+    latin_hypercube,
+    run_ensemble,
+)
+
+PARAMS = load_params()
+
+
+def test_latin_hypercube_has_one_point_per_stratum_in_every_dimension():
+    u = latin_hypercube(17, 5, seed=3)
+    assert u.shape == (17, 5) and np.all((u >= 0) & (u < 1))
+    for col in u.T:
+        assert sorted(np.floor(col * 17).astype(int)) == list(range(17))
+    np.testing.assert_array_equal(u, latin_hypercube(17, 5, seed=3))
+
+
+def test_lhs_members_stay_inside_the_documented_ranges():
+    design = EnsembleDesign("physical", "lifted", "lhs", "option", 24, 5)
+    ranges = assumption_ranges(PARAMS)
+    members = design.member_assumptions(PARAMS)
+    assert "backup_clearance" in members[0]  # only drawn for the lifted start
+    for m in members:
+        for name, v in m.items():
+            if name.startswith("hole_angles"):
+                assert 0.0 <= v < np.pi / 2  # a pattern offset; the 90° spacing is kept
+            else:
+                assert ranges[name].low <= v <= ranges[name].high
+    p = apply_assumptions(PARAMS, members[0])
+    assert p.rotor.block_half_span == members[0]["block_half_span"]
+    offsets = np.diff(np.array(p.blocks.hole_angles_left))
+    np.testing.assert_allclose(offsets, np.pi / 2)
+
+
+def test_a_prefix_of_members_is_the_same_pairs_as_in_the_whole_design():
+    """Member i is the same pair whatever is run with it: the CI check's prefix equals the study's."""
+    design = EnsembleDesign("paper_literal", "centred", "lhs", "random", 6, 11)
+    whole = run_ensemble(PARAMS, design, t_end=0.02, windows={"w": (0.0, 0.02)})
+    prefix = run_ensemble(PARAMS, design, members=[0, 1, 2], t_end=0.02, windows={"w": (0.0, 0.02)})
+    np.testing.assert_array_equal(prefix.ptp_with["w"], whole.ptp_with["w"][:3])
+    np.testing.assert_array_equal(prefix.ptp_without["w"], whole.ptp_without["w"][:3])
+
+
+def test_without_blocks_the_pair_does_not_depend_on_the_placement():
+    design = EnsembleDesign("paper_literal", "centred", "nominal", "random", 4, 2)
+    res = run_ensemble(PARAMS, design, t_end=0.02, windows={"w": (0.0, 0.02)})
+    assert np.ptp(res.ptp_without["w"]) == 0.0
+    assert np.ptp(res.ptp_with["w"]) >= 0.0
+
+
+def test_touchdown_flag_marks_eq6_released_from_the_touchdown_bearing():
+    """eq. 6 has no damping: a rotor lifted off its touchdown bearing swings through the centre to the
+    other side and beyond the clearance; eq. 5 damps it and stays inside (it starts ON the circle)."""
+    eq6 = run_ensemble(PARAMS, EnsembleDesign("eq6-rot-g-phys", "lifted", "nominal", "option", 1, 1))
+    eq5 = run_ensemble(PARAMS, EnsembleDesign("physical", "lifted", "nominal", "option", 1, 1))
+    assert eq6.touchdown.all() and eq6.max_radius_without[0] > 1.2 * PARAMS.rotor.backup_clearance
+    assert not eq5.touchdown.any()
+    assert eq5.max_radius_without[0] == pytest.approx(PARAMS.rotor.backup_clearance, rel=1e-6)
+
+
+def test_bad_design_is_refused():
+    with pytest.raises(ParameterError):
+        EnsembleDesign("physical", "centred", "grid", "option", 4, 1)
+    with pytest.raises(ParameterError):
+        EnsembleDesign("physical", "centred", "lhs", "option", 0, 1)
+    with pytest.raises(ParameterError, match="members"):
+        run_ensemble(PARAMS, EnsembleDesign("physical", "centred"), members=[99])
