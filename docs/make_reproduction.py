@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from amb_validate.model.params import load_params  # noqa: E402
-from amb_validate.plot import new_figure  # noqa: E402
+from amb_validate.plot.reproduction import plot_readings, plot_speed_map  # noqa: E402
 from amb_validate.study import mechanism as M  # noqa: E402
 from amb_validate.study import summary as S  # noqa: E402
 from amb_validate.study.campaign import DESIGNS, SEED, TOLERANCES, run_campaign  # noqa: E402
@@ -68,77 +68,6 @@ def parse():
                                                         str(Path.home() / ".cache" / "amb_validate" / "study")))
     ap.add_argument("--no-numerics", action="store_true", help="skip the integration-error section")
     return ap.parse_args()
-
-
-# ------------------------------------------------------------------------------------------------
-# figures
-# ------------------------------------------------------------------------------------------------
-
-
-def fig_readings(rows, path):
-    """Median and 5–95 % of the reduction over 0–0.1 s per reading, start and design (default tol)."""
-    names = [r.name for r in all_readings() + extra_readings()]
-    fig, axes = new_figure(1, 2, figsize=(13, 7.5))
-    for ax, start in zip(axes[0], ("centred", "lifted")):
-        for j, (design, colour) in enumerate(zip(("geometry", "placements", "both"), ("tab:blue", "tab:orange", "tab:purple"))):
-            ys, med, lo, hi = [], [], [], []
-            for i, name in enumerate(names):
-                row = next((r for r in rows if r["tolerance"] == "default" and r["reading"] == name
-                            and r["start"] == start and r["design"] == design), None)
-                if row is None or row["paper"]["n"] == 0:
-                    continue
-                ys.append(i + 0.25 * (j - 1))
-                med.append(100 * row["paper"]["median"])
-                lo.append(100 * row["paper"]["p05"])
-                hi.append(100 * row["paper"]["p95"])
-            ax.errorbar(med, ys, xerr=[np.subtract(med, lo), np.subtract(hi, med)], fmt="o", ms=4, color=colour,
-                        capsize=2, lw=1, label=f"{design} (median, 5–95 %)")
-        ax.axvspan(30, 35, color="tab:green", alpha=0.25, label="paper 30–35 %")
-        ax.axvline(0, color="k", lw=0.6)
-        ax.set_yticks(range(len(names)))
-        ax.set_yticklabels(names, fontsize=8)
-        ax.invert_yaxis()
-        ax.set_xlim(-120, 45)
-        ax.set_xlabel("p-p reduction of left x over 0–0.1 s [%]")
-        ax.set_title(f"start: rotor {start}" + (" (members inside the clearance)" if start == "lifted" else ""))
-        ax.grid(True, axis="x", alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="lower left")
-    fig.subplots_adjust(left=0.14, wspace=0.35)
-    fig.suptitle("Converged reduction per reading of the paper (12 000 r/min, default tolerance)")
-    fig.savefig(path, dpi=90)
-
-
-def fig_speed_map(speed_rows, crit, path):
-    fig, axes = new_figure(2, 3, figsize=(15, 8.5))
-    for ax, rd in zip(axes.ravel(), SPEED_READINGS):
-        for design, colour in (("nominal", "k"), ("placements", "tab:orange")):
-            rs = [r for r in speed_rows if r["reading"] == rd and r["design"] == design]
-            rpm = np.array([r["rpm"] for r in rs])
-            vals = [np.array(r["paper"]) for r in rs]
-            ok = [~np.array(r["touchdown_flags"]) for r in rs]
-            med = np.array([np.median(v[o]) if o.any() else np.nan for v, o in zip(vals, ok)])
-            lo = np.array([np.percentile(v[o], 5) if o.any() else np.nan for v, o in zip(vals, ok)])
-            hi = np.array([np.percentile(v[o], 95) if o.any() else np.nan for v, o in zip(vals, ok)])
-            label = "pinned blocks" if design == "nominal" else "random placements (median, 5–95 %)"
-            ax.plot(rpm, 100 * med, "-o", ms=3, color=colour, label=label)
-            if design == "placements":
-                ax.fill_between(rpm, 100 * lo, 100 * hi, color=colour, alpha=0.2)
-            bad = [r["rpm"] for r in rs if r["touchdown"] == r["members"]]
-            if bad and design == "nominal":
-                ax.plot(bad, [0] * len(bad), "x", color="tab:red", ms=7, label="beyond touchdown clearance")
-        for c in crit[rd]:
-            ax.axvline(c["rpm"], color="tab:blue", ls="--", lw=0.8)
-        ax.axhspan(30, 35, color="tab:green", alpha=0.25)
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_ylim(-60, 40)
-        ax.set_title(f"{rd}\n{reading(rd).describe()}", fontsize=8)
-        ax.set_xlabel("speed [r/min]")
-        ax.set_ylabel("reduction 0–0.1 s [%]")
-        ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Reduction over speed (dashed: rigid-body critical speeds of the linear model; green: paper)")
-    fig.subplots_adjust(hspace=0.45, top=0.88)
-    fig.savefig(path, dpi=90)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -272,8 +201,9 @@ def main():
             N = None
         if N is not None and hasattr(N, "report_section"):
             numerics = N.report_section(params, results, FIG_DIR)
-    fig_readings(rows, FIG_DIR / "readings.png")
-    fig_speed_map(speed, crit, FIG_DIR / "speed_map.png")
+    names = [r.name for r in all_readings() + extra_readings()]
+    plot_readings(rows, names).savefig(FIG_DIR / "readings.png", dpi=90)
+    plot_speed_map(speed, crit, SPEED_READINGS).savefig(FIG_DIR / "speed_map.png", dpi=90)
     scen = write_scenarios(rows, conv, stamp)
     summary = {"generated": stamp, "campaign": [{k: v for k, v in r.items() if not k.endswith("_values")} for r in rows],
                "added_mass": added, "energy": energy, "bounds": bounds, "critical_speeds": crit,
@@ -299,7 +229,19 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     n_pairs = sum(r["members"] for r in rows if r["tolerance"] == "default")
     n_pairs_all = sum(r["members"] for r in rows)
     n_in = int(np.sum((all_members >= 0.25) & (all_members <= 0.40)))
-    shifts = [abs(v["paper"]) for v in conv.values()]
+    shift_items = [(abs(v["paper"]), k) for k, v in conv.items() if math.isfinite(v["paper"])]
+    shift_max, shift_key = max(shift_items)
+    shift_median = float(np.median([a for a, _ in shift_items]))
+    released = [r["paper"]["median"] for r in valid if r["start"] == "centred" and r["design"] == "placements"
+                and r["reading"].split("-")[1] == "rot"]
+    am = {a["reading"]: a for a in added}
+    zetas_damped = [c["zeta"] for rd in SPEED_READINGS if reading(rd).law in ("eq5", "pid", "pidnl") for c in crit[rd]]
+    eq6_td = [np.median(np.array(r["paper"])) for r in speed if reading(r["reading"]).law == "eq6"
+              and r["touchdown"] == r["members"]]
+    eq6_in = [float(np.median(np.array(r["paper"])[~np.array(r["touchdown_flags"], dtype=bool)])) for r in speed
+              if reading(r["reading"]).law == "eq6" and r["touchdown"] < r["members"]]
+    all_in = [float(np.median(np.array(r["paper"])[~np.array(r["touchdown_flags"], dtype=bool)])) for r in speed
+              if r["touchdown"] < r["members"]]
     b_lit = next(b for b in bounds if b["reading"] == "paper_literal" and b["start"] == "centred")
     b_phys = next(b for b in bounds if b["reading"] == "physical" and b["start"] == "centred")
     lines = []
@@ -333,7 +275,8 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         f"{pct(b_lit['bound_printed_e_paper'])} % with the restitution of the printed contact law (≈ 0.99), because "
         "the p-p of that window is set in its first 13 ms (section 2.3). With eq. 5 the bearing itself damps the "
         "rotor (ζ ≈ 0.57) and even an infinitely fast decay of the free vibration cannot reach 30 %. "
-        "Released blocks in turning holes hit the wall at metres per second and *increase* the p-p by 20–100 %.")
+        "Released blocks in turning holes hit the wall at metres per second and *increase* the p-p (ensemble "
+        f"medians {pct(max(released))} to {pct(min(released))} %).")
     add("")
     add("The check `amb-validate reproduce` (run in CI) guards this finding on two scenarios:")
     add("")
@@ -378,9 +321,10 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("")
     add("![reduction per reading](reproduction/readings.png)")
     add("")
-    add(f"Largest convergence shift of an ensemble median at 10× tighter tolerance: {pct(max(shifts), 2)} points "
-        f"(median of the shifts {pct(float(np.median(shifts)), 2)}); chaotic members (rattling blocks) differ one "
-        "by one, their ensembles do not.")
+    add(f"Convergence: at 10× tighter tolerance the ensemble medians move by {100 * shift_median:.2f} points (median "
+        f"over all ensembles), at most by {100 * shift_max:.2f} points (`{shift_key[0]}`, {shift_key[1]}, {shift_key[2]}: "
+        "blocks released in turning holes, whose chattering is chaotic — members differ one by one, the ensemble "
+        "much less).")
     add("")
     add("<details><summary>Full table (default tolerance; touchdown members excluded from the statistics)</summary>")
     add("")
@@ -405,10 +349,12 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         add(f"| `{a['reading']}` | {a['impacts']} | {pct(a['closed_paper'], 2)} % | {pct(a['sim_paper'], 2)} % | "
             f"{pct(a['closed_steady'], 2)} % | {pct(a['sim_steady'], 2)} % |")
     add("")
-    add("The simulator agrees with the closed form to ~0.1 point; the remainder is the contact's compliance "
-        "(a ~70 kHz mode). With eq. 5 (ζ ≈ 0.57, running above the 9 100–9 800 r/min rigid-body modes) 20 g changes "
-        "the response by less than 0.1 %; with the undamped eq. 6 spring near its 15 900 r/min mode the added mass "
-        "detunes by ±3 %: +3 % with the printed sign (negative added mass moves the mode away), −2.5 % with Newton's.")
+    worst = max(abs(a["closed_paper"] - a["sim_paper"]) for a in added)
+    add(f"The simulator agrees with the closed form to {100 * worst:.2f} point at most; the remainder is the contact's "
+        "compliance (a ~70 kHz mode). With eq. 5 (heavily damped, running above its rigid-body modes) 20 g changes the "
+        f"response by {pct(am['physical']['sim_paper'], 2)} %; with the undamped eq. 6 spring, closer to its translational "
+        f"mode, the added mass detunes it: {pct(am['eq6-rot-g-phys']['sim_paper'], 1)} % with Newton's third law, "
+        f"{pct(am['eq6-rot-g-print']['sim_paper'], 1)} % with the printed sign (a negative added mass moves the mode away).")
     add("")
     add("### 2.2 Free versus forced vibration, and the energy books (eq. 6)")
     add("")
@@ -484,11 +430,13 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         cs = ", ".join(f"{c['rpm']:.0f} ({c['zeta']:.2f})" for c in crit[rd]) or "none in range"
         add(f"| `{rd}` | {cs} | {pct(top[0])} % ({top[2]}) | {top[1]:.0f} |")
     add("")
-    add("Impact dampers work near lightly damped resonances. Eq. 5 and the PID laws have none (ζ ≈ 0.5–0.8 at every "
-        "rigid-body mode), and the blocks do nothing anywhere. Eq. 6 is undamped: near its translational critical "
-        "speed the no-blocks response grows without bound, and there the rattling blocks of fixed holes do cut it by "
-        "15–25 % — but only where the rotor has already left the touchdown clearance (p-p above 0.25 mm), i.e. where the "
-        "rig would be on its backup bearings. No speed gives 30–35 % inside the clearance at converged tolerance.")
+    add("Impact dampers work near lightly damped resonances. Eq. 5 and the PID laws have none (ζ from "
+        f"{min(zetas_damped):.2f} to {max(zetas_damped):.2f} at their rigid-body critical speeds), and pinned blocks do "
+        "nothing at any speed. Eq. 6 is undamped: near its translational critical speed the no-blocks response grows "
+        "without bound and the rotor leaves the touchdown clearance with or without blocks (there the ensemble medians "
+        f"reach {pct(max(eq6_td) if eq6_td else math.nan)} %, a motion the rig cannot make). Inside the clearance the "
+        f"largest median of any reading at any speed is {pct(max(all_in))} % (eq. 6 readings: {pct(max(eq6_in))} %): "
+        "no speed gives 30–35 % at converged tolerance.")
     add("")
     add("## 5. Choice")
     add("")

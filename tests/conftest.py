@@ -29,3 +29,26 @@ def realdata() -> Path:
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO
+
+
+_SUMMARY = pytest.StashKey[list]()
+
+
+@pytest.fixture
+def record_for_summary(request):
+    """Record a text block that the terminal summary prints after the run (also with ``-q``): the CI log
+    then shows it in every run, e.g. the reproduction check's table."""
+
+    def record(title: str, text: str) -> None:
+        blocks = request.config.stash.get(_SUMMARY, [])
+        blocks.append((title, text))
+        request.config.stash[_SUMMARY] = blocks
+
+    return record
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    for title, text in config.stash.get(_SUMMARY, []):
+        terminalreporter.write_sep("=", title)
+        for line in text.splitlines():
+            terminalreporter.write_line(line)

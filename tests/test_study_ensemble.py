@@ -76,3 +76,13 @@ def test_bad_design_is_refused():
         EnsembleDesign("physical", "centred", "lhs", "option", 0, 1)
     with pytest.raises(ParameterError, match="members"):
         run_ensemble(PARAMS, EnsembleDesign("physical", "centred"), members=[99])
+
+
+def test_lifted_members_start_on_their_own_touchdown_clearance():
+    """The lifted start is applied after the member's assumptions: a drawn clearance moves the start."""
+    design = EnsembleDesign("physical", "lifted", "lhs", "option", 4, 9)
+    res = run_ensemble(PARAMS, design, t_end=0.01, windows={"w": (0.0, 0.01)})
+    clearances = np.array([a["backup_clearance"] for a in res.assumptions])
+    np.testing.assert_allclose(res.backup_clearance, clearances)
+    np.testing.assert_allclose(res.max_radius_without, clearances, rtol=1e-6)  # eq. 5 moves it inwards
+    assert not res.touchdown.any()

@@ -262,10 +262,11 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     members = np.arange(design.size) if members is None else np.asarray(members, dtype=int)
     if members.size == 0 or members.min() < 0 or members.max() >= design.size:
         raise ParameterError(f"members must lie in 0..{design.size - 1}")
-    base = apply_start(apply_reading(params, reading(design.reading)), design.start)
+    base = apply_reading(params, reading(design.reading))
     all_assumed = design.member_assumptions(base)
     assumed = [all_assumed[m] for m in members]
-    runs = [apply_assumptions(base, a) for a in assumed]
+    # the start state last: the lifted start depends on the member's touchdown clearance
+    runs = [apply_start(apply_assumptions(base, a), design.start) for a in assumed]
     omega = (base.speed if rpm is None else rpm * 2.0 * math.pi / 60.0)
     t_end = max(w[1] for w in windows.values()) if t_end is None else t_end
     t_out = sample_times(t_end, sample_rate)
@@ -293,3 +294,23 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     res.max_radius_without = _max_bearing_radius(without.displacement, runs)
     res.backup_clearance = np.array([r.rotor.backup_clearance for r in runs])
     return res
+
+
+def member_simulations(params: Params, design: EnsembleDesign, member: int = 0, *, rpm: float | None = None,
+                       t_end: float = 0.1, sample_rate: float = 50_000.0, outputs=("displacement", "rotor_angle",
+                       "impacts", "block_position", "contact_force"), rtol: float = DEFAULT_RTOL,
+                       atol: float = DEFAULT_ATOL):
+    """The two runs (without, with blocks) of one member of a design, as full ``SimulationResult`` objects
+    (for figures: traces, impacts, block trajectories).  Same pair as in :func:`run_ensemble`."""
+    from amb_validate.sim.simulate import simulate
+
+    if not 0 <= member < design.size:
+        raise ParameterError(f"member must lie in 0..{design.size - 1}")
+    base = apply_reading(params, reading(design.reading))
+    run = apply_start(apply_assumptions(base, design.member_assumptions(base)[member]), design.start)
+    omega = base.speed if rpm is None else rpm * 2.0 * math.pi / 60.0
+    y0 = (random_block_placement(run, omega, design.placement_seed(member)) if design.placement == "random"
+          else initial_state(run, omega=omega, blocks=True))
+    kw = dict(rpm=omega * 60.0 / (2.0 * math.pi), t_end=t_end, sample_rate=sample_rate, rtol=rtol, atol=atol,
+              outputs=outputs, progress=False)
+    return simulate(run, blocks=False, **kw), simulate(run, blocks=True, y0=y0, **kw)

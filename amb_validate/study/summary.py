@@ -175,3 +175,16 @@ def best_valid(rows: list[dict], tolerance: str = "default", window: str = "pape
 
 def fmt_pct(x: float, digits: int = 1) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:+.{digits}f}"
+
+
+def study_summary_path() -> Path:
+    """docs/reproduction/summary.json of a source checkout (absent from an installed package)."""
+    return Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "summary.json"
+
+
+def load_study_summary() -> dict | None:
+    """The stored numbers of the last study run (``docs/make_reproduction.py``), or None if absent."""
+    import json
+
+    path = study_summary_path()
+    return json.loads(path.read_text()) if path.exists() else None
