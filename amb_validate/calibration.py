@@ -41,6 +41,7 @@ channel); ``outside_linear_range``
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -104,32 +105,49 @@ class Probe:
         Slot: plane ``"left"|"right"``, axis ``"x"|"y"`` (which probe of the pair).
     angle : float
         Direction θ of the probe from the rotor +x axis towards +y [rad].
-    sensitivity : float
-        [V/m] (20 mV/µm = 2e4 V/m).
+    sensitivity : float or None
+        [V/m] (20 mV/µm = 2e4 V/m); None for a *displacement channel*: one the acquisition already
+        scaled to a length (a DAQmx custom scale logging µm or mm), which needs no sensitivity.
     zero_gap_voltage : float
-        Probe output with the shaft centred [V].
+        Probe output with the shaft centred [V] (0 and unused for a displacement channel).
     sign : int
-        +1 if the voltage rises as the shaft moves along the probe direction, -1 otherwise.
+        +1 if the reading rises as the shaft moves along the probe direction, -1 otherwise.
     linear_range : tuple of float or None
-        Probe output window [V] ``(low, high)`` inside which the probe is linear.
+        Reading window ``(low, high)`` inside which the probe is linear: probe output [V], or for a
+        displacement channel its reading [m].
+    zero_offset : float
+        Displacement channels only: the reading with the shaft centred [m] (e.g. the gap a custom scale
+        logs), 0 by default.
+    unit : str
+        The unit of the channel's values when the file does not say ("" = as the file says).
     """
 
     channel: str
     plane: str
     axis: str
     angle: float
-    sensitivity: float
+    sensitivity: float | None
     zero_gap_voltage: float
     sign: int
     linear_range: tuple[float, float] | None = None
+    zero_offset: float = 0.0
+    unit: str = ""
 
     @property
     def direction(self) -> tuple[float, float]:
         """Unit vector u = (cos θ, sin θ) of the probe in the rotor frame."""
         return (math.cos(self.angle), math.sin(self.angle))
 
+    @property
+    def is_displacement(self) -> bool:
+        """True for a channel already in a length unit (no sensitivity)."""
+        return self.sensitivity is None
+
     def to_metres(self, volts: np.ndarray) -> np.ndarray:
-        """Displacement along the probe direction [m] from probe output ``volts`` [V]."""
+        """Displacement along the probe direction [m] from probe output ``volts`` [V] (volts probes), or
+        from the reading [m] of a displacement channel."""
+        if self.is_displacement:
+            return self.sign * (np.asarray(volts, dtype=float) - self.zero_offset)
         return (self.sign / self.sensitivity) * (np.asarray(volts, dtype=float) - self.zero_gap_voltage)
 
 
@@ -170,6 +188,11 @@ class Rig:
     path: str = ""
     sha256: str = ""
     max_non_orthogonality: float = math.radians(DEFAULT_MAX_NON_ORTHOGONALITY_DEG)  # [rad]
+    #: radial air gap of the bearings [m], for the ``beyond_air_gap`` plausibility flag (None: the
+    #: bundled model's, :func:`default_air_gap`)
+    air_gap: float | None = None
+    #: where the rig came from, for the user: a rig file, the recording's properties, channel names
+    source: str = ""
 
     def __post_init__(self):
         # load_rig checks all of this with file/key names; a Rig built in code gets the essentials
@@ -182,6 +205,11 @@ class Rig:
                 raise RigError(f"{where}: plane {plane!r} needs one 'x' and one 'y' probe (planes: {', '.join(PLANES)})")
             if abs(math.sin(self.probe(plane, "y").angle - self.probe(plane, "x").angle)) < _PARALLEL_SIN:
                 raise RigError(f"{where}: plane {plane!r}: the two probes are parallel")
+
+    @property
+    def label(self) -> str:
+        """How error messages name the rig: its file, or where it came from."""
+        return self.path or self.source or "<rig>"
 
     @property
     def planes(self) -> tuple[str, ...]:
@@ -218,7 +246,10 @@ class Rig:
                 "sensitivity_V_per_m": p.sensitivity,
                 "zero_gap_voltage_V": p.zero_gap_voltage,
                 "sign": p.sign,
-                "linear_range_V": list(p.linear_range) if p.linear_range else None,
+                ("linear_range_m" if p.is_displacement else "linear_range_V"):
+                    list(p.linear_range) if p.linear_range else None,
+                **({"displacement_channel": True, "zero_offset_m": p.zero_offset} if p.is_displacement else {}),
+                **({"unit": p.unit} if p.unit else {}),
             }
             for p in self.probes
         ]
@@ -226,10 +257,13 @@ class Rig:
             "rig_file": self.path,
             "rig_sha256": self.sha256,
             "rig_name": self.name,
+            "rig_source": self.source or self.path,
+            "air_gap_m": self.air_gap,
             "daq": dataclasses.asdict(self.daq),
             "probes": probes,
             "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
-            "convention": "d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y)",
+            "convention": ("d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y); "
+                           "displacement channels: d = sign*(reading - zero_offset)"),
         }
         return json.dumps(doc, sort_keys=True)
 
@@ -248,8 +282,9 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
     return inv
 
 
-_TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality"}
-_PROBE_KEYS = {"channel", "plane", "axis", "angle", "sensitivity", "zero_gap_voltage", "sign", "linear_range", "note"}
+_TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft"}
+_PROBE_KEYS = {"channel", "plane", "axis", "angle", "sensitivity", "zero_gap_voltage", "sign", "linear_range", "note",
+               "zero_offset", "unit"}
 _DAQ_KEYS = {"model", "input_range", "adc_bits", "flat_run_samples", "note"}
 _KEYPHASOR_KEYS = {"channel", "threshold", "hysteresis", "edge", "min_interval", "note"}
 
@@ -257,9 +292,9 @@ _KEYPHASOR_KEYS = {"channel", "threshold", "hysteresis", "edge", "min_interval",
 class _RigReader:
     """Reads one rig file; every error names the file and the key (e.g. ``probe[2].sensitivity``)."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, where: str | None = None):
         self.path = path
-        self.where = str(path)
+        self.where = str(path) if where is None else where
 
     def fail(self, key: str, problem: str):
         raise RigError(f"{self.where}: {key}: {problem}")
@@ -342,16 +377,35 @@ class _RigReader:
             self.fail(f"{key}.axis", f"unknown axis {axis!r}; expected one of {', '.join(AXES)}")
         default_angle = 0.0 if axis == "x" else math.pi / 2
         angle = self.quantity(table, "angle", "angle", key, required=False, default=default_angle)
-        sensitivity = self.quantity(table, "sensitivity", "sensitivity", key, required=True)
-        if sensitivity <= 0:
-            self.fail(f"{key}.sensitivity", f"must be > 0 (use sign for the direction), got {sensitivity!r} V/m")
-        zero_gap = self.quantity(table, "zero_gap_voltage", "voltage", key, required=True)
+        unit = self.string(table, "unit", key, required=False, default="")
+        unit_dimension = _dimension(unit) if unit else None
+        if unit and unit_dimension not in ("voltage", "length"):
+            self.fail(f"{key}.unit", f"must be a voltage (V, mV) or a length (um, mm, m), got {unit!r}")
+        if "sensitivity" in table or unit_dimension == "voltage":
+            sensitivity = self.quantity(table, "sensitivity", "sensitivity", key, required=True)
+            if sensitivity <= 0:
+                self.fail(f"{key}.sensitivity", f"must be > 0 (use sign for the direction), got {sensitivity!r} V/m")
+            if unit_dimension == "length":
+                self.fail(f"{key}.unit", f"{unit!r} is a length: a displacement channel takes no sensitivity")
+            if "zero_offset" in table:
+                self.fail(f"{key}.zero_offset", "is for displacement channels (no sensitivity); a volts probe "
+                          "takes zero_gap_voltage")
+            zero_gap = self.quantity(table, "zero_gap_voltage", "voltage", key, required=True)
+            zero_offset = 0.0
+        else:  # a displacement channel (already scaled to a length by the acquisition)
+            if "zero_gap_voltage" in table:
+                self.fail(f"{key}.zero_gap_voltage", "a probe without sensitivity is a displacement channel "
+                          "(already in a length unit); give its centred reading as zero_offset, or add the "
+                          "sensitivity if the channel is in volts")
+            sensitivity, zero_gap = None, 0.0
+            zero_offset = self.quantity(table, "zero_offset", "length", key, required=False, default=0.0)
         if "sign" not in table:
-            self.fail(f"{key}.sign", "missing (required): +1 if the voltage rises as the shaft moves along the probe direction, else -1")
+            self.fail(f"{key}.sign", "missing (required): +1 if the reading rises as the shaft moves along the probe direction, else -1")
         sign = table["sign"]
         if isinstance(sign, bool) or sign not in (1, -1):
             self.fail(f"{key}.sign", f"must be +1 or -1, got {sign!r}")
-        probe = Probe(channel, plane, axis, angle, sensitivity, zero_gap, int(sign))
+        probe = Probe(channel, plane, axis, angle, sensitivity, zero_gap, int(sign), zero_offset=zero_offset,
+                      unit=unit)
         if "linear_range" in table:
             probe = dataclasses.replace(probe, linear_range=self.linear_range(table["linear_range"], probe, key))
         return probe
@@ -370,7 +424,11 @@ class _RigReader:
             raise RigError(str(exc)) from None
         if not lo < hi:
             self.fail(key, f"min must be < max, got min={table['min']!r}, max={table['max']!r}")
-        if dimension == "length":  # displacement window -> probe output window
+        if probe.is_displacement:  # displacement along u -> the channel's reading [m]
+            if dimension == "voltage":
+                self.fail(key, "a displacement channel (no sensitivity) takes its linear range in a length unit")
+            lo, hi = sorted((probe.zero_offset + probe.sign * d) for d in (lo, hi))
+        elif dimension == "length":  # displacement window -> probe output window
             v = sorted((probe.zero_gap_voltage + probe.sign * probe.sensitivity * d) for d in (lo, hi))
             lo, hi = v
         return (float(lo), float(hi))
@@ -409,13 +467,21 @@ class _RigReader:
             raw_bytes = self.path.read_bytes()
         except FileNotFoundError:
             raise RigError(f"{self.where}: rig file not found") from None
+        except IsADirectoryError:
+            raise RigError(f"{self.where}: is a directory, expected a rig file (TOML)") from None
         except OSError as exc:
             raise RigError(f"{self.where}: cannot read rig file: {exc.strerror}") from None
+        return self.parse(raw_bytes)
+
+    def parse(self, raw_bytes: bytes) -> Rig:
         try:
             doc = tomllib.loads(raw_bytes.decode("utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise RigError(f"{self.where}: not a valid TOML file: {exc}") from None
+            raise RigError(f"{self.where}: not a valid TOML file: {' '.join(str(exc).split())}") from None
         self.check_keys(doc, _TOP_KEYS, "(top level)")
+        if doc.get("draft", False) is not False:
+            self.fail("draft", "this rig file is a draft (made by `amb-validate rig init`): check every value "
+                      "marked EDIT against your rig, then delete the line `draft = true`")
         max_non_orth = self.quantity(doc, "max_non_orthogonality", "angle", "", required=False,
                                      default=math.radians(DEFAULT_MAX_NON_ORTHOGONALITY_DEG))
         if not 0 <= max_non_orth < math.pi / 2:
@@ -433,6 +499,9 @@ class _RigReader:
         name = doc.get("name", "")
         if not isinstance(name, str):
             self.fail("name", f"expected a string, got {name!r}")
+        air_gap = self.quantity(doc, "air_gap", "length", "", required=False)
+        if air_gap is not None and not air_gap > 0:
+            self.fail("air_gap", f"must be > 0, got {air_gap!r} m")
         return Rig(
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
@@ -441,16 +510,30 @@ class _RigReader:
             path=str(self.path),
             sha256=hashlib.sha256(raw_bytes).hexdigest(),
             max_non_orthogonality=max_non_orth,
+            air_gap=air_gap,
+            source=self.where,
         )
 
 
 def _is_voltage(unit) -> bool:
-    try:
-        from amb_validate.units import dimension_of
+    return _dimension(unit) == "voltage"
 
-        return dimension_of(unit) == "voltage"
+
+def _dimension(unit) -> str | None:
+    """Dimension name of a unit string (``"length"``, ``"voltage"``, ...), None if unknown."""
+    from amb_validate.units import dimension_of
+
+    try:
+        return dimension_of(unit)
     except ParameterError:
-        return False
+        return None
+
+
+def rig_from_toml(text: str, *, where: str) -> Rig:
+    """A rig from the text of a rig file (e.g. a recording's ``rig_toml`` property); errors name ``where``."""
+    reader = _RigReader(Path(where), where=where)
+    rig = reader.parse(text.encode("utf-8"))
+    return dataclasses.replace(rig, path="")
 
 
 def load_rig(path) -> Rig:
@@ -555,6 +638,29 @@ def _code_limits(bits: int) -> tuple[int, int]:
     return -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
 
 
+#: converter widths tried, smallest first, when the resolution is not known (NI-9215: 16, NI-9234: 24)
+_STANDARD_BITS = (16, 24, 32)
+
+
+def _resolution_bits(code_min: int, code_max: int, adc_bits: int | None = None) -> int | None:
+    """The converter resolution of a channel whose codes span ``[code_min, code_max]``: ``adc_bits``
+    (the rig's board) when the codes fit in it, else the smallest of 16, 24, 32 bits that holds them
+    (a 24-bit board's int32 codes reach far beyond the 16-bit extremes: they are not clipped there).
+    None when no width holds them (no extreme-code check)."""
+    for bits in ((adc_bits,) if adc_bits else ()) + _STANDARD_BITS:
+        lo, hi = _code_limits(bits)
+        if lo <= code_min and code_max <= hi:
+            return bits
+    return None
+
+
+def _implied_codes(vmin: float, vmax: float, scale) -> tuple[int, int]:
+    """(lowest, highest) converter code of values in [vmin, vmax] under ``scale`` = (slope, intercept)."""
+    slope, intercept = scale
+    a, b = (vmin - intercept) / slope, (vmax - intercept) / slope
+    return int(round(min(a, b))), int(round(max(a, b)))
+
+
 def _union(a, b):
     """Union of two optional boolean masks (None: no sample flagged)."""
     return b if a is None else a if b is None else a | b
@@ -577,7 +683,7 @@ def channel_flags(
     values: np.ndarray,
     *,
     input_range: float | None = DEFAULT_INPUT_RANGE,
-    adc_bits: int = DEFAULT_ADC_BITS,
+    adc_bits: int | None = DEFAULT_ADC_BITS,
     linear_range: tuple[float, float] | None = None,
     flat_run_samples: int | None = DEFAULT_FLAT_RUN_SAMPLES,
     scale: tuple[float, float] | None = None,
@@ -591,8 +697,11 @@ def channel_flags(
         Channel samples [V].
     input_range : float or None
         DAQ input range ±value [V]; samples within one converter step of it (or beyond) are ``clipped``.
-    adc_bits : int
-        Converter resolution (NI-9215: 16), for the step size and the extreme codes.
+        Give it only for channels known to be volts on a known board (None: not checked).
+    adc_bits : int or None
+        Converter resolution (NI-9215: 16), for the step size and the extreme codes; used when the
+        channel's codes fit in it, otherwise (and for None) the smallest of 16, 24 and 32 bits that holds
+        them (:func:`_resolution_bits`).
     linear_range : (float, float) or None
         Probe output window [V]; samples outside are ``outside_linear_range``.
     flat_run_samples : int or None
@@ -637,15 +746,20 @@ def channel_flags(
     union = _union
     clipped = None
     if input_range is not None:  # within one converter step of the range, or beyond it
-        edge = _clip_edge(input_range, adc_bits)
+        edge = _clip_edge(input_range, adc_bits or DEFAULT_ADC_BITS)
         clipped = outside(-edge, edge, inclusive=True)  # NaN compares False
-    lo_code, hi_code = _code_limits(adc_bits)
-    if raw_codes is not None:
+    if raw_codes is not None and n:
         codes = np.asarray(raw_codes)
-        if codes.min() <= lo_code or codes.max() >= hi_code:
-            clipped = union(clipped, (codes <= lo_code) | (codes >= hi_code))
-    elif scale is not None:  # the volts of the extreme codes, half a step inwards
-        clipped = union(clipped, outside(*_extreme_code_window(scale, adc_bits), inclusive=True))
+        cmin, cmax = int(codes.min()), int(codes.max())
+        bits = _resolution_bits(cmin, cmax, adc_bits)
+        if bits is not None:
+            lo_code, hi_code = _code_limits(bits)
+            if cmin <= lo_code or cmax >= hi_code:
+                clipped = union(clipped, (codes <= lo_code) | (codes >= hi_code))
+    elif scale is not None and finite_count:  # the volts of the extreme codes, half a step inwards
+        bits = _resolution_bits(*_implied_codes(vmin, vmax, scale), adc_bits)
+        if bits is not None:
+            clipped = union(clipped, outside(*_extreme_code_window(scale, bits), inclusive=True))
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
@@ -671,6 +785,7 @@ _FLAG_TEXT = {
     "saturated": "samples in flat runs at the channel's extremes (saturation)",
     "constant": "samples, all of the same value (dead or railed channel?)",
     "outside_linear_range": "samples outside the probe's linear range",
+    "beyond_air_gap": "samples with the shaft beyond the bearing air gap, which it cannot reach",
 }
 
 
@@ -679,12 +794,40 @@ def _warn_flags(source: str, flags: dict, stacklevel: int) -> None:
         for flag, text in _FLAG_TEXT.items():
             item = entry.get(flag)
             if item and item["count"]:
+                extra = ""
+                if flag == "beyond_air_gap":
+                    extra = (f"; air gap {item['air_gap_m'] * 1e3:.4g} mm, shaft up to {item['max_m'] * 1e3:.4g} mm "
+                             "from the centre: check the probe sensitivity and its unit in the rig file")
                 warnings.warn(
                     f"{source}: channel {channel!r}: {flag}: {item['count']} of {entry['samples']} {text} "
-                    f"({100 * item['fraction']:.3g} %, first at sample {item['first']})",
+                    f"({100 * item['fraction']:.3g} %, first at sample {item['first']}{extra})",
                     DataQualityWarning,
                     stacklevel=stacklevel,
                 )
+
+
+@functools.lru_cache(maxsize=1)
+def default_air_gap() -> float:
+    """The radial air gap [m] of the bundled model (Table 1, 0.25 mm): the bound of the
+    ``beyond_air_gap`` flag for a rig that does not give its own ``air_gap``."""
+    from amb_validate.model.params import load_params
+
+    return float(load_params().amb.air_gap)
+
+
+def _add_air_gap_flags(flags: dict, displacement: np.ndarray, rig: Rig) -> None:
+    """``beyond_air_gap`` on both probe channels of each plane: samples whose radial displacement
+    ``|(x, y)|`` [m] exceeds the air gap (``rig.air_gap`` or :func:`default_air_gap`).  A shaft cannot
+    be there (it would sit in the magnet); a rig unit typo (20 V/m for 20 mV/µm) puts it there."""
+    gap = rig.air_gap if rig.air_gap is not None else default_air_gap()
+    for ip, plane in enumerate(rig.planes):
+        radius = np.hypot(displacement[:, ip, 0], displacement[:, ip, 1])
+        peak = float(np.nanmax(radius)) if radius.size and not np.isnan(radius).all() else 0.0
+        mask = radius > gap if peak > gap else None
+        entry = _flag_entry(mask, int(radius.size))
+        entry.update(air_gap_m=gap, max_m=round(peak, 12))  # to 1 pm: the codes and volts paths agree
+        for axis in AXES:
+            flags[rig.probe(plane, axis).channel]["beyond_air_gap"] = dict(entry)
 
 
 def _channel_volts(raw: xr.Dataset, name: str, source: str) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
@@ -727,6 +870,9 @@ def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, war
     source = str(raw.attrs.get("source_file", "<dataset>"))
     if channels is None:
         channels = rig.channels if rig else _numeric_channels(raw)
+    if rig is not None:
+        _check_channels(raw, rig, source)
+        rig = _channel_rig(raw, rig, source)  # linear ranges in each channel's own unit
     flags = {}
     for name in channels:
         flags[name] = _flags_of(raw, name, _channel_volts(raw, name, source), rig)
@@ -739,23 +885,43 @@ def _numeric_channels(raw: xr.Dataset) -> list[str]:
     return [n for n in raw.data_vars if np.issubdtype(raw[n].dtype, np.number) and raw[n].ndim == 1]
 
 
-def _flags_of(raw: xr.Dataset, name: str, loaded: tuple, rig: Rig | None) -> dict:
-    """channel_flags of one loaded channel ``(volts, codes, scale)`` with the rig's (or default) settings.
+def _input_range(raw: xr.Dataset, name: str, rig: Rig | None) -> float | None:
+    """The DAQ input range [V] a channel is judged against for clipping, or None.
 
-    Without a rig the DAQ range is checked only on channels in volts (or without units): a channel in
-    other units (current, a time column, ...) is not a ±10.4 V input.
+    Only channels known to be volts on a known board: a channel the rig names (its ``[daq]`` is the
+    board), in V, or without a unit in the file when the rig reads it as volts (a probe with a
+    sensitivity, the keyphasor).  Channels in other units (mT, degrees, a displacement channel), or
+    without a rig (the board is unknown: mains voltages are volts too, on a ±300 V module), are not;
+    their clipping shows as extreme converter codes (from the file's scaling) or flat runs.
+    """
+    if rig is None or name not in rig.channels:
+        return None
+    units = str(raw[name].attrs.get("units", ""))
+    if units == "counts":  # raw codes: the unit of the values they scale to
+        units = str(raw[name].attrs.get("scaled_units", ""))
+    probe = next((p for p in rig.probes if p.channel == name), None)
+    if probe is not None and probe.unit:  # an effective probe (see _channel_rig) knows its channel's unit
+        units = probe.unit if units in ("", probe.unit) else units
+    volts = units == "V" or (units == "" and (probe is None or not probe.is_displacement))
+    return rig.daq.input_range if volts else None
+
+
+def _flags_of(raw: xr.Dataset, name: str, loaded: tuple, rig: Rig | None) -> dict:
+    """channel_flags of one loaded channel ``(volts, codes, scale)`` with the rig's settings.
+
+    The DAQ range is checked only for channels known to be volts on a known board
+    (:func:`_input_range`); the converter resolution is the rig's for its channels, else inferred
+    from the codes (:func:`_resolution_bits`).
     """
     volts, codes, scale = loaded
+    known = rig is not None and name in rig.channels
     daq = rig.daq if rig else Daq()
-    input_range = daq.input_range
-    if rig is None and str(raw[name].attrs.get("units", "")) not in ("V", ""):
-        input_range = None
     probe = next((p for p in rig.probes if p.channel == name), None) if rig else None
     is_pulse = bool(rig and rig.keyphasor and rig.keyphasor.channel == name)
     return channel_flags(
         volts,
-        input_range=input_range,
-        adc_bits=daq.adc_bits,
+        input_range=_input_range(raw, name, rig),
+        adc_bits=daq.adc_bits if known else None,
         linear_range=probe.linear_range if probe else None,
         flat_run_samples=None if is_pulse else daq.flat_run_samples,
         scale=scale,
@@ -801,23 +967,76 @@ def _check_channels(raw: xr.Dataset, rig: Rig, source: str) -> None:
         lost = [m for m in missing if repr(m) in status]
         if lost:
             raise ChannelError(f"{source}: the file is truncated and channel(s) {', '.join(map(repr, lost))} "
-                               f"of rig {rig.path or '<rig>'} lost all their samples; nothing to calibrate")
+                               f"of rig {rig.label} lost all their samples; nothing to calibrate")
     if missing:
         present = ", ".join(repr(n) for n in raw.data_vars) or "none"
         raise ChannelError(
-            f"{source}: rig {rig.path or '<rig>'} names channel(s) absent from the file: "
+            f"{source}: rig {rig.label} names channel(s) absent from the file: "
             f"{', '.join(repr(m) for m in missing)}; the file has: {present}"
         )
 
 
-def _check_volts(raw: xr.Dataset, rig: Rig, source: str) -> None:
-    """The rig converts volts: a channel the file declares in other units (e.g. already scaled to mm by
-    a LabVIEW custom scale) would give a silently wrong displacement."""
-    for name in rig.channels:
-        units = str(raw[name].attrs.get("units", ""))
-        if units not in ("V", ""):
-            raise ChannelError(f"{source}: channel {name!r} is in {units!r}, but the rig {rig.path or '<rig>'} "
-                               "converts probe volts; record it in V (or remove its custom scaling)")
+def _channel_unit(raw: xr.Dataset, probe: Probe, rig: Rig, source: str) -> tuple[str, str, float]:
+    """(unit, dimension, factor) of a probe's channel: ``"voltage"`` with V per channel unit, or
+    ``"length"`` (a displacement channel, e.g. a DAQmx custom scale in µm) with m per channel unit.
+
+    The unit is the file's (``units`` attr), else the rig's ``unit`` for the probe, else volts for a
+    probe with a sensitivity.  A file and a rig that disagree, a unit that is neither, a volts channel
+    without a sensitivity and a length channel with one are refused (a silently wrong displacement
+    otherwise).
+    """
+    from amb_validate.units import normalise_unit, to_si
+
+    name = probe.channel
+    file_unit = str(raw[name].attrs.get("units", ""))
+    if file_unit == "counts":
+        file_unit = str(raw[name].attrs.get("scaled_units", ""))
+    if file_unit and probe.unit and normalise_unit(file_unit) != normalise_unit(probe.unit):
+        raise ChannelError(f"{source}: channel {name!r} is in {file_unit!r}, but rig {rig.label} says {probe.unit!r}")
+    unit = file_unit or probe.unit
+    if not unit:
+        if probe.is_displacement:
+            raise ChannelError(f"{source}: channel {name!r} has no unit and rig {rig.label} gives no sensitivity "
+                               "for it (a displacement channel): say its unit in the rig, e.g. unit = \"um\"")
+        return "V", "voltage", 1.0  # no unit: the volts the probe's sensitivity converts
+    dimension = _dimension(unit)
+    if dimension == "voltage" and probe.is_displacement:
+        raise ChannelError(f"{source}: channel {name!r} is in {unit!r}, but rig {rig.label} gives no sensitivity "
+                           "for it (a displacement channel): add the probe's sensitivity and zero_gap_voltage")
+    if dimension == "length" and not probe.is_displacement:
+        raise ChannelError(f"{source}: channel {name!r} is already in {unit!r} (a displacement channel), but rig "
+                           f"{rig.label} converts it as probe volts: remove sensitivity and zero_gap_voltage from "
+                           "its probe (a displacement channel needs channel, plane, axis, angle and sign only)")
+    if dimension not in ("voltage", "length"):
+        raise ChannelError(f"{source}: channel {name!r} is in {unit!r}, neither volts nor a length: not a "
+                           f"displacement probe (rig {rig.label})")
+    return normalise_unit(unit), dimension, to_si(1.0, unit, dimension)
+
+
+def _channel_rig(raw: xr.Dataset, rig: Rig, source: str) -> Rig:
+    """The rig with every probe expressed in its channel's own unit (:func:`_channel_unit`):
+    ``sensitivity`` in channel units per metre, ``zero_gap_voltage`` and ``linear_range`` in channel
+    units, ``unit`` the channel's unit, so that the volts arithmetic (:func:`_rotate`, the flags) serves
+    mV and µm channels unchanged.  The keyphasor's threshold is in V: its channel must be in volts when
+    a threshold or hysteresis is given."""
+    probes = []
+    for p in rig.probes:
+        unit, dimension, factor = _channel_unit(raw, p, rig, source)
+        if dimension == "voltage":
+            sensitivity, zero = p.sensitivity * factor, p.zero_gap_voltage / factor
+        else:
+            sensitivity, zero = 1.0 / factor, p.zero_offset / factor
+        scale = 1.0 / factor
+        linear = (p.linear_range[0] * scale, p.linear_range[1] * scale) if p.linear_range else None
+        probes.append(dataclasses.replace(p, sensitivity=sensitivity, zero_gap_voltage=zero, linear_range=linear,
+                                          zero_offset=0.0, unit=unit))
+    kp = rig.keyphasor
+    if kp is not None and (kp.threshold is not None or kp.hysteresis is not None):
+        units = str(raw[kp.channel].attrs.get("units", ""))
+        if units not in ("V", "", "counts"):
+            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r} is in {units!r}, but rig {rig.label} "
+                               "gives its threshold in V; record it in V or drop threshold/hysteresis (automatic)")
+    return dataclasses.replace(rig, probes=tuple(probes))
 
 
 def _common_time(raw: xr.Dataset, names, rig: Rig, source: str) -> tuple[str, np.ndarray]:
@@ -830,7 +1049,7 @@ def _common_time(raw: xr.Dataset, names, rig: Rig, source: str) -> tuple[str, np
         dims[n] = (var.dims[0], var.size)
     if len(set(dims.values())) > 1:
         listing = "; ".join(f"{n!r}: {d} ({size} samples)" for n, (d, size) in dims.items())
-        raise RigError(f"{source}: rig {rig.path or '<rig>'}: channels are on different time bases: {listing}")
+        raise RigError(f"{source}: rig {rig.label}: channels are on different time bases: {listing}")
     dim = next(iter(dims.values()))[0]
     if dim in raw.coords:
         time = np.asarray(raw[dim].values, dtype=float)
@@ -956,17 +1175,18 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
     dim, time = _common_time(raw, list(rig.channels), rig, source)
     n = time.size
 
+    channel_rig = _channel_rig(raw, rig, source)
     if from_codes:
-        volts, flags = _load_codes(raw, rig)
+        volts, flags = _load_codes(raw, channel_rig)
     else:
-        _check_volts(raw, rig, source)
         loaded = {name: _channel_volts(raw, name, source) for name in rig.channels}  # each read once (lazy files)
         volts = {name: item[0] for name, item in loaded.items()}
-        flags = {name: _flags_of(raw, name, item, rig) for name, item in loaded.items()}
+        flags = {name: _flags_of(raw, name, item, channel_rig) for name, item in loaded.items()}
+
+    displacement = _rotate(channel_rig, volts, n)
+    _add_air_gap_flags(flags, displacement, rig)
     if warn:
         _warn_flags(source, flags, stacklevel=stacklevel + 1)
-
-    displacement = _rotate(rig, volts, n)
     data_vars = {
         "displacement": (("time", "plane", "axis"), displacement, {"units": "m", "long_name": "shaft displacement, rotor frame"}),
     }
@@ -1104,7 +1324,7 @@ def _folded(chain) -> tuple[float, float]:
     return slope, intercept
 
 
-def _code_flags(codes: np.ndarray, chain, scale: tuple[float, float] | None, *, input_range, adc_bits: int,
+def _code_flags(codes: np.ndarray, chain, scale: tuple[float, float] | None, *, input_range, adc_bits: int | None,
                 linear_range, flat_run_samples) -> dict | None:
     """:func:`channel_flags` of the volts of ``codes`` (``chain``: :func:`_linear_chain`) as a scaled
     read gives them (with ``scale`` = :func:`_ni_linear_scale` of the channel and without
@@ -1156,10 +1376,12 @@ def _code_flags(codes: np.ndarray, chain, scale: tuple[float, float] | None, *, 
     out: dict = {"samples": n, "nan": _flag_entry(None, n)}  # finite scale: no NaN
     clipped = None
     if input_range is not None:
-        edge = _clip_edge(input_range, adc_bits)
+        edge = _clip_edge(input_range, adc_bits or DEFAULT_ADC_BITS)
         clipped = outside(-edge, edge, inclusive=True)
     if scale is not None:  # as channel_flags: the volts of the extreme codes, half a step inwards
-        clipped = union(clipped, outside(*_extreme_code_window(scale, adc_bits), inclusive=True))
+        bits = _resolution_bits(*_implied_codes(vmin, vmax, scale), adc_bits)
+        if bits is not None:
+            clipped = union(clipped, outside(*_extreme_code_window(scale, bits), inclusive=True))
     out["clipped"] = _flag_entry(clipped, n)
 
     saturated = None
@@ -1192,8 +1414,9 @@ def _load_codes(raw: xr.Dataset, rig: Rig) -> tuple[dict, dict]:
         entry = None
         if probe is not None:
             volts[name] = (codes, _folded(chain))
-            entry = _code_flags(codes, chain, scale, input_range=daq.input_range, adc_bits=daq.adc_bits,
-                                linear_range=probe.linear_range, flat_run_samples=daq.flat_run_samples)
+            entry = _code_flags(codes, chain, scale, input_range=_input_range(raw, name, rig),
+                                adc_bits=daq.adc_bits, linear_range=probe.linear_range,
+                                flat_run_samples=daq.flat_run_samples)
         if entry is None:  # the keyphasor, or codes too wide/degenerate for the code table
             channel_volts = _codes_to_volts(codes, chain)
             if probe is None:
@@ -1322,12 +1545,15 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         See ``docs/info_json.md``.
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    channel_rig = None
     if rig is not None:
         _check_channels(raw, rig, source)
+        channel_rig = _channel_rig(raw, rig, source)
     names = _numeric_channels(raw)
     roles = _roles(rig)
     channels, flags, bases = [], {}, {}
     keyphasor_volts = None
+    probe_volts = {}
     for name in names:
         var = raw[name]
         loaded = _channel_volts(raw, name, source)  # loads a lazy channel once for min/max and flags
@@ -1347,9 +1573,17 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
             "min": float(finite.min()) if finite.size else None,
             "max": float(finite.max()) if finite.size else None,
         })
-        flags[name] = _flags_of(raw, name, loaded, rig)
+        flags[name] = _flags_of(raw, name, loaded, channel_rig)
         if rig is not None and rig.keyphasor and name == rig.keyphasor.channel:
             keyphasor_volts = (volts, dim)
+        if rig is not None and name in {p.channel for p in rig.probes}:
+            probe_volts[name] = (volts, dim)
+    if rig is not None and len({(v.size, dim) for v, dim in probe_volts.values()}) == 1:
+        # the shaft position itself: beyond the air gap it cannot be (a unit typo in the rig)
+        n = next(iter(probe_volts.values()))[0].size
+        _add_air_gap_flags(flags, _rotate(channel_rig, {k: v for k, (v, _) in probe_volts.items()}, n), rig)
+        _warn_flags(source, {name: {"samples": entry["samples"], "beyond_air_gap": entry["beyond_air_gap"]}
+                             for name, entry in flags.items() if "beyond_air_gap" in entry}, stacklevel=2)
 
     main = bases.get("time") or (max(bases.values(), key=lambda b: b["samples"]) if bases else
                                  {"samples": 0, "sample_rate": None, "duration": None})
@@ -1404,5 +1638,6 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         "speed_rpm": speed_rpm,
         "speed_source": speed_source,
         "revolutions": revolutions,
-        "rig": None if rig is None else {"file": rig.path, "sha256": rig.sha256, "name": rig.name},
+        "rig": None if rig is None else {"file": rig.path or None, "sha256": rig.sha256 or None, "name": rig.name,
+                                         "source": rig.source or None},
     }

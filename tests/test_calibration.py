@@ -121,9 +121,12 @@ def test_rig_built_in_code_is_checked():
         Rig(probes=(probe("a", "left", "x", 0.0), probe("b", "left", "x", 90.0)))
 
 
-def test_channel_in_other_units_is_refused():
+def test_channel_in_mm_with_a_volts_rig_is_refused_with_the_fix():
     raw = raw_dataset({"a": rest(30), "b": rest(30, 1)}, channel_attrs={"b": {"units": "mm"}})
-    with pytest.raises(ChannelError, match=r"'b' is in 'mm'.*converts probe volts"):
+    with pytest.raises(ChannelError, match=r"'b' is already in 'mm'.*remove sensitivity and zero_gap_voltage"):
+        to_displacement(raw, rig_ab())
+    raw = raw_dataset({"a": rest(30), "b": rest(30, 1)}, channel_attrs={"b": {"units": "mT"}})
+    with pytest.raises(ChannelError, match=r"'b' is in 'mT', neither volts nor a length"):
         to_displacement(raw, rig_ab())
 
 
@@ -201,6 +204,7 @@ def test_clipping_one_step_below_range_counts_beyond_range_too():
     assert flags["clipped"]["count"] == 3  # within one 2·10.4/65536 V step of the range, or beyond it
 
 
+@pytest.mark.filterwarnings("ignore:.*beyond_air_gap")  # 10 V at 20 mV/um is 375 um: beyond the air gap too
 def test_extreme_codes_flagged_from_ni_scaling():
     """slope 10/32767 (the real DAQmx files): code +32767 is 10.0 V, inside ±10.4 V, still clipped."""
     slope = 10.0 / 32767
@@ -407,3 +411,131 @@ def test_boolean_synthetic_property_stays_netcdf_safe(tmp_path):
     ds = to_displacement(raw_dataset({"a": rest(10), "b": rest(10, 1)}, attrs={"synthetic": True}), rig_ab())
     assert ds.attrs["synthetic"] == 1
     ds.to_netcdf(tmp_path / "s.nc")
+
+
+# --- channels already in displacement (DAQmx custom scales in µm, mm) ------------------------------
+
+def displacement_rig(**probe_kw):
+    return Rig(probes=(Probe("a", "left", "x", math.radians(30.0), None, 0.0, 1, **probe_kw),
+                       Probe("b", "left", "y", math.radians(120.0), None, 0.0, -1, **probe_kw)))
+
+
+@pytest.mark.parametrize("unit, factor", [("um", 1e6), ("mm", 1e3), ("m", 1.0)])
+def test_displacement_channels_through_a_rig_without_sensitivity(unit, factor):
+    """Channels logged in µm/mm: the rig maps them to plane/axis/angle/sign; closed form
+    reading = sign*(u . r) + offset (the old code refused them: "is in 'um', but the rig converts volts")."""
+    xs, ys = orbit(n=500)
+    rig = displacement_rig(zero_offset=1.25e-3)
+    readings = {}
+    for p in rig.probes:
+        ux, uy = p.direction
+        readings[p.channel] = (p.sign * (ux * xs + uy * ys) + 1.25e-3) * factor
+    raw = raw_dataset(readings, channel_attrs={"a": {"units": unit}, "b": {"units": unit}})
+    ds = to_displacement(raw, rig)
+    np.testing.assert_allclose(ds["displacement"].sel(plane="left", axis="x"), xs, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(ds["displacement"].sel(plane="left", axis="y"), ys, rtol=0, atol=1e-15)
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert flags["a"]["clipped"]["count"] == 0  # a length is not judged against the ±10.4 V input range
+
+
+def test_displacement_channel_rig_file(tmp_path):
+    from amb_validate.calibration import load_rig
+
+    path = tmp_path / "rig.toml"
+    path.write_text("""
+[[probe]]
+channel = "a"
+plane = "left"
+axis = "x"
+sign = 1
+linear_range = { min = -100, max = 100, unit = "um" }
+[[probe]]
+channel = "b"
+plane = "left"
+axis = "y"
+sign = -1
+zero_offset = { value = 1.0, unit = "mm" }
+unit = "mm"
+""")
+    rig = load_rig(path)
+    a, b = rig.probes
+    assert a.is_displacement and a.linear_range == pytest.approx((-1e-4, 1e-4))
+    assert b.zero_offset == pytest.approx(1e-3) and b.unit == "mm"
+    raw = raw_dataset({"a": np.array([0.0, 150.0, 20.0]), "b": np.array([1.0, 0.99, 1.02])},
+                      channel_attrs={"a": {"units": "um"}, "b": {"units": ""}})
+    ds = to_displacement(raw, rig, warn=False)
+    np.testing.assert_allclose(ds["displacement"].sel(plane="left", axis="y"), [0.0, 1e-5, -2e-5], atol=1e-15)
+    assert json.loads(ds.attrs["quality_flags"])["a"]["outside_linear_range"]["count"] == 1  # 150 µm
+    raw = raw_dataset({"a": np.zeros(3), "b": np.zeros(3)}, channel_attrs={"a": {"units": "V"}})
+    with pytest.raises(ChannelError, match=r"'a' is in 'V', but rig .* gives no sensitivity"):
+        to_displacement(raw, rig)
+
+
+# --- clipping: resolution from the codes, input range only for known volts ------------------------
+
+NI_9234_SLOPE = 2.79e-8  # int32 codes of a 24-bit board, as in the real DAQmx log of the issue
+
+
+def scale_attrs(slope):
+    return {"NI_Number_Of_Scales": 2, "NI_Scale[1]_Scale_Type": "Linear", "NI_Scale[1]_Linear_Slope": slope,
+            "NI_Scale[1]_Linear_Y_Intercept": 0.0}
+
+
+def test_24_bit_codes_are_not_clipped_at_the_16_bit_extremes():
+    """int32 codes with slope 2.79e-8 V: every sample beyond ±32767 codes (±0.9 mV) was flagged clipped."""
+    rng = np.random.default_rng(3)
+    codes = (3e6 * np.sin(np.linspace(0, 20, 4000)) + rng.normal(0, 100, 4000)).astype(np.int32)
+    volts = codes * NI_9234_SLOPE
+    assert channel_flags(volts, scale=(NI_9234_SLOPE, 0.0), input_range=None)["clipped"]["count"] == 0
+    assert channel_flags(volts, raw_codes=codes, input_range=None)["clipped"]["count"] == 0
+    # the 24-bit extremes still clip
+    codes[10:13] = 2**23 - 1
+    codes[20] = -(2**23)
+    assert channel_flags(codes * NI_9234_SLOPE, scale=(NI_9234_SLOPE, 0.0), input_range=None)["clipped"]["count"] == 4
+    assert channel_flags(codes * NI_9234_SLOPE, raw_codes=codes, input_range=None)["clipped"]["count"] == 4
+    # and a file read scaled, without a rig
+    raw = raw_dataset({"v": volts}, channel_attrs={"v": scale_attrs(NI_9234_SLOPE)})
+    assert quality_flags(raw)["v"]["clipped"]["count"] == 0
+
+
+def test_16_bit_codes_still_clip_with_the_resolution_inferred():
+    codes = np.array([0, 1000, 32767, -32768, 5], dtype=np.int16)
+    assert channel_flags(codes * 3e-4, scale=(3e-4, 0.0), adc_bits=None, input_range=None)["clipped"]["count"] == 2
+
+
+@pytest.mark.parametrize("unit, values", [("", np.full(50, 11.0)), ("mT", np.full(50, 12.0)),
+                                          ("deg", np.linspace(0, 359, 50)), ("V", 325 * np.sin(np.arange(50.0)))])
+def test_channels_not_known_volts_on_a_known_board_are_not_judged_against_10_4_V(unit, values):
+    """Without a rig (unknown board) no channel is checked against ±10.4 V: mT, degrees, mains volts and
+    unit-less channels were flagged clipped.  With a rig, only its own channels are."""
+    values = values + np.linspace(0, 1e-3, values.size)  # not constant
+    raw = raw_dataset({"a": rest(50), "b": rest(50, 1), "other": values}, channel_attrs={"other": {"units": unit}})
+    assert quality_flags(raw)["other"]["clipped"]["count"] == 0
+    assert quality_flags(raw, rig_ab(), channels=["other"])["other"]["clipped"]["count"] == 0
+    if unit in ("", "V"):  # a rig's own probe channel, in volts (or read as volts by the rig): checked
+        rig_channel = raw_dataset({"a": values, "b": rest(50, 1)}, channel_attrs={"a": {"units": unit}})
+        expected = np.count_nonzero(np.abs(values) >= 10.4 - 2 * 10.4 / 2**16)
+        assert expected > 0 and quality_flags(rig_channel, rig_ab())["a"]["clipped"]["count"] == expected
+
+
+# --- displacement beyond the air gap ---------------------------------------------------------------
+
+def test_a_rig_unit_typo_puts_the_shaft_beyond_the_air_gap_and_is_flagged():
+    """20 V/m instead of 20 mV/µm: 16 mm p-p reported with exit 0 before; now a flag and a warning."""
+    xs, ys = orbit(n=400, radius=8e-6, centre=(0.0, 0.0))
+    good = rig_ab()
+    volts = {p.channel: probe_volts(p, xs, ys) for p in good.probes}
+    typo = Rig(probes=tuple(Probe(p.channel, p.plane, p.axis, p.angle, 20.0, p.zero_gap_voltage, p.sign)
+                            for p in good.probes))
+    with pytest.warns(DataQualityWarning, match=r"beyond_air_gap: 400 of 400 .*air gap 0.25 mm.*check the probe sensitivity"):
+        ds = to_displacement(raw_dataset(volts), typo)
+    flags = json.loads(ds.attrs["quality_flags"])
+    assert flags["a"]["beyond_air_gap"]["count"] == 400 and flags["a"]["beyond_air_gap"]["max_m"] > 1e-3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = to_displacement(raw_dataset(volts), good)  # the right sensitivity: 8 µm, no flag
+    assert json.loads(ds.attrs["quality_flags"])["a"]["beyond_air_gap"]["count"] == 0
+    # the rig's own air gap wins over the model's
+    small = Rig(probes=good.probes, air_gap=5e-6)
+    with pytest.warns(DataQualityWarning, match="air gap 0.005 mm"):
+        to_displacement(raw_dataset(volts), small)

@@ -77,8 +77,10 @@ def assert_rig_error(tmp_path, text, *fragments):
     assert isinstance(info.value, InputError)
 
 
-def test_missing_sensitivity(tmp_path):
+def test_missing_sensitivity_with_a_zero_gap_voltage_says_what_a_displacement_channel_needs(tmp_path):
     text = pair().replace('sensitivity = { value = 20, unit = "mV/um" }\n', "", 1)
+    assert_rig_error(tmp_path, text, "probe[0].zero_gap_voltage", "displacement channel", "zero_offset")
+    text = pair().replace('sensitivity = { value = 20, unit = "mV/um" }\n', 'unit = "mV"\n', 1)
     assert_rig_error(tmp_path, text, "probe[0].sensitivity", "missing")
 
 

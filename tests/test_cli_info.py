@@ -48,7 +48,7 @@ DOC_KEYS = {"schema", "file", "format", "file_status", "start_time", "synthetic"
             "duration", "units", "time_bases", "channels", "quality_flags", "speed_rpm", "speed_source",
             "revolutions", "rig"}
 DOC_CHANNEL_KEYS = {"name", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
-DOC_FLAGS = {"nan", "clipped", "saturated", "constant", "outside_linear_range"}
+DOC_FLAGS = {"nan", "clipped", "saturated", "constant", "outside_linear_range", "beyond_air_gap"}
 
 
 def test_documented_keys_match_the_doc_file():
@@ -81,13 +81,18 @@ def test_json_with_rig_keyphasor_speed_and_roles(tmp_path):
     assert set(info["quality_flags"]["Displacement/left_x"]) == DOC_FLAGS | {"samples"}
 
 
-def test_json_clipping_flag_and_metadata_speed_without_rig(tmp_path):
+def test_json_clipping_flag_with_rig_and_metadata_speed_without_rig(tmp_path):
     path = write_run(tmp_path / "run.tdms", clip_left_x=7, file_props={"rpm": 6000.0})
-    result = CliRunner().invoke(cli, ["info", str(path), "--json"])
+    result = CliRunner().invoke(cli, ["info", str(path), "--json", "--rig", str(EXAMPLE_RIG)])
     assert result.exit_code == 0, result.output
     info = json.loads(result.stdout)
     assert info["quality_flags"]["Displacement/left_x"]["clipped"] == {
         "count": 7, "fraction": 7 / 5000, "first": 100, "last": 106}
+    # without a rig the board is unknown: float volts at 10.4 V are not judged against the NI-9215's range
+    result = CliRunner().invoke(cli, ["info", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.stdout)
+    assert info["quality_flags"]["Displacement/left_x"]["clipped"]["count"] == 0
     assert info["speed_rpm"] == 6000.0 and info["speed_source"] == "metadata"
     assert info["rig"] is None and all(c["role"] is None for c in info["channels"])
 
@@ -102,7 +107,9 @@ def test_human_table(tmp_path):
     assert "speed        12000 r/min (keyphasor, 19 revolutions)" in out
     row = next(line for line in out.splitlines() if line.startswith("Displacement/left_x"))
     assert row.split()[1:5] == ["left/x", "V", "5000", "50000"]
-    assert row.endswith("clipped 3, outside_linear_range 3")  # 10.4 V is beyond the 0.5..4.5 V window too
+    # 10.4 V is beyond the 0.5..4.5 V window too, and 395 µm from the centre: beyond the 0.25 mm air gap
+    assert row.endswith("clipped 3, outside_linear_range 3, beyond_air_gap 3")
+    assert "beyond_air_gap" in result.stderr and "check the probe sensitivity" in result.stderr
     assert next(line for line in out.splitlines() if line.startswith("Keyphasor/kp")).endswith("-")
 
 
