@@ -419,7 +419,7 @@ def emulate(
     ----------
     params : Params, str, Path or None
         Model parameters (a :class:`~amb_validate.model.params.Params` or a TOML file; default
-        ``data/params/paper.toml``).
+        the bundled ``amb_validate/model/paper.toml``).
     rpm : float
         Shaft speed [r/min] (mean speed when drifting).
     t_end : float

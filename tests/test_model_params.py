@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import pytest
 
@@ -103,3 +104,16 @@ def test_air_gap_option_via_replace_switches_x0():
     # an explicit x0 given together with the option wins
     r = p.replace(options__air_gap="text", amb__air_gap=2e-4)
     assert r.amb.air_gap == pytest.approx(2e-4)
+
+
+def test_default_parameter_file_is_package_data(repo_root):
+    """A wheel install failed with ".../site-packages/data/params/paper.toml: parameter file not found":
+    the default file lives in the package now and pyproject ships it (.ci/run installs a wheel)."""
+    import importlib.resources
+    import tomllib
+
+    packaged = importlib.resources.files("amb_validate.model").joinpath("paper.toml")
+    assert packaged.is_file() and DEFAULT_PARAMS_FILE == Path(str(packaged))
+    package_data = tomllib.loads((repo_root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    assert "model/paper.toml" in package_data["amb_validate"]
+    assert load_params().source_file == str(DEFAULT_PARAMS_FILE)

@@ -1,6 +1,6 @@
 """model layer (see DESIGN.md): the paper's equations in plain numpy, and closed-form references.
 
-- ``params``: parameters (TOML under ``data/params/``) and the named readings of the paper (``ModelOptions``)
+- ``params``: parameters (the bundled ``paper.toml`` beside it, or any TOML file) and the named readings of the paper (``ModelOptions``)
 - ``amb``: eqs. 1–6 (magnet stiffnesses, PID transfer, K(ω), C(ω), K_d(ω), forces)
 - ``rotor``: eqs. 7–20 (M, G, A/S, D and T = D⁻¹, external force)
 - ``contact``: eqs. 21–24 (holes, penetration, Hertz force, F_s), the state layout and initial state,

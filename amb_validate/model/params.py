@@ -1,6 +1,7 @@
 """Model parameters: the paper's Table 1 and Table 2, the values in its text, and every assumption.
 
-Parameters are read from a TOML file (default: ``data/params/paper.toml``) into frozen dataclasses in
+Parameters are read from a TOML file (default: ``paper.toml``, shipped in this package beside this
+module, :data:`DEFAULT_PARAMS_FILE`) into frozen dataclasses in
 SI units.  Loading checks each key's unit against what it must measure, checks the assumptions against
 their stated plausible range, and names the offending key and file on error.
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.resources
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -20,8 +22,8 @@ from pathlib import Path
 from amb_validate.errors import ParameterError
 from amb_validate.units import quantity_to_si
 
-#: the parameter file that ships with the project
-DEFAULT_PARAMS_FILE = Path(__file__).resolve().parents[2] / "data" / "params" / "paper.toml"
+#: the parameter file that ships with the package (package data: installed with a wheel too)
+DEFAULT_PARAMS_FILE = Path(str(importlib.resources.files("amb_validate.model").joinpath("paper.toml")))
 
 AMB_FORCE_LAWS = ("stiffness_damping", "dynamic_stiffness", "pid", "pid_nonlinear")
 AIR_GAP_READINGS = ("table1", "text")
@@ -322,7 +324,8 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     Parameters
     ----------
     path : str or Path, optional
-        Parameter file; default ``data/params/paper.toml`` of the project.
+        Parameter file; default :data:`DEFAULT_PARAMS_FILE` (``amb_validate/model/paper.toml``, the
+        paper's values, shipped with the package).
     options : dict or ModelOptions, optional
         Overrides of the file's ``[options]`` (e.g. ``{"amb_force_law": "pid"}``).
 
