@@ -24,7 +24,10 @@ _LAZY = {
     "simulate_batch": "amb_validate.sim.simulate",
     "SimulationResult": "amb_validate.sim.simulate",
     "compare": "amb_validate.compare",
+    "compare_files": "amb_validate.compare",
     "Comparison": "amb_validate.compare",
+    "load_record": "amb_validate.records",
+    "find_rig": "amb_validate.records",
 }
 
 __all__ = ["__version__", *_LAZY]
@@ -34,3 +37,8 @@ def __getattr__(name):
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'amb_validate' has no attribute {name!r}")
+
+
+def __dir__():
+    """The lazy names too, so that tab completion and ``dir()`` show ``read``, ``load_rig``, ..."""
+    return sorted(set(globals()) | set(_LAZY))

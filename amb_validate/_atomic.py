@@ -1,18 +1,109 @@
-"""Atomic output files, the one implementation every writer uses.
+"""Atomic output files and the input/output checks, the one implementation every writer and command uses.
 
 A file is written to a temporary file in the target folder, then moved into place with
 :func:`os.replace`, so that a reader never sees half a file and an interrupted run leaves neither a
-partial output nor a temporary file behind.
+partial output nor a temporary file behind.  A folder of outputs (a report) is written into a
+temporary folder beside it and renamed as a whole (:func:`atomic_folder`), so that a killed run never
+leaves a mix of old and new files.
+
+:func:`check_outputs` is what every command calls *before* it computes anything: every path resolved
+(symlinks, ``..``), every output checked against every input (the default parameter file and rig
+files included) and against the other outputs.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 from amb_validate.errors import InputError
+
+
+def resolved(path) -> Path:
+    """``path`` with ``~`` expanded, made absolute, every symlink and ``..`` resolved (need not exist)."""
+    return Path(os.fspath(path)).expanduser().resolve()
+
+
+def _same(a: Path, b: Path) -> bool:
+    """Resolved paths equal, or both exist and are the same file (a hard link)."""
+    if a == b:
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _named(name: str, path: Path) -> str:
+    return f"{name} {path}" if name.startswith("an ") else f"the input {name} ({path})"
+
+
+#: how commands name their parameter-file input (check_outputs' messages then say what it is)
+PARAMS_INPUT = "parameter file --params"
+
+
+def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None) -> dict:
+    """Refuse, before any work is done, outputs that would overwrite an input or each other.
+
+    Parameters
+    ----------
+    outputs : mapping of str to path-like
+        Output *files* by the name the user knows them under (``{"--out": "run.nc"}``); None values
+        are skipped.
+    inputs : mapping of str to path-like, or iterable of path-like, optional
+        Every file the run reads (``{"--params": ..., "rig file": ...}``), including defaults such as
+        the bundled parameter file; None values are skipped.  Unnamed paths are called "an input".
+    overwrite : bool
+        Allow replacing existing output files (never inputs).
+    folders : mapping of str to path-like, optional
+        Output *folders* that are written as a whole (:func:`atomic_folder`): refused when they hold
+        an input (at any depth), when they are an input or a file, or when they hold files that are
+        not outputs of a previous run (``replaceable`` names, see :func:`atomic_folder`).
+
+    Returns
+    -------
+    dict
+        ``{name: resolved Path}`` of the outputs and folders.
+
+    Raises
+    ------
+    InputError
+        One line naming the output and the input (or other output) it would overwrite, a missing
+        output folder, an existing file without ``overwrite``, an output that is a directory.
+    """
+    pairs = (inputs or {}).items() if hasattr(inputs or {}, "items") else (("an input", p) for p in inputs)
+    ins = [(name, resolved(p)) for name, p in pairs if p is not None]
+    outs = {name: resolved(p) for name, p in (outputs or {}).items() if p is not None}
+    dirs = {name: resolved(p) for name, p in (folders or {}).items() if p is not None}
+    seen: dict = {}
+    for name, out in outs.items():
+        for in_name, inp in ins:
+            if _same(out, inp):
+                raise InputError(f"{out}: {name} would overwrite {_named(in_name, inp)}; choose another output")
+        for other, path in seen.items():
+            if _same(out, path):
+                raise InputError(f"{out}: {name} and {other} name the same file; give them different names")
+        seen[name] = out
+        if out.is_dir():
+            raise InputError(f"{out}: {name} is a directory; give an output file name")
+        if not out.parent.is_dir():
+            raise InputError(f"{out}: {name}: output folder {out.parent} does not exist")
+        if out.exists() and not overwrite:
+            raise InputError(f"{out}: {name}: file exists; choose another name or pass --overwrite")
+    for name, folder in dirs.items():
+        if folder.exists() and not folder.is_dir():
+            raise InputError(f"{folder}: {name}: output path exists and is not a directory")
+        for in_name, inp in ins:
+            if _same(folder, inp) or inp.is_relative_to(folder):
+                raise InputError(f"{folder}: {name} holds {_named(in_name, inp)}; the report folder is "
+                                 "replaced as a whole, so it must not hold inputs: choose another output folder")
+        for out_name, out in outs.items():
+            if out.is_relative_to(folder):
+                raise InputError(f"{folder}: {name} would hold the output {out_name} ({out}); choose another folder")
+    return {**outs, **dirs}
 
 
 def _umask() -> int:
@@ -77,3 +168,63 @@ def write_netcdf_atomic(ds, path, *, protected=()) -> Path:
     with atomic_output(path, protected=protected) as tmp:
         ds.to_netcdf(tmp)
     return Path(path)
+
+
+def _is_replaceable(folder: Path, replaceable) -> tuple[bool, list]:
+    """(True, []) if ``folder`` holds only names matched by ``replaceable`` (glob patterns), else
+    (False, the first foreign names)."""
+    import fnmatch
+
+    foreign = [p.name for p in folder.iterdir()
+               if p.is_dir() or not any(fnmatch.fnmatch(p.name, pat) for pat in replaceable)]
+    return not foreign, sorted(foreign)[:3]
+
+
+def check_folder_replaceable(folder, replaceable) -> None:
+    """InputError unless ``folder`` is missing, empty or holds only names matching ``replaceable``."""
+    folder = resolved(folder)
+    if not folder.is_dir():
+        return
+    ok, foreign = _is_replaceable(folder, replaceable)
+    if not ok:
+        raise InputError(f"{folder}: output folder holds other files ({', '.join(foreign)}); the report folder "
+                         "is replaced as a whole: choose a new or empty folder")
+
+
+@contextlib.contextmanager
+def atomic_folder(target, *, replaceable=("*",)):
+    """Yield a temporary folder beside ``target``; on success it replaces ``target`` as a whole.
+
+    A missing ``target`` is created (with its parents); an existing one must hold only files matching
+    ``replaceable`` (glob patterns: the names a previous run wrote), so that no file of the user is
+    lost.  The old folder is moved aside, the new one renamed into place, then the old one removed:
+    a kill at any moment leaves either the old or the new report complete (plus, at worst, a hidden
+    ``.NAME.*.tmp`` or ``.NAME.*.old`` folder beside it), never a mix.  On any error or interrupt the
+    temporary folder is removed and ``target`` is left as it was.
+    """
+    target = Path(os.fspath(target)).expanduser().absolute()
+    check_folder_replaceable(target, replaceable)
+    parent = target.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{target}: cannot create the output folder {parent} ({exc.strerror})") from None
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise InputError(f"{target}: cannot write in {parent} ({exc.strerror})") from None
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; give the folder the permissions mkdir would
+    old = None
+    try:
+        yield tmp
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+            os.replace(target, old / target.name)
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            if not target.exists() and (old / target.name).exists():  # the swap failed: put the old one back
+                os.replace(old / target.name, target)
+            shutil.rmtree(old, ignore_errors=True)

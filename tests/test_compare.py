@@ -264,3 +264,13 @@ def test_tilt_of_round_orbits_is_not_compared():
     assert cmp.differences["tilt_error_rad"] == {"left": None, "right": None}
     (check,) = cmp.verdict["checks"]
     assert check["passed"] is False and check["not_available"] == ["left", "right"]
+
+
+def test_repr_is_short_and_the_notebook_view_is_a_table():
+    """print(cmp) was 21 k characters (the dataclass repr of every metric and trace)."""
+    cmp = compare(make_record(), make_record(1.1), baseline_measured=make_record(1.3))
+    text = repr(cmp)
+    assert len(text) < 1500 and text.startswith("<amb_validate.Comparison")
+    assert "p-p [µm]" in text and "left x" in text and "verdict: none" in text
+    html = cmp._repr_html_()
+    assert "<table>" in html and "sim vs meas" in html and len(html) < 5000

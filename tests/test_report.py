@@ -100,7 +100,7 @@ def test_never_overwrites_an_input_file(tmp_path):
     src.write_text("precious", encoding="utf-8")
     cmp = compare(make_record(), make_record(1.1, kind="simulated"))
     cmp.sources["measured"] = str(src)
-    with pytest.raises(InputError, match="refusing to overwrite an input"):
+    with pytest.raises(InputError, match="must not hold inputs"):
         cmp.save(tmp_path)
     assert src.read_text(encoding="utf-8") == "precious"
     assert os.listdir(tmp_path) == ["comparison.json"]  # nothing else written either

@@ -91,20 +91,54 @@ def test_simulate_matched_uses_the_measured_time_vector_and_speed():
     t = 0.0013 + np.arange(61) / 10000.0
     meas = xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((61, 2, 2)))}, coords={"time": t},
                       attrs={"speed_rpm": 9000.0})
-    r = simulate_matched(meas, PARAMS, blocks=False)
+    r = simulate_matched(meas, PARAMS, blocks=False, run_in=None)
     np.testing.assert_array_equal(r.time, t)
-    # the run starts at t = 0 (φ = ωt, hole angles α_k at t = 0): the same as a run sampled from 0
+    # run_in=None: the run starts at t = 0 of the record's time axis (φ = ωt, hole angles α_k at
+    # t = 0): the same as a run sampled from 0
     from_zero = simulate(PARAMS, rpm=9000.0, blocks=False, t_out=np.r_[0.0, t])
     np.testing.assert_array_equal(r.states, from_zero.states[1:])
     assert r.to_dataset().attrs["speed_rpm"] == pytest.approx(9000.0)
     meas2 = meas.drop_attrs() if hasattr(meas, "drop_attrs") else meas.copy()
     meas2.attrs = {}
     meas2["rotor_angle"] = ("time", 2 * math.pi * 100.0 * t + 0.3)
-    r2 = simulate_matched(meas2, PARAMS, blocks=False)
+    r2 = simulate_matched(meas2, PARAMS, blocks=False, run_in=None)
     assert r2.omega == pytest.approx(2 * math.pi * 100.0)
     meas2 = meas2.drop_vars("rotor_angle")
     with pytest.raises(InputError, match="no speed"):
         simulate_matched(meas2, PARAMS)
+
+
+def test_simulate_matched_run_in_and_window():
+    """run_in T: samples at simulated times T + (t - t0), reported on the record's own time axis, with the
+    shaft angle continuing from the run-in (the state equals a plain run sampled there); window: only up to
+    its end plus two revolutions.  The default is the CLI's 1 s (DEFAULT_RUN_IN)."""
+    from amb_validate.sim.simulate import DEFAULT_RUN_IN
+
+    t = 0.0013 + np.arange(61) / 10000.0
+    meas = xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((61, 2, 2)))}, coords={"time": t},
+                      attrs={"speed_rpm": 9000.0})
+    r = simulate_matched(meas, PARAMS, blocks=False, run_in=0.02)
+    np.testing.assert_array_equal(r.time, t)
+    plain = simulate(PARAMS, rpm=9000.0, blocks=False, t_out=t + (0.02 - t[0]))  # simulated times
+    np.testing.assert_array_equal(r.states, plain.states)
+    np.testing.assert_allclose(r.rotor_angle, plain.rotor_angle, rtol=1e-15)
+    ds = r.to_dataset()
+    np.testing.assert_array_equal(ds["time"].values, t)
+    assert ds.attrs["run_in_s"] == pytest.approx(0.02)
+    # window (t0, t1): only up to t1 + two revolutions (2/150 s at 9000 r/min): the run of the record cut there
+    t_long = 0.0013 + np.arange(400) / 10000.0
+    long = meas.reindex(time=t_long, fill_value=0.0)
+    short = simulate_matched(long, PARAMS, blocks=False, run_in=0.02, window=(0.005, 0.01))
+    n = int(np.searchsorted(t_long, 0.01 + 2 / 150.0)) + 1
+    assert short.time.size == n < t_long.size
+    cut = simulate_matched(long.isel(time=slice(0, n)), PARAMS, blocks=False, run_in=0.02)
+    np.testing.assert_array_equal(short.states, cut.states)
+    assert DEFAULT_RUN_IN == 1.0
+    import inspect
+
+    assert inspect.signature(simulate_matched).parameters["run_in"].default == DEFAULT_RUN_IN
+    with pytest.raises(ParameterError, match="run_in"):
+        simulate_matched(meas, PARAMS, run_in=-1.0)
 
 
 def test_batch_equals_single_runs():
@@ -192,3 +226,11 @@ def test_cli_simulate_writes_netcdf(tmp_path):
     bad = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--option", "holes_rotate", "--out",
                               str(tmp_path / "b.nc")])
     assert bad.exit_code == 2 and "NAME=VALUE" in bad.output
+
+
+def test_simulation_result_repr_is_short(short_run):
+    """print(result) was 2.7 k characters (numpy arrays of the dataclass repr)."""
+    text = repr(short_run)
+    assert len(text) < 800 and text.startswith("<amb_validate.SimulationResult>")
+    assert "r/min" in text and "p-p [µm]" in text
+    assert "<table>" in short_run._repr_html_()

@@ -6,10 +6,13 @@ from __future__ import annotations
 import base64
 import html
 import json
+import os
+from pathlib import Path
 
 from amb_validate.errors import InputError
 from amb_validate.report import provenance as _prov
-from amb_validate.report.files import output_dir, write_atomic, write_netcdf_atomic
+from amb_validate._atomic import atomic_folder, check_folder_replaceable, check_outputs
+from amb_validate.report.files import write_atomic, write_netcdf_atomic
 from amb_validate.report.text import header_lines, metric_rows, reduction_rows
 
 FILES = {"json": "comparison.json", "netcdf": "comparison.nc", "html": "report.html"}
@@ -100,33 +103,59 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
     return "\n".join(parts)
 
 
-def save_report(cmp, directory, *, provenance=None) -> dict:
-    """Write ``comparison.json``, ``comparison.nc``, ``<figure>.png`` and ``report.html`` atomically.
+def summary_html(cmp) -> str:
+    """The notebook view of a comparison (``Comparison._repr_html_``): sources, the verdict and a table
+    of p-p, 1X amplitude and phase per channel, without figures."""
+    from amb_validate.report.text import summary_rows
 
+    sources = "".join(f"<li>{_e(role)}: {_e(path or 'dataset')}</li>" for role, path in cmp.sources.items())
+    verdict = ("no tolerances" if cmp.verdict is None else "PASS" if cmp.verdict["passed"] else "FAIL")
+    o = cmp.options
+    return (f"<div><strong>amb_validate.Comparison</strong> &mdash; {o.get('n_revolutions')} whole revolutions at "
+            f"{o.get('sample_rate_hz', 0):g} Hz; verdict: {_e(verdict)}<ul>{sources}</ul>"
+            f"{_table(*summary_rows(cmp))}</div>")
+
+
+def save_report(cmp, directory, *, provenance=None) -> dict:
+    """Write ``comparison.json``, ``comparison.nc``, ``<figure>.png`` and ``report.html`` as one folder.
+
+    The files are written into a temporary folder beside ``directory``, which then replaces
+    ``directory`` as a whole (:func:`amb_validate._atomic.atomic_folder`): an interrupted run leaves the
+    previous report complete, never a mix of old and new files.  ``directory`` must not hold any input
+    (a file named in the provenance or a source file) nor files other than a previous report's.
     ``provenance`` (from :func:`amb_validate.report.provenance.collect`) defaults to the comparison's
-    own, or one collected from its source files.  No file named in it (nor a source file) is ever
-    overwritten.  Returns ``{name: Path}``.
+    own, or one collected from its source files.  Returns ``{name: Path}`` (the final paths).
     """
     from amb_validate.plot import figure_png
-    from amb_validate.plot.compare import comparison_figures, figure_names
+    from amb_validate.plot.compare import comparison_figures
 
-    d = output_dir(directory)
     if provenance is not None:
         cmp.provenance = provenance
     elif not cmp.provenance:
         cmp.provenance = _prov.collect(cmp.sources, options=cmp.options)
-    protected = _prov.input_paths(cmp.provenance, cmp.sources)
-    # refuse before writing anything, so a clash leaves no partial report behind
-    targets = [d / f"{n}.png" for n in figure_names(cmp)] + [d / f for f in FILES.values()]
-    for target in targets:
-        if target.resolve() in protected:
-            raise InputError(f"{target}: refusing to overwrite an input file; choose another output directory")
-    written = {}
-    images = {}
-    for name, fig in comparison_figures(cmp).items():
-        images[name] = figure_png(fig)
-        written[name] = write_atomic(d / f"{name}.png", images[name], protected=protected)
-    written["json"] = write_atomic(d / FILES["json"], cmp.to_json(), protected=protected)
-    written["netcdf"] = write_netcdf_atomic(cmp.to_dataset(), d / FILES["netcdf"], protected=protected)
-    written["html"] = write_atomic(d / FILES["html"], render_html(cmp, images), protected=protected)
-    return written
+    d = check_report_folder(directory, _prov.input_paths(cmp.provenance, cmp.sources))
+    names = {}
+    with atomic_folder(d, replaceable=REPORT_FILES) as tmp:
+        images = {}
+        for name, fig in comparison_figures(cmp).items():
+            images[name] = figure_png(fig)
+            names[name] = write_atomic(tmp / f"{name}.png", images[name]).name
+        names["json"] = write_atomic(tmp / FILES["json"], cmp.to_json()).name
+        names["netcdf"] = write_netcdf_atomic(cmp.to_dataset(), tmp / FILES["netcdf"]).name
+        names["html"] = write_atomic(tmp / FILES["html"], render_html(cmp, images)).name
+    return {key: d / name for key, name in names.items()}
+
+
+#: what a report folder holds (an existing folder with anything else is not replaced)
+REPORT_FILES = (*FILES.values(), "*.png")
+
+
+def check_report_folder(directory, inputs) -> Path:
+    """The resolved report folder, after :func:`amb_validate._atomic.check_outputs` (it must not hold
+    an input) and the check that an existing folder holds only a previous report."""
+    d = Path(os.fspath(directory)).expanduser()
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{d}: output path exists and is not a directory")
+    folder = check_outputs({}, inputs, folders={"the report folder": d})["the report folder"]
+    check_folder_replaceable(folder, REPORT_FILES)
+    return folder

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from amb_validate.compare import ROLES
+from amb_validate.roles import ROLES
 
 UM = 1e6
 DEG = 180.0 / math.pi
@@ -161,7 +161,48 @@ def header_lines(cmp) -> list:
             lines.append(f"{'':<19} quality flags: {listing}")
     lines.append(f"{o['n_revolutions']} whole revolutions per record at {o['sample_rate_hz']:g} Hz"
                  + ("; differences are simulated relative to measured" if cmp.differences is not None else ""))
+    lines += [f"note: {note}" for note in o.get("notes") or ()]  # which rig, where the settings came from
     return lines
+
+
+#: the rows of the short summary (repr): label, metric, scale, decimals, difference key, style
+SUMMARY_ROWS = [r for r in ROWS if r[1] in ("ptp_m", "amplitude_1x_m", "phase_1x_rad")]
+
+
+def summary_rows(cmp) -> tuple[list, list]:
+    """Header and rows of the short summary: p-p, 1X amplitude and phase per channel and role."""
+    roles = [r for r in ROLES if r in cmp.metrics]
+    header = ["metric", "channel", *(_ROLE_TITLES[r] for r in roles)] + (["sim vs meas"] if cmp.differences else [])
+    rows = []
+    for label, key, scale, dec, dkey, style in SUMMARY_ROWS:
+        for i, (chan, _) in enumerate(_channels(cmp.metrics[roles[0]][key])):
+            cells = [label if i == 0 else "", chan]
+            cells += [_num(dict(_channels(cmp.metrics[r][key]))[chan], scale, dec) for r in roles]
+            if cmp.differences:
+                cells.append(_diff(dict(_channels(cmp.differences[dkey]))[chan], style))
+            rows.append(cells)
+    return header, rows
+
+
+def summary_text(cmp) -> str:
+    """A few lines for ``repr(Comparison)``: roles, alignment, the left-plane headline numbers, verdict."""
+    o = cmp.options
+    roles = [r for r in ROLES if r in cmp.metrics]
+    names = ", ".join(f"{r} ({_short(cmp.sources.get(r))})" for r in roles)
+    head = f"<amb_validate.Comparison: {names}>"
+    lines = [head, f"alignment: {o.get('n_revolutions')} whole revolutions at {o.get('sample_rate_hz', 0):g} Hz"]
+    header, rows = summary_rows(cmp)
+    rows = [r for r in rows if r[1].startswith("left")][:6]
+    lines += ["  " + line for line in _grid(header, rows)]
+    lines.append(verdict_lines(cmp)[0] + "  (.table() for every metric, .to_dict(), .plot(), .save(dir))")
+    return "\n".join(lines)
+
+
+def _short(source) -> str:
+    if not source:
+        return "dataset"
+    text = str(source)
+    return "simulation" if text.endswith(".toml") else text.replace("\\", "/").rsplit("/", 1)[-1]
 
 
 def format_table(cmp, channels=None) -> str:
@@ -178,4 +219,5 @@ def format_table(cmp, channels=None) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines"]
+__all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines", "summary_rows",
+           "summary_text"]

@@ -40,6 +40,11 @@ CHUNK_SECONDS = 0.005
 #: most output samples one run may ask for (t_end x sample_rate): beyond it the output arrays alone
 #: would take gigabytes (and the run hours), so a typo in --t-end or --sample-rate is refused up front
 MAX_OUTPUT_SAMPLES = 20_000_000
+#: simulated time before a matched record's first sample [s] (:func:`simulate_matched`, ``compare --sim``)
+DEFAULT_RUN_IN = 1.0
+#: longest run-in [s]: the slowest transient (the PID integral) decays with ~0.14 s, so 10 s is some 70
+#: time constants; a longer one would spend minutes (about 3e5 steps per simulated second) for nothing
+MAX_RUN_IN = 10.0
 
 
 class ImpactLogWarning(AmbValidateWarning):
@@ -204,8 +209,9 @@ class SimulationResult:
     params : Params (options included);  omega : shaft speed [rad/s];  blocks : blocks simulated
     stats : solver statistics (steps, rejected_steps, rhs_evaluations, event_cuts, impacts, wall_time [s]);
         the first run in a process also pays for loading (or, with an empty cache, compiling) the kernels
-    impact_time [s], impact_block, impact_peak_force [N] : the impact log
+    impact_time [s], impact_block, impact_peak_force [N] : the impact log (simulated time)
     outputs : names of the outputs put into :meth:`to_dataset`
+    time_offset : simulated time minus ``time`` [s] (the run-in of :func:`simulate_matched`; 0 otherwise)
     """
 
     time: np.ndarray
@@ -220,6 +226,7 @@ class SimulationResult:
     outputs: tuple = DEFAULT_OUTPUTS
     sample_rate: float = DEFAULT_SAMPLE_RATE
     tolerances: dict = field(default_factory=dict)
+    time_offset: float = 0.0
 
     @property
     def displacement(self) -> np.ndarray:
@@ -230,14 +237,14 @@ class SimulationResult:
 
     @property
     def rotor_angle(self) -> np.ndarray:
-        """Shaft angle φ = ω t [rad]."""
-        return self.omega * self.time
+        """Shaft angle φ = ω t [rad] (t the simulated time, ``time + time_offset``)."""
+        return self.omega * (self.time + self.time_offset)
 
     def _forces(self):
         layout = state_layout(self.params, blocks=self.blocks)
         p = pack_params(self.params, omega=self.omega, blocks=self.blocks)
         opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
-        return K.outputs_from_states(self.time, np.ascontiguousarray(self.states), p, opts)
+        return K.outputs_from_states(self.time + self.time_offset, np.ascontiguousarray(self.states), p, opts)
 
     def to_dataset(self):
         """The common data model of DESIGN.md (``kind = "simulated"``) plus the requested outputs."""
@@ -261,7 +268,8 @@ class SimulationResult:
             if "amb_force" in self.outputs:
                 data["amb_force"] = (("time", "plane", "axis"), fa.reshape(-1, 2, 2), {"units": "N", "long_name": "bearing force"})
         if self.blocks and "impacts" in self.outputs:
-            data["impact_time"] = ("impact", self.impact_time, {"units": "s"})
+            data["impact_time"] = ("impact", self.impact_time - self.time_offset,  # on the time coordinate's scale
+                                   {"units": "s", "long_name": "impact time (before the first sample: in the run-in)"})
             data["impact_block"] = ("impact", self.impact_block.astype(np.int64))
             data["impact_peak_force"] = ("impact", self.impact_peak_force, {"units": "N"})
         ds = xr.Dataset(data, coords=coords)
@@ -288,7 +296,41 @@ class SimulationResult:
             "solver_event_cuts": int(self.stats["event_cuts"]),
             "solver_wall_time": float(self.stats["wall_time"]),
             "solver_stats": json.dumps(self.stats, sort_keys=True),
+            "run_in_s": float(self.time_offset + self.time[0]) if self.time_offset else 0.0,
+            "time_offset_s": float(self.time_offset),
         }
+
+    def _summary(self) -> list[tuple[str, str]]:
+        """(label, value) pairs of the short views (``repr``, notebook HTML)."""
+        n = len(self.time)
+        span = float(self.time[-1] - self.time[0]) if n else 0.0
+        disp = self.displacement
+        ptp = ", ".join(f"{plane} {axis} {1e6 * float(np.ptp(disp[:, i, j])):.3f}"
+                        for i, plane in enumerate(PLANES) for j, axis in enumerate(AXES)) if n else "-"
+        run_in = f", after a {self.time_offset + float(self.time[0]):.3g} s run-in" if self.time_offset and n else ""
+        return [
+            ("speed", f"{self.omega * 60.0 / (2.0 * math.pi):.6g} r/min"),
+            ("blocks", "yes" if self.blocks else "no"),
+            ("samples", f"{n} over {span:.4g} s at {self.sample_rate:.6g} Hz{run_in}"),
+            ("amb_force_law", str(self.params.options.amb_force_law)),
+            ("parameters", str(self.params.source_file or "-")),
+            ("solver", f"{self.stats.get('steps', 0)} steps, {self.stats.get('impacts', 0)} impacts, "
+                       f"{self.stats.get('wall_time', 0.0):.3g} s"),
+            ("p-p [µm]", ptp),
+        ]
+
+    def __repr__(self) -> str:
+        rows = self._summary()
+        width = max(len(k) for k, _ in rows)
+        return "\n".join(["<amb_validate.SimulationResult>"] + [f"  {k:<{width}}  {v}" for k, v in rows]
+                         + ["  (.to_dataset(), .plot(), .save(path))"])
+
+    def _repr_html_(self) -> str:
+        import html
+
+        cells = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th><td style='text-align:left'>"
+                        f"{html.escape(v)}</td></tr>" for k, v in self._summary())
+        return f"<div><strong>amb_validate.SimulationResult</strong><table>{cells}</table></div>"
 
     def save(self, path) -> Path:
         """Write :meth:`to_dataset` as netCDF atomically (temporary file in the target folder, then rename)."""
@@ -490,20 +532,49 @@ def measured_speed_rpm(measured_ds) -> float:
     raise InputError(f"{src}: no speed known (neither attrs['speed_rpm'] nor a rotor_angle variable)")
 
 
-def simulate_matched(measured_ds, params: Params, **kwargs) -> SimulationResult:
+def simulate_matched(measured_ds, params: Params, *, run_in: float | None = DEFAULT_RUN_IN, window=None,
+                     **kwargs) -> SimulationResult:
     """Simulate at a measurement's speed, over its duration, at exactly its sample times.
 
-    The speed is ``measured_ds.attrs["speed_rpm"]`` or the mean slope of ``rotor_angle``; the run starts at
-    t = 0 (the shaft angle is φ = ωt), so a record whose time starts later is preceded by a run-in.  Other keyword arguments go to :func:`simulate` (``rpm`` overrides the speed).
+    Parameters
+    ----------
+    measured_ds : xarray.Dataset  the record (common data model; its ``time`` coordinate [s])
+    params : Params
+    run_in : float or None  simulated time [s] before the record's first sample, discarded: a recording
+        is in steady state, a simulation starts from the model's initial state (rotor centred, bearings
+        just switched on; the PID integral settles with a time constant of about 0.14 s), so the run-in
+        plays the part of the time the rig ran before the recording started.  Default
+        :data:`DEFAULT_RUN_IN` (1 s, what ``amb-validate compare --sim`` uses); 0: the first sample is
+        the initial state; None: the record's own time stamps are simulated times (the run starts at
+        t = 0 of the record's time axis, as for a record that starts when the bearings switch on).
+    window : (float, float), optional  the comparison window [s] of the record's time: only the samples
+        up to its end plus two revolutions are simulated (what :func:`amb_validate.compare.compare`
+        needs of that window)
+    **kwargs  go to :func:`simulate` (``rpm`` overrides the speed)
+
+    The speed is ``measured_ds.attrs["speed_rpm"]`` or the mean slope of ``rotor_angle``.  The result's
+    ``time`` is the record's; its ``time_offset`` is the simulated time minus the record's time, so the
+    shaft angle φ = ω (time + time_offset) continues from the run-in.
     """
     if "time" not in measured_ds.coords and "time" not in measured_ds:
         src = measured_ds.attrs.get("source_file", "measurement")
         raise InputError(f"{src}: no 'time' coordinate to match")
+    if run_in is not None and not (0 <= float(run_in) <= MAX_RUN_IN):
+        raise ParameterError(f"run_in {run_in!r}: must be a time from 0 to {MAX_RUN_IN:g} s (or None); the PID "
+                             "transient it lets settle decays with ~0.14 s")
     t = np.asarray(measured_ds["time"].values, dtype=float)
     rpm = kwargs.pop("rpm", None)
     if rpm is None:
         rpm = measured_speed_rpm(measured_ds)
-    return simulate(params, rpm=rpm, t_out=t, **kwargs)
+    if window is not None and t.size:
+        t_stop = float(window[1]) + 2 * 60.0 / float(rpm)  # a little margin past the window end
+        if t_stop < t[-1]:
+            t = t[: int(np.searchsorted(t, t_stop)) + 1]
+    offset = 0.0 if run_in is None or not t.size else float(run_in) - float(t[0])
+    result = simulate(params, rpm=rpm, t_out=t + offset if offset else t, **kwargs)
+    if offset:
+        result.time, result.time_offset = t, offset
+    return result
 
 
 @dataclass
