@@ -37,6 +37,16 @@ def files(tmp_path):
     return paths
 
 
+class StubResult:
+    """What the monkeypatched simulate_matched returns: a result whose to_dataset() is a given record."""
+
+    def __init__(self, ds):
+        self.ds = ds
+
+    def to_dataset(self):
+        return self.ds
+
+
 def run(*args):
     result = CliRunner().invoke(cli, ["compare", *map(str, args)])
     if result.exception and not isinstance(result.exception, SystemExit):
@@ -118,17 +128,11 @@ def test_sim_runs_the_matched_simulation_with_and_without_blocks(files, monkeypa
 
     calls = []
 
-    class Stub:
-        def __init__(self, ds):
-            self.ds = ds
-
-        def to_dataset(self):
-            return self.ds
-
     def fake_simulate_matched(record, params, **kw):
-        calls.append({"n": record.sizes["time"], "blocks": kw["blocks"], "params": params.source_file})
+        calls.append({"n": record.sizes["time"], "blocks": kw["blocks"], "params": params.source_file,
+                      "window": kw.get("window"), "run_in": kw.get("run_in")})
         scale = 1.1 if kw["blocks"] else 1.4 * 1.2
-        return Stub(make_record(scale, kind="simulated"))
+        return StubResult(make_record(scale, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
     r = run(files["meas"], "--sim", "--run-in", "0", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2")
@@ -136,15 +140,16 @@ def test_sim_runs_the_matched_simulation_with_and_without_blocks(files, monkeypa
     assert [c["blocks"] for c in calls] == [True, False]
     assert all(c["params"].endswith("paper.toml") for c in calls)
     assert "~30 %" in r.stdout and "~35 %" in r.stdout
-    # the window's end bounds the simulated time (plus a two-revolution margin)
+    assert [c["run_in"] for c in calls] == [0.0, 0.0]
+    # the window reaches the library, which bounds the simulated time with it (tests/test_sim_api.py)
     calls.clear()
     run(files["meas"], "--sim", "--run-in", "0", "--window", "0.02:0.05")
-    assert abs(calls[0]["n"] - (round((0.05 + 2 / 200.0) * 10000.0) + 1)) <= 1  # of the 800 samples
+    assert calls[0]["window"] == (0.02, 0.05)
 
 
 def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
-    """--run-in T: the model runs from t = 0 over T + the record, and the record keeps the last part
-    on its own time base, with the shaft angle continuing (phase reference = the simulated unbalance)."""
+    """--run-in T: the model runs from t = 0 and samples from T on, at the record's spacing; the
+    record keeps its own time base, the shaft angle continues (phase reference = the simulated unbalance)."""
     import importlib
 
     simulate_module = importlib.import_module("amb_validate.sim.simulate")
@@ -153,21 +158,24 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
     class Stub:
         def __init__(self, t_out):
             self.t_out = t_out
+            self.time_offset = 0.0
 
         def to_dataset(self):
-            phi = 2 * np.pi * 200.0 * self.t_out
+            phi = 2 * np.pi * 200.0 * (self.time + self.time_offset)
             ds = make_record(1.1, kind="simulated", t_end=self.t_out.size / 10000.0, angle0=0.0)
-            return ds.assign(rotor_angle=("time", phi))
+            return ds.assign(rotor_angle=("time", phi)).assign_coords(time=self.time)
 
     def fake_simulate(params, *, rpm, t_out, blocks):
         seen.update(rpm=rpm, t_out=t_out, blocks=blocks)
-        return Stub(t_out)
+        stub = Stub(t_out)
+        stub.time = t_out
+        return stub
 
     monkeypatch.setattr(simulate_module, "simulate", fake_simulate)
     r = run(files["meas"], "--sim", "--run-in", "0.5", "--json")
     assert r.exit_code == 0, r.stderr
     t_out = seen["t_out"]
-    assert t_out[0] == 0.0 and t_out.size == 5000 + 800
+    assert t_out[0] == 0.5 and t_out.size == 800  # the record's samples, after the run-in
     np.testing.assert_allclose(np.diff(t_out), 1e-4, rtol=1e-9)
     assert seen["rpm"] == pytest.approx(12000.0) and seen["blocks"] is True
     d = json.loads(r.stdout)
@@ -201,13 +209,9 @@ def test_model_options_reach_the_simulation(files, monkeypatch):
     simulate_module = importlib.import_module("amb_validate.sim.simulate")
     seen = []
 
-    class Stub:
-        def to_dataset(self):
-            return make_record(1.1, kind="simulated")
-
     def fake_simulate_matched(record, params, **kw):
         seen.append((params.options.amb_force_law, params.options.holes_rotate))
-        return Stub()
+        return StubResult(make_record(1.1, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
     r = run(files["meas"], "--sim", "--run-in", "0", "--model-option", "amb_force_law=pid",
@@ -226,18 +230,41 @@ def test_no_blocks_simulates_without_blocks_and_needs_sim(files, monkeypatch):
     simulate_module = importlib.import_module("amb_validate.sim.simulate")
     seen = []
 
-    class Stub:
-        def to_dataset(self):
-            return make_record(1.1, kind="simulated")
-
     def fake_simulate_matched(record, params, **kw):
         seen.append(kw.get("blocks"))
-        return Stub()
+        return StubResult(make_record(1.1, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
     r = run(files["meas"], "--sim", "--no-blocks", "--run-in", "0", "--json")
     assert r.exit_code == 0, r.stderr
     assert seen == [False]
-    for args in (["--no-blocks"], ["--sim", "--no-blocks", "--baseline", files["base"]]):
-        r = run(files["meas"], *args)
-        assert r.exit_code == 2 and "--no-blocks needs --sim" in r.stderr
+    r = run(files["meas"], "--no-blocks")
+    assert r.exit_code == 2 and "--blocks/--no-blocks need --sim" in r.stderr
+    r = run(files["meas"], "--sim", "--no-blocks", "--baseline", files["base"])
+    assert r.exit_code == 2 and "--no-blocks needs --sim and no --baseline" in r.stderr
+
+
+def test_a_synth_recording_gives_sim_its_blocks_and_model_options(repo_root, monkeypatch):
+    """The no-blocks recording is simulated without blocks and with the amb_force_law it was made with,
+    unless the command line says otherwise; the table says where the settings came from."""
+    import importlib
+
+    simulate_module = importlib.import_module("amb_validate.sim.simulate")
+    seen = []
+
+    def fake_simulate_matched(record, params, **kw):
+        seen.append((kw["blocks"], params.options.amb_force_law))
+        sim = record[["displacement", "rotor_angle"]].copy()
+        sim.attrs = {"kind": "simulated", "speed_rpm": 12000.0, "sample_rate": 20000.0}
+        return StubResult(sim)
+
+    monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
+    rec = repo_root / "data" / "recordings" / "rig12k_noblocks.tdms"
+    r = run(rec, "--sim")
+    assert r.exit_code == 0, r.stderr
+    assert seen == [(False, "pid_nonlinear")]
+    assert "note: simulation: blocks no, amb_force_law=pid_nonlinear from MEASURED's properties" in r.stdout
+    seen.clear()
+    r = run(rec, "--sim", "--blocks", "--model-option", "amb_force_law=pid")
+    assert r.exit_code == 0, r.stderr
+    assert seen == [(True, "pid")] and "note: simulation:" not in r.stdout

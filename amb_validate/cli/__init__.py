@@ -13,12 +13,20 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import EXIT_BAD_INPUT, EXIT_OK, EXIT_TOLERANCE_EXCEEDED, _OneLineUsageErrors
+from amb_validate.cli._common import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    EXIT_TOLERANCE_EXCEEDED,
+    HELP_WIDTH,
+    _OneLineUsageErrors,
+    install_signal_handlers,
+)
 
 __all__ = ["cli", "main", "EXIT_OK", "EXIT_TOLERANCE_EXCEEDED", "EXIT_BAD_INPUT"]
 
 
-@click.group(cls=_OneLineUsageErrors, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_OneLineUsageErrors,
+             context_settings={"help_option_names": ["-h", "--help"], "max_content_width": HELP_WIDTH})
 @click.version_option(package_name="amb_validate")
 def cli():
     """Read AMB rig recordings, simulate the reference model and compare the two."""
@@ -26,13 +34,14 @@ def cli():
 
 def main(argv=None):
     """Entry point of the console script."""
+    install_signal_handlers()
     cli.main(args=argv, prog_name="amb-validate")
 
 
 def _register():
-    from amb_validate.cli import compare, info, simulate, synth
+    from amb_validate.cli import compare, info, rig, simulate, synth
 
-    for module in (info, compare, synth, simulate):
+    for module in (info, compare, synth, simulate, rig):
         cli.add_command(module.command)
 
 

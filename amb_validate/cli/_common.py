@@ -6,7 +6,9 @@ Every command module imports from here; nothing here computes a result (that is 
 from __future__ import annotations
 
 import functools
+import signal
 import sys
+import threading
 import warnings
 
 import click
@@ -16,6 +18,26 @@ from amb_validate.errors import AmbValidateError, AmbValidateWarning
 EXIT_OK = 0
 EXIT_TOLERANCE_EXCEEDED = 1
 EXIT_BAD_INPUT = 2
+#: exit status after SIGTERM (128 + signal number, as a shell reports a process killed by it)
+EXIT_TERMINATED = 128 + signal.SIGTERM
+#: --help text is wrapped to at most this many columns (a test checks every command)
+HELP_WIDTH = 100
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so that every ``finally`` runs (temporary files
+    and folders of the atomic writers are removed) before the process ends."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def install_signal_handlers() -> None:
+    """Handle SIGTERM as Ctrl-C (the default action kills the process at once and leaves temporary
+    files behind).  Only the console entry point calls this: a library does not take over signals."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 def _clean_errors(func):
@@ -36,6 +58,14 @@ def _clean_errors(func):
                 sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
+
+
+def _note_cold_start() -> None:
+    """One line on stderr before a simulation that will first compile the kernels (cold numba cache)."""
+    from amb_validate.sim._jit_cache import cache_is_cold
+
+    if cache_is_cold():
+        click.echo("amb-validate: compiling the simulator once, ~10 s (cached for later runs)", err=True)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -63,14 +93,17 @@ class _OneLineUsageErrors(click.Group):
             hint = f" (see {exc.ctx.command_path} --help)" if isinstance(exc, click.UsageError) and exc.ctx else ""
             click.echo(f"amb-validate: error: {where}{' '.join(exc.format_message().split())}{hint}", err=True)
             sys.exit(EXIT_BAD_INPUT if isinstance(exc, click.UsageError) else exc.exit_code)
-        except click.Abort:
+        except click.Abort as exc:
+            if isinstance(exc.__cause__, Terminated):
+                click.echo("amb-validate: terminated (SIGTERM); no partial output left", err=True)
+                sys.exit(EXIT_TERMINATED)
             click.echo("Aborted!", err=True)
             sys.exit(1)
         sys.exit(code if isinstance(code, int) else 0)
 
 
 
-def _parse_model_options(items, flag: str = "--option") -> dict:
+def _parse_model_options(items, flag: str = "--model-option") -> dict:
     """``NAME=VALUE`` strings -> dict of model options (``ModelOptions``); true/false become booleans."""
     from amb_validate.errors import ParameterError
 
@@ -92,25 +125,40 @@ def _csv_options(command):
                         help="Header-less CSV only: the sample rate [Hz].")(command)
 
 
-def _read_kwargs(path, csv_rate, csv_channels) -> dict:
-    """Keyword arguments of ``amb_validate.io.read`` for ``path``: the CSV options for CSV files only."""
-    from amb_validate.errors import InputError
-    from amb_validate.io import detect_format
-
-    given = csv_rate is not None or csv_channels is not None
-    try:
-        is_csv = detect_format(path) == "csv"
-    except InputError:
-        is_csv = False  # read() reports the file's problem itself
-    if not is_csv:
-        if given:
-            click.echo(f"amb-validate: warning: {path}: --csv-rate/--csv-channels ignored (not a CSV file)", err=True)
-        return {}
+def _csv_settings(csv_rate, csv_channels) -> dict | None:
+    """The --csv-rate/--csv-channels pair as the library's ``csv`` argument (checked per file there:
+    :func:`amb_validate.records.read_options_for`)."""
     channels = [c.strip() for c in (csv_channels or "").split(",") if c.strip()]
-    if csv_rate is None or not channels:
-        raise InputError(f"{path}: CSV exports have no header; give both --csv-rate HZ and --csv-channels NAME,NAME,...")
+    if csv_rate is None and not channels:
+        return None
     return {"sample_rate": csv_rate, "channels": channels}
 
+
+def _deprecated_option(ctx, param, value):
+    """``--option``, the old name of ``--model-option`` (simulate, synth): still accepted, with a warning."""
+    if value:
+        click.echo("amb-validate: warning: --option is deprecated; use --model-option KEY=VALUE", err=True)
+        ctx.meta["deprecated_model_options"] = tuple(value)
+        if "model_option_items" in ctx.params:
+            ctx.params["model_option_items"] = tuple(ctx.params["model_option_items"]) + tuple(value)
+    return value
+
+
+def _merge_model_options(ctx, param, value):
+    return tuple(value) + tuple(ctx.meta.get("deprecated_model_options", ()))
+
+
+def _model_option(command=None, *, help_text=None):
+    """``--model-option KEY=VALUE`` (repeatable), the one name every command uses for model options;
+    ``--option`` is a hidden deprecated alias.  Use as ``@_model_option`` or ``@_model_option(help_text=...)``."""
+    if command is None:
+        return lambda cmd: _model_option(cmd, help_text=help_text)
+    command = click.option("--option", "deprecated_option_items", multiple=True, hidden=True, expose_value=False,
+                           callback=_deprecated_option)(command)
+    return click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
+                        callback=_merge_model_options,
+                        help=help_text or ("Override a model option of the parameter file, repeatable, e.g. "
+                                           "amb_force_law=pid_nonlinear (docs/model_equations.md)."))(command)
 
 
 def _parse_window(text):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _csv_options, _read_kwargs
+from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings
 
 def _fmt_number(value, spec: str = ".6g") -> str:
     return "-" if value is None else format(value, spec)
@@ -34,7 +34,7 @@ def _info_table(info: dict) -> str:
     else:
         lines.append("speed        unknown (no keyphasor via --rig, no speed_rpm/rpm property in the file)")
     if info["rig"]:
-        lines.append(f"rig          {info['rig']['file']}")
+        lines.append(f"rig          {info['rig']['source'] or info['rig']['file']}")
     if info["synthetic"] is not None:
         lines.append(f"synthetic    {info['synthetic']}")
     if len(info["time_bases"]) > 1:
@@ -56,7 +56,8 @@ def _info_table(info: dict) -> str:
 @click.command("info")
 @click.argument("file", type=click.Path(dir_okay=True, path_type=str))
 @click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
-              help="Rig description (TOML): channel roles, DAQ range, linear ranges, speed from the keyphasor.")
+              help="Rig file (TOML): channel roles, DAQ range, linear ranges, keyphasor speed (default: "
+                   "FILE.rig.toml beside FILE, or the rig in FILE's properties).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output (keys: docs/info_json.md).")
 @_csv_options
 @_clean_errors
@@ -64,13 +65,13 @@ def command(file, rig_path, as_json, csv_rate, csv_channels):
     """Channels, sample rate, duration, file status, quality flags and speed of a recording FILE."""
     import json
 
-    from amb_validate.calibration import file_info, load_rig
+    from amb_validate.calibration import file_info
     from amb_validate.io import read
+    from amb_validate.records import find_rig, read_options_for
 
-    rig = load_rig(rig_path) if rig_path else None
-    raw = read(file, **_read_kwargs(file, csv_rate, csv_channels))
+    raw = read(file, **read_options_for(file, _csv_settings(csv_rate, csv_channels)))
     try:
-        info = file_info(raw, rig)
+        info = file_info(raw, find_rig(raw, rig_path))
     finally:
         raw.close()
     click.echo(json.dumps(info, indent=2) if as_json else _info_table(info))

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _parse_model_options
+from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_start, _parse_model_options
+
 
 @click.command("simulate")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Model parameter file (TOML); default data/params/paper.toml.")
+              help="Model parameter file (TOML); default: the bundled paper.toml.")
 @click.option("--rpm", type=float, default=None, help="Shaft speed [r/min] (default: the parameter file's, 12000).")
 @click.option("--t-end", "t_end", type=float, default=None, help="Simulated time [s] (default: the file's, 0.1).")
 @click.option("--no-blocks", is_flag=True, help="Simulate without the assault blocks.")
-@click.option("--option", "option_items", multiple=True, metavar="NAME=VALUE",
-              help="Model option, repeatable, e.g. holes_rotate=false, amb_force_law=pid (see ModelOptions).")
+@_model_option
 @click.option("--sample-rate", type=float, default=50000.0, show_default=True, help="Output sample rate [Hz].")
 @click.option("--rtol", type=float, default=1e-6, show_default=True, help="Relative tolerance.")
 @click.option("--atol", type=float, default=1e-10, show_default=True, help="Absolute tolerance [m].")
@@ -23,23 +23,20 @@ from amb_validate.cli._common import _clean_errors, _parse_model_options
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @_clean_errors
-def command(params_path, rpm, t_end, no_blocks, option_items, sample_rate, rtol, atol, all_outputs,
-                     out_path, overwrite):
+def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate, rtol, atol, all_outputs,
+            out_path, overwrite):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
-    from pathlib import Path
-
     import numpy as np
 
-    from amb_validate.errors import InputError
-    from amb_validate.model.params import load_params
+    from amb_validate._atomic import PARAMS_INPUT, check_outputs
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
     from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate
 
-    out = Path(out_path)
-    if out.exists() and not overwrite:
-        raise InputError(f"{out.absolute()}: file exists; choose another name or pass --overwrite")
-    if params_path is not None and out.absolute() == Path(params_path).absolute():
-        raise InputError(f"{out.absolute()}: --out would overwrite the parameter file")
-    params = load_params(params_path, options=_parse_model_options(option_items) or None)
+    # every input (the default parameter file too) against the output, before the run
+    out = check_outputs({"--out": out_path}, {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
+                        overwrite=overwrite)["--out"]
+    params = load_params(params_path, options=_parse_model_options(model_option_items) or None)
+    _note_cold_start()
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
                       atol=atol, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
     result.save(out)
@@ -49,4 +46,3 @@ def command(params_path, rpm, t_end, no_blocks, option_items, sample_rate, rtol,
     click.echo(f"wrote {out}  ({len(result.time)} samples, {s['steps']} steps, {s['rhs_evaluations']} RHS "
                f"evaluations, {s['impacts']} impacts, {s['wall_time']:.3g} s)")
     click.echo(f"left x peak-to-peak over the second half: {1e6 * float(np.ptp(x[steady])):.3f} µm")
-

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _parse_model_options
+from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_start, _parse_model_options
 
 @click.command("synth")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output recording (.tdms or .lvm).")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
-              help="Model parameter TOML (default: data/params/paper.toml).")
+              help="Model parameter TOML (default: the bundled paper.toml).")
 @click.option("--rpm", type=float, default=12000.0, show_default=True, help="Shaft speed [r/min].")
 @click.option("--t-end", type=float, default=0.2, show_default=True, help="Record length [s].")
 @click.option("--no-blocks", is_flag=True, help="Simulate without the assault blocks.")
@@ -26,34 +26,31 @@ from amb_validate.cli._common import _clean_errors, _parse_model_options
               help="Run-in simulated and discarded before the record [s], so that the record is in "
                    "steady state as a rig's would be (the PID integral settles with ~0.14 s); 0 records "
                    "from the moment the bearings switch on.")
-@click.option("--option", "model_options", multiple=True, metavar="NAME=VALUE",
-              help="Model option on top of amb_force_law=pid_nonlinear (repeatable).")
+@_model_option(help_text="Model option on top of amb_force_law=pid_nonlinear, repeatable (recorded in the file).")
 @click.option("--rig-out", type=click.Path(dir_okay=False), default=None,
               help="Also write the matching rig description file (TOML).")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_clean_errors
 def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, fmt, sample_rate,
-          settle, model_options, rig_out, overwrite):
+            settle, model_option_items, rig_out, overwrite):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
 
     from amb_validate import export, rig
+    from amb_validate._atomic import PARAMS_INPUT, check_outputs
     from amb_validate.errors import InputError
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
 
+    model_options = model_option_items
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
-    if rig_out and _Path(rig_out).absolute() == out_path.absolute():
-        raise InputError(f"{out_path.absolute()}: --out and --rig-out name the same file")
-    if params_file and any(_Path(t).absolute() == _Path(params_file).absolute() for t in [out, rig_out] if t):
-        raise InputError(f"{_Path(params_file).absolute()}: an output would overwrite the parameter file --params")
-    for target in [out_path] + ([_Path(rig_out)] if rig_out else []):  # before the simulation, not after
-        if not target.absolute().parent.is_dir():
-            raise InputError(f"{target.absolute()}: output folder {target.absolute().parent} does not exist")
-        if target.exists() and not overwrite:
-            raise InputError(f"{target.absolute()}: file exists; choose another name or pass --overwrite")
+    # every input (the default parameter file too) against every output, before the simulation
+    check_outputs({"--out": out, "--rig-out": rig_out}, {PARAMS_INPUT: params_file or DEFAULT_PARAMS_FILE},
+                  overwrite=overwrite)
+    _note_cold_start()
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
@@ -61,7 +58,7 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
                + f" --rpm {rpm:g} --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
                + f" --noise-um {noise_um:g} --seed {seed} --drift-rpm-per-s {drift_rpm_per_s:g}"
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
-               + "".join(f" --option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
+               + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
     raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=_parse_model_options(model_options), properties={"command": command})
