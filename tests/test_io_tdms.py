@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import struct
 import warnings
+from pathlib import Path
 
 import numpy as np
 import nptdms
@@ -76,7 +77,9 @@ def test_real_files_equal_nptdms_channel_by_channel(realdata, name):
     assert_matches_nptdms(ds, path)
     assert ds.attrs["format"] == "tdms"
     assert ds.attrs["file_status"] == "complete"
-    assert ds.attrs["source_file"] == str(path.resolve())
+    # the absolute path (DESIGN.md), which keeps a symlinked ../shared as it is: compare resolved
+    assert Path(ds.attrs["source_file"]).is_absolute()
+    assert Path(ds.attrs["source_file"]).resolve() == path.resolve()
 
 
 def test_daqmx_file_layout_and_attrs(realdata):
