@@ -1,5 +1,5 @@
 """Regenerate the reproduction study: docs/reproduction.md, its figures, docs/reproduction/summary.json
-and the bands of data/scenarios/*.toml (issue 7).
+and the bands of the scenario files amb_validate/study/scenarios/*.toml (issue 7).
 
     python docs/make_reproduction.py [--results DIR]
 
@@ -33,7 +33,7 @@ from amb_validate.study.readings import all_readings, extra_readings, reading  #
 
 OUT_MD = REPO / "docs" / "reproduction.md"
 FIG_DIR = REPO / "docs" / "reproduction"
-SCENARIO_DIR = REPO / "data" / "scenarios"
+SCENARIO_DIR = REPO / "amb_validate" / "study" / "scenarios"
 SPEEDS = list(range(2000, 30001, 1000))
 SPEED_READINGS = ["physical", "paper_literal", "eq6-fix-g-phys", "eq6-rot-g-print", "eq5-fix-g-phys", "pidnl-rot-g-phys"]
 MECH_ROTATING = ["physical", "eq5-rot-g-print", "eq6-rot-g-phys", "eq6-rot-g-print", "eq6-rot-nog-print"]
@@ -304,7 +304,7 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("Designs: `nominal` — the parameter file's assumptions, blocks pinned (one deterministic pair); `placements` — "
         "16 seeded random initial block placements (uniform over each hole's allowed disc, moving with the hole); "
         "`geometry` — 32 Latin-hypercube draws of L_a, L_c, L_s, hole pitch radius, both hole-pattern angles and the "
-        "unbalance angle within their documented ranges (`data/params/paper.toml` `[assumed]`; plus the touchdown "
+        "unbalance angle within their documented ranges (`amb_validate/model/paper.toml` `[assumed]`; plus the touchdown "
         "clearance for the lifted start), blocks pinned; `both` — 32 draws each with its own random placement. "
         "Tolerances: the simulator's default (rtol 1e-6, atol 1e-10 m, scaled per state component) and 10× tighter. "
         "Reduction = 1 − p-p(with)/p-p(without) of the left sensor's x.")
@@ -446,7 +446,7 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("")
     add("## How this is checked")
     add("")
-    add("`amb-validate reproduce` runs, for each scenario file in `data/scenarios/`, the first 16 members of the "
+    add("`amb-validate reproduce` runs, for each scenario file in `amb_validate/study/scenarios/`, the first 16 members of the "
         "study's ensemble (same seeds, so the check's members are the study's), prints p-p with and without blocks, "
         "the reduction, the paper's 35 % and 30 % beside it and the verdict, and exits 1 if a median leaves the band "
         "its file declares. The bands are the 0.1–99.9 % range of the median of 16 of the 32 study members (bootstrap), "

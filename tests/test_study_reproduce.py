@@ -8,7 +8,6 @@ prints the paper's claim next to what the model gives (terminal summary).
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -114,7 +113,7 @@ def test_json_and_report_files(tmp_path):
     out = tmp_path / "rep"
     result = CliRunner().invoke(cli, ["reproduce", "physical", "--members", "2", "--json", "--out", str(out)])
     assert result.exit_code in (0, 1), result.output
-    doc = json.loads(result.output)
+    doc = json.loads(result.stdout)
     s = doc["scenarios"][0]
     assert s["scenario"] == "physical" and s["members"] == 2
     assert {"ptp_with_m", "ptp_without_m", "reduction", "verdict", "band", "in_band", "paper_simulated"} <= set(s)
@@ -127,12 +126,8 @@ def test_members_and_full_exclude_each_other():
     assert result.exit_code == 2
 
 
-def test_scenario_dir_of_an_installed_package_is_inside_it(monkeypatch, tmp_path):
-    """Without a checkout's data/scenarios the bundled copy inside the package is used."""
-    import amb_validate.study.reproduce as R
+def test_scenarios_are_package_data():
+    """The scenario files ship inside the package (an installed wheel runs the check too)."""
+    import amb_validate
 
-    fake = tmp_path / "site" / "amb_validate" / "study" / "reproduce.py"
-    fake.parent.mkdir(parents=True)
-    monkeypatch.setattr(R, "__file__", str(fake))
-    assert R.scenario_dir() == tmp_path / "site" / "amb_validate" / "_data" / "scenarios"
-    shutil.rmtree(tmp_path / "site")
+    assert scenario_dir().is_relative_to(__import__("pathlib").Path(amb_validate.__file__).parent)

@@ -5,8 +5,10 @@ from __future__ import annotations
 import base64
 import html
 
+from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
 from amb_validate.plot import figure_png
-from amb_validate.report.files import output_dir, write_atomic, write_netcdf_atomic
+from amb_validate.report import provenance as _prov
+from amb_validate.report.html import check_report_folder
 
 FILES = {"json": "reproduction.json", "netcdf": "reproduction.nc", "png": "reduction.png", "html": "report.html"}
 
@@ -30,14 +32,14 @@ def reproduction_html(reproduction, png: bytes) -> str:
 
 
 def save_reproduction(reproduction, directory) -> dict:
-    """Write the four files into ``directory`` (created if missing), each atomically; returns {name: path}."""
-    d = output_dir(directory)
-    fig = reproduction.plot()
-    png = figure_png(fig)
-    written = {
-        "json": write_atomic(d / FILES["json"], reproduction.to_json()),
-        "netcdf": write_netcdf_atomic(reproduction.to_dataset(), d / FILES["netcdf"]),
-        "png": write_atomic(d / FILES["png"], png),
-    }
-    written["html"] = write_atomic(d / FILES["html"], reproduction_html(reproduction, png))
-    return written
+    """Write the four files as one folder (a temporary folder renamed into place as a whole, so an
+    interrupted run leaves the previous report complete); the folder must not hold an input (scenario
+    or parameter file).  Returns ``{name: Path}``."""
+    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance))
+    png = figure_png(reproduction.plot())
+    with atomic_folder(d, replaceable=tuple(FILES.values())) as tmp:
+        write_atomic(tmp / FILES["json"], reproduction.to_json())
+        write_netcdf_atomic(reproduction.to_dataset(), tmp / FILES["netcdf"])
+        write_atomic(tmp / FILES["png"], png)
+        write_atomic(tmp / FILES["html"], reproduction_html(reproduction, png))
+    return {key: d / name for key, name in FILES.items()}

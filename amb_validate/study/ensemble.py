@@ -183,6 +183,8 @@ class EnsembleResult:
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
     wall_time: float = 0.0
+    #: the windows the p-p were taken over {name: (t0, t1)} [s]
+    windows: dict = field(default_factory=lambda: dict(WINDOWS))
 
     @property
     def touchdown(self) -> np.ndarray:
@@ -202,8 +204,9 @@ class EnsembleResult:
 
         data = {}
         for w in self.ptp_with:
-            data[f"ptp_with_{w}"] = ("member", self.ptp_with[w], {"units": "m", "window_s": list(WINDOWS[w])})
-            data[f"ptp_without_{w}"] = ("member", self.ptp_without[w], {"units": "m", "window_s": list(WINDOWS[w])})
+            win = list(self.windows[w])
+            data[f"ptp_with_{w}"] = ("member", self.ptp_with[w], {"units": "m", "window_s": win})
+            data[f"ptp_without_{w}"] = ("member", self.ptp_without[w], {"units": "m", "window_s": win})
             data[f"reduction_{w}"] = ("member", self.reduction(w), {"units": "1"})
         data["impacts"] = ("member", self.impacts)
         data["steps_with"] = ("member", self.steps_with)
@@ -284,7 +287,8 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     except SolverError as exc:
         raise SolverError(f"ensemble {design.label}: {exc}") from None
     wall = time.perf_counter() - start
-    res = EnsembleResult(design=design, members=members, assumptions=assumed, rtol=rtol, atol=atol, wall_time=wall)
+    res = EnsembleResult(design=design, members=members, assumptions=assumed, rtol=rtol, atol=atol, wall_time=wall,
+                         windows=dict(windows))
     for name, w in windows.items():
         res.ptp_with[name] = _ptp(with_blocks.displacement, t_out, w)
         res.ptp_without[name] = _ptp(without.displacement, t_out, w)

@@ -1,6 +1,6 @@
 """The reproduction check: scenario files, their ensembles, the verdict and the regression band.
 
-A scenario file (``data/scenarios/*.toml``) names a reading of the paper, a start state, the window,
+A scenario file (``amb_validate/study/scenarios/*.toml``, or any path) names a reading of the paper, a start state, the window,
 the ensemble (its design, the members the check runs and the seed) and the *band* inside which the
 check's median reduction must stay.  The band comes from the study (``docs/make_reproduction.py``),
 never from the paper: it guards the study's finding, so that a later change of the code cannot move it
@@ -34,13 +34,8 @@ REPRODUCED_FRACTION = 0.80
 
 
 def scenario_dir() -> Path:
-    """Folder of the bundled scenario files: ``data/scenarios`` of a source checkout, else the copy
-    installed with the package."""
-    here = Path(__file__).resolve()
-    checkout = here.parents[2] / "data" / "scenarios"
-    if checkout.is_dir():
-        return checkout
-    return here.parents[1] / "_data" / "scenarios"
+    """Folder of the bundled scenario files (package data, so that an installed wheel has them)."""
+    return Path(__file__).resolve().parent / "scenarios"
 
 
 @dataclass(frozen=True)
@@ -105,7 +100,12 @@ def load_scenario(path) -> Scenario:
         raise ParameterError(f"{p}: unknown table(s) {', '.join(unknown)}")
     sc, en, band = doc.get("scenario", {}), doc.get("ensemble", {}), doc.get("band", {})
     name = _need(sc, "name", "scenario", p, str)
-    rd = reading(_need(sc, "reading", "scenario", p, str)).name
+    try:
+        rd = reading(_need(sc, "reading", "scenario", p, str)).name
+    except ParameterError as exc:
+        if str(p) in str(exc):
+            raise
+        raise ParameterError(f"{p}: scenario.{exc}") from None
     start = _need(sc, "start", "scenario", p, str)
     if start not in START_STATES:
         raise ParameterError(f"{p}: scenario.start = {start!r}; choose from {', '.join(START_STATES)}")
@@ -115,9 +115,14 @@ def load_scenario(path) -> Scenario:
     rpm = float(_need(sc, "rpm", "scenario", p, (int, float)))
     if not (math.isfinite(rpm) and rpm > 0):
         raise ParameterError(f"{p}: scenario.rpm must be positive, got {rpm!r}")
-    design = EnsembleDesign(rd, start, _need(en, "geometry", "ensemble", p, str),
-                            _need(en, "placement", "ensemble", p, str), int(_need(en, "size", "ensemble", p, int)),
-                            int(_need(en, "seed", "ensemble", p, int)))
+    try:
+        design = EnsembleDesign(rd, start, _need(en, "geometry", "ensemble", p, str),
+                                _need(en, "placement", "ensemble", p, str), int(_need(en, "size", "ensemble", p, int)),
+                                int(_need(en, "seed", "ensemble", p, int)))
+    except ParameterError as exc:
+        if str(p) in str(exc):
+            raise
+        raise ParameterError(f"{p}: [ensemble]: {exc}") from None
     check = int(_need(en, "check_members", "ensemble", p, int))
     if not 1 <= check <= design.size:
         raise ParameterError(f"{p}: ensemble.check_members must lie in 1..{design.size}, got {check}")
@@ -324,7 +329,8 @@ class Reproduction:
 
         parts = []
         for r in self.results:
-            ds = r.to_dataset().drop_vars([v for v in r.to_dataset().data_vars if v.startswith("assumed_")])
+            full = r.to_dataset()
+            ds = full.drop_vars([v for v in full.data_vars if v.startswith("assumed_")])
             parts.append(ds.expand_dims(scenario=[r.scenario.name]))
         out = xr.concat(parts, dim="scenario", join="outer", combine_attrs="drop")
         out.attrs["reproduction"] = self.to_json(indent=None)
