@@ -23,6 +23,7 @@ _LAZY = {
     "simulate_matched": "amb_validate.sim.simulate",
     "simulate_batch": "amb_validate.sim.simulate",
     "SimulationResult": "amb_validate.sim.simulate",
+    "SpeedProfile": "amb_validate.model.speed_profile",
     "compare": "amb_validate.compare",
     "Comparison": "amb_validate.compare",
 }

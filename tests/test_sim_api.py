@@ -192,3 +192,88 @@ def test_cli_simulate_writes_netcdf(tmp_path):
     bad = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--option", "holes_rotate", "--out",
                               str(tmp_path / "b.nc")])
     assert bad.exit_code == 2 and "NAME=VALUE" in bad.output
+
+
+# ---- variable speed -------------------------------------------------------------------------------------
+
+from amb_validate.model.speed_profile import RPM, SpeedProfile  # noqa: E402
+from amb_validate.sim import measured_speed_profile  # noqa: E402
+
+
+@pytest.mark.parametrize("blocks", [False, True])
+def test_constant_profile_is_bit_for_bit_the_constant_speed_run(blocks):
+    a = simulate(PARAMS, rpm=11000, t_end=0.004, blocks=blocks)
+    b = simulate(PARAMS, speed_profile=SpeedProfile.constant(11000), t_end=0.004, blocks=blocks)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert b.speed_profile is None and a.to_dataset().attrs["speed_rpm"] == b.to_dataset().attrs["speed_rpm"]
+
+
+def test_profile_run_outputs_the_integrated_shaft_angle_and_says_so(tmp_path):
+    prof = SpeedProfile.ramp(9000, 15000, 0.001, 0.006)
+    r = simulate(PARAMS, speed_profile=prof, t_end=0.008, blocks=False, outputs=("rotor_angle", "amb_force"))
+    ds = r.to_dataset()
+    np.testing.assert_allclose(ds["rotor_angle"].values, prof.angle(r.time), rtol=1e-15)
+    assert r.omega == pytest.approx(9000 * RPM)  # ω(0), which the initial state uses
+    assert ds.attrs["speed_start_rpm"] == pytest.approx(9000) and ds.attrs["speed_end_rpm"] == pytest.approx(15000)
+    assert ds.attrs["speed_rpm"] == pytest.approx(prof.mean_rpm(0.0, 0.008))
+    assert SpeedProfile.from_dict(json.loads(ds.attrs["speed_profile"])) == prof
+    assert "quasi-static" in ds.attrs["speed_law_reading"]
+    # the AMB force output uses the same packed profile: F = K(ω(t)) s + C(ω(t)) ṡ (eq. 5, left x)
+    from amb_validate.model import amb as amb_eq
+
+    lc = PARAMS.rotor.sensor_half_span
+    s = r.states[:, 0] - lc * r.states[:, 3]
+    sd = r.states[:, 4] - lc * r.states[:, 7]
+    expected = amb_eq.stiffness(PARAMS.amb, r.speed) * s + amb_eq.damping(PARAMS.amb, r.speed) * sd
+    np.testing.assert_allclose(ds["amb_force"].sel(plane="left", axis="x").values, expected, rtol=1e-9,
+                               atol=1e-12 * np.abs(expected).max())
+    back = xr.load_dataset(r.save(tmp_path / "ramp.nc"))
+    assert back.attrs["speed_profile"] == ds.attrs["speed_profile"]
+
+
+def test_bad_profiles_are_refused_before_running():
+    with pytest.raises(ParameterError, match="either rpm or speed_profile"):
+        simulate(PARAMS, rpm=9000, speed_profile=SpeedProfile.constant(9000), t_end=0.001)
+    with pytest.raises(ParameterError, match="standstill"):
+        simulate(PARAMS, speed_profile=SpeedProfile.ramp(0, 3000, 0.0, 0.01), t_end=0.001, blocks=False)
+    with pytest.raises(ParameterError, match="SpeedProfile"):
+        simulate(PARAMS, speed_profile=[0, 1], t_end=0.001)
+    # a PID law has nothing undefined at standstill: a start from rest runs
+    pid = load_params(options={"amb_force_law": "pid"})
+    r = simulate(pid, speed_profile=SpeedProfile.ramp(0, 3000, 0.0, 0.01), t_end=0.002, blocks=False)
+    assert r.rotor_angle[0] == 0.0 and np.all(np.diff(r.rotor_angle) >= 0)
+
+
+def _record_with_angle(t, angle, speed_rpm=None):
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((t.size, 2, 2))),
+                     "rotor_angle": ("time", angle)}, coords={"time": t})
+    if speed_rpm is not None:
+        ds.attrs["speed_rpm"] = speed_rpm
+    return ds
+
+
+def test_simulate_matched_follows_a_measured_run_up():
+    """A recorded run-up is simulated as a run-up: the measured per-revolution speeds are the profile."""
+    ramp = SpeedProfile.ramp(10090, 13935, 0.0, 0.05)
+    t = np.arange(1001) / 20000.0
+    meas = _record_with_angle(t, ramp.angle(t) - 0.4, speed_rpm=12008.0)  # keyphasor mark anywhere
+    r = simulate_matched(meas, PARAMS, blocks=False)
+    assert r.speed_profile is not None and r.speed_profile == measured_speed_profile(meas)
+    knots = r.speed_profile.time
+    inner = (t >= knots[0]) & (t <= knots[-1])  # between the first and last revolution mid-times: on the ramp
+    np.testing.assert_allclose(r.speed[inner], ramp.speed(t[inner]), rtol=1e-6)
+    mean = simulate_matched(meas, PARAMS, blocks=False, follow_speed=False)
+    assert mean.speed_profile is None and mean.omega == pytest.approx(12008.0 * RPM)
+    with pytest.raises(ParameterError, match="follow_speed"):
+        simulate_matched(meas, PARAMS, follow_speed="yes")
+
+
+def test_simulate_matched_keeps_a_steady_record_at_constant_speed():
+    """Keyphasor jitter (1e-5) is not followed: the run is exactly the constant-speed one."""
+    t = np.arange(801) / 20000.0
+    jitter = 1e-5 * np.sin(2 * np.pi * 37.0 * t)
+    meas = _record_with_angle(t, 12000 * RPM * (t + jitter / (2 * np.pi * 37.0)))
+    r = simulate_matched(meas, PARAMS, blocks=False)
+    assert r.speed_profile is None
+    with pytest.raises(InputError, match="rotor_angle"):
+        measured_speed_profile(meas.drop_vars("rotor_angle"))

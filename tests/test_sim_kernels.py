@@ -5,6 +5,7 @@ same code with NUMBA_DISABLE_JIT=1 reproducing the JIT result."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -164,3 +165,68 @@ def test_pure_python_mode_reproduces_jit(tmp_path):
     assert np.max(np.abs(nojit - r.states) / scale) < 1e-12
     np.testing.assert_allclose(stats["impacts_t"], r.impact_time, rtol=0, atol=1e-15)
     assert r.stats["impacts"] > 0  # the window contains impacts: the event code ran in both modes
+
+
+# ---- variable speed (speed profile at the end of the packed vector) ------------------------------------
+
+from amb_validate.model import amb as amb_eq  # noqa: E402
+from amb_validate.model.rotor import mass_matrix  # noqa: E402
+from amb_validate.model.speed_profile import RPM, SpeedProfile  # noqa: E402
+
+PROFILE = SpeedProfile.from_samples([0.0, 0.004, 0.011, 0.02], [9000.0, 12500.0, 11000.0, 14000.0])
+
+
+@pytest.mark.parametrize("rpm", [500.0, 3000.0, 12000.0, 45000.0])
+def test_bearing_coefficients_in_the_kernel_equal_model_amb(rpm):
+    """Closed form of Re/Im G_PID(jω) in the kernel == model/amb.py's complex evaluation (eqs. 5-6)."""
+    p = pack_params(PARAMS, omega=OMEGA)
+    w = rpm * RPM
+    k, c, kd = K.bearing_coefficients(w, p)
+    assert k == pytest.approx(amb_eq.stiffness(PARAMS.amb, w), rel=1e-13)
+    assert c == pytest.approx(amb_eq.damping(PARAMS.amb, w), rel=1e-13)
+    assert kd == pytest.approx(amb_eq.dynamic_stiffness(PARAMS.amb, w), rel=1e-13)
+
+
+def test_shaft_motion_in_the_kernel_equals_the_profile():
+    """The kernel's bisection + quadratic φ == SpeedProfile's numpy evaluation, at knots, between, outside."""
+    p = pack_params(PARAMS, omega=float(PROFILE.speed(0.0)), speed_profile=PROFILE)
+    nb = PARAMS.blocks.n_blocks
+    assert p.shape[0] == K.n_params(nb, PROFILE.time.size) and p[K.profile_index(nb)] == PROFILE.time.size
+    ts = np.concatenate([PROFILE.time, np.linspace(-0.01, 0.03, 97)])
+    for t in ts:
+        w, a, phi = K.shaft_motion(float(t), p, nb)
+        assert w == pytest.approx(float(PROFILE.speed(t)), rel=1e-14)
+        assert a == pytest.approx(float(PROFILE.acceleration(t)), rel=1e-12, abs=1e-9)
+        assert phi == pytest.approx(float(PROFILE.angle(t)), rel=1e-13, abs=1e-12)
+    # the constant-speed vector (no profile block, the length of before) and a count of 0 both mean ω t
+    p0 = pack_params(PARAMS, omega=OMEGA)
+    assert p0.shape[0] == K.n_params(nb)
+    assert K.shaft_motion(0.3, p0, nb) == (OMEGA, 0.0, OMEGA * 0.3)
+    assert K.shaft_motion(0.3, np.r_[p0, 0.0], nb) == (OMEGA, 0.0, OMEGA * 0.3)
+
+
+@pytest.mark.parametrize("law", ["stiffness_damping", "dynamic_stiffness", "pid", "pid_nonlinear"])
+@pytest.mark.parametrize("holes_rotate", [True, False])
+def test_rhs_with_a_profile_is_the_reference_at_the_instantaneous_speed_plus_acceleration_terms(law, holes_rotate):
+    """Two implementations: at time t the kernel with a profile equals reference_rhs at constant ω(t), taken
+    at the time t' = φ(t)/ω(t) where ω t' is the profile's angle, plus the terms of ω̇: the tangential
+    unbalance force −m e ω̇ (−sin φ, cos φ) and the tilt rate of the spin momentum J_z ω̇ (θy, −θx)."""
+    params = load_params(options={"amb_force_law": law, "holes_rotate": holes_rotate})
+    rng = np.random.default_rng(7)
+    p = pack_params(params, omega=float(PROFILE.speed(0.0)), speed_profile=PROFILE)
+    o = option_codes(params.options, n_blocks=params.blocks.n_blocks)
+    rotor = params.rotor
+    for t in (0.002, 0.0071, 0.015):
+        y = _random_state(params, rng)
+        w, a, phi = float(PROFILE.speed(t)), float(PROFILE.acceleration(t)), float(PROFILE.angle(t))
+        ref = reference_rhs(phi / w, y, params, omega=w, blocks=True)
+        extra = np.zeros(4)
+        me = rotor.mass * rotor.unbalance_eccentricity
+        extra[0] = me * a * math.sin(phi + rotor.unbalance_phase)
+        extra[1] = -me * a * math.cos(phi + rotor.unbalance_phase)
+        extra[2] = -rotor.polar_moment * a * y[3]
+        extra[3] = rotor.polar_moment * a * y[2]
+        ref[4:8] += np.linalg.solve(mass_matrix(rotor), extra)
+        got = K.rhs_once(t, y, p, o)
+        scale = np.maximum(np.abs(ref), 1e-300)
+        assert np.all(np.abs(got - ref) <= 1e-9 * scale + 1e-12 * np.max(np.abs(ref))), (t, np.argmax(np.abs(got - ref) / scale))

@@ -318,3 +318,71 @@ def test_pid_periodic_steady_state():
     # per group of 4 (q, q̇, I, w): the tilts are zero in the symmetric steady state
     scale = np.repeat(np.abs(exact).reshape(len(t), 4, 4).max(axis=(0, 2)), 4)
     assert np.max(np.abs(r.states - exact) / scale) < 1e-6
+
+
+# ---- variable speed: run-ups against the closed form and an independent solve_ivp ----------------------
+
+from amb_validate.model.runup_reference import linear_runup  # noqa: E402
+from amb_validate.model.speed_profile import RPM, SpeedProfile  # noqa: E402
+from amb_validate.runup import order_track  # noqa: E402
+
+# A lightly damped variant (kd / 10: ζ = 0.057 at the translational critical speed, 10 919 r/min, steady
+# 1X peak 70 µm at 10 950 r/min; closed form).  The paper's gains give ζ = 0.58, no resonance peak to
+# shift; light damping is where the response is most sensitive to the ramp rate.  Eq. 5 with kd / 10 is
+# unstable below 2 550 r/min (C(ω) changes sign where kd ω² = ki), so the ramps stay above 7 000 r/min.
+LIGHT = load_params().replace(amb__kd=load_params().amb.kd * 0.1)
+
+
+def _track_1x(ds):
+    tr = order_track(ds)
+    vec = (tr["vector_real"] + 1j * tr["vector_imag"]).sel(order=1.0).values.reshape(tr.sizes["point"], 4)
+    return tr["speed_rpm"].values, vec
+
+
+def _ramp_run(params, rpm0, rpm1, duration, fs=10_000.0):
+    prof = SpeedProfile.ramp(rpm0, rpm1, 0.0, duration)
+    t = np.arange(int(round(duration * fs)) + 1) / fs
+    y_static, y_hat = fr.linear_steady_state(params, float(prof.speed(0.0)))
+    return prof, t, simulate(params, speed_profile=prof, t_out=t, y0=y_static + y_hat.real, blocks=False)
+
+
+@pytest.mark.parametrize("law", ["stiffness_damping", "pid"])
+def test_slow_ramp_tends_to_the_steady_closed_form_response(law):
+    """Per-revolution 1X vectors of a ramp through the critical speed against the steady unbalance response
+    at each revolution's speed (closed form): the largest error, relative to the steady peak, falls in
+    proportion to the ramp rate (measured: 7.2 % for 8 000 → 14 000 r/min in 2 s, 1.8 % in 8 s)."""
+    params = LIGHT.replace(options=LIGHT.options.replace(amb_force_law=law))
+    errors = []
+    for duration in (2.0, 8.0):
+        _prof, _t, run = _ramp_run(params, 8000, 14000, duration)
+        speed, vec = _track_1x(run.to_dataset())
+        steady = fr.unbalance_response(params, speed * RPM)
+        errors.append(np.max(np.abs(vec - steady)) / np.max(np.abs(steady)))
+    assert errors[1] < 0.025
+    assert 3.0 < errors[0] / errors[1] < 5.0  # ∝ ramp rate: four times slower, four times closer
+
+
+def test_fast_ramp_through_the_critical_speed_matches_solve_ivp_and_shifts_the_peak():
+    """Two implementations of a fast ramp (8 000 r/min in 0.25 s through 10 950 r/min): the kernels and
+    scipy's DOP853 on the plain-numpy linear time-varying model (model.runup_reference) agree; both show the
+    known passage-through-resonance effect: on a run-up the 1X peak comes later (at a higher speed) and lower
+    than the steady one, on a coast-down earlier and lower still."""
+    rpm_steady = np.linspace(7000, 15000, 8001)
+    steady = np.abs(fr.unbalance_response(LIGHT, rpm_steady * RPM)[:, 0])
+    peak_rpm, peak_amp = rpm_steady[np.argmax(steady)], steady.max()
+    found = {}
+    for rpm0, rpm1 in ((7000, 15000), (15000, 7000)):
+        prof, t, run = _ramp_run(LIGHT, rpm0, rpm1, 0.25, fs=20_000.0)
+        ref = linear_runup(LIGHT, prof, t, y0=run.states[0])
+        scale = np.abs(ref.displacement).max()
+        assert np.abs(run.displacement - ref.displacement).max() < 1e-4 * scale
+        for name, ds in (("kernels", run.to_dataset()), ("solve_ivp", ref.to_dataset())):
+            speed, vec = _track_1x(ds)
+            amp = np.abs(vec[:, 0])
+            found[(rpm0 < rpm1, name)] = (speed[np.argmax(amp)], amp.max())
+    for up in (True, False):
+        (s_k, a_k), (s_r, a_r) = found[(up, "kernels")], found[(up, "solve_ivp")]
+        assert s_k == pytest.approx(s_r, rel=1e-3) and a_k == pytest.approx(a_r, rel=1e-3)
+        assert a_k < 0.97 * peak_amp
+    assert found[(True, "kernels")][0] > peak_rpm + 300      # run-up: later peak (measured +685 r/min, 67.3 µm vs 70.0)
+    assert found[(False, "kernels")][0] < peak_rpm - 300     # coast-down: earlier peak (measured −565 r/min, 61.3 µm)

@@ -1,9 +1,11 @@
 """sim layer (see DESIGN.md): numba kernels (``kernels``) and the simulation API (``simulate``)."""
 
+from amb_validate.model.speed_profile import SpeedProfile
 from amb_validate.sim.simulate import (
     BatchResult,
     SimulationResult,
     advance_states,
+    measured_speed_profile,
     option_codes,
     pack_params,
     simulate,
@@ -13,4 +15,5 @@ from amb_validate.sim.simulate import (
 )
 
 __all__ = ["simulate", "simulate_matched", "simulate_batch", "advance_states", "SimulationResult", "BatchResult",
+           "SpeedProfile", "measured_speed_profile",
            "pack_params", "option_codes", "tolerance_vectors"]

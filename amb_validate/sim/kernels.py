@@ -75,7 +75,21 @@ index  name         meaning [unit]
 28     P_RP         hole pitch radius r_p [m]
 29     P_UPHASE     unbalance angle β from the keyphasor mark [rad]: force along φ + β
 30...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+30+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
 =====  ===========  =====================================================================
+
+Speed profile (variable speed).  The vector may end after the hole angles (length ``n_params(nb)``,
+as before): then the speed is the constant P_OMEGA, φ = ω t, and nothing else changes.  A vector of
+length ``n_params(nb, n_knots)`` carries, from index ``P_ALPHA + nb`` (:func:`profile_index`), the
+count ``n_knots`` (0 also means constant speed), the knot times t_i (strictly increasing), the
+speeds ω_i and the shaft angles φ_i = φ(t_i) (precomputed, φ(0) = 0:
+:meth:`amb_validate.model.speed_profile.SpeedProfile.packed`).  Between knots ω is linear and φ
+quadratic, ω(t) = ω_i + a_i (t − t_i), φ(t) = φ_i + (t − t_i)(ω_i + ½ a_i (t − t_i)); before the first
+and after the last knot ω is constant (a = 0).  With a profile P_OMEGA is ω(0) (the initial state's
+speed) and the kernels use ω(t), ω̇(t), φ(t) for the unbalance force (with its tangential m e ω̇
+part), the gyroscopic terms, the hole angles and their rate, and for ``stiffness_damping`` and
+``dynamic_stiffness`` K(ω), C(ω), K_d(ω) at the instantaneous speed, from the packed PID gains
+(:func:`bearing_coefficients`; P_K, P_C, P_KDYN are then unused: the quasi-static reading).
 
 Option codes (``opts``, int64): see the ``O_*`` indices below; ``O_ROTOR_FIXED = 1`` holds the rotor
 at its initial state (its derivatives are zero): a fixed wall for the blocks, a verification
@@ -96,8 +110,16 @@ P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30
 P_ALPHA = 30
 
 
-def n_params(n_blocks: int) -> int:
-    """Length of the packed parameter vector for ``n_blocks`` blocks."""
+def n_params(n_blocks: int, n_knots: int | None = None) -> int:
+    """Length of the packed parameter vector for ``n_blocks`` blocks; with ``n_knots`` (a speed profile,
+    0 = constant speed) the profile block is included."""
+    if n_knots is None:
+        return P_ALPHA + n_blocks
+    return P_ALPHA + n_blocks + 1 + 3 * n_knots
+
+
+def profile_index(n_blocks: int) -> int:
+    """Index of the speed profile's knot count in the packed vector (after the hole angles)."""
     return P_ALPHA + n_blocks
 
 
@@ -140,13 +162,79 @@ def prepare_work(p, opts):
 
 
 # ---------------------------------------------------------------------------------------------------
+# Shaft speed (constant or a profile) and the speed-dependent bearing coefficients
+# ---------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def has_profile(p, nb):
+    """True when the packed vector carries a speed profile with knots (see the module docstring)."""
+    ik = P_ALPHA + nb
+    return p.shape[0] > ik and p[ik] > 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def shaft_motion(t, p, nb):
+    """(ω, ω̇, φ) at time t [rad/s, rad/s², rad]: the constant P_OMEGA (ω̇ = 0, φ = ω t) or the packed profile.
+
+    Piecewise-linear ω, exact piecewise-quadratic φ; the interval is found by bisection.
+    """
+    if not has_profile(p, nb):
+        om = p[P_OMEGA]
+        return om, 0.0, om * t
+    ik = P_ALPHA + nb
+    n = int(p[ik])
+    it = ik + 1
+    iw = it + n
+    ip = iw + n
+    if t < p[it]:
+        return p[iw], 0.0, p[ip] + p[iw] * (t - p[it])
+    last = n - 1
+    if t >= p[it + last]:
+        return p[iw + last], 0.0, p[ip + last] + p[iw + last] * (t - p[it + last])
+    lo = 0
+    hi = last
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if p[it + mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    dt = t - p[it + lo]
+    a = (p[iw + hi] - p[iw + lo]) / (p[it + hi] - p[it + lo])
+    return p[iw + lo] + a * dt, a, p[ip + lo] + dt * (p[iw + lo] + 0.5 * a * dt)
+
+
+@njit(cache=True, error_model="numpy")
+def bearing_coefficients(om, p):
+    """K(ω), C(ω), K_d(ω) of eqs. 5–6 from the packed gains [N/m, N s/m, N/m] (ω > 0).
+
+    G_PID(jω) = kp + ki/(jω) + kd jω/(1 + jωτd):  Re = kp + kd τd ω²/(1 + τd²ω²),
+    Im = −ki/ω + kd ω/(1 + τd²ω²);  K = K_xx − G_A G_S K_ix Re,  C = −G_A G_S K_ix Im/ω,
+    K_d = sqrt(K² + (C ω)²).  The same closed form as :mod:`amb_validate.model.amb` (tests compare them).
+    """
+    tau = p[P_TAUD]
+    kd = p[P_KDG]
+    den = 1.0 + tau * tau * om * om
+    re = p[P_KP] + kd * tau * om * om / den
+    im = -p[P_KI] / om + kd * om / den
+    gain = p[P_GAGS] * p[P_KIX]
+    k = p[P_KXX] - gain * re
+    c = -gain * im / om
+    return k, c, math.sqrt(k * k + (c * om) * (c * om))
+
+
+# ---------------------------------------------------------------------------------------------------
 # Right-hand side
 # ---------------------------------------------------------------------------------------------------
 
 
 @njit(cache=True, error_model="numpy")
-def _amb_forces(t, y, p, opts, dydt, work):
-    """Bearing forces F_a (left x, left y, right x, right y) into work; PID state derivatives into dydt."""
+def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
+    """Bearing forces F_a (left x, left y, right x, right y) into work; PID state derivatives into dydt.
+
+    ``kk, cc, kdyn``: K, C, K_d of eqs. 5–6 at the current speed (the packed constants at constant speed).
+    """
     nb = opts[O_NBLOCKS]
     law = opts[O_LAW]
     lsen = p[P_LC] if opts[O_SENSING] == 0 else p[P_LA]
@@ -165,9 +253,9 @@ def _amb_forces(t, y, p, opts, dydt, work):
             sd = vy - sgn * lsen * vtx
             b = yo - sgn * p[P_LA] * tx
         if law == LAW_STIFFNESS_DAMPING:
-            f = p[P_K] * s + p[P_C] * sd
+            f = kk * s + cc * sd
         elif law == LAW_DYNAMIC_STIFFNESS:
-            f = -p[P_KDYN] * s
+            f = -kdyn * s
         else:
             ip = 8 + 4 * nb
             integ = y[ip + j]
@@ -198,24 +286,42 @@ def _amb_forces(t, y, p, opts, dydt, work):
 def rhs(t, y, p, opts, dydt, work):
     """dy/dt of the full model into ``dydt``; δ_k, F_n,k, F_a and the magnet flag into ``work``."""
     nb = opts[O_NBLOCKS]
-    om = p[P_OMEGA]
     mr = p[P_MR]
+    profile = has_profile(p, nb)
+    if profile:
+        om, omdot, phi = shaft_motion(t, p, nb)
+        law = opts[O_LAW]
+        if law == LAW_STIFFNESS_DAMPING or law == LAW_DYNAMIC_STIFFNESS:
+            kk, cc, kdyn = bearing_coefficients(om, p)  # quasi-static: eq. 5/6 at the instantaneous speed
+        else:
+            kk, cc, kdyn = 0.0, 0.0, 0.0
+    else:
+        om = p[P_OMEGA]
+        omdot = 0.0
+        phi = om * t
+        kk, cc, kdyn = p[P_K], p[P_C], p[P_KDYN]
     work[2 * nb + 4] = 0.0
-    _amb_forces(t, y, p, opts, dydt, work)
+    _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn)
     fa0, fa1, fa2, fa3 = work[2 * nb], work[2 * nb + 1], work[2 * nb + 2], work[2 * nb + 3]
     la = p[P_LA]
     q0 = fa0 + fa2
     q1 = fa1 + fa3
     q2 = la * (fa1 - fa3)
     q3 = la * (fa2 - fa0)
-    phi = om * t
     cphi = math.cos(phi)
     sphi = math.sin(phi)
     ue = mr * p[P_ER] * om * om
     cb = math.cos(p[P_UPHASE])
     sb = math.sin(p[P_UPHASE])
-    q0 += ue * (cphi * cb - sphi * sb) + mr * p[P_GX]
-    q1 += ue * (sphi * cb + cphi * sb) + mr * p[P_GY]
+    cu = cphi * cb - sphi * sb  # cos(φ + β)
+    su = sphi * cb + cphi * sb  # sin(φ + β)
+    q0 += ue * cu + mr * p[P_GX]
+    q1 += ue * su + mr * p[P_GY]
+    if omdot != 0.0:
+        # tangential unbalance force of an accelerating shaft: −m e ω̇ (−sin(φ+β), cos(φ+β))
+        ut = mr * p[P_ER] * omdot
+        q0 += ut * su
+        q1 -= ut * cu
 
     if nb > 0:
         if opts[O_HOLES_ROTATE] != 0:
@@ -288,6 +394,10 @@ def rhs(t, y, p, opts, dydt, work):
     for i in range(4):
         dydt[i] = y[4 + i]
     gyro = om * p[P_JZ]
+    if omdot != 0.0:
+        # d/dt of the spin angular momentum J_z ω (θy, −θx): the terms J_z ω̇ (θy, −θx)
+        q2 -= omdot * p[P_JZ] * y[3]
+        q3 += omdot * p[P_JZ] * y[2]
     dydt[4] = q0 / mr
     dydt[5] = q1 / mr
     dydt[6] = (q2 - gyro * y[7]) / p[P_J]
@@ -302,9 +412,9 @@ def _block_gap(t, y, p, opts, work, k):
     """Offset (dx, dy) of block k from its hole centre [m], its length r [m] and dr/dt [m/s]."""
     nb = opts[O_NBLOCKS]
     if opts[O_HOLES_ROTATE] != 0:
-        rate = p[P_OMEGA]
-        ch = math.cos(rate * t)
-        sh = math.sin(rate * t)
+        rate, _omdot, phi = shaft_motion(t, p, nb)
+        ch = math.cos(phi)
+        sh = math.sin(phi)
     else:
         rate, ch, sh = 0.0, 1.0, 0.0
     z = -p[P_LS] if k < nb // 2 else p[P_LS]

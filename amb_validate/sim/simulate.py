@@ -25,6 +25,7 @@ from amb_validate.model import amb as amb_eq
 from amb_validate.model.contact import initial_state, pinned_offset, state_layout
 from amb_validate.model.params import ModelOptions, Params
 from amb_validate.model.rotor import planes_from_centre
+from amb_validate.model.speed_profile import RPM, SpeedProfile
 from amb_validate.sim import kernels as K
 
 DEFAULT_SAMPLE_RATE = 50_000.0  # [Hz]
@@ -51,17 +52,23 @@ class ImpactLogWarning(AmbValidateWarning):
 # ---------------------------------------------------------------------------------------------------
 
 
-def pack_params(params: Params, *, omega: float, blocks: bool = True) -> np.ndarray:
+def pack_params(params: Params, *, omega: float, blocks: bool = True,
+                speed_profile: SpeedProfile | None = None) -> np.ndarray:
     """Packed float64 parameter vector for the kernels (layout: :mod:`amb_validate.sim.kernels` docstring).
 
     Parameters
     ----------
     params : Params
-    omega : float  shaft speed [rad/s]; K(ω), C(ω), K_d(ω) are evaluated at it
+    omega : float  shaft speed [rad/s]; K(ω), C(ω), K_d(ω) are evaluated at it (with a profile: ω(0))
     blocks : bool  include the block parameters (hole angles); without blocks the vector is shorter
+    speed_profile : SpeedProfile, optional  a varying speed: its knots are appended after the hole
+        angles (a constant profile appends nothing: the vector is the constant-speed one)
     """
     amb, rotor, bl = params.amb, params.rotor, params.blocks
     nb = bl.n_blocks if blocks else 0
+    if speed_profile is not None and not speed_profile.is_constant:
+        base = pack_params(params, omega=omega, blocks=blocks)
+        return np.concatenate([base, speed_profile.packed()])
     p = np.zeros(K.n_params(nb))
     p[K.P_OMEGA] = omega
     p[K.P_MR] = rotor.mass
@@ -124,7 +131,7 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
     """
     check_tolerances(rtol, atol)
     layout = state_layout(params, blocks=blocks)
-    w_ref = max(omega, 2 * math.pi * 10.0)
+    w_ref = max(omega, 2 * math.pi * 10.0)  # with a speed profile: its largest speed (see simulate)
     lc = params.rotor.sensor_half_span
     a = np.empty(layout.n_state)
     r = np.full(layout.n_state, float(rtol))
@@ -153,6 +160,29 @@ def _resolve(params: Params, options, rpm):
     if not (math.isfinite(omega) and omega > 0):
         raise ParameterError(f"speed must be positive, got {rpm!r} r/min")
     return params, omega
+
+
+#: force laws whose coefficients K(ω), C(ω) (eq. 5) or K_d(ω) (eq. 6) are functions of the shaft speed
+SPEED_DEPENDENT_LAWS = ("stiffness_damping", "dynamic_stiffness")
+
+
+def _resolve_profile(params: Params, speed_profile, rpm, t_end: float):
+    """(ω(0), profile or None) of a run; a constant profile becomes the plain constant speed."""
+    if speed_profile is None:
+        return None
+    if rpm is not None:
+        raise ParameterError("give either rpm or speed_profile, not both")
+    if not isinstance(speed_profile, SpeedProfile):
+        raise ParameterError(f"speed_profile must be a SpeedProfile (SpeedProfile.constant/ramp/from_samples), "
+                             f"got {type(speed_profile).__name__}")
+    lo, hi = speed_profile.range_rpm(0.0, t_end)
+    if not hi > 0:
+        raise ParameterError("speed profile: the shaft does not turn during the run (0 r/min throughout)")
+    if lo <= 0 and params.options.amb_force_law in SPEED_DEPENDENT_LAWS:
+        raise ParameterError(f"speed profile reaches {lo:g} r/min: amb_force_law = {params.options.amb_force_law} "
+                             "(eq. 5/6) has K(ω), C(ω) undefined at standstill (the integral term ki/ω); "
+                             "start from a slow roll > 0 or use a PID law")
+    return speed_profile
 
 
 def _state_names(params: Params, blocks: bool) -> list[str]:
@@ -201,7 +231,8 @@ class SimulationResult:
     Attributes
     ----------
     time : (n,) sample times [s];  states : (n, n_state) full state at the samples (documented layout)
-    params : Params (options included);  omega : shaft speed [rad/s];  blocks : blocks simulated
+    params : Params (options included);  omega : shaft speed [rad/s] (with a speed profile: ω(0));
+    blocks : blocks simulated;  speed_profile : the SpeedProfile followed, or None (constant ``omega``)
     stats : solver statistics (steps, rejected_steps, rhs_evaluations, event_cuts, impacts, wall_time [s]);
         the first run in a process also pays for loading (or, with an empty cache, compiling) the kernels
     impact_time [s], impact_block, impact_peak_force [N] : the impact log
@@ -220,6 +251,7 @@ class SimulationResult:
     outputs: tuple = DEFAULT_OUTPUTS
     sample_rate: float = DEFAULT_SAMPLE_RATE
     tolerances: dict = field(default_factory=dict)
+    speed_profile: SpeedProfile | None = None
 
     @property
     def displacement(self) -> np.ndarray:
@@ -230,12 +262,21 @@ class SimulationResult:
 
     @property
     def rotor_angle(self) -> np.ndarray:
-        """Shaft angle φ = ω t [rad]."""
+        """Shaft angle φ(t) [rad]: ω t, or the integral of the speed profile (φ(0) = 0)."""
+        if self.speed_profile is not None:
+            return self.speed_profile.angle(self.time)
         return self.omega * self.time
+
+    @property
+    def speed(self) -> np.ndarray:
+        """Shaft speed ω(t) at the sample times [rad/s]."""
+        if self.speed_profile is not None:
+            return self.speed_profile.speed(self.time)
+        return np.full(self.time.shape, self.omega)
 
     def _forces(self):
         layout = state_layout(self.params, blocks=self.blocks)
-        p = pack_params(self.params, omega=self.omega, blocks=self.blocks)
+        p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile)
         opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
         return K.outputs_from_states(self.time, np.ascontiguousarray(self.states), p, opts)
 
@@ -272,7 +313,8 @@ class SimulationResult:
         opts = asdict(self.params.options)
         return {
             "kind": "simulated",
-            "speed_rpm": float(self.omega * 60.0 / (2.0 * math.pi)),
+            "speed_rpm": self._mean_rpm(),
+            **self._profile_attrs(),
             "sample_rate": float(self.sample_rate),
             "blocks": int(self.blocks),
             "source_file": self.params.source_file,
@@ -288,6 +330,27 @@ class SimulationResult:
             "solver_event_cuts": int(self.stats["event_cuts"]),
             "solver_wall_time": float(self.stats["wall_time"]),
             "solver_stats": json.dumps(self.stats, sort_keys=True),
+        }
+
+    def _mean_rpm(self) -> float:
+        if self.speed_profile is None:
+            return float(self.omega * 60.0 / (2.0 * math.pi))
+        return self.speed_profile.mean_rpm(float(self.time[0]), float(self.time[-1]))
+
+    def _profile_attrs(self) -> dict:
+        """What a run with a speed profile adds to the attrs (nothing at constant speed)."""
+        if self.speed_profile is None:
+            return {}
+        lo, hi = self.speed_profile.range_rpm(float(self.time[0]), float(self.time[-1]))
+        return {
+            "speed_profile": self.speed_profile.to_json(),
+            "speed_start_rpm": float(self.speed_profile.rpm(self.time[0])),
+            "speed_end_rpm": float(self.speed_profile.rpm(self.time[-1])),
+            "speed_min_rpm": lo,
+            "speed_max_rpm": hi,
+            "speed_law_reading": ("quasi-static: K(w), C(w), K_d(w) of eqs. 5-6 follow the instantaneous speed"
+                                  if self.params.options.amb_force_law in SPEED_DEPENDENT_LAWS
+                                  else "time-domain PID: nothing depends on the speed"),
         }
 
     def save(self, path) -> Path:
@@ -320,11 +383,14 @@ def _stats_dict(stats, wall) -> dict:
 
 
 def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_impacts, progress,
-                t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS):
+                t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS, speed_profile=None):
     layout = state_layout(params, blocks=blocks)
-    p = pack_params(params, omega=omega, blocks=blocks)
+    p = pack_params(params, omega=omega, blocks=blocks, speed_profile=speed_profile)
     opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed)
-    rv, av = tolerance_vectors(params, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
+    omega_tol = omega
+    if speed_profile is not None:  # tolerances scaled for the fastest speed of the run
+        omega_tol = speed_profile.range_rpm(float(t_out[0] if t_start is None else t_start), float(t_out[-1]))[1] * RPM
+    rv, av = tolerance_vectors(params, omega=omega_tol, blocks=blocks, rtol=rtol, atol=atol)
     n = layout.n_state
     store_idx = np.arange(n, dtype=np.int64)
     states = np.zeros((len(t_out), n))
@@ -411,13 +477,18 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
              sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, outputs=DEFAULT_OUTPUTS,
              t_out=None, y0=None, max_steps: int = 10_000_000, max_impacts: int = 100_000,
-             progress: bool | None = None) -> SimulationResult:
+             progress: bool | None = None, speed_profile: SpeedProfile | None = None) -> SimulationResult:
     """Simulate the rotor–AMB–block model.
 
     Parameters
     ----------
     params : Params  parameters (``load_params()``)
     rpm : float, optional  shaft speed [r/min]; default ``params.speed``
+    speed_profile : SpeedProfile, optional  a varying speed ω(t) instead of ``rpm`` (run-up, coast-down,
+        measured samples): the unbalance force (with its tangential m e ω̇ part), the gyroscopic terms,
+        the hole angles and, for eqs. 5–6, K(ω), C(ω), K_d(ω) follow ω(t) (docs/model_equations.md,
+        "Variable speed"); ``rotor_angle`` is φ(t) = ∫ω dt and the default initial state uses ω(0).
+        A constant profile is the same run as ``rpm``.
     t_end : float, optional  duration [s]; default ``params.duration``
     sample_rate : float  output sample rate [Hz]
     blocks : bool  simulate the assault blocks
@@ -454,6 +525,11 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     # the default initial state is the state at t = 0 (hole angles α_k): start there, so samples after a
     # later first time follow a run-in; a given y0 is the state at t_out[0]
     t_start = 0.0 if y0 is None else float(t_out[0])
+    speed_profile = _resolve_profile(params, speed_profile, rpm, float(t_out[-1]))
+    if speed_profile is not None:
+        omega = float(speed_profile.speed(0.0))
+        if speed_profile.is_constant:  # exactly the constant-speed run
+            speed_profile = None
     if y0 is None:
         y0 = initial_state(params, omega=omega, blocks=blocks)
     y0 = np.asarray(y0, dtype=float)
@@ -466,11 +542,12 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
         progress = sys.stderr.isatty()
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
                                                   max_steps=max_steps, max_impacts=max_impacts, progress=progress,
-                                                  t_start=t_start)
+                                                  t_start=t_start, speed_profile=speed_profile)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
                             stats=_stats_dict(stats, wall), impact_time=it, impact_block=ib, impact_peak_force=ip,
                             outputs=tuple(dict.fromkeys(("displacement",) + tuple(outputs))),
-                            sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol})
+                            sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol},
+                            speed_profile=speed_profile)
 
 
 def measured_speed_rpm(measured_ds) -> float:
@@ -490,20 +567,77 @@ def measured_speed_rpm(measured_ds) -> float:
     raise InputError(f"{src}: no speed known (neither attrs['speed_rpm'] nor a rotor_angle variable)")
 
 
-def simulate_matched(measured_ds, params: Params, **kwargs) -> SimulationResult:
+#: relative spread (max − min)/mean of a record's per-revolution speed above which ``simulate_matched``
+#: follows the measured speed by default: 0.1 %, ten times below compare()'s 1 % speed tolerance and far
+#: above the keyphasor jitter of a constant-speed recording (the bundled ones: < 1e-5)
+SPEED_FOLLOW_TOLERANCE = 1e-3
+
+
+def measured_speed_profile(measured_ds) -> SpeedProfile:
+    """The speed of a record as a :class:`SpeedProfile`: its per-revolution speeds (from ``rotor_angle``,
+    i.e. the keyphasor events), one knot per revolution at its mid-time (:meth:`SpeedProfile.from_rotor_angle`).
+
+    Raises
+    ------
+    InputError  no ``rotor_angle`` (no keyphasor), or no whole revolution
+    """
+    src = measured_ds.attrs.get("source_file", "measurement")
+    if "rotor_angle" not in measured_ds:
+        raise InputError(f"{src}: no rotor_angle (keyphasor): the speed profile is unknown")
+    t = np.asarray(measured_ds["time"].values, dtype=float)
+    phi = np.asarray(measured_ds["rotor_angle"].values, dtype=float)
+    try:
+        return SpeedProfile.from_rotor_angle(t, phi)
+    except ParameterError as exc:
+        raise InputError(f"{src}: {exc}") from None
+
+
+def simulate_matched(measured_ds, params: Params, *, follow_speed="auto", **kwargs) -> SimulationResult:
     """Simulate at a measurement's speed, over its duration, at exactly its sample times.
 
-    The speed is ``measured_ds.attrs["speed_rpm"]`` or the mean slope of ``rotor_angle``; the run starts at
-    t = 0 (the shaft angle is φ = ωt), so a record whose time starts later is preceded by a run-in.  Other keyword arguments go to :func:`simulate` (``rpm`` overrides the speed).
+    The speed follows the record (``follow_speed``):
+
+    - ``"auto"`` (default): the measured per-revolution speed (:func:`measured_speed_profile`) when it
+      varies by more than :data:`SPEED_FOLLOW_TOLERANCE` (0.1 %) of its mean — a run-up is simulated
+      as a run-up —, else the constant mean speed (a steady recording gives exactly the constant-speed run);
+    - ``True``: always the measured profile (needs ``rotor_angle``);
+    - ``False``: the mean speed, ``measured_ds.attrs["speed_rpm"]`` or the mean slope of ``rotor_angle``.
+
+    The run starts at t = 0 (φ(0) = 0), so a record whose time starts later is preceded by a run-in (at
+    the first revolution's speed when following).  Other keyword arguments go to :func:`simulate`
+    (``rpm`` or ``speed_profile`` override the speed).
     """
     if "time" not in measured_ds.coords and "time" not in measured_ds:
         src = measured_ds.attrs.get("source_file", "measurement")
         raise InputError(f"{src}: no 'time' coordinate to match")
+    if follow_speed not in ("auto", True, False):
+        raise ParameterError(f"follow_speed must be 'auto', True or False, got {follow_speed!r}")
     t = np.asarray(measured_ds["time"].values, dtype=float)
     rpm = kwargs.pop("rpm", None)
-    if rpm is None:
-        rpm = measured_speed_rpm(measured_ds)
-    return simulate(params, rpm=rpm, t_out=t, **kwargs)
+    profile = kwargs.pop("speed_profile", None)
+    if rpm is None and profile is None:
+        profile = _followed_profile(measured_ds, follow_speed)
+        if profile is None:
+            rpm = measured_speed_rpm(measured_ds)
+    return simulate(params, rpm=rpm, speed_profile=profile, t_out=t, **kwargs)
+
+
+def _followed_profile(measured_ds, follow_speed):
+    """The measured profile simulate_matched follows, or None for the mean speed."""
+    if follow_speed is False:
+        return None
+    if follow_speed is True:
+        return measured_speed_profile(measured_ds)
+    if "rotor_angle" not in measured_ds:
+        return None
+    try:
+        profile = measured_speed_profile(measured_ds)
+    except InputError:
+        return None
+    w = profile.omega
+    if profile.is_constant or (w.max() - w.min()) <= SPEED_FOLLOW_TOLERANCE * w.mean():
+        return None
+    return profile
 
 
 @dataclass
