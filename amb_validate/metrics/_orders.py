@@ -123,6 +123,39 @@ def fit_1x_per_revolution(rec: Record) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return coef[:, 0], coef[:, 1] - 1j * coef[:, 2], b
 
 
+def fit_orders_per_revolution(rec: Record, orders, bounds=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and order phasors of every revolution (or of every span ``bounds[i]:bounds[i+1]``) by a
+    least-squares fit on ``[1, cos k phi, sin k phi, ...]`` each: the DFT of each revolution in the
+    shaft-angle domain (run-up order tracking).
+
+    Returns ``mean (n_rev, n_channel)`` [m], ``phasors (n_rev, n_order, n_channel)`` complex [m], ``bounds``.
+    """
+    k = check_orders(orders, rec.source)
+    phi, e1 = rec.shaft_angle(), rec.unit_phasor
+    b = revolution_bounds(rec) if bounds is None else np.asarray(bounds, dtype=np.int64)
+    n_col = 1 + 2 * k.size
+    iu, ju = np.triu_indices(n_col)
+
+    def gram_terms(sl):
+        basis = _basis(phi[sl], e1[sl], k)
+        return [basis[iu] * basis[ju]]
+
+    (g_upper,) = per_revolution_sums(b, gram_terms)  # (n_rev, n_pairs)
+    gram = np.zeros((g_upper.shape[0], n_col, n_col))
+    gram[:, iu, ju] = g_upper
+    gram[:, ju, iu] = g_upper
+    rhs = np.empty((g_upper.shape[0], n_col, rec.cols.shape[0]))
+    for c in range(rec.cols.shape[0]):  # one channel at a time keeps the temporaries small
+        (rc,) = per_revolution_sums(b, lambda sl, c=c: [rec.cols[c, sl] * _basis(phi[sl], e1[sl], k)])
+        rhs[:, :, c] = rc
+    try:
+        coef = np.linalg.solve(gram, rhs)  # (n_rev, n_col, n_channel)
+    except np.linalg.LinAlgError:
+        raise InputError(f"{rec.source}: per-revolution order fit is singular (too few samples per revolution)") from None
+    phasors = coef[:, 1::2] - 1j * coef[:, 2::2]
+    return coef[:, 0], phasors, b
+
+
 def amplitude_phase(phasor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``A = |X|`` [m] and phase lag ``theta = -arg X`` in (-pi, pi] [rad]."""
     theta = -np.angle(phasor)

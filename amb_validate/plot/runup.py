@@ -1,0 +1,230 @@
+"""Figures of a run-up / coast-down (:class:`amb_validate.runup.RunupResult`): Bode, polar (Nyquist),
+waterfall (cascade) and shaft centreline.  µm, degrees and r/min for display only.
+
+``overlay`` (another RunupResult, e.g. the simulation following the same speed profile) is drawn dashed
+on top of the main (measured) one.  matplotlib is imported inside the functions (see plot/__init__).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amb_validate.plot import new_figure
+
+UM = 1e6
+MAIN = {"linestyle": "-", "lw": 1.3}
+OVER = {"linestyle": "--", "lw": 1.3}
+AXIS_COLOURS = {"x": "#1f3b73", "y": "#d1495b"}
+POLAR_COLOURS = {"main": "#1f3b73", "overlay": "#d1495b"}
+
+
+def _label(result, default):
+    kind = result.info.get("kind") or default
+    return "synthetic " + kind if result.info.get("synthetic", "").startswith("yes") and kind == "measured" else kind
+
+
+def _curve(result, plane, axis, order=1.0, compensated=None):
+    """(speed [r/min], amplitude [µm], lag [deg], unwrapped along speed) of one probe, sorted by speed."""
+    vec = result.vectors(order, compensated=compensated).sel(plane=plane, axis=axis).values
+    speed = result.track["speed_rpm"].values
+    idx = np.argsort(speed, kind="stable")
+    speed, vec = speed[idx], vec[idx]
+    return speed, np.abs(vec) * UM, np.degrees(np.unwrap(-np.angle(vec))), vec
+
+
+def _title(fig, result, what, overlay=None):
+    i = result.info
+    text = (f"{what}: {i['direction']} {i['speed_start_rpm']:.0f} → {i['speed_end_rpm']:.0f} r/min"
+            + (" (slow roll compensated)" if result.compensated else ""))
+    src = i.get("source_file") or ""
+    if src:
+        text += f"\n{src.rsplit('/', 1)[-1]}"
+    if overlay is not None:
+        text += f" — dashed: {_label(overlay, 'overlay')}"
+    fig.suptitle(text, fontsize=10)
+
+
+def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None):
+    """Bode plot: order amplitude [µm] (top) and phase lag [deg] (bottom) against speed, one column per
+    plane, x and y probes in two colours; critical speeds read by the analysis marked (peak: dotted line,
+    half-power band shaded; phase reading: dash-dot)."""
+    planes = [str(p) for p in result.track["plane"].values]
+    axes = [str(a) for a in result.track["axis"].values]
+    fig, ax = new_figure(2, len(planes), figsize=(10.0, 6.5), sharex=True)
+    for j, p in enumerate(planes):
+        for a in axes:
+            colour = AXIS_COLOURS.get(a, None)
+            for res, style, tag in ((result, MAIN, _label(result, "measured")), (overlay, OVER, None)):
+                if res is None:
+                    continue
+                tag = tag or _label(res, "overlay")
+                s, amp, lag, _ = _curve(res, p, a, order, compensated)
+                ax[0, j].plot(s, amp, color=colour, label=f"{a} {tag}", **style)
+                ax[1, j].plot(s, lag, color=colour, **style)
+        if order == 1.0:
+            _mark_critical(ax[:, j], result, p)
+        ax[0, j].set_title(f"{p} plane, {order:g}X", fontsize=10)
+        ax[0, j].set_ylabel("amplitude (0-pk) [µm]")
+        ax[1, j].set_ylabel("phase lag [deg]")
+        ax[1, j].set_xlabel("speed [r/min]")
+        for k in range(2):
+            ax[k, j].grid(alpha=0.3)
+    handles, labels = ax[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.15, top=0.88)
+    _title(fig, result, "Bode", overlay)
+    return fig
+
+
+def _mark_critical(ax_pair, result, plane):
+    seen = set()
+    for c in result.summary(plane=plane):
+        if math.isfinite(c["speed_peak_rpm"]) and ("peak", round(c["speed_peak_rpm"])) not in seen:
+            seen.add(("peak", round(c["speed_peak_rpm"])))
+            for a in ax_pair:
+                a.axvline(c["speed_peak_rpm"], color="0.3", ls=":", lw=1)
+            if math.isfinite(c["amplification_factor"]):
+                for a in ax_pair:
+                    a.axvspan(c["n1_rpm"], c["n2_rpm"], color="0.85", alpha=0.5, lw=0)
+                ax_pair[0].annotate(f"Nc {c['speed_peak_rpm']:.0f}\nAF {c['amplification_factor']:.1f}",
+                                    (c["speed_peak_rpm"], c["amplitude_peak_m"] * UM), fontsize=7,
+                                    xytext=(4, -2), textcoords="offset points", va="top")
+        if math.isfinite(c["speed_phase_rpm"]) and ("phase", round(c["speed_phase_rpm"], -1)) not in seen:
+            seen.add(("phase", round(c["speed_phase_rpm"], -1)))
+            ax_pair[1].axvline(c["speed_phase_rpm"], color="0.4", ls="-.", lw=0.8)
+            if c["method"] == "phase only":
+                ax_pair[1].annotate(f"{c['speed_phase_rpm']:.0f} r/min\n(phase, {c['axis']})",
+                                    (c["speed_phase_rpm"], ax_pair[1].get_ylim()[0]), fontsize=7,
+                                    xytext=(3, 3), textcoords="offset points", va="bottom")
+
+
+def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, labels: int = 6):
+    """Polar (Nyquist) plot of the order vector per probe: radius = amplitude [µm], angle = −lag (the
+    lag grows clockwise, against the rotation +x → +y); ``labels`` speeds [r/min] marked along the curve."""
+    from matplotlib.figure import Figure
+
+    planes = [str(p) for p in result.track["plane"].values]
+    axes = [str(a) for a in result.track["axis"].values]
+    fig = Figure(figsize=(9.0, 8.5))
+    fig.subplots_adjust(left=0.06, right=0.96, bottom=0.1, top=0.88, wspace=0.35, hspace=0.4)
+    for i, p in enumerate(planes):
+        for j, a in enumerate(axes):
+            axp = fig.add_subplot(len(planes), len(axes), i * len(axes) + j + 1, projection="polar")
+            for res, style, key in ((result, MAIN, "main"), (overlay, OVER, "overlay")):
+                if res is None:
+                    continue
+                s, amp, lag, _ = _curve(res, p, a, order, compensated)
+                axp.plot(-np.radians(lag), amp, color=POLAR_COLOURS[key], label=_label(res, key), **style)
+                if key == "main" and s.size:
+                    for target in np.linspace(s[0], s[-1], labels):
+                        k = int(np.argmin(np.abs(s - target)))
+                        axp.plot(-np.radians(lag[k]), amp[k], "o", ms=3, color="0.2")
+                        axp.annotate(f"{s[k]:.0f}", (-np.radians(lag[k]), amp[k]), fontsize=6,
+                                     xytext=(3, 3), textcoords="offset points")
+            axp.set_title(f"{p} {a}, {order:g}X [µm]", fontsize=9, pad=12)
+            axp.tick_params(labelsize=7)
+    handles, lab = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, lab, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    _title(fig, result, "Polar (speeds in r/min along the curve; lag clockwise)", overlay)
+    return fig
+
+
+def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: int = 60,
+                   orders=(0.5, 1, 2, 3, 4, 5)):
+    """Waterfall (cascade): amplitude spectra [µm] stacked by the speed of their segment, one probe;
+    order lines k × speed dashed and labelled."""
+    wf = result.waterfall
+    if wf is None:
+        from amb_validate.errors import InputError
+
+        raise InputError("this run-up result has no waterfall (waterfall_lines = 0)")
+    spec = wf.sel(plane=plane, axis=axis)
+    f = spec["frequency"].values
+    speed = spec["speed_rpm"].values
+    keep = np.unique(np.linspace(0, speed.size - 1, min(max_lines, speed.size)).round().astype(int))
+    amp = spec.values[keep] * UM
+    speed = speed[keep]
+    fig, ax = new_figure(1, 1, figsize=(9.0, 7.0))
+    ax = ax[0, 0]
+    span = float(speed.max() - speed.min()) or 1.0
+    step = span / max(len(speed) - 1, 1)
+    scale = 4.0 * step / max(float(amp.max()), 1e-30)  # the largest line spans four line spacings
+    order_idx = np.argsort(speed)[::-1]  # draw from the back (high speed) so nearer lines hide farther ones
+    for k in order_idx:
+        base = speed[k]
+        y = base + scale * amp[k]
+        ax.fill_between(f, base, y, color="white", lw=0, zorder=2 * (len(speed) - k))
+        ax.plot(f, y, color="#1f3b73", lw=0.6, zorder=2 * (len(speed) - k) + 1)
+    top = float(speed.max()) + 4.0 * step
+    for o in orders:
+        ax.plot([0.0, o * top / 60.0], [0.0, top], ls="--", lw=0.7, color="#d1495b", zorder=1000)
+        x_lab = o * speed.max() / 60.0
+        if x_lab <= f[-1]:
+            ax.annotate(f"{o:g}X", (x_lab, speed.max()), fontsize=7, color="#d1495b", xytext=(2, 6),
+                        textcoords="offset points", zorder=1001)
+    ax.set_xlim(0.0, f[-1])
+    ax.set_ylim(float(speed.min()) - step, top)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("speed [r/min]  (line height: amplitude)")
+    ax.annotate(f"scale: {4 * step / scale:.3g} µm = 4 line spacings", (0.01, 0.01), xycoords="axes fraction",
+                fontsize=7, zorder=1002)
+    ax.set_title(f"{plane} {axis}: Hann, {wf.attrs.get('nperseg')} samples per line", fontsize=9)
+    _title(fig, result, "Waterfall")
+    return fig
+
+
+def plot_centreline(result, *, overlay=None, zoom: bool = True):
+    """Shaft centreline: mean position per point [µm] against speed (colour), per plane, inside the
+    clearance circles (air gap x0 and touchdown clearance, when known), with a zoomed row below."""
+    from matplotlib import colormaps
+
+    planes = [str(p) for p in result.track["plane"].values]
+    rows = 2 if zoom else 1
+    fig, ax = new_figure(rows, len(planes), figsize=(10.0, 9.0 if zoom else 5.0))
+    cmap = colormaps["viridis"]
+    clear = result.info.get("clearance_m")
+    backup = result.info.get("backup_clearance_m")
+    scatter = None
+    for j, p in enumerate(planes):
+        for r in range(rows):
+            a = ax[r, j]
+            for res, style in ((result, MAIN), (overlay, OVER)):
+                if res is None:
+                    continue
+                pos = res.track["mean_position"].sel(plane=p) * UM
+                x, y = pos.sel(axis="x").values, pos.sel(axis="y").values
+                s = res.track["speed_rpm"].values
+                a.plot(x, y, color="0.5" if res is result else "#d1495b", zorder=1, **style)
+                if res is result:
+                    scatter = a.scatter(x, y, c=s, cmap=cmap, s=6, zorder=2)
+                    a.annotate(f"{s[0]:.0f}", (x[0], y[0]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+                    a.annotate(f"{s[-1]:.0f} r/min", (x[-1], y[-1]), fontsize=7, xytext=(3, -9),
+                               textcoords="offset points")
+            if r == 0:
+                t = np.linspace(0, 2 * np.pi, 361)
+                for radius, name, ls in ((clear, "air gap x0", "-"), (backup, "touchdown clearance", ":")):
+                    if radius:
+                        a.plot(radius * UM * np.cos(t), radius * UM * np.sin(t), color="k", ls=ls, lw=0.8,
+                               label=f"{name} {radius * UM:.0f} µm")
+                if clear or backup:
+                    a.legend(fontsize=7, loc="upper right")
+                a.set_title(f"{p} plane (sensor), clearance view", fontsize=9)
+            else:
+                a.set_title(f"{p} plane, zoomed", fontsize=9)
+            a.axhline(0, color="0.8", lw=0.5, zorder=0)
+            a.axvline(0, color="0.8", lw=0.5, zorder=0)
+            a.set_aspect("equal", adjustable="datalim")
+            a.set_xlabel("x [µm]")
+            a.set_ylabel("y [µm]")
+            a.grid(alpha=0.3)
+    if scatter is not None:
+        cb = fig.colorbar(scatter, ax=list(ax.ravel()), shrink=0.6, pad=0.02)
+        cb.set_label("speed [r/min]")
+    fig.subplots_adjust(right=0.85)
+    _title(fig, result, "Shaft centreline (mean position; gravity pulls towards −x, −y)", overlay)
+    return fig
+
+
+__all__ = ["plot_bode", "plot_polar", "plot_waterfall", "plot_centreline"]

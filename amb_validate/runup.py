@@ -1,0 +1,597 @@
+"""Run-up and coast-down analysis (measured and simulated records alike): order tracking from the
+keyphasor, slow-roll compensation, critical speeds with the API 684 amplification factor, the
+waterfall and the shaft centreline.
+
+Order tracking
+--------------
+Every point of the track is one whole revolution (or ``revolutions_per_point`` consecutive ones),
+from one keyphasor mark (``rotor_angle`` = 0 mod 2π) to the next, as :func:`amb_validate.metrics.revolutions`
+defines them.  Its order vectors come from a least-squares fit of ``mean + Σ_k Re(X_k e^{jkφ})`` over
+its samples with the shaft angle φ itself as the variable (:func:`amb_validate.metrics._orders.fit_orders_per_revolution`):
+over a whole revolution the basis is orthogonal, so this is the DFT of that revolution in the angle
+domain (synchronous sampling), and it stays exact while the speed changes within the revolution.
+Phase convention of the package: ``x = A cos(kφ − θ)``, θ the lag [rad] behind the keyphasor mark.
+The speed of a point is its angle span over its time span (exact for a keyphasor angle, linear
+between marks).  The ``mean`` term of each point is the shaft centreline position.
+
+Slow-roll compensation
+----------------------
+At a slow roll the dynamic response is negligible and the 1X (2X) vector is runout: mechanical and
+electrical probe-track errors that turn with the shaft.  With ``slow_roll_rpm`` the vector of the
+``slow_roll_revolutions`` points nearest that speed (their mean) is subtracted from every point,
+order by order and probe by probe (``compensated_*`` variables).
+
+Critical speeds (API 684)
+-------------------------
+Read per probe from the 1X curve sorted by speed (the compensated one when a slow roll is given):
+
+* a resonance is a local maximum of the 1X amplitude, prominent by at least 10 % of the curve's
+  largest amplitude (so that noise on a flat top does not make extra peaks); its speed is N_c;
+* N_1 < N_c < N_2 are the speeds where the amplitude crosses 0.707 × peak on either side (linear
+  interpolation between points); the amplification factor is **AF = N_c / (N_2 − N_1)** (API 684,
+  half-power method).  When a half-power point lies outside the tracked range, AF is not reported;
+* the phase gives a second reading of the critical speed: the speed where the 1X lag reaches the
+  midpoint of its values at N_1 and N_2 (close to 90° past the in-phase lag in a one-mode response,
+  where those are about 45° and 135°; within 1 % of ω_n for ζ ≤ 0.1), or, when the in-phase lag is
+  known (see below), where the lag is exactly 90° past it; and the phase change across the band;
+* without any 1X peak (a critically damped mode: the amplitude only rises towards the mass line) the
+  phase is the only reading: the speed where the lag has grown by 90° past its "in phase with the
+  unbalance" value.  That value is the lag at the lowest tracked speed by default (biased when the
+  response there already lags, as with heavy damping), or, when the unbalance angle β from the
+  keyphasor mark is known (``unbalance_angle_deg``; the simulator's ``unbalance_phase``, 0 by
+  default), the exact one: −β for the x probes and 90° − β for the y probes (the unbalance force is
+  ∝ (cos(φ+β), sin(φ+β))).  API 684 treats a mode with AF < 2.5 as critically damped.
+
+The closed-form counterpart (eigenvalues: ζ, AF ≈ 1/(2ζ)) is
+:func:`amb_validate.model.runup_reference.critical_speeds`.
+
+Waterfall
+---------
+Amplitude spectra (Hann, peak scaling of :func:`amb_validate.metrics.amplitude_spectrum`) of
+``waterfall_lines`` segments of ``nperseg`` samples evenly spread over the record, each labelled with
+its mean speed, up to ``max_order`` × the top speed.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from amb_validate._atomic import write_netcdf_atomic
+from amb_validate.errors import InputError
+from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
+from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
+from amb_validate.metrics.spectra import amplitude_spectrum
+
+__all__ = [
+    "runup",
+    "order_track",
+    "slow_roll_compensate",
+    "read_critical_speeds",
+    "waterfall",
+    "RunupResult",
+    "HALF_POWER",
+    "MIN_PROMINENCE",
+    "SCHEMA",
+]
+
+SCHEMA = "amb_validate.runup/1"
+#: the half-power level of API 684 (1/√2 of the peak amplitude)
+HALF_POWER = 1.0 / math.sqrt(2.0)
+#: least prominence of a 1X peak, as a fraction of the curve's largest amplitude
+MIN_PROMINENCE = 0.10
+#: relative speed change over a record below which it is called "constant" rather than a run-up
+CONSTANT_SPEED = 0.01
+
+
+# ------------------------------------------------------------------------------------------------
+# Order tracking
+# ------------------------------------------------------------------------------------------------
+
+
+def order_track(ds, *, orders=(1, 2), window=None, revolutions_per_point: int = 1) -> xr.Dataset:
+    """Per-revolution order vectors, speed and mean position of a record (module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset  common data model with ``rotor_angle`` (the keyphasor) [rad]
+    orders : orders to track (default 1X and 2X)
+    window : (t0, t1) [s], optional
+    revolutions_per_point : whole revolutions per point (more: less noise, coarser in speed)
+
+    Returns
+    -------
+    xarray.Dataset (point[, order], plane, axis)
+        ``time`` (mid-time [s]), ``start_time``, ``duration`` [s], ``speed_rpm`` [r/min] per point;
+        ``mean_position`` [m]; ``amplitude`` (zero-to-peak [m]), ``phase`` (lag [rad]), ``vector_real``,
+        ``vector_imag`` [m] with X_k = A e^{−jθ}.
+    """
+    if isinstance(ds, xr.Dataset) and "rotor_angle" not in ds.variables:
+        raise InputError(f"{ds.attrs.get('source_file', '<dataset>')}: order tracking needs the shaft angle "
+                         "(a keyphasor: rotor_angle); this record has none")
+    k = check_orders(orders, str(getattr(ds, "attrs", {}).get("source_file", "<dataset>")))
+    n_per = int(revolutions_per_point)
+    if n_per < 1:
+        raise InputError(f"revolutions_per_point must be >= 1, got {revolutions_per_point!r}")
+    rec = prepare(ds, window)
+    b = revolution_bounds(rec)[::n_per]
+    if b.size < 3:
+        raise InputError(f"{rec.source}: fewer than 2 points of {n_per} whole revolution(s) to track")
+    mean, phasors, b = fit_orders_per_revolution(rec, k, b)  # (n_point, n_ch), (n_point, n_order, n_ch)
+    i0, i1 = b[:-1], np.minimum(b[1:], rec.n - 1)
+    t0, t1 = rec.time[i0], rec.time[i1]
+    speed = (rec.angle[i1] - rec.angle[i0]) / (t1 - t0) / TWO_PI * 60.0
+    amp, phase = amplitude_phase(phasors)
+    point = np.arange(b.size - 1)
+    coords = {"point": point, "order": k}
+    probe = lambda a: rec.as_probes(a)  # noqa: E731  (n, ..., n_ch) -> (n, ..., plane, axis)
+    out = xr.Dataset(
+        {
+            "time": ("point", 0.5 * (t0 + t1), {"units": "s", "long_name": "mid-time of the point"}),
+            "start_time": ("point", rec.time[b[:-1]], {"units": "s"}),
+            "duration": ("point", t1 - t0, {"units": "s"}),
+            "speed_rpm": ("point", speed, {"units": "r/min", "long_name": "mean shaft speed of the point"}),
+            "mean_position": (("point", "plane", "axis"), probe(mean), {"units": "m", "long_name": "shaft centreline (mean position)"}),
+            "amplitude": (("point", "order", "plane", "axis"), probe(amp), {"units": "m", "long_name": "order amplitude, zero-to-peak"}),
+            "phase": (("point", "order", "plane", "axis"), probe(phase), {"units": "rad", "long_name": "order phase lag behind the keyphasor mark"}),
+            "vector_real": (("point", "order", "plane", "axis"), probe(phasors.real), {"units": "m"}),
+            "vector_imag": (("point", "order", "plane", "axis"), probe(phasors.imag), {"units": "m"}),
+        },
+        coords={**coords, "plane": list(rec.planes), "axis": list(rec.axes)},
+    )
+    out["order"].attrs["long_name"] = "shaft order (1 = 1X)"
+    out.attrs.update(source_file=rec.source, revolutions_per_point=n_per,
+                     phase_convention="x = A cos(k*phi - phase), phase = lag [rad] behind the keyphasor mark")
+    return out
+
+
+def _vectors(track: xr.Dataset, prefix: str = "") -> xr.DataArray:
+    return track[prefix + "vector_real"] + 1j * track[prefix + "vector_imag"]
+
+
+def slow_roll_compensate(track: xr.Dataset, slow_roll_rpm: float, *, revolutions: int = 3) -> xr.Dataset:
+    """The track with ``compensated_*`` variables: every order vector minus the slow-roll vector (mean of the
+    ``revolutions`` points nearest ``slow_roll_rpm`` [r/min]); attrs record the points used."""
+    speed = track["speed_rpm"].values
+    try:
+        target = float(slow_roll_rpm)
+    except (TypeError, ValueError):
+        target = math.nan
+    lo, hi = float(speed.min()), float(speed.max())
+    if not (math.isfinite(target) and target > 0):
+        raise InputError(f"slow-roll speed must be a positive number of r/min, got {slow_roll_rpm!r}")
+    if not (0.8 * lo <= target <= 1.25 * hi):  # the nearest points are used: allow a little outside
+        raise InputError(f"slow-roll speed {target:g} r/min is outside the tracked speeds "
+                         f"{lo:.6g}..{hi:.6g} r/min")
+    n = max(1, min(int(revolutions), speed.size))
+    nearest = np.argsort(np.abs(speed - target), kind="stable")[:n]
+    vec = _vectors(track)
+    runout = vec.isel(point=nearest).mean("point")
+    comp = vec - runout
+    out = track.copy()
+    amp, phase = amplitude_phase(comp.values)
+    dims = track["amplitude"].dims
+    out["compensated_amplitude"] = (dims, amp, {"units": "m", "long_name": "order amplitude, slow-roll compensated"})
+    out["compensated_phase"] = (dims, phase, {"units": "rad", "long_name": "order phase lag, slow-roll compensated"})
+    out["compensated_vector_real"] = (dims, comp.real.values, {"units": "m"})
+    out["compensated_vector_imag"] = (dims, comp.imag.values, {"units": "m"})
+    out["slow_roll_vector_real"] = (runout.dims, runout.real.values, {"units": "m"})
+    out["slow_roll_vector_imag"] = (runout.dims, runout.imag.values, {"units": "m"})
+    out.attrs.update(slow_roll_rpm=target, slow_roll_points=json.dumps(sorted(int(i) for i in nearest)),
+                     slow_roll_speed_used_rpm=float(speed[nearest].mean()))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Critical speeds
+# ------------------------------------------------------------------------------------------------
+
+
+def _crossing(x, y, level, i, j):
+    """x where y crosses ``level`` between points i and j (linear)."""
+    if y[j] == y[i]:
+        return float(x[i])
+    return float(x[i] + (level - y[i]) / (y[j] - y[i]) * (x[j] - x[i]))
+
+
+def _speed_at_lag(speed, lag, target, lo, hi):
+    """First speed in [lo, hi] where the (unwrapped) lag crosses ``target`` (NaN if it does not)."""
+    inside = np.flatnonzero((speed >= lo) & (speed <= hi))
+    if inside.size < 2:
+        inside = np.arange(speed.size)
+    s, g = speed[inside], lag[inside] - target
+    cross = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
+    if cross.size == 0:
+        return math.nan
+    i = int(cross[0])
+    return _crossing(s, g, 0.0, i, i + 1)
+
+
+def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMINENCE,
+                         phase_reference_deg: float | None = None) -> list[dict]:
+    """Critical speeds of one 1X curve (module docstring): API 684 half-power AF and the phase reading.
+
+    Parameters
+    ----------
+    speed_rpm : (n,) speeds [r/min];  vector : (n,) complex 1X vectors X = A e^{−jθ} [m]
+    min_prominence : least prominence of a peak as a fraction of the largest amplitude
+    phase_reference_deg : lag [deg] meaning "in phase with the unbalance" (the phase reading is then where
+        the lag is 90° past it); default unknown: the half-power midpoint for a peak, the lag at the
+        lowest speed for the phase-only reading
+
+    Returns
+    -------
+    list of dict  ``speed_peak_rpm``, ``amplitude_peak_m``, ``n1_rpm``, ``n2_rpm``, ``amplification_factor``
+        (None when a half-power point is outside the range), ``speed_phase_rpm``, ``phase_change_deg``,
+        ``lag_at_peak_deg``, ``method`` ("1X peak" or "phase only") and ``note``.
+    """
+    from scipy.signal import find_peaks
+
+    speed = np.asarray(speed_rpm, dtype=float)
+    vec = np.asarray(vector, dtype=complex)
+    order = np.argsort(speed, kind="stable")
+    speed, vec = speed[order], vec[order]
+    amp = np.abs(vec)
+    lag = np.unwrap(-np.angle(vec))
+    if speed.size < 3 or not np.any(amp > 0):
+        return []
+    peaks, _props = find_peaks(amp, prominence=min_prominence * float(amp.max()))
+    out = []
+    for i in peaks:
+        level = HALF_POWER * amp[i]
+        below = np.flatnonzero(amp[:i] < level)
+        above = np.flatnonzero(amp[i:] < level)
+        n1 = _crossing(speed, amp, level, below[-1], below[-1] + 1) if below.size else math.nan
+        n2 = _crossing(speed, amp, level, i + above[0] - 1, i + above[0]) if above.size else math.nan
+        af = speed[i] / (n2 - n1) if math.isfinite(n1) and math.isfinite(n2) and n2 > n1 else math.nan
+        rec = {
+            "method": "1X peak",
+            "speed_peak_rpm": float(speed[i]),
+            "amplitude_peak_m": float(amp[i]),
+            "n1_rpm": n1,
+            "n2_rpm": n2,
+            "amplification_factor": af,
+            "lag_at_peak_deg": float(np.degrees(lag[i])),
+            "speed_phase_rpm": math.nan,
+            "phase_change_deg": math.nan,
+            "note": "",
+        }
+        if math.isfinite(af):
+            lag1, lag2 = np.interp([n1, n2], speed, lag)
+            rec["phase_change_deg"] = float(np.degrees(lag2 - lag1))
+            if phase_reference_deg is None:
+                target = 0.5 * (lag1 + lag2)
+            else:  # the in-phase lag is known: the critical is where the lag is 90° past it (mod 360°)
+                ref = math.radians(float(phase_reference_deg)) + 0.5 * math.pi
+                target = ref + 2 * math.pi * round((0.5 * (lag1 + lag2) - ref) / (2 * math.pi))
+            rec["speed_phase_rpm"] = _speed_at_lag(speed, lag, target, n1, n2)
+            if af < 2.5:
+                rec["note"] = "AF < 2.5: critically damped (API 684)"
+        else:
+            rec["note"] = "a half-power point lies outside the tracked speeds: AF not measurable"
+        out.append(rec)
+    if not out:
+        ref = lag[0] if phase_reference_deg is None else math.radians(float(phase_reference_deg))
+        ref_text = ("the lag at the lowest speed" if phase_reference_deg is None
+                    else f"{float(phase_reference_deg):g} deg")
+        out.append({
+            "method": "phase only",
+            "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
+            "amplification_factor": math.nan, "lag_at_peak_deg": math.nan,
+            "speed_phase_rpm": _speed_at_lag(speed, lag, ref + 0.5 * math.pi, speed[0], speed[-1]),
+            "phase_change_deg": float(np.degrees(lag[-1] - lag[0])),
+            "note": (f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min (no resonance amplification: "
+                     f"critically damped); speed_phase_rpm is where the lag is 90 deg past {ref_text}"),
+        })
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Waterfall
+# ------------------------------------------------------------------------------------------------
+
+
+def _default_nperseg(fs: float, rpm: float, n: int) -> int:
+    """A power of two near 8 revolutions at ``rpm``, at least 256 samples, at most a quarter of the record."""
+    target = 8.0 * fs * 60.0 / max(rpm, 1e-9)
+    m = 2 ** int(round(math.log2(max(target, 256.0))))
+    while m > max(n // 4, 64):
+        m //= 2
+    return int(m)
+
+
+def waterfall(ds, *, n_lines: int = 60, nperseg: int | None = None, max_order: float = 10.0,
+              window=None) -> xr.DataArray:
+    """Amplitude spectra of segments spread over the record (module docstring).
+
+    Returns
+    -------
+    xarray.DataArray (line, frequency, plane, axis)
+        Peak amplitude [m]; coords ``speed_rpm(line)`` (mean speed of the segment), ``time(line)``
+        (segment mid-time [s]), ``frequency`` [Hz].
+    """
+    rec = prepare(ds, window)
+    if rec.angle is None:
+        raise InputError(f"{rec.source}: the waterfall needs the shaft angle (rotor_angle) to label its lines")
+    speeds = np.diff(rec.angle) * rec.sample_rate / TWO_PI * 60.0
+    top = float(np.max(speeds))
+    m = _default_nperseg(rec.sample_rate, float(np.median(speeds)), rec.n) if nperseg is None else int(nperseg)
+    if not 16 <= m <= rec.n:
+        raise InputError(f"{rec.source}: nperseg {m} must be between 16 and the record's {rec.n} samples")
+    n_lines = max(1, min(int(n_lines), rec.n - m + 1))
+    starts = np.unique(np.linspace(0, rec.n - m, n_lines).round().astype(int))
+    sub = ds.isel(time=slice(rec.start_index, rec.start_index + rec.n)) if isinstance(ds, xr.Dataset) else ds
+    f_max = min(max_order * top / 60.0, 0.5 * rec.sample_rate)
+    lines, speed_line, time_line = [], [], []
+    for i0 in starts:
+        seg = sub.isel(time=slice(int(i0), int(i0) + m))
+        spec = amplitude_spectrum(seg)
+        lines.append(spec.sel(frequency=slice(0.0, f_max)))
+        a = rec.angle[i0 : i0 + m]
+        t = rec.time[i0 : i0 + m]
+        speed_line.append((a[-1] - a[0]) / (t[-1] - t[0]) / TWO_PI * 60.0)
+        time_line.append(0.5 * (t[0] + t[-1]))
+    out = xr.concat(lines, dim="line").assign_coords(
+        line=np.arange(len(lines)), speed_rpm=("line", np.asarray(speed_line), {"units": "r/min"}),
+        time=("line", np.asarray(time_line), {"units": "s"}))
+    out.attrs.update(units="m", long_name="peak amplitude spectrum", nperseg=m, max_order=float(max_order),
+                     taper="hann")
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# The analysis and its result
+# ------------------------------------------------------------------------------------------------
+
+
+def _direction(speed: np.ndarray) -> str:
+    change = (speed[-1] - speed[0]) / max(float(np.mean(speed)), 1e-12)
+    if abs(change) < CONSTANT_SPEED:
+        return "constant speed"
+    return "run-up" if change > 0 else "coast-down"
+
+
+def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None, slow_roll_revolutions: int = 3,
+          revolutions_per_point: int = 1, waterfall_lines: int = 60, nperseg: int | None = None,
+          max_order: float = 10.0, unbalance_angle_deg: float | None = None,
+          clearance: float | None = None, backup_clearance: float | None = None) -> "RunupResult":
+    """Analyse a run-up or coast-down record (module docstring): the one entry point.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset  common data model with ``rotor_angle`` (measured, via the keyphasor, or simulated)
+    orders : tracked orders (1 must be among them for the critical speeds)
+    window : (t0, t1) [s], optional
+    slow_roll_rpm : float, optional  slow-roll speed [r/min] whose vectors are subtracted (runout)
+    slow_roll_revolutions : points averaged for the slow-roll vector
+    revolutions_per_point : whole revolutions per tracked point
+    waterfall_lines, nperseg, max_order : the waterfall (``waterfall_lines = 0``: none)
+    unbalance_angle_deg : float, optional  unbalance angle β from the keyphasor mark in the direction of
+        rotation [deg], if known: the phase-only reading then uses the exact in-phase lags (−β for x,
+        90° − β for y) instead of the lag at the lowest speed
+    clearance, backup_clearance : air gap x0 and touchdown clearance [m] drawn on the centreline plot
+
+    Returns
+    -------
+    RunupResult
+    """
+    track = order_track(ds, orders=orders, window=window, revolutions_per_point=revolutions_per_point)
+    if slow_roll_rpm is not None:
+        track = slow_roll_compensate(track, slow_roll_rpm, revolutions=slow_roll_revolutions)
+    wf = waterfall(ds, n_lines=waterfall_lines, nperseg=nperseg, max_order=max_order, window=window) \
+        if waterfall_lines else None
+    critical = []
+    if 1.0 in track["order"].values:
+        prefix = "compensated_" if slow_roll_rpm is not None else ""
+        vec = _vectors(track, prefix).sel(order=1.0)
+        for p in track["plane"].values:
+            for a in track["axis"].values:
+                ref = None
+                if unbalance_angle_deg is not None:
+                    ref = -float(unbalance_angle_deg) + (90.0 if str(a) == "y" else 0.0)
+                for rec in read_critical_speeds(track["speed_rpm"].values, vec.sel(plane=p, axis=a).values,
+                                                phase_reference_deg=ref):
+                    critical.append({"plane": str(p), "axis": str(a), **rec})
+    attrs = getattr(ds, "attrs", {}) or {}
+    speed = track["speed_rpm"].values
+    options = {
+        "orders": [float(o) for o in track["order"].values],
+        "window_s": None if window is None else [float(v) for v in window],
+        "revolutions_per_point": int(revolutions_per_point),
+        "slow_roll_rpm": None if slow_roll_rpm is None else float(slow_roll_rpm),
+        "slow_roll_revolutions": int(slow_roll_revolutions),
+        "unbalance_angle_deg": None if unbalance_angle_deg is None else float(unbalance_angle_deg),
+        "waterfall_lines": int(waterfall_lines),
+        "nperseg": None if wf is None else int(wf.attrs["nperseg"]),
+        "max_order": float(max_order),
+        "half_power": HALF_POWER,
+        "min_prominence": MIN_PROMINENCE,
+    }
+    info = {
+        "source_file": str(attrs.get("source_file", "")),
+        "kind": str(attrs.get("kind", "")),
+        "synthetic": str(attrs.get("synthetic", "")),
+        "direction": _direction(speed),
+        "speed_start_rpm": float(speed[0]),
+        "speed_end_rpm": float(speed[-1]),
+        "speed_min_rpm": float(speed.min()),
+        "speed_max_rpm": float(speed.max()),
+        "n_points": int(speed.size),
+        "duration_s": float(track["start_time"].values[-1] + track["duration"].values[-1] - track["start_time"].values[0]),
+        "clearance_m": clearance,
+        "backup_clearance_m": backup_clearance,
+    }
+    return RunupResult(track=track, waterfall=wf, critical_speeds=critical, options=options, info=info)
+
+
+@dataclass
+class RunupResult:
+    """Result of :func:`runup`.
+
+    Attributes
+    ----------
+    track : xarray.Dataset  the order track (:func:`order_track`, plus ``compensated_*`` with a slow roll)
+    waterfall : xarray.DataArray or None  (line, frequency, plane, axis) [m]
+    critical_speeds : list of dict  per probe (:func:`read_critical_speeds` plus ``plane``, ``axis``)
+    options : dict  how it was computed;  info : dict  the record (source, kind, direction, speed range,
+        clearances)
+    provenance : dict  filled by the CLI (files, versions, command line)
+    """
+
+    track: xr.Dataset
+    waterfall: xr.DataArray | None
+    critical_speeds: list
+    options: dict
+    info: dict
+    provenance: dict = field(default_factory=dict)
+
+    # -- views -----------------------------------------------------------------------------------
+
+    @property
+    def compensated(self) -> bool:
+        return "compensated_amplitude" in self.track
+
+    def vectors(self, order: float = 1.0, *, compensated: bool | None = None) -> xr.DataArray:
+        """Complex order vectors X = A e^{−jθ} (point, plane, axis) [m] (compensated when a slow roll was given)."""
+        use = self.compensated if compensated is None else compensated
+        return _vectors(self.track, "compensated_" if use else "").sel(order=float(order))
+
+    def summary(self, plane: str | None = None, axis: str | None = None) -> list[dict]:
+        """The critical speeds of one probe (or all)."""
+        return [c for c in self.critical_speeds
+                if (plane is None or c["plane"] == plane) and (axis is None or c["axis"] == axis)]
+
+    # -- serialisation ----------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """Everything but the arrays of the track and waterfall (JSON-ready); the tracked 1X curve per
+        probe is included as ``curves`` (speed [r/min], amplitude [m], phase [rad])."""
+        curves = {}
+        vec = self.vectors(1.0) if 1.0 in self.track["order"].values else None
+        if vec is not None:
+            for p in self.track["plane"].values:
+                curves[str(p)] = {}
+                for a in self.track["axis"].values:
+                    amp, ph = amplitude_phase(vec.sel(plane=p, axis=a).values)
+                    curves[str(p)][str(a)] = {"amplitude_m": amp.tolist(), "phase_rad": ph.tolist()}
+        return copy.deepcopy({
+            "schema": SCHEMA,
+            "info": self.info,
+            "options": self.options,
+            "critical_speeds": self.critical_speeds,
+            "speed_rpm": self.track["speed_rpm"].values.tolist(),
+            "time_s": self.track["time"].values.tolist(),
+            "curves_1x": curves,
+            "provenance": self.provenance,
+        })
+
+    def to_json(self, indent=1) -> str:
+        """Strict JSON of :meth:`to_dict` (NaN as null)."""
+        return json.dumps(_json_safe(self.to_dict()), indent=indent, allow_nan=False)
+
+    def to_dataset(self) -> xr.Dataset:
+        """Track and waterfall in one netCDF-safe Dataset (waterfall as ``waterfall(line, frequency,
+        plane, axis)``); critical speeds, options, info and provenance as JSON attrs."""
+        ds = self.track.copy()
+        if self.waterfall is not None:
+            wf = self.waterfall.rename(speed_rpm="line_speed_rpm", time="line_time")
+            ds["waterfall"] = wf
+        ds["order"].attrs["long_name"] = "shaft order"
+        for key in ("critical_speeds", "options", "info", "provenance"):
+            ds.attrs[key] = json.dumps(_json_safe(getattr(self, key)))
+        ds.attrs["schema"] = SCHEMA
+        return ds
+
+    def save(self, path) -> Path:
+        """Write :meth:`to_dataset` as netCDF atomically (temporary file, then rename)."""
+        return write_netcdf_atomic(self.to_dataset(), path)
+
+    # -- display ----------------------------------------------------------------------------------
+
+    def table(self) -> str:
+        """Text table of the critical speeds per probe (r/min, µm, deg)."""
+        i = self.info
+        lines = [f"{i['direction']}: {i['speed_start_rpm']:.0f} -> {i['speed_end_rpm']:.0f} r/min, "
+                 f"{i['n_points']} points over {i['duration_s']:.3g} s"
+                 + (f"; slow roll {self.options['slow_roll_rpm']:g} r/min subtracted (points at "
+                    f"{self.track.attrs['slow_roll_speed_used_rpm']:.0f} r/min)" if self.compensated else "")]
+        head = f"{'probe':<8} {'method':<10} {'Nc peak':>8} {'1X pk um':>8} {'N1':>7} {'N2':>7} {'AF':>6} {'Nc phase':>8} {'dphase':>7}"
+        lines += [head, "-" * len(head)]
+
+        def f(v, fmt):
+            return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+        for c in self.critical_speeds:
+            lines.append(f"{c['plane'] + ' ' + c['axis']:<8} {c['method']:<10} {f(c['speed_peak_rpm'], '8.0f'):>8} "
+                         f"{f(c['amplitude_peak_m'] * 1e6 if math.isfinite(c['amplitude_peak_m']) else math.nan, '8.2f'):>8} "
+                         f"{f(c['n1_rpm'], '7.0f'):>7} {f(c['n2_rpm'], '7.0f'):>7} {f(c['amplification_factor'], '6.2f'):>6} "
+                         f"{f(c['speed_phase_rpm'], '8.0f'):>8} {f(c['phase_change_deg'], '7.1f'):>7}")
+        notes = sorted({c["note"] for c in self.critical_speeds if c["note"]})
+        lines += [f"note: {n}" for n in notes]
+        return "\n".join(lines)
+
+    def plot(self, kind: str = "bode", *, overlay: "RunupResult | None" = None, **kwargs):
+        """A figure: ``kind`` in ``"bode"``, ``"polar"``, ``"waterfall"``, ``"centreline"``
+        (:mod:`amb_validate.plot.runup`); ``overlay`` draws a second result (e.g. the simulation) on top."""
+        from amb_validate.plot import runup as plots
+
+        makers = {"bode": plots.plot_bode, "polar": plots.plot_polar, "waterfall": plots.plot_waterfall,
+                  "centreline": plots.plot_centreline}
+        if kind not in makers:
+            raise InputError(f"unknown run-up plot {kind!r}; choose from {', '.join(makers)}")
+        if kind == "waterfall":
+            return makers[kind](self, **kwargs)
+        return makers[kind](self, overlay=overlay, **kwargs)
+
+    def figures(self, *, overlay: "RunupResult | None" = None) -> dict:
+        """All four figures ``{name: Figure}`` (waterfall only when computed)."""
+        out = {k: self.plot(k, overlay=overlay) for k in ("bode", "polar", "centreline")}
+        if self.waterfall is not None:
+            out["waterfall"] = self.plot("waterfall")
+        return out
+
+    def __repr__(self) -> str:
+        i = self.info
+        af = [c["amplification_factor"] for c in self.critical_speeds if math.isfinite(c["amplification_factor"])]
+        nc = [c["speed_peak_rpm"] if math.isfinite(c["speed_peak_rpm"]) else c["speed_phase_rpm"]
+              for c in self.critical_speeds]
+        nc = [v for v in nc if math.isfinite(v)]
+        crit = (f"critical ~{np.median(nc):.0f} r/min" if nc else "no critical speed read")
+        crit += f", AF {np.median(af):.2f}" if af else ""
+        return (f"<RunupResult {i['direction']} {i['speed_start_rpm']:.0f}->{i['speed_end_rpm']:.0f} r/min, "
+                f"{i['n_points']} points, {crit}>")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in (
+                f"{c['plane']} {c['axis']}", c["method"], _fmt(c["speed_peak_rpm"], ".0f"),
+                _fmt(c["amplitude_peak_m"] * 1e6, ".2f"), _fmt(c["amplification_factor"], ".2f"),
+                _fmt(c["speed_phase_rpm"], ".0f"), c["note"])) + "</tr>"
+            for c in self.critical_speeds)
+        return (f"<div><b>{html.escape(repr(self))}</b><table><tr><th>probe</th><th>method</th><th>N<sub>c</sub> "
+                "peak [r/min]</th><th>1X peak [µm]</th><th>AF</th><th>N<sub>c</sub> phase [r/min]</th><th>note</th>"
+                f"</tr>{rows}</table></div>")
+
+
+def _fmt(v, spec):
+    return "-" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
