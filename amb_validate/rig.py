@@ -9,14 +9,16 @@ Chain (applied in this order, per sample)
 -----------------------------------------
 1. **Shaft displacement** ``r = (x, y)`` per sensor plane [m] (rotor frame, DESIGN.md): from the
    simulator (:func:`emulate`) or from any displacement Dataset (:func:`emulate_from_displacement`).
-2. **Speed drift** (optional, an approximation): the simulator runs at constant speed ω0.  A drift of
-   ``drift_rpm_per_s`` is emulated by a quasi-static *time warp*: the speed is ``ω(t) = ω0 + α (t − T/2)``
-   (mean ω0 over the record of length T), the shaft angle ``φ(t) = φ0 + ω0 t + α (t² − T t)/2`` and
-   every simulated signal is read at the simulated time ``τ(t) = (φ(t) − φ0)/ω0`` (cubic spline).  This
-   keeps the synchronous response locked to the shaft angle, but it also scales the frequencies of the
-   non-synchronous content (transients, impacts, natural modes) by ω(t)/ω0 and it does not change the
-   unbalance force (∝ ω²) or the AMB's speed dependence: valid only for small relative drifts
-   (|α|T/ω0 ≪ 1; a warning is given above 5 %).
+2. **Speed** (optional): :func:`emulate` simulates the model through a speed profile
+   (:class:`amb_validate.model.speed_profile.SpeedProfile`, e.g. a run-up), so the unbalance force, the
+   gyroscopic terms and the bearing coefficients follow ω(t) exactly as the simulator defines them; a
+   ``drift_rpm_per_s`` there is the ramp ``ω(t) = ω0 + α (t − T/2)`` (mean ω0 over the record of length
+   T).  :func:`emulate_from_displacement`, which is given a fixed shaft motion, can only emulate a drift
+   by a quasi-static *time warp*: the shaft angle ``φ(t) = φ0 + ω0 t + α (t² − T t)/2`` and every
+   signal read at ``τ(t) = (φ(t) − φ0)/ω0`` (cubic spline).  That keeps the synchronous response locked
+   to the shaft angle, but it also scales the frequencies of the non-synchronous content (transients,
+   impacts, natural modes) by ω(t)/ω0 and it does not change the unbalance force (∝ ω²) or the AMB's
+   speed dependence: valid only for small relative drifts (|α|T/ω0 ≪ 1; a warning is given above 5 %).
 3. **Probes**: probe k of a plane points along ``u_k = (cos θ_k, sin θ_k)`` and reads the projection
    ``d_k = u_k · r``.  Output (eq. 1 of the paper: ``v_s = (0.5 x0 + x1) G_S = 2.5 V + G_S x1``)::
 
@@ -412,6 +414,7 @@ def emulate(
     oversample: int = 4,
     start_time: str = DEFAULT_START_TIME,
     properties: dict | None = None,
+    speed_profile=None,
 ) -> xr.Dataset:
     """Simulate the rotor and emulate the rig's measurement chain: a synthetic raw recording.
 
@@ -421,7 +424,7 @@ def emulate(
         Model parameters (a :class:`~amb_validate.model.params.Params` or a TOML file; default
         ``data/params/paper.toml``).
     rpm : float
-        Shaft speed [r/min] (mean speed when drifting).
+        Shaft speed [r/min] (mean speed when drifting; not used with ``speed_profile``).
     t_end : float
         Length of the record [s].
     sample_rate : float
@@ -433,25 +436,30 @@ def emulate(
     seed : int
         Noise seed (:func:`numpy.random.default_rng`).
     drift_rpm_per_s : float
-        Emulated speed drift [r/min per s] (a time warp, see the module docstring).
+        Speed drift [r/min per s]: the model is simulated through the ramp ω0 + α (t − T/2) (mean ``rpm``).
     settle : float
         Run-in simulated and discarded before the record starts [s] (steady state).
     options : dict, optional
         Model options on top of :data:`DEFAULT_OPTIONS` (``{"amb_force_law": "pid_nonlinear"}``).
     oversample : int
-        With drift, the simulation is sampled ``oversample`` times faster than the record and
-        interpolated (cubic spline) at the warped times.
+        Not used any more (the drift was a time warp of an oversampled constant-speed simulation; it is
+        now simulated); kept for callers that pass it.
     start_time : str
         Nominal acquisition start (ISO-8601 UTC) for ``wf_start_time``.
     properties : dict, optional
         Extra file properties (str/int/float), e.g. the command that made the file.
+    speed_profile : SpeedProfile, optional
+        The shaft speed over the record, in record time (t = 0 at its first sample), e.g.
+        ``SpeedProfile.ramp(2000, 20000, 0, t_end)`` for a run-up; the run-in ``settle`` before it runs
+        at the profile's first speed.  Replaces ``rpm``; not together with ``drift_rpm_per_s``.
 
     Returns
     -------
     xarray.Dataset
         As :func:`emulate_from_displacement`; the file properties also name the parameter file and its
-        sha256, the model options, the run-in and the simulator's own attrs.
+        sha256, the model options, the run-in, the speed profile and the simulator's own attrs.
     """
+    from amb_validate.model.speed_profile import SpeedProfile
     from amb_validate.sim.simulate import simulate
 
     for name, value in (("rpm", rpm), ("t_end", t_end), ("sample_rate", sample_rate)):
@@ -460,32 +468,65 @@ def emulate(
     if not (math.isfinite(settle) and settle >= 0):
         raise InputError(f"emulate: settle must be >= 0 s, got {settle!r}")
     _check_seed_and_drift(seed, drift_rpm_per_s, "emulate")  # before the simulation, not after it
+    if speed_profile is not None and not isinstance(speed_profile, SpeedProfile):
+        raise InputError(f"emulate: speed_profile must be a SpeedProfile, got {type(speed_profile).__name__}")
+    if speed_profile is not None and float(drift_rpm_per_s) != 0.0:
+        raise InputError("emulate: give a speed_profile or a drift_rpm_per_s, not both")
     model_options = {**DEFAULT_OPTIONS, **(options or {})}
     p = _load_params(params, model_options)
     n = int(round(t_end * sample_rate)) + 1
-    factor = int(oversample) if drift_rpm_per_s else 1
-    sim_rate = sample_rate * factor
+    duration = (n - 1) / sample_rate
+    if speed_profile is None and float(drift_rpm_per_s) != 0.0:
+        half = 0.5 * float(drift_rpm_per_s) * duration
+        if not rpm - abs(half) > 0:
+            raise InputError(f"emulate: a drift of {float(drift_rpm_per_s):g} r/min/s over {duration:g} s would stop "
+                             "or reverse the shaft")
+        speed_profile = SpeedProfile.ramp(rpm - half, rpm + half, 0.0, duration)
+    sim_rate = sample_rate
     k0 = int(round(settle * sim_rate))
     settle_used = k0 / sim_rate
     sim_end = settle_used + (n - 1) / sample_rate
-    result = simulate(p, rpm=rpm, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks,
-                      outputs=("rotor_angle", "impacts"))
+    speed = {"rpm": rpm}
+    if speed_profile is not None:
+        speed = {"speed_profile": speed_profile.shifted(settle_used)}
+        lo, hi = speed_profile.range_rpm(0.0, duration)
+        _check_keyphasor_edge(chain, hi * 2.0 * math.pi / 60.0, sample_rate, "emulate")
+        rpm = speed_profile.mean_rpm(0.0, duration)
+    result = simulate(p, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks,
+                      outputs=("rotor_angle", "impacts"), **speed)
     sim = result.to_dataset()
-    window = sim.isel(time=slice(k0, k0 + (n - 1) * factor + 1))
-    if window.sizes["time"] < (n - 1) * factor + 1:
+    window = sim.isel(time=slice(k0, k0 + n))
+    if window.sizes["time"] < n:
         raise InputError(f"emulate: the simulation returned {sim.sizes['time']} samples, fewer than the "
-                         f"{k0 + (n - 1) * factor + 1} the record needs")
+                         f"{k0 + n} the record needs")
     window = window.assign_attrs(source_file=f"<simulation of {_display_path(str(p.source_file))}>")
     provenance = _simulation_provenance(p, sim, rpm, blocks, settle_used, sim_rate, model_options)
     provenance["synthetic"] = (
         f"yes: made by amb_validate rig emulator {_version()} from a simulation of the reference model "
         f"({provenance['params_file']}, amb_force_law={p.options.amb_force_law}, blocks {provenance['blocks']}) "
         "+ emulated probes, keyphasor and NI-9215 board; not a measurement")
+    if speed_profile is not None:
+        provenance.update(_profile_provenance(speed_profile, duration, drift_rpm_per_s))
     provenance.update(properties or {})
     return emulate_from_displacement(
-        window, chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, sample_rate=sample_rate,
+        window, chain=chain, seed=seed, drift_rpm_per_s=0.0, sample_rate=sample_rate,
         n_samples=n, speed_rpm=rpm, start_time=start_time, provenance=provenance,
     )
+
+
+def _profile_provenance(profile, duration: float, drift_rpm_per_s: float) -> dict:
+    """File properties of a recording simulated through a speed profile (record time)."""
+    lo, hi = profile.range_rpm(0.0, duration)
+    return {
+        "speed_profile": profile.to_json(),
+        "speed_start_rpm": float(profile.rpm(0.0)),
+        "speed_end_rpm": float(profile.rpm(duration)),
+        "speed_min_rpm": lo,
+        "speed_max_rpm": hi,
+        "drift_rpm_per_s": float(drift_rpm_per_s),
+        "drift_method": ("simulated through the speed profile (speed_profile, record time; the run-in at its "
+                         "first speed): unbalance force, gyroscopics and bearing coefficients follow w(t)"),
+    }
 
 
 # --- helpers ---------------------------------------------------------------------------------------

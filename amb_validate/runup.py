@@ -86,6 +86,8 @@ SCHEMA = "amb_validate.runup/1"
 HALF_POWER = 1.0 / math.sqrt(2.0)
 #: least prominence of a 1X peak, as a fraction of the curve's largest amplitude
 MIN_PROMINENCE = 0.10
+#: least 1X amplitude, as a fraction of the largest, of the points whose phase the phase-only reading uses
+PHASE_MIN_FRACTION = 0.02
 #: relative speed change over a record below which it is called "constant" rather than a run-up
 CONSTANT_SPEED = 0.01
 
@@ -277,19 +279,34 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
             rec["note"] = "a half-power point lies outside the tracked speeds: AF not measurable"
         out.append(rec)
     if not out:
-        ref = lag[0] if phase_reference_deg is None else math.radians(float(phase_reference_deg))
-        ref_text = ("the lag at the lowest speed" if phase_reference_deg is None
-                    else f"{float(phase_reference_deg):g} deg")
-        out.append({
-            "method": "phase only",
-            "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
-            "amplification_factor": math.nan, "lag_at_peak_deg": math.nan,
-            "speed_phase_rpm": _speed_at_lag(speed, lag, ref + 0.5 * math.pi, speed[0], speed[-1]),
-            "phase_change_deg": float(np.degrees(lag[-1] - lag[0])),
-            "note": (f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min (no resonance amplification: "
-                     f"critically damped); speed_phase_rpm is where the lag is 90 deg past {ref_text}"),
-        })
+        out.append(_phase_only(speed, vec, amp, PHASE_MIN_FRACTION, phase_reference_deg))
     return out
+
+
+def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg) -> dict:
+    """The phase reading of a curve without a 1X peak: where the lag is 90° past the in-phase lag.
+
+    Only points with at least ``min_fraction`` of the largest amplitude are used (the phase of a vector
+    lost in noise, e.g. after slow-roll compensation at low speed, means nothing); the in-phase lag is
+    ``phase_reference_deg`` or, unknown, the lag of the first such point.
+    """
+    i0 = int(np.flatnonzero(amp >= min_fraction * float(amp.max()))[0])
+    lag = np.unwrap(-np.angle(vec[i0:]))
+    if phase_reference_deg is None:
+        ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (the lowest speed with a usable 1X)"
+    else:
+        ref = math.radians(float(phase_reference_deg))
+        lag = lag + 2 * math.pi * round((ref - lag[0]) / (2 * math.pi))  # the branch nearest the in-phase lag
+        ref_text = f"{float(phase_reference_deg):g} deg"
+    return {
+        "method": "phase only",
+        "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
+        "amplification_factor": math.nan, "lag_at_peak_deg": math.nan,
+        "speed_phase_rpm": _speed_at_lag(speed[i0:], lag, ref + 0.5 * math.pi, speed[i0], speed[-1]),
+        "phase_change_deg": float(np.degrees(lag[-1] - lag[0])),
+        "note": (f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min (no resonance amplification: "
+                 f"critically damped); speed_phase_rpm is where the lag is 90 deg past {ref_text}"),
+    }
 
 
 # ------------------------------------------------------------------------------------------------

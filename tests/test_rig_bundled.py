@@ -65,3 +65,55 @@ def test_stored_command_regenerates_the_recording(tmp_path):
     for name in bundled.data_vars:
         codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
         assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"
+
+
+RUNUP = "runup_2k_20k_noblocks.tdms"
+
+
+def test_bundled_run_up_is_labelled_small_and_a_run_up():
+    raw = io.read(RECORDINGS / RUNUP)
+    assert raw.attrs["synthetic"].startswith("yes: made by amb_validate rig emulator")
+    assert raw.attrs["command"].startswith(f"amb-validate synth --out {RUNUP} --ramp 2000:20000")
+    assert json.loads(raw.attrs["speed_profile"])["kind"] == "ramp"
+    assert (RECORDINGS / RUNUP).stat().st_size < 1_000_000
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = calibration.to_displacement(raw, calibration.load_rig(RIG))
+    speed = ds["speed_per_revolution"].values
+    assert np.all(np.diff(speed) > 0) and speed[0] < 2500 and speed[-1] > 19500
+
+
+def test_bundled_run_up_reads_the_closed_form_critical_speed():
+    """The run-up analysis of the bundled recording (pid_nonlinear emulator, noise, 16-bit board) against
+    the closed form of the linearised PID law: no 1X peak (ζ = 0.64: AF ≈ 0.78, critically damped), and the
+    1X lag passes 90° past the unbalance (β = 0) within 1 % of the eigenvalue crossing 11 461 r/min."""
+    from amb_validate.model.params import load_params
+    from amb_validate.model.runup_reference import critical_speeds
+    from amb_validate.runup import runup
+
+    first = critical_speeds(load_params(options={"amb_force_law": "pid"}), 1000, 25000)[0]
+    assert first.amplification_estimate < 2.5
+    ds = calibration.to_displacement(io.read(RECORDINGS / RUNUP), calibration.load_rig(RIG))
+    res = runup(ds, unbalance_angle_deg=0.0, waterfall_lines=0)
+    for c in res.critical_speeds:
+        assert c["method"] == "phase only"
+        assert c["speed_phase_rpm"] == pytest.approx(first.speed_rpm, rel=0.01)
+
+
+def test_stored_command_regenerates_the_run_up(tmp_path):
+    """Golden file check of the bundled run-up (labelled as such): its command, re-run, gives the same codes
+    (±1 code for last-bit differences of another platform)."""
+    bundled = io.read(RECORDINGS / RUNUP)
+    stale = "bundled run-up out of date: regenerate with the command in data/recordings/README.md"
+    from amb_validate.model.params import load_params
+
+    assert bundled.attrs["params_sha256"] == load_params().source_sha256, stale
+    args = shlex.split(bundled.attrs["command"])[1:]
+    args[args.index("--out") + 1] = str(tmp_path / RUNUP)
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    again = io.read(tmp_path / RUNUP)
+    slope = rig.SensorChain().code_slope
+    for name in bundled.data_vars:
+        codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
+        assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"

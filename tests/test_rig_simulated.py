@@ -64,8 +64,10 @@ def test_cli_synth_writes_recording_and_rig(tmp_path):
     assert opt.exit_code == 2 and "NAME=VALUE" in opt.output
 
 
-def test_drift_on_the_simulator_puts_the_keyphasor_where_the_warped_angle_is_zero(tmp_path):
-    """Closed form of the time warp: φ(t) = ω0 (t + settle) + α (t² − T t)/2; events where φ ≡ 0 (mod 2π)."""
+def test_drift_on_the_simulator_puts_the_keyphasor_where_the_ramp_angle_is_zero(tmp_path):
+    """The drift is simulated as the ramp ω(t) = ω0 + α (t − T/2) over the record, after a run-in at its
+    first speed ω_s = ω0 − αT/2: φ(t) = ω_s settle + ω0 t + α (t² − T t)/2 (closed form); keyphasor events
+    where φ ≡ 0 (mod 2π)."""
     beta, settle = 3000.0, 0.0031  # r/min per s: ±30 r/min over the 0.02 s record
     raw = rig.emulate(None, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=settle,
                       drift_rpm_per_s=beta)
@@ -74,10 +76,32 @@ def test_drift_on_the_simulator_puts_the_keyphasor_where_the_warped_angle_is_zer
     omega0, alpha, duration = 12000 * 2 * math.pi / 60, beta * 2 * math.pi / 60, T_END
     events = got["keyphasor_event_time"].values
     t_fine = np.linspace(0, duration, 200_001)
-    phi = omega0 * (t_fine + settle) + 0.5 * alpha * (t_fine ** 2 - duration * t_fine)
+    omega_start = omega0 - 0.5 * alpha * duration
+    phi = omega_start * settle + omega0 * t_fine + 0.5 * alpha * (t_fine ** 2 - duration * t_fine)
     k = np.arange(np.ceil(phi[0] / (2 * math.pi)), np.floor(phi[-1] / (2 * math.pi)) + 1)
     expected = np.interp(2 * math.pi * k, phi, t_fine)
     assert events.size == expected.size
     np.testing.assert_allclose(events, expected, rtol=0, atol=0.01 / FS)
     assert raw.attrs["speed_start_rpm"] == pytest.approx(12000 - 30) and raw.attrs["speed_end_rpm"] == pytest.approx(12000 + 30)
-    assert raw.attrs["simulation_sample_rate_Hz"] == 4 * FS  # oversampled, then interpolated at τ(t)
+    assert raw.attrs["simulation_sample_rate_Hz"] == FS  # simulated through the ramp: no time warp
+    assert "speed profile" in raw.attrs["drift_method"] and json.loads(raw.attrs["speed_profile"])["kind"] == "ramp"
+
+
+def test_synth_ramp_writes_a_run_up_and_refuses_bad_ramps(tmp_path):
+    """`synth --ramp RPM0:RPM1`: the model simulated through the ramp; the keyphasor's speeds follow it."""
+    out = tmp_path / "ramp.tdms"
+    rig_out = tmp_path / "r.toml"
+    args = ["synth", "--out", str(out), "--ramp", "6000:9000", "--t-end", "0.05", "--settle", "0",
+            "--no-blocks", "--rig-out", str(rig_out)]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    raw = io.read(out)
+    assert "--ramp 6000:9000" in raw.attrs["command"] and "--rpm" not in raw.attrs["command"]
+    ds = calibration.to_displacement(raw, calibration.load_rig(rig_out))
+    events = ds["keyphasor_event_time"].values
+    mid = 0.5 * (events[1:] + events[:-1])
+    np.testing.assert_allclose(ds["speed_per_revolution"].values, 6000 + 3000 * mid / 0.05, rtol=2e-3)
+    for bad, word in ((["--ramp", "6000"], "RPM0:RPM1"), (["--ramp", "0:100"], "positive"),
+                      (["--ramp", "100:200", "--drift-rpm-per-s", "5"], "exclude")):
+        res = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "x.tdms"), "--t-end", "0.01", *bad])
+        assert res.exit_code == 2 and word in res.output and res.output.count("\n") == 1, res.output

@@ -18,7 +18,10 @@ from amb_validate.cli._common import _clean_errors, _parse_model_options
               help="White probe noise [µm RMS] per probe.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
 @click.option("--drift-rpm-per-s", type=float, default=0.0, show_default=True,
-              help="Speed drift [r/min per s], emulated by a time warp (an approximation).")
+              help="Speed drift [r/min per s] about --rpm: the model is simulated through that ramp.")
+@click.option("--ramp", "ramp_text", default=None, metavar="RPM0:RPM1",
+              help="Run-up (RPM0 < RPM1) or coast-down: linear speed from RPM0 at the record start to RPM1 at "
+                   "its end, RPM0 during --settle; replaces --rpm.")
 @click.option("--format", "fmt", type=click.Choice(["tdms", "lvm"]), default=None,
               help="Output format (default: from the suffix of --out).")
 @click.option("--sample-rate", type=float, default=20000.0, show_default=True, help="Board sample rate [Hz].")
@@ -32,7 +35,7 @@ from amb_validate.cli._common import _clean_errors, _parse_model_options
               help="Also write the matching rig description file (TOML).")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_clean_errors
-def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, fmt, sample_rate,
+def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
           settle, model_options, rig_out, overwrite):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
@@ -43,6 +46,7 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
 
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
+    profile = _parse_ramp(ramp_text, t_end, drift_rpm_per_s)
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
     if rig_out and _Path(rig_out).absolute() == out_path.absolute():
@@ -58,13 +62,16 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
                + (f" --params {params_file}" if params_file else "")
-               + f" --rpm {rpm:g} --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
-               + f" --noise-um {noise_um:g} --seed {seed} --drift-rpm-per-s {drift_rpm_per_s:g}"
+               + (f" --ramp {ramp_text.strip()}" if profile is not None else f" --rpm {rpm:g}")
+               + f" --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
+               + f" --noise-um {noise_um:g} --seed {seed}"
+               + ("" if profile is not None else f" --drift-rpm-per-s {drift_rpm_per_s:g}")
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
                + "".join(f" --option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
     raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
-                      options=_parse_model_options(model_options), properties={"command": command})
+                      options=_parse_model_options(model_options), properties={"command": command},
+                      speed_profile=profile)
     written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
     figures = rig.noise_figures(chain)
     click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "
@@ -79,3 +86,28 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
         rig_path = rig.write_rig_file(rig_out, chain, overwrite=overwrite)
         click.echo(f"wrote rig file {rig_path}")
 
+
+def _parse_ramp(text, t_end, drift_rpm_per_s):
+    """``RPM0:RPM1`` -> the run-up/coast-down profile over the record (None without --ramp)."""
+    from amb_validate.errors import InputError
+    from amb_validate.model.speed_profile import SpeedProfile
+
+    if text is None:
+        return None
+    if drift_rpm_per_s:
+        raise InputError("--ramp and --drift-rpm-per-s exclude each other (a ramp is the whole speed profile)")
+    try:
+        rpm0, rpm1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--ramp {text!r}: expected RPM0:RPM1 in r/min, e.g. 2000:20000") from None
+    if not (rpm0 > 0 and rpm1 > 0 and _finite(rpm0, rpm1)):
+        raise InputError(f"--ramp {text!r}: both speeds must be positive numbers of r/min")
+    if not (t_end > 0 and _finite(t_end)):
+        raise InputError(f"--t-end must be a positive number of seconds, got {t_end!r}")
+    return SpeedProfile.ramp(rpm0, rpm1, 0.0, t_end)
+
+
+def _finite(*values) -> bool:
+    import math
+
+    return all(math.isfinite(v) for v in values)
