@@ -49,7 +49,7 @@ Waterfall
 ---------
 Amplitude spectra (Hann, peak scaling of :func:`amb_validate.metrics.amplitude_spectrum`) of
 ``waterfall_lines`` segments of ``nperseg`` samples evenly spread over the record, each labelled with
-its mean speed, up to ``max_order`` × the top speed.
+its mean speed, up to ``max_order`` (default 5) × the top speed.
 """
 
 from __future__ import annotations
@@ -71,6 +71,9 @@ from amb_validate.metrics.spectra import amplitude_spectrum
 
 __all__ = [
     "runup",
+    "simulate_runup",
+    "recorded_model_settings",
+    "write_outputs",
     "order_track",
     "slow_roll_compensate",
     "read_critical_speeds",
@@ -323,7 +326,7 @@ def _default_nperseg(fs: float, rpm: float, n: int) -> int:
     return int(m)
 
 
-def waterfall(ds, *, n_lines: int = 60, nperseg: int | None = None, max_order: float = 10.0,
+def waterfall(ds, *, n_lines: int = 60, nperseg: int | None = None, max_order: float = 5.0,
               window=None) -> xr.DataArray:
     """Amplitude spectra of segments spread over the record (module docstring).
 
@@ -376,7 +379,7 @@ def _direction(speed: np.ndarray) -> str:
 
 def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None, slow_roll_revolutions: int = 3,
           revolutions_per_point: int = 1, waterfall_lines: int = 60, nperseg: int | None = None,
-          max_order: float = 10.0, unbalance_angle_deg: float | None = None,
+          max_order: float = 5.0, unbalance_angle_deg: float | None = None,
           clearance: float | None = None, backup_clearance: float | None = None) -> "RunupResult":
     """Analyse a run-up or coast-down record (module docstring): the one entry point.
 
@@ -566,9 +569,11 @@ class RunupResult:
             return makers[kind](self, **kwargs)
         return makers[kind](self, overlay=overlay, **kwargs)
 
-    def figures(self, *, overlay: "RunupResult | None" = None) -> dict:
-        """All four figures ``{name: Figure}`` (waterfall only when computed)."""
-        out = {k: self.plot(k, overlay=overlay) for k in ("bode", "polar", "centreline")}
+    def figures(self, *, overlay: "RunupResult | None" = None, markers=()) -> dict:
+        """All four figures ``{name: Figure}`` (waterfall only when computed); ``markers``: (rpm, label)
+        lines on the Bode plot (e.g. the closed-form critical speeds)."""
+        out = {"bode": self.plot("bode", overlay=overlay, markers=markers)}
+        out.update({k: self.plot(k, overlay=overlay) for k in ("polar", "centreline")})
         if self.waterfall is not None:
             out["waterfall"] = self.plot("waterfall")
         return out
@@ -612,3 +617,92 @@ def _json_safe(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+# ------------------------------------------------------------------------------------------------
+# The model through a record's speed profile, and the files of a run-up analysis
+# ------------------------------------------------------------------------------------------------
+
+
+def simulate_runup(record, params, *, blocks: bool = True, run_in: float = 0.0, **kwargs) -> xr.Dataset:
+    """The model through a record's measured speed, at its sample times: a simulated twin of a run-up.
+
+    The speed profile is the record's per-revolution speed
+    (:func:`amb_validate.sim.simulate.measured_speed_profile`); ``run_in`` [s] of simulated time at the
+    first revolution's speed come first and are discarded (a rig runs before it records; the PID laws'
+    integral settles with ~0.14 s).  ``run_in = 0`` is ``simulate_matched(record, params,
+    follow_speed=True)``.  Other keywords go to :func:`amb_validate.sim.simulate.simulate`.
+
+    Returns
+    -------
+    xarray.Dataset  the simulation in the common data model on the record's ``time``; attrs ``run_in_s``
+        and ``speed_profile`` (in record time)
+    """
+    from amb_validate.sim.simulate import check_sample_count, measured_speed_profile, simulate
+
+    profile = measured_speed_profile(record)
+    t = np.asarray(record["time"].values, dtype=float)
+    try:
+        run_in = float(run_in)
+    except (TypeError, ValueError):
+        run_in = math.nan
+    if not (math.isfinite(run_in) and run_in >= 0):
+        raise InputError(f"run_in must be a time >= 0 [s], got {run_in!r}")
+    fs = (t.size - 1) / (t[-1] - t[0])
+    n_run = int(round(run_in * fs))
+    check_sample_count(n_run + t.size, f"run-in {run_in:g} s + the record at {fs:g} Hz")
+    t_out = np.concatenate([np.arange(n_run) / fs, n_run / fs + (t - t[0])])
+    shifted = profile.shifted(n_run / fs - t[0])
+    ds = simulate(params, speed_profile=shifted, t_out=t_out, blocks=blocks, **kwargs).to_dataset()
+    ds = ds.isel(time=slice(n_run, None)).assign_coords(time=("time", t, {"units": "s"}))
+    ds.attrs.update(run_in_s=n_run / fs, speed_profile=profile.to_json(),
+                    source_file=f"<simulation following {record.attrs.get('source_file', 'the record')}>")
+    return ds
+
+
+def recorded_model_settings(properties) -> tuple[bool | None, dict]:
+    """(blocks, model options) a synthetic recording says it was made with (file properties ``blocks``
+    and ``model_options`` of ``amb-validate synth``, as a dict or a Dataset's attrs); (None, {}) for
+    anything else."""
+    attrs = getattr(properties, "attrs", properties) or {}
+    blocks = {"yes": True, "no": False}.get(str(attrs.get("blocks", "")).strip().lower())
+    try:
+        options = json.loads(attrs.get("model_options") or "{}")
+    except (TypeError, ValueError):
+        options = {}
+    return blocks, options if isinstance(options, dict) else {}
+
+
+#: files :func:`write_outputs` writes (simulation files only with a simulation)
+OUTPUT_FILES = {"json": "runup.json", "table": "runup.txt", "netcdf": "runup.nc", "netcdf_sim": "runup_sim.nc"}
+
+
+def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | None" = None, *,
+                  document: dict | None = None, protected=(), markers=()) -> dict:
+    """Write a run-up analysis into ``directory`` (created if missing), every file atomically:
+    ``runup.json`` (``document``, default the measured result's dict), ``runup.txt`` (the tables),
+    ``runup.nc`` (and ``runup_sim.nc``), and PNGs ``bode.png``, ``polar.png``, ``centreline.png``
+    (simulation overlaid, dashed), ``waterfall.png`` (and ``waterfall_sim.png``).  ``protected``: input
+    paths never to overwrite.  Returns ``{name: path}``."""
+    from amb_validate._atomic import write_atomic
+    from amb_validate.plot import figure_png
+    from amb_validate.report.files import output_dir
+
+    out = output_dir(directory)
+    guard = {Path(p).resolve() for p in protected}
+    written = {}
+    doc = document if document is not None else measured.to_dict()
+    written["json"] = write_atomic(out / OUTPUT_FILES["json"], json.dumps(_json_safe(doc), indent=1, allow_nan=False),
+                                   protected=guard)
+    text = "measured\n" + measured.table() + ("" if simulated is None else "\n\nsimulated\n" + simulated.table())
+    written["table"] = write_atomic(out / OUTPUT_FILES["table"], text + "\n", protected=guard)
+    written["netcdf"] = write_netcdf_atomic(measured.to_dataset(), out / OUTPUT_FILES["netcdf"], protected=guard)
+    if simulated is not None:
+        written["netcdf_sim"] = write_netcdf_atomic(simulated.to_dataset(), out / OUTPUT_FILES["netcdf_sim"],
+                                                    protected=guard)
+    for name, fig in measured.figures(overlay=simulated, markers=markers).items():
+        written[name] = write_atomic(out / f"{name}.png", figure_png(fig), protected=guard)
+    if simulated is not None and simulated.waterfall is not None:
+        written["waterfall_sim"] = write_atomic(out / "waterfall_sim.png", figure_png(simulated.plot("waterfall")),
+                                                protected=guard)
+    return written

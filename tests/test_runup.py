@@ -145,7 +145,7 @@ def test_waterfall_shows_the_orders_at_their_frequencies():
     spec = wf.sel(plane="left", axis="x")
     f_peak = spec["frequency"].values[np.argmax(spec.values, axis=1)]
     np.testing.assert_allclose(f_peak, wf["speed_rpm"].values / 60.0, atol=FS / 1024)
-    assert float(spec["frequency"].max()) <= 10 * 9000 / 60.0 + FS / 1024
+    assert float(spec["frequency"].max()) <= 5 * 9000 / 60.0 + FS / 1024  # default max_order 5
 
 
 def test_result_object_round_trips_and_displays(tmp_path):

@@ -46,10 +46,11 @@ def _title(fig, result, what, overlay=None):
     fig.suptitle(text, fontsize=10)
 
 
-def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None):
+def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None, markers=()):
     """Bode plot: order amplitude [µm] (top) and phase lag [deg] (bottom) against speed, one column per
     plane, x and y probes in two colours; critical speeds read by the analysis marked (peak: dotted line,
-    half-power band shaded; phase reading: dash-dot)."""
+    half-power band shaded; phase reading: dash-dot); ``markers``: (rpm, label) pairs drawn as green
+    lines (e.g. the closed-form critical speeds)."""
     planes = [str(p) for p in result.track["plane"].values]
     axes = [str(a) for a in result.track["axis"].values]
     fig, ax = new_figure(2, len(planes), figsize=(10.0, 6.5), sharex=True)
@@ -65,6 +66,11 @@ def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None):
                 ax[1, j].plot(s, lag, color=colour, **style)
         if order == 1.0:
             _mark_critical(ax[:, j], result, p)
+        for rpm, text in markers:
+            for k in range(2):
+                ax[k, j].axvline(rpm, color="#2a9d8f", lw=1.0, ls="--")
+            ax[0, j].annotate(text, (rpm, ax[0, j].get_ylim()[1]), fontsize=7, color="#2a9d8f", rotation=90,
+                              xytext=(-9, -4), textcoords="offset points", va="top", ha="left")
         ax[0, j].set_title(f"{p} plane, {order:g}X", fontsize=10)
         ax[0, j].set_ylabel("amplitude (0-pk) [µm]")
         ax[1, j].set_ylabel("phase lag [deg]")
@@ -80,6 +86,7 @@ def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None):
 
 def _mark_critical(ax_pair, result, plane):
     seen = set()
+    phase_text = []
     for c in result.summary(plane=plane):
         if math.isfinite(c["speed_peak_rpm"]) and ("peak", round(c["speed_peak_rpm"])) not in seen:
             seen.add(("peak", round(c["speed_peak_rpm"])))
@@ -91,24 +98,25 @@ def _mark_critical(ax_pair, result, plane):
                 ax_pair[0].annotate(f"Nc {c['speed_peak_rpm']:.0f}\nAF {c['amplification_factor']:.1f}",
                                     (c["speed_peak_rpm"], c["amplitude_peak_m"] * UM), fontsize=7,
                                     xytext=(4, -2), textcoords="offset points", va="top")
-        if math.isfinite(c["speed_phase_rpm"]) and ("phase", round(c["speed_phase_rpm"], -1)) not in seen:
-            seen.add(("phase", round(c["speed_phase_rpm"], -1)))
+        if math.isfinite(c["speed_phase_rpm"]):
             ax_pair[1].axvline(c["speed_phase_rpm"], color="0.4", ls="-.", lw=0.8)
-            if c["method"] == "phase only":
-                ax_pair[1].annotate(f"{c['speed_phase_rpm']:.0f} r/min\n(phase, {c['axis']})",
-                                    (c["speed_phase_rpm"], ax_pair[1].get_ylim()[0]), fontsize=7,
-                                    xytext=(3, 3), textcoords="offset points", va="bottom")
+            phase_text.append(f"{c['axis']} {c['speed_phase_rpm']:.0f}")
+    if phase_text:
+        ax_pair[1].text(0.98, 0.04, "critical from the phase [r/min]:\n" + ", ".join(phase_text),
+                        transform=ax_pair[1].transAxes, fontsize=7, ha="right", va="bottom",
+                        bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})
 
 
 def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, labels: int = 6):
-    """Polar (Nyquist) plot of the order vector per probe: radius = amplitude [µm], angle = −lag (the
-    lag grows clockwise, against the rotation +x → +y); ``labels`` speeds [r/min] marked along the curve."""
+    """Polar (Nyquist) plot of the order vector per probe: radius = amplitude [µm], angle = the phase lag,
+    growing clockwise (against the rotation +x → +y), 0 at the right; ``labels`` speeds [r/min] marked
+    along the curve."""
     from matplotlib.figure import Figure
 
     planes = [str(p) for p in result.track["plane"].values]
     axes = [str(a) for a in result.track["axis"].values]
-    fig = Figure(figsize=(9.0, 8.5))
-    fig.subplots_adjust(left=0.06, right=0.96, bottom=0.1, top=0.88, wspace=0.35, hspace=0.4)
+    fig = Figure(figsize=(9.0, 9.0))
+    fig.subplots_adjust(left=0.06, right=0.96, bottom=0.08, top=0.86, wspace=0.35, hspace=0.45)
     for i, p in enumerate(planes):
         for j, a in enumerate(axes):
             axp = fig.add_subplot(len(planes), len(axes), i * len(axes) + j + 1, projection="polar")
@@ -116,14 +124,15 @@ def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, la
                 if res is None:
                     continue
                 s, amp, lag, _ = _curve(res, p, a, order, compensated)
-                axp.plot(-np.radians(lag), amp, color=POLAR_COLOURS[key], label=_label(res, key), **style)
+                axp.plot(np.radians(lag), amp, color=POLAR_COLOURS[key], label=_label(res, key), **style)
                 if key == "main" and s.size:
                     for target in np.linspace(s[0], s[-1], labels):
                         k = int(np.argmin(np.abs(s - target)))
-                        axp.plot(-np.radians(lag[k]), amp[k], "o", ms=3, color="0.2")
-                        axp.annotate(f"{s[k]:.0f}", (-np.radians(lag[k]), amp[k]), fontsize=6,
+                        axp.plot(np.radians(lag[k]), amp[k], "o", ms=3, color="0.2")
+                        axp.annotate(f"{s[k]:.0f}", (np.radians(lag[k]), amp[k]), fontsize=6,
                                      xytext=(3, 3), textcoords="offset points")
-            axp.set_title(f"{p} {a}, {order:g}X [µm]", fontsize=9, pad=12)
+            axp.set_theta_direction(-1)  # the lag grows clockwise, against the rotation +x -> +y
+            axp.set_title(f"{p} {a}, {order:g}X [µm]; angle = lag [deg]", fontsize=9, pad=14)
             axp.tick_params(labelsize=7)
     handles, lab = fig.axes[0].get_legend_handles_labels()
     fig.legend(handles, lab, loc="lower center", ncol=2, fontsize=8, frameon=False)
@@ -147,6 +156,7 @@ def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: i
     amp = spec.values[keep] * UM
     speed = speed[keep]
     fig, ax = new_figure(1, 1, figsize=(9.0, 7.0))
+    fig.subplots_adjust(left=0.11, top=0.88)
     ax = ax[0, 0]
     span = float(speed.max() - speed.min()) or 1.0
     step = span / max(len(speed) - 1, 1)
@@ -168,9 +178,8 @@ def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: i
     ax.set_ylim(float(speed.min()) - step, top)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("speed [r/min]  (line height: amplitude)")
-    ax.annotate(f"scale: {4 * step / scale:.3g} µm = 4 line spacings", (0.01, 0.01), xycoords="axes fraction",
-                fontsize=7, zorder=1002)
-    ax.set_title(f"{plane} {axis}: Hann, {wf.attrs.get('nperseg')} samples per line", fontsize=9)
+    ax.set_title(f"{plane} {axis}: Hann, {wf.attrs.get('nperseg')} samples per line; "
+                 f"{4 * step / scale:.3g} µm = 4 line spacings", fontsize=9)
     _title(fig, result, "Waterfall")
     return fig
 
@@ -196,9 +205,10 @@ def plot_centreline(result, *, overlay=None, zoom: bool = True):
                 pos = res.track["mean_position"].sel(plane=p) * UM
                 x, y = pos.sel(axis="x").values, pos.sel(axis="y").values
                 s = res.track["speed_rpm"].values
-                a.plot(x, y, color="0.5" if res is result else "#d1495b", zorder=1, **style)
+                xs, ys = _smooth(x), _smooth(y)  # the path through the per-revolution noise
+                a.plot(xs, ys, color="0.3" if res is result else "#d1495b", zorder=3, **style)
                 if res is result:
-                    scatter = a.scatter(x, y, c=s, cmap=cmap, s=6, zorder=2)
+                    scatter = a.scatter(x, y, c=s, cmap=cmap, s=5, zorder=2, alpha=0.7, lw=0)
                     a.annotate(f"{s[0]:.0f}", (x[0], y[0]), fontsize=7, xytext=(3, 3), textcoords="offset points")
                     a.annotate(f"{s[-1]:.0f} r/min", (x[-1], y[-1]), fontsize=7, xytext=(3, -9),
                                textcoords="offset points")
@@ -219,12 +229,21 @@ def plot_centreline(result, *, overlay=None, zoom: bool = True):
             a.set_xlabel("x [µm]")
             a.set_ylabel("y [µm]")
             a.grid(alpha=0.3)
+    fig.subplots_adjust(right=0.86, top=0.88)
     if scatter is not None:
-        cb = fig.colorbar(scatter, ax=list(ax.ravel()), shrink=0.6, pad=0.02)
-        cb.set_label("speed [r/min]")
-    fig.subplots_adjust(right=0.85)
+        cb = fig.colorbar(scatter, cax=fig.add_axes([0.89, 0.15, 0.02, 0.7]))
+        cb.set_label("speed [r/min] (dots: each point; line: running mean)")
     _title(fig, result, "Shaft centreline (mean position; gravity pulls towards −x, −y)", overlay)
     return fig
+
+
+def _smooth(v, parts: int = 40):
+    """Running mean over about 1/``parts`` of the points (at least 1), same length."""
+    k = max(1, v.size // parts)
+    if k == 1:
+        return v
+    pad = np.pad(v, (k // 2, k - 1 - k // 2), mode="edge")
+    return np.convolve(pad, np.ones(k) / k, mode="valid")
 
 
 __all__ = ["plot_bode", "plot_polar", "plot_waterfall", "plot_centreline"]

@@ -1,0 +1,74 @@
+"""`amb-validate runup` on the bundled synthetic run-up: table, JSON, files, --sim overlay, clean errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from amb_validate.cli import cli
+
+REPO = Path(__file__).resolve().parents[1]
+RUNUP = REPO / "data" / "recordings" / "runup_2k_20k_noblocks.tdms"
+RIG = REPO / "data" / "rigs" / "emulator_rig.toml"
+
+
+def run(*args):
+    result = CliRunner().invoke(cli, ["runup", *map(str, args)])
+    return result.exit_code, result.output
+
+
+def test_table_names_the_phase_critical_and_the_closed_form():
+    code, out = run(RUNUP, "--rig", RIG, "--unbalance-angle", "0", "--waterfall-lines", "0")
+    assert code == 0, out
+    assert "run-up: 2291 -> 19960 r/min" in out and "phase only" in out
+    assert "closed form (stiffness_damping, eigenvalues" in out and "11434 r/min" in out  # paper.toml's law
+
+
+def test_json_and_output_files_with_the_simulation_overlaid(tmp_path):
+    out_dir = tmp_path / "report"
+    code, out = run(RUNUP, "--rig", RIG, "--sim", "--run-in", "0.3", "--window", "0:0.6", "--unbalance-angle", "0",
+                    "--waterfall-lines", "10", "--out", out_dir, "--json")
+    assert code == 0, out
+    doc = json.loads(out[out.index("{"):])
+    assert doc["schema"] == "amb_validate.runup_report/1"
+    assert doc["simulated"]["info"]["kind"] == "simulated"
+    assert any("pid_nonlinear" in n for n in doc["notes"])  # the recording's own model options were used
+    assert doc["closed_form"]["law"].startswith("pid")
+    m, s = doc["measured"], doc["simulated"]
+    # the simulation follows the recording's speed: at the same instants the same speed within 0.1 % (away
+    # from the ends, where the profile is constant beyond the first and last measured revolution)
+    inside = (np.asarray(m["time_s"]) > s["time_s"][1]) & (np.asarray(m["time_s"]) < s["time_s"][-2])
+    sim_speed = np.interp(np.asarray(m["time_s"])[inside], s["time_s"], s["speed_rpm"])
+    np.testing.assert_allclose(sim_speed, np.asarray(m["speed_rpm"])[inside], rtol=1e-3)
+    for name in ("runup.json", "runup.txt", "runup.nc", "runup_sim.nc", "bode.png", "polar.png", "centreline.png",
+                 "waterfall.png", "waterfall_sim.png"):
+        assert (out_dir / name).stat().st_size > 1000, name
+    assert xr.load_dataset(out_dir / "runup.nc")["amplitude"].sizes["order"] == 2
+    assert (out_dir / "bode.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args,word", [
+    ((RUNUP,), "--rig"),
+    ((RUNUP, "--rig", RIG, "--orders", "1,x"), "--orders"),
+    ((RUNUP, "--rig", RIG, "--model-option", "amb_force_law=pid"), "--sim"),
+    ((RUNUP, "--rig", RIG, "--slow-roll", "500"), "outside the tracked speeds"),
+    ((RUNUP, "--rig", RIG, "--run-in", "-1", "--sim"), "--run-in"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, word):
+    code, out = run(*args)
+    assert code == 2 and word in out and out.strip().count("\n") == 0, out
+
+
+def test_record_without_keyphasor_is_refused(tmp_path):
+    t = np.arange(2000) / 10000.0
+    path = tmp_path / "nokp.nc"
+    xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((2000, 2, 2)), {"units": "m"})},
+               coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+               attrs={"speed_rpm": 6000.0, "sample_rate": 10000.0}).to_netcdf(path)
+    code, out = run(path)
+    assert code == 2 and "keyphasor" in out, out
