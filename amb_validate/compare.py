@@ -109,6 +109,13 @@ SPECTRUM_MAX_ORDER = 20.0
 TILT_MIN_ELLIPTICITY = 0.05
 #: Relative speed difference above which compare() warns that the records are not at the same speed.
 SPEED_MISMATCH = 0.01
+#: Largest relative difference, revolution by revolution, between a measured record's speed and its
+#: simulation's speed at the same instants before compare() warns (a run-up compared with a
+#: constant-speed run).  1 %, as between mean speeds: in the paper model (eq. 5) 1 % of speed moves the
+#: 1X amplitude by 0.87 % and its phase by 0.89° at 12 000 r/min; at the peak of a lightly damped critical
+#: speed (kd/10: ζ = 0.057, half-power band 11.7 % of the speed) 1 % is a twelfth of the band: −1.4 % in
+#: amplitude, 9.7° in phase (closed form, docs/compare.md).
+SPEED_PROFILE_MISMATCH = 0.01
 
 ROLES = ("measured", "simulated", "baseline_measured", "baseline_simulated")
 
@@ -209,6 +216,7 @@ def compare(
     fs = min(_sample_rate(ds) for ds in records.values())
     aligned, options = _align(records, fs, window, settle)
     _warn_speed_mismatch(aligned)
+    _warn_speed_profile(aligned)
 
     metrics = {role: _side_metrics(ex, pad) for role, (ex, pad) in aligned.items()}
     per_rev = {role: m.pop("_per_revolution") for role, m in metrics.items()}
@@ -662,6 +670,48 @@ def _warn_speed_mismatch(aligned) -> None:
             warnings.warn(f"{_name(aligned[role][0], role)}: {role} speed {s:.6g} r/min differs from the "
                           f"measured {ref:.6g} r/min by more than {SPEED_MISMATCH:.0%}",
                           DataQualityWarning, stacklevel=3)
+
+
+def _revolution_speeds(ds):
+    """(mid-times [s], speeds [r/min]) of the whole revolutions of a record with ``rotor_angle``, else None."""
+    if "rotor_angle" not in ds.variables:
+        return None
+    revs = revolutions(ds)
+    t = np.asarray(ds["time"].values, float)
+    a = np.asarray(ds["rotor_angle"].values, float)
+    i0 = revs["start_index"].values - int(np.searchsorted(t, t[0]))
+    i1 = np.minimum(revs["stop_index"].values - int(np.searchsorted(t, t[0])), t.size - 1)
+    ok = i1 > i0
+    i0, i1 = i0[ok], i1[ok]
+    return 0.5 * (t[i0] + t[i1]), (a[i1] - a[i0]) / (t[i1] - t[i0]) * 60.0 / (2 * math.pi)
+
+
+def _warn_speed_profile(aligned) -> None:
+    """Warn when a measured record's speed varies and its simulation does not follow it (a run-up compared
+    with a constant-speed run): their speeds at the same instants differ by more than SPEED_PROFILE_MISMATCH."""
+    for meas_role, sim_role in (("measured", "simulated"), ("baseline_measured", "baseline_simulated")):
+        if meas_role not in aligned or sim_role not in aligned:
+            continue
+        meas, sim = aligned[meas_role][1], aligned[sim_role][1]  # padded: every whole revolution has its ends
+        measured = _revolution_speeds(meas)
+        if measured is None or measured[1].size < 2:
+            continue
+        t_m, n_m = measured
+        simulated = _revolution_speeds(sim)
+        if simulated is None or simulated[1].size < 2:
+            n_s = np.full(n_m.shape, _speed_rpm(sim))
+        else:
+            n_s = np.interp(t_m, *simulated)
+        deviation = float(np.max(np.abs(n_s / n_m - 1.0)))
+        if deviation <= SPEED_PROFILE_MISMATCH:
+            continue
+        spread = (n_m.max() - n_m.min()) / n_m.mean()
+        how = ("ran through another speed profile" if sim.attrs.get("speed_profile")
+               else f"ran at a constant {float(np.mean(n_s)):.6g} r/min (no speed profile)")
+        warnings.warn(f"{_name(meas, meas_role)}: the {meas_role} speed varies from {n_m.min():.6g} to {n_m.max():.6g} "
+                      f"r/min ({spread:.1%}) over the compared revolutions but the {sim_role} record {how}: up to "
+                      f"{deviation:.1%} apart, more than {SPEED_PROFILE_MISMATCH:.0%}; simulate through the "
+                      "measured speed (simulate_matched follows it by default)", DataQualityWarning, stacklevel=3)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -264,3 +264,34 @@ def test_tilt_of_round_orbits_is_not_compared():
     assert cmp.differences["tilt_error_rad"] == {"left": None, "right": None}
     (check,) = cmp.verdict["checks"]
     assert check["passed"] is False and check["not_available"] == ["left", "right"]
+
+
+def _ramp_record(rpm0, rpm1, *, kind="measured", t_end=0.2, fs=20000.0, profile_attr=False):
+    """The ellipse orbits of make_record on a shaft whose speed ramps from rpm0 to rpm1 over the record."""
+    from amb_validate.model.speed_profile import SpeedProfile
+
+    ramp = SpeedProfile.ramp(rpm0, rpm1, 0.0, t_end)
+    ds = make_record(kind=kind, t_end=t_end, fs=fs, rpm=0.5 * (rpm0 + rpm1))
+    t = ds["time"].values
+    phi = ramp.angle(t) + 0.3
+    for p, (a, b, th, sag) in enumerate(ORBITS):
+        ds["displacement"].values[:, p, 0] = sag + a * np.cos(phi - th)
+        ds["displacement"].values[:, p, 1] = sag + b * np.sin(phi - th)
+    ds["rotor_angle"] = ("time", phi, {"units": "rad"})
+    if profile_attr:
+        ds.attrs["speed_profile"] = ramp.to_json()
+    return ds
+
+
+def test_run_up_compared_with_a_constant_speed_simulation_warns():
+    """The case of the issue: a run-up 10 090 -> 13 935 r/min against a constant 12 008 r/min (equal means, so
+    the mean-speed check is silent); the simulation following the same ramp, and a steady pair, do not warn."""
+    import warnings
+
+    meas = _ramp_record(10090, 13935)
+    with pytest.warns(DataQualityWarning, match=r"varies from 10[0-9]{3}.* to 13[0-9]{3}.*constant 12012(\.[0-9])? r/min"):
+        compare(meas, make_record(kind="simulated", t_end=0.2, rpm=0.5 * (10090 + 13935)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DataQualityWarning)
+        compare(meas, _ramp_record(10090, 13935, kind="simulated", profile_attr=True))
+        compare(make_record(), make_record(kind="simulated"))
