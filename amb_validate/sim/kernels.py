@@ -287,8 +287,10 @@ def rhs(t, y, p, opts, dydt, work):
     """dy/dt of the full model into ``dydt``; δ_k, F_n,k, F_a and the magnet flag into ``work``."""
     nb = opts[O_NBLOCKS]
     mr = p[P_MR]
-    profile = has_profile(p, nb)
-    if profile:
+    # the profile test is written out (not has_profile()): every call that takes an array costs reference
+    # counting, which made the constant-speed right-hand side 1.4x slower
+    ik = P_ALPHA + nb
+    if p.shape[0] > ik and p[ik] > 0.0:
         om, omdot, phi = shaft_motion(t, p, nb)
         law = opts[O_LAW]
         if law == LAW_STIFFNESS_DAMPING or law == LAW_DYNAMIC_STIFFNESS:
@@ -408,15 +410,10 @@ def rhs(t, y, p, opts, dydt, work):
 
 
 @njit(cache=True, error_model="numpy")
-def _block_gap(t, y, p, opts, work, k):
-    """Offset (dx, dy) of block k from its hole centre [m], its length r [m] and dr/dt [m/s]."""
+def _gap_geometry(y, p, opts, work, k, rate, ch, sh):
+    """Offset (dx, dy) of block k from its hole centre [m], its length r [m] and dr/dt [m/s], for holes
+    turned by (cos, sin) = (ch, sh) at the rate ``rate`` [rad/s]."""
     nb = opts[O_NBLOCKS]
-    if opts[O_HOLES_ROTATE] != 0:
-        rate, _omdot, phi = shaft_motion(t, p, nb)
-        ch = math.cos(phi)
-        sh = math.sin(phi)
-    else:
-        rate, ch, sh = 0.0, 1.0, 0.0
     z = -p[P_LS] if k < nb // 2 else p[P_LS]
     rp = p[P_RP]
     ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
@@ -429,15 +426,77 @@ def _block_gap(t, y, p, opts, work, k):
     return dx, dy, r, rdot
 
 
+# The block gap and penetration exist twice, at constant speed and with a speed profile, and the callers
+# in the integrator branch between the two at each call: a leaf function holding the profile's bisection
+# (or any call, or a shared dispatcher) is not inlined by LLVM any more, and the array reference counting
+# of the extra call level made the constant-speed contact checks 1.5-2x slower.
+
+
 @njit(cache=True, error_model="numpy")
-def block_penetration(t, y, p, opts, work, k):
-    """(δ_k, F_n,k) of block k for state y at time t (used on dense-output points)."""
-    _dx, _dy, r, ddot = _block_gap(t, y, p, opts, work, k)
+def _block_gap_constant(t, y, p, opts, work, k):
+    """:func:`_gap_geometry` at the constant speed P_OMEGA (holes at φ = ω t)."""
+    if opts[O_HOLES_ROTATE] != 0:
+        rate = p[P_OMEGA]
+        ch = math.cos(rate * t)
+        sh = math.sin(rate * t)
+    else:
+        rate, ch, sh = 0.0, 1.0, 0.0
+    return _gap_geometry(y, p, opts, work, k, rate, ch, sh)
+
+
+@njit(cache=True, error_model="numpy")
+def _block_gap_profile(t, y, p, opts, work, k):
+    """:func:`_gap_geometry` with the packed speed profile (holes at φ(t), rate ω(t))."""
+    if opts[O_HOLES_ROTATE] != 0:
+        rate, _omdot, phi = shaft_motion(t, p, opts[O_NBLOCKS])
+        ch = math.cos(phi)
+        sh = math.sin(phi)
+    else:
+        rate, ch, sh = 0.0, 1.0, 0.0
+    return _gap_geometry(y, p, opts, work, k, rate, ch, sh)
+
+
+@njit(cache=True, error_model="numpy")
+def _block_gap(t, y, p, opts, work, k):
+    """Offset (dx, dy) of block k from its hole centre [m], its length r [m] and dr/dt [m/s]."""
+    if has_profile(p, opts[O_NBLOCKS]):
+        return _block_gap_profile(t, y, p, opts, work, k)
+    return _block_gap_constant(t, y, p, opts, work, k)
+
+
+@njit(cache=True, error_model="numpy")
+def _hertz(p, r, ddot):
     delta = r - p[P_CL]
     if delta <= 0.0:
         return delta, 0.0
     fn = p[P_KS] * math.exp(HERTZ_EXPONENT * math.log(delta)) * (1.0 + p[P_CS] * ddot)
     return delta, max(fn, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _penetration_constant(t, y, p, opts, work, k):
+    _dx, _dy, r, ddot = _block_gap_constant(t, y, p, opts, work, k)
+    return _hertz(p, r, ddot)
+
+
+@njit(cache=True, error_model="numpy")
+def _penetration_profile(t, y, p, opts, work, k):
+    _dx, _dy, r, ddot = _block_gap_profile(t, y, p, opts, work, k)
+    return _hertz(p, r, ddot)
+
+
+@njit(cache=True, error_model="numpy")
+def _penetration(t, y, p, opts, work, k, profile):
+    """block_penetration with the speed-profile test done once by the caller (``profile``)."""
+    if profile:
+        return _penetration_profile(t, y, p, opts, work, k)
+    return _penetration_constant(t, y, p, opts, work, k)
+
+
+@njit(cache=True, error_model="numpy")
+def block_penetration(t, y, p, opts, work, k):
+    """(δ_k, F_n,k) of block k for state y at time t (used on dense-output points)."""
+    return _penetration(t, y, p, opts, work, k, has_profile(p, opts[O_NBLOCKS]))
 
 
 # Undamped Hertz impact, F = K δ^n: t_c = (2/p)·B(1/p, 1/2)·δ_max/v with p = n + 1 (energy integral)
@@ -503,7 +562,7 @@ def _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7):
 
 
 @njit(cache=True, error_model="numpy")
-def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0):
+def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0, profile=False):
     """Root of f = sgn·δ_k on the dense interpolant in [ta, tb] (θ units), fa ≤ 0 < fb; Illinois regula falsi.
 
     sgn = 1 finds an onset (δ rising through 0), sgn = −1 a separation.
@@ -517,7 +576,10 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0):
         if not (ta < tm < tb):
             tm = 0.5 * (ta + tb)
         _dense(rc, n, tm, ytmp)
-        fm, _f = block_penetration(t + tm * h, ytmp, p, opts, work, k)
+        if profile:  # the branch here, not in a shared dispatcher: see _block_gap_constant
+            fm, _f = _penetration_profile(t + tm * h, ytmp, p, opts, work, k)
+        else:
+            fm, _f = _penetration_constant(t + tm * h, ytmp, p, opts, work, k)
         fm *= sgn
         if fm > 0.0:
             tb, fb = tm, fm
@@ -581,6 +643,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     t = t0
     t_end = t1
     kstop = 1
+    prof = has_profile(p, nb)  # a speed profile: the contact checks take its hole angles (see _penetration)
 
     for i in range(n):
         if not math.isfinite(y[i]):
@@ -719,7 +782,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 if d_old[kb] <= 0.0 and work[kb] > 0.0:
                     if theta_on > 1.0:
                         _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7)
-                    _tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, work[kb], ytmp)
+                    _tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, work[kb], ytmp, 1.0, prof)
                     theta_on = min(theta_on, tcut)
                     if tcut <= EVENT_EDGE:  # the contact begins right at the step start
                         t_contact = min(t_contact, contact_time_estimate(t, y, p, opts, work, kb))
@@ -760,14 +823,17 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 found = False
                 for sp in SUB_POINTS:
                     _dense(rc, n, sp, ytmp)
-                    fs, _f = block_penetration(t + sp * h, ytmp, p, opts, work, kb)
+                    if prof:
+                        fs, _f = _penetration_profile(t + sp * h, ytmp, p, opts, work, kb)
+                    else:
+                        fs, _f = _penetration_constant(t + sp * h, ytmp, p, opts, work, kb)
                     if fs > 0.0:
-                        tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, sp, fs, ytmp)
+                        tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, sp, fs, ytmp, 1.0, prof)
                         found = True
                         break
                     ta, fa = sp, fs
                 if not found and d_new[kb] > 0.0:
-                    tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, 1.0, d_new[kb], ytmp)
+                    tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, ta, fa, 1.0, d_new[kb], ytmp, 1.0, prof)
                     found = True
                 if found:
                     if tr < theta_first:
@@ -780,7 +846,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                     guard = True
         for kb in range(nb):
             if not free[kb] and d_new[kb] <= 0.0:
-                tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, -d_old[kb], 1.0, -d_new[kb], ytmp, -1.0)
+                tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, -d_old[kb], 1.0, -d_new[kb], ytmp, -1.0, prof)
                 if tr < theta_ev:
                     theta_ev = tr
                     theta_cut = tcut
@@ -818,7 +884,10 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 pk = imp_peak[rec]
                 for sp in SUB_POINTS:
                     _dense(rc, n, sp, ytmp)
-                    _d, fs = block_penetration(t + sp * h, ytmp, p, opts, work, kb)
+                    if prof:
+                        _d, fs = _penetration_profile(t + sp * h, ytmp, p, opts, work, kb)
+                    else:
+                        _d, fs = _penetration_constant(t + sp * h, ytmp, p, opts, work, kb)
                     pk = max(pk, fs)
                 pk = max(pk, work[nb + kb])
                 imp_peak[rec] = pk
@@ -835,7 +904,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 else:
                     if d_new[kb] <= 0.0:
                         continue
-                    tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp)
+                    tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp, 1.0, prof)
                 if d_new[kb] > 0.0:
                     t_contact = min(t_contact, contact_time_estimate(t_new, ynew, p, opts, work, kb))
                 nimp = int(stats[S_NIMPACTS])
