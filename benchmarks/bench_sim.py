@@ -16,6 +16,8 @@ What it measures, in one run, side by side:
 3. Start-up: a fresh process running a short simulation with an empty NUMBA_CACHE_DIR (compiles) and a
    second one with that cache (loads the compiled kernels).
 4. ``simulate_batch`` of 8 parameter sets (prange over 2 cores) against 8 sequential ``simulate`` calls.
+5. Variable speed: the paper scenario through a ramp 10 000 -> 14 000 r/min and through a measured-like
+   profile (one knot per revolution), against the constant 12 000 r/min, side by side.
 """
 
 from __future__ import annotations
@@ -134,6 +136,24 @@ def batch_speedup(t_end):
     return batch, serial
 
 
+def profile_rows(t_end):
+    """Wall time (median of 3), steps and RHS evaluations of constant speed vs two speed profiles."""
+    from amb_validate.model.speed_profile import SpeedProfile
+
+    params = load_params()
+    ramp = SpeedProfile.ramp(10000, 14000, 0.0, t_end)
+    knots = np.arange(0.0, t_end + 0.005, 0.005)  # one knot per revolution at 12 000 r/min
+    measured = SpeedProfile.from_samples(knots, 12000 + 150 * np.sin(2 * np.pi * 7.0 * knots))
+    rows = []
+    for name, kw in (("constant 12 000 r/min", {"rpm": 12000}), ("ramp 10 000 -> 14 000 r/min", {"speed_profile": ramp}),
+                     (f"samples, {knots.size} knots", {"speed_profile": measured})):
+        simulate(params, t_end=0.002, **kw)
+        wall, r = median_time(lambda: simulate(params, t_end=t_end, **kw))
+        rows.append({"name": name, "wall": wall, "steps": r.stats["steps"], "nfev": r.stats["rhs_evaluations"],
+                     "impacts": r.stats["impacts"]})
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--t-end", type=float, default=0.1, help="scenario length [s]")
@@ -183,6 +203,12 @@ def main(argv=None):
     print("## batch (holes fixed, 8 unbalance values, 0.1 s each)\n")
     print(f"simulate_batch {batch:.3f} s vs 8 × simulate {serial:.3f} s: {serial / batch:.2f}× "
           f"on {os.cpu_count()} CPUs")
+    print()
+    print(f"## variable speed (paper scenario, blocks, {args.t_end:g} s)\n")
+    print("| speed | wall [s] (median of 3) | steps | RHS evals | impacts |")
+    print("|---|---|---|---|---|")
+    for r in profile_rows(args.t_end):
+        print(f"| {r['name']} | {r['wall']:.3f} | {r['steps']} | {r['nfev']} | {r['impacts']} |")
     print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
 
 
