@@ -25,13 +25,27 @@ def _label(result, default):
     return "synthetic " + kind if result.info.get("synthetic", "").startswith("yes") and kind == "measured" else kind
 
 
+#: points whose order amplitude is below this fraction of the largest have no phase worth drawing (e.g.
+#: at the slow roll after compensation)
+PHASE_MIN_FRACTION = 0.02
+
+
 def _curve(result, plane, axis, order=1.0, compensated=None):
-    """(speed [r/min], amplitude [µm], lag [deg], unwrapped along speed) of one probe, sorted by speed."""
+    """(speed [r/min], amplitude [µm], lag [deg], vector) of one probe, sorted by speed.  The lag is
+    unwrapped along speed from the first point with a usable amplitude, on the branch where that point
+    lies in (−180°, 180°]; points before it get NaN."""
     vec = result.vectors(order, compensated=compensated).sel(plane=plane, axis=axis).values
     speed = result.track["speed_rpm"].values
     idx = np.argsort(speed, kind="stable")
     speed, vec = speed[idx], vec[idx]
-    return speed, np.abs(vec) * UM, np.degrees(np.unwrap(-np.angle(vec))), vec
+    amp = np.abs(vec)
+    lag = np.full(vec.shape, np.nan)
+    usable = np.flatnonzero(amp >= PHASE_MIN_FRACTION * amp.max()) if amp.size and amp.max() > 0 else []
+    if len(usable):
+        i0 = int(usable[0])
+        lag[i0:] = np.degrees(np.unwrap(-np.angle(vec[i0:])))
+        lag[i0:] -= 360.0 * np.round(lag[i0] / 360.0)
+    return speed, amp * UM, lag, vec
 
 
 def _title(fig, result, what, overlay=None):
@@ -53,14 +67,19 @@ def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None, mar
     lines (e.g. the closed-form critical speeds)."""
     planes = [str(p) for p in result.track["plane"].values]
     axes = [str(a) for a in result.track["axis"].values]
+    from matplotlib.ticker import MaxNLocator
+
     fig, ax = new_figure(2, len(planes), figsize=(10.0, 6.5), sharex=True)
+    main_tag = _label(result, "measured")
+    over_tag = None if overlay is None else _label(overlay, "overlay")
+    if over_tag == main_tag:
+        over_tag += " (dashed)"
     for j, p in enumerate(planes):
         for a in axes:
             colour = AXIS_COLOURS.get(a, None)
-            for res, style, tag in ((result, MAIN, _label(result, "measured")), (overlay, OVER, None)):
+            for res, style, tag in ((result, MAIN, main_tag), (overlay, OVER, over_tag)):
                 if res is None:
                     continue
-                tag = tag or _label(res, "overlay")
                 s, amp, lag, _ = _curve(res, p, a, order, compensated)
                 ax[0, j].plot(s, amp, color=colour, label=f"{a} {tag}", **style)
                 ax[1, j].plot(s, lag, color=colour, **style)
@@ -75,6 +94,7 @@ def plot_bode(result, *, overlay=None, order: float = 1.0, compensated=None, mar
         ax[0, j].set_ylabel("amplitude (0-pk) [µm]")
         ax[1, j].set_ylabel("phase lag [deg]")
         ax[1, j].set_xlabel("speed [r/min]")
+        ax[1, j].xaxis.set_major_locator(MaxNLocator(6))
         for k in range(2):
             ax[k, j].grid(alpha=0.3)
     handles, labels = ax[0, 0].get_legend_handles_labels()
@@ -124,10 +144,12 @@ def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, la
                 if res is None:
                     continue
                 s, amp, lag, _ = _curve(res, p, a, order, compensated)
-                axp.plot(np.radians(lag), amp, color=POLAR_COLOURS[key], label=_label(res, key), **style)
+                tag = _label(res, key) + (" (dashed)" if key == "overlay" and _label(res, key) == _label(result, "main") else "")
+                axp.plot(np.radians(lag), amp, color=POLAR_COLOURS[key], label=tag, **style)
                 if key == "main" and s.size:
                     for target in np.linspace(s[0], s[-1], labels):
-                        k = int(np.argmin(np.abs(s - target)))
+                        k = int(np.nanargmin(np.where(np.isfinite(lag), np.abs(s - target), np.nan))) \
+                            if np.isfinite(lag).any() else 0
                         axp.plot(np.radians(lag[k]), amp[k], "o", ms=3, color="0.2")
                         axp.annotate(f"{s[k]:.0f}", (np.radians(lag[k]), amp[k]), fontsize=6,
                                      xytext=(3, 3), textcoords="offset points")
@@ -223,9 +245,16 @@ def plot_centreline(result, *, overlay=None, zoom: bool = True):
                 a.set_title(f"{p} plane (sensor), clearance view", fontsize=9)
             else:
                 a.set_title(f"{p} plane, zoomed", fontsize=9)
-            a.axhline(0, color="0.8", lw=0.5, zorder=0)
-            a.axvline(0, color="0.8", lw=0.5, zorder=0)
-            a.set_aspect("equal", adjustable="datalim")
+            if r == 0:
+                a.axhline(0, color="0.8", lw=0.5, zorder=0)
+                a.axvline(0, color="0.8", lw=0.5, zorder=0)
+            else:  # the zoom frames the measured path itself
+                pos = result.track["mean_position"].sel(plane=p) * UM
+                x, y = pos.sel(axis="x").values, pos.sel(axis="y").values
+                half = 0.6 * max(np.ptp(x), np.ptp(y), 1e-3)
+                a.set_xlim(0.5 * (x.min() + x.max()) - half, 0.5 * (x.min() + x.max()) + half)
+                a.set_ylim(0.5 * (y.min() + y.max()) - half, 0.5 * (y.min() + y.max()) + half)
+            a.set_aspect("equal", adjustable="box" if r else "datalim")
             a.set_xlabel("x [µm]")
             a.set_ylabel("y [µm]")
             a.grid(alpha=0.3)
