@@ -64,6 +64,7 @@ import numpy as np
 import xarray as xr
 
 from amb_validate._atomic import write_netcdf_atomic
+from amb_validate.compare import _json_safe  # the one NaN -> null JSON helper
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
 from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
@@ -605,18 +606,6 @@ class RunupResult:
 
 def _fmt(v, spec):
     return "-" if v is None or not math.isfinite(v) else format(v, spec)
-
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 # ------------------------------------------------------------------------------------------------

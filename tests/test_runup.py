@@ -99,17 +99,22 @@ def test_half_power_af_of_a_one_mode_response_is_one_over_two_zeta(zeta):
     assert ref["speed_phase_rpm"] == pytest.approx(10000, rel=1e-4)  # lag = 90° exactly at ω_n
 
 
+def _simulated_run_up(params, rpm0, rpm1, duration):
+    """The kernels through a ramp from the periodic steady state at rpm0, analysed (no waterfall, β = 0)."""
+    prof = SpeedProfile.ramp(rpm0, rpm1, 0.0, duration)
+    t = np.arange(int(duration * FS) + 1) / FS
+    y_static, y_hat = fr.linear_steady_state(params, float(prof.speed(0.0)))
+    run = simulate(params, speed_profile=prof, t_out=t, y0=y_static + y_hat.real, blocks=False)
+    return runup(run.to_dataset(), waterfall_lines=0, unbalance_angle_deg=0.0)
+
+
 def test_simulated_run_up_reads_the_closed_form_critical_speed_and_af():
     """A slow simulated run-up (kernels, 8 000 → 14 000 r/min in 8 s) of the lightly damped variant
     (kd / 10) against the closed forms: N_c within 1 % of the eigenvalue crossing (10 919 r/min), AF
     within 5 % of 1/(2ζ) = 8.73 and of the steady response's half-power AF."""
     light = load_params().replace(amb__kd=load_params().amb.kd * 0.1)
     first = critical_speeds(light, 2600, 30000)[0]
-    prof = SpeedProfile.ramp(8000, 14000, 0.0, 8.0)
-    t = np.arange(int(8.0 * FS) + 1) / FS
-    y_static, y_hat = fr.linear_steady_state(light, float(prof.speed(0.0)))
-    run = simulate(light, speed_profile=prof, t_out=t, y0=y_static + y_hat.real, blocks=False)
-    res = runup(run.to_dataset(), waterfall_lines=0, unbalance_angle_deg=0.0)
+    res = _simulated_run_up(light, 8000, 14000, 8.0)
     left_x = res.summary("left", "x")
     (peak,) = [c for c in left_x if c["method"] == "1X peak"]
     assert peak["speed_peak_rpm"] == pytest.approx(first.speed_rpm, rel=0.01)
@@ -125,11 +130,7 @@ def test_paper_model_has_no_peak_and_the_phase_reads_the_critical_speed():
     (β = 0), the lag passes 90° at the eigenvalue crossing 11 434 r/min (within 0.5 %)."""
     params = load_params()
     first = critical_speeds(params, 2000, 30000)[0]
-    prof = SpeedProfile.ramp(3000, 16000, 0.0, 2.0)
-    t = np.arange(int(2.0 * FS) + 1) / FS
-    y_static, y_hat = fr.linear_steady_state(params, float(prof.speed(0.0)))
-    run = simulate(params, speed_profile=prof, t_out=t, y0=y_static + y_hat.real, blocks=False)
-    res = runup(run.to_dataset(), waterfall_lines=0, unbalance_angle_deg=0.0)
+    res = _simulated_run_up(params, 3000, 16000, 2.0)
     for c in res.critical_speeds:
         assert c["method"] == "phase only" and math.isnan(c["amplification_factor"])
         assert c["speed_phase_rpm"] == pytest.approx(first.speed_rpm, rel=0.005)

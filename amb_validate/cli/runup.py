@@ -183,7 +183,7 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
                                     protected=input_paths(provenance), markers=markers)
             bar.update(1)
     if as_json:
-        from amb_validate.runup import _json_safe
+        from amb_validate.compare import _json_safe
 
         click.echo(json.dumps(_json_safe(document), indent=1, allow_nan=False))
         return

@@ -80,7 +80,7 @@ class SpeedProfile:
     @classmethod
     def constant(cls, rpm: float) -> "SpeedProfile":
         """A constant speed ``rpm`` [r/min] (> 0)."""
-        rpm = _positive("rpm", rpm)
+        rpm = _speed("rpm", rpm, zero_ok=False)
         return cls([0.0], [rpm_to_omega(rpm)], kind="constant")
 
     @classmethod
@@ -89,7 +89,7 @@ class SpeedProfile:
 
         ``rpm0 < rpm1`` is a run-up, ``rpm0 > rpm1`` a coast-down.
         """
-        rpm0, rpm1 = _nonnegative("rpm0", rpm0), _nonnegative("rpm1", rpm1)
+        rpm0, rpm1 = _speed("rpm0", rpm0, zero_ok=True), _speed("rpm1", rpm1, zero_ok=True)
         t0, t1 = float(t0), float(t1)
         if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
             raise ParameterError(f"speed ramp: need finite times t0 < t1, got t0 = {t0!r} s, t1 = {t1!r} s")
@@ -231,21 +231,13 @@ class SpeedProfile:
                 f"{self.time[0]:.6g} -> {self.time[-1]:.6g} s, {rpm.min():.6g}..{rpm.max():.6g} r/min)")
 
 
-def _positive(name, value) -> float:
+def _speed(name, value, *, zero_ok: bool) -> float:
+    """``value`` as a speed [r/min]: finite and > 0 (>= 0 with ``zero_ok``), else ParameterError."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise ParameterError(f"speed profile: {name} must be a positive speed [r/min], got {value!r}")
-    return v
-
-
-def _nonnegative(name, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0):
-        raise ParameterError(f"speed profile: {name} must be a speed >= 0 [r/min], got {value!r}")
+    if not (math.isfinite(v) and (v >= 0 if zero_ok else v > 0)):
+        need = "a speed >= 0" if zero_ok else "a positive speed"
+        raise ParameterError(f"speed profile: {name} must be {need} [r/min], got {value!r}")
     return v
