@@ -289,9 +289,15 @@ def test_run_up_compared_with_a_constant_speed_simulation_warns():
     import warnings
 
     meas = _ramp_record(10090, 13935)
-    with pytest.warns(DataQualityWarning, match=r"varies from 10[0-9]{3}.* to 13[0-9]{3}.*constant 12012(\.[0-9])? r/min"):
-        compare(meas, make_record(kind="simulated", t_end=0.2, rpm=0.5 * (10090 + 13935)))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*differs from the measured")  # the window's mean differs too
+        _check_run_up_warning(meas)
     with warnings.catch_warnings():
         warnings.simplefilter("error", DataQualityWarning)
         compare(meas, _ramp_record(10090, 13935, kind="simulated", profile_attr=True))
         compare(make_record(), make_record(kind="simulated"))
+
+
+def _check_run_up_warning(meas):
+    with pytest.warns(DataQualityWarning, match=r"varies from 10[0-9]{3}.* to 13[0-9]{3}.*constant 12012(\.[0-9])? r/min"):
+        compare(meas, make_record(kind="simulated", t_end=0.2, rpm=0.5 * (10090 + 13935)))
