@@ -173,3 +173,12 @@ def test_records_without_keyphasor_are_refused():
                     coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]}, attrs={"speed_rpm": 6000.0})
     with pytest.raises(InputError, match="keyphasor"):
         runup(ds)
+
+
+def test_coast_down_is_tracked_and_named_as_such():
+    """A coast-down (9 000 -> 3 000 r/min): points in time order with falling speeds, the same exact orders."""
+    _t, _phi, ds = _orders_record(SpeedProfile.ramp(9000, 3000, 0.0, 1.0), 1.0)
+    res = runup(ds, waterfall_lines=0)
+    assert res.info["direction"] == "coast-down" and "coast-down" in repr(res)
+    assert np.all(np.diff(res.track["speed_rpm"].values) < 0)
+    np.testing.assert_allclose(res.track["amplitude"].sel(order=1.0, plane="right", axis="y"), 3e-6, rtol=1e-9)
