@@ -165,7 +165,8 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
             ds = make_record(1.1, kind="simulated", t_end=self.t_out.size / 10000.0, angle0=0.0)
             return ds.assign(rotor_angle=("time", phi)).assign_coords(time=self.time)
 
-    def fake_simulate(params, *, rpm, t_out, blocks):
+    def fake_simulate(params, *, rpm, t_out, blocks, speed_profile=None):
+        assert speed_profile is None  # a steady recording is simulated at constant speed
         seen.update(rpm=rpm, t_out=t_out, blocks=blocks)
         stub = Stub(t_out)
         stub.time = t_out
