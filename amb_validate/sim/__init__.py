@@ -3,14 +3,16 @@
 from amb_validate.sim.simulate import (
     BatchResult,
     SimulationResult,
+    SolverSettings,
     advance_states,
     option_codes,
     pack_params,
     simulate,
     simulate_batch,
     simulate_matched,
+    solver_settings,
     tolerance_vectors,
 )
 
 __all__ = ["simulate", "simulate_matched", "simulate_batch", "advance_states", "SimulationResult", "BatchResult",
-           "pack_params", "option_codes", "tolerance_vectors"]
+           "pack_params", "option_codes", "tolerance_vectors", "SolverSettings", "solver_settings"]

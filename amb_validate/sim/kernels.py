@@ -79,7 +79,19 @@ index  name         meaning [unit]
 
 Option codes (``opts``, int64): see the ``O_*`` indices below; ``O_ROTOR_FIXED = 1`` holds the rotor
 at its initial state (its derivatives are zero): a fixed wall for the blocks, a verification
-configuration only (one block dropped on a fixed wall), not a model option.
+configuration only (one block dropped on a fixed wall), not a model option.  ``O_EVENTS`` and
+``O_ERROR_NORM`` switch the DOPRI5 stepper to what a plain variable-step code does (no contact-event
+location; MATLAB ode45's max-norm error test); zero keeps the default stepper described above.
+
+Fixed-step classic Runge–Kutta
+------------------------------
+:func:`integrate_rk4` is the textbook 4th-order Runge–Kutta method with a constant step h (4 right-hand
+sides per step, no error control, no event location): the reference for "a fourth-order Runge–Kutta"
+run at a step chosen by hand.  Samples between step ends come from the cubic Hermite interpolant of the
+step (values and derivatives at both ends; exact at the ends, O(h⁴) inside, the order of the method);
+impacts are logged when δ changes sign between step ends.  With the blocks pinned the linearised contact
+is a ~70 kHz oscillator and explicit RK4 is stable only for h·ω_c < 2√2 (≈ 6 µs): above it the
+contact oscillation grows until the block leaves the wall (a numerical rattle).
 """
 
 from __future__ import annotations
@@ -103,7 +115,15 @@ def n_params(n_blocks: int) -> int:
 
 # ---- option codes ---------------------------------------------------------------------------------
 O_LAW, O_SENSING, O_HOLES_ROTATE, O_BLOCK_GRAVITY, O_REACTION, O_NBLOCKS, O_ROTOR_FIXED = range(7)
-N_OPTS = 7
+# solver switches of integrate_core (zero = today's behaviour, so np.zeros(N_OPTS) keeps it):
+# O_EVENTS: EVENTS_ON locates contact onsets/separations and limits the first contact step;
+#   EVENTS_OFF steps over the contact kinks as a plain DOPRI5 code does (impacts logged at step ends).
+# O_ERROR_NORM: NORM_RMS, scale atol_i + rtol_i·max(|y_i|, |y_new,i|), RMS over components (Hairer,
+#   scipy); NORM_MAX, scale max(atol_i, rtol_i·max(|y_i|, |y_new,i|)), max over components (MATLAB ode45).
+O_EVENTS, O_ERROR_NORM = 7, 8
+N_OPTS = 9
+EVENTS_ON, EVENTS_OFF = 0, 1
+NORM_RMS, NORM_MAX = 0, 1
 LAW_STIFFNESS_DAMPING, LAW_DYNAMIC_STIFFNESS, LAW_PID, LAW_PID_NONLINEAR = 0, 1, 2, 3
 LAW_CODES = {"stiffness_damping": 0, "dynamic_stiffness": 1, "pid": 2, "pid_nonlinear": 3}
 SENSING_CODES = {"sensor": 0, "bearing": 1}
@@ -471,6 +491,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     t = t0
     t_end = t1
     kstop = 1
+    nb_ev = nb if opts[O_EVENTS] == EVENTS_ON else 0  # blocks watched by the event logic
+    max_norm = opts[O_ERROR_NORM] == NORM_MAX
 
     for i in range(n):
         if not math.isfinite(y[i]):
@@ -580,6 +602,11 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             if not math.isfinite(ynew[i]) or not math.isfinite(k7[i]):
                 bad = i
                 break
+            if max_norm:
+                sc = max(atol_vec[i], rtol_vec[i] * max(abs(y[i]), abs(ynew[i])))
+                e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
+                err = max(err, e * e)
+                continue
             sc = atol_vec[i] + rtol_vec[i] * max(abs(y[i]), abs(ynew[i]))
             e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
             err += e * e
@@ -596,7 +623,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 return NONFINITE
             last_rejected = True
             continue
-        err = math.sqrt(err / n)
+        err = math.sqrt(err) if max_norm else math.sqrt(err / n)
         if err > 1.0:
             stats[S_REJECTED] += 1
             last_rejected = True
@@ -605,7 +632,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             # onset estimated on this step's interpolant instead of shrinking blindly
             theta_on = 2.0
             t_contact = np.inf
-            for kb in range(nb):
+            for kb in range(nb_ev):
                 if d_old[kb] <= 0.0 and work[kb] > 0.0:
                     if theta_on > 1.0:
                         _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7)
@@ -642,7 +669,16 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             free[kb] = d_old[kb] <= 0.0
             if free[kb]:
                 any_free = True
-        if any_free:
+        if any_free and nb_ev == 0:
+            # no event location: an onset is only seen as a sign change of δ between the step ends
+            # (its time, for the impact log only, is the root on the interpolant)
+            for kb in range(nb):
+                if free[kb] and d_new[kb] > 0.0:
+                    tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp)
+                    if tr < theta_first:
+                        theta_first = tr
+                        block_first = kb
+        elif any_free:
             for kb in range(nb):
                 if not free[kb]:
                     continue
@@ -668,7 +704,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                         theta_cut = tcut
                 elif stage_max[kb] > ev_tol:
                     guard = True
-        for kb in range(nb):
+        for kb in range(nb_ev):
             if not free[kb] and d_new[kb] <= 0.0:
                 tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, -d_old[kb], 1.0, -d_new[kb], ytmp, -1.0)
                 if tr < theta_ev:
@@ -726,7 +762,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                     if d_new[kb] <= 0.0:
                         continue
                     tr, _tc = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, d_old[kb], 1.0, d_new[kb], ytmp)
-                if d_new[kb] > 0.0:
+                if d_new[kb] > 0.0 and nb_ev > 0:
                     t_contact = min(t_contact, contact_time_estimate(t_new, ynew, p, opts, work, kb))
                 nimp = int(stats[S_NIMPACTS])
                 if nimp < cap:
@@ -870,3 +906,185 @@ def rhs_once(t, y, p, opts):
     work = prepare_work(p, opts)
     rhs(t, y, p, opts, dydt, work)
     return dydt
+
+
+# ---------------------------------------------------------------------------------------------------
+# Classic fixed-step Runge–Kutta (RK4): the study's "fourth order Runge–Kutta" at a hand-chosen step
+# ---------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite(n, theta, h, y, f, ynew, fnew, out):
+    """Cubic Hermite interpolant at θ ∈ [0, 1] of a step of size h from (y, f) to (ynew, fnew)."""
+    t2 = theta * theta
+    t3 = t2 * theta
+    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+    h10 = t3 - 2.0 * t2 + theta
+    h01 = -2.0 * t3 + 3.0 * t2
+    h11 = t3 - t2
+    for i in range(n):
+        out[i] = h00 * y[i] + h10 * h * f[i] + h01 * ynew[i] + h11 * h * fnew[i]
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_step_count(t0, t1, h):
+    """Number of RK4 steps from t0 to t1 at step h (the last may be shorter than h)."""
+    return max(1, int(math.ceil((t1 - t0) / h - 1e-9)))
+
+
+@njit(cache=True, error_model="numpy")
+def integrate_rk4(y0, p, opts, t0, t1, h, i0, i1, t_out, store_idx, y_store, imp_time, imp_block, imp_peak,
+                  open_imp, stats, y_end):
+    """Steps i0 … i1 − 1 of the classic RK4 method on the grid t_i = t0 + i·h, t_N = t1.
+
+    The grid has N = rk4_step_count(t0, t1, h) steps; step i goes from t_i to t_{i+1} (computed as
+    t0 + i·h, no drift); the last one (i = N − 1) ends at t1, shortened when (t1 − t0)/h is not a whole
+    number (within 1e-9).  Running [0, N) at once or in pieces [i0, i1) gives bit-identical results.
+    No error control and no event location.
+
+    Parameters
+    ----------
+    y0 : (n,) state at t_{i0};  p : packed parameters;  opts : option codes (O_EVENTS and O_ERROR_NORM
+        are ignored)
+    t0, t1 : start and end of the whole run [s];  h : step [s] (> 0);  i0, i1 : the steps to take
+    t_out : (m,) increasing sample times in [t_{i0}, t_{i1}] [s]: t_{i0} gets y0, others the cubic
+        Hermite interpolant of the step containing them (the step-end value when they fall on one)
+    store_idx, y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end : as in
+        :func:`integrate_core`.  Impacts: a record opens when δ_k turns positive between two step ends
+        (onset time interpolated linearly in δ), its peak is F_n at the step ends, it closes when δ_k ≤ 0.
+
+    Returns
+    -------
+    int  status code: OK, NONFINITE (stats[S_TFAIL] = time, stats[S_WHERE] = state index) or
+         MAGNET_CONTACT (stats[S_WHERE] = axis), as :func:`integrate_core`.
+    """
+    n = y0.shape[0]
+    nb = opts[O_NBLOCKS]
+    m_out = t_out.shape[0]
+    cap = imp_time.shape[0]
+    work = prepare_work(p, opts)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    fnew = np.empty(n)
+    y = y0.copy()
+    yt = np.empty(n)
+    ynew = np.empty(n)
+    ytmp = np.empty(n)
+    d_old = np.empty(nb)
+    stats[S_H] = h
+    n_steps = rk4_step_count(t0, t1, h)
+    ta = t1 if i0 >= n_steps else t0 + i0 * h
+    for i in range(n):
+        if not math.isfinite(y[i]):
+            stats[S_TFAIL] = ta
+            stats[S_WHERE] = i
+            return NONFINITE
+    rhs(ta, y, p, opts, k1, work)
+    stats[S_NFEV] += 1
+    for kb in range(nb):
+        d_old[kb] = work[kb]
+    iout = 0
+    while iout < m_out and t_out[iout] <= ta:
+        for j in range(store_idx.shape[0]):
+            y_store[iout, j] = y[store_idx[j]]
+        iout += 1
+    for istep in range(i0, min(i1, n_steps)):
+        t = t0 + istep * h
+        t_new = t1 if istep == n_steps - 1 else t0 + (istep + 1) * h
+        hs = t_new - t
+        magnet = 0.0
+        for i in range(n):
+            yt[i] = y[i] + 0.5 * hs * k1[i]
+        rhs(t + 0.5 * hs, yt, p, opts, k2, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for i in range(n):
+            yt[i] = y[i] + 0.5 * hs * k2[i]
+        rhs(t + 0.5 * hs, yt, p, opts, k3, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for i in range(n):
+            yt[i] = y[i] + hs * k3[i]
+        rhs(t_new, yt, p, opts, k4, work)
+        magnet = max(magnet, work[2 * nb + 4])
+        for i in range(n):
+            ynew[i] = y[i] + hs / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        rhs(t_new, ynew, p, opts, fnew, work)  # the next step's first stage
+        magnet = max(magnet, work[2 * nb + 4])
+        stats[S_NFEV] += 4
+        bad = -1
+        for i in range(n):
+            if not (math.isfinite(ynew[i]) and math.isfinite(fnew[i])):
+                bad = i
+                break
+        if bad >= 0 or magnet > 0.0:
+            stats[S_TFAIL] = t
+            if magnet > 0.0:
+                stats[S_WHERE] = magnet - 1.0
+                return MAGNET_CONTACT
+            stats[S_WHERE] = bad
+            return NONFINITE
+        while iout < m_out and t_out[iout] <= t_new:
+            if t_out[iout] >= t_new - 1e-9 * hs:
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ynew[store_idx[j]]
+            else:
+                _hermite(n, (t_out[iout] - t) / hs, hs, y, k1, ynew, fnew, ytmp)
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ytmp[store_idx[j]]
+            iout += 1
+        for kb in range(nb):
+            d_new = work[kb]
+            if open_imp[kb] >= 0:
+                rec = open_imp[kb]
+                imp_peak[rec] = max(imp_peak[rec], work[nb + kb])
+                if d_new <= 0.0:
+                    open_imp[kb] = -1
+            elif d_old[kb] <= 0.0 and d_new > 0.0:
+                nimp = int(stats[S_NIMPACTS])
+                if nimp < cap:
+                    imp_time[nimp] = t + hs * d_old[kb] / (d_old[kb] - d_new)
+                    imp_block[nimp] = kb
+                    imp_peak[nimp] = work[nb + kb]
+                    stats[S_NIMPACTS] += 1
+                    open_imp[kb] = nimp
+                else:
+                    stats[S_DROPPED] += 1
+            d_old[kb] = d_new
+        for i in range(n):
+            y[i] = ynew[i]
+            k1[i] = fnew[i]
+        stats[S_STEPS] += 1
+    for i in range(n):
+        y_end[i] = y[i]
+    return OK
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def integrate_rk4_batch(y0, p, opts, t0, h, t_out, store_idx, max_impacts):
+    """Many RK4 trajectories in parallel (``prange``): y0[n_batch, n_state], p[n_batch, n_par], from t0 to
+    t_out[-1] at the constant step h [s].
+
+    Returns (status[n_batch], y_store[n_batch, n_t, n_store], stats[n_batch, N_STATS],
+    imp_time[n_batch, max_impacts], imp_block, imp_peak), as :func:`integrate_batch`.
+    """
+    nbatch = y0.shape[0]
+    n = y0.shape[1]
+    nb = opts[O_NBLOCKS]
+    m = t_out.shape[0]
+    y_store = np.zeros((nbatch, m, store_idx.shape[0]))
+    stats = np.zeros((nbatch, N_STATS))
+    status = np.zeros(nbatch, np.int64)
+    imp_time = np.zeros((nbatch, max_impacts))
+    imp_block = np.zeros((nbatch, max_impacts), np.int64)
+    imp_peak = np.zeros((nbatch, max_impacts))
+    for b in prange(nbatch):
+        open_imp = -np.ones(nb, np.int64)
+        y_end = np.zeros(n)
+        st = np.zeros(N_STATS)
+        status[b] = integrate_rk4(y0[b], p[b], opts, t0, t_out[m - 1], h, 0, rk4_step_count(t0, t_out[m - 1], h),
+                                  t_out, store_idx, y_store[b], imp_time[b], imp_block[b], imp_peak[b],
+                                  open_imp, st, y_end)
+        for i in range(N_STATS):
+            stats[b, i] = st[i]
+    return status, y_store, stats, imp_time, imp_block, imp_peak

@@ -95,10 +95,13 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True) -> np.ndar
     return p
 
 
-def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = False) -> np.ndarray:
+def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = False, events: bool = True,
+                 error_norm: str = "rms") -> np.ndarray:
     """Integer option codes for the kernels (indices ``O_*`` of :mod:`amb_validate.sim.kernels`).
 
     ``rotor_fixed`` holds the rotor at its initial state (a verification configuration, not a model option).
+    ``events`` (contact-event location of the DOPRI5 stepper) and ``error_norm`` ("rms" or "max", the
+    norm of its error test) are solver switches; the defaults are the project's stepper.
     """
     o = np.zeros(K.N_OPTS, dtype=np.int64)
     o[K.O_LAW] = K.LAW_CODES[options.amb_force_law]
@@ -108,11 +111,95 @@ def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = Fa
     o[K.O_REACTION] = K.REACTION_CODES[options.reaction_sign]
     o[K.O_NBLOCKS] = n_blocks
     o[K.O_ROTOR_FIXED] = int(rotor_fixed)
+    o[K.O_EVENTS] = K.EVENTS_ON if events else K.EVENTS_OFF
+    o[K.O_ERROR_NORM] = {"rms": K.NORM_RMS, "max": K.NORM_MAX}[error_norm]
     return o
 
 
-def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float, atol: float):
+SOLVERS = ("dopri5", "rk4")
+TOLERANCE_SCALINGS = ("scaled", "uniform", "ode45")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How a run is integrated (checked by :func:`solver_settings`).
+
+    method : "dopri5" (variable step, error control) or "rk4" (classic Runge–Kutta, constant ``step``)
+    step : the RK4 step [s] (None for DOPRI5)
+    tolerance_scaling : DOPRI5 only — "scaled" (the project's per-component tolerances,
+        :func:`tolerance_vectors`), "uniform" (the same rtol and atol for every state component in its SI
+        unit, RMS error norm as in Hairer's DOPRI5 and scipy's RK45) or "ode45" (uniform, with MATLAB
+        ode45's test |err_i| <= max(atol, rtol·|y_i|) for every component, i.e. the max norm)
+    events : DOPRI5 only — locate contact onsets and separations (False: step over the contact kinks)
+    """
+
+    method: str = "dopri5"
+    step: float | None = None
+    tolerance_scaling: str = "scaled"
+    events: bool = True
+
+    @property
+    def error_norm(self) -> str:
+        return "max" if self.tolerance_scaling == "ode45" else "rms"
+
+    def describe(self) -> str:
+        if self.method == "rk4":
+            return f"classic Runge-Kutta 4, fixed step {self.step:.6g} s, cubic Hermite output (amb_validate.sim.kernels)"
+        text = "Dormand-Prince 5(4), dense output"
+        text += ", contact event location" if self.events else ", no contact event location"
+        if self.tolerance_scaling != "scaled":
+            text += f", {self.tolerance_scaling} tolerances"
+        return text + " (amb_validate.sim.kernels)"
+
+
+def solver_settings(solver: str = "dopri5", *, step=None, tolerance_scaling: str = "scaled", events=None,
+                    span: float | None = None, max_steps: int | None = None) -> SolverSettings:
+    """Check a combination of solver arguments and return it as :class:`SolverSettings`.
+
+    ``span`` [s] (the simulated time) and ``max_steps`` bound the RK4 step count up front.
+
+    Raises
+    ------
+    ParameterError  unknown solver or scaling, a step without ``solver="rk4"`` (or rk4 without one), a
+        step that is not a positive finite time, tolerance options or events with rk4
+    """
+    if solver not in SOLVERS:
+        raise ParameterError(f"unknown solver {solver!r}; choose from {', '.join(SOLVERS)}")
+    if tolerance_scaling not in TOLERANCE_SCALINGS:
+        raise ParameterError(f"unknown tolerance_scaling {tolerance_scaling!r}; choose from {', '.join(TOLERANCE_SCALINGS)}")
+    if solver == "dopri5":
+        if step is not None:
+            raise ParameterError("step= is the fixed step of solver='rk4'; DOPRI5 chooses its own steps from rtol, atol")
+        return SolverSettings("dopri5", None, tolerance_scaling, True if events is None else bool(events))
+    if step is None:
+        raise ParameterError("solver='rk4' needs step= (the fixed step [s], e.g. 1e-6)")
+    if tolerance_scaling != "scaled":
+        raise ParameterError("tolerance_scaling applies to solver='dopri5'; rk4 has a fixed step and no tolerances")
+    if events:
+        raise ParameterError("solver='rk4' has no contact-event location (impacts are seen between step ends); "
+                             "leave events unset")
+    try:
+        h = float(step)
+    except (TypeError, ValueError):
+        raise ParameterError(f"step must be a time [s], got {step!r}") from None
+    if not (math.isfinite(h) and h > 0.0):
+        raise ParameterError(f"step must be a positive time [s], got {step!r}")
+    if span is not None:
+        if h > span:
+            raise ParameterError(f"step {h:g} s is longer than the simulated time {span:g} s")
+        if max_steps is not None and span / h > max_steps:
+            raise ParameterError(f"step {h:g} s needs {span / h:.3g} steps over {span:g} s, more than "
+                                 f"max_steps = {max_steps}; use a longer step or raise max_steps")
+    return SolverSettings("rk4", h, "scaled", False)
+
+
+def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float, atol: float,
+                      scaling: str = "scaled"):
     """Per-component (rtol, atol) vectors of the step-size control.
+
+    ``scaling="uniform"`` (or ``"ode45"``): every component gets the same ``rtol`` and ``atol``, atol in
+    the component's own SI unit (m, rad, m/s, rad/s, m s) — what a plain ``AbsTol`` means in MATLAB or
+    scipy.  ``scaling="scaled"`` (the default) scales them per component as follows.
 
     ``atol`` is a length [m].  Rotor: angles get atol/L_c [rad], velocities atol·ω_ref [m/s] (ω_ref =
     max(ω, 2π·10 Hz)), PID integrals atol/ω_ref [m s]; all with the relative part rtol.  Blocks: their
@@ -124,6 +211,10 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
     """
     check_tolerances(rtol, atol)
     layout = state_layout(params, blocks=blocks)
+    if scaling in ("uniform", "ode45"):
+        return np.full(layout.n_state, float(rtol)), np.full(layout.n_state, float(atol))
+    if scaling != "scaled":
+        raise ParameterError(f"unknown tolerance scaling {scaling!r}; choose from {', '.join(TOLERANCE_SCALINGS)}")
     w_ref = max(omega, 2 * math.pi * 10.0)
     lc = params.rotor.sensor_half_span
     a = np.empty(layout.n_state)
@@ -205,6 +296,7 @@ class SimulationResult:
     stats : solver statistics (steps, rejected_steps, rhs_evaluations, event_cuts, impacts, wall_time [s]);
         the first run in a process also pays for loading (or, with an empty cache, compiling) the kernels
     impact_time [s], impact_block, impact_peak_force [N] : the impact log
+    solver : :class:`SolverSettings` (method, RK4 step, tolerance scaling, event location)
     outputs : names of the outputs put into :meth:`to_dataset`
     """
 
@@ -220,6 +312,7 @@ class SimulationResult:
     outputs: tuple = DEFAULT_OUTPUTS
     sample_rate: float = DEFAULT_SAMPLE_RATE
     tolerances: dict = field(default_factory=dict)
+    solver: SolverSettings = field(default_factory=SolverSettings)
 
     @property
     def displacement(self) -> np.ndarray:
@@ -279,7 +372,11 @@ class SimulationResult:
             "params_file": self.params.source_file,
             "params_sha256": self.params.source_sha256,
             "options": json.dumps(opts, sort_keys=True),
-            "solver": "Dormand-Prince 5(4), dense output, contact event location (amb_validate.sim.kernels)",
+            "solver": self.solver.describe(),
+            "solver_method": self.solver.method,
+            "solver_step": float(self.solver.step) if self.solver.step is not None else float("nan"),
+            "solver_tolerance_scaling": self.solver.tolerance_scaling,
+            "solver_events": int(self.solver.events),
             "solver_rtol": float(self.tolerances.get("rtol", float("nan"))),
             "solver_atol": float(self.tolerances.get("atol", float("nan"))),
             "solver_steps": int(self.stats["steps"]),
@@ -320,11 +417,14 @@ def _stats_dict(stats, wall) -> dict:
 
 
 def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_impacts, progress,
-                t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS):
+                t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS, solver: SolverSettings | None = None):
+    solver = SolverSettings() if solver is None else solver
     layout = state_layout(params, blocks=blocks)
     p = pack_params(params, omega=omega, blocks=blocks)
-    opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed)
-    rv, av = tolerance_vectors(params, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
+    opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed, events=solver.events,
+                        error_norm=solver.error_norm)
+    rv, av = tolerance_vectors(params, omega=omega, blocks=blocks, rtol=rtol, atol=atol,
+                               scaling=solver.tolerance_scaling)
     n = layout.n_state
     store_idx = np.arange(n, dtype=np.int64)
     states = np.zeros((len(t_out), n))
@@ -343,6 +443,13 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
     n_chunks = max(1, int(math.ceil((t1 - t0) / chunk_seconds - 1e-9)))
     bounds = t0 + np.arange(n_chunks + 1) * chunk_seconds
     bounds[-1] = t1
+    if solver.method == "rk4":
+        # chunks of whole steps on the run's grid t0 + i·h (bit-identical to one call over the run)
+        h = solver.step
+        n_rk4 = int(K.rk4_step_count(t0, t1, h))
+        per_chunk = max(1, int(round(chunk_seconds / h)))
+        steps = np.append(np.arange(0, n_rk4, per_chunk), n_rk4)
+        bounds = np.where(steps < n_rk4, t0 + steps * h, t1)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -353,12 +460,18 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
     if t_out[0] == t0:
         states[0] = y
     try:
-        for ta, tb in zip(bounds[:-1], bounds[1:]):
+        for c, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             a = int(np.searchsorted(t_out, ta, side="right"))
             b = int(np.searchsorted(t_out, tb, side="right"))
             seg = np.ascontiguousarray(t_out[a:b])
-            status = K.integrate_core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max, max_steps,
-                                      store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats, y_end)
+            if solver.method == "rk4":
+                status = K.integrate_rk4(y, p, opts, t0, t1, solver.step, int(steps[c]), int(steps[c + 1]), seg,
+                                         store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats,
+                                         y_end)
+            else:
+                status = K.integrate_core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max,
+                                          max_steps, store_idx, states[a:b], imp_time, imp_block, imp_peak,
+                                          open_imp, stats, y_end)
             raise_for_status(status, stats, params, blocks)
             y = y_end.copy()
             if bar is not None:
@@ -411,7 +524,8 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
              sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, outputs=DEFAULT_OUTPUTS,
              t_out=None, y0=None, max_steps: int = 10_000_000, max_impacts: int = 100_000,
-             progress: bool | None = None) -> SimulationResult:
+             progress: bool | None = None, solver: str = "dopri5", step: float | None = None,
+             tolerance_scaling: str = "scaled", events: bool | None = None) -> SimulationResult:
     """Simulate the rotor–AMB–block model.
 
     Parameters
@@ -430,11 +544,20 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     max_steps, max_impacts : step budget and impact-log capacity
     progress : bool, optional  tqdm bar between chunks of simulated time (shown once a run has taken 2 s);
         default: when stderr is a terminal.  Results do not depend on it.
+    solver : "dopri5" (default: variable-step Dormand–Prince 5(4) with error control) or "rk4" (classic
+        4th-order Runge–Kutta at the constant ``step``; rtol and atol are then unused)
+    step : float, optional  the RK4 step [s] (required with ``solver="rk4"``, refused otherwise).  With
+        the blocks pinned, explicit RK4 is stable only below ≈ 6 µs (the ~70 kHz contact).
+    tolerance_scaling : DOPRI5 only: "scaled" (default, :func:`tolerance_vectors`), "uniform" (the same
+        rtol and atol [SI unit of each component] for every state component, RMS error norm) or "ode45"
+        (uniform, MATLAB ode45's max-norm test |err_i| <= max(atol, rtol·|y_i|)); see :class:`SolverSettings`
+    events : bool, optional  DOPRI5 only: locate contact onsets/separations (default True); False steps
+        over the contact kinks as a plain variable-step code does
 
     Raises
     ------
     SolverError  step-size underflow, non-finite state, step budget exhausted, rotor touching the magnet
-    ParameterError  bad speed, duration, sample rate or options
+    ParameterError  bad speed, duration, sample rate, options or solver arguments (e.g. a step without rk4)
     """
     params, omega = _resolve(params, options, rpm)
     unknown = set(outputs) - set(OUTPUTS)
@@ -460,17 +583,20 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     n_state = state_layout(params, blocks=blocks).n_state
     if y0.shape != (n_state,):
         raise ParameterError(f"y0 has shape {y0.shape}, the state has {n_state} components")
+    settings = solver_settings(solver, step=step, tolerance_scaling=tolerance_scaling, events=events,
+                               span=float(t_out[-1] - t_start), max_steps=max_steps)
     if progress is None:
         import sys
 
         progress = sys.stderr.isatty()
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
                                                   max_steps=max_steps, max_impacts=max_impacts, progress=progress,
-                                                  t_start=t_start)
+                                                  t_start=t_start, solver=settings)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
                             stats=_stats_dict(stats, wall), impact_time=it, impact_block=ib, impact_peak_force=ip,
                             outputs=tuple(dict.fromkeys(("displacement",) + tuple(outputs))),
-                            sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol})
+                            sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol},
+                            solver=settings)
 
 
 def measured_speed_rpm(measured_ds) -> float:
@@ -516,6 +642,10 @@ class BatchResult:
     wall_time: float
     states: np.ndarray | None = None
     impacts: list | None = None
+    #: kernel status per run (0 = OK); with ``errors="keep"`` failed runs keep NaN displacements after
+    #: their failure and ``failures`` holds their messages (None for good runs)
+    status: np.ndarray | None = None
+    failures: list | None = None
 
     def to_dataset(self):
         """Dataset with dimensions (run, time, plane, axis)."""
@@ -532,7 +662,9 @@ class BatchResult:
 def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None = None, t_end: float | None = None,
                    sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, y0=None, t_out=None,
-                   keep_states: bool = False, max_steps: int = 10_000_000, max_impacts: int = 10_000) -> BatchResult:
+                   keep_states: bool = False, max_steps: int = 10_000_000, max_impacts: int = 10_000,
+                   solver: str = "dopri5", step: float | None = None, tolerance_scaling: str = "scaled",
+                   events: bool | None = None, errors: str = "raise") -> BatchResult:
     """Run many parameter sets in parallel (numba ``prange``), one call, no Python per trajectory step.
 
     Parameters
@@ -542,11 +674,19 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         All runs must share the options, ``blocks`` and the number of blocks.
     y0 : array (n_batch, n_state), optional  initial states (default: ``initial_state`` of each run)
     keep_states : also return the full states (n_batch, n_t, n_state)
+    solver, step, tolerance_scaling, events : as in :func:`simulate` (both solvers run in parallel);
+        each run equals the single :func:`simulate` call with the same arguments
+    errors : "raise" (default: the first failed run raises) or "keep" (failed runs are returned with
+        ``status`` ≠ 0, their message in ``failures`` and NaN displacement from the failure on; for
+        ensembles in which some members are expected to diverge, e.g. RK4 above its stability limit)
 
     Raises
     ------
     SolverError  naming the first failed run, its time and state component
+    ParameterError  bad solver arguments (see :func:`solver_settings`)
     """
+    if errors not in ("raise", "keep"):
+        raise ParameterError(f"errors must be 'raise' or 'keep', got {errors!r}")
     if isinstance(params_list, np.ndarray):
         if base is None:
             raise ParameterError("simulate_batch with packed parameter vectors needs base=Params")
@@ -572,16 +712,31 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
     if y0 is None:
         y0 = np.stack([initial_state(r, omega=float(pk[K.P_OMEGA]), blocks=blocks) for r, pk in zip(runs, packed)])
     y0 = np.ascontiguousarray(y0, dtype=float)
-    opts = option_codes(base.options, n_blocks=layout.n_blocks)
-    rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
+    settings = solver_settings(solver, step=step, tolerance_scaling=tolerance_scaling, events=events,
+                               span=float(t_out[-1] - t_start), max_steps=max_steps)
+    opts = option_codes(base.options, n_blocks=layout.n_blocks, events=settings.events,
+                        error_norm=settings.error_norm)
+    rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol,
+                               scaling=settings.tolerance_scaling)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
     start = _time.perf_counter()
-    status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av,
-                                                       0.0, float(t_out[-1] - t_start), max_steps, store_idx,
-                                                       max_impacts)
+    if settings.method == "rk4":
+        status, ys, stats, it, ib, ip = K.integrate_rk4_batch(y0, packed, opts, t_start, settings.step, t_out,
+                                                               store_idx, max_impacts)
+    else:
+        status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av,
+                                                           0.0, float(t_out[-1] - t_start), max_steps, store_idx,
+                                                           max_impacts)
     wall = _time.perf_counter() - start
+    failures = [None] * len(status)
     for i, st in enumerate(status):
-        raise_for_status(int(st), stats[i], base, blocks, prefix=f"batch run {i}: ")
+        try:
+            raise_for_status(int(st), stats[i], base, blocks, prefix=f"batch run {i}: ")
+        except SolverError as exc:
+            if errors == "raise":
+                raise
+            failures[i] = str(exc)
+            ys[i, t_out > stats[i, K.S_TFAIL]] = np.nan
     xc = ys[:, :, 0:4] @ planes_from_centre(base.rotor.sensor_half_span).T
     impacts = []
     for i in range(len(status)):
@@ -589,7 +744,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         impacts.append({"time": it[i, :n].copy(), "block": ib[i, :n].copy(), "peak_force": ip[i, :n].copy()})
     return BatchResult(time=t_out, displacement=xc.reshape(len(status), len(t_out), 2, 2),
                        stats=[_stats_dict(s, wall) for s in stats], wall_time=wall,
-                       states=ys if keep_states else None, impacts=impacts)
+                       states=ys if keep_states else None, impacts=impacts, status=status, failures=failures)
 
 
 def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: bool = True,
