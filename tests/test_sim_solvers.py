@@ -234,3 +234,81 @@ def test_solver_settings_defaults():
     assert (s.method, s.step, s.tolerance_scaling, s.events, s.error_norm) == ("dopri5", None, "scaled", True, "rms")
     assert solver_settings(tolerance_scaling="ode45").error_norm == "max"
     assert solver_settings("rk4", step=1e-6, events=False).events is False
+
+
+def _fixed_step(method, p, y0, h, n_steps):
+    """Run a method at the constant step h (DOPRI5/RKF45 with a huge atol: every step accepted, h = h_max)."""
+    packed = pack_params(p, omega=OMEGA, blocks=False)
+    opts = option_codes(p.options, n_blocks=0)
+    n = len(y0)
+    t_end = n_steps * h
+    t_out = np.arange(n_steps + 1) * h
+    t_out[-1] = t_end
+    idx = np.arange(n, dtype=np.int64)
+    stats, ys, y_end = np.zeros(K.N_STATS), np.zeros((len(t_out), n)), np.zeros(n)
+    log = (np.zeros(1), np.zeros(1, np.int64), np.zeros(1), -np.ones(0, np.int64))
+    if method == "rk4":
+        status = K.integrate_rk4(y0, packed, opts, 0.0, t_end, h, 0, n_steps, t_out, idx, ys, *log, stats, y_end)
+    else:
+        core = K.integrate_core if method == "dopri5" else K.integrate_rkf45
+        status = core(y0, packed, opts, 0.0, t_end, 0.0, t_out, np.zeros(n), np.full(n, 1e30), h, h, 10**6, idx,
+                      ys, *log, stats, y_end)
+    assert status == K.OK and stats[K.S_STEPS] == n_steps
+    return t_out, ys, packed
+
+
+def _stability_function(method, z):
+    w = 1j * z
+    r = 1 + w + w**2 / 2 + w**3 / 6 + w**4 / 24
+    if method == "dopri5":
+        r += w**5 / 120 + w**6 / 600
+    elif method == "rkf45":
+        r += w**5 / 104
+    return abs(r)
+
+
+@pytest.mark.parametrize("method", ["rk4", "dopri5", "rkf45"])
+@pytest.mark.parametrize("z", [0.5, 1.0, 1.5, 2.0])
+def test_undamped_energy_changes_by_the_stability_function_per_step(method, z):
+    """Eq. 6 spring (no damping), no forcing, pure translation: one mode ω = sqrt(2 K_d/m_r).  A step
+    of a Runge–Kutta method multiplies the mode by R(h·A), so the exact system's energy changes by
+    |R(iz)|² per step, z = h·ω: RK4 drains it, DOPRI5 (z ≳ 0.9) and Fehlberg's 4th-order solution pump
+    it (the mechanism by which loose steps inflate an undamped free vibration).  Closed form, 400 steps."""
+    p = load_params(options={"amb_force_law": "dynamic_stiffness"}).replace(
+        rotor__unbalance_eccentricity=0.0, rotor__gravity=(0.0, 0.0), rotor__initial_displacement=(1e-5, 0, 1e-5, 0))
+    y0 = initial_state(p, omega=OMEGA, blocks=False)
+    k2 = 2.0 * pack_params(p, omega=OMEGA, blocks=False)[K.P_KDYN]
+    w = math.sqrt(k2 / p.rotor.mass)
+    _t, ys, _p = _fixed_step(method, p, y0, z / w, 400)
+    energy = 0.5 * p.rotor.mass * ys[:, 4] ** 2 + 0.5 * k2 * ys[:, 0] ** 2
+    measured = math.log(energy[-1] / energy[0]) / (2 * 400)
+    assert measured == pytest.approx(math.log(_stability_function(method, z)), rel=1e-3)
+
+
+def test_rkf45_is_fourth_order_at_fixed_steps():
+    """Fehlberg's pair advancing the 4th-order solution: halving h divides the error by ≈ 16."""
+    p, y0 = _linear_free_vibration()
+    errors = []
+    for h in (40e-6, 20e-6, 10e-6):
+        t, ys, _ = _fixed_step("rkf45", p, y0, h, int(round(0.004 / h)))
+        exact = _expm_solution(p, y0, t[::int(round(4e-4 / h))])
+        got = ys[::int(round(4e-4 / h))]
+        errors.append(np.max(np.abs(got[:, :4] - exact[:, :4]) / np.abs(exact[:, :4]).max(axis=0)))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 14.0) & (ratios < 18.5)), (errors, ratios)
+
+
+def test_rkf45_converges_to_dopri5_and_batch_equals_single():
+    p = apply_reading(PARAMS, "paper_literal")
+    ref = simulate(p, t_end=0.02, rtol=1e-10, atol=1e-14)
+    r = simulate(p, t_end=0.02, solver="rkf45", rtol=1e-9, atol=1e-12, tolerance_scaling="ode45")
+    assert r.solver.method == "rkf45" and "Fehlberg" in r.to_dataset().attrs["solver"]
+    pp = np.ptp(ref.displacement[:, 0, 0])
+    assert np.max(np.abs(r.displacement - ref.displacement)) < 1e-6 * pp
+    b = simulate_batch([p, p], t_end=0.02, solver="rkf45", rtol=1e-4, atol=1e-7, tolerance_scaling="ode45")
+    s = simulate(p, t_end=0.02, solver="rkf45", rtol=1e-4, atol=1e-7, tolerance_scaling="ode45")
+    np.testing.assert_array_equal(b.displacement[0], s.displacement)
+    with pytest.raises(ParameterError, match="no contact-event location"):
+        simulate(p, t_end=0.01, solver="rkf45", events=True)
+    with pytest.raises(ParameterError, match="fixed step"):
+        simulate(p, t_end=0.01, solver="rkf45", step=1e-6)

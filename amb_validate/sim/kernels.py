@@ -1088,3 +1088,224 @@ def integrate_rk4_batch(y0, p, opts, t0, h, t_out, store_idx, max_impacts):
         for i in range(N_STATS):
             stats[b, i] = st[i]
     return status, y_store, stats, imp_time, imp_block, imp_peak
+
+
+# ---------------------------------------------------------------------------------------------------
+# Runge–Kutta–Fehlberg 4(5) advancing the 4th-order solution: "a variable time-step fourth order RK"
+# ---------------------------------------------------------------------------------------------------
+# Fehlberg's pair (Hairer, Nørsett & Wanner I, Table II.5.1).  The step is taken with the 4th-order
+# weights B4 and controlled by the difference to the 5th-order ones (no local extrapolation), as in
+# codes that advertise a "variable-step fourth-order Runge–Kutta".  Its stability function on the
+# imaginary axis exceeds 1 for 0 < h·ω < 2.4 (R(w) = Σ_{k≤4} w^k/k! + w⁵/104), unlike RK4's.
+F_C = (0.0, 0.25, 0.375, 12.0 / 13.0, 1.0, 0.5)
+F_A2 = (0.25,)
+F_A3 = (3.0 / 32.0, 9.0 / 32.0)
+F_A4 = (1932.0 / 2197.0, -7200.0 / 2197.0, 7296.0 / 2197.0)
+F_A5 = (439.0 / 216.0, -8.0, 3680.0 / 513.0, -845.0 / 4104.0)
+F_A6 = (-8.0 / 27.0, 2.0, -3544.0 / 2565.0, 1859.0 / 4104.0, -11.0 / 40.0)
+F_B4 = (25.0 / 216.0, 0.0, 1408.0 / 2565.0, 2197.0 / 4104.0, -0.2, 0.0)
+F_B5 = (16.0 / 135.0, 0.0, 6656.0 / 12825.0, 28561.0 / 56430.0, -9.0 / 50.0, 2.0 / 55.0)
+
+
+@njit(cache=True, error_model="numpy")
+def integrate_rkf45(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
+                    y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
+    """Integrate one trajectory from t0 to t1 with Fehlberg 4(5), advancing the 4th-order solution.
+
+    Arguments, outputs and status codes as :func:`integrate_core` (``chunk``, stats[S_H] carried across
+    calls, O_ERROR_NORM chooses the RMS or the max norm; O_EVENTS is ignored: there is no event
+    location).  Step control: h_new = h·min(5, max(0.2, 0.9·err^(−1/5))).  Samples: cubic Hermite of
+    the step; impacts: sign changes of δ between step ends (onset time linear in δ), as
+    :func:`integrate_rk4`.
+    """
+    n = y0.shape[0]
+    nb = opts[O_NBLOCKS]
+    m_out = t_out.shape[0]
+    cap = imp_time.shape[0]
+    work = prepare_work(p, opts)
+    kk = np.empty((6, n))
+    fnew = np.empty(n)
+    y = y0.copy()
+    yt = np.empty(n)
+    ynew = np.empty(n)
+    ytmp = np.empty(n)
+    d_old = np.empty(nb)
+    max_norm = opts[O_ERROR_NORM] == NORM_MAX
+    for i in range(n):
+        if not math.isfinite(y[i]):
+            stats[S_TFAIL] = t0
+            stats[S_WHERE] = i
+            return NONFINITE
+    rhs(t0, y, p, opts, kk[0], work)
+    stats[S_NFEV] += 1
+    for kb in range(nb):
+        d_old[kb] = work[kb]
+    iout = 0
+    while iout < m_out and t_out[iout] <= t0:
+        for j in range(store_idx.shape[0]):
+            y_store[iout, j] = y[store_idx[j]]
+        iout += 1
+    t = t0
+    kstop = 1
+    h = stats[S_H] if h0 <= 0.0 else h0
+    if h <= 0.0:
+        h = 1e-6
+    h = min(h, h_max)
+    while t < t1:
+        if stats[S_STEPS] >= max_steps:
+            stats[S_TFAIL] = t
+            stats[S_WHERE] = -1
+            return TOO_MANY_STEPS
+        stop = t1
+        if chunk > 0.0:
+            while t0 + kstop * chunk <= t:
+                kstop += 1
+            stop = min(t1, t0 + kstop * chunk)
+            if t1 - stop < 1e-9 * chunk:
+                stop = t1
+        clipped = False
+        if t + h >= stop or stop - (t + h) < 1e-9 * h:
+            h = stop - t
+            clipped = True
+        t_new = stop if clipped else t + h
+        h_min = 4.0 * 2.22e-16 * max(abs(t), abs(t1)) + 1e-300
+        if h < h_min:
+            stats[S_TFAIL] = t
+            stats[S_WHERE] = -1
+            return STEP_UNDERFLOW
+        magnet = 0.0
+        for s in range(1, 6):
+            for i in range(n):
+                acc = 0.0
+                if s == 1:
+                    acc = F_A2[0] * kk[0, i]
+                elif s == 2:
+                    acc = F_A3[0] * kk[0, i] + F_A3[1] * kk[1, i]
+                elif s == 3:
+                    acc = F_A4[0] * kk[0, i] + F_A4[1] * kk[1, i] + F_A4[2] * kk[2, i]
+                elif s == 4:
+                    acc = F_A5[0] * kk[0, i] + F_A5[1] * kk[1, i] + F_A5[2] * kk[2, i] + F_A5[3] * kk[3, i]
+                else:
+                    acc = (F_A6[0] * kk[0, i] + F_A6[1] * kk[1, i] + F_A6[2] * kk[2, i] + F_A6[3] * kk[3, i]
+                           + F_A6[4] * kk[4, i])
+                yt[i] = y[i] + h * acc
+            rhs(t + F_C[s] * h, yt, p, opts, kk[s], work)
+            magnet = max(magnet, work[2 * nb + 4])
+        err = 0.0
+        bad = -1
+        for i in range(n):
+            s4 = 0.0
+            s5 = 0.0
+            for s in range(6):
+                s4 += F_B4[s] * kk[s, i]
+                s5 += F_B5[s] * kk[s, i]
+            ynew[i] = y[i] + h * s4
+            if not math.isfinite(ynew[i]):
+                bad = i
+                break
+            e = h * (s5 - s4)
+            if max_norm:
+                sc = max(atol_vec[i], rtol_vec[i] * max(abs(y[i]), abs(ynew[i])))
+                err = max(err, (e / sc) ** 2)
+            else:
+                sc = atol_vec[i] + rtol_vec[i] * max(abs(y[i]), abs(ynew[i]))
+                err += (e / sc) ** 2
+        stats[S_NFEV] += 5
+        if bad >= 0 or magnet > 0.0:
+            stats[S_REJECTED] += 1
+            h *= 0.25
+            if h < h_min * 4.0:
+                stats[S_TFAIL] = t
+                if magnet > 0.0:
+                    stats[S_WHERE] = magnet - 1.0
+                    return MAGNET_CONTACT
+                stats[S_WHERE] = bad
+                return NONFINITE
+            continue
+        err = math.sqrt(err) if max_norm else math.sqrt(err / n)
+        fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+        if err > 1.0:
+            stats[S_REJECTED] += 1
+            h *= fac
+            continue
+        rhs(t_new, ynew, p, opts, fnew, work)  # the next step's first stage
+        stats[S_NFEV] += 1
+        bad = -1
+        for i in range(n):
+            if not math.isfinite(fnew[i]):
+                bad = i
+                break
+        if bad >= 0 or work[2 * nb + 4] > 0.0:
+            stats[S_REJECTED] += 1
+            h *= 0.25
+            if h < h_min * 4.0:
+                stats[S_TFAIL] = t
+                if work[2 * nb + 4] > 0.0:
+                    stats[S_WHERE] = work[2 * nb + 4] - 1.0
+                    return MAGNET_CONTACT
+                stats[S_WHERE] = bad
+                return NONFINITE
+            continue
+        while iout < m_out and t_out[iout] <= t_new:
+            if t_out[iout] >= t_new - 1e-9 * h:
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ynew[store_idx[j]]
+            else:
+                _hermite(n, (t_out[iout] - t) / h, h, y, kk[0], ynew, fnew, ytmp)
+                for j in range(store_idx.shape[0]):
+                    y_store[iout, j] = ytmp[store_idx[j]]
+            iout += 1
+        for kb in range(nb):
+            d_new = work[kb]
+            if open_imp[kb] >= 0:
+                rec = open_imp[kb]
+                imp_peak[rec] = max(imp_peak[rec], work[nb + kb])
+                if d_new <= 0.0:
+                    open_imp[kb] = -1
+            elif d_old[kb] <= 0.0 and d_new > 0.0:
+                nimp = int(stats[S_NIMPACTS])
+                if nimp < cap:
+                    imp_time[nimp] = t + h * d_old[kb] / (d_old[kb] - d_new)
+                    imp_block[nimp] = kb
+                    imp_peak[nimp] = work[nb + kb]
+                    stats[S_NIMPACTS] += 1
+                    open_imp[kb] = nimp
+                else:
+                    stats[S_DROPPED] += 1
+            d_old[kb] = d_new
+        for i in range(n):
+            y[i] = ynew[i]
+            kk[0, i] = fnew[i]
+        t = t_new
+        stats[S_STEPS] += 1
+        h = min(h * fac, h_max)
+        stats[S_H] = h
+    for i in range(n):
+        y_end[i] = y[i]
+    return OK
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def integrate_rkf45_batch(y0, p, opts, t0, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
+                          max_impacts):
+    """Many Fehlberg 4(5) trajectories in parallel (``prange``); arguments and returns as :func:`integrate_batch`."""
+    nbatch = y0.shape[0]
+    n = y0.shape[1]
+    nb = opts[O_NBLOCKS]
+    m = t_out.shape[0]
+    y_store = np.zeros((nbatch, m, store_idx.shape[0]))
+    stats = np.zeros((nbatch, N_STATS))
+    status = np.zeros(nbatch, np.int64)
+    imp_time = np.zeros((nbatch, max_impacts))
+    imp_block = np.zeros((nbatch, max_impacts), np.int64)
+    imp_peak = np.zeros((nbatch, max_impacts))
+    for b in prange(nbatch):
+        open_imp = -np.ones(nb, np.int64)
+        y_end = np.zeros(n)
+        st = np.zeros(N_STATS)
+        status[b] = integrate_rkf45(y0[b], p[b], opts, t0, t_out[m - 1], chunk, t_out, rtol_vec, atol_vec, h0,
+                                    h_max, max_steps, store_idx, y_store[b], imp_time[b], imp_block[b],
+                                    imp_peak[b], open_imp, st, y_end)
+        for i in range(N_STATS):
+            stats[b, i] = st[i]
+    return status, y_store, stats, imp_time, imp_block, imp_peak

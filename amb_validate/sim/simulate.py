@@ -116,7 +116,7 @@ def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = Fa
     return o
 
 
-SOLVERS = ("dopri5", "rk4")
+SOLVERS = ("dopri5", "rk4", "rkf45")
 TOLERANCE_SCALINGS = ("scaled", "uniform", "ode45")
 
 
@@ -124,13 +124,15 @@ TOLERANCE_SCALINGS = ("scaled", "uniform", "ode45")
 class SolverSettings:
     """How a run is integrated (checked by :func:`solver_settings`).
 
-    method : "dopri5" (variable step, error control) or "rk4" (classic Runge–Kutta, constant ``step``)
-    step : the RK4 step [s] (None for DOPRI5)
-    tolerance_scaling : DOPRI5 only — "scaled" (the project's per-component tolerances,
+    method : "dopri5" (variable step, error control), "rk4" (classic Runge–Kutta, constant ``step``) or
+        "rkf45" (Fehlberg 4(5) advancing the 4th-order solution, variable step, no event location)
+    step : the RK4 step [s] (None otherwise)
+    tolerance_scaling : DOPRI5 and RKF45 — "scaled" (the project's per-component tolerances,
         :func:`tolerance_vectors`), "uniform" (the same rtol and atol for every state component in its SI
         unit, RMS error norm as in Hairer's DOPRI5 and scipy's RK45) or "ode45" (uniform, with MATLAB
         ode45's test |err_i| <= max(atol, rtol·|y_i|) for every component, i.e. the max norm)
-    events : DOPRI5 only — locate contact onsets and separations (False: step over the contact kinks)
+    events : DOPRI5 only — locate contact onsets and separations (False: step over the contact kinks;
+        always False for rk4 and rkf45)
     """
 
     method: str = "dopri5"
@@ -145,6 +147,11 @@ class SolverSettings:
     def describe(self) -> str:
         if self.method == "rk4":
             return f"classic Runge-Kutta 4, fixed step {self.step:.6g} s, cubic Hermite output (amb_validate.sim.kernels)"
+        if self.method == "rkf45":
+            text = "Runge-Kutta-Fehlberg 4(5) advancing the 4th-order solution, cubic Hermite output"
+            if self.tolerance_scaling != "scaled":
+                text += f", {self.tolerance_scaling} tolerances"
+            return text + " (amb_validate.sim.kernels)"
         text = "Dormand-Prince 5(4), dense output"
         text += ", contact event location" if self.events else ", no contact event location"
         if self.tolerance_scaling != "scaled":
@@ -167,14 +174,19 @@ def solver_settings(solver: str = "dopri5", *, step=None, tolerance_scaling: str
         raise ParameterError(f"unknown solver {solver!r}; choose from {', '.join(SOLVERS)}")
     if tolerance_scaling not in TOLERANCE_SCALINGS:
         raise ParameterError(f"unknown tolerance_scaling {tolerance_scaling!r}; choose from {', '.join(TOLERANCE_SCALINGS)}")
-    if solver == "dopri5":
+    if solver in ("dopri5", "rkf45"):
         if step is not None:
-            raise ParameterError("step= is the fixed step of solver='rk4'; DOPRI5 chooses its own steps from rtol, atol")
+            raise ParameterError(f"step= is the fixed step of solver='rk4'; {solver} chooses its own steps from rtol, atol")
+        if solver == "rkf45":
+            if events:
+                raise ParameterError("solver='rkf45' has no contact-event location (impacts are seen between step "
+                                     "ends); leave events unset")
+            return SolverSettings("rkf45", None, tolerance_scaling, False)
         return SolverSettings("dopri5", None, tolerance_scaling, True if events is None else bool(events))
     if step is None:
         raise ParameterError("solver='rk4' needs step= (the fixed step [s], e.g. 1e-6)")
     if tolerance_scaling != "scaled":
-        raise ParameterError("tolerance_scaling applies to solver='dopri5'; rk4 has a fixed step and no tolerances")
+        raise ParameterError("tolerance_scaling applies to solver='dopri5' or 'rkf45'; rk4 has a fixed step and no tolerances")
     if events:
         raise ParameterError("solver='rk4' has no contact-event location (impacts are seen between step ends); "
                              "leave events unset")
@@ -469,9 +481,9 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
                                          store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats,
                                          y_end)
             else:
-                status = K.integrate_core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max,
-                                          max_steps, store_idx, states[a:b], imp_time, imp_block, imp_peak,
-                                          open_imp, stats, y_end)
+                core = K.integrate_rkf45 if solver.method == "rkf45" else K.integrate_core
+                status = core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max, max_steps, store_idx,
+                              states[a:b], imp_time, imp_block, imp_peak, open_imp, stats, y_end)
             raise_for_status(status, stats, params, blocks)
             y = y_end.copy()
             if bar is not None:
@@ -544,11 +556,12 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     max_steps, max_impacts : step budget and impact-log capacity
     progress : bool, optional  tqdm bar between chunks of simulated time (shown once a run has taken 2 s);
         default: when stderr is a terminal.  Results do not depend on it.
-    solver : "dopri5" (default: variable-step Dormand–Prince 5(4) with error control) or "rk4" (classic
-        4th-order Runge–Kutta at the constant ``step``; rtol and atol are then unused)
+    solver : "dopri5" (default: variable-step Dormand–Prince 5(4) with error control), "rk4" (classic
+        4th-order Runge–Kutta at the constant ``step``; rtol and atol are then unused) or "rkf45"
+        (Runge–Kutta–Fehlberg 4(5) advancing the 4th-order solution, error control, no event location)
     step : float, optional  the RK4 step [s] (required with ``solver="rk4"``, refused otherwise).  With
         the blocks pinned, explicit RK4 is stable only below ≈ 6 µs (the ~70 kHz contact).
-    tolerance_scaling : DOPRI5 only: "scaled" (default, :func:`tolerance_vectors`), "uniform" (the same
+    tolerance_scaling : DOPRI5 and RKF45: "scaled" (default, :func:`tolerance_vectors`), "uniform" (the same
         rtol and atol [SI unit of each component] for every state component, RMS error norm) or "ode45"
         (uniform, MATLAB ode45's max-norm test |err_i| <= max(atol, rtol·|y_i|)); see :class:`SolverSettings`
     events : bool, optional  DOPRI5 only: locate contact onsets/separations (default True); False steps
@@ -724,9 +737,9 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         status, ys, stats, it, ib, ip = K.integrate_rk4_batch(y0, packed, opts, t_start, settings.step, t_out,
                                                                store_idx, max_impacts)
     else:
-        status, ys, stats, it, ib, ip = K.integrate_batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av,
-                                                           0.0, float(t_out[-1] - t_start), max_steps, store_idx,
-                                                           max_impacts)
+        batch = K.integrate_rkf45_batch if settings.method == "rkf45" else K.integrate_batch
+        status, ys, stats, it, ib, ip = batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av, 0.0,
+                                              float(t_out[-1] - t_start), max_steps, store_idx, max_impacts)
     wall = _time.perf_counter() - start
     failures = [None] * len(status)
     for i, st in enumerate(status):
