@@ -192,3 +192,16 @@ def test_cli_simulate_writes_netcdf(tmp_path):
     bad = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--option", "holes_rotate", "--out",
                               str(tmp_path / "b.nc")])
     assert bad.exit_code == 2 and "NAME=VALUE" in bad.output
+
+
+def test_batch_displacement_is_each_runs_own_sensor_planes():
+    """Members with different sensor half spans L_c: each displacement is at its own sensor planes,
+    as simulate() gives it (the batch once projected every run with the first run's L_c).  Uniform
+    tolerances, because the scaled ones of a batch are those of its first run (angles atol/L_c)."""
+    tilted = PARAMS.replace(rotor__initial_displacement=(1e-5, -5e-6, -1e-5, 5e-6))  # conical motion: L_c matters
+    sets = [tilted, tilted.replace(rotor__sensor_half_span=0.08)]
+    kw = dict(t_end=0.004, sample_rate=10000.0, blocks=False, tolerance_scaling="uniform", atol=1e-12)
+    batch = simulate_batch(sets, **kw)
+    for i, p in enumerate(sets):
+        single = simulate(p, **kw)
+        np.testing.assert_array_equal(batch.displacement[i], single.displacement)

@@ -687,8 +687,10 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         All runs must share the options, ``blocks`` and the number of blocks.
     y0 : array (n_batch, n_state), optional  initial states (default: ``initial_state`` of each run)
     keep_states : also return the full states (n_batch, n_t, n_state)
-    solver, step, tolerance_scaling, events : as in :func:`simulate` (both solvers run in parallel);
-        each run equals the single :func:`simulate` call with the same arguments
+    solver, step, tolerance_scaling, events : as in :func:`simulate` (all solvers run in parallel);
+        each run equals the single :func:`simulate` call with the same arguments — except that the
+        "scaled" tolerance vectors are the first run's (they depend on L_c, the clearance and the
+        pitch radius), so members differing in those take slightly different steps
     errors : "raise" (default: the first failed run raises) or "keep" (failed runs are returned with
         ``status`` ≠ 0, their message in ``failures`` and NaN displacement from the failure on; for
         ensembles in which some members are expected to diverge, e.g. RK4 above its stability limit)
@@ -750,7 +752,8 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
                 raise
             failures[i] = str(exc)
             ys[i, t_out > stats[i, K.S_TFAIL]] = np.nan
-    xc = ys[:, :, 0:4] @ planes_from_centre(base.rotor.sensor_half_span).T
+    # each run at its own sensor planes (members may differ in L_c)
+    xc = np.stack([ys[i, :, 0:4] @ planes_from_centre(float(packed[i, K.P_LC])).T for i in range(len(status))])
     impacts = []
     for i in range(len(status)):
         n = int(stats[i, K.S_NIMPACTS])
