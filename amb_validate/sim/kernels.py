@@ -927,6 +927,70 @@ def _hermite(n, theta, h, y, f, ynew, fnew, out):
 
 
 @njit(cache=True, error_model="numpy")
+def _store_step_samples(t_out, iout, t, h, t_new, y, f, ynew, fnew, store_idx, y_store, ytmp):
+    """Store every sample t_out[iout…] ≤ t_new of the step (t, y, f) → (t_new, ynew, fnew): the step end's
+    value on it, the cubic Hermite interpolant inside.  Returns the next sample index."""
+    n = y.shape[0]
+    while iout < t_out.shape[0] and t_out[iout] <= t_new:
+        if t_out[iout] >= t_new - 1e-9 * h:
+            for j in range(store_idx.shape[0]):
+                y_store[iout, j] = ynew[store_idx[j]]
+        else:
+            _hermite(n, (t_out[iout] - t) / h, h, y, f, ynew, fnew, ytmp)
+            for j in range(store_idx.shape[0]):
+                y_store[iout, j] = ytmp[store_idx[j]]
+        iout += 1
+    return iout
+
+
+@njit(cache=True, error_model="numpy")
+def _log_step_end_impacts(t, h, nb, work, d_old, open_imp, imp_time, imp_block, imp_peak, stats):
+    """Impact log from δ at the step ends (work holds δ, F_n at the new end): a record opens when δ turns
+    positive (onset time linear in δ), takes the peak F_n of the step ends, closes when δ ≤ 0."""
+    cap = imp_time.shape[0]
+    for kb in range(nb):
+        d_new = work[kb]
+        if open_imp[kb] >= 0:
+            rec = open_imp[kb]
+            imp_peak[rec] = max(imp_peak[rec], work[nb + kb])
+            if d_new <= 0.0:
+                open_imp[kb] = -1
+        elif d_old[kb] <= 0.0 and d_new > 0.0:
+            nimp = int(stats[S_NIMPACTS])
+            if nimp < cap:
+                imp_time[nimp] = t + h * d_old[kb] / (d_old[kb] - d_new)
+                imp_block[nimp] = kb
+                imp_peak[nimp] = work[nb + kb]
+                stats[S_NIMPACTS] += 1
+                open_imp[kb] = nimp
+            else:
+                stats[S_DROPPED] += 1
+        d_old[kb] = d_new
+
+
+@njit(cache=True, error_model="numpy")
+def _start_fixed_output_run(t_start, y, p, opts, f, work, d_old, t_out, store_idx, y_store, stats):
+    """Common start of the RK4/RKF45 drivers: check y, f = rhs(t_start, y), δ into d_old, samples at
+    t ≤ t_start get y.  Returns (status, index of the next sample)."""
+    n = y.shape[0]
+    for i in range(n):
+        if not math.isfinite(y[i]):
+            stats[S_TFAIL] = t_start
+            stats[S_WHERE] = i
+            return NONFINITE, 0
+    rhs(t_start, y, p, opts, f, work)
+    stats[S_NFEV] += 1
+    for kb in range(opts[O_NBLOCKS]):
+        d_old[kb] = work[kb]
+    iout = 0
+    while iout < t_out.shape[0] and t_out[iout] <= t_start:
+        for j in range(store_idx.shape[0]):
+            y_store[iout, j] = y[store_idx[j]]
+        iout += 1
+    return OK, iout
+
+
+@njit(cache=True, error_model="numpy")
 def rk4_step_count(t0, t1, h):
     """Number of RK4 steps from t0 to t1 at step h (the last may be shorter than h)."""
     return max(1, int(math.ceil((t1 - t0) / h - 1e-9)))
@@ -960,8 +1024,6 @@ def integrate_rk4(y0, p, opts, t0, t1, h, i0, i1, t_out, store_idx, y_store, imp
     """
     n = y0.shape[0]
     nb = opts[O_NBLOCKS]
-    m_out = t_out.shape[0]
-    cap = imp_time.shape[0]
     work = prepare_work(p, opts)
     k1 = np.empty(n)
     k2 = np.empty(n)
@@ -976,20 +1038,9 @@ def integrate_rk4(y0, p, opts, t0, t1, h, i0, i1, t_out, store_idx, y_store, imp
     stats[S_H] = h
     n_steps = rk4_step_count(t0, t1, h)
     ta = t1 if i0 >= n_steps else t0 + i0 * h
-    for i in range(n):
-        if not math.isfinite(y[i]):
-            stats[S_TFAIL] = ta
-            stats[S_WHERE] = i
-            return NONFINITE
-    rhs(ta, y, p, opts, k1, work)
-    stats[S_NFEV] += 1
-    for kb in range(nb):
-        d_old[kb] = work[kb]
-    iout = 0
-    while iout < m_out and t_out[iout] <= ta:
-        for j in range(store_idx.shape[0]):
-            y_store[iout, j] = y[store_idx[j]]
-        iout += 1
+    status, iout = _start_fixed_output_run(ta, y, p, opts, k1, work, d_old, t_out, store_idx, y_store, stats)
+    if status != OK:
+        return status
     for istep in range(i0, min(i1, n_steps)):
         t = t0 + istep * h
         t_new = t1 if istep == n_steps - 1 else t0 + (istep + 1) * h
@@ -1024,33 +1075,8 @@ def integrate_rk4(y0, p, opts, t0, t1, h, i0, i1, t_out, store_idx, y_store, imp
                 return MAGNET_CONTACT
             stats[S_WHERE] = bad
             return NONFINITE
-        while iout < m_out and t_out[iout] <= t_new:
-            if t_out[iout] >= t_new - 1e-9 * hs:
-                for j in range(store_idx.shape[0]):
-                    y_store[iout, j] = ynew[store_idx[j]]
-            else:
-                _hermite(n, (t_out[iout] - t) / hs, hs, y, k1, ynew, fnew, ytmp)
-                for j in range(store_idx.shape[0]):
-                    y_store[iout, j] = ytmp[store_idx[j]]
-            iout += 1
-        for kb in range(nb):
-            d_new = work[kb]
-            if open_imp[kb] >= 0:
-                rec = open_imp[kb]
-                imp_peak[rec] = max(imp_peak[rec], work[nb + kb])
-                if d_new <= 0.0:
-                    open_imp[kb] = -1
-            elif d_old[kb] <= 0.0 and d_new > 0.0:
-                nimp = int(stats[S_NIMPACTS])
-                if nimp < cap:
-                    imp_time[nimp] = t + hs * d_old[kb] / (d_old[kb] - d_new)
-                    imp_block[nimp] = kb
-                    imp_peak[nimp] = work[nb + kb]
-                    stats[S_NIMPACTS] += 1
-                    open_imp[kb] = nimp
-                else:
-                    stats[S_DROPPED] += 1
-            d_old[kb] = d_new
+        iout = _store_step_samples(t_out, iout, t, hs, t_new, y, k1, ynew, fnew, store_idx, y_store, ytmp)
+        _log_step_end_impacts(t, hs, nb, work, d_old, open_imp, imp_time, imp_block, imp_peak, stats)
         for i in range(n):
             y[i] = ynew[i]
             k1[i] = fnew[i]
@@ -1120,8 +1146,6 @@ def integrate_rkf45(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h
     """
     n = y0.shape[0]
     nb = opts[O_NBLOCKS]
-    m_out = t_out.shape[0]
-    cap = imp_time.shape[0]
     work = prepare_work(p, opts)
     kk = np.empty((6, n))
     fnew = np.empty(n)
@@ -1131,20 +1155,9 @@ def integrate_rkf45(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h
     ytmp = np.empty(n)
     d_old = np.empty(nb)
     max_norm = opts[O_ERROR_NORM] == NORM_MAX
-    for i in range(n):
-        if not math.isfinite(y[i]):
-            stats[S_TFAIL] = t0
-            stats[S_WHERE] = i
-            return NONFINITE
-    rhs(t0, y, p, opts, kk[0], work)
-    stats[S_NFEV] += 1
-    for kb in range(nb):
-        d_old[kb] = work[kb]
-    iout = 0
-    while iout < m_out and t_out[iout] <= t0:
-        for j in range(store_idx.shape[0]):
-            y_store[iout, j] = y[store_idx[j]]
-        iout += 1
+    status, iout = _start_fixed_output_run(t0, y, p, opts, kk[0], work, d_old, t_out, store_idx, y_store, stats)
+    if status != OK:
+        return status
     t = t0
     kstop = 1
     h = stats[S_H] if h0 <= 0.0 else h0
@@ -1246,33 +1259,8 @@ def integrate_rkf45(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h
                 stats[S_WHERE] = bad
                 return NONFINITE
             continue
-        while iout < m_out and t_out[iout] <= t_new:
-            if t_out[iout] >= t_new - 1e-9 * h:
-                for j in range(store_idx.shape[0]):
-                    y_store[iout, j] = ynew[store_idx[j]]
-            else:
-                _hermite(n, (t_out[iout] - t) / h, h, y, kk[0], ynew, fnew, ytmp)
-                for j in range(store_idx.shape[0]):
-                    y_store[iout, j] = ytmp[store_idx[j]]
-            iout += 1
-        for kb in range(nb):
-            d_new = work[kb]
-            if open_imp[kb] >= 0:
-                rec = open_imp[kb]
-                imp_peak[rec] = max(imp_peak[rec], work[nb + kb])
-                if d_new <= 0.0:
-                    open_imp[kb] = -1
-            elif d_old[kb] <= 0.0 and d_new > 0.0:
-                nimp = int(stats[S_NIMPACTS])
-                if nimp < cap:
-                    imp_time[nimp] = t + h * d_old[kb] / (d_old[kb] - d_new)
-                    imp_block[nimp] = kb
-                    imp_peak[nimp] = work[nb + kb]
-                    stats[S_NIMPACTS] += 1
-                    open_imp[kb] = nimp
-                else:
-                    stats[S_DROPPED] += 1
-            d_old[kb] = d_new
+        iout = _store_step_samples(t_out, iout, t, h, t_new, y, kk[0], ynew, fnew, store_idx, y_store, ytmp)
+        _log_step_end_impacts(t, h, nb, work, d_old, open_imp, imp_time, imp_block, imp_peak, stats)
         for i in range(n):
             y[i] = ynew[i]
             kk[0, i] = fnew[i]
