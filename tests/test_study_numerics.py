@@ -173,3 +173,14 @@ def test_ode45_defaults_on_the_physical_reading():
     conv = _reduction(N.run_pairs(ens, GUARD_SETTINGS["converged"]))
     ode = _reduction(N.run_pairs(ens, GUARD_SETTINGS["ode45"]))
     assert np.all(np.abs(ode - conv) < 0.02), (ode, conv)
+
+
+def test_paper_literal_reading_stays_at_zero_at_converged_and_ode45_tolerances():
+    """Every printed equation as printed, rotor centred: blocks resting on their walls, hardly any
+    impacts; the converged reduction of the prefix is 0 within 2 % (full study, 13 members: +0.0 %
+    [−0, +0]) and ode45's defaults give the same within 1 point (measured ≤ 0.3)."""
+    ens = N.ensemble(PARAMS, "paper_literal", "centred", placements=3, draws=0, seed=0)
+    conv = _reduction(N.run_pairs(ens, GUARD_SETTINGS["converged"]))
+    ode = _reduction(N.run_pairs(ens, GUARD_SETTINGS["ode45"]))
+    assert abs(np.median(conv)) < 0.02
+    assert np.all(np.abs(ode - conv) < 0.01), (ode, conv)
