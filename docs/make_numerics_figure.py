@@ -5,7 +5,7 @@ Run from the repository root:
     nice -n 10 python docs/make_numerics_figure.py            # the full study (measured: 283 s CPU, 930 s wall on the shared 2-core machine)
     python docs/make_numerics_figure.py --quick --out /tmp/n  # 3 members, 2 readings: a smoke run
 
-Writes into --out (default docs/): numerics_tolerance_<start>.png, numerics_rk4_<start>.png,
+Writes into --out (default docs/reproduction/): numerics_tolerance_<start>.png, numerics_rk4_<start>.png,
 numerics_restitution.png, numerics_mechanism.png and numerics_tables.md; the study's Dataset is cached
 as netCDF in --cache (default build/numerics_study.nc, build/numerics_restitution.nc) and reused when
 its settings match (--fresh recomputes).
@@ -48,7 +48,7 @@ def _cached(path: Path, compute, key: dict, fresh: bool):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder for the PNGs and numerics_tables.md")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "reproduction", help="folder for the PNGs and numerics_tables.md")
     ap.add_argument("--cache", type=Path, default=ROOT / "build", help="folder of the cached study Datasets")
     ap.add_argument("--quick", action="store_true", help="3 members, 2 readings, few settings (a smoke run)")
     ap.add_argument("--fresh", action="store_true", help="recompute even if a matching cache exists")

@@ -195,12 +195,7 @@ def main():
     speed = S.speed_map(params, results, SPEED_READINGS, SPEEDS)
     numerics = None
     if not args.no_numerics:
-        try:
-            from amb_validate.study import numerics as N  # the integration-error study (part 3)
-        except ImportError:
-            N = None
-        if N is not None and hasattr(N, "report_section"):
-            numerics = N.report_section(params, results, FIG_DIR)
+        numerics = numerics_markdown(params, results)
     names = [r.name for r in all_readings() + extra_readings()]
     plot_readings(rows, names).savefig(FIG_DIR / "readings.png", dpi=90)
     plot_speed_map(speed, crit, SPEED_READINGS).savefig(FIG_DIR / "speed_map.png", dpi=90)
@@ -452,6 +447,82 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         "its file declares. The bands are the 0.1–99.9 % range of the median of 16 of the 32 study members (bootstrap), "
         "widened by half a point: a change of the code that moved the finding by more than that fails CI. "
         "`tests/test_study_reproduce.py` runs it in every CI run and the test log prints the table.")
+    return "\n".join(lines)
+
+
+def numerics_markdown(params, results) -> str:
+    """Section 3 from the integration-error study (``docs/make_numerics_figure.py``, cached under
+    ``results/numerics``; its figures and full tables are written to docs/reproduction/)."""
+    import subprocess
+
+    from amb_validate.study import numerics as N
+
+    cache = Path(results) / "numerics"
+    subprocess.run([sys.executable, str(REPO / "docs" / "make_numerics_figure.py"), "--out", str(FIG_DIR),
+                    "--cache", str(cache)], check=True)
+    import xarray as xr
+
+    ds = xr.load_dataset(cache / "numerics_study.nc")
+    summ = N.summarize(ds)
+    settings = list(ds["setting"].values)
+    conv = next(x for x in settings if x.startswith("scaled") and "1e-07" in x)
+    ode45 = next(x for x in settings if x.startswith("ode45 rtol=1e-03"))
+    loose = next(x for x in settings if x.startswith("scaled rtol=1e-03"))
+    red = ds["reduction"]
+    lines = []
+    add = lines.append
+    add("The paper integrated with \"a variable time-step fourth order Runge-Kutta\" and gives no tolerance. "
+        "`amb_validate.study.numerics` runs the same with/without pairs (13 members per cell: the file's start, "
+        "8 random placements, 4 Latin-hypercube draws) under the settings such a code could have had: MATLAB's "
+        "ode45 (Dormand–Prince 4(5), one rtol and atol on every SI state component, max-norm error test; its "
+        "defaults rtol 1e-3, atol 1e-6), with and without contact-event location; Runge–Kutta–Fehlberg 4(5) "
+        "advancing the 4th-order solution (the textbook \"variable-step 4th-order RK\"); the project's scaled "
+        "tolerances from 1e-3/1e-6 to 1e-7/1e-11; and classic fixed-step RK4 from above its stability limit "
+        f"(2√2/ω_c = {1e6 * N.rk4_stability_limit(params):.2f} µs for the ~70 kHz pinned contact) down to 1 µs.")
+    add("")
+    add("| reading | start | converged (scaled 1e-7/1e-11) | ode45 defaults 1e-3/1e-6 | largest member at ode45 defaults | "
+        "scaled 1e-3/1e-6 (loose) |")
+    add("|---|---|---|---|---|---|")
+    for rd in ds["reading"].values:
+        for st in ds["start"].values:
+            c = summ.sel(reading=rd, start=st, window="0-0.1 s")
+            top = float(red.sel(reading=rd, start=st, setting=ode45, window="0-0.1 s").max(skipna=True))
+            add(f"| `{rd}` | {st} | {pct(float(c['median'].sel(setting=conv)))} % | "
+                f"{pct(float(c['median'].sel(setting=ode45)))} % | {pct(top)} % | "
+                f"{pct(float(c['median'].sel(setting=loose)))} % |")
+    shift = float(np.nanmax(np.abs(summ["median"].sel(setting=ode45, window="0-0.1 s").values
+                                   - summ["median"].sel(setting=conv, window="0-0.1 s").values)))
+    top_all = float(red.sel(setting=ode45, window="0-0.1 s").max(skipna=True))
+    in_range = ((red >= 0.25) & (red <= 0.40)).sum("member") / np.isfinite(red).sum("member")
+    best_frac = float(in_range.sel(window="0-0.1 s").max())
+    rk4 = [x for x in settings if x.startswith("rk4")]
+    rk4_top = float(summ["median"].sel(setting=rk4, window="0-0.1 s").max(skipna=True))
+    add("")
+    add(f"**At the paper's likely settings integration error does not make 35 %.** With ode45's defaults every "
+        f"ensemble median lies within {100 * shift:.1f} points of its converged value and no member exceeds "
+        f"{pct(top_all)} % over 0–0.1 s. Fixed-step RK4 is dissipative (|R(iz)| < 1 on the imaginary axis) and cannot "
+        f"make a positive artefact: its largest median is {pct(rk4_top)} %; above ~5 µs members diverge (the Hertz "
+        "contact stiffens as it deepens). A systematic 25–60 % \"reduction\" does appear, but only with the undamped "
+        "eq. 6 law and velocity errors controlled ~30× more loosely than ode45's defaults (the project's scaled "
+        "1e-3/1e-6, or RKF45/ode45 at rtol 1e-2): DOPRI5's |R(iz)| exceeds 1 for 0.9 < z < 3.3 and RKF45's 4th-order "
+        "solution's for 0 < z < 2.4, so the run *without* blocks, which takes millisecond steps, pumps its free "
+        "vibration up (its p-p grows over the window), while the run with blocks is held to microsecond steps by "
+        "the contacts and stays near the truth. The artefact is the no-blocks run's numerical growth, not an effect "
+        f"of the blocks; even there at most {100 * best_frac:.0f} % of a cell's members fall in 25–40 % (step 5 asks "
+        "for 80 %). The paper says only the *with*-block amplitudes are \"not equal\" cycle to cycle, which does not "
+        "fit a growing no-block trace either.")
+    add("")
+    add("![reduction against tolerance, centred](reproduction/numerics_tolerance_centred.png)")
+    add("")
+    add("![reduction against the RK4 step, centred](reproduction/numerics_rk4_centred.png)")
+    add("")
+    add("![mechanism: the no-blocks run's growth](reproduction/numerics_mechanism.png)")
+    add("")
+    add("The restitution of a single impact depends on the integrator (`numerics_restitution.png`): RK4 is within "
+        "0.1 % of the one-DOF reference for h ≤ 0.5 µs and off by tens of per cent at 4–5 µs; ode45 with event "
+        "location is exact for rtol ≤ 1e-3. Full tables (both windows, every setting, both starts): "
+        "[reproduction/numerics_tables.md](reproduction/numerics_tables.md); regenerate with "
+        "`python docs/make_numerics_figure.py --out docs/reproduction`.")
     return "\n".join(lines)
 
 

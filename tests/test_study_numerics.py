@@ -4,7 +4,7 @@ What is checked: the ensemble construction (Latin hypercube, ranges, seeds, pair
 of the reduction against single runs (two implementations), the closed forms of the methods' stability
 functions and of the pinned-contact RK4 limit, the effective restitution of one impact against the
 one-DOF reference, and — on a small prefix of the study's ensemble — guards of the study's finding
-(bands from the full study, docs/numerics_tables.md; margins explained at each assertion).
+(bands from the full study, docs/reproduction/numerics_tables.md; margins explained at each assertion).
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ WINDOW = "0-0.1 s"
 @pytest.fixture(scope="module")
 def eq6_prefix():
     """eq. 6 spring, fixed holes, block gravity, Newton's reaction: the reading where loose settings
-    move the reduction most (docs/numerics_tables.md)."""
+    move the reduction most (docs/reproduction/numerics_tables.md)."""
     out = {}
     for start in ("centred", "lifted"):
         ens = N.ensemble(PARAMS, "eq6-fix-g-phys", start, placements=3, draws=0, seed=0)
