@@ -38,7 +38,23 @@ class ParameterError(InputError):
 
 
 class SolverError(AmbValidateError, RuntimeError):
-    """The integrator failed (step-size underflow, non-finite state, too many steps)."""
+    """The integrator failed (step-size underflow, non-finite state, too many steps), or the simulated
+    motion left the model's domain (the subclasses below)."""
+
+
+class UnstableModelError(SolverError):
+    """The linearised closed loop is unstable at the run's speed: refused before integrating (the run
+    would grow without bound); names the force law, the speed and the eigenvalue."""
+
+
+class TouchdownError(SolverError):
+    """The rotor left the touchdown (backup) bearing clearance at a bearing plane; names time, plane and
+    clearance.  The model has no touchdown-bearing contact, so the run stops there."""
+
+
+class BlockPenetrationError(SolverError):
+    """An assault block sank deeper into its hole wall than the whole radial clearance R_h - R_s: the
+    contact law is used far outside its validity; names time and block."""
 
 
 class AmbValidateWarning(UserWarning):
@@ -62,6 +78,9 @@ __all__ = [
     "RigError",
     "ParameterError",
     "SolverError",
+    "UnstableModelError",
+    "TouchdownError",
+    "BlockPenetrationError",
     "AmbValidateWarning",
     "TruncatedFileWarning",
     "DataQualityWarning",

@@ -16,6 +16,9 @@ What it measures, in one run, side by side:
 3. Start-up: a fresh process running a short simulation with an empty NUMBA_CACHE_DIR (compiles) and a
    second one with that cache (loads the compiled kernels).
 4. ``simulate_batch`` of 8 parameter sets (prange over 2 cores) against 8 sequential ``simulate`` calls.
+5. The cost of the touchdown check (``--touchdown-only`` runs just this part): the same compiled kernel
+   with the check on (the parameter file's backup clearance) and off (clearance 0 switches it off),
+   interleaved, median of ``--repeat`` runs each, on the two block scenarios.
 """
 
 from __future__ import annotations
@@ -134,12 +137,52 @@ def batch_speedup(t_end):
     return batch, serial
 
 
+def touchdown_check_cost(t_end, repeat):
+    """Median wall time [s] of the block scenarios with the touchdown check on and off (one kernel)."""
+    from amb_validate.sim.simulate import _run_single, sample_times
+
+    rows = []
+    for rotate in (True, False):
+        on = load_params(options={"holes_rotate": rotate})
+        off = on.replace(rotor__backup_clearance=0.0)  # P_BACKUP <= 0: the kernel skips the check
+        t_out = sample_times(t_end, 50000.0)
+        y0 = initial_state(on, omega=on.speed)
+        kw = dict(rtol=1e-6, atol=1e-10, max_steps=10**7, max_impacts=100_000, progress=False, t_start=0.0)
+        _run_single(on, on.speed, True, t_out[:50], y0, **kw)  # warm-up
+        walls = {"on": [], "off": []}
+        for _ in range(repeat):
+            for label, params in (("on", on), ("off", off)):
+                t0 = time.perf_counter()
+                states, stats, *_ = _run_single(params, params.speed, True, t_out, y0, **kw)
+                walls[label].append(time.perf_counter() - t0)
+        rows.append({"rotate": rotate, "steps": int(stats[1]), "on": statistics.median(walls["on"]),
+                     "off": statistics.median(walls["off"])})
+    return rows
+
+
+def print_touchdown_cost(t_end, repeat):
+    rows = touchdown_check_cost(t_end, repeat)
+    print(f"## touchdown check cost ({t_end:g} s, 8 blocks, median of {repeat}, on/off interleaved)\n")
+    print("| holes | steps | check on [s] | check off [s] | on/off |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {'rotating' if r['rotate'] else 'fixed'} | {r['steps']} | {r['on']:.4f} | {r['off']:.4f} | "
+              f"{r['on'] / r['off']:.3f} |")
+    print()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--t-end", type=float, default=0.1, help="scenario length [s]")
     ap.add_argument("--scipy-window", type=float, default=0.002, help="window of the solve_ivp comparison [s]")
+    ap.add_argument("--repeat", type=int, default=15, help="runs per variant of the touchdown-check timing")
+    ap.add_argument("--touchdown-only", action="store_true", help="only the touchdown-check cost (section 5)")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n")
+    if args.touchdown_only:
+        print_touchdown_cost(args.t_end, args.repeat)
+        print(f"load average at end: {os.getloadavg()[0]:.2f}")
+        return
 
     rows, ptp = scenario_rows(args.t_end)
     print(f"## simulate, paper scenario (12 000 r/min, {args.t_end:g} s, 50 kHz output, rtol 1e-6, atol 1e-10 m)\n")
@@ -178,6 +221,8 @@ def main(argv=None):
     print(f"| empty (compiles) | {start[0][0]:.1f} | {start[0][1]:.1f} |")
     print(f"| filled by the first process | {start[1][0]:.1f} | {start[1][1]:.1f} |")
     print()
+
+    print_touchdown_cost(args.t_end, args.repeat)
 
     batch, serial = batch_speedup(args.t_end)
     print("## batch (holes fixed, 8 unbalance values, 0.1 s each)\n")

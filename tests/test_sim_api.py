@@ -137,8 +137,10 @@ def test_advance_equals_simulation_end_state():
 
 
 def test_rotor_touching_the_magnet_raises_with_time_and_axis():
-    """pid_nonlinear: |b_a| ≥ x0 is a SolverError naming the time and the axis (here right x)."""
+    """pid_nonlinear: |b_a| ≥ x0 is a SolverError naming the time and the axis (here right x).  The
+    touchdown bearing (clearance x0/2) would stop the rotor first, so it is widened here beyond the gap."""
     p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    p = p.replace(rotor__backup_clearance=2.0 * p.amb.air_gap)
     y0 = initial_state(p, omega=p.speed, blocks=False)
     x0, la = p.amb.air_gap, p.rotor.bearing_half_span
     y0[0] = 0.6 * x0
@@ -192,3 +194,220 @@ def test_cli_simulate_writes_netcdf(tmp_path):
     bad = runner.invoke(cli, ["simulate", "--t-end", "0.002", "--option", "holes_rotate", "--out",
                               str(tmp_path / "b.nc")])
     assert bad.exit_code == 2 and "NAME=VALUE" in bad.output
+
+
+# --- impossible physics is refused or stopped, never returned (issue 9 C2) -----------------------------
+
+
+def _fail_if_integrated(*args, **kwargs):
+    raise AssertionError("the kernels ran: an unstable loop must be refused before integrating")
+
+
+@pytest.mark.parametrize("change, rpm, law", [
+    ({}, 700.0, "stiffness_damping"),                  # eq. 5 at low speed: C(w) > 0, negative damping
+    ({}, 500.0, "stiffness_damping"),
+    ({"amb__kp": -2.3}, None, "stiffness_damping"),
+    ({"amb__kd": -1.4e-3}, None, "stiffness_damping"),
+    ({"amb__kd": -1.4e-3}, None, "pid"),
+    ({"amb__kp": -2.3}, None, "pid_nonlinear"),
+])
+def test_unstable_closed_loop_is_refused_before_running(monkeypatch, change, rpm, law):
+    """An unstable linearisation at the run's speed is an UnstableModelError naming the file, the law, the
+    speed and the eigenvalue of largest real part -- the one frequency_response.eigenvalues gives (the
+    closed form of the linear loop) -- and nothing is integrated (these runs used to end at 1e50 um)."""
+    from amb_validate.errors import UnstableModelError
+    from amb_validate.model.frequency_response import eigenvalues
+    import importlib
+
+    sim_module = importlib.import_module("amb_validate.sim.simulate")
+
+    p = PARAMS.replace(options__amb_force_law=law, **change)
+    omega = p.speed if rpm is None else rpm * 2 * math.pi / 60
+    worst = eigenvalues(p, omega)[0]
+    assert worst.real > 0  # the configuration is unstable indeed
+    monkeypatch.setattr(sim_module, "_run_single", _fail_if_integrated)
+    with pytest.raises(UnstableModelError) as info:
+        simulate(p, rpm=rpm, t_end=0.01)
+    msg = str(info.value)
+    assert msg.startswith(p.source_file + ": ")
+    assert f"amb_force_law = {law}" in msg and f"{omega * 60 / (2 * math.pi):g} r/min" in msg
+    assert f"eigenvalue {worst.real:.4g} {worst.imag:+.4g}j" in msg
+    assert isinstance(info.value, SolverError)
+
+
+@pytest.mark.parametrize("law", ["stiffness_damping", "dynamic_stiffness", "pid", "pid_nonlinear"])
+def test_every_law_is_stable_at_the_paper_speed_and_eq6_marginal_passes(law):
+    """The paper's configuration passes for every law; eq. 6's undamped spring (real parts 0: marginally
+    stable) is not refused."""
+    from amb_validate.model.frequency_response import eigenvalues
+    from amb_validate.sim.simulate import check_stability
+
+    p = PARAMS.replace(options__amb_force_law=law)
+    check_stability(p)
+    if law == "dynamic_stiffness":
+        lam = eigenvalues(p)
+        assert np.max(np.abs(lam.real)) < 1e-9 * np.max(np.abs(lam))
+
+
+@pytest.mark.parametrize("law", ["stiffness_damping", "dynamic_stiffness", "pid"])
+@pytest.mark.parametrize("rpm", [500.0, 820.0, 900.0, 12000.0])
+def test_packed_stability_check_agrees_with_the_params_check(law, rpm):
+    """Two implementations agreeing: simulate_batch checks packed vectors (closed_loop_matrix from the
+    packed coefficients), simulate checks Params (frequency_response.state_matrix)."""
+    from amb_validate.errors import UnstableModelError
+    from amb_validate.sim.simulate import check_stability, check_stability_packed
+
+    p = PARAMS.replace(options__amb_force_law=law)
+    omega = rpm * 2 * math.pi / 60
+    outcomes = []
+    for check in (lambda: check_stability(p, omega),
+                  lambda: check_stability_packed(pack_params(p, omega=omega), p)):
+        try:
+            check()
+            outcomes.append("stable")
+        except UnstableModelError:
+            outcomes.append("unstable")
+    assert outcomes[0] == outcomes[1]
+
+
+def test_batch_names_the_unstable_run():
+    """simulate_batch checks every packed row at its own speed before the one kernel call."""
+    from amb_validate.errors import UnstableModelError
+
+    rows = np.stack([pack_params(PARAMS, omega=PARAMS.speed),
+                     pack_params(PARAMS, omega=700 * 2 * math.pi / 60)])
+    with pytest.raises(UnstableModelError, match=r"^batch run 1: .*unstable at 700 r/min"):
+        simulate_batch(rows, base=PARAMS, t_end=0.002, blocks=True)
+
+
+def test_huge_unbalance_stops_at_touchdown_naming_time_plane_and_clearance():
+    """e_r = 1000 mm used to give metre-scale output with exit 0: the rotor leaves the touchdown-bearing
+    clearance within microseconds; the error says when, where, the clearance, and that the linear
+    steady state itself lies far outside (so the eccentricity is to blame)."""
+    from amb_validate.errors import TouchdownError
+
+    p = PARAMS.replace(rotor__unbalance_eccentricity=1.0)
+    for blocks in (False, True):
+        with pytest.raises(TouchdownError, match=r"left the touchdown-bearing clearance at t = \S+ s in the "
+                           r"(left|right) bearing plane \(radius > 0.125 mm, assumed.backup_clearance\).*"
+                           r"already reaches .* mm at the bearings.*unbalance_eccentricity"):
+            simulate(p, t_end=0.01, blocks=blocks)
+
+
+def _lifted(params):
+    """The reproduction study's start: at rest on the touchdown bearing, along gravity."""
+    c = params.rotor.backup_clearance
+    g = np.asarray(params.rotor.gravity)
+    u = g / np.linalg.norm(g)
+    return params.replace(rotor__initial_displacement=(c * u[0], c * u[1], c * u[0], c * u[1]))
+
+
+def test_a_rotor_starting_on_the_clearance_circle_is_not_a_touchdown():
+    """The lifted start lies on the clearance circle (radius c to round-off: the boundary case itself);
+    the bearings lift the rotor off, so the run completes.  A start a relative 1e-6 beyond is refused."""
+    from amb_validate.model.rotor import initial_coordinates, planes_from_centre
+
+    p = _lifted(PARAMS)
+    planes = planes_from_centre(p.rotor.bearing_half_span) @ initial_coordinates(p.rotor)
+    radius = np.hypot(planes[[0, 2]], planes[[1, 3]])
+    assert np.all(np.abs(radius / p.rotor.backup_clearance - 1) < 1e-14)
+    for law in ("stiffness_damping", "pid", "pid_nonlinear"):
+        r = simulate(p, t_end=0.01, options={"amb_force_law": law}, blocks=True)
+        assert np.max(np.abs(r.displacement)) < 2 * p.rotor.backup_clearance
+    beyond = p.replace(rotor__initial_displacement=tuple(1.000001 * v for v in p.rotor.initial_displacement))
+    with pytest.raises(ParameterError, match=r"initial_rotor_displacement puts the rotor .* beyond the "
+                       r"touchdown-bearing clearance 0.125 mm"):
+        simulate(beyond, t_end=0.01)
+
+
+def _free_flight_run(y0, h_max, t_end=0.02, gravity=(0.0, 0.0)):
+    """The kernels on a free rigid rotor (no bearing force: stiffness_damping with K = C = 0, no
+    unbalance, no spin, no blocks), so that its path is a closed form."""
+    p = PARAMS.replace(options__amb_force_law="stiffness_damping")
+    packed = pack_params(p, omega=0.0, blocks=False)
+    from amb_validate.sim import kernels as K
+    from amb_validate.sim.simulate import option_codes, tolerance_vectors
+
+    packed[K.P_K] = packed[K.P_C] = packed[K.P_ER] = 0.0
+    packed[K.P_GX], packed[K.P_GY] = gravity
+    opts = option_codes(p.options, n_blocks=0)
+    rv, av = tolerance_vectors(p, omega=0.0, blocks=False, rtol=1e-6, atol=1e-10)
+    t_out = np.linspace(0.0, t_end, 11)
+    status, _ys, stats, *_ = K.integrate_one(np.asarray(y0, float), packed, opts, 0.0, t_out, rv, av, 0.0, h_max,
+                                             10**6, np.arange(4), 10)
+    return status, stats, packed
+
+
+def test_kernel_touchdown_time_and_plane_against_the_free_flight_closed_form():
+    """Free flight x_o = v t, theta_y = (v / L_a) t: the left bearing plane stays at x = x_o - L_a theta_y = 0,
+    the right one moves at 2v and reaches the clearance c at t* = c / (2v).  The kernel stops with
+    TOUCHDOWN on the right plane at the first accepted step end past t* (steps <= h_max here)."""
+    from amb_validate.sim import kernels as K
+
+    c, la, v, h_max = PARAMS.rotor.backup_clearance, PARAMS.rotor.bearing_half_span, 0.01, 1e-5
+    y0 = np.zeros(8)
+    y0[4], y0[7] = v, v / la
+    status, stats, packed = _free_flight_run(y0, h_max)
+    t_star = c / (2 * v)
+    assert status == K.TOUCHDOWN and int(stats[K.S_WHERE]) == 1
+    assert t_star <= stats[K.S_TFAIL] <= t_star + h_max
+    # the same flight with the check switched off (P_BACKUP <= 0) runs to the end
+    no_check = PARAMS.replace(rotor__backup_clearance=0.0)
+    from amb_validate.sim.simulate import option_codes, tolerance_vectors
+
+    packed[K.P_BACKUP] = 0.0
+    rv, av = tolerance_vectors(no_check, omega=0.0, blocks=False, rtol=1e-6, atol=1e-10)
+    status, *_ = K.integrate_one(y0, packed, option_codes(no_check.options, n_blocks=0), 0.0,
+                                 np.linspace(0, 0.02, 11), rv, av, 0.0, h_max, 10**6, np.arange(4), 10)
+    assert status == K.OK
+
+
+def test_kernel_touchdown_under_gravity_matches_half_g_t_squared():
+    """Dropped from the centre, r(t) = |g| t^2 / 2 reaches c at t* = sqrt(2 c / |g|) (5.05 ms) in both planes:
+    the left plane is reported; a state already beyond c is stopped at t0."""
+    from amb_validate.sim import kernels as K
+
+    c = PARAMS.rotor.backup_clearance
+    g = PARAMS.rotor.gravity
+    status, stats, _ = _free_flight_run(np.zeros(8), 1e-5, gravity=g)
+    t_star = math.sqrt(2 * c / math.hypot(*g))
+    assert status == K.TOUCHDOWN and int(stats[K.S_WHERE]) == 0
+    assert t_star <= stats[K.S_TFAIL] <= t_star + 1e-5
+    y0 = np.zeros(8)
+    y0[1] = 1.001 * c
+    status, stats, _ = _free_flight_run(y0, 1e-5)
+    assert status == K.TOUCHDOWN and stats[K.S_TFAIL] == 0.0
+
+
+def test_block_through_its_hole_wall_is_stopped():
+    """A contact a million times too soft lets the centrifugally loaded blocks sink through the wall."""
+    from amb_validate.errors import BlockPenetrationError
+
+    with pytest.raises(BlockPenetrationError, match=r"block \d went through its hole wall at t = .*R_h - R_s = 1 mm"):
+        simulate(PARAMS.replace(blocks__contact_stiffness=1e3), t_end=0.01)
+
+
+def test_speed_error_shows_the_value_that_was_used():
+    """'speed must be positive, got None r/min' showed the argument, not the file's speed."""
+    with pytest.raises(ParameterError, match=r"text.speed must be positive, got 0 r/min"):
+        simulate(PARAMS.replace(speed=0.0), t_end=0.01)
+    with pytest.raises(ParameterError, match=r"got 'fast'"):
+        simulate(PARAMS, rpm="fast", t_end=0.01)
+
+
+def test_solver_errors_name_the_parameter_file_and_an_existing_cli_option(tmp_path):
+    """The step-budget error names the file and --max-steps, which simulate accepts."""
+    with pytest.raises(SolverError, match=rf"^{PARAMS.source_file}: too many steps .*--max-steps"):
+        simulate(PARAMS, t_end=0.001, max_steps=20)
+    r = CliRunner().invoke(cli, ["simulate", "--t-end", "0.001", "--max-steps", "20", "--out", str(tmp_path / "x.nc")])
+    assert r.exit_code == 2 and "--max-steps" in r.stderr and "paper.toml" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    with pytest.raises(ParameterError, match="max_steps"):
+        simulate(PARAMS, t_end=0.001, max_steps=0)
+
+
+def test_cli_unstable_speed_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "x.nc"
+    r = CliRunner().invoke(cli, ["simulate", "--rpm", "500", "--out", str(out)])
+    assert r.exit_code == 2 and "unstable at 500 r/min" in r.stderr and not out.exists()
+    assert len(r.stderr.strip().splitlines()) == 1

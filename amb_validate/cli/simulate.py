@@ -17,13 +17,15 @@ from amb_validate.cli._common import _clean_errors, _parse_model_options
 @click.option("--sample-rate", type=float, default=50000.0, show_default=True, help="Output sample rate [Hz].")
 @click.option("--rtol", type=float, default=1e-6, show_default=True, help="Relative tolerance.")
 @click.option("--atol", type=float, default=1e-10, show_default=True, help="Absolute tolerance [m].")
+@click.option("--max-steps", type=click.IntRange(min=1), default=10_000_000, show_default=True,
+              help="Step budget of the integrator (a run needing more stops with an error).")
 @click.option("--all-outputs", is_flag=True,
               help="Also store block positions, contact forces and bearing forces (larger file).")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @_clean_errors
-def command(params_path, rpm, t_end, no_blocks, option_items, sample_rate, rtol, atol, all_outputs,
+def command(params_path, rpm, t_end, no_blocks, option_items, sample_rate, rtol, atol, max_steps, all_outputs,
                      out_path, overwrite):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
     from pathlib import Path
@@ -41,7 +43,7 @@ def command(params_path, rpm, t_end, no_blocks, option_items, sample_rate, rtol,
         raise InputError(f"{out.absolute()}: --out would overwrite the parameter file")
     params = load_params(params_path, options=_parse_model_options(option_items) or None)
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
-                      atol=atol, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
+                      atol=atol, max_steps=max_steps, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
     result.save(out)
     x = result.displacement[:, 0, 0]
     steady = result.time >= 0.5 * result.time[-1]

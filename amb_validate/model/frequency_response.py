@@ -14,6 +14,8 @@ K(ω), C(ω), K_d(ω) are evaluated at the shaft speed ω (the paper's reading o
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from amb_validate.model import amb as amb_eq
@@ -102,26 +104,58 @@ def state_matrix(params: Params, omega: float | None = None) -> np.ndarray:
     """First-order matrix A_ss of the linear closed loop without blocks, state [q, q̇] (8) or, for the
     PID laws, [q, q̇, I, w] (16, the layout of the simulator without blocks) [SI]."""
     omega = _speed(params, omega)
-    amb = params.amb
-    rotor = params.rotor
-    m_inv = np.linalg.inv(mass_matrix(rotor))
-    gyro = gyroscopic_matrix(rotor, omega)
-    a, t_s, t_a = _bearing_matrices(params, omega)
+    amb, rotor = params.amb, params.rotor
     law = params.options.amb_force_law
+    coefficients = {}
+    if law == "stiffness_damping":
+        coefficients = {"stiffness": amb_eq.stiffness(amb, omega), "damping": amb_eq.damping(amb, omega)}
+    elif law == "dynamic_stiffness":
+        coefficients = {"dynamic_stiffness": amb_eq.dynamic_stiffness(amb, omega)}
+    else:
+        coefficients = {"displacement_stiffness": amb_eq.displacement_stiffness(amb),
+                        "current_stiffness": amb_eq.current_stiffness(amb),
+                        "control_gain": amb_eq.control_gain(amb),
+                        "pid_gains": (amb.kp, amb.ki, amb.kd, amb.tau_d)}
+    return closed_loop_matrix(law, omega=omega, mass=rotor.mass, transverse_moment=rotor.transverse_moment,
+                              polar_moment=rotor.polar_moment, bearing_half_span=rotor.bearing_half_span,
+                              sensing_half_span=sensing_half_span(params), **coefficients)
+
+
+def closed_loop_matrix(law: str, *, omega, mass, transverse_moment, polar_moment, bearing_half_span,
+                       sensing_half_span, stiffness=None, damping=None, dynamic_stiffness=None,
+                       displacement_stiffness=None, current_stiffness=None, control_gain=None,
+                       pid_gains=None) -> np.ndarray:
+    """:func:`state_matrix` from the bearing coefficients themselves (the numbers the simulator's packed
+    parameter vector holds), so that a packed vector can be checked without a :class:`Params`.
+
+    Parameters
+    ----------
+    law : str  ``ModelOptions.amb_force_law``
+    omega : float  shaft speed [rad/s];  mass [kg], transverse_moment, polar_moment [kg m²]
+    bearing_half_span, sensing_half_span : float  L_a and the sensing planes' half span [m]
+    stiffness, damping : K(ω) [N/m], C(ω) [N s/m] of eq. 5 (``stiffness_damping``)
+    dynamic_stiffness : K_d(ω) [N/m] of eq. 6 (``dynamic_stiffness``)
+    displacement_stiffness, current_stiffness, control_gain : K_xx [N/m], K_ix [N/A], G_A G_S [A/m] (PID laws)
+    pid_gains : (kp [-], ki [1/s], kd [s], τd [s]) (PID laws)
+    """
+    inertia = SimpleNamespace(mass=mass, transverse_moment=transverse_moment, polar_moment=polar_moment)
+    m_inv = np.linalg.inv(mass_matrix(inertia))
+    gyro = gyroscopic_matrix(inertia, omega)
+    a, t_s, t_a = force_matrix(bearing_half_span), planes_from_centre(sensing_half_span), planes_from_centre(bearing_half_span)
     eye, zero = np.eye(4), np.zeros((4, 4))
     if law == "stiffness_damping":
-        k_q = a @ (amb_eq.stiffness(amb, omega) * t_s)
-        c_q = a @ (amb_eq.damping(amb, omega) * t_s)
+        k_q = a @ (stiffness * t_s)
+        c_q = a @ (damping * t_s)
         return np.block([[zero, eye], [m_inv @ k_q, m_inv @ (c_q - gyro)]])
     if law == "dynamic_stiffness":
-        k_q = a @ (-amb_eq.dynamic_stiffness(amb, omega) * t_s)
+        k_q = a @ (-dynamic_stiffness * t_s)
         return np.block([[zero, eye], [m_inv @ k_q, -m_inv @ gyro]])
     # PID: i = −g (kp s + ki I + kd (s − w)/τd), s = T_s q;  F = K_xx T_a q + K_ix i
-    g = amb_eq.control_gain(amb)
-    kxx, kix = amb_eq.displacement_stiffness(amb), amb_eq.current_stiffness(amb)
-    di_dq = -g * (amb.kp + amb.kd / amb.tau_d) * t_s
-    di_dint = -g * amb.ki * eye
-    di_dw = g * amb.kd / amb.tau_d * eye
+    g, kxx, kix = control_gain, displacement_stiffness, current_stiffness
+    kp, ki, kd, tau_d = pid_gains
+    di_dq = -g * (kp + kd / tau_d) * t_s
+    di_dint = -g * ki * eye
+    di_dw = g * kd / tau_d * eye
     acc_q = m_inv @ a @ (kxx * t_a + kix * di_dq)
     acc_int = m_inv @ a @ (kix * di_dint)
     acc_w = m_inv @ a @ (kix * di_dw)
@@ -129,7 +163,7 @@ def state_matrix(params: Params, omega: float | None = None) -> np.ndarray:
         [zero, eye, zero, zero],
         [acc_q, -m_inv @ gyro, acc_int, acc_w],
         [t_s, zero, zero, zero],
-        [t_s / amb.tau_d, zero, zero, -eye / amb.tau_d],
+        [t_s / tau_d, zero, zero, -eye / tau_d],
     ])
 
 
@@ -188,6 +222,7 @@ __all__ = [
     "unbalance_response",
     "static_sag",
     "state_matrix",
+    "closed_loop_matrix",
     "linear_steady_state",
     "eigenvalues",
     "is_stable",

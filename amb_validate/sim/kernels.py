@@ -74,8 +74,22 @@ index  name         meaning [unit]
 27     P_CL         radial clearance R_h − R_s [m]
 28     P_RP         hole pitch radius r_p [m]
 29     P_UPHASE     unbalance angle β from the keyphasor mark [rad]: force along φ + β
-30...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+30     P_BACKUP     radial clearance c of the touchdown (backup) bearings at the bearing planes [m];
+                    ≤ 0 switches the touchdown check off (see "Touchdown" below)
+31...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
 =====  ===========  =====================================================================
+
+Touchdown and penetration stops
+-------------------------------
+After every accepted step (and for the initial state) the rotor axis is checked at both bearing planes
+z = ∓L_a: a radius beyond the touchdown-bearing clearance c·(1 + TOUCHDOWN_MARGIN) ends the run with
+status TOUCHDOWN (stats[S_TFAIL] = the step end, stats[S_WHERE] = 0 left / 1 right).  The model has no
+touchdown-bearing contact, so a trajectory past c is not the machine's; a rotor resting exactly on the
+clearance circle (the "lifted" start state) is not a touchdown — its computed radius is c within a few
+ulp, far inside the margin.  A block whose penetration δ exceeds the whole radial clearance of its hole
+R_h − R_s has passed through the hole wall (the Hertz law is used far outside its validity): status
+BLOCK_PENETRATION (S_WHERE = the block).  Both checks read the accepted state only (a few flops per
+step; ``rhs`` is untouched).
 
 Option codes (``opts``, int64): see the ``O_*`` indices below; ``O_ROTOR_FIXED = 1`` holds the rotor
 at its initial state (its derivatives are zero): a fixed wall for the blocks, a verification
@@ -93,7 +107,8 @@ from numba import njit, prange
 P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
 P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
 P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
-P_ALPHA = 30
+P_BACKUP = 30
+P_ALPHA = 31
 
 
 def n_params(n_blocks: int) -> int:
@@ -110,11 +125,16 @@ SENSING_CODES = {"sensor": 0, "bearing": 1}
 REACTION_CODES = {"physical": 0, "as_printed": 1}
 
 # ---- status codes and statistics ------------------------------------------------------------------
-OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT = 0, 1, 2, 3, 4
+OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT, TOUCHDOWN, BLOCK_PENETRATION = 0, 1, 2, 3, 4, 5, 6
 S_H, S_STEPS, S_REJECTED, S_NFEV, S_NIMPACTS, S_TFAIL, S_WHERE, S_DROPPED, S_EVENT_CUTS, S_GUARD = range(10)
 N_STATS = 10
 
 HERTZ_EXPONENT = 10.0 / 9.0
+#: relative margin of the touchdown check: radius > c·(1 + margin) is a touchdown.  A start state on the
+#: clearance circle computes to c within ~1e-16 relative (a few ulp); 1e-9·c (0.1 pm at 0.125 mm) is 10^7
+#: times that and 1000 times below the solver's position tolerance (atol 1e-10 m), so no resolvable
+#: excursion past the clearance goes unreported.
+TOUCHDOWN_MARGIN = 1e-9
 
 
 def n_state(n_blocks: int, law: int) -> int:
@@ -423,6 +443,18 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0):
 
 
 @njit(cache=True, error_model="numpy")
+def _touchdown_plane(y, la, limit2):
+    """0 (left) or 1 (right) if the rotor axis lies beyond sqrt(limit2) at that bearing plane, else -1."""
+    for side in range(2):
+        z = -la if side == 0 else la
+        bx = y[0] + z * y[3]
+        by = y[1] - z * y[2]
+        if bx * bx + by * by > limit2:
+            return side
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
 def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
                    y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
     """Integrate one trajectory from t0 to t1, storing y[store_idx] at every t_out.
@@ -444,8 +476,9 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
 
     Returns
     -------
-    int  status code (OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT);
-         on failure stats[S_TFAIL] holds the time and stats[S_WHERE] the state index / axis.
+    int  status code (OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT, TOUCHDOWN,
+         BLOCK_PENETRATION); on failure stats[S_TFAIL] holds the time and stats[S_WHERE] the state index /
+         axis / bearing plane (0 left, 1 right) / block.
     """
     n = y0.shape[0]
     nb = opts[O_NBLOCKS]
@@ -471,12 +504,23 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     t = t0
     t_end = t1
     kstop = 1
+    # touchdown check (module docstring): squared radius limit at the bearing planes; off for c <= 0
+    backup = p[P_BACKUP]
+    td_on = backup > 0.0
+    td_limit2 = (backup * (1.0 + TOUCHDOWN_MARGIN)) ** 2
+    la = p[P_LA]
+    wall = p[P_CL]
 
     for i in range(n):
         if not math.isfinite(y[i]):
             stats[S_TFAIL] = t
             stats[S_WHERE] = i
             return NONFINITE
+    side = _touchdown_plane(y, la, td_limit2) if td_on else -1
+    if side >= 0:
+        stats[S_TFAIL] = t
+        stats[S_WHERE] = side
+        return TOUCHDOWN
     rhs(t, y, p, opts, k1, work)
     stats[S_NFEV] += 1
     for kb in range(nb):
@@ -691,7 +735,18 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             h = theta_cut * h
             continue
 
-        # ---- accept the step
+        # ---- accept the step, unless the rotor left the touchdown-bearing clearance or a block went
+        #      through its hole wall (the model does not hold there: stop, module docstring)
+        side = _touchdown_plane(ynew, la, td_limit2) if td_on else -1
+        if side >= 0:
+            stats[S_TFAIL] = t_new
+            stats[S_WHERE] = side
+            return TOUCHDOWN
+        for kb in range(nb):
+            if d_new[kb] > wall:
+                stats[S_TFAIL] = t_new
+                stats[S_WHERE] = kb
+                return BLOCK_PENETRATION
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):

@@ -6,6 +6,12 @@ codes (:func:`option_codes`), precomputes the bearing coefficients K(ω), C(ω),
 ``amb_validate.model.amb``, takes the initial state from ``amb_validate.model.contact.initial_state``,
 runs the numba kernels in chunks of simulated time (a progress bar between chunks, never Python per
 step) and raises :class:`~amb_validate.errors.SolverError` on failures.
+
+Impossible physics is never returned as a result: before integrating, :func:`check_stability` refuses a
+closed loop whose linearisation at the run's speed is unstable (:class:`~amb_validate.errors.UnstableModelError`),
+and the kernels stop a run whose rotor leaves the touchdown-bearing clearance
+(:class:`~amb_validate.errors.TouchdownError`) or whose block goes through its hole wall
+(:class:`~amb_validate.errors.BlockPenetrationError`).
 """
 
 from __future__ import annotations
@@ -20,7 +26,15 @@ from pathlib import Path
 import numpy as np
 
 from amb_validate._atomic import write_netcdf_atomic
-from amb_validate.errors import AmbValidateWarning, InputError, ParameterError, SolverError
+from amb_validate.errors import (
+    AmbValidateWarning,
+    BlockPenetrationError,
+    InputError,
+    ParameterError,
+    SolverError,
+    TouchdownError,
+    UnstableModelError,
+)
 from amb_validate.model import amb as amb_eq
 from amb_validate.model.contact import initial_state, pinned_offset, state_layout
 from amb_validate.model.params import ModelOptions, Params
@@ -40,6 +54,10 @@ CHUNK_SECONDS = 0.005
 #: most output samples one run may ask for (t_end x sample_rate): beyond it the output arrays alone
 #: would take gigabytes (and the run hours), so a typo in --t-end or --sample-rate is refused up front
 MAX_OUTPUT_SAMPLES = 20_000_000
+#: a closed loop counts as unstable when an eigenvalue's real part exceeds this fraction of the largest
+#: |eigenvalue|: the undamped spring of eq. 6 (marginally stable, real parts 0) computes to ~1e-16 of it
+STABILITY_RTOL = 1e-9
+DEFAULT_MAX_STEPS = 10_000_000
 
 
 class ImpactLogWarning(AmbValidateWarning):
@@ -90,6 +108,7 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True) -> np.ndar
     p[K.P_CL] = bl.clearance
     p[K.P_RP] = bl.pitch_radius
     p[K.P_UPHASE] = rotor.unbalance_phase
+    p[K.P_BACKUP] = rotor.backup_clearance
     if nb:
         p[K.P_ALPHA:] = np.array(bl.hole_angles_left + bl.hole_angles_right, dtype=float)
     return p
@@ -149,10 +168,24 @@ def _resolve(params: Params, options, rpm):
     if options is not None:
         new = options if isinstance(options, ModelOptions) else params.options.replace(**dict(options))
         params = params.replace(options=new)  # also switches amb.air_gap with the air_gap reading
-    omega = params.speed if rpm is None else float(rpm) * 2.0 * math.pi / 60.0
+    if rpm is None:
+        omega = params.speed
+        if not (math.isfinite(omega) and omega > 0):
+            raise ParameterError(f"{_source(params)}: text.speed must be positive, got "
+                                 f"{omega * 60.0 / (2.0 * math.pi):g} r/min")
+        return params, omega
+    try:
+        omega = float(rpm) * 2.0 * math.pi / 60.0
+    except (TypeError, ValueError):
+        raise ParameterError(f"speed must be a number of r/min (rpm, --rpm), got {rpm!r}") from None
     if not (math.isfinite(omega) and omega > 0):
-        raise ParameterError(f"speed must be positive, got {rpm!r} r/min")
+        raise ParameterError(f"speed must be positive (rpm, --rpm), got {rpm!r} r/min")
     return params, omega
+
+
+def _source(params: Params) -> str:
+    """The parameter file, for error messages (``parameters`` for a Params built in code)."""
+    return params.source_file or "parameters"
 
 
 def _state_names(params: Params, blocks: bool) -> list[str]:
@@ -167,26 +200,165 @@ def _state_names(params: Params, blocks: bool) -> list[str]:
     return names
 
 
-def raise_for_status(status: int, stats, params: Params, blocks: bool, *, prefix: str = "") -> None:
-    """Turn a kernel status code into a :class:`SolverError` saying when and where."""
+def raise_for_status(status: int, stats, params: Params, blocks: bool, *, prefix: str = "",
+                     omega: float | None = None) -> None:
+    """Turn a kernel status code into a :class:`SolverError` (or subclass) saying when and where, naming
+    the parameter file and, where one helps, the option (Python keyword and CLI flag) to change."""
     if status == K.OK:
         return
     t = stats[K.S_TFAIL]
     where = int(stats[K.S_WHERE])
     names = _state_names(params, blocks)
+    src = _source(params)
+    kind = SolverError
     if status == K.STEP_UNDERFLOW:
-        msg = f"step size underflow at t = {t:.9g} s"
+        msg = (f"step size underflow at t = {t:.9g} s (the model is singular or far too stiff there; "
+               "check the parameters, or loosen rtol/atol: --rtol, --atol)")
     elif status == K.TOO_MANY_STEPS:
-        msg = f"too many steps ({int(stats[K.S_STEPS])}) before t = {t:.9g} s; raise max_steps or loosen rtol"
+        msg = (f"too many steps ({int(stats[K.S_STEPS])}) before t = {t:.9g} s; raise max_steps "
+               "(--max-steps) or loosen rtol (--rtol)")
     elif status == K.NONFINITE:
         what = names[where] if 0 <= where < len(names) else f"component {where}"
         msg = f"non-finite state at t = {t:.9g} s in {what}"
     elif status == K.MAGNET_CONTACT:
         msg = (f"rotor touches the magnet at t = {t:.9g} s on axis {AXIS_NAMES[where]} "
                f"(|x| >= x0 = {params.amb.air_gap:g} m, amb_force_law = pid_nonlinear)")
+    elif status == K.TOUCHDOWN:
+        kind = TouchdownError
+        plane = PLANES[where] if where in (0, 1) else f"plane {where}"
+        msg = (f"the rotor left the touchdown-bearing clearance at t = {t:.6g} s in the {plane} bearing plane "
+               f"(radius > {1e3 * params.rotor.backup_clearance:g} mm, assumed.backup_clearance); the model has no "
+               f"touchdown-bearing contact, so the run stops here{_touchdown_hint(params, omega)}")
+    elif status == K.BLOCK_PENETRATION:
+        kind = BlockPenetrationError
+        msg = (f"block {where} went through its hole wall at t = {t:.6g} s: its penetration exceeds the whole "
+               f"radial clearance R_h - R_s = {1e3 * params.blocks.clearance:g} mm (check text.contact_stiffness, "
+               "table2.block_mass, table2.hole_radius and the speed)")
     else:
         msg = f"solver status {status} at t = {t:.9g} s"
-    raise SolverError(prefix + msg)
+    raise kind(f"{prefix}{src}: {msg}")
+
+
+def _touchdown_hint(params: Params, omega: float | None) -> str:
+    """Why the rotor touched down: the linear steady state (no blocks) already reaches the clearance, or a
+    transient did.  Empty when it cannot be computed (e.g. an unstable linearisation)."""
+    from amb_validate.model.frequency_response import linear_steady_state
+    from amb_validate.model.rotor import planes_from_centre
+
+    if omega is None:
+        return ""
+    try:
+        y_static, y_hat = linear_steady_state(params, omega)
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError):
+        return ""
+    phases = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, 73))
+    q = y_static[:4, None] + (y_hat[:4, None] * phases[None, :]).real
+    planes = planes_from_centre(params.rotor.bearing_half_span) @ q
+    radius = float(np.max(np.hypot(planes[[0, 2]], planes[[1, 3]])))
+    rotor = params.rotor
+    if radius > rotor.backup_clearance:
+        force = rotor.mass * rotor.unbalance_eccentricity * omega**2
+        return (f"; the linear steady state without blocks already reaches {1e3 * radius:.4g} mm at the bearings "
+                f"(unbalance force m_r e_r w^2 = {force:.4g} N at {omega * 60 / (2 * math.pi):g} r/min): check "
+                "table2.unbalance_eccentricity and the speed")
+    return (f"; the linear steady state without blocks stays within {1e3 * radius:.4g} mm at the bearings, so a "
+            "transient reached the clearance (start state, impacts)")
+
+
+def check_stability(params: Params, omega: float | None = None) -> None:
+    """Refuse a closed loop whose linearisation (blocks off) at the shaft speed is unstable.
+
+    Every force law is checked at the run's speed ``omega`` [rad/s] (default ``params.speed``): eqs. 5/6
+    evaluate the controller at the shaft speed, so their K(ω), C(ω), K_d(ω) change with it (below
+    ~850 r/min C(ω) > 0 for Table 1: negative damping); the PID laws are linearised at the centre.
+    A marginally stable loop (eq. 6's undamped spring) passes.
+
+    Raises
+    ------
+    UnstableModelError  naming the parameter file, the law, the speed and the eigenvalue
+    """
+    from amb_validate.model.frequency_response import eigenvalues
+
+    omega = params.speed if omega is None else float(omega)
+    _raise_if_unstable(eigenvalues(params, omega), params, omega, _law_hint(params, omega))
+
+
+def _raise_if_unstable(lam: np.ndarray, params: Params, omega: float, hint: str, prefix: str = "") -> None:
+    worst = lam[int(np.argmax(lam.real))]
+    if not np.all(np.isfinite(lam)):
+        raise UnstableModelError(f"{prefix}{_source(params)}: the linearised closed loop has non-finite "
+                                 f"eigenvalues at {omega * 60 / (2 * math.pi):g} r/min ({hint}); nothing simulated")
+    if worst.real > STABILITY_RTOL * float(np.max(np.abs(lam))):
+        law = params.options.amb_force_law
+        raise UnstableModelError(
+            f"{prefix}{_source(params)}: the closed loop (amb_force_law = {law}) is unstable at "
+            f"{omega * 60 / (2 * math.pi):g} r/min: eigenvalue {worst.real:.4g} {worst.imag:+.4g}j 1/s "
+            f"(amplitude x e every {1.0 / worst.real:.3g} s, {abs(worst.imag) / (2 * math.pi):.4g} Hz); {hint}; "
+            "nothing simulated")
+
+
+def _law_hint(params: Params, omega: float) -> str:
+    """The coefficients behind the law's stability, for the error message."""
+    law = params.options.amb_force_law
+    amb = params.amb
+    if law == "stiffness_damping":
+        k, c = float(amb_eq.stiffness(amb, omega)), float(amb_eq.damping(amb, omega))
+        return (f"eq. 5 at this speed: K = {k:.4g} N/m, C = {c:.4g} N s/m (restoring and damping need K < 0 "
+                "and C < 0); check table1 kp, ki, kd, or the speed")
+    if law == "dynamic_stiffness":
+        return f"eq. 6 at this speed: K_d = {float(amb_eq.dynamic_stiffness(amb, omega)):.4g} N/m"
+    return f"PID linearised at the centre; check table1 kp = {amb.kp:g}, ki = {amb.ki:g}, kd = {amb.kd:g}, tau_d = {amb.tau_d:g}"
+
+
+def check_stability_packed(packed: np.ndarray, base: Params) -> None:
+    """:func:`check_stability` of every row of packed parameter vectors (n_batch, n_par), with the law
+    and sensing planes of ``base.options`` and each row's own speed and bearing coefficients."""
+    from amb_validate.model.frequency_response import closed_loop_matrix
+
+    law = base.options.amb_force_law
+    for i, p in enumerate(np.atleast_2d(packed)):
+        sensing = p[K.P_LC] if base.options.amb_sensing == "sensor" else p[K.P_LA]
+        common = dict(omega=p[K.P_OMEGA], mass=p[K.P_MR], transverse_moment=p[K.P_J], polar_moment=p[K.P_JZ],
+                      bearing_half_span=p[K.P_LA], sensing_half_span=sensing)
+        if law == "stiffness_damping":
+            a = closed_loop_matrix(law, stiffness=p[K.P_K], damping=p[K.P_C], **common)
+            hint = f"eq. 5: K = {p[K.P_K]:.4g} N/m, C = {p[K.P_C]:.4g} N s/m"
+        elif law == "dynamic_stiffness":
+            a = closed_loop_matrix(law, dynamic_stiffness=p[K.P_KDYN], **common)
+            hint = f"eq. 6: K_d = {p[K.P_KDYN]:.4g} N/m"
+        else:
+            a = closed_loop_matrix(law, displacement_stiffness=p[K.P_KXX], current_stiffness=p[K.P_KIX],
+                                   control_gain=p[K.P_GAGS], pid_gains=(p[K.P_KP], p[K.P_KI], p[K.P_KDG], p[K.P_TAUD]),
+                                   **common)
+            hint = f"PID kp = {p[K.P_KP]:g}, ki = {p[K.P_KI]:g}, kd = {p[K.P_KDG]:g}"
+        lam = np.linalg.eigvals(a) if np.all(np.isfinite(a)) else np.array([np.nan])
+        _raise_if_unstable(lam, base, float(p[K.P_OMEGA]), hint, prefix=f"batch run {i}: ")
+
+
+def check_start_inside_clearance(params: Params, y0: np.ndarray, *, from_params: bool) -> None:
+    """ParameterError if the initial rotor position lies beyond the touchdown-bearing clearance at a
+    bearing plane (a rotor resting on the clearance circle, the lifted start, is inside: the kernels'
+    margin ``TOUCHDOWN_MARGIN`` applies)."""
+    from amb_validate.model.rotor import planes_from_centre
+
+    c = params.rotor.backup_clearance
+    if not c > 0:
+        raise ParameterError(f"{_source(params)}: assumed.backup_clearance must be positive, got {c!r} m")
+    planes = planes_from_centre(params.rotor.bearing_half_span) @ np.asarray(y0[:4], dtype=float)
+    radius = np.hypot(planes[[0, 2]], planes[[1, 3]])
+    side = int(np.argmax(radius))
+    if radius[side] > c * (1.0 + K.TOUCHDOWN_MARGIN):
+        what = "assumed.initial_rotor_displacement puts" if from_params else "the initial state y0 puts"
+        raise ParameterError(f"{_source(params)}: {what} the rotor {1e3 * radius[side]:.4g} mm from the centre at "
+                             f"the {PLANES[side]} bearing plane, beyond the touchdown-bearing clearance "
+                             f"{1e3 * c:g} mm (assumed.backup_clearance)")
+
+
+def check_max_steps(max_steps) -> int:
+    """The step budget as a positive int (ParameterError otherwise)."""
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ParameterError(f"max_steps (--max-steps) must be a positive whole number, got {max_steps!r}")
+    return int(max_steps)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -359,7 +531,7 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
             seg = np.ascontiguousarray(t_out[a:b])
             status = K.integrate_core(y, p, opts, float(ta), float(tb), 0.0, seg, rv, av, 0.0, h_max, max_steps,
                                       store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats, y_end)
-            raise_for_status(status, stats, params, blocks)
+            raise_for_status(status, stats, params, blocks, omega=omega)
             y = y_end.copy()
             if bar is not None:
                 bar.update(float(tb - ta))
@@ -410,7 +582,7 @@ def check_tolerances(rtol: float, atol: float) -> None:
 def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = None,
              sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, outputs=DEFAULT_OUTPUTS,
-             t_out=None, y0=None, max_steps: int = 10_000_000, max_impacts: int = 100_000,
+             t_out=None, y0=None, max_steps: int = DEFAULT_MAX_STEPS, max_impacts: int = 100_000,
              progress: bool | None = None) -> SimulationResult:
     """Simulate the rotor–AMB–block model.
 
@@ -433,10 +605,15 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
 
     Raises
     ------
+    UnstableModelError  the linearised closed loop is unstable at the speed (:func:`check_stability`;
+        refused at once, nothing integrated)
+    TouchdownError  the rotor left the touchdown-bearing clearance (``RotorParams.backup_clearance``)
+    BlockPenetrationError  a block went through its hole wall
     SolverError  step-size underflow, non-finite state, step budget exhausted, rotor touching the magnet
-    ParameterError  bad speed, duration, sample rate or options
+    ParameterError  bad speed, duration, sample rate, options, step budget, or a start outside the clearance
     """
     params, omega = _resolve(params, options, rpm)
+    max_steps = check_max_steps(max_steps)
     unknown = set(outputs) - set(OUTPUTS)
     if unknown:
         raise ParameterError(f"unknown simulation outputs {sorted(unknown)}; choose from {', '.join(OUTPUTS)}")
@@ -454,12 +631,15 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     # the default initial state is the state at t = 0 (hole angles α_k): start there, so samples after a
     # later first time follow a run-in; a given y0 is the state at t_out[0]
     t_start = 0.0 if y0 is None else float(t_out[0])
+    y0_from_params = y0 is None
     if y0 is None:
         y0 = initial_state(params, omega=omega, blocks=blocks)
     y0 = np.asarray(y0, dtype=float)
     n_state = state_layout(params, blocks=blocks).n_state
     if y0.shape != (n_state,):
         raise ParameterError(f"y0 has shape {y0.shape}, the state has {n_state} components")
+    check_start_inside_clearance(params, y0, from_params=y0_from_params)
+    check_stability(params, omega)
     if progress is None:
         import sys
 
@@ -532,7 +712,7 @@ class BatchResult:
 def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None = None, t_end: float | None = None,
                    sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, y0=None, t_out=None,
-                   keep_states: bool = False, max_steps: int = 10_000_000, max_impacts: int = 10_000) -> BatchResult:
+                   keep_states: bool = False, max_steps: int = DEFAULT_MAX_STEPS, max_impacts: int = 10_000) -> BatchResult:
     """Run many parameter sets in parallel (numba ``prange``), one call, no Python per trajectory step.
 
     Parameters
@@ -545,8 +725,11 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
 
     Raises
     ------
-    SolverError  naming the first failed run, its time and state component
+    UnstableModelError  a run whose linearised closed loop is unstable at its speed (checked for every
+        run before integrating, from its packed vector)
+    SolverError  naming the first failed run, its time and state component (TouchdownError, ...)
     """
+    max_steps = check_max_steps(max_steps)
     if isinstance(params_list, np.ndarray):
         if base is None:
             raise ParameterError("simulate_batch with packed parameter vectors needs base=Params")
@@ -569,9 +752,18 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         t_out = sample_times(base.duration if t_end is None else float(t_end), sample_rate)
     t_out = np.ascontiguousarray(t_out, dtype=float)
     t_start = 0.0 if y0 is None else float(t_out[0])  # as in simulate: the default y0 is the state at t = 0
+    y0_from_params = y0 is None
     if y0 is None:
         y0 = np.stack([initial_state(r, omega=float(pk[K.P_OMEGA]), blocks=blocks) for r, pk in zip(runs, packed)])
     y0 = np.ascontiguousarray(y0, dtype=float)
+    if y0.shape != (packed.shape[0], layout.n_state):
+        raise ParameterError(f"y0 has shape {y0.shape}, expected ({packed.shape[0]}, {layout.n_state})")
+    for i, (r, row) in enumerate(zip(runs, y0)):
+        try:
+            check_start_inside_clearance(r, row, from_params=y0_from_params)
+        except ParameterError as exc:
+            raise ParameterError(f"batch run {i}: {exc}") from None
+    check_stability_packed(packed, base)
     opts = option_codes(base.options, n_blocks=layout.n_blocks)
     rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
@@ -581,7 +773,8 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
                                                        max_impacts)
     wall = _time.perf_counter() - start
     for i, st in enumerate(status):
-        raise_for_status(int(st), stats[i], base, blocks, prefix=f"batch run {i}: ")
+        raise_for_status(int(st), stats[i], runs[i], blocks, prefix=f"batch run {i}: ",
+                         omega=float(packed[i, K.P_OMEGA]))
     xc = ys[:, :, 0:4] @ planes_from_centre(base.rotor.sensor_half_span).T
     impacts = []
     for i in range(len(status)):
@@ -593,7 +786,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
 
 
 def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: bool = True,
-                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_steps: int = 10_000_000):
+                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_steps: int = DEFAULT_MAX_STEPS):
     """Advance states y (n_batch, n_state) from t0 to t1 (Kalman predict); returns the new array.
 
     ``packed`` is (n_batch, n_par) or one vector shared by all rows.
@@ -608,5 +801,5 @@ def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: boo
     rv, av = tolerance_vectors(base, omega=float(packed[0, K.P_OMEGA]), blocks=blocks, rtol=rtol, atol=atol)
     status, stats = K.advance_batch(y, packed, opts, float(t0), float(t1), rv, av, 0.0, float(t1 - t0), max_steps)
     for i, st in enumerate(status):
-        raise_for_status(int(st), stats[i], base, blocks, prefix=f"state {i}: ")
+        raise_for_status(int(st), stats[i], base, blocks, prefix=f"state {i}: ", omega=float(packed[i, K.P_OMEGA]))
     return y
