@@ -291,10 +291,12 @@ class _RigReader:
             self.fail(f"{key}.{name}", f"expected a non-empty string, got {value!r}")
         return value
 
-    def integer(self, table, name: str, key: str, *, default: int, minimum: int):
+    def integer(self, table, name: str, key: str, *, default: int, minimum: int, maximum: int | None = None):
         value = table.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            self.fail(f"{key}.{name}" if key else name, f"expected an integer >= {minimum}, got {value!r}")
+        if (isinstance(value, bool) or not isinstance(value, int) or value < minimum
+                or (maximum is not None and value > maximum)):
+            allowed = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+            self.fail(f"{key}.{name}" if key else name, f"expected an integer {allowed}, got {value!r}")
         return value
 
     # --- sections ---
@@ -307,7 +309,8 @@ class _RigReader:
         return Daq(
             model=self.string(table, "model", "daq", required=False, default="NI-9215"),
             input_range=input_range,
-            adc_bits=self.integer(table, "adc_bits", "daq", default=DEFAULT_ADC_BITS, minimum=2),
+            # DAQmx stores codes as at most 32-bit integers; 2.0**bits overflows long before 1024
+            adc_bits=self.integer(table, "adc_bits", "daq", default=DEFAULT_ADC_BITS, minimum=2, maximum=32),
             flat_run_samples=self.integer(table, "flat_run_samples", "daq", default=DEFAULT_FLAT_RUN_SAMPLES, minimum=2),
         )
 
@@ -349,7 +352,7 @@ class _RigReader:
         if "sign" not in table:
             self.fail(f"{key}.sign", "missing (required): +1 if the voltage rises as the shaft moves along the probe direction, else -1")
         sign = table["sign"]
-        if isinstance(sign, bool) or sign not in (1, -1):
+        if isinstance(sign, bool) or not isinstance(sign, int) or sign not in (1, -1):  # 1.0: a typo, not a sign
             self.fail(f"{key}.sign", f"must be +1 or -1, got {sign!r}")
         probe = Probe(channel, plane, axis, angle, sensitivity, zero_gap, int(sign))
         if "linear_range" in table:

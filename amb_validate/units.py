@@ -100,10 +100,10 @@ def to_si(value: float, unit: str, dimension: str, *, key: str = "value", source
     factor, dim = _UNITS[canonical]
     if dim != dimension:
         raise ParameterError(f"{where}{key}: unit {unit!r} measures {dim}, expected {dimension}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{where}{key}: {value!r} is not a number") from None
+    # a number as TOML writes one: `true` (float(True) = 1) and "2.14" (a string) are typos, not numbers
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{where}{key}: {value!r} is not a number (write it without quotes, e.g. value = 2.14)")
+    number = float(value)
     if not math.isfinite(number):
         raise ParameterError(f"{where}{key}: {value!r} is not finite")
     return number * factor
@@ -114,9 +114,23 @@ def _units_of(dimension: str) -> str:
     return ", ".join(k for k, (_, dim) in _UNITS.items() if dim == dimension and k) or "no unit"
 
 
-def quantity_to_si(entry, dimension: str, *, key: str, source: str = "") -> float:
-    """Convert a TOML quantity table ``{ value = ..., unit = "..." }`` to SI (see :func:`to_si`)."""
+#: keys a quantity table may carry besides value and unit: where the number comes from, a remark
+QUANTITY_TEXT_KEYS = ("paper", "note")
+
+
+def quantity_to_si(entry, dimension: str, *, key: str, source: str = "", extra_keys=QUANTITY_TEXT_KEYS) -> float:
+    """Convert a TOML quantity table ``{ value = ..., unit = "..." }`` to SI (see :func:`to_si`).
+
+    Besides ``value`` and ``unit`` the table may hold only ``extra_keys`` (text: ``paper``, ``note``): a
+    misspelt key (``unti``, ``vlaue = ...`` next to the real one) is an error, not silently ignored.
+    """
     where = f"{source}: " if source else ""
     if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
         raise ParameterError(f"{where}{key}: expected a table {{ value = ..., unit = \"...\" }}, got {entry!r}")
+    unknown = sorted(set(entry) - {"value", "unit", *extra_keys})
+    if unknown:
+        raise ParameterError(f"{where}{key}: unknown key(s) {', '.join(unknown)} in the quantity; it takes "
+                             f"{', '.join(['value', 'unit', *extra_keys])}")
+    if not isinstance(entry["unit"], str):
+        raise ParameterError(f"{where}{key}: unit must be a string such as \"mm\", got {entry['unit']!r}")
     return to_si(entry["value"], entry["unit"], dimension, key=key, source=source)

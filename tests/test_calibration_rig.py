@@ -181,3 +181,83 @@ def test_invalid_toml(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(RigError, match="not found"):
         load_rig(tmp_path / "nope.toml")
+
+
+# --- values that used to crash or pass (issue 9 C4) and every accepted unit (issue 9 G) ----------
+
+
+@pytest.mark.parametrize("bits", [1024, 33, 1])
+def test_adc_bits_outside_what_a_converter_has_is_refused(tmp_path, bits):
+    """adc_bits >= 1024 was an OverflowError traceback in 2.0**adc_bits."""
+    assert_rig_error(tmp_path, f"[daq]\nadc_bits = {bits}\n" + pair(), "daq.adc_bits", "2..32")
+
+
+def test_sign_must_be_an_integer(tmp_path):
+    """sign = 1.0 used to pass (1.0 == 1): a float sign is a typo like sign = 2."""
+    assert_rig_error(tmp_path, pair().replace("sign = 1", "sign = 1.0", 1), "probe[0].sign", "+1 or -1")
+
+
+def test_quoted_or_boolean_numbers_are_refused(tmp_path):
+    text = pair().replace("value = 20, unit", 'value = "20", unit', 1)
+    assert_rig_error(tmp_path, text, "probe[0].sensitivity", "not a number")
+    text = pair().replace("value = 2.5, unit", "value = true, unit", 1)
+    assert_rig_error(tmp_path, text, "probe[0].zero_gap_voltage", "not a number")
+
+
+def test_unknown_key_inside_a_quantity_is_refused(tmp_path):
+    text = pair().replace('unit = "mV/um" }', 'unit = "mV/um", scale = 2 }', 1)
+    assert_rig_error(tmp_path, text, "probe[0].sensitivity", "unknown key(s) scale")
+
+
+#: (unit as typed, value, SI value worked out by hand)
+SENSITIVITY_UNITS = [("V/m", 20000.0, 2.0e4), ("mV/um", 20.0, 2.0e4), ("mV/µm", 20.0, 2.0e4),
+                     ("V/mm", 20.0, 2.0e4), ("V/mm", 0.5, 500.0), ("mV/um", 7.87, 7870.0)]
+
+
+@pytest.mark.parametrize("unit, value, si", SENSITIVITY_UNITS)
+def test_every_sensitivity_unit_converts_with_its_hand_computed_factor(tmp_path, unit, value, si):
+    """1 mV/um = 1e-3 V / 1e-6 m = 1000 V/m; 1 V/mm = 1 V / 1e-3 m = 1000 V/m (a wrong V/mm factor used to
+    pass every test)."""
+    text = pair().replace('value = 20, unit = "mV/um"', f'value = {value}, unit = "{unit}"')
+    rig = load_rig(write(tmp_path, text))
+    assert [p.sensitivity for p in rig.probes] == [pytest.approx(si, rel=1e-12)] * 2
+
+
+@pytest.mark.parametrize("unit, value, si", [("V", 2.5, 2.5), ("mV", 2500.0, 2.5), ("mV", 1.0, 1e-3)])
+def test_every_voltage_unit_converts(tmp_path, unit, value, si):
+    text = pair().replace('zero_gap_voltage = { value = 2.5, unit = "V" }',
+                          f'zero_gap_voltage = {{ value = {value}, unit = "{unit}" }}')
+    text = f'[daq]\ninput_range = {{ value = {4 * value}, unit = "{unit}" }}\n' + text
+    text += f'[keyphasor]\nchannel = "K"\nthreshold = {{ value = {value}, unit = "{unit}" }}\n'
+    rig = load_rig(write(tmp_path, text))
+    assert rig.probes[0].zero_gap_voltage == pytest.approx(si, rel=1e-12)
+    assert rig.daq.input_range == pytest.approx(4 * si, rel=1e-12)
+    assert rig.keyphasor.threshold == pytest.approx(si, rel=1e-12)
+
+
+@pytest.mark.parametrize("unit, x_deg, expected_rad", [("deg", 45, math.pi / 4), ("rad", 0.5, 0.5)])
+def test_every_angle_unit_converts(tmp_path, unit, x_deg, expected_rad):
+    text = (probe_block("D/x", "left", "x").replace("sign = 1\n", f'sign = 1\nangle = {{ value = {x_deg}, unit = "{unit}" }}\n')
+            + probe_block("D/y", "left", "y").replace(
+                "sign = 1\n", f'sign = 1\nangle = {{ value = {x_deg + (90 if unit == "deg" else math.pi / 2)}, unit = "{unit}" }}\n'))
+    rig = load_rig(write(tmp_path, text))
+    assert rig.probes[0].angle == pytest.approx(expected_rad, rel=1e-12)
+
+
+@pytest.mark.parametrize("unit, lo, hi, volts", [
+    ("um", -100, 100, (0.5, 4.5)),      # 2.5 V -+ 20 mV/um x 100 um
+    ("mm", -0.1, 0.1, (0.5, 4.5)),
+    ("m", -1e-4, 1e-4, (0.5, 4.5)),
+    ("V", 0.5, 4.5, (0.5, 4.5)),
+    ("mV", 500, 4500, (0.5, 4.5)),
+])
+def test_every_linear_range_unit_converts(tmp_path, unit, lo, hi, volts):
+    text = pair().replace("sign = 1\n", f'sign = 1\nlinear_range = {{ min = {lo}, max = {hi}, unit = "{unit}" }}\n', 1)
+    rig = load_rig(write(tmp_path, text))
+    assert rig.probes[0].linear_range == pytest.approx(volts, rel=1e-12)
+
+
+@pytest.mark.parametrize("unit, value, si", [("s", 0.001, 1e-3), ("ms", 1.0, 1e-3), ("us", 250.0, 2.5e-4)])
+def test_every_time_unit_converts(tmp_path, unit, value, si):
+    text = pair() + f'[keyphasor]\nchannel = "K"\nmin_interval = {{ value = {value}, unit = "{unit}" }}\n'
+    assert load_rig(write(tmp_path, text)).keyphasor.min_interval == pytest.approx(si, rel=1e-12)

@@ -103,3 +103,55 @@ def test_air_gap_option_via_replace_switches_x0():
     # an explicit x0 given together with the option wins
     r = p.replace(options__air_gap="text", amb__air_gap=2e-4)
     assert r.amb.air_gap == pytest.approx(2e-4)
+
+
+# --- values that used to be accepted or to crash (issue 9 C4) -------------------------------------
+
+
+@pytest.mark.parametrize("pattern, replacement, message", [
+    # a scalar where a list belongs was "'float' object is not iterable" (a traceback)
+    (r"^value = \[0\.0, 0\.0, 0\.0, 0\.0\]$", "value = 0.0", r"initial_rotor_displacement must be a list of 4"),
+    (r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", "value = 90.0", r"hole_angles_left must be a list of blocks_per_end"),
+    # a list where one number belongs went into the kernels as a list
+    (r"^value = 2\.0$", "value = [2.0, 2.0]", r"current_limit must be one number"),
+    # `true` ran as 1 kg, "2.14" was accepted
+    (r'rotor_mass = \{ value = 2.14,', "rotor_mass = { value = true,", r"table2\.rotor_mass: True is not a number"),
+    (r'rotor_mass = \{ value = 2.14,', 'rotor_mass = { value = "2.14",', r"table2\.rotor_mass: '2\.14' is not a number"),
+    (r'journal_radius = \{ value = 5.875,', "journal_radius = { value = 0,", r"table2\.journal_radius must be positive"),
+    (r'journal_radius = \{ value = 5.875,', "journal_radius = { value = -5.875,", r"journal_radius must be positive"),
+    (r'^kp = \{ value = 2.3,', "kp = { value = -2.3,", r"table1\.kp must be positive"),
+    (r'^kd = \{ value = 1.4e-3,', "kd = { value = -1.4e-3,", r"table1\.kd must not be negative"),
+    (r'unbalance_eccentricity = \{ value = 0.008,', "unbalance_eccentricity = { value = -0.008,",
+     r"unbalance_eccentricity must not be negative"),
+    (r'^speed = \{ value = 12000,', "speed = { value = 0,", r"text\.speed must be positive"),
+    # unknown keys: in a table and inside a quantity (the rig reader refuses them, this one ignored them)
+    (r"^\[table2\]$", "[table2]\nrotor_inertia = { value = 1, unit = \"kg\" }", r"unknown key\(s\) table2\.rotor_inertia"),
+    (r'rotor_mass = \{ value = 2.14, unit = "kg"', 'rotor_mass = { value = 2.14, unit = "kg", unti = "g"',
+     r"table2\.rotor_mass: unknown key\(s\) unti in the quantity"),
+    (r"^\[assumed.backup_clearance\]$", "[assumed.backup_clearence]", r"unknown assumption\(s\) \[assumed\.backup_clearence\]"),
+    (r'^reason = "Only used by', 'valeu = 3\nreason = "Only used by', r"\[assumed\.current_limit\] has unknown key\(s\) valeu"),
+])
+def test_bad_values_are_one_error_naming_file_and_key(tmp_path, pattern, replacement, message):
+    path = _edited(tmp_path, pattern, replacement)
+    with pytest.raises(ParameterError, match=r"params\.toml: .*" + message):
+        load_params(path)
+
+
+def test_holes_at_one_angle_overlap_and_are_refused(tmp_path):
+    """Four holes at 0 deg (four blocks in one hole, blind to each other) used to run."""
+    path = _edited(tmp_path, r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", "value = [0.0, 0.0, 0.0, 0.0]")
+    with pytest.raises(ParameterError, match=r"hole_angles_left: holes 1 and 2 \(0 and 0 deg\) overlap"):
+        load_params(path)
+
+
+@pytest.mark.parametrize("spacing_deg, ok", [(60.0, True), (59.0, False)])
+def test_hole_overlap_threshold_is_two_hole_radii(tmp_path, spacing_deg, ok):
+    """Closed form: centres 2 r_p sin(d/2) apart must be >= 2 R_h; with r_p = 20 mm and R_h = 10 mm the
+    holes touch at d = 60 deg (2 * 20 * sin 30 deg = 20 mm)."""
+    angles = [0.0, spacing_deg, 180.0, 270.0]
+    path = _edited(tmp_path, r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", f"value = {angles}")
+    if ok:
+        assert load_params(path).blocks.hole_angles_left[1] == pytest.approx(math.radians(spacing_deg))
+    else:
+        with pytest.raises(ParameterError, match="overlap"):
+            load_params(path)

@@ -313,7 +313,15 @@ _ASSUMED_OPTIONAL = {
 _SECTIONS = {"source", "table1", "table2", "text", "assumed", "options"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
              "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
-             "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration"}
+             "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration",
+             "journal_radius", "kp", "speed"}
+#: values that may be zero but not negative (a negative gain or eccentricity is a sign typo: the
+#: direction of the unbalance is assumed.unbalance_phase)
+_NON_NEGATIVE = {"ki", "kd", "unbalance_eccentricity", "contact_damping"}
+#: assumptions holding a list, with its length (None: blocks_per_end); every other assumption is one number
+_ASSUMED_LISTS = {"initial_rotor_displacement": 4, "hole_angles_left": None, "hole_angles_right": None}
+#: the keys of an [assumed.<name>] table
+_ASSUMPTION_KEYS = ("value", "unit", "range", "reason")
 
 
 def load_params(path: str | Path | None = None, *, options: dict | ModelOptions | None = None) -> Params:
@@ -406,6 +414,7 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     if blocks.hole_radius <= blocks.radius:
         raise ParameterError(f"{src}: table2.hole_radius must exceed table2.block_radius (no clearance)")
     _check_geometry(rotor, src)
+    _check_holes(blocks, src)
     return Params(
         amb=amb, rotor=rotor, blocks=blocks, options=opts, speed=tx["speed"], duration=tx["duration"],
         source_file=src, source_sha256=hashlib.sha256(raw_bytes).hexdigest(),
@@ -417,21 +426,36 @@ def _section_quantities(doc, section, spec, src):
     table = doc.get(section)
     if not isinstance(table, dict):
         raise ParameterError(f"{src}: missing section [{section}]")
+    unknown = sorted(set(table) - set(spec))
+    if unknown:  # a misspelt or invented key would otherwise be ignored silently
+        raise ParameterError(f"{src}: unknown key(s) {', '.join(f'{section}.{k}' for k in unknown)}; "
+                             f"[{section}] has {', '.join(spec)}")
     values = {}
     for key, dimension in spec.items():
         if key not in table:
             raise ParameterError(f"{src}: missing key {section}.{key}")
         value = quantity_to_si(table[key], dimension, key=f"{section}.{key}", source=src)
-        if key in _POSITIVE and not value > 0:
-            raise ParameterError(f"{src}: {section}.{key} must be positive, got {table[key]['value']!r}")
+        _check_sign(src, f"{section}.{key}", key, value, table[key]["value"])
         values[key] = value
     return values
+
+
+def _check_sign(src, where, key, value, written):
+    if key in _POSITIVE and not value > 0:
+        raise ParameterError(f"{src}: {where} must be positive, got {written!r}")
+    if key in _NON_NEGATIVE and value < 0:
+        raise ParameterError(f"{src}: {where} must not be negative, got {written!r}")
 
 
 def _assumed_quantities(doc, src):
     table = doc.get("assumed")
     if not isinstance(table, dict):
         raise ParameterError(f"{src}: missing section [assumed]")
+    known = set(_ASSUMED) | set(_ASSUMED_OPTIONAL)
+    unknown = sorted(set(table) - known)
+    if unknown:  # a misspelt optional assumption would otherwise silently keep its default
+        raise ParameterError(f"{src}: unknown assumption(s) {', '.join(f'[assumed.{k}]' for k in unknown)}; "
+                             f"known: {', '.join(sorted(known))}")
     values = {}
     spec = dict(_ASSUMED)
     for key, (dimension, default) in _ASSUMED_OPTIONAL.items():
@@ -444,14 +468,24 @@ def _assumed_quantities(doc, src):
         where = f"assumed.{key}"
         if not isinstance(entry, dict):
             raise ParameterError(f"{src}: missing table [{where}]")
-        for required in ("value", "unit", "range", "reason"):
+        for required in _ASSUMPTION_KEYS:
             if required not in entry:
                 raise ParameterError(f"{src}: [{where}] needs a '{required}' (every assumption states its reason and range)")
+        extra = sorted(set(entry) - set(_ASSUMPTION_KEYS) - {"note"})
+        if extra:
+            raise ParameterError(f"{src}: [{where}] has unknown key(s) {', '.join(extra)}; an assumption has "
+                                 f"{', '.join(_ASSUMPTION_KEYS)} (and note)")
         rng = entry["range"]
         if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng) and rng[0] <= rng[1]):
             raise ParameterError(f"{src}: {where}.range must be [low, high] (two numbers, low <= high), got {rng!r}")
         lo, hi = rng
         raw = entry["value"]
+        if key in _ASSUMED_LISTS and not isinstance(raw, list):
+            size = _ASSUMED_LISTS[key]
+            raise ParameterError(f"{src}: {where} must be a list of {size or 'blocks_per_end'} numbers "
+                                 f"[a, b, ...], got {raw!r}")
+        if key not in _ASSUMED_LISTS and isinstance(raw, list):
+            raise ParameterError(f"{src}: {where} must be one number, got the list {raw!r}")
         items = raw if isinstance(raw, list) else [raw]
         for item in items:
             if not _is_number(item):
@@ -471,3 +505,25 @@ def _is_number(value) -> bool:
 def _check_geometry(rotor: RotorParams, src: str) -> None:
     if not rotor.polar_moment < 2 * rotor.transverse_moment:
         raise ParameterError(f"{src}: polar moment must be below twice the transverse moment for a rigid body")
+
+
+#: relative tolerance of the hole-overlap check (angles written in degrees round to ~1e-16)
+_HOLE_OVERLAP_RTOL = 1e-9
+
+
+def _check_holes(blocks: BlockParams, src: str) -> None:
+    """The holes of one end must not overlap: centres 2 r_p sin(Δα/2) apart, at least 2 R_h (walls may touch).
+
+    Four holes at one angle would put four blocks in one hole, each blind to the others (the model has no
+    block-block contact).
+    """
+    for side, angles in (("left", blocks.hole_angles_left), ("right", blocks.hole_angles_right)):
+        for i in range(len(angles)):
+            for j in range(i + 1, len(angles)):
+                distance = 2.0 * blocks.pitch_radius * abs(math.sin(0.5 * (angles[j] - angles[i])))
+                if distance < 2.0 * blocks.hole_radius * (1.0 - _HOLE_OVERLAP_RTOL):
+                    raise ParameterError(
+                        f"{src}: assumed.hole_angles_{side}: holes {i + 1} and {j + 1} "
+                        f"({math.degrees(angles[i]):g} and {math.degrees(angles[j]):g} deg) overlap: their centres are "
+                        f"{1e3 * distance:.4g} mm apart at pitch radius {1e3 * blocks.pitch_radius:g} mm, less than "
+                        f"two hole radii ({2e3 * blocks.hole_radius:g} mm)")
