@@ -479,6 +479,15 @@ def load_rig(path) -> Rig:
     return _RigReader(Path(path).expanduser().resolve()).read()
 
 
+def _named(raw: xr.Dataset, rig: Rig | None, extra=()) -> xr.Dataset:
+    """``raw`` under the names the rig file gives its channels, the other channels under their names in
+    the file (``"Displacement/left_x"``, not the netCDF-safe ``"Displacement.left_x"``): a view, no copy.
+    A rig may name a channel either way (:func:`amb_validate.io.find_channel`)."""
+    from amb_validate.io.names import with_original_names
+
+    return with_original_names(raw, tuple(rig.channels if rig else ()) + tuple(extra))
+
+
 # --- quality flags ---------------------------------------------------------------------------------
 
 
@@ -728,6 +737,7 @@ def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, war
         ``{channel: channel_flags(...)}``.
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    raw = _named(raw, rig, () if channels is None else ([channels] if isinstance(channels, str) else channels))
     if channels is None:
         channels = rig.channels if rig else _numeric_channels(raw)
     flags = {}
@@ -854,7 +864,11 @@ def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
     if math.isfinite(rate) and rate > 0:
         return rate
     if time.size >= 2 and time[-1] > time[0]:
-        return (time.size - 1) / (time[-1] - time[0])
+        mean_rate = (time.size - 1) / (time[-1] - time[0])
+        steps = np.diff(time)
+        # measured, non-uniform times (an irregular LVM X column) have no sample rate: NaN, not their mean
+        if np.max(np.abs(steps * mean_rate - 1.0)) <= 1e-6:
+            return mean_rate
     return math.nan
 
 
@@ -954,6 +968,7 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
     chain (:func:`_plain_code_scale`) and the probes are calibrated from the codes.  ``stacklevel`` of
     the warnings is that of the public caller (which calls this directly)."""
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    raw = _named(raw, rig)
     _check_channels(raw, rig, source)
     probe_names = [p.channel for p in rig.probes]
     dim, time = _common_time(raw, list(rig.channels), rig, source)
@@ -1207,6 +1222,7 @@ def _load_codes(raw: xr.Dataset, rig: Rig) -> tuple[dict, dict]:
 
 
 def _codes_usable(raw: xr.Dataset, rig: Rig) -> bool:
+    raw = _named(raw, rig)
     return all(name in raw.data_vars and _plain_code_scale(raw[name]) is not None for name in rig.channels)
 
 
@@ -1295,7 +1311,11 @@ def _time_base(raw: xr.Dataset, dim: str, first_channel: str) -> dict:
         rate = _finite_or_none(_sample_rate(raw, first_channel, np.asarray(raw[dim].values, dtype=float)))
     else:
         rate = _attr_rate(raw[first_channel])
-    return {"dim": dim, "samples": n, "sample_rate": rate, "duration": n / rate if rate else None}
+    duration = n / rate if rate else None
+    if rate is None and dim in raw.coords and n >= 2:  # non-uniform measured times: their span
+        t = np.asarray(raw[dim].values, dtype=float)
+        duration = _finite_or_none(t[-1] - t[0])
+    return {"dim": dim, "samples": n, "sample_rate": rate, "duration": duration}
 
 
 def _roles(rig: Rig | None) -> dict[str, str]:
@@ -1325,6 +1345,9 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         See ``docs/info_json.md``.
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    variables = list(raw.data_vars)
+    raw = _named(raw, rig)
+    variable_of = dict(zip(raw.data_vars, variables))  # a rename keeps the order of the variables
     if rig is not None:
         _check_channels(raw, rig, source)
     names = _numeric_channels(raw)
@@ -1342,6 +1365,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         rate = _attr_rate(var) or bases[dim]["sample_rate"]
         channels.append({
             "name": name,
+            "variable": variable_of.get(name, name),
             "units": str(var.attrs.get("units", "")),
             "role": roles.get(name),
             "time_dim": dim,

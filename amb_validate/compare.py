@@ -435,12 +435,23 @@ def _check_layout(ds, role) -> None:
     if t is not None and not (t.size >= 2 and np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
         raise InputError(f"{_name(ds, role)}: time must be finite and strictly increasing with at least 2 "
                          "samples")
+    if t is not None and _not_uniform(t):
+        from amb_validate.metrics._common import non_uniform_message
+
+        raise InputError(non_uniform_message(_name(ds, role), np.diff(t)))
     axes = [str(a) for a in ds["axis"].values]
     if "x" not in axes or "y" not in axes:
         raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")
     if "rotor_angle" not in ds.variables and ds.attrs.get("speed_rpm") is None:
         raise InputError(f"{_name(ds, role)}: the {role} record has neither 'rotor_angle' nor a "
                          "'speed_rpm' attribute; revolutions cannot be found (give the speed: --rpm on the command line)")
+
+
+def _not_uniform(t: np.ndarray) -> bool:
+    """Sample times whose steps differ from the median step by more than 1e-6 of it (as the metrics)."""
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    return bool(np.max(np.abs(steps - dt)) > 1e-6 * dt)
 
 
 def _labels(ds):
@@ -493,9 +504,12 @@ def _check_tolerances(tolerances, records) -> dict | None:
 
 
 def _sample_rate(ds) -> float:
-    fs = ds.attrs.get("sample_rate")
-    if fs is not None:
-        return float(fs)
+    try:
+        fs = float(ds.attrs.get("sample_rate"))
+    except (TypeError, ValueError):  # absent or not a number: the time coordinate says it
+        fs = math.nan
+    if math.isfinite(fs) and fs > 0:
+        return fs
     t = np.asarray(ds["time"].values, dtype=float)
     if t.size < 2:
         raise InputError(f"{_name(ds, 'input')}: fewer than 2 samples")

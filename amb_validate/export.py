@@ -4,7 +4,8 @@ The ``io/`` layer only reads; this module is its mirror image.  Its input is a *
 the readers return (DESIGN.md, "Raw data"): one float64 variable per channel named ``"<group>/<channel>"``
 [V], a shared ``time`` coordinate [s], channel properties in the variable attrs, file properties in the
 Dataset attrs (group properties prefixed ``group.<name>.``).  :func:`amb_validate.rig.emulate` makes such
-Datasets; a Dataset read from a file can be written back as well.
+Datasets; a Dataset read from a file can be written back as well.  Channels are written under their file
+names (``attrs["original_name"]``, ``tdms_group``/``tdms_channel``), not the netCDF-safe variable names.
 
 TDMS
 ----
@@ -60,7 +61,7 @@ LVM_TIME_DIGITS = 9
 _READER_FILE_KEYS = {"source_file", "format", "file_status", "scaling", "loading", "sample_rate", "start_time"}
 #: variable attrs the readers add themselves
 _READER_CHANNEL_KEYS = {"units", "start_time", "tdms_group", "tdms_channel", "scaling", "sample_rate",
-                        "scaled_units"}
+                        "scaled_units", "original_name"}
 #: largest distance of a value from the code grid (in codes) still accepted as "on the grid"
 _GRID_TOLERANCE = 1e-3
 
@@ -112,7 +113,7 @@ def write_tdms(ds: xr.Dataset, path, *, overwrite: bool = False) -> Path:
     file_props, group_props = _split_file_properties(ds.attrs)
     groups: dict[str, list] = {}
     for name in _channel_names(ds, target):
-        group, channel = _split_name(name)
+        group, channel = _split_name(ds, name)
         data = _tdms_data(ds[name], name, target)
         props = _tdms_channel_properties(ds[name].attrs, ds.attrs, increment, time, data.size)
         groups.setdefault(group, []).append(ChannelObject(group, channel, data, properties=props))
@@ -136,7 +137,8 @@ def write_lvm(ds: xr.Dataset, path, *, overwrite: bool = False, operator: str = 
     start = _start_datetime(ds, names)
     file_props, _ = _split_file_properties(ds.attrs)
     description = str(file_props.pop("description", ""))
-    notes = {"channel_properties": {n: _plain_channel_properties(ds[n].attrs) for n in names}}
+    notes = {"channel_properties": {str(ds[n].attrs.get("original_name", n)): _plain_channel_properties(ds[n].attrs)
+                                    for n in names}}
     header = _lvm_header(names, ds, time, increment, start, description, file_props, notes, operator)
     with atomic_output(target) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
@@ -154,7 +156,8 @@ def output_format(target: Path, format: str | None) -> str:
         suffix = target.suffix.lower().lstrip(".")
         if suffix not in FORMATS:
             raise InputError(f"{target}: cannot tell the format from the suffix {target.suffix!r}; "
-                             "use .tdms or .lvm, or give format='tdms'|'lvm'")
+                             "name it .tdms or .lvm, or choose the format (format='tdms' or 'lvm'; "
+                             "on the command line --format tdms|lvm)")
         return suffix
     fmt = str(format).lower()
     if fmt not in FORMATS:
@@ -169,7 +172,8 @@ def _check_target(ds: xr.Dataset, target: Path, overwrite: bool) -> None:
     if target.is_dir():
         raise InputError(f"{target}: is a directory, expected an output file name")
     if target.exists() and not overwrite:
-        raise InputError(f"{target}: file exists; choose another name or pass overwrite=True (--overwrite)")
+        raise InputError(f"{target}: file exists; choose another name or allow replacing it (overwrite=True; "
+                         "on the command line --overwrite)")
 
 
 def _channel_names(ds: xr.Dataset, target: Path) -> list[str]:
@@ -195,8 +199,13 @@ def _uniform_time(ds: xr.Dataset, target: Path) -> tuple[np.ndarray, float]:
     return time, float(increment)
 
 
-def _split_name(name: str) -> tuple[str, str]:
-    group, sep, channel = name.partition("/")
+def _split_name(ds: xr.Dataset, name: str) -> tuple[str, str]:
+    """(group, channel) of a variable: the TDMS names a reader recorded, else its file name
+    (``original_name``, ``"group/channel"``) split at the first ``/``."""
+    attrs = ds[name].attrs
+    if attrs.get("tdms_group") and attrs.get("tdms_channel"):
+        return str(attrs["tdms_group"]), str(attrs["tdms_channel"])
+    group, sep, channel = str(attrs.get("original_name", name)).partition("/")
     if not sep or not group or not channel:
         return "Untitled", name  # a channel without a group (e.g. from an LVM file)
     return group, channel
@@ -373,7 +382,7 @@ def _lvm_header(names, ds, time, increment, start: _dt.datetime, description, ex
         + row("X0", [f"{time[0]:.16E}"] * n_ch)
         + row("Delta_X", [f"{increment:.16E}"] * n_ch)
         + "***End_of_Header***\t\n"
-        + "X_Value\t" + "\t".join(_one_line(n) for n in names) + "\tComment\n"
+        + "X_Value\t" + "\t".join(_one_line(str(ds[n].attrs.get("original_name", n))) for n in names) + "\tComment\n"
     )
     return file_header + segment
 

@@ -55,6 +55,7 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.errors import DataQualityWarning, InputError
+from amb_validate.io.names import variable_name
 
 __all__ = [
     "SensorChain",
@@ -318,8 +319,9 @@ def emulate_from_displacement(
     Returns
     -------
     xarray.Dataset
-        Raw channels [V], float64 ``code · slope``, named ``"<group>/<channel>"`` on ``time`` [s]; channel
-        attrs carry the NI linear scaling and the emulated probe's constants, Dataset attrs the file
+        Raw channels [V], float64 ``code · slope``, named as :func:`amb_validate.io.read` names the channel
+        ``"<group>/<channel>"`` of the exported file (``"<group>.<channel>"``, the TDMS name in
+        ``attrs["original_name"]``) on ``time`` [s]; channel attrs carry the NI linear scaling and the emulated probe's constants, Dataset attrs the file
         properties (``synthetic``, ``description``, ``emulator_chain``, ...).
 
     Warns
@@ -382,7 +384,8 @@ def emulate_from_displacement(
             "wf_start_time": start_time,
             "wf_samples": n,
         }
-        data_vars[name] = xr.Variable(("time",), codes.astype(float) * chain.code_slope, attrs=attrs)
+        attrs["original_name"] = name  # the TDMS "group/channel"; the variable name is netCDF-safe (as read() names it)
+        data_vars[variable_name(name)] = xr.Variable(("time",), codes.astype(float) * chain.code_slope, attrs=attrs)
         if count:
             clipped_total[name] = count
     for name, count in clipped_total.items():

@@ -75,7 +75,7 @@ def test_rpm_contradicting_the_keyphasor_is_refused(tmp_path):
 
 def test_a_dead_probe_stops_the_comparison(tmp_path):
     raw, rig = _emulated(tmp_path)
-    name = "Displacement/left_x"
+    name = "Displacement.left_x"  # the file's "Displacement/left_x", netCDF-safe
     assert name in raw.data_vars
     raw[name] = raw[name] * 0 + 10.4  # railed at the top of the NI-9215 range for the whole record
     rec = write_recording(raw, tmp_path / "dead.tdms")

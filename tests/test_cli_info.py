@@ -47,7 +47,7 @@ def write_run(path, *, rpm=12_000.0, n=5000, clip_left_x=0, file_props=None):
 DOC_KEYS = {"schema", "file", "format", "file_status", "start_time", "synthetic", "samples", "sample_rate",
             "duration", "units", "time_bases", "channels", "quality_flags", "speed_rpm", "speed_source",
             "revolutions", "rig"}
-DOC_CHANNEL_KEYS = {"name", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
+DOC_CHANNEL_KEYS = {"name", "variable", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
 DOC_FLAGS = {"nan", "clipped", "saturated", "constant", "outside_linear_range"}
 
 
@@ -78,6 +78,7 @@ def test_json_with_rig_keyphasor_speed_and_roles(tmp_path):
     assert set(next(iter(by_name.values()))) == DOC_CHANNEL_KEYS
     assert by_name["Displacement/left_x"]["role"] == "left/x" and by_name["Keyphasor/kp"]["role"] == "keyphasor"
     assert by_name["Keyphasor/kp"]["min"] == 0.0 and by_name["Keyphasor/kp"]["max"] == 5.0
+    assert by_name["Keyphasor/kp"]["variable"] == "Keyphasor.kp"  # the read() Dataset's netCDF-safe name
     assert set(info["quality_flags"]["Displacement/left_x"]) == DOC_FLAGS | {"samples"}
 
 
@@ -142,3 +143,16 @@ def test_subprocess_bad_file_exit_2_one_line_no_traceback(tmp_path):
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("amb-validate: error: ") and str(bad) in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_table_says_no_time_base_instead_of_a_dash_rate(tmp_path):
+    """'samples 5000 at - Hz' for a file without wf_increment: say there is no time base."""
+    from nptdms import ChannelObject, TdmsWriter
+
+    path = tmp_path / "noinc.tdms"
+    with TdmsWriter(path) as w:
+        w.write_segment([ChannelObject("G", "c", np.linspace(0, 1, 50), properties={"unit_string": "V"})])
+    r = CliRunner().invoke(cli, ["info", str(path)])
+    assert r.exit_code == 0, r.output
+    line = next(line for line in r.stdout.splitlines() if line.startswith("samples"))
+    assert line.startswith("samples      50 (no time base)") and "- Hz" not in r.stdout

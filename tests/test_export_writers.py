@@ -33,8 +33,8 @@ def test_nptdms_reads_the_same_volts_from_int16_codes(tmp_path, raw):
     path = export.write_recording(raw, tmp_path / "r.tdms")
     f = TdmsFile.read(path)
     slope = rig.SensorChain().code_slope
-    for name in raw.data_vars:
-        group, channel = name.split("/")
+    for name in raw.data_vars:  # written under the file name, not the netCDF-safe variable name
+        group, channel = raw[name].attrs["original_name"].split("/")
         ch = f[group][channel]
         assert np.array_equal(ch[:], raw[name].values)  # scaled by npTDMS: exactly code * slope
         codes = ch.read_data(scaled=False)
@@ -74,7 +74,7 @@ def test_float_channels_without_scaling_are_written_as_float64(tmp_path):
 
 def test_values_off_the_code_grid_are_refused(tmp_path, raw):
     bad = raw.copy()
-    bad["Displacement/left_x"] = bad["Displacement/left_x"] + 0.3 * rig.SensorChain().code_slope
+    bad["Displacement.left_x"] = bad["Displacement.left_x"] + 0.3 * rig.SensorChain().code_slope
     with pytest.raises(InputError, match="not on the grid"):
         export.write_recording(bad, tmp_path / "bad.tdms")
     assert not list(tmp_path.iterdir())  # nothing written, no temporary left
@@ -96,7 +96,8 @@ def test_lvm_layout_follows_the_specification(tmp_path, raw):
     for key in ("Date", "Time", "Y_Unit_Label", "X_Dimension", "X0", "Delta_X"):
         assert len(segment[key]) == n_ch
     assert float(segment["Delta_X"][0]) == pytest.approx(1 / FS, rel=1e-15)
-    assert lines[ends[1] + 1].split("\t") == ["X_Value", *raw.data_vars, "Comment"]
+    names = [raw[n].attrs["original_name"] for n in raw.data_vars]  # the file names, e.g. "Displacement/left_x"
+    assert lines[ends[1] + 1].split("\t") == ["X_Value", *names, "Comment"]
     rows = [ln for ln in lines[ends[1] + 2:] if ln]
     assert len(rows) == raw.sizes["time"] and len(rows[0].split("\t")) == n_ch + 1
     back = io.read(path)
@@ -135,3 +136,30 @@ def test_format_errors(tmp_path, raw):
         export.write_recording(raw, tmp_path / "r.x", format="hdf5")
     with pytest.raises(InputError, match="does not exist"):
         export.write_recording(raw, tmp_path / "missing" / "r.tdms")
+
+
+def test_format_and_overwrite_errors_name_the_python_and_the_cli_spelling(tmp_path, raw):
+    """'give format='tdms'' and 'pass overwrite=True' spoke to Python users only."""
+    with pytest.raises(InputError, match=r"rec\.foo: cannot tell the format .*format='tdms' or 'lvm'; on the command line --format tdms\|lvm"):
+        export.write_recording(raw, tmp_path / "rec.foo")
+    path = export.write_recording(raw, tmp_path / "rec.tdms")
+    with pytest.raises(InputError, match=r"file exists; .*overwrite=True; on the command line --overwrite"):
+        export.write_recording(raw, path)
+
+
+def test_a_read_dataset_is_written_back_under_its_file_names(tmp_path, raw):
+    """read() names variables "Displacement.left_x"; the TDMS written back has group "Displacement" and
+    channel "left_x" again (from tdms_group/tdms_channel), and reading it gives the same Dataset names."""
+    first = export.write_recording(raw, tmp_path / "a.tdms")
+    again = amb_validate_read(first)
+    second = export.write_recording(again, tmp_path / "b.tdms")
+    f = TdmsFile.read(second)
+    assert sorted(f"{g.name}/{c.name}" for g in f.groups() for c in g.channels()) == sorted(
+        raw[n].attrs["original_name"] for n in raw.data_vars)
+    assert list(amb_validate_read(second).data_vars) == list(again.data_vars) == list(raw.data_vars)
+
+
+def amb_validate_read(path):
+    from amb_validate.io import read
+
+    return read(path)

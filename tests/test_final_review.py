@@ -40,11 +40,11 @@ def test_info_gives_no_speed_from_a_keyphasor_that_missed_a_pulse(repo_root):
     """info used the mean event rate even when a pulse was missing (about 1.3 % low); compare refused."""
     rec, rig_path = _bundled(repo_root)
     raw = read(rec)
-    kp = raw["Keyphasor/kp"].values.copy()
+    kp = raw["Keyphasor.kp"].values.copy()
     t = raw["time"].values
     # flatten one pulse in the middle of the record: 5 ms = one revolution at 12 000 r/min
     kp[(t > 0.2) & (t < 0.2045)] = 0.0
-    raw["Keyphasor/kp"] = ("time", kp, dict(raw["Keyphasor/kp"].attrs))
+    raw["Keyphasor.kp"] = ("time", kp, dict(raw["Keyphasor.kp"].attrs))
     with pytest.warns(DataQualityWarning, match="no speed from the keyphasor"):
         info = file_info(raw, load_rig(rig_path))
     assert info["speed_rpm"] is None or info["speed_source"] != "keyphasor"

@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -74,13 +75,14 @@ def test_with_empty_fields_samples_zero_channels_are_empty(realdata):
     with pytest.warns(DataQualityWarning, match="header Samples disagrees"):
         ds = amb_validate.read(path)
     names = ["Dev0/Ai0", "Dev0/Ai2", "Untitled", "Untitled 1", "Untitled 2", "Untitled 3", "Dev0/Ai0 1"]
-    assert list(ds.data_vars) == names
+    assert [ds[v].attrs["original_name"] for v in ds.data_vars] == names
+    assert list(ds.data_vars) == [n.replace("/", ".") for n in names]  # netCDF-safe variable names
     rows = data_rows(path)
     assert ds.sizes["time"] == len(rows) == 7
     for name in ("Untitled", "Untitled 1", "Untitled 2", "Untitled 3"):
         assert ds[name].size == 0 and ds[name].dims != ("time",)  # Delta_X 1.0, no samples: own time base
-    np.testing.assert_array_equal(ds["Dev0/Ai2"].values[:3], [7.254639, 7.254639, 7.250977])
-    np.testing.assert_array_equal(ds["Dev0/Ai0 1"].values, ds["Dev0/Ai0"].values)
+    np.testing.assert_array_equal(ds["Dev0.Ai2"].values[:3], [7.254639, 7.254639, 7.250977])
+    np.testing.assert_array_equal(ds["Dev0.Ai0 1"].values, ds["Dev0.Ai0"].values)
     assert ds.attrs["Notes"] == "X values guaranteed valid only for Dev0/Ai0"
 
 
@@ -340,3 +342,92 @@ def test_inf_cell_warns_like_nan(tmp_path):
     with pytest.warns(DataQualityWarning, match=r"inf\.lvm: infinite values: 'a': 1"):
         ds = read_lvm(path)
     np.testing.assert_array_equal(ds["a"].values, [1, np.inf, 5])
+
+
+# --- issue 9 C4/D: irregular X columns, cut column names, unusable Samples ------------------------
+
+
+def _lvm_text(rows, *, delta_x="1", samples="5"):
+    return ("LabVIEW Measurement\t\nWriter_Version\t2\nReader_Version\t2\nSeparator\tTab\nDecimal_Separator\t.\n"
+            "Multi_Headings\tNo\nX_Columns\tOne\n***End_of_Header***\t\n\nChannels\t2\n"
+            f"Samples\t{samples}\t{samples}\nX0\t0\t0\nDelta_X\t{delta_x}\t{delta_x}\n***End_of_Header***\t\n"
+            "X_Value\ta\tb\tComment\n" + "".join(f"{t}\t{i}\t{-i}\n" for i, t in enumerate(rows)))
+
+
+def _whole_file(path, text):
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_irregular_x_column_is_kept_as_measured_times(tmp_path):
+    """X = 0, 0.33, 1.21, ... was resampled to X0 + i*Delta_X and reported at '1 Hz'."""
+    path = _whole_file(tmp_path / "irr.lvm", _lvm_text([0, 0.33, 1.21, 1.5, 2.9]))
+    with pytest.warns(DataQualityWarning, match=r"irr\.lvm: the X column's times are not uniformly spaced: kept"):
+        ds = amb_validate.read(path)
+    np.testing.assert_array_equal(ds["time"].values, [0, 0.33, 1.21, 1.5, 2.9])
+    assert ds["a"].dims == ds["b"].dims == ("time",)  # one shared (irregular) time base
+    assert np.isnan(ds["a"].attrs["sample_rate"]) and "sample_rate" not in ds.attrs
+    assert "non-uniform" in ds.attrs["time_base"] and "non-uniform" in ds["a"].attrs["time_base"]
+    ds.to_netcdf(tmp_path / "irr.nc")
+
+
+def test_uniform_x_column_that_contradicts_delta_x_gives_its_own_grid(tmp_path):
+    path = _whole_file(tmp_path / "dx.lvm", _lvm_text([0, 0.001, 0.002, 0.003, 0.004], delta_x="1"))
+    with pytest.warns(DataQualityWarning, match=r"its own uniform times used: 'a': X column step 0.001 s"):
+        ds = amb_validate.read(path)
+    np.testing.assert_allclose(ds["time"].values, np.arange(5) * 1e-3)
+    assert ds.attrs["sample_rate"] == pytest.approx(1000.0)
+
+
+def test_x_column_within_half_a_sample_of_the_header_keeps_the_header_grid(tmp_path):
+    """Rounded X values (6 decimals) are not irregular: the header's exact grid is used."""
+    path = _whole_file(tmp_path / "ok.lvm", _lvm_text([0, 0.333333, 0.666667, 1.0, 1.333333], delta_x="0.3333333333333333"))
+    ds = amb_validate.read(path)
+    np.testing.assert_allclose(ds["time"].values, np.arange(5) / 3, rtol=0, atol=1e-15)
+    assert ds.attrs["sample_rate"] == pytest.approx(3.0)
+
+
+def test_metrics_and_compare_refuse_irregular_times_with_one_clear_line(tmp_path):
+    from amb_validate.compare import compare
+    from amb_validate.errors import InputError
+    from amb_validate.metrics import peak_to_peak
+
+    t = np.array([0, 0.33, 1.21, 1.5, 2.9])
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), np.zeros((5, 2, 2)), {"units": "m"})},
+                    coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                    attrs={"sample_rate": float("nan"), "speed_rpm": 600.0, "source_file": "irr.lvm"})
+    for call in (lambda: peak_to_peak(ds), lambda: compare(ds)):
+        with pytest.raises(InputError, match=r"^irr\.lvm: time is not uniformly sampled \(steps from 0\.29 to 1\.4 s"
+                                             r".*need a uniform time base"):
+            call()
+
+
+@pytest.mark.parametrize("samples", ["nan", "inf", "1e400", "-inf"])
+def test_unusable_samples_count_warns_instead_of_a_traceback(tmp_path, samples):
+    """int(samples) was a ValueError/OverflowError traceback."""
+    path = _whole_file(tmp_path / "s.lvm", _lvm_text([0, 1, 2, 3, 4], samples=samples))
+    with pytest.warns(DataQualityWarning, match=rf"header Samples disagrees .*'a': header {samples}, rows 5"):
+        ds = amb_validate.read(path)
+    assert ds.sizes["time"] == 5
+
+
+@pytest.mark.parametrize("cut_in", ["X_Val", "X_Value\ta\t"])
+def test_file_cut_inside_the_column_names_row_is_truncated_not_complete(tmp_path, cut_in):
+    """A cut inside the names row passed as 'complete' (names cut short, no rows)."""
+    text = _lvm_text([0, 1, 2])
+    path = tmp_path / "cut.lvm"
+    path.write_text(text[: text.index("X_Value")] + cut_in, encoding="utf-8")
+    with pytest.raises(FormatError, match=r"cut\.lvm: truncated: the file ends inside line \d+ \(the column-names "
+                                          r"row, no line end.*before the first data row"):
+        amb_validate.read(path)
+
+
+def test_cut_inside_a_later_segment_header_keeps_the_whole_segments(tmp_path):
+    text = _lvm_text([0, 1, 2], samples="3")
+    second = text[text.index("Channels"):]  # one more segment of the same channels
+    cut = text + "\n" + second[: second.index("Delta_X") + 4]
+    path = tmp_path / "two.lvm"
+    path.write_text(cut, encoding="utf-8")
+    with pytest.warns(TruncatedFileWarning, match=r"two\.lvm: truncated: the file ends inside line \d+ \(a header line"):
+        ds = amb_validate.read(path)
+    assert ds.attrs["file_status"].startswith("truncated: ") and ds.sizes["time"] == 3

@@ -1,4 +1,4 @@
-"""``amb_validate.read``: choosing the reader by content, clear errors for non-recordings, CSV, fuzzing."""
+"""``amb_validate.read``: choosing the reader by content, clear errors for non-recordings, fuzzing (CSV: test_io_csv.py)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ from amb_validate.io import (
     UnknownFormatError,
     detect_format,
 )
-from amb_validate.io.csv import read_csv
 
 LFS_POINTER = (
     "version https://git-lfs.github.com/spec/v1\n"
@@ -71,7 +70,8 @@ def test_reader_chosen_by_content_not_suffix(realdata, tmp_path):
 def test_csv_needs_rate_and_channels(tmp_path):
     path = tmp_path / "x.csv"
     path.write_text("1,2\n3,4\n")
-    with pytest.raises(InputError, match=r"x\.csv: CSV files have no header; give sample_rate and channels"):
+    with pytest.raises(InputError, match=r"x\.csv: the CSV file has no header row; give the channel names "
+                       r"\(channels=.*--csv-channels.*and the sample rate \(sample_rate=, --csv-rate HZ\)"):
         amb_validate.read(path)
 
 
@@ -79,54 +79,6 @@ def test_import_of_read_does_not_load_numba_or_matplotlib():
     code = "import sys, amb_validate; amb_validate.read; print('numba' in sys.modules, 'matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
-
-
-# --- CSV --------------------------------------------------------------------------------------
-
-
-def test_csv_values_time_and_units(tmp_path):
-    path = tmp_path / "x.csv"
-    path.write_text("1.5;2\n3;-4e-3\n5;6\n")
-    ds = read_csv(path, sample_rate=1000.0, channels=["a", "b"], units=["V", "mV"])
-    np.testing.assert_array_equal(ds["b"].values, [2.0, -4e-3, 6.0])
-    np.testing.assert_allclose(ds["time"].values, [0, 1e-3, 2e-3])
-    assert ds["a"].attrs["units"] == "V" and ds["b"].attrs["units"] == "mV"
-    assert ds.attrs["format"] == "csv" and ds.attrs["sample_rate"] == 1000.0 and ds.attrs["delimiter"] == ";"
-
-
-def test_csv_decimal_comma_tabs_skip_rows(tmp_path):
-    path = tmp_path / "x.txt"
-    path.write_text("exported by a spreadsheet\n1,5\t2\n3\t4,25\n")
-    ds = amb_validate.read(path, sample_rate=10, channels=["a", "b"], decimal=",", skip_rows=1)
-    np.testing.assert_array_equal(ds["a"].values, [1.5, 3.0])
-    np.testing.assert_array_equal(ds["b"].values, [2.0, 4.25])
-
-
-@pytest.mark.parametrize(
-    ("text", "kwargs", "error", "message"),
-    [
-        ("1,2,3\n", {"channels": ["a", "b"]}, FormatError, "line 1: 3 columns but 2 channel names"),
-        ("1,2\n3,x\n", {"channels": ["a", "b"]}, FormatError, "line 2, column 2: 'x' is not a number"),
-        ("1,2\n", {"channels": ["a", "a"]}, InputError, "channel names repeat"),
-        ("1,2\n", {"channels": ["a", "b"], "sample_rate": -1}, InputError, "sample_rate must be positive"),
-        ("1,2\n", {"channels": ["a", "b"], "units": ["V"]}, InputError, "1 units given for 2 channels"),
-        ("\n\n", {"channels": ["a"]}, FormatError, "no data rows"),
-    ],
-)
-def test_csv_errors(tmp_path, text, kwargs, error, message):
-    path = tmp_path / "bad.csv"
-    path.write_text(text)
-    kwargs = {"sample_rate": 100.0, **kwargs}
-    with pytest.raises(error, match=rf"bad\.csv: {message}"):
-        read_csv(path, **kwargs)
-
-
-def test_csv_empty_cells_warn(tmp_path):
-    path = tmp_path / "e.csv"
-    path.write_text("1,\n2,3\n")
-    with pytest.warns(DataQualityWarning, match="1 empty or NaN cells"):
-        ds = read_csv(path, sample_rate=1.0, channels=["a", "b"])
-    assert np.isnan(ds["b"].values[0])
 
 
 # --- fuzzing: only a Dataset or our own exception/warning types may come out ---------------------

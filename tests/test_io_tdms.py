@@ -9,12 +9,14 @@ import warnings
 import numpy as np
 import nptdms
 import pytest
+import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from nptdms import ChannelObject, TdmsWriter
 
 import amb_validate
 from amb_validate.errors import ChannelError, DataQualityWarning, FormatError, ScalingError, TruncatedFileWarning
+from amb_validate.io.names import variable_name
 from amb_validate.io.tdms import read_tdms
 
 REAL_TDMS = ["big_endian.tdms", "crio_basic_float64.tdms", "daqmx_interleaved_int16.tdms"]
@@ -53,7 +55,8 @@ def assert_matches_nptdms(ds, path):
             if len(expected) == 0:
                 continue
             n_channels += 1
-            var = ds[f"{group.name}/{channel.name}"]
+            var = ds[variable_name(f"{group.name}/{channel.name}")]
+            assert var.attrs["original_name"] == f"{group.name}/{channel.name}"
             assert var.dtype == np.float64
             np.testing.assert_array_equal(var.values, expected)
             increment = channel.properties["wf_increment"]
@@ -83,7 +86,7 @@ def test_daqmx_file_layout_and_attrs(realdata):
     ds = amb_validate.read(realdata / "daqmx_interleaved_int16.tdms")
     assert list(ds.dims) == ["time"] and ds.sizes["time"] == 2000  # README: 7 channels x 2000 samples
     assert len(ds.data_vars) == 7
-    var = ds["Layer Data/First  Channel"]
+    var = ds["Layer Data.First  Channel"]
     assert var.attrs["units"] == "V"  # unit_string "Volts"
     assert var.attrs["NI_Scale[1]_Linear_Slope"] == pytest.approx(10 / 32767)
     assert ds.attrs["sample_rate"] == pytest.approx(50_000)
@@ -94,16 +97,16 @@ def test_raw_codes_of_daqmx_file_times_slope_give_scaled_values(realdata):
     path = realdata / "daqmx_interleaved_int16.tdms"
     raw = amb_validate.read(path, raw=True)
     scaled = amb_validate.read(path)
-    var = raw["Layer Data/Third Chan"]
+    var = raw["Layer Data.Third Chan"]
     assert var.dtype == np.int16
     assert var.attrs["scaling"] == "not applied (raw codes)" and var.attrs["units"] == "counts"
-    np.testing.assert_allclose(var.values * (10 / 32767), scaled["Layer Data/Third Chan"].values, rtol=1e-12)
+    np.testing.assert_allclose(var.values * (10 / 32767), scaled["Layer Data.Third Chan"].values, rtol=1e-12)
 
 
 def test_crio_start_at_labview_epoch_means_unknown(realdata):
     ds = amb_validate.read(realdata / "crio_basic_float64.tdms")
     assert ds.attrs["start_time"] == ""  # wf_start_time == 1904-01-01 (LabVIEW epoch 0) is "not set"
-    var = ds["b-ni-crio-9064-030dbfed/ai.0"]
+    var = ds["b-ni-crio-9064-030dbfed.ai.0"]
     assert var.attrs["wf_start_time"].startswith("1904-01-01T00:00:00")  # the property is still kept
     assert var.attrs["units"] == "degC"
 
@@ -113,7 +116,7 @@ def test_lazy_mode_reads_the_same_values_slice_by_slice(realdata):
     eager = amb_validate.read(path)
     with amb_validate.read(path, memory_budget=0) as lazy:
         assert lazy.attrs["loading"].startswith("lazy")
-        name = "Measured Data/Phase sweep"
+        name = "Measured Data.Phase sweep"
         np.testing.assert_array_equal(lazy[name][600:1700].values, eager[name][600:1700].values)  # spans segments
         np.testing.assert_array_equal(lazy[name][::13].values, eager[name][::13].values)
         np.testing.assert_array_equal(lazy[name][3000:10:-7].values, eager[name][3000:10:-7].values)
@@ -123,9 +126,15 @@ def test_lazy_mode_reads_the_same_values_slice_by_slice(realdata):
 
 
 def test_netcdf_safe_attrs(realdata, tmp_path):
+    """A read() Dataset is saved as it is (it used to need renaming: netCDF forbids '/' in names) and
+    comes back with the same variables, values and file names in attrs."""
     ds = amb_validate.read(realdata / "daqmx_interleaved_int16.tdms")
-    renamed = ds.rename({v: v.replace("/", "__") for v in ds.data_vars})  # netCDF forbids '/' in names
-    renamed.to_netcdf(tmp_path / "out.nc")
+    ds.to_netcdf(tmp_path / "out.nc")
+    with xr.open_dataset(tmp_path / "out.nc") as back:
+        assert list(back.data_vars) == list(ds.data_vars)
+        for name in ds.data_vars:
+            np.testing.assert_array_equal(back[name].values, ds[name].values)
+            assert back[name].attrs["original_name"] == ds[name].attrs["original_name"]
     for attrs in [ds.attrs] + [v.attrs for v in ds.data_vars.values()]:
         for value in attrs.values():
             assert isinstance(value, (str, int, float, list))
@@ -139,8 +148,8 @@ def test_float64_round_trip(tmp_path):
     data = rng.standard_normal(1000)
     path = write(tmp_path / "f.tdms", [("g", "c", data, {"wf_increment": 1e-4, "unit_string": "V"})], segments=3)
     ds = amb_validate.read(path)
-    assert ds["g/c"].attrs["scaling"] == "none in file (values as stored)"
-    np.testing.assert_array_equal(ds["g/c"].values, data)
+    assert ds["g.c"].attrs["scaling"] == "none in file (values as stored)"
+    np.testing.assert_array_equal(ds["g.c"].values, data)
     assert_matches_nptdms(ds, path)
 
 
@@ -149,8 +158,8 @@ def test_int16_linear_scaling_applied_like_nptdms(tmp_path):
     props = linear_scaling(0.5, 1.0, wf_increment=1e-3)
     path = write(tmp_path / "s.tdms", [("g", "c", codes, props)])
     ds = amb_validate.read(path)
-    assert ds["g/c"].attrs["scaling"] == "applied by npTDMS"
-    np.testing.assert_array_equal(ds["g/c"].values, codes * 0.5 + 1.0)  # closed form y = slope*x + b
+    assert ds["g.c"].attrs["scaling"] == "applied by npTDMS"
+    np.testing.assert_array_equal(ds["g.c"].values, codes * 0.5 + 1.0)  # closed form y = slope*x + b
     assert_matches_nptdms(ds, path)
 
 
@@ -164,7 +173,7 @@ def test_unsupported_scaling_is_an_error_unless_raw(tmp_path, scale_type):
     with pytest.raises(ScalingError, match=rf"u\.tdms.*'g/c'.*{scale_type}.*raw=True"):
         amb_validate.read(path)
     ds = amb_validate.read(path, raw=True)
-    np.testing.assert_array_equal(ds["g/c"].values, codes)
+    np.testing.assert_array_equal(ds["g.c"].values, codes)
     assert ds.attrs["scaling"] == "not applied (raw codes)"
 
 
@@ -176,8 +185,8 @@ def test_channels_on_other_time_bases_get_their_own_dimension(tmp_path):
         ("g", "slow", np.arange(10.0), {"wf_increment": 1e-2, "wf_start_time": start + np.timedelta64(2, "s")}),
     ]
     ds = amb_validate.read(write(tmp_path / "t.tdms", channels))
-    assert ds["g/fast"].dims == ds["g/fast2"].dims == ("time",)
-    assert ds["g/slow"].dims == ("time_1",)
+    assert ds["g.fast"].dims == ds["g.fast2"].dims == ("time",)
+    assert ds["g.slow"].dims == ("time_1",)
     np.testing.assert_allclose(ds["time"].values, np.arange(100) * 1e-3)
     np.testing.assert_allclose(ds["time_1"].values, 2.0 + np.arange(10) * 1e-2)  # starts 2 s later
     assert ds.attrs["start_time"] == "2024-03-01T12:00:00.000000Z"
@@ -186,8 +195,9 @@ def test_channels_on_other_time_bases_get_their_own_dimension(tmp_path):
 def test_channel_selection(tmp_path):
     channels = [("g", "a", np.arange(5.0), {"wf_increment": 1.0}), ("g", "b", np.ones(5), {"wf_increment": 1.0})]
     path = write(tmp_path / "c.tdms", channels)
-    assert list(read_tdms(path, channels=["g/b"]).data_vars) == ["g/b"]
-    assert list(read_tdms(path, channels=["a"]).data_vars) == ["g/a"]  # unique bare channel name
+    assert list(read_tdms(path, channels=["g/b"]).data_vars) == ["g.b"]
+    assert list(read_tdms(path, channels=["g.b"]).data_vars) == ["g.b"]  # the variable name works too
+    assert list(read_tdms(path, channels=["a"]).data_vars) == ["g.a"]  # unique bare channel name
     with pytest.raises(ChannelError, match=r"c\.tdms.*'g/zz'.*not in the file"):
         read_tdms(path, channels=["g/zz"])
 
@@ -215,8 +225,8 @@ def test_hypothesis_round_trip(tmp_path_factory, n, rate, slope, intercept, segm
         segments=min(segments, n),
     )
     ds = amb_validate.read(path)
-    np.testing.assert_array_equal(ds["g/floats"].values, floats)
-    np.testing.assert_allclose(ds["g/codes"].values, codes * slope + intercept, rtol=1e-12, atol=1e-9 * abs(intercept))
+    np.testing.assert_array_equal(ds["g.floats"].values, floats)
+    np.testing.assert_allclose(ds["g.codes"].values, codes * slope + intercept, rtol=1e-12, atol=1e-9 * abs(intercept))
     assert_matches_nptdms(ds, path)
     np.testing.assert_allclose(ds["time"].values, np.arange(n) / rate, rtol=1e-12, atol=0)
 
@@ -278,7 +288,7 @@ def test_truncated_file_warns_and_returns_the_recovered_samples(realdata, tmp_pa
     assert 0 < n < len(full.groups()[0].channels()[0])
     assert len(ds.data_vars) == sum(len(g.channels()) for g in full.groups())
     for var_name, var in ds.data_vars.items():
-        group, channel = var_name.split("/", 1)
+        group, channel = var.attrs["tdms_group"], var.attrs["tdms_channel"]
         np.testing.assert_array_equal(var.values, full[group][channel][:n])  # a prefix of the full data
 
 
@@ -293,9 +303,9 @@ def test_cut_in_trailing_metadata_segment_keeps_all_samples(realdata, tmp_path):
         DataQualityWarning, match="no wf_increment"
     ):
         ds = amb_validate.read(path)
-    assert ds["Layer Data/First  Channel"].dims == ("index",)  # no time base: sample numbers, no made-up time
+    assert ds["Layer Data.First  Channel"].dims == ("index",)  # no time base: sample numbers, no made-up time
     np.testing.assert_array_equal(
-        ds["Layer Data/First  Channel"].values,
+        ds["Layer Data.First  Channel"].values,
         nptdms.TdmsFile.read(str(realdata / "daqmx_interleaved_int16.tdms"))["Layer Data"]["First  Channel"][:],
     )
 
@@ -338,9 +348,9 @@ def test_lazy_raw_codes(realdata):
     path = realdata / "daqmx_interleaved_int16.tdms"
     with amb_validate.read(path, raw=True, memory_budget=0) as lazy:
         eager = amb_validate.read(path, raw=True)
-        var = lazy["Layer Data/Fifth Chan"]
+        var = lazy["Layer Data.Fifth Chan"]
         assert var.dtype == np.int16
-        np.testing.assert_array_equal(var[100:900].values, eager["Layer Data/Fifth Chan"][100:900].values)
+        np.testing.assert_array_equal(var[100:900].values, eager["Layer Data.Fifth Chan"][100:900].values)
 
 
 def test_file_and_group_properties_become_dataset_attrs(tmp_path):
@@ -390,8 +400,8 @@ def test_cut_in_first_of_consecutive_channels_names_the_lost_ones(tmp_path):
     message = " ".join(str(w.message) for w in record if issubclass(w.category, TruncatedFileWarning))
     assert re.search(r"cut\.tdms: truncated: .*no samples recovered for 2 channel\(s\), left out: 'g/b', 'g/c'", message)
     assert "'g/b', 'g/c'" in ds.attrs["file_status"]
-    assert list(ds.data_vars) == ["g/a"]
-    np.testing.assert_array_equal(ds["g/a"].values, np.arange(n // 2))
+    assert list(ds.data_vars) == ["g.a"]
+    np.testing.assert_array_equal(ds["g.a"].values, np.arange(n // 2))
     with pytest.raises(ChannelError, match=r"cut\.tdms: channel 'g/b' has no samples in the file \(lost by truncation\)"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedFileWarning)
@@ -409,4 +419,100 @@ def test_number_of_scales_without_scale_properties_is_a_scaling_error(tmp_path):
     ):
         amb_validate.read(path)
     ds = amb_validate.read(path, raw=True)  # the codes themselves are intact
-    np.testing.assert_array_equal(ds["g/c"].values, codes)
+    np.testing.assert_array_equal(ds["g.c"].values, codes)
+
+
+# --- issue 9 C4/C5: a corrupt raw-data index, wording a user can act on -----------------------------
+
+
+def _set_raw_index(data: bytes, path_text: str, *, count=None, type_code=None, occurrence=0) -> bytes:
+    """The TDMS raw-data index of one object (after its path: index length 20, data type, dimension,
+    number of values) with its value count or data type overwritten."""
+    data = bytearray(data)
+    key = path_text.encode()
+    pos = -1
+    for _ in range(occurrence + 1):
+        pos = data.index(key, pos + 1)
+    p = pos + len(key)
+    assert struct.unpack("<I", data[p:p + 4])[0] == 20
+    if type_code is not None:
+        data[p + 4:p + 8] = struct.pack("<I", type_code)
+    if count is not None:
+        data[p + 12:p + 20] = struct.pack("<Q", count)
+    return bytes(data)
+
+
+def _two_channels(tmp_path, segments=1):
+    n = 1000 * segments
+    return write(tmp_path / "ok.tdms", [("G", "a", np.arange(float(n)), {"wf_increment": 1e-3}),
+                                        ("G", "b", -np.arange(float(n)), {"wf_increment": 1e-3})], segments=segments)
+
+
+@pytest.mark.parametrize("count, type_code", [(500, None), (3000, None), (1500, None), (None, 0x19), (None, 3)])
+def test_corrupt_raw_data_index_in_a_complete_file_is_an_error(tmp_path, count, type_code):
+    """A wrong value count or data type of channel a made npTDMS split the bytes by the wrong counts
+    (samples of b ending up in a) and the file was reported 'truncated' or even complete: the segment
+    holds 16000 bytes but the declared counts/types make chunks of another size, and no segment is cut."""
+    path = tmp_path / "bad.tdms"
+    path.write_bytes(_set_raw_index(_two_channels(tmp_path).read_bytes(), "/'G'/'a'", count=count, type_code=type_code))
+    with pytest.raises(FormatError, match=r"bad\.tdms: corrupt TDMS raw-data index: a segment holds 16000 bytes "
+                                          r"of raw data, but .* chunks of \d+ bytes"):
+        amb_validate.read(path)
+
+
+@pytest.mark.parametrize("segments, occurrence", [(1, 0), (3, 1)])
+def test_corrupt_index_that_still_makes_whole_chunks_is_flagged_inconsistent(tmp_path, segments, occurrence):
+    """Channel a's count set to 0 makes the segment two whole chunks of b: b gets a's samples.  Channels of
+    one group on one time base hold equal counts, so the file is not reported complete."""
+    path = tmp_path / "bad.tdms"
+    data = _two_channels(tmp_path, segments).read_bytes()
+    path.write_bytes(_set_raw_index(data, "/'G'/'a'", count=0, occurrence=occurrence))
+    with pytest.warns(DataQualityWarning, match=r"bad\.tdms: channels of group 'G' on one time base hold different "
+                                                r"numbers of values .*corrupt raw-data index"):
+        ds = amb_validate.read(path)
+    assert ds.attrs["file_status"].startswith("inconsistent: ")
+
+
+def test_intact_files_stay_complete_and_silent(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for segments in (1, 3):
+            assert amb_validate.read(_two_channels(tmp_path, segments)).attrs["file_status"] == "complete"
+
+
+def test_npTDMS_failures_are_explained_in_words(tmp_path):
+    """'corrupt TDMS file (KeyError: 255)' and '(error: unpack requires a buffer of 4 bytes)' spoke npTDMS."""
+    good = _two_channels(tmp_path).read_bytes()
+    p = good.index(b"wf_increment") + len(b"wf_increment")
+    bad = tmp_path / "type.tdms"
+    bad.write_bytes(good[:p] + struct.pack("<I", 0xFF) + good[p + 4:])
+    with pytest.raises(FormatError, match=r"type\.tdms: corrupt TDMS file: its metadata holds an unknown data type code 255"):
+        amb_validate.read(bad)
+    p = good.index(b"wf_increment")
+    bad = tmp_path / "len.tdms"
+    bad.write_bytes(good[:p - 4] + struct.pack("<I", 0xFFFFFFF0) + good[p:])
+    with pytest.raises(FormatError, match=r"len\.tdms: corrupt TDMS file: a length or count in its metadata points past"):
+        amb_validate.read(bad)
+
+
+def test_memory_error_of_a_huge_declared_size_is_explained(tmp_path, monkeypatch):
+    """A declared 4 GiB string gave '(MemoryError: )'.  npTDMS's open is made to raise as it does then."""
+    import nptdms
+
+    def huge(*args, **kwargs):
+        raise MemoryError()
+
+    monkeypatch.setattr(nptdms.TdmsFile, "open", huge)
+    with pytest.raises(FormatError, match=r"ok\.tdms: corrupt TDMS file: a length or count in its metadata declares "
+                                          r"more data than fits in memory"):
+        amb_validate.read(_two_channels(tmp_path))
+
+
+def test_unsupported_scaling_message_names_both_ways_out(tmp_path):
+    """'pass raw=True' spoke to Python users only; the CLI has no such option."""
+    codes = np.arange(5, dtype=np.int16)
+    props = {"NI_Number_Of_Scales": 1, "NI_Scale[0]_Scale_Type": "Bogus", "wf_increment": 1.0, "unit_string": "V"}
+    path = write(tmp_path / "u.tdms", [("g", "c", codes, props)])
+    with pytest.raises(ScalingError, match=r"values would be raw converter codes, not V; only the raw codes can be "
+                                           r"read: amb_validate\.io\.read\(path, raw=True\) in Python \(the command line"):
+        amb_validate.read(path)

@@ -115,8 +115,8 @@ def test_probe_projection_and_sign_convention():
             raw = rig.emulate_from_displacement(ds, chain=chain, speed_rpm=RPM)
         expected_x = 2.5 + sign * 2e4 * 10e-6 * math.cos(math.radians(30))
         expected_y = 2.5 + sign * 2e4 * 10e-6 * math.cos(math.radians(120))
-        assert np.allclose(raw["Displacement/left_x"], expected_x, atol=chain.code_slope / 2)
-        assert np.allclose(raw["Displacement/right_y"], expected_y, atol=chain.code_slope / 2)
+        assert np.allclose(raw["Displacement.left_x"], expected_x, atol=chain.code_slope / 2)
+        assert np.allclose(raw["Displacement.right_y"], expected_y, atol=chain.code_slope / 2)
 
 
 @pytest.mark.filterwarnings("ignore:.*(saturated|constant):amb_validate.errors.DataQualityWarning")  # flat runs: by construction
@@ -134,8 +134,8 @@ def test_clipping_is_flagged_by_emulator_and_calibration(tmp_path):
     assert expected > 0
     with pytest.warns(DataQualityWarning, match="clipped"):
         raw = rig.emulate_from_displacement(ds, chain=QUIET, speed_rpm=RPM)
-    assert raw["Displacement/left_x"].attrs["emulator_clipped_samples"] == expected
-    assert raw["Displacement/left_x"].max() == pytest.approx(32767 * QUIET.code_slope)
+    assert raw["Displacement.left_x"].attrs["emulator_clipped_samples"] == expected
+    assert raw["Displacement.left_x"].max() == pytest.approx(32767 * QUIET.code_slope)
     path = tmp_path / "clip.tdms"
     export.write_recording(raw, path)
     rig_path = tmp_path / "rig.toml"
@@ -233,7 +233,7 @@ def test_seed_reproducible_and_distinct():
     b = rig.emulate_from_displacement(truth, seed=5)
     c = rig.emulate_from_displacement(truth, seed=6)
     assert all(np.array_equal(a[n], b[n]) for n in a.data_vars)
-    assert not np.array_equal(a["Displacement/left_x"], c["Displacement/left_x"])
+    assert not np.array_equal(a["Displacement.left_x"], c["Displacement.left_x"])
 
 
 def test_rig_file_matches_chain():

@@ -85,11 +85,11 @@ def _parse_model_options(items, flag: str = "--option") -> dict:
 
 
 def _csv_options(command):
-    """--csv-rate / --csv-channels: what a header-less CSV export does not say about itself."""
+    """--csv-rate / --csv-channels: what a CSV export without a header (or a time column) does not say."""
     command = click.option("--csv-channels", "csv_channels", default=None, metavar="NAME,NAME,...",
-                           help="Header-less CSV only: the channel names of the columns, comma-separated.")(command)
+                           help="CSV: the channel names of the columns, comma-separated (default: the header's).")(command)
     return click.option("--csv-rate", "csv_rate", type=float, default=None, metavar="HZ",
-                        help="Header-less CSV only: the sample rate [Hz].")(command)
+                        help="CSV: the sample rate [Hz] (needed unless the header names a time column).")(command)
 
 
 def _read_kwargs(path, csv_rate, csv_channels) -> dict:
@@ -107,9 +107,12 @@ def _read_kwargs(path, csv_rate, csv_channels) -> dict:
             click.echo(f"amb-validate: warning: {path}: --csv-rate/--csv-channels ignored (not a CSV file)", err=True)
         return {}
     channels = [c.strip() for c in (csv_channels or "").split(",") if c.strip()]
-    if csv_rate is None or not channels:
-        raise InputError(f"{path}: CSV exports have no header; give both --csv-rate HZ and --csv-channels NAME,NAME,...")
-    return {"sample_rate": csv_rate, "channels": channels}
+    kwargs = {}  # what is missing (a header-less file, no time column) the reader names, with these flags
+    if csv_rate is not None:
+        kwargs["sample_rate"] = csv_rate
+    if channels:
+        kwargs["channels"] = channels
+    return kwargs
 
 
 

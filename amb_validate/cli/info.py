@@ -10,6 +10,14 @@ def _fmt_number(value, spec: str = ".6g") -> str:
     return "-" if value is None else format(value, spec)
 
 
+def _fmt_rate(rate, duration=None) -> str:
+    """``at 20000 Hz``, or why there is no rate: the file gives no time base at all, or its (measured)
+    times are not uniformly spaced (they still span a duration)."""
+    if rate is not None:
+        return f"at {_fmt_number(rate)} Hz"
+    return "(no time base)" if duration is None else "(non-uniform sample times)"
+
+
 def _fmt_flags(entry: dict) -> str:
     """Non-zero flags of one channel, e.g. ``nan 3, clipped 12``; ``-`` if none."""
     parts = [f"{flag} {item['count']}" for flag, item in entry.items()
@@ -24,7 +32,7 @@ def _info_table(info: dict) -> str:
         f"file         {info['file']}",
         f"format       {info['format'] or '?'} ({status})",
         f"start time   {info['start_time'] or 'unknown'}",
-        f"samples      {info['samples']} at {_fmt_number(info['sample_rate'])} Hz, "
+        f"samples      {info['samples']} {_fmt_rate(info['sample_rate'], info['duration'])}, "
         f"duration {_fmt_number(info['duration'])} s",
         f"units        {', '.join(u or '(none)' for u in info['units']) or '-'}",
     ]
@@ -38,7 +46,7 @@ def _info_table(info: dict) -> str:
     if info["synthetic"] is not None:
         lines.append(f"synthetic    {info['synthetic']}")
     if len(info["time_bases"]) > 1:
-        bases = "; ".join(f"{b['dim']}: {b['samples']} at {_fmt_number(b['sample_rate'])} Hz" for b in info["time_bases"])
+        bases = "; ".join(f"{b['dim']}: {b['samples']} {_fmt_rate(b['sample_rate'], b['duration'])}" for b in info["time_bases"])
         lines.append(f"time bases   {bases}")
     header = ("channel", "role", "units", "samples", "rate [Hz]", "min", "max", "flags")
     rows = [

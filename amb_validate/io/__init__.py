@@ -10,6 +10,7 @@ import inspect
 
 from amb_validate.errors import FormatError, InputError
 from amb_validate.io._files import checked_file, head, reject_non_recordings, sniff_format
+from amb_validate.io.names import ORIGINAL_NAME, find_channel, variable_name, with_original_names
 from amb_validate.io.errors import (
     EmptyFileError,
     LfsPointerError,
@@ -51,8 +52,12 @@ def read(path, **kwargs):
     path : str or os.PathLike
         A ``.tdms``, ``.lvm`` or CSV/text file.
     **kwargs
-        Passed to :func:`read_tdms`, :func:`read_lvm` or :func:`read_csv`. CSV needs
-        ``sample_rate`` [Hz] and ``channels``.
+        Passed to :func:`read_tdms`, :func:`read_lvm` or :func:`read_csv`. A CSV file without a header row
+        needs ``sample_rate`` [Hz] and ``channels``.
+
+    Variables are named netCDF-safe after the file's channel names (``"Displacement/left_x"`` becomes
+    ``"Displacement.left_x"``, the file's name is in ``attrs["original_name"]``): see
+    :mod:`amb_validate.io.names`, and :func:`find_channel` to look a channel up by either name.
 
     Raises
     ------
@@ -67,13 +72,6 @@ def read(path, **kwargs):
         from amb_validate.io.lvm import read_lvm as reader
     else:
         from amb_validate.io.csv import read_csv as reader
-
-        missing = [k for k in ("sample_rate", "channels") if k not in kwargs]
-        if missing:
-            raise InputError(
-                f"{checked_file(path)}: CSV files have no header; give {' and '.join(missing)} "
-                "(sample rate [Hz] and channel names)"
-            )
     _check_options(path, kind, reader, kwargs)
     return reader(path, **kwargs)
 
@@ -112,6 +110,10 @@ __all__ = [
     "read_lvm",
     "read_csv",
     "detect_format",
+    "find_channel",
+    "variable_name",
+    "with_original_names",
+    "ORIGINAL_NAME",
     "MissingFileError",
     "NotAFileError",
     "EmptyFileError",

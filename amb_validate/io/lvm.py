@@ -28,6 +28,7 @@ import numpy as np
 from amb_validate.errors import ChannelError, DataQualityWarning, FormatError, TruncatedFileWarning
 from amb_validate.io import _common
 from amb_validate.io._files import checked_file, reject_non_recordings, sniff_format
+from amb_validate.io.names import ORIGINAL_NAME, variable_names
 
 END_OF_HEADER = "***End_of_Header***"
 _SEPARATORS = {"tab": "\t", "comma": ","}
@@ -58,6 +59,7 @@ class _ChannelData:
     x_values: np.ndarray | None
     attrs: dict
     unusable_dx: str | None = None  #: the header's Delta_X text when it is 0, negative or NaN
+    times: np.ndarray | None = None  #: the X column's measured times when they are not uniformly spaced
 
 
 def _decode(data: bytes) -> str:
@@ -341,8 +343,8 @@ def _segment_channels(path, segment: _Segment, x_columns: str, multi_headings: b
         samples_text = _header_value(segment, "Samples", layout, k)
         if samples_text:
             samples = _number(path, samples_text, decimal, segment.first_line, "Samples")
-            if samples != len(values):
-                notes.setdefault("samples", []).append(f"{name!r}: header {int(samples)}, rows {len(values)}")
+            if samples != len(values):  # the header's text: a NaN, inf or 1e400 count is no int()
+                notes.setdefault("samples", []).append(f"{name!r}: header {samples_text}, rows {len(values)}")
         attrs = {}
         for key in segment.header:
             if key in _SEGMENT_KEYS:
@@ -399,14 +401,44 @@ def _check_channel_count(segment: _Segment, layout: _Layout, chans: list[_Channe
         )
 
 
+def _x_column_usable(ch: _ChannelData) -> bool:
+    x = ch.x_values
+    return x is not None and len(x) >= 2 and bool(np.all(np.isfinite(x))) and bool(np.all(np.diff(x) > 0))
+
+
+def _on_grid(x: np.ndarray, x0: float, dx: float) -> bool:
+    """Every time within half a sample of x0 + i*dx (a rounded uniform X column is uniform)."""
+    return bool(np.max(np.abs(x - (x0 + np.arange(len(x)) * dx))) <= 0.5 * dx)
+
+
 def _check_x_column(path, ch: _ChannelData, notes: dict) -> None:
-    """The X column, where present, must agree with X0 + i*Delta_X to within half a sample."""
+    """The X column, where present, must agree with X0 + i*Delta_X to within half a sample.  When it does
+    not, the X column's measured times are kept (its own uniform grid, or the times themselves when
+    they are not uniformly spaced: an irregular X column is never resampled onto X0 + i*Delta_X)."""
     if ch.x_values is None or ch.dx is None or len(ch.x_values) == 0:
         return
     expected = ch.x0 + np.arange(len(ch.x_values)) * ch.dx
     finite = np.isfinite(ch.x_values)
-    if finite.any() and np.max(np.abs(ch.x_values[finite] - expected[finite])) > 0.5 * ch.dx:
+    if not (finite.any() and np.max(np.abs(ch.x_values[finite] - expected[finite])) > 0.5 * ch.dx):
+        return
+    if not _x_column_usable(ch):  # NaN or non-increasing X values: the header's grid is all there is
         notes.setdefault("x", []).append(repr(ch.name))
+        return
+    _times_from_x_column(ch, notes, f"header Delta_X {ch.dx:g} s")
+
+
+def _times_from_x_column(ch: _ChannelData, notes: dict, instead_of: str) -> None:
+    """Take the time base from a usable X column: its uniform grid, or its measured times (irregular)."""
+    x = ch.x_values
+    step = (x[-1] - x[0]) / (len(x) - 1)
+    if _on_grid(x, x[0], step):
+        ch.x0, ch.dx = float(x[0]), float(step)
+        notes.setdefault("x_used", []).append(f"{ch.name!r}: X column step {step:g} s instead of {instead_of}")
+        return
+    ch.x0, ch.dx, ch.times = float(x[0]), math.nan, np.array(x, dtype=float)
+    steps = np.diff(x)
+    notes.setdefault("irregular", []).append(
+        f"{ch.name!r}: steps {steps.min():g} to {steps.max():g} s")
 
 
 def _dx_from_x_column(path, ch: _ChannelData) -> float:
@@ -428,6 +460,9 @@ def _dx_instead_of_unusable(path, ch: _ChannelData, notes: dict) -> float:
             "and the file has no X column: no time base"
         )
     dx = _dx_from_x_column(path, ch)
+    if not _on_grid(ch.x_values, ch.x_values[0], dx):  # irregular X column: its times are the time base
+        _times_from_x_column(ch, notes, f"header Delta_X {ch.unusable_dx!r}")
+        return ch.dx
     notes.setdefault("delta_x", []).append(f"{ch.name!r}: Delta_X {ch.unusable_dx!r}, X column step {dx:g} s used")
     return dx
 
@@ -454,12 +489,13 @@ def read_lvm(path, *, channels=None):
     path : str or os.PathLike
         The ``.lvm`` file.
     channels : sequence of str, optional
-        Channel names to keep (the header's names, made unique). Default: all.
+        Channel names to keep (the header's names, made unique, or the variable names). Default: all.
 
     Returns
     -------
     xarray.Dataset
-        One float64 variable per channel with ``units`` (from ``Y_Unit_Label``), ``X0`` [s],
+        One float64 variable per channel, named netCDF-safe after the header's name (:mod:`amb_validate.io.names`;
+        the header's name is ``attrs["original_name"]``), with ``units`` (from ``Y_Unit_Label``), ``X0`` [s],
         ``Delta_X`` [s] and ``sample_rate`` [Hz]; time coordinate ``time`` [s] from the start of the
         record (``X0 + i * Delta_X`` relative to the earliest X0), ``time_<k>`` for other time bases.
 
@@ -492,8 +528,9 @@ def read_lvm(path, *, channels=None):
     if x_columns not in _X_COLUMNS:
         raise FormatError(f"{path}: broken LVM header: X_Columns {x_columns!r} is not No, One or Multi")
     multi_headings = file_header.get("Multi_Headings", "No").lower() == "yes"
+    lines, header_cut = _drop_cut_header_lines(path, lines, text, sep, body_start)
     segments = _read_segments(path, lines, body_start, sep)
-    file_status = _drop_cut_last_row(path, segments, text, len(lines))
+    file_status = header_cut or _drop_cut_last_row(path, segments, text, len(lines))
     decimal = file_header.get("Decimal_Separator") or _guess_decimal(segments, sep)
     if decimal not in (".", ","):
         raise FormatError(f"{path}: broken LVM header: Decimal_Separator {decimal!r} is not '.' or ','")
@@ -508,6 +545,8 @@ def read_lvm(path, *, channels=None):
                 ch.dx = _dx_instead_of_unusable(path, ch, notes)
             elif ch.dx is None:
                 ch.dx = _dx_from_x_column(path, ch) if len(ch.values) > 1 else 1.0
+                if len(ch.values) > 1 and not _on_grid(ch.x_values, ch.x_values[0], ch.dx):
+                    _times_from_x_column(ch, notes, "no header Delta_X")
             else:
                 _check_x_column(path, ch, notes)
     merged = _merge_segments(path, per_segment, notes)
@@ -515,6 +554,37 @@ def read_lvm(path, *, channels=None):
         merged = _select(path, merged, [channels] if isinstance(channels, str) else list(channels))
     _warn_notes(path, notes)
     return _to_dataset(path, merged, file_header, segments, decimal, file_status)
+
+
+def _drop_cut_header_lines(path, lines: list[str], text: str, sep: str, body_start: int) -> tuple[list[str], str | None]:
+    """A file that ends inside a header line or the column-names row (no line end) is truncated there:
+    the incomplete segment header after the last data row is dropped.  Returns (lines, file_status or
+    None when the file does not end that way).  Nothing before the first data row: FormatError.
+
+    A cut names row would otherwise pass as complete, with channel names cut short (``'Displacement'``
+    for ``'Displacement/left_x'``) and no rows.
+    """
+    if not lines or text.endswith(("\n", "\r")) or len(lines) <= body_start:
+        return lines, None
+    last = lines[-1]
+    cells = _split(last, sep)
+    if _looks_like_data(cells) and cells[0] != "":
+        return lines, None  # a cut data row: _drop_cut_last_row
+    what = "the column-names row" if last.strip().startswith("X_Va") else "a header line"
+    keep = len(lines) - 1
+    while keep > body_start and not _is_data_line(lines[keep - 1], sep):
+        keep -= 1
+    where = f"the file ends inside line {len(lines)} ({what}, no line end: {_common.one_line(last, 40)!r})"
+    if keep <= body_start:
+        raise FormatError(f"{path}: truncated: {where}, before the first data row; nothing to read")
+    status = f"truncated: {where}; the incomplete segment header from line {keep + 1} dropped"
+    _common.warn(f"{path}: {status}", TruncatedFileWarning)
+    return lines[:keep], status
+
+
+def _is_data_line(line: str, sep: str) -> bool:
+    cells = _split(line, sep)
+    return not _is_blank(cells) and _looks_like_data(cells)
 
 
 def _drop_cut_last_row(path, segments: list[_Segment], text: str, n_lines: int) -> str:
@@ -572,6 +642,8 @@ def _merge_segments(path, per_segment: list[list[_ChannelData]], notes: dict):
 
 def _select(path, merged, wanted):
     by_name = {ch.name: (ch, t) for ch, t in merged}
+    for var, (ch, t) in zip(variable_names([ch.name for ch, _t in merged]), merged):
+        by_name.setdefault(var, (ch, t))  # the Dataset's variable name works as well
     missing = [w for w in wanted if w not in by_name]
     if missing:
         raise ChannelError(
@@ -587,7 +659,10 @@ _NOTE_TEXT = {
     "inf": "infinite values",
     "channels": "header Channels disagrees with the data columns",
     "delta_x": "header Delta_X unusable (not a positive number), time base from the X column",
-    "x": "X column disagrees with X0 + i*Delta_X (X0/Delta_X used)",
+    "x": "X column disagrees with X0 + i*Delta_X and is not increasing (X0/Delta_X used)",
+    "x_used": "X column disagrees with the header's X0 + i*Delta_X; its own uniform times used",
+    "irregular": ("the X column's times are not uniformly spaced: kept as measured (non-uniform 'time', "
+                  "sample_rate NaN; metrics need a uniform time base)"),
     "gap": "a segment starts later than the previous one ends (gap kept in the time axis)",
     "restart": "a segment's X0 does not continue the previous segment (concatenated without a gap)",
 }
@@ -605,19 +680,26 @@ def _to_dataset(path, merged, file_header, segments, decimal, file_status="compl
     record_x0 = min((ch.x0 for ch, _t in merged), default=0.0)
     bases = _common.TimeBases()
     data_vars = {}
-    for ch, times in merged:
+    for (ch, times), var in zip(merged, variable_names([ch.name for ch, _t in merged])):
         n = len(ch.values)
-        if times is None:
+        irregular = ch.times is not None
+        if irregular:  # the X column's measured times (not uniformly spaced)
+            times = ch.times - record_x0
+        elif times is None:
             times = (ch.x0 - record_x0) + np.arange(n) * ch.dx
         else:
             times = times - record_x0
-        uniform_key = (ch.dx, float(times[0]) if n else 0.0, n, times.tobytes() if n < 2 else _digest(times))
+        step = "irregular" if irregular else ch.dx  # (NaN would make every key distinct)
+        uniform_key = (step, float(times[0]) if n else 0.0, n, times.tobytes() if n < 2 else _digest(times))
         dim = bases.dim_for(uniform_key, lambda t=times: t)
         attrs = dict(ch.attrs)
         attrs["X0"] = float(ch.x0)
         attrs["Delta_X"] = float(ch.dx)
         attrs["sample_rate"] = _common.sample_rate_of(ch.dx)
-        data_vars[ch.name] = xr.Variable((dim,), ch.values, attrs=attrs)
+        if irregular:
+            attrs["time_base"] = "non-uniform: the file's X column (measured times), not X0 + i*Delta_X"
+        attrs[ORIGINAL_NAME] = ch.name
+        data_vars[var] = xr.Variable((dim,), ch.values, attrs=attrs)
     coords = _common.time_coordinates(bases.coords)
     attrs = {_common.safe_attr_name(k): v for k, v in file_header.items()}
     attrs.update(
@@ -634,8 +716,10 @@ def _to_dataset(path, merged, file_header, segments, decimal, file_status="compl
         if values and values[0]:
             attrs[_common.safe_attr_name(key)] = values[0]
     rates = {v.attrs["sample_rate"] for v in data_vars.values() if v.size}
-    if len(rates) == 1:
+    if len(rates) == 1 and math.isfinite(next(iter(rates))):
         attrs["sample_rate"] = rates.pop()
+    if any("time_base" in v.attrs for v in data_vars.values()):
+        attrs["time_base"] = "non-uniform (measured times of the X column); metrics need a uniform time base"
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 

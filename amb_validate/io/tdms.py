@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import re
 import struct
 import threading
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ from amb_validate.errors import (
 )
 from amb_validate.io import _common
 from amb_validate.io._files import TDMS_MAGIC, checked_file, head, reject_non_recordings
+from amb_validate.io.names import ORIGINAL_NAME, variable_names
 
 #: Default limit [bytes] on the in-memory size of the returned data; larger files are read lazily.
 DEFAULT_MEMORY_BUDGET = 1 << 30
@@ -215,6 +217,16 @@ def _scale_types(properties) -> list[str]:
     return [str(v) for k, v in properties.items() if str(k).startswith("NI_Scale[") and str(k).endswith("_Scale_Type")]
 
 
+#: how to get at the codes of a channel whose scaling cannot be applied (the CLI reads scaled values only)
+_RAW_HINT = ("only the raw codes can be read: amb_validate.io.read(path, raw=True) in Python (the command "
+             "line reads scaled values only; export the channel scaled from NI software, or fix its NI_Scale "
+             "properties)")
+
+
+def _scaled_unit(channel) -> str:
+    return str(channel.properties.get("unit_string") or "physical units")
+
+
 def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
     """Read one value to learn the output dtype and whether npTDMS can apply the scaling.
 
@@ -237,15 +249,15 @@ def _probe_scaling(path, name, channel, group, tdms, raw: bool, log: list[str]):
         described = ", ".join(repr(t) for t in types) or "unknown"
         why = reason or "npTDMS does not implement it and would return raw codes"
         raise ScalingError(
-            f"{path}: channel {name!r} has a scaling (type {described}) that cannot be applied ({why}); "
-            "pass raw=True to read the raw codes"
+            f"{path}: channel {name!r} has a scaling (type {described}) that cannot be applied ({why}), so its "
+            f"values would be raw converter codes, not {_scaled_unit(channel)}; {_RAW_HINT}"
         )
     if raw:
         codes = channel.read_data(0, 1, scaled=False)
         if isinstance(codes, dict):  # DAQmx: one array per raw scaler
             if len(codes) != 1:
                 raise ScalingError(
-                    f"{path}: channel {name!r} has {len(codes)} DAQmx raw scalers; raw=True supports one"
+                    f"{path}: channel {name!r} has {len(codes)} DAQmx raw scalers; reading raw codes supports one"
                 )
             codes = next(iter(codes.values()))
         return np.asarray(codes).dtype, True
@@ -287,7 +299,7 @@ def _declared_dtype(path, name, channel, group, tdms, raw: bool):
             f"{path}: channel {name!r} has NI_Number_Of_Scales = {count} but no {', '.join(missing)} "
             f"propert{'y' if len(missing) == 1 else 'ies'} (and no DAQmx raw scaler to take their place): "
             "the scaling is incomplete; "
-            "pass raw=True to read the raw codes"
+            f"{_RAW_HINT}"
         ) from None
 
 
@@ -337,6 +349,7 @@ def _select(path, described: list[_Channel], wanted, lost=()) -> list[_Channel]:
     if isinstance(wanted, str):
         wanted = [wanted]
     by_name = {c.name: c for c in described}
+    by_variable = dict(zip(variable_names([c.name for c in described]), described))
     by_short: dict[str, list[_Channel]] = {}
     for c in described:
         by_short.setdefault(c.channel.name, []).append(c)
@@ -344,6 +357,8 @@ def _select(path, described: list[_Channel], wanted, lost=()) -> list[_Channel]:
     for item in wanted:
         if item in by_name:
             chosen.append(by_name[item])
+        elif item in by_variable:  # the Dataset's variable name ("group.channel")
+            chosen.append(by_variable[item])
         elif len(by_short.get(item, [])) == 1:
             chosen.append(by_short[item][0])
         else:
@@ -373,7 +388,7 @@ def _read_eager(path, tdms, chosen: list[_Channel]) -> tuple[dict[str, np.ndarra
                 values = c.channel.read_data(scaled=not c.raw)
             except Exception as exc:
                 raise FormatError(
-                    f"{path}: cannot read channel {c.name!r} ({_common.describe_exception(exc)})"
+                    f"{path}: cannot read channel {c.name!r}: {explain_failure(exc)}"
                 ) from exc
             if isinstance(values, dict):  # raw DAQmx data: one array per raw scaler (one, checked)
                 values = next(iter(values.values()))
@@ -421,7 +436,7 @@ class _LazyChannel:
                 values = self._channel.channel.read_data(offset, length, scaled=not self._channel.raw)
             except Exception as exc:
                 raise FormatError(
-                    f"{self._path}: cannot read channel {self._channel.name!r} ({_common.describe_exception(exc)})"
+                    f"{self._path}: cannot read channel {self._channel.name!r}: {explain_failure(exc)}"
                 ) from exc
         if isinstance(values, dict):
             values = next(iter(values.values()))
@@ -497,7 +512,8 @@ def read_tdms(path, *, raw: bool = False, channels=None, memory_budget: int | No
         Return the raw integer codes instead of scaled values (scalings are not applied; every
         variable then has ``attrs["scaling"] == "not applied (raw codes)"``).
     channels : sequence of str, optional
-        Channels to read, as ``"group/channel"`` (or a channel name that is unique in the file).
+        Channels to read, as ``"group/channel"``, as the variable name ``"group.channel"``, or as a channel
+        name that is unique in the file.
         Default: every numeric channel with data.
     memory_budget : int or None
         Largest in-memory size [bytes] of the returned values; bigger files are read lazily (see the
@@ -506,8 +522,9 @@ def read_tdms(path, *, raw: bool = False, channels=None, memory_budget: int | No
     Returns
     -------
     xarray.Dataset
-        One variable per channel (float64, or raw codes), named ``"<group>/<channel>"``, on ``time``
-        [s] or ``time_<k>`` for other time bases.
+        One variable per channel (float64, or raw codes), named netCDF-safe after ``"<group>/<channel>"``
+        (``"<group>.<channel>"``, :mod:`amb_validate.io.names`; the TDMS name is ``attrs["original_name"]``),
+        on ``time`` [s] or ``time_<k>`` for other time bases.
 
     Raises
     ------
@@ -535,11 +552,81 @@ def read_tdms(path, *, raw: bool = False, channels=None, memory_budget: int | No
         raise FormatError(f"{path}: corrupt or truncated TDMS file, no data recoverable ({scan.problem})")
     tdms, open_log = _open(path)
     try:
+        _refuse_chunk_mismatch(path, scan, open_log)
         dataset = _build(path, tdms, scan, open_log, raw, channels, memory_budget)
     except BaseException:
         tdms.close()
         raise
     return dataset
+
+
+_CHUNK_MESSAGE = re.compile(r"Data size (\d+) is not a multiple of the chunk size (\d+)")
+
+
+def _refuse_chunk_mismatch(path, scan: SegmentScan, log: list[str]) -> None:
+    """A segment whose raw data is not a whole number of chunks, in a file whose segments are all
+    complete, has a corrupt raw-data index (value count or data type of a channel): npTDMS would split
+    the bytes among the channels by the wrong counts, moving samples from one channel to another.
+    In a truncated file the same message describes the cut last segment (handled as truncation)."""
+    if scan.problem is not None:
+        return
+    for message in log:
+        match = _CHUNK_MESSAGE.search(message)
+        if match:
+            total, chunk = (int(v) for v in match.groups())
+            raise FormatError(
+                f"{path}: corrupt TDMS raw-data index: a segment holds {total} bytes of raw data, but its "
+                f"channels' declared value counts and data types make chunks of {chunk} bytes, and the file is "
+                "not truncated; the values cannot be assigned to their channels")
+
+
+def _time_base_key(group, channel) -> tuple:
+    """(group, wf_increment, wf_start_time, wf_start_offset) of a channel: channels sharing it were acquired together."""
+    props = channel.properties
+    return (group.name, _finite_float(props.get("wf_increment")), _start_time(props),
+            _finite_float(props.get("wf_start_offset"), 0.0))
+
+
+def _check_index_consistency(tdms, chosen: list[_Channel]) -> str | None:
+    """Channels of one group on one time base (same wf_increment, start time and offset) were acquired
+    together and hold the same number of values; in a complete file a difference (or one of them empty)
+    is what a corrupt raw-data index that still makes whole chunks produces (samples moved from one
+    channel to another).  Returns the problem for ``file_status`` (None if consistent)."""
+    lengths: dict = {}
+    for c in chosen:
+        if c.increment is not None:
+            lengths.setdefault(_time_base_key(c.group, c.channel), []).append((c.name, c.length))
+    for group in tdms.groups():  # channels without values (left out of the Dataset) count as 0
+        for channel in group.channels():
+            key = _time_base_key(group, channel)
+            if key in lengths and len(channel) == 0:
+                lengths[key].append((f"{group.name}/{channel.name}", 0))
+    for (group, *_rest), members in lengths.items():
+        counts = {n for _name, n in members}
+        if len(counts) > 1:
+            listing = ", ".join(f"{name!r} {n}" for name, n in members)
+            return (f"channels of group {group!r} on one time base hold different numbers of values ({listing}); "
+                    "a corrupt raw-data index moves samples between channels like this")
+    return None
+
+
+def explain_failure(exc: BaseException) -> str:
+    """What an exception from inside npTDMS means for the file, in words a user can act on (the
+    exception itself is kept in parentheses for a bug report): ``KeyError: 255`` is an unknown data type
+    code, ``struct.error`` a length or count that points past the data, a MemoryError a corrupt size."""
+    detail = _common.describe_exception(exc, 120)
+    if isinstance(exc, MemoryError):
+        return ("a length or count in its metadata declares more data than fits in memory (a corrupt size "
+                "field, e.g. a string of gigabytes)")
+    if isinstance(exc, KeyError):
+        return f"its metadata holds an unknown data type code {exc.args[0] if exc.args else '?'!r} ({detail})"
+    if isinstance(exc, struct.error):
+        return f"a length or count in its metadata points past the end of the data ({detail})"
+    if isinstance(exc, (UnicodeDecodeError,)):
+        return f"a name or text property is not valid text ({detail})"
+    if isinstance(exc, NotImplementedError):
+        return f"it uses a data type npTDMS cannot read ({detail})"
+    return f"npTDMS cannot parse it ({detail})"
 
 
 def _open(path):
@@ -549,7 +636,7 @@ def _open(path):
         try:
             tdms = nptdms.TdmsFile.open(str(path))
         except Exception as exc:  # npTDMS raises ValueError, struct.error, UnicodeDecodeError, ... on corrupt files
-            raise FormatError(f"{path}: corrupt TDMS file ({_common.describe_exception(exc)})") from exc
+            raise FormatError(f"{path}: corrupt TDMS file: {explain_failure(exc)}") from exc
     return tdms, list(log)
 
 
@@ -561,7 +648,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     except (ScalingError, ChannelError, FormatError):
         raise
     except Exception as exc:
-        raise FormatError(f"{path}: corrupt TDMS metadata ({_common.describe_exception(exc)})") from exc
+        raise FormatError(f"{path}: corrupt TDMS metadata: {explain_failure(exc)}") from exc
     if not described:
         status = f" ({scan.problem})" if scan.problem else ""
         raise FormatError(f"{path}: TDMS file holds no numeric channel data{status}")
@@ -591,6 +678,9 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
             c.length = lengths[c.name]
         values = _lazy_variables(path, chosen)
     status = _status_text(scan, truncation_notes, lengths, tdms)
+    inconsistent = None if truncated else _check_index_consistency(tdms, described)
+    if inconsistent:
+        status = f"inconsistent: {inconsistent}"
     lost = empty if truncated else []
     if lost:
         status += f"; no samples recovered for {len(lost)} channel(s), left out: {', '.join(repr(n) for n in lost)}"
@@ -600,7 +690,10 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
     data_vars = {}
     index_dims: dict[int, str] = {}
     untimed: list[str] = []
+    # variable names over every channel of the file, so that a selection names a channel as a full read does
+    var_of = dict(zip([c.name for c in described], variable_names([c.name for c in described])))
     for c in chosen:
+        var = var_of[c.name]
         n = lengths[c.name]
         offset = c.start_offset
         if c.start is not None and record_start is not None:
@@ -614,6 +707,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
         attrs["start_time"] = _common.iso_utc(c.start) if c.start is not None else ""
         attrs["tdms_group"] = str(c.group.name)
         attrs["tdms_channel"] = str(c.channel.name)
+        attrs[ORIGINAL_NAME] = c.name
         attrs["scaling"] = _scaling_note(c, tdms)
         if c.increment is None or c.increment <= 0:
             # no time base: a sample-number dimension without coordinate (never a made-up time)
@@ -624,7 +718,7 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
             key = (c.increment, offset, n)
             dim = bases.dim_for(key, lambda: _common.time_axis(n, c.increment, offset))
             attrs["sample_rate"] = _common.sample_rate_of(c.increment)
-        data_vars[c.name] = xr.Variable((dim,), values[c.name], attrs=attrs)
+        data_vars[var] = xr.Variable((dim,), values[c.name], attrs=attrs)
 
     coords = _common.time_coordinates(bases.coords)
     ds = xr.Dataset(data_vars, coords=coords, attrs=_dataset_attrs(path, tdms, record_start, status, raw))
@@ -634,6 +728,8 @@ def _build(path, tdms, scan, open_log, raw, channels, memory_budget):
 
     if truncated:
         _common.warn(f"{path}: {status}", TruncatedFileWarning)
+    if inconsistent:
+        _common.warn(f"{path}: {inconsistent}", DataQualityWarning)
     for message in dict.fromkeys(_other_warnings(log)):
         _common.warn(f"{path}: npTDMS reports: {_common.one_line(message)}", DataQualityWarning)
     if untimed:

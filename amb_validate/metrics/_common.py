@@ -148,17 +148,27 @@ def _sample_rate(data, time: np.ndarray, source: str) -> float:
     if not dt > 0:
         raise InputError(f"{source}: time is not strictly increasing")
     if float(np.max(np.abs(steps - dt))) > _UNIFORM_RTOL * dt:
-        raise InputError(f"{source}: time is not uniformly sampled (metrics need a uniform time base)")
+        raise InputError(non_uniform_message(source, steps))
     attrs = getattr(data, "attrs", {}) or {}
     fs = attrs.get("sample_rate")
-    if fs is None:
+    try:
+        fs = None if fs is None else float(fs)
+    except (TypeError, ValueError):
+        raise InputError(f"{source}: attribute sample_rate = {fs!r} is not a number [Hz]") from None
+    if fs is None or not math.isfinite(fs):  # NaN: the reader found no rate; the steps are uniform
         return 1.0 / dt
-    fs = float(fs)
     if not math.isclose(fs * dt, 1.0, rel_tol=1e-6):
         raise InputError(
             f"{source}: attribute sample_rate = {fs:g} Hz disagrees with the time step ({1.0 / dt:g} Hz)"
         )
     return fs
+
+
+def non_uniform_message(source: str, steps: np.ndarray) -> str:
+    """The one-line refusal of a record whose sample times are not uniformly spaced."""
+    return (f"{source}: time is not uniformly sampled (steps from {float(np.min(steps)):.6g} to "
+            f"{float(np.max(steps)):.6g} s, e.g. the measured times of an irregular LVM X column); the metrics "
+            "need a uniform time base: interpolate the record onto one first (xarray: ds.interp(time=...))")
 
 
 def _window_slice(time: np.ndarray, window, source: str) -> slice:
