@@ -1009,12 +1009,17 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
     if rig.keyphasor:
         kp = rig.keyphasor
         signal = volts[kp.channel]
-        events = _speed.keyphasor_events(signal, time, kp.threshold, kp.edge,
-                                         hysteresis=kp.hysteresis, min_interval=kp.min_interval)
-        if events.size < 2:
-            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, at least 2 are needed (check threshold/edge)")
+        try:  # speed.py works on signals: the file and the channel are named here
+            events = _speed.keyphasor_events(signal, time, kp.threshold, kp.edge,
+                                             hysteresis=kp.hysteresis, min_interval=kp.min_interval)
+            if events.size < 2:
+                raise ChannelError(f"keyphasor: {events.size} event(s) found, at least 2 are needed (check threshold/edge)")
+            angle = _speed.rotor_angle_from_events(events, time)
+        except ChannelError as exc:
+            problem = str(exc).removeprefix("keyphasor: ")
+            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r}: {problem} (rig {rig.path or '<rig>'})") from None
         data_vars["keyphasor"] = ("time", signal, {"units": "V", "channel": kp.channel})
-        data_vars["rotor_angle"] = ("time", _speed.rotor_angle_from_events(events, time),
+        data_vars["rotor_angle"] = ("time", angle,
                                     {"units": "rad", "long_name": "unwrapped shaft angle, 0 mod 2π at the keyphasor event"})
         data_vars["keyphasor_event_time"] = ("keyphasor_event", events, {"units": "s"})
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})

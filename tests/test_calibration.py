@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 
 import numpy as np
@@ -16,7 +17,7 @@ import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, quality_flags, to_displacement
+from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, load_rig, quality_flags, to_displacement
 from amb_validate.errors import ChannelError, DataQualityWarning, RigError
 
 FS = 10_000.0
@@ -407,3 +408,25 @@ def test_boolean_synthetic_property_stays_netcdf_safe(tmp_path):
     ds = to_displacement(raw_dataset({"a": rest(10), "b": rest(10, 1)}, attrs={"synthetic": True}), rig_ab())
     assert ds.attrs["synthetic"] == 1
     ds.to_netcdf(tmp_path / "s.nc")
+
+
+def test_keyphasor_errors_name_the_file_the_channel_and_the_rig(repo_root, tmp_path):
+    """compare's 'keyphasor: irregular revolutions ...' did not say which file (issue 9 C5)."""
+    from amb_validate.cli import cli
+    from amb_validate.export import write_recording
+    from amb_validate.io import read
+    from click.testing import CliRunner
+
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig_path = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    raw = read(rec)
+    t = raw["time"].values
+    kp = raw["Keyphasor.kp"].values.copy()
+    kp[(t > 0.2) & (t < 0.2045)] = 0.0  # one pulse missing (5 ms = one revolution at 12 000 r/min)
+    raw["Keyphasor.kp"] = ("time", kp, dict(raw["Keyphasor.kp"].attrs))
+    with pytest.raises(ChannelError, match=rf"^{re.escape(str(rec))}: keyphasor channel 'Keyphasor/kp': irregular "
+                                           rf"revolutions.*\(rig {re.escape(str(rig_path.resolve()))}\)$"):
+        to_displacement(raw, load_rig(rig_path), warn=False)
+    gap = write_recording(raw, tmp_path / "gap.tdms")
+    r = CliRunner().invoke(cli, ["compare", str(gap), "--rig", str(rig_path)])
+    assert r.exit_code == 2 and f"{gap}: keyphasor channel 'Keyphasor/kp'" in r.stderr
