@@ -439,6 +439,13 @@ def _check_layout(ds, role) -> None:
         from amb_validate.metrics._common import non_uniform_message
 
         raise InputError(non_uniform_message(_name(ds, role), np.diff(t)))
+    if "sample_rate" in ds.attrs and _attr_rate(ds) is None and not _is_nan(ds.attrs["sample_rate"]):
+        raise InputError(f"{_name(ds, role)}: attribute sample_rate = {ds.attrs['sample_rate']!r} is not a positive "
+                         "number of Hz (NaN: none known)")
+    rate = _attr_rate(ds)
+    if t is not None and rate is not None and not math.isclose(rate * (t[-1] - t[0]) / (t.size - 1), 1.0, rel_tol=1e-6):
+        raise InputError(f"{_name(ds, role)}: attribute sample_rate = {rate:g} Hz disagrees with the time "
+                         f"coordinate ({(t.size - 1) / (t[-1] - t[0]):.9g} Hz)")
     axes = [str(a) for a in ds["axis"].values]
     if "x" not in axes or "y" not in axes:
         raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")
@@ -503,12 +510,25 @@ def _check_tolerances(tolerances, records) -> dict | None:
     return out
 
 
-def _sample_rate(ds) -> float:
+def _is_nan(value) -> bool:
+    try:
+        return math.isnan(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _attr_rate(ds) -> float | None:
+    """``attrs["sample_rate"]`` [Hz] when it is a positive finite number (else None: the time says it)."""
     try:
         fs = float(ds.attrs.get("sample_rate"))
-    except (TypeError, ValueError):  # absent or not a number: the time coordinate says it
-        fs = math.nan
-    if math.isfinite(fs) and fs > 0:
+    except (TypeError, ValueError):
+        return None
+    return fs if math.isfinite(fs) and fs > 0 else None
+
+
+def _sample_rate(ds) -> float:
+    fs = _attr_rate(ds)
+    if fs is not None:
         return fs
     t = np.asarray(ds["time"].values, dtype=float)
     if t.size < 2:

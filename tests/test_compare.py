@@ -264,3 +264,19 @@ def test_tilt_of_round_orbits_is_not_compared():
     assert cmp.differences["tilt_error_rad"] == {"left": None, "right": None}
     (check,) = cmp.verdict["checks"]
     assert check["passed"] is False and check["not_available"] == ["left", "right"]
+
+
+def test_sample_rate_attribute_contradicting_the_time_is_one_error():
+    """A sample_rate attr of 1e300 Hz on a 20 kHz record went into the resampling filter design
+    (LinAlgError: Singular matrix); a non-number one was a ValueError."""
+    m = make_record()
+    bad = m.copy()
+    bad.attrs["sample_rate"] = 1e300
+    with pytest.raises(InputError, match=r"<measured>: attribute sample_rate = 1e\+300 Hz disagrees with the time"):
+        compare(m, bad)
+    for value in ("abc", -1.0, 0.0, float("inf")):
+        bad.attrs["sample_rate"] = value
+        with pytest.raises(InputError, match=r"<measured>: attribute sample_rate = .* is not a positive number"):
+            compare(m, bad)
+    bad.attrs["sample_rate"] = float("nan")  # what a reader writes when it knows no rate: the time says it
+    assert compare(m, bad).options is not None

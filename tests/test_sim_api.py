@@ -50,23 +50,43 @@ def test_dataset_follows_the_common_data_model(short_run):
     assert np.all(np.diff(ds["impact_time"].values[ds["impact_block"].values == ds["impact_block"].values[0]]) > 0)
 
 
-def test_displacement_is_the_sensor_plane_projection(short_run):
-    """displacement = T(L_c)·q: left x = x_o − L_c θy, left y = y_o + L_c θx (docs/model_equations.md)."""
-    q = short_run.states[:, :4]
-    lc = PARAMS.rotor.sensor_half_span
-    np.testing.assert_allclose(short_run.displacement[:, 0, 0], q[:, 0] - lc * q[:, 3], rtol=1e-12, atol=1e-20)
-    np.testing.assert_allclose(short_run.displacement[:, 1, 1], q[:, 1] - lc * q[:, 2], rtol=1e-12, atol=1e-20)
+@pytest.fixture(scope="module")
+def tilted_run():
+    """A run whose rotor is tilted (different left/right start displacements): theta_x, theta_y are not 0,
+    so every L_c*theta term of the output projection counts (with the symmetric default start they are
+    0 exactly and L_a in place of L_c passed)."""
+    p = PARAMS.replace(rotor__initial_displacement=(20e-6, -10e-6, -15e-6, 25e-6))
+    return simulate(p, t_end=0.004, options=ROTATING_OFF, outputs=OUTPUTS, sample_rate=20000.0)
 
 
-def test_amb_force_output_is_k_x_plus_c_v(short_run):
-    """amb_force (stiffness_damping) = K·s + C·ṡ at the sensors, from the stored states."""
-    ds = short_run.to_dataset()
-    p = pack_params(PARAMS, omega=PARAMS.speed)
-    q, qd = short_run.states[:, :4], short_run.states[:, 4:8]
-    lc = PARAMS.rotor.sensor_half_span
-    s = q[:, 0] - lc * q[:, 3]
-    sd = qd[:, 0] - lc * qd[:, 3]
-    np.testing.assert_allclose(ds["amb_force"].values[:, 0, 0], p[10] * s + p[11] * sd, rtol=1e-10, atol=1e-12)
+def test_displacement_is_the_sensor_plane_projection(tilted_run):
+    """displacement = T(L_c)·q: x(∓L_c) = x_o ∓ L_c θy, y(∓L_c) = y_o ± L_c θx (docs/model_equations.md),
+    on a tilted rotor (|L_c - L_a| θ is ~1e-6 m here, a million times the tolerance)."""
+    q = tilted_run.states[:, :4]
+    assert np.abs(q[:, 2:4]).max() > 1e-4  # tilted indeed [rad]
+    lc = tilted_run.params.rotor.sensor_half_span
+    d = tilted_run.displacement
+    np.testing.assert_allclose(d[:, 0, 0], q[:, 0] - lc * q[:, 3], rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(d[:, 0, 1], q[:, 1] + lc * q[:, 2], rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(d[:, 1, 0], q[:, 0] + lc * q[:, 3], rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(d[:, 1, 1], q[:, 1] - lc * q[:, 2], rtol=1e-12, atol=1e-20)
+
+
+def test_amb_force_output_is_k_x_plus_c_v(tilted_run):
+    """amb_force (stiffness_damping) = K·s + C·ṡ at the sensors (the sensing planes), from the stored
+    states of a tilted rotor, every plane and axis."""
+    from amb_validate.sim import kernels as K
+
+    ds = tilted_run.to_dataset()
+    p = pack_params(tilted_run.params, omega=tilted_run.omega)
+    q, qd = tilted_run.states[:, :4], tilted_run.states[:, 4:8]
+    lc = tilted_run.params.rotor.sensor_half_span
+    for plane, z in ((0, -lc), (1, lc)):
+        s = {0: q[:, 0] + z * q[:, 3], 1: q[:, 1] - z * q[:, 2]}
+        sd = {0: qd[:, 0] + z * qd[:, 3], 1: qd[:, 1] - z * qd[:, 2]}
+        for axis in (0, 1):
+            np.testing.assert_allclose(ds["amb_force"].values[:, plane, axis],
+                                       p[K.P_K] * s[axis] + p[K.P_C] * sd[axis], rtol=1e-10, atol=1e-12)
 
 
 def test_save_is_atomic_and_round_trips(tmp_path, short_run):
@@ -411,3 +431,9 @@ def test_cli_unstable_speed_is_one_line_and_writes_nothing(tmp_path):
     r = CliRunner().invoke(cli, ["simulate", "--rpm", "500", "--out", str(out)])
     assert r.exit_code == 2 and "unstable at 500 r/min" in r.stderr and not out.exists()
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_parameters_so_large_that_the_coefficients_overflow_are_named():
+    """A pole area of 1e308 m^2 made K_xx infinite: check_stability raised numpy's LinAlgError."""
+    with pytest.raises(ParameterError, match=r"non-finite coefficients \(.*P_KXX.*\): a parameter is beyond"):
+        simulate(PARAMS.replace(amb__pole_area=1e308), t_end=0.001)

@@ -277,17 +277,35 @@ def check_stability(params: Params, omega: float | None = None) -> None:
     ------
     UnstableModelError  naming the parameter file, the law, the speed and the eigenvalue
     """
-    from amb_validate.model.frequency_response import eigenvalues
+    from amb_validate.model.frequency_response import state_matrix
 
     omega = params.speed if omega is None else float(omega)
-    _raise_if_unstable(eigenvalues(params, omega), params, omega, _law_hint(params, omega))
+    with np.errstate(all="ignore"):  # an overflowing coefficient is reported below, by name
+        a = state_matrix(params, omega)
+        packed = pack_params(params, omega=omega)
+    _refuse_non_finite(a, packed, params, omega)
+    lam = np.linalg.eigvals(a)
+    _raise_if_unstable(lam[np.argsort(-lam.real, kind="stable")], params, omega, _law_hint(params, omega))
+
+
+#: names of the packed parameters, for messages
+_PACKED_NAMES = {value: name for name, value in vars(K).items() if name.startswith("P_") and isinstance(value, int)}
+
+
+def _refuse_non_finite(a: np.ndarray, packed: np.ndarray, params: Params, omega: float, prefix: str = "") -> None:
+    """ParameterError when the linearised model's matrix is not finite: a parameter so far out of range
+    (e.g. a pole area of 1e308 m^2) that a bearing coefficient overflows; names the packed coefficients."""
+    if np.all(np.isfinite(a)):
+        return
+    with np.errstate(all="ignore"):
+        bad = [_PACKED_NAMES.get(i, f"entry {i}") for i in np.flatnonzero(~np.isfinite(packed)) if i < K.P_ALPHA]
+    what = f" ({', '.join(bad)} not finite)" if bad else ""
+    raise ParameterError(f"{prefix}{_source(params)}: the linearised model at {omega * 60 / (2 * math.pi):g} r/min has "
+                         f"non-finite coefficients{what}: a parameter is beyond any physical value")
 
 
 def _raise_if_unstable(lam: np.ndarray, params: Params, omega: float, hint: str, prefix: str = "") -> None:
     worst = lam[int(np.argmax(lam.real))]
-    if not np.all(np.isfinite(lam)):
-        raise UnstableModelError(f"{prefix}{_source(params)}: the linearised closed loop has non-finite "
-                                 f"eigenvalues at {omega * 60 / (2 * math.pi):g} r/min ({hint}); nothing simulated")
     if worst.real > STABILITY_RTOL * float(np.max(np.abs(lam))):
         law = params.options.amb_force_law
         raise UnstableModelError(
@@ -331,8 +349,8 @@ def check_stability_packed(packed: np.ndarray, base: Params) -> None:
                                    control_gain=p[K.P_GAGS], pid_gains=(p[K.P_KP], p[K.P_KI], p[K.P_KDG], p[K.P_TAUD]),
                                    **common)
             hint = f"PID kp = {p[K.P_KP]:g}, ki = {p[K.P_KI]:g}, kd = {p[K.P_KDG]:g}"
-        lam = np.linalg.eigvals(a) if np.all(np.isfinite(a)) else np.array([np.nan])
-        _raise_if_unstable(lam, base, float(p[K.P_OMEGA]), hint, prefix=f"batch run {i}: ")
+        _refuse_non_finite(a, p, base, float(p[K.P_OMEGA]), prefix=f"batch run {i}: ")
+        _raise_if_unstable(np.linalg.eigvals(a), base, float(p[K.P_OMEGA]), hint, prefix=f"batch run {i}: ")
 
 
 def check_start_inside_clearance(params: Params, y0: np.ndarray, *, from_params: bool) -> None:
