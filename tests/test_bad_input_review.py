@@ -54,8 +54,16 @@ def test_bad_solver_tolerances_are_refused(rtol, atol):
 
 
 def test_good_solver_tolerances_pass():
-    check_tolerances(0.0, 1e-10)  # pure absolute control is legitimate
-    check_tolerances(1e-6, 1e-10)
+    """Pure absolute control (rtol = 0) is legitimate: accepted, and a run with it agrees with a run at
+    the default tolerances to within their accuracy (it used to be a call without an assertion)."""
+    from amb_validate.sim import simulate
+
+    assert check_tolerances(0.0, 1e-10) is None and check_tolerances(1e-6, 1e-10) is None
+    params = load_params()
+    absolute = simulate(params, t_end=0.002, blocks=False, rtol=0.0, atol=1e-12, progress=False)
+    default = simulate(params, t_end=0.002, blocks=False, rtol=1e-9, atol=1e-13, progress=False)
+    assert absolute.stats["steps"] > 0
+    np.testing.assert_allclose(absolute.displacement, default.displacement, rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("t_end, rate", [(1e6, 50000.0), (0.002, 1e12)])

@@ -199,8 +199,17 @@ def test_broken_lvm_is_a_format_error_naming_the_file(tmp_path, text, message):
 
 
 def test_lvm_dataset_is_netcdf_safe(realdata, tmp_path):
+    """Saved as read (no renaming: the names are netCDF-safe), it comes back with the same variables,
+    values, units and original channel names (it used to be a save without an assertion)."""
     ds = read_quiet(realdata / "with_empty_fields.lvm")
-    ds.rename({v: v.replace("/", "_") for v in ds.data_vars}).to_netcdf(tmp_path / "out.nc")
+    ds.to_netcdf(tmp_path / "out.nc")
+    with xr.open_dataset(tmp_path / "out.nc") as back:
+        assert list(back.data_vars) == list(ds.data_vars)
+        for name in ds.data_vars:
+            np.testing.assert_array_equal(back[name].values, ds[name].values)
+            assert back[name].attrs["units"] == ds[name].attrs["units"]
+            assert back[name].attrs["original_name"] == ds[name].attrs["original_name"]
+        assert back.attrs["file_status"] == ds.attrs["file_status"]
 
 
 def test_channel_count_wider_than_every_row_is_a_format_error(tmp_path):

@@ -156,6 +156,54 @@ def test_block_on_fixed_wall_matches_one_dof_impact(v_in):
     assert stats[K.S_STEPS] < 400  # not a globally tiny step: the impact lasts ~1e-6 of the window
 
 
+def _hunt_crossley_impact(m, k, c, v):
+    """Independent one-DOF reference (scipy DOP853, not the kernels nor model.contact): a mass m hits a
+    fixed wall at v, m δ'' = -max(0, K δ^(10/9) (1 + c δ')), until it leaves (δ = 0).  Returns the peak
+    force [N] (on a 2e5-point dense grid), the restitution and the contact duration [s]."""
+    from scipy.integrate import solve_ivp
+
+    p = 10.0 / 9.0
+
+    def rhs(t, y):
+        d, dd = y
+        force = k * d ** p * (1.0 + c * dd) if d > 0 else 0.0
+        return [dd, -max(force, 0.0) / m]
+
+    def leaves(t, y):
+        return y[0] if t > 0 else 1.0
+
+    leaves.terminal, leaves.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 1e-3), [1e-30, v], method="DOP853", rtol=1e-12, atol=[1e-20, 1e-12],
+                    dense_output=True, events=leaves)
+    t = np.linspace(0.0, sol.t[-1], 200001)
+    d, dd = sol.sol(t)
+    d = np.maximum(d, 0.0)
+    force = np.maximum(k * d ** p * (1.0 + c * dd), 0.0)
+    return force.max(), -sol.y[1][-1] / v, sol.t[-1], (k * d ** p).max()
+
+
+def test_damped_impact_peak_where_the_damping_term_matters():
+    """At 8 m/s (c_s v ~ 1) the (1 + c_s δ') factor raises the peak force 23 % above K δ^(10/9) at the
+    deepest penetration (at 0.05 and 0.5 m/s by 2e-5 and 2e-3: dropping the factor in the kernel's peak
+    computation passed every test).  At the default tolerances (what users run; the peak is taken over the
+    step ends and three dense sub-points per step) the kernel's peak is within 1e-3 of an independent
+    solve_ivp of the one-DOF Hunt-Crossley impact (measured 2e-4; without the factor in the sub-point
+    forces 5e-3), and the restitution agrees."""
+    v_in = 8.0
+    p, y0, lay, alpha = _drop_setup(v_in)
+    bl = p.blocks
+    peak, restitution, duration, peak_without_factor = _hunt_crossley_impact(bl.mass, bl.contact_stiffness,
+                                                                           bl.contact_damping, v_in)
+    assert peak / peak_without_factor - 1 > 0.2  # the damping term matters here, far beyond the tolerance
+    t_end = bl.clearance / v_in + duration + 0.4 * bl.clearance / v_in
+    ys, stats, it, ib, ip = _run_fixed_rotor(p, y0, np.array([0.0, t_end]), rtol=1e-6, atol=1e-10)
+    assert len(it) == 1 and ib[0] == 1
+    assert ip[0] == pytest.approx(peak, rel=1e-3)
+    u = np.array([math.cos(alpha), math.sin(alpha)])
+    v_out = -ys[-1, lay.block_vel].reshape(-1, 2)[1] @ u
+    assert v_out / v_in == pytest.approx(restitution, rel=1e-4)
+
+
 def test_undamped_impact_duration_closed_form():
     """c_s = 0: contact time equals the closed-form Hertz duration 2δmax/(v p)·B(1/p, 1/2); e = 1."""
     v_in = 0.2
