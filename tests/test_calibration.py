@@ -17,8 +17,10 @@ import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, load_rig, quality_flags, to_displacement
+from amb_validate.calibration import (Daq, Keyphasor, Probe, Rig, channel_flags, file_info, load_rig, quality_flags,
+                                      to_displacement)
 from amb_validate.errors import ChannelError, DataQualityWarning, RigError
+from amb_validate.io import read
 
 FS = 10_000.0
 SOURCE = "/data/run_001.tdms"
@@ -414,7 +416,6 @@ def test_keyphasor_errors_name_the_file_the_channel_and_the_rig(repo_root, tmp_p
     """compare's 'keyphasor: irregular revolutions ...' did not say which file (issue 9 C5)."""
     from amb_validate.cli import cli
     from amb_validate.export import write_recording
-    from amb_validate.io import read
     from click.testing import CliRunner
 
     rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
@@ -430,3 +431,18 @@ def test_keyphasor_errors_name_the_file_the_channel_and_the_rig(repo_root, tmp_p
     gap = write_recording(raw, tmp_path / "gap.tdms")
     r = CliRunner().invoke(cli, ["compare", str(gap), "--rig", str(rig_path)])
     assert r.exit_code == 2 and f"{gap}: keyphasor channel 'Keyphasor/kp'" in r.stderr
+
+
+def test_info_gives_no_speed_from_a_keyphasor_that_missed_a_pulse(repo_root):
+    """info used the mean event rate even when a pulse was missing (about 1.3 % low); compare refused."""
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig_path = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    raw = read(rec)
+    kp = raw["Keyphasor.kp"].values.copy()
+    t = raw["time"].values
+    # flatten one pulse in the middle of the record: 5 ms = one revolution at 12 000 r/min
+    kp[(t > 0.2) & (t < 0.2045)] = 0.0
+    raw["Keyphasor.kp"] = ("time", kp, dict(raw["Keyphasor.kp"].attrs))
+    with pytest.warns(DataQualityWarning, match="no speed from the keyphasor"):
+        info = file_info(raw, load_rig(rig_path))
+    assert info["speed_rpm"] is None or info["speed_source"] != "keyphasor"

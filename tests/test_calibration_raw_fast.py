@@ -267,3 +267,20 @@ def test_real_daqmx_file_fast_path_equals_volts_path(tmp_path, realdata):
     assert used == [True]
     assert_same(fast, slow, rounding_bound(rig, 0.0))
     assert fast_warnings == slow_warnings
+
+
+def test_read_displacement_leaves_no_file_open(repo_root):
+    """The lazy fast path kept the TDMS file open after calibrating (ResourceWarning at collection)."""
+    import gc
+
+    from amb_validate.calibration import read_displacement
+
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ds = read_displacement(rec, load_rig(rig), memory_budget=1)
+        assert float(np.abs(ds["displacement"]).max()) > 0
+        del ds
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]

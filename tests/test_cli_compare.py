@@ -241,3 +241,46 @@ def test_no_blocks_simulates_without_blocks_and_needs_sim(files, monkeypatch):
     for args in (["--no-blocks"], ["--sim", "--no-blocks", "--baseline", files["base"]]):
         r = run(files["meas"], *args)
         assert r.exit_code == 2 and "--no-blocks needs --sim" in r.stderr
+
+
+def run_cli(*args):
+    result = CliRunner().invoke(cli, list(map(str, args)))
+    return result.exit_code, result.output, result.exception
+
+
+def assert_one_error_line(code, output, exception, *fragments):
+    assert code == 2, output
+    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
+    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
+    assert len(errors) == 1, output
+    assert "Traceback" not in output
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def minimal_record(t, *, units="m"):
+    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
+    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
+                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
+
+
+@pytest.mark.parametrize("run_in, fragment", [("inf", "--run-in"), ("1e6", "--run-in")])
+def test_cli_compare_unbounded_run_in_is_one_line(tmp_path, run_in, fragment):
+    # inf was an OverflowError, 1e6 a MemoryError, both from the t_out built in the CLI
+    path = tmp_path / "meas.nc"
+    minimal_record(np.arange(800) / 10000.0).to_netcdf(path)
+    assert_one_error_line(*run_cli("compare", path, "--sim", "--run-in", run_in), fragment)
+
+
+def test_cli_unreadable_netcdf_is_one_line(tmp_path):
+    # xarray's "no backend" message spans three lines
+    junk = tmp_path / "junk.nc"
+    junk.write_bytes(np.random.default_rng(0).bytes(3000))
+    meas = tmp_path / "meas.nc"
+    minimal_record(np.arange(800) / 10000.0).to_netcdf(meas)
+    code, output, exc = run_cli("compare", meas, "--simulated", junk)
+    assert_one_error_line(code, output, exc, str(junk), "netCDF")
+    assert len(output.strip().splitlines()) == 1

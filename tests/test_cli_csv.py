@@ -82,3 +82,10 @@ def test_a_dead_probe_stops_the_comparison(tmp_path):
     r = run("compare", rec, "--rig", rig)
     assert r.exit_code == 2
     assert "left_x" in r.stderr and "constant" in r.stderr
+
+
+def test_csv_needs_both_flags_named_as_flags(tmp_path):
+    path = tmp_path / "x.csv"
+    path.write_text("2.5,2.5\n2.6,2.4\n")
+    r = CliRunner().invoke(cli, ["info", str(path), "--csv-rate", "20000"])
+    assert r.exit_code == 2 and "--csv-channels" in r.stderr

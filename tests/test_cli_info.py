@@ -16,6 +16,7 @@ from click.testing import CliRunner
 nptdms = pytest.importorskip("nptdms")
 
 from amb_validate.cli import cli  # noqa: E402
+from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE_RIG = REPO / "data" / "rigs" / "example_rig.toml"
@@ -156,3 +157,18 @@ def test_table_says_no_time_base_instead_of_a_dash_rate(tmp_path):
     assert r.exit_code == 0, r.output
     line = next(line for line in r.stdout.splitlines() if line.startswith("samples"))
     assert line.startswith("samples      50 (no time base)") and "- Hz" not in r.stdout
+
+
+def test_info_with_rig_on_a_file_without_time_base_warns_instead_of_crashing(tmp_path, repo_root):
+    """A TDMS without wf_increment has no sample rate: info --rig used to divide by None (traceback)."""
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    src = TdmsFile.read(rec)
+    out = tmp_path / "noinc.tdms"
+    with TdmsWriter(out) as w:
+        w.write_segment([ChannelObject(g.name, c.name, c[:], properties={"unit_string": "V"})
+                         for g in src.groups() for c in g.channels()])
+    r = CliRunner().invoke(cli, ["info", str(out), "--rig", str(rig), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["speed_rpm"] is None
+    assert "no time base" in r.stderr

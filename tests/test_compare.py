@@ -280,3 +280,27 @@ def test_sample_rate_attribute_contradicting_the_time_is_one_error():
             compare(m, bad)
     bad.attrs["sample_rate"] = float("nan")  # what a reader writes when it knows no rate: the time says it
     assert compare(m, bad).options is not None
+
+
+def minimal_record(t, *, units="m"):
+    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
+    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
+                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
+
+
+def test_compare_refuses_displacement_not_in_metres():
+    # a record in micrometres used to give "+92 075 438 %" differences
+    t = np.arange(800) / 10000.0
+    with pytest.raises(InputError, match="metres"):
+        compare(minimal_record(t), minimal_record(t, units="um"))
+
+
+def test_compare_refuses_time_running_backwards():
+    # used to be an IndexError traceback inside the alignment
+    t = np.arange(800) / 10000.0
+    backwards = minimal_record(t).isel(time=slice(None, None, -1))
+    with pytest.raises(InputError, match="strictly increasing"):
+        compare(minimal_record(t), backwards)

@@ -3,11 +3,8 @@ header row (names, units, a time column, uniform or not), netCDF-safe names."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
-import xarray as xr
 from click.testing import CliRunner
 
 import amb_validate

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import amb_validate
-from amb_validate.errors import AmbValidateError, AmbValidateWarning, DataQualityWarning, FormatError, InputError
+from amb_validate.errors import AmbValidateError, AmbValidateWarning, FormatError, InputError
 from amb_validate.io import (
     EmptyFileError,
     LfsPointerError,

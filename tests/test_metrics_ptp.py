@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import amb_validate.metrics as m
 from amb_validate.errors import InputError
+from amb_validate.metrics import peak_to_peak
 
 try:
     from test_metrics_common import channels, make_dataset
@@ -240,3 +242,14 @@ def test_per_revolution_robust_ptp_with_spikes(per_rev):
     assert np.all(got >= amp * (np.cos(np.pi * q) - (1 - np.cos(np.pi / per_rev))))
     plain = m.peak_to_peak_per_revolution(ds)["ptp"].sel(plane="left", axis="x").values
     assert plain.max() > 5 * amp.max()  # the spikes do dominate the plain per-revolution p-p
+
+
+def test_nan_message_says_where_and_what_to_do():
+    t = np.arange(1000) / 1e4
+    d = np.zeros((t.size, 2, 2))
+    d[500:503, 0, 0] = np.nan
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), d, {"units": "m"})},
+                    coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                    attrs={"sample_rate": 1e4})
+    with pytest.raises(InputError, match=r"between t = 0\.05 s and 0\.0502 s.*--window"):
+        peak_to_peak(ds)

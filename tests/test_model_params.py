@@ -155,3 +155,40 @@ def test_hole_overlap_threshold_is_two_hole_radii(tmp_path, spacing_deg, ok):
     else:
         with pytest.raises(ParameterError, match="overlap"):
             load_params(path)
+
+
+def edited_params(tmp_path, old, new):
+    """The default parameter file with the first ``old`` (plain text) replaced by ``new``."""
+    return _edited(tmp_path, re.escape(old), new.replace("\\", "\\\\"))
+
+
+def test_misspelt_options_section_is_refused(tmp_path):
+    # "[option]" used to be ignored: the model silently ran with the default amb_force_law
+    path = edited_params(tmp_path, "[options]\n", "[option]\n")
+    with pytest.raises(ParameterError, match=r"unknown section\(s\) \[option\]"):
+        load_params(path)
+
+
+def test_option_errors_in_the_file_name_the_file(tmp_path):
+    path = edited_params(tmp_path, 'holes_rotate = true', 'holes_rotat = true')
+    with pytest.raises(ParameterError, match=r"params\.toml: \[options\]: unknown model option\(s\) holes_rotat"):
+        load_params(path)
+
+
+def test_unknown_cli_option_says_model_option():
+    with pytest.raises(ParameterError, match=r"unknown model option\(s\) nonsense"):
+        load_params(options={"nonsense": 1})
+
+
+def test_non_numeric_assumption_is_not_called_out_of_range(tmp_path):
+    path = edited_params(tmp_path, "value = 100.0\n", 'value = "abc"\n')
+    with pytest.raises(ParameterError, match="'abc' is not a number"):
+        load_params(path)
+
+
+@pytest.mark.parametrize("bad_range", ["5", "[1.0, 2.0, 3.0]", '["a", "b"]', "[150.0, 60.0]"])
+def test_malformed_assumption_range_is_one_clear_error(tmp_path, bad_range):
+    # "range = 5" used to be a TypeError traceback (cannot unpack)
+    path = edited_params(tmp_path, "range = [60.0, 150.0]", f"range = {bad_range}")
+    with pytest.raises(ParameterError, match=r"range must be \[low, high\]"):
+        load_params(path)

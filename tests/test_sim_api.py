@@ -16,7 +16,8 @@ from amb_validate.errors import InputError, ParameterError, SolverError
 from amb_validate.model.contact import initial_state, state_layout
 from amb_validate.model.params import load_params
 from amb_validate.sim import advance_states, pack_params, simulate, simulate_batch, simulate_matched
-from amb_validate.sim.simulate import CHUNK_SECONDS, OUTPUTS
+from amb_validate.sim.simulate import (CHUNK_SECONDS, MAX_OUTPUT_SAMPLES, OUTPUTS, check_sample_count, check_tolerances,
+                                       sample_times)
 
 PARAMS = load_params()
 ROTATING_OFF = {"holes_rotate": False}
@@ -437,3 +438,84 @@ def test_parameters_so_large_that_the_coefficients_overflow_are_named():
     """A pole area of 1e308 m^2 made K_xx infinite: check_stability raised numpy's LinAlgError."""
     with pytest.raises(ParameterError, match=r"non-finite coefficients \(.*P_KXX.*\): a parameter is beyond"):
         simulate(PARAMS.replace(amb__pole_area=1e308), t_end=0.001)
+
+
+def test_batch_end_time_a_rounding_error_past_a_chunk_boundary():
+    """t_out = arange(n)·(1/fs) with n/fs a multiple of the chunk length: 300·(1/20000) is
+    0.015000000000000001 but 3·0.005 is 0.015, so the kernel's last chunk boundary sat 2e-18 s
+    before t_end and the final step (below h_min) raised a spurious step-size underflow in
+    simulate_batch.  The batch run must finish and take the same steps as simulate (bit-identical)."""
+    dt = 1.0 / 20000.0
+    t_out = np.arange(301) * dt
+    chunk_stop = round(t_out[-1] / CHUNK_SECONDS) * CHUNK_SECONDS
+    assert 0.0 < t_out[-1] - chunk_stop < 1e-15  # the configuration that used to fail
+    single = simulate(PARAMS, t_out=t_out, blocks=False, progress=False)
+    batch = simulate_batch([PARAMS], t_out=t_out, blocks=False)
+    np.testing.assert_array_equal(batch.displacement[0], single.displacement)
+
+
+def run_cli(*args):
+    result = CliRunner().invoke(cli, list(map(str, args)))
+    return result.exit_code, result.output, result.exception
+
+
+def assert_one_error_line(code, output, exception, *fragments):
+    assert code == 2, output
+    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
+    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
+    assert len(errors) == 1, output
+    assert "Traceback" not in output
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+@pytest.mark.parametrize("rtol, atol", [(-1.0, 1e-10), (2.0, 1e-10), (float("nan"), 1e-10),
+                                        (1e-6, 0.0), (1e-6, -1.0), (1e-6, float("nan"))])
+def test_bad_solver_tolerances_are_refused(rtol, atol):
+    # atol <= 0 or NaN never accepted a step (the run hung); rtol < 0 or >= 1 accepted any step
+    # (a different impact count and p-p, silently)
+    with pytest.raises(ParameterError, match="rtol|atol"):
+        check_tolerances(rtol, atol)
+
+
+def test_good_solver_tolerances_pass():
+    """Pure absolute control (rtol = 0) is legitimate: accepted, and a run with it agrees with a run at
+    the default tolerances to within their accuracy (it used to be a call without an assertion)."""
+    from amb_validate.sim import simulate
+
+    assert check_tolerances(0.0, 1e-10) is None and check_tolerances(1e-6, 1e-10) is None
+    params = load_params()
+    absolute = simulate(params, t_end=0.002, blocks=False, rtol=0.0, atol=1e-12, progress=False)
+    default = simulate(params, t_end=0.002, blocks=False, rtol=1e-9, atol=1e-13, progress=False)
+    assert absolute.stats["steps"] > 0
+    np.testing.assert_allclose(absolute.displacement, default.displacement, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("t_end, rate", [(1e6, 50000.0), (0.002, 1e12)])
+def test_huge_output_is_refused_before_allocating(t_end, rate):
+    # used to be numpy's _ArrayMemoryError traceback (or the OOM killer) from np.arange
+    with pytest.raises(ParameterError, match="more than the limit"):
+        sample_times(t_end, rate)
+
+
+def test_fewer_than_two_output_samples_is_refused():
+    with pytest.raises(ParameterError, match="at least 2"):
+        sample_times(0.002, 1.0)
+
+
+def test_sample_count_limit_is_inclusive():
+    check_sample_count(MAX_OUTPUT_SAMPLES, "exactly the limit")
+    with pytest.raises(ParameterError):
+        check_sample_count(MAX_OUTPUT_SAMPLES + 1, "one more")
+
+
+def test_cli_simulate_bad_atol_is_one_line(tmp_path):
+    out = tmp_path / "run.nc"
+    assert_one_error_line(*run_cli("simulate", "--t-end", "0.002", "--atol", "0", "--out", out), "atol")
+    assert not out.exists()
+
+
+def test_cli_simulate_huge_t_end_is_one_line(tmp_path):
+    out = tmp_path / "run.nc"
+    assert_one_error_line(*run_cli("simulate", "--t-end", "1e6", "--out", out), "limit")
+    assert not out.exists()

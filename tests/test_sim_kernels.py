@@ -164,3 +164,14 @@ def test_pure_python_mode_reproduces_jit(tmp_path):
     assert np.max(np.abs(nojit - r.states) / scale) < 1e-12
     np.testing.assert_allclose(stats["impacts_t"], r.impact_time, rtol=0, atol=1e-15)
     assert r.stats["impacts"] > 0  # the window contains impacts: the event code ran in both modes
+
+
+def test_kernel_contact_time_factor_is_the_hertz_closed_form():
+    """The kernel's first-step estimate uses t_c = F·δ_max/v; F must be the undamped Hertz closed form
+    (2/p)·B(1/p, 1/2), p = 19/9, checked against the energy-integral quadrature of model.contact."""
+    from amb_validate.model.contact import hertz_contact_time_quadrature, hertz_undamped_impact
+    from amb_validate.sim.kernels import HERTZ_DURATION_FACTOR
+
+    d_max, _ = hertz_undamped_impact(2.5e-3, 2.4e9, 0.1)
+    t_quad = hertz_contact_time_quadrature(2.5e-3, 2.4e9, 0.1)
+    assert HERTZ_DURATION_FACTOR * d_max / 0.1 == pytest.approx(t_quad, rel=1e-9)

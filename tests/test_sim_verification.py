@@ -366,3 +366,42 @@ def test_pid_periodic_steady_state():
     # per group of 4 (q, q̇, I, w): the tilts are zero in the symmetric steady state
     scale = np.repeat(np.abs(exact).reshape(len(t), 4, 4).max(axis=(0, 2)), 4)
     assert np.max(np.abs(r.states - exact) / scale) < 1e-6
+
+
+def test_phase_and_sign_conventions_end_to_end_against_the_closed_form(tmp_path):
+    """Closed form vs the whole chain: blocks off, stiffness_damping, started on the periodic steady
+    state (frequency_response.linear_steady_state), simulated, passed through the rig emulator (probes at
+    ±45°, 0.2 µm noise, keyphasor at φ ≡ 0, 16-bit board), calibrated back with the emulator's rig file
+    and reduced by metrics.ellipse_1x.  The 1X amplitude and phase lag per probe must equal
+    frequency_response.steady_state_amplitude_phase and the mean the static sag, within 5 standard
+    errors of the least-squares fit under the emulated noise (1000 samples: σ_A = σ·sqrt(2/N) =
+    9 nm, σ_phase = σ_A / A = 1.2 mrad, σ_mean = σ/sqrt(N) = 6 nm).  Unlike the acceptance test (the
+    simulator on both sides), the reference here is independent of the simulator and of the metrics, so
+    a flipped unbalance direction, keyphasor, probe sign or phase convention anywhere would fail it
+    (by π in phase or ~2A in amplitude); the orbit must whirl forward (+x → +y, with the shaft)."""
+    from amb_validate import metrics, rig
+    from amb_validate.calibration import load_rig, to_displacement
+    from amb_validate.model import frequency_response as fr
+
+    p = PARAMS.replace(options=PARAMS.options.replace(amb_force_law="stiffness_damping"))
+    y_static, y_hat = fr.linear_steady_state(p)
+    fs, sigma = 20000.0, 0.2e-6
+    sim = simulate(p, t_end=0.05, sample_rate=fs, blocks=False, y0=y_static + y_hat.real, progress=False)
+    chain = rig.SensorChain(probe_noise=sigma)
+    raw = rig.emulate_from_displacement(sim.to_dataset(), chain=chain, seed=20261214)
+    rig_path = tmp_path / "rig.toml"
+    rig_path.write_text(rig.rig_file_text(chain))
+    measured = to_displacement(raw, load_rig(rig_path))
+    e = metrics.ellipse_1x(measured)
+
+    amp, lag = fr.steady_state_amplitude_phase(p)
+    n = measured.sizes["time"]
+    sigma_a = sigma * np.sqrt(2.0 / n)
+    got_amp = e["amplitude_1x"].values.reshape(4)
+    got_lag = e["phase_1x"].values.reshape(4)
+    np.testing.assert_allclose(got_amp, amp, rtol=0, atol=5 * sigma_a)
+    lag_error = np.angle(np.exp(1j * (got_lag - lag)))
+    assert np.all(np.abs(lag_error) < 5 * sigma_a / amp)
+    np.testing.assert_allclose(e["mean_position"].values.reshape(4), fr.static_sag(p), rtol=0,
+                               atol=5 * sigma / np.sqrt(n))
+    assert list(e["whirl"].values) == ["forward", "forward"]

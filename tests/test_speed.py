@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from amb_validate.errors import ChannelError
+from amb_validate.errors import ChannelError, InputError
 from amb_validate.speed import (
     keyphasor_events,
     mean_speed_rpm,
@@ -188,3 +188,35 @@ def test_speed_from_events_short_and_bad():
 def test_bad_edge_name():
     with pytest.raises(ChannelError, match="edge"):
         keyphasor_events(np.zeros(3), np.arange(3.0), edge="up")
+
+
+def pulse_train(rpm=12000.0, fs=20000.0, t_end=0.1):
+    """5 V pulses for the first 10 % of each revolution, 0 V otherwise [V]."""
+    t = np.arange(int(round(t_end * fs))) / fs
+    phase = (t * rpm / 60.0) % 1.0
+    return t, np.where(phase < 0.1, 5.0, 0.0)
+
+
+def test_keyphasor_with_a_nan_gap_is_refused_not_a_wrong_speed():
+    # a dropout of 2.5 revolutions: its pulses were lost, the shaft angle gained 2π over 3 turns and the
+    # speed came out low (on a recording with scattered NaNs: 4649 instead of 12000 r/min)
+    from amb_validate.speed import keyphasor_events, rotor_angle_from_events
+
+    t, v = pulse_train()
+    v[(t > 0.041) & (t < 0.0535)] = np.nan
+    events = keyphasor_events(v, t, 2.5)
+    assert np.diff(events).max() > 2.5 * np.diff(events).min()  # the test input really lost events
+    with pytest.raises(InputError, match="irregular revolutions"):
+        rotor_angle_from_events(events, t)
+
+
+def test_clean_keyphasor_and_a_steady_speed_ramp_pass():
+    from amb_validate.speed import check_revolution_periods, keyphasor_events, rotor_angle_from_events
+
+    t, v = pulse_train()
+    events = keyphasor_events(v, t, 2.5)
+    angle = rotor_angle_from_events(events, t)
+    assert angle[-1] / (2 * np.pi) == pytest.approx((t[-1] - events[0]) * 200.0, rel=1e-3)  # 200 rev/s
+    # a run-up from 6000 to 12000 r/min over 20 revolutions: consecutive periods differ by < 4 %
+    periods = 60.0 / np.linspace(6000.0, 12000.0, 20)
+    check_revolution_periods(np.concatenate(([0.0], np.cumsum(periods))))
