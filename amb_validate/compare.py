@@ -209,6 +209,7 @@ def compare(
     fs = min(_sample_rate(ds) for ds in records.values())
     aligned, options = _align(records, fs, window, settle)
     _warn_speed_mismatch(aligned)
+    _warn_constant_channels(aligned)
 
     metrics = {role: _side_metrics(ex, pad) for role, (ex, pad) in aligned.items()}
     per_rev = {role: m.pop("_per_revolution") for role, m in metrics.items()}
@@ -698,6 +699,20 @@ def _warn_speed_mismatch(aligned) -> None:
                           DataQualityWarning, stacklevel=3)
 
 
+def _warn_constant_channels(aligned) -> None:
+    """A channel holding one value over the window (a dead or railed probe, a zeroed record) has no
+    vibration: its relative differences are infinite or undefined -- say so rather than let them pass."""
+    for role, (ex, _) in aligned.items():
+        x = np.asarray(ex["displacement"].values, dtype=float)
+        flat = np.ptp(x, axis=0) == 0
+        if flat.any():
+            names = [f"{p}.{a}" for (i, p) in enumerate(ex["plane"].values) for (j, a) in enumerate(ex["axis"].values)
+                     if flat[i, j]]
+            warnings.warn(f"{_name(ex, role)}: {role} channel(s) {', '.join(names)} hold one constant value over the "
+                          "window (dead probe?): their relative differences are infinite or undefined",
+                          DataQualityWarning, stacklevel=3)
+
+
 # ------------------------------------------------------------------------------------------------
 # Metrics, differences, reductions
 # ------------------------------------------------------------------------------------------------
@@ -806,6 +821,7 @@ def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict) -> xr.DataArray:
     a = p_m.values[sel]
     b = p_s.values[sel]
     floor = np.maximum(a.max(axis=0), b.max(axis=0)) * 10.0 ** (LSD_FLOOR_DB / 10.0)
+    floor = np.where(floor > 0, floor, np.finfo(float).tiny)  # both spectra zero (constant records): 0 dB, not 0/0
     d = 10.0 * np.log10(np.maximum(b, floor) / np.maximum(a, floor))
     lsd = np.sqrt(np.mean(d * d, axis=0))
     options["lsd"] = {"band_hz": [float(lo), float(hi)], "nperseg": int(nperseg),

@@ -304,3 +304,20 @@ def test_compare_refuses_time_running_backwards():
     backwards = minimal_record(t).isel(time=slice(None, None, -1))
     with pytest.raises(InputError, match="strictly increasing"):
         compare(minimal_record(t), backwards)
+
+
+def test_constant_records_warn_and_give_no_numpy_warnings():
+    """Zeroed (dead) records: the log-spectral distance was 0/0 (a RuntimeWarning leaked from numpy) and
+    the infinite relative differences passed without a word (found by test_compare_mutations)."""
+    import warnings
+
+    m = make_record()
+    dead = m.copy(deep=True)
+    dead["displacement"][:] = 0.0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cmp = compare(dead, dead.copy(deep=True))
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert any(issubclass(w.category, DataQualityWarning) and "left.x, left.y, right.x, right.y hold one constant"
+               in str(w.message) for w in caught)
+    assert np.all(cmp.differences["lsd_db"]["left"]["x"] == 0.0)
