@@ -1086,7 +1086,7 @@ def _linear_chain(attrs) -> tuple[tuple[float, float], ...] | None:
             slope = float(attrs[f"NI_Scale[{index}]_Linear_Slope"])
             intercept = float(attrs[f"NI_Scale[{index}]_Linear_Y_Intercept"])
             source = int(attrs.get(f"NI_Scale[{index}]_Linear_Input_Source", _NI_RAW_INPUT))
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             return None
         if not (math.isfinite(slope) and math.isfinite(intercept) and slope != 0):
             return None

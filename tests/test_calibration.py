@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from amb_validate.calibration import (Daq, Keyphasor, Probe, Rig, channel_flags, file_info, load_rig, quality_flags,
                                       to_displacement)
-from amb_validate.errors import ChannelError, DataQualityWarning, RigError
+from amb_validate.errors import ChannelError, DataQualityWarning, InputError, RigError
 from amb_validate.io import read
 
 FS = 10_000.0
@@ -446,3 +446,21 @@ def test_info_gives_no_speed_from_a_keyphasor_that_missed_a_pulse(repo_root):
     with pytest.warns(DataQualityWarning, match="no speed from the keyphasor"):
         info = file_info(raw, load_rig(rig_path))
     assert info["speed_rpm"] is None or info["speed_source"] != "keyphasor"
+
+
+def test_non_uniform_sample_times_give_no_sample_rate_and_their_span():
+    """Measured times that are not uniformly spaced (an irregular LVM X column) have no sample rate: the
+    calibrated record says NaN (its mean rate would be a made-up rate), info says None with the span as
+    the duration, and the metrics refuse the record."""
+    from amb_validate.metrics import peak_to_peak
+
+    t = np.array([0.0, 0.33, 1.21, 1.5, 2.9, 3.0, 3.7])
+    raw = xr.Dataset({"a": ("time", rest(t.size, 1), {"units": "V", "sample_rate": float("nan")}),
+                      "b": ("time", rest(t.size, 2), {"units": "V", "sample_rate": float("nan")})},
+                     coords={"time": t}, attrs={"source_file": SOURCE, "speed_rpm": 60.0})
+    ds = to_displacement(raw, rig_ab(), warn=False)
+    assert np.isnan(ds.attrs["sample_rate"])
+    info = file_info(raw)
+    assert info["sample_rate"] is None and info["duration"] == pytest.approx(3.7)
+    with pytest.raises(InputError, match="not uniformly sampled"):
+        peak_to_peak(ds)

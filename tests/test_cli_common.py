@@ -3,24 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from click.testing import CliRunner
 
-from amb_validate.cli import cli
-
-
-def run_cli(*args):
-    result = CliRunner().invoke(cli, list(map(str, args)))
-    return result.exit_code, result.output, result.exception
-
-
-def assert_one_error_line(code, output, exception, *fragments):
-    assert code == 2, output
-    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
-    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
-    assert len(errors) == 1, output
-    assert "Traceback" not in output
-    for fragment in fragments:
-        assert fragment in errors[0], errors[0]
+from helpers import assert_one_error_line, run_cli  # tests/helpers.py
 
 
 @pytest.mark.parametrize("args, fragment", [

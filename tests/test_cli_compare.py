@@ -12,6 +12,7 @@ import xarray as xr
 from click.testing import CliRunner
 
 from amb_validate.cli import cli
+from helpers import assert_one_error_line, minimal_record, run_cli  # tests/helpers.py
 
 
 def make_record(scale=1.0, dphase=0.0, *, fs=10000.0, t_end=0.08, kind="measured", angle0=0.3):
@@ -241,30 +242,6 @@ def test_no_blocks_simulates_without_blocks_and_needs_sim(files, monkeypatch):
     for args in (["--no-blocks"], ["--sim", "--no-blocks", "--baseline", files["base"]]):
         r = run(files["meas"], *args)
         assert r.exit_code == 2 and "--no-blocks needs --sim" in r.stderr
-
-
-def run_cli(*args):
-    result = CliRunner().invoke(cli, list(map(str, args)))
-    return result.exit_code, result.output, result.exception
-
-
-def assert_one_error_line(code, output, exception, *fragments):
-    assert code == 2, output
-    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
-    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
-    assert len(errors) == 1, output
-    assert "Traceback" not in output
-    for fragment in fragments:
-        assert fragment in errors[0], errors[0]
-
-
-def minimal_record(t, *, units="m"):
-    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
-    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
-    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
-                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
-                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
-                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
 
 
 @pytest.mark.parametrize("run_in, fragment", [("inf", "--run-in"), ("1e6", "--run-in")])

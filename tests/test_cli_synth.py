@@ -5,25 +5,8 @@ from __future__ import annotations
 
 import shutil
 
-from click.testing import CliRunner
-
-from amb_validate.cli import cli
 from amb_validate.model.params import DEFAULT_PARAMS_FILE
-
-
-def run_cli(*args):
-    result = CliRunner().invoke(cli, list(map(str, args)))
-    return result.exit_code, result.output, result.exception
-
-
-def assert_one_error_line(code, output, exception, *fragments):
-    assert code == 2, output
-    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
-    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
-    assert len(errors) == 1, output
-    assert "Traceback" not in output
-    for fragment in fragments:
-        assert fragment in errors[0], errors[0]
+from helpers import assert_one_error_line, run_cli  # tests/helpers.py
 
 
 def test_synth_negative_seed_is_one_line(tmp_path):

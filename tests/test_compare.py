@@ -13,6 +13,7 @@ import xarray as xr
 
 from amb_validate.compare import PAPER_PTP_REDUCTION, TOLERANCE_KEYS, Comparison, compare, reduction, resample
 from amb_validate.errors import DataQualityWarning, InputError
+from helpers import minimal_record  # tests/helpers.py
 
 RPM = 12000.0
 F1 = RPM / 60.0
@@ -280,15 +281,6 @@ def test_sample_rate_attribute_contradicting_the_time_is_one_error():
             compare(m, bad)
     bad.attrs["sample_rate"] = float("nan")  # what a reader writes when it knows no rate: the time says it
     assert compare(m, bad).options is not None
-
-
-def minimal_record(t, *, units="m"):
-    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
-    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
-    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
-                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
-                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
-                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
 
 
 def test_compare_refuses_displacement_not_in_metres():

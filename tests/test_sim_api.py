@@ -18,6 +18,7 @@ from amb_validate.model.params import load_params
 from amb_validate.sim import advance_states, pack_params, simulate, simulate_batch, simulate_matched
 from amb_validate.sim.simulate import (CHUNK_SECONDS, MAX_OUTPUT_SAMPLES, OUTPUTS, check_sample_count, check_tolerances,
                                        sample_times)
+from helpers import assert_one_error_line, run_cli  # tests/helpers.py
 
 PARAMS = load_params()
 ROTATING_OFF = {"holes_rotate": False}
@@ -189,7 +190,6 @@ def test_bad_arguments_are_parameter_errors():
         simulate(PARAMS, t_end=0.001, outputs=("nonsense",))
     with pytest.raises(ParameterError):
         simulate(PARAMS, t_end=0.001, options={"no_such_option": 1})
-
 
 
 def test_air_gap_option_on_modified_params_switches_x0():
@@ -454,21 +454,6 @@ def test_batch_end_time_a_rounding_error_past_a_chunk_boundary():
     np.testing.assert_array_equal(batch.displacement[0], single.displacement)
 
 
-def run_cli(*args):
-    result = CliRunner().invoke(cli, list(map(str, args)))
-    return result.exit_code, result.output, result.exception
-
-
-def assert_one_error_line(code, output, exception, *fragments):
-    assert code == 2, output
-    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
-    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
-    assert len(errors) == 1, output
-    assert "Traceback" not in output
-    for fragment in fragments:
-        assert fragment in errors[0], errors[0]
-
-
 @pytest.mark.parametrize("rtol, atol", [(-1.0, 1e-10), (2.0, 1e-10), (float("nan"), 1e-10),
                                         (1e-6, 0.0), (1e-6, -1.0), (1e-6, float("nan"))])
 def test_bad_solver_tolerances_are_refused(rtol, atol):
@@ -519,3 +504,38 @@ def test_cli_simulate_huge_t_end_is_one_line(tmp_path):
     out = tmp_path / "run.nc"
     assert_one_error_line(*run_cli("simulate", "--t-end", "1e6", "--out", out), "limit")
     assert not out.exists()
+
+
+def test_kernel_penetration_stop_time_against_free_flight_closed_form():
+    """K_s = 0 (no contact force), rotor held at the centre, holes turning at w, no gravity: every block
+    flies straight from its pinned start, p(t) = p0 + v0 t, while its hole centre turns, c(t) =
+    r_p (cos(a + w t), sin(a + w t)).  The penetration |p - c| - (R_h - R_s) reaches the whole clearance
+    R_h - R_s at a t* found from this closed form; the kernel stops with BLOCK_PENETRATION at the first
+    accepted step end past it (steps <= h_max)."""
+    from scipy.optimize import brentq
+
+    from amb_validate.sim import kernels as K
+    from amb_validate.sim.simulate import option_codes, tolerance_vectors
+
+    p = PARAMS.replace(options__block_gravity=False)
+    y0 = initial_state(p, omega=p.speed, blocks=True)
+    lay = state_layout(p, blocks=True)
+    packed = pack_params(p, omega=p.speed)
+    packed[K.P_KS] = 0.0
+    opts = option_codes(p.options, n_blocks=lay.n_blocks, rotor_fixed=True)
+    rv, av = tolerance_vectors(p, omega=p.speed, blocks=True, rtol=1e-8, atol=1e-12)
+    h_max = 1e-6
+    status, _ys, stats, *_ = K.integrate_one(y0, packed, opts, 0.0, np.array([0.0, 0.01]), rv, av, 0.0, h_max,
+                                             10**7, np.arange(4), 10)
+    cl, rp, w = p.blocks.clearance, p.blocks.pitch_radius, p.speed
+    p0 = y0[lay.block_pos].reshape(-1, 2)[0]
+    v0 = y0[lay.block_vel].reshape(-1, 2)[0]
+    a0 = p.blocks.hole_angles_left[0]
+
+    def excess(t):
+        c = rp * np.array([np.cos(a0 + w * t), np.sin(a0 + w * t)])
+        return np.hypot(*(p0 + v0 * t - c)) - 2 * cl  # penetration minus the clearance
+
+    t_star = brentq(excess, 1e-9, 2e-3)
+    assert status == K.BLOCK_PENETRATION and int(stats[K.S_WHERE]) == 0
+    assert t_star <= stats[K.S_TFAIL] <= t_star + h_max

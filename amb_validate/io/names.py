@@ -35,6 +35,7 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 
 from amb_validate.errors import ChannelError
+from amb_validate.io._common import make_unique
 
 #: the variable attribute holding the channel's name in the file
 ORIGINAL_NAME = "original_name"
@@ -58,17 +59,7 @@ def variable_name(original: str) -> str:
 
 def variable_names(originals: Sequence[str]) -> list[str]:
     """:func:`variable_name` of every name, repeats made unique with ``_1``, ``_2``, ... (file order)."""
-    seen: set[str] = set()
-    out = []
-    for original in originals:
-        base = variable_name(original)
-        candidate, k = base, 1
-        while candidate in seen:
-            candidate = f"{base}_{k}"
-            k += 1
-        seen.add(candidate)
-        out.append(candidate)
-    return out
+    return make_unique([variable_name(original) for original in originals])
 
 
 def original_names(ds) -> dict[str, str]:

@@ -274,7 +274,7 @@ def _missing_scale_properties(channel, group, tdms) -> tuple[int, list[str]]:
     for properties in (channel.properties, group.properties, tdms.properties):
         try:
             count = int(properties.get("NI_Number_Of_Scales", 0))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # a NaN or infinite count is no count
             continue
         if count <= 0:
             continue

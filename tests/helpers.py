@@ -1,0 +1,35 @@
+"""Helpers shared by several test modules (plain functions; fixtures live in conftest.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+from click.testing import CliRunner
+
+from amb_validate.cli import cli
+
+
+def run_cli(*args):
+    """``amb-validate ARGS`` in-process: (exit code, output, exception)."""
+    result = CliRunner().invoke(cli, list(map(str, args)))
+    return result.exit_code, result.output, result.exception
+
+
+def assert_one_error_line(code, output, exception, *fragments):
+    """Exit 2 with exactly one ``amb-validate: error:`` line holding every fragment, no traceback."""
+    assert code == 2, output
+    assert isinstance(exception, SystemExit), f"not a clean exit: {exception!r}"
+    errors = [line for line in output.splitlines() if line.startswith("amb-validate: error:")]
+    assert len(errors) == 1, output
+    assert "Traceback" not in output
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def minimal_record(t, *, units="m"):
+    """A minimal common-data-model record on the times ``t`` (1 mm/s drift, 200 Hz rotor angle)."""
+    x = np.zeros((t.size, 2, 2)) + 1e-6 * t[:, None, None]
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), x, {"units": units}),
+                       "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
