@@ -326,10 +326,12 @@ class _RigReader:
             self.fail(f"{key}.{name}", f"expected a non-empty string, got {value!r}")
         return value
 
-    def integer(self, table, name: str, key: str, *, default: int, minimum: int):
+    def integer(self, table, name: str, key: str, *, default: int, minimum: int, maximum: int | None = None):
         value = table.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            self.fail(f"{key}.{name}" if key else name, f"expected an integer >= {minimum}, got {value!r}")
+        if (isinstance(value, bool) or not isinstance(value, int) or value < minimum
+                or (maximum is not None and value > maximum)):
+            allowed = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+            self.fail(f"{key}.{name}" if key else name, f"expected an integer {allowed}, got {value!r}")
         return value
 
     # --- sections ---
@@ -342,7 +344,8 @@ class _RigReader:
         return Daq(
             model=self.string(table, "model", "daq", required=False, default="NI-9215"),
             input_range=input_range,
-            adc_bits=self.integer(table, "adc_bits", "daq", default=DEFAULT_ADC_BITS, minimum=2),
+            # DAQmx stores codes as at most 32-bit integers; 2.0**bits overflows long before 1024
+            adc_bits=self.integer(table, "adc_bits", "daq", default=DEFAULT_ADC_BITS, minimum=2, maximum=32),
             flat_run_samples=self.integer(table, "flat_run_samples", "daq", default=DEFAULT_FLAT_RUN_SAMPLES, minimum=2),
         )
 
@@ -402,7 +405,7 @@ class _RigReader:
         if "sign" not in table:
             self.fail(f"{key}.sign", "missing (required): +1 if the reading rises as the shaft moves along the probe direction, else -1")
         sign = table["sign"]
-        if isinstance(sign, bool) or sign not in (1, -1):
+        if isinstance(sign, bool) or not isinstance(sign, int) or sign not in (1, -1):  # 1.0: a typo, not a sign
             self.fail(f"{key}.sign", f"must be +1 or -1, got {sign!r}")
         probe = Probe(channel, plane, axis, angle, sensitivity, zero_gap, int(sign), zero_offset=zero_offset,
                       unit=unit)
@@ -557,6 +560,15 @@ def load_rig(path) -> Rig:
         non-orthogonal pair, bad sign, bad linear range, unknown keys.
     """
     return _RigReader(Path(path).expanduser().resolve()).read()
+
+
+def _named(raw: xr.Dataset, rig: Rig | None, extra=()) -> xr.Dataset:
+    """``raw`` under the names the rig file gives its channels, the other channels under their names in
+    the file (``"Displacement/left_x"``, not the netCDF-safe ``"Displacement.left_x"``): a view, no copy.
+    A rig may name a channel either way (:func:`amb_validate.io.find_channel`)."""
+    from amb_validate.io.names import with_original_names
+
+    return with_original_names(raw, tuple(rig.channels if rig else ()) + tuple(extra))
 
 
 # --- quality flags ---------------------------------------------------------------------------------
@@ -868,6 +880,7 @@ def quality_flags(raw: xr.Dataset, rig: Rig | None = None, channels=None, *, war
         ``{channel: channel_flags(...)}``.
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    raw = _named(raw, rig, () if channels is None else ([channels] if isinstance(channels, str) else channels))
     if channels is None:
         channels = rig.channels if rig else _numeric_channels(raw)
     if rig is not None:
@@ -1070,7 +1083,11 @@ def _sample_rate(raw: xr.Dataset, name: str, time: np.ndarray) -> float:
     if math.isfinite(rate) and rate > 0:
         return rate
     if time.size >= 2 and time[-1] > time[0]:
-        return (time.size - 1) / (time[-1] - time[0])
+        mean_rate = (time.size - 1) / (time[-1] - time[0])
+        steps = np.diff(time)
+        # measured, non-uniform times (an irregular LVM X column) have no sample rate: NaN, not their mean
+        if np.max(np.abs(steps * mean_rate - 1.0)) <= 1e-6:
+            return mean_rate
     return math.nan
 
 
@@ -1170,6 +1187,7 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
     chain (:func:`_plain_code_scale`) and the probes are calibrated from the codes.  ``stacklevel`` of
     the warnings is that of the public caller (which calls this directly)."""
     source = str(raw.attrs.get("source_file", "<dataset>"))
+    raw = _named(raw, rig)
     _check_channels(raw, rig, source)
     probe_names = [p.channel for p in rig.probes]
     dim, time = _common_time(raw, list(rig.channels), rig, source)
@@ -1211,12 +1229,17 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
     if rig.keyphasor:
         kp = rig.keyphasor
         signal = volts[kp.channel]
-        events = _speed.keyphasor_events(signal, time, kp.threshold, kp.edge,
-                                         hysteresis=kp.hysteresis, min_interval=kp.min_interval)
-        if events.size < 2:
-            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, at least 2 are needed (check threshold/edge)")
+        try:  # speed.py works on signals: the file and the channel are named here
+            events = _speed.keyphasor_events(signal, time, kp.threshold, kp.edge,
+                                             hysteresis=kp.hysteresis, min_interval=kp.min_interval)
+            if events.size < 2:
+                raise ChannelError(f"keyphasor: {events.size} event(s) found, at least 2 are needed (check threshold/edge)")
+            angle = _speed.rotor_angle_from_events(events, time)
+        except ChannelError as exc:
+            problem = str(exc).removeprefix("keyphasor: ")
+            raise ChannelError(f"{source}: keyphasor channel {kp.channel!r}: {problem} (rig {rig.path or '<rig>'})") from None
         data_vars["keyphasor"] = ("time", signal, {"units": "V", "channel": kp.channel})
-        data_vars["rotor_angle"] = ("time", _speed.rotor_angle_from_events(events, time),
+        data_vars["rotor_angle"] = ("time", angle,
                                     {"units": "rad", "long_name": "unwrapped shaft angle, 0 mod 2π at the keyphasor event"})
         data_vars["keyphasor_event_time"] = ("keyphasor_event", events, {"units": "s"})
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
@@ -1283,7 +1306,7 @@ def _linear_chain(attrs) -> tuple[tuple[float, float], ...] | None:
             slope = float(attrs[f"NI_Scale[{index}]_Linear_Slope"])
             intercept = float(attrs[f"NI_Scale[{index}]_Linear_Y_Intercept"])
             source = int(attrs.get(f"NI_Scale[{index}]_Linear_Input_Source", _NI_RAW_INPUT))
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             return None
         if not (math.isfinite(slope) and math.isfinite(intercept) and slope != 0):
             return None
@@ -1427,6 +1450,7 @@ def _load_codes(raw: xr.Dataset, rig: Rig) -> tuple[dict, dict]:
 
 
 def _codes_usable(raw: xr.Dataset, rig: Rig) -> bool:
+    raw = _named(raw, rig)
     return all(name in raw.data_vars and _plain_code_scale(raw[name]) is not None for name in rig.channels)
 
 
@@ -1515,7 +1539,11 @@ def _time_base(raw: xr.Dataset, dim: str, first_channel: str) -> dict:
         rate = _finite_or_none(_sample_rate(raw, first_channel, np.asarray(raw[dim].values, dtype=float)))
     else:
         rate = _attr_rate(raw[first_channel])
-    return {"dim": dim, "samples": n, "sample_rate": rate, "duration": n / rate if rate else None}
+    duration = n / rate if rate else None
+    if rate is None and dim in raw.coords and n >= 2:  # non-uniform measured times: their span
+        t = np.asarray(raw[dim].values, dtype=float)
+        duration = _finite_or_none(t[-1] - t[0])
+    return {"dim": dim, "samples": n, "sample_rate": rate, "duration": duration}
 
 
 def _roles(rig: Rig | None) -> dict[str, str]:
@@ -1546,6 +1574,9 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
     channel_rig = None
+    variables = list(raw.data_vars)
+    raw = _named(raw, rig)
+    variable_of = dict(zip(raw.data_vars, variables))  # a rename keeps the order of the variables
     if rig is not None:
         _check_channels(raw, rig, source)
         channel_rig = _channel_rig(raw, rig, source)
@@ -1565,6 +1596,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         rate = _attr_rate(var) or bases[dim]["sample_rate"]
         channels.append({
             "name": name,
+            "variable": variable_of.get(name, name),
             "units": str(var.attrs.get("units", "")),
             "role": roles.get(name),
             "time_dim": dim,

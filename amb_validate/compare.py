@@ -220,6 +220,7 @@ def compare(
     aligned, options = _align(records, fs, window, settle)
     _warn_speed_mismatch(aligned)
     _warn_speed_profile(aligned)
+    _warn_constant_channels(aligned)
 
     metrics = {role: _side_metrics(ex, pad) for role, (ex, pad) in aligned.items()}
     per_rev = {role: m.pop("_per_revolution") for role, m in metrics.items()}
@@ -680,12 +681,30 @@ def _check_layout(ds, role) -> None:
     if t is not None and not (t.size >= 2 and np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
         raise InputError(f"{_name(ds, role)}: time must be finite and strictly increasing with at least 2 "
                          "samples")
+    if t is not None and _not_uniform(t):
+        from amb_validate.metrics._common import non_uniform_message
+
+        raise InputError(non_uniform_message(_name(ds, role), np.diff(t)))
+    if "sample_rate" in ds.attrs and _attr_rate(ds) is None and not _is_nan(ds.attrs["sample_rate"]):
+        raise InputError(f"{_name(ds, role)}: attribute sample_rate = {ds.attrs['sample_rate']!r} is not a positive "
+                         "number of Hz (NaN: none known)")
+    rate = _attr_rate(ds)
+    if t is not None and rate is not None and not math.isclose(rate * (t[-1] - t[0]) / (t.size - 1), 1.0, rel_tol=1e-6):
+        raise InputError(f"{_name(ds, role)}: attribute sample_rate = {rate:g} Hz disagrees with the time "
+                         f"coordinate ({(t.size - 1) / (t[-1] - t[0]):.9g} Hz)")
     axes = [str(a) for a in ds["axis"].values]
     if "x" not in axes or "y" not in axes:
         raise InputError(f"{_name(ds, role)}: axis labels must include 'x' and 'y', got {axes}")
     if "rotor_angle" not in ds.variables and ds.attrs.get("speed_rpm") is None:
         raise InputError(f"{_name(ds, role)}: the {role} record has neither 'rotor_angle' nor a "
                          "'speed_rpm' attribute; revolutions cannot be found (give the speed: --rpm on the command line)")
+
+
+def _not_uniform(t: np.ndarray) -> bool:
+    """Sample times whose steps differ from the median step by more than 1e-6 of it (as the metrics)."""
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    return bool(np.max(np.abs(steps - dt)) > 1e-6 * dt)
 
 
 def _labels(ds):
@@ -737,10 +756,26 @@ def _check_tolerances(tolerances, records) -> dict | None:
     return out
 
 
+def _is_nan(value) -> bool:
+    try:
+        return math.isnan(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _attr_rate(ds) -> float | None:
+    """``attrs["sample_rate"]`` [Hz] when it is a positive finite number (else None: the time says it)."""
+    try:
+        fs = float(ds.attrs.get("sample_rate"))
+    except (TypeError, ValueError):
+        return None
+    return fs if math.isfinite(fs) and fs > 0 else None
+
+
 def _sample_rate(ds) -> float:
-    fs = ds.attrs.get("sample_rate")
+    fs = _attr_rate(ds)
     if fs is not None:
-        return float(fs)
+        return fs
     t = np.asarray(ds["time"].values, dtype=float)
     if t.size < 2:
         raise InputError(f"{_name(ds, 'input')}: fewer than 2 samples")
@@ -949,6 +984,18 @@ def _warn_speed_profile(aligned) -> None:
                       f"r/min ({spread:.1%}) over the compared revolutions but the {sim_role} record {how}: up to "
                       f"{deviation:.1%} apart, more than {SPEED_PROFILE_MISMATCH:.0%}; simulate through the "
                       "measured speed (simulate_matched follows it by default)", DataQualityWarning, stacklevel=3)
+def _warn_constant_channels(aligned) -> None:
+    """A channel holding one value over the window (a dead or railed probe, a zeroed record) has no
+    vibration: its relative differences are infinite or undefined -- say so rather than let them pass."""
+    for role, (ex, _) in aligned.items():
+        x = np.asarray(ex["displacement"].values, dtype=float)
+        flat = np.ptp(x, axis=0) == 0
+        if flat.any():
+            names = [f"{p}.{a}" for (i, p) in enumerate(ex["plane"].values) for (j, a) in enumerate(ex["axis"].values)
+                     if flat[i, j]]
+            warnings.warn(f"{_name(ex, role)}: {role} channel(s) {', '.join(names)} hold one constant value over the "
+                          "window (dead probe?): their relative differences are infinite or undefined",
+                          DataQualityWarning, stacklevel=3)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1059,6 +1106,7 @@ def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict) -> xr.DataArray:
     a = p_m.values[sel]
     b = p_s.values[sel]
     floor = np.maximum(a.max(axis=0), b.max(axis=0)) * 10.0 ** (LSD_FLOOR_DB / 10.0)
+    floor = np.where(floor > 0, floor, np.finfo(float).tiny)  # both spectra zero (constant records): 0 dB, not 0/0
     d = 10.0 * np.log10(np.maximum(b, floor) / np.maximum(a, floor))
     lsd = np.sqrt(np.mean(d * d, axis=0))
     options["lsd"] = {"band_hz": [float(lo), float(hi)], "nperseg": int(nperseg),

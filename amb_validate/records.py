@@ -116,6 +116,14 @@ def _rig_from_emulator_chain(raw: xr.Dataset, chain_json: str, source: str) -> R
     return dataclasses.replace(rig, source="the recording's properties (emulator_chain: made by amb-validate synth)")
 
 
+def _file_names(raw: xr.Dataset) -> dict[str, str]:
+    """``{channel name in the file: variable name}`` of the 1-D channels (readers keep the file's name,
+    e.g. ``Displacement/left_x``, in ``attrs["original_name"]`` and name the variable netCDF-safe)."""
+    from amb_validate.io.names import original_names
+
+    return {orig: var for var, orig in original_names(raw).items() if raw[var].ndim == 1}
+
+
 def rig_from_channel_names(raw: xr.Dataset) -> Rig | None:
     """A rig from the channel-name convention (module docstring) for channels in a length unit, or None.
 
@@ -125,18 +133,17 @@ def rig_from_channel_names(raw: xr.Dataset) -> Rig | None:
     from amb_validate.calibration import _dimension  # the rig's own unit test
 
     slots: dict[tuple[str, str], list[str]] = {}
-    for name in raw.data_vars:
-        if raw[name].ndim != 1:
-            continue
+    variable = _file_names(raw)  # {name in the file: variable}: rigs name channels as the file does
+    for name, var in variable.items():
         for pattern in _NAME_PATTERNS:
-            m = pattern.match(str(name))
+            m = pattern.match(name)
             if m:
-                slots.setdefault((_PLANE_NAMES[m["plane"].lower()], m["axis"].lower()), []).append(str(name))
+                slots.setdefault((_PLANE_NAMES[m["plane"].lower()], m["axis"].lower()), []).append(name)
                 break
     if not slots:
         return None
     source = str(raw.attrs.get("source_file", "<dataset>"))
-    units = {n: str(raw[n].attrs.get("units", "")) for names in slots.values() for n in names}
+    units = {n: str(raw[variable[n]].attrs.get("units", "")) for names in slots.values() for n in names}
     if not all(_dimension(u) == "length" for u in units.values()):
         return None  # probe volts (or unknown units): a sensitivity is needed, no convention gives it
     for slot, names in slots.items():
@@ -152,7 +159,7 @@ def rig_from_channel_names(raw: xr.Dataset) -> Rig | None:
             return None  # a plane needs two channels
         for axis in AXES:
             probes.append(Probe(slots[plane, axis][0], plane, axis, 0.0 if axis == "x" else math.pi / 2, None, 0.0, 1))
-    keyphasors = [str(n) for n in raw.data_vars if raw[n].ndim == 1 and _KEYPHASOR_NAME.match(str(n))]
+    keyphasors = [n for n in variable if _KEYPHASOR_NAME.match(n)]
     keyphasor = Keyphasor(keyphasors[0]) if len(keyphasors) == 1 else None
     rig = Rig(probes=tuple(probes), keyphasor=keyphasor, name="channel-name convention")
     return dataclasses.replace(rig, source=f"the channel-name convention ({_describe_channels(rig)}; angle 0/90 deg, "
@@ -216,8 +223,8 @@ def recorded_simulation_settings(attrs) -> dict:
 
 def read_options_for(path, csv=None) -> dict:
     """Keyword arguments of :func:`amb_validate.io.read` for ``path``: ``csv`` = ``{"sample_rate": HZ,
-    "channels": [names]}`` applies to CSV files only (a header-less export says neither); given for
-    another format it is ignored with a warning."""
+    "channels": [names]}`` applies to CSV files only (a header-less export says neither; a header row
+    can say both); given for another format it is ignored with a warning."""
     from amb_validate.io import detect_format
 
     csv = {k: v for k, v in (csv or {}).items() if v not in (None, [], ())}
@@ -230,10 +237,14 @@ def read_options_for(path, csv=None) -> dict:
             warnings.warn(f"{path}: the CSV options (sample rate, channel names) are ignored: not a CSV file",
                           DataQualityWarning, stacklevel=2)
         return {}
-    if not {"sample_rate", "channels"} <= set(csv):
-        raise InputError(f"{path}: CSV exports have no header; give both the sample rate and the channel names "
-                         "(--csv-rate HZ --csv-channels NAME,NAME,...)")
-    return {"sample_rate": csv["sample_rate"], "channels": list(csv["channels"])}
+    # a CSV with a header row (names, units, a time column) needs neither; what a header-less one
+    # lacks the reader names, with the CLI flags that give it
+    out = {}
+    if "sample_rate" in csv:
+        out["sample_rate"] = csv["sample_rate"]
+    if "channels" in csv:
+        out["channels"] = list(csv["channels"])
+    return out
 
 
 def _load_netcdf(path: Path, rpm) -> xr.Dataset:
@@ -350,7 +361,7 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
     own = rig_from_properties(raw)
     if own is not None:
         return _rig_toml(own, header=[f"# Rig of {source}, from {own.source}."]), False
-    names = [str(n) for n in raw.data_vars if raw[n].ndim == 1]
+    names = list(_file_names(raw))
     slots: dict[tuple[str, str], str] = {}
     for name in names:
         for pattern in _NAME_PATTERNS:
@@ -382,7 +393,7 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
             channel = slots.get((plane, axis))
             if channel is None:
                 continue
-            unit = str(raw[channel].attrs.get("units", ""))
+            unit = str(raw[_file_names(raw)[channel]].attrs.get("units", ""))
             lines += ["", "[[probe]]", f'channel = "{channel}"', f'plane = "{plane}"', f'axis = "{axis}"',
                       f'angle = {{ value = {0.0 if axis == "x" else 90.0}, unit = "deg" }}  # EDIT: the probe\'s '
                       "direction from the rotor +x axis towards +y"]

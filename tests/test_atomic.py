@@ -178,3 +178,14 @@ def test_sigterm_during_a_report_leaves_the_old_report_and_no_debris(tmp_path, r
     assert "terminated (SIGTERM)" in second.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the old report, whole
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report", "script.py"]  # no temporary folder
+
+
+def test_output_file_name_taken_by_a_directory_names_the_target(tmp_path):
+    # the error used to name the temporary file (".report.html.0oecpzvs.tmp: Is a directory")
+    from amb_validate._atomic import write_atomic
+
+    target = tmp_path / "report.html"
+    target.mkdir()
+    with pytest.raises(InputError, match=r"report\.html: is a directory"):
+        write_atomic(target, "x")
+    assert [p.name for p in tmp_path.iterdir()] == ["report.html"]  # no temporary file left behind

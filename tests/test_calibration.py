@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 
 import numpy as np
@@ -16,8 +17,10 @@ import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amb_validate.calibration import Daq, Keyphasor, Probe, Rig, channel_flags, quality_flags, to_displacement
-from amb_validate.errors import ChannelError, DataQualityWarning, RigError
+from amb_validate.calibration import (Daq, Keyphasor, Probe, Rig, channel_flags, file_info, load_rig, quality_flags,
+                                      to_displacement)
+from amb_validate.errors import ChannelError, DataQualityWarning, InputError, RigError
+from amb_validate.io import read
 
 FS = 10_000.0
 SOURCE = "/data/run_001.tdms"
@@ -539,3 +542,57 @@ def test_a_rig_unit_typo_puts_the_shaft_beyond_the_air_gap_and_is_flagged():
     small = Rig(probes=good.probes, air_gap=5e-6)
     with pytest.warns(DataQualityWarning, match="air gap 0.005 mm"):
         to_displacement(raw_dataset(volts), small)
+
+
+def test_keyphasor_errors_name_the_file_the_channel_and_the_rig(repo_root, tmp_path):
+    """compare's 'keyphasor: irregular revolutions ...' did not say which file (issue 9 C5)."""
+    from amb_validate.cli import cli
+    from amb_validate.export import write_recording
+    from click.testing import CliRunner
+
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig_path = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    raw = read(rec)
+    t = raw["time"].values
+    kp = raw["Keyphasor.kp"].values.copy()
+    kp[(t > 0.2) & (t < 0.2045)] = 0.0  # one pulse missing (5 ms = one revolution at 12 000 r/min)
+    raw["Keyphasor.kp"] = ("time", kp, dict(raw["Keyphasor.kp"].attrs))
+    with pytest.raises(ChannelError, match=rf"^{re.escape(str(rec))}: keyphasor channel 'Keyphasor/kp': irregular "
+                                           rf"revolutions.*\(rig {re.escape(str(rig_path.resolve()))}\)$"):
+        to_displacement(raw, load_rig(rig_path), warn=False)
+    gap = write_recording(raw, tmp_path / "gap.tdms")
+    r = CliRunner().invoke(cli, ["compare", str(gap), "--rig", str(rig_path)])
+    assert r.exit_code == 2 and f"{gap}: keyphasor channel 'Keyphasor/kp'" in r.stderr
+
+
+def test_info_gives_no_speed_from_a_keyphasor_that_missed_a_pulse(repo_root):
+    """info used the mean event rate even when a pulse was missing (about 1.3 % low); compare refused."""
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig_path = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    raw = read(rec)
+    kp = raw["Keyphasor.kp"].values.copy()
+    t = raw["time"].values
+    # flatten one pulse in the middle of the record: 5 ms = one revolution at 12 000 r/min
+    kp[(t > 0.2) & (t < 0.2045)] = 0.0
+    raw["Keyphasor.kp"] = ("time", kp, dict(raw["Keyphasor.kp"].attrs))
+    with pytest.warns(DataQualityWarning, match="no speed from the keyphasor"):
+        info = file_info(raw, load_rig(rig_path))
+    assert info["speed_rpm"] is None or info["speed_source"] != "keyphasor"
+
+
+def test_non_uniform_sample_times_give_no_sample_rate_and_their_span():
+    """Measured times that are not uniformly spaced (an irregular LVM X column) have no sample rate: the
+    calibrated record says NaN (its mean rate would be a made-up rate), info says None with the span as
+    the duration, and the metrics refuse the record."""
+    from amb_validate.metrics import peak_to_peak
+
+    t = np.array([0.0, 0.33, 1.21, 1.5, 2.9, 3.0, 3.7])
+    raw = xr.Dataset({"a": ("time", rest(t.size, 1), {"units": "V", "sample_rate": float("nan")}),
+                      "b": ("time", rest(t.size, 2), {"units": "V", "sample_rate": float("nan")})},
+                     coords={"time": t}, attrs={"source_file": SOURCE, "speed_rpm": 60.0})
+    ds = to_displacement(raw, rig_ab(), warn=False)
+    assert np.isnan(ds.attrs["sample_rate"])
+    info = file_info(raw)
+    assert info["sample_rate"] is None and info["duration"] == pytest.approx(3.7)
+    with pytest.raises(InputError, match="not uniformly sampled"):
+        peak_to_peak(ds)

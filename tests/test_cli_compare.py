@@ -12,6 +12,7 @@ import xarray as xr
 from click.testing import CliRunner
 
 from amb_validate.cli import cli
+from helpers import assert_one_error_line, minimal_record, run_cli  # tests/helpers.py
 
 
 def make_record(scale=1.0, dphase=0.0, *, fs=10000.0, t_end=0.08, kind="measured", angle0=0.3):
@@ -269,3 +270,22 @@ def test_a_synth_recording_gives_sim_its_blocks_and_model_options(repo_root, mon
     r = run(rec, "--sim", "--blocks", "--model-option", "amb_force_law=pid")
     assert r.exit_code == 0, r.stderr
     assert seen == [(True, "pid")] and "note: simulation:" not in r.stdout
+
+
+@pytest.mark.parametrize("run_in, fragment", [("inf", "--run-in"), ("1e6", "--run-in")])
+def test_cli_compare_unbounded_run_in_is_one_line(tmp_path, run_in, fragment):
+    # inf was an OverflowError, 1e6 a MemoryError, both from the t_out built in the CLI
+    path = tmp_path / "meas.nc"
+    minimal_record(np.arange(800) / 10000.0).to_netcdf(path)
+    assert_one_error_line(*run_cli("compare", path, "--sim", "--run-in", run_in), fragment)
+
+
+def test_cli_unreadable_netcdf_is_one_line(tmp_path):
+    # xarray's "no backend" message spans three lines
+    junk = tmp_path / "junk.nc"
+    junk.write_bytes(np.random.default_rng(0).bytes(3000))
+    meas = tmp_path / "meas.nc"
+    minimal_record(np.arange(800) / 10000.0).to_netcdf(meas)
+    code, output, exc = run_cli("compare", meas, "--simulated", junk)
+    assert_one_error_line(code, output, exc, str(junk), "netCDF")
+    assert len(output.strip().splitlines()) == 1

@@ -75,10 +75,17 @@ def test_rpm_contradicting_the_keyphasor_is_refused(tmp_path):
 
 def test_a_dead_probe_stops_the_comparison(tmp_path):
     raw, rig = _emulated(tmp_path)
-    name = "Displacement/left_x"
+    name = "Displacement.left_x"  # the file's "Displacement/left_x", netCDF-safe
     assert name in raw.data_vars
     raw[name] = raw[name] * 0 + 10.4  # railed at the top of the NI-9215 range for the whole record
     rec = write_recording(raw, tmp_path / "dead.tdms")
     r = run("compare", rec, "--rig", rig)
     assert r.exit_code == 2
     assert "left_x" in r.stderr and "constant" in r.stderr
+
+
+def test_csv_needs_both_flags_named_as_flags(tmp_path):
+    path = tmp_path / "x.csv"
+    path.write_text("2.5,2.5\n2.6,2.4\n")
+    r = CliRunner().invoke(cli, ["info", str(path), "--csv-rate", "20000"])
+    assert r.exit_code == 2 and "--csv-channels" in r.stderr

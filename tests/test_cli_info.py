@@ -16,6 +16,7 @@ from click.testing import CliRunner
 nptdms = pytest.importorskip("nptdms")
 
 from amb_validate.cli import cli  # noqa: E402
+from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE_RIG = REPO / "data" / "rigs" / "example_rig.toml"
@@ -47,7 +48,7 @@ def write_run(path, *, rpm=12_000.0, n=5000, clip_left_x=0, file_props=None):
 DOC_KEYS = {"schema", "file", "format", "file_status", "start_time", "synthetic", "samples", "sample_rate",
             "duration", "units", "time_bases", "channels", "quality_flags", "speed_rpm", "speed_source",
             "revolutions", "rig"}
-DOC_CHANNEL_KEYS = {"name", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
+DOC_CHANNEL_KEYS = {"name", "variable", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
 DOC_FLAGS = {"nan", "clipped", "saturated", "constant", "outside_linear_range", "beyond_air_gap"}
 
 
@@ -78,6 +79,7 @@ def test_json_with_rig_keyphasor_speed_and_roles(tmp_path):
     assert set(next(iter(by_name.values()))) == DOC_CHANNEL_KEYS
     assert by_name["Displacement/left_x"]["role"] == "left/x" and by_name["Keyphasor/kp"]["role"] == "keyphasor"
     assert by_name["Keyphasor/kp"]["min"] == 0.0 and by_name["Keyphasor/kp"]["max"] == 5.0
+    assert by_name["Keyphasor/kp"]["variable"] == "Keyphasor.kp"  # the read() Dataset's netCDF-safe name
     assert set(info["quality_flags"]["Displacement/left_x"]) == DOC_FLAGS | {"samples"}
 
 
@@ -149,3 +151,31 @@ def test_subprocess_bad_file_exit_2_one_line_no_traceback(tmp_path):
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("amb-validate: error: ") and str(bad) in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_table_says_no_time_base_instead_of_a_dash_rate(tmp_path):
+    """'samples 5000 at - Hz' for a file without wf_increment: say there is no time base."""
+    from nptdms import ChannelObject, TdmsWriter
+
+    path = tmp_path / "noinc.tdms"
+    with TdmsWriter(path) as w:
+        w.write_segment([ChannelObject("G", "c", np.linspace(0, 1, 50), properties={"unit_string": "V"})])
+    r = CliRunner().invoke(cli, ["info", str(path)])
+    assert r.exit_code == 0, r.output
+    line = next(line for line in r.stdout.splitlines() if line.startswith("samples"))
+    assert line.startswith("samples      50 (no time base)") and "- Hz" not in r.stdout
+
+
+def test_info_with_rig_on_a_file_without_time_base_warns_instead_of_crashing(tmp_path, repo_root):
+    """A TDMS without wf_increment has no sample rate: info --rig used to divide by None (traceback)."""
+    rec = repo_root / "data" / "recordings" / "rig12k_blocks.tdms"
+    rig = repo_root / "data" / "rigs" / "emulator_rig.toml"
+    src = TdmsFile.read(rec)
+    out = tmp_path / "noinc.tdms"
+    with TdmsWriter(out) as w:
+        w.write_segment([ChannelObject(g.name, c.name, c[:], properties={"unit_string": "V"})
+                         for g in src.groups() for c in g.channels()])
+    r = CliRunner().invoke(cli, ["info", str(out), "--rig", str(rig), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["speed_rpm"] is None
+    assert "no time base" in r.stderr

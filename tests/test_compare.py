@@ -13,6 +13,7 @@ import xarray as xr
 
 from amb_validate.compare import PAPER_PTP_REDUCTION, TOLERANCE_KEYS, Comparison, compare, reduction, resample
 from amb_validate.errors import DataQualityWarning, InputError
+from helpers import minimal_record  # tests/helpers.py
 
 RPM = 12000.0
 F1 = RPM / 60.0
@@ -311,3 +312,51 @@ def test_run_up_compared_with_a_constant_speed_simulation_warns():
 def _check_run_up_warning(meas):
     with pytest.warns(DataQualityWarning, match=r"varies from 10[0-9]{3}.* to 13[0-9]{3}.*constant 12012(\.[0-9])? r/min"):
         compare(meas, make_record(kind="simulated", t_end=0.2, rpm=0.5 * (10090 + 13935)))
+
+
+def test_sample_rate_attribute_contradicting_the_time_is_one_error():
+    """A sample_rate attr of 1e300 Hz on a 20 kHz record went into the resampling filter design
+    (LinAlgError: Singular matrix); a non-number one was a ValueError."""
+    m = make_record()
+    bad = m.copy()
+    bad.attrs["sample_rate"] = 1e300
+    with pytest.raises(InputError, match=r"<measured>: attribute sample_rate = 1e\+300 Hz disagrees with the time"):
+        compare(m, bad)
+    for value in ("abc", -1.0, 0.0, float("inf")):
+        bad.attrs["sample_rate"] = value
+        with pytest.raises(InputError, match=r"<measured>: attribute sample_rate = .* is not a positive number"):
+            compare(m, bad)
+    bad.attrs["sample_rate"] = float("nan")  # what a reader writes when it knows no rate: the time says it
+    assert compare(m, bad).options is not None
+
+
+def test_compare_refuses_displacement_not_in_metres():
+    # a record in micrometres used to give "+92 075 438 %" differences
+    t = np.arange(800) / 10000.0
+    with pytest.raises(InputError, match="metres"):
+        compare(minimal_record(t), minimal_record(t, units="um"))
+
+
+def test_compare_refuses_time_running_backwards():
+    # used to be an IndexError traceback inside the alignment
+    t = np.arange(800) / 10000.0
+    backwards = minimal_record(t).isel(time=slice(None, None, -1))
+    with pytest.raises(InputError, match="strictly increasing"):
+        compare(minimal_record(t), backwards)
+
+
+def test_constant_records_warn_and_give_no_numpy_warnings():
+    """Zeroed (dead) records: the log-spectral distance was 0/0 (a RuntimeWarning leaked from numpy) and
+    the infinite relative differences passed without a word (found by test_compare_mutations)."""
+    import warnings
+
+    m = make_record()
+    dead = m.copy(deep=True)
+    dead["displacement"][:] = 0.0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cmp = compare(dead, dead.copy(deep=True))
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert any(issubclass(w.category, DataQualityWarning) and "left.x, left.y, right.x, right.y hold one constant"
+               in str(w.message) for w in caught)
+    assert np.all(cmp.differences["lsd_db"]["left"]["x"] == 0.0)

@@ -117,3 +117,92 @@ def test_default_parameter_file_is_package_data(repo_root):
     package_data = tomllib.loads((repo_root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     assert "model/paper.toml" in package_data["amb_validate"]
     assert load_params().source_file == str(DEFAULT_PARAMS_FILE)
+
+
+# --- values that used to be accepted or to crash (issue 9 C4) -------------------------------------
+
+
+@pytest.mark.parametrize("pattern, replacement, message", [
+    # a scalar where a list belongs was "'float' object is not iterable" (a traceback)
+    (r"^value = \[0\.0, 0\.0, 0\.0, 0\.0\]$", "value = 0.0", r"initial_rotor_displacement must be a list of 4"),
+    (r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", "value = 90.0", r"hole_angles_left must be a list of blocks_per_end"),
+    # a list where one number belongs went into the kernels as a list
+    (r"^value = 2\.0$", "value = [2.0, 2.0]", r"current_limit must be one number"),
+    # `true` ran as 1 kg, "2.14" was accepted
+    (r'rotor_mass = \{ value = 2.14,', "rotor_mass = { value = true,", r"table2\.rotor_mass: True is not a number"),
+    (r'rotor_mass = \{ value = 2.14,', 'rotor_mass = { value = "2.14",', r"table2\.rotor_mass: '2\.14' is not a number"),
+    (r'journal_radius = \{ value = 5.875,', "journal_radius = { value = 0,", r"table2\.journal_radius must be positive"),
+    (r'journal_radius = \{ value = 5.875,', "journal_radius = { value = -5.875,", r"journal_radius must be positive"),
+    (r'^kp = \{ value = 2.3,', "kp = { value = -2.3,", r"table1\.kp must be positive"),
+    (r'^kd = \{ value = 1.4e-3,', "kd = { value = -1.4e-3,", r"table1\.kd must not be negative"),
+    (r'unbalance_eccentricity = \{ value = 0.008,', "unbalance_eccentricity = { value = -0.008,",
+     r"unbalance_eccentricity must not be negative"),
+    (r'^speed = \{ value = 12000,', "speed = { value = 0,", r"text\.speed must be positive"),
+    # unknown keys: in a table and inside a quantity (the rig reader refuses them, this one ignored them)
+    (r"^\[table2\]$", "[table2]\nrotor_inertia = { value = 1, unit = \"kg\" }", r"unknown key\(s\) table2\.rotor_inertia"),
+    (r'rotor_mass = \{ value = 2.14, unit = "kg"', 'rotor_mass = { value = 2.14, unit = "kg", unti = "g"',
+     r"table2\.rotor_mass: unknown key\(s\) unti in the quantity"),
+    (r"^\[assumed.backup_clearance\]$", "[assumed.backup_clearence]", r"unknown assumption\(s\) \[assumed\.backup_clearence\]"),
+    (r'^reason = "Only used by', 'valeu = 3\nreason = "Only used by', r"\[assumed\.current_limit\] has unknown key\(s\) valeu"),
+])
+def test_bad_values_are_one_error_naming_file_and_key(tmp_path, pattern, replacement, message):
+    path = _edited(tmp_path, pattern, replacement)
+    with pytest.raises(ParameterError, match=r"params\.toml: .*" + message):
+        load_params(path)
+
+
+def test_holes_at_one_angle_overlap_and_are_refused(tmp_path):
+    """Four holes at 0 deg (four blocks in one hole, blind to each other) used to run."""
+    path = _edited(tmp_path, r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", "value = [0.0, 0.0, 0.0, 0.0]")
+    with pytest.raises(ParameterError, match=r"hole_angles_left: holes 1 and 2 \(0 and 0 deg\) overlap"):
+        load_params(path)
+
+
+@pytest.mark.parametrize("spacing_deg, ok", [(60.0, True), (59.0, False)])
+def test_hole_overlap_threshold_is_two_hole_radii(tmp_path, spacing_deg, ok):
+    """Closed form: centres 2 r_p sin(d/2) apart must be >= 2 R_h; with r_p = 20 mm and R_h = 10 mm the
+    holes touch at d = 60 deg (2 * 20 * sin 30 deg = 20 mm)."""
+    angles = [0.0, spacing_deg, 180.0, 270.0]
+    path = _edited(tmp_path, r"^value = \[0\.0, 90\.0, 180\.0, 270\.0\]$", f"value = {angles}")
+    if ok:
+        assert load_params(path).blocks.hole_angles_left[1] == pytest.approx(math.radians(spacing_deg))
+    else:
+        with pytest.raises(ParameterError, match="overlap"):
+            load_params(path)
+
+
+def edited_params(tmp_path, old, new):
+    """The default parameter file with the first ``old`` (plain text) replaced by ``new``."""
+    return _edited(tmp_path, re.escape(old), new.replace("\\", "\\\\"))
+
+
+def test_misspelt_options_section_is_refused(tmp_path):
+    # "[option]" used to be ignored: the model silently ran with the default amb_force_law
+    path = edited_params(tmp_path, "[options]\n", "[option]\n")
+    with pytest.raises(ParameterError, match=r"unknown section\(s\) \[option\]"):
+        load_params(path)
+
+
+def test_option_errors_in_the_file_name_the_file(tmp_path):
+    path = edited_params(tmp_path, 'holes_rotate = true', 'holes_rotat = true')
+    with pytest.raises(ParameterError, match=r"params\.toml: \[options\]: unknown model option\(s\) holes_rotat"):
+        load_params(path)
+
+
+def test_unknown_cli_option_says_model_option():
+    with pytest.raises(ParameterError, match=r"unknown model option\(s\) nonsense"):
+        load_params(options={"nonsense": 1})
+
+
+def test_non_numeric_assumption_is_not_called_out_of_range(tmp_path):
+    path = edited_params(tmp_path, "value = 100.0\n", 'value = "abc"\n')
+    with pytest.raises(ParameterError, match="'abc' is not a number"):
+        load_params(path)
+
+
+@pytest.mark.parametrize("bad_range", ["5", "[1.0, 2.0, 3.0]", '["a", "b"]', "[150.0, 60.0]"])
+def test_malformed_assumption_range_is_one_clear_error(tmp_path, bad_range):
+    # "range = 5" used to be a TypeError traceback (cannot unpack)
+    path = edited_params(tmp_path, "range = [60.0, 150.0]", f"range = {bad_range}")
+    with pytest.raises(ParameterError, match=r"range must be \[low, high\]"):
+        load_params(path)

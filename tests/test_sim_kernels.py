@@ -230,3 +230,14 @@ def test_rhs_with_a_profile_is_the_reference_at_the_instantaneous_speed_plus_acc
         got = K.rhs_once(t, y, p, o)
         scale = np.maximum(np.abs(ref), 1e-300)
         assert np.all(np.abs(got - ref) <= 1e-9 * scale + 1e-12 * np.max(np.abs(ref))), (t, np.argmax(np.abs(got - ref) / scale))
+
+
+def test_kernel_contact_time_factor_is_the_hertz_closed_form():
+    """The kernel's first-step estimate uses t_c = F·δ_max/v; F must be the undamped Hertz closed form
+    (2/p)·B(1/p, 1/2), p = 19/9, checked against the energy-integral quadrature of model.contact."""
+    from amb_validate.model.contact import hertz_contact_time_quadrature, hertz_undamped_impact
+    from amb_validate.sim.kernels import HERTZ_DURATION_FACTOR
+
+    d_max, _ = hertz_undamped_impact(2.5e-3, 2.4e9, 0.1)
+    t_quad = hertz_contact_time_quadrature(2.5e-3, 2.4e9, 0.1)
+    assert HERTZ_DURATION_FACTOR * d_max / 0.1 == pytest.approx(t_quad, rel=1e-9)

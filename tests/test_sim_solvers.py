@@ -239,6 +239,7 @@ def test_solver_settings_defaults():
 def _fixed_step(method, p, y0, h, n_steps):
     """Run a method at the constant step h (DOPRI5/RKF45 with a huge atol: every step accepted, h = h_max)."""
     packed = pack_params(p, omega=OMEGA, blocks=False)
+    packed[K.P_BACKUP] = 0.0  # a method test: no touchdown stop when a pumped mode grows past the clearance
     opts = option_codes(p.options, n_blocks=0)
     n = len(y0)
     t_end = n_steps * h

@@ -64,7 +64,10 @@ def test_touchdown_flag_marks_eq6_released_from_the_touchdown_bearing():
     other side and beyond the clearance; eq. 5 damps it and stays inside (it starts ON the circle)."""
     eq6 = run_ensemble(PARAMS, EnsembleDesign("eq6-rot-g-phys", "lifted", "nominal", "option", 1, 1))
     eq5 = run_ensemble(PARAMS, EnsembleDesign("physical", "lifted", "nominal", "option", 1, 1))
-    assert eq6.touchdown.all() and eq6.max_radius_without[0] > 1.2 * PARAMS.rotor.backup_clearance
+    from amb_validate.sim import kernels as K
+
+    assert eq6.touchdown.all() and eq6.status_without[0] == K.TOUCHDOWN  # the kernel stops it there
+    assert np.isnan(eq6.reduction("paper")[0])  # no p-p of a motion the rig cannot make
     assert not eq5.touchdown.any()
     assert eq5.max_radius_without[0] == pytest.approx(PARAMS.rotor.backup_clearance, rel=1e-6)
 

@@ -22,6 +22,7 @@ import numpy as np
 from amb_validate.errors import ParameterError, SolverError
 from amb_validate.model.contact import initial_state
 from amb_validate.model.params import Params
+from amb_validate.sim import kernels as K
 from amb_validate.sim.simulate import DEFAULT_ATOL, DEFAULT_RTOL, sample_times, simulate_batch
 from amb_validate.study.readings import apply_reading, apply_start, random_block_placement, reading
 
@@ -180,6 +181,10 @@ class EnsembleResult:
     max_radius_without: np.ndarray | None = None
     #: the touchdown-bearing clearance of each member [m]
     backup_clearance: np.ndarray | None = None
+    #: kernel status of each member's runs (``sim.kernels`` codes: 0 ok, TOUCHDOWN, ...) and messages
+    status_with: np.ndarray | None = None
+    status_without: np.ndarray | None = None
+    failures: list | None = None
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
     wall_time: float = 0.0
@@ -190,8 +195,11 @@ class EnsembleResult:
     def touchdown(self) -> np.ndarray:
         """Members whose rotor went beyond the touchdown-bearing clearance, with or without blocks: the
         model (which has no touchdown bearing) then describes a motion the rig cannot make."""
+        stopped = np.zeros(self.max_radius_with.shape, dtype=bool)
+        if self.status_with is not None:  # the kernel's touchdown stop (TouchdownError)
+            stopped = (self.status_with == K.TOUCHDOWN) | (self.status_without == K.TOUCHDOWN)
         limit = self.backup_clearance * (1.0 + 1e-6)  # the lifted start lies ON the clearance circle
-        return (self.max_radius_with > limit) | (self.max_radius_without > limit)
+        return stopped | (self.max_radius_with > limit) | (self.max_radius_without > limit)
 
     def reduction(self, window: str = "paper") -> np.ndarray:
         """1 − p-p(with)/p-p(without) per member [-]."""
@@ -214,6 +222,9 @@ class EnsembleResult:
         data["max_radius_without"] = ("member", self.max_radius_without, {"units": "m", "where": "bearing planes"})
         data["backup_clearance"] = ("member", self.backup_clearance, {"units": "m"})
         data["touchdown"] = ("member", self.touchdown.astype(np.int8))
+        if self.status_with is not None:
+            data["status_with"] = ("member", self.status_with)
+            data["status_without"] = ("member", self.status_without)
         for name in self.design.varied():
             data[f"assumed_{name}"] = ("member", np.array([a[name] for a in self.assumptions]),
                                        {"units": "rad" if "angle" in name or "phase" in name else "m"})
@@ -235,7 +246,7 @@ def _max_bearing_radius(disp: np.ndarray, runs) -> np.ndarray:
     for i, r in enumerate(runs):
         m = planes_from_centre(r.rotor.bearing_half_span) @ centre_from_planes(r.rotor.sensor_half_span)
         xb = disp[i].reshape(disp.shape[1], 4) @ m.T
-        out[i] = np.sqrt(np.maximum(xb[:, 0] ** 2 + xb[:, 1] ** 2, xb[:, 2] ** 2 + xb[:, 3] ** 2)).max()
+        out[i] = np.nanmax(np.sqrt(np.maximum(xb[:, 0] ** 2 + xb[:, 1] ** 2, xb[:, 2] ** 2 + xb[:, 3] ** 2)))
     return out
 
 
@@ -243,7 +254,7 @@ def _ptp(disp: np.ndarray, t: np.ndarray, window) -> np.ndarray:
     """p-p of left x (disp[..., time, plane 0, axis 0]) over t0 <= t <= t1 [m]."""
     sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
     x = disp[:, sel, 0, 0]
-    return x.max(axis=1) - x.min(axis=1)
+    return x.max(axis=1) - x.min(axis=1)  # NaN for a run stopped before the window's end
 
 
 def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: float | None = None,
@@ -280,10 +291,12 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
         y0_with = np.stack([initial_state(r, omega=omega, blocks=True) for r in runs])
     start = time.perf_counter()
     try:
+        # errors="keep": a member whose rotor leaves the touchdown clearance (TouchdownError) is a
+        # finding about that member (the rig cannot make that motion), not a failure of the ensemble
         with_blocks = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=True,
-                                     rtol=rtol, atol=atol, y0=y0_with)
+                                     rtol=rtol, atol=atol, y0=y0_with, errors="keep")
         without = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=False,
-                                 rtol=rtol, atol=atol)
+                                 rtol=rtol, atol=atol, errors="keep")
     except SolverError as exc:
         raise SolverError(f"ensemble {design.label}: {exc}") from None
     wall = time.perf_counter() - start
@@ -297,6 +310,13 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     res.max_radius_with = _max_bearing_radius(with_blocks.displacement, runs)
     res.max_radius_without = _max_bearing_radius(without.displacement, runs)
     res.backup_clearance = np.array([r.rotor.backup_clearance for r in runs])
+    res.status_with = np.asarray(with_blocks.status, dtype=int)
+    res.status_without = np.asarray(without.status, dtype=int)
+    res.failures = [a or b for a, b in zip(with_blocks.failures, without.failures)]
+    other = [f for f, sw, so in zip(res.failures, res.status_with, res.status_without)
+             if f and K.TOUCHDOWN not in (sw, so)]
+    if other:  # anything but a touchdown is a failure of the computation: say so, do not hide it
+        raise SolverError(f"ensemble {design.label}: {other[0]}")
     return res
 
 

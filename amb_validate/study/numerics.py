@@ -272,7 +272,10 @@ def run_pairs(ens: Ensemble, setting: Setting, *, t_end: float = 0.1, sample_rat
     Returns a dict of arrays over members: pp_with, pp_without ({window: (n,)} [m]), impacts, steps_with,
     steps_without, failed (bool: either run of the pair stopped: diverged, non-finite), wall [s].
     """
-    kw = setting.kwargs()
+    # the paper's model has no touchdown bearing: the question here is what an integrator makes of the
+    # paper's equations, so runs are not stopped at the clearance (the main study reports those members
+    # as touchdowns; a lifted start with eq. 6 swings past the clearance within 4 ms)
+    kw = dict(setting.kwargs(), touchdown=False)
     start = _time.perf_counter()
     wo = simulate_batch(list(ens.without_params), blocks=False, t_end=t_end, sample_rate=sample_rate,
                         errors="keep", **kw)
