@@ -34,6 +34,9 @@ def _register():
 
     for module in (info, compare, synth, simulate):
         cli.add_command(module.command)
+    from amb_validate.cli import sweep
+
+    cli.add_command(sweep.command)
 
 
 _register()

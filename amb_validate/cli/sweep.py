@@ -1,0 +1,139 @@
+"""``amb-validate sweep``: the model over a grid of speeds/parameters and/or random draws (dask or serial)."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from amb_validate.cli._common import _clean_errors, _parse_model_options
+
+EXIT_INTERRUPTED = 130
+
+
+def _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end,
+                       sample_rate):
+    """The SweepSpec of a TOML file (optional) with the command-line options on top."""
+    from amb_validate.errors import ParameterError
+    from amb_validate.sweep import SweepSpec
+
+    spec = SweepSpec.from_toml(spec_path) if spec_path else SweepSpec()
+    items = list(param_items) + ([f"rpm={rpm}"] if rpm is not None else [])
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip() or not text.strip():
+            raise ParameterError(f"--param {item!r}: expected NAME=SPEC, e.g. rotor__block_half_span=uniform:0.06:0.15")
+        spec = spec.with_variable(name.strip(), text.strip())
+    changes = {}
+    if option_items:
+        changes["options"] = {**spec.options, **_parse_model_options(option_items, "--model-option")}
+    for key, value in (("n_draws", draws), ("seed", seed), ("sampling", sampling), ("params_file", params_path),
+                       ("t_end", t_end), ("sample_rate", sample_rate)):
+        if value is not None:
+            changes[key] = value
+    return spec.replace(**changes)
+
+
+def _table(summary, with_band: bool) -> list[str]:
+    rows = summary.get("by_rpm")
+    if not rows:
+        return []
+    head = f"{'r/min':>8} {'p-p with':>10} {'without':>10} {'reduction':>10}"
+    lines = [head + (f" {'5 %':>8} {'95 %':>8}" if with_band else "")
+             + f"   ({summary['probe']}, paper window, µm{', median over draws' if with_band else ''})"]
+    for r in rows:
+        line = (f"{r['rpm']:8.0f} {1e6 * r['ptp_paper_with_m']:10.3f} {1e6 * r['ptp_paper_without_m']:10.3f} "
+                f"{r['reduction_ptp_paper']:10.2%}")
+        if with_band:
+            line += f" {r['reduction_ptp_paper_5']:8.2%} {r['reduction_ptp_paper_95']:8.2%}"
+        lines.append(line)
+    return lines
+
+
+@click.command("sweep")
+@click.argument("spec_path", metavar="[SPEC.toml]", required=False,
+                type=click.Path(dir_okay=False, path_type=str))
+@click.option("--rpm", default=None, metavar="SPEC",
+              help="Speeds [r/min]: START:STOP:NUM (evenly spaced, ends included), A,B,C, or one value.")
+@click.option("--param", "param_items", multiple=True, metavar="NAME=SPEC",
+              help="Repeatable. NAME like rotor__block_half_span (SI); SPEC a grid (A:B:N, A,B), one value, "
+                   "or uniform:LO:HI / normal:MEAN:STD / lognormal:MEDIAN:SIGMA.")
+@click.option("--draws", type=int, default=None, help="Number of random draws of the distributed parameters.")
+@click.option("--seed", type=int, default=None, help="Seed of the random draws (default 0).")
+@click.option("--sampling", type=click.Choice(["random", "lhs"]), default=None,
+              help="Plain random draws or a Latin hypercube (default random).")
+@click.option("--model-option", "option_items", multiple=True, metavar="KEY=VALUE",
+              help="Model option of every point, repeatable (e.g. amb_force_law=pid).")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Model parameter file (TOML); default data/params/paper.toml.")
+@click.option("--t-end", "t_end", type=float, default=None, help="Simulated time per run [s] (default 0.1).")
+@click.option("--sample-rate", type=float, default=None, help="Output sample rate [Hz] (default 50000).")
+@click.option("--engine", type=click.Choice(["dask", "serial"]), default="dask", show_default=True,
+              help="dask.distributed (local cluster or --scheduler) or this process only.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: one per core, one thread each).")
+@click.option("--scheduler", default=None, metavar="ADDR", help="Use a running dask scheduler, tcp://HOST:PORT.")
+@click.option("--points-per-task", type=click.IntRange(min=1), default=None,
+              help="Points per dask task (default: ~10 tasks per worker, at most 8 points).")
+@click.option("--store", "store_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Resumable netCDF store (default OUT/sweep.nc); a rerun computes only missing points.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default="sweep_out",
+              show_default=True, help="Folder for sweep.png and sweep.json (and the default store).")
+@click.option("--overwrite", is_flag=True, help="Discard a store holding another (or this) sweep and start anew.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON instead of the table.")
+@_clean_errors
+def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end, sample_rate,
+            engine, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json):
+    """Sweep the model over speeds/parameters (grid) and/or random draws; each point is simulated with
+    and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png and
+    sweep.json; rerunning the same command resumes an interrupted sweep.
+
+    \b
+    examples:
+      amb-validate sweep --rpm 2000:30000:40                      the speed map, local cluster
+      amb-validate sweep --param rotor__block_half_span=uniform:0.06:0.15 --draws 64 --seed 1
+      amb-validate sweep spec.toml --scheduler tcp://10.0.0.5:8786 --points-per-task 4
+    """
+    from pathlib import Path
+
+    from amb_validate.errors import InputError
+    from amb_validate.report.files import output_dir
+    from amb_validate.sweep import run_sweep
+
+    spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path,
+                              t_end, sample_rate)
+    if engine == "serial" and (scheduler or workers):
+        raise InputError("--engine serial runs in this process: --workers/--scheduler do not apply")
+    out = output_dir(out_dir)
+    store = Path(store_path) if store_path else out / "sweep.nc"
+    inputs = [p for p in (spec_path, spec.params_file) if p]
+    try:
+        result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, store=store,
+                           overwrite=overwrite, points_per_task=points_per_task, progress=None, inputs=inputs)
+    except KeyboardInterrupt:
+        click.echo(f"amb-validate: interrupted; the finished points are in {store}: rerun the same command "
+                   "to resume", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    written = result.write_outputs(out, inputs=inputs)
+    summary = result.summary()
+    if as_json:
+        click.echo(result.to_json())
+        return
+    s = result.stats
+    line = (f"{summary['done']}/{summary['points']} points ({s['reused']} from the store, {s['computed']} computed, "
+            f"{summary['failed']} failed)")
+    if s["computed"] or s["task_errors"]:
+        line += (f" on {s['engine']} with {s['workers']} worker(s), {s['points_per_task']} point(s)/task, "
+                 f"{s['wall_time']:.1f} s ({s['startup']:.1f} s of it starting the workers)")
+    click.echo(line)
+    if s.get("task_errors"):
+        click.echo(f"amb-validate: warning: {s['task_errors']} points lost their task (worker failures); "
+                   "rerun to compute them", err=True)
+    for line in _table(summary, with_band=bool(summary["dims"].get("draw"))):
+        click.echo(line)
+    crit = summary.get("critical_speeds") or {}
+    if crit.get("damped_rpm"):
+        click.echo("critical speeds of the linear model without blocks [r/min]: damped "
+                   + ", ".join(f"{v:.0f}" for v in crit["damped_rpm"]) + "; undamped "
+                   + ", ".join(f"{v:.0f}" for v in crit["undamped_rpm"]))
+    click.echo(f"wrote {store}, " + ", ".join(str(p) for p in written.values()))
