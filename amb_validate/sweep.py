@@ -593,20 +593,24 @@ def _empty_run() -> dict:
 
 
 def _run_metrics(result, settings: RunSettings) -> tuple[dict, list[str]]:
-    """Metrics of one simulated run through the metrics package (a failing metric is NaN plus a note)."""
-    from amb_validate.metrics import mean_position, order_amplitudes, peak_to_peak
+    """Metrics of one simulated run, through the metrics package's checked record of a window
+    (:func:`amb_validate.metrics._common.prepare`) and its order fit: the numbers of ``peak_to_peak``,
+    ``mean_position`` and ``order_amplitudes`` without building their DataArrays (which cost more
+    than a short simulation).  A metric that cannot be computed is NaN plus a note."""
     from amb_validate.metrics._common import prepare
+    from amb_validate.metrics._orders import amplitude_phase, fit_orders
 
     ds = result.to_dataset()
     out, notes = {}, []
-    out["ptp_paper"] = np.asarray(peak_to_peak(ds, window=settings.paper_window).values)
+    paper = prepare(ds, settings.paper_window)
+    out["ptp_paper"] = paper.as_probes(np.ptp(paper.cols, axis=1))
     steady = prepare(ds, settings.steady_window)
-    out["ptp_steady"] = np.asarray(peak_to_peak(steady).values)
-    out["mean_position"] = np.asarray(mean_position(steady).values)
+    out["ptp_steady"] = steady.as_probes(np.ptp(steady.cols, axis=1))
+    out["mean_position"] = steady.as_probes(steady.cols.mean(axis=1))
     try:
-        orders = order_amplitudes(steady, orders=(1,))
-        out["amplitude_1x"] = np.asarray(orders["amplitude"].values[0])
-        out["phase_1x"] = np.asarray(orders["phase"].values[0])
+        _mean, phasors, _b = fit_orders(steady, (1,))
+        amplitude, phase = amplitude_phase(phasors[0])
+        out["amplitude_1x"], out["phase_1x"] = steady.as_probes(amplitude), steady.as_probes(phase)
     except InputError as exc:  # e.g. a steady window shorter than one revolution
         notes.append(f"1X: {exc}")
     s = result.stats

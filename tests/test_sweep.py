@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from amb_validate.errors import InputError, ParameterError
+from amb_validate.metrics import order_amplitudes
 from amb_validate.model.params import load_params
 from amb_validate.sim import simulate
 from amb_validate.sweep import (
@@ -191,6 +192,10 @@ def test_point_metrics_equal_direct_simulate_calls():
         assert np.array_equal(rec["ptp_steady"][k], np.ptp(x[steady], axis=0))
         assert rec["steps"][k] == run.stats["steps"] and rec["impacts"][k] == run.stats["impacts"]
         ptp[blocks] = np.ptp(x, axis=0)
+        # the 1X of the public metrics function on the same window
+        orders = order_amplitudes(run.to_dataset(), window=(0.01, T_END), orders=(1,))
+        assert np.array_equal(rec["amplitude_1x"][k], orders["amplitude"].values[0])
+        assert np.array_equal(rec["phase_1x"][k], orders["phase"].values[0])
     assert np.array_equal(rec["reduction_ptp_paper"], 1.0 - ptp[True] / ptp[False])
     assert rec["status"] == ["ok", "ok"] and rec["error"] == ["", ""]
     assert np.all(np.isfinite(rec["amplitude_1x"]))

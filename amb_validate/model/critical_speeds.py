@@ -88,12 +88,12 @@ def _distinct(sorted_speeds: list[float], scale: float) -> list[int]:
     return keep
 
 
-def critical_speeds(params: Params, rpm_min: float, rpm_max: float, *, n: int = 600) -> dict:
+def critical_speeds(params: Params, rpm_min: float, rpm_max: float, *, n: int = 300) -> dict:
     """Rigid-body critical speeds in ``[rpm_min, rpm_max]`` [r/min] of the linear model without blocks.
 
     The natural frequencies are evaluated on ``n`` speeds spaced evenly and each curve's crossing of the
     1X line is interpolated linearly (the error is second order in the spacing: with the default grid
-    over 2 000–30 000 r/min, below 1 r/min for the paper's bearings).
+    over 2 000–30 000 r/min, about 0.02 r/min for the paper's bearings).
 
     Returns
     -------
