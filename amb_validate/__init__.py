@@ -25,6 +25,10 @@ _LAZY = {
     "SimulationResult": "amb_validate.sim.simulate",
     "compare": "amb_validate.compare",
     "Comparison": "amb_validate.compare",
+    "SweepSpec": "amb_validate.sweep",
+    "run_sweep": "amb_validate.sweep",
+    "open_sweep": "amb_validate.sweep",
+    "SweepResult": "amb_validate.sweep",
 }
 
 __all__ = ["__version__", *_LAZY]
