@@ -1040,7 +1040,8 @@ class _DaskEngine:
 
         tasks = list(tasks)
         token = uuid.uuid4().hex[:8]
-        params_future = self.client.scatter(params, broadcast=True, hash=False)
+        # the parameters (~1.5 kB pickled) travel inside each task rather than scattered once: scattered
+        # data lives only in worker memory and would be lost with the last worker holding it
         pending = iter(enumerate(tasks))
         futures = {}
         ac = as_completed()
@@ -1052,7 +1053,7 @@ class _DaskEngine:
                 if nxt is None:
                     return
                 k, task = nxt
-                fut = self.client.submit(_run_task, params_future, settings, task, key=f"amb-sweep-{token}-{k}",
+                fut = self.client.submit(_run_task, params, settings, task, key=f"amb-sweep-{token}-{k}",
                                          pure=False)
                 futures[fut.key] = (fut, task)
                 ac.add(fut)
@@ -1124,7 +1125,7 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
         sweep_store = SweepStore(store, resolved, table, attrs, overwrite=overwrite, protected=protected)
     reused = int(table.done.sum())
     todo = np.flatnonzero(~table.done)
-    n_workers_hint = workers or (os.cpu_count() or 1) if engine == "dask" and client is None and not scheduler else None
+    embedded = engine == "dask" and client is None and not scheduler  # a LocalCluster of our own
     stats = {"points": resolved.n_points, "reused": reused, "computed": 0, "task_errors": 0, "engine": engine,
              "workers": 1, "points_per_task": None, "warm_up": 0.0, "startup": 0.0}
     bar = _progress_bar(progress, resolved.n_points, reused)
@@ -1133,7 +1134,7 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
         if len(todo):
             eng = _SerialEngine() if engine == "serial" else _DaskEngine(
                 resolved.params, workers=workers, scheduler=scheduler, client=client,
-                n_tasks=len(todo) if n_workers_hint else None)
+                n_tasks=len(todo) if embedded else None)
             t_engine = _time.perf_counter()
             with eng:
                 stats["startup"] = _time.perf_counter() - t_engine
@@ -1187,6 +1188,13 @@ def _protected_inputs(params: Params, inputs) -> set:
     if params.source_file:
         files.append(Path(params.source_file))
     return {f.resolve() for f in files}
+
+
+def check_output_folder(directory, inputs) -> None:
+    """InputError if ``directory`` is the folder of one of the ``inputs`` (paths of input files): outputs
+    never go next to an input file."""
+    _check_not_in_input_folder(Path(os.fspath(directory)) / "sweep.png",
+                               {Path(os.fspath(p)).resolve() for p in inputs if p})
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
@@ -1319,13 +1327,15 @@ class SweepResult:
 
     def write_outputs(self, directory, *, inputs=()) -> dict:
         """Write ``sweep.png`` (:meth:`plot`) and ``sweep.json`` (:meth:`summary`) atomically into
-        ``directory`` (created if missing); never over an input file.  Returns ``{name: Path}``."""
+        ``directory`` (created if missing); never into the folder of an input file (``inputs``).
+        Returns ``{name: Path}``."""
         from amb_validate._atomic import write_atomic
         from amb_validate.plot import figure_png
         from amb_validate.report.files import output_dir
 
         d = output_dir(directory)
         protected = {Path(os.fspath(p)).resolve() for p in inputs if p}
+        _check_not_in_input_folder(d / "sweep.png", protected)
         return {"png": write_atomic(d / "sweep.png", figure_png(self.plot()), protected=protected),
                 "json": write_atomic(d / "sweep.json", self.to_json(), protected=protected)}
 
@@ -1413,6 +1423,7 @@ __all__ = [
     "evaluate_point",
     "run_sweep",
     "choose_points_per_task",
+    "check_output_folder",
     "SweepStore",
     "SweepResult",
     "open_sweep",

@@ -11,6 +11,8 @@ What it measures, in one run, side by side:
    workers (both started and warmed up first; one thread per worker, NUMBA_NUM_THREADS=1), the two
    sweeps alternated ``--repeat`` times so that both see the same background load: wall time, points
    per second, medians, and the ratio 2-worker/1-worker throughput (of the medians, and per pair).
+   With each sweep, the CPU seconds the workers got (psutil): on a shared machine the CPU share
+   (worker CPU / wall) says how many cores the sweep really had, which bounds the ratio.
 3. Task size at 2 workers: 1, 2, 4 and 8 points per task on the same map (one sweep each).
 4. Scheduler overhead per task: 2 000 no-op tasks through the 2-worker cluster.
 5. Start-up: starting a LocalCluster of 2 workers and warming them up (numba kernels loaded from the
@@ -55,13 +57,28 @@ def start_cluster(n_workers):
     return cluster, client, t1 - t0, t2 - t1
 
 
+def _cpu_seconds():
+    import psutil
+
+    t = psutil.Process().cpu_times()
+    return t.user + t.system
+
+
 def timed_sweep(spec, **kw):
+    """Wall time of a sweep, and the CPU seconds its workers got (psutil, summed over the workers): on a
+    shared machine the CPU share (worker CPU / wall) says how many cores the sweep actually had."""
     from amb_validate.sweep import run_sweep
 
+    client = kw.get("client")
+    cpu0 = sum(client.run(_cpu_seconds).values()) if client is not None else None
+    own0 = time.process_time()
     t0 = time.perf_counter()
     res = run_sweep(spec, progress=False, **kw)
     wall = time.perf_counter() - t0
+    own = time.process_time() - own0
+    cpu = sum(client.run(_cpu_seconds).values()) - cpu0 if client is not None else own
     assert res.stats["computed"] == spec.n_points and res.stats["failed"] == 0, res.stats
+    res.stats.update(bench_worker_cpu=cpu, bench_client_cpu=own)
     return wall, res
 
 
@@ -97,11 +114,12 @@ def main():
     c1, cl1, start1, warm1 = start_cluster(1)
     c2, cl2, start2, warm2 = start_cluster(2)
     ppt = choose_points_per_task(n, 2)
-    rows = []
+    rows, cpu_rows = [], []
     for _ in range(args.repeat):
         w1, r1 = timed_sweep(spec, client=cl1, points_per_task=ppt)
         w2, r2 = timed_sweep(spec, client=cl2, points_per_task=ppt)
         rows.append((w1, w2))
+        cpu_rows.append((r1.stats, r2.stats))
     same = all(np.array_equal(r1.to_dataset()[v].values, r2.to_dataset()[v].values, equal_nan=True)
                for v in ("ptp_paper", "ptp_steady", "reduction_ptp_paper", "steps"))
     med1 = statistics.median(w for w, _ in rows)
@@ -115,14 +133,24 @@ def main():
     print(f"| **median** | **{med1:.2f}** | **{n / med1:.2f}** | **{med2:.2f}** | **{n / med2:.2f}** | "
           f"**{med1 / med2:.2f}** |")
     print(f"\nsame numbers on 1 and 2 workers: {same}\n")
+    print("CPU the workers got (psutil, summed over workers) — the cores the sweep actually had on this "
+          "shared machine:\n")
+    print("| run | 1 worker: CPU [s] | share [cores] | CPU/point [s] | 2 workers: CPU [s] | share [cores] | "
+          "CPU/point [s] | client CPU 1w / 2w [s] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for k, ((w1, w2), (s1, s2)) in enumerate(zip(rows, cpu_rows)):
+        c1, c2 = s1["bench_worker_cpu"], s2["bench_worker_cpu"]
+        print(f"| {k + 1} | {c1:.2f} | {c1 / w1:.2f} | {c1 / n:.3f} | {c2:.2f} | {c2 / w2:.2f} | {c2 / n:.3f} | "
+              f"{s1['bench_client_cpu']:.2f} / {s2['bench_client_cpu']:.2f} |")
+    print()
 
     # 3. task size
     print("## task size, 2 workers\n")
-    print("| points per task | tasks | wall [s] | points/s |")
-    print("|---|---|---|---|")
+    print("| points per task | tasks | wall [s] | points/s | worker CPU share [cores] |")
+    print("|---|---|---|---|---|")
     for size in (1, 2, 4, 8):
-        w, _ = timed_sweep(spec, client=cl2, points_per_task=size)
-        print(f"| {size} | {-(-n // size)} | {w:.2f} | {n / w:.2f} |")
+        w, r = timed_sweep(spec, client=cl2, points_per_task=size)
+        print(f"| {size} | {-(-n // size)} | {w:.2f} | {n / w:.2f} | {r.stats['bench_worker_cpu'] / w:.2f} |")
 
     # 4. scheduler overhead
     per_task = scheduler_overhead(cl2)

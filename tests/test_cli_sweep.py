@@ -84,7 +84,11 @@ def test_store_of_another_sweep_and_input_folders_are_refused(tmp_path):
     res = CliRunner().invoke(cli, ["sweep", str(spec), "--rpm", "12000", "--engine", "serial",
                                    "--store", str(tmp_path / "s.nc")])
     assert res.exit_code == 2 and "folder of the input sweep.toml" in res.output
+    res = CliRunner().invoke(cli, ["sweep", str(spec), "--rpm", "12000", "--engine", "serial",
+                                   "--store", str(tmp_path / "out" / "s.nc"), "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "folder of the input sweep.toml" in res.output  # refused up front
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "sweep.toml"]
+    assert not (tmp_path / "out" / "s.nc").exists()
 
 
 def test_missing_spec_file_and_a_directory(tmp_path):

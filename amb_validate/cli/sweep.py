@@ -98,15 +98,17 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
 
     from amb_validate.errors import InputError
     from amb_validate.report.files import output_dir
-    from amb_validate.sweep import run_sweep
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+    from amb_validate.sweep import check_output_folder, run_sweep
 
     spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path,
                               t_end, sample_rate)
     if engine == "serial" and (scheduler or workers):
         raise InputError("--engine serial runs in this process: --workers/--scheduler do not apply")
+    inputs = [p for p in (spec_path, spec.params_file or DEFAULT_PARAMS_FILE) if p]
+    check_output_folder(out_dir, inputs)  # before the sweep, not after it
     out = output_dir(out_dir)
     store = Path(store_path) if store_path else out / "sweep.nc"
-    inputs = [p for p in (spec_path, spec.params_file) if p]
     try:
         result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, store=store,
                            overwrite=overwrite, points_per_task=points_per_task, progress=None, inputs=inputs)
