@@ -77,8 +77,8 @@ def plot_sweep(ds, *, metric: str = "ptp_paper", plane: str = "left", axis: str 
     (or the first grid variable), one line per combination of the other grid variables; over random
     draws the median with the ``band`` quantiles (default 5–95 %) shaded.  When the speed is swept, the
     critical-speed region of the closed-form linear model is marked, and for left x over the paper
-    window the paper's reductions at 12 000 r/min are shown.  Without any grid dimension: histograms
-    of the reduction over the draws.
+    window the paper's reductions at 12 000 r/min are shown.  Without any grid dimension: the
+    empirical distributions of the metric and of the reduction over the draws.
 
     Parameters
     ----------
@@ -112,10 +112,10 @@ def plot_sweep(ds, *, metric: str = "ptp_paper", plane: str = "left", axis: str 
         _against_x(fig, ds, values, reduction, x_dim, label, plane, axis, band, metric)
     if title is None:
         n_draws = ds.sizes.get("draw", 0)
-        title = (f"sweep: {n_done}/{ds['done'].size} points" + (f", {n_draws} draws each" if n_draws else "")
+        title = (f"sweep: {n_done}/{ds['done'].size} points" + (f", {n_draws} draws" if n_draws else "")
                  + (f", {n_failed} failed (left out)" if n_failed else ""))
     fig.suptitle(title)
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.92, hspace=0.12)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.92, hspace=0.12 if x_dim else 0.4)
     return fig
 
 
@@ -163,20 +163,27 @@ def _against_x(fig, ds, values, reduction, x_dim, label, plane, axis, band, metr
 
 
 def _histograms(fig, values, reduction, label, plane, axis):
+    """Empirical distribution functions over the draws (readable however narrow the spread, unlike
+    histograms), with the 5 %, 50 % and 95 % levels drawn."""
     ax_v, ax_r = fig.subplots(2, 1)
-    for blocks, c in (("with", "C0"), ("without", "C1")):
-        v = np.asarray(values.sel(blocks=blocks).values, dtype=float).ravel() * 1e6
-        ax_v.hist(v[np.isfinite(v)], bins="auto", color=c, alpha=0.6, label=f"{blocks} blocks")
+    for blocks, c, ls in (("with", "C0", "-"), ("without", "C1", "--")):
+        _ecdf(ax_v, np.asarray(values.sel(blocks=blocks).values, dtype=float).ravel() * 1e6, c, ls, f"{blocks} blocks")
     ax_v.set_xlabel(f"{plane} {axis} {label} [µm]")
-    ax_v.set_ylabel("draws")
-    r = np.asarray(reduction.values, dtype=float).ravel() * 100
-    ax_r.hist(r[np.isfinite(r)], bins="auto", color="C2")
+    _ecdf(ax_r, np.asarray(reduction.values, dtype=float).ravel() * 100, "C2", "-", "reduction")
     ax_r.set_xlabel("reduction 1 − with/without [%]")
-    ax_r.set_ylabel("draws")
     for a in (ax_v, ax_r):
+        a.set_ylabel("fraction of draws")
+        for q in (0.05, 0.5, 0.95):
+            a.axhline(q, color="0.6", lw=0.6, ls=":")
+        a.ticklabel_format(axis="x", useOffset=False)
         a.grid(True, alpha=0.3)
-    ax_v.legend(fontsize=8)
-    fig.subplots_adjust(hspace=0.35)
+        a.legend(fontsize=8, loc="lower right")
+
+
+def _ecdf(ax, v, color, ls, label):
+    v = np.sort(v[np.isfinite(v)])
+    if v.size:
+        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=color, ls=ls, label=f"{label} ({v.size} draws)")
 
 
 __all__ = ["plot_sweep", "critical_speed_marks"]
