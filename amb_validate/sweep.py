@@ -560,13 +560,16 @@ class ResolvedSweep:
         return changes
 
     def fingerprint(self) -> str:
-        """sha256 of everything that determines the numbers: the spec and the parameter values."""
+        """sha256 of everything that determines the numbers, after coercion (``--rpm 12000`` and
+        ``rpm=12000.0`` are the same sweep): parameter values with options, grid, fixed changes,
+        distributions, draws, seed, sampling and run settings — not file paths."""
         base = dataclasses.asdict(self.params)
         base.pop("source_file", None)
         base.pop("source_sha256", None)
-        spec = self.spec.to_dict()
-        spec.pop("params", None)  # the path may differ between machines; the values are in `base`
-        doc = {"schema": SCHEMA, "spec": spec, "params": base}
+        doc = {"schema": SCHEMA, "params": base, "grid": self.grid, "fixed": self.fixed,
+               "random": {k: d.to_text() for k, d in self.spec.random.items()}, "n_draws": int(self.spec.n_draws),
+               "seed": int(self.spec.seed), "sampling": self.spec.sampling,
+               "settings": dataclasses.asdict(self.settings)}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=_plain).encode()).hexdigest()
 
 

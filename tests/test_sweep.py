@@ -146,6 +146,17 @@ def test_points_cross_grid_and_draws_in_c_order():
     assert p["blocks__contact_damping"] == 0.2
 
 
+def test_the_fingerprint_sees_values_not_spellings():
+    params = load_params()
+    a = small_spec(grid={"rpm": "8000:12000:2"}, fixed={"blocks__contact_damping": "0.2"}).resolve(params)
+    b = small_spec(grid={"rpm": [8000, 12000.0]}, fixed={"blocks__contact_damping": 0.2}).resolve(params)
+    c = small_spec(grid={"rpm": [8000, 12000.0]}, fixed={"blocks__contact_damping": 0.21}).resolve(params)
+    d = small_spec(grid={"rpm": [8000, 12000.0]}, fixed={"blocks__contact_damping": 0.2},
+                   options={"holes_rotate": False}).resolve(params)
+    assert a.fingerprint() == b.fingerprint()
+    assert len({b.fingerprint(), c.fingerprint(), d.fingerprint()}) == 3
+
+
 def test_spec_toml_round_trip(tmp_path):
     path = tmp_path / "spec.toml"
     path.write_text(textwrap.dedent("""
