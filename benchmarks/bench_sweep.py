@@ -69,16 +69,26 @@ def timed_sweep(spec, **kw):
     shared machine the CPU share (worker CPU / wall) says how many cores the sweep actually had."""
     from amb_validate.sweep import run_sweep
 
+    import contextlib
+
+    from distributed import get_task_stream
+
     client = kw.get("client")
     cpu0 = sum(client.run(_cpu_seconds).values()) if client is not None else None
     own0 = time.process_time()
-    t0 = time.perf_counter()
-    res = run_sweep(spec, progress=False, **kw)
-    wall = time.perf_counter() - t0
+    with (get_task_stream(client=client) if client is not None else contextlib.nullcontext()) as stream:
+        t0 = time.perf_counter()
+        res = run_sweep(spec, progress=False, **kw)
+        wall = time.perf_counter() - t0
     own = time.process_time() - own0
     cpu = sum(client.run(_cpu_seconds).values()) - cpu0 if client is not None else own
     assert res.stats["computed"] == spec.n_points and res.stats["failed"] == 0, res.stats
-    res.stats.update(bench_worker_cpu=cpu, bench_client_cpu=own)
+    # seconds the workers spent inside our tasks (wall clock in the worker): compared with
+    # n_workers x wall it says whether the workers were fed; compared with their CPU seconds, whether
+    # they got a core while computing
+    busy = sum(ss["stop"] - ss["start"] for rec in (stream.data if stream is not None else [])
+               if str(rec["key"]).startswith("amb-sweep") for ss in rec["startstops"] if ss["action"] == "compute")
+    res.stats.update(bench_worker_cpu=cpu, bench_client_cpu=own, bench_busy=busy)
     return wall, res
 
 
@@ -133,15 +143,19 @@ def main():
     print(f"| **median** | **{med1:.2f}** | **{n / med1:.2f}** | **{med2:.2f}** | **{n / med2:.2f}** | "
           f"**{med1 / med2:.2f}** |")
     print(f"\nsame numbers on 1 and 2 workers: {same}\n")
-    print("CPU the workers got (psutil, summed over workers) — the cores the sweep actually had on this "
-          "shared machine:\n")
-    print("| run | 1 worker: CPU [s] | share [cores] | CPU/point [s] | 2 workers: CPU [s] | share [cores] | "
-          "CPU/point [s] | client CPU 1w / 2w [s] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("Where the time went (1 worker | 2 workers): *fed* = seconds the workers spent in tasks / "
+          "(workers x wall), i.e. whether the scheduler kept them busy; *CPU* = cores the workers got "
+          "(psutil CPU seconds / wall); *CPU in task* = CPU seconds / seconds in tasks, i.e. whether a "
+          "computing worker had a core to itself on this shared machine.\n")
+    print("| run | fed 1w | CPU 1w [cores] | CPU in task 1w | fed 2w | CPU 2w [cores] | CPU in task 2w | "
+          "CPU/point 1w / 2w [s] | client CPU 1w / 2w [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for k, ((w1, w2), (s1, s2)) in enumerate(zip(rows, cpu_rows)):
-        c1, c2 = s1["bench_worker_cpu"], s2["bench_worker_cpu"]
-        print(f"| {k + 1} | {c1:.2f} | {c1 / w1:.2f} | {c1 / n:.3f} | {c2:.2f} | {c2 / w2:.2f} | {c2 / n:.3f} | "
-              f"{s1['bench_client_cpu']:.2f} / {s2['bench_client_cpu']:.2f} |")
+        cpu1, cpu2 = s1["bench_worker_cpu"], s2["bench_worker_cpu"]
+        b1, b2 = s1["bench_busy"], s2["bench_busy"]
+        print(f"| {k + 1} | {b1 / w1:.2f} | {cpu1 / w1:.2f} | {cpu1 / b1:.2f} | {b2 / (2 * w2):.2f} | {cpu2 / w2:.2f} | "
+              f"{cpu2 / b2:.2f} | {cpu1 / n:.3f} / {cpu2 / n:.3f} | {s1['bench_client_cpu']:.2f} / "
+              f"{s2['bench_client_cpu']:.2f} |")
     print()
 
     # 3. task size
