@@ -858,6 +858,9 @@ class SweepStore:
             raise InputError(f"{self.path}: refusing to overwrite an input file; choose another store")
         if self.path.is_dir():
             raise InputError(f"{self.path}: is a directory; the store is a netCDF file (e.g. sweep.nc)")
+        from amb_validate.report.files import output_dir
+
+        output_dir(self.path.parent if str(self.path.parent) else ".")  # created if missing, like --out
         if overwrite:
             self._remove_all()
         self.reused = self._load()

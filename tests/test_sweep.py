@@ -236,7 +236,7 @@ def test_failed_points_do_not_stop_a_sweep():
 
 
 def test_interrupted_sweep_resumes_without_recomputing(tmp_path, serial_result):
-    store = tmp_path / "sweep.nc"
+    store = tmp_path / "new" / "sweep.nc"  # the store's folder is created
 
     def interrupt(done, total):
         if done == 2:
