@@ -70,7 +70,7 @@ PAPER_WINDOW = (0.0, 0.1)
 SAMPLINGS = ("random", "lhs")
 #: point states: ``ok`` and the model's own failures are final; ``task_error`` (the task itself failed,
 #: e.g. a worker that died too often) is recomputed on the next run
-FINAL_STATUS = ("ok", "solver_error", "parameter_error", "error")
+FINAL_STATUS = ("ok", "solver_error", "touchdown", "unstable", "block_penetration", "parameter_error", "error")
 
 #: per run (dims ``blocks`` and, where given, ``plane, axis``): name -> (extra dims, dtype, units, long name)
 RUN_METRICS = {
@@ -84,7 +84,8 @@ RUN_METRICS = {
     "steps": ((), "i8", "1", "accepted solver steps"),
     "rejected_steps": ((), "i8", "1", "rejected solver steps"),
     "wall_time": ((), "f8", "s", "wall time of the simulation in the worker"),
-    "status": ((), "str", "", "ok | solver_error | parameter_error | error | task_error"),
+    "status": ((), "str", "", "ok | solver_error | touchdown | unstable | block_penetration | parameter_error "
+                              "| error | task_error"),
     "error": ((), "str", "", "error message of a failed run"),
     "warning": ((), "str", "", "warnings raised by the run"),
 }
@@ -314,6 +315,8 @@ class SweepSpec:
     sample_rate : float  [Hz];  rtol [-], atol [m]: solver tolerances (as :func:`simulate`)
     paper_window : (t0, t1) [s]  window of ``ptp_paper`` (clipped to t_end)
     steady_window : (t0, t1) [s], optional  window of the steady metrics (default (0.02, t_end))
+    simulate_options : dict  further keyword arguments of every :func:`amb_validate.sim.simulate` call
+        (e.g. ``max_steps``), checked against its signature
     """
 
     grid: dict = field(default_factory=dict)
@@ -330,6 +333,7 @@ class SweepSpec:
     atol: float = 1e-10
     paper_window: tuple = PAPER_WINDOW
     steady_window: tuple | None = None
+    simulate_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         grid = {str(k): tuple(parse_values(v)) for k, v in dict(self.grid).items()}
@@ -384,7 +388,7 @@ class SweepSpec:
             kw["n_draws"] = d["draws"]
         if "params" in d:
             kw["params_file"] = d["params"]
-        for table in ("grid", "random", "fixed", "options"):
+        for table in ("grid", "random", "fixed", "options", "simulate_options"):
             if table in kw and not isinstance(kw[table], dict):
                 raise ParameterError(f"{where}[{table}] must be a table")
         try:
@@ -443,6 +447,7 @@ class SweepSpec:
             "rtol": float(self.rtol), "atol": float(self.atol),
             "paper_window": list(self.paper_window),
             "steady_window": None if self.steady_window is None else list(self.steady_window),
+            "simulate_options": {k: _plain(v) for k, v in self.simulate_options.items()},
         }
 
     # -- the points --------------------------------------------------------------------------------
@@ -506,7 +511,8 @@ class SweepSpec:
             if not (t0 < t1 <= t_end * (1 + 1e-12)):
                 raise ParameterError(f"{name} ({t0:g}, {t1:g}) s must lie inside the simulated 0..{t_end:g} s")
         settings = RunSettings(t_end=t_end, sample_rate=float(self.sample_rate), rtol=float(self.rtol),
-                               atol=float(self.atol), paper_window=paper, steady_window=tuple(steady))
+                               atol=float(self.atol), paper_window=paper, steady_window=tuple(steady),
+                               simulate_options=_check_simulate_options(self.simulate_options))
         return ResolvedSweep(spec=self, params=params, fixed=fixed, grid=grid, draws=self.draws(),
                              settings=settings)
 
@@ -521,6 +527,7 @@ class RunSettings:
     atol: float
     paper_window: tuple
     steady_window: tuple
+    simulate_options: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -571,6 +578,25 @@ class ResolvedSweep:
                "seed": int(self.spec.seed), "sampling": self.spec.sampling,
                "settings": dataclasses.asdict(self.settings)}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=_plain).encode()).hexdigest()
+
+
+#: keyword arguments of simulate that the sweep sets itself
+_OWN_SIMULATE_ARGS = {"params", "rpm", "t_end", "sample_rate", "blocks", "rtol", "atol", "progress", "options",
+                      "t_out", "y0", "outputs"}
+
+
+def _check_simulate_options(options: dict) -> dict:
+    """``simulate_options`` checked against simulate's signature (ParameterError naming the bad key)."""
+    import inspect
+
+    from amb_validate.sim.simulate import simulate
+
+    known = set(inspect.signature(simulate).parameters) - _OWN_SIMULATE_ARGS
+    bad = sorted(set(options) - known)
+    if bad:
+        raise ParameterError(f"simulate_options {', '.join(bad)}: not a simulate() option the sweep passes on; "
+                             f"known: {', '.join(sorted(known))}")
+    return dict(options)
 
 
 def _plain(v):
@@ -626,9 +652,15 @@ def _run_metrics(result, settings: RunSettings) -> tuple[dict, list[str]]:
     return out, notes
 
 
+#: SolverError subclasses (by class name, so that the sweep runs on simulators with or without them)
+#: that get a status of their own
+_SOLVER_STATUS = {"TouchdownError": "touchdown", "UnstableModelError": "unstable",
+                  "BlockPenetrationError": "block_penetration"}
+
+
 def _status_of(exc: BaseException) -> str:
     if isinstance(exc, SolverError):
-        return "solver_error"
+        return _SOLVER_STATUS.get(type(exc).__name__, "solver_error")
     if isinstance(exc, ParameterError):
         return "parameter_error"
     return "error"
@@ -669,7 +701,8 @@ def evaluate_point(params: Params, changes: dict, settings: RunSettings) -> dict
             warnings.simplefilter("always")
             try:
                 result = simulate(p, rpm=rpm, t_end=settings.t_end, sample_rate=settings.sample_rate,
-                                  blocks=blocks, rtol=settings.rtol, atol=settings.atol, progress=False)
+                                  blocks=blocks, rtol=settings.rtol, atol=settings.atol, progress=False,
+                                  **settings.simulate_options)
                 metrics, notes = _run_metrics(result, settings)
                 run.update(metrics)
                 run["status"] = "ok"

@@ -222,6 +222,17 @@ def test_a_failing_point_is_recorded_not_raised():
     assert np.all(np.isnan(rec["ptp_paper"][0])) and np.all(np.isnan(rec["reduction_ptp_paper"]))
 
 
+def test_simulate_options_pass_through_and_unknown_ones_are_refused():
+    spec = small_spec(grid={"rpm": [12000.0]}, simulate_options={"max_steps": 50})
+    res = run_sweep(spec, engine="serial", progress=False).to_dataset()
+    assert list(res["status"].values[0]) == ["solver_error", "solver_error"]  # 50 steps are too few
+    assert "too many steps (50)" in res["error"].values[0, 0]
+    with pytest.raises(ParameterError, match="simulate_options t_ed"):
+        small_spec(simulate_options={"t_ed": 1.0}).resolve(load_params())
+    with pytest.raises(ParameterError, match="simulate_options rpm"):  # the sweep sets it itself
+        small_spec(simulate_options={"rpm": 1.0}).resolve(load_params())
+
+
 def test_failed_points_do_not_stop_a_sweep():
     spec = small_spec(grid={"rpm": [12000.0], "blocks__blocks_per_end": [3, 4]})
     res = run_sweep(spec, engine="serial", progress=False)
