@@ -29,6 +29,10 @@ _LAZY = {
     "Comparison": "amb_validate.compare",
     "load_record": "amb_validate.records",
     "find_rig": "amb_validate.records",
+    "SweepSpec": "amb_validate.sweep",
+    "run_sweep": "amb_validate.sweep",
+    "open_sweep": "amb_validate.sweep",
+    "SweepResult": "amb_validate.sweep",
 }
 
 __all__ = ["__version__", *_LAZY]
