@@ -100,8 +100,13 @@ def campaign_markdown(rows, conv):
                     continue
                 c = conv.get((rd, st, dn))
                 shift = f"{pct(c['paper'], 2)} / {pct(c['steady'], 2)}" if c else "–"
-                lines.append(f"| `{rd}` | {st} | {dn} | {r['members']} ({r['touchdown']}) | {rng_txt(r['paper'])} | "
-                             f"{rng_txt(r['steady'])} | {shift} | {r['impacts_median']:.0f} |")
+                if _enough(r) or r["members"] == 1:
+                    cells = f"{rng_txt(r['paper'])} | {rng_txt(r['steady'])}"
+                else:
+                    inside = r["members"] - r["touchdown"]
+                    cells = f"{inside} of {r['members']} inside the clearance: no ensemble figure | –"
+                lines.append(f"| `{rd}` | {st} | {dn} | {r['members']} ({r['touchdown']}) | {cells} | "
+                             f"{shift} | {r['impacts_median']:.0f} |")
     return "\n".join(lines)
 
 
@@ -217,22 +222,23 @@ def reading_params(params, rd):
 
 def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numerics, stamp, table_md):
     mu = M.block_mass_ratio(params)
-    valid = [r for r in rows if r["tolerance"] == "default" and r["members"] > 1 and r["paper"]["n"] > 0]
+    # an ensemble counts when at least half of its members stay inside the touchdown clearance
+    valid = [r for r in rows if r["tolerance"] == "default" and r["members"] > 1 and _enough(r)]
     best = max(valid, key=lambda r: r["paper"]["median"])
     best_steady = max(valid, key=lambda r: r["steady"]["median"])
     all_members = np.concatenate([np.array(r["paper_values"])[~np.array(_td(r))] for r in valid])
     n_pairs = sum(r["members"] for r in rows if r["tolerance"] == "default")
     n_pairs_all = sum(r["members"] for r in rows)
     n_in = int(np.sum((all_members >= 0.25) & (all_members <= 0.40)))
-    shift_items = [(abs(v["paper"]), k) for k, v in conv.items() if math.isfinite(v["paper"])]
+    enough = {(r["reading"], r["start"], r["design"]) for r in rows if r["tolerance"] == "default" and _enough(r)}
+    shift_items = [(abs(v["paper"]), k) for k, v in conv.items() if math.isfinite(v["paper"]) and k in enough]
     shift_max, shift_key = max(shift_items)
     shift_median = float(np.median([a for a, _ in shift_items]))
     released = [r["paper"]["median"] for r in valid if r["start"] == "centred" and r["design"] == "placements"
                 and r["reading"].split("-")[1] == "rot"]
     am = {a["reading"]: a for a in added}
     zetas_damped = [c["zeta"] for rd in SPEED_READINGS if reading(rd).law in ("eq5", "pid", "pidnl") for c in crit[rd]]
-    eq6_td = [np.median(np.array(r["paper"])) for r in speed if reading(r["reading"]).law == "eq6"
-              and r["touchdown"] == r["members"]]
+    eq6_td = sorted({r["rpm"] for r in speed if reading(r["reading"]).law == "eq6" and r["touchdown"] == r["members"]})
     eq6_in = [float(np.median(np.array(r["paper"])[~np.array(r["touchdown_flags"], dtype=bool)])) for r in speed
               if reading(r["reading"]).law == "eq6" and r["touchdown"] < r["members"]]
     all_in = [float(np.median(np.array(r["paper"])[~np.array(r["touchdown_flags"], dtype=bool)])) for r in speed
@@ -285,8 +291,8 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("Step 5 of the issue asks for a scenario whose every choice is printed or inside its documented range, whose "
         "converged ensemble median is 30–35 %, with at least 80 % of its members in 25–40 % and a median that moves "
         "by less than 2 points at 10× tighter tolerance. **None exists** in the space above: no ensemble median comes "
-        "within 25 points of 30 %. That is the result; the paper's figure is not reproduced by its own model, and "
-        "section 3 examines whether the integration could have produced it.")
+        f"closer than {30 - 100 * best['paper']['median']:.0f} points to 30 %. That is the result; the paper's figure "
+        "is not reproduced by its own model, and section 3 examines whether the integration could have produced it.")
     add("")
     add("## 1. The converged answer per reading")
     add("")
@@ -317,9 +323,8 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("![reduction per reading](reproduction/readings.png)")
     add("")
     add(f"Convergence: at 10× tighter tolerance the ensemble medians move by {100 * shift_median:.2f} points (median "
-        f"over all ensembles), at most by {100 * shift_max:.2f} points (`{shift_key[0]}`, {shift_key[1]}, {shift_key[2]}: "
-        "blocks released in turning holes, whose chattering is chaotic — members differ one by one, the ensemble "
-        "much less).")
+        f"over all ensembles), at most by {100 * shift_max:.2f} points (`{shift_key[0]}`, {shift_key[1]}, {shift_key[2]}). "
+        "Chattering blocks are chaotic: single members differ between the tolerances, their ensembles much less.")
     add("")
     add("<details><summary>Full table (default tolerance; touchdown members excluded from the statistics)</summary>")
     add("")
@@ -428,8 +433,9 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("Impact dampers work near lightly damped resonances. Eq. 5 and the PID laws have none (ζ from "
         f"{min(zetas_damped):.2f} to {max(zetas_damped):.2f} at their rigid-body critical speeds), and pinned blocks do "
         "nothing at any speed. Eq. 6 is undamped: near its translational critical speed the no-blocks response grows "
-        "without bound and the rotor leaves the touchdown clearance with or without blocks (there the ensemble medians "
-        f"reach {pct(max(eq6_td) if eq6_td else math.nan)} %, a motion the rig cannot make). Inside the clearance the "
+        "without bound and the rotor leaves the touchdown clearance with or without blocks (every member at "
+        f"{', '.join(f'{x:.0f}' for x in eq6_td) or 'no speed'} r/min: a motion the rig cannot make, so no reduction is "
+        "reported there). Inside the clearance the "
         f"largest median of any reading at any speed is {pct(max(all_in))} % (eq. 6 readings: {pct(max(eq6_in))} %): "
         "no speed gives 30–35 % at converged tolerance.")
     add("")
@@ -465,7 +471,7 @@ def numerics_markdown(params, results) -> str:
     ds = xr.load_dataset(cache / "numerics_study.nc")
     summ = N.summarize(ds)
     settings = list(ds["setting"].values)
-    conv = next(x for x in settings if x.startswith("scaled") and "1e-07" in x)
+    conv = next(x for x in settings if x.startswith("scaled rtol=1e-07"))
     ode45 = next(x for x in settings if x.startswith("ode45 rtol=1e-03"))
     loose = next(x for x in settings if x.startswith("scaled rtol=1e-03"))
     red = ds["reduction"]
@@ -478,7 +484,9 @@ def numerics_markdown(params, results) -> str:
         "defaults rtol 1e-3, atol 1e-6), with and without contact-event location; Runge–Kutta–Fehlberg 4(5) "
         "advancing the 4th-order solution (the textbook \"variable-step 4th-order RK\"); the project's scaled "
         "tolerances from 1e-3/1e-6 to 1e-7/1e-11; and classic fixed-step RK4 from above its stability limit "
-        f"(2√2/ω_c = {1e6 * N.rk4_stability_limit(params):.2f} µs for the ~70 kHz pinned contact) down to 1 µs.")
+        f"(2√2/ω_c = {1e6 * N.rk4_stability_limit(params):.2f} µs for the ~70 kHz pinned contact) down to 1 µs. "
+        "The question is what an integrator makes of the paper's equations, which have no touchdown bearing, so "
+        "these runs are not stopped at the clearance (the lifted eq. 6 rows describe motions beyond it).")
     add("")
     add("| reading | start | converged (scaled 1e-7/1e-11) | ode45 defaults 1e-3/1e-6 | largest member at ode45 defaults | "
         "scaled 1e-3/1e-6 (loose) |")
@@ -524,6 +532,11 @@ def numerics_markdown(params, results) -> str:
         "[reproduction/numerics_tables.md](reproduction/numerics_tables.md); regenerate with "
         "`python docs/make_numerics_figure.py --out docs/reproduction`.")
     return "\n".join(lines)
+
+
+def _enough(r) -> bool:
+    """At least half of the ensemble's members inside the touchdown clearance (else no ensemble figure)."""
+    return r["paper"]["n"] >= max(2, 0.5 * r["members"])
 
 
 def _td(r):

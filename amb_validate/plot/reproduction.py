@@ -151,8 +151,8 @@ def plot_readings(rows, names, *, designs=("geometry", "placements", "both")):
             for i, name in enumerate(names):
                 row = next((r for r in rows if r["tolerance"] == "default" and r["reading"] == name
                             and r["start"] == start and r["design"] == design), None)
-                if row is None or row["paper"]["n"] == 0:
-                    continue
+                if row is None or row["paper"]["n"] < max(1, 0.5 * row["members"]):
+                    continue  # most members left the touchdown clearance: no ensemble figure
                 ys.append(i + 0.25 * (j - 1))
                 med.append(100 * row["paper"]["median"])
                 lo.append(100 * row["paper"]["p05"])
@@ -166,9 +166,10 @@ def plot_readings(rows, names, *, designs=("geometry", "placements", "both")):
         ax.invert_yaxis()
         ax.set_xlim(-120, 45)
         ax.set_xlabel("p-p reduction of left x over 0–0.1 s [%]")
-        ax.set_title(f"start: rotor {start}" + (" (members inside the clearance)" if start == "lifted" else ""))
+        ax.set_title(f"start: rotor {start}" + (" (ensembles with most members inside the clearance)"
+                                                 if start == "lifted" else ""), fontsize=10)
         ax.grid(True, axis="x", alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="lower left")
+    axes[0, 1].legend(fontsize=8, loc="lower left")  # the lifted panel has room on the left
     fig.subplots_adjust(left=0.14, wspace=0.35)
     fig.suptitle("Converged reduction per reading of the paper (12 000 r/min, default tolerance)")
     return fig
