@@ -30,9 +30,9 @@ def main(argv=None):
 
 
 def _register():
-    from amb_validate.cli import compare, info, simulate, synth
+    from amb_validate.cli import compare, identify, info, simulate, synth
 
-    for module in (info, compare, synth, simulate):
+    for module in (info, compare, synth, simulate, identify):
         cli.add_command(module.command)
 
 

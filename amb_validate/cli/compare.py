@@ -121,6 +121,8 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
 @click.option("--sim", "run_sim", is_flag=True,
               help="Run the reference model at MEASURED's speed and sample times (with blocks) and compare; "
                    "with --baseline also without blocks at the baseline's speed and sample times.")
+@click.option("--identified", is_flag=True,
+              help="With --sim: identify MEASURED's unbalance (Kalman filter, as `identify`) and simulate with it.")
 @click.option("--simulated", "simulated_path", type=click.Path(path_type=str), default=None,
               help="Compare with this record instead of running the model (a saved simulation .nc, or a "
                    "second recording).")
@@ -155,7 +157,7 @@ def _matched_simulation(record, params, *, blocks, window, rpm, run_in):
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_csv_options
 @_clean_errors
-def command(measured, run_sim, simulated_path, baseline_path, measured_without_blocks, rig_path,
+def command(measured, run_sim, identified, simulated_path, baseline_path, measured_without_blocks, rig_path,
                     params_path, model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json,
                     csv_rate, csv_channels):
     """Compare recording MEASURED with the reference model (or another record).
@@ -195,6 +197,8 @@ def command(measured, run_sim, simulated_path, baseline_path, measured_without_b
     if not (run_in >= 0 and run_in < float("inf")):
         raise InputError(f"--run-in {run_in:g}: must be a finite time >= 0 [s]")
     model_options = _parse_model_options(model_option_items, "--model-option")
+    if identified and not run_sim:
+        raise InputError("--identified needs --sim (it changes the model that is run)")
     if model_options and not run_sim:
         raise InputError("--model-option needs --sim (it changes the model that is run)")
     if measured_without_blocks and (baseline_path or not run_sim):
@@ -223,6 +227,12 @@ def command(measured, run_sim, simulated_path, baseline_path, measured_without_b
 
             params = load_params(params_path, options=model_options or None)
             with_blocks = not measured_without_blocks
+            if identified:
+                from amb_validate.ident import identified_params
+
+                step("identifying the unbalance")
+                params, ident = identified_params(meas, params, blocks=with_blocks, window=window)
+                click.echo(f"identified: {ident!r}", err=True)
             step("simulating with blocks" if with_blocks else "simulating without blocks")
             sim = _matched_simulation(meas, params, blocks=with_blocks, window=window, rpm=rpm, run_in=run_in)
             bar.update(1)
@@ -234,7 +244,7 @@ def command(measured, run_sim, simulated_path, baseline_path, measured_without_b
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
                       settle=settle, tolerances=tolerances or None, channels=list(channels) or None)
         bar.update(1)
-        options = {"sim": run_sim, "run_in_s": run_in if run_sim else None, "model_options": model_options,
+        options = {"sim": run_sim, "identified": identified, "run_in_s": run_in if run_sim else None, "model_options": model_options,
                    "window": window, "settle": settle, "rpm": rpm, "tolerances": tolerances,
                    "channels": list(channels), "alignment": cmp.options}
         cmp.provenance = collect({"measured": measured, "baseline_measured": baseline_path,

@@ -207,16 +207,17 @@ def state_layout(params: Params, *, blocks: bool = True) -> StateLayout:
                        pid_int=pid_int, pid_filt=pid_filt, n_state=k, n_blocks=n_blocks, has_pid=has_pid)
 
 
-def initial_blocks(params: Params, q, qdot, omega: float):
+def initial_blocks(params: Params, q, qdot, omega: float, t: float = 0.0):
     """Initial block positions and velocities (n_blocks, 2) per option ``initial_blocks``.
 
     ``pinned``: on the outer wall of the hole, at (R_h − R_s + δ₀) from its centre along (cos ψ_k, sin ψ_k),
     co-moving: v_k = ċ_k + φ̇_h ẑ × (p_k − c_k).  ``centred``: at the hole centre, at rest (inertial).
+    ``t`` [s] is the time of the state (the holes' angle ψ_k = α_k + φ_h(t)); 0 for a run's start.
     """
-    centres, centre_vel = hole_centres(params, q, qdot, 0.0, omega)
+    centres, centre_vel = hole_centres(params, q, qdot, t, omega)
     if params.options.initial_blocks == "centred":
         return centres.copy(), np.zeros_like(centres)
-    phi_h, rate = hole_phase(params, omega, 0.0)
+    phi_h, rate = hole_phase(params, omega, t)
     psi = hole_angles(params.blocks) + phi_h
     radius = params.blocks.clearance + pinned_offset(params.blocks, rate)
     offset = radius * np.column_stack([np.cos(psi), np.sin(psi)])

@@ -239,6 +239,11 @@ class Params:
             new = dataclasses.replace(new, amb=dataclasses.replace(new.amb, air_gap=readings[new.options.air_gap]))
         return new
 
+    def with_identified(self, identification) -> "Params":
+        """A copy with the values an identification found (:class:`amb_validate.ident.Identification`):
+        the unbalance e_r and its phase β, and the contact stiffness when it was identified."""
+        return self.replace(**identification.parameter_changes())
+
 
 def _check_choice(name, value, choices):
     if value not in choices:

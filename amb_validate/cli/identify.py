@@ -1,0 +1,87 @@
+"""``amb-validate identify``: unbalance (and contact stiffness) of a recording by Kalman filtering."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from amb_validate.cli._common import _clean_errors, _csv_options, _parse_model_options, _parse_window, _read_kwargs
+
+
+def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
+    """The recording as a common-data-model Dataset, loaded exactly as ``compare`` loads it (the one
+    place this command reads a record)."""
+    from amb_validate.calibration import load_rig
+    from amb_validate.cli.compare import _read_record
+
+    rig = load_rig(rig_path) if rig_path else None
+    return _read_record(path, rig, rpm, _read_kwargs(path, csv_rate, csv_channels))
+
+
+@click.command("identify")
+@click.argument("measured", type=click.Path(dir_okay=True, path_type=str))
+@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
+              help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
+@click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
+              help="Model parameter file (TOML); default data/params/paper.toml.")
+@click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
+              help="Override a model option, repeatable, e.g. amb_force_law=pid_nonlinear.")
+@click.option("--estimate", "estimate_text", default="unbalance", show_default=True,
+              metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
+@click.option("--window", "window_text", default=None, metavar="T0:T1",
+              help="Time window [s] the filter runs on (default: the whole record).")
+@click.option("--no-blocks", "no_blocks", is_flag=True,
+              help="The rig had no assault blocks: the model runs without them (much faster).")
+@click.option("--noise-um", "noise_um", type=float, default=None,
+              help="Probe noise [µm RMS] (default: the record's high-frequency noise floor).")
+@click.option("--start", type=click.Choice(["steady", "model"]), default="steady", show_default=True,
+              help="steady: the record is in steady state; model: it starts when the bearings switch on.")
+@click.option("--method", type=click.Choice(["auto", "ukf", "linear"]), default="auto", show_default=True,
+              help="auto: exact linear KF where the model is linear, else the unscented filter.")
+@click.option("--rpm", type=float, default=None,
+              help="Shaft speed [r/min] of recordings without a keyphasor (the phase is then undefined).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="Write identification.json, .nc and .png here (created if missing).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
+@_csv_options
+@_clean_errors
+def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, no_blocks, noise_um,
+            start, method, rpm, out_dir, as_json, csv_rate, csv_channels):
+    """Identify the unbalance (and contact stiffness) of recording MEASURED.
+
+    \b
+    A Kalman filter runs the reference model along the record and estimates
+    the unbalance e_r and its angle from the keyphasor mark (and, when asked,
+    the contact stiffness K_s), with 95 % intervals; beside it the least-
+    squares 1X answer from the model's influence coefficients.  A quantity
+    the data cannot determine is reported as not identifiable, with no number.
+
+    \b
+    Exit status: 0 done, 2 bad input or a filter that diverged (no result).
+    """
+    from amb_validate.errors import InputError
+    from amb_validate.ident import identify
+    from amb_validate.model.params import load_params
+
+    window = _parse_window(window_text)
+    if noise_um is not None and not noise_um > 0:
+        raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
+    model_options = _parse_model_options(model_option_items, "--model-option")
+    params = load_params(params_path, options=model_options or None)
+    record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
+    ident = identify(record, params, estimate=estimate_text, blocks=not no_blocks, window=window,
+                     noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
+                     progress=None)
+    written = None
+    if out_dir:
+        from pathlib import Path
+
+        written = ident.export(out_dir, protected={Path(p).resolve() for p in (measured, rig_path, params_path) if p})
+    if as_json:
+        click.echo(ident.to_json())
+    else:
+        click.echo(ident.summary())
+        if written:
+            click.echo(f"\nwrote {', '.join(str(p) for p in written.values())}")
+    sys.stdout.flush()

@@ -1,0 +1,175 @@
+"""What the filters need from a recording: samples, time base, phase reference and noise floor.
+
+Only the displacement, the time stamps, the shaft angle (``rotor_angle``, from the keyphasor) and,
+without a keyphasor, the speed (``speed_rpm``) are read.  Nothing else of the record's metadata is
+used: a synthetic recording names the parameter file it was made with, and an identification that read
+it would be reading the answer.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+
+from amb_validate.errors import AmbValidateWarning, InputError
+from amb_validate.metrics._common import prepare
+
+#: the four measurement channels in the order of the model's sensor vector X_c (docs/model_equations.md)
+CHANNELS = (("left", "x"), ("left", "y"), ("right", "x"), ("right", "y"))
+#: band of the white-noise floor, as fractions of the sample rate: above every rotor mode and order of
+#: interest at the usual rates, below the anti-aliasing roll-off of delta-sigma boards (0.45 fs)
+NOISE_BAND = (0.25, 0.45)
+#: a phase reference whose residual from a constant-speed fit exceeds this is warned about [rad]
+PHASE_RESIDUAL_WARN = math.radians(1.0)
+
+
+class UndefinedPhaseWarning(AmbValidateWarning):
+    """The recording has no keyphasor (no ``rotor_angle``): the unbalance phase is undefined."""
+
+
+class SpeedVariationWarning(AmbValidateWarning):
+    """The shaft angle departs from constant speed: the model runs at one speed."""
+
+
+@dataclass(frozen=True)
+class FilterData:
+    """The samples a filter runs on.
+
+    Attributes
+    ----------
+    time : (n,) record time stamps [s]
+    z : (n, m) measured displacement [m], channels ``channels`` (a subset of :data:`CHANNELS`, in its order)
+    channel_index : (m,) index of each channel into the model's sensor vector (0..3)
+    channels : tuple of "plane.axis" names
+    sample_rate : [Hz]
+    omega : constant shaft speed of the model [rad/s] (least-squares slope of the shaft angle)
+    t_offset : kernel time = record time + t_offset [s]: the model's shaft angle ω t_kernel equals the
+        recording's (0 mod 2π at the keyphasor mark); 0 without a keyphasor
+    phase_known : a keyphasor gave the shaft angle
+    phase_residual : largest departure of the shaft angle from the constant-speed fit [rad]
+    source : name of the recording for messages
+    """
+
+    time: np.ndarray
+    z: np.ndarray
+    channel_index: np.ndarray
+    channels: tuple
+    sample_rate: float
+    omega: float
+    t_offset: float
+    phase_known: bool
+    phase_residual: float
+    source: str
+
+    @property
+    def n(self) -> int:
+        return int(self.time.shape[0])
+
+    @property
+    def kernel_time(self) -> np.ndarray:
+        """Model time of every sample [s]."""
+        return self.time + self.t_offset
+
+    @property
+    def shaft_angle(self) -> np.ndarray:
+        """Model shaft angle ω t_kernel of every sample [rad]."""
+        return self.omega * self.kernel_time
+
+
+def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> FilterData:
+    """Check a common-data-model record and cut the window the filter will run on.
+
+    Parameters
+    ----------
+    measured : xarray.Dataset
+        ``displacement(time, plane, axis)`` [m]; ``rotor_angle(time)`` [rad] when a keyphasor was
+        recorded, else ``attrs["speed_rpm"]``.
+    window : (float, float), optional
+        Time window [s], both ends included.
+
+    Warns
+    -----
+    UndefinedPhaseWarning  no ``rotor_angle``: the unbalance phase cannot be referenced to the shaft
+    SpeedVariationWarning  the shaft angle departs from a constant speed by more than 1°
+    """
+    rec = prepare(measured, window)
+    source = rec.source
+    names = [(str(p), str(a)) for p in rec.planes for a in rec.axes]
+    index, rows = [], []
+    for k, ch in enumerate(CHANNELS):
+        if ch in names:
+            index.append(k)
+            rows.append(names.index(ch))
+    if not index:
+        raise InputError(f"{source}: displacement has none of the channels left/right x/y the model measures "
+                         f"(planes {list(rec.planes)}, axes {list(rec.axes)})")
+    z = np.ascontiguousarray(rec.cols[rows].T)
+    t = rec.time
+    if rec.angle is not None:
+        slope, intercept = np.polyfit(t, rec.angle, 1)
+        residual = float(np.max(np.abs(rec.angle - (slope * t + intercept))))
+        omega, phase_known = float(slope), True
+        if not omega > 0:
+            raise InputError(f"{source}: rotor_angle does not increase over the window")
+        # kernel time t_k with ω t_k ≡ φ (mod 2π): the smallest non-negative offset
+        t_offset = float(np.mod(intercept, 2.0 * math.pi) / omega)
+        if residual > PHASE_RESIDUAL_WARN:
+            warnings.warn(f"{source}: the shaft angle departs from constant speed by up to "
+                          f"{math.degrees(residual):.3g}° over the window; the model runs at the mean speed "
+                          f"{omega * 30 / math.pi:.6g} r/min (shorten the window)", SpeedVariationWarning, stacklevel=3)
+    else:
+        if rec.speed_hz is None:
+            raise InputError(f"{source}: no keyphasor (rotor_angle) and no speed (attrs speed_rpm): the model "
+                             "needs the shaft speed (give --rpm)")
+        omega, phase_known, t_offset, residual = 2.0 * math.pi * rec.speed_hz, False, 0.0, 0.0
+        warnings.warn(f"{source}: no keyphasor (no rotor_angle): the unbalance phase is undefined (only its "
+                      "magnitude is identified; phases refer to the start of the window)", UndefinedPhaseWarning,
+                      stacklevel=3)
+    revolutions = omega * (t[-1] - t[0]) / (2.0 * math.pi)
+    if t.size < 3:
+        raise InputError(f"{source}: the window holds {t.size} samples; identification needs more")
+    if revolutions < min_revolutions:
+        raise InputError(f"{source}: the window holds {revolutions:.3g} revolutions; identification needs at "
+                         f"least {min_revolutions:g}")
+    return FilterData(time=t, z=z, channel_index=np.asarray(index, dtype=np.int64),
+                      channels=tuple(f"{CHANNELS[k][0]}.{CHANNELS[k][1]}" for k in index),
+                      sample_rate=float(rec.sample_rate), omega=omega, t_offset=t_offset,
+                      phase_known=phase_known, phase_residual=residual, source=source)
+
+
+def noise_floor(z: np.ndarray, sample_rate: float, *, shaft_hz: float | None = None, band=NOISE_BAND,
+                source: str = "<record>") -> np.ndarray:
+    """White-noise standard deviation per channel from the high-frequency floor of the spectrum [m].
+
+    The one-sided Welch PSD of white noise of variance s² is 2 s²/fs; s² is read as fs/2 times the mean
+    PSD over ``band`` (fractions of fs), leaving out ±2 bins around every shaft order that falls in it.
+    Above a few kHz a rotor on magnetic bearings has no response left (the closed loop rolls off like
+    1/(m ω²)), so what remains there is the probes' and the converter's noise.
+
+    Parameters
+    ----------
+    z : (n, m) samples [m];  sample_rate : [Hz];  shaft_hz : shaft frequency [Hz] (orders excluded)
+    """
+    z = np.asarray(z, dtype=float)
+    n = z.shape[0]
+    nperseg = int(min(256, max(16, n // 8)))
+    f, pxx = scipy.signal.welch(z, fs=sample_rate, nperseg=nperseg, axis=0, detrend="constant")
+    keep = (f >= band[0] * sample_rate) & (f <= band[1] * sample_rate)
+    if shaft_hz:
+        df = f[1] - f[0]
+        orders = np.arange(1, int(f[-1] / shaft_hz) + 2) * shaft_hz
+        near = np.min(np.abs(f[:, None] - orders[None, :]), axis=1) <= 2 * df
+        if np.count_nonzero(keep & ~near) >= 3:
+            keep &= ~near
+    if np.count_nonzero(keep) < 2:
+        raise InputError(f"{source}: too few samples ({n}) for a noise floor; give the noise level (noise=)")
+    var = 0.5 * sample_rate * pxx[keep].mean(axis=0)
+    sigma = np.sqrt(var)
+    if not np.all(sigma > 0):
+        raise InputError(f"{source}: a channel has no noise above {band[0] * sample_rate:g} Hz (constant or "
+                         "filtered data?); give the noise level (noise=)")
+    return sigma

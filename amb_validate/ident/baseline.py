@@ -1,0 +1,208 @@
+"""Least-squares unbalance from the 1X response and the model's influence coefficients.
+
+What balancing engineers do (the influence-coefficient method, e.g. ISO 21940-13 / Goodman 1964): the
+measured synchronous vectors X_i (one per probe, keyphasor-referenced) are linear in the unbalance,
+X_i = C_c,i u_c + C_s,i u_s, with the influence coefficients C from the model; the unbalance is the
+(weighted) least-squares solution over all probes.  Here the influence coefficients come from the
+closed-form linear response (:func:`amb_validate.model.frequency_response.unbalance_response`) when the
+model is linear without blocks, and otherwise from three simulations of the full model (no unbalance,
+u_c only, u_s only) started on the linear steady state and fitted over whole revolutions.
+
+Phase convention: z = mean + Re(X e^{jφ}), φ the shaft angle (0 at the keyphasor mark); the unbalance
+u_c + j u_s = m_r e_r e^{jβ}.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from amb_validate.model import frequency_response as fr
+from amb_validate.model.params import Params
+
+#: simulated time before the influence-coefficient fit [s] (after a start on the linear steady state)
+SIM_RUN_IN = 0.05
+#: revolutions fitted in each influence-coefficient simulation
+SIM_FIT_REVOLUTIONS = 10
+
+
+@dataclass
+class LeastSquaresUnbalance:
+    """The least-squares unbalance (1X influence coefficients).
+
+    Attributes
+    ----------
+    u : (2,) (u_c, u_s) = m_r e_r (cos β, sin β) [kg m];  cov : (2, 2) its covariance [kg² m²]
+    phasors : (m,) complex measured 1X vectors [m];  influence : (m, 2) complex C_c, C_s [m/(kg m)]
+    residual : (m,) complex X − C u [m];  chi2_dof : weighted residual sum of squares per degree of freedom
+        (the covariance is scaled by it when it exceeds 1, as for a fit whose scatter exceeds the noise)
+    method : "closed form" or "simulation";  mass : m_r [kg];  phase_known : keyphasor-referenced
+    """
+
+    u: np.ndarray
+    cov: np.ndarray
+    phasors: np.ndarray
+    influence: np.ndarray
+    residual: np.ndarray
+    chi2_dof: float
+    method: str
+    mass: float
+    phase_known: bool = True
+    channels: tuple = field(default_factory=tuple)
+
+    @property
+    def magnitude(self) -> float:
+        """m_r e_r [kg m]."""
+        return float(math.hypot(*self.u))
+
+    @property
+    def eccentricity(self) -> float:
+        """e_r [m]."""
+        return self.magnitude / self.mass
+
+    @property
+    def phase(self) -> float:
+        """β [rad] (NaN without a keyphasor)."""
+        return float(math.atan2(self.u[1], self.u[0])) if self.phase_known else float("nan")
+
+    @property
+    def magnitude_std(self) -> float:
+        g = self.u / max(self.magnitude, 1e-300)
+        return float(math.sqrt(max(g @ self.cov @ g, 0.0)))
+
+    @property
+    def phase_std(self) -> float:
+        r2 = max(self.magnitude**2, 1e-300)
+        g = np.array([-self.u[1], self.u[0]]) / r2
+        return float(math.sqrt(max(g @ self.cov @ g, 0.0))) if self.phase_known else float("nan")
+
+    def to_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "unbalance_kg_m": self.magnitude,
+            "unbalance_std_kg_m": self.magnitude_std,
+            "eccentricity_m": self.eccentricity,
+            "phase_rad": self.phase,
+            "phase_std_rad": self.phase_std,
+            "unbalance_cos_kg_m": float(self.u[0]),
+            "unbalance_sin_kg_m": float(self.u[1]),
+            "chi2_per_dof": self.chi2_dof,
+        }
+
+
+def measured_phasors(data, sigma) -> tuple[np.ndarray, np.ndarray]:
+    """1X vectors X (m,) [m] of the window (mean + 1X..3X least squares on the model's shaft angle) and
+    the standard deviation of each real component [m] from the noise σ (m,) [m]."""
+    phi = data.shaft_angle
+    cols = [np.ones_like(phi)]
+    for k in (1, 2, 3):
+        cols += [np.cos(k * phi), np.sin(k * phi)]
+    basis = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(basis, data.z, rcond=None)
+    phasor = coef[1] - 1j * coef[2]
+    cov_unit = np.linalg.inv(basis.T @ basis)
+    comp_std = np.sqrt(np.array([cov_unit[1, 1], cov_unit[2, 2]]))[None, :] * np.asarray(sigma)[:, None]
+    return phasor, comp_std
+
+
+def influence_closed_form(params: Params, omega: float, channel_index) -> np.ndarray:
+    """(m, 2) complex response per unit u_c and u_s [m/(kg m)] of the linear model without blocks."""
+    mr = params.rotor.mass
+    out = []
+    for beta in (0.0, 0.5 * math.pi):
+        p = params.replace(rotor__unbalance_eccentricity=1.0 / mr, rotor__unbalance_phase=beta)
+        out.append(fr.unbalance_response(p, omega)[channel_index])
+    return np.column_stack(out)
+
+
+def influence_simulated(params: Params, omega: float, channel_index, *, blocks: bool, scale: float,
+                        sample_rate: float = 50_000.0) -> np.ndarray:
+    """(m, 2) complex influence coefficients from three simulations of the full model (one batch)."""
+    from amb_validate.model.contact import initial_blocks, state_layout
+    from amb_validate.sim import kernels as K
+    from amb_validate.sim.simulate import pack_params, simulate_batch
+
+    mr = params.rotor.mass
+    base = pack_params(params, omega=omega, blocks=blocks)
+    rows, y0s = [], []
+    lay = state_layout(params, blocks=blocks)
+    for u_c, u_s in ((0.0, 0.0), (scale, 0.0), (0.0, scale)):
+        row = base.copy()
+        row[K.P_ER] = math.hypot(u_c, u_s) / mr
+        row[K.P_UPHASE] = math.atan2(u_s, u_c)
+        rows.append(row)
+        p = params.replace(rotor__unbalance_eccentricity=math.hypot(u_c, u_s) / mr,
+                           rotor__unbalance_phase=math.atan2(u_s, u_c))
+        y_static, y_hat = fr.linear_steady_state(p, omega)
+        y_lin = y_static + y_hat.real
+        y0 = np.zeros(lay.n_state)
+        y0[0:8] = y_lin[0:8]
+        if lay.has_pid:
+            y0[lay.pid_int] = y_lin[8:12]
+            y0[lay.pid_filt] = y_lin[12:16]
+        if lay.has_blocks:
+            pos, vel = initial_blocks(p.replace(options=p.options.replace(initial_blocks="pinned")),
+                                      y0[0:4], y0[4:8], omega)
+            y0[lay.block_pos], y0[lay.block_vel] = pos.ravel(), vel.ravel()
+        y0s.append(y0)
+    period = 2 * math.pi / omega
+    t_fit = SIM_RUN_IN + np.arange(int(round(SIM_FIT_REVOLUTIONS * period * sample_rate))) / sample_rate
+    t_out = np.concatenate([[0.0], t_fit])
+    res = simulate_batch(np.array(rows), base=params, t_out=t_out, y0=np.array(y0s), blocks=blocks,
+                         rpm=omega * 30 / math.pi)
+    disp = res.displacement[:, 1:].reshape(3, -1, 4)[:, :, channel_index]
+    phi = omega * t_fit
+    basis = np.column_stack([np.ones_like(phi), np.cos(phi), np.sin(phi)])
+    coef = np.linalg.lstsq(basis, disp.transpose(1, 0, 2).reshape(len(phi), -1), rcond=None)[0]
+    ph = (coef[1] - 1j * coef[2]).reshape(3, -1)
+    return np.column_stack([(ph[1] - ph[0]) / scale, (ph[2] - ph[0]) / scale])
+
+
+def least_squares_unbalance(data, params: Params, sigma, *, blocks: bool, method: str = "auto",
+                            scale: float | None = None) -> LeastSquaresUnbalance:
+    """Weighted least-squares unbalance from the window's 1X vectors.
+
+    Parameters
+    ----------
+    data : FilterData (:func:`amb_validate.ident._data.filter_data`)
+    params : the model;  sigma : (m,) noise per channel [m];  blocks : model with blocks
+    method : "closed form", "simulation" or "auto" (closed form for a linear law without blocks)
+    scale : unbalance of the influence simulations [kg m] (default the parameter file's m_r e_r)
+    """
+    x, comp_std = measured_phasors(data, sigma)
+    linear = params.options.amb_force_law in ("stiffness_damping", "dynamic_stiffness", "pid")
+    if method == "auto":
+        method = "closed form" if (linear and not blocks) else "simulation"
+    if method == "closed form":
+        c = influence_closed_form(params, data.omega, data.channel_index)
+    else:
+        # the full model is not exactly linear (magnet force, contacts): the influence coefficients are
+        # taken at the size of the unbalance found by a first pass, as a balancer's trial weight would be
+        ue = scale or params.rotor.mass * params.rotor.unbalance_eccentricity
+        c = influence_simulated(params, data.omega, data.channel_index, blocks=blocks, scale=ue)
+        if scale is None:
+            first = _solve(x, comp_std, c)[0]
+            if np.hypot(*first) > 0:
+                c = influence_simulated(params, data.omega, data.channel_index, blocks=blocks,
+                                        scale=float(np.hypot(*first)))
+    u, cov, r, chi2 = _solve(x, comp_std, c)
+    m = x.shape[0]
+    return LeastSquaresUnbalance(u=u, cov=cov, phasors=x, influence=c, residual=r[:m] + 1j * r[m:], chi2_dof=chi2,
+                                 method=method, mass=params.rotor.mass, phase_known=data.phase_known,
+                                 channels=data.channels)
+
+
+def _solve(x, comp_std, c):
+    """Weighted least squares of the real-linear map [Re X; Im X] = G (u_c, u_s): (u, cov, residual, χ²/dof);
+    the covariance is scaled by χ²/dof when the scatter exceeds the noise."""
+    g = np.vstack([np.column_stack([c[:, 0].real, c[:, 1].real]), np.column_stack([c[:, 0].imag, c[:, 1].imag])])
+    b = np.concatenate([x.real, x.imag])
+    w = 1.0 / np.concatenate([comp_std[:, 0], comp_std[:, 1]]) ** 2
+    gw = g * w[:, None]
+    cov = np.linalg.inv(g.T @ gw)
+    u = cov @ (gw.T @ b)
+    r = b - g @ u
+    chi2 = float(np.sum(w * r * r) / max(b.size - 2, 1))
+    return u, cov * max(chi2, 1.0), r, chi2

@@ -1,0 +1,113 @@
+"""Consistency of a Kalman filter from its innovations: NIS against its χ² band, and whiteness.
+
+For a filter whose model and noise levels are right, the innovation ν_k = z_k − H x_k⁻ is zero-mean
+Gaussian with the covariance S_k the filter computes, and independent from step to step (Bar-Shalom,
+Li & Kirubarajan, *Estimation with Applications to Tracking and Navigation*, §5.4):
+
+* NIS_k = ν_kᵀ S_k⁻¹ ν_k ~ χ²(m); the mean of N of them, N·NIS̄ ~ χ²(N m), gives a 95 % band for NIS̄;
+* the whitened innovations e_k = L_k⁻¹ ν_k (S_k = L_k L_kᵀ) have sample autocorrelations ρ(τ) ~ N(0, 1/N)
+  for every lag τ ≥ 1 (95 % of them inside ±1.96/√N), and the Ljung–Box statistic
+  Q = N(N+2) Σ_{τ=1..L} ρ(τ)²/(N−τ) ~ χ²(L) per channel (summed over the m independent channels: χ²(mL)).
+
+Divergence rule (justified): the filter is declared diverged when the mean NIS over the second half of
+the record exceeds :data:`DIVERGENCE_RATIO` = 4 times its expected value m.  Then the innovations are on
+average more than twice (√4) as large as the filter believes: every interval it reports is too narrow by
+more than a factor of two and its gain is wrong by as much, i.e. it no longer tracks the state.  (For a
+consistent filter a mean NIS of 4 m over even 100 steps has a probability far below 1e-100.)  Between
+the 95 % band and that ratio the filter is *inconsistent*: the estimate is returned with a warning that
+its intervals are too narrow by about √(NIS̄/m).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+#: mean NIS / its expected value above which the filter is declared diverged (see module docstring)
+DIVERGENCE_RATIO = 4.0
+#: probability content of the reported bands
+LEVEL = 0.95
+
+
+def nis_band(dim: int, n: int, level: float = LEVEL) -> tuple[float, float]:
+    """Two-sided ``level`` band of the mean of ``n`` independent χ²(dim) values: χ²(n·dim) quantiles / n."""
+    a = 0.5 * (1.0 - level)
+    return float(stats.chi2.ppf(a, n * dim) / n), float(stats.chi2.ppf(1.0 - a, n * dim) / n)
+
+
+def whitened(innovations: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """e_k = L_k⁻¹ ν_k with S_k = L_k L_kᵀ: (n, m) innovations, (n, m, m) covariances -> (n, m)."""
+    chol = np.linalg.cholesky(s)
+    return np.linalg.solve(chol, innovations[..., None])[..., 0]
+
+
+def nis_values(innovations: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """NIS_k = ν_kᵀ S_k⁻¹ ν_k for every step."""
+    e = whitened(innovations, s)
+    return np.einsum("ij,ij->i", e, e)
+
+
+def nis_statistics(nis: np.ndarray, dim: int, *, level: float = LEVEL) -> dict:
+    """NIS over the second half of the record (the first half is the prior being forgotten).
+
+    Returns ``mean``, ``band`` (its ``level`` band), ``inside``, ``ratio`` (mean/dim), ``diverged``
+    (ratio > DIVERGENCE_RATIO), ``steps`` used, ``fraction_outside`` (per-step NIS outside the per-step
+    ``level`` band of χ²(dim); ``1 - level`` expected), ``max_block_ratio`` (largest mean/dim over blocks
+    of 100 steps, the worst stretch) and the same mean over all steps (``mean_all``).
+    """
+    nis = np.asarray(nis, dtype=float)
+    tail = nis[nis.shape[0] // 2:]
+    n = int(tail.shape[0])
+    mean = float(tail.mean())
+    lo, hi = nis_band(dim, n, level)
+    a = 0.5 * (1.0 - level)
+    step_lo, step_hi = stats.chi2.ppf(a, dim), stats.chi2.ppf(1.0 - a, dim)
+    block = 100
+    blocks = [tail[i:i + block].mean() for i in range(0, n - block + 1, block)] or [mean]
+    ratio = mean / dim
+    return {
+        "mean": mean,
+        "mean_all": float(nis.mean()),
+        "expected": float(dim),
+        "band": [lo, hi],
+        "inside": bool(lo <= mean <= hi),
+        "ratio": ratio,
+        "diverged": bool(ratio > DIVERGENCE_RATIO),
+        "steps": n,
+        "fraction_outside": float(np.mean((tail < step_lo) | (tail > step_hi))),
+        "max_block_ratio": float(max(blocks) / dim),
+        "level": level,
+    }
+
+
+def whiteness(e: np.ndarray, *, max_lag: int | None = None, level: float = LEVEL) -> dict:
+    """Autocorrelation test of whitened innovations e (n, m), second half of the record.
+
+    Returns ``max_lag``, ``autocorrelation`` (max_lag, m), ``bound`` (±z/√N), ``fraction_outside``
+    (of all lags and channels; 1 − level expected), ``ljung_box`` (Q summed over channels), ``dof``
+    (m·L), ``p_value`` and ``white`` (p_value ≥ 1 − level).
+    """
+    e = np.asarray(e, dtype=float)
+    tail = e[e.shape[0] // 2:]
+    n, m = tail.shape
+    lag = int(max_lag) if max_lag is not None else int(max(1, min(20, n // 10)))
+    x = tail - tail.mean(axis=0)
+    denom = np.sum(x * x, axis=0)
+    rho = np.array([np.sum(x[k:] * x[:-k], axis=0) / denom for k in range(1, lag + 1)])  # (lag, m)
+    bound = stats.norm.ppf(0.5 + 0.5 * level) / math.sqrt(n)
+    q = n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lag + 1))[:, None])
+    dof = m * lag
+    p = float(stats.chi2.sf(q, dof))
+    return {
+        "max_lag": lag,
+        "autocorrelation": rho,
+        "bound": float(bound),
+        "fraction_outside": float(np.mean(np.abs(rho) > bound)),
+        "ljung_box": float(q),
+        "dof": int(dof),
+        "p_value": p,
+        "white": bool(p >= 1.0 - level),
+        "steps": int(n),
+    }

@@ -1,0 +1,413 @@
+"""``identify``: joint state and parameter estimation on a displacement record."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from amb_validate.errors import AmbValidateWarning, InputError, ParameterError
+from amb_validate.ident import consistency as cons
+from amb_validate.ident._data import filter_data, noise_floor
+from amb_validate.ident._model import (
+    DEFAULT_LOG_STIFFNESS_STD,
+    DEFAULT_OFFSET_STD,
+    FilterModel,
+    Settings,
+    default_unbalance_std,
+    prior,
+)
+from amb_validate.ident.baseline import least_squares_unbalance
+from amb_validate.ident.filters import (
+    FilterDivergenceError,
+    KernelPropagator,
+    KernelUKF,
+    LinearKF,
+    PythonPropagator,
+    linear_model_applies,
+    numba_threads,
+)
+from amb_validate.ident.result import Z95, Estimate, Identification
+from amb_validate.model.params import ModelOptions, Params
+
+#: identified when the posterior std is at most this fraction of the prior std (data information at
+#: least 3x the prior's; see :class:`~amb_validate.ident.result.Identification`)
+IDENTIFIABLE_RATIO = 0.5
+#: default white force noise on the rotor [N/√Hz]: a model-error allowance whose displacement response
+#: (≈ 5 nm RMS with this rotor) is a few percent of a 0.2 µm probe noise
+DEFAULT_FORCE_NOISE = 1e-3
+#: default random walk of each parameter per √s, as a fraction of its prior std (slow: over 0.1 s the
+#: unbalance may wander by 3e-6 of its prior std; the memory this leaves the filter is several seconds)
+DEFAULT_PARAMETER_DRIFT = 1e-5
+#: Merwe α for unbalance-only filters (α = 1: no negative weight) and with the contact stiffness (the
+#: sigma points of ln K_s must stay within about one prior std of the mean: the contact law is strongly
+#: nonlinear in K_s over a decade)
+ALPHA_UNBALANCE = 1.0
+ALPHA_CONTACT = 0.15
+
+
+class NotIdentifiableWarning(AmbValidateWarning):
+    """A parameter asked for is not identifiable from these data with this model: no value is given."""
+
+
+class InconsistentFilterWarning(AmbValidateWarning):
+    """The innovations are outside their χ² band: the intervals are too narrow (or too wide)."""
+
+
+def identify(measured, params: Params | str | Path | None = None, *, estimate=("unbalance",), blocks: bool = True,
+             options=None, window=None, noise=None, method: str = "auto", start: str = "steady",
+             unbalance_prior_std: float | None = None, log_stiffness_prior: tuple | None = None,
+             offset_std: float = DEFAULT_OFFSET_STD, parameter_drift: float = DEFAULT_PARAMETER_DRIFT,
+             force_noise: float = DEFAULT_FORCE_NOISE, alpha: float | None = None, beta: float = 2.0,
+             kappa: float = 0.0, rtol: float = 1e-6, atol: float = 1e-10, baseline: bool = True,
+             n_threads: int | None = 1, progress: bool | None = None, propagation: str = "kernel") -> Identification:
+    """Identify the unbalance (and the contact stiffness) of a record with a Kalman filter on the model.
+
+    Parameters
+    ----------
+    measured : xarray.Dataset
+        Common data model: ``displacement(time, plane, axis)`` [m]; ``rotor_angle`` [rad] (keyphasor) for
+        the unbalance phase, else ``attrs["speed_rpm"]``.  No other metadata is read.
+    params : Params, parameter file, or None (``data/params/paper.toml``)
+        The filter's model.  Its unbalance and contact stiffness only set the scale of the priors.
+    estimate : "unbalance" and optionally "contact_stiffness" (sequence, or comma-separated string)
+    blocks : the model has the assault blocks (the rig had them fitted)
+    options : dict or ModelOptions, overrides of the model options (e.g. ``{"amb_force_law": "pid"}``)
+    window : (t0, t1) [s], default the whole record
+    noise : measurement noise std [m], scalar or per channel; default the record's high-frequency floor
+    method : "auto" (linear KF where the model is exactly linear, else UKF), "ukf" or "linear"
+    start : "steady" (state from the first revolution) or "model" (the record starts at the model's
+        initial state: bearings switched on at its first sample)
+    unbalance_prior_std : [kg m] per component (default 10 m_r e_r of the parameter file, at least 3× the
+        least-squares magnitude)
+    log_stiffness_prior : (mean, std) of ln K_s (default ln of the file's K_s, ln 10)
+    offset_std : prior std of the probe offsets [m];  parameter_drift : random walk per √s (fraction of
+        prior std);  force_noise : white force on the rotor [N/√Hz]
+    alpha, beta, kappa : Merwe sigma points (α default 1, 0.15 with the contact stiffness)
+    rtol, atol : integration tolerances of the propagation (as ``simulate``)
+    baseline : also compute the least-squares 1X answer
+    n_threads : numba threads for the propagation (1: one core; None: numba's setting)
+    progress : tqdm bar on stderr (default: when stderr is a terminal)
+    propagation : "kernel" (batch kernels) or "python" (scipy on the numpy reference model, per sigma
+        point: the slow baseline of the benchmark)
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    FilterDivergenceError  a sigma point left the model's domain, or the mean NIS exceeded 4× its expected
+        value (the filter lost the state); no estimate is returned
+    InputError, ParameterError  bad record, window, options or settings
+
+    Warns
+    -----
+    NotIdentifiableWarning, UndefinedPhaseWarning (no keyphasor), InconsistentFilterWarning
+    """
+    params = _resolve_params(params, options)
+    estimate = _estimates(estimate)
+    notes: list[str] = []
+    if start not in ("steady", "model"):
+        raise ParameterError(f"start {start!r}: choose steady or model")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AmbValidateWarning)
+        # a steady start is fitted on the first revolution; a known (model) start needs no whole revolution
+        data = filter_data(measured, window, min_revolutions=2.0 if start == "steady" else 0.0)
+    for w in caught:
+        notes.append(str(w.message))
+        warnings.warn(w.message, w.category, stacklevel=2)
+    source = data.source
+    sigma, noise_source = _noise(noise, data)
+    wanted = tuple(estimate)
+    if "contact_stiffness" in estimate and not blocks:
+        estimate = tuple(e for e in estimate if e != "contact_stiffness")
+    model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
+                        channel_index=data.channel_index, rtol=rtol, atol=atol)
+    if method not in ("auto", "ukf", "linear"):
+        raise ParameterError(f"method {method!r}: choose auto, ukf or linear")
+    linear_ok = linear_model_applies(model)
+    if method == "linear" and not linear_ok:
+        raise ParameterError("method='linear' needs a model linear in state and unbalance (stiffness_damping, "
+                             "dynamic_stiffness or pid, no blocks, no contact stiffness)")
+    use_linear = linear_ok if method == "auto" else method == "linear"
+    if propagation not in ("kernel", "python"):
+        raise ParameterError(f"propagation {propagation!r}: choose kernel or python")
+    if propagation == "python":
+        use_linear = False
+
+    ls = None
+    revolutions = data.omega * (data.time[-1] - data.time[0]) / (2 * math.pi)
+    if baseline and revolutions < 2.0:
+        notes.append(f"no least-squares baseline: the window holds {revolutions:.2g} revolutions (it needs 2)")
+    elif baseline:
+        ls = least_squares_unbalance(data, params, sigma, blocks=blocks)
+    u_std = unbalance_prior_std if unbalance_prior_std is not None else default_unbalance_std(params)
+    if unbalance_prior_std is None and ls is not None:
+        u_std = max(u_std, 3.0 * ls.magnitude)
+    if log_stiffness_prior is None:
+        log_stiffness_prior = (math.log(params.blocks.contact_stiffness), DEFAULT_LOG_STIFFNESS_STD)
+    for name, value in (("unbalance_prior_std", u_std), ("offset_std", offset_std)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"{name} must be positive, got {value!r}")
+    for name, value in (("parameter_drift", parameter_drift), ("force_noise", force_noise)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ParameterError(f"{name} must be >= 0, got {value!r}")
+    if alpha is None:
+        alpha = ALPHA_CONTACT if model.i_log_stiffness is not None else ALPHA_UNBALANCE
+    settings = Settings(unbalance_prior_std=float(u_std), log_stiffness_prior=tuple(map(float, log_stiffness_prior)),
+                        offset_std=float(offset_std), parameter_drift=float(parameter_drift),
+                        force_noise=float(force_noise), alpha=float(alpha), beta=float(beta), kappa=float(kappa),
+                        rtol=float(rtol), atol=float(atol), start=start)
+    x0, p0 = prior(model, data, sigma, settings)
+    dt = 1.0 / data.sample_rate
+    qc = _continuous_noise(model, p0, settings)
+    r = np.diag(sigma**2)
+
+    with numba_threads(n_threads):
+        run = _run_linear(model, data, x0, p0, qc, r, dt, progress) if use_linear else \
+            _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation)
+
+    nis = cons.nis_values(run["innov"], run["s"])
+    m = len(data.channels)
+    stat = cons.nis_statistics(nis, m)
+    white = cons.whiteness(cons.whitened(run["innov"], run["s"]))
+    if stat["diverged"]:
+        raise FilterDivergenceError(
+            f"{source}: the filter diverged: mean NIS {stat['mean']:.4g} over the second half of the window is "
+            f"{stat['ratio']:.3g} times its expected {m} (95 % band {stat['band'][0]:.3g}–{stat['band'][1]:.3g}); "
+            "no estimate is returned (check the model options, blocks, speed and noise level)")
+    if not stat["inside"]:
+        msg = (f"mean NIS {stat['mean']:.3g} is outside its 95 % band {stat['band'][0]:.3g}–{stat['band'][1]:.3g} "
+               f"(expected {m}): the filter is inconsistent with the record; intervals are "
+               f"{'too narrow by about ' + format(math.sqrt(stat['ratio']), '.3g') + 'x' if stat['ratio'] > 1 else 'conservative'}")
+        notes.append(msg)
+        warnings.warn(f"{source}: {msg}", InconsistentFilterWarning, stacklevel=2)
+
+    prior_std = np.sqrt(np.diag(p0)[model.parameter_index])
+    estimates = _estimates_from(model, run["mean"][-1], run["cov"][-1], prior_std, data, wanted, blocks, notes,
+                                source)
+    info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
+    return Identification(estimates=estimates, parameter_names=model.parameter_names,
+                          parameter_mean=run["mean"][-1], parameter_cov=run["cov"][-1], time=data.time,
+                          history_mean=run["mean"], history_cov=run["cov"], innovations=run["innov"],
+                          innovation_cov=run["s"], nis=nis, channels=data.channels, consistency=stat,
+                          whiteness=white, baseline=ls, info=info, warnings=notes)
+
+
+# ---------------------------------------------------------------------------------------------------
+
+
+def _resolve_params(params, options) -> Params:
+    from amb_validate.model.params import load_params
+
+    if params is None or isinstance(params, (str, Path)):
+        params = load_params(params)
+    if not isinstance(params, Params):
+        raise ParameterError(f"params must be a Params, a parameter file or None, got {type(params).__name__}")
+    if options:
+        new = options if isinstance(options, ModelOptions) else params.options.replace(**dict(options))
+        params = params.replace(options=new)
+    return params
+
+
+def _estimates(estimate) -> tuple:
+    if isinstance(estimate, str):
+        estimate = [e.strip() for e in estimate.split(",") if e.strip()]
+    return tuple(estimate)
+
+
+def _noise(noise, data):
+    m = len(data.channels)
+    if noise is None:
+        return noise_floor(data.z, data.sample_rate, shaft_hz=data.omega / (2 * math.pi), source=data.source), \
+            "high-frequency floor of the record"
+    sigma = np.broadcast_to(np.asarray(noise, dtype=float), (m,)).astype(float)
+    if not np.all(np.isfinite(sigma) & (sigma > 0)):
+        raise ParameterError(f"noise must be positive [m], got {noise!r}")
+    return sigma, "given"
+
+
+def _continuous_noise(model, p0, settings: Settings) -> np.ndarray:
+    """Process-noise intensity Q_c (per second): parameter random walks and the rotor force noise."""
+    qc = np.zeros((model.n, model.n))
+    for i in model.parameter_index:
+        qc[i, i] = (settings.parameter_drift * math.sqrt(p0[i, i])) ** 2
+    # one-sided amplitude density A [N/√Hz] -> two-sided intensity A²/2 [N² s], on ẋ_o and ẏ_o
+    q_force = 0.5 * settings.force_noise**2 / model.params.rotor.mass**2
+    qc[4, 4] = qc[5, 5] = q_force
+    return qc
+
+
+def _progress_bar(total, progress):
+    from tqdm import tqdm
+
+    disable = None if progress is None else (not progress)
+    return tqdm(total=total, desc="identify", unit="step", file=sys.stderr, disable=disable, leave=False,
+                mininterval=0.5)
+
+
+def _storage(n, p, m):
+    return {"mean": np.zeros((n, p)), "cov": np.zeros((n, p, p)), "innov": np.zeros((n, m)), "s": np.zeros((n, m, m))}
+
+
+def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation):
+    prop = KernelPropagator(model) if propagation == "kernel" else PythonPropagator(model)
+    scale = np.sqrt(np.diag(p0))
+    f = KernelUKF(model.n, model.H, scale, prop, alpha=settings.alpha, beta=settings.beta, kappa=settings.kappa)
+    f.set_state(x0, p0, q)
+    idx = model.parameter_index
+    out = _storage(data.n, idx.size, len(data.channels))
+    tk = data.kernel_time
+    start = _time.perf_counter()
+    with _progress_bar(data.n, progress) as bar:
+        for k in range(data.n):
+            if k == 0:
+                y, s = f.measure(data.z[0], r)
+            else:
+                y, s = f.step(float(tk[k - 1]), float(tk[k]), data.z[k], r)
+            x, pk = f.mean, f.covariance
+            out["mean"][k], out["cov"][k] = x[idx], pk[np.ix_(idx, idx)]
+            out["innov"][k], out["s"][k] = y, s * 1.0
+            if k % 50 == 0:
+                bar.update(min(50, data.n - bar.n))
+        bar.update(data.n - bar.n)
+    out["wall"] = _time.perf_counter() - start
+    out["final_state"] = f.mean
+    out["filter"] = {"name": f"UKF (filterpy UnscentedKalmanFilter, Merwe α={settings.alpha:g} β={settings.beta:g} "
+                             f"κ={settings.kappa:g}, {2 * model.n + 1} sigma points)",
+                     "sigma_points": 2 * model.n + 1, "clipped_eigenvalues": f.sqrt.clipped,
+                     "propagation": propagation}
+    out["timing"] = {"steps": data.n - 1, "propagations": prop.propagations, "kernel_calls": prop.calls,
+                     "integrator_steps": prop.integrator_steps, "wall_time": out["wall"]}
+    return out
+
+
+def _run_linear(model, data, x0, p0, qc, r, dt, progress):
+    kf = LinearKF(model, dt, qc)
+    phi = data.shaft_angle
+    kf.set_state(x0, p0, float(phi[0]))
+    idx = model.parameter_index
+    out = _storage(data.n, idx.size, len(data.channels))
+    start = _time.perf_counter()
+    with _progress_bar(data.n, progress) as bar:
+        for k in range(data.n):
+            y, s = kf.measure(data.z[0], r) if k == 0 else kf.step(data.z[k], r)
+            x, pk = kf.physical(float(phi[k]))
+            out["mean"][k], out["cov"][k] = x[idx], pk[np.ix_(idx, idx)]
+            out["innov"][k], out["s"][k] = y, s
+            if k % 200 == 0:
+                bar.update(min(200, data.n - bar.n))
+        bar.update(data.n - bar.n)
+    out["wall"] = _time.perf_counter() - start
+    out["final_state"] = kf.physical(float(phi[-1]))[0]
+    out["filter"] = {"name": "linear KF (exact discretisation, rotating unbalance phasor)", "sigma_points": 0,
+                     "clipped_eigenvalues": 0, "propagation": "matrix exponential"}
+    out["timing"] = {"steps": data.n - 1, "propagations": 0, "kernel_calls": 0, "integrator_steps": 0,
+                     "wall_time": out["wall"]}
+    return out
+
+
+def _estimates_from(model, mean, cov, prior_std, data, wanted, blocks, notes, source) -> dict:
+    post_std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    ratio = post_std / prior_std
+    mass = model.params.rotor.mass
+    u = mean[:2]
+    cu = cov[:2, :2]
+    mag = float(math.hypot(*u))
+    g_mag = u / max(mag, 1e-300)
+    mag_std = float(math.sqrt(max(g_mag @ cu @ g_mag, 0.0)))
+    u_ok = bool(np.all(ratio[:2] <= IDENTIFIABLE_RATIO))
+    u_prior, u_post = float(prior_std[0]), float(np.max(post_std[:2]))
+    out = {}
+    note = "" if u_ok else (f"posterior std {u_post:.3g} kg m is more than {IDENTIFIABLE_RATIO:g} of the prior "
+                            f"{u_prior:.3g} kg m")
+    if u_ok:
+        lo, hi = max(mag - Z95 * mag_std, 0.0), mag + Z95 * mag_std
+        out["unbalance"] = Estimate("unbalance", "kg m", mag, mag_std, (lo, hi), True, u_prior, u_post)
+        out["unbalance_eccentricity"] = Estimate("unbalance_eccentricity", "m", mag / mass, mag_std / mass,
+                                                 (lo / mass, hi / mass), True, u_prior / mass, u_post / mass)
+    else:
+        for name, unit, k in (("unbalance", "kg m", 1.0), ("unbalance_eccentricity", "m", 1.0 / mass)):
+            out[name] = Estimate(name, unit, None, None, None, False, u_prior * k, u_post * k, note)
+        notes.append(f"unbalance not identifiable: {note}")
+        warnings.warn(f"{source}: unbalance not identifiable: {note}", NotIdentifiableWarning, stacklevel=3)
+    # phase: defined with a keyphasor and an unbalance clearly away from zero
+    g_ph = np.array([-u[1], u[0]]) / max(mag**2, 1e-300)
+    ph_std = float(math.sqrt(max(g_ph @ cu @ g_ph, 0.0)))
+    if not data.phase_known:
+        out["unbalance_phase"] = Estimate("unbalance_phase", "rad", None, None, None, False, math.nan, ph_std,
+                                          "undefined: the record has no keyphasor (no rotor_angle)")
+    elif not u_ok or mag < 3.0 * mag_std:
+        out["unbalance_phase"] = Estimate("unbalance_phase", "rad", None, None, None, False, math.nan, ph_std,
+                                          "undefined: the unbalance is not resolved from zero")
+    else:
+        beta = float(math.atan2(u[1], u[0]))
+        out["unbalance_phase"] = Estimate("unbalance_phase", "rad", beta, ph_std,
+                                          (beta - Z95 * ph_std, beta + Z95 * ph_std), True, math.nan, ph_std)
+    if "contact_stiffness" in wanted:
+        out["contact_stiffness"] = _stiffness_estimate(model, mean, post_std, prior_std, ratio, blocks, notes, source)
+    return out
+
+
+def _stiffness_estimate(model, mean, post_std, prior_std, ratio, blocks, notes, source) -> Estimate:
+    if model.i_log_stiffness is None:
+        note = "the model has no blocks (blocks=False): there is no contact whose stiffness the data could show"
+        e = Estimate("contact_stiffness", "N/m^(10/9)", None, None, None, False, math.nan, math.nan, note)
+    else:
+        j = list(model.parameter_index).index(model.i_log_stiffness)
+        lnk, s, s0 = float(mean[j]), float(post_std[j]), float(prior_std[j])
+        if ratio[j] <= IDENTIFIABLE_RATIO:
+            return Estimate("contact_stiffness", "N/m^(10/9)", math.exp(lnk), s,
+                            (math.exp(lnk - Z95 * s), math.exp(lnk + Z95 * s)), True, s0, s)
+        note = (f"posterior std of ln K_s {s:.3g} is {ratio[j]:.2f} of the prior {s0:.3g} (identified needs "
+                f"<= {IDENTIFIABLE_RATIO:g}): the record carries too little information on it")
+        e = Estimate("contact_stiffness", "N/m^(10/9)", None, None, None, False, s0, s, note)
+    notes.append(f"contact stiffness not identifiable: {e.note}")
+    warnings.warn(f"{source}: contact stiffness not identifiable: {e.note}", NotIdentifiableWarning, stacklevel=3)
+    return e
+
+
+def _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params) -> dict:
+    return {
+        "source": data.source,
+        "filter_name": run["filter"]["name"],
+        "filter": run["filter"],
+        "method": "linear" if use_linear else "ukf",
+        "timing": run["timing"],
+        "amb_force_law": params.options.amb_force_law,
+        "options": {k: getattr(params.options, k) for k in params.options.__dataclass_fields__},
+        "params_file": params.source_file,
+        "blocks": bool(model.blocks),
+        "estimated": list(model.estimate),
+        "rotor_mass": params.rotor.mass,
+        "sample_rate": data.sample_rate,
+        "speed_rpm": data.omega * 30.0 / math.pi,
+        "phase_known": data.phase_known,
+        "phase_residual_rad": data.phase_residual,
+        "t_offset_s": data.t_offset,
+        "window_s": [float(data.time[0]), float(data.time[-1])],
+        "channels": list(data.channels),
+        "noise_m": [float(s) for s in sigma],
+        "noise_source": noise_source,
+        "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "state_names": model.state_names(),
+        "final_state": [float(v) for v in run["final_state"]],
+    }
+
+
+def identified_params(measured, params: Params, **kwargs) -> tuple[Params, Identification]:
+    """``params`` with the unbalance (and, if identified, the contact stiffness) that :func:`identify`
+    finds in ``measured``; keyword arguments go to :func:`identify`.  What ``compare --sim --identified``
+    simulates with.
+
+    Returns
+    -------
+    (Params, Identification)
+    """
+    ident = identify(measured, params, **kwargs)
+    return params.with_identified(ident), ident

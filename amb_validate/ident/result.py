@@ -1,0 +1,361 @@
+""":class:`Identification`: what :func:`amb_validate.ident.identify` returns."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: two-sided 95 % normal quantile
+Z95 = 1.959963984540054
+SCHEMA = "amb_validate.identification/1"
+
+
+@dataclass
+class Estimate:
+    """One identified quantity.
+
+    Attributes
+    ----------
+    name : str;  unit : SI unit string
+    value : the estimate (None when not identifiable or undefined)
+    std : its standard deviation (for the contact stiffness: of ln K_s) [unit, or - for ln K]
+    interval : 95 % interval (low, high) [unit] (None when value is None)
+    identifiable : the data carry enough information (see ``Identification`` docs)
+    prior_std, posterior_std : of the filter's parameter behind it (u components [kg m], ln K_s [-])
+    note : why there is no value, or a caveat
+    """
+
+    name: str
+    unit: str
+    value: float | None
+    std: float | None
+    interval: tuple | None
+    identifiable: bool
+    prior_std: float
+    posterior_std: float
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "unit": self.unit, "value": self.value, "std": self.std,
+                "interval_95": list(self.interval) if self.interval else None, "identifiable": self.identifiable,
+                "prior_std": self.prior_std, "posterior_std": self.posterior_std, "note": self.note}
+
+
+@dataclass
+class Identification:
+    """Result of a Kalman identification of unbalance (and contact stiffness) from one record.
+
+    Attributes
+    ----------
+    estimates : dict name -> :class:`Estimate`: ``unbalance`` (m_r e_r [kg m]), ``unbalance_eccentricity``
+        (e_r [m]), ``unbalance_phase`` (β [rad], from the keyphasor mark in the direction of rotation),
+        ``contact_stiffness`` (K_s [N/m^(10/9)], when asked for)
+    parameter_names : names of the filter parameters (``unbalance_cos``, ``unbalance_sin``,
+        ``log_contact_stiffness``);  parameter_mean (p,), parameter_cov (p, p) : final, physical units
+    time : (n,) sample times [s];  history_mean (n, p), history_cov (n, p, p) : the parameters after
+        each update
+    innovations : (n, m) [m];  innovation_cov : (n, m, m) [m²];  nis : (n,);  channels : measured channels
+    consistency : NIS statistics (:func:`~amb_validate.ident.consistency.nis_statistics`)
+    whiteness : autocorrelation test (:func:`~amb_validate.ident.consistency.whiteness`)
+    baseline : :class:`~amb_validate.ident.baseline.LeastSquaresUnbalance` or None
+    info : filter, model, noise, timing and settings;  warnings : list of messages (also warned)
+
+    Identifiability rule: a parameter is identified when its posterior standard deviation is at most
+    half its prior one, i.e. the data carry at least three times the prior's information
+    ((σ₀/σ)² − 1 ≥ 3).  Below that, at least a quarter of what the filter "knows" is the assumption it
+    started from, and the number would restate the prior: the tool then reports no value.
+    """
+
+    estimates: dict
+    parameter_names: list
+    parameter_mean: np.ndarray
+    parameter_cov: np.ndarray
+    time: np.ndarray
+    history_mean: np.ndarray
+    history_cov: np.ndarray
+    innovations: np.ndarray
+    innovation_cov: np.ndarray
+    nis: np.ndarray
+    channels: tuple
+    consistency: dict
+    whiteness: dict
+    baseline: object | None
+    info: dict
+    warnings: list = field(default_factory=list)
+
+    # ---- convenience --------------------------------------------------------------------------
+
+    def value(self, name: str):
+        """The estimate ``name`` (None if not identifiable)."""
+        return self.estimates[name].value
+
+    @property
+    def identified(self) -> dict:
+        """{name: True/False} for every estimate."""
+        return {k: e.identifiable for k, e in self.estimates.items()}
+
+    def parameter_changes(self) -> dict:
+        """The identified values as ``Params.replace`` keyword arguments (identified ones only).
+
+        Raises
+        ------
+        ParameterError  the unbalance phase is undefined (no keyphasor) or the unbalance not identified
+        """
+        from amb_validate.errors import ParameterError
+
+        e = self.estimates
+        if not e["unbalance_eccentricity"].identifiable:
+            raise ParameterError(f"{self.info.get('source')}: the unbalance was not identified; nothing to simulate with")
+        if e["unbalance_phase"].value is None:
+            raise ParameterError(f"{self.info.get('source')}: the unbalance phase is undefined (no keyphasor): "
+                                 "a simulation needs it")
+        out = {"rotor__unbalance_eccentricity": float(e["unbalance_eccentricity"].value),
+               "rotor__unbalance_phase": float(e["unbalance_phase"].value)}
+        k = e.get("contact_stiffness")
+        if k is not None and k.identifiable:
+            out["blocks__contact_stiffness"] = float(k.value)
+        return out
+
+    def distance_to_baseline(self) -> dict | None:
+        """How far the Kalman and least-squares unbalances are apart: relative magnitude difference
+        (Kalman/LS − 1), phase difference [rad], and |u_KF − u_LS| / |u_KF| (vector distance)."""
+        if self.baseline is None:
+            return None
+        u_kf = self.parameter_mean[:2]
+        u_ls = self.baseline.u
+        mag_kf, mag_ls = float(np.hypot(*u_kf)), float(np.hypot(*u_ls))
+        dphi = math.atan2(u_kf[1], u_kf[0]) - math.atan2(u_ls[1], u_ls[0])
+        dphi = (dphi + math.pi) % (2 * math.pi) - math.pi
+        return {"magnitude_ratio_minus_1": mag_kf / mag_ls - 1.0 if mag_ls > 0 else float("nan"),
+                "phase_difference_rad": dphi if self.info.get("phase_known", True) else float("nan"),
+                "vector_distance_relative": float(np.hypot(*(u_kf - u_ls)) / mag_kf) if mag_kf > 0 else float("nan")}
+
+    # ---- text ---------------------------------------------------------------------------------
+
+    def __repr__(self) -> str:
+        e = self.estimates
+        parts = []
+        ecc = e["unbalance_eccentricity"]
+        if ecc.value is not None:
+            parts.append(f"e_r={ecc.value * 1e6:.4g}±{ecc.std * 1e6:.2g} µm")
+        ph = e["unbalance_phase"]
+        parts.append(f"β={math.degrees(ph.value):.4g}±{math.degrees(ph.std):.2g}°" if ph.value is not None else "β=undefined")
+        if "contact_stiffness" in e:
+            k = e["contact_stiffness"]
+            parts.append(f"K_s={k.value:.3g}" if k.value is not None else "K_s=not identifiable")
+        c = self.consistency
+        parts.append(f"NIS={c['mean']:.3g}/{c['expected']:g}")
+        return f"<Identification {self.info.get('filter_name', '')}: {', '.join(parts)}>"
+
+    def summary(self) -> str:
+        """A few lines of text: estimates ± std and 95 % intervals, the least-squares answer beside the
+        Kalman one, consistency and warnings (µm, degrees at the display edge)."""
+        info = self.info
+        lines = [f"Identification of {info.get('source')}",
+                 f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
+                 f"{info.get('sample_rate'):g} Hz, {info.get('speed_rpm'):.6g} r/min, channels {', '.join(self.channels)}",
+                 f"  model: {info.get('amb_force_law')}, blocks {'yes' if info.get('blocks') else 'no'}; "
+                 f"filter: {info.get('filter_name')}; noise {_fmt_um(info.get('noise_m'))} µm RMS ({info.get('noise_source')})"]
+        for name in ("unbalance_eccentricity", "unbalance_phase", "contact_stiffness"):
+            if name in self.estimates:
+                lines.append("  " + _estimate_line(self.estimates[name]))
+        e = self.estimates["unbalance"]
+        if e.value is not None:
+            lines.append(f"  {'m_r e_r':<20s}{e.value:.5g} kg m ± {e.std:.2g}")
+        if self.baseline is not None:
+            b = self.baseline
+            d = self.distance_to_baseline()
+            ph = f"{math.degrees(b.phase):.4g}° ± {math.degrees(b.phase_std):.2g}" if b.phase_known else "undefined"
+            lines.append(f"  least squares (1X, {b.method} influence coefficients): e_r {b.eccentricity * 1e6:.5g} µm "
+                         f"± {b.magnitude_std / b.mass * 1e6:.2g}, β {ph}")
+            dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
+            lines.append(f"  Kalman vs least squares: magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
+                         f"vector distance {100 * d['vector_distance_relative']:.3g} % of |u|")
+        c, w = self.consistency, self.whiteness
+        lines.append(f"  consistency: mean NIS {c['mean']:.3g} over the second half (expected {c['expected']:g}, 95 % band "
+                     f"{c['band'][0]:.3g}–{c['band'][1]:.3g}: {'inside' if c['inside'] else 'OUTSIDE'}); "
+                     f"whiteness: Ljung–Box p = {w['p_value']:.3g} ({'white' if w['white'] else 'NOT white'})")
+        t = info.get("timing", {})
+        if t:
+            lines.append(f"  {t.get('steps')} filter steps, {t.get('propagations')} sigma-point propagations in "
+                         f"{t.get('wall_time'):.3g} s")
+        for msg in self.warnings:
+            lines.append(f"  warning: {msg}")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        rows = []
+        for e in self.estimates.values():
+            val, std, ci = _display(e)
+            rows.append(f"<tr><td>{html.escape(e.name)}</td><td>{val}</td><td>{std}</td><td>{ci}</td>"
+                        f"<td>{'yes' if e.identifiable else 'no'}</td><td>{html.escape(e.note)}</td></tr>")
+        c = self.consistency
+        warn = "".join(f"<li>{html.escape(w)}</li>" for w in self.warnings)
+        return (f"<div><b>Identification</b> of {html.escape(str(self.info.get('source')))} "
+                f"({html.escape(str(self.info.get('filter_name')))})"
+                "<table><tr><th>quantity</th><th>estimate</th><th>std</th><th>95 % interval</th><th>identified</th>"
+                f"<th>note</th></tr>{''.join(rows)}</table>"
+                f"<p>mean NIS {c['mean']:.3g} (expected {c['expected']:g}, band {c['band'][0]:.3g}–{c['band'][1]:.3g}); "
+                f"Ljung–Box p = {self.whiteness['p_value']:.3g}</p>"
+                + (f"<ul>{warn}</ul>" if warn else "") + "</div>")
+
+    # ---- data ---------------------------------------------------------------------------------
+
+    def parameter_history(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, std) over time of a derived quantity: ``unbalance_eccentricity`` [m], ``unbalance_phase``
+        [rad, unwrapped], ``unbalance`` [kg m], or a filter parameter name."""
+        m, c = self.history_mean, self.history_cov
+        mass = self.info["rotor_mass"]
+        if name in self.parameter_names:
+            i = self.parameter_names.index(name)
+            return m[:, i], np.sqrt(np.maximum(c[:, i, i], 0.0))
+        u, cu = m[:, :2], c[:, :2, :2]
+        r = np.hypot(u[:, 0], u[:, 1])
+        r_safe = np.maximum(r, 1e-150)
+        if name in ("unbalance", "unbalance_eccentricity"):
+            g = u / r_safe[:, None]
+            std = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", g, cu, g), 0.0))
+            return (r, std) if name == "unbalance" else (r / mass, std / mass)
+        if name == "unbalance_phase":
+            g = np.column_stack([-u[:, 1], u[:, 0]]) / (r_safe**2)[:, None]
+            std = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", g, cu, g), 0.0))
+            return np.unwrap(np.arctan2(u[:, 1], u[:, 0])), std
+        if name == "contact_stiffness":
+            i = self.parameter_names.index("log_contact_stiffness")
+            return np.exp(m[:, i]), np.sqrt(np.maximum(c[:, i, i], 0.0))
+        raise KeyError(name)
+
+    def to_dict(self) -> dict:
+        """Everything but the time histories, JSON-ready (NaN as None)."""
+        w = dict(self.whiteness)
+        w.pop("autocorrelation", None)
+        return _json_safe({
+            "schema": SCHEMA,
+            "estimates": {k: e.to_dict() for k, e in self.estimates.items()},
+            "parameters": {"names": list(self.parameter_names), "mean": self.parameter_mean.tolist(),
+                           "covariance": self.parameter_cov.tolist()},
+            "least_squares": self.baseline.to_dict() if self.baseline is not None else None,
+            "kalman_vs_least_squares": self.distance_to_baseline(),
+            "consistency": self.consistency,
+            "whiteness": w,
+            "info": self.info,
+            "warnings": list(self.warnings),
+        })
+
+    def to_json(self, indent=1) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def to_dataset(self):
+        """Time histories (estimates ± std, innovations, NIS) as an xarray Dataset; the final estimates,
+        consistency and settings as JSON attrs."""
+        import xarray as xr
+
+        data = {}
+        names = ["unbalance_eccentricity", "unbalance_phase"] + list(self.parameter_names)
+        units = {"unbalance_eccentricity": "m", "unbalance_phase": "rad", "unbalance_cos": "kg m",
+                 "unbalance_sin": "kg m", "log_contact_stiffness": "ln(N/m^(10/9))"}
+        for name in names:
+            mean, std = self.parameter_history(name)
+            data[name] = ("time", mean, {"units": units[name], "long_name": f"{name} after each update"})
+            data[f"{name}_std"] = ("time", std, {"units": units[name]})
+        data["innovation"] = (("time", "channel"), self.innovations, {"units": "m"})
+        data["innovation_std"] = (("time", "channel"), np.sqrt(np.einsum("nii->ni", self.innovation_cov)),
+                                  {"units": "m", "long_name": "sqrt of the innovation covariance diagonal"})
+        data["nis"] = ("time", self.nis, {"long_name": "normalised innovation squared", "expected": len(self.channels)})
+        if "autocorrelation" in self.whiteness:
+            data["innovation_autocorrelation"] = (("lag", "channel"), self.whiteness["autocorrelation"])
+        ds = xr.Dataset(data, coords={"time": ("time", self.time, {"units": "s"}), "channel": list(self.channels),
+                                      "lag": np.arange(1, self.whiteness.get("max_lag", 0) + 1)})
+        doc = self.to_dict()
+        ds.attrs.update({"kind": "identification", "schema": SCHEMA, "source_file": str(self.info.get("source")),
+                         "estimates": json.dumps(doc["estimates"]), "least_squares": json.dumps(doc["least_squares"]),
+                         "consistency": json.dumps(doc["consistency"]), "whiteness": json.dumps(doc["whiteness"]),
+                         "info": json.dumps(doc["info"]), "warnings": json.dumps(doc["warnings"])})
+        return ds
+
+    def save(self, path) -> Path:
+        """Write :meth:`to_dataset` as netCDF, atomically (temporary file in the target folder, then rename)."""
+        from amb_validate._atomic import write_netcdf_atomic
+
+        return write_netcdf_atomic(self.to_dataset(), path)
+
+    def export(self, directory, *, protected=()) -> dict:
+        """Write ``identification.json``, ``identification.nc`` and ``identification.png`` into
+        ``directory`` (created if missing), each atomically; returns {name: path}."""
+        from amb_validate._atomic import atomic_output, write_netcdf_atomic
+        from amb_validate.errors import InputError
+
+        out = Path(directory)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"{out}: exists and is not a directory")
+        out.mkdir(parents=True, exist_ok=True)
+        written = {}
+        with atomic_output(out / "identification.json", protected=protected) as tmp:
+            tmp.write_text(self.to_json() + "\n", encoding="utf-8")
+        written["json"] = out / "identification.json"
+        written["nc"] = write_netcdf_atomic(self.to_dataset(), out / "identification.nc")
+        fig = self.plot()
+        with atomic_output(out / "identification.png", protected=protected) as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        written["png"] = out / "identification.png"
+        return written
+
+    def plot(self, **kwargs):
+        """Estimates ± 95 % interval over time (with the least-squares answer), innovations and NIS;
+        see :func:`amb_validate.plot.ident.plot_identification`."""
+        from amb_validate.plot.ident import plot_identification
+
+        return plot_identification(self, **kwargs)
+
+
+def _fmt_um(values) -> str:
+    if values is None:
+        return "?"
+    v = np.atleast_1d(np.asarray(values, dtype=float)) * 1e6
+    return f"{v[0]:.3g}" if np.allclose(v, v[0], rtol=0.05) else "/".join(f"{x:.3g}" for x in v)
+
+
+def _display(e: Estimate):
+    if e.value is None:
+        return "—", "—", "—"
+    if e.name == "unbalance_eccentricity":
+        return f"{e.value * 1e6:.5g} µm", f"{e.std * 1e6:.2g} µm", f"{e.interval[0] * 1e6:.5g} – {e.interval[1] * 1e6:.5g} µm"
+    if e.name == "unbalance_phase":
+        return (f"{math.degrees(e.value):.4g}°", f"{math.degrees(e.std):.2g}°",
+                f"{math.degrees(e.interval[0]):.4g} – {math.degrees(e.interval[1]):.4g}°")
+    if e.name == "contact_stiffness":
+        return f"{e.value:.3g} {e.unit}", f"{e.std:.2g} (ln)", f"{e.interval[0]:.3g} – {e.interval[1]:.3g}"
+    return f"{e.value:.5g} {e.unit}", f"{e.std:.2g}", f"{e.interval[0]:.5g} – {e.interval[1]:.5g}"
+
+
+def _estimate_line(e: Estimate) -> str:
+    label = {"unbalance_eccentricity": "unbalance e_r", "unbalance_phase": "unbalance phase β",
+             "contact_stiffness": "contact stiffness"}.get(e.name, e.name)
+    if e.value is None:
+        return f"{label:<20s}{'not identifiable' if not e.identifiable else 'undefined'}: {e.note}"
+    val, std, ci = _display(e)
+    return f"{label:<20s}{val} ± {std}  (95 %: {ci})" + (f"  [{e.note}]" if e.note else "")
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    return obj

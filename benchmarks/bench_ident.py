@@ -1,0 +1,117 @@
+"""Benchmark of ``identify``: 0.1 s of 4-channel data at 20 kS/s (2 000 filter steps).
+
+Run:  python benchmarks/bench_ident.py          (all cases; --quick leaves out the slow ones)
+
+Measured in one run, side by side, on emulated recordings (12 000 r/min, unbalance 1.4x at 40°):
+1. unbalance alone, unscented filter on the time-domain PID model with the nonlinear magnet (no blocks,
+   45 sigma points), one thread (one core);  and the exact linear KF (pid law) for reference;
+2. unbalance alone with the 8 pinned blocks in the model (109 sigma points, stiff contacts), one thread;
+3. unbalance plus contact stiffness where it is observable (blocks released at the hole centres at the
+   start, 1 MS/s, the first 2 ms: also 2 000 filter steps; tight tolerances), numba's threads;
+4. the same unbalance filter as 1. with a pure-Python propagation (each sigma point integrated by scipy's
+   RK45 on the numpy reference model, as filterpy's per-sigma-point ``fx`` would), on a short window,
+   against the kernel propagation on the same window: the speed-up is the ratio of the two, same run.
+
+Reported: wall time, filter steps per second, sigma-point propagations per second (one propagation =
+one sigma point advanced by one sample interval).  Kernels are warmed up (compiled/cached) first.
+Goals (issue 8): 1. under 10 s on one core; 3. under 60 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from amb_validate import rig
+from amb_validate.calibration import load_rig, to_displacement
+from amb_validate.ident import identify
+from amb_validate.model.params import load_params
+
+
+def truth():
+    p = load_params()
+    return p.replace(rotor__unbalance_eccentricity=1.4 * p.rotor.unbalance_eccentricity,
+                     rotor__unbalance_phase=math.radians(40.0))
+
+
+def record(blocks=False, seed=0):
+    path = Path(tempfile.mkdtemp()) / "rig.toml"
+    rig.write_rig_file(path)
+    raw = rig.emulate(truth(), t_end=0.1, blocks=blocks, seed=seed, settle=0.3)
+    return to_displacement(raw, load_rig(path), warn=False)
+
+
+def line(label, r, wall=None):
+    t = r.info["timing"]
+    wall = t["wall_time"] if wall is None else wall
+    steps, props = t["steps"], t["propagations"]
+    e = r.estimates["unbalance_eccentricity"]
+    extra = ""
+    if "contact_stiffness" in r.estimates:
+        k = r.estimates["contact_stiffness"]
+        extra = f"; K_s {k.value:.3g}" if k.value else "; K_s not identifiable"
+    return (f"| {label} | {r.info['filter'].get('sigma_points', 0)} | {steps} | {wall:.2f} | {steps / wall:,.0f} | "
+            f"{props / wall:,.0f} | {e.value * 1e6:.4f} ± {e.std * 1e6:.2g} µm{extra} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="only cases 1 and 4")
+    ap.add_argument("--python-window", type=float, default=0.0101, help="window of case 4 [s]")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    nl = load_params(options={"amb_force_law": "pid_nonlinear"})
+    ds = record()
+    identify(ds, nl, blocks=False, window=(0.0, 0.0101), baseline=False)  # warm-up: load the kernels
+    print("| case | sigma points | filter steps | wall [s] | steps/s | propagations/s | e_r |")
+    print("|---|---|---|---|---|---|---|")
+    r = identify(ds, nl, blocks=False, baseline=False, n_threads=1)
+    print(line("1. unbalance, UKF, pid_nonlinear, no blocks, 1 thread", r), flush=True)
+    r_lin = identify(ds, load_params(options={"amb_force_law": "pid"}), blocks=False, baseline=False)
+    print(line("1'. unbalance, exact linear KF (pid law), no blocks", r_lin), flush=True)
+    if not args.quick:
+        dsb = record(blocks=True)
+        identify(dsb, nl, blocks=True, window=(0.0, 0.0101), baseline=False, n_threads=1)
+        r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1)
+        print(line("2. unbalance, UKF, pid_nonlinear, 8 pinned blocks, 1 thread", r), flush=True)
+        r = observable_case()
+        print(line("3. unbalance + K_s, blocks released at start, 1 MS/s, 2 ms, numba threads", r), flush=True)
+
+    w = (0.0, args.python_window)
+    kernel_walls = []
+    for _ in range(3):
+        rk = identify(ds, nl, blocks=False, window=w, baseline=False, n_threads=1)
+        kernel_walls.append(rk.info["timing"]["wall_time"])
+    wk = statistics.median(kernel_walls)
+    rp = identify(ds, nl, blocks=False, window=w, baseline=False, propagation="python")
+    wp = rp.info["timing"]["wall_time"]
+    print(line(f"4a. same filter as 1, kernels, {w[1] * 1e3:g} ms window (median of 3)", rk, wk))
+    print(line(f"4b. same filter as 1, pure-Python propagation, {w[1] * 1e3:g} ms window", rp, wp))
+    dmean = float(np.max(np.abs(rp.parameter_mean - rk.parameter_mean) / np.sqrt(np.diag(rk.parameter_cov))))
+    print(f"\nspeed-up of the batch kernels over the pure-Python propagation of the same filter: {wp / wk:.0f}x "
+          f"(same window, same run; the two estimates differ by {dmean:.2g} posterior std)")
+    return 0
+
+
+def observable_case():
+    sys.path.insert(0, str(Path(__file__).parent))
+    from study_contact_stiffness import CENTRED, _calibrated
+
+    p = load_params(options={"amb_force_law": "pid_nonlinear", **CENTRED})
+    pk = p.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
+    raw = rig.emulate(pk, t_end=0.002, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
+    ds = _calibrated(raw, 1e6, 0.0, p.speed)
+    return identify(ds, p, estimate="unbalance,contact_stiffness", blocks=True, start="model", rtol=1e-10,
+                    atol=1e-14, n_threads=None, baseline=False)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Observability of the contact stiffness K_s from shaft displacement, with the model.
+
+    python benchmarks/study_contact_stiffness.py            # every table of docs/identification.md
+    python benchmarks/study_contact_stiffness.py --quick    # the sensitivity tables only
+
+Candidates (the issue's): the default reading (blocks pinned to the walls of turning holes), a high
+sample rate, the start-up transient (bearings switched on at t = 0; blocks pinned, or released at rest
+from the hole centres), and rattling blocks (holes fixed, gravity on the blocks).  For each:
+
+1. the local information (:func:`amb_validate.ident.observability.stiffness_sensitivity`): RMS of
+   ∂z/∂ln K_s, whether it is a derivative at all (two steps ε, two tight tolerances), the Cramér–Rao std
+   of ln K_s with 0.2 µm probe noise (unbalance and probe offsets as nuisance) and the posterior/prior
+   std ratio for a one-decade prior; observable when that ratio is <= 0.5;
+2. for rattling blocks, whose trajectories are chaotic, the ensemble test
+   (:func:`amb_validate.ident.observability.stiffness_ensemble`): do the response statistics change with
+   K_s (×1/4, ×1, ×4) beyond the spread over random initial block placements and beyond the noise?
+3. the unscented filter itself on an emulated recording of the one case that step 1 finds observable, and
+   on the default case: posterior std of ln K_s against its prior.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+
+import numba
+
+from amb_validate.ident.observability import stiffness_ensemble, stiffness_sensitivity
+
+PINNED = {}
+CENTRED = {"initial_blocks": "centred"}
+RATTLING = {"holes_rotate": False}
+
+CASES = [
+    ("default (pinned), steady state", PINNED, 20_000.0, 0.5, 0.1),
+    ("default (pinned), steady state", PINNED, 1e6, 0.5, 0.02),
+    ("default (pinned), start-up", PINNED, 20_000.0, 0.0, 0.1),
+    ("default (pinned), start-up", PINNED, 1e6, 0.0, 0.02),
+    ("blocks released at the hole centres, start-up", CENTRED, 20_000.0, 0.0, 0.1),
+    ("blocks released at the hole centres, start-up", CENTRED, 1e6, 0.0, 0.005),
+    ("rattling (holes fixed, gravity), steady", RATTLING, 20_000.0, 0.3, 0.1),
+    ("rattling (holes fixed, gravity), steady", RATTLING, 1e6, 0.3, 0.02),
+    ("rattling (holes fixed, gravity), start-up", RATTLING, 20_000.0, 0.0, 0.1),
+]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="sensitivity tables only")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args(argv)
+    numba.set_num_threads(args.threads)
+    warnings.simplefilter("ignore")
+    print("1. Local information on ln K_s (noise 0.2 um, prior std ln 10, eps 0.1 / 0.01, tolerances "
+          "rtol 1e-8/atol 1e-12 and rtol 1e-10/atol 1e-14)\n")
+    for label, opts, fs, t0, dur in CASES:
+        t = time.perf_counter()
+        r = stiffness_sensitivity(options=opts, sample_rate=fs, t_start=t0, duration=dur,
+                                  label=f"{label}, {fs:g} S/s, {t0:g}-{t0 + dur:g} s")
+        print(r.table())
+        print(f"  ({time.perf_counter() - t:.1f} s)\n", flush=True)
+    if args.quick:
+        return 0
+    print("2. Rattling blocks: response statistics over 8 random initial block placements per K_s\n")
+    for fs, dur in ((20_000.0, 0.1), (1e6, 0.02)):
+        e = stiffness_ensemble(options=RATTLING, sample_rate=fs, duration=dur)
+        print(e.table() + "\n", flush=True)
+    print("3. The unscented filter on emulated recordings (posterior vs prior std of ln K_s)\n")
+    ukf_cases()
+    return 0
+
+
+def _calibrated(raw, fs, settle, omega):
+    """The emulated record through the rig file; a record shorter than two revolutions has no keyphasor
+    events to reference, so the shaft angle of the simulation (ω t, 0 at the mark) is given instead."""
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
+    from amb_validate.calibration import load_rig, to_displacement
+    from amb_validate.rig import rig_file_text
+
+    text = rig_file_text()
+    if raw.sizes["time"] / fs < 2 * 2 * math.pi / omega:
+        head, _sep, tail = text.partition("[keyphasor]")
+        text = head + tail[tail.index("[[probe]]"):]
+    path = Path(tempfile.mkdtemp()) / "rig.toml"
+    path.write_text(text)
+    ds = to_displacement(raw, load_rig(path), warn=False)
+    if "rotor_angle" not in ds:
+        ds["rotor_angle"] = ("time", omega * (settle + np.asarray(ds["time"].values)), {"units": "rad"})
+    return ds
+
+
+def ukf_cases():
+    from amb_validate import rig
+    from amb_validate.ident import identify
+    from amb_validate.model.params import load_params
+
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    for label, opts, fs, settle, t_end, start, tol in (
+            ("default (pinned), steady, 20 kS/s, 0.02 s", PINNED, 20_000.0, 0.5, 0.02, "steady", (1e-6, 1e-10)),
+            ("released at the hole centres, start-up, 1 MS/s, 2 ms", CENTRED, 1e6, 0.0, 0.002, "model", (1e-10, 1e-14))):
+        pk = p.replace(options=p.options.replace(**opts), blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
+        raw = rig.emulate(pk, t_end=t_end, sample_rate=fs, settle=settle, seed=11, options=dict(opts))
+        ds = _calibrated(raw, fs, settle, p.speed)
+        t = time.perf_counter()
+        r = identify(ds, p.replace(options=p.options.replace(**opts)), estimate="unbalance,contact_stiffness",
+                     blocks=True, start=start, rtol=tol[0], atol=tol[1], n_threads=None)
+        k = r.estimates["contact_stiffness"]
+        print(f"{label}: truth K_s = {pk.blocks.contact_stiffness:.3g}; prior ln-std {k.prior_std:.3g}, posterior "
+              f"{k.posterior_std:.3g} (ratio {k.posterior_std / k.prior_std:.3g}); "
+              f"{'K_s = %.3g (95 %%: %.3g - %.3g)' % (k.value, *k.interval) if k.value else 'not identifiable'}; "
+              f"NIS {r.consistency['mean']:.3g}; {time.perf_counter() - t:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

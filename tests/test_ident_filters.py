@@ -1,0 +1,66 @@
+"""The filters: the unscented filter on the batch kernels against the exact linear Kalman filter (two
+implementations agreeing), one kernel call per step for all sigma points, the pure-Python propagation
+against the kernels, and the covariance square root."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from amb_validate.ident import identify
+from amb_validate.ident.filters import EquilibratedSqrt
+from amb_validate.model.params import load_params
+from ident_records import recording
+
+
+@pytest.fixture(scope="module")
+def pid_record():
+    return recording(seed=3, law="pid")
+
+
+def test_ukf_on_the_kernels_agrees_with_the_exact_linear_filter(pid_record):
+    """Linear model (time-domain PID, no blocks): the unscented transform of a linear map is exact, so
+    the UKF (sigma points through DOPRI5 kernels at rtol 1e-9) must reproduce the exactly discretised KF."""
+    p = load_params(options={"amb_force_law": "pid"})
+    lin = identify(pid_record, p, blocks=False, method="linear", baseline=False)
+    ukf = identify(pid_record, p, blocks=False, method="ukf", baseline=False, rtol=1e-9, atol=1e-13)
+    assert lin.info["method"] == "linear" and ukf.info["method"] == "ukf"
+    std = np.sqrt(np.diag(lin.parameter_cov))
+    np.testing.assert_allclose(ukf.parameter_mean, lin.parameter_mean, rtol=0, atol=1e-3 * std.min())
+    np.testing.assert_allclose(ukf.parameter_cov, lin.parameter_cov, rtol=1e-3, atol=1e-6 * std.min() ** 2)
+    np.testing.assert_allclose(ukf.nis, lin.nis, rtol=1e-3, atol=1e-6)
+
+
+def test_one_kernel_call_per_step_propagates_every_sigma_point(pid_record):
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    r = identify(pid_record, p, blocks=False, window=(0.0, 0.02), baseline=False)
+    t = r.info["timing"]
+    n_sigma = r.info["filter"]["sigma_points"]
+    assert t["kernel_calls"] == t["steps"] == r.time.size - 1
+    assert t["propagations"] == t["steps"] * n_sigma
+
+
+def test_python_propagation_agrees_with_the_kernels():
+    ds = recording(seed=4, law="stiffness_damping")
+    p = load_params()
+    kw = dict(blocks=False, method="ukf", window=(0.0, 0.0105), baseline=False, rtol=1e-8, atol=1e-12)
+    fast = identify(ds, p, **kw)
+    slow = identify(ds, p, propagation="python", **kw)
+    std = np.sqrt(np.diag(fast.parameter_cov))
+    np.testing.assert_allclose(slow.parameter_mean, fast.parameter_mean, rtol=0, atol=1e-2 * std.min())
+    np.testing.assert_allclose(slow.parameter_cov, fast.parameter_cov, rtol=1e-2)
+
+
+def test_equilibrated_square_root():
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 6))
+    scale = np.array([1e-9, 1e-6, 1.0, 1e3, 2e-2, 5e-12])
+    cov = (a @ a.T + 1e-3 * np.eye(6)) * np.outer(scale, scale)
+    sq = EquilibratedSqrt()
+    u = sq(cov)
+    np.testing.assert_allclose(u.T @ u, cov, rtol=1e-9, atol=1e-12 * np.abs(cov).max())
+    assert sq.clipped == 0
+    singular = np.outer(scale, scale)  # rank one
+    u = sq(singular)
+    assert sq.clipped == 5 and np.all(np.isfinite(u))
+    np.testing.assert_allclose(u.T @ u, singular, rtol=1e-6, atol=1e-12 * np.abs(singular).max())

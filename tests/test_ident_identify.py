@@ -1,0 +1,183 @@
+"""``identify`` on rig-emulator recordings of known truth: accuracy and intervals for a matched model,
+the truth never read from metadata, no keyphasor, a diverging filter, contact stiffness without blocks,
+the result object, ``Params.with_identified`` and a small coverage study (the full one:
+benchmarks/study_ident_coverage.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from amb_validate.ident import (
+    FilterDivergenceError,
+    NotIdentifiableWarning,
+    UndefinedPhaseWarning,
+    identified_params,
+    identify,
+)
+from amb_validate.model.params import load_params
+from ident_records import TRUE_PHASE, recording, raw_recording, truth_params
+
+E_TRUE = truth_params().rotor.unbalance_eccentricity
+
+
+@pytest.fixture(scope="module")
+def matched():
+    """pid_nonlinear record and filter (the emulator's reading), no blocks, 0.1 s at 20 kS/s."""
+    ds = recording(seed=0)
+    return ds, identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False)
+
+
+def test_matched_model_meets_the_goals_and_its_interval_holds_the_truth(matched):
+    _ds, r = matched
+    e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+    assert abs(e.value / E_TRUE - 1) < 0.05 and abs(math.degrees(b.value - TRUE_PHASE)) < 5  # the issue's goals
+    assert e.interval[0] <= E_TRUE <= e.interval[1]
+    assert b.interval[0] <= TRUE_PHASE <= b.interval[1]
+    # 0.1 s of 4 channels with 0.2 µm noise resolve 11.2 µm to about 0.03 %: the interval is that narrow
+    assert e.std / E_TRUE < 1e-3
+    assert r.consistency["inside"] and r.whiteness["white"]
+    assert r.info["method"] == "ukf" and r.info["filter"]["sigma_points"] == 2 * 22 + 1
+
+
+def test_least_squares_baseline_is_beside_the_kalman_answer(matched):
+    _ds, r = matched
+    d = r.distance_to_baseline()
+    assert r.baseline is not None and r.baseline.method == "simulation"
+    assert abs(d["magnitude_ratio_minus_1"]) < 2e-3 and abs(math.degrees(d["phase_difference_rad"])) < 0.2
+    assert abs(r.baseline.eccentricity / E_TRUE - 1) < 0.01
+
+
+def test_the_truth_is_never_read_from_metadata(matched):
+    ds, r = matched
+    planted = ds.copy()
+    raw_attrs = dict(raw_recording(0).attrs)
+    # everything the emulator wrote into the file, plus plainly wrong values of the very quantities sought
+    planted.attrs.update({k: v for k, v in raw_attrs.items() if isinstance(v, (str, int, float))})
+    planted.attrs.update({"unbalance_eccentricity": 99e-6, "unbalance_phase": 2.0, "params_file": "/nonexistent.toml",
+                          "model_options": json.dumps({"amb_force_law": "stiffness_damping"}),
+                          "rotor.unbalance_eccentricity": "99 um"})
+    again = identify(planted, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False)
+    np.testing.assert_array_equal(again.parameter_mean, r.parameter_mean)
+    np.testing.assert_array_equal(again.parameter_cov, r.parameter_cov)
+
+
+def test_without_a_keyphasor_the_phase_is_undefined_and_said_so():
+    ds = recording(seed=0).drop_vars(["rotor_angle", "keyphasor", "keyphasor_event_time", "speed_per_revolution"])
+    with pytest.warns(UndefinedPhaseWarning, match="phase is undefined"):
+        r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False)
+    b = r.estimates["unbalance_phase"]
+    assert b.value is None and not b.identifiable and "no keyphasor" in b.note
+    assert abs(r.value("unbalance_eccentricity") / E_TRUE - 1) < 0.01  # the magnitude needs no phase reference
+    assert "undefined" in r.summary() and "β=undefined" in repr(r)
+    with pytest.raises(Exception, match="phase is undefined"):
+        r.parameter_changes()
+
+
+def test_a_diverging_filter_is_reported_not_returned():
+    # a noise level ten times too small: the innovations are ~10x larger than the filter believes
+    ds = recording(seed=0)
+    with pytest.raises(FilterDivergenceError, match="diverged: mean NIS"):
+        identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, noise=0.02e-6)
+
+
+def test_contact_stiffness_without_blocks_in_the_model_is_not_identifiable():
+    ds = recording(seed=0)
+    with pytest.warns(NotIdentifiableWarning, match="no blocks"):
+        r = identify(ds, load_params(options={"amb_force_law": "pid"}), blocks=False,
+                     estimate="unbalance,contact_stiffness")
+    k = r.estimates["contact_stiffness"]
+    assert k.value is None and not k.identifiable
+    assert "blocks__contact_stiffness" not in r.parameter_changes()
+    assert "contact stiffness" in r.summary() and "not identifiable" in r.summary()
+
+
+@pytest.mark.slow
+def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable():
+    """The rig had no blocks, the model has them (pinned, the default reading): the filter runs with
+    ln K_s as a state, and the data leave its prior untouched."""
+    ds = recording(seed=1)
+    with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"):
+        r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
+                     estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.01))
+    k = r.estimates["contact_stiffness"]
+    assert k.value is None and k.posterior_std > 0.9 * k.prior_std
+    assert r.estimates["unbalance_eccentricity"].identifiable  # the unbalance still is
+
+
+def test_result_object_round_trips_and_renders(matched, tmp_path):
+    _ds, r = matched
+    ds = r.to_dataset()
+    assert {"unbalance_eccentricity", "unbalance_phase_std", "innovation", "nis"} <= set(ds.variables)
+    path = r.save(tmp_path / "ident.nc")
+    back = xr.load_dataset(path)
+    np.testing.assert_allclose(back["unbalance_eccentricity"].values, ds["unbalance_eccentricity"].values)
+    est = json.loads(back.attrs["estimates"])
+    assert est["unbalance_eccentricity"]["value"] == pytest.approx(r.value("unbalance_eccentricity"))
+    doc = json.loads(r.to_json())
+    assert doc["consistency"]["expected"] == 4 and doc["least_squares"]["method"] == "simulation"
+    assert "<table>" in r._repr_html_() and len(repr(r)) < 200
+    text = r.summary()
+    assert "unbalance e_r" in text and "least squares" in text and "NIS" in text
+    fig = r.plot()
+    assert len(fig.axes) >= 4
+    written = r.export(tmp_path / "out")
+    assert all(p.exists() for p in written.values())
+
+
+def test_with_identified_feeds_a_simulation_that_matches_the_record(matched):
+    from amb_validate.metrics.spectra import order_amplitudes
+    from amb_validate.sim.simulate import simulate
+
+    ds, r = matched
+    base = load_params(options={"amb_force_law": "pid_nonlinear"})
+    p = base.with_identified(r)
+    assert p.rotor.unbalance_eccentricity == pytest.approx(r.value("unbalance_eccentricity"))
+    assert p.rotor.unbalance_phase == pytest.approx(r.value("unbalance_phase"))
+    p2, _ = identified_params(ds, base, blocks=False, baseline=False)
+    assert p2.rotor.unbalance_eccentricity == pytest.approx(p.rotor.unbalance_eccentricity, rel=1e-9)
+    sim = simulate(p, t_end=0.4, sample_rate=20000, blocks=False).to_dataset()
+    a_sim = order_amplitudes(sim, (0.3, 0.4), orders=(1,))
+    a_rec = order_amplitudes(ds, orders=(1,))
+    np.testing.assert_allclose(a_sim["amplitude"].values, a_rec["amplitude"].values, rtol=2e-3)
+    dphase = np.angle(np.exp(1j * (a_sim["phase"].values - a_rec["phase"].values)))
+    assert np.max(np.abs(np.degrees(dphase))) < 0.2
+
+
+def test_small_coverage_study():
+    """Ten seeded recordings (noise and start angle differ), the exact linear filter on the matching pid
+    law: the 95 % intervals must hold the truth at least 8 times for e_r and for β (binomial, p = 0.95:
+    P(>= 8 of 10) = 0.99).  The full study with 20 seeds and the nonlinear model: benchmarks/."""
+    p = load_params(options={"amb_force_law": "pid"})
+    hits_e = hits_b = 0
+    for seed in range(10):
+        ds = recording(seed=seed + 100, law="pid", settle=0.3 + 0.01 * seed)
+        r = identify(ds, p, blocks=False, baseline=False)
+        assert r.info["method"] == "linear"
+        e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+        hits_e += e.interval[0] <= E_TRUE <= e.interval[1]
+        hits_b += b.interval[0] <= TRUE_PHASE <= b.interval[1]
+    assert hits_e >= 8 and hits_b >= 8, (hits_e, hits_b)
+
+
+def test_bad_inputs_are_one_line_errors():
+    from amb_validate.errors import InputError, ParameterError
+
+    ds = recording(seed=0)
+    with pytest.raises(ParameterError, match="cannot estimate"):
+        identify(ds, estimate="unbalance,mass")
+    with pytest.raises(ParameterError, match="method='linear' needs"):
+        identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, method="linear")
+    with pytest.raises(InputError, match="revolutions"):
+        identify(ds, blocks=False, window=(0.0, 0.004))
+    with pytest.raises(ParameterError, match="noise must be positive"):
+        identify(ds, blocks=False, noise=-1.0)
+    bad = ds.copy()
+    bad["displacement"][5, 0, 0] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        identify(bad, blocks=False)
