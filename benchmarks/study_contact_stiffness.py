@@ -34,16 +34,18 @@ PINNED = {}
 CENTRED = {"initial_blocks": "centred"}
 RATTLING = {"holes_rotate": False}
 
+TIGHT = ((1e-8, 1e-12), (1e-10, 1e-14))
+TIGHTER = ((1e-10, 1e-14), (1e-12, 1e-16))  # the first impacts at ~25 m/s need it to converge
 CASES = [
-    ("default (pinned), steady state", PINNED, 20_000.0, 0.5, 0.1),
-    ("default (pinned), steady state", PINNED, 1e6, 0.5, 0.02),
-    ("default (pinned), start-up", PINNED, 20_000.0, 0.0, 0.1),
-    ("default (pinned), start-up", PINNED, 1e6, 0.0, 0.02),
-    ("blocks released at the hole centres, start-up", CENTRED, 20_000.0, 0.0, 0.1),
-    ("blocks released at the hole centres, start-up", CENTRED, 1e6, 0.0, 0.005),
-    ("rattling (holes fixed, gravity), steady", RATTLING, 20_000.0, 0.3, 0.1),
-    ("rattling (holes fixed, gravity), steady", RATTLING, 1e6, 0.3, 0.02),
-    ("rattling (holes fixed, gravity), start-up", RATTLING, 20_000.0, 0.0, 0.1),
+    ("default (pinned), steady state", PINNED, 20_000.0, 0.5, 0.1, TIGHT),
+    ("default (pinned), steady state", PINNED, 1e6, 0.5, 0.02, TIGHT),
+    ("default (pinned), start-up", PINNED, 20_000.0, 0.0, 0.1, TIGHT),
+    ("default (pinned), start-up", PINNED, 1e6, 0.0, 0.02, TIGHT),
+    ("blocks released at the hole centres, start-up", CENTRED, 20_000.0, 0.0, 0.02, TIGHTER),
+    ("blocks released at the hole centres, start-up", CENTRED, 1e6, 0.0, 0.005, TIGHTER),
+    ("rattling (holes fixed, gravity), steady", RATTLING, 20_000.0, 0.3, 0.1, TIGHT),
+    ("rattling (holes fixed, gravity), steady", RATTLING, 1e6, 0.3, 0.02, TIGHT),
+    ("rattling (holes fixed, gravity), start-up", RATTLING, 20_000.0, 0.0, 0.1, TIGHT),
 ]
 
 
@@ -51,25 +53,34 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="sensitivity tables only")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cases", default=None, help="comma-separated indices into CASES (default all)")
+    ap.add_argument("--parts", default="1,2,3", help="which parts to run (1 sensitivity, 2 ensemble, 3 UKF)")
     args = ap.parse_args(argv)
     numba.set_num_threads(args.threads)
     warnings.simplefilter("ignore")
-    print("1. Local information on ln K_s (noise 0.2 um, prior std ln 10, eps 0.1 / 0.01, tolerances "
-          "rtol 1e-8/atol 1e-12 and rtol 1e-10/atol 1e-14)\n")
-    for label, opts, fs, t0, dur in CASES:
-        t = time.perf_counter()
-        r = stiffness_sensitivity(options=opts, sample_rate=fs, t_start=t0, duration=dur,
-                                  label=f"{label}, {fs:g} S/s, {t0:g}-{t0 + dur:g} s")
-        print(r.table())
-        print(f"  ({time.perf_counter() - t:.1f} s)\n", flush=True)
+    parts = {int(p) for p in args.parts.split(",")}
+    cases = range(len(CASES)) if args.cases is None else [int(c) for c in args.cases.split(",")]
+    if 1 in parts:
+        print("1. Local information on ln K_s (noise 0.2 um, prior std ln 10, eps 0.1 / 0.01; each case at two "
+              "tolerances (rtol, atol): TIGHT = 1e-8/1e-12 vs 1e-10/1e-14, TIGHTER = 1e-10/1e-14 vs 1e-12/1e-16)\n")
+        for i in cases:
+            label, opts, fs, t0, dur, tol = CASES[i]
+            t = time.perf_counter()
+            r = stiffness_sensitivity(options=opts, sample_rate=fs, t_start=t0, duration=dur, tolerances=tol,
+                                      label=f"[{i}] {label}, {fs:g} S/s, {t0:g}-{t0 + dur:g} s, "
+                                            f"{'TIGHTER' if tol is TIGHTER else 'TIGHT'}")
+            print(r.table())
+            print(f"  ({time.perf_counter() - t:.1f} s)\n", flush=True)
     if args.quick:
         return 0
-    print("2. Rattling blocks: response statistics over 8 random initial block placements per K_s\n")
-    for fs, dur in ((20_000.0, 0.1), (1e6, 0.02)):
-        e = stiffness_ensemble(options=RATTLING, sample_rate=fs, duration=dur)
-        print(e.table() + "\n", flush=True)
-    print("3. The unscented filter on emulated recordings (posterior vs prior std of ln K_s)\n")
-    ukf_cases()
+    if 2 in parts:
+        print("2. Rattling blocks: response statistics over 8 random initial block placements per K_s\n")
+        for fs, dur in ((20_000.0, 0.1), (1e6, 0.02)):
+            e = stiffness_ensemble(options=RATTLING, sample_rate=fs, duration=dur)
+            print(e.table() + "\n", flush=True)
+    if 3 in parts:
+        print("3. The unscented filter on emulated recordings (posterior vs prior std of ln K_s)\n")
+        ukf_cases()
     return 0
 
 

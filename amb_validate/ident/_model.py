@@ -302,9 +302,11 @@ def _block_prior(model, x0, cols, q0, qdot0, t0, settings):
         pos, vel = initial_blocks(params, q0, qdot0, omega, t0)
         tiny = 1e-9
     elif params.options.holes_rotate:
+        # pinned: the block's place in its hole is fixed by the centrifugal load; it has no uncertainty of
+        # its own (its contact vibration, nanometres at ~70 kHz, is far below anything the probes see)
         pos, vel = initial_blocks(params.replace(options=params.options.replace(initial_blocks="pinned")),
                                   q0, qdot0, omega, t0)
-        tiny = 1e-9
+        tiny = 0.0
     else:
         pos, vel = initial_blocks(params.replace(options=params.options.replace(initial_blocks="centred")),
                                   q0, qdot0, omega, t0)
@@ -312,6 +314,8 @@ def _block_prior(model, x0, cols, q0, qdot0, t0, settings):
     x0[lay.block_pos] = pos.ravel()
     x0[lay.block_vel] = vel.ravel()
     bl = params.blocks
+    if tiny == 0.0:
+        return
     if tiny is not None:
         # the contact mode's frequency sets the velocity scale of a nanometre of contact vibration
         w_contact = math.sqrt(K.HERTZ_EXPONENT * bl.contact_stiffness / bl.mass

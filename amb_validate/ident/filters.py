@@ -44,6 +44,9 @@ from amb_validate.sim import kernels as K
 
 #: eigenvalues of the equilibrated covariance below this fraction of the largest are clipped to it
 EIGEN_FLOOR = 1e-15
+#: sigma points along directions whose eigenvalue is below this fraction of the largest are not
+#: propagated: their offset from the mean is carried over unchanged (see KernelUKF)
+DEGENERATE = 1e-12
 #: most integrator steps one sigma point may take between two samples
 MAX_STEPS_PER_SAMPLE = 200_000
 
@@ -80,6 +83,7 @@ class EquilibratedSqrt:
 
     def __init__(self):
         self.clipped = 0
+        self.degenerate = np.zeros(0, dtype=bool)
 
     def __call__(self, a):
         d = np.sqrt(np.clip(np.diag(a), 1e-300, None))
@@ -89,6 +93,7 @@ class EquilibratedSqrt:
         if w[0] < floor:
             self.clipped += int(np.count_nonzero(w < floor))
             w = np.maximum(w, floor)
+        self.degenerate = w <= DEGENERATE * float(w[-1])
         return (np.sqrt(w)[:, None] * v.T) * d[None, :]
 
 
@@ -199,6 +204,7 @@ class KernelUKF(UnscentedKalmanFilter):
         self.H_scaled = H * self.scale[None, :]
         self._propagate = propagate
         self._t = (0.0, 0.0)
+        self.skipped = 0
 
     def set_state(self, x, P, Q):
         """Mean x, covariance P and per-step process noise Q in physical units."""
@@ -208,8 +214,18 @@ class KernelUKF(UnscentedKalmanFilter):
 
     def compute_process_sigmas(self, dt, fx=None, **fx_args):  # filterpy hook: the batched propagation
         sigmas = self.points_fn.sigma_points(self.x, self.P)
-        moved = self._propagate(sigmas * self.scale[None, :], *self._t)
-        self.sigmas_f = moved / self.scale[None, :]
+        n = sigmas.shape[1]
+        live = ~self.sqrt.degenerate
+        # sigma points along (numerically) degenerate directions — e.g. pinned blocks, whose state is a
+        # fixed function of the rotor's — differ from the mean by ~1e-6 of a standard deviation: their
+        # offset is carried over unchanged instead of being integrated (their weight in the covariance is
+        # below 1e-12); every other sigma point goes through the kernel, all in one call
+        index = np.concatenate([[0], 1 + np.flatnonzero(live), n + 1 + np.flatnonzero(live)])
+        moved = self._propagate(sigmas[index] * self.scale[None, :], *self._t) / self.scale[None, :]
+        out = sigmas - sigmas[0] + moved[0]
+        out[index] = moved
+        self.sigmas_f = out
+        self.skipped += sigmas.shape[0] - index.size
 
     def step(self, t0, t1, z, R):
         """Predict from t0 to t1 [s, kernel time], then update with z (m,) [m] and R (m, m) [m²].

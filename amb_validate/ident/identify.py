@@ -281,6 +281,7 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation):
     out["filter"] = {"name": f"UKF (filterpy UnscentedKalmanFilter, Merwe α={settings.alpha:g} β={settings.beta:g} "
                              f"κ={settings.kappa:g}, {2 * model.n + 1} sigma points)",
                      "sigma_points": 2 * model.n + 1, "clipped_eigenvalues": f.sqrt.clipped,
+                     "sigma_points_carried": f.skipped,
                      "propagation": propagation}
     out["timing"] = {"steps": data.n - 1, "propagations": prop.propagations, "kernel_calls": prop.calls,
                      "integrator_steps": prop.integrator_steps, "wall_time": out["wall"]}

@@ -64,8 +64,12 @@ class StiffnessObservability:
         for r in self.rows:
             crb = f"{r['crb_std']:.3g}" if r["crb_std"] is not None else "—"
             ratio = f"{r['posterior_ratio']:.3g}" if r["posterior_ratio"] is not None else "—"
-            verdict = "observable" if r["observable"] else ("not observable" if r["smooth"] else
-                                                            "not a derivative (solver noise / chaos)")
+            if r["observable"] or r["smooth"]:
+                verdict = "observable" if r["observable"] else "not observable"
+            elif r["eps_disagreement"] < SMOOTH_TOL:
+                verdict = "not converged in the tolerance (tighten it)"
+            else:
+                verdict = "not smooth in K_s (chaos or solver noise)"
             lines.append(f"  {r['horizon_s'] * 1e3:>7.3g}ms {r['rms_sensitivity_m'] * 1e9:>10.3g} nm {r['eps_disagreement']:>12.3g} "
                          f"{r['tol_disagreement']:>12.3g} {crb:>12} {ratio:>11}  {verdict}")
         return "\n".join(lines)
@@ -88,8 +92,8 @@ def _params(params, options, law):
 def stiffness_sensitivity(params: Params | None = None, *, options=None, law: str | None = "pid_nonlinear",
                           rpm: float | None = None, sample_rate: float = 20_000.0, t_start: float = 0.0,
                           duration: float = 0.1, horizons=None, noise: float = 0.2e-6, prior_std: float = PRIOR_STD,
-                          eps=(0.1, 0.01), tolerances=((1e-8, 1e-12), (1e-10, 1e-14)), label: str | None = None
-                          ) -> StiffnessObservability:
+                          eps=(0.1, 0.01), tolerances=((1e-8, 1e-12), (1e-10, 1e-14)), label: str | None = None,
+                          block_position_std: float | None = None) -> StiffnessObservability:
     """Local information on ln K_s from the probe displacement over [t_start, t_start + horizon].
 
     Parameters
@@ -100,6 +104,8 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
     horizons : window lengths [s] to evaluate (default 1, 2, 5, 20, 100 ms up to ``duration``)
     noise : white probe noise [m];  prior_std : of ln K_s;  eps : (large, small) steps in ln K_s
     tolerances : (tight, tighter) (rtol, atol) pairs: the sensitivity must not depend on which
+    block_position_std : if given [m], the initial position of every block (x and y) is a nuisance too,
+        with this prior std: the information on ln K_s that survives not knowing where the blocks started
     """
     from amb_validate.sim import kernels as K
     from amb_validate.sim.simulate import pack_params, simulate_batch
@@ -112,6 +118,13 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
     base = pack_params(p, omega=omega, blocks=True)
     e_big, e_small = eps
     ue = p.rotor.mass * p.rotor.unbalance_eccentricity
+
+    from amb_validate.model.contact import initial_state, state_layout
+
+    y_init = initial_state(p, omega=omega, blocks=True)
+    lay = state_layout(p, blocks=True)
+    block_coords = list(range(lay.block_pos.start, lay.block_pos.stop)) if block_position_std else []
+    db = 1e-6  # [m] step of the initial block positions
 
     def rows_for(with_nuisance):
         rows = []
@@ -129,12 +142,21 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
                 r[K.P_ER] = math.hypot(u_c, u_s) / p.rotor.mass
                 r[K.P_UPHASE] = math.atan2(u_s, u_c)
                 rows.append(r)
+            rows += [base.copy() for _ in block_coords]
         return np.array(rows)
+
+    def states_for(n_rows, with_nuisance):
+        y0 = np.repeat(y_init[None, :], n_rows, axis=0)
+        if with_nuisance:
+            for j, i in enumerate(block_coords):
+                y0[n_rows - len(block_coords) + j, i] += db
+        return y0
 
     runs = {}
     for tol, nuisance in ((tolerances[0], False), (tolerances[1], True)):
-        res = simulate_batch(rows_for(nuisance), base=p, t_out=t_out, rpm=omega * 30 / math.pi, rtol=tol[0],
-                             atol=tol[1], blocks=True)
+        rows = rows_for(nuisance)
+        res = simulate_batch(rows, base=p, t_out=t_out, rpm=omega * 30 / math.pi, rtol=tol[0], atol=tol[1],
+                             blocks=True, y0=states_for(rows.shape[0], nuisance))
         x = res.displacement.reshape(res.displacement.shape[0], -1, 4)
         runs[tol] = (x[:, 1:] if n0 > 0 else x, res.impacts[4]["time"].size)
     x_def, _ = runs[tolerances[0]]
@@ -144,6 +166,7 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
     s_def = (x_def[3] - x_def[2]) / (2 * e_small)
     s_uc = (x_tight[5] - x_tight[4]) / (0.01 * ue)
     s_us = (x_tight[6] - x_tight[4]) / (0.01 * ue)
+    s_blocks = [(x_tight[7 + j] - x_tight[4]) / db for j in range(len(block_coords))]
     if horizons is None:
         horizons = [h for h in (0.001, 0.002, 0.005, 0.02, 0.1) if h <= duration + 1e-12] or [duration]
     out = []
@@ -161,8 +184,11 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
                 v = np.zeros((m, 4))
                 v[:, c] = 1.0
                 cols.append(v.ravel())
+            cols += [sb[:m].ravel() for sb in s_blocks]
             s = np.column_stack(cols) / noise
             fisher = s.T @ s
+            for j in range(len(block_coords)):  # the blocks' start positions: prior std block_position_std
+                fisher[7 + j, 7 + j] += 1.0 / block_position_std**2
             try:
                 crb = float(math.sqrt(np.linalg.inv(fisher)[0, 0]))
             except np.linalg.LinAlgError:
@@ -176,6 +202,7 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
     return StiffnessObservability(label=name, rows=out, time=t_win, sensitivity=s_small, impacts=int(impacts),
                                   settings={"noise_m": noise, "prior_std": prior_std, "eps": list(eps),
                                             "tolerances": [list(t) for t in tolerances], "sample_rate": sample_rate,
+                                            "block_position_std": block_position_std,
                                             "t_start": t_start, "duration": duration,
                                             "options": {k: getattr(p.options, k) for k in p.options.__dataclass_fields__}})
 
