@@ -6,15 +6,18 @@ Measured in one run, side by side, on emulated recordings (12 000 r/min, unbalan
 1. unbalance alone, unscented filter on the time-domain PID model with the nonlinear magnet (no blocks,
    45 sigma points), one thread (one core);  and the exact linear KF (pid law) for reference;
 2. unbalance alone with the 8 pinned blocks in the model (109 sigma points, stiff contacts), one thread;
-3. unbalance plus contact stiffness where it is observable (blocks released at the hole centres at the
-   start, 1 MS/s, the first 2 ms: also 2 000 filter steps; tight tolerances), numba's threads;
-4. the same unbalance filter as 1. with a pure-Python propagation (each sigma point integrated by scipy's
+3. unbalance plus contact stiffness with pinned blocks (where K_s is NOT observable: the cost only), on a
+   10 ms window, extrapolated to 2 000 steps;
+4. unbalance plus contact stiffness where the model finds it observable (blocks released at the hole
+   centres at the start, 1 MS/s, rtol 1e-10 needed for a converged sensitivity), on the first 0.1 ms,
+   extrapolated to 2 000 steps (the run itself would take too long);
+5. the same unbalance filter as 1. with a pure-Python propagation (each sigma point integrated by scipy's
    RK45 on the numpy reference model, as filterpy's per-sigma-point ``fx`` would), on a short window,
    against the kernel propagation on the same window: the speed-up is the ratio of the two, same run.
 
 Reported: wall time, filter steps per second, sigma-point propagations per second (one propagation =
 one sigma point advanced by one sample interval).  Kernels are warmed up (compiled/cached) first.
-Goals (issue 8): 1. under 10 s on one core; 3. under 60 s.
+Goals (issue 8): 1. under 10 s on one core; 4. under 60 s.  Extrapolated figures are labelled as such.
 """
 
 from __future__ import annotations
@@ -65,7 +68,8 @@ def line(label, r, wall=None):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only cases 1 and 4")
-    ap.add_argument("--python-window", type=float, default=0.0101, help="window of case 4 [s]")
+    ap.add_argument("--python-window", type=float, default=0.0101, help="window of case 5 [s]")
+    ap.add_argument("--observable-window", type=float, default=1e-4, help="window of case 4 [s]")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     nl = load_params(options={"amb_force_law": "pid_nonlinear"})
@@ -82,8 +86,14 @@ def main(argv=None):
         identify(dsb, nl, blocks=True, window=(0.0, 0.0101), baseline=False, n_threads=1)
         r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1)
         print(line("2. unbalance, UKF, pid_nonlinear, 8 pinned blocks, 1 thread", r), flush=True)
-        r = observable_case()
-        print(line("3. unbalance + K_s, blocks released at start, 1 MS/s, 2 ms, numba threads", r), flush=True)
+        r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1, window=(0.0, 0.0101),
+                     estimate="unbalance,contact_stiffness")
+        print(line("3. unbalance + K_s, pinned blocks (K_s not observable), 10 ms window, 1 thread", r), flush=True)
+        print(extrapolated(r), flush=True)
+        r = observable_case(args.observable_window)
+        print(line(f"4. unbalance + K_s, blocks released at start, 1 MS/s, first {args.observable_window * 1e3:g} ms, "
+                   "rtol 1e-10, numba threads", r), flush=True)
+        print(extrapolated(r), flush=True)
 
     w = (0.0, args.python_window)
     kernel_walls = []
@@ -93,21 +103,28 @@ def main(argv=None):
     wk = statistics.median(kernel_walls)
     rp = identify(ds, nl, blocks=False, window=w, baseline=False, propagation="python")
     wp = rp.info["timing"]["wall_time"]
-    print(line(f"4a. same filter as 1, kernels, {w[1] * 1e3:g} ms window (median of 3)", rk, wk))
-    print(line(f"4b. same filter as 1, pure-Python propagation, {w[1] * 1e3:g} ms window", rp, wp))
+    print(line(f"5a. same filter as 1, kernels, {w[1] * 1e3:g} ms window (median of 3)", rk, wk))
+    print(line(f"5b. same filter as 1, pure-Python propagation, {w[1] * 1e3:g} ms window", rp, wp))
     dmean = float(np.max(np.abs(rp.parameter_mean - rk.parameter_mean) / np.sqrt(np.diag(rk.parameter_cov))))
     print(f"\nspeed-up of the batch kernels over the pure-Python propagation of the same filter: {wp / wk:.0f}x "
           f"(same window, same run; the two estimates differ by {dmean:.2g} posterior std)")
     return 0
 
 
-def observable_case():
+def extrapolated(r, steps=2000):
+    t = r.info["timing"]
+    per_step = t["wall_time"] / t["steps"]
+    return (f"|   ↳ {per_step * 1e3:.3g} ms per filter step: {steps} steps (0.1 s at 20 kS/s) would take about "
+            f"{per_step * steps:.0f} s (extrapolated, not run) | | | | | | |")
+
+
+def observable_case(window):
     sys.path.insert(0, str(Path(__file__).parent))
     from study_contact_stiffness import CENTRED, _calibrated
 
     p = load_params(options={"amb_force_law": "pid_nonlinear", **CENTRED})
     pk = p.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
-    raw = rig.emulate(pk, t_end=0.002, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
+    raw = rig.emulate(pk, t_end=window, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
     ds = _calibrated(raw, 1e6, 0.0, p.speed)
     return identify(ds, p, estimate="unbalance,contact_stiffness", blocks=True, start="model", rtol=1e-10,
                     atol=1e-14, n_threads=None, baseline=False)

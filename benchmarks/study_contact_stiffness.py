@@ -85,7 +85,7 @@ def main(argv=None):
 
 
 def _calibrated(raw, fs, settle, omega):
-    """The emulated record through the rig file; a record shorter than two revolutions has no keyphasor
+    """The emulated record through the rig file; a record shorter than three revolutions has too few keyphasor
     events to reference, so the shaft angle of the simulation (ω t, 0 at the mark) is given instead."""
     import tempfile
     from pathlib import Path
@@ -96,7 +96,7 @@ def _calibrated(raw, fs, settle, omega):
     from amb_validate.rig import rig_file_text
 
     text = rig_file_text()
-    if raw.sizes["time"] / fs < 2 * 2 * math.pi / omega:
+    if raw.sizes["time"] / fs < 3 * 2 * math.pi / omega:
         head, _sep, tail = text.partition("[keyphasor]")
         text = head + tail[tail.index("[[probe]]"):]
     path = Path(tempfile.mkdtemp()) / "rig.toml"
@@ -114,19 +114,27 @@ def ukf_cases():
 
     p = load_params(options={"amb_force_law": "pid_nonlinear"})
     for label, opts, fs, settle, t_end, start, tol in (
-            ("default (pinned), steady, 20 kS/s, 0.02 s", PINNED, 20_000.0, 0.5, 0.02, "steady", (1e-6, 1e-10)),
-            ("released at the hole centres, start-up, 1 MS/s, 2 ms", CENTRED, 1e6, 0.0, 0.002, "model", (1e-10, 1e-14))):
-        pk = p.replace(options=p.options.replace(**opts), blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
-        raw = rig.emulate(pk, t_end=t_end, sample_rate=fs, settle=settle, seed=11, options=dict(opts))
+            ("default (pinned), steady, 20 kS/s, 20 ms", PINNED, 20_000.0, 0.3, 0.02, "steady", (1e-6, 1e-10)),
+            ("released at the hole centres, start-up, 1 MS/s, first 0.5 ms", CENTRED, 1e6, 0.0, 0.0005, "model",
+             (1e-10, 1e-14))):
+        model = p.replace(options=p.options.replace(**opts))
+        truth = model.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness,
+                              rotor__unbalance_eccentricity=1.4 * p.rotor.unbalance_eccentricity,
+                              rotor__unbalance_phase=math.radians(40.0))
+        raw = rig.emulate(truth, t_end=t_end, sample_rate=fs, settle=settle, seed=11, options=dict(opts))
         ds = _calibrated(raw, fs, settle, p.speed)
         t = time.perf_counter()
-        r = identify(ds, p.replace(options=p.options.replace(**opts)), estimate="unbalance,contact_stiffness",
-                     blocks=True, start=start, rtol=tol[0], atol=tol[1], n_threads=None)
+        r = identify(ds, model, estimate="unbalance,contact_stiffness", blocks=True, start=start, rtol=tol[0],
+                     atol=tol[1], n_threads=None, baseline=False)
         k = r.estimates["contact_stiffness"]
-        print(f"{label}: truth K_s = {pk.blocks.contact_stiffness:.3g}; prior ln-std {k.prior_std:.3g}, posterior "
-              f"{k.posterior_std:.3g} (ratio {k.posterior_std / k.prior_std:.3g}); "
+        j = r.parameter_names.index("log_contact_stiffness")
+        print(f"{label}: truth K_s = 2 x file; prior ln-std {k.prior_std:.3g}, posterior {k.posterior_std:.3g} "
+              f"(ratio {k.posterior_std / k.prior_std:.3g}); estimate/file "
+              f"{math.exp(r.parameter_mean[j]) / p.blocks.contact_stiffness:.3g}; "
               f"{'K_s = %.3g (95 %%: %.3g - %.3g)' % (k.value, *k.interval) if k.value else 'not identifiable'}; "
-              f"NIS {r.consistency['mean']:.3g}; {time.perf_counter() - t:.0f} s", flush=True)
+              f"e_r error {100 * (r.value('unbalance_eccentricity') / truth.rotor.unbalance_eccentricity - 1):+.3f} %; "
+              f"NIS {r.consistency['mean']:.3g}; {r.info['timing']['steps']} steps in {time.perf_counter() - t:.0f} s",
+              flush=True)
 
 
 if __name__ == "__main__":

@@ -94,6 +94,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--mismatch-seeds", type=int, default=5)
+    ap.add_argument("--tables", default="1,2,3", help="which tables (3: recordings with blocks; slow)")
     args = ap.parse_args(argv)
     truth = truth_params()
     tmp = Path(tempfile.mkdtemp())
@@ -123,7 +124,16 @@ def main(argv=None):
     print(f"largest |error|: e_r {max(abs(r['err_e']) for r in rows):.4f} % (goal 5 %), beta "
           f"{max(abs(r['err_b']) for r in rows):.4f} deg (goal 5 deg); median wall {np.median([r['wall'] for r in rows]):.2f} s")
 
+    tables = {int(t) for t in args.tables.split(",")}
     k = min(args.mismatch_seeds, args.seeds)
+    if 2 in tables:
+        table2(records, truth, k)
+    if 3 in tables:
+        table3(truth, matched, k, rig_file)
+    return 0
+
+
+def table2(records, truth, k):
     print(f"\nTable 2 - model error: the same recordings (seeds 0..{k - 1}) through a filter model that differs")
     print(f"{'filter model':<34} {'mean e_r err %':>15} {'max |e_r| %':>12} {'mean beta err':>14} {'max |beta|':>11} "
           f"{'cover e_r':>10} {'cover beta':>11} {'mean NIS':>9} {'LS e_r %':>9} {'LS beta':>8}")
@@ -144,6 +154,8 @@ def main(argv=None):
               f"{np.mean([r['nis'] for r in res]):>9.3f} {np.mean([r['ls_e'] for r in res]):>9.4f} "
               f"{np.mean([r['ls_b'] for r in res]):>8.4f}", flush=True)
 
+
+def table3(truth, matched, k, rig_file):
     print(f"\nTable 3 - blocks: recordings WITH the 8 pinned blocks (seeds 0..{k - 1})")
     for label, blocks_model in (("filter without blocks", False), ("filter with blocks", True)):
         res = []
@@ -159,7 +171,6 @@ def main(argv=None):
               f"mean {bb.mean():.4f} deg (max |.| {np.abs(bb).max():.4f}), cover e_r {sum(r['in_e'] for r in res)}/"
               f"{len(res)}, beta {sum(r['in_b'] for r in res)}/{len(res)}, NIS {np.mean([r['nis'] for r in res]):.3f}, "
               f"wall {np.median([r['wall'] for r in res]):.1f} s", flush=True)
-    return 0
 
 
 if __name__ == "__main__":

@@ -64,3 +64,26 @@ def test_equilibrated_square_root():
     u = sq(singular)
     assert sq.clipped == 5 and np.all(np.isfinite(u))
     np.testing.assert_allclose(u.T @ u, singular, rtol=1e-6, atol=1e-12 * np.abs(singular).max())
+
+
+def test_divided_difference_covariance_equals_the_unscented_one_for_a_linear_map():
+    from filterpy.kalman import unscented_transform
+
+    from amb_validate.ident.filters import KernelUKF
+
+    rng = np.random.default_rng(9)
+    n = 6
+    a = rng.normal(size=(n, n))
+    f = KernelUKF(n, np.eye(2, n), np.ones(n), lambda x, t0, t1: x, alpha=0.3)
+    x = rng.normal(size=n)
+    cov = a @ a.T + np.eye(n)
+    sig = f.points_fn.sigma_points(x, cov)
+    jac = rng.normal(size=(n, n))
+    moved = sig @ jac.T
+    q = 0.1 * np.eye(n)
+    m_ut, p_ut = unscented_transform(moved, f.Wm, f.Wc, q)
+    m_dd, p_dd = f.divided_difference_transform(moved, f.Wm, f.Wc, q)
+    np.testing.assert_allclose(m_dd, m_ut, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(p_dd, jac @ cov @ jac.T + q, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(p_ut, p_dd, rtol=1e-7, atol=1e-7)
+    assert f.Wc.min() < 0  # alpha < 1: negative central weights, hence the divided-difference form

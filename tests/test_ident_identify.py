@@ -99,15 +99,20 @@ def test_contact_stiffness_without_blocks_in_the_model_is_not_identifiable():
 
 @pytest.mark.slow
 def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable():
-    """The rig had no blocks, the model has them (pinned, the default reading): the filter runs with
-    ln K_s as a state, and the data leave its prior untouched."""
+    """The rig had no blocks, the model has them (pinned, the default reading): the record's own local
+    information on ln K_s (the model from the filter's prior over the record's sample times) is nil, so
+    the tool says so, with the numbers, and returns no value."""
     ds = recording(seed=1)
     with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"):
         r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
-                     estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.01))
+                     estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
     k = r.estimates["contact_stiffness"]
-    assert k.value is None and k.posterior_std > 0.9 * k.prior_std
+    check = r.info["stiffness_check"]
+    assert k.value is None and not k.identifiable and "not observable in this record" in k.note
+    assert check["posterior_ratio_bound"] > 0.99  # even with everything else known, the data would not help
+    assert check["rms_sensitivity_m"] < 1e-10  # against 200 nm of probe noise
     assert r.estimates["unbalance_eccentricity"].identifiable  # the unbalance still is
+    assert abs(r.value("unbalance_eccentricity") / E_TRUE - 1) < 0.01
 
 
 def test_result_object_round_trips_and_renders(matched, tmp_path):

@@ -82,7 +82,8 @@ class FilterModel:
     estimate : names from :data:`ESTIMABLE`;  channel_index : measured channels (0..3 of X_c)
     """
 
-    def __init__(self, params: Params, *, omega: float, blocks: bool, estimate, channel_index, rtol, atol):
+    def __init__(self, params: Params, *, omega: float, blocks: bool, estimate, channel_index, rtol, atol,
+                 pinned_blocks: bool | None = None):
         unknown = sorted(set(estimate) - set(ESTIMABLE))
         if unknown:
             raise ParameterError(f"cannot estimate {', '.join(unknown)}; choose from {', '.join(ESTIMABLE)}")
@@ -92,6 +93,8 @@ class FilterModel:
         self.params = params
         self.omega = float(omega)
         self.blocks = bool(blocks)
+        #: the blocks sit pinned on the walls of turning holes (the steady state at speed)
+        self.pinned_blocks = (self.blocks and params.options.holes_rotate) if pinned_blocks is None else bool(pinned_blocks)
         self.estimate = tuple(e for e in ESTIMABLE if e in estimate)
         self.layout = state_layout(params, blocks=blocks)
         self.n_model = self.layout.n_state
@@ -137,16 +140,48 @@ class FilterModel:
             names.append("log_contact_stiffness")
         return names + [f"offset {c}" for c in self.channel_index]
 
-    def kernel_inputs(self, x: np.ndarray):
-        """States (N, n_model) and packed parameter rows (N, n_par) of sigma points x (N, n) [SI]."""
-        y = np.ascontiguousarray(x[:, : self.n_model])
+    def kernel_inputs(self, x: np.ndarray, t: float = 0.0):
+        """States (N, n_model) and packed parameter rows (N, n_par) of sigma points x (N, n) at kernel
+        time t [SI]: the simulator's absolute coordinates (see :meth:`equilibrium_shift`)."""
+        y = np.array(x[:, : self.n_model])
         rows = np.repeat(self.packed[None, :], x.shape[0], axis=0)
         u_c, u_s = x[:, self.i_unbalance.start], x[:, self.i_unbalance.start + 1]
         rows[:, K.P_ER] = np.hypot(u_c, u_s) / self.params.rotor.mass
         rows[:, K.P_UPHASE] = np.arctan2(u_s, u_c)
         if self.i_log_stiffness is not None:
             rows[:, K.P_KS] = np.exp(x[:, self.i_log_stiffness])
-        return y, np.ascontiguousarray(rows)
+            y += self.equilibrium_shift(x[:, self.i_log_stiffness], t)
+        return np.ascontiguousarray(y), np.ascontiguousarray(rows)
+
+    def filter_states(self, y: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
+        """Sigma points x (N, n) with their model part replaced by kernel states y (N, n_model) at time t."""
+        out = x.copy()
+        out[:, : self.n_model] = y
+        if self.i_log_stiffness is not None:
+            out[:, : self.n_model] -= self.equilibrium_shift(x[:, self.i_log_stiffness], t)
+        return out
+
+    def equilibrium_shift(self, log_k: np.ndarray, t: float) -> np.ndarray:
+        """(N, n_model) offset of the kernel's block coordinates from the filter's.
+
+        With the contact stiffness estimated and the holes turning, a pinned block's equilibrium
+        penetration δ₀ = (m_s ω² (r_p + R_h − R_s)/K_s)^(9/10) depends on K_s.  The filter holds every block
+        *relative to that equilibrium* (its kernel position minus δ₀(K_s) along the hole's radial direction,
+        velocity likewise): the pinned state is then the same filter state whatever K_s, and a sigma point
+        with another K_s does not start its blocks a micrometre off their equilibrium — which would ring the
+        ~70 kHz contact mode and make the filter read information on K_s that the data do not hold."""
+        shift = np.zeros((log_k.shape[0], self.n_model))
+        if not self.pinned_blocks:
+            return shift
+        bl = self.params.blocks
+        load = bl.mass * self.omega**2 * (bl.pitch_radius + bl.clearance)
+        delta0 = (load / np.exp(log_k)) ** (1.0 / K.HERTZ_EXPONENT)  # (N,)
+        psi = np.asarray(bl.hole_angles_left + bl.hole_angles_right, dtype=float) + self.omega * t
+        radial = np.column_stack([np.cos(psi), np.sin(psi)]).ravel()  # interleaved x, y per block
+        tangential = self.omega * np.column_stack([-np.sin(psi), np.cos(psi)]).ravel()
+        shift[:, self.layout.block_pos] = delta0[:, None] * radial[None, :]
+        shift[:, self.layout.block_vel] = delta0[:, None] * tangential[None, :]
+        return shift
 
     # ---- prior -----------------------------------------------------------------------------------
 
@@ -263,6 +298,8 @@ def prior(model: FilterModel, data, sigma: np.ndarray, settings: Settings):
         v[model.i_log_stiffness] = std
         cols.append(v)
     factors = np.column_stack(cols)
+    if model.i_log_stiffness is not None:  # blocks relative to their K_s-dependent equilibrium
+        x0[: model.n_model] -= model.equilibrium_shift(np.array([x0[model.i_log_stiffness]]), t0)[0]
     return x0, factors @ factors.T
 
 

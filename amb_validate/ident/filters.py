@@ -25,7 +25,10 @@ m·s; the eigen square root (instead of Cholesky) matters because the PID deriva
 an almost deterministic function of the measured displacement, leaving the covariance numerically
 singular in that direction.  Clipped eigenvalues are counted and reported (``clipped_eigenvalues``).
 The default α = 1 gives the central sigma point weight Wm₀ = 0 and every covariance weight ≥ 0, so the
-predicted covariance is a sum of positive semi-definite terms.
+predicted covariance is a sum of positive semi-definite terms.  A smaller α (the contact stiffness: its
+sigma points must stay within about a prior std of the mean) makes the central weights negative; the
+predicted covariance is then taken in the divided-difference form of the same sigma points (DD2,
+:meth:`KernelUKF.divided_difference_transform`), which is positive semi-definite for any spread.
 """
 
 from __future__ import annotations
@@ -81,14 +84,24 @@ class EquilibratedSqrt:
     A = D C D with D = diag(√diag A): C's symmetric eigen-decomposition V Λ Vᵀ gives U = Λ^½ Vᵀ D.
     Eigenvalues of C below ``EIGEN_FLOOR``·max are raised to that floor (counted in ``clipped``)."""
 
-    def __init__(self):
+    def __init__(self, cholesky_first: bool = False):
         self.clipped = 0
+        self.cholesky_failures = 0
+        self.cholesky_first = cholesky_first
         self.degenerate = np.zeros(0, dtype=bool)
 
     def __call__(self, a):
         d = np.sqrt(np.clip(np.diag(a), 1e-300, None))
         c = a / np.outer(d, d)
-        w, v = np.linalg.eigh(0.5 * (c + c.T))
+        c = 0.5 * (c + c.T)
+        if self.cholesky_first:
+            try:
+                r = scipy.linalg.cholesky(c, lower=False)
+                self.degenerate = np.zeros(c.shape[0], dtype=bool)
+                return r * d[None, :]
+            except np.linalg.LinAlgError:
+                self.cholesky_failures += 1
+        w, v = np.linalg.eigh(c)
         floor = EIGEN_FLOOR * max(float(w[-1]), 1e-300)
         if w[0] < floor:
             self.clipped += int(np.count_nonzero(w < floor))
@@ -111,7 +124,7 @@ class KernelPropagator:
 
     def __call__(self, x: np.ndarray, t0: float, t1: float) -> np.ndarray:
         m = self.model
-        y, rows = m.kernel_inputs(x)
+        y, rows = m.kernel_inputs(x, t0)
         dt = t1 - t0
         h0 = dt if self._h <= 0.0 else min(dt, self._h)
         status, stats = K.advance_batch(y, rows, m.opts, float(t0), float(t1), m.rtol_vec, m.atol_vec, h0, dt,
@@ -123,9 +136,7 @@ class KernelPropagator:
         if bad.size:
             _raise_kernel_failure(m, int(status[bad[0]]), stats[bad[0]], int(bad[0]), t0)
         self._h = float(np.median(stats[:, K.S_H]))
-        out = x.copy()
-        out[:, : m.n_model] = y
-        return out
+        return m.filter_states(y, x, t1)
 
 
 class PythonPropagator:
@@ -146,7 +157,8 @@ class PythonPropagator:
         from amb_validate.model.reference import reference_rhs
 
         m = self.model
-        out = x.copy()
+        y0, _rows = m.kernel_inputs(x, t0)
+        y1 = np.empty_like(y0)
         mr = m.params.rotor.mass
         for i in range(x.shape[0]):
             u_c, u_s = x[i, m.i_unbalance]
@@ -156,15 +168,15 @@ class PythonPropagator:
                 changes["blocks__contact_stiffness"] = math.exp(x[i, m.i_log_stiffness])
             p = m.params.replace(**changes)
             sol = solve_ivp(lambda t, y: reference_rhs(t, y, p, omega=m.omega, blocks=m.blocks), (t0, t1),
-                            x[i, : m.n_model], method="RK45", rtol=m.rtol_vec[0], atol=m.atol_vec, first_step=t1 - t0)
+                            y0[i], method="RK45", rtol=m.rtol_vec[0], atol=m.atol_vec, first_step=t1 - t0)
             if not sol.success:
                 raise FilterDivergenceError(f"sigma point {i}: the reference integration failed at t = {t0:.9g} s "
                                             f"({sol.message})")
-            out[i, : m.n_model] = sol.y[:, -1]
+            y1[i] = sol.y[:, -1]
             self.integrator_steps += int(sol.t.size - 1)
         self.calls += 1
         self.propagations += x.shape[0]
-        return out
+        return m.filter_states(y1, x, t1)
 
 
 def innovation(x, P, z, R, H):
@@ -196,10 +208,16 @@ class KernelUKF(UnscentedKalmanFilter):
     alpha, beta, kappa : Merwe scaled sigma-point parameters
     """
 
-    def __init__(self, n, H, scale, propagate, *, alpha=1.0, beta=2.0, kappa=0.0):
-        self.sqrt = EquilibratedSqrt()
+    def __init__(self, n, H, scale, propagate, *, alpha=1.0, beta=2.0, kappa=0.0, cholesky_first=False):
+        self.sqrt = EquilibratedSqrt(cholesky_first)
         points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=self.sqrt)
         super().__init__(dim_x=n, dim_z=H.shape[0], dt=1.0, hx=None, fx=None, points=points)
+        # spread of the sigma points in standard deviations: c = sqrt(n + λ) = α sqrt(n + κ)
+        self.spread = math.sqrt(alpha**2 * (n + kappa))
+        # with α < 1 the central weights are negative and the unscented covariance can lose positive
+        # definiteness where the model is strongly nonlinear (contacts, ln K_s): use the divided-difference
+        # form instead (positive semi-definite for any spread)
+        self._transform = None if self.Wc.min() >= 0.0 else self.divided_difference_transform
         self.scale = np.asarray(scale, dtype=float)
         self.H_scaled = H * self.scale[None, :]
         self._propagate = propagate
@@ -227,12 +245,29 @@ class KernelUKF(UnscentedKalmanFilter):
         self.sigmas_f = out
         self.skipped += sigmas.shape[0] - index.size
 
+    def divided_difference_transform(self, sigmas, wm, _wc, noise_cov, _mean_fn=None, _residual_fn=None):
+        """Mean with the Merwe weights; covariance of the central-difference (DD2) filter (Nørgaard, Poulsen
+        & Ravn, Automatica 36, 2000): Σ_k d_k d_kᵀ / c² + (c² − 1)/c⁴ Σ_k e_k e_kᵀ + Q with
+        d_k = (f(χ₀ + c s_k) − f(χ₀ − c s_k))/2 and e_k = (f(χ₀ + c s_k) + f(χ₀ − c s_k) − 2 f(χ₀))/2 (the
+        second-order term only for c > 1).  Equal to the unscented covariance for a linear model, and a sum of
+        positive semi-definite terms whatever the spread c."""
+        n = sigmas.shape[1]
+        f0, fp, fm = sigmas[0], sigmas[1:n + 1], sigmas[n + 1:]
+        x = wm @ sigmas
+        c2 = self.spread**2
+        d = 0.5 * (fp - fm)
+        p = d.T @ d / c2
+        if c2 > 1.0:
+            e = 0.5 * (fp + fm) - f0
+            p += (c2 - 1.0) / c2**2 * (e.T @ e)
+        return x, p + noise_cov
+
     def step(self, t0, t1, z, R):
         """Predict from t0 to t1 [s, kernel time], then update with z (m,) [m] and R (m, m) [m²].
 
         Returns (innovation ν (m,) [m], its covariance S (m, m) [m²])."""
         self._t = (t0, t1)
-        self.predict()
+        self.predict(UT=self._transform)
         self.P = 0.5 * (self.P + self.P.T)
         return self.measure(z, R)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time as _time
@@ -50,6 +51,9 @@ ALPHA_UNBALANCE = 1.0
 ALPHA_CONTACT = 0.15
 
 
+_CHOLESKY_FIRST = False
+
+
 class NotIdentifiableWarning(AmbValidateWarning):
     """A parameter asked for is not identifiable from these data with this model: no value is given."""
 
@@ -64,7 +68,8 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
              offset_std: float = DEFAULT_OFFSET_STD, parameter_drift: float = DEFAULT_PARAMETER_DRIFT,
              force_noise: float = DEFAULT_FORCE_NOISE, alpha: float | None = None, beta: float = 2.0,
              kappa: float = 0.0, rtol: float = 1e-6, atol: float = 1e-10, baseline: bool = True,
-             n_threads: int | None = 1, progress: bool | None = None, propagation: str = "kernel") -> Identification:
+             n_threads: int | None = 1, progress: bool | None = None, propagation: str = "kernel",
+             stiffness_check: bool = True) -> Identification:
     """Identify the unbalance (and the contact stiffness) of a record with a Kalman filter on the model.
 
     Parameters
@@ -94,6 +99,10 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     progress : tqdm bar on stderr (default: when stderr is a terminal)
     propagation : "kernel" (batch kernels) or "python" (scipy on the numpy reference model, per sigma
         point: the slow baseline of the benchmark)
+    stiffness_check : with the contact stiffness asked for, first compute the local information this record
+        can hold on ln K_s (:func:`~amb_validate.ident.observability.record_stiffness_information`: the model
+        from the filter's prior state over the record's sample times, ln K_s ± 1 % and 10 %); where it is
+        not identifiable, ln K_s is left out of the filter and reported as not identifiable with the reason
 
     Returns
     -------
@@ -124,10 +133,13 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     source = data.source
     sigma, noise_source = _noise(noise, data)
     wanted = tuple(estimate)
+    stiffness_note = None
     if "contact_stiffness" in estimate and not blocks:
         estimate = tuple(e for e in estimate if e != "contact_stiffness")
+        stiffness_note = "the model has no blocks (blocks=False): there is no contact whose stiffness the data could show"
+    pinned = blocks and params.options.holes_rotate and (start == "steady" or params.options.initial_blocks == "pinned")
     model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
-                        channel_index=data.channel_index, rtol=rtol, atol=atol)
+                        channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
     if method not in ("auto", "ukf", "linear"):
         raise ParameterError(f"method {method!r}: choose auto, ukf or linear")
     linear_ok = linear_model_applies(model)
@@ -163,6 +175,16 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
                         offset_std=float(offset_std), parameter_drift=float(parameter_drift),
                         force_noise=float(force_noise), alpha=float(alpha), beta=float(beta), kappa=float(kappa),
                         rtol=float(rtol), atol=float(atol), start=start)
+    check = None
+    if "contact_stiffness" in estimate and stiffness_check:
+        check = _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned)
+        if not check["observable"]:
+            estimate = tuple(e for e in estimate if e != "contact_stiffness")
+            stiffness_note = f"not observable in this record: {check['reason']}"
+            model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
+                                channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
+            if alpha == ALPHA_CONTACT:
+                settings = dataclasses.replace(settings, alpha=ALPHA_UNBALANCE)
     x0, p0 = prior(model, data, sigma, settings)
     dt = 1.0 / data.sample_rate
     qc = _continuous_noise(model, p0, settings)
@@ -189,9 +211,10 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         warnings.warn(f"{source}: {msg}", InconsistentFilterWarning, stacklevel=2)
 
     prior_std = np.sqrt(np.diag(p0)[model.parameter_index])
-    estimates = _estimates_from(model, run["mean"][-1], run["cov"][-1], prior_std, data, wanted, blocks, notes,
-                                source)
+    estimates = _estimates_from(model, run["mean"][-1], run["cov"][-1], prior_std, data, wanted, stiffness_note,
+                                notes, source)
     info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
+    info["stiffness_check"] = check
     return Identification(estimates=estimates, parameter_names=model.parameter_names,
                           parameter_mean=run["mean"][-1], parameter_cov=run["cov"][-1], time=data.time,
                           history_mean=run["mean"], history_cov=run["cov"], innovations=run["innov"],
@@ -258,7 +281,8 @@ def _storage(n, p, m):
 def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation):
     prop = KernelPropagator(model) if propagation == "kernel" else PythonPropagator(model)
     scale = np.sqrt(np.diag(p0))
-    f = KernelUKF(model.n, model.H, scale, prop, alpha=settings.alpha, beta=settings.beta, kappa=settings.kappa)
+    f = KernelUKF(model.n, model.H, scale, prop, alpha=settings.alpha, beta=settings.beta, kappa=settings.kappa,
+                  cholesky_first=_CHOLESKY_FIRST)
     f.set_state(x0, p0, q)
     idx = model.parameter_index
     out = _storage(data.n, idx.size, len(data.channels))
@@ -313,7 +337,25 @@ def _run_linear(model, data, x0, p0, qc, r, dt, progress):
     return out
 
 
-def _estimates_from(model, mean, cov, prior_std, data, wanted, blocks, notes, source) -> dict:
+def _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned) -> dict:
+    """The local information on ln K_s this record can hold (run before ln K_s goes into the filter)."""
+    from amb_validate.ident.observability import record_stiffness_information
+
+    model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=("unbalance",),
+                        channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
+    x0, _p0 = prior(model, data, sigma, dataclasses.replace(settings, alpha=ALPHA_UNBALANCE))
+    if ls is not None:
+        u = np.asarray(ls.u, dtype=float)
+    else:
+        ue = params.rotor.mass * params.rotor.unbalance_eccentricity
+        u = np.array([ue * math.cos(params.rotor.unbalance_phase), ue * math.sin(params.rotor.unbalance_phase)])
+    with numba_threads(None):
+        return record_stiffness_information(model, x0[: model.n_model], u, data.kernel_time, sigma,
+                                            prior_std=settings.log_stiffness_prior[1],
+                                            tolerance=(min(rtol, 1e-8), min(atol, 1e-12)))
+
+
+def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, notes, source) -> dict:
     post_std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     ratio = post_std / prior_std
     mass = model.params.rotor.mass
@@ -351,14 +393,15 @@ def _estimates_from(model, mean, cov, prior_std, data, wanted, blocks, notes, so
         out["unbalance_phase"] = Estimate("unbalance_phase", "rad", beta, ph_std,
                                           (beta - Z95 * ph_std, beta + Z95 * ph_std), True, math.nan, ph_std)
     if "contact_stiffness" in wanted:
-        out["contact_stiffness"] = _stiffness_estimate(model, mean, post_std, prior_std, ratio, blocks, notes, source)
+        out["contact_stiffness"] = _stiffness_estimate(model, mean, post_std, prior_std, ratio, stiffness_note, notes,
+                                                       source)
     return out
 
 
-def _stiffness_estimate(model, mean, post_std, prior_std, ratio, blocks, notes, source) -> Estimate:
+def _stiffness_estimate(model, mean, post_std, prior_std, ratio, stiffness_note, notes, source) -> Estimate:
     if model.i_log_stiffness is None:
-        note = "the model has no blocks (blocks=False): there is no contact whose stiffness the data could show"
-        e = Estimate("contact_stiffness", "N/m^(10/9)", None, None, None, False, math.nan, math.nan, note)
+        e = Estimate("contact_stiffness", "N/m^(10/9)", None, None, None, False, math.nan, math.nan,
+                     stiffness_note or "not estimated")
     else:
         j = list(model.parameter_index).index(model.i_log_stiffness)
         lnk, s, s0 = float(mean[j]), float(post_std[j]), float(prior_std[j])

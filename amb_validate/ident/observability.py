@@ -32,6 +32,12 @@ SMOOTH_TOL = 0.2
 PRIOR_STD = math.log(10.0)
 
 
+def _ratio_bound(norm: float, noise: float, prior_std: float) -> float:
+    """Smallest posterior/prior std of ln K_s that a sensitivity of total norm ``norm`` [m] (all samples and
+    channels) could give with white noise ``noise`` [m] and nothing else unknown: 1/sqrt(1 + (σ₀ norm/σ)²)."""
+    return float(1.0 / math.sqrt(1.0 + (prior_std * norm / noise) ** 2))
+
+
 @dataclass
 class StiffnessObservability:
     """Local information on ln K_s per horizon (:func:`stiffness_sensitivity`).
@@ -40,7 +46,9 @@ class StiffnessObservability:
     ----------
     label : description;  rows : one dict per horizon: ``horizon_s``, ``rms_sensitivity_m`` (RMS of
         ∂z/∂ln K_s [m]), ``eps_disagreement``, ``tol_disagreement``, ``smooth``, ``crb_std`` (of ln K_s;
-        None if not smooth), ``posterior_ratio`` (posterior/prior std with the CRB), ``observable``
+        None if not smooth), ``posterior_ratio`` (posterior/prior std with the CRB), ``posterior_ratio_bound``
+        (the smallest ratio the largest of the difference quotients could give, nothing else unknown: a
+        bound that needs no smoothness), ``observable``
     time : (n,) [s];  sensitivity : (n, 4) ∂z/∂ln K_s at the tight tolerance [m];  impacts : contact
         onsets in the nominal run;  settings : noise, prior, ε, tolerances, sample rate, window
     """
@@ -66,6 +74,8 @@ class StiffnessObservability:
             ratio = f"{r['posterior_ratio']:.3g}" if r["posterior_ratio"] is not None else "—"
             if r["observable"] or r["smooth"]:
                 verdict = "observable" if r["observable"] else "not observable"
+            elif r["posterior_ratio_bound"] > 0.5:
+                verdict = f"not observable (bound: post/prior >= {r['posterior_ratio_bound']:.3g})"
             elif r["eps_disagreement"] < SMOOTH_TOL:
                 verdict = "not converged in the tolerance (tighten it)"
             else:
@@ -177,6 +187,8 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
         d_eps = float(np.linalg.norm(s_big[:m] - ref) / max(norm, 1e-300))
         d_tol = float(np.linalg.norm(s_def[:m] - ref) / max(norm, 1e-300))
         smooth = d_eps < SMOOTH_TOL and d_tol < SMOOTH_TOL
+        bound = _ratio_bound(max(norm, float(np.linalg.norm(s_big[:m])), float(np.linalg.norm(s_def[:m]))), noise,
+                             prior_std)
         crb = ratio = None
         if smooth:
             cols = [ref.ravel(), s_uc[:m].ravel(), s_us[:m].ravel()]
@@ -196,7 +208,8 @@ def stiffness_sensitivity(params: Params | None = None, *, options=None, law: st
             ratio = float(1.0 / math.sqrt(1.0 + (prior_std / crb) ** 2))
         out.append({"horizon_s": float(h), "rms_sensitivity_m": norm / math.sqrt(ref.size),
                     "eps_disagreement": d_eps, "tol_disagreement": d_tol, "smooth": bool(smooth), "crb_std": crb,
-                    "posterior_ratio": ratio, "observable": bool(smooth and ratio is not None and ratio <= 0.5)})
+                    "posterior_ratio": ratio, "posterior_ratio_bound": bound,
+                    "observable": bool(smooth and ratio is not None and ratio <= 0.5)})
     name = label or (f"{p.options.amb_force_law}, holes_rotate={p.options.holes_rotate}, initial_blocks="
                      f"{p.options.initial_blocks}, {sample_rate:g} S/s from {t_start:g} s")
     return StiffnessObservability(label=name, rows=out, time=t_win, sensitivity=s_small, impacts=int(impacts),
@@ -322,3 +335,84 @@ def stiffness_ensemble(params: Params | None = None, *, options=None, law: str |
     return StiffnessEnsemble(label=name, factors=list(factors), features=feats, noise_se=noise_se, detail=detail,
                              verdict="distinguishable" if distinguishable else "not distinguishable",
                              settings={"noise_m": noise, "seed": seed, "members": members, "band_hz": [lo, hi]})
+
+
+def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel: np.ndarray, noise: np.ndarray, *,
+                                 prior_std: float = PRIOR_STD, eps=(0.1, 0.01), tolerance=(1e-8, 1e-12)) -> dict:
+    """Local information on ln K_s that *this* record can hold: the check ``identify`` runs before it
+    puts ln K_s into the filter.
+
+    The model (``model``: a :class:`~amb_validate.ident._model.FilterModel` with blocks) is run from the
+    filter's prior state ``y0`` (kernel coordinates, at ``t_kernel[0]``) with the unbalance ``u`` over the
+    record's own sample times, with ln K_s ± ε (two ε) and u_c, u_s perturbed (nuisance), in one batch;
+    pinned blocks start at the equilibrium of their own K_s.  Returns ``rms_sensitivity_m``,
+    ``eps_disagreement``, ``smooth``, ``crb_std``, ``posterior_ratio``, ``observable`` (smooth and a
+    posterior/prior std ratio <= 0.5) and a one-line ``reason``.
+    """
+    from amb_validate.sim import kernels as K
+    from amb_validate.sim.simulate import simulate_batch
+
+    p = model.params
+    base = model.packed.copy()
+    mr = p.rotor.mass
+    base[K.P_ER] = math.hypot(*u) / mr
+    base[K.P_UPHASE] = math.atan2(u[1], u[0])
+    ln_k0 = math.log(p.blocks.contact_stiffness)
+    e_big, e_small = eps
+    ue = max(math.hypot(*u), 1e-30)
+    rows, states = [], []
+    shift0 = model.equilibrium_shift(np.array([ln_k0]), float(t_kernel[0]))[0]
+    for d in (-e_big, e_big, -e_small, e_small, 0.0):
+        r = base.copy()
+        r[K.P_KS] *= math.exp(d)
+        rows.append(r)
+        states.append(y0 - shift0 + model.equilibrium_shift(np.array([ln_k0 + d]), float(t_kernel[0]))[0])
+    for du in ((0.01 * ue, 0.0), (0.0, 0.01 * ue)):
+        uc, us = u[0] + du[0], u[1] + du[1]
+        r = base.copy()
+        r[K.P_ER] = math.hypot(uc, us) / mr
+        r[K.P_UPHASE] = math.atan2(us, uc)
+        rows.append(r)
+        states.append(y0.copy())
+    res = simulate_batch(np.array(rows), base=p, t_out=np.asarray(t_kernel, dtype=float), y0=np.array(states),
+                         rpm=model.omega * 30 / math.pi, rtol=tolerance[0], atol=tolerance[1], blocks=True)
+    z = res.displacement.reshape(len(rows), -1, 4)[:, :, model.channel_index]
+    s_big = (z[1] - z[0]) / (2 * e_big)
+    s_small = (z[3] - z[2]) / (2 * e_small)
+    s_u = [(z[5] - z[4]) / (0.01 * ue), (z[6] - z[4]) / (0.01 * ue)]
+    norm = float(np.linalg.norm(s_small))
+    d_eps = float(np.linalg.norm(s_big - s_small) / max(norm, 1e-300))
+    smooth = d_eps < SMOOTH_TOL
+    crb = ratio = None
+    if smooth:
+        m = z.shape[2]
+        cols = [s_small.ravel(), s_u[0].ravel(), s_u[1].ravel()]
+        for c in range(m):
+            v = np.zeros_like(s_small)
+            v[:, c] = 1.0
+            cols.append(v.ravel())
+        w = np.column_stack(cols) / np.tile(np.asarray(noise, dtype=float), s_small.shape[0])[:, None]
+        try:
+            crb = float(math.sqrt(np.linalg.inv(w.T @ w)[0, 0]))
+        except np.linalg.LinAlgError:
+            crb = float("inf")
+        ratio = float(1.0 / math.sqrt(1.0 + (prior_std / crb) ** 2))
+    # an upper bound that needs no smoothness: the larger of the two difference quotients, no nuisance
+    bound = _ratio_bound(max(norm, float(np.linalg.norm(s_big))), float(np.mean(noise)), prior_std)
+    observable = bool(smooth and ratio <= 0.5)
+    rms = norm / math.sqrt(s_small.size)
+    if not smooth and bound > 0.5:
+        reason = (f"the model's sensitivity of the probe signals to ln K_s is at most "
+                  f"{max(norm, float(np.linalg.norm(s_big))) / math.sqrt(s_small.size) * 1e9:.3g} nm RMS against "
+                  f"{float(np.mean(noise)) * 1e9:.3g} nm of noise: even with everything else known the posterior/prior "
+                  f"std of ln K_s would be >= {bound:.3g} (identifiable needs <= 0.5)")
+    elif not smooth:
+        reason = (f"the displacement is not a smooth function of K_s over this record (steps of 1 % and 10 % in K_s "
+                  f"give sensitivities {100 * d_eps:.0f} % apart: chaotic impacts or solver noise)")
+    else:
+        reason = (f"the model's sensitivity of the probe signals to ln K_s is {rms * 1e9:.3g} nm RMS against "
+                  f"{float(np.mean(noise)) * 1e9:.3g} nm of noise: Cramér–Rao std of ln K_s {crb:.3g}, posterior/prior "
+                  f"{ratio:.3g} (identifiable needs <= 0.5)")
+    return {"rms_sensitivity_m": rms, "eps_disagreement": d_eps, "smooth": bool(smooth), "crb_std": crb,
+            "posterior_ratio": ratio, "posterior_ratio_bound": bound, "observable": observable, "reason": reason,
+            "tolerance": list(tolerance), "eps": list(eps)}
