@@ -9,8 +9,9 @@ Measured in one run, side by side, on emulated recordings (12 000 r/min, unbalan
 3. unbalance plus contact stiffness with pinned blocks (where K_s is NOT observable: the cost only), on a
    10 ms window, extrapolated to 2 000 steps;
 4. unbalance plus contact stiffness where the model finds it observable (blocks released at the hole
-   centres at the start, 1 MS/s, rtol 1e-10 needed for a converged sensitivity), on the first 0.1 ms,
-   extrapolated to 2 000 steps (the run itself would take too long);
+   centres at the start, 1 MS/s, rtol 1e-10 needed for a converged sensitivity): the joint filter (111
+   sigma points, forced: ``identify`` itself refuses it, see docs/identification.md) on the first 2 ms =
+   2 000 steps;
 5. the same unbalance filter as 1. with a pure-Python propagation (each sigma point integrated by scipy's
    RK45 on the numpy reference model, as filterpy's per-sigma-point ``fx`` would), on a short window,
    against the kernel propagation on the same window: the speed-up is the ratio of the two, same run.
@@ -69,7 +70,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only cases 1 and 4")
     ap.add_argument("--python-window", type=float, default=0.0101, help="window of case 5 [s]")
-    ap.add_argument("--observable-window", type=float, default=1e-4, help="window of case 4 [s]")
+    ap.add_argument("--observable-window", type=float, default=2e-3, help="window of case 4 [s]")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     nl = load_params(options={"amb_force_law": "pid_nonlinear"})
@@ -91,8 +92,8 @@ def main(argv=None):
         print(line("3. unbalance + K_s, pinned blocks (K_s not observable), 10 ms window, 1 thread", r), flush=True)
         print(extrapolated(r), flush=True)
         r = observable_case(args.observable_window)
-        print(line(f"4. unbalance + K_s, blocks released at start, 1 MS/s, first {args.observable_window * 1e3:g} ms, "
-                   "rtol 1e-10, numba threads", r), flush=True)
+        print(line(f"4. unbalance + K_s (joint UKF), blocks released at start, 1 MS/s, first "
+                   f"{args.observable_window * 1e3:g} ms, rtol 1e-10, numba threads", r), flush=True)
         print(extrapolated(r), flush=True)
 
     w = (0.0, args.python_window)
@@ -126,8 +127,9 @@ def observable_case(window):
     pk = p.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
     raw = rig.emulate(pk, t_end=window, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
     ds = _calibrated(raw, 1e6, 0.0, p.speed)
+    # the joint filter itself (the record-level check would say "not yet" over so short a window)
     return identify(ds, p, estimate="unbalance,contact_stiffness", blocks=True, start="model", rtol=1e-10,
-                    atol=1e-14, n_threads=None, baseline=False)
+                    atol=1e-14, n_threads=None, baseline=False, stiffness_check=False)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ CASES = [
     ("default (pinned), steady state", PINNED, 1e6, 0.5, 0.02, TIGHT),
     ("default (pinned), start-up", PINNED, 20_000.0, 0.0, 0.1, TIGHT),
     ("default (pinned), start-up", PINNED, 1e6, 0.0, 0.02, TIGHT),
-    ("blocks released at the hole centres, start-up", CENTRED, 20_000.0, 0.0, 0.02, TIGHTER),
+    ("blocks released at the hole centres, start-up", CENTRED, 20_000.0, 0.0, 0.1, TIGHTER),
     ("blocks released at the hole centres, start-up", CENTRED, 1e6, 0.0, 0.005, TIGHTER),
     ("rattling (holes fixed, gravity), steady", RATTLING, 20_000.0, 0.3, 0.1, TIGHT),
     ("rattling (holes fixed, gravity), steady", RATTLING, 1e6, 0.3, 0.02, TIGHT),

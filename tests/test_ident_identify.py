@@ -108,7 +108,7 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
                      estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
     k = r.estimates["contact_stiffness"]
     check = r.info["stiffness_check"]
-    assert k.value is None and not k.identifiable and "not observable in this record" in k.note
+    assert k.value is None and not k.identifiable and "not identifiable in this record" in k.note
     assert check["posterior_ratio_bound"] > 0.99  # even with everything else known, the data would not help
     assert check["rms_sensitivity_m"] < 1e-10  # against 200 nm of probe noise
     assert r.estimates["unbalance_eccentricity"].identifiable  # the unbalance still is

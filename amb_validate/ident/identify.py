@@ -180,7 +180,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         check = _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned)
         if not check["observable"]:
             estimate = tuple(e for e in estimate if e != "contact_stiffness")
-            stiffness_note = f"not observable in this record: {check['reason']}"
+            stiffness_note = f"not identifiable in this record: {check['reason']}"
             model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
                                 channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
             if alpha == ALPHA_CONTACT:
@@ -349,10 +349,12 @@ def _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinn
     else:
         ue = params.rotor.mass * params.rotor.unbalance_eccentricity
         u = np.array([ue * math.cos(params.rotor.unbalance_phase), ue * math.sin(params.rotor.unbalance_phase)])
+    # the joint filter's sigma points reach c σ₀ in ln K_s, c = α sqrt(n + κ) with n the joint dimension
+    reach = settings.alpha * math.sqrt(model.n + 1 + settings.kappa) * settings.log_stiffness_prior[1]
     with numba_threads(None):
         return record_stiffness_information(model, x0[: model.n_model], u, data.kernel_time, sigma,
                                             prior_std=settings.log_stiffness_prior[1],
-                                            tolerance=(min(rtol, 1e-8), min(atol, 1e-12)))
+                                            tolerance=(min(rtol, 1e-8), min(atol, 1e-12)), prior_extent=reach)
 
 
 def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, notes, source) -> dict:

@@ -338,16 +338,20 @@ def stiffness_ensemble(params: Params | None = None, *, options=None, law: str |
 
 
 def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel: np.ndarray, noise: np.ndarray, *,
-                                 prior_std: float = PRIOR_STD, eps=(0.1, 0.01), tolerance=(1e-8, 1e-12)) -> dict:
+                                 prior_std: float = PRIOR_STD, eps=(0.1, 0.01), tolerance=(1e-8, 1e-12),
+                                 prior_extent: float | None = None) -> dict:
     """Local information on ln K_s that *this* record can hold: the check ``identify`` runs before it
     puts ln K_s into the filter.
 
     The model (``model``: a :class:`~amb_validate.ident._model.FilterModel` with blocks) is run from the
     filter's prior state ``y0`` (kernel coordinates, at ``t_kernel[0]``) with the unbalance ``u`` over the
     record's own sample times, with ln K_s ± ε (two ε) and u_c, u_s perturbed (nuisance), in one batch;
-    pinned blocks start at the equilibrium of their own K_s.  Returns ``rms_sensitivity_m``,
-    ``eps_disagreement``, ``smooth``, ``crb_std``, ``posterior_ratio``, ``observable`` (smooth and a
-    posterior/prior std ratio <= 0.5) and a one-line ``reason``.
+    pinned blocks start at the equilibrium of their own K_s.  ``prior_extent`` (the filter's sigma-point
+    reach in ln K_s, c σ₀) adds ln K_s ± prior_extent: the filter's Gaussian linearisation is only valid if
+    the response stays linear in ln K_s that far (``linear_over_prior``: the difference quotient over the
+    reach within 20 % of the local one).  Returns ``rms_sensitivity_m``, ``eps_disagreement``, ``smooth``,
+    ``crb_std``, ``posterior_ratio``, ``posterior_ratio_bound``, ``linear_over_prior``, ``observable``
+    (smooth, posterior/prior std <= 0.5, and linear over the prior's reach) and a one-line ``reason``.
     """
     from amb_validate.sim import kernels as K
     from amb_validate.sim.simulate import simulate_batch
@@ -362,11 +366,13 @@ def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel:
     ue = max(math.hypot(*u), 1e-30)
     rows, states = [], []
     shift0 = model.equilibrium_shift(np.array([ln_k0]), float(t_kernel[0]))[0]
-    for d in (-e_big, e_big, -e_small, e_small, 0.0):
+    reach = float(prior_extent) if prior_extent else 0.0
+    for d in (-e_big, e_big, -e_small, e_small, 0.0) + ((-reach, reach) if reach else ()):
         r = base.copy()
         r[K.P_KS] *= math.exp(d)
         rows.append(r)
         states.append(y0 - shift0 + model.equilibrium_shift(np.array([ln_k0 + d]), float(t_kernel[0]))[0])
+    n_k = len(rows)
     for du in ((0.01 * ue, 0.0), (0.0, 0.01 * ue)):
         uc, us = u[0] + du[0], u[1] + du[1]
         r = base.copy()
@@ -379,8 +385,12 @@ def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel:
     z = res.displacement.reshape(len(rows), -1, 4)[:, :, model.channel_index]
     s_big = (z[1] - z[0]) / (2 * e_big)
     s_small = (z[3] - z[2]) / (2 * e_small)
-    s_u = [(z[5] - z[4]) / (0.01 * ue), (z[6] - z[4]) / (0.01 * ue)]
+    s_u = [(z[n_k] - z[4]) / (0.01 * ue), (z[n_k + 1] - z[4]) / (0.01 * ue)]
     norm = float(np.linalg.norm(s_small))
+    lin = None
+    if reach:
+        s_reach = (z[6] - z[5]) / (2 * reach)
+        lin = float(np.linalg.norm(s_reach - s_small) / max(norm, 1e-300))
     d_eps = float(np.linalg.norm(s_big - s_small) / max(norm, 1e-300))
     smooth = d_eps < SMOOTH_TOL
     crb = ratio = None
@@ -399,7 +409,8 @@ def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel:
         ratio = float(1.0 / math.sqrt(1.0 + (prior_std / crb) ** 2))
     # an upper bound that needs no smoothness: the larger of the two difference quotients, no nuisance
     bound = _ratio_bound(max(norm, float(np.linalg.norm(s_big))), float(np.mean(noise)), prior_std)
-    observable = bool(smooth and ratio <= 0.5)
+    linear = lin is None or lin < SMOOTH_TOL
+    observable = bool(smooth and ratio <= 0.5 and linear)
     rms = norm / math.sqrt(s_small.size)
     if not smooth and bound > 0.5:
         reason = (f"the model's sensitivity of the probe signals to ln K_s is at most "
@@ -409,10 +420,16 @@ def record_stiffness_information(model, y0: np.ndarray, u: np.ndarray, t_kernel:
     elif not smooth:
         reason = (f"the displacement is not a smooth function of K_s over this record (steps of 1 % and 10 % in K_s "
                   f"give sensitivities {100 * d_eps:.0f} % apart: chaotic impacts or solver noise)")
+    elif ratio <= 0.5 and not linear:
+        reason = (f"the record holds information on ln K_s (Cramér–Rao std {crb:.3g}, posterior/prior {ratio:.3g}) "
+                  f"but only locally: over the filter's reach of ±{reach:.3g} in ln K_s the response departs from "
+                  f"linear by {100 * lin:.0f} %, so an unscented estimate would not be trustworthy (narrow "
+                  "log_stiffness_prior to where it is linear)")
     else:
         reason = (f"the model's sensitivity of the probe signals to ln K_s is {rms * 1e9:.3g} nm RMS against "
                   f"{float(np.mean(noise)) * 1e9:.3g} nm of noise: Cramér–Rao std of ln K_s {crb:.3g}, posterior/prior "
                   f"{ratio:.3g} (identifiable needs <= 0.5)")
     return {"rms_sensitivity_m": rms, "eps_disagreement": d_eps, "smooth": bool(smooth), "crb_std": crb,
-            "posterior_ratio": ratio, "posterior_ratio_bound": bound, "observable": observable, "reason": reason,
+            "posterior_ratio": ratio, "posterior_ratio_bound": bound, "nonlinearity_over_prior": lin,
+            "linear_over_prior": bool(linear), "observable": observable, "reason": reason,
             "tolerance": list(tolerance), "eps": list(eps)}
