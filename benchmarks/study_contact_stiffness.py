@@ -14,8 +14,8 @@ from the hole centres), and rattling blocks (holes fixed, gravity on the blocks)
 2. for rattling blocks, whose trajectories are chaotic, the ensemble test
    (:func:`amb_validate.ident.observability.stiffness_ensemble`): do the response statistics change with
    K_s (×1/4, ×1, ×4) beyond the spread over random initial block placements and beyond the noise?
-3. the unscented filter itself on an emulated recording of the one case that step 1 finds observable, and
-   on the default case: posterior std of ln K_s against its prior.
+3. ``identify`` itself on emulated recordings (K_s = 2 x the file's): the default case and the released
+   case; the record-level check it runs first (information, and linearity over the filter's reach).
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def main(argv=None):
             e = stiffness_ensemble(options=RATTLING, sample_rate=fs, duration=dur)
             print(e.table() + "\n", flush=True)
     if 3 in parts:
-        print("3. The unscented filter on emulated recordings (posterior vs prior std of ln K_s)\n")
+        print("3. identify() on emulated recordings with K_s asked for (the record-level check decides)\n")
         ukf_cases()
     return 0
 
@@ -127,14 +127,12 @@ def ukf_cases():
         r = identify(ds, model, estimate="unbalance,contact_stiffness", blocks=True, start=start, rtol=tol[0],
                      atol=tol[1], n_threads=None, baseline=False)
         k = r.estimates["contact_stiffness"]
-        j = r.parameter_names.index("log_contact_stiffness")
-        print(f"{label}: truth K_s = 2 x file; prior ln-std {k.prior_std:.3g}, posterior {k.posterior_std:.3g} "
-              f"(ratio {k.posterior_std / k.prior_std:.3g}); estimate/file "
-              f"{math.exp(r.parameter_mean[j]) / p.blocks.contact_stiffness:.3g}; "
-              f"{'K_s = %.3g (95 %%: %.3g - %.3g)' % (k.value, *k.interval) if k.value else 'not identifiable'}; "
+        check = r.info["stiffness_check"] or {}
+        print(f"{label} (truth K_s = 2 x file): {'K_s = %.3g' % k.value if k.value else 'no value'} - {k.note}; "
               f"e_r error {100 * (r.value('unbalance_eccentricity') / truth.rotor.unbalance_eccentricity - 1):+.3f} %; "
-              f"NIS {r.consistency['mean']:.3g}; {r.info['timing']['steps']} steps in {time.perf_counter() - t:.0f} s",
-              flush=True)
+              f"{r.info['timing']['steps']} steps, {time.perf_counter() - t:.0f} s in all", flush=True)
+        if not check.get("observable", True):
+            print(f"  check: {dict((key, v) for key, v in check.items() if key != 'reason')}", flush=True)
 
 
 if __name__ == "__main__":
