@@ -272,6 +272,7 @@ def compare_files(
     params=None,
     model_options=None,
     blocks: bool | None = None,
+    identified: bool = False,
     run_in: float | None = None,
     rpm: float | None = None,
     window=None,
@@ -309,6 +310,10 @@ def compare_files(
     blocks : bool, optional
         Simulate ``measured`` with assault blocks (None: what the recording says it had, else True).
         With ``baseline``, ``measured`` is the run with blocks.
+    identified : bool
+        With ``simulate``: first identify ``measured``'s unbalance (:func:`amb_validate.ident.identify`,
+        the Kalman filter of ``amb-validate identify``) and simulate with it (``Params.with_identified``);
+        a note gives the estimate.
     run_in : float, optional
         Simulated time [s] before the record, discarded (default
         :data:`amb_validate.sim.simulate.DEFAULT_RUN_IN`, 1 s).
@@ -343,6 +348,8 @@ def compare_files(
         raise InputError("--model-option needs --sim (it changes the model that is run)")
     if blocks is not None and not simulate:
         raise InputError("--blocks/--no-blocks need --sim (they say what to simulate)")
+    if identified and not simulate:
+        raise InputError("--identified needs --sim (it changes the model that is run)")
     if blocks is False and baseline is not None:
         raise InputError("--no-blocks needs --sim and no --baseline (with --baseline, MEASURED is the run with blocks)")
     if simulate and run_in is not None:
@@ -351,7 +358,7 @@ def compare_files(
         if not 0 <= float(run_in) <= MAX_RUN_IN:
             raise InputError(f"--run-in {run_in:g}: must be a time from 0 to {MAX_RUN_IN:g} s (the PID transient "
                              "it lets settle decays with ~0.14 s)")
-    steps = 2 + (baseline is not None) + simulate * (1 + (baseline is not None)) + (out is not None)
+    steps = 2 + (baseline is not None) + simulate * (1 + (baseline is not None) + bool(identified)) + (out is not None)
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, leave=False,
               disable=None if progress is None else not progress) as bar:
         def step(what):
@@ -377,6 +384,13 @@ def compare_files(
             from amb_validate.report.html import check_report_folder
 
             check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
+        if simulate and identified:
+            from amb_validate.ident import identified_params
+
+            step("identifying the unbalance")
+            model, ident = identified_params(meas, model, blocks=blocks, window=window)
+            notes.append(f"--identified: simulating with the unbalance the Kalman filter found: {ident!r}")
+            bar.update(1)
         if simulate:
             from amb_validate.sim.simulate import DEFAULT_RUN_IN, simulate_matched
 
@@ -394,7 +408,7 @@ def compare_files(
                       settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None)
         bar.update(1)
         cmp.options["notes"] = notes
-        options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None,
+        options = {"sim": bool(simulate), "identified": bool(identified), "run_in_s": run_in if simulate else None,
                    "model_options": dict(model_options or {}),
                    "model_options_used": used_options,
                    "blocks": blocks if simulate else None, "window": window, "settle": settle, "rpm": rpm,

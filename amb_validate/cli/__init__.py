@@ -39,9 +39,9 @@ def main(argv=None):
 
 
 def _register():
-    from amb_validate.cli import compare, info, reproduce, rig, runup, simulate, sweep, synth
+    from amb_validate.cli import compare, identify, info, reproduce, rig, runup, simulate, sweep, synth
 
-    for module in (info, compare, synth, simulate, rig, runup, sweep, reproduce):
+    for module in (info, compare, synth, simulate, rig, runup, sweep, identify, reproduce):
         cli.add_command(module.command)
 
 

@@ -25,6 +25,8 @@ from amb_validate.cli._common import (
 @click.option("--sim", "run_sim", is_flag=True,
               help="Run the reference model at MEASURED's speed and sample times and compare; with "
                    "--baseline also without blocks at the baseline's.")
+@click.option("--identified", is_flag=True,
+              help="With --sim: identify MEASURED's unbalance (Kalman filter, as `identify`) and simulate with it.")
 @click.option("--simulated", "simulated_path", type=click.Path(path_type=str), default=None,
               help="Compare with this record instead of running the model (a saved simulation .nc, or a "
                    "second recording).")
@@ -60,8 +62,9 @@ from amb_validate.cli._common import (
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_csv_options
 @_clean_errors
-def command(measured, run_sim, simulated_path, baseline_path, blocks, rig_path, params_path, model_option_items,
-            run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json, csv_rate, csv_channels):
+def command(measured, run_sim, identified, simulated_path, baseline_path, blocks, rig_path, params_path,
+            model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json, csv_rate,
+            csv_channels):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -91,7 +94,7 @@ def command(measured, run_sim, simulated_path, baseline_path, blocks, rig_path, 
     cmp = compare_files(
         measured, simulate=run_sim, simulated=simulated_path, baseline=baseline_path, rig=rig_path,
         params=params_path, model_options=_parse_model_options(model_option_items, "--model-option"),
-        blocks=blocks, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
+        blocks=blocks, identified=identified, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
         tolerances=_parse_tolerances(tolerance_items), channels=list(channels),
         csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
     if as_json:
