@@ -70,8 +70,8 @@ def test_bad_options_are_one_line_exit_2(files, args, message):
 def test_bad_files_are_one_line_exit_2(files, tmp_path):
     r = run("identify", tmp_path / "missing.tdms", "--no-blocks")
     assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
-    r = run("identify", files["tdms"], "--no-blocks")  # raw volts without a rig file
-    assert r.exit_code == 2 and "--rig" in r.stderr
+    r = run("identify", tmp_path, "--no-blocks")  # a folder, not a recording
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_help_fits_100_columns():
@@ -82,6 +82,6 @@ def test_help_fits_100_columns():
 def test_compare_sim_identified(files):
     r = run("compare", files["nc"], "--sim", "--identified", "--no-blocks", "--run-in", "0.3")
     assert r.exit_code == 0, r.output
-    assert "identified: <Identification" in r.stderr
+    assert "--identified: simulating with the unbalance the Kalman filter found" in r.stdout + r.stderr
     r = run("compare", files["nc"], "--identified")
     assert r.exit_code == 2 and "--identified needs --sim" in r.stderr
