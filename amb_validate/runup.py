@@ -43,7 +43,7 @@ Read per probe from the 1X curve sorted by speed (the compensated one when a slo
   ∝ (cos(φ+β), sin(φ+β))).  API 684 treats a mode with AF < 2.5 as critically damped.
 
 The closed-form counterpart (eigenvalues: ζ, AF ≈ 1/(2ζ)) is
-:func:`amb_validate.model.runup_reference.critical_speeds`.
+:func:`amb_validate.model.critical_speeds.mode_crossings`.
 
 Waterfall
 ---------

@@ -88,10 +88,10 @@ def test_bundled_run_up_reads_the_closed_form_critical_speed():
     the closed form of the linearised PID law: no 1X peak (ζ = 0.64: AF ≈ 0.78, critically damped), and the
     1X lag passes 90° past the unbalance (β = 0) within 1 % of the eigenvalue crossing 11 461 r/min."""
     from amb_validate.model.params import load_params
-    from amb_validate.model.runup_reference import critical_speeds
+    from amb_validate.model.critical_speeds import mode_crossings
     from amb_validate.runup import runup
 
-    first = critical_speeds(load_params(options={"amb_force_law": "pid"}), 1000, 25000)[0]
+    first = mode_crossings(load_params(options={"amb_force_law": "pid"}), 1000, 25000)[0]
     assert first.amplification_estimate < 2.5
     ds = calibration.to_displacement(io.read(RECORDINGS / RUNUP), calibration.load_rig(RIG))
     res = runup(ds, unbalance_angle_deg=0.0, waterfall_lines=0)

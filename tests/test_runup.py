@@ -13,7 +13,7 @@ import xarray as xr
 from amb_validate.errors import InputError
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import load_params
-from amb_validate.model.runup_reference import critical_speeds
+from amb_validate.model.critical_speeds import mode_crossings
 from amb_validate.model.speed_profile import RPM, SpeedProfile
 from amb_validate.runup import order_track, read_critical_speeds, runup, slow_roll_compensate, waterfall
 from amb_validate.sim import simulate
@@ -113,7 +113,7 @@ def test_simulated_run_up_reads_the_closed_form_critical_speed_and_af():
     (kd / 10) against the closed forms: N_c within 1 % of the eigenvalue crossing (10 919 r/min), AF
     within 5 % of 1/(2ζ) = 8.73 and of the steady response's half-power AF."""
     light = load_params().replace(amb__kd=load_params().amb.kd * 0.1)
-    first = critical_speeds(light, 2600, 30000)[0]
+    first = mode_crossings(light, 2600, 30000)[0]
     res = _simulated_run_up(light, 8000, 14000, 8.0)
     left_x = res.summary("left", "x")
     (peak,) = [c for c in left_x if c["method"] == "1X peak"]
@@ -129,7 +129,7 @@ def test_paper_model_has_no_peak_and_the_phase_reads_the_critical_speed():
     """The paper's gains (ζ = 0.575): no 1X peak in 3 000–16 000 r/min; with the unbalance angle known
     (β = 0), the lag passes 90° at the eigenvalue crossing 11 434 r/min (within 0.5 %)."""
     params = load_params()
-    first = critical_speeds(params, 2000, 30000)[0]
+    first = mode_crossings(params, 2000, 30000)[0]
     res = _simulated_run_up(params, 3000, 16000, 2.0)
     for c in res.critical_speeds:
         assert c["method"] == "phase only" and math.isnan(c["amplification_factor"])

@@ -84,3 +84,21 @@ def test_paper_window_bound_is_far_below_35_percent():
     assert b["bound"] < 0.15
     assert M.required_zeta(p, 0.35, (0.0, 0.1)) > 5 * b["zeta_ideal_at_end"]
     assert np.isnan(M.required_zeta(apply_reading(PARAMS, "physical"), 0.30, (0.0, 0.1)))
+
+
+@pytest.mark.parametrize("rd,expected", [
+    ("physical", [9104, 9526, 9792]),  # eq. 5
+    ("paper_literal", [15875, 22262, 23199]),  # eq. 6
+    ("pidnl-rot-g-phys", [8775, 9465, 9753]),  # the PID law linearised at the centre
+])
+def test_study_critical_speeds_are_the_damped_reading_of_the_model(rd, expected):
+    """The speed map's critical speeds (docs/reproduction.md, values stored as found to 1 r/min) are the
+    damped crossings Im λ(Ω) = Ω of model.critical_speeds, one per mode pair, with that mode's ζ."""
+    from amb_validate.model.critical_speeds import mode_crossings
+
+    p = apply_reading(PARAMS, rd)
+    study = M.critical_speeds(p)
+    model = mode_crossings(p, 1000, 32000, reading="damped")
+    assert [c["rpm"] for c in study] == pytest.approx(expected, abs=1.0)
+    assert [c["rpm"] for c in study] == pytest.approx([c.speed_rpm for c in model], abs=1e-3)
+    assert [c["zeta"] for c in study] == pytest.approx([c.damping_ratio for c in model], abs=1e-6)

@@ -1,15 +1,11 @@
-"""References for variable speed, without blocks: critical speeds from the eigenvalues, and the linear
-time-varying model of a run-up integrated by scipy (independent of the numba kernels).
+"""References for variable speed, without blocks: the linear time-varying model of a run-up integrated by
+scipy (independent of the numba kernels), and the critical speeds from the eigenvalues (re-exported).
 
 Critical speeds (closed form)
 -----------------------------
-A critical speed is a shaft speed Ω at which a natural frequency of the closed loop equals Ω (the
-synchronous unbalance excitation meets a mode).  With eq. 5 the bearing coefficients K(Ω), C(Ω) and the
-gyroscopic matrix G(Ω) depend on the speed, so the eigenvalues λ(Ω) of
-:func:`amb_validate.model.frequency_response.state_matrix` are taken at each speed and the crossings
-|λ_k(Ω)| = Ω (undamped natural frequency ω_n = |λ|, the API 684 undamped critical speed of that mode)
-are found.  There the damping ratio is ζ = −Re λ/|λ| and, for light damping, the amplification factor
-of the half-power method is AF ≈ 1/(2ζ) (a 1-DOF oscillator: AF = Q = 1/(2ζ) up to O(ζ²)).
+``critical_speeds`` and ``ModeCrossing`` are re-exported from their one home,
+:mod:`amb_validate.model.critical_speeds` (``critical_speeds`` here is its :func:`mode_crossings`: the
+crossings |λ_k(Ω)| = Ω with whirl, ζ and AF ≈ 1/(2ζ)), for code that imports them from this module.
 
 Linear time-varying run-up
 --------------------------
@@ -32,10 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 from amb_validate.errors import ParameterError, SolverError
 from amb_validate.model import amb as amb_eq
+from amb_validate.model.critical_speeds import ModeCrossing
+from amb_validate.model.critical_speeds import mode_crossings as critical_speeds
 from amb_validate.model.frequency_response import linear_steady_state
 from amb_validate.model.params import Params
 from amb_validate.model.rotor import (
@@ -46,90 +43,11 @@ from amb_validate.model.rotor import (
     planes_from_centre,
     sensing_half_span,
 )
-from amb_validate.model.speed_profile import RPM, SpeedProfile
+from amb_validate.model.speed_profile import SpeedProfile
 
 __all__ = ["ModeCrossing", "critical_speeds", "linear_runup_rhs", "linear_runup", "LinearRunup"]
 
 LINEAR_LAWS = ("stiffness_damping", "dynamic_stiffness", "pid")
-
-
-# ---------------------------------------------------------------------------------------------------
-# Critical speeds from the eigenvalues
-# ---------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ModeCrossing:
-    """A speed where a mode's undamped natural frequency |λ| equals the shaft speed.
-
-    Attributes
-    ----------
-    speed_rpm : critical speed [r/min];  damped_rpm : damped natural frequency |Im λ| there [r/min]
-    damping_ratio : ζ = −Re λ/|λ| [-];  amplification_estimate : 1/(2ζ) [-] (light-damping estimate)
-    mode : index of the mode in order of increasing |λ| [-];  whirl : "forward", "backward" or
-        "both" (a pair the gyroscopic terms do not split, e.g. the translational mode of a symmetric rotor)
-    """
-
-    speed_rpm: float
-    damped_rpm: float
-    damping_ratio: float
-    amplification_estimate: float
-    mode: int
-    whirl: str
-
-    def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-def _modes(params: Params, omega: float):
-    """Oscillatory modes at speed ω: (|λ| ascending, λ, whirl) for eigenvalues with Im λ > 0."""
-    from amb_validate.model.frequency_response import state_matrix
-
-    a = state_matrix(params, omega)
-    lam, vec = np.linalg.eig(a)
-    keep = lam.imag > 1e-9 * np.abs(lam)
-    lam, vec = lam[keep], vec[:, keep]
-    order = np.argsort(np.abs(lam), kind="stable")
-    lam, vec = lam[order], vec[:, order]
-    t_c = planes_from_centre(params.rotor.sensor_half_span)
-    whirl = []
-    for i in range(lam.size):
-        x = t_c @ vec[:4, i]
-        fwd = np.abs(x[0::2] + 1j * x[1::2]).sum()  # circular components of the sensor-plane motion
-        bwd = np.abs(np.conj(x[0::2]) + 1j * np.conj(x[1::2])).sum()
-        whirl.append("forward" if fwd > 1.01 * bwd else ("backward" if bwd > 1.01 * fwd else "both"))
-    return np.abs(lam), lam, whirl
-
-
-def critical_speeds(params: Params, rpm_min: float = 500.0, rpm_max: float = 30000.0, *,
-                    n_grid: int = 300) -> list[ModeCrossing]:
-    """Speeds in [rpm_min, rpm_max] [r/min] where a closed-loop mode's |λ(Ω)| equals Ω (blocks off).
-
-    Modes are followed in order of increasing |λ| on a grid of ``n_grid`` speeds; each sign change of
-    |λ_k(Ω)| − Ω is refined with Brent's method.  A degenerate pair (no gyroscopic split) is reported once,
-    as whirl "both".
-    """
-    if not (0 < rpm_min < rpm_max and math.isfinite(rpm_max)):
-        raise ParameterError(f"critical_speeds: need 0 < rpm_min < rpm_max, got {rpm_min!r}, {rpm_max!r}")
-    grid = np.linspace(rpm_min, rpm_max, int(n_grid)) * RPM
-    table = [_modes(params, w)[0] for w in grid]
-    n_modes = min(len(r) for r in table)
-    out = []
-    for k in range(n_modes):
-        f = np.array([r[k] for r in table]) - grid
-        for i in np.flatnonzero(np.sign(f[:-1]) != np.sign(f[1:])):
-            w = brentq(lambda om: _modes(params, om)[0][k] - om, grid[i], grid[i + 1], xtol=1e-9, rtol=1e-12)
-            mag, lam, whirl = _modes(params, w)
-            zeta = float(-lam[k].real / mag[k])
-            crossing = ModeCrossing(speed_rpm=float(w / RPM), damped_rpm=float(abs(lam[k].imag) / RPM),
-                                    damping_ratio=zeta, amplification_estimate=1.0 / (2.0 * zeta) if zeta > 0 else math.inf,
-                                    mode=k, whirl=whirl[k])
-            if out and abs(out[-1].speed_rpm - crossing.speed_rpm) < 1e-6 * crossing.speed_rpm:
-                out[-1] = ModeCrossing(**{**out[-1].to_dict(), "whirl": "both"})  # the twin of a degenerate pair
-                continue
-            out.append(crossing)
-    out.sort(key=lambda c: c.speed_rpm)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------------

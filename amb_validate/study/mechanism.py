@@ -320,35 +320,19 @@ def ptp_reduction_bound(params: Params, window, *, restitutions=(0.0, 0.25, 0.5,
 
 def critical_speeds(params: Params, rpm_low: float = 1000.0, rpm_high: float = 32000.0, step: float = 10.0) -> list:
     """Rigid-body critical speeds of the no-blocks linear model: speeds Ω at which a damped natural
-    frequency |Im λ(Ω)| equals Ω (the laws' K(ω), C(ω) and the gyroscopic terms follow the speed).
+    frequency Im λ(Ω) equals Ω (the laws' K(ω), C(ω) and the gyroscopic terms follow the speed), as the
+    study's summary lists them.
 
-    Returns a list of dicts ``rpm`` [r/min], ``zeta`` (that mode's damping ratio) [-], found by scanning
-    ``rpm_low``..``rpm_high`` in steps of ``step`` [r/min] and refining each crossing linearly.
+    Returns a list of dicts ``rpm`` [r/min], ``zeta`` (that mode's damping ratio there) [-]: the damped
+    reading of :func:`amb_validate.model.critical_speeds.mode_crossings` over ``rpm_low``..``rpm_high``,
+    bracketed on a grid of ``step`` [r/min] and refined by Brent's method; a mode pair that is
+    degenerate (x and y alike) counts once.
     """
-    rpms = np.arange(rpm_low, rpm_high + step, step)
-    freqs, zetas = [], []
-    for rpm in rpms:
-        lam = eigenvalues(params, rpm * 2.0 * math.pi / 60.0)
-        lam = lam[lam.imag > 1.0]
-        order = np.argsort(lam.imag)
-        freqs.append(lam.imag[order])
-        zetas.append(-lam.real[order] / np.abs(lam[order]))
-    n = min(len(f) for f in freqs)
-    f = np.array([x[:n] for x in freqs]) * 60.0 / (2.0 * math.pi)  # [r/min]
-    z = np.array([x[:n] for x in zetas])
-    out = []
-    for mode in range(n):
-        g = f[:, mode] - rpms
-        for i in np.nonzero(np.sign(g[:-1]) != np.sign(g[1:]))[0]:
-            frac = g[i] / (g[i] - g[i + 1])
-            out.append({"rpm": float(rpms[i] + frac * step), "zeta": float(z[i, mode])})
-    out.sort(key=lambda c: c["rpm"])
-    merged = []  # x and y translations (and symmetric pairs) are degenerate: one critical speed each
-    for c in out:
-        if merged and abs(c["rpm"] - merged[-1]["rpm"]) < 0.5 * step:
-            continue
-        merged.append(c)
-    return merged
+    from amb_validate.model.critical_speeds import mode_crossings
+
+    n_grid = int(round((rpm_high - rpm_low) / step)) + 1
+    return [{"rpm": c.speed_rpm, "zeta": c.damping_ratio}
+            for c in mode_crossings(params, rpm_low, rpm_high, reading="damped", n_grid=n_grid)]
 
 
 def block_mass_ratio(params: Params) -> float:
