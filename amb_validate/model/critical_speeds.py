@@ -45,6 +45,8 @@ from amb_validate.model.rotor import planes_from_centre
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 #: the two readings of "a natural frequency equals the speed" (module docstring)
 READINGS = ("undamped", "damped")
+#: |ζ| below this is the eigensolver's roundoff (~1e-16 relative), reported as 0 (an undamped mode)
+ZETA_ROUNDOFF = 1e-12
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,8 @@ def _crossing(params: Params, w: float, k: int, reading: str) -> ModeCrossing | 
     if not (k < freq.size and abs(freq[k] - w) <= 1e-6 * w):
         return None
     zeta = float(-lam[k].real / abs(lam[k]))
+    if abs(zeta) < ZETA_ROUNDOFF:  # an undamped mode (eq. 6): ±1e-17 is the eigensolver's roundoff
+        zeta = 0.0
     return ModeCrossing(speed_rpm=float(w * RPM_PER_RAD_S), damped_rpm=float(abs(lam[k].imag) * RPM_PER_RAD_S),
                         damping_ratio=zeta, amplification_estimate=1.0 / (2.0 * zeta) if zeta > 0 else math.inf,
                         mode=k, whirl=whirl[k])
