@@ -29,6 +29,8 @@ _LAZY = {
     "Comparison": "amb_validate.compare",
     "load_record": "amb_validate.records",
     "find_rig": "amb_validate.records",
+    "runup_files": "amb_validate.runup",
+    "RunupReport": "amb_validate.runup",
     "SweepSpec": "amb_validate.sweep",
     "run_sweep": "amb_validate.sweep",
     "open_sweep": "amb_validate.sweep",

@@ -74,6 +74,9 @@ __all__ = [
     "runup",
     "simulate_runup",
     "write_outputs",
+    "runup_files",
+    "closed_form_crossings",
+    "RunupReport",
     "order_track",
     "slow_roll_compensate",
     "read_critical_speeds",
@@ -82,6 +85,8 @@ __all__ = [
     "HALF_POWER",
     "MIN_PROMINENCE",
     "SCHEMA",
+    "REPORT_SCHEMA",
+    "REPORT_FILES",
 ]
 
 SCHEMA = "amb_validate.runup/1"
@@ -650,34 +655,290 @@ def simulate_runup(record, params, *, blocks: bool = True, run_in: float = 0.0, 
 
 #: files :func:`write_outputs` writes (simulation files only with a simulation)
 OUTPUT_FILES = {"json": "runup.json", "table": "runup.txt", "netcdf": "runup.nc", "netcdf_sim": "runup_sim.nc"}
+#: what a run-up report folder holds (an existing folder with anything else is not replaced)
+REPORT_FILES = (*OUTPUT_FILES.values(), "*.png")
+#: schema of the run-up report document (:meth:`RunupReport.to_dict`, ``runup.json``, ``--json``)
+REPORT_SCHEMA = "amb_validate.runup_report/1"
 
 
 def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | None" = None, *,
                   document: dict | None = None, protected=(), markers=()) -> dict:
-    """Write a run-up analysis into ``directory`` (created if missing), every file atomically:
-    ``runup.json`` (``document``, default the measured result's dict), ``runup.txt`` (the tables),
-    ``runup.nc`` (and ``runup_sim.nc``), and PNGs ``bode.png``, ``polar.png``, ``centreline.png``
-    (simulation overlaid, dashed), ``waterfall.png`` (and ``waterfall_sim.png``).  ``protected``: input
-    paths never to overwrite.  Returns ``{name: path}``."""
-    from amb_validate._atomic import write_atomic
-    from amb_validate.plot import figure_png
-    from amb_validate.report.files import output_dir
+    """Write a run-up analysis into the folder ``directory`` as a whole: ``runup.json`` (``document``,
+    default the measured result's dict), ``runup.txt`` (the tables), ``runup.nc`` (and ``runup_sim.nc``),
+    and PNGs ``bode.png``, ``polar.png``, ``centreline.png`` (simulation overlaid, dashed),
+    ``waterfall.png`` (and ``waterfall_sim.png``).
 
-    out = output_dir(directory)
-    guard = {Path(p).resolve() for p in protected}
-    written = {}
+    The files are written into a temporary folder beside ``directory``, which then replaces it
+    (:func:`amb_validate._atomic.atomic_folder`): an interrupted run leaves the previous folder complete,
+    never a mix.  ``directory`` must not hold any of the ``protected`` input paths, nor files other than
+    a previous run-up report's (:data:`REPORT_FILES`).  Returns ``{name: path}`` (the final paths).
+    """
+    from amb_validate._atomic import atomic_folder, write_atomic
+    from amb_validate.plot import figure_png
+    from amb_validate.report.html import check_report_folder
+
+    folder = check_report_folder(directory, protected, replaceable=REPORT_FILES)
     doc = document if document is not None else measured.to_dict()
-    written["json"] = write_atomic(out / OUTPUT_FILES["json"], json.dumps(_json_safe(doc), indent=1, allow_nan=False),
-                                   protected=guard)
-    text = "measured\n" + measured.table() + ("" if simulated is None else "\n\nsimulated\n" + simulated.table())
-    written["table"] = write_atomic(out / OUTPUT_FILES["table"], text + "\n", protected=guard)
-    written["netcdf"] = write_netcdf_atomic(measured.to_dataset(), out / OUTPUT_FILES["netcdf"], protected=guard)
-    if simulated is not None:
-        written["netcdf_sim"] = write_netcdf_atomic(simulated.to_dataset(), out / OUTPUT_FILES["netcdf_sim"],
-                                                    protected=guard)
-    for name, fig in measured.figures(overlay=simulated, markers=markers).items():
-        written[name] = write_atomic(out / f"{name}.png", figure_png(fig), protected=guard)
-    if simulated is not None and simulated.waterfall is not None:
-        written["waterfall_sim"] = write_atomic(out / "waterfall_sim.png", figure_png(simulated.plot("waterfall")),
-                                                protected=guard)
-    return written
+    names = {}
+    with atomic_folder(folder, replaceable=REPORT_FILES) as tmp:
+        names["json"] = write_atomic(tmp / OUTPUT_FILES["json"], json.dumps(_json_safe(doc), indent=1, allow_nan=False))
+        text = "measured\n" + measured.table() + ("" if simulated is None else "\n\nsimulated\n" + simulated.table())
+        names["table"] = write_atomic(tmp / OUTPUT_FILES["table"], text + "\n")
+        names["netcdf"] = write_netcdf_atomic(measured.to_dataset(), tmp / OUTPUT_FILES["netcdf"])
+        if simulated is not None:
+            names["netcdf_sim"] = write_netcdf_atomic(simulated.to_dataset(), tmp / OUTPUT_FILES["netcdf_sim"])
+        for name, fig in measured.figures(overlay=simulated, markers=markers).items():
+            names[name] = write_atomic(tmp / f"{name}.png", figure_png(fig))
+        if simulated is not None and simulated.waterfall is not None:
+            names["waterfall_sim"] = write_atomic(tmp / "waterfall_sim.png", figure_png(simulated.plot("waterfall")))
+    return {key: folder / path.name for key, path in names.items()}
+
+
+# ------------------------------------------------------------------------------------------------
+# What `amb-validate runup` does: files in, a report out
+# ------------------------------------------------------------------------------------------------
+
+
+def closed_form_crossings(params, speed_min_rpm: float, speed_max_rpm: float) -> dict:
+    """The model's closed-form critical speeds over a run-up's tracked speeds (−20 % / +20 %): the
+    undamped crossings |λ(Ω)| = Ω of its linear law (``pid_nonlinear`` linearised as ``pid``), with ζ,
+    AF ≈ 1/(2ζ) and whirl (:func:`amb_validate.model.critical_speeds.mode_crossings`).
+
+    Returns
+    -------
+    dict  ``law`` (the law used, in words), ``range_rpm`` [r/min], ``crossings`` (list of
+        :meth:`ModeCrossing.to_dict`)
+    """
+    from amb_validate.model.critical_speeds import mode_crossings
+
+    law = params.options.amb_force_law
+    linear = params if law != "pid_nonlinear" else params.replace(options=params.options.replace(amb_force_law="pid"))
+    lo, hi = max(0.8 * speed_min_rpm, 1.0), 1.2 * speed_max_rpm
+    return {"law": linear.options.amb_force_law + (" (linearised pid_nonlinear)" if law == "pid_nonlinear" else ""),
+            "range_rpm": [lo, hi],
+            "crossings": [c.to_dict() for c in mode_crossings(linear, lo, hi)]}
+
+
+def _closed_form_lines(closed: dict) -> list:
+    lines = [f"closed form ({closed['law']}, eigenvalues, {closed['range_rpm'][0]:.0f}-{closed['range_rpm'][1]:.0f} r/min):"]
+    if not closed["crossings"]:
+        lines.append("  no mode meets the shaft speed in this range")
+    for c in closed["crossings"]:
+        lines.append(f"  {c['speed_rpm']:8.0f} r/min  {c['whirl']:<8} zeta {c['damping_ratio']:.3f}  "
+                     f"AF ~ 1/(2 zeta) = {c['amplification_estimate']:.2f}"
+                     + ("  (< 2.5: critically damped, API 684)" if c["amplification_estimate"] < 2.5 else ""))
+    return lines
+
+
+def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines) -> float:
+    """Refuse, before any work, settings that do not go together; returns the run-in [s]."""
+    from amb_validate.sim.simulate import DEFAULT_RUN_IN
+
+    if (model_options or blocks is not None) and not simulate:
+        raise InputError("--model-option and --blocks/--no-blocks need --sim (they change the model that is run)")
+    run_in = DEFAULT_RUN_IN if run_in is None else run_in
+    try:
+        run_in = float(run_in)
+    except (TypeError, ValueError):
+        run_in = math.nan
+    if not (run_in >= 0 and math.isfinite(run_in)):
+        raise InputError(f"--run-in {run_in:g}: must be a finite time >= 0 [s]")
+    if not int(waterfall_lines) >= 0:
+        raise InputError(f"--waterfall-lines {waterfall_lines}: must be >= 0 (0: no waterfall)")
+    return run_in
+
+
+def runup_files(
+    measured,
+    *,
+    rig=None,
+    simulate: bool = False,
+    params=None,
+    model_options=None,
+    blocks: bool | None = None,
+    run_in: float | None = None,
+    orders=(1, 2),
+    window=None,
+    slow_roll_rpm: float | None = None,
+    unbalance_angle_deg: float | None = None,
+    revolutions_per_point: int = 1,
+    waterfall_lines: int = 60,
+    csv=None,
+    out=None,
+    progress: bool | None = None,
+    argv=None,
+) -> "RunupReport":
+    """Run-up / coast-down analysis of a recording file, and of the model through its speed: what
+    ``amb-validate runup`` does, so that Python gets the command's numbers.
+
+    Parameters
+    ----------
+    measured : path or xarray.Dataset
+        The recording (any file :func:`amb_validate.records.load_record` reads, or a record); it needs
+        its keyphasor (``rotor_angle``).
+    rig : Rig or path, optional
+        For raw recordings; default: beside the file, in its properties, or its channel names.
+    simulate : bool
+        Also run the model through the record's speed profile (:func:`simulate_runup`) and analyse it.
+    params : Params or path, optional
+        Model parameters (default: the bundled ``paper.toml``); they also give the clearances of the
+        centreline plot and the closed-form critical speeds.
+    model_options : dict, optional
+        Overrides of the model options for ``simulate``.  Defaults: those the recording says it was made
+        with (``amb-validate synth`` records them), then the parameter file's.
+    blocks : bool, optional
+        Simulate with assault blocks (None: what the recording says it had, else True).
+    run_in : float, optional
+        Simulated time [s] at the first speed before the record, discarded (default
+        :data:`amb_validate.sim.simulate.DEFAULT_RUN_IN`, 1 s).
+    orders, window, slow_roll_rpm, unbalance_angle_deg, revolutions_per_point, waterfall_lines
+        As in :func:`runup`.  Without ``unbalance_angle_deg`` the simulation is read with the model's
+        own unbalance angle (``RotorParams.unbalance_phase``).
+    out : path, optional
+        Write the report folder here (:meth:`RunupReport.save`); checked against every input before
+        anything is computed.
+    csv, progress, argv
+        As in :func:`amb_validate.compare.compare_files` (header-less CSV settings, the tqdm bar of the
+        steps on stderr, the command line recorded in the provenance).
+
+    Returns
+    -------
+    RunupReport
+    """
+    from amb_validate._progress import step_bar
+    from amb_validate.compare import _input_files, _matched_model, _path_of, _record
+    from amb_validate.model.params import Params, load_params
+    from amb_validate.report.provenance import collect
+
+    run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines)
+    steps = 2 + bool(simulate) * 2 + (out is not None)
+    notes: list = []
+    with step_bar(steps, "runup", progress) as bar:
+        bar.start("reading")
+        record = _record(measured, rig, None, csv, "measured", notes)
+        bar.done()
+        used_options: dict = {}
+        if simulate:
+            model, use_blocks, used_options = _matched_model(record, params, model_options, blocks, notes)
+        else:
+            model = params if isinstance(params, Params) else load_params(params)
+        if out is not None:
+            from amb_validate.report.html import check_report_folder
+
+            check_report_folder(out, _input_files(record, model), replaceable=REPORT_FILES)  # before the work
+        analysis = dict(orders=orders, window=window, slow_roll_rpm=slow_roll_rpm,
+                        revolutions_per_point=revolutions_per_point, waterfall_lines=waterfall_lines,
+                        unbalance_angle_deg=unbalance_angle_deg, clearance=model.amb.air_gap,
+                        backup_clearance=model.rotor.backup_clearance)
+        bar.start("analysing")
+        result = runup(record, **analysis)
+        bar.done()
+        sim_result = None
+        if simulate:
+            bar.start("simulating")
+            sim_ds = simulate_runup(record, model, blocks=use_blocks, run_in=run_in)
+            bar.done()
+            bar.start("analysing the simulation")
+            if unbalance_angle_deg is None:  # the model knows its unbalance angle
+                analysis["unbalance_angle_deg"] = float(math.degrees(model.rotor.unbalance_phase))
+            sim_result = runup(sim_ds, **analysis)
+            bar.done()
+        closed = closed_form_crossings(model, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
+        options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None, "model_options": used_options,
+                   "orders": list(orders), "window": window, "slow_roll_rpm": slow_roll_rpm,
+                   "unbalance_angle_deg": unbalance_angle_deg, "revolutions_per_point": revolutions_per_point,
+                   "waterfall_lines": waterfall_lines}
+        result.provenance = collect({"measured": _path_of(measured)}, params=model.source_file,
+                                    rig=record.attrs.get("rig_file"), options=options, argv=argv)
+        report = RunupReport(measured=result, simulated=sim_result, closed_form=closed, notes=notes,
+                             provenance=result.provenance)
+        if out is not None:
+            bar.start("writing")
+            report.save(out)
+            bar.done()
+    return report
+
+
+@dataclass
+class RunupReport:
+    """Result of :func:`runup_files`: the run-up analysis of a recording, of the model through its speed,
+    and the model's closed-form critical speeds.
+
+    Attributes
+    ----------
+    measured : RunupResult  the recording's analysis;  simulated : RunupResult or None  the model's
+    closed_form : dict  :func:`closed_form_crossings` over the tracked speeds
+    notes : list of str  where the settings came from (the rig, the recording's own model options)
+    provenance : dict  files, versions, options, command line
+    files : dict  ``{name: path}`` written by :meth:`save` (empty before)
+    """
+
+    measured: RunupResult
+    simulated: RunupResult | None
+    closed_form: dict
+    notes: list
+    provenance: dict
+    files: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The report document (``--json``, ``runup.json``): ``schema``, ``measured``, ``simulated``,
+        ``closed_form``, ``notes``, ``provenance``."""
+        return {"schema": REPORT_SCHEMA, "measured": self.measured.to_dict(),
+                "simulated": None if self.simulated is None else self.simulated.to_dict(),
+                "closed_form": copy.deepcopy(self.closed_form), "notes": list(self.notes),
+                "provenance": copy.deepcopy(self.provenance)}
+
+    def to_json(self, indent=1) -> str:
+        """Strict JSON of :meth:`to_dict` (NaN as null)."""
+        return json.dumps(_json_safe(self.to_dict()), indent=indent, allow_nan=False)
+
+    def markers(self) -> list:
+        """(rpm, label) of the closed-form critical speeds for the Bode plot (backward modes left out: an
+        unbalance does not excite them)."""
+        return [(c["speed_rpm"], f"closed form {c['speed_rpm']:.0f} ({c['whirl']})")
+                for c in self.closed_form["crossings"] if c["whirl"] != "backward"]
+
+    def text(self) -> str:
+        """The tables the command prints: measured, simulated, the closed form."""
+        parts = ["measured: " + self.measured.table()]
+        if self.simulated is not None:
+            parts.append("\nsimulated (same speed profile): " + self.simulated.table())
+        parts.append("\n" + "\n".join(_closed_form_lines(self.closed_form)))
+        return "\n".join(parts)
+
+    def plot(self, kind: str = "bode", **kwargs):
+        """A figure of the measured analysis with the simulation overlaid (:meth:`RunupResult.plot`); the
+        Bode plot marks the closed-form critical speeds."""
+        if kind == "bode":
+            kwargs.setdefault("markers", self.markers())
+        if kind == "waterfall":
+            return self.measured.plot(kind, **kwargs)
+        return self.measured.plot(kind, overlay=self.simulated, **kwargs)
+
+    def save(self, directory) -> dict:
+        """Write the report folder (:func:`write_outputs`) as a whole, never one holding an input; returns
+        ``{name: path}`` (also kept in :attr:`files`)."""
+        from amb_validate.report.provenance import input_paths
+
+        self.files = write_outputs(directory, self.measured, self.simulated, document=self.to_dict(),
+                                   protected=input_paths(self.provenance), markers=self.markers())
+        return self.files
+
+    def __repr__(self) -> str:
+        crit = ", ".join(f"{c['speed_rpm']:.0f}" for c in self.closed_form["crossings"]) or "none"
+        sim = "" if self.simulated is None else f"; simulated {repr(self.simulated)[1:-1].split(' ', 1)[1]}"
+        return (f"<RunupReport measured {repr(self.measured)[1:-1].split(' ', 1)[1]}{sim}; closed form "
+                f"({self.closed_form['law']}) {crit} r/min>")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = "".join(
+            f"<tr><td>{c['speed_rpm']:.0f}</td><td>{html.escape(c['whirl'])}</td><td>{c['damping_ratio']:.3f}</td>"
+            f"<td>{_fmt(c['amplification_estimate'], '.2f')}</td></tr>" for c in self.closed_form["crossings"])
+        notes = "".join(f"<li>{html.escape(n)}</li>" for n in self.notes)
+        sim = "" if self.simulated is None else "<p>simulated (same speed profile)</p>" + self.simulated._repr_html_()
+        return (f"<div><b>{html.escape(repr(self))}</b><p>measured</p>{self.measured._repr_html_()}{sim}"
+                f"<p>closed form ({html.escape(self.closed_form['law'])})</p><table><tr><th>N<sub>c</sub> "
+                f"[r/min]</th><th>whirl</th><th>ζ</th><th>AF ≈ 1/(2ζ)</th></tr>{rows}</table>"
+                + (f"<ul>{notes}</ul>" if notes else "") + "</div>")

@@ -11,6 +11,7 @@ import xarray as xr
 from click.testing import CliRunner
 
 from amb_validate.cli import cli
+from amb_validate.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 RUNUP = REPO / "data" / "recordings" / "runup_2k_20k_noblocks.tdms"
@@ -71,3 +72,76 @@ def test_record_without_keyphasor_is_refused(tmp_path):
                attrs={"speed_rpm": 6000.0, "sample_rate": 10000.0}).to_netcdf(path)
     code, out = run(path)
     assert code == 2 and "keyphasor" in out, out
+
+
+def _comparable(doc):
+    """A report document without what differs between two runs: the creation time and the command line."""
+    doc = json.loads(json.dumps(doc))
+    for prov in (doc["provenance"], doc["measured"]["provenance"]):
+        prov.pop("created_utc")
+        prov.pop("command_line")
+    return doc
+
+
+def test_runup_files_gives_the_json_of_the_command():
+    """The command is thin: runup_files with the same settings gives the same document (two calls agreeing)."""
+    from amb_validate.runup import runup_files
+
+    args = ["--sim", "--run-in", "0.1", "--window", "0:0.3", "--unbalance-angle", "0", "--waterfall-lines", "5"]
+    code, out = run(RUNUP, "--rig", RIG, *args, "--json")
+    assert code == 0, out
+    report = runup_files(RUNUP, rig=RIG, simulate=True, run_in=0.1, window=(0.0, 0.3), unbalance_angle_deg=0.0,
+                         waterfall_lines=5, orders=[1.0, 2.0])
+    assert _comparable(json.loads(out[out.index("{"):])) == _comparable(json.loads(report.to_json()))
+    assert report.text().splitlines()[0].startswith("measured: run-up: 2291 -> ")
+    assert len(repr(report)) < 300 and "closed form" in repr(report) and "<table>" in report._repr_html_()
+
+
+def test_out_folder_holding_an_input_is_refused_before_any_work(tmp_path, monkeypatch):
+    """--out must not name a folder that holds an input (it is replaced as a whole): refused with one line,
+    before the analysis runs, and the folder is left as it was."""
+    import shutil
+
+    import amb_validate.runup as runup_module
+
+    folder = tmp_path / "data"
+    folder.mkdir()
+    rec = folder / RUNUP.name
+    shutil.copy(RUNUP, rec)  # a synth recording: it carries its own rig
+    shutil.copy(REPO / "amb_validate" / "model" / "paper.toml", folder / "my.toml")
+    before = sorted(p.name for p in folder.iterdir())
+    code, out = run(rec, "--out", folder)
+    assert code == 2 and f"holds an input {rec}" in out and out.strip().count("\n") == 0, out
+    code, out = run(RUNUP, "--rig", RIG, "--params", folder / "my.toml", "--out", folder)  # the parameter file too
+    assert code == 2 and "my.toml" in out and out.strip().count("\n") == 0, out
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the analysis ran before the output folder was checked")
+
+    monkeypatch.setattr(runup_module, "runup", no_work)
+    with pytest.raises(InputError, match="holds an input"):
+        runup_module.runup_files(rec, out=folder)
+
+
+def test_interrupted_write_leaves_the_previous_report_intact(tmp_path, monkeypatch):
+    """The --out folder is written beside and renamed as a whole: a run killed while writing leaves the
+    previous report complete (no mix of old and new files, no temporary folder)."""
+    import amb_validate.plot as plot_module
+
+    out_dir = tmp_path / "report"
+    code, out = run(RUNUP, "--rig", RIG, "--waterfall-lines", "0", "--out", out_dir)
+    assert code == 0, out
+    old = {p.name: p.read_bytes() for p in out_dir.iterdir()}
+
+    def killed(fig):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plot_module, "figure_png", killed)
+    result = CliRunner().invoke(cli, ["runup", str(RUNUP), "--rig", str(RIG), "--window", "0:1", "--out", str(out_dir)])
+    assert result.exit_code == 1 and "Aborted" in result.output, result.output  # killed while writing
+    assert {p.name: p.read_bytes() for p in out_dir.iterdir()} == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    (out_dir / "mine.txt").write_text("a file of the user")
+    code, out = run(RUNUP, "--rig", RIG, "--waterfall-lines", "0", "--out", out_dir)
+    assert code == 2 and "holds other files" in out, out

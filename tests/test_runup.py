@@ -182,3 +182,23 @@ def test_coast_down_is_tracked_and_named_as_such():
     assert res.info["direction"] == "coast-down" and "coast-down" in repr(res)
     assert np.all(np.diff(res.track["speed_rpm"].values) < 0)
     np.testing.assert_allclose(res.track["amplitude"].sel(order=1.0, plane="right", axis="y"), 3e-6, rtol=1e-9)
+
+
+def test_runup_files_takes_a_record_and_params_objects(tmp_path):
+    """What Python users pass: a record in the common data model and a Params object.  The report's measured
+    analysis is runup() of that record with the parameters' clearances; the closed form is the parameters'
+    law; its folder is written as a whole and holds what the command writes."""
+    from amb_validate.runup import REPORT_SCHEMA, runup_files
+
+    params = load_params()
+    _t, _phi, ds = _orders_record(SpeedProfile.ramp(3000, 9000, 0.0, 1.0), 1.0)
+    report = runup_files(ds, params=params, waterfall_lines=0, out=tmp_path / "rep")
+    direct = runup(ds, waterfall_lines=0, clearance=params.amb.air_gap, backup_clearance=params.rotor.backup_clearance)
+    assert report.measured.to_dict()["critical_speeds"] == direct.to_dict()["critical_speeds"]
+    assert report.measured.info == direct.info and report.simulated is None
+    assert report.closed_form["law"] == "stiffness_damping" and report.closed_form["range_rpm"][0] < 3000
+    assert report.to_dict()["schema"] == REPORT_SCHEMA and json.loads(report.to_json())["simulated"] is None
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["bode.png", "centreline.png", "polar.png",
+                                                                   "runup.json", "runup.nc", "runup.txt"]
+    with pytest.raises(InputError, match="need --sim"):
+        runup_files(ds, blocks=False)

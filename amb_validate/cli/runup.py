@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import json
 import sys
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
-
-
-def _recorded_settings(record) -> tuple:
-    """(blocks, model options) a synth recording names (``amb_validate.records.load_record`` puts them
-    into the record's attrs); (None, {}) for any other record."""
-    settings = json.loads(record.attrs.get("recorded_settings") or "{}")
-    return settings.get("blocks"), settings.get("model_options", {})
+from amb_validate.cli._common import (
+    _clean_errors,
+    _csv_options,
+    _csv_settings,
+    _note_cold_start,
+    _parse_model_options,
+    _parse_window,
+)
 
 
 def _parse_orders(text):
@@ -27,29 +26,6 @@ def _parse_orders(text):
     if not orders or any(not o > 0 for o in orders):
         raise InputError(f"--orders {text!r}: orders must be positive, e.g. 1,2")
     return orders
-
-
-def _closed_form(params, lo_rpm, hi_rpm):
-    """Eigenvalue critical speeds of the model's linear(ised) law over the tracked speeds (+-20 %)."""
-    from amb_validate.model.runup_reference import critical_speeds
-
-    law = params.options.amb_force_law
-    linear = params if law != "pid_nonlinear" else params.replace(options=params.options.replace(amb_force_law="pid"))
-    lo = max(0.8 * lo_rpm, 1.0)
-    return {"law": linear.options.amb_force_law + (" (linearised pid_nonlinear)" if law == "pid_nonlinear" else ""),
-            "range_rpm": [lo, 1.2 * hi_rpm],
-            "crossings": [c.to_dict() for c in critical_speeds(linear, lo, 1.2 * hi_rpm)]}
-
-
-def _closed_form_lines(closed) -> list:
-    lines = [f"closed form ({closed['law']}, eigenvalues, {closed['range_rpm'][0]:.0f}-{closed['range_rpm'][1]:.0f} r/min):"]
-    if not closed["crossings"]:
-        lines.append("  no mode meets the shaft speed in this range")
-    for c in closed["crossings"]:
-        lines.append(f"  {c['speed_rpm']:8.0f} r/min  {c['whirl']:<8} zeta {c['damping_ratio']:.3f}  "
-                     f"AF ~ 1/(2 zeta) = {c['amplification_estimate']:.2f}"
-                     + ("  (< 2.5: critically damped, API 684)" if c["amplification_estimate"] < 2.5 else ""))
-    return lines
 
 
 @click.command("runup")
@@ -77,7 +53,8 @@ def _closed_form_lines(closed) -> list:
 @click.option("--window", "window_text", default=None, metavar="T0:T1", help="Time window [s] analysed.")
 @click.option("--waterfall-lines", type=int, default=60, show_default=True, help="Spectra in the waterfall.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Write runup.json, runup.txt, runup.nc and the PNG plots here (created if missing).")
+              help="Write runup.json, .txt, .nc and the PNG plots into this folder (replaced as a whole; "
+                   "never one holding inputs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON instead of the table.")
 @_csv_options
 @_clean_errors
@@ -93,90 +70,21 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
     With --sim the model runs through the same speed profile and its curves
     overlay the measured ones.
     """
-    from tqdm import tqdm
+    from amb_validate.runup import runup_files
 
-    from amb_validate.calibration import load_rig
-    from amb_validate.errors import InputError
-    from amb_validate.model.params import load_params
-    from amb_validate.report.provenance import collect, input_paths
-    from amb_validate.records import load_record
-    from amb_validate.runup import runup, simulate_runup, write_outputs
-
-    window = _parse_window(window_text)
-    orders = _parse_orders(orders_text)
-    model_options = _parse_model_options(model_option_items, "--model-option")
-    if (model_options or blocks is not None) and not run_sim:
-        raise InputError("--model-option and --blocks/--no-blocks need --sim (they change the model that is run)")
-    if not (run_in >= 0 and run_in < float("inf")):
-        raise InputError(f"--run-in {run_in:g}: must be a finite time >= 0 [s]")
-    if waterfall_lines < 0:
-        raise InputError(f"--waterfall-lines {waterfall_lines}: must be >= 0 (0: no waterfall)")
-    steps = 2 + bool(run_sim) * 2 + bool(out_dir)
-    notes = []
-    with tqdm(total=steps, desc="runup", unit="step", file=sys.stderr, disable=None, leave=False) as bar:
-        def step(what):
-            bar.set_postfix_str(what)
-            bar.update(0)
-
-        step("reading")
-        rig = load_rig(rig_path) if rig_path else None
-        record = load_record(measured, rig, csv=_csv_settings(csv_rate, csv_channels))
-        bar.update(1)
-        recorded_blocks, recorded_options = _recorded_settings(record)
-        if run_sim and not model_options and recorded_options:
-            model_options = recorded_options
-            notes.append(f"--sim uses the model options the recording names: amb_force_law="
-                         f"{recorded_options.get('amb_force_law')} (override with --model-option)")
-        params = load_params(params_path, options=model_options or None)
-        analysis = dict(orders=orders, window=window, slow_roll_rpm=slow_roll, revolutions_per_point=rev_per_point,
-                        waterfall_lines=waterfall_lines, unbalance_angle_deg=unbalance_angle,
-                        clearance=params.amb.air_gap, backup_clearance=params.rotor.backup_clearance)
-        step("analysing")
-        result = runup(record, **analysis)
-        bar.update(1)
-        sim_result = None
-        if run_sim:
-            use_blocks = blocks if blocks is not None else (recorded_blocks if recorded_blocks is not None else True)
-            if blocks is None and recorded_blocks is not None:
-                notes.append(f"--sim {'with' if use_blocks else 'without'} blocks, as the recording says "
-                             "(override with --blocks/--no-blocks)")
-            step("simulating")
-            sim_ds = simulate_runup(record, params, blocks=use_blocks, run_in=run_in)
-            bar.update(1)
-            step("analysing the simulation")
-            if unbalance_angle is None:  # the model knows its unbalance angle
-                analysis["unbalance_angle_deg"] = float(__import__("math").degrees(params.rotor.unbalance_phase))
-            sim_result = runup(sim_ds, **analysis)
-            bar.update(1)
-        closed = _closed_form(params, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
-        options = {"sim": run_sim, "run_in_s": run_in if run_sim else None, "model_options": model_options,
-                   "orders": orders, "window": window, "slow_roll_rpm": slow_roll,
-                   "unbalance_angle_deg": unbalance_angle, "revolutions_per_point": rev_per_point,
-                   "waterfall_lines": waterfall_lines}
-        provenance = collect({"measured": measured}, params=params.source_file or params_path, rig=rig_path,
-                             options=options, argv=sys.argv)
-        result.provenance = provenance
-        document = {"schema": "amb_validate.runup_report/1", "measured": result.to_dict(),
-                    "simulated": None if sim_result is None else sim_result.to_dict(),
-                    "closed_form": closed, "notes": notes, "provenance": provenance}
-        written = None
-        if out_dir:
-            step("writing")
-            markers = [(c["speed_rpm"], f"closed form {c['speed_rpm']:.0f} ({c['whirl']})")
-                       for c in closed["crossings"] if c["whirl"] != "backward"]
-            written = write_outputs(out_dir, result, sim_result, document=document,
-                                    protected=input_paths(provenance), markers=markers)
-            bar.update(1)
+    if run_sim:
+        _note_cold_start()
+    report = runup_files(
+        measured, rig=rig_path, simulate=run_sim, params=params_path,
+        model_options=_parse_model_options(model_option_items, "--model-option"), blocks=blocks, run_in=run_in,
+        orders=_parse_orders(orders_text), window=_parse_window(window_text), slow_roll_rpm=slow_roll,
+        unbalance_angle_deg=unbalance_angle, revolutions_per_point=rev_per_point, waterfall_lines=waterfall_lines,
+        csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
     if as_json:
-        from amb_validate.compare import _json_safe
-
-        click.echo(json.dumps(_json_safe(document), indent=1, allow_nan=False))
+        click.echo(report.to_json())
         return
-    for note in notes:
+    for note in report.notes:
         click.echo(f"note: {note}", err=True)
-    click.echo("measured: " + result.table())
-    if sim_result is not None:
-        click.echo("\nsimulated (same speed profile): " + sim_result.table())
-    click.echo("\n" + "\n".join(_closed_form_lines(closed)))
-    if written:
-        click.echo(f"\nwrote {len(written)} files in {written['json'].parent}")
+    click.echo(report.text())
+    if report.files:
+        click.echo(f"\nwrote {len(report.files)} files in {report.files['json'].parent}")

@@ -150,12 +150,13 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
 REPORT_FILES = (*FILES.values(), "*.png")
 
 
-def check_report_folder(directory, inputs) -> Path:
+def check_report_folder(directory, inputs, *, replaceable=REPORT_FILES) -> Path:
     """The resolved report folder, after :func:`amb_validate._atomic.check_outputs` (it must not hold
-    an input) and the check that an existing folder holds only a previous report."""
+    an input) and the check that an existing folder holds only a previous report (names matching
+    ``replaceable``: a comparison's by default)."""
     d = Path(os.fspath(directory)).expanduser()
     if d.exists() and not d.is_dir():
         raise InputError(f"{d}: output path exists and is not a directory")
     folder = check_outputs({}, inputs, folders={"the report folder": d})["the report folder"]
-    check_folder_replaceable(folder, REPORT_FILES)
+    check_folder_replaceable(folder, replaceable)
     return folder
