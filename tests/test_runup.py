@@ -13,7 +13,7 @@ import xarray as xr
 from amb_validate.errors import InputError
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import load_params
-from amb_validate.model.runup_reference import critical_speeds
+from amb_validate.model.critical_speeds import mode_crossings
 from amb_validate.model.speed_profile import RPM, SpeedProfile
 from amb_validate.runup import order_track, read_critical_speeds, runup, slow_roll_compensate, waterfall
 from amb_validate.sim import simulate
@@ -113,7 +113,7 @@ def test_simulated_run_up_reads_the_closed_form_critical_speed_and_af():
     (kd / 10) against the closed forms: N_c within 1 % of the eigenvalue crossing (10 919 r/min), AF
     within 5 % of 1/(2ζ) = 8.73 and of the steady response's half-power AF."""
     light = load_params().replace(amb__kd=load_params().amb.kd * 0.1)
-    first = critical_speeds(light, 2600, 30000)[0]
+    first = mode_crossings(light, 2600, 30000)[0]
     res = _simulated_run_up(light, 8000, 14000, 8.0)
     left_x = res.summary("left", "x")
     (peak,) = [c for c in left_x if c["method"] == "1X peak"]
@@ -129,7 +129,7 @@ def test_paper_model_has_no_peak_and_the_phase_reads_the_critical_speed():
     """The paper's gains (ζ = 0.575): no 1X peak in 3 000–16 000 r/min; with the unbalance angle known
     (β = 0), the lag passes 90° at the eigenvalue crossing 11 434 r/min (within 0.5 %)."""
     params = load_params()
-    first = critical_speeds(params, 2000, 30000)[0]
+    first = mode_crossings(params, 2000, 30000)[0]
     res = _simulated_run_up(params, 3000, 16000, 2.0)
     for c in res.critical_speeds:
         assert c["method"] == "phase only" and math.isnan(c["amplification_factor"])
@@ -182,3 +182,23 @@ def test_coast_down_is_tracked_and_named_as_such():
     assert res.info["direction"] == "coast-down" and "coast-down" in repr(res)
     assert np.all(np.diff(res.track["speed_rpm"].values) < 0)
     np.testing.assert_allclose(res.track["amplitude"].sel(order=1.0, plane="right", axis="y"), 3e-6, rtol=1e-9)
+
+
+def test_runup_files_takes_a_record_and_params_objects(tmp_path):
+    """What Python users pass: a record in the common data model and a Params object.  The report's measured
+    analysis is runup() of that record with the parameters' clearances; the closed form is the parameters'
+    law; its folder is written as a whole and holds what the command writes."""
+    from amb_validate.runup import REPORT_SCHEMA, runup_files
+
+    params = load_params()
+    _t, _phi, ds = _orders_record(SpeedProfile.ramp(3000, 9000, 0.0, 1.0), 1.0)
+    report = runup_files(ds, params=params, waterfall_lines=0, out=tmp_path / "rep")
+    direct = runup(ds, waterfall_lines=0, clearance=params.amb.air_gap, backup_clearance=params.rotor.backup_clearance)
+    assert report.measured.to_dict()["critical_speeds"] == direct.to_dict()["critical_speeds"]
+    assert report.measured.info == direct.info and report.simulated is None
+    assert report.closed_form["law"] == "stiffness_damping" and report.closed_form["range_rpm"][0] < 3000
+    assert report.to_dict()["schema"] == REPORT_SCHEMA and json.loads(report.to_json())["simulated"] is None
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["bode.png", "centreline.png", "polar.png",
+                                                                   "runup.json", "runup.nc", "runup.txt"]
+    with pytest.raises(InputError, match="need --sim"):
+        runup_files(ds, blocks=False)
