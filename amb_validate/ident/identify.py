@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amb_validate.errors import AmbValidateWarning, InputError, ParameterError
+from amb_validate.errors import AmbValidateWarning, ParameterError
 from amb_validate.ident import consistency as cons
 from amb_validate.ident._data import filter_data, noise_floor
 from amb_validate.ident._model import (

@@ -37,7 +37,10 @@ LHS_ASSUMPTIONS = ("bearing_half_span", "sensor_half_span", "block_half_span", "
 #: only drawn for the lifted start state (the clearance is where the rotor starts)
 LIFTED_ASSUMPTIONS = ("backup_clearance",)
 
-_SI = {"mm": 1e-3, "m": 1.0, "deg": math.pi / 180.0}
+#: the dimension of each assumption the study varies (for the unit conversion of its range)
+_DIMENSIONS = {"bearing_half_span": "length", "sensor_half_span": "length", "block_half_span": "length",
+               "hole_pitch_radius": "length", "hole_angles_left": "angle", "hole_angles_right": "angle",
+               "unbalance_phase": "angle", "backup_clearance": "length"}
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,10 @@ class AssumptionRange:
 
 
 def assumption_ranges(params: Params) -> dict[str, AssumptionRange]:
-    """The [assumed] ranges of the parameter file ``params`` was loaded from (SI)."""
+    """The [assumed] ranges of the parameter file ``params`` was loaded from, in SI [m or rad]
+    (the units of the file converted by :func:`amb_validate.units.quantity_to_si`, as the loader does)."""
+    from amb_validate.units import quantity_to_si
+
     path = Path(params.source_file)
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -59,13 +65,17 @@ def assumption_ranges(params: Params) -> dict[str, AssumptionRange]:
         raise ParameterError(f"{path}: cannot read the assumption ranges ({exc})") from None
     out = {}
     for name, entry in doc.get("assumed", {}).items():
-        unit = entry.get("unit")
-        if unit not in _SI:
+        dimension = _DIMENSIONS.get(name)
+        if dimension is None:
             continue
-        scale = _SI[unit]
+
+        def si(v, name=name, entry=entry, dimension=dimension):
+            return quantity_to_si({"value": v, "unit": entry["unit"]}, dimension, key=f"assumed.{name}",
+                                  source=str(path))
+
         value = entry["value"]
-        nominal = tuple(v * scale for v in value) if isinstance(value, list) else value * scale
-        out[name] = AssumptionRange(name, entry["range"][0] * scale, entry["range"][1] * scale, nominal)
+        nominal = tuple(si(v) for v in value) if isinstance(value, list) else si(value)
+        out[name] = AssumptionRange(name, si(entry["range"][0]), si(entry["range"][1]), nominal)
     return out
 
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import time as _time
-import tomllib
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +44,6 @@ from amb_validate.model.params import Params
 from amb_validate.sim import kernels as K
 from amb_validate.sim.simulate import option_codes, pack_params, simulate_batch, solver_settings, tolerance_vectors
 from amb_validate.study.readings import apply_reading, apply_start, random_block_placement, reading
-from amb_validate.units import quantity_to_si
 
 #: the paper's simulated reduction (Section 4) and measured one (Section 5)
 PAPER_SIMULATED = 0.35
@@ -146,28 +144,18 @@ CONVERGED = Setting("scaled", rtol=1e-7, atol=1e-11)
 #: unprinted assumptions drawn by the Latin hypercube: [assumed] key -> (dimension, how it is applied)
 LHS_KEYS = ("bearing_half_span", "sensor_half_span", "block_half_span", "hole_pitch_radius",
             "hole_angles_left", "hole_angles_right", "unbalance_phase", "backup_clearance")
-_LHS_DIMENSIONS = {"bearing_half_span": "length", "sensor_half_span": "length", "block_half_span": "length",
-                   "hole_pitch_radius": "length", "hole_angles_left": "angle", "hole_angles_right": "angle",
-                   "unbalance_phase": "angle", "backup_clearance": "length"}
 
 
 def assumption_ranges(params: Params) -> dict[str, tuple[float, float]]:
-    """The ``range`` of each Latin-hypercube key in the parameter file's [assumed] table, SI [m, rad]."""
-    src = params.source_file
-    try:
-        with open(src, "rb") as fh:
-            assumed = tomllib.load(fh)["assumed"]
-    except (OSError, KeyError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterError(f"{src}: cannot read the [assumed] ranges ({exc})") from None
-    out = {}
-    for key in LHS_KEYS:
-        if key not in assumed:
-            raise ParameterError(f"{src}: [assumed.{key}] is missing (its range is needed for the draws)")
-        entry = assumed[key]
-        lo, hi = (quantity_to_si({"value": v, "unit": entry["unit"]}, _LHS_DIMENSIONS[key], key=f"assumed.{key}",
-                                 source=src) for v in entry["range"])
-        out[key] = (lo, hi)
-    return out
+    """The ``range`` of each Latin-hypercube key in the parameter file's [assumed] table, SI [m, rad]
+    (:func:`amb_validate.study.ensemble.assumption_ranges`, the study's one reader of the ranges)."""
+    from amb_validate.study.ensemble import assumption_ranges as _ranges
+
+    ranges = _ranges(params)
+    missing = [k for k in LHS_KEYS if k not in ranges]
+    if missing:
+        raise ParameterError(f"{params.source_file}: [assumed.{missing[0]}] is missing (its range is needed for the draws)")
+    return {k: (ranges[k].low, ranges[k].high) for k in LHS_KEYS}
 
 
 def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
