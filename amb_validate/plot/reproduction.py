@@ -76,6 +76,7 @@ def plot_impacts_and_blocks(with_blocks, *, title: str = ""):
     if res.impact_time.size:
         size = 5 + 60 * res.impact_peak_force / max(res.impact_peak_force.max(), 1e-30)
         ax.scatter(res.impact_time, res.impact_block, s=size, alpha=0.6)
+    ax.set_xlim(float(res.time[0]), float(res.time[-1]))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("block (0–3 left, 4–7 right)")
     ax.set_ylim(-0.5, res.params.blocks.n_blocks - 0.5)
@@ -99,16 +100,18 @@ def plot_impacts_and_blocks(with_blocks, *, title: str = ""):
     cl = p.blocks.clearance * 1e3
     ang = np.linspace(0, 2 * np.pi, 200)
     ax.plot(cl * np.cos(ang), cl * np.sin(ang), "k", lw=0.8, label="allowed disc (R_h − R_s)")
-    for k in range(nb):
-        ax.plot(rel[:, k, 0] * 1e3, rel[:, k, 1] * 1e3, lw=0.5)
+    for k in range(nb):  # a block at rest in its hole is a dot, a moving one a path (start marked)
+        ax.plot(rel[:, k, 0] * 1e3, rel[:, k, 1] * 1e3, lw=0.6)
+        ax.plot(rel[0, k, 0] * 1e3, rel[0, k, 1] * 1e3, "o", ms=3, color=ax.lines[-1].get_color())
     ax.set_aspect("equal")
     ax.set_xlabel("radial (outwards) [mm]")
     ax.set_ylabel("tangential [mm]")
-    ax.set_title("block centres relative to their holes (hole frame)", fontsize=9)
+    ax.set_title("block centres relative to their hole centres" + (" (turning hole frame)" if p.options.holes_rotate
+                 else ""), fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(top=0.82, wspace=0.3)
+    fig.subplots_adjust(top=0.82, bottom=0.14, wspace=0.3)
     return fig
 
 
@@ -136,7 +139,7 @@ def plot_orbit_and_spectrum(without, with_blocks, *, title: str = ""):
         a.legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(top=0.82, wspace=0.3)
+    fig.subplots_adjust(top=0.82, bottom=0.14, wspace=0.3)
     return fig
 
 
