@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from amb_validate.plot import new_figure
+from amb_validate.plot import figure, new_figure
 
 UM = 1e6
 MAIN = {"linestyle": "-", "lw": 1.3}
@@ -131,11 +131,9 @@ def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, la
     """Polar (Nyquist) plot of the order vector per probe: radius = amplitude [µm], angle = the phase lag,
     growing clockwise (against the rotation +x → +y), 0 at the right; ``labels`` speeds [r/min] marked
     along the curve."""
-    from matplotlib.figure import Figure
-
     planes = [str(p) for p in result.track["plane"].values]
     axes = [str(a) for a in result.track["axis"].values]
-    fig = Figure(figsize=(9.0, 9.0))
+    fig = figure(figsize=(9.0, 9.0))
     fig.subplots_adjust(left=0.06, right=0.96, bottom=0.08, top=0.86, wspace=0.35, hspace=0.45)
     for i, p in enumerate(planes):
         for j, a in enumerate(axes):

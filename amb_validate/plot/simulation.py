@@ -18,10 +18,10 @@ def plot_simulation(ds, *, plane: str = "left", axis: str = "x", fig=None, title
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
+    from amb_validate.plot import figure
 
     if fig is None:
-        fig = plt.figure(figsize=(10, 4))
+        fig = figure(figsize=(10, 4))
     else:
         fig.clf()
     ax_trace, ax_orbit = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2, 1]})

@@ -91,13 +91,13 @@ def plot_sweep(ds, *, metric: str = "ptp_paper", plane: str = "left", axis: str 
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.figure import Figure
+    from amb_validate.plot import figure
 
     if metric not in _METRICS:
         raise ValueError(f"metric {metric!r} is not one of {', '.join(_METRICS)}")
     reduction_name, label = _METRICS[metric]
     if fig is None:
-        fig = Figure(figsize=(9.0, 7.0))
+        fig = figure(figsize=(9.0, 7.0))
     else:
         fig.clf()
     values = ds[metric].sel(plane=plane, axis=axis)
