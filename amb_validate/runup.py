@@ -80,6 +80,7 @@ __all__ = [
     "order_track",
     "slow_roll_compensate",
     "read_critical_speeds",
+    "low_speed_lag",
     "waterfall",
     "RunupResult",
     "HALF_POWER",
@@ -224,22 +225,28 @@ def _speed_at_lag(speed, lag, target, lo, hi):
 
 
 def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMINENCE,
-                         phase_reference_deg: float | None = None) -> list[dict]:
+                         phase_reference_deg: float | None = None,
+                         assumed_in_phase_lag_deg: float | None = None) -> list[dict]:
     """Critical speeds of one 1X curve (module docstring): API 684 half-power AF and the phase reading.
 
     Parameters
     ----------
     speed_rpm : (n,) speeds [r/min];  vector : (n,) complex 1X vectors X = A e^{−jθ} [m]
     min_prominence : least prominence of a peak as a fraction of the largest amplitude
-    phase_reference_deg : lag [deg] meaning "in phase with the unbalance" (the phase reading is then where
-        the lag is 90° past it); default unknown: the half-power midpoint for a peak, the lag at the
-        lowest speed for the phase-only reading
+    phase_reference_deg : lag [deg] meaning "in phase with the unbalance", known (from the unbalance
+        angle): the phase reading is then where the lag is 90° past it; default unknown: the half-power
+        midpoint for a peak, and for the phase-only reading ``assumed_in_phase_lag_deg``
+    assumed_in_phase_lag_deg : the in-phase lag [deg] the phase-only reading assumes when the unbalance
+        angle is unknown (e.g. another record's, so that a recording and its simulation share one
+        reference); default the lag of this curve at its lowest speed with a usable 1X
+        (:func:`low_speed_lag`)
 
     Returns
     -------
     list of dict  ``speed_peak_rpm``, ``amplitude_peak_m``, ``n1_rpm``, ``n2_rpm``, ``amplification_factor``
         (None when a half-power point is outside the range), ``speed_phase_rpm``, ``phase_change_deg``,
-        ``lag_at_peak_deg``, ``method`` ("1X peak" or "phase only") and ``note``.
+        ``lag_at_peak_deg``, ``method`` ("1X peak" or "phase only"), ``phase_reference`` (what the phase
+        reading is 90° past, in words) and ``note``.
     """
     from scipy.signal import find_peaks
 
@@ -270,6 +277,7 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
             "lag_at_peak_deg": float(np.degrees(lag[i])),
             "speed_phase_rpm": math.nan,
             "phase_change_deg": math.nan,
+            "phase_reference": "",
             "note": "",
         }
         if math.isfinite(af):
@@ -277,9 +285,11 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
             rec["phase_change_deg"] = float(np.degrees(lag2 - lag1))
             if phase_reference_deg is None:
                 target = 0.5 * (lag1 + lag2)
+                rec["phase_reference"] = "the lag midway between N1 and N2"
             else:  # the in-phase lag is known: the critical is where the lag is 90° past it (mod 360°)
                 ref = math.radians(float(phase_reference_deg)) + 0.5 * math.pi
                 target = ref + 2 * math.pi * round((0.5 * (lag1 + lag2) - ref) / (2 * math.pi))
+                rec["phase_reference"] = f"90 deg past the in-phase lag {float(phase_reference_deg):g} deg"
             rec["speed_phase_rpm"] = _speed_at_lag(speed, lag, target, n1, n2)
             if af < 2.5:
                 rec["note"] = "AF < 2.5: critically damped (API 684)"
@@ -287,33 +297,51 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
             rec["note"] = "a half-power point lies outside the tracked speeds: AF not measurable"
         out.append(rec)
     if not out:
-        out.append(_phase_only(speed, vec, amp, PHASE_MIN_FRACTION, phase_reference_deg))
+        out.append(_phase_only(speed, vec, amp, PHASE_MIN_FRACTION, phase_reference_deg, assumed_in_phase_lag_deg))
     return out
 
 
-def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg) -> dict:
+def low_speed_lag(speed_rpm, vector, *, min_fraction: float = PHASE_MIN_FRACTION) -> tuple[float, float]:
+    """(speed [r/min], lag [deg] in (−180°, 180°]) of a 1X curve at its lowest speed whose amplitude is at
+    least ``min_fraction`` of the largest: the in-phase lag a reading assumes when the unbalance angle is
+    unknown (late by the lag the response already has there)."""
+    speed = np.asarray(speed_rpm, dtype=float)
+    vec = np.asarray(vector, dtype=complex)
+    order = np.argsort(speed, kind="stable")
+    speed, vec = speed[order], vec[order]
+    amp = np.abs(vec)
+    if not np.any(amp > 0):
+        return math.nan, math.nan
+    i0 = int(np.flatnonzero(amp >= min_fraction * float(amp.max()))[0])
+    return float(speed[i0]), float(np.degrees(-np.angle(vec[i0])))
+
+
+def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg, assumed_deg=None) -> dict:
     """The phase reading of a curve without a 1X peak: where the lag is 90° past the in-phase lag.
 
     Only points with at least ``min_fraction`` of the largest amplitude are used (the phase of a vector
     lost in noise, e.g. after slow-roll compensation at low speed, means nothing); the in-phase lag is
-    ``phase_reference_deg`` or, unknown, the lag of the first such point.
+    ``phase_reference_deg`` (known), else ``assumed_deg``, else the lag of the first such point.
     """
     i0 = int(np.flatnonzero(amp >= min_fraction * float(amp.max()))[0])
     lag = np.unwrap(-np.angle(vec[i0:]))
-    if phase_reference_deg is None:
-        ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (the lowest speed with a usable 1X)"
+    given = phase_reference_deg if phase_reference_deg is not None else assumed_deg
+    if given is None:
+        ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (the lowest speed with a usable 1X, assumed in phase)"
     else:
-        ref = math.radians(float(phase_reference_deg))
+        ref = math.radians(float(given))
         lag = lag + 2 * math.pi * round((ref - lag[0]) / (2 * math.pi))  # the branch nearest the in-phase lag
-        ref_text = f"{float(phase_reference_deg):g} deg"
+        ref_text = (f"{float(given):g} deg (from the unbalance angle)" if phase_reference_deg is not None
+                    else f"{float(given):g} deg (assumed in phase)")
     return {
         "method": "phase only",
         "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
         "amplification_factor": math.nan, "lag_at_peak_deg": math.nan,
         "speed_phase_rpm": _speed_at_lag(speed[i0:], lag, ref + 0.5 * math.pi, speed[i0], speed[-1]),
         "phase_change_deg": float(np.degrees(lag[-1] - lag[0])),
+        "phase_reference": f"90 deg past {ref_text}",
         "note": (f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min (no resonance amplification: "
-                 f"critically damped); speed_phase_rpm is where the lag is 90 deg past {ref_text}"),
+                 "critically damped); speed_phase_rpm is where the lag is 90 deg past the in-phase lag"),
     }
 
 
@@ -384,7 +412,7 @@ def _direction(speed: np.ndarray) -> str:
 
 def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None, slow_roll_revolutions: int = 3,
           revolutions_per_point: int = 1, waterfall_lines: int = 60, nperseg: int | None = None,
-          max_order: float = 5.0, unbalance_angle_deg: float | None = None,
+          max_order: float = 5.0, unbalance_angle_deg: float | None = None, in_phase_lags: dict | None = None,
           clearance: float | None = None, backup_clearance: float | None = None) -> "RunupResult":
     """Analyse a run-up or coast-down record (module docstring): the one entry point.
 
@@ -400,6 +428,10 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
     unbalance_angle_deg : float, optional  unbalance angle β from the keyphasor mark in the direction of
         rotation [deg], if known: the phase-only reading then uses the exact in-phase lags (−β for x,
         90° − β for y) instead of the lag at the lowest speed
+    in_phase_lags : dict, optional  without ``unbalance_angle_deg``: the in-phase lag [deg] per probe
+        (``{"left.x": deg, ...}``, e.g. another result's :attr:`RunupResult.in_phase_lags`) the phase-only
+        reading assumes, so that two records are read against one reference; default this record's
+        :func:`low_speed_lag`
     clearance, backup_clearance : air gap x0 and touchdown clearance [m] drawn on the centreline plot
 
     Returns
@@ -411,17 +443,26 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
         track = slow_roll_compensate(track, slow_roll_rpm, revolutions=slow_roll_revolutions)
     wf = waterfall(ds, n_lines=waterfall_lines, nperseg=nperseg, max_order=max_order, window=window) \
         if waterfall_lines else None
-    critical = []
+    critical, references = [], {}
     if 1.0 in track["order"].values:
         prefix = "compensated_" if slow_roll_rpm is not None else ""
         vec = _vectors(track, prefix).sel(order=1.0)
         for p in track["plane"].values:
             for a in track["axis"].values:
-                ref = None
+                probe = f"{p}.{a}"
+                curve = vec.sel(plane=p, axis=a).values
+                ref = assumed = None
                 if unbalance_angle_deg is not None:
                     ref = -float(unbalance_angle_deg) + (90.0 if str(a) == "y" else 0.0)
-                for rec in read_critical_speeds(track["speed_rpm"].values, vec.sel(plane=p, axis=a).values,
-                                                phase_reference_deg=ref):
+                    references[probe] = {"lag_deg": ref, "speed_rpm": None, "source": "unbalance angle"}
+                elif in_phase_lags is not None and probe in in_phase_lags:
+                    assumed = float(in_phase_lags[probe])
+                    references[probe] = {"lag_deg": assumed, "speed_rpm": None, "source": "given"}
+                else:
+                    at, lag0 = low_speed_lag(track["speed_rpm"].values, curve)
+                    references[probe] = {"lag_deg": lag0, "speed_rpm": at, "source": "lowest usable speed"}
+                for rec in read_critical_speeds(track["speed_rpm"].values, curve, phase_reference_deg=ref,
+                                                assumed_in_phase_lag_deg=assumed):
                     critical.append({"plane": str(p), "axis": str(a), **rec})
     attrs = getattr(ds, "attrs", {}) or {}
     speed = track["speed_rpm"].values
@@ -451,6 +492,7 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
         "duration_s": float(track["start_time"].values[-1] + track["duration"].values[-1] - track["start_time"].values[0]),
         "clearance_m": clearance,
         "backup_clearance_m": backup_clearance,
+        "in_phase_lags": references,
     }
     return RunupResult(track=track, waterfall=wf, critical_speeds=critical, options=options, info=info)
 
@@ -477,6 +519,12 @@ class RunupResult:
     provenance: dict = field(default_factory=dict)
 
     # -- views -----------------------------------------------------------------------------------
+
+    @property
+    def in_phase_lags(self) -> dict:
+        """The in-phase lag [deg] per probe (``{"left.x": deg}``) the phase reading took (``info["in_phase_lags"]``
+        says from where): pass it to :func:`runup` to read another record against the same reference."""
+        return {k: v["lag_deg"] for k, v in self.info.get("in_phase_lags", {}).items()}
 
     @property
     def compensated(self) -> bool:
@@ -559,7 +607,24 @@ class RunupResult:
                          f"{f(c['speed_phase_rpm'], '8.0f'):>8} {f(c['phase_change_deg'], '7.1f'):>7}")
         notes = sorted({c["note"] for c in self.critical_speeds if c["note"]})
         lines += [f"note: {n}" for n in notes]
+        lines += self._reference_lines()
         return "\n".join(lines)
+
+    def _reference_lines(self) -> list:
+        """One line: the in-phase lags the phase-only readings are 90° past, and where they come from."""
+        used = {f"{c['plane']}.{c['axis']}" for c in self.critical_speeds
+                if c["method"] == "phase only" and math.isfinite(c["speed_phase_rpm"])}
+        refs = {k: v for k, v in self.info.get("in_phase_lags", {}).items() if k in used}
+        if not refs:
+            return []
+        sources = {v["source"] for v in refs.values()}
+        speeds = sorted({round(v["speed_rpm"]) for v in refs.values() if v.get("speed_rpm")})
+        why = {"unbalance angle": f"from the unbalance angle {self.options.get('unbalance_angle_deg')} deg",
+               "given": "given (the recording's), assumed in phase",
+               "lowest usable speed": "the lags at " + "/".join(f"{v:.0f}" for v in speeds)
+               + " r/min (lowest speed with a usable 1X), assumed in phase"}
+        values = ", ".join(f"{k.replace('.', ' ')} {v['lag_deg']:.1f}" for k, v in refs.items())
+        return [f"Nc phase: 90 deg past the in-phase lag [deg] {values}; " + "; ".join(why[s] for s in sorted(sources))]
 
     def plot(self, kind: str = "bode", *, overlay: "RunupResult | None" = None, **kwargs):
         """A figure: ``kind`` in ``"bode"``, ``"polar"``, ``"waterfall"``, ``"centreline"``
@@ -807,7 +872,6 @@ def runup_files(
     """
     from amb_validate._progress import step_bar
     from amb_validate.compare import _input_files, _matched_model, _path_of, _record
-    from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
 
     run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines)
@@ -817,11 +881,15 @@ def runup_files(
         bar.start("reading")
         record = _record(measured, rig, None, csv, "measured", notes)
         bar.done()
-        used_options: dict = {}
+        # one model for the simulation, the closed form and the clearances, with or without --sim: the
+        # recording's own settings (how it was made) under the caller's
+        model_notes: list = []
+        model, use_blocks, used_options = _matched_model(record, params, model_options, blocks, model_notes)
         if simulate:
-            model, use_blocks, used_options = _matched_model(record, params, model_options, blocks, notes)
-        else:
-            model = params if isinstance(params, Params) else load_params(params)
+            notes += model_notes
+        elif used_options:
+            notes.append("closed form and clearances: the model with " + ", ".join(f"{k}={v}" for k, v in used_options.items())
+                         + " from MEASURED's properties (how it was made)")
         if out is not None:
             from amb_validate.report.html import check_report_folder
 
@@ -839,10 +907,11 @@ def runup_files(
             sim_ds = simulate_runup(record, model, blocks=use_blocks, run_in=run_in)
             bar.done()
             bar.start("analysing the simulation")
-            if unbalance_angle_deg is None:  # the model knows its unbalance angle
-                analysis["unbalance_angle_deg"] = float(math.degrees(model.rotor.unbalance_phase))
+            if unbalance_angle_deg is None:  # one reference for both: the recording's (C1 of issue 14)
+                analysis["in_phase_lags"] = result.in_phase_lags
             sim_result = runup(sim_ds, **analysis)
             bar.done()
+        notes.append(_phase_reference_note(result, unbalance_angle_deg, simulate, model))
         closed = closed_form_crossings(model, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
         options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None, "model_options": used_options,
                    "orders": list(orders), "window": window, "slow_roll_rpm": slow_roll_rpm,
@@ -857,6 +926,21 @@ def runup_files(
             report.save(out)
             bar.done()
     return report
+
+
+def _phase_reference_note(result, unbalance_angle_deg, simulate: bool, model) -> str:
+    """What the phase readings of a report take as "in phase with the unbalance", in words."""
+    both = " for the recording and the simulation alike" if simulate else ""
+    if unbalance_angle_deg is not None:
+        return (f"critical from the phase: 90 deg past the in-phase lag of the unbalance angle "
+                f"{float(unbalance_angle_deg):g} deg from the keyphasor mark (-beta for x, 90 deg - beta for y){both}")
+    speeds = [v["speed_rpm"] for v in result.info.get("in_phase_lags", {}).values() if v.get("speed_rpm")]
+    at = (f"{min(speeds):.0f} r/min" if speeds and round(min(speeds)) == round(max(speeds))
+          else f"{min(speeds):.0f}-{max(speeds):.0f} r/min" if speeds else "the lowest speed")
+    return (f"critical from the phase: the unbalance angle is unknown, so each probe's lag at {at} (the "
+            f"recording's lowest speed with a usable 1X) is assumed in phase with the unbalance{both}; the "
+            "reading is late by whatever lag the response already has there. Give --unbalance-angle DEG "
+            f"(unbalance_angle_deg; the model's is {math.degrees(model.rotor.unbalance_phase):g} deg) for the exact reading")
 
 
 @dataclass

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,59 @@ def test_table_names_the_phase_critical_and_the_closed_form():
     code, out = run(RUNUP, "--rig", RIG, "--unbalance-angle", "0", "--waterfall-lines", "0")
     assert code == 0, out
     assert "run-up: 2291 -> 19960 r/min" in out and "phase only" in out
-    assert "closed form (stiffness_damping, eigenvalues" in out and "11434 r/min" in out  # paper.toml's law
+    # the recording's own law (its properties: amb_force_law=pid_nonlinear), not paper.toml's eq. 5
+    assert "closed form (pid (linearised pid_nonlinear), eigenvalues" in out and "11461 r/min" in out
+    assert "unbalance angle 0 deg" in out
+
+
+def _simulation_is_the_record(monkeypatch):
+    """simulate_runup replaced by the record itself: the "simulated" curves are the measured ones."""
+    import amb_validate.runup as ru
+
+    def twin(record, params, **kwargs):
+        return record.assign_attrs(kind="simulated", source_file="<the record itself>")
+
+    monkeypatch.setattr(ru, "simulate_runup", twin)
+
+
+@pytest.mark.parametrize("angle", [None, 30.0])
+def test_identical_curves_give_identical_critical_speed_readings(monkeypatch, angle):
+    """Issue 14 C1. Reference: two readings of one curve must agree exactly, whatever the unbalance angle is
+    taken to be; before, the recording was read against its lag at 2 291 r/min and the simulation against
+    the model's 0 deg (13 526 against 11 436 r/min on curves lying on top of each other)."""
+    from amb_validate.runup import runup_files
+
+    _simulation_is_the_record(monkeypatch)
+    report = runup_files(RUNUP, simulate=True, waterfall_lines=0, unbalance_angle_deg=angle)
+    meas, sim = report.measured.critical_speeds, report.simulated.critical_speeds
+    assert [c["method"] for c in meas] == [c["method"] for c in sim] == ["phase only"] * 4
+    for m, s in zip(meas, sim):
+        assert math.isfinite(m["speed_phase_rpm"])
+        assert s["speed_phase_rpm"] == m["speed_phase_rpm"], (m["plane"], m["axis"])
+    note = [n for n in report.notes if n.startswith("critical from the phase")]
+    assert len(note) == 1
+    if angle is None:  # says that the angle is unknown and what is assumed instead
+        assert "unknown" in note[0] and "2291 r/min" in note[0] and "--unbalance-angle" in note[0]
+        assert report.measured.in_phase_lags == report.simulated.in_phase_lags
+    else:
+        assert "30 deg" in note[0]
+
+
+def test_one_recording_gives_one_closed_form_with_or_without_the_simulation(monkeypatch):
+    """Issue 14 C2. Reference: the recording's own properties (recorded_settings: amb_force_law =
+    pid_nonlinear) fix the model; before, the closed form without --sim was paper.toml's eq. 5 (11 434 /
+    14 269 / 14 823 r/min) and with --sim the file's pid_nonlinear (11 461 / 15 131 / 15 865)."""
+    from amb_validate.records import load_record
+    from amb_validate.runup import runup_files
+
+    recorded = json.loads(load_record(RUNUP).attrs["recorded_settings"])["model_options"]["amb_force_law"]
+    _simulation_is_the_record(monkeypatch)
+    alone = runup_files(RUNUP, waterfall_lines=0, window=(0.0, 1.0))
+    with_sim = runup_files(RUNUP, simulate=True, waterfall_lines=0, window=(0.0, 1.0))
+    assert alone.closed_form == with_sim.closed_form
+    assert recorded in alone.closed_form["law"]
+    assert alone.measured.info["clearance_m"] == with_sim.measured.info["clearance_m"]
+    assert any(n.startswith("closed form and clearances") and recorded in n for n in alone.notes)
 
 
 def test_json_and_output_files_with_the_simulation_overlaid(tmp_path):
