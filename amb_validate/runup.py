@@ -69,6 +69,7 @@ from amb_validate.errors import InputError
 from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
 from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
 from amb_validate.metrics.spectra import amplitude_spectrum
+from amb_validate.report.runup import OUTPUT_FILES, REPORT_FILES  # the report folder's files
 
 __all__ = [
     "runup",
@@ -327,12 +328,12 @@ def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg, assumed_deg=
     lag = np.unwrap(-np.angle(vec[i0:]))
     given = phase_reference_deg if phase_reference_deg is not None else assumed_deg
     if given is None:
-        ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (the lowest speed with a usable 1X, assumed in phase)"
+        ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (lowest usable speed; assumed in phase)"
     else:
         ref = math.radians(float(given))
         lag = lag + 2 * math.pi * round((ref - lag[0]) / (2 * math.pi))  # the branch nearest the in-phase lag
-        ref_text = (f"{float(given):g} deg (from the unbalance angle)" if phase_reference_deg is not None
-                    else f"{float(given):g} deg (assumed in phase)")
+        ref_text = (f"{float(given):.1f} deg (from the unbalance angle)" if phase_reference_deg is not None
+                    else f"{float(given):.1f} deg (given; assumed in phase)")
     return {
         "method": "phase only",
         "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
@@ -640,9 +641,12 @@ class RunupResult:
         return makers[kind](self, overlay=overlay, **kwargs)
 
     def figures(self, *, overlay: "RunupResult | None" = None, markers=()) -> dict:
-        """All four figures ``{name: Figure}`` (waterfall only when computed); ``markers``: (rpm, label)
-        lines on the Bode plot (e.g. the closed-form critical speeds)."""
-        out = {"bode": self.plot("bode", overlay=overlay, markers=markers)}
+        """All four figures ``{name: Figure}`` (a :class:`amb_validate.plot.Figures`, which Jupyter shows
+        one by one; waterfall only when computed); ``markers``: (rpm, label) lines on the Bode plot (e.g.
+        the closed-form critical speeds)."""
+        from amb_validate.plot import Figures
+
+        out = Figures(bode=self.plot("bode", overlay=overlay, markers=markers))
         out.update({k: self.plot(k, overlay=overlay) for k in ("polar", "centreline")})
         if self.waterfall is not None:
             out["waterfall"] = self.plot("waterfall")
@@ -718,45 +722,37 @@ def simulate_runup(record, params, *, blocks: bool = True, run_in: float = 0.0, 
     return ds
 
 
-#: files :func:`write_outputs` writes (simulation files only with a simulation)
-OUTPUT_FILES = {"json": "runup.json", "table": "runup.txt", "netcdf": "runup.nc", "netcdf_sim": "runup_sim.nc"}
-#: what a run-up report folder holds (an existing folder with anything else is not replaced)
-REPORT_FILES = (*OUTPUT_FILES.values(), "*.png")
 #: schema of the run-up report document (:meth:`RunupReport.to_dict`, ``runup.json``, ``--json``)
 REPORT_SCHEMA = "amb_validate.runup_report/1"
 
 
 def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | None" = None, *,
                   document: dict | None = None, protected=(), markers=()) -> dict:
-    """Write a run-up analysis into the folder ``directory`` as a whole: ``runup.json`` (``document``,
-    default the measured result's dict), ``runup.txt`` (the tables), ``runup.nc`` (and ``runup_sim.nc``),
-    and PNGs ``bode.png``, ``polar.png``, ``centreline.png`` (simulation overlaid, dashed),
-    ``waterfall.png`` (and ``waterfall_sim.png``).
+    """Write a run-up analysis into the folder ``directory`` as a whole
+    (:func:`amb_validate.report.runup.save_runup`): ``runup.json`` (``document``, default the measured
+    result's dict), ``runup.txt`` (the tables), ``runup.nc`` (and ``runup_sim.nc``), the PNGs ``bode.png``,
+    ``polar.png``, ``centreline.png`` (simulation overlaid, dashed), ``waterfall.png`` (and
+    ``waterfall_sim.png``) and the self-contained ``report.html`` holding all of it.
 
     The files are written into a temporary folder beside ``directory``, which then replaces it
     (:func:`amb_validate._atomic.atomic_folder`): an interrupted run leaves the previous folder complete,
     never a mix.  ``directory`` must not hold any of the ``protected`` input paths, nor files other than
     a previous run-up report's (:data:`REPORT_FILES`).  Returns ``{name: path}`` (the final paths).
     """
-    from amb_validate._atomic import atomic_folder, write_atomic
-    from amb_validate.plot import figure_png
-    from amb_validate.report.html import check_report_folder
+    from amb_validate.report.runup import save_runup
 
-    folder = check_report_folder(directory, protected, replaceable=REPORT_FILES)
-    doc = document if document is not None else measured.to_dict()
-    names = {}
-    with atomic_folder(folder, replaceable=REPORT_FILES) as tmp:
-        names["json"] = write_atomic(tmp / OUTPUT_FILES["json"], json.dumps(_json_safe(doc), indent=1, allow_nan=False))
-        text = "measured\n" + measured.table() + ("" if simulated is None else "\n\nsimulated\n" + simulated.table())
-        names["table"] = write_atomic(tmp / OUTPUT_FILES["table"], text + "\n")
-        names["netcdf"] = write_netcdf_atomic(measured.to_dataset(), tmp / OUTPUT_FILES["netcdf"])
-        if simulated is not None:
-            names["netcdf_sim"] = write_netcdf_atomic(simulated.to_dataset(), tmp / OUTPUT_FILES["netcdf_sim"])
-        for name, fig in measured.figures(overlay=simulated, markers=markers).items():
-            names[name] = write_atomic(tmp / f"{name}.png", figure_png(fig))
-        if simulated is not None and simulated.waterfall is not None:
-            names["waterfall_sim"] = write_atomic(tmp / "waterfall_sim.png", figure_png(simulated.plot("waterfall")))
-    return {key: folder / path.name for key, path in names.items()}
+    doc = _json_safe(document if document is not None else measured.to_dict())
+    return save_runup(directory, measured, simulated, document=doc, protected=protected,
+                      figures=_all_figures(measured, simulated, markers))
+
+
+def _all_figures(measured: "RunupResult", simulated: "RunupResult | None", markers=()) -> dict:
+    """Every figure of a run-up report: the recording's with the simulation overlaid, and the simulation's
+    own waterfall."""
+    figs = measured.figures(overlay=simulated, markers=markers)
+    if simulated is not None and simulated.waterfall is not None:
+        figs["waterfall_sim"] = simulated.plot("waterfall")
+    return figs
 
 
 # ------------------------------------------------------------------------------------------------
@@ -998,6 +994,12 @@ class RunupReport:
         if kind == "waterfall":
             return self.measured.plot(kind, **kwargs)
         return self.measured.plot(kind, overlay=self.simulated, **kwargs)
+
+    def figures(self) -> dict:
+        """Every figure of the report (:class:`amb_validate.plot.Figures`, shown one by one in Jupyter):
+        Bode (closed-form critical speeds marked), polar and centreline with the simulation overlaid,
+        the waterfalls of the recording and of the simulation."""
+        return _all_figures(self.measured, self.simulated, self.markers())
 
     def save(self, directory) -> dict:
         """Write the report folder (:func:`write_outputs`) as a whole, never one holding an input; returns

@@ -33,3 +33,24 @@ def minimal_record(t, *, units="m"):
                        "rotor_angle": ("time", 2 * np.pi * 200.0 * t, {"units": "rad"})},
                       coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
                       attrs={"sample_rate": 10000.0, "speed_rpm": 12000.0})
+
+
+def drawn(fig):
+    """The Agg renderer of ``fig`` after a full draw (label positions are set while drawing)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def cut_off(fig) -> list:
+    """What of a figure is drawn beyond its edges: every axes' tight box (its title, tick and axis labels,
+    texts and legend as drawn), the figure's title and legends."""
+    renderer = drawn(fig)
+    width, height = fig.bbox.width, fig.bbox.height
+    parts = [(ax.get_title() or type(ax).__name__, ax.get_tightbbox(renderer)) for ax in fig.axes]
+    if fig._suptitle is not None:
+        parts.append((fig._suptitle.get_text(), fig._suptitle.get_window_extent(renderer)))
+    parts += [("figure legend", leg.get_window_extent(renderer)) for leg in fig.legends]
+    return [name for name, b in parts if b.x0 < -1 or b.y0 < -1 or b.x1 > width + 1 or b.y1 > height + 1]

@@ -35,7 +35,7 @@ def _parse_orders(text):
 @click.option("--sim", "run_sim", is_flag=True,
               help="Also run the model through MEASURED's speed profile and overlay its curves (dashed).")
 @click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
-              help="Model parameter file (TOML); default data/params/paper.toml (also gives the clearances).")
+              help="Model parameter file (TOML); default the bundled amb_validate/model/paper.toml (also gives the clearances and the closed form).")
 @click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
               help="Model option for --sim, repeatable (default: those a synth recording names, else the file's).")
 @click.option("--blocks/--no-blocks", "blocks", default=None,

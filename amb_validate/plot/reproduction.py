@@ -16,7 +16,7 @@ def plot_reproduction(reproduction):
     matplotlib.figure.Figure
     """
     results = reproduction.results
-    fig, axes = new_figure(1, 1, figsize=(max(6.0, 2.2 * len(results) + 2.0), 4.5))
+    fig, axes = new_figure(1, 1, figsize=(max(8.0, 2.2 * len(results) + 2.0), 4.8))
     ax = axes[0, 0]
     ax.axhspan(30.0, 35.0, color="tab:green", alpha=0.2, label="paper: 30 % measured – 35 % simulated")
     ax.axhline(0.0, color="k", lw=0.6)
@@ -34,10 +34,10 @@ def plot_reproduction(reproduction):
     ax.set_xticklabels([f"{r.scenario.name}\n{r.scenario.reading}\n{r.scenario.start}" for r in results], fontsize=8)
     ax.set_xlim(-0.6, len(results) - 0.4)
     ax.set_ylabel("p-p reduction of left x, 1 − with/without [%]")
-    ax.set_title("Reproduction check: the model's reduction against the paper's 30–35 %")
+    ax.set_title("Reproduction check: the model's p-p reduction\nagainst the paper's 30–35 %", fontsize=11)
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    fig.subplots_adjust(bottom=0.2)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.2, top=0.86)
     return fig
 
 

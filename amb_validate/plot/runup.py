@@ -48,13 +48,26 @@ def _curve(result, plane, axis, order=1.0, compensated=None):
     return speed, amp * UM, lag, vec
 
 
+def source_text(result) -> str:
+    """What the figure shows, in words: ``"synthetic measured: rec.tdms"``, ``"simulated, following
+    rec.tdms"`` (a simulation's source is ``<simulation following /path/rec.tdms>``), or the kind alone."""
+    src = str(result.info.get("source_file") or "")
+    inner = src[1:-1] if src.startswith("<") and src.endswith(">") else src
+    follows = inner.startswith("simulation following ")
+    if follows:
+        inner = inner[len("simulation following "):]
+    name = inner.replace("\\", "/").rsplit("/", 1)[-1]
+    tag = "simulated" if follows else _label(result, "measured")
+    if not name:
+        return tag
+    return f"{tag}, following {name}" if follows else f"{tag}: {name}"
+
+
 def _title(fig, result, what, overlay=None):
     i = result.info
     text = (f"{what}: {i['direction']} {i['speed_start_rpm']:.0f} → {i['speed_end_rpm']:.0f} r/min"
             + (" (slow roll compensated)" if result.compensated else ""))
-    src = i.get("source_file") or ""
-    if src:
-        text += f"\n{src.rsplit('/', 1)[-1]}"
+    text += f"\n{source_text(result)}"
     if overlay is not None:
         text += f" — dashed: {_label(overlay, 'overlay')}"
     fig.suptitle(text, fontsize=10)
@@ -122,9 +135,25 @@ def _mark_critical(ax_pair, result, plane):
             ax_pair[1].axvline(c["speed_phase_rpm"], color="0.4", ls="-.", lw=0.8)
             phase_text.append(f"{c['axis']} {c['speed_phase_rpm']:.0f}")
     if phase_text:
-        ax_pair[1].text(0.98, 0.04, "critical from the phase [r/min]:\n" + ", ".join(phase_text),
+        how = _reference_text(result, plane)
+        ax_pair[1].text(0.98, 0.04, "critical from the phase [r/min]:\n" + ", ".join(phase_text) + how,
                         transform=ax_pair[1].transAxes, fontsize=7, ha="right", va="bottom",
                         bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})
+
+
+def _reference_text(result, plane) -> str:
+    """What the plane's phase-only readings are 90° past, in a few words (empty if mixed or unknown)."""
+    refs = {k: v for k, v in result.info.get("in_phase_lags", {}).items() if k.split(".")[0] == plane}
+    sources = {v["source"] for v in refs.values()}
+    if any(c["method"] == "1X peak" for c in result.summary(plane=plane)) or len(sources) != 1:
+        return ""
+    source = sources.pop()
+    if source == "unbalance angle":
+        return f"\n90° past the unbalance, β = {result.options.get('unbalance_angle_deg'):g}°"
+    if source == "given":
+        return "\n90° past the recording's low-speed lag"
+    speeds = sorted({round(v["speed_rpm"]) for v in refs.values() if v.get("speed_rpm")})
+    return "\n90° past the lag at " + "/".join(f"{v:.0f}" for v in speeds) + " r/min (assumed in phase)"
 
 
 def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, labels: int = 6):
@@ -191,9 +220,10 @@ def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: i
     for o in orders:
         ax.plot([0.0, o * top / 60.0], [0.0, top], ls="--", lw=0.7, color="#d1495b", zorder=1000)
         x_lab = o * speed.max() / 60.0
-        if x_lab <= f[-1]:
-            ax.annotate(f"{o:g}X", (x_lab, speed.max()), fontsize=7, color="#d1495b", xytext=(2, 6),
-                        textcoords="offset points", zorder=1001)
+        if x_lab <= f[-1]:  # labels near the right edge go to the left of their line, inside the axes
+            right = x_lab > 0.95 * f[-1]
+            ax.annotate(f"{o:g}X", (x_lab, speed.max()), fontsize=7, color="#d1495b", xytext=(-2 if right else 2, 6),
+                        textcoords="offset points", ha="right" if right else "left", zorder=1001)
     ax.set_xlim(0.0, f[-1])
     ax.set_ylim(float(speed.min()) - step, top)
     ax.set_xlabel("frequency [Hz]")
@@ -229,15 +259,14 @@ def plot_centreline(result, *, overlay=None, zoom: bool = True):
                 a.plot(xs, ys, color="0.3" if res is result else "#d1495b", zorder=3, **style)
                 if res is result:
                     scatter = a.scatter(x, y, c=s, cmap=cmap, s=5, zorder=2, alpha=0.7, lw=0)
-                    a.annotate(f"{s[0]:.0f}", (x[0], y[0]), fontsize=7, xytext=(3, 3), textcoords="offset points")
-                    a.annotate(f"{s[-1]:.0f} r/min", (x[-1], y[-1]), fontsize=7, xytext=(3, -9),
-                               textcoords="offset points")
+                    if r == rows - 1:  # start and end of the path, where it can be told apart (the zoom)
+                        _mark_ends(a, xs, ys, s)
             if r == 0:
                 t = np.linspace(0, 2 * np.pi, 361)
-                for radius, name, ls in ((clear, "air gap x0", "-"), (backup, "touchdown clearance", ":")):
+                for radius, name, ls in ((clear, "AMB air gap", "-"), (backup, "touchdown clearance", ":")):
                     if radius:
                         a.plot(radius * UM * np.cos(t), radius * UM * np.sin(t), color="k", ls=ls, lw=0.8,
-                               label=f"{name} {radius * UM:.0f} µm")
+                               label=f"{name}, radius {radius * UM:.0f} µm")
                 if clear or backup:
                     a.legend(fontsize=7, loc="upper right")
                 a.set_title(f"{p} plane (sensor), clearance view", fontsize=9)
@@ -262,6 +291,23 @@ def plot_centreline(result, *, overlay=None, zoom: bool = True):
         cb.set_label("speed [r/min] (dots: each point; line: running mean)")
     _title(fig, result, "Shaft centreline (mean position; gravity pulls towards −x, −y)", overlay)
     return fig
+
+
+def _mark_ends(a, x, y, speed):
+    """Start (circle) and end (square) of a centreline path, labelled with their speeds on opposite
+    sides of the path's middle, so that the two labels do not overlap where the path starts and ends
+    close together."""
+    cx, cy = 0.5 * (x.min() + x.max()), 0.5 * (y.min() + y.max())
+    for k, marker, text in ((0, "o", f"start {speed[0]:.0f} r/min"), (-1, "s", f"end {speed[-1]:.0f} r/min")):
+        a.plot(x[k], y[k], marker, ms=5, mfc="white", mec="k", zorder=5)
+        side = -1.0 if (k == 0) else 1.0  # start to the upper left, end to the lower right of the middle
+        dx, dy = (x[k] - cx), (y[k] - cy)
+        if abs(dx) + abs(dy) > 0:  # away from the middle, when the end is not at the middle
+            side = 1.0 if dx >= 0 else -1.0
+        a.annotate(text, (x[k], y[k]), fontsize=7, zorder=6, ha="left" if side > 0 else "right",
+                   xytext=(8 * side, 12 if k == 0 else -14), textcoords="offset points",
+                   arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.3"},
+                   bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": "0.7", "alpha": 0.9})
 
 
 def _smooth(v, parts: int = 40):

@@ -1,0 +1,25 @@
+"""plot/reproduction.py: the reproduction check's figure fits its texts (issue 14 D: reduction.png's
+title was cut off at the right edge). Reference: the drawn artists' extents against the figure's."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from helpers import cut_off
+
+
+def _result(name, reading, start):
+    return SimpleNamespace(scenario=SimpleNamespace(name=name, reading=reading, start=start, band=(-0.01, 0.01)),
+                           reductions=np.array([0.0, 0.001]), median_reduction=0.0005)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_reduction_figure_keeps_its_title_and_labels_inside(n):
+    from amb_validate.plot.reproduction import plot_reproduction
+
+    results = [_result("paper_literal", "eq6-fix-nog-print", "centred"), _result("physical", "eq5-rot-g-phys", "centred")]
+    fig = plot_reproduction(SimpleNamespace(results=(results * 2)[:n]))
+    assert not cut_off(fig)
