@@ -806,7 +806,7 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare import _input_files, _matched_model, _path_of, _record
+    from amb_validate.compare.files import _input_files, _matched_model, _path_of, _record
     from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
 

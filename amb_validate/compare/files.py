@@ -1,0 +1,253 @@
+"""compare_files(): what ``amb-validate compare`` does with files -- records, matched simulations, the report folder -- so that Python gets the command's numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+
+import xarray as xr
+
+from amb_validate.compare.alignment import DEFAULT_SETTLE, _name
+from amb_validate.compare.core import compare
+from amb_validate.compare.result import Comparison
+from amb_validate.errors import DataQualityWarning, InputError
+
+
+def compare_files(
+    measured,
+    *,
+    simulate: bool = False,
+    simulated=None,
+    baseline=None,
+    rig=None,
+    params=None,
+    model_options=None,
+    blocks: bool | None = None,
+    identified: bool = False,
+    run_in: float | None = None,
+    rpm: float | None = None,
+    window=None,
+    settle: float = DEFAULT_SETTLE,
+    tolerances=None,
+    channels=None,
+    csv=None,
+    out=None,
+    progress: bool | None = None,
+    argv=None,
+) -> "Comparison":
+    """Compare recording files with the reference model or with each other: what ``amb-validate
+    compare`` does, so that Python gets the command's numbers.
+
+    Parameters
+    ----------
+    measured : path or xarray.Dataset
+        The recording (any file :func:`amb_validate.records.load_record` reads, or a record).
+    simulate : bool
+        Run the reference model matched to ``measured`` (:func:`amb_validate.sim.simulate.simulate_matched`)
+        and, with ``baseline``, matched to the baseline without blocks.
+    simulated : path or xarray.Dataset, optional
+        Compare with this record instead (a saved simulation, a second recording); not with ``simulate``.
+    baseline : path or xarray.Dataset, optional
+        The same rig *without* assault blocks: reductions ``1 - with / without``.
+    rig : Rig or path, optional
+        For raw recordings; default: beside the file, in its properties, or its channel names
+        (:func:`amb_validate.records.find_rig`).
+    params : Params or path, optional
+        Model parameters (default: the bundled ``paper.toml``); a :class:`Params` object is simulated as
+        it is (e.g. identified parameters), with ``model_options`` on top.
+    model_options : dict, optional
+        Overrides of the model options.  Defaults: those the recording says it was made with
+        (``amb-validate synth`` records them), then the parameter file's.
+    blocks : bool, optional
+        Simulate ``measured`` with assault blocks (None: what the recording says it had, else True).
+        With ``baseline``, ``measured`` is the run with blocks.
+    identified : bool
+        With ``simulate``: first identify ``measured``'s unbalance (:func:`amb_validate.ident.identify`,
+        the Kalman filter of ``amb-validate identify``) and simulate with it (``Params.with_identified``);
+        a note gives the estimate.
+    run_in : float, optional
+        Simulated time [s] before the record, discarded (default
+        :data:`amb_validate.sim.simulate.DEFAULT_RUN_IN`, 1 s).
+    rpm : float, optional
+        Shaft speed [r/min] of recordings without a keyphasor.
+    window, settle, tolerances, channels
+        As in :func:`compare`.
+    csv : dict, optional
+        ``{"sample_rate": HZ, "channels": [...]}`` for header-less CSV files.
+    out : path, optional
+        Write the report folder here (:meth:`Comparison.save`); checked before anything is computed.
+    progress : bool, optional
+        tqdm bar of the steps on stderr (default: when stderr is a terminal).
+    argv : list of str, optional
+        The command line recorded in the provenance (default ``sys.argv``).
+
+    Returns
+    -------
+    Comparison
+        With ``provenance`` filled and ``options["notes"]``: which rig each record used and where the
+        simulation settings came from (also printed in :meth:`Comparison.table`).
+    """
+    from tqdm import tqdm
+
+    from amb_validate.report.provenance import collect
+
+    if simulate and simulated is not None:
+        raise InputError("--sim and --simulated exclude each other (run the model, or compare with a file)")
+    if tolerances and not (simulate or simulated is not None):
+        raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
+    if model_options and not simulate:
+        raise InputError("--model-option needs --sim (it changes the model that is run)")
+    if blocks is not None and not simulate:
+        raise InputError("--blocks/--no-blocks need --sim (they say what to simulate)")
+    if identified and not simulate:
+        raise InputError("--identified needs --sim (it changes the model that is run)")
+    if blocks is False and baseline is not None:
+        raise InputError("--no-blocks needs --sim and no --baseline (with --baseline, MEASURED is the run with blocks)")
+    if simulate and run_in is not None:
+        from amb_validate.sim.simulate import MAX_RUN_IN
+
+        if not 0 <= float(run_in) <= MAX_RUN_IN:
+            raise InputError(f"--run-in {run_in:g}: must be a time from 0 to {MAX_RUN_IN:g} s (the PID transient "
+                             "it lets settle decays with ~0.14 s)")
+    steps = 2 + (baseline is not None) + simulate * (1 + (baseline is not None) + bool(identified)) + (out is not None)
+    with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, leave=False,
+              disable=None if progress is None else not progress) as bar:
+        def step(what):
+            bar.set_postfix_str(what)
+            bar.update(0)
+
+        step("reading")
+        notes = []
+        meas = _record(measured, rig, rpm, csv, "measured", notes)
+        bar.update(1)
+        base = sim = base_sim = None
+        if baseline is not None:
+            step("reading baseline")
+            base = _record(baseline, rig, rpm, csv, "baseline_measured", notes)
+            bar.update(1)
+        if simulated is not None:
+            sim = _record(simulated, rig, rpm, csv, "simulated", notes)
+        model, used_options = None, None
+        if simulate:
+            model, blocks, used_options = _matched_model(meas, params, model_options, blocks, notes,
+                                                         baseline=base)
+        if out is not None:
+            from amb_validate.report.html import check_report_folder
+
+            check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
+        if simulate and identified:
+            from amb_validate.ident import identified_params
+
+            step("identifying the unbalance")
+            model, ident = identified_params(meas, model, blocks=blocks, window=window)
+            notes.append(f"--identified: simulating with the unbalance the Kalman filter found: {ident!r}")
+            bar.update(1)
+        if simulate:
+            from amb_validate.sim.simulate import DEFAULT_RUN_IN, simulate_matched
+
+            run_in = DEFAULT_RUN_IN if run_in is None else float(run_in)
+            step("simulating with blocks" if blocks else "simulating without blocks")
+            sim = simulate_matched(meas, model, blocks=blocks, window=window, rpm=rpm, run_in=run_in).to_dataset()
+            bar.update(1)
+            if base is not None:
+                step("simulating without blocks")
+                base_sim = simulate_matched(base, model, blocks=False, window=window, rpm=rpm,
+                                            run_in=run_in).to_dataset()
+                bar.update(1)
+        step("comparing")
+        cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
+                      settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None)
+        bar.update(1)
+        cmp.options["notes"] = notes
+        options = {"sim": bool(simulate), "identified": bool(identified), "run_in_s": run_in if simulate else None,
+                   "model_options": dict(model_options or {}),
+                   "model_options_used": used_options,
+                   "blocks": blocks if simulate else None, "window": window, "settle": settle, "rpm": rpm,
+                   "tolerances": dict(tolerances or {}), "channels": list(channels or []),
+                   "alignment": {k: v for k, v in cmp.options.items() if k != "notes"}, "notes": notes}
+        rig_file = next((r.attrs.get("rig_file") for r in (meas, base, sim) if r is not None and r.attrs.get("rig_file")),
+                        None)
+        cmp.provenance = collect({"measured": _path_of(measured), "baseline_measured": _path_of(baseline),
+                                  "simulated": _path_of(simulated)},
+                                 params=model.source_file if model is not None else None, rig=rig_file,
+                                 options=options, argv=argv)
+        if out is not None:
+            step("writing report")
+            cmp.save(out, provenance=cmp.provenance)
+            bar.update(1)
+    return cmp
+
+
+def _path_of(item):
+    return None if item is None or isinstance(item, xr.Dataset) else str(item)
+
+
+def _record(item, rig, rpm, csv, role, notes) -> xr.Dataset:
+    """A record for ``role`` from a path (:func:`amb_validate.records.load_record`) or a Dataset; notes
+    which rig it went through."""
+    from amb_validate.records import load_record
+
+    ds = item if isinstance(item, xr.Dataset) else load_record(item, rig, rpm=rpm, csv=csv)
+    if ds.attrs.get("rig_source"):
+        notes.append(f"{role}: rig from {ds.attrs['rig_source']}")
+    try:
+        rig_file = json.loads(ds.attrs.get("calibration") or "{}").get("rig_file")
+    except ValueError:
+        rig_file = None
+    if rig_file:
+        ds.attrs["rig_file"] = rig_file
+    return ds
+
+
+def _recorded(ds) -> dict:
+    try:
+        return json.loads(ds.attrs.get("recorded_settings") or "{}")
+    except ValueError:
+        return {}
+
+
+def _matched_model(meas, params, model_options, blocks, notes, *, baseline=None):
+    """(Params with the options in force, blocks, the options used): the recording's own settings
+    (``recorded_settings``, from ``amb-validate synth``) are the defaults, the caller's override them.
+    With a baseline, MEASURED is the run with blocks whatever it says (a contradiction is warned)."""
+    from amb_validate.model.params import Params, load_params
+
+    recorded = _recorded(meas)
+    if baseline is not None:
+        for ds, expected, role in ((meas, True, "MEASURED"), (baseline, False, "--baseline")):
+            said = _recorded(ds).get("blocks")
+            if said is not None and said != expected:
+                warnings.warn(f"{_name(ds, role)}: its properties say it was made {'with' if said else 'without'} "
+                              f"assault blocks, but {role} is the run {'with' if expected else 'without'} them",
+                              DataQualityWarning, stacklevel=4)
+        recorded.pop("blocks", None)
+    used = {**recorded.get("model_options", {}), **dict(model_options or {})}
+    if isinstance(params, Params):
+        model = params.replace(options=params.options.replace(**used)) if used else params
+    else:
+        model = load_params(params, options=used or None)
+    from_file = []
+    if blocks is None and "blocks" in recorded:
+        blocks = bool(recorded["blocks"])
+        from_file.append(f"blocks {'yes' if blocks else 'no'}")
+    inherited = {k: v for k, v in recorded.get("model_options", {}).items() if k not in (model_options or {})}
+    from_file += [f"{k}={v}" for k, v in inherited.items()]
+    if from_file:
+        notes.append(f"simulation: {', '.join(from_file)} from MEASURED's properties (how it was made); "
+                     "override with --blocks/--no-blocks, --model-option KEY=VALUE")
+    return model, (True if blocks is None else blocks), used
+
+
+def _input_files(*records) -> list:
+    """Every file a comparison reads: the records' sources and rig files, and the parameter file."""
+    files = []
+    for r in records:
+        if r is None:
+            continue
+        if isinstance(r, xr.Dataset):
+            files += [r.attrs.get("source_file"), r.attrs.get("rig_file")]
+        else:  # Params
+            files.append(r.source_file)
+    return [f for f in files if f and not str(f).startswith("<")]
