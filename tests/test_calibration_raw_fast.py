@@ -116,7 +116,7 @@ def recording(slope: float, intercept: float, *, dead: bool = False) -> dict[str
 def calibrate_both(path: Path, rig):
     """(fast, volts path, fast warnings, volts-path warnings, from_codes of each read_displacement call)."""
     used = []
-    inner = calibration._to_displacement
+    inner = calibration.probes._to_displacement
 
     def spy(*args, **kwargs):
         used.append(kwargs["from_codes"])
@@ -126,7 +126,7 @@ def calibrate_both(path: Path, rig):
         warnings.simplefilter("always")
         fast = read_displacement(path, rig)
     with pytest.MonkeyPatch.context() as mp:  # again, to see which path is taken
-        mp.setattr(calibration, "_to_displacement", spy)
+        mp.setattr(calibration.probes, "_to_displacement", spy)
         read_displacement(path, rig, warn=False)
     with warnings.catch_warnings(record=True) as slow_warnings:
         warnings.simplefilter("always")
