@@ -55,8 +55,11 @@ def _all(nested):
 def test_identical_records_give_zero_differences_and_pass():
     m = make_record(noise=0.2e-6)
     cmp = compare(m, m.copy(), tolerances={k: 0.0 for k in TOLERANCE_KEYS if k != "reduction_abs"})
+    below = cmp.options["below_noise"]
     for name, nested in cmp.differences.items():
-        assert np.all(_all(nested) == 0.0), name
+        values = _all(nested)
+        assert np.all(values[np.isfinite(values)] == 0.0), name
+        assert np.isnan(values).sum() == len(below.get(name, {})), name  # undefined only where below noise
     assert cmp.passed is True
 
 

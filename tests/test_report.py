@@ -186,3 +186,19 @@ def test_quality_flags_of_the_inputs_are_shown():
     cmp = compare(m, make_record(1.1, kind="simulated"))
     assert cmp.options["quality_flags"]["measured"] == {"Displacement/left_x": {"clipped": 3}}
     assert "quality flags: Displacement/left_x: clipped 3" in cmp.table()
+
+
+def test_a_synthetic_recording_is_named_synthetic_in_the_report_header():
+    """Issue 14 D. Reference: the recording's own ``synthetic`` property (what the file says about
+    itself) must appear in the HTML header and the text table; a measurement gets no such banner."""
+    from amb_validate.report.html import render_html
+
+    said = "yes: made by amb_validate rig emulator 0.1.0 from a simulation; not a measurement"
+    meas = make_record().assign_attrs(synthetic=said)
+    cmp = compare(meas, make_record(1.1, kind="simulated"))
+    page = render_html(cmp, {}, provenance={})
+    head = page[:page.index("<h2>")]
+    assert "Synthetic recording, not a measurement" in head and "made by amb_validate rig emulator 0.1.0" in head
+    assert "SYNTHETIC, not a measurement: made by amb_validate rig emulator" in cmp.table()
+    plain = render_html(compare(make_record(), make_record(1.1, kind="simulated")), {}, provenance={})
+    assert "Synthetic" not in plain

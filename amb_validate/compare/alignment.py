@@ -243,6 +243,10 @@ def _align(records, fs, window, settle):
         "resampled": {role: ds.attrs.get("resampling") for role, ds in resampled.items()
                       if "resampling" in ds.attrs},
         "kind": {role: str(records[role].attrs.get("kind", "")) for role in resampled},
+        # what a synthetic recording says about how it was made (its ``synthetic`` property): the
+        # report's header names it, so that nobody takes it for a measurement
+        "synthetic": {role: str(records[role].attrs["synthetic"]) for role in resampled
+                      if str(records[role].attrs.get("synthetic", "")).startswith("yes")},
         "quality_flags": {role: _flag_counts(records[role]) for role in resampled},
         "phase_reference": {role: ("rotor_angle" if "rotor_angle" in ds.variables else "window start")
                             for role, ds in resampled.items()},

@@ -14,6 +14,7 @@ from amb_validate.compare.alignment import (
     _warn_speed_mismatch,
     _warn_speed_profile,
 )
+from amb_validate.compare.noise import apply_below_noise, floors_to_options, noise_floor
 from amb_validate.compare.differences import PAPER_PTP_REDUCTION, _differences, _lsd, _reductions, _side_metrics
 from amb_validate.compare.result import Comparison, _nest, _to_nested
 from amb_validate.compare.verdict import _check_tolerances, _verdict
@@ -81,8 +82,12 @@ def compare(
     spectra = {role: m.pop("_spectrum") for role, m in metrics.items()}
     records_for_psd = {role: m.pop("_record") for role, m in metrics.items()}
     if simulated is not None:
+        floors = noise_floor(records_for_psd["measured"])
         differences = _differences(metrics["measured"], metrics["simulated"])
-        differences["lsd_db"] = _lsd(records_for_psd["measured"], records_for_psd["simulated"], options)
+        differences["lsd_db"] = _lsd(records_for_psd["measured"], records_for_psd["simulated"], options,
+                                     noise_psd=floors["noise_psd"])
+        options["below_noise"] = apply_below_noise(metrics["measured"], metrics["simulated"], differences, floors)
+        options["noise_floor"] = floors_to_options(floors)
     reductions = _reductions(metrics)
     if differences is not None and reductions is not None and "reduction_ptp_difference" in reductions:
         differences["reduction_ptp_difference"] = reductions.pop("reduction_ptp_difference")

@@ -20,6 +20,11 @@ LSD_BAND_ORDERS = (0.25, 10.0)
 
 LSD_FLOOR_DB = -80.0
 
+#: a simulation whose median PSD is this far below the record's noise level [dB] is noise-free: the LSD
+#: then floors both PSDs at LSD_NOISE_FLOOR_FACTOR x the record's noise level (see _lsd)
+LSD_NOISE_FREE_DB = -20.0
+LSD_NOISE_FLOOR_FACTOR = 2.0
+
 
 #: Highest shaft order kept of the amplitude spectra (plots, netCDF file).
 SPECTRUM_MAX_ORDER = 20.0
@@ -141,8 +146,15 @@ def _differences(m, s) -> dict:
     return out
 
 
-def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict) -> xr.DataArray:
-    """Log-spectral distance [dB] per probe (definition in the module docstring)."""
+def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict, noise_psd=None) -> xr.DataArray:
+    """Log-spectral distance [dB] per probe (definition in the module docstring).
+
+    With ``noise_psd`` (the measured record's noise PSD level per probe, :mod:`amb_validate.compare.noise`)
+    and a simulation free of noise at that level (its median PSD in the band more than
+    :data:`LSD_NOISE_FREE_DB` below the record's), both PSDs are also floored at
+    :data:`LSD_NOISE_FLOOR_FACTOR` × that level: bins where the record shows only its noise and the model
+    less count as equal, instead of as tens of dB apart.  Two noisy records are compared bin by bin as
+    they are (their noise spectra are part of what is compared)."""
     p_m = psd(meas)
     nperseg = min(int(p_m.attrs["nperseg"]), sim.sizes["time"])
     if nperseg != p_m.attrs["nperseg"]:
@@ -158,11 +170,18 @@ def _lsd(meas: xr.Dataset, sim: xr.Dataset, options: dict) -> xr.DataArray:
     a = p_m.values[sel]
     b = p_s.values[sel]
     floor = np.maximum(a.max(axis=0), b.max(axis=0)) * 10.0 ** (LSD_FLOOR_DB / 10.0)
+    noise_free = False
+    if noise_psd is not None:
+        level = noise_psd.transpose(*p_m.dims[1:]).values
+        noise_free = np.median(b, axis=0) < level * 10.0 ** (LSD_NOISE_FREE_DB / 10.0)
+        floor = np.where(noise_free, np.maximum(floor, LSD_NOISE_FLOOR_FACTOR * level), floor)
     floor = np.where(floor > 0, floor, np.finfo(float).tiny)  # both spectra zero (constant records): 0 dB, not 0/0
     d = 10.0 * np.log10(np.maximum(b, floor) / np.maximum(a, floor))
     lsd = np.sqrt(np.mean(d * d, axis=0))
     options["lsd"] = {"band_hz": [float(lo), float(hi)], "nperseg": int(nperseg),
                       "resolution_hz": float(p_m.attrs["resolution_hz"]), "floor_db": LSD_FLOOR_DB,
+                      "floored_at_measured_noise": bool(np.any(noise_free)),
+                      "noise_floor_factor": LSD_NOISE_FLOOR_FACTOR,
                       "taper": "hann", "overlap": 0.5}
     out = xr.DataArray(lsd, dims=("plane", "axis"), coords={"plane": p_m["plane"].values,
                                                             "axis": p_m["axis"].values})

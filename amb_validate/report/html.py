@@ -56,6 +56,16 @@ def _verdict_html(cmp) -> str:
     return banner + _table(["tolerance", "meaning", "worst value", "limit", "at", "result"], rows, left=2)
 
 
+def synthetic_banner(synthetic: dict) -> str:
+    """The header line of a report on synthetic recordings: ``{role: the file's synthetic property}``."""
+    if not synthetic:
+        return ""
+    items = "".join(f"<li>{_e(role.replace('_', ' '))}: {_e(text[3:].lstrip(': ').strip())}</li>"
+                    for role, text in synthetic.items())
+    return ("<div class='verdict none'>Synthetic recording" + ("s" if len(synthetic) > 1 else "")
+            + f", not a measurement:<ul>{items}</ul></div>")
+
+
 def _provenance_html(prov: dict) -> str:
     rows = [["created (UTC)", prov.get("created_utc", "")]]
     git = prov.get("git")
@@ -83,6 +93,7 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
         "<title>amb_validate comparison</title>",
         f"<style>{_CSS}</style></head><body>",
         "<h1>amb_validate: measured vs simulated</h1>",
+        synthetic_banner(cmp.options.get("synthetic") or {}),
         _verdict_html(cmp),
         "<h2>Records and alignment</h2><pre>" + _e("\n".join(header_lines(cmp))) + "</pre>",
         "<h2>Metrics</h2>",

@@ -10,7 +10,7 @@ import json
 import math
 
 from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
-from amb_validate.report.html import _CSS, _e, _provenance_html, _table, check_report_folder
+from amb_validate.report.html import _CSS, _e, _provenance_html, _table, check_report_folder, synthetic_banner
 
 #: files :func:`save_runup` writes (simulation files only with a simulation)
 OUTPUT_FILES = {"json": "runup.json", "table": "runup.txt", "netcdf": "runup.nc", "netcdf_sim": "runup_sim.nc",
@@ -76,14 +76,6 @@ def _closed_form_html(closed: dict) -> str:
     return head + _table(["N_c [r/min]", "whirl", "ζ", "AF ≈ 1/(2ζ)", ""], rows, left=0)
 
 
-def _synthetic_banner(doc: dict) -> str:
-    synthetic = (doc["measured"]["info"].get("synthetic") or "")
-    if not synthetic.startswith("yes"):
-        return ""
-    how = synthetic[3:].lstrip(": ").strip() if synthetic.startswith("yes") else synthetic
-    return f"<p class='verdict none'>Synthetic recording, not a measurement: {_e(how)}</p>"
-
-
 def runup_html(document: dict, images: dict) -> str:
     """The HTML text of a run-up report document (:meth:`amb_validate.runup.RunupReport.to_dict`);
     ``images`` = ``{name: png bytes}``."""
@@ -95,7 +87,7 @@ def runup_html(document: dict, images: dict) -> str:
         f"<title>amb_validate run-up: {_e(title)}</title>",
         f"<style>{_CSS}</style></head><body>",
         f"<h1>amb_validate: run-up analysis, {_e(title)}</h1>",
-        _synthetic_banner(document),
+        synthetic_banner({"recording": i["synthetic"]} if (i.get("synthetic") or "").startswith("yes") else {}),
         "<h2>Record</h2>", _table(["item", "value"], _record_rows(meas), left=2),
     ]
     if sim is not None:

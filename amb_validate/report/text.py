@@ -95,6 +95,7 @@ def metric_rows(cmp, channels=None) -> tuple[list, list]:
     if has_diff:
         header.append("sim vs meas")
     rows = []
+    below = cmp.options.get("below_noise") or {}
     for label, key, scale, dec, dkey, style in ROWS:
         if key is None and not has_diff:
             continue
@@ -102,11 +103,32 @@ def metric_rows(cmp, channels=None) -> tuple[list, list]:
         for i, (chan, _) in enumerate(_channels(source, channels)):
             cells = [label if i == 0 else "", chan]
             for r in roles:
-                cells.append(_num(dict(_channels(cmp.metrics[r][key]))[chan], scale, dec) if key else "")
+                cells.append(_value_cell(cmp, r, key, chan, scale, dec) if key else "")
             if has_diff:
-                cells.append(_diff(dict(_channels(cmp.differences[dkey]))[chan], style) if dkey else "")
+                reason = (below.get(dkey) or {}).get(chan.replace(" ", ".")) if dkey else None
+                cells.append(reason or (_diff(dict(_channels(cmp.differences[dkey]))[chan], style) if dkey else ""))
             rows.append(cells)
     return header, rows
+
+
+#: metrics shown as "< floor" where they are below the measured record's amplitude floor
+_FLOORED = ("amplitude_1x_m", "amplitude_2x_m", "amplitude_3x_m")
+
+
+def _value_cell(cmp, role, key, chan, scale, dec) -> str:
+    """A metric's cell: its number, "< floor" for an order amplitude below the measured record's noise
+    floor (:mod:`amb_validate.compare.noise`), "undefined" for the tilt of a round orbit."""
+    value = dict(_channels(cmp.metrics[role][key]))[chan]
+    noise = cmp.options.get("noise_floor")
+    if noise and key in _FLOORED and " " in chan and isinstance(value, float) and math.isfinite(value):
+        plane, axis = chan.split(" ", 1)
+        floor = noise["amplitude_floor_m"][plane][axis]
+        if value < floor:
+            return f"< {floor * scale:.{dec}f}"
+    rounds = (cmp.options.get("below_noise") or {}).get("round_orbits") or {}
+    if key == "tilt_rad" and chan in rounds.get(role, ()):
+        return "undefined"
+    return _num(value, scale, dec)
 
 
 def reduction_rows(cmp, channels=None) -> tuple[list, list]:
@@ -152,6 +174,9 @@ def header_lines(cmp) -> list:
         if (o.get("kind") or {}).get(role) == "simulated" and source.endswith(".toml"):
             source = f"simulation, parameters {source}"
         lines.append(f"{role:<19} {source}")
+        synthetic = (o.get("synthetic") or {}).get(role)
+        if synthetic:
+            lines.append(f"{'':<19} SYNTHETIC, not a measurement: {synthetic[3:].lstrip(': ').strip()}")
         lines.append(f"{'':<19} window {w[0]:.4f}-{w[1]:.4f} s, {speed:.0f} r/min, "
                      f"1X phase from {o['phase_reference'][role]}"
                      + (f", resampled ({o['resampled'][role]})" if role in o["resampled"] else ""))
@@ -162,7 +187,27 @@ def header_lines(cmp) -> list:
     lines.append(f"{o['n_revolutions']} whole revolutions per record at {o['sample_rate_hz']:g} Hz"
                  + ("; differences are simulated relative to measured" if cmp.differences is not None else ""))
     lines += [f"note: {note}" for note in o.get("notes") or ()]  # which rig, where the settings came from
+    lines += noise_lines(cmp)
     return lines
+
+
+def noise_lines(cmp) -> list:
+    """The measured record's noise floor in one line (what "below noise" and "< floor" mean)."""
+    noise = cmp.options.get("noise_floor")
+    if not noise:
+        return []
+    floors = [v for axes in noise["amplitude_floor_m"].values() for v in axes.values()]
+    white = [v for axes in noise["white_noise_rms_m"].values() for v in axes.values()]
+    step = noise.get("converter_step_m")
+    def span(values, fmt):
+        lo, hi = format(min(values) * UM, fmt), format(max(values) * UM, fmt)
+        return lo if lo == hi else f"{lo}-{hi}"
+
+    return [f"noise floor of the measured record: order amplitudes below {span(floors, '.3g')} µm "
+            f"are noise (max of {noise['sigmas']:g} sigma of a least-squares amplitude over {noise['n_samples']} samples"
+            + (f" and the converter step {step * UM:.3g} µm" if step else "; converter step unknown")
+            + f"); white-noise RMS {span(white, '.3g')} µm; the log-spectral distance "
+            "counts only PSD bins above the measured noise"]
 
 
 #: the rows of the short summary (repr): label, metric, scale, decimals, difference key, style
