@@ -198,3 +198,8 @@ def test_interrupted_write_leaves_the_previous_report_intact(tmp_path, monkeypat
     (out_dir / "mine.txt").write_text("a file of the user")
     code, out = run(RUNUP, "--rig", RIG, "--waterfall-lines", "0", "--out", out_dir)
     assert code == 2 and "holds other files" in out, out
+
+
+def test_help_names_the_bundled_parameter_file():
+    code, out = run("--help")
+    assert code == 0 and "data/params/paper.toml" not in out and "amb_validate/model/paper.toml" in " ".join(out.split())

@@ -65,6 +65,7 @@ def test_spec_file_with_options_on_top_and_json(tmp_path):
     (["--draws", "4"], "no random variable"),
     (["--model-option", "amb_force_law=magic"], "amb_force_law"),
     (["--workers", "2"], "--engine serial runs in this process"),
+    (["--dashboard"], "--engine serial runs in this process"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, args, message):
     res = CliRunner().invoke(cli, ["sweep", "--rpm", "12000", *FAST, "--out", str(tmp_path / "o"), *args])
@@ -101,3 +102,11 @@ def test_missing_spec_file_and_a_directory(tmp_path):
 def test_help_lines_fit_100_columns():
     res = CliRunner().invoke(cli, ["sweep", "--help"])
     assert res.exit_code == 0 and max(len(line) for line in res.output.splitlines()) <= 100
+
+
+def test_help_states_the_engine_threshold():
+    from amb_validate.sweep.engines import SERIAL_BELOW_POINTS
+
+    res = CliRunner().invoke(cli, ["sweep", "--help"])
+    assert f"below {SERIAL_BELOW_POINTS} points" in " ".join(res.output.split()) and "--dashboard" in res.output
+    assert "data/params/paper.toml" not in res.output

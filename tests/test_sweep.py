@@ -405,3 +405,58 @@ def test_a_killed_worker_costs_only_its_task(local_client, tmp_path):
     assert_same_numbers(res.to_dataset(), reference.to_dataset())
     assert_same_numbers(open_sweep(store).to_dataset(), reference.to_dataset())
     assert killed["pid"] not in client.run(os.getpid).values()  # it really died (the nanny restarts one)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The engine by size (issue 14 E)
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_auto_engine_is_serial_below_the_documented_size_and_dask_above():
+    """Reference: the documented rule (SERIAL_BELOW_POINTS, docs/sweeps.md) — serial below it, dask from
+    it on and whenever a scheduler, a client or a worker count says where to run."""
+    from amb_validate.sweep.engines import SERIAL_BELOW_POINTS, choose_engine
+
+    n = SERIAL_BELOW_POINTS
+    assert choose_engine("auto", n - 1)[0] == "serial" and "--engine dask" in choose_engine("auto", n - 1)[1]
+    assert choose_engine("auto", n)[0] == "dask"
+    assert choose_engine("auto", 1, scheduler="tcp://h:8786")[0] == "dask"
+    assert choose_engine("auto", 1, workers=2)[0] == "dask"
+    assert choose_engine("dask", 1) == ("dask", "") and choose_engine("serial", 10**6) == ("serial", "")
+    from amb_validate.sweep import run_sweep as rs
+    import inspect
+
+    assert inspect.signature(rs).parameters["engine"].default == "auto"
+
+
+def test_a_small_sweep_runs_serially_by_default_and_says_so(monkeypatch):
+    import amb_validate.sweep.run as run_module
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a small sweep must not start a dask cluster")
+
+    monkeypatch.setattr(run_module, "_DaskEngine", no_cluster)
+    res = run_sweep(small_spec(grid={"rpm": [12000.0]}), progress=False)
+    assert res.stats["engine"] == "serial" and "fewer than the" in res.stats["engine_reason"]
+
+
+def test_the_local_cluster_has_no_dashboard_unless_asked():
+    """Reference: the scheduler's HTTP server itself — /status (the dashboard) answers only when asked,
+    and the server never takes dask's default port 8787 unasked ("Port 8787 is already in use")."""
+    import urllib.error
+    import urllib.request
+
+    from amb_validate.sweep.engines import dashboard_settings
+    from distributed import LocalCluster
+
+    def status(settings):
+        with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, **settings) as cluster:
+            port = cluster.scheduler.http_server.port
+            try:
+                return port, urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=10).status
+            except urllib.error.HTTPError as exc:
+                return port, exc.code
+
+    port, code = status(dashboard_settings(None))
+    assert code == 404 and port != 8787
+    assert status(dashboard_settings(":0"))[1] == 200

@@ -65,11 +65,15 @@ def _table(summary, with_band: bool) -> list[str]:
 @click.option("--model-option", "option_items", multiple=True, metavar="KEY=VALUE",
               help="Model option of every point, repeatable (e.g. amb_force_law=pid).")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Model parameter file (TOML); default data/params/paper.toml.")
+              help="Model parameter file (TOML); default the bundled amb_validate/model/paper.toml.")
 @click.option("--t-end", "t_end", type=float, default=None, help="Simulated time per run [s] (default 0.1).")
 @click.option("--sample-rate", type=float, default=None, help="Output sample rate [Hz] (default 50000).")
-@click.option("--engine", type=click.Choice(["dask", "serial"]), default="dask", show_default=True,
-              help="dask.distributed (local cluster or --scheduler) or this process only.")
+@click.option("--engine", type=click.Choice(["auto", "dask", "serial"]), default="auto", show_default=True,
+              help="dask.distributed (local cluster or --scheduler) or this process only; auto: this process "
+                   "below 32 points to compute (a cluster's start-up costs more than it saves), dask from 32 "
+                   "points and always with --scheduler or --workers.")
+@click.option("--dashboard", "dashboard", default=None, is_flag=False, flag_value=":8787", metavar="[ADDR]",
+              help="Start the local cluster's dask dashboard (default off), at ADDR (default :8787).")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Local worker processes (default: one per core, one thread each).")
 @click.option("--scheduler", default=None, metavar="ADDR", help="Use a running dask scheduler, tcp://HOST:PORT.")
@@ -83,7 +87,7 @@ def _table(summary, with_band: bool) -> list[str]:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON instead of the table.")
 @_clean_errors
 def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end, sample_rate,
-            engine, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json):
+            engine, dashboard, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json):
     """Sweep the model over speeds/parameters (grid) and/or random draws; each point is simulated with
     and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png and
     sweep.json; rerunning the same command resumes an interrupted sweep.
@@ -103,15 +107,16 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
 
     spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path,
                               t_end, sample_rate)
-    if engine == "serial" and (scheduler or workers):
-        raise InputError("--engine serial runs in this process: --workers/--scheduler do not apply")
+    if engine == "serial" and (scheduler or workers or dashboard):
+        raise InputError("--engine serial runs in this process: --workers/--scheduler/--dashboard do not apply")
     inputs = [p for p in (spec_path, spec.params_file or DEFAULT_PARAMS_FILE) if p]
     check_output_folder(out_dir, inputs)  # before the sweep, not after it
     out = output_dir(out_dir)
     store = Path(store_path) if store_path else out / "sweep.nc"
     try:
-        result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, store=store,
-                           overwrite=overwrite, points_per_task=points_per_task, progress=None, inputs=inputs)
+        result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, dashboard=dashboard,
+                           store=store, overwrite=overwrite, points_per_task=points_per_task, progress=None,
+                           inputs=inputs)
     except KeyboardInterrupt:
         click.echo(f"amb-validate: interrupted; the finished points are in {store}: rerun the same command "
                    "to resume", err=True)
@@ -122,6 +127,10 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
         click.echo(result.to_json())
         return
     s = result.stats
+    if s.get("engine_reason") and s["computed"]:
+        click.echo(f"note: engine {s['engine_reason']}", err=True)
+    if s.get("dashboard"):
+        click.echo(f"note: dask dashboard at {s['dashboard']}", err=True)
     line = (f"{summary['done']}/{summary['points']} points ({s['reused']} from the store, {s['computed']} computed, "
             f"{summary['failed']} failed)")
     if s["computed"] or s["task_errors"]:

@@ -13,11 +13,46 @@ from amb_validate.model.params import Params
 from amb_validate.sweep.point import _run_task, _warm_up
 
 
+#: below this many points to compute, ``engine="auto"`` runs them in this process.  Measured (2 cores
+#: shared with other jobs, so slow; docs/sweeps.md): the serial engine did 4 points (t_end 0.1 s) in
+#: 6.1 s and 8 in 7.5 s — ~4.7 s of kernel compilation, then ~0.35 s a point — while a local dask cluster
+#: spent 15.6 s of a 23.3 s four-point sweep starting its workers and compiling the kernels in each (9.1
+#: of 15.8 s on a quieter machine, issue 14).  The cluster saves (1 - 1/W) x 0.35 s a point on W
+#: workers, so it pays off only past some 30 (8 cores) to 50 (2 cores) points: 32.
+SERIAL_BELOW_POINTS = 32
+
+
+def choose_engine(engine: str, n_todo: int, *, workers=None, scheduler=None, client=None) -> tuple[str, str]:
+    """(engine, why) for ``engine`` ``"auto"``, ``"dask"`` or ``"serial"``: ``"auto"`` is dask for a
+    scheduler, a client, an explicit worker count or at least :data:`SERIAL_BELOW_POINTS` points to
+    compute, serial below that.  ``why`` says so in words (empty when the caller chose)."""
+    if engine != "auto":
+        return engine, ""
+    if scheduler or client is not None:
+        return "dask", "dask: a scheduler was given"
+    if workers:
+        return "dask", "dask: a worker count was given"
+    if n_todo >= SERIAL_BELOW_POINTS:
+        return "dask", f"dask: {n_todo} points to compute (serial below {SERIAL_BELOW_POINTS})"
+    return "serial", (f"serial: {n_todo} point(s) to compute, fewer than the {SERIAL_BELOW_POINTS} at which "
+                      "starting a dask cluster pays off (--engine dask to use it anyway)")
+
+
 def choose_points_per_task(n_points: int, n_workers: int) -> int:
     """Default task size: enough tasks for ~10 per worker (balance at the end of the sweep, little work
     lost with a dying worker), at most 8 points (a task of 8 points is 2–4 s here, so the scheduler's
     ~1 ms per task is < 0.1 %).  See docs/sweeps.md for the measurement behind it."""
     return int(max(1, min(8, n_points // max(1, 10 * n_workers))))
+
+
+def dashboard_settings(dashboard: str | bool | None) -> dict:
+    """LocalCluster keywords: no dashboard unless asked (True: dask's default address :8787, or an address
+    like ":8790").  Without it the scheduler's small HTTP server (health, metrics) still starts, and with
+    dask's default it would take port 8787 too ("Port 8787 is already in use" beside a running
+    notebook's cluster): a free port (":0") instead."""
+    if not dashboard:
+        return {"dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
+    return {"dashboard_address": ":8787" if dashboard is True else str(dashboard)}
 
 
 class _SerialEngine:
@@ -40,10 +75,13 @@ class _DaskEngine:
 
     name = "dask"
 
-    def __init__(self, params: Params, *, workers=None, scheduler=None, client=None, n_tasks=None):
+    def __init__(self, params: Params, *, workers=None, scheduler=None, client=None, n_tasks=None,
+                 dashboard: str | bool | None = None):
         self.params = params
         self.workers, self.scheduler, self.client = workers, scheduler, client
         self.n_tasks = n_tasks
+        self.dashboard = dashboard
+        self.dashboard_link = None
         self._owned = []
         self.warm_up_seconds = None
 
@@ -70,10 +108,12 @@ class _DaskEngine:
             # imports numba, hence the pre-spawn environment (a prange kernel would oversubscribe)
             with dask.config.set({"distributed.nanny.pre-spawn-environ.NUMBA_NUM_THREADS": 1}):
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       silence_logs=logging.ERROR, **dashboard_settings(self.dashboard))
             self._owned.append(cluster)
             self.client = Client(cluster)
             self._owned.insert(0, self.client)
+            if self.dashboard:
+                self.dashboard_link = self.client.dashboard_link
         t0 = _time.perf_counter()
         self.client.run(_warm_up, self.params)
         self.warm_up_seconds = _time.perf_counter() - t0

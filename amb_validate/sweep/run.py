@@ -12,14 +12,15 @@ import numpy as np
 
 from amb_validate.errors import ParameterError
 from amb_validate.model.params import Params
-from amb_validate.sweep.engines import choose_points_per_task, _DaskEngine, _SerialEngine
+from amb_validate.sweep.engines import choose_engine, choose_points_per_task, _DaskEngine, _SerialEngine
 from amb_validate.sweep.result import SweepResult
 from amb_validate.sweep.spec import SCHEMA, _plain, ResolvedSweep, SweepSpec
 from amb_validate.sweep.store import DATASET_LAYOUT, _check_not_in_input_folder, _protected_inputs, SweepStore, _Table
 
 
-def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "dask", workers: int | None = None,
-              scheduler: str | None = None, client=None, store=None, overwrite: bool = False,
+def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "auto", workers: int | None = None,
+              scheduler: str | None = None, client=None, dashboard: str | bool | None = None, store=None,
+              overwrite: bool = False,
               points_per_task: int | None = None, flush_seconds: float = 10.0, progress: bool | None = None,
               callback=None, inputs=()) -> "SweepResult":
     """Run a sweep; resume it if ``store`` holds some of its points already.
@@ -28,10 +29,15 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
     ----------
     spec : SweepSpec
     params : Params, optional  base parameters (default ``load_params(spec.params_file)``)
-    engine : ``"dask"`` (default) or ``"serial"``
+    engine : ``"auto"`` (default), ``"dask"`` or ``"serial"``; ``"auto"`` is dask.distributed for a
+        scheduler, a client, a worker count or at least
+        :data:`amb_validate.sweep.engines.SERIAL_BELOW_POINTS` points to compute, and this process below
+        that (a local cluster's start-up costs more than it saves); ``stats["engine_reason"]`` says which
     workers : int, optional  LocalCluster worker processes (default one per core; one thread each)
     scheduler : str, optional  address of a running dask scheduler (``tcp://HOST:PORT``)
     client : distributed.Client, optional  an existing client (the cluster is left running)
+    dashboard : bool or str, optional  the local cluster's dashboard: off by default; True at dask's
+        :8787, or an address such as ``":8790"`` (``stats["dashboard"]`` holds its link)
     store : path, optional  netCDF store (incremental, resumable, see :class:`SweepStore`); None: in memory
     overwrite : discard a store of another (or the same) sweep instead of refusing / resuming
     points_per_task : int, optional  default :func:`choose_points_per_task`
@@ -49,8 +55,8 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
 
     A KeyboardInterrupt stops the sweep after writing what is finished to the store (rerun to resume).
     """
-    if engine not in ("dask", "serial"):
-        raise ParameterError(f"engine {engine!r} is not one of 'dask', 'serial'")
+    if engine not in ("auto", "dask", "serial"):
+        raise ParameterError(f"engine {engine!r} is not one of 'auto', 'dask', 'serial'")
     t_start = _time.perf_counter()
     resolved = spec.resolve(params)
     fingerprint = resolved.fingerprint()
@@ -63,19 +69,22 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
         sweep_store = SweepStore(store, resolved, table, attrs, overwrite=overwrite, protected=protected)
     reused = int(table.done.sum())
     todo = np.flatnonzero(~table.done)
+    engine, why = choose_engine(engine, len(todo), workers=workers, scheduler=scheduler, client=client)
     embedded = engine == "dask" and client is None and not scheduler  # a LocalCluster of our own
     stats = {"points": resolved.n_points, "reused": reused, "computed": 0, "task_errors": 0, "engine": engine,
-             "workers": 1, "points_per_task": None, "warm_up": 0.0, "startup": 0.0}
+             "engine_reason": why, "workers": 1, "points_per_task": None, "warm_up": 0.0, "startup": 0.0,
+             "dashboard": None}
     bar = _progress_bar(progress, resolved.n_points, reused)
     last_flush = _time.perf_counter()
     try:
         if len(todo):
             eng = _SerialEngine() if engine == "serial" else _DaskEngine(
                 resolved.params, workers=workers, scheduler=scheduler, client=client,
-                n_tasks=len(todo) if embedded else None)
+                n_tasks=len(todo) if embedded else None, dashboard=dashboard)
             t_engine = _time.perf_counter()
             with eng:
                 stats["startup"] = _time.perf_counter() - t_engine
+                stats["dashboard"] = getattr(eng, "dashboard_link", None)
                 n_workers = eng.n_workers
                 ppt = int(points_per_task) if points_per_task else choose_points_per_task(len(todo), n_workers)
                 if ppt < 1:
