@@ -131,3 +131,14 @@ def test_scenarios_are_package_data():
     import amb_validate
 
     assert scenario_dir().is_relative_to(__import__("pathlib").Path(amb_validate.__file__).parent)
+
+
+def test_the_command_shows_no_progress_bar_when_not_on_a_terminal(monkeypatch):
+    """Issue 14 F: the bar leaked into pytest's output (CliRunner's stderr is no terminal). Reference:
+    tqdm's bar format ("reproduce:  50%|") must not appear in what the command wrote."""
+    import amb_validate.study.reproduce as rp
+
+    monkeypatch.setattr(rp, "run_scenario", lambda sc, params, members=None: _fake_result([0.0] * 4))
+    result = CliRunner().invoke(cli, ["reproduce", "physical", "paper_literal"])
+    assert result.exit_code in (0, 1), result.output
+    assert "%|" not in result.output and "reproduce:" not in result.output

@@ -37,7 +37,7 @@ def command(scenarios, members, full, params_path, out_dir, as_json):
     if members is not None and full:
         raise InputError("--members and --full exclude each other")
     params = load_params(params_path)
-    result = reproduce(list(scenarios), params=params, members=members, full=full, progress=True)
+    result = reproduce(list(scenarios), params=params, members=members, full=full, progress=None)  # a bar on a terminal only
     written = result.save(out_dir) if out_dir else None
     click.echo(result.to_json() if as_json else result.text())
     if written and not as_json:

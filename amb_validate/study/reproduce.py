@@ -366,20 +366,22 @@ class Reproduction:
 
 
 def reproduce(names=None, *, params: Params | None = None, members: int | None = None, full: bool = False,
-              progress: bool = False) -> Reproduction:
+              progress: bool | None = False) -> Reproduction:
     """Run the reproduction check on scenario files (names of bundled ones, or paths; default all).
 
     Parameters
     ----------
     members : int, optional  members per scenario (default each file's ``check_members``)
     full : bool  run every member of each design (the study's whole ensemble)
+    progress : bool or None  tqdm bar of the scenarios on stderr: True always, False never, None when
+        stderr is a terminal (the command's choice: no bar in logs, pipes and test output)
     """
     from tqdm import tqdm
 
     scenarios = resolve_scenarios(names)
     params = load_params() if params is None else params
     results = []
-    for sc in tqdm(scenarios, desc="reproduce", unit="scenario", disable=not progress, leave=False):
+    for sc in tqdm(scenarios, desc="reproduce", unit="scenario", disable=None if progress is None else not progress, leave=False):
         n = sc.design.size if full else members
         results.append(run_scenario(sc, params, members=n))
     from amb_validate.report.provenance import collect
