@@ -47,7 +47,7 @@ def write_run(path, *, rpm=12_000.0, n=5000, clip_left_x=0, file_props=None):
 
 DOC_KEYS = {"schema", "file", "format", "file_status", "start_time", "synthetic", "samples", "sample_rate",
             "duration", "units", "time_bases", "channels", "quality_flags", "speed_rpm", "speed_source",
-            "revolutions", "rig"}
+            "revolutions", "speed_first_rpm", "speed_last_rpm", "speed_min_rpm", "speed_max_rpm", "speed_kind", "rig"}
 DOC_CHANNEL_KEYS = {"name", "variable", "units", "role", "time_dim", "samples", "sample_rate", "min", "max"}
 DOC_FLAGS = {"nan", "clipped", "saturated", "constant", "outside_linear_range", "beyond_air_gap"}
 
@@ -179,3 +179,31 @@ def test_info_with_rig_on_a_file_without_time_base_warns_instead_of_crashing(tmp
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["speed_rpm"] is None
     assert "no time base" in r.stderr
+
+
+def test_info_gives_a_run_up_its_speed_range():
+    """Issue 14 D: the 2 000 -> 20 000 r/min run-up was reported as one "11072.8 r/min". Reference: the
+    run-up analysis' order track (amb_validate.runup, another implementation of the per-revolution
+    speed: angle span over time span of each keyphasor revolution) and the file's own ramp (2 000 ->
+    20 000 r/min); a constant-speed recording stays one number."""
+    import json
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from amb_validate.cli import cli
+    from amb_validate.records import load_record
+    from amb_validate.runup import order_track
+
+    rec_dir = Path(__file__).resolve().parents[1] / "data" / "recordings"
+    res = CliRunner().invoke(cli, ["info", str(rec_dir / "runup_2k_20k_noblocks.tdms"), "--json"])
+    info = json.loads(res.stdout)
+    track = order_track(load_record(rec_dir / "runup_2k_20k_noblocks.tdms"), orders=(1,))["speed_rpm"].values
+    assert info["speed_kind"] == "run-up"
+    assert info["speed_first_rpm"] == pytest.approx(track[0], rel=0.01)
+    assert info["speed_last_rpm"] == pytest.approx(track[-1], rel=0.01)
+    assert 2000 < info["speed_min_rpm"] < 2400 and 19500 < info["speed_max_rpm"] < 20000
+    text = CliRunner().invoke(cli, ["info", str(rec_dir / "runup_2k_20k_noblocks.tdms")]).output
+    assert f"run-up {info['speed_first_rpm']:.0f} -> {info['speed_last_rpm']:.0f} r/min" in text
+    steady = CliRunner().invoke(cli, ["info", str(rec_dir / "rig12k_blocks.tdms"), "--json"])
+    assert json.loads(steady.stdout)["speed_kind"] == "constant speed"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 
 import numpy as np
@@ -15,6 +16,7 @@ import xarray as xr
 
 from amb_validate.ident import (
     FilterDivergenceError,
+    InconsistentFilterWarning,
     NotIdentifiableWarning,
     UndefinedPhaseWarning,
     identified_params,
@@ -104,8 +106,15 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
     the tool says so, with the numbers, and returns no value."""
     ds = recording(seed=1)
     with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"):
-        r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
-                     estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", InconsistentFilterWarning)
+            r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
+                         estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
+    # the model has blocks, the record none: its NIS may leave the 95 % band (issue 14 F: asserted, not
+    # leaked into the test output), but only by a few per cent of the interval width
+    for w in caught:
+        assert issubclass(w.category, InconsistentFilterWarning), w.message
+        assert float(re.search(r"too narrow by about ([0-9.]+)x", str(w.message)).group(1)) < 1.1
     k = r.estimates["contact_stiffness"]
     check = r.info["stiffness_check"]
     assert k.value is None and not k.identifiable and "not identifiable in this record" in k.note
@@ -159,15 +168,21 @@ def test_small_coverage_study():
     law: the 95 % intervals must hold the truth at least 8 times for e_r and for β (binomial, p = 0.95:
     P(>= 8 of 10) = 0.99).  The full study with 20 seeds and the nonlinear model: benchmarks/."""
     p = load_params(options={"amb_force_law": "pid"})
-    hits_e = hits_b = 0
+    hits_e = hits_b = inconsistent = 0
     for seed in range(10):
         ds = recording(seed=seed + 100, law="pid", settle=0.3 + 0.01 * seed)
-        r = identify(ds, p, blocks=False, baseline=False)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", InconsistentFilterWarning)
+            r = identify(ds, p, blocks=False, baseline=False)
+        inconsistent += any(issubclass(w.category, InconsistentFilterWarning) for w in caught)
         assert r.info["method"] == "linear"
         e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
         hits_e += e.interval[0] <= E_TRUE <= e.interval[1]
         hits_b += b.interval[0] <= TRUE_PHASE <= b.interval[1]
     assert hits_e >= 8 and hits_b >= 8, (hits_e, hits_b)
+    # the matching model's mean NIS leaves its 95 % band in ~5 % of records (issue 14 F: one of these
+    # ten did, which leaked into the test output): binomial, P(>= 3 of 10) = 0.012
+    assert inconsistent <= 2, inconsistent
 
 
 def test_bad_inputs_are_one_line_errors():

@@ -113,7 +113,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
 
     main = bases.get("time") or (max(bases.values(), key=lambda b: b["samples"]) if bases else
                                  {"samples": 0, "sample_rate": None, "duration": None})
-    speed_rpm, speed_source, revolutions = None, None, None
+    speed_rpm, speed_source, revolutions, speed_range = None, None, None, None
     if keyphasor_volts is not None:
         kp = rig.keyphasor
         volts, dim = keyphasor_volts
@@ -139,6 +139,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
             warnings.warn(f"{source}: {irregular}; no speed from the keyphasor", DataQualityWarning, stacklevel=2)
         elif events.size >= 2:
             speed_rpm, speed_source, revolutions = _speed.mean_speed_rpm(events), "keyphasor", int(events.size - 1)
+            speed_range = _speed_range(_speed.speed_from_events(events))
         else:
             warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, no speed "
                           "(check threshold/edge in the rig file)", DataQualityWarning, stacklevel=2)
@@ -164,6 +165,29 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         "speed_rpm": speed_rpm,
         "speed_source": speed_source,
         "revolutions": revolutions,
+        **(speed_range or {"speed_first_rpm": None, "speed_last_rpm": None, "speed_min_rpm": None,
+                           "speed_max_rpm": None, "speed_kind": None}),
         "rig": None if rig is None else {"file": rig.path or None, "sha256": rig.sha256 or None, "name": rig.name,
                                          "source": rig.source or None},
     }
+
+
+#: relative change of the per-revolution speed over a record below which it is "constant speed"
+#: (the run-up analysis' amb_validate.runup.CONSTANT_SPEED)
+CONSTANT_SPEED = 0.01
+
+
+def _speed_range(per_rev) -> dict | None:
+    """First, last, lowest and highest per-revolution speed [r/min] and what the record is: ``"constant
+    speed"``, ``"run-up"`` or ``"coast-down"`` (first and last revolution apart by more than
+    :data:`CONSTANT_SPEED` of the mean; ``"varying speed"`` when they agree but the speed wanders)."""
+    v = np.asarray(per_rev, dtype=float)
+    if v.size == 0:
+        return None
+    mean = float(np.mean(v))
+    change = (v[-1] - v[0]) / mean
+    spread = (v.max() - v.min()) / mean
+    kind = ("run-up" if change > CONSTANT_SPEED else "coast-down" if change < -CONSTANT_SPEED
+            else "varying speed" if spread > 4 * CONSTANT_SPEED else "constant speed")
+    return {"speed_first_rpm": float(v[0]), "speed_last_rpm": float(v[-1]), "speed_min_rpm": float(v.min()),
+            "speed_max_rpm": float(v.max()), "speed_kind": kind}

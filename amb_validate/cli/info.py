@@ -38,7 +38,15 @@ def _info_table(info: dict) -> str:
     ]
     if info["speed_rpm"] is not None:
         revs = f", {info['revolutions']} revolutions" if info["revolutions"] else ""
-        lines.append(f"speed        {info['speed_rpm']:.6g} r/min ({info['speed_source']}{revs})")
+        kind = info.get("speed_kind")
+        if kind in ("run-up", "coast-down"):
+            lines.append(f"speed        {kind} {info['speed_first_rpm']:.0f} -> {info['speed_last_rpm']:.0f} r/min "
+                         f"(mean {info['speed_rpm']:.6g}; {info['speed_source']}{revs})")
+        elif kind == "varying speed":
+            lines.append(f"speed        {info['speed_min_rpm']:.0f}-{info['speed_max_rpm']:.0f} r/min, varying "
+                         f"(mean {info['speed_rpm']:.6g}; {info['speed_source']}{revs})")
+        else:
+            lines.append(f"speed        {info['speed_rpm']:.6g} r/min ({info['speed_source']}{revs})")
     else:
         lines.append("speed        unknown (no keyphasor via --rig, no speed_rpm/rpm property in the file)")
     if info["rig"]:
