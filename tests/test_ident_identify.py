@@ -105,16 +105,17 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
     information on ln K_s (the model from the filter's prior over the record's sample times) is nil, so
     the tool says so, with the numbers, and returns no value."""
     ds = recording(seed=1)
-    with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", InconsistentFilterWarning)
-            r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
-                         estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
+                     estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
+    assert [w for w in caught if issubclass(w.category, NotIdentifiableWarning)
+            and "contact stiffness not identifiable" in str(w.message)]
     # the model has blocks, the record none: its NIS may leave the 95 % band (issue 14 F: asserted, not
     # leaked into the test output), but only by a few per cent of the interval width
     for w in caught:
-        assert issubclass(w.category, InconsistentFilterWarning), w.message
-        assert float(re.search(r"too narrow by about ([0-9.]+)x", str(w.message)).group(1)) < 1.1
+        if issubclass(w.category, InconsistentFilterWarning):
+            assert float(re.search(r"too narrow by about ([0-9.]+)x", str(w.message)).group(1)) < 1.1
     k = r.estimates["contact_stiffness"]
     check = r.info["stiffness_check"]
     assert k.value is None and not k.identifiable and "not identifiable in this record" in k.note

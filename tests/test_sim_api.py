@@ -126,8 +126,9 @@ def test_simulate_matched_uses_the_measured_time_vector_and_speed():
     r2 = simulate_matched(meas2, PARAMS, blocks=False, run_in=None)
     assert r2.omega == pytest.approx(2 * math.pi * 100.0)
     meas2 = meas2.drop_vars("rotor_angle")
-    with pytest.raises(InputError, match="no speed"):
+    with pytest.raises(InputError, match="no shaft speed") as err:
         simulate_matched(meas2, PARAMS)
+    assert "--rpm N" in str(err.value) and "[keyphasor] channel" in str(err.value)  # says what to do (issue 14 D)
 
 
 def test_simulate_matched_run_in_and_window():

@@ -971,7 +971,9 @@ def measured_speed_rpm(measured_ds) -> float:
             if slope > 0:
                 return float(slope * 60.0 / (2.0 * math.pi))
     src = measured_ds.attrs.get("source_file", "measurement")
-    raise InputError(f"{src}: no speed known (neither attrs['speed_rpm'] nor a rotor_angle variable)")
+    raise InputError(f"{src}: no shaft speed known (no speed_rpm attribute and no keyphasor: rotor_angle); "
+                     "give it with --rpm N (rpm= in Python), or name the keyphasor channel in the rig file "
+                     "([keyphasor] channel = ..., docs/rigs.md)")
 
 
 #: relative spread (max − min)/mean of a record's per-revolution speed above which ``simulate_matched``
