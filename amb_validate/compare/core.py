@@ -14,7 +14,7 @@ from amb_validate.compare.alignment import (
     _warn_speed_mismatch,
     _warn_speed_profile,
 )
-from amb_validate.compare.noise import apply_below_noise, floors_to_options, noise_floor
+from amb_validate.compare.noise import apply_below_noise, floors_to_options, noise_floor, round_orbits
 from amb_validate.compare.differences import PAPER_PTP_REDUCTION, _differences, _lsd, _reductions, _side_metrics
 from amb_validate.compare.result import Comparison, _nest, _to_nested
 from amb_validate.compare.verdict import _check_tolerances, _verdict
@@ -87,6 +87,10 @@ def compare(
         differences["lsd_db"] = _lsd(records_for_psd["measured"], records_for_psd["simulated"], options,
                                      noise_psd=floors["noise_psd"])
         options["below_noise"] = apply_below_noise(metrics["measured"], metrics["simulated"], differences, floors)
+        plane_floor = floors["amplitude_floor"].max("axis")
+        options["below_noise"]["round_orbits"] = {  # every role's orbits without a tilt (the baselines too)
+            role: [str(p) for p in r["plane"].values[r.values]]
+            for role, r in ((role, round_orbits(m, plane_floor)) for role, m in metrics.items())}
         options["noise_floor"] = floors_to_options(floors)
     reductions = _reductions(metrics)
     if differences is not None and reductions is not None and "reduction_ptp_difference" in reductions:

@@ -194,4 +194,6 @@ _MAKERS = {"traces": trace_overlay, "orbits": orbit_overlay, "spectra": spectrum
 
 def comparison_figures(cmp) -> dict:
     """``{name: Figure}`` for every name of :func:`figure_names`."""
-    return {name: _MAKERS[name](cmp) for name in figure_names(cmp)}
+    from amb_validate.plot import Figures
+
+    return Figures({name: _MAKERS[name](cmp) for name in figure_names(cmp)})  # Jupyter shows each
