@@ -117,3 +117,18 @@ def test_stored_command_regenerates_the_run_up(tmp_path):
     for name in bundled.data_vars:
         codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
         assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"
+
+
+@pytest.mark.parametrize("name", ["rig12k_blocks.tdms", "rig12k_noblocks.tdms", "rig12k_blocks.lvm", RUNUP])
+def test_bundled_recordings_name_a_parameter_file_that_exists(name):
+    """Issue 14 D: the run-up's own ``synthetic`` property named data/params/paper.toml, which no longer
+    exists. Reference: the file system — the parameter file a bundled recording says it was made from
+    is the package's bundled one (DEFAULT_PARAMS_FILE), under the path it names."""
+    import re
+
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+
+    raw = io.read(RECORDINGS / name)
+    named = re.search(r"reference model \(([^,]+),", raw.attrs["synthetic"]).group(1)
+    assert (RECORDINGS.parents[1] / named).resolve() == DEFAULT_PARAMS_FILE.resolve(), named
+    assert (RECORDINGS.parents[1] / raw.attrs["params_file"]).resolve() == DEFAULT_PARAMS_FILE.resolve()
