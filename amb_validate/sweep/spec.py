@@ -230,7 +230,7 @@ class SweepSpec:
     sampling : ``"random"`` or ``"lhs"`` (Latin hypercube: each variable's n_draws strata hit once)
     fixed : dict name -> value  changes applied to every point (``rpm`` allowed)
     options : dict  model options of every point (``ModelOptions`` fields)
-    params_file : str, optional  parameter TOML (default ``data/params/paper.toml``)
+    params_file : str, optional  parameter TOML (default the bundled ``amb_validate/model/paper.toml``)
     t_end : float, optional  simulated time [s] (default the parameter file's, 0.1)
     sample_rate : float  [Hz];  rtol [-], atol [m]: solver tolerances (as :func:`simulate`)
     paper_window : (t0, t1) [s]  window of ``ptp_paper`` (clipped to t_end)
