@@ -28,7 +28,7 @@ th { background: #f2f2f2; } td.l, th.l { text-align: left; }
 .pass { background: #d9f2d9; color: #14521a; } .fail { background: #f8d7da; color: #7a1620; }
 .none { background: #eee; color: #444; }
 img { max-width: 100%; border: 1px solid #ddd; margin: 0.4em 0; }
-pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; white-space: pre-wrap; }
 .note { color: #555; font-size: 0.9em; }
 """
 
