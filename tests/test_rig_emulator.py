@@ -140,8 +140,13 @@ def test_clipping_is_flagged_by_emulator_and_calibration(tmp_path):
     export.write_recording(raw, path)
     rig_path = tmp_path / "rig.toml"
     rig_path.write_text(rig.rig_file_text(QUIET))
-    with pytest.warns(DataQualityWarning, match="clipped"):
+    with pytest.warns(DataQualityWarning) as caught:
         out = calibration.to_displacement(io.read(path), calibration.load_rig(rig_path))
+    messages = [str(w.message) for w in caught]
+    assert any("clipped" in m for m in messages)
+    # a shaft driven past the air gap (to clip the board) is also flagged as beyond it: asserted here,
+    # not leaked into the test output (issue 14 F)
+    assert any("beyond_air_gap" in m and "'Displacement/left_x'" in m for m in messages)
     flags = json.loads(out.attrs["quality_flags"])
     assert flags["Displacement/left_x"]["clipped"]["count"] >= expected
     assert flags["Displacement/right_x"]["clipped"]["count"] == 0
