@@ -16,7 +16,9 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from amb_validate.errors import InputError
@@ -37,6 +39,15 @@ def _same(a: Path, b: Path) -> bool:
         return False
 
 
+#: the installed package (its modules and package data: paper.toml, the scenario files); no output ever
+#: goes into it or replaces a folder holding it, whatever --overwrite says
+PACKAGE_ROOT = Path(__file__).resolve().parent
+
+
+def _in_package(path: Path) -> bool:
+    return path == PACKAGE_ROOT or path.is_relative_to(PACKAGE_ROOT)
+
+
 def _named(name: str, path: Path) -> str:
     return f"{name} {path}" if name.startswith("an ") else f"the input {name} ({path})"
 
@@ -45,7 +56,7 @@ def _named(name: str, path: Path) -> str:
 PARAMS_INPUT = "parameter file --params"
 
 
-def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None) -> dict:
+def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None, into=None) -> dict:
     """Refuse, before any work is done, outputs that would overwrite an input or each other.
 
     Parameters
@@ -62,6 +73,14 @@ def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None
         Output *folders* that are written as a whole (:func:`atomic_folder`): refused when they hold
         an input (at any depth), when they are an input or a file, or when they hold files that are
         not outputs of a previous run (``replaceable`` names, see :func:`atomic_folder`).
+    into : mapping of str to path-like, optional
+        Output folders that *receive* some of the ``outputs`` (``identify --out DIR``, ``sweep --out``;
+        created if missing, not replaced as a whole): refused when an input lies directly in them (an
+        output never goes next to an input), or when they are a file.
+
+    Every output, folder and ``into`` folder is also refused when it lies in the installed package
+    (:data:`PACKAGE_ROOT`: its modules and package data such as ``model/paper.toml``), or, for folders,
+    holds it.  ``overwrite`` never applies to inputs or package data.
 
     Returns
     -------
@@ -78,6 +97,7 @@ def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None
     ins = [(name, resolved(p)) for name, p in pairs if p is not None]
     outs = {name: resolved(p) for name, p in (outputs or {}).items() if p is not None}
     dirs = {name: resolved(p) for name, p in (folders or {}).items() if p is not None}
+    receiving = {name: resolved(p) for name, p in (into or {}).items() if p is not None}
     seen: dict = {}
     for name, out in outs.items():
         for in_name, inp in ins:
@@ -87,15 +107,26 @@ def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None
             if _same(out, path):
                 raise InputError(f"{out}: {name} and {other} name the same file; give them different names")
         seen[name] = out
+        _refuse_package(name, out)
         if out.is_dir():
             raise InputError(f"{out}: {name} is a directory; give an output file name")
-        if not out.parent.is_dir():
+        if not out.parent.is_dir() and out.parent not in receiving.values():
             raise InputError(f"{out}: {name}: output folder {out.parent} does not exist")
         if out.exists() and not overwrite:
             raise InputError(f"{out}: {name}: file exists; choose another name or pass --overwrite")
-    for name, folder in dirs.items():
+    for name, folder in {**dirs, **receiving}.items():
         if folder.exists() and not folder.is_dir():
             raise InputError(f"{folder}: {name}: output path exists and is not a directory")
+        _refuse_package(name, folder)
+        if PACKAGE_ROOT.is_relative_to(folder):
+            raise InputError(f"{folder}: {name} holds the installed package amb_validate ({PACKAGE_ROOT}); "
+                             "choose another output folder")
+    for name, folder in receiving.items():
+        for in_name, inp in ins:
+            if _same(folder, inp) or inp.parent == folder:
+                raise InputError(f"{folder}: {name} holds {_named(in_name, inp)}; outputs never go next to "
+                                 "an input: choose another output folder")
+    for name, folder in dirs.items():
         for in_name, inp in ins:
             if _same(folder, inp) or inp.is_relative_to(folder):
                 raise InputError(f"{folder}: {name} holds {_named(in_name, inp)}; the report folder is "
@@ -103,7 +134,49 @@ def check_outputs(outputs, inputs=None, *, overwrite: bool = False, folders=None
         for out_name, out in outs.items():
             if out.is_relative_to(folder):
                 raise InputError(f"{folder}: {name} would hold the output {out_name} ({out}); choose another folder")
-    return {**outs, **dirs}
+    return {**outs, **dirs, **receiving}
+
+
+def _refuse_package(name: str, path: Path) -> None:
+    if _in_package(path):
+        raise InputError(f"{path}: {name} lies in the installed package amb_validate ({PACKAGE_ROOT}), whose "
+                         "files (paper.toml, the scenarios) are inputs of every run; choose an output outside it")
+
+
+# --- signals held during the few steps that must not be cut in half ---------------------------------
+# A KeyboardInterrupt (Ctrl-C, or SIGTERM as the CLI raises it) that lands inside a netCDF/HDF5 write can
+# leave a library lock taken (the cleanup then waits on it for ever) or be swallowed by a finaliser.  The
+# CLI's handlers ask :func:`signals_held` and, inside such a step, only note the signal; it is raised
+# again as soon as the step ends, so the ``finally`` clauses here still remove every temporary file.
+_held = {"depth": 0, "pending": None}
+
+
+def signals_held() -> bool:
+    """True while the main thread is inside :func:`hold_signals` (a signal handler then calls
+    :func:`hold_signal` instead of raising)."""
+    return _held["depth"] > 0
+
+
+def hold_signal(signum: int) -> None:
+    """Note ``signum`` for re-delivery when the outermost :func:`hold_signals` block ends."""
+    _held["pending"] = signum
+
+
+@contextlib.contextmanager
+def hold_signals():
+    """Run the block with signals held (see :func:`signals_held`); a signal that arrived meanwhile is
+    re-raised (:func:`signal.raise_signal`) when the block ends.  Only the main thread holds signals."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _held["depth"] += 1
+    try:
+        yield
+    finally:
+        _held["depth"] -= 1
+        if _held["depth"] == 0 and _held["pending"] is not None:
+            signum, _held["pending"] = _held["pending"], None
+            signal.raise_signal(signum)
 
 
 def _umask() -> int:
@@ -127,7 +200,7 @@ def atomic_output(target, *, protected=()):
     """
     target = Path(os.fspath(target))
     folder = target.parent if str(target.parent) else Path(".")
-    if target.resolve() in set(protected):
+    if any(_same(target.resolve(), Path(p)) for p in protected):  # hard links too
         raise InputError(f"{target}: refusing to overwrite an input file; choose another output")
     if not folder.is_dir():
         raise InputError(f"{target}: output folder {folder} does not exist")
@@ -142,7 +215,8 @@ def atomic_output(target, *, protected=()):
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the permissions open() would
     try:
         yield tmp
-        os.replace(tmp, target)
+        with hold_signals():
+            os.replace(tmp, target)
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -155,7 +229,7 @@ def write_atomic(path, data, *, protected=()) -> Path:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically; returns the path."""
     if isinstance(data, str):
         data = data.encode("utf-8")
-    with atomic_output(path, protected=protected) as tmp:
+    with atomic_output(path, protected=protected) as tmp, hold_signals():
         with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
@@ -165,7 +239,7 @@ def write_atomic(path, data, *, protected=()) -> Path:
 
 def write_netcdf_atomic(ds, path, *, protected=()) -> Path:
     """``ds.to_netcdf`` into a temporary file in the target folder, then ``os.replace``; returns the path."""
-    with atomic_output(path, protected=protected) as tmp:
+    with atomic_output(path, protected=protected) as tmp, hold_signals():  # no interrupt inside HDF5's locks
         ds.to_netcdf(tmp)
     return Path(path)
 
@@ -217,10 +291,11 @@ def atomic_folder(target, *, replaceable=("*",)):
     old = None
     try:
         yield tmp
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
-            os.replace(target, old / target.name)
-        os.replace(tmp, target)
+        with hold_signals():
+            if target.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+                os.replace(target, old / target.name)
+            os.replace(tmp, target)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -134,3 +134,111 @@ def quantity_to_si(entry, dimension: str, *, key: str, source: str = "", extra_k
     if not isinstance(entry["unit"], str):
         raise ParameterError(f"{where}{key}: unit must be a string such as \"mm\", got {entry['unit']!r}")
     return to_si(entry["value"], entry["unit"], dimension, key=key, source=source)
+
+
+# --- reading TOML files safely -------------------------------------------------------------------
+
+def read_toml(path, *, error=ParameterError, what: str = "TOML file") -> tuple[dict, bytes]:
+    """Read and parse the TOML file ``path`` within the size and nesting limits; returns (document, bytes).
+
+    Every failure is one ``error`` (default :class:`ParameterError`) naming the file: a folder, a missing
+    file, more bytes than ``AMB_VALIDATE_MAX_TOML_BYTES``, bytes that are not UTF-8, a syntax error, or
+    tables/arrays nested deeper than ``AMB_VALIDATE_MAX_TOML_DEPTH`` (``a = [[[[...]]]]`` 20 000 levels
+    deep made tomllib raise RecursionError).  The callers give their own messages for the first two
+    when they want to (this is the common guard).
+    """
+    import os
+    from pathlib import Path
+
+    from amb_validate.limits import env_name, limit
+
+    p = Path(os.fspath(path))
+    if p.is_dir():
+        raise error(f"{p}: is a directory, expected a {what}")
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise error(f"{p}: {what} not found") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    if size > limit("toml_bytes"):
+        raise error(f"{p}: {size} bytes is too large for a {what} (limit {limit('toml_bytes')}; "
+                    f"set {env_name('toml_bytes')} to raise it)")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    return parse_toml(raw, source=str(p), error=error, what=what), raw
+
+
+def parse_toml(data, *, source: str, error=ParameterError, what: str = "TOML file") -> dict:
+    """Parse TOML text or bytes within the nesting limit (see :func:`read_toml`); one ``error`` otherwise."""
+    import tomllib
+
+    from amb_validate.limits import env_name, limit
+
+    try:
+        text = data.decode("utf-8") if isinstance(data, (bytes, bytearray)) else str(data)
+    except UnicodeDecodeError as exc:
+        raise error(f"{source}: not a valid {what} (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    depth_limit = limit("toml_depth")
+    if _bracket_depth(text) > depth_limit:  # before tomllib, which recurses once per level
+        raise error(f"{source}: not a valid {what} (tables or arrays nested more than {depth_limit} levels "
+                    f"deep; set {env_name('toml_depth')} to raise the limit)")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{source}: not a valid {what} ({exc})") from None
+    except RecursionError:
+        raise error(f"{source}: not a valid {what} (nested too deeply to read)") from None
+    if _nesting(doc) > depth_limit:  # dotted keys and [a.b.c...] headers nest without brackets
+        raise error(f"{source}: not a valid {what} (tables nested more than {depth_limit} levels deep; "
+                    f"set {env_name('toml_depth')} to raise the limit)")
+    return doc
+
+
+def _bracket_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` outside strings and comments (an upper bound of what tomllib
+    recurses into: a table header's ``[[`` counts 2).  Linear in the text, no recursion."""
+    depth = deepest = 0
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        elif c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+            continue
+        elif c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            j = i + len(quote)
+            while j < n:
+                if c == '"' and text[j] == "\\":
+                    j += 2
+                    continue
+                if text.startswith(quote, j):
+                    break
+                if len(quote) == 1 and text[j] == "\n":  # an unterminated string: tomllib reports it
+                    break
+                j += 1
+            i = j + len(quote)
+            continue
+        i += 1
+    return deepest
+
+
+def _nesting(doc) -> int:
+    """Depth of a parsed document (dicts and lists), without recursion."""
+    deepest, stack = 0, [(doc, 0)]
+    while stack:
+        obj, depth = stack.pop()
+        deepest = max(deepest, depth)
+        if isinstance(obj, dict):
+            stack.extend((v, depth + 1) for v in obj.values())
+        elif isinstance(obj, list):
+            stack.extend((v, depth + 1) for v in obj)
+    return deepest

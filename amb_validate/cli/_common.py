@@ -29,15 +29,38 @@ class Terminated(KeyboardInterrupt):
     and folders of the atomic writers are removed) before the process ends."""
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
+def _on_signal(signum, frame):
+    """SIGTERM -> :class:`Terminated`, SIGINT -> KeyboardInterrupt; held while an atomic write must not be
+    cut (:func:`amb_validate._atomic.hold_signals`), raised again when it ends."""
+    from amb_validate import _atomic
+
+    if _atomic.signals_held():
+        _atomic.hold_signal(signum)
+        return
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _redeliver_swallowed_interrupt(unraisable) -> None:
+    """``sys.unraisablehook``: an interrupt raised while Python ran a finaliser or a weakref callback
+    (``Exception ignored in: <WeakKeyDictionary ...>``) is swallowed there, and the run went on; deliver
+    the signal again, so that it reaches the main program as soon as the callback returns."""
+    import _thread
+
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):
+        _thread.interrupt_main(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 def install_signal_handlers() -> None:
     """Handle SIGTERM as Ctrl-C (the default action kills the process at once and leaves temporary
-    files behind).  Only the console entry point calls this: a library does not take over signals."""
+    files behind), never lose either to a finaliser, and hold both while an output file is renamed or
+    a netCDF file written.  Only the console entry point calls this: a library does not take over signals."""
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise_terminated)
+        signal.signal(signal.SIGTERM, _on_signal)
+        signal.signal(signal.SIGINT, _on_signal)
+        sys.unraisablehook = _redeliver_swallowed_interrupt
 
 
 def _clean_errors(func):
@@ -53,8 +76,17 @@ def _clean_errors(func):
             except AmbValidateError as exc:
                 click.echo(f"amb-validate: error: {exc}", err=True)
                 sys.exit(EXIT_BAD_INPUT)
-            except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-                click.echo(f"amb-validate: error: {exc.filename or ''}: {exc.strerror}", err=True)
+            except OSError as exc:  # missing file, a directory or a file where the other is wanted, disk full
+                where = f"{exc.filename}: " if exc.filename else ""
+                click.echo(f"amb-validate: error: {where}{exc.strerror or exc}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            except RecursionError:  # a structure nested beyond what any file of ours has (TOML, JSON)
+                click.echo("amb-validate: error: an input is nested too deeply to read (a corrupt or "
+                           "hostile file?)", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            except MemoryError:
+                click.echo("amb-validate: error: out of memory: an input or a requested size is too large "
+                           "(see docs/limits.md)", err=True)
                 sys.exit(EXIT_BAD_INPUT)
 
     return wrapper

@@ -17,6 +17,10 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
     return load_record(path, rig_path, rpm=rpm, csv=_csv_settings(csv_rate, csv_channels))
 
 
+#: what Identification.export writes into --out
+_EXPORT_FILES = ("identification.json", "identification.nc", "identification.png")
+
+
 @click.command("identify")
 @click.argument("measured", type=click.Path(dir_okay=True, path_type=str))
 @click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
@@ -62,6 +66,13 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     from amb_validate.ident import identify
     from amb_validate.model.params import load_params
 
+    if out_dir:  # before any work: no output replaces an input, none goes next to one
+        from amb_validate._atomic import PARAMS_INPUT, check_outputs
+        from amb_validate.model.params import DEFAULT_PARAMS_FILE
+
+        check_outputs({f"--out {name}": f"{out_dir}/{name}" for name in _EXPORT_FILES},
+                      {"MEASURED": measured, "--rig": rig_path, PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
+                      overwrite=True, into={"--out": out_dir})
     window = _parse_window(window_text)
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
@@ -75,7 +86,8 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if out_dir:
         from pathlib import Path
 
-        written = ident.export(out_dir, protected={Path(p).resolve() for p in (measured, rig_path, params_path) if p})
+        inputs = (measured, rig_path, params_path, params.source_file, record.attrs.get("rig_file"))
+        written = ident.export(out_dir, protected={Path(p).resolve() for p in inputs if p})
     if as_json:
         click.echo(ident.to_json())
     else:

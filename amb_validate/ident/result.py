@@ -298,7 +298,7 @@ class Identification:
         with atomic_output(out / "identification.json", protected=protected) as tmp:
             tmp.write_text(self.to_json() + "\n", encoding="utf-8")
         written["json"] = out / "identification.json"
-        written["nc"] = write_netcdf_atomic(self.to_dataset(), out / "identification.nc")
+        written["nc"] = write_netcdf_atomic(self.to_dataset(), out / "identification.nc", protected=protected)
         fig = self.plot()
         with atomic_output(out / "identification.png", protected=protected) as tmp:
             fig.savefig(tmp, format="png", dpi=110)

@@ -15,12 +15,11 @@ import dataclasses
 import hashlib
 import importlib.resources
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from amb_validate.errors import ParameterError
-from amb_validate.units import quantity_to_si
+from amb_validate.units import quantity_to_si, read_toml
 
 #: the parameter file that ships with the package (package data: installed with a wheel too)
 DEFAULT_PARAMS_FILE = Path(str(importlib.resources.files("amb_validate.model").joinpath("paper.toml")))
@@ -214,6 +213,12 @@ class Params:
     source_sha256: str = ""
     #: x0 under each ``ModelOptions.air_gap`` reading [m], so that changing the option changes x0
     air_gap_readings: tuple[tuple[str, float], ...] = ()
+    #: accept values outside their physical or plausible range (:func:`outside_ranges` lists them; outputs
+    #: record that list in their provenance); physically impossible sets are refused all the same
+    allow_outside_ranges: bool = False
+
+    def __post_init__(self):
+        check_params(self)
 
     def replace(self, **changes) -> "Params":
         """A copy with top-level fields changed, e.g. ``p.replace(options=p.options.replace(...))``.
@@ -317,7 +322,7 @@ _ASSUMED_OPTIONAL = {
     "backup_clearance": ("length", 1.25e-4),
 }
 #: the top-level tables a parameter file may have
-_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options"}
+_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
              "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
              "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration",
@@ -331,7 +336,8 @@ _ASSUMED_LISTS = {"initial_rotor_displacement": 4, "hole_angles_left": None, "ho
 _ASSUMPTION_KEYS = ("value", "unit", "range", "reason")
 
 
-def load_params(path: str | Path | None = None, *, options: dict | ModelOptions | None = None) -> Params:
+def load_params(path: str | Path | None = None, *, options: dict | ModelOptions | None = None,
+                allow_outside_ranges: bool = False) -> Params:
     """Load model parameters from a TOML file.
 
     Parameters
@@ -341,6 +347,9 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         paper's values, shipped with the package).
     options : dict or ModelOptions, optional
         Overrides of the file's ``[options]`` (e.g. ``{"amb_force_law": "pid"}``).
+    allow_outside_ranges : bool
+        Accept values outside their range (``[ranges]``, the ``[assumed]`` ranges); the CLI's
+        ``--allow-outside-ranges``.  :func:`outside_ranges` lists them for the provenance.
 
     Returns
     -------
@@ -353,15 +362,9 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         Missing file or key, wrong unit, a value out of its stated range (names file and key).
     """
     file = Path(path) if path is not None else DEFAULT_PARAMS_FILE
-    if file.is_dir():
-        raise ParameterError(f"{file}: is a directory, expected a parameter TOML file")
-    if not file.exists():
+    if not file.exists() and not file.is_dir():
         raise ParameterError(f"{file}: parameter file not found")
-    raw_bytes = file.read_bytes()
-    try:
-        doc = tomllib.loads(raw_bytes.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterError(f"{file}: not a valid TOML file ({exc})") from None
+    doc, raw_bytes = read_toml(file, what="parameter TOML file")
     src = str(file)
     unknown = sorted(set(doc) - _SECTIONS)
     if unknown:  # a misspelt [options] would otherwise silently run the default model
@@ -371,7 +374,9 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     t1 = _section_quantities(doc, "table1", _TABLE1, src)
     t2 = _section_quantities(doc, "table2", _TABLE2, src)
     tx = _section_quantities(doc, "text", _TEXT, src)
-    assumed = _assumed_quantities(doc, src)
+    assumed, assumed_ranges = _assumed_quantities(doc, src)
+    sha = hashlib.sha256(raw_bytes).hexdigest()
+    _FILE_RANGES[(src, sha)] = (*_file_ranges(doc, src), *assumed_ranges)
 
     file_options = doc.get("options", {})
     if not isinstance(file_options, dict):
@@ -421,13 +426,15 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
     )
     if blocks.hole_radius <= blocks.radius:
         raise ParameterError(f"{src}: table2.hole_radius must exceed table2.block_radius (no clearance)")
+    result = Params(
+        amb=amb, rotor=rotor, blocks=blocks, options=opts, speed=tx["speed"], duration=tx["duration"],
+        source_file=src, source_sha256=sha,
+        air_gap_readings=(("table1", t1["air_gap"]), ("text", tx["air_gap"])),
+        allow_outside_ranges=allow_outside_ranges,
+    )
     _check_geometry(rotor, src)
     _check_holes(blocks, src)
-    return Params(
-        amb=amb, rotor=rotor, blocks=blocks, options=opts, speed=tx["speed"], duration=tx["duration"],
-        source_file=src, source_sha256=hashlib.sha256(raw_bytes).hexdigest(),
-        air_gap_readings=(("table1", t1["air_gap"]), ("text", tx["air_gap"])),
-    )
+    return result
 
 
 def _section_quantities(doc, section, spec, src):
@@ -465,12 +472,14 @@ def _assumed_quantities(doc, src):
         raise ParameterError(f"{src}: unknown assumption(s) {', '.join(f'[assumed.{k}]' for k in unknown)}; "
                              f"known: {', '.join(sorted(known))}")
     values = {}
+    ranges = []
     spec = dict(_ASSUMED)
     for key, (dimension, default) in _ASSUMED_OPTIONAL.items():
         if key in table:
             spec[key] = dimension
         else:
             values[key] = default
+            ranges += [r for r in _bundled_ranges() if r.key == f"assumed.{key}"]
     for key, dimension in spec.items():
         entry = table.get(key)
         where = f"assumed.{key}"
@@ -498,11 +507,12 @@ def _assumed_quantities(doc, src):
         for item in items:
             if not _is_number(item):
                 raise ParameterError(f"{src}: {where} = {item!r} is not a number")
-            if not lo <= item <= hi:
-                raise ParameterError(f"{src}: {where} = {item!r} is outside its plausible range [{lo}, {hi}] {entry['unit']}")
         converted = [quantity_to_si({"value": v, "unit": entry["unit"]}, dimension, key=where, source=src) for v in items]
         values[key] = converted if isinstance(raw, list) else converted[0]
-    return values
+        factor = quantity_to_si({"value": 1.0, "unit": entry["unit"]}, dimension, key=where, source=src)
+        ranges.append(ParamRange(where, _ASSUMED_FIELDS[key], lo * factor, hi * factor, factor, entry["unit"],
+                                 str(entry["reason"]), dimension == "angle"))
+    return values, ranges
 
 
 def _is_number(value) -> bool:
@@ -535,3 +545,208 @@ def _check_holes(blocks: BlockParams, src: str) -> None:
                         f"({math.degrees(angles[i]):g} and {math.degrees(angles[j]):g} deg) overlap: their centres are "
                         f"{1e3 * distance:.4g} mm apart at pitch radius {1e3 * blocks.pitch_radius:g} mm, less than "
                         f"two hole radii ({2e3 * blocks.hole_radius:g} mm)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Physical ranges: one validator for a parameter set, wherever it comes from
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ParamRange:
+    """The range of one parameter: ``key`` as the file names it, ``field`` the Params path it checks
+    (``"amb.air_gap"``; ``"-rotor.gravity[0]"`` a component), ``low``/``high`` [SI], the unit and factor
+    the file writes it in, the reason, and whether it is an angle (compared modulo a turn)."""
+
+    key: str
+    field: str
+    low: float
+    high: float
+    factor: float
+    unit: str
+    reason: str
+    angle: bool = False
+
+
+#: where each printed value lives in Params (for its [ranges] entry)
+_RANGE_FIELDS = {
+    "table1": {"pole_area": "amb.pole_area", "bias_current": "amb.bias_current", "coil_turns": "amb.coil_turns",
+               "kd": "amb.kd", "ki": "amb.ki", "kp": "amb.kp", "air_gap": "air_gap_readings.table1",
+               "tau_d": "amb.tau_d", "mu0": "amb.mu0"},
+    "table2": {"unbalance_eccentricity": "rotor.unbalance_eccentricity", "gravity_x": "-rotor.gravity[0]",
+               "gravity_y": "-rotor.gravity[1]", "polar_moment": "rotor.polar_moment",
+               "transverse_moment": "rotor.transverse_moment", "rotor_mass": "rotor.mass",
+               "journal_radius": "rotor.journal_radius", "block_mass": "blocks.mass", "block_radius": "blocks.radius",
+               "hole_radius": "blocks.hole_radius"},
+    "text": {"air_gap": "air_gap_readings.text", "amplifier_gain": "amb.amplifier_gain",
+             "sensor_gain": "amb.sensor_gain", "sensor_centre_voltage": "amb.sensor_centre_voltage",
+             "contact_stiffness": "blocks.contact_stiffness", "contact_damping": "blocks.contact_damping",
+             "blocks_per_end": "blocks.blocks_per_end", "speed": "speed", "duration": "duration"},
+}
+_DIMENSION_OF = {"table1": _TABLE1, "table2": _TABLE2, "text": _TEXT}
+#: where each assumption lives in Params
+_ASSUMED_FIELDS = {
+    "bearing_half_span": "rotor.bearing_half_span", "sensor_half_span": "rotor.sensor_half_span",
+    "block_half_span": "rotor.block_half_span", "hole_pitch_radius": "blocks.pitch_radius",
+    "hole_angles_left": "blocks.hole_angles_left", "hole_angles_right": "blocks.hole_angles_right",
+    "current_limit": "amb.current_limit", "initial_rotor_displacement": "rotor.initial_displacement",
+    "unbalance_phase": "rotor.unbalance_phase", "backup_clearance": "rotor.backup_clearance",
+}
+#: ranges of the files loaded so far, by (file, sha256): a file's [ranges] and [assumed] ranges
+_FILE_RANGES: dict[tuple[str, str], tuple[ParamRange, ...]] = {}
+
+
+def _file_ranges(doc, src, *, fallback=True) -> list[ParamRange]:
+    """The [ranges] of a parameter document; entries it leaves out come from the bundled paper.toml."""
+    table = doc.get("ranges", {})
+    if not isinstance(table, dict):
+        raise ParameterError(f"{src}: [ranges] must be a table of [ranges.table1], [ranges.table2], [ranges.text]")
+    unknown = sorted(set(table) - set(_RANGE_FIELDS))
+    if unknown:
+        raise ParameterError(f"{src}: unknown table(s) {', '.join(f'[ranges.{u}]' for u in unknown)}; "
+                             f"[ranges] has {', '.join(_RANGE_FIELDS)}")
+    out = []
+    defaults = {r.key: r for r in _bundled_ranges()} if fallback else {}
+    for section, fields in _RANGE_FIELDS.items():
+        entries = table.get(section, {})
+        if not isinstance(entries, dict):
+            raise ParameterError(f"{src}: [ranges.{section}] must be a table")
+        extra = sorted(set(entries) - set(fields))
+        if extra:
+            raise ParameterError(f"{src}: unknown key(s) {', '.join(f'ranges.{section}.{k}' for k in extra)}")
+        for key, path in fields.items():
+            where = f"{section}.{key}"
+            if key not in entries:
+                if where in defaults:
+                    out.append(defaults[where])
+                    continue
+                raise ParameterError(f"{src}: missing ranges.{where} (every printed value has a range and a reason)")
+            out.append(_range_entry(entries[key], where, path, _DIMENSION_OF[section][key], src))
+    return out
+
+
+def _range_entry(entry, where, path, dimension, src) -> ParamRange:
+    if not isinstance(entry, dict) or set(entry) != {"range", "unit", "reason"}:
+        raise ParameterError(f"{src}: ranges.{where} must be {{ range = [low, high], unit = \"...\", reason = \"...\" }}")
+    rng = entry["range"]
+    if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng) and rng[0] <= rng[1]):
+        raise ParameterError(f"{src}: ranges.{where}.range must be [low, high] (two numbers, low <= high), got {rng!r}")
+    if not isinstance(entry["reason"], str) or not entry["reason"].strip():
+        raise ParameterError(f"{src}: ranges.{where}.reason must say why the range is what it is")
+    factor = quantity_to_si({"value": 1.0, "unit": entry["unit"]}, dimension, key=f"ranges.{where}", source=src)
+    return ParamRange(where, path, rng[0] * factor, rng[1] * factor, factor, entry["unit"], entry["reason"])
+
+
+_BUNDLED: list = []
+
+
+def _bundled_ranges() -> tuple[ParamRange, ...]:
+    """The ranges of the bundled paper.toml ([ranges] and [assumed]), read once."""
+    if not _BUNDLED:
+        doc, _ = read_toml(DEFAULT_PARAMS_FILE, what="parameter TOML file")
+        src = str(DEFAULT_PARAMS_FILE)
+        out = _file_ranges(doc, src, fallback=False)
+        for key, entry in doc["assumed"].items():
+            dimension = {**_ASSUMED, **{k: d for k, (d, _) in _ASSUMED_OPTIONAL.items()}}[key]
+            factor = quantity_to_si({"value": 1.0, "unit": entry["unit"]}, dimension, key=key, source=src)
+            lo, hi = entry["range"]
+            out.append(ParamRange(f"assumed.{key}", _ASSUMED_FIELDS[key], lo * factor, hi * factor, factor,
+                                  entry["unit"], entry["reason"], dimension == "angle"))
+        _BUNDLED.append(tuple(out))
+    return _BUNDLED[0]
+
+
+def _field_values(params: "Params", path: str) -> list[float]:
+    sign = -1.0 if path.startswith("-") else 1.0
+    path = path.lstrip("-")
+    if path.startswith("air_gap_readings."):
+        readings = dict(params.air_gap_readings)
+        name = path.split(".", 1)[1]
+        if name not in readings:  # a Params built in Python: x0 is amb.air_gap
+            return [params.amb.air_gap] if name == params.options.air_gap else []
+        value = readings[name] if name != params.options.air_gap else params.amb.air_gap
+        return [value]
+    index = None
+    if path.endswith("]"):
+        path, index = path[:-1].split("[")
+    obj = params
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    if index is not None:
+        obj = obj[int(index)]
+    items = list(obj) if isinstance(obj, (tuple, list)) else [obj]
+    return [sign * float(v) for v in items]
+
+
+def _ranges_of(params: "Params") -> tuple[ParamRange, ...]:
+    return _FILE_RANGES.get((params.source_file, params.source_sha256)) or _bundled_ranges()
+
+
+def _outside(rng: ParamRange, value: float) -> bool:
+    if rng.angle:  # any angle is physical: compare the angle brought into the range's first turn
+        turns = math.floor((value - rng.low) / (2.0 * math.pi))
+        value -= turns * 2.0 * math.pi
+    return not rng.low <= value <= rng.high * (1 + 1e-12) + 1e-300
+
+
+def outside_ranges(params: "Params") -> list[str]:
+    """Every value of ``params`` outside its range, as ``"table1.air_gap = 250 mm outside [0.05, 3] mm
+    (reason)"`` lines (empty for a set inside every range).  Outputs record this in their provenance."""
+    lines = []
+    for rng in _ranges_of(params):
+        for value in _field_values(params, rng.field):
+            if _outside(rng, value):
+                unit = "" if rng.unit in ("1", "") else f" {rng.unit}"
+                lines.append(f"{rng.key} = {value / rng.factor:.6g}{unit} is outside its plausible range "
+                             f"[{rng.low / rng.factor:g}, {rng.high / rng.factor:g}]{unit} ({rng.reason})")
+                break
+    return lines
+
+
+def check_params(params: "Params") -> None:
+    """The one validator of a parameter set (files, sweep grids, ``Params.replace``, Python).
+
+    Refuses physically impossible sets always (non-finite numbers, masses, gaps, moments or gains of
+    the wrong sign, a hole no larger than its block, a touchdown clearance not inside the air gap,
+    blocks together heavier than the rotor) and values outside their range (:func:`outside_ranges`)
+    unless ``params.allow_outside_ranges``.  Raises ParameterError naming the parameter (and file).
+    """
+    src = f"{params.source_file}: " if params.source_file else ""
+    a, r, b = params.amb, params.rotor, params.blocks
+    numbers = {**{f"amb.{k}": v for k, v in vars(a).items()}, **{f"rotor.{k}": v for k, v in vars(r).items()},
+               **{f"blocks.{k}": v for k, v in vars(b).items()}, "speed": params.speed, "duration": params.duration}
+    for name, value in numbers.items():
+        for v in (value if isinstance(value, (tuple, list)) else (value,)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f"{src}{name} = {v!r} is not a finite number")
+    positive = {"amb.pole_area": a.pole_area, "amb.bias_current": a.bias_current, "amb.coil_turns": a.coil_turns,
+                "amb.kp": a.kp, "amb.tau_d": a.tau_d, "amb.mu0": a.mu0, "amb.air_gap": a.air_gap,
+                "amb.amplifier_gain": a.amplifier_gain, "amb.sensor_gain": a.sensor_gain,
+                "amb.current_limit": a.current_limit, "rotor.mass": r.mass,
+                "rotor.transverse_moment": r.transverse_moment, "rotor.polar_moment": r.polar_moment,
+                "rotor.journal_radius": r.journal_radius, "rotor.backup_clearance": r.backup_clearance,
+                "blocks.mass": b.mass, "blocks.radius": b.radius, "blocks.hole_radius": b.hole_radius,
+                "blocks.contact_stiffness": b.contact_stiffness, "blocks.blocks_per_end": b.blocks_per_end,
+                "duration": params.duration}
+    for name, value in positive.items():
+        if not value > 0:
+            raise ParameterError(f"{src}{name} = {value!r} must be positive")
+    for name, value in {"amb.ki": a.ki, "amb.kd": a.kd, "rotor.unbalance_eccentricity": r.unbalance_eccentricity,
+                        "blocks.contact_damping": b.contact_damping}.items():
+        if value < 0:
+            raise ParameterError(f"{src}{name} = {value!r} must not be negative")
+    if not b.hole_radius > b.radius:
+        raise ParameterError(f"{src}blocks.hole_radius {b.hole_radius:g} m must exceed blocks.radius {b.radius:g} m")
+    if r.backup_clearance > a.air_gap * (1 + 1e-12):
+        raise ParameterError(f"{src}rotor.backup_clearance {1e3 * r.backup_clearance:g} mm must not exceed the "
+                             f"air gap {1e3 * a.air_gap:g} mm (the rotor would hit the magnet poles before the "
+                             "touchdown bearing)")
+    if not b.n_blocks * b.mass < r.mass:
+        raise ParameterError(f"{src}{b.n_blocks} blocks of {1e3 * b.mass:g} g weigh more than the {r.mass:g} kg rotor "
+                             "whose holes hold them")
+    if params.allow_outside_ranges:
+        return
+    outside = outside_ranges(params)
+    if outside:
+        more = f" (and {len(outside) - 1} more)" if len(outside) > 1 else ""
+        raise ParameterError(f"{src}{outside[0]}{more}; pass --allow-outside-ranges (allow_outside_ranges=True) "
+                             "to run it anyway")

@@ -1,0 +1,77 @@
+"""Size limits: every size a user can type or a file can declare, bounded in one place.
+
+A sweep of 10^12 points, an ensemble of 10^12 members, a waterfall of 10^8 lines or the 10^9-th shaft
+order cannot be computed (they ask for terabytes, or for years); before this module they ran out of
+memory with a traceback or never ended.  Each is now refused at once with one line naming the value,
+the limit and how to raise it: an environment variable ``AMB_VALIDATE_MAX_<NAME>`` (docs/limits.md),
+e.g. ``AMB_VALIDATE_MAX_SWEEP_POINTS=5000000 amb-validate sweep ...``.
+
+The defaults are far above what the project's own studies use (a 40-speed map, 64-member ensembles,
+60 waterfall lines, orders 1 and 2), and far below what would exhaust a workstation.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from amb_validate.errors import InputError
+
+#: name -> (default, what it bounds); the environment variable is AMB_VALIDATE_MAX_<NAME upper-case>
+LIMITS: dict[str, tuple[int, str]] = {
+    "sweep_points": (100_000, "points of a sweep (grid points x draws)"),
+    "grid_values": (100_000, "values of one sweep grid variable"),
+    "members": (100_000, "members of an ensemble (a scenario's size, --members)"),
+    "orders": (32, "shaft orders tracked at once"),
+    "order": (200, "the highest shaft order tracked"),
+    "waterfall_lines": (10_000, "spectra of a waterfall"),
+    "toml_bytes": (10_000_000, "bytes of a TOML file (parameters, rig, sweep spec, scenario)"),
+    "toml_depth": (32, "nesting depth of a TOML file's tables and arrays"),
+    "lvm_columns": (10_000, "columns of an LVM data row"),
+    "lvm_line_bytes": (10_000_000, "bytes of one LVM line"),
+}
+
+
+def env_name(name: str) -> str:
+    """The environment variable that raises limit ``name``."""
+    return f"AMB_VALIDATE_MAX_{name.upper()}"
+
+
+def limit(name: str) -> int:
+    """The current value of limit ``name`` (its environment variable, else the default)."""
+    default, _ = LIMITS[name]
+    text = os.environ.get(env_name(name))
+    if text is None or not text.strip():
+        return default
+    try:
+        value = int(float(text))
+    except ValueError:
+        raise InputError(f"{env_name(name)}={text!r}: expected a whole number") from None
+    if value < 1:
+        raise InputError(f"{env_name(name)}={text!r}: must be at least 1")
+    return value
+
+
+def check_size(name: str, value, what: str) -> int:
+    """``value`` as an int if it is a whole number within limit ``name``; else one clear InputError.
+
+    Parameters
+    ----------
+    name : str  a key of :data:`LIMITS`
+    value : number  the size asked for (NaN, infinities and non-numbers are refused too)
+    what : str  how the user wrote it, for the message (``"--waterfall-lines 100000000"``)
+    """
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: expected a whole number") from None
+    if not math.isfinite(number):
+        raise InputError(f"{what}: expected a whole number, got {value!r}")
+    bound = limit(name)
+    if number > bound:
+        raise InputError(f"{what}: {number:.6g} {LIMITS[name][1]} is over the limit of {bound}; "
+                         f"set {env_name(name)} to raise it (docs/limits.md)")
+    return int(number)
+
+
+__all__ = ["LIMITS", "check_size", "env_name", "limit"]
