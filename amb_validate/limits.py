@@ -23,11 +23,12 @@ LIMITS: dict[str, tuple[int, str]] = {
     "grid_values": (100_000, "values of one sweep grid variable"),
     "members": (100_000, "members of an ensemble (a scenario's size, --members)"),
     "orders": (32, "shaft orders tracked at once"),
-    "order": (200, "the highest shaft order tracked"),
+    "order": (200, "for the highest shaft order tracked"),
     "waterfall_lines": (10_000, "spectra of a waterfall"),
     "toml_bytes": (10_000_000, "bytes of a TOML file (parameters, rig, sweep spec, scenario)"),
     "toml_depth": (32, "nesting depth of a TOML file's tables and arrays"),
-    "lvm_columns": (10_000, "columns of an LVM data row"),
+    "lvm_columns": (10_000, "cells of an LVM line"),
+    "lvm_bytes": (1_000_000_000, "bytes of an LVM file (the text is parsed in memory)"),
     "lvm_line_bytes": (10_000_000, "bytes of one LVM line"),
 }
 
@@ -69,8 +70,8 @@ def check_size(name: str, value, what: str) -> int:
         raise InputError(f"{what}: expected a whole number, got {value!r}")
     bound = limit(name)
     if number > bound:
-        raise InputError(f"{what}: {number:.6g} {LIMITS[name][1]} is over the limit of {bound}; "
-                         f"set {env_name(name)} to raise it (docs/limits.md)")
+        raise InputError(f"{what}: over the limit of {bound} {LIMITS[name][1]}; set {env_name(name)} to raise "
+                         "it (docs/limits.md)")
     return int(number)
 
 

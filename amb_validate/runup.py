@@ -730,7 +730,7 @@ def _closed_form_lines(closed: dict) -> list:
     return lines
 
 
-def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines) -> float:
+def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg=None) -> float:
     """Refuse, before any work, settings that do not go together; returns the run-in [s]."""
     from amb_validate.sim.simulate import DEFAULT_RUN_IN
 
@@ -743,8 +743,13 @@ def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines) ->
         run_in = math.nan
     if not (run_in >= 0 and math.isfinite(run_in)):
         raise InputError(f"--run-in {run_in:g}: must be a finite time >= 0 [s]")
+    from amb_validate.limits import check_size
+
     if not int(waterfall_lines) >= 0:
         raise InputError(f"--waterfall-lines {waterfall_lines}: must be >= 0 (0: no waterfall)")
+    check_size("waterfall_lines", waterfall_lines, f"--waterfall-lines {waterfall_lines}")
+    if unbalance_angle_deg is not None and not math.isfinite(float(unbalance_angle_deg)):
+        raise InputError(f"--unbalance-angle {unbalance_angle_deg}: must be a finite angle [deg]")
     return run_in
 
 
@@ -810,7 +815,8 @@ def runup_files(
     from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
 
-    run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines)
+    run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg)
+    check_orders(orders, "--orders")
     steps = 2 + bool(simulate) * 2 + (out is not None)
     notes: list = []
     with step_bar(steps, "runup", progress) as bar:
@@ -848,7 +854,7 @@ def runup_files(
                    "orders": list(orders), "window": window, "slow_roll_rpm": slow_roll_rpm,
                    "unbalance_angle_deg": unbalance_angle_deg, "revolutions_per_point": revolutions_per_point,
                    "waterfall_lines": waterfall_lines}
-        result.provenance = collect({"measured": _path_of(measured)}, params=model.source_file,
+        result.provenance = collect({"measured": _path_of(measured)}, params=model,
                                     rig=record.attrs.get("rig_file"), options=options, argv=argv)
         report = RunupReport(measured=result, simulated=sim_result, closed_form=closed, notes=notes,
                              provenance=result.provenance)

@@ -194,15 +194,15 @@ def test_advance_equals_simulation_end_state():
 
 def test_rotor_touching_the_magnet_raises_with_time_and_axis():
     """pid_nonlinear: |b_a| ≥ x0 is a SolverError naming the time and the axis (here right x).  The
-    touchdown bearing (clearance x0/2) would stop the rotor first, so it is widened here beyond the gap."""
+    touchdown bearing (clearance x0/2) would stop the rotor first, so its check is off here (a clearance
+    wider than the gap is refused by the parameter validator: issue 16)."""
     p = load_params(options={"amb_force_law": "pid_nonlinear"})
-    p = p.replace(rotor__backup_clearance=2.0 * p.amb.air_gap)
     y0 = initial_state(p, omega=p.speed, blocks=False)
     x0, la = p.amb.air_gap, p.rotor.bearing_half_span
     y0[0] = 0.6 * x0
     y0[3] = 0.6 * x0 / la  # right bearing x = 1.2 x0, left bearing x = 0
     with pytest.raises(SolverError, match=r"touches the magnet at t = 0 s on axis right x"):
-        simulate(p, t_end=0.001, blocks=False, y0=y0)
+        simulate(p, t_end=0.001, blocks=False, y0=y0, touchdown=False)
 
 
 def test_nonfinite_state_and_step_budget_raise():
@@ -384,7 +384,7 @@ def test_unstable_closed_loop_is_refused_before_running(monkeypatch, change, rpm
 
     sim_module = importlib.import_module("amb_validate.sim.simulate")
 
-    p = PARAMS.replace(options__amb_force_law=law, **change)
+    p = PARAMS.replace(options__amb_force_law=law, allow_outside_ranges=bool(change), **change)  # negative gains
     omega = p.speed if rpm is None else rpm * 2 * math.pi / 60
     worst = eigenvalues(p, omega)[0]
     assert worst.real > 0  # the configuration is unstable indeed
@@ -449,7 +449,7 @@ def test_huge_unbalance_stops_at_touchdown_naming_time_plane_and_clearance():
     steady state itself lies far outside (so the eccentricity is to blame)."""
     from amb_validate.errors import TouchdownError
 
-    p = PARAMS.replace(rotor__unbalance_eccentricity=1.0)
+    p = PARAMS.replace(rotor__unbalance_eccentricity=1.0, allow_outside_ranges=True)
     for blocks in (False, True):
         with pytest.raises(TouchdownError, match=r"left the touchdown-bearing clearance at t = \S+ s in the "
                            r"(left|right) bearing plane \(radius > 0.125 mm, assumed.backup_clearance\).*"
@@ -547,13 +547,13 @@ def test_block_through_its_hole_wall_is_stopped():
     from amb_validate.errors import BlockPenetrationError
 
     with pytest.raises(BlockPenetrationError, match=r"block \d went through its hole wall at t = .*R_h - R_s = 1 mm"):
-        simulate(PARAMS.replace(blocks__contact_stiffness=1e3), t_end=0.01)
+        simulate(PARAMS.replace(blocks__contact_stiffness=1e3, allow_outside_ranges=True), t_end=0.01)
 
 
 def test_speed_error_shows_the_value_that_was_used():
     """'speed must be positive, got None r/min' showed the argument, not the file's speed."""
     with pytest.raises(ParameterError, match=r"text.speed must be positive, got 0 r/min"):
-        simulate(PARAMS.replace(speed=0.0), t_end=0.01)
+        simulate(PARAMS.replace(speed=0.0, allow_outside_ranges=True), t_end=0.01)
     with pytest.raises(ParameterError, match=r"got 'fast'"):
         simulate(PARAMS, rpm="fast", t_end=0.01)
 
@@ -579,7 +579,7 @@ def test_cli_unstable_speed_is_one_line_and_writes_nothing(tmp_path):
 def test_parameters_so_large_that_the_coefficients_overflow_are_named():
     """A pole area of 1e308 m^2 made K_xx infinite: check_stability raised numpy's LinAlgError."""
     with pytest.raises(ParameterError, match=r"non-finite coefficients \(.*P_KXX.*\): a parameter is beyond"):
-        simulate(PARAMS.replace(amb__pole_area=1e308), t_end=0.001)
+        simulate(PARAMS.replace(amb__pole_area=1e308, allow_outside_ranges=True), t_end=0.001)
 
 
 def test_batch_end_time_a_rounding_error_past_a_chunk_boundary():

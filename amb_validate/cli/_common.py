@@ -198,6 +198,24 @@ def _model_option(command=None, *, help_text=None):
                                            "amb_force_law=pid_nonlinear (docs/model_equations.md)."))(command)
 
 
+def _allow_outside_ranges_option(command):
+    """``--allow-outside-ranges``: run a parameter file with values outside their physical ranges
+    (paper.toml's [ranges] and the [assumed] ranges); the outputs' provenance lists them."""
+    return click.option("--allow-outside-ranges", "allow_outside_ranges", is_flag=True,
+                        help="Run parameter values outside their physical range (recorded in the outputs' "
+                             "provenance); impossible sets are refused all the same.")(command)
+
+
+def _params_for(params_path, allow_outside_ranges: bool, options=None):
+    """What the library's ``params=`` gets: the path (or None: the bundled file) as the user gave it, or,
+    with --allow-outside-ranges, the loaded Params that allow them."""
+    if not allow_outside_ranges:
+        return params_path
+    from amb_validate.model.params import load_params
+
+    return load_params(params_path, options=options, allow_outside_ranges=True)
+
+
 def _parse_window(text):
     """``T0:T1`` [s] -> (t0, t1); one clear error otherwise."""
     from amb_validate.errors import InputError

@@ -9,11 +9,13 @@ import click
 
 from amb_validate.cli._common import (
     EXIT_TOLERANCE_EXCEEDED,
+    _allow_outside_ranges_option,
     _clean_errors,
     _csv_options,
     _csv_settings,
     _model_option,
     _note_cold_start,
+    _params_for,
     _parse_model_options,
     _parse_tolerances,
     _parse_window,
@@ -61,10 +63,11 @@ from amb_validate.cli._common import (
                    "a whole; never one holding inputs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_csv_options
+@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, run_sim, identified, simulated_path, baseline_path, blocks, rig_path, params_path,
             model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json, csv_rate,
-            csv_channels):
+            csv_channels, allow_outside_ranges):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -93,7 +96,7 @@ def command(measured, run_sim, identified, simulated_path, baseline_path, blocks
         _note_cold_start()
     cmp = compare_files(
         measured, simulate=run_sim, simulated=simulated_path, baseline=baseline_path, rig=rig_path,
-        params=params_path, model_options=_parse_model_options(model_option_items, "--model-option"),
+        params=_params_for(params_path, allow_outside_ranges), model_options=_parse_model_options(model_option_items, "--model-option"),
         blocks=blocks, identified=identified, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
         tolerances=_parse_tolerances(tolerance_items), channels=list(channels),
         csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)

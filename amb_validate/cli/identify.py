@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
+from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
 
 
 def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
@@ -47,9 +47,10 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
               help="Write identification.json, .nc and .png here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
 @_csv_options
+@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, no_blocks, noise_um,
-            start, method, rpm, out_dir, as_json, csv_rate, csv_channels):
+            start, method, rpm, out_dir, as_json, csv_rate, csv_channels, allow_outside_ranges):
     """Identify the unbalance (and contact stiffness) of recording MEASURED.
 
     \b
@@ -77,7 +78,7 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
     model_options = _parse_model_options(model_option_items, "--model-option")
-    params = load_params(params_path, options=model_options or None)
+    params = load_params(params_path, options=model_options or None, allow_outside_ranges=allow_outside_ranges)
     record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
     ident = identify(record, params, estimate=estimate_text, blocks=not no_blocks, window=window,
                      noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,

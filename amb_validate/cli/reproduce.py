@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from amb_validate.cli._common import EXIT_TOLERANCE_EXCEEDED, _clean_errors
+from amb_validate.cli._common import EXIT_TOLERANCE_EXCEEDED, _allow_outside_ranges_option, _clean_errors
 
 
 @click.command("reproduce")
@@ -19,8 +19,9 @@ from amb_validate.cli._common import EXIT_TOLERANCE_EXCEEDED, _clean_errors
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Write reproduction.json, reproduction.nc, reduction.png and report.html here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of text.")
+@_allow_outside_ranges_option
 @_clean_errors
-def command(scenarios, members, full, params_path, out_dir, as_json):
+def command(scenarios, members, full, params_path, out_dir, as_json, allow_outside_ranges):
     """Run the reproduction check on SCENARIO files (bundled names or paths; default: all bundled).
 
     \b
@@ -36,7 +37,14 @@ def command(scenarios, members, full, params_path, out_dir, as_json):
 
     if members is not None and full:
         raise InputError("--members and --full exclude each other")
-    params = load_params(params_path)
+    params = load_params(params_path, allow_outside_ranges=allow_outside_ranges)
+    if out_dir:  # before any work: the report folder holds no input, and nothing but a previous report
+        from amb_validate.report.html import check_report_folder
+        from amb_validate.report.reproduction import FILES
+        from amb_validate.study.reproduce import resolve_scenarios
+
+        inputs = [s.path for s in resolve_scenarios(list(scenarios))] + [params.source_file]
+        check_report_folder(out_dir, inputs, replaceable=tuple(FILES.values()))
     result = reproduce(list(scenarios), params=params, members=members, full=full, progress=True)
     written = result.save(out_dir) if out_dir else None
     click.echo(result.to_json() if as_json else result.text())

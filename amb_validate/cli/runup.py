@@ -7,10 +7,12 @@ import sys
 import click
 
 from amb_validate.cli._common import (
+    _allow_outside_ranges_option,
     _clean_errors,
     _csv_options,
     _csv_settings,
     _note_cold_start,
+    _params_for,
     _parse_model_options,
     _parse_window,
 )
@@ -18,6 +20,7 @@ from amb_validate.cli._common import (
 
 def _parse_orders(text):
     from amb_validate.errors import InputError
+    from amb_validate.limits import check_size
 
     try:
         orders = [float(v) for v in text.split(",") if v.strip()]
@@ -25,7 +28,21 @@ def _parse_orders(text):
         raise InputError(f"--orders {text!r}: expected numbers separated by commas, e.g. 1,2") from None
     if not orders or any(not o > 0 for o in orders):
         raise InputError(f"--orders {text!r}: orders must be positive, e.g. 1,2")
+    check_size("orders", len(orders), f"--orders {text}: {len(orders)} orders")
+    check_size("order", max(orders), f"--orders {text}")
     return orders
+
+
+def _check_sizes(waterfall_lines, unbalance_angle):
+    """What a user can type too large or not a number, refused before anything is imported or read."""
+    import math
+
+    from amb_validate.errors import InputError
+    from amb_validate.limits import check_size
+
+    check_size("waterfall_lines", waterfall_lines, f"--waterfall-lines {waterfall_lines}")
+    if unbalance_angle is not None and not math.isfinite(unbalance_angle):
+        raise InputError(f"--unbalance-angle {unbalance_angle}: must be a finite angle [deg]")
 
 
 @click.command("runup")
@@ -57,9 +74,11 @@ def _parse_orders(text):
                    "never one holding inputs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON instead of the table.")
 @_csv_options
+@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, rig_path, run_sim, params_path, model_option_items, blocks, run_in, orders_text, slow_roll,
-            unbalance_angle, rev_per_point, window_text, waterfall_lines, out_dir, as_json, csv_rate, csv_channels):
+            unbalance_angle, rev_per_point, window_text, waterfall_lines, out_dir, as_json, csv_rate, csv_channels,
+            allow_outside_ranges):
     """Run-up / coast-down analysis of recording MEASURED (needs its keyphasor).
 
     \b
@@ -70,14 +89,16 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
     With --sim the model runs through the same speed profile and its curves
     overlay the measured ones.
     """
+    orders = _parse_orders(orders_text)
+    _check_sizes(waterfall_lines, unbalance_angle)
     from amb_validate.runup import runup_files
 
     if run_sim:
         _note_cold_start()
     report = runup_files(
-        measured, rig=rig_path, simulate=run_sim, params=params_path,
+        measured, rig=rig_path, simulate=run_sim, params=_params_for(params_path, allow_outside_ranges),
         model_options=_parse_model_options(model_option_items, "--model-option"), blocks=blocks, run_in=run_in,
-        orders=_parse_orders(orders_text), window=_parse_window(window_text), slow_roll_rpm=slow_roll,
+        orders=orders, window=_parse_window(window_text), slow_roll_rpm=slow_roll,
         unbalance_angle_deg=unbalance_angle, revolutions_per_point=rev_per_point, waterfall_lines=waterfall_lines,
         csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
     if as_json:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_start, _parse_model_options
+from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _model_option, _note_cold_start, _parse_model_options
 
 
 @click.command("simulate")
@@ -24,9 +24,10 @@ from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_st
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@_allow_outside_ranges_option
 @_clean_errors
 def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate, rtol, atol, max_steps, all_outputs,
-            out_path, overwrite):
+            out_path, overwrite, allow_outside_ranges):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
     import numpy as np
 
@@ -37,7 +38,8 @@ def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate,
     # every input (the default parameter file too) against the output, before the run
     out = check_outputs({"--out": out_path}, {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
                         overwrite=overwrite)["--out"]
-    params = load_params(params_path, options=_parse_model_options(model_option_items) or None)
+    params = load_params(params_path, options=_parse_model_options(model_option_items) or None,
+                         allow_outside_ranges=allow_outside_ranges)
     _note_cold_start()
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
                       atol=atol, max_steps=max_steps, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)

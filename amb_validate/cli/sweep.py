@@ -6,8 +6,9 @@ import sys
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _parse_model_options
+from amb_validate.cli._common import EXIT_TERMINATED, Terminated, _clean_errors, _parse_model_options
 
+#: exit status after Ctrl-C (128 + SIGINT); SIGTERM gives EXIT_TERMINATED (143), as every command
 EXIT_INTERRUPTED = 130
 
 
@@ -112,10 +113,11 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     try:
         result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, store=store,
                            overwrite=overwrite, points_per_task=points_per_task, progress=None, inputs=inputs)
-    except KeyboardInterrupt:
-        click.echo(f"amb-validate: interrupted; the finished points are in {store}: rerun the same command "
+    except KeyboardInterrupt as exc:
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        click.echo(f"amb-validate: {what}; the finished points are in {store}: rerun the same command "
                    "to resume", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        sys.exit(EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED)
     written = result.write_outputs(out, inputs=inputs)
     summary = result.summary()
     if as_json:

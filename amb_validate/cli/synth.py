@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_start, _parse_model_options
+from amb_validate.cli._common import (
+    _allow_outside_ranges_option,
+    _clean_errors,
+    _model_option,
+    _note_cold_start,
+    _params_for,
+    _parse_model_options,
+)
 
 
 @click.command("synth")
@@ -34,9 +41,10 @@ from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_st
 @click.option("--rig-out", type=click.Path(dir_okay=False), default=None,
               help="Also write the matching rig description file (TOML).")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@_allow_outside_ranges_option
 @_clean_errors
 def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
-            settle, model_option_items, rig_out, overwrite):
+            settle, model_option_items, rig_out, overwrite, allow_outside_ranges):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -60,13 +68,14 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
                + (f" --params {params_file}" if params_file else "")
+               + (" --allow-outside-ranges" if allow_outside_ranges else "")
                + (f" --ramp {ramp_text.strip()}" if profile is not None else f" --rpm {rpm:g}")
                + f" --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
                + f" --noise-um {noise_um:g} --seed {seed}"
                + ("" if profile is not None else f" --drift-rpm-per-s {drift_rpm_per_s:g}")
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
                + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
-    raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
+    raw = rig.emulate(_params_for(params_file, allow_outside_ranges), rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=_parse_model_options(model_options), properties={"command": command},
                       speed_profile=profile)

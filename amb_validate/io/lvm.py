@@ -516,11 +516,7 @@ def read_lvm(path, *, channels=None):
         The file ends inside a data row (no line end): that row is dropped.
     """
     path = checked_file(path)
-    data = path.read_bytes()
-    reject_non_recordings(path, data[:64])
-    if sniff_format(data[:64]) != "lvm":
-        raise FormatError(f"{path}: not an LVM file (does not start with 'LabVIEW Measurement')")
-    text = _decode(data)
+    text = _decode(_read_bounded(path))
     lines = text.splitlines()
     sep = _separator(path, lines)
     file_header, body_start = _read_file_header(path, lines, sep)
@@ -554,6 +550,39 @@ def read_lvm(path, *, channels=None):
         merged = _select(path, merged, [channels] if isinstance(channels, str) else list(channels))
     _warn_notes(path, notes)
     return _to_dataset(path, merged, file_header, segments, decimal, file_status)
+
+
+def _read_bounded(path) -> bytes:
+    """The file's bytes, read as a stream of lines within the limits (:mod:`amb_validate.limits`): the
+    file size (``lvm_bytes``), the bytes of one line (``lvm_line_bytes``) and the cells of one row
+    (``lvm_columns``).  A 20 GB sparse file, a 40 MB row of 10 million cells or a file that is not LVM
+    at all is refused after its first bytes, with one line, instead of exhausting the memory."""
+    import os
+
+    from amb_validate.limits import env_name, limit
+
+    with open(path, "rb") as f:
+        head = f.read(64)
+        reject_non_recordings(path, head)
+        if sniff_format(head) != "lvm":
+            raise FormatError(f"{path}: not an LVM file (does not start with 'LabVIEW Measurement')")
+        size = os.fstat(f.fileno()).st_size
+        if size > limit("lvm_bytes"):
+            raise FormatError(f"{path}: {size / 1e9:.3g} GB is over the limit of {limit('lvm_bytes') / 1e9:.3g} GB "
+                              f"for an LVM file (read into memory); set {env_name('lvm_bytes')} to raise it "
+                              "(docs/limits.md)")
+        f.seek(0)
+        max_line, max_cells = limit("lvm_line_bytes"), limit("lvm_columns")
+        lines = []
+        for number, line in enumerate(iter(lambda: f.readline(max_line + 1), b""), start=1):
+            if len(line) > max_line:
+                raise FormatError(f"{path}: line {number} is longer than {max_line} bytes (a corrupt file?); set "
+                                  f"{env_name('lvm_line_bytes')} to raise the limit (docs/limits.md)")
+            if max(line.count(b"\t"), line.count(b",")) >= max_cells:
+                raise FormatError(f"{path}: line {number} has more than {max_cells} cells (a corrupt file?); set "
+                                  f"{env_name('lvm_columns')} to raise the limit (docs/limits.md)")
+            lines.append(line)
+    return b"".join(lines)
 
 
 def _drop_cut_header_lines(path, lines: list[str], text: str, sep: str, body_start: int) -> tuple[list[str], str | None]:

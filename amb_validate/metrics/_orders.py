@@ -26,6 +26,10 @@ def check_orders(orders, source: str) -> np.ndarray:
     k = np.atleast_1d(np.asarray(orders, dtype=float))
     if k.ndim != 1 or k.size == 0 or not np.all(k > 0) or len(set(k.tolist())) != k.size:
         raise InputError(f"{source}: orders must be distinct positive numbers, got {orders!r}")
+    from amb_validate.limits import check_size
+
+    check_size("orders", k.size, f"{source}: {k.size} orders")
+    check_size("order", float(k.max()), f"{source}: order {float(k.max()):g}")
     return k
 
 

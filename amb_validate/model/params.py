@@ -694,6 +694,8 @@ def outside_ranges(params: "Params") -> list[str]:
     lines = []
     for rng in _ranges_of(params):
         for value in _field_values(params, rng.field):
+            if rng.field == "rotor.backup_clearance" and value == 0:
+                continue  # the documented switch: no touchdown check
             if _outside(rng, value):
                 unit = "" if rng.unit in ("1", "") else f" {rng.unit}"
                 lines.append(f"{rng.key} = {value / rng.factor:.6g}{unit} is outside its plausible range "
@@ -718,20 +720,20 @@ def check_params(params: "Params") -> None:
         for v in (value if isinstance(value, (tuple, list)) else (value,)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{src}{name} = {v!r} is not a finite number")
+    # what the equations divide by or take a power of: the model means nothing without it (gains of the
+    # wrong sign are only implausible: their ranges say so, and the closed loop is then refused as unstable)
     positive = {"amb.pole_area": a.pole_area, "amb.bias_current": a.bias_current, "amb.coil_turns": a.coil_turns,
-                "amb.kp": a.kp, "amb.tau_d": a.tau_d, "amb.mu0": a.mu0, "amb.air_gap": a.air_gap,
-                "amb.amplifier_gain": a.amplifier_gain, "amb.sensor_gain": a.sensor_gain,
-                "amb.current_limit": a.current_limit, "rotor.mass": r.mass,
-                "rotor.transverse_moment": r.transverse_moment, "rotor.polar_moment": r.polar_moment,
-                "rotor.journal_radius": r.journal_radius, "rotor.backup_clearance": r.backup_clearance,
-                "blocks.mass": b.mass, "blocks.radius": b.radius, "blocks.hole_radius": b.hole_radius,
-                "blocks.contact_stiffness": b.contact_stiffness, "blocks.blocks_per_end": b.blocks_per_end,
+                "amb.tau_d": a.tau_d, "amb.mu0": a.mu0, "amb.air_gap": a.air_gap, "amb.sensor_gain": a.sensor_gain,
+                "rotor.mass": r.mass, "rotor.transverse_moment": r.transverse_moment,
+                "rotor.journal_radius": r.journal_radius, "blocks.mass": b.mass, "blocks.radius": b.radius,
+                "blocks.hole_radius": b.hole_radius, "blocks.blocks_per_end": b.blocks_per_end,
                 "duration": params.duration}
     for name, value in positive.items():
         if not value > 0:
             raise ParameterError(f"{src}{name} = {value!r} must be positive")
-    for name, value in {"amb.ki": a.ki, "amb.kd": a.kd, "rotor.unbalance_eccentricity": r.unbalance_eccentricity,
-                        "blocks.contact_damping": b.contact_damping}.items():
+    for name, value in {"rotor.polar_moment": r.polar_moment, "rotor.unbalance_eccentricity": r.unbalance_eccentricity,
+                        "blocks.contact_stiffness": b.contact_stiffness, "blocks.contact_damping": b.contact_damping,
+                        "rotor.backup_clearance (0: no touchdown check)": r.backup_clearance}.items():
         if value < 0:
             raise ParameterError(f"{src}{name} = {value!r} must not be negative")
     if not b.hole_radius > b.radius:

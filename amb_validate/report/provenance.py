@@ -60,6 +60,15 @@ def describe_file(path) -> dict | None:
     return {"path": str(p), "sha256": sha256_file(p)}
 
 
+def _outside_ranges(params) -> list:
+    """What ``params`` (a Params; a path says nothing) holds outside its ranges, when that was allowed."""
+    if not getattr(params, "allow_outside_ranges", False):
+        return []
+    from amb_validate.model.params import outside_ranges
+
+    return outside_ranges(params)
+
+
 def collect(inputs=None, *, params=None, rig=None, options=None, argv=None) -> dict:
     """Provenance dict.
 
@@ -67,8 +76,10 @@ def collect(inputs=None, *, params=None, rig=None, options=None, argv=None) -> d
     ----------
     inputs : dict, optional
         ``{role: path}`` of the input files (missing or None paths are skipped).
-    params, rig : path, optional
-        Parameter and rig files.
+    params : Params or path, optional
+        The parameters (their file; with ``allow_outside_ranges`` also the values outside their ranges).
+    rig : path, optional
+        Rig file.
     options : dict, optional
         The options the result was computed with.
     argv : list of str, optional
@@ -80,7 +91,9 @@ def collect(inputs=None, *, params=None, rig=None, options=None, argv=None) -> d
         "git": git_commit(),
         "platform": platform.platform(),
         "inputs": {role: describe_file(p) for role, p in (inputs or {}).items() if p},
-        "params_file": describe_file(params),
+        "params_file": describe_file(getattr(params, "source_file", params)),
+        # values outside their physical range, run with --allow-outside-ranges (empty: none)
+        "params_outside_ranges": _outside_ranges(params),
         "rig_file": describe_file(rig),
         "options": options or {},
         "command_line": list(sys.argv if argv is None else argv),

@@ -37,7 +37,7 @@ from amb_validate.errors import (
 )
 from amb_validate.model import amb as amb_eq
 from amb_validate.model.contact import initial_state, pinned_offset, state_layout
-from amb_validate.model.params import ModelOptions, Params
+from amb_validate.model.params import ModelOptions, Params, outside_ranges
 from amb_validate.model.rotor import planes_from_centre
 from amb_validate.model.speed_profile import RPM, SpeedProfile
 from amb_validate.sim import kernels as K
@@ -625,6 +625,7 @@ class SimulationResult:
             "source_file": self.params.source_file,
             "params_file": self.params.source_file,
             "params_sha256": self.params.source_sha256,
+            "params_outside_ranges": json.dumps(outside_ranges(self.params) if self.params.allow_outside_ranges else []),
             "options": json.dumps(opts, sort_keys=True),
             "solver": self.solver.describe(),
             "solver_method": self.solver.method,

@@ -384,6 +384,6 @@ def reproduce(names=None, *, params: Params | None = None, members: int | None =
         results.append(run_scenario(sc, params, members=n))
     from amb_validate.report.provenance import collect
 
-    prov = collect({f"scenario {s.name}": s.path for s in scenarios}, params=params.source_file,
+    prov = collect({f"scenario {s.name}": s.path for s in scenarios}, params=params,
                    options={"members": members, "full": full})
     return Reproduction(results=results, provenance=prov)
