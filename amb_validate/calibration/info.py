@@ -12,7 +12,7 @@ import xarray as xr
 from amb_validate import speed as _speed
 from amb_validate.calibration.channels import _attr_rate, _channel_rig, _check_channels, _named, _numeric_channels
 from amb_validate.calibration.flags import _add_air_gap_flags, _channel_volts, _flags_of, _warn_flags
-from amb_validate.calibration.keyphasor import speed_from_metadata
+from amb_validate.calibration.keyphasor import speed_from_metadata, warn_speed_contradiction
 from amb_validate.calibration.probes import _rotate, _sample_rate
 from amb_validate.calibration.rig_file import Rig
 from amb_validate.errors import ChannelError, DataQualityWarning
@@ -139,6 +139,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
             warnings.warn(f"{source}: {irregular}; no speed from the keyphasor", DataQualityWarning, stacklevel=2)
         elif events.size >= 2:
             speed_rpm, speed_source, revolutions = _speed.mean_speed_rpm(events), "keyphasor", int(events.size - 1)
+            warn_speed_contradiction(raw, speed_rpm)
         else:
             warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, no speed "
                           "(check threshold/edge in the rig file)", DataQualityWarning, stacklevel=2)

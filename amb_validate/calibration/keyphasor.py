@@ -34,3 +34,25 @@ def speed_from_metadata(raw: xr.Dataset) -> float | None:
             warnings.warn(f"{source}: property {key!r} = {value!r} is not a positive speed [r/min]; ignored",
                           DataQualityWarning, stacklevel=2)
     return None
+
+
+#: relative difference between the keyphasor's mean speed and the file's own speed property that warns
+SPEED_CONTRADICTION_RTOL = 0.01
+
+
+def warn_speed_contradiction(raw: xr.Dataset, keyphasor_rpm: float, *, stacklevel: int = 2) -> None:
+    """DataQualityWarning when the keyphasor's mean speed contradicts the file's own ``speed_rpm``/``rpm``
+    property by more than 1 %: a keyphasor ``min_interval`` that skips pulses (9 ms gives 6 000 r/min in
+    a 12 000 r/min record), a wrong threshold, or a corrupt file that still reads (an interleaved-data bit
+    flipped in a TDMS ToC reads as 60 000 r/min: the format cannot tell, the contradiction can)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataQualityWarning)  # a bad property is reported where it is read
+        said = speed_from_metadata(raw)
+    if said is None or not (keyphasor_rpm and math.isfinite(keyphasor_rpm)):
+        return
+    if abs(keyphasor_rpm - said) > SPEED_CONTRADICTION_RTOL * said:
+        source = str(raw.attrs.get("source_file", "<dataset>"))
+        warnings.warn(f"{source}: the keyphasor gives {keyphasor_rpm:.6g} r/min but the file's own speed property "
+                      f"says {said:.6g} r/min: check the rig's keyphasor threshold and min_interval, or the file "
+                      "(a corrupt file can still read); the keyphasor's speed is used", DataQualityWarning,
+                      stacklevel=stacklevel + 1)

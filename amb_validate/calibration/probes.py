@@ -14,7 +14,7 @@ from amb_validate import speed as _speed
 from amb_validate.calibration.channels import _attr_rate, _channel_rig, _check_channels, _named
 from amb_validate.calibration.codes import _codes_usable, _load_codes
 from amb_validate.calibration.flags import _add_air_gap_flags, _channel_volts, _flags_of, _warn_flags
-from amb_validate.calibration.keyphasor import speed_from_metadata
+from amb_validate.calibration.keyphasor import speed_from_metadata, warn_speed_contradiction
 from amb_validate.calibration.rig_file import AXES, load_rig, Rig
 from amb_validate.errors import ChannelError, DataQualityWarning, InputError, RigError
 
@@ -211,6 +211,8 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
         data_vars["keyphasor_event_time"] = ("keyphasor_event", events, {"units": "s"})
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
         rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
+        if warn:
+            warn_speed_contradiction(raw, rpm, stacklevel=stacklevel)
     if speed_rpm is not None:
         try:
             given = float(speed_rpm)

@@ -7,7 +7,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -237,6 +236,9 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
 _TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft"}
 
 
+#: sensitivities [V/m] a displacement probe can have: eddy-current probes are 0.1 to 20 mV/um (100 to
+#: 20 000 V/m), capacitive ones up to ~100 V/um; outside this a p-p of 1e305 um or 0 came out silently
+PLAUSIBLE_SENSITIVITY = (1.0, 1e9)
 _PROBE_KEYS = {"channel", "plane", "axis", "angle", "sensitivity", "zero_gap_voltage", "sign", "linear_range", "note",
                "zero_offset", "unit"}
 
@@ -346,6 +348,10 @@ class _RigReader:
             sensitivity = self.quantity(table, "sensitivity", "sensitivity", key, required=True)
             if sensitivity <= 0:
                 self.fail(f"{key}.sensitivity", f"must be > 0 (use sign for the direction), got {sensitivity!r} V/m")
+            lo, hi = PLAUSIBLE_SENSITIVITY
+            if not lo <= sensitivity <= hi:
+                self.fail(f"{key}.sensitivity", f"{sensitivity:g} V/m is outside the plausible range of displacement "
+                          f"probes, {lo:g} to {hi:g} V/m (1 mV/mm to 1000 V/um): a unit typo?")
             if unit_dimension == "length":
                 self.fail(f"{key}.unit", f"{unit!r} is a length: a displacement channel takes no sensitivity")
             if "zero_offset" in table:
@@ -424,7 +430,11 @@ class _RigReader:
                 )
 
     def read(self) -> Rig:
+        from amb_validate.limits import limit
+
         try:
+            if self.path.is_file() and self.path.stat().st_size > limit("toml_bytes"):
+                return self.parse(b" " * (limit("toml_bytes") + 1))  # the size error, without reading the file
             raw_bytes = self.path.read_bytes()
         except FileNotFoundError:
             raise RigError(f"{self.where}: rig file not found") from None
@@ -435,10 +445,13 @@ class _RigReader:
         return self.parse(raw_bytes)
 
     def parse(self, raw_bytes: bytes) -> Rig:
-        try:
-            doc = tomllib.loads(raw_bytes.decode("utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise RigError(f"{self.where}: not a valid TOML file: {' '.join(str(exc).split())}") from None
+        from amb_validate.limits import env_name, limit
+        from amb_validate.units import parse_toml
+
+        if len(raw_bytes) > limit("toml_bytes"):
+            raise RigError(f"{self.where}: {len(raw_bytes)} bytes is too large for a rig file (limit "
+                           f"{limit('toml_bytes')}; set {env_name('toml_bytes')} to raise it)")
+        doc = parse_toml(raw_bytes, source=self.where, error=RigError, what="TOML file")
         self.check_keys(doc, _TOP_KEYS, "(top level)")
         if doc.get("draft", False) is not False:
             self.fail("draft", "this rig file is a draft (made by `amb-validate rig init`): check every value "

@@ -6,10 +6,19 @@ import sys
 
 import click
 
-from amb_validate.cli._common import EXIT_TERMINATED, Terminated, _clean_errors, _parse_model_options
+from amb_validate.cli._common import (
+    EXIT_TERMINATED,
+    EXIT_TOLERANCE_EXCEEDED,
+    Terminated,
+    _allow_outside_ranges_option,
+    _clean_errors,
+    _parse_model_options,
+)
 
 #: exit status after Ctrl-C (128 + SIGINT); SIGTERM gives EXIT_TERMINATED (143), as every command
 EXIT_INTERRUPTED = 130
+#: exit status when the sweep ran but some points failed or were lost (the summary is on stderr)
+EXIT_POINTS_FAILED = EXIT_TOLERANCE_EXCEEDED
 
 
 def _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end,
@@ -82,9 +91,10 @@ def _table(summary, with_band: bool) -> list[str]:
               show_default=True, help="Folder for sweep.png and sweep.json (and the default store).")
 @click.option("--overwrite", is_flag=True, help="Discard a store holding another (or this) sweep and start anew.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON instead of the table.")
+@_allow_outside_ranges_option
 @_clean_errors
 def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end, sample_rate,
-            engine, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json):
+            engine, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json, allow_outside_ranges):
     """Sweep the model over speeds/parameters (grid) and/or random draws; each point is simulated with
     and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png and
     sweep.json; rerunning the same command resumes an interrupted sweep.
@@ -94,12 +104,17 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
       amb-validate sweep --rpm 2000:30000:40                      the speed map, local cluster
       amb-validate sweep --param rotor__block_half_span=uniform:0.06:0.15 --draws 64 --seed 1
       amb-validate sweep spec.toml --scheduler tcp://10.0.0.5:8786 --points-per-task 4
+
+    \b
+    Exit status: 0 every point computed, 1 some points failed or were lost
+    (summary on stderr, reasons in the store), 2 bad input (nothing run),
+    130 Ctrl-C, 143 SIGTERM (both resumable: rerun the same command).
     """
     from pathlib import Path
 
     from amb_validate.errors import InputError
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
     from amb_validate.report.files import output_dir
-    from amb_validate.model.params import DEFAULT_PARAMS_FILE
     from amb_validate.sweep import check_output_folder, run_sweep
 
     spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path,
@@ -107,11 +122,13 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     if engine == "serial" and (scheduler or workers):
         raise InputError("--engine serial runs in this process: --workers/--scheduler do not apply")
     inputs = [p for p in (spec_path, spec.params_file or DEFAULT_PARAMS_FILE) if p]
-    check_output_folder(out_dir, inputs)  # before the sweep, not after it
+    store = Path(store_path) if store_path else Path(out_dir) / "sweep.nc"
+    check_output_folder(out_dir, inputs, store=store)  # before the sweep, not after it
+    base = load_params(spec.params_file, allow_outside_ranges=allow_outside_ranges)
+    spec.resolve(base)  # every setting and value checked before the output folder is made
     out = output_dir(out_dir)
-    store = Path(store_path) if store_path else out / "sweep.nc"
     try:
-        result = run_sweep(spec, engine=engine, workers=workers, scheduler=scheduler, store=store,
+        result = run_sweep(spec, base, engine=engine, workers=workers, scheduler=scheduler, store=store,
                            overwrite=overwrite, points_per_task=points_per_task, progress=None, inputs=inputs)
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
@@ -122,6 +139,7 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     summary = result.summary()
     if as_json:
         click.echo(result.to_json())
+        _exit_if_points_failed(result, summary, store)
         return
     s = result.stats
     line = (f"{summary['done']}/{summary['points']} points ({s['reused']} from the store, {s['computed']} computed, "
@@ -141,3 +159,25 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
                    + ", ".join(f"{v:.0f}" for v in crit["damped_rpm"]) + "; undamped "
                    + ", ".join(f"{v:.0f}" for v in crit["undamped_rpm"]))
     click.echo(f"wrote {store}, " + ", ".join(str(p) for p in written.values()))
+    _exit_if_points_failed(result, summary, store)
+
+
+def _exit_if_points_failed(result, summary, store) -> None:
+    """A sweep whose points failed is not a success: counts per reason and one example on stderr, exit 1."""
+    import collections
+
+    import numpy as np
+
+    lost = int(result.stats.get("task_errors") or 0)
+    if not summary["failed"] and not lost:
+        return
+    ds = result.to_dataset()
+    status = np.asarray(ds["status"].values).astype(str).ravel()
+    error = np.asarray(ds["error"].values).astype(str).ravel()
+    counts = collections.Counter(s for s in status if s not in ("ok", ""))
+    first = next((e for s, e in zip(status, error) if s not in ("ok", "") and e), "")
+    reasons = ", ".join(f"{n} {s}" for s, n in counts.most_common())
+    click.echo(f"amb-validate: error: {summary['failed']} of {summary['points']} points failed (failed runs: {reasons}); "
+               f"e.g. {first.splitlines()[0] if first else 'no message'}; every reason is in {store} (variable error)",
+               err=True)
+    sys.exit(EXIT_POINTS_FAILED)

@@ -7,13 +7,16 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from amb_validate.errors import InputError, ParameterError
+from amb_validate.errors import DataQualityWarning, InputError, ParameterError, UnstableModelError
+from amb_validate.limits import check_size
 from amb_validate.model.params import load_params, Params
+from amb_validate.units import read_toml
 
 
 SCHEMA = "amb_validate.sweep/1"
@@ -214,6 +217,7 @@ def _linspace(start, stop, num, text):
         raise ParameterError(f"grid {text!r}: expected START:STOP:NUM with numbers, e.g. 2000:30000:40") from None
     if n != int(n) or n < 1 or not (math.isfinite(a) and math.isfinite(b)):
         raise ParameterError(f"grid {text!r}: NUM must be a whole number >= 1 and START, STOP finite")
+    check_size("grid_values", n, f"grid {text!r}")  # before np.linspace allocates them
     return [float(v) for v in np.linspace(a, b, int(n))]
 
 
@@ -321,17 +325,10 @@ class SweepSpec:
     @classmethod
     def from_toml(cls, path) -> "SweepSpec":
         """Read a sweep spec file; a relative ``params`` path is taken relative to the spec file."""
-        import tomllib
-
         p = Path(path)
-        if p.is_dir():
-            raise InputError(f"{p}: is a directory, expected a sweep spec TOML file")
-        if not p.exists():
+        if not p.exists() and not p.is_dir():
             raise InputError(f"{p}: sweep spec file not found")
-        try:
-            doc = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(f"{p}: not a valid TOML file ({exc})") from None
+        doc, _ = read_toml(p, error=InputError, what="sweep spec TOML file")
         if "params" in doc and not Path(str(doc["params"])).is_absolute():
             doc["params"] = str((p.parent / str(doc["params"])).resolve())
         return cls.from_dict(doc, source=str(p))
@@ -404,7 +401,9 @@ class SweepSpec:
         return {name: np.asarray(self.random[name].ppf(u[:, j]), dtype=float) for j, name in enumerate(names)}
 
     def resolve(self, params: Params | None = None) -> "ResolvedSweep":
-        """Check every name and value against the parameters and build the point list."""
+        """Check every name and value against the parameters and build the point list (every value
+        through the validators ``simulate`` uses: :func:`check_points`)."""
+        check_size("sweep_points", self.n_points, f"a sweep of {' x '.join(map(str, self.shape))} points")
         if self.n_draws and not self.random:
             raise ParameterError(f"{self.n_draws} draws asked for but no random variable given "
                                  "(--param NAME=uniform:A:B)")
@@ -433,8 +432,10 @@ class SweepSpec:
         settings = RunSettings(t_end=t_end, sample_rate=float(self.sample_rate), rtol=float(self.rtol),
                                atol=float(self.atol), paper_window=paper, steady_window=tuple(steady),
                                simulate_options=_check_simulate_options(self.simulate_options))
-        return ResolvedSweep(spec=self, params=params, fixed=fixed, grid=grid, draws=self.draws(),
-                             settings=settings)
+        resolved = ResolvedSweep(spec=self, params=params, fixed=fixed, grid=grid, draws=self.draws(),
+                                 settings=settings)
+        check_points(resolved)
+        return resolved
 
 
 @dataclass(frozen=True)
@@ -526,3 +527,63 @@ def _plain(v):
     if isinstance(v, (tuple, list)):
         return [_plain(x) for x in v]
     return v
+
+
+#: up to this many points every combination is checked up front (above: each value on its own)
+_FULL_CHECK_POINTS = 5000
+
+
+def check_points(resolved: "ResolvedSweep") -> None:
+    """Refuse, before anything runs, a sweep whose settings or values ``simulate`` would refuse.
+
+    The run settings go through simulate's own validators (``check_tolerances``, ``sample_times``); every
+    speed and parameter value through the one parameter validator (:func:`amb_validate.model.params.check_params`,
+    via ``Params.replace``; a speed as ``speed``, whose range is the parameter file's ``text.speed``):
+    every point when there are at most 5000, else every value of every variable on its own (and every
+    draw).  Grid speeds at which the linearised loop is unstable (``check_stability``, as ``simulate``
+    refuses them) are not input errors: those points fail, and a warning says so now.
+    """
+    from amb_validate.sim.simulate import check_stability, check_tolerances, sample_times
+
+    s = resolved.settings
+    check_tolerances(s.rtol, s.atol)
+    sample_times(s.t_end, s.sample_rate)
+    base = resolved.params
+
+    def checked(changes: dict, where: str) -> None:
+        changes = dict(changes)
+        rpm = changes.pop("rpm", None)
+        if rpm is not None:
+            if not (math.isfinite(rpm) and rpm > 0):
+                raise ParameterError(f"{where}: rpm = {rpm:g}: a shaft speed must be positive [r/min]")
+            changes["speed"] = rpm * 2.0 * math.pi / 60.0
+        try:
+            base.replace(**changes)
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+
+    if resolved.n_points <= _FULL_CHECK_POINTS:
+        for i in range(resolved.n_points):
+            changes = resolved.point(i)
+            checked(changes, f"sweep point {i} ({', '.join(f'{k}={v:g}' if isinstance(v, float) else f'{k}={v}' for k, v in changes.items())})")
+    else:
+        for name, value in resolved.fixed.items():
+            checked({name: value}, f"sweep fixed value {name}")
+        for name, values in resolved.grid.items():
+            for value in values:
+                checked({name: value}, f"sweep grid {name}")
+        for name, values in resolved.draws.items():
+            for value in values:
+                checked({name: float(value)}, f"sweep draw of {name}")
+    speeds = list(resolved.grid.get("rpm", ())) or [resolved.fixed.get("rpm", base.speed * 60.0 / (2.0 * math.pi))]
+    unstable = []
+    for rpm in speeds:
+        try:
+            check_stability(base, rpm * 2.0 * math.pi / 60.0)
+        except UnstableModelError:
+            unstable.append(rpm)
+    if unstable:
+        warnings.warn(f"the closed loop (amb_force_law = {base.options.amb_force_law}) is unstable at "
+                      f"{len(unstable)} of the sweep's speeds ({', '.join(f'{v:g}' for v in unstable[:5])}"
+                      f"{', ...' if len(unstable) > 5 else ''} r/min): those points will fail", DataQualityWarning,
+                      stacklevel=3)

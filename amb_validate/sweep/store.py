@@ -278,11 +278,16 @@ def _protected_inputs(params: Params, inputs) -> set:
     return {f.resolve() for f in files}
 
 
-def check_output_folder(directory, inputs) -> None:
-    """InputError if ``directory`` is the folder of one of the ``inputs`` (paths of input files): outputs
-    never go next to an input file."""
-    _check_not_in_input_folder(Path(os.fspath(directory)) / "sweep.png",
-                               {Path(os.fspath(p)).resolve() for p in inputs if p})
+def check_output_folder(directory, inputs, *, store=None) -> None:
+    """InputError (:func:`amb_validate._atomic.check_outputs`, the check every command makes) if the
+    outputs in ``directory`` (sweep.png, sweep.json) or the ``store`` would replace one of the ``inputs``
+    (also through symlinks and hard links), if ``directory`` holds an input (outputs never go next to
+    one), or if either lies in the installed package."""
+    from amb_validate._atomic import check_outputs
+
+    d = Path(os.fspath(directory))
+    outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "--store": store}
+    check_outputs(outputs, [p for p in inputs if p], overwrite=True, into={"--out": d})
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
