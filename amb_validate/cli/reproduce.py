@@ -37,6 +37,12 @@ def command(scenarios, members, full, params_path, out_dir, as_json, allow_outsi
 
     if members is not None and full:
         raise InputError("--members and --full exclude each other")
+    if members is not None:
+        from amb_validate.limits import check_size
+
+        if members < 1:
+            raise InputError(f"--members {members}: must be at least 1")
+        check_size("members", members, f"--members {members}")
     params = load_params(params_path, allow_outside_ranges=allow_outside_ranges)
     if out_dir:  # before any work: the report folder holds no input, and nothing but a previous report
         from amb_validate.report.html import check_report_folder

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -91,13 +90,12 @@ def load_scenario(path) -> Scenario:
         raise InputError(f"{p}: is a directory, expected a scenario TOML file")
     if not p.exists():
         raise InputError(f"{p}: scenario file not found (bundled scenarios: {', '.join(bundled_names())})")
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterError(f"{p}: not a valid TOML file ({exc})") from None
-    unknown = sorted(set(doc) - {"scenario", "ensemble", "band", "finding", "study"})
-    if unknown:
-        raise ParameterError(f"{p}: unknown table(s) {', '.join(unknown)}")
+    from amb_validate.study.ensemble import LHS_ASSUMPTIONS, LIFTED_ASSUMPTIONS
+    from amb_validate.units import read_toml
+    from amb_validate.validation import check_scenario_doc
+
+    doc, _ = read_toml(p, what="scenario TOML file")
+    check_scenario_doc(doc, p, known_assumptions=LHS_ASSUMPTIONS + LIFTED_ASSUMPTIONS)
     sc, en, band = doc.get("scenario", {}), doc.get("ensemble", {}), doc.get("band", {})
     name = _need(sc, "name", "scenario", p, str)
     try:
