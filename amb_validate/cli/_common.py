@@ -43,12 +43,16 @@ def _on_signal(signum, frame):
 def _redeliver_swallowed_interrupt(unraisable) -> None:
     """``sys.unraisablehook``: an interrupt raised while Python ran a finaliser or a weakref callback
     (``Exception ignored in: <WeakKeyDictionary ...>``) is swallowed there, and the run went on; deliver
-    the signal again, so that it reaches the main program as soon as the callback returns."""
+    the signal again from a helper thread a moment later, so that it reaches the main program once the
+    callback has returned (delivered at once, it would land in this hook and be swallowed again)."""
     import _thread
 
     exc = unraisable.exc_value
     if isinstance(exc, KeyboardInterrupt):
-        _thread.interrupt_main(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        timer = threading.Timer(0.01, _thread.interrupt_main, args=(signum,))
+        timer.daemon = True
+        timer.start()
         return
     sys.__unraisablehook__(unraisable)
 

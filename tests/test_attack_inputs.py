@@ -1,0 +1,439 @@
+"""Issue 16 B, C, D: hostile or absurd input gives one clear line and the right exit code, in well under
+the time the work would take, or a documented warning; never a traceback, a hang or a silently wrong number.
+
+References: the attack review's cases, each written out here as the user would type it (the files are
+paper.toml, the bundled scenario and the repository's recordings with one value changed).  A test
+checks the exit code, that there is exactly one ``amb-validate: error:`` line naming the file or option,
+and, where the failure mode was a hang or an allocation, that nothing was computed (the work function
+is replaced by one that fails the test).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from amb_validate._atomic import PACKAGE_ROOT
+from amb_validate.cli import cli
+from amb_validate.errors import DataQualityWarning, ParameterError, RigError
+from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params, outside_ranges
+
+REPO = Path(__file__).resolve().parents[1]
+RECORDINGS = REPO / "data" / "recordings"
+RUNUP_REC = RECORDINGS / "runup_2k_20k_noblocks.tdms"
+SCENARIO = PACKAGE_ROOT / "study" / "scenarios" / "physical.toml"
+PAPER = DEFAULT_PARAMS_FILE.read_text()
+
+
+def run(*args):
+    result = CliRunner().invoke(cli, [str(a) for a in args])
+    if result.exception and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result
+
+
+def one_error(result, *fragments, code=2):
+    assert result.exit_code == code, result.output
+    lines = [ln for ln in result.stderr.splitlines() if ln.startswith("amb-validate: error:")]
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.output
+    for f in fragments:
+        assert f in lines[0], lines[0]
+    return lines[0]
+
+
+def params_with(tmp_path, pattern, replacement, name="p.toml"):
+    text, n = re.subn(pattern, replacement, PAPER, count=1, flags=re.M)
+    assert n == 1, pattern
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# --- B: deeply nested TOML, one line wherever a TOML file is read -------------------------------------
+
+NESTED = "a = " + "[" * 20000 + "]" * 20000 + "\n"
+
+
+@pytest.mark.parametrize("where", ["--params", "--rig", "spec", "scenario"])
+def test_twenty_thousand_levels_of_nesting_are_one_line(tmp_path, where):
+    bad = tmp_path / "deep.toml"
+    bad.write_text(NESTED)
+    if where == "--params":
+        r = run("simulate", "--params", bad, "--out", tmp_path / "o.nc")
+    elif where == "--rig":
+        r = run("info", RECORDINGS / "rig12k_blocks.tdms", "--rig", bad)
+    elif where == "spec":
+        r = run("sweep", bad, "--engine", "serial", "--out", tmp_path / "o")
+    else:
+        r = run("reproduce", bad, "--members", "1")
+    one_error(r, "deep.toml", "nested")
+
+
+def test_nesting_through_dotted_keys_is_bounded_too():
+    from amb_validate.units import parse_toml
+
+    with pytest.raises(ParameterError, match="nested more than"):
+        parse_toml("a." * 200 + "b = 1", source="x.toml")
+    assert parse_toml('s = "[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[["', source="x.toml")["s"].startswith("[[")  # in a string
+
+
+# --- B/C: sizes are bounded before anything is allocated or computed -------------------------------------
+
+def test_sweep_grid_of_a_trillion_points_is_refused_at_once(tmp_path, monkeypatch):
+    import amb_validate.sweep.spec as spec_module
+
+    monkeypatch.setattr(spec_module.np, "linspace", lambda *a, **k: pytest.fail("the grid was allocated"))
+    for grid in ("2000:30000:1000000000000", "2000:30000:100000000"):
+        one_error(run("sweep", "--engine", "serial", "--rpm", grid, "--out", tmp_path / "o"),
+                  "over the limit", "AMB_VALIDATE_MAX_GRID_VALUES")
+    assert not (tmp_path / "o").exists()
+
+
+def test_limits_are_raised_by_their_environment_variable(monkeypatch):
+    from amb_validate.errors import InputError
+    from amb_validate.limits import check_size
+
+    with pytest.raises(InputError, match="AMB_VALIDATE_MAX_WATERFALL_LINES"):
+        check_size("waterfall_lines", 20_000, "--waterfall-lines 20000")
+    monkeypatch.setenv("AMB_VALIDATE_MAX_WATERFALL_LINES", "50000")
+    assert check_size("waterfall_lines", 20_000, "--waterfall-lines 20000") == 20_000
+    with pytest.raises(InputError, match="whole number"):
+        check_size("waterfall_lines", math.nan, "--waterfall-lines nan")
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--waterfall-lines", "100000000"], ["--waterfall-lines 100000000", "AMB_VALIDATE_MAX_WATERFALL_LINES"]),
+    (["--orders", "1e9"], ["--orders 1e9", "AMB_VALIDATE_MAX_ORDER"]),
+    (["--orders", ",".join(str(k) for k in range(1, 40))], ["39 orders", "AMB_VALIDATE_MAX_ORDERS"]),
+    (["--unbalance-angle", "nan"], ["--unbalance-angle nan", "finite"]),
+])
+def test_runup_sizes_and_angles_are_checked_before_the_record_is_read(monkeypatch, args, fragments):
+    import amb_validate.runup as runup_module
+
+    monkeypatch.setattr(runup_module, "runup_files", lambda *a, **k: pytest.fail("the run-up analysis started"))
+    one_error(run("runup", RUNUP_REC, *args), *fragments)
+
+
+def test_library_callers_get_the_same_bounds():
+    from amb_validate.errors import InputError
+    from amb_validate.metrics._orders import check_orders
+
+    with pytest.raises(InputError, match="AMB_VALIDATE_MAX_ORDER"):
+        check_orders([1, 1e9], "rec.tdms")
+
+
+# --- B: scenario files ---------------------------------------------------------------------------------
+
+def scenario_with(tmp_path, pattern, replacement):
+    text, n = re.subn(pattern, replacement, SCENARIO.read_text(), count=1, flags=re.M)
+    assert n == 1, pattern
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("pattern, replacement, fragment", [
+    (r"^size = .*$", "size = 1000000000000", "AMB_VALIDATE_MAX_MEMBERS"),
+    (r"^reduction = .*$", "reduction = [0.0]", "band.reduction must be [low, high]"),
+    (r"^reduction = .*$", "reduction = [0.1, nan]", "band.reduction must be [low, high]"),
+    (r"^\[scenario\]$", "[scenario]\nsize = 3", "unknown key(s) scenario.size"),
+    (r'"unbalance_phase"\]', '"unbalance_phase", "rotor_colour"]', "unknown assumption(s) rotor_colour"),
+])
+def test_scenario_files_refuse_like_parameter_files(tmp_path, monkeypatch, pattern, replacement, fragment):
+    import amb_validate.study.reproduce as reproduce_module
+
+    monkeypatch.setattr(reproduce_module, "run_scenario", lambda *a, **k: pytest.fail("the ensemble ran"))
+    one_error(run("reproduce", scenario_with(tmp_path, pattern, replacement), "--members", "1"), "s.toml", fragment)
+
+
+def test_reproduce_members_are_bounded(monkeypatch):
+    one_error(run("reproduce", "--members", "1000000000000"), "AMB_VALIDATE_MAX_MEMBERS")
+    one_error(run("reproduce", "--members", "0"), "--members 0")
+
+
+def test_reproduce_replaces_its_own_previous_report_but_nothing_else(tmp_path):
+    """D7: the folder of a previous reproduce run is replaceable (it was refused as 'other files'); one
+    with a file of the user is not.  Reference: the four names the report writes (report.reproduction.FILES)."""
+    from amb_validate.errors import InputError
+    from amb_validate.report.html import check_report_folder
+    from amb_validate.report.reproduction import FILES
+
+    folder = tmp_path / "report"
+    folder.mkdir()
+    for name in ("reproduction.json", "reproduction.nc", "reduction.png", "report.html"):
+        (folder / name).write_text("old")
+    assert check_report_folder(folder, [], replaceable=tuple(FILES.values())) == folder.resolve()
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="holds other files"):
+        check_report_folder(folder, [], replaceable=tuple(FILES.values()))
+
+
+# --- B: LVM files too big for memory ------------------------------------------------------------------
+
+LVM_HEAD = ("LabVIEW Measurement\t\nWriter_Version\t2\nSeparator\tTab\nX_Columns\tOne\n***End_of_Header***\t\n\n"
+            "Channels\t2\t\nSamples\t3\t3\t\nX0\t0\t0\t\nDelta_X\t0.001\t0.001\t\n***End_of_Header***\t\n"
+            "X_Value\ta\tb\n")
+
+
+def test_a_20_gb_sparse_lvm_is_refused_without_reading_it(tmp_path):
+    from amb_validate.errors import FormatError
+    from amb_validate.io import read
+
+    path = tmp_path / "huge.lvm"
+    path.write_text(LVM_HEAD + "0\t1\t2\n")
+    os.truncate(path, 20 * 1024**3)  # sparse: 20 GB that take no disk
+    with pytest.raises(FormatError, match=r"huge\.lvm: 21\.5 GB is over the limit .* AMB_VALIDATE_MAX_LVM_BYTES"):
+        read(path)
+    one_error(run("info", path), "huge.lvm", "over the limit")
+
+
+def test_a_row_of_ten_million_cells_is_refused_at_its_line(tmp_path):
+    from amb_validate.errors import FormatError
+    from amb_validate.io import read
+
+    path = tmp_path / "wide.lvm"
+    with open(path, "w") as f:
+        f.write(LVM_HEAD + "0\t1\t2\n")
+        f.write("\t".join(["1"] * 10_000_000) + "\n")  # 20 MB in one row
+    with pytest.raises(FormatError, match=r"wide\.lvm: line 14 is longer than"):
+        read(path)
+
+
+def test_cells_per_line_are_bounded_by_their_own_limit(tmp_path, monkeypatch):
+    from amb_validate.errors import FormatError
+    from amb_validate.io import read
+
+    path = tmp_path / "wide.lvm"
+    path.write_text(LVM_HEAD + "0\t1\t2\n" + "\t".join(["1"] * 50) + "\n")
+    monkeypatch.setenv("AMB_VALIDATE_MAX_LVM_COLUMNS", "20")
+    with pytest.raises(FormatError, match=r"line 14 has more than 20 cells"):
+        read(path)
+    monkeypatch.delenv("AMB_VALIDATE_MAX_LVM_COLUMNS")
+    assert read(path).sizes  # within the default limit the row is read (and warned about)
+
+
+# --- D3: physically impossible parameter files ----------------------------------------------------------
+
+@pytest.mark.parametrize("pattern, replacement, fragment", [
+    (r'^air_gap = \{ value = 0\.25, unit = "mm"', 'air_gap = { value = 0.25, unit = "m"', "table1.air_gap = 250 mm"),
+    (r"^kp = \{ value = 2\.3,", "kp = { value = 2.3e6,", "table1.kp = 2.3e+06"),
+    (r"^ki = \{ value = 10,", "ki = { value = 1e7,", "table1.ki = 1e+07"),
+    (r"^kd = \{ value = 1\.4e-3,", "kd = { value = 1.4e3,", "table1.kd = 1400 s"),
+    (r"^pole_area = \{ value = 1\.96e-4,", "pole_area = { value = 196,", "table1.pole_area = 196 m^2"),
+    (r"^mu0 = \{ value = 1\.2566370614359173e-6,", "mu0 = { value = 1e-300,", "table1.mu0 = 1e-300"),
+    (r'^block_mass = \{ value = 2\.5, unit = "g"', 'block_mass = { value = 5, unit = "kg"', "weigh more than the 2.14 kg rotor"),
+    (r"^value = 0\.125$", "value = 0.3", "must not exceed the air gap"),
+    (r"^gravity_x = \{ value = 6\.93,", "gravity_x = { value = -6.93,", "table2.gravity_x = -6.93"),
+])
+def test_simulate_refuses_impossible_parameter_files_before_running(tmp_path, monkeypatch, pattern, replacement,
+                                                                    fragment):
+    import importlib
+
+    sim_module = importlib.import_module("amb_validate.sim.simulate")
+    monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: pytest.fail("the simulation ran"))
+    path = params_with(tmp_path, pattern, replacement)
+    one_error(run("simulate", "--params", path, "--out", tmp_path / "o.nc"), "p.toml", fragment)
+
+
+def test_outside_ranges_runs_only_when_allowed_and_the_output_says_so(tmp_path):
+    """--allow-outside-ranges runs a set outside its range (text.duration 200 s, outside [1e-4, 100] s,
+    does not enter a 1 ms run) and the netCDF records which value was outside; impossible sets stay refused."""
+    import json
+
+    import xarray as xr
+
+    path = params_with(tmp_path, r"^duration = \{ value = 0\.1,", "duration = { value = 200,")
+    one_error(run("simulate", "--params", path, "--out", tmp_path / "o.nc"), "text.duration = 200 s")
+    r = run("simulate", "--params", path, "--out", tmp_path / "o.nc", "--allow-outside-ranges", "--t-end", "0.001",
+            "--no-blocks", "--sample-rate", "10000")
+    assert r.exit_code == 0, r.output
+    with xr.open_dataset(tmp_path / "o.nc") as ds:
+        recorded = json.loads(ds.attrs["params_outside_ranges"])
+    assert len(recorded) == 1 and recorded[0].startswith("text.duration = 200 s is outside")
+    impossible = params_with(tmp_path, r"^value = 0\.125$", "value = 0.3", name="q.toml")
+    one_error(run("simulate", "--params", impossible, "--out", tmp_path / "q.nc", "--allow-outside-ranges"),
+              "must not exceed the air gap")
+
+
+def test_one_validator_for_files_python_and_sweep_grids():
+    p = load_params()
+    assert outside_ranges(p) == []  # the paper's own values lie inside every range
+    with pytest.raises(ParameterError, match="rotor.mass = 0.0 must be positive"):
+        p.replace(rotor__mass=0.0)
+    with pytest.raises(ParameterError, match="blocks.mass = -0.0025 must be positive"):
+        p.replace(blocks__mass=-0.0025)
+    with pytest.raises(ParameterError, match="table1.air_gap = 250 mm is outside"):
+        p.replace(amb__air_gap=0.25)
+    allowed = p.replace(allow_outside_ranges=True, amb__air_gap=0.25)
+    assert outside_ranges(allowed)[0].startswith("table1.air_gap = 250 mm")
+    assert p.replace(rotor__unbalance_phase=3 * math.pi).rotor.unbalance_phase == 3 * math.pi  # angles wrap
+
+
+def test_every_printed_value_has_a_range_and_a_reason():
+    from amb_validate.model.params import _RANGE_FIELDS, _bundled_ranges
+
+    keys = {r.key: r for r in _bundled_ranges()}
+    for section, fields in _RANGE_FIELDS.items():
+        for key in fields:
+            assert f"{section}.{key}" in keys and len(keys[f"{section}.{key}"].reason) > 20
+
+
+# --- D1/D2: sweeps ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("line, fragment", [
+    ("rtol = nan", "rtol"), ("rtol = -1.0", "rtol"), ("rtol = 1.0", "rtol"),
+    ("atol = 0.0", "atol"), ("atol = -1.0", "atol"),
+    ("sample_rate = 0.0", "sample rate"), ("sample_rate = -5.0", "sample rate"),
+    ("sample_rate = 1e12", "output samples"), ("t_end = 1e6", "output samples"),
+])
+def test_sweep_specs_go_through_simulates_validators(tmp_path, monkeypatch, line, fragment):
+    import amb_validate.sweep.run as run_module
+
+    monkeypatch.setattr(run_module, "SweepStore", lambda *a, **k: pytest.fail("the sweep started"))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f"{line}\n[grid]\nrpm = [12000.0]\n")
+    one_error(run("sweep", spec, "--engine", "serial", "--out", tmp_path / "o"), fragment)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--rpm", "0"], "rpm = 0: a shaft speed must be positive"),
+    (["--rpm", "-30000"], "rpm = -30000"),
+    (["--rpm", "1e9"], "text.speed = 1e+09 r/min is outside"),
+    (["--param", "rotor__mass=0.0,2.0"], "rotor.mass = 0.0 must be positive"),
+    (["--param", "amb__air_gap=0.0,0.00025"], "amb.air_gap = 0.0 must be positive"),
+    (["--param", "blocks__mass=-0.0025"], "blocks.mass = -0.0025 must be positive"),
+    (["--param", "rotor__backup_clearance=0.0003"], "must not exceed the air gap"),
+])
+def test_sweep_grids_go_through_the_parameter_validator(tmp_path, args, fragment):
+    one_error(run("sweep", "--engine", "serial", *args, "--out", tmp_path / "o"), fragment)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_whose_points_failed_exits_1_with_a_summary(tmp_path):
+    """700 r/min: eq. 5's loop is unstable there (C(w) > 0), so both runs of the point are refused by
+    simulate; the sweep warns before it runs and exits 1 with the count and the reason on stderr."""
+    r = run("sweep", "--engine", "serial", "--rpm", "700", "--out", tmp_path / "o")
+    line = one_error(r, code=1)
+    assert "1 of 1 points failed (failed runs: 2 unstable)" in line and "700 r/min" in line
+    assert "unstable at 1 of the sweep's speeds" in r.stderr
+
+
+def test_sweep_exits_143_on_sigterm(tmp_path, monkeypatch):
+    import amb_validate.sweep as sweep_package
+    from amb_validate.cli._common import Terminated
+
+    def terminated(*a, **k):
+        raise Terminated()
+
+    monkeypatch.setattr(sweep_package, "run_sweep", terminated)
+    r = run("sweep", "--engine", "serial", "--rpm", "12000", "--out", tmp_path / "o")
+    assert r.exit_code == 128 + signal.SIGTERM and "terminated (SIGTERM)" in r.stderr, r.output
+
+
+# --- D4/D6: rig sensitivities and speeds that contradict the file -------------------------------------
+
+@pytest.mark.parametrize("value", ["1e-300", "1e300"])
+def test_absurd_probe_sensitivity_is_refused(tmp_path, value):
+    rig = tmp_path / "rig.toml"
+    rig.write_text((REPO / "data" / "rigs" / "emulator_rig.toml").read_text().replace(
+        "sensitivity = { value = 20000.0,", f"sensitivity = {{ value = {value},", 1))
+    one_error(run("compare", RECORDINGS / "rig12k_blocks.tdms", "--rig", rig), "rig.toml", "probe[0].sensitivity",
+              "plausible range")
+
+
+def test_keyphasor_min_interval_that_skips_pulses_warns_against_the_files_speed(tmp_path):
+    """9 ms between accepted pulses at 12 000 r/min (5 ms per revolution) keeps every second one: 6 000 r/min,
+    against the file's own speed_rpm of 12 000.  Reference: the file's property and 60/(2*0.005 s)."""
+    rig = tmp_path / "rig.toml"
+    rig.write_text((REPO / "data" / "rigs" / "emulator_rig.toml").read_text().replace(
+        'edge = "rising"', 'edge = "rising"\nmin_interval = { value = 9, unit = "ms" }', 1))
+    r = run("info", RECORDINGS / "rig12k_blocks.tdms", "--rig", rig)
+    assert r.exit_code == 0, r.output
+    assert "the keyphasor gives 6000 r/min but the file's own speed property says 12000 r/min" in r.stderr
+
+
+def test_interleaved_bit_flip_is_caught_by_the_speed_contradiction(tmp_path):
+    """D6: byte 0x4 of rig12k_blocks.tdms, 0x0E -> 0x2E (the interleaved flag of the ToC) still reads, as
+    npTDMS reads it, but as 60 000 r/min: the file's own speed_rpm (12 000) contradicts that."""
+    data = bytearray((RECORDINGS / "rig12k_blocks.tdms").read_bytes())
+    assert data[4] == 0x0E
+    data[4] = 0x2E
+    path = tmp_path / "flipped.tdms"
+    path.write_bytes(bytes(data))
+    r = run("info", path)
+    assert "says 12000 r/min" in r.stderr and "60000 r/min" in r.stderr, r.output
+    clean = run("info", RECORDINGS / "rig12k_blocks.tdms")
+    assert "speed property" not in clean.stderr  # the intact file does not warn
+
+
+# --- B: signals --------------------------------------------------------------------------------------
+
+_SWALLOWED = textwrap.dedent("""
+    import os, signal, sys, time
+    from amb_validate.cli._common import Terminated, install_signal_handlers
+
+    install_signal_handlers()
+
+    class Finaliser:
+        def __del__(self):  # SIGTERM lands while Python runs a finaliser: the exception is swallowed there
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):
+                pass
+
+    try:
+        Finaliser()
+        for _ in range(50):
+            time.sleep(0.1)
+        print("the run went on")
+    except Terminated:
+        print("terminated")
+""")
+
+
+def test_an_interrupt_swallowed_by_a_finaliser_is_delivered_again(tmp_path):
+    script = tmp_path / "s.py"
+    script.write_text(_SWALLOWED)
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "terminated", (r.stdout, r.stderr)
+
+
+def test_a_signal_during_an_atomic_write_is_held_until_the_write_ends(tmp_path):
+    """The handler notes a signal that arrives inside hold_signals (a netCDF write, a rename) and raises it
+    when the step ends: the file is either whole or absent, never cut (and HDF5's locks are not left taken)."""
+    from amb_validate import _atomic
+    from amb_validate.cli._common import Terminated, _on_signal
+
+    previous = signal.signal(signal.SIGTERM, _on_signal)
+    try:
+        with pytest.raises(Terminated):
+            with _atomic.hold_signals():
+                signal.raise_signal(signal.SIGTERM)
+                reached = True  # not interrupted inside
+        assert reached
+        with pytest.raises(Terminated):
+            with _atomic.atomic_output(tmp_path / "x.bin") as tmp:
+                tmp.write_bytes(b"data")
+                signal.raise_signal(signal.SIGTERM)  # outside a held step: raised at once
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # no temporary file left
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_filesystem_errors_are_one_line(tmp_path):
+    (tmp_path / "f").write_text("x")
+    r = run("rig", "init", RECORDINGS / "rig12k_blocks.tdms", "--out", tmp_path / "f" / "sub" / "r.toml")
+    one_error(r)
