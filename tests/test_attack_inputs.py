@@ -54,12 +54,17 @@ def one_error(result, *fragments, code=2):
     return lines[0]
 
 
-def params_with(tmp_path, pattern, replacement, name="p.toml"):
-    text, n = re.subn(pattern, replacement, PAPER, count=1, flags=re.M)
+def edited(text, tmp_path, pattern, replacement, name):
+    """``text`` with the first match of ``pattern`` (one line) replaced, written to ``tmp_path / name``."""
+    new, n = re.subn(pattern, replacement, text, count=1, flags=re.M)
     assert n == 1, pattern
     path = tmp_path / name
-    path.write_text(text)
+    path.write_text(new)
     return path
+
+
+def params_with(tmp_path, pattern, replacement, name="p.toml"):
+    return edited(PAPER, tmp_path, pattern, replacement, name)
 
 
 # --- B: deeply nested TOML, one line wherever a TOML file is read -------------------------------------
@@ -138,11 +143,7 @@ def test_library_callers_get_the_same_bounds():
 # --- B: scenario files ---------------------------------------------------------------------------------
 
 def scenario_with(tmp_path, pattern, replacement):
-    text, n = re.subn(pattern, replacement, SCENARIO.read_text(), count=1, flags=re.M)
-    assert n == 1, pattern
-    path = tmp_path / "s.toml"
-    path.write_text(text)
-    return path
+    return edited(SCENARIO.read_text(), tmp_path, pattern, replacement, "s.toml")
 
 
 @pytest.mark.parametrize("pattern, replacement, fragment", [
