@@ -83,10 +83,10 @@ def test_store_of_another_sweep_and_input_folders_are_refused(tmp_path):
     spec.write_text("t_end = 0.03\n")
     res = CliRunner().invoke(cli, ["sweep", str(spec), "--rpm", "12000", "--engine", "serial",
                                    "--store", str(tmp_path / "s.nc")])
-    assert res.exit_code == 2 and "folder of the input sweep.toml" in res.output
+    assert res.exit_code == 2 and "--store folder holds an input" in res.output and "sweep.toml" in res.output
     res = CliRunner().invoke(cli, ["sweep", str(spec), "--rpm", "12000", "--engine", "serial",
                                    "--store", str(tmp_path / "out" / "s.nc"), "--out", str(tmp_path)])
-    assert res.exit_code == 2 and "folder of the input sweep.toml" in res.output  # refused up front
+    assert res.exit_code == 2 and "--out holds an input" in res.output and "sweep.toml" in res.output  # up front
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "sweep.toml"]
     assert not (tmp_path / "out" / "s.nc").exists()
 

@@ -112,7 +112,8 @@ def influence_closed_form(params: Params, omega: float, channel_index) -> np.nda
     mr = params.rotor.mass
     out = []
     for beta in (0.0, 0.5 * math.pi):
-        p = params.replace(rotor__unbalance_eccentricity=1.0 / mr, rotor__unbalance_phase=beta)
+        p = params.replace(rotor__unbalance_eccentricity=1.0 / mr, rotor__unbalance_phase=beta,
+                           allow_outside_ranges=True)  # a unit unbalance (linear superposition), not a rotor
         out.append(fr.unbalance_response(p, omega)[channel_index])
     return np.column_stack(out)
 
@@ -134,7 +135,7 @@ def influence_simulated(params: Params, omega: float, channel_index, *, blocks: 
         row[K.P_UPHASE] = math.atan2(u_s, u_c)
         rows.append(row)
         p = params.replace(rotor__unbalance_eccentricity=math.hypot(u_c, u_s) / mr,
-                           rotor__unbalance_phase=math.atan2(u_s, u_c))
+                           rotor__unbalance_phase=math.atan2(u_s, u_c), allow_outside_ranges=True)  # a probe unbalance
         y_static, y_hat = fr.linear_steady_state(p, omega)
         y_lin = y_static + y_hat.real
         y0 = np.zeros(lay.n_state)

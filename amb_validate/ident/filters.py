@@ -166,7 +166,7 @@ class PythonPropagator:
                        "rotor__unbalance_phase": math.atan2(u_s, u_c)}
             if m.i_log_stiffness is not None:
                 changes["blocks__contact_stiffness"] = math.exp(x[i, m.i_log_stiffness])
-            p = m.params.replace(**changes)
+            p = m.params.replace(allow_outside_ranges=True, **changes)  # a sigma point, not a user's parameter set
             sol = solve_ivp(lambda t, y: reference_rhs(t, y, p, omega=m.omega, blocks=m.blocks), (t0, t1),
                             y0[i], method="RK45", rtol=m.rtol_vec[0], atol=m.atol_vec, first_step=t1 - t0)
             if not sol.success:

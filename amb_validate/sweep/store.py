@@ -287,7 +287,8 @@ def check_output_folder(directory, inputs, *, store=None) -> None:
 
     d = Path(os.fspath(directory))
     outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "--store": store}
-    check_outputs(outputs, [p for p in inputs if p], overwrite=True, into={"--out": d})
+    into = {"--out": d, **({"the --store folder": Path(os.fspath(store)).parent} if store else {})}
+    check_outputs(outputs, [p for p in inputs if p], overwrite=True, into=into)
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
