@@ -438,3 +438,19 @@ def test_filesystem_errors_are_one_line(tmp_path):
     (tmp_path / "f").write_text("x")
     r = run("rig", "init", RECORDINGS / "rig12k_blocks.tdms", "--out", tmp_path / "f" / "sub" / "r.toml")
     one_error(r)
+
+
+def test_one_value_of_1e308_is_one_line_naming_the_file(tmp_path):
+    """B: `identify` on a record with one value of 1e308 V printed numpy overflow warnings, then an error
+    naming no file.  Now the window's displacement is checked against what a rotor on magnetic bearings can
+    reach (10 mm; the air gaps are below 3 mm) before any metric or filter runs."""
+    lines = (RECORDINGS / "rig12k_blocks.lvm").read_text().split("\n")
+    first = max(i for i, ln in enumerate(lines) if ln.startswith("***End_of_Header***")) + 3
+    cells = lines[first].split("\t")
+    cells[1] = "1e308"
+    lines[first] = "\t".join(cells)
+    path = tmp_path / "big.lvm"
+    path.write_text("\n".join(lines))
+    r = run("identify", path, "--no-blocks", "--window", "0:0.05")
+    one_error(r, "big.lvm", "beyond 10 mm", "--window")
+    assert "overflow" not in r.stderr

@@ -190,6 +190,25 @@ def _window_slice(time: np.ndarray, window, source: str) -> slice:
     return slice(i0, i1)
 
 
+#: no shaft on magnetic bearings moves this far [m]: their air gaps are below 3 mm (paper.toml's range of x0);
+#: a sample beyond it is clipped, corrupt (one value of 1e308 V) or from a wrong probe sensitivity
+MAX_DISPLACEMENT = 0.01
+
+
+def _refuse_impossible_displacement(cols: np.ndarray, time: np.ndarray, source: str) -> None:
+    """InputError naming the file and where, for samples beyond :data:`MAX_DISPLACEMENT` (they made every
+    metric and the Kalman filter overflow, with numpy warnings and an error naming no file)."""
+    huge = np.abs(cols) > MAX_DISPLACEMENT
+    if not huge.any():
+        return
+    rows = np.flatnonzero(huge.any(axis=0))
+    raise InputError(
+        f"{source}: displacement has {int(huge.sum())} samples beyond {1e3 * MAX_DISPLACEMENT:g} mm in the window "
+        f"(up to {float(np.max(np.abs(cols[:, rows]))):.3g} m, between t = {time[rows[0]]:.6g} s and "
+        f"{time[rows[-1]]:.6g} s), which no rotor on magnetic bearings reaches: clipped or corrupt samples, or a "
+        "wrong probe sensitivity; choose a window without them (--window T0:T1) or check the rig file")
+
+
 def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
     """Check the input and cut the time window.
 
@@ -224,6 +243,7 @@ def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
             f"{source}: displacement has {bad} non-finite samples in the window, between t = {t_bad[0]:.6g} s "
             f"and {t_bad[-1]:.6g} s; choose a window without them (--window T0:T1) or drop/interpolate them"
         )
+    _refuse_impossible_displacement(cols, time[sl], source)
     angle = _angle(data, rotor_angle, time.shape[0], source)
     if angle is not None:
         angle = angle[sl]

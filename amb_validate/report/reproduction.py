@@ -35,7 +35,7 @@ def save_reproduction(reproduction, directory) -> dict:
     """Write the four files as one folder (a temporary folder renamed into place as a whole, so an
     interrupted run leaves the previous report complete); the folder must not hold an input (scenario
     or parameter file).  Returns ``{name: Path}``."""
-    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance))
+    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance), replaceable=tuple(FILES.values()))
     png = figure_png(reproduction.plot())
     with atomic_folder(d, replaceable=tuple(FILES.values())) as tmp:
         write_atomic(tmp / FILES["json"], reproduction.to_json())

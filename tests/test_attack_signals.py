@@ -1,0 +1,92 @@
+"""Issue 16 B/D7: `reproduce --out` under SIGTERM and SIGINT ends with the documented code, leaves the
+previous report whole and no temporary folder; a rerun replaces its own previous report.
+
+Real processes (the console entry point installs the handlers): reference is the file system before and
+after (the old report's bytes, the folder listing), and the exit codes DESIGN.md documents (143 SIGTERM,
+130 for Ctrl-C in the sweep, 1 "Aborted!" for Ctrl-C elsewhere).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+ARGS = ["reproduce", "physical", "--members", "1"]
+
+_KILL_WHILE_WRITING = textwrap.dedent("""
+    import os, signal, sys
+    import amb_validate.report.reproduction as rep
+
+    def html_then_signal(*args, **kwargs):
+        os.kill(os.getpid(), getattr(signal, sys.argv[1]))  # a signal in the middle of writing the report
+        return "<html>not reached</html>"
+
+    if sys.argv[1] != "none":
+        rep.reproduction_html = html_then_signal
+    from amb_validate.cli import main
+    main(sys.argv[2:])
+""")
+
+
+@pytest.fixture(scope="module")
+def previous_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce")
+    script = root / "script.py"
+    script.write_text(_KILL_WHILE_WRITING)
+    out = root / "report"
+    first = subprocess.run([sys.executable, str(script), "none", *ARGS, "--out", str(out)], capture_output=True,
+                           text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    return root, script, out
+
+
+def _listing(root):
+    return sorted(p.name for p in root.iterdir())
+
+
+@pytest.mark.parametrize("name, code, message", [("SIGTERM", 128 + signal.SIGTERM, "terminated (SIGTERM)"),
+                                                  ("SIGINT", 1, "Aborted!")])
+def test_a_signal_while_the_report_is_written_leaves_the_old_report(previous_report, name, code, message):
+    root, script, out = previous_report
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    listing = _listing(root)
+    r = subprocess.run([sys.executable, str(script), name, *ARGS, "--out", str(out)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == code and message in r.stderr, (r.returncode, r.stderr)
+    assert "Exception ignored" not in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert _listing(root) == listing  # no .report.*.tmp or .old folder left
+
+
+def test_a_rerun_replaces_its_own_previous_report(previous_report):
+    root, script, out = previous_report
+    r = subprocess.run([sys.executable, str(script), "none", *ARGS, "--out", str(out)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr  # D7: it was refused as "holds other files"
+    assert sorted(p.name for p in out.iterdir()) == ["reduction.png", "report.html", "reproduction.json",
+                                                     "reproduction.nc"]
+
+
+def test_sigterm_from_outside_at_any_moment_ends_the_run_cleanly(previous_report):
+    """A SIGTERM from another process a few seconds into the run (computing, or writing): exit 143 within
+    seconds, no temporary folder, the previous report whole."""
+    root, script, out = previous_report
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    listing = _listing(root)
+    for delay in (1.0, 3.0):
+        proc = subprocess.Popen([sys.executable, str(script), "none", *ARGS, "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        _stdout, stderr = proc.communicate(timeout=120)
+        if proc.returncode == 0:  # it had finished: a new report, whole
+            assert sorted(p.name for p in out.iterdir()) == sorted(before)
+            continue
+        assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, stderr)
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+        assert _listing(root) == listing
