@@ -306,7 +306,7 @@ def test_the_store_never_goes_into_the_parameter_files_folder(tmp_path):
     src = Path(load_params().source_file)
     (params_dir / "mine.toml").write_bytes(src.read_bytes())
     spec = small_spec(grid={"rpm": [12000.0]}, params_file=str(params_dir / "mine.toml"))
-    with pytest.raises(InputError, match="folder of the input mine.toml"):
+    with pytest.raises(InputError, match="the output folder holds an input .*mine.toml"):
         run_sweep(spec, engine="serial", store=params_dir / "sweep.nc", progress=False)
     assert list(params_dir.iterdir()) == [params_dir / "mine.toml"]
 

@@ -292,9 +292,10 @@ def check_output_folder(directory, inputs, *, store=None) -> None:
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
-    """Outputs never go next to an input file: not into the folder of the parameter or spec file."""
-    folder = target.absolute().parent.resolve()
-    for f in protected:
-        if f.parent == folder:
-            raise InputError(f"{target}: would write into {folder}, the folder of the input {f.name}; "
-                             "choose an output folder of its own (e.g. --out sweep_out)")
+    """Outputs never go next to an input file (not into the folder of the parameter or spec file), never
+    replace one (symlinks, hard links) and never go into the installed package: the shared check,
+    :func:`amb_validate._atomic.check_outputs`."""
+    from amb_validate._atomic import check_outputs
+
+    target = Path(os.fspath(target))
+    check_outputs({target.name: target}, list(protected), overwrite=True, into={"the output folder": target.parent})
