@@ -454,3 +454,22 @@ def test_one_value_of_1e308_is_one_line_naming_the_file(tmp_path):
     r = run("identify", path, "--no-blocks", "--window", "0:0.05")
     one_error(r, "big.lvm", "beyond 10 mm", "--window")
     assert "overflow" not in r.stderr
+
+
+def test_a_files_own_range_with_its_reason_is_the_one_applied(tmp_path):
+    """The ranges are the parameter file's metadata: a file may state its own range for a value (with a
+    reason); without a [ranges] entry the bundled one applies.  Reference: the two files' texts."""
+    wide = PAPER.replace("[ranges.table1]\n", '[ranges.table1]\nkp = { range = [0.01, 1e7], unit = "1", '
+                         'reason = "a rig whose controller scales volts by 1e6" }\n', 1)
+    wide = re.sub(r"^kp = \{ range = \[0\.01, 100\].*\n", "", wide, count=1, flags=re.M)
+    wide = re.sub(r"^kp = \{ value = 2\.3,", "kp = { value = 2.3e6,", wide, count=1, flags=re.M)
+    path = tmp_path / "wide.toml"
+    path.write_text(wide)
+    p = load_params(path)
+    assert p.amb.kp == 2.3e6 and outside_ranges(p) == []
+    with pytest.raises(ParameterError, match=r"table1.kp = 2.3e\+07 is outside its plausible range \[0.01, 1e\+07\]"):
+        p.replace(amb__kp=2.3e7)  # the file's range follows its parameter sets
+    no_reason = wide.replace('reason = "a rig whose controller scales volts by 1e6"', 'reason = ""')
+    path.write_text(no_reason)
+    with pytest.raises(ParameterError, match="ranges.table1.kp.reason"):
+        load_params(path)
