@@ -12,6 +12,7 @@ every option means.  ``Params.replace(...)`` and ``ModelOptions.replace(...)`` g
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib.resources
 import math
@@ -656,25 +657,39 @@ def _bundled_ranges() -> tuple[ParamRange, ...]:
 
 
 def _field_values(params: "Params", path: str) -> list[float]:
+    return _accessor(path)(params)
+
+
+@functools.lru_cache(maxsize=None)
+def _accessor(path: str):
+    """A function Params -> the values [SI] the range ``path`` checks (built once per path: every
+    ``Params.replace`` runs the check)."""
     sign = -1.0 if path.startswith("-") else 1.0
     path = path.lstrip("-")
     if path.startswith("air_gap_readings."):
-        readings = dict(params.air_gap_readings)
         name = path.split(".", 1)[1]
-        if name not in readings:  # a Params built in Python: x0 is amb.air_gap
-            return [params.amb.air_gap] if name == params.options.air_gap else []
-        value = readings[name] if name != params.options.air_gap else params.amb.air_gap
-        return [value]
+
+        def reading(params):
+            if name == params.options.air_gap:
+                return [params.amb.air_gap]
+            return [v for k, v in params.air_gap_readings if k == name]
+        return reading
     index = None
     if path.endswith("]"):
         path, index = path[:-1].split("[")
-    obj = params
-    for part in path.split("."):
-        obj = getattr(obj, part)
-    if index is not None:
-        obj = obj[int(index)]
-    items = list(obj) if isinstance(obj, (tuple, list)) else [obj]
-    return [sign * float(v) for v in items]
+        index = int(index)
+    parts = path.split(".")
+
+    def values(params):
+        obj = params
+        for part in parts:
+            obj = getattr(obj, part)
+        if index is not None:
+            obj = obj[index]
+        if isinstance(obj, (tuple, list)):
+            return [sign * float(v) for v in obj]
+        return [sign * float(obj)]
+    return values
 
 
 def _ranges_of(params: "Params") -> tuple[ParamRange, ...]:
