@@ -73,11 +73,13 @@ def command(file, rig_path, as_json, csv_rate, csv_channels):
     """Channels, sample rate, duration, file status, quality flags and speed of a recording FILE."""
     import json
 
-    from amb_validate.calibration import file_info
     from amb_validate.io import read
-    from amb_validate.records import find_rig, read_options_for
+    from amb_validate.records import read_options_for
 
     raw = read(file, **read_options_for(file, _csv_settings(csv_rate, csv_channels)))
+    from amb_validate.calibration import file_info
+    from amb_validate.records import find_rig
+
     try:
         info = file_info(raw, find_rig(raw, rig_path))
     finally:

@@ -33,13 +33,13 @@ def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate,
 
     from amb_validate._atomic import PARAMS_INPUT, check_outputs
     from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
-    from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate
 
     # every input (the default parameter file too) against the output, before the run
     out = check_outputs({"--out": out_path}, {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
                         overwrite=overwrite)["--out"]
     params = load_params(params_path, options=_parse_model_options(model_option_items) or None,
                          allow_outside_ranges=allow_outside_ranges)
+    from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate  # numba: after the input checks
     _note_cold_start()
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
                       atol=atol, max_steps=max_steps, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)

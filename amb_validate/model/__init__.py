@@ -9,7 +9,16 @@
 - ``reference``: the whole model as one numpy right-hand side, and a DOP853 solve — the simulator's referee
 """
 
-from amb_validate.model.contact import initial_state, state_layout
 from amb_validate.model.params import ModelOptions, Params, load_params
 
 __all__ = ["load_params", "Params", "ModelOptions", "initial_state", "state_layout"]
+
+
+def __getattr__(name):
+    """``initial_state`` and ``state_layout`` on first use: ``contact`` imports scipy (~1 s), which loading
+    or refusing a parameter file does not need (bad input is refused in well under a second)."""
+    if name in ("initial_state", "state_layout"):
+        from amb_validate.model import contact
+
+        return getattr(contact, name)
+    raise AttributeError(f"module 'amb_validate.model' has no attribute {name!r}")
