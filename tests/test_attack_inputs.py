@@ -473,3 +473,27 @@ def test_a_files_own_range_with_its_reason_is_the_one_applied(tmp_path):
     path.write_text(no_reason)
     with pytest.raises(ParameterError, match="ranges.table1.kp.reason"):
         load_params(path)
+
+
+def test_a_local_cluster_that_dies_while_starting_falls_back_to_this_process(tmp_path, monkeypatch):
+    """B: a worker killed during start-up or warm-up ("Nanny failed to start", CommClosedError) ended the
+    sweep with exit 1 and nothing stored.  Now the embedded cluster is started again, then the sweep runs
+    in this process with a warning, and its points are stored (reference: the store's done count)."""
+    import amb_validate.sweep.run as run_module
+    from amb_validate.sweep import SweepSpec, open_sweep, run_sweep
+
+    starts = []
+
+    def dies(self):
+        starts.append(1)
+        raise OSError("Nanny failed to start (worker killed)")
+
+    monkeypatch.setattr(run_module._DaskEngine, "__enter__", dies)
+    spec = SweepSpec(grid={"rpm": [12000.0]}, t_end=0.01, paper_window=(0.0, 0.01), steady_window=(0.005, 0.01))
+    with pytest.warns(DataQualityWarning, match="failed 2 times while starting"):
+        result = run_sweep(spec, engine="dask", store=tmp_path / "s.nc", progress=False)
+    assert len(starts) == run_module.ENGINE_START_ATTEMPTS
+    assert result.stats["engine"].startswith("serial") and result.stats["computed"] == 1
+    assert int(open_sweep(tmp_path / "s.nc").to_dataset()["done"].sum()) == 1
+    with pytest.raises(Exception, match="dask cluster failed while starting"):  # a given scheduler: an error
+        run_sweep(spec, engine="dask", scheduler="tcp://127.0.0.1:1", progress=False)

@@ -3,14 +3,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time as _time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from amb_validate.errors import ParameterError
+from amb_validate.errors import DataQualityWarning, InputError, ParameterError
 from amb_validate.model.params import Params
 from amb_validate.sweep.engines import choose_points_per_task, _DaskEngine, _SerialEngine
 from amb_validate.sweep.result import SweepResult
@@ -70,11 +72,10 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
     last_flush = _time.perf_counter()
     try:
         if len(todo):
-            eng = _SerialEngine() if engine == "serial" else _DaskEngine(
-                resolved.params, workers=workers, scheduler=scheduler, client=client,
-                n_tasks=len(todo) if embedded else None)
             t_engine = _time.perf_counter()
-            with eng:
+            eng = _started_engine(engine, resolved.params, workers=workers, scheduler=scheduler, client=client,
+                                  n_tasks=len(todo) if embedded else None, embedded=embedded, stats=stats)
+            with eng as eng:
                 stats["startup"] = _time.perf_counter() - t_engine
                 n_workers = eng.n_workers
                 ppt = int(points_per_task) if points_per_task else choose_points_per_task(len(todo), n_workers)
@@ -112,6 +113,51 @@ def run_sweep(spec: SweepSpec, params: Params | None = None, *, engine: str = "d
     stats["failed"] = int(np.sum(table.done & np.any((status != "ok") & (status != ""), axis=1)))
     ds = table.grid_dataset(resolved, attrs)
     return SweepResult(ds, stats=stats, store=None if sweep_store is None else sweep_store.path)
+
+
+#: starts of an embedded LocalCluster before the sweep falls back to this process
+ENGINE_START_ATTEMPTS = 2
+
+
+def _started_engine(engine, params, *, workers, scheduler, client, n_tasks, embedded, stats):
+    """The engine, entered.  An embedded LocalCluster whose worker dies while it starts or warms up
+    ("Nanny failed to start", CommClosedError) is started again, then replaced by the serial engine with a
+    warning: the sweep runs (and stores its points) rather than ending with nothing.  A given scheduler or
+    client that fails is an error (the user asked for that cluster)."""
+    if engine == "serial":
+        return _Entered(_SerialEngine().__enter__())
+    last = None
+    for _attempt in range(ENGINE_START_ATTEMPTS if embedded else 1):
+        eng = _DaskEngine(params, workers=workers, scheduler=scheduler, client=client, n_tasks=n_tasks)
+        try:
+            return _Entered(eng.__enter__())
+        except (InputError, KeyboardInterrupt):
+            eng.__exit__(None, None, None)
+            raise
+        except Exception as exc:  # noqa: BLE001  distributed raises many kinds here (OSError, CommClosedError, ...)
+            eng.__exit__(None, None, None)
+            if not embedded:
+                raise InputError(f"the dask cluster failed while starting ({type(exc).__name__}: {exc}); "
+                                 "use --engine serial, or check the scheduler") from None
+            last = exc
+    warnings.warn(f"the local dask cluster failed {ENGINE_START_ATTEMPTS} times while starting "
+                  f"({type(last).__name__}: {' '.join(str(last).split())[:200]}); running the sweep in this "
+                  "process instead", DataQualityWarning, stacklevel=3)
+    stats["engine"] = "serial (dask failed to start)"
+    return _Entered(_SerialEngine().__enter__())
+
+
+class _Entered(contextlib.AbstractContextManager):
+    """An engine already entered: ``with`` gives it and closes it at the end."""
+
+    def __init__(self, engine):
+        self.engine = engine
+
+    def __enter__(self):
+        return self.engine
+
+    def __exit__(self, *exc):
+        return self.engine.__exit__(*exc)
 
 
 def _progress_bar(progress, total, initial):
