@@ -311,8 +311,8 @@ def test_sweep_specs_go_through_simulates_validators(tmp_path, monkeypatch, line
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["--rpm", "0"], "rpm = 0: a shaft speed must be positive"),
-    (["--rpm", "-30000"], "rpm = -30000"),
+    (["--rpm", "0"], "rpm = 0.0: a shaft speed must be a positive number"),
+    (["--rpm", "-30000"], "rpm = -30000.0: a shaft speed must be a positive number"),
     (["--rpm", "1e9"], "text.speed = 1e+09 r/min is outside"),
     (["--param", "rotor__mass=0.0,2.0"], "rotor.mass = 0.0 must be positive"),
     (["--param", "amb__air_gap=0.0,0.00025"], "amb.air_gap = 0.0 must be positive"),
@@ -497,3 +497,14 @@ def test_a_local_cluster_that_dies_while_starting_falls_back_to_this_process(tmp
     assert int(open_sweep(tmp_path / "s.nc").to_dataset()["done"].sum()) == 1
     with pytest.raises(Exception, match="dask cluster failed while starting"):  # a given scheduler: an error
         run_sweep(spec, engine="dask", scheduler="tcp://127.0.0.1:1", progress=False)
+
+
+@pytest.mark.parametrize("rpm, fragment", [("1e9", "text.speed = 1e+09 r/min is outside"),
+                                           ("0", "a shaft speed must be a positive number")])
+def test_simulate_speeds_are_checked_like_the_sweeps(tmp_path, monkeypatch, rpm, fragment):
+    import importlib
+
+    sim_module = importlib.import_module("amb_validate.sim.simulate")
+    monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: pytest.fail("the simulation ran"))
+    one_error(run("simulate", "--rpm", rpm, "--out", tmp_path / "o.nc"), f"--rpm {float(rpm):g}" if rpm != "0"
+              else "--rpm 0.0", fragment)

@@ -39,6 +39,10 @@ def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate,
                         overwrite=overwrite)["--out"]
     params = load_params(params_path, options=_parse_model_options(model_option_items) or None,
                          allow_outside_ranges=allow_outside_ranges)
+    if rpm is not None:
+        from amb_validate.model.params import check_rpm
+
+        check_rpm(params, rpm)
     from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate  # numba: after the input checks
     _note_cold_start()
     result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,

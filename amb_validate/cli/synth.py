@@ -63,6 +63,10 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     # every input (the default parameter file too) against every output, before the simulation
     check_outputs({"--out": out, "--rig-out": rig_out}, {PARAMS_INPUT: params_file or DEFAULT_PARAMS_FILE},
                   overwrite=overwrite)
+    if profile is None:  # the speed checked like the parameter file's (text.speed range)
+        from amb_validate.model.params import check_rpm, load_params
+
+        check_rpm(load_params(params_file, allow_outside_ranges=allow_outside_ranges), rpm)
     _note_cold_start()
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file

@@ -767,3 +767,19 @@ def check_params(params: "Params") -> None:
         more = f" (and {len(outside) - 1} more)" if len(outside) > 1 else ""
         raise ParameterError(f"{src}{outside[0]}{more}; pass --allow-outside-ranges (allow_outside_ranges=True) "
                              "to run it anyway")
+
+
+def check_rpm(params: "Params", rpm, what: str = "--rpm") -> None:
+    """A shaft speed [r/min] checked like the parameter file's ``text.speed`` (positive, finite, inside its
+    range unless ``params.allow_outside_ranges``): ``simulate --rpm 1e9`` and a sweep's grid speed 1e9 are
+    refused alike.  ParameterError naming ``what``."""
+    try:
+        value = float(rpm)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{what} {rpm!r}: a shaft speed must be a positive number of r/min")
+    try:
+        params.replace(speed=value * 2.0 * math.pi / 60.0)
+    except ParameterError as exc:
+        raise ParameterError(f"{what} {value:g}: {exc}") from None

@@ -15,7 +15,7 @@ import numpy as np
 
 from amb_validate.errors import DataQualityWarning, InputError, ParameterError, UnstableModelError
 from amb_validate.limits import check_size
-from amb_validate.model.params import load_params, Params
+from amb_validate.model.params import check_rpm, load_params, Params
 from amb_validate.units import read_toml
 
 
@@ -553,11 +553,9 @@ def check_points(resolved: "ResolvedSweep") -> None:
     def checked(changes: dict, where: str) -> None:
         changes = dict(changes)
         rpm = changes.pop("rpm", None)
-        if rpm is not None:
-            if not (math.isfinite(rpm) and rpm > 0):
-                raise ParameterError(f"{where}: rpm = {rpm:g}: a shaft speed must be positive [r/min]")
-            changes["speed"] = rpm * 2.0 * math.pi / 60.0
         try:
+            if rpm is not None:
+                check_rpm(base, rpm, "rpm =")
             base.replace(**changes)
         except ParameterError as exc:
             raise ParameterError(f"{where}: {exc}") from None
