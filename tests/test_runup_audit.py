@@ -147,3 +147,26 @@ def test_cli_1x_curve_against_a_least_squares_fit_of_the_record():
         coef = np.linalg.lstsq(a, x[sel], rcond=None)[0]
         assert amp_cli[k] == pytest.approx(math.hypot(coef[1], coef[2]), rel=0.02), k
     record.close()
+
+
+def test_cli_phase_reading_follows_the_unbalance_angle_given():
+    """The emulator's keyphasor marks the unbalance (β = 0): with `--unbalance-angle 0` the 1X lag passes 90°
+    at the closed-form crossing of the recording's (linearised PID) law, from the eigenvalues
+    (mode_crossings: 11 461 r/min), within 1 %; with `--unbalance-angle 60` the reading must move (a CLI that
+    dropped the angle would still give the crossing)."""
+    from amb_validate.cli import cli
+    from amb_validate.model.critical_speeds import mode_crossings
+    from amb_validate.model.params import load_params
+
+    crossing = mode_crossings(load_params(options={"amb_force_law": "pid"}), 2000, 20000)[0].speed_rpm
+    rec_path = REPO / "data" / "recordings" / "runup_2k_20k_noblocks.tdms"
+    readings = {}
+    for angle in ("0", "60"):
+        r = CliRunner().invoke(cli, ["runup", str(rec_path), "--waterfall-lines", "0", "--unbalance-angle", angle,
+                                     "--json"])
+        assert r.exit_code == 0, r.output
+        doc = json.loads(r.stdout[r.stdout.index("{"):])["measured"]
+        assert doc["options"]["unbalance_angle_deg"] == float(angle)
+        readings[angle] = [c["speed_phase_rpm"] for c in doc["critical_speeds"]]
+    assert all(v == pytest.approx(crossing, rel=0.01) for v in readings["0"]), readings
+    assert all(v is None or abs(v - crossing) > 0.01 * crossing for v in readings["60"]), readings
