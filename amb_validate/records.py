@@ -218,6 +218,72 @@ def recorded_simulation_settings(attrs) -> dict:
     return out
 
 
+def recorded_settings(record: xr.Dataset) -> dict:
+    """The settings a loaded record says it was made with (``attrs["recorded_settings"]``, put there by
+    :func:`load_record`), {} when it says nothing."""
+    try:
+        out = json.loads(record.attrs.get("recorded_settings") or "{}")
+    except (TypeError, ValueError):
+        return {}
+    return out if isinstance(out, dict) else {}
+
+
+#: how a note tells which model settings came from the recording
+OVERRIDE_HINT = "override with --blocks/--no-blocks, --model-option KEY=VALUE"
+
+
+def matched_model(record: xr.Dataset, params=None, model_options=None, blocks: bool | None = None, notes=None, *,
+                  baseline: xr.Dataset | None = None, purpose: str = "simulation"):
+    """The model a recording is to be run with: what ``compare --sim``, ``runup --sim`` and ``identify``
+    all use, so that one recording gets one model.
+
+    The recording's own settings (``recorded_settings``: the blocks and model options ``amb-validate
+    synth`` wrote into it) are the defaults; ``model_options`` and ``blocks`` given by the caller override
+    them; the parameter file's options lie underneath.  With a ``baseline`` (the same rig without blocks),
+    ``record`` is the run with blocks whatever it says (a contradiction is warned).
+
+    Parameters
+    ----------
+    record : a record from :func:`load_record` (or any common-data-model Dataset)
+    params : Params, parameter file or None (the bundled ``paper.toml``); a Params object is used as it is,
+        with the options on top
+    model_options : dict of option overrides;  blocks : bool or None (what the recording says, else True)
+    notes : list the note on inherited settings is appended to (same text for every command)
+    purpose : the word the note starts with ("simulation", "identification")
+
+    Returns
+    -------
+    (Params, blocks: bool, options used: dict)
+    """
+    from amb_validate.model.params import Params, load_params
+
+    recorded = recorded_settings(record)
+    if baseline is not None:
+        for ds, expected, role in ((record, True, "MEASURED"), (baseline, False, "--baseline")):
+            said = recorded_settings(ds).get("blocks")
+            if said is not None and said != expected:
+                source = ds.attrs.get("source_file") or f"<{role} dataset>"
+                warnings.warn(f"{source}: its properties say it was made {'with' if said else 'without'} "
+                              f"assault blocks, but {role} is the run {'with' if expected else 'without'} them",
+                              DataQualityWarning, stacklevel=3)
+        recorded.pop("blocks", None)
+    given = dict(model_options or {})
+    used = {**recorded.get("model_options", {}), **given}
+    if isinstance(params, Params):
+        model = params.replace(options=params.options.replace(**used)) if used else params
+    else:
+        model = load_params(params, options=used or None)
+    from_file = []
+    if blocks is None and "blocks" in recorded:
+        blocks = bool(recorded["blocks"])
+        from_file.append(f"blocks {'yes' if blocks else 'no'}")
+    from_file += [f"{k}={v}" for k, v in recorded.get("model_options", {}).items() if k not in given]
+    if from_file and notes is not None:
+        notes.append(f"{purpose}: {', '.join(from_file)} from MEASURED's properties (how it was made); "
+                     f"{OVERRIDE_HINT}")
+    return model, (True if blocks is None else bool(blocks)), used
+
+
 # --- reading ---------------------------------------------------------------------------------------
 
 

@@ -28,6 +28,8 @@ from amb_validate.errors import ChannelError
 
 __all__ = [
     "keyphasor_events",
+    "edge_timing",
+    "EdgeTiming",
     "speed_from_events",
     "rotor_angle_from_events",
     "mean_speed_rpm",
@@ -242,3 +244,117 @@ def rotor_angle_from_events(times, time) -> np.ndarray:
     angle[last:] = turns[-1] + (t[last:] - ev[-1]) / (ev[-1] - ev[-2])
     angle *= 2.0 * math.pi
     return angle
+
+
+# --- how well the keyphasor times the shaft -----------------------------------------------------------
+
+#: an edge whose two threshold-straddling samples both lie inside this fraction of the pulse span
+#: (measured from each level) is on the ramp: linear interpolation there is unbiased
+RAMP_MARGIN = 0.05
+#: the fractional sample position of the events drifts by less than this many samples over the window:
+#: the number of samples per revolution is "whole" and a step edge's rounding is the same on every
+#: revolution (systematic, bounded by ±½ sample)
+WHOLE_DRIFT = 1.0
+
+
+class EdgeTiming:
+    """How well keyphasor events time the shaft (:func:`edge_timing`).  All times in seconds.
+
+    Attributes
+    ----------
+    sample_interval : Δt [s];  n_events : events analysed
+    on_ramp_fraction : fraction of events whose interpolation lies on the edge's ramp (both straddling
+        samples strictly between the pulse levels): unbiased, error from the noise on the ramp only
+    rise_samples : median 10–90 % rise of the edges [samples] (0: an ideal step)
+    noise_v : RMS noise on the keyphasor's low level [V]
+    ramp_std : std of one ramp-interpolated event from that noise, σ_V / slope [s] (0 without ramps)
+    step_std : std of one step event, Δt/√12 [s] (its rounding, uniform over one sample)
+    jitter_std : scatter of the events about a smooth (quadratic) shaft angle [s]
+    samples_per_revolution : mean Δt-periods per revolution;  drift_samples : how far the events'
+        fractional sample position moves over the window [samples]
+    whole : a whole (or near-whole) number of samples per revolution (drift < :data:`WHOLE_DRIFT`)
+    random_std : std of one event time that averages out over revolutions [s]
+    systematic_bound : ± bound of the error common to every event [s]: ½ Δt for step edges at a whole
+        number of samples per revolution (then the rounding does not average out), else 0
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+    def __repr__(self) -> str:
+        return (f"<EdgeTiming {self.n_events} events, {self.samples_per_revolution:.6g} samples/rev"
+                f"{' (whole)' if self.whole else ''}, on ramp {self.on_ramp_fraction:.0%}, random "
+                f"{self.random_std * 1e6:.3g} µs, systematic ±{self.systematic_bound * 1e6:.3g} µs>")
+
+    def angle_parts(self, omega: float) -> tuple[float, float]:
+        """(random std, systematic bound) of the phase [rad] that the events give a fit over the
+        window at speed ``omega`` [rad/s]: the random part averages over the events, the systematic one not."""
+        n = max(self.n_events, 1)
+        return omega * self.random_std / math.sqrt(n), omega * self.systematic_bound
+
+
+def edge_timing(signal, time, events, threshold: float | None = None, edge: str = "rising") -> EdgeTiming:
+    """Timing uncertainty of keyphasor ``events`` found in ``signal`` (:func:`keyphasor_events`).
+
+    Three parts, each from the record itself: the sample interval and the edge's rise over samples
+    (an edge faster than a sample is a step: interpolating its two straddling samples gives the middle of
+    the sample interval, off by up to ±½ Δt); the noise on the ramp of a finite edge (σ_V / slope); and
+    the jitter of the once-per-revolution times about a smooth speed.  Where the number of samples per
+    revolution is whole or near-whole, a step's rounding is the same on every revolution: it does not
+    average out, and is returned as a systematic bound of ±½ Δt instead.
+
+    Parameters
+    ----------
+    signal : keyphasor samples [V];  time : sample times [s] (uniform);  events : event times [s]
+    threshold : trigger level [V] (default the midpoint);  edge : "rising" or "falling"
+    """
+    s = np.asarray(signal, dtype=float)
+    t = np.asarray(time, dtype=float)
+    ev = np.asarray(events, dtype=float)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else math.nan
+    if edge == "falling":
+        s = -s
+        threshold = None if threshold is None else -float(threshold)
+    finite = s[np.isfinite(s)]
+    lo, hi = (float(np.percentile(finite, 2)), float(np.percentile(finite, 98))) if finite.size else (0.0, 0.0)
+    span = hi - lo
+    thr = 0.5 * (lo + hi) if threshold is None else float(threshold)
+    low = finite[finite < lo + 0.1 * span]
+    noise = float(1.4826 * np.median(np.abs(low - np.median(low)))) if low.size > 2 else 0.0
+    j = np.clip(np.searchsorted(t, ev, side="right") - 1, 0, max(t.size - 2, 0))
+    s0, s1 = s[j], s[np.minimum(j + 1, t.size - 1)]
+    margin = RAMP_MARGIN * span
+    on_ramp = (s0 > lo + margin) & (s0 < hi - margin) & (s1 > lo + margin) & (s1 < hi - margin)
+    slope = np.abs(s1 - s0) / dt if dt > 0 else np.zeros_like(s0)
+    ramp_std = float(np.median(noise / slope[on_ramp])) if on_ramp.any() and noise > 0 else 0.0
+    # 10-90 % rise: samples inside the band around each event (an ideal step has none)
+    band = (s > lo + 0.1 * span) & (s < hi - 0.1 * span)
+    near = np.clip(j[:, None] + np.arange(-20, 22)[None, :], 0, t.size - 1)
+    rise = float(np.median(band[near].sum(axis=1))) if ev.size else 0.0
+    n_ev = int(ev.size)
+    spr, drift, jitter = math.nan, math.inf, 0.0
+    if n_ev >= 2 and dt > 0:
+        k = np.arange(n_ev, dtype=float)
+        spr = float((ev[-1] - ev[0]) / (n_ev - 1) / dt)
+        # how far the events' fractional sample positions move over the window (a whole sample covered:
+        # a step's rounding takes every value once and averages out)
+        drift = abs(spr - round(spr)) * (n_ev - 1)
+        if n_ev >= 4:
+            deg = 2 if n_ev >= 5 else 1
+            fit = np.polyval(np.polyfit(k, ev, deg), k)
+            jitter = float(np.sqrt(np.sum((ev - fit) ** 2) / max(n_ev - deg - 1, 1)))
+    step_fraction = 1.0 - float(on_ramp.mean()) if n_ev else 1.0
+    whole = bool(drift < WHOLE_DRIFT)
+    step_std = dt / math.sqrt(12.0)
+    per_event = math.hypot(ramp_std * (1.0 - step_fraction), step_std * step_fraction)
+    systematic = 0.5 * dt if (whole and step_fraction > 0) else 0.0
+    if whole and step_fraction > 0:  # the step's rounding is the common error: only the noise is random
+        per_event = ramp_std * (1.0 - step_fraction)
+    random_std = max(per_event, jitter if not whole else per_event)
+    return EdgeTiming(sample_interval=dt, n_events=n_ev, on_ramp_fraction=float(on_ramp.mean()) if n_ev else 0.0,
+                      rise_samples=rise, noise_v=noise, ramp_std=ramp_std, step_std=step_std, jitter_std=jitter,
+                      samples_per_revolution=spr, drift_samples=float(drift), whole=whole,
+                      random_std=float(random_std), systematic_bound=float(systematic))

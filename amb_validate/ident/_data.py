@@ -49,7 +49,7 @@ class FilterData:
     omega : constant shaft speed of the model [rad/s] (least-squares slope of the shaft angle)
     t_offset : kernel time = record time + t_offset [s]: the model's shaft angle ω t_kernel equals the
         recording's (0 mod 2π at the keyphasor mark); 0 without a keyphasor
-    phase_known : a keyphasor gave the shaft angle
+    phase_known : a keyphasor gave the shaft angle, with at least one of its events inside the window
     phase_residual : largest departure of the shaft angle from the constant-speed fit [rad]
     source : name of the recording for messages
     """
@@ -64,6 +64,8 @@ class FilterData:
     phase_known: bool
     phase_residual: float
     source: str
+    #: why the phase is undefined ("" when it is known)
+    phase_note: str = ""
 
     @property
     def n(self) -> int:
@@ -129,6 +131,16 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
         warnings.warn(f"{source}: no keyphasor (no rotor_angle): the unbalance phase is undefined (only its "
                       "magnitude is identified; phases refer to the start of the window)", UndefinedPhaseWarning,
                       stacklevel=3)
+    phase_note = "" if phase_known else "the record has no keyphasor (no rotor_angle)"
+    if phase_known and "keyphasor_event_time" in measured.variables:
+        events = np.asarray(measured["keyphasor_event_time"].values, dtype=float)
+        if not np.any((events >= t[0]) & (events <= t[-1])):
+            # the angle inside the window is extrapolated from revolutions outside it: not a phase reference
+            phase_known = False
+            phase_note = (f"the window {t[0]:.6g}–{t[-1]:.6g} s holds no keyphasor edge (the shaft angle there is "
+                          "extrapolated)")
+            warnings.warn(f"{source}: {phase_note}: the unbalance phase is undefined (only its magnitude is "
+                          "identified)", UndefinedPhaseWarning, stacklevel=3)
     revolutions = omega * (t[-1] - t[0]) / (2.0 * math.pi)
     if t.size < 3:
         raise InputError(f"{source}: the window holds {t.size} samples; identification needs more")
@@ -138,7 +150,7 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
     return FilterData(time=t, z=z, channel_index=np.asarray(index, dtype=np.int64),
                       channels=tuple(f"{CHANNELS[k][0]}.{CHANNELS[k][1]}" for k in index),
                       sample_rate=float(rec.sample_rate), omega=omega, t_offset=t_offset,
-                      phase_known=phase_known, phase_residual=residual, source=source)
+                      phase_known=phase_known, phase_residual=residual, source=source, phase_note=phase_note)
 
 
 def noise_floor(z: np.ndarray, sample_rate: float, *, shaft_hz: float | None = None, band=NOISE_BAND,

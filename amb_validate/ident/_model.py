@@ -83,7 +83,7 @@ class FilterModel:
     """
 
     def __init__(self, params: Params, *, omega: float, blocks: bool, estimate, channel_index, rtol, atol,
-                 pinned_blocks: bool | None = None):
+                 pinned_blocks: bool | None = None, unbalance_mass: float | None = None):
         unknown = sorted(set(estimate) - set(ESTIMABLE))
         if unknown:
             raise ParameterError(f"cannot estimate {', '.join(unknown)}; choose from {', '.join(ESTIMABLE)}")
@@ -91,6 +91,8 @@ class FilterModel:
             raise ParameterError("the unbalance is always estimated (it drives the response); "
                                  "estimate=('unbalance', ...)")
         self.params = params
+        #: m_r of e_r = |u| / m_r (the rotor's own mass, also when the filter's model carries pinned blocks)
+        self.unbalance_mass = float(params.rotor.mass if unbalance_mass is None else unbalance_mass)
         self.omega = float(omega)
         self.blocks = bool(blocks)
         #: the blocks sit pinned on the walls of turning holes (the steady state at speed)

@@ -51,6 +51,9 @@ class LeastSquaresUnbalance:
     mass: float
     phase_known: bool = True
     channels: tuple = field(default_factory=tuple)
+    #: the phase's 95 % interval with the keyphasor timing (:func:`amb_validate.metrics.phase.phase_interval`),
+    #: set by ``identify``
+    phase_parts: dict | None = None
 
     @property
     def magnitude(self) -> float:
@@ -64,8 +67,11 @@ class LeastSquaresUnbalance:
 
     @property
     def phase(self) -> float:
-        """β [rad] (NaN without a keyphasor)."""
-        return float(math.atan2(self.u[1], self.u[0])) if self.phase_known else float("nan")
+        """β [rad] in [0, 2π) (the package's convention, :mod:`amb_validate.metrics.phase`; NaN without a
+        keyphasor)."""
+        from amb_validate.metrics.phase import wrap_positive
+
+        return wrap_positive(math.atan2(self.u[1], self.u[0])) if self.phase_known else float("nan")
 
     @property
     def magnitude_std(self) -> float:
@@ -89,6 +95,7 @@ class LeastSquaresUnbalance:
             "unbalance_cos_kg_m": float(self.u[0]),
             "unbalance_sin_kg_m": float(self.u[1]),
             "chi2_per_dof": self.chi2_dof,
+            "phase_interval_parts": self.phase_parts,
         }
 
 

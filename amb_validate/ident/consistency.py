@@ -111,3 +111,16 @@ def whiteness(e: np.ndarray, *, max_lag: int | None = None, level: float = LEVEL
         "white": bool(p >= 1.0 - level),
         "steps": int(n),
     }
+
+
+def format_nis(stat: dict) -> tuple[str, str]:
+    """(mean, "low–high") of :func:`nis_statistics` as text, with as many significant digits (3 to 9) as it
+    takes for a mean outside its band to read outside it ("3.91 outside 3.91–4.09" tells nothing)."""
+    lo, hi = stat["band"]
+    mean = stat["mean"]
+    for digits in range(3, 10):
+        f = f".{digits}g"
+        m, a, b = format(mean, f), format(lo, f), format(hi, f)
+        if lo <= mean <= hi or (m != a and m != b and (float(m) < float(a) or float(m) > float(b))):
+            return m, f"{a}–{b}"
+    return format(mean, ".10g"), f"{lo:.10g}–{hi:.10g}"

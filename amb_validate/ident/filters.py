@@ -52,6 +52,8 @@ EIGEN_FLOOR = 1e-15
 DEGENERATE = 1e-12
 #: most integrator steps one sigma point may take between two samples
 MAX_STEPS_PER_SAMPLE = 200_000
+#: halvings of a sigma point's offset tried before the filter gives up on a point outside the model's domain
+MAX_HALVINGS = 8
 
 
 class FilterDivergenceError(AmbValidateError):
@@ -112,7 +114,14 @@ class EquilibratedSqrt:
 
 class KernelPropagator:
     """Sigma points through the batch kernel: one :func:`~amb_validate.sim.kernels.advance_batch` call
-    per filter step for all of them.  Counts calls and trajectory propagations."""
+    per filter step for all of them.  Counts calls and trajectory propagations.
+
+    Row 0 of every batch is the mean.  A sigma point that leaves the model's domain (a block through
+    its hole wall, the rotor on its touchdown bearing) does not end the run: it is moved towards the
+    mean by halves until its propagation stays inside, and its image is extrapolated linearly back to
+    its full offset, f(x₀ + d) ≈ f(x₀) + 2^k (f(x₀ + d/2^k) − f(x₀)) — the sigma point is clipped, its
+    weight kept (the linearisation the UKF falls back to where the model has an edge).  Only the mean
+    leaving the domain is a divergence."""
 
     def __init__(self, model, *, max_steps: int = MAX_STEPS_PER_SAMPLE):
         self.model = model
@@ -120,9 +129,14 @@ class KernelPropagator:
         self.calls = 0
         self.propagations = 0
         self.integrator_steps = 0
+        #: sigma points clipped (moved towards the mean) because they left the model's domain, and the
+        #: largest number of halvings one needed
+        self.clipped = 0
+        self.max_halvings = 0
+        self.first_clip = None
         self._h = 0.0
 
-    def __call__(self, x: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    def _advance(self, x, t0, t1):
         m = self.model
         y, rows = m.kernel_inputs(x, t0)
         dt = t1 - t0
@@ -132,11 +146,46 @@ class KernelPropagator:
         self.calls += 1
         self.propagations += x.shape[0]
         self.integrator_steps += int(stats[:, K.S_STEPS].sum())
+        return m.filter_states(y, x, t1), status, stats
+
+    def __call__(self, x: np.ndarray, t0: float, t1: float) -> np.ndarray:
+        out, status, stats = self._advance(x, t0, t1)
         bad = np.flatnonzero(status != K.OK)
+        if bad.size and bad[0] == 0:  # the mean itself left the domain: the filter has lost the state
+            _raise_kernel_failure(self.model, int(status[0]), stats[0], 0, t0)
         if bad.size:
-            _raise_kernel_failure(m, int(status[bad[0]]), stats[bad[0]], int(bad[0]), t0)
-        self._h = float(np.median(stats[:, K.S_H]))
-        return m.filter_states(y, x, t1)
+            out = self._clip(x, out, bad, status, stats, t0, t1)
+        good = status == K.OK
+        self._h = float(np.median(stats[good, K.S_H])) if good.any() else self._h
+        return out
+
+    def _clip(self, x, out, bad, status, stats, t0, t1):
+        if self.first_clip is None:
+            from amb_validate.sim.simulate import raise_for_status
+
+            try:
+                raise_for_status(int(status[bad[0]]), stats[bad[0]], self.model.params, self.model.blocks)
+                reason = "left the model's domain"
+            except SolverError as exc:
+                reason = str(exc)
+            self.first_clip = (float(t0), reason)
+        d = x[bad] - x[0]
+        todo = np.arange(bad.size)
+        for k in range(1, MAX_HALVINGS + 1):
+            f = 0.5**k
+            img, st, _ = self._advance(x[0] + f * d[todo], t0, t1)
+            ok = st == K.OK
+            out[bad[todo[ok]]] = out[0] + (img[ok] - out[0]) / f
+            self.max_halvings = max(self.max_halvings, k) if ok.any() else self.max_halvings
+            todo = todo[~ok]
+            if todo.size == 0:
+                break
+        if todo.size:  # still outside at 2^-MAX_HALVINGS of the spread: the linearisation at the mean
+            raise FilterDivergenceError(
+                f"sigma points stay outside the model's domain at t = {t0:.9g} s (kernel time) even at "
+                f"{0.5**MAX_HALVINGS:.2g} of their spread: {self.first_clip[1]}")
+        self.clipped += int(bad.size)
+        return out
 
 
 class PythonPropagator:

@@ -62,29 +62,38 @@ class InconsistentFilterWarning(AmbValidateWarning):
     """The innovations are outside their χ² band: the intervals are too narrow (or too wide)."""
 
 
-def identify(measured, params: Params | str | Path | None = None, *, estimate=("unbalance",), blocks: bool = True,
-             options=None, window=None, noise=None, method: str = "auto", start: str = "steady",
-             unbalance_prior_std: float | None = None, log_stiffness_prior: tuple | None = None,
-             offset_std: float = DEFAULT_OFFSET_STD, parameter_drift: float = DEFAULT_PARAMETER_DRIFT,
-             force_noise: float = DEFAULT_FORCE_NOISE, alpha: float | None = None, beta: float = 2.0,
-             kappa: float = 0.0, rtol: float = 1e-6, atol: float = 1e-10, baseline: bool = True,
-             n_threads: int | None = 1, progress: bool | None = None, propagation: str = "kernel",
-             stiffness_check: bool = True) -> Identification:
+def identify(measured, params: Params | str | Path | None = None, *, estimate=("unbalance",),
+             blocks: bool | None = None, options=None, window=None, noise=None, method: str = "auto",
+             block_model: str = "auto", start: str = "steady", unbalance_prior_std: float | None = None,
+             log_stiffness_prior: tuple | None = None, offset_std: float = DEFAULT_OFFSET_STD,
+             parameter_drift: float = DEFAULT_PARAMETER_DRIFT, force_noise: float = DEFAULT_FORCE_NOISE,
+             alpha: float | None = None, beta: float = 2.0, kappa: float = 0.0, rtol: float = 1e-6,
+             atol: float = 1e-10, baseline: bool = True, n_threads: int | None = 1, progress: bool | None = None,
+             propagation: str = "kernel", stiffness_check: bool = True, history: str | int = "auto",
+             keyphasor_timing: bool = True) -> Identification:
     """Identify the unbalance (and the contact stiffness) of a record with a Kalman filter on the model.
 
     Parameters
     ----------
     measured : xarray.Dataset
         Common data model: ``displacement(time, plane, axis)`` [m]; ``rotor_angle`` [rad] (keyphasor) for
-        the unbalance phase, else ``attrs["speed_rpm"]``.  No other metadata is read.
-    params : Params, parameter file, or None (``data/params/paper.toml``)
+        the unbalance phase, else ``attrs["speed_rpm"]``; ``keyphasor`` and ``keyphasor_event_time`` (from
+        the rig file's calibration) for the keyphasor's timing uncertainty; ``recorded_settings`` (from
+        :func:`amb_validate.records.load_record`) for the defaults of ``blocks`` and ``options``.
+    params : Params, parameter file, or None (the bundled ``paper.toml``)
         The filter's model.  Its unbalance and contact stiffness only set the scale of the priors.
     estimate : "unbalance" and optionally "contact_stiffness" (sequence, or comma-separated string)
-    blocks : the model has the assault blocks (the rig had them fitted)
-    options : dict or ModelOptions, overrides of the model options (e.g. ``{"amb_force_law": "pid"}``)
+    blocks : the model has the assault blocks; None: what the recording says it was made with
+        (``compare --sim`` does the same, :func:`amb_validate.records.matched_model`), else True
+    options : dict or ModelOptions, overrides of the model options (e.g. ``{"amb_force_law": "pid"}``) on
+        top of the recording's own
     window : (t0, t1) [s], default the whole record
     noise : measurement noise std [m], scalar or per channel; default the record's high-frequency floor
-    method : "auto" (linear KF where the model is exactly linear, else UKF), "ukf" or "linear"
+    method : "auto" (linear KF where the filter's model is exactly linear, else UKF), "ukf" or "linear"
+    block_model : "auto" (blocks that stay pinned over the window, :func:`~amb_validate.ident.pinned.
+        blocks_stay_pinned`, are added mass at their contact points — exact while pinned, and linear for the
+        linear laws; otherwise their states are in the filter), "pinned" (added mass, not checked) or
+        "states" (always their 32 states in the unscented filter)
     start : "steady" (state from the first revolution) or "model" (the record starts at the model's
         initial state: bearings switched on at its first sample)
     unbalance_prior_std : [kg m] per component (default 10 m_r e_r of the parameter file, at least 3× the
@@ -96,13 +105,16 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     rtol, atol : integration tolerances of the propagation (as ``simulate``)
     baseline : also compute the least-squares 1X answer
     n_threads : numba threads for the propagation (1: one core; None: numba's setting)
-    progress : tqdm bar on stderr (default: when stderr is a terminal)
+    progress : tqdm bar on stderr, shown once the filter has run 2 s (default: when stderr is a terminal)
     propagation : "kernel" (batch kernels) or "python" (scipy on the numpy reference model, per sigma
         point: the slow baseline of the benchmark)
     stiffness_check : with the contact stiffness asked for, first compute the local information this record
-        can hold on ln K_s (:func:`~amb_validate.ident.observability.record_stiffness_information`: the model
-        from the filter's prior state over the record's sample times, ln K_s ± 1 % and 10 %); where it is
-        not identifiable, ln K_s is left out of the filter and reported as not identifiable with the reason
+        can hold on ln K_s (:func:`~amb_validate.ident.observability.record_stiffness_information`); where it
+        is not identifiable, ln K_s is left out of the filter and reported as not identifiable with the reason
+    history : parameter histories kept: "auto" (every step up to :data:`HISTORY_ROWS` rows, else evenly
+        thinned to that many), "full", or a row count.  NIS and innovations are kept for every step.
+    keyphasor_timing : include the keyphasor's edge-timing uncertainty in the phase interval
+        (:mod:`amb_validate.metrics.phase`)
 
     Returns
     -------
@@ -110,19 +122,25 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
 
     Raises
     ------
-    FilterDivergenceError  a sigma point left the model's domain, or the mean NIS exceeded 4× its expected
-        value (the filter lost the state); no estimate is returned
+    FilterDivergenceError  the mean state left the model's domain, the state became non-finite, or the
+        mean NIS exceeded 4× its expected value (the filter lost the state); no estimate is returned
     InputError, ParameterError  bad record, window, options or settings
 
     Warns
     -----
     NotIdentifiableWarning, UndefinedPhaseWarning (no keyphasor), InconsistentFilterWarning
     """
-    params = _resolve_params(params, options)
-    estimate = _estimates(estimate)
     notes: list[str] = []
+    params, blocks = _resolve_model(measured, params, options, blocks, notes)
+    estimate = _estimates(estimate)
     if start not in ("steady", "model"):
         raise ParameterError(f"start {start!r}: choose steady or model")
+    if method not in ("auto", "ukf", "linear"):
+        raise ParameterError(f"method {method!r}: choose auto, ukf or linear")
+    if block_model not in ("auto", "pinned", "states"):
+        raise ParameterError(f"block_model {block_model!r}: choose auto, pinned or states")
+    if propagation not in ("kernel", "python"):
+        raise ParameterError(f"propagation {propagation!r}: choose kernel or python")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AmbValidateWarning)
         # a steady start is fitted on the first revolution; a known (model) start needs no whole revolution
@@ -138,29 +156,8 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         estimate = tuple(e for e in estimate if e != "contact_stiffness")
         stiffness_note = "the model has no blocks (blocks=False): there is no contact whose stiffness the data could show"
     pinned = blocks and params.options.holes_rotate and (start == "steady" or params.options.initial_blocks == "pinned")
-    model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
-                        channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
-    if method not in ("auto", "ukf", "linear"):
-        raise ParameterError(f"method {method!r}: choose auto, ukf or linear")
-    linear_ok = linear_model_applies(model)
-    if method == "linear" and not linear_ok:
-        raise ParameterError("method='linear' needs a model linear in state and unbalance (stiffness_damping, "
-                             "dynamic_stiffness or pid, no blocks, no contact stiffness)")
-    use_linear = linear_ok if method == "auto" else method == "linear"
-    if propagation not in ("kernel", "python"):
-        raise ParameterError(f"propagation {propagation!r}: choose kernel or python")
-    if propagation == "python":
-        use_linear = False
 
-    ls = None
-    revolutions = data.omega * (data.time[-1] - data.time[0]) / (2 * math.pi)
-    if baseline and revolutions < 2.0:
-        notes.append(f"no least-squares baseline: the window holds {revolutions:.2g} revolutions (it needs 2)")
-    elif baseline:
-        ls = least_squares_unbalance(data, params, sigma, blocks=blocks)
     u_std = unbalance_prior_std if unbalance_prior_std is not None else default_unbalance_std(params)
-    if unbalance_prior_std is None and ls is not None:
-        u_std = max(u_std, 3.0 * ls.magnitude)
     if log_stiffness_prior is None:
         log_stiffness_prior = (math.log(params.blocks.contact_stiffness), DEFAULT_LOG_STIFFNESS_STD)
     for name, value in (("unbalance_prior_std", u_std), ("offset_std", offset_std)):
@@ -170,72 +167,177 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         if not (math.isfinite(value) and value >= 0):
             raise ParameterError(f"{name} must be >= 0, got {value!r}")
     if alpha is None:
-        alpha = ALPHA_CONTACT if model.i_log_stiffness is not None else ALPHA_UNBALANCE
+        alpha = ALPHA_CONTACT if "contact_stiffness" in estimate else ALPHA_UNBALANCE
     settings = Settings(unbalance_prior_std=float(u_std), log_stiffness_prior=tuple(map(float, log_stiffness_prior)),
                         offset_std=float(offset_std), parameter_drift=float(parameter_drift),
                         force_noise=float(force_noise), alpha=float(alpha), beta=float(beta), kappa=float(kappa),
                         rtol=float(rtol), atol=float(atol), start=start)
+    revolutions = data.omega * (data.time[-1] - data.time[0]) / (2 * math.pi)
+
+    ls = None
     check = None
     if "contact_stiffness" in estimate and stiffness_check:
+        ls = _baseline(baseline, revolutions, data, params, sigma, True, notes)
+        if ls is not None and unbalance_prior_std is None:
+            settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
         check = _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned)
         if not check["observable"]:
             estimate = tuple(e for e in estimate if e != "contact_stiffness")
-            stiffness_note = f"not identifiable in this record: {check['reason']}"
-            model = FilterModel(params, omega=data.omega, blocks=blocks, estimate=estimate,
-                                channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned)
-            if alpha == ALPHA_CONTACT:
+            stiffness_note = f"the record cannot show it: {check['reason']}"
+            if settings.alpha == ALPHA_CONTACT and alpha == ALPHA_CONTACT:
                 settings = dataclasses.replace(settings, alpha=ALPHA_UNBALANCE)
+
+    # the filter's model: the blocks as added mass where they stay pinned, else their states
+    filter_params, filter_blocks, blocks_note = params, blocks, None
+    if blocks and "contact_stiffness" not in estimate and block_model != "states" and propagation == "kernel":
+        from amb_validate.ident.pinned import blocks_stay_pinned, pinned_model
+
+        ok, why = (True, "the blocks are taken as pinned (block_model='pinned')") if block_model == "pinned" else \
+            blocks_stay_pinned(params, data, start)
+        if ok:
+            filter_params, filter_blocks = pinned_model(params), False
+            blocks_note = (f"blocks: {why}; the filter's model is the rotor with the blocks as added mass at their "
+                           "contact points (exact while they stay pinned)")
+        else:
+            blocks_note = f"blocks: {why}; their states are in the unscented filter"
+        notes.append(blocks_note)
+    model = FilterModel(filter_params, omega=data.omega, blocks=filter_blocks, estimate=estimate,
+                        channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned,
+                        unbalance_mass=params.rotor.mass)
+    linear_ok = linear_model_applies(model)
+    if method == "linear" and not linear_ok:
+        raise ParameterError("method='linear' needs a model linear in state and unbalance (stiffness_damping, "
+                             "dynamic_stiffness or pid; no blocks, or blocks that stay pinned; no contact stiffness)")
+    use_linear = (linear_ok if method == "auto" else method == "linear") and propagation == "kernel"
+
+    if ls is None and not ("contact_stiffness" in wanted and stiffness_check and blocks):
+        ls = _baseline(baseline, revolutions, data, filter_params, sigma, filter_blocks, notes)
+        if ls is not None:
+            ls.mass = params.rotor.mass
+        if ls is not None and unbalance_prior_std is None:
+            settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
+
     x0, p0 = prior(model, data, sigma, settings)
     dt = 1.0 / data.sample_rate
     qc = _continuous_noise(model, p0, settings)
     r = np.diag(sigma**2)
+    keep = _history_rows(data.n, history)
 
     with numba_threads(n_threads):
-        run = _run_linear(model, data, x0, p0, qc, r, dt, progress) if use_linear else \
-            _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation)
+        run = _run_linear(model, data, x0, p0, qc, r, dt, progress, keep) if use_linear else \
+            _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation, keep)
+    if run["filter"].get("clipped_sigma_points"):
+        t_clip, why = run["filter"]["first_clip"]
+        notes.append(f"{run['filter']['clipped_sigma_points']} sigma points left the model's domain and were moved "
+                     f"towards the mean (first at t = {t_clip - data.t_offset:.6g} s: {why}); the filter linearised "
+                     "there")
 
-    nis = cons.nis_values(run["innov"], run["s"])
+    nis = run["nis"]
     m = len(data.channels)
     stat = cons.nis_statistics(nis, m)
-    white = cons.whiteness(cons.whitened(run["innov"], run["s"]))
+    white = cons.whiteness(run["white"])
     if stat["diverged"]:
         raise FilterDivergenceError(
             f"{source}: the filter diverged: mean NIS {stat['mean']:.4g} over the second half of the window is "
-            f"{stat['ratio']:.3g} times its expected {m} (95 % band {stat['band'][0]:.3g}–{stat['band'][1]:.3g}); "
+            f"{stat['ratio']:.3g} times its expected {m} (95 % band {stat['band'][0]:.4g}–{stat['band'][1]:.4g}); "
             "no estimate is returned (check the model options, blocks, speed and noise level)")
     if not stat["inside"]:
-        msg = (f"mean NIS {stat['mean']:.3g} is outside its 95 % band {stat['band'][0]:.3g}–{stat['band'][1]:.3g} "
+        nis_mean, nis_band = cons.format_nis(stat)
+        msg = (f"mean NIS {nis_mean} is outside its 95 % band {nis_band} "
                f"(expected {m}): the filter is inconsistent with the record; intervals are "
                f"{'too narrow by about ' + format(math.sqrt(stat['ratio']), '.3g') + 'x' if stat['ratio'] > 1 else 'conservative'}")
         notes.append(msg)
         warnings.warn(f"{source}: {msg}", InconsistentFilterWarning, stacklevel=2)
 
+    timing = _timing(measured, data) if keyphasor_timing and data.phase_known else None
     prior_std = np.sqrt(np.diag(p0)[model.parameter_index])
-    estimates = _estimates_from(model, run["mean"][-1], run["cov"][-1], prior_std, data, wanted, stiffness_note,
-                                notes, source)
+    estimates = _estimates_from(model, run["mean_final"], run["cov_final"], prior_std, data, wanted, stiffness_note,
+                                notes, source, timing)
+    if ls is not None:
+        ls.phase_parts = _phase_parts(ls.phase, ls.phase_std, timing, data.omega) if ls.phase_known else None
     info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
     info["stiffness_check"] = check
+    info["blocks_model"] = blocks_note
+    info["blocks_in_record"] = bool(blocks)
+    info["keyphasor_timing"] = timing.to_dict() if timing is not None else None
     return Identification(estimates=estimates, parameter_names=model.parameter_names,
-                          parameter_mean=run["mean"][-1], parameter_cov=run["cov"][-1], time=data.time,
+                          parameter_mean=run["mean_final"], parameter_cov=run["cov_final"], time=data.time[run["rows"]],
                           history_mean=run["mean"], history_cov=run["cov"], innovations=run["innov"],
                           innovation_cov=run["s"], nis=nis, channels=data.channels, consistency=stat,
-                          whiteness=white, baseline=ls, info=info, warnings=notes)
+                          whiteness=white, baseline=ls, info=info, warnings=_unique(notes),
+                          sample_time=data.time)
 
 
-# ---------------------------------------------------------------------------------------------------
+#: parameter-history rows kept by default (evenly thinned beyond): the memory does not grow with the record
+HISTORY_ROWS = 20_000
 
 
-def _resolve_params(params, options) -> Params:
+def _unique(items) -> list:
+    seen, out = set(), []
+    for s in items:
+        if s not in seen:
+            seen.add(s)
+            out.append(s)
+    return out
+
+
+def _history_rows(n: int, history) -> np.ndarray:
+    if history == "full":
+        return np.arange(n)
+    rows = HISTORY_ROWS if history == "auto" else int(history)
+    if isinstance(history, str) and history != "auto":
+        raise ParameterError(f"history {history!r}: choose auto, full or a row count")
+    if rows < 2:
+        raise ParameterError(f"history {history!r}: keep at least 2 rows")
+    if n <= rows:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, rows)).astype(np.int64))
+
+
+def _baseline(baseline, revolutions, data, params, sigma, blocks, notes):
+    if not baseline:
+        return None
+    if revolutions < 2.0:
+        notes.append(f"no least-squares baseline: the window holds {revolutions:.2g} revolutions (it needs 2)")
+        return None
+    return least_squares_unbalance(data, params, sigma, blocks=blocks)
+
+
+def _timing(measured, data):
+    """The keyphasor's timing over the window (None without the keyphasor's events in the record)."""
+    from amb_validate.metrics.phase import record_timing, window_timing
+
+    timing = record_timing(measured)
+    if timing is None:
+        return None
+    events = np.asarray(measured["keyphasor_event_time"].values, dtype=float)
+    return window_timing(timing, float(data.time[0]), float(data.time[-1]), events)
+
+
+def _phase_parts(value, std, timing, omega) -> dict:
+    from amb_validate.metrics.phase import phase_interval
+
+    return phase_interval(value, std, timing, omega)
+
+
+def _resolve_model(measured, params, options, blocks, notes):
+    """(Params, blocks): the recording's own settings as defaults (:func:`amb_validate.records.matched_model`,
+    the function ``compare --sim`` uses), the caller's on top."""
     from amb_validate.model.params import load_params
+    from amb_validate.records import matched_model
 
     if params is None or isinstance(params, (str, Path)):
         params = load_params(params)
     if not isinstance(params, Params):
         raise ParameterError(f"params must be a Params, a parameter file or None, got {type(params).__name__}")
-    if options:
-        new = options if isinstance(options, ModelOptions) else params.options.replace(**dict(options))
-        params = params.replace(options=new)
-    return params
+    if isinstance(options, ModelOptions):
+        params, options = params.replace(options=options), None
+    model, use_blocks, _used = matched_model(measured, params, dict(options or {}), blocks, notes,
+                                             purpose="identification")
+    return model, use_blocks
+
+
+# ---------------------------------------------------------------------------------------------------
 
 
 def _estimates(estimate) -> tuple:
@@ -267,69 +369,107 @@ def _continuous_noise(model, p0, settings: Settings) -> np.ndarray:
 
 
 def _progress_bar(total, progress):
+    """The filter's bar on stderr (the project's tqdm style, as ``simulate``): shown once the run has taken
+    2 s; ``progress`` None: only when stderr is a terminal."""
     from tqdm import tqdm
 
     disable = None if progress is None else (not progress)
     return tqdm(total=total, desc="identify", unit="step", file=sys.stderr, disable=disable, leave=False,
-                mininterval=0.5)
+                mininterval=0.5, delay=2.0)
 
 
-def _storage(n, p, m):
-    return {"mean": np.zeros((n, p)), "cov": np.zeros((n, p, p)), "innov": np.zeros((n, m)), "s": np.zeros((n, m, m))}
+class _Recorder:
+    """What a run keeps: parameter mean and covariance at the rows ``keep``; innovations, their std,
+    NIS and whitened innovations at every step (m numbers each: the memory is bounded by the window)."""
+
+    def __init__(self, n, keep, idx, m):
+        self.keep = keep
+        self.slot = np.full(n, -1, dtype=np.int64)
+        self.slot[keep] = np.arange(keep.size)
+        self.idx = idx
+        p = idx.size
+        self.mean, self.cov = np.zeros((keep.size, p)), np.zeros((keep.size, p, p))
+        self.innov, self.s_diag = np.zeros((n, m)), np.zeros((n, m))
+        self.nis, self.white = np.zeros(n), np.zeros((n, m))
+
+    def store(self, k, x, pk, y, s, source, t):
+        try:
+            chol = np.linalg.cholesky(s)
+        except np.linalg.LinAlgError:
+            chol = None
+        if chol is None or not (np.all(np.isfinite(y)) and np.all(np.isfinite(x))):
+            raise FilterDivergenceError(f"{source}: the filter's state became non-finite (or its innovation covariance "
+                                        f"lost positive definiteness) at sample {k} (t = {t:.6g} s); no estimate "
+                                        "is returned")
+        e = np.linalg.solve(chol, y)
+        self.innov[k], self.s_diag[k] = y, np.diag(s)
+        self.white[k], self.nis[k] = e, float(e @ e)
+        j = self.slot[k]
+        if j >= 0:
+            self.mean[j], self.cov[j] = x[self.idx], pk[np.ix_(self.idx, self.idx)]
+
+    def result(self, x, pk):
+        return {"mean": self.mean, "cov": self.cov, "innov": self.innov, "s": self.s_diag, "nis": self.nis,
+                "white": self.white, "rows": self.keep, "mean_final": x[self.idx].copy(),
+                "cov_final": pk[np.ix_(self.idx, self.idx)].copy()}
 
 
-def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation):
+def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
     prop = KernelPropagator(model) if propagation == "kernel" else PythonPropagator(model)
     scale = np.sqrt(np.diag(p0))
     f = KernelUKF(model.n, model.H, scale, prop, alpha=settings.alpha, beta=settings.beta, kappa=settings.kappa,
                   cholesky_first=_CHOLESKY_FIRST)
     f.set_state(x0, p0, q)
-    idx = model.parameter_index
-    out = _storage(data.n, idx.size, len(data.channels))
+    rec = _Recorder(data.n, keep, model.parameter_index, len(data.channels))
     tk = data.kernel_time
     start = _time.perf_counter()
     with _progress_bar(data.n, progress) as bar:
         for k in range(data.n):
-            if k == 0:
-                y, s = f.measure(data.z[0], r)
-            else:
-                y, s = f.step(float(tk[k - 1]), float(tk[k]), data.z[k], r)
-            x, pk = f.mean, f.covariance
-            out["mean"][k], out["cov"][k] = x[idx], pk[np.ix_(idx, idx)]
-            out["innov"][k], out["s"][k] = y, s * 1.0
+            try:
+                if k == 0:
+                    y, s = f.measure(data.z[0], r)
+                else:
+                    y, s = f.step(float(tk[k - 1]), float(tk[k]), data.z[k], r)
+            except FilterDivergenceError as exc:
+                raise FilterDivergenceError(f"{data.source}: at sample {k} (t = {data.time[k]:.6g} s): {exc}") from None
+            rec.store(k, f.mean, f.covariance, y, s, data.source, float(data.time[k]))
             if k % 50 == 0:
                 bar.update(min(50, data.n - bar.n))
         bar.update(data.n - bar.n)
+    out = rec.result(f.mean, f.covariance)
     out["wall"] = _time.perf_counter() - start
     out["final_state"] = f.mean
     out["filter"] = {"name": f"UKF (filterpy UnscentedKalmanFilter, Merwe α={settings.alpha:g} β={settings.beta:g} "
                              f"κ={settings.kappa:g}, {2 * model.n + 1} sigma points)",
                      "sigma_points": 2 * model.n + 1, "clipped_eigenvalues": f.sqrt.clipped,
                      "sigma_points_carried": f.skipped,
+                     "clipped_sigma_points": getattr(prop, "clipped", 0),
+                     "first_clip": getattr(prop, "first_clip", None),
                      "propagation": propagation}
     out["timing"] = {"steps": data.n - 1, "propagations": prop.propagations, "kernel_calls": prop.calls,
                      "integrator_steps": prop.integrator_steps, "wall_time": out["wall"]}
     return out
 
 
-def _run_linear(model, data, x0, p0, qc, r, dt, progress):
+def _run_linear(model, data, x0, p0, qc, r, dt, progress, keep):
     kf = LinearKF(model, dt, qc)
     phi = data.shaft_angle
     kf.set_state(x0, p0, float(phi[0]))
-    idx = model.parameter_index
-    out = _storage(data.n, idx.size, len(data.channels))
+    rec = _Recorder(data.n, keep, model.parameter_index, len(data.channels))
     start = _time.perf_counter()
     with _progress_bar(data.n, progress) as bar:
         for k in range(data.n):
             y, s = kf.measure(data.z[0], r) if k == 0 else kf.step(data.z[k], r)
-            x, pk = kf.physical(float(phi[k]))
-            out["mean"][k], out["cov"][k] = x[idx], pk[np.ix_(idx, idx)]
-            out["innov"][k], out["s"][k] = y, s
-            if k % 200 == 0:
-                bar.update(min(200, data.n - bar.n))
+            if rec.slot[k] >= 0 or k == data.n - 1:
+                x, pk = kf.physical(float(phi[k]))
+            rec.store(k, x, pk, y, s, data.source, float(data.time[k]))
+            if k % 500 == 0:
+                bar.update(min(500, data.n - bar.n))
         bar.update(data.n - bar.n)
+    x, pk = kf.physical(float(phi[-1]))
+    out = rec.result(x, pk)
     out["wall"] = _time.perf_counter() - start
-    out["final_state"] = kf.physical(float(phi[-1]))[0]
+    out["final_state"] = x
     out["filter"] = {"name": "linear KF (exact discretisation, rotating unbalance phasor)", "sigma_points": 0,
                      "clipped_eigenvalues": 0, "propagation": "matrix exponential"}
     out["timing"] = {"steps": data.n - 1, "propagations": 0, "kernel_calls": 0, "integrator_steps": 0,
@@ -357,10 +497,10 @@ def _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinn
                                             tolerance=(min(rtol, 1e-8), min(atol, 1e-12)), prior_extent=reach)
 
 
-def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, notes, source) -> dict:
+def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, notes, source, timing=None) -> dict:
     post_std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     ratio = post_std / prior_std
-    mass = model.params.rotor.mass
+    mass = model.unbalance_mass
     u = mean[:2]
     cu = cov[:2, :2]
     mag = float(math.hypot(*u))
@@ -369,8 +509,8 @@ def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, n
     u_ok = bool(np.all(ratio[:2] <= IDENTIFIABLE_RATIO))
     u_prior, u_post = float(prior_std[0]), float(np.max(post_std[:2]))
     out = {}
-    note = "" if u_ok else (f"posterior std {u_post:.3g} kg m is more than {IDENTIFIABLE_RATIO:g} of the prior "
-                            f"{u_prior:.3g} kg m")
+    note = "" if u_ok else (f"posterior std {u_post:.3g} kg m is {u_post / u_prior:.3g} of the prior {u_prior:.3g} "
+                            f"kg m (identified needs <= {IDENTIFIABLE_RATIO:g})")
     if u_ok:
         lo, hi = max(mag - Z95 * mag_std, 0.0), mag + Z95 * mag_std
         out["unbalance"] = Estimate("unbalance", "kg m", mag, mag_std, (lo, hi), True, u_prior, u_post)
@@ -385,15 +525,24 @@ def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, n
     g_ph = np.array([-u[1], u[0]]) / max(mag**2, 1e-300)
     ph_std = float(math.sqrt(max(g_ph @ cu @ g_ph, 0.0)))
     if not data.phase_known:
+        why = data.phase_note or "the record has no keyphasor (no rotor_angle)"
         out["unbalance_phase"] = Estimate("unbalance_phase", "rad", None, None, None, False, math.nan, ph_std,
-                                          "undefined: the record has no keyphasor (no rotor_angle)")
+                                          f"undefined: {why}")
     elif not u_ok or mag < 3.0 * mag_std:
         out["unbalance_phase"] = Estimate("unbalance_phase", "rad", None, None, None, False, math.nan, ph_std,
                                           "undefined: the unbalance is not resolved from zero")
     else:
-        beta = float(math.atan2(u[1], u[0]))
-        out["unbalance_phase"] = Estimate("unbalance_phase", "rad", beta, ph_std,
-                                          (beta - Z95 * ph_std, beta + Z95 * ph_std), True, math.nan, ph_std)
+        from amb_validate.metrics.phase import wrap_positive
+
+        beta = wrap_positive(math.atan2(u[1], u[0]))  # [0, 2π): the package's convention (metrics/phase.py)
+        parts = _phase_parts(beta, ph_std, timing, data.omega)
+        note = ""
+        if timing is not None and (parts["timing_std"] > 0 or parts["timing_bound"] > 0):
+            note = (f"keyphasor timing in the interval: ±{math.degrees(parts['timing_bound']):.3g}° systematic"
+                    + (" (step edges at a whole number of samples per revolution)" if parts["timing_bound"] else "")
+                    + f", {math.degrees(parts['timing_std']):.2g}° random")
+        out["unbalance_phase"] = Estimate("unbalance_phase", "rad", beta, ph_std, (parts["low"], parts["high"]), True,
+                                          math.nan, ph_std, note, parts=parts)
     if "contact_stiffness" in wanted:
         out["contact_stiffness"] = _stiffness_estimate(model, mean, post_std, prior_std, ratio, stiffness_note, notes,
                                                        source)
@@ -410,7 +559,7 @@ def _stiffness_estimate(model, mean, post_std, prior_std, ratio, stiffness_note,
         if ratio[j] <= IDENTIFIABLE_RATIO:
             return Estimate("contact_stiffness", "N/m^(10/9)", math.exp(lnk), s,
                             (math.exp(lnk - Z95 * s), math.exp(lnk + Z95 * s)), True, s0, s)
-        note = (f"posterior std of ln K_s {s:.3g} is {ratio[j]:.2f} of the prior {s0:.3g} (identified needs "
+        note = (f"posterior std of ln K_s {s:.3g} is {ratio[j]:.3g} of the prior {s0:.3g} (identified needs "
                 f"<= {IDENTIFIABLE_RATIO:g}): the record carries too little information on it")
         e = Estimate("contact_stiffness", "N/m^(10/9)", None, None, None, False, s0, s, note)
     notes.append(f"contact stiffness not identifiable: {e.note}")
@@ -431,9 +580,11 @@ def _info(model, data, settings, sigma, noise_source, run, use_linear, propagati
         "blocks": bool(model.blocks),
         "estimated": list(model.estimate),
         "rotor_mass": params.rotor.mass,
+        "filter_rotor_mass": model.params.rotor.mass,
         "sample_rate": data.sample_rate,
         "speed_rpm": data.omega * 30.0 / math.pi,
         "phase_known": data.phase_known,
+        "phase_convention": "unbalance angle from the keyphasor mark in the direction of rotation, [0, 2 pi)",
         "phase_residual_rad": data.phase_residual,
         "t_offset_s": data.t_offset,
         "window_s": [float(data.time[0]), float(data.time[-1])],

@@ -39,11 +39,15 @@ class Estimate:
     prior_std: float
     posterior_std: float
     note: str = ""
+    #: the phase's interval parts [rad] (:func:`amb_validate.metrics.phase.phase_interval`): statistical
+    #: half width, keyphasor timing std and systematic bound
+    parts: dict | None = None
 
     def to_dict(self) -> dict:
         return {"name": self.name, "unit": self.unit, "value": self.value, "std": self.std,
                 "interval_95": list(self.interval) if self.interval else None, "identifiable": self.identifiable,
-                "prior_std": self.prior_std, "posterior_std": self.posterior_std, "note": self.note}
+                "prior_std": self.prior_std, "posterior_std": self.posterior_std, "note": self.note,
+                "interval_parts": self.parts}
 
 
 @dataclass
@@ -57,9 +61,10 @@ class Identification:
         ``contact_stiffness`` (K_s [N/m^(10/9)], when asked for)
     parameter_names : names of the filter parameters (``unbalance_cos``, ``unbalance_sin``,
         ``log_contact_stiffness``);  parameter_mean (p,), parameter_cov (p, p) : final, physical units
-    time : (n,) sample times [s];  history_mean (n, p), history_cov (n, p, p) : the parameters after
-        each update
-    innovations : (n, m) [m];  innovation_cov : (n, m, m) [m²];  nis : (n,);  channels : measured channels
+    time : (r,) times of the history rows [s];  history_mean (r, p), history_cov (r, p, p) : the
+        parameters after the update at those times (every step, or evenly thinned for long records)
+    innovations : (n, m) [m] every step;  innovation_cov : (n, m) their variances [m²];  nis : (n,);
+        channels : measured channels;  sample_time : (n,) [s]
     consistency : NIS statistics (:func:`~amb_validate.ident.consistency.nis_statistics`)
     whiteness : autocorrelation test (:func:`~amb_validate.ident.consistency.whiteness`)
     baseline : :class:`~amb_validate.ident.baseline.LeastSquaresUnbalance` or None
@@ -87,6 +92,13 @@ class Identification:
     baseline: object | None
     info: dict
     warnings: list = field(default_factory=list)
+    #: (n,) time of every filter step [s] (``innovations`` and ``nis`` are per step; ``time`` holds the rows
+    #: of the parameter histories, every step or evenly thinned, see ``identify(history=...)``)
+    sample_time: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.sample_time is None:
+            self.sample_time = self.time
 
     # ---- convenience --------------------------------------------------------------------------
 
@@ -152,9 +164,10 @@ class Identification:
         parts.append(f"NIS={c['mean']:.3g}/{c['expected']:g}")
         return f"<Identification {self.info.get('filter_name', '')}: {', '.join(parts)}>"
 
-    def summary(self) -> str:
+    def summary(self, warnings: bool = True) -> str:
         """A few lines of text: estimates ± std and 95 % intervals, the least-squares answer beside the
-        Kalman one, consistency and warnings (µm, degrees at the display edge)."""
+        Kalman one, consistency and (``warnings``) the warnings and notes (µm, degrees at the display edge;
+        the command prints the warnings once, on stderr, and leaves them out here)."""
         info = self.info
         lines = [f"Identification of {info.get('source')}",
                  f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
@@ -170,22 +183,29 @@ class Identification:
         if self.baseline is not None:
             b = self.baseline
             d = self.distance_to_baseline()
-            ph = f"{math.degrees(b.phase):.4g}° ± {math.degrees(b.phase_std):.2g}" if b.phase_known else "undefined"
+            ph = f"{math.degrees(b.phase):.2f}° ± {math.degrees(b.phase_std):.2g}" if b.phase_known else "undefined"
+            if b.phase_known and b.phase_parts:
+                q = b.phase_parts
+                ph += f" (95 %: {math.degrees(q['low']):.2f} – {math.degrees(q['high']):.2f}°)"
             lines.append(f"  least squares (1X, {b.method} influence coefficients): e_r {b.eccentricity * 1e6:.5g} µm "
                          f"± {b.magnitude_std / b.mass * 1e6:.2g}, β {ph}")
             dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
             lines.append(f"  Kalman vs least squares: magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
                          f"vector distance {100 * d['vector_distance_relative']:.3g} % of |u|")
         c, w = self.consistency, self.whiteness
-        lines.append(f"  consistency: mean NIS {c['mean']:.3g} over the second half (expected {c['expected']:g}, 95 % band "
-                     f"{c['band'][0]:.3g}–{c['band'][1]:.3g}: {'inside' if c['inside'] else 'OUTSIDE'}); "
+        from amb_validate.ident.consistency import format_nis
+
+        nis_mean, nis_band = format_nis(c)
+        lines.append(f"  consistency: mean NIS {nis_mean} over the second half (expected {c['expected']:g}, 95 % band "
+                     f"{nis_band}: {'inside' if c['inside'] else 'OUTSIDE'}); "
                      f"whiteness: Ljung–Box p = {w['p_value']:.3g} ({'white' if w['white'] else 'NOT white'})")
         t = info.get("timing", {})
         if t:
             lines.append(f"  {t.get('steps')} filter steps, {t.get('propagations')} sigma-point propagations in "
                          f"{t.get('wall_time'):.3g} s")
-        for msg in self.warnings:
-            lines.append(f"  warning: {msg}")
+        if warnings:
+            for msg in self.warnings:
+                lines.append(f"  warning: {msg}")
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
@@ -224,7 +244,13 @@ class Identification:
         if name == "unbalance_phase":
             g = np.column_stack([-u[:, 1], u[:, 0]]) / (r_safe**2)[:, None]
             std = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", g, cu, g), 0.0))
-            return np.unwrap(np.arctan2(u[:, 1], u[:, 0])), std
+            from amb_validate.metrics.phase import near_branch
+
+            # unwrapped along time, on the branch of the final estimate (which is in [0, 2π))
+            ph = np.unwrap(np.arctan2(u[:, 1], u[:, 0]))
+            final = self.estimates["unbalance_phase"].value
+            ref = final if final is not None else float(np.mod(ph[-1], 2 * math.pi))
+            return ph + (near_branch(ph[-1], ref) - ph[-1]), std
         if name == "contact_stiffness":
             i = self.parameter_names.index("log_contact_stiffness")
             return np.exp(m[:, i]), np.sqrt(np.maximum(c[:, i, i], 0.0))
@@ -263,13 +289,16 @@ class Identification:
             mean, std = self.parameter_history(name)
             data[name] = ("time", mean, {"units": units[name], "long_name": f"{name} after each update"})
             data[f"{name}_std"] = ("time", std, {"units": units[name]})
-        data["innovation"] = (("time", "channel"), self.innovations, {"units": "m"})
-        data["innovation_std"] = (("time", "channel"), np.sqrt(np.einsum("nii->ni", self.innovation_cov)),
+        data["innovation"] = (("sample_time", "channel"), self.innovations, {"units": "m"})
+        data["innovation_std"] = (("sample_time", "channel"), np.sqrt(np.maximum(self.innovation_cov, 0.0)),
                                   {"units": "m", "long_name": "sqrt of the innovation covariance diagonal"})
-        data["nis"] = ("time", self.nis, {"long_name": "normalised innovation squared", "expected": len(self.channels)})
+        data["nis"] = ("sample_time", self.nis, {"long_name": "normalised innovation squared",
+                                                 "expected": len(self.channels)})
         if "autocorrelation" in self.whiteness:
             data["innovation_autocorrelation"] = (("lag", "channel"), self.whiteness["autocorrelation"])
-        ds = xr.Dataset(data, coords={"time": ("time", self.time, {"units": "s"}), "channel": list(self.channels),
+        ds = xr.Dataset(data, coords={"time": ("time", self.time, {"units": "s"}),
+                                      "sample_time": ("sample_time", self.sample_time, {"units": "s"}),
+                                      "channel": list(self.channels),
                                       "lag": np.arange(1, self.whiteness.get("max_lag", 0) + 1)})
         doc = self.to_dict()
         ds.attrs.update({"kind": "identification", "schema": SCHEMA, "source_file": str(self.info.get("source")),
@@ -329,8 +358,8 @@ def _display(e: Estimate):
     if e.name == "unbalance_eccentricity":
         return f"{e.value * 1e6:.5g} µm", f"{e.std * 1e6:.2g} µm", f"{e.interval[0] * 1e6:.5g} – {e.interval[1] * 1e6:.5g} µm"
     if e.name == "unbalance_phase":
-        return (f"{math.degrees(e.value):.4g}°", f"{math.degrees(e.std):.2g}°",
-                f"{math.degrees(e.interval[0]):.4g} – {math.degrees(e.interval[1]):.4g}°")
+        return (f"{math.degrees(e.value):.2f}°", f"{math.degrees(e.std):.2g}°",
+                f"{math.degrees(e.interval[0]):.2f} – {math.degrees(e.interval[1]):.2f}°")
     if e.name == "contact_stiffness":
         return f"{e.value:.3g} {e.unit}", f"{e.std:.2g} (ln)", f"{e.interval[0]:.3g} – {e.interval[1]:.3g}"
     return f"{e.value:.5g} {e.unit}", f"{e.std:.2g}", f"{e.interval[0]:.5g} – {e.interval[1]:.5g}"

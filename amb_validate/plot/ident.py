@@ -38,19 +38,26 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
 
     ax = axes[0, 0]
     m, s = ident.parameter_history("unbalance_eccentricity")
+    ls_e = ident.baseline.eccentricity * 1e6 if ident.baseline is not None else None
     _band(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, "Kalman e_r")
-    if ident.baseline is not None:
-        ax.axhline(ident.baseline.eccentricity * 1e6, color="C3", ls="--", lw=1, label="least squares (1X)")
+    if ls_e is not None:
+        ax.axhline(ls_e, color="C3", ls="--", lw=1, label="least squares (1X)")
+    _converged_view(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, ls_e)
     ax.set_ylabel("e_r [µm]")
     ax.set_title("unbalance eccentricity ± 95 %")
     ax.legend(loc="best", fontsize=8)
 
     ax = axes[0, 1]
     if ident.info.get("phase_known", True):
-        m, s = ident.parameter_history("unbalance_phase")
+        from amb_validate.metrics.phase import near_branch
+
+        m, s = ident.parameter_history("unbalance_phase")  # on the final estimate's branch, in [0°, 360°)
         _band(ax, t_ms[sl], np.degrees(m[sl]), np.degrees(s[sl]), "Kalman β")
-        if ident.baseline is not None:
-            ax.axhline(math.degrees(ident.baseline.phase), color="C3", ls="--", lw=1, label="least squares (1X)")
+        ls_b = None
+        if ident.baseline is not None and math.isfinite(ident.baseline.phase):
+            ls_b = math.degrees(float(near_branch(ident.baseline.phase, m[-1])))
+            ax.axhline(ls_b, color="C3", ls="--", lw=1, label="least squares (1X)")
+        _converged_view(ax, t_ms[sl], np.degrees(m[sl]), np.degrees(s[sl]), ls_b)
         ax.set_title("unbalance phase β ± 95 %")
         ax.legend(loc="best", fontsize=8)
     else:
@@ -82,11 +89,16 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
 
     ax = axes[row, 0]
     c = int(channel)
+    ts_ms = ident.sample_time * 1e3
     innov = ident.innovations[:, c] * 1e6
-    sd = np.sqrt(np.maximum(ident.innovation_cov[:, c, c], 0.0)) * 1e6
-    ax.plot(t_ms, innov, lw=0.5, color="C0", label=f"innovation {ident.channels[c]}")
-    ax.plot(t_ms, 2 * sd, color="k", lw=0.8, ls="--", label="±2σ (filter)")
-    ax.plot(t_ms, -2 * sd, color="k", lw=0.8, ls="--")
+    sd = np.sqrt(np.maximum(ident.innovation_cov[:, c], 0.0)) * 1e6
+    ax.plot(ts_ms, innov, lw=0.5, color="C0", label=f"innovation {ident.channels[c]}")
+    ax.plot(ts_ms, 2 * sd, color="k", lw=0.8, ls="--", label="±2σ (filter)")
+    ax.plot(ts_ms, -2 * sd, color="k", lw=0.8, ls="--")
+    tail = sd[sd.size // 4:]
+    if tail.size and np.isfinite(tail).all() and tail.max() > 0:  # the prior's first steps would flatten it
+        lim = 5.0 * float(np.max(tail))
+        ax.set_ylim(-lim, lim)
     ax.set_ylabel("[µm]")
     ax.set_xlabel("time [ms]")
     ax.set_title("innovations")
@@ -96,7 +108,7 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
     m_dim = len(ident.channels)
     win = min(50, max(1, ident.nis.size // 4))
     moving = np.convolve(ident.nis, np.ones(win) / win, mode="valid")
-    ax.plot(t_ms[win - 1:], moving, lw=0.8, color="C0", label=f"NIS, mean of {win} steps")
+    ax.plot(ts_ms[win - 1:], moving, lw=0.8, color="C0", label=f"NIS, mean of {win} steps")
     lo, hi = nis_band(m_dim, win)
     ax.axhspan(lo, hi, color="C2", alpha=0.2, label="95 % χ² band")
     ax.axhline(m_dim, color="C2", lw=0.8)
@@ -110,6 +122,30 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
         a.set_xlabel("time [ms]")
     fig.suptitle(title or f"identification: {ident.info.get('source')} ({ident.info.get('method')})", fontsize=10)
     return fig
+
+
+def _converged_view(ax, t, mean, std, line=None):
+    """Scale the axis to the converged second half (its band and the least-squares line, with room), and
+    show the whole history — the prior's transient — in an inset."""
+    n = mean.size
+    if n < 8:
+        return
+    half = slice(n // 2, None)
+    lo = float(np.min(mean[half] - Z95 * std[half]))
+    hi = float(np.max(mean[half] + Z95 * std[half]))
+    if line is not None and math.isfinite(line):
+        lo, hi = min(lo, line), max(hi, line)
+    pad = 0.25 * max(hi - lo, 1e-12 * max(abs(hi), 1.0))
+    whole_lo, whole_hi = float(np.nanmin(mean - Z95 * std)), float(np.nanmax(mean + Z95 * std))
+    ax.set_ylim(lo - pad, hi + pad)
+    if whole_lo < lo - pad or whole_hi > hi + pad:
+        inset = ax.inset_axes([0.55, 0.08, 0.42, 0.35])
+        inset.fill_between(t, mean - Z95 * std, mean + Z95 * std, alpha=0.3, color="C0", lw=0)
+        inset.plot(t, mean, color="C0", lw=0.8)
+        inset.set_ylim(max(whole_lo, float(np.nanmin(mean)) - 3 * abs(float(np.nanmax(mean)) - float(np.nanmin(mean)))),
+                       min(whole_hi, float(np.nanmax(mean)) + 3 * abs(float(np.nanmax(mean)) - float(np.nanmin(mean)))))
+        inset.set_title("whole run (transient)", fontsize=7)
+        inset.tick_params(labelsize=6)
 
 
 def _band(ax, t, mean, std, label):

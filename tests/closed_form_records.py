@@ -1,0 +1,116 @@
+"""Recordings the simulator did not make: the closed-form steady state plus free vibration of the
+linear rotor without blocks (eq. 5's law), written as raw probe volts and a keyphasor and read back
+through a rig file, as a user's recording would be.
+
+The reference is independent of the code under test.  With eq. 5 (bearing force K(ω) x + C(ω) ẋ per
+bearing, both bearings alike) the symmetric rigid rotor with a static unbalance at its centre of mass
+moves in its cylindrical mode only, each axis a one-degree-of-freedom oscillator:
+
+    m ẍ − 2C ẋ − 2K x = m_r e ω² cos(φ + β) + m g_x,    the same for y with sin(φ + β) and g_y,
+
+(K, C < 0 are restoring; :mod:`amb_validate.model.amb` gives their values, the paper's eq. 5).  Written
+here by hand — not with ``frequency_response``, the simulator or the filter's matrices:
+
+    steady state  X = m_r e ω² / (−m ω² − 2K − j 2C ω)  (complex amplitude of e^{j(φ+β)}),
+    free part     e^{−σ t} (A cos ω_d t + B sin ω_d t)  with σ = −C/m, ω_d = sqrt(−2K/m − σ²).
+
+A probe at angle θ reads (cos θ, sin θ)·(x, y) plus white noise; the keyphasor is an ideal step (or a
+linear ramp of ``rise_samples``) whose rising edge sits exactly at φ ≡ 0.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from amb_validate.calibration import load_rig, to_displacement
+from amb_validate.model import amb as amb_eq
+from amb_validate.model.params import load_params
+
+LAW = "stiffness_damping"
+SENSITIVITY = 20_000.0  # V/m
+ZERO_GAP = 2.5  # V
+KP_LOW, KP_HIGH = 0.0, 5.0  # V
+
+
+def params():
+    return load_params(options={"amb_force_law": LAW})
+
+
+def rig_text(angles_deg) -> str:
+    lines = ['name = "closed-form test rig"', "", "[keyphasor]", 'channel = "Keyphasor/kp"',
+             'threshold = { value = 2.5, unit = "V" }', 'hysteresis = { value = 0.5, unit = "V" }', 'edge = "rising"']
+    for plane in ("left", "right"):
+        for axis, ang in zip(("x", "y"), angles_deg):
+            lines += ["", "[[probe]]", f'channel = "Displacement/{plane}_{axis}"', f'plane = "{plane}"',
+                      f'axis = "{axis}"', f'angle = {{ value = {ang:g}, unit = "deg" }}',
+                      f'sensitivity = {{ value = {SENSITIVITY:g}, unit = "V/m" }}',
+                      f'zero_gap_voltage = {{ value = {ZERO_GAP:g}, unit = "V" }}', "sign = 1"]
+    return "\n".join(lines) + "\n"
+
+
+def motion(t, omega, e_r, beta, phi0, free_xy, p=None):
+    """Centre displacement x(t), y(t) [m] of the closed form (module docstring)."""
+    p = p or params()
+    m, rotor = p.rotor.mass, p.rotor
+    k, c = float(amb_eq.stiffness(p.amb, omega)), float(amb_eq.damping(p.amb, omega))
+    phi = omega * t + phi0
+    amp = m * e_r * omega**2 / (-m * omega**2 - 2 * k - 1j * 2 * c * omega)
+    steady = amp * np.exp(1j * (phi + beta))
+    sag = m * np.array(rotor.gravity) / (-2 * k)
+    sigma = -c / m
+    wd = math.sqrt(-2 * k / m - sigma**2)
+    decay = np.exp(-sigma * t)
+    free = [decay * (a * np.cos(wd * t) + b * np.sin(wd * t)) for a, b in free_xy]
+    return steady.real + sag[0] + free[0], steady.imag + sag[1] + free[1], phi
+
+
+def raw_record(seed: int, *, rpm: float, sample_rate: float, duration: float = 0.1, angles_deg=(0.0, 90.0),
+               rise_samples: float = 0.0, noise: float = 0.2e-6, kp_noise: float = 2e-3):
+    """Raw volts (probes and keyphasor) of one seeded closed-form recording, and its truth."""
+    rng = np.random.default_rng(seed)
+    p = params()
+    omega = rpm * math.pi / 30.0
+    e_r = float(rng.uniform(0.5, 2.0)) * p.rotor.unbalance_eccentricity
+    beta = float(rng.uniform(0.0, 2 * math.pi))
+    phi0 = float(rng.uniform(0.0, 2 * math.pi))
+    free = rng.normal(0.0, 2e-6, size=(2, 2))
+    n = int(round(duration * sample_rate)) + 1
+    t = np.arange(n) / sample_rate
+    x, y, phi = motion(t, omega, e_r, beta, phi0, free, p)
+    data = {}
+    for plane in ("left", "right"):  # cylindrical mode: both planes move alike; noise is per probe
+        for axis, ang in zip(("x", "y"), angles_deg):
+            th = math.radians(ang)
+            d = math.cos(th) * x + math.sin(th) * y + rng.normal(0.0, noise, n)
+            data[f"Displacement.{plane}_{axis}"] = ("time", ZERO_GAP + SENSITIVITY * d,
+                                                    {"units": "V", "original_name": f"Displacement/{plane}_{axis}",
+                                                     "sample_rate": sample_rate})
+    # keyphasor: rising edge at φ ≡ 0 — an ideal step, or a linear ramp centred on the mark
+    ang = np.mod(phi, 2 * math.pi)
+    ang = np.where(ang > math.pi, ang - 2 * math.pi, ang)  # (−π, π]
+    width = math.radians(30.0)
+    rise = rise_samples * omega / sample_rate  # [rad of shaft angle]
+    if rise > 0:
+        level = np.clip((ang + 0.5 * rise) / rise, 0.0, 1.0) * np.clip((width - ang + 0.5 * rise) / rise, 0.0, 1.0)
+    else:
+        level = ((ang >= 0.0) & (ang < width)).astype(float)
+    kp = KP_LOW + (KP_HIGH - KP_LOW) * level + rng.normal(0.0, kp_noise, n)
+    data["Keyphasor.kp"] = ("time", kp, {"units": "V", "original_name": "Keyphasor/kp", "sample_rate": sample_rate})
+    ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s"})})
+    ds.attrs.update({"source_file": f"<closed form seed {seed}>", "format": "synthetic", "file_status": "complete",
+                     "synthetic": "yes: closed-form test recording (tests/closed_form_records.py)"})
+    return ds, {"e_r": e_r, "beta": beta, "omega": omega}
+
+
+def record(seed: int, folder: Path, **kw):
+    """The calibrated record (through a rig file with the probes' angles) and its truth."""
+    angles = kw.get("angles_deg", (0.0, 90.0))
+    rig_path = Path(folder) / f"rig_{angles[0]:g}_{angles[1]:g}.toml"
+    if not rig_path.exists():
+        rig_path.write_text(rig_text(angles), encoding="utf-8")
+    raw, truth = raw_record(seed, **kw)
+    return to_displacement(raw, load_rig(rig_path), warn=False), truth
