@@ -806,7 +806,8 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare.files import _input_files, _matched_model, _path_of, _record
+    from amb_validate.compare.files import _input_files, _path_of, _record
+    from amb_validate.records import matched_model
     from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
 
@@ -819,7 +820,7 @@ def runup_files(
         bar.done()
         used_options: dict = {}
         if simulate:
-            model, use_blocks, used_options = _matched_model(record, params, model_options, blocks, notes)
+            model, use_blocks, used_options = matched_model(record, params, model_options, blocks, notes)
         else:
             model = params if isinstance(params, Params) else load_params(params)
         if out is not None:

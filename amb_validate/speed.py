@@ -321,7 +321,6 @@ def edge_timing(signal, time, events, threshold: float | None = None, edge: str 
     finite = s[np.isfinite(s)]
     lo, hi = (float(np.percentile(finite, 2)), float(np.percentile(finite, 98))) if finite.size else (0.0, 0.0)
     span = hi - lo
-    thr = 0.5 * (lo + hi) if threshold is None else float(threshold)
     low = finite[finite < lo + 0.1 * span]
     noise = float(1.4826 * np.median(np.abs(low - np.median(low)))) if low.size > 2 else 0.0
     j = np.clip(np.searchsorted(t, ev, side="right") - 1, 0, max(t.size - 2, 0))

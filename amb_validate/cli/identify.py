@@ -29,8 +29,8 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
               metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] the filter runs on (default: the whole record).")
-@click.option("--no-blocks", "no_blocks", is_flag=True,
-              help="The rig had no assault blocks: the model runs without them (much faster).")
+@click.option("--blocks/--no-blocks", "blocks", default=None,
+              help="The rig had assault blocks / had none (default: what the recording says, else blocks).")
 @click.option("--noise-um", "noise_um", type=float, default=None,
               help="Probe noise [µm RMS] (default: the record's high-frequency noise floor).")
 @click.option("--start", type=click.Choice(["steady", "model"]), default="steady", show_default=True,
@@ -44,7 +44,7 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
 @_csv_options
 @_clean_errors
-def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, no_blocks, noise_um,
+def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, blocks, noise_um,
             start, method, rpm, out_dir, as_json, csv_rate, csv_channels):
     """Identify the unbalance (and contact stiffness) of recording MEASURED.
 
@@ -54,6 +54,12 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     the contact stiffness K_s), with 95 % intervals; beside it the least-
     squares 1X answer from the model's influence coefficients.  A quantity
     the data cannot determine is reported as not identifiable, with no number.
+
+    \b
+    Blocks and model options default to what the recording says it was made
+    with (as for compare --sim); blocks that stay pinned are added mass.
+    Phases: angle from the keyphasor mark in the direction of rotation,
+    0-360 deg; the interval includes the keyphasor's timing.
 
     \b
     Exit status: 0 done, 2 bad input or a filter that diverged (no result).
@@ -66,10 +72,10 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
     model_options = _parse_model_options(model_option_items, "--model-option")
-    params = load_params(params_path, options=model_options or None)
+    params = load_params(params_path)
     record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
-    ident = identify(record, params, estimate=estimate_text, blocks=not no_blocks, window=window,
-                     noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
+    ident = identify(record, params, estimate=estimate_text, blocks=blocks, options=model_options or None,
+                     window=window, noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
                      progress=None)
     written = None
     if out_dir:
@@ -79,7 +85,7 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if as_json:
         click.echo(ident.to_json())
     else:
-        click.echo(ident.summary())
+        click.echo(ident.summary(warnings=False))  # the warnings went to stderr, once
         if written:
             click.echo(f"\nwrote {', '.join(str(p) for p in written.values())}")
     sys.stdout.flush()

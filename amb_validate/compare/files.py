@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import json
 import sys
-import warnings
 
 import xarray as xr
 
-from amb_validate.compare.alignment import DEFAULT_SETTLE, _name
+from amb_validate.compare.alignment import DEFAULT_SETTLE
 from amb_validate.compare.core import compare
 from amb_validate.compare.result import Comparison
-from amb_validate.errors import DataQualityWarning, InputError
+from amb_validate.errors import InputError
+from amb_validate.records import matched_model
 
 
 def compare_files(
@@ -131,7 +131,7 @@ def compare_files(
             sim = _record(simulated, rig, rpm, csv, "simulated", notes)
         model, used_options = None, None
         if simulate:
-            model, blocks, used_options = _matched_model(meas, params, model_options, blocks, notes,
+            model, blocks, used_options = matched_model(meas, params, model_options, blocks, notes,
                                                          baseline=base)
         if out is not None:
             from amb_validate.report.html import check_report_folder
@@ -199,45 +199,6 @@ def _record(item, rig, rpm, csv, role, notes) -> xr.Dataset:
     if rig_file:
         ds.attrs["rig_file"] = rig_file
     return ds
-
-
-def _recorded(ds) -> dict:
-    try:
-        return json.loads(ds.attrs.get("recorded_settings") or "{}")
-    except ValueError:
-        return {}
-
-
-def _matched_model(meas, params, model_options, blocks, notes, *, baseline=None):
-    """(Params with the options in force, blocks, the options used): the recording's own settings
-    (``recorded_settings``, from ``amb-validate synth``) are the defaults, the caller's override them.
-    With a baseline, MEASURED is the run with blocks whatever it says (a contradiction is warned)."""
-    from amb_validate.model.params import Params, load_params
-
-    recorded = _recorded(meas)
-    if baseline is not None:
-        for ds, expected, role in ((meas, True, "MEASURED"), (baseline, False, "--baseline")):
-            said = _recorded(ds).get("blocks")
-            if said is not None and said != expected:
-                warnings.warn(f"{_name(ds, role)}: its properties say it was made {'with' if said else 'without'} "
-                              f"assault blocks, but {role} is the run {'with' if expected else 'without'} them",
-                              DataQualityWarning, stacklevel=4)
-        recorded.pop("blocks", None)
-    used = {**recorded.get("model_options", {}), **dict(model_options or {})}
-    if isinstance(params, Params):
-        model = params.replace(options=params.options.replace(**used)) if used else params
-    else:
-        model = load_params(params, options=used or None)
-    from_file = []
-    if blocks is None and "blocks" in recorded:
-        blocks = bool(recorded["blocks"])
-        from_file.append(f"blocks {'yes' if blocks else 'no'}")
-    inherited = {k: v for k, v in recorded.get("model_options", {}).items() if k not in (model_options or {})}
-    from_file += [f"{k}={v}" for k, v in inherited.items()]
-    if from_file:
-        notes.append(f"simulation: {', '.join(from_file)} from MEASURED's properties (how it was made); "
-                     "override with --blocks/--no-blocks, --model-option KEY=VALUE")
-    return model, (True if blocks is None else blocks), used
 
 
 def _input_files(*records) -> list:

@@ -119,7 +119,9 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
             raise InputError(f"{source}: rotor_angle does not increase over the window")
         # kernel time t_k with ω t_k ≡ φ (mod 2π): the smallest non-negative offset
         t_offset = float(np.mod(intercept, 2.0 * math.pi) / omega)
-        if residual > PHASE_RESIDUAL_WARN:
+        # a keyphasor event is timed to within half a sample (a step edge): the angle between events can
+        # depart from constant speed by that much without the shaft doing so
+        if residual > PHASE_RESIDUAL_WARN + 0.5 * omega / float(rec.sample_rate):
             warnings.warn(f"{source}: the shaft angle departs from constant speed by up to "
                           f"{math.degrees(residual):.3g}° over the window; the model runs at the mean speed "
                           f"{omega * 30 / math.pi:.6g} r/min (shorten the window)", SpeedVariationWarning, stacklevel=3)

@@ -130,8 +130,9 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     -----
     NotIdentifiableWarning, UndefinedPhaseWarning (no keyphasor), InconsistentFilterWarning
     """
-    notes: list[str] = []
-    params, blocks = _resolve_model(measured, params, options, blocks, notes)
+    notes: list[str] = []  # what was warned (also in Identification.warnings)
+    info_notes: list[str] = []  # what the run decided and why (Identification.info["notes"], printed by summary)
+    params, blocks = _resolve_model(measured, params, options, blocks, info_notes)
     estimate = _estimates(estimate)
     if start not in ("steady", "model"):
         raise ParameterError(f"start {start!r}: choose steady or model")
@@ -177,7 +178,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     ls = None
     check = None
     if "contact_stiffness" in estimate and stiffness_check:
-        ls = _baseline(baseline, revolutions, data, params, sigma, True, notes)
+        ls = _baseline(baseline, revolutions, data, params, sigma, True, info_notes)
         if ls is not None and unbalance_prior_std is None:
             settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
         check = _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned)
@@ -200,7 +201,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
                            "contact points (exact while they stay pinned)")
         else:
             blocks_note = f"blocks: {why}; their states are in the unscented filter"
-        notes.append(blocks_note)
+        info_notes.append(blocks_note)
     model = FilterModel(filter_params, omega=data.omega, blocks=filter_blocks, estimate=estimate,
                         channel_index=data.channel_index, rtol=rtol, atol=atol, pinned_blocks=pinned,
                         unbalance_mass=params.rotor.mass)
@@ -211,7 +212,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     use_linear = (linear_ok if method == "auto" else method == "linear") and propagation == "kernel"
 
     if ls is None and not ("contact_stiffness" in wanted and stiffness_check and blocks):
-        ls = _baseline(baseline, revolutions, data, filter_params, sigma, filter_blocks, notes)
+        ls = _baseline(baseline, revolutions, data, filter_params, sigma, filter_blocks, info_notes)
         if ls is not None:
             ls.mass = params.rotor.mass
         if ls is not None and unbalance_prior_std is None:
@@ -228,7 +229,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
             _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation, keep)
     if run["filter"].get("clipped_sigma_points"):
         t_clip, why = run["filter"]["first_clip"]
-        notes.append(f"{run['filter']['clipped_sigma_points']} sigma points left the model's domain and were moved "
+        info_notes.append(f"{run['filter']['clipped_sigma_points']} sigma points left the model's domain and were moved "
                      f"towards the mean (first at t = {t_clip - data.t_offset:.6g} s: {why}); the filter linearised "
                      "there")
 
@@ -260,6 +261,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     info["blocks_model"] = blocks_note
     info["blocks_in_record"] = bool(blocks)
     info["keyphasor_timing"] = timing.to_dict() if timing is not None else None
+    info["notes"] = _unique(info_notes)
     return Identification(estimates=estimates, parameter_names=model.parameter_names,
                           parameter_mean=run["mean_final"], parameter_cov=run["cov_final"], time=data.time[run["rows"]],
                           history_mean=run["mean"], history_cov=run["cov"], innovations=run["innov"],

@@ -172,7 +172,7 @@ class Identification:
         lines = [f"Identification of {info.get('source')}",
                  f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
                  f"{info.get('sample_rate'):g} Hz, {info.get('speed_rpm'):.6g} r/min, channels {', '.join(self.channels)}",
-                 f"  model: {info.get('amb_force_law')}, blocks {'yes' if info.get('blocks') else 'no'}; "
+                 f"  model: {info.get('amb_force_law')}, blocks {_blocks_text(info)}; "
                  f"filter: {info.get('filter_name')}; noise {_fmt_um(info.get('noise_m'))} µm RMS ({info.get('noise_source')})"]
         for name in ("unbalance_eccentricity", "unbalance_phase", "contact_stiffness"):
             if name in self.estimates:
@@ -203,6 +203,8 @@ class Identification:
         if t:
             lines.append(f"  {t.get('steps')} filter steps, {t.get('propagations')} sigma-point propagations in "
                          f"{t.get('wall_time'):.3g} s")
+        for msg in info.get("notes") or []:
+            lines.append(f"  note: {msg}")
         if warnings:
             for msg in self.warnings:
                 lines.append(f"  warning: {msg}")
@@ -343,6 +345,14 @@ class Identification:
         from amb_validate.plot.ident import plot_identification
 
         return plot_identification(self, **kwargs)
+
+
+def _blocks_text(info) -> str:
+    if info.get("blocks"):
+        return "yes (their states in the filter)"
+    if info.get("blocks_in_record"):
+        return "yes, pinned: added mass"
+    return "no"
 
 
 def _fmt_um(values) -> str:

@@ -1,0 +1,116 @@
+"""``identify`` on recordings the simulator did not make (tests/closed_form_records.py: the hand-written
+closed-form steady state plus free vibration of the linear rotor, probe noise, 0/90° and 45/135° probes,
+step and ramp keyphasors at whole and non-whole samples per revolution).
+
+References: the closed form (independent of the filter, the simulator and ``frequency_response``) for
+the truth; the binomial distribution for the coverage claim; the ±½-sample bound of a step edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import binom
+
+from amb_validate.ident import identify
+from amb_validate.metrics.phase import wrap_difference
+from closed_form_records import params, record
+
+#: the four kinds of recording, taken in turn by the seeds
+CONFIGS = (
+    {"rpm": 12000.0, "sample_rate": 25600.0, "angles_deg": (0.0, 90.0), "rise_samples": 0.0},  # 128 samples/rev, step
+    {"rpm": 9000.0, "sample_rate": 20000.0, "angles_deg": (45.0, 135.0), "rise_samples": 0.0},  # 133.3, step
+    {"rpm": 12000.0, "sample_rate": 25600.0, "angles_deg": (45.0, 135.0), "rise_samples": 3.0},  # 128, ramp
+    {"rpm": 9000.0, "sample_rate": 20000.0, "angles_deg": (0.0, 90.0), "rise_samples": 3.0},  # 133.3, ramp
+)
+#: 60 seeds, at least 53 intervals holding the truth, for the magnitude and for the phase each:
+#: P(pass | 95 % coverage) = 0.990 (a false failure 1 % per quantity), P(pass | 68 %) = 2.4e-4, P(pass |
+#: 90 %) = 0.75 (binom, computed in the test)
+N_SEEDS, MIN_HITS = 60, 53
+DURATION = 0.05
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("closed_form")
+    out = []
+    for seed in range(N_SEEDS):
+        cfg = CONFIGS[seed % len(CONFIGS)]
+        ds, truth = record(1000 + seed, folder, duration=DURATION, **cfg)
+        r = identify(ds, params(), blocks=False)
+        out.append((seed % len(CONFIGS), truth, r))
+    return out
+
+
+def _errors(truth, r):
+    e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+    return e.value - truth["e_r"], wrap_difference(b.value - truth["beta"]), e, b
+
+
+def test_binomial_numbers_of_the_coverage_rule():
+    assert binom.sf(MIN_HITS - 1, N_SEEDS, 0.95) > 0.985
+    assert binom.sf(MIN_HITS - 1, N_SEEDS, 0.68) < 1e-3
+
+
+def test_95_percent_intervals_hold_the_truth(runs):
+    hits_e = hits_b = 0
+    for _cfg, truth, r in runs:
+        assert r.info["method"] == "linear"
+        de, db, e, b = _errors(truth, r)
+        hits_e += e.interval[0] <= truth["e_r"] <= e.interval[1]
+        hits_b += abs(db) <= b.parts["half_width"]
+    assert hits_e >= MIN_HITS and hits_b >= MIN_HITS, (hits_e, hits_b)
+
+
+def test_step_keyphasor_at_whole_samples_per_revolution_is_a_systematic_bound(runs):
+    """128 samples per revolution with an ideal step: the events are off by the same fraction of a sample
+    on every revolution; the interval carries ±½ sample of shaft angle (1.41° at 128/rev) as a bound, and
+    the errors lie inside it but outside the statistical interval alone (the bias the issue found)."""
+    half_sample = math.pi / 128
+    errs, outside_stat = [], 0
+    for cfg, truth, r in runs:
+        if cfg != 0:
+            continue
+        _de, db, _e, b = _errors(truth, r)
+        assert b.parts["timing_bound"] == pytest.approx(half_sample, rel=1e-3)
+        assert abs(db) <= half_sample + 4 * b.std
+        outside_stat += abs(db) > b.parts["statistical_half_width"]
+        errs.append(db)
+    assert outside_stat >= len(errs) // 2  # the statistical interval alone would miss most of them
+
+
+def test_the_bias_of_a_ramp_edge_is_removed(runs):
+    """Edges with a finite rise (3 samples): the event is interpolated on the ramp, so even at a whole
+    number of samples per revolution no bias remains: no systematic bound, errors statistical (< 4 σ),
+    and far below the ±½ sample a step would leave."""
+    for cfg, truth, r in runs:
+        if cfg not in (2, 3):
+            continue
+        _de, db, _e, b = _errors(truth, r)
+        assert b.parts["timing_bound"] == 0.0
+        assert abs(db) < 4 * math.hypot(b.std, b.parts["timing_std"])
+        assert abs(db) < 0.1 * math.pi / 128
+
+
+def test_non_whole_samples_per_revolution_average_out(runs):
+    for cfg, truth, r in runs:
+        if cfg != 1:
+            continue
+        t = r.info["keyphasor_timing"]
+        assert not t["whole"] and t["systematic_bound"] == 0.0
+        assert t["samples_per_revolution"] == pytest.approx(20000 / 150, abs=0.5)  # ±½ sample per event over 7 events
+
+
+def test_the_least_squares_baseline_carries_the_same_timing_interval(runs):
+    _cfg, truth, r = runs[0]
+    parts = r.baseline.phase_parts
+    assert parts["timing_bound"] == pytest.approx(math.pi / 128, rel=1e-3)
+    assert abs(wrap_difference(r.baseline.phase - truth["beta"])) <= parts["half_width"]
+
+
+def test_phases_are_reported_in_0_to_360_degrees(runs):
+    for _cfg, _truth, r in runs:
+        assert 0.0 <= r.value("unbalance_phase") < 2 * math.pi
+        assert 0.0 <= r.baseline.phase < 2 * math.pi
