@@ -68,6 +68,7 @@ from amb_validate.compare import _json_safe  # the one NaN -> null JSON helper
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
 from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
+from amb_validate.metrics.phase import unwrap_along
 from amb_validate.metrics.spectra import amplitude_spectrum
 
 __all__ = [
@@ -248,7 +249,7 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
     order = np.argsort(speed, kind="stable")
     speed, vec = speed[order], vec[order]
     amp = np.abs(vec)
-    lag = np.unwrap(-np.angle(vec))
+    lag = unwrap_along(-np.angle(vec))  # the first point in [0, 2π), continuous along speed (metrics/phase.py)
     if speed.size < 3 or not np.any(amp > 0):
         return []
     peaks, _props = find_peaks(amp, prominence=min_prominence * float(amp.max()))
@@ -299,7 +300,7 @@ def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg) -> dict:
     ``phase_reference_deg`` or, unknown, the lag of the first such point.
     """
     i0 = int(np.flatnonzero(amp >= min_fraction * float(amp.max()))[0])
-    lag = np.unwrap(-np.angle(vec[i0:]))
+    lag = unwrap_along(-np.angle(vec[i0:]))
     if phase_reference_deg is None:
         ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (the lowest speed with a usable 1X)"
     else:

@@ -69,12 +69,13 @@ def motion(t, omega, e_r, beta, phi0, free_xy, p=None):
 
 
 def raw_record(seed: int, *, rpm: float, sample_rate: float, duration: float = 0.1, angles_deg=(0.0, 90.0),
-               rise_samples: float = 0.0, noise: float = 0.2e-6, kp_noise: float = 2e-3):
+               rise_samples: float = 0.0, noise: float = 0.2e-6, kp_noise: float = 2e-3, e_r: float | None = None):
     """Raw volts (probes and keyphasor) of one seeded closed-form recording, and its truth."""
     rng = np.random.default_rng(seed)
     p = params()
     omega = rpm * math.pi / 30.0
-    e_r = float(rng.uniform(0.5, 2.0)) * p.rotor.unbalance_eccentricity
+    draw = float(rng.uniform(0.5, 2.0)) * p.rotor.unbalance_eccentricity
+    e_r = draw if e_r is None else float(e_r)
     beta = float(rng.uniform(0.0, 2 * math.pi))
     phi0 = float(rng.uniform(0.0, 2 * math.pi))
     free = rng.normal(0.0, 2e-6, size=(2, 2))

@@ -74,6 +74,18 @@ def test_bad_files_are_one_line_exit_2(files, tmp_path):
     assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
 
 
+def test_each_warning_is_printed_once(files, tmp_path):
+    import xarray as xr
+
+    ds = xr.load_dataset(files["nc"]).drop_vars(["rotor_angle", "keyphasor", "keyphasor_event_time",
+                                                 "speed_per_revolution"], errors="ignore")
+    path = tmp_path / "nokp.nc"
+    ds.to_netcdf(path)
+    r = run("identify", path, "--no-blocks")
+    assert r.exit_code == 0, r.output
+    assert (r.stdout + r.stderr).count("the unbalance phase is undefined") == 1
+
+
 def test_help_fits_100_columns():
     r = run("identify", "--help")
     assert r.exit_code == 0 and max(len(line) for line in r.stdout.splitlines()) <= 100

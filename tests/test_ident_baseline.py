@@ -35,4 +35,4 @@ def test_least_squares_recovers_the_unbalance_of_a_noise_free_record():
     ls = least_squares_unbalance(filter_data(ds), p, np.full(4, 0.2e-6), blocks=False)
     assert ls.method == "closed form"
     assert ls.eccentricity == np.float64(ls.eccentricity) and abs(ls.eccentricity / 11e-6 - 1) < 1e-9
-    assert abs(ls.phase - math.radians(-130)) < 1e-9
+    assert abs(ls.phase - math.radians(360 - 130)) < 1e-9  # reported in [0, 2π): -130° is 230°

@@ -114,3 +114,64 @@ def test_phases_are_reported_in_0_to_360_degrees(runs):
     for _cfg, _truth, r in runs:
         assert 0.0 <= r.value("unbalance_phase") < 2 * math.pi
         assert 0.0 <= r.baseline.phase < 2 * math.pi
+
+
+# --- the identifiability rule at its boundary ---------------------------------------------------------
+
+def _no_unbalance_run(folder, prior_std):
+    ds, _truth = record(7, folder, duration=DURATION, e_r=0.0, **CONFIGS[3])
+    return identify(ds, params(), blocks=False, baseline=False, unbalance_prior_std=prior_std)
+
+
+def test_identifiability_rule_at_its_boundary(tmp_path):
+    """The posterior std of a linear KF does not depend on the data: σ_post = (σ0⁻² + σ_d⁻²)^-½ with σ_d the
+    data's own information (closed form of a Gaussian update).  A record without unbalance (so that any
+    prior is consistent with it) and priors σ0 = 1.5 σ_d and 2 σ_d give posterior/prior 0.55 and 0.45:
+    on the two sides of the rule's 0.5 (identified needs <= 0.5)."""
+    wide = _no_unbalance_run(tmp_path, 1e-3)  # prior 40x the unbalance scale: σ_post ≈ σ_d
+    sd = wide.estimates["unbalance"].posterior_std
+    below = _no_unbalance_run(tmp_path, 1.5 * sd)
+    above = _no_unbalance_run(tmp_path, 2.0 * sd)
+    r_below = below.estimates["unbalance"].posterior_std / below.estimates["unbalance"].prior_std
+    r_above = above.estimates["unbalance"].posterior_std / above.estimates["unbalance"].prior_std
+    assert r_below == pytest.approx(1 / math.sqrt(1 + 1.5**2), rel=0.02)
+    assert r_above == pytest.approx(1 / math.sqrt(1 + 2.0**2), rel=0.02)
+    assert not below.estimates["unbalance_eccentricity"].identifiable
+    assert below.value("unbalance_eccentricity") is None and "not identifiable" in below.summary()
+    assert above.estimates["unbalance_eccentricity"].identifiable
+    assert "not identifiable: not identifiable" not in below.summary()
+
+
+# --- bad input -----------------------------------------------------------------------------------------
+
+def test_a_window_without_keyphasor_edges_gives_the_magnitude_and_no_phase(tmp_path):
+    from amb_validate.ident import UndefinedPhaseWarning
+
+    ds, truth = record(11, tmp_path, duration=0.1, **CONFIGS[2])
+    ev = ds["keyphasor_event_time"].values
+    ds = ds.assign(keyphasor_event_time=("keyphasor_event", np.where(ev < 0.02, ev, np.nan)))  # a dropout after 20 ms
+    with pytest.warns(UndefinedPhaseWarning, match="holds no keyphasor edge"):
+        r = identify(ds, params(), blocks=False, window=(0.03, 0.09))
+    b = r.estimates["unbalance_phase"]
+    assert b.value is None and "no keyphasor edge" in b.note
+    e = r.estimates["unbalance_eccentricity"]
+    assert abs(e.value - truth["e_r"]) < 4 * e.std  # the magnitude needs no phase reference
+
+
+def test_absurd_displacements_are_one_error_naming_where(tmp_path):
+    from amb_validate.errors import InputError
+
+    ds, _ = record(12, tmp_path, duration=DURATION, **CONFIGS[0])
+    ds["displacement"][40, 1, 0] = 1e308
+    with pytest.raises(InputError, match=r"1e\+308 m on right.x at t = 0.0015625 s .* wrong units"):
+        identify(ds, params(), blocks=False)
+
+
+def test_a_non_finite_filter_state_names_the_file_and_the_sample():
+    from amb_validate.ident import FilterDivergenceError
+    from amb_validate.ident.identify import _Recorder
+
+    rec = _Recorder(10, np.arange(10), np.array([0, 1]), 2)
+    with pytest.raises(FilterDivergenceError, match=r"rec\.tdms: the filter's state became non-finite .* at sample 3 "
+                                                     r"\(t = 0\.003 s\)"):
+        rec.store(3, np.array([1.0, np.nan, 0.0]), np.eye(3), np.zeros(2), np.eye(2), "rec.tdms", 0.003)

@@ -38,3 +38,21 @@ def test_whiteness_accepts_white_noise_and_rejects_correlated_innovations():
     red = whiteness(ar)
     assert not red["white"] and red["p_value"] < 1e-6
     assert abs(red["autocorrelation"][0].mean() - 0.5) < 0.05  # lag-1 autocorrelation of AR(1) is its coefficient
+
+
+def test_whiteness_rejects_5_percent_of_white_records_not_10():
+    """The Ljung–Box test at level 0.95 must reject white innovations 5 % of the time: over 2 000 seeded
+    white records the rejection rate is 0.05 ± 0.0049 (binomial SE), so |rate − 0.05| < 0.02 (4 SE)
+    separates it from a test that rejects 10 % (or 2 %)."""
+    rng = np.random.default_rng(11)
+    reps = 2000
+    rejected = sum(not whiteness(rng.normal(size=(400, 4)))["white"] for _ in range(reps))
+    assert abs(rejected / reps - 0.05) < 0.02, rejected / reps
+
+
+def test_nis_text_shows_why_a_mean_is_outside():
+    from amb_validate.ident.consistency import format_nis
+
+    stat = {"mean": 3.9104, "band": [3.9130, 4.0880]}
+    assert format_nis(stat) == ("3.91", "3.913–4.088")  # at 3 digits the band would read 3.91–4.09
+    assert format_nis({"mean": 4.0, "band": [3.9130, 4.0880]}) == ("4", "3.91–4.09")

@@ -21,6 +21,7 @@ from amb_validate.ident import (
     identify,
 )
 from amb_validate.model.params import load_params
+from amb_validate.metrics.phase import wrap_difference
 from ident_records import TRUE_PHASE, recording, raw_recording, truth_params
 
 E_TRUE = truth_params().rotor.unbalance_eccentricity
@@ -43,6 +44,19 @@ def test_matched_model_meets_the_goals_and_its_interval_holds_the_truth(matched)
     assert e.std / E_TRUE < 1e-3
     assert r.consistency["inside"] and r.whiteness["white"]
     assert r.info["method"] == "ukf" and r.info["filter"]["sigma_points"] == 2 * 22 + 1
+
+
+def test_blocks_that_stay_pinned_are_added_mass(tmp_path):
+    """A record with the 8 pinned blocks (emulator): the default filter takes them as added mass
+    (pinned_equivalent) and lands where the filter with their 32 states did (docs Table 3: +0.017 %,
+    −0.012°), not where the filter without them does (−0.50°)."""
+    ds = recording(seed=3, blocks=True, t_end=0.05)
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    r = identify(ds, p, blocks=True, baseline=False)
+    assert "added mass" in r.info["blocks_model"] and not r.info["blocks"] and r.info["blocks_in_record"]
+    assert r.info["filter_rotor_mass"] > r.info["rotor_mass"]
+    e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+    assert abs(e.value / E_TRUE - 1) < 2e-3 and abs(math.degrees(wrap_difference(b.value - TRUE_PHASE))) < 0.15
 
 
 def test_least_squares_baseline_is_beside_the_kalman_answer(matched):
@@ -108,7 +122,7 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
                      estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
     k = r.estimates["contact_stiffness"]
     check = r.info["stiffness_check"]
-    assert k.value is None and not k.identifiable and "not identifiable in this record" in k.note
+    assert k.value is None and not k.identifiable and "the record cannot show it" in k.note
     assert check["posterior_ratio_bound"] > 0.99  # even with everything else known, the data would not help
     assert check["rms_sensitivity_m"] < 1e-10  # against 200 nm of probe noise
     assert r.estimates["unbalance_eccentricity"].identifiable  # the unbalance still is
@@ -155,9 +169,9 @@ def test_with_identified_feeds_a_simulation_that_matches_the_record(matched):
 
 
 def test_small_coverage_study():
-    """Ten seeded recordings (noise and start angle differ), the exact linear filter on the matching pid
-    law: the 95 % intervals must hold the truth at least 8 times for e_r and for β (binomial, p = 0.95:
-    P(>= 8 of 10) = 0.99).  The full study with 20 seeds and the nonlinear model: benchmarks/."""
+    """Ten seeded emulator recordings (noise and start angle differ), the exact linear filter on the matching
+    pid law: a smoke test that the emulator's path works (the coverage claim itself, with the power the
+    seeds allow, is tests/test_ident_closed_form.py, on recordings the simulator did not make)."""
     p = load_params(options={"amb_force_law": "pid"})
     hits_e = hits_b = 0
     for seed in range(10):
@@ -166,7 +180,7 @@ def test_small_coverage_study():
         assert r.info["method"] == "linear"
         e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
         hits_e += e.interval[0] <= E_TRUE <= e.interval[1]
-        hits_b += b.interval[0] <= TRUE_PHASE <= b.interval[1]
+        hits_b += abs(wrap_difference(b.value - TRUE_PHASE)) <= b.parts["half_width"]
     assert hits_e >= 8 and hits_b >= 8, (hits_e, hits_b)
 
 

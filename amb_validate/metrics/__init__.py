@@ -9,7 +9,7 @@ Conventions (details in each module's docstring):
 
 * rotation is +x -> +y; ``rotor_angle`` increases with it and is 0 mod 2 pi at the keyphasor mark;
   forward whirl = same sense as rotation = positive full-spectrum frequencies;
-* order phases: ``x = mean + A cos(k phi - phase)``, phase > 0 is a lag [rad], in (-pi, pi];
+* order phases: ``x = mean + A cos(k phi - phase)``, phase > 0 is a lag [rad], in [0, 2 pi) (metrics/phase.py);
 * amplitudes are zero-to-peak except where named peak-to-peak (``peak_to_peak*``, ``s_pp_max``);
 * ISO 7919-1 / ISO 20816-1: ``S(p-p)`` per probe, ``S_max`` = max distance from the mean position,
   ``S(p-p)max = 2 S_max`` (see :mod:`amb_validate.metrics.ptp`);

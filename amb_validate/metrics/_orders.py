@@ -5,7 +5,7 @@ Phase convention (used by every order metric of the package)::
     x(t) = mean + sum_k A_k cos(k phi(t) - theta_k)
 
 with ``phi`` the shaft angle (0 mod 2 pi at the keyphasor mark), ``A_k >= 0`` the zero-to-peak
-amplitude [m] and ``theta_k`` the phase lag [rad]: the k-th order component peaks ``theta_k / k`` of a
+amplitude [m] and ``theta_k`` the phase lag [rad], in [0, 2 pi) (metrics/phase.py): the k-th order component peaks ``theta_k / k`` of a
 radian *after* the keyphasor mark.  The complex phasor is ``X_k = A_k exp(-j theta_k)``, so
 ``x = mean + Re(sum_k X_k exp(j k phi))``.
 
@@ -157,10 +157,11 @@ def fit_orders_per_revolution(rec: Record, orders, bounds=None) -> tuple[np.ndar
 
 
 def amplitude_phase(phasor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A = |X|`` [m] and phase lag ``theta = -arg X`` in (-pi, pi] [rad]."""
-    theta = -np.angle(phasor)
-    theta = np.where(theta <= -np.pi, theta + 2 * np.pi, theta)
-    return np.abs(phasor), theta
+    """``A = |X|`` [m] and phase lag ``theta = -arg X`` in [0, 2 pi) [rad] (the package's one phase
+    convention, :mod:`amb_validate.metrics.phase`)."""
+    from amb_validate.metrics.phase import lag_from_phasor
+
+    return np.abs(phasor), np.asarray(lag_from_phasor(phasor), dtype=float)
 
 
 def ellipse(px: np.ndarray, py: np.ndarray) -> dict:

@@ -17,7 +17,7 @@ Scaling conventions
   ``semi-major = |F| + |B|``, ``semi-minor = ||F| - |B||``.
 * :func:`order_amplitudes` -- least-squares fit over whole revolutions, phases referenced to the
   keyphasor: ``x(t) = mean + sum_k A_k cos(k phi(t) - theta_k)``, ``theta_k`` = phase lag [rad] in
-  (-pi, pi] (see :mod:`amb_validate.metrics._orders`).
+  [0, 2 pi) (see :mod:`amb_validate.metrics.phase`).
 * :func:`band_energy` -- RMS [m] in frequency bands from the Welch PSD, ``sqrt(sum PSD df)``, with
   the order lines ``k * f1`` (+- ``line_halfwidth``) left out when asked.
 
@@ -206,7 +206,7 @@ def order_amplitudes(ds, window=None, *, orders=(1, 2, 3), **kw) -> xr.Dataset:
     -------
     xarray.Dataset
         ``amplitude(order, plane, axis)`` [m] zero-to-peak, ``phase(order, plane, axis)`` [rad] lag in
-        (-pi, pi], ``mean(plane, axis)`` [m]; ``frequency(order)`` [Hz].  Attrs ``speed_hz``,
+        [0, 2 pi) (metrics/phase.py), ``mean(plane, axis)`` [m]; ``frequency(order)`` [Hz].  Attrs ``speed_hz``,
         ``n_revolutions``, ``phase_reference``, ``phase_convention``.
     """
     rec = prepare(ds, window, **kw)

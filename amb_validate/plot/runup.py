@@ -33,7 +33,7 @@ PHASE_MIN_FRACTION = 0.02
 def _curve(result, plane, axis, order=1.0, compensated=None):
     """(speed [r/min], amplitude [µm], lag [deg], vector) of one probe, sorted by speed.  The lag is
     unwrapped along speed from the first point with a usable amplitude, on the branch where that point
-    lies in (−180°, 180°]; points before it get NaN."""
+    lies in [0°, 360°) (metrics/phase.py); points before it get NaN."""
     vec = result.vectors(order, compensated=compensated).sel(plane=plane, axis=axis).values
     speed = result.track["speed_rpm"].values
     idx = np.argsort(speed, kind="stable")
@@ -43,8 +43,9 @@ def _curve(result, plane, axis, order=1.0, compensated=None):
     usable = np.flatnonzero(amp >= PHASE_MIN_FRACTION * amp.max()) if amp.size and amp.max() > 0 else []
     if len(usable):
         i0 = int(usable[0])
-        lag[i0:] = np.degrees(np.unwrap(-np.angle(vec[i0:])))
-        lag[i0:] -= 360.0 * np.round(lag[i0] / 360.0)
+        from amb_validate.metrics.phase import unwrap_along
+
+        lag[i0:] = np.degrees(unwrap_along(-np.angle(vec[i0:])))  # the package's convention (metrics/phase.py)
     return speed, amp * UM, lag, vec
 
 
