@@ -807,7 +807,7 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare.files import _input_files, _path_of, _record
+    from amb_validate.compare.files import _input_files, _note_keyphasor_timing, _path_of, _record
     from amb_validate.records import matched_model
     from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
@@ -818,6 +818,7 @@ def runup_files(
     with step_bar(steps, "runup", progress) as bar:
         bar.start("reading")
         record = _record(measured, rig, None, csv, "measured", notes)
+        _note_keyphasor_timing(record, "measured", notes)
         bar.done()
         used_options: dict = {}
         if simulate:

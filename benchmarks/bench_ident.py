@@ -69,9 +69,13 @@ def line(label, r, wall=None):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only cases 1 and 4")
+    ap.add_argument("--goals", action="store_true", help="only the issue-17 goals (cases G1-G3)")
+    ap.add_argument("--long-seconds", type=float, default=10.0, help="record length of case G2/G3 [s]")
     ap.add_argument("--python-window", type=float, default=0.0101, help="window of case 5 [s]")
     ap.add_argument("--observable-window", type=float, default=2e-3, help="window of case 4 [s]")
     args = ap.parse_args(argv)
+    if args.goals:
+        return goals(args.long_seconds)
     warnings.simplefilter("ignore")
     nl = load_params(options={"amb_force_law": "pid_nonlinear"})
     ds = record()
@@ -130,6 +134,58 @@ def observable_case(window):
     # the joint filter itself (the record-level check would say "not yet" over so short a window)
     return identify(ds, p, estimate="unbalance,contact_stiffness", blocks=True, start="model", rtol=1e-10,
                     atol=1e-14, n_threads=None, baseline=False, stiffness_check=False)
+
+
+def goals(long_seconds=10.0):
+    """Issue 17's goals, each the wall time of what a user runs (record loading included), with the peak
+    resident memory after it:
+    G1. ``identify`` with no options on the bundled data/recordings/rig12k_blocks.tdms (8 pinned blocks,
+        pid_nonlinear from its provenance, 0.4 s at 20 kS/s): goal <= 5 s;
+    G2. a ``long_seconds`` s, 4-channel, 25.6 kS/s record (closed form of eq. 5, tests/closed_form_records.py:
+        the exact linear KF): goal <= 60 s for 10 s;
+    G3. the same length through the unscented filter (pid_nonlinear): the cost where the law is nonlinear,
+        timed on 0.5 s and extrapolated (labelled)."""
+    import resource
+
+    from amb_validate.records import load_record
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tests"))
+    from closed_form_records import params as cf_params
+    from closed_form_records import record as cf_record
+
+    def rss():
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+    identify(load_record(root / "data/recordings/rig12k_noblocks.tdms"), window=(0.0, 0.02), baseline=False)  # warm-up
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(load_record(root / "data/recordings/rig12k_blocks.tdms"))
+    wall = time.perf_counter() - t
+    print(f"G1 rig12k_blocks.tdms, defaults: {wall:.2f} s wall (goal <= 5 s); {r.info['filter_name']}; "
+          f"{r.info['blocks_model']}; e_r {r.value('unbalance_eccentricity') * 1e6:.5g} µm; peak RSS {rss():.0f} MB")
+    folder = Path(tempfile.mkdtemp())
+    t = time.perf_counter()
+    ds, _truth = cf_record(3, folder, rpm=12000.0, sample_rate=25600.0, duration=long_seconds, angles_deg=(45.0, 135.0),
+                           rise_samples=3.0)
+    t_make = time.perf_counter() - t
+    t = time.perf_counter()
+    r = identify(ds, cf_params(), blocks=False)
+    wall = time.perf_counter() - t
+    print(f"G2 {long_seconds:g} s, 4 channels, 25.6 kS/s ({ds.sizes['time']} samples; made in {t_make:.1f} s): "
+          f"{wall:.2f} s wall (goal <= 60 s for 10 s); {r.info['method']}; history rows {r.time.size}; "
+          f"peak RSS {rss():.0f} MB")
+    short = 0.5
+    ds_short = ds.sel(time=slice(0.0, short))
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(ds_short, cf_params(), blocks=False, options={"amb_force_law": "pid_nonlinear"}, baseline=False)
+    wall = time.perf_counter() - t
+    print(f"G3 unscented filter (pid_nonlinear), {short:g} s of the same record: {wall:.2f} s wall -> "
+          f"EXTRAPOLATED {wall * long_seconds / short:.0f} s for {long_seconds:g} s")
+    return 0
 
 
 if __name__ == "__main__":

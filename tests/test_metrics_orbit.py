@@ -78,10 +78,10 @@ def test_1x_phase_convention_is_lag_after_keyphasor(theta):
     z = x + 1j * 1e-5 * np.sin(phi)
     out = m.ellipse_1x(_orbit_dataset(z, z, phi))
     assert float(out["amplitude_1x"].sel(plane="left", axis="x")) == pytest.approx(2e-5, rel=1e-9)
-    expected = theta if theta <= np.pi else theta - 2 * np.pi
+    expected = theta % (2 * np.pi)  # the package's convention: lags in [0, 2π) (metrics/phase.py)
     got = float(out["phase_1x"].sel(plane="left", axis="x"))
     assert np.angle(np.exp(1j * (got - expected))) == pytest.approx(0.0, abs=1e-9)
-    assert -np.pi < got <= np.pi
+    assert 0.0 <= got < 2 * np.pi
     # y = B sin(phi) = B cos(phi - pi/2): phase +pi/2
     assert float(out["phase_1x"].sel(plane="left", axis="y")) == pytest.approx(np.pi / 2, abs=1e-9)
 

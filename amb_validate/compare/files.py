@@ -121,6 +121,7 @@ def compare_files(
         step("reading")
         notes = []
         meas = _record(measured, rig, rpm, csv, "measured", notes)
+        _note_keyphasor_timing(meas, "measured", notes)
         bar.update(1)
         base = sim = base_sim = None
         if baseline is not None:
@@ -199,6 +200,15 @@ def _record(item, rig, rpm, csv, role, notes) -> xr.Dataset:
     if rig_file:
         ds.attrs["rig_file"] = rig_file
     return ds
+
+
+def _note_keyphasor_timing(record, role, notes) -> None:
+    """The keyphasor's part of the record's 1X phase (metrics/phase.py), as a note."""
+    from amb_validate.metrics.phase import timing_note
+
+    text = timing_note(record, role)
+    if text:
+        notes.append(text)
 
 
 def _input_files(*records) -> list:

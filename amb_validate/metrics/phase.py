@@ -128,3 +128,23 @@ def phase_interval(value: float, statistical_std: float, timing=None, omega: flo
     half = z * math.hypot(statistical_std, kp_std) + kp_bound
     return {"low": value - half, "high": value + half, "half_width": half,
             "statistical_half_width": z * statistical_std, "timing_std": kp_std, "timing_bound": kp_bound}
+
+
+def timing_note(record, role: str = "measured") -> str | None:
+    """One line on what the keyphasor's timing adds to ``record``'s keyphasor-referenced phases (the 1X
+    phase of ``compare``, the lags of ``runup``), or None without a keyphasor: the per-event random std and
+    the systematic bound, in degrees of shaft angle per revolution (divide the random part by √(events)
+    for a phase fitted over many revolutions)."""
+    timing = record_timing(record)
+    if timing is None or not timing.n_events >= 2 or not math.isfinite(timing.samples_per_revolution):
+        return None
+    per_rev = 360.0 / timing.samples_per_revolution  # degrees of shaft angle per sample
+    dt = timing.sample_interval
+    rand = per_rev * timing.random_std / dt
+    bound = per_rev * timing.systematic_bound / dt
+    kind = ("step edges at a whole number of samples per revolution: the rounding is the same every "
+            "revolution" if bound > 0 else "edges interpolated on their ramp" if timing.on_ramp_fraction > 0.5
+            else "step edges whose rounding averages over revolutions")
+    return (f"{role}: keyphasor timing adds ±{bound:.3g}° (systematic bound) and {rand:.2g}° per event "
+            f"(random, {timing.n_events} events, {timing.samples_per_revolution:.5g} samples/rev; {kind}) to its "
+            "phases")
