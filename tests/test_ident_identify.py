@@ -200,3 +200,31 @@ def test_bad_inputs_are_one_line_errors():
     bad["displacement"][5, 0, 0] = np.nan
     with pytest.raises(InputError, match="non-finite"):
         identify(bad, blocks=False)
+
+
+def test_the_kernel_tangent_of_a_linear_law_is_its_state_matrix():
+    """Two implementations: the compiled right-hand side differentiated numerically at its equilibrium
+    (filters.nonlinear_tangent) and the closed-form closed-loop matrix of frequency_response."""
+    from amb_validate.ident._model import FilterModel
+    from amb_validate.ident.filters import nonlinear_tangent
+    from amb_validate.model.frequency_response import linear_steady_state, state_matrix
+
+    p = load_params(options={"amb_force_law": "pid"})
+    model = FilterModel(p, omega=p.speed, blocks=False, estimate=("unbalance",), channel_index=[0, 1, 2, 3],
+                        rtol=1e-6, atol=1e-10)
+    a, y_eq = nonlinear_tangent(model)
+    a_ref = state_matrix(p, p.speed)
+    assert np.max(np.abs(a - a_ref)) < 1e-6 * np.max(np.abs(a_ref))
+    y_ref = linear_steady_state(p.replace(rotor__unbalance_eccentricity=0.0), p.speed)[0]
+    np.testing.assert_allclose(y_eq, y_ref, rtol=1e-6, atol=1e-12)
+
+
+def test_the_linearised_filter_with_its_harmonic_correction_lands_on_the_unscented_one(matched):
+    """pid_nonlinear through the tangent KF: uncorrected it is off by ~0.08 % / −0.07° (the magnet's
+    third-order terms); with the describing-function correction within 0.5 σ of the unscented filter."""
+    ds, r_ukf = matched
+    r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, method="linearised")
+    assert "tangent" in r.info["filter_name"] and r.info["harmonic_correction"]["relative"] > 3e-4
+    for name in ("unbalance_eccentricity", "unbalance_phase"):
+        a, b = r.estimates[name], r_ukf.estimates[name]
+        assert abs(a.value - b.value) < 0.5 * b.std, name

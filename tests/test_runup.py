@@ -50,7 +50,7 @@ def test_order_track_recovers_constant_orders_on_a_ramp_exactly():
     np.testing.assert_allclose(amp.sel(order=2.0, axis="x"), 1e-6, rtol=1e-9)
     np.testing.assert_allclose(tr["phase"].sel(order=1.0, plane="left", axis="x"), 0.7, atol=1e-9)
     np.testing.assert_allclose(tr["phase"].sel(order=1.0, plane="left", axis="y"), 0.7 + np.pi / 2, atol=1e-9)
-    np.testing.assert_allclose(tr["phase"].sel(order=2.0, plane="left", axis="x"), -2.0, atol=1e-9)
+    np.testing.assert_allclose(tr["phase"].sel(order=2.0, plane="left", axis="x"), 2 * np.pi - 2.0, atol=1e-9)  # lags in [0, 2π)
     np.testing.assert_allclose(tr["mean_position"].sel(plane="left", axis="x"), -4e-6, rtol=1e-9)
     t0, t1 = tr["start_time"].values, tr["start_time"].values + tr["duration"].values
     expected = (prof.angle(t1) - prof.angle(t0)) / (t1 - t0) / RPM

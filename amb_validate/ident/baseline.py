@@ -124,6 +124,20 @@ def influence_closed_form(params: Params, omega: float, channel_index) -> np.nda
     return np.column_stack(out)
 
 
+def influence_of_matrix(a_ss: np.ndarray, params: Params, omega: float, channel_index) -> np.ndarray:
+    """(m, 2) complex 1X response per unit u_c and u_s [m/(kg m)] of the linear system ẏ = A y + B f with
+    the unbalance force on the rotor's translations (the layout of ``frequency_response``): the influence
+    coefficients of any state matrix, e.g. the nonlinear law's tangent."""
+    from amb_validate.model.rotor import mass_matrix, planes_from_centre
+
+    n = a_ss.shape[0]
+    b = np.zeros(n, dtype=complex)
+    b[4:8] = np.linalg.inv(mass_matrix(params.rotor)) @ (omega**2 * np.array([1.0, -1j, 0.0, 0.0]))
+    y_hat = np.linalg.solve(1j * omega * np.eye(n) - a_ss, b)
+    c = planes_from_centre(params.rotor.sensor_half_span)[np.asarray(channel_index)] @ y_hat[:4]
+    return np.column_stack([c, 1j * c])
+
+
 def influence_simulated(params: Params, omega: float, channel_index, *, blocks: bool, scale: float,
                         sample_rate: float = 50_000.0) -> np.ndarray:
     """(m, 2) complex influence coefficients from three simulations of the full model (one batch)."""

@@ -348,14 +348,18 @@ class LinearKF:
     Means and covariances are reported back in the (u_c, u_s) frame by the inverse rotation.
     """
 
-    def __init__(self, model, dt: float, Qc: np.ndarray):
+    def __init__(self, model, dt: float, Qc: np.ndarray, *, linearised: bool = False):
         from amb_validate.model.rotor import gravity_force, mass_matrix
 
         p = model.params
-        a_ss = fr_state_matrix(p, model.omega)
+        if linearised:  # the nonlinear law's tangent at its own gravity equilibrium (nonlinear_tangent)
+            a_ss, y_eq = nonlinear_tangent(model)
+        else:
+            a_ss, y_eq = fr_state_matrix(p, model.omega), None
         ny = a_ss.shape[0]
         if ny != model.n_model:
             raise AmbValidateError("LinearKF: state layout mismatch")
+        self.a_ss = a_ss
         n = model.n
         f = np.zeros((n, n))
         f[:ny, :ny] = a_ss
@@ -364,7 +368,11 @@ class LinearKF:
         f[4:8, iu] = m_inv[:, 0:2] * model.omega**2
         f[iu, iu] = model.omega * np.array([[0.0, -1.0], [1.0, 0.0]])
         g = np.zeros(n)
-        g[4:8] = m_inv @ gravity_force(p.rotor)
+        if y_eq is None:
+            g[4:8] = m_inv @ gravity_force(p.rotor)
+        else:  # ẏ = A (y − y_eq): the affine term holds gravity and the bias of the magnet law
+            g[:ny] = -a_ss @ y_eq
+        self.y_equilibrium = y_eq
         aug = np.zeros((n + 1, n + 1))
         aug[:n, :n] = f
         aug[:n, n] = g
@@ -408,10 +416,55 @@ class LinearKF:
         return t @ self.xi, t @ self.P @ t.T
 
 
+def nonlinear_tangent(model, *, tol: float = 1e-13, max_iter: int = 30):
+    """(A, y_eq): the Jacobian of the simulator's own right-hand side (the compiled kernel, no blocks, no
+    unbalance) at its gravity equilibrium y_eq, found by Newton's method from the linear law's equilibrium.
+
+    For ``pid_nonlinear`` this linearises the magnet force about the operating point the rotor actually
+    sits at (bias currents plus the integral current that holds the weight) — not about the centred,
+    weightless point the ``pid`` law assumes; the filter on it is exact to first order in the vibration
+    amplitude over the air gap."""
+    from amb_validate.model.frequency_response import linear_steady_state
+
+    p = model.params
+    packed = np.array(model.packed, dtype=float)
+    packed[K.P_ER] = 0.0
+    y = np.array(linear_steady_state(p.replace(rotor__unbalance_eccentricity=0.0), model.omega)[0], dtype=float)
+    lay = model.layout
+    floor = np.full(y.size, 1e-5)
+    floor[lay.qdot] = 1e-2
+    if lay.has_pid:
+        floor[lay.pid_int] = 1e-7
+    f = lambda v: K.rhs_once(0.0, v, packed, model.opts)  # noqa: E731
+
+    def jac(v):
+        h = 1e-6 * np.maximum(np.abs(v), floor)
+        cols = []
+        for i in range(v.size):
+            e = np.zeros(v.size)
+            e[i] = h[i]
+            cols.append((f(v + e) - f(v - e)) / (2 * h[i]))
+        return np.column_stack(cols)
+
+    for _ in range(max_iter):
+        a = jac(y)
+        step = np.linalg.solve(a, -f(y))
+        y = y + step
+        if np.max(np.abs(step) / floor) < tol / 1e-6:
+            break
+    return jac(y), y
+
+
 def fr_state_matrix(params, omega):
     from amb_validate.model.frequency_response import state_matrix
 
     return state_matrix(params, omega)
+
+
+def linearisable(model) -> bool:
+    """The nonlinear magnet law without blocks or contact stiffness: a tangent filter applies (approximate)."""
+    return (model.params.options.amb_force_law == "pid_nonlinear" and not model.blocks
+            and model.i_log_stiffness is None)
 
 
 def linear_model_applies(model) -> bool:

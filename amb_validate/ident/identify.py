@@ -30,6 +30,7 @@ from amb_validate.ident.filters import (
     LinearKF,
     PythonPropagator,
     linear_model_applies,
+    linearisable,
     numba_threads,
 )
 from amb_validate.ident.result import Z95, Estimate, Identification
@@ -136,8 +137,8 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     estimate = _estimates(estimate)
     if start not in ("steady", "model"):
         raise ParameterError(f"start {start!r}: choose steady or model")
-    if method not in ("auto", "ukf", "linear"):
-        raise ParameterError(f"method {method!r}: choose auto, ukf or linear")
+    if method not in ("auto", "ukf", "linear", "linearised"):
+        raise ParameterError(f"method {method!r}: choose auto, ukf, linear or linearised")
     if block_model not in ("auto", "pinned", "states"):
         raise ParameterError(f"block_model {block_model!r}: choose auto, pinned or states")
     if propagation not in ("kernel", "python"):
@@ -209,7 +210,11 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     if method == "linear" and not linear_ok:
         raise ParameterError("method='linear' needs a model linear in state and unbalance (stiffness_damping, "
                              "dynamic_stiffness or pid; no blocks, or blocks that stay pinned; no contact stiffness)")
-    use_linear = (linear_ok if method == "auto" else method == "linear") and propagation == "kernel"
+    if method == "linearised" and not linearisable(model):
+        raise ParameterError("method='linearised' is the tangent of pid_nonlinear (no blocks, or blocks that stay "
+                             "pinned; no contact stiffness)")
+    use_linear = (linear_ok if method == "auto" else method in ("linear", "linearised")) and propagation == "kernel"
+    tangent = use_linear and method == "linearised"
 
     if ls is None and not ("contact_stiffness" in wanted and stiffness_check and blocks):
         ls = _baseline(baseline, revolutions, data, filter_params, sigma, filter_blocks, info_notes)
@@ -225,8 +230,12 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     keep = _history_rows(data.n, history)
 
     with numba_threads(n_threads):
-        run = _run_linear(model, data, x0, p0, qc, r, dt, progress, keep) if use_linear else \
+        run = _run_linear(model, data, x0, p0, qc, r, dt, progress, keep, tangent) if use_linear else \
             _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation, keep)
+    correction = None
+    if tangent:
+        correction = _harmonic_correction(run, data, filter_params, sigma, ls)
+        info_notes.append(correction["note"])
     if run["filter"].get("clipped_sigma_points"):
         t_clip, why = run["filter"]["first_clip"]
         info_notes.append(f"{run['filter']['clipped_sigma_points']} sigma points left the model's domain and were moved "
@@ -262,6 +271,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     info["blocks_in_record"] = bool(blocks)
     info["keyphasor_timing"] = timing.to_dict() if timing is not None else None
     info["notes"] = _unique(info_notes)
+    info["harmonic_correction"] = {k: v for k, v in correction.items() if k != "note"} if correction else None
     return Identification(estimates=estimates, parameter_names=model.parameter_names,
                           parameter_mean=run["mean_final"], parameter_cov=run["cov_final"], time=data.time[run["rows"]],
                           history_mean=run["mean"], history_cov=run["cov"], innovations=run["innov"],
@@ -294,6 +304,33 @@ def _history_rows(n: int, history) -> np.ndarray:
     if n <= rows:
         return np.arange(n)
     return np.unique(np.round(np.linspace(0, n - 1, rows)).astype(np.int64))
+
+
+def _harmonic_correction(run, data, params, sigma, ls) -> dict:
+    """Move the tangent filter's unbalance to the nonlinear law's 1X response (a describing-function
+    correction), in place.
+
+    The tangent filter's 1X influence coefficients are those of the magnet law's tangent; the nonlinear
+    law at the record's own vibration amplitude has slightly different ones (the third-order terms of the
+    magnet force: ~0.1 % of stiffness at 10 µm in a 250 µm gap).  Both are applied to the same measured 1X
+    vectors by weighted least squares (:mod:`amb_validate.ident.baseline`: the nonlinear ones from
+    simulations of the full model at the estimated size, as a balancer's trial weight); their difference
+    δu = u_nonlinear − u_tangent is the tangent's bias and is added to the filter's estimate (its history
+    too).  δu is deterministic given the model: the covariance is the filter's."""
+    from amb_validate.ident.baseline import _solve, influence_of_matrix, measured_phasors
+
+    if ls is None or ls.method != "simulation":
+        ls = least_squares_unbalance(data, params, sigma, blocks=False, method="simulation")
+    x, comp_std = measured_phasors(data, sigma)
+    c_tan = influence_of_matrix(run["state_matrix"], params, data.omega, data.channel_index)
+    u_tan = _solve(x, comp_std, c_tan)[0]
+    delta = np.asarray(ls.u, dtype=float) - u_tan
+    run["mean_final"][:2] += delta
+    run["mean"][:, :2] += delta
+    rel = float(np.hypot(*delta) / max(np.hypot(*run["mean_final"][:2]), 1e-300))
+    return {"delta_u_kg_m": delta.tolist(), "relative": rel,
+            "note": (f"the tangent filter's unbalance was moved to the nonlinear law's 1X response (describing-function "
+                     f"correction from simulated influence coefficients): |δu| = {100 * rel:.3g} % of |u|")}
 
 
 def _baseline(baseline, revolutions, data, params, sigma, blocks, notes):
@@ -453,8 +490,8 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
     return out
 
 
-def _run_linear(model, data, x0, p0, qc, r, dt, progress, keep):
-    kf = LinearKF(model, dt, qc)
+def _run_linear(model, data, x0, p0, qc, r, dt, progress, keep, tangent=False):
+    kf = LinearKF(model, dt, qc, linearised=tangent)
     phi = data.shaft_angle
     kf.set_state(x0, p0, float(phi[0]))
     rec = _Recorder(data.n, keep, model.parameter_index, len(data.channels))
@@ -472,7 +509,10 @@ def _run_linear(model, data, x0, p0, qc, r, dt, progress, keep):
     out = rec.result(x, pk)
     out["wall"] = _time.perf_counter() - start
     out["final_state"] = x
-    out["filter"] = {"name": "linear KF (exact discretisation, rotating unbalance phasor)", "sigma_points": 0,
+    out["state_matrix"] = kf.a_ss
+    name = ("linear KF on the tangent of the nonlinear law at its equilibrium (rotating unbalance phasor)" if tangent
+            else "linear KF (exact discretisation, rotating unbalance phasor)")
+    out["filter"] = {"name": name, "sigma_points": 0,
                      "clipped_eigenvalues": 0, "propagation": "matrix exponential"}
     out["timing"] = {"steps": data.n - 1, "propagations": 0, "kernel_calls": 0, "integrator_steps": 0,
                      "wall_time": out["wall"]}
