@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-import xarray as xr
 
 from amb_validate.ident import identify
 from amb_validate.ident._data import filter_data, noise_floor

@@ -87,3 +87,31 @@ def test_divided_difference_covariance_equals_the_unscented_one_for_a_linear_map
     np.testing.assert_allclose(p_dd, jac @ cov @ jac.T + q, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(p_ut, p_dd, rtol=1e-7, atol=1e-7)
     assert f.Wc.min() < 0  # alpha < 1: negative central weights, hence the divided-difference form
+
+
+def test_sigma_points_outside_the_domain_are_clipped_not_fatal():
+    """A propagation that fails beyond a radius around the mean (as a block through its wall does): the
+    failed points are moved towards the mean and extrapolated back.  Reference: for a linear map the
+    extrapolation is exact, so the clipped images equal the map of the original points."""
+    import pytest
+
+    from amb_validate.ident.filters import FilterDivergenceError, KernelPropagator
+    from amb_validate.sim import kernels as K
+
+    class Fake(KernelPropagator):
+        def __init__(self):
+            self.calls = self.propagations = self.integrator_steps = self.clipped = self.max_halvings = 0
+            self.first_clip, self._h, self.model = None, 0.0, None
+
+        def _advance(self, x, t0, t1):  # a linear map, "outside the domain" beyond 0.3 from x = 1
+            status = np.where(np.abs(x[:, 0] - 1.0) > 0.3, K.BLOCK_PENETRATION, K.OK)
+            return 2.0 * x + 1.0, status, np.zeros((x.shape[0], K.N_STATS))
+
+    x = np.array([[1.0, 0.0], [1.25, 0.1], [2.0, 0.2], [-1.5, 0.3]])  # row 0 the mean
+    f = Fake()
+    np.testing.assert_allclose(f(x, 0.0, 1.0), 2.0 * x + 1.0, rtol=1e-12)
+    assert f.clipped == 2 and f.max_halvings == 4  # |−2.5| needs 2^-4 to come within 0.3
+    bad_mean = x.copy()
+    bad_mean[0, 0] = 5.0  # the mean itself outside: a divergence, reported
+    with pytest.raises(FilterDivergenceError, match="mean state left the model's domain"):
+        Fake()(bad_mean, 0.0, 1.0)

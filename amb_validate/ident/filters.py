@@ -152,23 +152,29 @@ class KernelPropagator:
         out, status, stats = self._advance(x, t0, t1)
         bad = np.flatnonzero(status != K.OK)
         if bad.size and bad[0] == 0:  # the mean itself left the domain: the filter has lost the state
-            _raise_kernel_failure(self.model, int(status[0]), stats[0], 0, t0)
+            raise FilterDivergenceError(f"the filter's mean state left the model's domain at t = {t0:.9g} s (kernel "
+                                        f"time): {self._reason(status[0], stats[0])}")
         if bad.size:
             out = self._clip(x, out, bad, status, stats, t0, t1)
         good = status == K.OK
         self._h = float(np.median(stats[good, K.S_H])) if good.any() else self._h
         return out
 
+    def _reason(self, status, stats) -> str:
+        """The simulator's own words for a kernel status."""
+        from amb_validate.sim.simulate import raise_for_status
+
+        try:
+            raise_for_status(int(status), stats, self.model.params, self.model.blocks)
+        except SolverError as exc:
+            return str(exc)
+        except Exception:  # noqa: BLE001 - a message only
+            pass
+        return f"kernel status {int(status)}"
+
     def _clip(self, x, out, bad, status, stats, t0, t1):
         if self.first_clip is None:
-            from amb_validate.sim.simulate import raise_for_status
-
-            try:
-                raise_for_status(int(status[bad[0]]), stats[bad[0]], self.model.params, self.model.blocks)
-                reason = "left the model's domain"
-            except SolverError as exc:
-                reason = str(exc)
-            self.first_clip = (float(t0), reason)
+            self.first_clip = (float(t0), self._reason(status[bad[0]], stats[bad[0]]))
         d = x[bad] - x[0]
         todo = np.arange(bad.size)
         for k in range(1, MAX_HALVINGS + 1):
@@ -231,16 +237,6 @@ class PythonPropagator:
 def innovation(x, P, z, R, H):
     """Innovation ν = z − H x and its covariance S = H P Hᵀ + R (before the update)."""
     return z - H @ x, H @ P @ H.T + R
-
-
-def _raise_kernel_failure(model, status, stats, index, t0):
-    from amb_validate.sim.simulate import raise_for_status
-
-    try:
-        raise_for_status(status, stats, model.params, model.blocks, prefix=f"sigma point {index}: ")
-    except SolverError as exc:
-        raise FilterDivergenceError(f"a sigma point left the model's domain at t = {t0:.9g} s (kernel time): {exc}"
-                                    ) from None
 
 
 class KernelUKF(UnscentedKalmanFilter):
