@@ -176,6 +176,16 @@ def goals(long_seconds=10.0):
     print(f"G2 {long_seconds:g} s, 4 channels, 25.6 kS/s ({ds.sizes['time']} samples; made in {t_make:.1f} s): "
           f"{wall:.2f} s wall (goal <= 60 s for 10 s); {r.info['method']}; history rows {r.time.size}; "
           f"peak RSS {rss():.0f} MB")
+    ds_nl, _ = cf_record(3, folder, rpm=12000.0, sample_rate=25600.0, duration=long_seconds, angles_deg=(45.0, 135.0),
+                         rise_samples=3.0)
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(ds_nl, cf_params(), blocks=False, options={"amb_force_law": "pid_nonlinear"},
+                     method="linearised")
+    wall = time.perf_counter() - t
+    print(f"G2b the same {long_seconds:g} s record through pid_nonlinear, method='linearised' (tangent KF + "
+          f"describing-function correction): {wall:.2f} s wall; peak RSS {rss():.0f} MB")
     short = 0.5
     ds_short = ds.sel(time=slice(0.0, short))
     t = time.perf_counter()

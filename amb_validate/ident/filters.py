@@ -275,6 +275,17 @@ class KernelUKF(UnscentedKalmanFilter):
         self.P = np.asarray(P, dtype=float) / np.outer(self.scale, self.scale)
         self.Q = np.asarray(Q, dtype=float) / np.outer(self.scale, self.scale)
 
+    def predict(self, dt=None, UT=None, fx=None, **fx_args):
+        """filterpy's predict without its last step: filterpy redraws sigma points from the prior for its
+        own unscented update, which this filter does not use (its update is the exact linear one) — a
+        second matrix square root per step for nothing."""
+        from filterpy.kalman.unscented_transform import unscented_transform
+
+        self.compute_process_sigmas(dt)
+        self.x, self.P = (UT or unscented_transform)(self.sigmas_f, self.Wm, self.Wc, self.Q, self.x_mean,
+                                                     self.residual_x)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
     def compute_process_sigmas(self, dt, fx=None, **fx_args):  # filterpy hook: the batched propagation
         sigmas = self.points_fn.sigma_points(self.x, self.P)
         n = sigmas.shape[1]

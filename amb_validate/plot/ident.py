@@ -45,7 +45,7 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
     _converged_view(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, ls_e)
     ax.set_ylabel("e_r [µm]")
     ax.set_title("unbalance eccentricity ± 95 %")
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
 
     ax = axes[0, 1]
     if ident.info.get("phase_known", True):
@@ -58,8 +58,8 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
             ls_b = math.degrees(float(near_branch(ident.baseline.phase, m[-1])))
             ax.axhline(ls_b, color="C3", ls="--", lw=1, label="least squares (1X)")
         _converged_view(ax, t_ms[sl], np.degrees(m[sl]), np.degrees(s[sl]), ls_b)
-        ax.set_title("unbalance phase β ± 95 %")
-        ax.legend(loc="best", fontsize=8)
+        ax.set_title("unbalance angle β ± 95 % (0–360°)")
+        ax.legend(loc="upper left", fontsize=8)
     else:
         ax.text(0.5, 0.5, "phase undefined:\nno keyphasor", ha="center", va="center", transform=ax.transAxes)
         ax.set_title("unbalance phase")
@@ -139,12 +139,15 @@ def _converged_view(ax, t, mean, std, line=None):
     whole_lo, whole_hi = float(np.nanmin(mean - Z95 * std)), float(np.nanmax(mean + Z95 * std))
     ax.set_ylim(lo - pad, hi + pad)
     if whole_lo < lo - pad or whole_hi > hi + pad:
-        inset = ax.inset_axes([0.55, 0.08, 0.42, 0.35])
-        inset.fill_between(t, mean - Z95 * std, mean + Z95 * std, alpha=0.3, color="C0", lw=0)
-        inset.plot(t, mean, color="C0", lw=0.8)
-        inset.set_ylim(max(whole_lo, float(np.nanmin(mean)) - 3 * abs(float(np.nanmax(mean)) - float(np.nanmin(mean)))),
-                       min(whole_hi, float(np.nanmax(mean)) + 3 * abs(float(np.nanmax(mean)) - float(np.nanmin(mean)))))
-        inset.set_title("whole run (transient)", fontsize=7)
+        early = slice(0, max(n // 5, 4))  # the first fifth of the run: where the prior is forgotten
+        m_early = mean[early]
+        a, b = np.nanpercentile(m_early, [2, 98])
+        a, b = min(a, lo), max(b, hi)
+        inset = ax.inset_axes([0.58, 0.06, 0.4, 0.32])
+        inset.plot(t[early], m_early, color="C0", lw=0.8)
+        inset.axhspan(lo - pad, hi + pad, color="0.85", lw=0)
+        inset.set_ylim(a - 0.1 * (b - a), b + 0.1 * (b - a))
+        inset.set_title("first fifth of the run (grey: main view)", fontsize=7)
         inset.tick_params(labelsize=6)
 
 
