@@ -88,9 +88,11 @@ def main(argv=None):
     print(line("1'. unbalance, exact linear KF (pid law), no blocks", r_lin), flush=True)
     if not args.quick:
         dsb = record(blocks=True)
-        identify(dsb, nl, blocks=True, window=(0.0, 0.0101), baseline=False, n_threads=1)
+        identify(dsb, nl, blocks=True, window=(0.0, 0.0101), baseline=False, n_threads=1, block_model="states")
+        r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1, block_model="states")
+        print(line("2. unbalance, UKF, pid_nonlinear, 8 pinned blocks as 32 states, 1 thread", r), flush=True)
         r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1)
-        print(line("2. unbalance, UKF, pid_nonlinear, 8 pinned blocks, 1 thread", r), flush=True)
+        print(line("2'. the same record, default: pinned blocks as added mass (45 sigma points)", r), flush=True)
         r = identify(dsb, nl, blocks=True, baseline=False, n_threads=1, window=(0.0, 0.0101),
                      estimate="unbalance,contact_stiffness")
         print(line("3. unbalance + K_s, pinned blocks (K_s not observable), 10 ms window, 1 thread", r), flush=True)
@@ -158,34 +160,33 @@ def goals(long_seconds=10.0):
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     identify(load_record(root / "data/recordings/rig12k_noblocks.tdms"), window=(0.0, 0.02), baseline=False)  # warm-up
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         r = identify(load_record(root / "data/recordings/rig12k_blocks.tdms"))
-    wall = time.perf_counter() - t
-    print(f"G1 rig12k_blocks.tdms, defaults: {wall:.2f} s wall (goal <= 5 s); {r.info['filter_name']}; "
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    print(f"G1 rig12k_blocks.tdms, defaults: {wall:.2f} s wall, {cpu:.2f} s CPU (goal <= 5 s); {r.info['filter_name']}; "
           f"{r.info['blocks_model']}; e_r {r.value('unbalance_eccentricity') * 1e6:.5g} µm; peak RSS {rss():.0f} MB")
     folder = Path(tempfile.mkdtemp())
     t = time.perf_counter()
     ds, _truth = cf_record(3, folder, rpm=12000.0, sample_rate=25600.0, duration=long_seconds, angles_deg=(45.0, 135.0),
                            rise_samples=3.0)
     t_make = time.perf_counter() - t
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = identify(ds, cf_params(), blocks=False)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     print(f"G2 {long_seconds:g} s, 4 channels, 25.6 kS/s ({ds.sizes['time']} samples; made in {t_make:.1f} s): "
-          f"{wall:.2f} s wall (goal <= 60 s for 10 s); {r.info['method']}; history rows {r.time.size}; "
+          f"{wall:.2f} s wall, {cpu:.2f} s CPU (goal <= 60 s for 10 s); {r.info['method']}; history rows {r.time.size}; "
           f"peak RSS {rss():.0f} MB")
-    ds_nl, _ = cf_record(3, folder, rpm=12000.0, sample_rate=25600.0, duration=long_seconds, angles_deg=(45.0, 135.0),
-                         rise_samples=3.0)
-    t = time.perf_counter()
+    ds_nl = ds  # the same record (eq. 5 motion) through the nonlinear law: the cost, not the accuracy
+    t, c = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         r = identify(ds_nl, cf_params(), blocks=False, options={"amb_force_law": "pid_nonlinear"},
                      method="linearised")
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     print(f"G2b the same {long_seconds:g} s record through pid_nonlinear, method='linearised' (tangent KF + "
-          f"describing-function correction): {wall:.2f} s wall; peak RSS {rss():.0f} MB")
+          f"describing-function correction): {wall:.2f} s wall, {cpu:.2f} s CPU; peak RSS {rss():.0f} MB")
     short = 0.5
     ds_short = ds.sel(time=slice(0.0, short))
     t = time.perf_counter()

@@ -157,12 +157,14 @@ def table2(records, truth, k):
 
 def table3(truth, matched, k, rig_file):
     print(f"\nTable 3 - blocks: recordings WITH the 8 pinned blocks (seeds 0..{k - 1})")
-    for label, blocks_model in (("filter without blocks", False), ("filter with blocks", True)):
+    for label, blocks_model, how in (("filter without blocks", False, "auto"),
+                                     ("filter with the blocks' 32 states", True, "states"),
+                                     ("filter with pinned blocks as added mass", True, "auto")):
         res = []
-        for seed in range(k if not blocks_model else min(k, 3)):
+        for seed in range(min(k, 3) if how == "states" else k):
             ds = recording(seed, blocks=True, rig_file=rig_file)
             t0 = time.perf_counter()
-            r = errors(identify(ds, matched, blocks=blocks_model), truth)
+            r = errors(identify(ds, matched, blocks=blocks_model, block_model=how), truth)
             r["wall"] = time.perf_counter() - t0
             res.append(r)
         ee = np.array([r["err_e"] for r in res])
