@@ -39,7 +39,6 @@ import math
 import numpy as np
 import scipy.linalg
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from filterpy.kalman import predict as kf_predict
 from filterpy.kalman import update as kf_update
 
 from amb_validate.errors import AmbValidateError, SolverError
@@ -406,15 +405,29 @@ class LinearKF:
         t = self.rotation(phi)
         self.xi = t @ x
         self.P = t @ P @ t.T
+        self.white = np.zeros(self.H.shape[0])
 
     def step(self, z, R):
-        self.xi, self.P = kf_predict(self.xi, self.P, F=self.Phi, Q=self.Qd, u=1.0, B=self.gd)
+        """Predict one sample interval, then update with z: (innovation, its covariance S).  The whitened
+        innovation L⁻¹ν (S = L Lᵀ) is left in ``self.white``."""
+        self.xi = self.Phi @ self.xi + self.gd
+        self.P = self.Phi @ self.P @ self.Phi.T + self.Qd
         return self.measure(z, R)
 
     def measure(self, z, R):
-        y, s = innovation(self.xi, self.P, z, R, self.H)
-        xi, P = kf_update(self.xi, self.P, z, R, self.H)
-        self.xi, self.P = xi, 0.5 * (P + P.T)
+        """The Kalman update (Cholesky form of the gain: P Hᵀ S⁻¹ from the factor of S; the covariance
+        update P − K S Kᵀ, symmetrised).  Same numbers as filterpy's update to rounding, without its
+        per-step matrix inverse and Joseph products (the filter is linear and its S well conditioned)."""
+        pht = self.P @ self.H.T
+        s = self.H @ pht + R
+        y = z - self.H @ self.xi
+        chol = np.linalg.cholesky(s)
+        a = np.linalg.solve(chol, pht.T)  # L⁻¹ H P
+        w = np.linalg.solve(chol, y)  # L⁻¹ ν
+        self.xi = self.xi + a.T @ w
+        p = self.P - a.T @ a
+        self.P = 0.5 * (p + p.T)
+        self.white = w
         return y, s
 
     def physical(self, phi):

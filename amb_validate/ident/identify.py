@@ -431,21 +431,25 @@ class _Recorder:
         self.innov, self.s_diag = np.zeros((n, m)), np.zeros((n, m))
         self.nis, self.white = np.zeros(n), np.zeros((n, m))
 
-    def store(self, k, x, pk, y, s, source, t):
-        try:
-            chol = np.linalg.cholesky(s)
-        except np.linalg.LinAlgError:
-            chol = None
-        if chol is None or not (np.all(np.isfinite(y)) and np.all(np.isfinite(x))):
+    def store(self, k, x, pk, y, s, source, t, white=None):
+        """Step k: x, pk the state and covariance (only read at kept rows when ``white`` is given), y and s
+        the innovation and its covariance, ``white`` the whitened innovation if the filter has it."""
+        e = white
+        if e is None:
+            try:
+                e = np.linalg.solve(np.linalg.cholesky(s), y)
+            except np.linalg.LinAlgError:
+                e = np.full(y.shape, np.nan)
+        nis = float(e @ e)
+        if not math.isfinite(nis) or (white is None and not np.all(np.isfinite(x))):
             raise FilterDivergenceError(f"{source}: the filter's state became non-finite (or its innovation covariance "
                                         f"lost positive definiteness) at sample {k} (t = {t:.6g} s); no estimate "
                                         "is returned")
-        e = np.linalg.solve(chol, y)
-        self.innov[k], self.s_diag[k] = y, np.diag(s)
-        self.white[k], self.nis[k] = e, float(e @ e)
+        self.innov[k], self.s_diag[k] = y, np.diagonal(s)
+        self.white[k], self.nis[k] = e, nis
         j = self.slot[k]
         if j >= 0:
-            self.mean[j], self.cov[j] = x[self.idx], pk[np.ix_(self.idx, self.idx)]
+            self.mean[j], self.cov[j] = x[self.idx], pk[self.idx][:, self.idx]
 
     def result(self, x, pk):
         return {"mean": self.mean, "cov": self.cov, "innov": self.innov, "s": self.s_diag, "nis": self.nis,
@@ -497,11 +501,12 @@ def _run_linear(model, data, x0, p0, qc, r, dt, progress, keep, tangent=False):
     rec = _Recorder(data.n, keep, model.parameter_index, len(data.channels))
     start = _time.perf_counter()
     with _progress_bar(data.n, progress) as bar:
+        x = pk = None
         for k in range(data.n):
             y, s = kf.measure(data.z[0], r) if k == 0 else kf.step(data.z[k], r)
-            if rec.slot[k] >= 0 or k == data.n - 1:
+            if rec.slot[k] >= 0:
                 x, pk = kf.physical(float(phi[k]))
-            rec.store(k, x, pk, y, s, data.source, float(data.time[k]))
+            rec.store(k, x, pk, y, s, data.source, float(data.time[k]), white=kf.white)
             if k % 500 == 0:
                 bar.update(min(500, data.n - bar.n))
         bar.update(data.n - bar.n)
