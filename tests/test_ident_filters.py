@@ -115,3 +115,15 @@ def test_sigma_points_outside_the_domain_are_clipped_not_fatal():
     bad_mean[0, 0] = 5.0  # the mean itself outside: a divergence, reported
     with pytest.raises(FilterDivergenceError, match="mean state left the model's domain"):
         Fake()(bad_mean, 0.0, 1.0)
+
+
+def test_vectorised_sigma_points_are_filterpys():
+    """Two implementations: KernelUKF.sigma_points (vectorised) and filterpy's MerweScaledSigmaPoints."""
+    from amb_validate.ident.filters import KernelUKF
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(5, 5))
+    for alpha, kappa in ((1.0, 0.0), (0.15, 0.0), (0.7, 1.5)):
+        f = KernelUKF(5, np.eye(5), np.ones(5), None, alpha=alpha, kappa=kappa)
+        f.x, f.P = rng.normal(size=5), a @ a.T + np.eye(5)
+        np.testing.assert_allclose(f.sigma_points(), f.points_fn.sigma_points(f.x, f.P), rtol=1e-12, atol=1e-12)

@@ -39,7 +39,6 @@ import math
 import numpy as np
 import scipy.linalg
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from filterpy.kalman import update as kf_update
 
 from amb_validate.errors import AmbValidateError, SolverError
 from amb_validate.sim import kernels as K
@@ -233,9 +232,22 @@ class PythonPropagator:
         return m.filter_states(y1, x, t1)
 
 
-def innovation(x, P, z, R, H):
-    """Innovation ν = z − H x and its covariance S = H P Hᵀ + R (before the update)."""
-    return z - H @ x, H @ P @ H.T + R
+def cholesky_update(x, P, z, R, H):
+    """Kalman update of the linear measurement z = H x + v, v ~ N(0, R), in Cholesky form.
+
+    With S = H P Hᵀ + R = L Lᵀ, A = L⁻¹ H P and w = L⁻¹ ν: x⁺ = x + Aᵀ w, P⁺ = P − Aᵀ A (symmetrised).
+    The same numbers as the textbook gain K = P Hᵀ S⁻¹ to rounding, from one factorisation that also
+    gives the whitened innovation w (NIS = wᵀ w) — no explicit inverse, no Joseph products per step.
+
+    Returns (x⁺, P⁺, ν, S, w)."""
+    pht = P @ H.T
+    s = H @ pht + R
+    y = z - H @ x
+    chol = np.linalg.cholesky(s)
+    a = np.linalg.solve(chol, pht.T)
+    w = np.linalg.solve(chol, y)
+    p = P - a.T @ a
+    return x + a.T @ w, 0.5 * (p + p.T), y, s, w
 
 
 class KernelUKF(UnscentedKalmanFilter):
@@ -285,8 +297,15 @@ class KernelUKF(UnscentedKalmanFilter):
                                                      self.residual_x)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
+    def sigma_points(self):
+        """Van der Merwe's scaled sigma points of (x, P), as filterpy's ``MerweScaledSigmaPoints`` builds them
+        (rows x, x + U_k, x − U_k with Uᵀ U = (n + λ) P), without its Python loop over the rows."""
+        pts = self.points_fn
+        u = pts.sqrt(self.spread**2 * self.P)
+        return np.vstack([self.x[None, :], self.x[None, :] + u, self.x[None, :] - u])
+
     def compute_process_sigmas(self, dt, fx=None, **fx_args):  # filterpy hook: the batched propagation
-        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        sigmas = self.sigma_points()
         n = sigmas.shape[1]
         live = ~self.sqrt.degenerate
         # sigma points along (numerically) degenerate directions — e.g. pinned blocks, whose state is a
@@ -327,10 +346,12 @@ class KernelUKF(UnscentedKalmanFilter):
         return self.measure(z, R)
 
     def measure(self, z, R):
-        """The update alone (the first sample has no predict before it)."""
-        y, s = innovation(self.x, self.P, z, R, self.H_scaled)
-        x, P = kf_update(self.x, self.P, z, R, self.H_scaled)
-        self.x, self.P = x, 0.5 * (P + P.T)
+        """The update alone (the first sample has no predict before it); the whitened innovation is left
+        in ``self.white``."""
+        try:
+            self.x, self.P, y, s, self.white = cholesky_update(self.x, self.P, z, R, self.H_scaled)
+        except np.linalg.LinAlgError:
+            raise FilterDivergenceError("the innovation covariance lost positive definiteness") from None
         self.y, self.S = y, s
         if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
             raise FilterDivergenceError("the filter's state or covariance became non-finite")
@@ -418,16 +439,7 @@ class LinearKF:
         """The Kalman update (Cholesky form of the gain: P Hᵀ S⁻¹ from the factor of S; the covariance
         update P − K S Kᵀ, symmetrised).  Same numbers as filterpy's update to rounding, without its
         per-step matrix inverse and Joseph products (the filter is linear and its S well conditioned)."""
-        pht = self.P @ self.H.T
-        s = self.H @ pht + R
-        y = z - self.H @ self.xi
-        chol = np.linalg.cholesky(s)
-        a = np.linalg.solve(chol, pht.T)  # L⁻¹ H P
-        w = np.linalg.solve(chol, y)  # L⁻¹ ν
-        self.xi = self.xi + a.T @ w
-        p = self.P - a.T @ a
-        self.P = 0.5 * (p + p.T)
-        self.white = w
+        self.xi, self.P, y, s, self.white = cholesky_update(self.xi, self.P, z, R, self.H)
         return y, s
 
     def physical(self, phi):

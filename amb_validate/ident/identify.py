@@ -475,7 +475,9 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
                     y, s = f.step(float(tk[k - 1]), float(tk[k]), data.z[k], r)
             except FilterDivergenceError as exc:
                 raise FilterDivergenceError(f"{data.source}: at sample {k} (t = {data.time[k]:.6g} s): {exc}") from None
-            rec.store(k, f.mean, f.covariance, y, s, data.source, float(data.time[k]))
+            kept = rec.slot[k] >= 0
+            rec.store(k, f.mean if kept else f.x, f.covariance if kept else None, y, s, data.source,
+                      float(data.time[k]), white=f.white)
             if k % 50 == 0:
                 bar.update(min(50, data.n - bar.n))
         bar.update(data.n - bar.n)
