@@ -35,8 +35,9 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
               help="Probe noise [µm RMS] (default: the record's high-frequency noise floor).")
 @click.option("--start", type=click.Choice(["steady", "model"]), default="steady", show_default=True,
               help="steady: the record is in steady state; model: it starts when the bearings switch on.")
-@click.option("--method", type=click.Choice(["auto", "ukf", "linear"]), default="auto", show_default=True,
-              help="auto: exact linear KF where the model is linear, else the unscented filter.")
+@click.option("--method", type=click.Choice(["auto", "ukf", "linear", "linearised"]), default="auto", show_default=True,
+              help="auto: exact linear KF where the model is linear, else the unscented filter; linearised: "
+                   "the tangent KF of pid_nonlinear (fast, ~0.01 % systematic).")
 @click.option("--rpm", type=float, default=None,
               help="Shaft speed [r/min] of recordings without a keyphasor (the phase is then undefined).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,

@@ -90,7 +90,10 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         top of the recording's own
     window : (t0, t1) [s], default the whole record
     noise : measurement noise std [m], scalar or per channel; default the record's high-frequency floor
-    method : "auto" (linear KF where the filter's model is exactly linear, else UKF), "ukf" or "linear"
+    method : "auto" (linear KF where the filter's model is exactly linear, else UKF), "ukf", "linear", or
+        "linearised" (``pid_nonlinear`` only: the exact linear KF on the kernel's tangent at the law's gravity
+        equilibrium, its 1X bias corrected by the describing function; fast for long records, a systematic
+        residual of ~0.01 % in e_r, docs/identification.md)
     block_model : "auto" (blocks that stay pinned over the window, :func:`~amb_validate.ident.pinned.
         blocks_stay_pinned`, are added mass at their contact points — exact while pinned, and linear for the
         linear laws; otherwise their states are in the filter), "pinned" (added mass, not checked) or
