@@ -183,10 +183,14 @@ class Identification:
         if self.baseline is not None:
             b = self.baseline
             d = self.distance_to_baseline()
-            ph = f"{math.degrees(b.phase):.2f}° ± {math.degrees(b.phase_std):.2g}" if b.phase_known else "undefined"
-            if b.phase_known and b.phase_parts:
-                q = b.phase_parts
-                ph += f" (95 %: {math.degrees(q['low']):.2f} – {math.degrees(q['high']):.2f}°)"
+            ph = "undefined"
+            if b.phase_known:
+                deg = math.degrees(b.phase)
+                shift = 360.0 if round(deg, 2) >= 360.0 else 0.0
+                ph = f"{deg - shift:.2f}° ± {math.degrees(b.phase_std):.2g}"
+                if b.phase_parts:
+                    q = b.phase_parts
+                    ph += f" (95 %: {math.degrees(q['low']) - shift:.2f} – {math.degrees(q['high']) - shift:.2f}°)"
             lines.append(f"  least squares (1X, {b.method} influence coefficients): e_r {b.eccentricity * 1e6:.5g} µm "
                          f"± {b.magnitude_std / b.mass * 1e6:.2g}, β {ph}")
             dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
@@ -368,8 +372,10 @@ def _display(e: Estimate):
     if e.name == "unbalance_eccentricity":
         return f"{e.value * 1e6:.5g} µm", f"{e.std * 1e6:.2g} µm", f"{e.interval[0] * 1e6:.5g} – {e.interval[1] * 1e6:.5g} µm"
     if e.name == "unbalance_phase":
-        return (f"{math.degrees(e.value):.2f}°", f"{math.degrees(e.std):.2g}°",
-                f"{math.degrees(e.interval[0]):.2f} – {math.degrees(e.interval[1]):.2f}°")
+        deg = math.degrees(e.value)
+        shift = 360.0 if round(deg, 2) >= 360.0 else 0.0  # 359.998° reads 0.00°, not 360.00° (range [0, 360))
+        return (f"{deg - shift:.2f}°", f"{math.degrees(e.std):.2g}°",
+                f"{math.degrees(e.interval[0]) - shift:.2f} – {math.degrees(e.interval[1]) - shift:.2f}°")
     if e.name == "contact_stiffness":
         return f"{e.value:.3g} {e.unit}", f"{e.std:.2g} (ln)", f"{e.interval[0]:.3g} – {e.interval[1]:.3g}"
     return f"{e.value:.5g} {e.unit}", f"{e.std:.2g}", f"{e.interval[0]:.5g} – {e.interval[1]:.5g}"
