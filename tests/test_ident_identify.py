@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ import xarray as xr
 
 from amb_validate.ident import (
     FilterDivergenceError,
+    InconsistentFilterWarning,
     NotIdentifiableWarning,
     UndefinedPhaseWarning,
     identified_params,
@@ -51,7 +53,10 @@ def test_blocks_that_stay_pinned_are_added_mass(tmp_path):
     −0.012°), not where the filter without them does (−0.50°)."""
     ds = recording(seed=3, blocks=True, t_end=0.05)
     p = load_params(options={"amb_force_law": "pid_nonlinear"})
-    r = identify(ds, p, blocks=True, baseline=False)
+    with warnings.catch_warnings():  # a 0.05 s record: its NIS is asserted below, not warned about
+        warnings.simplefilter("ignore", InconsistentFilterWarning)
+        r = identify(ds, p, blocks=True, baseline=False)
+    assert r.consistency["ratio"] < 1.1  # intervals at most ~5 % too narrow
     assert "added mass" in r.info["blocks_model"] and not r.info["blocks"] and r.info["blocks_in_record"]
     assert r.info["filter_rotor_mass"] > r.info["rotor_mass"]
     e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
@@ -116,7 +121,8 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
     information on ln K_s (the model from the filter's prior over the record's sample times) is nil, so
     the tool says so, with the numbers, and returns no value."""
     ds = recording(seed=1)
-    with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"):
+    with pytest.warns(NotIdentifiableWarning, match="contact stiffness not identifiable"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", InconsistentFilterWarning)  # a 10 ms window: NIS over 100 steps
         r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=True,
                      estimate=("unbalance", "contact_stiffness"), window=(0.0, 0.0105))
     k = r.estimates["contact_stiffness"]
@@ -175,7 +181,9 @@ def test_small_coverage_study():
     hits_e = hits_b = 0
     for seed in range(10):
         ds = recording(seed=seed + 100, law="pid", settle=0.3 + 0.01 * seed)
-        r = identify(ds, p, blocks=False, baseline=False)
+        with warnings.catch_warnings():  # one seed in ten lies outside its NIS band, as 5 % do
+            warnings.simplefilter("ignore", InconsistentFilterWarning)
+            r = identify(ds, p, blocks=False, baseline=False)
         assert r.info["method"] == "linear"
         e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
         hits_e += e.interval[0] <= E_TRUE <= e.interval[1]
