@@ -190,18 +190,18 @@ def test_a_non_finite_filter_state_names_the_file_and_the_sample():
         rec.store(3, np.array([1.0, np.nan, 0.0]), np.eye(3), np.zeros(2), np.eye(2), "rec.tdms", 0.003)
 
 
-@pytest.mark.slow
-def test_the_issue_recording_whose_sigma_points_went_through_a_wall_now_finishes(tmp_path):
+def test_the_issue_recording_whose_sigma_points_went_through_a_wall_runs_to_its_end(tmp_path):
     """Issue 17: a closed-form 9 000 r/min, 45/135° record through the model with the blocks' 32 states
-    ended with "block 5 went through its hole wall".  Now those sigma points are clipped (moved towards
-    the mean, extrapolated back) and the run finishes, saying how many."""
+    (which the record does not have) ended at a sigma point with "block 5 went through its hole wall".
+    Sigma points outside the domain are now clipped, and a mean pushed through a wall by an update is
+    projected back onto it: the run reaches the end of its window, and the verdict is the innovations'
+    (this model does not fit this record: its mean NIS says so), not a wall crossing."""
+    from amb_validate.ident import FilterDivergenceError
     from amb_validate.model.params import load_params
 
-    ds, _truth = record(2, tmp_path, rpm=9000.0, sample_rate=20000.0, duration=0.02, angles_deg=(45.0, 135.0),
+    ds, _truth = record(2, tmp_path, rpm=9000.0, sample_rate=20000.0, duration=0.014, angles_deg=(45.0, 135.0),
                         rise_samples=3.0)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), pytest.raises(FilterDivergenceError, match="the filter diverged: mean NIS") as exc:
         warnings.simplefilter("ignore")
-        r = identify(ds, load_params(), blocks=True, block_model="states", baseline=False)
-    assert r.info["filter"]["clipped_sigma_points"] > 0
-    assert any("went through its hole wall" in n for n in r.info["notes"])
-    assert r.estimates["unbalance_eccentricity"].identifiable
+        identify(ds, load_params(), blocks=True, block_model="states", baseline=False)
+    assert "hole wall" not in str(exc.value)

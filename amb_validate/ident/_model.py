@@ -39,6 +39,9 @@ DEFAULT_LOG_STIFFNESS_STD = math.log(10.0)
 DEFAULT_UNBALANCE_PRIOR = 10.0
 #: prior standard deviation of each probe offset [m]
 DEFAULT_OFFSET_STD = 5e-6
+#: a filter mean whose block penetrates its wall by more than this fraction of the radial clearance is
+#: projected back onto the wall (FilterModel.project_blocks); the model's domain ends at the whole clearance
+PROJECT_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,40 @@ class FilterModel:
         shift[:, self.layout.block_pos] = delta0[:, None] * radial[None, :]
         shift[:, self.layout.block_vel] = delta0[:, None] * tangential[None, :]
         return shift
+
+    def project_blocks(self, x: np.ndarray, t: float) -> tuple[np.ndarray, int]:
+        """The filter mean x (n,) with every block that the update pushed far into its wall (δ beyond
+        :data:`PROJECT_FRACTION` of the radial clearance, where the model's domain ends at the whole
+        clearance) put back where the model says it is: on the wall of its turning hole, co-moving (the
+        pinned state, :func:`amb_validate.model.contact.initial_blocks`), or, holes that do not turn,
+        on the wall with the hole's velocity.  The estimate-projection method of constrained Kalman
+        filtering (Simon & Chia, IEE Proc. Control Theory Appl. 149, 2002); the covariance is kept.
+        Returns (x, number of blocks projected)."""
+        from amb_validate.model.contact import penetration
+
+        if not self.blocks or self.i_log_stiffness is not None:
+            return x, 0
+        lay, p = self.layout, self.params
+        q, qd = x[0:4], x[4:8]
+        pos = x[lay.block_pos].reshape(-1, 2)
+        vel = x[lay.block_vel].reshape(-1, 2)
+        pen = penetration(p, q, qd, pos, vel, t, self.omega)
+        bad = pen.delta > PROJECT_FRACTION * p.blocks.clearance
+        if not bad.any():
+            return x, 0
+        if p.options.holes_rotate:
+            pin_pos, pin_vel = initial_blocks(p.replace(options=p.options.replace(initial_blocks="pinned")), q, qd,
+                                              self.omega, t)
+        else:
+            from amb_validate.model.contact import hole_centres
+
+            centres, centre_vel = hole_centres(p, q, qd, t, self.omega)
+            pin_pos, pin_vel = centres + p.blocks.clearance * pen.normal, centre_vel
+        pos, vel = pos.copy(), vel.copy()
+        pos[bad], vel[bad] = pin_pos[bad], pin_vel[bad]
+        out = x.copy()
+        out[lay.block_pos], out[lay.block_vel] = pos.ravel(), vel.ravel()
+        return out, int(bad.sum())
 
     # ---- prior -----------------------------------------------------------------------------------
 

@@ -239,6 +239,10 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     if tangent:
         correction = _harmonic_correction(run, data, filter_params, sigma, ls)
         info_notes.append(correction["note"])
+    if run["filter"].get("projected_blocks"):
+        info_notes.append(f"the update pushed a block of the filter's mean through its wall {run['filter']['projected_blocks']} "
+                          f"times (first at t = {run['filter']['first_projection_s']:.6g} s): projected back onto "
+                          "the wall (constrained estimate)")
     if run["filter"].get("clipped_sigma_points"):
         t_clip, why = run["filter"]["first_clip"]
         info_notes.append(f"{run['filter']['clipped_sigma_points']} sigma points left the model's domain and were moved "
@@ -468,6 +472,7 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
     f.set_state(x0, p0, q)
     rec = _Recorder(data.n, keep, model.parameter_index, len(data.channels))
     tk = data.kernel_time
+    projected, first_projection = 0, None
     start = _time.perf_counter()
     with _progress_bar(data.n, progress) as bar:
         for k in range(data.n):
@@ -478,6 +483,12 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
                     y, s = f.step(float(tk[k - 1]), float(tk[k]), data.z[k], r)
             except FilterDivergenceError as exc:
                 raise FilterDivergenceError(f"{data.source}: at sample {k} (t = {data.time[k]:.6g} s): {exc}") from None
+            if model.blocks:
+                x_new, n_proj = model.project_blocks(f.mean, float(tk[k]))
+                if n_proj:
+                    f.x = x_new / f.scale
+                    projected += n_proj
+                    first_projection = first_projection if first_projection is not None else float(data.time[k])
             kept = rec.slot[k] >= 0
             rec.store(k, f.mean if kept else f.x, f.covariance if kept else None, y, s, data.source,
                       float(data.time[k]), white=f.white)
@@ -492,6 +503,7 @@ def _run_ukf(model, data, x0, p0, q, r, settings, progress, propagation, keep):
                      "sigma_points": 2 * model.n + 1, "clipped_eigenvalues": f.sqrt.clipped,
                      "sigma_points_carried": f.skipped,
                      "clipped_sigma_points": getattr(prop, "clipped", 0),
+                     "projected_blocks": projected, "first_projection_s": first_projection,
                      "first_clip": getattr(prop, "first_clip", None),
                      "propagation": propagation}
     out["timing"] = {"steps": data.n - 1, "propagations": prop.propagations, "kernel_calls": prop.calls,
