@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
+from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
 
 
 def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
@@ -15,6 +15,10 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
     from amb_validate.records import load_record
 
     return load_record(path, rig_path, rpm=rpm, csv=_csv_settings(csv_rate, csv_channels))
+
+
+#: what Identification.export writes into --out
+_EXPORT_FILES = ("identification.json", "identification.nc", "identification.png")
 
 
 @click.command("identify")
@@ -44,9 +48,10 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
               help="Write identification.json, .nc and .png here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
 @_csv_options
+@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, blocks, noise_um,
-            start, method, rpm, out_dir, as_json, csv_rate, csv_channels):
+            start, method, rpm, out_dir, as_json, csv_rate, csv_channels, allow_outside_ranges):
     """Identify the unbalance (and contact stiffness) of recording MEASURED.
 
     \b
@@ -69,11 +74,18 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     from amb_validate.ident import identify
     from amb_validate.model.params import load_params
 
+    if out_dir:  # before any work: no output replaces an input, none goes next to one
+        from amb_validate._atomic import PARAMS_INPUT, check_outputs
+        from amb_validate.model.params import DEFAULT_PARAMS_FILE
+
+        check_outputs({f"--out {name}": f"{out_dir}/{name}" for name in _EXPORT_FILES},
+                      {"MEASURED": measured, "--rig": rig_path, PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
+                      overwrite=True, into={"--out": out_dir})
     window = _parse_window(window_text)
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
     model_options = _parse_model_options(model_option_items, "--model-option")
-    params = load_params(params_path)
+    params = load_params(params_path, allow_outside_ranges=allow_outside_ranges)  # options: identify (recording's first)
     record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
     ident = identify(record, params, estimate=estimate_text, blocks=blocks, options=model_options or None,
                      window=window, noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
@@ -82,7 +94,8 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if out_dir:
         from pathlib import Path
 
-        written = ident.export(out_dir, protected={Path(p).resolve() for p in (measured, rig_path, params_path) if p})
+        inputs = (measured, rig_path, params_path, params.source_file, record.attrs.get("rig_file"))
+        written = ident.export(out_dir, protected={Path(p).resolve() for p in inputs if p})
     if as_json:
         click.echo(ident.to_json())
     else:
