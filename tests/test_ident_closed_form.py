@@ -176,7 +176,7 @@ def test_absurd_displacements_are_one_error_naming_where(tmp_path):
 
     ds, _ = record(12, tmp_path, duration=DURATION, **CONFIGS[0])
     ds["displacement"][40, 1, 0] = 1e308
-    with pytest.raises(InputError, match=r"1e\+308 m on right.x at t = 0.0015625 s .* wrong units"):
+    with pytest.raises(InputError, match=r"beyond 10 mm in the window \(up to 1e\+308 m, between t = 0.0015625 s"):
         identify(ds, params(), blocks=False)
 
 

@@ -23,8 +23,6 @@ CHANNELS = (("left", "x"), ("left", "y"), ("right", "x"), ("right", "y"))
 #: band of the white-noise floor, as fractions of the sample rate: above every rotor mode and order of
 #: interest at the usual rates, below the anti-aliasing roll-off of delta-sigma boards (0.45 fs)
 NOISE_BAND = (0.25, 0.45)
-#: displacements beyond this [m] are no rotor on magnetic bearings (air gaps are a fraction of a mm)
-MAX_DISPLACEMENT = 0.01
 #: a phase reference whose residual from a constant-speed fit exceeds this is warned about [rad]
 PHASE_RESIDUAL_WARN = math.radians(1.0)
 
@@ -113,12 +111,6 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
                          f"(planes {list(rec.planes)}, axes {list(rec.axes)})")
     z = np.ascontiguousarray(rec.cols[rows].T)
     t = rec.time
-    big = np.abs(z) > MAX_DISPLACEMENT
-    if big.any():
-        k, c = np.argwhere(big)[0]
-        raise InputError(f"{source}: displacement {z[k, c]:.3g} m on {CHANNELS[index[c]][0]}.{CHANNELS[index[c]][1]} at "
-                         f"t = {t[k]:.6g} s ({int(big.sum())} such samples) is beyond any magnetic bearing's clearance "
-                         f"(|z| > {MAX_DISPLACEMENT * 1e3:g} mm): wrong units or scaling in the rig file?")
     if rec.angle is not None:
         slope, intercept = np.polyfit(t, rec.angle, 1)
         residual = float(np.max(np.abs(rec.angle - (slope * t + intercept))))
