@@ -68,8 +68,9 @@ from amb_validate.compare import _json_safe  # the one NaN -> null JSON helper
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
 from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
+from amb_validate.metrics.phase import unwrap_along
 from amb_validate.metrics.spectra import amplitude_spectrum
-from amb_validate.report.runup import OUTPUT_FILES, REPORT_FILES  # the report folder's files
+from amb_validate.report.runup import OUTPUT_FILES, REPORT_FILES  # noqa: F401  (re-exported: the report folder's files)
 
 __all__ = [
     "runup",
@@ -256,7 +257,7 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
     order = np.argsort(speed, kind="stable")
     speed, vec = speed[order], vec[order]
     amp = np.abs(vec)
-    lag = np.unwrap(-np.angle(vec))
+    lag = unwrap_along(-np.angle(vec))  # the first point in [0, 2π), continuous along speed (metrics/phase.py)
     if speed.size < 3 or not np.any(amp > 0):
         return []
     peaks, _props = find_peaks(amp, prominence=min_prominence * float(amp.max()))
@@ -325,7 +326,7 @@ def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg, assumed_deg=
     ``phase_reference_deg`` (known), else ``assumed_deg``, else the lag of the first such point.
     """
     i0 = int(np.flatnonzero(amp >= min_fraction * float(amp.max()))[0])
-    lag = np.unwrap(-np.angle(vec[i0:]))
+    lag = unwrap_along(-np.angle(vec[i0:]))
     given = phase_reference_deg if phase_reference_deg is not None else assumed_deg
     if given is None:
         ref, ref_text = lag[0], f"the lag at {speed[i0]:.0f} r/min (lowest usable speed; assumed in phase)"
@@ -872,7 +873,8 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare.files import _input_files, _matched_model, _path_of, _record
+    from amb_validate.compare.files import _input_files, _note_keyphasor_timing, _path_of, _record
+    from amb_validate.records import matched_model
     from amb_validate.report.provenance import collect
 
     run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg)
@@ -882,11 +884,12 @@ def runup_files(
     with step_bar(steps, "runup", progress) as bar:
         bar.start("reading")
         record = _record(measured, rig, None, csv, "measured", notes)
+        _note_keyphasor_timing(record, "measured", notes)
         bar.done()
         # one model for the simulation, the closed form and the clearances, with or without --sim: the
         # recording's own settings (how it was made) under the caller's
         model_notes: list = []
-        model, use_blocks, used_options = _matched_model(record, params, model_options, blocks, model_notes)
+        model, use_blocks, used_options = matched_model(record, params, model_options, blocks, model_notes)
         if simulate:
             notes += model_notes
         elif used_options:

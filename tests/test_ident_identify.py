@@ -23,6 +23,7 @@ from amb_validate.ident import (
     identify,
 )
 from amb_validate.model.params import load_params
+from amb_validate.metrics.phase import wrap_difference
 from ident_records import TRUE_PHASE, recording, raw_recording, truth_params
 
 E_TRUE = truth_params().rotor.unbalance_eccentricity
@@ -45,6 +46,22 @@ def test_matched_model_meets_the_goals_and_its_interval_holds_the_truth(matched)
     assert e.std / E_TRUE < 1e-3
     assert r.consistency["inside"] and r.whiteness["white"]
     assert r.info["method"] == "ukf" and r.info["filter"]["sigma_points"] == 2 * 22 + 1
+
+
+def test_blocks_that_stay_pinned_are_added_mass(tmp_path):
+    """A record with the 8 pinned blocks (emulator): the default filter takes them as added mass
+    (pinned_equivalent) and lands where the filter with their 32 states did (docs Table 3: +0.017 %,
+    −0.012°), not where the filter without them does (−0.50°)."""
+    ds = recording(seed=3, blocks=True, t_end=0.05)
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    with warnings.catch_warnings():  # a 0.05 s record: its NIS is asserted below, not warned about
+        warnings.simplefilter("ignore", InconsistentFilterWarning)
+        r = identify(ds, p, blocks=True, baseline=False)
+    assert r.consistency["ratio"] < 1.1  # intervals at most ~5 % too narrow
+    assert "added mass" in r.info["blocks_model"] and not r.info["blocks"] and r.info["blocks_in_record"]
+    assert r.info["filter_rotor_mass"] > r.info["rotor_mass"]
+    e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+    assert abs(e.value / E_TRUE - 1) < 2e-3 and abs(math.degrees(wrap_difference(b.value - TRUE_PHASE))) < 0.15
 
 
 def test_least_squares_baseline_is_beside_the_kalman_answer(matched):
@@ -118,7 +135,7 @@ def test_contact_stiffness_from_a_recording_without_blocks_is_not_identifiable()
             assert float(re.search(r"too narrow by about ([0-9.]+)x", str(w.message)).group(1)) < 1.1
     k = r.estimates["contact_stiffness"]
     check = r.info["stiffness_check"]
-    assert k.value is None and not k.identifiable and "not identifiable in this record" in k.note
+    assert k.value is None and not k.identifiable and "the record cannot show it" in k.note
     assert check["posterior_ratio_bound"] > 0.99  # even with everything else known, the data would not help
     assert check["rms_sensitivity_m"] < 1e-10  # against 200 nm of probe noise
     assert r.estimates["unbalance_eccentricity"].identifiable  # the unbalance still is
@@ -165,9 +182,9 @@ def test_with_identified_feeds_a_simulation_that_matches_the_record(matched):
 
 
 def test_small_coverage_study():
-    """Ten seeded recordings (noise and start angle differ), the exact linear filter on the matching pid
-    law: the 95 % intervals must hold the truth at least 8 times for e_r and for β (binomial, p = 0.95:
-    P(>= 8 of 10) = 0.99).  The full study with 20 seeds and the nonlinear model: benchmarks/."""
+    """Ten seeded emulator recordings (noise and start angle differ), the exact linear filter on the matching
+    pid law: a smoke test that the emulator's path works (the coverage claim itself, with the power the
+    seeds allow, is tests/test_ident_closed_form.py, on recordings the simulator did not make)."""
     p = load_params(options={"amb_force_law": "pid"})
     hits_e = hits_b = inconsistent = 0
     for seed in range(10):
@@ -179,7 +196,7 @@ def test_small_coverage_study():
         assert r.info["method"] == "linear"
         e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
         hits_e += e.interval[0] <= E_TRUE <= e.interval[1]
-        hits_b += b.interval[0] <= TRUE_PHASE <= b.interval[1]
+        hits_b += abs(wrap_difference(b.value - TRUE_PHASE)) <= b.parts["half_width"]
     assert hits_e >= 8 and hits_b >= 8, (hits_e, hits_b)
     # the matching model's mean NIS leaves its 95 % band in ~5 % of records (issue 14 F: one of these
     # ten did, which leaked into the test output): binomial, P(>= 3 of 10) = 0.012
@@ -202,3 +219,31 @@ def test_bad_inputs_are_one_line_errors():
     bad["displacement"][5, 0, 0] = np.nan
     with pytest.raises(InputError, match="non-finite"):
         identify(bad, blocks=False)
+
+
+def test_the_kernel_tangent_of_a_linear_law_is_its_state_matrix():
+    """Two implementations: the compiled right-hand side differentiated numerically at its equilibrium
+    (filters.nonlinear_tangent) and the closed-form closed-loop matrix of frequency_response."""
+    from amb_validate.ident._model import FilterModel
+    from amb_validate.ident.filters import nonlinear_tangent
+    from amb_validate.model.frequency_response import linear_steady_state, state_matrix
+
+    p = load_params(options={"amb_force_law": "pid"})
+    model = FilterModel(p, omega=p.speed, blocks=False, estimate=("unbalance",), channel_index=[0, 1, 2, 3],
+                        rtol=1e-6, atol=1e-10)
+    a, y_eq = nonlinear_tangent(model)
+    a_ref = state_matrix(p, p.speed)
+    assert np.max(np.abs(a - a_ref)) < 1e-6 * np.max(np.abs(a_ref))
+    y_ref = linear_steady_state(p.replace(rotor__unbalance_eccentricity=0.0), p.speed)[0]
+    np.testing.assert_allclose(y_eq, y_ref, rtol=1e-6, atol=1e-12)
+
+
+def test_the_linearised_filter_with_its_harmonic_correction_lands_on_the_unscented_one(matched):
+    """pid_nonlinear through the tangent KF: uncorrected it is off by ~0.08 % / −0.07° (the magnet's
+    third-order terms); with the describing-function correction within 0.5 σ of the unscented filter."""
+    ds, r_ukf = matched
+    r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, method="linearised")
+    assert "tangent" in r.info["filter_name"] and r.info["harmonic_correction"]["relative"] > 3e-4
+    for name in ("unbalance_eccentricity", "unbalance_phase"):
+        a, b = r.estimates[name], r_ukf.estimates[name]
+        assert abs(a.value - b.value) < 0.5 * b.std, name

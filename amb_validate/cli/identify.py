@@ -33,14 +33,15 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
               metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] the filter runs on (default: the whole record).")
-@click.option("--no-blocks", "no_blocks", is_flag=True,
-              help="The rig had no assault blocks: the model runs without them (much faster).")
+@click.option("--blocks/--no-blocks", "blocks", default=None,
+              help="The rig had assault blocks / had none (default: what the recording says, else blocks).")
 @click.option("--noise-um", "noise_um", type=float, default=None,
               help="Probe noise [µm RMS] (default: the record's high-frequency noise floor).")
 @click.option("--start", type=click.Choice(["steady", "model"]), default="steady", show_default=True,
               help="steady: the record is in steady state; model: it starts when the bearings switch on.")
-@click.option("--method", type=click.Choice(["auto", "ukf", "linear"]), default="auto", show_default=True,
-              help="auto: exact linear KF where the model is linear, else the unscented filter.")
+@click.option("--method", type=click.Choice(["auto", "ukf", "linear", "linearised"]), default="auto", show_default=True,
+              help="auto: exact linear KF where the model is linear, else the unscented filter; linearised: "
+                   "the tangent KF of pid_nonlinear (fast, ~0.01 % systematic).")
 @click.option("--rpm", type=float, default=None,
               help="Shaft speed [r/min] of recordings without a keyphasor (the phase is then undefined).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
@@ -49,7 +50,7 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
 @_csv_options
 @_allow_outside_ranges_option
 @_clean_errors
-def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, no_blocks, noise_um,
+def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, blocks, noise_um,
             start, method, rpm, out_dir, as_json, csv_rate, csv_channels, allow_outside_ranges):
     """Identify the unbalance (and contact stiffness) of recording MEASURED.
 
@@ -59,6 +60,12 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     the contact stiffness K_s), with 95 % intervals; beside it the least-
     squares 1X answer from the model's influence coefficients.  A quantity
     the data cannot determine is reported as not identifiable, with no number.
+
+    \b
+    Blocks and model options default to what the recording says it was made
+    with (as for compare --sim); blocks that stay pinned are added mass.
+    Phases: angle from the keyphasor mark in the direction of rotation,
+    0-360 deg; the interval includes the keyphasor's timing.
 
     \b
     Exit status: 0 done, 2 bad input or a filter that diverged (no result).
@@ -78,10 +85,10 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
     model_options = _parse_model_options(model_option_items, "--model-option")
-    params = load_params(params_path, options=model_options or None, allow_outside_ranges=allow_outside_ranges)
+    params = load_params(params_path, allow_outside_ranges=allow_outside_ranges)  # options: identify (recording's first)
     record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
-    ident = identify(record, params, estimate=estimate_text, blocks=not no_blocks, window=window,
-                     noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
+    ident = identify(record, params, estimate=estimate_text, blocks=blocks, options=model_options or None,
+                     window=window, noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
                      progress=None)
     written = None
     if out_dir:
@@ -92,7 +99,7 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if as_json:
         click.echo(ident.to_json())
     else:
-        click.echo(ident.summary())
+        click.echo(ident.summary(warnings=False))  # the warnings went to stderr, once
         if written:
             click.echo(f"\nwrote {', '.join(str(p) for p in written.values())}")
     sys.stdout.flush()

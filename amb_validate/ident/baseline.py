@@ -51,6 +51,9 @@ class LeastSquaresUnbalance:
     mass: float
     phase_known: bool = True
     channels: tuple = field(default_factory=tuple)
+    #: the phase's 95 % interval with the keyphasor timing (:func:`amb_validate.metrics.phase.phase_interval`),
+    #: set by ``identify``
+    phase_parts: dict | None = None
 
     @property
     def magnitude(self) -> float:
@@ -64,8 +67,11 @@ class LeastSquaresUnbalance:
 
     @property
     def phase(self) -> float:
-        """β [rad] (NaN without a keyphasor)."""
-        return float(math.atan2(self.u[1], self.u[0])) if self.phase_known else float("nan")
+        """β [rad] in [0, 2π) (the package's convention, :mod:`amb_validate.metrics.phase`; NaN without a
+        keyphasor)."""
+        from amb_validate.metrics.phase import wrap_positive
+
+        return wrap_positive(math.atan2(self.u[1], self.u[0])) if self.phase_known else float("nan")
 
     @property
     def magnitude_std(self) -> float:
@@ -89,6 +95,7 @@ class LeastSquaresUnbalance:
             "unbalance_cos_kg_m": float(self.u[0]),
             "unbalance_sin_kg_m": float(self.u[1]),
             "chi2_per_dof": self.chi2_dof,
+            "phase_interval_parts": self.phase_parts,
         }
 
 
@@ -116,6 +123,20 @@ def influence_closed_form(params: Params, omega: float, channel_index) -> np.nda
                            allow_outside_ranges=True)  # a unit unbalance (linear superposition), not a rotor
         out.append(fr.unbalance_response(p, omega)[channel_index])
     return np.column_stack(out)
+
+
+def influence_of_matrix(a_ss: np.ndarray, params: Params, omega: float, channel_index) -> np.ndarray:
+    """(m, 2) complex 1X response per unit u_c and u_s [m/(kg m)] of the linear system ẏ = A y + B f with
+    the unbalance force on the rotor's translations (the layout of ``frequency_response``): the influence
+    coefficients of any state matrix, e.g. the nonlinear law's tangent."""
+    from amb_validate.model.rotor import mass_matrix, planes_from_centre
+
+    n = a_ss.shape[0]
+    b = np.zeros(n, dtype=complex)
+    b[4:8] = np.linalg.inv(mass_matrix(params.rotor)) @ (omega**2 * np.array([1.0, -1j, 0.0, 0.0]))
+    y_hat = np.linalg.solve(1j * omega * np.eye(n) - a_ss, b)
+    c = planes_from_centre(params.rotor.sensor_half_span)[np.asarray(channel_index)] @ y_hat[:4]
+    return np.column_stack([c, 1j * c])
 
 
 def influence_simulated(params: Params, omega: float, channel_index, *, blocks: bool, scale: float,

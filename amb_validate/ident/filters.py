@@ -39,8 +39,6 @@ import math
 import numpy as np
 import scipy.linalg
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from filterpy.kalman import predict as kf_predict
-from filterpy.kalman import update as kf_update
 
 from amb_validate.errors import AmbValidateError, SolverError
 from amb_validate.sim import kernels as K
@@ -52,6 +50,8 @@ EIGEN_FLOOR = 1e-15
 DEGENERATE = 1e-12
 #: most integrator steps one sigma point may take between two samples
 MAX_STEPS_PER_SAMPLE = 200_000
+#: halvings of a sigma point's offset tried before the filter gives up on a point outside the model's domain
+MAX_HALVINGS = 8
 
 
 class FilterDivergenceError(AmbValidateError):
@@ -112,7 +112,14 @@ class EquilibratedSqrt:
 
 class KernelPropagator:
     """Sigma points through the batch kernel: one :func:`~amb_validate.sim.kernels.advance_batch` call
-    per filter step for all of them.  Counts calls and trajectory propagations."""
+    per filter step for all of them.  Counts calls and trajectory propagations.
+
+    Row 0 of every batch is the mean.  A sigma point that leaves the model's domain (a block through
+    its hole wall, the rotor on its touchdown bearing) does not end the run: it is moved towards the
+    mean by halves until its propagation stays inside, and its image is extrapolated linearly back to
+    its full offset, f(x₀ + d) ≈ f(x₀) + 2^k (f(x₀ + d/2^k) − f(x₀)) — the sigma point is clipped, its
+    weight kept (the linearisation the UKF falls back to where the model has an edge).  Only the mean
+    leaving the domain is a divergence."""
 
     def __init__(self, model, *, max_steps: int = MAX_STEPS_PER_SAMPLE):
         self.model = model
@@ -120,9 +127,14 @@ class KernelPropagator:
         self.calls = 0
         self.propagations = 0
         self.integrator_steps = 0
+        #: sigma points clipped (moved towards the mean) because they left the model's domain, and the
+        #: largest number of halvings one needed
+        self.clipped = 0
+        self.max_halvings = 0
+        self.first_clip = None
         self._h = 0.0
 
-    def __call__(self, x: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    def _advance(self, x, t0, t1):
         m = self.model
         y, rows = m.kernel_inputs(x, t0)
         dt = t1 - t0
@@ -132,11 +144,52 @@ class KernelPropagator:
         self.calls += 1
         self.propagations += x.shape[0]
         self.integrator_steps += int(stats[:, K.S_STEPS].sum())
+        return m.filter_states(y, x, t1), status, stats
+
+    def __call__(self, x: np.ndarray, t0: float, t1: float) -> np.ndarray:
+        out, status, stats = self._advance(x, t0, t1)
         bad = np.flatnonzero(status != K.OK)
+        if bad.size and bad[0] == 0:  # the mean itself left the domain: the filter has lost the state
+            raise FilterDivergenceError(f"the filter's mean state left the model's domain at t = {t0:.9g} s (kernel "
+                                        f"time): {self._reason(status[0], stats[0])}")
         if bad.size:
-            _raise_kernel_failure(m, int(status[bad[0]]), stats[bad[0]], int(bad[0]), t0)
-        self._h = float(np.median(stats[:, K.S_H]))
-        return m.filter_states(y, x, t1)
+            out = self._clip(x, out, bad, status, stats, t0, t1)
+        good = status == K.OK
+        self._h = float(np.median(stats[good, K.S_H])) if good.any() else self._h
+        return out
+
+    def _reason(self, status, stats) -> str:
+        """The simulator's own words for a kernel status."""
+        from amb_validate.sim.simulate import raise_for_status
+
+        try:
+            raise_for_status(int(status), stats, self.model.params, self.model.blocks)
+        except SolverError as exc:
+            return str(exc)
+        except Exception:  # noqa: BLE001 - a message only
+            pass
+        return f"kernel status {int(status)}"
+
+    def _clip(self, x, out, bad, status, stats, t0, t1):
+        if self.first_clip is None:
+            self.first_clip = (float(t0), self._reason(status[bad[0]], stats[bad[0]]))
+        d = x[bad] - x[0]
+        todo = np.arange(bad.size)
+        for k in range(1, MAX_HALVINGS + 1):
+            f = 0.5**k
+            img, st, _ = self._advance(x[0] + f * d[todo], t0, t1)
+            ok = st == K.OK
+            out[bad[todo[ok]]] = out[0] + (img[ok] - out[0]) / f
+            self.max_halvings = max(self.max_halvings, k) if ok.any() else self.max_halvings
+            todo = todo[~ok]
+            if todo.size == 0:
+                break
+        if todo.size:  # still outside at 2^-MAX_HALVINGS of the spread: the linearisation at the mean
+            raise FilterDivergenceError(
+                f"sigma points stay outside the model's domain at t = {t0:.9g} s (kernel time) even at "
+                f"{0.5**MAX_HALVINGS:.2g} of their spread: {self.first_clip[1]}")
+        self.clipped += int(bad.size)
+        return out
 
 
 class PythonPropagator:
@@ -179,19 +232,22 @@ class PythonPropagator:
         return m.filter_states(y1, x, t1)
 
 
-def innovation(x, P, z, R, H):
-    """Innovation ν = z − H x and its covariance S = H P Hᵀ + R (before the update)."""
-    return z - H @ x, H @ P @ H.T + R
+def cholesky_update(x, P, z, R, H):
+    """Kalman update of the linear measurement z = H x + v, v ~ N(0, R), in Cholesky form.
 
+    With S = H P Hᵀ + R = L Lᵀ, A = L⁻¹ H P and w = L⁻¹ ν: x⁺ = x + Aᵀ w, P⁺ = P − Aᵀ A (symmetrised).
+    The same numbers as the textbook gain K = P Hᵀ S⁻¹ to rounding, from one factorisation that also
+    gives the whitened innovation w (NIS = wᵀ w) — no explicit inverse, no Joseph products per step.
 
-def _raise_kernel_failure(model, status, stats, index, t0):
-    from amb_validate.sim.simulate import raise_for_status
-
-    try:
-        raise_for_status(status, stats, model.params, model.blocks, prefix=f"sigma point {index}: ")
-    except SolverError as exc:
-        raise FilterDivergenceError(f"a sigma point left the model's domain at t = {t0:.9g} s (kernel time): {exc}"
-                                    ) from None
+    Returns (x⁺, P⁺, ν, S, w)."""
+    pht = P @ H.T
+    s = H @ pht + R
+    y = z - H @ x
+    chol = np.linalg.cholesky(s)
+    a = np.linalg.solve(chol, pht.T)
+    w = np.linalg.solve(chol, y)
+    p = P - a.T @ a
+    return x + a.T @ w, 0.5 * (p + p.T), y, s, w
 
 
 class KernelUKF(UnscentedKalmanFilter):
@@ -230,8 +286,26 @@ class KernelUKF(UnscentedKalmanFilter):
         self.P = np.asarray(P, dtype=float) / np.outer(self.scale, self.scale)
         self.Q = np.asarray(Q, dtype=float) / np.outer(self.scale, self.scale)
 
+    def predict(self, dt=None, UT=None, fx=None, **fx_args):
+        """filterpy's predict without its last step: filterpy redraws sigma points from the prior for its
+        own unscented update, which this filter does not use (its update is the exact linear one) — a
+        second matrix square root per step for nothing."""
+        from filterpy.kalman.unscented_transform import unscented_transform
+
+        self.compute_process_sigmas(dt)
+        self.x, self.P = (UT or unscented_transform)(self.sigmas_f, self.Wm, self.Wc, self.Q, self.x_mean,
+                                                     self.residual_x)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def sigma_points(self):
+        """Van der Merwe's scaled sigma points of (x, P), as filterpy's ``MerweScaledSigmaPoints`` builds them
+        (rows x, x + U_k, x − U_k with Uᵀ U = (n + λ) P), without its Python loop over the rows."""
+        pts = self.points_fn
+        u = pts.sqrt(self.spread**2 * self.P)
+        return np.vstack([self.x[None, :], self.x[None, :] + u, self.x[None, :] - u])
+
     def compute_process_sigmas(self, dt, fx=None, **fx_args):  # filterpy hook: the batched propagation
-        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        sigmas = self.sigma_points()
         n = sigmas.shape[1]
         live = ~self.sqrt.degenerate
         # sigma points along (numerically) degenerate directions — e.g. pinned blocks, whose state is a
@@ -272,10 +346,12 @@ class KernelUKF(UnscentedKalmanFilter):
         return self.measure(z, R)
 
     def measure(self, z, R):
-        """The update alone (the first sample has no predict before it)."""
-        y, s = innovation(self.x, self.P, z, R, self.H_scaled)
-        x, P = kf_update(self.x, self.P, z, R, self.H_scaled)
-        self.x, self.P = x, 0.5 * (P + P.T)
+        """The update alone (the first sample has no predict before it); the whitened innovation is left
+        in ``self.white``."""
+        try:
+            self.x, self.P, y, s, self.white = cholesky_update(self.x, self.P, z, R, self.H_scaled)
+        except np.linalg.LinAlgError:
+            raise FilterDivergenceError("the innovation covariance lost positive definiteness") from None
         self.y, self.S = y, s
         if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
             raise FilterDivergenceError("the filter's state or covariance became non-finite")
@@ -299,14 +375,18 @@ class LinearKF:
     Means and covariances are reported back in the (u_c, u_s) frame by the inverse rotation.
     """
 
-    def __init__(self, model, dt: float, Qc: np.ndarray):
+    def __init__(self, model, dt: float, Qc: np.ndarray, *, linearised: bool = False):
         from amb_validate.model.rotor import gravity_force, mass_matrix
 
         p = model.params
-        a_ss = fr_state_matrix(p, model.omega)
+        if linearised:  # the nonlinear law's tangent at its own gravity equilibrium (nonlinear_tangent)
+            a_ss, y_eq = nonlinear_tangent(model)
+        else:
+            a_ss, y_eq = fr_state_matrix(p, model.omega), None
         ny = a_ss.shape[0]
         if ny != model.n_model:
             raise AmbValidateError("LinearKF: state layout mismatch")
+        self.a_ss = a_ss
         n = model.n
         f = np.zeros((n, n))
         f[:ny, :ny] = a_ss
@@ -315,7 +395,11 @@ class LinearKF:
         f[4:8, iu] = m_inv[:, 0:2] * model.omega**2
         f[iu, iu] = model.omega * np.array([[0.0, -1.0], [1.0, 0.0]])
         g = np.zeros(n)
-        g[4:8] = m_inv @ gravity_force(p.rotor)
+        if y_eq is None:
+            g[4:8] = m_inv @ gravity_force(p.rotor)
+        else:  # ẏ = A (y − y_eq): the affine term holds gravity and the bias of the magnet law
+            g[:ny] = -a_ss @ y_eq
+        self.y_equilibrium = y_eq
         aug = np.zeros((n + 1, n + 1))
         aug[:n, :n] = f
         aug[:n, n] = g
@@ -342,15 +426,20 @@ class LinearKF:
         t = self.rotation(phi)
         self.xi = t @ x
         self.P = t @ P @ t.T
+        self.white = np.zeros(self.H.shape[0])
 
     def step(self, z, R):
-        self.xi, self.P = kf_predict(self.xi, self.P, F=self.Phi, Q=self.Qd, u=1.0, B=self.gd)
+        """Predict one sample interval, then update with z: (innovation, its covariance S).  The whitened
+        innovation L⁻¹ν (S = L Lᵀ) is left in ``self.white``."""
+        self.xi = self.Phi @ self.xi + self.gd
+        self.P = self.Phi @ self.P @ self.Phi.T + self.Qd
         return self.measure(z, R)
 
     def measure(self, z, R):
-        y, s = innovation(self.xi, self.P, z, R, self.H)
-        xi, P = kf_update(self.xi, self.P, z, R, self.H)
-        self.xi, self.P = xi, 0.5 * (P + P.T)
+        """The Kalman update (Cholesky form of the gain: P Hᵀ S⁻¹ from the factor of S; the covariance
+        update P − K S Kᵀ, symmetrised).  Same numbers as filterpy's update to rounding, without its
+        per-step matrix inverse and Joseph products (the filter is linear and its S well conditioned)."""
+        self.xi, self.P, y, s, self.white = cholesky_update(self.xi, self.P, z, R, self.H)
         return y, s
 
     def physical(self, phi):
@@ -359,10 +448,55 @@ class LinearKF:
         return t @ self.xi, t @ self.P @ t.T
 
 
+def nonlinear_tangent(model, *, tol: float = 1e-13, max_iter: int = 30):
+    """(A, y_eq): the Jacobian of the simulator's own right-hand side (the compiled kernel, no blocks, no
+    unbalance) at its gravity equilibrium y_eq, found by Newton's method from the linear law's equilibrium.
+
+    For ``pid_nonlinear`` this linearises the magnet force about the operating point the rotor actually
+    sits at (bias currents plus the integral current that holds the weight) — not about the centred,
+    weightless point the ``pid`` law assumes; the filter on it is exact to first order in the vibration
+    amplitude over the air gap."""
+    from amb_validate.model.frequency_response import linear_steady_state
+
+    p = model.params
+    packed = np.array(model.packed, dtype=float)
+    packed[K.P_ER] = 0.0
+    y = np.array(linear_steady_state(p.replace(rotor__unbalance_eccentricity=0.0), model.omega)[0], dtype=float)
+    lay = model.layout
+    floor = np.full(y.size, 1e-5)
+    floor[lay.qdot] = 1e-2
+    if lay.has_pid:
+        floor[lay.pid_int] = 1e-7
+    f = lambda v: K.rhs_once(0.0, v, packed, model.opts)  # noqa: E731
+
+    def jac(v):
+        h = 1e-6 * np.maximum(np.abs(v), floor)
+        cols = []
+        for i in range(v.size):
+            e = np.zeros(v.size)
+            e[i] = h[i]
+            cols.append((f(v + e) - f(v - e)) / (2 * h[i]))
+        return np.column_stack(cols)
+
+    for _ in range(max_iter):
+        a = jac(y)
+        step = np.linalg.solve(a, -f(y))
+        y = y + step
+        if np.max(np.abs(step) / floor) < tol / 1e-6:
+            break
+    return jac(y), y
+
+
 def fr_state_matrix(params, omega):
     from amb_validate.model.frequency_response import state_matrix
 
     return state_matrix(params, omega)
+
+
+def linearisable(model) -> bool:
+    """The nonlinear magnet law without blocks or contact stiffness: a tangent filter applies (approximate)."""
+    return (model.params.options.amb_force_law == "pid_nonlinear" and not model.blocks
+            and model.i_log_stiffness is None)
 
 
 def linear_model_applies(model) -> bool:

@@ -1,0 +1,207 @@
+"""``identify`` on recordings the simulator did not make (tests/closed_form_records.py: the hand-written
+closed-form steady state plus free vibration of the linear rotor, probe noise, 0/90° and 45/135° probes,
+step and ramp keyphasors at whole and non-whole samples per revolution).
+
+References: the closed form (independent of the filter, the simulator and ``frequency_response``) for
+the truth; the binomial distribution for the coverage claim; the ±½-sample bound of a step edge.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from scipy.stats import binom
+
+from amb_validate.ident import InconsistentFilterWarning, NotIdentifiableWarning, identify
+from amb_validate.metrics.phase import wrap_difference
+from closed_form_records import params, record
+
+#: the four kinds of recording, taken in turn by the seeds
+CONFIGS = (
+    {"rpm": 12000.0, "sample_rate": 25600.0, "angles_deg": (0.0, 90.0), "rise_samples": 0.0},  # 128 samples/rev, step
+    {"rpm": 9000.0, "sample_rate": 20000.0, "angles_deg": (45.0, 135.0), "rise_samples": 0.0},  # 133.3, step
+    {"rpm": 12000.0, "sample_rate": 25600.0, "angles_deg": (45.0, 135.0), "rise_samples": 3.0},  # 128, ramp
+    {"rpm": 9000.0, "sample_rate": 20000.0, "angles_deg": (0.0, 90.0), "rise_samples": 3.0},  # 133.3, ramp
+)
+#: 60 seeds, at least 53 intervals holding the truth, for the magnitude and for the phase each:
+#: P(pass | 95 % coverage) = 0.990 (a false failure 1 % per quantity), P(pass | 68 %) = 2.4e-4, P(pass |
+#: 90 %) = 0.75 (binom, computed in the test)
+N_SEEDS, MIN_HITS = 60, 53
+DURATION = 0.05
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("closed_form")
+    out = []
+    for seed in range(N_SEEDS):
+        cfg = CONFIGS[seed % len(CONFIGS)]
+        ds, truth = record(1000 + seed, folder, duration=DURATION, **cfg)
+        with warnings.catch_warnings():  # the NIS band is checked in its own test below
+            warnings.simplefilter("ignore", InconsistentFilterWarning)
+            r = identify(ds, params(), blocks=False)
+        out.append((seed % len(CONFIGS), truth, r))
+    return out
+
+
+def test_the_nis_leaves_its_band_rarely_and_by_little(runs):
+    """A recorded finding, not a tuned pass: 8 of the 60 mean NIS lie outside their 95 % band (5 %, i.e.
+    3, expected; docs/identification.md), by at most ~8 % of the mean.  Guarded so that it cannot grow
+    unnoticed: at most 20 % outside, none off by more than 15 %."""
+    outside = [r.consistency for _c, _t, r in runs if not r.consistency["inside"]]
+    assert len(outside) <= 0.2 * len(runs)
+    assert all(abs(c["ratio"] - 1.0) < 0.15 for c in outside)
+
+
+def _errors(truth, r):
+    e, b = r.estimates["unbalance_eccentricity"], r.estimates["unbalance_phase"]
+    return e.value - truth["e_r"], wrap_difference(b.value - truth["beta"]), e, b
+
+
+def test_binomial_numbers_of_the_coverage_rule():
+    assert binom.sf(MIN_HITS - 1, N_SEEDS, 0.95) > 0.985
+    assert binom.sf(MIN_HITS - 1, N_SEEDS, 0.68) < 1e-3
+
+
+def test_95_percent_intervals_hold_the_truth(runs):
+    hits_e = hits_b = 0
+    for _cfg, truth, r in runs:
+        assert r.info["method"] == "linear"
+        de, db, e, b = _errors(truth, r)
+        hits_e += e.interval[0] <= truth["e_r"] <= e.interval[1]
+        hits_b += abs(db) <= b.parts["half_width"]
+    assert hits_e >= MIN_HITS and hits_b >= MIN_HITS, (hits_e, hits_b)
+
+
+def test_step_keyphasor_at_whole_samples_per_revolution_is_a_systematic_bound(runs):
+    """128 samples per revolution with an ideal step: the events are off by the same fraction of a sample
+    on every revolution; the interval carries ±½ sample of shaft angle (1.41° at 128/rev) as a bound, and
+    the errors lie inside it but outside the statistical interval alone (the bias the issue found)."""
+    half_sample = math.pi / 128
+    errs, outside_stat = [], 0
+    for cfg, truth, r in runs:
+        if cfg != 0:
+            continue
+        _de, db, _e, b = _errors(truth, r)
+        assert b.parts["timing_bound"] == pytest.approx(half_sample, rel=1e-3)
+        assert abs(db) <= half_sample + 4 * b.std
+        outside_stat += abs(db) > b.parts["statistical_half_width"]
+        errs.append(db)
+    assert outside_stat >= len(errs) // 2  # the statistical interval alone would miss most of them
+
+
+def test_the_bias_of_a_ramp_edge_is_removed(runs):
+    """Edges with a finite rise (3 samples): the event is interpolated on the ramp, so even at a whole
+    number of samples per revolution no bias remains: no systematic bound, errors statistical (< 4 σ),
+    and far below the ±½ sample a step would leave."""
+    for cfg, truth, r in runs:
+        if cfg not in (2, 3):
+            continue
+        _de, db, _e, b = _errors(truth, r)
+        assert b.parts["timing_bound"] == 0.0
+        assert abs(db) < 4 * math.hypot(b.std, b.parts["timing_std"])
+        assert abs(db) < 0.1 * math.pi / 128
+
+
+def test_non_whole_samples_per_revolution_average_out(runs):
+    for cfg, truth, r in runs:
+        if cfg != 1:
+            continue
+        t = r.info["keyphasor_timing"]
+        assert not t["whole"] and t["systematic_bound"] == 0.0
+        assert t["samples_per_revolution"] == pytest.approx(20000 / 150, abs=0.5)  # ±½ sample per event over 7 events
+
+
+def test_the_least_squares_baseline_carries_the_same_timing_interval(runs):
+    _cfg, truth, r = runs[0]
+    parts = r.baseline.phase_parts
+    assert parts["timing_bound"] == pytest.approx(math.pi / 128, rel=1e-3)
+    assert abs(wrap_difference(r.baseline.phase - truth["beta"])) <= parts["half_width"]
+
+
+def test_phases_are_reported_in_0_to_360_degrees(runs):
+    for _cfg, _truth, r in runs:
+        assert 0.0 <= r.value("unbalance_phase") < 2 * math.pi
+        assert 0.0 <= r.baseline.phase < 2 * math.pi
+
+
+# --- the identifiability rule at its boundary ---------------------------------------------------------
+
+def _no_unbalance_run(folder, prior_std):
+    ds, _truth = record(7, folder, duration=DURATION, e_r=0.0, **CONFIGS[3])
+    return identify(ds, params(), blocks=False, baseline=False, unbalance_prior_std=prior_std)
+
+
+def test_identifiability_rule_at_its_boundary(tmp_path):
+    """The posterior std of a linear KF does not depend on the data: σ_post = (σ0⁻² + σ_d⁻²)^-½ with σ_d the
+    data's own information (closed form of a Gaussian update).  A record without unbalance (so that any
+    prior is consistent with it) and priors σ0 = 1.5 σ_d and 2 σ_d give posterior/prior 0.55 and 0.45:
+    on the two sides of the rule's 0.5 (identified needs <= 0.5)."""
+    wide = _no_unbalance_run(tmp_path, 1e-3)  # prior 40x the unbalance scale: σ_post ≈ σ_d
+    sd = wide.estimates["unbalance"].posterior_std
+    with pytest.warns(NotIdentifiableWarning, match=r"is 0\.55\d* of the prior .*identified needs <= 0\.5"):
+        below = _no_unbalance_run(tmp_path, 1.5 * sd)
+    above = _no_unbalance_run(tmp_path, 2.0 * sd)
+    r_below = below.estimates["unbalance"].posterior_std / below.estimates["unbalance"].prior_std
+    r_above = above.estimates["unbalance"].posterior_std / above.estimates["unbalance"].prior_std
+    assert r_below == pytest.approx(1 / math.sqrt(1 + 1.5**2), rel=0.02)
+    assert r_above == pytest.approx(1 / math.sqrt(1 + 2.0**2), rel=0.02)
+    assert not below.estimates["unbalance_eccentricity"].identifiable
+    assert below.value("unbalance_eccentricity") is None and "not identifiable" in below.summary()
+    assert above.estimates["unbalance_eccentricity"].identifiable
+    assert "not identifiable: not identifiable" not in below.summary()
+
+
+# --- bad input -----------------------------------------------------------------------------------------
+
+def test_a_window_without_keyphasor_edges_gives_the_magnitude_and_no_phase(tmp_path):
+    from amb_validate.ident import UndefinedPhaseWarning
+
+    ds, truth = record(11, tmp_path, duration=0.1, **CONFIGS[2])
+    ev = ds["keyphasor_event_time"].values
+    ds = ds.assign(keyphasor_event_time=("keyphasor_event", np.where(ev < 0.02, ev, np.nan)))  # a dropout after 20 ms
+    with pytest.warns(UndefinedPhaseWarning, match="holds no keyphasor edge"):
+        r = identify(ds, params(), blocks=False, window=(0.03, 0.09))
+    b = r.estimates["unbalance_phase"]
+    assert b.value is None and "no keyphasor edge" in b.note
+    e = r.estimates["unbalance_eccentricity"]
+    assert abs(e.value - truth["e_r"]) < 4 * e.std  # the magnitude needs no phase reference
+
+
+def test_absurd_displacements_are_one_error_naming_where(tmp_path):
+    from amb_validate.errors import InputError
+
+    ds, _ = record(12, tmp_path, duration=DURATION, **CONFIGS[0])
+    ds["displacement"][40, 1, 0] = 1e308
+    with pytest.raises(InputError, match=r"beyond 10 mm in the window \(up to 1e\+308 m, between t = 0.0015625 s"):
+        identify(ds, params(), blocks=False)
+
+
+def test_a_non_finite_filter_state_names_the_file_and_the_sample():
+    from amb_validate.ident import FilterDivergenceError
+    from amb_validate.ident.identify import _Recorder
+
+    rec = _Recorder(10, np.arange(10), np.array([0, 1]), 2)
+    with pytest.raises(FilterDivergenceError, match=r"rec\.tdms: the filter's state became non-finite .* at sample 3 "
+                                                     r"\(t = 0\.003 s\)"):
+        rec.store(3, np.array([1.0, np.nan, 0.0]), np.eye(3), np.zeros(2), np.eye(2), "rec.tdms", 0.003)
+
+
+def test_the_issue_recording_whose_sigma_points_went_through_a_wall_runs_to_its_end(tmp_path):
+    """Issue 17: a closed-form 9 000 r/min, 45/135° record through the model with the blocks' 32 states
+    (which the record does not have) ended at a sigma point with "block 5 went through its hole wall".
+    Sigma points outside the domain are now clipped, and a mean pushed through a wall by an update is
+    projected back onto it: the run reaches the end of its window, and the verdict is the innovations'
+    (this model does not fit this record: its mean NIS says so), not a wall crossing."""
+    from amb_validate.ident import FilterDivergenceError
+    from amb_validate.model.params import load_params
+
+    ds, _truth = record(2, tmp_path, rpm=9000.0, sample_rate=20000.0, duration=0.014, angles_deg=(45.0, 135.0),
+                        rise_samples=3.0)
+    with warnings.catch_warnings(), pytest.raises(FilterDivergenceError, match="the filter diverged: mean NIS") as exc:
+        warnings.simplefilter("ignore")
+        identify(ds, load_params(), blocks=True, block_model="states", baseline=False)
+    assert "hole wall" not in str(exc.value)
