@@ -366,11 +366,18 @@ def emulate_from_displacement(
     if chain.keyphasor_noise:
         kp = kp + rng.normal(0.0, chain.keyphasor_noise, n)
     channels[chain.keyphasor_channel] = (kp, _keyphasor_properties(chain))
+    if "injection" in ds:  # the analyser's generator output, noise-free (drawn after every other channel's noise)
+        inj = _resample(time_in - time_in[0], np.asarray(ds["injection"].transpose("time", "plane", "axis").values),
+                        phi_in, tau, fs, rate_in)[0]
+        for ip, plane in enumerate(planes):
+            for ia, slot in enumerate(_SLOTS):
+                channels[f"{INJECTION_GROUP}/{plane}_{slot}"] = (
+                    chain.sensitivity * inj[:, ip, ia], _injection_properties(chain, ds, plane, slot))
 
     data_vars = {}
     clipped_total = {}
     for index, (name, (volts, props)) in enumerate(channels.items()):
-        if chain.electrical_noise:
+        if chain.electrical_noise and not name.startswith(INJECTION_GROUP + "/"):
             volts = volts + rng.normal(0.0, chain.electrical_noise, n)
         codes, clipped = quantise(volts, chain)
         count = int(np.count_nonzero(clipped))
@@ -418,6 +425,7 @@ def emulate(
     start_time: str = DEFAULT_START_TIME,
     properties: dict | None = None,
     speed_profile=None,
+    injection=None,
 ) -> xr.Dataset:
     """Simulate the rotor and emulate the rig's measurement chain: a synthetic raw recording.
 
@@ -455,6 +463,10 @@ def emulate(
         The shaft speed over the record, in record time (t = 0 at its first sample), e.g.
         ``SpeedProfile.ramp(2000, 20000, 0, t_end)`` for a run-up; the run-in ``settle`` before it runs
         at the profile's first speed.  Replaces ``rpm``; not together with ``drift_rpm_per_s``.
+    injection : Injection, optional
+        The ISO 14839-3 test signal (:class:`amb_validate.model.injection.Injection`, in record time) at
+        the controller's summing point (PID laws); recorded as the channels ``Injection/<plane>_<axis>``
+        [V] at the probes' sensitivity (property ``injection_scale_V_per_m``).
 
     Returns
     -------
@@ -495,6 +507,8 @@ def emulate(
         lo, hi = speed_profile.range_rpm(0.0, duration)
         _check_keyphasor_edge(chain, hi * 2.0 * math.pi / 60.0, sample_rate, "emulate")
         rpm = speed_profile.mean_rpm(0.0, duration)
+    if injection is not None:
+        speed["injection"] = injection.shifted(settle_used)
     result = simulate(p, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks,
                       outputs=("rotor_angle", "impacts"), **speed)
     sim = result.to_dataset()
@@ -503,6 +517,8 @@ def emulate(
         raise InputError(f"emulate: the simulation returned {sim.sizes['time']} samples, fewer than the "
                          f"{k0 + n} the record needs")
     window = window.assign_attrs(source_file=f"<simulation of {_display_path(str(p.source_file))}>")
+    if injection is not None:  # the signal in record time (the simulation's is delayed by the run-in)
+        window = window.assign_attrs(injection=injection.to_json())
     provenance = _simulation_provenance(p, sim, rpm, blocks, settle_used, sim_rate, model_options)
     provenance["synthetic"] = (
         f"yes: made by amb_validate rig emulator {_version()} from a simulation of the reference model "
@@ -648,6 +664,22 @@ def _probe_properties(chain: SensorChain, plane: str, slot: str) -> dict:
         "probe_noise_m_rms": chain.probe_noise,
         "electrical_noise_V_rms": chain.electrical_noise,
         "probe_equation": "V = zero_gap_voltage + sign*sensitivity*(cos(angle)*x + sin(angle)*y) + noise",
+    }
+
+
+#: TDMS group of the injection channels (amb_validate.sensitivity reads them)
+INJECTION_GROUP = "Injection"
+
+
+def _injection_properties(chain: SensorChain, ds: xr.Dataset, plane: str, slot: str) -> dict:
+    return {
+        "emulated": "ISO 14839-3 injection at the controller's summing point (generator output, no noise)",
+        "injection_plane": plane,
+        "injection_axis": slot,
+        "injection_scale_V_per_m": chain.sensitivity,
+        "injection_description": str(ds.attrs.get("injection", ds["injection"].attrs.get("description", "{}"))),
+        "injection_equation": ("V = injection_scale_V_per_m * d, d [m] added to the sensed displacement of this "
+                               "axis at the controller's input: e = s + d"),
     }
 
 

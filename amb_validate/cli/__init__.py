@@ -39,9 +39,10 @@ def main(argv=None):
 
 
 def _register():
-    from amb_validate.cli import compare, identify, info, reproduce, rig, runup, simulate, sweep, synth
+    from amb_validate.cli import (compare, identify, info, reproduce, rig, runup, sensitivity, simulate, stability,
+                                  sweep, synth)
 
-    for module in (info, compare, synth, simulate, rig, runup, sweep, identify, reproduce):
+    for module in (info, compare, synth, simulate, rig, runup, sweep, identify, reproduce, stability, sensitivity):
         cli.add_command(module.command)
 
 

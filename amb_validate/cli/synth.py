@@ -34,9 +34,22 @@ from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_st
 @click.option("--rig-out", type=click.Path(dir_okay=False), default=None,
               help="Also write the matching rig description file (TOML).")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@click.option("--inject", "inject_kind", type=click.Choice(["multisine", "chirp", "swept-sine"]), default=None,
+              help="ISO 14839-3 measurement: inject this test signal at the controllers' summing point and "
+                   "record it (channels Injection/<plane>_<axis>); PID laws only.")
+@click.option("--inject-um", type=float, default=2.0, show_default=True,
+              help="--inject amplitude [µm] (RMS per axis for a multisine, peak for chirp and swept-sine).")
+@click.option("--inject-band", default="20:2000", show_default=True, metavar="F0:F1",
+              help="--inject frequency band [Hz].")
+@click.option("--inject-axis", "inject_axes", multiple=True, default=("all",), show_default=True,
+              help="Loops to excite (left_x, left_y, right_x, right_y or all), repeatable; chirp and "
+                   "swept-sine excite one loop after the other, a multisine all at once on interleaved lines.")
+@click.option("--inject-resolution", type=float, default=10.0, show_default=True,
+              help="Multisine line spacing [Hz] (period 1/value); swept-sine: tones = band width / value, at most 60.")
 @_clean_errors
 def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
-            settle, model_option_items, rig_out, overwrite):
+            settle, model_option_items, rig_out, overwrite, inject_kind, inject_um, inject_band, inject_axes,
+            inject_resolution):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -50,6 +63,8 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     profile = _parse_ramp(ramp_text, t_end, drift_rpm_per_s)
+    injection = _injection(inject_kind, inject_um, inject_band, inject_axes, inject_resolution, t_end,
+                           None if profile is not None else rpm)
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
     # every input (the default parameter file too) against every output, before the simulation
@@ -65,11 +80,14 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
                + f" --noise-um {noise_um:g} --seed {seed}"
                + ("" if profile is not None else f" --drift-rpm-per-s {drift_rpm_per_s:g}")
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
-               + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else ""))
+               + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else "")
+               + (f" --inject {inject_kind} --inject-um {inject_um:g} --inject-band {inject_band}"
+                  + "".join(f" --inject-axis {a}" for a in inject_axes)
+                  + f" --inject-resolution {inject_resolution:g}" if injection is not None else ""))
     raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=_parse_model_options(model_options), properties={"command": command},
-                      speed_profile=profile)
+                      speed_profile=profile, injection=injection)
     written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
     figures = rig.noise_figures(chain)
     click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "
@@ -83,6 +101,38 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     if rig_out:
         rig_path = rig.write_rig_file(rig_out, chain, overwrite=overwrite)
         click.echo(f"wrote rig file {rig_path}")
+
+
+def _injection(kind, amplitude_um, band, axes, resolution, t_end, rpm):
+    """The --inject signal over the record (None without --inject); a multisine leaves the shaft orders free."""
+    from amb_validate.errors import InputError
+    from amb_validate.model.injection import Injection
+
+    if kind is None:
+        return None
+    try:
+        f0, f1 = (float(v) for v in band.split(":"))
+    except ValueError:
+        raise InputError(f"--inject-band {band!r}: expected F0:F1 in Hz, e.g. 20:2000") from None
+    if not (0 < f0 < f1 and _finite(f0, f1)):
+        raise InputError(f"--inject-band {band!r}: need 0 < F0 < F1")
+    if not (resolution > 0 and _finite(resolution)):
+        raise InputError(f"--inject-resolution must be > 0 Hz, got {resolution!r}")
+    axes = "all" if "all" in axes else list(axes)
+    n_axes = 4 if axes == "all" else len(axes)
+    a = amplitude_um * 1e-6
+    if kind == "multisine":
+        orders = [k * rpm / 60.0 for k in range(1, int(f1 * 60.0 / rpm) + 2)] if rpm else []
+        return Injection.multisine(a, f0, f1, 1.0 / resolution, axes=axes, exclude_hz=orders)
+    if kind == "chirp":  # periodic: sweeps of 1/resolution s back to back, as many as fit each loop's slot
+        period = 1.0 / resolution
+        repeats = int(t_end / n_axes / period + 1e-9)
+        if repeats < 2:
+            raise InputError(f"--inject chirp: --t-end {t_end:g} s holds fewer than 2 sweeps of {period:g} s per loop "
+                             "(one for the onset, one to measure); lengthen --t-end or raise --inject-resolution")
+        return Injection.chirp(a, f0, f1, period, repeats=repeats, axes=axes)
+    tones = max(1, min(60, int((f1 - f0) / resolution)))
+    return Injection.swept_sine(a, f0, f1, tones, t_end / (n_axes * tones), axes=axes)
 
 
 def _parse_ramp(text, t_end, drift_rpm_per_s):

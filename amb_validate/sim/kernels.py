@@ -78,7 +78,17 @@ index  name         meaning [unit]
                     ≤ 0 switches the touchdown check off (see "Touchdown" below)
 31...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
 31+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
+...    (after it)   injection (optional, PID laws): n_comp, then 7 numbers per component
 =====  ===========  =====================================================================
+
+Injection (the ISO 14839-3 sensitivity measurement).  A vector that continues after the speed-profile
+block (which is then present, n_knots = 0 for constant speed) carries at index
+``P_ALPHA + nb + 1 + 3 n_knots`` the count n_comp and per component [axis (0..3), amplitude [m], f0 [Hz],
+rate [Hz/s], phase [rad], t_start [s], t_end [s]] (:meth:`amb_validate.model.injection.Injection.packed`).
+For the PID laws the controller then sees e = s + d(t) instead of the sensed displacement s, with
+d_axis(t) = Σ a sin(phase + 2π (f0 τ + ½ rate τ²)), τ = t − t_start, on t_start <= t < t_end
+(:func:`injection_value`); the magnet force keeps the physical bearing-plane displacement.  Without
+the block nothing is read and the arithmetic is unchanged (bit for bit).
 
 Speed profile (variable speed).  The vector may end after the hole angles (length ``n_params(nb)``,
 as before): then the speed is the constant P_OMEGA, φ = ω t, and nothing else changes.  A vector of
@@ -135,6 +145,8 @@ P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20
 P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
 P_BACKUP = 30
 P_ALPHA = 31
+#: numbers per injection component (axis, amplitude, f0, rate, phase, t_start, t_end)
+INJ_FIELDS = 7
 
 
 def n_params(n_blocks: int, n_knots: int | None = None) -> int:
@@ -270,6 +282,22 @@ def bearing_coefficients(om, p):
 
 
 @njit(cache=True, error_model="numpy")
+def injection_value(t, p, ij, axis):
+    """Injected signal d(t) on control ``axis`` [m]: the packed components from index ``ij`` (module
+    docstring), a_k sin(φ_k + 2π (f_k τ + ½ r_k τ²)), τ = t − t_start, on t_start <= t < t_end."""
+    n = int(p[ij])
+    d = 0.0
+    for k in range(n):
+        i = ij + 1 + INJ_FIELDS * k
+        if int(p[i]) != axis:
+            continue
+        tau = t - p[i + 5]
+        if tau >= 0.0 and t < p[i + 6]:
+            d += p[i + 1] * math.sin(p[i + 4] + 2.0 * math.pi * tau * (p[i + 2] + 0.5 * p[i + 3] * tau))
+    return d
+
+
+@njit(cache=True, error_model="numpy")
 def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
     """Bearing forces F_a (left x, left y, right x, right y) into work; PID state derivatives into dydt.
 
@@ -281,6 +309,12 @@ def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
     xo, yo, tx, ty = y[0], y[1], y[2], y[3]
     vx, vy, vtx, vty = y[4], y[5], y[6], y[7]
     ia = 2 * nb  # F_a offset in work
+    # injection at the controller's summing point (PID laws; read only when the packed vector has one)
+    ij = -1
+    if law >= LAW_PID:
+        ik = P_ALPHA + nb
+        if p.shape[0] > ik and p.shape[0] > ik + 1 + 3 * int(p[ik]):
+            ij = ik + 1 + 3 * int(p[ik])
     for j in range(4):
         # axis j: 0 left x, 1 left y, 2 right x, 3 right y;  x(z) = x_o + z θy, y(z) = y_o − z θx
         sgn = -1.0 if j < 2 else 1.0
@@ -300,6 +334,8 @@ def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
             ip = 8 + 4 * nb
             integ = y[ip + j]
             filt = y[ip + 4 + j]
+            if ij >= 0:
+                s = s + injection_value(t, p, ij, j)  # the controller sees e = s + d (b stays physical)
             dydt[ip + j] = s
             dydt[ip + 4 + j] = (s - filt) / p[P_TAUD]
             cur = -p[P_GAGS] * (p[P_KP] * s + p[P_KI] * integ + p[P_KDG] * (s - filt) / p[P_TAUD])

@@ -76,7 +76,7 @@ class ImpactLogWarning(AmbValidateWarning):
 
 
 def pack_params(params: Params, *, omega: float, blocks: bool = True,
-                speed_profile: SpeedProfile | None = None) -> np.ndarray:
+                speed_profile: SpeedProfile | None = None, injection=None) -> np.ndarray:
     """Packed float64 parameter vector for the kernels (layout: :mod:`amb_validate.sim.kernels` docstring).
 
     Parameters
@@ -86,7 +86,14 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True,
     blocks : bool  include the block parameters (hole angles); without blocks the vector is shorter
     speed_profile : SpeedProfile, optional  a varying speed: its knots are appended after the hole
         angles (a constant profile appends nothing: the vector is the constant-speed one)
+    injection : Injection, optional  a signal at the controller's summing point (PID laws): appended
+        after the speed-profile block (written with 0 knots at constant speed)
     """
+    if injection is not None:
+        base = pack_params(params, omega=omega, blocks=blocks, speed_profile=speed_profile)
+        if base.size == K.n_params(params.blocks.n_blocks if blocks else 0):
+            base = np.concatenate([base, [0.0]])  # an empty speed-profile block: constant speed
+        return np.concatenate([base, injection.packed()])
     amb, rotor, bl = params.amb, params.rotor, params.blocks
     nb = bl.n_blocks if blocks else 0
     if speed_profile is not None and not speed_profile.is_constant:
@@ -554,6 +561,7 @@ class SimulationResult:
     time_offset: float = 0.0
     speed_profile: SpeedProfile | None = None
     solver: SolverSettings = field(default_factory=SolverSettings)
+    injection: object = None
 
     @property
     def displacement(self) -> np.ndarray:
@@ -580,7 +588,8 @@ class SimulationResult:
 
     def _forces(self):
         layout = state_layout(self.params, blocks=self.blocks)
-        p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile)
+        p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile,
+                        injection=self.injection)
         opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
         return K.outputs_from_states(self.time + self.time_offset, np.ascontiguousarray(self.states), p, opts)
 
@@ -610,8 +619,14 @@ class SimulationResult:
                                    {"units": "s", "long_name": "impact time (before the first sample: in the run-in)"})
             data["impact_block"] = ("impact", self.impact_block.astype(np.int64))
             data["impact_peak_force"] = ("impact", self.impact_peak_force, {"units": "N"})
+        if self.injection is not None:
+            d = self.injection.signal(self.time + self.time_offset).reshape(-1, 2, 2)
+            data["injection"] = (("time", "plane", "axis"), d, {
+                "units": "m", "long_name": "signal injected at the controller's summing point (e = s + d)"})
         ds = xr.Dataset(data, coords=coords)
         ds.attrs.update(self._attrs())
+        if self.injection is not None:
+            ds.attrs["injection"] = self.injection.to_json()
         return ds
 
     def _attrs(self) -> dict:
@@ -736,10 +751,10 @@ def _stats_dict(stats, wall) -> dict:
 
 def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_impacts, progress,
                 t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS, speed_profile=None,
-                solver: SolverSettings | None = None, touchdown: bool = True):
+                solver: SolverSettings | None = None, touchdown: bool = True, injection=None):
     solver = SolverSettings() if solver is None else solver
     layout = state_layout(params, blocks=blocks)
-    p = pack_params(params, omega=omega, blocks=blocks, speed_profile=speed_profile)
+    p = pack_params(params, omega=omega, blocks=blocks, speed_profile=speed_profile, injection=injection)
     if not touchdown:
         p[K.P_BACKUP] = 0.0  # the kernels' touchdown check off (see simulate)
     opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed, events=solver.events,
@@ -850,7 +865,7 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
              t_out=None, y0=None, max_steps: int = DEFAULT_MAX_STEPS, max_impacts: int = 100_000,
              progress: bool | None = None, speed_profile: SpeedProfile | None = None, solver: str = "dopri5",
              step: float | None = None, tolerance_scaling: str = "scaled",
-             events: bool | None = None, touchdown: bool = True) -> SimulationResult:
+             events: bool | None = None, touchdown: bool = True, injection=None) -> SimulationResult:
     """Simulate the rotor–AMB–block model.
 
     Parameters
@@ -889,6 +904,9 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
         the touchdown-bearing clearance (default).  False integrates the paper's equations as printed,
         which have no touchdown bearing, past it (for numerical studies of the paper's model only: the
         motion beyond the clearance is not the machine's)
+    injection : :class:`~amb_validate.model.injection.Injection`, optional  a test signal added to the
+        sensed displacement at the controller's summing point (the ISO 14839-3 measurement; PID laws only);
+        the Dataset then has ``injection(time, plane, axis)`` [m]
 
     Raises
     ------
@@ -902,6 +920,9 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     """
     params, omega = _resolve(params, options, rpm)
     max_steps = check_max_steps(max_steps)
+    if injection is not None and params.options.amb_force_law not in ("pid", "pid_nonlinear"):
+        raise ParameterError(f"injection needs a time-domain controller (amb_force_law pid or pid_nonlinear), "
+                             f"not {params.options.amb_force_law}")
     unknown = set(outputs) - set(OUTPUTS)
     if unknown:
         raise ParameterError(f"unknown simulation outputs {sorted(unknown)}; choose from {', '.join(OUTPUTS)}")
@@ -949,12 +970,12 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
                                                   max_steps=max_steps, max_impacts=max_impacts, progress=progress,
                                                   t_start=t_start, speed_profile=speed_profile, solver=settings,
-                                                  touchdown=touchdown)
+                                                  touchdown=touchdown, injection=injection)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
                             stats=_stats_dict(stats, wall), impact_time=it, impact_block=ib, impact_peak_force=ip,
                             outputs=tuple(dict.fromkeys(("displacement",) + tuple(outputs))),
                             sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol},
-                            speed_profile=speed_profile, solver=settings)
+                            speed_profile=speed_profile, solver=settings, injection=injection)
 
 
 def measured_speed_rpm(measured_ds) -> float:

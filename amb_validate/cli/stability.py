@@ -1,0 +1,71 @@
+"""``amb-validate stability``: the linear model's ISO 14839-3 sensitivity, Campbell diagram and margins."""
+
+from __future__ import annotations
+
+import click
+
+from amb_validate.cli._common import _clean_errors, _model_option, _parse_model_options
+
+
+def _parse_range(text):
+    from amb_validate.errors import InputError
+
+    try:
+        a, b, n = text.split(":")
+        return float(a), float(b), int(n)
+    except ValueError:
+        raise InputError(f"--rpm {text!r}: expected START:STOP:N in r/min, e.g. 500:20000:120") from None
+
+
+def _report_options(what: str):
+    """--phase-convention, --out, --json of the stability and sensitivity commands."""
+    def decorate(command):
+        command = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the table.")(command)
+        command = click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
+                               help=f"Write {what} into this folder (replaced as a whole).")(command)
+        return click.option("--phase-convention", type=click.Choice(["math", "bently"]), default="math",
+                            show_default=True,
+                            help="Phase on the figures: (-180, 180] lead positive, or the Bently 0-360 lag.")(command)
+    return decorate
+
+
+@click.command("stability")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Model parameter file (TOML); default the bundled paper.toml.")
+@_model_option(help_text="Model option, repeatable, e.g. amb_force_law=pid_nonlinear (the law to linearise).")
+@click.option("--rpm", "rpm_text", default=None, metavar="START:STOP:N",
+              help="Speeds of the Campbell diagram [r/min] (default 500 to 1.5x the running speed, 120).")
+@click.option("--running-rpm", type=float, default=None,
+              help="Running speed [r/min] for the sensitivity, margins and mode shapes (default: the file's).")
+@click.option("--blocks", type=click.Choice(["none", "pinned"]), default="none", show_default=True,
+              help="Assault blocks: not modelled, or pinned to their hole walls (added mass).")
+@_report_options("stability.json, .txt, .nc and the figures (PNG)")
+@_clean_errors
+def command(params_path, model_option_items, rpm_text, running_rpm, blocks, phase_convention, out_dir, as_json):
+    """Stability of the linear rotor-bearing loop (the force law linearised at its operating point).
+
+    \b
+    Per loop (left/right x/y) the sensitivity S = 1/(1+L) at the controller's
+    summing point, its peak and ISO 14839-3 zone, the largest singular value
+    of the 4x4 sensitivity, gain and phase margins; eigenvalues against speed
+    (Campbell diagram with 1X/2X crossings, forward/backward whirl, damping and
+    log-dec), API separation margins and the rigid-body mode shapes.
+    """
+    from amb_validate._atomic import PARAMS_INPUT
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+    from amb_validate.plot.stability import save_stability
+    from amb_validate.stability import stability_files
+
+    protected = {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE}
+    if out_dir:  # refuse a bad output folder before computing anything
+        from amb_validate.plot.stability import STABILITY_FILES
+        from amb_validate.report.html import check_report_folder
+
+        check_report_folder(out_dir, protected, replaceable=STABILITY_FILES)
+    result = stability_files(params_path, model_options=_parse_model_options(model_option_items),
+                             rpm=running_rpm, rpm_range=_parse_range(rpm_text) if rpm_text else None, blocks=blocks)
+    click.echo(result.to_json() if as_json else result.table())
+    if out_dir:
+        written = save_stability(result, out_dir, protected=protected, phase_convention=phase_convention)
+        if not as_json:
+            click.echo(f"wrote {len(written)} files into {out_dir}")
