@@ -233,7 +233,11 @@ def estimate_sensitivity(ds: xr.Dataset, *, estimator: str = "H1", nperseg: int 
         active = np.flatnonzero(d_all[:, j] != 0)
         if active.size == 0:
             continue
-        t0 = t[active[0]] + (0 if stepped else nperseg / fs) if start is None else float(start)
+        first = t[active[0]]
+        if periodic and "start_s" in desc and key in desc.get("axes", ()):  # its first sample may be a zero
+            slot = desc["axes"].index(key) * desc.get("repeats", 0) * desc["period_s"]  # chirps: one axis after another
+            first = max(float(desc["start_s"]) + slot, t[0])
+        t0 = first + (0 if stepped else nperseg / fs) if start is None else float(start)
         t1 = t[active[-1]]
         sel = (t >= t0 - 0.5 / fs) & (t <= t1 + 0.5 / fs)
         n = int(sel.sum())

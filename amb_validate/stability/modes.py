@@ -73,7 +73,7 @@ def campbell(params: Params, rpm, *, blocks: str = "none") -> dict:
         rows.append((lam, _whirl(loop.params, vec) if lam.size else [],
                      [mode_kind(loop.params, vec[:4, i]) for i in range(lam.size)]))
     m = max((r[0].size for r in rows), default=0)
-    lam = np.full((rpm.size, m), np.nan + 0j)
+    lam = np.full((rpm.size, m), complex(np.nan, np.nan))
     whirl = np.full((rpm.size, m), "", dtype=object)
     kind = np.full((rpm.size, m), "", dtype=object)
     for i, (lm, wh, kd) in enumerate(rows):
