@@ -1,6 +1,8 @@
 """ISO 14839-2/-3 zones and the API separation margin (amb_validate.stability.zones): hand-made cases on
 and beside every boundary, the package data file's content and honesty notes, the formula of API 617."""
 
+from pathlib import Path
+
 import pytest
 
 from amb_validate.errors import ParameterError
@@ -47,3 +49,68 @@ def test_api_separation_margin_formula():
     sm = zones.separation_margin(10000.0, 8000.0, 5.0)
     assert sm["margin_percent"] == pytest.approx(20.0) and sm["ok"] and sm["position"] == "below"
     assert not zones.separation_margin(10000.0, 10500.0, 5.0)["ok"]
+
+
+def _circle_record(radius, offset, n_rev=20, fs=20000.0, rpm=12000.0):
+    import numpy as np
+    import xarray as xr
+
+    t = np.arange(int(n_rev * 60 / rpm * fs)) / fs
+    phi = rpm / 60 * 2 * np.pi * t
+    d = np.zeros((t.size, 2, 2))
+    for i in range(2):
+        d[:, i, 0] = offset[0] + radius * np.cos(phi)
+        d[:, i, 1] = offset[1] + radius * np.sin(phi)
+    return xr.Dataset({"displacement": (("time", "plane", "axis"), d, {"units": "m"}),
+                       "rotor_angle": ("time", phi)},
+                      coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                      attrs={"sample_rate": fs, "speed_rpm": rpm, "kind": "measured"})
+
+
+def test_clearance_evaluation_of_a_hand_made_orbit():
+    """Circle of radius 20 µm about (30, 40) µm: D_max = 50 + 20 = 70 µm from the centre, S_max = 20 µm."""
+    ev = zones.clearance_evaluation(_circle_record(20e-6, (30e-6, 40e-6)), 125e-6, source="test")
+    left = ev["planes"]["left"]
+    assert left["d_max_m"] == pytest.approx(70e-6, rel=1e-4)
+    assert left["s_max_m"] == pytest.approx(20e-6, rel=1e-4)
+    assert left["zone"] == "D" and left["zone_about_mean"] == "A"  # 0.56 and 0.16 C_min
+
+
+def test_compare_reports_iso14839_2_with_the_rig_clearance(tmp_path):
+    from amb_validate.compare import compare
+
+    rec = _circle_record(10e-6, (0.0, 0.0))
+    cmp = compare(rec, c_min=30e-6, c_min_source="rig file x: touchdown_clearance")
+    ev = cmp.iso14839_2["measured"]
+    assert ev["planes"]["left"]["zone"] == "B"  # 10/30 = 0.33 C_min
+    assert "ISO 14839-2" in cmp.table() and "rig file x" in cmp.table()
+    again = type(cmp).from_json(cmp.to_json())
+    assert again.iso14839_2["measured"]["planes"]["right"]["zone"] == ev["planes"]["right"]["zone"]
+
+
+def test_c_min_from_the_rig_file_else_the_model(tmp_path):
+    from amb_validate.calibration import load_rig
+    from amb_validate.compare.files import touchdown_clearance
+    from amb_validate.model.params import load_params
+
+    text = (Path(__file__).parents[1] / "data" / "rigs" / "example_rig.toml").read_text()
+    rig = load_rig_text(tmp_path, text.replace('touchdown_clearance = { value = 0.125, unit = "mm" }',
+                                               'touchdown_clearance = { value = 0.2, unit = "mm" }'))
+    assert rig.touchdown_clearance == pytest.approx(2e-4)
+    rec = _circle_record(1e-6, (0, 0)).assign_attrs(calibration=rig.to_json())
+    c, src = touchdown_clearance(rec)
+    assert c == pytest.approx(2e-4) and "touchdown_clearance" in src
+    c, src = touchdown_clearance(_circle_record(1e-6, (0, 0)))
+    assert c == load_params().rotor.backup_clearance and "backup_clearance" in src
+    bad = text.replace('touchdown_clearance = { value = 0.125, unit = "mm" }', 'touchdown_clearance = { value = 0, unit = "mm" }')
+    from amb_validate.errors import RigError
+    with pytest.raises(RigError, match="touchdown_clearance"):
+        load_rig_text(tmp_path, bad)
+
+
+def load_rig_text(tmp_path, text):
+    from amb_validate.calibration import load_rig
+
+    path = tmp_path / "r.rig.toml"
+    path.write_text(text)
+    return load_rig(path)

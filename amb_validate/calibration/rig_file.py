@@ -143,6 +143,9 @@ class Rig:
     #: radial air gap of the bearings [m], for the ``beyond_air_gap`` plausibility flag (None: the
     #: bundled model's, :func:`default_air_gap`)
     air_gap: float | None = None
+    #: radial clearance of the touchdown (backup) bearings [m]: C_min of ISO 14839-2 (None: the model
+    #: parameters' ``rotor.backup_clearance``, 0.125 mm for the paper's rig)
+    touchdown_clearance: float | None = None
     #: where the rig came from, for the user: a rig file, the recording's properties, channel names
     source: str = ""
 
@@ -211,6 +214,7 @@ class Rig:
             "rig_name": self.name,
             "rig_source": self.source or self.path,
             "air_gap_m": self.air_gap,
+            "touchdown_clearance_m": self.touchdown_clearance,
             "daq": dataclasses.asdict(self.daq),
             "probes": probes,
             "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
@@ -234,7 +238,8 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
     return inv
 
 
-_TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft"}
+_TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft",
+             "touchdown_clearance"}
 
 
 _PROBE_KEYS = {"channel", "plane", "axis", "angle", "sensitivity", "zero_gap_voltage", "sign", "linear_range", "note",
@@ -463,6 +468,9 @@ class _RigReader:
         air_gap = self.quantity(doc, "air_gap", "length", "", required=False)
         if air_gap is not None and not air_gap > 0:
             self.fail("air_gap", f"must be > 0, got {air_gap!r} m")
+        touchdown = self.quantity(doc, "touchdown_clearance", "length", "", required=False)
+        if touchdown is not None and not touchdown > 0:
+            self.fail("touchdown_clearance", f"must be > 0, got {touchdown!r} m (ISO 14839-2's C_min)")
         return Rig(
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
@@ -472,6 +480,7 @@ class _RigReader:
             sha256=hashlib.sha256(raw_bytes).hexdigest(),
             max_non_orthogonality=max_non_orth,
             air_gap=air_gap,
+            touchdown_clearance=touchdown,
             source=self.where,
         )
 

@@ -30,6 +30,8 @@ def compare(
     settle=DEFAULT_SETTLE,
     tolerances=None,
     channels=None,
+    c_min=None,
+    c_min_source: str = "",
 ) -> "Comparison":
     """Compare a measured record with a simulated one (see the module docstring for every definition).
 
@@ -51,6 +53,11 @@ def compare(
         ``{key: limit}`` with keys from :data:`TOLERANCE_KEYS`; gives a verdict.
     channels : sequence of str, optional
         Channels the verdict checks, as ``"plane.axis"`` (e.g. ``["left.x"]``); default all.
+    c_min : float, optional
+        Touchdown clearance C_min [m]: adds the ISO 14839-2 evaluation of every record
+        (:func:`amb_validate.stability.zones.clearance_evaluation`) as ``Comparison.iso14839_2``.
+    c_min_source : str
+        Where ``c_min`` came from (reported).
 
     Returns
     -------
@@ -101,6 +108,11 @@ def compare(
         spectra=spectra,
     )
     cmp.verdict = _verdict(cmp, tol, chans) if tol else None
+    if c_min is not None:
+        from amb_validate.stability.zones import clearance_evaluation
+
+        cmp.iso14839_2 = {role: clearance_evaluation(ex, c_min, source=c_min_source)
+                          for role, (ex, _) in aligned.items()}
     return cmp
 
 

@@ -157,8 +157,10 @@ def compare_files(
                                             run_in=run_in).to_dataset()
                 bar.update(1)
         step("comparing")
+        c_min, c_min_source = touchdown_clearance(meas, model if model is not None else params)
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
-                      settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None)
+                      settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None,
+                      c_min=c_min, c_min_source=c_min_source)
         bar.update(1)
         cmp.options["notes"] = notes
         options = {"sim": bool(simulate), "identified": bool(identified), "run_in_s": run_in if simulate else None,
@@ -178,6 +180,22 @@ def compare_files(
             cmp.save(out, provenance=cmp.provenance)
             bar.update(1)
     return cmp
+
+
+def touchdown_clearance(record, params=None) -> tuple[float, str]:
+    """C_min of ISO 14839-2 for a record [m] and where it came from: the rig file's
+    ``touchdown_clearance``, else the model parameters' ``rotor.backup_clearance`` (``params``: Params,
+    a parameter file or None for the bundled one)."""
+    from amb_validate.model.params import Params, load_params
+
+    try:
+        rig = json.loads(record.attrs.get("calibration") or "{}")
+    except ValueError:
+        rig = {}
+    if rig.get("touchdown_clearance_m"):
+        return float(rig["touchdown_clearance_m"]), f"rig file {rig.get('rig_file') or rig.get('rig_source')}: touchdown_clearance"
+    p = params if isinstance(params, Params) else load_params(params)
+    return float(p.rotor.backup_clearance), f"model parameters {p.source_file}: rotor.backup_clearance (no touchdown_clearance in the rig)"
 
 
 def _path_of(item):

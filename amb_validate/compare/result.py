@@ -68,6 +68,8 @@ class Comparison:
     aligned: dict = field(default_factory=dict, repr=False)
     padded: dict = field(default_factory=dict, repr=False)
     spectra: dict = field(default_factory=dict, repr=False)
+    #: ISO 14839-2 per role (:func:`amb_validate.stability.zones.clearance_evaluation`), when C_min is known
+    iso14839_2: dict | None = None
 
     @property
     def passed(self) -> bool | None:
@@ -94,6 +96,7 @@ class Comparison:
             "tolerances": self.tolerances,
             "verdict": self.verdict,
             "provenance": self.provenance,
+            **({"iso14839_2": self.iso14839_2} if self.iso14839_2 is not None else {}),
         })
 
     def to_json(self, indent=1) -> str:
@@ -108,6 +111,7 @@ class Comparison:
             metrics=d["metrics"], differences=d["differences"], reductions=d["reductions"],
             per_revolution=d["per_revolution"], tolerances=d["tolerances"], options=d["options"],
             sources=d["sources"], paper=d["paper"], verdict=d["verdict"], provenance=d.get("provenance") or {},
+            iso14839_2=d.get("iso14839_2"),
         )
 
     @classmethod

@@ -94,6 +94,12 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
         parts += ["<h2>Reduction with assault blocks (1 - with / without)</h2>", _table(*reduction_rows(cmp)),
                   f"<p class='note'>Paper values quoted from {_e(cmp.paper['reference'])}: "
                   f"{_e(cmp.paper['quote_measured'])}; {_e(cmp.paper['quote_simulated'])}.</p>"]
+    if cmp.iso14839_2:
+        from amb_validate.report.text import iso14839_2_lines, iso14839_2_rows
+
+        parts += ["<h2>ISO 14839-2: displacement against the touchdown clearance</h2>",
+                  f"<p class='note'>{_e(iso14839_2_lines(cmp)[1])}. D_max: largest distance from the bearing "
+                  "centre; S_max: from the mean position (docs/stability.md).</p>", _table(*iso14839_2_rows(cmp))]
     parts.append("<h2>Figures</h2>")
     for name, png in images.items():
         data = base64.b64encode(png).decode("ascii")

@@ -215,8 +215,31 @@ def format_table(cmp, channels=None) -> str:
     if cmp.reductions:
         lines += [""] + _grid(*reduction_rows(cmp, channels))
         lines.append(f"paper: {cmp.paper['quote_measured']}; {cmp.paper['quote_simulated']}")
+    lines += iso14839_2_lines(cmp)
     lines += [""] + verdict_lines(cmp)
     return "\n".join(lines)
+
+
+def iso14839_2_rows(cmp):
+    """(header, rows) of the ISO 14839-2 evaluation (µm, fraction of C_min, zone) per role and plane."""
+    header = ["record", "plane", "D_max [µm]", "D_max/C_min", "zone", "S_max/C_min", "zone (about mean)"]
+    rows = []
+    for role, ev in (cmp.iso14839_2 or {}).items():
+        for plane, v in ev["planes"].items():
+            rows.append([role, plane, f"{v['d_max_m'] * UM:.2f}", f"{v['d_max_fraction']:.3f}", v["zone"],
+                         f"{v['s_max_fraction']:.3f}", v["zone_about_mean"]])
+    return header, rows
+
+
+def iso14839_2_lines(cmp) -> list:
+    """The ISO 14839-2 block of the text table (empty when C_min was not known)."""
+    if not cmp.iso14839_2:
+        return []
+    ev = next(iter(cmp.iso14839_2.values()))
+    lim = ev["limits"]
+    lines = ["", f"ISO 14839-2: displacement against C_min = {ev['c_min_m'] * UM:.4g} µm ({ev['c_min_source']}); "
+                 f"zones A/B/C/D at {', '.join(f'{b:g}' for b in lim['boundaries'])} C_min ({lim['status']})"]
+    return lines + _grid(*iso14839_2_rows(cmp))
 
 
 __all__ = ["format_table", "metric_rows", "reduction_rows", "verdict_lines", "header_lines", "summary_rows",

@@ -94,6 +94,54 @@ def clearance_zone(displacement: float, c_min: float) -> str:
     return clearance_limits().zone(float(displacement) / float(c_min))
 
 
+#: readings of "the displacement" ISO 14839-2 compares with C_min (docs/stability.md)
+CLEARANCE_READINGS = ("centre", "mean")
+
+
+def clearance_evaluation(ds, c_min: float, *, source: str = "") -> dict:
+    """ISO 14839-2 per sensor plane of a record in the common data model (``displacement(time, plane, axis)``).
+
+    Two readings of the displacement are given, the zone of the first is the headline:
+
+    - ``centre``: D_max = max_t |r(t)|, the largest distance of the shaft from the bearing centre (the
+      probes' zero; static offset included): how close the shaft comes to the touchdown bearing;
+    - ``mean``: S_max = max_t |r(t) − <r>|, the largest distance from the mean position (ISO 7919-1's
+      S_max, the vibration alone).
+
+    Parameters
+    ----------
+    c_min : float  the minimum (touchdown-bearing) clearance C_min [m]
+    source : str  where C_min came from (rig file, model parameters), reported
+
+    Returns
+    -------
+    dict with ``c_min_m``, ``c_min_source``, ``limits`` and per plane {``d_max_m``, ``d_max_fraction``,
+    ``zone``, ``s_max_m``, ``s_max_fraction``, ``zone_about_mean``}
+
+    Raises
+    ------
+    ParameterError  no usable C_min
+    """
+    if c_min is None or not (math.isfinite(float(c_min)) and float(c_min) > 0):
+        clearance_zone(0.0, c_min)  # the one message for a missing clearance
+    c_min = float(c_min)
+    limits = clearance_limits()
+    disp = ds["displacement"].transpose("time", "plane", "axis")
+    planes = [str(p) for p in disp["plane"].values]
+    axes = [str(a) for a in disp["axis"].values]
+    ix, iy = axes.index("x"), axes.index("y")
+    values = np.asarray(disp.values, dtype=float)
+    out = {"c_min_m": c_min, "c_min_source": source, "limits": limits.to_dict(), "planes": {}}
+    for i, plane in enumerate(planes):
+        x, y = values[:, i, ix], values[:, i, iy]
+        d_max = float(np.nanmax(np.hypot(x, y)))
+        s_max = float(np.nanmax(np.hypot(x - np.nanmean(x), y - np.nanmean(y))))
+        out["planes"][plane] = {"d_max_m": d_max, "d_max_fraction": d_max / c_min, "zone": limits.zone(d_max / c_min),
+                                "s_max_m": s_max, "s_max_fraction": s_max / c_min,
+                                "zone_about_mean": limits.zone(s_max / c_min)}
+    return out
+
+
 def to_db(ratio) -> np.ndarray:
     """20·log10 of a magnitude [dB]."""
     return 20.0 * np.log10(np.asarray(ratio, dtype=float))
@@ -130,5 +178,5 @@ def separation_margin(running_rpm: float, critical_rpm: float, amplification_fac
             "required_percent": float(need), "ok": bool(actual >= need)}
 
 
-__all__ = ["ZONES_FILE", "ZONES", "ZoneLimits", "sensitivity_limits", "clearance_limits", "sensitivity_zone",
+__all__ = ["CLEARANCE_READINGS", "clearance_evaluation", "ZONES_FILE", "ZONES", "ZoneLimits", "sensitivity_limits", "clearance_limits", "sensitivity_zone",
            "clearance_zone", "to_db", "required_separation_margin", "separation_margin"]
