@@ -370,6 +370,41 @@ def waterfall(ds, *, n_lines: int = 60, nperseg: int | None = None, max_order: f
     return out
 
 
+def full_spectrum_cascade(ds, *, n_lines: int = 60, nperseg: int | None = None, max_order: float = 5.0,
+                          window=None) -> xr.DataArray:
+    """Full spectra (x + jy, :func:`amb_validate.metrics.spectra.full_spectrum`, Hann) of the segments of
+    :func:`waterfall`: the full-spectrum cascade.
+
+    Returns
+    -------
+    xarray.DataArray (line, frequency, plane)  [m], frequency from −f_max to +f_max [Hz] (positive:
+    forward whirl); coords ``speed_rpm(line)``, ``time(line)`` as the waterfall's
+    """
+    from amb_validate.metrics.spectra import full_spectrum
+
+    rec = prepare(ds, window)
+    if rec.angle is None:
+        raise InputError(f"{rec.source}: the full-spectrum cascade needs the shaft angle (rotor_angle)")
+    speeds = np.diff(rec.angle) * rec.sample_rate / TWO_PI * 60.0
+    m = _default_nperseg(rec.sample_rate, float(np.median(speeds)), rec.n) if nperseg is None else int(nperseg)
+    n_lines = max(1, min(int(n_lines), rec.n - m + 1))
+    starts = np.unique(np.linspace(0, rec.n - m, n_lines).round().astype(int))
+    sub = ds.isel(time=slice(rec.start_index, rec.start_index + rec.n))
+    f_max = min(max_order * float(np.max(speeds)) / 60.0, 0.5 * rec.sample_rate)
+    lines, speed_line, time_line = [], [], []
+    for i0 in starts:
+        spec = full_spectrum(sub.isel(time=slice(int(i0), int(i0) + m)))
+        lines.append(spec.sel(frequency=slice(-f_max, f_max)))
+        a, t = rec.angle[i0: i0 + m], rec.time[i0: i0 + m]
+        speed_line.append((a[-1] - a[0]) / (t[-1] - t[0]) / TWO_PI * 60.0)
+        time_line.append(0.5 * (t[0] + t[-1]))
+    out = xr.concat(lines, dim="line").assign_coords(
+        line=np.arange(len(lines)), speed_rpm=("line", np.asarray(speed_line), {"units": "r/min"}),
+        time=("line", np.asarray(time_line), {"units": "s"}))
+    out.attrs.update(units="m", long_name="full spectrum of x + jy (positive = forward)", nperseg=m, taper="hann")
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # The analysis and its result
 # ------------------------------------------------------------------------------------------------
@@ -385,7 +420,8 @@ def _direction(speed: np.ndarray) -> str:
 def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None, slow_roll_revolutions: int = 3,
           revolutions_per_point: int = 1, waterfall_lines: int = 60, nperseg: int | None = None,
           max_order: float = 5.0, unbalance_angle_deg: float | None = None,
-          clearance: float | None = None, backup_clearance: float | None = None) -> "RunupResult":
+          clearance: float | None = None, backup_clearance: float | None = None,
+          backup_clearance_source: str = "") -> "RunupResult":
     """Analyse a run-up or coast-down record (module docstring): the one entry point.
 
     Parameters
@@ -400,7 +436,9 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
     unbalance_angle_deg : float, optional  unbalance angle β from the keyphasor mark in the direction of
         rotation [deg], if known: the phase-only reading then uses the exact in-phase lags (−β for x,
         90° − β for y) instead of the lag at the lowest speed
-    clearance, backup_clearance : air gap x0 and touchdown clearance [m] drawn on the centreline plot
+    clearance, backup_clearance : air gap x0 and touchdown clearance [m] drawn on the centreline plot;
+        the touchdown clearance is also ISO 14839-2's C_min (``info["iso14839_2"]``, over the whole
+        window: :func:`amb_validate.stability.zones.clearance_evaluation`), named by ``backup_clearance_source``
 
     Returns
     -------
@@ -411,6 +449,8 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
         track = slow_roll_compensate(track, slow_roll_rpm, revolutions=slow_roll_revolutions)
     wf = waterfall(ds, n_lines=waterfall_lines, nperseg=nperseg, max_order=max_order, window=window) \
         if waterfall_lines else None
+    full = full_spectrum_cascade(ds, n_lines=waterfall_lines, nperseg=nperseg, max_order=max_order, window=window) \
+        if waterfall_lines and isinstance(ds, xr.Dataset) else None
     critical = []
     if 1.0 in track["order"].values:
         prefix = "compensated_" if slow_roll_rpm is not None else ""
@@ -452,7 +492,13 @@ def runup(ds, *, orders=(1, 2), window=None, slow_roll_rpm: float | None = None,
         "clearance_m": clearance,
         "backup_clearance_m": backup_clearance,
     }
-    return RunupResult(track=track, waterfall=wf, critical_speeds=critical, options=options, info=info)
+    if backup_clearance is not None and isinstance(ds, xr.Dataset):
+        from amb_validate.stability.zones import clearance_evaluation
+
+        sub = ds if window is None else ds.sel(time=slice(*window))
+        info["iso14839_2"] = clearance_evaluation(sub, backup_clearance, source=backup_clearance_source)
+    return RunupResult(track=track, waterfall=wf, critical_speeds=critical, options=options, info=info,
+                       full_cascade=full)
 
 
 @dataclass
@@ -467,6 +513,8 @@ class RunupResult:
     options : dict  how it was computed;  info : dict  the record (source, kind, direction, speed range,
         clearances)
     provenance : dict  filled by the CLI (files, versions, command line)
+    full_cascade : xarray.DataArray or None  (line, frequency, plane) full spectra of the waterfall's
+        segments (:func:`full_spectrum_cascade`)
     """
 
     track: xr.Dataset
@@ -475,6 +523,7 @@ class RunupResult:
     options: dict
     info: dict
     provenance: dict = field(default_factory=dict)
+    full_cascade: xr.DataArray | None = None
 
     # -- views -----------------------------------------------------------------------------------
 
@@ -559,6 +608,13 @@ class RunupResult:
                          f"{f(c['speed_phase_rpm'], '8.0f'):>8} {f(c['phase_change_deg'], '7.1f'):>7}")
         notes = sorted({c["note"] for c in self.critical_speeds if c["note"]})
         lines += [f"note: {n}" for n in notes]
+        iso = self.info.get("iso14839_2")
+        if iso:
+            lines.append(f"ISO 14839-2 over the run (C_min {iso['c_min_m'] * 1e6:.4g} um, {iso['c_min_source']}; zones at "
+                         f"{', '.join(f'{b:g}' for b in iso['limits']['boundaries'])} C_min, {iso['limits']['status']}):")
+            for plane, v in iso["planes"].items():
+                lines.append(f"  {plane}: D_max {v['d_max_m'] * 1e6:.2f} um = {v['d_max_fraction']:.3f} C_min, zone "
+                             f"{v['zone']} (about the mean: {v['s_max_fraction']:.3f} C_min, zone {v['zone_about_mean']})")
         return "\n".join(lines)
 
     def plot(self, kind: str = "bode", *, overlay: "RunupResult | None" = None, **kwargs):
@@ -581,6 +637,15 @@ class RunupResult:
         out.update({k: self.plot(k, overlay=overlay) for k in ("polar", "centreline")})
         if self.waterfall is not None:
             out["waterfall"] = self.plot("waterfall")
+            for p in self.waterfall["plane"].values:  # a waterfall for every probe (left x is "waterfall")
+                for a in self.waterfall["axis"].values:
+                    if (str(p), str(a)) != ("left", "x"):
+                        out[f"waterfall_{p}_{a}"] = self.plot("waterfall", plane=str(p), axis=str(a))
+        if self.full_cascade is not None:
+            from amb_validate.plot.views import plot_full_cascade
+
+            for p in self.full_cascade["plane"].values:
+                out[f"full_cascade_{p}"] = plot_full_cascade(self, plane=str(p))
         return out
 
     def __repr__(self) -> str:
@@ -806,7 +871,7 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare.files import _input_files, _matched_model, _path_of, _record
+    from amb_validate.compare.files import _input_files, _matched_model, _path_of, _record, touchdown_clearance
     from amb_validate.model.params import Params, load_params
     from amb_validate.report.provenance import collect
 
@@ -826,10 +891,11 @@ def runup_files(
             from amb_validate.report.html import check_report_folder
 
             check_report_folder(out, _input_files(record, model), replaceable=REPORT_FILES)  # before the work
+        c_min, c_min_source = touchdown_clearance(record, model)  # the rig file's, else the model's
         analysis = dict(orders=orders, window=window, slow_roll_rpm=slow_roll_rpm,
                         revolutions_per_point=revolutions_per_point, waterfall_lines=waterfall_lines,
                         unbalance_angle_deg=unbalance_angle_deg, clearance=model.amb.air_gap,
-                        backup_clearance=model.rotor.backup_clearance)
+                        backup_clearance=c_min, backup_clearance_source=c_min_source)
         bar.start("analysing")
         result = runup(record, **analysis)
         bar.done()

@@ -63,10 +63,10 @@ def test_save_writes_every_file_and_no_temp_files(saved):
     out, written, cmp = saved["out"], saved["written"], saved["cmp"]
     names = sorted(os.listdir(out))
     assert names == sorted(["comparison.json", "comparison.nc", "report.html", "traces.png", "orbits.png",
-                            "spectra.png", "ptp_per_revolution.png"])
+                            "spectra.png", "ptp_per_revolution.png", "full_spectrum.png", "filtered_orbits.png"])
     for name in names:
         assert not name.startswith(".") and not name.endswith(".tmp")
-    for key in ("traces", "orbits", "spectra", "ptp_per_revolution"):
+    for key in ("traces", "orbits", "spectra", "ptp_per_revolution", "full_spectrum", "filtered_orbits"):
         assert written[key].read_bytes().startswith(PNG_MAGIC)
     back = Comparison.from_json(written["json"].read_text(encoding="utf-8"))
     assert back.metrics == json.loads(cmp.to_json())["metrics"]
@@ -81,7 +81,7 @@ def test_html_is_self_contained(saved):
     assert not re.search(r"https?://", html)
     for r in refs:  # every image decodes to a PNG
         assert base64.b64decode(r.split(",", 1)[1]).startswith(PNG_MAGIC)
-    assert len(refs) == 4
+    assert len(refs) == 6  # traces, orbits, spectra, p-p per revolution, full spectrum, filtered orbits
     assert "PASS" in html and "~30 %" in html and "~35 %" in html  # verdict and the paper's values
 
 
@@ -154,7 +154,8 @@ def test_figures_use_display_units(comparison):
 def test_plots_after_json_round_trip_only_need_the_numbers(comparison):
     from amb_validate.plot.compare import figure_names
 
-    assert figure_names(comparison) == ["traces", "orbits", "spectra", "ptp_per_revolution"]
+    assert figure_names(comparison) == ["traces", "orbits", "spectra", "ptp_per_revolution", "full_spectrum",
+                                        "filtered_orbits"]
     back = Comparison.from_json(comparison.to_json())
     assert figure_names(back) == ["ptp_per_revolution"]
 

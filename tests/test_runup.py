@@ -193,7 +193,11 @@ def test_runup_files_takes_a_record_and_params_objects(tmp_path):
     params = load_params()
     _t, _phi, ds = _orders_record(SpeedProfile.ramp(3000, 9000, 0.0, 1.0), 1.0)
     report = runup_files(ds, params=params, waterfall_lines=0, out=tmp_path / "rep")
-    direct = runup(ds, waterfall_lines=0, clearance=params.amb.air_gap, backup_clearance=params.rotor.backup_clearance)
+    from amb_validate.compare.files import touchdown_clearance
+
+    c_min, c_min_source = touchdown_clearance(ds, params)  # the rig's touchdown clearance, else the model's
+    direct = runup(ds, waterfall_lines=0, clearance=params.amb.air_gap, backup_clearance=c_min,
+                   backup_clearance_source=c_min_source)
     assert report.measured.to_dict()["critical_speeds"] == direct.to_dict()["critical_speeds"]
     assert report.measured.info == direct.info and report.simulated is None
     assert report.closed_form["law"] == "stiffness_damping" and report.closed_form["range_rpm"][0] < 3000

@@ -85,20 +85,6 @@ def trace_overlay(cmp, revolutions=5):
     return fig
 
 
-#: colours of the ISO 14839-2 zone boundaries A/B, B/C, C/D on orbit plots
-ZONE_CIRCLE_COLOURS = ("#2a9d8f", "#e9c46a", "#e76f51")
-
-
-def clearance_circles(ax, c_min, boundaries=(0.3, 0.4, 0.5)):
-    """The touchdown clearance circle (radius ``c_min``, black) and the ISO 14839-2 zone boundaries
-    (fractions ``boundaries`` of it, dashed) about the bearing centre, in the axes' units."""
-    th = np.linspace(0.0, 2.0 * np.pi, 361)
-    ax.plot(c_min * np.cos(th), c_min * np.sin(th), color="k", lw=1.2, label=f"C_min (touchdown) {c_min:.4g}")
-    for b, colour, name in zip(boundaries, ZONE_CIRCLE_COLOURS, ("A/B", "B/C", "C/D")):
-        ax.plot(b * c_min * np.cos(th), b * c_min * np.sin(th), color=colour, lw=0.9, ls="--",
-                label=f"ISO 14839-2 {name} ({b:g} C_min)")
-
-
 def orbit_overlay(cmp):
     """Shaft-centre orbit per plane [µm]: raw samples (thin) and the 1X ellipse (thick, dot at the
     keyphasor mark)."""
@@ -127,6 +113,8 @@ def orbit_overlay(cmp):
                 ax[0, i].plot(filt.sel(plane=p, axis="x").values[mark] * UM,
                               filt.sel(plane=p, axis="y").values[mark] * UM, "o", color=st["color"], ms=5)
     if cmp.iso14839_2:
+        from amb_validate.plot.views import clearance_circles
+
         ev = next(iter(cmp.iso14839_2.values()))
         for i in range(len(planes)):
             clearance_circles(ax[0, i], ev["c_min_m"] * UM, ev["limits"]["boundaries"])
@@ -203,11 +191,27 @@ def figure_names(cmp) -> list:
     names = ["traces", "orbits"] if cmp.aligned else []
     if cmp.spectra:
         names.append("spectra")
-    return names + ["ptp_per_revolution"]
+    names.append("ptp_per_revolution")
+    if cmp.aligned:  # issue 18's views: forward/reverse full spectrum, 1X/2X-filtered orbits
+        names += ["full_spectrum", "filtered_orbits"]
+    return names
+
+
+def _full_spectrum(cmp):
+    from amb_validate.plot.views import plot_full_spectrum
+
+    return plot_full_spectrum(cmp)
+
+
+def _filtered_orbits(cmp):
+    from amb_validate.plot.views import plot_filtered_orbits
+
+    return plot_filtered_orbits(cmp)
 
 
 _MAKERS = {"traces": trace_overlay, "orbits": orbit_overlay, "spectra": spectrum_overlay,
-           "ptp_per_revolution": ptp_per_revolution}
+           "ptp_per_revolution": ptp_per_revolution, "full_spectrum": _full_spectrum,
+           "filtered_orbits": _filtered_orbits}
 
 
 def comparison_figures(cmp) -> dict:
