@@ -354,7 +354,12 @@ def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
     if "injection" not in ds:  # a raw recording: the injection channels are beside the probes
         time = np.asarray(ds["time"].values, dtype=float)
         ds = ds.assign(injection=injection_from_raw(read(path), time, str(ds.attrs.get("source_file", path))))
-    return estimate_sensitivity(ds, **kwargs)
+    est = estimate_sensitivity(ds, **kwargs)
+    try:  # what the recording says it was made with (synth): the model to compare with
+        est.settings["recorded_settings"] = json.loads(ds.attrs.get("recorded_settings") or "{}")
+    except ValueError:
+        est.settings["recorded_settings"] = {}
+    return est
 
 
 __all__ = ["frf", "random_error", "estimate_sensitivity", "SensitivityEstimate", "sensitivity_files",

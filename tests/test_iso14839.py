@@ -114,3 +114,12 @@ def load_rig_text(tmp_path, text):
     path = tmp_path / "r.rig.toml"
     path.write_text(text)
     return load_rig(path)
+
+
+def test_compare_without_a_clearance_warns_and_goes_on():
+    from amb_validate.compare import compare
+    from amb_validate.errors import DataQualityWarning
+
+    with pytest.warns(DataQualityWarning, match="ISO 14839-2 needs the touchdown clearance"):
+        cmp = compare(_circle_record(10e-6, (0.0, 0.0)), c_min=0.0, c_min_source="rig file r.toml")
+    assert cmp.iso14839_2 is None and "ISO 14839-2" not in cmp.table()

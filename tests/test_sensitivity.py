@@ -156,3 +156,66 @@ def test_three_routes_to_the_sensitivity_agree(tmp_path):
         peak_model = np.abs(s_model[ok, j, j]).max()
         assert est.peaks[key]["peak"] == pytest.approx(peak_model, rel=0.03)
         assert est.peaks[key]["zone"] == "A"
+
+
+RECORDINGS = __import__("pathlib").Path(__file__).parents[1] / "data" / "recordings"
+
+
+def test_bundled_injection_recordings_against_the_model():
+    """The bundled synthetic injection recordings (data/recordings/README.md) read back through the file
+    path agree with the linear model they were simulated from (pid_nonlinear; blocks pinned as added mass)."""
+    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.stability import linear_loop
+
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    for name, blocks, keys in (("inject_multisine_12k_noblocks.tdms", "none", ("left_x", "left_y", "right_x", "right_y")),
+                               ("inject_chirp_12k_blocks_leftx.tdms", "pinned", ("left_x",))):
+        est = sensitivity_files(RECORDINGS / name)
+        assert sorted(est.peaks) == sorted(keys)
+        assert est.settings["recorded_settings"]["blocks"] is (blocks == "pinned")
+        model = linear_loop(p, 12000 * 2 * math.pi / 60, blocks=blocks)
+        freq = est.data["frequency"].values
+        for j, key in enumerate(("left_x", "left_y", "right_x", "right_y")):
+            if key not in keys:
+                assert not est.data["valid"].sel(loop=key).values.any()
+                continue
+            ok = est.data["valid"].sel(loop=key).values
+            rel = np.abs(est.data["h1"].sel(loop=key).values[ok] / model.sensitivity(2j * np.pi * freq[ok])[:, j, j] - 1)
+            assert np.median(rel) < 0.03, (name, key, np.median(rel))
+            assert est.peaks[key]["zone"] == "A"
+
+
+def test_cli_sensitivity(tmp_path):
+    from click.testing import CliRunner
+
+    from amb_validate.cli import cli
+
+    res = CliRunner().invoke(cli, ["sensitivity", str(RECORDINGS / "inject_multisine_12k_noblocks.tdms"), "--json",
+                                   "--out", str(tmp_path / "s")])
+    assert res.exit_code == 0, res.output
+    import json
+    doc = json.loads(res.output)
+    assert set(doc["iso14839_3"]["loops"]) == {"left_x", "left_y", "right_x", "right_y"}
+    assert (tmp_path / "s" / "sensitivity.png").stat().st_size > 1000
+    bad = CliRunner().invoke(cli, ["sensitivity", str(RECORDINGS / "rig12k_blocks.tdms")])
+    assert bad.exit_code == 2 and "no injection channel" in bad.output
+    # an output folder holding the input is refused before any work
+    refused = CliRunner().invoke(cli, ["sensitivity", str(RECORDINGS / "inject_multisine_12k_noblocks.tdms"),
+                                       "--out", str(RECORDINGS)])
+    assert refused.exit_code == 2
+
+
+def test_cli_synth_inject_options_are_checked(tmp_path):
+    from click.testing import CliRunner
+
+    from amb_validate.cli import cli
+
+    res = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "x.tdms"), "--inject", "multisine",
+                                   "--inject-band", "2000:20"])
+    assert res.exit_code == 2 and "--inject-band" in res.output
+    res = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "x.tdms"), "--inject", "chirp", "--t-end", "0.1"])
+    assert res.exit_code == 2 and "fewer than 2 sweeps" in res.output
+    res = CliRunner().invoke(cli, ["synth", "--out", str(tmp_path / "x.tdms"), "--inject", "multisine",
+                                   "--model-option", "amb_force_law=stiffness_damping", "--t-end", "0.1", "--settle", "0"])
+    assert res.exit_code == 2 and "time-domain controller" in res.output
+    assert not list(tmp_path.iterdir())

@@ -17,10 +17,12 @@ from amb_validate.cli.stability import _report_options
 @click.option("--min-coherence", type=float, default=0.9, show_default=True,
               help="Frequencies with a lower coherence are left out (and named in a warning).")
 @click.option("--model", "with_model", is_flag=True,
-              help="Overlay the linear model's sensitivity (the law the recording names, else --model-option).")
+              help="Also compute the linear model's sensitivity and overlay it: the law and blocks the recording "
+                   "names (synth records them; blocks as pinned added mass), else pid_nonlinear without blocks; "
+                   "--model-option overrides.")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="--model: parameter file (default the bundled paper.toml).")
-@_model_option(help_text="--model: model option, repeatable (default amb_force_law=pid_nonlinear, the emulator's).")
+@_model_option(help_text="--model: model option, repeatable.")
 @_report_options("sensitivity.json, .txt, .nc and sensitivity.png")
 @_clean_errors
 def command(recording, rig_path, estimator, min_coherence, with_model, params_path, model_option_items,
@@ -48,13 +50,16 @@ def command(recording, rig_path, estimator, min_coherence, with_model, params_pa
     if with_model:
         from amb_validate.stability import stability_files
 
-        options = {"amb_force_law": "pid_nonlinear", **_parse_model_options(model_option_items)}
+        recorded = estimate.settings.get("recorded_settings") or {}
+        options = {"amb_force_law": "pid_nonlinear", **(recorded.get("model_options") or {}),
+                   **_parse_model_options(model_option_items)}
         rpm = estimate.settings.get("speed_rpm")
-        model = stability_files(params_path, model_options=options, rpm=rpm)
+        model = stability_files(params_path, model_options=options, rpm=rpm,
+                                blocks="pinned" if recorded.get("blocks") else "none")
     click.echo(estimate.to_json() if as_json else estimate.table())
     if model is not None and not as_json:
-        click.echo("model: " + ", ".join(f"{k} {v['peak']:.4g} (zone {v['zone']})" for k, v in model.peaks.items()
-                                         if k != "mimo"))
+        click.echo(f"model ({model.loop.law}, blocks {model.loop.blocks}): "
+                   + ", ".join(f"{k} {v['peak']:.4g} (zone {v['zone']})" for k, v in model.peaks.items() if k != "mimo"))
     if out_dir:
         written = save_sensitivity(estimate, out_dir, model=model, protected=protected,
                                    phase_convention=phase_convention)

@@ -109,10 +109,18 @@ def compare(
     )
     cmp.verdict = _verdict(cmp, tol, chans) if tol else None
     if c_min is not None:
+        import math
+        import warnings
+
+        from amb_validate.errors import DataQualityWarning
         from amb_validate.stability.zones import clearance_evaluation
 
-        cmp.iso14839_2 = {role: clearance_evaluation(ex, c_min, source=c_min_source)
-                          for role, (ex, _) in aligned.items()}
+        if math.isfinite(float(c_min)) and float(c_min) > 0:
+            cmp.iso14839_2 = {role: clearance_evaluation(ex, c_min, source=c_min_source)
+                              for role, (ex, _) in aligned.items()}
+        else:  # the comparison stands without it
+            warnings.warn(f"ISO 14839-2 needs the touchdown clearance C_min > 0; {c_min_source or 'the rig'} gives "
+                          f"{c_min!r} m: set touchdown_clearance in the rig file", DataQualityWarning, stacklevel=2)
     return cmp
 
 
