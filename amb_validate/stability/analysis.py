@@ -164,6 +164,16 @@ class StabilityResult:
 
     # --- views ----------------------------------------------------------------------------------------
 
+    @property
+    def stability_status(self) -> str:
+        """"stable", "marginally stable (undamped modes)" (real parts at round-off, eq. 6) or "UNSTABLE"."""
+        worst = float(np.max(self.poles.real))
+        if worst < -1e-9 * float(np.max(np.abs(self.poles))):
+            return "stable"
+        if worst <= 1e-9 * float(np.max(np.abs(self.poles))):
+            return "marginally stable (undamped modes)"
+        return "UNSTABLE"
+
     def to_dict(self) -> dict:
         limits = sensitivity_limits()
         tab = self.campbell
@@ -174,7 +184,7 @@ class StabilityResult:
             "iso14839_3": {"limits": limits.to_dict(), "loops": self.peaks},
             "margins": self.margins,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "stable": bool(np.all(self.poles.real < 0)),
+            "stable": self.stability_status == "stable", "stability": self.stability_status,
             "campbell": {"rpm": tab["rpm"].tolist(),
                          "damped_hz": _nan_list(tab["damped_hz"]), "undamped_hz": _nan_list(tab["undamped_hz"]),
                          "damping_ratio": _nan_list(tab["damping_ratio"]),
@@ -212,7 +222,7 @@ class StabilityResult:
         limits = sensitivity_limits()
         lines = [f"Linear loop: law {self.loop.law}, blocks {self.loop.blocks}, sensing at the "
                  f"{self.loop.params.options.amb_sensing} planes, {self.running_rpm:.6g} r/min; closed loop "
-                 f"{'stable' if np.all(self.poles.real < 0) else 'UNSTABLE'}",
+                 f"{self.stability_status}",
                  f"ISO 14839-3 peak sensitivity (zones A/B/C/D at {', '.join(f'{b:g}' for b in limits.boundaries)}; "
                  f"{limits.status})",
                  f"  {'loop':<8} {'|S|max':>8} {'dB':>7} {'at Hz':>9} {'zone':>5} {'GM dB':>8} {'PM deg':>8}"]
