@@ -641,11 +641,12 @@ class RunupResult:
                 for a in self.waterfall["axis"].values:
                     if (str(p), str(a)) != ("left", "x"):
                         out[f"waterfall_{p}_{a}"] = self.plot("waterfall", plane=str(p), axis=str(a))
-        if self.full_cascade is not None:
-            from amb_validate.plot.views import plot_full_cascade
+        from amb_validate.plot.views import plot_full_cascade, plot_trends
 
+        if self.full_cascade is not None:
             for p in self.full_cascade["plane"].values:
                 out[f"full_cascade_{p}"] = plot_full_cascade(self, plane=str(p))
+        out["trends"] = plot_trends(self)
         return out
 
     def __repr__(self) -> str:

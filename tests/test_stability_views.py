@@ -74,4 +74,5 @@ def test_runup_reports_iso14839_2_and_every_probe():
     assert iso["d_max_fraction"] == pytest.approx(5 / 12, rel=1e-3) and iso["zone"] == "C"
     assert "ISO 14839-2" in r.table()
     names = set(r.figures())
-    assert {"waterfall", "waterfall_left_y", "waterfall_right_x", "waterfall_right_y", "full_cascade_left"} <= names
+    assert {"waterfall", "waterfall_left_y", "waterfall_right_x", "waterfall_right_y", "full_cascade_left",
+            "trends"} <= names

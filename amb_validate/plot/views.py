@@ -147,5 +147,39 @@ def plot_full_cascade(result, *, plane: str = "left", max_lines: int = 60, order
     return fig
 
 
-__all__ = ["clearance_circles", "plot_full_spectrum", "plot_filtered_orbits", "plot_full_cascade",
+PROBE_COLOURS = {("left", "x"): "#1f3b73", ("left", "y"): "#d1495b", ("right", "x"): "#2a9d8f",
+                 ("right", "y"): "#e9c46a"}
+
+
+def plot_trends(result, *, orders=(1.0, 2.0), phase_convention: str = "math"):
+    """Amplitude and phase of the tracked orders against time, every probe (a run-up's
+    :class:`~amb_validate.runup.RunupResult`); the phase convention is stated on the axis."""
+    from amb_validate.plot.stability import phase_deg, phase_label
+
+    orders = [o for o in orders if o in result.track["order"].values]
+    fig, axes = new_figure(2, len(orders), figsize=(5.5 * len(orders), 7))
+    fig.subplots_adjust(hspace=0.3, wspace=0.3)
+    t = result.track["time"].values
+    for c, k in enumerate(orders):
+        vec = result.vectors(k)
+        for p in vec["plane"].values:
+            for a in vec["axis"].values:
+                v = vec.sel(plane=p, axis=a).values
+                colour = PROBE_COLOURS.get((str(p), str(a)), "k")
+                axes[0, c].plot(t, np.abs(v) * UM, color=colour, lw=1.0, label=f"{p} {a}")
+                # X = A e^{-jθ}: the fitted phasor; its phase in the chosen convention
+                axes[1, c].plot(t, phase_deg(v, phase_convention), ".", color=colour, ms=2)
+        axes[0, c].set_title(f"{k:g}X amplitude and phase against time", fontsize=9)
+        axes[0, c].set_ylabel("amplitude, zero-to-peak [µm]")
+        axes[1, c].set_ylabel(phase_label(phase_convention))
+        axes[1, c].set_xlabel("time [s]")
+        for r in range(2):
+            axes[r, c].grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Order trends, {result.info.get('direction', '')} {result.info.get('speed_start_rpm', 0):.0f} -> "
+                 f"{result.info.get('speed_end_rpm', 0):.0f} r/min (phase of x = A cos(k phi - theta))", fontsize=10)
+    return fig
+
+
+__all__ = ["clearance_circles", "plot_full_spectrum", "plot_filtered_orbits", "plot_full_cascade", "plot_trends",
            "ZONE_CIRCLE_COLOURS"]
