@@ -203,6 +203,7 @@ def test_runup_files_takes_a_record_and_params_objects(tmp_path):
     assert report.closed_form["law"] == "stiffness_damping" and report.closed_form["range_rpm"][0] < 3000
     assert report.to_dict()["schema"] == REPORT_SCHEMA and json.loads(report.to_json())["simulated"] is None
     assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["bode.png", "centreline.png", "polar.png",
-                                                                   "runup.json", "runup.nc", "runup.txt"]
+                                                                   "runup.json", "runup.nc", "runup.txt",
+                                                                   "trends.png"]
     with pytest.raises(InputError, match="need --sim"):
         runup_files(ds, blocks=False)
