@@ -213,6 +213,8 @@ def estimate_sensitivity(ds: xr.Dataset, *, estimator: str = "H1", nperseg: int 
         raise InputError(f"{src}: no displacement")
     if estimator not in ("H1", "H2"):
         raise InputError(f"estimator must be H1 or H2, got {estimator!r}")
+    if not 0 < float(min_coherence) <= 1:
+        raise InputError(f"min_coherence must be in (0, 1], got {min_coherence!r}")
     t = np.asarray(ds["time"].values, dtype=float)
     fs = float((t.size - 1) / (t[-1] - t[0]))
     desc = json.loads(ds["injection"].attrs.get("description", ds.attrs.get("injection", "{}")) or "{}")
@@ -236,7 +238,9 @@ def estimate_sensitivity(ds: xr.Dataset, *, estimator: str = "H1", nperseg: int 
         first = t[active[0]]
         if periodic and "start_s" in desc and key in desc.get("axes", ()):  # its first sample may be a zero
             slot = desc["axes"].index(key) * desc.get("repeats", 0) * desc["period_s"]  # chirps: one axis after another
-            first = max(float(desc["start_s"]) + slot, t[0])
+            described = float(desc["start_s"]) + slot
+            if abs(described - first) <= desc["period_s"]:  # else the description is not in record time: the samples
+                first = max(described, t[0])
         t0 = first + (0 if stepped else nperseg / fs) if start is None else float(start)
         t1 = t[active[-1]]
         sel = (t >= t0 - 0.5 / fs) & (t <= t1 + 0.5 / fs)
