@@ -293,7 +293,7 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
             s = model.responses["sensitivity"].sel(loop=key).values
             curves.append((key, np.abs(s), {"color": LOOP_COLOURS[key], "ls": "--", "lw": 0.9}))
             axp.semilogx(mf, phase_deg(s, phase_convention), "--", color=LOOP_COLOURS[key], lw=0.9)
-        curves[-1][2]["label"] = f"model ({model.loop.law}), dashed"
+        curves[-1][2]["label"] = f"model ({model.loop.law}, blocks {model.loop.blocks}), dashed"
     # model curves live on another grid: draw them separately
     ax.set_xscale("log")
     for key, mag, kw in curves:

@@ -37,6 +37,17 @@ def _oscillating_modes(loop):
     return lam[order], vec[:, order]
 
 
+def _whirl_labels(params: Params, lam: np.ndarray, vec: np.ndarray) -> list:
+    """Whirl of each mode; the two modes of a pair with one eigenvalue (to 1e-6, e.g. the translational
+    mode of a symmetric rotor, which the gyroscopic terms do not split) are "both": any combination of
+    their eigenvectors is one, so forward/backward would be an accident of the eigensolver."""
+    whirl = list(_whirl(params, vec)) if lam.size else []
+    for i in range(lam.size - 1):
+        if abs(lam[i + 1] - lam[i]) <= 1e-6 * abs(lam[i]):
+            whirl[i] = whirl[i + 1] = "both"
+    return whirl
+
+
 def mode_kind(params: Params, vec_q: np.ndarray) -> str:
     """"cylindrical" or "conical": which part of the mode moves the bearing planes more."""
     la = params.rotor.bearing_half_span
@@ -70,7 +81,7 @@ def campbell(params: Params, rpm, *, blocks: str = "none") -> dict:
     for r in rpm:
         loop = linear_loop(params, r / RPM_PER_RAD_S, blocks=blocks)
         lam, vec = _oscillating_modes(loop)
-        rows.append((lam, _whirl(loop.params, vec) if lam.size else [],
+        rows.append((lam, _whirl_labels(loop.params, lam, vec),
                      [mode_kind(loop.params, vec[:4, i]) for i in range(lam.size)]))
     m = max((r[0].size for r in rows), default=0)
     lam = np.full((rpm.size, m), complex(np.nan, np.nan))
@@ -143,7 +154,7 @@ def mode_shapes(params: Params, rpm: float, *, blocks: str = "none", n_points: i
     rotor = loop.params.rotor
     span = max(rotor.block_half_span, rotor.sensor_half_span, rotor.bearing_half_span)
     z = np.linspace(-span, span, n_points)
-    whirl = _whirl(loop.params, vec) if lam.size else []
+    whirl = _whirl_labels(loop.params, lam, vec)
     out = []
     for i in range(lam.size):
         q = vec[:4, i]
