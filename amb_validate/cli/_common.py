@@ -29,15 +29,42 @@ class Terminated(KeyboardInterrupt):
     and folders of the atomic writers are removed) before the process ends."""
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
+def _on_signal(signum, frame):
+    """SIGTERM -> :class:`Terminated`, SIGINT -> KeyboardInterrupt; held while an atomic write must not be
+    cut (:func:`amb_validate._atomic.hold_signals`), raised again when it ends."""
+    from amb_validate import _atomic
+
+    if _atomic.signals_held():
+        _atomic.hold_signal(signum)
+        return
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _redeliver_swallowed_interrupt(unraisable) -> None:
+    """``sys.unraisablehook``: an interrupt raised while Python ran a finaliser or a weakref callback
+    (``Exception ignored in: <WeakKeyDictionary ...>``) is swallowed there, and the run went on; deliver
+    the signal again from a helper thread a moment later, so that it reaches the main program once the
+    callback has returned (delivered at once, it would land in this hook and be swallowed again)."""
+    import _thread
+
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        timer = threading.Timer(0.01, _thread.interrupt_main, args=(signum,))
+        timer.daemon = True
+        timer.start()
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 def install_signal_handlers() -> None:
     """Handle SIGTERM as Ctrl-C (the default action kills the process at once and leaves temporary
-    files behind).  Only the console entry point calls this: a library does not take over signals."""
+    files behind), never lose either to a finaliser, and hold both while an output file is renamed or
+    a netCDF file written.  Only the console entry point calls this: a library does not take over signals."""
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise_terminated)
+        signal.signal(signal.SIGTERM, _on_signal)
+        signal.signal(signal.SIGINT, _on_signal)
+        sys.unraisablehook = _redeliver_swallowed_interrupt
 
 
 def _clean_errors(func):
@@ -53,8 +80,17 @@ def _clean_errors(func):
             except AmbValidateError as exc:
                 click.echo(f"amb-validate: error: {exc}", err=True)
                 sys.exit(EXIT_BAD_INPUT)
-            except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-                click.echo(f"amb-validate: error: {exc.filename or ''}: {exc.strerror}", err=True)
+            except OSError as exc:  # missing file, a directory or a file where the other is wanted, disk full
+                where = f"{exc.filename}: " if exc.filename else ""
+                click.echo(f"amb-validate: error: {where}{exc.strerror or exc}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            except RecursionError:  # a structure nested beyond what any file of ours has (TOML, JSON)
+                click.echo("amb-validate: error: an input is nested too deeply to read (a corrupt or "
+                           "hostile file?)", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            except MemoryError:
+                click.echo("amb-validate: error: out of memory: an input or a requested size is too large "
+                           "(see docs/limits.md)", err=True)
                 sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
@@ -164,6 +200,24 @@ def _model_option(command=None, *, help_text=None):
                         callback=_merge_model_options,
                         help=help_text or ("Override a model option of the parameter file, repeatable, e.g. "
                                            "amb_force_law=pid_nonlinear (docs/model_equations.md)."))(command)
+
+
+def _allow_outside_ranges_option(command):
+    """``--allow-outside-ranges``: run a parameter file with values outside their physical ranges
+    (paper.toml's [ranges] and the [assumed] ranges); the outputs' provenance lists them."""
+    return click.option("--allow-outside-ranges", "allow_outside_ranges", is_flag=True,
+                        help="Run parameter values outside their physical range (recorded in the outputs' "
+                             "provenance); impossible sets are refused all the same.")(command)
+
+
+def _params_for(params_path, allow_outside_ranges: bool, options=None):
+    """What the library's ``params=`` gets: the path (or None: the bundled file) as the user gave it, or,
+    with --allow-outside-ranges, the loaded Params that allow them."""
+    if not allow_outside_ranges:
+        return params_path
+    from amb_validate.model.params import load_params
+
+    return load_params(params_path, options=options, allow_outside_ranges=True)
 
 
 def _parse_window(text):

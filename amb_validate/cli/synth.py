@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_start, _parse_model_options
+from amb_validate.cli._common import (
+    _allow_outside_ranges_option,
+    _clean_errors,
+    _model_option,
+    _note_cold_start,
+    _params_for,
+    _parse_model_options,
+)
 
 
 @click.command("synth")
@@ -46,10 +53,11 @@ from amb_validate.cli._common import _clean_errors, _model_option, _note_cold_st
                    "swept-sine excite one loop after the other, a multisine all at once on interleaved lines.")
 @click.option("--inject-resolution", type=float, default=10.0, show_default=True,
               help="Multisine line spacing [Hz] (period 1/value); swept-sine: tones = band width / value, at most 60.")
+@_allow_outside_ranges_option
 @_clean_errors
 def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
-            settle, model_option_items, rig_out, overwrite, inject_kind, inject_um, inject_band, inject_axes,
-            inject_resolution):
+            settle, model_option_items, rig_out, overwrite, allow_outside_ranges, inject_kind, inject_um, inject_band,
+            inject_axes, inject_resolution):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -70,11 +78,16 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     # every input (the default parameter file too) against every output, before the simulation
     check_outputs({"--out": out, "--rig-out": rig_out}, {PARAMS_INPUT: params_file or DEFAULT_PARAMS_FILE},
                   overwrite=overwrite)
+    if profile is None:  # the speed checked like the parameter file's (text.speed range)
+        from amb_validate.model.params import check_rpm, load_params
+
+        check_rpm(load_params(params_file, allow_outside_ranges=allow_outside_ranges), rpm)
     _note_cold_start()
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
                + (f" --params {params_file}" if params_file else "")
+               + (" --allow-outside-ranges" if allow_outside_ranges else "")
                + (f" --ramp {ramp_text.strip()}" if profile is not None else f" --rpm {rpm:g}")
                + f" --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
                + f" --noise-um {noise_um:g} --seed {seed}"
@@ -84,7 +97,7 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
                + (f" --inject {inject_kind} --inject-um {inject_um:g} --inject-band {inject_band}"
                   + "".join(f" --inject-axis {a}" for a in inject_axes)
                   + f" --inject-resolution {inject_resolution:g}" if injection is not None else ""))
-    raw = rig.emulate(params_file, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
+    raw = rig.emulate(_params_for(params_file, allow_outside_ranges), rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=_parse_model_options(model_options), properties={"command": command},
                       speed_profile=profile, injection=injection)

@@ -278,17 +278,24 @@ def _protected_inputs(params: Params, inputs) -> set:
     return {f.resolve() for f in files}
 
 
-def check_output_folder(directory, inputs) -> None:
-    """InputError if ``directory`` is the folder of one of the ``inputs`` (paths of input files): outputs
-    never go next to an input file."""
-    _check_not_in_input_folder(Path(os.fspath(directory)) / "sweep.png",
-                               {Path(os.fspath(p)).resolve() for p in inputs if p})
+def check_output_folder(directory, inputs, *, store=None) -> None:
+    """InputError (:func:`amb_validate._atomic.check_outputs`, the check every command makes) if the
+    outputs in ``directory`` (sweep.png, sweep.json) or the ``store`` would replace one of the ``inputs``
+    (also through symlinks and hard links), if ``directory`` holds an input (outputs never go next to
+    one), or if either lies in the installed package."""
+    from amb_validate._atomic import check_outputs
+
+    d = Path(os.fspath(directory))
+    outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "--store": store}
+    into = {"--out": d, **({"the --store folder": Path(os.fspath(store)).parent} if store else {})}
+    check_outputs(outputs, [p for p in inputs if p], overwrite=True, into=into)
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
-    """Outputs never go next to an input file: not into the folder of the parameter or spec file."""
-    folder = target.absolute().parent.resolve()
-    for f in protected:
-        if f.parent == folder:
-            raise InputError(f"{target}: would write into {folder}, the folder of the input {f.name}; "
-                             "choose an output folder of its own (e.g. --out sweep_out)")
+    """Outputs never go next to an input file (not into the folder of the parameter or spec file), never
+    replace one (symlinks, hard links) and never go into the installed package: the shared check,
+    :func:`amb_validate._atomic.check_outputs`."""
+    from amb_validate._atomic import check_outputs
+
+    target = Path(os.fspath(target))
+    check_outputs({target.name: target}, list(protected), overwrite=True, into={"the output folder": target.parent})
