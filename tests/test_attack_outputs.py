@@ -27,10 +27,11 @@ from hypothesis import strategies as st
 from amb_validate._atomic import PACKAGE_ROOT
 from amb_validate.cli import cli
 from amb_validate.model.params import DEFAULT_PARAMS_FILE
+from amb_validate.stability.zones import ZONES_FILE
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = PACKAGE_ROOT / "study" / "scenarios" / "physical.toml"
-PACKAGE_DATA = (DEFAULT_PARAMS_FILE, SCENARIO)
+PACKAGE_DATA = (DEFAULT_PARAMS_FILE, SCENARIO, ZONES_FILE)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,9 @@ def inputs(tmp_path_factory):
         "rig": d / "in" / "rig.toml",
         "spec": d / "in" / "spec.toml",
         "scenario": d / "in" / "scenario.toml",
+        "inj": d / "in" / "inj.tdms",
     }
+    shutil.copy(REPO / "data" / "recordings" / "inject_multisine_12k_noblocks.tdms", files["inj"])
     shutil.copy(DEFAULT_PARAMS_FILE, files["params"])
     shutil.copy(REPO / "data" / "recordings" / "rig12k_blocks.tdms", files["rec"])
     shutil.copy(REPO / "data" / "rigs" / "emulator_rig.toml", files["rig"])
@@ -67,6 +70,9 @@ COMMANDS = {
                                                         f["rig"], "--out", out], True),
     "reproduce": (("scenario", "params"), lambda f, out: ["reproduce", f["scenario"], "--params", f["params"],
                                                           "--members", "1", "--out", out], True),
+    "stability": (("params",), lambda f, out: ["stability", "--params", f["params"], "--rpm", "1000:2000:3",
+                                               "--out", out], True),
+    "sensitivity": (("inj",), lambda f, out: ["sensitivity", f["inj"], "--out", out], True),
     "sweep --out": (("spec", "params"), lambda f, out: ["sweep", f["spec"], "--params", f["params"], "--engine",
                                                         "serial", "--out", out], True),
     "sweep --store": (("spec", "params"), lambda f, out: ["sweep", f["spec"], "--params", f["params"], "--engine",

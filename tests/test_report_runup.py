@@ -31,9 +31,10 @@ def folder(tmp_path_factory):
 def test_report_html_embeds_every_figure_of_the_folder(folder):
     html = (folder / "report.html").read_text(encoding="utf-8")
     pngs = sorted(folder.glob("*.png"))
-    assert {p.stem for p in pngs} == {"bode", "polar", "centreline", "waterfall", "waterfall_sim"}
+    assert {"bode", "polar", "centreline", "waterfall", "waterfall_sim", "trends"} <= {p.stem for p in pngs}
     embedded = re.findall(r"src='data:image/png;base64,([^']+)'", html)
     assert sorted(base64.b64decode(e) for e in embedded) == sorted(p.read_bytes() for p in pngs)
+    assert "</figcaption>" in html and ".png: </figcaption>" not in html  # every figure has its caption
 
 
 def test_report_html_holds_the_tables_notes_and_provenance(folder):

@@ -112,6 +112,12 @@ def orbit_overlay(cmp):
                 mark = np.argmin(np.mod(ds["rotor_angle"].values, 2 * np.pi))
                 ax[0, i].plot(filt.sel(plane=p, axis="x").values[mark] * UM,
                               filt.sel(plane=p, axis="y").values[mark] * UM, "o", color=st["color"], ms=5)
+    if cmp.iso14839_2:
+        from amb_validate.plot.views import clearance_circles
+
+        ev = next(iter(cmp.iso14839_2.values()))
+        for i in range(len(planes)):
+            clearance_circles(ax[0, i], ev["c_min_m"] * UM, ev["limits"]["boundaries"])
     for i, p in enumerate(planes):
         ax[0, i].set_title(f"{p} plane", fontsize=10)
         ax[0, i].set_xlabel("x [µm]")
@@ -185,11 +191,27 @@ def figure_names(cmp) -> list:
     names = ["traces", "orbits"] if cmp.aligned else []
     if cmp.spectra:
         names.append("spectra")
-    return names + ["ptp_per_revolution"]
+    names.append("ptp_per_revolution")
+    if cmp.aligned:  # issue 18's views: forward/reverse full spectrum, 1X/2X-filtered orbits
+        names += ["full_spectrum", "filtered_orbits"]
+    return names
+
+
+def _full_spectrum(cmp):
+    from amb_validate.plot.views import plot_full_spectrum
+
+    return plot_full_spectrum(cmp)
+
+
+def _filtered_orbits(cmp):
+    from amb_validate.plot.views import plot_filtered_orbits
+
+    return plot_filtered_orbits(cmp)
 
 
 _MAKERS = {"traces": trace_overlay, "orbits": orbit_overlay, "spectra": spectrum_overlay,
-           "ptp_per_revolution": ptp_per_revolution}
+           "ptp_per_revolution": ptp_per_revolution, "full_spectrum": _full_spectrum,
+           "filtered_orbits": _filtered_orbits}
 
 
 def comparison_figures(cmp) -> dict:

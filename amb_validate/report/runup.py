@@ -27,7 +27,21 @@ CAPTIONS = {
                   "touchdown clearance, and zoomed",
     "waterfall": "Waterfall of the recording: amplitude spectra stacked by speed, order lines dashed",
     "waterfall_sim": "Waterfall of the simulation through the same speed profile",
+    "trends": "1X and 2X amplitude and phase of every probe against time (phase convention stated on the plot)",
 }
+
+
+def caption(name: str) -> str:
+    """The caption of a run-up figure, also for the per-probe and per-plane ones (``waterfall_left_y``,
+    ``full_cascade_right``)."""
+    if name in CAPTIONS:
+        return CAPTIONS[name]
+    if name.startswith("waterfall_"):
+        return f"Waterfall of the recording's {name.removeprefix('waterfall_').replace('_', ' ')} probe"
+    if name.startswith("full_cascade_"):
+        return (f"Full-spectrum cascade of the {name.removeprefix('full_cascade_')} plane: forward (positive) and "
+                "reverse (negative) whirl orders stacked by speed")
+    return ""
 
 
 def _f(v, fmt, scale=1.0) -> str:
@@ -109,7 +123,7 @@ def runup_html(document: dict, images: dict) -> str:
     for name, png in images.items():
         data = base64.b64encode(png).decode("ascii")
         parts.append(f"<figure><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
-                     f"<figcaption class='note'>{_e(name)}.png: {_e(CAPTIONS.get(name, ''))}</figcaption></figure>")
+                     f"<figcaption class='note'>{_e(name)}.png: {_e(caption(name))}</figcaption></figure>")
     parts += ["<h2>Provenance</h2>", _provenance_html(document.get("provenance") or {}), "</body></html>"]
     return "\n".join(p for p in parts if p)
 
