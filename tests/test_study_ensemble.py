@@ -53,10 +53,37 @@ def test_a_prefix_of_members_is_the_same_pairs_as_in_the_whole_design():
 
 
 def test_without_blocks_the_pair_does_not_depend_on_the_placement():
-    design = EnsembleDesign("paper_literal", "centred", "nominal", "random", 4, 2)
+    """Members of a nominal design differ only in their block placement: the no-block run is the same
+    for all, the with-block run is not (eq. 6, fixed holes, gravity: the blocks fall and hit their walls
+    at placement-dependent times)."""
+    design = EnsembleDesign("eq6-fix-g-phys", "centred", "nominal", "random", 4, 2)
     res = run_ensemble(PARAMS, design, t_end=0.02, windows={"w": (0.0, 0.02)})
     assert np.ptp(res.ptp_without["w"]) == 0.0
-    assert np.ptp(res.ptp_with["w"]) >= 0.0
+    assert np.ptp(res.ptp_with["w"]) > 1e-3 * res.ptp_with["w"].mean()  # placement matters with blocks
+    assert len(set(res.impacts.tolist())) > 1
+
+
+def test_ensemble_ptp_is_max_minus_min_of_the_left_x_trace():
+    """The p-p the study reports, against numpy's p-p of the member's own traces (``member_simulations``,
+    single ``simulate`` calls) and, without blocks, against the closed form of the linear model
+    (``study.mechanism.linear_time_response``: matrix exponential plus the steady-state solution)."""
+    from amb_validate.study.ensemble import member_simulations
+    from amb_validate.study.mechanism import linear_time_response
+    from amb_validate.study.readings import apply_reading
+
+    design = EnsembleDesign("eq6-fix-g-phys", "centred", "nominal", "random", 2, 5)
+    window = (0.005, 0.02)
+    res = run_ensemble(PARAMS, design, t_end=0.02, windows={"w": window})
+    for m in (0, 1):
+        without, with_blocks = member_simulations(PARAMS, design, m, t_end=0.02, outputs=("displacement",))
+        t = with_blocks.time
+        sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+        assert res.ptp_with["w"][m] == pytest.approx(np.ptp(with_blocks.displacement[sel, 0, 0]), rel=1e-6)
+        assert res.ptp_without["w"][m] == pytest.approx(np.ptp(without.displacement[sel, 0, 0]), rel=1e-9)
+    t = np.arange(1001) / 50_000.0
+    closed = linear_time_response(apply_reading(PARAMS, "eq6-fix-g-phys"), t)[:, 0]
+    sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+    assert res.ptp_without["w"][0] == pytest.approx(np.ptp(closed[sel]), rel=2e-3)
 
 
 def test_touchdown_flag_marks_eq6_released_from_the_touchdown_bearing():

@@ -60,11 +60,39 @@ def test_energy_books_close_when_the_contact_has_no_damping():
 
 
 def test_free_forced_split_without_blocks_is_undamped_for_eq6():
+    """eq. 6 has no damping: the free part of a no-block run keeps its envelope (ζ ≈ 0); eq. 5 damps
+    it, so late in the run the simulated trace is the closed-form forced part alone (the
+    forced part from the steady-state solution, the trace from the simulator: two computations)."""
     p = apply_reading(PARAMS, "paper_literal")
     r = simulate(p, blocks=False)
     split = M.free_forced_split(p, r.time, r.displacement)
     assert abs(split["zeta_eq"]) < 1e-3
-    np.testing.assert_allclose(split["forced"] + split["free"], r.displacement[:, 0, 0])
+    assert split["envelope"][-5:].mean() == pytest.approx(split["envelope"][:5].mean(), rel=0.03)
+    phys = apply_reading(PARAMS, "physical")
+    r5 = simulate(phys, blocks=False, rtol=1e-9, atol=1e-13)
+    s5 = M.free_forced_split(phys, r5.time, r5.displacement)
+    late = r5.time > 0.05
+    assert np.abs(s5["free"][late]).max() < 1e-3 * s5["ptp_forced"]
+    assert s5["ptp_forced"] == pytest.approx(np.ptp(r5.displacement[late, 0, 0]), rel=1e-3)
+    assert s5["zeta_eq"] > 0.05  # decays (eq. 6: < 1e-3)
+
+
+def test_free_vibration_envelope_is_the_amplitude_of_the_free_part():
+    """A trace built as the closed-form forced part plus A·e^{−σt}·cos(3ωt) (three cycles per
+    revolution, so its RMS over a revolution is exactly amplitude/√2): the envelope at each revolution's
+    centre is A·e^{−σt} to the decay within the revolution, and ζ_eq = σ/ω_f."""
+    p = apply_reading(PARAMS, "paper_literal")
+    w = p.speed
+    t = np.arange(5001) / 50_000.0
+    amp, sigma = 20e-6, 5.0  # σ·period = 0.025: the decay within a revolution is below 1e-3
+    free = amp * np.exp(-sigma * t) * np.cos(3 * w * t)
+    x = M.forced_response(p, t).copy()
+    x[:, 0] += free
+    split = M.free_forced_split(p, t, x)
+    np.testing.assert_allclose(split["free"], free, atol=1e-15)
+    expected = amp * np.exp(-sigma * split["envelope_time"])
+    np.testing.assert_allclose(split["envelope"], expected, rtol=2e-3)
+    assert split["zeta_eq"] == pytest.approx(sigma / split["free_frequency"], rel=1e-3)
 
 
 def test_ideal_damper_without_mass_or_with_elastic_impacts_removes_nothing():

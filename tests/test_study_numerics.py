@@ -94,6 +94,33 @@ def test_stability_closed_forms():
     assert N.rk4_stability_limit(PARAMS) == pytest.approx(2 * math.sqrt(2) / w)
 
 
+def test_stability_functions_from_the_butcher_tableaux():
+    """R(w) = 1 + w·bᵀ(I − wA)⁻¹·1 from the kernels' DOPRI5 tableau (two independent forms: the
+    tableau and the closed polynomials of ``dopri5_amplification``), and where |R(iz)| > 1 (exact roots
+    of |R(iz)|² − 1): DOPRI5's propagated 5th-order solution for every z > 0.99719, its embedded
+    4th-order one for every z > 0; RKF45's 4th-order solution on (0, 2.3737) and beyond 3.2023;
+    classic RK4 beyond 2√2."""
+    from amb_validate.sim import kernels as K
+
+    a, b5, b4 = N._dopri5_tableau()
+    assert a[1, 0] == K.A21 and a[6, 0] == K.A71 and a[5, 4] == K.A65  # the kernels' coefficients
+    c5 = N.stability_polynomial(a, b5)
+    np.testing.assert_allclose(c5[:7], [1, 1, 1 / 2, 1 / 6, 1 / 24, 1 / 120, 1 / 600], rtol=1e-12)
+    z = np.linspace(0.1, 4.0, 40)
+    direct = [abs(1 + 1j * x * b5 @ np.linalg.solve(np.eye(7) - 1j * x * a, np.ones(7))) for x in z]
+    np.testing.assert_allclose(N.dopri5_amplification(z), direct, rtol=1e-12)
+    growth = N.stability_summary()
+    ((lo, hi),) = growth["DOPRI5, 5th-order solution (propagated)"]
+    assert lo == pytest.approx(0.99719, abs=1e-5) and hi == math.inf
+    assert growth["DOPRI5, 4th-order embedded solution"] == [(0.0, math.inf)]
+    (a1, b1), (a2, b2) = growth["RKF45, 4th-order solution (propagated)"]
+    assert (a1, b1, a2, b2) == pytest.approx((0.0, 2.37368, 3.20227, math.inf), abs=1e-5)
+    ((r4, _),) = growth["RK4 (classic)"]
+    assert r4 == pytest.approx(2 * math.sqrt(2), abs=1e-9)
+    assert N.dopri5_amplification(0.99) < 1.0 < N.dopri5_amplification(1.01)
+    assert N.dopri5_amplification(3.5) > 1.0  # not only below 3.3, as docs/reproduction.md once said
+
+
 def test_impact_restitution_converges_to_the_one_dof_reference_and_rk4_near_tc_injects_energy():
     """h = 0.1 µs (≈ 1/70 of the 6.7 µs contact at 1 m/s): every onset phase gives the reference within
     1e-4 (measured 3e-6).  h = 5 µs (≈ 0.75 of the contact time): the restitution depends on where the

@@ -24,23 +24,29 @@ def command(scenarios, members, full, params_path, out_dir, as_json):
     """Run the reproduction check on SCENARIO files (bundled names or paths; default: all bundled).
 
     \b
-    For each scenario: p-p of the left sensor's x with and without blocks
-    (ensemble median and range), the reduction, the paper's 35 % (simulated)
-    and 30 % (measured) beside it, and the verdict: reproduced or not, and why.
-    Exit status: 0 every scenario inside the band its file declares (the
-    study's finding), 1 a scenario left its band, 2 bad input.
+    The first line is the verdict on the paper's claim (reproduced at
+    converged tolerance or not, and where 30-35 % appears instead) and
+    whether the guard held.  Then, for each scenario: p-p of the left
+    sensor's x with and without blocks (ensemble median and range), the
+    reduction, the paper's 35 % (simulated) and 30 % (measured) beside it,
+    the verdict and what the scenario guards (a band of the study's median,
+    or the integration-error mechanism of paper_numerics).
+    Exit status: 0 every guarded finding holds, 1 a guarded finding failed
+    (the model's result moved), 2 bad input.  Exit 0 does NOT mean that the
+    paper's claim is reproduced: see the verdict (JSON:
+    paper_claim_reproduced, guard_passed, integration_artefact).
     """
     from amb_validate.errors import InputError
     from amb_validate.model.params import load_params
-    from amb_validate.study.reproduce import reproduce
+    from amb_validate.report.reproduction import check, save_reproduction
 
     if members is not None and full:
         raise InputError("--members and --full exclude each other")
     params = load_params(params_path)
-    result = reproduce(list(scenarios), params=params, members=members, full=full, progress=True)
-    written = result.save(out_dir) if out_dir else None
+    result = check(list(scenarios), params=params, members=members, full=full, progress=None, out=out_dir)
+    written = save_reproduction(result, out_dir) if out_dir else None
     click.echo(result.to_json() if as_json else result.text())
     if written and not as_json:
         click.echo(f"\nreport: {written['html']}")
-    if not result.passed:
+    if not result.guard_passed:
         sys.exit(EXIT_TOLERANCE_EXCEEDED)

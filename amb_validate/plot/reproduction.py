@@ -8,8 +8,9 @@ from amb_validate.plot import new_figure
 
 
 def plot_reproduction(reproduction):
-    """Reduction of every member (dots) and the median (bar) per scenario [%], with the paper's 30–35 %
-    (shaded) and each scenario's regression band (bracket).
+    """Reduction of every member (dots) and the median (bar) per scenario at the converged tolerance [%],
+    with the paper's 30–35 % (shaded), each band scenario's regression band (bracket) and, for a
+    mechanism scenario, its members at the loose setting (open circles: information, not banded).
 
     Returns
     -------
@@ -21,15 +22,24 @@ def plot_reproduction(reproduction):
     ax.axhspan(30.0, 35.0, color="tab:green", alpha=0.2, label="paper: 30 % measured – 35 % simulated")
     ax.axhline(0.0, color="k", lw=0.6)
     rng = np.random.default_rng(0)  # jitter of the dots only
+    banded = loosed = False
     for i, r in enumerate(results):
         red = 100.0 * r.reductions
         ax.scatter(i + rng.uniform(-0.15, 0.15, red.size), red, s=12, color="tab:blue", alpha=0.7,
                    label="members" if i == 0 else None)
         ax.plot([i - 0.3, i + 0.3], [100.0 * r.median_reduction] * 2, color="tab:red", lw=2.5,
                 label="median" if i == 0 else None)
-        lo, hi = (100.0 * b for b in r.scenario.band)
-        ax.plot([i + 0.35, i + 0.4, i + 0.4, i + 0.35], [lo, lo, hi, hi], color="k", lw=1.0,
-                label="regression band" if i == 0 else None)
+        if r.scenario.band is not None:
+            lo, hi = (100.0 * b for b in r.scenario.band)
+            ax.plot([i + 0.35, i + 0.4, i + 0.4, i + 0.35], [lo, lo, hi, hi], color="k", lw=1.0,
+                    label="regression band" if not banded else None)
+            banded = True
+        if r.loose_reductions is not None:
+            loose = 100.0 * r.loose_reductions
+            ax.scatter(i + 0.2 + rng.uniform(-0.08, 0.08, loose.size), loose, s=14, facecolors="none",
+                       edgecolors="tab:orange", label=f"loose setting ({r.scenario.loose.solver} rtol "
+                       f"{r.scenario.loose.rtol:g}): integration error" if not loosed else None)
+            loosed = True
     ax.set_xticks(range(len(results)))
     ax.set_xticklabels([f"{r.scenario.name}\n{r.scenario.reading}\n{r.scenario.start}" for r in results], fontsize=8)
     ax.set_xlim(-0.6, len(results) - 0.4)

@@ -1,4 +1,7 @@
-"""Report of the reproduction check: JSON, netCDF, the figure and a self-contained HTML page."""
+"""Report of the reproduction check: what ``amb-validate reproduce`` runs (:func:`check`: the study's check
+with its provenance) and writes (:func:`save_reproduction`: JSON, netCDF, the figure and a self-contained
+HTML page).  The check itself is :mod:`amb_validate.study.reproduce`, a lower layer that imports neither
+plot nor report."""
 
 from __future__ import annotations
 
@@ -11,6 +14,29 @@ from amb_validate.report import provenance as _prov
 from amb_validate.report.html import check_report_folder
 
 FILES = {"json": "reproduction.json", "netcdf": "reproduction.nc", "png": "reduction.png", "html": "report.html"}
+
+
+def check(names=None, *, params=None, members: int | None = None, full: bool = False, progress: bool | None = False,
+          out=None):
+    """:func:`amb_validate.study.reproduce.reproduce` with the provenance of the run (code and package
+    versions, the scenario and parameter files with their sha256, the options): a
+    :class:`~amb_validate.study.reproduce.Reproduction`.  ``out``: the report folder that
+    :func:`save_reproduction` will write, checked before any work (it must not hold an input, and an
+    existing folder must hold only a previous reproduction report)."""
+    from pathlib import Path
+
+    from amb_validate.model.params import load_params
+    from amb_validate.study.reproduce import reproduce, resolve_scenarios
+
+    params = load_params() if params is None else params
+    scenarios = resolve_scenarios(names)
+    if out is not None:
+        inputs = {Path(s.path).resolve() for s in scenarios} | {Path(params.source_file).resolve()}
+        check_report_folder(out, inputs, replaceable=tuple(FILES.values()))
+    result = reproduce([s.path for s in scenarios], params=params, members=members, full=full, progress=progress)
+    result.provenance = _prov.collect({f"scenario {s.name}": s.path for s in scenarios}, params=params.source_file,
+                                      options={"members": members, "full": full})
+    return result
 
 
 def reproduction_html(reproduction, png: bytes) -> str:
@@ -35,8 +61,10 @@ def save_reproduction(reproduction, directory) -> dict:
     """Write the four files as one folder (a temporary folder renamed into place as a whole, so an
     interrupted run leaves the previous report complete); the folder must not hold an input (scenario
     or parameter file).  Returns ``{name: Path}``."""
-    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance))
-    png = figure_png(reproduction.plot())
+    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance), replaceable=tuple(FILES.values()))
+    from amb_validate.plot.reproduction import plot_reproduction
+
+    png = figure_png(plot_reproduction(reproduction))
     with atomic_folder(d, replaceable=tuple(FILES.values())) as tmp:
         write_atomic(tmp / FILES["json"], reproduction.to_json())
         write_netcdf_atomic(reproduction.to_dataset(), tmp / FILES["netcdf"])

@@ -197,6 +197,8 @@ class EnsembleResult:
     failures: list | None = None
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
+    solver: str = "dopri5"
+    tolerance_scaling: str = "scaled"
     wall_time: float = 0.0
     #: the windows the p-p were taken over {name: (t0, t1)} [s]
     windows: dict = field(default_factory=lambda: dict(WINDOWS))
@@ -242,7 +244,7 @@ class EnsembleResult:
         ds.attrs.update({"reading": self.design.reading, "start": self.design.start,
                          "geometry": self.design.geometry, "placement": self.design.placement,
                          "design_size": self.design.size, "seed": self.design.seed, "rtol": self.rtol,
-                         "atol": self.atol, "wall_time": self.wall_time,
+                         "atol": self.atol, "solver": self.solver, "tolerance_scaling": self.tolerance_scaling, "wall_time": self.wall_time,
                          "design": json.dumps(self.design.__dict__)})
         return ds
 
@@ -269,7 +271,8 @@ def _ptp(disp: np.ndarray, t: np.ndarray, window) -> np.ndarray:
 
 def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: float | None = None,
                  rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, sample_rate: float = 50_000.0,
-                 t_end: float | None = None, windows=WINDOWS) -> EnsembleResult:
+                 t_end: float | None = None, windows=WINDOWS, solver: str = "dopri5",
+                 tolerance_scaling: str = "scaled", touchdown: bool = True) -> EnsembleResult:
     """Run the with/without pairs of ``design`` (or the members listed in ``members``).
 
     Parameters
@@ -280,6 +283,9 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     rtol, atol : solver tolerances (see ``sim.simulate.tolerance_vectors``) [-, m]
     sample_rate : output rate [Hz] the p-p is taken on
     t_end : float, optional  simulated time [s]; default the end of the latest window
+    solver, tolerance_scaling : as in :func:`amb_validate.sim.simulate` (default: the project's DOPRI5)
+    touchdown : bool  False: the paper's equations past the touchdown-bearing clearance (the runs are
+        not stopped there; the members are still flagged by ``EnsembleResult.touchdown``)
     """
     import time
 
@@ -303,15 +309,15 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
     try:
         # errors="keep": a member whose rotor leaves the touchdown clearance (TouchdownError) is a
         # finding about that member (the rig cannot make that motion), not a failure of the ensemble
-        with_blocks = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=True,
-                                     rtol=rtol, atol=atol, y0=y0_with, errors="keep")
-        without = simulate_batch(runs, rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, blocks=False,
-                                 rtol=rtol, atol=atol, errors="keep")
+        kw = dict(rpm=omega * 60.0 / (2.0 * math.pi), t_out=t_out, rtol=rtol, atol=atol, errors="keep",
+                  solver=solver, tolerance_scaling=tolerance_scaling, touchdown=touchdown)
+        with_blocks = simulate_batch(runs, blocks=True, y0=y0_with, **kw)
+        without = simulate_batch(runs, blocks=False, **kw)
     except SolverError as exc:
         raise SolverError(f"ensemble {design.label}: {exc}") from None
     wall = time.perf_counter() - start
     res = EnsembleResult(design=design, members=members, assumptions=assumed, rtol=rtol, atol=atol, wall_time=wall,
-                         windows=dict(windows))
+                         windows=dict(windows), solver=solver, tolerance_scaling=tolerance_scaling)
     for name, w in windows.items():
         res.ptp_with[name] = _ptp(with_blocks.displacement, t_out, w)
         res.ptp_without[name] = _ptp(without.displacement, t_out, w)
@@ -333,7 +339,8 @@ def run_ensemble(params: Params, design: EnsembleDesign, *, members=None, rpm: f
 def member_simulations(params: Params, design: EnsembleDesign, member: int = 0, *, rpm: float | None = None,
                        t_end: float = 0.1, sample_rate: float = 50_000.0, outputs=("displacement", "rotor_angle",
                        "impacts", "block_position", "contact_force"), rtol: float = DEFAULT_RTOL,
-                       atol: float = DEFAULT_ATOL):
+                       atol: float = DEFAULT_ATOL, solver: str = "dopri5", tolerance_scaling: str = "scaled",
+                       touchdown: bool = True):
     """The two runs (without, with blocks) of one member of a design, as full ``SimulationResult`` objects
     (for figures: traces, impacts, block trajectories).  Same pair as in :func:`run_ensemble`."""
     from amb_validate.sim.simulate import simulate
@@ -346,5 +353,5 @@ def member_simulations(params: Params, design: EnsembleDesign, member: int = 0, 
     y0 = (random_block_placement(run, omega, design.placement_seed(member)) if design.placement == "random"
           else initial_state(run, omega=omega, blocks=True))
     kw = dict(rpm=omega * 60.0 / (2.0 * math.pi), t_end=t_end, sample_rate=sample_rate, rtol=rtol, atol=atol,
-              outputs=outputs, progress=False)
+              outputs=outputs, progress=False, solver=solver, tolerance_scaling=tolerance_scaling, touchdown=touchdown)
     return simulate(run, blocks=False, **kw), simulate(run, blocks=True, y0=y0, **kw)

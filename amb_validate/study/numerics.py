@@ -27,7 +27,8 @@ Mechanism helpers: :func:`impact_restitution` (the effective coefficient of rest
 under a solver setting, against the closed-form-checked one-DOF integration
 :func:`amb_validate.model.contact.single_impact`), :func:`rk4_amplification` and
 :func:`dopri5_amplification` (the methods' stability functions on the imaginary axis: |R(iz)| > 1
-means the method pumps energy into an undamped oscillation at h·ω = z).
+means the method pumps energy into an undamped oscillation at h·ω = z; :func:`stability_summary` gives
+the exact intervals).
 """
 
 from __future__ import annotations
@@ -426,16 +427,79 @@ def rk4_amplification(z):
 
 
 def dopri5_amplification(z):
-    """|R(iz)| of DOPRI5 (5th-order solution), R(w) = Σ_{k≤5} w^k/k! + w⁶/600: slightly > 1 for
-    0.9 ≲ z < 3.3, i.e. long DOPRI5 steps pump energy into an undamped oscillation."""
+    """|R(iz)| of DOPRI5's propagated 5th-order solution, R(w) = Σ_{k≤5} w^k/k! + w⁶/600: below 1 for
+    0 < z < 0.997 and above 1 for every z > 0.997 (:func:`imaginary_axis_growth`), i.e. DOPRI5 steps
+    longer than about 1/ω pump energy into an undamped oscillation."""
     w = 1j * np.asarray(z, dtype=float)
     return np.abs(sum(w**k / math.factorial(k) for k in range(6)) + w**6 / 600.0)
 
 
 def rkf45_amplification(z):
-    """|R(iz)| of Fehlberg's 4th-order solution, R(w) = Σ_{k≤4} w^k/k! + w⁵/104: > 1 for 0 < z < 2.4."""
+    """|R(iz)| of Fehlberg's 4th-order solution (the one RKF45 advances), R(w) = Σ_{k≤4} w^k/k! + w⁵/104:
+    above 1 for 0 < z < 2.374 and for z > 3.202 (:func:`imaginary_axis_growth`)."""
     w = 1j * np.asarray(z, dtype=float)
     return np.abs(1 + w + w**2 / 2 + w**3 / 6 + w**4 / 24 + w**5 / 104.0)
+
+
+#: Butcher tableaux of the pairs (A, weights of the propagated and of the embedded solution): the same
+#: coefficients as the kernels (``amb_validate.sim.kernels``), for the stability functions below
+def _dopri5_tableau():
+    a = np.zeros((7, 7))
+    a[1, 0] = 1 / 5
+    a[2, :2] = [3 / 40, 9 / 40]
+    a[3, :3] = [44 / 45, -56 / 15, 32 / 9]
+    a[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
+    a[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
+    a[6, :6] = [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]
+    b5 = a[6].copy()
+    b4 = np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
+    return a, b5, b4
+
+
+def stability_polynomial(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Coefficients c_k of the stability function R(w) = Σ c_k w^k = 1 + w·bᵀ(I − wA)⁻¹·1 of an explicit
+    Runge–Kutta method (A strictly lower triangular: c_k = bᵀA^{k−1}·1)."""
+    coef, v = [1.0], np.ones(a.shape[0])
+    for _ in range(a.shape[0]):
+        coef.append(float(b @ v))
+        v = a @ v
+    return np.array(coef)
+
+
+def imaginary_axis_growth(coef) -> list[tuple[float, float]]:
+    """The intervals of z > 0 where |R(iz)| > 1 for R(w) = Σ coef_k w^k (exact: the real roots of the
+    polynomial |R(iz)|² − 1); the last interval is open (inf) when |R| grows without bound."""
+    from numpy.polynomial import polynomial as P
+
+    coef = np.asarray(coef, dtype=float)
+    re, im = np.zeros(coef.size), np.zeros(coef.size)
+    for k, c in enumerate(coef):
+        unit = (1, 1j, -1, -1j)[k % 4]
+        if unit.real:
+            re[k] = c * unit.real
+        else:
+            im[k] = c * unit.imag
+    gap = P.polysub(P.polyadd(P.polymul(re, re), P.polymul(im, im)), [1.0])
+    gap[np.abs(gap) < 1e-13 * np.abs(gap).max()] = 0.0  # the exact cancellations of orders ≤ p
+    roots = P.polyroots(np.trim_zeros(gap, "b"))
+    roots = sorted(float(r.real) for r in roots if abs(r.imag) < 1e-9 and r.real > 1e-6)
+    edges = [0.0] + roots + [math.inf]
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        mid = 2.0 * lo + 1.0 if math.isinf(hi) else 0.5 * (lo + hi)
+        if abs(np.polynomial.polynomial.polyval(1j * mid, coef)) > 1.0:
+            out.append((lo, hi))
+    return out
+
+
+def stability_summary() -> dict:
+    """Where each method's solution grows on the imaginary axis: {method: intervals of z = h·ω}."""
+    a, b5, b4 = _dopri5_tableau()
+    rk4 = [1.0, 1.0, 1 / 2, 1 / 6, 1 / 24]
+    return {"DOPRI5, 5th-order solution (propagated)": imaginary_axis_growth(stability_polynomial(a, b5)),
+            "DOPRI5, 4th-order embedded solution": imaginary_axis_growth(stability_polynomial(a, b4)),
+            "RKF45, 4th-order solution (propagated)": imaginary_axis_growth(rk4 + [1 / 104]),
+            "RK4 (classic)": imaginary_axis_growth(rk4)}
 
 
 def pinned_contact_frequency(params: Params, omega: float | None = None) -> float:
@@ -534,4 +598,5 @@ __all__ = ["Setting", "FAMILIES", "ode45_settings", "scaled_settings", "rk4_sett
            "CONVERGED", "SCALED_PAIRS", "RK4_STEPS", "NUMERICS_READINGS", "WINDOWS", "PAPER_SIMULATED",
            "PAPER_MEASURED", "assumption_ranges", "assumption_draws", "latin_hypercube", "Ensemble", "ensemble",
            "window_ptp", "run_pairs", "run_study", "summarize", "summary_table", "rk4_amplification",
-           "dopri5_amplification", "rkf45_amplification", "rkf45_settings", "pinned_contact_frequency", "rk4_stability_limit", "impact_restitution"]
+           "dopri5_amplification", "rkf45_amplification", "stability_polynomial", "imaginary_axis_growth",
+           "stability_summary", "rkf45_settings", "pinned_contact_frequency", "rk4_stability_limit", "impact_restitution"]
