@@ -158,8 +158,10 @@ def test_mechanism_guard_is_the_no_block_growth_and_the_converged_reduction_not_
     assert _fake_mechanism(0.01, 1.31, 0.33).guard_passed
     assert not _fake_mechanism(0.051, 1.59, 0.33).guard_passed  # converged reduction >= 5 %
     assert not _fake_mechanism(0.33, 1.59, 0.33).guard_passed
-    # the converged reduction is the one the verdict on the paper reads
+    # the converged reduction is the one the verdict on the paper reads, never the loose one
     assert _fake_mechanism(0.32, 1.59, 0.33).reproduced
+    assert _fake_mechanism(0.32, 1.59, 0.10).reproduced
+    assert not _fake_mechanism(0.10, 1.59, 0.32).reproduced
 
 
 def test_reproduction_splits_the_guard_from_the_paper_claim():
