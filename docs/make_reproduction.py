@@ -195,6 +195,9 @@ def main():
     added = S.added_mass_table(params, MECH_ROTATING)
     energy = S.energy_table(params, ENERGY_READINGS)
     bounds = S.bound_table(params, ["paper_literal", "physical"])
+    lit = reading_params(params, "paper_literal")
+    extra = {"tuned": M.tuned_absorber_caveat(lit), "tuned_steady": M.tuned_absorber_caveat(lit, WINDOWS["steady"]),
+             "paper_numerics": paper_numerics_check(params)}
     crit = {rd: M.critical_speeds(reading_params(params, rd)) for rd in SPEED_READINGS}
     print("speed map", flush=True)
     speed = S.speed_map(params, results, SPEED_READINGS, SPEEDS)
@@ -209,8 +212,11 @@ def main():
                "added_mass": added, "energy": energy, "bounds": bounds, "critical_speeds": crit,
                "speed_map": speed, "scenarios": scen, "mass_ratio": M.block_mass_ratio(params)}
     (FIG_DIR / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    summary["bookkeeping"] = S.bookkeeping(rows, conv)
+    summary["tuned_absorber"] = extra
+    (FIG_DIR / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     OUT_MD.write_text(markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numerics, stamp,
-                               campaign_markdown(rows, conv)))
+                               campaign_markdown(rows, conv), extra))
     print(f"wrote {OUT_MD}, {FIG_DIR}/*.png, summary.json and {SCENARIO_DIR}/*.toml")
 
 
@@ -220,20 +226,117 @@ def reading_params(params, rd):
     return apply_reading(params, rd)
 
 
-def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numerics, stamp, table_md):
+def paper_numerics_check(params) -> dict:
+    """The check run of the mechanism scenario (its check members, as CI runs it)."""
+    from amb_validate.study.reproduce import load_scenario, run_scenario, scenario_dir
+
+    return run_scenario(load_scenario(scenario_dir() / "paper_numerics.toml"), params).summary()
+
+
+def paper_numerics_text(summary: dict) -> str:
+    """The mechanism scenario's line under the scenario table, from its check run (``summary`` of
+    ``study.reproduce.ScenarioResult``)."""
+    loose = summary["loose_setting"]
+    growth, conv = summary["guard"][0], summary["guard"][1]
+    return (
+        "`paper_numerics` (`eq6-fix-g-phys`, lifted, blocks at seeded random placements, the paper's equations without "
+        "the touchdown bearing) guards the mechanism, not a number: at RKF45 rtol 5e-3 / atol 5e-6 (max norm, SI units) "
+        "the no-block p-p must grow by more than 1.3× over its converged value, and the converged median reduction must "
+        f"stay below 5 %. Its {summary['members']} check members give a growth of {growth['value']:.2f}× and a converged "
+        f"median of {pct(conv['value'], 2)} %; the loose-tolerance reduction, {pct(loose['reduction']['median'])} % median "
+        f"with {100 * loose['fraction_members_25_40']:.0f} % of the members in 25–40 %, is printed beside them as "
+        "information only and never banded: a better stepper would change it without any change in the science.")
+
+
+HOW_CHECKED_TEXT = (
+    "`amb-validate reproduce` runs, for each scenario file in `amb_validate/study/scenarios/`, the first members of "
+    "the study's ensemble (same seeds, so the check's members are the study's) and prints, first, the verdict in one "
+    "line — whether the paper's 30–35 % is reproduced at converged tolerance (`paper_claim_reproduced`, false) and "
+    "where it appears instead (`integration_artefact`: the loose setting of `paper_numerics` and its reduction) — "
+    "then per scenario the p-p with and without blocks, the reduction, the paper's 35 % and 30 % beside it, the "
+    "verdict and what the scenario guards. The exit code is the guard (`guard_passed`): 0 when every guarded finding "
+    "holds, 1 when one moved, 2 for bad input; exit 0 does not mean that the paper's claim holds. The bands of "
+    "`physical` and `paper_literal` are the 0.1–99.9 % range of the median of 16 of the 32 study members (bootstrap), "
+    "widened by half a point: a change of the code that moved the finding by more than that fails CI. "
+    "`paper_numerics` asserts the mechanism of section 3 (above). `tests/test_study_reproduce.py` runs all three in "
+    "every CI run (about 20 s) and the test log prints the table; `amb-validate reproduce --json` gives the same as "
+    "JSON.")
+
+
+def answer_text(book, n_pairs, n_pairs_all, best, best_steady) -> str:
+    """The 'Answer' paragraph: what was run and the extremes (``study.summary.bookkeeping``)."""
+    p, st = book["paper"], book["steady"]
+    n_stat, n_in = book["members_with_statistics"], book["members_in_25_40"]
+    return (
+        "**No reading of the paper reproduces it at converged tolerance.** The paper (Zhu & Zhang, Sections 4–5) says "
+        "that eight 2.5 g assault blocks cut the peak-to-peak of the left journal's x by about 35 % (simulated, 0–0.1 s "
+        "after the AMB works, 12 000 r/min) and 30 % (measured). Over every combination of the four ambiguous readings "
+        "(force law eq. 5 or eq. 6, holes rotating or fixed, gravity on the blocks or not, eq. 24's sign physical or as "
+        "printed), the two time-domain PID laws, two start states, random block placements and a Latin hypercube of the "
+        f"unprinted geometry — {n_pairs} with/without pairs at the simulator's tolerance and {n_pairs_all - n_pairs} more "
+        f"at 10× tighter, of which {n_stat} stay inside the touchdown clearance and carry statistics — the largest "
+        f"median of a multi-member ensemble over 0–0.1 s is **{pct(p['largest_multi_member_median'])} %** "
+        f"(`{best['reading']}`, {best['start']}, {best['design']}); the one-pair (`nominal`) designs reach "
+        f"{pct(p['largest_one_pair_median'])} % (`{p['largest_one_pair_median_at'][0]}`, {p['largest_one_pair_median_at'][1]}) "
+        f"and the largest single member {pct(p['largest_member'])} % (`{p['largest_member_at'][0]}`, "
+        f"{p['largest_member_at'][1]}, {p['largest_member_at'][2]}). {n_in} of the {n_stat} members fall in 25–40 %. "
+        f"Over the later window 0.05–0.1 s the largest multi-member median is {pct(st['largest_multi_member_median'])} % "
+        f"(`{best_steady['reading']}`, {best_steady['start']}, {best_steady['design']}), the largest single member "
+        f"{pct(st['largest_member'])} %. These counts: `{BOOKKEEPING_COMMAND}`.")
+
+
+BOOKKEEPING_COMMAND = ("python -c \"import json; from amb_validate.study import summary as S; "
+                       "r = json.load(open('docs/reproduction/summary.json'))['campaign']; "
+                       "print(S.bookkeeping(r, S.convergence(r)))\"")
+
+
+def convergence_text(book) -> str:
+    p, st = book["paper"], book["steady"]
+    return (f"Convergence: at 10× tighter tolerance the ensemble medians move by {100 * p['shift_median']:.2f} points "
+            f"(the median over the {p['ensembles_with_shift']} ensembles with statistics at both tolerances; 90 % move "
+            f"by less than {100 * p['shift_p90']:.2f}), at most by {100 * p['shift_max']:.2f} points over 0–0.1 s "
+            f"(`{p['shift_max_at'][0]}`, {p['shift_max_at'][1]}, {p['shift_max_at'][2]}) and {100 * st['shift_max']:.2f} "
+            f"points over 0.05–0.1 s (`{st['shift_max_at'][0]}`, {st['shift_max_at'][1]}, {st['shift_max_at'][2]}); "
+            f"{100 * p['share_shift_above_0_5_points']:.0f} % of the ensembles shift by more than 0.5 points over "
+            f"0–0.1 s, {100 * st['share_shift_above_0_5_points']:.0f} % over 0.05–0.1 s. The large shifts are all in "
+            "ensembles of released, chattering blocks, which are chaotic: single members differ between the "
+            "tolerances, their ensembles much less, and none comes near 25 %. "
+            f"(`{BOOKKEEPING_COMMAND}`)")
+
+
+def tuned_caveat_text(tuned, tuned_steady) -> str:
+    """Section 2.3's caveat: the bound is for impact damping; a tuned absorber could do more, but the
+    blocks have no soft mode near the rotor's free mode (``study.mechanism.tuned_absorber_caveat``)."""
+    pend = tuned["pendulum_over_omega"]
+    return (
+        "**A caveat: the bound covers impact damping, not a tuned absorber.** A tuned vibration absorber of the same "
+        f"mass ratio, tuned to the rotor's free mode, could damp it by up to ζ ≈ √μ/2 = {tuned['zeta_tuned']:.3f} "
+        f"(Den Hartog's optimum; √(μ/8) = {tuned['zeta_tuned_den_hartog_low']:.3f} by the stricter measure), which would "
+        f"take {pct(tuned['reduction_tuned'])} % off the 0–0.1 s p-p of the eq. 6 reading "
+        f"({pct(tuned_steady['reduction_tuned'])} % off 0.05–0.1 s). The blocks cannot be tuned to it: a tuned absorber "
+        "needs a soft mode of the absorber mass near the rotor's free frequency, and the blocks' only soft mode is the "
+        "pendulum along their wall. In a turning hole the centrifugal field ω²·r_p acts as gravity on a pendulum of "
+        f"length c (the clearance, {1e3 * tuned['clearance_m']:.1f} mm), so ω_pend = ω·√(r_p/c) = "
+        f"{pend[0]:.1f}–{pend[-1]:.1f} ω over the documented pitch radii {1e3 * tuned['pitch_radii_m'][0]:.1f}–"
+        f"{1e3 * tuned['pitch_radii_m'][-1]:.0f} mm ({pend[1]:.1f} ω at the nominal {1e3 * tuned['pitch_radii_m'][1]:.0f} mm); "
+        f"in a fixed hole under gravity √(g/c) = {tuned['gravity_pendulum_over_omega']:.3f} ω. The rotor's free mode "
+        f"(eq. 6) lies at {tuned['free_frequency_over_omega']:.2f} ω, a factor {pend[0] / tuned['free_frequency_over_omega']:.1f} "
+        f"or more from the first and {tuned['free_frequency_over_omega'] / tuned['gravity_pendulum_over_omega']:.0f} from the "
+        "second: far outside the few per cent of detuning within which an absorber of μ ≈ 1 % works. "
+        "(`python -c \"from amb_validate.model.params import load_params; from amb_validate.study import mechanism as M; "
+        "from amb_validate.study.readings import apply_reading; "
+        "print(M.tuned_absorber_caveat(apply_reading(load_params(), 'paper_literal')))\"`)")
+
+
+def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numerics, stamp, table_md, extra):
     mu = M.block_mass_ratio(params)
     # an ensemble counts when at least half of its members stay inside the touchdown clearance
     valid = [r for r in rows if r["tolerance"] == "default" and r["members"] > 1 and _enough(r)]
     best = max(valid, key=lambda r: r["paper"]["median"])
     best_steady = max(valid, key=lambda r: r["steady"]["median"])
-    all_members = np.concatenate([np.array(r["paper_values"])[~np.array(_td(r))] for r in valid])
     n_pairs = sum(r["members"] for r in rows if r["tolerance"] == "default")
     n_pairs_all = sum(r["members"] for r in rows)
-    n_in = int(np.sum((all_members >= 0.25) & (all_members <= 0.40)))
-    enough = {(r["reading"], r["start"], r["design"]) for r in rows if r["tolerance"] == "default" and _enough(r)}
-    shift_items = [(abs(v["paper"]), k) for k, v in conv.items() if math.isfinite(v["paper"]) and k in enough]
-    shift_max, shift_key = max(shift_items)
-    shift_median = float(np.median([a for a, _ in shift_items]))
+    book = S.bookkeeping(rows, conv)
     released = [r["paper"]["median"] for r in valid if r["start"] == "centred" and r["design"] == "placements"
                 and r["reading"].split("-")[1] == "rot"]
     am = {a["reading"]: a for a in added}
@@ -255,17 +358,7 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("")
     add("## Answer")
     add("")
-    add("**No reading of the paper reproduces it.** The paper (Zhu & Zhang, Sections 4–5) says that eight 2.5 g "
-        "assault blocks cut the peak-to-peak of the left journal's x by about 35 % (simulated, 0–0.1 s after the AMB "
-        "works, 12 000 r/min) and 30 % (measured). Over every combination of the four ambiguous readings "
-        "(force law eq. 5 or eq. 6, holes rotating or fixed, gravity on the blocks or not, eq. 24's sign physical or "
-        f"as printed), the two time-domain PID laws, two start states, random block placements and a Latin hypercube "
-        f"of the unprinted geometry — {n_pairs} with/without pairs at the simulator's tolerance and {n_pairs_all - n_pairs} "
-        "more at 10× tighter — the largest ensemble median over 0–0.1 s is "
-        f"**{pct(best['paper']['median'])} %** (`{best['reading']}`, {best['start']}, {best['design']}), and "
-        f"{n_in} of {all_members.size} members ({100 * n_in / all_members.size:.1f} %) fall in 25–40 %. "
-        f"Over the later window 0.05–0.1 s the largest median is {pct(best_steady['steady']['median'])} % "
-        f"(`{best_steady['reading']}`, {best_steady['start']}, {best_steady['design']}).")
+    add(answer_text(book, n_pairs, n_pairs_all, best, best_steady))
     add("")
     add("Why, in one paragraph: at 12 000 r/min a block in a hole that turns with the shaft is pressed on the outer "
         "wall by ~3 000 g and stays there; it is then 2.5 g of added mass, and the closed form of that added mass "
@@ -279,7 +372,8 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         "Released blocks in turning holes hit the wall at metres per second and *increase* the p-p (ensemble "
         f"medians {pct(max(released))} to {pct(min(released))} %).")
     add("")
-    add("The check `amb-validate reproduce` (run in CI) guards this finding on two scenarios:")
+    add("The check `amb-validate reproduce` (run in CI) guards this finding on two band scenarios, and the "
+        "integration-error mechanism of section 3 on a third:")
     add("")
     add("| scenario | reading | start | study median, 0–0.1 s [5–95 %] | members in 25–40 % | shift at 10× tighter | band of the check |")
     add("|---|---|---|---|---|---|---|")
@@ -288,11 +382,16 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         add(f"| `{name}` | `{r['reading']}` | {r['start']} | {rng_txt(r['paper'], 2)} % | {100 * sc['fraction_25_40']:.0f} % | "
             f"{pct(sc['shift'], 2)} | [{pct(sc['band'][0], 2)}, {pct(sc['band'][1], 2)}] % |")
     add("")
+    add(paper_numerics_text(extra["paper_numerics"]))
+    add("")
     add("Step 5 of the issue asks for a scenario whose every choice is printed or inside its documented range, whose "
         "converged ensemble median is 30–35 %, with at least 80 % of its members in 25–40 % and a median that moves "
         "by less than 2 points at 10× tighter tolerance. **None exists** in the space above: no ensemble median comes "
         f"closer than {30 - 100 * best['paper']['median']:.0f} points to 30 %. That is the result; the paper's figure "
-        "is not reproduced by its own model, and section 3 examines whether the integration could have produced it.")
+        "is not reproduced by its own model at converged tolerance. Section 3 shows where it does appear: as "
+        "integration error of a loose variable-step 4th-order Runge–Kutta on the undamped eq. 6 law, in a narrow and "
+        "fragile band of solver settings, from the no-block run's numerical growth — the best explanation of the "
+        "paper's figure that the study has, with its evidence and its fragility side by side.")
     add("")
     add("## 1. The converged answer per reading")
     add("")
@@ -322,9 +421,7 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("")
     add("![reduction per reading](reproduction/readings.png)")
     add("")
-    add(f"Convergence: at 10× tighter tolerance the ensemble medians move by {100 * shift_median:.2f} points (median "
-        f"over all ensembles), at most by {100 * shift_max:.2f} points (`{shift_key[0]}`, {shift_key[1]}, {shift_key[2]}). "
-        "Chattering blocks are chaotic: single members differ between the tolerances, their ensembles much less.")
+    add(convergence_text(book))
     add("")
     add("<details><summary>Full table (default tolerance; touchdown members excluded from the statistics)</summary>")
     add("")
@@ -403,6 +500,8 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         f"{pct(b_lit['bound_printed_e_paper'])} %. For eq. 5 the bound is {pct(b_phys['bound_paper'], 2)} %: the bearing's own "
         "damping already removes the free vibration within milliseconds, and the forced response sets the p-p.")
     add("")
+    add(tuned_caveat_text(extra["tuned"], extra["tuned_steady"]))
+    add("")
     add("## 3. The numerical hypothesis")
     add("")
     add(numerics if numerics else "*(the integration-error study was not run in this regeneration: `--no-numerics`)*")
@@ -442,17 +541,12 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("## 5. Choice")
     add("")
     add("No scenario qualifies (step 5's criteria above): the study names none and the check guards the two readings "
-        "that bracket the paper, the physical one and the literal one. Table 1, Table 2 and every printed value are "
-        "used as published.")
+        "that bracket the paper, the physical one and the literal one, and the mechanism by which a loose integration "
+        "makes the paper's figure (`paper_numerics`). Table 1, Table 2 and every printed value are used as published.")
     add("")
     add("## How this is checked")
     add("")
-    add("`amb-validate reproduce` runs, for each scenario file in `amb_validate/study/scenarios/`, the first 16 members of the "
-        "study's ensemble (same seeds, so the check's members are the study's), prints p-p with and without blocks, "
-        "the reduction, the paper's 35 % and 30 % beside it and the verdict, and exits 1 if a median leaves the band "
-        "its file declares. The bands are the 0.1–99.9 % range of the median of 16 of the 32 study members (bootstrap), "
-        "widened by half a point: a change of the code that moved the finding by more than that fails CI. "
-        "`tests/test_study_reproduce.py` runs it in every CI run and the test log prints the table.")
+    add(HOW_CHECKED_TEXT)
     return "\n".join(lines)
 
 
@@ -506,18 +600,18 @@ def numerics_markdown(params, results) -> str:
     rk4 = [x for x in settings if x.startswith("rk4")]
     rk4_top = float(summ["median"].sel(setting=rk4, window="0-0.1 s").max(skipna=True))
     add("")
-    add(f"**At the paper's likely settings integration error does not make 35 %.** With ode45's defaults every "
+    add(f"**At ode45's defaults integration error does not make 35 %; at a loose tolerance it does.** With ode45's defaults every "
         f"ensemble median lies within {100 * shift:.1f} points of its converged value and no member exceeds "
         f"{pct(top_all)} % over 0–0.1 s. Fixed-step RK4 is dissipative (|R(iz)| < 1 on the imaginary axis) and cannot "
         f"make a positive artefact: its largest median is {pct(rk4_top)} %; above ~5 µs members diverge (the Hertz "
         "contact stiffens as it deepens). A systematic 25–60 % \"reduction\" does appear, but only with the undamped "
         "eq. 6 law and velocity errors controlled ~30× more loosely than ode45's defaults (the project's scaled "
-        "1e-3/1e-6, or RKF45/ode45 at rtol 1e-2): DOPRI5's |R(iz)| exceeds 1 for 0.9 < z < 3.3 and RKF45's 4th-order "
-        "solution's for 0 < z < 2.4, so the run *without* blocks, which takes millisecond steps, pumps its free "
+        f"1e-3/1e-6, or RKF45/ode45 at rtol 1e-2): {stability_text()}, so the run *without* blocks, which takes "
+        "millisecond steps, pumps its free "
         "vibration up (its p-p grows over the window), while the run with blocks is held to microsecond steps by "
         "the contacts and stays near the truth. The artefact is the no-blocks run's numerical growth, not an effect "
-        f"of the blocks; even there at most {100 * best_frac:.0f} % of a cell's members fall in 25–40 % (step 5 asks "
-        "for 80 %). The paper says only the *with*-block amplitudes are \"not equal\" cycle to cycle, which does not "
+        f"of the blocks. On this coarse grid at most {100 * best_frac:.0f} % of a cell's members fall in 25–40 % (step 5 "
+        "asks for 80 %); between its points most of them do (section 3.1). The paper says only the *with*-block amplitudes are \"not equal\" cycle to cycle, which does not "
         "fit a growing no-block trace either.")
     add("")
     add("![reduction against tolerance, centred](reproduction/numerics_tolerance_centred.png)")
@@ -531,7 +625,174 @@ def numerics_markdown(params, results) -> str:
         "location is exact for rtol ≤ 1e-3. Full tables (both windows, every setting, both starts): "
         "[reproduction/numerics_tables.md](reproduction/numerics_tables.md); regenerate with "
         "`python docs/make_numerics_figure.py --out docs/reproduction`.")
+    add("")
+    add(finemap_markdown(params, results))
     return "\n".join(lines)
+
+
+def stability_text() -> str:
+    """Where the methods' stability functions exceed 1 on the imaginary axis (exact roots,
+    ``study.numerics.stability_summary``), z = h·ω."""
+    from amb_validate.study import numerics as N
+
+    g = N.stability_summary()
+
+    def iv(intervals):
+        return " and ".join(f"z > {a:.3f}" if math.isinf(b) and a > 0 else ("every z > 0" if math.isinf(b)
+                            else f"0 < z < {b:.3f}" if a == 0 else f"{a:.3f} < z < {b:.3f}") for a, b in intervals)
+
+    return ("the stability function R of DOPRI5's propagated 5th-order solution, R(w) = Σ_{k≤5} w^k/k! + w⁶/600, has "
+            f"|R(iz)| > 1 for {iv(g['DOPRI5, 5th-order solution (propagated)'])} (and below 1 under it), that of its "
+            f"embedded 4th-order solution (used only for the error estimate) for {iv(g['DOPRI5, 4th-order embedded solution'])}, "
+            f"and that of RKF45's 4th-order solution, which RKF45 advances, for {iv(g['RKF45, 4th-order solution (propagated)'])} "
+            "(`python -c \"from amb_validate.study.numerics import stability_summary; print(stability_summary())\"`)")
+
+
+def finemap_markdown(params, results, *, compute: bool = True) -> str:
+    """Section 3.1, the fine map of the integration artefact (``study.finemap``, cells cached under
+    ``results/finemap``; figures to docs/reproduction/finemap_<reading>_<start>.png)."""
+    import time
+
+    from amb_validate.plot.numerics import plot_finemap
+    from amb_validate.study import finemap as F
+
+    store = Path(results) / "finemap"
+    start = time.perf_counter()
+    if compute:
+        F.run_map(params, store)
+    conv = F.converged_reference(params, store)
+    ds = F.load_map(store)
+    wall = time.perf_counter() - start
+    w = "0-0.1 s"
+    red = ds["reduction"].sel(window=w)
+    for rd in ds["reading"].values:
+        for st in ds["start"].values:
+            fig = plot_finemap(ds, reading=str(rd), start=str(st), converged=conv[(str(rd), str(st))]["reduction"][w])
+            fig.savefig(FIG_DIR / f"finemap_{rd}_{st}.png", dpi=80)
+    n_cells = int(np.isfinite(red).any("member").sum())
+    lines = []
+    add = lines.append
+    add("### 3.1 The fine map of the artefact")
+    add("")
+    add("The coarse grid above (rtol 1e-2, 1e-3, 1e-4) steps over the region where the artefact is largest. "
+        "`amb_validate.study.finemap` fills it in: RKF45 advancing the 4th-order solution (max norm), DOPRI5 with the "
+        "max norm (MATLAB ode45's error test) and with the RMS norm (Hairer's, scipy RK45's), and the ode45 mode with "
+        "and without Refine — the p-p taken over the step ends plus three interpolated points per step (ode45's "
+        "default Refine 4 with `tspan = [0 0.1]`) or over the step ends only (Refine 1), besides the 50 kHz grid of "
+        "the interpolant (a fine `tspan`). One rtol and atol = 1e-3·rtol for every state component in its SI unit, "
+        f"rtol from 2e-3 to 1.5e-2 in 12 geometric steps and ode45's / scipy's default 1e-3; MaxStep none, 0.5, 0.2 and "
+        f"0.1 ms; no contact-event location and no chunking of the steps (a plain code has neither); "
+        f"{ds.sizes['member']} members per point (the file's start, 12 random placements, 4 Latin-hypercube draws), "
+        "both starts, the paper's equations without the touchdown bearing. The blocks are the paper's model, Hertz "
+        "contacts (the kernels the map calls; the no-block runs do not depend on the block model). "
+        f"{n_cells} points of {ds.sizes['reading'] * ds.sizes['start'] * ds.sizes['variant'] * ds.sizes['max_step'] * ds.sizes['rtol']} "
+        f"({wall:.0f} s for this regeneration; `python docs/make_reproduction.py` recomputes only missing cells).")
+    add("")
+    for rd in ds["reading"].values:
+        for st in ds["start"].values:
+            add(f"![fine map, {rd}, {st}](reproduction/finemap_{rd}_{st}.png)")
+            add("")
+    region = F.artefact_region(ds, window=w)
+    add(f"**Where ≥ {100 * F.REGION_FRACTION:.0f} % of the members fall in 25–40 %** (0–0.1 s; every point of the map "
+        "with that share, by reading, start, integrator/output and MaxStep):")
+    add("")
+    if region:
+        add("| reading | start | integrator / output | MaxStep | rtol with ≥ 80 % in 25–40 % | median there | "
+            "looser than the defaults (1e-3) by |")
+        add("|---|---|---|---|---|---|---|")
+        for g in region:
+            ms = "none" if not math.isfinite(g["max_step"]) else f"{1e3 * g['max_step']:g} ms"
+            meds = [float(np.nanmedian(red.sel(reading=g["reading"], start=g["start"], variant=g["variant"],
+                                               max_step=g["max_step"], rtol=r).values)) for r in g["rtols"]]
+            add(f"| `{g['reading']}` | {g['start']} | {F.VARIANT_LABELS[g['variant']]} | {ms} | "
+                f"{', '.join(f'{r:.2g}' for r in g['rtols'])} | {', '.join(f'{pct(m)}' for m in meds)} % | "
+                f"{g['looser_than_defaults']:.1f}× |")
+    else:
+        add("*No point of the map.*")
+    add("")
+    # the defaults, and the fragility around the issue's anchor (RKF45, rtol 5e-3)
+    add("**The defaults.** Every point at rtol 1e-3 / atol 1e-6:")
+    add("")
+    add("| reading | start | setting | median | 5–95 % | largest member | members ≥ 25 % |")
+    add("|---|---|---|---|---|---|---|")
+    for label, (ig, rt, _at, ms) in F.DEFAULTS.items():
+        var = "dopri5-max/refine4" if ig == "dopri5-max" else f"{ig}/dense"
+        for rd in ds["reading"].values:
+            for st in ds["start"].values:
+                if rt not in ds["rtol"].values or ms not in ds["max_step"].values:
+                    continue
+                v = red.sel(reading=rd, start=st, variant=var, max_step=ms, rtol=rt).values
+                v = v[np.isfinite(v)]
+                if not v.size:
+                    continue
+                add(f"| `{rd}` | {st} | {label} | {pct(np.median(v))} % | {pct(np.percentile(v, 5))} … "
+                    f"{pct(np.percentile(v, 95))} % | {pct(v.max())} % | {int((v >= 0.25).sum())} of {v.size} |")
+    add("")
+    add(fragility_text(ds, conv, F))
+    return "\n".join(lines)
+
+
+def fragility_text(ds, conv, F) -> str:
+    """The anchor of the issue (eq6-fix-g-phys, lifted, RKF45) across rtol and MaxStep, and the growth of
+    the no-block p-p there."""
+    w = "0-0.1 s"
+    rd, st, var = "eq6-fix-g-phys", "lifted", "rkf45/dense"
+    if rd not in ds["reading"].values or st not in ds["start"].values:
+        return ""
+    red = ds["reduction"].sel(window=w, reading=rd, start=st, variant=var)
+    ppw = ds["pp_without"].sel(window=w, reading=rd, start=st, variant=var)
+    rt = [r for r in ds["rtol"].values if 3.5e-3 <= r <= 7.5e-3]
+    conv_pp = float(np.nanmedian(conv[(rd, st)]["pp_without"][w]))
+    conv_red = float(np.nanmedian(conv[(rd, st)]["reduction"][w]))
+    lines = ["**Fragility** (`eq6-fix-g-phys`, lifted, RKF45, median [share of members in 25–40 %]; no-block p-p "
+             f"median; converged: {pct(conv_red)} %, no-block p-p {1e6 * conv_pp:.0f} µm):", "",
+             "| MaxStep | " + " | ".join(f"rtol {r:.2g}" for r in rt) + " |", "|---|" + "---|" * len(rt)]
+    for ms in ds["max_step"].values:
+        cells = []
+        for r in rt:
+            v = red.sel(max_step=ms, rtol=r).values
+            ok = np.isfinite(v)
+            if not ok.any():
+                cells.append("–")
+                continue
+            share = float(np.mean((v[ok] >= 0.25) & (v[ok] <= 0.40)))
+            pw = float(np.nanmedian(ppw.sel(max_step=ms, rtol=r).values))
+            cells.append(f"{pct(np.median(v[ok]))} % [{100 * share:.0f} %], {1e6 * pw:.0f} µm")
+        label = "none" if not math.isfinite(ms) else f"{1e3 * ms:g} ms"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", region_text(ds, F)]
+    return "\n".join(lines)
+
+
+def region_text(ds, F) -> str:
+    """The artefact region in words, from the map: which integrators/outputs and MaxSteps reach it, over
+    which rtol, how far from the defaults; and the no-block growth there."""
+    w = "0-0.1 s"
+    region = F.artefact_region(ds, window=w)
+    if not region:
+        return ("No point of the map has ≥ 80 % of its members in 25–40 %: the artefact never reaches the paper's "
+                "consistency anywhere in it.")
+    variants = sorted({F.VARIANT_LABELS[g["variant"]] for g in region})
+    msteps = sorted({g["max_step"] for g in region}, key=lambda m: -m)
+    lo, hi = min(g["rtol_min"] for g in region), max(g["rtol_max"] for g in region)
+    cases = ", ".join(f"`{g['reading']}` {g['start']}" for g in region)
+    missing = [F.VARIANT_LABELS[v] for v in F.VARIANTS if F.VARIANT_LABELS[v] not in variants]
+    grow = []
+    for g in region:
+        sel = dict(reading=g["reading"], start=g["start"], variant=g["variant"], max_step=g["max_step"], window=w)
+        pw = ds["pp_without"].sel(**sel)
+        grow.append(float(np.nanmedian(pw.sel(rtol=g["rtols"]).values)))
+    ms_txt = ", ".join("no MaxStep" if not math.isfinite(m) else f"MaxStep {1e3 * m:g} ms" for m in msteps)
+    return (f"**The region.** ≥ 80 % of the members fall in 25–40 % only with {', '.join(variants)}, with {ms_txt}, "
+            f"at rtol {lo:.2g}–{hi:.2g} (atol {1e-3 * lo:.2g}–{1e-3 * hi:.2g}; a factor {hi / lo:.1f} in tolerance) — for "
+            f"{cases}. That is {lo / 1e-3:.1f}–{hi / 1e-3:.1f} times looser than ode45's defaults (rtol 1e-3, atol 1e-6) "
+            f"and scipy RK45's (the same pair), and with another method: no point of "
+            f"{', '.join(missing) if missing else 'the other variants'} reaches it at any rtol or MaxStep of the map. "
+            "Below the region the share falls, above it the median overshoots 40 %; a MaxStep that bounds the "
+            "no-block run's steps removes it. Where it appears, the no-block run's p-p has grown far above its "
+            "converged value (the table's µm) — the free vibration pumped up by |R(iz)| > 1 of the method at the long "
+            "steps that run takes — while the with-block run is held to short steps by the contacts: the mechanism "
+            "that `paper_numerics` guards.")
 
 
 def _enough(r) -> bool:

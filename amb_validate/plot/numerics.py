@@ -276,3 +276,62 @@ def _converged(ds):
 
 
 __all__ = ["plot_reduction_vs_tolerance", "plot_reduction_vs_rk4_step", "plot_restitution", "plot_mechanism"]
+
+
+#: colour per variant of the fine map (amb_validate.study.finemap.VARIANTS)
+VARIANT_STYLE = {"rkf45/dense": dict(color="tab:purple", marker="D"),
+                 "dopri5-max/dense": dict(color="tab:blue", marker="o"),
+                 "dopri5-max/refine4": dict(color="tab:cyan", marker="s"),
+                 "dopri5-max/refine1": dict(color="tab:olive", marker="v"),
+                 "dopri5-rms/dense": dict(color="tab:orange", marker="^")}
+
+
+def plot_finemap(ds, *, reading: str, start: str, window: str = "0-0.1 s", converged=None, band=(0.25, 0.40),
+                 fraction: float = 0.8):
+    """The fine map of the integration artefact (:func:`amb_validate.study.finemap.load_map`) for one
+    reading and start: reduction median (line) with its 5–95 % band over the members against rtol (atol
+    scaled with it), one panel per MaxStep, one colour per integrator/output; large filled markers where
+    at least ``fraction`` of the members fall in ``band`` (25–40 %).  The paper's 35 % and 30 % and the
+    converged median (``converged``: the members' converged reductions) are drawn in."""
+    from amb_validate.study.finemap import VARIANT_LABELS
+
+    sub = ds.sel(reading=reading, start=start, window=window)
+    msteps = list(sub["max_step"].values)
+    fig, axes = new_figure(1, len(msteps), figsize=(max(8.0, 4.0 * len(msteps)), 4.8), sharey=True)
+    x = np.asarray(sub["rtol"].values, dtype=float)
+    for ax, ms in zip(axes[0], msteps):
+        _paper_lines(ax)
+        ax.axhspan(100 * band[0], 100 * band[1], color="0.85", alpha=0.5, lw=0,
+                   label=f"{100 * band[0]:.0f}–{100 * band[1]:.0f} %")
+        if converged is not None:
+            ax.axhline(100 * float(np.nanmedian(converged)), color="k", ls="--", lw=1.0,
+                       label=f"converged median {100 * float(np.nanmedian(converged)):+.1f} %")
+        for var in sub["variant"].values:
+            red = sub["reduction"].sel(variant=var, max_step=ms).values  # (rtol, member)
+            have = np.isfinite(red).any(axis=1)
+            if not have.any():
+                continue
+            red = red[have]
+            style = VARIANT_STYLE[str(var)]
+            xv = x[have]
+            _band(ax, xv, red, style, VARIANT_LABELS[str(var)])
+            ok = np.isfinite(red)
+            share = ((red >= band[0]) & (red <= band[1]) & ok).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
+            hit = share >= fraction
+            ax.plot(xv[hit], 100 * np.nanmedian(red[hit], axis=1), ls="none", marker=style["marker"], ms=10,
+                    color=style["color"], alpha=0.6)
+        ax.set_xscale("log")
+        ax.set_xlim(0.85 * x.min(), 1.15 * x.max())
+        ax.set_xlabel("rtol (atol = 1e-3·rtol, SI units)")
+        ax.set_title("no MaxStep" if not np.isfinite(ms) else f"MaxStep {1e3 * ms:g} ms", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel(f"p-p reduction {window}, 1 − with/without [%]")
+    lo, hi = axes[0, 0].get_ylim()
+    axes[0, 0].set_ylim(max(min(lo, -20.0), -60.0), min(max(hi, 60.0), 100.0))
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(f"Integration artefact: {reading}, start {start}, {sub.sizes['member']} members per point\n"
+                 f"line: median, shade: 5–95 % of the members; large markers: ≥ {100 * fraction:.0f} % of the "
+                 f"members in {100 * band[0]:.0f}–{100 * band[1]:.0f} %", fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.33, top=0.85, wspace=0.08)
+    return fig

@@ -49,7 +49,7 @@ def reproduction_html(reproduction, png: bytes) -> str:
         "pre{background:#f7f7f7;padding:.6em;overflow-x:auto;font-size:.85em}"
         "table{border-collapse:collapse}td,th{padding:.2em .7em;border-bottom:1px solid #ddd}</style></head><body>"
         "<h1>Reproduction check of the paper's 30–35 % reduction</h1>"
-        f"<p>{e(reproduction.header())}</p>{reproduction._repr_html_()}"
+        f"{reproduction._repr_html_()}<p>{e(reproduction.header())}</p>"
         f"<img alt='reduction per scenario' src='data:image/png;base64,{img}' style='max-width:100%'>"
         f"<h2>Scenarios</h2>{blocks}"
         "<p>Study, mechanisms and evidence: docs/reproduction.md in the source repository.</p>"

@@ -284,13 +284,46 @@ def run_map(params: Params, store, *, cells=None, progress: bool = True, budget_
     return done
 
 
+def converged_reference(params: Params, store, readings=READINGS, starts=STARTS, *, placements: int = 12,
+                        draws: int = 4, seed: int = 0) -> dict:
+    """The converged reduction of each (reading, start) ensemble (the numerics study's reference, the
+    project's scaled tolerances 1e-7 / 1e-11 with event location), cached in ``store``:
+    {(reading, start): {"reduction" | "pp_with" | "pp_without": {window: (member,) values}}}."""
+    import xarray as xr
+
+    from amb_validate._atomic import write_netcdf_atomic
+    from amb_validate.study.numerics import CONVERGED, run_pairs
+
+    out = {}
+    for rd in readings:
+        for st in starts:
+            path = Path(store) / f"converged__{rd}__{st}.nc"
+            if not path.exists():
+                res = run_pairs(ensemble(params, rd, st, placements=placements, draws=draws, seed=seed), CONVERGED)
+                data = {}
+                for key in ("pp_with", "pp_without"):
+                    v = np.stack([res[key][w] for w in WINDOWS], axis=-1)
+                    v[res["failed"]] = np.nan
+                    data[key] = (("member", "window"), v, {"units": "m"})
+                data["reduction"] = (("member", "window"), 1.0 - data["pp_with"][1] / data["pp_without"][1])
+                ds = xr.Dataset(data, coords={"window": list(WINDOWS)})
+                ds.attrs.update({"reading": rd, "start": st, "setting": CONVERGED.label})
+                Path(store).mkdir(parents=True, exist_ok=True)
+                write_netcdf_atomic(ds, path)
+            ds = xr.load_dataset(path)
+            out[(rd, st)] = {k: {w: ds[k].sel(window=w).values for w in WINDOWS}
+                             for k in ("reduction", "pp_with", "pp_without")}
+    return out
+
+
 def load_map(store, cells=None):
     """The stored cells as one Dataset: reduction, pp_with, pp_without (reading, start, variant, max_step,
     rtol, member, window); missing cells are NaN."""
     import xarray as xr
 
     store = Path(store)
-    files = sorted(store.glob("*.nc")) if cells is None else [cell_path(store, *c) for c in cells]
+    files = (sorted(f for f in store.glob("*.nc") if not f.name.startswith("converged__")) if cells is None
+             else [cell_path(store, *c) for c in cells])
     files = [f for f in files if f.exists()]
     if not files:
         raise FileNotFoundError(f"{store}: no cells of the fine map")
@@ -357,4 +390,4 @@ def artefact_region(ds, *, window: str = "0-0.1 s", fraction: float = REGION_FRA
 
 __all__ = ["RTOLS", "DEFAULT_RTOL", "ATOL_RATIO", "MAX_STEPS", "INTEGRATORS", "OUTPUTS", "VARIANTS", "VARIANT_LABELS",
            "READINGS", "STARTS", "BAND", "REGION_FRACTION", "DEFAULTS", "dopri5_step_outputs", "run_cell",
-           "cell_path", "map_cells", "run_map", "load_map", "in_band_fraction", "artefact_region"]
+           "cell_path", "map_cells", "run_map", "converged_reference", "load_map", "in_band_fraction", "artefact_region"]

@@ -318,6 +318,40 @@ def ptp_reduction_bound(params: Params, window, *, restitutions=(0.0, 0.25, 0.5,
             "mass_ratio": block_mass_ratio(params)}
 
 
+def tuned_absorber_caveat(params: Params, window=(0.0, 0.1), *, pitch_radii=None,
+                          sample_rate: float = 50_000.0) -> dict:
+    """What a *tuned* absorber of the blocks' mass could do, and why the blocks cannot be one.
+
+    The mass-ratio bound (:func:`ptp_reduction_bound`) covers impact damping.  A tuned vibration
+    absorber of mass ratio μ, tuned to the rotor's free mode, damps that mode by up to ζ ≈ √μ/2
+    (Den Hartog's optimum gives an equivalent ζ between √(μ/8) and √μ/2 depending on the measure);
+    ``reduction_tuned`` is the p-p reduction over ``window`` with the free part decaying as
+    e^{−ζ ω_f t} at ζ = √μ/2.  A tuned absorber needs a soft mode of the blocks near the rotor's free
+    frequency ω_f.  The blocks' only soft mode is the pendulum along their wall: in a turning hole the
+    centrifugal field ω²·r_p acts as gravity on a pendulum of length c (the clearance), so
+    ω_pend = ω·√(r_p/c); in a fixed hole under gravity, √(g/c).  Returns the ratios to ω of the
+    pendulum (over ``pitch_radii``, default the documented range of the hole pitch radius and its
+    nominal value), of √(g/c) and of ω_f.
+    """
+    omega = params.speed
+    mu = block_mass_ratio(params)
+    w_f = free_frequency(params, omega)
+    zeta = math.sqrt(mu) / 2.0
+    t = np.arange(int(round(window[1] * sample_rate)) + 1) / sample_rate
+    red = ptp_reduction_with_free_decay(params, t, np.exp(-zeta * w_f * t), window, omega=omega)
+    if pitch_radii is None:
+        from amb_validate.study.ensemble import assumption_ranges
+
+        rng = assumption_ranges(params)["hole_pitch_radius"]
+        pitch_radii = (rng.low, params.blocks.pitch_radius, rng.high)
+    cl = params.blocks.clearance
+    g = float(np.hypot(*params.rotor.gravity))
+    return {"mass_ratio": mu, "zeta_tuned": zeta, "zeta_tuned_den_hartog_low": math.sqrt(mu / 8.0),
+            "reduction_tuned": red, "window": list(window), "free_frequency_over_omega": w_f / omega,
+            "pendulum_over_omega": [math.sqrt(r / cl) for r in pitch_radii], "pitch_radii_m": list(pitch_radii),
+            "gravity_pendulum_over_omega": math.sqrt(g / cl) / omega, "clearance_m": cl}
+
+
 def critical_speeds(params: Params, rpm_low: float = 1000.0, rpm_high: float = 32000.0, step: float = 10.0) -> list:
     """Rigid-body critical speeds of the no-blocks linear model: speeds Ω at which a damped natural
     frequency Im λ(Ω) equals Ω (the laws' K(ω), C(ω) and the gyroscopic terms follow the speed), as the

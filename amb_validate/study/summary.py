@@ -51,6 +51,49 @@ def convergence(rows: list[dict]) -> dict:
     return out
 
 
+def bookkeeping(rows: list[dict], conv: dict) -> dict:
+    """The campaign's counts and extremes at the default tolerance (docs/reproduction.md, "Answer"):
+    members with statistics (inside the touchdown clearance), the members in 25–40 % (from the member
+    values where the rows carry them, else from each ensemble's largest member), the largest median of
+    a multi-member ensemble and of a one-pair design, the largest single member (both windows), and the
+    distribution of the median shift at 10× tighter tolerance (per window: largest, median, share above
+    0.5 points; "either": the larger of the two windows' shifts)."""
+    default = [r for r in rows if r["tolerance"] == "default"]
+    out = {"members_with_statistics": int(sum(r["paper"]["n"] for r in default)),
+           "pairs": int(sum(r["members"] for r in default)), "pairs_tight": int(sum(r["members"] for r in rows)
+                                                                               - sum(r["members"] for r in default))}
+    if all("paper_values" in r for r in default):
+        vals = np.concatenate([np.asarray(r["paper_values"], float)[~np.asarray(r["touchdown_flags"], bool)]
+                               for r in default])
+        vals = vals[np.isfinite(vals)]
+        out["members_in_25_40"] = int(np.sum((vals >= 0.25) & (vals <= 0.40)))
+    else:
+        out["members_in_25_40"] = 0 if max(r["paper"]["max"] for r in default if r["paper"]["n"]) < 0.25 else None
+    for w in WINDOWS:
+        multi = [r for r in default if r["members"] > 1 and r[w]["n"] >= max(2, 0.5 * r["members"])]
+        single = [r for r in default if r["members"] == 1 and r[w]["n"] == 1]
+        with_stats = [r for r in default if r[w]["n"]]
+        best_m = max(multi, key=lambda r: r[w]["median"])
+        best_s = max(single, key=lambda r: r[w]["median"])
+        best_1 = max(with_stats, key=lambda r: r[w]["max"])
+        out[w] = {"largest_multi_member_median": best_m[w]["median"],
+                  "largest_multi_member_median_at": [best_m["reading"], best_m["start"], best_m["design"]],
+                  "largest_one_pair_median": best_s[w]["median"],
+                  "largest_one_pair_median_at": [best_s["reading"], best_s["start"], best_s["design"]],
+                  "largest_member": best_1[w]["max"],
+                  "largest_member_at": [best_1["reading"], best_1["start"], best_1["design"]]}
+    shifts = {w: {k: abs(v[w]) for k, v in conv.items() if math.isfinite(v[w])} for w in WINDOWS}
+    for w, sh in shifts.items():
+        key = max(sh, key=sh.get)
+        a = np.array(list(sh.values()))
+        out[w].update({"shift_max": float(sh[key]), "shift_max_at": list(key), "shift_median": float(np.median(a)),
+                       "shift_p90": float(np.percentile(a, 90)), "ensembles_with_shift": int(a.size),
+                       "share_shift_above_0_5_points": float(np.mean(a > 0.005))})
+    both = [max(shifts[w].get(k, 0.0) for w in WINDOWS) for k in conv if any(k in shifts[w] for w in WINDOWS)]
+    out["either_window_share_shift_above_0_5_points"] = float(np.mean(np.array(both) > 0.005))
+    return out
+
+
 def regression_band(reductions, k: int, *, seed: int = 0, draws: int = 20_000, margin: float = 0.005) -> tuple:
     """Band for the median of a k-member prefix of an ensemble whose study members gave ``reductions``:
     the 0.1–99.9 % range of the median of k members drawn without replacement (bootstrap over which k
