@@ -41,3 +41,25 @@ def test_summary_table_marks_diverged_and_partial_cells(tiny):
     s = N.summarize(ds)
     assert set(s.data_vars) >= {"median", "q05", "q95", "n_ok", "n"}
     assert int(s["n"].max()) == 2
+
+
+def test_fine_map_figure_draws_one_panel_per_max_step_and_marks_the_region(tmp_path):
+    """Two stored cells of the fine map (one no MaxStep, one 0.5 ms) through load_map and plot_finemap."""
+    import math
+
+    import numpy as np
+
+    from amb_validate._atomic import write_netcdf_atomic
+    from amb_validate.plot.numerics import plot_finemap
+    from amb_validate.study import finemap as F
+
+    for ms in (math.inf, 5e-4):
+        ds = F.run_cell(PARAMS, "eq6-fix-g-phys", "centred", "rkf45", ms, 1.5e-2, placements=1, draws=0)
+        write_netcdf_atomic(ds, F.cell_path(tmp_path, "eq6-fix-g-phys", "centred", "rkf45", ms, 1.5e-2))
+    fmap = F.load_map(tmp_path)
+    assert list(fmap["max_step"].values) == [math.inf, 5e-4]
+    fig = plot_finemap(fmap, reading="eq6-fix-g-phys", start="centred", converged=np.array([0.0, 0.01]))
+    assert len(fig.axes) == 2 and [a.get_title() for a in fig.axes] == ["no MaxStep", "MaxStep 0.5 ms"]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "paper, simulated 35 %" in labels and any(lb.startswith("converged median") for lb in labels)
+    assert figure_png(fig, dpi=30)[:8] == b"\x89PNG\r\n\x1a\n"

@@ -93,4 +93,4 @@ def test_map_grid_is_the_issues():
     assert {"eq6-fix-g-phys", "eq6-rot-nog-print"} <= set(F.READINGS)
     assert len(ensemble(PARAMS, "eq6-fix-g-phys", "lifted").names) >= 16
     cells = F.map_cells()
-    assert len(cells) == len(set(cells)) == 2 * 2 * 3 * 4 * 14
+    assert len(cells) == len(set(cells)) == 2 * 2 * 3 * (4 * 13 + 1)  # the defaults' rtol without MaxStep only

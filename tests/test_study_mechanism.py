@@ -130,3 +130,17 @@ def test_study_critical_speeds_are_the_damped_reading_of_the_model(rd, expected)
     assert [c["rpm"] for c in study] == pytest.approx(expected, abs=1.0)
     assert [c["rpm"] for c in study] == pytest.approx([c.speed_rpm for c in model], abs=1e-3)
     assert [c["zeta"] for c in study] == pytest.approx([c.damping_ratio for c in model], abs=1e-6)
+
+
+def test_tuned_absorber_caveat_numbers():
+    """ζ = √μ/2 of an optimally tuned absorber, its p-p reduction (consistent with ``required_zeta``, the
+    inverse map), and the blocks' pendulum ω·√(r_p/c) against the rotor's free mode: far apart."""
+    p = apply_reading(PARAMS, "paper_literal")
+    c = M.tuned_absorber_caveat(p, pitch_radii=(0.02,))
+    mu = M.block_mass_ratio(p)
+    assert c["zeta_tuned"] == pytest.approx(np.sqrt(mu) / 2)
+    assert M.required_zeta(p, c["reduction_tuned"], (0.0, 0.1)) == pytest.approx(c["zeta_tuned"], rel=1e-3)
+    assert c["pendulum_over_omega"] == [pytest.approx(np.sqrt(0.02 / p.blocks.clearance))]
+    assert c["free_frequency_over_omega"] == pytest.approx(M.free_frequency(p) / p.speed)
+    assert c["pendulum_over_omega"][0] > 3 * c["free_frequency_over_omega"]
+    assert c["gravity_pendulum_over_omega"] == pytest.approx(np.sqrt(9.81 / p.blocks.clearance) / p.speed, rel=1e-3)

@@ -44,3 +44,30 @@ def test_band_always_holds_the_check_members_own_median():
     values = np.array([0.5, 0.6, 0.7] + [0.0] * 30)  # the prefix's median 0.6 is far in the tail
     lo, hi = regression_band(values, 3, seed=0, margin=0.0)
     assert lo <= 0.6 <= hi and hi == pytest.approx(0.6)
+
+
+def _row(tol, reading, design, members, values, steady=None):
+    from amb_validate.study.campaign import summarise
+
+    v = np.asarray(values, dtype=float)
+    s = np.asarray(values if steady is None else steady, dtype=float)
+    return {"tolerance": tol, "reading": reading, "start": "centred", "design": design, "members": members,
+            "touchdown_flags": [bool(x) for x in np.isnan(v)], "paper": summarise(v), "steady": summarise(s),
+            "paper_values": v.tolist()}
+
+
+def test_bookkeeping_counts_members_with_statistics_and_the_extremes_by_hand():
+    from amb_validate.study.summary import bookkeeping, convergence
+
+    rows = [_row("default", "a", "placements", 4, [0.01, 0.02, np.nan, 0.30]),   # 3 with statistics, one in band
+            _row("default", "b", "nominal", 1, [0.05]),                          # one pair: its own maximum
+            _row("default", "c", "geometry", 3, [0.03, 0.04, 0.035]),
+            _row("tight", "a", "placements", 4, [0.01, 0.02, np.nan, 0.31]),     # median shift 0.02 - 0.02 = 0
+            _row("tight", "c", "geometry", 3, [0.03, 0.05, 0.045])]              # median 0.035 -> 0.045: 1 point
+    b = bookkeeping(rows, convergence(rows))
+    assert b["members_with_statistics"] == 3 + 1 + 3 and b["members_in_25_40"] == 1
+    p = b["paper"]
+    assert p["largest_multi_member_median"] == pytest.approx(0.035) and p["largest_multi_member_median_at"][0] == "c"
+    assert p["largest_one_pair_median"] == pytest.approx(0.05) and p["largest_member"] == pytest.approx(0.30)
+    assert p["shift_max"] == pytest.approx(0.01) and p["shift_max_at"][0] == "c"
+    assert p["ensembles_with_shift"] == 2 and p["share_shift_above_0_5_points"] == pytest.approx(0.5)

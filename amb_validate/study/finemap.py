@@ -155,20 +155,21 @@ def dopri5_step_outputs(y0, p, opts, rv, av, *, t_end: float, h_max: float, t_de
     return np.array(ends_t), np.array(ends_x), np.array(ref_t), np.array(ref_x), dense, steps, K.OK
 
 
-def _runs_batch(runs, y0, *, blocks, integrator, rtol, atol, h_max, t_out):
-    """p-p per output and window for a list of runs under a batch kernel (rkf45, dopri5-rms), or the step
-    driver (dopri5-max: dense, refine4, refine1).  Returns ({output: {window: (n,)}}, steps (n,), failed (n,))."""
+def _runs_batch(runs, y0, *, blocks, integrator, rtol, atol, h_max, t_out, refine):
+    """p-p per output and window for a list of runs under a batch kernel (rkf45, dopri5-rms, and dopri5-max
+    without ``refine``), or the step driver (dopri5-max with ``refine``: dense, refine4, refine1).
+    Returns ({output: {window: (n,)}}, steps (n,), failed (n,))."""
     norm = "rms" if integrator == "dopri5-rms" else "max"
     packed, opts, rv, av = _kernel_inputs(runs, blocks=blocks, rtol=rtol, atol=atol, norm=norm)
     y0 = np.ascontiguousarray(y0, dtype=float)
     t_end = float(t_out[-1])
     hmax = t_end if not math.isfinite(h_max) else float(h_max)
     n = len(runs)
-    outputs = OUTPUTS[integrator]
+    outputs = OUTPUTS[integrator] if refine else ("dense",)
     pp = {o: {w: np.full(n, np.nan) for w in WINDOWS} for o in outputs}
     steps = np.full(n, np.nan)
     failed = np.zeros(n, dtype=bool)
-    if integrator == "dopri5-max":
+    if refine:
         for i in range(n):
             lc = float(packed[i, K.P_LC])
             te, xe, tr, xr, xd, nst, status = dopri5_step_outputs(y0[i], packed[i], opts, rv, av, t_end=t_end,
@@ -196,8 +197,12 @@ def _runs_batch(runs, y0, *, blocks, integrator, rtol, atol, h_max, t_out):
 
 def run_cell(params: Params, reading_name: str, start: str, integrator: str, max_step: float, rtol: float, *,
              placements: int = 12, draws: int = 4, seed: int = 0, t_end: float = 0.1,
-             sample_rate: float = SAMPLE_RATE):
+             sample_rate: float = SAMPLE_RATE, refine: bool | None = None):
     """One cell of the map: every with/without pair of the (reading, start) ensemble under one setting.
+
+    ``refine`` (dopri5-max only): also the Refine-4 and Refine-1 outputs, from the step driver (one
+    thread, so slower).  Default: without a MaxStep only — with one the steps are at most 0.5 ms, a tenth
+    of the shaft's period, and the output sampling matters less than the cost.
 
     Returns an ``xarray.Dataset`` with ``pp_with``, ``pp_without`` (output, member, window) [m],
     ``reduction`` = 1 − pp_with/pp_without, ``steps_with``, ``steps_without`` (member), ``failed``.
@@ -209,13 +214,16 @@ def run_cell(params: Params, reading_name: str, start: str, integrator: str, max
     ens = ensemble(params, reading_name, start, placements=placements, draws=draws, seed=seed)
     t_out = sample_times(t_end, sample_rate)
     atol = ATOL_RATIO * rtol
-    kw = dict(integrator=integrator, rtol=rtol, atol=atol, h_max=max_step, t_out=t_out)
+    if refine is None:
+        refine = integrator == "dopri5-max" and not math.isfinite(max_step)
+    refine = bool(refine) and integrator == "dopri5-max"
+    kw = dict(integrator=integrator, rtol=rtol, atol=atol, h_max=max_step, t_out=t_out, refine=refine)
     wall = _time.perf_counter()
     wo_y0 = np.stack([_initial(p_) for p_ in ens.without_params])
     pp_wo, st_wo, f_wo = _runs_batch(list(ens.without_params), wo_y0, blocks=False, **kw)
     pp_wi, st_wi, f_wi = _runs_batch(list(ens.params), ens.y0, blocks=True, **kw)
     wall = _time.perf_counter() - wall
-    outputs = OUTPUTS[integrator]
+    outputs = OUTPUTS[integrator] if refine else ("dense",)
     failed = f_wi | f_wo[ens.without]
     shape = (len(outputs), len(ens.names), len(WINDOWS))
     a_wi, a_wo = np.full(shape, np.nan), np.full(shape, np.nan)
@@ -252,10 +260,11 @@ def cell_path(store, reading_name, start, integrator, max_step, rtol) -> Path:
 
 def map_cells(readings=READINGS, starts=STARTS, integrators=INTEGRATORS, max_steps=MAX_STEPS,
               rtols=RTOLS + (DEFAULT_RTOL,)):
-    """Every cell of the map, cheapest first (loose rtol, no MaxStep), so that a cut-short map has the
-    coarse picture everywhere."""
+    """Every cell of the map, no MaxStep first, then loose rtol first.  The defaults' rtol (1e-3) is
+    mapped without a MaxStep only (the defaults have none)."""
     cells = [(rd, st, ig, ms, r) for ms in max_steps for r in sorted(rtols, reverse=True)
-             for rd in readings for st in starts for ig in integrators]
+             for rd in readings for st in starts for ig in integrators
+             if math.isinf(ms) or r != DEFAULT_RTOL]
     return cells
 
 
