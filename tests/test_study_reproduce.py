@@ -219,3 +219,22 @@ def test_scenarios_are_package_data():
     import amb_validate
 
     assert scenario_dir().is_relative_to(__import__("pathlib").Path(amb_validate.__file__).parent)
+
+
+def test_study_imports_no_higher_layer():
+    """DESIGN.md's layer order: study may import model, sim, metrics (and the helpers below them), never
+    plot, report, compare or the CLI — not even inside a function (issue 14 G: the report of the check
+    is written by amb_validate.report.reproduction)."""
+    import ast
+    from pathlib import Path
+
+    import amb_validate.study as study
+
+    higher = ("amb_validate.plot", "amb_validate.report", "amb_validate.cli", "amb_validate.compare",
+              "amb_validate.runup", "amb_validate.sweep", "amb_validate.ident", "amb_validate.records")
+    for path in Path(study.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                assert not name.startswith(higher), f"{path.name} imports {name}"
