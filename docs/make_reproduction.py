@@ -5,7 +5,12 @@ and the bands of the scenario files amb_validate/study/scenarios/*.toml (issue 7
 
 The ensembles are stored one netCDF file each under DIR (default ~/.cache/amb_validate/study); a rerun
 resumes and only computes what is missing, so delete DIR after a change of the model.  The full run
-takes about an hour of CPU on two cores (nice it); every number in the page comes from it.
+takes about an hour of CPU on two cores (nice it); every number in the page comes from it.  Its parts
+and their wall times are printed as they finish: the campaign, the mechanisms, the speed map, the
+numerical study (docs/make_numerics_figure.py, cached under DIR/numerics) and its fine map
+(study.finemap, one netCDF per cell under DIR/finemap: 2 readings × 2 starts × 3 integrators × 4
+MaxSteps × 13 rtols + the defaults' rtol, 17 members each; about 75 min of wall time on the shared
+2-core machine of issue 15, two workers).
 """
 
 from __future__ import annotations
@@ -188,10 +193,13 @@ def main():
     stamp = dt.date.today().isoformat()
     FIG_DIR.mkdir(parents=True, exist_ok=True)
     print(f"results in {results}", flush=True)
+    clock = _Clock()
     run_campaign(params, results)
+    clock.lap("campaign")
     rows = S.campaign_table(results)
     conv = S.convergence(rows)
     print("mechanisms", flush=True)
+    clock.lap("campaign table")
     added = S.added_mass_table(params, MECH_ROTATING)
     energy = S.energy_table(params, ENERGY_READINGS)
     bounds = S.bound_table(params, ["paper_literal", "physical"])
@@ -199,11 +207,14 @@ def main():
     extra = {"tuned": M.tuned_absorber_caveat(lit), "tuned_steady": M.tuned_absorber_caveat(lit, WINDOWS["steady"]),
              "paper_numerics": paper_numerics_check(params)}
     crit = {rd: M.critical_speeds(reading_params(params, rd)) for rd in SPEED_READINGS}
+    clock.lap("mechanisms")
     print("speed map", flush=True)
     speed = S.speed_map(params, results, SPEED_READINGS, SPEEDS)
+    clock.lap("speed map")
     numerics = None
     if not args.no_numerics:
         numerics = numerics_markdown(params, results)
+        clock.lap("numerics and fine map")
     names = [r.name for r in all_readings() + extra_readings()]
     plot_readings(rows, names).savefig(FIG_DIR / "readings.png", dpi=90)
     plot_speed_map(speed, crit, SPEED_READINGS).savefig(FIG_DIR / "speed_map.png", dpi=90)
@@ -217,7 +228,23 @@ def main():
     (FIG_DIR / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     OUT_MD.write_text(markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numerics, stamp,
                                campaign_markdown(rows, conv), extra))
+    clock.lap("figures, scenarios, page")
     print(f"wrote {OUT_MD}, {FIG_DIR}/*.png, summary.json and {SCENARIO_DIR}/*.toml")
+
+
+class _Clock:
+    """Wall time of each part of the regeneration, printed as it ends."""
+
+    def __init__(self):
+        import time
+
+        self._time = time.perf_counter
+        self._start = self._last = self._time()
+
+    def lap(self, what: str) -> None:
+        now = self._time()
+        print(f"[{what}: {now - self._last:.0f} s wall; {now - self._start:.0f} s so far]", flush=True)
+        self._last = now
 
 
 def reading_params(params, rd):
