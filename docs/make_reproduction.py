@@ -710,8 +710,10 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
         f"rtol from 2e-3 to 1.5e-2 in 12 geometric steps and ode45's / scipy's default 1e-3; MaxStep none, 0.5, 0.2 and "
         f"0.1 ms; no contact-event location and no chunking of the steps (a plain code has neither); "
         f"{ds.sizes['member']} members per point (the file's start, 12 random placements, 4 Latin-hypercube draws), "
-        "both starts, the paper's equations without the touchdown bearing. The blocks are the paper's model, Hertz "
-        "contacts (the kernels the map calls; the no-block runs do not depend on the block model). "
+        "both starts, the paper's equations without the touchdown bearing (the lifted eq. 6 runs leave its 125 µm "
+        "clearance within a few milliseconds, with and without blocks: a motion the rig could not make). The blocks "
+        "are the paper's model, Hertz contacts (`block_model=\"hertz\"`, what the kernels the map calls integrate; "
+        "the no-block runs do not depend on the block model). "
         f"{n_cells} points of {ds.sizes['reading'] * ds.sizes['start'] * ds.sizes['variant'] * ds.sizes['max_step'] * ds.sizes['rtol']} "
         f"({wall:.0f} s for this regeneration; `python docs/make_reproduction.py` recomputes only missing cells).")
     add("")
@@ -725,15 +727,17 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
     add("")
     if region:
         add("| reading | start | integrator / output | MaxStep | rtol with ≥ 80 % in 25–40 % | median there | "
-            "looser than the defaults (1e-3) by |")
-        add("|---|---|---|---|---|---|---|")
+            "no-block p-p there (converged) [µm] | looser than the defaults (1e-3) by |")
+        add("|---|---|---|---|---|---|---|---|")
         for g in region:
             ms = "none" if not math.isfinite(g["max_step"]) else f"{1e3 * g['max_step']:g} ms"
-            meds = [float(np.nanmedian(red.sel(reading=g["reading"], start=g["start"], variant=g["variant"],
-                                               max_step=g["max_step"], rtol=r).values)) for r in g["rtols"]]
+            sel = dict(reading=g["reading"], start=g["start"], variant=g["variant"], max_step=g["max_step"])
+            meds = [float(np.nanmedian(red.sel(rtol=r, **sel).values)) for r in g["rtols"]]
+            pws = [1e6 * float(np.nanmedian(ds["pp_without"].sel(window=w, rtol=r, **sel).values)) for r in g["rtols"]]
+            pc = 1e6 * float(np.nanmedian(conv[(g["reading"], g["start"])]["pp_without"][w]))
             add(f"| `{g['reading']}` | {g['start']} | {F.VARIANT_LABELS[g['variant']]} | {ms} | "
                 f"{', '.join(f'{r:.2g}' for r in g['rtols'])} | {', '.join(f'{pct(m)}' for m in meds)} % | "
-                f"{g['looser_than_defaults']:.1f}× |")
+                f"{', '.join(f'{v:.0f}' for v in pws)} ({pc:.0f}) | {g['looser_than_defaults']:.1f}× |")
     else:
         add("*No point of the map.*")
     add("")

@@ -97,6 +97,7 @@ def test_a_result_outside_its_band_exits_1(tmp_path):
     ("paper_numerics", {'solver = "rkf45"': 'solver = "euler"'}, "unknown solver"),
     ("paper_numerics", {"rtol = 5e-3": "rtol = 5"}, "rtol"),
     ("paper_numerics", {"touchdown = false": "touchdown = 0"}, "touchdown"),
+    ("paper_numerics", {'block_model = "hertz"': "block_model = 5"}, "block_model"),
     ("paper_numerics", {"[finding]": "[band]\nreduction = [0.3, 0.35]\n[finding]"}, "never banded"),
 ])
 def test_bad_scenario_file_is_one_line_naming_the_file(tmp_path, name, edit, message):

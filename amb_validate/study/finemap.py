@@ -43,6 +43,7 @@ from amb_validate.model.rotor import planes_from_centre
 from amb_validate.sim import kernels as K
 from amb_validate.sim.simulate import check_stability_packed, option_codes, pack_params, sample_times, tolerance_vectors
 from amb_validate.study.numerics import SAMPLE_RATE, WINDOWS, ensemble
+from amb_validate.study.readings import PAPER_BLOCK_MODEL, apply_block_model
 
 #: rtol of the map: 2e-3 .. 1.5e-2 in 12 geometric steps, and ode45's / scipy RK45's default 1e-3
 RTOLS = tuple(float(r) for r in np.geomspace(2e-3, 1.5e-2, 13))
@@ -211,6 +212,7 @@ def run_cell(params: Params, reading_name: str, start: str, integrator: str, max
 
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator {integrator!r}: choose from {', '.join(INTEGRATORS)}")
+    params = apply_block_model(params, PAPER_BLOCK_MODEL)  # the map studies the paper's integration of its model
     ens = ensemble(params, reading_name, start, placements=placements, draws=draws, seed=seed)
     t_out = sample_times(t_end, sample_rate)
     atol = ATOL_RATIO * rtol
@@ -243,7 +245,7 @@ def run_cell(params: Params, reading_name: str, start: str, integrator: str, max
     ds.attrs.update({"reading": reading_name, "start": start, "integrator": integrator,
                      "max_step": float(max_step) if math.isfinite(max_step) else -1.0, "rtol": float(rtol),
                      "atol": float(atol), "wall_time": float(wall), "placements": placements, "draws": draws,
-                     "seed": seed, "params_sha256": params.source_sha256, "block_model": "hertz"})
+                     "seed": seed, "params_sha256": params.source_sha256, "block_model": PAPER_BLOCK_MODEL})
     return ds
 
 
@@ -308,7 +310,8 @@ def converged_reference(params: Params, store, readings=READINGS, starts=STARTS,
         for st in starts:
             path = Path(store) / f"converged__{rd}__{st}.nc"
             if not path.exists():
-                res = run_pairs(ensemble(params, rd, st, placements=placements, draws=draws, seed=seed), CONVERGED)
+                ens = ensemble(apply_block_model(params), rd, st, placements=placements, draws=draws, seed=seed)
+                res = run_pairs(ens, CONVERGED)
                 data = {}
                 for key in ("pp_with", "pp_without"):
                     v = np.stack([res[key][w] for w in WINDOWS], axis=-1)

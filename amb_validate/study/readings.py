@@ -127,6 +127,22 @@ def apply_start(params: Params, start: str) -> Params:
     return params.replace(rotor__initial_displacement=start_displacement(params, start))
 
 
+#: the paper's block model: free blocks with Hertz contacts (issue 13 adds a pinned-block "hybrid" model
+#: as the simulator's default; the study of the paper's integration keeps the paper's model)
+PAPER_BLOCK_MODEL = "hertz"
+
+
+def apply_block_model(params: Params, name: str = PAPER_BLOCK_MODEL) -> Params:
+    """``params`` with the block model ``name`` ("hertz": the paper's).  Where the model options have no
+    ``block_model`` (before issue 13), the kernels integrate Hertz contacts only: "hertz" is then the
+    model itself and any other name is refused."""
+    if hasattr(params.options, "block_model"):
+        return params.replace(options=params.options.replace(block_model=name))
+    if name != PAPER_BLOCK_MODEL:
+        raise ParameterError(f"block model {name!r}: this version integrates only {PAPER_BLOCK_MODEL!r} blocks")
+    return params
+
+
 def random_block_placement(params: Params, omega: float, seed: int) -> np.ndarray:
     """Initial state with every block at a random point of its allowed disc (|p − c| ≤ R_h − R_s).
 
@@ -150,4 +166,5 @@ def random_block_placement(params: Params, omega: float, seed: int) -> np.ndarra
 
 
 __all__ = ["Reading", "reading", "all_readings", "apply_reading", "start_displacement", "apply_start",
+           "apply_block_model", "PAPER_BLOCK_MODEL",
            "random_block_placement", "extra_readings", "START_STATES", "ALIASES"]

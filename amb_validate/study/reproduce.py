@@ -33,7 +33,7 @@ import numpy as np
 from amb_validate.errors import InputError, ParameterError
 from amb_validate.model.params import Params, load_params
 from amb_validate.study.ensemble import EnsembleDesign, EnsembleResult, run_ensemble
-from amb_validate.study.readings import START_STATES, reading
+from amb_validate.study.readings import START_STATES, apply_block_model, reading
 
 #: the paper's claims, quoted (Section 4: simulated, Section 5: measured)
 PAPER_SIMULATED = 0.35
@@ -65,6 +65,8 @@ class Scenario:
     band_source : str  how the band was derived from the study
     loose : LooseSetting or None  the loose integration a mechanism scenario guards
     touchdown : bool  False: the paper's equations past the touchdown clearance (runs are not stopped)
+    block_model : str or None  the block model the scenario is about ("hertz": the paper's); None: the
+        simulator's default
     finding : str  the study's one-line explanation of the result
     study : dict  figures the study recorded (full-ensemble median, convergence shift, ...)
     path : str  the file
@@ -88,6 +90,7 @@ class Scenario:
     path: str = ""
     loose: "LooseSetting | None" = None
     touchdown: bool = True
+    block_model: str | None = None
 
     @property
     def kind(self) -> str:
@@ -183,12 +186,16 @@ def load_scenario(path) -> Scenario:
     touchdown = sc.get("touchdown", True)
     if not isinstance(touchdown, bool):
         raise ParameterError(f"{p}: scenario.touchdown must be true or false, got {touchdown!r}")
+    block_model = sc.get("block_model")
+    if block_model is not None and not isinstance(block_model, str):
+        raise ParameterError(f"{p}: scenario.block_model must be a name, got {block_model!r}")
     return Scenario(name=name, title=str(sc.get("title", name)), reading=rd, start=start,
                     start_reason=str(sc.get("start_reason", "")), window=(float(window[0]), float(window[1])),
                     rpm=rpm, design=design, check_members=check, rtol=float(en.get("rtol", 1e-6)),
                     atol=float(en.get("atol", 1e-10)), band=band_t,
                     band_source=str(band.get("source", "")), finding=str(doc.get("finding", {}).get("text", "")),
-                    study=dict(doc.get("study", {})), path=str(p), loose=loose, touchdown=touchdown)
+                    study=dict(doc.get("study", {})), path=str(p), loose=loose, touchdown=touchdown,
+                    block_model=block_model)
 
 
 def _load_loose(doc: dict, p: Path) -> LooseSetting | None:
@@ -444,6 +451,11 @@ def run_scenario(scenario: Scenario, params: Params | None = None, *, members: i
     """Run the first ``members`` members (default ``scenario.check_members``) of a scenario's ensemble,
     at the converged tolerance and, for a mechanism scenario, at its loose setting too."""
     params = load_params() if params is None else params
+    if scenario.block_model is not None:
+        try:
+            params = apply_block_model(params, scenario.block_model)
+        except ParameterError as exc:
+            raise ParameterError(f"{scenario.path}: scenario.{exc}") from None
     n = scenario.check_members if members is None else int(members)
     if not 1 <= n <= scenario.design.size:
         raise ParameterError(f"{scenario.path}: members must lie in 1..{scenario.design.size}, got {n}")
