@@ -26,7 +26,7 @@ def plot_reproduction(reproduction):
     for i, r in enumerate(results):
         red = 100.0 * r.reductions
         ax.scatter(i + rng.uniform(-0.15, 0.15, red.size), red, s=12, color="tab:blue", alpha=0.7,
-                   label="members" if i == 0 else None)
+                   label="members, converged tolerance" if i == 0 else None)
         ax.plot([i - 0.3, i + 0.3], [100.0 * r.median_reduction] * 2, color="tab:red", lw=2.5,
                 label="median" if i == 0 else None)
         if r.scenario.band is not None:
