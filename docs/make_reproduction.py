@@ -714,8 +714,10 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
         "clearance within a few milliseconds, with and without blocks: a motion the rig could not make). The blocks "
         "are the paper's model, Hertz contacts (`block_model=\"hertz\"`, what the kernels the map calls integrate; "
         "the no-block runs do not depend on the block model). "
-        f"{n_cells} points of {ds.sizes['reading'] * ds.sizes['start'] * ds.sizes['variant'] * ds.sizes['max_step'] * ds.sizes['rtol']} "
-        f"({wall:.0f} s for this regeneration; `python docs/make_reproduction.py` recomputes only missing cells).")
+        f"{ds.attrs['cells']} stored cells, {n_cells} points (the Refine outputs are taken without a MaxStep only, "
+        "where the steps are long enough for the output to matter, and the defaults' rtol is mapped without a MaxStep "
+        f"only); the cells took {ds.attrs['cells_wall_time_s'] / 60:.0f} min of wall time on the shared 2-core machine "
+        f"(this regeneration: {wall:.0f} s; `python docs/make_reproduction.py` computes only missing cells).")
     add("")
     for rd in ds["reading"].values:
         for st in ds["start"].values:

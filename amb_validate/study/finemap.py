@@ -363,6 +363,8 @@ def load_map(store, cells=None):
                             "max_step": ("max_step", [math.inf if m < 0 else m for m in msteps], {"units": "s"}),
                             "rtol": rtols, "member": members, "window": list(WINDOWS)})
     ds.attrs["atol_ratio"] = ATOL_RATIO
+    ds.attrs["cells"] = len(parts)
+    ds.attrs["cells_wall_time_s"] = float(sum(p.attrs.get("wall_time", 0.0) for p in parts))
     return ds
 
 
