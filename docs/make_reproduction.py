@@ -286,7 +286,7 @@ HOW_CHECKED_TEXT = (
     "`physical` and `paper_literal` are the 0.1–99.9 % range of the median of 16 of the 32 study members (bootstrap), "
     "widened by half a point: a change of the code that moved the finding by more than that fails CI. "
     "`paper_numerics` asserts the mechanism of section 3 (above). `tests/test_study_reproduce.py` runs all three in "
-    "every CI run (about 20 s) and the test log prints the table; `amb-validate reproduce --json` gives the same as "
+    "every CI run (33 s for the three on the loaded 2-core machine of issue 15) and the test log prints the table; `amb-validate reproduce --json` gives the same as "
     "JSON.")
 
 
@@ -632,8 +632,8 @@ def numerics_markdown(params, results) -> str:
         f"{pct(top_all)} % over 0–0.1 s. Fixed-step RK4 is dissipative (|R(iz)| < 1 on the imaginary axis) and cannot "
         f"make a positive artefact: its largest median is {pct(rk4_top)} %; above ~5 µs members diverge (the Hertz "
         "contact stiffens as it deepens). A systematic 25–60 % \"reduction\" does appear, but only with the undamped "
-        "eq. 6 law and velocity errors controlled ~30× more loosely than ode45's defaults (the project's scaled "
-        f"1e-3/1e-6, or RKF45/ode45 at rtol 1e-2): {stability_text()}, so the run *without* blocks, which takes "
+        "eq. 6 law and a loose error control — the project's scaled 1e-3/1e-6 (velocity errors ~30× looser than "
+        f"ode45's defaults), RKF45 from rtol ≈ 4e-3 (section 3.1), DOPRI5 at rtol 1e-2 —: {stability_text()}, so the run *without* blocks, which takes "
         "millisecond steps, pumps its free "
         "vibration up (its p-p grows over the window), while the run with blocks is held to microsecond steps by "
         "the contacts and stays near the truth. The artefact is the no-blocks run's numerical growth, not an effect "
