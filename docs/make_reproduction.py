@@ -680,7 +680,7 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
     ``results/finemap``; figures to docs/reproduction/finemap_<reading>_<start>.png)."""
     import time
 
-    from amb_validate.plot.numerics import plot_finemap
+    from amb_validate.plot.numerics import plot_finemap, plot_finemap_overview
     from amb_validate.study import finemap as F
 
     store = Path(results) / "finemap"
@@ -692,10 +692,14 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
     wall = time.perf_counter() - start
     w = "0-0.1 s"
     red = ds["reduction"].sel(window=w)
-    for rd in ds["reading"].values:
-        for st in ds["start"].values:
-            fig = plot_finemap(ds, reading=str(rd), start=str(st), converged=conv[(str(rd), str(st))]["reduction"][w])
+    for rd in F.READINGS:
+        for st in F.STARTS:
+            fig = plot_finemap(ds, reading=rd, start=st, converged=conv[(rd, st)]["reduction"][w])
             fig.savefig(FIG_DIR / f"finemap_{rd}_{st}.png", dpi=80)
+    extra = [rd for rd in F.EXTRA_READINGS if rd in ds["reading"].values]
+    if extra:
+        plot_finemap_overview(ds, extra, list(F.STARTS), converged={k: v["reduction"][w] for k, v in conv.items()}
+                              ).savefig(FIG_DIR / "finemap_other_eq6.png", dpi=80)
     n_cells = int(np.isfinite(red).any("member").sum())
     lines = []
     add = lines.append
@@ -719,10 +723,16 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
         f"only); the cells took {ds.attrs['cells_wall_time_s'] / 60:.0f} min of wall time on the shared 2-core machine "
         f"(this regeneration: {wall:.0f} s; `python docs/make_reproduction.py` computes only missing cells).")
     add("")
-    for rd in ds["reading"].values:
-        for st in ds["start"].values:
+    for rd in F.READINGS:
+        for st in F.STARTS:
             add(f"![fine map, {rd}, {st}](reproduction/finemap_{rd}_{st}.png)")
             add("")
+    if extra:
+        add(f"The other eq. 6 readings ({', '.join(f'`{r}`' for r in extra)}), mapped without a MaxStep and with the "
+            "50 kHz output only:")
+        add("")
+        add("![fine map, the other eq. 6 readings](reproduction/finemap_other_eq6.png)")
+        add("")
     region = F.artefact_region(ds, window=w)
     add(f"**Where ≥ {100 * F.REGION_FRACTION:.0f} % of the members fall in 25–40 %** (0–0.1 s; every point of the map "
         "with that share, by reading, start, integrator/output and MaxStep):")
@@ -749,12 +759,14 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
     add("| reading | start | setting | median | 5–95 % | largest member | members ≥ 25 % |")
     add("|---|---|---|---|---|---|---|")
     for label, (ig, rt, _at, ms) in F.DEFAULTS.items():
-        var = "dopri5-max/refine4" if ig == "dopri5-max" else f"{ig}/dense"
         for rd in ds["reading"].values:
             for st in ds["start"].values:
                 if rt not in ds["rtol"].values or ms not in ds["max_step"].values:
                     continue
-                v = red.sel(reading=rd, start=st, variant=var, max_step=ms, rtol=rt).values
+                v = red.sel(reading=rd, start=st, variant="dopri5-max/refine4" if ig == "dopri5-max" else f"{ig}/dense",
+                            max_step=ms, rtol=rt).values
+                if ig == "dopri5-max" and not np.isfinite(v).any():  # mapped with the 50 kHz output only
+                    v = red.sel(reading=rd, start=st, variant="dopri5-max/dense", max_step=ms, rtol=rt).values
                 v = v[np.isfinite(v)]
                 if not v.size:
                     continue

@@ -63,3 +63,9 @@ def test_fine_map_figure_draws_one_panel_per_max_step_and_marks_the_region(tmp_p
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "paper, simulated 35 %" in labels and any(lb.startswith("converged median") for lb in labels)
     assert figure_png(fig, dpi=30)[:8] == b"\x89PNG\r\n\x1a\n"
+    from amb_validate.plot.numerics import plot_finemap_overview
+
+    over = plot_finemap_overview(fmap, ["eq6-fix-g-phys"], ["centred"],
+                                 converged={("eq6-fix-g-phys", "centred"): np.array([0.0])})
+    assert [a.get_title() for a in over.axes] == ["eq6-fix-g-phys, centred"]
+    assert figure_png(over, dpi=30)[:8] == b"\x89PNG\r\n\x1a\n"

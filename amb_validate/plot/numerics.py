@@ -296,7 +296,7 @@ def plot_finemap(ds, *, reading: str, start: str, window: str = "0-0.1 s", conve
     from amb_validate.study.finemap import VARIANT_LABELS
 
     sub = ds.sel(reading=reading, start=start, window=window)
-    msteps = list(sub["max_step"].values)
+    msteps = [m for m in sub["max_step"].values if np.isfinite(sub["reduction"].sel(max_step=m).values).any()]
     fig, axes = new_figure(1, len(msteps), figsize=(max(8.0, 4.0 * len(msteps)), 4.8), sharey=True)
     x = np.asarray(sub["rtol"].values, dtype=float)
     for ax, ms in zip(axes[0], msteps):
@@ -334,4 +334,46 @@ def plot_finemap(ds, *, reading: str, start: str, window: str = "0-0.1 s", conve
                  f"line: median, shade: 5–95 % of the members; large markers: ≥ {100 * fraction:.0f} % of the "
                  f"members in {100 * band[0]:.0f}–{100 * band[1]:.0f} %", fontsize=10)
     fig.subplots_adjust(left=0.07, right=0.99, bottom=0.33, top=0.85, wspace=0.08)
+    return fig
+
+
+def plot_finemap_overview(ds, readings, starts, *, max_step=float("inf"), window: str = "0-0.1 s", converged=None,
+                          band=(0.25, 0.40)):
+    """The fine map at one MaxStep for several readings (rows) and starts (columns): median and 5–95 %
+    band against rtol per integrator/output, the paper's 35 % and 30 %, the converged median
+    (``converged``: {(reading, start): member reductions})."""
+    from amb_validate.study.finemap import VARIANT_LABELS
+
+    fig, axes = new_figure(len(readings), len(starts), figsize=(5.0 * len(starts), 2.6 * len(readings) + 1.2),
+                           sharex=True, sharey=True)
+    for i, rd in enumerate(readings):
+        for j, st in enumerate(starts):
+            ax = axes[i, j]
+            sub = ds.sel(reading=rd, start=st, window=window, max_step=max_step)
+            x = np.asarray(sub["rtol"].values, dtype=float)
+            _paper_lines(ax)
+            ax.axhspan(100 * band[0], 100 * band[1], color="0.85", alpha=0.5, lw=0,
+                       label=f"{100 * band[0]:.0f}–{100 * band[1]:.0f} %")
+            if converged is not None and (rd, st) in converged:
+                c = 100 * float(np.nanmedian(converged[(rd, st)]))
+                ax.axhline(c, color="k", ls="--", lw=1.0, label="converged median")
+            for var in sub["variant"].values:
+                red = sub["reduction"].sel(variant=var).values
+                have = np.isfinite(red).any(axis=1)
+                if have.any():
+                    _band(ax, x[have], red[have], VARIANT_STYLE[str(var)], VARIANT_LABELS[str(var)])
+            ax.set_xscale("log")
+            ax.set_ylim(-60.0, 80.0)  # the negative tails of some readings (down to −400 %) clipped
+            ax.set_title(f"{rd}, {st}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+            if i == len(readings) - 1:
+                ax.set_xlabel("rtol (atol = 1e-3·rtol)")
+            if j == 0:
+                ax.set_ylabel("reduction 0–0.1 s [%]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    ms = "no MaxStep" if not np.isfinite(max_step) else f"MaxStep {1e3 * max_step:g} ms"
+    fig.suptitle(f"Integration artefact, the other eq. 6 readings ({ms}): median and 5–95 % of the members "
+                 "(axes clipped at −60 %)", fontsize=10)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.93, wspace=0.08, hspace=0.3)
     return fig

@@ -63,6 +63,8 @@ VARIANT_LABELS = {"rkf45/dense": "RKF45 (4th order advanced), max norm",
                   "dopri5-max/refine1": "ode45, Refine 1 (step ends only)",
                   "dopri5-rms/dense": "DOPRI5, RMS norm (scipy RK45)"}
 READINGS = ("eq6-fix-g-phys", "eq6-rot-nog-print")
+#: the other eq. 6 readings, mapped without a MaxStep and with the 50 kHz output only (cost)
+EXTRA_READINGS = ("eq6-fix-nog-print", "eq6-fix-g-print", "eq6-rot-g-phys")
 STARTS = ("centred", "lifted")
 #: the paper's band of issue 7 step 5 and the share of members the region needs
 BAND = (0.25, 0.40)
@@ -202,8 +204,9 @@ def run_cell(params: Params, reading_name: str, start: str, integrator: str, max
     """One cell of the map: every with/without pair of the (reading, start) ensemble under one setting.
 
     ``refine`` (dopri5-max only): also the Refine-4 and Refine-1 outputs, from the step driver (one
-    thread, so slower).  Default: without a MaxStep only — with one the steps are at most 0.5 ms, a tenth
-    of the shaft's period, and the output sampling matters less than the cost.
+    thread, so slower).  Default: without a MaxStep and for :data:`READINGS` only — with a MaxStep the
+    steps are at most 0.5 ms, a tenth of the shaft's period, and the output sampling matters less than
+    the cost.
 
     Returns an ``xarray.Dataset`` with ``pp_with``, ``pp_without`` (output, member, window) [m],
     ``reduction`` = 1 − pp_with/pp_without, ``steps_with``, ``steps_without`` (member), ``failed``.
@@ -217,7 +220,7 @@ def run_cell(params: Params, reading_name: str, start: str, integrator: str, max
     t_out = sample_times(t_end, sample_rate)
     atol = ATOL_RATIO * rtol
     if refine is None:
-        refine = integrator == "dopri5-max" and not math.isfinite(max_step)
+        refine = integrator == "dopri5-max" and not math.isfinite(max_step) and reading_name in READINGS
     refine = bool(refine) and integrator == "dopri5-max"
     kw = dict(integrator=integrator, rtol=rtol, atol=atol, h_max=max_step, t_out=t_out, refine=refine)
     wall = _time.perf_counter()
@@ -270,6 +273,12 @@ def map_cells(readings=READINGS, starts=STARTS, integrators=INTEGRATORS, max_ste
     return cells
 
 
+def extra_cells(readings=EXTRA_READINGS, starts=STARTS, integrators=INTEGRATORS, rtols=RTOLS + (DEFAULT_RTOL,)):
+    """The other eq. 6 readings: every integrator and rtol, no MaxStep (50 kHz output only)."""
+    return [(rd, st, ig, math.inf, r) for r in sorted(rtols, reverse=True) for rd in readings for st in starts
+            for ig in integrators]
+
+
 def run_map(params: Params, store, *, cells=None, progress: bool = True, budget_s: float | None = None) -> list[Path]:
     """Compute the cells not yet in ``store`` (a folder; one netCDF per cell, written atomically).
 
@@ -282,7 +291,7 @@ def run_map(params: Params, store, *, cells=None, progress: bool = True, budget_
 
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
-    cells = map_cells() if cells is None else list(cells)
+    cells = map_cells() + extra_cells() if cells is None else list(cells)
     start = _time.perf_counter()
     done = []
     for cell in tqdm(cells, desc="fine map", unit="cell", disable=not progress):
@@ -295,7 +304,8 @@ def run_map(params: Params, store, *, cells=None, progress: bool = True, budget_
     return done
 
 
-def converged_reference(params: Params, store, readings=READINGS, starts=STARTS, *, placements: int = 12,
+def converged_reference(params: Params, store, readings=READINGS + EXTRA_READINGS, starts=STARTS, *,
+                        placements: int = 12,
                         draws: int = 4, seed: int = 0) -> dict:
     """The converged reduction of each (reading, start) ensemble (the numerics study's reference, the
     project's scaled tolerances 1e-7 / 1e-11 with event location), cached in ``store``:
@@ -403,5 +413,5 @@ def artefact_region(ds, *, window: str = "0-0.1 s", fraction: float = REGION_FRA
 
 
 __all__ = ["RTOLS", "DEFAULT_RTOL", "ATOL_RATIO", "MAX_STEPS", "INTEGRATORS", "OUTPUTS", "VARIANTS", "VARIANT_LABELS",
-           "READINGS", "STARTS", "BAND", "REGION_FRACTION", "DEFAULTS", "dopri5_step_outputs", "run_cell",
+           "READINGS", "EXTRA_READINGS", "extra_cells", "STARTS", "BAND", "REGION_FRACTION", "DEFAULTS", "dopri5_step_outputs", "run_cell",
            "cell_path", "map_cells", "run_map", "converged_reference", "load_map", "in_band_fraction", "artefact_region"]
