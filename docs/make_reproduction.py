@@ -9,8 +9,9 @@ takes about an hour of CPU on two cores (nice it); every number in the page come
 and their wall times are printed as they finish: the campaign, the mechanisms, the speed map, the
 numerical study (docs/make_numerics_figure.py, cached under DIR/numerics) and its fine map
 (study.finemap, one netCDF per cell under DIR/finemap: 2 readings × 2 starts × 3 integrators × 4
-MaxSteps × 13 rtols + the defaults' rtol, 17 members each; about 75 min of wall time on the shared
-2-core machine of issue 15, two workers).
+MaxSteps × 13 rtols + the defaults' rtol, and the 3 other eq. 6 readings without MaxStep, 17 members
+each: 900 cells, 73 min of summed cell wall time on the shared 2-core machine of issue 15, about 50 min
+elapsed with two workers; rerun with cached cells: seconds).
 """
 
 from __future__ import annotations
@@ -718,9 +719,9 @@ def finemap_markdown(params, results, *, compute: bool = True) -> str:
         "clearance within a few milliseconds, with and without blocks: a motion the rig could not make). The blocks "
         "are the paper's model, Hertz contacts (`block_model=\"hertz\"`, what the kernels the map calls integrate; "
         "the no-block runs do not depend on the block model). "
-        f"{ds.attrs['cells']} stored cells, {n_cells} points (the Refine outputs are taken without a MaxStep only, "
-        "where the steps are long enough for the output to matter, and the defaults' rtol is mapped without a MaxStep "
-        f"only); the cells took {ds.attrs['cells_wall_time_s'] / 60:.0f} min of wall time on the shared 2-core machine "
+        f"{ds.attrs['cells']} stored cells, {n_cells} points (the Refine outputs are taken without a MaxStep and "
+        "for the two readings above only, where the steps are long enough for the output to matter, and the defaults' "
+        f"rtol is mapped without a MaxStep only); the cells took {ds.attrs['cells_wall_time_s'] / 60:.0f} min of wall time on the shared 2-core machine "
         f"(this regeneration: {wall:.0f} s; `python docs/make_reproduction.py` computes only missing cells).")
     add("")
     for rd in F.READINGS:
