@@ -16,12 +16,14 @@ from amb_validate.limits import check_size
 
 #: the keys of every table of a scenario file (``study`` holds the study's numbers: free keys)
 SCENARIO_KEYS = {
-    "scenario": {"name", "title", "reading", "start", "start_reason", "window", "rpm"},
+    "scenario": {"name", "title", "reading", "start", "start_reason", "window", "rpm", "touchdown", "block_model"},
     "ensemble": {"geometry", "placement", "design_reason", "assumptions_varied", "size", "check_members", "seed",
                  "rtol", "atol"},
     "band": {"reduction", "source"},
     "finding": {"text"},
     "study": None,
+    "loose": {"solver", "tolerance_scaling", "rtol", "atol"},  # a mechanism scenario (docs/reproduction.md)
+    "guard": {"min_growth_without", "max_converged_reduction"},
 }
 
 
