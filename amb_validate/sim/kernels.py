@@ -646,7 +646,7 @@ def _touchdown_plane(y, la, limit2):
     return -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
                    y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
     """Integrate one trajectory from t0 to t1, storing y[store_idx] at every t_out.
@@ -1230,7 +1230,7 @@ def rk4_step_count(t0, t1, h):
     return max(1, int(math.ceil((t1 - t0) / h - 1e-9)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate_rk4(y0, p, opts, t0, t1, h, i0, i1, t_out, store_idx, y_store, imp_time, imp_block, imp_peak,
                   open_imp, stats, y_end):
     """Steps i0 … i1 − 1 of the classic RK4 method on the grid t_i = t0 + i·h, t_N = t1.
@@ -1367,7 +1367,7 @@ F_B4 = (25.0 / 216.0, 0.0, 1408.0 / 2565.0, 2197.0 / 4104.0, -0.2, 0.0)
 F_B5 = (16.0 / 135.0, 0.0, 6656.0 / 12825.0, 28561.0 / 56430.0, -9.0 / 50.0, 2.0 / 55.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate_rkf45(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
                     y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
     """Integrate one trajectory from t0 to t1 with Fehlberg 4(5), advancing the 4th-order solution.

@@ -1104,13 +1104,68 @@ class BatchResult:
         return ds
 
 
+def _run_batch(settings: SolverSettings, y0, packed, opts, t_start: float, t_out, rv, av, max_steps: int,
+               store_idx, max_impacts: int):
+    """Every run of a batch through the single-run kernel, on ``numba.get_num_threads()`` threads that each
+    take the next run as soon as they finish one.
+
+    Why not the ``prange`` batch kernels: their schedule is static (run i on thread i·T/n), and the runs of
+    a batch differ in cost by 10x and more (rattling blocks: steps ~ impacts), so one thread got most of
+    the work (1.2-1.3x on 2 CPUs).  The single-run kernels release the GIL, so Python threads run them in
+    parallel; they are also the very specialisation :func:`simulate` compiles (no second compile of the
+    whole integrator inside a parallel kernel).  Each run is the call ``integrate_batch`` makes (chunk
+    ``CHUNK_SECONDS``), so results are bit-identical to it and to :func:`simulate`.
+
+    Returns (status[n], y_store[n, n_t, n_store], stats[n, N_STATS], imp_time[n, max_impacts], imp_block,
+    imp_peak), as the batch kernels.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numba
+
+    nbatch, n = y0.shape
+    nb = int(opts[K.O_NBLOCKS])
+    t_end = float(t_out[-1])
+    status = np.zeros(nbatch, dtype=np.int64)
+    ys = np.zeros((nbatch, len(t_out), len(store_idx)))
+    stats = np.zeros((nbatch, K.N_STATS))
+    it = np.zeros((nbatch, max_impacts))
+    ib = np.zeros((nbatch, max_impacts), dtype=np.int64)
+    ip = np.zeros((nbatch, max_impacts))
+    n_rk4 = int(K.rk4_step_count(t_start, t_end, settings.step)) if settings.method == "rk4" else 0
+    core = K.integrate_rkf45 if settings.method == "rkf45" else K.integrate_core
+
+    def run(b):
+        open_imp = -np.ones(nb, dtype=np.int64)
+        y_end = np.zeros(n)
+        st = np.zeros(K.N_STATS)  # private: rows of ``stats`` share cache lines between threads
+        if settings.method == "rk4":
+            status[b] = K.integrate_rk4(y0[b], packed[b], opts, t_start, t_end, settings.step, 0, n_rk4, t_out,
+                                        store_idx, ys[b], it[b], ib[b], ip[b], open_imp, st, y_end)
+        else:
+            status[b] = core(y0[b], packed[b], opts, t_start, t_end, CHUNK_SECONDS, t_out, rv, av, 0.0,
+                             t_end - t_start, max_steps, store_idx, ys[b], it[b], ib[b], ip[b], open_imp, st,
+                             y_end)
+        stats[b] = st
+
+    workers = min(nbatch, numba.get_num_threads())
+    if workers <= 1:
+        for b in range(nbatch):
+            run(b)
+    else:
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="simulate_batch") as pool:
+            for _ in pool.map(run, range(nbatch)):  # re-raises the first exception of a run
+                pass
+    return status, ys, stats, it, ib, ip
+
+
 def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None = None, t_end: float | None = None,
                    sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, y0=None, t_out=None,
                    keep_states: bool = False, max_steps: int = DEFAULT_MAX_STEPS, max_impacts: int = 10_000,
                    solver: str = "dopri5", step: float | None = None, tolerance_scaling: str = "scaled",
                    events: bool | None = None, errors: str = "raise", touchdown: bool = True) -> BatchResult:
-    """Run many parameter sets in parallel (numba ``prange``), one call, no Python per trajectory step.
+    """Run many parameter sets in parallel (one compiled run per thread, no Python per trajectory step).
 
     Parameters
     ----------
@@ -1184,13 +1239,8 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
                                scaling=settings.tolerance_scaling)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
     start = _time.perf_counter()
-    if settings.method == "rk4":
-        status, ys, stats, it, ib, ip = K.integrate_rk4_batch(y0, packed, opts, t_start, settings.step, t_out,
-                                                               store_idx, max_impacts)
-    else:
-        batch = K.integrate_rkf45_batch if settings.method == "rkf45" else K.integrate_batch
-        status, ys, stats, it, ib, ip = batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av, 0.0,
-                                              float(t_out[-1] - t_start), max_steps, store_idx, max_impacts)
+    status, ys, stats, it, ib, ip = _run_batch(settings, y0, packed, opts, t_start, t_out, rv, av, max_steps,
+                                               store_idx, max_impacts)
     wall = _time.perf_counter() - start
     failures = [None] * len(status)
     for i, st in enumerate(status):
