@@ -11,8 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp, quad
-from scipy.special import beta as beta_function
 
 from amb_validate.model.params import BlockParams, Params
 from amb_validate.model.rotor import axis_displacement, initial_coordinates, planes_from_centre, sensing_half_span
@@ -296,6 +294,8 @@ def single_impact(mass: float, contact_stiffness: float, contact_damping: float,
 
     leaves.terminal = True
     leaves.direction = -1.0
+    from scipy.integrate import solve_ivp  # scipy at call time: simulate does not need it (start-up time)
+
     sol = solve_ivp(rhs, (0.0, 4.0 * t_c), [0.0, v_in], method="DOP853", rtol=rtol,
                     atol=[1e-6 * rtol * d_max, 1e-6 * rtol * v_in], events=leaves, dense_output=True,
                     max_step=t_c / 50.0)
@@ -317,6 +317,8 @@ def hertz_undamped_impact(mass: float, contact_stiffness: float, v_in: float, *,
     Energy: ½ m v² = K δ_max^(n+1)/(n+1);  t_c = 2 ∫₀^δmax dδ / sqrt(v² − 2K δ^(n+1)/((n+1) m))
     = 2 δ_max/(v p) · B(1/p, 1/2) with p = n + 1.
     """
+    from scipy.special import beta as beta_function
+
     p = exponent + 1.0
     d_max = (p * mass * v_in**2 / (2.0 * contact_stiffness)) ** (1.0 / p)
     return d_max, 2.0 * d_max / (v_in * p) * beta_function(1.0 / p, 0.5)
@@ -330,6 +332,8 @@ def hertz_contact_time_quadrature(mass: float, contact_stiffness: float, v_in: f
     # u = δ/δ_max; the integrand 1/sqrt(1 − u^p) has an integrable end singularity: quad's 'alg' weight
     def smooth_part(u):  # sqrt((1 − u)/(1 − u^p)) → sqrt(1/p) as u → 1
         return math.sqrt((1.0 - u) / (1.0 - u**p)) if u < 1.0 else math.sqrt(1.0 / p)
+
+    from scipy.integrate import quad
 
     value, _ = quad(smooth_part, 0.0, 1.0, weight="alg", wvar=(0.0, -0.5), epsabs=0.0, epsrel=1e-12)
     return 2.0 * d_max / v_in * value
