@@ -13,9 +13,12 @@ What it measures, in one run, side by side:
    ×10 from ours until its left-x error against the tight run is no larger than ours), on a short window
    (solve_ivp on 0.1 s would take minutes): measured side by side on that window, and scaled linearly to
    0.1 s (stated as scaled).
-3. Start-up: a fresh process running a short simulation with an empty NUMBA_CACHE_DIR (compiles) and a
-   second one with that cache (loads the compiled kernels).
-4. ``simulate_batch`` of 8 parameter sets (prange over 2 cores) against 8 sequential ``simulate`` calls.
+3. Start-up (issue 13's goal: cold <= 4 s or <= 3x warm): ``amb-validate simulate --t-end 0.002`` in fresh
+   processes with an empty NUMBA_CACHE_DIR (compiles) and with the cache that run filled (loads), wall and
+   CPU time, medians and their ratio; where a cold process spends its time; how many specialisations each
+   kernel holds after simulate + simulate_batch + advance_states (``--startup-only``: sections 3 and 4).
+4. ``simulate_batch`` of 8 parameter sets (threads taking the next run) against 8 sequential ``simulate``
+   calls (goal >= 1.7x on 2 CPUs), with the members' costs and the speed-up bounds they allow.
 5. Variable speed: the paper scenario through a ramp 10 000 -> 14 000 r/min and through a measured-like
    profile (one knot per revolution), against the constant 12 000 r/min, side by side.
 6. The cost of the touchdown check (``--touchdown-only`` runs just this part): the same compiled kernel
@@ -111,32 +114,137 @@ def scipy_comparison(window):
     return rows
 
 
-def startup_times():
-    code = ("import time; t0 = time.perf_counter(); from amb_validate.model.params import load_params; "
-            "from amb_validate.sim import simulate; simulate(load_params(), t_end=0.002); "
-            "print(time.perf_counter() - t0)")
-    out = []
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        for _ in range(2):
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-            out.append((time.perf_counter() - t0, float(proc.stdout.strip().splitlines()[-1])))
-    return out
+#: the goal's command (issue 13): a short simulation through the CLI, written as netCDF
+STARTUP_ARGS = ["-m", "amb_validate", "simulate", "--t-end", "0.002", "--overwrite", "--out"]
+#: where a cold process spends its time, and which kernels it compiles for a plain simulate, a batch and
+#: a Kalman predict (the call sequence tests/test_startup.py guards); printed as one JSON line
+STARTUP_BREAKDOWN = """
+import json, sys, time
+stages, t0, c0 = {}, time.perf_counter(), time.process_time()
+def lap(name):
+    global t0, c0
+    stages[name] = (time.perf_counter() - t0, time.process_time() - c0)
+    t0, c0 = time.perf_counter(), time.process_time()
+import amb_validate.cli
+from amb_validate.model.params import load_params
+from amb_validate.sim import advance_states, pack_params, simulate, simulate_batch
+lap("imports (cli, params, sim, numba)")
+p = load_params()
+r = simulate(p, t_end=0.002, progress=False)
+lap("first simulate (compiles integrate_core)")
+r.save(sys.argv[1])
+lap("save (xarray, netCDF4, dask)")
+simulate_batch([p, p], t_end=0.002)
+lap("simulate_batch, 2 runs")
+advance_states(r.states[-1:].repeat(2, axis=0), pack_params(p, omega=p.speed), p, 0.002, 0.003)
+lap("advance_states (Kalman predict)")
+from amb_validate.sim._jit_cache import compiled_signatures
+print(json.dumps({"stages": stages, "signatures": compiled_signatures()}))
+"""
 
 
-def batch_speedup(t_end):
+def _children_cpu():
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _fresh_process(args, cache):
+    """(wall, CPU) [s] of one child process with NUMBA_CACHE_DIR=cache, and its stdout."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    c0, t0 = _children_cpu(), time.perf_counter()
+    proc = subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, check=True)
+    return time.perf_counter() - t0, _children_cpu() - c0, proc.stdout
+
+
+def startup_times(repeat):
+    """``amb-validate simulate --t-end 0.002``: ``repeat`` cold processes (each with an empty
+    NUMBA_CACHE_DIR) and as many warm ones (the cache the cold one filled), interleaved; then one cold
+    process of STARTUP_BREAKDOWN.  Returns (cold [(wall, cpu)], warm [(wall, cpu)], breakdown dict)."""
+    import json
+
+    cold, warm = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "x.nc")
+        for i in range(repeat):
+            cache = os.path.join(tmp, f"cache{i}")
+            cold.append(_fresh_process([*STARTUP_ARGS, out], cache)[:2])
+            warm.append(_fresh_process([*STARTUP_ARGS, out], cache)[:2])
+        *_, stdout = _fresh_process(["-c", STARTUP_BREAKDOWN, out], os.path.join(tmp, "cache_breakdown"))
+    return cold, warm, json.loads(stdout.strip().splitlines()[-1])
+
+
+def print_startup(repeat):
+    cold, warm, breakdown = startup_times(repeat)
+    med = {k: [statistics.median(v[i] for v in rows) for i in (0, 1)] for k, rows in (("cold", cold), ("warm", warm))}
+    print(f"## start-up: `amb-validate simulate --t-end 0.002 --out X.nc` in a fresh process (median of {repeat})\n")
+    print("| NUMBA_CACHE_DIR | process wall [s] | process CPU [s] | walls [s] |")
+    print("|---|---|---|---|")
+    for key, label, rows in (("cold", "empty (compiles)", cold), ("warm", "filled by the cold run", warm)):
+        print(f"| {label} | {med[key][0]:.2f} | {med[key][1]:.2f} | {', '.join(f'{w:.1f}' for w, _ in rows)} |")
+    ratio_wall, ratio_cpu = med["cold"][0] / med["warm"][0], med["cold"][1] / med["warm"][1]
+    ok = med["cold"][0] <= 4.0 or ratio_wall <= 3.0
+    print(f"\n- cold / warm: {ratio_wall:.2f}× wall, {ratio_cpu:.2f}× CPU (goal: cold <= 4 s or <= 3× warm: "
+          f"{'met' if ok else 'NOT met'} on this machine)")
+    print("\nwhere a cold process spends its time (one run, wall / CPU [s]):\n")
+    print("| stage | wall [s] | CPU [s] |")
+    print("|---|---|---|")
+    for name, (wall, cpu) in breakdown["stages"].items():
+        print(f"| {name} | {wall:.2f} | {cpu:.2f} |")
+    sigs = breakdown["signatures"]
+    dup = {k: v for k, v in sigs.items() if v > 1}
+    print(f"\ncompiled by that sequence: {len(sigs)} kernels, {sum(sigs.values())} specialisations "
+          f"({', '.join(f'{k} {v}' for k, v in sorted(sigs.items()))}); "
+          f"more than one specialisation: {dup or 'none'}\n")
+
+
+def batch_speedup(t_end, repeat=3):
+    """simulate_batch of 8 members against 8 sequential simulate calls, interleaved, median of ``repeat``.
+
+    Also each member's cost (CPU time of its simulate call) and what it means for the schedule: the
+    speed-up bound of a static split into contiguous blocks (the prange drivers' schedule) and of
+    threads taking the next run when free (simulate_batch's), for the same number of threads.
+    """
+    import numba
+
     base = load_params(options={"holes_rotate": False})
     sets = [base.replace(rotor__unbalance_eccentricity=e) for e in np.linspace(4e-6, 12e-6, 8)]
     simulate_batch(sets[:2], t_end=0.002)  # warm-up
-    t0 = time.perf_counter()
-    simulate_batch(sets, t_end=t_end)
-    batch = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for p in sets:
-        simulate(p, t_end=t_end)
-    serial = time.perf_counter() - t0
-    return batch, serial
+    batch_walls, serial_walls, costs = [], [], [[] for _ in sets]
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        simulate_batch(sets, t_end=t_end)
+        batch_walls.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for i, p in enumerate(sets):
+            c0 = time.thread_time()
+            simulate(p, t_end=t_end, progress=False)
+            costs[i].append(time.thread_time() - c0)
+        serial_walls.append(time.perf_counter() - t0)
+    cost = [statistics.median(c) for c in costs]
+    threads = numba.get_num_threads()
+    block = -(-len(cost) // threads)
+    static = max(sum(cost[i:i + block]) for i in range(0, len(cost), block))
+    free = [0.0] * threads
+    for c in cost:  # each run to the thread that is free first
+        free[free.index(min(free))] += c
+    return {"batch": statistics.median(batch_walls), "serial": statistics.median(serial_walls), "cost": cost,
+            "threads": threads, "bound_static": sum(cost) / static, "bound_dynamic": sum(cost) / max(free),
+            "repeat": repeat}
+
+
+def print_batch(t_end):
+    b = batch_speedup(t_end)
+    print(f"## batch (holes fixed, 8 unbalance values, {t_end:g} s each; median of {b['repeat']}, interleaved)\n")
+    print(f"simulate_batch {b['batch']:.3f} s vs 8 × simulate {b['serial']:.3f} s: **{b['serial'] / b['batch']:.2f}×** "
+          f"on {b['threads']} threads ({os.cpu_count()} CPUs; goal >= 1.7× on 2 CPUs)\n")
+    print(f"- the members' costs differ (CPU s each): {', '.join(f'{c:.3f}' for c in b['cost'])}")
+    print(f"- speed-up bound from those costs on {b['threads']} threads: {b['bound_static']:.2f}× with a static split "
+          f"into contiguous blocks (the prange drivers), {b['bound_dynamic']:.2f}× with threads taking the next run "
+          "when free (simulate_batch)")
+    print()
 
 
 def profile_rows(t_end):
@@ -197,10 +305,18 @@ def main(argv=None):
     ap.add_argument("--scipy-window", type=float, default=0.002, help="window of the solve_ivp comparison [s]")
     ap.add_argument("--repeat", type=int, default=15, help="runs per variant of the touchdown-check timing")
     ap.add_argument("--touchdown-only", action="store_true", help="only the touchdown-check cost (section 6)")
+    ap.add_argument("--startup-repeat", type=int, default=3, help="cold and warm processes of the start-up timing")
+    ap.add_argument("--startup-only", action="store_true", help="only start-up and batch (sections 3 and 4)")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n")
     if args.touchdown_only:
         print_touchdown_cost(args.t_end, args.repeat)
+        print(f"load average at end: {os.getloadavg()[0]:.2f}")
+        return
+
+    if args.startup_only:
+        print_startup(args.startup_repeat)
+        print_batch(args.t_end)
         print(f"load average at end: {os.getloadavg()[0]:.2f}")
         return
 
@@ -234,21 +350,11 @@ def main(argv=None):
               f"{c['scipy_wall'] / c['ours_wall']:.0f}× | {scaled:.0f} | {c['ours_full']:.3f} | {scaled / c['ours_full']:.0f}× |")
     print("\n(the 0.1 s DOP853 figure is its window time × 0.1 s / window: scaled, not measured)\n")
 
-    start = startup_times()
-    print("## start-up of a fresh process (import + 2 ms simulation)\n")
-    print("| NUMBA_CACHE_DIR | process wall [s] | inside Python [s] |")
-    print("|---|---|---|")
-    print(f"| empty (compiles) | {start[0][0]:.1f} | {start[0][1]:.1f} |")
-    print(f"| filled by the first process | {start[1][0]:.1f} | {start[1][1]:.1f} |")
-    print()
+    print_startup(args.startup_repeat)
 
     print_touchdown_cost(args.t_end, args.repeat)
 
-    batch, serial = batch_speedup(args.t_end)
-    print("## batch (holes fixed, 8 unbalance values, 0.1 s each)\n")
-    print(f"simulate_batch {batch:.3f} s vs 8 × simulate {serial:.3f} s: {serial / batch:.2f}× "
-          f"on {os.cpu_count()} CPUs")
-    print()
+    print_batch(args.t_end)
     print(f"## variable speed (paper scenario, blocks, {args.t_end:g} s)\n")
     print("| speed | wall [s] (median of 3) | steps | RHS evals | impacts |")
     print("|---|---|---|---|---|")

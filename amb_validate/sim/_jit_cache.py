@@ -27,3 +27,29 @@ def cache_is_cold() -> bool:
     except Exception:  # noqa: BLE001 - a hint only: never fail a run over it
         return False
     return False
+
+
+def compiled_signatures() -> dict[str, int]:
+    """How many specialisations each simulator kernel holds in this process (compiled or loaded from the
+    cache), by kernel name; kernels never called are left out.
+
+    Looks at every numba dispatcher defined in the loaded ``amb_validate.sim`` modules (so it follows the
+    kernels wherever they live).  Loaded from a warm cache, only the kernels called from Python appear
+    (their callees come inside their cached code); compiled in this process, the callees appear too.  One
+    call path should need one specialisation per kernel: a count above 1 is a caller passing other
+    dtypes, layouts or literal types (benchmarks/bench_sim.py reports it; tests/test_startup.py guards it).
+    """
+    import sys
+
+    counts = {}
+    for mod_name, module in list(sys.modules.items()):
+        if module is None or not (mod_name == "amb_validate.sim" or mod_name.startswith("amb_validate.sim.")):
+            continue
+        for name, obj in vars(module).items():
+            py_func = getattr(obj, "py_func", None)
+            if py_func is None or getattr(py_func, "__module__", None) != mod_name:
+                continue  # not a dispatcher, or one imported from another module (counted there)
+            n = len(getattr(obj, "signatures", ()))
+            if n:
+                counts[name] = n
+    return counts

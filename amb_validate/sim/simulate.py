@@ -582,7 +582,7 @@ class SimulationResult:
         layout = state_layout(self.params, blocks=self.blocks)
         p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile)
         opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
-        return K.outputs_from_states(self.time + self.time_offset, np.ascontiguousarray(self.states), p, opts)
+        return K.outputs_from_states(self.time + self.time_offset, _kernel_array(self.states), p, opts)
 
     def to_dataset(self):
         """The common data model of DESIGN.md (``kind = "simulated"``) plus the requested outputs."""
@@ -721,6 +721,16 @@ class SimulationResult:
 # ---------------------------------------------------------------------------------------------------
 
 
+def _kernel_array(a) -> np.ndarray:
+    """``a`` as the kernels take every array: float64, C-contiguous and writable (a copy only when needed).
+
+    numba compiles one specialisation per dtype, layout and read-only flag: a read-only view (a broadcast
+    row, a slice of a read-only array) or a strided one would compile the whole integrator a second time.
+    """
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 def _stats_dict(stats, wall) -> dict:
     return {
         "steps": int(stats[K.S_STEPS]),
@@ -787,7 +797,7 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
         for c, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             a = int(np.searchsorted(t_out, ta, side="right"))
             b = int(np.searchsorted(t_out, tb, side="right"))
-            seg = np.ascontiguousarray(t_out[a:b])
+            seg = _kernel_array(t_out[a:b])
             if solver.method == "rk4":
                 status = K.integrate_rk4(y, p, opts, t0, t1, solver.step, int(steps[c]), int(steps[c + 1]), seg,
                                          store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats,
@@ -1197,7 +1207,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         if base is None:
             raise ParameterError("simulate_batch with packed parameter vectors needs base=Params")
         base, omega = _resolve(base, options, rpm)
-        packed = np.ascontiguousarray(params_list, dtype=float)
+        packed = _kernel_array(params_list)
         runs = [base] * packed.shape[0]
     else:
         runs = [_resolve(pr, options, rpm)[0] for pr in params_list]
@@ -1213,12 +1223,12 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         raise ParameterError(f"packed parameters have {packed.shape[1]} entries, expected {K.n_params(layout.n_blocks)}")
     if t_out is None:
         t_out = sample_times(base.duration if t_end is None else float(t_end), sample_rate)
-    t_out = np.ascontiguousarray(t_out, dtype=float)
+    t_out = _kernel_array(t_out)
     t_start = 0.0 if y0 is None else float(t_out[0])  # as in simulate: the default y0 is the state at t = 0
     y0_from_params = y0 is None
     if y0 is None:
         y0 = np.stack([initial_state(r, omega=float(pk[K.P_OMEGA]), blocks=blocks) for r, pk in zip(runs, packed)])
-    y0 = np.ascontiguousarray(y0, dtype=float)
+    y0 = _kernel_array(y0)
     if y0.shape != (packed.shape[0], layout.n_state):
         raise ParameterError(f"y0 has shape {y0.shape}, expected ({packed.shape[0]}, {layout.n_state})")
     for i, (r, row) in enumerate(zip(runs, y0)):
@@ -1273,7 +1283,7 @@ def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: boo
     packed = np.asarray(packed, dtype=float)
     if packed.ndim == 1:
         packed = np.broadcast_to(packed, (y.shape[0], packed.shape[0]))
-    packed = np.ascontiguousarray(packed)
+    packed = _kernel_array(packed)
     layout = state_layout(base, blocks=blocks)
     opts = option_codes(base.options, n_blocks=layout.n_blocks)
     rv, av = tolerance_vectors(base, omega=float(packed[0, K.P_OMEGA]), blocks=blocks, rtol=rtol, atol=atol)
