@@ -1163,9 +1163,12 @@ def _run_batch(settings: SolverSettings, y0, packed, opts, t_start: float, t_out
         for b in range(nbatch):
             run(b)
     else:
-        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="simulate_batch") as pool:
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="simulate_batch")
+        try:
             for _ in pool.map(run, range(nbatch)):  # re-raises the first exception of a run
                 pass
+        finally:  # Ctrl-C / SIGTERM: the runs in flight end, the queued ones are dropped
+            pool.shutdown(wait=True, cancel_futures=True)
     return status, ys, stats, it, ib, ip
 
 
