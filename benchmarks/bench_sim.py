@@ -225,6 +225,7 @@ def batch_speedup(t_end, repeat=3):
         serial_walls.append(time.perf_counter() - t0)
     cost = [statistics.median(c) for c in costs]
     threads = numba.get_num_threads()
+    split = thread_cpu_split(sets, t_end)
     block = -(-len(cost) // threads)
     static = max(sum(cost[i:i + block]) for i in range(0, len(cost), block))
     free = [0.0] * threads
@@ -232,7 +233,34 @@ def batch_speedup(t_end, repeat=3):
         free[free.index(min(free))] += c
     return {"batch": statistics.median(batch_walls), "serial": statistics.median(serial_walls), "cost": cost,
             "threads": threads, "bound_static": sum(cost) / static, "bound_dynamic": sum(cost) / max(free),
-            "repeat": repeat}
+            "repeat": repeat, "split": split}
+
+
+def thread_cpu_split(sets, t_end):
+    """CPU seconds each thread of one simulate_batch call spent in the single-run kernel, by thread: how
+    evenly the schedule spread the work, which a loaded machine's wall times cannot show.  Measured by
+    wrapping the kernel for that call only; {} when simulate_batch does not call it from Python (the
+    prange drivers of earlier versions)."""
+    import threading
+
+    from amb_validate.sim import kernels
+
+    kernel, split = kernels.integrate_core, {}
+
+    def timed(*args):
+        c0 = time.thread_time()
+        try:
+            return kernel(*args)
+        finally:
+            name = threading.current_thread().name
+            split[name] = split.get(name, 0.0) + time.thread_time() - c0
+
+    kernels.integrate_core = timed
+    try:
+        simulate_batch(sets, t_end=t_end)
+    finally:
+        kernels.integrate_core = kernel
+    return split
 
 
 def print_batch(t_end):
@@ -244,6 +272,10 @@ def print_batch(t_end):
     print(f"- speed-up bound from those costs on {b['threads']} threads: {b['bound_static']:.2f}× with a static split "
           f"into contiguous blocks (the prange drivers), {b['bound_dynamic']:.2f}× with threads taking the next run "
           "when free (simulate_batch)")
+    if b["split"]:
+        cpu = sorted(b["split"].values(), reverse=True)
+        print(f"- one simulate_batch call, CPU in the kernel by thread: {', '.join(f'{c:.3f}' for c in cpu)} s "
+              f"(work balance allows {sum(cpu) / cpu[0]:.2f}× on an idle machine)")
     print()
 
 
