@@ -29,6 +29,7 @@ What it measures, in one run, side by side:
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import subprocess
@@ -263,6 +264,34 @@ def thread_cpu_split(sets, t_end):
     return split
 
 
+def parallel_capacity(threads, repeat=3):
+    """Speed-up of a perfectly parallel control (a GIL-free busy loop, 8 equal pieces) on ``threads``
+    Python threads against one: what this machine can give right now (other jobs take CPUs too)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba import njit
+
+    @njit(nogil=True)
+    def busy(n):
+        s = 0.0
+        for i in range(n):
+            s += math.sin(i * 1e-3)
+        return s
+
+    busy(10)
+    ratios = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(8):
+            busy(2_000_000)
+        serial = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(busy, [2_000_000] * 8))
+        ratios.append(serial / (time.perf_counter() - t0))
+    return statistics.median(ratios)
+
+
 def print_batch(t_end):
     b = batch_speedup(t_end)
     print(f"## batch (holes fixed, 8 unbalance values, {t_end:g} s each; median of {b['repeat']}, interleaved)\n")
@@ -276,6 +305,8 @@ def print_batch(t_end):
         cpu = sorted(b["split"].values(), reverse=True)
         print(f"- one simulate_batch call, CPU in the kernel by thread: {', '.join(f'{c:.3f}' for c in cpu)} s "
               f"(work balance allows {sum(cpu) / cpu[0]:.2f}× on an idle machine)")
+    print(f"- a perfectly parallel control on {b['threads']} threads gives {parallel_capacity(b['threads']):.2f}× on this "
+          "machine now: the batch's wall ratio means something only when this is close to the thread count")
     print()
 
 
