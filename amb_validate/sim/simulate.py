@@ -591,7 +591,7 @@ class SimulationResult:
         p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile,
                         injection=self.injection)
         opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
-        return K.outputs_from_states(self.time + self.time_offset, np.ascontiguousarray(self.states), p, opts)
+        return K.outputs_from_states(self.time + self.time_offset, _kernel_array(self.states), p, opts)
 
     def to_dataset(self):
         """The common data model of DESIGN.md (``kind = "simulated"``) plus the requested outputs."""
@@ -737,6 +737,16 @@ class SimulationResult:
 # ---------------------------------------------------------------------------------------------------
 
 
+def _kernel_array(a) -> np.ndarray:
+    """``a`` as the kernels take every array: float64, C-contiguous and writable (a copy only when needed).
+
+    numba compiles one specialisation per dtype, layout and read-only flag: a read-only view (a broadcast
+    row, a slice of a read-only array) or a strided one would compile the whole integrator a second time.
+    """
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 def _stats_dict(stats, wall) -> dict:
     return {
         "steps": int(stats[K.S_STEPS]),
@@ -803,7 +813,7 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
         for c, (ta, tb) in enumerate(zip(bounds[:-1], bounds[1:])):
             a = int(np.searchsorted(t_out, ta, side="right"))
             b = int(np.searchsorted(t_out, tb, side="right"))
-            seg = np.ascontiguousarray(t_out[a:b])
+            seg = _kernel_array(t_out[a:b])
             if solver.method == "rk4":
                 status = K.integrate_rk4(y, p, opts, t0, t1, solver.step, int(steps[c]), int(steps[c + 1]), seg,
                                          store_idx, states[a:b], imp_time, imp_block, imp_peak, open_imp, stats,
@@ -1128,13 +1138,71 @@ class BatchResult:
         return ds
 
 
+def _run_batch(settings: SolverSettings, y0, packed, opts, t_start: float, t_out, rv, av, max_steps: int,
+               store_idx, max_impacts: int):
+    """Every run of a batch through the single-run kernel, on ``numba.get_num_threads()`` threads that each
+    take the next run as soon as they finish one.
+
+    Why not the ``prange`` batch kernels: their schedule is static (run i on thread i·T/n), and the runs of
+    a batch differ in cost by 10x and more (rattling blocks: steps ~ impacts), so one thread got most of
+    the work (1.2-1.3x on 2 CPUs).  The single-run kernels release the GIL, so Python threads run them in
+    parallel; they are also the very specialisation :func:`simulate` compiles (no second compile of the
+    whole integrator inside a parallel kernel).  Each run is the call ``integrate_batch`` makes (chunk
+    ``CHUNK_SECONDS``), so results are bit-identical to it and to :func:`simulate`.
+
+    Returns (status[n], y_store[n, n_t, n_store], stats[n, N_STATS], imp_time[n, max_impacts], imp_block,
+    imp_peak), as the batch kernels.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numba
+
+    nbatch, n = y0.shape
+    nb = int(opts[K.O_NBLOCKS])
+    t_end = float(t_out[-1])
+    status = np.zeros(nbatch, dtype=np.int64)
+    ys = np.zeros((nbatch, len(t_out), len(store_idx)))
+    stats = np.zeros((nbatch, K.N_STATS))
+    it = np.zeros((nbatch, max_impacts))
+    ib = np.zeros((nbatch, max_impacts), dtype=np.int64)
+    ip = np.zeros((nbatch, max_impacts))
+    n_rk4 = int(K.rk4_step_count(t_start, t_end, settings.step)) if settings.method == "rk4" else 0
+    core = K.integrate_rkf45 if settings.method == "rkf45" else K.integrate_core
+
+    def run(b):
+        open_imp = -np.ones(nb, dtype=np.int64)
+        y_end = np.zeros(n)
+        st = np.zeros(K.N_STATS)  # private: rows of ``stats`` share cache lines between threads
+        if settings.method == "rk4":
+            status[b] = K.integrate_rk4(y0[b], packed[b], opts, t_start, t_end, settings.step, 0, n_rk4, t_out,
+                                        store_idx, ys[b], it[b], ib[b], ip[b], open_imp, st, y_end)
+        else:
+            status[b] = core(y0[b], packed[b], opts, t_start, t_end, CHUNK_SECONDS, t_out, rv, av, 0.0,
+                             t_end - t_start, max_steps, store_idx, ys[b], it[b], ib[b], ip[b], open_imp, st,
+                             y_end)
+        stats[b] = st
+
+    workers = min(nbatch, numba.get_num_threads())
+    if workers <= 1:
+        for b in range(nbatch):
+            run(b)
+    else:
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="simulate_batch")
+        try:
+            for _ in pool.map(run, range(nbatch)):  # re-raises the first exception of a run
+                pass
+        finally:  # Ctrl-C / SIGTERM: the runs in flight end, the queued ones are dropped
+            pool.shutdown(wait=True, cancel_futures=True)
+    return status, ys, stats, it, ib, ip
+
+
 def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None = None, t_end: float | None = None,
                    sample_rate: float = DEFAULT_SAMPLE_RATE, blocks: bool = True, options=None,
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, y0=None, t_out=None,
                    keep_states: bool = False, max_steps: int = DEFAULT_MAX_STEPS, max_impacts: int = 10_000,
                    solver: str = "dopri5", step: float | None = None, tolerance_scaling: str = "scaled",
                    events: bool | None = None, errors: str = "raise", touchdown: bool = True) -> BatchResult:
-    """Run many parameter sets in parallel (numba ``prange``), one call, no Python per trajectory step.
+    """Run many parameter sets in parallel (one compiled run per thread, no Python per trajectory step).
 
     Parameters
     ----------
@@ -1166,7 +1234,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         if base is None:
             raise ParameterError("simulate_batch with packed parameter vectors needs base=Params")
         base, omega = _resolve(base, options, rpm)
-        packed = np.ascontiguousarray(params_list, dtype=float)
+        packed = _kernel_array(params_list)
         runs = [base] * packed.shape[0]
     else:
         runs = [_resolve(pr, options, rpm)[0] for pr in params_list]
@@ -1182,12 +1250,12 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         raise ParameterError(f"packed parameters have {packed.shape[1]} entries, expected {K.n_params(layout.n_blocks)}")
     if t_out is None:
         t_out = sample_times(base.duration if t_end is None else float(t_end), sample_rate)
-    t_out = np.ascontiguousarray(t_out, dtype=float)
+    t_out = _kernel_array(t_out)
     t_start = 0.0 if y0 is None else float(t_out[0])  # as in simulate: the default y0 is the state at t = 0
     y0_from_params = y0 is None
     if y0 is None:
         y0 = np.stack([initial_state(r, omega=float(pk[K.P_OMEGA]), blocks=blocks) for r, pk in zip(runs, packed)])
-    y0 = np.ascontiguousarray(y0, dtype=float)
+    y0 = _kernel_array(y0)
     if y0.shape != (packed.shape[0], layout.n_state):
         raise ParameterError(f"y0 has shape {y0.shape}, expected ({packed.shape[0]}, {layout.n_state})")
     for i, (r, row) in enumerate(zip(runs, y0)):
@@ -1208,13 +1276,8 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
                                scaling=settings.tolerance_scaling)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
     start = _time.perf_counter()
-    if settings.method == "rk4":
-        status, ys, stats, it, ib, ip = K.integrate_rk4_batch(y0, packed, opts, t_start, settings.step, t_out,
-                                                               store_idx, max_impacts)
-    else:
-        batch = K.integrate_rkf45_batch if settings.method == "rkf45" else K.integrate_batch
-        status, ys, stats, it, ib, ip = batch(y0, packed, opts, t_start, CHUNK_SECONDS, t_out, rv, av, 0.0,
-                                              float(t_out[-1] - t_start), max_steps, store_idx, max_impacts)
+    status, ys, stats, it, ib, ip = _run_batch(settings, y0, packed, opts, t_start, t_out, rv, av, max_steps,
+                                               store_idx, max_impacts)
     wall = _time.perf_counter() - start
     failures = [None] * len(status)
     for i, st in enumerate(status):
@@ -1247,7 +1310,7 @@ def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: boo
     packed = np.asarray(packed, dtype=float)
     if packed.ndim == 1:
         packed = np.broadcast_to(packed, (y.shape[0], packed.shape[0]))
-    packed = np.ascontiguousarray(packed)
+    packed = _kernel_array(packed)
     layout = state_layout(base, blocks=blocks)
     opts = option_codes(base.options, n_blocks=layout.n_blocks)
     rv, av = tolerance_vectors(base, omega=float(packed[0, K.P_OMEGA]), blocks=blocks, rtol=rtol, atol=atol)
