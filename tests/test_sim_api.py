@@ -211,7 +211,7 @@ def test_nonfinite_state_and_step_budget_raise():
     with pytest.raises(SolverError, match=r"non-finite state at t = 0 s in block 0 x"):
         simulate(PARAMS, t_end=0.001, y0=y0)
     with pytest.raises(SolverError, match="too many steps"):
-        simulate(PARAMS, t_end=0.001, max_steps=20)
+        simulate(PARAMS, t_end=0.001, max_steps=3)  # the hybrid model takes ~10 steps per ms
     # an accuracy below round-off cannot be met: the step shrinks until it underflows
     with pytest.raises(SolverError, match=r"step size underflow at t = 0 s"):
         simulate(PARAMS, t_end=0.001, blocks=False, rtol=0.0, atol=1e-300)
@@ -561,7 +561,7 @@ def test_speed_error_shows_the_value_that_was_used():
 def test_solver_errors_name_the_parameter_file_and_an_existing_cli_option(tmp_path):
     """The step-budget error names the file and --max-steps, which simulate accepts."""
     with pytest.raises(SolverError, match=rf"^{PARAMS.source_file}: too many steps .*--max-steps"):
-        simulate(PARAMS, t_end=0.001, max_steps=20)
+        simulate(PARAMS, t_end=0.001, max_steps=3)  # the hybrid model takes ~10 steps per ms
     r = CliRunner().invoke(cli, ["simulate", "--t-end", "0.001", "--max-steps", "20", "--out", str(tmp_path / "x.nc")])
     assert r.exit_code == 2 and "--max-steps" in r.stderr and "paper.toml" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1

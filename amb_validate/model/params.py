@@ -30,6 +30,7 @@ AIR_GAP_READINGS = ("table1", "text")
 REACTION_SIGNS = ("physical", "as_printed")
 AMB_SENSING = ("sensor", "bearing")
 INITIAL_BLOCKS = ("pinned", "centred")
+BLOCK_MODELS = ("hybrid", "hertz")
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,14 @@ class ModelOptions:
     initial_blocks : str
         ``"pinned"``: blocks start co-moving with their hole, on its outer wall, at the static penetration
         of the centrifugal load; ``"centred"``: at rest in the inertial frame at the hole centre.
+    block_model : str
+        How a block pressed on its wall is integrated (docs/model_equations.md, "Hybrid block model").
+        ``"hybrid"`` (default): a pinned block is a constrained body sliding along its wall (penetration
+        slaved quasi-statically to the normal force through the Hertz law, reaction = the constraint force),
+        released by an event when that force reaches zero and captured again when its contact oscillation
+        has settled; a free block hits the wall with eqs. 21–23.  ``"hertz"``: eqs. 21–23 at all times (the
+        ~70 kHz contact of a pinned block resolved by the stepper; the reference of the hybrid model).
+        The two agree within the verified tolerances; the hybrid model is ~20x cheaper with pinned blocks.
     """
 
     amb_force_law: str = "stiffness_damping"
@@ -67,6 +76,7 @@ class ModelOptions:
     reaction_sign: str = "physical"
     amb_sensing: str = "sensor"
     initial_blocks: str = "pinned"
+    block_model: str = "hybrid"
 
     def __post_init__(self):
         _check_choice("amb_force_law", self.amb_force_law, AMB_FORCE_LAWS)
@@ -74,6 +84,7 @@ class ModelOptions:
         _check_choice("reaction_sign", self.reaction_sign, REACTION_SIGNS)
         _check_choice("amb_sensing", self.amb_sensing, AMB_SENSING)
         _check_choice("initial_blocks", self.initial_blocks, INITIAL_BLOCKS)
+        _check_choice("block_model", self.block_model, BLOCK_MODELS)
         for name in ("holes_rotate", "block_gravity"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"option {name} must be true or false, got {getattr(self, name)!r}")

@@ -158,7 +158,12 @@ O_LAW, O_SENSING, O_HOLES_ROTATE, O_BLOCK_GRAVITY, O_REACTION, O_NBLOCKS, O_ROTO
 # O_ERROR_NORM: NORM_RMS, scale atol_i + rtol_i·max(|y_i|, |y_new,i|), RMS over components (Hairer,
 #   scipy); NORM_MAX, scale max(atol_i, rtol_i·max(|y_i|, |y_new,i|)), max over components (MATLAB ode45).
 O_EVENTS, O_ERROR_NORM = 7, 8
-N_OPTS = 9
+# O_BLOCK_MODEL: BLOCK_HERTZ (0, eqs. 21-23 at all times) or BLOCK_HYBRID (pinned blocks as constrained
+#   bodies, released / captured by events; DOPRI5 integrate_core only, see "Hybrid block model" above)
+O_BLOCK_MODEL = 9
+N_OPTS = 10
+BLOCK_HERTZ, BLOCK_HYBRID = 0, 1
+BLOCK_MODEL_CODES = {"hertz": BLOCK_HERTZ, "hybrid": BLOCK_HYBRID}
 EVENTS_ON, EVENTS_OFF = 0, 1
 NORM_RMS, NORM_MAX = 0, 1
 LAW_STIFFNESS_DAMPING, LAW_DYNAMIC_STIFFNESS, LAW_PID, LAW_PID_NONLINEAR = 0, 1, 2, 3
@@ -169,7 +174,8 @@ REACTION_CODES = {"physical": 0, "as_printed": 1}
 # ---- status codes and statistics ------------------------------------------------------------------
 OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT, TOUCHDOWN, BLOCK_PENETRATION = 0, 1, 2, 3, 4, 5, 6
 S_H, S_STEPS, S_REJECTED, S_NFEV, S_NIMPACTS, S_TFAIL, S_WHERE, S_DROPPED, S_EVENT_CUTS, S_GUARD = range(10)
-N_STATS = 10
+S_CAPTURES, S_RELEASES = 10, 11  # hybrid block model: blocks captured onto / released from their wall
+N_STATS = 12
 
 HERTZ_EXPONENT = 10.0 / 9.0
 #: relative margin of the touchdown check: radius > c·(1 + margin) is a touchdown.  A start state on the
@@ -177,6 +183,16 @@ HERTZ_EXPONENT = 10.0 / 9.0
 #: times that and 1000 times below the solver's position tolerance (atol 1e-10 m), so no resolvable
 #: excursion past the clearance goes unreported.
 TOUCHDOWN_MARGIN = 1e-9
+#: capture criterion of the hybrid block model: a free block in contact is pinned when the amplitude of its
+#: linearised contact oscillation about the quasi-static penetration δ_s is at most CAPTURE_KAPPA·δ_s (< 1:
+#: it cannot separate in the linear approximation; docs/model_equations.md, "Hybrid block model")
+CAPTURE_KAPPA = 0.5
+#: δ_s = (F_n/K_s)^(1/HERTZ_EXPONENT), the quasi-static Hertz penetration of a pinned block
+QUASI_STATIC_EXPONENT = 9.0 / 10.0
+#: a pinned block is projected back onto its constraint (r = cl + δ_s(F_n), ṙ = 0) after a step when its
+#: drift sqrt((δ − δ_s)² + (ṙ/Ω_c)²) exceeds this fraction of δ_s (the drift of a step is the local error;
+#: projecting at every step would cost a right-hand side and the projections for nothing)
+PROJECTION_TOL = 1e-3
 
 
 def n_state(n_blocks: int, law: int) -> int:
@@ -184,9 +200,16 @@ def n_state(n_blocks: int, law: int) -> int:
     return 8 + 4 * n_blocks + (8 if law >= LAW_PID else 0)
 
 
-# ---- work array (per trajectory): [δ (nb), F_n (nb), F_a (4), magnet flag, cos α (nb), sin α (nb)]
+# ---- work array (per trajectory): [δ (nb), F_n (nb), F_a (4), magnet flag, cos α (nb), sin α (nb),
+#      block mode (nb: 0 free, 1 pinned; hybrid model only), pinned n_x (nb), n_y (nb), c_k (nb), ṙ (nb)]
 @njit(cache=True, error_model="numpy")
 def work_size(nb):
+    return 9 * nb + 5
+
+
+@njit(cache=True, error_model="numpy")
+def mode_index(nb):
+    """Index of block 0's mode (0 free, 1 pinned) in the work array."""
     return 4 * nb + 5
 
 
@@ -365,11 +388,20 @@ def rhs(t, y, p, opts, dydt, work):
         q0 += ut * su
         q1 -= ut * cu
 
+    # pinned blocks (hybrid model): their added mass along their normals (a, symmetric 4x4) and the known
+    # part of their constraint force (b) in generalised coordinates, solved with the rotor's equation below
+    npin = 0
+    a00 = a01 = a02 = a03 = a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+    b0 = b1 = b2 = b3 = 0.0
     if nb > 0:
         if opts[O_HOLES_ROTATE] != 0:
             rate, ch, sh = om, cphi, sphi
+            psidd = omdot
         else:
             rate, ch, sh = 0.0, 1.0, 0.0
+            psidd = 0.0
+        hybrid = opts[O_BLOCK_MODEL] == BLOCK_HYBRID
+        imode = 4 * nb + 5
         react = 1.0 if opts[O_REACTION] == 0 else -1.0
         gravity = opts[O_BLOCK_GRAVITY] != 0
         ms = p[P_MS]
@@ -401,6 +433,43 @@ def rhs(t, y, p, opts, dydt, work):
             dy = py - (yr + rp * sa)
             r = math.sqrt(dx * dx + dy * dy)
             delta = r - cl
+            if hybrid and work[imode + k] != 0.0:
+                # pinned: r = const, so F_n = m_s (v_t²/r + (g − ḧ)·n) with ḧ = B_k q̈ + the hole's own
+                # centripetal/tangential acceleration; the q̈ part is solved with the rotor below
+                nx = dx / r
+                ny = dy / r
+                ux = bvx - (vxr - rp * rate * sa)
+                uy = bvy - (vyr + rp * rate * ca)
+                vt = uy * nx - ux * ny
+                work[imode + 4 * nb + k] = ux * nx + uy * ny  # ṙ: zero on the constraint (projection test)
+                ck = vt * vt / r + rp * (rate * rate * (ca * nx + sa * ny) + psidd * (sa * nx - ca * ny))
+                if gravity:
+                    ck += p[P_GX] * nx + p[P_GY] * ny
+                w2 = -z * ny
+                w3 = z * nx
+                mw = react * ms
+                a00 += mw * nx * nx
+                a01 += mw * nx * ny
+                a02 += mw * nx * w2
+                a03 += mw * nx * w3
+                a11 += mw * ny * ny
+                a12 += mw * ny * w2
+                a13 += mw * ny * w3
+                a22 += mw * w2 * w2
+                a23 += mw * w2 * w3
+                a33 += mw * w3 * w3
+                b0 += mw * ck * nx
+                b1 += mw * ck * ny
+                b2 += mw * ck * w2
+                b3 += mw * ck * w3
+                work[imode + nb + k] = nx
+                work[imode + 2 * nb + k] = ny
+                work[imode + 3 * nb + k] = ck
+                work[k] = delta
+                dydt[ib + 2 * k] = bvx
+                dydt[ib + 2 * k + 1] = bvy
+                npin += 1
+                continue
             fn = 0.0
             nx = 0.0
             ny = 0.0
@@ -440,13 +509,72 @@ def rhs(t, y, p, opts, dydt, work):
         # d/dt of the spin angular momentum J_z ω (θy, −θx): the terms J_z ω̇ (θy, −θx)
         q2 -= omdot * p[P_JZ] * y[3]
         q3 += omdot * p[P_JZ] * y[2]
-    dydt[4] = q0 / mr
-    dydt[5] = q1 / mr
-    dydt[6] = (q2 - gyro * y[7]) / p[P_J]
-    dydt[7] = (q3 + gyro * y[6]) / p[P_J]
+    if npin == 0:
+        dydt[4] = q0 / mr
+        dydt[5] = q1 / mr
+        dydt[6] = (q2 - gyro * y[7]) / p[P_J]
+        dydt[7] = (q3 + gyro * y[6]) / p[P_J]
+        if opts[O_ROTOR_FIXED] != 0:
+            for i in range(8):
+                dydt[i] = 0.0
+        return
+    # (M + react m_s Σ B_kᵀ n_k n_kᵀ B_k) q̈ = Q + react m_s Σ c_k B_kᵀ n_k, then F_n,k = m_s (c_k − n_kᵀ B_k q̈)
     if opts[O_ROTOR_FIXED] != 0:
         for i in range(8):
             dydt[i] = 0.0
+    else:
+        acc0, acc1, acc2, acc3 = _solve_sym4(mr + a00, a01, a02, a03, mr + a11, a12, a13, p[P_J] + a22, a23,
+                                             p[P_J] + a33, q0 + b0, q1 + b1, q2 - gyro * y[7] + b2,
+                                             q3 + gyro * y[6] + b3)
+        dydt[4] = acc0
+        dydt[5] = acc1
+        dydt[6] = acc2
+        dydt[7] = acc3
+    ls = p[P_LS]
+    ms = p[P_MS]
+    iv = 8 + 2 * nb
+    imode = 4 * nb + 5
+    for k in range(nb):
+        if work[imode + k] == 0.0:
+            continue
+        z = -ls if k < nb // 2 else ls
+        nx = work[imode + nb + k]
+        ny = work[imode + 2 * nb + k]
+        fn = ms * (work[imode + 3 * nb + k] - (nx * (dydt[4] + z * dydt[7]) + ny * (dydt[5] - z * dydt[6])))
+        work[nb + k] = fn  # signed: the release event looks for its zero
+        ax = -fn * nx / ms
+        ay = -fn * ny / ms
+        if opts[O_BLOCK_GRAVITY] != 0:
+            ax += p[P_GX]
+            ay += p[P_GY]
+        dydt[iv + 2 * k] = ax
+        dydt[iv + 2 * k + 1] = ay
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_sym4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3):
+    """x of A x = b for a symmetric 4x4 A (upper triangle given), LDLᵀ without pivoting (A = M ± added mass:
+    positive definite for the physical reaction; the wrapper refuses an as-printed one that is not).
+    Scalars in and out: no array, so no reference counting in the right-hand side."""
+    d0 = a00
+    l10 = a01 / d0
+    l20 = a02 / d0
+    l30 = a03 / d0
+    d1 = a11 - l10 * l10 * d0
+    l21 = (a12 - l20 * l10 * d0) / d1
+    l31 = (a13 - l30 * l10 * d0) / d1
+    d2 = a22 - l20 * l20 * d0 - l21 * l21 * d1
+    l32 = (a23 - l30 * l20 * d0 - l31 * l21 * d1) / d2
+    d3 = a33 - l30 * l30 * d0 - l31 * l31 * d1 - l32 * l32 * d2
+    z0 = b0
+    z1 = b1 - l10 * z0
+    z2 = b2 - l20 * z0 - l21 * z1
+    z3 = b3 - l30 * z0 - l31 * z1 - l32 * z2
+    x3 = z3 / d3
+    x2 = z2 / d2 - l32 * x3
+    x1 = z1 / d1 - l21 * x2 - l31 * x3
+    x0 = z0 / d0 - l10 * x1 - l20 * x2 - l30 * x3
+    return x0, x1, x2, x3
 
 
 @njit(cache=True, error_model="numpy")
@@ -646,6 +774,227 @@ def _touchdown_plane(y, la, limit2):
     return -1
 
 
+# ---------------------------------------------------------------------------------------------------
+# Hybrid block model: capture test, projection onto the wall, release location, modes of a start state
+# ---------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def _hole_motion(t, p, opts):
+    """(rate, cos φ_h, sin φ_h, rate') of the holes at t: the shaft's with ``holes_rotate``, else at rest."""
+    if opts[O_HOLES_ROTATE] == 0:
+        return 0.0, 1.0, 0.0, 0.0
+    om, omdot, phi = shaft_motion(t, p, opts[O_NBLOCKS])
+    return om, math.cos(phi), math.sin(phi), omdot
+
+
+@njit(cache=True, error_model="numpy")
+def quasi_static_penetration(p, fn):
+    """δ_s = (F_n/K_s)^(9/10) [m] of a normal force F_n [N] (0 for F_n ≤ 0)."""
+    if not fn > 0.0:
+        return 0.0
+    return math.exp(QUASI_STATIC_EXPONENT * math.log(fn / p[P_KS]))
+
+
+@njit(cache=True, error_model="numpy")
+def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
+    """(A, δ_s, F_c) of block k: the amplitude A = sqrt((δ − δ_s)² + (ṙ/Ω_c)²) [m] of its linearised
+    contact oscillation about the quasi-static penetration δ_s [m] of its constraint force F_c [N] (with the
+    rotor accelerations acc [SI] given), Ω_c² = (10/9) K_s δ_s^(1/9)/m_s.  A = ∞ when it is not in contact
+    or F_c ≤ 0 (nothing presses it on the wall)."""
+    nb = opts[O_NBLOCKS]
+    rate, ch, sh, psidd = _hole_motion(t, p, opts)
+    dx, dy, r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
+    delta = r - p[P_CL]
+    if not delta > 0.0:
+        return np.inf, 0.0, 0.0
+    z = -p[P_LS] if k < nb // 2 else p[P_LS]
+    rp = p[P_RP]
+    ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+    sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+    nx = dx / r
+    ny = dy / r
+    iv = 8 + 2 * nb + 2 * k
+    vt = (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca)) * nx - (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) * ny
+    ck = vt * vt / r + rp * (rate * rate * (ca * nx + sa * ny) + psidd * (sa * nx - ca * ny))
+    if opts[O_BLOCK_GRAVITY] != 0:
+        ck += p[P_GX] * nx + p[P_GY] * ny
+    fc = p[P_MS] * (ck - (nx * (acc0 + z * acc3) + ny * (acc1 - z * acc2)))
+    if not fc > 0.0:
+        return np.inf, 0.0, fc
+    ds = quasi_static_penetration(p, fc)
+    om2 = HERTZ_EXPONENT * p[P_KS] * math.exp(math.log(ds) / 9.0) / p[P_MS]
+    return math.sqrt((delta - ds) ** 2 + rdot * rdot / om2), ds, fc
+
+
+@njit(cache=True, error_model="numpy")
+def _project_block(t, y, p, opts, work, k, radius):
+    """Put block k at ``radius`` [m] from its hole centre along its present direction, with no radial
+    velocity relative to the hole (the pinned constraint r = cl + δ_s, ṙ = 0)."""
+    nb = opts[O_NBLOCKS]
+    rate, ch, sh, _psidd = _hole_motion(t, p, opts)
+    z = -p[P_LS] if k < nb // 2 else p[P_LS]
+    rp = p[P_RP]
+    ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+    sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+    hx = y[0] + z * y[3] + rp * ca
+    hy = y[1] - z * y[2] + rp * sa
+    hvx = y[4] + z * y[7] - rp * rate * sa
+    hvy = y[5] - z * y[6] + rp * rate * ca
+    ib = 8 + 2 * k
+    iv = 8 + 2 * nb + 2 * k
+    dx = y[ib] - hx
+    dy = y[ib + 1] - hy
+    r = math.sqrt(dx * dx + dy * dy)
+    nx = dx / r
+    ny = dy / r
+    y[ib] = hx + radius * nx
+    y[ib + 1] = hy + radius * ny
+    ur = (y[iv] - hvx) * nx + (y[iv + 1] - hvy) * ny
+    y[iv] -= ur * nx
+    y[iv + 1] -= ur * ny
+
+
+@njit(cache=True, error_model="numpy")
+def _derive_modes(t, y, p, opts, f, work, project):
+    """Block modes of a state whose modes are not known (a run's start, a Kalman sigma point, a stored
+    sample): every block free, then pinned where the capture criterion holds (A ≤ CAPTURE_KAPPA·δ_s with
+    F_c > 0, rotor accelerations of the all-free right-hand side); pinned blocks are projected onto their
+    wall when ``project``; a newly pinned block whose constraint force is not positive is freed again.
+    Leaves f = rhs(t, y) with the final modes (work filled).  Returns the number of pinned blocks."""
+    nb = opts[O_NBLOCKS]
+    imode = mode_index(nb)
+    for k in range(nb):
+        work[imode + k] = 0.0
+    rhs(t, y, p, opts, f, work)
+    ybak = y.copy()
+    npin = 0
+    for k in range(nb):
+        amp, ds, _fc = capture_amplitude(t, ybak, p, opts, work, k, f[4], f[5], f[6], f[7])
+        if amp <= CAPTURE_KAPPA * ds:
+            work[imode + k] = 1.0
+            npin += 1
+            if project:
+                _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+    if npin == 0:
+        return 0
+    rhs(t, y, p, opts, f, work)
+    freed = 0
+    for k in range(nb):
+        if work[imode + k] != 0.0 and not work[nb + k] > 0.0:
+            work[imode + k] = 0.0
+            for i in range(2):
+                y[8 + 2 * k + i] = ybak[8 + 2 * k + i]
+                y[8 + 2 * nb + 2 * k + i] = ybak[8 + 2 * nb + 2 * k + i]
+            freed += 1
+    if freed > 0:
+        rhs(t, y, p, opts, f, work)
+    return npin - freed
+
+
+@njit(cache=True, error_model="numpy")
+def _locate_release(rc, n, t, h, p, opts, work, k, fa, fb, ytmp, ftmp, stats):
+    """Zero of the constraint force F_n of pinned block k on the dense interpolant in [0, 1] (θ units),
+    F_n(0) > 0 ≥ F_n(1) (fa = −F_n(0) < 0 ≤ fb = −F_n(1)); Illinois regula falsi on −F_n, each value a
+    right-hand side at the interpolated state.  Returns (θ_root, θ_right) as :func:`_locate_onset`."""
+    nb = opts[O_NBLOCKS]
+    ta = 0.0
+    tb = 1.0
+    side = 0
+    for _ in range(60):
+        if tb - ta <= 1e-12:
+            break
+        tm = (ta * fb - tb * fa) / (fb - fa)
+        if not (ta < tm < tb):
+            tm = 0.5 * (ta + tb)
+        _dense(rc, n, tm, ytmp)
+        rhs(t + tm * h, ytmp, p, opts, ftmp, work)
+        stats[S_NFEV] += 1
+        fm = -work[nb + k]
+        if fm > 0.0:
+            tb, fb = tm, fm
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            ta, fa = tm, fm
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    return ta + (tb - ta) * 0.5, tb
+
+
+@njit(cache=True, error_model="numpy")
+def _pinned_tolerances(rtol_eff, rtol_vec, work, nb):
+    """Relative tolerances of the error test: rtol_vec, with rtol_vec[0] (the rotor's) for the positions and
+    velocities of pinned blocks."""
+    imode = mode_index(nb)
+    for k in range(nb):
+        pinned = work[imode + k] != 0.0
+        for i in (8 + 2 * k, 9 + 2 * k, 8 + 2 * nb + 2 * k, 9 + 2 * nb + 2 * k):
+            rtol_eff[i] = rtol_vec[0] if pinned else rtol_vec[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak):
+    """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new): release the
+    pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0, ṙ = 0; their
+    impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n), ṙ = 0, and capture the
+    free blocks that meet the capture criterion (projected; freed again if their constraint force is not
+    positive).  Recomputes f (FSAL), f_new and d_new for the new state."""
+    nb = opts[O_NBLOCKS]
+    imode = mode_index(nb)
+    for i in range(y.shape[0]):
+        ybak[i] = y[i]
+    captured = 0
+    pinned = 0
+    for k in range(nb):
+        if work[imode + k] != 0.0:
+            if f_new[k] <= 0.0:
+                pinned += 1
+                work[imode + k] = 0.0
+                stats[S_RELEASES] += 1
+                _project_block(t, y, p, opts, work, k, p[P_CL])
+                if open_imp[k] >= 0:
+                    open_imp[k] = -1
+            else:
+                ds = quasi_static_penetration(p, f_new[k])
+                om2 = HERTZ_EXPONENT * p[P_KS] * math.exp(math.log(ds) / 9.0) / p[P_MS]
+                rdot = work[imode + 4 * nb + k]
+                if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > (PROJECTION_TOL * ds) ** 2:
+                    pinned += 1
+                    _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+        elif d_new[k] > 0.0:
+            amp, ds, _fc = capture_amplitude(t, ybak, p, opts, work, k, f[4], f[5], f[6], f[7])
+            if amp <= CAPTURE_KAPPA * ds:
+                work[imode + k] = 2.0  # captured in this step (1 once confirmed below)
+                captured += 1
+                _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+    if pinned + captured == 0:
+        return  # no block released, projected or captured: nothing changed
+    rhs(t, y, p, opts, f, work)
+    stats[S_NFEV] += 1
+    if captured > 0:
+        freed = 0
+        for k in range(nb):
+            if work[imode + k] == 2.0:
+                if work[nb + k] > 0.0:
+                    work[imode + k] = 1.0
+                    stats[S_CAPTURES] += 1
+                else:
+                    work[imode + k] = 0.0
+                    for i in range(2):
+                        y[8 + 2 * k + i] = ybak[8 + 2 * k + i]
+                        y[8 + 2 * nb + 2 * k + i] = ybak[8 + 2 * nb + 2 * k + i]
+                    freed += 1
+        if freed > 0:
+            rhs(t, y, p, opts, f, work)
+            stats[S_NFEV] += 1
+    for k in range(nb):
+        d_new[k] = work[k]
+        f_new[k] = work[nb + k]
+
+
 @njit(cache=True, error_model="numpy")
 def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_max, max_steps, store_idx,
                    y_store, imp_time, imp_block, imp_peak, open_imp, stats, y_end):
@@ -662,7 +1011,11 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     h0 : initial step (≤ 0: automatic) [s];  h_max : largest step [s];  max_steps : step budget
     store_idx : (r,) int indices of the stored components;  y_store : (m, r) output
     imp_time, imp_block, imp_peak : impact log buffers (capacity = their length)
-    open_imp : (n_blocks,) int, index of the open impact record per block or −1 (carried across calls)
+    open_imp : (n_blocks,) int, index of the open impact record per block or −1 (carried across calls);
+        (2·n_blocks,) also carries the hybrid model's block modes in open_imp[n_blocks + k] (−1 unknown:
+        derived from the state by the capture criterion, 0 free, 1 pinned), so that a run in several calls
+        equals one call.  A length-n_blocks array derives the modes from the state at every call (what
+        the Kalman filter's sigma points need)
     stats : (N_STATS,) accumulated statistics; stats[S_H] carries the step size across calls
     y_end : (n,) the state at t_out[-1] on return
 
@@ -693,6 +1046,19 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     d_new = np.empty(nb)
     stage_max = np.empty(nb)
     free = np.empty(nb, np.bool_)
+    f_new = np.empty(nb)
+    # hybrid block model (module docstring): modes in work, F_n of pinned blocks at the step start, the
+    # smallest stage F_n (a release hidden inside a step), a right-hand side buffer for the release search
+    hybrid = opts[O_BLOCK_MODEL] == BLOCK_HYBRID and nb > 0
+    imode = mode_index(nb)
+    carry = open_imp.shape[0] >= 2 * nb
+    f_old = np.zeros(nb)
+    stage_fmin = np.empty(nb)
+    ftmp = np.empty(n)
+    # error-test scales: a pinned block's penetration is slaved, not integrated, so its positions and
+    # velocities get the relative part rtol of the rotor's positions (free blocks: none, their contact is
+    # resolved); equal to rtol_vec for the Hertz model
+    rtol_eff = rtol_vec.copy()
     t = t0
     t_end = t1
     kstop = 1
@@ -716,10 +1082,24 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         stats[S_TFAIL] = t
         stats[S_WHERE] = side
         return TOUCHDOWN
-    rhs(t, y, p, opts, k1, work)
-    stats[S_NFEV] += 1
+    known = hybrid and carry
+    for kb in range(nb):
+        if not (known and open_imp[nb + kb] >= 0):
+            known = False
+    if hybrid and not known:
+        _derive_modes(t, y, p, opts, k1, work, True)
+        stats[S_NFEV] += 2
+    else:
+        if hybrid:
+            for kb in range(nb):
+                work[imode + kb] = float(open_imp[nb + kb])
+        rhs(t, y, p, opts, k1, work)
+        stats[S_NFEV] += 1
     for kb in range(nb):
         d_old[kb] = work[kb]
+        f_old[kb] = work[nb + kb]
+    if hybrid:
+        _pinned_tolerances(rtol_eff, rtol_vec, work, nb)
     iout = 0
     while iout < m_out and t_out[iout] <= t0:
         for j in range(store_idx.shape[0]):
@@ -775,6 +1155,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         # ---- the Runge–Kutta stages (δ of every stage state is watched for skipped impacts)
         for kb in range(nb):
             stage_max[kb] = -1.0
+            stage_fmin[kb] = np.inf
         magnet = 0.0
         for i in range(n):
             yt[i] = y[i] + h * A21 * k1[i]
@@ -782,30 +1163,50 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
+        if hybrid:
+            for kb in range(nb):
+                if work[imode + kb] != 0.0:
+                    stage_fmin[kb] = min(stage_fmin[kb], work[nb + kb])
         for i in range(n):
             yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
         rhs(t + C3 * h, yt, p, opts, k3, work)
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
+        if hybrid:
+            for kb in range(nb):
+                if work[imode + kb] != 0.0:
+                    stage_fmin[kb] = min(stage_fmin[kb], work[nb + kb])
         for i in range(n):
             yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
         rhs(t + C4 * h, yt, p, opts, k4, work)
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
+        if hybrid:
+            for kb in range(nb):
+                if work[imode + kb] != 0.0:
+                    stage_fmin[kb] = min(stage_fmin[kb], work[nb + kb])
         for i in range(n):
             yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
         rhs(t + C5 * h, yt, p, opts, k5, work)
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
+        if hybrid:
+            for kb in range(nb):
+                if work[imode + kb] != 0.0:
+                    stage_fmin[kb] = min(stage_fmin[kb], work[nb + kb])
         for i in range(n):
             yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
         rhs(t_new, yt, p, opts, k6, work)
         magnet = max(magnet, work[2 * nb + 4])
         for kb in range(nb):
             stage_max[kb] = max(stage_max[kb], work[kb])
+        if hybrid:
+            for kb in range(nb):
+                if work[imode + kb] != 0.0:
+                    stage_fmin[kb] = min(stage_fmin[kb], work[nb + kb])
         for i in range(n):
             ynew[i] = y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i])
         rhs(t_new, ynew, p, opts, k7, work)
@@ -820,11 +1221,11 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 bad = i
                 break
             if max_norm:
-                sc = max(atol_vec[i], rtol_vec[i] * max(abs(y[i]), abs(ynew[i])))
+                sc = max(atol_vec[i], rtol_eff[i] * max(abs(y[i]), abs(ynew[i])))
                 e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
                 err = max(err, e * e)
                 continue
-            sc = atol_vec[i] + rtol_vec[i] * max(abs(y[i]), abs(ynew[i]))
+            sc = atol_vec[i] + rtol_eff[i] * max(abs(y[i]), abs(ynew[i]))
             e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
             err += e * e
         if bad >= 0 or magnet > 0.0:
@@ -871,6 +1272,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         _dense_coefficients(rc, n, h, y, ynew, k1, k3, k4, k5, k6, k7)
         for kb in range(nb):
             d_new[kb] = work[kb]
+            f_new[kb] = work[nb + kb]
 
         # ---- contact onsets: at the step end or at a dense sub-point, for blocks free at the start;
         #      separations (step end only) of blocks in contact at the start
@@ -883,7 +1285,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         guard = False
         any_free = False
         for kb in range(nb):
-            free[kb] = d_old[kb] <= 0.0
+            free[kb] = d_old[kb] <= 0.0 and not (hybrid and work[imode + kb] != 0.0)
             if free[kb]:
                 any_free = True
         if any_free and nb_ev == 0:
@@ -925,6 +1327,17 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 elif stage_max[kb] > ev_tol:
                     guard = True
         for kb in range(nb_ev):
+            if hybrid and work[imode + kb] != 0.0:
+                # pinned: released when its constraint force reaches zero (located like a separation)
+                if f_new[kb] <= 0.0:
+                    tr, tcut = _locate_release(rc, n, t, h, p, opts, work, kb, -f_old[kb], -f_new[kb], ytmp, ftmp,
+                                               stats)
+                    if tr < theta_ev:
+                        theta_ev = tr
+                        theta_cut = tcut
+                elif stage_fmin[kb] < 0.0:
+                    guard = True  # a stage state would have released it: a release may hide inside
+                continue
             if not free[kb] and d_new[kb] <= 0.0:
                 tr, tcut = _locate_onset(rc, n, t, h, p, opts, work, kb, 0.0, -d_old[kb], 1.0, -d_new[kb], ytmp, -1.0, prof)
                 if tr < theta_ev:
@@ -980,7 +1393,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                     else:
                         _d, fs = _penetration_constant(t + sp * h, ytmp, p, opts, work, kb)
                     pk = max(pk, fs)
-                pk = max(pk, work[nb + kb])
+                pk = max(pk, f_new[kb])
                 imp_peak[rec] = pk
                 if d_new[kb] <= 0.0:
                     open_imp[kb] = -1
@@ -1002,16 +1415,20 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 if nimp < cap:
                     imp_time[nimp] = t + tr * h
                     imp_block[nimp] = kb
-                    imp_peak[nimp] = work[nb + kb]
+                    imp_peak[nimp] = f_new[kb]
                     stats[S_NIMPACTS] += 1
                     open_imp[kb] = nimp if d_new[kb] > 0.0 else -1
                 else:
                     stats[S_DROPPED] += 1
+        if hybrid:
+            _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp)
+            _pinned_tolerances(rtol_eff, rtol_vec, work, nb)
         for i in range(n):
             y[i] = ynew[i]
             k1[i] = k7[i]
         for kb in range(nb):
             d_old[kb] = d_new[kb]
+            f_old[kb] = f_new[kb]
         t = t_new
         stats[S_STEPS] += 1
         last_rejected = False
@@ -1025,6 +1442,9 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
 
     for i in range(n):
         y_end[i] = y[i]
+    if hybrid and carry:
+        for kb in range(nb):
+            open_imp[nb + kb] = int(work[imode + kb])
     return OK
 
 
@@ -1114,7 +1534,10 @@ def advance_batch(y, p, opts, t0, t1, rtol_vec, atol_vec, h0, h_max, max_steps):
 
 @njit(cache=True, error_model="numpy")
 def outputs_from_states(t, y_full, p, opts):
-    """Penetrations δ (m, nb), normal forces F_n (m, nb) and bearing forces F_a (m, 4) at stored states."""
+    """Penetrations δ (m, nb), normal forces F_n (m, nb) and bearing forces F_a (m, 4) at stored states.
+
+    Hybrid block model: the mode of each block at a sample is the capture criterion's (a pinned block's
+    force is its constraint force; the stored states are not projected)."""
     m = t.shape[0]
     n = y_full.shape[1]
     nb = opts[O_NBLOCKS]
@@ -1123,8 +1546,18 @@ def outputs_from_states(t, y_full, p, opts):
     delta = np.zeros((m, nb))
     fn = np.zeros((m, nb))
     fa = np.zeros((m, 4))
+    hybrid = opts[O_BLOCK_MODEL] == BLOCK_HYBRID and nb > 0
+    ys = np.empty(n)
     for i in range(m):
-        rhs(t[i], y_full[i], p, opts, dydt, work)
+        if hybrid:
+            for j in range(n):
+                ys[j] = y_full[i, j]
+            _derive_modes(t[i], ys, p, opts, dydt, work, False)
+            for k in range(nb):
+                if work[nb + k] < 0.0:
+                    work[nb + k] = 0.0
+        else:
+            rhs(t[i], y_full[i], p, opts, dydt, work)
         for k in range(nb):
             delta[i, k] = work[k]
             fn[i, k] = work[nb + k]

@@ -70,6 +70,64 @@ class ImpactLogWarning(AmbValidateWarning):
     """The impact log buffer was full: later impacts are simulated but not logged."""
 
 
+class BlockModelFallbackWarning(AmbValidateWarning):
+    """``block_model = "hybrid"`` cannot pin the blocks of this configuration: the run uses the Hertz model."""
+
+
+#: the hybrid model pins a block only if the centrifugal load of its hole exceeds gravity by this factor
+#: at the run's lowest speed (below it the block leaves the wall every revolution: nothing to pin)
+PIN_LOAD_MARGIN = 1.0
+#: the as-printed reaction subtracts the pinned blocks' mass: refused when the bound on the added-mass
+#: ratio, n m_s (1/m_r + L_s²/J) in M^(-1/2) units, comes closer to 1 than this (singular or indefinite)
+ADDED_MASS_LIMIT = 0.5
+
+
+def effective_block_model(params: Params, *, blocks: bool, solver: "SolverSettings",
+                          omega_min: float) -> tuple[str, str]:
+    """The block model a run integrates, and why when it is not ``params.options.block_model``.
+
+    ``"hybrid"`` needs the DOPRI5 stepper with event location (RK4 and RKF45, the numerical study's
+    steppers, and DOPRI5 with ``events=False`` integrate the Hertz model: said in the result's attrs,
+    no warning) and a configuration whose blocks can be pinned: with rotating holes and block gravity
+    the centrifugal load m_s ω² (r_p + cl) must exceed the block's weight at the lowest speed ``omega_min``
+    [rad/s]; with ``reaction_sign = "as_printed"`` the rotor's mass matrix minus the pinned blocks' must
+    stay positive definite.  Those two fall back to Hertz with a :class:`BlockModelFallbackWarning`.
+
+    Returns
+    -------
+    (model, note) : model "hybrid" or "hertz"; note "" or the reason for the Hertz model
+    """
+    model = params.options.block_model
+    if model == "hertz" or not blocks or params.blocks.n_blocks == 0:
+        return "hertz" if model == "hertz" else model, ""
+    if solver.method != "dopri5":
+        return "hertz", f"solver={solver.method} integrates the Hertz block model (the hybrid model is DOPRI5's)"
+    if not solver.events:
+        return "hertz", "events=False integrates the Hertz block model (the hybrid model needs event location)"
+    opts, bl, rotor = params.options, params.blocks, params.rotor
+    gravity = math.hypot(*rotor.gravity)
+    if opts.holes_rotate and opts.block_gravity:
+        load = omega_min**2 * (bl.pitch_radius + bl.clearance)
+        if not load > PIN_LOAD_MARGIN * gravity:
+            return "hertz", (f"block_model=hybrid falls back to hertz: the centrifugal load {load:.3g} m/s^2 at "
+                             f"{omega_min * 60 / (2 * math.pi):.4g} r/min does not exceed gravity {gravity:.3g} "
+                             "m/s^2, so the blocks cannot be pinned")
+    if opts.reaction_sign == "as_printed":
+        ratio = bl.n_blocks * bl.mass * (1.0 / rotor.mass + rotor.block_half_span**2 / rotor.transverse_moment)
+        if not ratio < ADDED_MASS_LIMIT:
+            return "hertz", (f"block_model=hybrid falls back to hertz: with reaction_sign=as_printed the pinned "
+                             f"blocks' negative added mass (ratio bound {ratio:.3g}) can make the rotor's mass "
+                             "matrix singular")
+    return "hybrid", ""
+
+
+def _block_model_or_warn(params: Params, *, blocks: bool, solver, omega_min: float, stacklevel: int = 3):
+    model, note = effective_block_model(params, blocks=blocks, solver=solver, omega_min=omega_min)
+    if note and solver.method == "dopri5" and solver.events:
+        warnings.warn(f"{_source(params)}: {note}", BlockModelFallbackWarning, stacklevel=stacklevel)
+    return model, note
+
+
 # ---------------------------------------------------------------------------------------------------
 # Packing
 # ---------------------------------------------------------------------------------------------------
@@ -127,12 +185,13 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True,
 
 
 def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = False, events: bool = True,
-                 error_norm: str = "rms") -> np.ndarray:
+                 error_norm: str = "rms", block_model: str | None = None) -> np.ndarray:
     """Integer option codes for the kernels (indices ``O_*`` of :mod:`amb_validate.sim.kernels`).
 
     ``rotor_fixed`` holds the rotor at its initial state (a verification configuration, not a model option).
     ``events`` (contact-event location of the DOPRI5 stepper) and ``error_norm`` ("rms" or "max", the
     norm of its error test) are solver switches; the defaults are the project's stepper.
+    ``block_model`` overrides ``options.block_model`` (what :func:`effective_block_model` decided).
     """
     o = np.zeros(K.N_OPTS, dtype=np.int64)
     o[K.O_LAW] = K.LAW_CODES[options.amb_force_law]
@@ -144,6 +203,7 @@ def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = Fa
     o[K.O_ROTOR_FIXED] = int(rotor_fixed)
     o[K.O_EVENTS] = K.EVENTS_ON if events else K.EVENTS_OFF
     o[K.O_ERROR_NORM] = {"rms": K.NORM_RMS, "max": K.NORM_MAX}[error_norm]
+    o[K.O_BLOCK_MODEL] = K.BLOCK_MODEL_CODES[options.block_model if block_model is None else block_model]
     return o
 
 
@@ -535,6 +595,7 @@ class SimulationResult:
         the first run in a process also pays for loading (or, with an empty cache, compiling) the kernels
     impact_time [s], impact_block, impact_peak_force [N] : the impact log (simulated time)
     solver : :class:`SolverSettings` (method, RK4 step, tolerance scaling, event location)
+    block_model, block_model_note : the block model integrated and why it differs from the option (or "")
     outputs : names of the outputs put into :meth:`to_dataset`
     time_offset : simulated time minus ``time`` [s] (the run-in of :func:`simulate_matched`; 0 otherwise)
     """
@@ -554,6 +615,10 @@ class SimulationResult:
     time_offset: float = 0.0
     speed_profile: SpeedProfile | None = None
     solver: SolverSettings = field(default_factory=SolverSettings)
+    #: the block model integrated ("hybrid" or "hertz"; :func:`effective_block_model`) and, when it is not
+    #: ``params.options.block_model``, why
+    block_model: str = ""
+    block_model_note: str = ""
 
     @property
     def displacement(self) -> np.ndarray:
@@ -581,7 +646,7 @@ class SimulationResult:
     def _forces(self):
         layout = state_layout(self.params, blocks=self.blocks)
         p = pack_params(self.params, omega=self.omega, blocks=self.blocks, speed_profile=self.speed_profile)
-        opts = option_codes(self.params.options, n_blocks=layout.n_blocks)
+        opts = option_codes(self.params.options, n_blocks=layout.n_blocks, block_model=self.block_model or None)
         return K.outputs_from_states(self.time + self.time_offset, np.ascontiguousarray(self.states), p, opts)
 
     def to_dataset(self):
@@ -631,6 +696,8 @@ class SimulationResult:
             "solver_step": float(self.solver.step) if self.solver.step is not None else float("nan"),
             "solver_tolerance_scaling": self.solver.tolerance_scaling,
             "solver_events": int(self.solver.events),
+            "block_model": self.block_model or self.params.options.block_model,
+            "block_model_note": self.block_model_note,
             "solver_rtol": float(self.tolerances.get("rtol", float("nan"))),
             "solver_atol": float(self.tolerances.get("atol", float("nan"))),
             "solver_steps": int(self.stats["steps"]),
@@ -730,20 +797,22 @@ def _stats_dict(stats, wall) -> dict:
         "guard_rejections": int(stats[K.S_GUARD]),
         "impacts": int(stats[K.S_NIMPACTS]),
         "impacts_not_logged": int(stats[K.S_DROPPED]),
+        "captures": int(stats[K.S_CAPTURES]),
+        "releases": int(stats[K.S_RELEASES]),
         "wall_time": float(wall),
     }
 
 
 def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_impacts, progress,
                 t_start=None, rotor_fixed=False, chunk_seconds=CHUNK_SECONDS, speed_profile=None,
-                solver: SolverSettings | None = None, touchdown: bool = True):
+                solver: SolverSettings | None = None, touchdown: bool = True, block_model: str | None = None):
     solver = SolverSettings() if solver is None else solver
     layout = state_layout(params, blocks=blocks)
     p = pack_params(params, omega=omega, blocks=blocks, speed_profile=speed_profile)
     if not touchdown:
         p[K.P_BACKUP] = 0.0  # the kernels' touchdown check off (see simulate)
     opts = option_codes(params.options, n_blocks=layout.n_blocks, rotor_fixed=rotor_fixed, events=solver.events,
-                        error_norm=solver.error_norm)
+                        error_norm=solver.error_norm, block_model=block_model)
     omega_tol = omega
     if speed_profile is not None:  # tolerances scaled for the fastest speed of the run
         omega_tol = speed_profile.range_rpm(float(t_out[0] if t_start is None else t_start), float(t_out[-1]))[1] * RPM
@@ -755,7 +824,8 @@ def _run_single(params, omega, blocks, t_out, y0, *, rtol, atol, max_steps, max_
     imp_time = np.zeros(max_impacts)
     imp_block = np.zeros(max_impacts, dtype=np.int64)
     imp_peak = np.zeros(max_impacts)
-    open_imp = -np.ones(layout.n_blocks, dtype=np.int64)
+    # open impact records, then the hybrid model's block modes (-1: from the state), carried across chunks
+    open_imp = -np.ones(2 * layout.n_blocks, dtype=np.int64)
     stats = np.zeros(K.N_STATS)
     y = np.array(y0, dtype=float)
     y_end = np.zeros(n)
@@ -946,15 +1016,18 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
         import sys
 
         progress = sys.stderr.isatty()
+    omega_min = omega if speed_profile is None else speed_profile.range_rpm(t_start, float(t_out[-1]))[0] * RPM
+    block_model, block_note = _block_model_or_warn(params, blocks=blocks, solver=settings, omega_min=omega_min)
     states, stats, wall, it, ib, ip = _run_single(params, omega, blocks, t_out, y0, rtol=rtol, atol=atol,
                                                   max_steps=max_steps, max_impacts=max_impacts, progress=progress,
                                                   t_start=t_start, speed_profile=speed_profile, solver=settings,
-                                                  touchdown=touchdown)
+                                                  touchdown=touchdown, block_model=block_model)
     return SimulationResult(time=t_out, states=states, params=params, omega=omega, blocks=blocks,
                             stats=_stats_dict(stats, wall), impact_time=it, impact_block=ib, impact_peak_force=ip,
                             outputs=tuple(dict.fromkeys(("displacement",) + tuple(outputs))),
                             sample_rate=float(sample_rate), tolerances={"rtol": rtol, "atol": atol},
-                            speed_profile=speed_profile, solver=settings)
+                            speed_profile=speed_profile, solver=settings, block_model=block_model,
+                            block_model_note=block_note)
 
 
 def measured_speed_rpm(measured_ds) -> float:
@@ -1091,6 +1164,9 @@ class BatchResult:
     #: their failure and ``failures`` holds their messages (None for good runs)
     status: np.ndarray | None = None
     failures: list | None = None
+    #: the block model integrated and why it is not the option (as :class:`SimulationResult`)
+    block_model: str = ""
+    block_model_note: str = ""
 
     def to_dataset(self):
         """Dataset with dimensions (run, time, plane, axis)."""
@@ -1100,7 +1176,8 @@ class BatchResult:
                         coords={"run": np.arange(self.displacement.shape[0]), "time": self.time,
                                 "plane": PLANES, "axis": AXES})
         ds.attrs.update({"kind": "simulated", "solver_wall_time": float(self.wall_time),
-                         "solver_stats": json.dumps(self.stats)})
+                         "solver_stats": json.dumps(self.stats), "block_model": self.block_model,
+                         "block_model_note": self.block_model_note})
         return ds
 
 
@@ -1178,8 +1255,10 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
     check_stability_packed(packed, base)
     settings = solver_settings(solver, step=step, tolerance_scaling=tolerance_scaling, events=events,
                                span=float(t_out[-1] - t_start), max_steps=max_steps)
+    block_model, block_note = _block_model_or_warn(base, blocks=blocks, solver=settings,
+                                                   omega_min=float(np.min(packed[:, K.P_OMEGA])))
     opts = option_codes(base.options, n_blocks=layout.n_blocks, events=settings.events,
-                        error_norm=settings.error_norm)
+                        error_norm=settings.error_norm, block_model=block_model)
     rv, av = tolerance_vectors(base, omega=omega, blocks=blocks, rtol=rtol, atol=atol,
                                scaling=settings.tolerance_scaling)
     store_idx = np.arange(layout.n_state if keep_states else 4, dtype=np.int64)
@@ -1210,14 +1289,16 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         impacts.append({"time": it[i, :n].copy(), "block": ib[i, :n].copy(), "peak_force": ip[i, :n].copy()})
     return BatchResult(time=t_out, displacement=xc.reshape(len(status), len(t_out), 2, 2),
                        stats=[_stats_dict(s, wall) for s in stats], wall_time=wall,
-                       states=ys if keep_states else None, impacts=impacts, status=status, failures=failures)
+                       states=ys if keep_states else None, impacts=impacts, status=status, failures=failures,
+                       block_model=block_model, block_model_note=block_note)
 
 
 def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: bool = True,
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_steps: int = DEFAULT_MAX_STEPS):
     """Advance states y (n_batch, n_state) from t0 to t1 (Kalman predict); returns the new array.
 
-    ``packed`` is (n_batch, n_par) or one vector shared by all rows.
+    ``packed`` is (n_batch, n_par) or one vector shared by all rows.  With the hybrid block model the
+    block modes of each row come from its state (capture criterion): the call is stateless in them.
     """
     y = np.array(y, dtype=float, ndmin=2, copy=True)
     packed = np.asarray(packed, dtype=float)
@@ -1225,7 +1306,9 @@ def advance_states(y, packed, base: Params, t0: float, t1: float, *, blocks: boo
         packed = np.broadcast_to(packed, (y.shape[0], packed.shape[0]))
     packed = np.ascontiguousarray(packed)
     layout = state_layout(base, blocks=blocks)
-    opts = option_codes(base.options, n_blocks=layout.n_blocks)
+    block_model, _note = _block_model_or_warn(base, blocks=blocks, solver=SolverSettings(),
+                                              omega_min=float(np.min(packed[:, K.P_OMEGA])))
+    opts = option_codes(base.options, n_blocks=layout.n_blocks, block_model=block_model)
     rv, av = tolerance_vectors(base, omega=float(packed[0, K.P_OMEGA]), blocks=blocks, rtol=rtol, atol=atol)
     status, stats = K.advance_batch(y, packed, opts, float(t0), float(t1), rv, av, 0.0, float(t1 - t0), max_steps)
     for i, st in enumerate(status):

@@ -1,0 +1,269 @@
+"""The hybrid block model (issue 13) against its references: the full Hertz model (block_model="hertz",
+which must itself be bit-identical to main's, a labelled golden file), the pinned added-mass closed form,
+the momentum book, the one-DOF impact, and ensemble statistics of rattling blocks.
+
+Each test names its reference and the bug it guards (docs/model_equations.md, "Hybrid block model").
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amb_validate.errors import ParameterError
+from amb_validate.model.contact import initial_state, state_layout
+from amb_validate.model.params import ModelOptions, load_params
+from amb_validate.sim import kernels as K
+from amb_validate.sim import simulate
+from amb_validate.sim.simulate import BlockModelFallbackWarning, advance_states, pack_params
+
+PARAMS = load_params()
+HERTZ = {"block_model": "hertz"}
+GOLDEN = Path(__file__).parent / "data" / "hertz_golden.npz"
+
+
+# ---- the option ------------------------------------------------------------------------------------
+
+
+def test_hybrid_is_the_default_and_unknown_values_are_one_clear_error():
+    assert ModelOptions().block_model == "hybrid" == PARAMS.options.block_model  # paper.toml [options]
+    with pytest.raises(ParameterError, match="block_model = 'stiff' is not one of 'hybrid', 'hertz'"):
+        PARAMS.options.replace(block_model="stiff")
+    with pytest.raises(ParameterError, match="block_model"):
+        load_params(options={"block_model": "Hybrid"})
+
+
+def test_hertz_option_is_bit_identical_to_main():
+    """Reference: tests/data/hertz_golden.npz, made on main (e22e403) before the hybrid model existed
+    (tests/data/make_hertz_golden.py).  block_model="hertz" must give the same numbers bit for bit: pinned
+    and rattling blocks, a centred start with impacts, the PID law, a speed ramp, RKF45, RK4, the batch
+    kernel and the Kalman filter's advance kernel.  Fails on any change of the Hertz path (e.g. the
+    pinned branch leaking into it, or the error test's relative tolerances changed for free blocks)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_hertz_golden", GOLDEN.with_name("make_hertz_golden.py"))
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    golden = np.load(GOLDEN)
+    now = gen.run_cases()
+    assert set(now) == set(golden.files)
+    for name in golden.files:
+        np.testing.assert_array_equal(now[name], golden[name], err_msg=name)
+
+
+# ---- physical scenario: 12 000 r/min, 0.1 s, blocks pinned ------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def physical_runs():
+    return {"none": simulate(PARAMS, blocks=False, progress=False),
+            "hertz": simulate(PARAMS, options=HERTZ, progress=False, outputs=("contact_force",)),
+            "hybrid": simulate(PARAMS, progress=False, outputs=("contact_force",))}
+
+
+def test_physical_scenario_matches_the_hertz_model(physical_runs):
+    """Reference: the Hertz model (eqs. 21-23 at all times).  Left-x trace within 0.5 % of the no-block
+    p-p at every sample (measured: 4e-7 of it) and the p-p reduction within 0.05 points (measured 1e-5
+    points).  Fails when the added-mass term is dropped (the pinned blocks then push the rotor with their
+    full constraint force as if it did not accelerate them: measured ~1 % of the p-p), or with a wrong
+    sign of the hole's centripetal term in c_k (the blocks fly off the wall: released)."""
+    x0 = physical_runs["none"].displacement[:, 0, 0]
+    xh = physical_runs["hertz"].displacement[:, 0, 0]
+    xy = physical_runs["hybrid"].displacement[:, 0, 0]
+    assert np.max(np.abs(xy - xh)) <= 0.005 * np.ptp(x0)
+    red_h = 1 - np.ptp(xh) / np.ptp(x0)
+    red_y = 1 - np.ptp(xy) / np.ptp(x0)
+    assert abs(red_y - red_h) <= 0.0005
+    st = physical_runs["hybrid"].stats
+    assert st["releases"] == 0 and st["captures"] == 0 and st["impacts"] == 0  # pinned from the start
+    assert physical_runs["hybrid"].to_dataset().attrs["block_model"] == "hybrid"
+
+
+def test_pinned_contact_force_is_the_quasi_static_hertz_force(physical_runs):
+    """Reference: the Hertz model's contact force, whose mean over the run is the quasi-static force of
+    the pinned block (its 70 kHz ringing averages out).  The hybrid model's constraint force agrees in the
+    mean to 1e-4 (measured 2e-6) and its penetration is δ_s(F_n) = (F_n/K_s)^(9/10) at every sample to
+    1 % of δ_s: fails without the projection onto r = cl + δ_s (the radial drift is then not removed) or
+    with the penetration not slaved to the force."""
+    fh = physical_runs["hertz"].to_dataset()["contact_force"].values
+    hyb = physical_runs["hybrid"]
+    fy = hyb.to_dataset()["contact_force"].values
+    np.testing.assert_allclose(fy.mean(axis=0), fh.mean(axis=0), rtol=1e-4)
+    delta, fn, _fa = hyb._forces()
+    ds = (fn / PARAMS.blocks.contact_stiffness) ** 0.9
+    np.testing.assert_allclose(delta, ds, rtol=1e-2)
+
+
+def test_pinned_blocks_book_linear_momentum():
+    """Reference: Newton's second law for rotor + blocks, whose contact forces are internal (physical
+    reaction): d/dt [m_r v_o + m_s Σ v_k] = Σ F_amb + unbalance + (m_r + n m_s) g, integrated over the
+    samples (trapezoid, 200 kHz).  Fails when the rotor's added-mass term is dropped (the rotor and the
+    blocks then see different constraint forces: measured 1e-3 of the momentum change) or the reaction
+    sign of the pinned force is flipped; measured 2e-6 with the model."""
+    r = simulate(PARAMS, t_end=0.01, sample_rate=200_000.0, outputs=("amb_force",), progress=False)
+    lay = state_layout(PARAMS)
+    y = r.states
+    rot, bl = PARAMS.rotor, PARAMS.blocks
+    mom = rot.mass * y[:, 4:6] + bl.mass * y[:, lay.block_vel].reshape(len(r.time), -1, 2).sum(axis=1)
+    fa = r.to_dataset()["amb_force"].values  # (t, plane, axis)
+    phi = r.omega * r.time
+    force = fa.sum(axis=1) + rot.mass * rot.unbalance_eccentricity * r.omega**2 * np.column_stack(
+        [np.cos(phi), np.sin(phi)]) + (rot.mass + bl.n_blocks * bl.mass) * np.asarray(rot.gravity)
+    impulse = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (force[1:] + force[:-1]) * np.diff(r.time)[:, None],
+                                                         axis=0)])
+    change = mom - mom[0]
+    scale = np.max(np.abs(impulse))
+    assert np.max(np.abs(change - impulse)) < 2e-4 * scale
+
+
+def test_as_printed_pinned_blocks_are_the_negative_added_mass_closed_form():
+    """Reference: study.mechanism.pinned_equivalent (±n m_s at the block planes) through its linear closed
+    form: with eq. 24 as printed the hybrid model's p-p change equals the closed form's within 0.3 points,
+    as the Hertz model does (tests/test_study_mechanism.py checks the physical readings with the default
+    block model).  Fails with the sign `react` left out of the added-mass matrix."""
+    from amb_validate.study import mechanism as M
+    from amb_validate.study.readings import apply_reading
+
+    p = apply_reading(PARAMS, "eq6-rot-g-print")
+    t = np.arange(5001) / 50_000.0
+    closed = 1 - np.ptp(M.linear_time_response(M.pinned_equivalent(p), t)[:, 0]) / np.ptp(
+        M.linear_time_response(p, t)[:, 0])
+    x0 = simulate(p, blocks=False, progress=False).displacement[:, 0, 0]
+    xy = simulate(p, progress=False)
+    assert xy.block_model == "hybrid"
+    sim = 1 - np.ptp(xy.displacement[:, 0, 0]) / np.ptp(x0)
+    assert abs(sim - closed) < 3e-3
+
+
+# ---- releases, captures, rattling blocks --------------------------------------------------------------
+
+
+def test_centred_start_blocks_are_captured_and_agree_with_hertz():
+    """Reference: the Hertz model at 10x tighter tolerances.  Blocks thrown from their hole centres hit the
+    wall, bounce and settle (the Zeno limit of a bouncing contact): every one is captured once its contact
+    oscillation is below CAPTURE_KAPPA·δ_s, never released, and the rotor trace agrees with the Hertz
+    model's to 0.5 % of the p-p after the impacts (t > 5 ms; measured 0.03 %).  Fails if the capture
+    criterion lets a block be pinned mid-bounce (then it is released at once or the impulse is wrong)."""
+    opts = {"initial_blocks": "centred"}
+    hyb = simulate(PARAMS, t_end=0.02, options=opts, progress=False)
+    ref = simulate(PARAMS, t_end=0.02, options={**opts, **HERTZ}, rtol=1e-7, atol=1e-11, progress=False)
+    assert hyb.stats["captures"] == PARAMS.blocks.n_blocks and hyb.stats["releases"] == 0
+    late = hyb.time > 0.005
+    x_h, x_r = hyb.displacement[late, 0, 0], ref.displacement[late, 0, 0]
+    assert np.max(np.abs(x_h - x_r)) < 0.005 * np.ptp(x_r)
+
+
+def test_release_at_zero_normal_force_is_located():
+    """Reference: the event condition itself.  Fixed holes with gravity: a block resting on its wall is
+    pinned by its weight (the capture criterion at the start) and released when the rotor's vibration
+    unloads it; at each release its constraint force is zero (the located root: |F_n| below 1e-6 of m_s g
+    one sample-free step later is not required, the kernel's state leaves with δ = 0 and ṙ = 0) and the
+    run does not stall (steps within a factor 2 of the Hertz model's)."""
+    opts = {"holes_rotate": False}
+    hyb = simulate(PARAMS, t_end=0.02, options=opts, progress=False)
+    ref = simulate(PARAMS, t_end=0.02, options={**opts, **HERTZ}, progress=False)
+    assert hyb.stats["releases"] > 0 and hyb.stats["captures"] > 0
+    assert hyb.stats["steps"] < 2 * ref.stats["steps"]
+
+
+def _ensemble_ptp_reduction(options, *, seeds, t_end, rtol=1e-6, atol=1e-10):
+    from amb_validate.study.readings import random_block_placement
+
+    p = PARAMS.replace(options=PARAMS.options.replace(**options))
+    x0 = np.ptp(simulate(p, blocks=False, t_end=t_end, progress=False).displacement[:, 0, 0])
+    out = []
+    for s in seeds:
+        y0 = random_block_placement(p, p.speed, s)
+        r = simulate(p, t_end=t_end, y0=y0, rtol=rtol, atol=atol, progress=False)
+        out.append(1 - np.ptp(r.displacement[:, 0, 0]) / x0)
+    return np.array(out)
+
+
+def test_rattling_blocks_ensemble_median_within_the_hertz_tolerance_shift():
+    """Reference: statistics of the Hertz model (the rattle is chaotic: members are not comparable).  Fixed
+    holes, blocks at seeded random places (study.readings.random_block_placement, seeds 0-5), 0.03 s: the
+    median p-p reduction of the hybrid model lies within the shift that the Hertz model's own median shows
+    when its tolerances are made 10x tighter (or 0.2 points, if that shift happens to be smaller).  Fails
+    if captured blocks stay pinned when the rotor unloads them (no release: the rattle then stops)."""
+    seeds = range(6)
+    opts = {"holes_rotate": False}
+    hertz = np.median(_ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.03))
+    hertz_tight = np.median(_ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.03, rtol=1e-7,
+                                                    atol=1e-11))
+    hybrid = np.median(_ensemble_ptp_reduction(opts, seeds=seeds, t_end=0.03))
+    shift = max(abs(hertz - hertz_tight), 0.002)
+    assert abs(hybrid - hertz) <= shift, (hybrid, hertz, hertz_tight)
+
+
+def test_single_impact_is_hertz_and_not_captured():
+    """Reference: tests/test_sim_verification.py::test_block_on_fixed_wall_matches_one_dof_impact (the
+    one-DOF Hertz impact, unchanged with the hybrid default).  Here: a radial impact on a fixed wall with
+    no gravity has no constraint force (v_t = 0, nothing presses the block), so it is never captured and
+    the run is the Hertz model's exactly."""
+    p = PARAMS.replace(options=PARAMS.options.replace(holes_rotate=False, block_gravity=False,
+                                                      initial_blocks="centred"))
+    y0 = initial_state(p, omega=p.speed)
+    lay = state_layout(p)
+    alpha = p.blocks.hole_angles_left[1]
+    vel = y0[lay.block_vel].reshape(-1, 2)
+    vel[1] = 0.5 * np.array([math.cos(alpha), math.sin(alpha)])
+    y0[lay.block_vel] = vel.ravel()
+    a = simulate(p, t_end=0.005, y0=y0, progress=False)
+    b = simulate(p, t_end=0.005, y0=y0, options=HERTZ, progress=False)
+    assert a.stats["impacts"] == b.stats["impacts"] >= 1 and a.stats["captures"] == 0
+    np.testing.assert_array_equal(a.states, b.states)
+
+
+# ---- stateless start (Kalman sigma points), fallbacks -----------------------------------------------------
+
+
+def test_advance_from_sigma_point_states_derives_the_modes():
+    """Reference: simulate from the same state (the modes of a state come from the capture criterion, so
+    advance_batch is stateless in them).  Perturbed pinned states advance like simulate runs from them,
+    and agree with the Hertz model to 1e-3 of the no-block p-p."""
+    y0 = initial_state(PARAMS, omega=PARAMS.speed)
+    rng = np.random.default_rng(5)
+    ys = np.stack([y0, y0 + np.r_[rng.normal(0, 1e-6, 2), np.zeros(len(y0) - 2)]])
+    packed = pack_params(PARAMS, omega=PARAMS.speed)
+    out = advance_states(ys, packed, PARAMS, 0.0, 0.004)
+    p_h = PARAMS.replace(options=PARAMS.options.replace(block_model="hertz"))
+    out_h = advance_states(ys, packed, p_h, 0.0, 0.004)
+    for i in range(2):
+        r = simulate(PARAMS, t_out=np.array([0.0, 0.004]), y0=ys[i], progress=False)
+        np.testing.assert_array_equal(out[i], r.states[-1])
+    assert np.max(np.abs(out[:, :4] - out_h[:, :4])) < 1e-3 * 1.5e-5
+
+
+def test_rk4_and_rkf45_use_hertz_and_say_so():
+    for kw in ({"solver": "rk4", "step": 1e-6}, {"solver": "rkf45"}, {"events": False}):
+        r = simulate(PARAMS, t_end=0.0005, progress=False, **kw)
+        ds = r.to_dataset()
+        assert ds.attrs["block_model"] == "hertz" and "integrates the Hertz block model" in ds.attrs["block_model_note"]
+    assert simulate(PARAMS, t_end=0.0005, progress=False).to_dataset().attrs["block_model_note"] == ""
+
+
+def test_configurations_that_cannot_be_pinned_fall_back_with_a_warning():
+    """Centrifugal load below gravity (100 r/min, PID law: stable there), and an as-printed reaction whose
+    negative added mass could make the mass matrix singular (blocks of 0.1 kg): Hertz, a warning, attrs."""
+    with pytest.warns(BlockModelFallbackWarning, match="cannot be pinned"):
+        r = simulate(PARAMS, rpm=100.0, t_end=0.002, options={"amb_force_law": "pid"}, progress=False)
+    assert r.to_dataset().attrs["block_model"] == "hertz" and "centrifugal" in r.block_model_note
+    heavy = PARAMS.replace(blocks__mass=0.1, options=PARAMS.options.replace(reaction_sign="as_printed"))
+    from amb_validate.sim.simulate import SolverSettings, effective_block_model
+
+    model, note = effective_block_model(heavy, blocks=True, solver=SolverSettings(), omega_min=heavy.speed)
+    assert model == "hertz" and "singular" in note
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert effective_block_model(PARAMS, blocks=True, solver=SolverSettings(), omega_min=PARAMS.speed) == ("hybrid", "")
+
+
+def test_kernel_constants_are_exported():
+    """ident/ and study/ use these names of amb_validate.sim.kernels directly."""
+    for name in ("advance_batch", "integrate_batch", "integrate_core", "integrate_one", "rhs", "O_BLOCK_MODEL",
+                 "BLOCK_HYBRID", "BLOCK_HERTZ", "S_CAPTURES", "S_RELEASES", "N_OPTS", "N_STATS", "CAPTURE_KAPPA"):
+        assert hasattr(K, name), name
