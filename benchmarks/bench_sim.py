@@ -3,7 +3,8 @@
 Run:  /work/venv/bin/python benchmarks/bench_sim.py            (prints markdown tables)
 
 What it measures, in one run, side by side:
-1. ``simulate`` after warm-up (median of 3) with and without blocks, for both hole readings
+1. ``simulate`` after warm-up (median of ``--repeat-scenarios``) with blocks (the hybrid default and the
+   Hertz reference, ``block_model``) and without, for both hole readings
    (holes rotating: blocks pressed at ~3000 g; not rotating: blocks rattling under gravity): wall time,
    steps, rejected steps, RHS evaluations, impacts, and the error of left x against a tight run
    (rtol 1e-10, atol 1e-14).  Also the left-x peak-to-peak (second half of the run) with/without blocks,
@@ -57,21 +58,28 @@ def left_x(result):
     return result.displacement[:, 0, 0]
 
 
-def scenario_rows(t_end):
+#: (blocks, block_model) of the scenario rows: the hybrid default, the Hertz reference, no blocks
+VARIANTS = ((True, "hybrid"), (True, "hertz"), (False, "hybrid"))
+
+
+def scenario_rows(t_end, repeat=3):
     rows, ptp = [], {}
     for rotate in (True, False):
-        params = load_params(options={"holes_rotate": rotate})
-        for blocks in (True, False):
+        for blocks, model in VARIANTS:
+            params = load_params(options={"holes_rotate": rotate, "block_model": model})
             simulate(params, t_end=0.002, blocks=blocks)  # warm-up (loads the cached kernels)
-            wall, r = median_time(lambda: simulate(params, t_end=t_end, blocks=blocks))
-            tight = simulate(params, t_end=t_end, blocks=blocks, **TIGHT)
+            wall, r = median_time(lambda: simulate(params, t_end=t_end, blocks=blocks), repeat)
+            # the error of every variant against the tight Hertz run (the reference model)
+            tight = simulate(params.replace(options=params.options.replace(block_model="hertz")), t_end=t_end,
+                             blocks=blocks, **TIGHT)
             err = np.max(np.abs(left_x(r) - left_x(tight)))
             early = r.time <= 0.01
             err_early = np.max(np.abs(left_x(r)[early] - left_x(tight)[early]))
             steady = r.time >= 0.5 * t_end
             p2p = float(np.ptp(left_x(r)[steady]))
-            ptp[(rotate, blocks)] = p2p
-            rows.append({"rotate": rotate, "blocks": blocks, "wall": wall, "steps": r.stats["steps"],
+            ptp[(rotate, blocks, model)] = p2p
+            rows.append({"rotate": rotate, "blocks": blocks, "model": model if blocks else "-", "wall": wall,
+                         "steps": r.stats["steps"],
                          "rejected": r.stats["rejected_steps"], "nfev": r.stats["rhs_evaluations"],
                          "impacts": r.stats["impacts"], "err": err, "err_early": err_early, "ptp": p2p})
     return rows, ptp
@@ -191,12 +199,41 @@ def print_touchdown_cost(t_end, repeat):
     print()
 
 
+def print_scenarios(t_end, repeat):
+    rows, ptp = scenario_rows(t_end, repeat)
+    print(f"## simulate, paper scenario (12 000 r/min, {t_end:g} s, 50 kHz output, rtol 1e-6, atol 1e-10 m)\n")
+    print(f"| holes | blocks | block model | wall [s] (median of {repeat}) | steps | rejected | RHS evals | impacts | "
+          "left-x error vs tight Hertz [m] (0–10 ms) | left x p-p [µm] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {'rotating' if r['rotate'] else 'fixed'} | {'yes' if r['blocks'] else 'no'} | {r['model']} | "
+              f"{r['wall']:.4f} | {r['steps']} | {r['rejected']} | {r['nfev']} | {r['impacts']} | "
+              f"{r['err']:.2e} ({r['err_early']:.1e}) | {r['ptp'] * 1e6:.3f} |")
+    print()
+    for rotate in (True, False):
+        none = next(r for r in rows if r["rotate"] == rotate and not r["blocks"])
+        for model in ("hybrid", "hertz"):
+            with_blocks = next(r for r in rows if r["rotate"] == rotate and r["blocks"] and r["model"] == model)
+            red = 1 - ptp[(rotate, True, model)] / ptp[(rotate, False, "hybrid")]
+            print(f"- holes {'rotating' if rotate else 'fixed'}, {model}: blocks/no blocks "
+                  f"{with_blocks['steps'] / none['steps']:.2f}x the steps, {with_blocks['wall'] / none['wall']:.2f}x the "
+                  f"wall time; left-x p-p reduction by the blocks {100 * red:+.2f} % (information only)")
+        hyb = next(r for r in rows if r["rotate"] == rotate and r["model"] == "hybrid")
+        her = next(r for r in rows if r["rotate"] == rotate and r["model"] == "hertz")
+        print(f"- holes {'rotating' if rotate else 'fixed'}: hybrid/Hertz wall {hyb['wall'] / her['wall']:.2f}x, "
+              f"steps {hyb['steps'] / her['steps']:.2f}x")
+    print("- goals (issue 13): rotating holes, hybrid <= 3x the steps and <= 5x the wall time of no blocks; "
+          "fixed holes: hybrid no slower than Hertz\n")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--t-end", type=float, default=0.1, help="scenario length [s]")
     ap.add_argument("--scipy-window", type=float, default=0.002, help="window of the solve_ivp comparison [s]")
     ap.add_argument("--repeat", type=int, default=15, help="runs per variant of the touchdown-check timing")
     ap.add_argument("--touchdown-only", action="store_true", help="only the touchdown-check cost (section 6)")
+    ap.add_argument("--scenarios-only", action="store_true", help="only the scenario table (section 1)")
+    ap.add_argument("--repeat-scenarios", type=int, default=5, help="runs per scenario row (median)")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n")
     if args.touchdown_only:
@@ -204,22 +241,10 @@ def main(argv=None):
         print(f"load average at end: {os.getloadavg()[0]:.2f}")
         return
 
-    rows, ptp = scenario_rows(args.t_end)
-    print(f"## simulate, paper scenario (12 000 r/min, {args.t_end:g} s, 50 kHz output, rtol 1e-6, atol 1e-10 m)\n")
-    print("| holes | blocks | wall [s] (median of 3) | steps | rejected | RHS evals | impacts | "
-          "left-x error vs tight [m] (0–10 ms) | left x p-p [µm] |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {'rotating' if r['rotate'] else 'fixed'} | {'yes' if r['blocks'] else 'no'} | {r['wall']:.3f} | "
-              f"{r['steps']} | {r['rejected']} | {r['nfev']} | {r['impacts']} | {r['err']:.2e} ({r['err_early']:.1e}) | "
-              f"{r['ptp'] * 1e6:.3f} |")
-    print()
-    for rotate in (True, False):
-        pair = sum(r["wall"] for r in rows if r["rotate"] == rotate)
-        red = 1 - ptp[(rotate, True)] / ptp[(rotate, False)]
-        print(f"- holes {'rotating' if rotate else 'fixed'}: with+without blocks pair {pair:.3f} s; "
-              f"left-x p-p reduction by the blocks {100 * red:+.1f} % (information only)")
-    print()
+    print_scenarios(args.t_end, args.repeat_scenarios)
+    if args.scenarios_only:
+        print(f"load average at end: {os.getloadavg()[0]:.2f}")
+        return
 
     comp = scipy_comparison(args.scipy_window)
     print(f"## against solve_ivp(DOP853) + pure-Python reference_rhs (window {args.scipy_window * 1e3:g} ms, 8 blocks)\n")

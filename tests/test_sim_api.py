@@ -562,7 +562,7 @@ def test_solver_errors_name_the_parameter_file_and_an_existing_cli_option(tmp_pa
     """The step-budget error names the file and --max-steps, which simulate accepts."""
     with pytest.raises(SolverError, match=rf"^{PARAMS.source_file}: too many steps .*--max-steps"):
         simulate(PARAMS, t_end=0.001, max_steps=3)  # the hybrid model takes ~10 steps per ms
-    r = CliRunner().invoke(cli, ["simulate", "--t-end", "0.001", "--max-steps", "20", "--out", str(tmp_path / "x.nc")])
+    r = CliRunner().invoke(cli, ["simulate", "--t-end", "0.001", "--max-steps", "3", "--out", str(tmp_path / "x.nc")])
     assert r.exit_code == 2 and "--max-steps" in r.stderr and "paper.toml" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     with pytest.raises(ParameterError, match="max_steps"):

@@ -90,8 +90,9 @@ def test_rk4_and_dopri5_agree_with_blocks(reading, t_end, bound):
     """Small RK4 step vs the tight default DOPRI5 (rtol 1e-10): the same left/right displacements within
     `bound` of the p-p (measured: 4e-10 at h = 1 µs pinned; 1.1e-7 at h = 0.125 µs with the impacts of
     fixed holes, where the reference's own error sets the floor) and the same number of impacts ± a few
-    grazing micro-contacts."""
+    grazing micro-contacts.  RK4 integrates the Hertz block model, so the reference is DOPRI5's Hertz model."""
     p = apply_reading(PARAMS, reading)
+    p = p.replace(options=p.options.replace(block_model="hertz"))
     ref = simulate(p, t_end=t_end, rtol=1e-10, atol=1e-14)
     h = 1e-6 if reading == "physical" else 0.125e-6
     r = simulate(p, t_end=t_end, solver="rk4", step=h)

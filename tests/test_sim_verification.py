@@ -84,20 +84,28 @@ def test_gravity_sag_is_static_without_unbalance():
     np.testing.assert_allclose(tail, expected, rtol=5e-3)
 
 
-@pytest.mark.parametrize("blocks", [False, True])
+@pytest.mark.parametrize("blocks", [False, True, "hybrid"])
 def test_convergence_order(blocks):
     """Error against a very tight run vs the mean step: slope ≈ 5 (DOPRI5 with local extrapolation; the
     4th-order dense output has local error O(h⁵), so sampled values converge at order 5 too).
-    With blocks the holes rotate and the blocks stay pressed: the contact is smooth over the window."""
+    With blocks the holes rotate and the blocks stay pressed: the contact is smooth over the window.
+    The order is the method's on the Hertz model (block_model="hertz"); the hybrid model ("hybrid": its
+    pinned blocks are projected onto their constraint and error-tested along their wall only, so the step
+    sequence is not a pure order-5 one) must converge too: measured 3.7e-12 -> 2.3e-14 m over the four
+    tolerances."""
     t_end = 0.004 if blocks else 0.01
-    ref = simulate(PARAMS, t_end=t_end, blocks=blocks, rtol=1e-13, atol=1e-17, sample_rate=10000.0)
+    p = PARAMS.replace(options=PARAMS.options.replace(block_model="hertz" if blocks is True else "hybrid"))
+    ref = simulate(p, t_end=t_end, blocks=bool(blocks), rtol=1e-13, atol=1e-17, sample_rate=10000.0)
     steps, errors = [], []
     for tol in (1e-6, 1e-7, 1e-8, 1e-9):
-        r = simulate(PARAMS, t_end=t_end, blocks=blocks, rtol=tol, atol=tol * 1e-4, sample_rate=10000.0)
+        r = simulate(p, t_end=t_end, blocks=bool(blocks), rtol=tol, atol=tol * 1e-4, sample_rate=10000.0)
         steps.append(t_end / r.stats["steps"])
         errors.append(np.max(np.abs(r.displacement - ref.displacement)))
     slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
-    assert 4.0 < slope < 6.5, (slope, steps, errors)
+    if blocks != "hybrid":
+        assert 4.0 < slope < 6.5, (slope, steps, errors)
+    else:
+        assert all(b < a for a, b in zip(errors, errors[1:])), errors
     assert errors[-1] < errors[0] / 20
 
 
@@ -274,6 +282,9 @@ def test_agrees_with_scipy_dop853_on_numpy_reference(holes_rotate):
         angles = np.random.default_rng(7).uniform(0.0, 2 * np.pi, p.blocks.n_blocks)
         y0[state_layout(p).block_vel] = np.column_stack([np.cos(angles), np.sin(angles)]).ravel()
         t_end = 1.05e-3
+    # the numpy reference is the Hertz model (eqs. 21-23 at all times): compare it with block_model="hertz"
+    # (the hybrid model is checked against the Hertz model in tests/test_sim_hybrid.py)
+    p = p.replace(options=p.options.replace(block_model="hertz"))
     t_eval = np.linspace(0.0, t_end, 22)
     ref = reference_solve(p, t_end=t_end, t_eval=t_eval, rtol=1e-10, y0=y0)
     r = simulate(p, t_out=t_eval, rtol=1e-10, atol=1e-15, y0=y0)

@@ -190,8 +190,9 @@ CAPTURE_KAPPA = 0.5
 #: δ_s = (F_n/K_s)^(1/HERTZ_EXPONENT), the quasi-static Hertz penetration of a pinned block
 QUASI_STATIC_EXPONENT = 9.0 / 10.0
 #: a pinned block is projected back onto its constraint (r = cl + δ_s(F_n), ṙ = 0) after a step when its
-#: drift sqrt((δ − δ_s)² + (ṙ/Ω_c)²) exceeds this fraction of δ_s (the drift of a step is the local error;
-#: projecting at every step would cost a right-hand side and the projections for nothing)
+#: drift sqrt((δ − δ_s)² + (ṙ/Ω_c)²) exceeds this fraction of δ_s or a tenth of the block position
+#: tolerance (the drift of a step is the local error; projecting at every step would cost a right-hand
+#: side and the projections for nothing)
 PROJECTION_TOL = 1e-3
 
 
@@ -828,9 +829,14 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
 
 
 @njit(cache=True, error_model="numpy")
-def _project_block(t, y, p, opts, work, k, radius):
+def _project_block(t, y, p, opts, work, k, radius, impulse=True):
     """Put block k at ``radius`` [m] from its hole centre along its present direction, with no radial
-    velocity relative to the hole (the pinned constraint r = cl + δ_s, ṙ = 0)."""
+    velocity relative to the hole (the pinned constraint r = cl + δ_s, ṙ = 0).
+
+    The radial relative velocity u_r is removed by an impulse J n between block and rotor (a perfectly
+    plastic micro-impact at the block plane, J = u_r / (1/m_s + 1/m_r + z²/J_t)): the linear and angular
+    momentum of rotor + blocks are unchanged (the position is moved for the block alone, by the drift).
+    ``impulse=False`` changes the block alone (an output sample, not the integrated state)."""
     nb = opts[O_NBLOCKS]
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
     z = -p[P_LS] if k < nb // 2 else p[P_LS]
@@ -851,8 +857,20 @@ def _project_block(t, y, p, opts, work, k, radius):
     y[ib] = hx + radius * nx
     y[ib + 1] = hy + radius * ny
     ur = (y[iv] - hvx) * nx + (y[iv + 1] - hvy) * ny
-    y[iv] -= ur * nx
-    y[iv + 1] -= ur * ny
+    ms = p[P_MS]
+    if opts[O_ROTOR_FIXED] != 0 or not impulse:
+        jn = ur * ms  # a fixed wall takes any impulse
+    else:
+        jn = ur / (1.0 / ms + 1.0 / p[P_MR] + z * z / p[P_J])
+    y[iv] -= jn / ms * nx
+    y[iv + 1] -= jn / ms * ny
+    if opts[O_ROTOR_FIXED] == 0 and impulse:
+        # the wall (rotor) takes +J n at z: generalised impulse (n_x, n_y, −z n_y, z n_x) J, times react
+        react = 1.0 if opts[O_REACTION] == 0 else -1.0
+        y[4] += react * jn * nx / p[P_MR]
+        y[5] += react * jn * ny / p[P_MR]
+        y[6] += react * jn * (-z * ny) / p[P_J]
+        y[7] += react * jn * (z * nx) / p[P_J]
 
 
 @njit(cache=True, error_model="numpy")
@@ -925,18 +943,19 @@ def _locate_release(rc, n, t, h, p, opts, work, k, fa, fb, ytmp, ftmp, stats):
 
 
 @njit(cache=True, error_model="numpy")
-def _pinned_tolerances(rtol_eff, rtol_vec, work, nb):
+def _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb):
     """Relative tolerances of the error test: rtol_vec, with rtol_vec[0] (the rotor's) for the positions and
-    velocities of pinned blocks."""
+    velocities of pinned blocks, which are tested along their wall's tangent only (``tangent_only``)."""
     imode = mode_index(nb)
     for k in range(nb):
         pinned = work[imode + k] != 0.0
         for i in (8 + 2 * k, 9 + 2 * k, 8 + 2 * nb + 2 * k, 9 + 2 * nb + 2 * k):
             rtol_eff[i] = rtol_vec[0] if pinned else rtol_vec[i]
+            tangent_only[i] = pinned
 
 
 @njit(cache=True, error_model="numpy")
-def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak):
+def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max):
     """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new): release the
     pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0, ṙ = 0; their
     impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n), ṙ = 0, and capture the
@@ -961,7 +980,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak):
                 ds = quasi_static_penetration(p, f_new[k])
                 om2 = HERTZ_EXPONENT * p[P_KS] * math.exp(math.log(ds) / 9.0) / p[P_MS]
                 rdot = work[imode + 4 * nb + k]
-                if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > (PROJECTION_TOL * ds) ** 2:
+                if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > min(PROJECTION_TOL * ds, drift_max) ** 2:
                     pinned += 1
                     _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
         elif d_new[k] > 0.0:
@@ -1053,12 +1072,19 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     imode = mode_index(nb)
     carry = open_imp.shape[0] >= 2 * nb
     f_old = np.zeros(nb)
+    pinned_step = np.zeros(nb, np.bool_)
     stage_fmin = np.empty(nb)
     ftmp = np.empty(n)
     # error-test scales: a pinned block's penetration is slaved, not integrated, so its positions and
     # velocities get the relative part rtol of the rotor's positions (free blocks: none, their contact is
     # resolved); equal to rtol_vec for the Hertz model
     rtol_eff = rtol_vec.copy()
+    tangent_only = np.zeros(n, np.bool_)  # components of pinned blocks: tangential error only
+    # largest drift of a pinned block off its constraint left unprojected [m]: PROJECTION_TOL·δ_s, and
+    # never more than a tenth of the block position tolerance (so that the model converges with it)
+    drift_max = np.inf
+    for kb in range(nb):
+        drift_max = min(drift_max, 0.1 * atol_vec[8 + 2 * kb])
     t = t0
     t_end = t1
     kstop = 1
@@ -1099,7 +1125,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
         d_old[kb] = work[kb]
         f_old[kb] = work[nb + kb]
     if hybrid:
-        _pinned_tolerances(rtol_eff, rtol_vec, work, nb)
+        _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
     iout = 0
     while iout < m_out and t_out[iout] <= t0:
         for j in range(store_idx.shape[0]):
@@ -1220,6 +1246,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             if not math.isfinite(ynew[i]) or not math.isfinite(k7[i]):
                 bad = i
                 break
+            if hybrid and tangent_only[i]:
+                continue  # a pinned block's position / velocity: its tangential error only, below
             if max_norm:
                 sc = max(atol_vec[i], rtol_eff[i] * max(abs(y[i]), abs(ynew[i])))
                 e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
@@ -1228,6 +1256,26 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             sc = atol_vec[i] + rtol_eff[i] * max(abs(y[i]), abs(ynew[i]))
             e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) / sc
             err += e * e
+        if hybrid and bad < 0:
+            # pinned blocks: the error along the wall's tangent t = (−n_y, n_x) (n of the step end); the
+            # normal error of the position and of the velocity is what the projection onto the
+            # constraint removes after the step
+            for kb in range(nb):
+                if work[imode + kb] == 0.0:
+                    continue
+                nx = work[imode + nb + kb]
+                ny = work[imode + 2 * nb + kb]
+                for i in (8 + 2 * kb, 8 + 2 * nb + 2 * kb):
+                    ex = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+                    j = i + 1
+                    ey = h * (E1 * k1[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * k7[j])
+                    size = max(math.sqrt(y[i] * y[i] + y[j] * y[j]), math.sqrt(ynew[i] * ynew[i] + ynew[j] * ynew[j]))
+                    if max_norm:
+                        sc = max(atol_vec[i], rtol_eff[i] * size)
+                        err = max(err, ((ey * nx - ex * ny) / sc) ** 2)
+                    else:
+                        sc = atol_vec[i] + rtol_eff[i] * size
+                        err += ((ey * nx - ex * ny) / sc) ** 2
         if bad >= 0 or magnet > 0.0:
             # a trial state left the model's domain: shrink; fail only when the step underflows
             stats[S_REJECTED] += 1
@@ -1372,12 +1420,26 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 stats[S_TFAIL] = t_new
                 stats[S_WHERE] = kb
                 return BLOCK_PENETRATION
+        if hybrid:
+            # releases, projections, captures at the step end (before a sample there is stored, so that a
+            # run continued from a stored end state is the same run); the interpolant keeps the step's
+            for kb in range(nb):
+                pinned_step[kb] = work[imode + kb] != 0.0
+            _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max)
+            _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):
                     y_store[iout, j] = ynew[store_idx[j]]
             else:
                 _dense(rc, n, (t_out[iout] - t) / h, ytmp)
+                if hybrid and store_idx.shape[0] > 8:
+                    # a pinned block's sample on its constraint (its normal error is not step-controlled:
+                    # the projection removes it at the step end; the interpolant does not know that)
+                    for kb in range(nb):
+                        if pinned_step[kb]:
+                            _project_block(t_out[iout], ytmp, p, opts, work, kb,
+                                           wall + quasi_static_penetration(p, f_old[kb]), False)
                 for j in range(store_idx.shape[0]):
                     y_store[iout, j] = ytmp[store_idx[j]]
             iout += 1
@@ -1420,9 +1482,6 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                     open_imp[kb] = nimp if d_new[kb] > 0.0 else -1
                 else:
                     stats[S_DROPPED] += 1
-        if hybrid:
-            _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp)
-            _pinned_tolerances(rtol_eff, rtol_vec, work, nb)
         for i in range(n):
             y[i] = ynew[i]
             k1[i] = k7[i]
