@@ -271,3 +271,21 @@ def test_kernel_constants_are_exported():
     for name in ("advance_batch", "integrate_batch", "integrate_core", "integrate_one", "rhs", "O_BLOCK_MODEL",
                  "BLOCK_HYBRID", "BLOCK_HERTZ", "S_CAPTURES", "S_RELEASES", "N_OPTS", "N_STATS", "CAPTURE_KAPPA"):
         assert hasattr(K, name), name
+
+
+def test_study_pinned_ensemble_medians_are_the_hertz_models():
+    """Reference: the Hertz model through the study's own ensemble runner (study.ensemble.run_ensemble:
+    physical reading, blocks pinned by the initial_blocks option, Latin-hypercube geometry, members 0-2 of
+    the design): the median p-p reduction of every window agrees to 0.05 points (issue 13's bound for the
+    pinned ensembles; the coordinator regenerates the whole study)."""
+    from amb_validate.study.ensemble import EnsembleDesign, run_ensemble
+
+    design = EnsembleDesign("physical", "centred", geometry="lhs", placement="option", size=16, seed=3)
+    res = {}
+    for model in ("hybrid", "hertz"):
+        p = PARAMS.replace(options=PARAMS.options.replace(block_model=model))
+        res[model] = run_ensemble(p, design, members=[0, 1, 2])
+    for name in res["hertz"].ptp_with:
+        red = {m: np.median(1 - r.ptp_with[name] / r.ptp_without[name]) for m, r in res.items()}
+        assert abs(red["hybrid"] - red["hertz"]) <= 5e-4, (name, red)
+    assert np.all(res["hybrid"].steps_with < res["hertz"].steps_with / 5)

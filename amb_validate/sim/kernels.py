@@ -1,4 +1,5 @@
-"""Numba kernels of the simulator: right-hand side, DOPRI5 stepper with contact events, batch drivers.
+"""Numba kernels of the simulator: right-hand side, DOPRI5 stepper with contact events, the hybrid block
+model's mode switching, batch drivers.
 
 Everything here works on SI floats and float/int arrays only (no model objects): the Python wrapper
 (:mod:`amb_validate.sim.simulate`) packs parameters with :func:`amb_validate.sim.simulate.pack_params`
@@ -18,8 +19,9 @@ The paper used a variable-step 4th-order Runge–Kutta method.  DOPRI5 is the st
 that family: 5th-order solution with local extrapolation, a 4th-order error estimate for step control,
 FSAL (6 right-hand sides per step) and a free 4th-order continuous extension (Hairer's dense output),
 which lets us sample exactly at the requested times and locate contact onsets on the interpolant.
-With the blocks pinned by the centrifugal load the contact is a ~70 kHz oscillator, so the step size
-is bounded by explicit stability (a few µs) more than by accuracy; a higher-order pair (DOP853) would
+With the blocks pinned by the centrifugal load the Hertz contact is a ~70 kHz oscillator, so with
+``block_model = "hertz"`` the step size is bounded by explicit stability (a few µs) more than by
+accuracy (the hybrid default removes that oscillator: see "Hybrid block model"); a higher-order pair (DOP853) would
 spend 12 evaluations per step for a step barely longer, so DOPRI5 is the cheaper choice here.  The
 right-hand side is a scalar loop without allocation (work arrays are allocated once per trajectory).
 
@@ -92,6 +94,22 @@ speed) and the kernels use ω(t), ω̇(t), φ(t) for the unbalance force (with i
 part), the gyroscopic terms, the hole angles and their rate, and for ``stiffness_damping`` and
 ``dynamic_stiffness`` K(ω), C(ω), K_d(ω) at the instantaneous speed, from the packed PID gains
 (:func:`bearing_coefficients`; P_K, P_C, P_KDYN are then unused: the quasi-static reading).
+
+Hybrid block model (``opts[O_BLOCK_MODEL] == BLOCK_HYBRID``; docs/model_equations.md)
+--------------------------------------------------------------------------------------
+A block pressed on its wall is *pinned*: ``rhs`` gives it the constrained dynamics (normal force
+F_n = m_s (c_k − w_kᵀ q̈), solved with the rotor's equation (M + react m_s Σ w_k w_kᵀ) q̈ = Q + react m_s Σ
+c_k w_k by :func:`_solve_sym4` on scalars, so no array call in the right-hand side), the block sliding
+freely along the wall.  Its mode lives in the work array (slot ``mode_index(nb) + k``: 0 free, ≠ 0
+pinned).  After each accepted step :func:`_switch_modes` releases pinned blocks whose F_n reached zero (the
+zero located on the dense output by :func:`_locate_release`, like an onset), projects drifted pinned blocks
+back onto r = cl + δ_s(F_n), ṙ = 0 (:func:`_project_block`: a momentum-conserving block–rotor impulse), and
+captures free blocks that meet the capture criterion (:func:`capture_amplitude` ≤ CAPTURE_KAPPA·δ_s).
+The error test weighs a pinned block along its wall's tangent only, with the rotor's relative
+tolerance.  Modes are carried across calls in ``open_imp[n_blocks:]`` (2·n_blocks entries) or derived
+from the state (:func:`_derive_modes`).  With BLOCK_HERTZ none of this runs and the numbers are those of
+the Hertz model before the option existed (golden test).  ``integrate_rk4`` and ``integrate_rkf45`` do
+not switch modes (all free: Hertz).
 
 Touchdown and penetration stops
 -------------------------------
@@ -829,14 +847,13 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
 
 
 @njit(cache=True, error_model="numpy")
-def _project_block(t, y, p, opts, work, k, radius, impulse=True):
+def _project_block(t, y, p, opts, work, k, radius):
     """Put block k at ``radius`` [m] from its hole centre along its present direction, with no radial
     velocity relative to the hole (the pinned constraint r = cl + δ_s, ṙ = 0).
 
     The radial relative velocity u_r is removed by an impulse J n between block and rotor (a perfectly
     plastic micro-impact at the block plane, J = u_r / (1/m_s + 1/m_r + z²/J_t)): the linear and angular
-    momentum of rotor + blocks are unchanged (the position is moved for the block alone, by the drift).
-    ``impulse=False`` changes the block alone (an output sample, not the integrated state)."""
+    momentum of rotor + blocks are unchanged (the position is moved for the block alone, by the drift)."""
     nb = opts[O_NBLOCKS]
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
     z = -p[P_LS] if k < nb // 2 else p[P_LS]
@@ -858,19 +875,48 @@ def _project_block(t, y, p, opts, work, k, radius, impulse=True):
     y[ib + 1] = hy + radius * ny
     ur = (y[iv] - hvx) * nx + (y[iv + 1] - hvy) * ny
     ms = p[P_MS]
-    if opts[O_ROTOR_FIXED] != 0 or not impulse:
+    if opts[O_ROTOR_FIXED] != 0:
         jn = ur * ms  # a fixed wall takes any impulse
     else:
         jn = ur / (1.0 / ms + 1.0 / p[P_MR] + z * z / p[P_J])
     y[iv] -= jn / ms * nx
     y[iv + 1] -= jn / ms * ny
-    if opts[O_ROTOR_FIXED] == 0 and impulse:
+    if opts[O_ROTOR_FIXED] == 0:
         # the wall (rotor) takes +J n at z: generalised impulse (n_x, n_y, −z n_y, z n_x) J, times react
         react = 1.0 if opts[O_REACTION] == 0 else -1.0
         y[4] += react * jn * nx / p[P_MR]
         y[5] += react * jn * ny / p[P_MR]
         y[6] += react * jn * (-z * ny) / p[P_J]
         y[7] += react * jn * (z * nx) / p[P_J]
+
+
+@njit(cache=True, error_model="numpy")
+def _project_samples(t, y, p, opts, work, pinned, radius):
+    """Output sample y at t: the blocks with ``pinned[k]`` moved onto r = radius[k] with ṙ = 0 (the block
+    alone, as :func:`_project_block` with ``impulse=False``, the hole angle computed once for all)."""
+    nb = opts[O_NBLOCKS]
+    rate, ch, sh, _psidd = _hole_motion(t, p, opts)
+    rp = p[P_RP]
+    for k in range(nb):
+        if not pinned[k]:
+            continue
+        z = -p[P_LS] if k < nb // 2 else p[P_LS]
+        ca = work[2 * nb + 5 + k] * ch - work[3 * nb + 5 + k] * sh
+        sa = work[3 * nb + 5 + k] * ch + work[2 * nb + 5 + k] * sh
+        hx = y[0] + z * y[3] + rp * ca
+        hy = y[1] - z * y[2] + rp * sa
+        ib = 8 + 2 * k
+        iv = 8 + 2 * nb + 2 * k
+        dx = y[ib] - hx
+        dy = y[ib + 1] - hy
+        r = math.sqrt(dx * dx + dy * dy)
+        nx = dx / r
+        ny = dy / r
+        y[ib] = hx + radius[k] * nx
+        y[ib + 1] = hy + radius[k] * ny
+        ur = (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) * nx + (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca)) * ny
+        y[iv] -= ur * nx
+        y[iv + 1] -= ur * ny
 
 
 @njit(cache=True, error_model="numpy")
@@ -1073,6 +1119,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     carry = open_imp.shape[0] >= 2 * nb
     f_old = np.zeros(nb)
     pinned_step = np.zeros(nb, np.bool_)
+    radius_step = np.zeros(nb)
     stage_fmin = np.empty(nb)
     ftmp = np.empty(n)
     # error-test scales: a pinned block's penetration is slaved, not integrated, so its positions and
@@ -1425,6 +1472,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             # run continued from a stored end state is the same run); the interpolant keeps the step's
             for kb in range(nb):
                 pinned_step[kb] = work[imode + kb] != 0.0
+                radius_step[kb] = wall + quasi_static_penetration(p, f_old[kb])
             _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max)
             _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
         while iout < m_out and t_out[iout] <= t_new:
@@ -1436,10 +1484,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 if hybrid and store_idx.shape[0] > 8:
                     # a pinned block's sample on its constraint (its normal error is not step-controlled:
                     # the projection removes it at the step end; the interpolant does not know that)
-                    for kb in range(nb):
-                        if pinned_step[kb]:
-                            _project_block(t_out[iout], ytmp, p, opts, work, kb,
-                                           wall + quasi_static_penetration(p, f_old[kb]), False)
+                    _project_samples(t_out[iout], ytmp, p, opts, work, pinned_step, radius_step)
                 for j in range(store_idx.shape[0]):
                     y_store[iout, j] = ytmp[store_idx[j]]
             iout += 1
