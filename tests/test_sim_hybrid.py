@@ -68,9 +68,8 @@ def physical_runs():
 def test_physical_scenario_matches_the_hertz_model(physical_runs):
     """Reference: the Hertz model (eqs. 21-23 at all times).  Left-x trace within 0.5 % of the no-block
     p-p at every sample (measured: 4e-7 of it) and the p-p reduction within 0.05 points (measured 1e-5
-    points).  Fails when the added-mass term is dropped (the pinned blocks then push the rotor with their
-    full constraint force as if it did not accelerate them: measured ~1 % of the p-p), or with a wrong
-    sign of the hole's centripetal term in c_k (the blocks fly off the wall: released)."""
+    points).  Dropping the added-mass term does not show here (the four blocks of a plane cancel to first
+    order at 12 000 r/min): the momentum book and the as-printed closed form below guard it."""
     x0 = physical_runs["none"].displacement[:, 0, 0]
     xh = physical_runs["hertz"].displacement[:, 0, 0]
     xy = physical_runs["hybrid"].displacement[:, 0, 0]
@@ -106,8 +105,8 @@ def test_pinned_blocks_book_linear_momentum():
     """Reference: Newton's second law for rotor + blocks, whose contact forces are internal (physical
     reaction): d/dt [m_r v_o + m_s Σ v_k] = Σ F_amb + unbalance + (m_r + n m_s) g, integrated over the
     samples (trapezoid, 200 kHz).  Fails when the rotor's added-mass term is dropped (the rotor and the
-    blocks then see different constraint forces: measured 1e-3 of the momentum change) or the reaction
-    sign of the pinned force is flipped; measured 2e-6 with the model."""
+    blocks then see different constraint forces; mutant checked) or the projection's velocity change is
+    given to the block alone."""
     r = simulate(PARAMS, t_end=0.01, sample_rate=200_000.0, outputs=("amb_force",), progress=False)
     lay = state_layout(PARAMS)
     y = r.states
@@ -128,7 +127,8 @@ def test_as_printed_pinned_blocks_are_the_negative_added_mass_closed_form():
     """Reference: study.mechanism.pinned_equivalent (±n m_s at the block planes) through its linear closed
     form: with eq. 24 as printed the hybrid model's p-p change equals the closed form's within 0.3 points,
     as the Hertz model does (tests/test_study_mechanism.py checks the physical readings with the default
-    block model).  Fails with the sign `react` left out of the added-mass matrix."""
+    block model).  Fails with the sign `react` left out of the added-mass matrix or with the added mass
+    dropped (mutants checked)."""
     from amb_validate.study import mechanism as M
     from amb_validate.study.readings import apply_reading
 
@@ -161,12 +161,11 @@ def test_centred_start_blocks_are_captured_and_agree_with_hertz():
     assert np.max(np.abs(x_h - x_r)) < 0.005 * np.ptp(x_r)
 
 
-def test_release_at_zero_normal_force_is_located():
-    """Reference: the event condition itself.  Fixed holes with gravity: a block resting on its wall is
-    pinned by its weight (the capture criterion at the start) and released when the rotor's vibration
-    unloads it; at each release its constraint force is zero (the located root: |F_n| below 1e-6 of m_s g
-    one sample-free step later is not required, the kernel's state leaves with δ = 0 and ṙ = 0) and the
-    run does not stall (steps within a factor 2 of the Hertz model's)."""
+def test_rattling_blocks_are_released_and_captured_without_a_stall():
+    """Reference: the Hertz model's cost.  Fixed holes with gravity: blocks resting on their walls are
+    pinned by their weight (capture criterion at the start), released when the rotor's vibration unloads
+    them and captured again once settled; the switching must not stall the run (Zeno): steps within a
+    factor 2 of the Hertz model's.  (The release location itself: the loop-the-loop test below.)"""
     opts = {"holes_rotate": False}
     hyb = simulate(PARAMS, t_end=0.02, options=opts, progress=False)
     ref = simulate(PARAMS, t_end=0.02, options={**opts, **HERTZ}, progress=False)
@@ -289,3 +288,71 @@ def test_study_pinned_ensemble_medians_are_the_hertz_models():
         red = {m: np.median(1 - r.ptp_with[name] / r.ptp_without[name]) for m, r in res.items()}
         assert abs(red["hybrid"] - red["hertz"]) <= 5e-4, (name, red)
     assert np.all(res["hybrid"].steps_with < res["hertz"].steps_with / 5)
+
+
+def test_release_and_flight_match_the_loop_the_loop_closed_form():
+    """Reference: a particle sliding inside a vertical circle (the hole wall, radius r = cl, fixed rotor
+    and holes, gravity g) leaves it where the normal force vanishes, cos θ_r = (2 g r − v0²)/(3 g r)
+    (v0 at the bottom; v0² = 4 g r gives θ_r = 131.8°), at t_r = ∫ r dθ / v(θ); it then flies a parabola
+    until it meets the wall again.  The hybrid model starts the block pinned at the bottom (capture
+    criterion), slides it, releases it by the event and logs the impact 40 ms later: its time equals the
+    closed form's to 1e-6 (measured 1.6e-7).  Fails when the release is taken at the step end instead of
+    located (mutant checked: the impact comes 61 % early), or with wrong tangential dynamics."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    from amb_validate.sim.simulate import option_codes, tolerance_vectors
+
+    p = PARAMS.replace(options=PARAMS.options.replace(holes_rotate=False, block_gravity=True,
+                                                      initial_blocks="centred"))
+    bl, k = p.blocks, 1
+    y0 = initial_state(p, omega=p.speed)
+    lay = state_layout(p)
+    g = np.asarray(p.rotor.gravity)
+    gn = float(np.hypot(*g))
+    down = g / gn
+    side = np.array([-down[1], down[0]])  # the direction of motion at the bottom
+    z = -p.rotor.block_half_span
+    alpha = (bl.hole_angles_left + bl.hole_angles_right)[k]
+    centre = np.array([y0[0] + z * y0[3], y0[1] - z * y0[2]]) + bl.pitch_radius * np.array([math.cos(alpha),
+                                                                                             math.sin(alpha)])
+    r = bl.clearance
+    v0 = math.sqrt(4.0 * gn * r)
+    f0 = bl.mass * (v0**2 / r + gn)
+    ds = (f0 / bl.contact_stiffness) ** 0.9
+    pos = y0[lay.block_pos].reshape(-1, 2)
+    vel = y0[lay.block_vel].reshape(-1, 2)
+    pos[k] = centre + (r + ds) * down
+    vel[k] = v0 * side
+    for other in range(bl.n_blocks):  # the others rest at the bottom of their holes, pinned by their weight
+        if other != k:
+            a = (bl.hole_angles_left + bl.hole_angles_right)[other]
+            zc = -p.rotor.block_half_span if other < bl.n_blocks // 2 else p.rotor.block_half_span
+            c = np.array([y0[0] + zc * y0[3], y0[1] - zc * y0[2]]) + bl.pitch_radius * np.array([math.cos(a), math.sin(a)])
+            pos[other] = c + (r + (bl.mass * gn / bl.contact_stiffness) ** 0.9) * down
+            vel[other] = 0.0
+    y0[lay.block_pos] = pos.ravel()
+    y0[lay.block_vel] = vel.ravel()
+    # closed form: release angle and time, then the parabola to the wall (local frame: x along `side`, y up)
+    theta_r = math.acos((2 * gn * r - v0**2) / (3 * gn * r))
+    speed = lambda th: math.sqrt(v0**2 - 2 * gn * r * (1 - math.cos(th)))  # noqa: E731
+    t_r = quad(lambda th: r / speed(th), 0.0, theta_r, epsabs=1e-15, epsrel=1e-12)[0]
+    p_r = np.array([r * math.sin(theta_r), -r * math.cos(theta_r)])
+    v_r = speed(theta_r) * np.array([math.cos(theta_r), math.sin(theta_r)])
+    gap = lambda tau: np.hypot(*(p_r + v_r * tau + 0.5 * np.array([0.0, -gn]) * tau**2)) - r  # noqa: E731
+    taus = np.linspace(1e-6, 0.05, 50001)
+    vals = np.array([gap(tau) for tau in taus])
+    i = int(np.argmax((vals[:-1] < 0) & (vals[1:] >= 0)))
+    t_hit = t_r + brentq(gap, taus[i], taus[i + 1], xtol=1e-15)
+    # the hybrid kernel, rotor held (a fixed wall), tight tolerances
+    packed = pack_params(p, omega=p.speed)
+    opts = option_codes(p.options, n_blocks=bl.n_blocks, rotor_fixed=True)
+    rv, av = tolerance_vectors(p, omega=p.speed, blocks=True, rtol=1e-10, atol=1e-14)
+    t_out = np.array([0.0, t_hit + 2e-4])
+    status, _ys, stats, it, ib, _ip, _ye = K.integrate_one(y0, packed, opts, 0.0, t_out, rv, av, 0.0, 1e-3, 10**6,
+                                                           np.arange(len(y0), dtype=np.int64), 64)
+    assert status == K.OK
+    assert stats[K.S_RELEASES] >= 1
+    hits = it[: int(stats[K.S_NIMPACTS])][ib[: int(stats[K.S_NIMPACTS])] == k]
+    assert hits.size >= 1
+    assert hits[0] == pytest.approx(t_hit, rel=1e-6)
