@@ -1,0 +1,108 @@
+"""Packed parameter layout, option and status codes, statistics slots and the work array of the kernels.
+
+The layout is documented once, in the docstring of :mod:`amb_validate.sim.kernels` (the import facade).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# ---- packed parameters ----------------------------------------------------------------------------
+P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
+P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
+P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
+P_BACKUP = 30
+P_ALPHA = 31
+
+
+def n_params(n_blocks: int, n_knots: int | None = None) -> int:
+    """Length of the packed parameter vector for ``n_blocks`` blocks; with ``n_knots`` (a speed profile,
+    0 = constant speed) the profile block is included."""
+    if n_knots is None:
+        return P_ALPHA + n_blocks
+    return P_ALPHA + n_blocks + 1 + 3 * n_knots
+
+
+def profile_index(n_blocks: int) -> int:
+    """Index of the speed profile's knot count in the packed vector (after the hole angles)."""
+    return P_ALPHA + n_blocks
+
+
+# ---- option codes ---------------------------------------------------------------------------------
+O_LAW, O_SENSING, O_HOLES_ROTATE, O_BLOCK_GRAVITY, O_REACTION, O_NBLOCKS, O_ROTOR_FIXED = range(7)
+# solver switches of integrate_core (zero = today's behaviour, so np.zeros(N_OPTS) keeps it):
+# O_EVENTS: EVENTS_ON locates contact onsets/separations and limits the first contact step;
+#   EVENTS_OFF steps over the contact kinks as a plain DOPRI5 code does (impacts logged at step ends).
+# O_ERROR_NORM: NORM_RMS, scale atol_i + rtol_i·max(|y_i|, |y_new,i|), RMS over components (Hairer,
+#   scipy); NORM_MAX, scale max(atol_i, rtol_i·max(|y_i|, |y_new,i|)), max over components (MATLAB ode45).
+O_EVENTS, O_ERROR_NORM = 7, 8
+# O_BLOCK_MODEL: BLOCK_HERTZ (0, eqs. 21-23 at all times) or BLOCK_HYBRID (pinned blocks as constrained
+#   bodies, released / captured by events; DOPRI5 integrate_core only, see "Hybrid block model" above)
+O_BLOCK_MODEL = 9
+N_OPTS = 10
+BLOCK_HERTZ, BLOCK_HYBRID = 0, 1
+BLOCK_MODEL_CODES = {"hertz": BLOCK_HERTZ, "hybrid": BLOCK_HYBRID}
+EVENTS_ON, EVENTS_OFF = 0, 1
+NORM_RMS, NORM_MAX = 0, 1
+LAW_STIFFNESS_DAMPING, LAW_DYNAMIC_STIFFNESS, LAW_PID, LAW_PID_NONLINEAR = 0, 1, 2, 3
+LAW_CODES = {"stiffness_damping": 0, "dynamic_stiffness": 1, "pid": 2, "pid_nonlinear": 3}
+SENSING_CODES = {"sensor": 0, "bearing": 1}
+REACTION_CODES = {"physical": 0, "as_printed": 1}
+
+# ---- status codes and statistics ------------------------------------------------------------------
+OK, STEP_UNDERFLOW, TOO_MANY_STEPS, NONFINITE, MAGNET_CONTACT, TOUCHDOWN, BLOCK_PENETRATION = 0, 1, 2, 3, 4, 5, 6
+S_H, S_STEPS, S_REJECTED, S_NFEV, S_NIMPACTS, S_TFAIL, S_WHERE, S_DROPPED, S_EVENT_CUTS, S_GUARD = range(10)
+S_CAPTURES, S_RELEASES = 10, 11  # hybrid block model: blocks captured onto / released from their wall
+N_STATS = 12
+
+HERTZ_EXPONENT = 10.0 / 9.0
+#: relative margin of the touchdown check: radius > c·(1 + margin) is a touchdown.  A start state on the
+#: clearance circle computes to c within ~1e-16 relative (a few ulp); 1e-9·c (0.1 pm at 0.125 mm) is 10^7
+#: times that and 1000 times below the solver's position tolerance (atol 1e-10 m), so no resolvable
+#: excursion past the clearance goes unreported.
+TOUCHDOWN_MARGIN = 1e-9
+#: capture criterion of the hybrid block model: a free block in contact is pinned when the amplitude of its
+#: linearised contact oscillation about the quasi-static penetration δ_s is at most CAPTURE_KAPPA·δ_s (< 1:
+#: it cannot separate in the linear approximation; docs/model_equations.md, "Hybrid block model")
+CAPTURE_KAPPA = 0.5
+#: δ_s = (F_n/K_s)^(1/HERTZ_EXPONENT), the quasi-static Hertz penetration of a pinned block
+QUASI_STATIC_EXPONENT = 9.0 / 10.0
+#: a pinned block is projected back onto its constraint (r = cl + δ_s(F_n), ṙ = 0) after a step when its
+#: drift sqrt((δ − δ_s)² + (ṙ/Ω_c)²) exceeds this fraction of δ_s or a tenth of the block position
+#: tolerance (the drift of a step is the local error; projecting at every step would cost a right-hand
+#: side and the projections for nothing)
+PROJECTION_TOL = 1e-3
+
+
+def n_state(n_blocks: int, law: int) -> int:
+    """Length of the state vector."""
+    return 8 + 4 * n_blocks + (8 if law >= LAW_PID else 0)
+
+
+# ---- work array (per trajectory): [δ (nb), F_n (nb), F_a (4), magnet flag, cos α (nb), sin α (nb),
+#      block mode (nb: 0 free, 1 pinned; hybrid model only), pinned n_x (nb), n_y (nb), c_k (nb), ṙ (nb)]
+@njit(cache=True, error_model="numpy")
+def work_size(nb):
+    return 9 * nb + 5
+
+
+@njit(cache=True, error_model="numpy")
+def mode_index(nb):
+    """Index of block 0's mode (0 free, 1 pinned) in the work array."""
+    return 4 * nb + 5
+
+
+@njit(cache=True, error_model="numpy")
+def prepare_work(p, opts):
+    """Allocate a trajectory's work array and store cos α_k, sin α_k."""
+    nb = opts[O_NBLOCKS]
+    work = np.zeros(work_size(nb))
+    for k in range(nb):
+        work[2 * nb + 5 + k] = math.cos(p[P_ALPHA + k])
+        work[3 * nb + 5 + k] = math.sin(p[P_ALPHA + k])
+    return work
+
+__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_ALPHA', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'n_state', 'work_size', 'mode_index', 'prepare_work']
