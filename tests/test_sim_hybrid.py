@@ -67,7 +67,7 @@ def physical_runs():
 
 def test_physical_scenario_matches_the_hertz_model(physical_runs):
     """Reference: the Hertz model (eqs. 21-23 at all times).  Left-x trace within 0.5 % of the no-block
-    p-p at every sample (measured: 4e-7 of it) and the p-p reduction within 0.05 points (measured 1e-5
+    p-p at every sample (measured: 2.4e-6 of it) and the p-p reduction within 0.05 points (measured 2e-5
     points).  Dropping the added-mass term does not show here (the four blocks of a plane cancel to first
     order at 12 000 r/min): the momentum book and the as-printed closed form below guard it."""
     x0 = physical_runs["none"].displacement[:, 0, 0]
@@ -150,7 +150,7 @@ def test_centred_start_blocks_are_captured_and_agree_with_hertz():
     """Reference: the Hertz model at 10x tighter tolerances.  Blocks thrown from their hole centres hit the
     wall, bounce and settle (the Zeno limit of a bouncing contact): every one is captured once its contact
     oscillation is below CAPTURE_KAPPA·δ_s, never released, and the rotor trace agrees with the Hertz
-    model's to 0.5 % of the p-p after the impacts (t > 5 ms; measured 0.03 %).  Fails if the capture
+    model's to 0.5 % of the p-p after the impacts (t > 5 ms; measured 0.04 %).  Fails if the capture
     criterion lets a block be pinned mid-bounce (then it is released at once or the impulse is wrong)."""
     opts = {"initial_blocks": "centred"}
     hyb = simulate(PARAMS, t_end=0.02, options=opts, progress=False)
@@ -173,33 +173,39 @@ def test_rattling_blocks_are_released_and_captured_without_a_stall():
     assert hyb.stats["steps"] < 2 * ref.stats["steps"]
 
 
-def _ensemble_ptp_reduction(options, *, seeds, t_end, rtol=1e-6, atol=1e-10):
-    from amb_validate.study.readings import random_block_placement
-
-    p = PARAMS.replace(options=PARAMS.options.replace(**options))
-    x0 = np.ptp(simulate(p, blocks=False, t_end=t_end, progress=False).displacement[:, 0, 0])
-    out = []
+def _ensemble_ptp_reduction(options, *, seeds, t_end, **kw):
+    """p-p reductions (left x, 0..t_end) of members whose hole pattern is turned by a seeded random angle
+    (numpy.random.default_rng(seed), uniform in [0, 90°)), blocks on their outer walls at rest; and the
+    members' captures + releases."""
+    out, switches = [], 0
     for s in seeds:
-        y0 = random_block_placement(p, p.speed, s)
-        r = simulate(p, t_end=t_end, y0=y0, rtol=rtol, atol=atol, progress=False)
+        off = np.random.default_rng(s).uniform(0.0, math.pi / 2)
+        bl = PARAMS.blocks
+        p = PARAMS.replace(options=PARAMS.options.replace(**options),
+                           blocks__hole_angles_left=tuple(a + off for a in bl.hole_angles_left),
+                           blocks__hole_angles_right=tuple(a + off for a in bl.hole_angles_right))
+        x0 = np.ptp(simulate(p, blocks=False, t_end=t_end, progress=False).displacement[:, 0, 0])
+        r = simulate(p, t_end=t_end, progress=False, **kw)
         out.append(1 - np.ptp(r.displacement[:, 0, 0]) / x0)
-    return np.array(out)
+        switches += r.stats["captures"] + r.stats["releases"]
+    return np.array(out), switches
 
 
 def test_rattling_blocks_ensemble_median_within_the_hertz_tolerance_shift():
     """Reference: statistics of the Hertz model (the rattle is chaotic: members are not comparable).  Fixed
-    holes, blocks at seeded random places (study.readings.random_block_placement, seeds 0-5), 0.03 s: the
-    median p-p reduction of the hybrid model lies within the shift that the Hertz model's own median shows
-    when its tolerances are made 10x tighter (or 0.2 points, if that shift happens to be smaller).  Fails
-    if captured blocks stay pinned when the rotor unloads them (no release: the rattle then stops)."""
-    seeds = range(6)
+    holes with gravity, 8 members (hole patterns turned by seeded random angles), 0.05 s: the blocks are
+    pinned by their weight, released when the rotor unloads them, rattle and are captured again (31
+    captures and 31 releases in all).  The median p-p reduction of the hybrid model lies within the shift
+    that the Hertz model's own median shows when its tolerances are made 10x tighter (measured: hybrid
+    -0.016 %, Hertz +0.013 %, Hertz 10x tighter -0.025 %: |hybrid - Hertz| = 0.029 points <= 0.037)."""
+    seeds = range(8)
     opts = {"holes_rotate": False}
-    hertz = np.median(_ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.03))
-    hertz_tight = np.median(_ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.03, rtol=1e-7,
-                                                    atol=1e-11))
-    hybrid = np.median(_ensemble_ptp_reduction(opts, seeds=seeds, t_end=0.03))
-    shift = max(abs(hertz - hertz_tight), 0.002)
-    assert abs(hybrid - hertz) <= shift, (hybrid, hertz, hertz_tight)
+    hertz, _ = _ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.05)
+    tight, _ = _ensemble_ptp_reduction({**opts, **HERTZ}, seeds=seeds, t_end=0.05, rtol=1e-7, atol=1e-11)
+    hybrid, switches = _ensemble_ptp_reduction(opts, seeds=seeds, t_end=0.05)
+    assert switches > 0  # the hybrid model's switching is exercised, not only its free (Hertz) blocks
+    shift = abs(np.median(hertz) - np.median(tight))
+    assert abs(np.median(hybrid) - np.median(hertz)) <= shift, (np.median(hybrid), np.median(hertz), np.median(tight))
 
 
 def test_single_impact_is_hertz_and_not_captured():
