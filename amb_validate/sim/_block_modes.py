@@ -63,7 +63,7 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
     if not fc > 0.0:
         return np.inf, 0.0, fc
     ds = quasi_static_penetration(p, fc)
-    om2 = HERTZ_EXPONENT * p[P_KS] * math.exp(math.log(ds) / 9.0) / p[P_MS]
+    om2 = HERTZ_EXPONENT * fc / (p[P_MS] * ds)  # (10/9) K_s δ_s^(1/9) / m_s, as K_s δ_s^(10/9) = F_c
     return math.sqrt((delta - ds) ** 2 + rdot * rdot / om2), ds, fc
 
 
@@ -238,7 +238,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
                     open_imp[k] = -1
             else:
                 ds = quasi_static_penetration(p, f_new[k])
-                om2 = HERTZ_EXPONENT * p[P_KS] * math.exp(math.log(ds) / 9.0) / p[P_MS]
+                om2 = HERTZ_EXPONENT * f_new[k] / (p[P_MS] * ds)  # Ω_c²: K_s δ_s^(10/9) = F_n
                 rdot = work[imode + 4 * nb + k]
                 if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > min(PROJECTION_TOL * ds, drift_max) ** 2:
                     pinned += 1
