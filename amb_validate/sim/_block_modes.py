@@ -220,17 +220,25 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
     pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0, ṙ = 0; their
     impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n), ṙ = 0, and capture the
     free blocks that meet the capture criterion (projected; freed again if their constraint force is not
-    positive).  Recomputes f (FSAL), f_new and d_new for the new state."""
+    positive).  Recomputes f (FSAL), f_new and d_new for the new state.  Returns True when a mode changed."""
     nb = opts[O_NBLOCKS]
     imode = mode_index(nb)
+    busy = False  # anything to do: a pinned block, or a free one in contact
+    for k in range(nb):
+        if work[imode + k] != 0.0 or d_new[k] > 0.0:
+            busy = True
+    if not busy:
+        return False
     for i in range(y.shape[0]):
         ybak[i] = y[i]
     captured = 0
+    released = 0
     pinned = 0
     for k in range(nb):
         if work[imode + k] != 0.0:
             if f_new[k] <= 0.0:
                 pinned += 1
+                released += 1
                 work[imode + k] = 0.0
                 stats[S_RELEASES] += 1
                 _project_block(t, y, p, opts, work, k, p[P_CL])
@@ -250,7 +258,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
                 captured += 1
                 _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
     if pinned + captured == 0:
-        return  # no block released, projected or captured: nothing changed
+        return False  # no block released, projected or captured: nothing changed
     rhs(t, y, p, opts, f, work)
     stats[S_NFEV] += 1
     if captured > 0:
@@ -272,5 +280,6 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
     for k in range(nb):
         d_new[k] = work[k]
         f_new[k] = work[nb + k]
+    return released + captured > 0
 
 __all__ = ['_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_switch_modes']

@@ -479,8 +479,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             for kb in range(nb):
                 pinned_step[kb] = work[imode + kb] != 0.0
                 radius_step[kb] = wall + quasi_static_penetration(p, f_old[kb])
-            _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max)
-            _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
+            if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max):
+                _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):
