@@ -384,6 +384,13 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
         "(the ensembles are cached, see the script). Figures: `docs/reproduction/`; all numbers: "
         "`docs/reproduction/summary.json`.*")
     add("")
+    add("*Block model: the simulator's default, `block_model = \"hybrid\"` (pinned blocks as a constraint, issue 13), "
+        "except where a scenario or the numerical study names the paper's Hertz model.  Against the Hertz "
+        "regeneration of 2026-12-16 the pinned ensembles moved by at most 0.005 points; ensembles whose blocks "
+        "start free in turning holes and bounce onto their walls moved by up to a few points, an integration error "
+        "of the hybrid model's bouncing phase that shrinks with the tolerance (docs/model_equations.md, "
+        "\"Finding: impact transients\").*")
+    add("")
     add("## Answer")
     add("")
     add(answer_text(book, n_pairs, n_pairs_all, best, best_steady))

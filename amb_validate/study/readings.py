@@ -124,7 +124,10 @@ def start_displacement(params: Params, start: str) -> tuple[float, float, float,
 
 def apply_start(params: Params, start: str) -> Params:
     """``params`` whose initial rotor displacement is that of the start state."""
-    return params.replace(rotor__initial_displacement=start_displacement(params, start))
+    # a start state is the study's, not a user's parameter set: "lifted" rests the rotor on its touchdown
+    # clearance circle, which with a varied clearance lies past the per-component [assumed] range of the
+    # initial displacement; the simulator checks the physical bound (check_start_inside_clearance)
+    return params.replace(rotor__initial_displacement=start_displacement(params, start), allow_outside_ranges=True)
 
 
 #: the paper's block model: free blocks with Hertz contacts (issue 13 adds a pinned-block "hybrid" model
