@@ -40,7 +40,7 @@ def _simulation_is_the_record(monkeypatch):
     def twin(record, params, **kwargs):
         return record.assign_attrs(kind="simulated", source_file="<the record itself>")
 
-    monkeypatch.setattr(ru, "simulate_runup", twin)
+    monkeypatch.setattr(ru.files, "simulate_runup", twin)  # where runup_files looks it up
 
 
 @pytest.mark.parametrize("angle", [None, 30.0])
@@ -172,7 +172,7 @@ def test_out_folder_holding_an_input_is_refused_before_any_work(tmp_path, monkey
     def no_work(*args, **kwargs):
         raise AssertionError("the analysis ran before the output folder was checked")
 
-    monkeypatch.setattr(runup_module, "runup", no_work)
+    monkeypatch.setattr(runup_module.files, "runup", no_work)  # where runup_files looks it up
     with pytest.raises(InputError, match="holds an input"):
         runup_module.runup_files(rec, out=folder)
 
