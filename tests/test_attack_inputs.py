@@ -223,7 +223,15 @@ def test_cells_per_line_are_bounded_by_their_own_limit(tmp_path, monkeypatch):
     with pytest.raises(FormatError, match=r"line 14 has more than 20 cells"):
         read(path)
     monkeypatch.delenv("AMB_VALIDATE_MAX_LVM_COLUMNS")
-    assert read(path).sizes  # within the default limit the row is read (and warned about)
+    from amb_validate.errors import DataQualityWarning
+
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert read(path).sizes  # within the default limit the row is read, and warned about: asserted here
+    said = " | ".join(str(w.message) for w in caught if issubclass(w.category, DataQualityWarning))
+    assert "header Channels disagrees with the data columns" in said and "header Samples disagrees" in said
 
 
 # --- D3: physically impossible parameter files ----------------------------------------------------------

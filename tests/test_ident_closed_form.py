@@ -201,7 +201,15 @@ def test_the_issue_recording_whose_sigma_points_went_through_a_wall_runs_to_its_
 
     ds, _truth = record(2, tmp_path, rpm=9000.0, sample_rate=20000.0, duration=0.014, angles_deg=(45.0, 135.0),
                         rise_samples=3.0)
-    with warnings.catch_warnings(), pytest.raises(FilterDivergenceError, match="the filter diverged: mean NIS") as exc:
+    # With the Hertz blocks the innovations said the model does not fit (a FilterDivergenceError on the mean
+    # NIS); with the hybrid default the pinned blocks are added mass, which fits this record too.  Either
+    # way the run must end on the innovations' verdict or reach the end of its window, never on a wall.
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        identify(ds, load_params(), blocks=True, block_model="states", baseline=False)
-    assert "hole wall" not in str(exc.value)
+        try:
+            r = identify(ds, load_params(), blocks=True, block_model="states", baseline=False)
+        except FilterDivergenceError as exc:
+            assert "the filter diverged: mean NIS" in str(exc) and "hole wall" not in str(exc)
+        else:
+            t = np.asarray(ds["time"].values)
+            assert float(np.max(r.sample_time)) >= t[-1] - 2.0 * (t[1] - t[0])  # the whole window

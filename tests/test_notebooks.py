@@ -51,6 +51,15 @@ def test_notebook_is_committed_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_every_committed_cell_has_an_id(path):
+    """nbformat 4.5 requires a cell id (the reader adds missing ones and warns MissingIDFieldWarning into
+    the test output, issue 14 F). Reference: the committed JSON itself, not what the reader repairs."""
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    assert (doc["nbformat"], doc["nbformat_minor"]) >= (4, 5)
+    assert [i for i, c in enumerate(doc["cells"]) if not c.get("id")] == []
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_draws_figures(path):
     """Every notebook shows at least one figure (so the image check below cannot pass on nothing)."""
     assert figure_cells(json.loads(path.read_text())["cells"])

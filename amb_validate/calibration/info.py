@@ -140,7 +140,7 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         elif events.size >= 2:
             speed_rpm, speed_source, revolutions = _speed.mean_speed_rpm(events), "keyphasor", int(events.size - 1)
             speed_range = _speed_range(_speed.speed_from_events(events))
-            warn_speed_contradiction(raw, speed_rpm)
+            warn_speed_contradiction(raw, speed_rpm, revolution_rpm=_speed.speed_from_events(events))
         else:
             warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: {events.size} event(s) found, no speed "
                           "(check threshold/edge in the rig file)", DataQualityWarning, stacklevel=2)

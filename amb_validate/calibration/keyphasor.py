@@ -40,17 +40,27 @@ def speed_from_metadata(raw: xr.Dataset) -> float | None:
 SPEED_CONTRADICTION_RTOL = 0.01
 
 
-def warn_speed_contradiction(raw: xr.Dataset, keyphasor_rpm: float, *, stacklevel: int = 2) -> None:
+def warn_speed_contradiction(raw: xr.Dataset, keyphasor_rpm: float, *, revolution_rpm=None,
+                             stacklevel: int = 2) -> None:
     """DataQualityWarning when the keyphasor's mean speed contradicts the file's own ``speed_rpm``/``rpm``
     property by more than 1 %: a keyphasor ``min_interval`` that skips pulses (9 ms gives 6 000 r/min in
     a 12 000 r/min record), a wrong threshold, or a corrupt file that still reads (an interleaved-data bit
-    flipped in a TDMS ToC reads as 60 000 r/min: the format cannot tell, the contradiction can)."""
+    flipped in a TDMS ToC reads as 60 000 r/min: the format cannot tell, the contradiction can).
+
+    ``revolution_rpm``: the per-revolution speeds [r/min].  In a run-up the property is a nominal speed (a
+    ramp's mid speed, say) that the mean over the whole revolutions need not match to 1 %: the property
+    contradicts the keyphasor only when it lies outside the range the revolutions span (± 1 %)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DataQualityWarning)  # a bad property is reported where it is read
         said = speed_from_metadata(raw)
     if said is None or not (keyphasor_rpm and math.isfinite(keyphasor_rpm)):
         return
-    if abs(keyphasor_rpm - said) > SPEED_CONTRADICTION_RTOL * said:
+    lo = hi = keyphasor_rpm
+    if revolution_rpm is not None and len(revolution_rpm):
+        speeds = [float(v) for v in revolution_rpm if math.isfinite(float(v))]
+        if speeds:
+            lo, hi = min(lo, min(speeds)), max(hi, max(speeds))
+    if said < lo * (1.0 - SPEED_CONTRADICTION_RTOL) or said > hi * (1.0 + SPEED_CONTRADICTION_RTOL):
         source = str(raw.attrs.get("source_file", "<dataset>"))
         warnings.warn(f"{source}: the keyphasor gives {keyphasor_rpm:.6g} r/min but the file's own speed property "
                       f"says {said:.6g} r/min: check the rig's keyphasor threshold and min_interval, or the file "

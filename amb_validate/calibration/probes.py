@@ -212,7 +212,8 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
         rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
         if warn:
-            warn_speed_contradiction(raw, rpm, stacklevel=stacklevel)
+            warn_speed_contradiction(raw, rpm, revolution_rpm=data_vars["speed_per_revolution"][1],
+                                     stacklevel=stacklevel)
     if speed_rpm is not None:
         try:
             given = float(speed_rpm)
