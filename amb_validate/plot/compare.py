@@ -43,8 +43,10 @@ ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # 
 def _legend(fig, ax, bottom=0.15) -> None:
     """One legend for the figure, below the axes, so that it never hides data."""
     handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.subplots_adjust(bottom=bottom)
+    ncol = min(len(labels), 4)  # more entries wrap onto further rows instead of running off the figure
+    rows = -(-len(labels) // max(ncol, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=bottom + 0.04 * max(rows - 1, 0))
 
 
 def _roles(cmp, source) -> list:
@@ -93,6 +95,8 @@ def orbit_overlay(cmp):
     planes = [str(p) for p in next(iter(cmp.aligned.values()))["plane"].values]
     fig, ax = new_figure(1, len(planes), figsize=(5.0 * len(planes), 5.2))
     fig.subplots_adjust(top=0.87, wspace=0.3)
+    # with the clearance circles drawn the orbit is small: an inset shows it at its own scale
+    zoom = [ax[0, i].inset_axes([0.64, 0.64, 0.34, 0.34]) for i in range(len(planes))] if cmp.iso14839_2 else []
     for role in _roles(cmp, cmp.aligned):
         ds = cmp.padded.get(role, cmp.aligned[role])
         n_per_rev = int(round(cmp.options["sample_rate_hz"] * 60.0 / cmp.options["speed_rpm"][role]))
@@ -108,10 +112,15 @@ def orbit_overlay(cmp):
             fx = filt.sel(plane=p, axis="x").values[: n_per_rev + 1] * UM
             fy = filt.sel(plane=p, axis="y").values[: n_per_rev + 1] * UM
             ax[0, i].plot(fx, fy, lw=2.0, label=f"{label} (1X)", **st)
+            if zoom:
+                zoom[i].plot(raw.sel(plane=p, axis="x") * UM, raw.sel(plane=p, axis="y") * UM,
+                             lw=0.4, alpha=0.45, color=st["color"], linestyle="-")
+                zoom[i].plot(fx, fy, lw=1.5, **st)
             if "rotor_angle" in ds.variables:
                 mark = np.argmin(np.mod(ds["rotor_angle"].values, 2 * np.pi))
-                ax[0, i].plot(filt.sel(plane=p, axis="x").values[mark] * UM,
-                              filt.sel(plane=p, axis="y").values[mark] * UM, "o", color=st["color"], ms=5)
+                for a in [ax[0, i]] + ([zoom[i]] if zoom else []):
+                    a.plot(filt.sel(plane=p, axis="x").values[mark] * UM,
+                           filt.sel(plane=p, axis="y").values[mark] * UM, "o", color=st["color"], ms=5)
     if cmp.iso14839_2:
         from amb_validate.plot.views import clearance_circles
 
@@ -124,6 +133,11 @@ def orbit_overlay(cmp):
         ax[0, i].set_ylabel("y [µm]")
         ax[0, i].set_aspect("equal", adjustable="datalim")
         ax[0, i].grid(alpha=0.3)
+    for z in zoom:
+        z.set_aspect("equal", adjustable="datalim")
+        z.tick_params(labelsize=6)
+        z.grid(alpha=0.3)
+        z.set_title("zoom [µm]", fontsize=7)
     _legend(fig, ax[0, 0], bottom=0.17)
     fig.suptitle("Orbits: samples (thin) and 1X ellipse (thick; dot = keyphasor mark)")
     return fig

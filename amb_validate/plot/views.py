@@ -19,11 +19,12 @@ ROLE_COLOURS = {"measured": "#1f3b73", "simulated": "#d1495b", "baseline_measure
                 "baseline_simulated": "#f4a6a6"}
 
 
-def clearance_circles(ax, c_min, boundaries=(0.3, 0.4, 0.5)):
+def clearance_circles(ax, c_min, boundaries=(0.3, 0.4, 0.5), unit="µm"):
     """The touchdown clearance circle (radius ``c_min``, black) and the ISO 14839-2 zone boundaries
-    (fractions ``boundaries`` of it, dashed) about the bearing centre, in the axes' units."""
+    (fractions ``boundaries`` of it, dashed) about the bearing centre, in the axes' units (``unit``, named
+    in the legend)."""
     th = np.linspace(0.0, 2.0 * np.pi, 361)
-    ax.plot(c_min * np.cos(th), c_min * np.sin(th), color="k", lw=1.2, label=f"C_min (touchdown) {c_min:.4g}")
+    ax.plot(c_min * np.cos(th), c_min * np.sin(th), color="k", lw=1.2, label=f"C_min (touchdown) {c_min:.4g} {unit}")
     for b, colour, name in zip(boundaries, ZONE_CIRCLE_COLOURS, ("A/B", "B/C", "C/D")):
         ax.plot(b * c_min * np.cos(th), b * c_min * np.sin(th), color=colour, lw=0.9, ls="--",
                 label=f"ISO 14839-2 {name} ({b:g} C_min)")
