@@ -97,7 +97,7 @@ def test_cold_numba_cache_prints_one_line(tmp_path, monkeypatch):
     sim = importlib.import_module("amb_validate.sim.simulate")
     monkeypatch.setattr(sim, "simulate", lambda *a, **k: (_ for _ in ()).throw(SystemExit(0)))
     result = CliRunner().invoke(cli, ["simulate", "--out", str(tmp_path / "x.nc")])
-    assert result.stderr.count("compiling the simulator once, ~10 s") == 1
+    assert result.stderr.count("compiling the simulator once, ~15 s") == 1
 
 
 def test_dir_lists_the_lazy_public_names():

@@ -101,7 +101,7 @@ def _note_cold_start() -> None:
     from amb_validate.sim._jit_cache import cache_is_cold
 
     if cache_is_cold():
-        click.echo("amb-validate: compiling the simulator once, ~10 s (cached for later runs)", err=True)
+        click.echo("amb-validate: compiling the simulator once, ~15 s (cached for later runs)", err=True)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

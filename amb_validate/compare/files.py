@@ -93,24 +93,8 @@ def compare_files(
 
     from amb_validate.report.provenance import collect
 
-    if simulate and simulated is not None:
-        raise InputError("--sim and --simulated exclude each other (run the model, or compare with a file)")
-    if tolerances and not (simulate or simulated is not None):
-        raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
-    if model_options and not simulate:
-        raise InputError("--model-option needs --sim (it changes the model that is run)")
-    if blocks is not None and not simulate:
-        raise InputError("--blocks/--no-blocks need --sim (they say what to simulate)")
-    if identified and not simulate:
-        raise InputError("--identified needs --sim (it changes the model that is run)")
-    if blocks is False and baseline is not None:
-        raise InputError("--no-blocks needs --sim and no --baseline (with --baseline, MEASURED is the run with blocks)")
-    if simulate and run_in is not None:
-        from amb_validate.sim.simulate import MAX_RUN_IN
-
-        if not 0 <= float(run_in) <= MAX_RUN_IN:
-            raise InputError(f"--run-in {run_in:g}: must be a time from 0 to {MAX_RUN_IN:g} s (the PID transient "
-                             "it lets settle decays with ~0.14 s)")
+    _check_arguments(simulate=simulate, simulated=simulated, tolerances=tolerances, model_options=model_options,
+                     blocks=blocks, identified=identified, baseline=baseline, run_in=run_in)
     steps = 2 + (baseline is not None) + simulate * (1 + (baseline is not None) + bool(identified)) + (out is not None)
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, leave=False,
               disable=None if progress is None else not progress) as bar:
@@ -146,17 +130,8 @@ def compare_files(
             notes.append(f"--identified: simulating with the unbalance the Kalman filter found: {ident!r}")
             bar.update(1)
         if simulate:
-            from amb_validate.sim.simulate import DEFAULT_RUN_IN, simulate_matched
-
-            run_in = DEFAULT_RUN_IN if run_in is None else float(run_in)
-            step("simulating with blocks" if blocks else "simulating without blocks")
-            sim = simulate_matched(meas, model, blocks=blocks, window=window, rpm=rpm, run_in=run_in).to_dataset()
-            bar.update(1)
-            if base is not None:
-                step("simulating without blocks")
-                base_sim = simulate_matched(base, model, blocks=False, window=window, rpm=rpm,
-                                            run_in=run_in).to_dataset()
-                bar.update(1)
+            sim, base_sim, run_in = _simulate_sides(meas, base, model, blocks=blocks, window=window, rpm=rpm,
+                                                    run_in=run_in, step=step, done=bar.update)
         step("comparing")
         c_min, c_min_source = touchdown_clearance(meas, model if model is not None else params)
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
@@ -172,15 +147,53 @@ def compare_files(
                    "alignment": {k: v for k, v in cmp.options.items() if k != "notes"}, "notes": notes}
         rig_file = next((r.attrs.get("rig_file") for r in (meas, base, sim) if r is not None and r.attrs.get("rig_file")),
                         None)
+        # the Params object, not only its file: the provenance then records values outside their ranges
         cmp.provenance = collect({"measured": _path_of(measured), "baseline_measured": _path_of(baseline),
                                   "simulated": _path_of(simulated)},
-                                 params=model.source_file if model is not None else None, rig=rig_file,
-                                 options=options, argv=argv)
+                                 params=model, rig=rig_file, options=options, argv=argv)
         if out is not None:
             step("writing report")
             cmp.save(out, provenance=cmp.provenance)
             bar.update(1)
     return cmp
+
+
+def _check_arguments(*, simulate, simulated, tolerances, model_options, blocks, identified, baseline, run_in) -> None:
+    """The combinations of :func:`compare_files`' arguments that mean nothing, refused before any work."""
+    if simulate and simulated is not None:
+        raise InputError("--sim and --simulated exclude each other (run the model, or compare with a file)")
+    if tolerances and not (simulate or simulated is not None):
+        raise InputError("--tolerance needs something to compare with: add --sim or --simulated FILE")
+    if not simulate:
+        for given, what in ((model_options, "--model-option needs --sim (it changes the model that is run)"),
+                            (blocks is not None, "--blocks/--no-blocks need --sim (they say what to simulate)"),
+                            (identified, "--identified needs --sim (it changes the model that is run)")):
+            if given:
+                raise InputError(what)
+    if blocks is False and baseline is not None:
+        raise InputError("--no-blocks needs --sim and no --baseline (with --baseline, MEASURED is the run with blocks)")
+    if simulate and run_in is not None:
+        from amb_validate.sim.simulate import MAX_RUN_IN
+
+        if not 0 <= float(run_in) <= MAX_RUN_IN:
+            raise InputError(f"--run-in {run_in:g}: must be a time from 0 to {MAX_RUN_IN:g} s (the PID transient "
+                             "it lets settle decays with ~0.14 s)")
+
+
+def _simulate_sides(meas, base, model, *, blocks, window, rpm, run_in, step, done):
+    """(simulation matched to ``meas``, to ``base`` without blocks or None, the run-in used [s])."""
+    from amb_validate.sim.simulate import DEFAULT_RUN_IN, simulate_matched
+
+    run_in = DEFAULT_RUN_IN if run_in is None else float(run_in)
+    step("simulating with blocks" if blocks else "simulating without blocks")
+    sim = simulate_matched(meas, model, blocks=blocks, window=window, rpm=rpm, run_in=run_in).to_dataset()
+    done(1)
+    base_sim = None
+    if base is not None:
+        step("simulating without blocks")
+        base_sim = simulate_matched(base, model, blocks=False, window=window, rpm=rpm, run_in=run_in).to_dataset()
+        done(1)
+    return sim, base_sim, run_in
 
 
 def touchdown_clearance(record, params=None) -> tuple[float, str]:
