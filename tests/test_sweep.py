@@ -401,7 +401,7 @@ def test_a_killed_worker_costs_only_its_task(local_client, tmp_path):
     # finished that the client had not fetched yet (lost with its memory)
     assert retried and all(w[0] == killed["addr"] and killed["addr"] not in w[1:] for w in retried.values())
     assert len(sent_to) == 16 and len(retried) < 16
-    assert res.stats["computed"] == 16 and res.stats["task_errors"] == 0  # every point arrived once
+    assert res.stats["computed"] == 16 and res.stats["task_errors"] == 0, (res.stats, killed)  # every point arrived once
     assert_same_numbers(res.to_dataset(), reference.to_dataset())
     assert_same_numbers(open_sweep(store).to_dataset(), reference.to_dataset())
     assert killed["pid"] not in client.run(os.getpid).values()  # it really died (the nanny restarts one)

@@ -132,6 +132,23 @@ class _DaskEngine:
     def _threads(self) -> int:
         return max(1, sum(self.client.nthreads().values()))
 
+    @staticmethod
+    def _outcome(fut):
+        """(result, None) of a finished future, (None, error text) of a failed one, (None, None) of one whose
+        result went with a dead worker (status "lost" or back to "pending": it is being recomputed)."""
+        if fut.status == "error":
+            exc = fut.exception()
+            return None, f"{type(exc).__name__}: {exc}"
+        if fut.status != "finished":
+            return None, None
+        try:
+            return fut.result(timeout=60), None
+        except Exception:  # noqa: BLE001 - lost between the status and the fetch: look again
+            if fut.status == "error":
+                exc = fut.exception()
+                return None, f"{type(exc).__name__}: {exc}"
+            return None, None
+
     def run(self, params, settings, tasks):
         """Yield (task, result, None) or (task, None, error text) as tasks finish, in any order.
 
@@ -163,12 +180,15 @@ class _DaskEngine:
         submit_more()
         try:
             for fut in ac:
+                if fut.key not in futures:
+                    continue  # yielded twice (re-added below and finished again): handled already
+                result, error = self._outcome(fut)
+                if result is None and error is None:
+                    # its worker died holding it (a result not yet fetched is lost with the worker's memory):
+                    # the scheduler recomputes it, so wait for it again instead of counting a failed task
+                    ac.add(fut)
+                    continue
                 _f, task = futures.pop(fut.key)
-                if fut.status == "finished":
-                    result, error = fut.result(), None
-                else:
-                    exc = fut.exception()
-                    result, error = None, f"{type(exc).__name__}: {exc}"
                 fut.release()
                 submit_more()
                 yield task, result, error
