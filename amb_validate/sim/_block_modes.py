@@ -134,6 +134,14 @@ def _project_samples(t, y, p, opts, work, pinned, radius):
 
 
 @njit(cache=True, error_model="numpy")
+def _restore_block(y, ybak, nb, k):
+    """Block k's position and velocity back from ``ybak`` (a capture undone: it stays free where it was)."""
+    for i in range(2):
+        y[8 + 2 * k + i] = ybak[8 + 2 * k + i]
+        y[8 + 2 * nb + 2 * k + i] = ybak[8 + 2 * nb + 2 * k + i]
+
+
+@njit(cache=True, error_model="numpy")
 def _derive_modes(t, y, p, opts, f, work, project):
     """Block modes of a state whose modes are not known (a run's start, a Kalman sigma point, a stored
     sample): every block free, then pinned where the capture criterion holds (A ≤ CAPTURE_KAPPA·δ_s with
@@ -161,9 +169,7 @@ def _derive_modes(t, y, p, opts, f, work, project):
     for k in range(nb):
         if work[imode + k] != 0.0 and not work[nb + k] > 0.0:
             work[imode + k] = 0.0
-            for i in range(2):
-                y[8 + 2 * k + i] = ybak[8 + 2 * k + i]
-                y[8 + 2 * nb + 2 * k + i] = ybak[8 + 2 * nb + 2 * k + i]
+            _restore_block(y, ybak, nb, k)
             freed += 1
     if freed > 0:
         rhs(t, y, p, opts, f, work)
@@ -182,23 +188,12 @@ def _locate_release(rc, n, t, h, p, opts, work, k, fa, fb, ytmp, ftmp, stats):
     for _ in range(60):
         if tb - ta <= 1e-12:
             break
-        tm = (ta * fb - tb * fa) / (fb - fa)
-        if not (ta < tm < tb):
-            tm = 0.5 * (ta + tb)
+        tm = _illinois_trial(ta, fa, tb, fb)
         _dense(rc, n, tm, ytmp)
         rhs(t + tm * h, ytmp, p, opts, ftmp, work)
         stats[S_NFEV] += 1
         fm = -work[nb + k]
-        if fm > 0.0:
-            tb, fb = tm, fm
-            if side == 1:
-                fa *= 0.5
-            side = 1
-        else:
-            ta, fa = tm, fm
-            if side == -1:
-                fb *= 0.5
-            side = -1
+        ta, fa, tb, fb, side = _illinois_update(ta, fa, tb, fb, tm, fm, side)
     return ta + (tb - ta) * 0.5, tb
 
 
@@ -270,9 +265,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
                     stats[S_CAPTURES] += 1
                 else:
                     work[imode + k] = 0.0
-                    for i in range(2):
-                        y[8 + 2 * k + i] = ybak[8 + 2 * k + i]
-                        y[8 + 2 * nb + 2 * k + i] = ybak[8 + 2 * nb + 2 * k + i]
+                    _restore_block(y, ybak, nb, k)
                     freed += 1
         if freed > 0:
             rhs(t, y, p, opts, f, work)
@@ -282,4 +275,4 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
         f_new[k] = work[nb + k]
     return released + captured > 0
 
-__all__ = ['_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_switch_modes']
+__all__ = ['_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_switch_modes']

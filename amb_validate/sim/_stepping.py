@@ -32,25 +32,14 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0, 
     for _ in range(60):
         if tb - ta <= 1e-12:
             break
-        tm = (ta * fb - tb * fa) / (fb - fa)
-        if not (ta < tm < tb):
-            tm = 0.5 * (ta + tb)
+        tm = _illinois_trial(ta, fa, tb, fb)
         _dense(rc, n, tm, ytmp)
         if profile:  # the branch here, not in a shared dispatcher: see _block_gap_constant
             fm, _f = _penetration_profile(t + tm * h, ytmp, p, opts, work, k)
         else:
             fm, _f = _penetration_constant(t + tm * h, ytmp, p, opts, work, k)
         fm *= sgn
-        if fm > 0.0:
-            tb, fb = tm, fm
-            if side == 1:
-                fa *= 0.5
-            side = 1
-        else:
-            ta, fa = tm, fm
-            if side == -1:
-                fb *= 0.5
-            side = -1
+        ta, fa, tb, fb, side = _illinois_update(ta, fa, tb, fb, tm, fm, side)
     return ta + (tb - ta) * 0.5, tb
 
 

@@ -1,5 +1,6 @@
 """Runge–Kutta tableaux and interpolants: Dormand–Prince 5(4) with Hairer's dense output, the cubic Hermite
-interpolant of RK4/RKF45 steps, Fehlberg's 4(5) pair.
+interpolant of RK4/RKF45 steps, Fehlberg's 4(5) pair, and the Illinois steps of the root finding on an
+interpolant (contact onsets and separations, releases of pinned blocks).
 """
 
 from __future__ import annotations
@@ -77,4 +78,35 @@ F_A6 = (-8.0 / 27.0, 2.0, -3544.0 / 2565.0, 1859.0 / 4104.0, -11.0 / 40.0)
 F_B4 = (25.0 / 216.0, 0.0, 1408.0 / 2565.0, 2197.0 / 4104.0, -0.2, 0.0)
 F_B5 = (16.0 / 135.0, 0.0, 6656.0 / 12825.0, 28561.0 / 56430.0, -9.0 / 50.0, 2.0 / 55.0)
 
-__all__ = ['C2', 'C3', 'C4', 'C5', 'A21', 'A31', 'A32', 'A41', 'A42', 'A43', 'A51', 'A52', 'A53', 'A54', 'A61', 'A62', 'A63', 'A64', 'A65', 'A71', 'A73', 'A74', 'A75', 'A76', 'E1', 'E3', 'E4', 'E5', 'E6', 'E7', 'D1', 'D3', 'D4', 'D5', 'D6', 'D7', '_dense', '_dense_coefficients', '_hermite', 'F_C', 'F_A2', 'F_A3', 'F_A4', 'F_A5', 'F_A6', 'F_B4', 'F_B5']
+
+# ---- Illinois regula falsi on a dense interpolant (the contact onsets/separations and the releases) -------
+
+
+@njit(cache=True, error_model="numpy")
+def _illinois_trial(ta, fa, tb, fb):
+    """The next trial point of the bracket [ta, tb] (θ units): the secant's root, or the midpoint when the
+    secant leaves the bracket."""
+    tm = (ta * fb - tb * fa) / (fb - fa)
+    if not (ta < tm < tb):
+        tm = 0.5 * (ta + tb)
+    return tm
+
+
+@njit(cache=True, error_model="numpy")
+def _illinois_update(ta, fa, tb, fb, tm, fm, side):
+    """The bracket after the value fm at tm (fa <= 0 < fb): the Illinois variant halves the value kept at the
+    end that stayed twice, so the secant cannot stall on one side.  Returns (ta, fa, tb, fb, side)."""
+    if fm > 0.0:
+        tb, fb = tm, fm
+        if side == 1:
+            fa *= 0.5
+        side = 1
+    else:
+        ta, fa = tm, fm
+        if side == -1:
+            fb *= 0.5
+        side = -1
+    return ta, fa, tb, fb, side
+
+
+__all__ = ['_illinois_trial', '_illinois_update', 'C2', 'C3', 'C4', 'C5', 'A21', 'A31', 'A32', 'A41', 'A42', 'A43', 'A51', 'A52', 'A53', 'A54', 'A61', 'A62', 'A63', 'A64', 'A65', 'A71', 'A73', 'A74', 'A75', 'A76', 'E1', 'E3', 'E4', 'E5', 'E6', 'E7', 'D1', 'D3', 'D4', 'D5', 'D6', 'D7', '_dense', '_dense_coefficients', '_hermite', 'F_C', 'F_A2', 'F_A3', 'F_A4', 'F_A5', 'F_A6', 'F_B4', 'F_B5']
