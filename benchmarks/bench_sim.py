@@ -17,7 +17,9 @@ What it measures, in one run, side by side:
 3. Start-up (issue 13's goal: cold <= 4 s or <= 3x warm): ``amb-validate simulate --t-end 0.002`` in fresh
    processes with an empty NUMBA_CACHE_DIR (compiles) and with the cache that run filled (loads), wall and
    CPU time, medians and their ratio; where a cold process spends its time; how many specialisations each
-   kernel holds after simulate + simulate_batch + advance_states (``--startup-only``: sections 3 and 4).
+   kernel holds after simulate + simulate_batch + advance_states (``--startup-only``: sections 3 and 4);
+   the floor under any JIT integrator of this model (compiling the right-hand side alone); and, with
+   ``--compile-profile`` only, where a cold compile's CPU time goes, by kernel and by numba stage.
 4. ``simulate_batch`` of 8 parameter sets (threads taking the next run) against 8 sequential ``simulate``
    calls (goal >= 1.7x on 2 CPUs), with the members' costs and the speed-up bounds they allow.
 5. Variable speed: the paper scenario through a ramp 10 000 -> 14 000 r/min and through a measured-like
@@ -151,6 +153,86 @@ from amb_validate.sim._jit_cache import compiled_signatures
 print(json.dumps({"stages": stages, "signatures": compiled_signatures()}))
 """
 
+# The floor under any JIT-compiled integrator of this model: the right-hand side alone (``rhs_once``:
+# prepare_work + rhs with its force laws and contact laws, which every solver calls), compiled in a fresh
+# process with an empty cache, on the packed arguments a plain ``simulate`` passes.
+RHS_FLOOR = """
+import json, time
+from amb_validate.model.params import load_params
+from amb_validate.model.contact import initial_state, state_layout
+from amb_validate.sim import pack_params
+from amb_validate.sim import option_codes
+from amb_validate.sim import kernels as K
+p = load_params()
+packed = pack_params(p, omega=p.speed)
+opts = option_codes(p.options, n_blocks=state_layout(p, blocks=True).n_blocks)
+y0 = initial_state(p, omega=p.speed)
+c0 = time.process_time()
+K.rhs_once(0.0, y0, packed, opts)
+print(json.dumps({"rhs_compile_cpu": time.process_time() - c0}))
+"""
+
+
+# Where the compile goes (wall time: numba's pipeline timings are wall times): every kernel's own compile (its callees' compiles subtracted, through
+# numba's compile events) and numba's pipeline stages summed over the kernels (type inference, native
+# lowering with LLVM's optimisation and code generation, numba's other passes, and what lies outside the
+# pipeline: cache writes, wrappers), for a plain ``simulate`` in a fresh process with an empty cache.
+COMPILE_PROFILE = """
+import collections, json, time
+from numba.core import event
+own, child, seen, stack = collections.Counter(), collections.Counter(), {}, []
+class Timer(event.Listener):
+    def on_start(self, ev):
+        d = ev.data["dispatcher"]
+        seen[d.py_func.__name__] = d
+        stack.append((d.py_func.__name__, time.perf_counter()))
+    def on_end(self, ev):
+        name, c0 = stack.pop()
+        dt = time.perf_counter() - c0
+        own[name] += dt
+        if stack:
+            own[stack[-1][0]] -= dt
+            child[stack[-1][0]] += dt
+event.register("numba:compile", Timer())
+from amb_validate.model.params import load_params
+from amb_validate.sim import simulate
+c0 = time.perf_counter()
+simulate(load_params(), t_end=0.002, progress=False)
+total = time.perf_counter() - c0
+stages = collections.Counter()
+for name, d in seen.items():
+    for sig in d.signatures:
+        times = d.get_metadata(sig).get("pipeline_times", {}).get("nopython", {})
+        ti = sum(v.run for k, v in times.items() if "type_inference" in k) - child[name]
+        low = sum(v.run for k, v in times.items() if "native_lowering" in k)
+        rest = sum(v.init + v.run + v.finalize for v in times.values()) - ti - child[name] - low
+        stages["type inference"] += ti
+        stages["native lowering (LLVM optimisation and code generation included)"] += low
+        stages["numba's other passes"] += rest
+        stages["outside the pipeline (cache writes, wrappers)"] += own[name] - ti - low - rest
+print(json.dumps({"total": total, "own": dict(own.most_common()), "stages": dict(stages)}))
+"""
+
+
+def print_compile_profile():
+    """``--compile-profile``: where a cold compile's CPU time goes (COMPILE_PROFILE, one fresh process)."""
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        prof = json.loads(_fresh_process(["-c", COMPILE_PROFILE], tmp)[2].strip().splitlines()[-1])
+    print(f"## compile profile: a plain `simulate` in a fresh process, empty cache ({prof['total']:.2f} s wall; numba's pipeline timings are wall times, so this needs a quiet machine)\n")
+    print("| numba stage (all kernels) | wall [s] |")
+    print("|---|---|")
+    for name, cpu in prof["stages"].items():
+        print(f"| {name} | {cpu:.2f} |")
+    print("\n| kernel (own compile, callees excluded) | wall [s] |")
+    print("|---|---|")
+    for name, cpu in prof["own"].items():
+        if cpu >= 0.1:
+            print(f"| {name} | {cpu:.2f} |")
+    small = [cpu for cpu in prof["own"].values() if cpu < 0.1]
+    print(f"| {len(small)} more, each below 0.1 | {sum(small):.2f} |\n")
+
 
 def _children_cpu():
     import resource
@@ -182,7 +264,11 @@ def startup_times(repeat):
             cold.append(_fresh_process([*STARTUP_ARGS, out], cache)[:2])
             warm.append(_fresh_process([*STARTUP_ARGS, out], cache)[:2])
         *_, stdout = _fresh_process(["-c", STARTUP_BREAKDOWN, out], os.path.join(tmp, "cache_breakdown"))
-    return cold, warm, json.loads(stdout.strip().splitlines()[-1])
+        breakdown = json.loads(stdout.strip().splitlines()[-1])
+        floors = [json.loads(_fresh_process(["-c", RHS_FLOOR], os.path.join(tmp, f"cache_rhs{i}"))[2]
+                             .strip().splitlines()[-1])["rhs_compile_cpu"] for i in range(repeat)]
+        breakdown["rhs_compile_cpu"] = statistics.median(floors)
+    return cold, warm, breakdown
 
 
 def print_startup(repeat):
@@ -197,6 +283,13 @@ def print_startup(repeat):
     ok = med["cold"][0] <= 4.0 or ratio_wall <= 3.0
     print(f"\n- cold / warm: {ratio_wall:.2f}× wall, {ratio_cpu:.2f}× CPU (goal: cold <= 4 s or <= 3× warm: "
           f"{'met' if ok else 'NOT met'} on this machine)")
+    rhs_cpu = breakdown["rhs_compile_cpu"]
+    floor = med["warm"][1] + rhs_cpu
+    print(f"- floor: compiling the right-hand side alone (`rhs_once`: prepare_work + rhs, which every solver "
+          f"calls; fresh process, median of {repeat}) takes {rhs_cpu:.2f} CPU s. A warm process plus that "
+          f"compile is {floor:.2f} CPU s, {floor / med['warm'][1]:.2f}× the warm process: "
+          f"{'above' if floor > 4.0 and floor / med['warm'][1] > 3.0 else 'within'} the goal before any "
+          "stepping loop, event logic or output is compiled")
     print("\nwhere a cold process spends its time (one run, wall / CPU [s]):\n")
     print("| stage | wall [s] | CPU [s] |")
     print("|---|---|---|")
@@ -406,11 +499,18 @@ def main(argv=None):
     ap.add_argument("--startup-repeat", type=int, default=3, help="cold and warm processes of the start-up timing")
     ap.add_argument("--startup-only", action="store_true", help="only start-up and batch (sections 3 and 4)")
     ap.add_argument("--scenarios-only", action="store_true", help="only the scenario table (section 1)")
+    ap.add_argument("--compile-profile", action="store_true",
+                    help="only where a cold compile's CPU time goes (by kernel and by numba stage)")
     ap.add_argument("--repeat-scenarios", type=int, default=5, help="runs per scenario row (median)")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n")
     if args.touchdown_only:
         print_touchdown_cost(args.t_end, args.repeat)
+        print(f"load average at end: {os.getloadavg()[0]:.2f}")
+        return
+
+    if args.compile_profile:
+        print_compile_profile()
         print(f"load average at end: {os.getloadavg()[0]:.2f}")
         return
 
