@@ -338,7 +338,8 @@ def profile_rows(t_end):
 
 def touchdown_check_cost(t_end, repeat):
     """Median wall time [s] of the block scenarios with the touchdown check on and off (one kernel)."""
-    from amb_validate.sim.simulate import _run_single, sample_times
+    from amb_validate.sim.simulate import sample_times
+    from amb_validate.sim.single import _run_single
 
     rows = []
     for rotate in (True, False):

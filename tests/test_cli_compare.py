@@ -153,7 +153,7 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
     record keeps its own time base, the shaft angle continues (phase reference = the simulated unbalance)."""
     import importlib
 
-    simulate_module = importlib.import_module("amb_validate.sim.simulate")
+    matched_module = importlib.import_module("amb_validate.sim.matched")  # where simulate_matched calls simulate
     seen = {}
 
     class Stub:
@@ -173,7 +173,7 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
         stub.time = t_out
         return stub
 
-    monkeypatch.setattr(simulate_module, "simulate", fake_simulate)
+    monkeypatch.setattr(matched_module, "simulate", fake_simulate)
     r = run(files["meas"], "--sim", "--run-in", "0.5", "--json")
     assert r.exit_code == 0, r.stderr
     t_out = seen["t_out"]

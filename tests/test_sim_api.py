@@ -383,7 +383,7 @@ def test_unstable_closed_loop_is_refused_before_running(monkeypatch, change, rpm
     from amb_validate.model.frequency_response import eigenvalues
     import importlib
 
-    sim_module = importlib.import_module("amb_validate.sim.simulate")
+    sim_module = importlib.import_module("amb_validate.sim.single")  # where simulate calls _run_single
 
     p = PARAMS.replace(options__amb_force_law=law, allow_outside_ranges=bool(change), **change)  # negative gains
     omega = p.speed if rpm is None else rpm * 2 * math.pi / 60

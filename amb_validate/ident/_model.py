@@ -137,7 +137,7 @@ class FilterModel:
         return np.asarray(idx, dtype=np.int64)
 
     def state_names(self) -> list[str]:
-        from amb_validate.sim.simulate import _state_names
+        from amb_validate.sim.checks import _state_names
 
         names = _state_names(self.params, self.blocks)
         names += ["unbalance_cos", "unbalance_sin"]
