@@ -7,7 +7,9 @@ compiled single-run kernel as ``simulate`` (no parallel driver compiled for it),
 not asked for (RKF45, RK4) are not compiled.  Counted in a fresh process (numba's dispatchers keep what
 this test session compiled), from numba's own ``Dispatcher.signatures``.  The mutants it catches: a caller
 passing an int where the kernels get floats, a non-contiguous or read-only array, a simulate_batch back on
-the prange driver, an eager compile of every solver.
+the prange driver, an eager compile of every solver, a callee typed once with a literal argument and once
+without (``side = 0`` in a root finder: Literal[int](0) and int64, two compiles).  The process starts
+with an empty numba cache, so that callees are counted too (about 25 s of compiling).
 
 No timing here: the start-up time itself is measured in benchmarks/bench_sim.py (section 3).
 """
@@ -51,16 +53,19 @@ NOT_USED = ("integrate_batch", "integrate_one", "integrate_rkf45", "integrate_rk
             "integrate_rk4_batch", "outputs_from_states", "rhs_once")
 
 
-def _compiled_by_sequence() -> dict:
+def _compiled_by_sequence(cache_dir) -> dict:
     env = dict(os.environ)
     env.pop("NUMBA_DISABLE_JIT", None)  # the JIT itself is under test
+    # an empty cache: loaded from a filled one, only the kernels called from Python are counted (their
+    # callees come inside their cached code), so a callee compiled twice would go unseen
+    env["NUMBA_CACHE_DIR"] = str(cache_dir)
     out = subprocess.run([sys.executable, "-c", SEQUENCE], capture_output=True, text=True, env=env, timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_one_specialisation_per_kernel_and_nothing_unused_compiled():
-    counts = _compiled_by_sequence()
+def test_one_specialisation_per_kernel_and_nothing_unused_compiled(tmp_path):
+    counts = _compiled_by_sequence(tmp_path)
     assert counts.get("integrate_core") == 1, counts  # the one integrator every run above uses
     assert counts.get("advance_batch") == 1, counts  # the Kalman predict's driver
     duplicated = {name: n for name, n in counts.items() if n > 1}

@@ -184,7 +184,7 @@ def _locate_release(rc, n, t, h, p, opts, work, k, fa, fb, ytmp, ftmp, stats):
     nb = opts[O_NBLOCKS]
     ta = 0.0
     tb = 1.0
-    side = 0
+    side = 0.0  # a float: an int 0 is typed Literal[int](0) on the first call, compiling the update twice
     for _ in range(60):
         if tb - ta <= 1e-12:
             break

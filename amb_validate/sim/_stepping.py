@@ -28,7 +28,7 @@ def _locate_onset(rc, n, t, h, p, opts, work, k, ta, fa, tb, fb, ytmp, sgn=1.0, 
     sgn = 1 finds an onset (δ rising through 0), sgn = −1 a separation.
     Returns (θ_root, θ_right) with f(θ_right) > 0 and θ_right − θ_root ≤ 1e-12 (or 60 iterations).
     """
-    side = 0
+    side = 0.0  # a float: an int 0 is typed Literal[int](0) on the first call, compiling the update twice
     for _ in range(60):
         if tb - ta <= 1e-12:
             break

@@ -95,17 +95,18 @@ def _illinois_trial(ta, fa, tb, fb):
 @njit(cache=True, error_model="numpy")
 def _illinois_update(ta, fa, tb, fb, tm, fm, side):
     """The bracket after the value fm at tm (fa <= 0 < fb): the Illinois variant halves the value kept at the
-    end that stayed twice, so the secant cannot stall on one side.  Returns (ta, fa, tb, fb, side)."""
+    end that stayed twice, so the secant cannot stall on one side.  ``side`` (a float: 0 at the start, +1 / −1
+    the end last moved) is returned with the bracket: (ta, fa, tb, fb, side)."""
     if fm > 0.0:
         tb, fb = tm, fm
-        if side == 1:
+        if side == 1.0:
             fa *= 0.5
-        side = 1
+        side = 1.0
     else:
         ta, fa = tm, fm
-        if side == -1:
+        if side == -1.0:
             fb *= 0.5
-        side = -1
+        side = -1.0
     return ta, fa, tb, fb, side
 
 
