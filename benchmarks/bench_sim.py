@@ -154,14 +154,16 @@ print(json.dumps({"stages": stages, "signatures": compiled_signatures()}))
 """
 
 # The floor under any JIT-compiled integrator of this model: the right-hand side alone (``rhs_once``:
-# prepare_work + rhs with its force laws and contact laws, which every solver calls), compiled in a fresh
-# process with an empty cache, on the packed arguments a plain ``simulate`` passes.
+# prepare_work + rhs with its force laws and contact laws, which every solver calls), then the smallest
+# DOPRI5 loop around it (stages, RMS error test, step control: no events, block modes, checks or output),
+# each compiled in a fresh process with an empty cache, on the packed arguments a plain ``simulate`` passes.
 RHS_FLOOR = """
 import json, time
+import numpy as np
+from numba import njit
 from amb_validate.model.params import load_params
 from amb_validate.model.contact import initial_state, state_layout
-from amb_validate.sim import pack_params
-from amb_validate.sim import option_codes
+from amb_validate.sim import option_codes, pack_params
 from amb_validate.sim import kernels as K
 p = load_params()
 packed = pack_params(p, omega=p.speed)
@@ -169,7 +171,49 @@ opts = option_codes(p.options, n_blocks=state_layout(p, blocks=True).n_blocks)
 y0 = initial_state(p, omega=p.speed)
 c0 = time.process_time()
 K.rhs_once(0.0, y0, packed, opts)
-print(json.dumps({"rhs_compile_cpu": time.process_time() - c0}))
+c1 = time.process_time()
+A = np.array([[0.0] * 6, [0.2] + [0.0] * 5, [3 / 40, 9 / 40] + [0.0] * 4, [44 / 45, -56 / 15, 32 / 9] + [0.0] * 3,
+              [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+              [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+              [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]])
+C = np.array([0.0, 0.2, 0.3, 0.8, 8 / 9, 1.0, 1.0])
+E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+prepare_work, rhs = K.prepare_work, K.rhs
+@njit(error_model="numpy")
+def bare_dopri5(y0, p, opts, t1, rtol, atol):
+    n = y0.shape[0]
+    work = prepare_work(p, opts)
+    k = np.empty((7, n))
+    y = y0.copy()
+    yt = np.empty(n)
+    t, h = 0.0, 1e-6
+    rhs(t, y, p, opts, k[0], work)
+    while t < t1:
+        h = min(h, t1 - t)
+        for s in range(1, 7):
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += A[s, j] * k[j, i]
+                yt[i] = y[i] + h * acc
+            rhs(t + C[s] * h, yt, p, opts, k[s], work)
+        err = 0.0
+        for i in range(n):
+            e = 0.0
+            for j in range(7):
+                e += E[j] * k[j, i]
+            err += (h * e / (atol + rtol * max(abs(y[i]), abs(yt[i])))) ** 2
+        err = np.sqrt(err / n)
+        if err <= 1.0:
+            for i in range(n):
+                y[i] = yt[i]
+                k[0, i] = k[6, i]
+            t += h
+        h *= min(10.0, max(0.2, 0.9 * err ** -0.2)) if err > 0.0 else 10.0
+    return y
+bare_dopri5(y0, packed, opts, 1e-5, 1e-6, 1e-10)
+c2 = time.process_time()
+print(json.dumps({"rhs_compile_cpu": c1 - c0, "loop_compile_cpu": c2 - c1}))
 """
 
 
@@ -266,8 +310,9 @@ def startup_times(repeat):
         *_, stdout = _fresh_process(["-c", STARTUP_BREAKDOWN, out], os.path.join(tmp, "cache_breakdown"))
         breakdown = json.loads(stdout.strip().splitlines()[-1])
         floors = [json.loads(_fresh_process(["-c", RHS_FLOOR], os.path.join(tmp, f"cache_rhs{i}"))[2]
-                             .strip().splitlines()[-1])["rhs_compile_cpu"] for i in range(repeat)]
-        breakdown["rhs_compile_cpu"] = statistics.median(floors)
+                             .strip().splitlines()[-1]) for i in range(repeat)]
+        for key in ("rhs_compile_cpu", "loop_compile_cpu"):
+            breakdown[key] = statistics.median(f[key] for f in floors)
     return cold, warm, breakdown
 
 
@@ -283,13 +328,16 @@ def print_startup(repeat):
     ok = med["cold"][0] <= 4.0 or ratio_wall <= 3.0
     print(f"\n- cold / warm: {ratio_wall:.2f}× wall, {ratio_cpu:.2f}× CPU (goal: cold <= 4 s or <= 3× warm: "
           f"{'met' if ok else 'NOT met'} on this machine)")
-    rhs_cpu = breakdown["rhs_compile_cpu"]
-    floor = med["warm"][1] + rhs_cpu
-    print(f"- floor: compiling the right-hand side alone (`rhs_once`: prepare_work + rhs, which every solver "
-          f"calls; fresh process, median of {repeat}) takes {rhs_cpu:.2f} CPU s. A warm process plus that "
-          f"compile is {floor:.2f} CPU s, {floor / med['warm'][1]:.2f}× the warm process: "
-          f"{'above' if floor > 4.0 and floor / med['warm'][1] > 3.0 else 'within'} the goal before any "
-          "stepping loop, event logic or output is compiled")
+    rhs_cpu, loop_cpu = breakdown["rhs_compile_cpu"], breakdown["loop_compile_cpu"]
+    warm_cpu, cold_cpu = med["warm"][1], med["cold"][1]
+    floor = warm_cpu + rhs_cpu + loop_cpu
+    allowed = max(4.0, 3.0 * warm_cpu)  # cold <= 4 s, or <= 3x warm
+    print(f"- floor under any JIT integrator of this model (fresh processes, median of {repeat}, CPU s): "
+          f"compiling the right-hand side alone (`rhs_once`: prepare_work + rhs, which every solver calls) "
+          f"{rhs_cpu:.2f}, the smallest DOPRI5 loop around it (no events, block modes, checks or output) "
+          f"{loop_cpu:.2f}; with the warm process {floor:.2f} ({floor / warm_cpu:.2f}× warm). The goal allows "
+          f"{allowed:.2f}, which leaves {allowed - floor:.2f} for the event location, the hybrid block modes, "
+          f"the checks and the output, which take {cold_cpu - floor:.2f} today")
     print("\nwhere a cold process spends its time (one run, wall / CPU [s]):\n")
     print("| stage | wall [s] | CPU [s] |")
     print("|---|---|---|")
