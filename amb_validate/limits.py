@@ -21,7 +21,7 @@ from amb_validate.errors import InputError
 LIMITS: dict[str, tuple[int, str]] = {
     "sweep_points": (100_000, "points of a sweep (grid points x draws)"),
     "grid_values": (100_000, "values of one sweep grid variable"),
-    "members": (100_000, "members of an ensemble (a scenario's size, --members)"),
+    "members": (100_000, "members of an ensemble (a scenario's size, --members, EnsembleDesign(size=...))"),
     "orders": (32, "shaft orders tracked at once"),
     "order": (200, "for the highest shaft order tracked"),
     "waterfall_lines": (10_000, "spectra of a waterfall"),

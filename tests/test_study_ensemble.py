@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from amb_validate.errors import ParameterError
+from amb_validate.errors import InputError, ParameterError
 from amb_validate.model.params import load_params
 from amb_validate.study.ensemble import (
     EnsembleDesign,
@@ -106,6 +106,19 @@ def test_bad_design_is_refused():
         EnsembleDesign("physical", "centred", "lhs", "option", 0, 1)
     with pytest.raises(ParameterError, match="members"):
         run_ensemble(PARAMS, EnsembleDesign("physical", "centred"), members=[99])
+    with pytest.raises(ParameterError, match="whole number"):
+        EnsembleDesign("physical", "centred", size=2.5)
+
+
+def test_an_oversized_design_is_refused_at_once_with_the_limit(monkeypatch):
+    # reference: docs/limits.md: the "members" limit bounds an ensemble however it is asked for (a scenario
+    # file, --members, or EnsembleDesign from Python); the default is 100 000
+    with pytest.raises(InputError, match="AMB_VALIDATE_MAX_MEMBERS"):
+        EnsembleDesign("physical", "centred", size=10**12)
+    monkeypatch.setenv("AMB_VALIDATE_MAX_MEMBERS", "8")
+    EnsembleDesign("physical", "centred", size=8)
+    with pytest.raises(InputError, match="over the limit of 8"):
+        EnsembleDesign("physical", "centred", size=9)
 
 
 def test_lifted_members_start_on_their_own_touchdown_clearance():

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from amb_validate.errors import ParameterError, SolverError
+from amb_validate.limits import check_size
 from amb_validate.model.contact import initial_state
 from amb_validate.model.params import Params
 from amb_validate.sim import kernels as K
@@ -140,8 +141,10 @@ class EnsembleDesign:
             raise ParameterError(f"ensemble geometry {self.geometry!r}: choose 'nominal' or 'lhs'")
         if self.placement not in ("option", "random"):
             raise ParameterError(f"ensemble placement {self.placement!r}: choose 'option' or 'random'")
-        if self.size < 1:
-            raise ParameterError(f"ensemble size must be at least 1, got {self.size}")
+        if not isinstance(self.size, (int, np.integer)) or isinstance(self.size, bool) or self.size < 1:
+            raise ParameterError(f"ensemble size must be a whole number of at least 1, got {self.size!r}")
+        # the same bound as a scenario file's size and --members (a 10^12-member design asks for years)
+        check_size("members", self.size, f"ensemble size {self.size}")
 
     @property
     def label(self) -> str:
