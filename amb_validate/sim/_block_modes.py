@@ -70,7 +70,11 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
 @njit(cache=True, error_model="numpy")
 def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius):
     """Move block k to ``radius`` [m] from its hole centre along its present direction n (holes turned
-    by (ch, sh) at ``rate``); returns (n_x, n_y, u_r, z): u_r its radial velocity relative to the hole."""
+    by (ch, sh) at ``rate``), keeping its angular momentum about the hole centre: its velocity along the
+    wall relative to the hole, v_t, is scaled by r/radius (the normal force is central: a radial move of a
+    block on a frictionless wall leaves m r v_t unchanged; keeping v_t instead drops the Coriolis term
+    2 ṙ ψ̇ of the moving penetration, docs/model_equations.md).  Returns (n_x, n_y, u_r, z): u_r its radial
+    velocity relative to the hole."""
     nb = opts[O_NBLOCKS]
     z = -p[P_LS] if k < nb // 2 else p[P_LS]
     rp = p[P_RP]
@@ -87,20 +91,28 @@ def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius):
     ny = dy / r
     y[ib] = hx + radius * nx
     y[ib + 1] = hy + radius * ny
-    ur = (y[iv] - (y[4] + z * y[7] - rp * rate * sa)) * nx + (y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca)) * ny
-    return nx, ny, ur, z
+    ux = y[iv] - (y[4] + z * y[7] - rp * rate * sa)
+    uy = y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca)
+    dvt = (uy * nx - ux * ny) * (r / radius - 1.0)
+    y[iv] -= dvt * ny
+    y[iv + 1] += dvt * nx
+    return nx, ny, ux * nx + uy * ny, z
 
 
 @njit(cache=True, error_model="numpy")
-def _project_block(t, y, p, opts, work, k, radius):
-    """Put block k at ``radius`` [m] from its hole centre along its present direction, with no radial
-    velocity relative to the hole (the pinned constraint r = cl + δ_s, ṙ = 0).
+def _project_block(t, y, p, opts, work, k, radius, rdot=0.0):
+    """Put block k at ``radius`` [m] from its hole centre along its present direction, with the radial
+    velocity ``rdot`` [m/s] relative to the hole (the pinned constraint r = cl + δ_s, ṙ = dδ_s/dt; 0 for a
+    capture or a release), its angular momentum about the hole centre kept (:func:`_onto_wall`).
 
-    The radial relative velocity u_r is removed by an impulse J n between block and rotor (a perfectly
-    plastic micro-impact at the block plane, J = u_r / (1/m_s + 1/m_r + z²/J_t)): the linear and angular
-    momentum of rotor + blocks are unchanged (the position is moved for the block alone, by the drift)."""
+    The radial relative velocity u_r − ṙ is removed by an impulse J n between block and rotor (a perfectly
+    plastic micro-impact at the block plane, J = (u_r − ṙ) / (1/m_s + 1/m_r + z²/J_t)): the normal
+    impulse conserves the linear and angular momentum of rotor + blocks (the position is moved for the
+    block alone, by the drift; the tangential rescaling changes the block's momentum by m_s v_t Δr/r, of
+    order δ_s/cl of it, and does not accumulate: it is undone when the penetration returns)."""
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
     nx, ny, ur, z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius)
+    ur -= rdot
     iv = 8 + 2 * opts[O_NBLOCKS] + 2 * k
     ms = p[P_MS]
     if opts[O_ROTOR_FIXED] != 0:
@@ -210,20 +222,49 @@ def _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb):
 
 
 @njit(cache=True, error_model="numpy")
-def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max):
-    """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new): release the
-    pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0, ṙ = 0; their
-    impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n), ṙ = 0, and capture the
-    free blocks that meet the capture criterion (projected; freed again if their constraint force is not
-    positive).  Recomputes f (FSAL), f_new and d_new for the new state.  Returns True when a mode changed."""
+def _penetration_rates(t, y, p, opts, f, work, f_new, h, ybak, ftmp, wbak, rates):
+    """dδ_s/dt = (9/10) δ_s (dF_n/dt)/F_n [m/s] of every pinned block with F_n > 0 into ``rates`` (0 for the
+    others), dF_n/dt from F_n at the step end (f_new) and at y − ε f, t − ε (ε = RATE_FRACTION·h within
+    [RATE_DT_MIN, RATE_DT_MAX]; the trajectory's tangent); one right-hand side, work restored."""
+    nb = opts[O_NBLOCKS]
+    imode = mode_index(nb)
+    eps = min(max(RATE_FRACTION * h, RATE_DT_MIN), RATE_DT_MAX)
+    for i in range(work.shape[0]):
+        wbak[i] = work[i]
+    for i in range(y.shape[0]):
+        ybak[i] = y[i] - eps * f[i]
+    rhs(t - eps, ybak, p, opts, ftmp, work)
+    for k in range(nb):
+        rates[k] = 0.0
+        if wbak[imode + k] != 0.0 and f_new[k] > 0.0:
+            fdot = (f_new[k] - work[nb + k]) / eps
+            rates[k] = QUASI_STATIC_EXPONENT * quasi_static_penetration(p, f_new[k]) * fdot / f_new[k]
+    for i in range(work.shape[0]):
+        work[i] = wbak[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max, h, ftmp, wbak, rates):
+    """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new, h the step):
+    release the pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0,
+    ṙ = 0; their impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n),
+    ṙ = dδ_s/dt (:func:`_penetration_rates`), and capture the free blocks that meet the capture criterion
+    (projected; freed again if their constraint force is not positive).  Recomputes f (FSAL), f_new and
+    d_new for the new state.  Returns True when a mode changed."""
     nb = opts[O_NBLOCKS]
     imode = mode_index(nb)
     busy = False  # anything to do: a pinned block, or a free one in contact
+    anypinned = False
     for k in range(nb):
         if work[imode + k] != 0.0 or d_new[k] > 0.0:
             busy = True
+        if work[imode + k] != 0.0 and f_new[k] > 0.0:
+            anypinned = True
     if not busy:
         return False
+    if anypinned:
+        _penetration_rates(t, y, p, opts, f, work, f_new, h, ybak, ftmp, wbak, rates)
+        stats[S_NFEV] += 1
     for i in range(y.shape[0]):
         ybak[i] = y[i]
     captured = 0
@@ -242,10 +283,10 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
             else:
                 ds = quasi_static_penetration(p, f_new[k])
                 om2 = HERTZ_EXPONENT * f_new[k] / (p[P_MS] * ds)  # Ω_c²: K_s δ_s^(10/9) = F_n
-                rdot = work[imode + 4 * nb + k]
+                rdot = work[imode + 4 * nb + k] - rates[k]
                 if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > min(PROJECTION_TOL * ds, drift_max) ** 2:
                     pinned += 1
-                    _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+                    _project_block(t, y, p, opts, work, k, p[P_CL] + ds, rates[k])
         elif d_new[k] > 0.0:
             amp, ds, _fc = capture_amplitude(t, ybak, p, opts, work, k, f[4], f[5], f[6], f[7])
             if amp <= CAPTURE_KAPPA * ds:
@@ -275,4 +316,4 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
         f_new[k] = work[nb + k]
     return released + captured > 0
 
-__all__ = ['_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_switch_modes']
+__all__ = ['_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']

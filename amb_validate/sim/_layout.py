@@ -77,6 +77,12 @@ QUASI_STATIC_EXPONENT = 9.0 / 10.0
 #: tolerance (the drift of a step is the local error; projecting at every step would cost a right-hand
 #: side and the projections for nothing)
 PROJECTION_TOL = 1e-3
+#: a pinned block's penetration rate dδ_s/dt = (9/10) δ_s (dF_n/dt)/F_n: dF_n/dt from F_n at the step end and
+#: at RATE_FRACTION of the step before it on the trajectory's tangent (one right-hand side), the time
+#: difference kept within [RATE_DT_MIN, RATE_DT_MAX] s (far inside the contact period 2π/Ω_c ≈ 14 µs: the
+#: difference's truncation error is then ~1e-4 of dF_n/dt, its rounding error below 1e-6 of it)
+RATE_FRACTION = 1e-3
+RATE_DT_MIN, RATE_DT_MAX = 1e-10, 1e-8
 
 
 def n_state(n_blocks: int, law: int) -> int:
@@ -107,4 +113,4 @@ def prepare_work(p, opts):
         work[3 * nb + 5 + k] = math.sin(p[P_ALPHA + k])
     return work
 
-__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'n_state', 'work_size', 'mode_index', 'prepare_work']
+__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'RATE_FRACTION', 'RATE_DT_MIN', 'RATE_DT_MAX', 'n_state', 'work_size', 'mode_index', 'prepare_work']

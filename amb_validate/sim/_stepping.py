@@ -117,6 +117,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     radius_step = np.zeros(nb)
     stage_fmin = np.empty(nb)
     ftmp = np.empty(n)
+    wbak = np.empty(work.shape[0])  # the work array, restored after the penetration rates' right-hand side
+    rates = np.zeros(nb)  # dδ_s/dt of the pinned blocks at the step end
     # error-test scales: a pinned block's penetration is slaved, not integrated, so its positions and
     # velocities get the relative part rtol of the rotor's positions (free blocks: none, their contact is
     # resolved); equal to rtol_vec for the Hertz model
@@ -468,7 +470,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             for kb in range(nb):
                 pinned_step[kb] = work[imode + kb] != 0.0
                 radius_step[kb] = wall + quasi_static_penetration(p, f_old[kb])
-            if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max):
+            if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max, h,
+                             ftmp, wbak, rates):
                 _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:

@@ -113,10 +113,11 @@ c_k w_k by :func:`_solve_sym4` on scalars, so no array call in the right-hand si
 freely along the wall.  Its mode lives in the work array (slot ``mode_index(nb) + k``: 0 free, ≠ 0
 pinned).  After each accepted step :func:`_switch_modes` releases pinned blocks whose F_n reached zero (the
 zero located on the dense output by :func:`_locate_release`, like an onset), projects drifted pinned blocks
-back onto r = cl + δ_s(F_n), ṙ = 0 (:func:`_project_block`: a momentum-conserving block–rotor impulse), and
-captures free blocks that meet the capture criterion (:func:`capture_amplitude` ≤ CAPTURE_KAPPA·δ_s).
-The error test weighs a pinned block along its wall's tangent only, with the rotor's relative
-tolerance.  Modes are carried across calls in ``open_imp[n_blocks:]`` (2·n_blocks entries) or derived
+back onto r = cl + δ_s(F_n), ṙ = dδ_s/dt (:func:`_penetration_rates`, one right-hand side a little
+before the step end; :func:`_project_block`: a momentum-conserving block–rotor impulse along the normal, the
+block's angular momentum about its hole centre kept), and captures free blocks that meet the capture
+criterion (:func:`capture_amplitude` ≤ CAPTURE_KAPPA·δ_s).  The error test weighs a pinned block along its
+wall's tangent only, with the rotor's relative tolerance.  Modes are carried across calls in ``open_imp[n_blocks:]`` (2·n_blocks entries) or derived
 from the state (:func:`_derive_modes`).  With BLOCK_HERTZ none of this runs and the numbers are those of
 the Hertz model before the option existed (golden test).  ``integrate_rk4`` and ``integrate_rkf45`` do
 not switch modes (all free: Hertz).
