@@ -161,6 +161,37 @@ def test_centred_start_blocks_are_captured_and_agree_with_hertz():
     assert np.max(np.abs(x_h - x_r)) < 0.005 * np.ptp(x_r)
 
 
+def test_swinging_pinned_blocks_follow_hertz_through_their_penetration_rate():
+    """Reference: the Hertz model at rtol 1e-7 (converged: its reduction moves by 0.01 points from 1e-6 to
+    1e-8).  A study member whose blocks start free in turning holes (eq5-rot-g-phys, centred, design
+    "both", member 4): they fly out, bounce, are captured and then swing along their walls by up to ~60°
+    for 0.1 s (~100 pendulum periods), so the normal force and with it δ_s change by tens of per cent at
+    twice the pendulum frequency.  The hybrid model at rtol 1e-8 must follow the Hertz left-x trace to
+    3e-3 of its p-p over the whole run and its steady reduction (0.05-0.1 s) to 0.05 points (measured:
+    9.1e-4 and 0.008 points).  Fails (2.8e-2 and 0.48 points, the hybrid converging to a different value)
+    when the pinned constraint has ṙ = 0 and its projection keeps v_t instead of the angular momentum
+    about the hole centre: that drops the Coriolis term 2ṙψ̇ of the moving penetration, an O(δ_s/cl)
+    error of the swing that accumulates in its phase (docs/model_equations.md, the Finding)."""
+    from amb_validate.study.campaign import DESIGNS, SEED
+    from amb_validate.study.ensemble import EnsembleDesign, member_simulations
+
+    spec = DESIGNS["both"]
+    design = EnsembleDesign("eq5-rot-g-phys", "centred", spec.geometry, spec.placement, spec.size, SEED)
+    runs = {}
+    for model, rtol in (("hybrid", 1e-8), ("hertz", 1e-7)):
+        p = PARAMS.replace(options=PARAMS.options.replace(block_model=model))
+        runs[model] = member_simulations(p, design, 4, rtol=rtol, atol=rtol * 1e-4, outputs=("displacement",))
+    hyb = runs["hybrid"][1]
+    assert hyb.block_model == "hybrid" and hyb.stats["captures"] == PARAMS.blocks.n_blocks
+    assert hyb.stats["releases"] == 0
+    steady = hyb.time >= 0.05
+    x_h, x_r = hyb.displacement[:, 0, 0], runs["hertz"][1].displacement[:, 0, 0]
+    assert np.max(np.abs(x_h - x_r)) < 3e-3 * np.ptp(x_r[steady])
+    red = {m: 1 - np.ptp(r[1].displacement[steady, 0, 0]) / np.ptp(r[0].displacement[steady, 0, 0])
+           for m, r in runs.items()}
+    assert abs(red["hybrid"] - red["hertz"]) <= 5e-4, red
+
+
 def test_rattling_blocks_are_released_and_captured_without_a_stall():
     """Reference: the Hertz model's cost.  Fixed holes with gravity: blocks resting on their walls are
     pinned by their weight (capture criterion at the start), released when the rotor's vibration unloads

@@ -131,18 +131,31 @@ def _project_block(t, y, p, opts, work, k, radius, rdot=0.0):
 
 
 @njit(cache=True, error_model="numpy")
-def _project_samples(t, y, p, opts, work, pinned, radius):
-    """Output sample y at t: the blocks with ``pinned[k]`` moved onto r = radius[k] with ṙ = 0 (the block
-    alone: a sample, not the integrated state; the hole angle computed once for all)."""
+def _project_samples(t, y, p, opts, work, pinned, radius, rdot, dt):
+    """Output sample y at t, ``dt`` [s] after its step's start: the blocks with ``pinned[k]`` moved onto
+    r = radius[k] + rdot[k]·dt with ṙ = rdot[k] (their constraint at the step start, carried on at its
+    rate as the integrated equations do; the block alone: a sample, not the integrated state, whose
+    momentum the interpolant conserves up to the drift; the hole angle computed once for all)."""
     nb = opts[O_NBLOCKS]
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
     for k in range(nb):
         if not pinned[k]:
             continue
-        nx, ny, ur, _z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius[k])
+        nx, ny, ur, _z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius[k] + rdot[k] * dt)
         iv = 8 + 2 * nb + 2 * k
-        y[iv] -= ur * nx
-        y[iv + 1] -= ur * ny
+        y[iv] -= (ur - rdot[k]) * nx
+        y[iv + 1] -= (ur - rdot[k]) * ny
+
+
+@njit(cache=True, error_model="numpy")
+def _radial_rates(t, y, p, opts, work, pinned, out):
+    """ṙ [m/s] of the blocks with ``pinned[k]`` relative to their hole centres in state y at t into ``out``."""
+    rate, ch, sh, _psidd = _hole_motion(t, p, opts)
+    for k in range(opts[O_NBLOCKS]):
+        out[k] = 0.0
+        if pinned[k]:
+            _dx, _dy, _r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
+            out[k] = rdot
 
 
 @njit(cache=True, error_model="numpy")
@@ -316,4 +329,4 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
         f_new[k] = work[nb + k]
     return released + captured > 0
 
-__all__ = ['_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']
+__all__ = ['_radial_rates', '_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']

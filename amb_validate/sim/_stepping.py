@@ -115,6 +115,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     f_old = np.zeros(nb)
     pinned_step = np.zeros(nb, np.bool_)
     radius_step = np.zeros(nb)
+    rate_step = np.zeros(nb)  # ṙ of the pinned blocks at the step start (their samples' radial rate)
     stage_fmin = np.empty(nb)
     ftmp = np.empty(n)
     wbak = np.empty(work.shape[0])  # the work array, restored after the penetration rates' right-hand side
@@ -473,6 +474,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max, h,
                              ftmp, wbak, rates):
                 _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
+        rates_known = False
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):
@@ -481,8 +483,13 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 _dense(rc, n, (t_out[iout] - t) / h, ytmp)
                 if hybrid and store_idx.shape[0] > 8:
                     # a pinned block's sample on its constraint (its normal error is not step-controlled:
-                    # the projection removes it at the step end; the interpolant does not know that)
-                    _project_samples(t_out[iout], ytmp, p, opts, work, pinned_step, radius_step)
+                    # the projection removes it at the step end; the interpolant does not know that),
+                    # carried on at the step start's radial rate (from the state: the same in any chunking)
+                    if not rates_known:
+                        _radial_rates(t, y, p, opts, work, pinned_step, rate_step)
+                        rates_known = True
+                    _project_samples(t_out[iout], ytmp, p, opts, work, pinned_step, radius_step, rate_step,
+                                     t_out[iout] - t)
                 for j in range(store_idx.shape[0]):
                     y_store[iout, j] = ytmp[store_idx[j]]
             iout += 1
