@@ -168,7 +168,7 @@ def test_swinging_pinned_blocks_follow_hertz_through_their_penetration_rate():
     for 0.1 s (~100 pendulum periods), so the normal force and with it δ_s change by tens of per cent at
     twice the pendulum frequency.  The hybrid model at rtol 1e-8 must follow the Hertz left-x trace to
     3e-3 of its p-p over the whole run and its steady reduction (0.05-0.1 s) to 0.05 points (measured:
-    9.1e-4 and 0.008 points).  Fails (2.8e-2 and 0.48 points, the hybrid converging to a different value)
+    7.6e-4 and 0.005 points).  Fails (2.8e-2 and 0.48 points, the hybrid converging to a different value)
     when the pinned constraint has ṙ = 0 and its projection keeps v_t instead of the angular momentum
     about the hole centre: that drops the Coriolis term 2ṙψ̇ of the moving penetration, an O(δ_s/cl)
     error of the swing that accumulates in its phase (docs/model_equations.md, the Finding)."""

@@ -68,13 +68,16 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
 
 
 @njit(cache=True, error_model="numpy")
-def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius):
+def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius, r_ref=0.0):
     """Move block k to ``radius`` [m] from its hole centre along its present direction n (holes turned
-    by (ch, sh) at ``rate``), keeping its angular momentum about the hole centre: its velocity along the
-    wall relative to the hole, v_t, is scaled by r/radius (the normal force is central: a radial move of a
-    block on a frictionless wall leaves m r v_t unchanged; keeping v_t instead drops the Coriolis term
-    2 ṙ ψ̇ of the moving penetration, docs/model_equations.md).  Returns (n_x, n_y, u_r, z): u_r its radial
-    velocity relative to the hole."""
+    by (ch, sh) at ``rate``), keeping its angular momentum about the hole centre for a move from ``r_ref``
+    (> 0; else from its present radius r): its velocity along the wall relative to the hole, v_t, is
+    scaled by r_ref/radius (the normal force is central: a radial move of a block on a frictionless wall
+    leaves m r v_t unchanged; keeping v_t instead drops the Coriolis term 2 ṙ ψ̇ of the moving
+    penetration, docs/model_equations.md).  A pinned block's r_ref is where the integrated equations
+    carried its constraint (r + ṙ h from the step start): the rest of the move, the step's uncontrolled
+    normal error, is not a motion of the block and leaves v_t alone.  Returns (n_x, n_y, u_r, z): u_r its
+    radial velocity relative to the hole."""
     nb = opts[O_NBLOCKS]
     z = -p[P_LS] if k < nb // 2 else p[P_LS]
     rp = p[P_RP]
@@ -93,17 +96,18 @@ def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius):
     y[ib + 1] = hy + radius * ny
     ux = y[iv] - (y[4] + z * y[7] - rp * rate * sa)
     uy = y[iv + 1] - (y[5] - z * y[6] + rp * rate * ca)
-    dvt = (uy * nx - ux * ny) * (r / radius - 1.0)
+    dvt = (uy * nx - ux * ny) * ((r_ref if r_ref > 0.0 else r) / radius - 1.0)
     y[iv] -= dvt * ny
     y[iv + 1] += dvt * nx
     return nx, ny, ux * nx + uy * ny, z
 
 
 @njit(cache=True, error_model="numpy")
-def _project_block(t, y, p, opts, work, k, radius, rdot=0.0):
+def _project_block(t, y, p, opts, work, k, radius, rdot=0.0, r_ref=0.0):
     """Put block k at ``radius`` [m] from its hole centre along its present direction, with the radial
     velocity ``rdot`` [m/s] relative to the hole (the pinned constraint r = cl + δ_s, ṙ = dδ_s/dt; 0 for a
-    capture or a release), its angular momentum about the hole centre kept (:func:`_onto_wall`).
+    capture or a release), its angular momentum about the hole centre kept for the move from ``r_ref``
+    (:func:`_onto_wall`).
 
     The radial relative velocity u_r − ṙ is removed by an impulse J n between block and rotor (a perfectly
     plastic micro-impact at the block plane, J = (u_r − ṙ) / (1/m_s + 1/m_r + z²/J_t)): the normal
@@ -111,7 +115,7 @@ def _project_block(t, y, p, opts, work, k, radius, rdot=0.0):
     block alone, by the drift; the tangential rescaling changes the block's momentum by m_s v_t Δr/r, of
     order δ_s/cl of it, and does not accumulate: it is undone when the penetration returns)."""
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
-    nx, ny, ur, z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius)
+    nx, ny, ur, z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius, r_ref)
     ur -= rdot
     iv = 8 + 2 * opts[O_NBLOCKS] + 2 * k
     ms = p[P_MS]
@@ -156,6 +160,19 @@ def _radial_rates(t, y, p, opts, work, pinned, out):
         if pinned[k]:
             _dx, _dy, _r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
             out[k] = rdot
+
+
+@njit(cache=True, error_model="numpy")
+def _expected_radii(t, y, p, opts, work, pinned, h, out):
+    """r + ṙ·h [m] of the blocks with ``pinned[k]`` in state y at t (0 for the others): where the integrated
+    equations (r̈ = 0) carry a pinned block's radius over a step h [s] from y."""
+    rate, ch, sh, _psidd = _hole_motion(t, p, opts)
+    for k in range(opts[O_NBLOCKS]):
+        out[k] = 0.0
+        if pinned[k]:
+            _dx, _dy, r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
+            out[k] = r + rdot * h
+
 
 
 @njit(cache=True, error_model="numpy")
@@ -257,8 +274,10 @@ def _penetration_rates(t, y, p, opts, f, work, f_new, h, ybak, ftmp, wbak, rates
 
 
 @njit(cache=True, error_model="numpy")
-def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max, h, ftmp, wbak, rates):
-    """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new, h the step):
+def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max, h, ftmp, wbak, rates,
+                  r_exp):
+    """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new, h the step,
+    r_exp the pinned blocks' radii r + ṙ h carried on from the step start, :func:`_expected_radii`):
     release the pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0,
     ṙ = 0; their impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n),
     ṙ = dδ_s/dt (:func:`_penetration_rates`), and capture the free blocks that meet the capture criterion
@@ -299,7 +318,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
                 rdot = work[imode + 4 * nb + k] - rates[k]
                 if (d_new[k] - ds) ** 2 + rdot * rdot / om2 > min(PROJECTION_TOL * ds, drift_max) ** 2:
                     pinned += 1
-                    _project_block(t, y, p, opts, work, k, p[P_CL] + ds, rates[k])
+                    _project_block(t, y, p, opts, work, k, p[P_CL] + ds, rates[k], r_exp[k])
         elif d_new[k] > 0.0:
             amp, ds, _fc = capture_amplitude(t, ybak, p, opts, work, k, f[4], f[5], f[6], f[7])
             if amp <= CAPTURE_KAPPA * ds:
@@ -329,4 +348,4 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
         f_new[k] = work[nb + k]
     return released + captured > 0
 
-__all__ = ['_radial_rates', '_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']
+__all__ = ['_radial_rates', '_expected_radii', '_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']

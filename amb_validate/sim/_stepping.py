@@ -120,6 +120,7 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     ftmp = np.empty(n)
     wbak = np.empty(work.shape[0])  # the work array, restored after the penetration rates' right-hand side
     rates = np.zeros(nb)  # dδ_s/dt of the pinned blocks at the step end
+    r_exp = np.zeros(nb)  # r + ṙ h of the pinned blocks from the step start
     # error-test scales: a pinned block's penetration is slaved, not integrated, so its positions and
     # velocities get the relative part rtol of the rotor's positions (free blocks: none, their contact is
     # resolved); equal to rtol_vec for the Hertz model
@@ -471,8 +472,9 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             for kb in range(nb):
                 pinned_step[kb] = work[imode + kb] != 0.0
                 radius_step[kb] = wall + quasi_static_penetration(p, f_old[kb])
+            _expected_radii(t, y, p, opts, work, pinned_step, h, r_exp)
             if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max, h,
-                             ftmp, wbak, rates):
+                             ftmp, wbak, rates, r_exp):
                 _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
         rates_known = False
         while iout < m_out and t_out[iout] <= t_new:
