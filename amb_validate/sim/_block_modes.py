@@ -68,10 +68,10 @@ def capture_amplitude(t, y, p, opts, work, k, acc0, acc1, acc2, acc3):
 
 
 @njit(cache=True, error_model="numpy")
-def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius, r_ref=0.0):
+def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius, r_ref):
     """Move block k to ``radius`` [m] from its hole centre along its present direction n (holes turned
     by (ch, sh) at ``rate``), keeping its angular momentum about the hole centre for a move from ``r_ref``
-    (> 0; else from its present radius r): its velocity along the wall relative to the hole, v_t, is
+    (> 0; 0.0: from its present radius r; no default, so that every call site compiles one specialisation): its velocity along the wall relative to the hole, v_t, is
     scaled by r_ref/radius (the normal force is central: a radial move of a block on a frictionless wall
     leaves m r v_t unchanged; keeping v_t instead drops the Coriolis term 2 ṙ ψ̇ of the moving
     penetration, docs/model_equations.md).  A pinned block's r_ref is where the integrated equations
@@ -103,7 +103,7 @@ def _onto_wall(y, p, opts, work, k, rate, ch, sh, radius, r_ref=0.0):
 
 
 @njit(cache=True, error_model="numpy")
-def _project_block(t, y, p, opts, work, k, radius, rdot=0.0, r_ref=0.0):
+def _project_block(t, y, p, opts, work, k, radius, rdot, r_ref):
     """Put block k at ``radius`` [m] from its hole centre along its present direction, with the radial
     velocity ``rdot`` [m/s] relative to the hole (the pinned constraint r = cl + δ_s, ṙ = dδ_s/dt; 0 for a
     capture or a release), its angular momentum about the hole centre kept for the move from ``r_ref``
@@ -145,7 +145,7 @@ def _project_samples(t, y, p, opts, work, pinned, radius, rdot, dt):
     for k in range(nb):
         if not pinned[k]:
             continue
-        nx, ny, ur, _z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius[k] + rdot[k] * dt)
+        nx, ny, ur, _z = _onto_wall(y, p, opts, work, k, rate, ch, sh, radius[k] + rdot[k] * dt, 0.0)
         iv = 8 + 2 * nb + 2 * k
         y[iv] -= (ur - rdot[k]) * nx
         y[iv + 1] -= (ur - rdot[k]) * ny
@@ -203,7 +203,7 @@ def _derive_modes(t, y, p, opts, f, work, project):
             work[imode + k] = 1.0
             npin += 1
             if project:
-                _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+                _project_block(t, y, p, opts, work, k, p[P_CL] + ds, 0.0, 0.0)
     if npin == 0:
         return 0
     rhs(t, y, p, opts, f, work)
@@ -309,7 +309,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
                 released += 1
                 work[imode + k] = 0.0
                 stats[S_RELEASES] += 1
-                _project_block(t, y, p, opts, work, k, p[P_CL])
+                _project_block(t, y, p, opts, work, k, p[P_CL], 0.0, 0.0)
                 if open_imp[k] >= 0:
                     open_imp[k] = -1
             else:
@@ -324,7 +324,7 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
             if amp <= CAPTURE_KAPPA * ds:
                 work[imode + k] = 2.0  # captured in this step (1 once confirmed below)
                 captured += 1
-                _project_block(t, y, p, opts, work, k, p[P_CL] + ds)
+                _project_block(t, y, p, opts, work, k, p[P_CL] + ds, 0.0, 0.0)
     if pinned + captured == 0:
         return False  # no block released, projected or captured: nothing changed
     rhs(t, y, p, opts, f, work)
