@@ -386,10 +386,14 @@ def markdown(params, rows, conv, added, energy, bounds, crit, speed, scen, numer
     add("")
     add("*Block model: the simulator's default, `block_model = \"hybrid\"` (pinned blocks as a constraint, issue 13), "
         "except where a scenario or the numerical study names the paper's Hertz model.  Against the Hertz "
-        "regeneration of 2026-12-16 the pinned ensembles moved by at most 0.005 points; ensembles whose blocks "
-        "start free in turning holes and bounce onto their walls moved by up to a few points, an integration error "
-        "of the hybrid model's bouncing phase that shrinks with the tolerance (docs/model_equations.md, "
-        "\"Finding: impact transients\").*")
+        "regeneration of 2026-12-16, at the study's default tolerance: the pinned ensembles (84 windows) moved by "
+        "at most 0.004 points.  Of the 146 windows of ensembles with impacts, 111 moved by less than the larger of "
+        "the two models' own shifts at 10× tighter tolerance and 140 by less than twice it (median 0.05 points; "
+        "before the penetration-rate fix of 2026-12-18: 105 and 122, median 0.07).  What remains is largest where "
+        "blocks start free in turning holes and swing on their walls after their capture: the hybrid model "
+        "converges to the Hertz value (−50.80 against −50.79 % at rtol 1e-9 for eq5-rot-g-phys, centred, both) "
+        "but more slowly, about 1.2 points off at the default rtol 1e-6 and 0.2 at 1e-7, from the looser "
+        "along-wall error test of pinned blocks (docs/model_equations.md, \"Finding: impact transients\").*")
     add("")
     add("## Answer")
     add("")
