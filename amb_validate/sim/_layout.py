@@ -72,15 +72,20 @@ TOUCHDOWN_MARGIN = 1e-9
 CAPTURE_KAPPA = 0.5
 #: δ_s = (F_n/K_s)^(1/HERTZ_EXPONENT), the quasi-static Hertz penetration of a pinned block
 QUASI_STATIC_EXPONENT = 9.0 / 10.0
-#: a pinned block is projected back onto its constraint (r = cl + δ_s(F_n), ṙ = 0) after a step when its
-#: drift sqrt((δ − δ_s)² + (ṙ/Ω_c)²) exceeds this fraction of δ_s or a tenth of the block position
+#: a pinned block is projected back onto its constraint (r = cl + δ_s(F_n), ṙ = dδ_s/dt) after a step when
+#: its drift sqrt((δ − δ_s)² + ((ṙ − dδ_s/dt)/Ω_c)²) exceeds this fraction of δ_s or a tenth of the block position
 #: tolerance (the drift of a step is the local error; projecting at every step would cost a right-hand
 #: side and the projections for nothing)
 PROJECTION_TOL = 1e-3
 #: a pinned block's penetration rate dδ_s/dt = (9/10) δ_s (dF_n/dt)/F_n: dF_n/dt from F_n at the step end and
 #: at RATE_FRACTION of the step before it on the trajectory's tangent (one right-hand side), the time
-#: difference kept within [RATE_DT_MIN, RATE_DT_MAX] s (far inside the contact period 2π/Ω_c ≈ 14 µs: the
-#: difference's truncation error is then ~1e-4 of dF_n/dt, its rounding error below 1e-6 of it)
+#: difference kept within [RATE_DT_MIN, RATE_DT_MAX] s, far inside the time scale of F_n's own variation
+#: (a swinging block's, a few kHz).  Against a Richardson-extrapolated central difference on swinging
+#: states (independent review, 2026-12-18) the backward difference's relative error was 9e-5 median and
+#: 2e-3 at most at 1e-8 s, about 1e-6 at 1e-10 s; the rate is an O(δ_s/cl) correction, so either is far
+#: below what it corrects.  Known limit: a step end on a discontinuity of the right-hand side in time (a
+#: speed-profile knot or an injection edge exactly at the step end) gives the rate of the side before it
+#: for one step, until the next projection
 RATE_FRACTION = 1e-3
 RATE_DT_MIN, RATE_DT_MAX = 1e-10, 1e-8
 

@@ -252,7 +252,7 @@ def rhs(t, y, p, opts, dydt, work):
                 ux = bvx - (vxr - rp * rate * sa)
                 uy = bvy - (vyr + rp * rate * ca)
                 vt = uy * nx - ux * ny
-                work[imode + 4 * nb + k] = ux * nx + uy * ny  # ṙ: zero on the constraint (projection test)
+                work[imode + 4 * nb + k] = ux * nx + uy * ny  # ṙ: dδ_s/dt on the constraint (projection test)
                 ck = vt * vt / r + rp * (rate * rate * (ca * nx + sa * ny) + psidd * (sa * nx - ca * ny))
                 if gravity:
                     ck += p[P_GX] * nx + p[P_GY] * ny
