@@ -72,15 +72,43 @@ def test_a_rerun_replaces_its_own_previous_report(previous_report):
                                                      "reproduction.nc"]
 
 
+def _wait_for_sigterm_handler(proc, timeout=120.0):
+    """Wait until ``proc`` catches SIGTERM (Linux: bit 15 of SigCgt in /proc/<pid>/status), i.e. until the
+    console entry point has installed its handlers.  Before that the process is still importing: a SIGTERM
+    there takes the default action (killed, nothing written yet), and a fixed delay from the start cannot
+    tell the two apart on a slow machine (a fresh clone's first imports took over 1 s in CI).  Returns True
+    once it does, False if the process ended or the timeout passed without it (the handler was never
+    installed), None where /proc cannot tell (after waiting 3 s)."""
+    status = f"/proc/{proc.pid}/status"
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            with open(status) as fh:
+                caught = next(int(line.split()[1], 16) for line in fh if line.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            time.sleep(3.0)
+            return None
+        if caught & (1 << (signal.SIGTERM - 1)):
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def test_sigterm_from_outside_at_any_moment_ends_the_run_cleanly(previous_report):
-    """A SIGTERM from another process a few seconds into the run (computing, or writing): exit 143 within
-    seconds, no temporary folder, the previous report whole."""
+    """A SIGTERM from another process a few seconds into the run (computing, or writing; counted from the
+    moment the entry point catches SIGTERM): exit 143 within seconds, no temporary folder, the previous
+    report whole."""
     root, script, out = previous_report
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     listing = _listing(root)
     for delay in (1.0, 3.0):
         proc = subprocess.Popen([sys.executable, str(script), "none", *ARGS, "--out", str(out)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        caught = _wait_for_sigterm_handler(proc)
+        if caught is False:
+            proc.kill()
+            proc.communicate()
+            pytest.fail("the entry point never caught SIGTERM (no handler installed)")
         time.sleep(delay)
         proc.send_signal(signal.SIGTERM)
         _stdout, stderr = proc.communicate(timeout=120)
