@@ -101,6 +101,25 @@ def test_pinned_contact_force_is_hertz_mean_force_and_slaves_the_penetration(phy
     np.testing.assert_allclose(delta, ds, rtol=1e-2)
 
 
+def _momentum_book(r):
+    """(largest |book error| [N s], impulse scale [N s]) of a run with blocks: the change of the linear momentum
+    m_r v_o + m_s Σ v_k against the impulse of the external forces Σ F_amb + unbalance + gravity (the contact
+    forces are internal with the physical reaction), integrated over the samples (trapezoid)."""
+    p = r.params
+    lay = state_layout(p)
+    y = r.states
+    rot, bl = p.rotor, p.blocks
+    mom = rot.mass * y[:, 4:6] + bl.mass * y[:, lay.block_vel].reshape(len(r.time), -1, 2).sum(axis=1)
+    fa = r.to_dataset()["amb_force"].values  # (t, plane, axis)
+    phi = r.omega * r.time + rot.unbalance_phase
+    weight = rot.mass + (bl.n_blocks * bl.mass if p.options.block_gravity else 0.0)
+    force = fa.sum(axis=1) + rot.mass * rot.unbalance_eccentricity * r.omega**2 * np.column_stack(
+        [np.cos(phi), np.sin(phi)]) + weight * np.asarray(rot.gravity)
+    impulse = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (force[1:] + force[:-1]) * np.diff(r.time)[:, None],
+                                                         axis=0)])
+    return float(np.max(np.abs(mom - mom[0] - impulse))), float(np.max(np.abs(impulse)))
+
+
 def test_pinned_blocks_book_linear_momentum():
     """Reference: Newton's second law for rotor + blocks, whose contact forces are internal (physical
     reaction): d/dt [m_r v_o + m_s Σ v_k] = Σ F_amb + unbalance + (m_r + n m_s) g, integrated over the
@@ -108,19 +127,28 @@ def test_pinned_blocks_book_linear_momentum():
     blocks then see different constraint forces; mutant checked) or the projection's velocity change is
     given to the block alone."""
     r = simulate(PARAMS, t_end=0.01, sample_rate=200_000.0, outputs=("amb_force",), progress=False)
-    lay = state_layout(PARAMS)
-    y = r.states
-    rot, bl = PARAMS.rotor, PARAMS.blocks
-    mom = rot.mass * y[:, 4:6] + bl.mass * y[:, lay.block_vel].reshape(len(r.time), -1, 2).sum(axis=1)
-    fa = r.to_dataset()["amb_force"].values  # (t, plane, axis)
-    phi = r.omega * r.time
-    force = fa.sum(axis=1) + rot.mass * rot.unbalance_eccentricity * r.omega**2 * np.column_stack(
-        [np.cos(phi), np.sin(phi)]) + (rot.mass + bl.n_blocks * bl.mass) * np.asarray(rot.gravity)
-    impulse = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (force[1:] + force[:-1]) * np.diff(r.time)[:, None],
-                                                         axis=0)])
-    change = mom - mom[0]
-    scale = np.max(np.abs(impulse))
-    assert np.max(np.abs(change - impulse)) < 2e-4 * scale
+    error, scale = _momentum_book(r)
+    assert error < 2e-4 * scale
+
+
+def test_capturing_swinging_blocks_book_linear_momentum():
+    """Reference: Newton's second law, as above (the same bound, 2e-4 of the impulse), on the study member
+    whose blocks fly out, are captured and swing along their walls (eq5-rot-g-phys, centred, design "both",
+    member 4; rtol 1e-8, 0-30 ms, 1 MHz samples for the trapezoid).  The angular-momentum rescale of the
+    projection moves the block's linear momentum by O(δ_s/cl) with no counterpart in the rotor: bounded,
+    about 4e-6 N s from the captures (docs/model_equations.md) against the bound 5.8e-6.  Fails when the
+    rescale runs without the penetration rate (the angular momentum kept, ṙ = 0: 3.3e-5 N s, the
+    independent review's variant of 2026-12-18), where every projection moves it again."""
+    from amb_validate.study.campaign import DESIGNS, SEED
+    from amb_validate.study.ensemble import EnsembleDesign, member_simulations
+
+    spec = DESIGNS["both"]
+    design = EnsembleDesign("eq5-rot-g-phys", "centred", spec.geometry, spec.placement, spec.size, SEED)
+    _without, r = member_simulations(PARAMS, design, 4, t_end=0.03, sample_rate=1_000_000.0, rtol=1e-8,
+                                     atol=1e-12, outputs=("amb_force",))
+    assert r.block_model == "hybrid" and r.stats["captures"] == PARAMS.blocks.n_blocks
+    error, scale = _momentum_book(r)
+    assert error < 2e-4 * scale, (error, scale)
 
 
 def test_as_printed_pinned_blocks_are_the_negative_added_mass_closed_form():
