@@ -96,12 +96,14 @@ def _wait_for_sigterm_handler(proc, timeout=120.0):
 
 def test_sigterm_from_outside_at_any_moment_ends_the_run_cleanly(previous_report):
     """A SIGTERM from another process a few seconds into the run (computing, or writing; counted from the
-    moment the entry point catches SIGTERM): exit 143 within seconds, no temporary folder, the previous
-    report whole."""
+    moment the entry point catches SIGTERM): exit 143 within seconds with the "terminated" line, no
+    temporary folder, the previous report whole; or, if the run had finished, its new report whole (the
+    signal then came in the interpreter's teardown).  Delays 1, 2 and 3 s: a warm run takes about 3 s, so
+    they fall before, near and after its end (a SIGTERM 2 s in was seen in the teardown)."""
     root, script, out = previous_report
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     listing = _listing(root)
-    for delay in (1.0, 3.0):
+    for delay in (1.0, 2.0, 3.0):
         proc = subprocess.Popen([sys.executable, str(script), "none", *ARGS, "--out", str(out)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         caught = _wait_for_sigterm_handler(proc)
@@ -111,10 +113,17 @@ def test_sigterm_from_outside_at_any_moment_ends_the_run_cleanly(previous_report
             pytest.fail("the entry point never caught SIGTERM (no handler installed)")
         time.sleep(delay)
         proc.send_signal(signal.SIGTERM)
-        _stdout, stderr = proc.communicate(timeout=120)
-        if proc.returncode == 0:  # it had finished: a new report, whole
+        stdout, stderr = proc.communicate(timeout=120)
+        finished = "report: " in stdout  # printed after the report was saved
+        if proc.returncode == 0 or (proc.returncode == -signal.SIGTERM and finished):
+            # it had finished: a new report, whole.  A SIGTERM in the interpreter's teardown, after the
+            # command returned, meets the default action (Python resets its handlers when it finalises):
+            # killed, which a shell reports as 143 too, with nothing left to write
             assert sorted(p.name for p in out.iterdir()) == sorted(before)
+            assert _listing(root) == listing
+            before = {p.name: p.read_bytes() for p in out.iterdir()}  # the previous report of the next run
             continue
         assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, stderr)
+        assert "terminated (SIGTERM)" in stderr
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
         assert _listing(root) == listing
