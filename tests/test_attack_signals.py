@@ -75,8 +75,8 @@ def test_a_rerun_replaces_its_own_previous_report(previous_report):
 def _wait_for_sigterm_handler(proc, timeout=120.0):
     """Wait until ``proc`` catches SIGTERM (Linux: bit 15 of SigCgt in /proc/<pid>/status), i.e. until the
     console entry point has installed its handlers.  Before that the process is still importing: a SIGTERM
-    there takes the default action (killed, nothing written yet), and a fixed delay from the start cannot
-    tell the two apart on a slow machine (a fresh clone's first imports took over 1 s in CI).  Returns True
+    there takes the default action (killed, nothing written yet); counting the delays from the handler
+    makes them independent of how long the imports take on the machine.  Returns True
     once it does, False if the process ended or the timeout passed without it (the handler was never
     installed), None where /proc cannot tell (after waiting 3 s)."""
     status = f"/proc/{proc.pid}/status"
