@@ -172,12 +172,12 @@ y0 = initial_state(p, omega=p.speed)
 c0 = time.process_time()
 K.rhs_once(0.0, y0, packed, opts)
 c1 = time.process_time()
-A = np.array([[0.0] * 6, [0.2] + [0.0] * 5, [3 / 40, 9 / 40] + [0.0] * 4, [44 / 45, -56 / 15, 32 / 9] + [0.0] * 3,
-              [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
-              [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
-              [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]])
-C = np.array([0.0, 0.2, 0.3, 0.8, 8 / 9, 1.0, 1.0])
-E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+# the package's own DOPRI5 tableau (amb_validate.sim._tableaux), as a matrix for a loop over the stages
+A = np.array([[0.0] * 6, [K.A21] + [0.0] * 5, [K.A31, K.A32] + [0.0] * 4, [K.A41, K.A42, K.A43] + [0.0] * 3,
+              [K.A51, K.A52, K.A53, K.A54, 0.0, 0.0], [K.A61, K.A62, K.A63, K.A64, K.A65, 0.0],
+              [K.A71, 0.0, K.A73, K.A74, K.A75, K.A76]])
+C = np.array([0.0, K.C2, K.C3, K.C4, K.C5, 1.0, 1.0])
+E = np.array([K.E1, 0.0, K.E3, K.E4, K.E5, K.E6, K.E7])
 prepare_work, rhs = K.prepare_work, K.rhs
 @njit(error_model="numpy")
 def bare_dopri5(y0, p, opts, t1, rtol, atol):

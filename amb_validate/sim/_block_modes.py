@@ -152,26 +152,19 @@ def _project_samples(t, y, p, opts, work, pinned, radius, rdot, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def _radial_rates(t, y, p, opts, work, pinned, out):
-    """ṙ [m/s] of the blocks with ``pinned[k]`` relative to their hole centres in state y at t into ``out``."""
+def _step_start_radii(t, y, p, opts, work, pinned, h, r_exp, rates):
+    """Of the blocks with ``pinned[k]`` in the step-start state y at t (0 for the others): r + ṙ·h [m] into
+    ``r_exp``, where the integrated equations (r̈ = 0) carry a pinned block's radius over a step h [s] (the
+    projection's reference), and ṙ [m/s] relative to the hole centre into ``rates`` (the radial rate of
+    the step's output samples)."""
     rate, ch, sh, _psidd = _hole_motion(t, p, opts)
     for k in range(opts[O_NBLOCKS]):
-        out[k] = 0.0
-        if pinned[k]:
-            _dx, _dy, _r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
-            out[k] = rdot
-
-
-@njit(cache=True, error_model="numpy")
-def _expected_radii(t, y, p, opts, work, pinned, h, out):
-    """r + ṙ·h [m] of the blocks with ``pinned[k]`` in state y at t (0 for the others): where the integrated
-    equations (r̈ = 0) carry a pinned block's radius over a step h [s] from y."""
-    rate, ch, sh, _psidd = _hole_motion(t, p, opts)
-    for k in range(opts[O_NBLOCKS]):
-        out[k] = 0.0
+        r_exp[k] = 0.0
+        rates[k] = 0.0
         if pinned[k]:
             _dx, _dy, r, rdot = _gap_geometry(y, p, opts, work, k, rate, ch, sh)
-            out[k] = r + rdot * h
+            r_exp[k] = r + rdot * h
+            rates[k] = rdot
 
 
 
@@ -277,7 +270,7 @@ def _penetration_rates(t, y, p, opts, f, work, f_new, h, ybak, ftmp, wbak, rates
 def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, drift_max, h, ftmp, wbak, rates,
                   r_exp):
     """After an accepted step of the hybrid model (y, f = rhs(t, y), F_n in f_new, δ in d_new, h the step,
-    r_exp the pinned blocks' radii r + ṙ h carried on from the step start, :func:`_expected_radii`):
+    r_exp the pinned blocks' radii r + ṙ h carried on from the step start, :func:`_step_start_radii`):
     release the pinned blocks whose constraint force has reached zero (they leave the wall with δ = 0,
     ṙ = 0; their impact record closes), project the other pinned blocks onto r = cl + δ_s(F_n),
     ṙ = dδ_s/dt (:func:`_penetration_rates`), and capture the free blocks that meet the capture criterion
@@ -348,4 +341,4 @@ def _switch_modes(t, y, p, opts, f, work, f_new, d_new, open_imp, stats, ybak, d
         f_new[k] = work[nb + k]
     return released + captured > 0
 
-__all__ = ['_radial_rates', '_expected_radii', '_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']
+__all__ = ['_step_start_radii', '_restore_block', '_onto_wall', '_hole_motion', 'quasi_static_penetration', 'capture_amplitude', '_project_block', '_project_samples', '_derive_modes', '_locate_release', '_pinned_tolerances', '_penetration_rates', '_switch_modes']

@@ -472,11 +472,10 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             for kb in range(nb):
                 pinned_step[kb] = work[imode + kb] != 0.0
                 radius_step[kb] = wall + quasi_static_penetration(p, f_old[kb])
-            _expected_radii(t, y, p, opts, work, pinned_step, h, r_exp)
+            _step_start_radii(t, y, p, opts, work, pinned_step, h, r_exp, rate_step)
             if _switch_modes(t_new, ynew, p, opts, k7, work, f_new, d_new, open_imp, stats, ytmp, drift_max, h,
                              ftmp, wbak, rates, r_exp):
                 _pinned_tolerances(rtol_eff, tangent_only, rtol_vec, work, nb)
-        rates_known = False
         while iout < m_out and t_out[iout] <= t_new:
             if t_out[iout] >= t_new:
                 for j in range(store_idx.shape[0]):
@@ -486,10 +485,8 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
                 if hybrid and store_idx.shape[0] > 8:
                     # a pinned block's sample on its constraint (its normal error is not step-controlled:
                     # the projection removes it at the step end; the interpolant does not know that),
-                    # carried on at the step start's radial rate (from the state: the same in any chunking)
-                    if not rates_known:
-                        _radial_rates(t, y, p, opts, work, pinned_step, rate_step)
-                        rates_known = True
+                    # carried on at the step start's radial rate (rate_step, from the state: the same in any
+                    # chunking)
                     _project_samples(t_out[iout], ytmp, p, opts, work, pinned_step, radius_step, rate_step,
                                      t_out[iout] - t)
                 for j in range(store_idx.shape[0]):
