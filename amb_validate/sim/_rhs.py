@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from amb_validate.sim._jit_cache import njit
 
 from amb_validate.sim._layout import *  # noqa: F403 (the kernels share their constants and callees)
 

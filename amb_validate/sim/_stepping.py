@@ -8,8 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from amb_validate.sim._jit_cache import njit
 from amb_validate.sim._layout import *  # noqa: F403 (the kernels share their constants and callees)
 from amb_validate.sim._rhs import *  # noqa: F403 (the kernels share their constants and callees)
 from amb_validate.sim._tableaux import *  # noqa: F403 (the kernels share their constants and callees)

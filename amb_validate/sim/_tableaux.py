@@ -5,7 +5,7 @@ interpolant (contact onsets and separations, releases of pinned blocks).
 
 from __future__ import annotations
 
-from numba import njit
+from amb_validate.sim._jit_cache import njit
 
 from amb_validate.sim._layout import *  # noqa: F403 (the kernels share their constants and callees)
 
