@@ -29,6 +29,7 @@ from amb_validate.errors import ChannelError
 __all__ = [
     "keyphasor_events",
     "edge_timing",
+    "event_jitter",
     "EdgeTiming",
     "speed_from_events",
     "rotor_angle_from_events",
@@ -269,8 +270,9 @@ class EdgeTiming:
     noise_v : RMS noise on the keyphasor's low level [V]
     ramp_std : std of one ramp-interpolated event from that noise, σ_V / slope [s] (0 without ramps)
     step_std : std of one step event, Δt/√12 [s] (its rounding, uniform over one sample)
-    jitter_std : scatter of the events about a smooth (quadratic) shaft angle [s]
-    samples_per_revolution : mean Δt-periods per revolution;  drift_samples : how far the events'
+    jitter_std : scatter of the events about a smooth shaft angle [s] (:func:`event_jitter`)
+    samples_per_revolution : mean Δt-periods per revolution;  shortest_revolution : the shortest
+        revolution period [s] (the highest speed);  drift_samples : how far the events'
         fractional sample position moves over the window [samples]
     whole : a whole (or near-whole) number of samples per revolution (drift < :data:`WHOLE_DRIFT`)
     random_std : std of one event time that averages out over revolutions [s]
@@ -294,6 +296,44 @@ class EdgeTiming:
         window at speed ``omega`` [rad/s]: the random part averages over the events, the systematic one not."""
         n = max(self.n_events, 1)
         return omega * self.random_std / math.sqrt(n), omega * self.systematic_bound
+
+
+#: consecutive events per block of :func:`event_jitter`'s fit (three coefficients: 5 degrees of freedom
+#: per block; short enough that a run-up's angular acceleration is constant over it)
+JITTER_EVENTS = 8
+
+
+def event_jitter(events, block: int = JITTER_EVENTS) -> float:
+    """Scatter [s] of once-per-revolution event times about a smooth shaft angle.
+
+    The k-th event marks the shaft angle 2πk.  Over each block of ``block`` consecutive events the angle
+    is fitted as a quadratic in *time* (a constant angular acceleration: exact at constant speed and on a
+    linear speed ramp, which a polynomial of the event time in k is not — on a run-up from 2 000 to
+    20 000 r/min a quadratic t(k) misses by 36 ms); each residual angle is turned into time by the local
+    speed, and the squares are pooled over the blocks with their degrees of freedom (n − 3 per block).
+    A last block of fewer than 5 events joins the one before; 4 events alone get a straight line (a
+    constant speed).  Fewer than 4 events: 0.
+    """
+    ev = np.asarray(events, dtype=float)
+    n = ev.size
+    if n < 4:
+        return 0.0
+    starts = list(range(0, n, block))
+    if n - starts[-1] < 5 and len(starts) > 1:  # too short for a quadratic with a residual: joins the last
+        starts.pop()
+    bounds = list(zip(starts, starts[1:] + [n]))
+    squares, dof = 0.0, 0
+    for a, b in bounds:
+        t, k = ev[a:b], np.arange(a, b, dtype=float)
+        deg = 2 if b - a >= 5 else 1
+        mid, half = 0.5 * (t[0] + t[-1]), max(0.5 * (t[-1] - t[0]), 1e-300)
+        tau = (t - mid) / half  # scaled time: a well-conditioned fit
+        coef = np.polyfit(tau, k, deg)
+        rate = np.polyval(np.polyder(coef), tau) / half  # revolutions per second at each event
+        resid = (k - np.polyval(coef, tau)) / rate  # angle residual [rev] -> time [s]
+        squares += float(np.sum(resid ** 2))
+        dof += (b - a) - deg - 1
+    return float(math.sqrt(squares / max(dof, 1)))
 
 
 def edge_timing(signal, time, events, threshold: float | None = None, edge: str = "rising") -> EdgeTiming:
@@ -334,17 +374,14 @@ def edge_timing(signal, time, events, threshold: float | None = None, edge: str 
     near = np.clip(j[:, None] + np.arange(-20, 22)[None, :], 0, t.size - 1)
     rise = float(np.median(band[near].sum(axis=1))) if ev.size else 0.0
     n_ev = int(ev.size)
-    spr, drift, jitter = math.nan, math.inf, 0.0
+    spr, drift, jitter, shortest = math.nan, math.inf, 0.0, math.nan
     if n_ev >= 2 and dt > 0:
-        k = np.arange(n_ev, dtype=float)
         spr = float((ev[-1] - ev[0]) / (n_ev - 1) / dt)
+        shortest = float(np.min(np.diff(ev)))
         # how far the events' fractional sample positions move over the window (a whole sample covered:
         # a step's rounding takes every value once and averages out)
         drift = abs(spr - round(spr)) * (n_ev - 1)
-        if n_ev >= 4:
-            deg = 2 if n_ev >= 5 else 1
-            fit = np.polyval(np.polyfit(k, ev, deg), k)
-            jitter = float(np.sqrt(np.sum((ev - fit) ** 2) / max(n_ev - deg - 1, 1)))
+        jitter = event_jitter(ev)
     step_fraction = 1.0 - float(on_ramp.mean()) if n_ev else 1.0
     whole = bool(drift < WHOLE_DRIFT)
     step_std = dt / math.sqrt(12.0)
@@ -355,5 +392,5 @@ def edge_timing(signal, time, events, threshold: float | None = None, edge: str 
     random_std = max(per_event, jitter if not whole else per_event)
     return EdgeTiming(sample_interval=dt, n_events=n_ev, on_ramp_fraction=float(on_ramp.mean()) if n_ev else 0.0,
                       rise_samples=rise, noise_v=noise, ramp_std=ramp_std, step_std=step_std, jitter_std=jitter,
-                      samples_per_revolution=spr, drift_samples=float(drift), whole=whole,
+                      samples_per_revolution=spr, shortest_revolution=shortest, drift_samples=float(drift), whole=whole,
                       random_std=float(random_std), systematic_bound=float(systematic))

@@ -44,3 +44,26 @@ def test_a_record_without_channels_the_model_measures():
     ds = recording(seed=0).assign_coords(plane=["front", "back"])
     with pytest.raises(Exception, match="none of the channels"):
         filter_data(ds)
+
+
+def test_the_noise_floor_knows_its_own_scatter_exactly():
+    """The floor σ̂² is a quadratic form of the samples; ``noise_floor_moments`` gives its relative
+    variance and its covariance with the mean square of the last N samples in closed form.  Reference:
+    a seeded Monte Carlo of ``noise_floor`` itself on 2 000 white records (n = 8 001 at 20 kHz, the
+    bundled recording's): the sample moments agree within their own sampling error (±3 %, ±10 %)."""
+    from amb_validate.ident._data import noise_floor_moments
+
+    n, fs, tail = 8001, 20000.0, 4000
+    mom = noise_floor_moments(n, fs, shaft_hz=200.0, tail=tail)
+    rng = np.random.default_rng(11)
+    est, mean_square = [], []
+    for _ in range(50):
+        z = rng.normal(0.0, 1.0, (n, 40))
+        est.append(noise_floor(z, fs, shaft_hz=200.0) ** 2)
+        mean_square.append((z[-tail:] ** 2).mean(axis=0))
+    est, mean_square = np.concatenate(est), np.concatenate(mean_square)
+    assert est.mean() == pytest.approx(1.0, abs=3 * math.sqrt(mom["var_rel"] / est.size))  # unbiased
+    assert est.var() == pytest.approx(mom["var_rel"], rel=0.1)
+    assert np.cov(est, mean_square)[0, 1] == pytest.approx(mom["cov_rel"], rel=0.2)
+    assert mom["dof"] == pytest.approx(2 / mom["var_rel"]) and 2000 < mom["dof"] < 4000
+    assert noise_floor_moments(n, fs, shaft_hz=200.0)["cov_rel"] == 0.0  # no tail asked for

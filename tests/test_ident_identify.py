@@ -247,3 +247,24 @@ def test_the_linearised_filter_with_its_harmonic_correction_lands_on_the_unscent
     for name in ("unbalance_eccentricity", "unbalance_phase"):
         a, b = r.estimates[name], r_ukf.estimates[name]
         assert abs(a.value - b.value) < 0.5 * b.std, name
+
+
+def test_the_bundled_recording_is_consistent_with_its_noise_floor():
+    """Issue 26 (new user): ``identify data/recordings/rig12k_blocks.tdms`` warned "mean NIS 3.906 is
+    outside its 95 % band 3.913–4.088" on the project's own emulator data.  The band ignored that the
+    noise level is the record's own floor estimate (tests/test_ident_consistency.py).  Reference: the
+    emulator's noise is white by construction (data/recordings/README.md), so a right model and band give
+    no warning; the NIS statistic is unchanged (the realised noise over the floor predicts 3.91)."""
+    from pathlib import Path
+
+    from amb_validate.records import load_record
+
+    rec = load_record(Path(__file__).resolve().parents[1] / "data" / "recordings" / "rig12k_blocks.tdms")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InconsistentFilterWarning)
+        r = identify(rec, load_params(), method="linearised", progress=False)
+    c = r.consistency
+    assert c["inside"] and c["noise_floor_dof"] > 1000
+    assert c["mean"] == pytest.approx(3.906, abs=0.002)
+    assert c["band"][0] < c["mean"] < c["band_known_noise"][0]  # the χ² band alone excluded it
+    assert "noise floor's own scatter" in r.summary()

@@ -79,3 +79,72 @@ def test_ramp_edges_are_interpolated_without_bias():
     assert np.max(np.abs(ev - marks[: ev.size])) < 1e-3 / 25600  # a thousandth of a sample
     kt = edge_timing(s, t, ev)
     assert kt.on_ramp_fraction == 1.0 and kt.systematic_bound == 0.0 and kt.rise_samples >= 2
+
+
+def _runup_pulse_train(fs=25000.0, rpm0=2000.0, rpm1=20000.0, duration=2.0, edge_deg=10.0, noise_v=0.005, seed=3):
+    """A keyphasor on a linear speed ramp (the bundled run-up's): φ(t) = ω0 t + α t²/2, a 5 V pulse whose
+    rising edge is a linear ramp ``edge_deg`` wide centred on φ ≡ 0 (mod 2π), white noise on the volts.
+    Returns (t, signal, the exact marks t_k where φ = 2πk)."""
+    w0, w1 = rpm0 * math.pi / 30, rpm1 * math.pi / 30
+    alpha = (w1 - w0) / duration
+    t = np.arange(int(duration * fs) + 1) / fs
+    phi = w0 * t + 0.5 * alpha * t**2
+    ang = np.mod(phi + math.pi, 2 * math.pi) - math.pi  # (−π, π], 0 at each mark
+    rise = math.radians(edge_deg)
+    s = 5.0 * np.clip((ang + rise / 2) / rise, 0, 1) * (ang < math.radians(30))
+    s += np.random.default_rng(seed).normal(0.0, noise_v, t.size)
+    k = np.arange(1, int(phi[-1] / (2 * math.pi)) + 1)
+    marks = (-w0 + np.sqrt(w0**2 + 2 * alpha * 2 * math.pi * k)) / alpha  # φ(t_k) = 2πk, closed form
+    return t, s, marks
+
+
+def test_the_event_scatter_of_a_run_up_is_the_edge_noise_not_the_speed_change():
+    """Issue 26 (new user): ``runup`` noted "keyphasor timing 2.4e+03° per event" on the bundled run-up,
+    where compare says 0.01°: the scatter of the events was taken about a quadratic of the event time in
+    the revolution count, which a run-up's t(k) = (√(ω0² + 4παk) − ω0)/α is not (36 ms off).  Reference:
+    the exact marks of the closed-form shaft angle φ = ω0 t + α t²/2; the events' real error is their
+    difference from them."""
+    t, s, marks = _runup_pulse_train()
+    ev = keyphasor_events(s, t)
+    assert ev.size == marks.size
+    truth = float(np.std(ev - marks))
+    assert truth < 1e-6  # interpolated on the edge ramp: a fraction of a 40 µs sample
+    kt = edge_timing(s, t, ev)
+    assert not kt.whole and kt.systematic_bound == 0.0
+    assert kt.jitter_std == pytest.approx(truth, rel=0.3)
+    assert kt.random_std == pytest.approx(truth, rel=0.5)
+
+
+def test_event_jitter_is_exact_at_constant_speed_and_on_a_ramp():
+    """Reference: events at t_k of a constant speed and of a linear speed ramp (closed form) with added
+    white errors of a known std: the pooled scatter recovers that std (property of the least-squares fit
+    with its degrees of freedom); without errors it is zero."""
+    from amb_validate.speed import event_jitter
+
+    k = np.arange(1, 301)
+    w0, alpha = 240.0, 940.0
+    for exact in (k * 2 * math.pi / 1256.6, (-w0 + np.sqrt(w0**2 + 4 * math.pi * alpha * k)) / alpha):
+        assert event_jitter(exact) < 1e-12
+        noisy = exact + np.random.default_rng(7).normal(0.0, 2e-6, exact.size)
+        assert event_jitter(noisy) == pytest.approx(2e-6, rel=0.12)
+    assert event_jitter(np.arange(3.0)) == 0.0
+
+
+def test_the_timing_note_of_a_run_up_is_in_degrees_at_its_highest_speed():
+    """The note's degrees are ω·σ_t: on the bundled run-up about 0.02° per event at 19 960 r/min, the
+    order of compare's 0.01° at 12 000 r/min (reference: the same edge noise and ω, hand computed: 0.18 µs
+    × 360° × 19 960/60 /s = 0.021°), never thousands."""
+    from pathlib import Path
+
+    import amb_validate as av
+    from amb_validate.metrics.phase import timing_note
+
+    rec = av.load_record(Path(__file__).resolve().parents[1] / "data" / "recordings" / "runup_2k_20k_noblocks.tdms")
+    note = timing_note(rec)
+    assert "at the highest speed, 19960 r/min" in note, note
+    degrees = float(note.split(" and ")[1].split("°")[0])
+    assert 0.005 < degrees < 0.05, note
+    from amb_validate.metrics.phase import record_timing
+
+    kt = record_timing(rec)  # the conversion: ω_max·σ_t, with ω_max from the record's own speed range
+    assert degrees == pytest.approx(360.0 * kt.random_std * 19960.0 / 60.0, rel=0.03)

@@ -99,6 +99,41 @@ def test_half_power_af_of_a_one_mode_response_is_one_over_two_zeta(zeta):
     assert ref["speed_phase_rpm"] == pytest.approx(10000, rel=1e-4)  # lag = 90° exactly at ω_n
 
 
+
+def test_a_constant_speed_record_reads_no_critical_speed_and_no_damping():
+    """Issue 26 (new user): ``runup`` on the constant-speed recording concluded "no resonance
+    amplification: critically damped".  Reference (property): at one speed a 1X curve holds one point of
+    the response; neither a peak nor a phase passing 90° can be read from it, whatever the damping — the
+    heavily (ζ = 0.6) and the lightly (ζ = 0.02) damped 1-DOF responses r²/(1 − r² + 2jζr) at 12 000 ± 1
+    r/min, around a 10 000 r/min mode, read the same: nothing."""
+    rpm = 12000.0 + np.linspace(-1.0, 1.0, 79)
+    r = rpm / 10000.0
+    for zeta in (0.6, 0.02):
+        (c,) = read_critical_speeds(rpm, r**2 / (1 - r**2 + 2j * zeta * r), phase_reference_deg=0.0)
+        assert c["method"] == "no reading"
+        assert math.isnan(c["speed_phase_rpm"]) and math.isnan(c["amplification_factor"])
+        assert "critically damped" not in c["note"] and "says nothing about damping" in c["note"]
+    (c,) = read_critical_speeds(12000.0 * (1 + np.linspace(0, 0.011, 50)), np.ones(50, complex))
+    assert c["method"] == "phase only"  # a 1.1 % speed change is a (short) run-up: read as one
+
+
+def test_no_peak_means_critically_damped_only_where_the_phase_passes_through():
+    """Without a 1X peak the phase decides (1-DOF closed form, ζ = 0.8): a range through the mode
+    (3 000–20 000 r/min about 10 000) has the lag 90° past the in-phase lag inside it — a critically
+    damped mode; a range below the mode (1 000–4 000 r/min) has not — no critical speed there, and no
+    damping claim."""
+    for lo, hi, crossed in ((3000.0, 20000.0, True), (1000.0, 4000.0, False)):
+        rpm = np.linspace(lo, hi, 300)
+        r = rpm / 10000.0
+        (c,) = read_critical_speeds(rpm, r**2 / (1 - r**2 + 1.6j * r), phase_reference_deg=0.0)
+        assert c["method"] == "phase only"
+        assert ("critically damped" in c["note"]) is crossed, c["note"]
+        assert math.isfinite(c["speed_phase_rpm"]) is crossed
+        if crossed:
+            assert c["speed_phase_rpm"] == pytest.approx(10000.0, rel=2e-3)  # lag 90° at ω_n exactly
+        else:
+            assert "no critical speed in this range" in c["note"]
+
 def _simulated_run_up(params, rpm0, rpm1, duration):
     """The kernels through a ramp from the periodic steady state at rpm0, analysed (no waterfall, β = 0)."""
     prof = SpeedProfile.ramp(rpm0, rpm1, 0.0, duration)

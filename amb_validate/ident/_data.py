@@ -155,6 +155,63 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
                       phase_known=phase_known, phase_residual=residual, source=source, phase_note=phase_note)
 
 
+def _floor_bins(n: int, sample_rate: float, shaft_hz: float | None, band=NOISE_BAND) -> tuple[int, np.ndarray]:
+    """(Welch segment length, mask of the one-sided frequencies averaged) of :func:`noise_floor`: the
+    ``band`` (fractions of fs) without ±2 bins around every shaft order in it (if 3 bins remain)."""
+    nperseg = int(min(256, max(16, n // 8)))
+    f = np.fft.rfftfreq(nperseg, 1.0 / sample_rate)
+    keep = (f >= band[0] * sample_rate) & (f <= band[1] * sample_rate)
+    if shaft_hz:
+        df = f[1] - f[0]
+        orders = np.arange(1, int(f[-1] / shaft_hz) + 2) * shaft_hz
+        near = np.min(np.abs(f[:, None] - orders[None, :]), axis=1) <= 2 * df
+        if np.count_nonzero(keep & ~near) >= 3:
+            keep &= ~near
+    return nperseg, keep
+
+
+def noise_floor_moments(n: int, sample_rate: float, *, shaft_hz: float | None = None, band=NOISE_BAND,
+                        tail: int | None = None) -> dict:
+    """How well :func:`noise_floor` knows a white noise's variance from ``n`` samples: its estimate σ̂²
+    is a quadratic form zᵀAz of the samples (Welch segments of ``nperseg`` with 50 % overlap, each
+    detrended and Hann-windowed, the band's bins averaged), so for white Gaussian noise of variance σ²
+    (exactly, no asymptotics)
+
+    * ``var_rel`` = var(σ̂²)/σ⁴ = 2 tr(A²)/tr(A)², and ``dof`` = 2/var_rel, its χ² degrees of freedom;
+    * ``cov_rel`` = cov(s², σ̂²)/σ⁴ = 2 Σ_tail A_ii / (N tr A) with s² the mean square of the last
+      ``tail`` = N samples (what a filter's NIS averages over its second half): the floor is made partly
+      of the same samples, so the two are correlated.
+
+    Returns ``{"var_rel", "cov_rel", "dof", "nperseg", "segments", "bins"}``.
+    """
+    from scipy.signal import get_window
+
+    nperseg, keep = _floor_bins(n, sample_rate, shaft_hz, band)
+    step = nperseg - nperseg // 2  # scipy's default overlap: nperseg // 2
+    segments = (n - nperseg) // step + 1
+    w = get_window("hann", nperseg)
+    m = np.arange(nperseg)
+    bins = np.flatnonzero(keep)
+    # the windowed DFT row of each bin; detrend="constant" removes the segment mean before the window, so
+    # the row acting on the raw segment is w·e − mean(w·e)
+    h = w[None, :] * np.exp(-2j * np.pi * bins[:, None] * m[None, :] / nperseg)
+    h = h - h.mean(axis=1, keepdims=True)
+    p = np.real(np.conj(h).T @ h)  # one segment's quadratic form, Σ_bins |h·x|² = xᵀ P x
+    tr_a = segments * np.trace(p)
+    overlap = float(np.sum(p[step:, step:] * p[: nperseg - step, : nperseg - step])) if segments > 1 else 0.0
+    tr_a2 = segments * float(np.sum(p * p)) + 2 * (segments - 1) * overlap
+    var_rel = 2.0 * tr_a2 / tr_a**2
+    cov_rel = 0.0
+    if tail:
+        tail = int(min(tail, n))
+        diag = np.zeros(n)
+        for s_ in range(segments):
+            diag[s_ * step: s_ * step + nperseg] += np.diag(p)
+        cov_rel = 2.0 * float(diag[n - tail:].sum()) / (tail * tr_a)
+    return {"var_rel": float(var_rel), "cov_rel": float(cov_rel), "dof": float(2.0 / var_rel),
+            "nperseg": int(nperseg), "segments": int(segments), "bins": int(bins.size)}
+
+
 def noise_floor(z: np.ndarray, sample_rate: float, *, shaft_hz: float | None = None, band=NOISE_BAND,
                 source: str = "<record>") -> np.ndarray:
     """White-noise standard deviation per channel from the high-frequency floor of the spectrum [m].
@@ -170,15 +227,8 @@ def noise_floor(z: np.ndarray, sample_rate: float, *, shaft_hz: float | None = N
     """
     z = np.asarray(z, dtype=float)
     n = z.shape[0]
-    nperseg = int(min(256, max(16, n // 8)))
-    f, pxx = scipy.signal.welch(z, fs=sample_rate, nperseg=nperseg, axis=0, detrend="constant")
-    keep = (f >= band[0] * sample_rate) & (f <= band[1] * sample_rate)
-    if shaft_hz:
-        df = f[1] - f[0]
-        orders = np.arange(1, int(f[-1] / shaft_hz) + 2) * shaft_hz
-        near = np.min(np.abs(f[:, None] - orders[None, :]), axis=1) <= 2 * df
-        if np.count_nonzero(keep & ~near) >= 3:
-            keep &= ~near
+    nperseg, keep = _floor_bins(n, sample_rate, shaft_hz, band)
+    _f, pxx = scipy.signal.welch(z, fs=sample_rate, nperseg=nperseg, axis=0, detrend="constant")
     if np.count_nonzero(keep) < 2:
         raise InputError(f"{source}: too few samples ({n}) for a noise floor; give the noise level (noise=)")
     var = 0.5 * sample_rate * pxx[keep].mean(axis=0)

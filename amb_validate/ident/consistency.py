@@ -49,10 +49,35 @@ def nis_values(innovations: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", e, e)
 
 
-def nis_statistics(nis: np.ndarray, dim: int, *, level: float = LEVEL) -> dict:
+def nis_band_estimated_noise(dim: int, n: int, floor: dict, level: float = LEVEL) -> tuple[float, float]:
+    """``level`` band of the mean of ``n`` NIS values when the measurement noise variance R is not known
+    but estimated from the same record (:func:`amb_validate.ident._data.noise_floor_moments` gives
+    ``floor``: the relative variance of the estimate and its covariance with the mean square over those
+    ``n`` samples).
+
+    Each channel's share of the mean NIS is then s²/σ̂² (the innovations being the noise, S ≈ R): with
+    σ̂² known only to ±√var_rel it scatters by var(s²/σ̂²) ≈ 2/n + var_rel − 2 cov_rel (delta method,
+    relative moments) about 1 + var_rel − cov_rel, per channel, the m channels independent; the band is
+    that normal one.  Known noise (var_rel = cov_rel = 0) gives back the χ²(n·dim)/n band's mean and
+    width.  The bundled 12 000 r/min recording: the floor holds σ² to ±2.6 % (3 040 degrees of
+    freedom); with its correlation to the tail, a mean NIS of 4 over 4 000 steps scatters by ±0.051, not
+    χ²'s ±0.045, and the χ² band alone holds 90 % of such means, not 95 % (tests/test_ident_consistency.py).
+    """
+    var_rel, cov_rel = float(floor["var_rel"]), float(floor["cov_rel"])
+    centre = dim * (1.0 + var_rel - cov_rel)
+    half = stats.norm.ppf(0.5 + 0.5 * level) * math.sqrt(dim * max(2.0 / n + var_rel - 2.0 * cov_rel, 0.0))
+    return float(centre - half), float(centre + half)
+
+
+def nis_statistics(nis: np.ndarray, dim: int, *, level: float = LEVEL, noise_floor=None) -> dict:
     """NIS over the second half of the record (the first half is the prior being forgotten).
 
-    Returns ``mean``, ``band`` (its ``level`` band), ``inside``, ``ratio`` (mean/dim), ``diverged``
+    ``noise_floor``: when the measurement noise was estimated from the record, a callable giving
+    :func:`amb_validate.ident._data.noise_floor_moments` for the number of tail steps; the band then
+    includes that estimate's scatter (:func:`nis_band_estimated_noise`), else it is χ²'s (known noise).
+
+    Returns ``mean``, ``band`` (its ``level`` band), ``band_known_noise`` (the χ² band alone),
+    ``noise_floor_dof`` (None for known noise), ``inside``, ``ratio`` (mean/dim), ``diverged``
     (ratio > DIVERGENCE_RATIO), ``steps`` used, ``fraction_outside`` (per-step NIS outside the per-step
     ``level`` band of χ²(dim); ``1 - level`` expected), ``max_block_ratio`` (largest mean/dim over blocks
     of 100 steps, the worst stretch) and the same mean over all steps (``mean_all``).
@@ -61,7 +86,9 @@ def nis_statistics(nis: np.ndarray, dim: int, *, level: float = LEVEL) -> dict:
     tail = nis[nis.shape[0] // 2:]
     n = int(tail.shape[0])
     mean = float(tail.mean())
-    lo, hi = nis_band(dim, n, level)
+    known = nis_band(dim, n, level)
+    floor = noise_floor(n) if noise_floor is not None else None
+    lo, hi = nis_band_estimated_noise(dim, n, floor, level) if floor is not None else known
     a = 0.5 * (1.0 - level)
     step_lo, step_hi = stats.chi2.ppf(a, dim), stats.chi2.ppf(1.0 - a, dim)
     block = 100
@@ -72,6 +99,8 @@ def nis_statistics(nis: np.ndarray, dim: int, *, level: float = LEVEL) -> dict:
         "mean_all": float(nis.mean()),
         "expected": float(dim),
         "band": [lo, hi],
+        "band_known_noise": list(known),
+        "noise_floor_dof": None if floor is None else float(floor["dof"]),
         "inside": bool(lo <= mean <= hi),
         "ratio": ratio,
         "diverged": bool(ratio > DIVERGENCE_RATIO),

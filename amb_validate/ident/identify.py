@@ -39,6 +39,8 @@ from amb_validate.model.params import ModelOptions, Params
 #: identified when the posterior std is at most this fraction of the prior std (data information at
 #: least 3x the prior's; see :class:`~amb_validate.ident.result.Identification`)
 IDENTIFIABLE_RATIO = 0.5
+#: ``info["noise_source"]`` of a noise level read from the record's own high-frequency floor
+FLOOR_SOURCE = "high-frequency floor of the record"
 #: default white force noise on the rotor [N/√Hz]: a model-error allowance whose displacement response
 #: (≈ 5 nm RMS with this rotor) is a few percent of a 0.2 µm probe noise
 DEFAULT_FORCE_NOISE = 1e-3
@@ -251,7 +253,14 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
 
     nis = run["nis"]
     m = len(data.channels)
-    stat = cons.nis_statistics(nis, m)
+    floor = None
+    if noise_source == FLOOR_SOURCE:  # the band must hold the floor's own scatter (consistency.py)
+        from amb_validate.ident._data import noise_floor_moments
+
+        def floor(n_tail):
+            return noise_floor_moments(data.z.shape[0], data.sample_rate, shaft_hz=data.omega / (2 * math.pi),
+                                       tail=n_tail)
+    stat = cons.nis_statistics(nis, m, noise_floor=floor)
     white = cons.whiteness(run["white"])
     if stat["diverged"]:
         raise FilterDivergenceError(
@@ -396,7 +405,7 @@ def _noise(noise, data):
     m = len(data.channels)
     if noise is None:
         return noise_floor(data.z, data.sample_rate, shaft_hz=data.omega / (2 * math.pi), source=data.source), \
-            "high-frequency floor of the record"
+            FLOOR_SOURCE
     sigma = np.broadcast_to(np.asarray(noise, dtype=float), (m,)).astype(float)
     if not np.all(np.isfinite(sigma) & (sigma > 0)):
         raise ParameterError(f"noise must be positive [m], got {noise!r}")

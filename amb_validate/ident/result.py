@@ -200,8 +200,10 @@ class Identification:
         from amb_validate.ident.consistency import format_nis
 
         nis_mean, nis_band = format_nis(c)
+        floor = (f", the noise floor's own scatter included ({c['noise_floor_dof']:.0f} degrees of freedom)"
+                 if c.get("noise_floor_dof") else "")
         lines.append(f"  consistency: mean NIS {nis_mean} over the second half (expected {c['expected']:g}, 95 % band "
-                     f"{nis_band}: {'inside' if c['inside'] else 'OUTSIDE'}); "
+                     f"{nis_band}{floor}: {'inside' if c['inside'] else 'OUTSIDE'}); "
                      f"whiteness: Ljung–Box p = {w['p_value']:.3g} ({'white' if w['white'] else 'NOT white'})")
         t = info.get("timing", {})
         if t:

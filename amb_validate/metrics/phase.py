@@ -35,6 +35,8 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
+#: a record whose shortest revolution is this fraction shorter than its mean one has a varying speed
+SPEED_VARIES = 0.05
 
 
 def wrap_positive(angle):
@@ -134,17 +136,21 @@ def timing_note(record, role: str = "measured") -> str | None:
     """One line on what the keyphasor's timing adds to ``record``'s keyphasor-referenced phases (the 1X
     phase of ``compare``, the lags of ``runup``), or None without a keyphasor: the per-event random std and
     the systematic bound, in degrees of shaft angle per revolution (divide the random part by √(events)
-    for a phase fitted over many revolutions)."""
+    for a phase fitted over many revolutions).  A time error δt is ω·δt of shaft angle: on a record whose
+    speed varies (a run-up) the degrees are given at its highest speed, the largest they get."""
     timing = record_timing(record)
     if timing is None or not timing.n_events >= 2 or not math.isfinite(timing.samples_per_revolution):
         return None
-    per_rev = 360.0 / timing.samples_per_revolution  # degrees of shaft angle per sample
-    dt = timing.sample_interval
-    rand = per_rev * timing.random_std / dt
-    bound = per_rev * timing.systematic_bound / dt
+    period = timing.samples_per_revolution * timing.sample_interval  # the mean revolution [s]
+    shortest = getattr(timing, "shortest_revolution", period)
+    varies = math.isfinite(shortest) and shortest < (1.0 - SPEED_VARIES) * period
+    per_second = 360.0 / (shortest if varies else period)  # degrees of shaft angle per second of time
+    rand = per_second * timing.random_std
+    bound = per_second * timing.systematic_bound
+    at = f" at the highest speed, {60.0 / shortest:.0f} r/min" if varies else ""
     kind = ("step edges at a whole number of samples per revolution: the rounding is the same every "
             "revolution" if bound > 0 else "edges interpolated on their ramp" if timing.on_ramp_fraction > 0.5
             else "step edges whose rounding averages over revolutions")
-    return (f"{role}: keyphasor timing adds ±{bound:.3g}° (systematic bound) and {rand:.2g}° per event "
+    return (f"{role}: keyphasor timing adds ±{bound:.3g}° (systematic bound) and {rand:.2g}° per event{at} "
             f"(random, {timing.n_events} events, {timing.samples_per_revolution:.5g} samples/rev; {kind}) to its "
             "phases")

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from amb_validate.metrics.phase import unwrap_along
+from amb_validate.runup.tracking import CONSTANT_SPEED
 
 
 #: the half-power level of API 684 (1/√2 of the peak amplitude)
@@ -63,8 +64,9 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
     -------
     list of dict  ``speed_peak_rpm``, ``amplitude_peak_m``, ``n1_rpm``, ``n2_rpm``, ``amplification_factor``
         (None when a half-power point is outside the range), ``speed_phase_rpm``, ``phase_change_deg``,
-        ``lag_at_peak_deg``, ``method`` ("1X peak" or "phase only"), ``phase_reference`` (what the phase
-        reading is 90° past, in words) and ``note``.
+        ``lag_at_peak_deg``, ``method`` ("1X peak", "phase only", or "no reading" when the speed varies by
+        less than :data:`~amb_validate.runup.tracking.CONSTANT_SPEED` of its mean), ``phase_reference``
+        (what the phase reading is 90° past, in words) and ``note``.
     """
     from scipy.signal import find_peaks
 
@@ -76,6 +78,8 @@ def read_critical_speeds(speed_rpm, vector, *, min_prominence: float = MIN_PROMI
     lag = unwrap_along(-np.angle(vec))  # the first point in [0, 2π), continuous along speed (metrics/phase.py)
     if speed.size < 3 or not np.any(amp > 0):
         return []
+    if _speed_span(speed) < CONSTANT_SPEED:  # a constant-speed record says nothing about a resonance
+        return [_no_reading(speed)]
     peaks, _props = find_peaks(amp, prominence=min_prominence * float(amp.max()))
     out = []
     for i in peaks:
@@ -151,15 +155,48 @@ def _phase_only(speed, vec, amp, min_fraction, phase_reference_deg, assumed_deg=
         lag = lag + 2 * math.pi * round((ref - lag[0]) / (2 * math.pi))  # the branch nearest the in-phase lag
         ref_text = (f"{float(given):.1f} deg (from the unbalance angle)" if phase_reference_deg is not None
                     else f"{float(given):.1f} deg (given; assumed in phase)")
+    crossing = _speed_at_lag(speed[i0:], lag, ref + 0.5 * math.pi, speed[i0], speed[-1])
     return {
         "method": "phase only",
         "speed_peak_rpm": math.nan, "amplitude_peak_m": math.nan, "n1_rpm": math.nan, "n2_rpm": math.nan,
         "amplification_factor": math.nan, "lag_at_peak_deg": math.nan,
-        "speed_phase_rpm": _speed_at_lag(speed[i0:], lag, ref + 0.5 * math.pi, speed[i0], speed[-1]),
+        "speed_phase_rpm": crossing,
         "phase_change_deg": float(np.degrees(lag[-1] - lag[0])),
         "phase_reference": f"90 deg past {ref_text}",
-        "note": (f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min (no resonance amplification: "
-                 "critically damped); speed_phase_rpm is where the lag is 90 deg past the in-phase lag"),
+        "note": _phase_only_note(speed, math.isfinite(crossing)),
+    }
+
+
+def _phase_only_note(speed, crossed: bool) -> str:
+    """What a curve without a 1X peak says: a critically damped mode when the lag passes 90° past the
+    in-phase lag inside the range (the phase of a mode moves through it with or without amplification),
+    else no critical speed in the range (a mode outside it, or none)."""
+    where = f"no 1X amplitude peak in {speed[0]:.0f}..{speed[-1]:.0f} r/min"
+    if crossed:
+        return (f"{where}, but the lag passes 90 deg past the in-phase lag inside it: a critically damped mode "
+                "(no resonance amplification); speed_phase_rpm is where the lag is 90 deg past the in-phase lag")
+    return (f"{where} and the lag does not pass 90 deg past the in-phase lag: no critical speed in this range "
+            "(a mode below or above it, or none)")
+
+
+def _speed_span(speed) -> float:
+    """(max − min) / mean of the tracked speeds [-]."""
+    mean = float(np.mean(speed))
+    return float(np.ptp(speed)) / mean if mean > 0 else 0.0
+
+
+def _no_reading(speed) -> dict:
+    """The record of a curve whose speed hardly varies (< :data:`CONSTANT_SPEED` of its mean): neither a
+    peak nor a phase reading exists, and nothing about damping follows from it."""
+    nan = math.nan
+    return {
+        "method": "no reading",
+        "speed_peak_rpm": nan, "amplitude_peak_m": nan, "n1_rpm": nan, "n2_rpm": nan,
+        "amplification_factor": nan, "lag_at_peak_deg": nan, "speed_phase_rpm": nan, "phase_change_deg": nan,
+        "phase_reference": "",
+        "note": (f"the speed hardly varies ({float(np.min(speed)):.0f}..{float(np.max(speed)):.0f} r/min, "
+                 f"{100 * _speed_span(speed):.2g} % of its mean): a constant-speed record shows no critical "
+                 "speed and says nothing about damping; record a run-up or coast-down through the speed range"),
     }
 
 

@@ -213,7 +213,8 @@ def runup_files(
                 analysis["in_phase_lags"] = result.in_phase_lags
             sim_result = runup(sim_ds, **analysis)
             bar.done()
-        notes.append(_phase_reference_note(result, unbalance_angle_deg, simulate, model))
+        if any(c["method"] == "phase only" for c in result.critical_speeds):  # a reading to explain
+            notes.append(_phase_reference_note(result, unbalance_angle_deg, simulate, model))
         closed = closed_form_crossings(model, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
         options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None, "model_options": used_options,
                    "orders": list(orders), "window": window, "slow_roll_rpm": slow_roll_rpm,
