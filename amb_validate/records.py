@@ -375,7 +375,7 @@ def load_record(path, rig=None, *, rpm: float | None = None, csv=None) -> xr.Dat
             raise InputError(
                 f"{p}: a raw recording that says nothing about its probes; give its rig file (--rig FILE), put "
                 f"one beside it as {sidecar_rig_path(p).name} (draft it with `amb-validate rig init {p}`), or, "
-                "for channels already in um/mm, name them left_x, left_y, right_x, right_y")
+                "for channels already in µm/mm, name them left_x, left_y, right_x, right_y")
         ds = to_displacement(raw, found, speed_rpm=rpm)
     finally:
         raw.close()
@@ -440,7 +440,7 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
         f"# DRAFT rig file for {source}, made by `amb-validate rig init`.",
         "# Check every value marked EDIT against your rig, then delete the line `draft = true`.",
         "# Format: docs/rigs.md (a probe reads d = sign*(V - zero_gap_voltage)/sensitivity along",
-        "# (cos angle, sin angle) in the rotor frame; channels already in um/mm take no sensitivity).",
+        "# (cos angle, sin angle) in the rotor frame; channels already in µm/mm take no sensitivity).",
         "",
         "draft = true",
         'name = "EDIT: your rig"',
@@ -467,14 +467,14 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
                 lines += [f"# the channel is in {unit}: a displacement channel, no sensitivity",
                           "sign = 1  # EDIT: +1 if the reading rises as the shaft moves along the probe direction"]
             else:
-                lines += ['sensitivity = { value = 20.0, unit = "mV/um" }  # EDIT: the probe\'s calibration',
+                lines += ['sensitivity = { value = 20.0, unit = "mV/µm" }  # EDIT: the probe\'s calibration',
                           'zero_gap_voltage = { value = 2.5, unit = "V" }  # EDIT: output with the shaft centred',
                           "sign = 1  # EDIT: +1 if the voltage rises as the shaft moves along the probe direction"]
     if not slots:
         lines += ["", "# No channel name says its plane and axis (left_x, Left X, L-X, ...): add one [[probe]]",
                   "# per probe, e.g.", "# [[probe]]", '# channel = "Group/channel"', '# plane = "left"',
                   '# axis = "x"', '# angle = { value = 45.0, unit = "deg" }',
-                  '# sensitivity = { value = 20.0, unit = "mV/um" }', '# zero_gap_voltage = { value = 2.5, unit = "V" }',
+                  '# sensitivity = { value = 20.0, unit = "mV/µm" }', '# zero_gap_voltage = { value = 2.5, unit = "V" }',
                   "# sign = 1"]
     if unused:
         lines += ["", "# Other channels of the file (not used above):"] + [f"#   {n}" for n in unused]

@@ -36,6 +36,7 @@ from scipy import signal
 from amb_validate.errors import ChannelError, DataQualityWarning, InputError
 from amb_validate.stability.loop import LOOP_KEYS
 from amb_validate.stability.zones import sensitivity_limits, to_db
+from amb_validate.synthetic import synthetic_line, synthetic_text
 
 #: two-sided normal quantile of the bounds (≈ 95 %)
 Z_BOUND = 1.96
@@ -128,6 +129,7 @@ class SensitivityEstimate:
         ``magnitude_upper`` (bounds of |H1|), ``valid`` (excited and coherent)
     peaks : {loop: {peak, peak_db, frequency_hz, zone, lower, upper}}
     settings : estimator settings;  source : the record;  notes : warnings and remarks
+    synthetic : how a synthetic recording was made (its ``synthetic`` property), "" for a measurement
     """
 
     data: xr.Dataset
@@ -135,6 +137,7 @@ class SensitivityEstimate:
     settings: dict
     source: str
     notes: list = field(default_factory=list)
+    synthetic: str = ""
 
     def to_dataset(self) -> xr.Dataset:
         ds = xr.Dataset(coords=self.data.coords)
@@ -144,10 +147,15 @@ class SensitivityEstimate:
         for name in ("coherence", "magnitude_lower", "magnitude_upper", "valid"):
             ds[name] = self.data[name]
         ds.attrs.update(source=self.source, settings=json.dumps(self.settings), peaks=json.dumps(self.peaks))
+        if self.synthetic:
+            ds.attrs["synthetic"] = "yes: " + self.synthetic
         return ds
 
     def to_dict(self) -> dict:
-        return {"source": self.source, "iso14839_3": {"limits": sensitivity_limits().to_dict(), "loops": self.peaks},
+        """``source``, ``synthetic`` (how a synthetic recording was made, else None), ``iso14839_3``,
+        ``settings``, ``notes``."""
+        return {"source": self.source, "synthetic": self.synthetic or None,
+                "iso14839_3": {"limits": sensitivity_limits().to_dict(), "loops": self.peaks},
                 "settings": self.settings, "notes": self.notes}
 
     def to_json(self) -> str:
@@ -155,8 +163,10 @@ class SensitivityEstimate:
 
     def table(self) -> str:
         lines = [f"Measured sensitivity of {self.source} ({self.settings['estimator']}, {self.settings['n_avg']} averages, "
-                 f"{self.settings['window']} window)",
-                 f"  {'loop':<8} {'|S|max':>8} {'dB':>7} {'at Hz':>9} {'95% bounds':>17} {'zone':>5}"]
+                 f"{self.settings['window']} window)"]
+        if self.synthetic:
+            lines.append(f"  {synthetic_line('yes: ' + self.synthetic)}")
+        lines += [f"  {'loop':<8} {'|S|max':>8} {'dB':>7} {'at Hz':>9} {'95% bounds':>17} {'zone':>5}"]
         for key in self.peaks:
             pk = self.peaks[key]
             lines.append(f"  {key:<8} {pk['peak']:8.4g} {pk['peak_db']:7.3g} {pk['frequency_hz']:9.4g} "
@@ -180,8 +190,9 @@ class SensitivityEstimate:
         return plot_measured_sensitivity(self, model=model, **kwargs)
 
     def save(self, out_dir):
-        """sensitivity.json, .txt, .nc and sensitivity.png into ``out_dir`` (atomic folder)."""
-        from amb_validate.plot.stability import save_sensitivity
+        """sensitivity.json, .txt, .nc, sensitivity.png and report.html into ``out_dir`` (atomic folder;
+        :func:`amb_validate.report.pages.save_sensitivity`)."""
+        from amb_validate.report.pages import save_sensitivity
 
         return save_sensitivity(self, out_dir)
 
@@ -311,7 +322,8 @@ def estimate_sensitivity(ds: xr.Dataset, *, estimator: str = "H1", nperseg: int 
                 "n_avg": int(n_avg), "sample_rate_hz": fs, "resolution_hz": fs / nperseg if nperseg else math.nan,
                 "min_coherence": min_coherence, "power_floor": power_floor, "bound_z": Z_BOUND, "injection": desc,
                 "speed_rpm": speed_hz * 60.0 if math.isfinite(speed_hz) else None}
-    return SensitivityEstimate(data=data, peaks=peaks, settings=settings, source=src, notes=notes)
+    return SensitivityEstimate(data=data, peaks=peaks, settings=settings, source=src, notes=notes,
+                               synthetic=synthetic_text(ds) or "")
 
 
 def injection_from_raw(raw: xr.Dataset, time: np.ndarray, source: str) -> xr.DataArray:

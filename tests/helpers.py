@@ -54,3 +54,40 @@ def cut_off(fig) -> list:
         parts.append((fig._suptitle.get_text(), fig._suptitle.get_window_extent(renderer)))
     parts += [("figure legend", leg.get_window_extent(renderer)) for leg in fig.legends]
     return [name for name, b in parts if b.x0 < -1 or b.y0 < -1 or b.x1 > width + 1 or b.y1 > height + 1]
+
+
+def text_boxes(fig) -> list:
+    """(name, display bbox) of every text a reader reads on a drawn figure: the figure's title and legends,
+    each axes' title, axis labels, texts and annotations, and legend (empty and invisible ones left out)."""
+    renderer = drawn(fig)
+    out = []
+
+    def add(name, artist):
+        if artist is not None and artist.get_visible() and (not hasattr(artist, "get_text") or artist.get_text()):
+            out.append((name, artist.get_window_extent(renderer)))
+
+    add("suptitle", fig._suptitle)
+    for i, leg in enumerate(fig.legends):
+        add(f"figure legend {i}", leg)
+    for k, ax in enumerate(fig.axes):
+        tag = ax.get_title() or ax.get_ylabel() or f"axes {k}"
+        for which in ("left", "center", "right"):
+            add(f"{tag}: title", ax.title if which == "center" else getattr(ax, f"_{which}_title"))
+        add(f"{tag}: x label", ax.xaxis.label)
+        add(f"{tag}: y label", ax.yaxis.label)
+        for t in ax.texts:
+            add(f"{tag}: text {t.get_text()[:30]!r}", t)
+        add(f"{tag}: legend", ax.get_legend())
+    return out
+
+
+def overlapping_texts(fig, *, pad: float = 0.5) -> list:
+    """Pairs of texts of :func:`text_boxes` that are drawn over each other (boxes intersecting by more than
+    ``pad`` pixels each way); [] for a figure whose labels are all readable."""
+    boxes = text_boxes(fig)
+    pairs = []
+    for i, (a, ba) in enumerate(boxes):
+        for b, bb in boxes[i + 1:]:
+            if (min(ba.x1, bb.x1) - max(ba.x0, bb.x0) > pad) and (min(ba.y1, bb.y1) - max(ba.y0, bb.y0) > pad):
+                pairs.append((a, b))
+    return pairs

@@ -46,7 +46,8 @@ def test_json_and_out(files, tmp_path):
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
     assert doc["estimates"]["unbalance_phase"]["value"] == pytest.approx(math.radians(40.0), abs=math.radians(0.5))
-    assert {p.name for p in out.iterdir()} == {"identification.json", "identification.nc", "identification.png"}
+    assert {p.name for p in out.iterdir()} == {"identification.json", "identification.nc", "identification.png",
+                                               "report.html"}
 
 
 def test_contact_stiffness_without_blocks_says_not_identifiable(files):

@@ -25,7 +25,7 @@ def test_speed_grid_writes_store_plot_and_json_and_resumes(tmp_path):
     assert res.exit_code == 0, res.output
     assert "3/3 points (0 from the store, 3 computed, 0 failed)" in res.output
     assert "critical speeds of the linear model" in res.output
-    assert sorted(p.name for p in out.iterdir()) == ["sweep.json", "sweep.nc", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["report.html", "sweep.json", "sweep.nc", "sweep.png"]
     ds = open_sweep(out / "sweep.nc").to_dataset()
     assert list(ds["rpm"].values) == [9000.0, 12000.0, 15000.0] and bool(ds["done"].all())
     again = run(["--rpm", "9000:15000:3", *FAST, "--out", str(out)])

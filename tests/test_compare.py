@@ -363,3 +363,17 @@ def test_constant_records_warn_and_give_no_numpy_warnings():
     assert any(issubclass(w.category, DataQualityWarning) and "left.x, left.y, right.x, right.y hold one constant"
                in str(w.message) for w in caught)
     assert np.all(cmp.differences["lsd_db"]["left"]["x"] == 0.0)
+
+
+def test_channels_may_be_named_as_the_readme_and_the_rig_files_name_them():
+    """Issue 26 (new user): ``--channel left_x`` was refused while the README names probes ``left_x``.
+    Reference: the README's channel-name convention (plane and axis, either spelling); ``left_x``,
+    ``Left X`` and ``left.x`` select the same probe, giving the same table; a wrong name still fails."""
+    m, s = make_record(), make_record(scale=1.1, kind="simulated")
+    by_dot = compare(m, s, channels=["left.x", "right.y"])
+    by_underscore = compare(m, s, channels=["left_x", "Right Y"])
+    assert by_underscore.options["channels_checked"] == by_dot.options["channels_checked"] == ["left.x", "right.y"]
+    assert by_underscore.table(["left_x"]) == by_dot.table(["left.x"])
+    assert "right x" not in by_underscore.table(["left_x", "right_y"])
+    with pytest.raises(InputError, match="front_x"):
+        compare(m, s, channels=["front_x"])

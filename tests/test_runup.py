@@ -248,7 +248,7 @@ def test_runup_files_takes_a_record_and_params_objects(tmp_path):
 def test_the_readme_run_up_example_starts_past_the_start_up():
     """Issue 14 D: the README's run-up example analyses from 0.05 s "past the start-up". Reference: the
     closed-form static equilibrium (frequency_response.linear_steady_state) at the first point's speed:
-    the tracked mean position is on it (a transient would put it elsewhere), -5.32 µm for eq. 5."""
+    the tracked mean position is on it (a transient would put it elsewhere), -5.33 µm for eq. 5."""
     p = load_params()
     up = simulate(p, speed_profile=SpeedProfile.ramp(2000, 20000, 0.0, 2.0), t_end=2.0, blocks=False)
     res = runup(up.to_dataset(), window=(0.05, 2.0), unbalance_angle_deg=0.0, waterfall_lines=0)

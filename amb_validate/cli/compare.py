@@ -83,7 +83,7 @@ def command(measured, run_sim, identified, simulated_path, baseline_path, blocks
     revolutions at a common sample rate; differences are simulated relative to
     measured.  Raw recordings (TDMS, LVM, CSV) go through their rig: --rig, a
     REC.rig.toml beside REC, the rig in REC's properties (files made by
-    `amb-validate synth`), or channels in um/mm named left_x, left_y, ...
+    `amb-validate synth`), or channels in µm/mm named left_x, left_y, ...
     A recording made by synth also gives --sim its blocks and model options.
 
     \b

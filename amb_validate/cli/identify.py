@@ -18,7 +18,7 @@ def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
 
 
 #: what Identification.export writes into --out
-_EXPORT_FILES = ("identification.json", "identification.nc", "identification.png")
+_EXPORT_FILES = ("identification.json", "identification.nc", "identification.png", "report.html")
 
 
 @click.command("identify")
@@ -45,7 +45,7 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
 @click.option("--rpm", type=float, default=None,
               help="Shaft speed [r/min] of recordings without a keyphasor (the phase is then undefined).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Write identification.json, .nc and .png here (created if missing).")
+              help="Write identification.json, .nc, .png and report.html here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
 @_csv_options
 @_allow_outside_ranges_option

@@ -23,7 +23,7 @@ from amb_validate.cli.stability import _report_options
 @click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="--model: parameter file (default the bundled paper.toml).")
 @_model_option(help_text="--model: model option, repeatable.")
-@_report_options("sensitivity.json, .txt, .nc and sensitivity.png")
+@_report_options("sensitivity.json, .txt, .nc, sensitivity.png and report.html")
 @_clean_errors
 def command(recording, rig_path, estimator, min_coherence, with_model, params_path, model_option_items,
             phase_convention, out_dir, as_json):
@@ -37,7 +37,7 @@ def command(recording, rig_path, estimator, min_coherence, with_model, params_pa
     """
     from amb_validate._atomic import PARAMS_INPUT
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
-    from amb_validate.plot.stability import SENSITIVITY_FILES, save_sensitivity
+    from amb_validate.report.pages import SENSITIVITY_FILES, save_sensitivity
     from amb_validate.report.html import check_report_folder
     from amb_validate.sensitivity import sensitivity_files
 

@@ -39,7 +39,7 @@ def _report_options(what: str):
               help="Running speed [r/min] for the sensitivity, margins and mode shapes (default: the file's).")
 @click.option("--blocks", type=click.Choice(["none", "pinned"]), default="none", show_default=True,
               help="Assault blocks: not modelled, or pinned to their hole walls (added mass).")
-@_report_options("stability.json, .txt, .nc and the figures (PNG)")
+@_report_options("stability.json, .txt, .nc, the figures (PNG) and report.html")
 @_clean_errors
 def command(params_path, model_option_items, rpm_text, running_rpm, blocks, phase_convention, out_dir, as_json):
     """Stability of the linear rotor-bearing loop (the force law linearised at its operating point).
@@ -53,13 +53,13 @@ def command(params_path, model_option_items, rpm_text, running_rpm, blocks, phas
     """
     from amb_validate._atomic import PARAMS_INPUT
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
-    from amb_validate.plot.stability import save_stability
+    from amb_validate.report.pages import save_stability
     from amb_validate.stability import stability_files
 
     protected = {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE}
     if out_dir:  # refuse a bad output folder before computing anything
-        from amb_validate.plot.stability import STABILITY_FILES
         from amb_validate.report.html import check_report_folder
+        from amb_validate.report.pages import STABILITY_FILES
 
         check_report_folder(out_dir, protected, replaceable=STABILITY_FILES)
     result = stability_files(params_path, model_options=_parse_model_options(model_option_items),

@@ -92,7 +92,7 @@ def _table(summary, with_band: bool) -> list[str]:
 @click.option("--store", "store_path", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Resumable netCDF store (default OUT/sweep.nc); a rerun computes only missing points.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default="sweep_out",
-              show_default=True, help="Folder for sweep.png and sweep.json (and the default store).")
+              show_default=True, help="Folder for sweep.png, sweep.json and report.html (and the default store).")
 @click.option("--overwrite", is_flag=True, help="Discard a store holding another (or this) sweep and start anew.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON instead of the table.")
 @_allow_outside_ranges_option
@@ -101,8 +101,8 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
             engine, dashboard, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json,
             allow_outside_ranges):
     """Sweep the model over speeds/parameters (grid) and/or random draws; each point is simulated with
-    and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png and
-    sweep.json; rerunning the same command resumes an interrupted sweep.
+    and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png,
+    sweep.json and report.html; rerunning the same command resumes an interrupted sweep.
 
     \b
     examples:
@@ -161,8 +161,14 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     if s.get("task_errors"):
         click.echo(f"amb-validate: warning: {s['task_errors']} points lost their task (worker failures); "
                    "rerun to compute them", err=True)
+    click.echo(f"sweep: {result.title()}")
     for line in _table(summary, with_band=bool(summary["dims"].get("draw"))):
         click.echo(line)
+    if summary["dims"].get("draw"):  # a Monte-Carlo sweep: the statistics of its outputs over the draws
+        from amb_validate.report.pages import sweep_statistics_lines
+
+        for line in sweep_statistics_lines(result):
+            click.echo(line)
     crit = summary.get("critical_speeds") or {}
     if crit.get("damped_rpm"):
         click.echo("critical speeds of the linear model without blocks [r/min]: damped "

@@ -106,11 +106,11 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "
                f"{sample_rate:g} Hz x {len(raw.data_vars)} channels ({', '.join(raw.data_vars)})")
     click.echo(f"synthetic: {raw.attrs['synthetic']}")
-    click.echo(f"chain: {chain.sensitivity * 1e-3:g} mV/um, zero gap {chain.zero_gap_voltage:g} V, probes at "
+    click.echo(f"chain: {chain.sensitivity * 1e-3:g} mV/µm, zero gap {chain.zero_gap_voltage:g} V, probes at "
                f"{', '.join(f'{_math.degrees(a):g}' for a in chain.probe_angles)} deg, noise "
                f"{noise_um:g} um RMS; board LSB {figures['lsb_V'] * 1e6:.1f} uV = "
                f"{figures['lsb_m'] * 1e9:.1f} nm, quantisation {figures['quantisation_rms_m'] * 1e9:.1f} nm RMS; "
-               f"expected total {figures['total_rms_per_probe_m'] * 1e6:.3f} um RMS per probe")
+               f"expected total {figures['total_rms_per_probe_m'] * 1e6:.3f} µm RMS per probe")
     if rig_out:
         rig_path = rig.write_rig_file(rig_out, chain, overwrite=overwrite)
         click.echo(f"wrote rig file {rig_path}")

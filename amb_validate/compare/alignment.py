@@ -13,6 +13,7 @@ import xarray as xr
 
 from amb_validate.errors import DataQualityWarning, InputError
 from amb_validate.metrics.ptp import revolutions
+from amb_validate.roles import channel_key
 
 
 #: Default start of the steady-state window [s] (see the module docstring).
@@ -96,10 +97,11 @@ def _check_channels(channels, ds) -> list:
     every = [f"{p}.{a}" for p in planes for a in axes]
     if channels is None:
         return every
-    chans = [str(c) for c in ([channels] if isinstance(channels, str) else channels)]
-    bad = [c for c in chans if c not in every]
+    given = [str(c) for c in ([channels] if isinstance(channels, str) else channels)]
+    chans = [channel_key(c) for c in given]  # left_x, Left X and left.x name one probe
+    bad = [g for g, c in zip(given, chans) if c not in every]
     if bad or not chans:
-        raise InputError(f"unknown channel(s) {bad or chans}; use plane.axis among {', '.join(every)}")
+        raise InputError(f"unknown channel(s) {bad or given}; use plane.axis or plane_axis among {', '.join(every)}")
     return chans
 
 

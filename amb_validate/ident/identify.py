@@ -14,6 +14,7 @@ import numpy as np
 from amb_validate.errors import AmbValidateWarning, ParameterError
 from amb_validate.ident import consistency as cons
 from amb_validate.ident._data import filter_data, noise_floor
+from amb_validate.synthetic import synthetic_text
 from amb_validate.ident._model import (
     DEFAULT_LOG_STIFFNESS_STD,
     DEFAULT_OFFSET_STD,
@@ -282,6 +283,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     if ls is not None:
         ls.phase_parts = _phase_parts(ls.phase, ls.phase_std, timing, data.omega) if ls.phase_known else None
     info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
+    info["synthetic"] = synthetic_text(measured)  # how a synthetic recording was made, else None
     info["stiffness_check"] = check
     info["blocks_model"] = blocks_note
     info["blocks_in_record"] = bool(blocks)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_validate.synthetic import LINE_PREFIX
+
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
 SCHEMA = "amb_validate.identification/1"
@@ -169,8 +171,10 @@ class Identification:
         Kalman one, consistency and (``warnings``) the warnings and notes (µm, degrees at the display edge;
         the command prints the warnings once, on stderr, and leaves them out here)."""
         info = self.info
-        lines = [f"Identification of {info.get('source')}",
-                 f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
+        lines = [f"Identification of {info.get('source')}"]
+        if info.get("synthetic"):
+            lines.append(f"  {LINE_PREFIX}: {info['synthetic']}")
+        lines += [f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
                  f"{info.get('sample_rate'):g} Hz, {info.get('speed_rpm'):.6g} r/min, channels {', '.join(self.channels)}",
                  f"  model: {info.get('amb_force_law')}, blocks {_blocks_text(info)}; "
                  f"filter: {info.get('filter_name')}; noise {_fmt_um(info.get('noise_m'))} µm RMS ({info.get('noise_source')})"]
@@ -232,6 +236,16 @@ class Identification:
                 f"Ljung–Box p = {self.whiteness['p_value']:.3g}</p>"
                 + (f"<ul>{warn}</ul>" if warn else "") + "</div>")
 
+    def estimate_rows(self) -> list[dict]:
+        """The estimates as the summary shows them: ``name``, ``value``, ``std``, ``interval`` (text with
+        units: µm, degrees), ``identified``, ``note`` (the HTML report's table)."""
+        rows = []
+        for e in self.estimates.values():
+            value, std, interval = _display(e)
+            rows.append({"name": e.name, "value": value, "std": std, "interval": interval,
+                         "identified": bool(e.identifiable), "note": e.note})
+        return rows
+
     # ---- data ---------------------------------------------------------------------------------
 
     def parameter_history(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -270,6 +284,7 @@ class Identification:
         w.pop("autocorrelation", None)
         return _json_safe({
             "schema": SCHEMA,
+            "synthetic": self.info.get("synthetic"),
             "estimates": {k: e.to_dict() for k, e in self.estimates.items()},
             "parameters": {"names": list(self.parameter_names), "mean": self.parameter_mean.tolist(),
                            "covariance": self.parameter_cov.tolist()},
@@ -321,9 +336,11 @@ class Identification:
 
         return write_netcdf_atomic(self.to_dataset(), path)
 
-    def export(self, directory, *, protected=()) -> dict:
-        """Write ``identification.json``, ``identification.nc`` and ``identification.png`` into
-        ``directory`` (created if missing), each atomically; returns {name: path}."""
+    def export(self, directory, *, protected=(), provenance: dict | None = None) -> dict:
+        """Write ``identification.json``, ``identification.nc``, ``identification.png`` and the
+        self-contained ``report.html`` (:func:`amb_validate.report.pages.identification_html`) into
+        ``directory`` (created if missing), each atomically; returns {name: path}.  ``provenance``
+        defaults to one collected here (the recording, the parameter file, the filter's settings)."""
         from amb_validate._atomic import atomic_output, write_netcdf_atomic
         from amb_validate.errors import InputError
 
@@ -336,13 +353,22 @@ class Identification:
             tmp.write_text(self.to_json() + "\n", encoding="utf-8")
         written["json"] = out / "identification.json"
         written["nc"] = write_netcdf_atomic(self.to_dataset(), out / "identification.nc", protected=protected)
-        fig = self.plot()
-        with atomic_output(out / "identification.png", protected=protected) as tmp:
-            fig.savefig(tmp, format="png", dpi=110)
-        import matplotlib.pyplot as plt
+        from amb_validate.plot import figure_png
+        from amb_validate.report.pages import HTML_FILE, identification_html
 
-        plt.close(fig)
+        png = figure_png(self.plot(), dpi=110)
+        with atomic_output(out / "identification.png", protected=protected) as tmp:
+            tmp.write_bytes(png)
         written["png"] = out / "identification.png"
+        if provenance is None:
+            from amb_validate.report.provenance import collect
+
+            source = str(self.info.get("source") or "")
+            provenance = collect({"measured": None if source.startswith("<") else source},
+                                 params=self.info.get("params_file"), options=self.info.get("settings"))
+        with atomic_output(out / HTML_FILE, protected=protected) as tmp:
+            tmp.write_text(identification_html(self, {"identification": png}, provenance), encoding="utf-8")
+        written["html"] = out / HTML_FILE
         return written
 
     def plot(self, **kwargs):

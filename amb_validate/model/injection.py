@@ -44,9 +44,11 @@ def _axes(axes) -> tuple[int, ...]:
     out = []
     for a in axes:
         if isinstance(a, str):
-            if a not in AXIS_KEYS:
-                raise ParameterError(f"injection axis {a!r}: choose from {', '.join(AXIS_KEYS)} or 'all'")
-            out.append(AXIS_KEYS.index(a))
+            key = "_".join(a.strip().lower().replace(".", " ").replace("-", " ").replace("_", " ").split())
+            if key not in AXIS_KEYS:  # left_x, left.x, "Left X" name one loop
+                raise ParameterError(f"injection axis {a!r}: choose from {', '.join(AXIS_KEYS)} (or left.x, ...) "
+                                     "or 'all'")
+            out.append(AXIS_KEYS.index(key))
         elif int(a) in range(4):
             out.append(int(a))
         else:

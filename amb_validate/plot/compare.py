@@ -40,6 +40,44 @@ def _peak_decimate(f, y, n_max=MAX_SPECTRUM_POINTS):
 ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # main records on top
 
 
+def synthetic_roles(cmp) -> list:
+    """The roles of a comparison whose recording is synthetic (``options["synthetic"]``), in display order."""
+    said = (getattr(cmp, "options", None) or {}).get("synthetic") or {}
+    return [r for r in ("measured", "baseline_measured", "simulated", "baseline_simulated") if r in said]
+
+
+def role_label(cmp, role) -> str:
+    """The legend label of a role: ``measured``, or ``synthetic measured`` for a synthetic recording."""
+    label = STYLE[role]["label"]
+    return f"synthetic {label}" if role in synthetic_roles(cmp) else label
+
+
+def suptitle(fig, cmp, text: str, **kwargs):
+    """The figure's title, with a second line saying when its recordings are synthetic (issue 26: every
+    output made from a synthetic recording says so)."""
+    roles = synthetic_roles(cmp)
+    if roles:
+        names = "; ".join(STYLE[r]["label"] for r in roles)
+        text += (f"\nSYNTHETIC: {'the recordings' if len(roles) > 1 else 'the recording'} ({names}) made by the "
+                 "rig emulator, not measured")
+        make_room_for_title_line(fig, kwargs.get("fontsize"))
+    return fig.suptitle(text, **kwargs)
+
+
+def make_room_for_title_line(fig, fontsize=None) -> None:
+    """Lower the axes' top by one line of the figure title (a second title line would run into them)."""
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+
+    size = FontProperties(size=fontsize or rcParams["figure.titlesize"]).get_size_in_points()
+    fig.subplots_adjust(top=fig.subplotpars.top - 1.3 * size / 72.0 / fig.get_figheight())
+
+
+def _style(cmp, role) -> dict:
+    """STYLE of a role with its label (``synthetic measured`` for a synthetic recording)."""
+    return dict(STYLE[role], label=role_label(cmp, role))
+
+
 def _legend(fig, ax, bottom=0.15) -> None:
     """One legend for the figure, below the axes, so that it never hides data."""
     handles, labels = ax.get_legend_handles_labels()
@@ -74,7 +112,7 @@ def trace_overlay(cmp, revolutions=5):
         for i, p in enumerate(planes):
             for j, a in enumerate(axes):
                 y = ds["displacement"].sel(plane=p, axis=a).values[keep] * UM
-                ax[i, j].plot(t[keep] * MS, y, lw=1.2, **STYLE[role])
+                ax[i, j].plot(t[keep] * MS, y, lw=1.2, **_style(cmp, role))
     for i, p in enumerate(planes):
         for j, a in enumerate(axes):
             ax[i, j].set_title(f"{p} {a}", fontsize=10)
@@ -83,7 +121,7 @@ def trace_overlay(cmp, revolutions=5):
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("time from a keyphasor mark [ms]")
     _legend(fig, ax[0, 0])
-    fig.suptitle(f"Displacement, first {n_rev} revolutions of the aligned window")
+    suptitle(fig, cmp, f"Displacement, first {n_rev} revolutions of the aligned window")
     return fig
 
 
@@ -105,7 +143,7 @@ def orbit_overlay(cmp):
         raw = cmp.aligned[role]["displacement"].isel(time=slice(0, RAW_ORBIT_REVOLUTIONS * n_per_rev))
         filt = orbit_1x(ds)
         for i, p in enumerate(planes):
-            st = dict(STYLE[role])
+            st = _style(cmp, role)
             label = st.pop("label")
             ax[0, i].plot(raw.sel(plane=p, axis="x") * UM, raw.sel(plane=p, axis="y") * UM,
                           lw=0.5, alpha=0.45, color=st["color"], linestyle="-")
@@ -139,7 +177,7 @@ def orbit_overlay(cmp):
         z.grid(alpha=0.3)
         z.set_title("zoom [µm]", fontsize=7)
     _legend(fig, ax[0, 0], bottom=0.17)
-    fig.suptitle("Orbits: samples (thin) and 1X ellipse (thick; dot = keyphasor mark)")
+    suptitle(fig, cmp, "Orbits: samples (thin) and 1X ellipse (thick; dot = keyphasor mark)")
     return fig
 
 
@@ -158,7 +196,7 @@ def spectrum_overlay(cmp, max_order=10.0):
         for i, p in enumerate(planes):
             for j, a in enumerate(axes):
                 fk, y = _peak_decimate(f[keep], spec.sel(plane=p, axis=a).values[keep] * UM)
-                ax[i, j].semilogy(fk, y, lw=1.0, **STYLE[role])
+                ax[i, j].semilogy(fk, y, lw=1.0, **_style(cmp, role))
                 floor = min(floor, np.nanmax(y) * 1e-5)
     for i, p in enumerate(planes):
         for j, a in enumerate(axes):
@@ -173,7 +211,7 @@ def spectrum_overlay(cmp, max_order=10.0):
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("frequency [Hz] (dotted: shaft orders)")
     _legend(fig, ax[0, 0])
-    fig.suptitle("Amplitude spectrum of the aligned window")
+    suptitle(fig, cmp, "Amplitude spectrum of the aligned window")
     return fig
 
 
@@ -181,7 +219,7 @@ def ptp_per_revolution(cmp):
     """Peak-to-peak displacement of every revolution [µm], per probe (needs no traces)."""
     fig, ax, planes, axes = _grid(cmp, figsize=(10.0, 6.0), sharex=True)
     for role in _roles(cmp, cmp.per_revolution):
-        st = dict(STYLE[role])
+        st = _style(cmp, role)
         for i, p in enumerate(planes):
             for j, a in enumerate(axes):
                 v = np.asarray([np.nan if x is None else x for x in cmp.per_revolution[role][p][a]]) * UM
@@ -195,7 +233,7 @@ def ptp_per_revolution(cmp):
     for j in range(len(axes)):
         ax[-1, j].set_xlabel("revolution in the aligned window")
     _legend(fig, ax[0, 0])
-    fig.suptitle("Peak-to-peak displacement of every revolution")
+    suptitle(fig, cmp, "Peak-to-peak displacement of every revolution")
     return fig
 
 

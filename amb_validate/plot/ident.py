@@ -120,8 +120,21 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
         a.grid(True, alpha=0.3)
     for a in axes[:-1].ravel():
         a.set_xlabel("time [ms]")
-    fig.suptitle(title or f"identification: {ident.info.get('source')} ({ident.info.get('method')})", fontsize=10)
+    fig.suptitle(title or _title(ident), fontsize=10)
+    if "\n" in fig._suptitle.get_text():  # a second line: the axes move down by one
+        fig.subplots_adjust(top=fig.subplotpars.top - 1.3 * 10 / 72.0 / fig.get_figheight())
     return fig
+
+
+def _title(ident) -> str:
+    """The figure's title: the recording's file name (not its absolute path), the filter, and a second
+    line when the recording is synthetic."""
+    source = str(ident.info.get("source") or "")
+    name = source.replace("\\", "/").rsplit("/", 1)[-1] or "record"
+    text = f"identification of {name} ({ident.info.get('method')}, {ident.info.get('amb_force_law')})"
+    if ident.info.get("synthetic"):
+        text += "\nSYNTHETIC: the recording was made by the rig emulator, not measured"
+    return text
 
 
 def _converged_view(ax, t, mean, std, line=None):

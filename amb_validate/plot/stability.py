@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from amb_validate.plot import figure_png, new_figure
+from amb_validate.plot import new_figure
 
 LOOP_LABELS = {"left_x": "left x", "left_y": "left y", "right_x": "right x", "right_y": "right y"}
 LOOP_COLOURS = {"left_x": "#1f3b73", "left_y": "#d1495b", "right_x": "#2a9d8f", "right_y": "#e9c46a"}
@@ -236,33 +236,6 @@ def plot_stability(result, kind: str = "sensitivity", **kwargs):
     return funcs[kind](result, **kwargs)
 
 
-STABILITY_FILES = ("stability.json", "stability.txt", "stability.nc", "*.png")
-
-
-def _save_report(out_dir, stem: str, obj, protected, replaceable, figures) -> dict:
-    """``stem``.json, .txt, .nc of ``obj`` (to_json, table, to_dataset) and the PNGs ``figures``
-    {name: callable returning a Figure} into ``out_dir``, written as a whole (atomic folder)."""
-    from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
-    from amb_validate.report.html import check_report_folder
-
-    folder = check_report_folder(out_dir, protected, replaceable=replaceable)
-    names = {}
-    with atomic_folder(folder, replaceable=replaceable) as tmp:
-        names["json"] = write_atomic(tmp / f"{stem}.json", obj.to_json())
-        names["table"] = write_atomic(tmp / f"{stem}.txt", obj.table() + "\n")
-        names["netcdf"] = write_netcdf_atomic(obj.to_dataset(), tmp / f"{stem}.nc")
-        for name, make in figures.items():
-            names[name] = write_atomic(tmp / f"{name}.png", figure_png(make()))
-    return {key: folder / path.name for key, path in names.items()}
-
-
-def save_stability(result, out_dir, *, protected=(), phase_convention: str = "math") -> dict:
-    """stability.json, .txt, .nc and one PNG per figure into ``out_dir`` (written as a whole)."""
-    figures = {kind: (lambda kind=kind: plot_stability(
-        result, kind, **({"phase_convention": phase_convention} if kind == "bode" else {}))) for kind in STABILITY_FIGURES}
-    return _save_report(out_dir, "stability", result, protected, STABILITY_FILES, figures)
-
-
 def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "math"):
     """Measured |S| per loop (H1, 95 % bounds shaded, invalid points hollow), coherence below, model dashed."""
     from amb_validate.stability.zones import sensitivity_limits
@@ -317,15 +290,8 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
     return fig
 
 
-SENSITIVITY_FILES = ("sensitivity.json", "sensitivity.txt", "sensitivity.nc", "*.png")
-
-
-def save_sensitivity(estimate, out_dir, *, model=None, protected=(), phase_convention: str = "math") -> dict:
-    """sensitivity.json, .txt, .nc and sensitivity.png into ``out_dir`` (written as a whole)."""
-    figures = {"sensitivity": lambda: plot_measured_sensitivity(estimate, model=model, phase_convention=phase_convention)}
-    return _save_report(out_dir, "sensitivity", estimate, protected, SENSITIVITY_FILES, figures)
-
-
+# the report folders (the files, report.html) are written by amb_validate.report.pages (save_stability,
+# save_sensitivity): a figure module does not write folders
 __all__ = ["phase_deg", "phase_label", "plot_sensitivity", "plot_bode", "plot_nyquist", "plot_campbell",
-           "plot_damping", "plot_modes", "plot_stability", "save_stability", "plot_measured_sensitivity",
-           "save_sensitivity", "STABILITY_FIGURES", "PHASE_CONVENTIONS"]
+           "plot_damping", "plot_modes", "plot_stability", "plot_measured_sensitivity", "STABILITY_FIGURES",
+           "PHASE_CONVENTIONS"]

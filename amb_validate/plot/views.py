@@ -37,6 +37,7 @@ def _iso(cmp):
 def plot_full_spectrum(cmp, *, max_order: float = 5.0):
     """Full spectrum per plane of every record of a comparison [µm]: forward whirl right, reverse left."""
     from amb_validate.metrics.spectra import full_spectrum
+    from amb_validate.plot.compare import role_label, suptitle
 
     roles = [r for r in ("measured", "simulated") if r in cmp.aligned]
     planes = [str(p) for p in cmp.aligned[roles[0]]["plane"].values]
@@ -49,7 +50,8 @@ def plot_full_spectrum(cmp, *, max_order: float = 5.0):
         keep = np.abs(spec["frequency"].values) <= max_order * speed_hz
         for i, plane in enumerate(planes):
             f = spec["frequency"].values[keep] / speed_hz
-            axes[i, 0].plot(f, spec.sel(plane=plane).values[keep] * UM, color=ROLE_COLOURS[role], lw=1.0, label=role)
+            axes[i, 0].plot(f, spec.sel(plane=plane).values[keep] * UM, color=ROLE_COLOURS[role], lw=1.0,
+                            label=role_label(cmp, role))
     for i, plane in enumerate(planes):
         ax = axes[i, 0]
         ax.axvline(0, color="k", lw=0.6)
@@ -61,40 +63,68 @@ def plot_full_spectrum(cmp, *, max_order: float = 5.0):
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("frequency / shaft speed (order; negative = reverse)")
     axes[0, 0].legend(fontsize=8, loc="upper center")
-    fig.suptitle("Full spectrum (Hann): forward (+) and reverse (-) whirl per plane", fontsize=10)
+    suptitle(fig, cmp, "Full spectrum (Hann): forward (+) and reverse (-) whirl per plane", fontsize=10)
     return fig
+
+
+def _order_floor(cmp, plane) -> float | None:
+    """The measured record's order-amplitude floor of a plane [m] (the larger of its two probes;
+    :mod:`amb_validate.compare.noise`), or None when the comparison does not give it."""
+    floor = ((getattr(cmp, "options", None) or {}).get("noise_floor") or {}).get("amplitude_floor_m") or {}
+    values = [v for v in (floor.get(plane) or {}).values() if v is not None and np.isfinite(v)]
+    return float(max(values)) if values else None
 
 
 def plot_filtered_orbits(cmp, *, orders=(1, 2)):
     """1X- and 2X-filtered orbits per plane (least-squares order fit over whole revolutions), the
-    keyphasor dot at the mark (φ ≡ 0), the touchdown clearance and ISO 14839-2 circles when known."""
+    keyphasor dot at the mark (φ ≡ 0), the touchdown clearance and ISO 14839-2 circles when known.
+
+    A measured order whose amplitudes are both below the record's order-amplitude floor
+    (:mod:`amb_validate.compare.noise`) is noise, not an orbit: it is not drawn, the panel says so, and
+    the floor is drawn as a grey circle (what a measured orbit must exceed to be one).  The noise-free
+    simulation is drawn whatever its size."""
     from amb_validate.metrics.spectra import order_amplitudes
+    from amb_validate.plot.compare import role_label, suptitle
 
     roles = [r for r in ("measured", "simulated") if r in cmp.aligned]
     planes = [str(p) for p in cmp.aligned[roles[0]]["plane"].values]
     iso = _iso(cmp)
     fig, axes = new_figure(len(orders), len(planes), figsize=(5.0 * len(planes), 4.6 * len(orders)))
-    fig.subplots_adjust(hspace=0.35, wspace=0.3, bottom=0.12)
+    fig.subplots_adjust(hspace=0.4, wspace=0.3, bottom=0.12, top=0.88)
     phi = np.linspace(0.0, 2.0 * np.pi, 361)
     extent = np.zeros((len(orders), len(planes)))
+    hidden = {}
     for role in roles:
         oa = order_amplitudes(cmp.aligned[role], orders=orders)
         for r, k in enumerate(orders):
             for c, plane in enumerate(planes):
                 ax_, ay_ = (float(oa["amplitude"].sel(order=k, plane=plane, axis=a)) for a in ("x", "y"))
                 tx, ty = (float(oa["phase"].sel(order=k, plane=plane, axis=a)) for a in ("x", "y"))
+                floor = _order_floor(cmp, plane)
+                if role == "measured" and floor is not None and max(ax_, ay_) < floor:
+                    hidden[r, c] = floor  # noise: no orbit to draw
+                    continue
                 x = ax_ * np.cos(k * phi - tx) * UM
                 y = ay_ * np.cos(k * phi - ty) * UM
-                axes[r, c].plot(x, y, color=ROLE_COLOURS[role], lw=1.6, label=role)
+                axes[r, c].plot(x, y, color=ROLE_COLOURS[role], lw=1.6, label=role_label(cmp, role))
                 extent[r, c] = max(extent[r, c], float(np.max(np.hypot(x, y))))
                 axes[r, c].plot([x[0]], [y[0]], "o", color=ROLE_COLOURS[role], ms=6)  # keyphasor mark
     for r, k in enumerate(orders):
         for c, plane in enumerate(planes):
             ax = axes[r, c]
             title = f"{plane} plane, {k:g}X filtered (dot: keyphasor mark)"
+            if (r, c) in hidden:
+                f_um = hidden[r, c] * UM
+                th = np.linspace(0.0, 2.0 * np.pi, 361)
+                ax.plot(f_um * np.cos(th), f_um * np.sin(th), color="0.55", lw=1.0, ls=":",
+                        label="measured noise floor (order amplitude)")
+                ax.text(0.5, 0.04, f"measured {k:g}X below the noise floor\n({f_um:.2g} µm): not drawn",
+                        transform=ax.transAxes, ha="center", va="bottom", fontsize=8, color="#1f3b73",
+                        bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})
+            drawn = max(extent[r, c], hidden.get((r, c), 0.0) * UM)  # the orbits and the floor circle
             if iso is not None:
                 c_um = iso["c_min_m"] * UM
-                lim = 1.4 * max(extent[r, c], 1e-3)
+                lim = 1.4 * max(drawn, 1e-3)
                 clearance_circles(ax, c_um, iso["limits"]["boundaries"])
                 if lim < iso["limits"]["boundaries"][0] * c_um:  # zoom on the orbit; say where C_min is
                     ax.set_xlim(-lim, lim)
@@ -105,10 +135,14 @@ def plot_filtered_orbits(cmp, *, orders=(1, 2)):
             ax.set_xlabel("x [µm]")
             ax.set_ylabel("y [µm]")
             ax.grid(alpha=0.3)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=7, frameon=False)
-    fig.suptitle("Order-filtered orbits about the mean position" + (", with the touchdown clearance (about the "
-                 "bearing centre)" if iso is not None else ""), fontsize=10)
+    entries = {}
+    for a in axes.ravel():  # every label once, from whichever panel has it
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            entries.setdefault(lab, h)
+    fig.legend(list(entries.values()), list(entries), loc="lower center", ncol=min(len(entries), 4), fontsize=7,
+               frameon=False)
+    suptitle(fig, cmp, "Order-filtered orbits about the mean position" + (", with the touchdown clearance (about "
+             "the bearing centre)" if iso is not None else ""), fontsize=10)
     return fig
 
 

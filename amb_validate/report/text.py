@@ -47,7 +47,11 @@ REDUCTION_ROWS = [
 
 def _channels(nested, only=None) -> list:
     """[(label, value)] of a nested per-probe {plane: {axis: v}} or per-plane {plane: v} dict,
-    restricted to the ``plane.axis`` channels in ``only`` (and their planes) when given."""
+    restricted to the ``plane.axis`` channels in ``only`` (and their planes) when given (any spelling
+    :func:`amb_validate.roles.channel_key` reads: ``left_x`` too)."""
+    from amb_validate.roles import channel_key
+
+    only = None if only is None else [channel_key(c) for c in only]
     out = []
     for plane, v in nested.items():
         if isinstance(v, dict):

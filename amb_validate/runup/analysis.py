@@ -19,6 +19,7 @@ from amb_validate.runup.cascade import full_spectrum_cascade, waterfall
 from amb_validate.runup.critical import HALF_POWER, MIN_PROMINENCE, low_speed_lag, read_critical_speeds
 from amb_validate.runup.tracking import _direction, order_track, slow_roll_compensate, _vectors
 from amb_validate.compare import _json_safe  # the one NaN -> null JSON helper
+from amb_validate.synthetic import synthetic_line
 
 
 SCHEMA = "amb_validate.runup/1"
@@ -222,7 +223,9 @@ class RunupResult:
                  f"{i['n_points']} points over {i['duration_s']:.3g} s"
                  + (f"; slow roll {self.options['slow_roll_rpm']:g} r/min subtracted (points at "
                     f"{self.track.attrs['slow_roll_speed_used_rpm']:.0f} r/min)" if self.compensated else "")]
-        head = f"{'probe':<8} {'method':<10} {'Nc peak':>8} {'1X pk um':>8} {'N1':>7} {'N2':>7} {'AF':>6} {'Nc phase':>8} {'dphase':>7}"
+        if synthetic_line(i):
+            lines.append(synthetic_line(i))
+        head = f"{'probe':<8} {'method':<10} {'Nc peak':>8} {'1X pk µm':>8} {'N1':>7} {'N2':>7} {'AF':>6} {'Nc phase':>8} {'dphase':>7}"
         lines += [head, "-" * len(head)]
 
         def f(v, fmt):
@@ -238,10 +241,10 @@ class RunupResult:
         lines += self._reference_lines()
         iso = self.info.get("iso14839_2")
         if iso:
-            lines.append(f"ISO 14839-2 over the run (C_min {iso['c_min_m'] * 1e6:.4g} um, {iso['c_min_source']}; zones at "
+            lines.append(f"ISO 14839-2 over the run (C_min {iso['c_min_m'] * 1e6:.4g} µm, {iso['c_min_source']}; zones at "
                          f"{', '.join(f'{b:g}' for b in iso['limits']['boundaries'])} C_min, {iso['limits']['status']}):")
             for plane, v in iso["planes"].items():
-                lines.append(f"  {plane}: D_max {v['d_max_m'] * 1e6:.2f} um = {v['d_max_fraction']:.3f} C_min, zone "
+                lines.append(f"  {plane}: D_max {v['d_max_m'] * 1e6:.2f} µm = {v['d_max_fraction']:.3f} C_min, zone "
                              f"{v['zone']} (about the mean: {v['s_max_fraction']:.3f} C_min, zone {v['zone_about_mean']})")
         return "\n".join(lines)
 

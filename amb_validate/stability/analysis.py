@@ -262,11 +262,11 @@ class StabilityResult:
         return plots.plot_stability(self, kind, **kwargs)
 
     def save(self, out_dir, *, overwrite: bool = True):
-        """Write stability.json, stability.txt, stability.nc and the PNG figures into ``out_dir`` (atomic
-        folder: replaced as a whole)."""
-        from amb_validate.plot import stability as plots
+        """Write stability.json, stability.txt, stability.nc, the PNG figures and report.html into
+        ``out_dir`` (atomic folder: replaced as a whole; :func:`amb_validate.report.pages.save_stability`)."""
+        from amb_validate.report.pages import save_stability
 
-        return plots.save_stability(self, out_dir)
+        return save_stability(self, out_dir)
 
 
 def _nan_list(a: np.ndarray) -> list:

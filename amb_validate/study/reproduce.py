@@ -398,8 +398,8 @@ class ScenarioResult:
             f"  start      {s['start']}; window {w[0]:g}-{w[1]:g} s; {s['rpm']:g} r/min",
             f"  ensemble   {s['members']} of {s['design_size']} members ({_design_words(self.scenario.design)}), "
             f"{conv}",
-            f"  p-p left x without blocks  {pn['median'] * um:8.3f} um median ({pn['min'] * um:.3f} .. {pn['max'] * um:.3f})",
-            f"  p-p left x with blocks     {pw['median'] * um:8.3f} um median ({pw['min'] * um:.3f} .. {pw['max'] * um:.3f}), "
+            f"  p-p left x without blocks  {pn['median'] * um:8.3f} µm median ({pn['min'] * um:.3f} .. {pn['max'] * um:.3f})",
+            f"  p-p left x with blocks     {pw['median'] * um:8.3f} µm median ({pw['min'] * um:.3f} .. {pw['max'] * um:.3f}), "
             f"impacts {s['impacts_median']:.0f} (median)",
             f"  reduction  {100 * r['median']:+.2f} % median (5-95 %: {100 * r['p05']:+.2f} .. {100 * r['p95']:+.2f} %); "
             f"members in 25-40 %: {100 * s['fraction_members_25_40']:.0f} %",
@@ -411,7 +411,7 @@ class ScenarioResult:
             lr = a["reduction"]
             lines += [
                 f"  loose      {a['setting']} (information only, not banded):",
-                f"             p-p without blocks {a['ptp_without_m']['median'] * um:.3f} um median, "
+                f"             p-p without blocks {a['ptp_without_m']['median'] * um:.3f} µm median, "
                 f"reduction {100 * lr['median']:+.2f} % median (5-95 %: {100 * lr['p05']:+.2f} .. "
                 f"{100 * lr['p95']:+.2f} %); members in 25-40 %: {100 * a['fraction_members_25_40']:.0f} %",
             ]

@@ -44,10 +44,43 @@ class SweepResult:
         return write_netcdf_atomic(self._ds, path)
 
     def plot(self, **kwargs):
-        """p-p and reduction against speed (see :func:`amb_validate.plot.sweep.plot_sweep`)."""
+        """p-p and reduction against speed, or their distributions over the draws
+        (:func:`amb_validate.plot.sweep.plot_sweep`; its title names what the sweep varies)."""
         from amb_validate.plot.sweep import plot_sweep
 
         return plot_sweep(self._ds, **kwargs)
+
+    def varied(self) -> list[dict]:
+        """What the sweep varies: per variable ``name``, ``kind`` ("grid" or "random") and ``values`` in
+        words (:func:`amb_validate.plot.sweep.varied_variables`)."""
+        from amb_validate.plot.sweep import varied_variables
+
+        return varied_variables(self._ds)
+
+    def title(self) -> str:
+        """The sweep in a few words, naming what it varies (the figure's and the report's title)."""
+        from amb_validate.plot.sweep import sweep_title
+
+        return sweep_title(self._ds)
+
+    def statistics(self) -> list[dict]:
+        """Statistics of every output over all the points (every grid value and draw; failed points left
+        out), per probe and blocks state: rows ``output``, ``blocks`` ("with", "without" or "" for a
+        reduction), ``probe``, ``unit`` (display), ``scale`` (SI to display), ``n``, ``mean``, ``std``
+        (sample, n − 1), ``min``, ``q05``, ``median``, ``q95``, ``max`` [SI: m, or a fraction]."""
+        ds = self._ds
+        rows = []
+        for name, unit, scale in _STAT_OUTPUTS:
+            if name not in ds:
+                continue
+            da = ds[name]
+            for p in da["plane"].values:
+                for a in da["axis"].values:
+                    sub = da.sel(plane=p, axis=a)
+                    for b in (BLOCKS if "blocks" in sub.dims else ("",)):
+                        rows.append({"output": name, "blocks": b, "probe": f"{p} {a}", "unit": unit, "scale": scale,
+                                     **_stats(sub.sel(blocks=b) if b else sub)})
+        return rows
 
     def summary(self, *, plane: str = "left", axis: str = "x") -> dict:
         """JSON-ready headline numbers: counts, and per sweep speed (if swept) the median and 5–95 %
@@ -93,19 +126,28 @@ class SweepResult:
             rows.append(row)
         return rows
 
-    def write_outputs(self, directory, *, inputs=()) -> dict:
-        """Write ``sweep.png`` (:meth:`plot`) and ``sweep.json`` (:meth:`summary`) atomically into
-        ``directory`` (created if missing); never into the folder of an input file (``inputs``).
-        Returns ``{name: Path}``."""
+    def write_outputs(self, directory, *, inputs=(), provenance: dict | None = None) -> dict:
+        """Write ``sweep.png`` (:meth:`plot`), ``sweep.json`` (:meth:`summary`) and the self-contained
+        ``report.html`` (:func:`amb_validate.report.pages.sweep_html`: what was varied, the statistics of
+        every output, the figure) atomically into ``directory`` (created if missing); never into the
+        folder of an input file (``inputs``).  Returns ``{name: Path}``."""
         from amb_validate._atomic import write_atomic
         from amb_validate.plot import figure_png
         from amb_validate.report.files import output_dir
+        from amb_validate.report.pages import HTML_FILE, sweep_html
 
         d = output_dir(directory)
         protected = {Path(os.fspath(p)).resolve() for p in inputs if p}
         _check_not_in_input_folder(d / "sweep.png", protected)
-        return {"png": write_atomic(d / "sweep.png", figure_png(self.plot()), protected=protected),
-                "json": write_atomic(d / "sweep.json", self.to_json(), protected=protected)}
+        png = figure_png(self.plot())
+        if provenance is None:
+            from amb_validate.report.provenance import collect
+
+            provenance = collect({f"input {i + 1}": p for i, p in enumerate(inputs) if p},
+                                 params=self._ds.attrs.get("params_file"), options=_spec_options(self._ds))
+        return {"png": write_atomic(d / "sweep.png", png, protected=protected),
+                "json": write_atomic(d / "sweep.json", self.to_json(), protected=protected),
+                "html": write_atomic(d / HTML_FILE, sweep_html(self, {"sweep": png}, provenance), protected=protected)}
 
     def to_json(self, **kw) -> str:
         return json.dumps(self.summary(**kw), indent=2, default=_plain)
@@ -135,6 +177,20 @@ class SweepResult:
         return f"<div><b>SweepResult</b><table>{rows}</table></div>"
 
 
+#: the outputs :meth:`SweepResult.statistics` tabulates: (variable, display unit, SI to display)
+_STAT_OUTPUTS = (("ptp_paper", "µm", 1e6), ("ptp_steady", "µm", 1e6), ("amplitude_1x", "µm", 1e6),
+                 ("reduction_ptp_paper", "%", 100.0), ("reduction_ptp_steady", "%", 100.0), ("reduction_1x", "%", 100.0))
+
+
+def _stats(da) -> dict:
+    v = _finite(da)
+    if not v.size:
+        return {"n": 0, **{k: None for k in ("mean", "std", "min", "q05", "median", "q95", "max")}}
+    q05, med, q95 = np.quantile(v, (0.05, 0.5, 0.95))
+    return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "min": float(v.min()), "q05": float(q05), "median": float(med), "q95": float(q95), "max": float(v.max())}
+
+
 def _finite(da) -> np.ndarray:
     v = np.asarray(da.values, dtype=float).ravel()
     return v[np.isfinite(v)]
@@ -159,6 +215,13 @@ def _band_summary(da) -> dict:
         return {"median": None, "q05": None, "q95": None, "n": 0}
     q05, med, q95 = np.quantile(v, (0.05, 0.5, 0.95))
     return {"median": float(med), "q05": float(q05), "q95": float(q95), "n": int(v.size)}
+
+
+def _spec_options(ds) -> dict:
+    try:
+        return json.loads(ds.attrs.get("spec") or "{}")
+    except ValueError:
+        return {}
 
 
 def open_sweep(path) -> SweepResult:

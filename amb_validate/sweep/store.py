@@ -280,13 +280,14 @@ def _protected_inputs(params: Params, inputs) -> set:
 
 def check_output_folder(directory, inputs, *, store=None) -> None:
     """InputError (:func:`amb_validate._atomic.check_outputs`, the check every command makes) if the
-    outputs in ``directory`` (sweep.png, sweep.json) or the ``store`` would replace one of the ``inputs``
+    outputs in ``directory`` (sweep.png, sweep.json, report.html) or the ``store`` would replace one of the ``inputs``
     (also through symlinks and hard links), if ``directory`` holds an input (outputs never go next to
     one), or if either lies in the installed package."""
     from amb_validate._atomic import check_outputs
 
     d = Path(os.fspath(directory))
-    outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "--store": store}
+    outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "report.html": d / "report.html",
+               "--store": store}
     into = {"--out": d, **({"the --store folder": Path(os.fspath(store)).parent} if store else {})}
     check_outputs(outputs, [p for p in inputs if p], overwrite=True, into=into)
 
