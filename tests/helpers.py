@@ -91,3 +91,26 @@ def overlapping_texts(fig, *, pad: float = 0.5) -> list:
             if (min(ba.x1, bb.x1) - max(ba.x0, bb.x0) > pad) and (min(ba.y1, bb.y1) - max(ba.y0, bb.y0) > pad):
                 pairs.append((a, b))
     return pairs
+
+
+def texts_over_lines(fig, texts, lines) -> list:
+    """The texts (of ``texts``) drawn over a vertex of any of ``lines`` (their data points in display
+    coordinates inside the text's box): a label written over the data it labels, or over other data."""
+    import numpy as np
+
+    renderer = drawn(fig)
+    points = []
+    for line in lines:  # the drawn path: every segment sampled at 16 points (a label between vertices counts)
+        xy = line.get_transform().transform(np.column_stack([line.get_xdata(), line.get_ydata()]))
+        if len(xy) > 1:
+            u = np.linspace(0.0, 1.0, 16, endpoint=False)[None, :, None]
+            xy = (xy[:-1, None, :] * (1 - u) + xy[1:, None, :] * u).reshape(-1, 2)
+        points.append(xy)
+    points = np.concatenate(points) if points else np.zeros((0, 2))
+    out = []
+    for t in texts:
+        b = t.get_window_extent(renderer)
+        inside = (points[:, 0] > b.x0) & (points[:, 0] < b.x1) & (points[:, 1] > b.y0) & (points[:, 1] < b.y1)
+        if inside.any():
+            out.append(t.get_text())
+    return out

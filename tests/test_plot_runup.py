@@ -63,3 +63,52 @@ def test_every_figure_text_fits_inside_the_figure(report):
     """No title, label or legend cut off at the figure's edge (issue 14 D)."""
     for name, fig in report.figures().items():
         assert not cut_off(fig), name
+
+
+@pytest.fixture(scope="module")
+def whole_run_up():
+    """The bundled run-up as the README's command analyses it (60 waterfall lines, no simulation)."""
+    from amb_validate.runup import runup_files
+
+    return runup_files(RUNUP, unbalance_angle_deg=0.0)
+
+
+TRACE = "#1f3b73"
+
+
+def test_waterfalls_and_cascades_keep_the_top_line_whole_and_label_the_orders_off_the_lines(whole_run_up):
+    """Issue 26 (new user): the cascade's y label was clipped and its top trace cut; the waterfall's order
+    labels were drawn over the spectra.  Reference: the drawn extents — every stacked spectrum lies below
+    the axes' top by more than half a line spacing, no order label covers a point of any spectrum, no two
+    texts overlap, nothing leaves the figure."""
+    from helpers import overlapping_texts, texts_over_lines
+
+    figs = whole_run_up.figures()
+    for name in ("waterfall", "waterfall_right_y", "full_cascade_left", "full_cascade_right"):
+        fig = figs[name]
+        assert cut_off(fig) == [] and overlapping_texts(fig) == [], name
+        ax = fig.axes[0]
+        traces = [ln for ln in ax.lines if ln.get_color() == TRACE]
+        assert len(traces) == 60, name
+        bases = sorted(float(min(ln.get_ydata())) for ln in traces)
+        step = (bases[-1] - bases[0]) / (len(bases) - 1)
+        assert max(float(max(ln.get_ydata())) for ln in traces) < ax.get_ylim()[1] - 0.5 * step, name
+        labels = [t for t in ax.texts if t.get_text().endswith("X")]
+        assert len(labels) >= 3, name
+        assert texts_over_lines(fig, labels, traces) == [], name
+        assert "synthetic measured" in fig._suptitle.get_text(), name
+
+
+def test_a_waterfall_whose_top_line_is_its_largest_keeps_it_whole(report):
+    """The noise-free simulation's 1X grows with speed: its top line is the largest, which the old limits
+    put exactly on the axes' edge (cut).  Reference: the drawn line against the axes' top."""
+    from helpers import texts_over_lines
+
+    fig = report.figures()["waterfall_sim"]
+    ax = fig.axes[0]
+    traces = [ln for ln in ax.lines if ln.get_color() == TRACE]
+    bases = sorted(float(min(ln.get_ydata())) for ln in traces)
+    step = (bases[-1] - bases[0]) / (len(bases) - 1)
+    assert max(float(max(ln.get_ydata())) for ln in traces) < ax.get_ylim()[1] - 0.5 * step
+    labels = [t for t in ax.texts if t.get_text().endswith("X")]
+    assert labels and texts_over_lines(fig, labels, traces) == []

@@ -57,7 +57,8 @@ from amb_validate.cli._common import (
               help="Pass/fail limit, repeatable: ptp_rel, ptp_rev_rel, smax_rel, amp_1x_rel, phase_deg, "
                    "semi_axes_rel, tilt_deg, mean_offset_m, lsd_db, reduction_abs.")
 @click.option("--channel", "channels", multiple=True, metavar="PLANE.AXIS",
-              help="Channels the tolerances check and the table shows, repeatable (default all), e.g. left.x.")
+              help="Channels the tolerances check and the table shows, repeatable (default all), e.g. left.x "
+                   "or left_x.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Write comparison.json, .nc, PNG figures and report.html into this folder (replaced as "
                    "a whole; never one holding inputs).")

@@ -190,10 +190,55 @@ def plot_polar(result, *, overlay=None, order: float = 1.0, compensated=None, la
     return fig
 
 
+def stacked_spectra(ax, f, speed, amp, *, lines: float = 4.0, colour="#1f3b73") -> tuple[float, float, float]:
+    """Draw spectra ``amp`` (line, frequency) [µm] stacked at their ``speed`` [r/min] from the back (high
+    speed), so nearer lines hide farther ones; the largest line spans ``lines`` line spacings.  Sets the
+    y-limits so that the top line is whole, with a free strip above it for labels.  Returns (scale
+    [r/min per µm], line spacing [r/min], top of the highest drawn line [r/min])."""
+    span = float(speed.max() - speed.min()) or 1.0
+    step = span / max(len(speed) - 1, 1)
+    scale = lines * step / max(float(amp.max()), 1e-30)
+    peak = float(speed.min())
+    for k in np.argsort(speed)[::-1]:
+        base = speed[k]
+        y = base + scale * amp[k]
+        ax.fill_between(f, base, y, color="white", lw=0, zorder=2 * (len(speed) - k))
+        ax.plot(f, y, color=colour, lw=0.6, zorder=2 * (len(speed) - k) + 1)
+        peak = max(peak, float(np.nanmax(y)))
+    ax.set_ylim(float(speed.min()) - step, peak + LABEL_STRIP * step)  # the top line whole, a strip above
+    return scale, step, peak
+
+
+#: free room above the highest spectrum of a waterfall, in line spacings (the order labels live there)
+LABEL_STRIP = 3.0
+
+
+def order_lines(ax, orders, f_min: float, f_max: float, peak: float, top: float) -> None:
+    """Order lines k × speed (dashed) from the origin to the top of the axes, each labelled where no
+    spectrum is: in the strip above the highest line (``peak``) when the line gets there inside the
+    frequency range [f_min, f_max], else just outside the edge where it leaves the axes (a reverse
+    order, k < 0, to the left)."""
+    for o in orders:
+        ax.plot([0.0, o * top / 60.0], [0.0, top], ls="--", lw=0.7, color="#d1495b", zorder=1000)
+        y_lab = peak + 0.5 * (top - peak)
+        x_lab = o * y_lab / 60.0
+        right = o > 0
+        if o != 0 and 0.97 * f_min <= x_lab <= 0.97 * f_max:
+            ax.annotate(f"{o:g}X", (x_lab, y_lab), fontsize=7, color="#d1495b", xytext=(3 if right else -3, 0),
+                        textcoords="offset points", ha="left" if right else "right", va="center", zorder=1001)
+        elif o != 0:  # leaves through the side edge: labelled just outside it
+            edge = f_max if right else f_min
+            if 60.0 * edge / o > ax.get_ylim()[0]:
+                ax.annotate(f"{o:g}X", (edge, 60.0 * edge / o), fontsize=7, color="#d1495b",
+                            xytext=(3 if right else -3, 0), textcoords="offset points",
+                            ha="left" if right else "right", va="center", annotation_clip=False)
+
+
 def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: int = 60,
                    orders=(0.5, 1, 2, 3, 4, 5)):
     """Waterfall (cascade): amplitude spectra [µm] stacked by the speed of their segment, one probe;
-    order lines k × speed dashed and labelled."""
+    order lines k × speed dashed and labelled above the spectra (or beyond the right edge), never over a
+    line."""
     wf = result.waterfall
     if wf is None:
         from amb_validate.errors import InputError
@@ -206,27 +251,11 @@ def plot_waterfall(result, *, plane: str = "left", axis: str = "x", max_lines: i
     amp = spec.values[keep] * UM
     speed = speed[keep]
     fig, ax = new_figure(1, 1, figsize=(9.0, 7.0))
-    fig.subplots_adjust(left=0.11, top=0.88)
+    fig.subplots_adjust(left=0.11, right=0.94, top=0.86)
     ax = ax[0, 0]
-    span = float(speed.max() - speed.min()) or 1.0
-    step = span / max(len(speed) - 1, 1)
-    scale = 4.0 * step / max(float(amp.max()), 1e-30)  # the largest line spans four line spacings
-    order_idx = np.argsort(speed)[::-1]  # draw from the back (high speed) so nearer lines hide farther ones
-    for k in order_idx:
-        base = speed[k]
-        y = base + scale * amp[k]
-        ax.fill_between(f, base, y, color="white", lw=0, zorder=2 * (len(speed) - k))
-        ax.plot(f, y, color="#1f3b73", lw=0.6, zorder=2 * (len(speed) - k) + 1)
-    top = float(speed.max()) + 4.0 * step
-    for o in orders:
-        ax.plot([0.0, o * top / 60.0], [0.0, top], ls="--", lw=0.7, color="#d1495b", zorder=1000)
-        x_lab = o * speed.max() / 60.0
-        if x_lab <= f[-1]:  # labels near the right edge go to the left of their line, inside the axes
-            right = x_lab > 0.95 * f[-1]
-            ax.annotate(f"{o:g}X", (x_lab, speed.max()), fontsize=7, color="#d1495b", xytext=(-2 if right else 2, 6),
-                        textcoords="offset points", ha="right" if right else "left", zorder=1001)
     ax.set_xlim(0.0, f[-1])
-    ax.set_ylim(float(speed.min()) - step, top)
+    scale, step, peak = stacked_spectra(ax, f, speed, amp)
+    order_lines(ax, orders, 0.0, f[-1], peak, ax.get_ylim()[1])
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("speed [r/min]  (line height: amplitude)")
     ax.set_title(f"{plane} {axis}: Hann, {wf.attrs.get('nperseg')} samples per line; "
@@ -320,4 +349,4 @@ def _smooth(v, parts: int = 40):
     return np.convolve(pad, np.ones(k) / k, mode="valid")
 
 
-__all__ = ["plot_bode", "plot_polar", "plot_waterfall", "plot_centreline"]
+__all__ = ["plot_bode", "plot_polar", "plot_waterfall", "plot_centreline", "stacked_spectra", "order_lines"]

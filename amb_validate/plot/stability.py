@@ -34,23 +34,86 @@ def phase_deg(z, convention: str = "math") -> np.ndarray:
     return np.mod(-ang, 360.0) if convention == "bently" else ang
 
 
-def phase_label(convention: str) -> str:
-    return ("phase lag [deg], Bently convention 0-360" if convention == "bently"
-            else "phase [deg], lead positive, (-180, 180]")
+def phase_curve_deg(z, convention: str = "math") -> np.ndarray:
+    """The phase of a response along its frequency (or speed) axis [deg], as a continuous curve: unwrapped
+    point to point (a jump of more than 180° is a turn, not a change), on the branch whose median lies in
+    (−180°, 180°] ("math", lead positive) or [0°, 360°) ("bently", the lag) — so a loop gain passing −180°
+    is drawn through it instead of jumping to +180° (issue 26: bode.png wrapped at 13 Hz)."""
+    if convention not in PHASE_CONVENTIONS:
+        phase_deg(z, convention)  # the one error message
+    lead = np.degrees(np.unwrap(np.angle(np.asarray(z, dtype=complex))))
+    deg = -lead if convention == "bently" else lead
+    finite = deg[np.isfinite(deg)]
+    if finite.size:
+        median = float(np.median(finite))
+        turns = math.ceil((median - 180.0) / 360.0) if convention == "math" else math.floor(median / 360.0)
+        deg = deg - 360.0 * turns
+    return deg
+
+
+def phase_label(convention: str, unwrapped: bool = False) -> str:
+    """The axis label of a phase in ``convention``; ``unwrapped``: drawn as :func:`phase_curve_deg` does."""
+    if convention == "bently":
+        return "phase lag [deg], Bently" if unwrapped else "phase lag [deg], Bently 0–360"
+    return "phase [deg], lead positive" if unwrapped else "phase [deg], lead +, (−180, 180]"
+
+
+#: font size of the zone labels beside a sensitivity axis [pt]; they are kept this far apart (×1.25)
+ZONE_LABEL_SIZE = 8.0
+
+
+def spread(centres, gap: float, low: float, high: float) -> np.ndarray:
+    """Positions as near as possible to ``centres`` (ascending) with at least ``gap`` between neighbours,
+    inside [low, high] when they fit: pushed up from the lowest, then back down from ``high``."""
+    pos = np.asarray(centres, dtype=float).copy()
+    for i in range(1, pos.size):
+        pos[i] = max(pos[i], pos[i - 1] + gap)
+    if pos.size and pos[-1] > high:
+        pos[-1] = high
+        for i in range(pos.size - 2, -1, -1):
+            pos[i] = min(pos[i], pos[i + 1] - gap)
+    return np.maximum(pos, low) if pos.size and pos[0] < low and pos[-1] - pos[0] <= high - low else pos
 
 
 def _zone_bands(ax, limits, top_db: float):
-    """Shade the ISO 14839-3 zones on a dB axis and label them."""
+    """Shade the ISO 14839-3 zones on a dB axis and label them beside it, each at its band's visible
+    middle, moved apart where narrow bands would stack the labels on each other (a thin leader line to
+    the band then)."""
     edges = [-1e3] + [20 * math.log10(b) for b in limits.boundaries] + [max(top_db, 20 * math.log10(limits.boundaries[-1]) + 3)]
+    y0, y1 = ax.get_ylim()
+    centres = []
     for zone, lo, hi in zip("ABCD", edges[:-1], edges[1:]):
         ax.axhspan(lo, hi, color=ZONE_COLOURS[zone], alpha=0.6, lw=0, zorder=0)
-        ax.text(1.005, (max(lo, ax.get_ylim()[0]) + min(hi, ax.get_ylim()[1])) / 2, f"zone {zone}",
-                transform=ax.get_yaxis_transform(), fontsize=8, va="center")
+        centres.append((max(lo, y0) + min(hi, y1)) / 2)
+    # the labels' minimum spacing in data units: the font's height on this axes
+    height_px = ax.get_window_extent().height or 1.0
+    gap = 1.25 * ZONE_LABEL_SIZE / 72.0 * ax.figure.dpi * (y1 - y0) / height_px
+    placed = spread(centres, gap, y0 + 0.5 * gap, y1 - 0.5 * gap)
+    for zone, centre, y in zip("ABCD", centres, placed):
+        moved = abs(y - centre) > 0.05 * gap
+        ax.annotate(f"zone {zone}", (1.0, centre), xycoords=ax.get_yaxis_transform(), xytext=(1.035 if moved else 1.005, y),
+                    textcoords=ax.get_yaxis_transform(), fontsize=ZONE_LABEL_SIZE, va="center", annotation_clip=False,
+                    arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.4", "shrinkA": 0, "shrinkB": 0} if moved else None)
     ax.text(0.01, 0.98, f"{limits.name} zones (|S| {', '.join(f'{b:g}' for b in limits.boundaries)}): {limits.status}",
             transform=ax.transAxes, fontsize=7, va="top")
 
 
-def _sensitivity_axes(ax, freq, curves, limits, title):
+def _legend_below(fig, axes_list, *, bottom: float) -> None:
+    """One legend of the entries of ``axes_list`` below the axes (never over the data), the figure's
+    bottom margin raised by its rows."""
+    entries = {}
+    for a in axes_list:
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            entries.setdefault(lab, h)
+    if not entries:
+        return
+    ncol = 2 if len(entries) > 2 else len(entries)
+    rows = -(-len(entries) // ncol)
+    fig.legend(list(entries.values()), list(entries), loc="lower center", ncol=ncol, fontsize=7.5, frameon=False)
+    fig.subplots_adjust(bottom=bottom + rows * 0.16 / fig.get_figheight())
+
+
+def _sensitivity_axes(ax, freq, curves, limits, title, *, own_figure: bool):
     top = 0.0
     for key, mag, kw in curves:
         db = 20 * np.log10(mag)
@@ -62,16 +125,20 @@ def _sensitivity_axes(ax, freq, curves, limits, title):
     ax.set_ylabel("|S| [dB]")
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    if own_figure:
+        _legend_below(ax.figure, [ax], bottom=0.1)
+    else:  # drawn into the caller's axes: its own legend
+        ax.legend(fontsize=8, loc="lower right")
 
 
 def plot_sensitivity(result, *, ax=None):
-    """|S_ii| of the four loops and σ_max(S) [dB] against frequency, peaks marked, ISO 14839-3 zones."""
+    """|S_ii| of the four loops and σ_max(S) [dB] against frequency, peaks marked, ISO 14839-3 zones
+    (labelled beside the axes, apart); the legend below the axes."""
     from amb_validate.stability.zones import sensitivity_limits
 
-    fig, axes = (None, None) if ax is not None else new_figure(figsize=(9, 5.5))
+    fig, axes = (None, None) if ax is not None else new_figure(figsize=(9, 6.2))
     if fig is not None:
-        fig.subplots_adjust(right=0.9)
+        fig.subplots_adjust(right=0.88)
     ax = ax if ax is not None else axes[0, 0]
     resp = result.responses
     freq = resp["frequency"].values
@@ -82,7 +149,8 @@ def plot_sensitivity(result, *, ax=None):
     curves.append(("mimo", resp["sigma_max"].values, {"color": "k", "ls": "--", "lw": 1.1,
                                                       "label": f"largest singular value: {result.peaks['mimo']['peak']:.3g}"}))
     _sensitivity_axes(ax, freq, curves, sensitivity_limits(),
-                      f"Model sensitivity S = 1/(1+L), {result.loop.law}, {result.running_rpm:.6g} r/min")
+                      f"Model sensitivity S = 1/(1+L), {result.loop.law}, {result.running_rpm:.6g} r/min",
+                      own_figure=fig is not None)
     for k in LOOP_COLOURS:
         pk = result.peaks[k]
         ax.plot([pk["frequency_hz"]], [pk["peak_db"]], "o", color=LOOP_COLOURS[k], ms=4)
@@ -101,14 +169,16 @@ def plot_bode(result, *, phase_convention: str = "math"):
         axes[0, 0].semilogx(freq, 20 * np.log10(np.abs(lg)), color=LOOP_COLOURS[k], lw=1.3,
                             label=f"L {LOOP_LABELS[k]}: GM {mg['gain_margin_db']:.3g} dB, PM {mg['phase_margin_deg']:.3g} deg")
         axes[0, 0].semilogx(freq, 20 * np.log10(np.abs(tc)), color=LOOP_COLOURS[k], lw=1.0, ls=":")
-        axes[1, 0].semilogx(freq, phase_deg(lg, phase_convention), color=LOOP_COLOURS[k], lw=1.3)
-        axes[1, 0].semilogx(freq, phase_deg(tc, phase_convention), color=LOOP_COLOURS[k], lw=1.0, ls=":")
+        axes[1, 0].semilogx(freq, phase_curve_deg(lg, phase_convention), color=LOOP_COLOURS[k], lw=1.3)
+        axes[1, 0].semilogx(freq, phase_curve_deg(tc, phase_convention), color=LOOP_COLOURS[k], lw=1.0, ls=":")
     axes[0, 0].axhline(0, color="k", lw=0.8)
     axes[0, 0].set_ylabel("magnitude [dB]")
-    axes[0, 0].set_title("Open loop L_i = 1/S_ii - 1 (solid) and closed loop T_i = 1 - S_ii (dotted), other loops closed",
-                         fontsize=10)
+    axes[0, 0].set_title(r"Open loop $L_i = 1/S_{ii} - 1$ (solid) and closed loop $T_i = 1 - S_{ii}$ (dotted), "
+                         "other loops closed", fontsize=10)
     axes[0, 0].legend(fontsize=7)
-    axes[1, 0].set_ylabel(phase_label(phase_convention))
+    if phase_convention == "math":
+        axes[1, 0].axhline(-180.0, color="k", lw=0.6, ls="--")  # the phase margin is read against it
+    axes[1, 0].set_ylabel(phase_label(phase_convention, unwrapped=True))
     axes[1, 0].set_xlabel("frequency [Hz]")
     for a in axes[:, 0]:
         a.grid(True, which="both", alpha=0.3)
@@ -161,7 +231,7 @@ def plot_campbell(result, *, orders=(1, 2)):
         ax.plot([c["rpm"]], [c["frequency_hz"]], "s", mfc="none", mec="k", ms=7)
         ax.annotate(str(i + 1), (c["rpm"], c["frequency_hz"]), fontsize=7, xytext=(5, -10), textcoords="offset points")
         lines.append(f"{i + 1}: {c['order']}X at {c['rpm']:.0f} r/min, {c['frequency_hz']:.4g} Hz, {c['whirl']} "
-                     f"{c['kind']}, zeta {c['damping_ratio']:.2f}")
+                     f"{c['kind']}, ζ {c['damping_ratio']:.2f}")
     if lines:
         ax.text(0.99, 0.03, "\n".join(lines), transform=ax.transAxes, fontsize=7, ha="right", va="bottom",
                 family="monospace", bbox={"facecolor": "white", "alpha": 0.85, "lw": 0.5})
@@ -169,7 +239,7 @@ def plot_campbell(result, *, orders=(1, 2)):
     ax.set_ylim(0, top)
     ax.set_xlim(rpm[0], rpm[-1])
     ax.set_xlabel("shaft speed [r/min]")
-    ax.set_ylabel("damped natural frequency Im(lambda)/2pi [Hz]")
+    ax.set_ylabel("damped natural frequency Im(λ)/2π [Hz]")
     ax.set_title(f"Campbell diagram, {result.loop.law}, blocks {result.loop.blocks} (rigid rotor, linearised bearings)",
                  fontsize=10)
     ax.grid(True, alpha=0.3)
@@ -182,8 +252,8 @@ def plot_damping(result):
     fig, axes = new_figure(2, 1, figsize=(9, 7))
     tab = result.campbell
     rpm = tab["rpm"]
-    for name, ax, label in (("damping_ratio", axes[0, 0], "damping ratio zeta [-]"),
-                            ("log_decrement", axes[1, 0], "log decrement delta [-]")):
+    for name, ax, label in (("damping_ratio", axes[0, 0], "damping ratio ζ [-]"),
+                            ("log_decrement", axes[1, 0], "logarithmic decrement δ = 2πζ/√(1 − ζ²) [-]")):
         val = tab[name]
         for whirl, (marker, colour) in WHIRL_STYLE.items():
             ii, kk = np.nonzero(tab["whirl"] == whirl)
@@ -215,7 +285,7 @@ def plot_modes(result):
         for name, zz, style in (("bearing", m["planes"]["bearing"], "k-"), ("sensor", m["planes"]["sensor"], "r--")):
             for sgn in (-1, 1):
                 ax.axvline(sgn * zz * 1e3, color=style[0], ls=style[1:], lw=0.8)
-        ax.set_title(f"{m['frequency_hz']:.4g} Hz, {m['whirl']}\n{m['kind']}, zeta {m['damping_ratio']:.2f}", fontsize=8)
+        ax.set_title(f"{m['frequency_hz']:.4g} Hz, {m['whirl']}\n{m['kind']}, ζ {m['damping_ratio']:.2f}", fontsize=8)
         ax.set_xlabel("z [mm]")
         ax.set_ylim(-1.15, 1.15)
         ax.grid(True, alpha=0.3)
@@ -240,8 +310,8 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
     """Measured |S| per loop (H1, 95 % bounds shaded, invalid points hollow), coherence below, model dashed."""
     from amb_validate.stability.zones import sensitivity_limits
 
-    fig, axes = new_figure(3, 1, figsize=(9, 9))
-    fig.subplots_adjust(hspace=0.35, right=0.9)
+    fig, axes = new_figure(3, 1, figsize=(9, 9.6))
+    fig.subplots_adjust(hspace=0.35, right=0.88)
     data = estimate.data
     freq = data["frequency"].values
     ax, axp, axc = axes[0, 0], axes[1, 0], axes[2, 0]
@@ -257,7 +327,7 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
         with np.errstate(divide="ignore", invalid="ignore"):
             ax.fill_between(freq, 20 * np.log10(np.where(ok, np.maximum(lo, 1e-6), np.nan)),
                             20 * np.log10(np.where(ok, hi, np.nan)), color=LOOP_COLOURS[key], alpha=0.25, lw=0)
-        axp.semilogx(freq[ok], phase_deg(h1[ok], phase_convention), ".", color=LOOP_COLOURS[key], ms=3)
+        axp.semilogx(freq[ok], phase_curve_deg(h1[ok], phase_convention), ".", color=LOOP_COLOURS[key], ms=3)
         axc.semilogx(freq, data["coherence"].sel(loop=key).values, ".", color=LOOP_COLOURS[key], ms=3,
                      label=LOOP_LABELS[key])
     if model is not None:
@@ -265,7 +335,7 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
         for key in estimate.peaks:
             s = model.responses["sensitivity"].sel(loop=key).values
             curves.append((key, np.abs(s), {"color": LOOP_COLOURS[key], "ls": "--", "lw": 0.9}))
-            axp.semilogx(mf, phase_deg(s, phase_convention), "--", color=LOOP_COLOURS[key], lw=0.9)
+            axp.semilogx(mf, phase_curve_deg(s, phase_convention), "--", color=LOOP_COLOURS[key], lw=0.9)
         curves[-1][2]["label"] = f"model ({model.loop.law}, blocks {model.loop.blocks}), dashed"
     # model curves live on another grid: draw them separately
     ax.set_xscale("log")
@@ -278,8 +348,8 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
     ax.set_ylabel("|S| [dB]")
     ax.set_title(f"Measured sensitivity ({estimate.settings['estimator']}, {estimate.settings['n_avg']} averages, "
                  f"95% bounds from the coherence): {estimate.source.split('/')[-1]}", fontsize=9)
-    ax.legend(fontsize=7, loc="lower right")
-    axp.set_ylabel(phase_label(phase_convention))
+    _legend_below(fig, [ax], bottom=0.06)
+    axp.set_ylabel(phase_label(phase_convention, unwrapped=True))
     axc.set_ylabel("coherence [-]")
     axc.axhline(estimate.settings["min_coherence"], color="k", ls=":", lw=0.8)
     axc.set_ylim(0, 1.05)
@@ -292,6 +362,6 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
 
 # the report folders (the files, report.html) are written by amb_validate.report.pages (save_stability,
 # save_sensitivity): a figure module does not write folders
-__all__ = ["phase_deg", "phase_label", "plot_sensitivity", "plot_bode", "plot_nyquist", "plot_campbell",
+__all__ = ["phase_deg", "phase_curve_deg", "phase_label", "spread", "plot_sensitivity", "plot_bode", "plot_nyquist", "plot_campbell",
            "plot_damping", "plot_modes", "plot_stability", "plot_measured_sensitivity", "STABILITY_FIGURES",
            "PHASE_CONVENTIONS"]

@@ -160,25 +160,20 @@ def plot_full_cascade(result, *, plane: str = "left", max_lines: int = 60, order
     keep = np.unique(np.linspace(0, speed.size - 1, min(max_lines, speed.size)).round().astype(int))
     amp = spec.values[keep] * UM
     speed = speed[keep]
+    from amb_validate.plot.runup import _title, order_lines, stacked_spectra
+
     fig, ax = new_figure(figsize=(9.0, 7.0))
+    fig.subplots_adjust(left=0.11, right=0.94, top=0.86)  # room for the speed ticks, the y label, the title
     ax = ax[0, 0]
-    span = float(speed.max() - speed.min()) or 1.0
-    step = span / max(len(speed) - 1, 1)
-    scale = 4.0 * step / max(float(amp.max()), 1e-30)
-    for k in np.argsort(speed)[::-1]:
-        base = speed[k]
-        ax.fill_between(f, base, base + scale * amp[k], color="white", lw=0, zorder=2 * (len(speed) - k))
-        ax.plot(f, base + scale * amp[k], color="#1f3b73", lw=0.6, zorder=2 * (len(speed) - k) + 1)
-    top = float(speed.max()) + 4.0 * step
-    for o in orders:
-        ax.plot([0.0, o * top / 60.0], [0.0, top], ls="--", lw=0.7, color="#d1495b", zorder=1000)
-    ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlim(f[0], f[-1])
-    ax.set_ylim(float(speed.min()) - step, top)
+    scale, step, peak = stacked_spectra(ax, f, speed, amp)
+    order_lines(ax, orders, f[0], f[-1], peak, ax.get_ylim()[1])
+    ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel("frequency [Hz]  (negative: reverse whirl, positive: forward whirl)")
     ax.set_ylabel("speed [r/min]  (line height: amplitude)")
-    ax.set_title(f"Full-spectrum cascade, {plane} plane; {4 * step / scale:.3g} µm = 4 line spacings; "
-                 f"orders {', '.join(f'{o:g}X' for o in orders)} dashed", fontsize=9)
+    ax.set_title(f"{plane} plane; {4 * step / scale:.3g} µm = 4 line spacings; orders "
+                 f"{', '.join(f'{o:g}X' for o in orders)} dashed", fontsize=9)
+    _title(fig, result, "Full-spectrum cascade")
     return fig
 
 
