@@ -41,6 +41,7 @@ def test_sensitivity_text_json_and_report_say_synthetic(tmp_path):
     assert LINE_PREFIX in files["table"].read_text(encoding="utf-8")
     assert json.loads(files["json"].read_text(encoding="utf-8"))["synthetic"].startswith("made by amb_validate rig emulator")
     assert "Synthetic recording" in files["html"].read_text(encoding="utf-8")
+    assert "SYNTHETIC" in est.plot().axes[0].get_title()
     est.synthetic = ""  # the same estimate of a measurement: none of it
     assert LINE_PREFIX not in est.table() and est.to_dict()["synthetic"] is None
 
@@ -76,9 +77,13 @@ def synthetic_comparison():
 
 
 def test_every_compare_figure_title_says_synthetic(synthetic_comparison):
+    """... on a second title line that the axes make room for (no text over another)."""
+    from helpers import overlapping_texts
+
     figs = synthetic_comparison.plot()
     for name, fig in figs.items():
         assert "SYNTHETIC" in fig._suptitle.get_text(), name
+        assert overlapping_texts(fig) == [], name
         labels = [t.get_text() for leg in fig.legends + [a.get_legend() for a in fig.axes if a.get_legend()]
                   for t in leg.get_texts()]
         assert any(lab.startswith("synthetic measured") for lab in labels), (name, labels)

@@ -347,7 +347,9 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
     _zone_bands(ax, sensitivity_limits(), ax.get_ylim()[1])
     ax.set_ylabel("|S| [dB]")
     ax.set_title(f"Measured sensitivity ({estimate.settings['estimator']}, {estimate.settings['n_avg']} averages, "
-                 f"95% bounds from the coherence): {estimate.source.split('/')[-1]}", fontsize=9)
+                 f"95% bounds from the coherence): {estimate.source.split('/')[-1]}"
+                 + ("\nSYNTHETIC: the recording was made by the rig emulator, not measured"
+                    if getattr(estimate, "synthetic", "") else ""), fontsize=9)
     _legend_below(fig, [ax], bottom=0.06)
     axp.set_ylabel(phase_label(phase_convention, unwrapped=True))
     axc.set_ylabel("coherence [-]")
