@@ -101,12 +101,14 @@ def texts_over_lines(fig, texts, lines) -> list:
     renderer = drawn(fig)
     points = []
     for line in lines:  # the drawn path: every segment sampled at 16 points (a label between vertices counts)
-        xy = line.get_transform().transform(np.column_stack([line.get_xdata(), line.get_ydata()]))
+        xy = line.get_transform().transform(np.column_stack([np.asarray(line.get_xdata(), dtype=float),
+                                                             np.asarray(line.get_ydata(), dtype=float)]))
+        points.append(xy)  # the vertices (markers), also those beside a gap
         if len(xy) > 1:
             u = np.linspace(0.0, 1.0, 16, endpoint=False)[None, :, None]
-            xy = (xy[:-1, None, :] * (1 - u) + xy[1:, None, :] * u).reshape(-1, 2)
-        points.append(xy)
+            points.append((xy[:-1, None, :] * (1 - u) + xy[1:, None, :] * u).reshape(-1, 2))
     points = np.concatenate(points) if points else np.zeros((0, 2))
+    points = points[np.all(np.isfinite(points), axis=1)]  # a NaN is a gap in the line, not a point
     out = []
     for t in texts:
         b = t.get_window_extent(renderer)

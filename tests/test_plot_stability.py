@@ -95,10 +95,16 @@ def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(
     from amb_validate.plot.stability import plot_measured_sensitivity, plot_sensitivity
     from amb_validate.sensitivity import sensitivity_files
 
+    import copy
+
     est = sensitivity_files(DATA / "inject_multisine_12k_noblocks.tdms")
+    low = copy.deepcopy(est)  # a loop whose |S| lies at −14 dB: where a legend in the lower corner would sit
+    for name in ("h1", "h2", "magnitude_lower", "magnitude_upper"):
+        low.data[name] = low.data[name] * 0.2
     figs = {"model eq. 5": plot_sensitivity(results["stiffness_damping"]),
             "model pid": plot_sensitivity(results["pid_nonlinear"]),
-            "measured": plot_measured_sensitivity(est, model=results["pid_nonlinear"])}
+            "measured": plot_measured_sensitivity(est, model=results["pid_nonlinear"]),
+            "measured, low |S|": plot_measured_sensitivity(low)}
     for name, fig in figs.items():
         assert cut_off(fig) == [], name
         assert overlapping_texts(fig) == [], name

@@ -88,9 +88,11 @@ def test_identify_report_shows_the_estimates_in_micrometres(tmp_path):
 
 @pytest.fixture(scope="module")
 def mc_sweep(tmp_path_factory):
-    """A Monte-Carlo sweep on the command line: 2 speeds × 3 draws of the block half span, 20 ms each."""
+    """A Monte-Carlo sweep on the command line: 2 speeds × 3 draws of the block half span and the unbalance
+    (which spreads the p-p: quantiles that differ), 20 ms each."""
     out = tmp_path_factory.mktemp("sw") / "out"
     result = CliRunner().invoke(cli, ["sweep", "--rpm", "9000,12000", "--param", "rotor__block_half_span=uniform:0.06:0.15",
+                                      "--param", "rotor__unbalance_eccentricity=uniform:4e-6:12e-6",
                                       "--draws", "3", "--seed", "4", "--t-end", "0.02", "--engine", "serial",
                                       "--out", str(out)])
     assert result.exit_code == 0, result.output
@@ -112,6 +114,7 @@ def test_a_sweep_report_names_what_it_varies_and_tabulates_every_output(mc_sweep
     v = ds["ptp_paper"].sel(blocks="with", plane="right", axis="y").values.ravel()
     r = rows[("ptp_paper", "with", "right y")]
     assert r["n"] == 6 and r["mean"] == pytest.approx(v.mean()) and r["std"] == pytest.approx(v.std(ddof=1))
+    assert np.ptp(v) > 0.1 * v.mean()  # a spread the quantiles can show
     assert (r["q05"], r["median"], r["q95"]) == pytest.approx(tuple(np.quantile(v, (0.05, 0.5, 0.95))))
     cells = [c for c in re.findall(r"<tr>(.*?)</tr>", text, flags=re.S) if ">ptp_paper<" in c and ">right y<" in c
              and ">with<" in c]
@@ -123,8 +126,8 @@ def test_a_sweep_report_names_what_it_varies_and_tabulates_every_output(mc_sweep
 
 def test_a_monte_carlo_sweep_prints_statistics_and_its_title_names_the_variable(mc_sweep):
     stdout, _out, res = mc_sweep
-    assert "sweep: speed map: rpm 9000, 12000 × Monte-Carlo over rotor__block_half_span (uniform 0.06–0.15), 3 draws" \
-        in stdout
+    assert ("sweep: speed map: rpm 9000, 12000 × Monte-Carlo over rotor__block_half_span (uniform 0.06–0.15), "
+            "rotor__unbalance_eccentricity (uniform 4e-06–1.2e-05), 3 draws") in stdout
     line = next(ln for ln in stdout.splitlines() if ln.startswith("ptp_paper") and " with " in ln)
     v = res.to_dataset()["ptp_paper"].sel(blocks="with", plane="left", axis="x").values.ravel()
     assert float(line.split()[3]) == pytest.approx(v.mean() * 1e6, rel=1e-4)  # the mean, µm
