@@ -42,6 +42,9 @@ __all__ = [
     "rig_from_properties",
     "rig_from_channel_names",
     "recorded_simulation_settings",
+    "model_setup",
+    "ModelSetup",
+    "matched_model",
     "draft_rig_toml",
     "read_options_for",
     "NETCDF_SUFFIXES",
@@ -92,7 +95,9 @@ def rig_from_properties(raw: xr.Dataset) -> Rig | None:
     text = raw.attrs.get(RIG_PROPERTY)
     if text:
         where = f"{source} (property {RIG_PROPERTY})"
-        return dataclasses.replace(rig_from_toml(str(text), where=where), source=f"the recording's property {RIG_PROPERTY}")
+        base = Path(source).parent if not source.startswith("<") else None  # [model] params beside the recording
+        return dataclasses.replace(rig_from_toml(str(text), where=where, base_dir=base),
+                                   source=f"the recording's property {RIG_PROPERTY}")
     chain_json = raw.attrs.get("emulator_chain")
     if chain_json:
         return _rig_from_emulator_chain(raw, str(chain_json), source)
@@ -230,58 +235,239 @@ def recorded_settings(record: xr.Dataset) -> dict:
 
 #: how a note tells which model settings came from the recording
 OVERRIDE_HINT = "override with --blocks/--no-blocks, --model-option KEY=VALUE"
+#: how notes and provenance name a setting taken from the package (no flag, rig file or recording said it)
+PACKAGE_DEFAULT = "package default"
 
 
-def matched_model(record: xr.Dataset, params=None, model_options=None, blocks: bool | None = None, notes=None, *,
-                  baseline: xr.Dataset | None = None, purpose: str = "simulation"):
-    """The model a recording is to be run with: what ``compare --sim``, ``runup --sim`` and ``identify``
-    all use, so that one recording gets one model.
+@dataclasses.dataclass(frozen=True)
+class ModelSetup:
+    """The model a command runs, and where each of its settings came from (:func:`model_setup`).
 
-    The recording's own settings (``recorded_settings``: the blocks and model options ``amb-validate
-    synth`` wrote into it) are the defaults; ``model_options`` and ``blocks`` given by the caller override
-    them; the parameter file's options lie underneath.  With a ``baseline`` (the same rig without blocks),
-    ``record`` is the run with blocks whatever it says (a contradiction is warned).
+    Attributes
+    ----------
+    params : Params  with the options, running speed and touchdown clearance applied
+    blocks : bool  assault blocks in the model
+    options : dict  model options set on top of the parameter file's ``[options]`` (flags, rig, recording)
+    sources : dict  {setting: {"value": ..., "source": ...}}: ``params``, ``blocks``, ``amb_force_law``,
+        every other option set, ``running_speed_rpm``, ``touchdown_clearance_m``; a source is ``"flag"``,
+        ``"rig file PATH [model]"``, ``"recording"``, ``"parameter file"`` or :data:`PACKAGE_DEFAULT`
+    notes : tuple of str  one line each (the commands print them as ``note: ...``)
+    rig_model : RigModel or None  the rig file's ``[model]`` section, if any
+    """
+
+    params: object
+    blocks: bool
+    options: dict
+    sources: dict
+    notes: tuple
+    rig_model: object = None
+
+    @property
+    def rpm(self) -> float:
+        """The running speed [r/min] (``params.speed``: flag, rig file, else the parameter file's)."""
+        return self.params.speed * 30.0 / math.pi
+
+    def to_dict(self) -> dict:
+        """For the provenance: every setting with its value and source, and the notes."""
+        return {"settings": self.sources, "notes": list(self.notes)}
+
+
+def _rig_model_of(record, rig):
+    """(RigModel or None, the rig file it came from) of a rig given (Rig or path) or of a loaded record
+    (its ``calibration`` attribute holds the rig's ``[model]``)."""
+    from amb_validate.calibration import RigModel
+
+    if rig is not None:
+        r = rig if isinstance(rig, Rig) else load_rig(rig)
+        return r.model, r.path or r.source or "<rig>"
+    if record is None:
+        return None, None
+    try:
+        cal = json.loads(record.attrs.get("calibration") or "{}")
+    except (TypeError, ValueError):
+        return None, None
+    doc = cal.get("model") if isinstance(cal, dict) else None
+    if not doc:
+        return None, None
+    speed = doc.get("running_speed_rpm")
+    model = RigModel(params=doc.get("params"), blocks=doc.get("blocks"),
+                     options=tuple(sorted((doc.get("options") or {}).items())),
+                     touchdown_clearance=doc.get("touchdown_clearance_m"),
+                     running_speed=None if speed is None else float(speed) * math.pi / 30.0)
+    return model, cal.get("rig_file") or cal.get("rig_source") or "<rig>"
+
+
+def _yes_no(value: bool) -> str:
+    return "yes" if value else "no"
+
+
+def model_setup(record: xr.Dataset | None = None, *, rig=None, params=None, model_options=None,
+                blocks: bool | None = None, rpm: float | None = None, allow_outside_ranges: bool = False,
+                default_blocks: bool = True, default_options: dict | None = None, with_speed: bool = False,
+                baseline: xr.Dataset | None = None, purpose: str = "simulation") -> ModelSetup:
+    """The one place that decides the model a command runs (compare, identify, runup, sensitivity,
+    stability, simulate, synth, sweep): each setting from, in this order,
+
+    1. the command's flags (``params``, ``model_options``, ``blocks``, ``rpm``);
+    2. the rig file's ``[model]`` section (``rig``, or the rig ``record`` was calibrated with);
+    3. the recording's own properties (the blocks and options ``amb-validate synth`` wrote into it);
+    4. the package: the bundled ``paper.toml`` (its ``[options]``, its speed), ``default_blocks``, and the
+       command's ``default_options`` (e.g. sensitivity's pid_nonlinear, which only the bundled file yields
+       to: a user's parameter file states its own options).
+
+    Every setting that came from the rig file, the recording or the package is named in a note (the
+    commands print them as ``note:`` lines) and in :attr:`ModelSetup.sources` (the provenance).  With a
+    ``baseline`` (the same rig without blocks), ``record`` is the run with blocks whatever it says (a
+    contradiction is warned).
 
     Parameters
     ----------
-    record : a record from :func:`load_record` (or any common-data-model Dataset)
-    params : Params, parameter file or None (the bundled ``paper.toml``); a Params object is used as it is,
-        with the options on top
-    model_options : dict of option overrides;  blocks : bool or None (what the recording says, else True)
-    notes : list the note on inherited settings is appended to (same text for every command)
-    purpose : the word the note starts with ("simulation", "identification")
+    record : a record from :func:`load_record`, or None (commands without a recording)
+    rig : Rig or rig file, or None (the rig ``record`` was calibrated with)
+    params : Params (used as it is, with the options on top; e.g. identified parameters), a parameter file,
+        or None (the rig file's ``[model] params``, else the bundled ``paper.toml``)
+    model_options : dict of option overrides;  blocks : bool or None;  rpm : running speed [r/min] or None
+    allow_outside_ranges : load a parameter file with values outside their physical limits
+    default_blocks : the package's blocks setting for this command
+    default_options : the command's package default options (under a user's parameter file)
+    with_speed : the command uses the running speed (stability, simulate, synth, sweep): note its source
+    purpose : the word the notes start with ("simulation", "identification", "model")
 
     Returns
     -------
-    (Params, blocks: bool, options used: dict)
+    ModelSetup
     """
-    from amb_validate.model.params import Params, load_params
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE, Params, check_rpm, load_params, plausibility_notes
 
-    recorded = recorded_settings(record)
+    notes: list[str] = []
+    sources: dict = {}
+    rig_model, rig_file = _rig_model_of(record, rig)
+    in_rig = f"the rig file's [model] ({rig_file})"
+    recorded = recorded_settings(record) if record is not None else {}
     if baseline is not None:
-        for ds, expected, role in ((record, True, "MEASURED"), (baseline, False, "--baseline")):
-            said = recorded_settings(ds).get("blocks")
-            if said is not None and said != expected:
-                source = ds.attrs.get("source_file") or f"<{role} dataset>"
-                warnings.warn(f"{source}: its properties say it was made {'with' if said else 'without'} "
-                              f"assault blocks, but {role} is the run {'with' if expected else 'without'} them",
-                              DataQualityWarning, stacklevel=3)
+        _warn_baseline_contradictions(record, baseline)
         recorded.pop("blocks", None)
+
+    # --- the parameter file -------------------------------------------------------------------------
     given = dict(model_options or {})
-    used = {**recorded.get("model_options", {}), **given}
+    rig_options = rig_model.options_dict if rig_model is not None else {}
+    rec_options = recorded.get("model_options", {})
+    if isinstance(params, Params):
+        source, params_file = "flag", params.source_file
+    elif params is not None:
+        source, params_file = "flag", str(params)
+    elif rig_model is not None and rig_model.params:
+        source, params_file = f"rig file {rig_file} [model]", rig_model.params
+        notes.append(f"{purpose}: parameters {params_file} from {in_rig}")
+    else:
+        source, params_file = PACKAGE_DEFAULT, str(DEFAULT_PARAMS_FILE)
+        notes.append(f"{purpose}: parameters from the bundled paper.toml ({PACKAGE_DEFAULT}: the paper's rig; give "
+                     "--params FILE or [model] params in the rig file)")
+    sources["params"] = {"value": params_file, "source": source}
+    # the bundled file's [options] and speed are the package's; a user's file states its own (and a Params
+    # object is used as it is)
+    bundled = bool(params_file) and Path(params_file).resolve() == DEFAULT_PARAMS_FILE.resolve()
+    command_defaults = dict(default_options or {}) if bundled and not isinstance(params, Params) else {}
+    used = {**command_defaults, **rec_options, **rig_options, **given}
     if isinstance(params, Params):
         model = params.replace(options=params.options.replace(**used)) if used else params
     else:
-        model = load_params(params, options=used or None)
-    from_file = []
-    if blocks is None and "blocks" in recorded:
-        blocks = bool(recorded["blocks"])
-        from_file.append(f"blocks {'yes' if blocks else 'no'}")
-    from_file += [f"{k}={v}" for k, v in recorded.get("model_options", {}).items() if k not in given]
-    if from_file and notes is not None:
-        notes.append(f"{purpose}: {', '.join(from_file)} from MEASURED's properties (how it was made); "
+        model = load_params(params_file, options=used or None, allow_outside_ranges=allow_outside_ranges)
+
+    # --- options: which came from where ---------------------------------------------------------------
+    for key, value in used.items():
+        where = ("flag" if key in given else f"rig file {rig_file} [model]" if key in rig_options else
+                 "recording" if key in rec_options else PACKAGE_DEFAULT)
+        sources[key] = {"value": value, "source": where}
+    from_rig = [f"{k}={v}" for k, v in rig_options.items() if k not in given]
+    if from_rig:
+        notes.append(f"{purpose}: {', '.join(from_rig)} from {in_rig}")
+    law = model.options.amb_force_law
+    if "amb_force_law" not in used:
+        what = "the bundled paper.toml's [options] (" + PACKAGE_DEFAULT + ")" if bundled else \
+            "the parameter file's [options]"
+        sources["amb_force_law"] = {"value": law, "source": PACKAGE_DEFAULT if bundled else "parameter file"}
+        notes.append(f"{purpose}: force law {law} from {what}; override with --model-option amb_force_law=...")
+    elif sources["amb_force_law"]["source"] == PACKAGE_DEFAULT:
+        notes.append(f"{purpose}: force law {law} ({PACKAGE_DEFAULT} of this command); override with "
+                     "--model-option amb_force_law=...")
+
+    # --- blocks ---------------------------------------------------------------------------------------
+    from_recording = [f"{k}={v}" for k, v in rec_options.items() if k not in given and k not in rig_options]
+    if blocks is not None:
+        use_blocks, where = bool(blocks), "flag"
+    elif baseline is not None:
+        use_blocks, where = True, "--baseline (MEASURED is the run with blocks)"
+    elif rig_model is not None and rig_model.blocks is not None:
+        use_blocks, where = bool(rig_model.blocks), f"rig file {rig_file} [model]"
+        notes.append(f"{purpose}: blocks {_yes_no(use_blocks)} from {in_rig}; override with --blocks/--no-blocks")
+    elif "blocks" in recorded:
+        use_blocks, where = bool(recorded["blocks"]), "recording"
+        from_recording.insert(0, f"blocks {_yes_no(use_blocks)}")
+    else:
+        use_blocks, where = bool(default_blocks), PACKAGE_DEFAULT
+        notes.append(f"{purpose}: blocks {_yes_no(use_blocks)} ({PACKAGE_DEFAULT}: no --blocks/--no-blocks, no "
+                     "[model] blocks in a rig file, nothing in the recording)")
+    sources["blocks"] = {"value": use_blocks, "source": where}
+    if from_recording:
+        notes.append(f"{purpose}: {', '.join(from_recording)} from MEASURED's properties (how it was made); "
                      f"{OVERRIDE_HINT}")
-    return model, (True if blocks is None else bool(blocks)), used
+
+    # --- running speed and touchdown clearance ------------------------------------------------------
+    changes = {}
+    if rpm is not None:
+        check_rpm(model, rpm)
+        changes["speed"], where = float(rpm) * math.pi / 30.0, "flag"
+    elif rig_model is not None and rig_model.running_speed is not None:
+        check_rpm(model, rig_model.running_rpm, f"{rig_file}: model.running_speed")
+        changes["speed"], where = rig_model.running_speed, f"rig file {rig_file} [model]"
+        if with_speed:
+            notes.append(f"{purpose}: running speed {rig_model.running_rpm:.6g} r/min from {in_rig}")
+    else:
+        where = PACKAGE_DEFAULT if bundled else "parameter file"
+        if with_speed:
+            notes.append(f"{purpose}: running speed {model.speed * 30 / math.pi:.6g} r/min from "
+                         + ("the bundled paper.toml's text.speed (" + PACKAGE_DEFAULT + ")" if bundled else
+                            "the parameter file's text.speed") + "; give it with --rpm or [model] running_speed")
+    if rig_model is not None and rig_model.touchdown_clearance is not None:
+        changes["rotor__backup_clearance"] = rig_model.touchdown_clearance
+        clearance_source = f"rig file {rig_file} [model]"
+    elif "backup_clearance" in getattr(model, "defaults_used", ()):
+        clearance_source = PACKAGE_DEFAULT
+        notes.append(f"{purpose}: touchdown clearance {model.rotor.backup_clearance * 1e3:g} mm ({PACKAGE_DEFAULT}: "
+                     "the parameter file has no assumed.backup_clearance, the rig file no [model] "
+                     "touchdown_clearance)")
+    else:
+        clearance_source = PACKAGE_DEFAULT if bundled else "parameter file"
+    if changes:
+        model = model.replace(**changes)
+    sources["running_speed_rpm"] = {"value": model.speed * 30.0 / math.pi, "source": where}
+    sources["touchdown_clearance_m"] = {"value": model.rotor.backup_clearance, "source": clearance_source}
+    if not bundled and not isinstance(params, Params):
+        notes += [f"{purpose}: {n}" for n in plausibility_notes(model)]
+    return ModelSetup(params=model, blocks=use_blocks, options=used, sources=sources, notes=tuple(notes),
+                      rig_model=rig_model)
+
+
+def _warn_baseline_contradictions(record, baseline) -> None:
+    for ds, expected, role in ((record, True, "MEASURED"), (baseline, False, "--baseline")):
+        said = recorded_settings(ds).get("blocks")
+        if said is not None and said != expected:
+            source = ds.attrs.get("source_file") or f"<{role} dataset>"
+            warnings.warn(f"{source}: its properties say it was made {'with' if said else 'without'} "
+                          f"assault blocks, but {role} is the run {'with' if expected else 'without'} them",
+                          DataQualityWarning, stacklevel=4)
+
+
+def matched_model(record: xr.Dataset, params=None, model_options=None, blocks: bool | None = None, notes=None, *,
+                  baseline: xr.Dataset | None = None, purpose: str = "simulation", allow_outside_ranges: bool = False):
+    """The model a recording is to be run with (:func:`model_setup`, the one precedence of every command),
+    as ``(Params, blocks, options used)``; its notes are appended to ``notes``."""
+    setup = model_setup(record, params=params, model_options=model_options, blocks=blocks, baseline=baseline,
+                        purpose=purpose, allow_outside_ranges=allow_outside_ranges)
+    if notes is not None:
+        notes.extend(setup.notes)
+    return setup.params, setup.blocks, setup.options
 
 
 # --- reading ---------------------------------------------------------------------------------------

@@ -475,7 +475,7 @@ def test_a_files_own_range_with_its_reason_is_the_one_applied(tmp_path):
     path.write_text(wide)
     p = load_params(path)
     assert p.amb.kp == 2.3e6 and outside_ranges(p) == []
-    with pytest.raises(ParameterError, match=r"table1.kp = 2.3e\+07 is outside its plausible range \[0.01, 1e\+07\]"):
+    with pytest.raises(ParameterError, match=r"table1.kp = 2.3e\+07 is outside its physical limits \[0.01, 1e\+07\]"):
         p.replace(amb__kp=2.3e7)  # the file's range follows its parameter sets
     no_reason = wide.replace('reason = "a rig whose controller scales volts by 1e6"', 'reason = ""')
     path.write_text(no_reason)

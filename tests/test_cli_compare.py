@@ -269,7 +269,10 @@ def test_a_synth_recording_gives_sim_its_blocks_and_model_options(repo_root, mon
     seen.clear()
     r = run(rec, "--sim", "--blocks", "--model-option", "amb_force_law=pid")
     assert r.exit_code == 0, r.stderr
-    assert seen == [(True, "pid")] and "note: simulation:" not in r.stdout
+    assert seen == [(True, "pid")] and "note: simulation: blocks" not in r.stdout
+    assert "note: simulation: force law" not in r.stdout and "from MEASURED's properties" not in r.stdout
+    # issue 22: what still comes from the package is named (the bundled parameter file)
+    assert "note: simulation: parameters from the bundled paper.toml (package default" in r.stdout
 
 
 @pytest.mark.parametrize("run_in, fragment", [("inf", "--run-in"), ("1e6", "--run-in")])

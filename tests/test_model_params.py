@@ -68,9 +68,42 @@ def test_missing_key(tmp_path):
         load_params(path)
 
 
-def test_assumption_out_of_range(tmp_path):
+def test_assumption_outside_its_plausible_range_is_a_note_not_a_refusal(tmp_path):
+    """Issue 22: an [assumed] range is the paper's guess for a value it does not print, not a limit.
+    Reference: the file's own numbers (180 mm > the range's 150 mm; 8 m > the physical 5 m of
+    [ranges.assumed]); a note names the key and the range, and only the physical limit refuses."""
+    from amb_validate.model.params import outside_ranges, plausibility_notes
+
+    path = _edited(tmp_path, r"^value = 100\.0$", "value = 180.0")  # bearing half span
+    p = load_params(path)
+    assert p.rotor.bearing_half_span == pytest.approx(0.18)
+    assert outside_ranges(p) == []
+    (note,) = plausibility_notes(p)
+    assert note.startswith("assumed.bearing_half_span = 180 mm is outside the paper's plausible range [60, 150] mm")
+    assert plausibility_notes(load_params()) == []
+    far = _edited(tmp_path, r"^value = 100\.0$", "value = 8000.0")
+    with pytest.raises(ParameterError, match=r"assumed\.bearing_half_span = 8000 mm is outside its physical limits"):
+        load_params(far)
+
+
+def test_an_assumption_without_a_range_is_the_files_own_value(tmp_path):
+    """A measured value needs no guessed range: ``range`` may be left out; the note then still names the
+    paper's range (reference: the bundled file's [60, 150] mm), the physical limits still apply."""
+    from amb_validate.model.params import plausibility_notes
+
+    path = _edited(tmp_path, r"^value = 100\.0\nunit = \"mm\"\nrange = \[60\.0, 150\.0\]$",
+                   'value = 40.0\nunit = "mm"')
+    p = load_params(path)
+    assert p.rotor.bearing_half_span == pytest.approx(0.04)
+    assert "the paper's plausible range [60, 150] mm" in plausibility_notes(p)[0]
+    own = _edited(tmp_path, r"^range = \[60\.0, 150\.0\]$", "range = [20.0, 50.0]")  # bearing span's own range
+    q = load_params(own).replace(rotor__bearing_half_span=0.18)
+    assert "the plausible range its file states [20, 50] mm" in plausibility_notes(q)[0]
+
+
+def test_overlapping_holes_stay_refused(tmp_path):
     path = _edited(tmp_path, r"^value = 20\.0$", "value = 5.0")  # hole pitch radius: holes would overlap
-    with pytest.raises(ParameterError, match=r"hole_pitch_radius.*outside its plausible range"):
+    with pytest.raises(ParameterError, match=r"hole_angles_left: holes 1 and 2 .* overlap"):
         load_params(path)
 
 

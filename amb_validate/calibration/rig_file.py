@@ -129,8 +129,44 @@ class Daq:
 
 
 @dataclass(frozen=True)
+class RigModel:
+    """What a rig file's optional ``[model]`` section says about the machine (docs/rigs.md), SI units;
+    every field None when the file does not say.  :func:`amb_validate.records.model_setup` applies it
+    under the command-line flags and over the recording's own properties.
+
+    Attributes
+    ----------
+    params : str or None  the parameter file, absolute (the file writes it relative to the rig file)
+    blocks : bool or None  assault blocks fitted
+    options : tuple of (name, value)  model options (``[model.options]``: amb_force_law, ...)
+    touchdown_clearance : float or None  radial clearance of the touchdown bearings [m]
+    running_speed : float or None  the machine's running speed [rad/s]
+    """
+
+    params: str | None = None
+    blocks: bool | None = None
+    options: tuple = ()
+    touchdown_clearance: float | None = None
+    running_speed: float | None = None
+
+    @property
+    def options_dict(self) -> dict:
+        return dict(self.options)
+
+    @property
+    def running_rpm(self) -> float | None:
+        """The running speed [r/min] (None if not given)."""
+        return None if self.running_speed is None else self.running_speed * 30.0 / math.pi
+
+    def to_dict(self) -> dict:
+        return {"params": self.params, "blocks": self.blocks, "options": self.options_dict,
+                "touchdown_clearance_m": self.touchdown_clearance, "running_speed_rpm": self.running_rpm}
+
+
+@dataclass(frozen=True)
 class Rig:
-    """A rig description: probes, keyphasor, DAQ (SI units); see :func:`load_rig`."""
+    """A rig description: probes, keyphasor, DAQ (SI units), and optionally the machine (``model``); see
+    :func:`load_rig`."""
 
     probes: tuple[Probe, ...]
     daq: Daq = Daq()
@@ -147,6 +183,8 @@ class Rig:
     touchdown_clearance: float | None = None
     #: where the rig came from, for the user: a rig file, the recording's properties, channel names
     source: str = ""
+    #: the machine, from the file's ``[model]`` section (None: the file says nothing about it)
+    model: RigModel | None = None
 
     def __post_init__(self):
         # load_rig checks all of this with file/key names; a Rig built in code gets the essentials
@@ -217,6 +255,7 @@ class Rig:
             "daq": dataclasses.asdict(self.daq),
             "probes": probes,
             "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
+            "model": self.model.to_dict() if self.model is not None else None,
             "convention": ("d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y); "
                            "displacement channels: d = sign*(reading - zero_offset)"),
         }
@@ -238,7 +277,8 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
 
 
 _TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft",
-             "touchdown_clearance"}
+             "touchdown_clearance", "model"}
+_MODEL_KEYS = {"params", "blocks", "options", "touchdown_clearance", "running_speed", "note"}
 
 
 #: sensitivities [V/m] a displacement probe can have: eddy-current probes are 0.1 to 20 mV/um (100 to
@@ -255,11 +295,13 @@ _KEYPHASOR_KEYS = {"channel", "threshold", "hysteresis", "edge", "min_interval",
 
 
 class _RigReader:
-    """Reads one rig file; every error names the file and the key (e.g. ``probe[2].sensitivity``)."""
+    """Reads one rig file; every error names the file and the key (e.g. ``probe[2].sensitivity``).
+    ``base_dir``: the folder a ``[model]`` params path is relative to (default the rig file's)."""
 
-    def __init__(self, path: Path, where: str | None = None):
+    def __init__(self, path: Path, where: str | None = None, base_dir: Path | None = None):
         self.path = path
         self.where = str(path) if where is None else where
+        self.base_dir = Path(base_dir) if base_dir is not None else path.parent
 
     def fail(self, key: str, problem: str):
         raise RigError(f"{self.where}: {key}: {problem}")
@@ -405,6 +447,35 @@ class _RigReader:
             lo, hi = v
         return (float(lo), float(hi))
 
+    def model(self, table) -> RigModel:
+        """The ``[model]`` section: the machine the rig belongs to (docs/rigs.md)."""
+        self.check_keys(table, _MODEL_KEYS, "model")
+        params = None
+        if "params" in table:
+            text = self.string(table, "params", "model", required=True)
+            path = Path(text).expanduser()
+            params = str((path if path.is_absolute() else self.base_dir / path).resolve())
+        blocks = table.get("blocks")
+        if blocks is not None and not isinstance(blocks, bool):
+            self.fail("model.blocks", f"must be true (assault blocks fitted) or false, got {blocks!r}")
+        options = table.get("options", {})
+        if not isinstance(options, dict):
+            self.fail("model.options", f"expected a table of model options ([model.options]), got {options!r}")
+        from amb_validate.model.params import ModelOptions
+
+        try:
+            ModelOptions().replace(**options)
+        except (ParameterError, TypeError) as exc:
+            self.fail("model.options", " ".join(str(exc).split()))
+        touchdown = self.quantity(table, "touchdown_clearance", "length", "model", required=False)
+        if touchdown is not None and not touchdown > 0:
+            self.fail("model.touchdown_clearance", f"must be > 0, got {touchdown!r} m")
+        speed = self.quantity(table, "running_speed", "angular_velocity", "model", required=False)
+        if speed is not None and not (math.isfinite(speed) and speed > 0):
+            self.fail("model.running_speed", f"must be a positive speed, got {speed!r} rad/s")
+        return RigModel(params=params, blocks=blocks, options=tuple(sorted(options.items())),
+                        touchdown_clearance=touchdown, running_speed=speed)
+
     def planes(self, probes: list[Probe], max_non_orth: float) -> None:
         seen: dict[tuple[str, str], int] = {}
         channels: dict[str, int] = {}
@@ -484,6 +555,12 @@ class _RigReader:
         touchdown = self.quantity(doc, "touchdown_clearance", "length", "", required=False)
         if touchdown is not None and not touchdown > 0:
             self.fail("touchdown_clearance", f"must be > 0, got {touchdown!r} m (ISO 14839-2's C_min)")
+        model = self.model(doc["model"]) if "model" in doc else None
+        if model is not None and model.touchdown_clearance is not None:
+            if touchdown is not None and not math.isclose(touchdown, model.touchdown_clearance, rel_tol=1e-9):
+                self.fail("model.touchdown_clearance", f"{model.touchdown_clearance * 1e3:g} mm contradicts the "
+                          f"top-level touchdown_clearance {touchdown * 1e3:g} mm (give it once)")
+            touchdown = model.touchdown_clearance  # one clearance: the model's touchdown bearing and ISO's C_min
         return Rig(
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
@@ -495,6 +572,7 @@ class _RigReader:
             air_gap=air_gap,
             touchdown_clearance=touchdown,
             source=self.where,
+            model=model,
         )
 
 
@@ -512,9 +590,10 @@ def _dimension(unit) -> str | None:
         return None
 
 
-def rig_from_toml(text: str, *, where: str) -> Rig:
-    """A rig from the text of a rig file (e.g. a recording's ``rig_toml`` property); errors name ``where``."""
-    reader = _RigReader(Path(where), where=where)
+def rig_from_toml(text: str, *, where: str, base_dir=None) -> Rig:
+    """A rig from the text of a rig file (e.g. a recording's ``rig_toml`` property); errors name ``where``;
+    a ``[model]`` params path is relative to ``base_dir`` (default the current folder)."""
+    reader = _RigReader(Path(where), where=where, base_dir=Path(base_dir) if base_dir is not None else Path.cwd())
     rig = reader.parse(text.encode("utf-8"))
     return dataclasses.replace(rig, path="")
 

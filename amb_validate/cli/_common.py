@@ -210,6 +210,89 @@ def _allow_outside_ranges_option(command):
                              "provenance); impossible sets are refused all the same.")(command)
 
 
+#: what --blocks of the stability-type commands takes (the linear loop: blocks not modelled, or pinned mass)
+BLOCK_CHOICES = ("none", "pinned")
+
+
+def _blocks_choice(ctx, param, value):
+    """``--blocks none|pinned`` -> False/True (None: not given), the form :func:`model_setup` takes."""
+    return None if value is None else value == "pinned"
+
+
+def model_inputs(command=None, *, rig: bool = True, blocks: str | None = "flag", params_help: str | None = None,
+                 rig_help: str | None = None, blocks_help: str | None = None, model_option_help: str | None = None):
+    """The model inputs every command that runs the model shares, as one decorator: ``--params FILE``,
+    ``--rig FILE`` (``rig=False``: the command takes the rig otherwise), ``--allow-outside-ranges``,
+    ``--model-option KEY=VALUE`` (repeatable) and the blocks setting (``blocks="flag"``:
+    ``--blocks/--no-blocks``; ``"choice"``: ``--blocks none|pinned``, the linear loop's; None: no blocks
+    option).  The command function receives ``params_path``, ``rig_path``, ``allow_outside_ranges``,
+    ``model_option_items`` and ``blocks`` (True/False, None when not given), which go to
+    :func:`amb_validate.records.model_setup` (flags > rig file ``[model]`` > recording > package):
+
+        @click.command("balance")
+        @click.argument("measured")
+        @model_inputs
+        @_clean_errors
+        def command(measured, params_path, rig_path, allow_outside_ranges, model_option_items, blocks):
+            record = load_record(measured, rig_path)
+            setup = model_setup(record, **model_flags(params_path, None, model_option_items, blocks,
+                                                      allow_outside_ranges))
+            echo_notes(setup.notes)
+
+    Use as ``@model_inputs`` or ``@model_inputs(rig=False, ...)``.
+    """
+    if command is None:
+        return lambda cmd: model_inputs(cmd, rig=rig, blocks=blocks, params_help=params_help, rig_help=rig_help,
+                                        blocks_help=blocks_help, model_option_help=model_option_help)
+    if blocks == "flag":
+        command = click.option("--blocks/--no-blocks", "blocks", default=None,
+                               help=blocks_help or ("Assault blocks fitted / not fitted (default: the rig file's "
+                                                    "[model], else what the recording says, else fitted)."))(command)
+    elif blocks == "choice":
+        command = click.option("--blocks", "blocks", type=click.Choice(BLOCK_CHOICES), default=None,
+                               callback=_blocks_choice,
+                               help=blocks_help or ("Assault blocks: not modelled, or pinned to their hole walls "
+                                                    "(added mass); default: the rig file's [model] blocks, else "
+                                                    "none."))(command)
+    elif blocks is not None:
+        raise ValueError(f"blocks={blocks!r}: 'flag', 'choice' or None")
+    command = _allow_outside_ranges_option(command)
+    command = _model_option(command, help_text=model_option_help)
+    if rig:
+        command = click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
+                               help=rig_help or ("Rig file (TOML): probes, and its [model] section describing the "
+                                                 "machine (params, blocks, force law, clearance, running speed; "
+                                                 "docs/rigs.md)."))(command)
+    else:
+        command = _no_rig_path(command)
+    return click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+                        help=params_help or ("Model parameter file (TOML); default: the rig file's [model] params, "
+                                             "else the bundled paper.toml."))(command)
+
+
+def _no_rig_path(command):
+    """Commands whose rig comes otherwise (an argument) still receive ``rig_path`` = None."""
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        kwargs.setdefault("rig_path", None)
+        return command(*args, **kwargs)
+    return wrapper
+
+
+def model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges) -> dict:
+    """The :func:`model_inputs` flags as keyword arguments of :func:`amb_validate.records.model_setup` (and of
+    the library functions that call it: ``compare_files``, ``runup_files``, ``stability_files``, ...)."""
+    return {"params": params_path, "rig": rig_path, "model_options": _parse_model_options(model_option_items),
+            "blocks": blocks, "allow_outside_ranges": bool(allow_outside_ranges)}
+
+
+def echo_notes(notes) -> None:
+    """Each note as one ``note: ...`` line on stdout (where a setting came from, a value outside its
+    plausible range)."""
+    for note in notes:
+        click.echo(f"note: {note}")
+
+
 def _params_for(params_path, allow_outside_ranges: bool, options=None):
     """What the library's ``params=`` gets: the path (or None: the bundled file) as the user gave it, or,
     with --allow-outside-ranges, the loaded Params that allow them."""

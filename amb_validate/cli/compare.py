@@ -9,16 +9,14 @@ import click
 
 from amb_validate.cli._common import (
     EXIT_TOLERANCE_EXCEEDED,
-    _allow_outside_ranges_option,
     _clean_errors,
     _csv_options,
     _csv_settings,
-    _model_option,
     _note_cold_start,
-    _params_for,
-    _parse_model_options,
     _parse_tolerances,
     _parse_window,
+    model_flags,
+    model_inputs,
 )
 
 
@@ -34,15 +32,10 @@ from amb_validate.cli._common import (
                    "second recording).")
 @click.option("--baseline", "baseline_path", type=click.Path(path_type=str), default=None,
               help="Recording of the same rig WITHOUT assault blocks: reductions 1 - with/without.")
-@click.option("--blocks/--no-blocks", "blocks", default=None,
-              help="--sim: simulate MEASURED with/without blocks (default: what its properties say, else "
-                   "with; --no-blocks not with --baseline).")
-@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
-              help="Rig file (TOML) of raw recordings (default: REC.rig.toml beside REC, the file's "
-                   "properties, or channel names; docs/rigs.md).")
-@click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
-              help="Model parameter file (TOML); default: the bundled paper.toml.")
-@_model_option
+@model_inputs(blocks_help="--sim: simulate MEASURED with/without blocks (default: the rig file's [model], else what "
+                           "its properties say, else with; --no-blocks not with --baseline).",
+              rig_help="Rig file (TOML) of raw recordings (default: REC.rig.toml beside REC, the file's properties, "
+                       "or channel names); its [model] section describes the machine (docs/rigs.md).")
 @click.option("--run-in", "run_in", type=float, default=None,
               help="Simulated time [s] before the record, discarded (the rig ran before it was recorded); "
                    "default 1 (simulate_matched's); 0 = the record starts at the initial state.")
@@ -63,7 +56,6 @@ from amb_validate.cli._common import (
                    "a whole; never one holding inputs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_csv_options
-@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, run_sim, identified, simulated_path, baseline_path, blocks, rig_path, params_path,
             model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json, csv_rate,
@@ -95,9 +87,8 @@ def command(measured, run_sim, identified, simulated_path, baseline_path, blocks
     if run_sim:
         _note_cold_start()
     cmp = compare_files(
-        measured, simulate=run_sim, simulated=simulated_path, baseline=baseline_path, rig=rig_path,
-        params=_params_for(params_path, allow_outside_ranges), model_options=_parse_model_options(model_option_items, "--model-option"),
-        blocks=blocks, identified=identified, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
+        measured, simulate=run_sim, simulated=simulated_path, baseline=baseline_path,
+        **model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges), identified=identified, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
         tolerances=_parse_tolerances(tolerance_items), channels=list(channels),
         csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
     if as_json:

@@ -12,7 +12,7 @@ from amb_validate.compare.alignment import DEFAULT_SETTLE
 from amb_validate.compare.core import compare
 from amb_validate.compare.result import Comparison
 from amb_validate.errors import InputError
-from amb_validate.records import matched_model
+from amb_validate.records import model_setup
 
 
 def compare_files(
@@ -26,6 +26,7 @@ def compare_files(
     model_options=None,
     blocks: bool | None = None,
     identified: bool = False,
+    allow_outside_ranges: bool = False,
     run_in: float | None = None,
     rpm: float | None = None,
     window=None,
@@ -55,14 +56,17 @@ def compare_files(
         For raw recordings; default: beside the file, in its properties, or its channel names
         (:func:`amb_validate.records.find_rig`).
     params : Params or path, optional
-        Model parameters (default: the bundled ``paper.toml``); a :class:`Params` object is simulated as
-        it is (e.g. identified parameters), with ``model_options`` on top.
+        Model parameters (default: the rig file's ``[model] params``, else the bundled ``paper.toml``); a
+        :class:`Params` object is simulated as it is (e.g. identified parameters), with ``model_options`` on top.
     model_options : dict, optional
-        Overrides of the model options.  Defaults: those the recording says it was made with
-        (``amb-validate synth`` records them), then the parameter file's.
+        Overrides of the model options.  Defaults: the rig file's ``[model.options]``, then those the
+        recording says it was made with (``amb-validate synth`` records them), then the parameter file's.
     blocks : bool, optional
-        Simulate ``measured`` with assault blocks (None: what the recording says it had, else True).
-        With ``baseline``, ``measured`` is the run with blocks.
+        Simulate ``measured`` with assault blocks (None: the rig file's ``[model] blocks``, else what the
+        recording says it had, else True).  With ``baseline``, ``measured`` is the run with blocks.
+        Every setting's source is in a note and in the provenance (:func:`amb_validate.records.model_setup`).
+    allow_outside_ranges : bool
+        Run a parameter file with values outside their physical limits (recorded in the provenance).
     identified : bool
         With ``simulate``: first identify ``measured``'s unbalance (:func:`amb_validate.ident.identify`,
         the Kalman filter of ``amb-validate identify``) and simulate with it (``Params.with_identified``);
@@ -114,10 +118,13 @@ def compare_files(
             bar.update(1)
         if simulated is not None:
             sim = _record(simulated, rig, rpm, csv, "simulated", notes)
+        # one model for the simulation and the clearance C_min: flags, the rig file's [model], the recording
+        setup = model_setup(meas, params=params, model_options=model_options, blocks=blocks, baseline=base,
+                            allow_outside_ranges=allow_outside_ranges)
         model, used_options = None, None
         if simulate:
-            model, blocks, used_options = matched_model(meas, params, model_options, blocks, notes,
-                                                         baseline=base)
+            model, blocks, used_options = setup.params, setup.blocks, setup.options
+            notes += setup.notes
         if out is not None:
             from amb_validate.report.html import check_report_folder
 
@@ -133,7 +140,7 @@ def compare_files(
             sim, base_sim, run_in = _simulate_sides(meas, base, model, blocks=blocks, window=window, rpm=rpm,
                                                     run_in=run_in, step=step, done=bar.update)
         step("comparing")
-        c_min, c_min_source = touchdown_clearance(meas, model if model is not None else params)
+        c_min, c_min_source = touchdown_clearance(meas, setup.params)
         cmp = compare(meas, sim, baseline_measured=base, baseline_simulated=base_sim, window=window,
                       settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None,
                       c_min=c_min, c_min_source=c_min_source)
@@ -142,6 +149,7 @@ def compare_files(
         options = {"sim": bool(simulate), "identified": bool(identified), "run_in_s": run_in if simulate else None,
                    "model_options": dict(model_options or {}),
                    "model_options_used": used_options,
+                   "model_settings": setup.sources if simulate else None,
                    "blocks": blocks if simulate else None, "window": window, "settle": settle, "rpm": rpm,
                    "tolerances": dict(tolerances or {}), "channels": list(channels or []),
                    "alignment": {k: v for k, v in cmp.options.items() if k != "notes"}, "notes": notes}
@@ -196,10 +204,10 @@ def _simulate_sides(meas, base, model, *, blocks, window, rpm, run_in, step, don
     return sim, base_sim, run_in
 
 
-def touchdown_clearance(record, params=None) -> tuple[float, str]:
+def touchdown_clearance(record, params=None, allow_outside_ranges: bool = False) -> tuple[float, str]:
     """C_min of ISO 14839-2 for a record [m] and where it came from: the rig file's
-    ``touchdown_clearance``, else the model parameters' ``rotor.backup_clearance`` (``params``: Params,
-    a parameter file or None for the bundled one)."""
+    ``touchdown_clearance`` (top level or ``[model]``), else the model parameters' ``rotor.backup_clearance``
+    (``params``: Params, a parameter file or None for the bundled one)."""
     from amb_validate.model.params import Params, load_params
 
     try:
@@ -208,7 +216,7 @@ def touchdown_clearance(record, params=None) -> tuple[float, str]:
         rig = {}
     if rig.get("touchdown_clearance_m"):
         return float(rig["touchdown_clearance_m"]), f"rig file {rig.get('rig_file') or rig.get('rig_source')}: touchdown_clearance"
-    p = params if isinstance(params, Params) else load_params(params)
+    p = params if isinstance(params, Params) else load_params(params, allow_outside_ranges=allow_outside_ranges)
     return float(p.rotor.backup_clearance), f"model parameters {p.source_file}: rotor.backup_clearance (no touchdown_clearance in the rig)"
 
 

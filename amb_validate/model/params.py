@@ -2,8 +2,11 @@
 
 Parameters are read from a TOML file (default: ``paper.toml``, shipped in this package beside this
 module, :data:`DEFAULT_PARAMS_FILE`) into frozen dataclasses in
-SI units.  Loading checks each key's unit against what it must measure, checks the assumptions against
-their stated plausible range, and names the offending key and file on error.
+SI units.  Loading checks each key's unit against what it must measure and every value against its
+physical limits (``[ranges]``: AMB rigs in general, from a 0.1 kg spindle to a multi-tonne compressor
+rotor), and names the offending key and file on error.  The plausible range of an unprinted assumption
+(``[assumed.X].range``: the paper's guess for its own rig) is not a limit: a value outside it is used and
+named by :func:`plausibility_notes`.
 
 The readings of the paper's ambiguous equations are :class:`ModelOptions`; see that class for what
 every option means.  ``Params.replace(...)`` and ``ModelOptions.replace(...)`` give modified copies.
@@ -225,9 +228,12 @@ class Params:
     source_sha256: str = ""
     #: x0 under each ``ModelOptions.air_gap`` reading [m], so that changing the option changes x0
     air_gap_readings: tuple[tuple[str, float], ...] = ()
-    #: accept values outside their physical or plausible range (:func:`outside_ranges` lists them; outputs
+    #: accept values outside their physical limits (:func:`outside_ranges` lists them; outputs
     #: record that list in their provenance); physically impossible sets are refused all the same
     allow_outside_ranges: bool = False
+    #: optional assumptions the file left out, whose package default was used (e.g. ``("backup_clearance",)``):
+    #: named in a note by the commands (:func:`amb_validate.records.model_setup`)
+    defaults_used: tuple[str, ...] = ()
 
     def __post_init__(self):
         check_params(self)
@@ -344,8 +350,10 @@ _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0
 _NON_NEGATIVE = {"ki", "kd", "unbalance_eccentricity", "contact_damping"}
 #: assumptions holding a list, with its length (None: blocks_per_end); every other assumption is one number
 _ASSUMED_LISTS = {"initial_rotor_displacement": 4, "hole_angles_left": None, "hole_angles_right": None}
-#: the keys of an [assumed.<name>] table
+#: the keys of an [assumed.<name>] table (``range``, the plausible range, is optional: a value measured on
+#: one's own rig needs no guess; without it the bundled paper.toml's range names what the paper assumed)
 _ASSUMPTION_KEYS = ("value", "unit", "range", "reason")
+_ASSUMPTION_REQUIRED = ("value", "unit", "reason")
 
 
 def load_params(path: str | Path | None = None, *, options: dict | ModelOptions | None = None,
@@ -443,6 +451,7 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         source_file=src, source_sha256=sha,
         air_gap_readings=(("table1", t1["air_gap"]), ("text", tx["air_gap"])),
         allow_outside_ranges=allow_outside_ranges,
+        defaults_used=tuple(k for k in _ASSUMED_OPTIONAL if k not in doc.get("assumed", {})),
     )
     _check_geometry(rotor, src)
     _check_holes(blocks, src)
@@ -491,23 +500,24 @@ def _assumed_quantities(doc, src):
             spec[key] = dimension
         else:
             values[key] = default
-            ranges += [r for r in _bundled_ranges() if r.key == f"assumed.{key}"]
+            ranges += [r for r in _bundled_ranges() if r.key == f"assumed.{key}" and r.plausible]
     for key, dimension in spec.items():
         entry = table.get(key)
         where = f"assumed.{key}"
         if not isinstance(entry, dict):
             raise ParameterError(f"{src}: missing table [{where}]")
-        for required in _ASSUMPTION_KEYS:
+        for required in _ASSUMPTION_REQUIRED:
             if required not in entry:
-                raise ParameterError(f"{src}: [{where}] needs a '{required}' (every assumption states its reason and range)")
+                raise ParameterError(f"{src}: [{where}] needs a '{required}' (every assumption states its value, "
+                                     "unit and reason)")
         extra = sorted(set(entry) - set(_ASSUMPTION_KEYS) - {"note"})
         if extra:
             raise ParameterError(f"{src}: [{where}] has unknown key(s) {', '.join(extra)}; an assumption has "
                                  f"{', '.join(_ASSUMPTION_KEYS)} (and note)")
-        rng = entry["range"]
-        if not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng) and rng[0] <= rng[1]):
+        rng = entry.get("range")
+        if rng is not None and not (isinstance(rng, list) and len(rng) == 2 and all(_is_number(v) for v in rng)
+                                    and rng[0] <= rng[1]):
             raise ParameterError(f"{src}: {where}.range must be [low, high] (two numbers, low <= high), got {rng!r}")
-        lo, hi = rng
         raw = entry["value"]
         if key in _ASSUMED_LISTS and not isinstance(raw, list):
             size = _ASSUMED_LISTS[key]
@@ -521,9 +531,12 @@ def _assumed_quantities(doc, src):
                 raise ParameterError(f"{src}: {where} = {item!r} is not a number")
         converted = [quantity_to_si({"value": v, "unit": entry["unit"]}, dimension, key=where, source=src) for v in items]
         values[key] = converted if isinstance(raw, list) else converted[0]
+        if rng is None:  # the value is the file's own (e.g. measured): the paper's range only names what it assumed
+            ranges += [r for r in _bundled_ranges() if r.key == where and r.plausible]
+            continue
         factor = quantity_to_si({"value": 1.0, "unit": entry["unit"]}, dimension, key=where, source=src)
-        ranges.append(ParamRange(where, _ASSUMED_FIELDS[key], lo * factor, hi * factor, factor, entry["unit"],
-                                 str(entry["reason"]), dimension == "angle"))
+        ranges.append(ParamRange(where, _ASSUMED_FIELDS[key], rng[0] * factor, rng[1] * factor, factor, entry["unit"],
+                                 str(entry["reason"]), dimension == "angle", plausible=True))
     return values, ranges
 
 
@@ -567,7 +580,9 @@ def _check_holes(blocks: BlockParams, src: str) -> None:
 class ParamRange:
     """The range of one parameter: ``key`` as the file names it, ``field`` the Params path it checks
     (``"amb.air_gap"``; ``"-rotor.gravity[0]"`` a component), ``low``/``high`` [SI], the unit and factor
-    the file writes it in, the reason, and whether it is an angle (compared modulo a turn)."""
+    the file writes it in, the reason, whether it is an angle (compared modulo a turn), and whether it is a
+    *plausible* range (an [assumed] entry's guess: outside it is a note, :func:`plausibility_notes`) rather
+    than a physical limit ([ranges]: outside it is refused, :func:`outside_ranges`)."""
 
     key: str
     field: str
@@ -577,6 +592,7 @@ class ParamRange:
     unit: str
     reason: str
     angle: bool = False
+    plausible: bool = False
 
 
 #: where each printed value lives in Params (for its [ranges] entry)
@@ -593,8 +609,14 @@ _RANGE_FIELDS = {
              "sensor_gain": "amb.sensor_gain", "sensor_centre_voltage": "amb.sensor_centre_voltage",
              "contact_stiffness": "blocks.contact_stiffness", "contact_damping": "blocks.contact_damping",
              "blocks_per_end": "blocks.blocks_per_end", "speed": "speed", "duration": "duration"},
+    # the physical limits of the unprinted values (their plausible ranges are the [assumed] entries' own)
+    "assumed": {"bearing_half_span": "rotor.bearing_half_span", "sensor_half_span": "rotor.sensor_half_span",
+                "block_half_span": "rotor.block_half_span", "hole_pitch_radius": "blocks.pitch_radius",
+                "current_limit": "amb.current_limit", "initial_rotor_displacement": "rotor.initial_displacement",
+                "backup_clearance": "rotor.backup_clearance"},
 }
-_DIMENSION_OF = {"table1": _TABLE1, "table2": _TABLE2, "text": _TEXT}
+_DIMENSION_OF = {"table1": _TABLE1, "table2": _TABLE2, "text": _TEXT,
+                 "assumed": {**_ASSUMED, **{k: d for k, (d, _) in _ASSUMED_OPTIONAL.items()}}}
 #: where each assumption lives in Params
 _ASSUMED_FIELDS = {
     "bearing_half_span": "rotor.bearing_half_span", "sensor_half_span": "rotor.sensor_half_span",
@@ -611,7 +633,8 @@ def _file_ranges(doc, src, *, fallback=True) -> list[ParamRange]:
     """The [ranges] of a parameter document; entries it leaves out come from the bundled paper.toml."""
     table = doc.get("ranges", {})
     if not isinstance(table, dict):
-        raise ParameterError(f"{src}: [ranges] must be a table of [ranges.table1], [ranges.table2], [ranges.text]")
+        raise ParameterError(f"{src}: [ranges] must be a table of [ranges.table1], [ranges.table2], [ranges.text], "
+                             "[ranges.assumed]")
     unknown = sorted(set(table) - set(_RANGE_FIELDS))
     if unknown:
         raise ParameterError(f"{src}: unknown table(s) {', '.join(f'[ranges.{u}]' for u in unknown)}; "
@@ -662,7 +685,7 @@ def _bundled_ranges() -> tuple[ParamRange, ...]:
             factor = quantity_to_si({"value": 1.0, "unit": entry["unit"]}, dimension, key=key, source=src)
             lo, hi = entry["range"]
             out.append(ParamRange(f"assumed.{key}", _ASSUMED_FIELDS[key], lo * factor, hi * factor, factor,
-                                  entry["unit"], entry["reason"], dimension == "angle"))
+                                  entry["unit"], entry["reason"], dimension == "angle", plausible=True))
         _BUNDLED.append(tuple(out))
     return _BUNDLED[0]
 
@@ -714,20 +737,61 @@ def _outside(rng: ParamRange, value: float) -> bool:
     return not rng.low <= value <= rng.high * (1 + 1e-12) + 1e-300
 
 
+def _first_outside(params: "Params", rng: ParamRange):
+    """The first value of ``params`` outside ``rng`` [SI], or None."""
+    for value in _field_values(params, rng.field):
+        if rng.field == "rotor.backup_clearance" and value == 0:
+            continue  # the documented switch: no touchdown check
+        if _outside(rng, value):
+            return value
+    return None
+
+
+def _unit_text(rng: ParamRange) -> str:
+    return "" if rng.unit in ("1", "") else f" {rng.unit}"
+
+
 def outside_ranges(params: "Params") -> list[str]:
-    """Every value of ``params`` outside its range, as ``"table1.air_gap = 250 mm outside [0.05, 3] mm
-    (reason)"`` lines (empty for a set inside every range).  Outputs record this in their provenance."""
+    """Every value of ``params`` outside its physical limits (``[ranges]``), as ``"table1.air_gap = 250 mm
+    is outside its physical limits [0.05, 3] mm (reason)"`` lines (empty for a set inside every limit).
+    Outputs record this in their provenance.  Plausible ranges of assumptions: :func:`plausibility_notes`."""
     lines = []
     for rng in _ranges_of(params):
-        for value in _field_values(params, rng.field):
-            if rng.field == "rotor.backup_clearance" and value == 0:
-                continue  # the documented switch: no touchdown check
-            if _outside(rng, value):
-                unit = "" if rng.unit in ("1", "") else f" {rng.unit}"
-                lines.append(f"{rng.key} = {value / rng.factor:.6g}{unit} is outside its plausible range "
-                             f"[{rng.low / rng.factor:g}, {rng.high / rng.factor:g}]{unit} ({rng.reason})")
-                break
+        value = None if rng.plausible else _first_outside(params, rng)
+        if value is not None:
+            unit = _unit_text(rng)
+            lines.append(f"{rng.key} = {value / rng.factor:.6g}{unit} is outside its physical limits "
+                         f"[{rng.low / rng.factor:g}, {rng.high / rng.factor:g}]{unit} ({rng.reason})")
     return lines
+
+
+def _first_sentence(text: str) -> str:
+    """The reason's first sentence (``eq. 11``, ``Fig. 3`` do not end one: a sentence ends before a capital)."""
+    import re
+
+    head = re.split(r"(?<=\.)\s+(?=[A-Z])", text.strip(), maxsplit=1)[0]
+    return head.rstrip(".")
+
+
+def plausibility_notes(params: "Params") -> list[str]:
+    """Every assumption of ``params`` outside its *plausible* range (an [assumed] entry's ``range``: what the
+    paper guessed for a value it does not print), as one note each; empty when all lie inside.  Such a value
+    is used as given (a rig's own span is no guess); only the physical limits refuse (:func:`outside_ranges`).
+    """
+    bundled = {r.key: r for r in _bundled_ranges() if r.plausible}
+    notes = []
+    for rng in _ranges_of(params):
+        value = _first_outside(params, rng) if rng.plausible else None
+        if value is None:
+            continue
+        paper = bundled.get(rng.key)
+        whose = ("the paper's plausible range" if paper is not None and (paper.low, paper.high) == (rng.low, rng.high)
+                 else "the plausible range its file states")
+        unit = _unit_text(rng)
+        notes.append(f"{rng.key} = {value / rng.factor:.6g}{unit} is outside {whose} "
+                     f"[{rng.low / rng.factor:g}, {rng.high / rng.factor:g}]{unit} ({_first_sentence(rng.reason)}); "
+                     "used as given: a value of this rig, inside the physical limits")
+    return notes
 
 
 def check_params(params: "Params") -> None:
@@ -735,8 +799,10 @@ def check_params(params: "Params") -> None:
 
     Refuses physically impossible sets always (non-finite numbers, masses, gaps, moments or gains of
     the wrong sign, a hole no larger than its block, a touchdown clearance not inside the air gap,
-    blocks together heavier than the rotor) and values outside their range (:func:`outside_ranges`)
-    unless ``params.allow_outside_ranges``.  Raises ParameterError naming the parameter (and file).
+    blocks together heavier than the rotor) and values outside their physical limits
+    (:func:`outside_ranges`) unless ``params.allow_outside_ranges``.  An assumption outside its plausible
+    range is no error (:func:`plausibility_notes` names it).  Raises ParameterError naming the parameter
+    (and file).
     """
     src = f"{params.source_file}: " if params.source_file else ""
     a, r, b = params.amb, params.rotor, params.blocks
