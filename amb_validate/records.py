@@ -303,7 +303,7 @@ def _yes_no(value: bool) -> str:
 
 def model_setup(record: xr.Dataset | None = None, *, rig=None, params=None, model_options=None,
                 blocks: bool | None = None, rpm: float | None = None, allow_outside_ranges: bool = False,
-                default_blocks: bool = True, default_options: dict | None = None, with_speed: bool = False,
+                default_blocks: bool | None = True, default_options: dict | None = None, with_speed: bool = False,
                 baseline: xr.Dataset | None = None, purpose: str = "simulation") -> ModelSetup:
     """The one place that decides the model a command runs (compare, identify, runup, sensitivity,
     stability, simulate, synth, sweep): each setting from, in this order,
@@ -328,7 +328,7 @@ def model_setup(record: xr.Dataset | None = None, *, rig=None, params=None, mode
         or None (the rig file's ``[model] params``, else the bundled ``paper.toml``)
     model_options : dict of option overrides;  blocks : bool or None;  rpm : running speed [r/min] or None
     allow_outside_ranges : load a parameter file with values outside their physical limits
-    default_blocks : the package's blocks setting for this command
+    default_blocks : the package's blocks setting for this command (None: the command does not use it)
     default_options : the command's package default options (under a user's parameter file)
     with_speed : the command uses the running speed (stability, simulate, synth, sweep): note its source
     purpose : the word the notes start with ("simulation", "identification", "model")
@@ -404,10 +404,13 @@ def model_setup(record: xr.Dataset | None = None, *, rig=None, params=None, mode
     elif "blocks" in recorded:
         use_blocks, where = bool(recorded["blocks"]), "recording"
         from_recording.insert(0, f"blocks {_yes_no(use_blocks)}")
+    elif default_blocks is None:  # the command does not use the setting (a sweep runs both)
+        use_blocks, where = True, "not used"
     else:
         use_blocks, where = bool(default_blocks), PACKAGE_DEFAULT
+        said = "nothing in the recording" if record is not None else "no recording"
         notes.append(f"{purpose}: blocks {_yes_no(use_blocks)} ({PACKAGE_DEFAULT}: no --blocks/--no-blocks, no "
-                     "[model] blocks in a rig file, nothing in the recording)")
+                     f"[model] blocks in a rig file, {said})")
     sources["blocks"] = {"value": use_blocks, "source": where}
     if from_recording:
         notes.append(f"{purpose}: {', '.join(from_recording)} from MEASURED's properties (how it was made); "
@@ -612,7 +615,7 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
     source = str(raw.attrs.get("source_file", "<dataset>"))
     own = rig_from_properties(raw)
     if own is not None:
-        return _rig_toml(own, header=[f"# Rig of {source}, from {own.source}."]), False
+        return _rig_toml(own, header=[f"# Rig of {source}, from {own.source}."]) + MODEL_SECTION_TEMPLATE, False
     names = list(_file_names(raw))
     slots: dict[tuple[str, str], str] = {}
     for name in names:
@@ -664,7 +667,26 @@ def draft_rig_toml(raw: xr.Dataset) -> tuple[str, bool]:
                   "# sign = 1"]
     if unused:
         lines += ["", "# Other channels of the file (not used above):"] + [f"#   {n}" for n in unused]
-    return "\n".join(lines) + "\n", True
+    return "\n".join(lines) + "\n" + MODEL_SECTION_TEMPLATE, True
+
+
+#: the commented [model] section ``rig init`` appends (docs/rigs.md): the machine, for every command that
+#: models the rig
+MODEL_SECTION_TEMPLATE = """
+# ---- The machine (optional) ------------------------------------------------------------------------
+# Uncomment and edit to describe the machine once: compare --sim, identify, runup, sensitivity --model,
+# stability, simulate, synth and sweep then model it without more flags.  A flag on the command line
+# overrides a value here; a value here overrides what a recording says it was made with; what is left
+# out comes from the package (the paper's rig), and every command says so in a `note:` line.
+# Check it with `amb-validate rig check THIS_FILE`.
+# [model]
+# params = "my_rotor.toml"   # parameter file, relative to this rig file (copy amb_validate/model/paper.toml)
+# blocks = false             # assault blocks fitted (true / false)
+# touchdown_clearance = { value = 0.125, unit = "mm" }   # radial clearance of the touchdown bearings
+# running_speed = { value = 5400, unit = "r/min" }       # the machine's running speed
+# [model.options]            # model options (docs/model_equations.md)
+# amb_force_law = "pid_nonlinear"   # the controller's law: pid, pid_nonlinear, stiffness_damping (eq. 5), ...
+"""
 
 
 def _toml_string(text: str) -> str:

@@ -161,7 +161,7 @@ class SensitivityEstimate:
             pk = self.peaks[key]
             lines.append(f"  {key:<8} {pk['peak']:8.4g} {pk['peak_db']:7.3g} {pk['frequency_hz']:9.4g} "
                          f"{pk['lower']:8.4g}-{pk['upper']:<8.4g} {pk['zone']:>5}")
-        lines += [f"Note: {n}" for n in self.notes]
+        lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -351,6 +351,34 @@ def injection_from_raw(raw: xr.Dataset, time: np.ndarray, source: str) -> xr.Dat
 
 def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
     """:func:`estimate_sensitivity` of a recording file (what ``amb-validate sensitivity`` does)."""
+    return _estimate_of_file(path, rig, kwargs)[0]
+
+
+def sensitivity_with_model(path, *, rig=None, params=None, model_options=None, blocks=None,
+                           allow_outside_ranges: bool = False, **kwargs):
+    """The measured sensitivity of a recording file and the linear model's beside it (``amb-validate
+    sensitivity --model``): ``(SensitivityEstimate, StabilityResult)``.
+
+    The model comes from :func:`amb_validate.records.model_setup` (flags > the rig file's ``[model]`` >
+    what the recording says it was made with > the package: pid_nonlinear, the one law of the package with
+    a controller whose sensitivity is measured, without blocks), at the recording's speed; pinned blocks
+    are added mass.  Its notes are in the estimate's ``notes``."""
+    from amb_validate.records import model_setup
+    from amb_validate.stability import stability
+
+    est, ds = _estimate_of_file(path, rig, kwargs)
+    setup = model_setup(ds, params=params, model_options=model_options, blocks=blocks,
+                        allow_outside_ranges=allow_outside_ranges, default_blocks=False,
+                        default_options={"amb_force_law": "pid_nonlinear"}, purpose="model")
+    rpm = est.settings.get("speed_rpm") or setup.rpm
+    model = stability(setup.params, rpm=rpm, blocks="pinned" if setup.blocks else "none")
+    model.notes = list(setup.notes) + model.notes
+    model.settings = setup.sources
+    est.notes = list(est.notes) + list(setup.notes)
+    return est, model
+
+
+def _estimate_of_file(path, rig, kwargs):
     from amb_validate.io import read
     from amb_validate.records import load_record
 
@@ -363,8 +391,9 @@ def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
         est.settings["recorded_settings"] = json.loads(ds.attrs.get("recorded_settings") or "{}")
     except ValueError:
         est.settings["recorded_settings"] = {}
-    return est
+    return est, ds
 
 
 __all__ = ["frf", "random_error", "estimate_sensitivity", "SensitivityEstimate", "sensitivity_files",
+           "sensitivity_with_model",
            "injection_from_raw", "INJECTION_GROUP"]

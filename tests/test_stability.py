@@ -194,9 +194,17 @@ def test_stability_result_views(tmp_path):
     assert "zone A" in repr(r)
 
 
-def test_undamped_law_is_zone_d():
-    r = stability(_params("dynamic_stiffness"), rpm_range=(1000, 15000, 10))
-    assert r.peaks["left_x"]["zone"] == "D"
+def test_laws_without_a_controller_get_no_iso_zone():
+    """Issue 22: eq. 5 and eq. 6 are bearing stiffnesses, not controllers; ISO 14839-3 grades a controller's
+    sensitivity, so no zone is given and the table says why (reference: the laws' definitions, eqs. 5-6)."""
+    for law, eq in (("dynamic_stiffness", "eq. 6"), ("stiffness_damping", "eq. 5")):
+        r = stability(_params(law), rpm_range=(1000, 15000, 10))
+        assert {r.peaks[k]["zone"] for k in r.peaks} == {None}
+        text = r.table()
+        assert f"ISO 14839-3 does not apply ({eq} has no controller)" in text
+        assert " zone A" not in text and "zones A/B/C/D" not in text
+        assert r.to_dict()["iso14839_3"]["applies"] is False
+    assert stability(_params("pid"), rpm_range=(1000, 15000, 10)).to_dict()["iso14839_3"]["applies"] is True
 
 
 def test_cli_stability(tmp_path):

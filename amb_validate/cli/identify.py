@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window
+from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings, _parse_model_options, _parse_window, model_inputs
 
 
 def _load_record(path, rig_path, rpm, csv_rate, csv_channels):
@@ -23,18 +23,14 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
 
 @click.command("identify")
 @click.argument("measured", type=click.Path(dir_okay=True, path_type=str))
-@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
-              help="Rig file (TOML) turning raw volts into displacement (default: found beside or in the file).")
-@click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
-              help="Model parameter file (TOML); default: the bundled paper.toml.")
-@click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
-              help="Override a model option, repeatable, e.g. amb_force_law=pid_nonlinear.")
+@model_inputs(blocks_help="The rig had assault blocks / had none (default: the rig file's [model], else what the "
+                           "recording says, else blocks).",
+              rig_help="Rig file (TOML) turning raw volts into displacement (default: found beside or in the file); "
+                       "its [model] section describes the machine (docs/rigs.md).")
 @click.option("--estimate", "estimate_text", default="unbalance", show_default=True,
               metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] the filter runs on (default: the whole record).")
-@click.option("--blocks/--no-blocks", "blocks", default=None,
-              help="The rig had assault blocks / had none (default: what the recording says, else blocks).")
 @click.option("--noise-um", "noise_um", type=float, default=None,
               help="Probe noise [µm RMS] (default: the record's high-frequency noise floor).")
 @click.option("--start", type=click.Choice(["steady", "model"]), default="steady", show_default=True,
@@ -48,7 +44,6 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
               help="Write identification.json, .nc and .png here (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON instead of the summary.")
 @_csv_options
-@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, rig_path, params_path, model_option_items, estimate_text, window_text, blocks, noise_um,
             start, method, rpm, out_dir, as_json, csv_rate, csv_channels, allow_outside_ranges):
@@ -62,8 +57,10 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     the data cannot determine is reported as not identifiable, with no number.
 
     \b
-    Blocks and model options default to what the recording says it was made
-    with (as for compare --sim); blocks that stay pinned are added mass.
+    Parameters, blocks and model options default to the rig file's [model],
+    then to what the recording says it was made with (as for compare --sim);
+    blocks that stay pinned are added mass.  A filter that diverges falls
+    back to the least-squares 1X answer, labelled as such.
     Phases: angle from the keyphasor mark in the direction of rotation,
     0-360 deg; the interval includes the keyphasor's timing.
 
@@ -72,7 +69,6 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     """
     from amb_validate.errors import InputError
     from amb_validate.ident import identify
-    from amb_validate.model.params import load_params
 
     if out_dir:  # before any work: no output replaces an input, none goes next to one
         from amb_validate._atomic import PARAMS_INPUT, check_outputs
@@ -85,16 +81,16 @@ def command(measured, rig_path, params_path, model_option_items, estimate_text, 
     if noise_um is not None and not noise_um > 0:
         raise InputError(f"--noise-um {noise_um:g}: must be a positive noise level [µm RMS]")
     model_options = _parse_model_options(model_option_items, "--model-option")
-    params = load_params(params_path, allow_outside_ranges=allow_outside_ranges)  # options: identify (recording's first)
     record = _load_record(measured, rig_path, rpm, csv_rate, csv_channels)
-    ident = identify(record, params, estimate=estimate_text, blocks=blocks, options=model_options or None,
+    # the model: flags > the rig file's [model] > the recording (records.model_setup, inside identify)
+    ident = identify(record, params_path, estimate=estimate_text, blocks=blocks, options=model_options or None,
                      window=window, noise=None if noise_um is None else noise_um * 1e-6, start=start, method=method,
-                     progress=None)
+                     progress=None, allow_outside_ranges=allow_outside_ranges)
     written = None
     if out_dir:
         from pathlib import Path
 
-        inputs = (measured, rig_path, params_path, params.source_file, record.attrs.get("rig_file"))
+        inputs = (measured, rig_path, params_path, ident.info.get("params_file"), record.attrs.get("rig_file"))
         written = ident.export(out_dir, protected={Path(p).resolve() for p in inputs if p})
     if as_json:
         click.echo(ident.to_json())

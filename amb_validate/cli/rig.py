@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _csv_options, _csv_settings
+from amb_validate.cli._common import EXIT_BAD_INPUT, _clean_errors, _csv_options, _csv_settings, model_flags, model_inputs
 
 
 @click.group("rig")
 def command():
-    """Rig files: which channel is which probe, and how volts become displacement (docs/rigs.md)."""
+    """Rig files: which channel is which probe, how volts become displacement, and the machine (docs/rigs.md)."""
 
 
 @command.command("init")
@@ -51,3 +51,41 @@ def init_command(file, out_path, overwrite, csv_rate, csv_channels):
     click.echo(f"wrote {'draft ' if is_draft else ''}rig file {written}"
                + ("; edit the values marked EDIT, then delete the line `draft = true`" if is_draft else ""),
                err=True)
+
+
+@command.command("check")
+@click.argument("rig_file", metavar="RIG", type=click.Path(dir_okay=False, path_type=str))
+@model_inputs(rig=False, blocks="flag",
+              params_help="Parameter file (TOML) instead of the rig file's [model] params.",
+              blocks_help="Blocks fitted / not fitted instead of the rig file's [model] blocks (pinned: added mass).")
+@click.option("--rpm", type=float, default=None,
+              help="Running speed [r/min] instead of the rig file's [model] running_speed.")
+@click.option("--json", "as_json", is_flag=True, help="Print the findings as JSON.")
+@_clean_errors
+def check_command(rig_file, params_path, allow_outside_ranges, model_option_items, blocks, rpm, as_json, rig_path=None):
+    """Check the machine rig file RIG describes: one line per finding.
+
+    \b
+    ranges         every parameter inside its physical limits; assumptions
+                   outside the paper's plausible ranges are notes
+    closed loop    stable at the running speed (the linearised law)
+    sensor planes  the probe planes on the rotor (from m, J, J_z)
+    clearance      the touchdown clearance larger than the static sag
+    Levels: ok, note, warning, impossible.  Exit status: 0 the model can
+    run the rig, 2 an impossible rig (or a bad file).
+    """
+    import json
+    import sys
+
+    from amb_validate.rig_check import check_rig
+
+    flags = model_flags(params_path, None, model_option_items, blocks, allow_outside_ranges)
+    flags.pop("rig")
+    result = check_rig(rig_file, **flags, rpm=rpm)
+    if as_json:
+        click.echo(json.dumps(result.to_dict(), indent=1))
+    else:
+        for line in result.lines():
+            click.echo(line)
+    if result.impossible:
+        sys.exit(EXIT_BAD_INPUT)

@@ -7,14 +7,14 @@ import sys
 import click
 
 from amb_validate.cli._common import (
-    _allow_outside_ranges_option,
     _clean_errors,
     _csv_options,
     _csv_settings,
     _note_cold_start,
-    _params_for,
-    _parse_model_options,
     _parse_window,
+    echo_notes,
+    model_flags,
+    model_inputs,
 )
 
 
@@ -47,16 +47,16 @@ def _check_sizes(waterfall_lines, unbalance_angle):
 
 @click.command("runup")
 @click.argument("measured", type=click.Path(dir_okay=True, path_type=str))
-@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
-              help="Rig file (TOML) turning raw volts into displacement; required for TDMS/LVM/CSV recordings.")
 @click.option("--sim", "run_sim", is_flag=True,
               help="Also run the model through MEASURED's speed profile and overlay its curves (dashed).")
-@click.option("--params", "params_path", type=click.Path(path_type=str), default=None,
-              help="Model parameter file (TOML); default the bundled amb_validate/model/paper.toml (also gives the clearances and the closed form).")
-@click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
-              help="Model option for --sim, repeatable (default: those a synth recording names, else the file's).")
-@click.option("--blocks/--no-blocks", "blocks", default=None,
-              help="--sim with or without assault blocks (default: as a synth recording says, else with).")
+@model_inputs(params_help="Model parameter file (TOML); default the rig file's [model] params, else the bundled "
+                          "amb_validate/model/paper.toml (also gives the clearances and the closed form).",
+              model_option_help="Model option for --sim, repeatable (default: the rig file's [model.options], then "
+                                "those a synth recording names, else the file's).",
+              blocks_help="--sim with or without assault blocks (default: the rig file's [model], else as a synth "
+                          "recording says, else with).",
+              rig_help="Rig file (TOML) turning raw volts into displacement (default: REC.rig.toml beside REC or the "
+                       "file's properties); its [model] section describes the machine.")
 @click.option("--run-in", "run_in", type=float, default=1.0, show_default=True,
               help="--sim: simulated time [s] at the first speed before the record, discarded.")
 @click.option("--orders", "orders_text", default="1,2", show_default=True, metavar="K,K,...",
@@ -74,7 +74,6 @@ def _check_sizes(waterfall_lines, unbalance_angle):
                    "never one holding inputs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON instead of the table.")
 @_csv_options
-@_allow_outside_ranges_option
 @_clean_errors
 def command(measured, rig_path, run_sim, params_path, model_option_items, blocks, run_in, orders_text, slow_roll,
             unbalance_angle, rev_per_point, window_text, waterfall_lines, out_dir, as_json, csv_rate, csv_channels,
@@ -96,16 +95,15 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
     if run_sim:
         _note_cold_start()
     report = runup_files(
-        measured, rig=rig_path, simulate=run_sim, params=_params_for(params_path, allow_outside_ranges),
-        model_options=_parse_model_options(model_option_items, "--model-option"), blocks=blocks, run_in=run_in,
+        measured, simulate=run_sim, **model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges),
+        run_in=run_in,
         orders=orders, window=_parse_window(window_text), slow_roll_rpm=slow_roll,
         unbalance_angle_deg=unbalance_angle, revolutions_per_point=rev_per_point, waterfall_lines=waterfall_lines,
         csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
     if as_json:
         click.echo(report.to_json())
         return
-    for note in report.notes:
-        click.echo(f"note: {note}", err=True)
+    echo_notes(report.notes)
     click.echo(report.text())
     if report.files:
         click.echo(f"\nwrote {len(report.files)} files in {report.files['json'].parent}")

@@ -4,29 +4,32 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _clean_errors, _model_option, _parse_model_options
+from amb_validate.cli._common import _clean_errors, model_flags, model_inputs
 from amb_validate.cli.stability import _report_options
 
 
 @click.command("sensitivity")
 @click.argument("recording", type=click.Path(dir_okay=True, path_type=str))
-@click.option("--rig", "rig_path", type=click.Path(path_type=str), default=None,
-              help="Rig file (TOML) turning raw volts into displacement (default: found beside the file).")
+@model_inputs(blocks="choice",
+              params_help="--model: parameter file (default: the rig file's [model] params, else the bundled "
+                          "paper.toml).",
+              model_option_help="--model: model option, repeatable.",
+              blocks_help="--model: assault blocks not modelled, or pinned (added mass); default: the rig file's "
+                          "[model], else what the recording says, else none.",
+              rig_help="Rig file (TOML) turning raw volts into displacement (default: found beside the file); its "
+                       "[model] section describes the machine for --model.")
 @click.option("--estimator", type=click.Choice(["H1", "H2"]), default="H1", show_default=True,
               help="Estimator of the peak (H1 is unbiased by noise on the response).")
 @click.option("--min-coherence", type=float, default=0.9, show_default=True,
               help="Frequencies with a lower coherence are left out (and named in a warning).")
 @click.option("--model", "with_model", is_flag=True,
-              help="Also compute the linear model's sensitivity and overlay it: the law and blocks the recording "
-                   "names (synth records them; blocks as pinned added mass), else pid_nonlinear without blocks; "
-                   "--model-option overrides.")
-@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="--model: parameter file (default the bundled paper.toml).")
-@_model_option(help_text="--model: model option, repeatable.")
+              help="Also compute the linear model's sensitivity and overlay it: the law and blocks of the rig "
+                   "file's [model], else those the recording names (synth records them; blocks as pinned added "
+                   "mass), else pid_nonlinear without blocks; --model-option and --blocks override.")
 @_report_options("sensitivity.json, .txt, .nc and sensitivity.png")
 @_clean_errors
-def command(recording, rig_path, estimator, min_coherence, with_model, params_path, model_option_items,
-            phase_convention, out_dir, as_json):
+def command(recording, rig_path, params_path, allow_outside_ranges, model_option_items, blocks, estimator,
+            min_coherence, with_model, phase_convention, out_dir, as_json):
     """Estimate the sensitivity S(jw) of each loop from RECORDING (H1/H2, coherence, 95 % bounds).
 
     \b
@@ -39,27 +42,24 @@ def command(recording, rig_path, estimator, min_coherence, with_model, params_pa
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
     from amb_validate.plot.stability import SENSITIVITY_FILES, save_sensitivity
     from amb_validate.report.html import check_report_folder
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.sensitivity import sensitivity_files, sensitivity_with_model
 
     protected = {"RECORDING": recording, "--rig": rig_path,
                  PARAMS_INPUT: (params_path or DEFAULT_PARAMS_FILE) if with_model else None}
     if out_dir:
         check_report_folder(out_dir, protected, replaceable=SENSITIVITY_FILES)
-    estimate = sensitivity_files(recording, rig=rig_path, estimator=estimator, min_coherence=min_coherence)
+    settings = dict(estimator=estimator, min_coherence=min_coherence)
     model = None
     if with_model:
-        from amb_validate.stability import stability_files
-
-        recorded = estimate.settings.get("recorded_settings") or {}
-        options = {"amb_force_law": "pid_nonlinear", **(recorded.get("model_options") or {}),
-                   **_parse_model_options(model_option_items)}
-        rpm = estimate.settings.get("speed_rpm")
-        model = stability_files(params_path, model_options=options, rpm=rpm,
-                                blocks="pinned" if recorded.get("blocks") else "none")
+        flags = model_flags(params_path, None, model_option_items, blocks, allow_outside_ranges)
+        estimate, model = sensitivity_with_model(recording, **{**flags, "rig": rig_path}, **settings)
+    else:
+        estimate = sensitivity_files(recording, rig=rig_path, **settings)
     click.echo(estimate.to_json() if as_json else estimate.table())
     if model is not None and not as_json:
         click.echo(f"model ({model.loop.law}, blocks {model.loop.blocks}): "
-                   + ", ".join(f"{k} {v['peak']:.4g} (zone {v['zone']})" for k, v in model.peaks.items() if k != "mimo"))
+                   + ", ".join(f"{k} {v['peak']:.4g} (zone {v['zone'] or '-'})" for k, v in model.peaks.items()
+                               if k != "mimo"))
     if out_dir:
         written = save_sensitivity(estimate, out_dir, model=model, protected=protected,
                                    phase_convention=phase_convention)

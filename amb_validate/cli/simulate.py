@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _model_option, _note_cold_start, _parse_model_options
+from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes, model_flags, model_inputs
 
 
 @click.command("simulate")
-@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Model parameter file (TOML); default: the bundled paper.toml.")
-@click.option("--rpm", type=float, default=None, help="Shaft speed [r/min] (default: the parameter file's, 12000).")
+@model_inputs(blocks_help="With / without the assault blocks (default: the rig file's [model] blocks, else with).",
+              rig_help="Rig file (TOML) whose [model] section describes the machine: params, blocks, force law, "
+                       "touchdown clearance, running speed (docs/rigs.md).")
+@click.option("--rpm", type=float, default=None,
+              help="Shaft speed [r/min] (default: the rig file's [model] running_speed, else the parameter file's).")
 @click.option("--t-end", "t_end", type=float, default=None, help="Simulated time [s] (default: the file's, 0.1).")
-@click.option("--no-blocks", is_flag=True, help="Simulate without the assault blocks.")
-@_model_option
 @click.option("--sample-rate", type=float, default=50000.0, show_default=True, help="Output sample rate [Hz].")
 @click.option("--rtol", type=float, default=1e-6, show_default=True, help="Relative tolerance.")
 @click.option("--atol", type=float, default=1e-10, show_default=True, help="Absolute tolerance [m].")
@@ -24,28 +24,25 @@ from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
-@_allow_outside_ranges_option
 @_clean_errors
-def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate, rtol, atol, max_steps, all_outputs,
-            out_path, overwrite, allow_outside_ranges):
+def command(params_path, rig_path, allow_outside_ranges, model_option_items, blocks, rpm, t_end, sample_rate, rtol,
+            atol, max_steps, all_outputs, out_path, overwrite):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
     import numpy as np
 
     from amb_validate._atomic import PARAMS_INPUT, check_outputs
-    from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
+    from amb_validate.records import model_setup
 
-    # every input (the default parameter file too) against the output, before the run
-    out = check_outputs({"--out": out_path}, {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE},
+    # the model: flags > the rig file's [model] > the package (the speed checked like text.speed)
+    setup = model_setup(None, **model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges),
+                        rpm=rpm, with_speed=True)
+    # every input (the parameter file too) against the output, before the run
+    out = check_outputs({"--out": out_path}, {PARAMS_INPUT: setup.sources["params"]["value"], "--rig": rig_path},
                         overwrite=overwrite)["--out"]
-    params = load_params(params_path, options=_parse_model_options(model_option_items) or None,
-                         allow_outside_ranges=allow_outside_ranges)
-    if rpm is not None:
-        from amb_validate.model.params import check_rpm
-
-        check_rpm(params, rpm)
+    echo_notes(setup.notes)
     from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate  # numba: after the input checks
     _note_cold_start()
-    result = simulate(params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks, rtol=rtol,
+    result = simulate(setup.params, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks, rtol=rtol,
                       atol=atol, max_steps=max_steps, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
     result.save(out)
     x = result.displacement[:, 0, 0]

@@ -10,9 +10,10 @@ from amb_validate.cli._common import (
     EXIT_TERMINATED,
     EXIT_TOLERANCE_EXCEEDED,
     Terminated,
-    _allow_outside_ranges_option,
     _clean_errors,
     _parse_model_options,
+    echo_notes,
+    model_inputs,
 )
 
 #: exit status after Ctrl-C (128 + SIGINT); SIGTERM gives EXIT_TERMINATED (143), as every command
@@ -72,10 +73,11 @@ def _table(summary, with_band: bool) -> list[str]:
 @click.option("--seed", type=int, default=None, help="Seed of the random draws (default 0).")
 @click.option("--sampling", type=click.Choice(["random", "lhs"]), default=None,
               help="Plain random draws or a Latin hypercube (default random).")
-@click.option("--model-option", "option_items", multiple=True, metavar="KEY=VALUE",
-              help="Model option of every point, repeatable (e.g. amb_force_law=pid).")
-@click.option("--params", "params_path", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Model parameter file (TOML); default the bundled amb_validate/model/paper.toml.")
+@model_inputs(blocks=None, model_option_help="Model option of every point, repeatable (e.g. amb_force_law=pid).",
+              params_help="Model parameter file (TOML); default the rig file's [model] params, else the bundled "
+                          "amb_validate/model/paper.toml.",
+              rig_help="Rig file (TOML) whose [model] section describes the machine: params, force law, touchdown "
+                       "clearance, running speed (every point is run with and without blocks).")
 @click.option("--t-end", "t_end", type=float, default=None, help="Simulated time per run [s] (default 0.1).")
 @click.option("--sample-rate", type=float, default=None, help="Output sample rate [Hz] (default 50000).")
 @click.option("--engine", type=click.Choice(["auto", "dask", "serial"]), default="auto", show_default=True,
@@ -95,11 +97,10 @@ def _table(summary, with_band: bool) -> list[str]:
               show_default=True, help="Folder for sweep.png and sweep.json (and the default store).")
 @click.option("--overwrite", is_flag=True, help="Discard a store holding another (or this) sweep and start anew.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON instead of the table.")
-@_allow_outside_ranges_option
 @_clean_errors
-def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path, t_end, sample_rate,
-            engine, dashboard, workers, scheduler, points_per_task, store_path, out_dir, overwrite, as_json,
-            allow_outside_ranges):
+def command(spec_path, rpm, param_items, draws, seed, sampling, model_option_items, params_path, rig_path,
+            allow_outside_ranges, t_end, sample_rate, engine, dashboard, workers, scheduler, points_per_task,
+            store_path, out_dir, overwrite, as_json):
     """Sweep the model over speeds/parameters (grid) and/or random draws; each point is simulated with
     and without blocks and reduced to p-p, 1X and reductions. Writes a resumable store, sweep.png and
     sweep.json; rerunning the same command resumes an interrupted sweep.
@@ -118,19 +119,28 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     from pathlib import Path
 
     from amb_validate.errors import InputError
-    from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
+    from amb_validate.records import model_setup
     from amb_validate.report.files import output_dir
     from amb_validate.sweep import check_output_folder, run_sweep
 
-    spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, option_items, params_path,
+    spec = _spec_from_options(spec_path, rpm, param_items, draws, seed, sampling, model_option_items, params_path,
                               t_end, sample_rate)
     if engine == "serial" and (scheduler or workers or dashboard):
         raise InputError("--engine serial runs in this process: --workers/--scheduler/--dashboard do not apply")
-    inputs = [p for p in (spec_path, spec.params_file or DEFAULT_PARAMS_FILE) if p]
+    # the base model: the spec and flags > the rig file's [model] > the package (points without a speed run at
+    # its running speed)
+    setup = model_setup(None, rig=rig_path, params=spec.params_file, model_options=spec.options,
+                        allow_outside_ranges=allow_outside_ranges, with_speed=not spec.grid.get("rpm"),
+                        default_blocks=None, purpose="sweep")
+    if spec.params_file is None and setup.sources["params"]["source"] != "package default":
+        spec = spec.replace(params_file=setup.sources["params"]["value"])
+    inputs = [p for p in (spec_path, setup.sources["params"]["value"], rig_path) if p]
     store = Path(store_path) if store_path else Path(out_dir) / "sweep.nc"
     check_output_folder(out_dir, inputs, store=store)  # before the sweep, not after it
-    base = load_params(spec.params_file, allow_outside_ranges=allow_outside_ranges)
+    base = setup.params
     spec.resolve(base)  # every setting and value checked before the output folder is made
+    if not as_json:
+        echo_notes(setup.notes)
     out = output_dir(out_dir)
     try:
         result = run_sweep(spec, base, engine=engine, workers=workers, scheduler=scheduler, dashboard=dashboard,

@@ -4,24 +4,21 @@ from __future__ import annotations
 
 import click
 
-from amb_validate.cli._common import (
-    _allow_outside_ranges_option,
-    _clean_errors,
-    _model_option,
-    _note_cold_start,
-    _params_for,
-    _parse_model_options,
-)
+from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes, model_flags, model_inputs
 
 
 @click.command("synth")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output recording (.tdms or .lvm).")
-@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
-              help="Model parameter TOML (default: the bundled paper.toml).")
-@click.option("--rpm", type=float, default=12000.0, show_default=True, help="Shaft speed [r/min].")
+@model_inputs(blocks_help="With / without the assault blocks (default: the rig file's [model] blocks, else with).",
+              model_option_help="Model option on top of amb_force_law=pid_nonlinear (the package default with the "
+                                "bundled parameter file), repeatable (recorded in the file).",
+              rig_help="Rig file (TOML) whose [model] section describes the machine to emulate: params, blocks, "
+                       "force law, touchdown clearance, running speed (the probes are the emulator's).")
+@click.option("--rpm", type=float, default=None,
+              help="Shaft speed [r/min] (default: the rig file's [model] running_speed, else the parameter file's, "
+                   "12000 for the bundled one).")
 @click.option("--t-end", type=float, default=0.2, show_default=True, help="Record length [s].")
-@click.option("--no-blocks", is_flag=True, help="Simulate without the assault blocks.")
 @click.option("--noise-um", type=float, default=0.2, show_default=True,
               help="White probe noise [µm RMS] per probe.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
@@ -37,7 +34,6 @@ from amb_validate.cli._common import (
               help="Run-in simulated and discarded before the record [s], so that the record is in "
                    "steady state as a rig's would be (the PID integral settles with ~0.14 s); 0 records "
                    "from the moment the bearings switch on.")
-@_model_option(help_text="Model option on top of amb_force_law=pid_nonlinear, repeatable (recorded in the file).")
 @click.option("--rig-out", type=click.Path(dir_okay=False), default=None,
               help="Also write the matching rig description file (TOML).")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
@@ -53,11 +49,10 @@ from amb_validate.cli._common import (
                    "swept-sine excite one loop after the other, a multisine all at once on interleaved lines.")
 @click.option("--inject-resolution", type=float, default=10.0, show_default=True,
               help="Multisine line spacing [Hz] (period 1/value); swept-sine: tones = band width / value, at most 60.")
-@_allow_outside_ranges_option
 @_clean_errors
-def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
-            settle, model_option_items, rig_out, overwrite, allow_outside_ranges, inject_kind, inject_um, inject_band,
-            inject_axes, inject_resolution):
+def command(out, params_path, rig_path, allow_outside_ranges, model_option_items, blocks, rpm, t_end, noise_um,
+            seed, drift_rpm_per_s, ramp_text, fmt, sample_rate, settle, rig_out, overwrite, inject_kind, inject_um,
+            inject_band, inject_axes, inject_resolution):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -65,28 +60,34 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     from amb_validate import export, rig
     from amb_validate._atomic import PARAMS_INPUT, check_outputs
     from amb_validate.errors import InputError
-    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+    from amb_validate.records import model_setup
 
     model_options = model_option_items
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     profile = _parse_ramp(ramp_text, t_end, drift_rpm_per_s)
+    # the model: flags > the rig file's [model] > the package (pid_nonlinear with the bundled file); a typed
+    # speed checked like the parameter file's text.speed
+    setup = model_setup(None, **model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges),
+                        rpm=rpm if profile is None else None, default_options={"amb_force_law": "pid_nonlinear"},
+                        with_speed=profile is None)
+    rpm = setup.rpm
+    no_blocks = not setup.blocks
+    params_file = params_path
     injection = _injection(inject_kind, inject_um, inject_band, inject_axes, inject_resolution, t_end,
                            None if profile is not None else rpm)
     out_path = _Path(out)
     export.output_format(out_path.absolute(), fmt)  # fail on a bad suffix before simulating
     # every input (the default parameter file too) against every output, before the simulation
-    check_outputs({"--out": out, "--rig-out": rig_out}, {PARAMS_INPUT: params_file or DEFAULT_PARAMS_FILE},
-                  overwrite=overwrite)
-    if profile is None:  # the speed checked like the parameter file's (text.speed range)
-        from amb_validate.model.params import check_rpm, load_params
-
-        check_rpm(load_params(params_file, allow_outside_ranges=allow_outside_ranges), rpm)
+    check_outputs({"--out": out, "--rig-out": rig_out},
+                  {PARAMS_INPUT: setup.sources["params"]["value"], "--rig": rig_path}, overwrite=overwrite)
+    echo_notes(setup.notes)
     _note_cold_start()
     chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
                + (f" --params {params_file}" if params_file else "")
+               + (f" --rig {_Path(rig_path).name}" if rig_path else "")
                + (" --allow-outside-ranges" if allow_outside_ranges else "")
                + (f" --ramp {ramp_text.strip()}" if profile is not None else f" --rpm {rpm:g}")
                + f" --t-end {t_end:g}" + (" --no-blocks" if no_blocks else "")
@@ -97,9 +98,11 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
                + (f" --inject {inject_kind} --inject-um {inject_um:g} --inject-band {inject_band}"
                   + "".join(f" --inject-axis {a}" for a in inject_axes)
                   + f" --inject-resolution {inject_resolution:g}" if injection is not None else ""))
-    raw = rig.emulate(_params_for(params_file, allow_outside_ranges), rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
+    # the options the model runs with, the force law always (emulate's own default is pid_nonlinear)
+    options = {"amb_force_law": setup.params.options.amb_force_law, **setup.options}
+    raw = rig.emulate(setup.params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
-                      options=_parse_model_options(model_options), properties={"command": command},
+                      options=options, properties={"command": command},
                       speed_profile=profile, injection=injection)
     written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
     figures = rig.noise_figures(chain)

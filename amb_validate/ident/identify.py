@@ -71,7 +71,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
              alpha: float | None = None, beta: float = 2.0, kappa: float = 0.0, rtol: float = 1e-6,
              atol: float = 1e-10, baseline: bool = True, n_threads: int | None = 1, progress: bool | None = None,
              propagation: str = "kernel", stiffness_check: bool = True, history: str | int = "auto",
-             keyphasor_timing: bool = True) -> Identification:
+             keyphasor_timing: bool = True, allow_outside_ranges: bool = False) -> Identification:
     """Identify the unbalance (and the contact stiffness) of a record with a Kalman filter on the model.
 
     Parameters
@@ -81,7 +81,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         the unbalance phase, else ``attrs["speed_rpm"]``; ``keyphasor`` and ``keyphasor_event_time`` (from
         the rig file's calibration) for the keyphasor's timing uncertainty; ``recorded_settings`` (from
         :func:`amb_validate.records.load_record`) for the defaults of ``blocks`` and ``options``.
-    params : Params, parameter file, or None (the bundled ``paper.toml``)
+    params : Params, parameter file, or None (the rig file's ``[model] params``, else the bundled ``paper.toml``)
         The filter's model.  Its unbalance and contact stiffness only set the scale of the priors.
     estimate : "unbalance" and optionally "contact_stiffness" (sequence, or comma-separated string)
     blocks : the model has the assault blocks; None: what the recording says it was made with
@@ -119,6 +119,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         thinned to that many), "full", or a row count.  NIS and innovations are kept for every step.
     keyphasor_timing : include the keyphasor's edge-timing uncertainty in the phase interval
         (:mod:`amb_validate.metrics.phase`)
+    allow_outside_ranges : load a parameter file with values outside their physical limits
 
     Returns
     -------
@@ -136,7 +137,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     """
     notes: list[str] = []  # what was warned (also in Identification.warnings)
     info_notes: list[str] = []  # what the run decided and why (Identification.info["notes"], printed by summary)
-    params, blocks = _resolve_model(measured, params, options, blocks, info_notes)
+    params, blocks, setup = _resolve_model(measured, params, options, blocks, info_notes, allow_outside_ranges)
     estimate = _estimates(estimate)
     if start not in ("steady", "model"):
         raise ParameterError(f"start {start!r}: choose steady or model")
@@ -275,6 +276,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
     info["stiffness_check"] = check
     info["blocks_model"] = blocks_note
+    info["model_settings"] = setup.sources
     info["blocks_in_record"] = bool(blocks)
     info["keyphasor_timing"] = timing.to_dict() if timing is not None else None
     info["notes"] = _unique(info_notes)
@@ -366,21 +368,22 @@ def _phase_parts(value, std, timing, omega) -> dict:
     return phase_interval(value, std, timing, omega)
 
 
-def _resolve_model(measured, params, options, blocks, notes):
-    """(Params, blocks): the recording's own settings as defaults (:func:`amb_validate.records.matched_model`,
-    the function ``compare --sim`` uses), the caller's on top."""
+def _resolve_model(measured, params, options, blocks, notes, allow_outside_ranges=False):
+    """(Params, blocks, ModelSetup): the caller's settings over the rig file's ``[model]`` over the recording's
+    own (:func:`amb_validate.records.model_setup`, the one precedence of every command)."""
     from amb_validate.model.params import load_params
-    from amb_validate.records import matched_model
+    from amb_validate.records import model_setup
 
-    if params is None or isinstance(params, (str, Path)):
-        params = load_params(params)
-    if not isinstance(params, Params):
+    if params is not None and not isinstance(params, (str, Path, Params)):
         raise ParameterError(f"params must be a Params, a parameter file or None, got {type(params).__name__}")
     if isinstance(options, ModelOptions):
+        if not isinstance(params, Params):
+            params = load_params(params, allow_outside_ranges=allow_outside_ranges)
         params, options = params.replace(options=options), None
-    model, use_blocks, _used = matched_model(measured, params, dict(options or {}), blocks, notes,
-                                             purpose="identification")
-    return model, use_blocks
+    setup = model_setup(measured, params=params, model_options=dict(options or {}), blocks=blocks,
+                        purpose="identification", allow_outside_ranges=allow_outside_ranges)
+    notes.extend(setup.notes)
+    return setup.params, setup.blocks, setup
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -56,8 +56,11 @@ def _sensitivity_axes(ax, freq, curves, limits, title):
         db = 20 * np.log10(mag)
         top = max(top, float(np.nanmax(db)))
         ax.semilogx(freq, db, **kw)
-    ax.set_ylim(min(-20.0, ax.get_ylim()[0]), max(top + 3.0, 20 * math.log10(limits.boundaries[-1]) + 3.0))
-    _zone_bands(ax, limits, ax.get_ylim()[1])
+    if limits is None:  # a law without a controller: no ISO 14839-3 zones to shade
+        ax.set_ylim(min(-20.0, ax.get_ylim()[0]), top + 3.0)
+    else:
+        ax.set_ylim(min(-20.0, ax.get_ylim()[0]), max(top + 3.0, 20 * math.log10(limits.boundaries[-1]) + 3.0))
+        _zone_bands(ax, limits, ax.get_ylim()[1])
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("|S| [dB]")
     ax.set_title(title, fontsize=10)
@@ -75,18 +78,29 @@ def plot_sensitivity(result, *, ax=None):
     ax = ax if ax is not None else axes[0, 0]
     resp = result.responses
     freq = resp["frequency"].values
+    applies, why = result.iso14839_3
+
+    def zone(k):
+        return f"zone {result.peaks[k]['zone']}" if applies else "no ISO zone"
     curves = [(k, np.abs(resp["sensitivity"].sel(loop=k).values),
                {"color": LOOP_COLOURS[k], "lw": 1.4, "label": f"{LOOP_LABELS[k]}: peak {result.peaks[k]['peak']:.3g} "
-                                                               f"({result.peaks[k]['peak_db']:.3g} dB, zone {result.peaks[k]['zone']})"})
+                                                               f"({result.peaks[k]['peak_db']:.3g} dB, {zone(k)})"})
               for k in LOOP_COLOURS]
     curves.append(("mimo", resp["sigma_max"].values, {"color": "k", "ls": "--", "lw": 1.1,
                                                       "label": f"largest singular value: {result.peaks['mimo']['peak']:.3g}"}))
-    _sensitivity_axes(ax, freq, curves, sensitivity_limits(),
-                      f"Model sensitivity S = 1/(1+L), {result.loop.law}, {result.running_rpm:.6g} r/min")
+    _sensitivity_axes(ax, freq, curves, sensitivity_limits() if applies else None,
+                      f"Model sensitivity S = 1/(1+L), {result.loop.law}, {result.running_rpm:.6g} r/min"
+                      + ("" if applies else f": {why}"))
     for k in LOOP_COLOURS:
         pk = result.peaks[k]
         ax.plot([pk["frequency_hz"]], [pk["peak_db"]], "o", color=LOOP_COLOURS[k], ms=4)
     return fig if fig is not None else ax.figure
+
+
+def _gain_margin_label(result, mg) -> str:
+    """The gain margins as named in the table: a gain-reduction margin for an open-loop-unstable plant."""
+    red, inc = mg.get("gain_reduction_margin_db", math.nan), mg.get("gain_increase_margin_db", math.nan)
+    return (f"{'GRM' if result.open_loop_unstable else 'GM-'} {red:.3g} dB, GIM {inc:.3g} dB")
 
 
 def plot_bode(result, *, phase_convention: str = "math"):
@@ -99,7 +113,7 @@ def plot_bode(result, *, phase_convention: str = "math"):
         tc = resp["closed_loop"].sel(loop=k).values
         mg = result.margins[k]
         axes[0, 0].semilogx(freq, 20 * np.log10(np.abs(lg)), color=LOOP_COLOURS[k], lw=1.3,
-                            label=f"L {LOOP_LABELS[k]}: GM {mg['gain_margin_db']:.3g} dB, PM {mg['phase_margin_deg']:.3g} deg")
+                            label=f"L {LOOP_LABELS[k]}: {_gain_margin_label(result, mg)}, PM {mg['phase_margin_deg']:.3g} deg")
         axes[0, 0].semilogx(freq, 20 * np.log10(np.abs(tc)), color=LOOP_COLOURS[k], lw=1.0, ls=":")
         axes[1, 0].semilogx(freq, phase_deg(lg, phase_convention), color=LOOP_COLOURS[k], lw=1.3)
         axes[1, 0].semilogx(freq, phase_deg(tc, phase_convention), color=LOOP_COLOURS[k], lw=1.0, ls=":")

@@ -119,6 +119,7 @@ def runup_files(
     params=None,
     model_options=None,
     blocks: bool | None = None,
+    allow_outside_ranges: bool = False,
     run_in: float | None = None,
     orders=(1, 2),
     window=None,
@@ -144,8 +145,11 @@ def runup_files(
     simulate : bool
         Also run the model through the record's speed profile (:func:`simulate_runup`) and analyse it.
     params : Params or path, optional
-        Model parameters (default: the bundled ``paper.toml``); they also give the clearances of the
-        centreline plot and the closed-form critical speeds.
+        Model parameters (default: the rig file's ``[model] params``, else the bundled ``paper.toml``); they
+        also give the clearances of the centreline plot and the closed-form critical speeds.  Every setting
+        comes through :func:`amb_validate.records.model_setup` (flags > rig ``[model]`` > recording > package).
+    allow_outside_ranges : bool
+        Run a parameter file with values outside their physical limits.
     model_options : dict, optional
         Overrides of the model options for ``simulate``.  Defaults: those the recording says it was made
         with (``amb-validate synth`` records them), then the parameter file's.
@@ -170,7 +174,7 @@ def runup_files(
     """
     from amb_validate._progress import step_bar
     from amb_validate.compare.files import _input_files, _note_keyphasor_timing, _path_of, _record, touchdown_clearance
-    from amb_validate.records import matched_model
+    from amb_validate.records import model_setup
     from amb_validate.report.provenance import collect
 
     run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg)
@@ -184,11 +188,14 @@ def runup_files(
         bar.done()
         # one model for the simulation, the closed form and the clearances, with or without --sim: the
         # recording's own settings (how it was made) under the caller's
-        model_notes: list = []
-        model, use_blocks, used_options = matched_model(record, params, model_options, blocks, model_notes)
+        setup = model_setup(record, params=params, model_options=model_options, blocks=blocks,
+                            allow_outside_ranges=allow_outside_ranges, purpose="simulation" if simulate else "model")
+        model, use_blocks, used_options = setup.params, setup.blocks, setup.options
         if simulate:
-            notes += model_notes
-        elif used_options:
+            notes += setup.notes
+        else:
+            notes += [n for n in setup.notes if "blocks" not in n.split(":", 2)[1]]  # the blocks only matter to --sim
+        if not simulate and used_options:
             notes.append("closed form and clearances: the model with " + ", ".join(f"{k}={v}" for k, v in used_options.items())
                          + " from MEASURED's properties (how it was made)")
         if out is not None:
@@ -216,6 +223,7 @@ def runup_files(
         notes.append(_phase_reference_note(result, unbalance_angle_deg, simulate, model))
         closed = closed_form_crossings(model, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
         options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None, "model_options": used_options,
+                   "model_settings": setup.sources,
                    "orders": list(orders), "window": window, "slow_roll_rpm": slow_roll_rpm,
                    "unbalance_angle_deg": unbalance_angle_deg, "revolutions_per_point": revolutions_per_point,
                    "waterfall_lines": waterfall_lines}

@@ -24,6 +24,16 @@ from amb_validate.stability.zones import separation_margin, sensitivity_limits, 
 
 #: default frequency grid of the sensitivity [Hz]: 1 Hz to 20 kHz, log-spaced
 DEFAULT_FREQUENCIES = np.logspace(0.0, math.log10(2.0e4), 1500)
+#: laws without a controller: a bearing stiffness (and damping) evaluated at the running speed, whose
+#: "sensitivity" is no controller's; ISO 14839-3 judges a controller, so it does not apply to them
+NO_CONTROLLER = {"stiffness_damping": "eq. 5", "dynamic_stiffness": "eq. 6"}
+
+
+def iso14839_3_applies(law: str) -> tuple[bool, str]:
+    """(whether ISO 14839-3's sensitivity zones judge this force law, the reason when not)."""
+    if law in NO_CONTROLLER:
+        return False, f"ISO 14839-3 does not apply ({NO_CONTROLLER[law]} has no controller)"
+    return True, ""
 
 
 def loop_responses(loop: LinearLoop, frequency) -> xr.Dataset:
@@ -66,11 +76,13 @@ def sensitivity_peaks(loop: LinearLoop, frequency=DEFAULT_FREQUENCIES) -> dict:
     Returns
     -------
     dict: per loop key (``left_x`` ...) and ``mimo``: ``peak`` [-], ``peak_db`` [dB], ``frequency_hz``,
-    ``zone``; unstable closed loops give peak inf and zone D.
+    ``zone``; unstable closed loops give peak inf and zone D; a law without a controller (eq. 5, eq. 6:
+    :func:`iso14839_3_applies`) has zone None.
     """
     f = np.asarray(frequency, dtype=float)
     resp = loop_responses(loop, f)
     limits = sensitivity_limits()
+    applies, _ = iso14839_3_applies(loop.law)
     stable = bool(np.all(loop.poles().real < 0))
     out = {}
     columns = [(key, j) for j, key in enumerate(LOOP_KEYS)] + [("mimo", None)]
@@ -89,7 +101,7 @@ def sensitivity_peaks(loop: LinearLoop, frequency=DEFAULT_FREQUENCIES) -> dict:
         if not stable:
             peak = math.inf
         out[key] = {"peak": peak, "peak_db": float(to_db(peak)) if np.isfinite(peak) else math.inf,
-                    "frequency_hz": f_peak, "zone": limits.zone(peak)}
+                    "frequency_hz": f_peak, "zone": limits.zone(peak) if applies else None}
     return out
 
 
@@ -103,14 +115,17 @@ def loop_margins(freq: np.ndarray, gain: np.ndarray) -> dict:
     """Gain and phase margins of one loop from its loop gain L(jω) on a frequency grid.
 
     Gain crossovers (|L| = 1) give phase margins PM = 180° + ∠L (wrapped to (−180°, 180°]); phase
-    crossovers (L real and negative) give gain margins GM = −20 log10 |L| [dB] (negative: the loop
-    goes unstable if the gain *drops* by that much, as for an open-loop-unstable magnet).  Crossings are
-    linearly interpolated in log frequency.
+    crossovers (L real and negative) give gain margins GM = −20 log10 |L| [dB].  A crossover with |L| > 1
+    (GM < 0) is a *gain-reduction* margin: the loop goes unstable if the gain drops by |GM|, which is what
+    an open-loop-unstable plant (the magnet's negative stiffness) has below its crossover; one with |L| < 1
+    is a gain-increase margin.  Crossings are linearly interpolated in log frequency.
 
     Returns
     -------
-    dict with ``phase_margins`` and ``gain_margins`` (lists of {frequency_hz, margin}), and
-    ``phase_margin_deg`` / ``gain_margin_db``: the smallest |margin| of each (NaN if none)
+    dict with ``phase_margins`` and ``gain_margins`` (lists of {frequency_hz, margin}),
+    ``phase_margin_deg`` / ``gain_margin_db``: the smallest |margin| of each (NaN if none), and
+    ``gain_reduction_margin_db`` / ``gain_increase_margin_db``: the smallest drop / rise of the gain that
+    makes the loop unstable [dB, positive] (NaN if there is none)
     """
     freq = np.asarray(freq, dtype=float)
     gain = np.asarray(gain, dtype=complex)
@@ -132,8 +147,29 @@ def loop_margins(freq: np.ndarray, gain: np.ndarray) -> dict:
     def smallest(items, key):
         return min((it[key] for it in items), key=abs) if items else math.nan
 
+    reductions = [-g["margin_db"] for g in gms if g["margin_db"] < 0]
+    increases = [g["margin_db"] for g in gms if g["margin_db"] >= 0]
     return {"phase_margins": pms, "gain_margins": gms, "phase_margin_deg": smallest(pms, "margin_deg"),
-            "gain_margin_db": smallest(gms, "margin_db")}
+            "gain_margin_db": smallest(gms, "margin_db"),
+            "gain_reduction_margin_db": min(reductions) if reductions else math.nan,
+            "gain_increase_margin_db": min(increases) if increases else math.nan}
+
+
+def unstable_speeds(table: dict) -> list[tuple[float, float]]:
+    """The speed ranges [r/min] of a Campbell table where a mode has a negative damping ratio, as
+    (first, last) speeds of each run of unstable grid points (empty when every point is stable)."""
+    zeta = np.asarray(table["damping_ratio"], dtype=float)
+    bad = np.any(np.where(np.isfinite(zeta), zeta < 0, False), axis=1)
+    rpm = np.asarray(table["rpm"], dtype=float)
+    runs, start = [], None
+    for i, flag in enumerate(bad):
+        if flag and start is None:
+            start = i
+        if start is not None and (not flag or i == bad.size - 1):
+            end = i if flag else i - 1
+            runs.append((float(rpm[start]), float(rpm[end])))
+            start = None
+    return runs
 
 
 @dataclass
@@ -161,6 +197,8 @@ class StabilityResult:
     separation: list
     shapes: list
     notes: list = field(default_factory=list)
+    #: where each model setting came from (:attr:`amb_validate.records.ModelSetup.sources`), for the provenance
+    settings: dict = field(default_factory=dict)
 
     # --- views ----------------------------------------------------------------------------------------
 
@@ -174,14 +212,33 @@ class StabilityResult:
             return "marginally stable (undamped modes)"
         return "UNSTABLE"
 
+    @property
+    def iso14839_3(self) -> tuple[bool, str]:
+        """(ISO 14839-3 applies to this law, why not): eq. 5 and eq. 6 have no controller to judge."""
+        return iso14839_3_applies(self.loop.law)
+
+    @property
+    def unstable_speeds(self) -> list[tuple[float, float]]:
+        """Speed ranges [r/min] of the Campbell diagram with an unstable mode (:func:`unstable_speeds`)."""
+        return unstable_speeds(self.campbell)
+
+    @property
+    def open_loop_unstable(self) -> bool:
+        """The plant alone (no controller) has a pole in the right half plane: the magnet's negative
+        stiffness (the PID laws); its gain margins are then gain-*reduction* margins."""
+        return bool(np.any(self.loop.magnet_stiffness > 0))
+
     def to_dict(self) -> dict:
         limits = sensitivity_limits()
         tab = self.campbell
+        applies, why = self.iso14839_3
         return {
             "law": self.loop.law, "blocks": self.loop.blocks, "running_rpm": self.running_rpm,
             "sensing": self.loop.params.options.amb_sensing,
             "operating_current_A": self.loop.operating_current.tolist(),
-            "iso14839_3": {"limits": limits.to_dict(), "loops": self.peaks},
+            "iso14839_3": {"applies": applies, "reason": why or None, "limits": limits.to_dict(), "loops": self.peaks},
+            "open_loop_unstable": self.open_loop_unstable,
+            "campbell_unstable_rpm": [list(r) for r in self.unstable_speeds],
             "margins": self.margins,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
             "stable": self.stability_status == "stable", "stability": self.stability_status,
@@ -192,7 +249,7 @@ class StabilityResult:
                          "whirl": tab["whirl"].tolist(), "kind": tab["kind"].tolist()},
             "crossings": self.crossings, "separation_margins": self.separation,
             "modes": [{k: v for k, v in m.items() if k not in ("z", "amplitude")} for m in self.shapes],
-            "notes": self.notes,
+            "notes": self.notes, "model_settings": self.settings,
         }
 
     def to_json(self) -> str:
@@ -220,17 +277,31 @@ class StabilityResult:
     def table(self) -> str:
         """The text table the CLI prints."""
         limits = sensitivity_limits()
+        applies, why = self.iso14839_3
         lines = [f"Linear loop: law {self.loop.law}, blocks {self.loop.blocks}, sensing at the "
                  f"{self.loop.params.options.amb_sensing} planes, {self.running_rpm:.6g} r/min; closed loop "
-                 f"{self.stability_status}",
-                 f"ISO 14839-3 peak sensitivity (zones A/B/C/D at {', '.join(f'{b:g}' for b in limits.boundaries)}; "
-                 f"{limits.status})",
-                 f"  {'loop':<8} {'|S|max':>8} {'dB':>7} {'at Hz':>9} {'zone':>5} {'GM dB':>8} {'PM deg':>8}"]
+                 f"{self.stability_status}"]
+        if applies:
+            lines.append(f"ISO 14839-3 peak sensitivity (zones A/B/C/D at "
+                         f"{', '.join(f'{b:g}' for b in limits.boundaries)}; {limits.status})")
+        else:
+            lines.append(f"{why}: the peak of S = 1/(1+L) below is not graded (a time-domain PID law, pid or "
+                         "pid_nonlinear, has the controller ISO 14839-3 judges)")
+        grm = "GRM dB" if self.open_loop_unstable else "GM- dB"
+        lines.append(f"  {'loop':<8} {'|S|max':>8} {'dB':>7} {'at Hz':>9} {'zone':>5} {grm:>8} {'GIM dB':>8} "
+                     f"{'PM deg':>8}")
         for key, name in zip(LOOP_KEYS + ("mimo",), LOOPS + ("sigma_max",)):
             pk = self.peaks[key]
             mg = self.margins.get(key, {})
-            lines.append(f"  {name:<8} {pk['peak']:8.4g} {pk['peak_db']:7.3g} {pk['frequency_hz']:9.4g} {pk['zone']:>5} "
-                         f"{mg.get('gain_margin_db', math.nan):8.3g} {mg.get('phase_margin_deg', math.nan):8.3g}")
+            zone = pk["zone"] if pk["zone"] is not None else "-"
+            lines.append(f"  {name:<8} {pk['peak']:8.4g} {pk['peak_db']:7.3g} {pk['frequency_hz']:9.4g} {zone:>5} "
+                         f"{mg.get('gain_reduction_margin_db', math.nan):8.3g} "
+                         f"{mg.get('gain_increase_margin_db', math.nan):8.3g} {mg.get('phase_margin_deg', math.nan):8.3g}")
+        if self.open_loop_unstable:
+            lines.append("  GRM: gain-reduction margin, the drop of the loop gain that destabilises the loop (the plant "
+                         "is open-loop unstable: the magnet's negative stiffness); GIM: gain-increase margin")
+        else:
+            lines.append("  GM-: the drop of the loop gain that destabilises the loop; GIM: gain-increase margin")
         if self.crossings:
             lines.append("Campbell crossings (damped natural frequency = order x speed):")
             for c in self.crossings:
@@ -242,13 +313,22 @@ class StabilityResult:
                          f"(required {s['required_percent']:.3g} %, {'ok' if s['ok'] else 'NOT MET'})")
         if not self.crossings:
             lines.append("Campbell: no 1X/2X crossing in the speed range")
-        lines += [f"Note: {n}" for n in self.notes]
+        runs = self.unstable_speeds
+        if runs:
+            tab = self.campbell
+            zeta = np.where(np.isfinite(tab["damping_ratio"]), tab["damping_ratio"], np.inf)
+            i, j = np.unravel_index(int(np.argmin(zeta)), zeta.shape)
+            spans = ", ".join(f"{a:.6g} r/min" if a == b else f"{a:.6g}-{b:.6g} r/min" for a, b in runs)
+            lines.append(f"Campbell: UNSTABLE at {spans} (a mode with negative damping; least damping ratio "
+                         f"{zeta[i, j]:.3g} at {tab['rpm'][i]:.6g} r/min)")
+        lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
         worst = max(self.peaks[k]["peak"] for k in LOOP_KEYS)
-        return (f"<StabilityResult {self.loop.law}, {self.running_rpm:.6g} r/min: max |S| {worst:.4g} "
-                f"(zone {sensitivity_limits().zone(worst)}), {len(self.crossings)} crossings>")
+        zone = f"zone {sensitivity_limits().zone(worst)}" if self.iso14839_3[0] else "no ISO 14839-3 zone"
+        return (f"<StabilityResult {self.loop.law}, {self.running_rpm:.6g} r/min, {self.stability_status}: max |S| "
+                f"{worst:.4g} ({zone}), {len(self.crossings)} crossings>")
 
     def _repr_html_(self) -> str:
         import html
@@ -319,16 +399,30 @@ def stability(params: Params, *, rpm: float | None = None, rpm_range=None, block
                            shapes=mode_shapes(params, running, blocks=blocks), notes=notes)
 
 
-def stability_files(params=None, *, model_options: dict | None = None, **kwargs) -> StabilityResult:
-    """:func:`stability` of a parameter file (default the bundled ``paper.toml``) with model options on top:
-    what ``amb-validate stability`` does."""
-    from amb_validate.model.params import load_params
+def stability_files(params=None, *, model_options: dict | None = None, rig=None, blocks=None, rpm=None,
+                    allow_outside_ranges: bool = False, default_options: dict | None = None,
+                    **kwargs) -> StabilityResult:
+    """:func:`stability` of a parameter file with model options on top: what ``amb-validate stability`` does.
 
-    p = params if isinstance(params, Params) else load_params(params)
-    if model_options:
-        p = p.replace(options=p.options.replace(**model_options))
-    return stability(p, **kwargs)
+    The model comes from :func:`amb_validate.records.model_setup` (flags > the rig file's ``[model]`` >
+    the package): ``params`` (default the rig file's ``[model] params``, else the bundled ``paper.toml``),
+    ``blocks`` (True/"pinned": pinned added mass; False/"none"; None: the rig file's, else none), ``rpm``
+    the running speed [r/min] (default the rig file's, else the parameter file's); its notes go into
+    ``StabilityResult.notes``."""
+    from amb_validate.records import model_setup
+
+    if isinstance(blocks, str):
+        blocks = {"pinned": True, "none": False}.get(blocks, blocks)
+        if isinstance(blocks, str):
+            raise ParameterError(f"blocks must be one of none, pinned, got {blocks!r}")
+    setup = model_setup(None, rig=rig, params=params, model_options=model_options, blocks=blocks, rpm=rpm,
+                        allow_outside_ranges=allow_outside_ranges, default_blocks=False,
+                        default_options=default_options, with_speed=True, purpose="stability")
+    result = stability(setup.params, rpm=setup.rpm, blocks="pinned" if setup.blocks else "none", **kwargs)
+    result.notes = list(setup.notes) + result.notes
+    result.settings = setup.sources
+    return result
 
 
 __all__ = ["stability", "stability_files", "StabilityResult", "loop_responses", "sensitivity_peaks", "loop_margins",
-           "DEFAULT_FREQUENCIES"]
+           "unstable_speeds", "iso14839_3_applies", "DEFAULT_FREQUENCIES"]
