@@ -16,7 +16,7 @@ G = G_A G_S, G_PID(jω) = kp + ki/(jω) + kd jω/(1 + jω τd)):
     K = kx − G ki Re G_PID(jω),    C = −G ki Im G_PID(jω) / ω,
 
 so that the steady state is X = m e ω² / (−m ω² − 2K − j 2C ω) (complex amplitude of e^{j(φ+β)}), the sag
-−m g/(−2K) ... = m g / (2K) along the gravity components, and the free part decays as
+is −m g/(−2K) along each gravity component (K < 0: towards −x, −y), and the free part decays as
 e^{−σ t}(A cos ω_d t + B sin ω_d t) with σ = −C/m, ω_d = sqrt(−2K/m − σ²).  A probe at angle θ reads
 (cos θ, sin θ)·(x, y) plus white noise, as volts ``zero_gap + sensitivity · d``; the keyphasor is a 0/5 V
 pulse whose rising edge sits exactly at φ ≡ 0.
@@ -101,7 +101,7 @@ SMALL_ROTOR = Rotor("0.5 kg spindle", mass=0.5, transverse_moment=2.6e-3, polar_
 MEDIUM_ROTOR = Rotor("10 kg", mass=10.0, transverse_moment=0.3, polar_moment=5e-3, journal_radius=15e-3,
                      bearing_half_span=0.2, sensor_half_span=0.22, block_half_span=0.25, rpm=6000.0, eccentricity=10e-6)
 LARGE_ROTOR = Rotor("200 kg", mass=200.0, transverse_moment=40.0, polar_moment=2.0, journal_radius=60e-3,
-                    bearing_half_span=0.6, sensor_half_span=0.65, block_half_span=0.7, rpm=3600.0,
+                    bearing_half_span=0.6, sensor_half_span=0.65, block_half_span=0.7, rpm=3000.0,
                     pole_area=1.96e-2, eccentricity=20e-6, backup_clearance=0.2e-3, hole_pitch_radius=100e-3)
 
 
@@ -180,8 +180,10 @@ def rig_text(chain: ProbeChain = API670, *, model: str = "", input_range: float 
 
 
 def volts(rotor: Rotor, chain: ProbeChain = API670, *, seed: int, e: float, beta: float, duration: float,
-          sample_rate: float, free_um: float = 2.0) -> tuple[np.ndarray, dict, dict]:
-    """(time [s], {channel: volts}, truth) of one seeded closed-form recording (module docstring)."""
+          sample_rate: float, free_um: float = 2.0, runout_um: dict | None = None) -> tuple[np.ndarray, dict, dict]:
+    """(time [s], {channel: volts}, truth) of one seeded closed-form recording (module docstring).
+    ``runout_um``: {order: amplitude [µm]} of probe runout (a shaft surface or electrical pattern each probe
+    reads at that order of the shaft angle, seeded phases): what no rotor model has."""
     rng = np.random.default_rng(seed)
     n = int(round(duration * sample_rate)) + 1
     t = np.arange(n) / sample_rate
@@ -200,6 +202,8 @@ def volts(rotor: Rotor, chain: ProbeChain = API670, *, seed: int, e: float, beta
     for i, channel in enumerate(chain.channels):
         theta = math.radians(chain.angles_deg[i % 2])
         d = math.cos(theta) * x + math.sin(theta) * y + rng.normal(0.0, chain.noise, n)
+        for order, amplitude in (runout_um or {}).items():
+            d = d + amplitude * 1e-6 * np.cos(order * phi + rng.uniform(0.0, 2 * math.pi))
         out[channel] = chain.zero_gap + chain.sensitivity * d
     ang = np.mod(phi, 2 * math.pi)
     out[chain.keyphasor] = np.where(ang < math.radians(30.0), 5.0, 0.0) + rng.normal(0.0, 2e-3, n)
@@ -227,13 +231,13 @@ def write_tdms(path: Path, t: np.ndarray, channels: dict) -> Path:
 
 def user_recording(folder, rotor: Rotor = USER_ROTOR, chain: ProbeChain = API670, *, seed: int = 22,
                    e: float = 15e-6, beta_deg: float = 300.0, duration: float = 1.0, sample_rate: float = 10000.0,
-                   name: str = "run"):
+                   name: str = "run", runout_um: dict | None = None):
     """A user's folder: ``run.tdms`` (Ch0..Ch3, Tach), ``rotor.toml`` (their parameter file); returns
     (recording path, parameter file path, truth)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     t, channels, truth = volts(rotor, chain, seed=seed, e=e, beta=math.radians(beta_deg), duration=duration,
-                               sample_rate=sample_rate)
+                               sample_rate=sample_rate, runout_um=runout_um)
     rec = write_tdms(folder / f"{name}.tdms", t, channels)
     params = folder / "rotor.toml"
     params.write_text(params_text(rotor), encoding="utf-8")

@@ -16,6 +16,7 @@ from amb_validate.ident.filters import FilterDivergenceError, KernelUKF, LinearK
 from amb_validate.ident.identify import (
     IDENTIFIABLE_RATIO,
     InconsistentFilterWarning,
+    FilterDivergedWarning,
     NotIdentifiableWarning,
     identified_params,
     identify,
@@ -35,6 +36,7 @@ __all__ = [
     "LinearKF",
     "FilterDivergenceError",
     "NotIdentifiableWarning",
+    "FilterDivergedWarning",
     "UndefinedPhaseWarning",
     "InconsistentFilterWarning",
     "SpeedVariationWarning",

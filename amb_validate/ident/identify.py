@@ -23,6 +23,7 @@ from amb_validate.ident._model import (
     prior,
 )
 from amb_validate.ident.baseline import least_squares_unbalance
+from amb_validate.ident.fallback import divergence_reason, least_squares_identification
 from amb_validate.ident.filters import (
     FilterDivergenceError,
     KernelPropagator,
@@ -63,6 +64,10 @@ class InconsistentFilterWarning(AmbValidateWarning):
     """The innovations are outside their χ² band: the intervals are too narrow (or too wide)."""
 
 
+class FilterDivergedWarning(AmbValidateWarning):
+    """The Kalman filter diverged: the result is the least-squares 1X answer, labelled as such."""
+
+
 def identify(measured, params: Params | str | Path | None = None, *, estimate=("unbalance",),
              blocks: bool | None = None, options=None, window=None, noise=None, method: str = "auto",
              block_model: str = "auto", start: str = "steady", unbalance_prior_std: float | None = None,
@@ -100,8 +105,8 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         "states" (always their 32 states in the unscented filter)
     start : "steady" (state from the first revolution) or "model" (the record starts at the model's
         initial state: bearings switched on at its first sample)
-    unbalance_prior_std : [kg m] per component (default 10 m_r e_r of the parameter file, at least 3× the
-        least-squares magnitude)
+    unbalance_prior_std : [kg m] per component (default 10 m_r e_r of the parameter file, scaled to the rotor
+        by the least-squares answer: at least 3|u_LS|, at most 30|u_LS| + 10 σ_LS, :func:`scaled_unbalance_prior`)
     log_stiffness_prior : (mean, std) of ln K_s (default ln of the file's K_s, ln 10)
     offset_std : prior std of the probe offsets [m];  parameter_drift : random walk per √s (fraction of
         prior std);  force_noise : white force on the rotor [N/√Hz]
@@ -127,8 +132,11 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
 
     Raises
     ------
-    FilterDivergenceError  the mean state left the model's domain, the state became non-finite, or the
-        mean NIS exceeded 4× its expected value (the filter lost the state); no estimate is returned
+    FilterDivergenceError  the filter diverged (the mean state left the model's domain, the state became
+        non-finite, or the mean NIS exceeded 4× its expected value) and the window holds no least-squares
+        answer (fewer than 2 revolutions).  With one, the result is the least-squares 1X answer with its
+        intervals, labelled (``info["method"] == "least squares (1X)"``, ``info["fallback"]`` saying why,
+        :mod:`amb_validate.ident.fallback`), and a FilterDivergedWarning says so.
     InputError, ParameterError  bad record, window, options or settings
 
     Warns
@@ -185,7 +193,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     if "contact_stiffness" in estimate and stiffness_check:
         ls = _baseline(baseline, revolutions, data, params, sigma, True, info_notes)
         if ls is not None and unbalance_prior_std is None:
-            settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
+            settings = dataclasses.replace(settings, unbalance_prior_std=scaled_unbalance_prior(u_std, ls))
         check = _stiffness_check(params, data, sigma, settings, ls, blocks, rtol, atol, pinned)
         if not check["observable"]:
             estimate = tuple(e for e in estimate if e != "contact_stiffness")
@@ -225,7 +233,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         if ls is not None:
             ls.mass = params.rotor.mass
         if ls is not None and unbalance_prior_std is None:
-            settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
+            settings = dataclasses.replace(settings, unbalance_prior_std=scaled_unbalance_prior(u_std, ls))
 
     x0, p0 = prior(model, data, sigma, settings)
     dt = 1.0 / data.sample_rate
@@ -233,9 +241,15 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     r = np.diag(sigma**2)
     keep = _history_rows(data.n, history)
 
-    with numba_threads(n_threads):
-        run = _run_linear(model, data, x0, p0, qc, r, dt, progress, keep, tangent) if use_linear else \
-            _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation, keep)
+    fallback = _Fallback(ls, data, wanted, baseline, revolutions, filter_params, sigma, filter_blocks, params,
+                         info_notes, notes, measured, keyphasor_timing)
+    try:
+        with numba_threads(n_threads):
+            run = _run_linear(model, data, x0, p0, qc, r, dt, progress, keep, tangent) if use_linear else \
+                _run_ukf(model, data, x0, p0, qc * dt, r, settings, progress, propagation, keep)
+    except FilterDivergenceError as exc:  # the state left the model's domain or became non-finite
+        return fallback(str(exc), None, None, None, _info_without_run(model, data, settings, sigma, noise_source,
+                                                                        use_linear, params))
     correction = None
     if tangent:
         correction = _harmonic_correction(run, data, filter_params, sigma, ls)
@@ -255,10 +269,12 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     stat = cons.nis_statistics(nis, m)
     white = cons.whiteness(run["white"])
     if stat["diverged"]:
-        raise FilterDivergenceError(
-            f"{source}: the filter diverged: mean NIS {stat['mean']:.4g} over the second half of the window is "
-            f"{stat['ratio']:.3g} times its expected {m} (95 % band {stat['band'][0]:.4g}–{stat['band'][1]:.4g}); "
-            "no estimate is returned (check the model options, blocks, speed and noise level)")
+        why = divergence_reason(run, data)
+        message = (f"{source}: the filter diverged: mean NIS {stat['mean']:.4g} over the second half of the window is "
+                   f"{stat['ratio']:.3g} times its expected {m} (95 % band {stat['band'][0]:.4g}–{stat['band'][1]:.4g})"
+                   + (f"; {why}" if why else ""))
+        return fallback(message, run, stat, white, _info(model, data, settings, sigma, noise_source, run, use_linear,
+                                                         propagation, params))
     if not stat["inside"]:
         nis_mean, nis_band = cons.format_nis(stat)
         msg = (f"mean NIS {nis_mean} is outside its 95 % band {nis_band} "
@@ -291,6 +307,52 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
 
 #: parameter-history rows kept by default (evenly thinned beyond): the memory does not grow with the record
 HISTORY_ROWS = 20_000
+#: the unbalance prior is at most this many times the least-squares magnitude (plus ten of its std): a
+#: parameter file's guess far above this rotor's unbalance would start sigma points far outside its orbit
+PRIOR_LS_CEILING = 30.0
+
+
+def scaled_unbalance_prior(u_std: float, ls) -> float:
+    """The unbalance prior std [kg m] scaled to the rotor from the least-squares answer ``ls``: at least 3|u_LS|
+    (the answer well inside the prior), at most 30|u_LS| + 10 σ_LS (a parameter file's guess for another
+    rotor, e.g. the paper's e_r on a 200 kg rotor, does not set it); ``u_std`` (10 m_r e_r of the file) in
+    between."""
+    return float(min(max(u_std, 3.0 * ls.magnitude), PRIOR_LS_CEILING * ls.magnitude + 10.0 * ls.magnitude_std))
+
+
+class _Fallback:
+    """What ``identify`` returns when the filter diverged: the least-squares 1X answer, labelled, or (without
+    one: fewer than 2 revolutions) the FilterDivergenceError with the reason."""
+
+    def __init__(self, ls, data, wanted, baseline, revolutions, params, sigma, blocks, rotor_params, info_notes,
+                 notes, measured, keyphasor_timing):
+        self.__dict__.update(ls=ls, data=data, wanted=wanted, baseline=baseline, revolutions=revolutions,
+                             params=params, sigma=sigma, blocks=blocks, rotor_params=rotor_params,
+                             info_notes=info_notes, notes=notes, measured=measured, timing=keyphasor_timing)
+
+    def __call__(self, reason, run, stat, white, info):
+        ls = self.ls
+        if ls is None and self.revolutions >= 2.0:  # asked for without one (baseline=False): made now
+            ls = least_squares_unbalance(self.data, self.params, self.sigma, blocks=self.blocks)
+            ls.mass = self.rotor_params.rotor.mass
+        if ls is None:
+            raise FilterDivergenceError(f"{reason}; no estimate is returned (no least-squares answer either: the "
+                                        f"window holds {self.revolutions:.2g} revolutions, it needs 2)")
+        timing = _timing(self.measured, self.data) if self.timing and self.data.phase_known else None
+        ls.phase_parts = _phase_parts(ls.phase, ls.phase_std, timing, self.data.omega) if ls.phase_known else None
+        warnings.warn(f"{reason}; returning the least-squares 1X answer instead", FilterDivergedWarning, stacklevel=3)
+        info = dict(info)
+        info["notes"] = _unique(self.info_notes)
+        info["keyphasor_timing"] = timing.to_dict() if timing is not None else None
+        return least_squares_identification(ls, self.data, reason=reason, run=run, stat=stat, white=white, info=info,
+                                            wanted=self.wanted, notes=_unique(self.notes))
+
+
+def _info_without_run(model, data, settings, sigma, noise_source, use_linear, params) -> dict:
+    """:func:`_info` of a run that stopped before its end (no final state, no timing)."""
+    dummy = {"filter": {"name": "linear KF" if use_linear else "UKF"}, "timing": {},
+             "final_state": np.full(model.n, np.nan)}
+    return _info(model, data, settings, sigma, noise_source, dummy, use_linear, "kernel", params)
 
 
 def _unique(items) -> list:

@@ -170,7 +170,7 @@ class Identification:
         the command prints the warnings once, on stderr, and leaves them out here)."""
         info = self.info
         lines = [f"Identification of {info.get('source')}",
-                 f"  window {self.time[0]:.6g}–{self.time[-1]:.6g} s, {self.time.size} samples at "
+                 f"  window {self.sample_time[0]:.6g}–{self.sample_time[-1]:.6g} s, {self.sample_time.size} samples at "
                  f"{info.get('sample_rate'):g} Hz, {info.get('speed_rpm'):.6g} r/min, channels {', '.join(self.channels)}",
                  f"  model: {info.get('amb_force_law')}, blocks {_blocks_text(info)}; "
                  f"filter: {info.get('filter_name')}; noise {_fmt_um(info.get('noise_m'))} µm RMS ({info.get('noise_source')})"]
@@ -194,8 +194,12 @@ class Identification:
             lines.append(f"  least squares (1X, {b.method} influence coefficients): e_r {b.eccentricity * 1e6:.5g} µm "
                          f"± {b.magnitude_std / b.mass * 1e6:.2g}, β {ph}")
             dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
-            lines.append(f"  Kalman vs least squares: magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
-                         f"vector distance {100 * d['vector_distance_relative']:.3g} % of |u|")
+            if info.get("fallback"):  # the estimates above are this least-squares answer
+                lines.append("  the estimates above ARE the least-squares 1X answer: the Kalman filter diverged "
+                             "(its reason in the notes)")
+            else:
+                lines.append(f"  Kalman vs least squares: magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
+                             f"vector distance {100 * d['vector_distance_relative']:.3g} % of |u|")
         c, w = self.consistency, self.whiteness
         from amb_validate.ident.consistency import format_nis
 

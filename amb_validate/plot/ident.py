@@ -34,12 +34,14 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
     has_k = "log_contact_stiffness" in ident.parameter_names
     fig, axes = new_figure(3 if has_k else 2, 2, figsize=(11.0, 8.5 if has_k else 6.5))
     t_ms = ident.time * 1e3
-    sl = slice(max(int(skip), 0), None)
+    fallback = bool(ident.info.get("fallback"))  # the least-squares answer: the filter diverged (no history)
+    sl = slice(0 if fallback else max(int(skip), 0), None)
+    who = "least squares (1X): the filter diverged" if fallback else "Kalman"
 
     ax = axes[0, 0]
     m, s = ident.parameter_history("unbalance_eccentricity")
     ls_e = ident.baseline.eccentricity * 1e6 if ident.baseline is not None else None
-    _band(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, "Kalman e_r")
+    _band(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, f"{who} e_r")
     if ls_e is not None:
         ax.axhline(ls_e, color="C3", ls="--", lw=1, label="least squares (1X)")
     _converged_view(ax, t_ms[sl], m[sl] * 1e6, s[sl] * 1e6, ls_e)
@@ -52,7 +54,7 @@ def plot_identification(ident, *, channel: int = 0, skip: int = 1, title: str | 
         from amb_validate.metrics.phase import near_branch
 
         m, s = ident.parameter_history("unbalance_phase")  # on the final estimate's branch, in [0°, 360°)
-        _band(ax, t_ms[sl], np.degrees(m[sl]), np.degrees(s[sl]), "Kalman β")
+        _band(ax, t_ms[sl], np.degrees(m[sl]), np.degrees(s[sl]), f"{who} β")
         ls_b = None
         if ident.baseline is not None and math.isfinite(ident.baseline.phase):
             ls_b = math.degrees(float(near_branch(ident.baseline.phase, m[-1])))
