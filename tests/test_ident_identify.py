@@ -98,11 +98,30 @@ def test_without_a_keyphasor_the_phase_is_undefined_and_said_so():
         r.parameter_changes()
 
 
-def test_a_diverging_filter_is_reported_not_returned():
-    # a noise level ten times too small: the innovations are ~10x larger than the filter believes
+def test_a_diverging_filter_says_why_and_returns_the_least_squares_answer_labelled():
+    """Issue 22: a noise level ten times too small makes the innovations ~10x larger than the filter
+    believes (NIS ~100x): the filter's answer is not given; the least-squares 1X answer of the same record
+    is, labelled as such (reference: :func:`least_squares_unbalance` on the same window, a second method)."""
+    from amb_validate.ident import FilterDivergedWarning
+
     ds = recording(seed=0)
-    with pytest.raises(FilterDivergenceError, match="diverged: mean NIS"):
-        identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, noise=0.02e-6)
+    with pytest.warns(FilterDivergedWarning, match="diverged: mean NIS"):
+        r = identify(ds, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, noise=0.02e-6)
+    assert r.info["method"] == "least squares (1X)" and "mean NIS" in r.info["fallback"]
+    assert r.value("unbalance_eccentricity") == pytest.approx(r.baseline.eccentricity, rel=1e-12)
+    assert r.value("unbalance_phase") == pytest.approx(r.baseline.phase, rel=1e-12)
+    assert "ARE the least-squares 1X answer" in r.summary() and "the Kalman filter diverged" in r.summary()
+    assert r.estimates["unbalance_eccentricity"].interval is not None
+
+
+def test_a_diverging_filter_without_a_least_squares_answer_is_an_error():
+    """Fewer than 2 revolutions hold no least-squares answer: the divergence stays an error, saying so."""
+    ds = recording(seed=0)
+    t = ds["time"].values
+    short = ds.sel(time=slice(t[0], t[0] + 1.5 * 60.0 / 12000.0))
+    with pytest.raises(FilterDivergenceError, match="no least-squares answer either"):
+        identify(short, load_params(options={"amb_force_law": "pid_nonlinear"}), blocks=False, noise=0.002e-6,
+                 start="model")
 
 
 def test_contact_stiffness_without_blocks_in_the_model_is_not_identifiable():

@@ -261,3 +261,122 @@ def test_compare_files_gives_the_readme_api_numbers(bundled):
     by_hand = av.compare(meas, sim.to_dataset(), window=window)
     assert cmp.metrics["simulated"]["ptp_m"] == by_hand.metrics["simulated"]["ptp_m"]
     assert cmp.differences["amplitude_1x_rel"] == by_hand.differences["amplitude_1x_rel"]
+
+
+# --- issue 22: the rig file's [model] and the one precedence (records.model_setup) ------------------------
+
+def _synth_with_rig_model(tmp_path, bundled, model: str):
+    """The bundled synth recording (it says: blocks yes, amb_force_law=pid_nonlinear) with a rig file beside
+    it: the emulator's rig and a [model] section."""
+    from amb_validate import rig as emulator
+
+    rec = tmp_path / "rec.tdms"
+    shutil.copy(bundled / "rig12k_blocks.tdms", rec)
+    (tmp_path / "rec.rig.toml").write_text(emulator.rig_file_text(emulator.SensorChain()) + "\n" + model)
+    return load_record(rec)
+
+
+def test_model_setup_precedence_flags_rig_recording_package(tmp_path, bundled):
+    """Flags > the rig file's [model] > the recording's own properties > the package (issue 22).  Reference:
+    the values written in each place (the recording: blocks yes, pid_nonlinear, from its properties; the rig:
+    blocks no, pid; the flags: dynamic_stiffness), and what the notes must name."""
+    from amb_validate.records import PACKAGE_DEFAULT, model_setup
+
+    plain = load_record(bundled / "rig12k_blocks.tdms")
+    s = model_setup(plain)
+    assert s.blocks is True and s.params.options.amb_force_law == "pid_nonlinear"
+    assert s.sources["blocks"]["source"] == "recording" and s.sources["params"]["source"] == PACKAGE_DEFAULT
+    assert any("from MEASURED's properties" in n for n in s.notes)
+    assert any(n.startswith("simulation: parameters from the bundled paper.toml (package default") for n in s.notes)
+
+    rec = _synth_with_rig_model(tmp_path, bundled, '[model]\nblocks = false\n[model.options]\namb_force_law = "pid"\n')
+    s = model_setup(rec)
+    assert s.blocks is False and s.params.options.amb_force_law == "pid"
+    assert s.sources["blocks"]["source"].startswith("rig file ") and s.sources["amb_force_law"]["source"].startswith("rig")
+    assert any("blocks no from the rig file's [model]" in n for n in s.notes)
+    assert not any("from MEASURED's properties" in n for n in s.notes)  # the rig said both
+
+    s = model_setup(rec, blocks=True, model_options={"amb_force_law": "dynamic_stiffness"})
+    assert s.blocks is True and s.params.options.amb_force_law == "dynamic_stiffness"
+    assert s.sources["blocks"] == {"value": True, "source": "flag"}
+    assert not any("blocks" in n.split(":")[1] for n in s.notes)
+
+
+def test_no_recording_and_no_rig_names_every_package_default():
+    """stability/simulate without flags: the bundled file, blocks and speed are the package's, each named."""
+    from amb_validate.records import model_setup
+
+    s = model_setup(None, default_blocks=False, with_speed=True, purpose="stability")
+    text = "\n".join(s.notes)
+    assert "parameters from the bundled paper.toml (package default" in text
+    assert "blocks no (package default" in text
+    assert "running speed 12000 r/min from the bundled paper.toml's text.speed (package default)" in text
+    assert "force law stiffness_damping from the bundled paper.toml's [options] (package default)" in text
+    assert {v["source"] for v in s.sources.values()} == {"package default"}
+
+
+def test_rig_model_params_relative_to_the_rig_file_speed_and_clearance(tmp_path):
+    """[model] params is read relative to the rig file (not the working directory); running_speed and
+    touchdown_clearance go into the model.  Reference: the numbers written in the files."""
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+    from amb_validate.records import model_setup
+
+    folder = tmp_path / "rig"
+    folder.mkdir()
+    text = DEFAULT_PARAMS_FILE.read_text().replace("rotor_mass = { value = 2.14,", "rotor_mass = { value = 3.5,")
+    (folder / "mine.toml").write_text(text)
+    rig_path = folder / "r.rig.toml"
+    from amb_validate import rig as emulator
+
+    rig_path.write_text(emulator.rig_file_text(emulator.SensorChain()) + '\n[model]\nparams = "mine.toml"\n'
+                        'running_speed = { value = 5400, unit = "r/min" }\n'
+                        'touchdown_clearance = { value = 0.1, unit = "mm" }\n')
+    s = model_setup(None, rig=rig_path, with_speed=True)
+    assert s.params.rotor.mass == 3.5 and s.params.source_file == str((folder / "mine.toml").resolve())
+    assert s.rpm == pytest.approx(5400.0) and s.params.rotor.backup_clearance == pytest.approx(1e-4)
+    assert load_rig(rig_path).touchdown_clearance == pytest.approx(1e-4)  # C_min of ISO 14839-2 too
+    assert any("running speed 5400 r/min from the rig file's [model]" in n for n in s.notes)
+    flagged = model_setup(None, rig=rig_path, rpm=6000.0, params=DEFAULT_PARAMS_FILE)
+    assert flagged.rpm == pytest.approx(6000.0) and flagged.params.rotor.mass == 2.14
+
+
+@pytest.mark.parametrize("model, fragment", [
+    ("[model]\nblock = false\n", "unknown key(s) block"),
+    ("[model]\nblocks = \"no\"\n", "model.blocks: must be true"),
+    ("[model.options]\namb_force_law = \"magic\"\n", "model.options: option amb_force_law"),
+    ("[model]\nrunning_speed = { value = -5, unit = \"r/min\" }\n", "model.running_speed: must be a positive"),
+    ("[model]\nrunning_speed = { value = 5, unit = \"mm\" }\n", "running_speed"),
+    ("touchdown_clearance = { value = 0.2, unit = \"mm\" }\n[model]\ntouchdown_clearance = { value = 0.1, unit = \"mm\" }\n",
+     "contradicts the top-level touchdown_clearance"),
+])
+def test_a_bad_model_section_is_one_line_naming_the_key(tmp_path, model, fragment):
+    from amb_validate import rig as emulator
+
+    text = emulator.rig_file_text(emulator.SensorChain())
+    if model.startswith("touchdown"):
+        head, sep, tail = model.partition("[model]")
+        text = head + text + "\n" + sep + tail
+    else:
+        text += "\n" + model
+    path = tmp_path / "bad.rig.toml"
+    path.write_text(text)
+    with pytest.raises(RigError) as err:
+        load_rig(path)
+    assert fragment in str(err.value) and str(path) in str(err.value)
+
+
+def test_rig_init_writes_a_commented_model_section_that_loads_once_uncommented(tmp_path, bundled):
+    """The draft's [model] block is commented (the rig loads as it is); uncommented and pointed at a file,
+    it is a valid [model] section (reference: load_rig reading it)."""
+    import re
+
+    text, _ = draft_rig_toml(read(bundled / "rig12k_blocks.tdms"))
+    assert "# [model]" in text and "# [model.options]" in text and "\n[model]" not in text
+    (tmp_path / "my_rotor.toml").write_text((tmp_path / "x").as_posix())  # a path only: not read by load_rig
+    uncommented = re.sub(r"^# (\[model|params|blocks|touchdown_clearance|running_speed|amb_force_law)", r"\1", text,
+                         flags=re.M)
+    path = tmp_path / "r.rig.toml"
+    path.write_text(uncommented)
+    m = load_rig(path).model
+    assert m.blocks is False and m.options_dict == {"amb_force_law": "pid_nonlinear"}
+    assert m.params == str((tmp_path / "my_rotor.toml").resolve()) and m.running_rpm == pytest.approx(5400.0)
