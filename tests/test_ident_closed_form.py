@@ -213,3 +213,85 @@ def test_the_issue_recording_whose_sigma_points_went_through_a_wall_runs_to_its_
         else:
             t = np.asarray(ds["time"].values)
             assert float(np.max(r.sample_time)) >= t[-1] - 2.0 * (t[1] - t[0])  # the whole window
+
+
+# --- issue 22: rotors other than the paper's, through a user's files --------------------------------------
+
+import closed_form_rotors as cf  # noqa: E402  (the generalised closed form: any rotor, written as files)
+
+
+def _user_files(folder, rotor, *, e, runout_um=None, file_eccentricity=None, seed=22):
+    """A user's folder for ``rotor``: the TDMS (Ch0..Ch3, Tach) and their parameter file; a rig file beside the
+    recording (input range 12 V: a heavy rotor's sag moves the API 670 probes' -10 V towards the rail)."""
+    if file_eccentricity is not None:
+        rotor = cf.with_values(rotor, eccentricity=file_eccentricity)
+    rec, params_file, truth = cf.user_recording(folder, rotor, e=e, duration=0.5, sample_rate=10000.0, seed=seed,
+                                                runout_um=runout_um)
+    (folder / "run.rig.toml").write_text(cf.rig_text(input_range=12.0))
+    return rec, params_file, truth
+
+
+def _holds(estimate, value) -> bool:
+    lo, hi = estimate.interval
+    return lo <= value <= hi
+
+
+@pytest.mark.parametrize("rotor", [cf.SMALL_ROTOR, cf.MEDIUM_ROTOR, cf.LARGE_ROTOR, cf.USER_ROTOR],
+                         ids=lambda r: r.name)
+def test_identify_holds_the_truth_on_rotors_of_half_a_kilo_to_200_kg(tmp_path, rotor):
+    """0.5, 4.9, 10 and 200 kg rotors (their own bearings: the pole area scaled with the mass), each with its
+    own parameter file.  Reference: the closed form (tests/closed_form_rotors.py); the file's e_r 1.5x away
+    from the truth (the filter's prior only)."""
+    from amb_validate.records import load_record
+
+    rec, params_file, truth = _user_files(tmp_path, rotor, e=1.5 * rotor.eccentricity)
+    r = identify(load_record(rec), params_file, blocks=False)
+    assert r.info["method"] == "linear"
+    assert _holds(r.estimates["unbalance_eccentricity"], truth["e"])
+    assert _holds(r.estimates["unbalance_phase"], truth["beta"])
+    assert r.value("unbalance_eccentricity") == pytest.approx(truth["e"], rel=2e-3)
+
+
+def test_a_parameter_files_guess_far_from_this_rotor_does_not_set_the_prior(tmp_path):
+    """The 200 kg rotor's file says e_r = 0.9 mm (a guess 150x the truth): the prior is scaled to the rotor
+    from the least-squares answer (at most 30 |u_LS| + 10 sigma), and the interval holds the closed form's truth."""
+    from amb_validate.ident.identify import PRIOR_LS_CEILING
+    from amb_validate.records import load_record
+
+    rotor = cf.LARGE_ROTOR
+    rec, params_file, truth = _user_files(tmp_path, rotor, e=6e-6, file_eccentricity=0.9e-3)
+    r = identify(load_record(rec), params_file, blocks=False)
+    u_true = rotor.mass * truth["e"]
+    prior = r.info["settings"]["unbalance_prior_std"]
+    assert 3 * u_true * 0.99 <= prior <= PRIOR_LS_CEILING * u_true * 1.01 + 10 * r.baseline.magnitude_std
+    assert prior < 0.1 * 10 * rotor.mass * 0.9e-3  # not the file's 10 m e_r
+    assert _holds(r.estimates["unbalance_eccentricity"], truth["e"]) and _holds(r.estimates["unbalance_phase"],
+                                                                                truth["beta"])
+
+
+def test_scaled_unbalance_prior_bounds():
+    """The rule by itself (reference: its definition): 3|u| <= prior <= 30|u| + 10 sigma, the file's in between."""
+    from types import SimpleNamespace
+
+    from amb_validate.ident.identify import scaled_unbalance_prior
+
+    ls = SimpleNamespace(magnitude=1.0, magnitude_std=0.01)
+    assert scaled_unbalance_prior(0.5, ls) == 3.0
+    assert scaled_unbalance_prior(10.0, ls) == 10.0
+    assert scaled_unbalance_prior(1e3, ls) == pytest.approx(30.1)
+
+
+def test_a_2x_runout_diverges_the_filter_and_the_least_squares_answer_holds_the_truth(tmp_path):
+    """A 2 µm probe runout at 2X (a shaft surface pattern: no rotor model has it) on the 10 kg rotor: the
+    filter's innovations carry it (NIS ~50x), so the filter diverges and says so, naming 2X; the
+    least-squares 1X answer (the synchronous vectors only) holds the closed form's truth."""
+    from amb_validate.ident import FilterDivergedWarning
+    from amb_validate.records import load_record
+
+    rotor = cf.MEDIUM_ROTOR
+    rec, params_file, truth = _user_files(tmp_path, rotor, e=15e-6, runout_um={2: 2.0})
+    with pytest.warns(FilterDivergedWarning, match=r"largest at [0-9.]+ Hz = 2X"):
+        r = identify(load_record(rec), params_file, blocks=False)
+    assert r.info["method"] == "least squares (1X)" and "2X" in r.info["fallback"]
+    assert _holds(r.estimates["unbalance_eccentricity"], truth["e"])
+    assert _holds(r.estimates["unbalance_phase"], truth["beta"])

@@ -219,3 +219,56 @@ def test_cli_stability(tmp_path):
     assert json.loads(res.output)["law"] == "pid"
     bad = CliRunner().invoke(cli, ["stability", "--rpm", "1000:15000"])
     assert bad.exit_code == 2 and "START:STOP:N" in bad.output
+
+
+# --- issue 22: what the analysis judges ----------------------------------------------------------------
+
+def test_the_gain_reduction_margin_of_an_open_loop_unstable_amb_is_rouths():
+    """One AMB axis, m x'' = k_x x + k_i i with i = -G (kp + ki/s + kd s) x (no derivative filter):
+    L = G k_i (kd s^2 + kp s + ki) / (s (m s^2 - k_x)) is open-loop unstable.  With the gain scaled by a,
+    m s^3 + a G k_i kd s^2 + (a G k_i kp - k_x) s + a G k_i ki = 0 is stable (Routh) above
+    a_min = max(k_x/(G k_i kp), (m ki + k_x kd)/(G k_i kd kp)): the loop may lose 20 log10(1/a_min) dB."""
+    m, kx, ki_amb, g, kp, ki, kd = 1.07, 1.066e6, 133.2, 8000.0, 2.3, 10.0, 1.4e-3
+    a_min = max(kx / (g * ki_amb * kp), (m * ki + kx * kd) / (g * ki_amb * kd * kp))
+    w = np.logspace(0, 5, 200001)
+    s = 1j * w
+    lg = g * ki_amb * (kd * s**2 + kp * s + ki) / (s * (m * s**2 - kx))
+    margins = loop_margins(w / (2 * np.pi), lg)
+    assert margins["gain_reduction_margin_db"] == pytest.approx(-20 * math.log10(a_min), abs=2e-3)
+    assert math.isnan(margins["gain_increase_margin_db"])  # a third-order loop without a filter: no upper limit
+
+
+def test_the_table_names_gain_reduction_margins_for_the_pid_laws():
+    r = stability(_params("pid"), rpm_range=(1000, 15000, 10))
+    assert r.open_loop_unstable and "GRM dB" in r.table() and "gain-reduction margin" in r.table()
+    assert r.margins["left_x"]["gain_reduction_margin_db"] > 0
+    assert not stability(_params("stiffness_damping"), rpm_range=(1000, 15000, 10)).open_loop_unstable
+
+
+def test_campbell_unstable_speeds_are_eq5s_anti_damping_range():
+    """Eq. 5's C(w) = -G k_i Im G_PID(jw)/w is positive (anti-damping) below w0 with
+    Im G_PID(j w0) = 0: ki/w0 = kd w0 / (1 + (w0 tau_d)^2), w0^2 = ki/(kd - ki tau_d^2) (807 r/min with the
+    paper's gains).  The table's one line names the unstable speeds, its end within the 1 r/min grid."""
+    p = _params("stiffness_damping")
+    a = p.amb
+    w0 = math.sqrt(a.ki / (a.kd - a.ki * a.tau_d**2))
+    rpm0 = w0 * 30 / math.pi
+    r = stability(p, rpm_range=(500, 1200, 701))
+    (first, last), = r.unstable_speeds
+    assert first == 500 and rpm0 - 1.0 <= last <= rpm0
+    assert f"Campbell: UNSTABLE at 500-{last:.6g} r/min" in r.table()
+    stable = stability(_params("pid"), rpm_range=(1000, 15000, 10))
+    assert stable.unstable_speeds == [] and "Campbell: UNSTABLE" not in stable.table()
+
+
+def test_stability_with_its_defaults_prints_no_zone_for_eq5():
+    """The Done-when line of issue 22: `amb-validate stability` (eq. 5, the bundled file's law)."""
+    from click.testing import CliRunner
+
+    from amb_validate.cli import cli
+
+    res = CliRunner().invoke(cli, ["stability", "--rpm", "1000:15000:10"])
+    assert res.exit_code == 0, res.output
+    assert "ISO 14839-3 does not apply (eq. 5 has no controller)" in res.output
+    assert "zone A" not in res.output and "zones A/B/C/D" not in res.output
+    assert "note: stability: parameters from the bundled paper.toml (package default" in res.output
