@@ -101,3 +101,15 @@ def test_the_cli_prints_one_line_per_finding_and_json(tmp_path):
     assert doc["impossible"] is False and doc["settings"]["params"]["source"].startswith("rig file")
     pid = CliRunner().invoke(cli, ["rig", "check", str(path), "--model-option", "amb_force_law=pid_nonlinear"])
     assert pid.exit_code == 0 and "law pid_nonlinear" in pid.output
+
+
+def test_a_disc_rotors_minimal_extent_counts_its_radial_inertia(tmp_path):
+    """A disc-like rotor (J_z = 1.9 J): ∫ z² dm = J − J_z/2 = 0.005 kg m², so the rotor reaches at least
+    sqrt(0.005/4.9) = 31.9 mm from its centre and a uniform one 55.3 mm; sensor planes at ±200 mm are then
+    far beyond (a warning).  Reference: the definitions of the moments of inertia."""
+    disc = cf.with_values(cf.USER_ROTOR, transverse_moment=0.1, polar_moment=0.19)
+    z_min = math.sqrt((0.1 - 0.095) / 4.9)
+    r = check_rig(_rig(tmp_path, disc))
+    text = next(t for lv, c, t in r.findings if c == "sensor planes")
+    assert f"reaches at least ±{z_min * 1e3:.4g} mm (a uniform one ±{math.sqrt(3) * z_min * 1e3:.4g} mm)" in text
+    assert _levels(r)["sensor planes"] == "warning"
