@@ -89,9 +89,10 @@ def _label_inside_its_axes(fig) -> list:
 
 
 def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(results):
-    """The model's sensitivity with eq. 5 (|S| from −93 dB: the B/C/D bands are 2 dB of a 110 dB axis)
-    and the measured one with the model overlaid: zone labels do not overlap, the legend covers no point
-    of any curve, nothing is cut, every y label stays within its panel."""
+    """The model's sensitivity (eq. 5: |S| from −93 dB, not graded; pid_nonlinear) and the measured one
+    with the model overlaid (a 36 dB axis 2.4 in high: the B/C/D bands are 2 dB, 12 px, apart) and one at
+    −14 dB: zone labels do not overlap, the legend covers no point of any curve, nothing is cut, every y
+    label stays within its panel."""
     from amb_validate.plot.stability import plot_measured_sensitivity, plot_sensitivity
     from amb_validate.sensitivity import sensitivity_files
 
@@ -105,11 +106,13 @@ def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(
             "model pid": plot_sensitivity(results["pid_nonlinear"]),
             "measured": plot_measured_sensitivity(est, model=results["pid_nonlinear"]),
             "measured, low |S|": plot_measured_sensitivity(low)}
+    graded = {"model eq. 5": results["stiffness_damping"].iso14839_3[0]}  # eq. 5: no ISO zones (issue 22)
     for name, fig in figs.items():
         assert cut_off(fig) == [], name
         assert overlapping_texts(fig) == [], name
         zones = [t for t in fig.axes[0].texts if t.get_text().startswith("zone ")]
-        assert [t.get_text() for t in zones] == ["zone A", "zone B", "zone C", "zone D"], name
+        assert [t.get_text() for t in zones] == (["zone A", "zone B", "zone C", "zone D"]
+                                                 if graded.get(name, True) else []), name
         legends = fig.legends + [a.get_legend() for a in fig.axes if a.get_legend()]
         assert legends and texts_over_lines(fig, legends, _data_lines(fig)) == [], name
         assert _label_inside_its_axes(fig) == [], name

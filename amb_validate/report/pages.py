@@ -135,13 +135,16 @@ def identification_html(ident, images: dict, provenance: dict | None = None) -> 
 
 
 def _loop_rows(peaks: dict, margins: dict | None = None) -> list:
+    """Per loop: name, |S|max, dB, Hz, zone ("–" where ISO 14839-3 does not grade the law), and the gain
+    margins (reduction, increase) and phase margin with ``margins``, else the 95 % bounds and coherence."""
     rows = []
     for key, pk in peaks.items():
         mg = (margins or {}).get(key, {})
         row = [key.replace("_", " ") if key != "mimo" else "σ_max (MIMO)", _f(pk.get("peak"), ".4g"),
-               _f(pk.get("peak_db"), ".3g"), _f(pk.get("frequency_hz"), ".4g"), pk.get("zone", "")]
+               _f(pk.get("peak_db"), ".3g"), _f(pk.get("frequency_hz"), ".4g"), pk.get("zone") or "–"]
         if margins is not None:
-            row += [_f(mg.get("gain_margin_db"), ".3g"), _f(mg.get("phase_margin_deg"), ".3g")]
+            row += [_f(mg.get("gain_reduction_margin_db", mg.get("gain_margin_db")), ".3g"),
+                    _f(mg.get("gain_increase_margin_db"), ".3g"), _f(mg.get("phase_margin_deg"), ".3g")]
         else:
             row += [f"{_f(pk.get('lower'), '.4g')}–{_f(pk.get('upper'), '.4g')}", _f(pk.get("coherence"), ".3f")]
         rows.append(row)
@@ -152,8 +155,12 @@ def stability_html(result, images: dict, provenance: dict | None = None) -> str:
     """The report of a :class:`amb_validate.stability.StabilityResult`: the ISO 14839-3 sensitivity and
     the margins per loop, the Campbell crossings with their damping and the API separation margins, the
     command's table, the figures and the provenance."""
-    loops = _table(["loop", "|S|max", "dB", "at Hz", "zone", "GM [dB]", "PM [deg]"],
+    grm = "GRM [dB]" if getattr(result, "open_loop_unstable", True) else "GM- [dB]"
+    loops = _table(["loop", "|S|max", "dB", "at Hz", "zone", grm, "GIM [dB]", "PM [deg]"],
                    _loop_rows(result.peaks, result.margins), left=1)
+    applies, why = getattr(result, "iso14839_3", (True, ""))
+    if not applies:
+        loops = f"<p class='note'>{_e(why)}: the peaks are not graded by ISO 14839-3.</p>" + loops
     crossings = _table(["order", "speed [r/min]", "frequency [Hz]", "whirl", "mode", "ζ", "AF"],
                        [[f"{c['order']}X", _f(c["rpm"], ".6g"), _f(c["frequency_hz"], ".4g"), c["whirl"], c["kind"],
                          _f(c["damping_ratio"], ".3g"), _f(c["amplification_factor"], ".3g")] for c in result.crossings],
@@ -186,7 +193,7 @@ def sensitivity_html(estimate, images: dict, model=None, provenance: dict | None
                 ("Estimator", settings)]
     if model is not None:
         sections.append((f"Model ({model.loop.law}, blocks {model.loop.blocks})",
-                         _table(["loop", "|S|max", "dB", "at Hz", "zone", "GM [dB]", "PM [deg]"],
+                         _table(["loop", "|S|max", "dB", "at Hz", "zone", "GRM/GM- [dB]", "GIM [dB]", "PM [deg]"],
                                 _loop_rows({k: v for k, v in model.peaks.items() if k != "mimo"}, model.margins), left=1)))
     sections.append(("Notes", _list(estimate.notes)))
     name = str(estimate.source).replace("\\", "/").rsplit("/", 1)[-1]
