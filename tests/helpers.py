@@ -62,9 +62,14 @@ def text_boxes(fig) -> list:
     renderer = drawn(fig)
     out = []
 
+    from matplotlib.text import Annotation, Text
+
     def add(name, artist):
         if artist is not None and artist.get_visible() and (not hasattr(artist, "get_text") or artist.get_text()):
-            out.append((name, artist.get_window_extent(renderer)))
+            # an annotation's own extent holds its leader line: the text is what must not be covered
+            box = Text.get_window_extent(artist, renderer) if isinstance(artist, Annotation) else \
+                artist.get_window_extent(renderer)
+            out.append((name, box))
 
     add("suptitle", fig._suptitle)
     for i, leg in enumerate(fig.legends):

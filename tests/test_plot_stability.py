@@ -90,8 +90,8 @@ def _label_inside_its_axes(fig) -> list:
 
 def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(results):
     """The model's sensitivity (eq. 5: |S| from −93 dB, not graded; pid_nonlinear) and the measured one
-    with the model overlaid (a 36 dB axis 2.4 in high: the B/C/D bands are 2 dB, 12 px, apart) and one at
-    −14 dB: zone labels do not overlap, the legend covers no point of any curve, nothing is cut, every y
+    with the model overlaid (a 36 dB axis 2.4 in high: the B/C/D bands 2 dB = 12 px apart) and one at
+    −40 dB (8 px apart: labels of 11 px on top of each other unless spread): zone labels do not overlap, the legend covers no point of any curve, nothing is cut, every y
     label stays within its panel."""
     from amb_validate.plot.stability import plot_measured_sensitivity, plot_sensitivity
     from amb_validate.sensitivity import sensitivity_files
@@ -99,9 +99,9 @@ def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(
     import copy
 
     est = sensitivity_files(DATA / "inject_multisine_12k_noblocks.tdms")
-    low = copy.deepcopy(est)  # a loop whose |S| lies at −14 dB: where a legend in the lower corner would sit
+    low = copy.deepcopy(est)  # |S| at −40 dB: a 60 dB axis (2 dB bands of 8 px), data where a legend would sit
     for name in ("h1", "h2", "magnitude_lower", "magnitude_upper"):
-        low.data[name] = low.data[name] * 0.2
+        low.data[name] = low.data[name] * 0.01
     figs = {"model eq. 5": plot_sensitivity(results["stiffness_damping"]),
             "model pid": plot_sensitivity(results["pid_nonlinear"]),
             "measured": plot_measured_sensitivity(est, model=results["pid_nonlinear"]),
@@ -116,6 +116,11 @@ def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(
         legends = fig.legends + [a.get_legend() for a in fig.axes if a.get_legend()]
         assert legends and texts_over_lines(fig, legends, _data_lines(fig)) == [], name
         assert _label_inside_its_axes(fig) == [], name
+        lo, hi = fig.axes[0].get_ylim()  # every |S| point in view (−40 dB was drawn off the axes)
+        ys = np.concatenate([np.asarray(ln.get_ydata(), dtype=float) for ln in fig.axes[0].lines
+                             if np.size(ln.get_xdata()) > 2])
+        ys = ys[np.isfinite(ys)]
+        assert lo <= ys.min() and ys.max() <= hi, name
 
 
 def test_spread_keeps_labels_apart_and_as_near_their_bands_as_it_can():

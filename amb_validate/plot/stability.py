@@ -119,6 +119,10 @@ def _sensitivity_axes(ax, freq, curves, limits, title, *, own_figure: bool):
         db = 20 * np.log10(mag)
         top = max(top, float(np.nanmax(db)))
         ax.semilogx(freq, db, **kw)
+    if own_figure:  # first: it moves the axes, and the zone labels are spaced in the axes' final pixels
+        _legend_below(ax.figure, [ax], bottom=0.1)
+    else:  # drawn into the caller's axes: its own legend
+        ax.legend(fontsize=8, loc="lower right")
     if limits is None:  # a law without a controller: no ISO 14839-3 zones to shade
         ax.set_ylim(min(-20.0, ax.get_ylim()[0]), top + 3.0)
     else:
@@ -128,10 +132,6 @@ def _sensitivity_axes(ax, freq, curves, limits, title, *, own_figure: bool):
     ax.set_ylabel("|S| [dB]")
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    if own_figure:
-        _legend_below(ax.figure, [ax], bottom=0.1)
-    else:  # drawn into the caller's axes: its own legend
-        ax.legend(fontsize=8, loc="lower right")
 
 
 def plot_sensitivity(result, *, ax=None):
@@ -356,14 +356,20 @@ def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "
         x = freq if mag.shape == freq.shape else model.responses["frequency"].values
         ax.semilogx(x, 20 * np.log10(mag), **kw)
     ax.set_xlim(freq[freq > 0].min() if np.any(freq > 0) else 1, freq.max())
-    ax.set_ylim(-20, max(16.0, float(np.nanmax([np.nanmax(20 * np.log10(c[1])) for c in curves])) + 3))
+    _legend_below(fig, [ax], bottom=0.06)  # first: it moves the axes the zone labels are spaced in
+    with np.errstate(divide="ignore"):
+        db_all = np.concatenate([20 * np.log10(np.asarray(c[1], dtype=float)).ravel() for c in curves])
+    db_all = db_all[np.isfinite(db_all)]
+    # every point in view: down to 3 dB below the lowest (a loop at −40 dB was drawn off the axes), at least
+    # −20 to +16 dB (the ISO zones)
+    ax.set_ylim(min(-20.0, float(db_all.min()) - 3.0) if db_all.size else -20.0,
+                max(16.0, float(db_all.max()) + 3.0) if db_all.size else 16.0)
     _zone_bands(ax, sensitivity_limits(), ax.get_ylim()[1])
     ax.set_ylabel("|S| [dB]")
     ax.set_title(f"Measured sensitivity ({estimate.settings['estimator']}, {estimate.settings['n_avg']} averages, "
                  f"95% bounds from the coherence): {estimate.source.split('/')[-1]}"
                  + ("\nSYNTHETIC: the recording was made by the rig emulator, not measured"
                     if getattr(estimate, "synthetic", "") else ""), fontsize=9)
-    _legend_below(fig, [ax], bottom=0.06)
     axp.set_ylabel(phase_label(phase_convention, unwrapped=True))
     axc.set_ylabel("coherence [-]")
     axc.axhline(estimate.settings["min_coherence"], color="k", ls=":", lw=0.8)
