@@ -8,7 +8,7 @@ the synchronous unbalance response x(t) = Re(X̂ e^{jωt}) and the static gravit
 - ``pid`` (and ``pid_nonlinear`` linearised at the centre, unclipped):
   (−ω²M + jωG − A (K_xx T_a − G_A G_S K_ix G_PID(jω) T_s)) q̂ = F̂, the controller states eliminated.
 
-F̂ = m_r e_r ω² [1, −j, 0, 0], T_s = T(sensing plane), T_a = T(L_a); sensor output X̂_c = T(L_c) q̂.
+F̂ = m_r e_r ω² e^{jβ} [1, −j, 0, 0] + ω² C [0, 0, j, 1] (C the couple unbalance, :func:`unbalance_phasor`), T_s = T(sensing plane), T_a = T(L_a); sensor output X̂_c = T(L_c) q̂.
 K(ω), C(ω), K_d(ω) are evaluated at the shaft speed ω (the paper's reading of eq. 5).
 """
 
@@ -61,10 +61,21 @@ def bearing_transfer(params: Params, omega: float, s) -> np.ndarray:
     return a @ (amb_eq.displacement_stiffness(amb) * t_a - gain * g_pid * t_s)
 
 
+def unbalance_phasor(rotor, omega: float) -> np.ndarray:
+    """F̂ (4,) complex: the generalised unbalance force of ``rotor`` at ``omega`` [rad/s], x = Re(F̂ e^{jωt})
+    [N, N, N m, N m]: m_r e_r ω² e^{jβ} [1, −j, 0, 0] plus, with a couple unbalance C = |C| e^{jγ}, ω² C [0, 0, j, 1]
+    (:mod:`amb_validate.model.unbalance`)."""
+    force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.exp(1j * rotor.unbalance_phase) * np.array([1.0, -1j, 0.0, 0.0])
+    if rotor.unbalance_couple:
+        force = force + rotor.unbalance_couple * omega**2 * np.exp(1j * rotor.unbalance_couple_phase) * np.array([0.0, 0.0, 1j, 1.0])
+    return force
+
+
 def unbalance_response(params: Params, omega=None) -> np.ndarray:
     """Complex synchronous amplitudes X̂_c at the sensors [left x, left y, right x, right y] [m].
 
-    x(t) = Re(X̂ e^{jωt}); the unbalance force is m_r e_r ω² (cos ωt, sin ωt).  Gyroscopics included.
+    x(t) = Re(X̂ e^{jωt}); the unbalance force is m_r e_r ω² (cos(ωt+β), sin(ωt+β)), with the couple
+    unbalance's moment (:func:`unbalance_phasor`).  Gyroscopics included.
 
     Parameters
     ----------
@@ -77,7 +88,7 @@ def unbalance_response(params: Params, omega=None) -> np.ndarray:
         return np.array(flat).reshape(speeds.shape + (4,))
     omega = _speed(params, omega)
     rotor = params.rotor
-    force = rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.exp(1j * rotor.unbalance_phase) * np.array([1.0, -1j, 0.0, 0.0])
+    force = unbalance_phasor(rotor, omega)
     s = 1j * omega
     impedance = s**2 * mass_matrix(rotor) + s * gyroscopic_matrix(rotor, omega) - bearing_transfer(params, omega, s)
     q_hat = np.linalg.solve(impedance, force)
@@ -186,7 +197,7 @@ def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.
     b_gravity = np.zeros(n)
     b_gravity[4:8] = m_inv @ gravity_force(rotor)
     b_unbalance = np.zeros(n, dtype=complex)
-    b_unbalance[4:8] = m_inv @ (rotor.mass * rotor.unbalance_eccentricity * omega**2 * np.exp(1j * rotor.unbalance_phase) * np.array([1.0, -1j, 0.0, 0.0]))
+    b_unbalance[4:8] = m_inv @ unbalance_phasor(rotor, omega)
     y_static = np.linalg.solve(a_ss, -b_gravity)
     y_hat = np.linalg.solve(1j * omega * np.eye(n) - a_ss, b_unbalance)
     return y_static, y_hat
@@ -218,6 +229,7 @@ def steady_state_amplitude_phase(params: Params, omega: float | None = None) -> 
 
 
 __all__ = [
+    "unbalance_phasor",
     "bearing_transfer",
     "unbalance_response",
     "static_sag",

@@ -152,6 +152,13 @@ class RotorParams:
         of rotation [rad]; eq. 15 has β = 0.  The unbalance force is m_r e_r ω² (cos(φ+β), sin(φ+β)).
     backup_clearance : float  radial clearance of the touchdown (backup) bearings at the bearing planes [m]:
         the rotor rests there before the AMBs lift it, and cannot move further out
+    unbalance_couple : float  magnitude |C| of the couple unbalance [kg·m²]: C = Σ z_i U_i e^{jβ_i} over unbalances
+        U_i [kg m] in axial planes z_i [m] (z from the centre of mass, + towards the right bearing), e.g. a pair
+        ±U at z = ±d/2 gives |C| = U d.  It exerts the rotating moment ω² C about the centre of mass (generalised
+        forces M_y = ω² Re(C e^{jφ}), M_x = −ω² Im(C e^{jφ})) and drives the conical mode.  Eq. 15 has none (0).
+    unbalance_couple_phase : float  angle γ of C from the keyphasor mark, in the direction of rotation [rad]: the
+        angle of the unbalance in the planes z > 0 (:mod:`amb_validate.model.unbalance` converts to and from
+        one unbalance in each of two planes)
     """
 
     mass: float
@@ -166,12 +173,23 @@ class RotorParams:
     initial_displacement: tuple[float, float, float, float]
     unbalance_phase: float = 0.0
     backup_clearance: float = 1.25e-4
+    unbalance_couple: float = 0.0
+    unbalance_couple_phase: float = 0.0
 
     @property
     def unbalance_vector(self) -> tuple[float, float]:
         """(e_r cos β, e_r sin β): the unbalance eccentricity as a vector in the shaft frame [m]."""
         return (self.unbalance_eccentricity * math.cos(self.unbalance_phase),
                 self.unbalance_eccentricity * math.sin(self.unbalance_phase))
+
+    @property
+    def couple_vector(self) -> tuple[float, float]:
+        """(|C| cos γ, |C| sin γ): the couple unbalance as a vector in the shaft frame [kg·m²] ((0, 0) when
+        there is none: the exact zeros the kernels test for)."""
+        if self.unbalance_couple == 0.0:
+            return (0.0, 0.0)
+        return (self.unbalance_couple * math.cos(self.unbalance_couple_phase),
+                self.unbalance_couple * math.sin(self.unbalance_couple_phase))
 
 
 @dataclass(frozen=True)
@@ -332,6 +350,8 @@ _ASSUMED = {
 _ASSUMED_OPTIONAL = {
     "unbalance_phase": ("angle", 0.0),
     "backup_clearance": ("length", 1.25e-4),
+    "unbalance_couple": ("moment_of_inertia", 0.0),
+    "unbalance_couple_phase": ("angle", 0.0),
 }
 #: the top-level tables a parameter file may have
 _SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges"}
@@ -421,7 +441,8 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         journal_radius=t2["journal_radius"], bearing_half_span=assumed["bearing_half_span"],
         sensor_half_span=assumed["sensor_half_span"], block_half_span=assumed["block_half_span"],
         initial_displacement=init, unbalance_phase=assumed["unbalance_phase"],
-        backup_clearance=assumed["backup_clearance"],
+        backup_clearance=assumed["backup_clearance"], unbalance_couple=assumed["unbalance_couple"],
+        unbalance_couple_phase=assumed["unbalance_couple_phase"],
     )
     n_per_end = int(round(tx["blocks_per_end"]))
     if n_per_end != tx["blocks_per_end"]:
@@ -602,6 +623,7 @@ _ASSUMED_FIELDS = {
     "hole_angles_left": "blocks.hole_angles_left", "hole_angles_right": "blocks.hole_angles_right",
     "current_limit": "amb.current_limit", "initial_rotor_displacement": "rotor.initial_displacement",
     "unbalance_phase": "rotor.unbalance_phase", "backup_clearance": "rotor.backup_clearance",
+    "unbalance_couple": "rotor.unbalance_couple", "unbalance_couple_phase": "rotor.unbalance_couple_phase",
 }
 #: ranges of the files loaded so far, by (file, sha256): a file's [ranges] and [assumed] ranges
 _FILE_RANGES: dict[tuple[str, str], tuple[ParamRange, ...]] = {}
@@ -758,6 +780,7 @@ def check_params(params: "Params") -> None:
         if not value > 0:
             raise ParameterError(f"{src}{name} = {value!r} must be positive")
     for name, value in {"rotor.polar_moment": r.polar_moment, "rotor.unbalance_eccentricity": r.unbalance_eccentricity,
+                        "rotor.unbalance_couple": r.unbalance_couple,
                         "blocks.contact_stiffness": b.contact_stiffness, "blocks.contact_damping": b.contact_damping,
                         "rotor.backup_clearance (0: no touchdown check)": r.backup_clearance}.items():
         if value < 0:

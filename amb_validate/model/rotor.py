@@ -97,9 +97,12 @@ def sensing_half_span(params: Params) -> float:
 
 
 def unbalance_force(rotor: RotorParams, omega: float, t):
-    """Generalised unbalance force m_r·e_r·ω²·[cos(ωt+β), sin(ωt+β), 0, 0] [N].
+    """Generalised unbalance force m_r·e_r·ω²·[cos(ωt+β), sin(ωt+β), 0, 0] + |C|·ω²·[0, 0, −sin(ωt+γ), cos(ωt+γ)]
+    [N, N, N m, N m].
 
-    Eq. 15 with the unbalance at angle β = ``rotor.unbalance_phase`` from the keyphasor mark (eq. 15: β = 0).
+    Eq. 15 with the unbalance at angle β = ``rotor.unbalance_phase`` from the keyphasor mark (eq. 15: β = 0),
+    plus the moment of the couple unbalance |C| e^{jγ} (``rotor.unbalance_couple``, ``unbalance_couple_phase``;
+    :mod:`amb_validate.model.unbalance`), zero by default.
 
     ``t`` may be an array; the result then has shape (4,) + t.shape.
     """
@@ -107,7 +110,11 @@ def unbalance_force(rotor: RotorParams, omega: float, t):
     amplitude = rotor.mass * rotor.unbalance_eccentricity * omega**2
     phi = omega * t + rotor.unbalance_phase
     zero = np.zeros_like(phi)
-    return np.array([amplitude * np.cos(phi), amplitude * np.sin(phi), zero, zero])
+    if not rotor.unbalance_couple:
+        return np.array([amplitude * np.cos(phi), amplitude * np.sin(phi), zero, zero])
+    moment = rotor.unbalance_couple * omega**2
+    gamma = omega * t + rotor.unbalance_couple_phase
+    return np.array([amplitude * np.cos(phi), amplitude * np.sin(phi), -moment * np.sin(gamma), moment * np.cos(gamma)])
 
 
 def gravity_force(rotor: RotorParams) -> np.ndarray:

@@ -14,6 +14,7 @@ With the blocks off every law except ``pid_nonlinear`` is linear.  With a speed 
 
     M q̈ + G(ω) q̇ + G(ω̇) q = A F_a + F_unb(t) + m_r g
     F_unb = m_r e_r [ω² cos(φ+β) + ω̇ sin(φ+β),  ω² sin(φ+β) − ω̇ cos(φ+β),  0,  0],   φ = ∫ ω dt
+            + |C| [0,  0,  ω̇ cos(φ+γ) − ω² sin(φ+γ),  ω² cos(φ+γ) + ω̇ sin(φ+γ)]   (couple unbalance C = |C| e^{jγ})
 
 (G(ω̇) q = J_z ω̇ (0, 0, θy, −θx) is the rate of change of the spin angular momentum's tilt), with
 F_a of the law evaluated at the instantaneous speed: K(ω(t)), C(ω(t)) of eq. 5 (the quasi-static
@@ -70,6 +71,7 @@ def linear_runup_rhs(params: Params, profile: SpeedProfile):
     f_grav = gravity_force(rotor)
     me = rotor.mass * rotor.unbalance_eccentricity
     beta = rotor.unbalance_phase
+    couple, gamma = rotor.unbalance_couple, rotor.unbalance_couple_phase
 
     def rhs(t, y):
         w = float(profile.speed(t))
@@ -88,6 +90,10 @@ def linear_runup_rhs(params: Params, profile: SpeedProfile):
             dy[8:12], dy[12:16] = amb_eq.pid_state_derivatives(amb, s, filt)
         c, sn = math.cos(phi), math.sin(phi)
         f_unb = me * np.array([w * w * c + wdot * sn, w * w * sn - wdot * c, 0.0, 0.0])
+        if couple:  # the couple's moments, the same law in the planes z_i (M_y = Σ z F_x, M_x = −Σ z F_y)
+            psi = float(profile.angle(t)) + gamma
+            cc, cs = math.cos(psi), math.sin(psi)
+            f_unb = f_unb + couple * np.array([0.0, 0.0, wdot * cc - w * w * cs, w * w * cc + wdot * cs])
         gen = a_mat @ f_a + f_unb + f_grav - w * (g_unit @ qd) - wdot * (g_unit @ q)
         dy[0:4] = qd
         dy[4:8] = m_inv @ gen
