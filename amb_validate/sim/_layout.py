@@ -15,7 +15,9 @@ P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
 P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
 P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
 P_BACKUP = 30
-P_ALPHA = 31
+#: couple unbalance (c_x, c_y) = |C| (cos γ, sin γ) in the shaft frame [kg m²] (0, 0: none, the arithmetic skipped)
+P_UCX, P_UCY = 31, 32
+P_ALPHA = 33
 #: numbers per injection component (axis, amplitude, f0, rate, phase, t_start, t_end)
 INJ_FIELDS = 7
 
@@ -118,4 +120,4 @@ def prepare_work(p, opts):
         work[3 * nb + 5 + k] = math.sin(p[P_ALPHA + k])
     return work
 
-__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'RATE_FRACTION', 'RATE_DT_MIN', 'RATE_DT_MAX', 'n_state', 'work_size', 'mode_index', 'prepare_work']
+__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_UCX', 'P_UCY', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'RATE_FRACTION', 'RATE_DT_MIN', 'RATE_DT_MAX', 'n_state', 'work_size', 'mode_index', 'prepare_work']

@@ -198,6 +198,15 @@ def rhs(t, y, p, opts, dydt, work):
         ut = mr * p[P_ER] * omdot
         q0 += ut * su
         q1 -= ut * cu
+    ucx = p[P_UCX]
+    ucy = p[P_UCY]
+    if ucx != 0.0 or ucy != 0.0:
+        # couple unbalance C = Σ z_i U_i e^{jβ_i}: unbalances U_i in the planes z_i exert the moments
+        # M_y = Σ z_i F_x,i = ω² Re(C e^{jφ}) + ω̇ Im(C e^{jφ}), M_x = −Σ z_i F_y,i = −ω² Im(C e^{jφ}) + ω̇ Re(C e^{jφ})
+        cm_re = cphi * ucx - sphi * ucy
+        cm_im = sphi * ucx + cphi * ucy
+        q3 += om * om * cm_re + omdot * cm_im
+        q2 += omdot * cm_re - om * om * cm_im
 
     # pinned blocks (hybrid model): their added mass along their normals (a, symmetric 4x4) and the known
     # part of their constraint force (b) in generalised coordinates, solved with the rotor's equation below

@@ -84,6 +84,7 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True,
     p[K.P_RP] = bl.pitch_radius
     p[K.P_UPHASE] = rotor.unbalance_phase
     p[K.P_BACKUP] = rotor.backup_clearance
+    p[K.P_UCX], p[K.P_UCY] = rotor.couple_vector
     if nb:
         p[K.P_ALPHA:] = np.array(bl.hole_angles_left + bl.hole_angles_right, dtype=float)
     return p

@@ -78,8 +78,11 @@ index  name         meaning [unit]
 29     P_UPHASE     unbalance angle β from the keyphasor mark [rad]: force along φ + β
 30     P_BACKUP     radial clearance c of the touchdown (backup) bearings at the bearing planes [m];
                     ≤ 0 switches the touchdown check off (see "Touchdown" below)
-31...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
-31+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
+31, 32 P_UCX, P_UCY couple unbalance C = Σ z_i U_i e^{jβ_i} as (Re C, Im C) in the shaft frame [kg m²]:
+                    moments M_y = ω² Re(C e^{jφ}), M_x = −ω² Im(C e^{jφ}) (plus the ω̇ terms with a profile);
+                    (0, 0) = none (the default: the arithmetic is skipped, outputs bit-identical)
+33...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+33+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
 ...    (after it)   injection (optional, PID laws): n_comp, then 7 numbers per component
 =====  ===========  =====================================================================
 
