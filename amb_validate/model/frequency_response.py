@@ -95,6 +95,18 @@ def unbalance_response(params: Params, omega=None) -> np.ndarray:
     return planes_from_centre(rotor.sensor_half_span) @ q_hat
 
 
+def influence_coefficients(params: Params, omega=None) -> np.ndarray:
+    """(4, 4) complex: the sensor response X̂_c [m] per unit of (Re S, Im S, Re C, Im C) — a static unbalance S
+    [kg m] and a couple C [kg m²] (:mod:`amb_validate.model.unbalance`) — of the linear model without blocks.
+    An unbalance U in the plane z responds as column 0·Re U + column 1·Im U + z (column 2·Re U + column 3·Im U)."""
+    omega = _speed(params, omega)
+    rotor = params.rotor
+    s = 1j * omega
+    impedance = s**2 * mass_matrix(rotor) + s * gyroscopic_matrix(rotor, omega) - bearing_transfer(params, omega, s)
+    unit = omega**2 * np.array([[1.0, 1j, 0.0, 0.0], [-1j, 1.0, 0.0, 0.0], [0.0, 0.0, 1j, -1.0], [0.0, 0.0, 1.0, 1j]])
+    return planes_from_centre(rotor.sensor_half_span) @ np.linalg.solve(impedance, unit)
+
+
 def static_sag(params: Params, omega: float | None = None) -> np.ndarray:
     """Static gravity displacement at the sensors [left x, left y, right x, right y] [m].
 
@@ -232,6 +244,7 @@ __all__ = [
     "unbalance_phasor",
     "bearing_transfer",
     "unbalance_response",
+    "influence_coefficients",
     "static_sag",
     "state_matrix",
     "closed_loop_matrix",
