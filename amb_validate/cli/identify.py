@@ -30,7 +30,8 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
 @click.option("--model-option", "model_option_items", multiple=True, metavar="KEY=VALUE",
               help="Override a model option, repeatable, e.g. amb_force_law=pid_nonlinear.")
 @click.option("--estimate", "estimate_text", default="unbalance", show_default=True,
-              metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
+              metavar="NAME[,NAME]", help="What to identify: unbalance; unbalance,couple (the static and the couple "
+                   "unbalance: probes in both planes, else the static alone, said so); unbalance,contact_stiffness.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] the filter runs on (default: the whole record).")
 @click.option("--blocks/--no-blocks", "blocks", default=None,

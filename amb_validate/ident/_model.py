@@ -4,6 +4,7 @@ Filter state (physical units)::
 
     x = [ y (the simulator's state, docs/model_equations.md layout),
           u_c, u_s        unbalance pair m_r e_r cos β, m_r e_r sin β [kg m]
+          c_c, c_s        couple unbalance |C| cos γ, |C| sin γ [kg m²]   — only when estimated ("couple")
           ln K_s          contact stiffness, natural log of [N/m^(10/9)]   — only when estimated
           o_1 … o_m ]     probe offsets (the probe's electrical zero minus the bearing centre) [m]
 
@@ -30,8 +31,8 @@ from amb_validate.model.rotor import axis_displacement, planes_from_centre, sens
 from amb_validate.sim import kernels as K
 from amb_validate.sim.simulate import option_codes, pack_params, tolerance_vectors
 
-#: what ``identify(estimate=...)`` accepts
-ESTIMABLE = ("unbalance", "contact_stiffness")
+#: what ``identify(estimate=...)`` accepts ("couple": the couple unbalance beside the static one)
+ESTIMABLE = ("unbalance", "couple", "contact_stiffness")
 #: prior standard deviation of ln K_s: one decade (Hertz stiffnesses for a given pair of steel parts
 #: computed with different contact theories and radii spread over about that much)
 DEFAULT_LOG_STIFFNESS_STD = math.log(10.0)
@@ -73,6 +74,8 @@ class Settings:
     rtol: float
     atol: float
     start: str
+    #: prior std of each couple-unbalance component [kg m²] (used when the couple is estimated)
+    couple_prior_std: float = 0.0
 
 
 class FilterModel:
@@ -106,6 +109,10 @@ class FilterModel:
         k = self.n_model
         self.i_unbalance = slice(k, k + 2)
         k += 2
+        self.i_couple = None
+        if "couple" in self.estimate:
+            self.i_couple = slice(k, k + 2)
+            k += 2
         self.i_log_stiffness = None
         if "contact_stiffness" in self.estimate:
             self.i_log_stiffness = k
@@ -125,6 +132,8 @@ class FilterModel:
     @property
     def parameter_names(self) -> list[str]:
         names = ["unbalance_cos", "unbalance_sin"]
+        if self.i_couple is not None:
+            names += ["couple_cos", "couple_sin"]
         if self.i_log_stiffness is not None:
             names.append("log_contact_stiffness")
         return names
@@ -132,6 +141,8 @@ class FilterModel:
     @property
     def parameter_index(self) -> np.ndarray:
         idx = [self.i_unbalance.start, self.i_unbalance.start + 1]
+        if self.i_couple is not None:
+            idx += [self.i_couple.start, self.i_couple.start + 1]
         if self.i_log_stiffness is not None:
             idx.append(self.i_log_stiffness)
         return np.asarray(idx, dtype=np.int64)
@@ -141,6 +152,8 @@ class FilterModel:
 
         names = _state_names(self.params, self.blocks)
         names += ["unbalance_cos", "unbalance_sin"]
+        if self.i_couple is not None:
+            names += ["couple_cos", "couple_sin"]
         if self.i_log_stiffness is not None:
             names.append("log_contact_stiffness")
         return names + [f"offset {c}" for c in self.channel_index]
@@ -153,6 +166,8 @@ class FilterModel:
         u_c, u_s = x[:, self.i_unbalance.start], x[:, self.i_unbalance.start + 1]
         rows[:, K.P_ER] = np.hypot(u_c, u_s) / self.params.rotor.mass
         rows[:, K.P_UPHASE] = np.arctan2(u_s, u_c)
+        if self.i_couple is not None:  # the kernels take the couple as its shaft-frame components
+            rows[:, K.P_UCX], rows[:, K.P_UCY] = x[:, self.i_couple.start], x[:, self.i_couple.start + 1]
         if self.i_log_stiffness is not None:
             rows[:, K.P_KS] = np.exp(x[:, self.i_log_stiffness])
             y += self.equilibrium_shift(x[:, self.i_log_stiffness], t)
@@ -330,6 +345,11 @@ def prior(model: FilterModel, data, sigma: np.ndarray, settings: Settings):
         v = np.zeros(model.n)
         v[model.i_unbalance.start + i] = settings.unbalance_prior_std
         cols.append(v)
+    if model.i_couple is not None:
+        for i in range(2):
+            v = np.zeros(model.n)
+            v[model.i_couple.start + i] = settings.couple_prior_std
+            cols.append(v)
     if model.i_log_stiffness is not None:
         mean, std = settings.log_stiffness_prior
         x0[model.i_log_stiffness] = mean
@@ -424,6 +444,12 @@ def _null_space(c: np.ndarray) -> np.ndarray:
     _u, s, vt = np.linalg.svd(c)
     rank = int(np.sum(s > 1e-12 * s.max()))
     return vt[rank:].T
+
+
+def default_couple_std(params: Params) -> float:
+    """Prior std of each couple-unbalance component [kg m²]: the static prior's unbalance as a pair ±U at the
+    bearing planes (C = 2 L_a U)."""
+    return 2.0 * params.rotor.bearing_half_span * default_unbalance_std(params)
 
 
 def default_unbalance_std(params: Params) -> float:

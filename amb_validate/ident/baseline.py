@@ -54,6 +54,39 @@ class LeastSquaresUnbalance:
     #: the phase's 95 % interval with the keyphasor timing (:func:`amb_validate.metrics.phase.phase_interval`),
     #: set by ``identify``
     phase_parts: dict | None = None
+    #: the couple unbalance (c_c, c_s) = |C| (cos γ, sin γ) [kg m²] and the joint covariance of (u_c, u_s, c_c,
+    #: c_s) when it was estimated (:func:`amb_validate.ident.couple.least_squares_static_couple`), else None
+    couple: np.ndarray | None = None
+    full_cov: np.ndarray | None = None
+    couple_phase_parts: dict | None = None
+
+    @property
+    def couple_magnitude(self) -> float:
+        """|C| [kg m²] (NaN when the couple was not estimated)."""
+        return float(math.hypot(*self.couple)) if self.couple is not None else float("nan")
+
+    @property
+    def couple_magnitude_std(self) -> float:
+        if self.couple is None:
+            return float("nan")
+        g = self.couple / max(self.couple_magnitude, 1e-300)
+        return float(math.sqrt(max(g @ self.full_cov[2:4, 2:4] @ g, 0.0)))
+
+    @property
+    def couple_phase(self) -> float:
+        """γ [rad] in [0, 2π) (NaN without a keyphasor or a couple)."""
+        from amb_validate.metrics.phase import wrap_positive
+
+        if self.couple is None or not self.phase_known:
+            return float("nan")
+        return wrap_positive(math.atan2(self.couple[1], self.couple[0]))
+
+    @property
+    def couple_phase_std(self) -> float:
+        if self.couple is None or not self.phase_known:
+            return float("nan")
+        g = np.array([-self.couple[1], self.couple[0]]) / max(self.couple_magnitude**2, 1e-300)
+        return float(math.sqrt(max(g @ self.full_cov[2:4, 2:4] @ g, 0.0)))
 
     @property
     def magnitude(self) -> float:
@@ -96,7 +129,16 @@ class LeastSquaresUnbalance:
             "unbalance_sin_kg_m": float(self.u[1]),
             "chi2_per_dof": self.chi2_dof,
             "phase_interval_parts": self.phase_parts,
-        }
+        } | ({} if self.couple is None else {
+            "couple_kg_m2": self.couple_magnitude,
+            "couple_std_kg_m2": self.couple_magnitude_std,
+            "couple_phase_rad": self.couple_phase,
+            "couple_phase_std_rad": self.couple_phase_std,
+            "couple_cos_kg_m2": float(self.couple[0]),
+            "couple_sin_kg_m2": float(self.couple[1]),
+            "couple_phase_interval_parts": self.couple_phase_parts,
+            "covariance": self.full_cov.tolist(),
+        })
 
 
 def measured_phasors(data, sigma) -> tuple[np.ndarray, np.ndarray]:

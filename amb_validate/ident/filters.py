@@ -217,6 +217,10 @@ class PythonPropagator:
             u_c, u_s = x[i, m.i_unbalance]
             changes = {"rotor__unbalance_eccentricity": math.hypot(u_c, u_s) / mr,
                        "rotor__unbalance_phase": math.atan2(u_s, u_c)}
+            if getattr(m, "i_couple", None) is not None:
+                c_c, c_s = x[i, m.i_couple]
+                changes["rotor__unbalance_couple"] = math.hypot(c_c, c_s)
+                changes["rotor__unbalance_couple_phase"] = math.atan2(c_s, c_c)
             if m.i_log_stiffness is not None:
                 changes["blocks__contact_stiffness"] = math.exp(x[i, m.i_log_stiffness])
             p = m.params.replace(allow_outside_ranges=True, **changes)  # a sigma point, not a user's parameter set
@@ -369,8 +373,9 @@ class KernelUKF(UnscentedKalmanFilter):
 class LinearKF:
     """Exact Kalman filter of a model that is linear in its state and in the unbalance.
 
-    State ξ = [y (rotor, PID), u (2), ln K (absent), o (m)] with u = R(φ) (u_c, u_s) the unbalance
-    phasor turning with the shaft: u̇ = ω J u, J = [[0, −1], [1, 0]], and the unbalance force ω² u.
+    State ξ = [y (rotor, PID), u (2), (c (2)), ln K (absent), o (m)] with u = R(φ) (u_c, u_s) the unbalance
+    phasor turning with the shaft: u̇ = ω J u, J = [[0, −1], [1, 0]], and the unbalance force ω² u; a couple
+    unbalance c = R(φ) (c_c, c_s) likewise, with the moment (M_x, M_y) = ω² (−c_2, c_1).
     ξ̇ = F ξ + g (gravity) is time-invariant; Φ = expm(F dt) and the process noise by Van Loan's method.
     Means and covariances are reported back in the (u_c, u_s) frame by the inverse rotation.
     """
@@ -394,6 +399,10 @@ class LinearKF:
         iu = model.i_unbalance
         f[4:8, iu] = m_inv[:, 0:2] * model.omega**2
         f[iu, iu] = model.omega * np.array([[0.0, -1.0], [1.0, 0.0]])
+        ic = getattr(model, "i_couple", None)
+        if ic is not None:  # the couple phasor turns with the shaft too; its moment (M_x, M_y) = ω² (−c_s, c_c)
+            f[4:8, ic] = m_inv[:, 2:4] @ np.array([[0.0, -1.0], [1.0, 0.0]]) * model.omega**2
+            f[ic, ic] = model.omega * np.array([[0.0, -1.0], [1.0, 0.0]])
         g = np.zeros(n)
         if y_eq is None:
             g[4:8] = m_inv @ gravity_force(p.rotor)
@@ -420,6 +429,9 @@ class LinearKF:
         t = np.eye(self.model.n)
         c, s = math.cos(phi), math.sin(phi)
         t[self.model.i_unbalance, self.model.i_unbalance] = [[c, -s], [s, c]]
+        ic = getattr(self.model, "i_couple", None)
+        if ic is not None:
+            t[ic, ic] = [[c, -s], [s, c]]
         return t
 
     def set_state(self, x, P, phi):

@@ -19,10 +19,12 @@ from amb_validate.ident._model import (
     DEFAULT_OFFSET_STD,
     FilterModel,
     Settings,
+    default_couple_std,
     default_unbalance_std,
     prior,
 )
 from amb_validate.ident.baseline import least_squares_unbalance
+from amb_validate.ident.couple import couple_estimates, couple_possible, least_squares_static_couple, not_estimated
 from amb_validate.ident.filters import (
     FilterDivergenceError,
     KernelPropagator,
@@ -83,7 +85,9 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         :func:`amb_validate.records.load_record`) for the defaults of ``blocks`` and ``options``.
     params : Params, parameter file, or None (the bundled ``paper.toml``)
         The filter's model.  Its unbalance and contact stiffness only set the scale of the priors.
-    estimate : "unbalance" and optionally "contact_stiffness" (sequence, or comma-separated string)
+    estimate : "unbalance" and optionally "couple" (the couple unbalance beside the static one: needs probes in
+        both planes, else the static unbalance alone is estimated, with a NotIdentifiableWarning saying so) and
+        "contact_stiffness" (sequence, or comma-separated string)
     blocks : the model has the assault blocks; None: what the recording says it was made with
         (``compare --sim`` does the same, :func:`amb_validate.records.matched_model`), else True
     options : dict or ModelOptions, overrides of the model options (e.g. ``{"amb_force_law": "pid"}``) on
@@ -155,6 +159,7 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
         warnings.warn(w.message, w.category, stacklevel=2)
     source = data.source
     sigma, noise_source = _noise(noise, data)
+    estimate, couple_why = _couple_request(estimate, data, notes, source)
     wanted = tuple(estimate)
     stiffness_note = None
     if "contact_stiffness" in estimate and not blocks:
@@ -225,6 +230,9 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
             ls.mass = params.rotor.mass
         if ls is not None and unbalance_prior_std is None:
             settings = dataclasses.replace(settings, unbalance_prior_std=max(u_std, 3.0 * ls.magnitude))
+    if model.i_couple is not None:
+        ls, settings = _couple_setup(baseline, revolutions, data, filter_params, sigma, filter_blocks, ls, settings,
+                                     params.rotor.mass, unbalance_prior_std is not None)
 
     x0, p0 = prior(model, data, sigma, settings)
     dt = 1.0 / data.sample_rate
@@ -270,8 +278,11 @@ def identify(measured, params: Params | str | Path | None = None, *, estimate=("
     prior_std = np.sqrt(np.diag(p0)[model.parameter_index])
     estimates = _estimates_from(model, run["mean_final"], run["cov_final"], prior_std, data, wanted, stiffness_note,
                                 notes, source, timing)
+    estimates.update(_couple_estimates_of(model, run, p0, data, timing, couple_why, notes, source))
     if ls is not None:
         ls.phase_parts = _phase_parts(ls.phase, ls.phase_std, timing, data.omega) if ls.phase_known else None
+        if ls.couple is not None and ls.phase_known:
+            ls.couple_phase_parts = _phase_parts(ls.couple_phase, ls.couple_phase_std, timing, data.omega)
     info = _info(model, data, settings, sigma, noise_source, run, use_linear, propagation, params)
     info["stiffness_check"] = check
     info["blocks_model"] = blocks_note
@@ -659,6 +670,53 @@ def _info(model, data, settings, sigma, noise_source, run, use_linear, propagati
         "state_names": model.state_names(),
         "final_state": [float(v) for v in run["final_state"]],
     }
+
+
+# --- the couple unbalance (issue 25), kept apart from the static path ---------------------------------
+
+
+def _couple_request(estimate, data, notes, source) -> tuple[tuple, str | None]:
+    """``estimate`` without "couple" where the probes cannot tell it from the static unbalance (the fallback,
+    warned and noted), and why (None when the couple is not asked for or is estimated)."""
+    if "couple" not in estimate:
+        return estimate, None
+    ok, why = couple_possible(data.channels)
+    if ok:
+        return estimate, None
+    notes.append(f"couple unbalance not identifiable: {why}")
+    warnings.warn(f"{source}: couple unbalance not identifiable: {why}", NotIdentifiableWarning, stacklevel=3)
+    return tuple(e for e in estimate if e != "couple"), why
+
+
+def _couple_setup(baseline, revolutions, data, params, sigma, blocks, ls, settings, mass, u_given):
+    """(least-squares answer, settings) with the couple: the four-unknown least squares in place of the static
+    one, and the couple prior (ten times the file's unbalance as a pair at the bearing planes, at least three times
+    the least-squares couple; the static prior widened likewise unless given)."""
+    c_std = default_couple_std(params)
+    if baseline and revolutions >= 2.0:
+        ls = least_squares_static_couple(data, params, sigma, blocks=blocks, mass=mass)
+        c_std = max(c_std, 3.0 * ls.couple_magnitude)
+        if not u_given:
+            settings = dataclasses.replace(settings, unbalance_prior_std=max(settings.unbalance_prior_std,
+                                                                             3.0 * ls.magnitude))
+    return ls, dataclasses.replace(settings, couple_prior_std=float(c_std))
+
+
+def _couple_estimates_of(model, run, p0, data, timing, why, notes, source) -> dict:
+    """The couple's estimates: from the filter's couple states, or not identifiable with ``why`` (the fallback);
+    nothing when the couple was not asked for."""
+    if model.i_couple is None:
+        return {} if why is None else not_estimated(why)
+    idx = list(model.parameter_index)
+    j = idx.index(model.i_couple.start)
+    i0 = model.i_couple.start
+    out = couple_estimates(run["mean_final"][j:j + 2], run["cov_final"][j:j + 2, j:j + 2],
+                           np.sqrt(np.diag(p0)[[i0, i0 + 1]]), data, timing, IDENTIFIABLE_RATIO, _phase_parts)
+    if not out["couple_unbalance"].identifiable:
+        note = out["couple_unbalance"].note
+        notes.append(f"couple unbalance not identifiable: {note}")
+        warnings.warn(f"{source}: couple unbalance not identifiable: {note}", NotIdentifiableWarning, stacklevel=3)
+    return out
 
 
 def identified_params(measured, params: Params, **kwargs) -> tuple[Params, Identification]:

@@ -128,10 +128,53 @@ class Identification:
                                  "a simulation needs it")
         out = {"rotor__unbalance_eccentricity": float(e["unbalance_eccentricity"].value),
                "rotor__unbalance_phase": float(e["unbalance_phase"].value)}
+        c = e.get("couple_unbalance")
+        if c is not None and c.identifiable and e["couple_phase"].value is not None:
+            out["rotor__unbalance_couple"] = float(c.value)
+            out["rotor__unbalance_couple_phase"] = float(e["couple_phase"].value)
         k = e.get("contact_stiffness")
         if k is not None and k.identifiable:
             out["blocks__contact_stiffness"] = float(k.value)
         return out
+
+    def unbalance(self):
+        """(Unbalance, covariance (4, 4) of (Re S, Im S, Re C, Im C) [kg m, kg m², ...]) of the final estimate: the
+        static part, and the couple where it was estimated (else C = 0 with zero variance).  Raises
+        ParameterError when the unbalance was not identified or its phase is undefined (nothing to balance)."""
+        from amb_validate.errors import ParameterError
+        from amb_validate.model.unbalance import Unbalance
+
+        e = self.estimates
+        if not e["unbalance"].identifiable:
+            raise ParameterError(f"{self.info.get('source')}: the unbalance was not identified")
+        if e["unbalance_phase"].value is None:
+            raise ParameterError(f"{self.info.get('source')}: the unbalance phase is undefined "
+                                 f"({e['unbalance_phase'].note.removeprefix('undefined: ')})")
+        cov = np.zeros((4, 4))
+        names = list(self.parameter_names)
+        idx = [names.index("unbalance_cos"), names.index("unbalance_sin")]
+        has_couple = "couple_cos" in names
+        if has_couple:
+            idx += [names.index("couple_cos"), names.index("couple_sin")]
+        v = np.zeros(4)
+        v[:len(idx)] = self.parameter_mean[idx]
+        cov[:len(idx), :len(idx)] = self.parameter_cov[np.ix_(idx, idx)]
+        return Unbalance.from_vector(v), cov
+
+    def couple_distance_to_baseline(self) -> dict | None:
+        """Kalman against least squares for the couple: relative magnitude difference, phase difference [rad] and
+        |C_KF − C_LS| / |C_KF| (None unless both estimated it)."""
+        names = list(self.parameter_names)
+        if self.baseline is None or getattr(self.baseline, "couple", None) is None or "couple_cos" not in names:
+            return None
+        i = names.index("couple_cos")
+        c_kf, c_ls = self.parameter_mean[i:i + 2], np.asarray(self.baseline.couple)
+        mag_kf, mag_ls = float(np.hypot(*c_kf)), float(np.hypot(*c_ls))
+        dphi = math.atan2(c_kf[1], c_kf[0]) - math.atan2(c_ls[1], c_ls[0])
+        dphi = (dphi + math.pi) % (2 * math.pi) - math.pi
+        return {"magnitude_ratio_minus_1": mag_kf / mag_ls - 1.0 if mag_ls > 0 else float("nan"),
+                "phase_difference_rad": dphi if self.info.get("phase_known", True) else float("nan"),
+                "vector_distance_relative": float(np.hypot(*(c_kf - c_ls)) / mag_kf) if mag_kf > 0 else float("nan")}
 
     def distance_to_baseline(self) -> dict | None:
         """How far the Kalman and least-squares unbalances are apart: relative magnitude difference
@@ -157,6 +200,13 @@ class Identification:
             parts.append(f"e_r={ecc.value * 1e6:.4g}±{ecc.std * 1e6:.2g} µm")
         ph = e["unbalance_phase"]
         parts.append(f"β={math.degrees(ph.value):.4g}±{math.degrees(ph.std):.2g}°" if ph.value is not None else "β=undefined")
+        if "couple_unbalance" in e:
+            cu, cp = e["couple_unbalance"], e["couple_phase"]
+            if cu.value is None:
+                parts.append("C=not identifiable")
+            else:
+                parts.append(f"C={cu.value * 1e9:.4g}±{cu.std * 1e9:.2g} g mm²"
+                             + (f" at {math.degrees(cp.value):.4g}°" if cp.value is not None else ""))
         if "contact_stiffness" in e:
             k = e["contact_stiffness"]
             parts.append(f"K_s={k.value:.3g}" if k.value is not None else "K_s=not identifiable")
@@ -174,7 +224,7 @@ class Identification:
                  f"{info.get('sample_rate'):g} Hz, {info.get('speed_rpm'):.6g} r/min, channels {', '.join(self.channels)}",
                  f"  model: {info.get('amb_force_law')}, blocks {_blocks_text(info)}; "
                  f"filter: {info.get('filter_name')}; noise {_fmt_um(info.get('noise_m'))} µm RMS ({info.get('noise_source')})"]
-        for name in ("unbalance_eccentricity", "unbalance_phase", "contact_stiffness"):
+        for name in ("unbalance_eccentricity", "unbalance_phase", "couple_unbalance", "couple_phase", "contact_stiffness"):
             if name in self.estimates:
                 lines.append("  " + _estimate_line(self.estimates[name]))
         e = self.estimates["unbalance"]
@@ -196,6 +246,7 @@ class Identification:
             dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
             lines.append(f"  Kalman vs least squares: magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
                          f"vector distance {100 * d['vector_distance_relative']:.3g} % of |u|")
+            lines += _couple_baseline_lines(self)
         c, w = self.consistency, self.whiteness
         from amb_validate.ident.consistency import format_nis
 
@@ -273,6 +324,8 @@ class Identification:
                            "covariance": self.parameter_cov.tolist()},
             "least_squares": self.baseline.to_dict() if self.baseline is not None else None,
             "kalman_vs_least_squares": self.distance_to_baseline(),
+            **({"kalman_vs_least_squares_couple": self.couple_distance_to_baseline()}
+               if "couple_cos" in self.parameter_names else {}),
             "consistency": self.consistency,
             "whiteness": w,
             "info": self.info,
@@ -290,7 +343,8 @@ class Identification:
         data = {}
         names = ["unbalance_eccentricity", "unbalance_phase"] + list(self.parameter_names)
         units = {"unbalance_eccentricity": "m", "unbalance_phase": "rad", "unbalance_cos": "kg m",
-                 "unbalance_sin": "kg m", "log_contact_stiffness": "ln(N/m^(10/9))"}
+                 "unbalance_sin": "kg m", "couple_cos": "kg m^2", "couple_sin": "kg m^2",
+                 "log_contact_stiffness": "ln(N/m^(10/9))"}
         for name in names:
             mean, std = self.parameter_history(name)
             data[name] = ("time", mean, {"units": units[name], "long_name": f"{name} after each update"})
@@ -351,6 +405,19 @@ class Identification:
         return plot_identification(self, **kwargs)
 
 
+def _couple_baseline_lines(ident) -> list[str]:
+    """The least-squares couple and its distance from the Kalman one (empty without a couple)."""
+    b = ident.baseline
+    d = ident.couple_distance_to_baseline()
+    if b is None or getattr(b, "couple", None) is None or d is None:
+        return []
+    ph = f"{math.degrees(b.couple_phase):.2f}° ± {math.degrees(b.couple_phase_std):.2g}" if b.phase_known else "undefined"
+    dp = f", phase {math.degrees(d['phase_difference_rad']):+.3g}°" if b.phase_known else ""
+    return [f"  least squares couple: C {b.couple_magnitude * 1e9:.5g} g mm² ± {b.couple_magnitude_std * 1e9:.2g}, γ {ph}",
+            f"  Kalman vs least squares (couple): magnitude {100 * d['magnitude_ratio_minus_1']:+.3g} %{dp}, "
+            f"vector distance {100 * d['vector_distance_relative']:.3g} % of |C|"]
+
+
 def _blocks_text(info) -> str:
     if info.get("blocks"):
         return "yes (their states in the filter)"
@@ -378,11 +445,20 @@ def _display(e: Estimate):
                 f"{math.degrees(e.interval[0]) - shift:.2f} – {math.degrees(e.interval[1]) - shift:.2f}°")
     if e.name == "contact_stiffness":
         return f"{e.value:.3g} {e.unit}", f"{e.std:.2g} (ln)", f"{e.interval[0]:.3g} – {e.interval[1]:.3g}"
+    if e.name == "couple_unbalance":  # g mm² at the display edge
+        return (f"{e.value * 1e9:.5g} g mm²", f"{e.std * 1e9:.2g} g mm²",
+                f"{e.interval[0] * 1e9:.5g} – {e.interval[1] * 1e9:.5g} g mm²")
+    if e.name == "couple_phase":
+        deg = math.degrees(e.value)
+        shift = 360.0 if round(deg, 2) >= 360.0 else 0.0
+        return (f"{deg - shift:.2f}°", f"{math.degrees(e.std):.2g}°",
+                f"{math.degrees(e.interval[0]) - shift:.2f} – {math.degrees(e.interval[1]) - shift:.2f}°")
     return f"{e.value:.5g} {e.unit}", f"{e.std:.2g}", f"{e.interval[0]:.5g} – {e.interval[1]:.5g}"
 
 
 def _estimate_line(e: Estimate) -> str:
     label = {"unbalance_eccentricity": "unbalance e_r", "unbalance_phase": "unbalance phase β",
+             "couple_unbalance": "couple unbalance C", "couple_phase": "couple phase γ",
              "contact_stiffness": "contact stiffness"}.get(e.name, e.name)
     if e.value is None:
         return f"{label:<20s}{'not identifiable' if not e.identifiable else 'undefined'}: {e.note}"
