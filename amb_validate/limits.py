@@ -30,6 +30,8 @@ LIMITS: dict[str, tuple[int, str]] = {
     "lvm_columns": (10_000, "cells of an LVM line"),
     "lvm_bytes": (1_000_000_000, "bytes of an LVM file (the text is parsed in memory)"),
     "lvm_line_bytes": (10_000_000, "bytes of one LVM line"),
+    "balance_speeds": (100, "speeds a balancing run takes the 1X at (--speeds)"),
+    "correction_positions": (3600, "equally spaced positions a correction is split onto (--holes)"),
 }
 
 

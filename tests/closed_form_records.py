@@ -113,7 +113,8 @@ def raw_record(seed: int, *, rpm: float, sample_rate: float, duration: float = 0
         u = mass * radius * complex(math.cos(angle), math.sin(angle))
         static += u
         couple += z * u
-    e_r, beta = abs(static) / p.rotor.mass, math.atan2(static.imag, static.real) % (2 * math.pi)
+    if trial_weights:  # (without them e_r and β stay exactly as given or drawn: the same samples as before)
+        e_r, beta = abs(static) / p.rotor.mass, math.atan2(static.imag, static.real) % (2 * math.pi)
     n = int(round(duration * sample_rate)) + 1
     t = np.arange(n) / sample_rate
     x, y, phi = motion(t, omega, e_r, beta, phi0, free, p)

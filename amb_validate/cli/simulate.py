@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors, _model_option, _note_cold_start, _parse_model_options
+from amb_validate.cli._weights import add_weight_option, apply_weights
 
 
 @click.command("simulate")
@@ -24,10 +25,11 @@ from amb_validate.cli._common import _allow_outside_ranges_option, _clean_errors
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@add_weight_option
 @_allow_outside_ranges_option
 @_clean_errors
 def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate, rtol, atol, max_steps, all_outputs,
-            out_path, overwrite, allow_outside_ranges):
+            out_path, overwrite, allow_outside_ranges, add_weights=()):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
     import numpy as np
 
@@ -39,6 +41,7 @@ def command(params_path, rpm, t_end, no_blocks, model_option_items, sample_rate,
                         overwrite=overwrite)["--out"]
     params = load_params(params_path, options=_parse_model_options(model_option_items) or None,
                          allow_outside_ranges=allow_outside_ranges)
+    params = apply_weights(params, add_weights)
     if rpm is not None:
         from amb_validate.model.params import check_rpm
 

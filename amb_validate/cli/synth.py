@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from amb_validate.cli._weights import add_weight_option, apply_weights
 from amb_validate.cli._common import (
     _allow_outside_ranges_option,
     _clean_errors,
@@ -53,11 +54,12 @@ from amb_validate.cli._common import (
                    "swept-sine excite one loop after the other, a multisine all at once on interleaved lines.")
 @click.option("--inject-resolution", type=float, default=10.0, show_default=True,
               help="Multisine line spacing [Hz] (period 1/value); swept-sine: tones = band width / value, at most 60.")
+@add_weight_option
 @_allow_outside_ranges_option
 @_clean_errors
 def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_per_s, ramp_text, fmt, sample_rate,
             settle, model_option_items, rig_out, overwrite, allow_outside_ranges, inject_kind, inject_um, inject_band,
-            inject_axes, inject_resolution):
+            inject_axes, inject_resolution, add_weights=()):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -94,10 +96,12 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
                + ("" if profile is not None else f" --drift-rpm-per-s {drift_rpm_per_s:g}")
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
                + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else "")
+               + "".join(f" --add-weight {w}" for w in add_weights)
                + (f" --inject {inject_kind} --inject-um {inject_um:g} --inject-band {inject_band}"
                   + "".join(f" --inject-axis {a}" for a in inject_axes)
                   + f" --inject-resolution {inject_resolution:g}" if injection is not None else ""))
-    raw = rig.emulate(_params_for(params_file, allow_outside_ranges), rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
+    model_params = apply_weights(_params_for(params_file, allow_outside_ranges), add_weights)
+    raw = rig.emulate(model_params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=not no_blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=_parse_model_options(model_options), properties={"command": command},
                       speed_profile=profile, injection=injection)
