@@ -35,6 +35,9 @@ _LAZY = {
     "run_sweep": "amb_validate.sweep",
     "open_sweep": "amb_validate.sweep",
     "SweepResult": "amb_validate.sweep",
+    # (the function amb_validate.balance.balance is not re-exported: the name is its package's)
+    "balance_files": "amb_validate.balance",
+    "BalanceResult": "amb_validate.balance",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -1,0 +1,326 @@
+"""Balancing (issue 25): the influence-coefficient arithmetic, the 1X vectors, ISO 21940-11, the split onto
+positions, and both routes on the closed-form pair.
+
+References: hand arithmetic of the influence-coefficient method on a linear system built here with known
+coefficients (the correction is −U₀ exactly); a seeded Monte Carlo for the propagated intervals; ISO 21940-11's
+U_per = G m / ω and its lever rule, worked by hand; the closed-form recordings of tests/closed_form_records.py
+(made outside the project: the hand-written eq. 5 steady state) for the done-when figures.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from amb_validate.balance import (Weight, WeakTrialWarning, balance, fit_influence, one_x, parse_grade,
+                                  permissible_unbalance, quality, split_onto_positions)
+from amb_validate.balance import iso21940
+from amb_validate.balance.influence import trial_design
+from amb_validate.balance.result import correction_rows
+from amb_validate.balance.vectors import NoKeyphasorError
+from amb_validate.balance.weights import with_weights
+from amb_validate.errors import InputError
+from amb_validate.model.params import load_params
+from amb_validate.model.unbalance import Unbalance
+
+import closed_form_records as cf
+
+
+# --- the influence-coefficient arithmetic on a linear system with known coefficients -------------------------
+
+def _linear_runs(rng, n=4, planes=(-0.1, 0.1), noise=0.0):
+    """r = A U for a random complex A (n probes x planes), an initial U0 per plane, one trial per plane."""
+    a = rng.normal(size=(n, len(planes))) + 1j * rng.normal(size=(n, len(planes)))
+    a *= 0.3  # [m per kg m]: ~5 µm for 18 g mm
+    u0 = (rng.normal(size=len(planes)) + 1j * rng.normal(size=len(planes))) * 1e-5
+    weights = [Weight(0.5e-3, 0.03, math.radians(40.0 + 90.0 * k), z) for k, z in enumerate(planes)]
+    r0 = a @ u0
+    runs = []
+    for k, w in enumerate(weights):
+        u = u0.copy()
+        u[k] += w.unbalance
+        runs.append(a @ u)
+    cov = np.broadcast_to(np.eye(2) * noise**2 + np.eye(2) * 1e-30, (n, 2, 2)).copy()
+    return a, u0, weights, r0, np.array(runs), cov
+
+
+def test_the_correction_is_minus_the_initial_unbalance_per_plane():
+    """Hand reference: for r = A U the least-squares correction is W = −U₀ exactly (sign), A is recovered, and
+    the predicted residual vanishes."""
+    rng = np.random.default_rng(250)
+    a, u0, weights, r0, runs, cov = _linear_runs(rng)
+    fit = fit_influence(r0, cov, runs, np.array([cov, cov]), weights)
+    np.testing.assert_allclose(fit.correction, -u0, rtol=1e-9)
+    np.testing.assert_allclose(fit.influence, a, rtol=1e-9)
+    assert np.max(np.abs(fit.residual)) < 1e-12 * np.max(np.abs(r0))
+    np.testing.assert_allclose(fit.planes, [-0.1, 0.1])
+
+
+def test_correction_rows_units_and_angle_convention():
+    """Hand: −U₀ = 18.19 g mm at 120° + 180° = 300° is 0.6063 g at 30 mm, 300° (radius in metres, angles in
+    degrees from the keyphasor mark in the direction of rotation, in [0, 360))."""
+    u = -Unbalance.from_mass(1.0, 18.19e-6, math.radians(120.0)).static
+    rows = correction_rows([0.0], [u], np.diag([1e-18, 1e-18]), 0.03, "influence")
+    r = rows[0]
+    assert r["mass_kg"] == pytest.approx(0.60633e-3, rel=1e-4)
+    assert r["angle_deg"] == pytest.approx(300.0, abs=1e-9)
+    assert r["radius_m"] == 0.03 and r["plane"] == 0.0
+    lo, hi = r["mass_interval_kg"]
+    assert lo < r["mass_kg"] < hi and hi - lo == pytest.approx(2 * 1.959964 * 1e-9 / 0.03, rel=1e-6)
+
+
+def test_a_trial_weight_angle_is_in_the_direction_of_rotation():
+    """0.5 g at 30 mm and 90° is j·15 g mm: the unbalance angle of the model (force along φ + β, φ growing with
+    the rotation); added to the paper's 17.12 g mm at 0° it gives the vector sum."""
+    w = Weight.parse("0.5:30:90")
+    assert w.unbalance == pytest.approx(15e-6j, abs=1e-15)
+    p = with_weights(load_params(), [w])
+    assert Unbalance.of(p.rotor).static == pytest.approx(2.14 * 8e-6 + 15e-6j, rel=1e-12)
+    q = with_weights(load_params(), [Weight.parse("1:30:90:-100"), Weight.parse("1:30:270:100")])
+    assert abs(Unbalance.of(q.rotor).couple - 6e-6 * np.exp(1j * math.radians(270.0))) < 1e-15
+    assert Unbalance.of(q.rotor).static == pytest.approx(2.14 * 8e-6, rel=1e-9)
+
+
+def test_propagated_intervals_match_a_monte_carlo():
+    """Independent reference: 600 seeded noisy realisations of all runs; the sample covariance of W against the
+    first-order propagation of the 1X covariances (within 20 %: the Monte Carlo's own scatter is ~6 %)."""
+    rng = np.random.default_rng(251)
+    noise = 0.05e-6
+    a, u0, weights, r0, runs, cov = _linear_runs(rng, noise=noise)
+    fit = fit_influence(r0, cov, runs, np.array([cov, cov]), weights)
+    draws = []
+    for _ in range(600):
+        e = lambda z: z + noise * (rng.normal(size=z.shape) + 1j * rng.normal(size=z.shape))  # noqa: E731
+        f = fit_influence(e(r0), cov, np.array([e(r) for r in runs]), np.array([cov, cov]), weights)
+        w = f.correction
+        draws.append([w[0].real, w[0].imag, w[1].real, w[1].imag])
+    mc = np.cov(np.array(draws).T)
+    np.testing.assert_allclose(np.sqrt(np.diag(fit.correction_cov)), np.sqrt(np.diag(mc)), rtol=0.2)
+
+
+def test_a_trial_weight_below_its_noise_is_warned_about():
+    rng = np.random.default_rng(252)
+    a, u0, weights, r0, runs, cov = _linear_runs(rng, noise=1e-6)
+    weights = [Weight(1e-6, 0.03, w.angle, w.plane) for w in weights]  # a milligram: a change far below the noise
+    runs = np.array([r0 + a[:, k] * w.unbalance for k, w in enumerate(weights)])
+    fit = fit_influence(r0, cov, runs, np.array([cov, cov]), weights)
+    assert np.all(fit.trial_effect < 3.0)
+
+
+def test_trials_in_the_same_plane_and_angle_are_refused():
+    rng = np.random.default_rng(253)
+    a, u0, weights, r0, runs, cov = _linear_runs(rng)
+    same = [Weight(0.5e-3, 0.03, 0.0), Weight(0.3e-3, 0.03, 0.0)]
+    with pytest.raises(InputError, match="same plane .* at the same angle.*singular"):
+        fit_influence(r0, cov, runs, np.array([cov, cov]), same)
+
+
+def test_planes_the_probes_cannot_tell_apart_are_refused():
+    """Two planes whose measured influence coefficients are parallel (a singular influence matrix)."""
+    rng = np.random.default_rng(254)
+    a, u0, weights, r0, runs, cov = _linear_runs(rng)
+    a[:, 1] = 2.0 * a[:, 0]
+    r0 = a @ u0
+    runs = np.array([a @ (u0 + np.eye(2)[k] * w.unbalance) for k, w in enumerate(weights)])
+    with pytest.raises(InputError, match="parallel.*singular"):
+        fit_influence(r0, cov, runs, np.array([cov, cov]), weights)
+
+
+def test_trial_design_groups_planes():
+    planes, t = trial_design([Weight(1e-3, 0.03, 0.0, 0.1), Weight(1e-3, 0.03, 1.0, -0.1), Weight(1e-3, 0.03, 2.0, 0.1)])
+    np.testing.assert_allclose(planes, [-0.1, 0.1])
+    assert t.shape == (2, 3) and t[0, 1] != 0 and t[1, 0] != 0 and t[1, 2] != 0 and t[0, 0] == 0
+
+
+@pytest.mark.parametrize("text, match", [("0:30:0", "zero"), ("-0.5:30:0", "negative"), ("0.5:0:0", "radius"),
+                                         ("0.5:30", "G:MM:DEG"), ("a:30:0", "numbers"), ("0.5:30:nan", "finite")])
+def test_weight_parsing_refuses_nonsense(text, match):
+    with pytest.raises(InputError, match=match):
+        Weight.parse(text)
+
+
+def test_split_onto_positions_is_an_exact_vector_split():
+    """Property (seeded): the two masses on neighbouring positions add up to the correction as vectors."""
+    rng = np.random.default_rng(255)
+    for _ in range(50):
+        mass, angle, n = rng.uniform(1e-4, 1e-2), rng.uniform(0, 2 * math.pi), int(rng.integers(3, 37))
+        first = rng.uniform(0, 2 * math.pi)
+        parts = split_onto_positions(mass, angle, n, first)
+        total = sum(m * np.exp(1j * a) for a, m in parts)
+        assert total == pytest.approx(mass * np.exp(1j * angle), abs=1e-12 * mass)
+        assert all(m >= 0 for _, m in parts)
+        for a, _ in parts:  # on the grid of positions
+            k = ((a - first) % (2 * math.pi)) / (2 * math.pi / n)
+            assert abs(k - round(k)) < 1e-9
+    assert split_onto_positions(1e-3, math.radians(60.0), 12) == [(pytest.approx(math.radians(60.0)), 1e-3)]
+
+
+# --- ISO 21940-11 ---------------------------------------------------------------------------------------------
+
+def test_permissible_unbalance_is_g_m_over_omega():
+    """ISO 21940-11: U_per [g mm] = 1000 G m / ω; G2.5, 2.14 kg, 9000 r/min: 5.677 g mm (by hand)."""
+    omega = 9000 * math.pi / 30
+    assert permissible_unbalance(2.5, 2.14, omega) == pytest.approx(2.5 * 2.14 / omega * 1e-3, rel=1e-12)
+    assert 1e6 * permissible_unbalance(2.5, 2.14, omega) == pytest.approx(5.6766, rel=1e-4)
+
+
+def test_grade_series_and_parsing():
+    assert iso21940.GRADES == (0.4, 1.0, 2.5, 6.3, 16.0, 40.0, 100.0, 250.0, 630.0, 1600.0, 4000.0)
+    assert parse_grade("G2.5") == 2.5 and parse_grade("g 6.3") == 6.3 and parse_grade("16") == 16.0
+    for bad in ("G3", "G2.5x", "", "Gnan"):
+        with pytest.raises(InputError, match="not a balance quality grade"):
+            parse_grade(bad)
+    assert iso21940.smallest_grade(8.011) == 16.0 and iso21940.smallest_grade(6.3) == 6.3
+    assert iso21940.smallest_grade(0.1) == 0.4 and iso21940.smallest_grade(5000.0) is None
+
+
+def test_lever_rule_with_its_30_70_limits():
+    assert iso21940.plane_shares(-0.1, 0.1) == pytest.approx((0.5, 0.5))
+    assert iso21940.plane_shares(-0.08, 0.12) == pytest.approx((0.6, 0.4))
+    assert iso21940.plane_shares(-0.05, 0.15) == pytest.approx((0.7, 0.3))  # 0.75 kept within 70 %
+
+
+def test_quality_of_a_static_and_of_a_couple_unbalance():
+    """Hand: 18.19 g mm static on the 2.14 kg rotor at 9000 r/min is e·ω = 8.011 mm/s, half in each bearing plane,
+    grade G16 met; a pure couple of 2000 g mm² (±10 g mm in planes ±100 mm) has no static part but 10 g mm in each."""
+    omega = 9000 * math.pi / 30
+    q = quality(Unbalance(18.19e-6 + 0j), mass=2.14, omega=omega, planes=(-0.1, 0.1), grade=2.5)
+    assert q["e_omega_mm_s"] == pytest.approx(8.0110, rel=1e-4) and q["static_e_omega_mm_s"] == pytest.approx(8.0110, rel=1e-4)
+    assert q["grade_met"] == "G16" and q["grade_ok"] is False
+    assert [p["unbalance_kg_m"] for p in q["planes"]] == pytest.approx([9.095e-6, 9.095e-6])
+    assert q["planes"][0]["permissible_kg_m"] == pytest.approx(0.5 * 5.6766e-6, rel=1e-4)
+    c = quality(Unbalance(0j, 2e-6 + 0j), mass=2.14, omega=omega, planes=(-0.1, 0.1))
+    assert c["static_e_omega_mm_s"] == 0.0
+    assert [p["unbalance_kg_m"] for p in c["planes"]] == pytest.approx([10e-6, 10e-6])
+    assert c["e_omega_mm_s"] == pytest.approx(1e3 * omega * 20e-6 / 2.14)
+
+
+# --- 1X vectors -----------------------------------------------------------------------------------------------
+
+def _record(phasors, rpm0, rpm1=None, duration=0.2, fs=20000.0, noise=0.0, seed=0, keyphasor=True):
+    """A common-data-model record of z = Re(X e^{jφ}) with φ of a constant speed or a linear ramp."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(duration * fs)) / fs
+    w0 = rpm0 * math.pi / 30
+    w1 = (rpm1 if rpm1 is not None else rpm0) * math.pi / 30
+    phi = w0 * t + 0.5 * (w1 - w0) / duration * t**2 + 0.3
+    z = np.real(np.asarray(phasors)[None, :] * np.exp(1j * phi)[:, None]) + noise * rng.normal(size=(t.size, 4))
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), z.reshape(-1, 2, 2), {"units": "m"})},
+                    coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]},
+                    attrs={"sample_rate": fs, "source_file": "<synthetic>"})
+    if keyphasor:
+        ds["rotor_angle"] = ("time", phi)
+    return ds
+
+
+def test_one_x_recovers_a_known_phasor_and_its_noise():
+    """Closed form: z = Re(X e^{jφ}) exactly; with white noise σ the component std is σ sqrt(2/N) (least squares
+    of a sinusoid over whole revolutions), read from the fit's residual."""
+    x = np.array([3e-6 - 2e-6j, 2e-6 + 3e-6j, 1e-6, -1e-6j])
+    v = one_x(_record(x, 9000.0))
+    np.testing.assert_allclose(v.phasors[0], x, atol=1e-15)
+    assert v.speeds_rpm[0] == pytest.approx(9000.0, rel=1e-9)
+    sigma = 0.2e-6
+    noisy = one_x(_record(x, 9000.0, noise=sigma, seed=3))
+    n = noisy.revolutions[0] * 20000.0 * 60 / 9000.0
+    assert noisy.flat_std == pytest.approx(np.full(4, sigma * math.sqrt(2.0 / n)), rel=0.1)
+
+
+def test_one_x_refuses_a_run_without_keyphasor_and_a_varying_speed():
+    with pytest.raises(NoKeyphasorError, match="no keyphasor"):
+        one_x(_record(np.ones(4) * 1e-6, 9000.0, keyphasor=False), role="--trial 1")
+    ramp = _record(np.ones(4) * 1e-6, 6000.0, 12000.0, duration=4.0)  # 1500 r/min per s
+    with pytest.raises(InputError, match="speed runs from.*--speeds"):
+        one_x(ramp)
+    v = one_x(ramp, speeds_rpm=[7000.0, 11000.0])
+    np.testing.assert_allclose(v.speeds_rpm, [7000.0, 11000.0], rtol=SPEED_BAND_CHECK)
+    np.testing.assert_allclose(v.phasors, np.ones((2, 4)) * 1e-6, atol=1e-12)
+    with pytest.raises(InputError, match="does not reach 14000"):
+        one_x(ramp, speeds_rpm=[14000.0])
+
+
+SPEED_BAND_CHECK = 0.005
+
+
+# --- both routes on the closed-form pair (done-when) ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pair")
+    ref, _ = cf.record(2501, folder, **cf.PAIR)
+    trial, _ = cf.record(2502, folder, trial_weights=[cf.PAIR_TRIAL], **cf.PAIR)
+    return ref, trial
+
+
+@pytest.mark.filterwarnings("ignore::amb_validate.ident.InconsistentFilterWarning")
+def test_both_routes_give_the_closed_form_correction(pair):
+    """Done-when figures of issue 25 (the closed-form pair, made outside the project): 0.6063 g (±2 %) at 30 mm and
+    300° (±2°) by the measured influence coefficients and by the model from the reference alone; e·ω 8.011 mm/s
+    (±1 %).  Measured: 0.6049 g at 300.02° and 0.6062 g at 300.31°, e·ω 7.994 mm/s (the keyphasor's speed)."""
+    ref, trial = pair
+    r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], model=True, params=cf.params(), blocks=False)
+    for route in ("influence", "model"):
+        (row,) = r.routes[route]
+        assert 1e3 * row["mass_kg"] == pytest.approx(0.6063, rel=0.02), route
+        assert row["angle_deg"] == pytest.approx(300.0, abs=2.0), route
+        assert row["radius_m"] == 0.03
+        lo, hi = row["mass_interval_kg"]
+        a_lo, a_hi = row["angle_interval_deg"]
+        assert lo <= 0.60633e-3 <= hi and a_lo <= 300.0 <= a_hi, route  # the truth inside the 95 % intervals
+    assert r.iso21940["e_omega_mm_s"] == pytest.approx(8.011, rel=0.01)
+    assert r.iso21940["grade_met"] == "G16"
+    # the model-only route, from the reference alone (no trial run)
+    m = balance(ref, model=True, params=cf.params(), blocks=False, correction_radius=0.03)
+    (row,) = m.corrections
+    assert 1e3 * row["mass_kg"] == pytest.approx(0.6063, rel=0.02) and row["angle_deg"] == pytest.approx(300.0, abs=2.0)
+    # the model's influence coefficients against the measured ones: the linear model is the closed form's
+    assert r.comparison["relative_difference"] < 0.02
+
+
+def test_the_predicted_residual_is_small_after_the_correction(pair):
+    ref, trial = pair
+    r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=cf.params(), blocks=False)
+    assert np.all(r.residual_fraction() < 0.02)
+    assert r.influence.trial_effect[0] > 50  # 15 g mm against 18 g mm: far above the noise
+
+
+def test_a_weak_trial_weight_is_warned(tmp_path):
+    """A 2 mg trial weight (0.06 g mm) on the closed-form rotor changes the 1X by less than its noise."""
+    ref, _ = cf.record(2511, tmp_path, **cf.PAIR)
+    trial, _ = cf.record(2512, tmp_path, trial_weights=[(2e-6, 0.03, 0.0, 0.0)], **cf.PAIR)
+    with pytest.warns(WeakTrialWarning, match="changed the 1X response by only"):
+        r = balance(ref, [(trial, Weight.parse("0.002:30:0"))], params=cf.params(), blocks=False)
+    assert r.warnings
+
+
+def test_runs_at_different_speeds_are_refused(tmp_path):
+    ref, _ = cf.record(2521, tmp_path, **cf.PAIR)
+    other = dict(cf.PAIR, rpm=9300.0)
+    trial, _ = cf.record(2522, tmp_path, trial_weights=[cf.PAIR_TRIAL], **other)
+    with pytest.raises(InputError, match="at one speed.*--speeds"):
+        balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=cf.params(), blocks=False)
+
+
+def test_result_object_views(pair, tmp_path):
+    """to_dataset, to_json (the interface keys), repr, HTML repr, save (the folder's files)."""
+    import json
+
+    ref, trial = pair
+    r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=cf.params(), blocks=False, grade=2.5, holes=(12, 0.0))
+    doc = json.loads(r.to_json())
+    assert {"plane", "mass_kg", "radius_m", "angle_deg", "mass_interval_kg", "angle_interval_deg"} <= set(doc["corrections"][0])
+    assert "e_omega_mm_s" in doc["iso21940"] and doc["iso21940"]["requested_grade"] == "G2.5"
+    split = doc["corrections"][0]["split"]  # 300.02°: just past the hole at 300°, nearly all of it there
+    assert [s["position"] for s in split] == [10, 11] and split[0]["mass_kg"] > 100 * split[1]["mass_kg"]
+    ds = r.to_dataset()
+    assert "reference_real" in ds and "influence_influence_real" in ds
+    assert "<BalanceResult influence route" in repr(r) and "<table>" in r._repr_html_()
+    written = r.save(tmp_path / "report")
+    assert {p.name for p in written.values()} == {"balance.json", "balance.nc", "balance_polar.png", "balance.txt",
+                                                  "report.html"}
+    html = written["html"].read_text()
+    assert "data:image/png;base64," in html and "http" not in html.split("<h2>Provenance")[0]
