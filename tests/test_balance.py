@@ -199,6 +199,17 @@ def test_quality_of_a_static_and_of_a_couple_unbalance():
     assert c["e_omega_mm_s"] == pytest.approx(1e3 * omega * 20e-6 / 2.14)
 
 
+def test_the_after_correction_bound_is_the_95_percent_circle_of_the_correction():
+    """Hand: a correction known to std σ per component (isotropic) leaves at most sqrt(χ²₂(0.95)) σ = 2.448 σ of
+    unbalance in its plane with 95 % probability; one plane at the centre of mass is a static residual."""
+    sigma = 1e-7
+    bound = iso21940.residual_bound(np.diag([sigma**2, sigma**2]), [0.0])
+    assert abs(bound.static) == pytest.approx(2.4477 * sigma, rel=1e-4) and bound.couple == 0
+    two = iso21940.residual_bound(np.diag([sigma**2, sigma**2, 4 * sigma**2, 4 * sigma**2]), [-0.1, 0.1])
+    u1, u2 = two.in_planes(-0.1, 0.1)
+    assert abs(u1) == pytest.approx(2.4477 * sigma, rel=1e-4) and abs(u2) == pytest.approx(2 * 2.4477 * sigma, rel=1e-4)
+
+
 # --- 1X vectors -----------------------------------------------------------------------------------------------
 
 def _record(phasors, rpm0, rpm1=None, duration=0.2, fs=20000.0, noise=0.0, seed=0, keyphasor=True):

@@ -138,14 +138,16 @@ def test_gyroscopics_matter_here():
     assert abs(b0 - b) / abs(b) > 5e-3
 
 
+@pytest.mark.parametrize("couple", [COUPLE, 2.5e-6 + 0j], ids=["40deg", "0deg"])
 @pytest.mark.parametrize("profile", [False, True])
-def test_kernel_rhs_with_a_couple_is_the_numpy_reference(profile):
-    """Two implementations: kernels.rhs == model.reference.reference_rhs (rotor.unbalance_force) with a couple,
-    with blocks; with a speed profile plus the hand-derived ω̇ terms of the plane unbalances (M_x += ω̇ Re(C e^{jφ}),
-    M_y += ω̇ Im(C e^{jφ}), and the static part's and the spin momentum's as in test_sim_kernels)."""
+def test_kernel_rhs_with_a_couple_is_the_numpy_reference(profile, couple):
+    """Two implementations: kernels.rhs == model.reference.reference_rhs (rotor.unbalance_force) with a couple (also
+    one along the mark, whose second packed component is an exact zero), with blocks; with a speed profile plus the
+    hand-derived ω̇ terms of the plane unbalances (M_x += ω̇ Re(C e^{jφ}), M_y += ω̇ Im(C e^{jφ}), and the static part's
+    and the spin momentum's as in test_sim_kernels)."""
     from tests.test_sim_kernels import _random_state
 
-    params = with_unbalance(load_params())
+    params = with_unbalance(load_params(), couple=couple)
     rng = np.random.default_rng(11)
     o = option_codes(params.options, n_blocks=params.blocks.n_blocks)
     prof = SpeedProfile.ramp(6000, 12000, 0.0, 0.05)
@@ -159,7 +161,7 @@ def test_kernel_rhs_with_a_couple_is_the_numpy_reference(profile):
             ref = reference_rhs(phi / w, y, params, omega=w, blocks=True)
             r = params.rotor
             me = r.mass * r.unbalance_eccentricity
-            cphi = COUPLE * cmath.exp(1j * phi)
+            cphi = couple * cmath.exp(1j * phi)
             extra = np.array([me * a * math.sin(phi + r.unbalance_phase), -me * a * math.cos(phi + r.unbalance_phase),
                               a * cphi.real - r.polar_moment * a * y[3], a * cphi.imag + r.polar_moment * a * y[2]])
             ref[4:8] += np.linalg.solve(mass_matrix(r), extra)
@@ -168,7 +170,7 @@ def test_kernel_rhs_with_a_couple_is_the_numpy_reference(profile):
         assert np.all(np.abs(got - ref) <= 1e-9 * scale + 1e-12 * np.max(np.abs(ref)))
         if not profile:  # the couple's part alone, by hand: (θ̈x, θ̈y) += ω² (−Im, Re)(C e^{jωt}) / J
             plain = K.rhs_once(t, y, pack_params(with_unbalance(load_params(), couple=0j), omega=OMEGA, blocks=True), o)
-            moment = OMEGA**2 * COUPLE * cmath.exp(1j * OMEGA * t) / params.rotor.transverse_moment
+            moment = OMEGA**2 * couple * cmath.exp(1j * OMEGA * t) / params.rotor.transverse_moment
             np.testing.assert_allclose(got[6:8] - plain[6:8], [-moment.imag, moment.real], rtol=1e-6)
 
 

@@ -88,6 +88,8 @@ def balance(reference, trials=(), *, model: bool = False, params=None, model_opt
                          f"remove all of the identified unbalance: {abs(mfit.remaining.static) * 1e6:.4g} g mm static and "
                          f"{abs(mfit.remaining.couple) * 1e9:.4g} g mm² couple remain (a couple needs two planes: "
                          "--planes z1,z2)")
+    if mfit is not None:
+        notes.append(_trial_suggestion(mfit, ref, radius))
     primary = "influence" if fit is not None else "model"
     comparison = None
     if fit is not None and mfit is not None:
@@ -165,6 +167,23 @@ def _model_route(record, ref, params, blocks, planes, fit, identify_options, win
     notes.append(f"model route: identified {ident!r}")
     return model_correction(ident, params, speeds_rpm=ref.speeds_rpm, channel_index=ref.channel_index,
                             planes=planes, reference=ref.flat, std=ref.flat_std, blocks=blocks)
+
+
+#: the 1X change a trial weight should make, as a fraction of the reference's (docs/balancing.md)
+TRIAL_FRACTION = 0.3
+
+
+def _trial_suggestion(mfit, ref, radius) -> str:
+    """The trial mass per correction plane that the model expects to change the 1X by :data:`TRIAL_FRACTION` of the
+    reference's (the norm over every probe and speed): m_t = 0.3 |R_0| / (|a_p| r)."""
+    r0 = float(np.linalg.norm(ref.flat))
+    parts = []
+    for p, z in enumerate(mfit.planes):
+        a = float(np.linalg.norm(mfit.influence[:, p]))
+        if a > 0:
+            parts.append(f"{1e3 * TRIAL_FRACTION * r0 / (a * radius):.3g} g in {plane_label(z)}")
+    return (f"trial weights: the model expects {', '.join(parts)} at {1e3 * radius:g} mm to change the 1X by "
+            f"{100 * TRIAL_FRACTION:g} % (a clear change, far above the noise and far from the probes' range)")
 
 
 def _quality(primary, fit, mfit, params, ref, grade) -> dict:
