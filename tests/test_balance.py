@@ -271,7 +271,7 @@ def pair(tmp_path_factory):
 def test_both_routes_give_the_closed_form_correction(pair):
     """Done-when figures of issue 25 (the closed-form pair, made outside the project): 0.6063 g (±2 %) at 30 mm and
     300° (±2°) by the measured influence coefficients and by the model from the reference alone; e·ω 8.011 mm/s
-    (±1 %).  Measured: 0.6049 g at 300.02° and 0.6062 g at 300.31°, e·ω 7.994 mm/s (the keyphasor's speed)."""
+    (±1 %).  Measured: 0.6049 g at 300.02° and 0.6062 g at 300.31°, e·ω 7.992 mm/s."""
     ref, trial = pair
     r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], model=True, params=cf.params(), blocks=False)
     for route in ("influence", "model"):

@@ -87,8 +87,11 @@ def test_one_plane_cannot_remove_a_couple_and_says_so(job):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", InconsistentFilterWarning)
         r = balance(load_record(ref), model=True, planes=[0.0], correction_radius=0.03)
-    (row,) = r.corrections
-    assert row["mass_kg"] == pytest.approx(17.12e-6 / 0.03, rel=0.02)
+    (row,) = r.corrections  # −S exactly: the plane at the centre of mass does not see the couple (symmetric
+    # rotor and probes, every probe weighted alike); measured 0.5714 g at 179.92° against 0.5707 g at 180°
+    assert row["mass_kg"] == pytest.approx(17.12e-6 / 0.03, rel=0.005)
+    assert row["angle_deg"] == pytest.approx(180.0, abs=0.5)
+    assert abs(r.model.remaining.static) < 0.01 * abs(r.model.unbalance.static)
     assert any("cannot remove" in n and "couple" in n for n in r.notes)
     assert r.iso21940["after"]["e_omega_mm_s"] > 0.5 * r.iso21940["before"]["e_omega_mm_s"]
 

@@ -6,12 +6,15 @@ with trial weight T_k (unbalance [kg m]) in plane p_k, every other trial weight 
 trial design is the P×K matrix 𝐓 (𝐓[p_k, k] = T_k), the measured changes D = [R_1 − R_0, …, R_K − R_0] (n×K):
 
     influence coefficients   A = D 𝐓⁺          (n×P; with one trial per plane A[:, p] = (R_k − R_0)/T_k)
-    correction               W = −(Aᴴ Σ⁻¹ A)⁻¹ Aᴴ Σ⁻¹ R_0      (P, unbalance per plane [kg m])
+    correction               W = −(Aᴴ A)⁻¹ Aᴴ R_0      (P, unbalance per plane [kg m])
     predicted residual       R_0 + A W
 
-(the weighted least squares over all probes and speeds; Σ the reference's variances; Goodman 1964, ISO 21940-13's
-least-squares method).  The correction's covariance is propagated to first order from every run's 1X covariance
-(the Jacobian of W with respect to all real components, by central differences).
+(the least squares over all probes and speeds, Goodman 1964: it minimises the predicted residual vibration, every
+probe and speed alike — a weighting by the probes' noise would let the noise decide what is balanced where the
+planes cannot cancel everything; the noise enters the intervals and the χ²).  The condition number of A is that of
+A over the reference's noise (whether the planes can be told apart within the noise).  The correction's covariance
+is propagated to first order from every run's 1X covariance (the Jacobian of W with respect to all real components,
+by central differences).
 """
 
 from __future__ import annotations
@@ -134,7 +137,8 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
         raise InputError(f"the influence coefficients of the {len(planes)} planes are (nearly) parallel (condition "
                          f"number {cond:.3g}): the probes cannot tell the planes apart, the influence matrix is "
                          "singular; use fewer planes or planes farther apart")
-    w = weighted_correction(a, r0, std0)
+    equal = np.ones_like(std0)
+    w = weighted_correction(a, r0, equal)
     res = r0 + a @ w
     n, p = a.shape
     dof = max(2 * n - 2 * p, 1)
@@ -150,7 +154,7 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
     def outputs(x):
         rr0, rr = unpack(x)
         aa = influence_from_runs(rr0, rr, design)
-        ww = weighted_correction(aa, rr0, std0)
+        ww = weighted_correction(aa, rr0, equal)
         return np.concatenate([_real(ww), _real(aa.reshape(-1))])
 
     jac = _jacobian(outputs, x0, np.sqrt(np.concatenate([np.diag(c) for c in sig])))

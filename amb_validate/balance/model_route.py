@@ -5,7 +5,8 @@ coefficients give the correction, with no trial run.
                  (:func:`amb_validate.stability.forced.influence_matrix`: the linear loop, pinned blocks as added
                  mass, ``pid_nonlinear`` linearised at its gravity-loaded operating point)
     a_p = G_0 + z_p G_2      the model's influence coefficient of a correction in plane z_p (n,) [m per kg m]
-    W = −(Aᴴ Σ⁻¹ A)⁻¹ Aᴴ Σ⁻¹ G v      the correction cancelling the identified unbalance's response v = (S, C)
+    W = −(Aᴴ A)⁻¹ Aᴴ G v      the correction cancelling the identified unbalance's response v = (S, C) (least squares
+                              over the probes and speeds, every one alike, as the measured route)
 
 W is linear in v, so its covariance is M cov(v) Mᵀ (M the real 2P×4 map).  With two planes and the couple
 identified, A W = −G v exactly and W is the two-plane form of −(S, C) (:meth:`Unbalance.in_planes`); with one
@@ -77,15 +78,16 @@ def plane_influence(unit: np.ndarray, planes) -> np.ndarray:
     return np.column_stack([unit[:, 0] + z * unit[:, 2] for z in planes])
 
 
-def correction_map(a: np.ndarray, unit: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """M (2P, 4): (Re W_1, Im W_1, ...) = M v for v = (Re S, Im S, Re C, Im C), weighted least squares."""
+def correction_map(a: np.ndarray, unit: np.ndarray, std: np.ndarray | None = None) -> np.ndarray:
+    """M (2P, 4): (Re W_1, Im W_1, ...) = M v for v = (Re S, Im S, Re C, Im C), least squares (``std``: weights,
+    default every probe alike)."""
     from amb_validate.balance.influence import weighted_correction
 
     cols = []
     for k in range(4):
         e = np.zeros(4)
         e[k] = 1.0
-        w = weighted_correction(a, unit @ e, std)
+        w = weighted_correction(a, unit @ e, np.ones(a.shape[0]) if std is None else std)
         col = np.empty(2 * w.size)
         col[0::2], col[1::2] = w.real, w.imag
         cols.append(col)
@@ -100,13 +102,14 @@ def model_correction(identification, params, *, speeds_rpm, channel_index, plane
     ----------
     identification : Identification of the reference run (its unbalance and covariance)
     params : the model the identification ran on;  speeds_rpm, channel_index : of the reference's 1X vectors
-    planes : correction planes z [m];  reference : (n,) measured 1X [m];  std : (n,) their std [m] (weights)
+    planes : correction planes z [m];  reference : (n,) measured 1X [m];  std : (n,) their std [m] (not a weight:
+        the least squares takes every probe alike)
     blocks : the rig has blocks (pinned: added mass)
     """
     unb, cov4 = identification.unbalance()
     unit, method = model_unit_response(params, speeds_rpm, channel_index, blocks=blocks)
     a = plane_influence(unit, planes)
-    m = correction_map(a, unit, std)
+    m = correction_map(a, unit)
     v = unb.vector
     w_real = m @ v
     w = w_real[0::2] + 1j * w_real[1::2]
