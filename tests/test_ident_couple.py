@@ -134,3 +134,22 @@ def test_without_a_couple_asked_for_nothing_changes(tmp_path, records):
     assert "couple_unbalance" not in r.estimates and r.baseline.couple is None
     with pytest.raises(FilterDivergenceError, match="diverged"):
         identify(records[0][0], cf.params(), blocks=False)
+
+
+def test_compare_sim_identified_simulates_the_couple(records):
+    """The matched run: ``compare --sim --identified`` on a record with a couple identifies static and couple and
+    simulates with both; the simulated 1X per probe then matches the recording's (closed form) within 1 % and
+    1°, in both planes (a static-only model would miss the conical part: left and right differ by 45 % here)."""
+    from amb_validate.compare import compare_files
+
+    ds, _ = records[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cmp = compare_files(ds, simulate=True, identified=True, params=cf.params(), blocks=False, run_in=0.3)
+    note = next(n for n in cmp.options["notes"] if n.startswith("--identified"))
+    assert "C=" in note
+    d = cmp.differences  # {plane: {axis: value}}; measured: amplitudes within 0.2 %, phases within 0.08°
+    amp = [v for axes in d["amplitude_1x_rel"].values() for v in axes.values()]
+    phase = [v for axes in d["phase_1x_error_rad"].values() for v in axes.values()]
+    assert len(amp) == 4 and max(abs(v) for v in amp) < 0.01
+    assert math.degrees(max(abs(v) for v in phase)) < 1.0

@@ -65,8 +65,8 @@ def compare_files(
         With ``baseline``, ``measured`` is the run with blocks.
     identified : bool
         With ``simulate``: first identify ``measured``'s unbalance (:func:`amb_validate.ident.identify`,
-        the Kalman filter of ``amb-validate identify``) and simulate with it (``Params.with_identified``);
-        a note gives the estimate.
+        the Kalman filter of ``amb-validate identify``; the static and the couple unbalance with probes in both
+        planes) and simulate with it (``Params.with_identified``); a note gives the estimate.
     run_in : float, optional
         Simulated time [s] before the record, discarded (default
         :data:`amb_validate.sim.simulate.DEFAULT_RUN_IN`, 1 s).
@@ -124,9 +124,11 @@ def compare_files(
             check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
         if simulate and identified:
             from amb_validate.ident import identified_params
+            from amb_validate.ident.couple import estimate_for
 
             step("identifying the unbalance")
-            model, ident = identified_params(meas, model, blocks=blocks, window=window)
+            # the static and couple unbalance where the probes allow it (a couple would otherwise go unexplained)
+            model, ident = identified_params(meas, model, blocks=blocks, window=window, estimate=estimate_for(meas))
             notes.append(f"--identified: simulating with the unbalance the Kalman filter found: {ident!r}")
             bar.update(1)
         if simulate:

@@ -39,6 +39,17 @@ def couple_possible(channels) -> tuple[bool, str]:
                    f"it alike (one forward orbit), so they cannot be told apart; {FALLBACK} is estimated")
 
 
+def estimate_for(record) -> str:
+    """``"unbalance,couple"`` for a record with probes in both planes (its displacement's ``plane`` coordinate),
+    else ``"unbalance"``: what a matched run with the identified unbalance should estimate (``compare --sim
+    --identified``), so that a record with a couple is explained rather than refused."""
+    try:
+        planes = {str(p) for p in record["displacement"]["plane"].values}
+    except (KeyError, TypeError, AttributeError):
+        return "unbalance"
+    return "unbalance,couple" if {"left", "right"} <= planes else "unbalance"
+
+
 def influence_static_couple(params: Params, omega: float, channel_index, *, blocks: bool, method: str = "auto",
                             scale: tuple[float, float] | None = None) -> tuple[np.ndarray, str]:
     """((m, 4) complex influence coefficients [m per kg m, m per kg m²] of (Re S, Im S, Re C, Im C), method)."""
@@ -172,5 +183,5 @@ def not_estimated(why: str) -> dict:
             for name, unit in (("couple_unbalance", "kg m^2"), ("couple_phase", "rad"))}
 
 
-__all__ = ["couple_possible", "influence_static_couple", "least_squares_static_couple", "couple_estimates",
+__all__ = ["estimate_for", "couple_possible", "influence_static_couple", "least_squares_static_couple", "couple_estimates",
            "not_estimated", "solve_weighted", "FALLBACK"]
