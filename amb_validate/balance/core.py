@@ -99,7 +99,7 @@ def balance(reference, trials=(), *, model: bool = False, params=None, model_opt
         comparison = compare_influence(a_model, fit.influence, fit.influence_std, ref.labels(), fit.planes)
         comparison["note"] = ("the model's influence coefficients at the trial planes against the measured ones: a "
                               "validation of the model that does not depend on the unknown unbalance")
-    iso = _quality(primary, fit, mfit, params, ref, grade)
+    iso = _quality(primary, fit, mfit, params, ref, grade, blocks)
     result = BalanceResult(corrections=routes[primary], routes=routes, reference=ref, trials=list(zip(runs, weights)),
                            influence=fit, model=mfit, iso21940=iso, comparison=comparison, radius=radius,
                            rotor_mass=params.rotor.mass, notes=notes, warnings=warns,
@@ -186,9 +186,11 @@ def _trial_suggestion(mfit, ref, radius) -> str:
             f"{100 * TRIAL_FRACTION:g} % (a clear change, far above the noise and far from the probes' range)")
 
 
-def _quality(primary, fit, mfit, params, ref, grade) -> dict:
-    """ISO 21940-11 before (the unbalance as found) and after the correction (its 95 % residual bound)."""
+def _quality(primary, fit, mfit, params, ref, grade, blocks) -> dict:
+    """ISO 21940-11 before (the unbalance as found) and after the correction (its 95 % residual bound).  The
+    rotating mass is the rotor's, with the assault blocks when the rig has them (they turn with it, pinned)."""
     rotor = params.rotor
+    mass = rotor.mass + (params.blocks.n_blocks * params.blocks.mass if blocks else 0.0)
     omega = float(np.max(ref.speeds_rpm)) * math.pi / 30.0
     tol = (-rotor.bearing_half_span, rotor.bearing_half_span)
     if primary == "influence":
@@ -201,15 +203,15 @@ def _quality(primary, fit, mfit, params, ref, grade) -> dict:
         found, cov, planes = mfit.unbalance, mfit.correction_cov, mfit.planes
         remaining = mfit.remaining
         how = "the identified static and couple unbalance"
-    before = iso21940.quality(found, mass=rotor.mass, omega=omega, planes=tol, grade=grade, label="as found")
+    before = iso21940.quality(found, mass=mass, omega=omega, planes=tol, grade=grade, label="as found")
     bound = iso21940.residual_bound(cov, planes)
     after = iso21940.quality(Unbalance(abs(remaining.static) + abs(bound.static), abs(remaining.couple) + abs(bound.couple)),
-                             mass=rotor.mass, omega=omega, planes=tol, grade=grade,
+                             mass=mass, omega=omega, planes=tol, grade=grade,
                              label="after the correction (95 % bound of its uncertainty, plus what its planes cannot remove)")
     return {"e_omega_mm_s": before["e_omega_mm_s"], "grade_met": before["grade_met"],
             "requested_grade": before.get("requested_grade"), "grade_ok": before.get("grade_ok"),
             "before": before, "after": after, "tolerance_planes": list(tol), "service_speed_rpm": omega * 30 / math.pi,
-            "rotor_mass_kg": rotor.mass, "unbalance_as_found": how,
+            "rotor_mass_kg": mass, "with_blocks": bool(blocks), "unbalance_as_found": how,
             "standard": "ISO 21940-11:2016 (formerly ISO 1940-1): tolerance planes = bearing planes, lever-rule "
                         "allocation within 30-70 %"}
 

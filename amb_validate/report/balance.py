@@ -42,7 +42,8 @@ def _split_text(r) -> str:
 
 def iso_lines(iso: dict) -> list[str]:
     b, a = iso["before"], iso["after"]
-    lines = [f"ISO 21940-11 (rotor {iso['rotor_mass_kg']:g} kg, {iso['service_speed_rpm']:.6g} r/min, tolerance planes "
+    with_blocks = " with its blocks" if iso.get("with_blocks") else ""
+    lines = [f"ISO 21940-11 (rotor {iso['rotor_mass_kg']:g} kg{with_blocks}, {iso['service_speed_rpm']:.6g} r/min, tolerance planes "
              f"the bearings at z = {1e3 * iso['tolerance_planes'][0]:+g} / {1e3 * iso['tolerance_planes'][1]:+g} mm):",
              f"  as found: e·ω = {b['e_omega_mm_s']:.4g} mm/s (static part {b['static_e_omega_mm_s']:.4g} mm/s), "
              f"grade met {b['grade_met'] or 'none (above G4000)'}"]
