@@ -103,6 +103,7 @@ def test_propagated_intervals_match_a_monte_carlo():
 
 
 def test_a_trial_weight_below_its_noise_is_warned_about():
+    """Hand: a 1 mg trial weight on A of ~0.3 m/(kg m) changes the 1X by ~1e-8 m against a 1 µm noise: below 3x."""
     rng = np.random.default_rng(252)
     a, u0, weights, r0, runs, cov = _linear_runs(rng, noise=1e-6)
     weights = [Weight(1e-6, 0.03, w.angle, w.plane) for w in weights]  # a milligram: a change far below the noise
@@ -112,6 +113,7 @@ def test_a_trial_weight_below_its_noise_is_warned_about():
 
 
 def test_trials_in_the_same_plane_and_angle_are_refused():
+    """The issue's bad input: two trial runs in one plane at one angle measure one direction (singular)."""
     rng = np.random.default_rng(253)
     a, u0, weights, r0, runs, cov = _linear_runs(rng)
     same = [Weight(0.5e-3, 0.03, 0.0), Weight(0.3e-3, 0.03, 0.0)]
@@ -131,6 +133,7 @@ def test_planes_the_probes_cannot_tell_apart_are_refused():
 
 
 def test_trial_design_groups_planes():
+    """Hand: three weights in two planes give a 2x3 design with each weight in its plane's row."""
     planes, t = trial_design([Weight(1e-3, 0.03, 0.0, 0.1), Weight(1e-3, 0.03, 1.0, -0.1), Weight(1e-3, 0.03, 2.0, 0.1)])
     np.testing.assert_allclose(planes, [-0.1, 0.1])
     assert t.shape == (2, 3) and t[0, 1] != 0 and t[1, 0] != 0 and t[1, 2] != 0 and t[0, 0] == 0
@@ -139,6 +142,7 @@ def test_trial_design_groups_planes():
 @pytest.mark.parametrize("text, match", [("0:30:0", "zero"), ("-0.5:30:0", "negative"), ("0.5:0:0", "radius"),
                                          ("0.5:30", "G:MM:DEG"), ("a:30:0", "numbers"), ("0.5:30:nan", "finite")])
 def test_weight_parsing_refuses_nonsense(text, match):
+    """Bad input: zero, negative, no radius, missing fields, non-numbers, NaN: one clear InputError each."""
     with pytest.raises(InputError, match=match):
         Weight.parse(text)
 
@@ -169,6 +173,7 @@ def test_permissible_unbalance_is_g_m_over_omega():
 
 
 def test_grade_series_and_parsing():
+    """ISO 21940-11 Table 1: the grade series (ratio 2.5), and the smallest grade holding an e·ω."""
     assert iso21940.GRADES == (0.4, 1.0, 2.5, 6.3, 16.0, 40.0, 100.0, 250.0, 630.0, 1600.0, 4000.0)
     assert parse_grade("G2.5") == 2.5 and parse_grade("g 6.3") == 6.3 and parse_grade("16") == 16.0
     for bad in ("G3", "G2.5x", "", "Gnan"):
@@ -179,6 +184,7 @@ def test_grade_series_and_parsing():
 
 
 def test_lever_rule_with_its_30_70_limits():
+    """ISO 21940-11's lever rule U_per,A = U_per L_B/L, by hand, with the 30-70 % limits."""
     assert iso21940.plane_shares(-0.1, 0.1) == pytest.approx((0.5, 0.5))
     assert iso21940.plane_shares(-0.08, 0.12) == pytest.approx((0.6, 0.4))
     assert iso21940.plane_shares(-0.05, 0.15) == pytest.approx((0.7, 0.3))  # 0.75 kept within 70 %
@@ -242,6 +248,7 @@ def test_one_x_recovers_a_known_phasor_and_its_noise():
 
 
 def test_one_x_refuses_a_run_without_keyphasor_and_a_varying_speed():
+    """A run-up of known constant 1X: refused as one steady run, taken at two given speeds exactly; a speed it does not reach refused."""
     with pytest.raises(NoKeyphasorError, match="no keyphasor"):
         one_x(_record(np.ones(4) * 1e-6, 9000.0, keyphasor=False), role="--trial 1")
     ramp = _record(np.ones(4) * 1e-6, 6000.0, 12000.0, duration=4.0)  # 1500 r/min per s
@@ -293,6 +300,7 @@ def test_both_routes_give_the_closed_form_correction(pair):
 
 
 def test_the_predicted_residual_is_small_after_the_correction(pair):
+    """The closed-form pair: R_0 + A W below 2 % of the reference 1X (noise), the trial far above its noise."""
     ref, trial = pair
     r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=cf.params(), blocks=False)
     assert np.all(r.residual_fraction() < 0.02)
@@ -309,6 +317,7 @@ def test_a_weak_trial_weight_is_warned(tmp_path):
 
 
 def test_runs_at_different_speeds_are_refused(tmp_path):
+    """The issue's bad input: a trial run at 9300 r/min against a reference at 9000 r/min, without --speeds."""
     ref, _ = cf.record(2521, tmp_path, **cf.PAIR)
     other = dict(cf.PAIR, rpm=9300.0)
     trial, _ = cf.record(2522, tmp_path, trial_weights=[cf.PAIR_TRIAL], **other)

@@ -60,6 +60,7 @@ def test_the_model_route_from_the_reference_alone(files):
 
 
 def test_text_report_and_folder(files, tmp_path):
+    """The report folder holds the five documented files (replaced as a whole on a second run); text and JSON name the grade, the split and the model comparison."""
     out = tmp_path / "report"
     code, text, exc = run_cli("balance", files["ref"], "--trial", files["trial"], "--trial-weight", "0.5:30:0",
                               "--no-blocks", "--model", "--grade", "G2.5", "--holes", "12", "--out", out)
@@ -92,6 +93,7 @@ def test_text_report_and_folder(files, tmp_path):
     ("into input", ("report folder",)),
 ])
 def test_bad_input_is_one_line(files, case, fragments):
+    """Every bad input of the issue (and a few more) is one `amb-validate: error:` line with exit 2, no traceback."""
     ref, trial = str(files["ref"]), str(files["trial"])
     args = {
         "speeds": [ref, "--trial", files["fast"], "--trial-weight", "0.5:30:0"],

@@ -94,6 +94,7 @@ def test_the_unscented_filter_on_the_kernels_finds_the_same_couple(records):
 
 
 def test_probes_in_one_plane_fall_back_to_the_static_unbalance_and_say_so(records):
+    """The fallback: probes in the left plane only cannot tell S from C; the couple is not identifiable, said in a warning and in the estimate's note, and the static unbalance is still estimated."""
     ds, truth = records[0]
     left = ds.sel(plane=["left"])
     with pytest.warns(NotIdentifiableWarning, match="one plane only.*static unbalance only"):
@@ -108,6 +109,7 @@ def test_probes_in_one_plane_fall_back_to_the_static_unbalance_and_say_so(record
 
 
 def test_the_identified_couple_goes_into_the_model(records):
+    """The closed form's truth (2500 g mm² at 40°) reaches Params through parameter_changes / with_identified, and the text, repr and Dataset carry it."""
     ds, truth = records[0]
     r = _identify(ds)
     changes = r.parameter_changes()

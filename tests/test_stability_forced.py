@@ -25,6 +25,7 @@ UNB = Unbalance(18.19e-6 * np.exp(2.1j), 2.5e-6 * np.exp(0.7j))
 
 @pytest.mark.parametrize("law", ["stiffness_damping", "dynamic_stiffness", "pid"])
 def test_the_loop_is_the_impedance_of_frequency_response(law):
+    """Two implementations: the loop's closed-loop state matrix against frequency_response's 4x4 impedance, static and couple together."""
     p = UNB.applied_to(load_params(options={"amb_force_law": law}))
     np.testing.assert_allclose(forced_response(p, OMEGA), fr.unbalance_response(p, OMEGA), rtol=1e-9)
     a = influence_matrix(p, OMEGA)
