@@ -28,7 +28,8 @@ _EXPORT_FILES = ("identification.json", "identification.nc", "identification.png
               rig_help="Rig file (TOML) turning raw volts into displacement (default: found beside or in the file); "
                        "its [model] section describes the machine (docs/rigs.md).")
 @click.option("--estimate", "estimate_text", default="unbalance", show_default=True,
-              metavar="NAME[,NAME]", help="What to identify: unbalance, or unbalance,contact_stiffness.")
+              metavar="NAME[,NAME]", help="What to identify: unbalance; unbalance,couple (the static and the couple "
+                   "unbalance: probes in both planes, else the static alone, said so); unbalance,contact_stiffness.")
 @click.option("--window", "window_text", default=None, metavar="T0:T1",
               help="Time window [s] the filter runs on (default: the whole record).")
 @click.option("--noise-um", "noise_um", type=float, default=None,
