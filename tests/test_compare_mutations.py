@@ -1,9 +1,13 @@
 """Property tests of compare() on mutated common-data-model Datasets (issue 9 C4): whatever a user hands
 in -- NaNs, wrong units, wrong dims, constant channels, nonsense attrs, time going back -- the answer is a
-Comparison or one InputError line naming the record, never a traceback; warnings are our own."""
+Comparison or one InputError line naming the record, never a traceback; warnings are our own; and the
+verdict of every Comparison re-derived here from its differences (the worst |value| in the tolerance's
+unit: degrees for phase_deg, 180/π per radian written out), so that a wrong unit cannot hide behind a
+record that merely did not crash."""
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -129,6 +133,41 @@ def mutated_pair(draw):
     return meas, sim, window, tolerances
 
 
+#: the tolerances the cases use, with the difference they check and its scale to the tolerance's unit
+BY_HAND = {"ptp_rel": ("ptp_rel", 1.0), "phase_deg": ("phase_1x_error_rad", 180.0 / math.pi)}
+
+
+def _check_verdict_by_hand(result, tolerances):
+    """Each check's value is the largest |difference| × scale over the channels, its verdict value <= limit;
+    no defined value: no value, not passed."""
+    for check in (result.verdict or {}).get("checks", []):
+        name, scale = BY_HAND[check["key"]]
+        values = []
+        for per_plane in result.differences[name].values():
+            for v in (per_plane.values() if isinstance(per_plane, dict) else [per_plane]):
+                if v is not None and math.isfinite(v):
+                    values.append(abs(v) * scale)
+        if not values:
+            assert check["value"] is None and check["passed"] is False
+            continue
+        assert check["value"] == max(values) or math.isclose(check["value"], max(values), rel_tol=1e-12)
+        assert check["passed"] is (max(values) <= tolerances[check["key"]])
+
+
+def test_verdict_by_hand_sees_a_phase_in_degrees():
+    """The re-derivation itself: a simulated 1X lagging 10° more against phase_deg = 5 fails with 10 [deg]."""
+    meas, sim = record("measured"), record("simulated", seed=1)
+    phi = sim["rotor_angle"].values
+    d = sim["displacement"].values.copy()
+    d[:, :, 0] = -5e-6 + 10e-6 * np.cos(phi - math.radians(10))[:, None]
+    d[:, :, 1] = -5e-6 + 8e-6 * np.sin(phi - math.radians(10))[:, None]
+    sim["displacement"] = (sim["displacement"].dims, d, sim["displacement"].attrs)
+    result = compare(meas, sim, tolerances={"phase_deg": 5.0})
+    (check,) = result.verdict["checks"]
+    assert not check["passed"] and abs(check["value"] - 10.0) < 0.5  # 0.1 µm noise on the measured side
+    _check_verdict_by_hand(result, {"phase_deg": 5.0})
+
+
 @settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutated_pair())
 def test_compare_on_mutated_records_gives_a_comparison_or_one_error_line(case):
@@ -143,5 +182,6 @@ def test_compare_on_mutated_records_gives_a_comparison_or_one_error_line(case):
             return
     assert isinstance(result, Comparison)
     result.to_json()  # what --json and --out write must serialise too
+    _check_verdict_by_hand(result, tolerances)
     foreign = [w for w in caught if not issubclass(w.category, AmbValidateWarning)]
     assert not foreign, [f"{w.category.__name__}: {w.message}" for w in foreign]

@@ -93,3 +93,53 @@ def test_differences_above_the_floor_stay_numbers():
     assert "amplitude_2x_rel" not in c.options["below_noise"] and "tilt_error_rad" not in c.options["below_noise"]
     assert c.differences["amplitude_2x_rel"]["left"]["x"] == pytest.approx(-0.2, abs=0.02)
     assert math.isfinite(c.differences["tilt_error_rad"]["left"])
+
+
+def test_converter_step_is_the_finest_probes():
+    """Probes of 20 000 and 8 000 V/m on one ±10.4 V, 16-bit converter: one code is 15.87 nm on the finer
+    probe and 39.7 nm on the coarser; the floor takes the finer (the smallest step a probe of the record
+    resolves), 2 × 10.4 / 2^16 / 20 000 by hand."""
+    chain = json.dumps({"daq": {"adc_bits": 16, "input_range": 10.4},
+                        "probes": [{"sensitivity_V_per_m": 8000.0}, {"sensitivity_V_per_m": 20000.0},
+                                   {"sensitivity_V_per_m": 8000.0}, {"sensitivity_V_per_m": 8000.0}]})
+    assert converter_step(_record().assign_attrs(calibration=chain)) == pytest.approx(2 * 10.4 / 2**16 / 20000.0,
+                                                                                       rel=1e-12)
+
+
+def test_phase_is_below_noise_when_the_simulated_1x_is():
+    """The measured 1X is 5 µm, the simulated one 1 nm, below the measured floor (3 σ √(2/n) = 9.5 nm for
+    0.2 µm of noise over 8 000 samples): the simulated phase is that of noise, so the phase error is no
+    finding (below noise, with the reason), while the amplitude error (−100 %) is one."""
+    c = compare(_record(noise=SIGMA), _record(a1=1e-9, kind="simulated"), settle=0.0)
+    floor = c.options["noise_floor"]["amplitude_floor_m"]["left"]["x"]
+    assert 1e-9 < floor == pytest.approx(NOISE_SIGMAS * SIGMA * math.sqrt(2 / 8000), rel=0.05)
+    below = c.options["below_noise"]
+    assert set(below["phase_1x_error_rad"]) == {"left.x", "left.y", "right.x", "right.y"}
+    assert all(v is None for axes in c.differences["phase_1x_error_rad"].values() for v in axes.values())
+    assert "amplitude_1x_rel" not in below
+    assert c.differences["amplitude_1x_rel"]["left"]["x"] == pytest.approx(-1.0, abs=1e-3)
+
+
+def test_a_nearly_round_orbit_has_no_tilt_even_above_the_floor():
+    """Semi-axes 5 µm and 4.95 µm: a − b = 50 nm is five times the floor, but the ellipticity 1 − b/a = 1 %
+    is below TILT_MIN_ELLIPTICITY (5 %): the major axis is not defined well enough for a tilt (either
+    condition makes an orbit round).  An orbit of ellipticity 30 % keeps its tilt."""
+    from amb_validate.compare.differences import TILT_MIN_ELLIPTICITY
+
+    assert TILT_MIN_ELLIPTICITY == 0.05
+    c = compare(_record(noise=SIGMA, ellipse=0.01), _record(ellipse=0.3, kind="simulated"), settle=0.0)
+    below = c.options["below_noise"]
+    assert set(below["round_orbits"]["measured"]) == {"left", "right"} and below["round_orbits"]["simulated"] == []
+    assert c.differences["tilt_error_rad"] == {"left": None, "right": None}
+    c = compare(_record(noise=SIGMA, ellipse=0.3), _record(ellipse=0.3, kind="simulated"), settle=0.0)
+    assert c.options["below_noise"]["round_orbits"] == {"measured": [], "simulated": []}
+
+
+def test_a_flat_orbit_has_its_semi_minor_axis_below_noise():
+    """Semi-axes 5 µm and 2 nm (a line): the semi-minor axis is below the 9.5 nm floor, the semi-major is not;
+    only the semi-minor difference is below noise."""
+    c = compare(_record(noise=SIGMA, ellipse=1 - 2e-9 / 5e-6), _record(ellipse=0.5, kind="simulated"), settle=0.0)
+    below = c.options["below_noise"]
+    assert set(below["semi_minor_rel"]) == {"left", "right"}
+    assert "semi_major_rel" not in below
+    assert math.isfinite(c.differences["semi_major_rel"]["left"])

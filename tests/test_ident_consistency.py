@@ -1,8 +1,10 @@
-"""NIS band and whiteness test against seeded Monte Carlo and closed forms."""
+"""NIS band and whiteness test against seeded Monte Carlo, closed forms and the Ljung–Box statistic
+written out from its definition."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from amb_validate.ident.consistency import DIVERGENCE_RATIO, nis_band, nis_statistics, whiteness
@@ -41,9 +43,12 @@ def test_whiteness_accepts_white_noise_and_rejects_correlated_innovations():
 
 
 def test_whiteness_rejects_5_percent_of_white_records_not_10():
-    """The Ljung–Box test at level 0.95 must reject white innovations 5 % of the time: over 2 000 seeded
-    white records the rejection rate is 0.05 ± 0.0049 (binomial SE), so |rate − 0.05| < 0.02 (4 SE)
-    separates it from a test that rejects 10 % (or 2 %)."""
+    """The Ljung–Box test at level 0.95 must reject white innovations about 5 % of the time: over 2 000
+    seeded white records the binomial SE is 0.0049, so |rate − 0.05| < 0.02 separates it from a test that
+    rejects 10 % (a wrong level or degrees of freedom).  It cannot tell Ljung–Box from Box–Pierce: at
+    N = 200, L = 20 the χ²(mL) approximation itself rejects 6.7 % with Ljung–Box and Box–Pierce 3.2 %
+    (8 000 records each, measured when this was written); the statistic's formula is checked exactly by
+    test_ljung_box_statistic_is_the_textbook_formula."""
     rng = np.random.default_rng(11)
     reps = 2000
     rejected = sum(not whiteness(rng.normal(size=(400, 4)))["white"] for _ in range(reps))
@@ -56,3 +61,55 @@ def test_nis_text_shows_why_a_mean_is_outside():
     stat = {"mean": 3.9104, "band": [3.9130, 4.0880]}
     assert format_nis(stat) == ("3.91", "3.913–4.088")  # at 3 digits the band would read 3.91–4.09
     assert format_nis({"mean": 4.0, "band": [3.9130, 4.0880]}) == ("4", "3.91–4.09")
+
+
+def _ljung_box_by_hand(x, lag):
+    """Q = N (N + 2) Σ_{τ=1..L} ρ(τ)²/(N − τ), ρ(τ) = Σ_t (x_t − x̄)(x_{t+τ} − x̄) / Σ_t (x_t − x̄)² (Ljung & Box
+    1978), written out with loops for one channel."""
+    n = len(x)
+    mean = sum(x) / n
+    d = [v - mean for v in x]
+    c0 = sum(v * v for v in d)
+    q = 0.0
+    for tau in range(1, lag + 1):
+        rho = sum(d[t] * d[t + tau] for t in range(n - tau)) / c0
+        q += rho * rho / (n - tau)
+    return n * (n + 2) * q
+
+
+def test_ljung_box_statistic_is_the_textbook_formula():
+    """On a known series (an AR(1) of coefficient 0.3 and a sine with white noise, 2 channels, 120 samples
+    of which the test reads the second half): Q summed over the channels equals the textbook Ljung–Box
+    statistic written out here, the degrees of freedom m L, the p value χ²'s survival function, the bound
+    1.96/√N.  Fails with Box–Pierce's N Σ ρ² (9 % lower here), one channel's dof, or a one-sided bound."""
+    rng = np.random.default_rng(9)
+    n = 120
+    e = rng.normal(size=(n, 2))
+    for k in range(1, n):
+        e[k, 0] += 0.3 * e[k - 1, 0]
+    e[:, 1] += np.sin(0.4 * np.arange(n))
+    w = whiteness(e, max_lag=6)
+    tail = e[n // 2:]
+    q = sum(_ljung_box_by_hand(list(tail[:, j]), 6) for j in range(2))
+    assert w["ljung_box"] == pytest.approx(q, rel=1e-12)
+    assert w["dof"] == 12 and w["steps"] == 60
+    assert w["p_value"] == pytest.approx(stats.chi2.sf(q, 12), rel=1e-12)
+    assert w["bound"] == pytest.approx(1.959963984540054 / np.sqrt(60), rel=1e-12)
+    box_pierce = 60 * np.sum(w["autocorrelation"] ** 2)
+    assert box_pierce < 0.95 * q  # the two differ enough here for the check to tell them apart
+
+
+def test_consistency_is_judged_on_the_second_half():
+    """The first half of a record is the prior being forgotten: a strongly correlated (AR 0.9) or 10×
+    too large first half must not make white, consistent second halves fail, and a correlated second half
+    must fail whatever the first."""
+    rng = np.random.default_rng(12)
+    white = rng.normal(size=(1000, 4))
+    red = white.copy()
+    for k in range(1, 1000):
+        red[k] = 0.9 * red[k - 1] + white[k]
+    assert whiteness(np.vstack([red[:500], white[500:]]))["white"]
+    assert not whiteness(np.vstack([white[:500], red[500:]]))["white"]
+    nis = rng.chisquare(4, 2000)
+    stat = nis_statistics(np.concatenate([10 * nis[:1000], nis[1000:]]), 4)
+    assert stat["inside"] and stat["mean"] == pytest.approx(nis[1000:].mean()) and stat["steps"] == 1000

@@ -79,3 +79,33 @@ def test_ramp_edges_are_interpolated_without_bias():
     assert np.max(np.abs(ev - marks[: ev.size])) < 1e-3 / 25600  # a thousandth of a sample
     kt = edge_timing(s, t, ev)
     assert kt.on_ramp_fraction == 1.0 and kt.systematic_bound == 0.0 and kt.rise_samples >= 2
+
+
+def test_window_timing_counts_the_events_inside_the_window():
+    """Events every 5 ms over 1 s (200 of them), window [0.1, 0.2] s: 21 events inside (both ends count),
+    so the random part of a phase fitted over the window averages over 21, not 200, events."""
+    from amb_validate.metrics.phase import window_timing
+
+    t, s, _marks = _pulse_train(25600, 12000, 0.0, n_rev=200)
+    ev = keyphasor_events(s, t)
+    timing = edge_timing(s, t, ev)
+    t0, t1 = float(ev[20]), float(ev[40])  # 21 events, the ends on events
+    w = window_timing(timing, t0, t1, ev)
+    assert w.n_events == 21 and timing.n_events == ev.size > 190
+    omega = 12000 * 2 * math.pi / 60
+    assert w.angle_parts(omega)[0] == pytest.approx(omega * timing.random_std / math.sqrt(21))
+    assert window_timing(None, t0, t1, ev) is None
+
+
+def test_timing_note_is_in_degrees_of_shaft_angle():
+    """Step edges at 128 samples per revolution: the systematic bound is ±½ sample = ±180°/128 = ±1.41° of
+    shaft angle (by hand), the note says so in degrees."""
+    import xarray as xr
+
+    from amb_validate.metrics.phase import timing_note
+
+    t, s, _marks = _pulse_train(25600, 12000, 0.0)
+    ev = keyphasor_events(s, t)
+    rec = xr.Dataset({"keyphasor": ("time", s), "keyphasor_event_time": ("event", ev)}, coords={"time": t})
+    note = timing_note(rec)
+    assert f"±{180 / 128:.3g}°" in note

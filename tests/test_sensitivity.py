@@ -1,8 +1,8 @@
 """The measured sensitivity (amb_validate.sensitivity), the injection in the kernels and the three
 routes to S: the frequency-domain model, the time-domain simulator with injection, and the H1
 estimate from an emulated recording.  References: scipy.signal.freqz of a known digital filter, the
-identity H1 = γ²·H2, the numpy evaluation of the injection signal, bit-identity of a run without
-injection, and the linear model of amb_validate.stability (an independent frequency-domain route)."""
+identity H1 = γ²·H2, Bendat & Piersol's random error written out, the injection signals written out
+independently (tests/test_model_injection.py), bit-identity of a run without injection, and the linear model of amb_validate.stability (an independent frequency-domain route)."""
 
 import math
 import warnings
@@ -27,7 +27,10 @@ def test_h1_of_a_known_filter_and_h1_equals_coherence_times_h2():
     r = frf(d, e, fs, nperseg=1024)
     _, h = signal.freqz(b, a, worN=r["frequency"], fs=fs)
     band = r["frequency"] < 80
-    err = random_error(r["coherence"], r["n_avg"])
+    # the random error of |H1| written out (Bendat & Piersol eq. 9.90), n_avg the Welch count at 50 % overlap
+    assert r["n_avg"] == 1 + (n - 1024) // 512
+    err = np.sqrt(1 - r["coherence"]) / (np.sqrt(r["coherence"]) * np.sqrt(2 * r["n_avg"]))
+    np.testing.assert_allclose(random_error(r["coherence"], r["n_avg"]), err, rtol=1e-12)
     # within 4 standard errors of the truth where the output noise matters little
     assert np.all(np.abs(np.abs(r["h1"][band]) / np.abs(h[band]) - 1) < 4 * err[band] + 1e-3)
     np.testing.assert_allclose(r["h1"], r["coherence"] * r["h2"], rtol=1e-9)
@@ -37,18 +40,30 @@ def test_h1_of_a_known_filter_and_h1_equals_coherence_times_h2():
 
 
 def test_injection_signal_numpy_equals_the_kernel():
+    """The kernel's injection value (sim.kernels.injection_value on the packed components) against the
+    signals written out independently of the component table (tests/test_model_injection.py): the stepped
+    sine tone by tone with its phase carried on in radians, the linear chirp by scipy.signal.chirp; and the
+    numpy evaluation Injection.signal equal to both."""
     from amb_validate.sim import kernels as K
     from amb_validate.sim.simulate import pack_params
+    from test_model_injection import chirp_by_scipy, stepped_sine_by_hand
 
     p = load_params(options={"amb_force_law": "pid"})
-    inj = Injection.swept_sine(1e-6, 30, 900, 5, 0.01, axes=["left_y", "right_x"]).shifted(0.003)
-    packed = pack_params(p, omega=1000.0, blocks=False, injection=inj)
-    ij = K.profile_index(0) + 1 + 3 * int(packed[K.profile_index(0)])
     t = np.random.default_rng(1).uniform(0, 0.12, 50)
-    ref = inj.signal(t)
-    got = np.array([[K.injection_value(tt, packed, ij, j) for j in range(4)] for tt in t])
-    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-20)
-    assert np.all(ref[:, 0] == 0) and np.any(ref[:, 1] != 0)
+    stepped = Injection.swept_sine(1e-6, 30, 900, 5, 0.01, axes=["left_y", "right_x"]).shifted(0.003)
+    by_hand = np.zeros((t.size, 4))
+    by_hand[:, [1, 2]] = stepped_sine_by_hand(t, 1e-6, 30, 900, 5, 0.01, n_axes=2, start=0.003)
+    chirp = Injection.chirp(2e-6, 20, 700, 0.03, repeats=2, axes="right_y", start=0.01)
+    chirp_hand = np.zeros((t.size, 4))
+    chirp_hand[:, 3] = chirp_by_scipy(t, 2e-6, 20, 700, 0.03, 0.01) + chirp_by_scipy(t, 2e-6, 20, 700, 0.03, 0.04)
+    for inj, ref in ((stepped, by_hand), (chirp, chirp_hand)):
+        packed = pack_params(p, omega=1000.0, blocks=False, injection=inj)
+        ij = K.profile_index(0) + 1 + 3 * int(packed[K.profile_index(0)])
+        got = np.array([[K.injection_value(tt, packed, ij, j) for j in range(4)] for tt in t])
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        np.testing.assert_allclose(inj.signal(t), ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        assert np.any(ref != 0)
+    assert np.all(by_hand[:, 0] == 0) and np.any(by_hand[:, 1] != 0)
 
 
 def test_run_without_injection_is_unchanged_bit_for_bit():
@@ -149,7 +164,8 @@ def test_three_routes_to_the_sensitivity_agree(tmp_path):
         rel = np.abs(h1 / s_model[ok, j, j] - 1)
         # per line within the estimate's own random error (3 sigma, from the coherence) plus the 3 % the
         # nonlinear magnet allows (route 2); typically far better
-        sigma = random_error(est.data["coherence"].sel(loop=key).values[ok], est.settings["n_avg"])
+        coh = est.data["coherence"].sel(loop=key).values[ok]
+        sigma = np.sqrt(1 - coh) / (np.sqrt(coh) * np.sqrt(2 * n_per))  # Bendat & Piersol eq. 9.90, n_d = 8 periods
         assert np.all(rel < 3 * sigma + 0.03), (key, rel.max())
         assert np.median(rel) < 0.02, (key, np.median(rel))
         # the peaks and zones agree too

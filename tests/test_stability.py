@@ -107,11 +107,17 @@ def test_eq5_sensitivity_high_frequency_limit_hand_derived():
 
 
 def test_pid_nonlinear_operating_point_against_finite_differences():
-    """∂F/∂b and ∂F/∂i of the magnet force law at the gravity operating point (central differences)."""
+    """∂F/∂b and ∂F/∂i of the magnet force law at the gravity operating point (central differences); the
+    operating point itself from statics worked by hand: each bearing carries half the weight, −m g/2 per
+    axis (towards +x and +y, gravity pulling towards −x and −y), and the magnets give it at the static
+    currents (model.amb.magnet_force at b = 0)."""
     p = _params("pid_nonlinear")
     op = operating_point(p)
     amb = p.amb
-    np.testing.assert_allclose(amb_eq.magnet_force(amb, 0.0, op["current"]), op["force"], rtol=1e-12)
+    half_weight = -p.rotor.mass * np.tile(np.asarray(p.rotor.gravity), 2) / 2
+    assert np.all(half_weight > 0)
+    np.testing.assert_allclose(amb_eq.magnet_force(amb, 0.0, op["current"]), half_weight, rtol=1e-12)
+    np.testing.assert_allclose(op["force"], half_weight, rtol=1e-12)
     h, hi = 1e-9, 1e-6
     dfdx = (amb_eq.magnet_force(amb, h, op["current"]) - amb_eq.magnet_force(amb, -h, op["current"])) / (2 * h)
     dfdi = (amb_eq.magnet_force(amb, 0.0, op["current"] + hi) - amb_eq.magnet_force(amb, 0.0, op["current"] - hi)) / (2 * hi)
@@ -176,22 +182,55 @@ def test_margins_of_a_textbook_loop():
     assert m["phase_margin_deg"] == pytest.approx(180 - 3 * math.degrees(math.atan(wc)), abs=1e-3)
 
 
+def _zone_by_hand(peak):
+    """ISO 14839-3 as commonly cited: A below 3, B below 4, C below 5, D from 5 (on a boundary: the higher)."""
+    return "A" if peak < 3 else "B" if peak < 4 else "C" if peak < 5 else "D"
+
+
 def test_stability_result_views(tmp_path):
-    r = stability(_params("pid_nonlinear"), rpm_range=(1000, 15000, 30))
-    assert {r.peaks[k]["zone"] for k in ("left_x", "left_y", "right_x", "right_y")} == {"A"}
-    # the peak is refined: not below any grid value and at most a little above
-    grid = np.abs(r.responses["sensitivity"].values).max(axis=0)
-    assert np.all([r.peaks[k]["peak"] >= g - 1e-12 for k, g in zip(r.peaks, grid)])
+    """The result and its views against independent numbers: the poles against the separate closed-loop
+    matrix (model.frequency_response.closed_loop_matrix) with K_xx (1 + (i0/I0)²) at the static current
+    i0 = m g/(2 K_ix) worked by hand; each zone from its peak by the boundaries 3/4/5; each refined peak at
+    least the largest |S_ii| of a dense grid and at most a little above; the saved netCDF's σ_max equal to
+    1/σ_min(I + L) (S = (I + L)⁻¹) from the transfer matrices."""
     import json
+
     import xarray as xr
+
+    from amb_validate.model.frequency_response import closed_loop_matrix
+
+    p = _params("pid_nonlinear")
+    r = stability(p, rpm_range=(1000, 15000, 30))
+    amb, rotor = p.amb, p.rotor
+    kix = amb_eq.current_stiffness(amb)
+    i0 = rotor.mass * abs(rotor.gravity[0]) / (2 * kix)  # gravity is the same on x and y
+    a_ref = closed_loop_matrix("pid_nonlinear", omega=W12K, mass=rotor.mass, transverse_moment=rotor.transverse_moment,
+                               polar_moment=rotor.polar_moment, bearing_half_span=rotor.bearing_half_span,
+                               sensing_half_span=rotor.sensor_half_span,
+                               displacement_stiffness=amb_eq.displacement_stiffness(amb) * (1 + (i0 / amb.bias_current) ** 2),
+                               current_stiffness=kix, control_gain=amb_eq.control_gain(amb),
+                               pid_gains=(amb.kp, amb.ki, amb.kd, amb.tau_d))
+    lam_ref = np.linalg.eigvals(a_ref)
+    assert _match(r.poles, lam_ref) < 1e-9
     doc = json.loads(r.to_json())
-    assert doc["stable"] and doc["iso14839_3"]["limits"]["boundaries"] == [3.0, 4.0, 5.0]
+    assert doc["stable"] is bool(np.all(lam_ref.real < 0)) is True
+    assert doc["iso14839_3"]["limits"]["boundaries"] == [3.0, 4.0, 5.0]
+    f = np.geomspace(1.0, 2e4, 20000)
+    s = r.loop.sensitivity(2j * np.pi * f)
+    for j, key in enumerate(("left_x", "left_y", "right_x", "right_y")):
+        pk = doc["iso14839_3"]["loops"][key]
+        dense = np.abs(s[:, j, j]).max()
+        assert dense - 1e-12 <= pk["peak"] <= dense * (1 + 1e-4)
+        assert pk["zone"] == _zone_by_hand(pk["peak"]) == "A"
+        assert pk["peak_db"] == pytest.approx(20 * math.log10(pk["peak"]))
     written = r.save(tmp_path / "out")
     assert {p.name for p in written.values()} >= {"stability.json", "campbell.png", "sensitivity.png"}
-    ds = xr.open_dataset(tmp_path / "out" / "stability.nc")
-    np.testing.assert_allclose(ds["sigma_max"].values, r.responses["sigma_max"].values)
-    ds.close()
-    assert "zone A" in repr(r)
+    with xr.open_dataset(tmp_path / "out" / "stability.nc") as ds:
+        freq = ds["frequency"].values
+        i_plus_l = np.eye(4) + r.loop.loop_gain(2j * np.pi * freq)
+        np.testing.assert_allclose(ds["sigma_max"].values, 1 / np.linalg.svd(i_plus_l, compute_uv=False)[:, -1], rtol=1e-9)
+    worst = max(doc["iso14839_3"]["loops"][k]["peak"] for k in ("left_x", "left_y", "right_x", "right_y"))
+    assert f"zone {_zone_by_hand(worst)}" in repr(r)
 
 
 def test_undamped_law_is_zone_d():
@@ -200,6 +239,9 @@ def test_undamped_law_is_zone_d():
 
 
 def test_cli_stability(tmp_path):
+    """`amb-validate stability --json` against independent numbers: the poles of the separate state matrix
+    (model.frequency_response.eigenvalues) at the default 12 000 r/min, each crossing's frequency = order ×
+    speed/60, each zone from its peak by the boundaries, each API separation margin |N_c − N|/N by hand."""
     from click.testing import CliRunner
 
     from amb_validate.cli import cli
@@ -208,6 +250,17 @@ def test_cli_stability(tmp_path):
                                    "--json"])
     assert res.exit_code == 0, res.output
     import json
-    assert json.loads(res.output)["law"] == "pid"
+    doc = json.loads(res.output)
+    assert doc["law"] == "pid" and doc["running_rpm"] == pytest.approx(12000.0, rel=1e-12)
+    poles = np.array([complex(a, b) for a, b in doc["poles"]])
+    assert _match(poles, eigenvalues(_params("pid"), W12K)) < 1e-9
+    assert doc["stable"] is True
+    assert doc["crossings"]
+    for c in doc["crossings"]:
+        assert c["frequency_hz"] == pytest.approx(c["order"] * c["rpm"] / 60, rel=1e-7)
+    for pk in doc["iso14839_3"]["loops"].values():
+        assert pk["zone"] == _zone_by_hand(pk["peak"])
+    for s in doc["separation_margins"]:
+        assert s["margin_percent"] == pytest.approx(abs(s["critical_rpm"] - 12000.0) / 120.0, rel=1e-12)
     bad = CliRunner().invoke(cli, ["stability", "--rpm", "1000:15000"])
     assert bad.exit_code == 2 and "START:STOP:N" in bad.output

@@ -1,6 +1,6 @@
 """Issue 18's views: the full spectrum of synthetic forward/backward circular orbits (all energy on the
 right side: the definition of whirl direction), the full-spectrum cascade, the filtered orbits, the
-figures of compare and runup (smoke: made, non-empty), ISO 14839-2 in runup."""
+figures of compare drawing a circular orbit's closed form (the lines' data), ISO 14839-2 in runup."""
 
 import numpy as np
 import pytest
@@ -47,14 +47,32 @@ def test_full_cascade_of_a_runup_is_forward():
 
 
 def test_views_are_made(tmp_path):
+    """compare's figures draw the closed form of a forward circular orbit of 10 µm at 6 000 r/min (100 Hz):
+    traces between −10 and +10 µm, p-p 20 µm every revolution, amplitude spectra peaking at 100 Hz with
+    10 µm 0-pk, the full spectrum of x + jy at order +1 with 10 µm, the 1X orbit and the 1X filtered orbit
+    circles of radius 10 µm (the data of the lines labelled "measured", in the axes' µm)."""
     from amb_validate.compare import compare
     from amb_validate.plot.compare import comparison_figures
 
     cmp = compare(_orbit(1), c_min=125e-6, c_min_source="test")
     figs = comparison_figures(cmp)
     assert {"full_spectrum", "filtered_orbits", "orbits"} <= set(figs)
-    for fig in figs.values():
-        assert fig.axes
+
+    def measured(name, label="measured"):
+        found = [ln for ax in figs[name].axes for ln in ax.get_lines() if ln.get_label() == label]
+        assert found, (name, label)
+        return [(np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)) for ln in found]
+
+    for _x, y in measured("traces"):
+        assert y.min() == pytest.approx(-10.0, rel=1e-9) and y.max() == pytest.approx(10.0, rel=1e-9)
+    for _x, y in measured("ptp_per_revolution"):
+        np.testing.assert_allclose(y, 20.0, rtol=1e-9)
+    for x, y in measured("spectra"):
+        assert x[np.argmax(y)] == pytest.approx(100.0) and y.max() == pytest.approx(10.0, rel=1e-6)
+    for x, y in measured("full_spectrum"):
+        assert x[np.argmax(y)] == pytest.approx(1.0) and y.max() == pytest.approx(10.0, rel=1e-6)
+    for x, y in measured("orbits", "measured (1X)") + measured("filtered_orbits")[:2]:
+        np.testing.assert_allclose(np.hypot(x, y), 10.0, rtol=1e-9)
 
 
 def test_runup_reports_iso14839_2_and_every_probe():

@@ -94,3 +94,47 @@ def test_map_grid_is_the_issues():
     assert len(ensemble(PARAMS, "eq6-fix-g-phys", "lifted").names) >= 16
     cells = F.map_cells()
     assert len(cells) == len(set(cells)) == 2 * 2 * 3 * (4 * 13 + 1)  # the defaults' rtol without MaxStep only
+
+
+def test_left_x_is_the_sensor_plane_kinematics():
+    """x at the left sensor plane z = −L_c of the rigid rotor: x(z) = x_o + z θy (eq. 7's kinematics, worked
+    by hand), so [x, y, θx, θy] = [1, 2, 3, 4] µm/µrad gives 1 − 4 L_c; y and θx do not enter."""
+    lc = PARAMS.rotor.sensor_half_span
+    ys = np.array([[1.0, 2.0, 3.0, 4.0, 9.0], [0.0, 1.0, 1.0, 0.0, 9.0]]) * 1e-6
+    np.testing.assert_allclose(F._left_x(ys, lc), [(1.0 - 4.0 * lc) * 1e-6, 0.0], atol=1e-18)
+
+
+def test_cell_pairs_each_member_with_its_own_rotor_against_a_second_integration():
+    """A cell (RKF45, rtol 1e-6) against study.numerics.run_pairs, a second implementation of the pairs
+    (simulate_batch, its own sensor-plane output and pairing): the no-block p-p of each member agrees to
+    1e-3 (smooth runs: both converged), the Latin-hypercube draws with their own rotors (p-p 0.10 and
+    0.26 mm against 0.25 mm); the reductions 1 − with/without to 0.05 (the block runs rattle: a chaotic
+    system's p-p is reproduced only to a few 0.01 by two integrations; the ratio with/without would be
+    ~1, not ~0).  Fails with the left y probe read for the left x, every member paired with the first
+    no-block run, or the reduction stored as the ratio."""
+    from amb_validate.study.numerics import Setting, run_pairs
+    from amb_validate.study.readings import PAPER_BLOCK_MODEL, apply_block_model
+
+    ds = F.run_cell(PARAMS, "eq6-fix-g-phys", "lifted", "rkf45", math.inf, 1e-6, placements=0, draws=2)
+    ens = ensemble(apply_block_model(PARAMS, PAPER_BLOCK_MODEL), "eq6-fix-g-phys", "lifted", placements=0, draws=2)
+    ref = run_pairs(ens, Setting("rkf45", rtol=1e-6, atol=1e-9))
+    assert list(ds["member"].values) == list(ens.names) == ["file start", "draw 0", "draw 1"]
+    for w in ds["window"].values:
+        wo = ds["pp_without"].sel(output="dense", window=w).values
+        wi = ds["pp_with"].sel(output="dense", window=w).values
+        np.testing.assert_allclose(wo, ref["pp_without"][w], rtol=1e-3)
+        np.testing.assert_allclose(ds["reduction"].sel(output="dense", window=w).values, 1 - wi / wo, rtol=1e-12)
+        np.testing.assert_allclose(ds["reduction"].sel(output="dense", window=w).values,
+                                   1 - ref["pp_with"][w] / ref["pp_without"][w], atol=0.05)
+    wo = ds["pp_without"].sel(output="dense", window="0-0.1 s").values
+    assert wo[1] < 0.5 * wo[0]  # draw 0's rotor moves differently: its own no-block run
+
+
+def test_rms_norm_takes_fewer_steps_than_the_max_norm():
+    """‖e‖_rms ≤ ‖e‖_max for every error vector: at the same rtol/atol the RMS-norm controller (scipy RK45)
+    accepts larger steps, so its no-block run takes fewer steps than the max-norm one (ode45).  Fails
+    when dopri5-rms is integrated with the max norm."""
+    kw = dict(placements=0, draws=0, t_end=0.02, refine=False)
+    rms = F.run_cell(PARAMS, "eq6-fix-g-phys", "lifted", "dopri5-rms", math.inf, 1e-3, **kw)
+    mx = F.run_cell(PARAMS, "eq6-fix-g-phys", "lifted", "dopri5-max", math.inf, 1e-3, **kw)
+    assert rms["steps_without"].values[0] < mx["steps_without"].values[0]
