@@ -143,3 +143,38 @@ def test_a_flat_orbit_has_its_semi_minor_axis_below_noise():
     assert set(below["semi_minor_rel"]) == {"left", "right"}
     assert "semi_major_rel" not in below
     assert math.isfinite(c.differences["semi_major_rel"]["left"])
+
+
+def test_white_noise_reads_its_own_floor_over_the_non_synchronous_bins():
+    """broadband_rms leaves every order line ± 4 bins out: white noise of σ reads σ √(kept bins / all bins)
+    there, ~0.78 σ for these records, not σ.  The rule compares it with the flat floor over the same bins
+    (white_noise_broadband_rms_m = √(median PSD × df × kept bins)), which white noise meets to a few % in
+    every probe of 8 seeded records (the median PSD is a little below the mean: ratios 1.01-1.04), well
+    inside WHITE_MARGIN.  Fails when the margin is dropped (every ratio is above 1)."""
+    from amb_validate.compare.noise import WHITE_MARGIN
+
+    for seed in range(8):
+        c = compare(_record(noise=SIGMA, seed=seed, a2=0.0), _record(kind="simulated"), settle=0.0)
+        meas = json.loads(c.to_json())["metrics"]["measured"]["broadband_rms_m"]
+        floor = c.options["noise_floor"]
+        assert set(c.options["below_noise"]["broadband_rms_rel"]) == {"left.x", "left.y", "right.x", "right.y"}
+        for plane in ("left", "right"):
+            for axis in ("x", "y"):
+                ratio = meas[plane][axis] / floor["white_noise_broadband_rms_m"][plane][axis]
+                assert 0.95 < ratio < 1.1 < WHITE_MARGIN
+                full = floor["white_noise_rms_m"][plane][axis]
+                assert floor["white_noise_broadband_rms_m"][plane][axis] < 0.85 * full
+
+
+def test_a_non_synchronous_tone_as_large_as_the_noise_is_a_finding():
+    """A sub-synchronous whirl at 0.43X with the RMS of the noise over the non-synchronous bins doubles their
+    power (√2 × the floor, above 1.25 ×): a finding, not noise.  Against the full-band white RMS (0.78 of
+    it here) it passed as noise."""
+    rec = _record(noise=SIGMA, seed=1, a2=0.0)
+    c0 = compare(rec, _record(kind="simulated"), settle=0.0)
+    wbb = c0.options["noise_floor"]["white_noise_broadband_rms_m"]["left"]["x"]
+    t = rec["time"].values
+    rec["displacement"].values[:] += (math.sqrt(2) * wbb * np.sin(2 * np.pi * 0.43 * RPM / 60 * t))[:, None, None]
+    c = compare(rec, _record(kind="simulated"), settle=0.0)
+    assert "broadband_rms_rel" not in c.options["below_noise"]
+    assert c.differences["broadband_rms_rel"]["left"]["x"] == pytest.approx(-1.0, abs=1e-6)

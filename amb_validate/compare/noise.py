@@ -15,9 +15,13 @@ as a difference:
   e^{−4.5} ≈ 1 % of records), ``σ_r`` the white-noise RMS below; below one converter step an amplitude is a property of the quantiser
   (its code steps and their differential nonlinearity), not of the shaft;
 * **white-noise RMS** [m]: ``√(median PSD × band)`` over the PSD's band (DC left out): the level of a
-  flat floor, which the few order lines do not move.  The measured non-synchronous RMS counts as noise
-  when it is within :data:`WHITE_MARGIN` of it (nothing but a flat floor), and the log-spectral
-  distance compares the two PSDs only above the measured noise PSD (both floored at it).
+  flat floor, which the few order lines do not move.  The measured non-synchronous RMS
+  (:func:`amb_validate.metrics.spectra.broadband_rms`: every order line ± 4 bins left out, some 40 % of the
+  bins at 16 bins per order) counts as noise when it is within :data:`WHITE_MARGIN` of what that flat
+  floor gives over the *same* bins (``white_broadband``; nothing but a flat floor).  Against the full-band
+  RMS instead, white noise itself read 0.80 of it on the bundled recordings, and a non-synchronous
+  component as large as the noise passed as noise.  The log-spectral distance compares the two PSDs
+  only above the measured noise PSD (both floored at it).
 
 The rule, for the measured record's floor (the recording is the reference of every difference):
 1X/2X amplitude and semi-axis differences are below noise where the measured value is below the
@@ -72,8 +76,26 @@ def noise_floor(ds) -> dict:
     noise_psd = p.isel(frequency=keep).median("frequency")
     white = np.sqrt(noise_psd * float(f[keep][-1] - f[keep][0]))
     floor = np.maximum(NOISE_SIGMAS * white * math.sqrt(2.0 / n), step or 0.0)
-    return {"amplitude_floor": floor, "white_rms": white, "noise_psd": noise_psd,
-            "converter_step_m": step, "n_samples": n, "sigmas": NOISE_SIGMAS}
+    return {"amplitude_floor": floor, "white_rms": white, "white_broadband": _white_broadband(ds, p, noise_psd),
+            "noise_psd": noise_psd, "converter_step_m": step, "n_samples": n, "sigmas": NOISE_SIGMAS}
+
+
+def _white_broadband(ds, p, noise_psd):
+    """The RMS the flat floor ``noise_psd`` has over the bins :func:`~amb_validate.metrics.spectra.broadband_rms`
+    sums (DC and every order line ± its half width left out, its band [df, fs/2 + df)): what the measured
+    non-synchronous RMS of white noise reads [m] (plane, axis).  Without a known speed no line is left out."""
+    from amb_validate.metrics._common import prepare
+    from amb_validate.metrics.spectra import _LINE_HALFWIDTH_BINS
+
+    rec = prepare(ds)
+    f = p["frequency"].values
+    df = float(p.attrs["resolution_hz"])
+    keep = (f >= df) & (f < 0.5 * rec.sample_rate + df)
+    f1 = rec.speed_hz
+    if f1:
+        for line in f1 * np.arange(1, int(0.5 * rec.sample_rate / f1) + 1):
+            keep &= np.abs(f - line) > _LINE_HALFWIDTH_BINS * df
+    return np.sqrt(noise_psd * df * int(keep.sum()))
 
 
 def _per_plane(da):
@@ -97,7 +119,8 @@ def apply_below_noise(measured: dict, simulated: dict, differences: dict, floors
         "phase_1x_error_rad": below(measured["amplitude_1x"], amp) | below(simulated["amplitude_1x"], amp),
         "semi_major_rel": below(measured["semi_major"], plane_amp),
         "semi_minor_rel": below(measured["semi_minor"], plane_amp),
-        "broadband_rms_rel": (floors["white_rms"] > 0) & (measured["broadband_rms"] <= WHITE_MARGIN * floors["white_rms"]),
+        "broadband_rms_rel": (floors["white_rms"] > 0)
+        & (measured["broadband_rms"] <= WHITE_MARGIN * floors["white_broadband"]),
     }
     rounds = {role: round_orbits(side, plane_amp) for role, side in (("measured", measured), ("simulated", simulated))}
     masks["tilt_error_rad"] = rounds["measured"] | rounds["simulated"]
@@ -126,8 +149,8 @@ def round_orbits(side: dict, plane_floor) -> xr.DataArray:
 
 def _reason(key, labels, floors, plane_amp) -> str:
     if key == "broadband_rms_rel":
-        w = float(floors["white_rms"].sel(plane=labels[0], axis=labels[1]))
-        return f"noise (white noise {w * 1e6:.3g} µm)"
+        w = float(floors["white_broadband"].sel(plane=labels[0], axis=labels[1]))
+        return f"noise (white noise {w * 1e6:.3g} µm over the non-synchronous bins)"
     floor = float(plane_amp.sel(plane=labels[0])) if len(labels) == 1 else \
         float(floors["amplitude_floor"].sel(plane=labels[0], axis=labels[1]))
     if key == "tilt_error_rad":
@@ -141,6 +164,7 @@ def floors_to_options(floors: dict) -> dict:
         return {str(p): {str(a): float(da.sel(plane=p, axis=a)) for a in da["axis"].values} for p in da["plane"].values}
 
     return {"amplitude_floor_m": nested(floors["amplitude_floor"]), "white_noise_rms_m": nested(floors["white_rms"]),
+            "white_noise_broadband_rms_m": nested(floors["white_broadband"]),
             "converter_step_m": floors["converter_step_m"], "n_samples": floors["n_samples"],
             "sigmas": floors["sigmas"], "white_margin": WHITE_MARGIN}
 
