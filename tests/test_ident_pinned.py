@@ -59,3 +59,11 @@ def test_pinning_rule_on_both_sides_of_its_margin():
         assert ok is pinned, reason
         assert f"margin {ratio:.3g}" in reason
     assert PINNED_MARGIN == 10.0
+
+
+def test_blocks_in_holes_that_do_not_turn_are_not_pinned():
+    """Nothing presses a block on the wall of a hole that does not turn (no centrifugal load): whatever the
+    speed and the vibration, it rattles, and the model is not the added-mass rotor."""
+    p = load_params(options={"holes_rotate": False})
+    ok, reason = blocks_stay_pinned(p, _data(lambda phi: np.zeros((phi.size, 1))))
+    assert ok is False and "do not turn" in reason

@@ -101,3 +101,17 @@ def test_critical_speed_table_of_a_hand_made_document():
     assert "<h2>Closed form</h2>" in html
     rows = re.findall(r"<tr><td>(\d+)</td><td>(\w+)</td><td>([\d.]+)</td><td>([\d.]+)</td><td>(.*?)</td></tr>", html)
     assert [(r[0], r[4]) for r in rows] == [("8874", ""), ("9500", "&lt; 2.5: critically damped (API 684)")]
+
+
+def test_synthetic_recording_is_named_in_the_record_table():
+    """A document whose recording says it is synthetic (the file's property "yes: ...") shows it in the record
+    table and in the banner; a measured one shows neither."""
+    from amb_validate.report.runup import runup_html
+
+    doc = _hand_made_document()
+    doc["measured"]["info"]["synthetic"] = "yes: amb_validate emulator, seed 5"
+    html = runup_html(doc, {})
+    assert _cells(html, "synthetic") == ["yes: amb_validate emulator, seed 5"]
+    assert "Synthetic recording, not a measurement" in html
+    plain = runup_html(_hand_made_document(), {})
+    assert '<td class="l">synthetic</td>' not in plain and "Synthetic recording" not in plain

@@ -207,3 +207,23 @@ def test_description_round_trip_is_json():
     """The stepped sine's description reaches the estimator as JSON (the file's attribute)."""
     ds, inj = _stepped()
     assert json.loads(ds["injection"].attrs["description"])["kind"] == "swept-sine" == inj.kind
+
+
+def test_only_the_design_band_of_a_chirp_is_estimated():
+    """A periodic chirp 50 → 300 Hz (12 sweeps of 0.256 s) through a gain of 0.5: its spectrum leaks outside
+    the band (the sweep restarts each period: scipy.signal.welch over one period finds bins below 50 and
+    above 300 Hz with more than 1 % of the peak power, the power floor), but only the designed band is
+    an estimate of S.  Fails when every excited bin is kept."""
+    fs = 2000.0
+    inj = Injection.chirp(1e-6, 50.0, 300.0, 0.256, repeats=12, axes="left_x")
+    t = np.arange(int(round(12 * 0.256 * fs))) / fs
+    d = inj.signal(t)[:, 0]
+    est = estimate_sensitivity(_record(d, 0.5 * d, fs, description=inj.to_json()))
+    f = est.data["frequency"].values
+    valid = est.data["valid"].sel(loop="left_x").values
+    assert est.settings["window"] == "boxcar" and est.settings["nperseg"] == 512
+    fw, g = signal.welch(d, fs=fs, nperseg=512, window="boxcar", noverlap=0)
+    skirts = ((fw < 50) | (fw > 300)) & (g >= 1e-2 * g.max())
+    assert skirts.sum() > 5  # the leakage the rule has to keep out
+    assert valid.sum() > 50 and f[valid].min() >= 50 and f[valid].max() <= 300
+    np.testing.assert_allclose(np.abs(est.data["h1"].sel(loop="left_x").values[valid]), 0.5, rtol=1e-9)

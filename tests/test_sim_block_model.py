@@ -48,3 +48,19 @@ def test_as_printed_added_mass_bound():
     assert _decide(printed.replace(blocks__mass=0.98 * m_star), 12000.0) == ("hybrid", "")
     model, note = _decide(printed.replace(blocks__mass=1.02 * m_star), 12000.0)
     assert model == "hertz" and "singular" in note
+
+
+def test_hybrid_needs_dopri5_with_event_location():
+    """The hybrid model releases and captures blocks at located events (DESIGN.md, "Block model"): DOPRI5
+    without event location, RKF45 and RK4 integrate the Hertz model and say why (no warning: the solver
+    was chosen)."""
+    for solver, words in ((SolverSettings(events=False), "events=False"), (SolverSettings(method="rkf45", events=False), "rkf45"),
+                          (SolverSettings(method="rk4", step=1e-6, events=False), "rk4")):
+        model, note = _decide_with(P, 12000.0, solver)
+        assert model == "hertz" and words in note and "Hertz" in note
+
+
+def _decide_with(params, rpm, solver):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return effective_block_model(params, blocks=True, solver=solver, omega_min=rpm * 2 * math.pi / 60)

@@ -199,3 +199,32 @@ def test_margins_of_a_textbook_loop_on_a_coarse_grid():
     i = int(np.flatnonzero(np.abs(4.0 / (1j * w + 1) ** 3) < 1)[0]) - 1  # the grid point before the crossover
     assert abs(math.degrees(math.atan2(-func(np.log(w[i])).imag, -func(np.log(w[i])).real)) - pm) > 5 * pm_bound
     assert m["gain_margin_db"] == pytest.approx(20 * math.log10(2), abs=gm_bound)
+
+
+def test_headline_margins_are_the_smallest_in_size():
+    """A loop gain drawn by hand: the phase falls from −90° to −630° while |L| falls from 4 to 0.5 (log-linear),
+    crossing the negative real axis at |L| = 4 (GM −12.04 dB: the loop goes unstable if its gain drops 4×)
+    and at |L| = 0.5 (GM +6.02 dB).  The headline gain margin is the one closest to instability in size,
+    +6.02 dB, not the most negative.  Fails when the signed minimum is taken."""
+    t = np.linspace(0.0, 1.0, 5401)
+    theta = np.radians(-90.0 - 540.0 * t)
+    log_r = math.log(4) + (t - 1 / 6) * (math.log(0.5) - math.log(4)) / (4 / 6)
+    gain = np.exp(log_r) * np.exp(1j * theta)
+    m = loop_margins(np.geomspace(1.0, 1000.0, t.size), gain)
+    assert sorted(g["margin_db"] for g in m["gain_margins"]) == pytest.approx([-20 * math.log10(4), 20 * math.log10(2)],
+                                                                              abs=1e-3)
+    assert m["gain_margin_db"] == pytest.approx(20 * math.log10(2), abs=1e-3)
+
+
+def test_undamped_law_is_marginally_stable_not_stable():
+    """eq. 6 (dynamic_stiffness) is a spring without damping: the separate state matrix's eigenvalues have
+    |Re λ| at round-off of |λ| (model.frequency_response.is_stable says no).  The result says "marginally
+    stable", and its JSON "stable" is false.  Fails when round-off real parts count as stable."""
+    from amb_validate.model.frequency_response import is_stable
+
+    p = load_params(options={"amb_force_law": "dynamic_stiffness"})
+    lam = eigenvalues(p, W12K)
+    assert np.max(np.abs(lam.real)) < 1e-9 * np.max(np.abs(lam)) and not is_stable(p, W12K)
+    r = stability(p, rpm_range=(1000, 15000, 10), frequency=FREQ)
+    assert r.stability_status == "marginally stable (undamped modes)"
+    assert r.to_dict()["stable"] is False
