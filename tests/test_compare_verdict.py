@@ -65,7 +65,8 @@ def test_semi_axes_tolerance_checks_both_axes():
 
 
 def test_value_equal_to_its_limit_passes():
-    """A limit is inclusive: 20° against phase_deg = 20 + 1e-6 passes, and a zero difference against 0."""
+    """A limit is inclusive: identical records (every difference 0) pass tolerances of 0; and 20° passes
+    phase_deg = 20 + 1e-6 (the computed error is 20° to 1e-9)."""
     m, s = make_record(), make_record(dphase=math.radians(20), kind="simulated")
     assert _check(compare(m, s, tolerances={"phase_deg": 20.0 + 1e-6}), "phase_deg")["passed"]
     assert compare(m, m.copy(), tolerances={"amp_1x_rel": 0.0}).passed is True

@@ -22,6 +22,7 @@ import pytest
 import xarray as xr
 from scipy import signal
 
+from amb_validate.errors import DataQualityWarning
 from amb_validate.model.injection import Injection
 from amb_validate.sensitivity import estimate_sensitivity, frf, random_error
 
@@ -85,9 +86,9 @@ def test_h1_is_unbiased_by_output_noise_and_h2_is_not():
     d = rng.normal(size=n)
     e = signal.lfilter(b, a, d) + 1.0 * rng.normal(size=n)
     kw = dict(nperseg=512, min_coherence=0.6)
-    with pytest.warns(Warning):  # the incoherent band away from the resonance is flagged
+    with pytest.warns(DataQualityWarning, match="coherence below 0.6"):  # away from the resonance: noise
         h1 = estimate_sensitivity(_record(d, e), estimator="H1", **kw)
-    with pytest.warns(Warning):
+    with pytest.warns(DataQualityWarning, match="coherence below 0.6"):
         h2 = estimate_sensitivity(_record(d, e), estimator="H2", **kw)
     p1, p2 = h1.peaks["left_x"], h2.peaks["left_x"]
     _, truth = signal.freqz(b, a, worN=[p1["frequency_hz"]], fs=FS)
@@ -120,14 +121,15 @@ def test_scatter_of_h1_is_the_bendat_piersol_random_error():
 
 def test_bounds_are_z_times_the_random_error_and_cover_the_truth():
     """The bounds of |H1| are |H1| (1 ± 1.96 ε) with ε of eq. 9.90 from the estimate's coherence and n_d;
-    over the bins they hold the truth (freqz) in about 95 % of them (here ≥ 90 %; z = 1 would give ~68 %).
-    Fails when the upper bound is built without z."""
+    over the bins they hold the truth (freqz) in about 95 % of them: at least 85 % of these 77 bins (4 binomial
+    SE below 95 %; 91 % when this was written; z = 1 would give ~68 %).  Fails when the upper bound is built
+    without z."""
     rng = np.random.default_rng(4)
     n = 2**15
     b, a = signal.butter(2, 200.0, fs=FS)
     d = rng.normal(size=n)
     e = signal.lfilter(b, a, d) + 0.3 * rng.normal(size=n)
-    with pytest.warns(Warning, match="coherence below 0.3"):  # above 330 Hz the filter's output is noise
+    with pytest.warns(DataQualityWarning, match="coherence below 0.3"):  # above 330 Hz the filter's output is noise
         est = estimate_sensitivity(_record(d, e), nperseg=256, min_coherence=0.3)
     data = est.data.sel(loop="left_x")
     ok = data["valid"].values & (data["frequency"].values < 300)
@@ -137,7 +139,7 @@ def test_bounds_are_z_times_the_random_error_and_cover_the_truth():
     np.testing.assert_allclose(data["magnitude_lower"].values[ok], mag * np.clip(1 - 1.96 * eps, 0, None), rtol=1e-9)
     _, truth = signal.freqz(b, a, worN=data["frequency"].values[ok], fs=FS)
     inside = (np.abs(truth) >= data["magnitude_lower"].values[ok]) & (np.abs(truth) <= data["magnitude_upper"].values[ok])
-    assert ok.sum() > 50 and inside.mean() >= 0.90, inside.mean()
+    assert ok.sum() > 50 and inside.mean() >= 0.85, inside.mean()
 
 
 def _stepped(g=0.7, tau=4e-4, noise=0.0, seed=0, fs=5000.0):

@@ -4,8 +4,6 @@ gives those forces at the static currents, and a weight beyond the current limit
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -41,7 +39,7 @@ def test_weight_beyond_the_current_limit_has_no_operating_point():
     limit of 0.05 A cannot hold the weight (the coil current I0 ± i would saturate): ParameterError.  The
     linear law of eq. 2 has no limit.  Fails with the check removed."""
     p = load_params(options={"amb_force_law": "pid_nonlinear"})
-    i0 = p.rotor.mass * math.hypot(p.rotor.gravity[0], 0.0) / (2 * amb_eq.current_stiffness(p.amb))
+    i0 = p.rotor.mass * abs(p.rotor.gravity[0]) / (2 * amb_eq.current_stiffness(p.amb))
     assert i0 == pytest.approx(0.0557, abs=1e-4)
     low = p.replace(allow_outside_ranges=True).replace(amb__current_limit=0.05)
     with pytest.raises(ParameterError, match="current limit"):
