@@ -125,8 +125,9 @@ def test_the_identified_couple_goes_into_the_model(records):
 def test_without_a_couple_asked_for_nothing_changes(tmp_path, records):
     """The default estimate is the static unbalance alone: no couple states, no couple entries.  On a record with a
     couple the static-only filter cannot explain the conical response and refuses (it diverges: mean NIS ~500x
-    its expected value), which is why the couple is worth estimating."""
-    from amb_validate.ident import FilterDivergenceError
+    its expected value; it then returns the labelled least-squares 1X answer instead, issue 22), which is why the
+    couple is worth estimating."""
+    from amb_validate.ident import FilterDivergedWarning
 
     ds, _ = cf.record(3199, tmp_path, **dict(CASE, couple=0j))
     with warnings.catch_warnings():
@@ -134,8 +135,9 @@ def test_without_a_couple_asked_for_nothing_changes(tmp_path, records):
         r = identify(ds, cf.params(), blocks=False)
     assert r.parameter_names == ["unbalance_cos", "unbalance_sin"]
     assert "couple_unbalance" not in r.estimates and r.baseline.couple is None
-    with pytest.raises(FilterDivergenceError, match="diverged"):
-        identify(records[0][0], cf.params(), blocks=False)
+    with pytest.warns(FilterDivergedWarning, match="diverged"):
+        fallback = identify(records[0][0], cf.params(), blocks=False)
+    assert fallback.info["method"] == "least squares (1X)" and fallback.info["fallback"]
 
 
 def test_compare_sim_identified_simulates_the_couple(records):
