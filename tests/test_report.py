@@ -62,10 +62,11 @@ def saved(tmp_path_factory):
 def test_save_writes_every_file_and_no_temp_files(saved):
     out, written, cmp = saved["out"], saved["written"], saved["cmp"]
     names = sorted(os.listdir(out))
-    assert names == sorted(["comparison.json", "comparison.nc", "report.html", "traces.png", "orbits.png",
+    assert names == sorted([".amb-validate-report.json", "comparison.json", "comparison.nc", "report.html",
+                            "traces.png", "orbits.png",
                             "spectra.png", "ptp_per_revolution.png", "full_spectrum.png", "filtered_orbits.png"])
-    for name in names:
-        assert not name.startswith(".") and not name.endswith(".tmp")
+    for name in names:  # the report folder's marker (issue 26) is the one hidden file
+        assert (name == ".amb-validate-report.json" or not name.startswith(".")) and not name.endswith(".tmp")
     for key in ("traces", "orbits", "spectra", "ptp_per_revolution", "full_spectrum", "filtered_orbits"):
         assert written[key].read_bytes().startswith(PNG_MAGIC)
     back = Comparison.from_json(written["json"].read_text(encoding="utf-8"))

@@ -37,14 +37,14 @@ def command(recording, rig_path, estimator, min_coherence, with_model, params_pa
     """
     from amb_validate._atomic import PARAMS_INPUT
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
-    from amb_validate.plot.stability import SENSITIVITY_FILES, save_sensitivity
-    from amb_validate.report.html import check_report_folder
+    from amb_validate._report_folder import check_report_folder
+    from amb_validate.plot.stability import save_sensitivity
     from amb_validate.sensitivity import sensitivity_files
 
     protected = {"RECORDING": recording, "--rig": rig_path,
                  PARAMS_INPUT: (params_path or DEFAULT_PARAMS_FILE) if with_model else None}
     if out_dir:
-        check_report_folder(out_dir, protected, replaceable=SENSITIVITY_FILES)
+        check_report_folder(out_dir, protected, command="sensitivity")
     estimate = sensitivity_files(recording, rig=rig_path, estimator=estimator, min_coherence=min_coherence)
     model = None
     if with_model:

@@ -58,10 +58,9 @@ def command(params_path, model_option_items, rpm_text, running_rpm, blocks, phas
 
     protected = {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE}
     if out_dir:  # refuse a bad output folder before computing anything
-        from amb_validate.plot.stability import STABILITY_FILES
-        from amb_validate.report.html import check_report_folder
+        from amb_validate._report_folder import check_report_folder
 
-        check_report_folder(out_dir, protected, replaceable=STABILITY_FILES)
+        check_report_folder(out_dir, protected, command="stability")
     result = stability_files(params_path, model_options=_parse_model_options(model_option_items),
                              rpm=running_rpm, rpm_range=_parse_range(rpm_text) if rpm_text else None, blocks=blocks)
     click.echo(result.to_json() if as_json else result.table())

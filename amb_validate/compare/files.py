@@ -119,9 +119,10 @@ def compare_files(
             model, blocks, used_options = matched_model(meas, params, model_options, blocks, notes,
                                                          baseline=base)
         if out is not None:
-            from amb_validate.report.html import check_report_folder
+            from amb_validate._report_folder import check_report_folder
+            from amb_validate.report.html import REPORT_COMMAND
 
-            check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
+            check_report_folder(out, _input_files(meas, base, sim, model), command=REPORT_COMMAND)  # before the simulation
         if simulate and identified:
             from amb_validate.ident import identified_params
 

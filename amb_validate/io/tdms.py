@@ -12,6 +12,12 @@ npTDMS parses the file and scales the values; this module adds what npTDMS leave
 Both are found by capturing the ``nptdms`` loggers during the read and by walking the 28-byte segment
 lead-ins ourselves (:func:`scan_segments`).
 
+Index files: given a path, npTDMS reads the metadata from ``X.tdms_index`` beside ``X.tdms`` whenever one
+exists, silently, and an index of another file with the same layout (another emulator chain, another
+scaling) gave ``compare`` a D_max of 16.25 µm instead of 8.12 µm.  The file is therefore always opened
+through a file object, which npTDMS reads alone; an index that is not the file's own (:func:`check_index`:
+the TDMS format's index is every segment's lead-in, tagged ``TDSh``, and metadata) is warned about.
+
 Memory: files whose output would exceed ``memory_budget`` bytes are not loaded. Their variables are
 xarray lazily-indexed backend arrays over npTDMS streaming reads (``TdmsFile.open`` +
 ``channel.read_data(offset, length)``): indexing a slice reads only that slice from disk, nothing is
@@ -550,6 +556,7 @@ def read_tdms(path, *, raw: bool = False, channels=None, memory_budget: int | No
     scan = scan_segments(path)
     if scan.fatal:
         raise FormatError(f"{path}: corrupt or truncated TDMS file, no data recoverable ({scan.problem})")
+    check_index(path)
     tdms, open_log = _open(path)
     try:
         _refuse_chunk_mismatch(path, scan, open_log)
@@ -630,14 +637,82 @@ def explain_failure(exc: BaseException) -> str:
 
 
 def _open(path):
+    """npTDMS's streaming reader of ``path`` from a file object, so that it never reads an index file
+    beside it (module docstring); closing the reader closes the file."""
     import nptdms
 
+    file = open(path, "rb")
     with capture_nptdms_log() as log:
         try:
-            tdms = nptdms.TdmsFile.open(str(path))
+            tdms = nptdms.TdmsFile.open(file)
         except Exception as exc:  # npTDMS raises ValueError, struct.error, UnicodeDecodeError, ... on corrupt files
+            file.close()
             raise FormatError(f"{path}: corrupt TDMS file: {explain_failure(exc)}") from exc
+        except BaseException:
+            file.close()
+            raise
+    close_reader = tdms.close
+
+    def close():
+        try:
+            close_reader()
+        finally:
+            file.close()
+
+    tdms.close = close
     return tdms, list(log)
+
+
+#: the tag of an index file's segments (a data file's are TDMS_MAGIC, ``TDSm``)
+INDEX_MAGIC = b"TDSh"
+
+
+def index_path(path) -> Path:
+    """``X.tdms_index``, the index file npTDMS would read with ``X.tdms``."""
+    return Path(str(path) + "_index")
+
+
+def expected_index(path: Path, limit: int | None = None) -> bytes | None:
+    """The index file of TDMS file ``path`` as the format defines it: for every segment its lead-in with
+    the tag ``TDSh`` and its metadata (the ``raw_data_offset`` bytes after the lead-in), in order.  None
+    when it would exceed ``limit`` bytes (a stored index of that size cannot be this file's)."""
+    out = bytearray()
+    size = path.stat().st_size
+    position = 0
+    with open(path, "rb") as f:
+        while position < size:
+            f.seek(position)
+            lead_in = f.read(_LEAD_IN_SIZE)
+            if len(lead_in) < _LEAD_IN_SIZE or lead_in[:4] != TDMS_MAGIC:
+                break
+            (toc_mask,) = struct.unpack("<i", lead_in[4:8])
+            endian = ">" if toc_mask & _TOC_BIG_ENDIAN else "<"
+            _version, next_offset, raw_offset = struct.unpack(endian + "iQQ", lead_in[8:28])
+            if limit is not None and len(out) + _LEAD_IN_SIZE + raw_offset > limit:
+                return None
+            out += INDEX_MAGIC + lead_in[4:] + f.read(raw_offset)
+            if next_offset == _SIZE_NOT_WRITTEN:
+                break
+            position += _LEAD_IN_SIZE + next_offset
+    return bytes(out)
+
+
+def check_index(path) -> bool | None:
+    """Whether ``X.tdms_index`` beside ``path`` is this file's own index (None: there is none).  A stale
+    index, or one of another file, is warned about (DataQualityWarning) and never read."""
+    index = index_path(path)
+    if not index.is_file():
+        return None
+    try:
+        size = index.stat().st_size
+        expected = expected_index(Path(path), limit=size)
+        ok = expected is not None and len(expected) == size and index.read_bytes() == expected
+    except OSError:
+        ok = False
+    if not ok:
+        _common.warn(f"{path}: the index file {index.name} beside it is not this file's index (stale, or of "
+                     "another file); it is ignored: the metadata is read from the file itself", DataQualityWarning)
+    return ok
 
 
 def _build(path, tdms, scan, open_log, raw, channels, memory_budget):

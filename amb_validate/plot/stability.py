@@ -239,15 +239,16 @@ def plot_stability(result, kind: str = "sensitivity", **kwargs):
 STABILITY_FILES = ("stability.json", "stability.txt", "stability.nc", "*.png")
 
 
-def _save_report(out_dir, stem: str, obj, protected, replaceable, figures) -> dict:
+def _save_report(out_dir, stem: str, obj, protected, figures) -> dict:
     """``stem``.json, .txt, .nc of ``obj`` (to_json, table, to_dataset) and the PNGs ``figures``
-    {name: callable returning a Figure} into ``out_dir``, written as a whole (atomic folder)."""
-    from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
-    from amb_validate.report.html import check_report_folder
+    {name: callable returning a Figure} into ``out_dir``, written as a whole: the report folder of command
+    ``stem`` (:mod:`amb_validate._report_folder`)."""
+    from amb_validate._atomic import write_atomic, write_netcdf_atomic
+    from amb_validate._report_folder import check_report_folder, report_folder
 
-    folder = check_report_folder(out_dir, protected, replaceable=replaceable)
+    folder = check_report_folder(out_dir, protected, command=stem)
     names = {}
-    with atomic_folder(folder, replaceable=replaceable) as tmp:
+    with report_folder(folder, command=stem) as tmp:
         names["json"] = write_atomic(tmp / f"{stem}.json", obj.to_json())
         names["table"] = write_atomic(tmp / f"{stem}.txt", obj.table() + "\n")
         names["netcdf"] = write_netcdf_atomic(obj.to_dataset(), tmp / f"{stem}.nc")
@@ -260,7 +261,7 @@ def save_stability(result, out_dir, *, protected=(), phase_convention: str = "ma
     """stability.json, .txt, .nc and one PNG per figure into ``out_dir`` (written as a whole)."""
     figures = {kind: (lambda kind=kind: plot_stability(
         result, kind, **({"phase_convention": phase_convention} if kind == "bode" else {}))) for kind in STABILITY_FIGURES}
-    return _save_report(out_dir, "stability", result, protected, STABILITY_FILES, figures)
+    return _save_report(out_dir, "stability", result, protected, figures)
 
 
 def plot_measured_sensitivity(estimate, *, model=None, phase_convention: str = "math"):
@@ -323,7 +324,7 @@ SENSITIVITY_FILES = ("sensitivity.json", "sensitivity.txt", "sensitivity.nc", "*
 def save_sensitivity(estimate, out_dir, *, model=None, protected=(), phase_convention: str = "math") -> dict:
     """sensitivity.json, .txt, .nc and sensitivity.png into ``out_dir`` (written as a whole)."""
     figures = {"sensitivity": lambda: plot_measured_sensitivity(estimate, model=model, phase_convention=phase_convention)}
-    return _save_report(out_dir, "sensitivity", estimate, protected, SENSITIVITY_FILES, figures)
+    return _save_report(out_dir, "sensitivity", estimate, protected, figures)
 
 
 __all__ = ["phase_deg", "phase_label", "plot_sensitivity", "plot_bode", "plot_nyquist", "plot_campbell",

@@ -9,9 +9,8 @@ import json
 import os
 from pathlib import Path
 
-from amb_validate.errors import InputError
+from amb_validate._report_folder import check_report_folder, report_folder
 from amb_validate.report import provenance as _prov
-from amb_validate._atomic import atomic_folder, check_folder_replaceable, check_outputs
 from amb_validate.report.files import write_atomic, write_netcdf_atomic
 from amb_validate.report.text import header_lines, metric_rows, reduction_rows
 
@@ -139,7 +138,8 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     The files are written into a temporary folder beside ``directory``, which then replaces
     ``directory`` as a whole (:func:`amb_validate._atomic.atomic_folder`): an interrupted run leaves the
     previous report complete, never a mix of old and new files.  ``directory`` must not hold any input
-    (a file named in the provenance or a source file) nor files other than a previous report's.
+    (a file named in the provenance or a source file) and must be missing, empty or a previous
+    comparison report (its marker, :mod:`amb_validate._report_folder`).
     ``provenance`` (from :func:`amb_validate.report.provenance.collect`) defaults to the comparison's
     own, or one collected from its source files.  Returns ``{name: Path}`` (the final paths).
     """
@@ -150,9 +150,9 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
         cmp.provenance = provenance
     elif not cmp.provenance:
         cmp.provenance = _prov.collect(cmp.sources, options=cmp.options)
-    d = check_report_folder(directory, _prov.input_paths(cmp.provenance, cmp.sources))
+    d = check_report_folder(directory, _prov.input_paths(cmp.provenance, cmp.sources), command=REPORT_COMMAND)
     names = {}
-    with atomic_folder(d, replaceable=REPORT_FILES) as tmp:
+    with report_folder(d, command=REPORT_COMMAND) as tmp:
         images = {}
         for name, fig in comparison_figures(cmp).items():
             images[name] = figure_png(fig)
@@ -163,17 +163,7 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     return {key: d / name for key, name in names.items()}
 
 
-#: what a report folder holds (an existing folder with anything else is not replaced)
+#: the command whose report folder this is (the folder's marker names it: amb_validate._report_folder)
+REPORT_COMMAND = "compare"
+#: what a comparison's report folder holds
 REPORT_FILES = (*FILES.values(), "*.png")
-
-
-def check_report_folder(directory, inputs, *, replaceable=REPORT_FILES) -> Path:
-    """The resolved report folder, after :func:`amb_validate._atomic.check_outputs` (it must not hold
-    an input) and the check that an existing folder holds only a previous report (names matching
-    ``replaceable``: a comparison's by default)."""
-    d = Path(os.fspath(directory)).expanduser()
-    if d.exists() and not d.is_dir():
-        raise InputError(f"{d}: output path exists and is not a directory")
-    folder = check_outputs({}, inputs, folders={"the report folder": d})["the report folder"]
-    check_folder_replaceable(folder, replaceable)
-    return folder

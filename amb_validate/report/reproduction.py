@@ -8,12 +8,14 @@ from __future__ import annotations
 import base64
 import html
 
-from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
+from amb_validate._atomic import write_atomic, write_netcdf_atomic
+from amb_validate._report_folder import check_report_folder, report_folder
 from amb_validate.plot import figure_png
 from amb_validate.report import provenance as _prov
-from amb_validate.report.html import check_report_folder
 
 FILES = {"json": "reproduction.json", "netcdf": "reproduction.nc", "png": "reduction.png", "html": "report.html"}
+#: the command whose report folder this is (the folder's marker names it: amb_validate._report_folder)
+REPORT_COMMAND = "reproduce"
 
 
 def check(names=None, *, params=None, members: int | None = None, full: bool = False, progress: bool | None = False,
@@ -32,7 +34,7 @@ def check(names=None, *, params=None, members: int | None = None, full: bool = F
     scenarios = resolve_scenarios(names)
     if out is not None:
         inputs = {Path(s.path).resolve() for s in scenarios} | {Path(params.source_file).resolve()}
-        check_report_folder(out, inputs, replaceable=tuple(FILES.values()))
+        check_report_folder(out, inputs, command=REPORT_COMMAND)
     result = reproduce([s.path for s in scenarios], params=params, members=members, full=full, progress=progress)
     result.provenance = _prov.collect({f"scenario {s.name}": s.path for s in scenarios}, params=params,
                                       options={"members": members, "full": full})
@@ -61,11 +63,11 @@ def save_reproduction(reproduction, directory) -> dict:
     """Write the four files as one folder (a temporary folder renamed into place as a whole, so an
     interrupted run leaves the previous report complete); the folder must not hold an input (scenario
     or parameter file).  Returns ``{name: Path}``."""
-    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance), replaceable=tuple(FILES.values()))
+    d = check_report_folder(directory, _prov.input_paths(reproduction.provenance), command=REPORT_COMMAND)
     from amb_validate.plot.reproduction import plot_reproduction
 
     png = figure_png(plot_reproduction(reproduction))
-    with atomic_folder(d, replaceable=tuple(FILES.values())) as tmp:
+    with report_folder(d, command=REPORT_COMMAND) as tmp:
         write_atomic(tmp / FILES["json"], reproduction.to_json())
         write_netcdf_atomic(reproduction.to_dataset(), tmp / FILES["netcdf"])
         write_atomic(tmp / FILES["png"], png)

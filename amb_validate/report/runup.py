@@ -9,14 +9,17 @@ import base64
 import json
 import math
 
-from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
-from amb_validate.report.html import _CSS, _e, _provenance_html, _table, check_report_folder, synthetic_banner
+from amb_validate._atomic import write_atomic, write_netcdf_atomic
+from amb_validate._report_folder import check_report_folder, report_folder
+from amb_validate.report.html import _CSS, _e, _provenance_html, _table, synthetic_banner
 
 #: files :func:`save_runup` writes (simulation files only with a simulation)
 OUTPUT_FILES = {"json": "runup.json", "table": "runup.txt", "netcdf": "runup.nc", "netcdf_sim": "runup_sim.nc",
                 "html": "report.html"}
-#: what a run-up report folder holds (an existing folder with anything else is not replaced)
+#: what a run-up report folder holds
 REPORT_FILES = (*OUTPUT_FILES.values(), "*.png")
+#: the command whose report folder this is (the folder's marker names it: amb_validate._report_folder)
+REPORT_COMMAND = "runup"
 
 #: what each figure shows (the caption under it in report.html)
 CAPTIONS = {
@@ -131,13 +134,13 @@ def runup_html(document: dict, images: dict) -> str:
 def save_runup(directory, measured, simulated=None, *, document: dict, figures: dict, protected=()) -> dict:
     """Write the run-up report folder as a whole (module docstring): a temporary folder beside
     ``directory`` renamed into place, so an interrupted run leaves the previous one complete.
-    ``directory`` must not hold any of the ``protected`` input paths nor files other than a previous
-    run-up report's (:data:`REPORT_FILES`).  ``figures`` = ``{name: Figure}``.  Returns ``{name: path}``."""
+    ``directory`` must not hold any of the ``protected`` input paths and must be missing, empty or a
+    previous run-up report (its marker: :mod:`amb_validate._report_folder`).  ``figures`` = ``{name: Figure}``.  Returns ``{name: path}``."""
     from amb_validate.plot import figure_png
 
-    folder = check_report_folder(directory, protected, replaceable=REPORT_FILES)
+    folder = check_report_folder(directory, protected, command=REPORT_COMMAND)
     names, images = {}, {}
-    with atomic_folder(folder, replaceable=REPORT_FILES) as tmp:
+    with report_folder(folder, command=REPORT_COMMAND) as tmp:
         names["json"] = write_atomic(tmp / OUTPUT_FILES["json"], json.dumps(document, indent=1, allow_nan=False))
         text = "measured\n" + measured.table() + ("" if simulated is None else "\n\nsimulated\n" + simulated.table())
         names["table"] = write_atomic(tmp / OUTPUT_FILES["table"], text + "\n")
@@ -154,4 +157,4 @@ def save_runup(directory, measured, simulated=None, *, document: dict, figures: 
     return {key: folder / path.name for key, path in names.items()}
 
 
-__all__ = ["runup_html", "save_runup", "OUTPUT_FILES", "REPORT_FILES", "CAPTIONS"]
+__all__ = ["runup_html", "save_runup", "OUTPUT_FILES", "REPORT_FILES", "REPORT_COMMAND", "CAPTIONS"]

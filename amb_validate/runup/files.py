@@ -16,7 +16,6 @@ from amb_validate.errors import InputError
 from amb_validate.metrics._orders import check_orders
 from amb_validate.runup.analysis import _fmt, runup, RunupResult
 from amb_validate.runup.critical import closed_form_crossings, _closed_form_lines
-from amb_validate.report.runup import REPORT_FILES
 
 
 def simulate_runup(record, params, *, blocks: bool = True, run_in: float = 0.0, **kwargs) -> xr.Dataset:
@@ -69,8 +68,9 @@ def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | 
 
     The files are written into a temporary folder beside ``directory``, which then replaces it
     (:func:`amb_validate._atomic.atomic_folder`): an interrupted run leaves the previous folder complete,
-    never a mix.  ``directory`` must not hold any of the ``protected`` input paths, nor files other than
-    a previous run-up report's (:data:`REPORT_FILES`).  Returns ``{name: path}`` (the final paths).
+    never a mix.  ``directory`` must not hold any of the ``protected`` input paths, and must be missing,
+    empty or a previous run-up report (its marker: :mod:`amb_validate._report_folder`).  Returns
+    ``{name: path}`` (the final paths).
     """
     from amb_validate.report.runup import save_runup
 
@@ -88,8 +88,15 @@ def _all_figures(measured: "RunupResult", simulated: "RunupResult | None", marke
     return figs
 
 
-def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg=None) -> float:
-    """Refuse, before any work, settings that do not go together; returns the run-in [s]."""
+#: the unbalance angles a user types [deg]: one turn either way (1e300 deg is no angle: nothing of it is left
+#: modulo a turn in floating point)
+UNBALANCE_ANGLE_RANGE_DEG = (-360.0, 360.0)
+
+
+def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg=None,
+                    slow_roll_rpm=None) -> float:
+    """Refuse, before any work, settings that do not go together or lie outside their range; returns the
+    run-in [s]."""
     from amb_validate.sim.simulate import DEFAULT_RUN_IN
 
     if (model_options or blocks is not None) and not simulate:
@@ -106,8 +113,15 @@ def _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, un
     if not int(waterfall_lines) >= 0:
         raise InputError(f"--waterfall-lines {waterfall_lines}: must be >= 0 (0: no waterfall)")
     check_size("waterfall_lines", waterfall_lines, f"--waterfall-lines {waterfall_lines}")
-    if unbalance_angle_deg is not None and not math.isfinite(float(unbalance_angle_deg)):
-        raise InputError(f"--unbalance-angle {unbalance_angle_deg}: must be a finite angle [deg]")
+    if unbalance_angle_deg is not None:
+        lo, hi = UNBALANCE_ANGLE_RANGE_DEG
+        if not (math.isfinite(float(unbalance_angle_deg)) and lo <= float(unbalance_angle_deg) <= hi):
+            raise InputError(f"--unbalance-angle {unbalance_angle_deg}: must be an angle in [{lo:g}, {hi:g}] deg "
+                             "from the keyphasor mark")
+    if slow_roll_rpm is not None:
+        from amb_validate.model.params import check_rpm
+
+        check_rpm(None, slow_roll_rpm, "--slow-roll")
     return run_in
 
 
@@ -173,7 +187,8 @@ def runup_files(
     from amb_validate.records import matched_model
     from amb_validate.report.provenance import collect
 
-    run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg)
+    run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg,
+                             slow_roll_rpm)
     check_orders(orders, "--orders")
     steps = 2 + bool(simulate) * 2 + (out is not None)
     notes: list = []
@@ -192,9 +207,10 @@ def runup_files(
             notes.append("closed form and clearances: the model with " + ", ".join(f"{k}={v}" for k, v in used_options.items())
                          + " from MEASURED's properties (how it was made)")
         if out is not None:
-            from amb_validate.report.html import check_report_folder
+            from amb_validate._report_folder import check_report_folder
+            from amb_validate.report.runup import REPORT_COMMAND
 
-            check_report_folder(out, _input_files(record, model), replaceable=REPORT_FILES)  # before the work
+            check_report_folder(out, _input_files(record, model), command=REPORT_COMMAND)  # before the work
         c_min, c_min_source = touchdown_clearance(record, model)  # the rig file's, else the model's
         analysis = dict(orders=orders, window=window, slow_roll_rpm=slow_roll_rpm,
                         revolutions_per_point=revolutions_per_point, waterfall_lines=waterfall_lines,

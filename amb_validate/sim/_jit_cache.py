@@ -17,9 +17,9 @@ locators, also what ``NUMBA_CACHE_LOCATOR_CLASSES`` overrides) when this module 
 kernel modules do before they define a kernel (they take ``njit`` from here).  For any file outside
 ``amb_validate/sim`` it answers None, so other packages' caches are untouched.
 
-``cache_is_cold`` looks at the cache index of the kernels a simulation calls, through numba's own cache
-objects (``Dispatcher._cache``, private but stable since numba 0.49), which use this locator: it answers
-for the same key.  Anything unexpected answers "not cold", so the worst case is a missing hint.
+``cache_is_cold`` looks for numba's cache index of the kernels a simulation calls in the folder of this
+source's key: it answers for the same key.  Anything unexpected answers "not cold", so the worst case is a
+missing hint.
 """
 
 from __future__ import annotations
@@ -162,16 +162,19 @@ _ENTRY_POINTS = ("integrate_core",)
 
 def cache_is_cold() -> bool:
     """True when the compiled kernels are not in this source's cache folder (a fresh environment, or any
-    file of ``amb_validate/sim`` changed): the next simulation compiles them first."""
-    try:
-        from amb_validate.sim import kernels
+    file of ``amb_validate/sim`` changed): the next simulation compiles them first.
 
+    The folder is this source's own (:func:`cache_dir`, named by the content key, which is also the
+    entries' source stamp), so an index file of an entry point there is an index numba will load; the
+    kernel modules are not imported for the answer (this module is imported by them: no import circle)."""
+    try:
+        if numba.config.DISABLE_JIT:
+            return False
+        kernels = sys.modules.get("amb_validate.sim.kernels")
         for name in _ENTRY_POINTS:
-            dispatcher = getattr(kernels, name)
-            cache = getattr(dispatcher, "_cache", None)
-            if cache is None or dispatcher.overloads:  # JIT disabled, or compiled in this process already
+            if getattr(getattr(kernels, name, None), "overloads", None):  # compiled in this process already
                 return False
-            if not cache._cache_file._load_index():  # no index, or stale (source changed): compile
+            if not any(cache_dir().glob(f"*.{name}-*.nbi")):  # numba's index: <module>.<name>-<line>.py3X.nbi
                 return True
     except Exception:  # noqa: BLE001 - a hint only: never fail a run over it
         return False

@@ -197,11 +197,13 @@ class SweepStore:
     def _open(path):
         import xarray as xr
 
+        check_store_file(path)
         try:
             with xr.open_dataset(path) as ds:
                 return ds.load()
         except Exception as exc:  # noqa: BLE001  whatever the netCDF library says, one line
-            raise InputError(f"{path}: cannot read as a sweep store ({type(exc).__name__}: {exc})") from None
+            reason = " ".join(str(exc).split(". ")[0].split())[:200]  # xarray appends install hints: not ours
+            raise InputError(f"{path}: cannot read as a sweep store ({type(exc).__name__}: {reason})") from None
 
     def _check_is_store(self, path):
         ds = self._open(path)
@@ -253,8 +255,13 @@ class SweepStore:
         self._n_parts += 1
 
     def consolidate(self) -> Path:
-        """Rewrite the consolidated file with every finished point, then remove the part files."""
+        """Rewrite the consolidated file with every finished point, then remove the part files.  A sweep
+        that finished no point (a scheduler that cannot be reached, an interrupt at once) leaves no store."""
         self.flush()
+        if not self.table.done.any() and not self.path.exists():
+            with contextlib.suppress(OSError):
+                self.parts.rmdir()
+            return self.path
         ds = self.table.grid_dataset(self.resolved, self.attrs)
         write_netcdf_atomic(ds, self.path, protected=self.protected)
         if self.parts.is_dir():
@@ -282,13 +289,35 @@ def check_output_folder(directory, inputs, *, store=None) -> None:
     """InputError (:func:`amb_validate._atomic.check_outputs`, the check every command makes) if the
     outputs in ``directory`` (sweep.png, sweep.json) or the ``store`` would replace one of the ``inputs``
     (also through symlinks and hard links), if ``directory`` holds an input (outputs never go next to
-    one), or if either lies in the installed package."""
+    one), if either lies in the installed package, or if ``store`` is a file that is not netCDF; the
+    outputs are claimed for this run (one sweep at a time writes them)."""
     from amb_validate._atomic import check_outputs
 
     d = Path(os.fspath(directory))
     outputs = {"sweep.png": d / "sweep.png", "sweep.json": d / "sweep.json", "--store": store}
     into = {"--out": d, **({"the --store folder": Path(os.fspath(store)).parent} if store else {})}
     check_outputs(outputs, [p for p in inputs if p], overwrite=True, into=into)
+    if store is not None:
+        check_store_file(store)
+
+
+#: how a netCDF file starts: classic / 64-bit offset (CDF\x01, CDF\x02, CDF\x05) or netCDF-4 (HDF5)
+_NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
+
+
+def check_store_file(path) -> None:
+    """InputError when ``path`` exists and is not a netCDF file (a sweep store is one): the user's file is
+    never taken for, nor replaced by, a store."""
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        return
+    try:
+        with open(p, "rb") as f:
+            head = f.read(8)
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read the sweep store ({exc.strerror})") from None
+    if not head.startswith(_NETCDF_MAGIC):
+        raise InputError(f"{p}: exists and is not a netCDF file, so not a sweep store; choose another --store")
 
 
 def _check_not_in_input_folder(target: Path, protected: set) -> None:
