@@ -30,7 +30,14 @@ LIMITS: dict[str, tuple[int, str]] = {
     "lvm_columns": (10_000, "cells of an LVM line"),
     "lvm_bytes": (1_000_000_000, "bytes of an LVM file (the text is parsed in memory)"),
     "lvm_line_bytes": (10_000_000, "bytes of one LVM line"),
+    "campbell_speeds": (10_000, "speeds of a Campbell diagram (stability --rpm START:STOP:N)"),
+    "injection_components": (10_000, "sine components of an injected test signal (multisine lines, chirp "
+                                     "repeats, stepped-sine tones, summed over the axes)"),
 }
+
+#: the largest seed a generator takes from the user: a 64-bit signed integer, what TDMS and netCDF
+#: attributes store (a larger one made `synth --seed 999999999999999999999999` end in struct.error)
+MAX_SEED = 2**63 - 1
 
 
 def env_name(name: str) -> str:
@@ -44,13 +51,38 @@ def limit(name: str) -> int:
     text = os.environ.get(env_name(name))
     if text is None or not text.strip():
         return default
-    try:
-        value = int(float(text))
-    except ValueError:
-        raise InputError(f"{env_name(name)}={text!r}: expected a whole number") from None
+    value = _whole_number(text.strip().replace("_", ""))
+    if value is None:  # inf, nan, 1e400 (inf as a float), 2.5, words: never an OverflowError
+        raise InputError(f"{env_name(name)}={text!r}: expected a whole number, e.g. {default}")
     if value < 1:
         raise InputError(f"{env_name(name)}={text!r}: must be at least 1")
     return value
+
+
+def _whole_number(text: str) -> int | None:
+    """``text`` as an int if it writes a finite whole number (``"5000000"``, ``"5e6"``), else None."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        number = float(text)
+    except ValueError:
+        return None
+    if not math.isfinite(number) or not number.is_integer():
+        return None
+    return int(number)
+
+
+def check_seed(value, what: str) -> int:
+    """``value`` as an int if it is a whole number in [0, :data:`MAX_SEED`] (a seed of numpy's
+    generators, stored in the outputs as a 64-bit integer); else one clear InputError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not (math.isfinite(value) and value.is_integer())):
+        raise InputError(f"{what}: a seed must be a whole number, got {value!r}")
+    if not 0 <= value <= MAX_SEED:
+        raise InputError(f"{what}: a seed must lie in 0..{MAX_SEED} (2^63 - 1), got {value!r}")
+    return int(value)
 
 
 def check_size(name: str, value, what: str) -> int:
@@ -75,4 +107,4 @@ def check_size(name: str, value, what: str) -> int:
     return int(number)
 
 
-__all__ = ["LIMITS", "check_size", "env_name", "limit"]
+__all__ = ["LIMITS", "MAX_SEED", "check_seed", "check_size", "env_name", "limit"]

@@ -105,12 +105,16 @@ def _rig_from_emulator_chain(raw: xr.Dataset, chain_json: str, source: str) -> R
     where = f"{source} (property emulator_chain)"
     try:
         doc = json.loads(chain_json)
+        if not isinstance(doc, dict):  # a list, null, a number or a string: AttributeError on .items() before
+            raise ValueError(f"expected a JSON object of the sensor chain's settings, got {type(doc).__name__}")
         fields = {f.name for f in dataclasses.fields(SensorChain)}
         values = {k: (tuple(v) if k == "probe_angles" else v) for k, v in doc.items() if k in fields}
         chain = SensorChain(**values)
         planes = json.loads(str(raw.attrs.get("emulator_planes", '["left", "right"]')))
+        if not (isinstance(planes, list) and planes and all(isinstance(p, str) for p in planes)):
+            raise ValueError(f"property emulator_planes: expected a list of plane names, got {planes!r}")
         text = rig_file_text(chain, name="amb_validate rig emulator (from the recording's properties)", planes=planes)
-    except (TypeError, ValueError, InputError) as exc:
+    except (TypeError, ValueError, InputError, AttributeError, KeyError, IndexError) as exc:
         raise RigError(f"{where}: not a usable emulator chain ({' '.join(str(exc).split())[:200]})") from None
     rig = rig_from_toml(text, where=where)
     return dataclasses.replace(rig, source="the recording's properties (emulator_chain: made by amb-validate synth)")
@@ -326,6 +330,10 @@ def _load_netcdf(path: Path, rpm) -> xr.Dataset:
     ds.attrs["source_file"] = str(path)
     if rpm is not None:
         ds.attrs["speed_rpm"] = float(rpm)
+    elif ds.attrs.get("speed_rpm") is not None:  # the speed the file states, checked like a typed one
+        from amb_validate.model.params import check_rpm
+
+        check_rpm(None, ds.attrs["speed_rpm"], f"{path}: attribute speed_rpm =")
     return ds
 
 
@@ -361,7 +369,10 @@ def load_record(path, rig=None, *, rpm: float | None = None, csv=None) -> xr.Dat
     """
     from amb_validate.io import read
     from amb_validate.io._files import checked_file
+    from amb_validate.model.params import check_rpm
 
+    if rpm is not None:  # the range of shaft speeds (text.speed), as simulate and sweep check theirs
+        check_rpm(None, rpm, "--rpm")
     p = checked_file(path)
     if p.suffix.lower() in NETCDF_SUFFIXES:
         return _load_netcdf(p, rpm)

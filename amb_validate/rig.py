@@ -508,6 +508,7 @@ def emulate(
         _check_keyphasor_edge(chain, hi * 2.0 * math.pi / 60.0, sample_rate, "emulate")
         rpm = speed_profile.mean_rpm(0.0, duration)
     if injection is not None:
+        injection.check_sampling(sample_rate, "emulate: injection")  # before the simulation
         speed["injection"] = injection.shifted(settle_used)
     result = simulate(p, t_end=sim_end + 2.0 / sim_rate, sample_rate=sim_rate, blocks=blocks,
                       outputs=("rotor_angle", "impacts"), **speed)
@@ -591,6 +592,9 @@ def _check_seed_and_drift(seed, drift_rpm_per_s, source) -> None:
     drift (NaN would pass the drift checks and give an all-zero recording)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"{source}: seed must be an integer >= 0, got {seed!r}")
+    from amb_validate.limits import check_seed
+
+    check_seed(int(seed), f"{source}: seed")  # the file stores it as a 64-bit integer
     try:
         drift = float(drift_rpm_per_s)
     except (TypeError, ValueError):

@@ -33,6 +33,7 @@ import numpy as np
 import xarray as xr
 from scipy import signal
 
+from amb_validate._json import strict_json
 from amb_validate.errors import ChannelError, DataQualityWarning, InputError
 from amb_validate.stability.loop import LOOP_KEYS
 from amb_validate.stability.zones import sensitivity_limits, to_db
@@ -43,6 +44,42 @@ DEFAULT_MIN_COHERENCE = 0.9
 DEFAULT_POWER_FLOOR = 1e-2
 #: injection channels in a recording: "<group>/<plane>_<axis>" with this group
 INJECTION_GROUP = "Injection"
+#: fewest samples in an estimation segment (a period of a periodic signal): fewer give no spectrum
+MIN_SEGMENT = 8
+#: the keys a description must give, per kind, each a positive finite number (tones: a whole number)
+_DESCRIPTION_NUMBERS = {"multisine": ("period_s", "f_min_hz", "f_max_hz"), "chirp": ("period_s", "f0_hz", "f1_hz"),
+                        "swept-sine": ("f_min_hz", "f_max_hz", "tones", "dwell_s")}
+
+
+def injection_description(text, source: str) -> dict:
+    """The injection description a recording carries (JSON of :meth:`Injection.to_json`), checked: a JSON
+    object whose numbers are positive and finite (a corrupt one gave ``JSONDecodeError``, a zero period
+    ``ZeroDivisionError``).  ``{}``: no description (Welch segments of 0.2 s)."""
+    from amb_validate.limits import check_size
+
+    if isinstance(text, dict):
+        desc = text
+    else:
+        try:
+            desc = json.loads(str(text or "{}"))
+        except ValueError as exc:
+            raise InputError(f"{source}: the injection description is not valid JSON ({exc.msg} at character "
+                             f"{exc.pos}); the file is corrupt") from None
+    if not isinstance(desc, dict):
+        raise InputError(f"{source}: the injection description is not a JSON object (got {type(desc).__name__})")
+    if not isinstance(desc.get("kind", ""), str):
+        raise InputError(f"{source}: injection description: kind = {desc['kind']!r} is not a name")
+    for key in _DESCRIPTION_NUMBERS.get(desc.get("kind"), ()):
+        value = desc.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise InputError(f"{source}: injection description ({desc.get('kind')}): {key} = {value!r} is not a "
+                             "positive number")
+    if desc.get("kind") == "swept-sine":
+        check_size("injection_components", desc["tones"], f"{source}: injection description: tones = {desc['tones']!r}")
+    axes = desc.get("axes", [])
+    if not (isinstance(axes, list) and all(a in LOOP_KEYS for a in axes)):
+        raise InputError(f"{source}: injection description: axes = {axes!r} are not among {', '.join(LOOP_KEYS)}")
+    return desc
 
 
 def frf(d: np.ndarray, e: np.ndarray, fs: float, *, nperseg: int, window="hann", noverlap=None) -> dict:
@@ -143,7 +180,7 @@ class SensitivityEstimate:
             ds[f"{name}_imag"] = self.data[name].imag
         for name in ("coherence", "magnitude_lower", "magnitude_upper", "valid"):
             ds[name] = self.data[name]
-        ds.attrs.update(source=self.source, settings=json.dumps(self.settings), peaks=json.dumps(self.peaks))
+        ds.attrs.update(source=self.source, settings=strict_json(self.settings), peaks=strict_json(self.peaks))
         return ds
 
     def to_dict(self) -> dict:
@@ -151,7 +188,8 @@ class SensitivityEstimate:
                 "settings": self.settings, "notes": self.notes}
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, allow_nan=True)
+        """Strict JSON (non-finite numbers as null), as every command writes."""
+        return strict_json(self.to_dict(), indent=2)
 
     def table(self) -> str:
         lines = [f"Measured sensitivity of {self.source} ({self.settings['estimator']}, {self.settings['n_avg']} averages, "
@@ -216,14 +254,23 @@ def estimate_sensitivity(ds: xr.Dataset, *, estimator: str = "H1", nperseg: int 
     if not 0 < float(min_coherence) <= 1:
         raise InputError(f"min_coherence must be in (0, 1], got {min_coherence!r}")
     t = np.asarray(ds["time"].values, dtype=float)
-    fs = float((t.size - 1) / (t[-1] - t[0]))
-    desc = json.loads(ds["injection"].attrs.get("description", ds.attrs.get("injection", "{}")) or "{}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fs = float((t.size - 1) / (t[-1] - t[0])) if t.size >= 2 else math.nan
+    if not (math.isfinite(fs) and fs > 0):
+        raise InputError(f"{src}: no usable time base ({t.size} samples from {t[0] if t.size else 'nothing'} s): "
+                         "the sample rate cannot be known")
+    desc = injection_description(ds["injection"].attrs.get("description", ds.attrs.get("injection", "{}")), src)
     periodic = desc.get("kind") in ("multisine", "chirp")
     stepped = desc.get("kind") == "swept-sine"
     speed_hz = float(ds.attrs.get("speed_rpm", math.nan)) / 60.0
     orders_hz = [k * speed_hz for k in range(1, 1 + int(exclude_orders))] if math.isfinite(speed_hz) else []
     if nperseg is None:
         nperseg = int(round(desc["period_s"] * fs)) if periodic else int(round(fs / 5.0))
+    if isinstance(nperseg, bool) or not isinstance(nperseg, (int, np.integer)) or not MIN_SEGMENT <= nperseg <= t.size:
+        what = (f"the injection's period of {desc['period_s']:g} s" if periodic and "period_s" in desc
+                else "a segment")
+        raise InputError(f"{src}: {what} holds {nperseg} samples at {fs:g} Hz; the estimate needs {MIN_SEGMENT} to "
+                         f"{t.size} (the record's length): a corrupt injection description or time base?")
     window = window or ("boxcar" if periodic else "hann")
     noverlap = (0 if periodic else nperseg // 2) if noverlap is None else noverlap
     d_all = ds["injection"].transpose("time", "plane", "axis").values.reshape(t.size, -1)
@@ -332,13 +379,17 @@ def injection_from_raw(raw: xr.Dataset, time: np.ndarray, source: str) -> xr.Dat
                 v = raw[find_channel(raw, name)]
             except ChannelError:  # a channel that is not there: that loop was not excited
                 continue
-            scale = v.attrs.get("injection_scale_V_per_m")
-            if scale is None or not float(scale) > 0:
+            try:
+                scale = float(v.attrs.get("injection_scale_V_per_m"))
+            except (TypeError, ValueError):
+                scale = math.nan
+            if not (math.isfinite(scale) and scale > 0):
                 raise InputError(f"{source}: channel {name}: no positive 'injection_scale_V_per_m' property "
                                  "(volts per metre of equivalent displacement)")
             values = np.asarray(v.values, dtype=float)
             if values.size != time.size:
                 raise InputError(f"{source}: channel {name} has {values.size} samples, the displacement {time.size}")
+            _check_same_time_base(raw, v, time, name, source)
             out[:, ip, ia] = values / float(scale)
             desc = v.attrs.get("injection_description", desc)
             found += 1
@@ -347,6 +398,21 @@ def injection_from_raw(raw: xr.Dataset, time: np.ndarray, source: str) -> xr.Dat
                          "needs the injected signal recorded (amb-validate synth --inject makes such a file)")
     return xr.DataArray(out, dims=("time", "plane", "axis"), coords={"time": time, "plane": list(planes), "axis": list(axes)},
                         attrs={"units": "m", "description": desc})
+
+
+def _check_same_time_base(raw: xr.Dataset, channel: xr.DataArray, time: np.ndarray, name: str, source: str) -> None:
+    """An injection channel on another time base than the probes (10 kHz against 20 kHz, same sample
+    count) would pair d and e of different instants: refused, naming both rates."""
+    dim = channel.dims[0] if channel.dims else None
+    if dim is None or dim not in raw.coords or time.size < 2:
+        return
+    own = np.asarray(raw[dim].values, dtype=float)
+    step = (time[-1] - time[0]) / (time.size - 1)
+    if own.shape != time.shape or not np.allclose(own, time, rtol=0.0, atol=1e-6 * abs(step)):
+        own_rate = (own.size - 1) / (own[-1] - own[0]) if own.size >= 2 and own[-1] != own[0] else math.nan
+        raise InputError(f"{source}: channel {name} is on another time base ({own_rate:g} Hz, from {own[0]:g} s) than "
+                         f"the probes ({1.0 / step:g} Hz, from {time[0]:g} s): the transfer d -> e needs both sampled "
+                         "together")
 
 
 def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
@@ -367,4 +433,4 @@ def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
 
 
 __all__ = ["frf", "random_error", "estimate_sensitivity", "SensitivityEstimate", "sensitivity_files",
-           "injection_from_raw", "INJECTION_GROUP"]
+           "injection_from_raw", "injection_description", "INJECTION_GROUP"]

@@ -4,7 +4,8 @@ The parameter set has its one validator in :func:`amb_validate.model.params.chec
 bounded in :mod:`amb_validate.limits`; outputs are checked against inputs in
 :func:`amb_validate._atomic.check_outputs`.  This module holds what the study's scenario loader calls
 (``study/reproduce.py``), so that a scenario file is refused like a parameter or rig file: unknown
-tables and keys, unknown assumption names, a size beyond the limit, a band that is not two numbers.
+tables and keys, unknown assumption names, a size beyond the limit, a seed outside 0..2^63 - 1, a band
+that is not two numbers.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import math
 
 from amb_validate.errors import ParameterError
-from amb_validate.limits import check_size
+from amb_validate.limits import check_seed, check_size
 
 #: the keys of every table of a scenario file (``study`` holds the study's numbers: free keys)
 SCENARIO_KEYS = {
@@ -59,6 +60,8 @@ def check_scenario_doc(doc: dict, path, *, known_assumptions) -> None:
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ParameterError(f"{path}: ensemble.{key} must be a whole number, got {value!r}")
             check_size("members", value, f"{path}: ensemble.{key} = {value}")
+    if "seed" in ensemble:  # numpy refuses a negative seed with a traceback, a huge one overflows int64
+        check_seed(ensemble["seed"], f"{path}: ensemble.seed = {ensemble['seed']!r}")
     band = doc.get("band", {})
     if "reduction" in band:
         rng = band["reduction"]

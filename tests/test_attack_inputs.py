@@ -167,19 +167,26 @@ def test_reproduce_members_are_bounded(monkeypatch):
 
 def test_reproduce_replaces_its_own_previous_report_but_nothing_else(tmp_path):
     """D7: the folder of a previous reproduce run is replaceable (it was refused as 'other files'); one
-    with a file of the user is not.  Reference: the four names the report writes (report.reproduction.FILES)."""
+    with a file of the user is not, nor one holding the report's names without the toolkit's marker
+    (issue 26: any PNG was taken for a report figure).  Reference: the files the writer itself put there."""
+    from amb_validate._report_folder import check_report_folder, report_folder
     from amb_validate.errors import InputError
-    from amb_validate.report.html import check_report_folder
-    from amb_validate.report.reproduction import FILES
+    from amb_validate.report.reproduction import FILES, REPORT_COMMAND
 
     folder = tmp_path / "report"
-    folder.mkdir()
-    for name in ("reproduction.json", "reproduction.nc", "reduction.png", "report.html"):
-        (folder / name).write_text("old")
-    assert check_report_folder(folder, [], replaceable=tuple(FILES.values())) == folder.resolve()
+    with report_folder(folder, command=REPORT_COMMAND) as tmp:
+        for name in FILES.values():
+            (tmp / name).write_text("old")
+    assert check_report_folder(folder, [], command=REPORT_COMMAND) == folder.resolve()
     (folder / "notes.txt").write_text("mine")
-    with pytest.raises(InputError, match="holds other files"):
-        check_report_folder(folder, [], replaceable=tuple(FILES.values()))
+    with pytest.raises(InputError, match="notes.txt, which the reproduce report did not write"):
+        check_report_folder(folder, [], command=REPORT_COMMAND)
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    for name in FILES.values():
+        (plain / name).write_text("the user's own")
+    with pytest.raises(InputError, match="is not a report folder written by amb-validate"):
+        check_report_folder(plain, [], command=REPORT_COMMAND)
 
 
 # --- B: LVM files too big for memory ------------------------------------------------------------------
@@ -516,3 +523,309 @@ def test_simulate_speeds_are_checked_like_the_sweeps(tmp_path, monkeypatch, rpm,
     monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: pytest.fail("the simulation ran"))
     one_error(run("simulate", "--rpm", rpm, "--out", tmp_path / "o.nc"), f"--rpm {float(rpm):g}" if rpm != "0"
               else "--rpm 0.0", fragment)
+
+
+# --- issue 26, attack review: the limits parse as finite integers ---------------------------------------
+
+@pytest.mark.parametrize("value", ["inf", "1e400", "nan", "2.5", "-inf", "lots"])
+@pytest.mark.parametrize("command", [["runup", RUNUP_REC], ["stability", "--rpm", "1000:2000:3"],
+                                     ["sweep", "--engine", "serial", "--rpm", "12000"]])
+def test_a_limit_that_is_no_whole_number_is_one_line(tmp_path, monkeypatch, value, command):
+    """`AMB_VALIDATE_MAX_*=inf` or `=1e400` gave OverflowError in limits (every command).  Reference: a
+    limit is a count, so a finite whole number (docs/limits.md)."""
+    name = {"runup": "AMB_VALIDATE_MAX_ORDERS", "stability": "AMB_VALIDATE_MAX_CAMPBELL_SPEEDS",
+            "sweep": "AMB_VALIDATE_MAX_SWEEP_POINTS"}[command[0]]
+    monkeypatch.setenv(name, value)
+    extra = ["--out", tmp_path / "o"] if command[0] == "sweep" else []
+    one_error(run(*command, *extra), f"{name}={value!r}", "whole number")
+
+
+def test_a_limit_written_as_a_float_of_a_whole_number_is_that_number(monkeypatch):
+    from amb_validate.limits import limit
+
+    monkeypatch.setenv("AMB_VALIDATE_MAX_SWEEP_POINTS", "5e6")
+    assert limit("sweep_points") == 5_000_000
+    monkeypatch.setenv("AMB_VALIDATE_MAX_SWEEP_POINTS", "5_000_000")
+    assert limit("sweep_points") == 5_000_000
+
+
+# --- the Campbell grid and the multisine lines are bounded ----------------------------------------------
+
+@pytest.mark.parametrize("grid", ["500:20000:100000000", "500:20000:2000000"])
+def test_a_campbell_grid_of_millions_of_speeds_is_refused_at_once(monkeypatch, grid):
+    """The review: `stability --rpm 500:20000:100000000` hung.  Refused before any eigenvalue."""
+    import amb_validate.stability.analysis as analysis
+
+    monkeypatch.setattr(analysis, "campbell", lambda *a, **k: pytest.fail("the Campbell diagram was computed"))
+    one_error(run("stability", "--rpm", grid), "AMB_VALIDATE_MAX_CAMPBELL_SPEEDS")
+
+
+def test_a_multisine_of_billions_of_lines_is_refused_at_once(tmp_path, monkeypatch):
+    """The review: `synth --inject multisine --inject-resolution` tiny hung (lines k/period counted by
+    arange).  Refused before the lines are made, and before any simulation."""
+    import amb_validate.model.injection as injection
+
+    monkeypatch.setattr(injection.np, "arange", lambda *a, **k: pytest.fail("the lines were made"))
+    one_error(run("synth", "--out", tmp_path / "r.tdms", "--inject", "multisine", "--inject-resolution", "1e-9"),
+              "multisine", "AMB_VALIDATE_MAX_INJECTION_COMPONENTS")
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- every speed is range-checked, typed or stated by a file -------------------------------------------
+
+def _no_keyphasor_csv(tmp_path) -> Path:
+    """Displacement channels in µm named by the convention, no keyphasor: the speed is --rpm's alone."""
+    import numpy as np
+
+    t = np.arange(4000) / 20000.0
+    x = 5.0 * np.cos(2 * np.pi * 200.0 * t)
+    path = tmp_path / "nokp.csv"
+    rows = "\n".join(f"{a:.6f},{b:.4f},{0.9 * b:.4f},{1.1 * b:.4f},{b:.4f}" for a, b in zip(t, x))
+    path.write_text("time [s],left_x [um],left_y [um],right_x [um],right_y [um]\n" + rows + "\n")
+    return path
+
+
+def _rewritten(tmp_path, name, change):
+    """rig12k_blocks.tdms read, changed by ``change(raw)`` and written again (export.write_recording)."""
+    from amb_validate.export import write_recording
+    from amb_validate.io import read
+
+    raw = read(RECORDINGS / "rig12k_blocks.tdms")
+    drop = ("source_file", "format", "file_status", "start_time", "scaling", "sample_rate")
+    raw.attrs = {k: v for k, v in raw.attrs.items() if k not in drop}
+    raw = change(raw) or raw
+    return write_recording(raw, tmp_path / name)
+
+
+SPEED_RANGE = "outside the plausible range of shaft speeds [1, 300000] r/min"
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["stability", "--running-rpm", "1e12"], "text.speed = 1e+12 r/min is outside"),
+    (["stability", "--rpm", "1e-300:1e-299:3"], "text.speed = 1e-300 r/min is outside"),
+    (["stability", "--rpm", "500:1e9:3"], "text.speed = 1e+09 r/min is outside"),
+    (["runup", RUNUP_REC, "--slow-roll", "1e9"], "--slow-roll 1e+09 r/min"),
+])
+def test_typed_speeds_are_range_checked_everywhere(argv, fragment):
+    """The review: `stability --running-rpm 1e12` gave |S| inf, zone D, exit 0; `--rpm 1e-300:1e-299:3` a
+    LinAlgError.  Reference: paper.toml's text.speed range [1, 300000] r/min, which simulate and sweep apply."""
+    one_error(run(*argv), fragment)
+
+
+@pytest.mark.parametrize("command", ["compare", "identify"])
+@pytest.mark.parametrize("rpm", ["1e6", "1e9"])
+def test_rpm_on_a_record_without_keyphasor_is_range_checked(tmp_path, command, rpm):
+    """The review: `compare --rpm 1e6` gave a 3X of 9.3e8 µm; `compare/identify --rpm 1e9` on a file without
+    a keyphasor an IndexError / a reshape error."""
+    one_error(run(command, _no_keyphasor_csv(tmp_path), "--rpm", rpm), f"--rpm {float(rpm):g} r/min", SPEED_RANGE)
+
+
+def test_a_keyphasor_high_every_second_sample_is_no_speed(tmp_path):
+    """The review: a keyphasor toggling every sample read as 600 000 r/min and gave a 1X of 4.1e9 µm.
+    Reference: 20 kHz sampling, one pulse per two samples = 10 kHz = 600 000 r/min, above the range."""
+    import numpy as np
+
+    def toggling(raw):  # its own high and low levels (on the board's code grid), alternating
+        kp = raw["Keyphasor.kp"]
+        high, low = float(kp.max()), float(kp.min())
+        raw["Keyphasor.kp"] = kp.copy(data=np.where(np.arange(kp.size) % 2, high, low))
+
+    path = _rewritten(tmp_path, "fast_kp.tdms", toggling)
+    for command in ("compare", "runup"):
+        one_error(run(command, path), "keyphasor channel 'Keyphasor/kp'", "600000 r/min", SPEED_RANGE)
+    r = run("info", path)  # info still describes the file, says why the keyphasor gives no speed, and
+    assert r.exit_code == 0 and "600000 r/min" in r.stderr, r.output  # falls back to the file's property
+    assert "speed        12000 r/min (metadata)" in r.stdout, r.stdout
+
+
+def test_a_nanosecond_time_step_gives_no_criticals_at_5e8_rpm(tmp_path):
+    """The review: runup on a 1e-9 s increment found criticals at 5.4e8 r/min.  The same samples 50 000 times
+    faster: 12 000 r/min x 50 000 = 6e8 r/min, outside the range."""
+    def nanoseconds(raw):
+        return raw.assign_coords(time=raw["time"] * (1e-9 / 5e-5))
+
+    path = _rewritten(tmp_path, "ns.tdms", nanoseconds)
+    one_error(run("runup", path), "keyphasor", SPEED_RANGE)
+
+
+@pytest.mark.parametrize("command", ["compare", "identify"])
+def test_a_speed_property_of_1e30_is_ignored_with_a_warning(tmp_path, command):
+    """The review: a speed property of 1e30 r/min gave `ValueError: Maximum allowed size exceeded` (compare)
+    and a reshape error (identify).  On a file without keyphasor the property is the only speed: warned about,
+    ignored, and the record refused for having no speed (one line naming --rpm)."""
+    import numpy as np
+    import xarray as xr
+
+    from amb_validate.export import write_recording
+    from amb_validate.records import load_record
+
+    rec = load_record(_no_keyphasor_csv(tmp_path), rpm=12000.0)
+    channels = {f"Displacement/{p}_{a}": ("time", 1e6 * rec["displacement"].sel(plane=p, axis=a).values,
+                                          {"units": "um"}) for p in ("left", "right") for a in ("x", "y")}
+    raw = xr.Dataset(channels, coords={"time": np.asarray(rec["time"].values)}, attrs={"speed_rpm": 1e30})
+    path = write_recording(raw, tmp_path / "fast_property.tdms")
+    r = run(command, path)
+    one_error(r, "fast_property.tdms", "--rpm")
+    assert "property 'speed_rpm'" in r.stderr and SPEED_RANGE in r.stderr, r.stderr
+
+
+def test_a_scenario_at_1e12_rpm_is_bad_input_not_a_failed_guard(tmp_path, monkeypatch):
+    """The review: a scenario at 1e12 r/min exited 1 ("GUARD FAILED") instead of 2."""
+    import amb_validate.study.reproduce as reproduce_module
+
+    monkeypatch.setattr(reproduce_module, "run_scenario", lambda *a, **k: pytest.fail("the ensemble ran"))
+    one_error(run("reproduce", scenario_with(tmp_path, r"^rpm = .*$", "rpm = 1e12"), "--members", "1"),
+              "s.toml", "scenario.rpm", SPEED_RANGE)
+
+
+@pytest.mark.parametrize("seed, fragment", [("-1", "0..9223372036854775807"), ("1e30", "a seed must"),
+                                            ("9223372036854775808", "0..9223372036854775807")])
+def test_a_scenario_seed_numpy_would_refuse_is_one_line(tmp_path, monkeypatch, seed, fragment):
+    """The review: `reproduce` on a scenario with a negative seed gave numpy's ValueError."""
+    import amb_validate.study.reproduce as reproduce_module
+
+    monkeypatch.setattr(reproduce_module, "run_scenario", lambda *a, **k: pytest.fail("the ensemble ran"))
+    one_error(run("reproduce", scenario_with(tmp_path, r"^seed = .*$", f"seed = {seed}"), "--members", "1"),
+              "s.toml", "ensemble.seed", fragment)
+
+
+@pytest.mark.parametrize("seed", ["999999999999999999999999", "9223372036854775808"])
+def test_synth_seeds_beyond_64_bits_are_one_line(tmp_path, seed):
+    """The review: `synth --seed 999999999999999999999999` ended in struct.error (the TDMS property is int64)."""
+    one_error(run("synth", "--out", tmp_path / "r.tdms", "--seed", seed, "--t-end", "0.001"), "--seed", "2^63 - 1")
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- the touchdown clearance and the air gap of a rig file ----------------------------------------------
+
+@pytest.mark.parametrize("value, fragment", [("1e-300", "touchdown_clearance"), ("1000", "touchdown_clearance"),
+                                             ("0.3", "this rig's air_gap 0.25 mm")])
+def test_a_touchdown_clearance_outside_the_air_gap_is_refused(tmp_path, value, fragment):
+    """The review: touchdown_clearance 1e-300 m printed a 300-digit ratio; 1 m was accepted, and so was a
+    clearance larger than the air gap.  Values in mm, the example rig's air gap 0.25 mm."""
+    rig = tmp_path / "rig.toml"
+    rig.write_text((REPO / "data" / "rigs" / "example_rig.toml").read_text().replace(
+        'touchdown_clearance = { value = 0.125, unit = "mm" }', f'touchdown_clearance = {{ value = {value}, unit = "mm" }}'))
+    assert rig.read_text() != (REPO / "data" / "rigs" / "example_rig.toml").read_text()
+    one_error(run("info", RECORDINGS / "rig12k_blocks.tdms", "--rig", rig), "rig.toml", fragment)
+
+
+# --- synth --inject: what cannot be recorded ------------------------------------------------------------
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--inject", "multisine", "--inject-band", "20:15000", "--t-end", "0.2"], "above the Nyquist frequency 10000 Hz"),
+    (["--inject", "chirp", "--inject-band", "20:2000", "--inject-resolution", "10000", "--t-end", "0.2"],
+     "2 samples at 20000 Hz"),
+    (["--inject", "swept-sine", "--t-end", "0.001"], "0.0833 samples at 20000 Hz"),
+])
+def test_an_injection_the_board_cannot_record_is_refused_before_simulating(tmp_path, monkeypatch, args, fragment):
+    """The review: `synth --inject` accepted bands above Nyquist, a chirp shorter than one sample (here two),
+    and 240 tones in 1 ms (4 axes x 60 tones, 4.2 µs each: 0.083 samples at 20 kHz)."""
+    import importlib
+
+    sim_module = importlib.import_module("amb_validate.sim.simulate")
+    monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: pytest.fail("the simulation ran"))
+    monkeypatch.setattr("amb_validate.rig.simulate", lambda *a, **k: pytest.fail("the simulation ran"), raising=False)
+    one_error(run("synth", "--out", tmp_path / "r.tdms", "--sample-rate", "20000", *args), fragment)
+
+
+# --- sensitivity: injection recordings that say nonsense ------------------------------------------------
+
+def _injection_variant(tmp_path, name, change):
+    """inject_multisine_12k_noblocks.tdms with its Injection channels changed by ``change(path, props)``
+    on npTDMS's objects (the other channels as they are)."""
+    import nptdms
+
+    src = RECORDINGS / "inject_multisine_12k_noblocks.tdms"
+    out = tmp_path / name
+    with nptdms.TdmsFile.open(str(src)) as f:
+        objects = [nptdms.RootObject(dict(f.properties))]
+        for group in f.groups():
+            objects.append(nptdms.GroupObject(group.name, dict(group.properties)))
+            for ch in group.channels():
+                props = dict(ch.properties)
+                if group.name == "Injection":
+                    change(props)
+                objects.append(nptdms.ChannelObject(group.name, ch.name, ch.read_data(scaled=False), properties=props))
+    with nptdms.TdmsWriter(str(out)) as w:
+        w.write_segment(objects)
+    return out
+
+
+@pytest.mark.parametrize("change, fragment", [
+    (lambda p: p.update(wf_increment=1e-4), "another time base (10000 Hz"),
+    (lambda p: p.update(injection_description=p["injection_description"].replace('"period_s": 0.1',
+                                                                                  '"period_s": 1e-30')),
+     "holds 0 samples"),
+    (lambda p: p.update(injection_description='{"kind": "multisine", "period_s": '), "not valid JSON"),
+    (lambda p: p.update(injection_description='["multisine"]'), "not a JSON object"),
+    (lambda p: p.update(injection_scale_V_per_m="twenty"), "injection_scale_V_per_m"),
+])
+def test_an_injection_recording_that_says_nonsense_is_one_line(tmp_path, change, fragment):
+    """The review: injection channels on another time base (10 against 20 kHz) were accepted without a word;
+    a huge resolution (a tiny period) gave ZeroDivisionError, a corrupt description JSONDecodeError."""
+    path = _injection_variant(tmp_path, "inj.tdms", change)
+    one_error(run("sensitivity", path), "inj.tdms", fragment)
+
+
+def test_the_injection_variant_itself_reads_as_the_original(tmp_path):
+    """The helper above, unchanged, gives the original's peaks (so each case fails for its own change)."""
+    import json
+
+    path = _injection_variant(tmp_path, "same.tdms", lambda p: None)
+    a, b = run("sensitivity", path, "--json"), run("sensitivity", RECORDINGS / "inject_multisine_12k_noblocks.tdms",
+                                                   "--json")
+    assert a.exit_code == b.exit_code == 0, a.output
+    assert json.loads(a.stdout)["iso14839_3"] == json.loads(b.stdout)["iso14839_3"]
+
+
+# --- runup angles, strict JSON ------------------------------------------------------------------------
+
+def test_runup_refuses_an_unbalance_angle_of_1e300_degrees(monkeypatch):
+    """The review: `runup --unbalance-angle 1e300` was accepted (nothing of it is left modulo a turn)."""
+    import amb_validate.runup.files as files
+
+    monkeypatch.setattr(files, "load_record", lambda *a, **k: pytest.fail("the record was read"), raising=False)
+    one_error(run("runup", RUNUP_REC, "--unbalance-angle", "1e300"), "--unbalance-angle 1e+300", "[-360, 360] deg")
+
+
+@pytest.mark.parametrize("argv", [["stability", "--json"], ["stability", "--json", "--rpm", "1000:2000:3"],
+                                  ["sensitivity", RECORDINGS / "inject_multisine_12k_noblocks.tdms", "--json"]])
+def test_json_output_is_strict_json(argv):
+    """The review: `stability --json` wrote a bare NaN, which strict JSON parsers reject (RFC 8259 has no
+    NaN).  Reference: a parser that refuses NaN/Infinity, and at least one null where a value is missing."""
+    import json
+
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    r = run(*argv)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout, parse_constant=refuse)
+    assert isinstance(doc, dict)
+    if argv[0] == "stability":
+        assert "null" in r.stdout  # the margins that do not exist, and the Campbell cells
+
+
+# --- rig chain properties of the wrong type -------------------------------------------------------------
+
+@pytest.mark.parametrize("value", ["[1, 2, 3]", "null", "42", '"a string"', "{not json"])
+@pytest.mark.parametrize("fmt", ["tdms", "lvm"])
+def test_an_emulator_chain_of_the_wrong_type_is_one_line(tmp_path, value, fmt):
+    """The review: a rig chain property of the wrong type (list, null, number, string) in TDMS or LVM gave
+    `AttributeError: ... has no attribute 'items'` (info, compare)."""
+    def chain(raw):
+        raw.attrs["emulator_chain"] = value
+
+    src = _rewritten(tmp_path, "src.tdms", chain)
+    path = src
+    if fmt == "lvm":
+        from amb_validate.export import write_recording
+        from amb_validate.io import read
+
+        raw = read(src)
+        raw.attrs = {k: v for k, v in raw.attrs.items()
+                     if k not in ("source_file", "format", "file_status", "start_time", "scaling", "sample_rate")}
+        path = write_recording(raw, tmp_path / "chain.lvm")
+    for command in ("info", "compare"):
+        one_error(run(command, path), "property emulator_chain", "not a usable emulator chain")

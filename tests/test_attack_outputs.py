@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -175,3 +178,336 @@ def test_sweep_store_on_a_hard_link_to_the_parameter_file_is_one_line(inputs, tm
                                  "--store", str(link), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1 and "would overwrite" in r.stderr, r.output
     assert not (tmp_path / "o").exists()  # refused before the output folder was made
+
+
+# --- issue 26, attack review: report folders are replaced only if the toolkit wrote them -----------------
+
+#: the report commands, each with a cheap run into OUT (inputs from the repository)
+REPORTS = {
+    "compare": lambda out: ["compare", REPO / "data" / "recordings" / "rig12k_blocks.tdms", "--out", out],
+    "runup": lambda out: ["runup", REPO / "data" / "recordings" / "runup_2k_20k_noblocks.tdms", "--out", out],
+    "stability": lambda out: ["stability", "--rpm", "1000:2000:3", "--out", out],
+    "sensitivity": lambda out: ["sensitivity", REPO / "data" / "recordings" / "inject_multisine_12k_noblocks.tdms",
+                                "--out", out],
+    "reproduce": lambda out: ["reproduce", "physical", "--members", "1", "--out", out],
+}
+
+
+def _pictures(folder: Path) -> dict:
+    """A user's folder of pictures (the review's names, PNG signature and some bytes)."""
+    folder.mkdir()
+    files = {"holiday_photo.png": b"\x89PNG\r\n\x1a\n holiday", "Bode plot of my machine 2019.png": b"\x89PNG\r\n\x1a\n bode"}
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+    return files
+
+
+def _one_line(result, *fragments, code=2):
+    lines = [ln for ln in result.stderr.splitlines() if ln.startswith("amb-validate: error:")]
+    assert result.exit_code == code and len(lines) == 1, (result.exit_code, result.output)
+    assert "Traceback" not in result.output
+    for f in fragments:
+        assert f in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", sorted(REPORTS))
+def test_a_folder_of_the_users_pictures_is_never_taken_for_a_report(tmp_path, command):
+    """The review: `compare/runup/stability/sensitivity --out DIR` deleted holiday_photo.png with exit 0 (any
+    PNG passed for a report figure).  Reference: the pictures' bytes before the run."""
+    folder = tmp_path / "pictures"
+    files = _pictures(folder)
+    r = CliRunner().invoke(cli, [str(a) for a in REPORTS[command](folder)])
+    _one_line(r, "is not a report folder written by amb-validate")
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == files
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pictures"]  # no lock file, no temporary folder left
+
+
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(names=st.lists(st.sampled_from(["stability.json", "stability.txt", "stability.nc", "bode.png", "report.html",
+                                       "notes.txt", ".hidden", "sub/", "link.png@"]), min_size=1, max_size=4, unique=True))
+def test_a_folder_without_the_marker_is_refused_whatever_it_holds(tmp_path_factory, names):
+    """Property: a non-empty --out folder the toolkit did not write is refused in one line, whatever names it
+    holds (the report's own names included), and is left as it was."""
+    folder = tmp_path_factory.mktemp("out") / "d"
+    folder.mkdir()
+    for name in names:
+        if name.endswith("/"):
+            (folder / name[:-1]).mkdir()
+        elif name.endswith("@"):
+            (folder / name[:-1]).symlink_to(folder.parent)
+        else:
+            (folder / name).write_text("the user's")
+    before = sorted(p.name for p in folder.iterdir())
+    r = CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(folder)])
+    _one_line(r, "is not a report folder written by amb-validate")
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
+def test_a_report_folder_is_replaced_by_its_own_command_only(tmp_path):
+    """The marker names the command: a rerun replaces its own report; another command, or a file the user
+    added to the report, is refused.  Reference: the marker the first run wrote, and the user's file."""
+    from amb_validate._report_folder import MARKER, read_marker
+
+    out = tmp_path / "report"
+    assert CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)]).exit_code == 0
+    marker = read_marker(out)
+    assert marker["report"] == "stability" and marker["written_by"].startswith("amb_validate ")
+    assert sorted(marker["files"]) == sorted(p.name for p in out.iterdir() if p.name != MARKER)
+    assert CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)]).exit_code == 0
+    r = CliRunner().invoke(cli, [str(a) for a in REPORTS["sensitivity"](out)])
+    _one_line(r, "holds the report of `amb-validate stability`")
+    (out / "my notes.txt").write_text("mine")
+    r = CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)])
+    _one_line(r, "my notes.txt, which the stability report did not write")
+    assert (out / "my notes.txt").read_text() == "mine"
+
+
+def test_a_file_put_into_the_folder_while_the_report_computes_is_kept(tmp_path):
+    """The folder is checked again just before it is replaced (atomic_folder's check): a file the user
+    saved there during the run is never deleted."""
+    from amb_validate._report_folder import report_folder
+    from amb_validate.errors import InputError
+
+    out = tmp_path / "report"
+    with report_folder(out, command="stability") as tmp:
+        (tmp / "a.txt").write_text("first")
+    with pytest.raises(InputError, match="late.png, which the stability report did not write"):
+        with report_folder(out, command="stability") as tmp:
+            (tmp / "a.txt").write_text("second")
+            (out / "late.png").write_bytes(b"saved meanwhile")
+    assert (out / "late.png").read_bytes() == b"saved meanwhile" and (out / "a.txt").read_text() == "first"
+
+
+# --- only regular files are replaced --------------------------------------------------------------------
+
+def _special_files(folder: Path) -> list[Path]:
+    """A FIFO, and (run as root) a character device like /dev/null, made in ``folder``, never the real one."""
+    made = []
+    fifo = folder / "fifo.out"
+    os.mkfifo(fifo)
+    made.append(fifo)
+    if os.geteuid() == 0:
+        import stat
+
+        device = folder / "null.out"
+        os.mknod(device, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        made.append(device)
+    return made
+
+
+@pytest.mark.parametrize("how", ["simulate", "synth", "synth --rig-out", "rig init"])
+def test_overwrite_never_replaces_a_device_or_a_fifo(tmp_path, how):
+    """The review: `synth --out /dev/null --format tdms --overwrite` run as root replaced the machine's /dev/null
+    with a regular file (simulate, rig init, synth --rig-out too).  Reference: the file type before the run."""
+    import stat
+
+    rec = REPO / "data" / "recordings" / "rig12k_blocks.tdms"
+    for special in _special_files(tmp_path):
+        mode = special.lstat().st_mode
+        argv = {"simulate": ["simulate", "--out", special, "--t-end", "0.001"],
+                "synth": ["synth", "--out", special, "--format", "tdms", "--t-end", "0.001"],
+                "synth --rig-out": ["synth", "--out", tmp_path / "r.tdms", "--rig-out", special, "--t-end", "0.001"],
+                "rig init": ["rig", "init", rec, "--out", special]}[how]
+        r = CliRunner().invoke(cli, [str(a) for a in argv] + ["--overwrite"])
+        _one_line(r, "is not a regular file")
+        assert special.lstat().st_mode == mode and not stat.S_ISREG(special.lstat().st_mode)
+
+
+def test_a_symlinked_output_is_refused_and_its_target_kept(tmp_path):
+    from amb_validate._atomic import atomic_output
+    from amb_validate.errors import InputError
+
+    target = tmp_path / "elsewhere.nc"
+    target.write_bytes(b"not yours")
+    link = tmp_path / "run.nc"
+    link.symlink_to(target)
+    r = CliRunner().invoke(cli, ["simulate", "--out", str(link), "--overwrite", "--t-end", "0.001"])
+    _one_line(r, "is a symbolic link")
+    with pytest.raises(InputError, match="is a symbolic link"):
+        with atomic_output(link):
+            pass
+    assert link.is_symlink() and target.read_bytes() == b"not yours"
+
+
+# --- TDMS index files ----------------------------------------------------------------------------------
+
+def test_no_output_is_ever_named_like_a_tdms_index(tmp_path):
+    """`synth --out REC.tdms_index` and `rig init REC.tdms --out REC.tdms_index` made REC.tdms unreadable
+    (npTDMS reads the sidecar as its index).  Reference: REC.tdms reads as before, byte for byte."""
+    rec = tmp_path / "REC.tdms"
+    shutil.copy(REPO / "data" / "recordings" / "rig12k_blocks.tdms", rec)
+    for argv in (["synth", "--out", tmp_path / "REC.tdms_index", "--format", "tdms", "--t-end", "0.001"],
+                 ["rig", "init", rec, "--out", tmp_path / "REC.tdms_index"],
+                 ["simulate", "--out", tmp_path / "x.TDMS_INDEX", "--t-end", "0.001"]):
+        _one_line(CliRunner().invoke(cli, [str(a) for a in argv]), "index")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["REC.tdms"]
+    assert CliRunner().invoke(cli, ["info", str(rec)]).exit_code == 0
+
+
+def _chain_variant(tmp_path, name, sensitivity_text):
+    """rig12k_blocks.tdms written again with another emulator chain (probe sensitivity): same layout, same
+    codes, so an index of one is byte-compatible with the other's data."""
+    from amb_validate.export import write_recording
+    from amb_validate.io import read
+
+    raw = read(REPO / "data" / "recordings" / "rig12k_blocks.tdms")
+    drop = ("source_file", "format", "file_status", "start_time", "scaling", "sample_rate")
+    raw.attrs = {k: v for k, v in raw.attrs.items() if k not in drop}
+    raw.attrs["emulator_chain"] = raw.attrs["emulator_chain"].replace('"sensitivity": 20000.0', sensitivity_text)
+    return write_recording(raw, tmp_path / name)
+
+
+def test_a_stale_index_of_another_chain_is_never_read(tmp_path):
+    """The review: an index of the same layout but another emulator chain beside e.tdms made compare print
+    D_max 16.25 µm instead of 8.12 µm, without a word.  Reference: the same file read with no sidecar (a
+    copy in a folder of its own), and the TDMS format's index (lead-ins tagged TDSh + metadata) made of the
+    other file."""
+    import warnings
+
+    import numpy as np
+
+    from amb_validate.errors import DataQualityWarning
+    from amb_validate.io.tdms import expected_index
+    from amb_validate.records import load_record
+
+    (tmp_path / "alone").mkdir()
+    ours = _chain_variant(tmp_path, "e.tdms", '"sensitivity": 20000.0')
+    other = _chain_variant(tmp_path, "other.tdms", '"sensitivity": 40000.0')
+    shutil.copy(ours, tmp_path / "alone" / "e.tdms")
+    reference = np.ptp(load_record(tmp_path / "alone" / "e.tdms")["displacement"].values[:, 0, 0])
+    (tmp_path / "e.tdms_index").write_bytes(expected_index(other))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ptp = np.ptp(load_record(ours)["displacement"].values[:, 0, 0])
+    assert ptp == reference  # not half of it (the other chain's sensitivity)
+    assert any(issubclass(w.category, DataQualityWarning) and "e.tdms_index" in str(w.message) for w in caught)
+    (tmp_path / "e.tdms_index").write_bytes(expected_index(ours))  # its own index: read quietly
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert np.ptp(load_record(ours)["displacement"].values[:, 0, 0]) == reference
+    assert not [w for w in caught if "index" in str(w.message)]
+
+
+def test_a_tdms_output_never_leaves_an_old_index_beside_it(tmp_path):
+    """`synth --out e.tdms` left an old e.tdms_index in place, so its own output read corrupt.  Without
+    --overwrite the run is refused; with it the index is removed and the new file reads."""
+    old = tmp_path / "e.tdms_index"
+    old.write_bytes(b"TDSh stale index of some older e.tdms")
+    argv = ["synth", "--out", str(tmp_path / "e.tdms"), "--t-end", "0.05"]
+    _one_line(CliRunner().invoke(cli, argv), "e.tdms_index lies beside it")
+    assert old.exists() and not (tmp_path / "e.tdms").exists()
+    assert CliRunner().invoke(cli, argv + ["--overwrite"]).exit_code == 0
+    assert not old.exists()
+    r = CliRunner().invoke(cli, ["info", str(tmp_path / "e.tdms")])
+    assert r.exit_code == 0 and "index" not in r.stderr, r.output
+
+
+# --- one run at a time per output ------------------------------------------------------------------------
+
+_HOLD = textwrap.dedent("""
+    import sys
+    from amb_validate._atomic import check_outputs
+    from amb_validate._report_folder import check_report_folder
+
+    kind, path = sys.argv[1], sys.argv[2]
+    if kind == "folder":
+        check_report_folder(path, [], command="stability")
+    else:
+        check_outputs({"--out": path}, overwrite=True)
+    print("holding", flush=True)
+    sys.stdin.read()  # until the test closes the pipe (or kills this process)
+""")
+
+
+def _holder(tmp_path, kind, path):
+    script = tmp_path / "hold.py"
+    script.write_text(_HOLD)
+    proc = subprocess.Popen([sys.executable, str(script), kind, str(path)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "holding"
+    return proc
+
+
+@pytest.mark.parametrize("kill", [False, True])
+def test_two_runs_into_one_output_folder_never_both_write(tmp_path, kill):
+    """The review: two runs into one --out both exited 0 and one report silently replaced the other.  While
+    another process holds the folder (as a run does from its check to its last file), a second run is refused
+    in one line naming that process; once it ends, even by SIGKILL (its lock dies with it), the folder is free.
+    Reference: the holder's pid, and the folder's listing."""
+    out = tmp_path / "report"
+    proc = _holder(tmp_path, "folder", out)
+    try:
+        r = CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)])
+        _one_line(r, "is being written by another amb-validate run", f"(process {proc.pid})")
+        assert not out.exists()
+    finally:
+        if kill:
+            proc.kill()
+        proc.communicate()
+    assert CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)]).exit_code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hold.py", "report"]  # a killed run's lock file too
+
+
+def test_two_runs_into_one_output_file_never_both_write(tmp_path):
+    """The same claim for files (simulate --out, identify --out DIR's files, a sweep's store)."""
+    out = tmp_path / "run.nc"
+    proc = _holder(tmp_path, "file", out)
+    try:
+        r = CliRunner().invoke(cli, ["simulate", "--out", str(out), "--overwrite", "--t-end", "0.001"])
+        _one_line(r, "is being written by another amb-validate run")
+        r = CliRunner().invoke(cli, ["sweep", "--engine", "serial", "--rpm", "12000", "--store", str(out), "--out",
+                                     str(tmp_path / "o")])
+        _one_line(r, "is being written by another amb-validate run")
+        assert not (tmp_path / "o").exists()  # the folder the refused run would have made is not left
+    finally:
+        proc.communicate()
+
+
+# --- names that cannot be printed or stored -----------------------------------------------------------
+
+@pytest.mark.parametrize("command", ["simulate", "synth", "compare", "runup", "stability", "sensitivity"])
+@pytest.mark.parametrize("name", [b"\xff\xfe-run", b"two\nlines"])
+def test_output_names_that_are_not_utf8_or_hold_a_newline_are_one_line(tmp_path, command, name):
+    """The review: a non-UTF-8 output path gave UnicodeEncodeError (simulate, synth, compare, runup, stability,
+    sensitivity), one with a newline a misleading 'folder holds other files'.  Refused before any work, and
+    the message itself is one printable line."""
+    out = Path(os.fsdecode(bytes(tmp_path) + b"/" + name + (b".nc" if command == "simulate" else b".tdms"
+                                                               if command == "synth" else b"")))
+    argv = {"simulate": ["simulate", "--out", out, "--t-end", "0.001"],
+            "synth": ["synth", "--out", out, "--t-end", "0.001"]}.get(command) or REPORTS[command](out)
+    r = CliRunner().invoke(cli, [str(a) for a in argv])
+    line = _one_line(r)
+    assert "UTF-8" in line or "control character" in line
+    line.encode("utf-8")  # printable as it stands
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- sweep leftovers ----------------------------------------------------------------------------------
+
+def test_sweep_refuses_a_store_that_is_not_netcdf_before_making_anything(tmp_path):
+    """`sweep` created --out before refusing a bad --store, and printed xarray's install hints."""
+    store = tmp_path / "notes.nc"
+    store.write_text("my notes, not a netCDF file")
+    r = CliRunner().invoke(cli, ["sweep", "--engine", "serial", "--rpm", "12000", "--store", str(store),
+                                 "--out", str(tmp_path / "o")])
+    line = _one_line(r, "is not a netCDF file")
+    assert "xarray" not in r.stderr and "docs.xarray" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.nc"] and store.read_text().startswith("my notes")
+
+
+def test_a_sweep_whose_cluster_cannot_be_reached_leaves_nothing(tmp_path, monkeypatch):
+    """`sweep --scheduler tcp://127.0.0.1:1` exited 2 but left a sweep.nc (an empty store) and its --out
+    folder.  The engine is replaced by one that fails as distributed does when the scheduler is unreachable
+    (the 20 s timeout is not the point)."""
+    import amb_validate.sweep.run as run_module
+    from amb_validate.errors import InputError
+
+    def unreachable(*args, **kwargs):
+        raise InputError("cannot connect to the dask scheduler tcp://127.0.0.1:1: Timed out")
+
+    monkeypatch.setattr(run_module, "_started_engine", unreachable)
+    out = tmp_path / "o"
+    r = CliRunner().invoke(cli, ["sweep", "--rpm", "12000", "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)])
+    _one_line(r, "cannot connect")
+    assert list(tmp_path.iterdir()) == []

@@ -12,7 +12,7 @@ import xarray as xr
 from amb_validate import speed as _speed
 from amb_validate.calibration.channels import _attr_rate, _channel_rig, _check_channels, _named, _numeric_channels
 from amb_validate.calibration.flags import _add_air_gap_flags, _channel_volts, _flags_of, _warn_flags
-from amb_validate.calibration.keyphasor import speed_from_metadata, warn_speed_contradiction
+from amb_validate.calibration.keyphasor import check_keyphasor_speed, speed_from_metadata, warn_speed_contradiction
 from amb_validate.calibration.probes import _rotate, _sample_rate
 from amb_validate.calibration.rig_file import Rig
 from amb_validate.errors import ChannelError, DataQualityWarning
@@ -130,8 +130,10 @@ def file_info(raw: xr.Dataset, rig: Rig | None = None) -> dict:
         if events.size >= 2:
             try:
                 _speed.check_revolution_periods(events)
+                check_keyphasor_speed(source, kp.channel, _speed.mean_speed_rpm(events),
+                                      _speed.speed_from_events(events))
             except ChannelError as exc:
-                irregular = str(exc)
+                irregular = str(exc).removeprefix(f"{source}: ")
         if time is None:
             warnings.warn(f"{source}: keyphasor channel {kp.channel!r}: the file gives no time base "
                           "(no wf_increment), so no speed", DataQualityWarning, stacklevel=2)

@@ -1,4 +1,9 @@
 """The shaft speed a recording states in its properties (the keyphasor channel itself is read by :mod:`amb_validate.speed`, called from :func:`amb_validate.calibration.probes.to_displacement`).
+
+Every speed a recording states, in a property or through its keyphasor, is range-checked like a typed one
+(:func:`amb_validate.model.params.check_rpm`, the ``text.speed`` range of paper.toml): a keyphasor high
+every second sample read as 600 000 r/min and gave a 1X of 4.1e9 µm, a 1e-9 s time step criticals at
+5.4e8 r/min, a property of 1e30 r/min a traceback.
 """
 
 from __future__ import annotations
@@ -8,7 +13,7 @@ import warnings
 
 import xarray as xr
 
-from amb_validate.errors import DataQualityWarning
+from amb_validate.errors import ChannelError, DataQualityWarning, ParameterError
 
 
 _SPEED_KEYS = ("speed_rpm", "rpm")
@@ -18,7 +23,7 @@ def speed_from_metadata(raw: xr.Dataset) -> float | None:
     """Shaft speed [r/min] from a ``speed_rpm`` or ``rpm`` property of the file (file or group level).
 
     Returns None if there is none; warns (DataQualityWarning) and returns None if it is not a positive
-    number.
+    number inside the range of shaft speeds (:func:`speed_outside_range`).
     """
     source = str(raw.attrs.get("source_file", "<dataset>"))
     for key in sorted(raw.attrs, key=lambda k: (k.count("."), k)):
@@ -30,10 +35,38 @@ def speed_from_metadata(raw: xr.Dataset) -> float | None:
             except (TypeError, ValueError):
                 rpm = math.nan
             if math.isfinite(rpm) and rpm > 0:
-                return rpm
+                problem = speed_outside_range(rpm, f"property {key!r} =")
+                if problem is None:
+                    return rpm
+                warnings.warn(f"{source}: {problem}; ignored", DataQualityWarning, stacklevel=2)
+                continue
             warnings.warn(f"{source}: property {key!r} = {value!r} is not a positive speed [r/min]; ignored",
                           DataQualityWarning, stacklevel=2)
     return None
+
+
+def speed_outside_range(rpm, what: str) -> str | None:
+    """Why shaft speed ``rpm`` [r/min] is no speed a rotor runs at (outside the bundled ``text.speed``
+    range, :func:`amb_validate.model.params.check_rpm`), or None."""
+    from amb_validate.model.params import check_rpm
+
+    try:
+        check_rpm(None, rpm, what)
+    except ParameterError as exc:
+        return str(exc)
+    return None
+
+
+def check_keyphasor_speed(source: str, channel: str, mean_rpm: float, revolution_rpm) -> None:
+    """ChannelError when the keyphasor's speeds (the mean and the fastest revolution [r/min]) leave the
+    range of shaft speeds: such a keyphasor is not one pulse per revolution (a threshold inside the
+    noise, a wrong channel) or the file's time base is wrong (a wf_increment of 1e-9 s)."""
+    fastest = max((float(v) for v in revolution_rpm if math.isfinite(float(v))), default=mean_rpm)
+    for value, what in ((mean_rpm, "mean speed"), (fastest, "fastest revolution")):
+        problem = speed_outside_range(value, f"the keyphasor's {what}")
+        if problem is not None:
+            raise ChannelError(f"{source}: keyphasor channel {channel!r}: {problem}: check the rig's keyphasor "
+                               "threshold, edge and min_interval, and the file's time base")
 
 
 #: relative difference between the keyphasor's mean speed and the file's own speed property that warns

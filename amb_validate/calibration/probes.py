@@ -14,7 +14,12 @@ from amb_validate import speed as _speed
 from amb_validate.calibration.channels import _attr_rate, _channel_rig, _check_channels, _named
 from amb_validate.calibration.codes import _codes_usable, _load_codes
 from amb_validate.calibration.flags import _add_air_gap_flags, _channel_volts, _flags_of, _warn_flags
-from amb_validate.calibration.keyphasor import speed_from_metadata, warn_speed_contradiction
+from amb_validate.calibration.keyphasor import (
+    check_keyphasor_speed,
+    speed_from_metadata,
+    speed_outside_range,
+    warn_speed_contradiction,
+)
 from amb_validate.calibration.rig_file import AXES, load_rig, Rig
 from amb_validate.errors import ChannelError, DataQualityWarning, InputError, RigError
 
@@ -211,6 +216,7 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
         data_vars["keyphasor_event_time"] = ("keyphasor_event", events, {"units": "s"})
         data_vars["speed_per_revolution"] = ("revolution", _speed.speed_from_events(events), {"units": "r/min"})
         rpm, speed_source = _speed.mean_speed_rpm(events), "keyphasor"
+        check_keyphasor_speed(source, kp.channel, rpm, data_vars["speed_per_revolution"][1])
         if warn:
             warn_speed_contradiction(raw, rpm, revolution_rpm=data_vars["speed_per_revolution"][1],
                                      stacklevel=stacklevel)
@@ -221,6 +227,9 @@ def _to_displacement(raw: xr.Dataset, rig: Rig, speed_rpm, warn: bool, *, from_c
             given = math.nan
         if not (math.isfinite(given) and given > 0):
             raise InputError(f"{source}: speed_rpm must be a positive number of r/min, got {speed_rpm!r}")
+        problem = speed_outside_range(given, "the given speed")
+        if problem is not None:
+            raise InputError(f"{source}: {problem}")
         if rpm is not None and abs(given - rpm) > 0.01 * rpm:
             warnings.warn(f"{source}: the given speed {given:g} r/min differs from the keyphasor's {rpm:.6g} r/min by more than 1 %",
                           DataQualityWarning, stacklevel=stacklevel)

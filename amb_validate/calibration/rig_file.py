@@ -479,11 +479,16 @@ class _RigReader:
         if not isinstance(name, str):
             self.fail("name", f"expected a string, got {name!r}")
         air_gap = self.quantity(doc, "air_gap", "length", "", required=False)
-        if air_gap is not None and not air_gap > 0:
-            self.fail("air_gap", f"must be > 0, got {air_gap!r} m")
+        lo, hi = AIR_GAP_RANGE
+        if air_gap is not None and not lo <= air_gap <= hi:
+            self.fail("air_gap", f"{air_gap:g} m is outside the range of AMB air gaps [{1e3 * lo:g}, {1e3 * hi:g}] mm")
         touchdown = self.quantity(doc, "touchdown_clearance", "length", "", required=False)
-        if touchdown is not None and not touchdown > 0:
-            self.fail("touchdown_clearance", f"must be > 0, got {touchdown!r} m (ISO 14839-2's C_min)")
+        if touchdown is not None:  # 1e-300 m printed a 300-digit ratio; 1 m, or more than the air gap, passed
+            gap, which = (air_gap, "this rig's air_gap") if air_gap is not None else (hi, "the largest AMB air gap")
+            if not TOUCHDOWN_CLEARANCE_MIN <= touchdown < gap:
+                self.fail("touchdown_clearance", f"{touchdown:g} m must lie in [{1e3 * TOUCHDOWN_CLEARANCE_MIN:g} mm, "
+                          f"{which} {1e3 * gap:g} mm) (ISO 14839-2's C_min: the touchdown bearing catches the rotor "
+                          "before it reaches the magnet poles)")
         return Rig(
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
@@ -496,6 +501,13 @@ class _RigReader:
             touchdown_clearance=touchdown,
             source=self.where,
         )
+
+
+#: the air gaps a rig file may give [m]: paper.toml's range of AMB air gaps (0.05 to 3 mm)
+AIR_GAP_RANGE = (0.05e-3, 3e-3)
+#: the smallest touchdown clearance [m]: touchdown bearings leave tens to hundreds of µm; below 5 µm the
+#: clearance is smaller than the probes' noise (a unit typo)
+TOUCHDOWN_CLEARANCE_MIN = 5e-6
 
 
 def _is_voltage(unit) -> bool:

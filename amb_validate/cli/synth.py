@@ -67,7 +67,10 @@ def command(out, params_file, rpm, t_end, no_blocks, noise_um, seed, drift_rpm_p
     from amb_validate.errors import InputError
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
 
+    from amb_validate.limits import check_seed
+
     model_options = model_option_items
+    check_seed(seed, f"--seed {seed}")
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     profile = _parse_ramp(ramp_text, t_end, drift_rpm_per_s)

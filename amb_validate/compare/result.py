@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
+from amb_validate._json import json_safe
 from amb_validate.compare.differences import _UNIT_SUFFIX
 from amb_validate.errors import InputError
 from amb_validate.metrics import nested_dict
@@ -233,13 +234,4 @@ def _nan(v):
     return np.nan if v is None else v
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+_json_safe = json_safe  # the one NaN -> null helper (amb_validate/_json.py), under its old name

@@ -29,11 +29,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from amb_validate.errors import ParameterError
+from amb_validate.limits import check_size
 
 AXIS_KEYS = ("left_x", "left_y", "right_x", "right_y")
 KINDS = ("multisine", "chirp", "swept-sine")
 #: number of packed numbers per component: axis, amplitude, f0, rate, phase, t_start, t_end
 FIELDS = 7
+#: the fewest samples a component's time window may hold when it is recorded (a stepped-sine tone's dwell,
+#: one sweep of a chirp): the sensitivity's tone fit needs 8 after its settling half
+MIN_SAMPLES = 16
 
 
 def _axes(axes) -> tuple[int, ...]:
@@ -91,7 +95,13 @@ class Injection:
         amplitude, period = _positive("amplitude", amplitude), _positive("period", period)
         f_min, f_max = _positive("f_min", f_min), _positive("f_max", f_max)
         ax = _axes(axes)
-        k = np.arange(math.ceil(f_min * period - 1e-9), math.floor(f_max * period + 1e-9) + 1)
+        first, last = f_min * period - 1e-9, f_max * period + 1e-9
+        if math.isfinite(last - first):  # lines counted before they are made: a tiny resolution asked for 1e12
+            check_size("injection_components", max(0.0, math.floor(last) - math.ceil(first) + 1),
+                       f"multisine: lines between {f_min:g} and {f_max:g} Hz at a period of {period:g} s")
+        else:
+            raise ParameterError(f"multisine: period {period:g} s x {f_max:g} Hz is not a finite number of lines")
+        k = np.arange(math.ceil(first), math.floor(last) + 1)
         for f_ex in np.atleast_1d(np.asarray(exclude_hz, dtype=float)):
             k = k[np.abs(k - f_ex * period) >= 0.5]
         if k.size < len(ax):
@@ -121,6 +131,7 @@ class Injection:
         if not (isinstance(repeats, int) and repeats >= 1):
             raise ParameterError(f"chirp: repeats must be an integer >= 1, got {repeats!r}")
         ax = _axes(axes)
+        check_size("injection_components", repeats * len(ax), f"chirp: {repeats} sweeps x {len(ax)} axes")
         rate = (f1 - f0) / duration
         slot = repeats * duration
         rows = [[j, amplitude, f0, rate, 0.0, start + i * slot + r * duration, start + i * slot + (r + 1) * duration]
@@ -139,6 +150,7 @@ class Injection:
         if not (isinstance(n, int) and n >= 1):
             raise ParameterError(f"swept-sine: number of tones must be an integer >= 1, got {n!r}")
         ax = _axes(axes)
+        check_size("injection_components", n * len(ax), f"swept-sine: {n} tones x {len(ax)} axes")
         freqs = np.geomspace(f_min, f_max, n)
         rows = []
         t = start
@@ -163,6 +175,26 @@ class Injection:
             on = (t >= t0) & (t < t1)
             out[..., int(axis)] += np.where(on, a * np.sin(phase + 2 * np.pi * (f0 * tau + 0.5 * rate * tau * tau)), 0.0)
         return out
+
+    def check_sampling(self, sample_rate: float, what: str = "injection") -> None:
+        """ParameterError when the signal cannot be recorded at ``sample_rate`` [Hz]: a frequency above the
+        Nyquist frequency (a band of 20:20000 Hz at 20 kHz), or a component shorter than
+        :data:`MIN_SAMPLES` samples (a chirp sweep shorter than one sample, 240 tones in 1 ms)."""
+        fs = _positive("sample rate", sample_rate)
+        c = self.components
+        span = c[:, 6] - c[:, 5]
+        finite = np.isfinite(span)
+        f_end = c[:, 2] + c[:, 3] * np.where(finite, span, 0.0)  # a chirp ends at f0 + rate x its duration
+        f_top = float(max(np.max(np.abs(c[:, 2])), np.max(np.abs(f_end))))
+        if f_top > 0.5 * fs:
+            raise ParameterError(f"{what}: frequencies up to {f_top:g} Hz lie above the Nyquist frequency "
+                                 f"{0.5 * fs:g} Hz of {fs:g} Hz sampling: lower the band or raise the sample rate")
+        if np.any(finite):
+            shortest = float(np.min(span[finite]))
+            if shortest * fs < MIN_SAMPLES:
+                raise ParameterError(f"{what}: a component lasts {shortest:g} s, {shortest * fs:.3g} samples at "
+                                     f"{fs:g} Hz (at least {MIN_SAMPLES}): a chirp period or a tone's dwell shorter "
+                                     "than the sampling can show; lower the resolution or record longer")
 
     def active_span(self, axis: int) -> tuple[float, float]:
         """[first start, last end) of the components on ``axis`` [s] (NaN, NaN if none)."""
@@ -192,4 +224,4 @@ class Injection:
         return json.dumps(self.description, sort_keys=True)
 
 
-__all__ = ["Injection", "AXIS_KEYS", "KINDS", "FIELDS"]
+__all__ = ["Injection", "AXIS_KEYS", "KINDS", "FIELDS", "MIN_SAMPLES"]

@@ -780,17 +780,33 @@ def check_params(params: "Params") -> None:
                              "to run it anyway")
 
 
-def check_rpm(params: "Params", rpm, what: str = "--rpm") -> None:
+def check_rpm(params: "Params | None", rpm, what: str = "--rpm") -> float:
     """A shaft speed [r/min] checked like the parameter file's ``text.speed`` (positive, finite, inside its
     range unless ``params.allow_outside_ranges``): ``simulate --rpm 1e9`` and a sweep's grid speed 1e9 are
-    refused alike.  ParameterError naming ``what``."""
+    refused alike.  ``params`` None: the bundled paper.toml's range (for the speeds a recording states,
+    which are read before any parameter file, and typed speeds of commands that run no model).  Returns
+    the speed [r/min]; ParameterError naming ``what``."""
     try:
         value = float(rpm)
     except (TypeError, ValueError):
         value = math.nan
     if not (math.isfinite(value) and value > 0):
         raise ParameterError(f"{what} {rpm!r}: a shaft speed must be a positive number of r/min")
+    omega = value * 2.0 * math.pi / 60.0
+    if params is None:
+        rng = speed_range()
+        if _outside(rng, omega):
+            raise ParameterError(f"{what} {value:g} r/min is outside the plausible range of shaft speeds "
+                                 f"[{rng.low / rng.factor:g}, {rng.high / rng.factor:g}] r/min ({rng.reason})")
+        return value
     try:
-        params.replace(speed=value * 2.0 * math.pi / 60.0)
+        params.replace(speed=omega)
     except ParameterError as exc:
         raise ParameterError(f"{what} {value:g}: {exc}") from None
+    return value
+
+
+def speed_range(params: "Params | None" = None) -> ParamRange:
+    """The ``text.speed`` range [rad/s] of ``params``' file (default: the bundled paper.toml's)."""
+    ranges = _bundled_ranges() if params is None else _ranges_of(params)
+    return next(r for r in ranges if r.key == "text.speed")

@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 from scipy.optimize import minimize_scalar
 
+from amb_validate._json import strict_json
 from amb_validate.errors import ParameterError
 from amb_validate.model.params import Params
 from amb_validate.stability.loop import LOOP_KEYS, LOOPS, RPM_PER_RAD_S, LinearLoop, linear_loop
@@ -196,7 +197,8 @@ class StabilityResult:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, allow_nan=True)
+        """Strict JSON: a value that is not a number (a margin that does not exist) is null."""
+        return strict_json(self.to_dict(), indent=2)
 
     def to_dataset(self) -> xr.Dataset:
         """Sensitivities and transfer functions (complex split into real/imag for netCDF) and the Campbell table."""
@@ -214,7 +216,7 @@ class StabilityResult:
         ds["log_decrement"] = (("rpm", "mode"), tab["log_decrement"], {"units": "1"})
         ds["whirl"] = (("rpm", "mode"), tab["whirl"].astype(str))
         ds.attrs.update(law=self.loop.law, blocks=self.loop.blocks, running_rpm=self.running_rpm,
-                        summary=json.dumps({k: v for k, v in self.to_dict().items() if k != "campbell"}, allow_nan=True))
+                        summary=strict_json({k: v for k, v in self.to_dict().items() if k != "campbell"}))
         return ds
 
     def table(self) -> str:
@@ -292,11 +294,20 @@ def stability(params: Params, *, rpm: float | None = None, rpm_range=None, block
     ------
     ParameterError  a law without a linearisation (the message names those with one), bad speeds
     """
-    running = params.speed * RPM_PER_RAD_S if rpm is None else float(rpm)
-    if not (math.isfinite(running) and running > 0):
-        raise ParameterError(f"running speed must be > 0 r/min, got {rpm!r}")
+    from amb_validate.limits import check_size
+    from amb_validate.model.params import check_rpm
+
+    # every speed checked like the parameter file's (text.speed range): 1e12 r/min gave |S| inf, zone D,
+    # and 1e-300 r/min a LinAlgError
+    running = params.speed * RPM_PER_RAD_S if rpm is None else check_rpm(params, rpm, "running speed")
     if rpm_range is None:
         rpm_range = (500.0, 1.5 * running, 120)
+    else:
+        if len(rpm_range) != 3:
+            raise ParameterError(f"speed range must be (start, stop, n), got {rpm_range!r}")
+        check_rpm(params, rpm_range[0], "speed range start")
+        check_rpm(params, rpm_range[1], "speed range stop")
+        check_size("campbell_speeds", rpm_range[2], f"speed range of {rpm_range[2]!r} speeds")  # no hang at 1e8
     lo, hi, n = float(rpm_range[0]), float(rpm_range[1]), int(rpm_range[2])
     if not (0 < lo < hi and n >= 2 and math.isfinite(hi)):
         raise ParameterError(f"speed range must be 0 < start < stop with n >= 2, got {rpm_range!r}")

@@ -158,6 +158,9 @@ def load_scenario(path) -> Scenario:
     rpm = float(_need(sc, "rpm", "scenario", p, (int, float)))
     if not (math.isfinite(rpm) and rpm > 0):
         raise ParameterError(f"{p}: scenario.rpm must be positive, got {rpm!r}")
+    from amb_validate.model.params import check_rpm
+
+    check_rpm(None, rpm, f"{p}: scenario.rpm =")  # the range of shaft speeds: bad input, not a failed guard
     try:
         design = EnsembleDesign(rd, start, _need(en, "geometry", "ensemble", p, str),
                                 _need(en, "placement", "ensemble", p, str), int(_need(en, "size", "ensemble", p, int)),

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from amb_validate.errors import DataQualityWarning, InputError, ParameterError, UnstableModelError
-from amb_validate.limits import check_size
+from amb_validate.limits import check_seed, check_size
 from amb_validate.model.params import check_rpm, load_params, Params
 from amb_validate.units import read_toml
 
@@ -286,6 +286,7 @@ class SweepSpec:
             raise ParameterError(f"n_draws must be a whole number >= 0, got {n!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ParameterError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        check_seed(int(self.seed), f"seed {self.seed}")
         for name in ("paper_window",) + (("steady_window",) if self.steady_window is not None else ()):
             w = getattr(self, name)
             try:
