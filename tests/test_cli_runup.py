@@ -192,7 +192,7 @@ def test_interrupted_write_leaves_the_previous_report_intact(tmp_path, monkeypat
 
     monkeypatch.setattr(plot_module, "figure_png", killed)
     result = CliRunner().invoke(cli, ["runup", str(RUNUP), "--rig", str(RIG), "--window", "0:1", "--out", str(out_dir)])
-    assert result.exit_code == 1 and "Aborted" in result.output, result.output  # killed while writing
+    assert result.exit_code == 130 and "interrupted (Ctrl-C)" in result.output, result.output  # killed while writing
     assert {p.name: p.read_bytes() for p in out_dir.iterdir()} == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
     (out_dir / "mine.txt").write_text("a file of the user")

@@ -19,6 +19,8 @@ from amb_validate.cli._common import (
     EXIT_TOLERANCE_EXCEEDED,
     HELP_WIDTH,
     _OneLineUsageErrors,
+    exit_interrupted,
+    finished,
     install_signal_handlers,
 )
 
@@ -33,9 +35,14 @@ def cli():
 
 
 def main(argv=None):
-    """Entry point of the console script."""
+    """Entry point of the console script: a signal at any moment ends it with its one line and 130/143."""
     install_signal_handlers()
-    cli.main(args=argv, prog_name="amb-validate")
+    try:
+        cli.main(args=argv, prog_name="amb-validate")
+    except KeyboardInterrupt as exc:  # in our own error handling, after the command
+        exit_interrupted(exc)
+    finally:
+        finished()
 
 
 def _register():

@@ -13,12 +13,15 @@ import warnings
 
 import click
 
+from amb_validate._atomic import release_claims, shown
 from amb_validate.errors import AmbValidateError, AmbValidateWarning
 
 EXIT_OK = 0
 EXIT_TOLERANCE_EXCEEDED = 1
 EXIT_BAD_INPUT = 2
-#: exit status after SIGTERM (128 + signal number, as a shell reports a process killed by it)
+#: exit status after Ctrl-C / SIGINT and after SIGTERM (128 + signal number, as a shell reports a process
+#: killed by it): every command, whatever it was doing
+EXIT_INTERRUPTED = 128 + signal.SIGINT
 EXIT_TERMINATED = 128 + signal.SIGTERM
 #: --help text is wrapped to at most this many columns (a test checks every command)
 HELP_WIDTH = 100
@@ -29,11 +32,52 @@ class Terminated(KeyboardInterrupt):
     and folders of the atomic writers are removed) before the process ends."""
 
 
+#: set once the command has returned: a signal then ends the process at once (its outputs are complete)
+_FINISHED = {"done": False}
+
+#: the one line a signal ends a command with (the files: atomic writers leave whole outputs or none)
+SIGNAL_MESSAGES = {signal.SIGINT: "interrupted (Ctrl-C); no partial output left",
+                   signal.SIGTERM: "terminated (SIGTERM); no partial output left"}
+
+
+def _signal_of(interrupt: BaseException) -> int:
+    return signal.SIGTERM if isinstance(interrupt, Terminated) else signal.SIGINT
+
+
+def exit_interrupted(interrupt: BaseException, message: str | None = None):
+    """End the command after a signal: its one line on stderr, exit 130 (SIGINT) or 143 (SIGTERM)."""
+    signum = _signal_of(interrupt)
+    click.echo(f"amb-validate: {message or SIGNAL_MESSAGES[signum]}", err=True)
+    sys.exit(128 + signum)
+
+
+def _exit_now(signum: int) -> None:
+    """A signal after the command returned (exit handlers, the interpreter's teardown): the outputs are
+    written and whole; say so and end with the signal's code (raising here would land in an exit
+    handler, which Python ignores: the run then exited 0)."""
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed stream: nothing more to say
+            pass
+    try:
+        os.write(2, f"amb-validate: {SIGNAL_MESSAGES.get(signum, 'signal')} (it came after the command had "
+                    "finished)\n".encode())
+    except OSError:
+        pass
+    os._exit(128 + signum)
+
+
 def _on_signal(signum, frame):
     """SIGTERM -> :class:`Terminated`, SIGINT -> KeyboardInterrupt; held while an atomic write must not be
-    cut (:func:`amb_validate._atomic.hold_signals`), raised again when it ends."""
+    cut (:func:`amb_validate._atomic.hold_signals`), raised again when it ends; after the command, the
+    end at once (:func:`_exit_now`)."""
     from amb_validate import _atomic
 
+    if _FINISHED["done"]:
+        _exit_now(signum)
     if _atomic.signals_held():
         _atomic.hold_signal(signum)
         return
@@ -50,6 +94,8 @@ def _redeliver_swallowed_interrupt(unraisable) -> None:
     exc = unraisable.exc_value
     if isinstance(exc, KeyboardInterrupt):
         signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        if _FINISHED["done"] or sys.is_finalizing():  # an exit handler: no main program left to deliver to
+            _exit_now(signum)
         timer = threading.Timer(0.01, _thread.interrupt_main, args=(signum,))
         timer.daemon = True
         timer.start()
@@ -68,7 +114,8 @@ def install_signal_handlers() -> None:
 
 
 def _clean_errors(func):
-    """Run a command body; library errors become ``amb-validate: error: ...`` and exit 2."""
+    """Run a command body; library errors become ``amb-validate: error: ...`` and exit 2; a signal (or an
+    error a signal caused) its one line and exit 130 / 143 (:func:`exit_interrupted`)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -76,24 +123,54 @@ def _clean_errors(func):
             warnings.simplefilter("always", AmbValidateWarning)
             warnings.showwarning = _show_warning
             try:
-                return func(*args, **kwargs)
-            except AmbValidateError as exc:
-                click.echo(f"amb-validate: error: {exc}", err=True)
-                sys.exit(EXIT_BAD_INPUT)
-            except OSError as exc:  # missing file, a directory or a file where the other is wanted, disk full
-                where = f"{exc.filename}: " if exc.filename else ""
-                click.echo(f"amb-validate: error: {where}{exc.strerror or exc}", err=True)
-                sys.exit(EXIT_BAD_INPUT)
-            except RecursionError:  # a structure nested beyond what any file of ours has (TOML, JSON)
-                click.echo("amb-validate: error: an input is nested too deeply to read (a corrupt or "
-                           "hostile file?)", err=True)
-                sys.exit(EXIT_BAD_INPUT)
-            except MemoryError:
-                click.echo("amb-validate: error: out of memory: an input or a requested size is too large "
-                           "(see docs/limits.md)", err=True)
-                sys.exit(EXIT_BAD_INPUT)
+                return _run_reporting_errors(func, args, kwargs)
+            except KeyboardInterrupt as exc:
+                exit_interrupted(exc)
+            finally:
+                release_claims()  # the command's outputs are written (or not): other runs may take them
 
     return wrapper
+
+
+def _run_reporting_errors(func, args, kwargs):
+    try:
+        return func(*args, **kwargs)
+    except (AmbValidateError, OSError) as exc:
+        _raise_interrupt_behind(exc)  # an error that a signal caused is the signal
+        if isinstance(exc, AmbValidateError):
+            click.echo(f"amb-validate: error: {exc}", err=True)
+        else:  # missing file, a directory or a file where the other is wanted, disk full
+            where = f"{shown(exc.filename)}: " if exc.filename else ""
+            click.echo(f"amb-validate: error: {where}{exc.strerror or exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except RecursionError:  # a structure nested beyond what any file of ours has (TOML, JSON)
+        click.echo("amb-validate: error: an input is nested too deeply to read (a corrupt or "
+                   "hostile file?)", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except MemoryError:
+        click.echo("amb-validate: error: out of memory: an input or a requested size is too large "
+                   "(see docs/limits.md)", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except Exception as exc:  # a bug keeps its traceback, unless a signal caused it
+        _raise_interrupt_behind(exc)
+        raise
+
+
+def finished() -> None:
+    """The command has returned: from now on a signal ends the process at once (:func:`_exit_now`)."""
+    _FINISHED["done"] = True
+
+
+def _raise_interrupt_behind(exc: BaseException) -> None:
+    """Raise the KeyboardInterrupt (Ctrl-C, or SIGTERM as :class:`Terminated`) that caused ``exc``, if
+    one did: numba's dispatcher turns an interrupt that lands in a kernel call into ``SystemError: ...
+    returned a result with an exception set``, an extension module's import into ``ImportError:
+    initialization failed``, a reader into its own error; each keeps the interrupt as its cause."""
+    from amb_validate._atomic import interrupt_in
+
+    interrupt = interrupt_in(exc)
+    if interrupt is not None:
+        raise interrupt
 
 
 def _note_cold_start() -> None:
@@ -129,12 +206,23 @@ class _OneLineUsageErrors(click.Group):
             hint = f" (see {exc.ctx.command_path} --help)" if isinstance(exc, click.UsageError) and exc.ctx else ""
             click.echo(f"amb-validate: error: {where}{' '.join(exc.format_message().split())}{hint}", err=True)
             sys.exit(EXIT_BAD_INPUT if isinstance(exc, click.UsageError) else exc.exit_code)
-        except click.Abort as exc:
-            if isinstance(exc.__cause__, Terminated):
-                click.echo("amb-validate: terminated (SIGTERM); no partial output left", err=True)
-                sys.exit(EXIT_TERMINATED)
-            click.echo("Aborted!", err=True)
-            sys.exit(1)
+        except click.Abort as exc:  # click's form of a KeyboardInterrupt in the command (the cause)
+            from amb_validate._atomic import interrupt_in
+
+            interrupt = interrupt_in(exc.__cause__ or exc.__context__)
+            if interrupt is None:
+                click.echo("Aborted!", err=True)
+                sys.exit(1)
+            exit_interrupted(interrupt)
+        except KeyboardInterrupt as exc:  # outside the command (click's own set-up or teardown)
+            exit_interrupted(exc)
+        except Exception as exc:
+            from amb_validate._atomic import interrupt_in
+
+            interrupt = interrupt_in(exc)
+            if interrupt is None:
+                raise
+            exit_interrupted(interrupt)
         sys.exit(code if isinstance(code, int) else 0)
 
 

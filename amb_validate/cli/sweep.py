@@ -7,16 +7,16 @@ import sys
 import click
 
 from amb_validate.cli._common import (
-    EXIT_TERMINATED,
+    EXIT_INTERRUPTED,
     EXIT_TOLERANCE_EXCEEDED,
-    Terminated,
+    SIGNAL_MESSAGES,
     _allow_outside_ranges_option,
     _clean_errors,
     _parse_model_options,
+    _raise_interrupt_behind,
+    _signal_of,
+    exit_interrupted,
 )
-
-#: exit status after Ctrl-C (128 + SIGINT); SIGTERM gives EXIT_TERMINATED (143), as every command
-EXIT_INTERRUPTED = 130
 #: exit status when the sweep ran but some points failed or were lost (the summary is on stderr)
 EXIT_POINTS_FAILED = EXIT_TOLERANCE_EXCEEDED
 
@@ -133,14 +133,16 @@ def command(spec_path, rpm, param_items, draws, seed, sampling, option_items, pa
     spec.resolve(base)  # every setting and value checked before the output folder is made
     out = output_dir(out_dir)
     try:
-        result = run_sweep(spec, base, engine=engine, workers=workers, scheduler=scheduler, dashboard=dashboard,
-                           store=store, overwrite=overwrite, points_per_task=points_per_task, progress=None,
-                           inputs=inputs)
+        try:
+            result = run_sweep(spec, base, engine=engine, workers=workers, scheduler=scheduler, dashboard=dashboard,
+                               store=store, overwrite=overwrite, points_per_task=points_per_task, progress=None,
+                               inputs=inputs)
+        except Exception as exc:
+            _raise_interrupt_behind(exc)  # e.g. a SystemError from a kernel call the signal landed in
+            raise
     except KeyboardInterrupt as exc:
-        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
-        click.echo(f"amb-validate: {what}; the finished points are in {store}: rerun the same command "
-                   "to resume", err=True)
-        sys.exit(EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED)
+        what = SIGNAL_MESSAGES[_signal_of(exc)].split(";")[0]
+        exit_interrupted(exc, f"{what}; the finished points are in {store}: rerun the same command to resume")
     written = result.write_outputs(out, inputs=inputs)
     summary = result.summary()
     if as_json:

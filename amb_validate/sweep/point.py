@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 
+from amb_validate._atomic import interrupt_in
 from amb_validate.errors import AmbValidateError, InputError, ParameterError, SolverError
 from amb_validate.model.params import Params
 from amb_validate.sweep.spec import RunSettings
@@ -144,6 +145,9 @@ def evaluate_point(params: Params, changes: dict, settings: RunSettings) -> dict
                 run.update(metrics)
                 run["status"] = "ok"
             except Exception as exc:  # noqa: BLE001  one bad point must not end a sweep of thousands
+                interrupt = interrupt_in(exc)
+                if interrupt is not None:  # Ctrl-C inside a kernel call comes back as a SystemError: stop
+                    raise interrupt from None
                 run["status"], run["error"] = _status_of(exc), f"{type(exc).__name__}: {exc}"
                 notes = []
         run["warning"] = "; ".join(dict.fromkeys([str(w.message) for w in caught] + notes))
