@@ -171,7 +171,10 @@ def tdms_index_of(path) -> Path | None:
 def shown(path) -> str:
     """``path`` as a message can print it on one line: control characters escaped, bytes that are not
     UTF-8 (a name made by another encoding) written as ``\\xNN``."""
-    text = os.fsencode(os.fspath(path)).decode("utf-8", "backslashreplace")
+    try:
+        text = os.fsencode(os.fspath(path)).decode("utf-8", "backslashreplace")
+    except TypeError:  # not a path (an OSError's filename can be a descriptor number)
+        text = str(path)
     return repr(text) if any(not c.isprintable() for c in text) else text
 
 

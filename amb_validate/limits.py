@@ -69,7 +69,7 @@ def _whole_number(text: str) -> int | None:
         number = float(text)
     except ValueError:
         return None
-    if not math.isfinite(number) or not number.is_integer():
+    if not number.is_integer():  # False for inf and nan too
         return None
     return int(number)
 

@@ -482,7 +482,7 @@ def test_a_files_own_range_with_its_reason_is_the_one_applied(tmp_path):
     path.write_text(wide)
     p = load_params(path)
     assert p.amb.kp == 2.3e6 and outside_ranges(p) == []
-    with pytest.raises(ParameterError, match=r"table1.kp = 2.3e\+07 is outside its plausible range \[0.01, 1e\+07\]"):
+    with pytest.raises(ParameterError, match=r"table1.kp = 2.3e\+07 is outside its physical limits \[0.01, 1e\+07\]"):
         p.replace(amb__kp=2.3e7)  # the file's range follows its parameter sets
     no_reason = wide.replace('reason = "a rig whose controller scales volts by 1e6"', 'reason = ""')
     path.write_text(no_reason)
@@ -612,6 +612,16 @@ def test_typed_speeds_are_range_checked_everywhere(argv, fragment):
     one_error(run(*argv), fragment)
 
 
+@pytest.mark.parametrize("kwargs, fragment", [({"rpm": 1e12}, "running speed 1e+12"),
+                                              ({"rpm_range": (1e-300, 1e-299, 3)}, "speed range start 1e-300"),
+                                              ({"rpm_range": (500, 1e9, 3)}, "speed range stop 1e+09")])
+def test_stability_from_python_checks_its_speeds_too(kwargs, fragment):
+    from amb_validate.stability import stability
+
+    with pytest.raises(ParameterError, match=re.escape(fragment)):
+        stability(load_params(), **kwargs)
+
+
 @pytest.mark.parametrize("command", ["compare", "identify"])
 @pytest.mark.parametrize("rpm", ["1e6", "1e9"])
 def test_rpm_on_a_record_without_keyphasor_is_range_checked(tmp_path, command, rpm):
@@ -714,6 +724,7 @@ def test_a_touchdown_clearance_outside_the_air_gap_is_refused(tmp_path, value, f
 
 @pytest.mark.parametrize("args, fragment", [
     (["--inject", "multisine", "--inject-band", "20:15000", "--t-end", "0.2"], "above the Nyquist frequency 10000 Hz"),
+    (["--inject", "chirp", "--inject-band", "20:15000", "--t-end", "0.8"], "up to 15000 Hz lie above the Nyquist"),
     (["--inject", "chirp", "--inject-band", "20:2000", "--inject-resolution", "10000", "--t-end", "0.2"],
      "2 samples at 20000 Hz"),
     (["--inject", "swept-sine", "--t-end", "0.001"], "0.0833 samples at 20000 Hz"),

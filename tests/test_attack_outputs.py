@@ -261,6 +261,22 @@ def test_a_report_folder_is_replaced_by_its_own_command_only(tmp_path):
     r = CliRunner().invoke(cli, ["stability", "--rpm", "1000:2000:3", "--out", str(out)])
     _one_line(r, "my notes.txt, which the stability report did not write")
     assert (out / "my notes.txt").read_text() == "mine"
+    other = tmp_path / "sensitivity"
+    for _ in range(2):  # the sensitivity report's own marker, and a rerun of it
+        assert CliRunner().invoke(cli, [str(a) for a in REPORTS["sensitivity"](other)]).exit_code == 0
+    assert read_marker(other)["report"] == "sensitivity"
+
+
+def test_a_report_writer_that_fails_leaves_no_folder_it_made(tmp_path):
+    """Library callers too: report_folder creates the missing parents of the report folder for its lock
+    and removes them again when the report is not written."""
+    from amb_validate._report_folder import report_folder
+
+    with pytest.raises(RuntimeError):
+        with report_folder(tmp_path / "a" / "b" / "report", command="stability") as tmp:
+            (tmp / "x.txt").write_text("half")
+            raise RuntimeError("the figure failed")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_file_put_into_the_folder_while_the_report_computes_is_kept(tmp_path):
@@ -312,6 +328,22 @@ def test_overwrite_never_replaces_a_device_or_a_fifo(tmp_path, how):
         r = CliRunner().invoke(cli, [str(a) for a in argv] + ["--overwrite"])
         _one_line(r, "is not a regular file")
         assert special.lstat().st_mode == mode and not stat.S_ISREG(special.lstat().st_mode)
+
+
+def test_both_checks_refuse_a_fifo(tmp_path):
+    """The check before any work (check_outputs) and the writer itself (atomic_output) each refuse a
+    non-regular file: a library caller that skips the first still meets the second."""
+    from amb_validate._atomic import atomic_output, check_outputs
+    from amb_validate.errors import InputError
+
+    fifo = tmp_path / "fifo.nc"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="is not a regular file"):
+        check_outputs({"--out": fifo}, overwrite=True)
+    with pytest.raises(InputError, match="is not a regular file"):
+        with atomic_output(fifo) as tmp:
+            tmp.write_bytes(b"x")
+    assert not fifo.is_file() and sorted(p.name for p in tmp_path.iterdir()) == ["fifo.nc"]
 
 
 def test_a_symlinked_output_is_refused_and_its_target_kept(tmp_path):
@@ -382,6 +414,12 @@ def test_a_stale_index_of_another_chain_is_never_read(tmp_path):
         ptp = np.ptp(load_record(ours)["displacement"].values[:, 0, 0])
     assert ptp == reference  # not half of it (the other chain's sensitivity)
     assert any(issubclass(w.category, DataQualityWarning) and "e.tdms_index" in str(w.message) for w in caught)
+    import nptdms  # the index as the format defines it is one npTDMS reads (alone) as the file's metadata
+
+    index_alone = tmp_path / "alone" / "e.tdms_index"
+    index_alone.write_bytes(expected_index(ours))
+    with open(ours, "rb") as fh, nptdms.TdmsFile.open(fh) as data, nptdms.TdmsFile.open(str(index_alone)) as meta:
+        assert meta.properties == data.properties and [g.name for g in meta.groups()] == [g.name for g in data.groups()]
     (tmp_path / "e.tdms_index").write_bytes(expected_index(ours))  # its own index: read quietly
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -462,6 +500,9 @@ def test_two_runs_into_one_output_file_never_both_write(tmp_path):
         assert not (tmp_path / "o").exists()  # the folder the refused run would have made is not left
     finally:
         proc.communicate()
+    rec = REPO / "data" / "recordings" / "rig12k_blocks.tdms"
+    assert CliRunner().invoke(cli, ["rig", "init", str(rec), "--out", str(tmp_path / "rig.toml")]).exit_code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hold.py", "rig.toml"]  # its claim let go: no lock file
 
 
 # --- names that cannot be printed or stored -----------------------------------------------------------
@@ -485,8 +526,11 @@ def test_output_names_that_are_not_utf8_or_hold_a_newline_are_one_line(tmp_path,
 
 # --- sweep leftovers ----------------------------------------------------------------------------------
 
-def test_sweep_refuses_a_store_that_is_not_netcdf_before_making_anything(tmp_path):
+def test_sweep_refuses_a_store_that_is_not_netcdf_before_making_anything(tmp_path, monkeypatch):
     """`sweep` created --out before refusing a bad --store, and printed xarray's install hints."""
+    import amb_validate.sweep as sweep_package
+
+    monkeypatch.setattr(sweep_package, "run_sweep", lambda *a, **k: pytest.fail("the sweep started"))
     store = tmp_path / "notes.nc"
     store.write_text("my notes, not a netCDF file")
     r = CliRunner().invoke(cli, ["sweep", "--engine", "serial", "--rpm", "12000", "--store", str(store),

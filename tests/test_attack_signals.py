@@ -285,3 +285,10 @@ def test_an_error_that_an_interrupt_caused_is_the_interrupt(monkeypatch):
     r = CliRunner().invoke(cli, ["stability"])
     assert r.exit_code == 130 and "interrupted (Ctrl-C)" in r.stderr and "error" not in r.stderr, r.output
     assert interrupt_in(ValueError("plain")) is None
+    try:  # an error raised while a finally clause or an except block handled the interrupt: its context
+        try:
+            raise KeyboardInterrupt
+        finally:
+            {}["cleanup that failed"]
+    except KeyError as exc:
+        assert isinstance(interrupt_in(exc), KeyboardInterrupt) and exc.__cause__ is None

@@ -197,7 +197,7 @@ def test_interrupted_write_leaves_the_previous_report_intact(tmp_path, monkeypat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
     (out_dir / "mine.txt").write_text("a file of the user")
     code, out = run(RUNUP, "--rig", RIG, "--waterfall-lines", "0", "--out", out_dir)
-    assert code == 2 and "holds other files" in out, out
+    assert code == 2 and "holds mine.txt, which the runup report did not write" in out, out
 
 
 def test_help_names_the_bundled_parameter_file():

@@ -202,7 +202,8 @@ def test_runup_files_takes_a_record_and_params_objects(tmp_path):
     assert report.measured.info == direct.info and report.simulated is None
     assert report.closed_form["law"] == "stiffness_damping" and report.closed_form["range_rpm"][0] < 3000
     assert report.to_dict()["schema"] == REPORT_SCHEMA and json.loads(report.to_json())["simulated"] is None
-    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["bode.png", "centreline.png", "polar.png",
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == [".amb-validate-report.json", "bode.png",
+                                                                   "centreline.png", "polar.png",
                                                                    "report.html", "runup.json", "runup.nc",
                                                                    "runup.txt", "trends.png"]
     with pytest.raises(InputError, match="need --sim"):
