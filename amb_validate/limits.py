@@ -33,6 +33,8 @@ LIMITS: dict[str, tuple[int, str]] = {
     "campbell_speeds": (10_000, "speeds of a Campbell diagram (stability --rpm START:STOP:N)"),
     "injection_components": (10_000, "sine components of an injected test signal (multisine lines, chirp "
                                      "repeats, stepped-sine tones, summed over the axes)"),
+    "balance_speeds": (100, "speeds a balancing run takes the 1X at (--speeds)"),
+    "correction_positions": (3600, "equally spaced positions a correction is split onto (--holes)"),
 }
 
 #: the largest seed a generator takes from the user: a 64-bit signed integer, what TDMS and netCDF

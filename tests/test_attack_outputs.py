@@ -190,6 +190,9 @@ REPORTS = {
     "sensitivity": lambda out: ["sensitivity", REPO / "data" / "recordings" / "inject_multisine_12k_noblocks.tdms",
                                 "--out", out],
     "reproduce": lambda out: ["reproduce", "physical", "--members", "1", "--out", out],
+    "balance": lambda out: ["balance", REPO / "data" / "recordings" / "rig12k_noblocks.tdms", "--trial",
+                            REPO / "data" / "recordings" / "rig12k_blocks.tdms", "--trial-weight", "0.5:30:0",
+                            "--out", out],
 }
 
 

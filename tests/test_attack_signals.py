@@ -147,6 +147,8 @@ COMMANDS = {
     "identify": ["identify", REC / "rig12k_blocks.tdms", "--window", "0:0.02", "--out", "{out}"],
     "sweep": ["sweep", "--engine", "serial", "--rpm", "12000", "--t-end", "0.01", "--out", "{out}"],
     "reproduce": ["reproduce", "physical", "--members", "1", "--out", "{out}"],
+    "balance": ["balance", REC / "rig12k_noblocks.tdms", "--trial", REC / "rig12k_blocks.tdms", "--trial-weight",
+                "0.5:30:0", "--out", "{out}"],
 }
 
 #: sends the signal to this process at a chosen late moment of the run, then runs the console entry point
@@ -230,7 +232,8 @@ def test_a_signal_late_in_any_command_is_one_line_and_its_code(tmp_path, command
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command, name", _alternating(["compare", "runup", "stability", "sensitivity", "reproduce"]))
+@pytest.mark.parametrize("command, name", _alternating(["balance", "compare", "runup", "stability", "sensitivity",
+                                                       "reproduce"]))
 def test_a_signal_while_a_report_is_written_leaves_no_report(tmp_path, command, name):
     """A signal as the report folder gets its last file: the command ends with its line and code, and the
     folder does not exist (it is renamed into place only whole)."""

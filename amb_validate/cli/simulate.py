@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes, model_flags, model_inputs
+from amb_validate.cli._weights import add_weight_option, apply_weights
 
 
 @click.command("simulate")
@@ -24,9 +25,10 @@ from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Output netCDF file (common data model, kind = simulated).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@add_weight_option
 @_clean_errors
 def command(params_path, rig_path, allow_outside_ranges, model_option_items, blocks, rpm, t_end, sample_rate, rtol,
-            atol, max_steps, all_outputs, out_path, overwrite):
+            atol, max_steps, all_outputs, out_path, overwrite, add_weights=()):
     """Simulate the rotor-AMB-assault-block model and write the run as netCDF."""
     import numpy as np
 
@@ -40,9 +42,10 @@ def command(params_path, rig_path, allow_outside_ranges, model_option_items, blo
     out = check_outputs({"--out": out_path}, {PARAMS_INPUT: setup.sources["params"]["value"], "--rig": rig_path},
                         overwrite=overwrite)["--out"]
     echo_notes(setup.notes)
+    params = apply_weights(setup.params, add_weights)
     from amb_validate.sim.simulate import DEFAULT_OUTPUTS, OUTPUTS, simulate  # numba: after the input checks
     _note_cold_start()
-    result = simulate(setup.params, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks, rtol=rtol,
+    result = simulate(params, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks, rtol=rtol,
                       atol=atol, max_steps=max_steps, outputs=OUTPUTS if all_outputs else DEFAULT_OUTPUTS, progress=None)
     result.save(out)
     x = result.displacement[:, 0, 0]

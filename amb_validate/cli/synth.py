@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes, model_flags, model_inputs
+from amb_validate.cli._weights import add_weight_option, apply_weights
 
 
 @click.command("synth")
@@ -49,10 +50,11 @@ from amb_validate.cli._common import _clean_errors, _note_cold_start, echo_notes
                    "swept-sine excite one loop after the other, a multisine all at once on interleaved lines.")
 @click.option("--inject-resolution", type=float, default=10.0, show_default=True,
               help="Multisine line spacing [Hz] (period 1/value); swept-sine: tones = band width / value, at most 60.")
+@add_weight_option
 @_clean_errors
 def command(out, params_path, rig_path, allow_outside_ranges, model_option_items, blocks, rpm, t_end, noise_um,
             seed, drift_rpm_per_s, ramp_text, fmt, sample_rate, settle, rig_out, overwrite, inject_kind, inject_um,
-            inject_band, inject_axes, inject_resolution):
+            inject_band, inject_axes, inject_resolution, add_weights=()):
     """Make a synthetic rig recording: simulation + emulated probes, keyphasor and NI-9215 board."""
     import math as _math
     from pathlib import Path as _Path
@@ -98,12 +100,14 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
                + ("" if profile is not None else f" --drift-rpm-per-s {drift_rpm_per_s:g}")
                + f" --sample-rate {sample_rate:g} --settle {settle:g}"
                + "".join(f" --model-option {o}" for o in model_options) + (f" --format {fmt}" if fmt else "")
+               + "".join(f" --add-weight {w}" for w in add_weights)
                + (f" --inject {inject_kind} --inject-um {inject_um:g} --inject-band {inject_band}"
                   + "".join(f" --inject-axis {a}" for a in inject_axes)
                   + f" --inject-resolution {inject_resolution:g}" if injection is not None else ""))
     # the options the model runs with, the force law always (emulate's own default is pid_nonlinear)
     options = {"amb_force_law": setup.params.options.amb_force_law, **setup.options}
-    raw = rig.emulate(setup.params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks,
+    model_params = apply_weights(setup.params, add_weights)
+    raw = rig.emulate(model_params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=options, properties={"command": command},
                       speed_profile=profile, injection=injection)
