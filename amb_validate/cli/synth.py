@@ -64,7 +64,10 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
     from amb_validate.errors import InputError
     from amb_validate.records import model_setup
 
+    from amb_validate.limits import check_seed
+
     model_options = model_option_items
+    check_seed(seed, f"--seed {seed}")
     if not (_math.isfinite(noise_um) and noise_um >= 0):
         raise InputError(f"--noise-um must be >= 0, got {noise_um!r}")
     profile = _parse_ramp(ramp_text, t_end, drift_rpm_per_s)

@@ -126,9 +126,10 @@ def compare_files(
             model, blocks, used_options = setup.params, setup.blocks, setup.options
             notes += setup.notes
         if out is not None:
-            from amb_validate.report.html import check_report_folder
+            from amb_validate._report_folder import check_report_folder
+            from amb_validate.report.html import REPORT_COMMAND
 
-            check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
+            check_report_folder(out, _input_files(meas, base, sim, model), command=REPORT_COMMAND)  # before the simulation
         if simulate and identified:
             from amb_validate.ident import identified_params
             from amb_validate.ident.couple import estimate_for

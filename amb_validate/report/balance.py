@@ -4,19 +4,19 @@
 from __future__ import annotations
 
 import base64
-import os
 from pathlib import Path
 
-from amb_validate._atomic import atomic_folder, check_folder_replaceable, check_outputs
-from amb_validate.errors import InputError
+from amb_validate._report_folder import check_report_folder, report_folder
 from amb_validate.report import provenance as _prov
 from amb_validate.report.files import write_atomic, write_netcdf_atomic
 from amb_validate.report.html import _CSS, _e, _provenance_html, _table
 
 FILES = {"json": "balance.json", "netcdf": "balance.nc", "png": "balance_polar.png", "text": "balance.txt",
          "html": "report.html"}
-#: what a balancing report folder holds (an existing folder with anything else is not replaced)
+#: what a balancing report folder holds
 REPORT_FILES = tuple(FILES.values())
+#: the command whose report folder this is (the folder's marker names it: amb_validate._report_folder)
+REPORT_COMMAND = "balance"
 
 
 def _g(kg) -> str:
@@ -141,14 +141,9 @@ def render_html(result, png: bytes) -> str:
 
 
 def check_balance_folder(directory, inputs) -> Path:
-    """The resolved report folder after :func:`amb_validate._atomic.check_outputs` (no input inside it) and the
-    check that an existing folder holds only a previous balancing report."""
-    d = Path(os.fspath(directory)).expanduser()
-    if d.exists() and not d.is_dir():
-        raise InputError(f"{d}: output path exists and is not a directory")
-    folder = check_outputs({}, [p for p in inputs if p], folders={"the report folder": d})["the report folder"]
-    check_folder_replaceable(folder, REPORT_FILES)
-    return folder
+    """The resolved report folder, checked before any work and claimed for the run: no input inside it, and
+    missing, empty or a previous balancing report (its marker; :mod:`amb_validate._report_folder`)."""
+    return check_report_folder(directory, [p for p in inputs if p], command=REPORT_COMMAND)
 
 
 def save_balance(result, directory) -> dict:
@@ -158,7 +153,7 @@ def save_balance(result, directory) -> dict:
     inputs = _prov.input_paths(result.provenance or {}, {"reference": result.reference.source})
     d = check_balance_folder(directory, inputs)
     names = {}
-    with atomic_folder(d, replaceable=REPORT_FILES) as tmp:
+    with report_folder(d, command=REPORT_COMMAND) as tmp:
         png = figure_png(result.plot())
         names["png"] = write_atomic(tmp / FILES["png"], png).name
         names["json"] = write_atomic(tmp / FILES["json"], result.to_json() + "\n").name
@@ -169,4 +164,4 @@ def save_balance(result, directory) -> dict:
 
 
 __all__ = ["summary_lines", "summary_html", "render_html", "save_balance", "check_balance_folder", "iso_lines",
-           "REPORT_FILES", "FILES"]
+           "REPORT_FILES", "REPORT_COMMAND", "FILES"]
