@@ -67,8 +67,8 @@ def test_text_report_and_folder(files, tmp_path):
     assert code == 0, text
     assert "add 0.60" in text and "300." in text and "G2.5" in text and "split:" in text
     assert "Model vs measured influence coefficients" in text and "report:" in text
-    assert sorted(p.name for p in out.iterdir()) == ["balance.json", "balance.nc", "balance.txt", "balance_polar.png",
-                                                     "report.html"]
+    assert sorted(p.name for p in out.iterdir()) == [".amb-validate-report.json", "balance.json", "balance.nc",
+                                                     "balance.txt", "balance_polar.png", "report.html"]
     doc = json.loads((out / "balance.json").read_text())
     assert doc["iso21940"]["requested_grade"] == "G2.5" and doc["iso21940"]["before"]["grade_ok"] is False
     assert set(doc["routes"]) == {"influence", "model"} and doc["comparison_model_vs_measured"]["relative_difference"] < 0.02

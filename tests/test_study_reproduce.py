@@ -192,8 +192,8 @@ def test_json_and_report_files(tmp_path):
     assert s["scenario"] == "physical" and s["members"] == 2
     assert {"ptp_with_m", "ptp_without_m", "reduction", "verdict", "band", "in_band", "paper_simulated",
             "guard_passed", "guard"} <= set(s)
-    assert sorted(p.name for p in out.iterdir()) == ["reduction.png", "report.html", "reproduction.json",
-                                                    "reproduction.nc"]
+    assert sorted(p.name for p in out.iterdir()) == [".amb-validate-report.json", "reduction.png", "report.html",
+                                                    "reproduction.json", "reproduction.nc"]
     assert json.loads((out / "reproduction.json").read_text())["provenance"]["inputs"]
     # a second run replaces its own previous report (issue 16 D7), and --json reports a failed guard
     sc = load_scenario(scenario_dir() / "physical.toml")

@@ -63,10 +63,9 @@ def command(params_path, rig_path, allow_outside_ranges, model_option_items, blo
 
     protected = {PARAMS_INPUT: params_path or DEFAULT_PARAMS_FILE, "--rig": rig_path}
     if out_dir:  # refuse a bad output folder before computing anything
-        from amb_validate.report.html import check_report_folder
-        from amb_validate.report.pages import STABILITY_FILES
+        from amb_validate._report_folder import check_report_folder
 
-        check_report_folder(out_dir, protected, replaceable=STABILITY_FILES)
+        check_report_folder(out_dir, protected, command="stability")
     result = stability_files(**model_flags(params_path, rig_path, model_option_items, blocks, allow_outside_ranges),
                              rpm=running_rpm, rpm_range=_parse_range(rpm_text) if rpm_text else None)
     click.echo(result.to_json() if as_json else result.table())

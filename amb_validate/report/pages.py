@@ -5,8 +5,9 @@ banner, the provenance), and the report folders of ``stability`` and ``sensitivi
 
 :func:`page` is the one page layout: a title, the synthetic-recording banner when a recording was made
 by the rig emulator, sections of tables and text, the figures with their captions, the provenance.
-The folders are written as a whole through :func:`amb_validate.report.html.check_report_folder` and
-:func:`amb_validate._atomic.atomic_folder`, as compare's and runup's are.
+The folders are written as a whole through :func:`amb_validate._report_folder.check_report_folder` and
+:func:`amb_validate._report_folder.report_folder` (the marker naming the command, the claim), as
+compare's and runup's are.
 """
 
 from __future__ import annotations
@@ -15,14 +16,12 @@ import base64
 import json
 import math
 
-from amb_validate._atomic import atomic_folder, write_atomic, write_netcdf_atomic
-from amb_validate.report.html import _CSS, _e, _provenance_html, _table, check_report_folder, synthetic_banner
+from amb_validate._atomic import write_atomic, write_netcdf_atomic
+from amb_validate._report_folder import check_report_folder, report_folder
+from amb_validate.report.html import _CSS, _e, _provenance_html, _table, synthetic_banner
 
 #: the HTML file every report folder holds
 HTML_FILE = "report.html"
-#: what a stability / sensitivity report folder holds (an existing folder with anything else is not replaced)
-STABILITY_FILES = ("stability.json", "stability.txt", "stability.nc", HTML_FILE, "*.png")
-SENSITIVITY_FILES = ("sensitivity.json", "sensitivity.txt", "sensitivity.nc", HTML_FILE, "*.png")
 
 #: captions of the stability figures (report.html)
 STABILITY_CAPTIONS = {
@@ -204,15 +203,16 @@ def sensitivity_html(estimate, images: dict, model=None, provenance: dict | None
                 provenance=provenance)
 
 
-def _save_folder(out_dir, stem: str, obj, protected, replaceable, figures: dict, html) -> dict:
+def _save_folder(out_dir, stem: str, obj, protected, figures: dict, html) -> dict:
     """``stem``.json, .txt, .nc of ``obj`` (to_json, table, to_dataset), the PNGs ``figures``
     ({name: callable returning a Figure}) and ``report.html`` (``html(images)``) into ``out_dir``, written
-    as a whole (:func:`amb_validate._atomic.atomic_folder`)."""
+    as a whole: the report folder of command ``stem`` (:mod:`amb_validate._report_folder`: its marker, the
+    claim)."""
     from amb_validate.plot import figure_png
 
-    folder = check_report_folder(out_dir, protected, replaceable=replaceable)
+    folder = check_report_folder(out_dir, protected, command=stem)
     names, images = {}, {}
-    with atomic_folder(folder, replaceable=replaceable) as tmp:
+    with report_folder(folder, command=stem) as tmp:
         names["json"] = write_atomic(tmp / f"{stem}.json", obj.to_json())
         names["table"] = write_atomic(tmp / f"{stem}.txt", obj.table() + "\n")
         names["netcdf"] = write_netcdf_atomic(obj.to_dataset(), tmp / f"{stem}.nc")
@@ -241,7 +241,7 @@ def save_stability(result, out_dir, *, protected=(), phase_convention: str = "ma
 
     figures = {kind: (lambda kind=kind: plot_stability(
         result, kind, **({"phase_convention": phase_convention} if kind == "bode" else {}))) for kind in STABILITY_FIGURES}
-    return _save_folder(out_dir, "stability", result, protected, STABILITY_FILES, figures,
+    return _save_folder(out_dir, "stability", result, protected, figures,
                         lambda images: stability_html(result, images, provenance))
 
 
@@ -257,7 +257,7 @@ def save_sensitivity(estimate, out_dir, *, model=None, protected=(), phase_conve
                                  None if model is None else model.loop.params, settings)
 
     figures = {"sensitivity": lambda: plot_measured_sensitivity(estimate, model=model, phase_convention=phase_convention)}
-    return _save_folder(out_dir, "sensitivity", estimate, protected, SENSITIVITY_FILES, figures,
+    return _save_folder(out_dir, "sensitivity", estimate, protected, figures,
                         lambda images: sensitivity_html(estimate, images, model, provenance))
 
 
@@ -313,4 +313,4 @@ def sweep_statistics_lines(result) -> list:
 
 
 __all__ = ["page", "identification_html", "stability_html", "sensitivity_html", "sweep_html", "save_stability",
-           "save_sensitivity", "sweep_statistics_lines", "STABILITY_FILES", "SENSITIVITY_FILES", "HTML_FILE"]
+           "save_sensitivity", "sweep_statistics_lines", "HTML_FILE"]
