@@ -19,7 +19,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "amb_validate"
 #: the result objects' views (DESIGN.md): in these methods an import may reach the view layers
-VIEW_METHODS = {"plot", "save", "show", "_repr_png_", "_repr_html_"}
+VIEW_METHODS = {"plot", "save", "show", "_repr_png_", "_repr_html_",
+                "export"}  # Identification.export: its report folder (save() writes its netCDF alone)
 VIEW_LAYERS = {"plot", "report"}
 
 

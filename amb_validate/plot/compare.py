@@ -11,15 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 from amb_validate.plot import new_figure
+from amb_validate.plot.titles import ROLE_LABELS, role_label, suptitle
 
 UM = 1e6
 MS = 1e3
 
 STYLE = {
-    "measured": {"color": "#1f3b73", "linestyle": "-", "label": "measured"},
-    "simulated": {"color": "#d1495b", "linestyle": "--", "label": "simulated"},
-    "baseline_measured": {"color": "#7f8fa6", "linestyle": "-", "label": "measured, no blocks"},
-    "baseline_simulated": {"color": "#edae9a", "linestyle": "--", "label": "simulated, no blocks"},
+    "measured": {"color": "#1f3b73", "linestyle": "-", "label": ROLE_LABELS["measured"]},
+    "simulated": {"color": "#d1495b", "linestyle": "--", "label": ROLE_LABELS["simulated"]},
+    "baseline_measured": {"color": "#7f8fa6", "linestyle": "-", "label": ROLE_LABELS["baseline_measured"]},
+    "baseline_simulated": {"color": "#edae9a", "linestyle": "--", "label": ROLE_LABELS["baseline_simulated"]},
 }
 RAW_ORBIT_REVOLUTIONS = 20
 MAX_SPECTRUM_POINTS = 4000
@@ -38,39 +39,6 @@ def _peak_decimate(f, y, n_max=MAX_SPECTRUM_POINTS):
 
 
 ORDER = ("baseline_measured", "baseline_simulated", "measured", "simulated")  # main records on top
-
-
-def synthetic_roles(cmp) -> list:
-    """The roles of a comparison whose recording is synthetic (``options["synthetic"]``), in display order."""
-    said = (getattr(cmp, "options", None) or {}).get("synthetic") or {}
-    return [r for r in ("measured", "baseline_measured", "simulated", "baseline_simulated") if r in said]
-
-
-def role_label(cmp, role) -> str:
-    """The legend label of a role: ``measured``, or ``synthetic measured`` for a synthetic recording."""
-    label = STYLE[role]["label"]
-    return f"synthetic {label}" if role in synthetic_roles(cmp) else label
-
-
-def suptitle(fig, cmp, text: str, **kwargs):
-    """The figure's title, with a second line saying when its recordings are synthetic (issue 26: every
-    output made from a synthetic recording says so)."""
-    roles = synthetic_roles(cmp)
-    if roles:
-        names = "; ".join(STYLE[r]["label"] for r in roles)
-        text += (f"\nSYNTHETIC: {'the recordings' if len(roles) > 1 else 'the recording'} ({names}) made by the "
-                 "rig emulator, not measured")
-        make_room_for_title_line(fig, kwargs.get("fontsize"))
-    return fig.suptitle(text, **kwargs)
-
-
-def make_room_for_title_line(fig, fontsize=None) -> None:
-    """Lower the axes' top by one line of the figure title (a second title line would run into them)."""
-    from matplotlib import rcParams
-    from matplotlib.font_manager import FontProperties
-
-    size = FontProperties(size=fontsize or rcParams["figure.titlesize"]).get_size_in_points()
-    fig.subplots_adjust(top=fig.subplotpars.top - 1.3 * size / 72.0 / fig.get_figheight())
 
 
 def _style(cmp, role) -> dict:

@@ -37,7 +37,7 @@ def _iso(cmp):
 def plot_full_spectrum(cmp, *, max_order: float = 5.0):
     """Full spectrum per plane of every record of a comparison [µm]: forward whirl right, reverse left."""
     from amb_validate.metrics.spectra import full_spectrum
-    from amb_validate.plot.compare import role_label, suptitle
+    from amb_validate.plot.titles import role_label, suptitle
 
     roles = [r for r in ("measured", "simulated") if r in cmp.aligned]
     planes = [str(p) for p in cmp.aligned[roles[0]]["plane"].values]
@@ -84,7 +84,7 @@ def plot_filtered_orbits(cmp, *, orders=(1, 2)):
     the floor is drawn as a grey circle (what a measured orbit must exceed to be one).  The noise-free
     simulation is drawn whatever its size."""
     from amb_validate.metrics.spectra import order_amplitudes
-    from amb_validate.plot.compare import role_label, suptitle
+    from amb_validate.plot.titles import role_label, suptitle
 
     roles = [r for r in ("measured", "simulated") if r in cmp.aligned]
     planes = [str(p) for p in cmp.aligned[roles[0]]["plane"].values]
