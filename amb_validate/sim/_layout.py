@@ -15,7 +15,12 @@ P_OMEGA, P_MR, P_J, P_JZ, P_ER, P_GX, P_GY, P_LA, P_LC, P_LS = range(10)
 P_K, P_C, P_KDYN, P_KXX, P_KIX, P_GAGS, P_KP, P_KI, P_KDG, P_TAUD = range(10, 20)
 P_X0, P_ILIM, P_MAG, P_I0, P_MS, P_KS, P_CS, P_CL, P_RP, P_UPHASE = range(20, 30)
 P_BACKUP = 30
-P_ALPHA = 31
+# the controller as the rig has it (model/controller.py; all 0: the continuous PID of eq. 4, bit for bit)
+P_CTRL_PERIOD = 31  # sample period T_s of the sampled PID [s] (0: continuous)
+P_CTRL_DELAY = 32  # loop delay T [s] (sampled controller: output applied T after its sample)
+P_AMP_TAU = 33  # time constant of the first-order current amplifier [s] (0: ideal)
+P_AA_TAU = 34  # time constant of the first-order sensor anti-alias filter [s] (0: none)
+P_ALPHA = 35
 #: numbers per injection component (axis, amplitude, f0, rate, phase, t_start, t_end)
 INJ_FIELDS = 7
 
@@ -44,7 +49,18 @@ O_EVENTS, O_ERROR_NORM = 7, 8
 # O_BLOCK_MODEL: BLOCK_HERTZ (0, eqs. 21-23 at all times) or BLOCK_HYBRID (pinned blocks as constrained
 #   bodies, released / captured by events; DOPRI5 integrate_core only, see "Hybrid block model" above)
 O_BLOCK_MODEL = 9
-N_OPTS = 10
+# the controller chain (PID laws; zeros: the continuous PID, so a zeroed options vector keeps it):
+# O_CONTROLLER: CONTROLLER_CONTINUOUS or CONTROLLER_SAMPLED (the PID's states change at the sample
+#   instants only, DOPRI5 integrate_core; see "Sampled controller" in the kernels' docstring);
+# O_DELAY_PERIODS: m, the whole sample periods in the delay (the delay line holds m + 1 commands);
+# O_AMPLIFIER, O_ANTIALIAS: 1 when the amplifier / the anti-alias filter has a state (4 each)
+O_CONTROLLER, O_DELAY_PERIODS, O_AMPLIFIER, O_ANTIALIAS = 10, 11, 12, 13
+N_OPTS = 14
+CONTROLLER_CONTINUOUS, CONTROLLER_SAMPLED = 0, 1
+#: controller instants closer than this fraction of T_s to a step end are taken at that step end (the
+#: instants are k T_s and k T_s + δ in floats: a chunk boundary a rounding error away must not leave a
+#: sub-ulp step)
+CONTROLLER_TIME_RTOL = 1e-9
 BLOCK_HERTZ, BLOCK_HYBRID = 0, 1
 BLOCK_MODEL_CODES = {"hertz": BLOCK_HERTZ, "hybrid": BLOCK_HYBRID}
 EVENTS_ON, EVENTS_OFF = 0, 1
@@ -90,9 +106,21 @@ RATE_FRACTION = 1e-3
 RATE_DT_MIN, RATE_DT_MAX = 1e-10, 1e-8
 
 
-def n_state(n_blocks: int, law: int) -> int:
-    """Length of the state vector."""
-    return 8 + 4 * n_blocks + (8 if law >= LAW_PID else 0)
+def n_state(n_blocks: int, law: int, antialias: int = 0, amplifier: int = 0, sampled: int = 0,
+            delay_periods: int = 0) -> int:
+    """Length of the state vector (the controller chain's states for the PID laws only)."""
+    if law < LAW_PID:
+        return 8 + 4 * n_blocks
+    return 8 + 4 * n_blocks + 8 + controller_extra_states(antialias, amplifier, sampled, delay_periods)
+
+
+def controller_extra_states(antialias: int, amplifier: int, sampled: int, delay_periods: int) -> int:
+    """States of the controller chain after the PID's 8: filter s_f (4), amplifier current (4), the held
+    command (4) and the delay line of m + 1 commands (4 each) of a sampled controller."""
+    n = 4 * int(bool(antialias)) + 4 * int(bool(amplifier))
+    if sampled:
+        n += 4 + 4 * (int(delay_periods) + 1)
+    return n
 
 
 # ---- work array (per trajectory): [δ (nb), F_n (nb), F_a (4), magnet flag, cos α (nb), sin α (nb),
@@ -118,4 +146,4 @@ def prepare_work(p, opts):
         work[3 * nb + 5 + k] = math.sin(p[P_ALPHA + k])
     return work
 
-__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'N_OPTS', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'RATE_FRACTION', 'RATE_DT_MIN', 'RATE_DT_MAX', 'n_state', 'work_size', 'mode_index', 'prepare_work']
+__all__ = ['P_OMEGA', 'P_MR', 'P_J', 'P_JZ', 'P_ER', 'P_GX', 'P_GY', 'P_LA', 'P_LC', 'P_LS', 'P_K', 'P_C', 'P_KDYN', 'P_KXX', 'P_KIX', 'P_GAGS', 'P_KP', 'P_KI', 'P_KDG', 'P_TAUD', 'P_X0', 'P_ILIM', 'P_MAG', 'P_I0', 'P_MS', 'P_KS', 'P_CS', 'P_CL', 'P_RP', 'P_UPHASE', 'P_BACKUP', 'P_CTRL_PERIOD', 'P_CTRL_DELAY', 'P_AMP_TAU', 'P_AA_TAU', 'P_ALPHA', 'INJ_FIELDS', 'n_params', 'profile_index', 'O_LAW', 'O_SENSING', 'O_HOLES_ROTATE', 'O_BLOCK_GRAVITY', 'O_REACTION', 'O_NBLOCKS', 'O_ROTOR_FIXED', 'O_EVENTS', 'O_ERROR_NORM', 'O_BLOCK_MODEL', 'O_CONTROLLER', 'O_DELAY_PERIODS', 'O_AMPLIFIER', 'O_ANTIALIAS', 'N_OPTS', 'CONTROLLER_CONTINUOUS', 'CONTROLLER_SAMPLED', 'CONTROLLER_TIME_RTOL', 'BLOCK_HERTZ', 'BLOCK_HYBRID', 'BLOCK_MODEL_CODES', 'EVENTS_ON', 'EVENTS_OFF', 'NORM_RMS', 'NORM_MAX', 'LAW_STIFFNESS_DAMPING', 'LAW_DYNAMIC_STIFFNESS', 'LAW_PID', 'LAW_PID_NONLINEAR', 'LAW_CODES', 'SENSING_CODES', 'REACTION_CODES', 'OK', 'STEP_UNDERFLOW', 'TOO_MANY_STEPS', 'NONFINITE', 'MAGNET_CONTACT', 'TOUCHDOWN', 'BLOCK_PENETRATION', 'S_H', 'S_STEPS', 'S_REJECTED', 'S_NFEV', 'S_NIMPACTS', 'S_TFAIL', 'S_WHERE', 'S_DROPPED', 'S_EVENT_CUTS', 'S_GUARD', 'S_CAPTURES', 'S_RELEASES', 'N_STATS', 'HERTZ_EXPONENT', 'TOUCHDOWN_MARGIN', 'CAPTURE_KAPPA', 'QUASI_STATIC_EXPONENT', 'PROJECTION_TOL', 'RATE_FRACTION', 'RATE_DT_MIN', 'RATE_DT_MAX', 'n_state', 'controller_extra_states', 'work_size', 'mode_index', 'prepare_work']

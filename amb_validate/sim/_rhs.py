@@ -63,15 +63,44 @@ def bearing_coefficients(om, p):
     Im = −ki/ω + kd ω/(1 + τd²ω²);  K = K_xx − G_A G_S K_ix Re,  C = −G_A G_S K_ix Im/ω,
     K_d = sqrt(K² + (C ω)²).  The same closed form as :mod:`amb_validate.model.amb` (tests compare them).
     """
-    tau = p[P_TAUD]
-    kd = p[P_KDG]
-    den = 1.0 + tau * tau * om * om
-    re = p[P_KP] + kd * tau * om * om / den
-    im = -p[P_KI] / om + kd * om / den
+    if p[P_CTRL_PERIOD] != 0.0 or p[P_CTRL_DELAY] != 0.0 or p[P_AMP_TAU] != 0.0 or p[P_AA_TAU] != 0.0:
+        g = controller_response(om, p)  # the controller chain at the shaft frequency
+        re = g.real
+        im = g.imag
+    else:
+        tau = p[P_TAUD]
+        kd = p[P_KDG]
+        den = 1.0 + tau * tau * om * om
+        re = p[P_KP] + kd * tau * om * om / den
+        im = -p[P_KI] / om + kd * om / den
     gain = p[P_GAGS] * p[P_KIX]
     k = p[P_KXX] - gain * re
     c = -gain * im / om
     return k, c, math.sqrt(k * k + (c * om) * (c * om))
+
+
+@njit(cache=True, error_model="numpy")
+def controller_response(om, p):
+    """The controller chain's response at the shaft frequency ω [rad/s], without −G_A G_S [-] (complex):
+    [G_PID(jω) or G_d(e^{jωT_s})·(1 − e^{−jωT_s})/(jωT_s)]·e^{−jωT}/((1 + jωτ_a)(1 + jωτ_f)) — the same
+    closed form as :func:`amb_validate.model.controller.controller_transfer` (tests compare them)."""
+    s = 1j * om
+    ts = p[P_CTRL_PERIOD]
+    tau = p[P_TAUD]
+    if ts > 0.0:
+        z = np.exp(s * ts)
+        a = math.exp(-ts / tau)
+        g = p[P_KP] + p[P_KDG] / tau + p[P_KI] * ts / (z - 1.0) - (p[P_KDG] / tau) * (1.0 - a) / (z - a)
+        g = g * (1.0 - np.exp(-s * ts)) / (s * ts)
+    else:
+        g = p[P_KP] + p[P_KI] / s + p[P_KDG] * s / (1.0 + tau * s)
+    if p[P_CTRL_DELAY] > 0.0:
+        g = g * np.exp(-s * p[P_CTRL_DELAY])
+    if p[P_AMP_TAU] > 0.0:
+        g = g / (1.0 + s * p[P_AMP_TAU])
+    if p[P_AA_TAU] > 0.0:
+        g = g / (1.0 + s * p[P_AA_TAU])
+    return g
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -100,6 +129,11 @@ def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
     """Bearing forces F_a (left x, left y, right x, right y) into work; PID state derivatives into dydt.
 
     ``kk, cc, kdyn``: K, C, K_d of eqs. 5–6 at the current speed (the packed constants at constant speed).
+
+    PID laws with the controller chain (kernels' docstring, "The controller chain"): the anti-alias state
+    s_f follows the sensed s, the controller sees it; a sampled controller's PID states and delay line do
+    not move between its instants (derivative 0) and the current command is its held value; the
+    amplifier state follows the (clipped) command and is the coil current.
     """
     nb = opts[O_NBLOCKS]
     law = opts[O_LAW]
@@ -132,12 +166,33 @@ def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
             ip = 8 + 4 * nb
             integ = y[ip + j]
             filt = y[ip + 4 + j]
-            if ij >= 0:
-                s = s + injection_value(t, p, ij, j)  # the controller sees e = s + d (b stays physical)
-            dydt[ip + j] = s
-            dydt[ip + 4 + j] = (s - filt) / p[P_TAUD]
-            cur = -p[P_GAGS] * (p[P_KP] * s + p[P_KI] * integ + p[P_KDG] * (s - filt) / p[P_TAUD])
+            iaa = ip + 8  # the controller chain's states (kernels' docstring)
+            iamp = iaa + 4 * opts[O_ANTIALIAS]
+            if opts[O_ANTIALIAS] != 0:
+                sf = y[iaa + j]
+                dydt[iaa + j] = (s - sf) / p[P_AA_TAU]
+                s = sf  # the controller sees the filtered signal
+            if opts[O_CONTROLLER] == CONTROLLER_SAMPLED:
+                # the PID's states and the delay line change at the sample instants only; the command is
+                # the held one (the injection enters at the samples: controller_sample)
+                iheld = iamp + 4 * opts[O_AMPLIFIER]
+                dydt[ip + j] = 0.0
+                dydt[ip + 4 + j] = 0.0
+                dydt[iheld + j] = 0.0
+                for r in range(opts[O_DELAY_PERIODS] + 1):
+                    dydt[iheld + 4 + 4 * r + j] = 0.0
+                cur = y[iheld + j]
+            else:
+                if ij >= 0:
+                    s = s + injection_value(t, p, ij, j)  # the controller sees e = s + d (b stays physical)
+                dydt[ip + j] = s
+                dydt[ip + 4 + j] = (s - filt) / p[P_TAUD]
+                cur = -p[P_GAGS] * (p[P_KP] * s + p[P_KI] * integ + p[P_KDG] * (s - filt) / p[P_TAUD])
             if law == LAW_PID:
+                if opts[O_AMPLIFIER] != 0:
+                    coil = y[iamp + j]
+                    dydt[iamp + j] = (cur - coil) / p[P_AMP_TAU]
+                    cur = coil  # the coil current lags the command
                 f = p[P_KXX] * b + p[P_KIX] * cur
             else:
                 lim = p[P_ILIM]
@@ -145,6 +200,10 @@ def _amb_forces(t, y, p, opts, dydt, work, kk, cc, kdyn):
                     cur = lim
                 elif cur < -lim:
                     cur = -lim
+                if opts[O_AMPLIFIER] != 0:  # the amplifier follows the clipped command: |i| stays <= lim
+                    coil = y[iamp + j]
+                    dydt[iamp + j] = (cur - coil) / p[P_AMP_TAU]
+                    cur = coil
                 x0 = p[P_X0]
                 if not abs(b) < x0:
                     if work[2 * nb + 4] == 0.0:
@@ -498,4 +557,4 @@ def contact_time_estimate(t, y, p, opts, work, k):
     dmax = math.exp(math.log(pe * p[P_MS] * v * v / (2.0 * p[P_KS])) / pe)
     return HERTZ_DURATION_FACTOR * dmax / v
 
-__all__ = ['has_profile', 'shaft_motion', 'bearing_coefficients', 'injection_value', '_amb_forces', 'rhs', '_solve_sym4', '_gap_geometry', '_block_gap_constant', '_block_gap_profile', '_block_gap', '_hertz', '_penetration_constant', '_penetration_profile', '_penetration', 'block_penetration', '_HERTZ_P', 'HERTZ_DURATION_FACTOR', 'contact_time_estimate']
+__all__ = ['has_profile', 'shaft_motion', 'bearing_coefficients', 'controller_response', 'injection_value', '_amb_forces', 'rhs', '_solve_sym4', '_gap_geometry', '_block_gap_constant', '_block_gap_profile', '_block_gap', '_hertz', '_penetration_constant', '_penetration_profile', '_penetration', 'block_penetration', '_HERTZ_P', 'HERTZ_DURATION_FACTOR', 'contact_time_estimate']

@@ -15,6 +15,7 @@ from amb_validate.sim._layout import *  # noqa: F403 (the kernels share their co
 from amb_validate.sim._rhs import *  # noqa: F403 (the kernels share their constants and callees)
 from amb_validate.sim._tableaux import *  # noqa: F403 (the kernels share their constants and callees)
 from amb_validate.sim._block_modes import *  # noqa: F403 (the kernels share their constants and callees)
+from amb_validate.sim._controller import *  # noqa: F403 (the kernels share their constants and callees)
 
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
 EVENT_EDGE = 1e-3  # onsets closer than this fraction of the step to its ends are not cut out
@@ -144,6 +145,17 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
     td_limit2 = (backup * (1.0 + TOUCHDOWN_MARGIN)) ** 2
     la = p[P_LA]
     wall = p[P_CL]
+    # the sampled controller (module docstring of kernels, "Sampled controller"): steps end at its instants,
+    # the sample k_s T_s and the hold k_h T_s + δ, which are taken at the start of the step from there
+    sampled = opts[O_LAW] >= LAW_PID and opts[O_CONTROLLER] == CONTROLLER_SAMPLED
+    ts_c = p[P_CTRL_PERIOD] if sampled else 0.0
+    tol_c = CONTROLLER_TIME_RTOL * ts_c
+    frac_c = 0.0
+    k_s = 0
+    k_h = 0
+    if sampled:
+        frac_c = controller_phase(p, opts)
+        k_s, k_h = first_instants(t0, p, opts)
 
     for i in range(n):
         if not math.isfinite(y[i]):
@@ -204,6 +216,23 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             stats[S_TFAIL] = t
             stats[S_WHERE] = -1
             return TOO_MANY_STEPS
+        if sampled:
+            # the controller's instants due at t (within tol_c): samples before holds at one instant
+            fired = False
+            while k_s * ts_c <= t + tol_c or k_h * ts_c + frac_c <= t + tol_c:
+                if k_s * ts_c <= k_h * ts_c + frac_c + tol_c:
+                    controller_sample(k_s * ts_c, y, p, opts)
+                    k_s += 1
+                else:
+                    controller_hold(y, opts)
+                    k_h += 1
+                fired = True
+            if fired:  # the command jumped: the first stage is the right-hand side after it (no FSAL)
+                rhs(t, y, p, opts, k1, work)
+                stats[S_NFEV] += 1
+                for kb in range(nb):
+                    d_old[kb] = work[kb]
+                    f_old[kb] = work[nb + kb]
         stop = t_end
         if chunk > 0.0:
             while t0 + kstop * chunk <= t:
@@ -214,6 +243,10 @@ def integrate_core(y0, p, opts, t0, t1, chunk, t_out, rtol_vec, atol_vec, h0, h_
             # wrapper's chunking does (it drops a last chunk shorter than 1e-9 chunk)
             if t_end - stop < 1e-9 * chunk:
                 stop = t_end
+        if sampled:  # the step ends at the next instant (one within tol_c of the stop is taken there)
+            nxt = min(k_s * ts_c, k_h * ts_c + frac_c)
+            if nxt < stop - tol_c:
+                stop = nxt
         clipped = False
         if t + h >= stop or stop - (t + h) < 1e-9 * h:
             h = stop - t

@@ -11,7 +11,10 @@ The equations are those of ``docs/model_equations.md``; the state layout is the 
     y = [x_o, y_o, θx, θy,  ẋ_o, ẏ_o, θ̇x, θ̇y,
          block positions x_0, y_0, x_1, y_1, …  (2·n_blocks)
          block velocities                        (2·n_blocks)
-         PID integrals I (4), PID filter states w (4)       — pid laws only]
+         PID integrals I (4), PID filter states w (4)       — pid laws only
+         controller chain (pid laws, each part only when its option is on; "The controller chain"):
+         anti-alias filter s_f (4), amplifier current i (4), held command (4) and delay line (4·(m + 1))
+         of a sampled controller]
 
 Why Dormand–Prince 5(4)
 -----------------------
@@ -78,8 +81,12 @@ index  name         meaning [unit]
 29     P_UPHASE     unbalance angle β from the keyphasor mark [rad]: force along φ + β
 30     P_BACKUP     radial clearance c of the touchdown (backup) bearings at the bearing planes [m];
                     ≤ 0 switches the touchdown check off (see "Touchdown" below)
-31...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
-31+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
+31     P_CTRL_PERIOD  sample period T_s of the sampled PID [s] (0: continuous)
+32     P_CTRL_DELAY   loop delay T [s]
+33     P_AMP_TAU      current amplifier time constant τ_a = 1/(2π f_a) [s] (0: ideal)
+34     P_AA_TAU       anti-alias filter time constant τ_f = 1/(2π f_f) [s] (0: none)
+35...  P_ALPHA      hole angles α_k at t = 0, n_blocks entries, left plane first [rad]
+35+nb  P_ALPHA+nb   speed profile (optional): n_knots, then t_i (n) [s], ω_i (n) [rad/s], φ_i (n) [rad]
 ...    (after it)   injection (optional, PID laws): n_comp, then 7 numbers per component
 =====  ===========  =====================================================================
 
@@ -104,6 +111,27 @@ speed) and the kernels use ω(t), ω̇(t), φ(t) for the unbalance force (with i
 part), the gyroscopic terms, the hole angles and their rate, and for ``stiffness_damping`` and
 ``dynamic_stiffness`` K(ω), C(ω), K_d(ω) at the instantaneous speed, from the packed PID gains
 (:func:`bearing_coefficients`; P_K, P_C, P_KDYN are then unused: the quasi-static reading).
+
+The controller chain (docs/model_equations.md, "The controller as the rig has it")
+--------------------------------------------------------------------------------
+PID laws: with ``opts[O_ANTIALIAS]`` the controller sees the filter state s_f, ṡ_f = (s − s_f)/τ_f; with
+``opts[O_AMPLIFIER]`` the coil current is the state i, di/dt = (u − i)/τ_a, following the command u
+(clipped to the current limit first for ``pid_nonlinear``).  All zero: the arithmetic of the continuous
+PID, bit for bit.  For eqs. 5/6 the chain enters K(ω), C(ω), K_d(ω) only (the controller's response at the
+shaft frequency: :func:`controller_response`; packed P_K, P_C, P_KDYN at constant speed).
+
+Sampled controller (``opts[O_CONTROLLER] == CONTROLLER_SAMPLED``, :mod:`amb_validate.sim._controller`):
+the PID's states I, w, the held command and the delay line have derivative 0; they change at the
+controller's instants only, which :func:`integrate_core` makes step ends, like a chunk boundary.  At a
+sample t_k = k T_s (absolute time) e_k = s_f(t_k) + d(t_k) (the injection enters here), the command u_k
+goes into the line's slot m = ``opts[O_DELAY_PERIODS]`` and I, w take the exact zero-order-hold step; at a
+hold t_k + δ (δ = T − m T_s ∈ [0, T_s)) the line's oldest command becomes the held one and the line moves
+up.  So u_k acts from t_k + T until t_{k+1} + T.  Instants are taken at the *start* of the step that
+begins there (a sample before a hold at one instant): a state returned at t1 is the state just before any
+instant at t1, and the next call, starting at t1, takes it — one call and a run in chunks are the same
+run.  Instants within CONTROLLER_TIME_RTOL·T_s of a step end are taken at that end.  After an instant the
+first stage is recomputed (the command jumped).  Only the DOPRI5 ``integrate_core`` has instants (the
+wrappers refuse RK4/RKF45 with a sampled controller).
 
 Hybrid block model (``opts[O_BLOCK_MODEL] == BLOCK_HYBRID``; docs/model_equations.md)
 --------------------------------------------------------------------------------------
@@ -158,15 +186,17 @@ contact oscillation grows until the block leaves the wall (a numerical rattle).
 #   _rhs           right-hand side and contact laws
 #   _tableaux      Runge–Kutta tableaux and interpolants (DOPRI5 dense output, Hermite, Fehlberg)
 #   _block_modes   the hybrid block model's mode switching
+#   _controller    the sampled controller's instants (sample, hold)
 #   _stepping      the DOPRI5 loop with chunked output and event location, drivers, outputs
 #   _study_steppers  RK4 and RKF45 (the numerical study's steppers)
 from amb_validate.sim._layout import *  # noqa: F403
 from amb_validate.sim._rhs import *  # noqa: F403
 from amb_validate.sim._tableaux import *  # noqa: F403
 from amb_validate.sim._block_modes import *  # noqa: F403
+from amb_validate.sim._controller import *  # noqa: F403
 from amb_validate.sim._stepping import *  # noqa: F403
 from amb_validate.sim._study_steppers import *  # noqa: F403
-from amb_validate.sim import _block_modes, _layout, _rhs, _stepping, _study_steppers, _tableaux
+from amb_validate.sim import _block_modes, _controller, _layout, _rhs, _stepping, _study_steppers, _tableaux
 
-__all__ = [name for module in (_layout, _rhs, _tableaux, _block_modes, _stepping, _study_steppers)
+__all__ = [name for module in (_layout, _rhs, _tableaux, _block_modes, _controller, _stepping, _study_steppers)
            for name in module.__all__]
