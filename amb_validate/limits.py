@@ -30,6 +30,7 @@ LIMITS: dict[str, tuple[int, str]] = {
     "lvm_columns": (10_000, "cells of an LVM line"),
     "lvm_bytes": (1_000_000_000, "bytes of an LVM file (the text is parsed in memory)"),
     "lvm_line_bytes": (10_000_000, "bytes of one LVM line"),
+    "controller_delay_samples": (1000, "whole sample periods of a sampled controller's delay line"),
 }
 
 

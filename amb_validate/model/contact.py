@@ -8,7 +8,7 @@ docs/model_equations.md for the equations and options this module implements.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -161,6 +161,10 @@ def pinned_offset(blocks: BlockParams, omega: float) -> float:
 # ---------------------------------------------------------------------------------------------
 
 
+def _empty_slice() -> slice:
+    return slice(0, 0)
+
+
 @dataclass(frozen=True)
 class StateLayout:
     """Where each part of the state vector lives (one layout for reference, kernels, filters).
@@ -178,13 +182,21 @@ class StateLayout:
     n_state: int
     n_blocks: int
     has_pid: bool
+    #: the controller chain's states (PID laws, each only with its option; docs/model_equations.md): the
+    #: anti-alias filter s_f [m], the amplifier current [A], a sampled controller's held command [A] and its
+    #: delay line of m + 1 commands [A] (command k of axis j at ctrl_line.start + 4 k + j)
+    antialias: slice = field(default_factory=_empty_slice)
+    amplifier: slice = field(default_factory=_empty_slice)
+    ctrl_held: slice = field(default_factory=_empty_slice)
+    ctrl_line: slice = field(default_factory=_empty_slice)
 
     @property
     def has_blocks(self) -> bool:
         return self.n_blocks > 0
 
     def as_dict(self) -> dict:
-        return {name: getattr(self, name) for name in ("q", "qdot", "block_pos", "block_vel", "pid_int", "pid_filt", "n_state")}
+        return {name: getattr(self, name) for name in ("q", "qdot", "block_pos", "block_vel", "pid_int", "pid_filt",
+                                                       "antialias", "amplifier", "ctrl_held", "ctrl_line", "n_state")}
 
 
 def state_layout(params: Params, *, blocks: bool = True) -> StateLayout:
@@ -201,8 +213,27 @@ def state_layout(params: Params, *, blocks: bool = True) -> StateLayout:
     k += n_pid
     pid_filt = slice(k, k + n_pid)
     k += n_pid
+    parts = {}
+    opts = params.options
+    sampled = has_pid and opts.controller_sample_rate > 0
+    for name, size in (("antialias", 4 if has_pid and opts.antialias_bandwidth > 0 else 0),
+                       ("amplifier", 4 if has_pid and opts.amplifier_bandwidth > 0 else 0),
+                       ("ctrl_held", 4 if sampled else 0),
+                       ("ctrl_line", 4 * (delay_periods(opts) + 1) if sampled else 0)):
+        parts[name] = slice(k, k + size)
+        k += size
     return StateLayout(q=slice(0, 4), qdot=slice(4, 8), block_pos=block_pos, block_vel=block_vel,
-                       pid_int=pid_int, pid_filt=pid_filt, n_state=k, n_blocks=n_blocks, has_pid=has_pid)
+                       pid_int=pid_int, pid_filt=pid_filt, n_state=k, n_blocks=n_blocks, has_pid=has_pid, **parts)
+
+
+def delay_periods(options) -> int:
+    """m: the whole sample periods in ``controller_delay`` of a sampled controller (0 when continuous);
+    the rule of :meth:`amb_validate.model.controller.ControllerChain.delay_split`."""
+    if not options.controller_sample_rate > 0:
+        return 0
+    from amb_validate.model.controller import ControllerChain
+
+    return ControllerChain.from_options(options).delay_split()[0]
 
 
 def initial_blocks(params: Params, q, qdot, omega: float, t: float = 0.0):
@@ -244,7 +275,16 @@ def initial_state(params: Params, *, omega: float, blocks: bool = True) -> np.nd
         y0[layout.block_pos] = pos.ravel()
         y0[layout.block_vel] = vel.ravel()
     if layout.has_pid:
-        y0[layout.pid_filt] = planes_from_centre(sensing_half_span(params)) @ q0
+        s0 = planes_from_centre(sensing_half_span(params)) @ q0
+        y0[layout.pid_filt] = s0
+        # the controller chain at rest at the start: the filter at s(0), the command of the PID's states
+        # there (−G_A G_S kp s(0)) held, in the delay line and in the amplifier
+        command = -params.amb.amplifier_gain * params.amb.sensor_gain * params.amb.kp * s0
+        if params.options.amb_force_law == "pid_nonlinear":
+            command = np.clip(command, -params.amb.current_limit, params.amb.current_limit)
+        for part, value in (("antialias", s0), ("amplifier", command), ("ctrl_held", command), ("ctrl_line", command)):
+            sl = getattr(layout, part)
+            y0[sl] = np.tile(value, (sl.stop - sl.start) // 4)
     return y0
 
 

@@ -10,6 +10,12 @@ the synchronous unbalance response x(t) = Re(X̂ e^{jωt}) and the static gravit
 
 F̂ = m_r e_r ω² [1, −j, 0, 0], T_s = T(sensing plane), T_a = T(L_a); sensor output X̂_c = T(L_c) q̂.
 K(ω), C(ω), K_d(ω) are evaluated at the shaft speed ω (the paper's reading of eq. 5).
+
+The controller as the rig has it (:mod:`amb_validate.model.controller`): G_PID(jω) becomes the chain's
+response (delay, amplifier, anti-alias filter; a sampled PID's describing response, aliases neglected)
+and eqs. 5/6 take K, C, K_d from it.  The closed loop's eigenvalues (:func:`closed_loop_eigenvalues`) are
+those of the augmented continuous loop (amplifier and filter states; a continuous delay as Padé sections)
+or of the exact discrete loop of a sampled controller.
 """
 
 from __future__ import annotations
@@ -18,7 +24,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from amb_validate.errors import ParameterError
 from amb_validate.model import amb as amb_eq
+from amb_validate.model import controller as ctrl
 from amb_validate.model.params import Params
 from amb_validate.model.rotor import (
     force_matrix,
@@ -52,11 +60,13 @@ def bearing_transfer(params: Params, omega: float, s) -> np.ndarray:
     amb = params.amb
     a, t_s, t_a = _bearing_matrices(params, omega)
     law = params.options.amb_force_law
+    chain = ctrl.chain_of(params)
     if law == "stiffness_damping":
-        return a @ ((amb_eq.stiffness(amb, omega) + s * amb_eq.damping(amb, omega)) * t_s)
+        k, c, _kd = ctrl.eq5_coefficients(amb, chain, omega)
+        return a @ ((k + s * c) * t_s)
     if law == "dynamic_stiffness":
-        return a @ (-amb_eq.dynamic_stiffness(amb, omega) * t_s) + 0j
-    g_pid = amb_eq.pid_transfer(amb, s)
+        return a @ (-ctrl.eq5_coefficients(amb, chain, omega)[2] * t_s) + 0j
+    g_pid = ctrl.controller_transfer(amb, chain, s)
     gain = amb_eq.control_gain(amb) * amb_eq.current_stiffness(amb)
     return a @ (amb_eq.displacement_stiffness(amb) * t_a - gain * g_pid * t_s)
 
@@ -102,15 +112,29 @@ def static_sag(params: Params, omega: float | None = None) -> np.ndarray:
 
 def state_matrix(params: Params, omega: float | None = None) -> np.ndarray:
     """First-order matrix A_ss of the linear closed loop without blocks, state [q, q̇] (8) or, for the
-    PID laws, [q, q̇, I, w] (16, the layout of the simulator without blocks) [SI]."""
+    PID laws, [q, q̇, I, w] (16, the layout of the simulator without blocks) [SI].
+
+    With the controller chain (PID laws): [q, q̇, I, w, s_f, i] (the filter and amplifier states, as the
+    simulator has them) and, for a continuous delay, its Padé states after them.  A sampled controller
+    has no continuous state matrix (ParameterError; :func:`closed_loop_eigenvalues` has its eigenvalues).
+    """
     omega = _speed(params, omega)
     amb, rotor = params.amb, params.rotor
     law = params.options.amb_force_law
+    chain = ctrl.chain_of(params)
     coefficients = {}
     if law == "stiffness_damping":
-        coefficients = {"stiffness": amb_eq.stiffness(amb, omega), "damping": amb_eq.damping(amb, omega)}
+        k, c, _kd = ctrl.eq5_coefficients(amb, chain, omega)
+        coefficients = {"stiffness": k, "damping": c}
     elif law == "dynamic_stiffness":
-        coefficients = {"dynamic_stiffness": amb_eq.dynamic_stiffness(amb, omega)}
+        coefficients = {"dynamic_stiffness": ctrl.eq5_coefficients(amb, chain, omega)[2]}
+    elif not chain.is_ideal:
+        if chain.sampled:
+            raise ParameterError(f"{params.source_file or 'parameters'}: the sampled controller "
+                                 f"(controller_sample_rate {chain.sample_rate:g} Hz) has no continuous state "
+                                 "matrix; its closed loop is discrete (closed_loop_eigenvalues)")
+        a_r, b_r, c_s = pid_rotor_plant(params, omega)
+        return ctrl.continuous_closed_loop(a_r, b_r, c_s, amb, chain, amb_eq.control_gain(amb))
     else:
         coefficients = {"displacement_stiffness": amb_eq.displacement_stiffness(amb),
                         "current_stiffness": amb_eq.current_stiffness(amb),
@@ -167,6 +191,54 @@ def closed_loop_matrix(law: str, *, omega, mass, transverse_moment, polar_moment
     ])
 
 
+def pid_rotor_plant(params: Params, omega: float):
+    """(A_r, B_r, C_s) of the rotor on the linearised magnets of the PID laws, without blocks: state
+    [q, q̇], input the coil currents [A], output the sensed displacement [m] (what the controller chain
+    of :mod:`amb_validate.model.controller` closes)."""
+    amb, rotor = params.amb, params.rotor
+    return rotor_plant(mass=rotor.mass, transverse_moment=rotor.transverse_moment, polar_moment=rotor.polar_moment,
+                       omega=omega, bearing_half_span=rotor.bearing_half_span,
+                       sensing_half_span=sensing_half_span(params),
+                       displacement_stiffness=np.full(4, amb_eq.displacement_stiffness(amb)),
+                       current_stiffness=amb_eq.current_stiffness(amb))
+
+
+def rotor_plant(*, mass, transverse_moment, polar_moment, omega, bearing_half_span, sensing_half_span,
+                displacement_stiffness, current_stiffness):
+    """(A_r, B_r, C_s) of M q̈ + G(ω) q̇ = A (K_m T_a q + K_u i), s = T_s q (state [q, q̇]): the plant of
+    :func:`pid_rotor_plant` from numbers (a packed parameter vector's).
+
+    ``displacement_stiffness`` K_m (4,) [N/m] per axis, ``current_stiffness`` K_u [N/A]."""
+    inertia = SimpleNamespace(mass=mass, transverse_moment=transverse_moment, polar_moment=polar_moment)
+    m_inv = np.linalg.inv(mass_matrix(inertia))
+    a, t_s, t_a = force_matrix(bearing_half_span), planes_from_centre(sensing_half_span), planes_from_centre(bearing_half_span)
+    zero, eye = np.zeros((4, 4)), np.eye(4)
+    k_m = np.asarray(displacement_stiffness, dtype=float)
+    a_r = np.block([[zero, eye], [m_inv @ a @ (k_m[:, None] * t_a), -m_inv @ gyroscopic_matrix(inertia, omega)]])
+    b_r = np.vstack([zero, m_inv @ a * current_stiffness])
+    c_s = np.hstack([t_s, zero])
+    return a_r, b_r, c_s
+
+
+def chain_eigenvalues(a_r, b_r, c_s, amb, chain, gain) -> np.ndarray:
+    """Eigenvalues [1/s] of a PID law's closed loop around the plant (A_r, B_r, C_s) with the controller
+    chain: the continuous loop's (Padé sections for a delay) or ln(z)/T_s of the sampled loop's."""
+    if chain.sampled:
+        lam, _vec = ctrl.sampled_loop(a_r, b_r, c_s, amb, chain, gain).eigen()
+        return lam
+    return np.linalg.eigvals(ctrl.continuous_closed_loop(a_r, b_r, c_s, amb, chain, gain))
+
+
+def closed_loop_eigenvalues(params: Params, omega: float | None = None) -> np.ndarray:
+    """Eigenvalues of the linear closed loop without blocks [1/s], any controller chain (module docstring)."""
+    omega = _speed(params, omega)
+    chain = ctrl.chain_of(params)
+    if params.options.amb_force_law in PID_LAWS and chain.sampled:
+        a_r, b_r, c_s = pid_rotor_plant(params, omega)
+        return chain_eigenvalues(a_r, b_r, c_s, params.amb, chain, amb_eq.control_gain(params.amb))
+    return np.linalg.eigvals(state_matrix(params, omega))
+
+
 def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The periodic steady state of the linear closed loop without blocks, in the documented state layout.
 
@@ -180,6 +252,11 @@ def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.
     """
     omega = _speed(params, omega)
     rotor = params.rotor
+    chain = ctrl.chain_of(params)
+    if params.options.amb_force_law in PID_LAWS and (chain.sampled or chain.delay > 0):
+        raise ParameterError(f"{params.source_file or 'parameters'}: the linear steady state is a phasor of the "
+                             "continuous loop without delay; this controller is "
+                             f"{chain.describe()} (simulate it, or take its 1X from unbalance_response)")
     a_ss = state_matrix(params, omega)
     n = a_ss.shape[0]
     m_inv = np.linalg.inv(mass_matrix(rotor))
@@ -194,7 +271,7 @@ def linear_steady_state(params: Params, omega: float | None = None) -> tuple[np.
 
 def eigenvalues(params: Params, omega: float | None = None) -> np.ndarray:
     """Eigenvalues of the linear closed loop (blocks off), sorted by real part, largest first [1/s]."""
-    lam = np.linalg.eigvals(state_matrix(params, omega))
+    lam = closed_loop_eigenvalues(params, omega)
     return lam[np.argsort(-lam.real, kind="stable")]
 
 
@@ -223,6 +300,10 @@ __all__ = [
     "static_sag",
     "state_matrix",
     "closed_loop_matrix",
+    "closed_loop_eigenvalues",
+    "chain_eigenvalues",
+    "pid_rotor_plant",
+    "rotor_plant",
     "linear_steady_state",
     "eigenvalues",
     "is_stable",

@@ -67,6 +67,24 @@ class ModelOptions:
         has settled; a free block hits the wall with eqs. 21–23.  ``"hertz"``: eqs. 21–23 at all times (the
         ~70 kHz contact of a pinned block resolved by the stepper; the reference of the hybrid model).
         The two agree within the verified tolerances; the hybrid model is ~20x cheaper with pinned blocks.
+    controller_delay : float
+        A pure loop delay [s] (computation and converters) between the sensed displacement and the
+        current command; 0 (default) is none.  Frequency domain: the factor e^{−jωT}.  Time domain: the
+        sampled controller's output is applied T after its sample; a continuous controller with a delay
+        is a delay equation the simulator refuses (docs/model_equations.md, "The controller as the rig
+        has it").
+    controller_sample_rate : float
+        0 (default): the continuous PID of eq. 4.  Above 0 [Hz]: the PID runs sampled at this rate, its
+        states updated at the sample instants by the exact zero-order-hold discretisation of eq. 4 and
+        its output held (zero-order hold) until the next one.
+    amplifier_bandwidth : float
+        The current amplifier as a first-order lag with this −3 dB bandwidth [Hz]; 0 (default) is ideal.
+    antialias_bandwidth : float
+        One first-order anti-alias low-pass on the sensed displacement, −3 dB bandwidth [Hz]; 0 (default)
+        is none.
+    The four controller options act on the time-domain PID laws (``pid``, ``pid_nonlinear``) as states of
+    the loop; on eqs. 5/6 through K(ω), C(ω), K_d(ω), the controller's response at the shaft speed
+    (docs/model_equations.md).  Their defaults give the continuous model, bit for bit.
     """
 
     amb_force_law: str = "stiffness_damping"
@@ -77,6 +95,10 @@ class ModelOptions:
     amb_sensing: str = "sensor"
     initial_blocks: str = "pinned"
     block_model: str = "hybrid"
+    controller_delay: float = 0.0
+    controller_sample_rate: float = 0.0
+    amplifier_bandwidth: float = 0.0
+    antialias_bandwidth: float = 0.0
 
     def __post_init__(self):
         _check_choice("amb_force_law", self.amb_force_law, AMB_FORCE_LAWS)
@@ -88,6 +110,25 @@ class ModelOptions:
         for name in ("holes_rotate", "block_gravity"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"option {name} must be true or false, got {getattr(self, name)!r}")
+        for name, (low, high, unit) in CONTROLLER_OPTION_RANGES.items():
+            object.__setattr__(self, name, _controller_number(name, getattr(self, name), low, high, unit))
+        if self.controller_sample_rate > 0:
+            from amb_validate.limits import check_size
+
+            whole = math.floor(self.controller_delay * self.controller_sample_rate * (1.0 + 1e-12))
+            try:
+                check_size("controller_delay_samples", whole,
+                           f"option controller_delay {self.controller_delay:g} s at controller_sample_rate "
+                           f"{self.controller_sample_rate:g} Hz ({whole} sample periods)")
+            except Exception as exc:  # InputError: the one-line message as a parameter error
+                raise ParameterError(str(exc)) from None
+
+    @property
+    def controller_is_ideal(self) -> bool:
+        """True when the controller is the paper's: continuous, no delay, ideal amplifier, no anti-alias
+        filter (the four controller options at their defaults)."""
+        return (self.controller_delay == 0.0 and self.controller_sample_rate == 0.0
+                and self.amplifier_bandwidth == 0.0 and self.antialias_bandwidth == 0.0)
 
     def replace(self, **changes) -> "ModelOptions":
         """A copy with some options changed (unknown names are an error)."""
@@ -262,6 +303,41 @@ class Params:
         """A copy with the values an identification found (:class:`amb_validate.ident.Identification`):
         the unbalance e_r and its phase β, and the contact stiffness when it was identified."""
         return self.replace(**identification.parameter_changes())
+
+
+#: the controller options: (smallest value above 0, largest value, unit); 0 is always allowed (the default:
+#: none / continuous / ideal).  The bounds refuse unit typos (a delay in µs written as 50, a rate in kHz
+#: written as 20), not designs: digital AMB controllers sample at 1-100 kHz with 10-500 µs of delay,
+#: amplifiers have 0.5-10 kHz of bandwidth
+CONTROLLER_OPTION_RANGES = {
+    "controller_delay": (0.0, 0.01, "s"),
+    "controller_sample_rate": (100.0, 10.0e6, "Hz"),
+    "amplifier_bandwidth": (1.0, 100.0e6, "Hz"),
+    "antialias_bandwidth": (1.0, 100.0e6, "Hz"),
+}
+
+
+def _controller_number(name, value, low, high, unit) -> float:
+    """A controller option as a float (a number, or the text of one from ``--model-option``)."""
+    number = value
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            raise ParameterError(f"option {name} = {value!r} is not a number [{unit}]") from None
+    if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
+        raise ParameterError(f"option {name} must be a finite number [{unit}], got {value!r}")
+    number = float(number)
+    if number < 0.0:
+        raise ParameterError(f"option {name} = {value!r} must not be negative (0: {_CONTROLLER_ZERO[name]})")
+    if number != 0.0 and not (low <= number <= high):
+        raise ParameterError(f"option {name} = {number:g} {unit} is outside [{low:g}, {high:g}] {unit} "
+                             f"(0: {_CONTROLLER_ZERO[name]}); a unit typo?")
+    return number
+
+
+_CONTROLLER_ZERO = {"controller_delay": "no delay", "controller_sample_rate": "continuous",
+                    "amplifier_bandwidth": "ideal amplifier", "antialias_bandwidth": "no anti-alias filter"}
 
 
 def _check_choice(name, value, choices):

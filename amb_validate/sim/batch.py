@@ -22,6 +22,7 @@ from amb_validate.sim.checks import (
     _resolve,
     check_stability_packed,
     check_start_inside_clearance,
+    check_time_domain_controller,
     raise_for_status,
     sample_times,
 )
@@ -181,6 +182,7 @@ def simulate_batch(params_list, *, base: Params | None = None, rpm: float | None
         if any(r.options != base.options for r in runs):
             raise ParameterError("simulate_batch: all parameter sets must share the model options")
         packed = np.stack([pack_params(r, omega=_resolve(r, None, rpm)[1], blocks=blocks) for r in runs])
+    check_time_domain_controller(base, solver)
     layout = state_layout(base, blocks=blocks)
     if packed.shape[1] != K.n_params(layout.n_blocks):
         raise ParameterError(f"packed parameters have {packed.shape[1]} entries, expected {K.n_params(layout.n_blocks)}")

@@ -9,6 +9,7 @@ a :class:`~amb_validate.errors.SolverError` saying when and where (:func:`raise_
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -19,12 +20,11 @@ from amb_validate.errors import (
     TouchdownError,
     UnstableModelError,
 )
-from amb_validate.model import amb as amb_eq
 from amb_validate.model.contact import state_layout
 from amb_validate.model.params import ModelOptions, Params
 from amb_validate.model.speed_profile import SpeedProfile
 from amb_validate.sim import kernels as K
-from amb_validate.sim.kernel_args import AXIS_NAMES, PLANES, pack_params
+from amb_validate.sim.kernel_args import AXIS_NAMES, PLANES, option_codes, pack_params
 
 DEFAULT_SAMPLE_RATE = 50_000.0  # [Hz]
 #: most output samples one run may ask for (t_end x sample_rate): beyond it the output arrays alone
@@ -91,6 +91,12 @@ def _state_names(params: Params, blocks: bool) -> list[str]:
         names += [f"block {k} vx", f"block {k} vy"]
     if layout.has_pid:
         names += [f"PID integral {a}" for a in AXIS_NAMES] + [f"PID filter {a}" for a in AXIS_NAMES]
+        for part, label in (("antialias", "anti-alias filter"), ("amplifier", "amplifier current"),
+                            ("ctrl_held", "held command")):
+            if getattr(layout, part).stop > getattr(layout, part).start:
+                names += [f"{label} {a}" for a in AXIS_NAMES]
+        line = layout.ctrl_line
+        names += [f"delay line {k // 4} {AXIS_NAMES[k % 4]}" for k in range(line.stop - line.start)]
     return names
 
 
@@ -171,15 +177,36 @@ def check_stability(params: Params, omega: float | None = None) -> None:
     ------
     UnstableModelError  naming the parameter file, the law, the speed and the eigenvalue
     """
-    from amb_validate.model.frequency_response import state_matrix
+    from amb_validate.model.frequency_response import PID_LAWS, closed_loop_eigenvalues, state_matrix
 
     omega = params.speed if omega is None else float(omega)
+    sampled = params.options.amb_force_law in PID_LAWS and params.options.controller_sample_rate > 0
     with np.errstate(all="ignore"):  # an overflowing coefficient is reported below, by name
-        a = state_matrix(params, omega)
         packed = pack_params(params, omega=omega)
+        if sampled:  # the exact discrete closed loop: its eigenvalues ln(z)/T_s (model.controller)
+            lam = closed_loop_eigenvalues(params, omega) if np.all(np.isfinite(packed[:K.P_ALPHA])) else packed
+            a = np.asarray(lam)
+        else:
+            a = state_matrix(params, omega)
     _refuse_non_finite(a, packed, params, omega)
-    lam = np.linalg.eigvals(a)
+    if not sampled:
+        lam = np.linalg.eigvals(a)
     _raise_if_unstable(lam[np.argsort(-lam.real, kind="stable")], params, omega, _law_hint(params, omega))
+
+
+def check_time_domain_controller(params: Params, solver: str = "dopri5") -> None:
+    """Refuse what the time-domain simulator cannot integrate honestly with the controller chain: a PID
+    law with a delay but no sample rate (a delay differential equation), and a sampled controller with a
+    stepper that has no controller instants (RK4, RKF45).  ParameterError naming the options."""
+    opts = params.options
+    if opts.amb_force_law not in ("pid", "pid_nonlinear"):
+        return  # eqs. 5/6: the chain is in K(ω), C(ω), K_d(ω)
+    if opts.controller_delay > 0 and not opts.controller_sample_rate > 0:
+        option_codes(opts, n_blocks=0)  # its one-line refusal
+    if opts.controller_sample_rate > 0 and solver != "dopri5":
+        raise ParameterError(f"{_source(params)}: the sampled controller (controller_sample_rate "
+                             f"{opts.controller_sample_rate:g} Hz) updates at its sample instants, which only "
+                             f"the DOPRI5 stepper makes step ends; solver={solver!r} has none (use dopri5)")
 
 
 #: names of the packed parameters, for messages
@@ -211,15 +238,20 @@ def _raise_if_unstable(lam: np.ndarray, params: Params, omega: float, hint: str,
 
 def _law_hint(params: Params, omega: float) -> str:
     """The coefficients behind the law's stability, for the error message."""
+    from amb_validate.model.controller import chain_of, eq5_coefficients
+
     law = params.options.amb_force_law
     amb = params.amb
-    if law == "stiffness_damping":
-        k, c = float(amb_eq.stiffness(amb, omega)), float(amb_eq.damping(amb, omega))
+    if law in ("stiffness_damping", "dynamic_stiffness"):
+        k, c, kdyn = (float(v) for v in eq5_coefficients(amb, chain_of(params), omega))
+        if law == "dynamic_stiffness":
+            return f"eq. 6 at this speed: K_d = {kdyn:.4g} N/m"
         return (f"eq. 5 at this speed: K = {k:.4g} N/m, C = {c:.4g} N s/m (restoring and damping need K < 0 "
                 "and C < 0); check table1 kp, ki, kd, or the speed")
-    if law == "dynamic_stiffness":
-        return f"eq. 6 at this speed: K_d = {float(amb_eq.dynamic_stiffness(amb, omega)):.4g} N/m"
-    return f"PID linearised at the centre; check table1 kp = {amb.kp:g}, ki = {amb.ki:g}, kd = {amb.kd:g}, tau_d = {amb.tau_d:g}"
+    text = f"PID linearised at the centre; check table1 kp = {amb.kp:g}, ki = {amb.ki:g}, kd = {amb.kd:g}, tau_d = {amb.tau_d:g}"
+    if not params.options.controller_is_ideal:
+        text += f" and the controller ({chain_of(params).describe()})"
+    return text
 
 
 def check_stability_packed(packed: np.ndarray, base: Params) -> None:
@@ -227,11 +259,27 @@ def check_stability_packed(packed: np.ndarray, base: Params) -> None:
     and sensing planes of ``base.options`` and each row's own speed and bearing coefficients."""
     from amb_validate.model.frequency_response import closed_loop_matrix
 
+    from amb_validate.model.controller import ControllerChain
+    from amb_validate.model.frequency_response import chain_eigenvalues, rotor_plant
+
     law = base.options.amb_force_law
+    chain = ControllerChain.from_options(base.options)
     for i, p in enumerate(np.atleast_2d(packed)):
         sensing = p[K.P_LC] if base.options.amb_sensing == "sensor" else p[K.P_LA]
         common = dict(omega=p[K.P_OMEGA], mass=p[K.P_MR], transverse_moment=p[K.P_J], polar_moment=p[K.P_JZ],
                       bearing_half_span=p[K.P_LA], sensing_half_span=sensing)
+        if law in ("pid", "pid_nonlinear") and not chain.is_ideal:
+            # the PID with the controller chain of the options, the gains of this row
+            gains = SimpleNamespace(kp=p[K.P_KP], ki=p[K.P_KI], kd=p[K.P_KDG], tau_d=p[K.P_TAUD])
+            with np.errstate(all="ignore"):
+                a_r, b_r, c_s = rotor_plant(displacement_stiffness=np.full(4, p[K.P_KXX]),
+                                            current_stiffness=p[K.P_KIX], **common)
+                finite = np.all(np.isfinite(a_r)) and np.all(np.isfinite(b_r))
+                lam = chain_eigenvalues(a_r, b_r, c_s, gains, chain, p[K.P_GAGS]) if finite else np.array([np.nan])
+            hint = f"PID kp = {p[K.P_KP]:g}, ki = {p[K.P_KI]:g}, kd = {p[K.P_KDG]:g}, {chain.describe()}"
+            _refuse_non_finite(lam, p, base, float(p[K.P_OMEGA]), prefix=f"batch run {i}: ")
+            _raise_if_unstable(lam, base, float(p[K.P_OMEGA]), hint, prefix=f"batch run {i}: ")
+            continue
         if law == "stiffness_damping":
             a = closed_loop_matrix(law, stiffness=p[K.P_K], damping=p[K.P_C], **common)
             hint = f"eq. 5: K = {p[K.P_K]:.4g} N/m, C = {p[K.P_C]:.4g} N s/m"

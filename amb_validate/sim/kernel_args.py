@@ -16,7 +16,8 @@ import numpy as np
 
 from amb_validate.errors import ParameterError
 from amb_validate.model import amb as amb_eq
-from amb_validate.model.contact import pinned_offset, state_layout
+from amb_validate.model.contact import delay_periods, pinned_offset, state_layout
+from amb_validate.model.controller import ControllerChain, eq5_coefficients
 from amb_validate.model.params import ModelOptions, Params
 from amb_validate.model.speed_profile import SpeedProfile
 from amb_validate.sim import kernels as K
@@ -65,10 +66,14 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True,
     p[K.P_LA] = rotor.bearing_half_span
     p[K.P_LC] = rotor.sensor_half_span
     p[K.P_LS] = rotor.block_half_span
+    chain = ControllerChain.from_options(params.options)
     if omega > 0:  # K(ω), C(ω) are undefined at ω = 0 (the integral term); laws using them need ω > 0
-        p[K.P_K] = amb_eq.stiffness(amb, omega)
-        p[K.P_C] = amb_eq.damping(amb, omega)
-        p[K.P_KDYN] = amb_eq.dynamic_stiffness(amb, omega)
+        if chain.is_ideal:
+            p[K.P_K] = amb_eq.stiffness(amb, omega)
+            p[K.P_C] = amb_eq.damping(amb, omega)
+            p[K.P_KDYN] = amb_eq.dynamic_stiffness(amb, omega)
+        else:  # eqs. 5/6 read the controller chain at the shaft frequency
+            p[K.P_K], p[K.P_C], p[K.P_KDYN] = (float(v) for v in eq5_coefficients(amb, chain, omega))
     p[K.P_KXX] = amb_eq.displacement_stiffness(amb)
     p[K.P_KIX] = amb_eq.current_stiffness(amb)
     p[K.P_GAGS] = amb_eq.control_gain(amb)
@@ -84,6 +89,10 @@ def pack_params(params: Params, *, omega: float, blocks: bool = True,
     p[K.P_RP] = bl.pitch_radius
     p[K.P_UPHASE] = rotor.unbalance_phase
     p[K.P_BACKUP] = rotor.backup_clearance
+    p[K.P_CTRL_PERIOD] = chain.sample_period
+    p[K.P_CTRL_DELAY] = chain.delay
+    p[K.P_AMP_TAU] = chain.amplifier_tau
+    p[K.P_AA_TAU] = chain.antialias_tau
     if nb:
         p[K.P_ALPHA:] = np.array(bl.hole_angles_left + bl.hole_angles_right, dtype=float)
     return p
@@ -109,6 +118,19 @@ def option_codes(options: ModelOptions, *, n_blocks: int, rotor_fixed: bool = Fa
     o[K.O_EVENTS] = K.EVENTS_ON if events else K.EVENTS_OFF
     o[K.O_ERROR_NORM] = {"rms": K.NORM_RMS, "max": K.NORM_MAX}[error_norm]
     o[K.O_BLOCK_MODEL] = K.BLOCK_MODEL_CODES[options.block_model if block_model is None else block_model]
+    if options.amb_force_law in ("pid", "pid_nonlinear"):  # the controller chain's states (PID laws only)
+        if options.controller_sample_rate > 0:
+            o[K.O_CONTROLLER] = K.CONTROLLER_SAMPLED
+            o[K.O_DELAY_PERIODS] = delay_periods(options)
+        elif options.controller_delay > 0:
+            raise ParameterError(
+                f"controller_delay {options.controller_delay:g} s with a continuous controller "
+                "(controller_sample_rate = 0) is a delay differential equation the time-domain simulator does "
+                "not integrate: give the rig's controller_sample_rate (the delay then acts on the sampled "
+                "controller's output), or use stability / the model's sensitivity, which take the continuous "
+                "delay exactly (docs/model_equations.md)")
+        o[K.O_AMPLIFIER] = int(options.amplifier_bandwidth > 0)
+        o[K.O_ANTIALIAS] = int(options.antialias_bandwidth > 0)
     return o
 
 
@@ -241,6 +263,14 @@ def tolerance_vectors(params: Params, *, omega: float, blocks: bool, rtol: float
     r[layout.block_vel] = 0.0
     a[layout.pid_int] = atol / w_ref
     a[layout.pid_filt] = atol
+    # the controller chain: the filter a displacement [m]; currents [A] weighed as the current atol of
+    # displacement makes through the proportional gain (G_A G_S kp atol); the sampled controller's held
+    # command and delay line do not move between instants (their error estimate is 0)
+    a[layout.antialias] = atol
+    current = atol * params.amb.amplifier_gain * params.amb.sensor_gain * params.amb.kp
+    a[layout.amplifier] = current
+    a[layout.ctrl_held] = current
+    a[layout.ctrl_line] = current
     return r, a
 
 

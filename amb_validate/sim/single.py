@@ -25,6 +25,7 @@ from amb_validate.sim.checks import (
     check_sample_count,
     check_stability,
     check_start_inside_clearance,
+    check_time_domain_controller,
     raise_for_status,
     sample_times,
 )
@@ -189,6 +190,7 @@ def simulate(params: Params, *, rpm: float | None = None, t_end: float | None = 
     """
     params, omega = _resolve(params, options, rpm)
     max_steps = check_max_steps(max_steps)
+    check_time_domain_controller(params, solver)
     if injection is not None and params.options.amb_force_law not in ("pid", "pid_nonlinear"):
         raise ParameterError(f"injection needs a time-domain controller (amb_force_law pid or pid_nonlinear), "
                              f"not {params.options.amb_force_law}")
