@@ -17,6 +17,7 @@ import xarray as xr
 from scipy.optimize import minimize_scalar
 
 from amb_validate.errors import ParameterError
+from amb_validate.model.controller import pade_sections
 from amb_validate.model.params import Params
 from amb_validate.stability.loop import LOOP_KEYS, LOOPS, RPM_PER_RAD_S, LinearLoop, linear_loop
 from amb_validate.stability.modes import campbell, mode_shapes, order_crossings
@@ -301,7 +302,7 @@ def stability(params: Params, *, rpm: float | None = None, rpm_range=None, block
     if not (0 < lo < hi and n >= 2 and math.isfinite(hi)):
         raise ParameterError(f"speed range must be 0 < start < stop with n >= 2, got {rpm_range!r}")
     loop = linear_loop(params, running / RPM_PER_RAD_S, blocks=blocks)
-    frequency = np.asarray(frequency, dtype=float)
+    frequency, controller_notes = _controller_frequencies(loop, np.asarray(frequency, dtype=float))
     responses = loop_responses(loop, frequency)
     peaks = sensitivity_peaks(loop, frequency)
     margins = {key: loop_margins(frequency, responses["loop_gain"].values[:, j]) for j, key in enumerate(LOOP_KEYS)}
@@ -310,6 +311,7 @@ def stability(params: Params, *, rpm: float | None = None, rpm_range=None, block
     separation = [separation_margin(running, c["rpm"], c["amplification_factor"]) for c in crossings if c["order"] == 1]
     notes = ["rigid rotor, linearised bearings (docs/stability.md); blocks "
              + ("pinned: added mass" if blocks == "pinned" else "not modelled")]
+    notes += controller_notes
     if loop.law in ("stiffness_damping", "dynamic_stiffness"):
         notes.append(f"{loop.law}: K, C evaluated at the running speed and lumped at the sensing plane "
                      "(the magnet's negative stiffness is inside K); a time-domain PID law describes the loop's "
@@ -317,6 +319,27 @@ def stability(params: Params, *, rpm: float | None = None, rpm_range=None, block
     return StabilityResult(loop=loop, running_rpm=running, responses=responses, peaks=peaks, margins=margins,
                            poles=loop.poles(), campbell=table, crossings=crossings, separation=separation,
                            shapes=mode_shapes(params, running, blocks=blocks), notes=notes)
+
+
+def _controller_frequencies(loop: LinearLoop, frequency: np.ndarray) -> tuple[np.ndarray, list]:
+    """The frequency grid and notes for the loop's controller chain (model/controller.py): a sampled
+    controller's loop is discrete, its responses periodic in f_s, so the grid stops below Nyquist."""
+    if loop.chain.is_ideal:
+        return frequency, []
+    notes = [f"controller: {loop.chain.describe()}"]
+    if loop.sampled:
+        keep = frequency < 0.5 * loop.chain.sample_rate
+        if not np.any(keep):
+            raise ParameterError(f"no frequency of the grid lies below the sampled controller's Nyquist frequency "
+                                 f"{0.5 * loop.chain.sample_rate:g} Hz")
+        if not np.all(keep):
+            notes.append(f"sampled controller: the discrete loop at its summing point, frequencies up to the "
+                         f"Nyquist frequency {0.5 * loop.chain.sample_rate:g} Hz")
+        frequency = frequency[keep]
+    elif loop.chain.delay > 0 and loop.law in ("pid", "pid_nonlinear"):
+        notes.append("the delay is exact in the frequency responses (e^-jwT); the poles and the Campbell "
+                     f"diagram take it as {pade_sections(loop.chain.delay)} (2,2) Pade sections")
+    return frequency, notes
 
 
 def stability_files(params=None, *, model_options: dict | None = None, **kwargs) -> StabilityResult:

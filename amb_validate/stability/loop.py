@@ -27,6 +27,15 @@ stiffness_damping    0 (in K(ω))             1 N    K(ω) + C(ω) s       [N/m]
 dynamic_stiffness    0 (in K_d(ω))           1 N    −K_d(ω)             [N/m]  (eq. 6)
 ===================  ======================  =====  ==========================================
 
+The controller as the rig has it (:mod:`amb_validate.model.controller`; options ``controller_delay``,
+``controller_sample_rate``, ``amplifier_bandwidth``, ``antialias_bandwidth``): for the PID laws C(s) is the
+chain's response, exact for a continuous controller (e^{−sT}, the amplifier's and the filter's lags), and a
+sampled controller's loop is the exact discrete one at its summing point (where a DSP injects and
+measures): L(e^{sT_s}) of the plant discretised with its fractional delay and the discretised PID
+(:class:`~amb_validate.model.controller.SampledLoop`), so S is meaningful below the Nyquist frequency.
+Eigenvalues: the continuous loop with the amplifier and filter states and a delay as Padé sections, or the
+discrete loop's ln(z)/T_s.  The eq. 5/6 laws take the chain in K(ω), C(ω), K_d(ω) at the running speed.
+
 ``pid_nonlinear`` is linearised at its gravity-loaded operating point: the integral action holds the
 sensed displacement at zero (rigid rotor: q = 0, so b = 0), and each axis carries its share of the weight
 with a static control current i_0 = F_0/K_ix (at b = 0 the differential force is exactly K_ix·i).  There
@@ -36,13 +45,15 @@ with a static control current i_0 = F_0/K_ix (at b = 0 the differential force is
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from amb_validate.errors import ParameterError
 from amb_validate.model import amb as amb_eq
+from amb_validate.model import controller as ctrl
 from amb_validate.model.params import Params
 from amb_validate.model.rotor import (
     force_matrix,
@@ -132,6 +143,8 @@ class LinearLoop:
     magnet_stiffness: np.ndarray
     input_gain: float
     operating_current: np.ndarray
+    #: the controller as the rig has it (the options' :class:`~amb_validate.model.controller.ControllerChain`)
+    chain: ctrl.ControllerChain = field(default_factory=ctrl.ControllerChain)
 
     # --- pieces -----------------------------------------------------------------------------------
 
@@ -152,10 +165,32 @@ class LinearLoop:
         s = np.asarray(s, dtype=complex)
         amb = self.params.amb
         if self.law in ("pid", "pid_nonlinear"):
-            return -amb_eq.control_gain(amb) * amb_eq.pid_transfer(amb, s)
+            if self.chain.is_ideal:
+                return -amb_eq.control_gain(amb) * amb_eq.pid_transfer(amb, s)
+            return -amb_eq.control_gain(amb) * ctrl.controller_transfer(amb, self.chain, s)
+        k, c, kdyn = self._coefficients
         if self.law == "stiffness_damping":
-            return amb_eq.stiffness(amb, self.omega) + s * amb_eq.damping(amb, self.omega)
-        return np.full(s.shape, -amb_eq.dynamic_stiffness(amb, self.omega), dtype=complex)
+            return k + s * c
+        return np.full(s.shape, -kdyn, dtype=complex)
+
+    @functools.cached_property
+    def _coefficients(self):
+        """K, C, K_d of eqs. 5/6 at the running speed, with the controller chain."""
+        k, c, kdyn = ctrl.eq5_coefficients(self.params.amb, self.chain, self.omega)
+        return float(k), float(c), float(kdyn)
+
+    @property
+    def sampled(self) -> bool:
+        """A PID law run by a sampled controller: the loop is discrete (module docstring)."""
+        return self.law in ("pid", "pid_nonlinear") and self.chain.sampled
+
+    @functools.cached_property
+    def discrete(self) -> "ctrl.SampledLoop":
+        """The exact discrete loop of a sampled controller (:class:`~amb_validate.model.controller.SampledLoop`)."""
+        if not self.sampled:
+            raise ParameterError("the loop's controller is continuous: no discrete loop")
+        a_r, b_r, c_p, _c_v = self._rotor_plant()
+        return ctrl.sampled_loop(a_r, b_r, c_p, self.params.amb, self.chain, amb_eq.control_gain(self.params.amb))
 
     def plant(self, s) -> np.ndarray:
         """P(s) = T_s (M s² + G s − A K_m T_a)⁻¹ A K_u: controller output → sensed displacement, (..., 4, 4)."""
@@ -166,7 +201,10 @@ class LinearLoop:
         return self._t_s @ np.linalg.solve(impedance, np.broadcast_to(self._a * self.input_gain, impedance.shape))
 
     def loop_gain(self, s) -> np.ndarray:
-        """L(s) = −P(s)·C(s), (..., 4, 4): e = d − L e."""
+        """L(s) = −P(s)·C(s), (..., 4, 4): e = d − L e.  A sampled controller's: L_d(e^{sT_s}), the exact
+        discrete loop (meaningful on s = jω below the Nyquist frequency)."""
+        if self.sampled:
+            return self.discrete.loop_gain(np.exp(np.asarray(s, dtype=complex) * self.chain.sample_period))
         return -self.plant(s) * np.asarray(self.controller(s))[..., None, None]
 
     def sensitivity(self, s) -> np.ndarray:
@@ -176,12 +214,8 @@ class LinearLoop:
 
     # --- state space ------------------------------------------------------------------------------
 
-    def state_space(self):
-        """A realisation (A, B, C, D) of L(s) = C (sI − A)⁻¹ B + D, input e, state [q, q̇(, I, w)].
-
-        The states are those of the simulator without blocks (docs/model_equations.md): rotor [q, q̇],
-        then for the PID laws the integrals I and filter states w of the four controllers.
-        """
+    def _rotor_plant(self):
+        """(A_r, B_r, C_p, C_v): ẋ = A_r x + B_r u (x = [q, q̇], u the controller output), s = C_p x, ṡ = C_v x."""
         rotor = self.params.rotor
         m_inv = np.linalg.inv(mass_matrix(rotor))
         zero, eye = np.zeros((4, 4)), np.eye(4)
@@ -189,8 +223,21 @@ class LinearLoop:
         a_r = np.block([[zero, eye], [m_inv @ self._a @ (self.magnet_stiffness[:, None] * self._t_a),
                                       -m_inv @ gyroscopic_matrix(rotor, self.omega)]])
         b_r = np.vstack([zero, m_inv @ self._a * self.input_gain])
-        c_p = np.hstack([t_s, zero])  # s = T_s q
-        c_v = np.hstack([zero, t_s])  # ṡ = T_s q̇
+        return a_r, b_r, np.hstack([t_s, zero]), np.hstack([zero, t_s])
+
+    def state_space(self):
+        """A realisation (A, B, C, D) of L(s) = C (sI − A)⁻¹ B + D, input e, state [q, q̇(, I, w)].
+
+        The states are those of the simulator without blocks (docs/model_equations.md): rotor [q, q̇],
+        then for the PID laws the integrals I and filter states w of the four controllers.  The PID laws
+        with a controller chain have none here (ParameterError): their closed loop is
+        :meth:`closed_loop_eigen`'s.
+        """
+        if self.law in ("pid", "pid_nonlinear") and not self.chain.is_ideal:
+            raise ParameterError(f"the loop with {self.chain.describe()} has no realisation of L here; "
+                                 "closed_loop_eigen() gives its closed loop")
+        zero, eye = np.zeros((4, 4)), np.eye(4)
+        a_r, b_r, c_p, c_v = self._rotor_plant()
         amb = self.params.amb
         if self.law in ("pid", "pid_nonlinear"):
             g, tau = amb_eq.control_gain(amb), amb.tau_d
@@ -203,19 +250,36 @@ class LinearLoop:
             b_l = np.vstack([b_r @ d_c, b_c])
             c_l = -np.hstack([c_p, np.zeros((4, 8))])
             return a_l, b_l, c_l, np.zeros((4, 4))
+        k, c, kdyn = self._coefficients
         if self.law == "stiffness_damping":  # e → s = (K C_p + C C_v)(sI − A_r)⁻¹ B_r (C_p B_r = 0, C_p A_r = C_v)
-            k, c = amb_eq.stiffness(amb, self.omega), amb_eq.damping(amb, self.omega)
             return a_r, b_r, -(k * c_p + c * c_v), np.zeros((4, 4))
-        return a_r, b_r, amb_eq.dynamic_stiffness(amb, self.omega) * c_p, np.zeros((4, 4))
+        return a_r, b_r, kdyn * c_p, np.zeros((4, 4))
 
     def closed_loop_matrix(self) -> np.ndarray:
-        """A_cl = A − B (I + D)⁻¹ C of the realisation: the closed loop's state matrix [1/s]."""
+        """A_cl = A − B (I + D)⁻¹ C of the realisation: the closed loop's state matrix [1/s].  A PID law with a
+        continuous controller chain: [q, q̇, I, w, s_f, i, Padé states of the delay]
+        (:func:`~amb_validate.model.controller.continuous_closed_loop`); a sampled one has none
+        (ParameterError: :meth:`closed_loop_eigen`)."""
+        if self.law in ("pid", "pid_nonlinear") and not self.chain.is_ideal:
+            if self.sampled:
+                raise ParameterError("a sampled controller's closed loop is discrete: closed_loop_eigen()")
+            a_r, b_r, c_p, _c_v = self._rotor_plant()
+            return ctrl.continuous_closed_loop(a_r, b_r, c_p, self.params.amb, self.chain,
+                                               amb_eq.control_gain(self.params.amb))
         a, b, c, d = self.state_space()
         return a - b @ np.linalg.solve(np.eye(4) + d, c)
 
+    def closed_loop_eigen(self):
+        """(λ [1/s], eigenvectors) of the closed loop, the rotor's q in the eigenvectors' first 4 rows: of
+        :meth:`closed_loop_matrix`, or ln(z)/T_s of a sampled controller's discrete loop (deadbeat states
+        of its delay line left out)."""
+        if self.sampled:
+            return self.discrete.eigen()
+        return np.linalg.eig(self.closed_loop_matrix())
+
     def poles(self) -> np.ndarray:
-        """Closed-loop poles (eigenvalues of :meth:`closed_loop_matrix`), largest real part first [1/s]."""
-        lam = np.linalg.eigvals(self.closed_loop_matrix())
+        """Closed-loop poles (:meth:`closed_loop_eigen`), largest real part first [1/s]."""
+        lam = self.closed_loop_eigen()[0]
         return lam[np.argsort(-lam.real, kind="stable")]
 
 
@@ -247,7 +311,8 @@ def linear_loop(params: Params, omega: float | None = None, *, blocks: str = "no
     else:
         k_m, k_u, current = np.zeros(4), 1.0, np.zeros(4)
     return LinearLoop(params=eff, omega=omega, blocks=blocks, law=law, magnet_stiffness=np.asarray(k_m, float),
-                      input_gain=float(k_u), operating_current=np.asarray(current, float))
+                      input_gain=float(k_u), operating_current=np.asarray(current, float),
+                      chain=ctrl.chain_of(params))
 
 
 __all__ = ["LINEARISED_LAWS", "LOOPS", "LOOP_KEYS", "BLOCK_READINGS", "LinearLoop", "linear_loop",

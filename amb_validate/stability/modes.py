@@ -26,12 +26,18 @@ from amb_validate.stability.loop import RPM_PER_RAD_S, linear_loop
 #: an eigenvalue pair counts as a mode when Im λ > this × |λ| (ζ below 0.9999995): the PID integrators'
 #: nearly real pairs (gyroscopic coupling gives them Im λ ~ 1e-4 |λ|) are not modes of the rotor
 OSCILLATION_FLOOR = 1e-3
+#: the same floor for a loop with a controller chain (model/controller.py), higher (ζ below 0.99875): the
+#: sampled PID's derivative pole is a real pair at ~1000 rad/s whose gyroscopic splitting reaches
+#: Im λ = 7e-3 |λ| at 5000 r/min (20 kHz, 50 µs), the continuous delay's Padé loop 9e-4 |λ| — a pair that
+#: does not oscillate (AF < 0.5006) but would enter the Campbell table and its crossings
+CHAIN_OSCILLATION_FLOOR = 0.05
 
 
 def _oscillating_modes(loop):
     """(λ with Im λ > 0 sorted by Im λ, their eigenvector columns) of the closed loop."""
-    lam, vec = np.linalg.eig(loop.closed_loop_matrix())
-    keep = lam.imag > OSCILLATION_FLOOR * np.abs(lam)
+    lam, vec = loop.closed_loop_eigen()
+    floor = OSCILLATION_FLOOR if loop.chain.is_ideal else CHAIN_OSCILLATION_FLOOR
+    keep = lam.imag > floor * np.abs(lam)
     lam, vec = lam[keep], vec[:, keep]
     order = np.argsort(lam.imag, kind="stable")
     return lam[order], vec[:, order]
