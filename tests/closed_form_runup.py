@@ -10,13 +10,14 @@ and the writer is the project's TDMS writer (I/O, not physics).
 The model.  A symmetric rigid rotor with its static unbalance at the centre of mass moves in its
 cylindrical mode only (no tilt: sensor and bearing planes move alike, gyroscopics drop out).  Each axis
 is one degree of freedom on two bearings, each bearing F = K_xx x + K_ix i with the control current
-i = −G_A G_S G_PID(s) e^{−sT} x (eq. 1 with the paper's 8000 A/m = G_A G_S; T a pure loop delay):
+i = −G_A G_S G_PID(s) e^{−sT} A(s) x (eq. 1 with the paper's 8000 A/m = G_A G_S; T a pure loop delay, A(s) =
+1/(1 + s/ω_a) a first-order current amplifier of bandwidth ω_a/2π, 1 when ideal):
 
     m ẍ = 2 F + m e ω² cos(φ + β) − m g_x,   the same for y with sin(φ + β),
 
 so the synchronous response is, per unit unbalance eccentricity,
 
-    X(ω) = m ω² / (−m ω² − 2 K_xx + 2 K_ix G_A G_S G_PID(jω) e^{−jωT}),
+    X(ω) = m ω² / (−m ω² − 2 K_xx + 2 K_ix G_A G_S G_PID(jω) e^{−jωT} A(jω)),
     K_xx = μ0 A N² I0² / x0³,  K_ix = μ0 A N² I0 / x0²,  G_PID(s) = kp + ki/s + kd s/(1 + τd s),
 
 and x + j y = e X(ω) e^{j(φ + β)} (forward circular whirl).  The same X holds for eq. 5's law, whose
@@ -63,9 +64,10 @@ class Loop:
     tau_d: float  # [s]
     gravity: tuple  # (g_x, g_y) magnitudes towards −x, −y [m/s²]
     delay: float = 0.0  # pure loop delay T [s]
+    amplifier_bandwidth: float = 0.0  # first-order current amplifier, -3 dB [Hz] (0: ideal)
 
     @classmethod
-    def from_params(cls, params, *, delay: float = 0.0, **gains) -> "Loop":
+    def from_params(cls, params, *, delay: float = 0.0, amplifier_bandwidth: float = 0.0, **gains) -> "Loop":
         a = params.amb
         kxx = a.mu0 * a.pole_area * a.coil_turns**2 * a.bias_current**2 / a.air_gap**3
         kix = a.mu0 * a.pole_area * a.coil_turns**2 * a.bias_current / a.air_gap**2
@@ -73,7 +75,7 @@ class Loop:
         values = dict(kp=a.kp, ki=a.ki, kd=a.kd, tau_d=a.tau_d)
         values.update(gains)
         return cls(mass=params.rotor.mass, kxx=kxx, kix=kix, gags=a.amplifier_gain * a.sensor_gain,
-                   gravity=(abs(g[0]), abs(g[1])), delay=delay, **values)
+                   gravity=(abs(g[0]), abs(g[1])), delay=delay, amplifier_bandwidth=amplifier_bandwidth, **values)
 
     def pid(self, s):
         s = np.asarray(s, dtype=complex)
@@ -84,6 +86,8 @@ class Loop:
         w = np.asarray(omega, dtype=float)
         s = 1j * w
         ctrl = 2.0 * self.kix * self.gags * self.pid(s) * np.exp(-s * self.delay)
+        if self.amplifier_bandwidth > 0:
+            ctrl = ctrl / (1.0 + s / (2.0 * math.pi * self.amplifier_bandwidth))
         return self.mass * w**2 / (-self.mass * w**2 - 2.0 * self.kxx + ctrl)
 
     def sag(self, omega, law: str):
@@ -162,9 +166,11 @@ def raw_record(loop: Loop, *, rpm0: float, rpm1: float | None = None, duration: 
         "format": "synthetic", "file_status": "complete",
         "synthetic": (f"yes: closed-form test recording (tests/closed_form_runup.py), {kind}, quasi-steady 1X of "
                       f"the cylindrical mode on a linear PID loop (kp {loop.kp:g}, ki {loop.ki:g}, kd {loop.kd:g}, "
-                      f"delay {loop.delay:g} s), not made by the project's emulator"),
+                      f"delay {loop.delay:g} s, amplifier {loop.amplifier_bandwidth:g} Hz), not made by the "
+                      "project's emulator"),
         "description": "closed-form test recording", "truth_e_r": e_r, "truth_beta": beta,
-        "truth_kp": loop.kp, "truth_ki": loop.ki, "truth_kd": loop.kd, "truth_delay": loop.delay})
+        "truth_kp": loop.kp, "truth_ki": loop.ki, "truth_kd": loop.kd, "truth_delay": loop.delay,
+        "truth_amplifier_bandwidth": loop.amplifier_bandwidth})
     return ds
 
 

@@ -51,6 +51,18 @@ def test_delay_rotates_the_control_term_by_minus_omega_t():
     assert abs(ctrl_late) == pytest.approx(abs(ctrl_plain), rel=1e-12)
 
 
+def test_amplifier_is_a_first_order_lag_of_the_control_term():
+    """At its bandwidth the amplifier scales the control term by 1/(1 + j) (−3 dB, −45°)."""
+    p = load_params()
+    fa = 1500.0
+    w = 2 * math.pi * fa
+    plain, lagged = Loop.from_params(p), Loop.from_params(p, amplifier_bandwidth=fa)
+    m = p.rotor.mass
+    ctrl_plain = m * w**2 / plain.response(w) + m * w**2 + 2 * plain.kxx
+    ctrl_lag = m * w**2 / lagged.response(w) + m * w**2 + 2 * lagged.kxx
+    assert complex(ctrl_lag / ctrl_plain) == pytest.approx(1 / (1 + 1j), rel=1e-9)
+
+
 def test_retuned_gains_move_the_peak_to_about_14300_rpm():
     """The issue's rotor (kp 2.0, kd 1.0e-3) peaks near 14 100 r/min in its run-up; the paper's gains
     have no peak below 26 000 r/min (issue 23)."""

@@ -39,10 +39,11 @@ def main(argv=None):
 
 
 def _register():
-    from amb_validate.cli import (compare, identify, info, reproduce, rig, runup, sensitivity, simulate, stability,
-                                  sweep, synth)
+    from amb_validate.cli import (calibrate, compare, identify, info, reproduce, rig, runup, sensitivity, simulate,
+                                  stability, sweep, synth)
 
-    for module in (info, compare, synth, simulate, rig, runup, sweep, identify, reproduce, stability, sensitivity):
+    for module in (info, compare, synth, simulate, rig, runup, sweep, identify, reproduce, stability, sensitivity,
+                   calibrate):
         cli.add_command(module.command)
 
 

@@ -1,0 +1,384 @@
+"""Recordings → what the fit compares with the model: per-revolution 1X vectors of a run-up or coast-down
+(the order tracking of :mod:`amb_validate.runup`), the mean 1X of a steady recording, the measured
+sensitivity of an injection recording (the H1 estimate of :mod:`amb_validate.sensitivity`), each point with
+its measurement uncertainty.
+
+Uncertainty of a 1X vector.  Each revolution is fitted by least squares (:func:`per_revolution_1x`: the
+orders 1-3 and the change of the 1X over the turn); its residual variance σ² gives the standard deviation
+of the real and of the imaginary part of the 1X vector, σ·sqrt(2/N), and the keyphasor's timing adds its
+phase uncertainty (:func:`_observation_1x`).  A steady recording's 1X is the
+mean over its revolutions, with the standard error of that mean (the scatter between revolutions: noise,
+drift and keyphasor jitter alike).  A sensitivity line's is |H1|·ε with Bendat & Piersol's random error
+ε = sqrt(1 − γ²)/(|γ| sqrt(2 n_d)) (:func:`amb_validate.sensitivity.random_error`), on valid lines only.
+
+A run-up is read as quasi-steady: each revolution's 1X is the steady response at its mean speed (the error
+is first order in the sweep rate: 0.15 % at 2000 r/min/s for the paper's rotor, tests/closed_form_runup.py).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from amb_validate.errors import InputError
+
+#: orders fitted per revolution (the 1X is kept; 2X and 3X keep harmonics out of its residual)
+TRACKED_ORDERS = (1.0, 2.0, 3.0)
+#: the smallest standard deviation a point gets, relative to the largest |value| of its recording: data
+#: without noise (a closed form, a noise-free simulation: coherence 1, residual 0) would otherwise get
+#: infinite weight; far below any measured noise (a 16-bit converter is 1.5e-5 of full scale)
+SIGMA_FLOOR = 1e-7
+LOOPS = ("left_x", "left_y", "right_x", "right_y")
+
+
+@dataclass
+class Observation:
+    """One recording, as the fit sees it.
+
+    Attributes
+    ----------
+    kind : "bode" (run-up / coast-down 1X), "steady" (1X at one speed) or "sensitivity" (S_ii of an injection)
+    source : the file;  sha256 : its hash
+    omega : (n,) shaft speed of each point [rad/s]
+    frequency : (n,) frequency of each point [Hz] (the 1X: the shaft frequency; S: the line)
+    value : (n, 4) complex, the 1X vector at the sensors [m] (left x, left y, right x, right y) or S_ii [-]
+    sigma : (n, 4) standard deviation of the real and of the imaginary part of ``value`` (same unit)
+    valid : (n, 4) bool, the points the fit uses
+    settings : how the data were made (revolutions, averages, ...)
+    phase_var : (n,) or None, the variance [rad²] of an error of the phase reference common to the four
+        channels of a point (the keyphasor's timing): the residuals of a point are then correlated, with
+        covariance diag(σ²) + phase_var·w wᵀ, w = the parts of j·value (the direction a common phase error
+        moves them); the fit whitens them (:meth:`whiten`)
+    """
+
+    kind: str
+    source: str
+    sha256: str
+    omega: np.ndarray
+    frequency: np.ndarray
+    value: np.ndarray
+    sigma: np.ndarray
+    valid: np.ndarray
+    settings: dict = field(default_factory=dict)
+    phase_var: np.ndarray | None = None
+
+    def whiten(self, residual: np.ndarray) -> np.ndarray:
+        """The complex residuals (n, 4) (model − measured) as independent unit-variance numbers: each valid
+        real and imaginary part over its σ, and, with ``phase_var``, the common phase error of each point
+        taken out by its covariance's inverse square root (Sherman-Morrison:
+        (D + u uᵀ)^(−1/2) = D^(−1/2) (I − β z zᵀ), z = D^(−1/2) u, β = (1 − 1/sqrt(1 + zᵀz))/zᵀz)."""
+        r = np.concatenate([residual.real / self.sigma, residual.imag / self.sigma], axis=1)  # (n, 8)
+        valid = np.concatenate([self.valid, self.valid], axis=1)
+        r = np.where(valid, r, 0.0)
+        if self.phase_var is not None:
+            w = 1j * self.value
+            z = np.concatenate([w.real / self.sigma, w.imag / self.sigma], axis=1)
+            z = np.where(valid, z, 0.0) * np.sqrt(self.phase_var)[:, None]
+            zz = np.sum(z * z, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                beta = np.where(zz > 0, (1.0 - 1.0 / np.sqrt(1.0 + zz)) / zz, 0.0)
+            r = r - (beta * np.sum(z * r, axis=1))[:, None] * z
+        return r[valid]
+
+    @property
+    def n_points(self) -> int:
+        return int(np.count_nonzero(self.valid))
+
+    @property
+    def speed_range_rpm(self) -> tuple[float, float]:
+        rpm = self.omega * 30.0 / math.pi
+        return float(np.min(rpm)), float(np.max(rpm))
+
+    def describe(self) -> str:
+        lo, hi = self.speed_range_rpm
+        name = Path(self.source).name
+        if self.kind == "bode":
+            return f"{name}: 1X of a {'run-up' if self.omega[-1] > self.omega[0] else 'coast-down'} {lo:.0f}-{hi:.0f} r/min, {self.n_points} vectors"
+        if self.kind == "steady":
+            return f"{name}: steady 1X at {lo:.0f} r/min"
+        return (f"{name}: sensitivity at {lo:.0f} r/min, {self.frequency[self.valid.any(1)].min():.4g}-"
+                f"{self.frequency[self.valid.any(1)].max():.4g} Hz, {self.n_points} lines")
+
+
+def file_sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def smooth_angle(ds, timing_std: float = 0.0):
+    """``ds`` with its shaft angle from a smoothing spline through the keyphasor events (2πk at event k),
+    instead of the record's angle, linear between the events, when it has ``keyphasor_event_time``.
+
+    Two errors of the record's angle (:func:`amb_validate.speed.angle_from_events`) reach the 1X: on an
+    accelerating shaft the chord between events is off the true angle by a parabola of mean −αT²/12 (α the
+    angular acceleration, T the period): 0.9° of phase at 2000 r/min on a 2000 r/min/s ramp, falling as
+    1/Ω², where the integral gain acts; and the events' own timing errors (±½ sample for step edges) make
+    the angle's error ramp across each revolution, which the per-revolution fit turns into a conjugate leak
+    conj(X)·Δ/4π (Δ the ramp, like an amplitude change: :func:`per_revolution_1x`) — 0.5 % of |X| at
+    20 000 r/min and 10 kHz.  A cubic smoothing spline weighted by the events' timing std ``timing_std``
+    [s] (scipy's UnivariateSpline, residual sum of squares = the number of events: the events fitted to
+    their own error) removes both; it follows the speed wherever the events resolve it.  Without a timing
+    std the spline interpolates the events (not-a-knot), which removes the first.
+
+    Returns (ds, df): the Dataset, and the spline's coefficients per event (its mean pointwise variance is
+    that fraction of an event's: the phase error left per revolution)."""
+    if "keyphasor_event_time" not in ds.variables or "rotor_angle" not in ds.variables:
+        return ds, 1.0
+    from scipy.interpolate import CubicSpline, UnivariateSpline
+
+    ev = np.asarray(ds["keyphasor_event_time"].values, dtype=float)
+    ev = ev[np.isfinite(ev)]
+    if ev.size < 8 or np.any(np.diff(ev) <= 0):
+        return ds, 1.0
+    t = np.asarray(ds["time"].values, dtype=float)
+    old = np.asarray(ds["rotor_angle"].values, dtype=float)
+    turns = np.round(np.interp(ev, t, old) / (2 * math.pi))  # the record's own count at each mark
+    phi = 2 * math.pi * turns
+    if timing_std > 0:
+        speed = np.gradient(phi, ev)
+        spline = UnivariateSpline(ev, phi, w=1.0 / (speed * timing_std), k=3, s=float(ev.size))
+        df = min(1.0, (spline.get_coeffs().size) / ev.size)
+    else:
+        spline = CubicSpline(ev, phi, bc_type="not-a-knot", extrapolate=True)
+        df = 1.0
+    angle = spline(t)
+    inside = (t >= ev[0]) & (t <= ev[-1])
+    angle = np.where(inside, angle, old)  # outside the marks: the record's (partial revolutions are not fitted)
+    return ds.assign(rotor_angle=(ds["rotor_angle"].dims, angle, ds["rotor_angle"].attrs)), df
+
+
+def per_revolution_1x(ds, *, window=None, timing_std: float = 0.0):
+    """Per-revolution 1X vectors with their uncertainty.
+
+    Each whole revolution (keyphasor mark to mark) is fitted by least squares on [1, cos kφ, sin kφ]
+    (k = 1, 2, 3: :func:`amb_validate.metrics._orders.fit_orders_per_revolution`); the residual variance σ²
+    (over N − 7 degrees of freedom) gives the standard deviation σ·sqrt(2/N) of the real and of the imaginary
+    part of the 1X vector.  A 1X that changes through the revolution by D (a run-up's grows as Ω² at low
+    speed) leaks into the fit: for X(τ) = X + D τ, τ ∈ [−½, ½] the fraction of the turn from its middle,
+    the fitted vector is X + j conj(D)/(4π) (the projections of τ cos φ and τ sin φ on sin φ and cos φ are
+    −1/4π over a turn) — 0.45 % in quadrature at 2000 r/min on a 2000 r/min/s ramp, exactly what the
+    integral gain acts on.  D is taken from the neighbouring revolutions (centred differences, one-sided at
+    the ends) and the leak removed: the vector is the 1X at mid-turn, exact for a linear change.
+
+    Returns
+    -------
+    dict: ``omega`` (n,) mean speed of each revolution [rad/s], ``vector`` (n, 4) complex [m], ``sigma``
+    (n, 4) [m], ``samples`` (n,), ``time`` (n,) mid-time [s]
+    """
+    from amb_validate.metrics._common import per_revolution_sums, prepare, revolution_bounds
+    from amb_validate.metrics._orders import _basis, fit_orders_per_revolution
+
+    ds, df = smooth_angle(ds, timing_std)
+    rec = prepare(ds, window)
+    if rec.angle is None:
+        raise InputError(f"{rec.source}: a 1X (Bode) fit needs the shaft angle of a keyphasor (rotor_angle); this "
+                         "recording has none, so its 1X has no phase")
+    b = revolution_bounds(rec)
+    if b.size < 4:
+        raise InputError(f"{rec.source}: fewer than 3 whole revolutions to fit a 1X on")
+    k = np.asarray(TRACKED_ORDERS)
+    mean, phasors, b = fit_orders_per_revolution(rec, k, b)
+    phi, e1 = rec.shaft_angle(), rec.unit_phasor
+
+    def terms(sl):
+        basis = _basis(phi[sl], e1[sl], k)
+        x = rec.cols[:, sl]
+        return [x * x, x[:, None, :] * basis[None, :, :]]
+
+    xx, xb = per_revolution_sums(b, terms)  # (n, ch), (n, ch, col)
+    coef = np.empty((phasors.shape[0], 1 + 2 * k.size, phasors.shape[2]))
+    coef[:, 0] = mean
+    coef[:, 1::2] = phasors.real
+    coef[:, 2::2] = -phasors.imag
+    rss = xx - np.einsum("nck,nkc->nc", xb, coef)
+    n = np.diff(b).astype(float)
+    dof = np.maximum(n - coef.shape[1], 1.0)
+    sigma = np.sqrt(np.maximum(rss, 0.0) / dof[:, None] * 2.0 / n[:, None])
+    vec = phasors[:, 0, :]
+    change = np.gradient(vec, axis=0)  # D: the 1X's change per revolution
+    vec = vec - 1j * np.conj(change) / (4 * math.pi)
+    i0, i1 = b[:-1], np.minimum(b[1:], rec.n - 1)
+    omega = (rec.angle[i1] - rec.angle[i0]) / (rec.time[i1] - rec.time[i0])
+    mid = 0.5 * (rec.time[i0] + rec.time[np.maximum(b[1:] - 1, i0)])
+    return {"omega": omega, "vector": vec, "sigma": sigma, "samples": n, "time": mid, "angle_df": df}
+
+
+#: keyphasor events on each side of a revolution whose times give its speed (a local quadratic fit)
+SPEED_HALF_WINDOW = 16
+
+
+def smoothed_speed(ds, times: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """The shaft speed at ``times`` [rad/s]: the slope of a quadratic φ(t) fitted by least squares to the
+    keyphasor events (φ = 2π k) within M = SPEED_HALF_WINDOW events on each side.
+
+    A revolution's own speed, 2π over the time between its two events, carries both events' timing
+    errors: step edges are rounded to the sample grid, so at 18 000 r/min and 10 kHz the per-revolution
+    speeds jump between levels 3 % apart, and the model's 1X, a function of the speed, would be compared
+    at the wrong abscissa.  A quadratic in t is exact for a linear speed ramp whatever the window (a
+    centred difference over equal numbers of revolutions is not: an accelerating shaft spends longer on
+    the earlier ones), and averages the rounding over the 2M events.  ``fallback``: the per-revolution
+    speeds (used without events)."""
+    if "keyphasor_event_time" not in ds.variables:
+        return fallback
+    ev = np.asarray(ds["keyphasor_event_time"].values, dtype=float)
+    ev = ev[np.isfinite(ev)]
+    if ev.size < 4:
+        return fallback
+    out = np.empty(times.size)
+    j = np.searchsorted(ev, times)
+    for i, (t, jj) in enumerate(zip(times, j)):
+        lo, hi = max(0, jj - SPEED_HALF_WINDOW), min(ev.size, jj + SPEED_HALF_WINDOW)
+        if hi - lo < 4:
+            lo, hi = max(0, hi - 4), min(ev.size, lo + 4)
+        k = np.arange(lo, hi, dtype=float)
+        dt = ev[lo:hi] - t
+        scale = float(np.max(np.abs(dt))) or 1.0
+        coef = np.polyfit(dt / scale, 2 * math.pi * k, 2)
+        out[i] = coef[1] / scale
+    return out
+
+
+def _floored(sigma, value):
+    return np.maximum(sigma, SIGMA_FLOOR * float(np.nanmax(np.abs(value))))
+
+
+def _timing_parts(ds) -> tuple[float, float]:
+    """(random std [s] of one keyphasor event, systematic bound [s]) of the record's keyphasor
+    (:func:`amb_validate.metrics.phase.record_timing`; 0, 0 when the record does not say).
+
+    The random part is the event's own: the sample interval's for step edges (Δt/√12), the noise over the
+    ramp's slope for finite edges.  EdgeTiming's ``jitter_std`` is not used: it is the scatter of the event
+    times about a quadratic in the revolution count, which a run-up's events do not follow (a linear speed
+    ramp makes t(k) a square root); the scatter between a steady recording's revolutions holds the jitter."""
+    from amb_validate.metrics.phase import record_timing
+
+    timing = record_timing(ds)
+    if timing is None:
+        return 0.0, 0.0
+    steps = 1.0 - float(timing.on_ramp_fraction)
+    per_event = math.hypot(float(timing.ramp_std) * (1.0 - steps), float(timing.step_std) * steps)
+    if timing.whole and timing.systematic_bound > 0:  # the step's rounding is common: only the ramp's noise is random
+        per_event = float(timing.ramp_std) * (1.0 - steps)
+    return per_event, float(timing.systematic_bound)
+
+
+def _observation_1x(ds, source: str, sha: str, window=None) -> Observation:
+    """Per-revolution 1X (a run-up) or its mean (steady).  The keyphasor's timing is part of each vector's
+    uncertainty: the angle is interpolated between events, so a revolution's phase is off by about the mean
+    of its two events' errors, variance Ω² σ_t²/2 (σ_t: one event's random timing std), and by the
+    systematic bound b of a step edge at whole samples per revolution (as uniform: Ω² b²/3); a phase error
+    δ moves X by |X| δ, half of its variance on each of the real and imaginary parts."""
+    from amb_validate.runup.tracking import CONSTANT_SPEED
+
+    t_random, t_bound = _timing_parts(ds)
+    track = per_revolution_1x(ds, window=window, timing_std=t_random)
+    omega, vec = smoothed_speed(ds, track["time"], track["omega"]), track["vector"]
+    change = (np.max(omega) - np.min(omega)) / np.mean(omega)
+    settings = {"revolutions": int(omega.size), "orders_per_revolution": list(TRACKED_ORDERS),
+                "keyphasor_random_std_s": t_random, "keyphasor_systematic_bound_s": t_bound}
+    if change > CONSTANT_SPEED:
+        # the smoothed angle's error is common to the four channels (one keyphasor) and smooth along the
+        # run: its variance at a point is the spline's share df of an event's (a linear smoother's mean
+        # pointwise variance, trace(H)/N), Ω² σ_t² df, but it is one error over the 1/df revolutions of a
+        # knot span.  Counted as independent per revolution it must carry the span's length: Ω² σ_t² per
+        # revolution gives averages over spans (what the gains and the unbalance are) their right variance
+        # (and over-states the scatter between neighbours, which the fit does not need)
+        phase_var = omega**2 * (t_random**2 + t_bound**2 / 3.0)
+        sigma = _floored(track["sigma"], vec)
+        valid = np.isfinite(vec) & (sigma > 0)
+        valid &= valid.all(axis=1, keepdims=True)  # a revolution is whole or out (its channels correlate)
+        return Observation("bode", source, sha, omega, omega / (2 * math.pi), vec, sigma, valid, settings,
+                           phase_var=phase_var)
+    n = omega.size
+    if n < 3:
+        raise InputError(f"{source}: a steady 1X needs at least 3 whole revolutions, the recording has {n}")
+    mean = vec.mean(axis=0)
+    w = float(omega.mean())
+    scatter2 = 0.5 * (vec.real.var(axis=0, ddof=1) + vec.imag.var(axis=0, ddof=1)) / n  # noise and random timing
+    scatter = _floored(np.sqrt(scatter2), vec)
+    return Observation("steady", source, sha, np.array([w]), np.array([w / (2 * math.pi)]),
+                       mean[None, :], scatter[None, :], np.ones((1, 4), dtype=bool), settings,
+                       phase_var=np.array([w**2 * t_bound**2 / 3.0]))
+
+
+def _observation_sensitivity(path, rig, source: str, sha: str) -> Observation:
+    from amb_validate.sensitivity import random_error, sensitivity_files
+
+    est = sensitivity_files(path, rig=rig)
+    data = est.data
+    speed = est.settings.get("speed_rpm")
+    if not speed:
+        raise InputError(f"{source}: the sensitivity's shaft speed is unknown (no keyphasor and no speed_rpm): the "
+                         "model's gyroscopic terms need it")
+    freq = np.asarray(data["frequency"].values, dtype=float)
+    h1 = np.asarray(data["h1"].transpose("frequency", "loop").values)
+    coh = np.asarray(data["coherence"].transpose("frequency", "loop").values)
+    valid = np.asarray(data["valid"].transpose("frequency", "loop").values, dtype=bool) & (freq[:, None] > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eps = random_error(coh, est.settings["n_avg"])
+    valid &= np.isfinite(eps)
+    sigma = np.where(valid, _floored(np.abs(h1) * np.where(valid, eps, 0.0), np.where(valid, h1, 0.0)), np.inf)
+    keep = valid.any(axis=1)
+    omega = np.full(int(keep.sum()), float(speed) * math.pi / 30.0)
+    return Observation("sensitivity", source, sha, omega, freq[keep], h1[keep], sigma[keep], valid[keep],
+                       {"n_avg": int(est.settings["n_avg"]), "estimator": "H1", "window": est.settings["window"],
+                        "recorded_settings": dict(est.settings.get("recorded_settings") or {})})
+
+
+def has_injection(path) -> bool:
+    """The recording holds ``Injection/<plane>_<axis>`` channels (an ISO 14839-3 measurement)."""
+    from amb_validate.io import read
+    from amb_validate.records import NETCDF_SUFFIXES
+    from amb_validate.sensitivity import INJECTION_GROUP
+
+    p = Path(path)
+    if p.suffix.lower() in NETCDF_SUFFIXES:
+        import xarray as xr
+
+        with xr.open_dataset(p) as ds:
+            return "injection" in ds.variables
+    raw = read(p)
+    try:
+        return any(str(v.attrs.get("original_name", name)).startswith(f"{INJECTION_GROUP}/") for name, v in raw.data_vars.items())
+    finally:
+        raw.close()
+
+
+def load_observation(path, *, rig=None, window=None) -> Observation:
+    """A recording file as an :class:`Observation` (its kind from what it holds: injection channels → the
+    sensitivity; else a keyphasor → the 1X, a run-up or coast-down when the speed changes by more than 1 %).
+
+    Raises
+    ------
+    InputError  the file's problem in one line; a recording without a keyphasor (a 1X needs its phase)
+    """
+    from amb_validate.records import load_record
+
+    source = str(path)
+    sha = file_sha256(path)
+    if has_injection(path):
+        return _observation_sensitivity(path, rig, source, sha)
+    ds = load_record(path, rig)
+    obs = _observation_1x(ds, source, sha, window)
+    obs.settings["recorded_settings"] = _recorded(ds.attrs.get("recorded_settings"))
+    return obs
+
+
+def _recorded(text) -> dict:
+    import json
+
+    try:
+        out = json.loads(text or "{}")
+    except (TypeError, ValueError):
+        return {}
+    return out if isinstance(out, dict) else {}
+
+
+__all__ = ["Observation", "load_observation", "per_revolution_1x", "file_sha256", "has_injection", "TRACKED_ORDERS"]
