@@ -32,19 +32,19 @@ def plot_calibration(cal, *, max_recordings: int = 4):
         x = obs.frequency if sens else obs.omega * 30 / math.pi
         order = np.argsort(x)
         scale = 1.0 if sens else 1e6
+        single = obs.value.shape[0] == 1  # a steady recording: one point per channel, markers only
+        styles = ((".", "--", "-") if not single else ("o", "x", "+"))
         for j in range(4):
             ok = obs.valid[order, j]
             if not ok.any():
                 continue
             xs = x[order][ok]
             c = _COLOURS[j]
-            ax_a.plot(xs, scale * np.abs(obs.value[order, j][ok]), ".", ms=2.5, color=c, alpha=0.35,
-                      label=f"{_LABELS[j]} measured")
-            ax_a.plot(xs, scale * np.abs(before[order, j][ok]), "--", lw=1.0, color=c, label=f"{_LABELS[j]} before")
-            ax_a.plot(xs, scale * np.abs(after[order, j][ok]), "-", lw=1.4, color=c, label=f"{_LABELS[j]} after")
-            ax_p.plot(xs, _lag_deg(obs.value[order, j][ok]), ".", ms=2.5, color=c, alpha=0.35)
-            ax_p.plot(xs, _lag_deg(before[order, j][ok]), "--", lw=1.0, color=c)
-            ax_p.plot(xs, _lag_deg(after[order, j][ok]), "-", lw=1.4, color=c)
+            for data, style, label, kw in ((obs.value, styles[0], "measured", {"ms": 2.5 if not single else 6, "alpha": 0.35 if not single else 0.8}),
+                                           (before, styles[1], "before", {"lw": 1.0, "ms": 8}),
+                                           (after, styles[2], "after", {"lw": 1.4, "ms": 10})):
+                ax_a.plot(xs, scale * np.abs(data[order, j][ok]), style, color=c, label=f"{_LABELS[j]} {label}", **kw)
+                ax_p.plot(xs, _lag_deg(data[order, j][ok]), style, color=c, **kw)
         name = obs.source.rsplit("/", 1)[-1]
         if sens:
             ax_a.set_xscale("log")
@@ -60,14 +60,15 @@ def plot_calibration(cal, *, max_recordings: int = 4):
             ax_a.set_xlabel("shaft speed [r/min]")
             ax_p.set_xlabel("shaft speed [r/min]")
             ax_a.set_title(f"{name}: 1X {'Bode' if obs.kind == 'bode' else 'at one speed'}", fontsize=10)
-        ax_p.set_title("points: measured, dashed: model before, solid: after", fontsize=9)
+        ax_p.set_title("measured (o), model before (x) and after (+)" if obs.value.shape[0] == 1 else
+                       "points: measured, dashed: model before, solid: after", fontsize=9)
         for ax in (ax_a, ax_p):
             ax.grid(True, alpha=0.3)
         if row == 0:
             handles = [h for h in ax_a.get_lines() if h.get_label().endswith("after")]
             ax_a.legend(handles=handles, labels=[h.get_label().replace(" after", "") for h in handles],
                         fontsize=8, loc="best")
-    fitted = ", ".join(f"{k} {('--' if e['value'] is None else format(e['value'], '.4g'))}"
+    fitted = ", ".join(f"{k} {('--' if e['value'] is None else format(e['value'], '.6g'))}"
                        for k, e in cal.estimates.items())
     fig.suptitle(f"Calibration: {fitted}", fontsize=11)
     return fig
