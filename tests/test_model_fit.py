@@ -151,6 +151,22 @@ def test_calibrated_file_makes_identify_hold_the_true_eccentricity(recordings, t
     assert paper > 1.1 * E_R
 
 
+def test_intervals_widen_when_the_stated_uncertainties_are_too_small(recordings):
+    """Least squares' weights: the same data with every stated uncertainty a third of the truth give a
+    reduced χ² 9 times larger, and the covariance scaled by it is the correctly weighted one's (times the
+    latter's own reduced χ², here below 1) — an interval does not shrink because the noise was understated."""
+    import dataclasses
+
+    obs = load_observation(recordings["runup"])
+    right = calibrate([obs], load_params(), "kp,kd", blocks=False).outcome
+    under = dataclasses.replace(obs, sigma=obs.sigma / 3.0, phase_var=obs.phase_var / 9.0)
+    wrong = calibrate([under], load_params(), "kp,kd", blocks=False).outcome
+    assert wrong.chi2_reduced == pytest.approx(9.0 * right.chi2_reduced, rel=1e-3)
+    factor = math.sqrt(min(1.0, right.chi2_reduced))
+    for name in ("kp", "kd"):
+        assert wrong.std[name] == pytest.approx(right.std[name] * factor, rel=0.02)
+
+
 def test_a_parameter_the_recordings_cannot_inform_is_refused_with_one_line(recordings):
     """ki from a run-up 12 000-20 000 r/min (280x the integrator's corner): a doubling of ki moves the 1X by
     under 1 %; J from the 1X of a static unbalance on a symmetric rotor: no effect at all."""

@@ -56,6 +56,24 @@ def test_pade_poles_are_the_exact_roots_of_the_delayed_characteristic_equation()
         assert abs(root - guess) < 1e-7 * abs(guess), (guess, root)
 
 
+def test_discrete_loop_is_the_alias_sum_of_the_continuous_one():
+    """The sampled loop (plant discretised by matrix exponentials with its fractional input delay) against an
+    independent route, the sampling theorem for a zero-order hold: L_d(e^{jωT_s}) = Σ_k L_c(j(ω + k ω_s)),
+    L_c the continuous loop with the hold's fundamental, the delay and the lags (the describing response).
+    Agreement to 1e-12; the describing response alone (k = 0) is 2 % off at 0.45 f_s."""
+    p = load_params(options={"amb_force_law": "pid", "controller_sample_rate": 10000.0, "controller_delay": 3e-5,
+                             "amplifier_bandwidth": 3000.0})
+    loop = linear_loop(p, 1256.6)
+    f = np.array([1000.0, 3000.0, 4500.0])
+    exact = loop.loop_gain(2j * np.pi * f)
+    k = np.arange(-1000, 1001)
+    s = 2j * np.pi * (f[:, None] + k[None, :] * 10000.0)
+    terms = -loop.plant(s) * loop.controller(s)[..., None, None]
+    scale = np.abs(exact).max()
+    assert np.abs(terms.sum(axis=1) - exact).max() < 1e-12 * scale
+    assert np.abs(terms[:, 1000] - exact).max() > 0.01 * scale
+
+
 def test_sampled_poles_tend_to_the_continuous_poles_as_the_rate_grows():
     """The discrete loop's rotor modes ln(z)/T_s → the continuous loop's (the same delay as Padé sections)
     as f_s → ∞, the gap falling like T_s."""
