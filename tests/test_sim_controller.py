@@ -214,3 +214,16 @@ def test_kernel_controller_response_equals_numpy():
             got = K.controller_response(w, packed)
             want = complex(ctrl.controller_transfer(p.amb, ctrl.chain_of(p), 1j * w))
             assert got == pytest.approx(want, rel=1e-12)
+
+
+def test_sampled_run_with_blocks_tends_to_the_continuous_run():
+    """The full model (hybrid blocks, pid_nonlinear, gravity, unbalance) with the PID sampled at 0.2 and
+    1 MHz: the displacement tends to the continuous controller's, first order in T_s (the hold's T_s/2 lag)."""
+    p = load_params(options={"amb_force_law": "pid_nonlinear"})
+    ref = simulate(p, rpm=12000, t_end=0.03, blocks=True).to_dataset()["displacement"].values
+    errs = []
+    for fs in (2e5, 1e6):
+        q = p.replace(options=p.options.replace(controller_sample_rate=fs))
+        got = simulate(q, rpm=12000, t_end=0.03, blocks=True).to_dataset()["displacement"].values
+        errs.append(np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
+    assert errs[1] < 0.006 and 3.5 < errs[0] / errs[1] < 6.5, errs
