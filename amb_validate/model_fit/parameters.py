@@ -62,7 +62,7 @@ class Fittable:
         continuous in τ down to 0."""
         part, attr = self.field.split(".")
         if self.time_constant:
-            from amb_validate.model.params import CONTROLLER_OPTION_RANGES
+            from amb_validate.model.controller_options import CONTROLLER_OPTION_RANGES
 
             value = 1.0 / (2 * math.pi * value) if value > 0 else 0.0
             if value > CONTROLLER_OPTION_RANGES[attr][1]:
