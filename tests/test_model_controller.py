@@ -15,14 +15,13 @@ from amb_validate.model import amb as amb_eq
 from amb_validate.model import controller as ctrl
 from amb_validate.model.params import ModelOptions, load_params
 
-control = pytest.importorskip("control")
-
 P = load_params()
 AMB = P.amb
 
 
 def _pid_state_space():
     """Eq. 4's PID with states [I, w]: İ = e, ẇ = (e − w)/τd, G = ki I + kd (e − w)/τd + kp e."""
+    control = pytest.importorskip("control")
     tau = AMB.tau_d
     return control.ss([[0.0, 0.0], [0.0, -1.0 / tau]], [[1.0], [1.0 / tau]], [[AMB.ki, -AMB.kd / tau]],
                       [[AMB.kp + AMB.kd / tau]])
@@ -31,6 +30,7 @@ def _pid_state_space():
 @pytest.mark.parametrize("fs", [5000.0, 20000.0, 100000.0])
 def test_pid_zoh_is_python_controls_c2d(fs):
     """The exact zero-order-hold discretisation of eq. 4 equals python-control's c2d(..., 'zoh')."""
+    control = pytest.importorskip("control")
     ref = control.c2d(_pid_state_space(), 1.0 / fs, method="zoh")
     phi, gamma, c, d = ctrl.pid_zoh(AMB, 1.0 / fs)
     np.testing.assert_allclose(phi, ref.A, rtol=1e-12, atol=1e-15)
@@ -121,6 +121,7 @@ def test_zoh_discretise_equals_scipy_without_delay_and_solve_ivp_with_a_fraction
 def test_pade_section_is_python_controls_pade_and_the_cascade_phase_error_is_small():
     """One (2,2) section equals control.pade(T, 2); the cascade's phase error at the reference frequency
     stays below k·6.5e-5 rad (k sections, PADE_SECTION_PHASE = 0.5 rad each: the (2,2) error closed form)."""
+    control = pytest.importorskip("control")
     delay = 5e-5
     a, b, c, d = ctrl.pade_delay(delay, sections=1)
     num, den = control.pade(delay, 2)
