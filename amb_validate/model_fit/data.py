@@ -368,6 +368,7 @@ def load_observation(path, *, rig=None, window=None) -> Observation:
     ds = load_record(path, rig)
     obs = _observation_1x(ds, source, sha, window)
     obs.settings["recorded_settings"] = _recorded(ds.attrs.get("recorded_settings"))
+    obs.settings["synthetic"] = str(ds.attrs.get("synthetic", ""))  # the report's banner for a synthetic file
     return obs
 
 
