@@ -193,6 +193,8 @@ REPORTS = {
     "balance": lambda out: ["balance", REPO / "data" / "recordings" / "rig12k_noblocks.tdms", "--trial",
                             REPO / "data" / "recordings" / "rig12k_blocks.tdms", "--trial-weight", "0.5:30:0",
                             "--out", out],
+    "calibrate": lambda out: ["calibrate", REPO / "data" / "recordings" / "runup_2k_20k_noblocks.tdms", "--fit", "kp",
+                              "--no-blocks", "--out", out],
 }
 
 
