@@ -367,6 +367,7 @@ def load_record(path, rig=None, *, rpm: float | None = None, csv=None) -> xr.Dat
         return _load_netcdf(p, rpm)
     raw = read(p, **read_options_for(p, csv))
     settings = recorded_simulation_settings(raw.attrs)
+    made_with = str(raw.attrs.get("params_sha256") or "")  # synth: the parameter file it was made with
     try:
         if "displacement" in raw.variables:
             return raw
@@ -384,6 +385,8 @@ def load_record(path, rig=None, *, rpm: float | None = None, csv=None) -> xr.Dat
     ds.attrs["rig_source"] = found.source
     if settings:
         ds.attrs["recorded_settings"] = json.dumps(settings, sort_keys=True)
+    if made_with:  # the validation budget's "the recording's own model" (its unbalance is then known)
+        ds.attrs["recorded_params_sha256"] = made_with
     return ds
 
 

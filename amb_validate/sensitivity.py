@@ -135,6 +135,10 @@ class SensitivityEstimate:
     settings: dict
     source: str
     notes: list = field(default_factory=list)
+    #: the ASME V&V 20 validation budget against the model (``sensitivity --model``; :mod:`amb_validate.vv`)
+    validation: object = None
+    #: the recording's attrs the budget needs (its rig's calibration and [uncertainty])
+    record_attrs: dict = field(default_factory=dict, repr=False)
 
     def to_dataset(self) -> xr.Dataset:
         ds = xr.Dataset(coords=self.data.coords)
@@ -148,7 +152,8 @@ class SensitivityEstimate:
 
     def to_dict(self) -> dict:
         return {"source": self.source, "iso14839_3": {"limits": sensitivity_limits().to_dict(), "loops": self.peaks},
-                "settings": self.settings, "notes": self.notes}
+                "settings": self.settings, "notes": self.notes,
+                "validation": None if self.validation is None else self.validation.to_list()}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, allow_nan=True)
@@ -359,6 +364,7 @@ def sensitivity_files(path, *, rig=None, **kwargs) -> SensitivityEstimate:
         time = np.asarray(ds["time"].values, dtype=float)
         ds = ds.assign(injection=injection_from_raw(read(path), time, str(ds.attrs.get("source_file", path))))
     est = estimate_sensitivity(ds, **kwargs)
+    est.record_attrs = {k: ds.attrs[k] for k in ("calibration", "recorded_params_sha256", "source_file") if k in ds.attrs}
     try:  # what the recording says it was made with (synth): the model to compare with
         est.settings["recorded_settings"] = json.loads(ds.attrs.get("recorded_settings") or "{}")
     except ValueError:

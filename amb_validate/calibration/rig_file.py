@@ -147,6 +147,9 @@ class Rig:
     touchdown_clearance: float | None = None
     #: where the rig came from, for the user: a rig file, the recording's properties, channel names
     source: str = ""
+    #: the rig file's ``[uncertainty]`` (:func:`amb_validate.model.uncertainty.parse_uncertainty`): keep the
+    #: documented defaults, and the entries (the probes' calibration, model inputs) of the validation budget
+    uncertainty: tuple = (True, ())
 
     def __post_init__(self):
         # load_rig checks all of this with file/key names; a Rig built in code gets the essentials
@@ -217,6 +220,8 @@ class Rig:
             "daq": dataclasses.asdict(self.daq),
             "probes": probes,
             "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
+            **({"uncertainty": {"defaults": self.uncertainty[0], "entries": [e.to_dict() for e in self.uncertainty[1]]}}
+               if self.uncertainty[1] or not self.uncertainty[0] else {}),
             "convention": ("d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y); "
                            "displacement channels: d = sign*(reading - zero_offset)"),
         }
@@ -238,7 +243,7 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
 
 
 _TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft",
-             "touchdown_clearance"}
+             "touchdown_clearance", "uncertainty"}
 
 
 #: sensitivities [V/m] a displacement probe can have: eddy-current probes are 0.1 to 20 mV/um (100 to
@@ -484,7 +489,13 @@ class _RigReader:
         touchdown = self.quantity(doc, "touchdown_clearance", "length", "", required=False)
         if touchdown is not None and not touchdown > 0:
             self.fail("touchdown_clearance", f"must be > 0, got {touchdown!r} m (ISO 14839-2's C_min)")
+        uncertainty = (True, ())
+        if "uncertainty" in doc:
+            from amb_validate.model.uncertainty import parse_uncertainty
+
+            uncertainty = parse_uncertainty(doc["uncertainty"], self.where, error=RigError)
         return Rig(
+            uncertainty=uncertainty,
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
             keyphasor=keyphasor,

@@ -20,6 +20,7 @@ from amb_validate.cli._common import (
     _parse_tolerances,
     _parse_window,
 )
+from amb_validate.cli._validation import validation_from, validation_options
 
 
 @click.command("compare")
@@ -64,10 +65,12 @@ from amb_validate.cli._common import (
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON instead of the table.")
 @_csv_options
 @_allow_outside_ranges_option
+@validation_options
 @_clean_errors
 def command(measured, run_sim, identified, simulated_path, baseline_path, blocks, rig_path, params_path,
             model_option_items, run_in, rpm, window_text, settle, tolerance_items, channels, out_dir, as_json, csv_rate,
-            csv_channels, allow_outside_ranges):
+            csv_channels, allow_outside_ranges, no_validation, validation_members, validation_k, validation_scheduler,
+            unbalance_from):
     """Compare recording MEASURED with the reference model (or another record).
 
     \b
@@ -86,12 +89,19 @@ def command(measured, run_sim, identified, simulated_path, baseline_path, blocks
     `amb-validate synth`), or channels in um/mm named left_x, left_y, ...
     A recording made by synth also gives --sim its blocks and model options.
 
+    With --sim a validation budget follows (ASME V&V 20, docs/validation.md):
+    per quantity that the unknown unbalance does not decide (sag, orbit shape;
+    1X and p-p once the unbalance is known), E = S - D against
+    u_val = sqrt(u_num^2 + u_input^2 + u_D^2): consistent, model error, or not
+    comparable.  --no-validation skips it.
+
     \b
     Exit status: 0 done (tolerances met or none given), 1 a tolerance is
     exceeded, 2 bad input.
     """
     from amb_validate.compare import compare_files
 
+    validation = validation_from(no_validation, validation_members, validation_k, validation_scheduler, unbalance_from)
     if run_sim:
         _note_cold_start()
     cmp = compare_files(
@@ -99,11 +109,13 @@ def command(measured, run_sim, identified, simulated_path, baseline_path, blocks
         params=_params_for(params_path, allow_outside_ranges), model_options=_parse_model_options(model_option_items, "--model-option"),
         blocks=blocks, identified=identified, run_in=run_in, rpm=rpm, window=_parse_window(window_text), settle=settle,
         tolerances=_parse_tolerances(tolerance_items), channels=list(channels),
-        csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
+        csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv, validation=validation)
     if as_json:
         click.echo(cmp.to_json())
     else:
         click.echo(cmp.table(list(channels) or None))
+        if cmp.validation is not None:
+            click.echo("\n" + cmp.validation.table())
         if out_dir:
             click.echo(f"\nreport: {Path(out_dir) / 'report.html'}")
     if cmp.passed is False:

@@ -16,6 +16,7 @@ from amb_validate.cli._common import (
     _parse_model_options,
     _parse_window,
 )
+from amb_validate.cli._validation import validation_from, validation_options
 
 
 def _parse_orders(text):
@@ -75,10 +76,11 @@ def _check_sizes(waterfall_lines, unbalance_angle):
 @click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON instead of the table.")
 @_csv_options
 @_allow_outside_ranges_option
+@validation_options
 @_clean_errors
 def command(measured, rig_path, run_sim, params_path, model_option_items, blocks, run_in, orders_text, slow_roll,
             unbalance_angle, rev_per_point, window_text, waterfall_lines, out_dir, as_json, csv_rate, csv_channels,
-            allow_outside_ranges):
+            allow_outside_ranges, no_validation, validation_members, validation_k, validation_scheduler, unbalance_from):
     """Run-up / coast-down analysis of recording MEASURED (needs its keyphasor).
 
     \b
@@ -87,10 +89,13 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
     half-power method) and from the phase, Bode, polar, waterfall and shaft
     centreline plots; the model's closed-form critical speeds alongside.
     With --sim the model runs through the same speed profile and its curves
-    overlay the measured ones.
+    overlay the measured ones, and a validation budget (ASME V&V 20,
+    docs/validation.md) says per quantity whether the difference lies within
+    what the numerics, the uncertain inputs and the measurement allow.
     """
     orders = _parse_orders(orders_text)
     _check_sizes(waterfall_lines, unbalance_angle)
+    validation = validation_from(no_validation, validation_members, validation_k, validation_scheduler, unbalance_from)
     from amb_validate.runup import runup_files
 
     if run_sim:
@@ -100,12 +105,14 @@ def command(measured, rig_path, run_sim, params_path, model_option_items, blocks
         model_options=_parse_model_options(model_option_items, "--model-option"), blocks=blocks, run_in=run_in,
         orders=orders, window=_parse_window(window_text), slow_roll_rpm=slow_roll,
         unbalance_angle_deg=unbalance_angle, revolutions_per_point=rev_per_point, waterfall_lines=waterfall_lines,
-        csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv)
+        csv=_csv_settings(csv_rate, csv_channels), out=out_dir, argv=sys.argv, validation=validation)
     if as_json:
         click.echo(report.to_json())
         return
     for note in report.notes:
         click.echo(f"note: {note}", err=True)
     click.echo(report.text())
+    if report.validation is not None:
+        click.echo("\n" + report.validation.table())
     if report.files:
         click.echo(f"\nwrote {len(report.files)} files in {report.files['json'].parent}")

@@ -36,6 +36,7 @@ def compare_files(
     out=None,
     progress: bool | None = None,
     argv=None,
+    validation=True,
 ) -> "Comparison":
     """Compare recording files with the reference model or with each other: what ``amb-validate
     compare`` does, so that Python gets the command's numbers.
@@ -82,12 +83,16 @@ def compare_files(
         tqdm bar of the steps on stderr (default: when stderr is a terminal).
     argv : list of str, optional
         The command line recorded in the provenance (default ``sys.argv``).
+    validation : bool, dict or :class:`amb_validate.vv.files.ValidationOptions`
+        With ``simulate``: the ASME V&V 20 validation budget of the comparison (:mod:`amb_validate.vv`;
+        default on: 32 members, k = 2, this process); False skips it (``--no-validation``).
 
     Returns
     -------
     Comparison
         With ``provenance`` filled and ``options["notes"]``: which rig each record used and where the
-        simulation settings came from (also printed in :meth:`Comparison.table`).
+        simulation settings came from (also printed in :meth:`Comparison.table`); ``validation`` the
+        budget (:class:`amb_validate.vv.ValidationBudget`) or None.
     """
     from tqdm import tqdm
 
@@ -95,7 +100,14 @@ def compare_files(
 
     _check_arguments(simulate=simulate, simulated=simulated, tolerances=tolerances, model_options=model_options,
                      blocks=blocks, identified=identified, baseline=baseline, run_in=run_in)
+    from amb_validate.vv.files import validation_options
+
+    vopts = validation_options(validation if simulate else False)
+    if vopts.unbalance_from and identified:
+        raise InputError("--unbalance-from and --identified exclude each other (the unbalance from another "
+                         "recording, or fitted to this one)")
     steps = 2 + (baseline is not None) + simulate * (1 + (baseline is not None) + bool(identified)) + (out is not None)
+    steps += vopts.enabled
     with tqdm(total=steps, desc="compare", unit="step", file=sys.stderr, leave=False,
               disable=None if progress is None else not progress) as bar:
         def step(what):
@@ -121,7 +133,8 @@ def compare_files(
         if out is not None:
             from amb_validate.report.html import check_report_folder
 
-            check_report_folder(out, _input_files(meas, base, sim, model))  # before the simulation, not after
+            check_report_folder(out, _input_files(meas, base, sim, model)
+                                + [vopts.unbalance_from] * bool(vopts.unbalance_from))  # before the simulation
         if simulate and identified:
             from amb_validate.ident import identified_params
 
@@ -129,6 +142,12 @@ def compare_files(
             model, ident = identified_params(meas, model, blocks=blocks, window=window)
             notes.append(f"--identified: simulating with the unbalance the Kalman filter found: {ident!r}")
             bar.update(1)
+        known_unbalance = ()
+        if simulate and vopts.enabled and vopts.unbalance_from:
+            from amb_validate.vv.files import unbalance_elsewhere
+
+            step("identifying the unbalance on --unbalance-from")
+            model, known_unbalance = unbalance_elsewhere(vopts.unbalance_from, model, rig=rig, blocks=blocks, notes=notes)
         if simulate:
             sim, base_sim, run_in = _simulate_sides(meas, base, model, blocks=blocks, window=window, rpm=rpm,
                                                     run_in=run_in, step=step, done=bar.update)
@@ -138,6 +157,13 @@ def compare_files(
                       settle=settle, tolerances=tolerances or None, channels=list(channels or []) or None,
                       c_min=c_min, c_min_source=c_min_source)
         bar.update(1)
+        if simulate and vopts.enabled:
+            from amb_validate.vv.files import compare_validation
+
+            step("validation budget")
+            cmp.validation = compare_validation(cmp, meas, model, blocks=blocks, window=window, rpm=rpm, run_in=run_in,
+                                                identified=bool(identified), options=vopts, extra=known_unbalance)
+            bar.update(1)
         cmp.options["notes"] = notes
         options = {"sim": bool(simulate), "identified": bool(identified), "run_in_s": run_in if simulate else None,
                    "model_options": dict(model_options or {}),
@@ -151,6 +177,10 @@ def compare_files(
         cmp.provenance = collect({"measured": _path_of(measured), "baseline_measured": _path_of(baseline),
                                   "simulated": _path_of(simulated)},
                                  params=model, rig=rig_file, options=options, argv=argv)
+        if cmp.validation is not None:
+            from amb_validate.vv.files import attach_provenance
+
+            attach_provenance(cmp.provenance, cmp.validation)
         if out is not None:
             step("writing report")
             cmp.save(out, provenance=cmp.provenance)

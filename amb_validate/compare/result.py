@@ -70,6 +70,8 @@ class Comparison:
     spectra: dict = field(default_factory=dict, repr=False)
     #: ISO 14839-2 per role (:func:`amb_validate.stability.zones.clearance_evaluation`), when C_min is known
     iso14839_2: dict | None = None
+    #: the ASME V&V 20 validation budget (:class:`amb_validate.vv.ValidationBudget`) of ``compare --sim``
+    validation: object = field(default=None, repr=False)
 
     @property
     def passed(self) -> bool | None:
@@ -97,6 +99,7 @@ class Comparison:
             "verdict": self.verdict,
             "provenance": self.provenance,
             **({"iso14839_2": self.iso14839_2} if self.iso14839_2 is not None else {}),
+            "validation": None if self.validation is None else self.validation.to_list(),
         })
 
     def to_json(self, indent=1) -> str:
@@ -111,7 +114,7 @@ class Comparison:
             metrics=d["metrics"], differences=d["differences"], reductions=d["reductions"],
             per_revolution=d["per_revolution"], tolerances=d["tolerances"], options=d["options"],
             sources=d["sources"], paper=d["paper"], verdict=d["verdict"], provenance=d.get("provenance") or {},
-            iso14839_2=d.get("iso14839_2"),
+            iso14839_2=d.get("iso14839_2"), validation=_budget(d),
         )
 
     @classmethod
@@ -155,6 +158,8 @@ class Comparison:
             out[f"spectrum_{role}"] = spec.rename(frequency=f"frequency_{role}")
         for key in ("verdict", "tolerances", "options", "sources", "paper", "provenance"):
             out.attrs[key] = json.dumps(_json_safe(getattr(self, key)))
+        if self.validation is not None:
+            out.attrs["validation"] = json.dumps(_json_safe(self.validation.to_list()))
         out.attrs["schema"] = SCHEMA
         return out
 
@@ -191,6 +196,16 @@ class Comparison:
         from amb_validate.report.html import save_report
 
         return save_report(self, directory, provenance=provenance)
+
+
+def _budget(d: dict):
+    """The validation budget of a comparison document (its ``validation`` list and the provenance's rest)."""
+    if not d.get("validation"):
+        return None
+    from amb_validate.vv.budget import ValidationBudget
+
+    rest = (d.get("provenance") or {}).get("validation") or {}
+    return ValidationBudget.from_dict({**rest, "entries": d["validation"]})
 
 
 def _to_nested(d: dict) -> dict:

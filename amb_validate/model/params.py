@@ -334,7 +334,7 @@ _ASSUMED_OPTIONAL = {
     "backup_clearance": ("length", 1.25e-4),
 }
 #: the top-level tables a parameter file may have
-_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges"}
+_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges", "uncertainty"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
              "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
              "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration",
@@ -383,6 +383,10 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         raise ParameterError(f"{src}: unknown section(s) {', '.join(f'[{u}]' for u in unknown)}; "
                              f"allowed: {', '.join(f'[{k}]' for k in sorted(_SECTIONS))}")
 
+    if "uncertainty" in doc:  # what is known of each input (model/uncertainty.py): checked here, used by vv/
+        from amb_validate.model.uncertainty import parse_uncertainty
+
+        parse_uncertainty(doc["uncertainty"], src)
     t1 = _section_quantities(doc, "table1", _TABLE1, src)
     t2 = _section_quantities(doc, "table2", _TABLE2, src)
     tx = _section_quantities(doc, "text", _TEXT, src)

@@ -323,6 +323,8 @@ SENSITIVITY_FILES = ("sensitivity.json", "sensitivity.txt", "sensitivity.nc", "*
 def save_sensitivity(estimate, out_dir, *, model=None, protected=(), phase_convention: str = "math") -> dict:
     """sensitivity.json, .txt, .nc and sensitivity.png into ``out_dir`` (written as a whole)."""
     figures = {"sensitivity": lambda: plot_measured_sensitivity(estimate, model=model, phase_convention=phase_convention)}
+    if getattr(estimate, "validation", None) is not None:  # the budget against the model (amb_validate.vv)
+        figures["validation"] = estimate.validation.plot
     return _save_report(out_dir, "sensitivity", estimate, protected, SENSITIVITY_FILES, figures)
 
 

@@ -105,6 +105,10 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
         parts += ["<h2>Reduction with assault blocks (1 - with / without)</h2>", _table(*reduction_rows(cmp)),
                   f"<p class='note'>Paper values quoted from {_e(cmp.paper['reference'])}: "
                   f"{_e(cmp.paper['quote_measured'])}; {_e(cmp.paper['quote_simulated'])}.</p>"]
+    if getattr(cmp, "validation", None) is not None:
+        from amb_validate.report.validation import budget_html
+
+        parts += ["<h2>Validation (ASME V&V 20)</h2>", budget_html(cmp.validation, images.get("validation"))]
     if cmp.iso14839_2:
         from amb_validate.report.text import iso14839_2_lines, iso14839_2_rows
 
@@ -113,6 +117,8 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
                   "centre; S_max: from the mean position (docs/stability.md).</p>", _table(*iso14839_2_rows(cmp))]
     parts.append("<h2>Figures</h2>")
     for name, png in images.items():
+        if name == "validation":  # shown in its own section
+            continue
         data = base64.b64encode(png).decode("ascii")
         parts.append(f"<figure><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
                      f"<figcaption class='note'>{_e(name)}</figcaption></figure>")
@@ -154,7 +160,10 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     names = {}
     with atomic_folder(d, replaceable=REPORT_FILES) as tmp:
         images = {}
-        for name, fig in comparison_figures(cmp).items():
+        figures = dict(comparison_figures(cmp))
+        if getattr(cmp, "validation", None) is not None:
+            figures["validation"] = cmp.validation.plot()
+        for name, fig in figures.items():
             images[name] = figure_png(fig)
             names[name] = write_atomic(tmp / f"{name}.png", images[name]).name
         names["json"] = write_atomic(tmp / FILES["json"], cmp.to_json()).name

@@ -28,6 +28,8 @@ CAPTIONS = {
     "waterfall": "Waterfall of the recording: amplitude spectra stacked by speed, order lines dashed",
     "waterfall_sim": "Waterfall of the simulation through the same speed profile",
     "trends": "1X and 2X amplitude and phase of every probe against time (phase convention stated on the plot)",
+    "validation": "Validation budget (ASME V&V 20): E / u_val per quantity and probe with bars ±k, and the inputs "
+                  "that dominate u_input",
 }
 
 
@@ -116,11 +118,20 @@ def runup_html(document: dict, images: dict) -> str:
         parts += ["<h3>Simulation</h3>", _critical_table(sim)]
     if document.get("closed_form"):
         parts += ["<h2>Closed form</h2>", _closed_form_html(document["closed_form"])]
+    if document.get("validation"):
+        from amb_validate.report.validation import budget_html
+        from amb_validate.vv.budget import ValidationBudget
+
+        rest = (document.get("provenance") or {}).get("validation") or {}
+        budget = ValidationBudget.from_dict({**rest, "entries": document["validation"]})
+        parts += ["<h2>Validation (ASME V&V 20)</h2>", budget_html(budget, images.get("validation"))]
     notes = document.get("notes") or []
     if notes:
         parts += ["<h2>Notes</h2><ul>", *(f"<li>{_e(n)}</li>" for n in notes), "</ul>"]
     parts.append("<h2>Figures</h2>")
     for name, png in images.items():
+        if name == "validation":  # shown in its own section
+            continue
         data = base64.b64encode(png).decode("ascii")
         parts.append(f"<figure><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
                      f"<figcaption class='note'>{_e(name)}.png: {_e(caption(name))}</figcaption></figure>")

@@ -60,7 +60,7 @@ REPORT_SCHEMA = "amb_validate.runup_report/1"
 
 
 def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | None" = None, *,
-                  document: dict | None = None, protected=(), markers=()) -> dict:
+                  document: dict | None = None, protected=(), markers=(), extra_figures=None) -> dict:
     """Write a run-up analysis into the folder ``directory`` as a whole
     (:func:`amb_validate.report.runup.save_runup`): ``runup.json`` (``document``, default the measured
     result's dict), ``runup.txt`` (the tables), ``runup.nc`` (and ``runup_sim.nc``), the PNGs ``bode.png``,
@@ -76,7 +76,7 @@ def write_outputs(directory, measured: "RunupResult", simulated: "RunupResult | 
 
     doc = _json_safe(document if document is not None else measured.to_dict())
     return save_runup(directory, measured, simulated, document=doc, protected=protected,
-                      figures=_all_figures(measured, simulated, markers))
+                      figures={**_all_figures(measured, simulated, markers), **(extra_figures or {})})
 
 
 def _all_figures(measured: "RunupResult", simulated: "RunupResult | None", markers=()) -> dict:
@@ -130,6 +130,7 @@ def runup_files(
     out=None,
     progress: bool | None = None,
     argv=None,
+    validation=True,
 ) -> "RunupReport":
     """Run-up / coast-down analysis of a recording file, and of the model through its speed: what
     ``amb-validate runup`` does, so that Python gets the command's numbers.
@@ -163,6 +164,9 @@ def runup_files(
     csv, progress, argv
         As in :func:`amb_validate.compare.compare_files` (header-less CSV settings, the tqdm bar of the
         steps on stderr, the command line recorded in the provenance).
+    validation : bool, dict or :class:`amb_validate.vv.files.ValidationOptions`
+        With ``simulate``: the ASME V&V 20 validation budget (:mod:`amb_validate.vv`; default on); False
+        skips it (``--no-validation``).
 
     Returns
     -------
@@ -175,7 +179,10 @@ def runup_files(
 
     run_in = _check_settings(simulate, model_options, blocks, run_in, waterfall_lines, unbalance_angle_deg)
     check_orders(orders, "--orders")
-    steps = 2 + bool(simulate) * 2 + (out is not None)
+    from amb_validate.vv.files import validation_options
+
+    vopts = validation_options(validation if simulate else False)
+    steps = 2 + bool(simulate) * 2 + (out is not None) + vopts.enabled
     notes: list = []
     with step_bar(steps, "runup", progress) as bar:
         bar.start("reading")
@@ -194,7 +201,14 @@ def runup_files(
         if out is not None:
             from amb_validate.report.html import check_report_folder
 
-            check_report_folder(out, _input_files(record, model), replaceable=REPORT_FILES)  # before the work
+            check_report_folder(out, _input_files(record, model) + [vopts.unbalance_from] * bool(vopts.unbalance_from),
+                                replaceable=REPORT_FILES)  # before the work
+        known_unbalance = ()
+        if simulate and vopts.enabled and vopts.unbalance_from:
+            from amb_validate.vv.files import unbalance_elsewhere
+
+            model, known_unbalance = unbalance_elsewhere(vopts.unbalance_from, model, rig=rig, blocks=use_blocks,
+                                                         notes=notes)
         c_min, c_min_source = touchdown_clearance(record, model)  # the rig file's, else the model's
         analysis = dict(orders=orders, window=window, slow_roll_rpm=slow_roll_rpm,
                         revolutions_per_point=revolutions_per_point, waterfall_lines=waterfall_lines,
@@ -213,6 +227,15 @@ def runup_files(
                 analysis["in_phase_lags"] = result.in_phase_lags
             sim_result = runup(sim_ds, **analysis)
             bar.done()
+        budget = None
+        if simulate and vopts.enabled:
+            from amb_validate.vv.files import runup_validation
+
+            bar.start("validation budget")
+            budget = runup_validation(RunupReport(measured=result, simulated=sim_result, closed_form={}, notes=[],
+                                                  provenance={}), record, sim_ds, model, blocks=use_blocks,
+                                      run_in=run_in, analysis=analysis, options=vopts, extra=known_unbalance)
+            bar.done()
         notes.append(_phase_reference_note(result, unbalance_angle_deg, simulate, model))
         closed = closed_form_crossings(model, result.info["speed_min_rpm"], result.info["speed_max_rpm"])
         options = {"sim": bool(simulate), "run_in_s": run_in if simulate else None, "model_options": used_options,
@@ -221,8 +244,12 @@ def runup_files(
                    "waterfall_lines": waterfall_lines}
         result.provenance = collect({"measured": _path_of(measured)}, params=model,
                                     rig=record.attrs.get("rig_file"), options=options, argv=argv)
+        if budget is not None:
+            from amb_validate.vv.files import attach_provenance
+
+            attach_provenance(result.provenance, budget)
         report = RunupReport(measured=result, simulated=sim_result, closed_form=closed, notes=notes,
-                             provenance=result.provenance)
+                             provenance=result.provenance, validation=budget)
         if out is not None:
             bar.start("writing")
             report.save(out)
@@ -265,14 +292,17 @@ class RunupReport:
     notes: list
     provenance: dict
     files: dict = field(default_factory=dict)
+    #: the ASME V&V 20 validation budget (:class:`amb_validate.vv.ValidationBudget`) of ``runup --sim``
+    validation: object = None
 
     def to_dict(self) -> dict:
         """The report document (``--json``, ``runup.json``): ``schema``, ``measured``, ``simulated``,
-        ``closed_form``, ``notes``, ``provenance``."""
+        ``closed_form``, ``notes``, ``provenance``, ``validation`` (the budget's entries, or None)."""
         return {"schema": REPORT_SCHEMA, "measured": self.measured.to_dict(),
                 "simulated": None if self.simulated is None else self.simulated.to_dict(),
                 "closed_form": copy.deepcopy(self.closed_form), "notes": list(self.notes),
-                "provenance": copy.deepcopy(self.provenance)}
+                "provenance": copy.deepcopy(self.provenance),
+                "validation": None if self.validation is None else self.validation.to_list()}
 
     def to_json(self, indent=1) -> str:
         """Strict JSON of :meth:`to_dict` (NaN as null)."""
@@ -313,7 +343,8 @@ class RunupReport:
         from amb_validate.report.provenance import input_paths
 
         self.files = write_outputs(directory, self.measured, self.simulated, document=self.to_dict(),
-                                   protected=input_paths(self.provenance), markers=self.markers())
+                                   protected=input_paths(self.provenance), markers=self.markers(),
+                                   extra_figures={} if self.validation is None else {"validation": self.validation.plot()})
         return self.files
 
     def __repr__(self) -> str:

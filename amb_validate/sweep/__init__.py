@@ -33,7 +33,7 @@ on another worker; results already received are kept by the client.
 
 Public API: :class:`SweepSpec`, :func:`uniform`, :func:`normal`, :func:`lognormal`, :func:`run_sweep`,
 :func:`evaluate_point`, :class:`SweepResult`, :func:`open_sweep`, :class:`SweepStore`,
-:func:`choose_points_per_task`.  Dataset layout: :data:`DATASET_LAYOUT` and docs/sweeps.md.
+:func:`choose_points_per_task`, :func:`run_tasks` (any task function on the same engines).  Dataset layout: :data:`DATASET_LAYOUT` and docs/sweeps.md.
 
 Modules
 -------
@@ -44,7 +44,7 @@ Modules
 
 from __future__ import annotations
 
-from amb_validate.sweep.engines import choose_points_per_task
+from amb_validate.sweep.engines import choose_points_per_task, run_tasks
 from amb_validate.sweep.point import FINAL_STATUS, REDUCTIONS, RUN_METRICS, _warm_up, evaluate_point
 from amb_validate.sweep.result import SweepResult, open_sweep
 from amb_validate.sweep.run import run_sweep
@@ -75,6 +75,7 @@ __all__ = [
     "evaluate_point",
     "run_sweep",
     "choose_points_per_task",
+    "run_tasks",
     "check_output_folder",
     "SweepStore",
     "SweepResult",

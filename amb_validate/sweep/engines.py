@@ -65,9 +65,10 @@ class _SerialEngine:
     def __exit__(self, *exc):
         return False
 
-    def run(self, params, settings, tasks):
+    def run(self, params, settings, tasks, function=None):
+        function = function or _run_task
         for task in tasks:
-            yield task, _run_task(params, settings, task), None
+            yield task, function(params, settings, task), None
 
 
 class _DaskEngine:
@@ -149,8 +150,11 @@ class _DaskEngine:
                 return None, f"{type(exc).__name__}: {exc}"
             return None, None
 
-    def run(self, params, settings, tasks):
+    def run(self, params, settings, tasks, function=None):
         """Yield (task, result, None) or (task, None, error text) as tasks finish, in any order.
+
+        ``function(params, settings, task)`` computes a task (default the sweep's points,
+        :func:`amb_validate.sweep.point._run_task`); it must be importable by the workers.
 
         At most ~4 tasks per worker thread are in flight (the queue refills as they finish), so a sweep
         of a million points neither floods the scheduler nor holds a million futures.
@@ -172,8 +176,8 @@ class _DaskEngine:
                 if nxt is None:
                     return
                 k, task = nxt
-                fut = self.client.submit(_run_task, params, settings, task, key=f"amb-sweep-{token}-{k}",
-                                         pure=False)
+                fut = self.client.submit(function or _run_task, params, settings, task,
+                                         key=f"amb-sweep-{token}-{k}", pure=False)
                 futures[fut.key] = (fut, task)
                 ac.add(fut)
 
@@ -195,3 +199,23 @@ class _DaskEngine:
         finally:
             for fut, _t in futures.values():
                 fut.cancel()
+
+
+def run_tasks(function, params: Params, settings, tasks, *, engine: str = "serial", scheduler: str | None = None,
+              workers: int | None = None, client=None):
+    """Run ``function(params, settings, task)`` for every task on the sweep's engines and yield ``(task,
+    result, error)`` as they finish (any order; ``error`` the text of a failed task, else None).
+
+    ``engine``: ``"serial"`` (this process) or ``"dask"`` (``scheduler`` = ``tcp://HOST:PORT`` of a running
+    cluster, a ``client``, or an embedded LocalCluster of ``workers`` processes).  What other ensembles
+    than sweeps use (the validation budget's members, :mod:`amb_validate.vv.ensemble`): the same engines,
+    the same warm-up of the workers' kernels, the same handling of workers that die.
+    """
+    tasks = list(tasks)
+    if engine == "serial":
+        yield from _SerialEngine().run(params, settings, tasks, function)
+        return
+    if engine != "dask":
+        raise InputError(f"engine {engine!r} is not one of 'serial', 'dask'")
+    with _DaskEngine(params, workers=workers, scheduler=scheduler, client=client, n_tasks=len(tasks)) as eng:
+        yield from eng.run(params, settings, tasks, function)

@@ -1,0 +1,444 @@
+"""The validation quantities: what compare, runup and sensitivity compute, chosen so that the unknown
+unbalance does not decide them.
+
+Each quantity is one small function of a *side* (the measured or the simulated one, read alike) and of
+the *plan* (where to read it, fixed from the measured side so that both sides are read at the same
+speeds), returning ``{channel: value}`` in SI units (NaN where the side lacks it).  It is registered with
+:func:`quantity`, which states its unit and what it needs: a quantity that depends on the unbalance's
+size or angle (``needs``) is validated only when the unbalance is known.  Adding one (e.g. issue 25's
+influence coefficients) is one decorated function of a new or an existing kind.
+
+Why these are unbalance-free.  A rigid rotor's 1X response to one unbalance distribution is
+X(Ω) = e·H(Ω)·e^{jβ}: its size e and angle β scale and rotate the whole curve.  Ratios of 1X amplitudes
+at two speeds, differences of lags, critical speeds, amplification factors, the orbit's ellipse ratio
+and whirl, the mean position (the weight and the bearings, not the unbalance) and the bearing loop's
+sensitivity do not depend on e or β; the 1X amplitude and phase at one speed and the p-p do.  (With a
+static and a couple unbalance together, two modes respond in a ratio that the unbalance sets: then the
+ratios hold mode by mode only.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import xarray as xr
+
+#: name of each unbalance property a quantity can need -> the [uncertainty] input that states it known
+UNBALANCE_INPUTS = {"unbalance_eccentricity": "table2.unbalance_eccentricity",
+                    "unbalance_phase": "assumed.unbalance_phase"}
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A registered validation quantity (module docstring)."""
+
+    kind: str
+    name: str
+    unit: str
+    description: str
+    function: object = field(repr=False, compare=False)
+    needs: tuple = ()
+    #: an absolute phase: E is wrapped to (−π, π]
+    angle: bool = False
+    #: the window's statistical spread (blocks of revolutions) applies: a mean over the window, not an extreme
+    window_spread: bool = True
+
+    def __call__(self, side, plan) -> dict:
+        return self.function(side, plan)
+
+
+QUANTITIES: dict[str, dict[str, Quantity]] = {}
+
+
+def quantity(kind: str, name: str, unit: str, description: str, *, needs=(), angle: bool = False,
+             window_spread: bool = True):
+    """Register ``function(side, plan) -> {channel: value}`` as quantity ``name`` of ``kind``."""
+    def register(function):
+        QUANTITIES.setdefault(kind, {})[name] = Quantity(kind, name, unit, description, function, tuple(needs),
+                                                         angle, window_spread)
+        return function
+    return register
+
+
+def quantities_of(kind: str, known: set) -> list:
+    """The quantities of ``kind`` whose needs are all in ``known`` (the unbalance properties stated)."""
+    return [q for q in QUANTITIES.get(kind, {}).values() if set(q.needs) <= set(known)]
+
+
+def evaluate(kind: str, side, plan, names=None) -> dict:
+    """``{(quantity, channel): value}`` of every quantity of ``kind`` (or those in ``names``) on ``side``."""
+    out = {}
+    for q in QUANTITIES.get(kind, {}).values():
+        if names is not None and q.name not in names:
+            continue
+        for channel, value in q(side, plan).items():
+            out[(q.name, channel)] = float(value) if value is not None else math.nan
+    return out
+
+
+def _probes(da) -> dict:
+    """``{"left.x": value}`` of a (plane, axis) DataArray."""
+    return {f"{p}.{a}": float(da.sel(plane=p, axis=a)) for p in da["plane"].values for a in da["axis"].values}
+
+
+# ---- compare: one steady record ---------------------------------------------------------------------
+
+
+class CompareSide:
+    """One aligned record of a comparison: ``exact`` (whole revolutions) and ``padded`` (one more sample at
+    each end), as :func:`amb_validate.compare.compare` aligns them."""
+
+    def __init__(self, exact, padded=None):
+        self.exact = exact
+        self.padded = exact if padded is None else padded
+
+    @cached_property
+    def ellipse(self):
+        from amb_validate.metrics.orbit import ellipse_1x
+
+        return ellipse_1x(self.padded)
+
+
+@quantity("compare", "mean_position", "m", "mean (static) position over the window: the sag")
+def _mean_position(side, plan):
+    from amb_validate.metrics.orbit import mean_position
+
+    return _probes(mean_position(side.exact))
+
+
+@quantity("compare", "ellipse_ratio", "1", "1X orbit ellipse ratio b/a, signed by the whirl: +1 forward circular, "
+          "-1 backward circular, 0 a line")
+def _ellipse_ratio(side, plan):
+    e = side.ellipse
+    out = {}
+    for p in e["plane"].values:
+        f, b = float(e["forward_radius"].sel(plane=p)), float(e["backward_radius"].sel(plane=p))
+        out[str(p)] = (f - b) / (f + b) if f + b > 0 else math.nan
+    return out
+
+
+@quantity("compare", "amplitude_1x", "m", "1X amplitude (0-pk) at the record's speed",
+          needs=("unbalance_eccentricity",))
+def _amplitude_1x(side, plan):
+    return _probes(side.ellipse["amplitude_1x"])
+
+
+@quantity("compare", "phase_1x", "rad", "1X phase lag behind the keyphasor mark at the record's speed",
+          needs=("unbalance_eccentricity", "unbalance_phase"), angle=True)
+def _phase_1x(side, plan):
+    if "rotor_angle" not in side.exact.variables:
+        return {k: math.nan for k in _probes(side.ellipse["phase_1x"])}
+    return _probes(side.ellipse["phase_1x"])
+
+
+@quantity("compare", "ptp", "m", "S(p-p) over the window", needs=("unbalance_eccentricity",), window_spread=False)
+def _ptp(side, plan):
+    from amb_validate.metrics.ptp import peak_to_peak
+
+    return _probes(peak_to_peak(side.exact))
+
+
+# ---- runup: the 1X curves against speed -------------------------------------------------------------
+
+
+class RunupSide:
+    """The tracked 1X curves of a run-up (a :class:`amb_validate.runup.RunupResult`, or arrays): speed
+    [r/min] per point, the complex 1X vector X = A e^{−jθ} [m] per probe, and the mean position over the
+    run [m] per probe (:func:`run_mean`)."""
+
+    def __init__(self, speed_rpm, vectors: dict, mean_position: dict):
+        self.speed = np.asarray(speed_rpm, dtype=float)
+        self.vectors = {k: np.asarray(v, dtype=complex) for k, v in vectors.items()}
+        self.mean_position = {k: float(v) for k, v in mean_position.items()}
+
+    @classmethod
+    def from_result(cls, result, record, window=None) -> "RunupSide":
+        """The side of a run-up analysis ``result`` of ``record`` (the record gives the mean over the run)."""
+        vec = result.vectors(1.0)
+        track = result.track
+        probes = [(str(p), str(a)) for p in track["plane"].values for a in track["axis"].values]
+        return cls(track["speed_rpm"].values, {f"{p}.{a}": vec.sel(plane=p, axis=a).values for p, a in probes},
+                   run_mean(record, window))
+
+    def replaced(self, *, speed=None, vectors=None, mean_position=None) -> "RunupSide":
+        return RunupSide(self.speed if speed is None else speed, self.vectors if vectors is None else vectors,
+                         self.mean_position if mean_position is None else mean_position)
+
+    def band_vector(self, probe: str, band) -> complex:
+        """Mean 1X vector of the points whose speed lies in ``band`` = (lo, hi) [r/min] (NaN below 2 points)."""
+        sel = (self.speed >= band[0]) & (self.speed <= band[1])
+        if np.count_nonzero(sel) < 2:
+            return complex(math.nan, math.nan)
+        return complex(np.mean(self.vectors[probe][sel]))
+
+    def smoothed(self, probe: str, width: float):
+        """(speeds sorted, 1X vectors averaged over ±width/2 in speed) [r/min], [m]."""
+        order = np.argsort(self.speed, kind="stable")
+        s, v = self.speed[order], self.vectors[probe][order]
+        c = np.concatenate([[0], np.cumsum(v)])
+        lo = np.searchsorted(s, s - 0.5 * width, side="left")
+        hi = np.searchsorted(s, s + 0.5 * width, side="right")
+        return s, (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
+
+    @cached_property
+    def _critical(self) -> dict:
+        from amb_validate.runup.critical import read_critical_speeds
+
+        out = {}
+        for probe, vec in self.vectors.items():
+            peaks = [r for r in read_critical_speeds(self.speed, vec) if r["method"] == "1X peak"]
+            out[probe] = max(peaks, key=lambda r: r["amplitude_peak_m"]) if peaks else None
+        return out
+
+
+def run_mean(record, window=None) -> dict:
+    """The mean position over the whole revolutions of a record, averaged over the shaft angle:
+    ∫ x dφ / ∫ dφ (trapezoidal) [m] per probe.
+
+    Over whole turns the 1X of a run-up averages out to O(|dX/dφ|/N) for N revolutions, where a
+    per-revolution least-squares mean keeps O(|dX/dφ|) of it.  The angle of a measured record is the
+    keyphasor's, linear in time between its events; a shaft that accelerates at α turns by up to
+    αT²/8 less than that chord inside a revolution of period T, and the 1X of amplitude A and lag θ then
+    leaks A α sin θ / ω² into any mean (2 nm for 10 µm at 10 000 r/min and 2000 r/min/s): so a record with
+    keyphasor events is averaged over a cubic spline through them (φ = 2πk at the k-th event), which
+    follows the acceleration; a simulation has its exact angle."""
+    from scipy.interpolate import CubicSpline
+
+    from amb_validate.metrics._common import prepare, revolution_bounds
+
+    rec = prepare(record, window)
+    events = None
+    if isinstance(record, xr.Dataset) and "keyphasor_event_time" in record.variables:
+        events = np.asarray(record["keyphasor_event_time"].values, dtype=float)
+        events = events[np.isfinite(events)]
+    if events is not None and events.size >= 4:
+        inside = np.flatnonzero((rec.time >= events[0]) & (rec.time <= events[-1]))
+        spline = CubicSpline(events, 2.0 * math.pi * np.arange(events.size))
+        b0, b1 = int(inside[0]), int(inside[-1])
+        phi_all = np.full(rec.n, np.nan)
+        phi_all[b0:b1 + 1] = spline(rec.time[b0:b1 + 1])
+        turns = np.floor(phi_all[b0:b1 + 1] / (2.0 * math.pi))
+        i0, i1 = b0 + int(np.flatnonzero(turns == turns[0] + 1)[0]), b0 + int(np.flatnonzero(turns == turns[-1])[0])
+        phi = phi_all[i0:i1 + 1]
+    else:
+        b = revolution_bounds(rec)
+        i0, i1 = int(b[0]), int(min(b[-1], rec.n - 1))
+        phi = rec.angle[i0:i1 + 1]
+    dphi = np.diff(phi)
+    x = rec.cols[:, i0:i1 + 1]
+    integral = np.sum(0.5 * (x[:, 1:] + x[:, :-1]) * dphi[None, :], axis=1) / float(phi[-1] - phi[0])
+    values = rec.as_probes(integral)
+    return {f"{p}.{a}": float(values[i, j]) for i, p in enumerate(rec.planes) for j, a in enumerate(rec.axes)}
+
+
+@dataclass(frozen=True)
+class RunupPlan:
+    """Where a run-up's quantities are read (fixed from the recording, used for both sides) [r/min]:
+    the reference band, the top band, each probe's critical speed, the smoothing width."""
+
+    reference: tuple
+    top: tuple
+    critical: dict
+    width: float
+
+    def to_dict(self) -> dict:
+        return {"reference_band_rpm": list(self.reference), "top_band_rpm": list(self.top),
+                "critical_rpm": dict(self.critical), "band_width_rpm": self.width}
+
+
+#: band width as a fraction of the tracked speed span, least points per band, and where the reference band
+#: starts: the lowest speed whose 1X amplitude is this fraction of the largest (its phase means something)
+BAND_FRACTION = 0.04
+REFERENCE_MIN_AMPLITUDE = 0.10
+#: points skipped at the start of the record (the first revolution's angle is extrapolated from the second)
+SKIP_POINTS = 2
+RPM = math.pi / 30.0  # rad/s per r/min
+
+
+def runup_plan(side: RunupSide) -> RunupPlan:
+    """The plan of a run-up's quantities from its measured side (docs/validation.md)."""
+    s = side.speed
+    lo, hi = float(np.min(s)), float(np.max(s))
+    width = BAND_FRACTION * (hi - lo)
+    starts = []
+    for vec in side.vectors.values():
+        amp = np.abs(vec)
+        ok = np.flatnonzero(amp >= REFERENCE_MIN_AMPLITUDE * np.nanmax(amp))
+        ok = ok[ok >= SKIP_POINTS] if np.any(ok >= SKIP_POINTS) else ok
+        starts.append(float(s[ok].min()) if ok.size else lo)
+    start = max(starts)
+    reference = (start, start + width)
+    top = (hi - width, hi)
+    critical = {}
+    for probe in side.vectors:
+        peak = side._critical[probe]
+        rpm = peak["speed_peak_rpm"] if peak else _phase_critical_rpm(side, probe, reference, width)
+        critical[probe] = float(rpm) if rpm is not None and math.isfinite(rpm) else math.nan
+    return RunupPlan(reference, top, critical, width)
+
+
+def _lag_change(side: RunupSide, probe: str, band, reference) -> float:
+    """lag(band) − lag(reference) [rad] of band-mean vectors, on the branch the smoothed curve follows."""
+    ref = side.band_vector(probe, reference)
+    at = side.band_vector(probe, band)
+    if not (np.isfinite(ref) and np.isfinite(at)):
+        return math.nan
+    from amb_validate.metrics.phase import near_branch
+
+    s, v = side.smoothed(probe, side_width(band))
+    lag = np.unwrap(-np.angle(v))
+    mid_ref, mid_at = 0.5 * (reference[0] + reference[1]), 0.5 * (band[0] + band[1])
+    along = float(np.interp(mid_at, s, lag) - np.interp(mid_ref, s, lag))  # the turns the curve makes
+    return float(near_branch(-np.angle(at) + np.angle(ref), along))
+
+
+def side_width(band) -> float:
+    return float(band[1] - band[0])
+
+
+def _phase_critical_rpm(side: RunupSide, probe: str, reference, width) -> float:
+    """The speed [r/min] above the reference band where the smoothed 1X lag has grown by 90° from the
+    reference band's: the critical from the phase, on each side's own reference (the unbalance angle drops out)."""
+    s, v = side.smoothed(probe, width)
+    ref = side.band_vector(probe, reference)
+    if not np.isfinite(ref) or s.size < 3:
+        return math.nan
+    lag = np.unwrap(-np.angle(v))
+    i0 = int(np.searchsorted(s, reference[1]))
+    if i0 >= s.size - 1:
+        return math.nan
+    from amb_validate.metrics.phase import near_branch
+
+    lag0 = float(near_branch(-np.angle(ref), lag[i0]))
+    g = lag[i0:] - lag0 - 0.5 * math.pi
+    cross = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
+    if cross.size == 0:
+        return math.nan
+    j = int(cross[0])
+    a, b = g[j], g[j + 1]
+    return float(s[i0 + j] + (0.0 - a) / (b - a) * (s[i0 + j + 1] - s[i0 + j])) if b != a else float(s[i0 + j])
+
+
+def _per_probe(side, fn) -> dict:
+    return {probe: fn(probe) for probe in side.vectors}
+
+
+@quantity("runup", "critical_speed_peak", "rad/s", "speed of the 1X amplitude peak (API 684)", window_spread=False)
+def _critical_peak(side, plan):
+    return _per_probe(side, lambda p: side._critical[p]["speed_peak_rpm"] * RPM if side._critical[p] else math.nan)
+
+
+@quantity("runup", "amplification_factor", "1", "API 684 amplification factor N_c/(N2 - N1) of the 1X peak",
+          window_spread=False)
+def _amplification(side, plan):
+    return _per_probe(side, lambda p: side._critical[p]["amplification_factor"] if side._critical[p] else math.nan)
+
+
+@quantity("runup", "phase_change_half_power", "rad", "1X lag change across the half-power band N1-N2 of the peak",
+          window_spread=False)
+def _phase_change_half_power(side, plan):
+    return _per_probe(side, lambda p: math.radians(side._critical[p]["phase_change_deg"]) if side._critical[p]
+                      else math.nan)
+
+
+@quantity("runup", "critical_speed_phase", "rad/s", "speed where the 1X lag has grown 90 deg from the reference "
+          "band's (each side's own lag: the unbalance angle drops out)", window_spread=False)
+def _critical_phase(side, plan):
+    return _per_probe(side, lambda p: _phase_critical_rpm(side, p, plan.reference, plan.width) * RPM)
+
+
+def _at_critical(plan, probe):
+    c = plan.critical.get(probe, math.nan)
+    return (c - 0.5 * plan.width, c + 0.5 * plan.width) if math.isfinite(c) else None
+
+
+def _ratio(side, probe, band, reference):
+    if band is None:
+        return math.nan
+    ref, at = side.band_vector(probe, reference), side.band_vector(probe, band)
+    return abs(at) / abs(ref) if np.isfinite(ref) and abs(ref) > 0 and np.isfinite(at) else math.nan
+
+
+@quantity("runup", "amplitude_ratio_critical", "1", "1X amplitude at the recording's critical speed over the "
+          "amplitude at the reference band")
+def _ratio_critical(side, plan):
+    return _per_probe(side, lambda p: _ratio(side, p, _at_critical(plan, p), plan.reference))
+
+
+@quantity("runup", "phase_change_critical", "rad", "1X lag at the recording's critical speed minus the lag at the "
+          "reference band")
+def _phase_critical_change(side, plan):
+    return _per_probe(side, lambda p: _lag_change(side, p, _at_critical(plan, p), plan.reference)
+                      if _at_critical(plan, p) else math.nan)
+
+
+@quantity("runup", "amplitude_ratio_top", "1", "1X amplitude at the top speed band over the reference band's")
+def _ratio_top(side, plan):
+    return _per_probe(side, lambda p: _ratio(side, p, plan.top, plan.reference))
+
+
+@quantity("runup", "phase_change_top", "rad", "1X lag at the top speed band minus the reference band's")
+def _phase_top(side, plan):
+    return _per_probe(side, lambda p: _lag_change(side, p, plan.top, plan.reference))
+
+
+@quantity("runup", "mean_position", "m", "mean position (shaft centreline) averaged over the run's shaft angle")
+def _runup_mean(side, plan):
+    return dict(side.mean_position)
+
+
+@quantity("runup", "amplitude_1x_critical", "m", "1X amplitude at the recording's critical speed",
+          needs=("unbalance_eccentricity",))
+def _amp_critical(side, plan):
+    def one(p):
+        band = _at_critical(plan, p)
+        return abs(side.band_vector(p, band)) if band else math.nan
+    return _per_probe(side, one)
+
+
+@quantity("runup", "phase_1x_critical", "rad", "1X lag at the recording's critical speed",
+          needs=("unbalance_eccentricity", "unbalance_phase"), angle=True)
+def _lag_critical(side, plan):
+    def one(p):
+        band = _at_critical(plan, p)
+        v = side.band_vector(p, band) if band else complex(math.nan)
+        return float(np.mod(-np.angle(v), 2 * math.pi)) if np.isfinite(v) else math.nan
+    return _per_probe(side, one)
+
+
+# ---- sensitivity: S(jω) per loop on the measured lines ---------------------------------------------
+
+
+class SensitivitySide:
+    """S(jω) per loop on the lines where the measurement is valid: ``frequency`` (n,) [Hz], ``S``
+    {loop: (n,) complex}, ``valid`` {loop: (n,) bool}."""
+
+    def __init__(self, frequency, S: dict, valid: dict):
+        self.frequency = np.asarray(frequency, dtype=float)
+        self.S = {k: np.asarray(v, dtype=complex) for k, v in S.items()}
+        self.valid = {k: np.asarray(v, dtype=bool) for k, v in valid.items()}
+
+    def peak(self, loop: str) -> tuple[float, float]:
+        """(|S| max over the valid lines, its frequency [Hz])."""
+        mag = np.where(self.valid[loop], np.abs(self.S[loop]), np.nan)
+        if not np.any(np.isfinite(mag)):
+            return math.nan, math.nan
+        i = int(np.nanargmax(mag))
+        return float(mag[i]), float(self.frequency[i])
+
+
+@quantity("sensitivity", "sensitivity_peak", "1", "largest |S| over the measured lines (ISO 14839-3)")
+def _s_peak(side, plan):
+    return {loop: side.peak(loop)[0] for loop in side.S}
+
+
+@quantity("sensitivity", "sensitivity_peak_frequency", "Hz", "frequency of the largest |S| over the measured lines")
+def _s_peak_frequency(side, plan):
+    return {loop: side.peak(loop)[1] for loop in side.S}
+
+
+__all__ = ["Quantity", "QUANTITIES", "quantity", "quantities_of", "evaluate", "CompareSide", "RunupSide",
+           "RunupPlan", "runup_plan", "SensitivitySide", "UNBALANCE_INPUTS"]
