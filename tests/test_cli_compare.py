@@ -136,7 +136,8 @@ def test_sim_runs_the_matched_simulation_with_and_without_blocks(files, monkeypa
         return StubResult(make_record(scale, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
-    r = run(files["meas"], "--sim", "--run-in", "0", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2")
+    r = run(files["meas"], "--sim", "--run-in", "0", "--baseline", files["base"], "--tolerance", "reduction_abs=0.2",
+            "--no-validation")  # the simulator is a stub: no budget
     assert r.exit_code == 0, r.stdout + r.stderr
     assert [c["blocks"] for c in calls] == [True, False]
     assert all(c["params"].endswith("paper.toml") for c in calls)
@@ -174,7 +175,7 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
         return stub
 
     monkeypatch.setattr(matched_module, "simulate", fake_simulate)
-    r = run(files["meas"], "--sim", "--run-in", "0.5", "--json")
+    r = run(files["meas"], "--sim", "--run-in", "0.5", "--json", "--no-validation")  # a stub simulator: no budget
     assert r.exit_code == 0, r.stderr
     t_out = seen["t_out"]
     assert t_out[0] == 0.5 and t_out.size == 800  # the record's samples, after the run-in
@@ -216,7 +217,7 @@ def test_model_options_reach_the_simulation(files, monkeypatch):
         return StubResult(make_record(1.1, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
-    r = run(files["meas"], "--sim", "--run-in", "0", "--model-option", "amb_force_law=pid",
+    r = run(files["meas"], "--sim", "--run-in", "0", "--no-validation", "--model-option", "amb_force_law=pid",
             "--model-option", "holes_rotate=false", "--json")
     assert r.exit_code == 0, r.stderr
     assert seen == [("pid", False)]
@@ -237,7 +238,7 @@ def test_no_blocks_simulates_without_blocks_and_needs_sim(files, monkeypatch):
         return StubResult(make_record(1.1, kind="simulated"))
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
-    r = run(files["meas"], "--sim", "--no-blocks", "--run-in", "0", "--json")
+    r = run(files["meas"], "--sim", "--no-blocks", "--run-in", "0", "--json", "--no-validation")  # a stub: no budget
     assert r.exit_code == 0, r.stderr
     assert seen == [False]
     r = run(files["meas"], "--no-blocks")
@@ -262,12 +263,12 @@ def test_a_synth_recording_gives_sim_its_blocks_and_model_options(repo_root, mon
 
     monkeypatch.setattr(simulate_module, "simulate_matched", fake_simulate_matched)
     rec = repo_root / "data" / "recordings" / "rig12k_noblocks.tdms"
-    r = run(rec, "--sim")
+    r = run(rec, "--sim", "--no-validation")  # the simulator is a stub: no budget
     assert r.exit_code == 0, r.stderr
     assert seen == [(False, "pid_nonlinear")]
     assert "note: simulation: blocks no, amb_force_law=pid_nonlinear from MEASURED's properties" in r.stdout
     seen.clear()
-    r = run(rec, "--sim", "--blocks", "--model-option", "amb_force_law=pid")
+    r = run(rec, "--sim", "--blocks", "--model-option", "amb_force_law=pid", "--no-validation")
     assert r.exit_code == 0, r.stderr
     assert seen == [(True, "pid")] and "note: simulation:" not in r.stdout
 

@@ -51,7 +51,8 @@ def test_identical_curves_give_identical_critical_speed_readings(monkeypatch, an
     from amb_validate.runup import runup_files
 
     _simulation_is_the_record(monkeypatch)
-    report = runup_files(RUNUP, simulate=True, waterfall_lines=0, unbalance_angle_deg=angle)
+    report = runup_files(RUNUP, simulate=True, waterfall_lines=0, unbalance_angle_deg=angle,
+                         validation=False)  # the simulator is a stub: no budget
     meas, sim = report.measured.critical_speeds, report.simulated.critical_speeds
     assert [c["method"] for c in meas] == [c["method"] for c in sim] == ["phase only"] * 4
     for m, s in zip(meas, sim):
@@ -76,7 +77,8 @@ def test_one_recording_gives_one_closed_form_with_or_without_the_simulation(monk
     recorded = json.loads(load_record(RUNUP).attrs["recorded_settings"])["model_options"]["amb_force_law"]
     _simulation_is_the_record(monkeypatch)
     alone = runup_files(RUNUP, waterfall_lines=0, window=(0.0, 1.0))
-    with_sim = runup_files(RUNUP, simulate=True, waterfall_lines=0, window=(0.0, 1.0))
+    with_sim = runup_files(RUNUP, simulate=True, waterfall_lines=0, window=(0.0, 1.0),
+                           validation=False)  # the simulator is a stub: no budget
     assert alone.closed_form == with_sim.closed_form
     assert recorded in alone.closed_form["law"]
     assert alone.measured.info["clearance_m"] == with_sim.measured.info["clearance_m"]

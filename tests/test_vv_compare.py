@@ -34,6 +34,9 @@ def test_the_bundled_recording_is_consistent_with_its_own_model_in_every_quantit
     assert [e.verdict for e in b.entries] == ["consistent"] * 18
     for e in b.entries:
         assert e.u_num > 0 and e.u_input > 0 and e.u_D > 0, (e.quantity, e.channel)
+        # both numerical variants ran and moved S; the record's noise is in every u_D
+        assert e.parts["u_num"]["tolerance"] > 0 and e.parts["u_num"]["run_in"] > 0, (e.quantity, e.channel)
+        assert e.parts["u_D"]["noise"] > 0, (e.quantity, e.channel)
     # S and D are compare's own numbers
     e = b.entry("amplitude_1x", "left.x")
     assert e.S == pytest.approx(cmp.metrics["simulated"]["amplitude_1x_m"]["left"]["x"], rel=1e-12)

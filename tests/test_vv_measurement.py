@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from amb_validate.model.uncertainty import UncertainInput
-from amb_validate.vv.measurement import _line_resolution, combine, compare_terms, runup_terms
+from amb_validate.vv.measurement import _excess, _line_resolution, combine, compare_terms, runup_terms, sensitivity_terms
 from amb_validate.vv.quantities import CompareSide, RunupSide, SensitivitySide, runup_plan
 
 from test_vv_quantities import sdof_side, steady
@@ -136,3 +136,24 @@ def test_terms_combine_as_a_root_sum_of_squares():
     out = combine({"noise": {"k": 3.0}, "probe": {"k": 4.0}, "window": {"k": 12.0}, "kp": {}})
     u, parts = out["k"]
     assert u == 13.0 and parts["kp"] is None
+
+
+def test_the_excess_is_what_the_explained_terms_leave():
+    assert _excess(5.0, 3.0) == pytest.approx(4.0)
+    assert _excess(5.0, 3.0, 4.0) == 0.0
+    assert _excess(3.0, 5.0) == 0.0  # explained more than seen: nothing beyond
+
+
+def test_the_probe_term_of_a_sensitivity_peak():
+    """e = s + d read with s (1 + δ) too large: S' = 1 + (1 + δ)(S − 1), so ∂|S'|/∂δ = Re(S̄ (S − 1))/|S|; a
+    uniform δ in ±a gives |∂|S|/∂δ| a/√3."""
+    f = np.arange(10.0, 500.0, 10.0)
+    s = 1.0 + 0.5 * np.exp(1j * 0.8) * np.exp(-((f - 200.0) / 60.0) ** 2)
+    side = SensitivitySide(f, {"left_x": s}, {"left_x": np.ones(f.size, bool)})
+    probe = UncertainInput("measurement.probe_sensitivity", "uniform", 0.05, relative=True)
+    terms = sensitivity_terms(side, ("sensitivity_peak",), random_error={"left_x": np.zeros(f.size)}, probe_input=probe,
+                              draws=128, seed=2)
+    i = int(np.argmax(np.abs(s)))
+    slope = abs((np.conj(s[i]) * (s[i] - 1.0)).real / abs(s[i]))
+    assert terms["probe"][("sensitivity_peak", "left_x")] == pytest.approx(slope * 0.05 / math.sqrt(3), rel=0.15)
+    assert terms["noise"][("sensitivity_peak", "left_x")] == 0.0  # no random error given

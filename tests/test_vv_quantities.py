@@ -113,6 +113,15 @@ def test_a_single_mode_reads_its_closed_form_critical_speeds():
     assert q[("critical_speed_phase", "left.x")] * rpm == pytest.approx(expected, rel=2e-3)
     assert q[("mean_position", "left.x")] == pytest.approx(-3e-6)
 
+    def x(rpm_value):  # the closed form
+        r = rpm_value / n_rpm
+        return r ** 2 / (1 - r ** 2 + 2j * zeta * r)
+
+    mid_ref, mid_top = 0.5 * sum(plan.reference), 0.5 * sum(plan.top)
+    assert q[("amplitude_ratio_top", "left.x")] == pytest.approx(abs(x(mid_top)) / abs(x(mid_ref)), rel=0.02)
+    lag_change = -np.angle(x(mid_top)) + np.angle(x(mid_ref))
+    assert q[("phase_change_top", "left.x")] == pytest.approx(lag_change, abs=math.radians(1.0))
+
 
 def test_run_up_quantities_do_not_move_with_the_unbalance():
     a = evaluate("runup", sdof_side(seed=1), runup_plan(sdof_side(seed=1)))

@@ -57,7 +57,7 @@ def budget_html(budget, png: bytes | None = None) -> str:
     s = budget.settings or {}
     parts = [f"<p><b>{c['consistent']} consistent, {c['model error']} model error, {c['not comparable']} not "
              f"comparable</b> (k = {s.get('k', 2):g}; {s.get('members', 0)} members, {_e(s.get('engine', ''))}, "
-             f"seed {s.get('seed', 0)}; {s.get('cost_s', math.nan):.3g} s)</p>", f"<p class='note'>{_e(_EXPLAIN)}</p>"]
+             f"seed {s.get('seed', 0)})</p>", f"<p class='note'>{_e(_EXPLAIN)}</p>"]
     if png:
         data = base64.b64encode(png).decode("ascii")
         parts.append(f"<figure><img alt='validation' src='data:image/png;base64,{data}'><figcaption class='note'>"

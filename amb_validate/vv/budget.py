@@ -166,6 +166,8 @@ class ValidationBudget:
     inputs: list = field(default_factory=list)
     settings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    #: wall time of the budget's parts [s] (``total``, ``u_num``, ``u_input``, ``u_D``): shown, not serialised
+    costs: dict = field(default_factory=dict, repr=False)
 
     # -- views ---------------------------------------------------------------------------------------
 
@@ -251,8 +253,9 @@ class ValidationBudget:
                          f"{f(e.u_val, scale, '8.2g')}  {word}")
         c = self.counts()
         lines.append(f"{c['consistent']} consistent, {c['model error']} model error, {c['not comparable']} not comparable"
-                     + (f"; {self.settings.get('members')} members ({self.settings.get('engine')}), "
-                        f"{self.settings.get('cost_s', math.nan):.3g} s" if self.settings.get("members") else ""))
+                     + (f"; {self.settings.get('members')} members ({self.settings.get('engine')})"
+                        if self.settings.get("members") else "")
+                     + (f", {self.costs['total']:.3g} s" if self.costs.get("total") else ""))
         dominant = self.dominant_inputs()
         if dominant:
             lines.append("dominant inputs (first-order index of u_input): " + "; ".join(

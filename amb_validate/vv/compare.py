@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.vv.budget import DEFAULT_K
-from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms
+from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms, variant
 from amb_validate.vv.ensemble import DEFAULT_MEMBERS, DEFAULT_SEED
 from amb_validate.vv.measurement import compare_terms
 from amb_validate.vv.quantities import QUANTITIES, CompareSide, evaluate, quantities_of
@@ -149,9 +149,12 @@ def compare_budget(cmp, measured: xr.Dataset, model, *, blocks: bool, window=Non
     D = evaluate("compare", meas_side, None, names)
     S = evaluate("compare", CompareSide(sim_exact, sim_padded), None, names)
     clock.lap("S and D")
-    variants = {"tolerance": settings.evaluate(model, rtol=rtol / TOLERANCE_FACTOR, atol=atol / TOLERANCE_FACTOR)}
+    variants = {"tolerance": variant(lambda: settings.evaluate(model, rtol=rtol / TOLERANCE_FACTOR,
+                                                               atol=atol / TOLERANCE_FACTOR), notes,
+                                     "run at a 10x tighter tolerance")}
     if run_in > 0:
-        variants["run_in"] = settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in))
+        variants["run_in"] = variant(lambda: settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in)),
+                                     notes, "run with a longer run-in")
     clock.lap("u_num")
     ens = ensemble(settings, model, inputs, members=members, seed=seed, engine=engine, scheduler=scheduler,
                    workers=workers, client=client)
@@ -172,11 +175,11 @@ def compare_budget(cmp, measured: xr.Dataset, model, *, blocks: bool, window=Non
                      f"{ens['failures'][0][1]}")
     notes += inputs.notes
     settings_doc = budget_settings(kind="compare", members=members, seed=seed, k=k, engine=engine, scheduler=scheduler,
-                                   ens=ens, inputs=inputs, costs=clock.done(),
+                                   ens=ens, inputs=inputs,
                                    extra={"u_num": {"tolerance_factor": TOLERANCE_FACTOR, "run_in_factor": RUN_IN_FACTOR,
                                                     "rtol": rtol, "atol": atol, "run_in_s": run_in},
                                           "u_D": {"draws": _draws(), "noise_floor_m": _floors(floors)}})
-    return make_budget(entries, inputs, settings_doc, notes)
+    return make_budget(entries, inputs, settings_doc, notes, clock.done())
 
 
 def _batch_settings(record, window, rpm, run_in) -> dict | None:

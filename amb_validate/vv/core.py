@@ -79,6 +79,8 @@ def assemble(kind: str, S: dict, D: dict, *, num_terms: dict, ens: dict, d_terms
                 indices["_r2"] = float(fit["r2"])
                 dominant = max(names, key=lambda n: indices[n])
         u_num, num_parts = num.get(key, (math.nan, {}))
+        if any(v is None for v in num_parts.values()):  # a variant failed or lost the quantity: u_num unknown
+            u_num = math.nan
         ud, d_parts = u_d.get(key, (0.0, {}))
         note = ""
         if ys is not None and ens["inputs"] and np.count_nonzero(~np.isfinite(ys)) and math.isfinite(S.get(key, math.nan)):
@@ -92,15 +94,14 @@ def assemble(kind: str, S: dict, D: dict, *, num_terms: dict, ens: dict, d_terms
     return entries
 
 
-def budget_settings(*, kind, members, seed, k, engine, scheduler, ens, inputs, costs, extra=None) -> dict:
+def budget_settings(*, kind, members, seed, k, engine, scheduler, ens, inputs, extra=None) -> dict:
     """The settings a budget records (and the provenance's ``validation``)."""
     return {"kind": kind, "members": members if ens["inputs"] else 0, "seed": seed, "k": k, "engine": engine,
             "scheduler": scheduler, "sampling": "Latin hypercube, scipy.stats.qmc.LatinHypercube(seed)",
             "indices": "first order, regression on standardised inputs (S_i = R^2 beta_i^2 / sum beta_j^2)",
             "varied_inputs": [e.name for e in ens["inputs"]],
             "failed_members": [{"member": i, "error": e} for i, e in ens["failures"]],
-            "unbalance_known": sorted(inputs.known), "cost_s": costs.get("total", math.nan), "costs_s": costs,
-            **(extra or {})}
+            "unbalance_known": sorted(inputs.known), **(extra or {})}
 
 
 class Stopwatch:
@@ -121,8 +122,21 @@ class Stopwatch:
         return self.costs
 
 
-def make_budget(entries, inputs, settings, notes) -> ValidationBudget:
-    return ValidationBudget(entries=entries, inputs=inputs.to_list(), settings=settings, notes=list(notes))
+def make_budget(entries, inputs, settings, notes, costs=None) -> ValidationBudget:
+    """The budget; ``costs`` (wall times of its parts [s]) kept on it for the table, not in its documents
+    (two runs of one budget give one document)."""
+    return ValidationBudget(entries=entries, inputs=inputs.to_list(), settings=settings, notes=list(notes),
+                            costs=dict(costs or {}))
 
 
-__all__ = ["numerical_terms", "ensemble", "assemble", "budget_settings", "Stopwatch", "make_budget"]
+def variant(evaluate, notes: list, what: str) -> dict:
+    """One numerical variant's quantities, or {} with a note when it fails (those entries' u_num is then
+    unknown and their verdict "not comparable", rather than the comparison lost)."""
+    try:
+        return evaluate()
+    except Exception as exc:  # noqa: BLE001  a tighter tolerance may exceed the step limit: say so
+        notes.append(f"u_num: the {what} failed ({type(exc).__name__}: {exc}); u_num unknown")
+        return {}
+
+
+__all__ = ["numerical_terms", "ensemble", "assemble", "budget_settings", "Stopwatch", "make_budget", "variant"]

@@ -87,11 +87,16 @@ def combine(terms: dict) -> dict:
 
 
 def _with_displacement(side: CompareSide, padded_values: np.ndarray, angle_shift: float = 0.0) -> CompareSide:
-    """A side whose padded displacement is ``padded_values`` (time, plane, axis) [m] (rotor angle shifted)."""
-    padded = side.padded.copy()
-    padded["displacement"] = (padded["displacement"].dims, padded_values, padded["displacement"].attrs)
-    if angle_shift and "rotor_angle" in padded.variables:
-        padded["rotor_angle"] = padded["rotor_angle"] + angle_shift
+    """A side whose padded displacement is ``padded_values`` (time, plane, axis) [m] (rotor angle shifted):
+    built as bare Datasets, the draws' cost being mostly xarray's."""
+    import xarray as xr
+
+    src = side.padded
+    data = {"displacement": (("time", "plane", "axis"), padded_values)}
+    if "rotor_angle" in src.variables:
+        data["rotor_angle"] = ("time", src["rotor_angle"].values + angle_shift)
+    padded = xr.Dataset(data, coords={"time": src["time"].values, "plane": src["plane"].values,
+                                      "axis": src["axis"].values}, attrs=src.attrs)
     lo = _pad_offset(side)
     exact = padded.isel(time=slice(lo, lo + side.exact.sizes["time"]))
     return CompareSide(exact, padded)
@@ -121,12 +126,13 @@ def fitted_record(side: CompareSide, orders: int = FIT_ORDERS) -> tuple[np.ndarr
 
 
 def compare_terms(side: CompareSide, names, *, step: float | None, timing_parts, probe_input,
-                  draws: int = COMPARE_DRAWS, seed: int = 0, window_names=()) -> dict:
+                  draws: int | None = None, seed: int = 0, window_names=()) -> dict:
     """{term: {(quantity, channel): u}} of a steady measured record (module docstring).
 
     ``step`` the converter step [m] or None; ``timing_parts`` (random std,
     systematic bound) [rad] of a window-fitted phase or None; ``probe_input`` the probe-calibration entry or
     None; ``window_names`` the quantities the window's spread applies to."""
+    draws = COMPARE_DRAWS if draws is None else int(draws)
     rng = np.random.default_rng(seed)
     ref = evaluate("compare", side, None, names)
     x = side.padded["displacement"].values
@@ -197,7 +203,7 @@ def _window_spread(side: CompareSide, names, window_names, terms) -> dict:
 
 
 def runup_terms(side: RunupSide, plan, names, *, point_noise: dict, mean_noise: dict, omega: np.ndarray, timing,
-                probe_input, draws: int = CURVE_DRAWS, seed: int = 0) -> dict:
+                probe_input, draws: int | None = None, seed: int = 0) -> dict:
     """{term: {(quantity, channel): u}} of a run-up's tracked curves (module docstring).
 
     ``point_noise`` {probe: (n,) std per quadrature of each point's 1X vector [m]}; ``mean_noise`` {probe: std
@@ -205,6 +211,7 @@ def runup_terms(side: RunupSide, plan, names, *, point_noise: dict, mean_noise: 
     points' speeds [rad/s]; ``timing`` the record's :class:`amb_validate.speed.EdgeTiming` or None, read as a
     run-up's (:func:`runup_event_timing`)."""
     timing = runup_event_timing(timing)
+    draws = CURVE_DRAWS if draws is None else int(draws)
     rng = np.random.default_rng(seed)
     ref = evaluate("runup", side, plan, names)
     n = side.speed.size
@@ -282,10 +289,11 @@ def _excess_scatter(side: RunupSide, plan, point_noise, omega, timing) -> dict:
 # ---- a sensitivity on measured lines -----------------------------------------------------------------------
 
 
-def sensitivity_terms(side: SensitivitySide, names, *, random_error: dict, probe_input, draws: int = CURVE_DRAWS,
+def sensitivity_terms(side: SensitivitySide, names, *, random_error: dict, probe_input, draws: int | None = None,
                       seed: int = 0) -> dict:
     """{term: {(quantity, loop): u}} of a measured sensitivity (module docstring); ``random_error`` {loop: (n,)
     normalised random error ε of |H1| per line}."""
+    draws = CURVE_DRAWS if draws is None else int(draws)
     rng = np.random.default_rng(seed)
     ref = evaluate("sensitivity", side, None, names)
     terms = {}

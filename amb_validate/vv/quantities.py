@@ -79,9 +79,9 @@ def evaluate(kind: str, side, plan, names=None) -> dict:
     return out
 
 
-def _probes(da) -> dict:
-    """``{"left.x": value}`` of a (plane, axis) DataArray."""
-    return {f"{p}.{a}": float(da.sel(plane=p, axis=a)) for p in da["plane"].values for a in da["axis"].values}
+def _probes(values, rec) -> dict:
+    """``{"left.x": value}`` of an array (n_plane, n_axis) of a Record's probes."""
+    return {f"{p}.{a}": float(values[i, j]) for i, p in enumerate(rec.planes) for j, a in enumerate(rec.axes)}
 
 
 # ---- compare: one steady record ---------------------------------------------------------------------
@@ -89,56 +89,70 @@ def _probes(da) -> dict:
 
 class CompareSide:
     """One aligned record of a comparison: ``exact`` (whole revolutions) and ``padded`` (one more sample at
-    each end), as :func:`amb_validate.compare.compare` aligns them."""
+    each end), as :func:`amb_validate.compare.compare` aligns them.  Its quantities are compare's own
+    metrics (``mean_position`` and ``peak_to_peak`` of ``exact``, ``ellipse_1x`` of ``padded``), computed
+    with the same functions below the Datasets (:mod:`amb_validate.metrics`), once per side."""
 
     def __init__(self, exact, padded=None):
         self.exact = exact
         self.padded = exact if padded is None else padded
 
     @cached_property
-    def ellipse(self):
-        from amb_validate.metrics.orbit import ellipse_1x
+    def record(self):
+        from amb_validate.metrics._common import prepare
 
-        return ellipse_1x(self.padded)
+        return prepare(self.exact)
+
+    @cached_property
+    def fit(self) -> dict:
+        """The 1X fit of ``ellipse_1x``: ``phasor`` (n_plane, n_axis) and the ellipse of each plane."""
+        from amb_validate.metrics._common import prepare
+        from amb_validate.metrics._orders import ellipse, fit_orders, xy_index
+
+        rec = prepare(self.padded)
+        _mean, phasors, _b = fit_orders(rec, [1.0])
+        phasor = rec.as_probes(phasors[0])
+        ix, iy = xy_index(rec, "the 1X orbit")
+        return {"rec": rec, "phasor": phasor, "ellipse": ellipse(phasor[..., ix], phasor[..., iy])}
 
 
 @quantity("compare", "mean_position", "m", "mean (static) position over the window: the sag")
 def _mean_position(side, plan):
-    from amb_validate.metrics.orbit import mean_position
-
-    return _probes(mean_position(side.exact))
+    rec = side.record
+    return _probes(rec.as_probes(rec.cols.mean(axis=1)), rec)
 
 
 @quantity("compare", "ellipse_ratio", "1", "1X orbit ellipse ratio b/a, signed by the whirl: +1 forward circular, "
           "-1 backward circular, 0 a line")
 def _ellipse_ratio(side, plan):
-    e = side.ellipse
-    out = {}
-    for p in e["plane"].values:
-        f, b = float(e["forward_radius"].sel(plane=p)), float(e["backward_radius"].sel(plane=p))
-        out[str(p)] = (f - b) / (f + b) if f + b > 0 else math.nan
-    return out
+    e, rec = side.fit["ellipse"], side.fit["rec"]
+    f, b = e["forward_radius"], e["backward_radius"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(f + b > 0, (f - b) / (f + b), np.nan)
+    return {str(p): float(ratio[i]) for i, p in enumerate(rec.planes)}
 
 
 @quantity("compare", "amplitude_1x", "m", "1X amplitude (0-pk) at the record's speed",
           needs=("unbalance_eccentricity",))
 def _amplitude_1x(side, plan):
-    return _probes(side.ellipse["amplitude_1x"])
+    return _probes(np.abs(side.fit["phasor"]), side.fit["rec"])
 
 
 @quantity("compare", "phase_1x", "rad", "1X phase lag behind the keyphasor mark at the record's speed",
           needs=("unbalance_eccentricity", "unbalance_phase"), angle=True)
 def _phase_1x(side, plan):
-    if "rotor_angle" not in side.exact.variables:
-        return {k: math.nan for k in _probes(side.ellipse["phase_1x"])}
-    return _probes(side.ellipse["phase_1x"])
+    from amb_validate.metrics.phase import lag_from_phasor
+
+    rec = side.fit["rec"]
+    if rec.angle is None:
+        return _probes(np.full(rec.probe_shape, np.nan), rec)
+    return _probes(np.asarray(lag_from_phasor(side.fit["phasor"]), dtype=float), rec)
 
 
 @quantity("compare", "ptp", "m", "S(p-p) over the window", needs=("unbalance_eccentricity",), window_spread=False)
 def _ptp(side, plan):
-    from amb_validate.metrics.ptp import peak_to_peak
-
-    return _probes(peak_to_peak(side.exact))
+    rec = side.record
+    return _probes(rec.as_probes(np.ptp(rec.cols, axis=1)), rec)
 
 
 # ---- runup: the 1X curves against speed -------------------------------------------------------------

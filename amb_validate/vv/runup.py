@@ -17,7 +17,7 @@ import xarray as xr
 
 from amb_validate.vv.budget import DEFAULT_K
 from amb_validate.vv.compare import RUN_IN_FACTOR, TOLERANCE_FACTOR, record_template
-from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms
+from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms, variant
 from amb_validate.vv.ensemble import DEFAULT_MEMBERS, DEFAULT_SEED
 from amb_validate.vv.measurement import runup_terms
 from amb_validate.vv.quantities import QUANTITIES, RunupSide, evaluate, quantities_of, runup_plan
@@ -87,10 +87,12 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
     D = evaluate("runup", meas, plan, names)
     S = evaluate("runup", RunupSide.from_result(report.simulated, simulated, analysis.get("window")), plan, names)
     clock.lap("S and D")
-    variants = {"tolerance": settings.evaluate(model, rtol=DEFAULT_RTOL / TOLERANCE_FACTOR,
-                                               atol=DEFAULT_ATOL / TOLERANCE_FACTOR)}
+    variants = {"tolerance": variant(lambda: settings.evaluate(model, rtol=DEFAULT_RTOL / TOLERANCE_FACTOR,
+                                                               atol=DEFAULT_ATOL / TOLERANCE_FACTOR), notes,
+                                     "run-up at a 10x tighter tolerance")}
     if run_in > 0:
-        variants["run_in"] = settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in))
+        variants["run_in"] = variant(lambda: settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in)),
+                                     notes, "run-up with a longer run-in")
     clock.lap("u_num")
     ens = ensemble(settings, model, inputs, members=members, seed=seed, engine=engine, scheduler=scheduler,
                    workers=workers, client=client)
@@ -126,11 +128,11 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
                  f"{plan.top[0]:.0f}-{plan.top[1]:.0f} r/min, ratios and lag changes relative to the reference band")
     notes += inputs.notes
     settings_doc = budget_settings(kind="runup", members=members, seed=seed, k=k, engine=engine, scheduler=scheduler,
-                                   ens=ens, inputs=inputs, costs=clock.done(),
+                                   ens=ens, inputs=inputs,
                                    extra={"plan": plan.to_dict(), "u_num": {"tolerance_factor": TOLERANCE_FACTOR,
                                                                              "run_in_factor": RUN_IN_FACTOR,
                                                                              "run_in_s": run_in}})
-    return make_budget(entries, inputs, settings_doc, notes)
+    return make_budget(entries, inputs, settings_doc, notes, clock.done())
 
 
 __all__ = ["runup_budget", "RunupMember"]

@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.vv.budget import DEFAULT_K
-from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms
+from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms, variant
 from amb_validate.vv.ensemble import DEFAULT_MEMBERS, DEFAULT_SEED
 from amb_validate.vv.measurement import sensitivity_terms
 from amb_validate.vv.quantities import SensitivitySide, evaluate, quantities_of
@@ -90,7 +90,8 @@ def sensitivity_budget(estimate, params, *, rpm: float, blocks: str = "none", re
     D = evaluate("sensitivity", meas, None, names)
     S = settings.evaluate(params)
     clock.lap("S and D")
-    variants = {"grid": settings.fine(params)}
+    grid_notes: list = []
+    variants = {"grid": variant(lambda: settings.fine(params), grid_notes, "model on a finer grid")}
     clock.lap("u_num")
     ens = ensemble(settings, params, inputs, members=members, seed=seed, engine=engine, scheduler=scheduler,
                    workers=workers, client=client)
@@ -106,13 +107,13 @@ def sensitivity_budget(estimate, params, *, rpm: float, blocks: str = "none", re
     clock.lap("u_D")
     entries = assemble("sensitivity", S, D, num_terms=numerical_terms(S, variants), ens=ens, d_terms=d_terms, k=k)
     notes = [f"both sides read on the measured lines ({estimate.settings.get('resolution_hz', math.nan):.3g} Hz apart) "
-             "where the measurement is valid"] + list(inputs.notes)
+             "where the measurement is valid"] + grid_notes + list(inputs.notes)
     if ens["failures"]:
         notes.append(f"{len(ens['failures'])} of {members} members failed: {ens['failures'][0][1]}")
     settings_doc = budget_settings(kind="sensitivity", members=members, seed=seed, k=k, engine=engine,
-                                   scheduler=scheduler, ens=ens, inputs=inputs, costs=clock.done(),
+                                   scheduler=scheduler, ens=ens, inputs=inputs,
                                    extra={"u_num": {"grid_factor": GRID_FACTOR}, "rpm": float(rpm), "blocks": blocks})
-    return make_budget(entries, inputs, settings_doc, notes)
+    return make_budget(entries, inputs, settings_doc, notes, clock.done())
 
 
 __all__ = ["sensitivity_budget", "SensitivityMember", "GRID_FACTOR"]
