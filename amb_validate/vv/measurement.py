@@ -29,7 +29,9 @@ window
     subtracted), so the noise is not counted twice.
 speed resolution (run-ups)
     each tracked point stands for one revolution over which the speed changed: its speed is jittered by
-    ±½ the spacing of the points (uniform).
+    ±½ the ramp over a revolution (uniform) and by the keyphasor's quantisation of the period (normal, the
+    scatter of the per-revolution speeds about their smoothed curve).  Quantities read in a time window
+    (ratios, lag changes) do not move: the simulation runs through the same speeds at the same times.
 resolution (sensitivity)
     a peak read on the measured lines: Δf/√12 in frequency, and the parabolic interpolation's correction
     of the magnitude (as a uniform bound).
@@ -239,10 +241,14 @@ def runup_terms(side: RunupSide, plan, names, *, point_noise: dict, mean_noise: 
             return side.replaced(vectors={p: v * f[p] for p, v in side.vectors.items()},
                                  mean_position={p: v * f[p] for p, v in side.mean_position.items()})
         terms["probe"] = run(scaled)
-    spacing = np.abs(np.gradient(side.speed)) if n > 1 else np.zeros(n)
+    order = np.argsort(side.time, kind="stable")
+    spacing = np.zeros(n)
+    if n > 1:  # the speed change over a point's revolution (of the smoothed, ramping speed)
+        spacing[order] = np.abs(np.gradient(side.smooth_speed[order]))
+    quantised = float(np.sqrt(np.mean((side.speed - side.smooth_speed) ** 2))) if n > 1 else 0.0
 
-    def jittered():
-        return side.replaced(speed=side.speed + spacing * rng.uniform(-0.5, 0.5, n))
+    def jittered():  # ±½ the ramp over a revolution, and the keyphasor's period quantisation about it
+        return side.replaced(speed=side.speed + spacing * rng.uniform(-0.5, 0.5, n) + rng.normal(0.0, quantised, n))
 
     terms["speed_resolution"] = run(jittered)
     scatter = _excess_scatter(side, plan, point_noise, omega, timing)
@@ -270,16 +276,19 @@ def _excess_scatter(side: RunupSide, plan, point_noise, omega, timing) -> dict:
     """Per probe and point: the std per quadrature of the vectors' scatter about their smoothed curve that
     noise and keyphasor timing do not explain [m] (local, over the plan's band width)."""
     out = {}
-    order = np.argsort(side.speed, kind="stable")
+    order = np.argsort(side.time, kind="stable")
     inverse = np.empty_like(order)
     inverse[order] = np.arange(order.size)
     rand = timing.random_std if timing is not None else 0.0
+    duration = float(plan.reference_window[1] - plan.reference_window[0])
+    if not (math.isfinite(duration) and duration > 0):
+        return {p: np.zeros(side.speed.size) for p in side.vectors}
     for p, v in side.vectors.items():
-        s, smooth = side.smoothed(p, plan.width)
+        s, smooth = side.smoothed(p, duration)
         r = v[order] - smooth
         c = np.concatenate([[0.0], np.cumsum(0.5 * np.abs(r) ** 2)])  # per quadrature
-        lo = np.searchsorted(s, s - 0.5 * plan.width, side="left")
-        hi = np.searchsorted(s, s + 0.5 * plan.width, side="right")
+        lo = np.searchsorted(s, s - 0.5 * duration, side="left")
+        hi = np.searchsorted(s, s + 0.5 * duration, side="right")
         local = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
         explained = point_noise[p][order] ** 2 + 0.5 * (np.abs(v[order]) * omega[order] * rand) ** 2
         out[p] = np.sqrt(np.maximum(local - explained, 0.0))[inverse]

@@ -156,15 +156,21 @@ def _ptp(side, plan):
 
 
 # ---- runup: the 1X curves against speed -------------------------------------------------------------
+#
+# A run-up is read at the recording's speeds, but its points are selected by *time*: the simulation runs
+# through the recording's speed profile on its sample times, so one time window is one speed band on both
+# sides.  (The per-revolution speed of a keyphasor is quantised by the sample interval, to some 300 r/min
+# at 20 000 r/min and 25 kHz: a band chosen by the points' own speeds would hold the few values that
+# quantisation leaves.)  Speeds of points are the per-revolution speeds smoothed over SMOOTH_POINTS.
 
 
 class RunupSide:
-    """The tracked 1X curves of a run-up (a :class:`amb_validate.runup.RunupResult`, or arrays): speed
-    [r/min] per point, the complex 1X vector X = A e^{−jθ} [m] per probe, and the mean position over the
-    run [m] per probe (:func:`run_mean`)."""
+    """The tracked 1X curves of a run-up: the points' mid-times [s] and speeds [r/min], the complex 1X
+    vector X = A e^{−jθ} [m] per probe, and the mean position over the run [m] per probe (:func:`run_mean`)."""
 
-    def __init__(self, speed_rpm, vectors: dict, mean_position: dict):
+    def __init__(self, speed_rpm, vectors: dict, mean_position: dict, time=None):
         self.speed = np.asarray(speed_rpm, dtype=float)
+        self.time = np.arange(self.speed.size, dtype=float) if time is None else np.asarray(time, dtype=float)
         self.vectors = {k: np.asarray(v, dtype=complex) for k, v in vectors.items()}
         self.mean_position = {k: float(v) for k, v in mean_position.items()}
 
@@ -175,27 +181,63 @@ class RunupSide:
         track = result.track
         probes = [(str(p), str(a)) for p in track["plane"].values for a in track["axis"].values]
         return cls(track["speed_rpm"].values, {f"{p}.{a}": vec.sel(plane=p, axis=a).values for p, a in probes},
-                   run_mean(record, window))
+                   run_mean(record, window), time=track["time"].values)
 
     def replaced(self, *, speed=None, vectors=None, mean_position=None) -> "RunupSide":
         return RunupSide(self.speed if speed is None else speed, self.vectors if vectors is None else vectors,
-                         self.mean_position if mean_position is None else mean_position)
+                         self.mean_position if mean_position is None else mean_position, time=self.time)
 
-    def band_vector(self, probe: str, band) -> complex:
-        """Mean 1X vector of the points whose speed lies in ``band`` = (lo, hi) [r/min] (NaN below 2 points)."""
-        sel = (self.speed >= band[0]) & (self.speed <= band[1])
-        if np.count_nonzero(sel) < 2:
+    @cached_property
+    def smooth_speed(self) -> np.ndarray:
+        """The points' speeds [r/min] averaged over SMOOTH_POINTS neighbours in time (the keyphasor's
+        quantisation averaged out)."""
+        order = np.argsort(self.time, kind="stable")
+        out = np.empty_like(self.speed)
+        out[order] = _moving_mean(self.speed[order], SMOOTH_POINTS)
+        return out
+
+    def window_of(self, band) -> tuple:
+        """The time window [s] in which the smoothed speed lies in ``band`` = (lo, hi) [r/min]: from the first
+        point inside to the last of that first pass through the band (gaps of up to SMOOTH_POINTS points, where
+        the smoothed speed still jitters across an edge, do not end it); (NaN, NaN) when no point is inside."""
+        order = np.argsort(self.time, kind="stable")
+        s, t = self.smooth_speed[order], self.time[order]
+        idx = np.flatnonzero((s >= band[0]) & (s <= band[1]))
+        if idx.size == 0:
+            return (math.nan, math.nan)
+        breaks = np.flatnonzero(np.diff(idx) > SMOOTH_POINTS)
+        last = idx[breaks[0]] if breaks.size else idx[-1]
+        return (float(t[idx[0]]), float(t[last]))
+
+    def speed_at(self, t: float) -> float:
+        """The smoothed speed at time ``t`` [r/min] (linear between points)."""
+        order = np.argsort(self.time, kind="stable")
+        return float(np.interp(t, self.time[order], self.smooth_speed[order]))
+
+    def band_vector(self, probe: str, window) -> complex:
+        """The 1X vector at the centre of the time ``window`` = (t0, t1) [s]: a least-squares polynomial in
+        time (quadratic from 5 points, else a line) through the points inside it, at the centre (NaN below 3
+        points): where the revolutions fall does not move it, as it would a plain mean on a steep curve."""
+        if window is None or not all(map(math.isfinite, window)):
             return complex(math.nan, math.nan)
-        return complex(np.mean(self.vectors[probe][sel]))
+        sel = (self.time >= window[0]) & (self.time <= window[1])
+        n = int(np.count_nonzero(sel))
+        if n < 3:
+            return complex(math.nan, math.nan)
+        centre, half = 0.5 * (window[0] + window[1]), 0.5 * (window[1] - window[0])
+        u = (self.time[sel] - centre) / (half if half > 0 else 1.0)
+        v = self.vectors[probe][sel]
+        deg = 2 if n >= 5 else 1
+        return complex(np.polyval(np.polyfit(u, v.real, deg), 0.0), np.polyval(np.polyfit(u, v.imag, deg), 0.0))
 
-    def smoothed(self, probe: str, width: float):
-        """(speeds sorted, 1X vectors averaged over ±width/2 in speed) [r/min], [m]."""
-        order = np.argsort(self.speed, kind="stable")
-        s, v = self.speed[order], self.vectors[probe][order]
+    def smoothed(self, probe: str, duration: float):
+        """(times sorted [s], 1X vectors averaged over ±duration/2 [m])."""
+        order = np.argsort(self.time, kind="stable")
+        t, v = self.time[order], self.vectors[probe][order]
         c = np.concatenate([[0], np.cumsum(v)])
-        lo = np.searchsorted(s, s - 0.5 * width, side="left")
-        hi = np.searchsorted(s, s + 0.5 * width, side="right")
-        return s, (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
+        lo = np.searchsorted(t, t - 0.5 * duration, side="left")
+        hi = np.searchsorted(t, t + 0.5 * duration, side="right")
+        return t, (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
 
     @cached_property
     def _critical(self) -> dict:
@@ -206,6 +248,15 @@ class RunupSide:
             peaks = [r for r in read_critical_speeds(self.speed, vec) if r["method"] == "1X peak"]
             out[probe] = max(peaks, key=lambda r: r["amplitude_peak_m"]) if peaks else None
         return out
+
+
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean over ``n`` points (fewer at the ends)."""
+    h = max(0, int(n) // 2)
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    i = np.arange(x.size)
+    lo, hi = np.maximum(i - h, 0), np.minimum(i + h + 1, x.size)
+    return (c[hi] - c[lo]) / (hi - lo)
 
 
 def run_mean(record, window=None) -> dict:
@@ -228,6 +279,7 @@ def run_mean(record, window=None) -> dict:
     if isinstance(record, xr.Dataset) and "keyphasor_event_time" in record.variables:
         events = np.asarray(record["keyphasor_event_time"].values, dtype=float)
         events = events[np.isfinite(events)]
+        events = events[(events >= rec.time[0]) & (events <= rec.time[-1])]
     if events is not None and events.size >= 4:
         inside = np.flatnonzero((rec.time >= events[0]) & (rec.time <= events[-1]))
         spline = CubicSpline(events, 2.0 * math.pi * np.arange(events.size))
@@ -250,31 +302,39 @@ def run_mean(record, window=None) -> dict:
 
 @dataclass(frozen=True)
 class RunupPlan:
-    """Where a run-up's quantities are read (fixed from the recording, used for both sides) [r/min]:
-    the reference band, the top band, each probe's critical speed, the smoothing width."""
+    """Where a run-up's quantities are read, fixed from the recording and used for both sides: the
+    reference and top bands [r/min] and their time windows [s], each probe's critical speed [r/min] and
+    its window, and the band width [r/min]."""
 
     reference: tuple
     top: tuple
     critical: dict
     width: float
+    reference_window: tuple = (math.nan, math.nan)
+    top_window: tuple = (math.nan, math.nan)
+    critical_windows: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"reference_band_rpm": list(self.reference), "top_band_rpm": list(self.top),
-                "critical_rpm": dict(self.critical), "band_width_rpm": self.width}
+                "critical_rpm": dict(self.critical), "band_width_rpm": self.width,
+                "reference_window_s": list(self.reference_window), "top_window_s": list(self.top_window),
+                "critical_windows_s": {k: list(v) for k, v in self.critical_windows.items()}}
 
 
-#: band width as a fraction of the tracked speed span, least points per band, and where the reference band
-#: starts: the lowest speed whose 1X amplitude is this fraction of the largest (its phase means something)
+#: band width as a fraction of the tracked speed span, and where the reference band starts: the lowest
+#: speed whose 1X amplitude is this fraction of the largest (its phase means something)
 BAND_FRACTION = 0.04
 REFERENCE_MIN_AMPLITUDE = 0.10
 #: points skipped at the start of the record (the first revolution's angle is extrapolated from the second)
 SKIP_POINTS = 2
+#: points the per-revolution speeds are averaged over
+SMOOTH_POINTS = 9
 RPM = math.pi / 30.0  # rad/s per r/min
 
 
 def runup_plan(side: RunupSide) -> RunupPlan:
     """The plan of a run-up's quantities from its measured side (docs/validation.md)."""
-    s = side.speed
+    s = side.smooth_speed
     lo, hi = float(np.min(s)), float(np.max(s))
     width = BAND_FRACTION * (hi - lo)
     starts = []
@@ -286,43 +346,45 @@ def runup_plan(side: RunupSide) -> RunupPlan:
     start = max(starts)
     reference = (start, start + width)
     top = (hi - width, hi)
-    critical = {}
+    ref_window, top_window = side.window_of(reference), side.window_of(top)
+    critical, windows = {}, {}
     for probe in side.vectors:
         peak = side._critical[probe]
-        rpm = peak["speed_peak_rpm"] if peak else _phase_critical_rpm(side, probe, reference, width)
+        rpm = peak["speed_peak_rpm"] if peak else _phase_critical_rpm(side, probe, ref_window)
         critical[probe] = float(rpm) if rpm is not None and math.isfinite(rpm) else math.nan
-    return RunupPlan(reference, top, critical, width)
+        windows[probe] = (side.window_of((rpm - 0.5 * width, rpm + 0.5 * width)) if math.isfinite(critical[probe])
+                          else (math.nan, math.nan))
+    return RunupPlan(reference, top, critical, width, ref_window, top_window, windows)
 
 
-def _lag_change(side: RunupSide, probe: str, band, reference) -> float:
-    """lag(band) − lag(reference) [rad] of band-mean vectors, on the branch the smoothed curve follows."""
+def _duration(window) -> float:
+    return float(window[1] - window[0]) if window and all(map(math.isfinite, window)) else math.nan
+
+
+def _lag_change(side: RunupSide, probe: str, window, reference) -> float:
+    """lag(window) − lag(reference) [rad] of the fitted vectors, on the branch the smoothed curve follows."""
     ref = side.band_vector(probe, reference)
-    at = side.band_vector(probe, band)
+    at = side.band_vector(probe, window)
     if not (np.isfinite(ref) and np.isfinite(at)):
         return math.nan
     from amb_validate.metrics.phase import near_branch
 
-    s, v = side.smoothed(probe, side_width(band))
+    t, v = side.smoothed(probe, max(_duration(reference), _duration(window)))
     lag = np.unwrap(-np.angle(v))
-    mid_ref, mid_at = 0.5 * (reference[0] + reference[1]), 0.5 * (band[0] + band[1])
-    along = float(np.interp(mid_at, s, lag) - np.interp(mid_ref, s, lag))  # the turns the curve makes
+    along = float(np.interp(0.5 * sum(window), t, lag) - np.interp(0.5 * sum(reference), t, lag))  # turns made
     return float(near_branch(-np.angle(at) + np.angle(ref), along))
 
 
-def side_width(band) -> float:
-    return float(band[1] - band[0])
-
-
-def _phase_critical_rpm(side: RunupSide, probe: str, reference, width) -> float:
-    """The speed [r/min] above the reference band where the smoothed 1X lag has grown by 90° from the
-    reference band's: the critical from the phase, on each side's own reference (the unbalance angle drops out)."""
-    s, v = side.smoothed(probe, width)
+def _phase_critical_rpm(side: RunupSide, probe: str, reference) -> float:
+    """The speed [r/min] after the reference window where the smoothed 1X lag has grown by 90° from the
+    reference window's: the critical from the phase, on each side's own reference (the unbalance angle drops out)."""
     ref = side.band_vector(probe, reference)
-    if not np.isfinite(ref) or s.size < 3:
+    if not np.isfinite(ref):
         return math.nan
+    t, v = side.smoothed(probe, _duration(reference))
     lag = np.unwrap(-np.angle(v))
-    i0 = int(np.searchsorted(s, reference[1]))
-    if i0 >= s.size - 1:
+    i0 = int(np.searchsorted(t, reference[1]))
+    if i0 >= t.size - 1:
         return math.nan
     from amb_validate.metrics.phase import near_branch
 
@@ -333,7 +395,8 @@ def _phase_critical_rpm(side: RunupSide, probe: str, reference, width) -> float:
         return math.nan
     j = int(cross[0])
     a, b = g[j], g[j + 1]
-    return float(s[i0 + j] + (0.0 - a) / (b - a) * (s[i0 + j + 1] - s[i0 + j])) if b != a else float(s[i0 + j])
+    tc = float(t[i0 + j] + (0.0 - a) / (b - a) * (t[i0 + j + 1] - t[i0 + j])) if b != a else float(t[i0 + j])
+    return side.speed_at(tc)
 
 
 def _per_probe(side, fn) -> dict:
@@ -361,42 +424,34 @@ def _phase_change_half_power(side, plan):
 @quantity("runup", "critical_speed_phase", "rad/s", "speed where the 1X lag has grown 90 deg from the reference "
           "band's (each side's own lag: the unbalance angle drops out)", window_spread=False)
 def _critical_phase(side, plan):
-    return _per_probe(side, lambda p: _phase_critical_rpm(side, p, plan.reference, plan.width) * RPM)
+    return _per_probe(side, lambda p: _phase_critical_rpm(side, p, plan.reference_window) * RPM)
 
 
-def _at_critical(plan, probe):
-    c = plan.critical.get(probe, math.nan)
-    return (c - 0.5 * plan.width, c + 0.5 * plan.width) if math.isfinite(c) else None
-
-
-def _ratio(side, probe, band, reference):
-    if band is None:
-        return math.nan
-    ref, at = side.band_vector(probe, reference), side.band_vector(probe, band)
+def _ratio(side, probe, window, reference):
+    ref, at = side.band_vector(probe, reference), side.band_vector(probe, window)
     return abs(at) / abs(ref) if np.isfinite(ref) and abs(ref) > 0 and np.isfinite(at) else math.nan
 
 
 @quantity("runup", "amplitude_ratio_critical", "1", "1X amplitude at the recording's critical speed over the "
           "amplitude at the reference band")
 def _ratio_critical(side, plan):
-    return _per_probe(side, lambda p: _ratio(side, p, _at_critical(plan, p), plan.reference))
+    return _per_probe(side, lambda p: _ratio(side, p, plan.critical_windows.get(p), plan.reference_window))
 
 
 @quantity("runup", "phase_change_critical", "rad", "1X lag at the recording's critical speed minus the lag at the "
           "reference band")
 def _phase_critical_change(side, plan):
-    return _per_probe(side, lambda p: _lag_change(side, p, _at_critical(plan, p), plan.reference)
-                      if _at_critical(plan, p) else math.nan)
+    return _per_probe(side, lambda p: _lag_change(side, p, plan.critical_windows.get(p), plan.reference_window))
 
 
 @quantity("runup", "amplitude_ratio_top", "1", "1X amplitude at the top speed band over the reference band's")
 def _ratio_top(side, plan):
-    return _per_probe(side, lambda p: _ratio(side, p, plan.top, plan.reference))
+    return _per_probe(side, lambda p: _ratio(side, p, plan.top_window, plan.reference_window))
 
 
 @quantity("runup", "phase_change_top", "rad", "1X lag at the top speed band minus the reference band's")
 def _phase_top(side, plan):
-    return _per_probe(side, lambda p: _lag_change(side, p, plan.top, plan.reference))
+    return _per_probe(side, lambda p: _lag_change(side, p, plan.top_window, plan.reference_window))
 
 
 @quantity("runup", "mean_position", "m", "mean position (shaft centreline) averaged over the run's shaft angle")
@@ -407,18 +462,14 @@ def _runup_mean(side, plan):
 @quantity("runup", "amplitude_1x_critical", "m", "1X amplitude at the recording's critical speed",
           needs=("unbalance_eccentricity",))
 def _amp_critical(side, plan):
-    def one(p):
-        band = _at_critical(plan, p)
-        return abs(side.band_vector(p, band)) if band else math.nan
-    return _per_probe(side, one)
+    return _per_probe(side, lambda p: abs(side.band_vector(p, plan.critical_windows.get(p))))
 
 
 @quantity("runup", "phase_1x_critical", "rad", "1X lag at the recording's critical speed",
           needs=("unbalance_eccentricity", "unbalance_phase"), angle=True)
 def _lag_critical(side, plan):
     def one(p):
-        band = _at_critical(plan, p)
-        v = side.band_vector(p, band) if band else complex(math.nan)
+        v = side.band_vector(p, plan.critical_windows.get(p))
         return float(np.mod(-np.angle(v), 2 * math.pi)) if np.isfinite(v) else math.nan
     return _per_probe(side, one)
 

@@ -113,7 +113,7 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
                           probe_input=inputs.probe_sensitivity(), seed=seed)
     clock.lap("u_D")
     at = {}
-    for (name, channel) in set(S) | set(D):
+    for (name, channel) in set(S) | set(D):  # the speeds the windows stand for, as the table shows them
         if name.endswith("_critical"):
             c = plan.critical.get(channel, np.nan)
             at[(name, channel)] = f"{c:.0f} r/min" if np.isfinite(c) else ""
@@ -125,7 +125,8 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
                      f"{ens['failures'][0][1]}")
     ref = plan.reference
     notes.append(f"read at the recording's speeds: reference band {ref[0]:.0f}-{ref[1]:.0f} r/min, top band "
-                 f"{plan.top[0]:.0f}-{plan.top[1]:.0f} r/min, ratios and lag changes relative to the reference band")
+                 f"{plan.top[0]:.0f}-{plan.top[1]:.0f} r/min (their time windows, which the simulation passes at the "
+                 "same speeds), ratios and lag changes relative to the reference band")
     notes += inputs.notes
     settings_doc = budget_settings(kind="runup", members=members, seed=seed, k=k, engine=engine, scheduler=scheduler,
                                    ens=ens, inputs=inputs,
