@@ -109,16 +109,17 @@ def compare_validation(cmp, measured, model, *, blocks, window, rpm, run_in, ide
     from amb_validate.vv.compare import compare_budget
     from amb_validate.vv.uncertainty import own_model_unbalance, resolve_inputs
 
-    extra = tuple(extra) or ((() if identified else own_model_unbalance(measured, model)))
-    if identified:  # the record's own unbalance: known, as the filter found it (calibrated, not validated)
-        extra = _identified_here(model)
-    inputs = resolve_inputs(model, measured, extra=extra)
+    if identified:  # fitted to this record: known as the filter found it, its quantities calibrated, not validated
+        extra = _identified_here()
+    elif not extra:  # not from another recording: known if the recording was made with this very model
+        extra = own_model_unbalance(measured, model)
+    inputs = resolve_inputs(model, measured, extra=tuple(extra))
     return compare_budget(cmp, measured, model, blocks=blocks, window=window, rpm=rpm, run_in=run_in,
                           inputs=inputs, calibrated=identified, members=options.members, seed=options.seed,
                           k=options.k, engine=options.engine, scheduler=options.scheduler, workers=options.workers)
 
 
-def _identified_here(model) -> tuple:
+def _identified_here() -> tuple:
     """Exact entries for an unbalance identified on the compared record itself: known for the budget, but the
     quantities are marked calibrated, not validated (the comparison cannot test what was fitted to it)."""
     from amb_validate.model.uncertainty import UncertainInput

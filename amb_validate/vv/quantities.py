@@ -215,20 +215,20 @@ class RunupSide:
         return float(np.interp(t, self.time[order], self.smooth_speed[order]))
 
     def band_vector(self, probe: str, window) -> complex:
-        """The 1X vector at the centre of the time ``window`` = (t0, t1) [s]: a least-squares polynomial in
-        time (quadratic from 5 points, else a line) through the points inside it, at the centre (NaN below 3
-        points): where the revolutions fall does not move it, as it would a plain mean on a steep curve."""
-        if window is None or not all(map(math.isfinite, window)):
-            return complex(math.nan, math.nan)
-        sel = (self.time >= window[0]) & (self.time <= window[1])
-        n = int(np.count_nonzero(sel))
-        if n < 3:
+        """The 1X vector at the centre of the time ``window`` = (t0, t1) [s]: a least-squares quadratic in
+        time through the points inside it (its BAND_POINTS nearest points when it holds fewer), at the
+        centre: where the revolutions fall does not move it, as it would a plain mean on a steep curve."""
+        if window is None or not all(map(math.isfinite, window)) or self.time.size < BAND_POINTS:
             return complex(math.nan, math.nan)
         centre, half = 0.5 * (window[0] + window[1]), 0.5 * (window[1] - window[0])
-        u = (self.time[sel] - centre) / (half if half > 0 else 1.0)
+        sel = (self.time >= window[0]) & (self.time <= window[1])
+        if np.count_nonzero(sel) < BAND_POINTS:  # a window a few revolutions long: its nearest points
+            sel = np.zeros(self.time.size, bool)
+            sel[np.argsort(np.abs(self.time - centre), kind="stable")[:BAND_POINTS]] = True
+        span = max(half, float(np.max(np.abs(self.time[sel] - centre))))
+        u = (self.time[sel] - centre) / (span if span > 0 else 1.0)
         v = self.vectors[probe][sel]
-        deg = 2 if n >= 5 else 1
-        return complex(np.polyval(np.polyfit(u, v.real, deg), 0.0), np.polyval(np.polyfit(u, v.imag, deg), 0.0))
+        return complex(np.polyval(np.polyfit(u, v.real, 2), 0.0), np.polyval(np.polyfit(u, v.imag, 2), 0.0))
 
     def smoothed(self, probe: str, duration: float):
         """(times sorted [s], 1X vectors averaged over ±duration/2 [m])."""
@@ -329,6 +329,8 @@ REFERENCE_MIN_AMPLITUDE = 0.10
 SKIP_POINTS = 2
 #: points the per-revolution speeds are averaged over
 SMOOTH_POINTS = 9
+#: least points a band's quadratic is fitted through
+BAND_POINTS = 5
 RPM = math.pi / 30.0  # rad/s per r/min
 
 
