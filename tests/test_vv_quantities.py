@@ -180,3 +180,22 @@ def test_the_sensitivity_peak_is_read_on_the_valid_lines():
     q = evaluate("sensitivity", side, None)
     assert q[("sensitivity_peak_frequency", "left_x")] == 320.0
     assert q[("sensitivity_peak", "left_x")] == pytest.approx(abs(s[32]))
+
+
+def test_a_band_of_few_revolutions_is_read_through_its_nearest_points():
+    """A short run-up (40 points over 2 000-20 000 r/min): a 4 % band holds one or two points; the quadratic
+    through the 5 nearest still reads the closed form's ratio."""
+    zeta, n_rpm = 0.1, 10000.0
+    side = sdof_side(zeta, n_rpm, n=40)
+    plan = runup_plan(side)
+    q = evaluate("runup", side, plan)
+
+    def x(rpm_value):
+        r = rpm_value / n_rpm
+        return r ** 2 / (1 - r ** 2 + 2j * zeta * r)
+
+    speed = lambda t: 2000.0 + 18000.0 * t / 39  # noqa: E731  the points' true speed at time t (index)
+    assert side.speed_at(17.3) == pytest.approx(speed(17.3), rel=1e-9)  # the smoothing keeps a ramp, ends too
+    assert side.speed_at(38.6) == pytest.approx(speed(38.6), rel=1e-9)
+    expected = abs(x(speed(0.5 * sum(plan.top_window)))) / abs(x(speed(0.5 * sum(plan.reference_window))))
+    assert q[("amplitude_ratio_top", "left.x")] == pytest.approx(expected, rel=0.02)

@@ -189,11 +189,11 @@ class RunupSide:
 
     @cached_property
     def smooth_speed(self) -> np.ndarray:
-        """The points' speeds [r/min] averaged over SMOOTH_POINTS neighbours in time (the keyphasor's
-        quantisation averaged out)."""
+        """The points' speeds [r/min] smoothed by a line through SMOOTH_POINTS neighbours in time (the
+        keyphasor's quantisation averaged out, a ramp kept, at the ends too)."""
         order = np.argsort(self.time, kind="stable")
         out = np.empty_like(self.speed)
-        out[order] = _moving_mean(self.speed[order], SMOOTH_POINTS)
+        out[order] = _local_line(self.time[order], self.speed[order], SMOOTH_POINTS)
         return out
 
     def window_of(self, band) -> tuple:
@@ -250,13 +250,20 @@ class RunupSide:
         return out
 
 
-def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving mean over ``n`` points (fewer at the ends)."""
-    h = max(0, int(n) // 2)
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    i = np.arange(x.size)
-    lo, hi = np.maximum(i - h, 0), np.minimum(i + h + 1, x.size)
-    return (c[hi] - c[lo]) / (hi - lo)
+def _local_line(t: np.ndarray, x: np.ndarray, n: int) -> np.ndarray:
+    """``x`` smoothed by a least-squares line through the ``n`` points centred on each (shifted inwards at
+    the ends, where a centred mean would be biased by the ramp), evaluated at the point."""
+    size = x.size
+    if size < 3:
+        return x.astype(float).copy()
+    n = max(2, min(int(n), size))
+    start = np.clip(np.arange(size) - n // 2, 0, size - n)
+    tc = t - t.mean()
+    csum = [np.concatenate([[0.0], np.cumsum(v)]) for v in (np.ones(size), tc, tc * tc, x, tc * x)]
+    s0, s1, s2, sx, stx = (c[start + n] - c[start] for c in csum)
+    den = s0 * s2 - s1 * s1
+    slope = np.where(den > 0, (s0 * stx - s1 * sx) / np.where(den > 0, den, 1.0), 0.0)
+    return (sx - slope * s1) / s0 + slope * tc
 
 
 def run_mean(record, window=None) -> dict:
