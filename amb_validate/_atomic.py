@@ -439,6 +439,20 @@ def atomic_output(target, *, protected=()):
             index.unlink()
 
 
+def output_dir(directory) -> Path:
+    """The output folder, created (with parents) if missing; InputError if it is a file or not writable."""
+    d = Path(os.fspath(directory)).expanduser()
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{d}: output path exists and is not a directory")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{d}: cannot create the output directory ({exc.strerror})") from None
+    if not os.access(d, os.W_OK):
+        raise InputError(f"{d}: output directory is not writable")
+    return d
+
+
 def write_atomic(path, data, *, protected=()) -> Path:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically; returns the path."""
     if isinstance(data, str):

@@ -172,6 +172,10 @@ class SensitivityEstimate:
     settings: dict
     source: str
     notes: list = field(default_factory=list)
+    #: the ASME V&V 20 validation budget against the model (``sensitivity --model``; :mod:`amb_validate.vv`)
+    validation: object = None
+    #: the recording's attrs the budget needs (its rig's calibration and [uncertainty])
+    record_attrs: dict = field(default_factory=dict, repr=False)
 
     def to_dataset(self) -> xr.Dataset:
         ds = xr.Dataset(coords=self.data.coords)
@@ -185,7 +189,8 @@ class SensitivityEstimate:
 
     def to_dict(self) -> dict:
         return {"source": self.source, "iso14839_3": {"limits": sensitivity_limits().to_dict(), "loops": self.peaks},
-                "settings": self.settings, "notes": self.notes}
+                "settings": self.settings, "notes": self.notes,
+                "validation": None if self.validation is None else self.validation.to_list()}
 
     def to_json(self) -> str:
         """Strict JSON (non-finite numbers as null), as every command writes."""
@@ -440,6 +445,7 @@ def sensitivity_with_model(path, *, rig=None, params=None, model_options=None, b
     model = stability(setup.params, rpm=rpm, blocks="pinned" if setup.blocks else "none")
     model.notes = list(setup.notes) + model.notes
     model.settings = setup.sources
+    model.params = setup.params
     est.notes = list(est.notes) + list(setup.notes)
     return est, model
 
@@ -453,6 +459,7 @@ def _estimate_of_file(path, rig, kwargs):
         time = np.asarray(ds["time"].values, dtype=float)
         ds = ds.assign(injection=injection_from_raw(read(path), time, str(ds.attrs.get("source_file", path))))
     est = estimate_sensitivity(ds, **kwargs)
+    est.record_attrs = {k: ds.attrs[k] for k in ("calibration", "recorded_params_sha256", "source_file") if k in ds.attrs}
     try:  # what the recording says it was made with (synth): the model to compare with
         est.settings["recorded_settings"] = json.loads(ds.attrs.get("recorded_settings") or "{}")
     except ValueError:

@@ -115,7 +115,7 @@ def test_write_atomic_leaves_no_temp_file_and_keeps_the_old_file_on_failure(tmp_
     def broken_replace(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(report_files.os, "replace", broken_replace)
+    monkeypatch.setattr(report_files.write_atomic.__globals__["os"], "replace", broken_replace)
     with pytest.raises(OSError):
         report_files.write_atomic(target, "two")
     assert target.read_text() == "one"

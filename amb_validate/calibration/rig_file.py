@@ -185,6 +185,9 @@ class Rig:
     source: str = ""
     #: the machine, from the file's ``[model]`` section (None: the file says nothing about it)
     model: RigModel | None = None
+    #: the rig file's ``[uncertainty]`` (:func:`amb_validate.model.uncertainty.parse_uncertainty`): keep the
+    #: documented defaults, and the entries (the probes' calibration, model inputs) of the validation budget
+    uncertainty: tuple = (True, ())
 
     def __post_init__(self):
         # load_rig checks all of this with file/key names; a Rig built in code gets the essentials
@@ -256,6 +259,8 @@ class Rig:
             "probes": probes,
             "keyphasor": dataclasses.asdict(self.keyphasor) if self.keyphasor else None,
             "model": self.model.to_dict() if self.model is not None else None,
+            **({"uncertainty": {"defaults": self.uncertainty[0], "entries": [e.to_dict() for e in self.uncertainty[1]]}}
+               if self.uncertainty[1] or not self.uncertainty[0] else {}),
             "convention": ("d = sign*(V - zero_gap_voltage)/sensitivity = (cos angle, sin angle).(x, y); "
                            "displacement channels: d = sign*(reading - zero_offset)"),
         }
@@ -277,7 +282,7 @@ def _inverse_projection(theta_x: float, theta_y: float) -> np.ndarray:
 
 
 _TOP_KEYS = {"name", "description", "daq", "keyphasor", "probe", "max_non_orthogonality", "air_gap", "draft",
-             "touchdown_clearance", "model"}
+             "touchdown_clearance", "model", "uncertainty"}
 _MODEL_KEYS = {"params", "blocks", "options", "touchdown_clearance", "running_speed", "note"}
 
 
@@ -566,6 +571,11 @@ class _RigReader:
                 self.fail("touchdown_clearance", f"{touchdown:g} m must lie in [{1e3 * TOUCHDOWN_CLEARANCE_MIN:g} mm, "
                           f"{which} {1e3 * gap:g} mm) (ISO 14839-2's C_min: the touchdown bearing catches the rotor "
                           "before it reaches the magnet poles)")
+        uncertainty = (True, ())
+        if "uncertainty" in doc:
+            from amb_validate.model.uncertainty import parse_uncertainty
+
+            uncertainty = parse_uncertainty(doc["uncertainty"], self.where, error=RigError)
         return Rig(
             probes=tuple(probes),
             daq=self.daq(doc.get("daq", {})),
@@ -578,6 +588,7 @@ class _RigReader:
             touchdown_clearance=touchdown,
             source=self.where,
             model=model,
+            uncertainty=uncertainty,
         )
 
 

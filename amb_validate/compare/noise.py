@@ -1,5 +1,8 @@
 """The noise floor of the measured record and the below-noise rule of a comparison (issue 14 C3).
 
+The floor itself is a property of a measured record, computed in :mod:`amb_validate.metrics.noise` (re-exported
+here) so that the validation budget (:mod:`amb_validate.vv`) uses the same floor without importing compare.
+
 A difference between two numbers that are both noise is no finding: against a noise-free simulation a
 2X amplitude of 0.002–0.009 µm (below the 15.9 nm converter step) gave "−76.9 %", the non-synchronous
 RMS "−99.9 %" and the log-spectral distance 22.7 dB.  So every comparison measures the floor of its
@@ -34,68 +37,14 @@ in JSON, not counted by a tolerance, listed as not available) and ``options["bel
 
 from __future__ import annotations
 
-import json
-import math
-
 import numpy as np
 import xarray as xr
 
 from amb_validate.compare.differences import TILT_MIN_ELLIPTICITY
+from amb_validate.metrics.noise import NOISE_SIGMAS, converter_step, noise_floor  # noqa: F401 (re-exported)
 
-#: least-squares order amplitudes below this many standard deviations are noise
-NOISE_SIGMAS = 3.0
 #: a measured non-synchronous RMS up to this factor above the white-noise RMS is the noise itself
 WHITE_MARGIN = 1.25
-
-
-def converter_step(ds) -> float | None:
-    """One ADC code in displacement [m] (module docstring), or None when the record does not say."""
-    try:
-        cal = json.loads(ds.attrs.get("calibration") or "{}")
-        daq = cal.get("daq") or {}
-        span = 2.0 * float(daq["input_range"]) / 2.0 ** int(daq["adc_bits"])
-        sens = [abs(float(p["sensitivity_V_per_m"])) for p in cal.get("probes") or () if p.get("sensitivity_V_per_m")]
-    except (KeyError, TypeError, ValueError):
-        return None
-    if not sens or not (span > 0 and math.isfinite(span)):
-        return None
-    return span / max(sens)
-
-
-def noise_floor(ds) -> dict:
-    """The floors of a measured record (module docstring) as xarray objects over (plane, axis):
-    ``amplitude_floor`` [m], ``white_rms`` [m], ``noise_psd`` [m²/Hz], and the numbers behind them:
-    ``converter_step_m`` (or None), ``n_samples``, ``sigmas``."""
-    from amb_validate.metrics.spectra import psd
-
-    n = int(ds.sizes["time"])
-    step = converter_step(ds)
-    p = psd(ds)
-    f = p["frequency"].values
-    keep = np.flatnonzero(f > 0)
-    noise_psd = p.isel(frequency=keep).median("frequency")
-    white = np.sqrt(noise_psd * float(f[keep][-1] - f[keep][0]))
-    floor = np.maximum(NOISE_SIGMAS * white * math.sqrt(2.0 / n), step or 0.0)
-    return {"amplitude_floor": floor, "white_rms": white, "white_broadband": _white_broadband(ds, p, noise_psd),
-            "noise_psd": noise_psd, "converter_step_m": step, "n_samples": n, "sigmas": NOISE_SIGMAS}
-
-
-def _white_broadband(ds, p, noise_psd):
-    """The RMS the flat floor ``noise_psd`` has over the bins :func:`~amb_validate.metrics.spectra.broadband_rms`
-    sums (DC and every order line ± its half width left out, its band [df, fs/2 + df)): what the measured
-    non-synchronous RMS of white noise reads [m] (plane, axis).  Without a known speed no line is left out."""
-    from amb_validate.metrics._common import prepare
-    from amb_validate.metrics.spectra import _LINE_HALFWIDTH_BINS
-
-    rec = prepare(ds)
-    f = p["frequency"].values
-    df = float(p.attrs["resolution_hz"])
-    keep = (f >= df) & (f < 0.5 * rec.sample_rate + df)
-    f1 = rec.speed_hz
-    if f1:
-        for line in f1 * np.arange(1, int(0.5 * rec.sample_rate / f1) + 1):
-            keep &= np.abs(f - line) > _LINE_HALFWIDTH_BINS * df
-    return np.sqrt(noise_psd * df * int(keep.sum()))
 
 
 def _per_plane(da):

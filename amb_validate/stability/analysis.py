@@ -186,6 +186,7 @@ class StabilityResult:
     campbell : :func:`amb_validate.stability.modes.campbell` table;  crossings : 1X/2X crossings
     separation : API separation margins of the running speed from each 1X crossing
     shapes : :func:`amb_validate.stability.modes.mode_shapes` at the running speed
+    params : the parameter set analysed, as given (``loop.params`` holds pinned blocks as added mass)
     """
 
     loop: LinearLoop
@@ -201,6 +202,7 @@ class StabilityResult:
     notes: list = field(default_factory=list)
     #: where each model setting came from (:attr:`amb_validate.records.ModelSetup.sources`), for the provenance
     settings: dict = field(default_factory=dict)
+    params: Params | None = None
 
     # --- views ----------------------------------------------------------------------------------------
 

@@ -97,9 +97,8 @@ class SweepResult:
         """Write ``sweep.png`` (:meth:`plot`) and ``sweep.json`` (:meth:`summary`) atomically into
         ``directory`` (created if missing); never into the folder of an input file (``inputs``).
         Returns ``{name: Path}``."""
-        from amb_validate._atomic import write_atomic
+        from amb_validate._atomic import output_dir, write_atomic
         from amb_validate.plot import figure_png
-        from amb_validate.report.files import output_dir
 
         d = output_dir(directory)
         protected = {Path(os.fspath(p)).resolve() for p in inputs if p}
