@@ -35,6 +35,7 @@ LIMITS: dict[str, tuple[int, str]] = {
                                      "repeats, stepped-sine tones, summed over the axes)"),
     "balance_speeds": (100, "speeds a balancing run takes the 1X at (--speeds)"),
     "correction_positions": (3600, "equally spaced positions a correction is split onto (--holes)"),
+    "controller_delay_samples": (1000, "whole sample periods of a sampled controller's delay line"),
 }
 
 #: the largest seed a generator takes from the user: a 64-bit signed integer, what TDMS and netCDF

@@ -149,6 +149,7 @@ COMMANDS = {
     "reproduce": ["reproduce", "physical", "--members", "1", "--out", "{out}"],
     "balance": ["balance", REC / "rig12k_noblocks.tdms", "--trial", REC / "rig12k_blocks.tdms", "--trial-weight",
                 "0.5:30:0", "--out", "{out}"],
+    "calibrate": ["calibrate", REC / "runup_2k_20k_noblocks.tdms", "--fit", "kp", "--no-blocks", "--out", "{out}"],
 }
 
 #: sends the signal to this process at a chosen late moment of the run, then runs the console entry point

@@ -23,80 +23,32 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from amb_validate.errors import ParameterError
+from amb_validate.model.options import (  # noqa: F401 (re-exported: the options are part of the parameters)
+    AIR_GAP_READINGS,
+    AMB_FORCE_LAWS,
+    AMB_SENSING,
+    BLOCK_MODELS,
+    INITIAL_BLOCKS,
+    REACTION_SIGNS,
+    ModelOptions,
+    _check_choice,
+    _check_fields,
+)
+from amb_validate.model.param_names import (  # noqa: F401 (re-exported: the names of a parameter file)
+    _ASSUMED,
+    _ASSUMED_FIELDS,
+    _ASSUMED_LISTS,
+    _ASSUMED_OPTIONAL,
+    _DIMENSION_OF,
+    _RANGE_FIELDS,
+    _TABLE1,
+    _TABLE2,
+    _TEXT,
+)
 from amb_validate.units import quantity_to_si, read_toml
 
 #: the parameter file that ships with the package (package data: installed with a wheel too)
 DEFAULT_PARAMS_FILE = Path(str(importlib.resources.files("amb_validate.model").joinpath("paper.toml")))
-
-AMB_FORCE_LAWS = ("stiffness_damping", "dynamic_stiffness", "pid", "pid_nonlinear")
-AIR_GAP_READINGS = ("table1", "text")
-REACTION_SIGNS = ("physical", "as_printed")
-AMB_SENSING = ("sensor", "bearing")
-INITIAL_BLOCKS = ("pinned", "centred")
-BLOCK_MODELS = ("hybrid", "hertz")
-
-
-@dataclass(frozen=True)
-class ModelOptions:
-    """How the ambiguous parts of the paper are read.  Defaults are the physically consistent readings.
-
-    Attributes
-    ----------
-    amb_force_law : str
-        ``"stiffness_damping"`` — eq. 5, F = K(ω)·x + C(ω)·ẋ with K, C < 0 (restoring and damping);
-        ``"dynamic_stiffness"`` — eq. 6 as the paper says, F = −K_d(ω)·x (no damping);
-        ``"pid"`` — time-domain PID (eq. 4) with integral and filtered-derivative states and the
-        linearised force of eq. 2; ``"pid_nonlinear"`` — the same controller with the differential
-        magnet force μ0AN²/4·[(I0+i)²/(x0−x)² − (I0−i)²/(x0+x)²] and |i| ≤ current limit.
-    air_gap : str
-        ``"table1"`` (x0 = 0.25 mm, consistent with eq. 1) or ``"text"`` (x0 = 1.25e-4 m).
-    holes_rotate : bool
-        Hole centres rotate with the shaft (physical) or stay at their t = 0 angles.
-    block_gravity : bool
-        Gravity acts on the blocks (physical; eq. 23 omits it).
-    reaction_sign : str
-        ``"physical"`` — the rotor feels minus the eq. 22 force (Newton's third law);
-        ``"as_printed"`` — eq. 24 with eq. 7 (+S·F_s) applies eq. 22's block force to the rotor too.
-    amb_sensing : str
-        Bearing force from the displacement at the ``"sensor"`` planes (the paper) or ``"bearing"`` planes.
-    initial_blocks : str
-        ``"pinned"``: blocks start co-moving with their hole, on its outer wall, at the static penetration
-        of the centrifugal load; ``"centred"``: at rest in the inertial frame at the hole centre.
-    block_model : str
-        How a block pressed on its wall is integrated (docs/model_equations.md, "Hybrid block model").
-        ``"hybrid"`` (default): a pinned block is a constrained body sliding along its wall (penetration
-        slaved quasi-statically to the normal force through the Hertz law, reaction = the constraint force),
-        released by an event when that force reaches zero and captured again when its contact oscillation
-        has settled; a free block hits the wall with eqs. 21–23.  ``"hertz"``: eqs. 21–23 at all times (the
-        ~70 kHz contact of a pinned block resolved by the stepper; the reference of the hybrid model).
-        The two agree within the verified tolerances; the hybrid model is ~20x cheaper with pinned blocks.
-    """
-
-    amb_force_law: str = "stiffness_damping"
-    air_gap: str = "table1"
-    holes_rotate: bool = True
-    block_gravity: bool = True
-    reaction_sign: str = "physical"
-    amb_sensing: str = "sensor"
-    initial_blocks: str = "pinned"
-    block_model: str = "hybrid"
-
-    def __post_init__(self):
-        _check_choice("amb_force_law", self.amb_force_law, AMB_FORCE_LAWS)
-        _check_choice("air_gap", self.air_gap, AIR_GAP_READINGS)
-        _check_choice("reaction_sign", self.reaction_sign, REACTION_SIGNS)
-        _check_choice("amb_sensing", self.amb_sensing, AMB_SENSING)
-        _check_choice("initial_blocks", self.initial_blocks, INITIAL_BLOCKS)
-        _check_choice("block_model", self.block_model, BLOCK_MODELS)
-        for name in ("holes_rotate", "block_gravity"):
-            if not isinstance(getattr(self, name), bool):
-                raise ParameterError(f"option {name} must be true or false, got {getattr(self, name)!r}")
-
-    def replace(self, **changes) -> "ModelOptions":
-        """A copy with some options changed (unknown names are an error)."""
-        _check_fields(self, changes)
-        return dataclasses.replace(self, **changes)
-
 
 @dataclass(frozen=True)
 class AMBParams:
@@ -288,79 +240,12 @@ class Params:
         return self.replace(**identification.parameter_changes())
 
 
-def _check_choice(name, value, choices):
-    if value not in choices:
-        raise ParameterError(f"option {name} = {value!r} is not one of {', '.join(map(repr, choices))}")
-
-
-def _check_fields(obj, changes):
-    names = {f.name for f in dataclasses.fields(obj)}
-    unknown = sorted(set(changes) - names)
-    if unknown:
-        if isinstance(obj, ModelOptions):  # what users type (--option, [options]): no class names
-            raise ParameterError(f"unknown model option(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
-        raise ParameterError(f"{type(obj).__name__} has no field(s) {', '.join(unknown)}; fields: {', '.join(sorted(names))}")
-
-
 # ---------------------------------------------------------------------------------------------
 # Loading
 # ---------------------------------------------------------------------------------------------
 
-# key in the TOML section -> dimension it must measure
-_TABLE1 = {
-    "pole_area": "area",
-    "bias_current": "current",
-    "coil_turns": "dimensionless",
-    "kd": "time",
-    "ki": "inverse_time",
-    "kp": "dimensionless",
-    "air_gap": "length",
-    "tau_d": "time",
-    "mu0": "permeability",
-}
-_TABLE2 = {
-    "unbalance_eccentricity": "length",
-    "gravity_x": "acceleration",
-    "gravity_y": "acceleration",
-    "polar_moment": "moment_of_inertia",
-    "transverse_moment": "moment_of_inertia",
-    "rotor_mass": "mass",
-    "journal_radius": "length",
-    "block_mass": "mass",
-    "block_radius": "length",
-    "hole_radius": "length",
-}
-_TEXT = {
-    "air_gap": "length",
-    "amplifier_gain": "transconductance",
-    "sensor_gain": "sensitivity",
-    "sensor_centre_voltage": "voltage",
-    "contact_stiffness": "hertz_stiffness",
-    "contact_damping": "inverse_velocity",
-    "blocks_per_end": "dimensionless",
-    "speed": "angular_velocity",
-    "duration": "time",
-}
-_ASSUMED = {
-    "bearing_half_span": "length",
-    "sensor_half_span": "length",
-    "block_half_span": "length",
-    "hole_pitch_radius": "length",
-    "hole_angles_left": "angle",
-    "hole_angles_right": "angle",
-    "current_limit": "current",
-    "initial_rotor_displacement": "length",
-}
-#: assumptions a parameter file may leave out, with the value used then (SI): older files and
-#: user files written before the key existed keep working
-_ASSUMED_OPTIONAL = {
-    "unbalance_phase": ("angle", 0.0),
-    "backup_clearance": ("length", 1.25e-4),
-    "unbalance_couple": ("moment_of_inertia", 0.0),
-    "unbalance_couple_phase": ("angle", 0.0),
-}
 #: the top-level tables a parameter file may have
-_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges"}
+_SECTIONS = {"source", "table1", "table2", "text", "assumed", "options", "ranges", "uncertainty"}
 _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0", "polar_moment",
              "transverse_moment", "rotor_mass", "block_mass", "block_radius", "hole_radius",
              "amplifier_gain", "sensor_gain", "contact_stiffness", "blocks_per_end", "duration",
@@ -368,8 +253,6 @@ _POSITIVE = {"pole_area", "bias_current", "coil_turns", "air_gap", "tau_d", "mu0
 #: values that may be zero but not negative (a negative gain or eccentricity is a sign typo: the
 #: direction of the unbalance is assumed.unbalance_phase)
 _NON_NEGATIVE = {"ki", "kd", "unbalance_eccentricity", "contact_damping"}
-#: assumptions holding a list, with its length (None: blocks_per_end); every other assumption is one number
-_ASSUMED_LISTS = {"initial_rotor_displacement": 4, "hole_angles_left": None, "hole_angles_right": None}
 #: the keys of an [assumed.<name>] table (``range``, the plausible range, is optional: a value measured on
 #: one's own rig needs no guess; without it the bundled paper.toml's range names what the paper assumed)
 _ASSUMPTION_KEYS = ("value", "unit", "range", "reason")
@@ -411,6 +294,10 @@ def load_params(path: str | Path | None = None, *, options: dict | ModelOptions 
         raise ParameterError(f"{src}: unknown section(s) {', '.join(f'[{u}]' for u in unknown)}; "
                              f"allowed: {', '.join(f'[{k}]' for k in sorted(_SECTIONS))}")
 
+    if "uncertainty" in doc:  # what is known of each input (model/uncertainty.py): checked here, used by vv/
+        from amb_validate.model.uncertainty import parse_uncertainty
+
+        parse_uncertainty(doc["uncertainty"], src)
     t1 = _section_quantities(doc, "table1", _TABLE1, src)
     t2 = _section_quantities(doc, "table2", _TABLE2, src)
     tx = _section_quantities(doc, "text", _TEXT, src)
@@ -616,37 +503,6 @@ class ParamRange:
     plausible: bool = False
 
 
-#: where each printed value lives in Params (for its [ranges] entry)
-_RANGE_FIELDS = {
-    "table1": {"pole_area": "amb.pole_area", "bias_current": "amb.bias_current", "coil_turns": "amb.coil_turns",
-               "kd": "amb.kd", "ki": "amb.ki", "kp": "amb.kp", "air_gap": "air_gap_readings.table1",
-               "tau_d": "amb.tau_d", "mu0": "amb.mu0"},
-    "table2": {"unbalance_eccentricity": "rotor.unbalance_eccentricity", "gravity_x": "-rotor.gravity[0]",
-               "gravity_y": "-rotor.gravity[1]", "polar_moment": "rotor.polar_moment",
-               "transverse_moment": "rotor.transverse_moment", "rotor_mass": "rotor.mass",
-               "journal_radius": "rotor.journal_radius", "block_mass": "blocks.mass", "block_radius": "blocks.radius",
-               "hole_radius": "blocks.hole_radius"},
-    "text": {"air_gap": "air_gap_readings.text", "amplifier_gain": "amb.amplifier_gain",
-             "sensor_gain": "amb.sensor_gain", "sensor_centre_voltage": "amb.sensor_centre_voltage",
-             "contact_stiffness": "blocks.contact_stiffness", "contact_damping": "blocks.contact_damping",
-             "blocks_per_end": "blocks.blocks_per_end", "speed": "speed", "duration": "duration"},
-    # the physical limits of the unprinted values (their plausible ranges are the [assumed] entries' own)
-    "assumed": {"bearing_half_span": "rotor.bearing_half_span", "sensor_half_span": "rotor.sensor_half_span",
-                "block_half_span": "rotor.block_half_span", "hole_pitch_radius": "blocks.pitch_radius",
-                "current_limit": "amb.current_limit", "initial_rotor_displacement": "rotor.initial_displacement",
-                "backup_clearance": "rotor.backup_clearance", "unbalance_couple": "rotor.unbalance_couple"},
-}
-_DIMENSION_OF = {"table1": _TABLE1, "table2": _TABLE2, "text": _TEXT,
-                 "assumed": {**_ASSUMED, **{k: d for k, (d, _) in _ASSUMED_OPTIONAL.items()}}}
-#: where each assumption lives in Params
-_ASSUMED_FIELDS = {
-    "bearing_half_span": "rotor.bearing_half_span", "sensor_half_span": "rotor.sensor_half_span",
-    "block_half_span": "rotor.block_half_span", "hole_pitch_radius": "blocks.pitch_radius",
-    "hole_angles_left": "blocks.hole_angles_left", "hole_angles_right": "blocks.hole_angles_right",
-    "current_limit": "amb.current_limit", "initial_rotor_displacement": "rotor.initial_displacement",
-    "unbalance_phase": "rotor.unbalance_phase", "backup_clearance": "rotor.backup_clearance",
-    "unbalance_couple": "rotor.unbalance_couple", "unbalance_couple_phase": "rotor.unbalance_couple_phase",
-}
 #: ranges of the files loaded so far, by (file, sha256): a file's [ranges] and [assumed] ranges
 _FILE_RANGES: dict[tuple[str, str], tuple[ParamRange, ...]] = {}
 

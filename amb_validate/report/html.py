@@ -11,38 +11,11 @@ from pathlib import Path
 
 from amb_validate._report_folder import check_report_folder, report_folder
 from amb_validate.report import provenance as _prov
+from amb_validate.report._markup import _CSS, _e, _table  # noqa: F401 (re-exported: every report's markup)
 from amb_validate.report.files import write_atomic, write_netcdf_atomic
 from amb_validate.report.text import header_lines, metric_rows, reduction_rows
 
 FILES = {"json": "comparison.json", "netcdf": "comparison.nc", "html": "report.html"}
-
-_CSS = """
-body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 72em;
-       color: #1b1b1b; line-height: 1.4; }
-h1 { font-size: 1.5em; } h2 { font-size: 1.15em; margin-top: 1.8em; border-bottom: 1px solid #ccc; }
-table { border-collapse: collapse; font-size: 0.9em; margin: 0.5em 0; }
-th, td { padding: 0.2em 0.7em; border-bottom: 1px solid #e4e4e4; text-align: right; }
-th { background: #f2f2f2; } td.l, th.l { text-align: left; }
-.verdict { display: inline-block; padding: 0.3em 0.9em; border-radius: 4px; font-weight: bold; }
-.pass { background: #d9f2d9; color: #14521a; } .fail { background: #f8d7da; color: #7a1620; }
-.none { background: #eee; color: #444; }
-img { max-width: 100%; border: 1px solid #ddd; margin: 0.4em 0; }
-pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; white-space: pre-wrap; }
-.note { color: #555; font-size: 0.9em; }
-"""
-
-
-def _e(x) -> str:
-    return html.escape(str(x), quote=True)
-
-
-def _table(header, rows, left=2) -> str:
-    def cells(row, tag):
-        return "".join(f'<{tag} class="l">{_e(c)}</{tag}>' if i < left else f"<{tag}>{_e(c)}</{tag}>"
-                       for i, c in enumerate(row))
-    body = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in rows)
-    return f"<table><thead><tr>{cells(header, 'th')}</tr></thead><tbody>{body}</tbody></table>"
-
 
 def _verdict_html(cmp) -> str:
     if cmp.verdict is None:
@@ -104,6 +77,10 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
         parts += ["<h2>Reduction with assault blocks (1 - with / without)</h2>", _table(*reduction_rows(cmp)),
                   f"<p class='note'>Paper values quoted from {_e(cmp.paper['reference'])}: "
                   f"{_e(cmp.paper['quote_measured'])}; {_e(cmp.paper['quote_simulated'])}.</p>"]
+    if getattr(cmp, "validation", None) is not None:
+        from amb_validate.report.validation import budget_html
+
+        parts += ["<h2>Validation (ASME V&V 20)</h2>", budget_html(cmp.validation, images.get("validation"))]
     if cmp.iso14839_2:
         from amb_validate.report.text import iso14839_2_lines, iso14839_2_rows
 
@@ -112,6 +89,8 @@ def render_html(cmp, images: dict, provenance: dict | None = None) -> str:
                   "centre; S_max: from the mean position (docs/stability.md).</p>", _table(*iso14839_2_rows(cmp))]
     parts.append("<h2>Figures</h2>")
     for name, png in images.items():
+        if name == "validation":  # shown in its own section
+            continue
         data = base64.b64encode(png).decode("ascii")
         parts.append(f"<figure><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
                      f"<figcaption class='note'>{_e(name)}</figcaption></figure>")
@@ -154,7 +133,10 @@ def save_report(cmp, directory, *, provenance=None) -> dict:
     names = {}
     with report_folder(d, command=REPORT_COMMAND) as tmp:
         images = {}
-        for name, fig in comparison_figures(cmp).items():
+        figures = dict(comparison_figures(cmp))
+        if getattr(cmp, "validation", None) is not None:
+            figures["validation"] = cmp.validation.plot()
+        for name, fig in figures.items():
             images[name] = figure_png(fig)
             names[name] = write_atomic(tmp / f"{name}.png", images[name]).name
         names["json"] = write_atomic(tmp / FILES["json"], cmp.to_json()).name

@@ -194,6 +194,12 @@ def sensitivity_html(estimate, images: dict, model=None, provenance: dict | None
         sections.append((f"Model ({model.loop.law}, blocks {model.loop.blocks})",
                          _table(["loop", "|S|max", "dB", "at Hz", "zone", "GRM/GM- [dB]", "GIM [dB]", "PM [deg]"],
                                 _loop_rows({k: v for k, v in model.peaks.items() if k != "mimo"}, model.margins), left=1)))
+    validation = getattr(estimate, "validation", None)
+    if validation is not None:  # the ASME V&V 20 budget against the model (amb_validate.vv), as compare's
+        from amb_validate.report.validation import budget_html
+
+        sections.append(("Validation (ASME V&V 20)", budget_html(validation, images.get("validation"))))
+        images = {k: v for k, v in images.items() if k != "validation"}  # shown in its own section
     sections.append(("Notes", _list(estimate.notes)))
     name = str(estimate.source).replace("\\", "/").rsplit("/", 1)[-1]
     return page(f"measured sensitivity of {name}", synthetic=_synthetic(getattr(estimate, "synthetic", "")),
@@ -257,6 +263,8 @@ def save_sensitivity(estimate, out_dir, *, model=None, protected=(), phase_conve
                                  None if model is None else model.loop.params, settings)
 
     figures = {"sensitivity": lambda: plot_measured_sensitivity(estimate, model=model, phase_convention=phase_convention)}
+    if getattr(estimate, "validation", None) is not None:  # the budget against the model (amb_validate.vv)
+        figures["validation"] = estimate.validation.plot
     return _save_folder(out_dir, "sensitivity", estimate, protected, figures,
                         lambda images: sensitivity_html(estimate, images, model, provenance))
 

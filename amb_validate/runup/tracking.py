@@ -12,10 +12,9 @@ import xarray as xr
 from amb_validate.errors import InputError
 from amb_validate.metrics._common import TWO_PI, prepare, revolution_bounds
 from amb_validate.metrics._orders import amplitude_phase, check_orders, fit_orders_per_revolution
-
-
-#: relative speed change over a record below which it is called "constant" rather than a run-up
-CONSTANT_SPEED = 0.01
+# the relative speed change below which a record is "constant speed" rather than a run-up: one threshold,
+# the critical-speed reading's (a constant-speed record reads no critical speed)
+from amb_validate.metrics.critical import CONSTANT_SPEED
 
 
 def order_track(ds, *, orders=(1, 2), window=None, revolutions_per_point: int = 1) -> xr.Dataset:

@@ -52,14 +52,14 @@ class SweepResult:
 
     def varied(self) -> list[dict]:
         """What the sweep varies: per variable ``name``, ``kind`` ("grid" or "random") and ``values`` in
-        words (:func:`amb_validate.plot.sweep.varied_variables`)."""
-        from amb_validate.plot.sweep import varied_variables
+        words (:func:`amb_validate.sweep.describe.varied_variables`)."""
+        from amb_validate.sweep.describe import varied_variables
 
         return varied_variables(self._ds)
 
     def title(self) -> str:
         """The sweep in a few words, naming what it varies (the figure's and the report's title)."""
-        from amb_validate.plot.sweep import sweep_title
+        from amb_validate.sweep.describe import sweep_title
 
         return sweep_title(self._ds)
 
@@ -131,9 +131,8 @@ class SweepResult:
         ``report.html`` (:func:`amb_validate.report.pages.sweep_html`: what was varied, the statistics of
         every output, the figure) atomically into ``directory`` (created if missing); never into the
         folder of an input file (``inputs``).  Returns ``{name: Path}``."""
-        from amb_validate._atomic import write_atomic
+        from amb_validate._atomic import output_dir, write_atomic
         from amb_validate.plot import figure_png
-        from amb_validate.report.files import output_dir
         from amb_validate.report.pages import HTML_FILE, sweep_html
 
         d = output_dir(directory)
