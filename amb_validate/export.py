@@ -3,7 +3,7 @@
 The ``io/`` layer only reads; this module is its mirror image.  Its input is a *raw* Dataset in the layout
 the readers return (DESIGN.md, "Raw data"): one float64 variable per channel named ``"<group>/<channel>"``
 [V], a shared ``time`` coordinate [s], channel properties in the variable attrs, file properties in the
-Dataset attrs (group properties prefixed ``group.<name>.``).  :func:`amb_validate.rig.emulate` makes such
+Dataset attrs (group properties prefixed ``group.<name>.``).  :func:`amb_validate.emulator.emulate` makes such
 Datasets; a Dataset read from a file can be written back as well.  Channels are written under their file
 names (``attrs["original_name"]``, ``tdms_group``/``tdms_channel``), not the netCDF-safe variable names.
 
@@ -76,7 +76,7 @@ def write_recording(ds: xr.Dataset, path, format: str | None = None, *, overwrit
     ----------
     ds : xarray.Dataset
         Raw channels [V] on one ``time`` coordinate [s] (uniformly sampled), e.g. from
-        :func:`amb_validate.rig.emulate`.
+        :func:`amb_validate.emulator.emulate`.
     path : str or Path
         Output file.
     format : {"tdms", "lvm"}, optional

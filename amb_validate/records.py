@@ -105,7 +105,7 @@ def rig_from_properties(raw: xr.Dataset) -> Rig | None:
 
 
 def _rig_from_emulator_chain(raw: xr.Dataset, chain_json: str, source: str) -> Rig:
-    from amb_validate.rig import SensorChain, rig_file_text
+    from amb_validate.emulator import SensorChain, rig_file_text
 
     where = f"{source} (property emulator_chain)"
     try:

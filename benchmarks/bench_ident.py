@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amb_validate import rig
+from amb_validate import emulator
 from amb_validate.calibration import load_rig, to_displacement
 from amb_validate.ident import identify
 from amb_validate.model.params import load_params
@@ -48,8 +48,8 @@ def truth():
 
 def record(blocks=False, seed=0):
     path = Path(tempfile.mkdtemp()) / "rig.toml"
-    rig.write_rig_file(path)
-    raw = rig.emulate(truth(), t_end=0.1, blocks=blocks, seed=seed, settle=0.3)
+    emulator.write_rig_file(path)
+    raw = emulator.emulate(truth(), t_end=0.1, blocks=blocks, seed=seed, settle=0.3)
     return to_displacement(raw, load_rig(path), warn=False)
 
 
@@ -131,7 +131,7 @@ def observable_case(window):
 
     p = load_params(options={"amb_force_law": "pid_nonlinear", **CENTRED})
     pk = p.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness)
-    raw = rig.emulate(pk, t_end=window, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
+    raw = emulator.emulate(pk, t_end=window, sample_rate=1e6, settle=0.0, seed=11, options=dict(CENTRED))
     ds = _calibrated(raw, 1e6, 0.0, p.speed)
     # the joint filter itself (the record-level check would say "not yet" over so short a window)
     return identify(ds, p, estimate="unbalance,contact_stiffness", blocks=True, start="model", rtol=1e-10,

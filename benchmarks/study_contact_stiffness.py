@@ -93,7 +93,7 @@ def _calibrated(raw, fs, settle, omega):
     import numpy as np
 
     from amb_validate.calibration import load_rig, to_displacement
-    from amb_validate.rig import rig_file_text
+    from amb_validate.emulator import rig_file_text
 
     text = rig_file_text()
     if raw.sizes["time"] / fs < 3 * 2 * math.pi / omega:
@@ -108,7 +108,7 @@ def _calibrated(raw, fs, settle, omega):
 
 
 def ukf_cases():
-    from amb_validate import rig
+    from amb_validate import emulator
     from amb_validate.ident import identify
     from amb_validate.model.params import load_params
 
@@ -121,7 +121,7 @@ def ukf_cases():
         truth = model.replace(blocks__contact_stiffness=2.0 * p.blocks.contact_stiffness,
                               rotor__unbalance_eccentricity=1.4 * p.rotor.unbalance_eccentricity,
                               rotor__unbalance_phase=math.radians(40.0))
-        raw = rig.emulate(truth, t_end=t_end, sample_rate=fs, settle=settle, seed=11, options=dict(opts))
+        raw = emulator.emulate(truth, t_end=t_end, sample_rate=fs, settle=settle, seed=11, options=dict(opts))
         ds = _calibrated(raw, fs, settle, p.speed)
         t = time.perf_counter()
         r = identify(ds, model, estimate="unbalance,contact_stiffness", blocks=True, start=start, rtol=tol[0],

@@ -4,7 +4,7 @@
     python benchmarks/study_ident_coverage.py --seeds 5    # quicker
 
 Truth: the paper's parameter file with the unbalance 1.4× (e_r = 11.2 µm) at β = 40° from the keyphasor
-mark.  Recordings: ``amb_validate.rig.emulate`` (pid_nonlinear, the emulator's reading), 12 000 r/min,
+mark.  Recordings: ``amb_validate.emulator.emulate`` (pid_nonlinear, the emulator's reading), 12 000 r/min,
 20 kS/s, 0.2 µm probe noise, 16-bit board, keyphasor; each seed has its own noise and its own run-in
 (0.30 + 0.01·seed s, so the records start at different shaft angles); 0.1 s windows.  The filter never
 sees the truth: it gets the recording (through the rig file, as a user would) and the unmodified
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amb_validate import rig
+from amb_validate import emulator
 from amb_validate.calibration import load_rig, to_displacement
 from amb_validate.ident import identify
 from amb_validate.model.params import load_params
@@ -45,7 +45,7 @@ def truth_params():
 
 def recording(seed: int, *, blocks: bool = False, law: str = "pid_nonlinear", t_end: float = 0.1, rig_file=None):
     """A calibrated rig-emulator record (Dataset) of the truth, as a user would load it."""
-    raw = rig.emulate(truth_params(), t_end=t_end, blocks=blocks, seed=seed, settle=0.30 + 0.01 * seed,
+    raw = emulator.emulate(truth_params(), t_end=t_end, blocks=blocks, seed=seed, settle=0.30 + 0.01 * seed,
                       options={"amb_force_law": law})
     return to_displacement(raw, load_rig(rig_file), warn=False)
 
@@ -99,7 +99,7 @@ def main(argv=None):
     truth = truth_params()
     tmp = Path(tempfile.mkdtemp())
     rig_file = tmp / "rig.toml"
-    rig.write_rig_file(rig_file)
+    emulator.write_rig_file(rig_file)
     warnings.simplefilter("ignore")
     matched = load_params(options={"amb_force_law": "pid_nonlinear"})
     print(f"truth: e_r = {truth.rotor.unbalance_eccentricity * 1e6:.4g} µm, beta = {TRUE_PHASE_DEG:g} deg; "

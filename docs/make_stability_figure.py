@@ -12,7 +12,7 @@ from pathlib import Path
 
 from amb_validate.plot import figure_png
 from amb_validate.plot.stability import plot_campbell, plot_measured_sensitivity
-from amb_validate.sensitivity import sensitivity_files
+from amb_validate.stability.measured import sensitivity_files
 from amb_validate.stability import stability_files
 
 ROOT = Path(__file__).resolve().parents[1]

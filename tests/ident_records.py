@@ -11,7 +11,7 @@ import math
 import tempfile
 from pathlib import Path
 
-from amb_validate import rig
+from amb_validate import emulator
 from amb_validate.calibration import load_rig, to_displacement
 from amb_validate.model.params import load_params
 
@@ -28,14 +28,14 @@ def truth_params():
 @functools.lru_cache(maxsize=None)
 def rig_file() -> Path:
     path = Path(tempfile.mkdtemp(prefix="amb_ident_")) / "rig.toml"
-    rig.write_rig_file(path)
+    emulator.write_rig_file(path)
     return path
 
 
 @functools.lru_cache(maxsize=None)
 def raw_recording(seed: int = 0, law: str = "pid_nonlinear", blocks: bool = False, t_end: float = 0.1,
                   sample_rate: float = 20000.0, settle: float = 0.3):
-    return rig.emulate(truth_params(), t_end=t_end, blocks=blocks, seed=seed, settle=settle, sample_rate=sample_rate,
+    return emulator.emulate(truth_params(), t_end=t_end, blocks=blocks, seed=seed, settle=settle, sample_rate=sample_rate,
                        options={"amb_force_law": law})
 
 

@@ -27,7 +27,7 @@ from click.testing import CliRunner
 from amb_validate.cli import cli
 from amb_validate.export import write_recording
 from amb_validate.model.params import load_params
-from amb_validate.rig import SensorChain, emulate, write_rig_file
+from amb_validate.emulator import SensorChain, emulate, write_rig_file
 
 # the emulator's higher-fidelity reading; the matched simulation is asked for the same one
 LAW = "amb_force_law=pid_nonlinear"
@@ -93,7 +93,7 @@ def _closed_form_recording(tmp_path, name, params, t_end=0.05, fs=20000.0):
 
     from amb_validate.model.frequency_response import linear_steady_state
     from amb_validate.model.rotor import planes_from_centre
-    from amb_validate.rig import emulate_from_displacement
+    from amb_validate.emulator import emulate_from_displacement
 
     p = params.replace(options__amb_force_law="stiffness_damping")
     y_static, y_hat = linear_steady_state(p)

@@ -736,7 +736,7 @@ def test_an_injection_the_board_cannot_record_is_refused_before_simulating(tmp_p
 
     sim_module = importlib.import_module("amb_validate.sim.simulate")
     monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: pytest.fail("the simulation ran"))
-    monkeypatch.setattr("amb_validate.rig.simulate", lambda *a, **k: pytest.fail("the simulation ran"), raising=False)
+    monkeypatch.setattr("amb_validate.emulator.simulate", lambda *a, **k: pytest.fail("the simulation ran"), raising=False)
     one_error(run("synth", "--out", tmp_path / "r.tdms", "--sample-rate", "20000", *args), fragment)
 
 

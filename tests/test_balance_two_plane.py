@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pytest
 
-from amb_validate import export, rig
+from amb_validate import emulator, export
 from amb_validate.balance import Weight, balance_files, one_x
 from amb_validate.balance.weights import with_weights
 from amb_validate.ident import InconsistentFilterWarning
@@ -31,8 +31,8 @@ HAND = ((-0.1, 1.0399e-3, 254.07), (0.1, 1.0399e-3, 105.93))
 
 def _synth(path, seed, extra=()):
     params = with_weights(load_params(), [Weight.parse(w) for w in (*REF_WEIGHTS, *extra)])
-    raw = rig.emulate(params, rpm=9000.0, t_end=0.1, sample_rate=20000.0, seed=seed, settle=0.5,
-                      chain=rig.SensorChain(probe_noise=0.2e-6))
+    raw = emulator.emulate(params, rpm=9000.0, t_end=0.1, sample_rate=20000.0, seed=seed, settle=0.5,
+                      chain=emulator.SensorChain(probe_noise=0.2e-6))
     export.write_recording(raw, path)
     return path
 
@@ -105,7 +105,7 @@ def test_a_run_up_gives_the_correction_at_three_speeds_at_once(tmp_path):
 
     def runup(path, seed, extra=()):
         params = with_weights(load_params(), [Weight.parse(w) for w in extra])
-        raw = rig.emulate(params, t_end=4.0, sample_rate=20000.0, seed=seed, settle=0.5, blocks=False,
+        raw = emulator.emulate(params, t_end=4.0, sample_rate=20000.0, seed=seed, settle=0.5, blocks=False,
                           speed_profile=SpeedProfile.ramp(5000.0, 13000.0, 0.0, 4.0))
         export.write_recording(raw, path)
         return path

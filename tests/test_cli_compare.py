@@ -190,12 +190,12 @@ def test_sim_run_in_is_simulated_then_discarded(files, monkeypatch):
 def test_raw_recording_through_the_rig_emulator_agrees_with_its_truth(tmp_path):
     """Emulated probes + NI-9215 + keyphasor, read back through the rig file: 1X amplitude and
     phase agree with the constructed motion (the keyphasor marks phi = 0, DESIGN.md)."""
-    rig = pytest.importorskip("amb_validate.rig")
+    emulator = pytest.importorskip("amb_validate.emulator")
     export = pytest.importorskip("amb_validate.export")
     truth = make_record(fs=20000.0, t_end=0.1, angle0=0.0)
-    raw = rig.emulate_from_displacement(truth, seed=1)
+    raw = emulator.emulate_from_displacement(truth, seed=1)
     rec = export.write_recording(raw, tmp_path / "rec.tdms")
-    rig_file = rig.write_rig_file(tmp_path / "rig.toml")
+    rig_file = emulator.write_rig_file(tmp_path / "rig.toml")
     truth.to_netcdf(tmp_path / "truth.nc")
     r = run(rec, "--rig", rig_file, "--simulated", tmp_path / "truth.nc", "--json")
     assert r.exit_code == 0, r.stderr

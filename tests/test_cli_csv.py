@@ -9,7 +9,7 @@ from click.testing import CliRunner
 
 from amb_validate.cli import cli
 from amb_validate.export import write_recording
-from amb_validate.rig import SensorChain, emulate_from_displacement, write_rig_file
+from amb_validate.emulator import SensorChain, emulate_from_displacement, write_rig_file
 
 
 def _emulated(tmp_path):

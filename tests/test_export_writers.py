@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 from nptdms import TdmsFile
 
-from amb_validate import export, io, rig
+from amb_validate import export, io, emulator
 from amb_validate.errors import InputError
 
 FS = 10_000.0
@@ -25,14 +25,14 @@ def raw():
     d[:, 1, 1] = -3e-6 + 2e-6 * np.sin(phi)
     ds = xr.Dataset({"displacement": (("time", "plane", "axis"), d), "rotor_angle": ("time", phi)},
                     coords={"time": t, "plane": ["left", "right"], "axis": ["x", "y"]})
-    chain = rig.SensorChain(keyphasor_rise=math.radians(20), keyphasor_width=math.radians(40))
-    return rig.emulate_from_displacement(ds, chain=chain, seed=2)
+    chain = emulator.SensorChain(keyphasor_rise=math.radians(20), keyphasor_width=math.radians(40))
+    return emulator.emulate_from_displacement(ds, chain=chain, seed=2)
 
 
 def test_nptdms_reads_the_same_volts_from_int16_codes(tmp_path, raw):
     path = export.write_recording(raw, tmp_path / "r.tdms")
     f = TdmsFile.read(path)
-    slope = rig.SensorChain().code_slope
+    slope = emulator.SensorChain().code_slope
     for name in raw.data_vars:  # written under the file name, not the netCDF-safe variable name
         group, channel = raw[name].attrs["original_name"].split("/")
         ch = f[group][channel]
@@ -74,7 +74,7 @@ def test_float_channels_without_scaling_are_written_as_float64(tmp_path):
 
 def test_values_off_the_code_grid_are_refused(tmp_path, raw):
     bad = raw.copy()
-    bad["Displacement.left_x"] = bad["Displacement.left_x"] + 0.3 * rig.SensorChain().code_slope
+    bad["Displacement.left_x"] = bad["Displacement.left_x"] + 0.3 * emulator.SensorChain().code_slope
     with pytest.raises(InputError, match="not on the grid"):
         export.write_recording(bad, tmp_path / "bad.tdms")
     assert not list(tmp_path.iterdir())  # nothing written, no temporary left

@@ -94,7 +94,7 @@ def test_sensitivity_figures_keep_zone_labels_apart_and_the_legend_off_the_data(
     −40 dB (8 px apart: labels of 11 px on top of each other unless spread): zone labels do not overlap, the legend covers no point of any curve, nothing is cut, every y
     label stays within its panel."""
     from amb_validate.plot.stability import plot_measured_sensitivity, plot_sensitivity
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.stability.measured import sensitivity_files
 
     import copy
 

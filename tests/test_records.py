@@ -268,7 +268,7 @@ def test_compare_files_gives_the_readme_api_numbers(bundled):
 def _synth_with_rig_model(tmp_path, bundled, model: str):
     """The bundled synth recording (it says: blocks yes, amb_force_law=pid_nonlinear) with a rig file beside
     it: the emulator's rig and a [model] section."""
-    from amb_validate import rig as emulator
+    from amb_validate import emulator
 
     rec = tmp_path / "rec.tdms"
     shutil.copy(bundled / "rig12k_blocks.tdms", rec)
@@ -326,7 +326,7 @@ def test_rig_model_params_relative_to_the_rig_file_speed_and_clearance(tmp_path)
     text = DEFAULT_PARAMS_FILE.read_text().replace("rotor_mass = { value = 2.14,", "rotor_mass = { value = 3.5,")
     (folder / "mine.toml").write_text(text)
     rig_path = folder / "r.rig.toml"
-    from amb_validate import rig as emulator
+    from amb_validate import emulator
 
     rig_path.write_text(emulator.rig_file_text(emulator.SensorChain()) + '\n[model]\nparams = "mine.toml"\n'
                         'running_speed = { value = 5400, unit = "r/min" }\n'
@@ -350,7 +350,7 @@ def test_rig_model_params_relative_to_the_rig_file_speed_and_clearance(tmp_path)
      "contradicts the top-level touchdown_clearance"),
 ])
 def test_a_bad_model_section_is_one_line_naming_the_key(tmp_path, model, fragment):
-    from amb_validate import rig as emulator
+    from amb_validate import emulator
 
     text = emulator.rig_file_text(emulator.SensorChain())
     if model.startswith("touchdown"):

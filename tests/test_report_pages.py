@@ -57,7 +57,7 @@ def test_stability_folder_has_a_report_with_every_figure(tmp_path):
 def test_sensitivity_folder_has_a_report(tmp_path):
     from pathlib import Path
 
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.stability.measured import sensitivity_files
 
     est = sensitivity_files(Path(__file__).resolve().parents[1] / "data" / "recordings" / "inject_chirp_12k_blocks_leftx.tdms")
     files = est.save(tmp_path / "se")

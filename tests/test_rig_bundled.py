@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from amb_validate import calibration, io, rig
+from amb_validate import calibration, io, emulator
 from amb_validate.cli import cli
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def test_bundled_lvm_holds_the_tdms_samples():
 
 
 def test_bundled_rig_file_is_the_emulator_default():
-    assert RIG.read_text() == rig.rig_file_text(rig.SensorChain())
+    assert RIG.read_text() == emulator.rig_file_text(emulator.SensorChain())
 
 
 def test_stored_command_regenerates_the_recording(tmp_path):
@@ -61,7 +61,7 @@ def test_stored_command_regenerates_the_recording(tmp_path):
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     again = io.read(tmp_path / "rig12k_noblocks.tdms")
-    slope = rig.SensorChain().code_slope
+    slope = emulator.SensorChain().code_slope
     for name in bundled.data_vars:
         codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
         assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"
@@ -113,7 +113,7 @@ def test_stored_command_regenerates_the_run_up(tmp_path):
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     again = io.read(tmp_path / RUNUP)
-    slope = rig.SensorChain().code_slope
+    slope = emulator.SensorChain().code_slope
     for name in bundled.data_vars:
         codes = np.rint(np.asarray(again[name].values) / slope) - np.rint(np.asarray(bundled[name].values) / slope)
         assert np.max(np.abs(codes)) <= 1, f"{name}: {stale}"

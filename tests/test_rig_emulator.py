@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from amb_validate import calibration, export, io, rig
+from amb_validate import calibration, export, io, emulator
 from amb_validate.errors import DataQualityWarning, InputError
 
 FS = 20_000.0
@@ -44,17 +44,17 @@ def constructed_motion(duration=0.05, fs=FS, phi0=PHI0, scale=1.0):
     )
 
 
-QUIET = rig.SensorChain(probe_noise=0.0, keyphasor_noise=0.0)
+QUIET = emulator.SensorChain(probe_noise=0.0, keyphasor_noise=0.0)
 
 
 @pytest.fixture(scope="module")
 def rig_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("rig") / "emulator_rig.toml"
-    path.write_text(rig.rig_file_text(QUIET))
+    path.write_text(emulator.rig_file_text(QUIET))
     return path
 
 
-def _quantisation_bound(chain: rig.SensorChain, extra_volts: float = 0.0) -> np.ndarray:
+def _quantisation_bound(chain: emulator.SensorChain, extra_volts: float = 0.0) -> np.ndarray:
     """Max |error| per rotor axis [m] (module docstring)."""
     u = np.array([[math.cos(a), math.sin(a)] for a in chain.probe_angles])
     m = np.linalg.inv(u)
@@ -70,7 +70,7 @@ def _recover(raw, path, rig_path, fmt):
 @pytest.mark.parametrize("fmt, extra_volts", [("tdms", 0.0), ("lvm", 0.5e-6)])
 def test_round_trip_recovers_displacement_within_quantisation(tmp_path, rig_file, fmt, extra_volts):
     truth = constructed_motion()
-    raw = rig.emulate_from_displacement(truth, chain=QUIET, seed=1)
+    raw = emulator.emulate_from_displacement(truth, chain=QUIET, seed=1)
     out = _recover(raw, tmp_path / f"rec.{fmt}", rig_file, fmt)
     err = out["displacement"].transpose("time", "plane", "axis").values - truth["displacement"].values
     bound = _quantisation_bound(QUIET, extra_volts)
@@ -80,12 +80,12 @@ def test_round_trip_recovers_displacement_within_quantisation(tmp_path, rig_file
 
 
 def test_round_trip_noise_level_matches_the_chain(tmp_path, rig_file):
-    chain = rig.SensorChain(probe_noise=0.3e-6, keyphasor_noise=0.0)
+    chain = emulator.SensorChain(probe_noise=0.3e-6, keyphasor_noise=0.0)
     truth = constructed_motion(duration=0.1)
-    raw = rig.emulate_from_displacement(truth, chain=chain, seed=7)
+    raw = emulator.emulate_from_displacement(truth, chain=chain, seed=7)
     out = _recover(raw, tmp_path / "noisy.tdms", rig_file, "tdms")
     err = out["displacement"].values - truth["displacement"].values
-    expected = rig.noise_figures(chain)["total_rms_per_probe_m"]
+    expected = emulator.noise_figures(chain)["total_rms_per_probe_m"]
     rms = np.sqrt(np.mean(err ** 2, axis=0))
     # 2001 samples per axis: the RMS estimate has a relative standard error of 1/sqrt(2N) = 1.6 %
     np.testing.assert_allclose(rms, expected, rtol=0.08)
@@ -93,7 +93,7 @@ def test_round_trip_noise_level_matches_the_chain(tmp_path, rig_file):
 
 
 def test_noise_figures_closed_form():
-    f = rig.noise_figures(rig.SensorChain())
+    f = emulator.noise_figures(emulator.SensorChain())
     assert f["lsb_V"] == pytest.approx(10.4 / 32767)
     assert f["lsb_m"] == pytest.approx(10.4 / 32767 / 2e4)  # 15.9 nm
     assert f["quantisation_rms_m"] == pytest.approx(f["lsb_m"] / math.sqrt(12))
@@ -112,7 +112,7 @@ def test_probe_projection_and_sign_convention():
         chain = QUIET.replace(sign=sign, probe_angles=(math.radians(30), math.radians(120)))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DataQualityWarning)  # 11 samples: keyphasor edge check irrelevant
-            raw = rig.emulate_from_displacement(ds, chain=chain, speed_rpm=RPM)
+            raw = emulator.emulate_from_displacement(ds, chain=chain, speed_rpm=RPM)
         expected_x = 2.5 + sign * 2e4 * 10e-6 * math.cos(math.radians(30))
         expected_y = 2.5 + sign * 2e4 * 10e-6 * math.cos(math.radians(120))
         assert np.allclose(raw["Displacement.left_x"], expected_x, atol=chain.code_slope / 2)
@@ -133,13 +133,13 @@ def test_clipping_is_flagged_by_emulator_and_calibration(tmp_path):
     expected = int(np.count_nonzero(np.rint(volts / QUIET.code_slope) > 32767))
     assert expected > 0
     with pytest.warns(DataQualityWarning, match="clipped"):
-        raw = rig.emulate_from_displacement(ds, chain=QUIET, speed_rpm=RPM)
+        raw = emulator.emulate_from_displacement(ds, chain=QUIET, speed_rpm=RPM)
     assert raw["Displacement.left_x"].attrs["emulator_clipped_samples"] == expected
     assert raw["Displacement.left_x"].max() == pytest.approx(32767 * QUIET.code_slope)
     path = tmp_path / "clip.tdms"
     export.write_recording(raw, path)
     rig_path = tmp_path / "rig.toml"
-    rig_path.write_text(rig.rig_file_text(QUIET))
+    rig_path.write_text(emulator.rig_file_text(QUIET))
     with pytest.warns(DataQualityWarning) as caught:
         out = calibration.to_displacement(io.read(path), calibration.load_rig(rig_path))
     messages = [str(w.message) for w in caught]
@@ -156,7 +156,7 @@ def test_clipping_is_flagged_by_emulator_and_calibration(tmp_path):
 def test_keyphasor_events_at_zero_shaft_angle(tmp_path, rig_file, noise, tol_samples):
     truth = constructed_motion(duration=0.05)
     chain = QUIET.replace(keyphasor_noise=noise)
-    raw = rig.emulate_from_displacement(truth, chain=chain, seed=3)
+    raw = emulator.emulate_from_displacement(truth, chain=chain, seed=3)
     out = _recover(raw, tmp_path / "kp.tdms", rig_file, "tdms")
     events = out["keyphasor_event_time"].values
     # closed form: phi0 + ω t = 2πk
@@ -168,12 +168,12 @@ def test_keyphasor_events_at_zero_shaft_angle(tmp_path, rig_file, noise, tol_sam
 
 
 def test_keyphasor_waveform_shape():
-    chain = rig.SensorChain()
+    chain = emulator.SensorChain()
     deg = np.radians
-    v = rig.keyphasor_waveform(np.array([deg(-90), deg(-5), 0.0, deg(5), deg(15), deg(30), deg(35), deg(90)]), chain)
+    v = emulator.keyphasor_waveform(np.array([deg(-90), deg(-5), 0.0, deg(5), deg(15), deg(30), deg(35), deg(90)]), chain)
     np.testing.assert_allclose(v, [0, 0, 2.5, 5, 5, 2.5, 0, 0], atol=1e-12)
     # periodic in 2π
-    np.testing.assert_allclose(rig.keyphasor_waveform(np.array([2 * math.pi * 7]), chain), [2.5])
+    np.testing.assert_allclose(emulator.keyphasor_waveform(np.array([2 * math.pi * 7]), chain), [2.5])
 
 
 def test_drift_time_warp_keeps_the_synchronous_response_locked_to_the_shaft_angle(tmp_path, rig_file):
@@ -182,7 +182,7 @@ def test_drift_time_warp_keeps_the_synchronous_response_locked_to_the_shaft_angl
     alpha = beta * 2 * math.pi / 60
     truth = constructed_motion(duration=0.06, fs=4 * FS)  # oversampled input, as emulate() does
     n = int(round(0.05 * FS)) + 1
-    raw = rig.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=beta, sample_rate=FS, n_samples=n,
+    raw = emulator.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=beta, sample_rate=FS, n_samples=n,
                                         speed_rpm=RPM)
     out = _recover(raw, tmp_path / "drift.tdms", rig_file, "tdms")
     t = np.arange(n) / FS
@@ -203,20 +203,20 @@ def test_drift_time_warp_keeps_the_synchronous_response_locked_to_the_shaft_angl
 def test_large_drift_warns_and_impossible_drift_is_refused():
     truth = constructed_motion(duration=0.05, fs=4 * FS)
     with pytest.warns(DataQualityWarning, match="time-warp approximation"):
-        rig.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=20_000, sample_rate=FS, speed_rpm=RPM)
+        emulator.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=20_000, sample_rate=FS, speed_rpm=RPM)
     with pytest.raises(InputError, match="stop or reverse"):
-        rig.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=600_000, sample_rate=FS, speed_rpm=RPM)
+        emulator.emulate_from_displacement(truth, chain=QUIET, drift_rpm_per_s=600_000, sample_rate=FS, speed_rpm=RPM)
 
 
 def test_short_keyphasor_edge_warns():
     truth = constructed_motion(duration=0.01)
     with pytest.warns(DataQualityWarning, match="keyphasor edge"):
-        rig.emulate_from_displacement(truth, chain=QUIET.replace(keyphasor_rise=math.radians(4)))
+        emulator.emulate_from_displacement(truth, chain=QUIET.replace(keyphasor_rise=math.radians(4)))
 
 
 def test_file_properties_say_synthetic_and_hold_the_chain(tmp_path):
-    chain = rig.SensorChain(probe_noise=0.25e-6)
-    raw = rig.emulate_from_displacement(constructed_motion(duration=0.01), chain=chain, seed=11)
+    chain = emulator.SensorChain(probe_noise=0.25e-6)
+    raw = emulator.emulate_from_displacement(constructed_motion(duration=0.01), chain=chain, seed=11)
     for fmt in ("tdms", "lvm"):
         path = tmp_path / f"props.{fmt}"
         export.write_recording(raw, path)
@@ -234,16 +234,16 @@ def test_file_properties_say_synthetic_and_hold_the_chain(tmp_path):
 
 def test_seed_reproducible_and_distinct():
     truth = constructed_motion(duration=0.01)
-    a = rig.emulate_from_displacement(truth, seed=5)
-    b = rig.emulate_from_displacement(truth, seed=5)
-    c = rig.emulate_from_displacement(truth, seed=6)
+    a = emulator.emulate_from_displacement(truth, seed=5)
+    b = emulator.emulate_from_displacement(truth, seed=5)
+    c = emulator.emulate_from_displacement(truth, seed=6)
     assert all(np.array_equal(a[n], b[n]) for n in a.data_vars)
     assert not np.array_equal(a["Displacement.left_x"], c["Displacement.left_x"])
 
 
 def test_rig_file_matches_chain():
-    chain = rig.SensorChain(probe_angles=(math.radians(45), math.radians(135)), sign=-1, zero_gap_voltage=-8.0)
-    path_text = rig.rig_file_text(chain)
+    chain = emulator.SensorChain(probe_angles=(math.radians(45), math.radians(135)), sign=-1, zero_gap_voltage=-8.0)
+    path_text = emulator.rig_file_text(chain)
     import tempfile
     from pathlib import Path
 
@@ -260,14 +260,14 @@ def test_rig_file_matches_chain():
 
 def test_bad_chain_values_are_refused():
     with pytest.raises(InputError, match="sensitivity"):
-        rig.SensorChain(sensitivity=-1)
+        emulator.SensorChain(sensitivity=-1)
     with pytest.raises(InputError, match="probe_angles"):
-        rig.SensorChain(probe_angles=(0.0, math.pi))
+        emulator.SensorChain(probe_angles=(0.0, math.pi))
     with pytest.raises(InputError, match="sign"):
-        rig.SensorChain(sign=2)
+        emulator.SensorChain(sign=2)
 
 
 def test_missing_rotor_angle_is_a_clear_error():
     truth = constructed_motion(duration=0.01).drop_vars("rotor_angle")
     with pytest.raises(InputError, match="rotor_angle"):
-        rig.emulate_from_displacement(truth)
+        emulator.emulate_from_displacement(truth)

@@ -10,21 +10,21 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from amb_validate import calibration, export, io, rig
+from amb_validate import calibration, export, io, emulator
 from amb_validate.cli import cli
 from amb_validate.model.params import load_params
 from amb_validate.sim.simulate import simulate
 
 FS = 20_000.0
 T_END = 0.02
-QUIET = rig.SensorChain(probe_noise=0.0, keyphasor_noise=0.0)
+QUIET = emulator.SensorChain(probe_noise=0.0, keyphasor_noise=0.0)
 
 
 def test_emulated_recording_recovers_the_simulation(tmp_path):
     params = load_params()
-    raw = rig.emulate(params, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=0.0061)
+    raw = emulator.emulate(params, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=0.0061)
     path = export.write_recording(raw, tmp_path / "sim.tdms")
-    rig_path = rig.write_rig_file(tmp_path / "rig.toml", QUIET)
+    rig_path = emulator.write_rig_file(tmp_path / "rig.toml", QUIET)
     got = calibration.to_displacement(io.read(path), calibration.load_rig(rig_path))
     # the reference: the same simulation run directly, sampled at the same instants
     ref = simulate(params, rpm=12000, t_end=0.0061 + T_END, sample_rate=FS, blocks=False,
@@ -69,10 +69,10 @@ def test_drift_on_the_simulator_puts_the_keyphasor_where_the_ramp_angle_is_zero(
     first speed ω_s = ω0 − αT/2: φ(t) = ω_s settle + ω0 t + α (t² − T t)/2 (closed form); keyphasor events
     where φ ≡ 0 (mod 2π)."""
     beta, settle = 3000.0, 0.0031  # r/min per s: ±30 r/min over the 0.02 s record
-    raw = rig.emulate(None, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=settle,
+    raw = emulator.emulate(None, rpm=12000, t_end=T_END, sample_rate=FS, blocks=False, chain=QUIET, settle=settle,
                       drift_rpm_per_s=beta)
     path = export.write_recording(raw, tmp_path / "drift.tdms")
-    got = calibration.to_displacement(io.read(path), calibration.load_rig(rig.write_rig_file(tmp_path / "r.toml", QUIET)))
+    got = calibration.to_displacement(io.read(path), calibration.load_rig(emulator.write_rig_file(tmp_path / "r.toml", QUIET)))
     omega0, alpha, duration = 12000 * 2 * math.pi / 60, beta * 2 * math.pi / 60, T_END
     events = got["keyphasor_event_time"].values
     t_fine = np.linspace(0, duration, 200_001)

@@ -1,4 +1,4 @@
-"""The measured sensitivity (amb_validate.sensitivity), the injection in the kernels and the three
+"""The measured sensitivity (amb_validate.stability.measured), the injection in the kernels and the three
 routes to S: the frequency-domain model, the time-domain simulator with injection, and the H1
 estimate from an emulated recording.  References: scipy.signal.freqz of a known digital filter, the
 identity H1 = γ²·H2, Bendat & Piersol's random error written out, the injection signals written out
@@ -15,7 +15,7 @@ from scipy import signal
 from amb_validate.errors import DataQualityWarning, InputError, ParameterError
 from amb_validate.model.injection import Injection
 from amb_validate.model.params import load_params
-from amb_validate.sensitivity import estimate_sensitivity, frf, random_error
+from amb_validate.stability.measured import estimate_sensitivity, frf, random_error
 
 
 def test_h1_of_a_known_filter_and_h1_equals_coherence_times_h2():
@@ -118,8 +118,8 @@ def test_three_routes_to_the_sensitivity_agree(tmp_path):
     (time domain, noise-free: the lines of one period after the run-in) and the H1 estimate from the
     emulated recording (probes, noise, 16-bit board, calibration through the rig file) agree to a few
     per cent where the coherence is high."""
-    from amb_validate import export, rig
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate import emulator, export
+    from amb_validate.stability.measured import sensitivity_files
     from amb_validate.sim.simulate import simulate
     from amb_validate.stability import linear_loop
 
@@ -149,10 +149,10 @@ def test_three_routes_to_the_sensitivity_agree(tmp_path):
             assert np.max(np.abs(ratio - 1)) < tol, (law, j, np.max(np.abs(ratio - 1)))
 
     # route 3: the emulated recording, estimated from the file as a user would
-    raw = rig.emulate(p, rpm=rpm, t_end=(n_per + 1) * period, sample_rate=fs, blocks=False, settle=settle, seed=5,
+    raw = emulator.emulate(p, rpm=rpm, t_end=(n_per + 1) * period, sample_rate=fs, blocks=False, settle=settle, seed=5,
                       options={"amb_force_law": "pid_nonlinear"}, injection=inj)
     path = export.write_recording(raw, tmp_path / "inj.tdms")
-    rig_path = rig.write_rig_file(tmp_path / "inj.rig.toml")
+    rig_path = emulator.write_rig_file(tmp_path / "inj.rig.toml")
     est = sensitivity_files(path, rig=rig_path)
     assert est.settings["window"] == "boxcar" and est.settings["n_avg"] == n_per, {k: v for k, v in est.settings.items() if k != "injection"}
     freq = est.data["frequency"].values
@@ -180,7 +180,7 @@ RECORDINGS = __import__("pathlib").Path(__file__).parents[1] / "data" / "recordi
 def test_bundled_injection_recordings_against_the_model():
     """The bundled synthetic injection recordings (data/recordings/README.md) read back through the file
     path agree with the linear model they were simulated from (pid_nonlinear; blocks pinned as added mass)."""
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.stability.measured import sensitivity_files
     from amb_validate.stability import linear_loop
 
     p = load_params(options={"amb_force_law": "pid_nonlinear"})

@@ -1,4 +1,4 @@
-"""The estimators of amb_validate.sensitivity against textbook references, on records built here from
+"""The estimators of amb_validate.stability.measured against textbook references, on records built here from
 known systems (no simulator):
 
 * H1 = G_de/G_dd is unbiased by output noise, H2 = G_ee/G_ed is biased by 1/γ² (Bendat & Piersol,
@@ -24,7 +24,7 @@ from scipy import signal
 
 from amb_validate.errors import DataQualityWarning
 from amb_validate.model.injection import Injection
-from amb_validate.sensitivity import estimate_sensitivity, frf, random_error
+from amb_validate.stability.measured import estimate_sensitivity, frf, random_error
 
 FS = 1000.0
 

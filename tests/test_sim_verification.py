@@ -458,7 +458,7 @@ def test_phase_and_sign_conventions_end_to_end_against_the_closed_form(tmp_path)
     simulator on both sides), the reference here is independent of the simulator and of the metrics, so
     a flipped unbalance direction, keyphasor, probe sign or phase convention anywhere would fail it
     (by π in phase or ~2A in amplitude); the orbit must whirl forward (+x → +y, with the shaft)."""
-    from amb_validate import metrics, rig
+    from amb_validate import metrics, emulator
     from amb_validate.calibration import load_rig, to_displacement
     from amb_validate.model import frequency_response as fr
 
@@ -466,10 +466,10 @@ def test_phase_and_sign_conventions_end_to_end_against_the_closed_form(tmp_path)
     y_static, y_hat = fr.linear_steady_state(p)
     fs, sigma = 20000.0, 0.2e-6
     sim = simulate(p, t_end=0.05, sample_rate=fs, blocks=False, y0=y_static + y_hat.real, progress=False)
-    chain = rig.SensorChain(probe_noise=sigma)
-    raw = rig.emulate_from_displacement(sim.to_dataset(), chain=chain, seed=20261214)
+    chain = emulator.SensorChain(probe_noise=sigma)
+    raw = emulator.emulate_from_displacement(sim.to_dataset(), chain=chain, seed=20261214)
     rig_path = tmp_path / "rig.toml"
-    rig_path.write_text(rig.rig_file_text(chain))
+    rig_path.write_text(emulator.rig_file_text(chain))
     measured = to_displacement(raw, load_rig(rig_path))
     e = metrics.ellipse_1x(measured)
 

@@ -34,7 +34,7 @@ def test_the_property_reads_the_same_from_a_value_a_dict_and_a_dataset():
 
 
 def test_sensitivity_text_json_and_report_say_synthetic(tmp_path):
-    from amb_validate.sensitivity import sensitivity_files
+    from amb_validate.stability.measured import sensitivity_files
 
     est = sensitivity_files(DATA / "inject_multisine_12k_noblocks.tdms")
     files = est.save(tmp_path / "s")

@@ -47,7 +47,7 @@ def command(recording, rig_path, params_path, allow_outside_ranges, model_option
     from amb_validate.model.params import DEFAULT_PARAMS_FILE
     from amb_validate._report_folder import check_report_folder
     from amb_validate.report.pages import save_sensitivity
-    from amb_validate.sensitivity import sensitivity_files, sensitivity_with_model
+    from amb_validate.stability.measured import sensitivity_files, sensitivity_with_model
 
     validation = validation_from(no_validation or not with_model, validation_members, validation_k, validation_scheduler)
     protected = {"RECORDING": recording, "--rig": rig_path,

@@ -59,7 +59,7 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
     import math as _math
     from pathlib import Path as _Path
 
-    from amb_validate import export, rig
+    from amb_validate import emulator, export
     from amb_validate._atomic import PARAMS_INPUT, check_outputs
     from amb_validate.errors import InputError
     from amb_validate.records import model_setup
@@ -88,7 +88,7 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
                   {PARAMS_INPUT: setup.sources["params"]["value"], "--rig": rig_path}, overwrite=overwrite)
     echo_notes(setup.notes)
     _note_cold_start()
-    chain = rig.SensorChain(probe_noise=noise_um * 1e-6)
+    chain = emulator.SensorChain(probe_noise=noise_um * 1e-6)
     # the command in canonical form (output by file name only), recorded in the file
     command = (f"amb-validate synth --out {out_path.name}"
                + (f" --params {params_file}" if params_file else "")
@@ -107,12 +107,12 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
     # the options the model runs with, the force law always (emulate's own default is pid_nonlinear)
     options = {"amb_force_law": setup.params.options.amb_force_law, **setup.options}
     model_params = apply_weights(setup.params, add_weights)
-    raw = rig.emulate(model_params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks,
+    raw = emulator.emulate(model_params, rpm=rpm, t_end=t_end, sample_rate=sample_rate, blocks=setup.blocks,
                       chain=chain, seed=seed, drift_rpm_per_s=drift_rpm_per_s, settle=settle,
                       options=options, properties={"command": command},
                       speed_profile=profile, injection=injection)
     written = export.write_recording(raw, out_path, format=fmt, overwrite=overwrite)
-    figures = rig.noise_figures(chain)
+    figures = emulator.noise_figures(chain)
     click.echo(f"wrote {written} ({written.stat().st_size} bytes): {raw.sizes['time']} samples at "
                f"{sample_rate:g} Hz x {len(raw.data_vars)} channels ({', '.join(raw.data_vars)})")
     click.echo(f"synthetic: {raw.attrs['synthetic']}")
@@ -122,7 +122,7 @@ def command(out, params_path, rig_path, allow_outside_ranges, model_option_items
                f"{figures['lsb_m'] * 1e9:.1f} nm, quantisation {figures['quantisation_rms_m'] * 1e9:.1f} nm RMS; "
                f"expected total {figures['total_rms_per_probe_m'] * 1e6:.3f} µm RMS per probe")
     if rig_out:
-        rig_path = rig.write_rig_file(rig_out, chain, overwrite=overwrite)
+        rig_path = emulator.write_rig_file(rig_out, chain, overwrite=overwrite)
         click.echo(f"wrote rig file {rig_path}")
 
 

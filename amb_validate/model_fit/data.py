@@ -1,6 +1,6 @@
 """Recordings → what the fit compares with the model: per-revolution 1X vectors of a run-up or coast-down
 (the order tracking of :mod:`amb_validate.runup`), the mean 1X of a steady recording, the measured
-sensitivity of an injection recording (the H1 estimate of :mod:`amb_validate.sensitivity`), each point with
+sensitivity of an injection recording (the H1 estimate of :mod:`amb_validate.stability.measured`), each point with
 its measurement uncertainty.
 
 Uncertainty of a 1X vector.  Each revolution is fitted by least squares (:func:`per_revolution_1x`: the
@@ -9,7 +9,7 @@ of the real and of the imaginary part of the 1X vector, σ·sqrt(2/N), and the k
 phase uncertainty (:func:`_observation_1x`).  A steady recording's 1X is the
 mean over its revolutions, with the standard error of that mean (the scatter between revolutions: noise,
 drift and keyphasor jitter alike).  A sensitivity line's is |H1|·ε with Bendat & Piersol's random error
-ε = sqrt(1 − γ²)/(|γ| sqrt(2 n_d)) (:func:`amb_validate.sensitivity.random_error`), on valid lines only.
+ε = sqrt(1 − γ²)/(|γ| sqrt(2 n_d)) (:func:`amb_validate.stability.measured.random_error`), on valid lines only.
 
 A run-up is read as quasi-steady: each revolution's 1X is the steady response at its mean speed (the error
 is first order in the sweep rate: 0.15 % at 2000 r/min/s for the paper's rotor, tests/closed_form_runup.py).
@@ -309,7 +309,7 @@ def _observation_1x(ds, source: str, sha: str, window=None) -> Observation:
 
 
 def _observation_sensitivity(path, rig, source: str, sha: str) -> Observation:
-    from amb_validate.sensitivity import random_error, sensitivity_files
+    from amb_validate.stability.measured import random_error, sensitivity_files
 
     est = sensitivity_files(path, rig=rig)
     data = est.data
@@ -336,7 +336,7 @@ def has_injection(path) -> bool:
     """The recording holds ``Injection/<plane>_<axis>`` channels (an ISO 14839-3 measurement)."""
     from amb_validate.io import read
     from amb_validate.records import NETCDF_SUFFIXES
-    from amb_validate.sensitivity import INJECTION_GROUP
+    from amb_validate.stability.measured import INJECTION_GROUP
 
     p = Path(path)
     if p.suffix.lower() in NETCDF_SUFFIXES:

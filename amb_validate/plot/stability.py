@@ -1,5 +1,5 @@
 """Figures of the stability analysis (:class:`amb_validate.stability.StabilityResult`) and of a measured
-sensitivity (:class:`amb_validate.sensitivity.SensitivityEstimate`): sensitivity with the ISO 14839-3
+sensitivity (:class:`amb_validate.stability.measured.SensitivityEstimate`): sensitivity with the ISO 14839-3
 zones, Bode of the open and closed loops, Nyquist, Campbell diagram, damping / log-dec, mode shapes.
 
 Phase convention (``phase_convention``): ``"math"`` — the phase of the transfer function in (−180°, 180°]

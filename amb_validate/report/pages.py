@@ -177,7 +177,7 @@ def stability_html(result, images: dict, provenance: dict | None = None) -> str:
 
 
 def sensitivity_html(estimate, images: dict, model=None, provenance: dict | None = None) -> str:
-    """The report of a measured :class:`amb_validate.sensitivity.SensitivityEstimate` (and the model's
+    """The report of a measured :class:`amb_validate.stability.measured.SensitivityEstimate` (and the model's
     peaks when a :class:`~amb_validate.stability.StabilityResult` is given): per loop the peak |S| with
     its 95 % bounds and zone, the estimator's settings, the notes, the figure and the provenance."""
     st = estimate.settings

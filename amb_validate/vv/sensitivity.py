@@ -69,10 +69,10 @@ def sensitivity_budget(estimate, params, *, rpm: float, blocks: str = "none", re
                        members: int = DEFAULT_MEMBERS, seed: int = DEFAULT_SEED, k: float = DEFAULT_K,
                        engine: str = "serial", scheduler=None, workers=None, client=None):
     """The :class:`ValidationBudget` of a measured sensitivity ``estimate``
-    (:class:`amb_validate.sensitivity.SensitivityEstimate`) against the linear model of ``params`` at
+    (:class:`amb_validate.stability.measured.SensitivityEstimate`) against the linear model of ``params`` at
     ``rpm`` [r/min] (``blocks``: "none" or "pinned"); ``record_attrs`` the recording's attrs (its rig's
     [uncertainty])."""
-    from amb_validate.sensitivity import Z_BOUND
+    from amb_validate.stability.measured import Z_BOUND
     from amb_validate.vv.uncertainty import resolve_inputs
 
     clock = Stopwatch()

@@ -447,7 +447,7 @@ def sensitivity_with_model(path, *, rig=None, params=None, model_options=None, b
     a controller whose sensitivity is measured, without blocks), at the recording's speed; pinned blocks
     are added mass.  Its notes are in the estimate's ``notes``."""
     from amb_validate.records import model_setup
-    from amb_validate.stability import stability
+    from amb_validate.stability.analysis import stability
 
     est, ds = _estimate_of_file(path, rig, kwargs)
     setup = model_setup(ds, params=params, model_options=model_options, blocks=blocks,
