@@ -27,7 +27,9 @@ def run(*args):
 def test_table_names_the_phase_critical_and_the_closed_form():
     code, out = run(RUNUP, "--rig", RIG, "--unbalance-angle", "0", "--waterfall-lines", "0")
     assert code == 0, out
-    assert "run-up: 2291 -> 19960 r/min" in out and "phase only" in out
+    # the last point's speed is the shaft angle's past the last event (its constant acceleration: 19960 with
+    # the straight line of the last revolution before)
+    assert "run-up: 2291 -> 19988 r/min" in out and "phase only" in out
     # the recording's own law (its properties: amb_force_law=pid_nonlinear), not paper.toml's eq. 5
     assert "closed form (pid (linearised pid_nonlinear), eigenvalues" in out and "11461 r/min" in out
     assert "unbalance angle 0 deg" in out

@@ -106,13 +106,20 @@ def test_the_bias_of_a_ramp_edge_is_removed(runs):
         assert abs(db) < 0.1 * math.pi / 128
 
 
-def test_non_whole_samples_per_revolution_average_out(runs):
+def test_a_rational_number_of_samples_per_revolution_leaves_a_bounded_common_rounding(runs):
+    """133.3 = 400/3 samples per revolution with an ideal step (issue 26, keyphasor timing finding 1): the
+    events' positions in their sample intervals cycle through three values, so their rounding does not
+    average out; over the window's 7 events its mean is bounded by about ⅙ sample plus the partial cycle (not
+    the 0 the interval had), the random part no longer counts it, and the truth lies within."""
     for cfg, truth, r in runs:
         if cfg != 1:
             continue
         t = r.info["keyphasor_timing"]
-        assert not t["whole"] and t["systematic_bound"] == 0.0
-        assert t["samples_per_revolution"] == pytest.approx(20000 / 150, abs=0.5)  # ±½ sample per event over 7 events
+        assert not t["whole"] and t["samples_per_revolution"] == pytest.approx(400 / 3, abs=0.5)
+        assert 1 / 6 <= t["systematic_bound"] * 20000 <= 0.5  # [samples]
+        assert t["random_std"] < 0.01 / 20000  # the kp noise only
+        _de, db, _e, b = _errors(truth, r)
+        assert abs(db) <= b.parts["half_width"] + 4 * b.std
 
 
 def test_the_least_squares_baseline_carries_the_same_timing_interval(runs):

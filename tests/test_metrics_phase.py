@@ -65,12 +65,93 @@ def test_step_edges_at_whole_samples_per_revolution_are_a_systematic_half_sample
     assert kt.systematic_bound == pytest.approx(0.5 / 25600)
 
 
-def test_step_edges_at_non_whole_samples_per_revolution_are_random():
-    t, s, marks = _pulse_train(20000, 9000, 0.0)  # 133.3 samples per revolution
+def _mean_angle_error(fs, rpm, n_rev, phase0):
+    """(the record angle's mean error over the record [s], its EdgeTiming) of a step keyphasor: the
+    reference is the closed-form shaft angle φ = ω t + phase0 of the pulse train."""
+    from amb_validate.speed import rotor_angle_from_events
+
+    t, s, _marks = _pulse_train(fs, rpm, 0.0, n_rev=n_rev, phase0=phase0)
+    ev = keyphasor_events(s, t)
+    omega = 2 * math.pi * rpm / 60
+    err = rotor_angle_from_events(ev, t) - (omega * t + phase0)
+    err -= 2 * math.pi * np.round(np.mean(err) / (2 * math.pi))  # the angle counts from its first event
+    return float(np.mean(err)) / omega, edge_timing(s, t, ev)
+
+
+@pytest.mark.parametrize("fs, rpm, n_rev, q", [
+    (25600.0, 12000.0, 20, 1),  # 128 samples per revolution: whole
+    (10000.0, 3600.0, 60, 3),  # 500/3: the finding's 3 600 r/min at 10 kHz
+    (20000.0, 9000.0, 45, 3),  # 400/3: the finding's 9 000 r/min at 20 kHz
+    (10000.0, 6400.0, 48, 4),  # 375/4
+    (20000.0, 1.2e6 / (131 + (math.sqrt(5) - 1) / 2), 45, 0),  # 131.618…: no small denominator, positions spread
+])
+def test_the_rounding_bound_holds_the_mean_error_for_every_phase_offset(fs, rpm, n_rev, q):
+    """Issue 26 (keyphasor timing, finding 1).  A step edge is timed at the middle of the sample interval that
+    holds it; at p/q samples per revolution the events' positions in their intervals cycle through q values,
+    so the rounding's mean over the events does not average out: it can reach ±Δt/(2q), not the ±Δt/√(12N)
+    a random error would give (the old interval at 3 600 r/min and 10 kHz: identify's β 0.25° off, its
+    interval ±0.17°).  Reference: the record's angle against the closed-form shaft angle of the pulse train,
+    over 24 seeded phase offsets: its mean error lies within the bound every time, the bound is never looser
+    than the worst error by more than a tenth of a sample plus half the bound (it is the worst case over the
+    offset: ±½ sample at a whole number, about 1/(2q) at p/q, well below 1/(2·3) without a small q), and the
+    random part does not count the rounding again (no noise here: 0)."""
+    rng = np.random.default_rng(int(rpm))
+    errors, bounds = [], []
+    for phase0 in rng.uniform(0.0, 2 * math.pi, 24):
+        err, kt = _mean_angle_error(fs, rpm, n_rev, phase0)
+        assert abs(err) <= kt.systematic_bound * (1 + 1e-6), (phase0, err * fs, kt.systematic_bound * fs)
+        assert kt.random_std == 0.0 and kt.on_ramp_fraction == 0.0
+        errors.append(abs(err) * fs)
+        bounds.append(kt.systematic_bound * fs)
+    assert max(bounds) <= 1.5 * max(errors) + 0.1  # a worst case, not a loose one
+    if q:
+        assert 0.5 / q <= max(bounds) <= 0.5 / q + 2.0 / n_rev  # the rounding of q positions, plus partial cycles
+        assert max(errors) >= 0.7 * 0.5 / q  # and the truth does come near it
+    else:
+        assert max(bounds) < 4.0 / n_rev  # spread evenly over the interval: of the order of 1/N
+
+
+def test_a_window_holds_the_bound_of_its_own_events():
+    """The bound is the window's (EdgeTiming.window): at 500/3 samples per revolution a window of 15
+    revolutions (a multiple of q = 3) has about Δt/6; the whole record's at a whole number of samples, ½ Δt, and
+    any window's of it too (every event has the same rounding).  Reference: the closed forms above."""
+    t, s, _m = _pulse_train(10000.0, 3600.0, 0.0, n_rev=60, phase0=0.4)
     ev = keyphasor_events(s, t)
     kt = edge_timing(s, t, ev)
-    assert not kt.whole and kt.systematic_bound == 0.0
-    assert kt.random_std == pytest.approx(np.std(ev - marks[: ev.size]), rel=0.5)
+    w = kt.window(float(ev[10]), float(ev[25]))
+    assert w.n_events == 16
+    assert (1 - 1e-3) / 6 <= w.systematic_bound * 10000.0 <= 1 / 6 + 2.0 / 15
+    t, s, _m = _pulse_train(25600.0, 12000.0, 0.0, n_rev=40, phase0=0.4)
+    ev = keyphasor_events(s, t)
+    kt = edge_timing(s, t, ev)
+    assert kt.systematic_bound == pytest.approx(0.5 / 25600, rel=1e-3)
+    assert kt.window(float(ev[3]), float(ev[9])).systematic_bound == pytest.approx(0.5 / 25600, rel=1e-3)
+
+
+def test_jitter_beyond_the_rounding_is_counted_as_random_and_rounding_alone_is_not():
+    """Reference: step events of a constant speed at 400/3 samples per revolution (exact marks, then rounded to
+    the middle of their 20 kHz sample interval), with and without a white timing jitter of known std added to
+    the marks before the rounding.  The events' scatter about a smooth angle (jitter_std) holds both; the
+    part beyond what the rounding explains (excess_jitter_std, the random part) recovers the added std, and
+    is 0 without it (the rounding is the bound's, not counted twice)."""
+    dt, omega = 1 / 20000.0, 9000.0 * math.pi / 30.0
+    marks = 0.00123 + np.arange(600) * 2 * math.pi / omega
+    t = np.arange(int(marks[-1] / dt) + 10) * dt
+    for jitter in (0.0, 0.4 * dt):
+        true = marks + np.random.default_rng(5).normal(0.0, jitter, marks.size)
+        ev = (np.floor(true / dt) + 0.5) * dt
+        s = np.zeros(t.size)
+        for i in np.searchsorted(t, ev):
+            s[i:i + 30] = 5.0
+        kt = edge_timing(s, t, ev)
+        assert kt.on_ramp_fraction == 0.0
+        if jitter == 0.0:
+            assert kt.excess_jitter_std == 0.0 and kt.random_std == 0.0
+            assert kt.jitter_std == pytest.approx(np.std(ev - marks), rel=0.25)  # the rounding's own scatter
+        else:
+            assert kt.excess_jitter_std == pytest.approx(jitter, rel=0.25)
+            assert kt.random_std == kt.excess_jitter_std
+        assert kt.event_std == kt.jitter_std
 
 
 def test_ramp_edges_are_interpolated_without_bias():
@@ -140,9 +221,9 @@ def test_the_event_scatter_of_a_run_up_is_the_edge_noise_not_the_speed_change():
     truth = float(np.std(ev - marks))
     assert truth < 1e-6  # interpolated on the edge ramp: a fraction of a 40 µs sample
     kt = edge_timing(s, t, ev)
-    assert not kt.whole and kt.systematic_bound == 0.0
+    assert not kt.whole and kt.systematic_bound < 0.01 * kt.sample_interval  # 99 % on the ramp
     assert kt.jitter_std == pytest.approx(truth, rel=0.3)
-    assert kt.random_std == pytest.approx(truth, rel=0.5)
+    assert kt.random_std == pytest.approx(truth, rel=0.5) and kt.event_std == pytest.approx(truth, rel=0.3)
 
 
 def test_event_jitter_is_exact_at_constant_speed_and_on_a_ramp():
@@ -177,4 +258,4 @@ def test_the_timing_note_of_a_run_up_is_in_degrees_at_its_highest_speed():
     from amb_validate.metrics.phase import record_timing
 
     kt = record_timing(rec)  # the conversion: ω_max·σ_t, with ω_max from the record's own speed range
-    assert degrees == pytest.approx(360.0 * kt.random_std * 19960.0 / 60.0, rel=0.03)
+    assert degrees == pytest.approx(360.0 * kt.event_std * 19960.0 / 60.0, rel=0.03)

@@ -146,19 +146,69 @@ def test_nan_samples_do_not_fire():
     np.testing.assert_allclose(events, exact, atol=1e-9)
 
 
-def test_rotor_angle_zero_mod_2pi_at_events_and_linear_between():
+def test_rotor_angle_zero_mod_2pi_at_events_and_smooth_between():
+    """Reference: hand-placed events.  The angle is 2πk at event k, increases, and continues a constant
+    speed with a constant speed; between and outside irregular events it is C¹ (no kink at an event: the
+    one-sided slopes agree to the sampling's resolution)."""
     events = np.array([0.01, 0.02, 0.035, 0.045])
-    t = np.linspace(0.0, 0.06, 601)
+    t = np.linspace(0.0, 0.06, 6001)
     angle = rotor_angle_from_events(events, t)
     at_events = rotor_angle_from_events(events, events)
     np.testing.assert_allclose(at_events, 2 * math.pi * np.arange(4), rtol=0, atol=1e-12)
-    # between events 1 and 2 (0.02 .. 0.035 s): linear, half a turn at the midpoint
-    assert rotor_angle_from_events(events, [0.0275])[0] == pytest.approx(2 * math.pi * 1.5)
-    # extrapolation: before the first event with the first revolution's rate (1 turn per 0.01 s)
-    assert angle[0] == pytest.approx(-2 * math.pi * 1.0)
-    # after the last with the last revolution's rate (1 turn per 0.01 s): 0.06 is 1.5 turns past 0.045
-    assert angle[-1] == pytest.approx(2 * math.pi * (3 + 1.5))
     assert np.all(np.diff(angle) > 0)
+    slope = np.diff(angle) / np.diff(t)
+    for ev in events[1:-1]:  # C¹: the slope just before and just after an event agree
+        i = int(np.searchsorted(t, ev))
+        assert slope[i - 2] == pytest.approx(slope[i + 1], rel=0.02)
+    # equally spaced events (a constant speed, 100 rev/s): the angle is that line, outside the events too
+    even = np.arange(0.01, 0.05, 0.01)
+    line = rotor_angle_from_events(even, t)
+    np.testing.assert_allclose(line, 2 * math.pi * 100.0 * (t - 0.01), rtol=0, atol=1e-9)
+
+
+def test_the_angle_through_the_events_of_an_accelerating_shaft_is_the_closed_form():
+    """Issue 26 (keyphasor timing, finding 2).  Reference: the closed-form shaft angle of a linear speed ramp,
+    φ(t) = ω0 t + α t²/2, and its events t_k = (√(ω0² + 4παk) − ω0)/α.  The straight line between events
+    (the record's angle before) lies above the convex angle by a parabola of mean αT²/12 over each revolution: 0.87° at
+    2 000 r/min on a 2 000 r/min/s ramp, hand computed (α = 209.4 rad/s², T = 30 ms); the angle through the
+    events is exact inside them and for one revolution beyond either end."""
+    w0 = alpha = 2000.0 * math.pi / 30.0  # 2 000 r/min, 2 000 r/min/s
+    k = np.arange(0, 40)
+    events = (np.sqrt(w0**2 + 4 * math.pi * alpha * k) - w0) / alpha + 0.05
+    t = np.arange(0.0, events[-1] + 0.02, 1e-5)
+    phi = w0 * (t - 0.05) + 0.5 * alpha * (t - 0.05) ** 2
+    near = (t >= events[0] - (events[1] - events[0])) & (t <= events[-1] + (events[-1] - events[-2]))
+    angle = rotor_angle_from_events(events, t)
+    assert np.max(np.abs(angle - phi)[near]) < 1e-9
+    first = (t >= events[0]) & (t < events[1])
+    chord = np.interp(t, events, 2 * math.pi * k)
+    period = events[1] - events[0]
+    assert math.degrees(np.mean((chord - phi)[first])) == pytest.approx(
+        math.degrees(alpha * period**2 / 12.0), rel=0.05)
+    assert math.degrees(alpha * period**2 / 12.0) == pytest.approx(0.87, abs=0.02)
+
+
+def test_a_smoothed_angle_keeps_a_steps_rounding_out_of_the_revolutions():
+    """Reference: the same closed-form ramp, its events rounded to the middle of the 10 kHz sample interval
+    that holds them (a step edge).  The angle through the rounded events errs by up to ½ sample of shaft angle
+    at each event; smoothed with the events' scatter (Δt/√12) its error is a small fraction of that, and the
+    smoothing keeps exact events of a constant acceleration exact."""
+    w0 = alpha = 2000.0 * math.pi / 30.0
+    k = np.arange(0, 300)
+    dt = 1e-4
+    events = (np.sqrt(w0**2 + 4 * math.pi * alpha * k) - w0) / alpha + 0.0123
+    rounded = (np.floor(events / dt) + 0.5) * dt
+    t = np.arange(int(rounded[-1] / dt)) * dt
+    inside = (t > rounded[0]) & (t < rounded[-1])
+    phi = w0 * (t - 0.0123) + 0.5 * alpha * (t - 0.0123) ** 2
+    through = rotor_angle_from_events(rounded, t) - phi
+    smooth = rotor_angle_from_events(rounded, t, event_std=dt / math.sqrt(12)) - phi
+    middle = inside & (t > t[inside][0] + 0.25 * np.ptp(t[inside])) & (t < t[inside][-1] - 0.25 * np.ptp(t[inside]))
+    rms = lambda e, m: float(np.sqrt(np.mean(e[m] ** 2)))  # noqa: E731
+    assert rms(smooth, inside) < 0.2 * rms(through, inside)
+    assert rms(smooth, middle) < 0.1 * rms(through, middle)
+    exact = rotor_angle_from_events(events, t, event_std=dt / math.sqrt(12)) - phi
+    assert np.max(np.abs(exact[inside])) < 1e-6
 
 
 def test_rotor_angle_recovers_constant_speed_phase():

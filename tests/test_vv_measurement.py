@@ -109,7 +109,8 @@ def test_run_up_terms_follow_their_causes():
     probe = UncertainInput("measurement.probe_sensitivity", "uniform", 0.02, relative=True)
     from types import SimpleNamespace
 
-    timing = SimpleNamespace(n_events=100, on_ramp_fraction=0.0, ramp_std=0.0, step_std=2e-6)
+    timing = SimpleNamespace(n_events=100, on_ramp_fraction=0.0, ramp_std=0.0, step_std=2e-6, event_std=2e-6,
+                             systematic_bound=0.0)
     terms = runup_terms(side, plan, names, point_noise={k: np.full(n, 1e-8) for k in side.vectors},
                         mean_noise={k: 3e-9 for k in side.vectors}, omega=side.speed * math.pi / 30, timing=timing,
                         probe_input=probe, draws=32, seed=0)

@@ -66,8 +66,8 @@ def balance(reference, trials=(), *, model: bool = False, params=None, model_opt
 
     routes, fit, mfit = {}, None, None
     if trials:
-        fit = fit_influence(ref.flat, ref.flat_cov, np.array([r.flat for r in runs]),
-                            np.array([r.flat_cov for r in runs]), weights)
+        fit = fit_influence(ref.flat, ref.full_cov(), np.array([r.flat for r in runs]),
+                            [r.full_cov() for r in runs], weights)
         for k, effect in enumerate(fit.trial_effect):
             if effect < TRIAL_EFFECT_MIN:
                 msg = (f"--trial {k + 1} ({runs[k].source}): the trial weight {weights[k]} changed the 1X response by "

@@ -14,7 +14,7 @@ probe and speed alike — a weighting by the probes' noise would let the noise d
 planes cannot cancel everything; the noise enters the intervals and the χ²).  The condition number of A is that of
 A over the reference's noise (whether the planes can be told apart within the noise).  The correction's covariance
 is propagated to first order from every run's 1X covariance (the Jacobian of W with respect to all real components,
-by central differences).
+by central differences; within a run the keyphasor's phase error is common to its probes, between runs independent).
 """
 
 from __future__ import annotations
@@ -118,8 +118,9 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
 
     Parameters
     ----------
-    r0 : (n,) complex reference 1X [m];  cov0 : (n, 2, 2) their covariances [m²]
-    runs : (K, n) complex trial runs' 1X [m];  covs : (K, n, 2, 2)
+    r0 : (n,) complex reference 1X [m];  cov0 : (n, 2, 2) their covariances [m²], or the (2n, 2n) covariance of
+        all their (Re, Im) components (with a phase error common to a run's probes: OneX.full_cov)
+    runs : (K, n) complex trial runs' 1X [m];  covs : (K, n, 2, 2) or (K, 2n, 2n)
     weights : K trial weights (``Weight``), one per run
 
     Raises
@@ -130,7 +131,10 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
     planes, design = trial_design(weights)
     if np.linalg.matrix_rank(design) < design.shape[0]:
         raise InputError("the trial weights do not span their planes (a singular trial design)")
-    std0 = np.sqrt(0.5 * (cov0[:, 0, 0] + cov0[:, 1, 1]))
+    cov0 = _as_full(cov0)
+    covs = [_as_full(c) for c in covs]
+    d0 = np.diag(cov0)
+    std0 = np.sqrt(0.5 * (d0[0::2] + d0[1::2]))
     a = influence_from_runs(r0, runs, design)
     cond = weighted_condition(a, std0)
     if not cond < MAX_CONDITION:
@@ -145,7 +149,6 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
     chi2 = float(np.sum(np.abs(res / std0) ** 2) / dof)
     # first-order propagation: W and A as functions of every real input component
     x0 = np.concatenate([_real(r0)] + [_real(r) for r in runs])
-    sig = np.concatenate([_cov_blocks(cov0)] + [_cov_blocks(c) for c in covs], axis=0)  # (N/2, 2, 2)
 
     def unpack(x):
         z = x[0::2] + 1j * x[1::2]
@@ -157,8 +160,10 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
         ww = weighted_correction(aa, rr0, equal)
         return np.concatenate([_real(ww), _real(aa.reshape(-1))])
 
-    jac = _jacobian(outputs, x0, np.sqrt(np.concatenate([np.diag(c) for c in sig])))
-    cov_in = _block_diag(sig)
+    from scipy.linalg import block_diag
+
+    cov_in = block_diag(cov0, *covs)  # runs are independent; a run's probes share its keyphasor's phase error
+    jac = _jacobian(outputs, x0, np.sqrt(np.diag(cov_in)))
     cov_out = jac @ cov_in @ jac.T
     cov_w = cov_out[: 2 * p, : 2 * p]
     a_var = np.diag(cov_out)[2 * p:].reshape(-1, 2)
@@ -169,11 +174,17 @@ def fit_influence(r0: np.ndarray, cov0: np.ndarray, runs: np.ndarray, covs: np.n
                         chi2_dof=chi2)
 
 
+def _as_full(cov) -> np.ndarray:
+    """A (n, 2, 2) stack of blocks as the (2n, 2n) block-diagonal matrix; a (2n, 2n) matrix as it is."""
+    cov = np.asarray(cov, dtype=float)
+    return _block_diag(cov.reshape(-1, 2, 2)) if cov.ndim == 3 else cov
+
+
 def _trial_effect(r0, cov0, runs, covs) -> np.ndarray:
     """|R_k − R_0| / sqrt(E|noise of R_k − R_0|²) per trial run."""
     out = []
     for r, c in zip(runs, covs):
-        noise = math.sqrt(float(np.sum(np.trace(cov0, axis1=1, axis2=2) + np.trace(c, axis1=1, axis2=2))))
+        noise = math.sqrt(float(np.trace(cov0) + np.trace(c)))
         out.append(float(np.linalg.norm(r - r0)) / max(noise, 1e-300))
     return np.array(out)
 
@@ -183,10 +194,6 @@ def _real(z) -> np.ndarray:
     out = np.empty(2 * z.size)
     out[0::2], out[1::2] = z.real, z.imag
     return out
-
-
-def _cov_blocks(cov) -> np.ndarray:
-    return np.asarray(cov, dtype=float).reshape(-1, 2, 2)
 
 
 def _block_diag(blocks: np.ndarray) -> np.ndarray:

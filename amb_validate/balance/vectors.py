@@ -9,9 +9,11 @@ x(t) = Re(X e^{jφ}), phase lag −arg X; docs/phase.md).
 Uncertainty.  What the fit leaves (noise, non-synchronous vibration, the change of a run-up's 1X across the
 window) is taken as white with the residual's standard deviation σ, giving each component of X the variance
 σ² [(BᵀB)⁻¹]_kk; the keyphasor's random timing (:func:`amb_validate.metrics.phase.record_timing`, averaged over
-the window's events) adds a variance (σ_kp |X|)² along the tangent of X.  Its systematic part (±½ sample for step
-edges at a whole number of samples per revolution) is the same on every run made with one keyphasor and sample
-rate, and cancels in measured influence coefficients; it is kept for the model route.
+the window's events) and the bound b of its rounding's mean there (:meth:`amb_validate.speed.EdgeTiming.window`)
+are one phase error common to every probe of a run at a speed (one keyphasor): variance σ_kp² + b²/3 (the bound
+as a uniform error: each run's edges fall elsewhere on its sample grid, so it is independent between runs and
+does not cancel in measured influence coefficients), along the tangents j X of all of them at once
+(:meth:`OneX.full_cov`).
 
 Speeds.  Without ``speeds`` a record is one steady run: its speed (per revolution, from the keyphasor) must stay
 within :data:`STEADY_TOLERANCE`.  With ``speeds`` [r/min] the 1X is taken at each: from the revolutions whose
@@ -53,7 +55,8 @@ class OneX:
         the measured speed of a steady run)
     phasors : (s, m) complex [m];  cov : (s, m, 2, 2) covariance of (Re X, Im X) [m²]
     revolutions : (s,) whole revolutions fitted;  windows : [(t0, t1)] [s] per speed
-    kp_bound : (s,) systematic keyphasor bound on the phase [rad] (docstring: cancels between runs)
+    kp_bound : (s,) systematic keyphasor bound on the phase [rad];  kp_var : (s,) variance of the phase error
+        common to the run's probes at each speed [rad²] (the keyphasor's random part and the bound as uniform)
     """
 
     source: str
@@ -66,6 +69,24 @@ class OneX:
     revolutions: np.ndarray
     windows: list
     kp_bound: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    kp_var: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def full_cov(self) -> np.ndarray:
+        """(2·s·m, 2·s·m) covariance of the flat (Re, Im) components [m²]: each fit's own (block diagonal) and,
+        per speed, the keyphasor's phase error common to its probes (rank one along the tangents j X)."""
+        blocks = self.flat_cov
+        n = blocks.shape[0]
+        out = np.zeros((2 * n, 2 * n))
+        for i in range(n):
+            out[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blocks[i]
+        m = self.phasors.shape[1]
+        for s, var in enumerate(self.kp_var):
+            if var > 0:
+                x = self.phasors[s]
+                tangent = np.column_stack([-x.imag, x.real]).reshape(-1)  # (Re, Im) of j X per probe
+                sl = slice(2 * s * m, 2 * (s + 1) * m)
+                out[sl, sl] += var * np.outer(tangent, tangent)
+        return out
 
     @property
     def flat(self) -> np.ndarray:
@@ -138,15 +159,14 @@ def one_x(record, *, speeds_rpm=None, window=None, role: str = "record") -> OneX
                          f"vector needs at least {MIN_REVOLUTIONS}")
     rev_rpm = _revolution_speeds(t, phi, starts)
     segments = _segments(rev_rpm, speeds_rpm, source, role, _speed_change(t, phi))
-    out_ph, out_cov, out_rpm, out_req, out_rev, out_win, out_kp = [], [], [], [], [], [], []
+    out_ph, out_cov, out_rpm, out_req, out_rev, out_win, out_kp, out_var = [], [], [], [], [], [], [], []
+    timing = _record_timing(record)
     for requested, (i0, i1) in segments:
         sl = slice(starts[i0], starts[i1])
         x, cov, resid = _fit(z[:, sl], phi[sl])
         rpm = float(np.polyfit(t[sl], phi[sl], 1)[0] * 30.0 / math.pi)  # the mean speed: the angle's slope
-        kp_std, kp_bound = _timing_parts(record, t[starts[i0]], t[starts[i1]], rpm)
-        if kp_std > 0:  # tangential variance of the keyphasor's random timing
-            tan = np.column_stack([-x.imag, x.real]) / np.maximum(np.abs(x), 1e-300)[:, None]
-            cov = cov + (kp_std * np.abs(x))[:, None, None] ** 2 * tan[:, :, None] * tan[:, None, :]
+        kp_std, kp_bound = _timing_parts(timing, t[starts[i0]], t[starts[i1]], rpm)
+        out_var.append(kp_std**2 + kp_bound**2 / 3.0)  # one phase error for all the probes (full_cov)
         out_ph.append(x)
         out_cov.append(cov)
         out_rpm.append(rpm)
@@ -157,7 +177,7 @@ def one_x(record, *, speeds_rpm=None, window=None, role: str = "record") -> OneX
     return OneX(source=source, channels=tuple(f"{CHANNELS[k][0]}.{CHANNELS[k][1]}" for k in index),
                 channel_index=np.asarray(index, dtype=np.int64), speeds_rpm=np.array(out_rpm),
                 requested_rpm=np.array(out_req), phasors=np.array(out_ph), cov=np.array(out_cov),
-                revolutions=np.array(out_rev), windows=out_win, kp_bound=np.array(out_kp))
+                revolutions=np.array(out_rev), windows=out_win, kp_bound=np.array(out_kp), kp_var=np.array(out_var))
 
 
 def _revolution_starts(phi: np.ndarray) -> np.ndarray:
@@ -239,28 +259,30 @@ def _fit(z: np.ndarray, phi: np.ndarray):
     return coef[1] - 1j * coef[2], cov, sigma
 
 
-def _timing_parts(record, t0, t1, rpm) -> tuple[float, float]:
-    """(random std, systematic bound) [rad] of the keyphasor over [t0, t1] (zeros without its analysis).
-
-    The events' timing is analysed on the window alone (:func:`amb_validate.metrics.phase.record_timing` on the
-    samples of [t0, t1]): its jitter is judged against a smooth speed, which over a whole run-up is no
-    quadratic in the event count while over a few dozen revolutions it is."""
+def _record_timing(record):
+    """The record's keyphasor timing (:func:`amb_validate.metrics.phase.record_timing`), or None without its
+    analysis (no events, or a keyphasor too short or odd to analyse)."""
     from amb_validate.metrics.phase import record_timing
 
     if "keyphasor_event_time" not in record.variables:
-        return 0.0, 0.0
-    events = np.asarray(record["keyphasor_event_time"].values, dtype=float)
-    inside = (events >= t0) & (events <= t1)
-    if np.count_nonzero(inside) < 2:
-        return 0.0, 0.0
-    sub = record.sel(time=slice(t0, t1)).isel({record["keyphasor_event_time"].dims[0]: np.flatnonzero(inside)})
+        return None
     try:
-        timing = record_timing(sub)
-    except (InputError, ValueError):  # a keyphasor too short or odd to analyse: no timing part
+        return record_timing(record)
+    except (InputError, ValueError):
+        return None
+
+
+def _timing_parts(timing, t0, t1, rpm) -> tuple[float, float]:
+    """(random std, systematic bound) [rad] of the keyphasor for a 1X fitted over [t0, t1] (zeros without its
+    analysis): :func:`amb_validate.metrics.phase.window_timing` (the window's events, and the bound of their
+    rounding's mean there), the one mechanism of every command."""
+    from amb_validate.metrics.phase import window_timing
+
+    if timing is None or getattr(timing, "_events", None) is None:
         return 0.0, 0.0
-    if timing is None:
+    if np.count_nonzero((timing._events >= t0) & (timing._events <= t1)) < 2:
         return 0.0, 0.0
-    kp_std, kp_bound = timing.angle_parts(rpm * math.pi / 30.0)
+    kp_std, kp_bound = window_timing(timing, t0, t1).angle_parts(rpm * math.pi / 30.0)
     return float(kp_std), float(kp_bound)
 
 

@@ -364,15 +364,16 @@ def revolution_chunks(b: np.ndarray, size: int = CHUNK_SAMPLES):
         r = stop
 
 
-def per_revolution_sums(b: np.ndarray, terms) -> list:
+def per_revolution_sums(b: np.ndarray, terms, chunk: int = CHUNK_SAMPLES) -> list:
     """Sums over each revolution of arrays computed chunk by chunk.
 
     ``terms(sl)`` returns a list of arrays whose *last* axis runs over the samples of ``sl``; the
     result is the list of their per-revolution sums with the revolution axis first, (n_rev, ...).
-    Chunks are aligned on revolution boundaries so that the temporaries stay small for long records.
+    Chunks (about ``chunk`` samples) are aligned on revolution boundaries so that the temporaries stay
+    small for long records.
     """
     out = None
-    for r0, r1 in revolution_chunks(b):
+    for r0, r1 in revolution_chunks(b, chunk):
         sl = slice(int(b[r0]), int(b[r1]))
         starts = b[r0:r1] - b[r0]
         sums = [np.moveaxis(np.add.reduceat(t, starts, axis=-1), -1, 0) for t in terms(sl)]

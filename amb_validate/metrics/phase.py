@@ -21,9 +21,12 @@ Keyphasor timing
 Every phase is referred to keyphasor events, whose timing error shifts it.
 :func:`record_timing` reads the event-timing uncertainty from the record's own keyphasor samples
 (:func:`amb_validate.speed.edge_timing`) and :func:`phase_interval` adds it to a statistical interval:
-``half width = z·sqrt(σ_stat² + σ_kp²) + b_kp`` with σ_kp the random part (it averages over revolutions)
-and b_kp the systematic bound (±½ sample of shaft angle for step edges at a whole number of samples per
-revolution, where the rounding is the same on every revolution).  Both parts are reported.
+``half width = z·sqrt(σ_stat² + σ_kp²) + b_kp`` with σ_kp the random part (the events' noise, which
+averages over the N revolutions of the window: σ/√N) and b_kp the systematic bound of the window's mean
+rounding error (a step edge is timed at the middle of its sample interval: a deterministic error, whose
+mean over the window is bounded exactly by the events' own sample intervals, :meth:`EdgeTiming.window
+<amb_validate.speed.EdgeTiming.window>`: ±½ sample at a whole number of samples per revolution, about
+±1/(2q) sample at p/q, less where the positions drift).  Both parts are reported.  docs/phase.md.
 """
 
 from __future__ import annotations
@@ -108,15 +111,13 @@ def record_timing(record, *, edge: str = "rising", threshold=None):
     return edge_timing(signal, time, events, threshold=threshold, edge=edge)
 
 
-def window_timing(timing, t0: float, t1: float, events):
-    """``timing`` restricted to the events inside [t0, t1] (the count that averages the random part)."""
+def window_timing(timing, t0: float, t1: float, events=None):
+    """``timing`` for a phase fitted over [t0, t1] [s]: the events inside it (the count that averages the
+    random part) and the bound of the rounding's mean over that window
+    (:meth:`amb_validate.speed.EdgeTiming.window`).  ``events`` is not needed (kept for callers)."""
     if timing is None:
         return None
-    ev = np.asarray(events, dtype=float)
-    n = int(np.count_nonzero((ev >= t0) & (ev <= t1)))
-    out = type(timing)(**timing.to_dict())
-    out.n_events = max(n, 1)
-    return out
+    return timing.window(float(t0), float(t1))
 
 
 def phase_interval(value: float, statistical_std: float, timing=None, omega: float | None = None,
@@ -134,10 +135,11 @@ def phase_interval(value: float, statistical_std: float, timing=None, omega: flo
 
 def timing_note(record, role: str = "measured") -> str | None:
     """One line on what the keyphasor's timing adds to ``record``'s keyphasor-referenced phases (the 1X
-    phase of ``compare``, the lags of ``runup``), or None without a keyphasor: the per-event random std and
-    the systematic bound, in degrees of shaft angle per revolution (divide the random part by √(events)
-    for a phase fitted over many revolutions).  A time error δt is ω·δt of shaft angle: on a record whose
-    speed varies (a run-up) the degrees are given at its highest speed, the largest they get."""
+    phase of ``compare``, the lags of ``runup``), or None without a keyphasor: the systematic bound of a
+    phase fitted over the whole record and an event's scatter (what one revolution's phase sees; its noise
+    part averages over the revolutions of a longer fit), in degrees of shaft angle.  A time error δt is
+    ω·δt of shaft angle: on a record whose speed varies (a run-up) the degrees are given at its highest
+    speed, the largest they get."""
     timing = record_timing(record)
     if timing is None or not timing.n_events >= 2 or not math.isfinite(timing.samples_per_revolution):
         return None
@@ -145,12 +147,15 @@ def timing_note(record, role: str = "measured") -> str | None:
     shortest = getattr(timing, "shortest_revolution", period)
     varies = math.isfinite(shortest) and shortest < (1.0 - SPEED_VARIES) * period
     per_second = 360.0 / (shortest if varies else period)  # degrees of shaft angle per second of time
-    rand = per_second * timing.random_std
+    per_event = per_second * timing.event_std
     bound = per_second * timing.systematic_bound
     at = f" at the highest speed, {60.0 / shortest:.0f} r/min" if varies else ""
-    kind = ("step edges at a whole number of samples per revolution: the rounding is the same every "
-            "revolution" if bound > 0 else "edges interpolated on their ramp" if timing.on_ramp_fraction > 0.5
-            else "step edges whose rounding averages over revolutions")
-    return (f"{role}: keyphasor timing adds ±{bound:.3g}° (systematic bound) and {rand:.2g}° per event{at} "
-            f"(random, {timing.n_events} events, {timing.samples_per_revolution:.5g} samples/rev; {kind}) to its "
+    if timing.on_ramp_fraction > 0.5:
+        kind = "edges interpolated on their ramp"
+    elif timing.whole:
+        kind = "step edges at a whole number of samples per revolution: the rounding is the same every revolution"
+    else:
+        kind = "step edges: the rounding's mean over the events bounded by their sample intervals"
+    return (f"{role}: keyphasor timing adds ±{bound:.3g}° (systematic bound) and {per_event:.2g}° per event{at} "
+            f"(scatter, {timing.n_events} events, {timing.samples_per_revolution:.5g} samples/rev; {kind}) to its "
             "phases")

@@ -112,102 +112,37 @@ def file_sha256(path) -> str:
     return h.hexdigest()
 
 
-def smooth_angle(ds, timing_std: float = 0.0):
-    """``ds`` with its shaft angle from a smoothing spline through the keyphasor events (2πk at event k),
-    instead of the record's angle, linear between the events, when it has ``keyphasor_event_time``.
-
-    Two errors of the record's angle (:func:`amb_validate.speed.angle_from_events`) reach the 1X: on an
-    accelerating shaft the chord between events is off the true angle by a parabola of mean −αT²/12 (α the
-    angular acceleration, T the period): 0.9° of phase at 2000 r/min on a 2000 r/min/s ramp, falling as
-    1/Ω², where the integral gain acts; and the events' own timing errors (±½ sample for step edges) make
-    the angle's error ramp across each revolution, which the per-revolution fit turns into a conjugate leak
-    conj(X)·Δ/4π (Δ the ramp, like an amplitude change: :func:`per_revolution_1x`) — 0.5 % of |X| at
-    20 000 r/min and 10 kHz.  A cubic smoothing spline weighted by the events' timing std ``timing_std``
-    [s] (scipy's UnivariateSpline, residual sum of squares = the number of events: the events fitted to
-    their own error) removes both; it follows the speed wherever the events resolve it.  Without a timing
-    std the spline interpolates the events (not-a-knot), which removes the first.
-
-    Returns (ds, df): the Dataset, and the spline's coefficients per event (its mean pointwise variance is
-    that fraction of an event's: the phase error left per revolution)."""
-    if "keyphasor_event_time" not in ds.variables or "rotor_angle" not in ds.variables:
-        return ds, 1.0
-    from scipy.interpolate import CubicSpline, UnivariateSpline
-
-    ev = np.asarray(ds["keyphasor_event_time"].values, dtype=float)
-    ev = ev[np.isfinite(ev)]
-    if ev.size < 8 or np.any(np.diff(ev) <= 0):
-        return ds, 1.0
-    t = np.asarray(ds["time"].values, dtype=float)
-    old = np.asarray(ds["rotor_angle"].values, dtype=float)
-    turns = np.round(np.interp(ev, t, old) / (2 * math.pi))  # the record's own count at each mark
-    phi = 2 * math.pi * turns
-    if timing_std > 0:
-        speed = np.gradient(phi, ev)
-        spline = UnivariateSpline(ev, phi, w=1.0 / (speed * timing_std), k=3, s=float(ev.size))
-        df = min(1.0, (spline.get_coeffs().size) / ev.size)
-    else:
-        spline = CubicSpline(ev, phi, bc_type="not-a-knot", extrapolate=True)
-        df = 1.0
-    angle = spline(t)
-    inside = (t >= ev[0]) & (t <= ev[-1])
-    angle = np.where(inside, angle, old)  # outside the marks: the record's (partial revolutions are not fitted)
-    return ds.assign(rotor_angle=(ds["rotor_angle"].dims, angle, ds["rotor_angle"].attrs)), df
-
-
-def per_revolution_1x(ds, *, window=None, timing_std: float = 0.0):
-    """Per-revolution 1X vectors with their uncertainty.
+def per_revolution_1x(ds, *, window=None):
+    """Per-revolution 1X vectors with their uncertainty: the run-up tracking's estimator
+    (:func:`amb_validate.runup.tracking.track_orders`, one implementation for ``runup`` and ``calibrate``).
 
     Each whole revolution (keyphasor mark to mark) is fitted by least squares on [1, cos kφ, sin kφ]
-    (k = 1, 2, 3: :func:`amb_validate.metrics._orders.fit_orders_per_revolution`); the residual variance σ²
-    (over N − 7 degrees of freedom) gives the standard deviation σ·sqrt(2/N) of the real and of the imaginary
-    part of the 1X vector.  A 1X that changes through the revolution by D (a run-up's grows as Ω² at low
-    speed) leaks into the fit: for X(τ) = X + D τ, τ ∈ [−½, ½] the fraction of the turn from its middle,
-    the fitted vector is X + j conj(D)/(4π) (the projections of τ cos φ and τ sin φ on sin φ and cos φ are
-    −1/4π over a turn) — 0.45 % in quadrature at 2000 r/min on a 2000 r/min/s ramp, exactly what the
-    integral gain acts on.  D is taken from the neighbouring revolutions (centred differences, one-sided at
-    the ends) and the leak removed: the vector is the 1X at mid-turn, exact for a linear change.
+    (k = 1, 2, 3) on the shaft angle smoothed through the keyphasor events (their own timing errors would
+    otherwise ramp the angle across each revolution and leak conj(X)·Δ/4π into the vector: 0.5 % at
+    20 000 r/min and 10 kHz); the residual variance σ² (over N − 7 degrees of freedom) gives the standard
+    deviation σ·sqrt(2/N) of the real and of the imaginary part of the 1X vector.  A 1X that changes
+    through the revolution by D (a run-up's grows as Ω² at low speed) leaks j conj(D)/(4π) into the fit
+    (0.45 % in quadrature at 2000 r/min on a 2000 r/min/s ramp, exactly what the integral gain acts on);
+    the tracking removes it with D from the neighbouring revolutions: the vector is the 1X at mid-turn,
+    exact for a linear change.
 
     Returns
     -------
     dict: ``omega`` (n,) mean speed of each revolution [rad/s], ``vector`` (n, 4) complex [m], ``sigma``
     (n, 4) [m], ``samples`` (n,), ``time`` (n,) mid-time [s]
     """
-    from amb_validate.metrics._common import per_revolution_sums, prepare, revolution_bounds
-    from amb_validate.metrics._orders import _basis, fit_orders_per_revolution
+    from amb_validate.metrics._common import prepare, revolution_bounds
+    from amb_validate.runup.tracking import track_orders
 
-    ds, df = smooth_angle(ds, timing_std)
     rec = prepare(ds, window)
     if rec.angle is None:
         raise InputError(f"{rec.source}: a 1X (Bode) fit needs the shaft angle of a keyphasor (rotor_angle); this "
                          "recording has none, so its 1X has no phase")
-    b = revolution_bounds(rec)
-    if b.size < 4:
+    if revolution_bounds(rec).size < 4:
         raise InputError(f"{rec.source}: fewer than 3 whole revolutions to fit a 1X on")
-    k = np.asarray(TRACKED_ORDERS)
-    mean, phasors, b = fit_orders_per_revolution(rec, k, b)
-    phi, e1 = rec.shaft_angle(), rec.unit_phasor
-
-    def terms(sl):
-        basis = _basis(phi[sl], e1[sl], k)
-        x = rec.cols[:, sl]
-        return [x * x, x[:, None, :] * basis[None, :, :]]
-
-    xx, xb = per_revolution_sums(b, terms)  # (n, ch), (n, ch, col)
-    coef = np.empty((phasors.shape[0], 1 + 2 * k.size, phasors.shape[2]))
-    coef[:, 0] = mean
-    coef[:, 1::2] = phasors.real
-    coef[:, 2::2] = -phasors.imag
-    rss = xx - np.einsum("nck,nkc->nc", xb, coef)
-    n = np.diff(b).astype(float)
-    dof = np.maximum(n - coef.shape[1], 1.0)
-    sigma = np.sqrt(np.maximum(rss, 0.0) / dof[:, None] * 2.0 / n[:, None])
-    vec = phasors[:, 0, :]
-    change = np.gradient(vec, axis=0)  # D: the 1X's change per revolution
-    vec = vec - 1j * np.conj(change) / (4 * math.pi)
-    i0, i1 = b[:-1], np.minimum(b[1:], rec.n - 1)
-    omega = (rec.angle[i1] - rec.angle[i0]) / (rec.time[i1] - rec.time[i0])
-    mid = 0.5 * (rec.time[i0] + rec.time[np.maximum(b[1:] - 1, i0)])
-    return {"omega": omega, "vector": vec, "sigma": sigma, "samples": n, "time": mid, "angle_df": df}
+    tr = track_orders(ds, TRACKED_ORDERS, window=window)
+    return {"omega": tr["omega"], "vector": tr["phasors"][:, 0, :], "sigma": tr["sigma"][:, 0, :],
+            "samples": tr["samples"], "time": tr["time"], "duration": tr["duration"], "timing": tr["timing"]}
 
 
 #: keyphasor events on each side of a revolution whose times give its speed (a local quadratic fit)
@@ -249,40 +184,37 @@ def _floored(sigma, value):
     return np.maximum(sigma, SIGMA_FLOOR * float(np.nanmax(np.abs(value))))
 
 
-def _timing_parts(ds) -> tuple[float, float]:
-    """(random std [s] of one keyphasor event, systematic bound [s]) of the record's keyphasor
-    (:func:`amb_validate.metrics.phase.record_timing`; 0, 0 when the record does not say).
+def _timing_parts(timing) -> tuple[float, float]:
+    """(scatter std [s] of one keyphasor event about a smooth angle, systematic bound [s] of the rounding's
+    mean over the record) of the record's keyphasor (:class:`amb_validate.speed.EdgeTiming`; 0, 0 when the
+    record does not say).
 
-    The random part is the event's own: the sample interval's for step edges (Δt/√12), the noise over the
-    ramp's slope for finite edges.  EdgeTiming's ``jitter_std`` is not used: it is the scatter of the event
-    times about a quadratic in the revolution count, which a run-up's events do not follow (a linear speed
-    ramp makes t(k) a square root); the scatter between a steady recording's revolutions holds the jitter."""
-    from amb_validate.metrics.phase import record_timing
-
-    timing = record_timing(ds)
+    A revolution's phase sees its events' whole scatter (``event_std``: a step's rounding and the noise on a
+    ramp); a mean over the record sees the rounding's bounded mean (``systematic_bound``) and the noise
+    averaged (in the scatter between the revolutions of a steady recording)."""
     if timing is None:
         return 0.0, 0.0
-    steps = 1.0 - float(timing.on_ramp_fraction)
-    per_event = math.hypot(float(timing.ramp_std) * (1.0 - steps), float(timing.step_std) * steps)
-    if timing.whole and timing.systematic_bound > 0:  # the step's rounding is common: only the ramp's noise is random
-        per_event = float(timing.ramp_std) * (1.0 - steps)
-    return per_event, float(timing.systematic_bound)
+    return float(timing.event_std), float(timing.systematic_bound)
 
 
 def _observation_1x(ds, source: str, sha: str, window=None) -> Observation:
     """Per-revolution 1X (a run-up) or its mean (steady).  The keyphasor's timing is part of each vector's
-    uncertainty: the angle is interpolated between events, so a revolution's phase is off by about the mean
-    of its two events' errors, variance Ω² σ_t²/2 (σ_t: one event's random timing std), and by the
-    systematic bound b of a step edge at whole samples per revolution (as uniform: Ω² b²/3); a phase error
-    δ moves X by |X| δ, half of its variance on each of the real and imaginary parts."""
+    uncertainty: a revolution's phase is off by its events' scatter about the smooth angle, variance
+    Ω² σ_t² (σ_t: :attr:`amb_validate.speed.EdgeTiming.event_std`), and the mean over the recording by the
+    systematic bound b of the rounding's mean (as uniform: Ω² b²/3); a phase error δ moves X by |X| δ, half
+    of its variance on each of the real and imaginary parts."""
     from amb_validate.runup.tracking import CONSTANT_SPEED
 
-    t_random, t_bound = _timing_parts(ds)
-    track = per_revolution_1x(ds, window=window, timing_std=t_random)
+    track = per_revolution_1x(ds, window=window)
+    timing = track["timing"]
+    if timing is not None:  # the bound of the tracked revolutions' span (what a steady mean is taken over)
+        timing = timing.window(float(track["time"][0] - 0.5 * track["duration"][0]),
+                               float(track["time"][-1] + 0.5 * track["duration"][-1]))
+    t_random, t_bound = _timing_parts(timing)
     omega, vec = smoothed_speed(ds, track["time"], track["omega"]), track["vector"]
     change = (np.max(omega) - np.min(omega)) / np.mean(omega)
     settings = {"revolutions": int(omega.size), "orders_per_revolution": list(TRACKED_ORDERS),
-                "keyphasor_random_std_s": t_random, "keyphasor_systematic_bound_s": t_bound}
+                "keyphasor_event_std_s": t_random, "keyphasor_systematic_bound_s": t_bound}
     if change > CONSTANT_SPEED:
         # the smoothed angle's error is common to the four channels (one keyphasor) and smooth along the
         # run: its variance at a point is the spline's share df of an event's (a linear smoother's mean

@@ -282,6 +282,36 @@ def fit_observations(observations, params, names, *, blocks: bool, max_nfev: int
                       extra={"information_ratio": ratios, "undetermined_std": fixed_std})
 
 
+#: a parameter that ends within this (scaled) distance of its lower bound while the fit started there is
+#: started again from inside (:func:`_minimise`)
+AT_BOUND = 1e-3
+
+
+def _minimise(problem, z0, lower, k: int, max_nfev: int):
+    """(z, nfev, message) of the bounded least squares from z0, and again from inside for parameters that
+    started and ended on their lower bound (a loop delay and an amplifier's lag both start at 0, ideal:
+    nearly interchangeable at low frequency, the descent can leave one on its bound for good — on a
+    closed-form run-up with 60 µs and 1.5 kHz, χ² 18 789 there against 18 138 from inside); the lower χ²
+    is kept."""
+    upper = np.full(z0.size, np.inf)
+
+    def run(start):
+        res = least_squares(problem, start, bounds=(lower, upper), method="trf", x_scale=1.0,
+                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        return res.x, int(res.nfev), str(res.message), float(np.sum(res.fun**2))
+
+    z, nfev, message, chi2 = run(z0)
+    stuck = [i for i in range(k) if z0[i] - lower[i] < AT_BOUND and z[i] - lower[i] < AT_BOUND]
+    if stuck:
+        inside = z.copy()
+        inside[stuck] = lower[stuck] + 0.5  # half the parameter's scale from its bound
+        z2, nfev2, message2, chi2_2 = run(inside)
+        nfev += nfev2
+        if chi2_2 < chi2:
+            z, message = z2, message2 + " (started again from inside the bounds)"
+    return z, nfev, message
+
+
 def _solve(observations, params, names, blocks, max_nfev) -> dict:
     problem = _Problem(observations, params, names, blocks)
     u0 = problem.linear_unbalance(params) if problem.needs_u else 0j
@@ -292,9 +322,7 @@ def _solve(observations, params, names, blocks, max_nfev) -> dict:
     lower = _lower(problem)
     if z0.size:
         z0 = np.maximum(z0, lower + 1e-12)
-        res = least_squares(problem, z0, bounds=(lower, np.full(z0.size, np.inf)), method="trf", x_scale=1.0,
-                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
-        z, nfev, message = res.x, int(res.nfev), str(res.message)
+        z, nfev, message = _minimise(problem, z0, lower, k, max_nfev)
     else:
         z, nfev, message = z0, 0, "nothing to fit"
     r = problem(z)

@@ -17,8 +17,10 @@ noise
     through the spectrum, so its residual about a fit is not noise).
 keyphasor
     the events' timing (:func:`amb_validate.metrics.phase.record_timing`): a random error per event
-    (averaging over the revolutions a steady phase is fitted on) and the systematic ±½ sample of step edges
-    at a whole number of samples per revolution (uniform); a phase at speed ω moves by ω·δt.
+    (averaging over the revolutions a steady phase is fitted on) and the bound of a step edge's rounding
+    over the window (uniform; ±½ sample at a whole number of samples per revolution, less where the
+    positions drift: :meth:`amb_validate.speed.EdgeTiming.window`); a phase at speed ω moves by ω·δt.  A
+    run-up's points each see an event's whole scatter (:func:`runup_event_timing`).
 probe
     the probes' calibration (``measurement.probe_sensitivity``): every probe channel scaled by its own
     (1 + δ); ratios of one probe's readings do not move, absolute amplitudes and positions do.
@@ -258,18 +260,16 @@ def runup_terms(side: RunupSide, plan, names, *, point_noise: dict, mean_noise: 
 
 
 def runup_event_timing(timing):
-    """A run-up's keyphasor timing: the per-event error of the edges (a step's rounding, uniform over a sample,
-    or the noise on a ramp) and no systematic part (the samples per revolution change all the time, so the
-    rounding does not repeat).  The events' scatter about a smooth shaft angle that
-    :func:`amb_validate.speed.edge_timing` adds for a steady record is left out: along a ramp it measures
-    the fit, not the keyphasor."""
+    """A run-up's keyphasor timing, as each tracked point sees it: an event's whole scatter about the smooth
+    shaft angle (:attr:`amb_validate.speed.EdgeTiming.event_std`: a step's rounding, the noise on a ramp),
+    independent from point to point, and the bound of the rounding's mean over the record
+    (:attr:`~amb_validate.speed.EdgeTiming.systematic_bound`, tiny where the samples per revolution keep
+    changing), common to all — the split calibrate's 1X points use too."""
     if timing is None or not timing.n_events >= 2:
         return None
     from types import SimpleNamespace
 
-    step_fraction = 1.0 - timing.on_ramp_fraction
-    per_event = math.hypot(timing.ramp_std * (1.0 - step_fraction), timing.step_std * step_fraction)
-    return SimpleNamespace(random_std=float(per_event), systematic_bound=0.0)
+    return SimpleNamespace(random_std=float(timing.event_std), systematic_bound=float(timing.systematic_bound))
 
 
 def _excess_scatter(side: RunupSide, plan, point_noise, omega, timing) -> dict:
