@@ -14,13 +14,19 @@ Everything is vectorised over samples (the only Python loop runs over the events
 and only when a dead time is asked for).
 
 Conventions (DESIGN.md): ``rotor_angle`` is the unwrapped shaft angle [rad], exactly ``2πk`` at the k-th
-keyphasor event, linear in time between events, and extrapolated before the first and after the last event
-with the speed of the neighbouring revolution.
+keyphasor event, a C¹ piecewise cubic between events that is exact for a constant angular acceleration
+(:class:`EventAngle`; the straight line between events was off an accelerating shaft by αT²/12), continued
+by the end events' parabola for one revolution before the first and after the last event.
+
+How well the events time the shaft (:func:`edge_timing`, :class:`EdgeTiming`): a step edge's rounding is a
+deterministic error whose mean over a window is bounded by the events' own sample intervals (a linear
+program over the constant-acceleration shafts they admit); the noise averages over the events.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -33,6 +39,8 @@ __all__ = [
     "EdgeTiming",
     "speed_from_events",
     "rotor_angle_from_events",
+    "smooth_event_times",
+    "EventAngle",
     "mean_speed_rpm",
     "default_threshold",
 ]
@@ -334,10 +342,7 @@ def rotor_angle_from_events(times, time, *, event_std: float = 0.0) -> np.ndarra
     turns = 2.0 * math.pi * np.arange(ev.size, dtype=float)
     if not (event_std > 0 and ev.size >= SMOOTH_MIN_EVENTS):
         return EventAngle(ev, t)(turns)
-    from scipy.interpolate import UnivariateSpline
-
-    speed = EventAngle(ev, ev)._slopes(turns)[0]
-    spline = UnivariateSpline(ev, turns, w=1.0 / (speed * float(event_std)), k=3, s=float(ev.size))
+    spline = _smoothing_spline(ev, float(event_std))
     values = spline(ev)  # the smoothed angle at the events: the ends continue from there
     angle = EventAngle(ev, t)(values)
     inside = (t >= ev[0]) & (t <= ev[-1])
@@ -347,6 +352,32 @@ def rotor_angle_from_events(times, time, *, event_std: float = 0.0) -> np.ndarra
 
 #: fewest events a smoothed shaft angle is made from (fewer: the angle through the events)
 SMOOTH_MIN_EVENTS = 8
+
+
+def _smoothing_spline(ev: np.ndarray, event_std: float):
+    """scipy's cubic smoothing spline of the angle 2πk through the events at ``ev`` [s], each weighted by its
+    timing scatter ``event_std`` [s] in angle (the local speed times it), residual sum of squares N."""
+    from scipy.interpolate import UnivariateSpline
+
+    turns = 2.0 * math.pi * np.arange(ev.size, dtype=float)
+    speed = EventAngle(ev, ev)._slopes(turns)[0]
+    # events closer to a smooth angle than their stated scatter: FITPACK warns "s too small" and returns its
+    # closest spline, which is what is wanted
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*s too small", category=UserWarning)
+        return UnivariateSpline(ev, turns, w=1.0 / (speed * event_std), k=3, s=float(ev.size))
+
+
+def smooth_event_times(events, event_std: float) -> np.ndarray:
+    """The times [s] at which the smoothed shaft angle (:func:`rotor_angle_from_events` with ``event_std``)
+    reaches 2πk: the events with their scatter about a smooth angle taken out (one Newton step from each
+    event).  Fewer than SMOOTH_MIN_EVENTS events or no scatter: the events themselves."""
+    ev = np.asarray(events, dtype=float)
+    if not (event_std > 0 and ev.size >= SMOOTH_MIN_EVENTS):
+        return ev.copy()
+    spline = _smoothing_spline(ev, float(event_std))
+    residual = spline(ev) - 2.0 * math.pi * np.arange(ev.size)
+    return ev - residual / spline.derivative()(ev)
 
 
 # --- how well the keyphasor times the shaft -----------------------------------------------------------
@@ -569,8 +600,10 @@ def edge_timing(signal, time, events, threshold: float | None = None, edge: str 
         drift = abs(spr - round(spr)) * (n_ev - 1)
         jitter = event_jitter(ev)
         if n_ev >= 4 and step.any():
-            resid, _dof = _jitter_residuals(ev, JITTER_EVENTS)
-            smooth = ev + resid  # the block fits' smooth event times (k − k̃(t̂) > 0: the smooth angle reaches 2πk later)
+            # the rounding a smooth shaft through the events would get, for every offset of the sample grid
+            # (the smooth times from the smoothing spline: a block's own fit carries its events' rounding back
+            # into the positions, and read the rounding's scatter 6 % low)
+            smooth = smooth_event_times(ev, jitter) if jitter > 0.01 * dt else ev
             rounding = math.sqrt(float(np.mean([
                 event_jitter(_rounded(smooth, step, float(t[0]), dt, (i + 0.5) / ROUNDING_OFFSETS)) ** 2
                 for i in range(ROUNDING_OFFSETS)])))
@@ -624,7 +657,7 @@ def _rounding_bound(timing: EdgeTiming, t0: float, t1: float) -> float:
     return float(bound_angle / speed) if speed > 0 else 0.0
 
 
-def _bound_over(timing: EdgeTiming, samples: np.ndarray, depth: int = 0) -> tuple[float, float]:
+def _bound_over(timing: EdgeTiming, samples: np.ndarray) -> tuple[float, float]:
     """(bound of the mean angle error [rad], mean speed [rad/s]) over the record's ``samples`` (indices)."""
     from scipy.optimize import linprog
 
@@ -686,25 +719,32 @@ def _bound_over(timing: EdgeTiming, samples: np.ndarray, depth: int = 0) -> tupl
     if res.status == 2 and ks.size >= 2 * BOUND_MIN_EVENTS and samples.size > 2:  # infeasible: split the window
         cut = int(np.searchsorted(tw, ev[ks[ks.size // 2]]))
         if 0 < cut < samples.size:
-            parts = [_bound_over(timing, samples[:cut], depth + 1), _bound_over(timing, samples[cut:], depth + 1)]
+            parts = [_bound_over(timing, samples[:cut]), _bound_over(timing, samples[cut:])]
             total = sum(b * n for (b, _s), n in zip(parts, (cut, samples.size - cut)))
             return total / samples.size, speed  # |mean| <= the halves' bounds weighted by their samples
     return _box_bound(timing, angle, ks), speed
 
 
+#: windows of more events than this get the box bound's cheap form (no weight per event)
+BOX_WEIGHTS_MAX = 64
+#: the largest a C¹ Hermite cubic through values within ±1 with its parabolic slopes reaches, by hand:
+#: 1 + max s(1 − s) = 1.25
+HERMITE_OVERSHOOT = 1.25
+
+
 def _box_bound(timing: EdgeTiming, angle: EventAngle, ks: np.ndarray) -> float:
     """Σ_k |w_k| D_k [rad]: each event's error as large as its own interval allows (D_k), the window's mean
-    weights w_k of the map (one evaluation per event: for the few events of a short window)."""
+    weights w_k of the map (one evaluation per event: for the few events of a short window); for more than
+    BOX_WEIGHTS_MAX events, the largest D_k times the map's overshoot."""
     ev, step = timing._events, timing._step
     rate = np.gradient(2 * math.pi * np.arange(ev.size), ev) if ev.size > 1 else np.zeros(ev.size)
     lo, hi = timing._cell
+    largest = np.where(step[ks], np.maximum(ev[ks] - lo[ks], hi[ks] - ev[ks]), RAMP_SIGMAS * timing._ramp_std[ks])
+    if ks.size > BOX_WEIGHTS_MAX:
+        return float(HERMITE_OVERSHOOT * np.max(largest * rate[ks]))
     total = 0.0
-    for k in ks:
+    for k, d in zip(ks, largest):
         unit = np.zeros(ev.size)
         unit[k] = 1.0
-        if step[k]:
-            largest = max(ev[k] - lo[k], hi[k] - ev[k])
-        else:
-            largest = RAMP_SIGMAS * timing._ramp_std[k]
-        total += abs(_window_mean(angle, unit)) * largest * rate[k]
+        total += abs(_window_mean(angle, unit)) * d * rate[k]
     return float(total)

@@ -32,7 +32,8 @@ linear system with the PID states, after the first 20 % of the ramp; 0.055 / 0.0
 (``exact_check`` gives these figures).
 
 A probe at angle θ reads (cos θ, sin θ)·(x, y) plus white noise; the keyphasor is an ideal step whose
-rising edge sits exactly at φ ≡ 0 (mod 2π), as the project's keyphasor convention has it.
+rising edge sits exactly at φ ≡ 0 (mod 2π), as the project's keyphasor convention has it (or a linear ramp
+centred there, ``kp_rise_deg``).
 """
 
 from __future__ import annotations
@@ -133,18 +134,26 @@ def motion(t, loop: Loop, *, rpm0: float, rpm1: float, e_r: float, beta: float, 
     return z.real + sx, z.imag + sy, phi
 
 
-def keyphasor_volts(phi, rng, noise: float = 2e-3):
-    """An ideal keyphasor step, high for ``KEY_WIDTH_DEG`` from φ ≡ 0 on [V]."""
+def keyphasor_volts(phi, rng, noise: float = 2e-3, rise_deg: float = 0.0):
+    """A keyphasor pulse high for ``KEY_WIDTH_DEG`` from φ ≡ 0 on [V]: an ideal step, or with ``rise_deg`` > 0 a
+    rising edge that is a linear ramp of that many degrees of shaft angle centred on φ ≡ 0 (its half-height
+    crossing exactly at the mark)."""
     ang = np.mod(phi, 2 * math.pi)
-    level = (ang < math.radians(KEY_WIDTH_DEG)).astype(float)
+    if rise_deg > 0:
+        centred = np.where(ang > math.pi, ang - 2 * math.pi, ang)  # (−π, π], 0 at the mark
+        rise = math.radians(rise_deg)
+        level = np.clip((centred + 0.5 * rise) / rise, 0.0, 1.0) * (centred < math.radians(KEY_WIDTH_DEG))
+    else:
+        level = (ang < math.radians(KEY_WIDTH_DEG)).astype(float)
     return KP_LOW + (KP_HIGH - KP_LOW) * level + rng.normal(0.0, noise, len(phi))
 
 
 def raw_record(loop: Loop, *, rpm0: float, rpm1: float | None = None, duration: float, sample_rate: float,
                e_r: float, beta: float, seed: int = 0, noise: float = 0.2e-6, law: str = "pid",
-               angles_deg=(0.0, 90.0), phi0: float = 0.0) -> xr.Dataset:
+               angles_deg=(0.0, 90.0), phi0: float = 0.0, kp_rise_deg: float = 0.0) -> xr.Dataset:
     """Raw volts (four probes and a keyphasor) of one seeded closed-form recording; steady when ``rpm1`` is
-    None.  Truth in the attrs: ``truth_e_r`` [m], ``truth_beta`` [rad], gains and delay."""
+    None; the keyphasor a step, or an edge ``kp_rise_deg`` of shaft angle wide (:func:`keyphasor_volts`).
+    Truth in the attrs: ``truth_e_r`` [m], ``truth_beta`` [rad], gains and delay."""
     rng = np.random.default_rng(seed)
     rpm1 = rpm0 if rpm1 is None else rpm1
     n = int(round(duration * sample_rate)) + 1
@@ -158,7 +167,7 @@ def raw_record(loop: Loop, *, rpm0: float, rpm1: float | None = None, duration: 
             data[f"Displacement.{plane}_{axis}"] = ("time", ZERO_GAP + SENSITIVITY * d,
                                                     {"units": "V", "original_name": f"Displacement/{plane}_{axis}",
                                                      "sample_rate": sample_rate})
-    data["Keyphasor.kp"] = ("time", keyphasor_volts(phi, rng),
+    data["Keyphasor.kp"] = ("time", keyphasor_volts(phi, rng, rise_deg=kp_rise_deg),
                             {"units": "V", "original_name": "Keyphasor/kp", "sample_rate": sample_rate})
     ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s"})})
     kind = f"run-up {rpm0:g} to {rpm1:g} r/min over {duration:g} s" if rpm1 != rpm0 else f"steady {rpm0:g} r/min"

@@ -278,7 +278,7 @@ def pair(tmp_path_factory):
 def test_both_routes_give_the_closed_form_correction(pair):
     """Done-when figures of issue 25 (the closed-form pair, made outside the project): 0.6063 g (±2 %) at 30 mm and
     300° (±2°) by the measured influence coefficients and by the model from the reference alone; e·ω 8.011 mm/s
-    (±1 %).  Measured: 0.6049 g at 300.02° and 0.6062 g at 300.31°, e·ω 7.992 mm/s."""
+    (±1 %).  Measured: 0.6045 g at 300.03° and 0.6062 g at 300.31°, e·ω 7.987 mm/s."""
     ref, trial = pair
     r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], model=True, params=cf.params(), blocks=False)
     for route in ("influence", "model"):
@@ -344,3 +344,33 @@ def test_result_object_views(pair, tmp_path):
                                                   "report.html"}
     html = written["html"].read_text()
     assert "data:image/png;base64," in html and "http" not in html.split("<h2>Provenance")[0]
+
+
+def test_a_runs_keyphasor_phase_error_is_common_to_its_probes():
+    """One keyphasor times every probe of a run: its phase error δ (variance kp_var per speed) turns all of the
+    run's vectors at a speed together, X e^{−jδ}.  Reference: a 20 000-draw Monte Carlo of that rotation (plus
+    each fit's own independent noise): its covariance of the stacked (Re, Im) parts is OneX.full_cov's, the
+    probes' cross terms included (not the independent blocks a per-probe treatment would give)."""
+    from amb_validate.balance.vectors import OneX
+
+    rng = np.random.default_rng(12)
+    phasors = np.array([[2e-6 * np.exp(0.3j), 1e-6 * np.exp(-1.2j), 3e-6 * np.exp(2.0j)],
+                        [4e-6 * np.exp(1.0j), 2e-6 * np.exp(0.1j), 1e-6 * np.exp(-2.5j)]])
+    noise = 2e-8
+    cov = np.broadcast_to(noise**2 * np.eye(2), phasors.shape + (2, 2)).copy()
+    kp_var = np.array([0.01**2, 0.03**2])  # [rad²] per speed
+    onex = OneX(source="x", channels=("left.x", "left.y", "right.x"), channel_index=np.arange(3),
+                speeds_rpm=np.array([3000.0, 6000.0]), requested_rpm=np.array([3000.0, 6000.0]), phasors=phasors,
+                cov=cov, revolutions=np.array([10, 10]), windows=[(0.0, 1.0)] * 2, kp_bound=np.zeros(2),
+                kp_var=kp_var)
+    n = 20000
+    delta = rng.normal(0.0, 1.0, (n, 2, 1)) * np.sqrt(kp_var)[None, :, None]
+    draws = phasors[None] * np.exp(-1j * delta) + noise * (rng.standard_normal((n,) + phasors.shape)
+                                                           + 1j * rng.standard_normal((n,) + phasors.shape))
+    flat = np.stack([draws.real, draws.imag], axis=-1).reshape(n, -1)
+    mc = np.cov(flat, rowvar=False)
+    full = onex.full_cov()
+    scale = np.max(np.abs(full))
+    np.testing.assert_allclose(full, mc, rtol=0, atol=0.05 * scale)
+    # the probes at one speed correlate; speeds do not
+    assert np.max(np.abs(full[6:8, 8:10])) > 0.1 * scale and np.all(full[:6, 6:] == 0.0)

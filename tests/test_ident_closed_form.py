@@ -302,3 +302,35 @@ def test_a_2x_runout_diverges_the_filter_and_the_least_squares_answer_holds_the_
     assert r.info["method"] == "least squares (1X)" and "2X" in r.info["fallback"]
     assert _holds(r.estimates["unbalance_eccentricity"], truth["e"])
     assert _holds(r.estimates["unbalance_phase"], truth["beta"])
+
+
+# --- the keyphasor's rounding across speeds (issue 26, keyphasor timing finding 1) --------------------------
+
+#: step keyphasors at a whole, rational (small q) and spread number of samples per revolution:
+#: (samples per revolution, r/min, sample rate [Hz], duration [s])
+ROUNDING_CONFIGS = (("128 (whole)", 12000.0, 25600.0, 0.25), ("500/3", 3600.0, 10000.0, 1.0),
+                    ("400/3", 9000.0, 20000.0, 0.5), ("375/4", 6400.0, 10000.0, 0.75),
+                    ("131.618 (golden)", 1.2e6 / (131 + (math.sqrt(5) - 1) / 2), 20000.0, 0.3))
+
+
+@pytest.mark.slow
+def test_phase_intervals_hold_the_truth_at_their_rate_whatever_the_samples_per_revolution(tmp_path):
+    """Reference: the closed form (tests/closed_form_records.py) for β, and the binomial rule of the coverage
+    claim (60 records, at least 53 hold: P(pass | 95 %) = 0.99).  At 500/3, 400/3 and 375/4 samples per
+    revolution the step's rounding leaves a common error of up to Δt/(2q), which the interval counted as random
+    (Δt/√12 per event, averaged over N): before the fix 8 of 12, 6 of 12 and 9 of 12 of these intervals held
+    the truth (47 of 60 over the ensemble).  Now the rounding's mean is bounded by the
+    events' own sample intervals (speed.EdgeTiming.window) and every kind holds at the nominal rate."""
+    hits, per_kind = 0, {}
+    for i, (name, rpm, fs, duration) in enumerate(ROUNDING_CONFIGS):
+        for seed in range(12):
+            ds, truth = record(6000 + 100 * i + seed, tmp_path, rpm=rpm, sample_rate=fs, duration=duration,
+                               rise_samples=0.0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = identify(ds, params(), blocks=False, baseline=False)
+            b = r.estimates["unbalance_phase"]
+            ok = abs(wrap_difference(b.value - truth["beta"])) <= b.parts["half_width"]
+            hits += ok
+            per_kind[name] = per_kind.get(name, 0) + ok
+    assert hits >= MIN_HITS and min(per_kind.values()) >= 10, per_kind

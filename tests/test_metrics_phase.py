@@ -126,6 +126,29 @@ def test_a_window_holds_the_bound_of_its_own_events():
     kt = edge_timing(s, t, ev)
     assert kt.systematic_bound == pytest.approx(0.5 / 25600, rel=1e-3)
     assert kt.window(float(ev[3]), float(ev[9])).systematic_bound == pytest.approx(0.5 / 25600, rel=1e-3)
+    # one revolution (too few events for the linear programs: each event's own interval, through the angle's
+    # weights, which overshoot a little between events: at most 1.25 of it, by hand)
+    single = kt.window(float(ev[3]), float(ev[4])).systematic_bound * 25600
+    assert 0.5 <= single <= 1.25 * 0.5
+    # positions that spread over the interval: 200 events bound the record's mean to about 1/100 sample, but a
+    # window of 10 of them only to about 1/10, and its own mean error (reference: the closed-form angle) exceeds
+    # the record's bound while it stays within the window's
+    from amb_validate.speed import rotor_angle_from_events
+
+    fs, rpm = 20000.0, 1.2e6 / (131 + (math.sqrt(5) - 1) / 2)
+    omega, worst = rpm * math.pi / 30, 0.0
+    for phase0 in np.random.default_rng(1).uniform(0.0, 2 * math.pi, 6):
+        t, s, _m = _pulse_train(fs, rpm, 0.0, n_rev=200, phase0=phase0)
+        ev = keyphasor_events(s, t)
+        kt = edge_timing(s, t, ev)
+        err = rotor_angle_from_events(ev, t) - (omega * t + phase0)
+        err -= 2 * math.pi * np.round(np.mean(err) / (2 * math.pi))
+        inside = (t >= ev[50]) & (t <= ev[60])
+        window = kt.window(float(ev[50]), float(ev[60]))
+        assert abs(np.mean(err)) / omega <= kt.systematic_bound < 0.02 / fs
+        assert abs(np.mean(err[inside])) / omega <= window.systematic_bound
+        worst = max(worst, abs(np.mean(err[inside])) / omega)
+    assert worst > 2 * kt.systematic_bound
 
 
 def test_jitter_beyond_the_rounding_is_counted_as_random_and_rounding_alone_is_not():
@@ -152,6 +175,9 @@ def test_jitter_beyond_the_rounding_is_counted_as_random_and_rounding_alone_is_n
             assert kt.excess_jitter_std == pytest.approx(jitter, rel=0.25)
             assert kt.random_std == kt.excess_jitter_std
         assert kt.event_std == kt.jitter_std
+        # the record's mean error against the true marks: within the bound and the random part's 3 σ/√N (no
+        # constant-acceleration shaft fits jittered events: the bound is the pieces' it is split into)
+        assert abs(np.mean(ev - marks)) <= kt.systematic_bound + 3 * kt.random_std / math.sqrt(ev.size)
 
 
 def test_ramp_edges_are_interpolated_without_bias():
@@ -259,3 +285,38 @@ def test_the_timing_note_of_a_run_up_is_in_degrees_at_its_highest_speed():
 
     kt = record_timing(rec)  # the conversion: ω_max·σ_t, with ω_max from the record's own speed range
     assert degrees == pytest.approx(360.0 * kt.event_std * 19960.0 / 60.0, rel=0.03)
+
+
+def test_a_step_keyphasor_on_a_run_up_scatters_by_its_rounding_and_its_mean_averages_out():
+    """Issue 26 (keyphasor timing, item 4).  A step keyphasor on the bundled run-up's ramp (2 000 -> 20 000 r/min
+    in 2 s at 25 kHz): the samples per revolution change all the time, so the events' positions in their sample
+    intervals spread and the rounding's mean over the run is a small fraction of a sample, while each event
+    scatters by the rounding's Δt/√12.  Reference: the exact marks of the closed-form angle φ = ω0 t + α t²/2.
+    The scatter about a smooth angle (the constant-acceleration blocks of event_jitter) is that of the events
+    about the marks, the bound holds the events' mean error, nothing of it is counted as random, and what
+    runup's note and its validation budget use is that split (event_std per revolution, the bound common)."""
+    from amb_validate.metrics.phase import timing_note
+    from amb_validate.vv.measurement import runup_event_timing
+    import xarray as xr
+
+    fs, w0, w1, duration = 25000.0, 2000 * math.pi / 30, 20000 * math.pi / 30, 2.0
+    alpha = (w1 - w0) / duration
+    t = np.arange(int(duration * fs) + 1) / fs
+    phi = w0 * t + 0.5 * alpha * t**2 + 0.3
+    s = 5.0 * (np.mod(phi, 2 * math.pi) < math.radians(30)) + np.random.default_rng(4).normal(0.0, 2e-3, t.size)
+    k = np.arange(1, int(phi[-1] / (2 * math.pi)) + 1)
+    marks = (-w0 + np.sqrt(w0**2 + 2 * alpha * (2 * math.pi * k - 0.3))) / alpha
+    ev = keyphasor_events(s, t)
+    assert ev.size == marks.size
+    err = ev - marks
+    kt = edge_timing(s, t, ev)
+    assert kt.on_ramp_fraction == 0.0
+    assert kt.event_std == pytest.approx(np.std(err), rel=0.2)
+    assert np.std(err) == pytest.approx(1 / fs / math.sqrt(12), rel=0.1)  # the rounding's own
+    assert abs(np.mean(err)) <= kt.systematic_bound < 0.02 / fs
+    assert kt.random_std < 0.01 / fs
+    per_point = runup_event_timing(kt)
+    assert per_point.random_std == kt.event_std and per_point.systematic_bound == kt.systematic_bound
+    rec = xr.Dataset({"keyphasor": ("time", s), "keyphasor_event_time": ("event", ev)}, coords={"time": t})
+    degrees = float(timing_note(rec).split(" and ")[1].split("°")[0])
+    assert degrees == pytest.approx(360.0 * kt.event_std / kt.shortest_revolution, rel=0.03)

@@ -21,7 +21,7 @@ from amb_validate.errors import InputError, ParameterError
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import DEFAULT_PARAMS_FILE, load_params
 from amb_validate.model_fit import calibrate, calibrate_files, load_observation
-from amb_validate.model_fit.data import per_revolution_1x, smoothed_speed
+from amb_validate.model_fit.data import per_revolution_1x
 from amb_validate.model_fit.forward import unbalance_response
 
 TRUE = {"kp": 2.0, "kd": 1.0e-3}
@@ -88,14 +88,19 @@ def test_per_revolution_1x_recovers_a_ramping_phasor_at_mid_turn_and_its_noise()
     assert np.median(noisy["sigma"][:, 0]) == pytest.approx(1e-7 * math.sqrt(2 / 64), rel=0.1)
 
 
-def test_smoothed_speed_is_exact_on_a_linear_ramp():
-    """Keyphasor events of φ(t) = ω0 t + a t²/2: the local quadratic gives ω0 + a t at any time."""
-    w0, a = 300.0, 150.0
-    k = np.arange(1, 400)
-    events = (-w0 + np.sqrt(w0**2 + 2 * a * 2 * np.pi * k)) / a
-    ds = xr.Dataset({"keyphasor_event_time": ("keyphasor_event", events)})
-    t = np.linspace(events[2], events[-3], 50)
-    np.testing.assert_allclose(smoothed_speed(ds, t, np.zeros(50)), w0 + a * t, rtol=1e-9)
+def test_the_bode_points_are_at_the_closed_form_speeds(recordings):
+    """Reference: the closed-form ramp ω(t) = ω0 + α t of the run-up (tests/closed_form_runup.py).  A
+    revolution's own period carries both of its events' rounding (at 18 000 r/min and 10 kHz the
+    per-revolution speeds jump between levels 3 % apart, and the model's 1X would be compared at the wrong
+    speed); the tracking's angle, smoothed through the events, gives every revolution's speed to 1e-5, the
+    last one's too (a local quadratic of the events, calibrate's own before, was 0.4 % off there)."""
+    from closed_form_runup import speed_ramp
+
+    from amb_validate.records import load_record
+
+    track = per_revolution_1x(load_record(recordings["runup"]))
+    omega, _phi = speed_ramp(track["time"], 2000.0, 20000.0, 9.0)
+    np.testing.assert_allclose(track["omega"], omega, rtol=1e-5)
 
 
 def test_calibrate_the_retuned_gains_from_a_run_up(recordings, tmp_path):

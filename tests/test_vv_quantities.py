@@ -147,8 +147,11 @@ def test_a_quantity_a_side_lacks_is_nan():
 
 
 def test_the_mean_over_a_run_up_follows_the_acceleration():
-    """x = m + A cos(φ − θ) on a shaft accelerating at α: the mean over the keyphasor's linear angle leaks
-    A α sin θ / ω² (averaged over the run); over the spline through the events it does not."""
+    """x = m + A cos(φ − θ) on a shaft accelerating at α: the mean over a straight-line angle between the
+    keyphasor events leaks A α sin θ / ω² (averaged over the run); over the record's angle through the events
+    (speed.rotor_angle_from_events, what calibration.to_displacement makes) it does not."""
+    from amb_validate.speed import rotor_angle_from_events
+
     fs, w0, alpha, amp, theta, m = 20000.0, 2 * math.pi * 100.0, 2 * math.pi * 40.0, 10e-6, 1.0, 2e-7
     t = np.arange(int(2.0 * fs)) / fs
     phi = w0 * t + 0.5 * alpha * t ** 2
@@ -164,9 +167,10 @@ def test_the_mean_over_a_run_up_follows_the_acceleration():
     omega = w0 + alpha * t[inside]
     weights = omega / omega.sum()  # the mean over the angle
     expected_leak = amp * alpha * math.sin(theta) * float(np.sum(weights / omega ** 2))
-    leaky = run_mean(ds.drop_vars("keyphasor_event_time"))["left.x"] - m
+    leaky = run_mean(ds)["left.x"] - m
     assert leaky == pytest.approx(expected_leak, rel=0.1)
-    assert abs(run_mean(ds)["left.x"] - m) < 0.05 * abs(expected_leak)
+    record = ds.assign(rotor_angle=("time", rotor_angle_from_events(events, t) + 2 * math.pi))
+    assert abs(run_mean(record)["left.x"] - m) < 0.05 * abs(expected_leak)
 
 
 # ---- sensitivity --------------------------------------------------------------------------------------------

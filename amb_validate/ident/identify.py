@@ -690,7 +690,7 @@ def _estimates_from(model, mean, cov, prior_std, data, wanted, stiffness_note, n
         note = ""
         if timing is not None and (parts["timing_std"] > 0 or parts["timing_bound"] > 0):
             note = (f"keyphasor timing in the interval: ±{math.degrees(parts['timing_bound']):.3g}° systematic"
-                    + (" (step edges at a whole number of samples per revolution)" if parts["timing_bound"] else "")
+                    + (" (step edges: their rounding's mean over the window)" if parts["timing_bound"] else "")
                     + f", {math.degrees(parts['timing_std']):.2g}° random")
         out["unbalance_phase"] = Estimate("unbalance_phase", "rad", beta, ph_std, (parts["low"], parts["high"]), True,
                                           math.nan, ph_std, note, parts=parts)

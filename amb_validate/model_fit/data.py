@@ -145,41 +145,6 @@ def per_revolution_1x(ds, *, window=None):
             "samples": tr["samples"], "time": tr["time"], "duration": tr["duration"], "timing": tr["timing"]}
 
 
-#: keyphasor events on each side of a revolution whose times give its speed (a local quadratic fit)
-SPEED_HALF_WINDOW = 16
-
-
-def smoothed_speed(ds, times: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """The shaft speed at ``times`` [rad/s]: the slope of a quadratic φ(t) fitted by least squares to the
-    keyphasor events (φ = 2π k) within M = SPEED_HALF_WINDOW events on each side.
-
-    A revolution's own speed, 2π over the time between its two events, carries both events' timing
-    errors: step edges are rounded to the sample grid, so at 18 000 r/min and 10 kHz the per-revolution
-    speeds jump between levels 3 % apart, and the model's 1X, a function of the speed, would be compared
-    at the wrong abscissa.  A quadratic in t is exact for a linear speed ramp whatever the window (a
-    centred difference over equal numbers of revolutions is not: an accelerating shaft spends longer on
-    the earlier ones), and averages the rounding over the 2M events.  ``fallback``: the per-revolution
-    speeds (used without events)."""
-    if "keyphasor_event_time" not in ds.variables:
-        return fallback
-    ev = np.asarray(ds["keyphasor_event_time"].values, dtype=float)
-    ev = ev[np.isfinite(ev)]
-    if ev.size < 4:
-        return fallback
-    out = np.empty(times.size)
-    j = np.searchsorted(ev, times)
-    for i, (t, jj) in enumerate(zip(times, j)):
-        lo, hi = max(0, jj - SPEED_HALF_WINDOW), min(ev.size, jj + SPEED_HALF_WINDOW)
-        if hi - lo < 4:
-            lo, hi = max(0, hi - 4), min(ev.size, lo + 4)
-        k = np.arange(lo, hi, dtype=float)
-        dt = ev[lo:hi] - t
-        scale = float(np.max(np.abs(dt))) or 1.0
-        coef = np.polyfit(dt / scale, 2 * math.pi * k, 2)
-        out[i] = coef[1] / scale
-    return out
-
-
 def _floored(sigma, value):
     return np.maximum(sigma, SIGMA_FLOOR * float(np.nanmax(np.abs(value))))
 
@@ -211,7 +176,10 @@ def _observation_1x(ds, source: str, sha: str, window=None) -> Observation:
         timing = timing.window(float(track["time"][0] - 0.5 * track["duration"][0]),
                                float(track["time"][-1] + 0.5 * track["duration"][-1]))
     t_random, t_bound = _timing_parts(timing)
-    omega, vec = smoothed_speed(ds, track["time"], track["omega"]), track["vector"]
+    # each revolution's speed: the tracking's angle span over its time span (the angle smoothed through the
+    # events: a revolution's own period would carry both of its events' rounding, at 18 000 r/min and 10 kHz
+    # per-revolution speeds 3 % apart; the smoothed speed is the closed form's to 1e-5)
+    omega, vec = track["omega"], track["vector"]
     change = (np.max(omega) - np.min(omega)) / np.mean(omega)
     settings = {"revolutions": int(omega.size), "orders_per_revolution": list(TRACKED_ORDERS),
                 "keyphasor_event_std_s": t_random, "keyphasor_systematic_bound_s": t_bound}

@@ -7,12 +7,14 @@ Order tracking
 Every point of the track is one whole revolution (or ``revolutions_per_point`` consecutive ones),
 from one keyphasor mark (``rotor_angle`` = 0 mod 2π) to the next, as :func:`amb_validate.metrics.revolutions`
 defines them.  Its order vectors come from a least-squares fit of ``mean + Σ_k Re(X_k e^{jkφ})`` over
-its samples with the shaft angle φ itself as the variable (:func:`amb_validate.metrics._orders.fit_orders_per_revolution`):
+its samples with the shaft angle φ itself as the variable (:func:`amb_validate.runup.tracking.track_orders`):
 over a whole revolution the basis is orthogonal, so this is the DFT of that revolution in the angle
 domain (synchronous sampling), and it stays exact while the speed changes within the revolution.
 Phase convention of the package: ``x = A cos(kφ − θ)``, θ the lag [rad] behind the keyphasor mark.
-The speed of a point is its angle span over its time span (exact for a keyphasor angle, linear
-between marks).  The ``mean`` term of each point is the shaft centreline position.
+The angle is the one smoothed through the keyphasor events, and each vector is the one at its point's
+middle, the leak of the vectors' change within the point removed (:mod:`amb_validate.runup.tracking`:
+the estimator ``calibrate`` uses too).  The speed of a point is its angle span over its time span.  The
+``mean`` term of each point is the shaft centreline position.
 
 Slow-roll compensation
 ----------------------
@@ -72,7 +74,7 @@ from amb_validate.runup.critical import (
     read_critical_speeds,
 )
 from amb_validate.runup.files import REPORT_SCHEMA, RunupReport, runup_files, simulate_runup, write_outputs
-from amb_validate.runup.tracking import order_track, slow_roll_compensate
+from amb_validate.runup.tracking import order_track, slow_roll_compensate, track_orders
 
 __all__ = [
     "runup",
@@ -82,6 +84,7 @@ __all__ = [
     "closed_form_crossings",
     "RunupReport",
     "order_track",
+    "track_orders",
     "slow_roll_compensate",
     "read_critical_speeds",
     "low_speed_lag",

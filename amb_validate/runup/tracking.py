@@ -113,7 +113,9 @@ def track_orders(ds, orders, *, window=None, revolutions_per_point: int = 1, bou
     n_col = 1 + 2 * k.size
     i0, i1 = b[:-1], np.minimum(b[1:], rec.n - 1)
     t0, t1 = rec.time[i0], rec.time[i1]
-    mid, span = 0.5 * (t0 + t1), np.maximum(t1 - t0, 1e-300)
+    # a block ends where the next one starts: past the window's last sample, one sample after it
+    t_end = np.where(b[1:] < rec.n, t1, rec.time[-1] + (rec.time[-1] - rec.time[-2] if rec.n > 1 else 0.0))
+    mid, span = 0.5 * (t0 + t_end), np.maximum(t_end - t0, 1e-300)
     block = np.clip(np.searchsorted(b, np.arange(rec.n), side="right") - 1, 0, b.size - 2)
     tau = (rec.time - mid[block]) / span[block]  # each sample's time from its block's middle [blocks]
     phi, e1 = rec.shaft_angle(), rec.unit_phasor
@@ -144,9 +146,13 @@ def track_orders(ds, orders, *, window=None, revolutions_per_point: int = 1, bou
     mean = coef[:, 0]
     phasors = coef[:, 1::2] - 1j * coef[:, 2::2]
     sigma_orders = np.repeat(sigma[:, None, :], k.size, axis=1)
-    omega = (rec.angle[i1] - rec.angle[i0]) / (t1 - t0) if rec.angle is not None else np.full(n.size, math.nan)
+    if rec.angle is not None:  # the mean speed over the block (its angle span, past the last sample continued)
+        a_end = np.where(b[1:] < rec.n, rec.angle[i1], 2.0 * rec.angle[-1] - rec.angle[-2] if rec.n > 1 else rec.angle[-1])
+        omega = (a_end - rec.angle[i0]) / (t_end - t0)
+    else:
+        omega = np.full(n.size, math.nan)
     return {"record": rec, "bounds": b, "mean": mean, "phasors": phasors, "sigma": sigma_orders, "time": mid,
-            "start_time": rec.time[b[:-1]], "duration": t1 - t0, "omega": omega, "samples": n, "timing": timing,
+            "start_time": rec.time[b[:-1]], "duration": t_end - t0, "omega": omega, "samples": n, "timing": timing,
             "orders": k}
 
 

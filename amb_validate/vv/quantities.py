@@ -271,35 +271,17 @@ def run_mean(record, window=None) -> dict:
     ∫ x dφ / ∫ dφ (trapezoidal) [m] per probe.
 
     Over whole turns the 1X of a run-up averages out to O(|dX/dφ|/N) for N revolutions, where a
-    per-revolution least-squares mean keeps O(|dX/dφ|) of it.  The angle of a measured record is the
-    keyphasor's, linear in time between its events; a shaft that accelerates at α turns by up to
-    αT²/8 less than that chord inside a revolution of period T, and the 1X of amplitude A and lag θ then
-    leaks A α sin θ / ω² into any mean (2 nm for 10 µm at 10 000 r/min and 2000 r/min/s): so a record with
-    keyphasor events is averaged over a cubic spline through them (φ = 2πk at the k-th event), which
-    follows the acceleration; a simulation has its exact angle."""
-    from scipy.interpolate import CubicSpline
-
+    per-revolution least-squares mean keeps O(|dX/dφ|) of it.  The angle is the record's: through the
+    keyphasor events and exact for a constant acceleration (:func:`amb_validate.speed.rotor_angle_from_events`;
+    the chord between events, which a shaft accelerating at α passes by up to αT²/8 inside a revolution of
+    period T, leaked A α sin θ / ω² of a 1X of amplitude A and lag θ into any mean: 2 nm for 10 µm at
+    10 000 r/min and 2000 r/min/s); a simulation has its exact angle."""
     from amb_validate.metrics._common import prepare, revolution_bounds
 
     rec = prepare(record, window)
-    events = None
-    if isinstance(record, xr.Dataset) and "keyphasor_event_time" in record.variables:
-        events = np.asarray(record["keyphasor_event_time"].values, dtype=float)
-        events = events[np.isfinite(events)]
-        events = events[(events >= rec.time[0]) & (events <= rec.time[-1])]
-    if events is not None and events.size >= 4:
-        inside = np.flatnonzero((rec.time >= events[0]) & (rec.time <= events[-1]))
-        spline = CubicSpline(events, 2.0 * math.pi * np.arange(events.size))
-        b0, b1 = int(inside[0]), int(inside[-1])
-        phi_all = np.full(rec.n, np.nan)
-        phi_all[b0:b1 + 1] = spline(rec.time[b0:b1 + 1])
-        turns = np.floor(phi_all[b0:b1 + 1] / (2.0 * math.pi))
-        i0, i1 = b0 + int(np.flatnonzero(turns == turns[0] + 1)[0]), b0 + int(np.flatnonzero(turns == turns[-1])[0])
-        phi = phi_all[i0:i1 + 1]
-    else:
-        b = revolution_bounds(rec)
-        i0, i1 = int(b[0]), int(min(b[-1], rec.n - 1))
-        phi = rec.angle[i0:i1 + 1]
+    b = revolution_bounds(rec)
+    i0, i1 = int(b[0]), int(min(b[-1], rec.n - 1))
+    phi = rec.angle[i0:i1 + 1]
     dphi = np.diff(phi)
     x = rec.cols[:, i0:i1 + 1]
     integral = np.sum(0.5 * (x[:, 1:] + x[:, :-1]) * dphi[None, :], axis=1) / float(phi[-1] - phi[0])
