@@ -254,7 +254,7 @@ class Calibration:
         for name, e in self.estimates.items():
             if not e["identifiable"] and e["note"]:
                 lines.append(f"Not determined: {name}: {e['note']}")
-        lines += [f"Note: {n}" for n in self.notes]
+        lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
