@@ -28,7 +28,7 @@ def plot_validation(budget, *, max_rows: int = 60):
     k = budget.entries[0].k if budget.entries else 2.0
     height = max(3.2, 0.24 * len(rows) + 1.8)
     fig = figure(figsize=(12.0, height))
-    ax = fig.add_axes([0.30, 1.1 / height, 0.36, 1 - 1.8 / height])
+    ax = fig.add_axes([0.27, 1.1 / height, 0.33, 1 - 1.8 / height])
     y = np.arange(len(rows))[::-1]
     z = np.array([e.E / e.u_val for e in rows]) if rows else np.zeros(0)
     for yi, zi, e in zip(y, z, rows):
@@ -45,20 +45,21 @@ def plot_validation(budget, *, max_rows: int = 60):
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel(f"E / u_val  (bars: ±k, k = {k:g}; consistent when a bar covers 0)")
     counts = budget.counts()
-    fig.text(0.01, 1 - 0.35 / height, f"Validation (ASME V&V 20): E = S − D against u_val = √(u_num² + u_input² + u_D²) — "
+    fig.text(0.01, 1 - 0.2 / height, f"Validation (ASME V&V 20): E = S − D against u_val = √(u_num² + u_input² + u_D²) — "
              f"{counts['consistent']} consistent, {counts['model error']} model error, {counts['not comparable']} not "
              "comparable", fontsize=10, va="top")
     if missing:
         names = sorted({e.quantity for e in missing})
         fig.text(0.01, 0.25 / height, "not comparable (a side lacks it): " + ", ".join(names), fontsize=7)
-    tab = fig.add_axes([0.675, 1.1 / height, 0.30, 1 - 1.8 / height])
+    tab = fig.add_axes([0.62, 1.1 / height, 0.37, 1 - 1.8 / height])
     tab.axis("off")
     table_rows = _dominant_rows(budget)
     if table_rows:
         t = tab.table(cellText=table_rows, colLabels=["quantity", "dominant input", "S_i", "u_in²/u_val²"],
-                      loc="upper left", cellLoc="left", colWidths=[0.33, 0.36, 0.1, 0.17])
+                      loc="upper left", cellLoc="left")
         t.auto_set_font_size(False)
         t.set_fontsize(7)
+        t.auto_set_column_width(list(range(4)))  # each column as wide as its longest text: nothing cut
         t.scale(1.0, 1.2)
     else:
         varied = (budget.settings or {}).get("varied_inputs")
