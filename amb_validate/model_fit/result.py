@@ -17,7 +17,7 @@ from amb_validate.model_fit.parameters import FITTABLE, IDENTIFIABLE_RATIO, UNBA
 
 SCHEMA = "amb_validate.calibration/1"
 #: display units of the table (SI in the JSON)
-_DISPLAY = {"s": (1e6, "us"), "kg*m^2": (1e6, "kg mm^2"), "m": (1e6, "um"), "rad": (180 / math.pi, "deg")}
+_DISPLAY = {"s": (1e6, "µs"), "kg*m^2": (1e6, "kg mm²"), "m": (1e6, "µm"), "rad": (180 / math.pi, "deg")}
 
 
 @dataclass

@@ -25,7 +25,7 @@ def plot_calibration(cal, *, max_recordings: int = 4):
     the model before (dashed) and after (solid) the calibration."""
     obs_list = cal.observations[:max_recordings]
     fig, axes = new_figure(len(obs_list), 2, figsize=(11.0, 3.4 * len(obs_list) + 0.6))
-    fig.subplots_adjust(top=1 - 0.6 / (3.4 * len(obs_list) + 0.6), hspace=0.45)
+    fig.subplots_adjust(top=1 - 0.6 / (3.4 * len(obs_list) + 0.6), bottom=0.55 / (3.4 * len(obs_list) + 0.6), hspace=0.45)
     for row, (obs, before, after) in enumerate(zip(obs_list, cal.before, cal.after)):
         ax_a, ax_p = axes[row]
         sens = obs.kind == "sensitivity"
@@ -55,7 +55,7 @@ def plot_calibration(cal, *, max_recordings: int = 4):
             ax_a.set_xlabel("frequency [Hz]")
             ax_a.set_title(f"{name}: sensitivity at the summing point", fontsize=10)
         else:
-            ax_a.set_ylabel("1X amplitude, 0-pk [um]")
+            ax_a.set_ylabel("1X amplitude, 0-pk [µm]")
             ax_p.set_ylabel("1X phase lag [deg]")
             ax_a.set_xlabel("shaft speed [r/min]")
             ax_p.set_xlabel("shaft speed [r/min]")
