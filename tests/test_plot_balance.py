@@ -61,3 +61,16 @@ def test_one_plane_of_probes_fits_too(result):
     _, left = result
     fig = left.plot()
     assert len(fig.axes) == 3 and cut_off(fig) == []
+
+
+def test_the_title_names_the_recording_by_its_file_name(tmp_path):
+    """The title names the reference recording as a user knows it, its file name, not the absolute (often temporary)
+    folder path (issue 26's identification.png finding, the same for balancing).  Reference: the file written."""
+    from amb_validate.balance import balance_files
+
+    ref, trial = cf.write_pair(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = balance_files(ref, trials=[(trial, "0.5:30:0")], params=cf.params(), blocks=False)
+    title = res.plot()._suptitle.get_text()
+    assert ref.name in title and str(tmp_path) not in title

@@ -100,7 +100,8 @@ def plot_balance(result, *, speed_index: int | None = None):
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
     iso = result.iso21940
     speeds_text = ", ".join(f"{v:.0f}" for v in ref.requested_rpm)
-    fig.suptitle(f"Balancing {ref.source}: {speeds_text} r/min; ISO 21940-11 as found e·ω = "
+    name = str(ref.source).replace("\\", "/").rsplit("/", 1)[-1]  # the file's name, not a (temporary) folder path
+    fig.suptitle(f"Balancing {name}: {speeds_text} r/min; ISO 21940-11 as found e·ω = "
                  f"{iso['e_omega_mm_s']:.4g} mm/s ({iso['grade_met']})", fontsize=10)
     return fig
 
