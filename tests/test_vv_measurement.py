@@ -157,3 +157,31 @@ def test_the_probe_term_of_a_sensitivity_peak():
     slope = abs((np.conj(s[i]) * (s[i] - 1.0)).real / abs(s[i]))
     assert terms["probe"][("sensitivity_peak", "left_x")] == pytest.approx(slope * 0.05 / math.sqrt(3), rel=0.15)
     assert terms["noise"][("sensitivity_peak", "left_x")] == 0.0  # no random error given
+
+
+def test_the_noise_term_of_a_sensitivity_peak_is_the_h1_estimate_s_scatter():
+    """The H1 estimate of a transfer S = 0.8 e^{-jωΔ} (white d, e = S d + white noise, 16 averages) scatters over
+    200 seeded records with std(|Ĥ1|)/|Ĥ1| = ε = √(1 − γ²)/(|γ|√(2 n_d)) (Bendat & Piersol, Random Data, Table
+    9.6; the Monte Carlo is the reference): the budget's noise term of a peak read on that line, given ε, is
+    ε |S|, within the Monte Carlo's 5 % standard error."""
+    from amb_validate.stability.measured import frf, random_error
+
+    rng = np.random.default_rng(11)
+    fs, nper, n_seg, line = 1000.0, 200, 16, 30
+    h, eps = [], []
+    for _ in range(200):
+        d = rng.standard_normal(nper * n_seg)
+        e = 0.8 * np.roll(d, 1) + 0.5 * rng.standard_normal(d.size)
+        out = frf(d, e, fs, nperseg=nper, window="boxcar", noverlap=0)
+        h.append(out["h1"][line])
+        eps.append(random_error(out["coherence"][line], out["n_avg"]))
+    h = np.asarray(h)
+    scatter = float(np.std(np.abs(h)))
+    assert scatter / float(np.mean(np.abs(h))) == pytest.approx(float(np.mean(eps)), rel=0.15)
+    f = np.array([145.0, 150.0, 155.0])
+    s = np.array([0.5, 0.8, 0.5]) * np.exp(-1j * 2 * np.pi * f / fs)
+    valid = np.array([False, True, False])
+    side = SensitivitySide(f, {"left_x": s}, {"left_x": valid})
+    terms = sensitivity_terms(side, ("sensitivity_peak",), random_error={"left_x": np.full(3, float(np.mean(eps)))},
+                              probe_input=None, draws=400, seed=4)
+    assert terms["noise"][("sensitivity_peak", "left_x")] == pytest.approx(scatter, rel=0.15)

@@ -14,7 +14,10 @@ noise
     uncorrected systematic effect).  A run-up: added to every tracked 1X vector with the least-squares
     standard deviation σ √(2/n) per quadrature of a point of n samples, σ the record's white-noise RMS
     (√(median PSD × band), :func:`amb_validate.compare.noise.noise_floor`: the orders of a run-up sweep
-    through the spectrum, so its residual about a fit is not noise).
+    through the spectrum, so its residual about a fit is not noise).  A sensitivity: each valid line's S gets a
+    complex normal error of relative std ε per quadrature, ε the H1 estimate's normalised random error (Bendat
+    & Piersol: the relative std of |Ĥ1| and, in radians, of its phase; a Monte Carlo of the estimator agrees,
+    tests/test_vv_measurement.py).
 keyphasor
     the events' timing (:func:`amb_validate.metrics.phase.record_timing`): a random error per event
     (averaging over the revolutions a steady phase is fitted on) and the systematic ±½ sample of step edges
@@ -312,7 +315,7 @@ def sensitivity_terms(side: SensitivitySide, names, *, random_error: dict, probe
 
     def noisy():
         return SensitivitySide(side.frequency, {
-            k: s + np.abs(s) * np.nan_to_num(random_error[k]) / math.sqrt(2.0)
+            k: s + np.abs(s) * np.nan_to_num(random_error[k])  # ε is the relative std of |H1| and of each quadrature
             * (rng.standard_normal(s.size) + 1j * rng.standard_normal(s.size)) for k, s in side.S.items()}, side.valid)
 
     terms["noise"] = run(noisy)
