@@ -76,3 +76,35 @@ def test_no_validation_writes_none(retuned, tmp_path):
                                       "--no-validation", "--json", "--params", str(true), "--window", "0:1"])
     assert result.exit_code == 0, result.output
     assert json.loads(result.output)["validation"] is None
+
+
+def test_a_tracked_point_s_stated_noise_is_the_tracker_s_scatter(tmp_path):
+    """A run-up 6000 -> 12 000 r/min of white noise alone (closed form, e_r = 0, sigma 0.2 um, seeded): the 1X
+    vectors the run-up tracker fits per revolution scatter with the per-quadrature std the budget states for
+    them, sigma sqrt(2/n) (the least-squares variance of a sine's quadrature over n samples; a Monte Carlo over
+    the ~300 points and 4 probes: 1.4 % standard error, 8 % allowed); the points' speeds in rad/s are 2 pi/60
+    of their r/min."""
+    import math
+
+    import numpy as np
+
+    from amb_validate.metrics.noise import noise_floor
+    from amb_validate.records import load_record
+    from amb_validate.runup import runup
+    from amb_validate.vv.quantities import RunupSide
+    from amb_validate.vv.runup import point_speeds, tracked_point_noise
+
+    ds = raw_record(Loop.from_params(load_params()), rpm0=6000.0, rpm1=12000.0, duration=2.0, sample_rate=10000.0,
+                    e_r=0.0, beta=0.0, seed=3, noise=0.2e-6)
+    record = load_record(write_record(tmp_path, "noise", ds))
+    result = runup(record, orders=(1,), waterfall_lines=0)
+    stated = tracked_point_noise(result.track, noise_floor(record)["white_rms"], 10000.0)
+    vec = result.vectors(1.0)
+    z = []
+    for key, std in stated.items():
+        plane, axis = key.split(".")
+        v = vec.sel(plane=plane, axis=axis).values[5:]  # the first revolutions' angle is extrapolated
+        z += [v.real / std[5:], v.imag / std[5:]]
+    assert float(np.std(np.concatenate(z))) == pytest.approx(1.0, abs=0.08)  # 1.035; sqrt(1/n): 1.46
+    side = RunupSide([6000.0, 9000.0], {"left.x": [0j, 0j]}, {"left.x": 0.0})
+    np.testing.assert_allclose(point_speeds(side), [2 * math.pi * 100.0, 2 * math.pi * 150.0], rtol=1e-15)

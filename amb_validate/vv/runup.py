@@ -109,10 +109,8 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
     sub = record if analysis.get("window") is None else record.sel(time=slice(*analysis["window"]))
     white = noise_floor(sub)["white_rms"]
     fs = float((record.sizes["time"] - 1) / (record["time"].values[-1] - record["time"].values[0]))
-    n_pt = np.maximum(track["duration"].values * fs, 1.0)
-    point_noise = {f"{p}.{a}": float(white.sel(plane=p, axis=a)) * np.sqrt(2.0 / n_pt)
-                   for p in track["plane"].values for a in track["axis"].values}
-    omega = meas.speed * np.pi / 30.0
+    point_noise = tracked_point_noise(track, white, fs)
+    omega = point_speeds(meas)
     n_run = float(sub.sizes["time"])
     mean_noise = {key: float(white.sel(plane=key.split(".")[0], axis=key.split(".")[1])) / np.sqrt(n_run)
                   for key in point_noise}
@@ -144,4 +142,18 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
     return make_budget(entries, inputs, settings_doc, notes, clock.done())
 
 
-__all__ = ["runup_budget", "RunupMember"]
+def tracked_point_noise(track, white, sample_rate: float) -> dict:
+    """{probe: (n,) standard deviation per quadrature of each tracked point's 1X vector [m]}: σ √(2/n) for a
+    point fitted over its n = duration × f_s samples with white noise of RMS σ (``white``, per probe), the
+    least-squares variance 2σ²/n of each quadrature of a sine."""
+    n_pt = np.maximum(track["duration"].values * sample_rate, 1.0)
+    return {f"{p}.{a}": float(white.sel(plane=p, axis=a)) * np.sqrt(2.0 / n_pt)
+            for p in track["plane"].values for a in track["axis"].values}
+
+
+def point_speeds(side) -> np.ndarray:
+    """The tracked points' speeds [rad/s] of a :class:`~amb_validate.vv.quantities.RunupSide` (whose are r/min)."""
+    return side.speed * np.pi / 30.0
+
+
+__all__ = ["runup_budget", "RunupMember", "tracked_point_noise", "point_speeds"]
