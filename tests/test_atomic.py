@@ -189,3 +189,23 @@ def test_output_file_name_taken_by_a_directory_names_the_target(tmp_path):
     with pytest.raises(InputError, match=r"report\.html: is a directory"):
         write_atomic(target, "x")
     assert [p.name for p in tmp_path.iterdir()] == ["report.html"]  # no temporary file left behind
+
+
+@pytest.mark.parametrize("name", ["e.tdms", "E.TDMS"])
+def test_the_index_beside_a_tdms_output_is_found_whatever_the_case_of_its_name(tmp_path, name):
+    """npTDMS opens ``<path>_index`` beside any TDMS path it is given (nptdms.reader.TdmsReader: the file name as
+    given plus "_index", whatever its case), so a stale one beside the output is refused without --overwrite and
+    removed with it, for ``E.TDMS`` as for ``e.tdms``."""
+    from amb_validate._atomic import atomic_output, release
+
+    out, index = tmp_path / name, tmp_path / (name + "_index")
+    index.write_bytes(b"TDSh stale index of an older file")
+    with pytest.raises(InputError, match="an index file .* lies beside it"):
+        check_outputs({"--out": out})
+    check_outputs({"--out": out}, overwrite=True)
+    try:
+        with atomic_output(out) as tmp:
+            tmp.write_bytes(b"TDSm new file")
+    finally:
+        release(out)
+    assert out.read_bytes() == b"TDSm new file" and not index.exists()

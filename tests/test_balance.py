@@ -121,6 +121,19 @@ def test_trials_in_the_same_plane_and_angle_are_refused():
         fit_influence(r0, cov, runs, np.array([cov, cov]), same)
 
 
+def test_trials_at_one_angle_across_the_keyphasor_mark_are_refused():
+    """359.9° and 0.1° are one direction (an angle is periodic in 360°): the pair is refused like two trials at
+    one angle; 0° and 180° are two directions and pass the check."""
+    rng = np.random.default_rng(254)
+    a, u0, weights, r0, runs, cov = _linear_runs(rng)
+    across = [Weight(0.5e-3, 0.03, math.radians(359.9)), Weight(0.3e-3, 0.03, math.radians(0.1))]
+    with pytest.raises(InputError, match="same plane .* at the same angle"):
+        fit_influence(r0, cov, runs, np.array([cov, cov]), across)
+    from amb_validate.balance.influence import check_design
+
+    check_design([Weight(0.5e-3, 0.03, 0.0), Weight(0.5e-3, 0.03, math.pi)])
+
+
 def test_planes_the_probes_cannot_tell_apart_are_refused():
     """Two planes whose measured influence coefficients are parallel (a singular influence matrix)."""
     rng = np.random.default_rng(254)
@@ -305,6 +318,19 @@ def test_the_predicted_residual_is_small_after_the_correction(pair):
     r = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=cf.params(), blocks=False)
     assert np.all(r.residual_fraction() < 0.02)
     assert r.influence.trial_effect[0] > 50  # 15 g mm against 18 g mm: far above the noise
+
+
+def test_iso_21940_counts_the_blocks_that_turn_with_the_rotor(pair):
+    """With assault blocks the rotating mass is the rotor's plus every block's (pinned in their holes, they turn
+    with it): e·ω = ω U / m falls by m_r / (m_r + n m_b) against the same correction without blocks (the masses
+    of paper.toml, the arithmetic by hand)."""
+    ref, trial = pair
+    p = cf.params()
+    bare = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=p, blocks=False).iso21940
+    fitted = balance(ref, [(trial, Weight.parse("0.5:30:0"))], params=p, blocks=True).iso21940
+    rotating = p.rotor.mass + p.blocks.n_blocks * p.blocks.mass
+    assert fitted["rotor_mass_kg"] == pytest.approx(rotating, rel=1e-12) and fitted["with_blocks"]
+    assert fitted["e_omega_mm_s"] == pytest.approx(bare["e_omega_mm_s"] * p.rotor.mass / rotating, rel=1e-9)
 
 
 def test_a_weak_trial_weight_is_warned(tmp_path):

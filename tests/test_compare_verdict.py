@@ -70,3 +70,20 @@ def test_value_equal_to_its_limit_passes():
     m, s = make_record(), make_record(dphase=math.radians(20), kind="simulated")
     assert _check(compare(m, s, tolerances={"phase_deg": 20.0 + 1e-6}), "phase_deg")["passed"]
     assert compare(m, m.copy(), tolerances={"amp_1x_rel": 0.0}).passed is True
+
+
+def test_a_tolerance_with_no_defined_value_cannot_pass():
+    """The tilt of two round orbits is undefined on every plane (NaN): the check lists them as not available
+    and fails (a limit on nothing is no evidence); one defined value within the limit passes.  Reference: the
+    rule stated in compare/verdict.py and docs/compare.md, on differences given by hand."""
+    from types import SimpleNamespace
+
+    from amb_validate.compare.verdict import _verdict
+
+    chans = ["left.x", "left.y", "right.x", "right.y"]
+    none = SimpleNamespace(differences={"tilt_error_rad": {"left": math.nan, "right": None}})
+    (check,) = _verdict(none, {"tilt_deg": 5.0}, chans)["checks"]
+    assert not check["passed"] and check["value"] is None and check["not_available"] == ["left", "right"]
+    one = SimpleNamespace(differences={"tilt_error_rad": {"left": math.radians(2.0), "right": math.nan}})
+    verdict = _verdict(one, {"tilt_deg": 5.0}, chans)
+    assert verdict["passed"] and verdict["checks"][0]["value"] == pytest.approx(2.0)

@@ -157,3 +157,29 @@ def test_compare_sim_identified_simulates_the_couple(records):
     phase = [v for axes in d["phase_1x_error_rad"].values() for v in axes.values()]
     assert len(amp) == 4 and max(abs(v) for v in amp) < 0.01
     assert math.degrees(max(abs(v) for v in phase)) < 1.0
+
+
+def test_the_four_unknown_least_squares_is_the_textbook_weighted_one():
+    """solve_weighted on a random complex G (6 probes x 4 unknowns) with unequal noise per component: the estimate is
+    the weighted least squares of the whitened real system (numpy.linalg.lstsq on [Re; Im] rows divided by their
+    σ, a second implementation) and, for a scatter at the stated noise (χ²/dof ≤ 1), its covariance is
+    (Aᵀ Σ⁻¹ A)⁻¹ (Gauss–Markov); a Monte Carlo of 2000 seeded draws has that covariance (to 8 %: 3 % s.e.)."""
+    from amb_validate.ident.couple import solve_weighted
+
+    rng = np.random.default_rng(41)
+    g = rng.normal(size=(6, 4)) + 1j * rng.normal(size=(6, 4))
+    v_true = np.array([1.0, -0.5, 0.3, 0.8])
+    std = rng.uniform(0.02, 0.2, size=(6, 2))
+    a = np.vstack([g.real, g.imag])
+    s = np.concatenate([std[:, 0], std[:, 1]])
+    gm = np.linalg.inv(a.T @ (a / s[:, None] ** 2))
+    draws = []
+    for _ in range(2000):
+        x = g @ v_true + std[:, 0] * rng.standard_normal(6) + 1j * std[:, 1] * rng.standard_normal(6)
+        v, cov, _r, chi2 = solve_weighted(x, std, g)
+        b = np.concatenate([x.real, x.imag])
+        np.testing.assert_allclose(v, np.linalg.lstsq(a / s[:, None], b / s, rcond=None)[0], rtol=1e-9, atol=1e-12)
+        if chi2 <= 1.0:
+            np.testing.assert_allclose(cov, gm, rtol=1e-9)
+        draws.append(v)
+    np.testing.assert_allclose(np.cov(np.array(draws).T), gm, rtol=0.08, atol=0.05 * np.max(np.abs(gm)))

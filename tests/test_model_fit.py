@@ -275,3 +275,46 @@ def test_calibrated_file_keeps_the_input_text_and_writes_options(tmp_path):
     assert q.options.controller_delay == 4e-5
     untouched = [line for line in src.splitlines() if line.startswith(("kp =", "pole_area =", "amb_force_law ="))]
     assert all(line in out for line in untouched)
+
+
+def test_a_bandwidth_is_reported_with_the_delta_method_std_of_its_time_constant():
+    """A bandwidth is fitted as τ = 1/(2π f): its reported std is |df/dτ| σ_τ = σ_τ/(2π τ²) (first-order
+    propagation, the derivative by hand) and its 95 % interval the image of τ ± 1.96 σ_τ, end to end."""
+    from types import SimpleNamespace
+
+    from amb_validate.model_fit.result import Calibration
+
+    tau, s = 1.0 / (2 * math.pi * 1500.0), 2e-6
+    outcome = SimpleNamespace(start={"amplifier_bandwidth": 0.0}, identifiable={"amplifier_bandwidth": True},
+                              value={"amplifier_bandwidth": tau}, std={"amplifier_bandwidth": s}, notes={})
+    p = load_params()
+    cal = Calibration(observations=[], names=["amplifier_bandwidth"], blocks=False, params_before=p, params_after=p,
+                      outcome=outcome, before=[], after=[], unbalance_before=0j)
+    e = cal.estimates["amplifier_bandwidth"]
+    assert e["value"] == pytest.approx(1500.0, rel=1e-12) and e["unit"] == "Hz"
+    assert e["std"] == pytest.approx(s / (2 * math.pi * tau**2), rel=1e-12)
+    from scipy.stats import norm
+
+    z = norm.ppf(0.975)
+    ends = [1 / (2 * math.pi * (tau + z * s)), 1 / (2 * math.pi * (tau - z * s))]
+    assert e["interval_95"] == pytest.approx(ends, rel=1e-12)
+
+
+def test_the_fitted_rotor_mass_divides_the_fitted_unbalance(tmp_path):
+    """A rotor 10 % heavier than the file's (closed form, 0.05 um noise): calibrate fits its mass, and the unbalance
+    nuisance u = m e_r gives back the true e_r = |u|/m with the *fitted* mass (with the file's it would read
+    10 % high); the model's 1X after the fit is the closed form's (tests/closed_form_runup.py) to 1e-3."""
+    import dataclasses
+
+    p = load_params()
+    loop = dataclasses.replace(Loop.from_params(p), mass=1.1 * p.rotor.mass)  # the file's gains
+    ds = raw_record(loop, rpm0=4000, rpm1=20000, duration=4.0, sample_rate=10000, e_r=E_R, beta=BETA, noise=0.05e-6,
+                    seed=1)
+    cal = calibrate_files([write_record(tmp_path, "heavy", ds)], fit="rotor_mass", blocks=False)
+    assert cal.estimates["rotor_mass"]["value"] == pytest.approx(1.1 * p.rotor.mass, rel=1e-3)
+    assert cal.nuisance["unbalance_eccentricity"]["value"] == pytest.approx(E_R, rel=1e-3)
+    obs = cal.observations[0]
+    hand = E_R * loop.response(obs.omega) * np.exp(1j * BETA)
+    v = obs.valid[:, 0]
+    rel = np.abs(cal.after[0][:, 0] - hand)[v] / np.abs(hand)[v]
+    assert np.median(rel) < 1e-3, np.median(rel)

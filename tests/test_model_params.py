@@ -239,3 +239,15 @@ def test_malformed_assumption_range_is_one_clear_error(tmp_path, bad_range):
     path = edited_params(tmp_path, "range = [60.0, 150.0]", f"range = {bad_range}")
     with pytest.raises(ParameterError, match=r"range must be \[low, high\]"):
         load_params(path)
+
+
+def test_a_touchdown_clearance_beyond_the_air_gap_is_refused_even_when_ranges_are_allowed():
+    """A touchdown bearing's radial clearance larger than the magnet's air gap (0.25 mm, table 1) would let the
+    rotor hit the poles before the touchdown bearing catches it: physically impossible, so refused with
+    --allow-outside-ranges too; a clearance equal to the gap is the limit and passes (the geometry, by hand)."""
+    p = load_params()
+    assert p.amb.air_gap == pytest.approx(0.25e-3)
+    for allow in (False, True):
+        with pytest.raises(ParameterError, match="backup_clearance 0.3 mm must not exceed the air gap 0.25 mm"):
+            p.replace(rotor__backup_clearance=0.3e-3, allow_outside_ranges=allow)
+    assert p.replace(rotor__backup_clearance=0.25e-3).rotor.backup_clearance == 0.25e-3

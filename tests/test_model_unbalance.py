@@ -26,6 +26,7 @@ import math
 import numpy as np
 import pytest
 
+from amb_validate.errors import ParameterError
 from amb_validate.model import amb as amb_eq
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import load_params
@@ -234,3 +235,14 @@ def test_linear_runup_with_a_couple_is_the_kernel_run_up():
     # without the couple the run-up differs (the couple is exercised)
     plain = linear_runup(with_unbalance(EQ5, couple=0j), prof, t).displacement
     assert np.max(np.abs(plain - ref)) > 0.05 * np.max(np.abs(ref))
+
+
+def test_a_couple_beyond_its_physical_limit_is_refused_and_one_within_it_runs():
+    """paper.toml's [ranges.assumed] unbalance_couple: at most 5e7 kg mm² (50 kg m²: the largest static unbalance
+    at ten metres of lever arm); 60 kg m² is refused naming it, 2.5e-6 kg m² (the balancing tests' couple) runs,
+    whatever the static unbalance (the limits are per field: the file's numbers, compared by hand)."""
+    p = load_params()
+    with pytest.raises(ParameterError, match=r"assumed\.unbalance_couple = 6e\+07 kg\*mm\^2 is outside its physical"):
+        p.replace(rotor__unbalance_couple=60.0)
+    ok = p.replace(rotor__unbalance_couple=2.5e-6, rotor__unbalance_eccentricity=0.9e-3)
+    assert ok.rotor.unbalance_couple == 2.5e-6

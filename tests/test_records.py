@@ -302,6 +302,31 @@ def test_model_setup_precedence_flags_rig_recording_package(tmp_path, bundled):
     assert not any("blocks" in n.split(":")[1] for n in s.notes)
 
 
+def test_a_no_blocks_flag_wins_over_a_recording_that_says_blocks(bundled):
+    """--no-blocks is a flag like --blocks: False from the caller beats the recording's "blocks yes" (the documented
+    precedence, flags first; a flag that is False is still a flag)."""
+    from amb_validate.records import model_setup
+
+    s = model_setup(load_record(bundled / "rig12k_blocks.tdms"), blocks=False)
+    assert s.blocks is False and s.sources["blocks"] == {"value": False, "source": "flag"}
+
+
+def test_a_users_parameter_file_keeps_its_own_options_over_a_command_default(tmp_path):
+    """A command's package default options (sensitivity's pid_nonlinear) apply under the bundled paper.toml only:
+    a user's file stating amb_force_law = "pid" in its [options] keeps it (issue 22: a user's file states its own
+    options); with the bundled file the command's default applies."""
+    from amb_validate.model.params import DEFAULT_PARAMS_FILE
+    from amb_validate.records import model_setup
+
+    text = DEFAULT_PARAMS_FILE.read_text().replace('amb_force_law = "stiffness_damping"', 'amb_force_law = "pid"')
+    assert text != DEFAULT_PARAMS_FILE.read_text()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text)
+    default = {"amb_force_law": "pid_nonlinear"}
+    assert model_setup(None, params=mine, default_options=default).params.options.amb_force_law == "pid"
+    assert model_setup(None, default_options=default).params.options.amb_force_law == "pid_nonlinear"
+
+
 def test_no_recording_and_no_rig_names_every_package_default():
     """stability/simulate without flags: the bundled file, blocks and speed are the package's, each named."""
     from amb_validate.records import model_setup

@@ -113,3 +113,18 @@ def test_a_disc_rotors_minimal_extent_counts_its_radial_inertia(tmp_path):
     text = next(t for lv, c, t in r.findings if c == "sensor planes")
     assert f"reaches at least ±{z_min * 1e3:.4g} mm (a uniform one ±{math.sqrt(3) * z_min * 1e3:.4g} mm)" in text
     assert _levels(r)["sensor planes"] == "warning"
+
+
+def test_an_orbit_that_reaches_the_touchdown_bearing_is_a_warning(tmp_path):
+    """The user rotor with a large unbalance: its 1X orbit at the running speed, by hand m e ω²/(−mω² − 2K −
+    2jCω) (tests/closed_form_rotors.py), plus the sag exceeds the 0.125 mm clearance at e = 150 µm (a warning:
+    the rotor lifts off, its orbit reaches the touchdown bearing) and stays inside it at e = 100 µm (ok)."""
+    for e_um, level in ((150.0, "warning"), (100.0, "ok")):
+        rotor = cf.with_values(cf.USER_ROTOR, eccentricity=e_um * 1e-6)
+        reach = abs(rotor.sag()[1]) + abs(rotor.steady_amplitude(rotor.eccentricity))
+        assert (reach >= rotor.backup_clearance) == (level == "warning")  # the closed form decides
+        assert abs(rotor.sag()[1]) < rotor.backup_clearance
+        r = check_rig(_rig(tmp_path, rotor))
+        assert _levels(r)["clearance"] == level, r.lines()
+        if level == "warning":
+            assert "the orbit reaches the touchdown bearing" in next(t for lv, c, t in r.findings if c == "clearance")

@@ -100,3 +100,21 @@ def test_sampled_stability_stops_below_nyquist_and_campbell_has_no_overdamped_pa
     assert all(c["rpm"] > 2000 for c in res.crossings), res.crossings
     zeta = res.campbell["damping_ratio"]
     assert np.nanmax(zeta) < 0.99875
+
+
+def test_eq5_law_takes_the_controller_chain_at_the_running_speed():
+    """Eq. 5 read with a 60 us delay and a 2 kHz amplifier: the loop's controller is K + sC with K + jΩC =
+    K_xx − G_A G_S K_ix G_PID(jΩ) e^{−jΩT}/(1 + jΩτ_a) at the running speed Ω (eq. 1's K_xx, K_ix and eq. 4's
+    PID written out here by hand); the ideal chain's coefficients differ from it by far more than rounding."""
+    opts = {"amb_force_law": "stiffness_damping", "controller_delay": 6e-5, "amplifier_bandwidth": 2000.0}
+    p = load_params(options=opts)
+    a = p.amb
+    kxx = a.mu0 * a.pole_area * a.coil_turns**2 * a.bias_current**2 / a.air_gap**3
+    kix = a.mu0 * a.pole_area * a.coil_turns**2 * a.bias_current / a.air_gap**2
+    s = 1j * W12K
+    g = (a.kp + a.ki / s + a.kd * s / (1 + a.tau_d * s)) * np.exp(-s * 6e-5) / (1 + s / (2 * math.pi * 2000.0))
+    hand = kxx - a.amplifier_gain * a.sensor_gain * kix * g  # K + jΩC
+    loop = linear_loop(p, W12K)
+    assert complex(loop.controller(s)) == pytest.approx(hand, rel=1e-9)
+    ideal = linear_loop(load_params(options={"amb_force_law": "stiffness_damping"}), W12K)
+    assert abs(complex(ideal.controller(s)) - hand) > 0.05 * abs(hand)

@@ -67,3 +67,17 @@ def test_quantities_of_an_unbalance_fitted_to_the_record_are_calibrated():
     status = {e.quantity: e.status for e in entries}
     assert status == {"mean_position": "validated", "amplitude_1x": "calibrated, not validated"}
     assert [e.quantity for e in entries] == ["mean_position", "amplitude_1x"]  # the registry's order
+
+
+def test_the_dominant_input_is_the_one_with_the_largest_first_order_index():
+    """Two inputs, the quantity linear in them, y = 3 z_kp + 0.5 z_ki on an orthogonal design (the standardised
+    draws of a 2x2 factorial, repeated): the regression is exact (R² = 1), the indices are β_i²/Σβ² =
+    9/9.25 and 0.25/9.25 (Saltelli 2008, sec. 1.2.5, for a linear model), and kp dominates."""
+    z = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]] * 2)
+    y = 3.0 * z[:, 0] + 0.5 * z[:, 1]
+    ens2 = {"values": {KEY: y}, "z": z, "failures": [],
+            "inputs": [UncertainInput("table1.kp", "normal", 0.1), UncertainInput("table1.ki", "normal", 0.1)]}
+    e = assemble("compare", {KEY: 1.0}, {KEY: 1.0}, num_terms={}, ens=ens2, d_terms={})[0]
+    assert e.dominant_input == "table1.kp"
+    assert e.indices["table1.kp"] == pytest.approx(9.0 / 9.25) and e.indices["table1.ki"] == pytest.approx(0.25 / 9.25)
+    assert e.indices["_r2"] == pytest.approx(1.0)

@@ -112,6 +112,13 @@ def test_a_single_mode_reads_its_closed_form_critical_speeds():
     expected = grid[np.argmin(np.abs(lag - lag_ref - math.pi / 2))] * n_rpm
     assert q[("critical_speed_phase", "left.x")] * rpm == pytest.approx(expected, rel=2e-3)
     assert q[("mean_position", "left.x")] == pytest.approx(-3e-6)
+    # the lag change across the half-power band N1-N2 (|X| = peak/√2 on either side), in radians: the closed
+    # form's on a fine grid (≈ π/2 for a light-damped mode)
+    amp = np.abs(grid ** 2 / (1 - grid ** 2 + 2j * zeta * grid))
+    top = int(np.argmax(amp))
+    n1 = int(np.argmin(np.abs(amp[:top] - amp[top] / math.sqrt(2))))
+    n2 = top + int(np.argmin(np.abs(amp[top:] - amp[top] / math.sqrt(2))))
+    assert q[("phase_change_half_power", "left.x")] == pytest.approx(lag[n2] - lag[n1], rel=1e-3)
 
     def x(rpm_value):  # the closed form
         r = rpm_value / n_rpm

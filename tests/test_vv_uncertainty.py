@@ -83,3 +83,25 @@ def test_the_inputs_recorded_in_the_provenance_give_nominal_and_standard_uncerta
     assert doc["table1.air_gap"]["standard_uncertainty"] == pytest.approx(8e-6 / 3 ** 0.5)
     assert doc["text.air_gap"]["propagated"].startswith("not used")
     assert doc["measurement.probe_sensitivity"]["propagated"] == "measurement (u_D)"
+
+
+def test_an_unbalance_identified_elsewhere_enters_with_the_identification_s_standard_deviations():
+    """A phase identified as beta +- z sigma (95 %, z = Phi^-1(0.975) from scipy.stats.norm: the normal's
+    quantile, independent of the code's constant) enters as a normal of std sigma, not of the half width;
+    e_r with its std as given."""
+    from types import SimpleNamespace
+
+    from scipy.stats import norm
+
+    from amb_validate.vv.uncertainty import identified_unbalance
+
+    sigma, beta = 0.03, 1.2
+    z = norm.ppf(0.975)
+    ident = SimpleNamespace(estimates={
+        "unbalance_eccentricity": SimpleNamespace(value=9e-6, std=4e-8),
+        "unbalance_phase": SimpleNamespace(value=beta, interval=(beta - z * sigma, beta + z * sigma))})
+    e_r, phase = identified_unbalance(ident, "other.tdms")
+    assert (e_r.name, e_r.distribution, e_r.size) == ("table2.unbalance_eccentricity", "normal", 4e-8)
+    assert (phase.name, phase.distribution) == ("assumed.unbalance_phase", "normal")
+    assert phase.standard_uncertainty() == pytest.approx(sigma, rel=1e-9)
+    assert e_r.source == phase.source == "other.tdms"
