@@ -111,6 +111,22 @@ def test_the_rounding_bound_holds_the_mean_error_for_every_phase_offset(fs, rpm,
         assert max(bounds) < 4.0 / n_rev  # spread evenly over the interval: of the order of 1/N
 
 
+def test_a_record_of_three_events_is_bounded_by_each_events_own_interval():
+    """Too few events for the linear programs (fewer than BOUND_MIN_EVENTS): the bound is each event's own
+    sample interval through the angle's weights (the box bound, in shaft angle, then in seconds).  Reference:
+    the closed-form shaft angle of a 128-samples-per-revolution pulse train of three revolutions: every event's
+    rounding is the same, so the bound is ½ sample (the weights sum to one; at most 1.25 of it, by hand) and the
+    record angle's mean error stays inside it for every phase offset, while coming near it."""
+    worst = 0.0
+    for phase0 in np.random.default_rng(5).uniform(0.0, 2 * math.pi, 8):
+        err, kt = _mean_angle_error(25600.0, 12000.0, 3, phase0)
+        assert kt.n_events == 3
+        assert 0.5 - 1e-9 <= kt.systematic_bound * 25600 <= 1.25 * 0.5
+        assert abs(err) <= kt.systematic_bound * (1 + 1e-6)
+        worst = max(worst, abs(err) * 25600)
+    assert worst > 0.4
+
+
 def test_a_window_holds_the_bound_of_its_own_events():
     """The bound is the window's (EdgeTiming.window): at 500/3 samples per revolution a window of 15
     revolutions (a multiple of q = 3) has about Δt/6; the whole record's at a whole number of samples, ½ Δt, and
@@ -265,6 +281,21 @@ def test_event_jitter_is_exact_at_constant_speed_and_on_a_ramp():
         noisy = exact + np.random.default_rng(7).normal(0.0, 2e-6, exact.size)
         assert event_jitter(noisy) == pytest.approx(2e-6, rel=0.12)
     assert event_jitter(np.arange(3.0)) == 0.0
+
+
+@pytest.mark.parametrize("n_events", [4, 11, 13])
+def test_event_jitter_of_a_block_that_is_not_the_regular_length_keeps_its_degrees_of_freedom(n_events):
+    """Records whose events do not fill blocks of JITTER_EVENTS = 8 (4 events: one straight line; 11: a block of
+    8 with a tail of 3 joined to it; 13: 8 + 5): the pooled variance divides by n − (degree + 1) per block, so
+    its mean over draws is the errors' variance (the least-squares property E[RSS] = σ²(n − p), by hand); over n
+    it would read (n − p)/n of it (0.5 for 4 events, 0.73 for 11).  Reference: 4000 seeded draws of white
+    errors of std 2 µs on the events of a constant speed."""
+    from amb_validate.speed import event_jitter
+
+    rng = np.random.default_rng(21)
+    exact = np.arange(n_events) * 2 * math.pi / 1256.6
+    variance = np.mean([event_jitter(exact + rng.normal(0.0, 2e-6, n_events)) ** 2 for _ in range(4000)])
+    assert math.sqrt(variance) == pytest.approx(2e-6, rel=0.03)
 
 
 def test_the_timing_note_of_a_run_up_is_in_degrees_at_its_highest_speed():
