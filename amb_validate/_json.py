@@ -14,7 +14,8 @@ import numpy as np
 
 
 def json_safe(obj):
-    """``obj`` with NumPy scalars and arrays made plain, tuples as lists, non-finite floats as None."""
+    """``obj`` with NumPy scalars and arrays made plain, tuples as lists, non-finite floats as None, complex
+    numbers as ``{"real": …, "imag": …}``."""
     if isinstance(obj, dict):
         return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -25,6 +26,8 @@ def json_safe(obj):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
+    if isinstance(obj, complex):  # a phasor: its parts (JSON has no complex numbers)
+        return {"real": json_safe(obj.real), "imag": json_safe(obj.imag)}
     return obj
 
 

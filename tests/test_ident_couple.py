@@ -183,3 +183,20 @@ def test_the_four_unknown_least_squares_is_the_textbook_weighted_one():
             np.testing.assert_allclose(cov, gm, rtol=1e-9)
         draws.append(v)
     np.testing.assert_allclose(np.cov(np.array(draws).T), gm, rtol=0.08, atol=0.05 * np.max(np.abs(gm)))
+
+
+def test_the_simulated_static_and_couple_influence_coefficients_are_the_closed_forms():
+    """The simulation route (five runs of the full model in one batch, each started on its linear steady state and
+    fitted over whole revolutions) against the closed-form static and couple coefficients of the linear law
+    (``frequency_response.influence_coefficients``: the steady state of the state matrix, another implementation):
+    for eq. 5 without blocks they are the same quantity, the simulated ones to the integrator's accuracy."""
+    from amb_validate.ident.couple import influence_static_couple
+    from amb_validate.model.params import load_params
+
+    p = load_params()
+    idx = np.arange(4)
+    closed, method = influence_static_couple(p, p.speed, idx, blocks=False, method="closed form")
+    simulated, method_sim = influence_static_couple(p, p.speed, idx, blocks=False, method="simulation")
+    assert (method, method_sim) == ("closed form", "simulation")
+    np.testing.assert_allclose(simulated, closed, rtol=0, atol=1e-5 * np.max(np.abs(closed)))
+    assert np.min(np.abs(closed[:, 2:])) > 1e-3 * np.max(np.abs(closed[:, 2:]))  # the couple's columns are not empty

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from amb_validate._json import json_safe
 from amb_validate.balance.weights import plane_label
 
 SCHEMA = "amb_validate.balance/1"
@@ -140,7 +141,7 @@ class BalanceResult:
                                                "couple_kg_m2": abs(self.model.remaining.couple)},
                 "model_influence": self.model.method,
                 "identification": ident.to_dict() if ident is not None else None}
-        return _json_safe(doc)
+        return json_safe(doc)
 
     def _influence_dict(self, labels) -> dict:
         out = {}
@@ -243,23 +244,6 @@ def _vectors(z, labels, before) -> dict:
             "lag_deg": np.degrees(np.mod(-np.angle(z), 2 * math.pi)).tolist(),
             "fraction_of_reference": (np.abs(z) / np.abs(before)).tolist()}
 
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, complex):
-        return {"real": obj.real, "imag": obj.imag}
-    return obj
 
 
 __all__ = ["BalanceResult", "correction_rows", "SCHEMA"]

@@ -184,21 +184,26 @@ def influence_of_matrix(a_ss: np.ndarray, params: Params, omega: float, channel_
 def influence_simulated(params: Params, omega: float, channel_index, *, blocks: bool, scale: float,
                         sample_rate: float = 50_000.0) -> np.ndarray:
     """(m, 2) complex influence coefficients from three simulations of the full model (one batch)."""
+    mr = params.rotor.mass
+    probes = [params.replace(rotor__unbalance_eccentricity=math.hypot(u_c, u_s) / mr,
+                             rotor__unbalance_phase=math.atan2(u_s, u_c), allow_outside_ranges=True)  # a probe unbalance
+              for u_c, u_s in ((0.0, 0.0), (scale, 0.0), (0.0, scale))]
+    ph = steady_1x_batch(params, probes, omega, channel_index, blocks=blocks, sample_rate=sample_rate)
+    return np.column_stack([(ph[1] - ph[0]) / scale, (ph[2] - ph[0]) / scale])
+
+
+def steady_1x_batch(params: Params, probes, omega: float, channel_index, *, blocks: bool,
+                    sample_rate: float = 50_000.0) -> np.ndarray:
+    """(len(probes), m) complex 1X [m] of the full model with each of ``probes`` (Params differing from
+    ``params`` in their unbalance only), simulated in one batch: each run started on its linear steady state
+    (the blocks pinned), run in for SIM_RUN_IN and fitted on [1, cos φ, sin φ] over SIM_FIT_REVOLUTIONS."""
     from amb_validate.model.contact import initial_blocks, state_layout
-    from amb_validate.sim import kernels as K
     from amb_validate.sim.simulate import pack_params, simulate_batch
 
-    mr = params.rotor.mass
-    base = pack_params(params, omega=omega, blocks=blocks)
-    rows, y0s = [], []
     lay = state_layout(params, blocks=blocks)
-    for u_c, u_s in ((0.0, 0.0), (scale, 0.0), (0.0, scale)):
-        row = base.copy()
-        row[K.P_ER] = math.hypot(u_c, u_s) / mr
-        row[K.P_UPHASE] = math.atan2(u_s, u_c)
-        rows.append(row)
-        p = params.replace(rotor__unbalance_eccentricity=math.hypot(u_c, u_s) / mr,
-                           rotor__unbalance_phase=math.atan2(u_s, u_c), allow_outside_ranges=True)  # a probe unbalance
+    rows, y0s = [], []
+    for p in probes:
+        rows.append(pack_params(p, omega=omega, blocks=blocks))
         y_static, y_hat = fr.linear_steady_state(p, omega)
         y_lin = y_static + y_hat.real
         y0 = np.zeros(lay.n_state)
@@ -216,12 +221,11 @@ def influence_simulated(params: Params, omega: float, channel_index, *, blocks: 
     t_out = np.concatenate([[0.0], t_fit])
     res = simulate_batch(np.array(rows), base=params, t_out=t_out, y0=np.array(y0s), blocks=blocks,
                          rpm=omega * 30 / math.pi)
-    disp = res.displacement[:, 1:].reshape(3, -1, 4)[:, :, channel_index]
+    disp = res.displacement[:, 1:].reshape(len(probes), -1, 4)[:, :, channel_index]
     phi = omega * t_fit
     basis = np.column_stack([np.ones_like(phi), np.cos(phi), np.sin(phi)])
     coef = np.linalg.lstsq(basis, disp.transpose(1, 0, 2).reshape(len(phi), -1), rcond=None)[0]
-    ph = (coef[1] - 1j * coef[2]).reshape(3, -1)
-    return np.column_stack([(ph[1] - ph[0]) / scale, (ph[2] - ph[0]) / scale])
+    return (coef[1] - 1j * coef[2]).reshape(len(probes), -1)
 
 
 def least_squares_unbalance(data, params: Params, sigma, *, blocks: bool, method: str = "auto",

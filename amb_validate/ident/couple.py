@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from amb_validate.ident.baseline import SIM_FIT_REVOLUTIONS, SIM_RUN_IN, LeastSquaresUnbalance, measured_phasors
+from amb_validate.ident.baseline import LeastSquaresUnbalance, measured_phasors, steady_1x_batch
 from amb_validate.ident.result import Z95, Estimate
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import Params
@@ -67,39 +67,10 @@ def _influence_simulated(params: Params, omega: float, channel_index, *, blocks:
                          c_scale: float, sample_rate: float = 50_000.0) -> np.ndarray:
     """Five simulations of the full model in one batch (none, Re S, Im S, Re C, Im C), each started on its linear
     steady state and fitted over whole revolutions; the differences from the first are the coefficients."""
-    from amb_validate.model.contact import initial_blocks, state_layout
-    from amb_validate.sim.simulate import pack_params, simulate_batch
-
-    lay = state_layout(params, blocks=blocks)
     probes = [Unbalance(), Unbalance(s_scale + 0j), Unbalance(1j * s_scale), Unbalance(0j, c_scale + 0j),
               Unbalance(0j, 1j * c_scale)]
-    rows, y0s = [], []
-    for unb in probes:
-        p = unb.applied_to(params, allow_outside_ranges=True)  # a probe unbalance, not a user's rotor
-        row = pack_params(p, omega=omega, blocks=blocks)
-        rows.append(row)
-        y_static, y_hat = fr.linear_steady_state(p, omega)
-        y_lin = y_static + y_hat.real
-        y0 = np.zeros(lay.n_state)
-        y0[0:8] = y_lin[0:8]
-        if lay.has_pid:
-            y0[lay.pid_int] = y_lin[8:12]
-            y0[lay.pid_filt] = y_lin[12:16]
-        if lay.has_blocks:
-            pos, vel = initial_blocks(p.replace(options=p.options.replace(initial_blocks="pinned")),
-                                      y0[0:4], y0[4:8], omega)
-            y0[lay.block_pos], y0[lay.block_vel] = pos.ravel(), vel.ravel()
-        y0s.append(y0)
-    period = 2 * math.pi / omega
-    t_fit = SIM_RUN_IN + np.arange(int(round(SIM_FIT_REVOLUTIONS * period * sample_rate))) / sample_rate
-    t_out = np.concatenate([[0.0], t_fit])
-    res = simulate_batch(np.array(rows), base=params, t_out=t_out, y0=np.array(y0s), blocks=blocks,
-                         rpm=omega * 30 / math.pi)
-    disp = res.displacement[:, 1:].reshape(len(probes), -1, 4)[:, :, channel_index]
-    phi = omega * t_fit
-    basis = np.column_stack([np.ones_like(phi), np.cos(phi), np.sin(phi)])
-    coef = np.linalg.lstsq(basis, disp.transpose(1, 0, 2).reshape(len(phi), -1), rcond=None)[0]
-    ph = (coef[1] - 1j * coef[2]).reshape(len(probes), -1)
+    runs = [unb.applied_to(params, allow_outside_ranges=True) for unb in probes]  # probe unbalances, not a rotor
+    ph = steady_1x_batch(params, runs, omega, channel_index, blocks=blocks, sample_rate=sample_rate)
     scales = (s_scale, s_scale, c_scale, c_scale)
     return np.column_stack([(ph[k + 1] - ph[0]) / scales[k] for k in range(4)])
 

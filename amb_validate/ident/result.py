@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_validate._json import json_safe
 from amb_validate.synthetic import LINE_PREFIX
 
 #: two-sided 95 % normal quantile
@@ -337,7 +338,7 @@ class Identification:
         """Everything but the time histories, JSON-ready (NaN as None)."""
         w = dict(self.whiteness)
         w.pop("autocorrelation", None)
-        return _json_safe({
+        return json_safe({
             "schema": SCHEMA,
             "synthetic": self.info.get("synthetic"),
             "estimates": {k: e.to_dict() for k, e in self.estimates.items()},
@@ -497,18 +498,3 @@ def _estimate_line(e: Estimate) -> str:
     val, std, ci = _display(e)
     return f"{label:<20s}{val} ± {std}  (95 %: {ci})" + (f"  [{e.note}]" if e.note else "")
 
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj
