@@ -12,8 +12,7 @@ Run:  python benchmarks/study_keyphasor_timing.py identify [--seeds 12]   # 95 %
 Measured on main at the merge of the keyphasor work (before: main at 0579f6d, its PYTHONPATH):
 * identify, 12 seeds each at 128 (whole), 500/3, 400/3, 375/4 and 131.618... samples per revolution: 12, 12, 12,
   12, 12 of 12 intervals hold the truth (before 12, 6, 5, 9, 12: 44 of 60);
-* compare, 10 seeds each: 10, 9, 10, 10, 10 of 10 within 2 u_D: 49 of 50 (before: 42 of 50; the branch read 48 of 50
-  before the audit's fix of the sensitivity u_D was merged);
+* compare, 10 seeds each: 10, 9, 10, 10, 10 of 10 within 2 u_D: 49 of 50 (before: 42 of 50);
 * tracking, 2000 -> 20 000 r/min in 9 s at 10 kHz, noise-free: 1X amplitude error rms at 14 000-18 000 r/min
   0.0000 % (before 0.50 %), phase 0.05 deg (before 1.93 deg rms), speed error at most 0.01 r/min (before 558);
 * a run-up with a 20 deg ramp keyphasor edge (the record's angle used as it is): 1X phase below 2500 r/min
