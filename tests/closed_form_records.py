@@ -40,26 +40,14 @@ from amb_validate.calibration import load_rig, to_displacement
 from amb_validate.model import amb as amb_eq
 from amb_validate.model.params import load_params
 
+from closed_form_runup import SENSITIVITY, ZERO_GAP, rig_text  # one rig-file writer for the closed-form recordings
+
 LAW = "stiffness_damping"
-SENSITIVITY = 20_000.0  # V/m
-ZERO_GAP = 2.5  # V
 KP_LOW, KP_HIGH = 0.0, 5.0  # V
 
 
 def params():
     return load_params(options={"amb_force_law": LAW})
-
-
-def rig_text(angles_deg) -> str:
-    lines = ['name = "closed-form test rig"', "", "[keyphasor]", 'channel = "Keyphasor/kp"',
-             'threshold = { value = 2.5, unit = "V" }', 'hysteresis = { value = 0.5, unit = "V" }', 'edge = "rising"']
-    for plane in ("left", "right"):
-        for axis, ang in zip(("x", "y"), angles_deg):
-            lines += ["", "[[probe]]", f'channel = "Displacement/{plane}_{axis}"', f'plane = "{plane}"',
-                      f'axis = "{axis}"', f'angle = {{ value = {ang:g}, unit = "deg" }}',
-                      f'sensitivity = {{ value = {SENSITIVITY:g}, unit = "V/m" }}',
-                      f'zero_gap_voltage = {{ value = {ZERO_GAP:g}, unit = "V" }}', "sign = 1"]
-    return "\n".join(lines) + "\n"
 
 
 def motion(t, omega, e_r, beta, phi0, free_xy, p=None):
