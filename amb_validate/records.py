@@ -37,6 +37,7 @@ from amb_validate.errors import ChannelError, DataQualityWarning, FormatError, I
 
 __all__ = [
     "load_record",
+    "record_for",
     "find_rig",
     "sidecar_rig_path",
     "rig_from_properties",
@@ -587,6 +588,23 @@ def load_record(path, rig=None, *, rpm: float | None = None, csv=None) -> xr.Dat
         ds.attrs["recorded_settings"] = json.dumps(settings, sort_keys=True)
     if made_with:  # the validation budget's "the recording's own model" (its unbalance is then known)
         ds.attrs["recorded_params_sha256"] = made_with
+    return ds
+
+
+def record_for(item, rig=None, *, role: str, notes: list, rpm: float | None = None, csv=None) -> xr.Dataset:
+    """The record of one input of a command: a path through :func:`load_record`, or a Dataset as it is.
+
+    Appends ``"ROLE: rig from SOURCE"`` to ``notes`` when the record went through a rig, and copies the rig
+    file's path out of the calibration's JSON into ``attrs["rig_file"]`` (the provenance names it)."""
+    ds = item if isinstance(item, xr.Dataset) else load_record(item, rig, rpm=rpm, csv=csv)
+    if ds.attrs.get("rig_source"):
+        notes.append(f"{role}: rig from {ds.attrs['rig_source']}")
+    try:
+        rig_file = json.loads(ds.attrs.get("calibration") or "{}").get("rig_file")
+    except ValueError:
+        rig_file = None
+    if rig_file:
+        ds.attrs["rig_file"] = rig_file
     return ds
 
 

@@ -405,3 +405,26 @@ def test_rig_init_writes_a_commented_model_section_that_loads_once_uncommented(t
     m = load_rig(path).model
     assert m.blocks is False and m.options_dict == {"amb_force_law": "pid_nonlinear"}
     assert m.params == str((tmp_path / "my_rotor.toml").resolve()) and m.running_rpm == pytest.approx(5400.0)
+
+
+def test_record_for_notes_the_rig_a_file_went_through_and_keeps_a_dataset_as_it_is(tmp_path):
+    """``record_for`` (compare's, runup's and balance's one way to take an input).  Reference: the rig file written
+    by hand beside a closed-form TDMS recording (tests/closed_form_records.py): the note names that file and where
+    it was found, the record's ``rig_file`` is its path (what the provenance cites); a Dataset given as it is comes
+    back as the same object with no note."""
+    import closed_form_records as cf
+
+    from amb_validate.records import record_for
+
+    path = tmp_path / "run.tdms"
+    cf.write_recording(4, path, rpm=9000.0, sample_rate=20000.0, duration=0.05, e_r=5e-6, beta=1.0)
+    rig_path = path.with_suffix(".rig.toml")
+    notes = []
+    ds = record_for(path, role="reference", notes=notes)
+    assert len(notes) == 1 and notes[0].startswith("reference: rig from ") and str(rig_path) in notes[0]
+    assert "beside the recording" in notes[0]
+    assert os.path.samefile(ds.attrs["rig_file"], rig_path)
+    plain = ds.copy()
+    plain.attrs = {k: v for k, v in ds.attrs.items() if k not in ("rig_source", "calibration", "rig_file")}
+    kept = []
+    assert record_for(plain, role="trial 1", notes=kept) is plain and kept == [] and "rig_file" not in plain.attrs

@@ -3,13 +3,12 @@ folder — so that Python gets the command's numbers."""
 
 from __future__ import annotations
 
-import json
-
 import xarray as xr
 
 from amb_validate.balance.core import balance
 from amb_validate.balance.weights import Weight
 from amb_validate.errors import InputError
+from amb_validate.records import record_for
 
 
 def balance_files(reference, trials=(), *, model: bool = False, rig=None, params=None, model_options=None,
@@ -50,8 +49,8 @@ def balance_files(reference, trials=(), *, model: bool = False, rig=None, params
 
         check_balance_folder(out, [p for p in inputs.values() if p] + [params_file] + ([str(rig)] if rig else []))
     notes: list[str] = []
-    ref = _record(reference, rig, csv, "reference", notes)
-    runs = [(_record(p, rig, csv, f"trial {k + 1}", notes), w) for k, (p, w) in enumerate(pairs)]
+    ref = record_for(reference, rig, role="reference", notes=notes, csv=csv)
+    runs = [(record_for(p, rig, role=f"trial {k + 1}", notes=notes, csv=csv), w) for k, (p, w) in enumerate(pairs)]
     if out is not None:  # the rig files the records went through are inputs too
         from amb_validate.report.balance import check_balance_folder
 
@@ -70,21 +69,6 @@ def balance_files(reference, trials=(), *, model: bool = False, rig=None, params
 
 def _path_of(item):
     return None if item is None or isinstance(item, xr.Dataset) else str(item)
-
-
-def _record(item, rig, csv, role, notes) -> xr.Dataset:
-    from amb_validate.records import load_record
-
-    ds = item if isinstance(item, xr.Dataset) else load_record(item, rig, csv=csv)
-    if ds.attrs.get("rig_source"):
-        notes.append(f"{role}: rig from {ds.attrs['rig_source']}")
-    try:
-        rig_file = json.loads(ds.attrs.get("calibration") or "{}").get("rig_file")
-    except ValueError:
-        rig_file = None
-    if rig_file:
-        ds.attrs["rig_file"] = rig_file
-    return ds
 
 
 __all__ = ["balance_files"]

@@ -12,7 +12,7 @@ from amb_validate.compare.alignment import DEFAULT_SETTLE
 from amb_validate.compare.core import compare
 from amb_validate.compare.result import Comparison
 from amb_validate.errors import InputError
-from amb_validate.records import model_setup
+from amb_validate.records import model_setup, record_for
 
 
 def compare_files(
@@ -120,16 +120,16 @@ def compare_files(
 
         step("reading")
         notes = []
-        meas = _record(measured, rig, rpm, csv, "measured", notes)
+        meas = record_for(measured, rig, role="measured", notes=notes, rpm=rpm, csv=csv)
         _note_keyphasor_timing(meas, "measured", notes)
         bar.update(1)
         base = sim = base_sim = None
         if baseline is not None:
             step("reading baseline")
-            base = _record(baseline, rig, rpm, csv, "baseline_measured", notes)
+            base = record_for(baseline, rig, role="baseline_measured", notes=notes, rpm=rpm, csv=csv)
             bar.update(1)
         if simulated is not None:
-            sim = _record(simulated, rig, rpm, csv, "simulated", notes)
+            sim = record_for(simulated, rig, role="simulated", notes=notes, rpm=rpm, csv=csv)
         # one model for the simulation and the clearance C_min: flags, the rig file's [model], the recording
         setup = model_setup(meas, params=params, model_options=model_options, blocks=blocks, baseline=base,
                             allow_outside_ranges=allow_outside_ranges)
@@ -256,23 +256,6 @@ def touchdown_clearance(record, params=None, allow_outside_ranges: bool = False)
 
 def _path_of(item):
     return None if item is None or isinstance(item, xr.Dataset) else str(item)
-
-
-def _record(item, rig, rpm, csv, role, notes) -> xr.Dataset:
-    """A record for ``role`` from a path (:func:`amb_validate.records.load_record`) or a Dataset; notes
-    which rig it went through."""
-    from amb_validate.records import load_record
-
-    ds = item if isinstance(item, xr.Dataset) else load_record(item, rig, rpm=rpm, csv=csv)
-    if ds.attrs.get("rig_source"):
-        notes.append(f"{role}: rig from {ds.attrs['rig_source']}")
-    try:
-        rig_file = json.loads(ds.attrs.get("calibration") or "{}").get("rig_file")
-    except ValueError:
-        rig_file = None
-    if rig_file:
-        ds.attrs["rig_file"] = rig_file
-    return ds
 
 
 def _note_keyphasor_timing(record, role, notes) -> None:

@@ -191,7 +191,8 @@ def runup_files(
     RunupReport
     """
     from amb_validate._progress import step_bar
-    from amb_validate.compare.files import _input_files, _note_keyphasor_timing, _path_of, _record, touchdown_clearance
+    from amb_validate.compare.files import _input_files, _note_keyphasor_timing, _path_of, touchdown_clearance
+    from amb_validate.records import record_for
     from amb_validate.records import model_setup
     from amb_validate.report.provenance import collect
 
@@ -205,7 +206,7 @@ def runup_files(
     notes: list = []
     with step_bar(steps, "runup", progress) as bar:
         bar.start("reading")
-        record = _record(measured, rig, None, csv, "measured", notes)
+        record = record_for(measured, rig, role="measured", notes=notes, csv=csv)
         _note_keyphasor_timing(record, "measured", notes)
         bar.done()
         # one model for the simulation, the closed form and the clearances, with or without --sim: the
