@@ -17,14 +17,12 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.vv.budget import DEFAULT_K
-from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms, variant
+from amb_validate.vv.core import (Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms,
+                                  numerical_variants, RUN_IN_FACTOR, TOLERANCE_FACTOR)
 from amb_validate.vv.ensemble import DEFAULT_MEMBERS, DEFAULT_SEED
 from amb_validate.vv.measurement import compare_terms
 from amb_validate.vv.quantities import QUANTITIES, CompareSide, evaluate, quantities_of
 
-#: the numerical variants: tolerances divided by this, run-in multiplied by that
-TOLERANCE_FACTOR = 10.0
-RUN_IN_FACTOR = 1.5
 
 
 def record_template(record: xr.Dataset) -> xr.Dataset:
@@ -120,7 +118,6 @@ def compare_budget(cmp, measured: xr.Dataset, model, *, blocks: bool, window=Non
     engine, scheduler, workers, client : where the members run (:func:`amb_validate.sweep.run_tasks`)
     """
     from amb_validate.metrics.noise import noise_floor
-    from amb_validate.sim.simulate import MAX_RUN_IN
     from amb_validate.sim.kernel_args import DEFAULT_ATOL, DEFAULT_RTOL
     from amb_validate.vv.uncertainty import own_model_unbalance, resolve_inputs
 
@@ -149,12 +146,7 @@ def compare_budget(cmp, measured: xr.Dataset, model, *, blocks: bool, window=Non
     D = evaluate("compare", meas_side, None, names)
     S = evaluate("compare", CompareSide(sim_exact, sim_padded), None, names)
     clock.lap("S and D")
-    variants = {"tolerance": variant(lambda: settings.evaluate(model, rtol=rtol / TOLERANCE_FACTOR,
-                                                               atol=atol / TOLERANCE_FACTOR), notes,
-                                     "run at a 10x tighter tolerance")}
-    if run_in > 0:
-        variants["run_in"] = variant(lambda: settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in)),
-                                     notes, "run with a longer run-in")
+    variants = numerical_variants(settings, model, rtol=rtol, atol=atol, run_in=run_in, notes=notes, what="run")
     clock.lap("u_num")
     ens = ensemble(settings, model, inputs, members=members, seed=seed, engine=engine, scheduler=scheduler,
                    workers=workers, client=client)

@@ -139,4 +139,25 @@ def variant(evaluate, notes: list, what: str) -> dict:
         return {}
 
 
-__all__ = ["numerical_terms", "ensemble", "assemble", "budget_settings", "Stopwatch", "make_budget", "variant"]
+
+#: u_num's numerical variants: tolerances divided by this, run-in multiplied by that
+TOLERANCE_FACTOR = 10.0
+RUN_IN_FACTOR = 1.5
+
+
+def numerical_variants(settings, model, *, rtol: float, atol: float, run_in: float, notes: list, what: str) -> dict:
+    """The variants u_num is taken from for a simulated comparison (``what``: "run", "run-up"): the member's
+    evaluation at TOLERANCE_FACTOR tighter tolerances and, with a run-in, at a RUN_IN_FACTOR longer one (at
+    most the simulator's MAX_RUN_IN) [s]; each as :func:`variant`."""
+    from amb_validate.sim.simulate import MAX_RUN_IN
+
+    out = {"tolerance": variant(lambda: settings.evaluate(model, rtol=rtol / TOLERANCE_FACTOR,
+                                                          atol=atol / TOLERANCE_FACTOR), notes,
+                                f"{what} at a 10x tighter tolerance")}
+    if run_in > 0:
+        out["run_in"] = variant(lambda: settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in)),
+                                notes, f"{what} with a longer run-in")
+    return out
+
+__all__ = ["numerical_terms", "ensemble", "assemble", "budget_settings", "Stopwatch", "make_budget", "variant",
+           "numerical_variants", "TOLERANCE_FACTOR", "RUN_IN_FACTOR"]

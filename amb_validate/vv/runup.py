@@ -16,8 +16,9 @@ import numpy as np
 import xarray as xr
 
 from amb_validate.vv.budget import DEFAULT_K
-from amb_validate.vv.compare import RUN_IN_FACTOR, TOLERANCE_FACTOR, record_template
-from amb_validate.vv.core import Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms, variant
+from amb_validate.vv.compare import record_template
+from amb_validate.vv.core import (Stopwatch, assemble, budget_settings, ensemble, make_budget, numerical_terms,
+                                  numerical_variants, RUN_IN_FACTOR, TOLERANCE_FACTOR)
 from amb_validate.vv.ensemble import DEFAULT_MEMBERS, DEFAULT_SEED
 from amb_validate.vv.measurement import runup_terms
 from amb_validate.vv.quantities import QUANTITIES, RunupSide, evaluate, quantities_of, runup_plan
@@ -72,7 +73,6 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
     from amb_validate.metrics.noise import noise_floor
     from amb_validate.metrics.phase import record_timing
     from amb_validate.sim.kernel_args import DEFAULT_ATOL, DEFAULT_RTOL
-    from amb_validate.sim.simulate import MAX_RUN_IN
     from amb_validate.vv.uncertainty import own_model_unbalance, resolve_inputs
 
     clock = Stopwatch()
@@ -95,12 +95,8 @@ def runup_budget(report, record: xr.Dataset, simulated: xr.Dataset, model, *, bl
     D = evaluate("runup", meas, plan, names)
     S = evaluate("runup", RunupSide.from_result(report.simulated, simulated, analysis.get("window")), plan, names)
     clock.lap("S and D")
-    variants = {"tolerance": variant(lambda: settings.evaluate(model, rtol=DEFAULT_RTOL / TOLERANCE_FACTOR,
-                                                               atol=DEFAULT_ATOL / TOLERANCE_FACTOR), notes,
-                                     "run-up at a 10x tighter tolerance")}
-    if run_in > 0:
-        variants["run_in"] = variant(lambda: settings.evaluate(model, run_in=min(MAX_RUN_IN, RUN_IN_FACTOR * run_in)),
-                                     notes, "run-up with a longer run-in")
+    variants = numerical_variants(settings, model, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, run_in=run_in, notes=notes,
+                                  what="run-up")
     clock.lap("u_num")
     ens = ensemble(settings, model, inputs, members=members, seed=seed, engine=engine, scheduler=scheduler,
                    workers=workers, client=client)
