@@ -149,3 +149,21 @@ def test_revolutions_are_keyphasor_to_keyphasor_with_record_indices():
     np.testing.assert_array_equal(rev["stop_index"].values - rev["start_index"].values, 200)
     np.testing.assert_allclose(rev["duration"].values, 0.02)
     assert rev["stop_index"].values[-1] == 1850  # the next mark (2050) is beyond the record
+
+
+def test_model_channels_map_a_records_own_order_onto_the_models():
+    """A record with its axes stored y before x and only the right plane: the model's channels it holds are right x
+    (model index 2) and right y (3), found in rows 1 and 0 of its columns (by hand); a record of none of them gives
+    nothing."""
+    from amb_validate.metrics._common import MODEL_CHANNELS, model_channels, prepare
+
+    t = np.arange(200) / 1000.0
+    disp = np.random.default_rng(3).normal(0.0, 1e-6, (t.size, 1, 2))
+    ds = xr.Dataset({"displacement": (("time", "plane", "axis"), disp, {"units": "m"})},
+                    coords={"time": t, "plane": ["right"], "axis": ["y", "x"]}, attrs={"sample_rate": 1000.0})
+    rec = prepare(ds, speed_rpm=3000.0)
+    index, rows = model_channels(rec)
+    assert [MODEL_CHANNELS[k] for k in index] == [("right", "x"), ("right", "y")] and index == [2, 3] and rows == [1, 0]
+    np.testing.assert_array_equal(rec.cols[rows[0]], disp[:, 0, 1])  # right x is the record's second axis
+    other = ds.assign_coords(plane=["middle"])
+    assert model_channels(prepare(other, speed_rpm=3000.0)) == ([], [])

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from amb_validate.errors import InputError
+from amb_validate.metrics._common import MODEL_CHANNELS
 
 #: the relative speed spread (max − min over mean, per revolution) of a record taken as one steady run
 STEADY_TOLERANCE = 0.01
@@ -36,7 +37,7 @@ SPEED_BAND = 0.005
 #: fewest whole revolutions of a 1X fit
 MIN_REVOLUTIONS = 3
 #: the channels in the model's order
-CHANNELS = (("left", "x"), ("left", "y"), ("right", "x"), ("right", "y"))
+CHANNELS = MODEL_CHANNELS
 
 
 class NoKeyphasorError(InputError):
@@ -135,7 +136,7 @@ def one_x(record, *, speeds_rpm=None, window=None, role: str = "record") -> OneX
     NoKeyphasorError  no ``rotor_angle``;  InputError  a varying speed without ``speeds_rpm``, a speed the record
     does not reach, too few revolutions, no channel of the model
     """
-    from amb_validate.metrics._common import prepare
+    from amb_validate.metrics._common import model_channels, prepare
 
     rec = prepare(record, window)
     source = rec.source
@@ -143,12 +144,7 @@ def one_x(record, *, speeds_rpm=None, window=None, role: str = "record") -> OneX
         raise NoKeyphasorError(f"{source} ({role}): no keyphasor (no rotor_angle): its 1X phase is undefined, so it "
                                "can give no influence coefficient and no correction angle; balancing needs a "
                                "keyphasor in every run (a rig file's [keyphasor] section)")
-    names = [(str(p), str(a)) for p in rec.planes for a in rec.axes]
-    index, rows = [], []
-    for k, ch in enumerate(CHANNELS):
-        if ch in names:
-            index.append(k)
-            rows.append(names.index(ch))
+    index, rows = model_channels(rec)
     if not index:
         raise InputError(f"{source} ({role}): displacement has none of the channels left/right x/y")
     z = rec.cols[rows]  # (m, n)

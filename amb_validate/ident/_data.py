@@ -16,10 +16,10 @@ import numpy as np
 import scipy.signal
 
 from amb_validate.errors import AmbValidateWarning, InputError
-from amb_validate.metrics._common import prepare
+from amb_validate.metrics._common import MODEL_CHANNELS, model_channels, prepare
 
 #: the four measurement channels in the order of the model's sensor vector X_c (docs/model_equations.md)
-CHANNELS = (("left", "x"), ("left", "y"), ("right", "x"), ("right", "y"))
+CHANNELS = MODEL_CHANNELS
 #: band of the white-noise floor, as fractions of the sample rate: above every rotor mode and order of
 #: interest at the usual rates, below the anti-aliasing roll-off of delta-sigma boards (0.45 fs)
 NOISE_BAND = (0.25, 0.45)
@@ -100,12 +100,7 @@ def filter_data(measured, window=None, *, min_revolutions: float = 2.0) -> Filte
     """
     rec = prepare(measured, window)
     source = rec.source
-    names = [(str(p), str(a)) for p in rec.planes for a in rec.axes]
-    index, rows = [], []
-    for k, ch in enumerate(CHANNELS):
-        if ch in names:
-            index.append(k)
-            rows.append(names.index(ch))
+    index, rows = model_channels(rec)
     if not index:
         raise InputError(f"{source}: displacement has none of the channels left/right x/y the model measures "
                          f"(planes {list(rec.planes)}, axes {list(rec.axes)})")

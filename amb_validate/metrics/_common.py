@@ -209,6 +209,22 @@ def _refuse_impossible_displacement(cols: np.ndarray, time: np.ndarray, source: 
         "wrong probe sensitivity; choose a window without them (--window T0:T1) or check the rig file")
 
 
+#: the four displacement channels the model measures, in the model's order (left x, left y, right x, right y)
+MODEL_CHANNELS = (("left", "x"), ("left", "y"), ("right", "x"), ("right", "y"))
+
+
+def model_channels(rec) -> tuple[list, list]:
+    """(index into MODEL_CHANNELS, row of ``rec.cols``) of each model channel a prepared record holds, in the
+    model's order; both empty when it holds none."""
+    names = [(str(p), str(a)) for p in rec.planes for a in rec.axes]
+    index, rows = [], []
+    for k, ch in enumerate(MODEL_CHANNELS):
+        if ch in names:
+            index.append(k)
+            rows.append(names.index(ch))
+    return index, rows
+
+
 def prepare(data, window=None, *, rotor_angle=None, speed_rpm=None) -> Record:
     """Check the input and cut the time window.
 
