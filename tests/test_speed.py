@@ -270,3 +270,112 @@ def test_clean_keyphasor_and_a_steady_speed_ramp_pass():
     # a run-up from 6000 to 12000 r/min over 20 revolutions: consecutive periods differ by < 4 %
     periods = 60.0 / np.linspace(6000.0, 12000.0, 20)
     check_revolution_periods(np.concatenate(([0.0], np.cumsum(periods))))
+
+
+# --- independent audit of the keyphasor timing (docs/testing.md): the angle's ends, the smoothing, the jitter
+
+
+def _events_of(phi, n, t_hi):
+    """Times where the closed-form angle ``phi`` reaches 2πk, k = 0..n−1 (bisection: scipy's brentq)."""
+    from scipy.optimize import brentq
+
+    return np.array([brentq(lambda t, k=k: phi(t) - 2 * math.pi * k, -1e-9, t_hi) for k in range(n)])
+
+
+def test_the_angle_through_the_events_of_a_jerking_shaft_is_good_to_the_hand_bound_at_its_ends():
+    """Reference: the closed-form angle of a constant jerk, φ = ω0 t + α t²/2 + J t³/6, which no parabola fits
+    over the record (a constant acceleration, or any three of its events, would).  The cubic through the
+    events errs, by hand, by at most (4/27)·h·|slope error| in an interval of length h; the slope of the
+    parabola through an end event and its two neighbours errs by J h²/3 there, the centred one by J h²/6, so
+    the end intervals are within 2 J h³/27 (equal spacing; the test allows twice that).  A slope at the first
+    event taken from a parabola through far events is off by J·h·(record length)."""
+    w0, alpha, jerk = 200.0, 100.0, 60.0
+    phi = lambda t: w0 * t + 0.5 * alpha * t**2 + jerk * t**3 / 6  # noqa: E731
+    ev = _events_of(phi, 300, 100.0)
+    t = np.linspace(ev[0], ev[-1], 200001)
+    err = np.abs(rotor_angle_from_events(ev, t) - phi(t))
+    for inside, h in (((t < ev[1]), ev[1] - ev[0]), ((t > ev[-2]), ev[-1] - ev[-2])):
+        assert np.max(err[inside]) < 2 * (2 * jerk * h**3 / 27)
+
+
+def test_beyond_one_revolution_the_angle_continues_on_the_end_parabolas_tangent():
+    """Reference: a constant acceleration φ = ω0 t + α t²/2 (its end parabolas are φ itself): for up to one
+    revolution before the first event (after the last) the angle is φ, beyond that the tangent of φ at one
+    revolution out, φ(t_e) + φ'(t_e)(t − t_e): value and slope continuous (C¹), a constant speed."""
+    w0, alpha = 200.0, 200.0
+    phi = lambda t: w0 * t + 0.5 * alpha * t * t  # noqa: E731
+    k = np.arange(30)
+    ev = (np.sqrt(w0**2 + 4 * math.pi * alpha * k) - w0) / alpha
+    before, after = ev[1] - ev[0], ev[-1] - ev[-2]
+    t = np.concatenate([np.linspace(ev[0] - 3 * before, ev[0] - before, 200),
+                        np.linspace(ev[-1] + after, ev[-1] + 3 * after, 200)])
+    edge = np.where(t < ev[0], ev[0] - before, ev[-1] + after)
+    tangent = phi(edge) + (w0 + alpha * edge) * (t - edge)
+    assert np.max(np.abs(rotor_angle_from_events(ev, t) - tangent)) < 1e-9
+
+
+@pytest.mark.parametrize("end", ["start", "stop"])
+def test_an_angle_past_a_standstill_does_not_turn_back(end):
+    """Reference: a constant acceleration from (to) standstill, φ = 25 t² rad (a shaft starting from rest;
+    time-reversed, one coasting to a stop 0.3 revolution after its last event).  The end parabola (the
+    closed form itself) would reach zero speed inside the revolution before the first (after the last) event
+    and turn back; the angle is then continued by the tangent from the event, φ(t_e) + φ'(t_e)(t − t_e), its
+    speed the event's (module docstring of EventAngle: the parabola only while its speed stays above half)."""
+    n, start = 16, 0.3  # the first event 0.3 revolution after standstill
+    ev = np.sqrt(2 * math.pi * (np.arange(n) + start) / 25.0)  # φ(t_k) − φ(t_0) = 2πk
+    speed = 50.0 * ev  # φ' = 50 t
+    if end == "stop":  # time reversed: the shaft coasts to standstill 0.3 revolution after its last event
+        ev, speed = np.sort(ev[-1] - ev), speed[::-1]
+        te, we, span = ev[-1], speed[-1], ev[-1] - ev[-2]
+        t = np.linspace(te, te + 2 * span, 1001)
+    else:
+        te, we, span = ev[0], speed[0], ev[1] - ev[0]
+        t = np.linspace(te - 2 * span, te, 1001)
+    angle = rotor_angle_from_events(ev, t)
+    assert np.all(np.diff(angle) > 0)
+    turns = 0.0 if end == "start" else 2 * math.pi * (n - 1)
+    assert np.max(np.abs(angle - (turns + we * (t - te)))) < 1e-9
+
+
+def test_the_smoothed_angle_of_an_exponential_spin_up_errs_less_than_its_events_scatter():
+    """Reference: the closed-form angle of a spin-up against a viscous drag, ω = ω∞ (1 − e^(−t/τ)), whose
+    angle is no polynomial (a constant acceleration is reproduced by any smoothing, whatever its weights),
+    its events rounded to the middle of their 10 kHz sample interval (a step edge: scatter Δt/√12).  The
+    spline is fitted to the events' own error (its weighted residual sum of squares the number of events, the
+    weights 1/(ω σ) in angle), so its error against the truth, rms in units of ω σ, stays below 1 (0.40
+    measured); weights 2π too small (revolutions for radians) let it leave the events by 2π σ (7.6)."""
+    winf, tau, dt = 2000.0, 1.0, 1e-4
+    phi = lambda t: winf * (t - tau * (1 - np.exp(-t / tau))) - 2 * math.pi * 8.0  # noqa: E731
+    omega = lambda t: winf * (1 - np.exp(-t / tau))  # noqa: E731
+    ev = _events_of(phi, 400, 20.0)
+    rounded = (np.floor(ev / dt) + 0.5) * dt
+    sigma = dt / math.sqrt(12.0)
+    t = np.arange(int(rounded[0] / dt) + 1, int(rounded[-1] / dt)) * dt
+    err = (rotor_angle_from_events(rounded, t, event_std=sigma) - phi(t)) / (omega(t) * sigma)
+    assert math.sqrt(np.mean(err**2)) < 1.0
+
+
+def test_event_jitter_is_the_block_fits_of_a_second_implementation():
+    """Reference: a second implementation with numpy's polyfit (event_jitter's documented estimator): per block
+    of 8 events the revolution count k fitted as a quadratic in time, each residual turned into time by the
+    fitted polynomial's own derivative there, the squares pooled over n − 3 per block; 4 events alone: a
+    straight line (n − 2).  On a hard spin-up (the speed doubles within the 16 events) where a wrong derivative
+    (the quadratic's without its factor 2) moves each residual's conversion by a tenth."""
+    from amb_validate.speed import event_jitter
+
+    def by_hand(ev, deg):
+        k = np.arange(ev.size, dtype=float)
+        resid, dof = [], 0
+        for a in range(0, ev.size, 8):
+            t, kk = ev[a:a + 8], k[a:a + 8]
+            coef = np.polyfit(t, kk, deg)
+            resid.append((kk - np.polyval(coef, t)) / np.polyval(np.polyder(coef), t))
+            dof += t.size - deg - 1
+        return math.sqrt(np.sum(np.concatenate(resid) ** 2) / dof)
+
+    exact = np.sqrt(2 * math.pi * (np.arange(16) + 0.5) / 25.0)  # φ = 25 t² from rest
+    noisy = exact + np.random.default_rng(3).normal(0.0, 2e-3, exact.size)
+    assert event_jitter(noisy) == pytest.approx(by_hand(noisy, 2), rel=1e-9)
+    assert event_jitter(exact) < 1e-9
+    four = exact[4:8]  # a straight line through four events of an accelerating shaft
+    assert event_jitter(four) == pytest.approx(by_hand(four, 1), rel=1e-9) and event_jitter(four) > 1e-3
