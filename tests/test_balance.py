@@ -400,3 +400,39 @@ def test_a_runs_keyphasor_phase_error_is_common_to_its_probes():
     np.testing.assert_allclose(full, mc, rtol=0, atol=0.05 * scale)
     # the probes at one speed correlate; speeds do not
     assert np.max(np.abs(full[6:8, 8:10])) > 0.1 * scale and np.all(full[:6, 6:] == 0.0)
+
+
+def _common_phase_cov(x, var, noise):
+    """(2n, 2n) covariance of the (Re, Im) parts of a run's 1X ``x`` (n,) rotated by one phase error of variance
+    ``var`` [rad²] for all its probes (first order: along j X) plus independent noise of std ``noise`` [m]."""
+    tangent = np.column_stack([-x.imag, x.real]).reshape(-1)
+    return noise**2 * np.eye(2 * x.size) + var * np.outer(tangent, tangent)
+
+
+def test_the_correction_interval_carries_each_runs_common_keyphasor_phase_error():
+    """A run's keyphasor turns all its probes' 1X together (one phase error per run, independent between runs).
+    Reference: a 3000-draw seeded Monte Carlo of that process (every run's vectors rotated by its own
+    δ ~ N(0, 0.02²) rad, plus a small independent noise), the correction recomputed for each draw: its sample
+    covariance against the first-order propagation of the runs' full (2n, 2n) covariances, within 15 % (the
+    Monte Carlo's own scatter ~3 %); the probes' cross terms dropped would move it by far more.  And the trial
+    effect divides by the noise of R_k − R_0 of independent runs, E|n_0|² + E|n_k|² = tr cov_0 + tr cov_k (by hand)."""
+    rng = np.random.default_rng(253)
+    a, u0, weights, r0, runs, _cov = _linear_runs(rng)
+    var, noise = 0.02**2, 1e-9
+    cov0 = _common_phase_cov(r0, var, noise)
+    covs = [_common_phase_cov(r, var, noise) for r in runs]
+    fit = fit_influence(r0, cov0, runs, covs, weights)
+    draws = []
+    for _ in range(3000):
+        e = lambda z: (z * np.exp(-1j * rng.normal(0.0, math.sqrt(var)))  # noqa: E731
+                       + noise * (rng.normal(size=z.shape) + 1j * rng.normal(size=z.shape)))
+        w = fit_influence(e(r0), cov0, np.array([e(r) for r in runs]), covs, weights).correction
+        draws.append([w[0].real, w[0].imag, w[1].real, w[1].imag])
+    mc = np.cov(np.array(draws).T)
+    np.testing.assert_allclose(np.sqrt(np.diag(fit.correction_cov)), np.sqrt(np.diag(mc)), rtol=0.15)
+    # the trial effect: a reference run ten times noisier than the trial runs
+    noisy0 = np.eye(2 * r0.size) * (10 * noise) ** 2
+    quiet = [np.eye(2 * r0.size) * noise**2 for _ in runs]
+    effect = fit_influence(r0, noisy0, runs, quiet, weights).trial_effect
+    by_hand = [np.linalg.norm(r - r0) / math.sqrt(2 * r0.size * (100 + 1) * noise**2) for r in runs]
+    np.testing.assert_allclose(effect, by_hand, rtol=1e-12)

@@ -379,3 +379,82 @@ def test_event_jitter_is_the_block_fits_of_a_second_implementation():
     assert event_jitter(exact) < 1e-9
     four = exact[4:8]  # a straight line through four events of an accelerating shaft
     assert event_jitter(four) == pytest.approx(by_hand(four, 1), rel=1e-9) and event_jitter(four) > 1e-3
+
+
+def _step_train(fs, rpm, n_rev, phase0):
+    """(t, 5 V step pulses, the exact marks): a pulse over the first 0.5 rad of each revolution of the closed-form
+    angle φ = ω t + phase0 (an ideal step edge, no sample on it)."""
+    t = np.arange(int(n_rev * 60 / rpm * fs)) / fs
+    ang = np.mod(2 * math.pi * rpm / 60 * t + phase0 + math.pi, 2 * math.pi) - math.pi
+    marks = (2 * math.pi * np.arange(1, n_rev + 2) - phase0) / (2 * math.pi * rpm / 60)
+    return t, 5.0 * ((ang >= 0) & (ang < 0.5)), marks[marks < t[-1]]
+
+
+def test_a_low_threshold_step_is_bounded_by_the_far_end_of_its_sample_interval():
+    """Reference: the closed-form angle of a 128-samples-per-revolution step train of three revolutions, its
+    events found at a threshold of a quarter of the pulse (the interpolation puts a step's event a quarter of the
+    way into the sample interval holding the true edge, so it is off by up to ¾ sample one way, ¼ the other).
+    Too few events for the linear programs: each event's own interval bounds it, its far end: the bound is at
+    least ¾ sample (the weights sum to one) and the record angle's mean error stays inside it for every phase
+    offset, while coming near ¾ sample."""
+    from amb_validate.speed import edge_timing
+
+    fs, rpm = 25600.0, 12000.0
+    omega, worst = rpm * math.pi / 30, 0.0
+    for phase0 in np.random.default_rng(8).uniform(0.0, 2 * math.pi, 8):
+        t, s, _marks = _step_train(fs, rpm, 3, phase0)
+        ev = keyphasor_events(s, t, threshold=1.25)
+        kt = edge_timing(s, t, ev, threshold=1.25)
+        err = rotor_angle_from_events(ev, t) - (omega * t + phase0)
+        err -= 2 * math.pi * np.round(np.mean(err) / (2 * math.pi))
+        assert kt.n_events == 3 and 0.75 - 1e-9 <= kt.systematic_bound * fs <= 1.25 * 0.75
+        assert abs(np.mean(err)) / omega <= kt.systematic_bound * (1 + 1e-6)
+        worst = max(worst, abs(np.mean(err)) / omega * fs)
+    assert worst > 0.6
+
+
+def test_a_step_edges_figures_are_the_uniform_roundings_and_a_windows_random_part_averages():
+    """Reference: a rounding uniform over one sample has the std Δt/√12 (by hand); independent random errors of
+    std σ average over N events to σ/√N, and a time error δt is ω δt of shaft angle (EdgeTiming.angle_parts),
+    while the systematic bound does not average."""
+    from amb_validate.speed import edge_timing
+
+    t, s, _marks = _step_train(25600.0, 12000.0, 40, 0.4)
+    ev = keyphasor_events(s, t)
+    kt = edge_timing(s, t, ev)
+    assert kt.step_std == pytest.approx(1 / 25600 / math.sqrt(12.0), rel=1e-12)
+    kt.random_std = 3e-6  # a stated random part (a step record has none of its own)
+    omega = 1256.6
+    random, bound = kt.angle_parts(omega)
+    assert random == pytest.approx(omega * 3e-6 / math.sqrt(kt.n_events), rel=1e-12)
+    assert bound == pytest.approx(omega * kt.systematic_bound, rel=1e-12)
+
+
+@pytest.mark.parametrize("first", [3, 0])
+def test_the_bound_of_a_one_revolution_window_is_the_worst_vertex_of_its_events_intervals(first):
+    """Reference: brute force.  A window of one revolution has too few events for the linear programs: each
+    event's error may lie anywhere in ±½ sample (its step's interval); the window's mean angle error is linear in
+    those errors, so its largest magnitude is on a vertex of the box: every sign pattern of ±½ sample on the
+    events the window's angle depends on, each applied by moving the event times themselves and taking the
+    record angle again.  The bound is that maximum (a signed sum of the weights would let the neighbours'
+    negative weights cancel: ½ sample exactly).  A revolution inside the record (five events: the linear
+    programs) and the first one short of its end event (three events: each event's own interval)."""
+    import itertools
+
+    from amb_validate.speed import edge_timing
+
+    fs, rpm = 25600.0, 12000.0
+    t, s, _marks = _step_train(fs, rpm, 40, 0.4)
+    ev = keyphasor_events(s, t)
+    kt = edge_timing(s, t, ev)
+    t0, t1 = float(ev[first]), float(ev[first + 1]) - (1e-9 if first == 0 else 0.0)
+    bound = kt.window(t0, t1).systematic_bound
+    inside = (t >= t0) & (t <= t1)
+    base = rotor_angle_from_events(ev, t[inside])
+    omega, half, worst = rpm * math.pi / 30, 0.5 / fs, 0.0
+    for signs in itertools.product((-1.0, 1.0), repeat=7):  # events 0..6: every one the window's angle uses
+        moved = ev.copy()
+        moved[:7] += half * np.array(signs)
+        worst = max(worst, abs(float(np.mean(rotor_angle_from_events(moved, t[inside]) - base))) / omega)
+    assert bound == pytest.approx(worst, rel=2e-3)
+    assert bound * fs > 0.55
