@@ -323,3 +323,19 @@ def test_the_fitted_rotor_mass_divides_the_fitted_unbalance(tmp_path):
     v = obs.valid[:, 0]
     rel = np.abs(cal.after[0][:, 0] - hand)[v] / np.abs(hand)[v]
     assert np.median(rel) < 1e-3, np.median(rel)
+
+
+def test_a_steady_1x_carries_the_keyphasors_rounding_bound_as_a_uniform_phase_error(tmp_path):
+    """Reference: a steady closed-form recording, 15 000 r/min at 10 kHz: 40 samples per revolution, a whole
+    number, its marks 0.3 rad off the sample instants (phi0; at 0 every edge would fall on a sample and be
+    rounded either way by floating point), so every step event is rounded alike and the mean 1X's phase error
+    is one uniform draw within ±½ sample (by hand: the bound ½ Δt, the variance ω² (½ Δt)²/3 [rad²]); its
+    scatter between revolutions cannot show it (it is the same every revolution)."""
+    loop = Loop.from_params(load_params(), **TRUE)
+    ds = raw_record(loop, sample_rate=10000, e_r=E_R, beta=BETA, noise=0.2e-6, rpm0=15000, duration=1.0,
+                    seed=22, phi0=0.3)
+    obs = load_observation(write_record(tmp_path, "steady", ds))
+    assert obs.kind == "steady"
+    omega = 15000.0 * math.pi / 30.0
+    assert obs.settings["keyphasor_systematic_bound_s"] == pytest.approx(0.5e-4, rel=1e-3)
+    assert obs.phase_var[0] == pytest.approx(omega**2 * 0.5e-4**2 / 3.0, rel=2e-3)
