@@ -436,3 +436,37 @@ def test_the_correction_interval_carries_each_runs_common_keyphasor_phase_error(
     effect = fit_influence(r0, noisy0, runs, quiet, weights).trial_effect
     by_hand = [np.linalg.norm(r - r0) / math.sqrt(2 * r0.size * (100 + 1) * noise**2) for r in runs]
     np.testing.assert_allclose(effect, by_hand, rtol=1e-12)
+
+
+def test_turning_the_keyphasor_mark_by_a_quarter_turn_changes_nothing_but_the_vectors_angles():
+    """Where the keyphasor mark sits on the shaft is arbitrary: moving it by 90° multiplies every 1X vector by j
+    and turns each (Re, Im) covariance with it (the variances of Re and Im swap).  The correction W is then the
+    same (A and R_0 both turn by j), and so are χ²/dof and the condition number (reference: this invariance, on
+    anisotropic noise: Re 2× the std of Im on some probes, the reverse on others)."""
+    rng = np.random.default_rng(2531)
+    a, u0, weights, r0, runs, _ = _linear_runs(rng, n=4)
+    sd = np.array([[2e-8, 1e-8], [1e-8, 2e-8], [3e-8, 1e-8], [1e-8, 1e-8]])  # (probe, Re/Im) std [m]
+    cov = np.zeros((4, 2, 2))
+    cov[:, 0, 0], cov[:, 1, 1] = sd[:, 0] ** 2, sd[:, 1] ** 2
+    noisy = lambda z: z + sd[:, 0] * rng.standard_normal(4) + 1j * sd[:, 1] * rng.standard_normal(4)  # noqa: E731
+    r0, runs = noisy(r0), np.array([noisy(r) for r in runs])
+    turned_cov = cov[:, ::-1, ::-1].copy()  # R C Rᵀ for the quarter turn: the variances swap
+    fit = fit_influence(r0, cov, runs, np.array([cov, cov]), weights)
+    turned = fit_influence(1j * r0, turned_cov, 1j * runs, np.array([turned_cov, turned_cov]), weights)
+    assert fit.chi2_dof > 0.01  # four probes, two planes: a residual to judge
+    np.testing.assert_allclose(turned.correction, fit.correction, rtol=1e-9)
+    np.testing.assert_allclose(turned.residual, 1j * fit.residual, rtol=1e-9, atol=1e-20)
+    assert turned.chi2_dof == pytest.approx(fit.chi2_dof, rel=1e-9)
+    assert turned.condition == pytest.approx(fit.condition, rel=1e-9)
+
+
+def test_a_whole_number_of_samples_per_revolution_gives_the_uniform_rounding_as_the_runs_phase_variance(tmp_path):
+    """At 120 samples per revolution (12 000 r/min, 24 kHz) every step edge sits at the same place in its sample
+    interval, so the run's keyphasor phase error is one unknown offset within ±½ sample: a uniform error of
+    variance (ω Δt/2)²/3 = ω² Δt²/12 (by hand; the events' random scatter, 2e-8 s, adds 1e-6 of it).  Reference:
+    that closed form and the bound ω Δt/2 itself (the closed-form recording of tests/closed_form_records.py)."""
+    ds, _truth = cf.record(7, tmp_path, rpm=12000.0, sample_rate=24000.0, duration=0.2)
+    onex = one_x(ds)
+    omega, dt = 12000.0 * math.pi / 30.0, 1.0 / 24000.0
+    assert onex.kp_bound[0] == pytest.approx(omega * dt / 2, rel=1e-3)
+    assert onex.kp_var[0] == pytest.approx((omega * dt) ** 2 / 12, rel=1e-2)
