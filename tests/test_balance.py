@@ -73,6 +73,19 @@ def test_correction_rows_units_and_angle_convention():
     assert lo < r["mass_kg"] < hi and hi - lo == pytest.approx(2 * 1.959964 * 1e-9 / 0.03, rel=1e-6)
 
 
+def test_the_angle_interval_adds_the_keyphasors_random_part_in_quadrature_and_its_bound_linearly():
+    """The model route's angle interval (as metrics.phase.phase_interval): half width z·sqrt(σ_a² + σ_kp²) + b_kp.
+    By hand for U = 18 g mm at 300° with isotropic covariance σ² I: σ_a = σ/|U| [rad]; with σ_kp = 2σ_a and
+    b_kp = 0.1° the half width is z·√5·σ_a + 0.1°."""
+    u = 18e-6 * np.exp(1j * math.radians(300.0))
+    sigma = 0.2e-6  # [kg m]
+    a_std = sigma / abs(u)
+    rows = correction_rows([0.0], [u], np.diag([sigma**2, sigma**2]), 0.03, "model", kp_std=2 * a_std,
+                           kp_bound=math.radians(0.1))
+    lo, hi = rows[0]["angle_interval_deg"]
+    assert (hi - lo) / 2 == pytest.approx(math.degrees(1.959964 * math.sqrt(5.0) * a_std) + 0.1, rel=1e-6)
+
+
 def test_a_trial_weight_angle_is_in_the_direction_of_rotation():
     """0.5 g at 30 mm and 90° is j·15 g mm: the unbalance angle of the model (force along φ + β, φ growing with
     the rotation); added to the paper's 17.12 g mm at 0° it gives the vector sum."""
