@@ -5,8 +5,9 @@ interval holds its truth, and the mean and std of (estimate - truth)/std (0 and 
 
 Run:  python benchmarks/study_calibration_coverage.py [--runs 24] [--first-seed 100]
 
-Measured 2026-12-24 (24 runs): kp 24/24, kd 22/24, e_r 22/24, beta 22/24 held; z-scores mean -0.00 / -0.07 /
-0.07 / 0.05, std 0.74 / 1.21 / 1.02 / 1.17 (95 % of 24 is 22.8).
+Measured 2026-12-24 (24 runs), after the tracking estimator was shared with runup: kp 24/24, kd 22/24, e_r 22/24,
+beta 22/24 held; z-scores mean -0.02 / -0.09 / 0.02 / 0.04, std 0.74 / 1.23 / 1.04 / 1.15 (95 % of 24 is 22.8;
+before: the same counts, z std 0.74 / 1.21 / 1.02 / 1.17).
 """
 
 from __future__ import annotations
