@@ -19,10 +19,8 @@ short runs) on the shared machine, where timings are not figures.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the closed-form recordings
@@ -32,17 +30,9 @@ from closed_form_runup import Loop, raw_record, write_record  # noqa: E402
 from amb_validate.model.params import load_params  # noqa: E402
 from amb_validate.model_fit import calibrate_files  # noqa: E402
 from amb_validate.sim.simulate import simulate  # noqa: E402
+from _timing import median_seconds  # noqa: E402  (benchmarks/, the script's own folder)
 
 GOAL_S = 300.0
-
-
-def _median(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def calibration_cases(folder: Path, repeats: int, quick: bool):
@@ -56,7 +46,7 @@ def calibration_cases(folder: Path, repeats: int, quick: bool):
         duration=duration * 11 / 9, sample_rate=10000, e_r=9e-6, beta=1.0, seed=31, noise=0.2e-6))
     for name, path, fit in (("calibrate kp,kd (done-when)", plain, "kp,kd"),
                             ("calibrate kp,kd,delay,amplifier", digital, "kp,kd,controller_delay,amplifier_bandwidth")):
-        t = _median(lambda path=path, fit=fit: calibrate_files([path], fit=fit, blocks=False), repeats)
+        t = median_seconds(lambda path=path, fit=fit: calibrate_files([path], fit=fit, blocks=False), repeats)
         print(f"{name:<34} median {t:8.2f} s   goal {GOAL_S:g} s: {'met' if t < GOAL_S else 'NOT MET'}")
 
 
@@ -70,7 +60,7 @@ def simulator_cases(repeats: int, quick: bool):
         for name, extra in cases.items():
             p = load_params(options={**base, **extra})
             simulate(p, rpm=12000, t_end=0.002, blocks=blocks)  # warm-up (compile or load the kernels)
-            t = _median(lambda p=p: simulate(p, rpm=12000, t_end=t_end, blocks=blocks), repeats)
+            t = median_seconds(lambda p=p: simulate(p, rpm=12000, t_end=t_end, blocks=blocks), repeats)
             ref = t if ref is None else ref
             print(f"{'blocks' if blocks else 'no blocks':<10} {name:<34} median {t * 1e3:9.2f} ms   ratio {t / ref:5.2f}")
 

@@ -17,23 +17,13 @@ right-hand side sums ~200 sines; a 1.6 s `synth --inject` recording still simula
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
 from amb_validate.model.injection import Injection
 from amb_validate.model.params import load_params
 from amb_validate.sim.simulate import simulate
-
-
-def _median(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from _timing import median_seconds  # the benchmarks' own folder (the script's)
 
 
 def main(argv=None):
@@ -48,7 +38,7 @@ def main(argv=None):
         simulate(p, rpm=12000, t_end=0.005, blocks=False, injection=inj)
     base = None
     for name, inj in cases.items():
-        t = _median(lambda inj=inj: simulate(p, rpm=12000, t_end=0.3, blocks=False, injection=inj), args.repeats)
+        t = median_seconds(lambda inj=inj: simulate(p, rpm=12000, t_end=0.3, blocks=False, injection=inj), args.repeats)
         base = t if base is None else base
         print(f"{name:<15} median {t * 1e3:8.2f} ms   ratio {t / base:5.2f}")
 

@@ -262,15 +262,21 @@ def least_squares_unbalance(data, params: Params, sigma, *, blocks: bool, method
                                  channels=data.channels)
 
 
-def _solve(x, comp_std, c):
-    """Weighted least squares of the real-linear map [Re X; Im X] = G (u_c, u_s): (u, cov, residual, χ²/dof);
-    the covariance is scaled by χ²/dof when the scatter exceeds the noise."""
-    g = np.vstack([np.column_stack([c[:, 0].real, c[:, 1].real]), np.column_stack([c[:, 0].imag, c[:, 1].imag])])
+def solve_weighted(x: np.ndarray, comp_std: np.ndarray, g: np.ndarray):
+    """Weighted least squares of the real-linear map [Re X; Im X] = [Re G; Im G] v for k unknowns:
+    (v (k,), cov (k, k), residual (2m,), χ²/dof); the covariance is scaled by χ²/dof when the scatter exceeds
+    the noise (the static unbalance: k = 2; with the couple: k = 4)."""
+    a = np.vstack([g.real, g.imag])
     b = np.concatenate([x.real, x.imag])
     w = 1.0 / np.concatenate([comp_std[:, 0], comp_std[:, 1]]) ** 2
-    gw = g * w[:, None]
-    cov = np.linalg.inv(g.T @ gw)
-    u = cov @ (gw.T @ b)
-    r = b - g @ u
-    chi2 = float(np.sum(w * r * r) / max(b.size - 2, 1))
-    return u, cov * max(chi2, 1.0), r, chi2
+    aw = a * w[:, None]
+    cov = np.linalg.inv(a.T @ aw)
+    v = cov @ (aw.T @ b)
+    r = b - a @ v
+    chi2 = float(np.sum(w * r * r) / max(b.size - a.shape[1], 1))
+    return v, cov * max(chi2, 1.0), r, chi2
+
+
+def _solve(x, comp_std, c):
+    """:func:`solve_weighted` for the static unbalance (u_c, u_s): ``c`` the (m, 2) complex coefficients."""
+    return solve_weighted(x, comp_std, c)

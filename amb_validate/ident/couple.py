@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from amb_validate.ident.baseline import LeastSquaresUnbalance, measured_phasors, steady_1x_batch
+from amb_validate.ident.baseline import LeastSquaresUnbalance, measured_phasors, solve_weighted, steady_1x_batch
 from amb_validate.ident.result import Z95, Estimate
 from amb_validate.model import frequency_response as fr
 from amb_validate.model.params import Params
@@ -73,21 +73,6 @@ def _influence_simulated(params: Params, omega: float, channel_index, *, blocks:
     ph = steady_1x_batch(params, runs, omega, channel_index, blocks=blocks, sample_rate=sample_rate)
     scales = (s_scale, s_scale, c_scale, c_scale)
     return np.column_stack([(ph[k + 1] - ph[0]) / scales[k] for k in range(4)])
-
-
-def solve_weighted(x: np.ndarray, comp_std: np.ndarray, g: np.ndarray):
-    """Weighted least squares of the real-linear map [Re X; Im X] = [Re G; Im G] v for k unknowns:
-    (v (k,), cov (k, k), residual (2m,), χ²/dof); the covariance is scaled by χ²/dof when the scatter exceeds
-    the noise (as :func:`amb_validate.ident.baseline._solve`, for any number of columns)."""
-    a = np.vstack([g.real, g.imag])
-    b = np.concatenate([x.real, x.imag])
-    w = 1.0 / np.concatenate([comp_std[:, 0], comp_std[:, 1]]) ** 2
-    aw = a * w[:, None]
-    cov = np.linalg.inv(a.T @ aw)
-    v = cov @ (aw.T @ b)
-    r = b - a @ v
-    chi2 = float(np.sum(w * r * r) / max(b.size - a.shape[1], 1))
-    return v, cov * max(chi2, 1.0), r, chi2
 
 
 def least_squares_static_couple(data, params: Params, sigma, *, blocks: bool, method: str = "auto",
